@@ -1,0 +1,53 @@
+"""ipsac: UAV trajectory and beamforming for integrated periodic sensing and communication.
+
+Reference implementation of K. Meng, Q. Wu, S. Ma, W. Chen and T. Q. S. Quek,
+"UAV Trajectory and Beamforming Optimization for Integrated Periodic Sensing and
+Communication", IEEE Wireless Communications Letters, 2022.
+"""
+
+from __future__ import annotations
+
+from importlib.metadata import PackageNotFoundError, version as _version
+
+from .errors import InfeasibleError, IpsacError, ParameterError, SolverError
+from .model import (
+    beam_pattern_gain,
+    communication_rate,
+    communication_snr,
+    correlation,
+    mrt_precoder,
+    optimal_precoder,
+    sensing_channel,
+    sensing_feasible,
+    sensing_rate,
+    sensing_snr,
+    steering_vector,
+    user_channel,
+)
+from .params import SystemParams
+
+try:
+    __version__ = _version("ipsac")
+except PackageNotFoundError:  # pragma: no cover - running from a source tree
+    __version__ = "0.0.0+unknown"
+
+__all__ = [
+    "__version__",
+    "IpsacError",
+    "ParameterError",
+    "InfeasibleError",
+    "SolverError",
+    "SystemParams",
+    "steering_vector",
+    "user_channel",
+    "sensing_channel",
+    "correlation",
+    "communication_snr",
+    "communication_rate",
+    "sensing_feasible",
+    "sensing_snr",
+    "sensing_rate",
+    "beam_pattern_gain",
+    "optimal_precoder",
+    "mrt_precoder",
+]

@@ -1,0 +1,33 @@
+"""Exceptions raised by ipsac.
+
+Every error ipsac raises on purpose derives from :class:`IpsacError`, so a
+caller (and the CLI) can tell a bad input or an infeasible scenario from a bug.
+"""
+
+from __future__ import annotations
+
+__all__ = ["IpsacError", "ParameterError", "InfeasibleError", "SolverError"]
+
+
+class IpsacError(Exception):
+    """Base class of the errors ipsac raises on purpose."""
+
+
+class ParameterError(IpsacError, ValueError):
+    """A scenario parameter or an option is invalid.
+
+    The message names the field, the value given and what is allowed.
+    """
+
+
+class InfeasibleError(IpsacError, ValueError):
+    """The requested scenario or position admits no solution.
+
+    Raised, for example, when the sensing constraint (P1a) cannot be met at a
+    requested UAV position, or when the start position is too far from the
+    target for the first frame's sensing to be reached.
+    """
+
+
+class SolverError(IpsacError, RuntimeError):
+    """A numerical solver (cvxpy, scipy) failed or returned an unusable status."""

@@ -1,0 +1,279 @@
+"""Scenario parameters: one frozen dataclass with the paper's defaults.
+
+The defaults are those of Section IV of Meng et al. (2022). Values are validated
+once, here, at the edge; the numerical kernels downstream trust them. dB values
+are converted to linear scale by the properties of :class:`SystemParams`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from os import PathLike
+from typing import Any
+
+from .errors import ParameterError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
+
+__all__ = ["SystemParams", "ARRAY_ORIENTATIONS"]
+
+#: Array orientations understood by the steering vector (see ``SystemParams.array``).
+ARRAY_ORIENTATIONS = ("vertical", "horizontal")
+
+# Relative tolerance for "T is an integer multiple of T_f".
+_MULTIPLE_RTOL = 1e-9
+
+
+def _is_real(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+@dataclass(frozen=True)
+class SystemParams:
+    """The UAV-enabled IPSAC scenario of Meng et al. (2022), Section II.
+
+    Ground user at ``u = [0, 0]``, sensing target at ``v = [D, 0]``; the UAV flies
+    along the x-axis at altitude ``H`` for ``T`` seconds and senses the target once
+    per ISAC frame of length ``T_f`` for ``tau0`` seconds while hovering.
+
+    Parameters
+    ----------
+    antennas : int
+        Number of ULA elements ``M`` (half-wavelength spacing), >= 1.
+    altitude : float
+        UAV altitude ``H`` [m], > 0.
+    target_distance : float
+        Target position ``D`` on the x-axis [m], >= 0.
+    max_power : float
+        Transmit power budget ``P_max`` [W], > 0 (constraint P1b).
+    beta0_db : float
+        Channel power gain at 1 m, ``beta0`` [dB].
+    noise_db : float
+        Receiver noise power ``sigma^2`` [dB].
+    gain_threshold : float
+        Beam pattern gain threshold, the paper's ``Γ̃`` (constraint P1a:
+        ``|a(x, v)^H w|^2 >= d_v^2 Γ̃``), >= 0. The paper's "6 × e^-5" is 6e-5.
+    duration : float
+        Flight duration ``T`` [s], > 0, an integer multiple of ``frame_length``.
+    frame_length : float
+        ISAC frame length ``T_f`` [s], > 0. Sensing frequency is ``1 / T_f``.
+    sensing_time : float
+        Sensing period ``tau0`` [s], ``0 < tau0 <= T_f``.
+    max_speed : float
+        Maximum UAV speed ``V_max`` [m/s], > 0 (constraint P1c).
+    start : float or None
+        Initial position ``x_I`` [m] (constraint P1d); ``None`` means the target's
+        position ``D``.
+    end : float or None
+        Final position ``x_F`` [m] (constraint P1d); ``None`` means ``D``.
+    array : {"vertical", "horizontal"}
+        Array mounting. ``"vertical"`` (the paper's eq. 2 and the default): the
+        element phase is ``pi * m * H / d``. ``"horizontal"``: ``pi * m * (p - x) / d``.
+
+    Raises
+    ------
+    ParameterError
+        If a value has the wrong type or lies outside its allowed range.
+
+    Examples
+    --------
+    >>> p = SystemParams()
+    >>> p.frames, round(p.gamma0)
+    (100, 10000000)
+    >>> SystemParams.from_dict({"frame_length": 2.0}).frames
+    250
+    """
+
+    antennas: int = 10
+    altitude: float = 50.0
+    target_distance: float = 400.0
+    max_power: float = 0.1
+    beta0_db: float = -30.0
+    noise_db: float = -100.0
+    gain_threshold: float = 6e-5
+    duration: float = 500.0
+    frame_length: float = 5.0
+    sensing_time: float = 0.1
+    max_speed: float = 30.0
+    start: float | None = None
+    end: float | None = None
+    array: str = field(default="vertical")
+
+    # ------------------------------------------------------------------ validation
+    def __post_init__(self) -> None:
+        m = self.antennas
+        if isinstance(m, bool) or not isinstance(m, numbers.Integral):
+            if _is_real(m) and math.isfinite(m) and float(m).is_integer():
+                object.__setattr__(self, "antennas", int(m))
+            else:
+                raise ParameterError(
+                    f"antennas: got {m!r}; must be an integer >= 1"
+                )
+        object.__setattr__(self, "antennas", int(self.antennas))
+        if self.antennas < 1:
+            raise ParameterError(f"antennas: got {self.antennas}; must be an integer >= 1")
+
+        positive = ("altitude", "max_power", "duration", "frame_length",
+                    "sensing_time", "max_speed")
+        finite = ("target_distance", "beta0_db", "noise_db", "gain_threshold")
+        for name in positive + finite:
+            value = getattr(self, name)
+            if not _is_real(value):
+                raise ParameterError(
+                    f"{name}: got {value!r} of type {type(value).__name__}; must be a real number"
+                )
+            value = float(value)
+            if not math.isfinite(value):
+                raise ParameterError(f"{name}: got {value!r}; must be finite")
+            if name in positive and value <= 0:
+                raise ParameterError(f"{name}: got {value!r}; must be > 0")
+            object.__setattr__(self, name, value)
+        if self.target_distance < 0:
+            raise ParameterError(
+                f"target_distance: got {self.target_distance!r}; must be >= 0 "
+                "(the target lies on the positive x-axis, the user at 0)"
+            )
+        if self.gain_threshold < 0:
+            raise ParameterError(
+                f"gain_threshold: got {self.gain_threshold!r}; must be >= 0"
+            )
+        for name in ("start", "end"):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            if not _is_real(value) or not math.isfinite(float(value)):
+                raise ParameterError(
+                    f"{name}: got {value!r}; must be a finite position in m or None (= target_distance)"
+                )
+            object.__setattr__(self, name, float(value))
+        if self.sensing_time > self.frame_length:
+            raise ParameterError(
+                f"sensing_time: got {self.sensing_time!r}; must be <= frame_length "
+                f"({self.frame_length!r})"
+            )
+        ratio = self.duration / self.frame_length
+        if abs(ratio - round(ratio)) > _MULTIPLE_RTOL * max(1.0, ratio) or round(ratio) < 1:
+            raise ParameterError(
+                f"duration: got {self.duration!r}; must be an integer multiple of "
+                f"frame_length ({self.frame_length!r}), T = L * T_f with integer L >= 1"
+            )
+        if self.array not in ARRAY_ORIENTATIONS:
+            raise ParameterError(
+                f"array: got {self.array!r}; must be one of {', '.join(ARRAY_ORIENTATIONS)}"
+            )
+
+    # ----------------------------------------------------------- derived quantities
+    @property
+    def frames(self) -> int:
+        """Number of ISAC frames ``L = T / T_f``."""
+        return int(round(self.duration / self.frame_length))
+
+    @property
+    def x_start(self) -> float:
+        """Resolved initial position ``x_I`` [m]."""
+        return self.target_distance if self.start is None else self.start
+
+    @property
+    def x_end(self) -> float:
+        """Resolved final position ``x_F`` [m]."""
+        return self.target_distance if self.end is None else self.end
+
+    @property
+    def beta0(self) -> float:
+        """Reference channel power gain ``beta0`` (linear)."""
+        return 10.0 ** (self.beta0_db / 10.0)
+
+    @property
+    def noise_power(self) -> float:
+        """Noise power ``sigma^2`` (linear) [W]."""
+        return 10.0 ** (self.noise_db / 10.0)
+
+    @property
+    def gamma0(self) -> float:
+        """Reference SNR ``gamma0 = beta0 / sigma^2`` (linear)."""
+        return 10.0 ** ((self.beta0_db - self.noise_db) / 10.0)
+
+    @property
+    def max_gain_threshold(self) -> float:
+        """Largest ``Γ̃`` for which sensing is feasible anywhere: ``M P_max / H^2``."""
+        return self.antennas * self.max_power / self.altitude**2
+
+    @property
+    def sensing_radius(self) -> float:
+        """Half-width ``r`` [m] of the sensing-feasible interval ``[D - r, D + r]``.
+
+        Sensing at ``x`` is feasible iff ``M P_max / d_v(x)^2 >= Γ̃`` (Proposition 1),
+        i.e. ``(D - x)^2 <= M P_max / Γ̃ - H^2``. NaN if no position is feasible,
+        ``inf`` if ``Γ̃ = 0``.
+        """
+        if self.gain_threshold == 0:
+            return math.inf
+        r2 = self.antennas * self.max_power / self.gain_threshold - self.altitude**2
+        return math.sqrt(r2) if r2 >= 0 else math.nan
+
+    @property
+    def sensing_interval(self) -> tuple[float, float]:
+        """The sensing-feasible positions ``(D - r, D + r)`` [m]; NaNs if empty."""
+        r = self.sensing_radius
+        return (self.target_distance - r, self.target_distance + r)
+
+    # ------------------------------------------------------------- construction
+    def replace(self, **changes: Any) -> "SystemParams":
+        """Return a copy with ``changes`` applied (validated); see `dataclasses.replace`."""
+        unknown = set(changes) - {f.name for f in fields(self)}
+        if unknown:
+            raise ParameterError(_unknown_message(unknown))
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """All fields by name; ``SystemParams.from_dict(p.to_dict()) == p``."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        """Names of all parameter fields, in declaration order."""
+        return tuple(f.name for f in fields(cls))
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "SystemParams":
+        """Build from a mapping of field names to values; unknown names are rejected."""
+        if not isinstance(data, Mapping):
+            raise ParameterError(f"parameters: expected a mapping of field names, got {type(data).__name__}")
+        unknown = set(data) - set(cls.field_names())
+        if unknown:
+            raise ParameterError(_unknown_message(unknown))
+        return cls(**dict(data))
+
+    @classmethod
+    def from_toml(cls, path: str | PathLike[str]) -> "SystemParams":
+        """Read parameters from a TOML file.
+
+        The file holds the fields at top level or in a ``[params]`` table, e.g.::
+
+            frame_length = 2.0
+            gain_threshold = 1e-4
+        """
+        try:
+            with open(path, "rb") as fh:
+                data = tomllib.load(fh)
+        except OSError as exc:
+            raise ParameterError(f"config: cannot read {str(path)!r}: {exc.strerror or exc}") from exc
+        except tomllib.TOMLDecodeError as exc:
+            raise ParameterError(f"config: {str(path)!r} is not valid TOML: {exc}") from exc
+        if "params" in data and isinstance(data["params"], Mapping):
+            data = data["params"]
+        return cls.from_dict(data)
+
+
+def _unknown_message(unknown: set[str]) -> str:
+    names = ", ".join(sorted(map(str, unknown)))
+    return (f"unknown parameter(s): {names}; known fields are "
+            f"{', '.join(SystemParams.field_names())}")
