@@ -1,0 +1,130 @@
+"""Exact evaluation of piecewise-linear flights and optimal connecting paths.
+
+Outside sensing the UAV sends data with MRT at rate ``f(x)``
+(:func:`ipsac.model.communication_rate`). Over a straight segment flown at constant
+speed, ``∫ f(x(t)) dt`` follows from the closed-form antiderivative of ``f`` (the paper
+says there is none; MODEL.md), so the rate of any piecewise-linear flight is exact.
+
+Between two sensing hovers, the best flight with MRT from ``A`` (at time 0) to ``B``
+(at time ``tau``) under ``|dx/dt| <= V`` is the point of the reachable interval
+``[lo(s), hi(s)]`` closest to the user at every instant ``s``:
+``x(s) = clip(0, lo(s), hi(s))`` with ``lo(s) = max(A - V s, B - V (tau - s))`` and
+``hi(s) = min(A + V s, B + V (tau - s))``. It maximizes ``f`` pointwise (``f``
+decreases in ``|x|``) and is V-Lipschitz, so it is optimal: fly toward the user,
+hover over it if reached, fly back. This is the structure of Lemmas 2-3.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .model import communication_rate
+from .params import SystemParams
+
+__all__ = [
+    "rate_antiderivative",
+    "segment_throughput",
+    "connection_breakpoints",
+    "connection_throughput",
+    "flight_throughput",
+]
+
+_LN2 = math.log(2.0)
+# Gauss-Legendre nodes for short segments, where the difference quotient of the
+# antiderivative cancels. f is analytic within distance H of the real axis, so on a
+# segment of length <= H/8 the 6-point rule is exact to far below double precision.
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(6)
+_SHORT_FRACTION = 0.125
+
+
+def rate_antiderivative(params: SystemParams, x: ArrayLike) -> NDArray[np.float64]:
+    """Antiderivative ``F`` of ``f(x) = log2(1 + K / (x^2 + H^2))``, ``K = gamma0 P_max M``.
+
+    ``F(x) = [x ln(1 + K/(x^2+H^2)) + 2 A arctan(x/A) - 2 H arctan(x/H)] / ln 2`` with
+    ``A = sqrt(H^2 + K)`` (from ``∫ ln(x^2 + c^2) dx = x ln(x^2+c^2) - 2x + 2c arctan(x/c)``).
+    """
+    x = np.asarray(x, dtype=float)
+    h = params.altitude
+    k = params.gamma0 * params.max_power * params.antennas
+    a = math.sqrt(h * h + k)
+    return (x * np.log1p(k / (x * x + h * h)) + 2 * a * np.arctan(x / a)
+            - 2 * h * np.arctan(x / h)) / _LN2
+
+
+def segment_throughput(params: SystemParams, x0: ArrayLike, x1: ArrayLike,
+                       duration: ArrayLike) -> NDArray[np.float64]:
+    """``∫ f(x(t)) dt`` [bit/Hz] over straight segments from ``x0`` to ``x1`` in ``duration``.
+
+    Exact: ``duration * (F(x1) - F(x0)) / (x1 - x0)``; for segments shorter than
+    ``H/8`` (including hovers, ``x0 == x1``) a 6-point Gauss-Legendre rule, exact to
+    rounding there, replaces the cancelling difference quotient.
+
+    Parameters
+    ----------
+    x0, x1, duration : array_like, broadcastable
+        End positions [m] and durations [s] (>= 0).
+    """
+    x0, x1, duration = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (x0, x1, duration)))
+    length = x1 - x0
+    short = np.abs(length) <= _SHORT_FRACTION * params.altitude
+    safe = np.where(short, 1.0, length)
+    mean_long = (rate_antiderivative(params, x1) - rate_antiderivative(params, x0)) / safe
+    mid = 0.5 * (x0 + x1)
+    nodes = mid[..., None] + 0.5 * length[..., None] * _GL_NODES
+    mean_short = 0.5 * communication_rate(params, nodes) @ _GL_WEIGHTS
+    return duration * np.where(short, mean_short, mean_long)
+
+
+def connection_breakpoints(params: SystemParams, a: ArrayLike, b: ArrayLike,
+                           tau: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Breakpoints of the optimal MRT flight from ``a`` to ``b`` in time ``tau``.
+
+    Parameters
+    ----------
+    a, b : array_like, shape (...)
+        Start and end positions [m], with ``|a - b| <= V_max tau``.
+    tau : array_like, shape (...)
+        Flight time [s], >= 0.
+
+    Returns
+    -------
+    s, x : ndarray, shape (..., 8)
+        Sorted times relative to the start (``s[..., 0] = 0``, ``s[..., -1] = tau``) and
+        positions; the path is linear between them. Repeated times may occur.
+    """
+    a, b, tau = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (a, b, tau)))
+    v = params.max_speed
+    cand = np.stack([
+        np.zeros_like(tau), tau,
+        (a - b + v * tau) / (2 * v), (b - a + v * tau) / (2 * v),  # lo and hi switch branch
+        a / v, tau - b / v, -a / v, tau + b / v,                   # a branch crosses x = 0
+    ], axis=-1)
+    s = np.sort(np.clip(cand, 0.0, tau[..., None]), axis=-1)
+    lo = np.maximum(a[..., None] - v * s, b[..., None] - v * (tau[..., None] - s))
+    hi = np.minimum(a[..., None] + v * s, b[..., None] + v * (tau[..., None] - s))
+    x = np.minimum(np.maximum(0.0, lo), hi)
+    # Pin the ends exactly (rounding in lo/hi could move them by an ulp).
+    x[..., 0] = a
+    x[..., -1] = b
+    return s, x
+
+
+def connection_throughput(params: SystemParams, a: ArrayLike, b: ArrayLike,
+                          tau: ArrayLike) -> NDArray[np.float64]:
+    """Throughput [bit/Hz] of the optimal MRT flight from ``a`` to ``b`` in ``tau`` seconds.
+
+    Vectorized over broadcast shapes of ``a``, ``b``, ``tau``; exact (see
+    :func:`segment_throughput`). Meaningful where ``|a - b| <= V_max tau``.
+    """
+    s, x = connection_breakpoints(params, a, b, tau)
+    return segment_throughput(params, x[..., :-1], x[..., 1:], np.diff(s, axis=-1)).sum(axis=-1)
+
+
+def flight_throughput(params: SystemParams, t: ArrayLike, x: ArrayLike) -> float:
+    """Throughput [bit/Hz] of the piecewise-linear MRT flight through breakpoints ``(t, x)``."""
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float)
+    return float(segment_throughput(params, x[:-1], x[1:], np.diff(t)).sum())

@@ -1,0 +1,379 @@
+"""Trajectory and sensing schemes for (P1): the paper's four and the certified optimum.
+
+Every scheme reduces to a *sensing plan*: one hover position ``x_l`` and start
+instant ``t_l`` per frame. Between the hovers the UAV sends data with MRT along the
+optimal connecting flight (:mod:`ipsac.flight`: toward the user and back), which is
+optimal for any plan, so a plan determines the whole solution. Only the benchmarks
+differ in what they send during sensing.
+
+Schemes (names as :func:`solve` takes them):
+
+``"upper-bound"``
+    (SP2) without (P1d), Lemmas 2-3: hover at ``x_r*`` and fly toward the user,
+    frames alternating in time.
+``"proposed"``
+    The paper's location-constrained design for (P3), Section III-C, made explicit
+    (see :func:`proposed`).
+``"optimal"``
+    Global optimum of (P3) on a time-position lattice by dynamic programming,
+    then a continuous refinement (:mod:`ipsac.optimal`).
+``"precoder-only"``, ``"time-division"``
+    The benchmarks of Section IV.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Callable
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import minimize_scalar
+
+from .errors import InfeasibleError, ParameterError
+from .flight import connection_throughput, segment_throughput
+from .model import (communication_rate, mrt_precoder, optimal_precoder,
+                    sensing_feasible, sensing_rate, sensing_snr)
+from .params import SystemParams
+from .solution import SensingInterval, Solution, plan_breakpoints
+
+__all__ = ["SCHEMES", "solve", "upper_bound", "proposed", "benchmark",
+           "frame_throughput", "plan_throughput", "plan_solution", "sensing_location"]
+
+#: Scheme names accepted by :func:`solve`, in the order the paper lists them.
+SCHEMES = ("upper-bound", "proposed", "optimal", "precoder-only", "time-division")
+
+
+# ----------------------------------------------------------------------------- helpers
+def _require_sensing_possible(params: SystemParams) -> tuple[float, float]:
+    lo, hi = params.sensing_interval
+    if math.isnan(lo):
+        raise InfeasibleError(
+            f"gain_threshold = {params.gain_threshold:g} exceeds M*P_max/H^2 = "
+            f"{params.max_gain_threshold:.6g}: no UAV position can meet the beam pattern "
+            "gain constraint (P1a)")
+    return lo, hi
+
+
+def _distance_to_interval(x: float, lo: float, hi: float) -> float:
+    return max(lo - x, 0.0, x - hi)
+
+
+def plan_throughput(params: SystemParams, xs: NDArray[np.float64], ts: NDArray[np.float64],
+                    start: float, end: float) -> float:
+    """Throughput [bit/Hz] of the sensing plan ``(xs, ts)`` with optimal flights between.
+
+    ``sum_l tau0 R_s(x_l)`` plus the optimal MRT flights start -> x_1 -> ... -> x_L -> end.
+    """
+    tau0 = params.sensing_time
+    a = np.concatenate([[start], xs])
+    b = np.concatenate([xs, [end]])
+    gaps = np.concatenate([ts, [params.duration]]) - np.concatenate([[0.0], ts + tau0])
+    return float(tau0 * np.sum(sensing_rate(params, xs))
+                 + np.sum(connection_throughput(params, a, b, gaps)))
+
+
+def plan_solution(params: SystemParams, scheme: str, xs: NDArray[np.float64], ts: NDArray[np.float64],
+                  *, start: float, end: float, data: bool = True, free_endpoints: bool = False,
+                  info: dict[str, Any] | None = None) -> Solution:
+    """Solution of a sensing plan: hovers at ``(xs, ts)``, optimal flights in between.
+
+    With ``data=True`` the optimal precoder (Proposition 1) serves the user during
+    sensing; with ``data=False`` (time division) all power is beamed to the target
+    (MRT toward ``v``) and the user receives nothing then.
+    """
+    xs = np.asarray(xs, dtype=float)
+    ts = np.asarray(ts, dtype=float)
+    tau0 = params.sensing_time
+    if data:
+        w = optimal_precoder(params, xs)
+        snr = sensing_snr(params, xs)
+    else:
+        if not np.all(sensing_feasible(params, xs)):
+            raise InfeasibleError("time-division: sensing is infeasible at a planned position")
+        w = mrt_precoder(params, xs, params.target_distance)
+        snr = np.zeros_like(xs)
+    frames = np.floor(ts / params.frame_length + 1e-9).astype(int) + 1
+    sensing = [SensingInterval(frame=int(l), start=float(t), end=float(t + tau0), position=float(x),
+                               precoder=w[i], snr=float(snr[i]), data=data)
+               for i, (l, t, x) in enumerate(zip(frames, ts, xs))]
+    t, x = plan_breakpoints(params, xs, ts, start, end)
+    return Solution.build(params, scheme, t, x, sensing, free_endpoints=free_endpoints, info=info)
+
+
+# ------------------------------------------------------------------------- upper bound
+def frame_throughput(params: SystemParams, x_r: NDArray[np.float64] | float) -> NDArray[np.float64]:
+    """Per-frame throughput ``C(x_r)`` [bit/Hz] of (SP2), eq. (TotalCommunicationRate).
+
+    ``C = tau0 R_s(x_r) + (1/V) ∫_{x'}^{|x_r|} f dx + (T_f - tau0 - (|x_r| - x')/V) f(0)``
+    with ``x' = max(|x_r| - V (T_f - tau0), 0)``: sense at ``x_r``, then fly toward the
+    user at ``V_max`` and hover over it if reached. (The paper's equation has the
+    integral's limits reversed and the hover term misprinted; MODEL.md.) NaN where
+    sensing is infeasible.
+    """
+    x_r = np.asarray(x_r, dtype=float)
+    v = params.max_speed
+    fly = params.frame_length - params.sensing_time
+    r = np.abs(x_r)
+    turn = np.maximum(r - v * fly, 0.0)
+    flight_time = (r - turn) / v
+    return (params.sensing_time * sensing_rate(params, x_r)
+            + segment_throughput(params, r, turn, flight_time)
+            + (fly - flight_time) * communication_rate(params, 0.0))
+
+
+def _maximize_1d(func: Callable[[NDArray[np.float64]], NDArray[np.float64]], lo: float, hi: float,
+                 step: float, n_refine: int = 4) -> tuple[float, float]:
+    """Global maximum of a 1-D function on ``[lo, hi]``: dense grid, then bounded Brent
+    refinement around the best local maxima of the grid."""
+    if hi - lo <= 1e-12 * max(1.0, abs(lo)):
+        x = np.array([0.5 * (lo + hi)])
+        return float(x[0]), float(func(x)[0])
+    n = int(min(max(math.ceil((hi - lo) / step), 2000), 400_000)) + 1
+    grid = np.linspace(lo, hi, n)
+    vals = np.nan_to_num(func(grid), nan=-np.inf)
+    peaks = np.flatnonzero(np.r_[True, vals[1:] >= vals[:-1]] & np.r_[vals[:-1] >= vals[1:], True])
+    peaks = peaks[np.argsort(vals[peaks])[::-1][:n_refine]]
+    best_x, best_v = float(grid[peaks[0]]), float(vals[peaks[0]])
+    for i in peaks:
+        a, b = grid[max(i - 1, 0)], grid[min(i + 1, n - 1)]
+        res = minimize_scalar(lambda z: -float(np.nan_to_num(func(np.array([z]))[0], nan=-np.inf)),
+                              bounds=(a, b), method="bounded",
+                              options={"xatol": 1e-10 * max(1.0, abs(b))})
+        if -res.fun > best_v:
+            best_x, best_v = float(res.x), float(-res.fun)
+    return best_x, best_v
+
+
+def sensing_location(params: SystemParams) -> dict[str, float]:
+    """Optimal sensing location ``x_r*`` of (SP2) by 1-D search (Lemma 3).
+
+    Returns a dict with ``x_r`` [m], ``turn`` (``x'``, the point nearest the user
+    reached in a frame) [m], ``frame_throughput`` ``C(x_r*)`` [bit/Hz], and
+    ``condition_residual``: the relative residual of (OptimalSensingCondition),
+    ``tau0 V R_s'(x_r*) = f(x') - f(x_r*)``, which vanishes at an interior optimum
+    (``interior`` tells whether ``x_r*`` lies strictly inside the feasible set).
+    """
+    lo, hi = _require_sensing_possible(params)
+    span = 2 * params.target_distance + 10 * params.altitude
+    lo, hi = max(lo, -span), min(hi, span)
+    step = params.altitude / (40 * params.antennas)
+    x_r, c = _maximize_1d(lambda z: frame_throughput(params, z), lo, hi, step)
+    v = params.max_speed
+    turn = max(abs(x_r) - v * (params.frame_length - params.sensing_time), 0.0)
+    h = 1e-5 * params.altitude
+    a, b = max(x_r - h, lo), min(x_r + h, hi)
+    deriv = float((sensing_rate(params, b) - sensing_rate(params, a)) / (b - a)) if b > a else 0.0
+    lhs = params.sensing_time * v * deriv * math.copysign(1.0, x_r) if x_r != 0 else 0.0
+    rhs = float(communication_rate(params, turn) - communication_rate(params, x_r))
+    scale = max(abs(lhs), abs(rhs), 1e-300)
+    interior = (x_r - lo > 10 * h) and (hi - x_r > 10 * h) and abs(x_r) > 10 * h
+    return {"x_r": x_r, "turn": turn, "frame_throughput": c,
+            "condition_residual": abs(lhs - rhs) / scale if interior else float("nan"),
+            "interior": bool(interior)}
+
+
+def upper_bound(params: SystemParams) -> Solution:
+    """Upper bound of (P1): the optimum of (SP2), which ignores (P1d) (Lemmas 2-3).
+
+    Frame 1 hovers ``tau0`` at ``x_r*`` sensing, then flies toward the user at
+    ``V_max`` (hovering over it if reached); frame 2 is frame 1 reversed in time
+    (Lemma 2), and so on. The rate is ``C(x_r*) / T_f``, an upper bound on every
+    feasible (P1) solution: no frame can beat its best free-endpoint frame.
+    """
+    loc = sensing_location(params)
+    L, tf, tau0 = params.frames, params.frame_length, params.sensing_time
+    l = np.arange(1, L + 1)
+    # Odd frames sense at their start, even frames at their end (time reversal).
+    ts = np.where(l % 2 == 1, (l - 1) * tf, l * tf - tau0)
+    xs = np.full(L, loc["x_r"])
+    end = loc["x_r"] if L % 2 == 0 else math.copysign(loc["turn"], loc["x_r"])
+    sol = plan_solution(params, "upper-bound", xs, ts, start=loc["x_r"], end=end,
+                        free_endpoints=True, info=dict(loc))
+    return sol
+
+
+# ---------------------------------------------------------------------------- proposed
+def _proposed_plan(params: SystemParams, x_target: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Sensing plan of the Proposed design (see :func:`proposed`)."""
+    lo_s, hi_s = _require_sensing_possible(params)
+    L, tf, tau0, v, T = params.frames, params.frame_length, params.sensing_time, params.max_speed, params.duration
+    xi, xf = params.x_start, params.x_end
+    d_i = _distance_to_interval(xi, lo_s, hi_s)
+    d_f = _distance_to_interval(xf, lo_s, hi_s)
+    l = np.arange(1, L + 1, dtype=float)
+    t_lo = np.maximum((l - 1) * tf, d_i / v + (l - 1) * tau0)
+    t_hi = np.minimum(l * tf - tau0, T - (L - l + 1) * tau0 - d_f / v)
+    _check_p3_feasible(params, t_lo, t_hi, d_i, d_f)
+    t_hi = np.maximum(t_hi, t_lo)
+
+    def reach(t: NDArray[np.float64], ll: NDArray[np.float64]) -> NDArray[np.float64]:
+        a = t - (ll - 1) * tau0                # flight time available since the start
+        b = T - t - (L - ll + 1) * tau0        # flight time left to reach the end
+        lo = np.maximum.reduce([xi - v * a, xf - v * b, np.full_like(t, lo_s)])
+        hi = np.minimum.reduce([xi + v * a, xf + v * b, np.full_like(t, hi_s)])
+        return np.clip(x_target, lo, np.maximum(lo, hi))
+
+    # Lemma 4 candidates per frame: start of frame, end of frame, and the instants at
+    # which x_r* is first reachable (arrival) and last left (departure).
+    t_arr = np.clip(abs(x_target - xi) / v + (l - 1) * tau0, t_lo, t_hi)
+    t_dep = np.clip(T - (L - l + 1) * tau0 - abs(x_target - xf) / v, t_lo, t_hi)
+    cand_t = np.stack([t_lo, t_hi, t_arr, t_dep], axis=1)              # (L, 4)
+    cand_x = reach(cand_t, l[:, None])
+    node = tau0 * sensing_rate(params, cand_x)                          # (L, 4)
+    # Viterbi over the 4 candidates of each frame; edges are optimal flights.
+    gap = cand_t[1:, None, :] - cand_t[:-1, :, None] - tau0             # (L-1, 4, 4)
+    edge = connection_throughput(params, cand_x[:-1, :, None], cand_x[1:, None, :], gap)
+    first = connection_throughput(params, xi, cand_x[0], cand_t[0])
+    last = connection_throughput(params, cand_x[-1], xf, T - cand_t[-1] - tau0)
+    score = first + node[0]
+    back = np.zeros((L, 4), dtype=int)
+    for k in range(1, L):  # loop over frames on 4x4 arrays (negligible; see bench/)
+        tot = score[:, None] + edge[k - 1]
+        back[k] = np.argmax(tot, axis=0)
+        score = tot[back[k], np.arange(4)] + node[k]
+    choice = np.empty(L, dtype=int)
+    choice[-1] = int(np.argmax(score + last))
+    for k in range(L - 1, 0, -1):
+        choice[k - 1] = back[k, choice[k]]
+    idx = np.arange(L)
+    return cand_x[idx, choice], cand_t[idx, choice]
+
+
+def _check_p3_feasible(params: SystemParams, t_lo: NDArray[np.float64], t_hi: NDArray[np.float64],
+                       d_i: float, d_f: float) -> None:
+    """Raise InfeasibleError with the reason if (P3) has no feasible solution.
+
+    (P3) is feasible iff for every frame some instant in it lets a sensing position be
+    reached from ``x_I`` and still reach ``x_F`` (the windows ``[t_lo, t_hi]`` are
+    nonempty) and ``|x_I - x_F| <= V (T - L tau0)``.
+    """
+    v, tau0 = params.max_speed, params.sensing_time
+    reach = v * (params.frame_length - tau0)
+    tol = 1e-9 * params.frame_length
+    lo_s, hi_s = params.sensing_interval
+    if d_i > reach * (1 + 1e-12):
+        raise InfeasibleError(
+            f"start = {params.x_start:g} m is {d_i:.6g} m from the sensing-feasible positions "
+            f"[{lo_s:.6g}, {hi_s:.6g}] m, farther than the {reach:.6g} m the UAV can fly in the "
+            "first frame before its sensing must begin")
+    if d_f > reach * (1 + 1e-12):
+        raise InfeasibleError(
+            f"end = {params.x_end:g} m is {d_f:.6g} m from the sensing-feasible positions "
+            f"[{lo_s:.6g}, {hi_s:.6g}] m, farther than the {reach:.6g} m the UAV can fly in the "
+            "last frame after its sensing")
+    if abs(params.x_start - params.x_end) > v * (params.duration - params.frames * tau0) * (1 + 1e-12):
+        raise InfeasibleError("start and end are too far apart to fly between in the time left by sensing")
+    bad = np.flatnonzero(t_lo > t_hi + tol)
+    if bad.size:
+        raise InfeasibleError(
+            f"frame {bad[0] + 1}: no sensing instant lets the UAV reach the sensing-feasible "
+            f"positions [{lo_s:.6g}, {hi_s:.6g}] m from the start and still reach the end in time")
+
+
+def proposed(params: SystemParams) -> Solution:
+    """The Proposed location-constrained design for (P3) (Section III-C), made explicit.
+
+    The paper's construction, stated precisely:
+
+    1. ``x_r*`` is the sensing location of the upper bound (Lemma 3).
+    2. In frame ``l`` at instant ``t``, the positions the UAV can sense from while
+       (P1d) stays satisfiable form the interval
+       ``I_l(t) = [x_I ± V a] ∩ [x_F ± V b] ∩ S``, with ``a = t - (l-1) tau0`` the flight
+       time since the start, ``b = T - t - (L-l+1) tau0`` the flight time left, and
+       ``S`` the sensing-feasible interval. The UAV senses at the point of ``I_l(t)``
+       nearest ``x_r*``: while ``x_r*`` is out of reach this is the UAV flying at
+       ``V_max`` toward it ("tend to fly at its maximum speed toward x_r*"), then
+       ``x_r*`` itself, and, near the end, the return at ``V_max`` to ``x_F``. When
+       ``x_r*`` cannot be reached and left in time, this turns back halfway (the last
+       sentence of Section III-C, whose inequality is reversed in the paper).
+    3. Sensing instants follow Lemma 4: each frame's is chosen by a search over its
+       start, its end (``t_l = l T_f - tau0``; the paper's "t_l = l T_f" means the
+       interval ends there), and the instants at which ``x_r*`` becomes reachable or
+       must be left, by a Viterbi pass over the frames.
+    4. Between sensing hovers the UAV flies the optimal MRT path (the hover-fly-hover
+       sub-trajectories of eq. OptimalSubTrajectory).
+
+    The plan is feasible whenever (P3) is: consecutive points of ``I_l`` move by at
+    most ``V`` times the flight time between them, because each bound of the
+    interval does. If (P3) is infeasible, :class:`InfeasibleError` says why.
+    """
+    loc = sensing_location(params)
+    xs, ts = _proposed_plan(params, loc["x_r"])
+    return plan_solution(params, "proposed", xs, ts, start=params.x_start, end=params.x_end,
+                         info={"x_r": loc["x_r"]})
+
+
+# -------------------------------------------------------------------------- benchmarks
+def benchmark(params: SystemParams, *, time_division: bool) -> Solution:
+    """The two benchmarks of Section IV.
+
+    In every frame the UAV hovers over the target (``x = D``) sensing for ``tau0`` at
+    the frame's start, flies toward the user at ``V_max`` for half the remaining time
+    ``(T_f - tau0)/2`` (hovering over the user if it gets there) and back to ``D`` by
+    the frame's end. "Optimal precoder only" (``time_division=False``) uses
+    Proposition 1's precoder while sensing; "Time division" beams all power to the
+    target then and sends the user no data.
+
+    If ``x_I != D``, the first sensing starts when the UAV reaches ``D`` at ``V_max``;
+    if ``x_F != D``, the last frame's flight ends at ``x_F``. Raises
+    :class:`InfeasibleError` if that is not possible within a frame.
+    """
+    _require_sensing_possible(params)
+    L, tf, tau0, v = params.frames, params.frame_length, params.sensing_time, params.max_speed
+    d = params.target_distance
+    ts = (np.arange(L) * tf).astype(float)
+    ts[0] = abs(params.x_start - d) / v
+    if ts[0] > tf - tau0 + 1e-12 * tf:
+        raise InfeasibleError(f"benchmarks: start = {params.x_start:g} m is too far from the target "
+                              f"D = {d:g} m to begin sensing over it within the first frame")
+    if abs(params.x_end - d) > v * (params.duration - ts[-1] - tau0) * (1 + 1e-12):
+        raise InfeasibleError(f"benchmarks: end = {params.x_end:g} m cannot be reached from the "
+                              f"target D = {d:g} m after the last frame's sensing")
+    name = "time-division" if time_division else "precoder-only"
+    return plan_solution(params, name, np.full(L, d), ts, start=params.x_start, end=params.x_end,
+                         data=not time_division)
+
+
+# ------------------------------------------------------------------------------ solve
+def solve(params: SystemParams, scheme: str = "proposed", **options: Any) -> Solution:
+    """Solve (P1) with the named scheme.
+
+    Parameters
+    ----------
+    params : SystemParams
+    scheme : {"upper-bound", "proposed", "optimal", "precoder-only", "time-division"}
+    **options
+        Scheme options; only ``"optimal"`` takes any (see :func:`ipsac.optimal.optimal`).
+
+    Returns
+    -------
+    Solution
+        With ``info["seconds"]``, the wall time of the solve.
+
+    Raises
+    ------
+    ParameterError
+        Unknown scheme or option.
+    InfeasibleError
+        The scenario has no feasible solution for this scheme (the message says why).
+    """
+    if not isinstance(params, SystemParams):
+        raise ParameterError(f"params: expected SystemParams, got {type(params).__name__}")
+    if scheme not in SCHEMES:
+        raise ParameterError(f"scheme: got {scheme!r}; must be one of {', '.join(SCHEMES)}")
+    if options and scheme != "optimal":
+        raise ParameterError(f"scheme {scheme!r} takes no options; got {', '.join(sorted(options))}")
+    t0 = time.perf_counter()
+    if scheme == "upper-bound":
+        sol = upper_bound(params)
+    elif scheme == "proposed":
+        sol = proposed(params)
+    elif scheme == "optimal":
+        from .optimal import optimal
+        sol = optimal(params, **options)
+    else:
+        sol = benchmark(params, time_division=(scheme == "time-division"))
+    sol.info["seconds"] = time.perf_counter() - t0
+    return sol
