@@ -25,6 +25,9 @@ from .model import (
     user_channel,
 )
 from .params import SystemParams
+from .schemes import SCHEMES, solve
+from .solution import SensingInterval, Solution
+from .validate import Check, ValidationReport, validate
 
 try:
     __version__ = _version("ipsac")
@@ -50,4 +53,11 @@ __all__ = [
     "beam_pattern_gain",
     "optimal_precoder",
     "mrt_precoder",
+    "SCHEMES",
+    "solve",
+    "Solution",
+    "SensingInterval",
+    "validate",
+    "ValidationReport",
+    "Check",
 ]
