@@ -58,9 +58,10 @@ def segment_throughput(params: SystemParams, x0: ArrayLike, x1: ArrayLike,
                        duration: ArrayLike) -> NDArray[np.float64]:
     """``∫ f(x(t)) dt`` [bit/Hz] over straight segments from ``x0`` to ``x1`` in ``duration``.
 
-    Exact: ``duration * (F(x1) - F(x0)) / (x1 - x0)``; for segments shorter than
-    ``H/8`` (including hovers, ``x0 == x1``) a 6-point Gauss-Legendre rule, exact to
-    rounding there, replaces the cancelling difference quotient.
+    Exact: ``duration * (F(x1) - F(x0)) / (x1 - x0)``; hovers (``x0 == x1``) give
+    ``duration * f(x0)``, and for other segments shorter than ``H/8`` a 6-point
+    Gauss-Legendre rule, exact to rounding there, replaces the cancelling difference
+    quotient.
 
     Parameters
     ----------
@@ -68,14 +69,27 @@ def segment_throughput(params: SystemParams, x0: ArrayLike, x1: ArrayLike,
         End positions [m] and durations [s] (>= 0).
     """
     x0, x1, duration = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (x0, x1, duration)))
+    return _polyline(params, x0, x1, duration,
+                     rate_antiderivative(params, x0), rate_antiderivative(params, x1))
+
+
+def _polyline(params: SystemParams, x0: NDArray[np.float64], x1: NDArray[np.float64],
+              duration: NDArray[np.float64], f0: NDArray[np.float64],
+              f1: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Segment throughputs given the antiderivative ``f0 = F(x0)``, ``f1 = F(x1)``."""
     length = x1 - x0
-    short = np.abs(length) <= _SHORT_FRACTION * params.altitude
-    safe = np.where(short, 1.0, length)
-    mean_long = (rate_antiderivative(params, x1) - rate_antiderivative(params, x0)) / safe
-    mid = 0.5 * (x0 + x1)
-    nodes = mid[..., None] + 0.5 * length[..., None] * _GL_NODES
-    mean_short = 0.5 * communication_rate(params, nodes) @ _GL_WEIGHTS
-    return duration * np.where(short, mean_short, mean_long)
+    alen = np.abs(length)
+    out = np.zeros(np.shape(length))
+    long = alen > _SHORT_FRACTION * params.altitude
+    out[long] = duration[long] * (f1[long] - f0[long]) / length[long]
+    hover = (alen == 0) & (duration > 0)
+    out[hover] = duration[hover] * communication_rate(params, x0[hover])
+    short = ~long & ~hover & (duration > 0)
+    if np.any(short):
+        mid = 0.5 * (x0[short] + x1[short])
+        nodes = mid[:, None] + 0.5 * length[short][:, None] * _GL_NODES
+        out[short] = duration[short] * (0.5 * communication_rate(params, nodes) @ _GL_WEIGHTS)
+    return out
 
 
 def connection_breakpoints(params: SystemParams, a: ArrayLike, b: ArrayLike,
@@ -116,11 +130,22 @@ def connection_throughput(params: SystemParams, a: ArrayLike, b: ArrayLike,
                           tau: ArrayLike) -> NDArray[np.float64]:
     """Throughput [bit/Hz] of the optimal MRT flight from ``a`` to ``b`` in ``tau`` seconds.
 
-    Vectorized over broadcast shapes of ``a``, ``b``, ``tau``; exact (see
-    :func:`segment_throughput`). Meaningful where ``|a - b| <= V_max tau``.
+    The path runs from ``|a|`` down to ``m = max((|a| + |b| - V tau) / 2, 0)`` and up to
+    ``|b|`` at ``V_max``, hovering over the user for what time is left (``f`` is even,
+    ``F`` odd), so
+
+    ``J = [F(|a|) + F(|b|) - 2 F(m)] / V + (tau - (|a| + |b| - 2 m) / V) f(0)``.
+
+    Its absolute rounding error is ``~eps |F| / V`` whatever the segment lengths.
+    Vectorized over broadcast shapes; meaningful where ``|a - b| <= V_max tau``.
     """
-    s, x = connection_breakpoints(params, a, b, tau)
-    return segment_throughput(params, x[..., :-1], x[..., 1:], np.diff(s, axis=-1)).sum(axis=-1)
+    a, b, tau = (np.abs(np.asarray(v, dtype=float)) if i < 2 else np.asarray(v, dtype=float)
+                 for i, v in enumerate((a, b, tau)))
+    v = params.max_speed
+    m = np.maximum(0.5 * (a + b - v * tau), 0.0)
+    big_f = rate_antiderivative(params, np.stack(np.broadcast_arrays(a, b, m)))
+    hover = tau - (a + b - 2 * m) / v
+    return (big_f[0] + big_f[1] - 2 * big_f[2]) / v + hover * communication_rate(params, 0.0)
 
 
 def flight_throughput(params: SystemParams, t: ArrayLike, x: ArrayLike) -> float:

@@ -38,8 +38,9 @@ from .model import (communication_rate, mrt_precoder, optimal_precoder,
 from .params import SystemParams
 from .solution import SensingInterval, Solution, plan_breakpoints
 
-__all__ = ["SCHEMES", "solve", "upper_bound", "proposed", "benchmark",
-           "frame_throughput", "plan_throughput", "plan_solution", "sensing_location"]
+__all__ = ["SCHEMES", "solve", "upper_bound", "proposed", "proposed_plan", "benchmark",
+           "frame_throughput", "plan_throughput", "plan_solution", "sensing_location",
+           "sensing_windows"]
 
 #: Scheme names accepted by :func:`solve`, in the order the paper lists them.
 SCHEMES = ("upper-bound", "proposed", "optimal", "precoder-only", "time-division")
@@ -195,18 +196,37 @@ def upper_bound(params: SystemParams) -> Solution:
 
 
 # ---------------------------------------------------------------------------- proposed
-def _proposed_plan(params: SystemParams, x_target: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Sensing plan of the Proposed design (see :func:`proposed`)."""
+def sensing_windows(params: SystemParams) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per-frame windows ``[t_lo, t_hi]`` of feasible sensing start instants for (P3).
+
+    At instant ``t`` of frame ``l`` a sensing position is reachable from ``x_I`` and
+    can still reach ``x_F`` iff ``d_I <= V (t - (l-1) tau0)`` and
+    ``d_F <= V (T - t - (L-l+1) tau0)``, with ``d_I``, ``d_F`` the distances of
+    ``x_I``, ``x_F`` from the sensing-feasible interval.
+
+    Raises
+    ------
+    InfeasibleError
+        If (P3) has no feasible solution, with the reason.
+    """
     lo_s, hi_s = _require_sensing_possible(params)
     L, tf, tau0, v, T = params.frames, params.frame_length, params.sensing_time, params.max_speed, params.duration
-    xi, xf = params.x_start, params.x_end
-    d_i = _distance_to_interval(xi, lo_s, hi_s)
-    d_f = _distance_to_interval(xf, lo_s, hi_s)
+    d_i = _distance_to_interval(params.x_start, lo_s, hi_s)
+    d_f = _distance_to_interval(params.x_end, lo_s, hi_s)
     l = np.arange(1, L + 1, dtype=float)
     t_lo = np.maximum((l - 1) * tf, d_i / v + (l - 1) * tau0)
     t_hi = np.minimum(l * tf - tau0, T - (L - l + 1) * tau0 - d_f / v)
     _check_p3_feasible(params, t_lo, t_hi, d_i, d_f)
-    t_hi = np.maximum(t_hi, t_lo)
+    return t_lo, np.maximum(t_hi, t_lo)
+
+
+def _proposed_plan(params: SystemParams, x_target: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Sensing plan of the Proposed design (see :func:`proposed`)."""
+    lo_s, hi_s = _require_sensing_possible(params)
+    L, tau0, v, T = params.frames, params.sensing_time, params.max_speed, params.duration
+    xi, xf = params.x_start, params.x_end
+    t_lo, t_hi = sensing_windows(params)
+    l = np.arange(1, L + 1, dtype=float)
 
     def reach(t: NDArray[np.float64], ll: NDArray[np.float64]) -> NDArray[np.float64]:
         a = t - (ll - 1) * tau0                # flight time available since the start
@@ -270,6 +290,11 @@ def _check_p3_feasible(params: SystemParams, t_lo: NDArray[np.float64], t_hi: ND
         raise InfeasibleError(
             f"frame {bad[0] + 1}: no sensing instant lets the UAV reach the sensing-feasible "
             f"positions [{lo_s:.6g}, {hi_s:.6g}] m from the start and still reach the end in time")
+
+
+def proposed_plan(params: SystemParams) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Sensing positions and instants ``(x_l, t_l)`` of the Proposed design (see :func:`proposed`)."""
+    return _proposed_plan(params, sensing_location(params)["x_r"])
 
 
 def proposed(params: SystemParams) -> Solution:

@@ -117,11 +117,14 @@ def validate(solution: Solution) -> ValidationReport:
     if not (increasing and span_ok):
         return ValidationReport(False, tuple(checks), solution.average_rate, math.nan)
 
-    speed = np.abs(np.diff(x)) / np.diff(t)
-    i = int(np.argmax(speed))
-    checks.append(_check("speed", speed[i] <= v * (1 + RTOL),
-                         f"max |dx/dt| = {speed[i]:.12g} m/s (limit {v:g}) at t = {t[i]:.6g} s",
-                         speed[i] - v))
+    # A step may exceed V dt by rounding of its end positions (1e-9 of the scale of x).
+    step = np.abs(np.diff(x))
+    excess = step - v * np.diff(t) * (1 + RTOL)
+    i = int(np.argmax(excess))
+    speed = step / np.diff(t)
+    checks.append(_check("speed", excess[i] <= xtol,
+                         f"max |dx/dt| = {np.max(speed):.12g} m/s (limit {v:g}); largest excess over "
+                         f"V dt: {max(excess[i], 0.0):.3g} m at t = {t[i]:.6g} s", excess[i]))
 
     if solution.free_endpoints:
         checks.append(_check("endpoints", True, "skipped: free-endpoint solution (upper bound)"))

@@ -1,0 +1,505 @@
+"""Certified optimum of (P3) by dynamic programming on a time-position lattice.
+
+Time is cut into steps ``dt = T_f / n`` (``n`` steps per frame) and positions into
+a lattice of spacing ``dx = V_max dt`` anchored at the target ``D``; in each step
+the UAV moves one cell either way at ``V_max`` or hovers. A frame's sensing is a
+hover of ``k = ceil(tau0 / dt)`` steps (sensing during its first ``tau0``, MRT for
+the rest). Rewards are the exact throughputs of the steps, so the value the DP
+finds is the exact rate of the lattice trajectory it returns: a feasible
+trajectory, hence an achievable rate, and the best one on the lattice.
+
+All frames are alike, so the DP runs one frame for every start cell at once
+(vectorized over start and current cell), giving the frame transfer matrix ``W``
+(best throughput from cell ``p`` at a frame's start to cell ``q`` at its end), and
+then chains the frames by max-plus products ``U_l = max_p U_{l-1}(p) + W(p, q)``.
+Starts and ends off the lattice are joined by one partial step.
+
+Refinement: the lattice puts the sensing hovers on lattice cells and instants;
+near the edge of the sensing-feasible interval, where ``R_s`` is steep, that costs
+most. :func:`optimal` therefore takes the DP's sensing plan and improves it in the
+continuum by a Viterbi pattern search over small joint moves of all sensing points,
+with optimal flights between them (:mod:`ipsac.flight`). The refined plan is kept
+only if it is at least as good; it is exact and feasible like any plan.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import InfeasibleError, ParameterError
+from .flight import connection_throughput, segment_throughput
+from .model import communication_rate, optimal_precoder, sensing_feasible, sensing_rate, sensing_snr
+from .params import SystemParams
+from .solution import SensingInterval, Solution
+
+__all__ = ["Lattice", "lattice_for", "optimal", "dp_solve", "DPResult"]
+
+_NEG = -np.inf
+
+
+@dataclass(frozen=True)
+class Lattice:
+    """Time-position lattice of the DP.
+
+    Attributes
+    ----------
+    steps : int
+        Steps per frame ``n``; ``dt = T_f / n``.
+    dt, dx : float
+        Time step [s] and position spacing ``V_max dt`` [m].
+    sense_steps : int
+        Steps of a sensing hover ``k = ceil(tau0 / dt)``.
+    positions : ndarray, shape (N,)
+        Lattice positions [m] (``D + i dx``).
+    """
+
+    steps: int
+    dt: float
+    dx: float
+    sense_steps: int
+    positions: NDArray[np.float64]
+
+    @property
+    def size(self) -> int:
+        return int(self.positions.size)
+
+    def index(self, x: float) -> int | None:
+        """Index of the lattice point at ``x``, or None if ``x`` is off the lattice."""
+        i = int(np.argmin(np.abs(self.positions - x)))
+        return i if abs(self.positions[i] - x) <= 1e-9 * max(self.dx, 1.0) else None
+
+
+def lattice_for(params: SystemParams, time_step: float | None = None, *,
+                free_endpoints: bool = False) -> Lattice:
+    """The DP lattice for ``params``.
+
+    Parameters
+    ----------
+    time_step : float, optional
+        Target ``dt`` [s]; the actual ``dt = T_f / n`` with ``n = round(T_f / time_step)``.
+        Default: ``tau0`` divided (or multiplied) by the integer that brings the
+        position spacing ``V_max dt`` nearest to 1/250 of the span of useful
+        positions, so that the lattice has about 250 cells whatever ``V_max``.
+    """
+    tf, tau0, v = params.frame_length, params.sensing_time, params.max_speed
+    lo_s, hi_s = params.sensing_interval
+    if math.isnan(lo_s):
+        raise InfeasibleError(
+            f"gain_threshold = {params.gain_threshold:g} exceeds M*P_max/H^2 = "
+            f"{params.max_gain_threshold:.6g}: no position can meet (P1a)")
+    d = params.target_distance
+    span_lo = min(0.0, lo_s) if free_endpoints else min(0.0, params.x_start, params.x_end, lo_s)
+    span_hi = max(0.0, hi_s) if free_endpoints else max(0.0, params.x_start, params.x_end, hi_s)
+    # Without a sensing constraint (gain_threshold = 0) the span is unbounded: keep
+    # what the UAV can use, the stretch between the user and the endpoints or target.
+    if not math.isfinite(span_lo):
+        span_lo = min(0.0, params.x_start, params.x_end, d) - params.altitude
+    if not math.isfinite(span_hi):
+        span_hi = max(0.0, params.x_start, params.x_end, d) + params.altitude
+    if time_step is None:
+        target_dx = max(span_hi - span_lo, params.altitude) / 250.0
+        q = v * tau0 / target_dx
+        time_step = tau0 / max(1, round(q)) if q >= 1 else tau0 * max(1, round(1 / q))
+    if not (isinstance(time_step, (int, float)) and math.isfinite(time_step) and time_step > 0):
+        raise ParameterError(f"time_step: got {time_step!r}; must be a positive number of seconds")
+    n = max(1, int(round(tf / time_step)))
+    dt = tf / n
+    k = max(1, int(math.ceil(tau0 / dt - 1e-9)))
+    if k > n:
+        k = n
+    dx = v * dt
+    i_lo = int(math.floor((span_lo - d) / dx)) - 1
+    i_hi = int(math.ceil((span_hi - d) / dx)) + 1
+    if i_hi - i_lo + 1 > 20000:
+        raise ParameterError(f"time_step: {time_step!r} s gives {i_hi - i_lo + 1} lattice cells; "
+                             "choose a coarser step")
+    return Lattice(steps=n, dt=dt, dx=dx, sense_steps=k,
+                   positions=d + dx * np.arange(i_lo, i_hi + 1, dtype=float))
+
+
+# --------------------------------------------------------------------------- kernels
+@dataclass(frozen=True)
+class _Rewards:
+    hover: NDArray[np.float64]   # (N,)   f(x_c) dt
+    move: NDArray[np.float64]    # (N-1,) throughput of one step between c and c+1
+    sense: NDArray[np.float64]   # (N,)   k-step sensing hover, -inf where infeasible
+
+
+def _rewards(params: SystemParams, lat: Lattice) -> _Rewards:
+    x = lat.positions
+    f = communication_rate(params, x)
+    hold = lat.sense_steps * lat.dt
+    feasible = sensing_feasible(params, x)
+    rs = np.where(feasible, sensing_rate(params, np.where(feasible, x, params.target_distance)), 0.0)
+    sense = np.where(feasible, params.sensing_time * rs + (hold - params.sensing_time) * f, _NEG)
+    return _Rewards(hover=f * lat.dt, move=segment_throughput(params, x[:-1], x[1:], lat.dt), sense=sense)
+
+
+def _step(values: NDArray[np.float64], rw: _Rewards, record: bool
+          ) -> tuple[NDArray[np.float64], NDArray[np.int8] | None]:
+    """One lattice step: stay (0), arrive from the left (1) or from the right (2)."""
+    stay = values + rw.hover
+    left = np.full_like(values, _NEG)
+    right = np.full_like(values, _NEG)
+    left[..., 1:] = values[..., :-1] + rw.move
+    right[..., :-1] = values[..., 1:] + rw.move
+    if not record:
+        return np.maximum(np.maximum(stay, left), right), None
+    stacked = np.stack([stay, left, right])
+    choice = np.argmax(stacked, axis=0).astype(np.int8)
+    return np.take_along_axis(stacked, choice[None].astype(np.intp), axis=0)[0], choice
+
+
+@dataclass
+class _FrameRun:
+    before_last: NDArray[np.float64]   # sensed-state values after n-1 steps, (B, N)
+    last: NDArray[np.float64]          # sensed-state values after n steps, (B, N)
+    choice_a: NDArray[np.int8] | None  # (n+1, B, N) moves into the not-yet-sensed state
+    choice_b: NDArray[np.int8] | None  # (n+1, B, N) moves into the sensed state, 3 = sensing
+    first: int                         # first step computed by the lattice recursion
+
+
+def _run_frame(lat: Lattice, rw: _Rewards, init: NDArray[np.float64], first: int,
+               record: bool = False) -> _FrameRun:
+    """Run one frame from not-yet-sensed values ``init`` (B, N) given at step ``first``."""
+    n, k = lat.steps, lat.sense_steps
+    a_hist = {first: init}
+    b = np.full_like(init, _NEG)
+    ca = np.zeros((n + 1,) + init.shape, np.int8) if record else None
+    cb = np.zeros((n + 1,) + init.shape, np.int8) if record else None
+    before_last = b
+    a = init
+    for j in range(first + 1, n + 1):
+        a, ch_a = _step(a, rw, record)
+        b, ch_b = _step(b, rw, record)
+        a_hist[j] = a
+        if j - k >= first:
+            sensed = a_hist[j - k] + rw.sense
+            if record:
+                better = sensed > b
+                ch_b = np.where(better, np.int8(3), ch_b)
+            b = np.maximum(b, sensed)
+        a_hist.pop(j - k - 1, None)
+        if record:
+            ca[j], cb[j] = ch_a, ch_b
+        if j == n - 1:
+            before_last = b
+    if n == 1 and first == 0:
+        before_last = np.full_like(init, _NEG)
+    return _FrameRun(before_last=before_last, last=b, choice_a=ca, choice_b=cb, first=first)
+
+
+def _entry(params: SystemParams, lat: Lattice, x0: float) -> tuple[NDArray[np.float64], int]:
+    """Initial not-yet-sensed values for a frame starting at ``x0`` and the step they hold at."""
+    i = lat.index(x0)
+    init = np.full(lat.size, _NEG)
+    if i is not None:
+        init[i] = 0.0
+        return init, 0
+    near = np.abs(lat.positions - x0) <= lat.dx * (1 + 1e-12)
+    init[near] = segment_throughput(params, x0, lat.positions[near], lat.dt)
+    return init, 1
+
+
+def _exit(params: SystemParams, lat: Lattice, x1: float) -> tuple[int | None, NDArray[np.float64]]:
+    """For a frame ending at ``x1``: its lattice index, or the last partial step's rewards."""
+    i = lat.index(x1)
+    if i is not None:
+        return i, np.empty(0)
+    term = np.full(lat.size, _NEG)
+    near = np.abs(lat.positions - x1) <= lat.dx * (1 + 1e-12)
+    term[near] = segment_throughput(params, lat.positions[near], x1, lat.dt)
+    return None, term
+
+
+@dataclass(frozen=True)
+class DPResult:
+    """Outcome of :func:`dp_solve`: the lattice, the optimal lattice trajectory and its value."""
+
+    lattice: Lattice
+    throughput: float
+    times: NDArray[np.float64]
+    positions: NDArray[np.float64]
+    sensing_starts: NDArray[np.float64]
+    sensing_positions: NDArray[np.float64]
+
+
+def dp_solve(params: SystemParams, time_step: float | None = None, *,
+             free_endpoints: bool = False) -> DPResult:
+    """Globally optimal lattice trajectory of (P3) (or of (SP2) with ``free_endpoints``).
+
+    Raises
+    ------
+    InfeasibleError
+        If no lattice trajectory meets every constraint.
+    """
+    lat = lattice_for(params, time_step, free_endpoints=free_endpoints)
+    rw = _rewards(params, lat)
+    L, N = params.frames, lat.size
+    eye = np.where(np.eye(N, dtype=bool), 0.0, _NEG)
+    full = _run_frame(lat, rw, eye, 0)
+    W, W_prev = full.last, full.before_last  # (N, N): start cell -> end cell
+
+    # Frame 1 values over its end cell, and frame L's value as a function of its start cell.
+    if free_endpoints:
+        start_vals = np.max(W, axis=0)
+        end_vals = np.max(W, axis=1)
+    else:
+        e_init, e_first = _entry(params, lat, params.x_start)
+        if L == 1:
+            run = _run_frame(lat, rw, e_init[None], e_first)
+            i_end, term = _exit(params, lat, params.x_end)
+            value = run.last[0, i_end] if i_end is not None else np.max(run.before_last[0] + term)
+            start_vals = end_vals = None
+        else:
+            start_vals = _run_frame(lat, rw, e_init[None], e_first).last[0]
+            i_end, term = _exit(params, lat, params.x_end)
+            end_vals = W[:, i_end] if i_end is not None else np.max(W_prev + term[None], axis=1)
+
+    if start_vals is not None:
+        # Max-plus chain over frames 2..L-1 (the last frame enters through end_vals).
+        u = start_vals
+        back = np.zeros((max(L - 2, 0), N), dtype=np.intp)
+        for l in range(L - 2):  # one max-plus product per frame, vectorized over cells
+            tot = u[:, None] + W
+            back[l] = np.argmax(tot, axis=0)
+            u = tot[back[l], np.arange(N)]
+        last_mid = u + end_vals
+        value = float(np.max(last_mid)) if L > 1 else float(np.max(start_vals))
+    if not np.isfinite(value):
+        raise InfeasibleError("no lattice trajectory meets the constraints (P1a)-(P1d): the "
+                              "scenario is infeasible or the lattice too coarse (try a smaller time_step)")
+
+    # Frame boundaries (cells at the end of frames 1..L-1), by backtracking.
+    if L == 1:
+        bounds = np.zeros(0, dtype=np.intp)
+    else:
+        bounds = np.empty(L - 1, dtype=np.intp)
+        bounds[-1] = int(np.argmax(last_mid))
+        for l in range(L - 3, -1, -1):
+            bounds[l] = back[l, bounds[l + 1]]
+    times, positions, s_t, s_x = _trace(params, lat, rw, bounds, free_endpoints, W)
+    return DPResult(lattice=lat, throughput=float(value), times=times, positions=positions,
+                    sensing_starts=s_t, sensing_positions=s_x)
+
+
+def _trace(params: SystemParams, lat: Lattice, rw: _Rewards, bounds: NDArray[np.intp],
+           free_endpoints: bool, W: NDArray[np.float64]):
+    """Recover the lattice path of every frame, given the cells at frame boundaries."""
+    L, n, k, dt = params.frames, lat.steps, lat.sense_steps, lat.dt
+    pos = lat.positions
+    # Each frame: an entry (init values, first step) and an exit (cell, or off-lattice).
+    entries: list[tuple[NDArray[np.float64], int]] = []
+    if free_endpoints:
+        first_cell = int(np.argmax(W[:, bounds[0]])) if L > 1 else int(np.argmax(np.max(W, axis=1)))
+        start_x = pos[first_cell]
+    else:
+        start_x = params.x_start
+    init0, first0 = _entry(params, lat, start_x)
+    entries.append((init0, first0))
+    for l in range(1, L):
+        init = np.full(lat.size, _NEG)
+        init[bounds[l - 1]] = 0.0
+        entries.append((init, 0))
+    if free_endpoints:
+        last_cell = int(np.argmax(W[bounds[-1]])) if L > 1 else int(np.argmax(W[first_cell]))
+        exits: list[tuple[int | None, NDArray[np.float64]]] = [(int(b), np.empty(0)) for b in bounds]
+        exits.append((last_cell, np.empty(0)))
+    else:
+        exits = [(int(b), np.empty(0)) for b in bounds] + [_exit(params, lat, params.x_end)]
+
+    grid_x = np.empty((L, n + 1))
+    s_t = np.empty(L)
+    s_x = np.empty(L)
+    # Group frames by entry so that each distinct start is run once.
+    keys = [(int(np.argmax(e[0])) if e[1] == 0 else -1, e[1]) for e in entries]
+    for key in dict.fromkeys(keys):
+        members = [l for l in range(L) if keys[l] == key]
+        init, first = entries[members[0]]
+        run = _run_frame(lat, rw, init[None], first, record=True)
+        for l in members:  # backtrack one frame: a loop over its n steps
+            cell, term = exits[l]
+            j = n
+            if cell is None:
+                cell = int(np.argmax(run.before_last[0] + term))
+                grid_x[l, n] = params.x_end
+                j = n - 1
+            state = 1
+            while j > first:
+                grid_x[l, j] = pos[cell]
+                if state == 1:
+                    c = run.choice_b[j, 0, cell]
+                    if c == 3:
+                        s_t[l] = l * params.frame_length + (j - k) * dt
+                        s_x[l] = pos[cell]
+                        grid_x[l, j - k:j + 1] = pos[cell]
+                        j -= k
+                        state = 0
+                        continue
+                else:
+                    c = run.choice_a[j, 0, cell]
+                cell = cell - 1 if c == 1 else cell + 1 if c == 2 else cell
+                j -= 1
+            grid_x[l, j] = pos[cell] if first == 0 or j > 0 else start_x
+            if first == 1:
+                grid_x[l, 0] = start_x
+    times = (np.arange(L)[:, None] * params.frame_length + np.arange(n + 1)[None] * dt)
+    times[:, -1] = (np.arange(L) + 1) * params.frame_length
+    t = np.concatenate([times[:, :-1].ravel(), [params.duration]])
+    x = np.concatenate([grid_x[:, :-1].ravel(), [grid_x[-1, -1]]])
+    return t, x, s_t, s_x
+
+
+def _lattice_solution(params: SystemParams, dp: DPResult, free_endpoints: bool,
+                      info: dict[str, Any]) -> Solution:
+    w = optimal_precoder(params, dp.sensing_positions)
+    snr = sensing_snr(params, dp.sensing_positions)
+    sensing = [SensingInterval(frame=l + 1, start=float(t), end=float(t + params.sensing_time),
+                               position=float(x), precoder=w[l], snr=float(snr[l]))
+               for l, (t, x) in enumerate(zip(dp.sensing_starts, dp.sensing_positions))]
+    return Solution.build(params, "optimal", dp.times, dp.positions, sensing,
+                          free_endpoints=free_endpoints, info=info)
+
+
+def _plan_terms(params: SystemParams, xs: NDArray[np.float64], ts: NDArray[np.float64],
+                start: float, end: float) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                                   NDArray[np.float64], NDArray[np.float64]]:
+    """Node values ``tau0 R_s(x_l)``, and inner, first and last flight values of plans.
+
+    ``xs``, ``ts`` have shape (L, C) (C candidate points per frame). Returns node (L, C),
+    edge (L-1, C, C) (-inf where the flight is too fast), first (C,), last (C,).
+    """
+    tau0, v, T = params.sensing_time, params.max_speed, params.duration
+    node = params.sensing_time * sensing_rate(params, xs)
+    gap = ts[1:, None, :] - ts[:-1, :, None] - tau0
+    dist = np.abs(xs[1:, None, :] - xs[:-1, :, None])
+    edge = connection_throughput(params, xs[:-1, :, None], xs[1:, None, :], np.maximum(gap, 0.0))
+    slack = 1 + 1e-12  # rounding of points placed exactly on a max-speed line
+    edge = np.where((gap >= 0) & (dist <= v * gap * slack), edge, _NEG)
+    first = connection_throughput(params, start, xs[0], ts[0])
+    first = np.where(np.abs(xs[0] - start) <= v * ts[0] * slack, first, _NEG)
+    g_last = T - ts[-1] - tau0
+    last = connection_throughput(params, xs[-1], end, np.maximum(g_last, 0.0))
+    last = np.where((g_last >= 0) & (np.abs(end - xs[-1]) <= v * g_last * slack), last, _NEG)
+    return node, edge, first, last
+
+
+def _viterbi(node, edge, first, last) -> tuple[float, NDArray[np.intp]]:
+    L, C = node.shape
+    score = first + node[0]
+    back = np.zeros((L, C), dtype=np.intp)
+    cols = np.arange(C)
+    for l in range(1, L):  # loop over frames on C x C arrays; the J evaluations are batched
+        tot = score[:, None] + edge[l - 1]
+        back[l] = np.argmax(tot, axis=0)
+        score = tot[back[l], cols] + node[l]
+    total = score + last
+    choice = np.empty(L, dtype=np.intp)
+    choice[-1] = int(np.argmax(total))
+    for l in range(L - 1, 0, -1):
+        choice[l - 1] = back[l, choice[l]]
+    return float(total[choice[-1]]), choice
+
+
+def refine_plan(params: SystemParams, xs: NDArray[np.float64], ts: NDArray[np.float64],
+                start: float, end: float, *, step: float, tol: float = 1e-8,
+                max_rounds: int = 400) -> tuple[NDArray[np.float64], NDArray[np.float64], float, int]:
+    """Improve a feasible sensing plan in the continuum by Viterbi pattern search.
+
+    Each round offers every sensing point the 9 joint moves ``(x + i h, t + j h / V)``,
+    ``i, j in {-1, 0, 1}`` (projected onto its frame and the sensing-feasible
+    interval), and picks the best combination over all frames at once by a Viterbi
+    pass (flights between points are the optimal ones). The step ``h`` starts at
+    ``step``, grows after a success and halves after a failure, until it is below
+    ``tol`` times the span of the scenario. Moves along ``x +- V t`` keep points on
+    the max-speed lines that bind them, and joint moves keep back-to-back hovers
+    together.
+
+    Returns
+    -------
+    xs, ts, value, rounds
+        The refined plan, its throughput [bit/Hz] and the number of rounds.
+    """
+    lo_s, hi_s = params.sensing_interval
+    v, tf, tau0 = params.max_speed, params.frame_length, params.sensing_time
+    L = xs.size
+    l = np.arange(L)
+    t_min = l * tf
+    t_max = (l + 1) * tf - tau0
+    di = np.array([-1, -1, -1, 0, 0, 0, 1, 1, 1], dtype=float)
+    dj = np.array([-1, 0, 1, -1, 0, 1, -1, 0, 1], dtype=float)
+    node, edge, first, last = _plan_terms(params, xs[:, None], ts[:, None], start, end)
+    value, _ = _viterbi(node, edge, first, last)
+    h = step
+    floor = tol * max(params.target_distance, params.altitude, abs(start), abs(end), 1.0)
+    rounds = 0
+    while h > floor and rounds < max_rounds:
+        rounds += 1
+        cx = np.clip(xs[:, None] + h * di, lo_s, hi_s)
+        ct = np.clip(ts[:, None] + (h / v) * dj, t_min[:, None], t_max[:, None])
+        node, edge, first, last = _plan_terms(params, cx, ct, start, end)
+        new, choice = _viterbi(node, edge, first, last)
+        if new > value * (1 + 1e-15) and np.isfinite(new):
+            xs, ts, value = cx[l, choice], ct[l, choice], new
+            h *= 2.0
+        else:
+            h *= 0.5
+    return xs, ts, value, rounds
+
+
+def optimal(params: SystemParams, *, time_step: float | None = None, refine: bool = True,
+            free_endpoints: bool = False) -> Solution:
+    """Certified optimum of (P3): lattice DP, then continuous refinement.
+
+    Parameters
+    ----------
+    time_step : float, optional
+        Lattice time step [s] (see :func:`lattice_for`); the position spacing is
+        ``V_max * dt``. Smaller is finer and slower (time grows like ``1/dt^3``).
+    refine : bool
+        Refine the DP's sensing plan in the continuum (:func:`refine_plan`). With
+        ``False`` the lattice trajectory itself is returned.
+    free_endpoints : bool
+        Drop (P1d), solving (SP2): the result then reproduces the upper bound of
+        Lemmas 2-3 within lattice error, an independent check of them.
+
+    Returns
+    -------
+    Solution
+        ``info`` holds ``lattice_rate`` (the DP's value / T), ``time_step``, ``dx``,
+        ``cells``, ``refined`` and ``refine_rounds``.
+    """
+    from .schemes import plan_solution, plan_throughput, sensing_windows
+
+    if not free_endpoints:
+        sensing_windows(params)  # raises InfeasibleError with the reason
+    dp = dp_solve(params, time_step, free_endpoints=free_endpoints)
+    lat = dp.lattice
+    info: dict[str, Any] = {"lattice_rate": dp.throughput / params.duration,
+                            "time_step": lat.dt, "dx": lat.dx, "cells": lat.size,
+                            "refined": False, "refine_rounds": 0}
+    lattice = _lattice_solution(params, dp, free_endpoints, info)
+    if not refine or free_endpoints:
+        return lattice
+    xs, ts, value, rounds = refine_plan(params, dp.sensing_positions, dp.sensing_starts,
+                                        params.x_start, params.x_end, step=0.5 * lat.dx)
+    info = dict(info, refined=True, refine_rounds=rounds, refined_from="lattice")
+    # Multi-start safeguard: the pattern search is local, so if the Proposed plan
+    # (a different, structured feasible point) is better, refine from it too.
+    from .schemes import proposed_plan
+    p_xs, p_ts = proposed_plan(params)
+    p_value = plan_throughput(params, p_xs, p_ts, params.x_start, params.x_end)
+    if p_value > value:
+        q_xs, q_ts, q_value, q_rounds = refine_plan(params, p_xs, p_ts, params.x_start, params.x_end,
+                                                    step=0.5 * lat.dx)
+        info["refine_rounds"] = rounds + q_rounds
+        if q_value > value:
+            xs, ts, value = q_xs, q_ts, q_value
+            info["refined_from"] = "proposed"
+    refined = plan_solution(params, "optimal", xs, ts, start=params.x_start, end=params.x_end, info=info)
+    return refined if refined.throughput >= lattice.throughput else lattice
