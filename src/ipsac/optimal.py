@@ -40,6 +40,7 @@ from .solution import SensingInterval, Solution
 __all__ = ["Lattice", "lattice_for", "optimal", "dp_solve", "DPResult"]
 
 _NEG = -np.inf
+_MIN_STEPS = 10  # default lattices have at least this many steps per frame
 
 
 @dataclass(frozen=True)
@@ -84,7 +85,8 @@ def lattice_for(params: SystemParams, time_step: float | None = None, *,
         Target ``dt`` [s]; the actual ``dt = T_f / n`` with ``n = round(T_f / time_step)``.
         Default: ``tau0`` divided (or multiplied) by the integer that brings the
         position spacing ``V_max dt`` nearest to 1/250 of the span of useful
-        positions, so that the lattice has about 250 cells whatever ``V_max``.
+        positions, so that the lattice has about 250 cells whatever ``V_max``, and
+        at least 10 steps per frame.
     """
     tf, tau0, v = params.frame_length, params.sensing_time, params.max_speed
     lo_s, hi_s = params.sensing_interval
@@ -101,6 +103,7 @@ def lattice_for(params: SystemParams, time_step: float | None = None, *,
         span_lo = min(0.0, params.x_start, params.x_end, d) - params.altitude
     if not math.isfinite(span_hi):
         span_hi = max(0.0, params.x_start, params.x_end, d) + params.altitude
+    default_step = time_step is None
     if time_step is None:
         target_dx = max(span_hi - span_lo, params.altitude) / 250.0
         q = v * tau0 / target_dx
@@ -108,6 +111,8 @@ def lattice_for(params: SystemParams, time_step: float | None = None, *,
     if not (isinstance(time_step, (int, float)) and math.isfinite(time_step) and time_step > 0):
         raise ParameterError(f"time_step: got {time_step!r}; must be a positive number of seconds")
     n = max(1, int(round(tf / time_step)))
+    if default_step:
+        n = max(n, _MIN_STEPS)
     dt = tf / n
     k = max(1, int(math.ceil(tau0 / dt - 1e-9)))
     if k > n:
@@ -478,7 +483,16 @@ def optimal(params: SystemParams, *, time_step: float | None = None, refine: boo
 
     if not free_endpoints:
         sensing_windows(params)  # raises InfeasibleError with the reason
-    dp = dp_solve(params, time_step, free_endpoints=free_endpoints)
+    step = time_step
+    for attempt in range(4):
+        try:
+            dp = dp_solve(params, step, free_endpoints=free_endpoints)
+            break
+        except InfeasibleError:
+            # (P3) is feasible (checked above) but not on this lattice: refine it.
+            if attempt == 3:
+                raise
+            step = 0.5 * lattice_for(params, step, free_endpoints=free_endpoints).dt
     lat = dp.lattice
     info: dict[str, Any] = {"lattice_rate": dp.throughput / params.duration,
                             "time_step": lat.dt, "dx": lat.dx, "cells": lat.size,
