@@ -147,7 +147,7 @@ def test_sensing_windows_reflect_reachability():
 def test_solve_rejects_bad_requests():
     with pytest.raises(ipsac.ParameterError, match="scheme"):
         ipsac.solve(P, "greedy")
-    with pytest.raises(ipsac.ParameterError, match="options"):
+    with pytest.raises(ipsac.ParameterError, match="no options"):
         ipsac.solve(P, "proposed", time_step=0.1)
     with pytest.raises(ipsac.ParameterError, match="params"):
         ipsac.solve({"antennas": 4}, "proposed")

@@ -5,9 +5,8 @@ Reference implementation of K. Meng, Q. Wu, S. Ma, W. Chen and T. Q. S. Quek,
 Communication", IEEE Wireless Communications Letters, 2022.
 """
 
-from __future__ import annotations
-
-from importlib.metadata import PackageNotFoundError, version as _version
+from importlib.metadata import PackageNotFoundError as _PackageNotFoundError
+from importlib.metadata import version as _version
 
 from .errors import InfeasibleError, IpsacError, ParameterError, SolverError
 from .model import (
@@ -31,7 +30,7 @@ from .validate import Check, ValidationReport, validate
 
 try:
     __version__ = _version("ipsac")
-except PackageNotFoundError:  # pragma: no cover - running from a source tree
+except _PackageNotFoundError:  # pragma: no cover - running from a source tree
     __version__ = "0.0.0+unknown"
 
 __all__ = [

@@ -382,15 +382,18 @@ def _plan_terms(params: SystemParams, xs: NDArray[np.float64], ts: NDArray[np.fl
     tau0, v, T = params.sensing_time, params.max_speed, params.duration
     node = params.sensing_time * sensing_rate(params, xs)
     gap = ts[1:, None, :] - ts[:-1, :, None] - tau0
+    # Back-to-back hovers (t_{l+1} = t_l + tau0) leave a gap of a few ulps either way.
+    gap = np.where(np.abs(gap) <= 1e-12 * params.frame_length, 0.0, gap)
     dist = np.abs(xs[1:, None, :] - xs[:-1, :, None])
     edge = connection_throughput(params, xs[:-1, :, None], xs[1:, None, :], np.maximum(gap, 0.0))
-    slack = 1 + 1e-12  # rounding of points placed exactly on a max-speed line
-    edge = np.where((gap >= 0) & (dist <= v * gap * slack), edge, _NEG)
+    # Rounding of points placed exactly on a max-speed line, or computed by two routes.
+    slack, tol = 1 + 1e-12, 1e-12 * max(1.0, abs(params.target_distance), abs(start), abs(end))
+    edge = np.where((gap >= 0) & (dist <= v * gap * slack + tol), edge, _NEG)
     first = connection_throughput(params, start, xs[0], ts[0])
-    first = np.where(np.abs(xs[0] - start) <= v * ts[0] * slack, first, _NEG)
+    first = np.where(np.abs(xs[0] - start) <= v * ts[0] * slack + tol, first, _NEG)
     g_last = T - ts[-1] - tau0
     last = connection_throughput(params, xs[-1], end, np.maximum(g_last, 0.0))
-    last = np.where((g_last >= 0) & (np.abs(end - xs[-1]) <= v * g_last * slack), last, _NEG)
+    last = np.where((g_last >= -tol) & (np.abs(end - xs[-1]) <= v * np.maximum(g_last, 0.0) * slack + tol), last, _NEG)
     return node, edge, first, last
 
 
@@ -440,6 +443,8 @@ def refine_plan(params: SystemParams, xs: NDArray[np.float64], ts: NDArray[np.fl
     dj = np.array([-1, 0, 1, -1, 0, 1, -1, 0, 1], dtype=float)
     node, edge, first, last = _plan_terms(params, xs[:, None], ts[:, None], start, end)
     value, _ = _viterbi(node, edge, first, last)
+    if not np.isfinite(value):
+        raise ValueError("refine_plan: the initial plan is not feasible")
     h = step
     floor = tol * max(params.target_distance, params.altitude, abs(start), abs(end), 1.0)
     rounds = 0

@@ -44,6 +44,7 @@ __all__ = ["SCHEMES", "solve", "upper_bound", "proposed", "proposed_plan", "benc
 
 #: Scheme names accepted by :func:`solve`, in the order the paper lists them.
 SCHEMES = ("upper-bound", "proposed", "optimal", "precoder-only", "time-division")
+_OPTIONS = {name: () for name in SCHEMES} | {"optimal": ("time_step", "refine", "free_endpoints")}
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -388,8 +389,11 @@ def solve(params: SystemParams, scheme: str = "proposed", **options: Any) -> Sol
         raise ParameterError(f"params: expected SystemParams, got {type(params).__name__}")
     if scheme not in SCHEMES:
         raise ParameterError(f"scheme: got {scheme!r}; must be one of {', '.join(SCHEMES)}")
-    if options and scheme != "optimal":
-        raise ParameterError(f"scheme {scheme!r} takes no options; got {', '.join(sorted(options))}")
+    allowed = _OPTIONS[scheme]
+    unknown = sorted(set(options) - set(allowed))
+    if unknown:
+        takes = f"takes options {', '.join(allowed)}" if allowed else "takes no options"
+        raise ParameterError(f"scheme {scheme!r} {takes}; got {', '.join(unknown)}")
     t0 = time.perf_counter()
     if scheme == "upper-bound":
         sol = upper_bound(params)
