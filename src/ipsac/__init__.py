@@ -26,6 +26,7 @@ from .model import (
 from .params import SystemParams
 from .schemes import SCHEMES, solve
 from .solution import SensingInterval, Solution
+from .sweep import SweepResult, sweep
 from .validate import Check, ValidationReport, validate
 
 try:
@@ -59,4 +60,6 @@ __all__ = [
     "validate",
     "ValidationReport",
     "Check",
+    "sweep",
+    "SweepResult",
 ]

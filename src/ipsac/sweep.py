@@ -1,0 +1,724 @@
+"""Parameter sweeps: solve a grid of scenarios with several schemes, tidily.
+
+:func:`sweep` varies :class:`~ipsac.SystemParams` fields over a Cartesian grid
+(optionally with fields zipped together), solves every point with every requested
+scheme (:func:`ipsac.schemes.solve`), checks each solution
+(:func:`ipsac.validate`) and returns a :class:`SweepResult`: a tidy table with one
+row per (point, scheme). It runs serially, on local processes or on a Dask
+cluster, with the same results whichever runs it, and it can resume: with a
+``cache_dir`` every finished task is kept on disk and a rerun computes only what
+is missing.
+
+The sweep computes; plotting its result is the business of the figure code.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import hashlib
+import io
+import itertools
+import json
+import math
+import multiprocessing
+import os
+import secrets
+import signal
+import time
+import typing
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from os import PathLike
+from pathlib import Path
+from typing import Any, Union
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import InfeasibleError, IpsacError, ParameterError, SolverError
+from .params import SystemParams
+from .progress import progress_bar
+from .schemes import SCHEMES, solve
+from .validate import validate
+
+__all__ = ["RESULT_COLUMNS", "SweepResult", "sweep"]
+
+#: Columns that follow the :class:`~ipsac.SystemParams` fields in every row.
+RESULT_COLUMNS = ("scheme", "average_rate", "valid", "seconds", "status")
+
+# Bump when the cached record or its key changes meaning.
+_CACHE_FORMAT = 1
+_CSV_FORMAT = "ipsac-sweep/1"
+# Header keys of a sweep CSV, in the order they are written.
+_INPUT_KEYS = ("params", "vary", "schemes", "options")
+
+VaryKey = Union[str, tuple[str, ...]]
+
+
+# ------------------------------------------------------------------ column types
+def _field_types() -> dict[str, type]:
+    """Python type of each SystemParams column; optional fields are stored resolved."""
+    hints = typing.get_type_hints(SystemParams)
+    out: dict[str, type] = {}
+    for name in SystemParams.field_names():
+        hint = hints[name]
+        args = [a for a in typing.get_args(hint) if a is not type(None)]
+        if len(args) == 1:  # Optional[X]: start/end are written as x_start/x_end
+            hint = args[0]
+        out[name] = hint if hint in (int, float, str, bool) else str
+    return out
+
+
+_COLUMN_TYPES: dict[str, type] = {**_field_types(), "scheme": str, "average_rate": float,
+                                  "valid": bool, "seconds": float, "status": str}
+
+
+def _format_cell(value: Any) -> str:
+    if isinstance(value, bool):
+        return "True" if value else "False"
+    if isinstance(value, float):
+        return repr(value)  # shortest string that reads back to the same float
+    return str(value)
+
+
+def _parse_cell(kind: type, text: str) -> Any:
+    if kind is bool:
+        if text not in ("True", "False"):
+            raise ValueError(f"expected True or False, got {text!r}")
+        return text == "True"
+    if kind is float:
+        return float(text)
+    if kind is int:
+        return int(text)
+    return text
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equality that treats NaN as equal to NaN."""
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    return bool(a == b)
+
+
+# ----------------------------------------------------------------------- result
+@dataclass(frozen=True, eq=False)
+class SweepResult:
+    """Results of :func:`sweep`: a tidy table, one row per (point, scheme).
+
+    Attributes
+    ----------
+    rows : tuple of dict
+        One dict per row, keyed by :attr:`columns`. Rows are ordered point by point
+        (the first ``vary`` key varies slowest), schemes in the order requested.
+    columns : tuple of str
+        Every :class:`~ipsac.SystemParams` field by name, with ``start`` and ``end``
+        resolved to the positions used (``x_start``, ``x_end`` [m]); then
+        ``scheme``; ``average_rate`` [bit/s/Hz] (NaN unless ``status == "ok"``);
+        ``valid`` (``ipsac.validate(solution).ok``; False for a row without a
+        solution); ``seconds`` (wall time of
+        the solve); ``status`` (``"ok"``, ``"infeasible: <reason>"`` or
+        ``"failed: <solver error>"``).
+    inputs : dict
+        The sweep's specification, JSON-ready: ``params`` (base parameters),
+        ``vary`` (zipped fields joined by commas, e.g. ``"target_distance,start"``),
+        ``schemes``, ``options``.
+    version : str
+        ``ipsac.__version__`` of the code that computed the rows.
+    created : str
+        When the sweep finished (ISO 8601, UTC).
+
+    Notes
+    -----
+    Two results are equal if their columns, rows (NaN equal to NaN), inputs and
+    version are; ``created`` is not compared.
+    """
+
+    rows: tuple[dict[str, Any], ...]
+    columns: tuple[str, ...]
+    inputs: dict[str, Any]
+    version: str
+    created: str = ""
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def __iter__(self) -> Iterator[dict[str, Any]]:
+        return iter(self.rows)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, SweepResult):
+            return NotImplemented
+        return (self.columns == other.columns and self.inputs == other.inputs
+                and self.version == other.version and len(self.rows) == len(other.rows)
+                and all(a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+                        for a, b in zip(self.rows, other.rows)))
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        return (f"SweepResult({len(self.rows)} rows, schemes={self.inputs.get('schemes')}, "
+                f"vary={list(self.inputs.get('vary', {}))}, version={self.version!r})")
+
+    @property
+    def metadata(self) -> dict[str, Any]:
+        """What the CSV header records: format, ipsac version, date and :attr:`inputs`."""
+        return {"format": _CSV_FORMAT, "ipsac_version": self.version, "created": self.created,
+                **self.inputs}
+
+    def column(self, name: str) -> NDArray[Any]:
+        """The values of one column, as an array.
+
+        Parameters
+        ----------
+        name : str
+            One of :attr:`columns`.
+
+        Returns
+        -------
+        ndarray, shape (len(self),)
+            float, int, bool or str dtype, after the column's type.
+
+        Raises
+        ------
+        KeyError
+            If there is no column ``name``.
+        """
+        self._check_columns([name])
+        return np.array([row[name] for row in self.rows], dtype=_COLUMN_TYPES.get(name, object))
+
+    def filter(self, **equal: Any) -> "SweepResult":
+        """The rows whose columns equal the given values, e.g. ``filter(scheme="proposed")``.
+
+        Parameters
+        ----------
+        **equal
+            ``column=value`` pairs; values compare with ``==`` (so ``5`` matches
+            ``5.0``; NaN matches NaN).
+
+        Returns
+        -------
+        SweepResult
+            The matching rows, in order, with the same inputs and metadata.
+
+        Raises
+        ------
+        KeyError
+            If a name is not a column.
+        """
+        self._check_columns(equal)
+        rows = tuple(row for row in self.rows
+                     if all(_same(row[k], v) for k, v in equal.items()))
+        return SweepResult(rows=rows, columns=self.columns, inputs=self.inputs,
+                           version=self.version, created=self.created)
+
+    def _check_columns(self, names: Iterable[str]) -> None:
+        missing = [n for n in names if n not in self.columns]
+        if missing:
+            raise KeyError(f"no column {', '.join(map(repr, missing))}; columns are "
+                           f"{', '.join(self.columns)}")
+
+    # ------------------------------------------------------------------------ CSV
+    def to_csv(self, path: str | PathLike[str]) -> Path:
+        """Write the table to ``path`` as CSV, atomically; return the path.
+
+        Leading ``# key: <json>`` lines record what made it (:attr:`metadata`:
+        format, ipsac version, date, base parameters, vary spec, schemes, options);
+        then a header row and one line per row. Floats are written exactly
+        (``repr``), so :meth:`from_csv` reads back an equal result.
+        """
+        buf = io.StringIO()
+        for key, value in self.metadata.items():
+            buf.write(f"# {key}: {json.dumps(value, sort_keys=False)}\n")
+        writer = csv.writer(buf, lineterminator="\n")
+        writer.writerow(self.columns)
+        for row in self.rows:
+            writer.writerow([_format_cell(row[c]) for c in self.columns])
+        path = Path(path)
+        _atomic_write_text(path, buf.getvalue())
+        return path
+
+    @classmethod
+    def from_csv(cls, path: str | PathLike[str]) -> "SweepResult":
+        """Read a table written by :meth:`to_csv`, with typed columns and its metadata.
+
+        Raises
+        ------
+        ParameterError
+            If the file cannot be read or is not a sweep table.
+        """
+        try:
+            text = Path(path).read_text(encoding="utf-8")
+        except OSError as exc:
+            raise ParameterError(f"sweep CSV: cannot read {str(path)!r}: {exc.strerror or exc}") from exc
+        lines = text.splitlines(keepends=True)
+        meta: dict[str, Any] = {}
+        n = 0
+        while n < len(lines) and lines[n].startswith("#"):
+            key, sep, value = lines[n][1:].strip().partition(": ")
+            try:
+                meta[key] = json.loads(value) if sep else None
+            except ValueError as exc:
+                raise ParameterError(f"sweep CSV {str(path)!r}: bad header line {n + 1}: "
+                                     f"{lines[n].strip()!r}") from exc
+            n += 1
+        if meta.get("format", _CSV_FORMAT) != _CSV_FORMAT:
+            raise ParameterError(f"sweep CSV {str(path)!r}: format {meta['format']!r} is not "
+                                 f"{_CSV_FORMAT!r}")
+        reader = csv.reader(io.StringIO("".join(lines[n:])))
+        try:
+            columns = tuple(next(reader))
+        except StopIteration:
+            raise ParameterError(f"sweep CSV {str(path)!r}: no header row") from None
+        kinds = [_COLUMN_TYPES.get(c, str) for c in columns]
+        rows = []
+        for lineno, cells in enumerate(reader, start=n + 2):
+            if len(cells) != len(columns):
+                raise ParameterError(f"sweep CSV {str(path)!r} line {lineno}: {len(cells)} "
+                                     f"cells, expected {len(columns)}")
+            try:
+                rows.append({c: _parse_cell(k, s) for c, k, s in zip(columns, kinds, cells)})
+            except ValueError as exc:
+                raise ParameterError(f"sweep CSV {str(path)!r} line {lineno}: {exc}") from exc
+        return cls(rows=tuple(rows), columns=columns,
+                   inputs={k: meta[k] for k in _INPUT_KEYS if k in meta},
+                   version=str(meta.get("ipsac_version", "")), created=str(meta.get("created", "")))
+
+
+# ------------------------------------------------------------------------ tasks
+@dataclass(frozen=True)
+class _Task:
+    """One solve: a point's parameters and a scheme (picklable, module-level)."""
+
+    params: SystemParams
+    scheme: str
+    options: dict[str, Any]
+
+    def canonical(self, version: str) -> str:
+        """Sorted JSON of everything that determines the result; hashed for the cache."""
+        return json.dumps({"format": _CACHE_FORMAT, "version": version,
+                           "params": self.params.to_dict(), "scheme": self.scheme,
+                           "options": self.options}, sort_keys=True)
+
+
+def _one_line(exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines()
+    return lines[0] if lines else type(exc).__name__
+
+
+def _run_task(task: _Task) -> dict[str, Any]:
+    """Solve one (point, scheme); the record of its row (without the parameters).
+
+    Infeasibility and solver failures are recorded in ``status``; a bad option is an
+    error of the sweep's specification and raises :class:`ParameterError`.
+    """
+    t0 = time.perf_counter()
+    try:
+        sol = solve(task.params, task.scheme, **task.options)
+    except InfeasibleError as exc:
+        status = f"infeasible: {_one_line(exc)}"
+    except SolverError as exc:
+        status = f"failed: {type(exc).__name__}: {_one_line(exc)}"
+    except ParameterError as exc:
+        raise ParameterError(f"scheme {task.scheme!r}: {exc}") from exc
+    else:
+        return {"average_rate": float(sol.average_rate), "valid": bool(validate(sol).ok),
+                "seconds": float(sol.info.get("seconds", time.perf_counter() - t0)),
+                "status": "ok"}
+    return {"average_rate": math.nan, "valid": False,
+            "seconds": time.perf_counter() - t0, "status": status}
+
+
+def _cacheable(record: Mapping[str, Any]) -> bool:
+    """Solver failures are not kept: a rerun tries them again."""
+    return not record["status"].startswith("failed")
+
+
+def _ignore_sigint() -> None:
+    """Worker initializer: Ctrl-C is handled by the parent, which cancels the pool."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+# ------------------------------------------------------------------- execution
+Pending = Sequence[tuple[str, _Task]]
+
+
+def _run_serial(pending: Pending) -> Iterator[tuple[str, dict[str, Any]]]:
+    for key, task in pending:
+        yield key, _run_task(task)
+
+
+def _run_processes(pending: Pending, workers: int) -> Iterator[tuple[str, dict[str, Any]]]:
+    # "spawn": fresh interpreters, safe whatever threads the parent runs (the progress
+    # bar's refresh thread, a Dask client, BLAS pools) and the same on every OS.
+    executor = ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint,
+                                   mp_context=multiprocessing.get_context("spawn"))
+    try:
+        futures = {executor.submit(_run_task, task): key for key, task in pending}
+        for future in as_completed(futures):
+            yield futures[future], future.result()
+    except BaseException:  # error, Ctrl-C or the consumer stopping: their results are moot
+        _terminate(executor)
+        raise
+    executor.shutdown(wait=True)
+
+
+def _terminate(executor: ProcessPoolExecutor) -> None:
+    """Cancel the queued tasks and stop the running ones now, not when they finish."""
+    if hasattr(executor, "terminate_workers"):  # Python >= 3.14
+        executor.terminate_workers()
+        return
+    processes = list((getattr(executor, "_processes", None) or {}).values())
+    executor.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+
+
+def _run_dask(pending: Pending, dask: Any) -> Iterator[tuple[str, dict[str, Any]]]:
+    try:
+        from distributed import Client, as_completed as dask_completed
+    except ImportError as exc:  # pragma: no cover - distributed is a dependency
+        raise ParameterError("dask: the 'distributed' package is required "
+                             "(pip install 'dask[distributed]')") from exc
+    own = isinstance(dask, str)
+    if own:
+        try:
+            client = Client(dask, set_as_default=False)
+        except (OSError, TimeoutError) as exc:
+            raise IpsacError(f"dask: cannot connect to the scheduler at {dask!r}: {exc}") from exc
+    else:
+        client = dask
+    try:
+        futures = client.map(_run_task, [task for _, task in pending],
+                             key=[f"ipsac-sweep-{key}" for key, _ in pending])
+        keys = {future.key: key for future, (key, _) in zip(futures, pending)}
+        try:
+            for future in dask_completed(futures):
+                yield keys[future.key], future.result()
+        except BaseException:
+            client.cancel(futures)
+            raise
+    finally:
+        if own:
+            client.close()
+
+
+# ---------------------------------------------------------------- spec checking
+def _plain(value: Any) -> Any:
+    """numpy scalars and arrays to Python values (JSON-ready, canonical for hashing)."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, Mapping):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _is_sequence(value: Any) -> bool:
+    return isinstance(value, Iterable) and not isinstance(value, (str, bytes, Mapping))
+
+
+def _check_vary(vary: Mapping[VaryKey, Any] | None) -> list[tuple[tuple[str, ...], list[tuple[Any, ...]]]]:
+    """``vary`` as a list of axes ``(fields, [value tuple, ...])``."""
+    if vary is None:
+        return []
+    if not isinstance(vary, Mapping):
+        raise ParameterError(f"vary: expected a mapping FIELD -> values, got {type(vary).__name__}")
+    known = SystemParams.field_names()
+    seen: set[str] = set()
+    axes = []
+    for key, values in vary.items():
+        names = (key,) if isinstance(key, str) else key
+        if not isinstance(names, tuple) or not names:
+            raise ParameterError(f"vary: key {key!r} must be a field name or a non-empty tuple of them")
+        for name in names:
+            if name not in known:
+                raise ParameterError(f"vary: unknown parameter {name!r}; known fields are "
+                                     f"{', '.join(known)}")
+            if name in seen:
+                raise ParameterError(f"vary: parameter {name!r} is varied more than once")
+            seen.add(name)
+        label = ",".join(names)
+        if not _is_sequence(values):
+            raise ParameterError(f"vary[{label}]: expected a sequence of values, got {values!r}")
+        values = list(values)
+        if not values:
+            raise ParameterError(f"vary[{label}]: empty list of values")
+        if len(names) == 1:
+            items = [(_plain(v),) for v in values]
+        else:
+            items = []
+            for v in values:
+                if not _is_sequence(v) or len(v := tuple(v)) != len(names):
+                    raise ParameterError(f"vary[{label}]: each value must be a tuple of "
+                                         f"{len(names)} values ({label}), got {v!r}")
+                items.append(tuple(_plain(x) for x in v))
+        axes.append((names, items))
+    return axes
+
+
+def _check_schemes(schemes: str | Sequence[str]) -> tuple[str, ...]:
+    names = (schemes,) if isinstance(schemes, str) else tuple(schemes)
+    if not names:
+        raise ParameterError("schemes: empty; give one or more of " + ", ".join(SCHEMES))
+    for name in names:
+        if name not in SCHEMES:
+            raise ParameterError(f"schemes: unknown scheme {name!r}; must be one of {', '.join(SCHEMES)}")
+    if len(set(names)) != len(names):
+        raise ParameterError(f"schemes: {', '.join(names)} lists a scheme more than once")
+    return names
+
+
+def _check_options(options: Mapping[str, Mapping[str, Any]] | None,
+                   schemes: tuple[str, ...]) -> dict[str, dict[str, Any]]:
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise ParameterError("options: expected a mapping SCHEME -> {option: value}, "
+                             f"got {type(options).__name__}")
+    out = {}
+    for scheme, opts in options.items():
+        if scheme not in schemes:
+            raise ParameterError(f"options: scheme {scheme!r} is not swept (schemes: {', '.join(schemes)})")
+        if not isinstance(opts, Mapping) or not all(isinstance(k, str) for k in opts):
+            raise ParameterError(f"options[{scheme!r}]: expected a mapping of option names to values")
+        opts = _plain(opts)
+        try:
+            json.dumps(opts)
+        except (TypeError, ValueError) as exc:
+            raise ParameterError(f"options[{scheme!r}]: values must be numbers, strings, booleans "
+                                 f"or lists of them (they are recorded and hashed): {exc}") from exc
+        if opts:
+            out[scheme] = opts
+    return out
+
+
+def _check_workers(workers: int | None, dask: Any) -> int:
+    if dask is not None:
+        if workers is not None:
+            raise ParameterError("workers and dask: give one or the other (a Dask cluster's "
+                                 "workers are set when the cluster is started)")
+        if not (isinstance(dask, str) or (hasattr(dask, "map") and hasattr(dask, "cancel"))):
+            raise ParameterError(f"dask: expected a scheduler address such as 'tcp://host:8786' or "
+                                 f"a distributed.Client, got {type(dask).__name__}")
+        return 0
+    if workers is None:
+        if hasattr(os, "process_cpu_count"):  # Python >= 3.13
+            return os.process_cpu_count() or 1
+        if hasattr(os, "sched_getaffinity"):
+            return len(os.sched_getaffinity(0)) or 1
+        return os.cpu_count() or 1
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ParameterError(f"workers: got {workers!r}; must be an integer >= 1 or None (all CPUs)")
+    return workers
+
+
+def _points(base: SystemParams, axes: list[tuple[tuple[str, ...], list[tuple[Any, ...]]]]) -> list[SystemParams]:
+    points = []
+    for i, combo in enumerate(itertools.product(*(items for _, items in axes))):
+        changes = {name: value for (names, _), values in zip(axes, combo)
+                   for name, value in zip(names, values)}
+        try:
+            points.append(base.replace(**changes))
+        except ParameterError as exc:
+            where = ", ".join(f"{k}={v!r}" for k, v in changes.items())
+            raise ParameterError(f"vary: point {i} ({where}): {exc}") from exc
+    return points
+
+
+def _ipsac_version() -> str:
+    from . import __version__  # at call time: the package may import this module
+
+    return __version__
+
+
+# ------------------------------------------------------------------------ sweep
+def sweep(params: SystemParams | Mapping[str, Any] | None = None,
+          vary: Mapping[VaryKey, Any] | None = None,
+          schemes: str | Sequence[str] = ("proposed",), *,
+          options: Mapping[str, Mapping[str, Any]] | None = None,
+          workers: int | None = None,
+          dask: Any = None,
+          cache_dir: str | PathLike[str] | None = None,
+          progress: bool | None = None) -> SweepResult:
+    """Solve every point of a parameter grid with every scheme.
+
+    Parameters
+    ----------
+    params : SystemParams or mapping or None, optional
+        Base scenario; a mapping goes through :meth:`SystemParams.from_dict`;
+        ``None`` is the paper's defaults.
+    vary : mapping, optional
+        ``FIELD -> sequence of values``; the grid is the Cartesian product over the
+        keys (the first key varies slowest). A tuple key zips fields together:
+        ``{("target_distance", "start", "end"): [(50, 50, 50), (100, 100, 100)]}``
+        gives two points, each value a tuple with one entry per field. ``None`` or
+        ``{}`` is the single point ``params``. ``start`` and ``end`` default to
+        ``None``, which follows ``target_distance``; so varying
+        ``target_distance`` alone moves them along unless ``params`` sets them.
+    schemes : str or sequence of str, optional
+        Names from :data:`ipsac.schemes.SCHEMES`; default ``("proposed",)``.
+    options : mapping, optional
+        Per-scheme solver options, ``{scheme: {option: value}}``, passed to
+        :func:`ipsac.schemes.solve` for that scheme only (values JSON-like:
+        numbers, strings, booleans, lists).
+    workers : int or None, optional
+        Local processes: ``1`` runs serially in this process; ``None`` (default)
+        uses every available CPU. Give either ``workers`` or ``dask``.
+    dask : str or distributed.Client, optional
+        Run on a Dask cluster: a scheduler address (``"tcp://host:8786"``; the
+        client is opened and closed here) or a connected ``distributed.Client``
+        (left open). The workers need ipsac installed.
+    cache_dir : str or path-like, optional
+        Directory keeping one JSON file per finished task, named by the SHA-256 of
+        the point's parameters, the scheme, its options and the ipsac version. A
+        rerun reads what is there and computes only the missing tasks, so an
+        interrupted sweep resumes. ``None`` (default): no cache.
+    progress : bool or None, optional
+        Progress bar on stderr: ``True`` always, ``False`` never, ``None``
+        (default) only if stderr is a terminal.
+
+    Returns
+    -------
+    SweepResult
+        One row per (point, scheme), in grid order, schemes in the order given.
+
+    Raises
+    ------
+    ParameterError
+        For a bad specification, before anything runs: an unknown field, an empty
+        value list, an unknown or repeated scheme, a point whose parameters are
+        invalid (the message names the point and the field), bad ``options``,
+        ``workers`` or ``dask``. Also if a scheme rejects its options.
+    IpsacError
+        If the Dask scheduler cannot be reached.
+
+    Notes
+    -----
+    * Infeasible points do not stop the sweep: their rows have ``average_rate``
+      NaN, ``valid`` False and ``status`` ``"infeasible: <reason>"``, even if every
+      point is infeasible (``status`` tells; a figure shows a gap). A
+      :class:`~ipsac.SolverError` gives ``status`` ``"failed: ..."`` and is not
+      cached, so a rerun tries again. Any other exception aborts the sweep.
+    * Results do not depend on how the sweep runs: every task is a deterministic
+      solve of one (point, scheme); identical tasks are solved once. Only the
+      ``seconds`` column differs between runs.
+    * Local processes are started with the ``"spawn"`` method (safe alongside
+      threads, the same on every OS); a script calling :func:`sweep` with
+      ``workers != 1`` needs the usual ``if __name__ == "__main__":`` guard.
+      Starting them costs about a second; ``workers=1`` is faster for a few
+      quick solves.
+    * Ctrl-C cancels the tasks not yet started and re-raises
+      :class:`KeyboardInterrupt`; cache files are written atomically (temporary
+      file, then :func:`os.replace`), so no partial file is left and the finished
+      tasks are kept for the rerun.
+
+    Examples
+    --------
+    >>> res = sweep(SystemParams(duration=50), {"frame_length": [2.5, 5]},
+    ...             ["proposed", "upper-bound"], workers=1, progress=False)
+    >>> len(res), res.columns[-5:]
+    (4, ('scheme', 'average_rate', 'valid', 'seconds', 'status'))
+    >>> bool(np.all(res.filter(scheme="upper-bound").column("average_rate")
+    ...             >= res.filter(scheme="proposed").column("average_rate")))
+    True
+    """
+    if params is None:
+        base = SystemParams()
+    elif isinstance(params, SystemParams):
+        base = params
+    else:
+        base = SystemParams.from_dict(params)
+    axes = _check_vary(vary)
+    names = _check_schemes(schemes)
+    opts = _check_options(options, names)
+    workers = _check_workers(workers, dask)
+    points = _points(base, axes)
+    version = _ipsac_version()
+
+    # One task per row; rows with identical tasks share it.
+    row_keys: list[str] = []
+    tasks: dict[str, tuple[_Task, str]] = {}
+    for point in points:
+        for scheme in names:
+            task = _Task(point, scheme, opts.get(scheme, {}))
+            canonical = task.canonical(version)
+            key = hashlib.sha256(canonical.encode()).hexdigest()
+            row_keys.append(key)
+            tasks.setdefault(key, (task, canonical))
+
+    records: dict[str, dict[str, Any]] = {}
+    cache = None if cache_dir is None else Path(cache_dir)
+    if cache is not None:
+        cache.mkdir(parents=True, exist_ok=True)
+        for key, (_, canonical) in tasks.items():
+            record = _read_cache(cache / f"{key}.json", canonical)
+            if record is not None:
+                records[key] = record
+
+    pending = [(key, task) for key, (task, _) in tasks.items() if key not in records]
+    if dask is not None and pending:
+        results = _run_dask(pending, dask)
+    elif dask is not None or workers == 1 or len(pending) <= 1:
+        results = _run_serial(pending)
+    else:
+        results = _run_processes(pending, min(workers, len(pending)))
+
+    description = f"sweep: {len(points)} point(s) x {len(names)} scheme(s)"
+    with progress_bar(len(tasks), description, progress, completed=len(records)) as bar, \
+            contextlib.closing(results):
+        for key, record in results:
+            records[key] = record
+            if cache is not None and _cacheable(record):
+                _write_cache(cache / f"{key}.json", tasks[key][1], record)
+            bar.advance()
+
+    rows = []
+    for i, key in enumerate(row_keys):
+        point, scheme = points[i // len(names)], names[i % len(names)]
+        row = point.to_dict()
+        row.update(start=point.x_start, end=point.x_end, scheme=scheme)
+        row.update((c, records[key][c]) for c in RESULT_COLUMNS[1:])
+        rows.append(row)
+    inputs = {"params": base.to_dict(),
+              "vary": {",".join(fields): [list(v) if len(fields) > 1 else v[0] for v in items]
+                       for fields, items in axes},
+              "schemes": list(names), "options": opts}
+    return SweepResult(rows=tuple(rows), columns=SystemParams.field_names() + RESULT_COLUMNS,
+                       inputs=inputs, version=version,
+                       created=datetime.now(timezone.utc).isoformat(timespec="seconds"))
+
+
+# ------------------------------------------------------------------------ files
+def _atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` via a temporary file in the same directory."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+    try:
+        with open(tmp, "x", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def _read_cache(path: Path, canonical: str) -> dict[str, Any] | None:
+    """The cached record of a task, or None if absent, unreadable or not this task's."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        if json.dumps(data["task"], sort_keys=True) != canonical:
+            return None
+        record = data["result"]
+        return {c: record[c] for c in RESULT_COLUMNS[1:]}
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def _write_cache(path: Path, canonical: str, record: Mapping[str, Any]) -> None:
+    _atomic_write_text(path, json.dumps({"task": json.loads(canonical), "result": dict(record)}))
