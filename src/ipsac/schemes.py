@@ -236,28 +236,25 @@ def _proposed_plan(params: SystemParams, x_target: float) -> tuple[NDArray[np.fl
         hi = np.minimum.reduce([xi + v * a, xf + v * b, np.full_like(t, hi_s)])
         return np.clip(x_target, lo, np.maximum(lo, hi))
 
-    # Lemma 4 candidates per frame: start of frame, end of frame, and the instants at
-    # which x_r* is first reachable (arrival) and last left (departure).
+    # Lemma 4 candidates per frame: start of frame, end of frame, the instants at
+    # which x_r* is first reachable (arrival) and last left (departure), and the
+    # instants at which the reach from x_I and the reach to x_F cross (the turn back
+    # "at T/2" when x_r* cannot be reached and left in time).
     t_arr = np.clip(abs(x_target - xi) / v + (l - 1) * tau0, t_lo, t_hi)
     t_dep = np.clip(T - (L - l + 1) * tau0 - abs(x_target - xf) / v, t_lo, t_hi)
-    cand_t = np.stack([t_lo, t_hi, t_arr, t_dep], axis=1)              # (L, 4)
+    mid = 0.5 * ((l - 1) * tau0 + T - (L - l + 1) * tau0)
+    t_down = np.clip(mid + 0.5 * (xi - xf) / v, t_lo, t_hi)
+    t_up = np.clip(mid + 0.5 * (xf - xi) / v, t_lo, t_hi)
+    cand_t = np.stack([t_lo, t_hi, t_arr, t_dep, t_down, t_up], axis=1)  # (L, 6)
     cand_x = reach(cand_t, l[:, None])
-    node = tau0 * sensing_rate(params, cand_x)                          # (L, 4)
-    # Viterbi over the 4 candidates of each frame; edges are optimal flights.
-    gap = cand_t[1:, None, :] - cand_t[:-1, :, None] - tau0             # (L-1, 4, 4)
+    node = tau0 * sensing_rate(params, cand_x)                          # (L, 6)
+    # Viterbi over the candidates of each frame; edges are optimal flights.
+    gap = cand_t[1:, None, :] - cand_t[:-1, :, None] - tau0             # (L-1, 6, 6)
     edge = connection_throughput(params, cand_x[:-1, :, None], cand_x[1:, None, :], gap)
     first = connection_throughput(params, xi, cand_x[0], cand_t[0])
     last = connection_throughput(params, cand_x[-1], xf, T - cand_t[-1] - tau0)
-    score = first + node[0]
-    back = np.zeros((L, 4), dtype=int)
-    for k in range(1, L):  # loop over frames on 4x4 arrays (negligible; see bench/)
-        tot = score[:, None] + edge[k - 1]
-        back[k] = np.argmax(tot, axis=0)
-        score = tot[back[k], np.arange(4)] + node[k]
-    choice = np.empty(L, dtype=int)
-    choice[-1] = int(np.argmax(score + last))
-    for k in range(L - 1, 0, -1):
-        choice[k - 1] = back[k, choice[k]]
+    from .optimal import _viterbi
+    _, choice = _viterbi(node, edge, first, last)
     idx = np.arange(L)
     return cand_x[idx, choice], cand_t[idx, choice]
 
@@ -316,8 +313,9 @@ def proposed(params: SystemParams) -> Solution:
        sentence of Section III-C, whose inequality is reversed in the paper).
     3. Sensing instants follow Lemma 4: each frame's is chosen by a search over its
        start, its end (``t_l = l T_f - tau0``; the paper's "t_l = l T_f" means the
-       interval ends there), and the instants at which ``x_r*`` becomes reachable or
-       must be left, by a Viterbi pass over the frames.
+       interval ends there), the instants at which ``x_r*`` becomes reachable or
+       must be left, and the instant at which the reach from ``x_I`` meets the reach
+       to ``x_F`` (the turn back), by a Viterbi pass over the frames.
     4. Between sensing hovers the UAV flies the optimal MRT path (the hover-fly-hover
        sub-trajectories of eq. OptimalSubTrajectory).
 
