@@ -1,0 +1,352 @@
+"""The figures of Section IV of Meng et al. (2022), regenerated from specs.
+
+Each figure is a :class:`FigureSpec`: which field goes on the horizontal axis,
+which values it takes, which field splits the curves into groups, and a coarse
+variant for quick runs. :func:`make_figures` runs one :func:`ipsac.sweep` per
+figure with all five schemes, writes the CSV behind the figure, draws it with
+:mod:`ipsac.plotting` and saves it as PNG and PDF.
+
+The paper did not publish its values, so the axes are ours (MODEL.md):
+
+==========  =========================================  ===========================
+figure      horizontal axis                            groups
+==========  =========================================  ===========================
+2a          sensing frequency 1/T_f, T_f = 0.5..20 s    Γ̃ in {4e-5, 6e-5, 1e-4}
+            (all divide T = 500 s)
+2b          Γ̃ from 1e-5 to M P_max / H^2 (4e-4,        1/T_f with T_f in {1, 5, 20}
+            the largest feasible value, included)
+2c          target distance D = 50..600 m,              Γ̃ in {4e-5, 6e-5, 1e-4}
+            x_I = x_F = D
+3           V_max = 5..60 m/s                           Γ̃ in {6e-5, 1e-4}
+trajectory  x(t) of every scheme over frames 1-4        (defaults)
+==========  =========================================  ===========================
+
+Every grid contains the paper's default point (T_f = 5 s, Γ̃ = 6e-5, D = 400 m,
+V_max = 30 m/s), so the figures can be cross-checked against each other.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+import warnings
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from os import PathLike
+from pathlib import Path
+from typing import Any, Union
+
+import numpy as np
+
+from .errors import ParameterError
+from .params import SystemParams
+from .schemes import SCHEMES, solve
+
+__all__ = ["FigureSpec", "FIGURES", "TRAJECTORY", "FIGURE_KEYS", "make_figures"]
+
+#: Values of a vary axis: a sequence, or a function of the base parameters giving one.
+Values = Union[Sequence[Any], Callable[[SystemParams], Sequence[Any]]]
+
+
+def _sensing_frequency(frame_length: np.ndarray) -> np.ndarray:
+    """Sensing frequency ``1 / T_f`` [Hz]."""
+    return 1.0 / np.asarray(frame_length, dtype=float)
+
+
+def _per_1e4(gamma: np.ndarray) -> np.ndarray:
+    """Γ̃ in units of 1e-4 (tick labels without an offset)."""
+    return np.asarray(gamma, dtype=float) * 1e4
+
+
+def _frequency_label(frame_length: Any) -> str:
+    return f"$1/T_f$ = {1.0 / float(frame_length):g} Hz"
+
+
+def _gamma_label(gamma: Any) -> str:
+    from .plotting import format_number
+
+    return rf"$\tilde{{\Gamma}} = {format_number(gamma)}$"
+
+
+def _gamma_axis(fractions: Sequence[float]) -> Callable[[SystemParams], list[float]]:
+    """Γ̃ values as fractions of the largest feasible one, ``M P_max / H^2``."""
+    def values(base: SystemParams) -> list[float]:
+        top = base.max_gain_threshold
+        # Round all but the top value so that 0.025 * 4e-4 reads as 1e-05.
+        return [top if f == 1 else float(f"{f * top:.12g}") for f in fractions]
+    return values
+
+
+def _zip_distance(distances: Sequence[float]) -> list[tuple[float, float, float]]:
+    return [(float(d), float(d), float(d)) for d in distances]
+
+
+@dataclass(frozen=True)
+class FigureSpec:
+    """One figure: a sweep over ``vary`` drawn as rate versus ``x``.
+
+    Attributes
+    ----------
+    key : str
+        Short name used by ``only`` (``"2a"``).
+    stem : str
+        File name without suffix (``"fig2a_rate_vs_frequency"``).
+    title : str
+        Title drawn above the plot.
+    x : str
+        Field on the horizontal axis (a key, or part of a zipped key, of ``vary``).
+    vary, quick_vary : mapping
+        Sweep grids (see :func:`ipsac.sweep`) of the full and the quick figure; a
+        value may be a function of the base parameters returning the values.
+    group : str or None
+        Field whose values give one curve per scheme each.
+    base, quick_base : mapping
+        Parameter changes applied to the base scenario (quick: on top of ``base``).
+    xscale : str
+    transform : callable or None
+        Applied to the ``x`` values before plotting.
+    xlabel : str or None
+    group_format : callable or None
+        Legend text of a group value.
+    """
+
+    key: str
+    stem: str
+    title: str
+    x: str
+    vary: Mapping[Any, Values]
+    quick_vary: Mapping[Any, Values]
+    group: str | None = None
+    base: Mapping[str, Any] = field(default_factory=dict)
+    quick_base: Mapping[str, Any] = field(default_factory=dict)
+    xscale: str = "linear"
+    transform: Callable[[np.ndarray], np.ndarray] | None = None
+    xlabel: str | None = None
+    group_format: Callable[[Any], str] | None = None
+
+    def scenario(self, params: SystemParams, quick: bool = False) -> SystemParams:
+        """The base scenario of this figure."""
+        p = params.replace(**dict(self.base))
+        return p.replace(**dict(self.quick_base)) if quick else p
+
+    def grid(self, params: SystemParams, quick: bool = False) -> dict[Any, list[Any]]:
+        """The sweep grid, with value functions evaluated on ``params``."""
+        vary = self.quick_vary if quick else self.vary
+        return {k: list(v(params) if callable(v) else v) for k, v in vary.items()}
+
+
+# Quick figures: T = 40 s is a multiple of every quick T_f.
+_QUICK = {"duration": 40.0}
+
+FIGURES: tuple[FigureSpec, ...] = (
+    FigureSpec(
+        key="2a", stem="fig2a_rate_vs_frequency", title="(a) Rate vs sensing frequency",
+        x="frame_length", group="gain_threshold",
+        vary={"frame_length": [0.5, 1.0, 2.0, 2.5, 4.0, 5.0, 10.0, 20.0],
+              "gain_threshold": [4e-5, 6e-5, 1e-4]},
+        quick_vary={"frame_length": [1.0, 5.0, 20.0], "gain_threshold": [6e-5, 1e-4]},
+        quick_base=_QUICK, xscale="log", transform=_sensing_frequency,
+        xlabel="Sensing frequency $1/T_f$ [Hz]", group_format=_gamma_label),
+    FigureSpec(
+        key="2b", stem="fig2b_rate_vs_threshold", title="(b) Rate vs beam pattern gain threshold",
+        x="gain_threshold", group="frame_length",
+        vary={"gain_threshold": _gamma_axis([0.025, 0.05, 0.1, 0.15, 0.2, 0.25, 0.375, 0.5,
+                                             0.625, 0.75, 0.875, 0.975, 1.0]),
+              "frame_length": [1.0, 5.0, 20.0]},
+        quick_vary={"gain_threshold": _gamma_axis([0.025, 0.5, 1.0]), "frame_length": [5.0, 20.0]},
+        quick_base=_QUICK, transform=_per_1e4,
+        xlabel=r"Beam pattern gain threshold $\tilde{\Gamma}$ [$\times 10^{-4}$]",
+        group_format=_frequency_label),
+    FigureSpec(
+        key="2c", stem="fig2c_rate_vs_distance", title="(c) Rate vs target distance",
+        x="target_distance", group="gain_threshold",
+        vary={("target_distance", "start", "end"): _zip_distance(range(50, 601, 50)),
+              "gain_threshold": [4e-5, 6e-5, 1e-4]},
+        quick_vary={("target_distance", "start", "end"): _zip_distance([50, 300, 600]),
+                    "gain_threshold": [6e-5]},
+        quick_base=_QUICK,
+        xlabel=r"Target distance $D$ [m] ($x_I = x_F = D$)", group_format=_gamma_label),
+    FigureSpec(
+        key="3", stem="fig3_rate_vs_speed", title="Rate vs maximum speed",
+        x="max_speed", group="gain_threshold",
+        vary={"max_speed": [5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0, 60.0],
+              "gain_threshold": [6e-5, 1e-4]},
+        quick_vary={"max_speed": [5.0, 30.0, 60.0], "gain_threshold": [6e-5]},
+        quick_base=_QUICK,
+        xlabel=r"Maximum speed $V_{\max}$ [m/s]", group_format=_gamma_label),
+)
+
+#: The trajectory figure: stem and the frames shown.
+TRAJECTORY = {"key": "trajectory", "stem": "trajectory", "frames": (1, 4)}
+
+#: Keys accepted by ``make_figures(only=...)``.
+FIGURE_KEYS: tuple[str, ...] = tuple(f.key for f in FIGURES) + (TRAJECTORY["key"],)
+
+
+def _select(only: str | Iterable[str] | None) -> list[str]:
+    if only is None:
+        return list(FIGURE_KEYS)
+    names = [s.strip() for s in only.split(",")] if isinstance(only, str) else [str(s) for s in only]
+    names = [n for n in names if n]
+    names = [n[3:] if n.startswith("fig") and n[3:] in FIGURE_KEYS else n for n in names]
+    unknown = [n for n in names if n not in FIGURE_KEYS]
+    if unknown or not names:
+        raise ParameterError(f"only: unknown figure(s) {', '.join(map(repr, unknown)) or '(none given)'}; "
+                             f"choose from {', '.join(FIGURE_KEYS)}")
+    return [k for k in FIGURE_KEYS if k in names]
+
+
+def _progress_enabled(progress: bool | None) -> bool:
+    if progress is not None:
+        return bool(progress)
+    from .progress import stderr_is_terminal
+    return stderr_is_terminal()
+
+
+def _save(fig: Any, out: Path, stem: str) -> list[Path]:
+    from .plotting import style
+
+    paths = []
+    with style():
+        for suffix in (".png", ".pdf"):
+            path = out / f"{stem}{suffix}"
+            fig.savefig(path)
+            paths.append(path)
+    return paths
+
+
+def _warn_invalid(result: Any, stem: str) -> None:
+    bad = [r for r in result.rows if r["status"] == "ok" and r["valid"] is False]
+    if bad:
+        first = bad[0]
+        warnings.warn(f"{stem}: {len(bad)} solution(s) failed validation, e.g. scheme "
+                      f"{first['scheme']!r}; their rates are plotted anyway", RuntimeWarning,
+                      stacklevel=3)
+
+
+def _sweep_figure(spec: FigureSpec, params: SystemParams, out: Path, *, quick: bool,
+                  schemes: Sequence[str], options: Mapping[str, Any] | None,
+                  run: Mapping[str, Any]) -> list[Path]:
+    import matplotlib.pyplot as plt
+
+    from .plotting import plot_sweep
+    from .sweep import sweep
+
+    base = spec.scenario(params, quick)
+    opts = {k: v for k, v in (options or {}).items() if k in schemes} or None
+    result = sweep(base, spec.grid(base, quick), schemes, options=opts, **run)
+    csv_path = out / f"{spec.stem}.csv"
+    result.to_csv(csv_path)
+    _warn_invalid(result, spec.stem)
+    ax = plot_sweep(result, spec.x, group=spec.group, xscale=spec.xscale,
+                    transform=spec.transform, xlabel=spec.xlabel,
+                    group_format=spec.group_format, title=spec.title)
+    try:
+        return [csv_path, *_save(ax.figure, out, spec.stem)]
+    finally:
+        plt.close(ax.figure)
+
+
+def _trajectory_figure(params: SystemParams, out: Path, *, quick: bool, schemes: Sequence[str],
+                       options: Mapping[str, Any] | None) -> list[Path]:
+    import matplotlib.pyplot as plt
+
+    from .plotting import plot_trajectory
+
+    p = params.replace(**_QUICK) if quick else params
+    sols = [solve(p, s, **dict((options or {}).get(s, {}))) for s in schemes]
+    first, last = TRAJECTORY["frames"]
+    last = min(last, p.frames)
+    csv_path = out / f"{TRAJECTORY['stem']}.csv"
+    with open(csv_path, "w", newline="", encoding="utf-8") as fh:
+        fh.write(f"# params: {json.dumps(p.to_dict())}\n")
+        writer = csv.writer(fh, lineterminator="\n")
+        writer.writerow(["scheme", "kind", "t", "x", "average_rate"])
+        for sol in sols:
+            for t, x in zip(sol.times, sol.positions):
+                writer.writerow([sol.scheme, "breakpoint", repr(float(t)), repr(float(x)),
+                                 repr(sol.average_rate)])
+            for s in sol.sensing:
+                writer.writerow([sol.scheme, "sensing", repr(s.start), repr(s.position),
+                                 repr(sol.average_rate)])
+    ax = plot_trajectory(sols, frames=(first, last),
+                         title=f"Trajectories, frames {first}-{last} "
+                               f"($T_f$ = {p.frame_length:g} s, $D$ = {p.target_distance:g} m)")
+    try:
+        return [csv_path, *_save(ax.figure, out, TRAJECTORY["stem"])]
+    finally:
+        plt.close(ax.figure)
+
+
+def make_figures(out_dir: str | PathLike[str], only: str | Iterable[str] | None = None,
+                 quick: bool = False, workers: int | None = None, dask: Any = None,
+                 progress: bool | None = None, cache_dir: str | PathLike[str] | None = None, *,
+                 params: SystemParams | None = None, schemes: Sequence[str] | None = None,
+                 options: Mapping[str, Mapping[str, Any]] | None = None) -> list[Path]:
+    """Regenerate the paper's Section IV figures: sweep, CSV, PNG and PDF.
+
+    Parameters
+    ----------
+    out_dir : path-like
+        Directory for the files (created if missing): ``<stem>.csv``, ``.png``,
+        ``.pdf`` per figure (stems in :data:`FIGURES` and :data:`TRAJECTORY`). The
+        sweep CSVs are :meth:`ipsac.sweep.SweepResult.to_csv` tables (read them back
+        with ``SweepResult.from_csv``); ``trajectory.csv`` has columns ``scheme, kind,
+        t, x, average_rate`` with ``kind`` "breakpoint" (the piecewise-linear x(t)) or
+        "sensing" (start instant and hover position of each sensing interval).
+    only : str or iterable of str, optional
+        Figures to make, from :data:`FIGURE_KEYS` (``"2a"``, ``"2b"``, ``"2c"``,
+        ``"3"``, ``"trajectory"``); a string may list several separated by commas.
+        Default: all.
+    quick : bool
+        Coarse grids (2-3 points per curve, fewer groups, ``T = 40 s``): seconds
+        instead of minutes, for tests and smoke runs.
+    workers, dask, progress, cache_dir
+        Passed to :func:`ipsac.sweep` (``progress`` also announces each figure on
+        stderr).
+    params : SystemParams, optional
+        Base scenario; default the paper's.
+    schemes : sequence of str, optional
+        Default: all five of :data:`ipsac.schemes.SCHEMES`.
+    options : mapping, optional
+        Per-scheme solver options, ``{scheme: {option: value}}``.
+
+    Returns
+    -------
+    list of Path
+        The files written, in order.
+
+    Raises
+    ------
+    ParameterError
+        Unknown figure, scheme or option.
+    """
+    keys = _select(only)
+    base = SystemParams() if params is None else params
+    if not isinstance(base, SystemParams):
+        raise ParameterError(f"params: expected SystemParams, got {type(base).__name__}")
+    chosen = tuple(SCHEMES if schemes is None else schemes)
+    bad = [s for s in chosen if s not in SCHEMES]
+    if bad or not chosen:
+        raise ParameterError(f"schemes: unknown scheme(s) {', '.join(map(repr, bad)) or '(none)'}; "
+                             f"must be from {', '.join(SCHEMES)}")
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(f"out_dir: cannot create {str(out)!r}: {exc.strerror or exc}") from exc
+    announce = _progress_enabled(progress)
+    run = {"workers": workers, "dask": dask, "cache_dir": cache_dir, "progress": progress}
+    written: list[Path] = []
+    specs = {f.key: f for f in FIGURES}
+    for key in keys:
+        stem = specs[key].stem if key in specs else TRAJECTORY["stem"]
+        if announce:
+            print(f"ipsac figures: {stem}{' (quick)' if quick else ''}", file=sys.stderr, flush=True)
+        if key in specs:
+            written += _sweep_figure(specs[key], base, out, quick=quick, schemes=chosen,
+                                     options=options, run=run)
+        else:
+            written += _trajectory_figure(base, out, quick=quick, schemes=chosen, options=options)
+    return written
