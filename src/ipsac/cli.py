@@ -423,8 +423,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.parent and not out.parent.is_dir():
         raise ParameterError(f"--out: directory {str(out.parent)!r} does not exist")
+    cache = None if args.no_cache else (args.cache or out.with_suffix(".cache"))
     result = sweep(p, vary, schemes, options=options or None, workers=args.workers,
-                   dask=args.dask, cache_dir=args.cache, progress=_progress(args))
+                   dask=args.dask, cache_dir=cache, progress=_progress(args))
     try:
         result.to_csv(out)
     except OSError as exc:
@@ -470,8 +471,9 @@ def _cmd_figures(args: argparse.Namespace) -> int:
 
     p = _scenario(args)
     schemes = _scheme_list(args.scheme) if args.scheme else None
+    cache = None if args.no_cache else (args.cache or Path(args.out) / ".cache")
     paths = make_figures(args.out, only=args.only, quick=args.quick, workers=args.workers,
-                         dask=args.dask, progress=_progress(args), cache_dir=args.cache,
+                         dask=args.dask, progress=_progress(args), cache_dir=cache,
                          params=p, schemes=schemes)
     if not args.quiet:
         for path in paths:
@@ -509,7 +511,10 @@ def _add_run(p: argparse.ArgumentParser) -> None:
     g.add_argument("--workers", type=int, metavar="N",
                    help="local worker processes (default: all CPUs; 1 = serial)")
     g.add_argument("--dask", metavar="ADDRESS", help="run on a Dask scheduler, e.g. tcp://host:8786")
-    g.add_argument("--cache", metavar="DIR", help="keep finished tasks in DIR; a rerun resumes")
+    g.add_argument("--cache", metavar="DIR",
+                   help="keep finished tasks in DIR so that a rerun resumes (default: "
+                        "FILE.cache beside a sweep's --out, DIR/.cache inside the figures' --out)")
+    g.add_argument("--no-cache", action="store_true", help="keep no task cache")
     g.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import functools
 import hashlib
 import io
 import itertools
@@ -298,9 +299,20 @@ class _Task:
 
     def canonical(self, version: str) -> str:
         """Sorted JSON of everything that determines the result; hashed for the cache."""
-        return json.dumps({"format": _CACHE_FORMAT, "version": version,
+        return json.dumps({"format": _CACHE_FORMAT, "version": version, "code": _code_fingerprint(),
                            "params": self.params.to_dict(), "scheme": self.scheme,
                            "options": self.options}, sort_keys=True)
+
+
+@functools.lru_cache(maxsize=1)
+def _code_fingerprint() -> str:
+    """sha256 of the package's source files: a cache entry is reused only by the very
+    code that computed it, even between releases (a development checkout)."""
+    digest = hashlib.sha256()
+    for path in sorted(Path(__file__).parent.glob("*.py")):
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
 
 
 def _one_line(exc: BaseException) -> str:
