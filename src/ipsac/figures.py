@@ -43,7 +43,7 @@ from .errors import ParameterError
 from .params import SystemParams
 from .schemes import SCHEMES, solve
 
-__all__ = ["FigureSpec", "FIGURES", "TRAJECTORY", "FIGURE_KEYS", "make_figures"]
+__all__ = ["FigureSpec", "FIGURES", "TRAJECTORY", "FIGURE_KEYS", "make_figures", "Claim", "check_claims"]
 
 #: Values of a vary axis: a sequence, or a function of the base parameters giving one.
 Values = Union[Sequence[Any], Callable[[SystemParams], Sequence[Any]]]
@@ -227,7 +227,7 @@ def _warn_invalid(result: Any, stem: str) -> None:
 
 def _sweep_figure(spec: FigureSpec, params: SystemParams, out: Path, *, quick: bool,
                   schemes: Sequence[str], options: Mapping[str, Any] | None,
-                  run: Mapping[str, Any]) -> list[Path]:
+                  run: Mapping[str, Any]) -> tuple[list[Path], Any]:
     import matplotlib.pyplot as plt
 
     from .plotting import plot_sweep
@@ -243,7 +243,7 @@ def _sweep_figure(spec: FigureSpec, params: SystemParams, out: Path, *, quick: b
                     transform=spec.transform, xlabel=spec.xlabel,
                     group_format=spec.group_format, title=spec.title)
     try:
-        return [csv_path, *_save(ax.figure, out, spec.stem)]
+        return [csv_path, *_save(ax.figure, out, spec.stem)], result
     finally:
         plt.close(ax.figure)
 
@@ -339,14 +339,180 @@ def make_figures(out_dir: str | PathLike[str], only: str | Iterable[str] | None 
     announce = _progress_enabled(progress)
     run = {"workers": workers, "dask": dask, "cache_dir": cache_dir, "progress": progress}
     written: list[Path] = []
+    results: dict[str, Any] = {}
     specs = {f.key: f for f in FIGURES}
     for key in keys:
         stem = specs[key].stem if key in specs else TRAJECTORY["stem"]
         if announce:
             print(f"ipsac figures: {stem}{' (quick)' if quick else ''}", file=sys.stderr, flush=True)
         if key in specs:
-            written += _sweep_figure(specs[key], base, out, quick=quick, schemes=chosen,
-                                     options=options, run=run)
+            paths, results[key] = _sweep_figure(specs[key], base, out, quick=quick, schemes=chosen,
+                                                options=options, run=run)
+            written += paths
         else:
             written += _trajectory_figure(base, out, quick=quick, schemes=chosen, options=options)
+    claims = check_claims(results)
+    if claims:
+        path = out / "claims.md"
+        _atomic_write(path, claims_markdown(claims))
+        written.append(path)
     return written
+
+
+# ---------------------------------------------------------------------- claims
+@dataclass(frozen=True)
+class Claim:
+    """One claim of the paper's Section IV checked on the regenerated numbers."""
+
+    claim: str
+    figure: str
+    holds: bool
+    evidence: str
+
+
+def _curve(result: Any, scheme: str, x: str, **fixed: Any) -> tuple[np.ndarray, np.ndarray]:
+    rows = [r for r in result.rows if r["scheme"] == scheme and r["status"] == "ok"
+            and all(r[k] == v for k, v in fixed.items())]
+    rows.sort(key=lambda r: r[x])
+    return (np.array([r[x] for r in rows], dtype=float),
+            np.array([r["average_rate"] for r in rows], dtype=float))
+
+
+def _values(result: Any, name: str) -> list[Any]:
+    return sorted({r[name] for r in result.rows})
+
+
+def check_claims(results: Mapping[str, Any]) -> list[Claim]:
+    """Check the paper's Section IV claims (listed in MODEL.md) on sweep results.
+
+    Parameters
+    ----------
+    results : mapping
+        Figure key (``"2a"``, ``"2b"``, ``"2c"``, ``"3"``) to its
+        :class:`ipsac.sweep.SweepResult`; claims whose figure is missing are skipped.
+
+    Returns
+    -------
+    list of Claim
+        Each with the numbers that decide it.
+    """
+    claims: list[Claim] = []
+    sweeps = [r for k, r in results.items() if k in ("2a", "2b", "2c", "3")]
+    if sweeps:
+        gaps, opt_gaps = [], []
+        for res in sweeps:
+            by_point: dict[Any, dict[str, float]] = {}
+            for r in res.rows:
+                if r["status"] == "ok":
+                    point = tuple(r[f] for f in SystemParams.field_names())
+                    by_point.setdefault(point, {})[r["scheme"]] = r["average_rate"]
+            for rates in by_point.values():
+                if "proposed" in rates and "upper-bound" in rates:
+                    gaps.append((rates["upper-bound"] - rates["proposed"]) / rates["upper-bound"])
+                if "proposed" in rates and "optimal" in rates:
+                    opt_gaps.append((rates["optimal"] - rates["proposed"]) / rates["optimal"])
+        if gaps:
+            g = np.array(gaps)
+            extra = (f"; below the certified optimum by at most {100 * max(opt_gaps):.3f}% "
+                     f"(median {100 * float(np.median(opt_gaps)):.4f}%)" if opt_gaps else "")
+            claims.append(Claim(
+                "Proposed is close to the upper bound", ", ".join(sorted(results)),
+                bool(np.max(g) < 0.05),
+                f"over {g.size} points, (UB - Proposed)/UB is at most {100 * np.max(g):.2f}% "
+                f"(median {100 * float(np.median(g)):.2f}%){extra}"))
+    fig = results.get("2a")
+    if fig is not None:
+        gammas = _values(fig, "gain_threshold")
+        grows, parts = True, []
+        for gm in gammas:
+            tf, p = _curve(fig, "proposed", "frame_length", gain_threshold=gm)
+            _, b = _curve(fig, "precoder-only", "frame_length", gain_threshold=gm)
+            if tf.size >= 2 and b.size == tf.size:
+                gain = p - b
+                grows &= bool(np.all(np.diff(gain) >= -1e-9))
+                parts.append(f"Γ̃={gm:g}: {gain[-1]:.3f} at 1/T_f={1 / tf[-1]:g} Hz vs "
+                             f"{gain[0]:.3f} at {1 / tf[0]:g} Hz")
+        if parts:
+            claims.append(Claim("Gain of Proposed over Optimal precoder only grows as the sensing "
+                                "frequency falls", "2a", grows,
+                                "gain [bit/s/Hz] " + "; ".join(parts)))
+        beats, parts = True, []
+        for gm in gammas:
+            tf, p = _curve(fig, "proposed", "frame_length", gain_threshold=gm)
+            _, td = _curve(fig, "time-division", "frame_length", gain_threshold=gm)
+            if tf.size >= 2 and td.size == tf.size:
+                beats &= bool(p[0] > td[0])  # at the highest sensing frequency
+                parts.append(f"Γ̃={gm:g}: +{p[0] - td[0]:.3f} at {1 / tf[0]:g} Hz "
+                             f"({100 * (p[0] - td[0]) / td[0]:.0f}%), +{p[-1] - td[-1]:.3f} at "
+                             f"{1 / tf[-1]:g} Hz")
+        if parts:
+            claims.append(Claim("Proposed beats Time division at high sensing frequency", "2a",
+                                beats, "Proposed - Time division [bit/s/Hz] " + "; ".join(parts)))
+        if len(gammas) >= 2:
+            tf, lo = _curve(fig, "proposed", "frame_length", gain_threshold=gammas[0])
+            _, hi = _curve(fig, "proposed", "frame_length", gain_threshold=gammas[-1])
+            if tf.size >= 2 and hi.size == tf.size:
+                drop = lo - hi
+                claims.append(Claim(
+                    "Higher Γ̃ hurts more at high sensing frequency", "2a", bool(drop[0] > drop[-1]),
+                    f"Proposed loses {drop[0]:.3f} bit/s/Hz from Γ̃={gammas[0]:g} to {gammas[-1]:g} "
+                    f"at 1/T_f={1 / tf[0]:g} Hz, {drop[-1]:.3f} at {1 / tf[-1]:g} Hz"))
+    fig = results.get("2b")
+    if fig is not None:
+        tfs = _values(fig, "frame_length")
+        drops = []
+        for tf in tfs:
+            g, p = _curve(fig, "proposed", "gain_threshold", frame_length=tf)
+            if g.size >= 2:
+                drops.append((tf, p[0] - p[-1], g[0], g[-1]))
+        if len(drops) >= 2:
+            ordered = all(a[1] >= b[1] for a, b in zip(drops, drops[1:]))
+            claims.append(Claim(
+                "As Γ̃ grows, the rate at higher sensing frequency degrades faster", "2b", ordered,
+                "Proposed loses " + "; ".join(f"{d:.3f} bit/s/Hz at 1/T_f={1 / tf:g} Hz"
+                                              for tf, d, _, _ in drops)
+                + f" from Γ̃={drops[0][2]:g} to {drops[0][3]:g}"))
+    fig = results.get("3")
+    if fig is not None:
+        grows, parts = True, []
+        for gm in _values(fig, "gain_threshold"):
+            v, p = _curve(fig, "proposed", "max_speed", gain_threshold=gm)
+            _, b = _curve(fig, "precoder-only", "max_speed", gain_threshold=gm)
+            if v.size >= 2 and b.size == v.size:
+                gain = p - b
+                grows &= bool(np.all(np.diff(gain) >= -1e-9))
+                parts.append(f"Γ̃={gm:g}: {gain[0]:.3f} at {v[0]:g} m/s to {gain[-1]:.3f} at {v[-1]:g} m/s")
+        if parts:
+            claims.append(Claim("Gain of Proposed over Optimal precoder only grows with V_max", "3",
+                                grows, "gain [bit/s/Hz] " + "; ".join(parts)))
+    fig = results.get("2c")
+    if fig is not None and len(_values(fig, "gain_threshold")) >= 2:
+        curves = [_curve(fig, "proposed", "target_distance", gain_threshold=g)
+                  for g in _values(fig, "gain_threshold")]
+        d = curves[0][0]
+        if all(c[0].size == d.size for c in curves) and d.size:
+            rates = np.array([c[1] for c in curves])
+            spread = (rates.max(axis=0) - rates.min(axis=0)) / rates.mean(axis=0)
+            near = d <= 100
+            far = int(np.argmax(spread))
+            if np.any(near):
+                claims.append(Claim(
+                    "For D below about 100 m the rates under different Γ̃ almost coincide", "2c",
+                    bool(np.max(spread[near]) < 0.01 and np.max(spread[near]) < 0.2 * spread[far]),
+                    f"spread of Proposed across Γ̃ is at most {100 * np.max(spread[near]):.2f}% for "
+                    f"D <= 100 m, against {100 * spread[far]:.1f}% at D = {d[far]:g} m"))
+    return claims
+
+
+def claims_markdown(claims: Sequence[Claim]) -> str:
+    """The claims as a Markdown table."""
+    lines = ["| claim | figure | holds | evidence |", "|---|---|---|---|"]
+    lines += [f"| {c.claim} | {c.figure} | {'yes' if c.holds else '**no**'} | {c.evidence} |"
+              for c in claims]
+    return "\n".join(lines) + "\n"
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text, encoding="utf-8")
+    tmp.replace(path)

@@ -315,6 +315,12 @@ def _code_fingerprint() -> str:
     return digest.hexdigest()[:16]
 
 
+def _cost(task: _Task) -> float:
+    """Rough relative cost of a task: the optimal scheme's DP and refinement grow with
+    the number of frames; every other scheme is nearly free."""
+    return float(task.params.frames) * (100.0 if task.scheme == "optimal" else 1.0)
+
+
 def _one_line(exc: BaseException) -> str:
     lines = str(exc).strip().splitlines()
     return lines[0] if lines else type(exc).__name__
@@ -674,6 +680,8 @@ def sweep(params: SystemParams | Mapping[str, Any] | None = None,
                 records[key] = record
 
     pending = [(key, task) for key, (task, _) in tasks.items() if key not in records]
+    # Longest first, so that parallel workers finish together (rows keep their order).
+    pending.sort(key=lambda item: _cost(item[1]), reverse=True)
     if dask is not None and pending:
         results = _run_dask(pending, dask)
     elif dask is not None or workers == 1 or len(pending) <= 1:
