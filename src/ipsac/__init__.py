@@ -25,6 +25,7 @@ from .model import (
 )
 from .params import SystemParams
 from .schemes import SCHEMES, solve
+from .sdr import SdrResult, sdr_precoder
 from .solution import SensingInterval, Solution
 from .sweep import SweepResult, sweep
 from .validate import Check, ValidationReport, validate
@@ -53,6 +54,8 @@ __all__ = [
     "beam_pattern_gain",
     "optimal_precoder",
     "mrt_precoder",
+    "sdr_precoder",
+    "SdrResult",
     "SCHEMES",
     "solve",
     "Solution",

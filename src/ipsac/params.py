@@ -216,7 +216,12 @@ class SystemParams:
         """
         if self.gain_threshold == 0:
             return math.inf
-        r2 = self.antennas * self.max_power / self.gain_threshold - self.altitude**2
+        budget = self.antennas * self.max_power / self.gain_threshold
+        r2 = budget - self.altitude**2
+        # At Γ̃ = M P_max / H^2 exactly, r^2 may round to -1e-13: that is the single
+        # feasible position D (the same 1e-12 tolerance as model.sensing_feasible).
+        if -1e-12 * budget <= r2 < 0:
+            r2 = 0.0
         return math.sqrt(r2) if r2 >= 0 else math.nan
 
     @property
@@ -269,6 +274,10 @@ class SystemParams:
         except tomllib.TOMLDecodeError as exc:
             raise ParameterError(f"config: {str(path)!r} is not valid TOML: {exc}") from exc
         if "params" in data and isinstance(data["params"], Mapping):
+            extra = sorted(k for k in data if k != "params")
+            if extra:
+                raise ParameterError(f"config: {str(path)!r} has a [params] table and top-level "
+                                     f"keys {', '.join(extra)}; put every field in one place")
             data = data["params"]
         return cls.from_dict(data)
 
