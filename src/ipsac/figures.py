@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import csv
 import json
+from contextlib import nullcontext
 import sys
 import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -341,6 +342,23 @@ def make_figures(out_dir: str | PathLike[str], only: str | Iterable[str] | None 
     written: list[Path] = []
     results: dict[str, Any] = {}
     specs = {f.key: f for f in FIGURES}
+    from .sweep import worker_pool
+
+    # One pool of worker processes for all figures (each start costs about a second).
+    sweeps = sum(k in specs for k in keys)
+    pool = worker_pool(workers) if dask is None and workers != 1 and sweeps > 1 else nullcontext()
+    with pool:
+        written += _make(keys, specs, base, out, quick, chosen, options, run, announce, results)
+    claims = check_claims(results)
+    if claims:
+        path = out / "claims.md"
+        _atomic_write(path, claims_markdown(claims))
+        written.append(path)
+    return written
+
+
+def _make(keys, specs, base, out, quick, chosen, options, run, announce, results) -> list[Path]:
+    written: list[Path] = []
     for key in keys:
         stem = specs[key].stem if key in specs else TRAJECTORY["stem"]
         if announce:
@@ -351,11 +369,6 @@ def make_figures(out_dir: str | PathLike[str], only: str | Iterable[str] | None 
             written += paths
         else:
             written += _trajectory_figure(base, out, quick=quick, schemes=chosen, options=options)
-    claims = check_claims(results)
-    if claims:
-        path = out / "claims.md"
-        _atomic_write(path, claims_markdown(claims))
-        written.append(path)
     return written
 
 

@@ -40,7 +40,7 @@ from .solution import SensingInterval, Solution
 __all__ = ["Lattice", "lattice_for", "optimal", "dp_solve", "DPResult"]
 
 _NEG = -np.inf
-_MIN_STEPS = 10  # default lattices have at least this many steps per frame
+_MIN_STEPS = 5  # default lattices have at least this many steps per frame
 
 
 @dataclass(frozen=True)
@@ -83,10 +83,11 @@ def lattice_for(params: SystemParams, time_step: float | None = None, *,
     ----------
     time_step : float, optional
         Target ``dt`` [s]; the actual ``dt = T_f / n`` with ``n = round(T_f / time_step)``.
-        Default: ``tau0`` divided (or multiplied) by the integer that brings the
-        position spacing ``V_max dt`` nearest to 1/250 of the span of useful
-        positions, so that the lattice has about 250 cells whatever ``V_max``, and
-        at least 10 steps per frame.
+        Default: ``tau0`` divided by the largest integer (or multiplied by the
+        integer) that keeps the position spacing ``V_max dt`` near or above 1/250 of
+        the span of useful positions, so that the lattice has at most about 250
+        cells whatever ``V_max``, and at least 5 steps per frame. The refinement
+        that follows makes the result insensitive to this choice.
     """
     tf, tau0, v = params.frame_length, params.sensing_time, params.max_speed
     lo_s, hi_s = params.sensing_interval
@@ -107,7 +108,7 @@ def lattice_for(params: SystemParams, time_step: float | None = None, *,
     if time_step is None:
         target_dx = max(span_hi - span_lo, params.altitude) / 250.0
         q = v * tau0 / target_dx
-        time_step = tau0 / max(1, round(q)) if q >= 1 else tau0 * max(1, round(1 / q))
+        time_step = tau0 / math.floor(q) if q >= 1 else tau0 * max(1, round(1 / q))
     if not (isinstance(time_step, (int, float)) and math.isfinite(time_step) and time_step > 0):
         raise ParameterError(f"time_step: got {time_step!r}; must be a positive number of seconds")
     n = max(1, int(round(tf / time_step)))

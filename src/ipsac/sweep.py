@@ -45,7 +45,7 @@ from .progress import progress_bar
 from .schemes import SCHEMES, solve
 from .validate import validate
 
-__all__ = ["RESULT_COLUMNS", "SweepResult", "sweep"]
+__all__ = ["RESULT_COLUMNS", "SweepResult", "sweep", "worker_pool"]
 
 #: Columns that follow the :class:`~ipsac.SystemParams` fields in every row.
 RESULT_COLUMNS = ("scheme", "average_rate", "valid", "seconds", "status")
@@ -368,11 +368,47 @@ def _run_serial(pending: Pending) -> Iterator[tuple[str, dict[str, Any]]]:
         yield key, _run_task(task)
 
 
-def _run_processes(pending: Pending, workers: int) -> Iterator[tuple[str, dict[str, Any]]]:
+def _new_pool(workers: int) -> ProcessPoolExecutor:
     # "spawn": fresh interpreters, safe whatever threads the parent runs (the progress
     # bar's refresh thread, a Dask client, BLAS pools) and the same on every OS.
-    executor = ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint,
-                                   mp_context=multiprocessing.get_context("spawn"))
+    return ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint,
+                               mp_context=multiprocessing.get_context("spawn"))
+
+
+# The pool of an enclosing `worker_pool` block, reused by every sweep inside it.
+_shared_pool: list[ProcessPoolExecutor] = []
+
+
+@contextlib.contextmanager
+def worker_pool(workers: int | None = None) -> Iterator[None]:
+    """Let every local-process sweep inside the block share one pool of workers.
+
+    Starting worker processes costs about a second (a fresh interpreter importing
+    numpy and scipy); a sequence of sweeps, such as :func:`ipsac.figures.make_figures`,
+    pays it once. Sweeps with ``workers=1`` or ``dask`` are unaffected.
+
+    Examples
+    --------
+    >>> with worker_pool(2):  # doctest: +SKIP
+    ...     a = sweep(p, {"frame_length": [1.0, 5.0]})
+    ...     b = sweep(p, {"max_speed": [10.0, 30.0]})
+    """
+    n = _check_workers(workers, None)
+    pool = _new_pool(n)
+    _shared_pool.append(pool)
+    try:
+        yield
+    except BaseException:
+        _terminate(pool)
+        raise
+    finally:
+        _shared_pool.remove(pool)
+    pool.shutdown(wait=True)
+
+
+def _run_processes(pending: Pending, workers: int) -> Iterator[tuple[str, dict[str, Any]]]:
+    shared = bool(_shared_pool)
+    executor = _shared_pool[-1] if shared else _new_pool(workers)
     try:
         futures = {executor.submit(_run_task, task): key for key, task in pending}
         for future in as_completed(futures):
@@ -380,7 +416,8 @@ def _run_processes(pending: Pending, workers: int) -> Iterator[tuple[str, dict[s
     except BaseException:  # error, Ctrl-C or the consumer stopping: their results are moot
         _terminate(executor)
         raise
-    executor.shutdown(wait=True)
+    if not shared:
+        executor.shutdown(wait=True)
 
 
 def _terminate(executor: ProcessPoolExecutor) -> None:
