@@ -14,7 +14,7 @@ import ipsac
 from ipsac import InfeasibleError, ParameterError, SystemParams
 from ipsac.progress import progress_bar
 from ipsac.schemes import solve
-from ipsac.sweep import RESULT_COLUMNS, SweepResult, sweep
+from ipsac.sweep import RESULT_COLUMNS, SweepResult, sweep, worker_pool
 
 # The module itself (``ipsac.sweep`` may be the function once the package exports it).
 sweep_module = importlib.import_module("ipsac.sweep")
@@ -121,6 +121,13 @@ def test_infeasible_point_is_a_row_not_an_abort():
 def test_process_pool_equals_serial(serial):
     pooled = sweep(BASE, GRID, SCHEMES, workers=2, progress=False)
     assert _without_seconds(pooled) == _without_seconds(serial)
+
+
+def test_shared_worker_pool_equals_serial(serial):
+    with worker_pool(2):
+        first = sweep(BASE, GRID, SCHEMES, workers=2, progress=False)
+        second = sweep(BASE, GRID, SCHEMES, workers=2, progress=False)
+    assert _without_seconds(first) == _without_seconds(serial) == _without_seconds(second)
 
 
 def test_dask_cluster_equals_serial(serial):
