@@ -54,9 +54,10 @@ def test_dp_equals_brute_force_on_a_tiny_lattice():
 
 @pytest.mark.parametrize("changes", [{}, {"start": 300.3, "end": 351.7}, {"duration": 5.0},
                                      {"duration": 10.0, "start": 330.3, "end": 401.0}])
-def test_lattice_trajectory_is_feasible_and_achieves_the_dp_value(changes):
+@pytest.mark.parametrize("free", [False, True])
+def test_lattice_trajectory_is_feasible_and_achieves_the_dp_value(changes, free):
     p = P.replace(**changes)
-    sol = ipsac.solve(p, "optimal", refine=False)
+    sol = ipsac.solve(p, "optimal", refine=False, free_endpoints=free)
     report = ipsac.validate(sol)
     assert report.ok, str(report)
     assert_allclose(sol.throughput, sol.info["lattice_rate"] * p.duration, rtol=1e-12)

@@ -296,64 +296,75 @@ def dp_solve(params: SystemParams, time_step: float | None = None, *,
 
 def _trace(params: SystemParams, lat: Lattice, rw: _Rewards, bounds: NDArray[np.intp],
            free_endpoints: bool, W: NDArray[np.float64]):
-    """Recover the lattice path of every frame, given the cells at frame boundaries."""
+    """Recover the lattice path of every frame, given the cells at frame boundaries.
+
+    The frames are re-run with their decisions recorded, one batch row per distinct
+    start, and backtracked together: a loop over the ``n`` steps of a frame,
+    vectorized over frames.
+    """
     L, n, k, dt = params.frames, lat.steps, lat.sense_steps, lat.dt
     pos = lat.positions
-    # Each frame: an entry (init values, first step) and an exit (cell, or off-lattice).
-    entries: list[tuple[NDArray[np.float64], int]] = []
     if free_endpoints:
         first_cell = int(np.argmax(W[:, bounds[0]])) if L > 1 else int(np.argmax(np.max(W, axis=1)))
-        start_x = pos[first_cell]
+        start_x = float(pos[first_cell])
+        last_cell = int(np.argmax(W[bounds[-1]])) if L > 1 else int(np.argmax(W[first_cell]))
+        end_cell, term = last_cell, None
     else:
         start_x = params.x_start
+        end_cell, term = _exit(params, lat, params.x_end)
+        term = None if end_cell is not None else term
     init0, first0 = _entry(params, lat, start_x)
-    entries.append((init0, first0))
-    for l in range(1, L):
-        init = np.full(lat.size, _NEG)
-        init[bounds[l - 1]] = 0.0
-        entries.append((init, 0))
-    if free_endpoints:
-        last_cell = int(np.argmax(W[bounds[-1]])) if L > 1 else int(np.argmax(W[first_cell]))
-        exits: list[tuple[int | None, NDArray[np.float64]]] = [(int(b), np.empty(0)) for b in bounds]
-        exits.append((last_cell, np.empty(0)))
-    else:
-        exits = [(int(b), np.empty(0)) for b in bounds] + [_exit(params, lat, params.x_end)]
-
+    end_cells = np.append(bounds, end_cell if end_cell is not None else -1).astype(np.intp)
     grid_x = np.empty((L, n + 1))
     s_t = np.empty(L)
     s_x = np.empty(L)
-    # Group frames by entry so that each distinct start is run once.
-    keys = [(int(np.argmax(e[0])) if e[1] == 0 else -1, e[1]) for e in entries]
-    for key in dict.fromkeys(keys):
-        members = [l for l in range(L) if keys[l] == key]
-        init, first = entries[members[0]]
-        run = _run_frame(lat, rw, init[None], first, record=True)
-        for l in members:  # backtrack one frame: a loop over its n steps
-            cell, term = exits[l]
-            j = n
-            if cell is None:
-                cell = int(np.argmax(run.before_last[0] + term))
-                grid_x[l, n] = params.x_end
-                j = n - 1
-            state = 1
-            while j > first:
-                grid_x[l, j] = pos[cell]
-                if state == 1:
-                    c = run.choice_b[j, 0, cell]
-                    if c == 3:
-                        s_t[l] = l * params.frame_length + (j - k) * dt
-                        s_x[l] = pos[cell]
-                        grid_x[l, j - k:j + 1] = pos[cell]
-                        j -= k
-                        state = 0
-                        continue
-                else:
-                    c = run.choice_a[j, 0, cell]
-                cell = cell - 1 if c == 1 else cell + 1 if c == 2 else cell
-                j -= 1
-            grid_x[l, j] = pos[cell] if first == 0 or j > 0 else start_x
-            if first == 1:
-                grid_x[l, 0] = start_x
+    # Batches of frames that start at a lattice step `first`: frame 1 alone if it
+    # enters off the lattice, the others grouped by start cell.
+    starts = np.concatenate([[int(np.argmax(init0))], bounds]).astype(np.intp)
+    batches = []
+    if first0 == 1:
+        batches.append((np.array([0]), init0[None], 1))
+        on = np.arange(1, L)
+    else:
+        on = np.arange(L)
+    if on.size:
+        cells, row = np.unique(starts[on], return_inverse=True)
+        init = np.full((cells.size, lat.size), _NEG)
+        init[np.arange(cells.size), cells] = 0.0
+        batches.append((on, init, 0, row))
+    for batch in batches:
+        frames, init, first = batch[0], batch[1], batch[2]
+        row = batch[3] if len(batch) > 3 else np.zeros(frames.size, dtype=np.intp)
+        run = _run_frame(lat, rw, init, first, record=True)
+        cell = end_cells[frames].copy()
+        j_cur = np.full(frames.size, n)
+        open_end = cell < 0  # the last frame ending off the lattice, at x_F
+        if np.any(open_end):
+            r = row[open_end]
+            cell[open_end] = np.argmax(run.before_last[r] + term[None], axis=1)
+            grid_x[frames[open_end], n] = params.x_end
+            j_cur[open_end] = n - 1
+        sensed = np.ones(frames.size, dtype=bool)
+        for j in range(n, first, -1):  # loop over the steps of a frame; frames vectorized
+            act = j_cur == j
+            if not np.any(act):
+                continue
+            grid_x[frames[act], j] = pos[cell[act]]
+            c = np.where(sensed, run.choice_b[j, row, cell], run.choice_a[j, row, cell])
+            sense = act & sensed & (c == 3)
+            if np.any(sense):
+                f = frames[sense]
+                s_t[f] = f * params.frame_length + (j - k) * dt
+                s_x[f] = pos[cell[sense]]
+                grid_x[f[:, None], (j - k + np.arange(k + 1))[None, :]] = pos[cell[sense]][:, None]
+                j_cur[sense] = j - k
+                sensed[sense] = False
+            move = act & ~sense
+            cell = np.where(move & (c == 1), cell - 1, np.where(move & (c == 2), cell + 1, cell))
+            j_cur[move] = j - 1
+        grid_x[frames, first] = pos[cell]
+        if first == 1:
+            grid_x[frames, 0] = start_x
     times = (np.arange(L)[:, None] * params.frame_length + np.arange(n + 1)[None] * dt)
     times[:, -1] = (np.arange(L) + 1) * params.frame_length
     t = np.concatenate([times[:, :-1].ravel(), [params.duration]])
