@@ -5,7 +5,6 @@ upper bound by quadrature of the signal model, a brute-force grid over sensing
 locations, and the validator (steering vectors + quadrature) for every rate.
 """
 
-import math
 
 import numpy as np
 import pytest

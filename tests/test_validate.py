@@ -7,7 +7,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 import ipsac
-from ipsac.solution import SensingInterval, Solution
+from ipsac.solution import Solution
 
 P = ipsac.SystemParams(duration=50.0)
 

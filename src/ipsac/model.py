@@ -31,6 +31,7 @@ __all__ = [
     "sensing_snr",
     "sensing_rate",
     "beam_pattern_gain",
+    "require_sensing_feasible",
     "optimal_precoder",
     "mrt_precoder",
 ]
@@ -202,6 +203,25 @@ def mrt_precoder(params: SystemParams, x: ArrayLike, point: ArrayLike) -> NDArra
     return math.sqrt(params.max_power / params.antennas) * a
 
 
+def require_sensing_feasible(params: SystemParams, x: ArrayLike) -> None:
+    """Raise :class:`InfeasibleError` naming the feasible interval if sensing is
+    infeasible at any of the positions ``x``."""
+    x = np.asarray(x, dtype=float)
+    bad = ~sensing_feasible(params, x)
+    if not np.any(bad):
+        return
+    lo, hi = params.sensing_interval
+    where = x[bad].ravel()
+    region = ("no position (gain_threshold exceeds M*P_max/H^2 = "
+              f"{params.max_gain_threshold:.6g})" if math.isnan(lo)
+              else f"positions in [{lo:.6g}, {hi:.6g}] m")
+    raise InfeasibleError(
+        f"sensing is infeasible at x = {where[0]:.6g} m"
+        + (f" (and {where.size - 1} more)" if where.size > 1 else "")
+        + f"; the beam pattern gain constraint can be met at {region}"
+    )
+
+
 def optimal_precoder(params: SystemParams, x: ArrayLike) -> NDArray[np.complex128]:
     """Closed-form optimal precoder of (P2) at positions ``x``.
 
@@ -231,19 +251,8 @@ def optimal_precoder(params: SystemParams, x: ArrayLike) -> NDArray[np.complex12
         feasible interval of positions.
     """
     x = np.asarray(x, dtype=float)
+    require_sensing_feasible(params, x)
     u = _power_fraction(params, x)
-    bad = ~(u <= 1.0 + _FEASIBLE_RTOL)
-    if np.any(bad):
-        lo, hi = params.sensing_interval
-        where = np.asarray(x)[bad].ravel()
-        region = ("no position (gain_threshold exceeds M*P_max/H^2 = "
-                  f"{params.max_gain_threshold:.6g})" if math.isnan(lo)
-                  else f"positions in [{lo:.6g}, {hi:.6g}] m")
-        raise InfeasibleError(
-            f"sensing is infeasible at x = {where[0]:.6g} m"
-            + (f" (and {where.size - 1} more)" if where.size > 1 else "")
-            + f"; the beam pattern gain constraint can be met at {region}"
-        )
     u = np.minimum(u, 1.0)
     m = params.antennas
     e_c = steering_vector(params, x, 0.0) / math.sqrt(m)

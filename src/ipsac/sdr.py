@@ -77,8 +77,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import InfeasibleError, ParameterError, SolverError
-from .model import sensing_feasible, steering_vector
+from .errors import ParameterError, SolverError
+from .model import _power_fraction, require_sensing_feasible, steering_vector
 from .params import SystemParams
 
 __all__ = ["SdrResult", "sdr_precoder", "reduce_rank", "SOLVERS", "RANK_RTOL", "BOUNDARY_RTOL"]
@@ -172,28 +172,6 @@ def _solver_name(solver: str | None) -> str:
             f"solver: got {solver!r}; must be one of {', '.join(SOLVERS)} (case-insensitive) or None"
         )
     return solver.upper()
-
-
-def _power_fraction(params: SystemParams, x: NDArray[np.float64]) -> NDArray[np.float64]:
-    d2 = (params.target_distance - x) ** 2 + params.altitude**2
-    return params.gain_threshold * d2 / (params.antennas * params.max_power)
-
-
-def _check_feasible(params: SystemParams, x: NDArray[np.float64]) -> None:
-    """Raise :class:`InfeasibleError` (message as in ``model.optimal_precoder``)."""
-    bad = ~sensing_feasible(params, x)
-    if not np.any(bad):
-        return
-    lo, hi = params.sensing_interval
-    where = x[bad].ravel()
-    region = ("no position (gain_threshold exceeds M*P_max/H^2 = "
-              f"{params.max_gain_threshold:.6g})" if math.isnan(lo)
-              else f"positions in [{lo:.6g}, {hi:.6g}] m")
-    raise InfeasibleError(
-        f"sensing is infeasible at x = {where[0]:.6g} m"
-        + (f" (and {where.size - 1} more)" if where.size > 1 else "")
-        + f"; the beam pattern gain constraint can be met at {region}"
-    )
 
 
 def reduce_rank(
@@ -396,7 +374,7 @@ def sdr_precoder(params: SystemParams, x: ArrayLike, solver: str | None = None) 
     """
     name = _solver_name(solver)
     xa = np.asarray(x, dtype=float)
-    _check_feasible(params, xa)
+    require_sensing_feasible(params, xa)
     u_s = np.minimum(_power_fraction(params, xa), 1.0)
 
     m = params.antennas
