@@ -433,8 +433,9 @@ def refine_plan(params: SystemParams, xs: NDArray[np.float64], ts: NDArray[np.fl
 
     Each round offers every sensing point the 9 joint moves ``(x + i h, t + j h / V)``,
     ``i, j in {-1, 0, 1}`` (projected onto its frame and the sensing-feasible
-    interval), and picks the best combination over all frames at once by a Viterbi
-    pass (flights between points are the optimal ones). The step ``h`` starts at
+    interval) and the jumps to its frame's start and end (Lemma 4), and picks the
+    best combination over all frames at once by a Viterbi pass (flights between
+    points are the optimal ones). The step ``h`` starts at
     ``step``, grows after a success and halves after a failure, until it is below
     ``tol`` times the span of the scenario. Moves along ``x +- V t`` keep points on
     the max-speed lines that bind them, and joint moves keep back-to-back hovers
@@ -464,6 +465,11 @@ def refine_plan(params: SystemParams, xs: NDArray[np.float64], ts: NDArray[np.fl
         rounds += 1
         cx = np.clip(xs[:, None] + h * di, lo_s, hi_s)
         ct = np.clip(ts[:, None] + (h / v) * dj, t_min[:, None], t_max[:, None])
+        # Lemma 4's instants as two more candidates: sensing at the frame's start or
+        # end, where it stands. The joint choice can then flip which frames of a
+        # back-to-back pair sense first, which no small move reaches.
+        cx = np.concatenate([cx, xs[:, None], xs[:, None]], axis=1)
+        ct = np.concatenate([ct, t_min[:, None], t_max[:, None]], axis=1)
         node, edge, first, last = _plan_terms(params, cx, ct, start, end)
         new, choice = _viterbi(node, edge, first, last)
         if new > value * (1 + 1e-15) and np.isfinite(new):
