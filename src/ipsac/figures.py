@@ -212,7 +212,9 @@ def _save(fig: Any, out: Path, stem: str) -> list[Path]:
     with style():
         for suffix in (".png", ".pdf"):
             path = out / f"{stem}{suffix}"
-            fig.savefig(path)
+            # No creation date in the PDF, so that regenerated files only differ
+            # where the figure does.
+            fig.savefig(path, metadata={"CreationDate": None} if suffix == ".pdf" else None)
             paths.append(path)
     return paths
 
