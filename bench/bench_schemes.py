@@ -59,7 +59,7 @@ def main(argv=None):
     prof.disable()
     stats = pstats.Stats(prof)
     total = sum(v[3] for k, v in stats.stats.items() if k[2] == "optimal")  # cumulative of optimal()
-    for name in ("_viterbi", "dp_solve", "_trace", "_run_frame"):
+    for name in ("viterbi", "dp_solve", "_trace", "_run_frame"):
         cum = sum(v[3] for k, v in stats.stats.items() if k[2] == name)
         out["loops"][name] = {"seconds": cum, "share": cum / total if total else float("nan")}
     if args.json:

@@ -32,9 +32,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import InfeasibleError, ParameterError
-from .flight import connection_throughput, segment_throughput
+from .flight import segment_throughput
 from .model import communication_rate, optimal_precoder, sensing_feasible, sensing_rate, sensing_snr
 from .params import SystemParams
+from .schemes import (plan_solution, plan_terms, plan_throughput, proposed_plan,
+                      sensing_windows, viterbi)
 from .solution import SensingInterval, Solution
 
 __all__ = ["Lattice", "lattice_for", "optimal", "dp_solve", "DPResult"]
@@ -383,49 +385,6 @@ def _lattice_solution(params: SystemParams, dp: DPResult, free_endpoints: bool,
                           free_endpoints=free_endpoints, info=info)
 
 
-def _plan_terms(params: SystemParams, xs: NDArray[np.float64], ts: NDArray[np.float64],
-                start: float, end: float) -> tuple[NDArray[np.float64], NDArray[np.float64],
-                                                   NDArray[np.float64], NDArray[np.float64]]:
-    """Node values ``tau0 R_s(x_l)``, and inner, first and last flight values of plans.
-
-    ``xs``, ``ts`` have shape (L, C) (C candidate points per frame). Returns node (L, C),
-    edge (L-1, C, C) (-inf where the flight is too fast), first (C,), last (C,).
-    """
-    tau0, v, T = params.sensing_time, params.max_speed, params.duration
-    node = params.sensing_time * sensing_rate(params, xs)
-    gap = ts[1:, None, :] - ts[:-1, :, None] - tau0
-    # Back-to-back hovers (t_{l+1} = t_l + tau0) leave a gap of a few ulps either way.
-    gap = np.where(np.abs(gap) <= 1e-12 * params.frame_length, 0.0, gap)
-    dist = np.abs(xs[1:, None, :] - xs[:-1, :, None])
-    edge = connection_throughput(params, xs[:-1, :, None], xs[1:, None, :], np.maximum(gap, 0.0))
-    # Rounding of points placed exactly on a max-speed line, or computed by two routes.
-    slack, tol = 1 + 1e-12, 1e-12 * max(1.0, abs(params.target_distance), abs(start), abs(end))
-    edge = np.where((gap >= 0) & (dist <= v * gap * slack + tol), edge, _NEG)
-    first = connection_throughput(params, start, xs[0], ts[0])
-    first = np.where(np.abs(xs[0] - start) <= v * ts[0] * slack + tol, first, _NEG)
-    g_last = T - ts[-1] - tau0
-    last = connection_throughput(params, xs[-1], end, np.maximum(g_last, 0.0))
-    last = np.where((g_last >= -tol) & (np.abs(end - xs[-1]) <= v * np.maximum(g_last, 0.0) * slack + tol), last, _NEG)
-    return node, edge, first, last
-
-
-def _viterbi(node, edge, first, last) -> tuple[float, NDArray[np.intp]]:
-    L, C = node.shape
-    score = first + node[0]
-    back = np.zeros((L, C), dtype=np.intp)
-    cols = np.arange(C)
-    for l in range(1, L):  # loop over frames on C x C arrays; the J evaluations are batched
-        tot = score[:, None] + edge[l - 1]
-        back[l] = np.argmax(tot, axis=0)
-        score = tot[back[l], cols] + node[l]
-    total = score + last
-    choice = np.empty(L, dtype=np.intp)
-    choice[-1] = int(np.argmax(total))
-    for l in range(L - 1, 0, -1):
-        choice[l - 1] = back[l, choice[l]]
-    return float(total[choice[-1]]), choice
-
-
 def refine_plan(params: SystemParams, xs: NDArray[np.float64], ts: NDArray[np.float64],
                 start: float, end: float, *, step: float, tol: float = 1e-8,
                 max_rounds: int = 400) -> tuple[NDArray[np.float64], NDArray[np.float64], float, int]:
@@ -454,8 +413,8 @@ def refine_plan(params: SystemParams, xs: NDArray[np.float64], ts: NDArray[np.fl
     t_max = (l + 1) * tf - tau0
     di = np.array([-1, -1, -1, 0, 0, 0, 1, 1, 1], dtype=float)
     dj = np.array([-1, 0, 1, -1, 0, 1, -1, 0, 1], dtype=float)
-    node, edge, first, last = _plan_terms(params, xs[:, None], ts[:, None], start, end)
-    value, _ = _viterbi(node, edge, first, last)
+    node, edge, first, last = plan_terms(params, xs[:, None], ts[:, None], start, end)
+    value, _ = viterbi(node, edge, first, last)
     if not np.isfinite(value):
         raise ValueError("refine_plan: the initial plan is not feasible")
     h = step
@@ -470,8 +429,8 @@ def refine_plan(params: SystemParams, xs: NDArray[np.float64], ts: NDArray[np.fl
         # back-to-back pair sense first, which no small move reaches.
         cx = np.concatenate([cx, xs[:, None], xs[:, None]], axis=1)
         ct = np.concatenate([ct, t_min[:, None], t_max[:, None]], axis=1)
-        node, edge, first, last = _plan_terms(params, cx, ct, start, end)
-        new, choice = _viterbi(node, edge, first, last)
+        node, edge, first, last = plan_terms(params, cx, ct, start, end)
+        new, choice = viterbi(node, edge, first, last)
         if new > value * (1 + 1e-15) and np.isfinite(new):
             xs, ts, value = cx[l, choice], ct[l, choice], new
             h *= 2.0
@@ -502,8 +461,6 @@ def optimal(params: SystemParams, *, time_step: float | None = None, refine: boo
         ``info`` holds ``lattice_rate`` (the DP's value / T), ``time_step``, ``dx``,
         ``cells``, ``refined`` and ``refine_rounds``.
     """
-    from .schemes import plan_solution, plan_throughput, sensing_windows
-
     if not free_endpoints:
         sensing_windows(params)  # raises InfeasibleError with the reason
     step = time_step
@@ -528,7 +485,6 @@ def optimal(params: SystemParams, *, time_step: float | None = None, refine: boo
     info = dict(info, refined=True, refine_rounds=rounds, refined_from="lattice")
     # Multi-start safeguard: the pattern search is local, so if the Proposed plan
     # (a different, structured feasible point) is better, refine from it too.
-    from .schemes import proposed_plan
     p_xs, p_ts = proposed_plan(params)
     p_value = plan_throughput(params, p_xs, p_ts, params.x_start, params.x_end)
     if p_value > value:

@@ -40,7 +40,7 @@ from .solution import SensingInterval, Solution, plan_breakpoints
 
 __all__ = ["SCHEMES", "solve", "upper_bound", "proposed", "proposed_plan", "benchmark",
            "frame_throughput", "plan_throughput", "plan_solution", "sensing_location",
-           "sensing_windows"]
+           "sensing_windows", "plan_terms", "viterbi"]
 
 #: Scheme names accepted by :func:`solve`, in the order the paper lists them.
 SCHEMES = ("upper-bound", "proposed", "optimal", "precoder-only", "time-division")
@@ -66,14 +66,12 @@ def plan_throughput(params: SystemParams, xs: NDArray[np.float64], ts: NDArray[n
                     start: float, end: float) -> float:
     """Throughput [bit/Hz] of the sensing plan ``(xs, ts)`` with optimal flights between.
 
-    ``sum_l tau0 R_s(x_l)`` plus the optimal MRT flights start -> x_1 -> ... -> x_L -> end.
+    ``sum_l tau0 R_s(x_l)`` plus the optimal MRT flights start -> x_1 -> ... -> x_L -> end;
+    ``-inf`` if some flight would exceed ``V_max``.
     """
-    tau0 = params.sensing_time
-    a = np.concatenate([[start], xs])
-    b = np.concatenate([xs, [end]])
-    gaps = np.concatenate([ts, [params.duration]]) - np.concatenate([[0.0], ts + tau0])
-    return float(tau0 * np.sum(sensing_rate(params, xs))
-                 + np.sum(connection_throughput(params, a, b, gaps)))
+    node, edge, first, last = plan_terms(params, np.asarray(xs, float)[:, None],
+                                         np.asarray(ts, float)[:, None], start, end)
+    return float(node.sum() + edge.sum() + first[0] + last[0])
 
 
 def plan_solution(params: SystemParams, scheme: str, xs: NDArray[np.float64], ts: NDArray[np.float64],
@@ -102,6 +100,57 @@ def plan_solution(params: SystemParams, scheme: str, xs: NDArray[np.float64], ts
                for i, (l, t, x) in enumerate(zip(frames, ts, xs))]
     t, x = plan_breakpoints(params, xs, ts, start, end)
     return Solution.build(params, scheme, t, x, sensing, free_endpoints=free_endpoints, info=info)
+
+
+def plan_terms(params: SystemParams, xs: NDArray[np.float64], ts: NDArray[np.float64],
+                start: float, end: float) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                                   NDArray[np.float64], NDArray[np.float64]]:
+    """Node values ``tau0 R_s(x_l)``, and inner, first and last flight values of plans.
+
+    ``xs``, ``ts`` have shape (L, C) (C candidate points per frame). Returns node (L, C),
+    edge (L-1, C, C) (-inf where the flight is too fast), first (C,), last (C,).
+    """
+    tau0, v, T = params.sensing_time, params.max_speed, params.duration
+    node = params.sensing_time * sensing_rate(params, xs)
+    gap = ts[1:, None, :] - ts[:-1, :, None] - tau0
+    # Back-to-back hovers (t_{l+1} = t_l + tau0) leave a gap of a few ulps either way.
+    gap = np.where(np.abs(gap) <= 1e-12 * params.frame_length, 0.0, gap)
+    dist = np.abs(xs[1:, None, :] - xs[:-1, :, None])
+    edge = connection_throughput(params, xs[:-1, :, None], xs[1:, None, :], np.maximum(gap, 0.0))
+    # Rounding of points placed exactly on a max-speed line, or computed by two routes.
+    slack, tol = 1 + 1e-12, 1e-12 * max(1.0, abs(params.target_distance), abs(start), abs(end))
+    edge = np.where((gap >= 0) & (dist <= v * gap * slack + tol), edge, -np.inf)
+    first = connection_throughput(params, start, xs[0], ts[0])
+    first = np.where(np.abs(xs[0] - start) <= v * ts[0] * slack + tol, first, -np.inf)
+    g_last = T - ts[-1] - tau0
+    last = connection_throughput(params, xs[-1], end, np.maximum(g_last, 0.0))
+    reach = v * np.maximum(g_last, 0.0) * slack + tol
+    last = np.where((g_last >= -tol) & (np.abs(end - xs[-1]) <= reach), last, -np.inf)
+    return node, edge, first, last
+
+
+def viterbi(node: NDArray[np.float64], edge: NDArray[np.float64], first: NDArray[np.float64],
+            last: NDArray[np.float64]) -> tuple[float, NDArray[np.intp]]:
+    """Best choice of one candidate per frame: max of first + sum node + sum edge + last.
+
+    Shapes: node (L, C), edge (L-1, C, C) (from candidate i of frame l to j of l+1),
+    first and last (C,). Returns the best value and the chosen index per frame.
+    """
+    L, C = node.shape
+    score = first + node[0]
+    back = np.zeros((L, C), dtype=np.intp)
+    cols = np.arange(C)
+    for l in range(1, L):  # loop over frames on C x C arrays; the J evaluations are batched
+        tot = score[:, None] + edge[l - 1]
+        back[l] = np.argmax(tot, axis=0)
+        score = tot[back[l], cols] + node[l]
+    total = score + last
+    choice = np.empty(L, dtype=np.intp)
+    choice[-1] = int(np.argmax(total))
+    for l in range(L - 1, 0, -1):
+        choice[l - 1] = back[l, choice[l]]
+    return float(total[choice[-1]]), choice
+
 
 
 # ------------------------------------------------------------------------- upper bound
@@ -247,14 +296,8 @@ def _proposed_plan(params: SystemParams, x_target: float) -> tuple[NDArray[np.fl
     t_up = np.clip(mid + 0.5 * (xf - xi) / v, t_lo, t_hi)
     cand_t = np.stack([t_lo, t_hi, t_arr, t_dep, t_down, t_up], axis=1)  # (L, 6)
     cand_x = reach(cand_t, l[:, None])
-    node = tau0 * sensing_rate(params, cand_x)                          # (L, 6)
     # Viterbi over the candidates of each frame; edges are optimal flights.
-    gap = cand_t[1:, None, :] - cand_t[:-1, :, None] - tau0             # (L-1, 6, 6)
-    edge = connection_throughput(params, cand_x[:-1, :, None], cand_x[1:, None, :], gap)
-    first = connection_throughput(params, xi, cand_x[0], cand_t[0])
-    last = connection_throughput(params, cand_x[-1], xf, T - cand_t[-1] - tau0)
-    from .optimal import _viterbi
-    _, choice = _viterbi(node, edge, first, last)
+    _, choice = viterbi(*plan_terms(params, cand_x, cand_t, xi, xf))
     idx = np.arange(L)
     return cand_x[idx, choice], cand_t[idx, choice]
 
