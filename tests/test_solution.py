@@ -48,3 +48,18 @@ def test_exported_names_match_all():
     assert set(ipsac.__all__) - {"__version__"} == public
     for name in ipsac.__all__:
         assert hasattr(ipsac, name)
+
+
+def test_public_api_is_documented():
+    # Every exported function and class says what it does; functions that take
+    # arguments document them numpydoc-style or in prose that names them.
+    for name in ipsac.__all__:
+        obj = getattr(ipsac, name)
+        if not callable(obj):
+            continue
+        doc = inspect.getdoc(obj)
+        assert doc and len(doc.splitlines()[0]) > 10, name
+        if inspect.isfunction(obj):
+            params = [p for p in inspect.signature(obj).parameters if p not in ("params", "self")]
+            for p in params:
+                assert p in doc or "Parameters" in doc, (name, p)
