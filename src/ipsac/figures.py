@@ -354,7 +354,11 @@ def make_figures(out_dir: str | PathLike[str], only: str | Iterable[str] | None 
     claims = check_claims(results)
     if claims:
         path = out / "claims.md"
-        _atomic_write(path, claims_markdown(claims))
+        text = claims_markdown(claims)
+        if quick:
+            text = ("Quick run (T = 40 s, coarse axes): a smoke test, not the paper's scenario; "
+                    "with few frames the start and end constraints weigh far more.\n\n" + text)
+        _atomic_write(path, text)
         written.append(path)
     return written
 
