@@ -112,3 +112,14 @@ def test_bad_time_step_is_rejected():
             ipsac.solve(P, "optimal", time_step=bad)
     with pytest.raises(ipsac.ParameterError, match="resolution"):
         ipsac.solve(P, "optimal", resolution=3)
+
+
+def test_declared_options_match_the_signature():
+    # solve() and the CLI check option names against SCHEME_OPTIONS; it must not drift.
+    import inspect
+
+    from ipsac.optimal import optimal
+    from ipsac.schemes import SCHEME_OPTIONS
+
+    sig = inspect.signature(optimal).parameters
+    assert set(SCHEME_OPTIONS["optimal"]) == {n for n in sig if n != "params"}

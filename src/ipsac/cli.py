@@ -27,7 +27,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn, TextIO
 
-from .errors import InfeasibleError, IpsacError, ParameterError
+from .errors import IpsacError, ParameterError
 from .params import SystemParams
 
 if sys.version_info >= (3, 11):
@@ -223,13 +223,10 @@ def _cmd_summary(args: argparse.Namespace) -> int:
     import numpy as np
 
     from . import model
-    from .schemes import sensing_location
+    from .schemes import require_sensing_region, sensing_location
 
     p = _scenario(args)
-    if math.isnan(p.sensing_radius):
-        raise InfeasibleError(
-            f"gain_threshold = {p.gain_threshold:g} exceeds M*P_max/H^2 = {p.max_gain_threshold:.6g}: "
-            "no UAV position can meet the beam pattern gain constraint (P1a)")
+    require_sensing_region(p)
     print("ipsac scenario summary (Meng et al. 2022, Section II; defaults of Section IV)")
     print("parameters:")
     pairs = []
@@ -372,15 +369,11 @@ def _check_option_names(scheme: str, options: dict[str, Any]) -> None:
     """Reject option names the scheme does not take (before any solve starts)."""
     if not options:
         return
-    if scheme != "optimal":
+    from .schemes import SCHEME_OPTIONS
+
+    known = SCHEME_OPTIONS[scheme]
+    if not known:
         raise ParameterError(f"--option: scheme {scheme!r} takes no options; got {', '.join(options)}")
-    import inspect
-
-    from .optimal import optimal
-
-    sig = inspect.signature(optimal)
-    known = [n for n, q in sig.parameters.items()
-             if n != "params" and q.kind in (q.KEYWORD_ONLY, q.POSITIONAL_OR_KEYWORD)]
     bad = [n for n in options if n not in known]
     if bad:
         raise ParameterError(f"--option: scheme {scheme!r} has no option {bad[0]!r}; "

@@ -29,7 +29,6 @@ __all__ = [
     "segment_throughput",
     "connection_breakpoints",
     "connection_throughput",
-    "flight_throughput",
 ]
 
 _LN2 = math.log(2.0)
@@ -146,10 +145,3 @@ def connection_throughput(params: SystemParams, a: ArrayLike, b: ArrayLike,
     big_f = rate_antiderivative(params, np.stack(np.broadcast_arrays(a, b, m)))
     hover = tau - (a + b - 2 * m) / v
     return (big_f[0] + big_f[1] - 2 * big_f[2]) / v + hover * communication_rate(params, 0.0)
-
-
-def flight_throughput(params: SystemParams, t: ArrayLike, x: ArrayLike) -> float:
-    """Throughput [bit/Hz] of the piecewise-linear MRT flight through breakpoints ``(t, x)``."""
-    t = np.asarray(t, dtype=float)
-    x = np.asarray(x, dtype=float)
-    return float(segment_throughput(params, x[:-1], x[1:], np.diff(t)).sum())

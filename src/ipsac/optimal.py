@@ -36,7 +36,7 @@ from .flight import segment_throughput
 from .model import communication_rate, optimal_precoder, sensing_feasible, sensing_rate, sensing_snr
 from .params import SystemParams
 from .schemes import (plan_solution, plan_terms, plan_throughput, proposed_plan,
-                      sensing_windows, viterbi)
+                      require_sensing_region, sensing_windows, viterbi)
 from .solution import SensingInterval, Solution
 
 __all__ = ["Lattice", "lattice_for", "optimal", "dp_solve", "DPResult"]
@@ -92,11 +92,7 @@ def lattice_for(params: SystemParams, time_step: float | None = None, *,
         that follows makes the result insensitive to this choice.
     """
     tf, tau0, v = params.frame_length, params.sensing_time, params.max_speed
-    lo_s, hi_s = params.sensing_interval
-    if math.isnan(lo_s):
-        raise InfeasibleError(
-            f"gain_threshold = {params.gain_threshold:g} exceeds M*P_max/H^2 = "
-            f"{params.max_gain_threshold:.6g}: no position can meet (P1a)")
+    lo_s, hi_s = require_sensing_region(params)
     d = params.target_distance
     span_lo = min(0.0, lo_s) if free_endpoints else min(0.0, params.x_start, params.x_end, lo_s)
     span_hi = max(0.0, hi_s) if free_endpoints else max(0.0, params.x_start, params.x_end, hi_s)

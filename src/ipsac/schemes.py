@@ -38,17 +38,19 @@ from .model import (communication_rate, mrt_precoder, optimal_precoder,
 from .params import SystemParams
 from .solution import SensingInterval, Solution, plan_breakpoints
 
-__all__ = ["SCHEMES", "solve", "upper_bound", "proposed", "proposed_plan", "benchmark",
+__all__ = ["SCHEMES", "SCHEME_OPTIONS", "solve", "require_sensing_region", "upper_bound", "proposed", "proposed_plan", "benchmark",
            "frame_throughput", "plan_throughput", "plan_solution", "sensing_location",
            "sensing_windows", "plan_terms", "viterbi"]
 
 #: Scheme names accepted by :func:`solve`, in the order the paper lists them.
 SCHEMES = ("upper-bound", "proposed", "optimal", "precoder-only", "time-division")
-_OPTIONS = {name: () for name in SCHEMES} | {"optimal": ("time_step", "refine", "free_endpoints")}
+#: Options each scheme takes (keyword arguments of :func:`solve`).
+SCHEME_OPTIONS = {name: () for name in SCHEMES} | {"optimal": ("time_step", "refine", "free_endpoints")}
 
 
 # ----------------------------------------------------------------------------- helpers
-def _require_sensing_possible(params: SystemParams) -> tuple[float, float]:
+def require_sensing_region(params: SystemParams) -> tuple[float, float]:
+    """The sensing-feasible interval ``(D - r, D + r)``; InfeasibleError if it is empty."""
     lo, hi = params.sensing_interval
     if math.isnan(lo):
         raise InfeasibleError(
@@ -206,7 +208,7 @@ def sensing_location(params: SystemParams) -> dict[str, float]:
     ``tau0 V R_s'(x_r*) = f(x') - f(x_r*)``, which vanishes at an interior optimum
     (``interior`` tells whether ``x_r*`` lies strictly inside the feasible set).
     """
-    lo, hi = _require_sensing_possible(params)
+    lo, hi = require_sensing_region(params)
     span = 2 * params.target_distance + 10 * params.altitude
     lo, hi = max(lo, -span), min(hi, span)
     step = params.altitude / (40 * params.antennas)
@@ -259,7 +261,7 @@ def sensing_windows(params: SystemParams) -> tuple[NDArray[np.float64], NDArray[
     InfeasibleError
         If (P3) has no feasible solution, with the reason.
     """
-    lo_s, hi_s = _require_sensing_possible(params)
+    lo_s, hi_s = require_sensing_region(params)
     L, tf, tau0, v, T = params.frames, params.frame_length, params.sensing_time, params.max_speed, params.duration
     d_i = _distance_to_interval(params.x_start, lo_s, hi_s)
     d_f = _distance_to_interval(params.x_end, lo_s, hi_s)
@@ -272,7 +274,7 @@ def sensing_windows(params: SystemParams) -> tuple[NDArray[np.float64], NDArray[
 
 def _proposed_plan(params: SystemParams, x_target: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Sensing plan of the Proposed design (see :func:`proposed`)."""
-    lo_s, hi_s = _require_sensing_possible(params)
+    lo_s, hi_s = require_sensing_region(params)
     L, tau0, v, T = params.frames, params.sensing_time, params.max_speed, params.duration
     xi, xf = params.x_start, params.x_end
     t_lo, t_hi = sensing_windows(params)
@@ -387,7 +389,7 @@ def benchmark(params: SystemParams, *, time_division: bool) -> Solution:
     if ``x_F != D``, the last frame's flight ends at ``x_F``. Raises
     :class:`InfeasibleError` if that is not possible within a frame.
     """
-    _require_sensing_possible(params)
+    require_sensing_region(params)
     L, tf, tau0, v = params.frames, params.frame_length, params.sensing_time, params.max_speed
     d = params.target_distance
     ts = (np.arange(L) * tf).astype(float)
@@ -430,7 +432,7 @@ def solve(params: SystemParams, scheme: str = "proposed", **options: Any) -> Sol
         raise ParameterError(f"params: expected SystemParams, got {type(params).__name__}")
     if scheme not in SCHEMES:
         raise ParameterError(f"scheme: got {scheme!r}; must be one of {', '.join(SCHEMES)}")
-    allowed = _OPTIONS[scheme]
+    allowed = SCHEME_OPTIONS[scheme]
     unknown = sorted(set(options) - set(allowed))
     if unknown:
         takes = f"takes options {', '.join(allowed)}" if allowed else "takes no options"
