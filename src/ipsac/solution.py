@@ -119,14 +119,10 @@ class Solution:
         Throughput = exact MRT flight integral of every segment, with each sensing
         interval's ``tau0 * f(x)`` replaced by ``tau0 * rate`` of its precoder.
         """
-        t, x = _clean_breakpoints(np.asarray(times, dtype=float), np.asarray(positions, dtype=float))
+        t, x = _clean_breakpoints(np.asarray(times, dtype=float), np.asarray(positions, dtype=float),
+                                  params)
         sensing = tuple(sensing)
-        flight = float(segment_throughput(params, x[:-1], x[1:], np.diff(t)).sum())
-        if sensing:
-            pos = np.array([s.position for s in sensing])
-            dur = np.array([s.end - s.start for s in sensing])
-            rates = np.array([s.rate for s in sensing])
-            flight += float(np.sum(dur * (rates - communication_rate(params, pos))))
+        flight = _throughput(params, t, x, sensing)
         return cls(scheme=scheme, params=params, times=t, positions=x, sensing=sensing,
                    throughput=flight, average_rate=flight / params.duration,
                    free_endpoints=free_endpoints, info=dict(info or {}))
@@ -211,17 +207,74 @@ def _jsonable(obj: Any) -> Any:
     return obj
 
 
-def _clean_breakpoints(t: NDArray[np.float64], x: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Drop zero-length steps and merge consecutive segments of equal velocity."""
-    keep = np.concatenate([[True], np.diff(t) > 0])
-    keep[-1] = True
-    # A zero-length step may sit at the end; keep the last point's position.
+def _throughput(params: SystemParams, t: NDArray[np.float64], x: NDArray[np.float64],
+                sensing: Sequence[SensingInterval]) -> float:
+    """``∫_0^T R(t) dt`` [bit/Hz]: exact MRT flight integral outside the sensing
+    intervals plus ``(end - start) * rate`` inside them.
+
+    The trajectory is cut at every sensing edge and the pieces inside an interval are
+    left out, rather than integrated and subtracted: the subtraction cancels (a
+    time-division schedule with ``tau0`` near ``T_f`` loses every digit of the tiny
+    remainder, and could even report a negative rate).
+    """
+    if t.size < 2:
+        return 0.0
+    if not sensing:
+        return float(segment_throughput(params, x[:-1], x[1:], np.diff(t)).sum())
+    starts = np.array([s.start for s in sensing], dtype=float)
+    ends = np.array([s.end for s in sensing], dtype=float)
+    rates = np.array([s.rate for s in sensing], dtype=float)
+    cuts = np.unique(np.concatenate([t, np.clip(starts, t[0], t[-1]), np.clip(ends, t[0], t[-1])]))
+    xc = np.interp(cuts, t, x)
+    mid = 0.5 * (cuts[:-1] + cuts[1:])
+    k = np.searchsorted(starts, mid, side="right") - 1
+    inside = (k >= 0) & (mid < ends[np.clip(k, 0, None)])
+    pieces = segment_throughput(params, xc[:-1], xc[1:], np.diff(cuts))
+    dur = np.maximum(ends - starts, 0.0)
+    return float(pieces[~inside].sum() + np.sum(dur * rates))
+
+
+def _clean_breakpoints(t: NDArray[np.float64], x: NDArray[np.float64],
+                       params: SystemParams | None = None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Snap times into ``[0, T]``, drop negligible steps, merge collinear segments.
+
+    A step is negligible when it lasts at most ``1e-12 T`` and moves at most ``1e-12``
+    of the scenario's length scale (rounding debris such as a last breakpoint one
+    float step past ``T`` or a 1e-15 s piece between two hovers); the first and the
+    last point are always kept, so ``x(0)`` and ``x(T)`` are exact. Steps that are
+    short in time but long in space are kept: they are speed violations, for
+    :func:`ipsac.validate` to report.
+    """
+    if params is not None and t.size:
+        T = params.duration
+        # Rounding debris only: anything further outside [0, T] is left for validate.
+        snap = 1e-12 * T
+        t = t.copy()
+        t[(t > T) & (t <= T + snap)] = T
+        t[(t < 0) & (t >= -snap)] = 0.0
+        t_tol = snap
+        x_tol = 1e-12 * max(1.0, float(np.max(np.abs(x))), params.altitude, params.target_distance)
+    else:
+        t_tol = x_tol = 0.0
+    if t.size <= 1:
+        return t, x
+    dt, dx = np.diff(t), np.abs(np.diff(x))
+    tiny = ((dt <= t_tol) & (dx <= x_tol)) | (dt == 0)  # zero-length steps: always dropped
+    keep = np.concatenate([[True], ~tiny])
+    if not keep[-1]:
+        # The step into the last point is negligible: keep the last point (x(T) exact)
+        # and drop the previous kept one instead, unless that is the first point.
+        prev = np.flatnonzero(keep[:-1])[-1]
+        keep[-1] = True
+        if prev > 0:
+            keep[prev] = False
     t, x = t[keep], x[keep]
-    if t.size > 1 and t[-1] == t[-2]:
-        t, x = np.delete(t, -2), np.delete(x, -2)
     if t.size <= 2:
         return t, x
-    vel = np.diff(x) / np.diff(t)
+    dt = np.diff(t)
+    if np.any(dt <= 0):  # not a trajectory (times decrease): leave it for validate
+        return t, x
+    vel = np.diff(x) / dt
     scale = max(1.0, float(np.max(np.abs(vel))))
     same = np.abs(np.diff(vel)) <= 1e-12 * scale
     inner = np.concatenate([[True], ~same, [True]])
