@@ -8,6 +8,7 @@ are converted to linear scale by the properties of :class:`SystemParams`.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import numbers
 import sys
@@ -23,13 +24,35 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
-__all__ = ["SystemParams", "ARRAY_ORIENTATIONS"]
+__all__ = ["SystemParams", "ARRAY_ORIENTATIONS", "BOUNDS", "MAX_FRAMES"]
 
 #: Array orientations understood by the steering vector (see ``SystemParams.array``).
 ARRAY_ORIENTATIONS = ("vertical", "horizontal")
 
 # Relative tolerance for "T is an integer multiple of T_f".
 _MULTIPLE_RTOL = 1e-9
+
+#: Allowed ranges of the numeric fields, ``name -> (low, high)`` (inclusive; the
+#: positive fields also exclude 0). Generous bounds that no physical scenario of the
+#: model needs to exceed; beyond them the numerics overflow, run out of memory or
+#: lose every digit, so they are errors rather than silent garbage.
+BOUNDS: dict[str, tuple[float, float]] = {
+    "antennas": (1, 4096),             # elements of the ULA
+    "altitude": (0.0, 1e5),            # [m], up to 100 km
+    "target_distance": (0.0, 1e6),     # [m], up to 1000 km
+    "max_power": (0.0, 1e6),           # [W]
+    "beta0_db": (-200.0, 50.0),        # [dB]
+    "noise_db": (-300.0, 50.0),        # [dB]
+    "gain_threshold": (0.0, 1e12),     # linear; above M P_max / H^2 nothing is feasible
+    "duration": (0.0, 1e6),            # [s], up to 11.6 days
+    "frame_length": (1e-3, 1e6),       # [s]
+    "sensing_time": (1e-6, 1e6),       # [s], and <= frame_length
+    "max_speed": (0.0, 1e4),           # [m/s]
+    "start": (-1e6, 1e6),              # [m]
+    "end": (-1e6, 1e6),                # [m]
+}
+#: Largest number of frames ``L = T / T_f``.
+MAX_FRAMES = 100_000
 
 
 def _is_real(value: Any) -> bool:
@@ -81,7 +104,13 @@ class SystemParams:
     Raises
     ------
     ParameterError
-        If a value has the wrong type or lies outside its allowed range.
+        If a value has the wrong type or lies outside its allowed range, or an
+        argument is not a field. Besides the model's own constraints every numeric
+        field has generous physical bounds (:data:`BOUNDS`: M <= 4096, H <= 100 km,
+        |D|, |x_I|, |x_F| <= 1000 km, P_max <= 1 MW, beta0 in [-200, 50] dB,
+        sigma^2 in [-300, 50] dB, T <= 1e6 s, T_f >= 1 ms, tau0 >= 1 us,
+        V_max <= 10 km/s) and at most :data:`MAX_FRAMES` = 100,000 frames; beyond
+        them the numerics overflow or lose every digit.
 
     Examples
     --------
@@ -118,8 +147,9 @@ class SystemParams:
                     f"antennas: got {m!r}; must be an integer >= 1"
                 )
         object.__setattr__(self, "antennas", int(self.antennas))
-        if self.antennas < 1:
-            raise ParameterError(f"antennas: got {self.antennas}; must be an integer >= 1")
+        if not 1 <= self.antennas <= BOUNDS["antennas"][1]:
+            raise ParameterError(f"antennas: got {self.antennas}; must be an integer in "
+                                 f"[1, {BOUNDS['antennas'][1]}]")
 
         positive = ("altitude", "max_power", "duration", "frame_length",
                     "sensing_time", "max_speed")
@@ -136,6 +166,8 @@ class SystemParams:
             if name in positive and value <= 0:
                 raise ParameterError(f"{name}: got {value!r}; must be > 0")
             object.__setattr__(self, name, value)
+        for name in positive + finite:
+            _check_range(name, getattr(self, name), open_low=name in positive and BOUNDS[name][0] == 0)
         if self.target_distance < 0:
             raise ParameterError(
                 f"target_distance: got {self.target_distance!r}; must be >= 0 "
@@ -154,6 +186,7 @@ class SystemParams:
                     f"{name}: got {value!r}; must be a finite position in m or None (= target_distance)"
                 )
             object.__setattr__(self, name, float(value))
+            _check_range(name, float(value), open_low=False)
         if self.sensing_time > self.frame_length:
             raise ParameterError(
                 f"sensing_time: got {self.sensing_time!r}; must be <= frame_length "
@@ -163,7 +196,13 @@ class SystemParams:
         if abs(ratio - round(ratio)) > _MULTIPLE_RTOL * max(1.0, ratio) or round(ratio) < 1:
             raise ParameterError(
                 f"duration: got {self.duration!r}; must be an integer multiple of "
-                f"frame_length ({self.frame_length!r}), T = L * T_f with integer L >= 1"
+                f"frame_length ({self.frame_length!r}), T = L * T_f with integer L >= 1; "
+                + _multiple_hint(self.duration, self.frame_length)
+            )
+        if round(ratio) > MAX_FRAMES:
+            raise ParameterError(
+                f"duration: T / T_f = {self.duration!r} / {self.frame_length!r} gives "
+                f"{round(ratio)} frames; at most {MAX_FRAMES} are allowed"
             )
         if self.array not in ARRAY_ORIENTATIONS:
             raise ParameterError(
@@ -273,6 +312,9 @@ class SystemParams:
             raise ParameterError(f"config: cannot read {str(path)!r}: {exc.strerror or exc}") from exc
         except tomllib.TOMLDecodeError as exc:
             raise ParameterError(f"config: {str(path)!r} is not valid TOML: {exc}") from exc
+        except UnicodeDecodeError as exc:
+            raise ParameterError(f"config: {str(path)!r} is not UTF-8 text (binary or UTF-16?): "
+                                 f"{exc.reason} at byte {exc.start}") from exc
         if "params" in data and isinstance(data["params"], Mapping):
             extra = sorted(k for k in data if k != "params")
             if extra:
@@ -280,6 +322,48 @@ class SystemParams:
                                      f"keys {', '.join(extra)}; put every field in one place")
             data = data["params"]
         return cls.from_dict(data)
+
+
+def _check_range(name: str, value: float, *, open_low: bool) -> None:
+    lo, hi = BOUNDS[name]
+    if value > hi or value < lo:
+        low = f"({lo:g}" if open_low else f"[{lo:g}"
+        raise ParameterError(f"{name}: got {value!r}; must lie in {low}, {hi:g}] "
+                             "(ipsac.params.BOUNDS: generous physical bounds)")
+
+
+def _multiple_hint(duration: float, frame_length: float) -> str:
+    """Nearest valid durations for this frame length and frame lengths for this duration."""
+    ratio = duration / frame_length
+    counts = sorted({max(1, math.floor(ratio)), max(1, math.ceil(ratio))})
+    durations = " or ".join(f"{n * frame_length:.10g}" for n in counts)
+    lengths = sorted({duration / n for n in counts})
+    return (f"nearest valid: duration={durations} (with frame_length={frame_length:g}), or "
+            f"frame_length={' or '.join(f'{v:.10g}' for v in lengths)} (with duration={duration:g})")
+
+
+def _checked_init(init: Any) -> Any:
+    """Wrap the dataclass ``__init__``: unknown or surplus arguments raise ParameterError
+    (not TypeError), like :meth:`SystemParams.from_dict`."""
+    names = tuple(f.name for f in fields(SystemParams))
+
+    @functools.wraps(init)
+    def __init__(self: SystemParams, *args: Any, **kwargs: Any) -> None:
+        unknown = set(kwargs) - set(names)
+        if unknown:
+            raise ParameterError(_unknown_message(unknown))
+        if len(args) > len(names):
+            raise ParameterError(f"SystemParams takes at most {len(names)} positional "
+                                 f"arguments ({', '.join(names)}); got {len(args)}")
+        twice = sorted(set(names[:len(args)]) & set(kwargs))
+        if twice:
+            raise ParameterError(f"SystemParams: {', '.join(twice)} given by position and by name")
+        init(self, *args, **kwargs)
+
+    return __init__
+
+
+SystemParams.__init__ = _checked_init(SystemParams.__init__)  # type: ignore[method-assign]
 
 
 def _unknown_message(unknown: set[str]) -> str:
