@@ -19,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .flight import connection_breakpoints, segment_throughput
 from .model import communication_rate
+from .errors import ParameterError
 from .params import SystemParams
 
 __all__ = ["SensingInterval", "Solution"]
@@ -129,13 +130,33 @@ class Solution:
 
     # ---------------------------------------------------------------- evaluation
     def position(self, t: ArrayLike) -> NDArray[np.float64]:
-        """UAV position ``x(t)`` [m], vectorized over ``t`` in ``[0, T]``."""
-        return np.interp(np.asarray(t, dtype=float), self.times, self.positions)
+        """UAV position ``x(t)`` [m], vectorized over ``t`` in ``[0, T]``.
+
+        Raises
+        ------
+        ParameterError
+            If some ``t`` lies outside ``[0, T]`` by more than rounding (``1e-9 T``)
+            or is NaN.
+        """
+        return np.interp(self._check_times(t), self.times, self.positions)
+
+    def _check_times(self, t: ArrayLike) -> NDArray[np.float64]:
+        try:
+            t = np.asarray(t, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ParameterError(f"t: expected times in s, got {t!r}") from exc
+        T = self.params.duration
+        tol = 1e-9 * T
+        bad = ~((t >= -tol) & (t <= T + tol))
+        if np.any(bad):
+            first = float(t[bad].flat[0])
+            raise ParameterError(f"t: got {first!r} s; must lie in [0, T] = [0, {T:g}] s")
+        return np.clip(t, 0.0, T)
 
     def rate(self, t: ArrayLike) -> NDArray[np.float64]:
         """User rate ``R(t)`` [bit/s/Hz], vectorized: sensing rate inside sensing
         intervals (half-open ``[start, end)``), ``f(x(t))`` elsewhere."""
-        t = np.asarray(t, dtype=float)
+        t = self._check_times(t)
         out = communication_rate(self.params, self.position(t))
         if self.sensing:
             starts = np.array([s.start for s in self.sensing])
@@ -177,7 +198,29 @@ class Solution:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> "Solution":
-        """Inverse of :meth:`to_dict` (the rate is taken as stored, not recomputed)."""
+        """Inverse of :meth:`to_dict` (the rate is taken as stored, not recomputed).
+
+        Raises
+        ------
+        ParameterError
+            If ``d`` is not a mapping, lacks a key or holds a value of the wrong
+            type (the message names the key).
+        """
+        if not isinstance(d, Mapping):
+            raise ParameterError(f"solution: expected a mapping (Solution.to_dict), got {type(d).__name__}")
+        try:
+            return cls._from_dict(d)
+        except ParameterError:
+            raise
+        except KeyError as exc:
+            raise ParameterError(f"solution: missing key {exc.args[0]!r}; a solution has "
+                                 "scheme, params, average_rate, throughput, trajectory {t, x} "
+                                 "and sensing") from exc
+        except (TypeError, ValueError, AttributeError, IndexError) as exc:
+            raise ParameterError(f"solution: malformed value: {exc}") from exc
+
+    @classmethod
+    def _from_dict(cls, d: Mapping[str, Any]) -> "Solution":
         return cls(scheme=str(d["scheme"]), params=SystemParams.from_dict(d["params"]),
                    times=np.asarray(d["trajectory"]["t"], dtype=float),
                    positions=np.asarray(d["trajectory"]["x"], dtype=float),
@@ -188,7 +231,12 @@ class Solution:
 
     @classmethod
     def from_json(cls, text: str) -> "Solution":
-        return cls.from_dict(json.loads(text))
+        """Inverse of :meth:`to_json`; ParameterError for text that is not one."""
+        try:
+            data = json.loads(text)
+        except (TypeError, ValueError) as exc:
+            raise ParameterError(f"solution: not JSON: {exc}") from exc
+        return cls.from_dict(data)
 
     def __repr__(self) -> str:
         return (f"Solution(scheme={self.scheme!r}, average_rate={self.average_rate:.6f} bit/s/Hz, "

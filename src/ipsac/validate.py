@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .errors import ParameterError
 from .model import steering_vector
 from .params import SystemParams
 from .solution import Solution
@@ -99,7 +100,14 @@ def validate(solution: Solution) -> ValidationReport:
     Returns
     -------
     ValidationReport
+
+    Raises
+    ------
+    ParameterError
+        If ``solution`` is not a :class:`~ipsac.Solution`.
     """
+    if not isinstance(solution, Solution):
+        raise ParameterError(f"validate: expected a Solution, got {type(solution).__name__}")
     p = solution.params
     t = np.asarray(solution.times, dtype=float)
     x = np.asarray(solution.positions, dtype=float)
