@@ -28,6 +28,7 @@ import secrets
 import signal
 import time
 import typing
+import warnings
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -51,7 +52,7 @@ __all__ = ["RESULT_COLUMNS", "SweepResult", "sweep", "worker_pool"]
 RESULT_COLUMNS = ("scheme", "average_rate", "valid", "seconds", "status")
 
 # Bump when the cached record or its key changes meaning.
-_CACHE_FORMAT = 1
+_CACHE_FORMAT = 2
 _CSV_FORMAT = "ipsac-sweep/1"
 # Header keys of a sweep CSV, in the order they are written.
 _INPUT_KEYS = ("params", "vary", "schemes", "options")
@@ -130,11 +131,16 @@ class SweepResult:
         ``ipsac.__version__`` of the code that computed the rows.
     created : str
         When the sweep finished (ISO 8601, UTC).
+    tasks : int
+        Distinct solves behind the rows (identical (point, scheme) rows share one);
+        0 for a table read from CSV.
+    cached : int
+        How many of those were read from the cache rather than computed.
 
     Notes
     -----
     Two results are equal if their columns, rows (NaN equal to NaN), inputs and
-    version are; ``created`` is not compared.
+    version are; ``created``, ``tasks`` and ``cached`` are not compared.
     """
 
     rows: tuple[dict[str, Any], ...]
@@ -142,6 +148,8 @@ class SweepResult:
     inputs: dict[str, Any]
     version: str
     created: str = ""
+    tasks: int = 0
+    cached: int = 0
 
     def __len__(self) -> int:
         return len(self.rows)
@@ -213,7 +221,7 @@ class SweepResult:
         rows = tuple(row for row in self.rows
                      if all(_same(row[k], v) for k, v in equal.items()))
         return SweepResult(rows=rows, columns=self.columns, inputs=self.inputs,
-                           version=self.version, created=self.created)
+                           version=self.version, created=self.created)  # counts: of the whole sweep only
 
     def _check_columns(self, names: Iterable[str]) -> None:
         missing = [n for n in names if n not in self.columns]
@@ -254,6 +262,9 @@ class SweepResult:
             text = Path(path).read_text(encoding="utf-8")
         except OSError as exc:
             raise ParameterError(f"sweep CSV: cannot read {str(path)!r}: {exc.strerror or exc}") from exc
+        except UnicodeDecodeError as exc:
+            raise ParameterError(f"sweep CSV: {str(path)!r} is not UTF-8 text (binary or UTF-16?): "
+                                 f"{exc.reason} at byte {exc.start}") from exc
         lines = text.splitlines(keepends=True)
         meta: dict[str, Any] = {}
         n = 0
@@ -574,15 +585,21 @@ def _check_workers(workers: int | None, dask: Any) -> int:
 
 
 def _points(base: SystemParams, axes: list[tuple[tuple[str, ...], list[tuple[Any, ...]]]]) -> list[SystemParams]:
-    points = []
-    for i, combo in enumerate(itertools.product(*(items for _, items in axes))):
+    """Every grid point, validated before any work; all invalid points in one error
+    (numbered from 1, like the rows of the result)."""
+    points, bad = [], []
+    for i, combo in enumerate(itertools.product(*(items for _, items in axes)), start=1):
         changes = {name: value for (names, _), values in zip(axes, combo)
                    for name, value in zip(names, values)}
         try:
             points.append(base.replace(**changes))
         except ParameterError as exc:
             where = ", ".join(f"{k}={v!r}" for k, v in changes.items())
-            raise ParameterError(f"vary: point {i} ({where}): {exc}") from exc
+            bad.append(f"point {i} ({where}): {exc}")
+    if bad:
+        shown = bad if len(bad) <= 5 else bad[:5] + [f"... and {len(bad) - 5} more"]
+        raise ParameterError(f"vary: {len(bad)} of {len(bad) + len(points)} point(s) are invalid: "
+                             + "; ".join(shown))
     return points
 
 
@@ -710,7 +727,7 @@ def sweep(params: SystemParams | Mapping[str, Any] | None = None,
     records: dict[str, dict[str, Any]] = {}
     cache = None if cache_dir is None else Path(cache_dir)
     if cache is not None:
-        cache.mkdir(parents=True, exist_ok=True)
+        _check_cache_dir(cache)
         for key, (_, canonical) in tasks.items():
             record = _read_cache(cache / f"{key}.json", canonical)
             if record is not None:
@@ -726,14 +743,20 @@ def sweep(params: SystemParams | Mapping[str, Any] | None = None,
     else:
         results = _run_processes(pending, min(workers, len(pending)))
 
+    from_cache = len(records)
+    unwritten = 0
     description = f"sweep: {len(points)} point(s) x {len(names)} scheme(s)"
     with progress_bar(len(tasks), description, progress, completed=len(records)) as bar, \
             contextlib.closing(results):
         for key, record in results:
             records[key] = record
             if cache is not None and _cacheable(record):
-                _write_cache(cache / f"{key}.json", tasks[key][1], record)
+                if not _write_cache(cache / f"{key}.json", tasks[key][1], record):
+                    unwritten += 1
             bar.advance()
+    if unwritten:
+        warnings.warn(f"sweep: {unwritten} finished task(s) could not be written to the cache "
+                      f"{str(cache)!r}; a rerun computes them again", RuntimeWarning, stacklevel=2)
 
     rows = []
     for i, key in enumerate(row_keys):
@@ -748,7 +771,8 @@ def sweep(params: SystemParams | Mapping[str, Any] | None = None,
               "schemes": list(names), "options": opts}
     return SweepResult(rows=tuple(rows), columns=SystemParams.field_names() + RESULT_COLUMNS,
                        inputs=inputs, version=version,
-                       created=datetime.now(timezone.utc).isoformat(timespec="seconds"))
+                       created=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                       tasks=len(tasks), cached=from_cache)
 
 
 # ------------------------------------------------------------------------ files
@@ -765,17 +789,62 @@ def _atomic_write_text(path: Path, text: str) -> None:
         raise
 
 
+def _record_checksum(task: Any, result: Any) -> str:
+    """sha256 of a cache record's task and result, as canonical JSON."""
+    text = json.dumps({"task": task, "result": result}, sort_keys=True, allow_nan=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
 def _read_cache(path: Path, canonical: str) -> dict[str, Any] | None:
-    """The cached record of a task, or None if absent, unreadable or not this task's."""
+    """The cached record of a task, or None if absent, unreadable, not this task's or
+    not verified by its checksum (an edited or truncated record is recomputed)."""
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-        if json.dumps(data["task"], sort_keys=True) != canonical:
+        if not path.is_file():
             return None
-        record = data["result"]
-        return {c: record[c] for c in RESULT_COLUMNS[1:]}
+        data = json.loads(path.read_text(encoding="utf-8"))
+        task, result = data["task"], data["result"]
+        if json.dumps(task, sort_keys=True) != canonical:
+            return None
+        if data["sha256"] != _record_checksum(task, result):
+            return None
+        record = {c: result[c] for c in RESULT_COLUMNS[1:]}
+        kinds = {"average_rate": float, "valid": bool, "seconds": float, "status": str}
+        if not all(type(record[c]) is k or (k is float and type(record[c]) is int)
+                   for c, k in kinds.items()):
+            return None
+        return record
     except (OSError, ValueError, KeyError, TypeError):
         return None
 
 
-def _write_cache(path: Path, canonical: str, record: Mapping[str, Any]) -> None:
-    _atomic_write_text(path, json.dumps({"task": json.loads(canonical), "result": dict(record)}))
+def _write_cache(path: Path, canonical: str, record: Mapping[str, Any]) -> bool:
+    """Keep a record; False (nothing kept) if the file cannot be written, e.g. because a
+    directory sits where the record belongs. The cache only saves time."""
+    task, result = json.loads(canonical), dict(record)
+    data = {"task": task, "result": result, "sha256": _record_checksum(task, result)}
+    try:
+        if path.is_dir():
+            with contextlib.suppress(OSError):
+                path.rmdir()  # an empty directory in the way; anything else is left alone
+        _atomic_write_text(path, json.dumps(data))
+    except OSError:
+        return False
+    return True
+
+
+def _check_cache_dir(cache: Path) -> None:
+    """Create the cache directory and prove it writable, before any work."""
+    try:
+        cache.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise ParameterError(f"cache_dir: {str(cache)!r} exists and is not a directory") from None
+    except OSError as exc:
+        raise ParameterError(f"cache_dir: cannot create {str(cache)!r}: {exc.strerror or exc}") from exc
+    if not cache.is_dir():
+        raise ParameterError(f"cache_dir: {str(cache)!r} is not a directory")
+    probe = cache / f".probe.{os.getpid()}.{secrets.token_hex(4)}"
+    try:
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise ParameterError(f"cache_dir: {str(cache)!r} is not writable: {exc.strerror or exc}") from exc
