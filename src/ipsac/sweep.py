@@ -26,6 +26,7 @@ import multiprocessing
 import os
 import secrets
 import signal
+import threading
 import time
 import typing
 import warnings
@@ -46,7 +47,7 @@ from .progress import progress_bar
 from .schemes import SCHEMES, solve
 from .validate import validate
 
-__all__ = ["RESULT_COLUMNS", "SweepResult", "sweep", "worker_pool"]
+__all__ = ["RESULT_COLUMNS", "SweepResult", "sweep", "worker_pool", "max_workers", "check_dask_address"]
 
 #: Columns that follow the :class:`~ipsac.SystemParams` fields in every row.
 RESULT_COLUMNS = ("scheme", "average_rate", "valid", "seconds", "status")
@@ -365,9 +366,24 @@ def _cacheable(record: Mapping[str, Any]) -> bool:
     return not record["status"].startswith("failed")
 
 
-def _ignore_sigint() -> None:
-    """Worker initializer: Ctrl-C is handled by the parent, which cancels the pool."""
+def _worker_init(parent: int, interval: float = 0.25) -> None:
+    """Worker initializer: leave Ctrl-C to the parent (which cancels the pool), and
+    exit as soon as the parent is gone.
+
+    A parent killed with SIGKILL cannot stop its workers; without this they would
+    finish their queue (minutes of an ``optimal`` sweep) holding memory and the
+    caller's pipes. A daemon thread polls the parent's pid (portable: no prctl) and
+    ends the process; the resource tracker exits once its last client has.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def watch() -> None:
+        while True:
+            time.sleep(interval)
+            if os.getppid() != parent:
+                os._exit(3)
+
+    threading.Thread(target=watch, name="ipsac-parent-watchdog", daemon=True).start()
 
 
 # ------------------------------------------------------------------- execution
@@ -382,7 +398,8 @@ def _run_serial(pending: Pending) -> Iterator[tuple[str, dict[str, Any]]]:
 def _new_pool(workers: int) -> ProcessPoolExecutor:
     # "spawn": fresh interpreters, safe whatever threads the parent runs (the progress
     # bar's refresh thread, a Dask client, BLAS pools) and the same on every OS.
-    return ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint,
+    return ProcessPoolExecutor(max_workers=workers, initializer=_worker_init,
+                               initargs=(os.getpid(),),
                                mp_context=multiprocessing.get_context("spawn"))
 
 
@@ -442,18 +459,61 @@ def _terminate(executor: ProcessPoolExecutor) -> None:
         process.terminate()
 
 
-def _run_dask(pending: Pending, dask: Any) -> Iterator[tuple[str, dict[str, Any]]]:
+def _import_distributed() -> Any:
     try:
-        from distributed import Client, as_completed as dask_completed
-    except ImportError as exc:  # pragma: no cover - distributed is a dependency
-        raise ParameterError("dask: the 'distributed' package is required "
-                             "(pip install 'dask[distributed]')") from exc
+        import distributed
+    except ImportError as exc:
+        raise ParameterError("dask: the 'distributed' package is not installed; install the "
+                             "extra with pip install 'ipsac[dask]' (or pip install "
+                             "'dask[distributed]')") from exc
+    return distributed
+
+
+def check_dask_address(address: str) -> str:
+    """Check a scheduler address such as ``tcp://127.0.0.1:8786`` before connecting.
+
+    Raises
+    ------
+    ParameterError
+        If the address has no protocol or host, or no port for a network protocol
+        (``tcp``, ``tls``, ``ws``, ``wss``, ``ucx``), which distributed would otherwise
+        try to reach for a minute before failing.
+    """
+    from urllib.parse import urlsplit
+
+    proto, sep, rest = address.partition("://")
+    if not sep:
+        proto, rest = "tcp", address
+    if proto not in ("tcp", "tls", "ws", "wss", "ucx", "inproc"):
+        raise ParameterError(f"dask: unknown protocol {proto!r} in {address!r}; expected e.g. "
+                             "tcp://host:8786")
+    if proto == "inproc":
+        return address
+    try:
+        parts = urlsplit(f"{proto}://{rest}")
+        port = parts.port
+    except ValueError as exc:
+        raise ParameterError(f"dask: bad scheduler address {address!r}: {exc}") from exc
+    if not parts.hostname or port is None or parts.path not in ("", "/"):
+        raise ParameterError(f"dask: scheduler address {address!r} needs a host and a port, "
+                             "e.g. tcp://127.0.0.1:8786")
+    return address
+
+
+#: Seconds to wait for a Dask scheduler to answer before giving up.
+DASK_CONNECT_TIMEOUT = 10.0
+
+
+def _run_dask(pending: Pending, dask: Any) -> Iterator[tuple[str, dict[str, Any]]]:
+    distributed = _import_distributed()
     own = isinstance(dask, str)
     if own:
+        check_dask_address(dask)
         try:
-            client = Client(dask, set_as_default=False)
-        except (OSError, TimeoutError) as exc:
-            raise IpsacError(f"dask: cannot connect to the scheduler at {dask!r}: {exc}") from exc
+            client = distributed.Client(dask, set_as_default=False, timeout=DASK_CONNECT_TIMEOUT)
+        except Exception as exc:  # noqa: BLE001 - OSError, TimeoutError, CommClosedError, ...
+            raise IpsacError(f"dask: cannot connect to the scheduler at {dask!r}: "
+                             f"{type(exc).__name__}: {_one_line(exc) if str(exc) else 'no answer'}") from exc
     else:
         client = dask
     try:
@@ -461,8 +521,18 @@ def _run_dask(pending: Pending, dask: Any) -> Iterator[tuple[str, dict[str, Any]
                              key=[f"ipsac-sweep-{key}" for key, _ in pending])
         keys = {future.key: key for future, (key, _) in zip(futures, pending)}
         try:
-            for future in dask_completed(futures):
-                yield keys[future.key], future.result()
+            # The client's own loop: as_completed would otherwise look for a default
+            # client, and there is none when this sweep opened its own.
+            for future in distributed.as_completed(futures, loop=client.loop):
+                try:
+                    result = future.result()
+                except RuntimeError as exc:
+                    if "deserializ" not in str(exc):
+                        raise
+                    raise IpsacError("dask: the scheduler could not load the tasks; ipsac must be "
+                                     "importable where the scheduler and the workers run (the same "
+                                     "environment as this client)") from exc
+                yield keys[future.key], result
         except BaseException:
             client.cancel(futures)
             raise
@@ -572,16 +642,31 @@ def _check_workers(workers: int | None, dask: Any) -> int:
         if not (isinstance(dask, str) or (hasattr(dask, "map") and hasattr(dask, "cancel"))):
             raise ParameterError(f"dask: expected a scheduler address such as 'tcp://host:8786' or "
                                  f"a distributed.Client, got {type(dask).__name__}")
+        if isinstance(dask, str):
+            check_dask_address(dask)
+            _import_distributed()
         return 0
     if workers is None:
-        if hasattr(os, "process_cpu_count"):  # Python >= 3.13
-            return os.process_cpu_count() or 1
-        if hasattr(os, "sched_getaffinity"):
-            return len(os.sched_getaffinity(0)) or 1
-        return os.cpu_count() or 1
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ParameterError(f"workers: got {workers!r}; must be an integer >= 1 or None (all CPUs)")
+        return _cpus()
+    limit = max_workers()
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= limit:
+        raise ParameterError(f"workers: got {workers!r}; must be an integer in [1, {limit}] "
+                             "(4 x the CPUs, at least 32) or None (all CPUs)")
     return workers
+
+
+def _cpus() -> int:
+    if hasattr(os, "process_cpu_count"):  # Python >= 3.13
+        return os.process_cpu_count() or 1
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0)) or 1
+    return os.cpu_count() or 1
+
+
+def max_workers() -> int:
+    """Most local worker processes a sweep accepts: 4 x the CPUs, at least 32 (more only
+    cost memory and start-up time; a process per task of a large grid is a mistake)."""
+    return max(32, 4 * _cpus())
 
 
 def _points(base: SystemParams, axes: list[tuple[tuple[str, ...], list[tuple[Any, ...]]]]) -> list[SystemParams]:
@@ -645,7 +730,8 @@ def sweep(params: SystemParams | Mapping[str, Any] | None = None,
     dask : str or distributed.Client, optional
         Run on a Dask cluster: a scheduler address (``"tcp://host:8786"``; the
         client is opened and closed here) or a connected ``distributed.Client``
-        (left open). The workers need ipsac installed.
+        (left open). The scheduler and the workers need ipsac installed (they
+        unpickle the tasks). Needs the ``dask`` extra (``pip install "ipsac[dask]"``).
     cache_dir : str or path-like, optional
         Directory keeping one JSON file per finished task, named by the SHA-256 of
         the point's parameters, the scheme, its options and the ipsac version. A
