@@ -13,6 +13,7 @@ Exit codes
 2  bad input: unknown field, scheme or option, bad value, infeasible scenario,
    unreadable config, bad syntax. One line ``ipsac: error: ...`` on stderr.
 130  interrupted (Ctrl-C).
+143  terminated (SIGTERM); worker processes are stopped first.
 
 Matplotlib is imported only by the commands that draw (``solve --plot``, ``figures``).
 """
@@ -22,7 +23,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
 import sys
+import threading
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn, TextIO
@@ -56,6 +59,27 @@ _FIELD_INFO: dict[str, tuple[str, str]] = {
     "end": ("x_F", "m"),
     "array": ("", ""),
 }
+
+
+#: Units of the diagnostics in ``Solution.info`` that ``solve`` prints.
+_INFO_UNITS: dict[str, str] = {
+    "x_r": "m", "turn": "m", "frame_throughput": "bit/Hz", "lattice_rate": "bit/s/Hz",
+    "time_step": "s", "dx": "m",
+}
+
+#: Image formats that ``solve --plot`` writes (by file suffix).
+PLOT_FORMATS = (".png", ".pdf", ".svg")
+
+#: Frames drawn by ``solve --plot`` when ``--frames`` is not given and there are more.
+DEFAULT_PLOT_FRAMES = 3
+
+#: Scheme options that take a boolean / a number (checked here, before any solve).
+_BOOL_OPTIONS = {"refine", "free_endpoints"}
+_NUMBER_OPTIONS = {"time_step"}
+
+
+class _Terminated(BaseException):
+    """Raised in the main thread by SIGTERM, so that sweeps stop their workers."""
 
 
 class _UsageError(Exception):
@@ -263,15 +287,18 @@ def _cmd_summary(args: argparse.Namespace) -> int:
     if math.isfinite(r):
         special.setdefault(lo, "D - r")
         special.setdefault(hi, "D + r")
-    grid = np.linspace(bottom, top, 12)
-    xs = np.unique(np.round(np.concatenate([grid, list(special)]), 9))
+    grid = np.round(np.linspace(bottom, top, 12), 9)
+    # The special points exactly: rounded, D - r and D + r fall outside the interval.
+    exact = np.array(list(special), dtype=float)
+    grid = grid[np.min(np.abs(grid[:, None] - exact[None, :]), axis=1) > 1e-9 * max(1.0, top)]
+    xs = np.unique(np.concatenate([grid, exact]))
     feasible = model.sensing_feasible(p, xs)
     rho = model.correlation(p, xs)
     with np.errstate(invalid="ignore"):
         snr = model.sensing_snr(p, xs)
         rs = model.sensing_rate(p, xs)
     f = model.communication_rate(p, xs)
-    notes = {float(np.round(k, 9)): v for k, v in special.items()}
+    notes = {float(k): v for k, v in special.items()}
     rows = []
     for i, x in enumerate(xs):
         ok = bool(feasible[i])
@@ -313,6 +340,26 @@ def _parse_frames(text: str | None) -> tuple[int, int] | None:
     return first, last
 
 
+def _plot_target(args: argparse.Namespace, p: SystemParams) -> tuple[int, int] | None:
+    """Check ``--plot`` and ``--frames`` before solving; the frame window to draw."""
+    frames = _parse_frames(args.frames)
+    if not args.plot:
+        if frames is not None:
+            raise ParameterError("--frames: only zooms a plot; give --plot FILE too")
+        return None
+    suffix = Path(args.plot).suffix.lower()
+    if suffix not in PLOT_FORMATS:
+        raise ParameterError(f"--plot: {args.plot!r} is not one of the supported formats "
+                             f"{', '.join(PLOT_FORMATS)} (chosen by the file suffix)")
+    _require_writable_parent("--plot", Path(args.plot))
+    if frames is not None and frames[1] > p.frames:
+        raise ParameterError(f"--frames: got {args.frames!r}; the scenario has {p.frames} frame(s), "
+                             f"so need 1 <= FIRST <= LAST <= {p.frames}")
+    if frames is None and p.frames > DEFAULT_PLOT_FRAMES:
+        frames = (1, DEFAULT_PLOT_FRAMES)
+    return frames
+
+
 def _cmd_solve(args: argparse.Namespace) -> int:
     from .schemes import solve
 
@@ -321,8 +368,9 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     if len(scheme) != 1:
         raise ParameterError(f"--scheme: solve takes one scheme, got {args.scheme!r}")
     options = dict(parse_assignment(o, "--option") for o in args.option or ())
-    frames = _parse_frames(args.frames)
+    frames = _plot_target(args, p)
     _check_option_names(scheme[0], options)
+    _check_option_values("--option", options)
     sol = solve(p, scheme[0], **options)
     report = _validation(sol)
     if args.plot:
@@ -350,19 +398,69 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         ("solve time", f"{sol.info.get('seconds', float('nan')):.3g} s"),
     ]
     if info:
-        pairs.append(("info", ", ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}"
-                                        for k, v in info.items())))
+        pairs.append(("info", ", ".join(_info_item(k, v) for k, v in info.items())))
     failed = [c for c in report.checks if not c.ok]
     verdict = (f"ok ({len(report.checks)} checks passed; recomputed rate "
                f"{report.recomputed_rate:.10g} bit/s/Hz)" if report.ok
                else f"FAILED ({len(failed)} of {len(report.checks)} checks)")
     pairs.append(("validation", verdict))
     if args.plot:
-        pairs.append(("plot", str(args.plot)))
+        window = "" if frames is None else (
+            f" (frames {frames[0]}-{frames[1]} of {p.frames}"
+            + ("; --frames FIRST,LAST for others)" if args.frames is None else ")"))
+        pairs.append(("plot", f"{args.plot}{window}"))
     _print_pairs(pairs)
     for c in failed:
         print(f"    FAIL {c.name}: {c.detail}")
     return 0 if report.ok else 1
+
+
+def _check_cache_option(cache: Path) -> None:
+    """``--cache`` (or its default) is a directory this process can write in."""
+    if cache.exists() and not cache.is_dir():
+        raise ParameterError(f"--cache: {str(cache)!r} exists and is not a directory")
+    try:
+        cache.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(f"--cache: cannot create {str(cache)!r}: {exc.strerror or exc}") from None
+    _probe_directory("--cache", cache)
+
+
+def _require_writable_parent(what: str, path: Path) -> None:
+    """The directory that will hold ``path`` exists and takes a new file (checked by
+    creating one: permission bits say nothing to root or on read-only mounts)."""
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise ParameterError(f"{what}: directory {str(parent)!r} does not exist")
+    _probe_directory(what, parent)
+
+
+def _probe_directory(what: str, directory: Path) -> None:
+    import os
+    import secrets
+
+    probe = directory / f".ipsac-probe.{os.getpid()}.{secrets.token_hex(4)}"
+    try:
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise ParameterError(f"{what}: cannot write in {str(directory)!r}: {exc.strerror or exc}") from None
+
+
+def _info_item(key: str, value: Any) -> str:
+    unit = _INFO_UNITS.get(key, "")
+    text = f"{value:.6g}" if isinstance(value, float) else f"{value}"
+    return f"{key}={text}" + (f" {unit}" if unit else "")
+
+
+def _check_option_values(where: str, options: dict[str, Any]) -> None:
+    """Booleans must be true/false and numbers numbers: ``--option free_endpoints=maybe``
+    is an error here, not a truthy string for the solver."""
+    for key, value in options.items():
+        if key in _BOOL_OPTIONS and not isinstance(value, bool):
+            raise ParameterError(f"{where} {key}: got {value!r}; must be true or false")
+        if key in _NUMBER_OPTIONS and (isinstance(value, bool) or not isinstance(value, (int, float))):
+            raise ParameterError(f"{where} {key}: got {value!r}; must be a number")
 
 
 def _check_option_names(scheme: str, options: dict[str, Any]) -> None:
@@ -393,6 +491,7 @@ def _sweep_options(items: Sequence[str], schemes: Sequence[str]) -> dict[str, di
         out.setdefault(scheme, {})[key] = value
     for scheme, opts in out.items():
         _check_option_names(scheme, opts)
+        _check_option_values("--option", opts)
     return out
 
 
@@ -414,9 +513,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         vary[key] = values
     options = _sweep_options(args.option or (), schemes)
     out = Path(args.out)
-    if out.parent and not out.parent.is_dir():
-        raise ParameterError(f"--out: directory {str(out.parent)!r} does not exist")
-    cache = None if args.no_cache else (args.cache or out.with_suffix(".cache"))
+    _require_writable_parent("--out", out)
+    if out.is_dir():
+        raise ParameterError(f"--out: {str(out)!r} is a directory; give a file name such as sweep.csv")
+    cache = None if args.no_cache else Path(args.cache or out.with_suffix(".cache"))
+    if cache is not None:
+        _check_cache_option(cache)
     result = sweep(p, vary, schemes, options=options or None, workers=args.workers,
                    dask=args.dask, cache_dir=cache, progress=_progress(args))
     try:
@@ -432,6 +534,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         _print_sweep_table(result, vary, schemes)
         print(f"wrote {len(result)} rows ({len(result) // len(schemes)} point(s) x {len(schemes)} "
               f"scheme(s)) to {out}; {infeasible} infeasible, {failed} failed, {invalid} invalid")
+        if cache is not None:
+            print(f"{result.cached} of {result.tasks} tasks from cache {str(cache)!r}")
     for s, v, row in zip(status, valid, result.rows):
         if s.startswith("failed") or (s == "ok" and v is False):
             print(f"{_PROG}: warning: scheme {row['scheme']!r}: "
@@ -464,7 +568,17 @@ def _cmd_figures(args: argparse.Namespace) -> int:
 
     p = _scenario(args)
     schemes = _scheme_list(args.scheme) if args.scheme else None
-    cache = None if args.no_cache else (args.cache or Path(args.out) / ".cache")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ParameterError(f"--out: {str(out)!r} exists and is not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(f"--out: cannot create {str(out)!r}: {exc.strerror or exc}") from None
+    _probe_directory("--out", out)
+    cache = None if args.no_cache else Path(args.cache or Path(args.out) / ".cache")
+    if cache is not None:
+        _check_cache_option(cache)
     paths = make_figures(args.out, only=args.only, quick=args.quick, workers=args.workers,
                          dask=args.dask, progress=_progress(args), cache_dir=cache,
                          params=p, schemes=schemes)
@@ -477,7 +591,7 @@ def _cmd_figures(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------------- parser
 _EPILOG = """\
 exit codes: 0 ok; 1 a solution failed validation, a solver failed or an internal
-error; 2 bad input (one line on stderr); 130 interrupted.
+error; 2 bad input (one line on stderr); 130 interrupted; 143 terminated (SIGTERM).
 
 examples:
   ipsac summary --set gain_threshold=1e-4
@@ -544,8 +658,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true",
                    help="print one JSON object: the solution (Solution.to_dict) plus 'validation'; "
                         "NaN and infinities are written as null")
-    p.add_argument("--plot", metavar="FILE.png", help="write the x(t) and R(t) figure (PNG, PDF, SVG)")
-    p.add_argument("--frames", metavar="FIRST,LAST", help="zoom the plot into these frames (1-based)")
+    p.add_argument("--plot", metavar="FILE.png", help="write the x(t) and R(t) figure; the suffix picks the format: "
+                        + ", ".join(PLOT_FORMATS))
+    p.add_argument("--frames", metavar="FIRST,LAST", help="zoom the plot into these frames (1-based; default: the first "
+                        f"{DEFAULT_PLOT_FRAMES} when there are more)")
     p.set_defaults(func=_cmd_solve)
 
     p = sub.add_parser("sweep", help="solve a parameter grid with several schemes, write a CSV",
@@ -602,6 +718,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if getattr(args, "func", None) is None:
         _error("missing command: choose one of summary, solve, sweep, figures (see 'ipsac --help')")
         return 2
+    previous = _install_sigterm()
     try:
         return int(args.func(args))
     except IpsacError as exc:
@@ -610,11 +727,32 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{_PROG}: interrupted", file=sys.stderr)
         return 130
+    except _Terminated:
+        print(f"{_PROG}: terminated", file=sys.stderr)
+        return 143
+    except UnicodeDecodeError as exc:  # a file given on the command line that is not text
+        _error(f"cannot read a file as UTF-8 text: {exc.reason} at byte {exc.start}")
+        return 2
     except Exception as exc:  # noqa: BLE001 - the CLI reports, --debug re-raises
         if args.debug:
             raise
         _error(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)")
         return 1
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _install_sigterm() -> Any:
+    """Make SIGTERM unwind like Ctrl-C (sweeps then stop their worker processes);
+    returns the previous handler, or None off the main thread."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def handler(signum: int, frame: Any) -> None:
+        raise _Terminated()
+
+    return signal.signal(signal.SIGTERM, handler)
 
 
 if __name__ == "__main__":  # pragma: no cover
