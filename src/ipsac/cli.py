@@ -415,10 +415,14 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     return 0 if report.ok else 1
 
 
-def _check_cache_option(cache: Path) -> None:
+def _check_cache_option(cache: Path, create: bool = True) -> None:
     """``--cache`` (or its default) is a directory this process can write in."""
     if cache.exists() and not cache.is_dir():
         raise ParameterError(f"--cache: {str(cache)!r} exists and is not a directory")
+    if not create:
+        if cache.is_dir():
+            _probe_directory("--cache", cache)
+        return
     try:
         cache.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -577,8 +581,8 @@ def _cmd_figures(args: argparse.Namespace) -> int:
         raise ParameterError(f"--out: cannot create {str(out)!r}: {exc.strerror or exc}") from None
     _probe_directory("--out", out)
     cache = None if args.no_cache else Path(args.cache or Path(args.out) / ".cache")
-    if cache is not None:
-        _check_cache_option(cache)
+    if cache is not None:  # created by the first sweep that needs it
+        _check_cache_option(cache, create=False)
     paths = make_figures(args.out, only=args.only, quick=args.quick, workers=args.workers,
                          dask=args.dask, progress=_progress(args), cache_dir=cache,
                          params=p, schemes=schemes)
