@@ -736,7 +736,10 @@ def sweep(params: SystemParams | Mapping[str, Any] | None = None,
         Directory keeping one JSON file per finished task, named by the SHA-256 of
         the point's parameters, the scheme, its options and the ipsac version. A
         rerun reads what is there and computes only the missing tasks, so an
-        interrupted sweep resumes. ``None`` (default): no cache.
+        interrupted sweep resumes. Each record carries a SHA-256 checksum of its
+        task and result; a record that does not verify (edited, truncated, of
+        another task, or a directory in its place) is recomputed. The directory is
+        created and checked writable before any work. ``None`` (default): no cache.
     progress : bool or None, optional
         Progress bar on stderr: ``True`` always, ``False`` never, ``None``
         (default) only if stderr is a terminal.
@@ -750,9 +753,12 @@ def sweep(params: SystemParams | Mapping[str, Any] | None = None,
     ------
     ParameterError
         For a bad specification, before anything runs: an unknown field, an empty
-        value list, an unknown or repeated scheme, a point whose parameters are
-        invalid (the message names the point and the field), bad ``options``,
-        ``workers`` or ``dask``. Also if a scheme rejects its options.
+        value list, an unknown or repeated scheme, points whose parameters are
+        invalid (all of them in one message, numbered from 1, each with its
+        field), bad ``options``, ``workers`` (at most :func:`max_workers`) or
+        ``dask`` (an address without a port; distributed not installed), a cache
+        directory that cannot be created or written. Also if a scheme rejects its
+        options.
     IpsacError
         If the Dask scheduler cannot be reached.
 
@@ -771,6 +777,8 @@ def sweep(params: SystemParams | Mapping[str, Any] | None = None,
       ``workers != 1`` needs the usual ``if __name__ == "__main__":`` guard.
       Starting them costs about a second; ``workers=1`` is faster for a few
       quick solves.
+    * Worker processes exit by themselves within a second when the parent dies
+      (even by SIGKILL), so a killed sweep leaves no process computing on.
     * Ctrl-C cancels the tasks not yet started and re-raises
       :class:`KeyboardInterrupt`; cache files are written atomically (temporary
       file, then :func:`os.replace`), so no partial file is left and the finished
