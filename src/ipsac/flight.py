@@ -49,8 +49,11 @@ def rate_antiderivative(params: SystemParams, x: ArrayLike) -> NDArray[np.float6
     h = params.altitude
     k = params.gamma0 * params.max_power * params.antennas
     a = math.sqrt(h * h + k)
-    return (x * np.log1p(k / (x * x + h * h)) + 2 * a * np.arctan(x / a)
-            - 2 * h * np.arctan(x / h)) / _LN2
+    # 2A arctan(x/A) - 2H arctan(x/H) without cancellation at low SNR (K << H^2):
+    # with d = A - H = K / (A + H), it is 2 d arctan(x/A) + 2 H arctan(-x d / (A H + x^2)).
+    d = k / (a + h)
+    return (x * np.log1p(k / (x * x + h * h)) + 2 * d * np.arctan(x / a)
+            - 2 * h * np.arctan(x * d / (a * h + x * x))) / _LN2
 
 
 def segment_throughput(params: SystemParams, x0: ArrayLike, x1: ArrayLike,
@@ -79,7 +82,11 @@ def _polyline(params: SystemParams, x0: NDArray[np.float64], x1: NDArray[np.floa
     length = x1 - x0
     alen = np.abs(length)
     out = np.zeros(np.shape(length))
-    long = alen > _SHORT_FRACTION * params.altitude
+    # "Short" relative to the distance from the segment to f's nearest singularity
+    # (x = ±iH): far from the user the difference quotient cancels on segments much
+    # longer than H, and the 6-point rule stays exact there.
+    near = np.where(x0 * x1 > 0, np.minimum(np.abs(x0), np.abs(x1)), 0.0)
+    long = alen > _SHORT_FRACTION * np.hypot(near, params.altitude)
     out[long] = duration[long] * (f1[long] - f0[long]) / length[long]
     hover = (alen == 0) & (duration > 0)
     out[hover] = duration[hover] * communication_rate(params, x0[hover])

@@ -30,6 +30,7 @@ RTOL = 1e-9
 
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(8)
 _CHUNK = 8192
+_LN2 = math.log(2.0)
 
 
 @dataclass(frozen=True)
@@ -113,7 +114,10 @@ def validate(solution: Solution) -> ValidationReport:
     x = np.asarray(solution.positions, dtype=float)
     T, tf, tau0, v = p.duration, p.frame_length, p.sensing_time, p.max_speed
     ttol = RTOL * T
-    xtol = RTOL * max(1.0, float(np.max(np.abs(x))) if x.size else 1.0)
+    # Positions to 1e-9 of the scenario's length scale (the farthest of the trajectory,
+    # the target and the altitude): a scheme that puts x_r* a few nanometres from the
+    # user computes it by differences of such lengths.
+    xtol = RTOL * max(1.0, float(np.max(np.abs(x))) if x.size else 1.0, p.target_distance, p.altitude)
     checks: list[Check] = []
 
     shape_ok = t.ndim == 1 and t.shape == x.shape and t.size >= 2
@@ -230,7 +234,7 @@ def _mrt_rate(p: SystemParams, x: NDArray[np.float64]) -> NDArray[np.float64]:
         norm = np.linalg.norm(h_c, axis=1)
         w = math.sqrt(p.max_power) * h_c / norm[:, None]
         snr = np.abs(np.sum(np.conj(h_c) * w, axis=1)) ** 2 / p.noise_power
-        out[k:k + _CHUNK] = np.log2(1.0 + snr)
+        out[k:k + _CHUNK] = np.log1p(snr) / _LN2  # log1p: exact at tiny SNR
     return out.reshape(x.shape)
 
 
@@ -262,6 +266,6 @@ def _recompute_throughput(p: SystemParams, t: NDArray[np.float64], x: NDArray[np
         if np.any(in_s):
             idx = np.flatnonzero(in_s)
             snr = _user_snr(p, xn[idx].ravel(), np.repeat(w[kk[idx]], _GL_NODES.size, axis=0))
-            sensing = np.where(np.repeat(data[kk[idx]], _GL_NODES.size), np.log2(1.0 + snr), 0.0)
+            sensing = np.where(np.repeat(data[kk[idx]], _GL_NODES.size), np.log1p(snr) / _LN2, 0.0)
             rate[idx] = sensing.reshape(-1, _GL_NODES.size)
     return float(np.sum(0.5 * h * (rate @ _GL_WEIGHTS)))
