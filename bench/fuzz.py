@@ -5,7 +5,8 @@ Run:  python bench/fuzz.py [--n 10000] [--schemes proposed,optimal] [--seed 0]
 
 Scenario ``i`` is drawn from ``numpy.random.default_rng([seed, i])`` (so any line of
 the report reproduces alone with ``--first i --n 1``): antennas, altitude, target
-distance, power, beta0, noise, the threshold as a fraction of its largest feasible
+distance, power, beta0, noise (10% of the scenarios far and faint: H up to 10 km,
+D up to 100 km, gamma0 from -30 to 40 dB), the threshold as a fraction of its largest feasible
 value M P_max / H^2 (sometimes 0, sometimes above 1: no sensing region), 1-30 frames
 of 0.2-20 s, tau0 from 0.1% of T_f up to all of it, speeds of 1-100 m/s, start and
 end at D or anywhere within a few frames' flight; and, 2% of the time, one field
@@ -56,11 +57,12 @@ def scenario(seed: int, i: int) -> dict[str, Any]:
     """The parameter mapping of scenario ``i`` (possibly invalid on purpose)."""
     rng = np.random.default_rng([seed, i])
     m = int(rng.choice([1, 2, 3, 4, 8, 10, 16, 32, 64]))
-    h = float(10 ** rng.uniform(0.7, 2.7))            # 5 - 500 m
-    d = float(rng.uniform(0.0, 1000.0))
+    far = rng.random() < 0.1                           # far and faint: low SNR, long flights
+    h = float(10 ** rng.uniform(0.7, 4.0 if far else 2.7))   # 5 m - 10 km (5 - 500 m)
+    d = float(10 ** rng.uniform(2, 5) if far else rng.uniform(0.0, 1000.0))
     power = float(10 ** rng.uniform(-3, 1))            # 1 mW - 10 W
     beta0 = float(rng.uniform(-60, -20))
-    noise = float(rng.uniform(-120, -80))
+    noise = float(rng.uniform(-120, -80) if not far else beta0 + rng.uniform(-40, 30))
     g_max = m * power / h**2
     u = rng.random()
     gain = 0.0 if u < 0.05 else float(g_max * (rng.uniform(1.0, 1.3) if u < 0.1 else rng.uniform(0.0, 1.0)))
@@ -69,7 +71,7 @@ def scenario(seed: int, i: int) -> dict[str, Any]:
     v = rng.random()
     tau0 = tf if v < 0.05 else float(tf * (1 - 10 ** rng.uniform(-9, -2)) if v < 0.1
                                      else tf * 10 ** rng.uniform(-3, 0))
-    speed = float(10 ** rng.uniform(0, 2))
+    speed = float(10 ** rng.uniform(0, 3 if far else 2))
     reach = speed * tf * rng.uniform(0.0, 3.0)
     p: dict[str, Any] = {
         "antennas": m, "altitude": h, "target_distance": d, "max_power": power,

@@ -620,8 +620,11 @@ def _add_scenario(p: argparse.ArgumentParser) -> None:
 def _add_run(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("execution")
     g.add_argument("--workers", type=int, metavar="N",
-                   help="local worker processes (default: all CPUs; 1 = serial)")
-    g.add_argument("--dask", metavar="ADDRESS", help="run on a Dask scheduler, e.g. tcp://host:8786")
+                   help="local worker processes (default: all CPUs; 1 = serial; at most 4 x the "
+                        "CPUs, at least 32)")
+    g.add_argument("--dask", metavar="ADDRESS",
+                   help="run on a Dask scheduler, e.g. tcp://host:8786 (needs pip install "
+                        "'ipsac[dask]'; ipsac must be installed where the scheduler and workers run)")
     g.add_argument("--cache", metavar="DIR",
                    help="keep finished tasks in DIR so that a rerun resumes (default: "
                         "FILE.cache beside a sweep's --out, DIR/.cache inside the figures' --out)")
