@@ -160,3 +160,13 @@ def test_unreachable_scheduler_is_exit_2(capsys, tmp_path, monkeypatch):
                  f"tcp://127.0.0.1:{_free_port()}", "--out", str(tmp_path / "d.csv"), "--no-cache"])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "cannot connect" in err
+
+
+def test_cli_figures_on_a_scheduler_address(cluster, tmp_path, capsys):
+    # figures --dask goes through the same sweep path (failed with "No clients found").
+    code = main(["figures", "--out", str(tmp_path), "--quick", "--only", "2b", "--scheme",
+                 "proposed,upper-bound", "--dask", cluster.address, "--no-cache", "--quiet"])
+    assert code == 0, capsys.readouterr().err
+    (csv,) = tmp_path.glob("fig2b*.csv")
+    res = ipsac.SweepResult.from_csv(csv)
+    assert len(res) > 0 and set(res.column("status")) == {"ok"}
