@@ -371,3 +371,60 @@ def test_sdr_large_array_special_points():
     roots = _branch_boundaries(p)
     x = np.array([roots[0], p.target_distance / 2, p.target_distance])
     check_result(p, x, sdr_precoder(p, x))
+
+
+# ------------------------------------------- constraints met exactly at small M
+EXACT_RTOL = 1e-9  # the returned precoder meets (P1a) and (P1b) to this, not to the solver's tolerance
+
+
+def _small_m_positions(m, seed):
+    """Random and adversarial positions for M antennas: Dirichlet nulls (rho = 0) and
+    points next to them (rho ~ 1e-4..1e-3), the ends of the feasible interval and
+    points just inside them, the MRT/constrained branch boundary."""
+    gen = np.random.default_rng(seed)
+    h = float(gen.uniform(30.0, 150.0))
+    d = float(gen.uniform(100.0, 500.0))
+    gamma = float(gen.uniform(0.05, 0.8)) * m * 0.1 / h**2
+    p = SystemParams(antennas=m, altitude=h, target_distance=d, gain_threshold=gamma)
+    r = ref_radius(p)
+    lo, hi = d - r, d + r
+    xs = list(d + r * gen.uniform(-0.99, 0.99, size=4))
+    xs += [lo, hi, lo + 1e-4 * r, hi - 1e-4 * r]
+
+    def delta(x):
+        return ref_sine(p, x, 0.0) - ref_sine(p, x, d)
+
+    grid = np.linspace(lo + 1e-6 * r, hi - 1e-6 * r, 4001)
+    for k in range(-m + 1, m):
+        if k == 0:
+            continue
+        g = delta(grid) + 2 * k / m
+        for i in np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)[0][:1]:
+            x0 = brentq(lambda t: delta(t) + 2 * k / m, grid[i], grid[i + 1], xtol=1e-13)
+            # rho grows linearly away from a null: offsets giving rho ~ 4e-4 and ~ 1e-3
+            slope = abs(ref_rho(p, x0 + 1e-3) - ref_rho(p, x0)) / 1e-3
+            xs += [x0] + [x0 + s * t / max(slope, 1e-12) for t in (4e-4, 1e-3) for s in (-1, 1)]
+    xs += _branch_boundaries(p)
+    x = np.clip(np.array(xs), lo, hi)
+    return p, x
+
+
+@pytest.mark.parametrize("m", [2, 3, 4])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_sdr_precoder_meets_constraints_to_rounding_small_m(m, seed):
+    """Checked on the constraints themselves, from the reference steering vectors."""
+    p, x = _small_m_positions(m, seed)
+    res = sdr_precoder(p, x)
+    w = res.precoder
+    e_r = ref_unit_steering(p, x, p.target_distance)
+    e_c = ref_unit_steering(p, x, 0.0)
+    dist_r2 = (p.target_distance - x) ** 2 + p.altitude**2
+    # (P1a): |h_r^H w|^2 = (M / d_v^2) |e_r^H w|^2 >= Γ̃
+    gain = p.antennas / dist_r2 * np.abs(inner(e_r, w)) ** 2
+    assert np.all(gain >= p.gain_threshold * (1 - EXACT_RTOL)), np.min(gain / p.gain_threshold - 1)
+    # (P1b): ||w||^2 <= P_max
+    power = np.sum(np.abs(w) ** 2, axis=-1)
+    assert np.all(power <= p.max_power * (1 + EXACT_RTOL)), np.max(power / p.max_power - 1)
+    # ... and still optimal: the user SNR of w is Proposition 1's.
+    snr_w = p.gamma0 * p.max_power * p.antennas / (x**2 + p.altitude**2) * np.abs(inner(e_c, w)) ** 2 / p.max_power
+    assert_allclose(snr_w, model.sensing_snr(p, x), rtol=SNR_RTOL)

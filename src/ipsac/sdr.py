@@ -40,13 +40,18 @@ return a rank-two point of the optimal face) :func:`reduce_rank` applies the
 rank-reduction ("purification") procedure of Huang & Palomar (2010), which keeps
 ``tr(E_c W)``, ``tr(E_r W)`` and ``tr(W)`` fixed while lowering the rank, down to
 rank one, as guaranteed by Remark 1 (Theorem 3.2 of Huang & Palomar).
+A last step (``_restore_feasibility``) moves the factor into ``span(e_c, e_r)``
+and onto the constraints where the solver's tolerance (or the dropped small
+eigenvalues) left it short: the returned precoder meets (P1a) and (P1b) to
+rounding, not to the solver's tolerance.
 
 Accuracy and limits
 -------------------
 With Clarabel (interior point, tolerances 1e-8, KKT regularisation off) the
 optimal value matches Proposition 1 to about 1e-8 relative (worst 4e-8 over the
-test suite's 50 random geometries, M = 2..32) and the recovered precoder meets
-(P1a) and (P1b) to about 1e-8 relative. SCS (first order, eps 1e-7) is usually
+test suite's 50 random geometries, M = 2..32); the solver's own ``W`` meets
+(P1a) and (P1b) to about 1e-8 relative (1e-5 for M = 3 with rho near 4e-4),
+the returned precoder to 1e-12. SCS (first order, eps 1e-7) is usually
 as close but may stop at ``"optimal_inaccurate"`` (errors up to ~1e-3 close to
 the ends of the feasible interval). As ``u_s -> 1`` (the ends ``D -+ r`` of the
 sensing-feasible interval) (SDR2.1) loses its Slater point
@@ -280,6 +285,50 @@ def _rank_one(w_mat: NDArray[np.complex128], matrices: Sequence[NDArray[np.compl
     return evals, rank, reduced[:, 0]
 
 
+def _restore_feasibility(vec: NDArray[np.complex128], e_c: NDArray[np.complex128],
+                         e_r: NDArray[np.complex128], u_s: float) -> NDArray[np.complex128]:
+    """Move a recovered unit-scale precoder into the feasible set of the scaled (P2).
+
+    The solver meets its constraints only to its tolerance, and dropping the
+    eigen-components below ``RANK_RTOL`` loses a little more: for small ``M`` and
+    ``rho`` near zero the sensing constraint ended up about 1e-5 relative short.
+    This final step writes ``vec = alpha e_r + beta e_perp + rest`` with ``e_perp``
+    the unit vector of ``span(e_c, e_r)`` orthogonal to ``e_r``, drops ``rest``
+    (orthogonal to both steering directions, it only spends power: the optimum of
+    (P2) lies in the span, see :func:`ipsac.model.optimal_precoder`), raises
+    ``|alpha|`` to ``sqrt(u_s)`` if it is below (sensing, (P1a)) and caps it at 1,
+    then shrinks ``|beta|`` to ``sqrt(1 - |alpha|^2)`` if needed (power, (P1b));
+    phases are kept. Each change
+    is as large as the violation it removes, so the objective moves by as much.
+
+    Parameters
+    ----------
+    vec : ndarray, shape (M,), complex
+        Rank-one factor of the scaled ``V`` (``tr(V) <= 1``).
+    e_c, e_r : ndarray, shape (M,), complex
+        Unit steering directions toward the user and the target.
+    u_s : float
+        Required ``|e_r^H w|^2`` (the power fraction, at most 1).
+
+    Returns
+    -------
+    ndarray, shape (M,), complex
+        ``w`` in ``span(e_c, e_r)`` with ``|e_r^H w|^2 >= u_s`` and
+        ``||w||^2 <= 1`` up to rounding (a few ulps).
+    """
+    q1 = e_r / np.linalg.norm(e_r)
+    perp = e_c - np.vdot(q1, e_c) * q1
+    norm_perp = float(np.linalg.norm(perp))
+    q2 = perp / norm_perp if norm_perp > 1e-12 else np.zeros_like(q1)
+    alpha = complex(np.vdot(q1, vec))
+    beta = complex(np.vdot(q2, vec))
+    phase_a = alpha / abs(alpha) if abs(alpha) > 0 else 1.0
+    phase_b = beta / abs(beta) if abs(beta) > 0 else 1.0
+    a = min(max(abs(alpha), math.sqrt(max(u_s, 0.0))), 1.0)
+    b = min(abs(beta), math.sqrt(max(1.0 - a * a, 0.0)))
+    return a * phase_a * q1 + b * phase_b * q2
+
+
 class _Sdp:
     """The scaled (SDR2.1), built once as a DPP cvxpy problem and re-solved.
 
@@ -406,6 +455,7 @@ def sdr_precoder(params: SystemParams, x: ArrayLike, solver: str | None = None) 
             v_mat, status = sdp.solve(ec_mat, er_mat, float(flat_u[i]), float(flat_x[i]))
             seconds += time.perf_counter() - start
         evals, rank, vec = _rank_one(v_mat, (ec_mat, er_mat, identity))
+        vec = _restore_feasibility(vec, e_c[i], e_r[i], float(flat_u[i]))
         precoders[i] = math.sqrt(params.max_power) * vec
         objective[i] = float(np.real(np.trace(ec_mat @ v_mat)))
         eigenvalues[i] = params.max_power * evals
