@@ -79,7 +79,8 @@ def test_trajectory_returns_axes_with_labels(solutions):
     assert "[s]" in ax.get_xlabel() and "[m]" in ax.get_ylabel()
     assert ax.get_xlim() == pytest.approx((0.0, 4 * PARAMS.frame_length))
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
-    assert {"Upper bound", "Proposed", "Optimal precoder only", "Time division"} <= set(labels)
+    for name in ("Upper bound", "Proposed", "Optimal precoder only", "Time division"):
+        assert any(lab.startswith(name) for lab in labels), (name, labels)
     # user and target lines
     hlines = [ln.get_ydata()[0] for ln in ax.get_lines() if ln.get_linestyle() == "--"
               and np.ptp(ln.get_ydata()) == 0]
@@ -175,3 +176,130 @@ def test_core_does_not_import_matplotlib():
             "print(len(bad))\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "0", out.stderr
+
+
+# ------------------------------------------------------- readable figures (issue 4)
+def _legend_labels(ax):
+    return [t.get_text() for t in ax.get_legend().get_texts()]
+
+
+def test_plot_sweep_draws_coinciding_curves_once_and_says_so(fake_sweep):
+    # time-division's rate does not depend on Γ̃ in this sweep
+    for r in fake_sweep.rows:
+        if r["scheme"] == "time-division":
+            r["average_rate"] = 5.0 + np.log(r["frame_length"])
+    ax = plot_sweep(fake_sweep, "frame_length", group="gain_threshold")
+    color = SCHEME_STYLES["time-division"]["color"]
+    td = [ln for ln in ax.get_lines() if ln.get_color() == color and len(ln.get_xdata()) > 1]
+    assert len(td) == 1
+    assert _curves_of(ax, "proposed") == 2
+    label = [lab for lab in _legend_labels(ax) if lab.startswith("Time division")]
+    assert label and "same for all" in label[0]
+
+
+def _curves_of(ax, scheme):
+    color = SCHEME_STYLES[scheme]["color"]
+    return len([ln for ln in ax.get_lines() if ln.get_color() == color and len(ln.get_xdata()) > 1])
+
+
+def test_plot_sweep_marks_the_default_point_and_reference_lines(fake_sweep):
+    ax = plot_sweep(fake_sweep, "frame_length", group="gain_threshold", transform=lambda tf: 1 / tf,
+                    highlight={"frame_length": 5.0, "gain_threshold": 6e-5},
+                    vlines=[(2.0, "a reference")])
+    (stars,) = [ln for ln in ax.get_lines() if ln.get_marker() == "*"]
+    expected = sorted(r["average_rate"] for r in fake_sweep.rows
+                      if r["frame_length"] == 5.0 and r["gain_threshold"] == 6e-5)
+    assert sorted(stars.get_ydata()) == pytest.approx(expected)
+    assert np.allclose(stars.get_xdata(), 1 / 5.0)
+    (ref,) = [ln for ln in ax.get_lines() if ln.get_label() == "a reference"]
+    assert np.allclose(ref.get_xdata(), 1 / 2.0)  # the reference is transformed like x
+    labels = _legend_labels(ax)
+    assert "default point" in labels and "a reference" in labels
+
+
+@pytest.fixture(scope="module")
+def all_solutions():
+    return [solve(PARAMS, s) for s in SCHEMES]
+
+
+def test_trajectory_shows_every_scheme(all_solutions):
+    ax = plot_trajectory(all_solutions, frames=(1, 4))
+    lines = {}
+    for sol in all_solutions:
+        color = SCHEME_STYLES[sol.scheme]["color"]
+        path = [ln for ln in ax.get_lines() if ln.get_color() == color and ln.get_linestyle() != "None"]
+        marks = [ln for ln in ax.get_lines()
+                 if ln.get_linestyle() == "None" and ln.get_markeredgecolor() == color]
+        assert path and marks, sol.scheme
+        lines[sol.scheme] = (path[0], marks[0])
+    # Where two paths coincide (time division flies precoder-only's path; the optimum
+    # may sit on Proposed's), the one drawn on top is thinner and its markers smaller.
+    for below, above in (("precoder-only", "time-division"), ("proposed", "optimal")):
+        lb, mb = lines[below]
+        la, ma = lines[above]
+        assert la.get_zorder() > lb.get_zorder() and la.get_linewidth() < lb.get_linewidth()
+        assert la.get_linestyle() != lb.get_linestyle()
+        assert ma.get_markersize() < mb.get_markersize() and ma.get_zorder() > mb.get_zorder()
+    labels = _legend_labels(ax)
+    td = [lab for lab in labels if lab.startswith("Time division")][0]
+    assert "path of Optimal precoder only" in td  # said where the paths coincide
+    ub = [lab for lab in labels if lab.startswith("Upper bound")][0]
+    assert "free" in ub
+    assert any("free" in t.get_text() for t in ax.texts)  # the free start is annotated
+    # Nothing clipped: markers may overflow the frame, the target line has room above.
+    for _, marks in lines.values():
+        assert not marks.get_clip_on()
+    lo, hi = ax.get_ylim()
+    assert hi >= PARAMS.target_distance + 0.05 * (hi - lo) and lo <= -0.05 * (hi - lo)
+
+
+def _numeric_average(sol, t0, t1, n=400_000):
+    t = np.linspace(t0, t1, n + 1)
+    mid = 0.5 * (t[1:] + t[:-1])
+    return float(np.mean(sol.rate(mid)))
+
+
+def test_plot_solution_defaults_to_a_readable_window():
+    p = SystemParams()  # 100 frames
+    sol = solve(p, "proposed")
+    fig = plot_solution(sol)
+    ax_x, ax_r = fig.axes
+    assert ax_r.get_xlim() == pytest.approx((0.0, 3 * p.frame_length))
+    (label,) = _legend_labels(ax_r)
+    assert label.startswith("average over frames 1-3: ")
+    value = float(label.rsplit(":", 1)[1])
+    (avg_line,) = [ln for ln in ax_r.get_lines() if ln.get_linestyle() == "--"]
+    # the windowed average, against midpoint quadrature of R(t) over the window
+    assert avg_line.get_ydata()[0] == pytest.approx(_numeric_average(sol, 0.0, 3 * p.frame_length), rel=1e-5)
+    assert value == pytest.approx(avg_line.get_ydata()[0], abs=1e-4)
+    assert "frames 1-3 of 100" in ax_x.get_title()
+    # the first and last sensing markers are drawn unclipped; the target label fits
+    marks = [ln for ln in ax_x.get_lines() if ln.get_linestyle() == "None"]
+    assert marks and not any(m.get_clip_on() for m in marks)
+    assert ax_x.get_ylim()[1] > p.target_distance * 1.05
+    whole = plot_solution(sol, frames="all").axes[1]
+    assert _legend_labels(whole)[0].startswith("average over whole flight")
+    assert whole.get_lines()[1].get_ydata()[0] == pytest.approx(sol.average_rate)
+    with pytest.raises(ValueError):
+        plot_solution(sol, frames="some")
+
+
+def test_quick_figures_are_stamped(tmp_path, monkeypatch):
+    from ipsac import figures
+
+    seen = {}
+
+    def record(fig, out, stem):
+        seen[stem] = (fig.get_suptitle(), [t.get_text() for ax in fig.axes
+                                           for t in ax.get_legend().get_texts()])
+        return []
+
+    monkeypatch.setattr(figures, "_save", record)
+    schemes = ["upper-bound", "proposed", "time-division"]
+    figures.make_figures(tmp_path, only="2b,trajectory", quick=True, workers=1, progress=False,
+                         schemes=schemes)
+    assert set(seen) == {"fig2b_rate_vs_threshold", "trajectory"}
+    for stem, (suptitle, _) in seen.items():
+        assert "QUICK" in suptitle, stem
+    # Fig. 2(b) explains its right end: the largest feasible threshold
+    assert any("M P_{\\max}/H^2" in lab for lab in seen["fig2b_rate_vs_threshold"][1])

@@ -80,6 +80,12 @@ def _gamma_axis(fractions: Sequence[float]) -> Callable[[SystemParams], list[flo
     return values
 
 
+def _gamma_limit(base: SystemParams) -> list[tuple[float, str]]:
+    """Fig. 2(b)'s right end: no position can sense beyond Γ̃ = M P_max / H^2."""
+    return [(base.max_gain_threshold,
+             r"largest $\tilde{\Gamma}$: $M P_{\max}/H^2$")]
+
+
 def _zip_distance(distances: Sequence[float]) -> list[tuple[float, float, float]]:
     return [(float(d), float(d), float(d)) for d in distances]
 
@@ -111,6 +117,9 @@ class FigureSpec:
     xlabel : str or None
     group_format : callable or None
         Legend text of a group value.
+    marks : callable or None
+        Function of the base scenario giving vertical reference lines,
+        ``[(x_value, text), ...]`` (e.g. the largest feasible Γ̃ in Fig. 2(b)).
     """
 
     key: str
@@ -126,6 +135,7 @@ class FigureSpec:
     transform: Callable[[np.ndarray], np.ndarray] | None = None
     xlabel: str | None = None
     group_format: Callable[[Any], str] | None = None
+    marks: Callable[[SystemParams], list[tuple[float, str]]] | None = None
 
     def scenario(self, params: SystemParams, quick: bool = False) -> SystemParams:
         """The base scenario of this figure."""
@@ -140,6 +150,7 @@ class FigureSpec:
 
 # Quick figures: T = 40 s is a multiple of every quick T_f.
 _QUICK = {"duration": 40.0}
+_QUICK_STAMP = "QUICK RUN (T = 40 s, coarse axes): not the paper's figure"
 
 FIGURES: tuple[FigureSpec, ...] = (
     FigureSpec(
@@ -159,7 +170,7 @@ FIGURES: tuple[FigureSpec, ...] = (
         quick_vary={"gain_threshold": _gamma_axis([0.025, 0.5, 1.0]), "frame_length": [5.0, 20.0]},
         quick_base=_QUICK, transform=_per_1e4,
         xlabel=r"Beam pattern gain threshold $\tilde{\Gamma}$ [$\times 10^{-4}$]",
-        group_format=_frequency_label),
+        group_format=_frequency_label, marks=_gamma_limit),
     FigureSpec(
         key="2c", stem="fig2c_rate_vs_distance", title="(c) Rate vs target distance",
         x="target_distance", group="gain_threshold",
@@ -234,7 +245,7 @@ def _sweep_figure(spec: FigureSpec, params: SystemParams, out: Path, *, quick: b
                   run: Mapping[str, Any]) -> tuple[list[Path], Any]:
     import matplotlib.pyplot as plt
 
-    from .plotting import plot_sweep
+    from .plotting import plot_sweep, stamp
     from .sweep import sweep
 
     base = spec.scenario(params, quick)
@@ -243,9 +254,16 @@ def _sweep_figure(spec: FigureSpec, params: SystemParams, out: Path, *, quick: b
     csv_path = out / f"{spec.stem}.csv"
     result.to_csv(csv_path)
     _warn_invalid(result, spec.stem)
+    default = {spec.x: getattr(base, spec.x)}
+    if spec.group is not None:
+        default[spec.group] = getattr(base, spec.group)
     ax = plot_sweep(result, spec.x, group=spec.group, xscale=spec.xscale,
                     transform=spec.transform, xlabel=spec.xlabel,
-                    group_format=spec.group_format, title=spec.title)
+                    group_format=spec.group_format, title=spec.title,
+                    highlight=None if quick else default,
+                    vlines=spec.marks(base) if spec.marks else ())
+    if quick:
+        stamp(ax.figure, _QUICK_STAMP)
     try:
         return [csv_path, *_save(ax.figure, out, spec.stem)], result
     finally:
@@ -256,7 +274,7 @@ def _trajectory_figure(params: SystemParams, out: Path, *, quick: bool, schemes:
                        options: Mapping[str, Any] | None) -> list[Path]:
     import matplotlib.pyplot as plt
 
-    from .plotting import plot_trajectory
+    from .plotting import plot_trajectory, stamp
 
     p = params.replace(**_QUICK) if quick else params
     sols = [solve(p, s, **dict((options or {}).get(s, {}))) for s in schemes]
@@ -277,6 +295,8 @@ def _trajectory_figure(params: SystemParams, out: Path, *, quick: bool, schemes:
     ax = plot_trajectory(sols, frames=(first, last),
                          title=f"Trajectories, frames {first}-{last} "
                                f"($T_f$ = {p.frame_length:g} s, $D$ = {p.target_distance:g} m)")
+    if quick:
+        stamp(ax.figure, _QUICK_STAMP)
     try:
         return [csv_path, *_save(ax.figure, out, TRAJECTORY["stem"])]
     finally:

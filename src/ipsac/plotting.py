@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from os import PathLike
 from typing import Any
 
@@ -36,7 +36,10 @@ __all__ = [
     "style",
     "plot_trajectory",
     "plot_solution",
+    "window_average",
+    "DEFAULT_FRAMES",
     "plot_sweep",
+    "stamp",
 ]
 
 #: IEEE single-column width [in].
@@ -90,6 +93,8 @@ _FIELD_SYMBOLS: dict[str, tuple[str, str]] = {
     "max_speed": (r"$V_{\max}$", " m/s"),
 }
 
+# Reference lines: a wide light band, unlike any curve's or group's line.
+_VLINE_STYLE: dict[str, Any] = {"color": "0.55", "linestyle": "-", "linewidth": 2.2, "alpha": 0.45}
 _GROUP_LINESTYLES = ("-", "--", ":", "-.", (0, (5, 1, 1, 1, 1, 1)))
 _RATE_LABEL = "Average rate [bit/s/Hz]"
 
@@ -152,6 +157,17 @@ def _finish_axes(ax: Axes) -> None:
     ax.grid(True, which="major")
 
 
+def stamp(fig: Figure, text: str) -> Any:
+    """Write ``text`` across the top of ``fig`` in red (e.g. "QUICK RUN ..."); return the Text.
+
+    The figure's constrained layout makes room for it, so nothing is covered.
+    """
+    if not isinstance(fig, Figure):
+        raise TypeError(f"fig: expected a matplotlib Figure, got {type(fig).__name__}")
+    with style():
+        return fig.suptitle(text, color="#c00000", fontsize=7, fontweight="bold")
+
+
 # ------------------------------------------------------------------ trajectories
 def _as_solutions(solution_or_list: Solution | Iterable[Solution]) -> list[Solution]:
     sols = [solution_or_list] if isinstance(solution_or_list, Solution) else list(solution_or_list)
@@ -175,29 +191,84 @@ def _window(sol: Solution, frames: tuple[int, int] | None) -> tuple[float, float
     return (first - 1) * p.frame_length, last * p.frame_length
 
 
+#: Trajectory panels: schemes whose paths coincide (Optimal under Proposed, Time
+#: division on the path of Optimal precoder only) are drawn thin and dashed over a
+#: thick line, with smaller markers, so that both stay visible.
+_TRAJECTORY_STYLES: dict[str, dict[str, Any]] = {
+    "upper-bound": {"linestyle": (0, (4, 1.5)), "linewidth": 1.0, "markersize": 5.5, "zorder": 2.6},
+    "proposed": {"linestyle": "-", "linewidth": 2.6, "markersize": 7.5, "zorder": 2.3},
+    "optimal": {"linestyle": (0, (2.5, 1.5)), "linewidth": 1.0, "markersize": 4.5, "zorder": 2.7},
+    "precoder-only": {"linestyle": "-", "linewidth": 2.6, "markersize": 7.5, "zorder": 2.2},
+    "time-division": {"linestyle": (0, (2.5, 1.5)), "linewidth": 1.0, "markersize": 4.5, "zorder": 2.5},
+}
+
+
+def _trajectory_style(scheme: str, alone: bool = False) -> dict[str, Any]:
+    st = dict(_scheme_style(scheme))
+    if alone:  # nothing to tell apart: the scheme's own line, a solid one
+        st.update({"linestyle": "-", "linewidth": 1.3, "markersize": 6.0, "zorder": 2.5})
+    else:
+        st.update(_TRAJECTORY_STYLES.get(scheme, {"linewidth": 1.2, "markersize": 5.0}))
+    st["marker"] = st.get("marker") or "D"
+    return st
+
+
+def _same_path(a: Solution, b: Solution, t0: float, t1: float) -> bool:
+    """Whether two solutions fly the same path and sense at the same places in [t0, t1]."""
+    t = np.unique(np.concatenate([[t0, t1], a.times, b.times]))
+    t = t[(t >= t0) & (t <= t1)]
+    scale = 1e-9 * max(a.params.target_distance, a.params.altitude)
+    if np.max(np.abs(a.position(t) - b.position(t))) > scale:
+        return False
+    sa = [(s.start, s.position) for s in a.sensing if s.end > t0 and s.start < t1]
+    sb = [(s.start, s.position) for s in b.sensing if s.end > t0 and s.start < t1]
+    return len(sa) == len(sb) and bool(np.allclose(sa, sb, rtol=0.0, atol=scale)) if sa else not sb
+
+
 def _draw_trajectory(ax: Axes, sols: Sequence[Solution], frames: tuple[int, int] | None,
                      legend: bool | str = True) -> None:
     t0, t1 = _window(sols[0], frames)
+    p = sols[0].params
+    labels, lows, highs = [], [0.0, p.target_distance], [0.0, p.target_distance]
     for k, sol in enumerate(sols):
-        st = _scheme_style(sol.scheme)
+        st = _trajectory_style(sol.scheme, alone=len(sols) == 1)
         inside = (sol.times > t0) & (sol.times < t1)
         t = np.concatenate([[t0], sol.times[inside], [t1]])
-        ax.plot(t, sol.position(t), color=st["color"], linestyle=st.get("linestyle", "-"),
-                linewidth=st.get("linewidth"), zorder=st.get("zorder", 2), label=st["label"])
+        x = sol.position(t)
+        lows.append(float(x.min()))
+        highs.append(float(x.max()))
+        label = st["label"]
+        twin = next((o for o in sols[:k] if _same_path(o, sol, t0, t1)), None)
+        if twin is not None:
+            label += f" (= path of {_scheme_style(twin.scheme)['label']})"
+        if sol.free_endpoints:
+            label += r" ($x(0)$, $x(T)$ free)"
+        labels.append(label)
+        ax.plot(t, x, color=st["color"], linestyle=st["linestyle"], linewidth=st["linewidth"],
+                zorder=st["zorder"], label=label, solid_capstyle="butt", dash_capstyle="butt")
         hov = [s for s in sol.sensing if s.end > t0 and s.start < t1]
         if hov:
-            mid = np.array([0.5 * (s.start + s.end) for s in hov])
+            mid = np.clip([0.5 * (s.start + s.end) for s in hov], t0, t1)
             pos = np.array([s.position for s in hov])
             # A thick tick shows the hover itself; the marker makes it visible at any zoom.
-            ax.hlines(pos, [s.start for s in hov], [s.end for s in hov], colors=st["color"],
-                      linewidth=3.0, zorder=3)
-            ax.plot(mid, pos, linestyle="none", marker=st["marker"] or "D",
-                    markerfacecolor="none", markeredgecolor=st["color"],
-                    markersize=5 if len(hov) <= 20 else 3,
-                    markeredgewidth=0.9, zorder=3.5)
-    p = sols[0].params
+            ax.hlines(pos, [max(s.start, t0) for s in hov], [min(s.end, t1) for s in hov],
+                      colors=st["color"], linewidth=3.0, zorder=3)
+            ax.plot(mid, pos, linestyle="none", marker=st["marker"], markerfacecolor="none",
+                    markeredgecolor=st["color"],
+                    markersize=st["markersize"] if len(hov) <= 20 else 3,
+                    markeredgewidth=0.9, zorder=3.5 + 0.1 * st["zorder"], clip_on=False)
+        if sol.free_endpoints:
+            for te, ha, dx in ((0.0, "left", 6), (p.duration, "right", -6)):
+                if t0 <= te <= t1:
+                    ax.annotate("free\nendpoint", xy=(te, float(sol.position(te))),
+                                xytext=(dx, -14), textcoords="offset points", ha=ha, va="top",
+                                fontsize=6, color=st["color"],
+                                arrowprops={"arrowstyle": "-", "color": st["color"], "linewidth": 0.5})
     ax.axhline(0.0, color="0.35", linestyle="--", linewidth=0.7, zorder=1)
     ax.axhline(p.target_distance, color="0.35", linestyle="--", linewidth=0.7, zorder=1)
+    lo, hi = min(lows), max(highs)
+    pad = 0.09 * max(hi - lo, p.altitude)
+    ax.set_ylim(lo - pad, hi + pad)  # room for the labels and the markers on the lines
     trans = ax.get_yaxis_transform()
     ax.text(0.995, 0.0, "user", transform=trans, ha="right", va="bottom", fontsize=6.5, color="0.3")
     ax.text(0.995, p.target_distance, "target", transform=trans, ha="right", va="bottom",
@@ -209,16 +280,18 @@ def _draw_trajectory(ax: Axes, sols: Sequence[Solution], frames: tuple[int, int]
     ax.set_xlabel("Time $t$ [s]")
     ax.set_ylabel("UAV position $x$ [m]")
     if legend:
-        handles = [Line2D([], [], color=_scheme_style(s.scheme)["color"],
-                          linestyle=_scheme_style(s.scheme).get("linestyle", "-"),
-                          linewidth=_scheme_style(s.scheme).get("linewidth"),
-                          marker=_scheme_style(s.scheme)["marker"] or "D", markerfacecolor="none",
-                          label=_scheme_style(s.scheme)["label"]) for s in sols]
+        handles = []
+        for sol, label in zip(sols, labels):
+            st = _trajectory_style(sol.scheme, alone=len(sols) == 1)
+            handles.append(Line2D([], [], color=st["color"], linestyle=st["linestyle"],
+                                  linewidth=st["linewidth"], marker=st["marker"],
+                                  markersize=st["markersize"], markerfacecolor="none", label=label))
         handles.append(Line2D([], [], color="0.3", linestyle="none", marker="o", markersize=5,
                               markerfacecolor="none", label=r"marker: sensing ($\tau_0$ hover)"))
         if legend == "below":
             ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.2),
-                      ncols=2, borderaxespad=0.0)
+                      ncols=1 if any(len(h.get_label()) > 30 for h in handles) else 2,
+                      borderaxespad=0.0)
         else:
             ax.legend(handles=handles, loc="best", ncols=1 if len(handles) <= 3 else 2)
 
@@ -265,20 +338,52 @@ def _rate_samples(sol: Solution, t0: float, t1: float, n: int = 2000) -> tuple[n
     return t, sol.rate(t)
 
 
+#: Frames :func:`plot_solution` shows when none are given: a hundred frames of
+#: hover-fly-hover are an unreadable sawtooth, three show the pattern.
+DEFAULT_FRAMES = (1, 3)
+
+
+def window_average(solution: Solution, t0: float, t1: float) -> float:
+    """Exact average rate [bit/s/Hz] of ``solution`` over ``[t0, t1]``.
+
+    The same route as the solution's own throughput (exact flight integrals, each
+    sensing interval's MRT rate replaced by its precoder's), restricted to the
+    window; sensing intervals count for the part inside it.
+    """
+    from .flight import segment_throughput
+    from .model import communication_rate
+
+    p = solution.params
+    if not 0.0 <= t0 < t1 <= p.duration:
+        raise ValueError(f"window: need 0 <= t0 < t1 <= T = {p.duration:g} s, got [{t0:g}, {t1:g}]")
+    inside = (solution.times > t0) & (solution.times < t1)
+    t = np.concatenate([[t0], solution.times[inside], [t1]])
+    x = solution.position(t)
+    total = float(segment_throughput(p, x[:-1], x[1:], np.diff(t)).sum())
+    for s in solution.sensing:
+        overlap = min(s.end, t1) - max(s.start, t0)
+        if overlap > 0:
+            total += overlap * (s.rate - float(communication_rate(p, s.position)))
+    return total / (t1 - t0)
+
+
 def plot_solution(solution: Solution, path: str | PathLike[str] | None = None, *,
-                  frames: tuple[int, int] | None = None) -> Figure:
+                  frames: tuple[int, int] | str | None = None) -> Figure:
     """Two stacked panels: ``x(t)`` with sensing marked, and the rate ``R(t)``.
 
     The sensing hovers carry the scheme's marker in the upper panel and show as
-    dips (or drops to zero for time division) of ``R(t)`` in the lower one.
+    dips (or drops to zero for time division) of ``R(t)`` in the lower one. The
+    dashed line is the average rate over the frames shown (its label says which);
+    the title gives the average over the whole flight.
 
     Parameters
     ----------
     solution : Solution
     path : path-like, optional
         If given, the figure is saved there (format from the suffix).
-    frames : (first, last), optional
-        Zoom into these frames (1-based, inclusive).
+    frames : (first, last) or "all", optional
+        Frames to show (1-based, inclusive). Default :data:`DEFAULT_FRAMES` (the
+        first three, or all if there are fewer); ``"all"`` for the whole flight.
 
     Returns
     -------
@@ -286,24 +391,40 @@ def plot_solution(solution: Solution, path: str | PathLike[str] | None = None, *
     """
     if not isinstance(solution, Solution):
         raise TypeError(f"solution: expected a Solution, got {type(solution).__name__}")
+    p = solution.params
+    if frames is None:
+        frames = (DEFAULT_FRAMES[0], min(DEFAULT_FRAMES[1], p.frames))
+    elif isinstance(frames, str):
+        if frames != "all":
+            raise ValueError(f"frames: expected (first, last) or 'all', got {frames!r}")
+        frames = (1, p.frames)
     with style():
-        fig = plt.figure(figsize=(COLUMN_WIDTH, 4.0), layout="constrained")
+        fig = plt.figure(figsize=(COLUMN_WIDTH, 4.2), layout="constrained")
         ax_x, ax_r = fig.subplots(2, 1, sharex=True)
         _draw_trajectory(ax_x, [solution], frames, legend=False)
         ax_x.set_xlabel("")
         t0, t1 = _window(solution, frames)
+        first, last = int(round(t0 / p.frame_length)) + 1, int(round(t1 / p.frame_length))
         t, r = _rate_samples(solution, t0, t1)
         st = _scheme_style(solution.scheme)
         ax_r.plot(t, r, color=st["color"], linewidth=0.9)
-        ax_r.axhline(solution.average_rate, color="0.3", linestyle="--", linewidth=0.7,
-                     label="average rate")
+        whole = first == 1 and last == p.frames
+        shown = "whole flight" if whole else (f"frame {first}" if first == last else f"frames {first}-{last}")
+        avg = solution.average_rate if whole else window_average(solution, t0, t1)
+        ax_r.axhline(avg, color="0.3", linestyle="--", linewidth=0.7,
+                     label=f"average over {shown}: {avg:.4f}")
+        lo, hi = float(np.min(r)), float(np.max(r))
+        pad = 0.08 * max(hi - lo, 1e-3 * max(abs(hi), 1.0))
+        ax_r.set_ylim(lo - pad, hi + 3.5 * pad)  # room for the legend above the curve
         ax_r.set_xlim(t0, t1)
         ax_r.set_xlabel("Time $t$ [s]")
         ax_r.set_ylabel("Rate $R(t)$ [bit/s/Hz]")
-        ax_r.legend(loc="best")
+        ax_r.legend(loc="upper right")
         for ax in (ax_x, ax_r):
             _finish_axes(ax)
-        ax_x.set_title(f"{st['label']}: {solution.average_rate:.4f} bit/s/Hz")
+        frames_note = "" if whole else f"\n({shown} of {p.frames} shown)"
+        ax_x.set_title(f"{st['label']}: {solution.average_rate:.4f} bit/s/Hz over "
+                       f"T = {p.duration:g} s{frames_note}")
         if path is not None:
             fig.savefig(path)
     return fig
@@ -346,8 +467,13 @@ def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequen
                transform: Callable[[np.ndarray], np.ndarray] | None = None,
                xlabel: str | None = None, ylabel: str = _RATE_LABEL,
                group_format: Callable[[Any], str] | None = None,
-               title: str | None = None, legend: bool | str = True) -> Axes:
+               title: str | None = None, legend: bool | str = True,
+               highlight: Mapping[str, Any] | None = None,
+               vlines: Sequence[tuple[float, str]] = ()) -> Axes:
     """Average rate versus a varied field: one line per scheme and group value.
+
+    A scheme whose curves coincide for every group value (e.g. "Time division",
+    which does not depend on Γ̃) is drawn once, and its legend entry says so.
 
     Parameters
     ----------
@@ -377,6 +503,14 @@ def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequen
     legend : bool or str
         False for none; True: below the axes if this function creates the figure,
         else at the best location inside; ``"below"``; or a matplotlib location.
+    highlight : mapping, optional
+        Column values of one point, e.g. the default scenario
+        ``{"frame_length": 5.0, "gain_threshold": 6e-5}`` (``x`` and, if given, the
+        group): its points are marked with a star on every scheme's curve, and a
+        legend entry "default point" explains the star.
+    vlines : sequence of (float, str)
+        Vertical reference lines at these ``x`` values (before ``transform``), each
+        explained by its text in the legend (e.g. the largest feasible Γ̃).
 
     Returns
     -------
@@ -407,8 +541,12 @@ def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequen
     with style():
         created = ax is None
         ax = _new_axes(ax, height=3.3 if legend is True else 2.4)
+        merged: set[str] = set()
+        stars: list[tuple[float, float]] = []
+        marked = {name: _column(result, name) for name in (highlight or {})}
         for scheme in chosen:
             st = _scheme_style(scheme)
+            curves = []
             for g_idx, gv in enumerate(group_values):
                 sel = keep & (scheme_col == scheme) & (groups_col == gv)
                 if not np.any(sel):
@@ -421,12 +559,33 @@ def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequen
                         f"scheme {scheme!r}: several rows share a value of {x!r}; another field "
                         "varies too, pass it as group= (or filter the result first)")
                 order = np.argsort(xv)
-                linestyle = (_GROUP_LINESTYLES[g_idx % len(_GROUP_LINESTYLES)] if group is not None
-                             else st.get("linestyle", "-"))
-                linewidth = st.get("linewidth")
-                ax.plot(xv[order], rate[sel][order], color=st["color"], marker=st["marker"],
+                rows = np.nonzero(sel)[0][order]
+                curves.append((g_idx, gv, xv[order], rate[sel][order], rows))
+            same = len(curves) > 1 and all(
+                np.array_equal(c[2], curves[0][2])
+                and np.allclose(c[3], curves[0][3], rtol=1e-9, atol=0.0) for c in curves[1:])
+            if same:
+                merged.add(scheme)
+                curves = curves[:1]
+            for g_idx, gv, xv, yv, rows in curves:
+                linestyle = (_GROUP_LINESTYLES[g_idx % len(_GROUP_LINESTYLES)]
+                             if group is not None and not same else st.get("linestyle", "-"))
+                ax.plot(xv, yv, color=st["color"], marker=st["marker"],
                         markerfacecolor="none", markeredgewidth=0.8, linestyle=linestyle,
-                        linewidth=linewidth, zorder=st.get("zorder", 2))
+                        linewidth=st.get("linewidth"), zorder=st.get("zorder", 2))
+                if highlight:
+                    for k, row in enumerate(rows):
+                        if all(_matches(marked[name][row], value)
+                               for name, value in highlight.items() if not (same and name == group)):
+                            stars.append((xv[k], yv[k]))
+        if stars:
+            pts = np.array(stars)
+            ax.plot(pts[:, 0], pts[:, 1], linestyle="none", marker="*", markersize=8,
+                    markerfacecolor="gold", markeredgecolor="black", markeredgewidth=0.5,
+                    zorder=4, clip_on=False)
+        for xv_line, text in vlines:
+            xl = float(np.asarray(transform(np.array([xv_line], dtype=float)))[0]) if transform else float(xv_line)
+            ax.axvline(xl, label=text, zorder=0.8, **_VLINE_STYLE)
         ax.set_xscale(xscale)
         ax.set_yscale(yscale)
         ax.set_xlabel(xlabel if xlabel is not None else FIELD_LABELS.get(x, x))
@@ -434,10 +593,19 @@ def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequen
         if title:
             ax.set_title(title)
         if legend:
+            every = _FIELD_SYMBOLS.get(group, (group, ""))[0] if group is not None else ""
             handles = [Line2D([], [], color=_scheme_style(s)["color"], marker=_scheme_style(s)["marker"],
                               markerfacecolor="none", linewidth=_scheme_style(s).get("linewidth"),
-                              linestyle=_scheme_style(s).get("linestyle", "-") if group is None else "-",
-                              label=_scheme_style(s)["label"]) for s in chosen]
+                              linestyle=(_scheme_style(s).get("linestyle", "-")
+                                         if group is None or s in merged else "-"),
+                              label=_scheme_style(s)["label"]
+                              + (f" (same for all {every})" if s in merged else ""))
+                       for s in chosen]
+            handles += [Line2D([], [], label=text, **_VLINE_STYLE) for _, text in vlines]
+            if stars:
+                handles.append(Line2D([], [], linestyle="none", marker="*", markersize=8,
+                                      markerfacecolor="gold", markeredgecolor="black",
+                                      markeredgewidth=0.5, label="default point"))
             if group is not None and len(group_values) > 1:
                 handles += [Line2D([], [], color="0.3",
                                    linestyle=_GROUP_LINESTYLES[i % len(_GROUP_LINESTYLES)],
@@ -455,6 +623,13 @@ def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequen
             _log_ticks(ax.yaxis)
         _finish_axes(ax)
     return ax
+
+
+def _matches(a: Any, b: Any) -> bool:
+    try:
+        return bool(np.isclose(float(a), float(b), rtol=1e-12, atol=0.0))
+    except (TypeError, ValueError):
+        return a == b
 
 
 def _log_ticks(axis: Any) -> None:
