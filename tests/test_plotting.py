@@ -303,3 +303,15 @@ def test_quick_figures_are_stamped(tmp_path, monkeypatch):
         assert "QUICK" in suptitle, stem
     # Fig. 2(b) explains its right end: the largest feasible threshold
     assert any("M P_{\\max}/H^2" in lab for lab in seen["fig2b_rate_vs_threshold"][1])
+
+
+def test_plot_sweep_says_when_curves_nearly_coincide(fake_sweep):
+    for r in fake_sweep.rows:
+        if r["scheme"] == "time-division":  # 0.2% apart across Γ̃
+            r["average_rate"] = (5.0 + np.log(r["frame_length"])) * (1.002 if r["gain_threshold"] == 1e-4 else 1)
+    ax = plot_sweep(fake_sweep, "frame_length", group="gain_threshold")
+    assert _curves_of(ax, "time-division") == 2
+    (label,) = [lab for lab in _legend_labels(ax) if lab.startswith("Time division")]
+    assert "within 0.2%" in label
+    (label,) = [lab for lab in _legend_labels(ax) if lab.startswith("Proposed")]
+    assert label == "Proposed"  # 4e-1 apart: nothing to say

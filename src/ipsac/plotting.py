@@ -95,6 +95,8 @@ _FIELD_SYMBOLS: dict[str, tuple[str, str]] = {
 
 # Reference lines: a wide light band, unlike any curve's or group's line.
 _VLINE_STYLE: dict[str, Any] = {"color": "0.55", "linestyle": "-", "linewidth": 2.2, "alpha": 0.45}
+# Curves of one scheme closer than this (relative) hide each other: the legend says so.
+_NEAR = 0.01
 _GROUP_LINESTYLES = ("-", "--", ":", "-.", (0, (5, 1, 1, 1, 1, 1)))
 _RATE_LABEL = "Average rate [bit/s/Hz]"
 
@@ -150,6 +152,14 @@ def _new_axes(ax: Axes | None, height: float = 2.4) -> Axes:
         return ax
     fig = plt.figure(figsize=(COLUMN_WIDTH, height), layout="constrained")
     return fig.add_subplot()
+
+
+def _below_axes(ax: Axes) -> Any:
+    """Axes coordinates shifted down past the tick labels and the x label (fixed in
+    points, so a legend anchored there never covers the label, whatever the axes height)."""
+    from matplotlib.transforms import offset_copy
+
+    return offset_copy(ax.transAxes, fig=ax.figure, y=-31, units="points")
 
 
 def _finish_axes(ax: Axes) -> None:
@@ -289,7 +299,7 @@ def _draw_trajectory(ax: Axes, sols: Sequence[Solution], frames: tuple[int, int]
         handles.append(Line2D([], [], color="0.3", linestyle="none", marker="o", markersize=5,
                               markerfacecolor="none", label=r"marker: sensing ($\tau_0$ hover)"))
         if legend == "below":
-            ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.2),
+            ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 0.0), bbox_transform=_below_axes(ax),
                       ncols=1 if any(len(h.get_label()) > 30 for h in handles) else 2,
                       borderaxespad=0.0)
         else:
@@ -473,7 +483,8 @@ def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequen
     """Average rate versus a varied field: one line per scheme and group value.
 
     A scheme whose curves coincide for every group value (e.g. "Time division",
-    which does not depend on Γ̃) is drawn once, and its legend entry says so.
+    which does not depend on Γ̃) is drawn once, and its legend entry says so; if
+    they differ by less than 1% its entry gives the largest spread.
 
     Parameters
     ----------
@@ -542,6 +553,7 @@ def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequen
         created = ax is None
         ax = _new_axes(ax, height=3.3 if legend is True else 2.4)
         merged: set[str] = set()
+        near: dict[str, float] = {}  # scheme -> largest relative spread of its nearly equal curves
         stars: list[tuple[float, float]] = []
         marked = {name: _column(result, name) for name in (highlight or {})}
         for scheme in chosen:
@@ -567,6 +579,11 @@ def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequen
             if same:
                 merged.add(scheme)
                 curves = curves[:1]
+            elif len(curves) > 1 and all(np.array_equal(c[2], curves[0][2]) for c in curves[1:]):
+                ys = np.array([c[3] for c in curves])
+                spread = float(np.max((ys.max(axis=0) - ys.min(axis=0)) / np.abs(ys).max(axis=0)))
+                if spread < _NEAR:
+                    near[scheme] = spread
             for g_idx, gv, xv, yv, rows in curves:
                 linestyle = (_GROUP_LINESTYLES[g_idx % len(_GROUP_LINESTYLES)]
                              if group is not None and not same else st.get("linestyle", "-"))
@@ -599,7 +616,9 @@ def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequen
                               linestyle=(_scheme_style(s).get("linestyle", "-")
                                          if group is None or s in merged else "-"),
                               label=_scheme_style(s)["label"]
-                              + (f" (same for all {every})" if s in merged else ""))
+                              # on a second line: the legend keeps two narrow columns
+                              + (f"\n(one curve: same for all {every})" if s in merged else "")
+                              + (f"\n({every} curves within {_percent(near[s])})" if s in near else ""))
                        for s in chosen]
             handles += [Line2D([], [], label=text, **_VLINE_STYLE) for _, text in vlines]
             if stars:
@@ -612,7 +631,7 @@ def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequen
                                    label=fmt(gv)) for i, gv in enumerate(group_values)]
             if legend == "below" or (legend is True and created):
                 # Outside the axes, under the x label: never hides a curve.
-                ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.2),
+                ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 0.0), bbox_transform=_below_axes(ax),
                           ncols=2, borderaxespad=0.0)
             else:
                 ax.legend(handles=handles, loc="best" if legend is True else legend,
@@ -623,6 +642,13 @@ def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequen
             _log_ticks(ax.yaxis)
         _finish_axes(ax)
     return ax
+
+
+def _percent(fraction: float) -> str:
+    """A small relative spread as a short percentage, rounded up: 0.0031 -> '0.4%'."""
+    pct = 100 * fraction
+    step = 0.1 if pct >= 0.1 else 0.01
+    return f"{math.ceil(pct / step - 1e-9) * step:.{1 if step == 0.1 else 2}f}%"
 
 
 def _matches(a: Any, b: Any) -> bool:
