@@ -6,7 +6,7 @@ variant for quick runs. :func:`make_figures` runs one :func:`ipsac.sweep` per
 figure with all five schemes, writes the CSV behind the figure, draws it with
 :mod:`ipsac.plotting` and saves it as PNG and PDF.
 
-The paper did not publish its values, so the axes are ours (MODEL.md):
+The paper did not publish its values, so the axes are ours (docs/model.md, "Figures"):
 
 ==========  =========================================  ===========================
 figure      horizontal axis                            groups
@@ -22,7 +22,8 @@ trajectory  x(t) of every scheme over frames 1-4        (defaults)
 ==========  =========================================  ===========================
 
 Every grid contains the paper's default point (T_f = 5 s, Γ̃ = 6e-5, D = 400 m,
-V_max = 30 m/s), so the figures can be cross-checked against each other.
+V_max = 30 m/s), marked with a star, so the figures can be cross-checked against
+each other. Quick figures carry a red "QUICK RUN" stamp.
 """
 
 from __future__ import annotations
