@@ -17,6 +17,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import beamforming
 from .errors import InfeasibleError
 from .params import SystemParams
 
@@ -39,8 +40,8 @@ __all__ = [
 _LN2 = math.log(2.0)
 # Positions whose power fraction u_s exceeds 1 by less than this are treated as on
 # the feasibility boundary (u_s = 1) rather than infeasible: it absorbs the rounding
-# of a boundary position computed as D - r.
-_FEASIBLE_RTOL = 1e-12
+# of a boundary position computed as D - r. One value for both models.
+_FEASIBLE_RTOL = beamforming.FEASIBLE_RTOL
 
 
 def _sine(params: SystemParams, x: NDArray[np.float64], point: ArrayLike) -> NDArray[np.float64]:
@@ -142,18 +143,12 @@ def _power_fraction(params: SystemParams, x: NDArray[np.float64]) -> NDArray[np.
 def sensing_feasible(params: SystemParams, x: ArrayLike) -> NDArray[np.bool_]:
     """Mask of positions where (P1a) can be met: ``M P_max / d_v^2 >= Γ̃``."""
     x = np.asarray(x, dtype=float)
-    return _power_fraction(params, x) <= 1.0 + _FEASIBLE_RTOL
+    return beamforming.sensing_feasible(_power_fraction(params, x))
 
 
 def _sensing_gain_factor(params: SystemParams, x: NDArray[np.float64]) -> NDArray[np.float64]:
     """``|e_c^H w*|^2 / P_max`` of the optimal precoder; NaN where infeasible."""
-    u = _power_fraction(params, x)
-    rho = correlation(params, x)
-    feasible = u <= 1.0 + _FEASIBLE_RTOL
-    u = np.minimum(u, 1.0)
-    constrained = np.sqrt(u) * rho + np.sqrt(1.0 - rho**2) * np.sqrt(1.0 - u)
-    factor = np.where(rho**2 >= u, 1.0, constrained**2)
-    return np.where(feasible, factor, np.nan)
+    return beamforming.gain_factor(correlation(params, x), _power_fraction(params, x))
 
 
 def sensing_snr(params: SystemParams, x: ArrayLike) -> NDArray[np.float64]:
@@ -225,7 +220,8 @@ def require_sensing_feasible(params: SystemParams, x: ArrayLike) -> None:
 def optimal_precoder(params: SystemParams, x: ArrayLike) -> NDArray[np.complex128]:
     """Closed-form optimal precoder of (P2) at positions ``x``.
 
-    The optimum lies in the span of ``e_c`` and ``e_r``. With
+    The optimum lies in the span of ``e_c`` and ``e_r`` (computed by
+    :func:`ipsac.beamforming.optimal_precoder`, shared with the network model). With
     ``e_r' = e_r exp(j arg(e_r^H e_c))`` (so that ``e_c^H e_r' = rho`` is real and
     non-negative) and ``e_perp = (e_c - rho e_r') / sqrt(1 - rho^2)``:
 
@@ -252,21 +248,7 @@ def optimal_precoder(params: SystemParams, x: ArrayLike) -> NDArray[np.complex12
     """
     x = np.asarray(x, dtype=float)
     require_sensing_feasible(params, x)
-    u = _power_fraction(params, x)
-    u = np.minimum(u, 1.0)
     m = params.antennas
     e_c = steering_vector(params, x, 0.0) / math.sqrt(m)
     e_r = steering_vector(params, x, params.target_distance) / math.sqrt(m)
-    inner = np.sum(np.conj(e_r) * e_c, axis=-1)  # e_r^H e_c
-    rho = np.abs(inner)
-    phase = np.where(rho > 0, inner / np.where(rho > 0, rho, 1.0), 1.0)
-    e_r_aligned = e_r * phase[..., None]
-    one_minus = np.maximum(1.0 - rho**2, 0.0)
-    # sqrt((1 - u)/(1 - rho^2)) <= 1 on the constrained branch (u > rho^2).
-    ratio = np.sqrt(np.divide(1.0 - u, one_minus, out=np.zeros_like(u), where=one_minus > 0))
-    ratio = np.minimum(ratio, 1.0)
-    coef_r = np.sqrt(u) - rho * ratio
-    constrained = coef_r[..., None] * e_r_aligned + ratio[..., None] * e_c
-    mrt = rho**2 >= u
-    w = np.where(mrt[..., None], e_c, constrained)
-    return math.sqrt(params.max_power) * w
+    return beamforming.optimal_precoder(e_c, e_r, _power_fraction(params, x), params.max_power)
