@@ -8,12 +8,25 @@ decisions taken where the journal is silent are described in ``docs/network.md``
 Import direction: scenario -> model -> schedule -> solution -> validate -> schemes,
 bound -> dispatch -> cli. Nothing here is imported by the letter's modules; both
 models share :mod:`ipsac.beamforming` and :mod:`ipsac.errors`.
+
+>>> from ipsac.network import Scenario, solve
+>>> sol = solve(Scenario(), "straight-flight")   # doctest: +SKIP
 """
 
 from . import model
+from .dispatch import SCHEMES, scheme_options, solve
 from .scenario import Scenario
+from .schedule import Schedule, evaluate_schedule, schedule
+from .solution import NetworkSolution
 
 __all__ = [
     "Scenario",
     "model",
+    "Schedule",
+    "schedule",
+    "evaluate_schedule",
+    "NetworkSolution",
+    "SCHEMES",
+    "solve",
+    "scheme_options",
 ]

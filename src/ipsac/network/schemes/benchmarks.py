@@ -1,0 +1,239 @@
+"""The journal's benchmarks (Section V): straight flight (SF) and fly-hover-fly (FHF).
+
+Both fix a trajectory and then schedule it exactly
+(:meth:`ipsac.network.NetworkSolution.from_trajectory`: per-frame assignment
+problem, MILP where the QoS binds) with Proposition 1 precoders.
+
+Slot alignment (the journal states the benchmarks in continuous time):
+
+- **SF** samples the segment from ``q_I`` to ``q_F`` at ``N`` equally spaced points,
+  ``q[n] = q_I + (q_F - q_I) n / (N - 1)``, so that ``q[1] = q_I`` and ``q[N] = q_F``
+  exactly (the speed is ``||q_F - q_I|| / ((N - 1) dt)``, within one slot of the
+  journal's ``||q_F - q_I|| / T``).
+- **FHF** leaves ``q_I`` toward the hover position ``p`` in moves of exactly
+  ``V_max dt`` (the last one shorter), hovers, and reaches ``q_F`` from ``p`` in moves
+  of ``V_max dt`` ending at slot N: with ``n_1 = ceil(||p - q_I|| / (V_max dt))`` and
+  ``n_2 = ceil(||q_F - p|| / (V_max dt))`` it needs ``n_1 + n_2 <= N - 1`` moves.
+
+FHF's hover position (J-48): the position from which every target can be sensed
+that maximizes a hover frame's scheduled rate. A frame spent at one position ``p``
+senses each target once and serves users in the other ``N_L - J`` slots; its value
+is scored by :func:`hover_frame_value` (exact without QoS; with QoS, users short of
+``R_th`` get the fractional number of communication slots they need, each costing
+the rate difference to the best user). The search is a dense grid over the
+positions within reach of every target (vectorized), a Nelder-Mead refinement of
+the best few grid points, and an exact evaluation (full trajectory, exact
+scheduling) of those candidates; the best exact rate wins.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import minimize
+
+from ...errors import InfeasibleError, ParameterError
+from .. import model
+from ..scenario import Scenario
+from ..solution import NetworkSolution
+
+__all__ = ["solve_straight_flight", "solve_fly_hover_fly", "straight_flight_trajectory",
+           "fly_hover_fly_trajectory", "hover_frame_value"]
+
+
+def straight_flight_trajectory(sc: Scenario) -> NDArray[np.float64]:
+    """SF: ``N`` equally spaced points from ``q_I`` to ``q_F`` (both included), shape (N, 2)."""
+    n = sc.num_slots
+    if n == 1:
+        return sc.start_xy[None, :].copy()
+    t = np.arange(n)[:, None] / (n - 1)
+    q = sc.start_xy + (sc.end_xy - sc.start_xy) * t
+    q[-1] = sc.end_xy
+    return q
+
+
+def solve_straight_flight(sc: Scenario) -> NetworkSolution:
+    """SF benchmark: straight flight at constant speed, exact scheduling.
+
+    Raises
+    ------
+    InfeasibleError
+        If some frame of the straight flight cannot sense every target (or meet the QoS).
+    """
+    start = time.perf_counter()
+    sol = NetworkSolution.from_trajectory(sc, "straight-flight", straight_flight_trajectory(sc),
+                                          {"iterations": 0})
+    sol.info["seconds"] = time.perf_counter() - start
+    return sol
+
+
+def _moves(dist: NDArray[np.float64] | float, step: float):
+    """Number of moves of at most ``step`` to cover ``dist`` (1e-12 slack for rounding)."""
+    return np.ceil(np.asarray(dist) / step - 1e-12).astype(int)
+
+
+def fly_hover_fly_trajectory(sc: Scenario, p: ArrayLike) -> NDArray[np.float64]:
+    """FHF trajectory through hover position ``p``: shape (N, 2), ``q[0] = q_I``, ``q[-1] = q_F``.
+
+    Raises
+    ------
+    InfeasibleError
+        If ``p`` cannot be reached from ``q_I`` and left for ``q_F`` in ``N - 1`` moves.
+    """
+    p = np.asarray(p, dtype=float)
+    step, n = sc.step, sc.num_slots
+    d1 = float(np.hypot(*(p - sc.start_xy)))
+    d2 = float(np.hypot(*(sc.end_xy - p)))
+    n1, n2 = int(_moves(d1, step)), int(_moves(d2, step))
+    if n1 + n2 > n - 1:
+        raise InfeasibleError(f"hover position {p.tolist()} needs {n1 + n2} moves of {step:.6g} m "
+                              f"but the flight has {n - 1}")
+    q = np.tile(p, (n, 1))
+    if d1 > 0:
+        q[:n1 + 1] = sc.start_xy + np.minimum(np.arange(n1 + 1) * step, d1)[:, None] * ((p - sc.start_xy) / d1)
+    if d2 > 0:
+        back = np.arange(n2, -1, -1)  # moves left before q_F, for slots N-1-n2 .. N-1
+        q[n - 1 - n2:] = sc.end_xy + np.minimum(back * step, d2)[:, None] * ((p - sc.end_xy) / d2)
+    q[0], q[-1] = sc.start_xy, sc.end_xy
+    return q
+
+
+def hover_frame_value(sc: Scenario, p: ArrayLike) -> NDArray[np.float64]:
+    """Score of a frame spent hovering at ``p`` (J-48): average sum rate of the frame.
+
+    Each target is sensed once, serving the user with the best ISAC rate
+    ``max_k R^I_kj``; the other ``N_L - J`` slots serve the best user
+    ``k* = argmax R^C_k``. With QoS, a user ``k`` whose frame rate ``s_k`` falls short
+    of ``N_L R_th`` gets ``t_k = (N_L R_th - s_k) / R^C_k`` (fractional) communication
+    slots instead of ``k*``, each losing ``R^C_k* - R^C_k``. Exact without QoS
+    (slots at one position are interchangeable); a feasible fractional point of the
+    per-frame problem with QoS.
+
+    Parameters
+    ----------
+    p : array_like, shape (..., 2)
+
+    Returns
+    -------
+    ndarray, shape (...)
+        [bit/s/Hz]; ``-inf`` where some target cannot be sensed from ``p`` or the QoS
+        cannot be met by this allocation.
+    """
+    p = np.asarray(p, dtype=float)
+    nl, k, j = sc.slots_per_frame, sc.num_users, sc.num_targets
+    rc = model.comm_rate(sc, p)                   # (..., K)
+    ri = model.isac_rate(sc, p)                   # (..., K, J)
+    ok = np.all(~np.isnan(ri[..., 0, :]), axis=-1)
+    ri = np.where(np.isnan(ri), -np.inf, ri)
+    best_i = ri.max(axis=-2)                      # (..., J)
+    who = ri.argmax(axis=-2)                      # (..., J)
+    kstar = rc.argmax(axis=-1)
+    best_c = rc.max(axis=-1)
+    free = nl - j
+    sense_rate = np.where(ok[..., None], best_i, 0.0)
+    # frame rate each user gets from the sensing slots
+    sense_got = np.sum((who[..., None, :] == np.arange(k)[:, None]) * sense_rate[..., None, :], axis=-1)
+    others = np.arange(k) != kstar[..., None]                      # (..., K)
+    need = nl * sc.min_rate
+    slots = np.where(others, np.maximum(need - sense_got, 0.0) / rc, 0.0)
+    kept = free - slots.sum(axis=-1)                               # slots left to k*
+    kstar_rate = np.take_along_axis(sense_got, kstar[..., None], axis=-1)[..., 0] + kept * best_c
+    value = (sense_rate.sum(axis=-1) + free * best_c - np.sum(slots * (best_c[..., None] - rc), axis=-1)) / nl
+    feasible = ok & (kept >= -1e-12) & (kstar_rate >= need * (1 - 1e-12))
+    return np.where(feasible, value, -np.inf)
+
+
+def _search_box(sc: Scenario) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    pts = np.vstack([sc.user_xy, sc.target_xy, sc.start_xy, sc.end_xy])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    r = sc.sensing_radius[:, None]
+    lo = np.maximum(lo, np.max(sc.target_xy - r, axis=0))
+    hi = np.minimum(hi, np.min(sc.target_xy + r, axis=0))
+    return lo, hi
+
+
+def solve_fly_hover_fly(sc: Scenario, *, grid: int = 121, candidates: int = 3) -> NetworkSolution:
+    """FHF benchmark: fly at V_max to the best static position, hover, fly at V_max to q_F.
+
+    Parameters
+    ----------
+    grid : int
+        Grid points per axis of the hover-position search (>= 3).
+    candidates : int
+        Best distinct grid points refined and evaluated exactly (>= 1).
+
+    Raises
+    ------
+    InfeasibleError
+        No position senses every target and fits the flight time, or no candidate
+        trajectory admits a feasible schedule.
+    """
+    if not (isinstance(grid, int) and grid >= 3):
+        raise ParameterError(f"grid: got {grid!r}; must be an integer >= 3")
+    if not (isinstance(candidates, int) and candidates >= 1):
+        raise ParameterError(f"candidates: got {candidates!r}; must be an integer >= 1")
+    start = time.perf_counter()
+    lo, hi = _search_box(sc)
+    if np.any(lo > hi):
+        raise InfeasibleError("fly-hover-fly: no position from which every target can be sensed "
+                              "(their sensing discs do not intersect)")
+
+    def score(p: NDArray[np.float64]) -> NDArray[np.float64]:
+        v = hover_frame_value(sc, p)
+        reach = _moves(np.linalg.norm(p - sc.start_xy, axis=-1), sc.step) + \
+            _moves(np.linalg.norm(p - sc.end_xy, axis=-1), sc.step)
+        return np.where(reach <= sc.num_slots - 1, v, -np.inf)
+
+    gx, gy = np.linspace(lo[0], hi[0], grid), np.linspace(lo[1], hi[1], grid)
+    pts = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
+    vals = score(pts)
+    order = np.argsort(-vals)
+    order = order[np.isfinite(vals[order])]
+    if order.size == 0:
+        raise InfeasibleError("fly-hover-fly: no position senses every target, meets the QoS while "
+                              "hovering and fits the flight time")
+    spacing = np.maximum((hi - lo) / (grid - 1), 1e-9)
+    chosen: list[NDArray[np.float64]] = []
+    for i in order:  # best grid points at least two cells apart
+        if all(np.any(np.abs(pts[i] - c) > 2 * spacing) for c in chosen):
+            chosen.append(pts[i])
+        if len(chosen) == candidates:
+            break
+    best: NetworkSolution | None = None
+    failures: list[str] = []
+    evaluated: list[dict[str, Any]] = []
+    for p0 in chosen:
+        simplex = np.array([p0, p0 + [spacing[0], 0.0], p0 + [0.0, spacing[1]]])
+        res = minimize(lambda z: -float(score(z)) if np.isfinite(score(z)) else 1e9, p0,
+                       method="Nelder-Mead",
+                       options={"initial_simplex": simplex, "xatol": 1e-6 * max(1.0, float(np.max(spacing))),
+                                "fatol": 1e-12, "maxiter": 400})
+        p = res.x if np.isfinite(score(res.x)) and -res.fun >= float(score(p0)) else p0
+        try:
+            sol = NetworkSolution.from_trajectory(sc, "fly-hover-fly", fly_hover_fly_trajectory(sc, p))
+        except InfeasibleError as exc:
+            failures.append(str(exc))
+            continue
+        evaluated.append({"hover_position": p.tolist(), "hover_frame_value": float(score(p)),
+                          "average_rate": sol.average_rate})
+        if best is None or sol.average_rate > best.average_rate:
+            best = sol
+    if best is None:
+        raise InfeasibleError(f"fly-hover-fly: no candidate trajectory can be scheduled: {failures[0]}")
+    p = np.asarray(max(evaluated, key=lambda e: e["average_rate"])["hover_position"])
+    n1 = int(_moves(np.hypot(*(p - sc.start_xy)), sc.step))
+    n2 = int(_moves(np.hypot(*(sc.end_xy - p)), sc.step))
+    best.info.update({
+        "iterations": len(evaluated),
+        "hover_position": p.tolist(),
+        "hover_slots": sc.num_slots - n1 - n2,
+        "transit_moves": [n1, n2],
+        "grid": grid,
+        "candidates": evaluated,
+        "seconds": time.perf_counter() - start,
+    })
+    return best

@@ -1,0 +1,213 @@
+"""NetworkSolution: one position, user, target, precoder and rate per slot; JSON round trip."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import ParameterError
+from . import model
+from .scenario import Scenario
+from .schedule import Schedule, evaluate_schedule, schedule
+
+__all__ = ["NetworkSolution", "jsonable"]
+
+
+def jsonable(obj: Any) -> Any:
+    """Strict-JSON copy of ``obj``: numpy values to Python, NaN and infinities to None."""
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist())
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        value = float(obj)
+        return value if math.isfinite(value) else None
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    return obj
+
+
+def _frozen(a: ArrayLike, dtype) -> NDArray:
+    arr = np.array(a, dtype=dtype)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True)
+class NetworkSolution:
+    """A solution of (J-12): trajectory, schedule and precoders, slot by slot.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    scheme : str
+        Name of the scheme that produced it (a key of ``ipsac.network.SCHEMES``).
+    q : ndarray, shape (N, 2)
+        UAV position in each slot [m]; ``q[0] = q_I``, ``q[N-1] = q_F``.
+    user, target : ndarray of int, shape (N,)
+        Served user and sensed target per slot (0-based), -1 for none.
+    precoder : ndarray, shape (N, M), complex
+        Transmit precoder per slot [sqrt(W)]; flat index ``m_x M_y + m_y``.
+    rate : ndarray, shape (N,)
+        Reported rate per slot [bit/s/Hz].
+    info : dict
+        Scheme-specific diagnostics (iterations, ``seconds``, ...). JSON-able values.
+    certificate : dict or None
+        ``{"upper_bound": float, "gap": float}`` from a bound, if any.
+    """
+
+    scenario: Scenario
+    scheme: str
+    q: NDArray[np.float64]
+    user: NDArray[np.int_]
+    target: NDArray[np.int_]
+    precoder: NDArray[np.complex128]
+    rate: NDArray[np.float64]
+    info: dict[str, Any] = field(default_factory=dict)
+    certificate: dict[str, float] | None = None
+
+    def __post_init__(self) -> None:
+        sc = self.scenario
+        if not isinstance(sc, Scenario):
+            raise ParameterError(f"scenario: expected a Scenario, got {type(sc).__name__}")
+        n, m = sc.num_slots, sc.antennas
+        set_ = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
+        shapes = {"q": ((n, 2), float), "user": ((n,), int), "target": ((n,), int),
+                  "precoder": ((n, m), complex), "rate": ((n,), float)}
+        for name, (shape, dtype) in shapes.items():
+            arr = np.asarray(getattr(self, name))
+            if arr.shape != shape:
+                raise ParameterError(f"{name}: expected shape {shape} for this scenario, got {arr.shape}")
+            set_(name, _frozen(arr, dtype))
+        set_("info", dict(self.info or {}))
+        if self.certificate is not None:
+            set_("certificate", {str(k): float(v) for k, v in dict(self.certificate).items()})
+
+    # ----------------------------------------------------------------- derived
+    @property
+    def average_rate(self) -> float:
+        """Time-average sum rate ``(1/N) sum_n R[n]`` [bit/s/Hz] (objective of J-12)."""
+        return float(np.mean(self.rate))
+
+    @property
+    def user_frame_rates(self) -> NDArray[np.float64]:
+        """``(1/N_L) sum_{n in frame l} alpha_k[n] R[n]``, shape (L, K) [bit/s/Hz] (J-12c)."""
+        sc = self.scenario
+        served = (self.user[:, None] == np.arange(sc.num_users)) * self.rate[:, None]
+        return served.reshape(sc.num_frames, sc.slots_per_frame, sc.num_users).sum(axis=1) / sc.slots_per_frame
+
+    @property
+    def sensing_slots(self) -> NDArray[np.int_]:
+        """Indices of the slots that sense a target, shape (L J,)."""
+        return np.flatnonzero(self.target >= 0)
+
+    # ------------------------------------------------------------ construction
+    @classmethod
+    def from_schedule(cls, sc: Scenario, scheme: str, q: ArrayLike, sched: Schedule,
+                      info: dict[str, Any] | None = None,
+                      certificate: dict[str, float] | None = None) -> "NetworkSolution":
+        """Assemble a solution from a trajectory and a schedule: Proposition 1 precoders
+        (MRT in communication-only slots, MRT toward the target in sensing-only slots,
+        zero in idle slots) and the schedule's rates."""
+        q = np.asarray(q, dtype=float)
+        w = model.slot_precoders(sc, q, sched.user, sched.target)
+        return cls(sc, scheme, q, sched.user, sched.target, w, sched.rate, dict(info or {}), certificate)
+
+    @classmethod
+    def from_trajectory(cls, sc: Scenario, scheme: str, q: ArrayLike, info: dict[str, Any] | None = None, *,
+                        own_schedule: tuple[ArrayLike, ArrayLike] | None = None,
+                        certificate: dict[str, float] | None = None) -> "NetworkSolution":
+        """Exactly schedule the trajectory ``q`` (:func:`ipsac.network.schedule.schedule`)
+        and build the solution.
+
+        Parameters
+        ----------
+        sc : Scenario
+        scheme : str
+        q : array_like, shape (N, 2)
+        info : dict, optional
+            The scheme's diagnostics; ``scheduling_seconds``, ``scheduling_methods``
+            are added.
+        own_schedule : (user, target), optional
+            The scheme's own scheduling for ``q``. Then ``info`` also records its
+            average rate (``own_schedule_rate``) and what exact scheduling adds
+            (``scheduling_gain`` = exact - own, >= 0 up to the MILP gap).
+
+        Raises
+        ------
+        InfeasibleError
+            If ``q`` admits no feasible schedule.
+        """
+        q = np.asarray(q, dtype=float)
+        info = dict(info or {})
+        sched = schedule(sc, q)
+        info["scheduling_seconds"] = sched.seconds
+        info["scheduling_methods"] = list(sched.method)
+        if own_schedule is not None:
+            own = evaluate_schedule(sc, q, *own_schedule)
+            info["own_schedule_rate"] = own.average_rate
+            info["scheduling_gain"] = sched.average_rate - own.average_rate
+        return cls.from_schedule(sc, scheme, q, sched, info, certificate)
+
+    # -------------------------------------------------------------------- JSON
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict: ``scheme``, ``scenario`` (every field), ``average_rate``, ``slots``
+        {``q``, ``user``, ``target``, ``precoder`` {``re``, ``im``}, ``rate``},
+        ``user_frame_rates``, ``info`` and ``certificate`` when present."""
+        out = {
+            "scheme": self.scheme,
+            "scenario": self.scenario.to_dict(),
+            "average_rate": self.average_rate,
+            "slots": {
+                "q": self.q.tolist(),
+                "user": self.user.tolist(),
+                "target": self.target.tolist(),
+                "precoder": {"re": self.precoder.real.tolist(), "im": self.precoder.imag.tolist()},
+                "rate": self.rate.tolist(),
+            },
+            "user_frame_rates": self.user_frame_rates.tolist(),
+            "info": jsonable(self.info),
+        }
+        if self.certificate is not None:
+            out["certificate"] = jsonable(self.certificate)
+        return out
+
+    def to_json(self, **kwargs: Any) -> str:
+        """``json.dumps(self.to_dict())`` (strict JSON, floats exact)."""
+        return json.dumps(self.to_dict(), allow_nan=False, **kwargs)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "NetworkSolution":
+        """Inverse of :meth:`to_dict` (extra keys such as ``validation`` are ignored)."""
+        try:
+            sc = Scenario.from_dict(data["scenario"])
+            slots = data["slots"]
+            w = np.asarray(slots["precoder"]["re"], dtype=float) + 1j * np.asarray(slots["precoder"]["im"],
+                                                                                     dtype=float)
+            return cls(sc, str(data["scheme"]), np.asarray(slots["q"], dtype=float),
+                       np.asarray(slots["user"], dtype=int), np.asarray(slots["target"], dtype=int),
+                       w.reshape(sc.num_slots, sc.antennas), np.asarray(slots["rate"], dtype=float),
+                       dict(data.get("info") or {}), data.get("certificate"))
+        except (KeyError, TypeError, ValueError) as exc:
+            if isinstance(exc, ParameterError):
+                raise
+            raise ParameterError(f"solution: malformed solution data ({type(exc).__name__}: {exc})") from exc
+
+    @classmethod
+    def from_json(cls, text: str) -> "NetworkSolution":
+        """Inverse of :meth:`to_json`."""
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ParameterError(f"solution: not valid JSON: {exc}") from exc
+        return cls.from_dict(data)
+

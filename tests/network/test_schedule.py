@@ -1,0 +1,142 @@
+"""Exact scheduling against an enumeration of every schedule on tiny instances.
+
+The brute force enumerates, per slot, all four options of the problem (serve k
+only; sense j and serve k; sense j and serve nobody; idle), keeps the schedules
+that sense every target exactly once per frame and meet every user's QoS, and
+takes the best sum rate. Its rates come from the model's R^C and R^I, the
+quantities the problem is stated in.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numpy.testing import assert_allclose
+
+from ipsac import InfeasibleError, ParameterError
+from ipsac.network import Scenario
+from ipsac.network import model as nm
+from ipsac.network.schedule import evaluate_schedule, schedule
+
+
+def brute_force_frame(sc, q):
+    """Best frame sum rate over all schedules (None if infeasible); q (N_L, 2)."""
+    k, j, nl = sc.num_users, sc.num_targets, q.shape[0]
+    rc, ri = nm.comm_rate(sc, q), nm.isac_rate(sc, q)
+    options = [(u, -1) for u in range(k)] + [(u, t) for u in range(k) for t in range(j)] \
+        + [(-1, t) for t in range(j)] + [(-1, -1)]
+    best = None
+    for combo in itertools.product(options, repeat=nl):
+        targets = [t for _, t in combo if t >= 0]
+        if sorted(targets) != list(range(j)):
+            continue
+        served = np.zeros(k)
+        ok = True
+        for n, (u, t) in enumerate(combo):
+            if t >= 0 and np.isnan(ri[n, 0, t]):
+                ok = False
+                break
+            if u >= 0:
+                served[u] += rc[n, u] if t < 0 else ri[n, u, t]
+        if not ok or np.any(served < nl * sc.min_rate * (1 - 1e-12)):
+            continue
+        total = served.sum()
+        best = total if best is None else max(best, total)
+    return best
+
+
+def tiny(rng, k, j, nl, frames, min_rate):
+    users = rng.uniform(0, 300, (k, 2))
+    targets = rng.uniform(0, 300, (j, 2))
+    return Scenario(users=users.tolist(), targets=targets.tolist(), antennas_x=2, antennas_y=3,
+                    gain_threshold=float(rng.uniform(1e-6, 3e-5)), min_rate=min_rate,
+                    duration=frames * nl * 0.5, frame_length=nl * 0.5, slot=0.5,
+                    start=(150.0, 150.0), end=(150.0, 150.0), max_speed=1000.0)
+
+
+def check_against_brute_force(sc, q):
+    nl = sc.slots_per_frame
+    refs = [brute_force_frame(sc, q[f * nl:(f + 1) * nl]) for f in range(sc.num_frames)]
+    if any(r is None for r in refs):
+        with pytest.raises(InfeasibleError, match="frame"):
+            schedule(sc, q)
+        with pytest.raises(InfeasibleError, match="frame"):
+            schedule(sc, q, method="milp")
+        return False
+    for method in ("auto", "milp"):
+        s = schedule(sc, q, method=method)
+        frame_sums = s.rate.reshape(sc.num_frames, nl).sum(axis=1)
+        assert_allclose(frame_sums, refs, rtol=1e-8)
+        # the reported schedule is feasible and its rates are what it claims
+        ev = evaluate_schedule(sc, q, s.user, s.target)
+        assert_allclose(ev.rate, s.rate, rtol=1e-14)
+        assert np.all(s.user_frame_rates >= sc.min_rate * (1 - 1e-9))
+        for f in range(sc.num_frames):
+            t = s.target[f * nl:(f + 1) * nl]
+            assert sorted(t[t >= 0].tolist()) == list(range(sc.num_targets))
+    return True
+
+
+def test_brute_force_random_instances(rng):
+    feasible = binding = 0
+    for trial in range(30):
+        k, j = int(rng.integers(1, 3)), int(rng.integers(1, 3))
+        nl = 3 if k * j < 4 else 2 + int(rng.integers(0, 2))
+        sc = tiny(rng, k, j, nl, frames=2, min_rate=0.0)
+        q = rng.uniform(0, 300, (sc.num_slots, 2))
+        try:  # a QoS between 0 and a little above the fair share of the free optimum
+            share = schedule(sc, q).user_frame_rates.sum(axis=1).min() / k
+            sc = sc.replace(min_rate=float(rng.uniform(0.0, 1.1)) * share)
+        except InfeasibleError:
+            pass
+        if check_against_brute_force(sc, q):
+            feasible += 1
+            binding += "milp" in schedule(sc, q).method
+    assert feasible >= 10 and binding >= 3  # the sample exercises both solvers
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31), k=st.integers(1, 3), j=st.integers(1, 2), r=st.floats(0, 9))
+def test_brute_force_property(seed, k, j, r):
+    rng = np.random.default_rng(seed)
+    sc = tiny(rng, k, j, nl=2 if k * j > 3 else 3, frames=1, min_rate=r)
+    check_against_brute_force(sc, rng.uniform(50, 250, (sc.num_slots, 2)))
+
+
+def test_assignment_and_milp_agree_without_qos(rng):
+    sc = Scenario(min_rate=0.0)
+    t = np.linspace(0, 1, sc.num_slots)[:, None]
+    q = sc.start_xy + (sc.end_xy - sc.start_xy) * t + rng.normal(0, 5, (sc.num_slots, 2))
+    a, m = schedule(sc, q), schedule(sc, q, method="milp")
+    assert a.method == ("assignment",) * 4 and m.method == ("milp",) * 4
+    assert a.average_rate == pytest.approx(m.average_rate, rel=1e-9)
+
+
+def test_qos_binds_on_straight_flight():
+    sc = Scenario()
+    t = np.linspace(0, 1, sc.num_slots)[:, None]
+    q = sc.start_xy + (sc.end_xy - sc.start_xy) * t
+    free = schedule(sc.replace(min_rate=0.0), q)
+    s = schedule(sc, q)
+    assert free.user_frame_rates.min() < sc.min_rate  # without QoS someone starves...
+    assert s.user_frame_rates.min() >= sc.min_rate * (1 - 1e-9)  # ...with it nobody does
+    assert s.average_rate <= free.average_rate
+    assert "milp" in s.method
+
+
+def test_infeasible_messages():
+    sc = Scenario()
+    far = np.tile([[900.0, 900.0]], (sc.num_slots, 1))
+    with pytest.raises(InfeasibleError, match="frame 0.*target 0 cannot be sensed"):
+        schedule(sc, far)
+    q = np.tile([[400.0, 140.0]], (sc.num_slots, 1))
+    with pytest.raises(InfeasibleError, match="user .* at most"):
+        schedule(sc.replace(min_rate=9.0), q)
+    with pytest.raises(ParameterError, match="q"):
+        schedule(sc, q[:10])
+    with pytest.raises(InfeasibleError, match="slot 0"):
+        evaluate_schedule(sc, far, np.zeros(sc.num_slots, int), np.zeros(sc.num_slots, int))
