@@ -18,6 +18,7 @@ from .dispatch import SCHEMES, scheme_options, solve
 from .scenario import Scenario
 from .schedule import Schedule, evaluate_schedule, schedule
 from .solution import NetworkSolution
+from .validate import validate_network
 
 __all__ = [
     "Scenario",
@@ -29,4 +30,5 @@ __all__ = [
     "SCHEMES",
     "solve",
     "scheme_options",
+    "validate_network",
 ]
