@@ -579,6 +579,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario(p)
     _add_run(p)
     p.set_defaults(func=_cmd_figures)
+    from .network.cli import add_network_parser  # `ipsac network solve|summary`
+
+    add_network_parser(sub)
     return parser
 
 

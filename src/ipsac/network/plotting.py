@@ -1,0 +1,126 @@
+"""Plots of network solutions (the only matplotlib importer of :mod:`ipsac.network`).
+
+:func:`plot_network_solution` draws the 2-D trajectory with the users, the targets
+(and their sensing discs), the start and end and the sensing slots marked, and the
+rate per slot coloured by the served user. It uses the letter's IEEE-column style
+(:func:`ipsac.plotting.style`).
+"""
+
+from __future__ import annotations
+
+from os import PathLike
+from typing import Any
+
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle
+
+from ..plotting import COLUMN_WIDTH, style
+from .solution import NetworkSolution
+
+__all__ = ["plot_network_trajectory", "plot_network_solution"]
+
+
+def _colors(k: int) -> list[Any]:
+    cmap = plt.get_cmap("tab10")
+    return [cmap(i % 10) for i in range(k)]
+
+
+def plot_network_trajectory(sol: NetworkSolution, ax: Axes | None = None, *, discs: bool = True) -> Axes:
+    """Draw the trajectory of ``sol`` in the horizontal plane.
+
+    Users are filled circles, targets crosses (with their sensing discs if
+    ``discs``), ``q_I`` and ``q_F`` a square and a triangle; each sensing slot is a
+    dot on the trajectory joined to its target by a thin line.
+
+    Parameters
+    ----------
+    sol : NetworkSolution
+    ax : Axes, optional
+        Axes to draw into (a new figure otherwise).
+    discs : bool
+        Draw each target's sensing-feasible disc.
+
+    Returns
+    -------
+    Axes
+    """
+    if not isinstance(sol, NetworkSolution):
+        raise TypeError(f"sol: expected a NetworkSolution, got {type(sol).__name__}")
+    sc = sol.scenario
+    with style():
+        if ax is None:
+            fig = plt.figure(figsize=(COLUMN_WIDTH, COLUMN_WIDTH), layout="constrained")
+            ax = fig.add_subplot()
+        colors = _colors(sc.num_users)
+        if discs:
+            for (x, y), r in zip(sc.targets, sc.sensing_radius):
+                if np.isfinite(r):
+                    ax.add_patch(Circle((x, y), r, facecolor="0.9", edgecolor="0.6", linewidth=0.5,
+                                        alpha=0.4, zorder=0))
+        ax.plot(sol.q[:, 0], sol.q[:, 1], color="0.2", linewidth=1.0, zorder=2, label="trajectory")
+        s = sol.sensing_slots
+        for n in s:
+            v = sc.target_xy[sol.target[n]]
+            ax.plot([sol.q[n, 0], v[0]], [sol.q[n, 1], v[1]], color="#d62728", linewidth=0.3, alpha=0.6,
+                    zorder=1)
+        ax.scatter(sol.q[s, 0], sol.q[s, 1], s=10, color="#d62728", zorder=3, label="sensing slot")
+        ax.scatter(sc.user_xy[:, 0], sc.user_xy[:, 1], s=25, c=colors, edgecolors="k", linewidths=0.4,
+                   zorder=4, label="users")
+        ax.scatter(sc.target_xy[:, 0], sc.target_xy[:, 1], s=30, marker="x", color="k", zorder=4,
+                   label="targets")
+        ax.scatter(*sc.start, marker="s", s=25, facecolor="none", edgecolor="k", zorder=5, label=r"$q_I$")
+        ax.scatter(*sc.end, marker="^", s=25, facecolor="none", edgecolor="k", zorder=5, label=r"$q_F$")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_title(f"{sol.scheme}: {sol.average_rate:.4g} bit/s/Hz")
+        ax.legend(loc="best", fontsize=6, frameon=False)
+        ax.grid(True, linewidth=0.3)
+    return ax
+
+
+def plot_network_solution(sol: NetworkSolution, path: str | PathLike[str] | None = None) -> Figure:
+    """Two panels: the trajectory (:func:`plot_network_trajectory`) and the rate per slot.
+
+    The lower panel shows ``R[n]`` against time, coloured by the served user, with
+    the sensing slots marked and the average as a dashed line.
+
+    Parameters
+    ----------
+    sol : NetworkSolution
+    path : path-like, optional
+        Save the figure there (format from the suffix).
+
+    Returns
+    -------
+    Figure
+    """
+    if not isinstance(sol, NetworkSolution):
+        raise TypeError(f"sol: expected a NetworkSolution, got {type(sol).__name__}")
+    sc = sol.scenario
+    with style():
+        fig = plt.figure(figsize=(COLUMN_WIDTH, 5.6), layout="constrained")
+        ax_q, ax_r = fig.subplots(2, 1, height_ratios=[1.6, 1.0])
+        plot_network_trajectory(sol, ax_q)
+        t = (np.arange(sc.num_slots) + 0.5) * sc.slot
+        colors = _colors(sc.num_users)
+        for k in range(sc.num_users):
+            on = sol.user == k
+            ax_r.scatter(t[on], sol.rate[on], s=3, color=colors[k], label=f"user {k}")
+        s = sol.sensing_slots
+        ax_r.scatter(t[s], sol.rate[s], s=12, facecolor="none", edgecolor="#d62728", linewidths=0.5,
+                     label="sensing")
+        ax_r.axhline(sol.average_rate, color="0.3", linestyle="--", linewidth=0.7)
+        for f in range(1, sc.num_frames):
+            ax_r.axvline(f * sc.frame_length, color="0.7", linewidth=0.4)
+        ax_r.set_xlim(0, sc.duration)
+        ax_r.set_xlabel("t [s]")
+        ax_r.set_ylabel("R [bit/s/Hz]")
+        ax_r.legend(loc="best", fontsize=6, frameon=False, ncol=3)
+        ax_r.grid(True, linewidth=0.3)
+        if path is not None:
+            fig.savefig(path)
+    return fig
