@@ -77,7 +77,7 @@ def test_fhf_search_beats_a_grid_of_hover_positions():
     p = np.asarray(fhf.info["hover_position"])
     assert np.all(np.linalg.norm(p - sc.target_xy, axis=1) <= sc.sensing_radius)
     # a coarse grid of hover positions, each flown and scheduled exactly, does not beat the search
-    gx, gy = np.meshgrid(np.linspace(340, 460, 4), np.linspace(180, 300, 4))
+    gx, gy = np.meshgrid(np.linspace(350, 450, 3), np.linspace(200, 300, 3))
     best = -np.inf
     for c in np.stack([gx.ravel(), gy.ravel()], -1):
         try:

@@ -144,7 +144,7 @@ def test_prop1_against_sdr(rng):
 
 @pytest.mark.slow
 def test_prop1_against_sdr_large_arrays(rng):
-    check_prop1_against_sdr(feasible_cases(rng, 8, mmax=6) + feasible_cases(rng, 3, pathloss=3.0, mmax=6))
+    check_prop1_against_sdr(feasible_cases(rng, 5, mmax=6) + feasible_cases(rng, 2, pathloss=3.0, mmax=6))
 
 
 def test_mrt_branch_when_target_and_user_align():

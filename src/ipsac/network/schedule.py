@@ -27,6 +27,7 @@ every slot. :func:`schedule` uses that:
    sense j), solved by HiGHS (:func:`scipy.optimize.milp`) to a relative gap of
    ``MIP_GAP``.
 
+Frames flown over exactly the same positions (hovering) are solved once.
 ``tests/network/test_schedule.py`` checks both against an enumeration of every
 schedule (all four options per slot, including the dominated ones) on tiny
 instances, and checks that they agree where the QoS does not bind.
@@ -235,8 +236,14 @@ def schedule(sc: Scenario, q: ArrayLike, *, method: str = "auto") -> Schedule:
     users = np.empty(sc.num_slots, dtype=int)
     targets = np.empty(sc.num_slots, dtype=int)
     methods = []
+    solved: dict[bytes, tuple[NDArray, NDArray, str]] = {}  # frames flown over the same positions
     for frame in range(sc.num_frames):
         sl = slice(frame * nl, (frame + 1) * nl)
+        key = q[sl].tobytes()
+        if key in solved:
+            users[sl], targets[sl], how = solved[key]
+            methods.append(how)
+            continue
         got = None
         if method == "auto":
             got = _assignment(rc[sl], ri[sl])
@@ -259,6 +266,7 @@ def schedule(sc: Scenario, q: ArrayLike, *, method: str = "auto") -> Schedule:
                                       "only within the MILP solver's tolerance; lower min_rate slightly")
             methods.append("milp")
         users[sl], targets[sl] = got
+        solved[key] = (got[0], got[1], methods[-1])
     rate = _rates(rc, ri, users, targets)
     return Schedule(users, targets, rate, _frame_rates(sc, users, rate), tuple(methods),
                     time.perf_counter() - start)

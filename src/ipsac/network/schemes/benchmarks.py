@@ -147,6 +147,14 @@ def hover_frame_value(sc: Scenario, p: ArrayLike) -> NDArray[np.float64]:
     return np.where(feasible, value, -np.inf)
 
 
+def _finite_or_big(score):
+    """``-score(z)``, or a large number where the score is -inf (for Nelder-Mead)."""
+    def fn(z: NDArray[np.float64]) -> float:
+        v = float(score(z))
+        return -v if np.isfinite(v) else 1e9
+    return fn
+
+
 def _search_box(sc: Scenario) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     pts = np.vstack([sc.user_xy, sc.target_xy, sc.start_xy, sc.end_xy])
     lo, hi = pts.min(axis=0), pts.max(axis=0)
@@ -208,10 +216,9 @@ def solve_fly_hover_fly(sc: Scenario, *, grid: int = 121, candidates: int = 3) -
     evaluated: list[dict[str, Any]] = []
     for p0 in chosen:
         simplex = np.array([p0, p0 + [spacing[0], 0.0], p0 + [0.0, spacing[1]]])
-        res = minimize(lambda z: -float(score(z)) if np.isfinite(score(z)) else 1e9, p0,
-                       method="Nelder-Mead",
-                       options={"initial_simplex": simplex, "xatol": 1e-6 * max(1.0, float(np.max(spacing))),
-                                "fatol": 1e-12, "maxiter": 400})
+        res = minimize(_finite_or_big(score), p0, method="Nelder-Mead",
+                       options={"initial_simplex": simplex, "xatol": 1e-4 * max(1.0, float(np.max(spacing))),
+                                "fatol": 1e-10, "maxiter": 300})
         p = res.x if np.isfinite(score(res.x)) and -res.fun >= float(score(p0)) else p0
         try:
             sol = NetworkSolution.from_trajectory(sc, "fly-hover-fly", fly_hover_fly_trajectory(sc, p))
