@@ -26,3 +26,19 @@ def test_solve_and_errors():
         solve(sc, "fly-hover-fly", grid=1)
     with pytest.raises(ParameterError, match="Scenario"):
         solve({"duration": 20.0}, "straight-flight")
+
+
+def test_network_exports_are_declared_and_documented():
+    import inspect
+
+    import ipsac.network as net
+
+    public = {n for n, v in vars(net).items() if not n.startswith("_") and not inspect.ismodule(v)}
+    assert public <= set(net.__all__)
+    for name in net.__all__:
+        obj = getattr(net, name)
+        doc = inspect.getdoc(obj)
+        assert doc and len(doc.splitlines()[0]) > 10, name
+        if inspect.isfunction(obj):
+            for p in list(inspect.signature(obj).parameters)[1:]:
+                assert p in doc or "Parameters" in doc, (name, p)
