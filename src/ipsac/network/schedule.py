@@ -136,34 +136,33 @@ def _assignment(rc: NDArray, ri: NDArray):
 
 
 def _milp(rc: NDArray, ri: NDArray, need: float):
-    """Frame optimum with QoS ``sum_n alpha_k R_k >= need`` for every k. None if infeasible."""
+    """Frame optimum with QoS ``sum_n alpha_k R_k >= need`` for every k. None if infeasible.
+
+    Binaries ``y[n,k]`` (serve k only) and ``z`` over the feasible (n, k, j) (serve k,
+    sense j). Every slot serves exactly one user: by the dominance argument of the
+    module docstring an optimum of that form exists.
+    """
     n, k = rc.shape
-    j = ri.shape[2]
-    feas = ~np.isnan(ri)
-    r_i = np.where(feas, ri, 0.0)
-    ny, nz = n * k, n * k * j
-    c = -np.concatenate([rc.ravel(), r_i.ravel()])
-    ub = np.concatenate([np.ones(ny), feas.ravel().astype(float)])
-    # variable index maps
-    iy = np.arange(ny).reshape(n, k)
-    iz = ny + np.arange(nz).reshape(n, k, j)
-    slot_rows = np.concatenate([np.repeat(np.arange(n), k), np.repeat(np.arange(n), k * j)])
-    slot_cols = np.concatenate([iy.ravel(), iz.ravel()])
-    a_slot = sparse.csr_matrix((np.ones(slot_cols.size), (slot_rows, slot_cols)), shape=(n, ny + nz))
-    a_target = sparse.csr_matrix((np.ones(nz), (np.tile(np.arange(j), n * k), iz.ravel())), shape=(j, ny + nz))
-    qos_rows = np.concatenate([np.tile(np.arange(k), n), np.repeat(np.tile(np.arange(k), n), j)])
-    qos_cols = np.concatenate([iy.ravel(), iz.ravel()])
-    qos_vals = np.concatenate([rc.ravel(), r_i.ravel()])
-    a_qos = sparse.csr_matrix((qos_vals, (qos_rows, qos_cols)), shape=(k, ny + nz))
+    sz, kz, jz = np.nonzero(~np.isnan(ri))         # feasible sensing options
+    ny, nz = n * k, sz.size
+    nv = ny + nz
+    sy, ky = np.divmod(np.arange(ny), k)
+    slot = np.concatenate([sy, sz])
+    who = np.concatenate([ky, kz])
+    rate = np.concatenate([rc.ravel(), ri[sz, kz, jz]])
+    cols = np.arange(nv)
+    a_slot = sparse.csr_matrix((np.ones(nv), (slot, cols)), shape=(n, nv))
+    a_target = sparse.csr_matrix((np.ones(nz), (jz, ny + np.arange(nz))), shape=(ri.shape[2], nv))
+    a_qos = sparse.csr_matrix((rate, (who, cols)), shape=(k, nv))
     # Implied by a positive QoS: every user is served in at least one slot. Stated
     # explicitly because HiGHS's feasibility tolerance (1e-7) would accept 0 >= need
     # for a tiny need.
-    a_served = sparse.csr_matrix((np.ones(qos_cols.size), (qos_rows, qos_cols)), shape=(k, ny + nz))
+    a_served = sparse.csr_matrix((np.ones(nv), (who, cols)), shape=(k, nv))
     for margin in (1e-7, 0.0):  # aim slightly above R_th so HiGHS's tolerance cannot undercut it
-        cons = [LinearConstraint(a_slot, -np.inf, 1.0), LinearConstraint(a_target, 1.0, 1.0),
+        cons = [LinearConstraint(a_slot, 1.0, 1.0), LinearConstraint(a_target, 1.0, 1.0),
                 LinearConstraint(a_qos, need + margin * max(1.0, need), np.inf),
                 LinearConstraint(a_served, 1.0 if need > 0 else 0.0, np.inf)]
-        res = milp(c, constraints=cons, integrality=np.ones(ny + nz), bounds=Bounds(0.0, ub),
+        res = milp(-rate, constraints=cons, integrality=np.ones(nv), bounds=Bounds(0.0, 1.0),
                    options={"mip_rel_gap": MIP_GAP})
         if res.status == 0:
             break
@@ -172,13 +171,11 @@ def _milp(rc: NDArray, ri: NDArray, need: float):
     else:
         return None
     x = np.round(res.x).astype(bool)
-    y, z = x[:ny].reshape(n, k), x[ny:].reshape(n, k, j)
     user = np.full(n, -1)
     target = np.full(n, -1)
-    sy, ky = np.nonzero(y)
-    user[sy] = ky
-    sz, kz, jz = np.nonzero(z)
-    user[sz], target[sz] = kz, jz
+    user[slot[x]] = who[x]
+    pick = x[ny:]
+    target[sz[pick]] = jz[pick]
     return user, target
 
 
