@@ -6,7 +6,7 @@ Prints (1) seconds of SF and FHF on the journal's defaults (median of N warm run
 (2) the exact scheduling's time per frame (assignment problem vs MILP) on the SF
 trajectory, (3) growth with the flight time T = 40 ... 320 s (N = 160 ... 1280
 slots) and (4) with K and J (extra users and targets drawn around the defaults,
-seeded). SF is infeasible for long T: its first frame ends before a target is
+seeded). Wall-clock and CPU seconds of this process are both shown; SF is infeasible for long T: its first frame ends before a target is
 in reach. Timings on a shared machine are inflated by its other load.
 """
 
@@ -24,13 +24,19 @@ from ipsac.network import Scenario, schedule, solve
 from ipsac.network.schemes.benchmarks import straight_flight_trajectory
 
 
+CPU: dict[int, float] = {}  # id of the last timed call -> median CPU seconds
+
+
 def _time(fn, repeat):
+    """Median wall-clock seconds of ``repeat`` warm runs (CPU seconds in ``CPU[-1]``)."""
     fn()  # warm-up
-    runs = []
+    runs, cpu = [], []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
         runs.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    CPU[-1] = statistics.median(cpu)
     return statistics.median(runs)
 
 
@@ -64,6 +70,7 @@ def main(argv=None):
     for scheme in ("straight-flight", "fly-hover-fly"):
         sol = solve(sc, scheme)
         out["defaults"][scheme] = {"seconds": _time(lambda: solve(sc, scheme), args.repeat),
+                                   "cpu_seconds": CPU[-1],
                                    "average_rate": sol.average_rate,
                                    "scheduling": sol.info["scheduling_methods"]}
     q = straight_flight_trajectory(sc)
@@ -72,6 +79,7 @@ def main(argv=None):
             sched = schedule(s, q, method=method)
             sec = _time(lambda: schedule(s, q, method=method), args.repeat)
             out["per_frame"][f"{label}, {method}"] = {"seconds_per_frame": sec / s.num_frames,
+                                                      "cpu_seconds_per_frame": CPU[-1] / s.num_frames,
                                                       "methods": list(sched.method),
                                                       "average_rate": sched.average_rate}
     for duration in (40.0, 80.0, 160.0, 320.0):
@@ -91,11 +99,12 @@ def main(argv=None):
         return
     print("defaults (K = J = 4, N = 320, exact scheduling)")
     for scheme, r in out["defaults"].items():
-        print(f"  {scheme:<16} {r['seconds']:.3f} s   rate {r['average_rate']:.6f} bit/s/Hz   "
+        print(f"  {scheme:<16} {r['seconds']:.3f} s (CPU {r['cpu_seconds']:.3f} s)   rate {r['average_rate']:.6f} bit/s/Hz   "
               f"frames: {', '.join(r['scheduling'])}")
     print("exact scheduling of the SF trajectory, seconds per frame (N_L = 80 slots)")
     for label, r in out["per_frame"].items():
-        print(f"  {label:<24} {r['seconds_per_frame'] * 1e3:8.2f} ms   ({', '.join(r['methods'])})")
+        print(f"  {label:<24} {r['seconds_per_frame'] * 1e3:8.2f} ms (CPU {r['cpu_seconds_per_frame'] * 1e3:.2f} ms)"
+              f"   ({', '.join(r['methods'])})")
     print("growth with T (T_L = 20 s, dt = 0.25 s): seconds")
     print("  T [s]   N     SF       FHF")
     for r in out["duration"]:
