@@ -28,7 +28,6 @@ scheduling) of those candidates; the best exact rate wins.
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Any
 
