@@ -1,0 +1,34 @@
+"""The network model of the journal extension: K users, J targets, a planar array.
+
+K. Meng, Q. Wu, S. Ma, W. Chen, K. Wang, J. Li, "Throughput Maximization for
+UAV-Enabled Integrated Periodic Sensing and Communication", IEEE Trans. Wireless
+Commun. 22(1), 2023, with its 2025 correction. The model, its conventions and the
+decisions taken where the journal is silent are described in ``docs/network.md``.
+
+Import direction: scenario -> model -> schedule -> solution -> validate -> schemes,
+bound -> dispatch -> cli. Nothing here is imported by the letter's modules; both
+models share :mod:`ipsac.beamforming` and :mod:`ipsac.errors`.
+
+>>> from ipsac.network import Scenario, solve
+>>> sol = solve(Scenario(), "straight-flight")   # doctest: +SKIP
+"""
+
+from . import model
+from .dispatch import SCHEMES, scheme_options, solve
+from .scenario import Scenario
+from .schedule import Schedule, evaluate_schedule, schedule
+from .solution import NetworkSolution
+from .validate import validate_network
+
+__all__ = [
+    "Scenario",
+    "model",
+    "Schedule",
+    "schedule",
+    "evaluate_schedule",
+    "NetworkSolution",
+    "SCHEMES",
+    "solve",
+    "scheme_options",
+    "validate_network",
+]
