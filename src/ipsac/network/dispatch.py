@@ -14,7 +14,7 @@ from typing import Any
 
 from ..errors import ParameterError
 from .scenario import Scenario
-from .schemes import benchmarks
+from .schemes import benchmarks, low_complexity, penalty_sca
 from .solution import NetworkSolution
 
 __all__ = ["SCHEMES", "solve", "scheme_options"]
@@ -23,6 +23,8 @@ __all__ = ["SCHEMES", "solve", "scheme_options"]
 SCHEMES: dict[str, Callable[..., NetworkSolution]] = {
     "straight-flight": benchmarks.solve_straight_flight,
     "fly-hover-fly": benchmarks.solve_fly_hover_fly,
+    "penalty-sca": penalty_sca.solve_penalty_sca,
+    "low-complexity": low_complexity.solve_low_complexity,
 }
 
 

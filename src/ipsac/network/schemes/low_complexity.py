@@ -1,0 +1,247 @@
+"""The journal's low-complexity design (Section IV): one frame, shuttled.
+
+Meng et al., IEEE TWC 2023, Section IV; the model is described in ``docs/network.md``.
+Without ``q[1] = q_I``, ``q[N] = q_F`` (problem J-44) some optimal trajectory repeats
+one frame, time-reversed in every other frame (Lemma 3), so one frame is all that
+needs optimizing. The design:
+
+1. **One frame** of ``N_L`` slots without endpoints (J-44) is optimized by Algorithm 1
+   (:func:`ipsac.network.schemes.penalty_sca.penalty_sca` with ``frames=1``,
+   ``endpoints=False``), started from hovering at the best static position of the
+   fly-hover-fly benchmark's criterion (J-48) (:func:`~ipsac.network.schemes.benchmarks.hover_frame_value`
+   on a grid over the positions that can sense every target). Its path is ``P[0..N_L-1]``.
+2. **The shuttle**: the ``2 N_L``-periodic sequence ``P, reversed P, P, ...``
+   (consecutive positions never move more than ``V_max dt``; at each turn the UAV
+   stays put for one slot).
+3. **Transit legs and frame alignment** (the paper leaves them open). The shuttle is
+   *aligned with the frames*: every frame that lies wholly on the shuttle is exactly
+   ``P`` or reversed ``P``, i.e. the one-frame optimum. Of the two phases that do this
+   (frame 1 forward or reversed), each gives an **earliest join slot** ``n_j`` (the
+   first slot whose shuttle position the UAV can reach from ``q_I`` at ``V_max``) and a
+   **latest leave slot** ``n_x`` (the last slot from which ``q_F`` can still be reached at
+   ``V_max`` by slot N). The UAV flies straight at ``V_max`` from ``q_I`` toward the join
+   position, waits there if early, follows the shuttle from ``n_j`` to ``n_x``, flies
+   straight at ``V_max`` to ``q_F`` and stays there. The transit slots thus *borrow from
+   the first and the last frame*: those frames hold part of a transit leg and part of
+   the shuttle, and the exact scheduling still senses every target once in them
+   (step 4 reports a frame where that is impossible). The join is the paper's "nearer
+   end of the path" when the phase puts an end there first; in general it is the
+   earliest reachable shuttle point, which keeps the most slots on the shuttle.
+   ``alignment="immediate"`` instead starts the shuttle at the nearer end the moment
+   the UAV arrives there (the literal reading; frames are then cut out of the
+   shuttle at an arbitrary phase).
+4. **Re-scheduling**: the scheduling of the whole trajectory is re-optimized exactly
+   (:meth:`NetworkSolution.from_trajectory`); of the candidate phases the best
+   feasible one is returned.
+
+Every move is at most ``V_max dt``, ``q[1] = q_I`` and ``q[N] = q_F``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ...errors import InfeasibleError, ParameterError
+from ..scenario import Scenario
+
+__all__ = ["hover_start", "shuttle_trajectory", "solve_low_complexity"]
+
+_ALIGNMENTS = ("frames", "immediate")
+
+
+def hover_start(sc: Scenario, grid: int = 61) -> NDArray[np.float64]:
+    """Best static position by the fly-hover-fly criterion (J-48), shape (2,) [m].
+
+    A ``grid x grid`` search over the box of positions within sensing range of
+    every target (vectorized :func:`~ipsac.network.schemes.benchmarks.hover_frame_value`).
+
+    Raises
+    ------
+    InfeasibleError
+        If no position can sense every target.
+    """
+    from .benchmarks import hover_frame_value
+
+    r = sc.sensing_radius
+    finite = np.isfinite(r)
+    pts = np.vstack([sc.user_xy, sc.target_xy, sc.start_xy, sc.end_xy])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    if np.any(finite):
+        lo = np.maximum(lo, np.max(sc.target_xy[finite] - r[finite, None], axis=0))
+        hi = np.minimum(hi, np.min(sc.target_xy[finite] + r[finite, None], axis=0))
+    if np.any(lo > hi):
+        raise InfeasibleError("low-complexity: no position can sense every target (their sensing "
+                              "discs do not intersect), so no hovering frame starts the one-frame design")
+    gx, gy = np.linspace(lo[0], hi[0], grid), np.linspace(lo[1], hi[1], grid)
+    cand = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
+    vals = hover_frame_value(sc, cand)
+    if not np.any(np.isfinite(vals)):
+        raise InfeasibleError("low-complexity: no position can sense every target and meet the QoS "
+                              "while hovering, so no hovering frame starts the one-frame design")
+    return cand[int(np.nanargmax(np.where(np.isfinite(vals), vals, -np.inf)))]
+
+
+def _moves(dist: float, step: float) -> int:
+    """Moves of at most ``step`` needed to cover ``dist`` (a 1e-12 relative slack)."""
+    return int(math.ceil(dist / step * (1.0 - 1e-12))) if dist > 0 else 0
+
+
+def _leg(a: NDArray[np.float64], b: NDArray[np.float64], slots: int, step: float) -> NDArray[np.float64]:
+    """``slots`` positions from ``a`` (excluded) toward ``b`` at ``step`` per slot, then at ``b``."""
+    d = float(np.hypot(*(b - a)))
+    if slots <= 0:
+        return np.zeros((0, 2))
+    s = np.minimum(step * np.arange(1, slots + 1), d)
+    return a + (b - a) * (s / d)[:, None] if d > 0 else np.repeat(a[None], slots, axis=0)
+
+
+def shuttle_trajectory(sc: Scenario, path: ArrayLike, phase: int) -> tuple[NDArray[np.float64], dict[str, int]]:
+    """The full trajectory for a one-frame ``path`` and a shuttle ``phase``.
+
+    Parameters
+    ----------
+    sc : Scenario
+    path : array_like, shape (N_L, 2)
+        The one-frame path ``P`` [m] (moves of at most ``V_max dt``).
+    phase : int
+        Slot ``n`` of the trajectory is at shuttle index ``(n - phase) mod 2 N_L`` of
+        ``P, reversed P``; ``0`` and ``N_L`` align the shuttle with the frames.
+
+    Returns
+    -------
+    q : ndarray, shape (N, 2)
+    legs : dict
+        ``join`` and ``leave`` slots (0-based) of the shuttle.
+
+    Raises
+    ------
+    InfeasibleError
+        If ``q_I -> shuttle -> q_F`` does not fit in ``T``.
+    """
+    p = np.asarray(path, dtype=float)
+    nl, n, step = sc.slots_per_frame, sc.num_slots, sc.step
+    cycle = np.vstack([p, p[::-1]])
+    idx = (np.arange(n) - int(phase)) % (2 * nl)
+    g = cycle[idx]                                                   # (N, 2)
+    slots = np.arange(n)
+    d_in = np.linalg.norm(g - sc.start_xy, axis=1)
+    d_out = np.linalg.norm(g - sc.end_xy, axis=1)
+    reach_in = np.ceil(d_in / step * (1.0 - 1e-12)) <= slots
+    reach_out = np.ceil(d_out / step * (1.0 - 1e-12)) <= n - 1 - slots
+    if not reach_in.any() or not reach_out.any():
+        raise InfeasibleError("low-complexity: the one-frame path cannot be reached from start and left "
+                              "for end in time (raise duration, or use another scheme)")
+    join = int(np.argmax(reach_in))
+    leave = int(n - 1 - np.argmax(reach_out[::-1]))
+    if leave < join:
+        raise InfeasibleError("low-complexity: the one-frame path cannot be reached from start and left "
+                              "for end in time (raise duration, or use another scheme)")
+    q = np.empty((n, 2))
+    q[0] = sc.start_xy
+    q[1:join + 1] = _leg(sc.start_xy, g[join], join, step)
+    q[join:leave + 1] = g[join:leave + 1]
+    q[leave + 1:] = _leg(g[leave], sc.end_xy, n - 1 - leave, step)
+    q[-1] = sc.end_xy
+    return q, {"join": join, "leave": leave}
+
+
+def solve_low_complexity(sc: Scenario, *, alignment: str = "frames", eta0: float | None = None,
+                         shrink: float = 0.3, xi: float = 1e-3, eps1: float = 1e-4,
+                         max_inner: int = 5, max_sweeps: int = 80, solver: str = "CLARABEL",
+                         grid: int = 61) -> Any:
+    """Scheme ``"low-complexity"``: the one-frame design of Section IV (module docstring).
+
+    Parameters
+    ----------
+    sc : Scenario
+    alignment : {"frames", "immediate"}
+        How the shuttle lines up with the frames (module docstring, step 3).
+    eta0, shrink, xi, eps1, max_inner, max_sweeps, solver
+        Algorithm 1's settings for the one-frame problem
+        (:class:`~ipsac.network.schemes.penalty_sca.PenaltySCAOptions`).
+    grid : int
+        Grid points per axis of the hovering start of the one-frame problem (>= 3).
+
+    Returns
+    -------
+    NetworkSolution
+        ``info``: ``frame_rate`` (the one-frame path's exact rate, the value of
+        (J-44) it reaches), ``frame_bound_rate`` (Algorithm 1's Lemma 2 objective),
+        ``phase``, ``join``, ``leave`` (0-based slots), ``transit_slots``,
+        ``candidates`` (every phase tried), Algorithm 1's ``iterations``,
+        ``solver_calls``, ``solver_seconds``, ``seconds_per_call``.
+
+    Raises
+    ------
+    InfeasibleError
+        If no position can sense every target, the path cannot be reached and left
+        in time, or no phase gives a feasible schedule.
+    """
+    from ..solution import NetworkSolution
+    from ..schedule import schedule
+    from .penalty_sca import PenaltySCAOptions, penalty_sca
+
+    if alignment not in _ALIGNMENTS:
+        raise ParameterError(f"alignment: got {alignment!r}; must be one of {', '.join(_ALIGNMENTS)}")
+    if isinstance(grid, bool) or not isinstance(grid, int) or grid < 3:
+        raise ParameterError(f"grid: got {grid!r}; must be an integer >= 3")
+    start = time.perf_counter()
+    nl = sc.slots_per_frame
+    opts = PenaltySCAOptions(init="straight-flight", eta0=eta0, shrink=shrink, xi=xi, eps1=eps1,
+                             max_inner=max_inner, max_sweeps=max_sweeps, solver=solver, endpoints=False)
+    p0 = hover_start(sc, grid)
+    res = penalty_sca(sc, np.repeat(p0[None], nl, axis=0), frames=1, options=opts)
+    path = res.q
+    # The one-frame value of (J-44): the path scheduled exactly as a frame of its own.
+    one = sc.replace(duration=sc.frame_length, start=tuple(path[0]), end=tuple(path[-1]))
+    frame_rate = schedule(one, path).average_rate
+
+    if alignment == "frames":
+        phases = [0, nl]
+    else:
+        ends = np.array([np.hypot(*(path[0] - sc.start_xy)), np.hypot(*(path[-1] - sc.start_xy))])
+        near = int(np.argmin(ends))
+        arrive = _moves(float(ends[near]), sc.step)
+        phases = [arrive if near == 0 else arrive - nl]
+    best = None
+    tried: list[dict[str, Any]] = []
+    failures: list[str] = []
+    for phase in phases:
+        try:
+            q, legs = shuttle_trajectory(sc, path, phase)
+            sol = NetworkSolution.from_trajectory(sc, "low-complexity", q)
+        except InfeasibleError as exc:
+            failures.append(f"phase {phase}: {exc}")
+            tried.append({"phase": phase, "average_rate": None})
+            continue
+        tried.append({"phase": phase, "average_rate": sol.average_rate, **legs})
+        if best is None or sol.average_rate > best[0].average_rate:
+            best = (sol, phase, legs)
+    if best is None:
+        raise InfeasibleError("low-complexity: no shuttle phase gives a feasible schedule: " + "; ".join(failures))
+    sol, phase, legs = best
+    calls = res.solver_calls
+    secs = {k: v for k, v in res.solver_seconds.items() if k in calls}
+    sol.info.update({
+        "alignment": alignment,
+        "hover_start": p0.tolist(),
+        "frame_rate": frame_rate,
+        "frame_bound_rate": res.bound_rate,
+        "phase": phase,
+        "join": legs["join"],
+        "leave": legs["leave"],
+        "transit_slots": legs["join"] + (sc.num_slots - 1 - legs["leave"]),
+        "candidates": tried,
+        "iterations": res.iterations,
+        "converged": res.converged,
+        "solver_calls": dict(calls),
+        "solver_seconds": secs,
+        "seconds_per_call": {k: secs[k] / max(calls[k], 1) for k in calls},
+        "seconds": time.perf_counter() - start,
+    })
+    return sol
