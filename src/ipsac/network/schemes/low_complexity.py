@@ -32,7 +32,11 @@ needs optimizing. The design:
    shuttle at an arbitrary phase).
 4. **Re-scheduling**: the scheduling of the whole trajectory is re-optimized exactly
    (:meth:`NetworkSolution.from_trajectory`); of the candidate phases the best
-   feasible one is returned.
+   feasible one is returned. If neither is feasible (a frame cut by a transit leg
+   that cannot sense some target), the other phases are tried as a fallback:
+   screened by "every target within range somewhere in every frame", best summed
+   communication rate first, at most four exact schedules (``info["candidates"]``
+   marks them ``fallback``).
 
 Every move is at most ``V_max dt``, ``q[1] = q_I`` and ``q[N] = q_F``.
 """
@@ -52,6 +56,7 @@ from ..scenario import Scenario
 __all__ = ["hover_start", "shuttle_trajectory", "solve_low_complexity"]
 
 _ALIGNMENTS = ("frames", "immediate")
+_FALLBACK_PHASES = 4   # exact schedules tried when the chosen phases are infeasible
 
 
 def hover_start(sc: Scenario, grid: int = 61) -> NDArray[np.float64]:
@@ -150,6 +155,26 @@ def shuttle_trajectory(sc: Scenario, path: ArrayLike, phase: int) -> tuple[NDArr
     return q, {"join": join, "leave": leave}
 
 
+def _screened_phases(sc: Scenario, path: NDArray[np.float64], exclude: list[int]) -> list[int]:
+    """Shuttle phases whose trajectory fits and senses every target somewhere in every
+    frame, by decreasing sum over slots of the best user's ``R^C`` (cheap proxies)."""
+    from .. import model
+
+    nl = sc.slots_per_frame
+    scored: list[tuple[float, int]] = []
+    for phase in range(2 * nl):
+        if phase in exclude:
+            continue
+        try:
+            q, _ = shuttle_trajectory(sc, path, phase)
+        except InfeasibleError:
+            continue
+        feas = model.sensing_feasible(sc, q).reshape(sc.num_frames, nl, -1).any(axis=1)
+        if feas.all():
+            scored.append((float(model.comm_rate(sc, q).max(axis=1).sum()), phase))
+    return [phase for _, phase in sorted(scored, reverse=True)]
+
+
 def solve_low_complexity(sc: Scenario, *, alignment: str = "frames", eta0: float | None = None,
                          shrink: float = 0.3, xi: float = 1e-3, eps1: float = 1e-4,
                          max_inner: int = 5, max_sweeps: int = 80, solver: str = "CLARABEL",
@@ -207,21 +232,31 @@ def solve_low_complexity(sc: Scenario, *, alignment: str = "frames", eta0: float
         ends = np.array([np.hypot(*(path[0] - sc.start_xy)), np.hypot(*(path[-1] - sc.start_xy))])
         near = int(np.argmin(ends))
         arrive = _moves(float(ends[near]), sc.step)
-        phases = [arrive if near == 0 else arrive - nl]
+        phases = [(arrive if near == 0 else arrive - nl) % (2 * nl)]
     best = None
     tried: list[dict[str, Any]] = []
     failures: list[str] = []
-    for phase in phases:
+
+    def attempt(phase: int, fallback: bool) -> None:
+        nonlocal best
         try:
             q, legs = shuttle_trajectory(sc, path, phase)
             sol = NetworkSolution.from_trajectory(sc, "low-complexity", q)
         except InfeasibleError as exc:
             failures.append(f"phase {phase}: {exc}")
-            tried.append({"phase": phase, "average_rate": None})
-            continue
-        tried.append({"phase": phase, "average_rate": sol.average_rate, **legs})
+            tried.append({"phase": phase, "average_rate": None, "fallback": fallback})
+            return
+        tried.append({"phase": phase, "average_rate": sol.average_rate, "fallback": fallback, **legs})
         if best is None or sol.average_rate > best[0].average_rate:
             best = (sol, phase, legs)
+
+    for phase in phases:
+        attempt(phase, False)
+    if best is None:
+        # Fallback: the other phases of the shuttle, screened cheaply (every target
+        # within sensing range somewhere in every frame), best communication rate first.
+        for phase in _screened_phases(sc, path, exclude=phases)[:_FALLBACK_PHASES]:
+            attempt(phase, True)
     if best is None:
         raise InfeasibleError("low-complexity: no shuttle phase gives a feasible schedule: " + "; ".join(failures))
     sol, phase, legs = best
