@@ -1,0 +1,137 @@
+"""The low-complexity design: the shuttle's construction, Lemma 3, and the scheme.
+
+- ``shuttle_trajectory`` is checked by its definition: every move within
+  ``V_max dt``, ``q[1] = q_I``, ``q[N] = q_F``, and every frame lying wholly on the
+  shuttle equal to the one-frame path or its reversal (frame-aligned phases);
+- Lemma 3's time reversal: the path repeated and reversed frame after frame (no
+  transit) schedules to exactly the one-frame rate (the exact scheduler run on both);
+- the scheme returns validated solutions whose diagnostics match the trajectory.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from ipsac import InfeasibleError, ParameterError
+from ipsac.network import Scenario
+from ipsac.network.dispatch import solve
+from ipsac.network.schedule import schedule
+from ipsac.network.schemes import low_complexity as lc
+from ipsac.network.validate import validate_network
+
+
+@pytest.fixture(scope="module")
+def small() -> Scenario:
+    base = Scenario()
+    return base.replace(users=base.users[:2], targets=base.targets[:2], duration=20.0,
+                        frame_length=10.0, slot=0.5, end=(400.0, 200.0))
+
+
+@pytest.fixture(scope="module")
+def small_solution(small):
+    return solve(small, "low-complexity")
+
+
+def random_path(sc, rng, centre):
+    """A one-frame path of N_L positions with moves of at most V_max dt."""
+    nl = sc.slots_per_frame
+    ang = rng.uniform(0, 2 * np.pi, nl - 1)
+    length = rng.uniform(0, sc.step, nl - 1)
+    moves = np.stack([np.cos(ang), np.sin(ang)], axis=1) * length[:, None]
+    return np.asarray(centre) + np.vstack([[0.0, 0.0], np.cumsum(moves, axis=0)])
+
+
+@pytest.mark.parametrize("phase_frames", [0, 1])
+def test_shuttle_meets_constraints_and_repeats_the_frame(small, rng, phase_frames):
+    sc = small.replace(duration=60.0)
+    nl = sc.slots_per_frame
+    path = random_path(sc, rng, (330.0, 250.0))
+    q, legs = lc.shuttle_trajectory(sc, path, phase_frames * nl)
+    assert q.shape == (sc.num_slots, 2)
+    steps = np.linalg.norm(np.diff(q, axis=0), axis=1)
+    assert steps.max() <= sc.step * (1 + 1e-12)
+    assert_allclose(q[0], sc.start_xy, atol=0)
+    assert_allclose(q[-1], sc.end_xy, atol=0)
+    full = 0
+    for frame in range(sc.num_frames):
+        lo, hi = frame * nl, (frame + 1) * nl - 1
+        if lo >= legs["join"] and hi <= legs["leave"]:
+            expect = path if (frame + phase_frames) % 2 == 0 else path[::-1]
+            assert_allclose(q[lo:hi + 1], expect, atol=0)
+            full += 1
+    assert full >= 1
+    # on the shuttle between join and leave, and on straight legs outside
+    assert legs["join"] <= legs["leave"]
+
+
+def test_shuttle_that_does_not_fit_is_reported(small, rng):
+    path = random_path(small, rng, (2000.0, 2000.0))   # far beyond reach in 20 s
+    with pytest.raises(InfeasibleError, match="reached"):
+        lc.shuttle_trajectory(small, path, 0)
+
+
+def test_time_reversed_frames_keep_the_frame_rate(small, rng):
+    """Lemma 3: P, reversed P, P, ... has the one-frame rate (each frame is a permutation of P)."""
+    nl = small.slots_per_frame
+    path = random_path(small, rng, (340.0, 200.0))
+    one = small.replace(duration=small.frame_length, start=tuple(path[0]), end=tuple(path[-1]))
+    rate_one = schedule(one, path).average_rate
+    frames = 4
+    periodic = np.vstack([path if f % 2 == 0 else path[::-1] for f in range(frames)])
+    many = small.replace(duration=frames * small.frame_length, start=tuple(periodic[0]),
+                         end=tuple(periodic[-1]))
+    assert_allclose(schedule(many, periodic).average_rate, rate_one, rtol=1e-12)
+
+
+def test_solution_validates(small, small_solution):
+    sol = small_solution
+    report = validate_network(sol)
+    assert report.ok, str(report)
+    info = sol.info
+    assert info["phase"] in (0, small.slots_per_frame)     # frame-aligned on this scenario
+    assert 0 <= info["join"] <= info["leave"] <= small.num_slots - 1
+    assert info["transit_slots"] == info["join"] + small.num_slots - 1 - info["leave"]
+    chosen = [c for c in info["candidates"] if c["phase"] == info["phase"]]
+    assert chosen[0]["average_rate"] == pytest.approx(sol.average_rate, rel=1e-12)
+    assert sol.average_rate == max(c["average_rate"] for c in info["candidates"] if c["average_rate"])
+    # the one-frame path is the stretch of q from the join on (its first full copy)
+    q = sol.q
+    assert np.all(np.linalg.norm(np.diff(q, axis=0), axis=1) <= small.step * (1 + 1e-9))
+
+
+def test_beats_straight_flight(small, small_solution):
+    assert small_solution.average_rate >= solve(small, "straight-flight").average_rate
+
+
+def test_options_are_validated(small):
+    with pytest.raises(ParameterError, match="alignment"):
+        lc.solve_low_complexity(small, alignment="centre")
+    with pytest.raises(ParameterError, match="grid"):
+        lc.solve_low_complexity(small, grid=2)
+
+
+def test_immediate_alignment(small):
+    """The literal reading: either a validated solution or a clear infeasibility."""
+    try:
+        sol = solve(small, "low-complexity", alignment="immediate")
+    except InfeasibleError as exc:
+        assert "phase" in str(exc)
+    else:
+        assert validate_network(sol).ok
+        assert sol.info["alignment"] == "immediate"
+
+
+def test_no_common_sensing_position(small):
+    sc = small.replace(targets=((0.0, 0.0), (900.0, 0.0)), start=(10.0, 0.0), end=(20.0, 0.0))
+    with pytest.raises(InfeasibleError, match="sensing"):
+        lc.hover_start(sc)
+
+
+@pytest.mark.slow
+def test_defaults():
+    sc = Scenario()
+    sol = solve(sc, "low-complexity")
+    assert validate_network(sol).ok
+    assert sol.average_rate >= solve(sc, "straight-flight").average_rate
