@@ -1,8 +1,8 @@
 """The journal's Algorithm 1 as corrected: penalty method + block coordinate ascent + SCA.
 
-Meng et al., IEEE TWC 2023, Section III, with the 2025 correction; the model and
-the decisions below are described in ``docs/network.md``. Equation numbers (J-n)
-are the journal's.
+Meng et al., IEEE TWC 2023, Section III, with the 2025 correction; the model is
+described in ``docs/network.md``, the decisions this module takes are listed below.
+Equation numbers (J-n) are the journal's.
 
 The problem (J-12) with every ISAC rate replaced by Lemma 2's lower bound (J-21)
 ``Rb_kj = log2(1 + gamma0 (M P_max - d_j^a Gamma_j) / d_k^2)`` is written with
@@ -34,28 +34,52 @@ rounded schedule and its true rate in ``info``.
 
 Choices the paper leaves open (defaults in :class:`PenaltySCAOptions`)
 -----------------------------------------------------------------------
-- **Initial trajectory**: the fly-hover-fly benchmark's trajectory (``init``; also
-  ``"straight-flight"``, ``"low-complexity"`` or an array). The first ``(alpha, e)``
-  is the LP relaxation of the bound scheduling on it (``1/eta = 0``).
-- **eta0, z, xi, eps1**: ``eta0 = 0.1 N / R_ref`` with ``R_ref`` the largest
-  communication rate on the initial trajectory, so the first penalty weighs a
-  fractional slot about a tenth of its rate whatever ``N`` is (``eta0`` sets it
-  directly); ``z = 0.3``; ``xi = 1e-3``; ``eps1 = 1e-4`` bit/s/Hz (absolute change of
-  ``F`` between block-ascent sweeps), at most ``max_inner`` sweeps per ``eta`` and
-  ``max_outer`` values of ``eta``.
+- **Initial trajectory**: the fly-hover-fly benchmark's (``init``; also
+  ``"straight-flight"``, ``"low-complexity"`` or an array). FHF's is feasible whenever
+  FHF is, which SF's often is not. The first ``(alpha, e)`` is the LP relaxation of the
+  bound scheduling on it (``1/eta = 0``).
+- **eta0, z, eta_min**: ``eta0 = N / R_ref`` with ``R_ref`` the largest communication
+  rate on the initial trajectory, so that the first penalty weight ``1/(2 eta0)`` is
+  ``R_ref / (2N)``, half the rate weight of a slot, whatever ``N`` is; ``z = 0.3``;
+  ``eta`` stops shrinking at ``eta_min = 1e-3 N / R_ref`` (a penalty a thousand times
+  the rate: smaller values only degrade the QP's conditioning).
+- **Inner loop**: at most ``max_inner = 5`` sweeps per ``eta``, fewer when ``F`` changes by
+  less than ``eps1 = 1e-4`` bit/s/Hz between sweeps. **Outer loop**: until every
+  ``|x (1 - xbar)|``, ``|x - xbar|`` is at most ``xi = 1e-3``, or ``F`` settles at
+  ``eta_min`` (``converged`` False), or ``max_sweeps = 80``. On the defaults the
+  binaries do *not* all converge: a target's sensing spread over a few slots is a
+  local minimum of the penalty (``x^2 (1-x)^2 / (1+x^2)``, its minimum over ``xbar``,
+  is convex near 0, so spreading is penalized less than moving through 1/2).
+  The trajectory it leaves is still what the scheme reports, scheduled exactly.
+- **Rounding** (``c`` from ``e``): per frame, each target goes to the slot with its
+  largest ``sum_k e_kj`` not already taken, the slot's user to its largest ``e``; other
+  slots to the largest ``alpha`` above 1/2. ``info["own_schedule_feasible"]`` says
+  whether this meets (J-1) and (J-12c).
 - **J-24 tightened** to ``alpha_k >= sum_j e_kj`` (equal for binaries, where at most
   one ``e`` per slot is 1): it keeps the coefficient of ``R^C_k`` in the trajectory step
   nonnegative, which the SCA minorant needs. (J-26) is then implied and dropped.
-- **Entries below** ``1e-6`` of the relaxed ``e`` are treated as zero in the trajectory
-  step (they carry no ``u`` variable); the step's QoS right-hand side is capped at the
-  current point's value so that the current point stays feasible.
-- **Normalization**: lengths in units of ``H`` and ``u`` in units of ``gamma0 M P_max`` inside
-  the cone programs.
+- **Trajectory step**: entries of ``e`` (and of ``alpha - sum_j e``) below ``1e-6`` carry no
+  term; each QoS row may not fall below ``R_th`` or below its current value if that is
+  lower (the current point stays feasible); rows are scaled per slot (Clarabel fails
+  on the unscaled rows); ``||q[n] - q[n-1]|| <= V_max dt (1 - 1e-6)``; a step whose
+  minorant does not ascend (an inaccurate solve) is not taken.
+- **Association step**: the objective is divided by ``R_ref / N + 1/eta`` (its
+  coefficients stay of order one); a fixed perturbation of relative size ``1e-4``
+  breaks ties between identical slots (hovering), where an interior-point solver
+  would return the centre of the tied face, a fractional point the penalty cannot
+  leave; entries of ``e`` where sensing is infeasible are set to exactly 0.
+- **Normalization**: lengths in units of ``H`` and ``u`` in units of ``gamma0 M P_max``.
 - **The trajectory step is rebuilt at every call** (with constants) instead of with DPP
   parameters: cvxpy's DPP canonicalization of that cone program is quadratic in
-  ``N`` (it reshapes a tensor of (variables + 1) x (parameters + 1) columns), measured
-  at about 90 s for the default ``N = 320``, against about 0.1 s to rebuild it. The
-  association QP (only linear constraints) uses DPP.
+  ``N`` (it reshapes a tensor of (variables + 1) x (parameters + 1) columns; measured
+  about 90 s for the default ``N = 320``) against about 0.05 s to rebuild it, and a
+  rebuilt program holds only the active ``u_kj[n]``. The association QP (linear
+  constraints only) is built once with DPP parameters and re-solved.
+- **Statuses**: ``optimal`` is accepted; ``optimal_inaccurate`` is accepted and counted
+  (``info["inaccurate_statuses"]``). An association step that is infeasible raises
+  ``InfeasibleError``, one that fails ``SolverError``. A trajectory step that fails or
+  reports infeasibility (numerically: its current point is feasible) is not taken
+  and is counted in the same number.
 """
 
 from __future__ import annotations
@@ -77,9 +101,6 @@ __all__ = ["PenaltySCAOptions", "PenaltySCAResult", "penalty_sca", "solve_penalt
 _LN2 = math.log(2.0)
 _ACTIVE = 1e-6        # relaxed e (and alpha - sum e) below this carry no term in the SCA step
 _SPEED_MARGIN = 1e-6  # relative margin on V_max dt inside the cone program
-_VERBOSE = False
-_QOS_SLACK = 0.0
-_KW = {}
 _TIE = 1e-4
 _INITS = ("fly-hover-fly", "straight-flight", "low-complexity")
 
@@ -291,6 +312,8 @@ class _AssociationQP:
         The objective is F (rate and penalty) divided by ``R_ref / N + 1/eta`` so that its
         coefficients stay of order one however small ``eta`` gets.
         """
+        import cvxpy as cp
+
         k, j, n = self.shape
         rdf = rd.reshape(k * j, n)
         scale = 1.0 / (r_ref / n + inv_eta)
@@ -305,7 +328,10 @@ class _AssociationQP:
         self.w_a.value = np.sqrt(0.5 * scale * inv_eta * ((1.0 - abar) ** 2 + 1.0))
         self.w_e.value = np.sqrt(0.5 * scale * inv_eta * ((1.0 - ebar.reshape(k * j, n)) ** 2 + 1.0))
         t0 = time.perf_counter()
-        self.problem.solve(solver=self.solver)
+        try:
+            self.problem.solve(solver=self.solver)
+        except cp.error.SolverError as exc:
+            raise SolverError(f"penalty-sca: the association step failed ({self.solver}): {exc}") from exc
         seconds = time.perf_counter() - t0
         accurate = _check_status(self.problem, "association")
         alpha = np.clip(self.a.value, 0.0, 1.0)
@@ -423,18 +449,23 @@ def _trajectory_step(sc: Scenario, q0: NDArray[np.float64], alpha, e, frames: in
     if sc.min_rate > 0 and qos_rows:
         # centered at q0: the change of each user's frame sum may not push it below
         # R_th (or below its current value where that is already lower)
-        need = np.minimum(nl * sc.min_rate - value_kl0, 0.0) - _QOS_SLACK
+        need = np.minimum(nl * sc.min_rate - value_kl0, 0.0)
         cons.append(sum(qos_rows) / nl >= need / nl)   # per-slot scale: Clarabel needs it
     if not terms:
         return q0.copy(), 0.0, 0.0, time.perf_counter() - t0, True
     prob = cp.Problem(cp.Maximize(sum(terms)), cons)
-    prob.solve(solver=solver, verbose=_VERBOSE, **_KW)
-    accurate = _check_status(prob, "trajectory")
+    value_old = float(value_kl0.sum()) / n
+    try:
+        prob.solve(solver=solver)
+        accurate = _check_status(prob, "trajectory")
+    except (cp.error.SolverError, InfeasibleError, SolverError):
+        # The current point is feasible by construction, so a failed or "infeasible"
+        # solve is numerical: the step is not taken (the caller counts it).
+        return q0.copy(), -np.inf, value_old, time.perf_counter() - t0, False
     q_new = np.asarray(q.value) * h
     if endpoints:
         q_new[0], q_new[-1] = sc.start_xy, sc.end_xy
     value_new = (float(prob.value) + float(const.sum())) / n
-    value_old = float(value_kl0.sum()) / n
     return q_new, value_new, value_old, time.perf_counter() - t0, accurate
 
 
