@@ -8,7 +8,7 @@ Prints, on the journal's defaults (K = J = 4, T = 80 s, dt = 0.25 s, N = 320):
    block-ascent sweeps, solver calls and seconds per call of each block;
 2. growth with N (T = 40 ... 320 s, dt = 0.25 s) and with K = J (1 ... 4, the default
    positions' first ones), with the rate of every scheme (the journal's Fig. 8(b));
-3. sensitivity of penalty-sca to eta0, z and the initial trajectory.
+3. sensitivity of penalty-sca to eta0, z, the sweeps per eta and the initial trajectory.
 
 Timings are wall-clock on whatever else the machine runs; one run each.
 ``--quick`` shortens the sweeps (T up to 160 s, fewer sensitivity points).
@@ -112,10 +112,12 @@ def main(argv=None):
     n, r_ref = base.num_slots, None
     settings = [{"init": "fly-hover-fly"}, {"init": "straight-flight"}, {"init": "low-complexity"}]
     # eta0 relative to the default N / R_ref (R_ref ~ 13 bit/s/Hz on the defaults' start)
-    for factor in ((0.1, 10.0) if args.quick else (0.01, 0.1, 10.0, 100.0)):
+    for factor in ((0.1, 10.0) if args.quick else (0.01, 0.1, 10.0)):
         settings.append({"eta0_factor": factor})
-    for z in ((0.1, 0.6) if args.quick else (0.1, 0.5, 0.8)):
+    for z in ((0.1, 0.6) if args.quick else (0.1, 0.6)):
         settings.append({"shrink": z})
+    for inner in ((3,) if args.quick else (3, 20)):
+        settings.append({"max_inner": inner})
     out["sensitivity"] = []
     from ipsac.network import model
 

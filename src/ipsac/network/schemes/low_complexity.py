@@ -176,8 +176,8 @@ def _screened_phases(sc: Scenario, path: NDArray[np.float64], exclude: list[int]
 
 
 def solve_low_complexity(sc: Scenario, *, alignment: str = "frames", eta0: float | None = None,
-                         shrink: float = 0.3, xi: float = 1e-3, eps1: float = 1e-4,
-                         max_inner: int = 5, max_sweeps: int = 80, solver: str = "CLARABEL",
+                         shrink: float = 0.3, xi: float = 1e-3, eps1: float = 1e-3,
+                         max_inner: int = 10, max_sweeps: int = 80, solver: str = "CLARABEL",
                          grid: int = 61) -> Any:
     """Scheme ``"low-complexity"``: the one-frame design of Section IV (module docstring).
 

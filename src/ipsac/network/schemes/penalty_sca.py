@@ -41,10 +41,12 @@ Choices the paper leaves open (defaults in :class:`PenaltySCAOptions`)
 - **eta0, z, eta_min**: ``eta0 = N / R_ref`` with ``R_ref`` the largest communication
   rate on the initial trajectory, so that the first penalty weight ``1/(2 eta0)`` is
   ``R_ref / (2N)``, half the rate weight of a slot, whatever ``N`` is; ``z = 0.3``;
-  ``eta`` stops shrinking at ``eta_min = 1e-3 N / R_ref`` (a penalty a thousand times
-  the rate: smaller values only degrade the QP's conditioning).
-- **Inner loop**: at most ``max_inner = 5`` sweeps per ``eta``, fewer when ``F`` changes by
-  less than ``eps1 = 1e-4`` bit/s/Hz between sweeps. **Outer loop**: until every
+  ``eta`` stops shrinking at ``eta_min = 1e-2 N / R_ref`` (a penalty a hundred times
+  the rate, which then no longer steers the association).
+- **Inner loop**: at most ``max_inner = 10`` sweeps per ``eta``, fewer when ``F`` changes by
+  less than ``eps1 = 1e-3`` bit/s/Hz between sweeps. Most of the trajectory's gain is
+  made at the first, mildest penalty: on the defaults ``max_inner = 3`` ends 0.73
+  bit/s/Hz lower (10.36 against 11.10). **Outer loop**: until every
   ``|x (1 - xbar)|``, ``|x - xbar|`` is at most ``xi = 1e-3``, or ``F`` settles at
   ``eta_min`` (``converged`` False), or ``max_sweeps = 80``. On the defaults the
   binaries do *not* all converge: a target's sensing spread over a few slots is a
@@ -86,6 +88,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -118,7 +121,7 @@ class PenaltySCAOptions:
     shrink : float
         The paper's ``z`` in ``eta <- z eta``, in (0, 1).
     eta_min : float or None
-        Floor of ``eta`` (> 0); None: ``1e-3 N / R_ref``.
+        Floor of ``eta`` (> 0); None: ``1e-2 N / R_ref``.
     xi : float
         Binary tolerance of the outer loop, in (0, 0.5).
     eps1 : float
@@ -138,8 +141,8 @@ class PenaltySCAOptions:
     shrink: float = 0.3
     eta_min: float | None = None
     xi: float = 1e-3
-    eps1: float = 1e-4
-    max_inner: int = 5
+    eps1: float = 1e-3
+    max_inner: int = 10
     max_sweeps: int = 80
     solver: str = "CLARABEL"
     endpoints: bool = True
@@ -329,7 +332,9 @@ class _AssociationQP:
         self.w_e.value = np.sqrt(0.5 * scale * inv_eta * ((1.0 - ebar.reshape(k * j, n)) ** 2 + 1.0))
         t0 = time.perf_counter()
         try:
-            self.problem.solve(solver=self.solver)
+            with warnings.catch_warnings():   # "may be inaccurate": counted by the caller
+                warnings.simplefilter("ignore", UserWarning)
+                self.problem.solve(solver=self.solver)
         except cp.error.SolverError as exc:
             raise SolverError(f"penalty-sca: the association step failed ({self.solver}): {exc}") from exc
         seconds = time.perf_counter() - t0
@@ -456,7 +461,9 @@ def _trajectory_step(sc: Scenario, q0: NDArray[np.float64], alpha, e, frames: in
     prob = cp.Problem(cp.Maximize(sum(terms)), cons)
     value_old = float(value_kl0.sum()) / n
     try:
-        prob.solve(solver=solver)
+        with warnings.catch_warnings():   # "may be inaccurate": counted by the caller
+            warnings.simplefilter("ignore", UserWarning)
+            prob.solve(solver=solver)
         accurate = _check_status(prob, "trajectory")
     except (cp.error.SolverError, InfeasibleError, SolverError):
         # The current point is feasible by construction, so a failed or "infeasible"
@@ -548,7 +555,7 @@ def penalty_sca(sc: Scenario, q0: ArrayLike, *, frames: int | None = None,
     secs["association"] += dt
     inaccurate += not ok
     eta = float(opts.eta0) if opts.eta0 is not None else n / r_ref
-    eta_min = float(opts.eta_min) if opts.eta_min is not None else 1e-3 * n / r_ref
+    eta_min = float(opts.eta_min) if opts.eta_min is not None else 1e-2 * n / r_ref
     eta = max(eta, eta_min)
 
     history: list[dict[str, float]] = []
@@ -633,7 +640,7 @@ def initial_trajectory(sc: Scenario, init: Any) -> NDArray[np.float64]:
 
 def solve_penalty_sca(sc: Scenario, *, init: Any = "fly-hover-fly", eta0: float | None = None,
                       shrink: float = 0.3, eta_min: float | None = None, xi: float = 1e-3,
-                      eps1: float = 1e-4, max_inner: int = 5, max_sweeps: int = 80,
+                      eps1: float = 1e-3, max_inner: int = 10, max_sweeps: int = 80,
                       solver: str = "CLARABEL") -> "NetworkSolution":
     """Scheme ``"penalty-sca"``: the journal's Algorithm 1 as corrected (module docstring).
 
