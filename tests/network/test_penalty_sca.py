@@ -153,7 +153,7 @@ def test_solution_validates_and_beats_benchmarks(small, small_solution):
 def test_diagnostics_are_consistent(small_solution):
     info = small_solution.info
     assert info["iterations"] == len(info["history"]) >= 1
-    assert info["solver_calls"]["trajectory"] == info["iterations"]
+    assert info["solver_calls"]["trajectory"] >= info["iterations"]     # + retries of failed steps
     assert info["solver_calls"]["association"] == info["iterations"] + 1   # + the LP start
     for block in ("association", "trajectory"):
         assert info["seconds_per_call"][block] > 0

@@ -44,7 +44,9 @@ Choices the paper leaves open (defaults in :class:`PenaltySCAOptions`)
   ``eta`` stops shrinking at ``eta_min = 1e-2 N / R_ref`` (a penalty a hundred times
   the rate, which then no longer steers the association).
 - **Inner loop**: at most ``max_inner = 10`` sweeps per ``eta``, fewer when ``F`` changes by
-  less than ``eps1 = 1e-3`` bit/s/Hz between sweeps. Most of the trajectory's gain is
+  less than ``eps1 = 1e-3`` bit/s/Hz between sweeps; the binary test of the outer loop
+  is made only when an inner loop ends (binaries can be met by the start already,
+  e.g. K = J = 1 from FHF, while the trajectory has not moved). Most of the trajectory's gain is
   made at the first, mildest penalty: on the defaults ``max_inner = 3`` ends 0.73
   bit/s/Hz lower (10.36 against 11.10). **Outer loop**: until every
   ``|x (1 - xbar)|``, ``|x - xbar|`` is at most ``xi = 1e-3``, or ``F`` settles at
@@ -60,8 +62,12 @@ Choices the paper leaves open (defaults in :class:`PenaltySCAOptions`)
 - **J-24 tightened** to ``alpha_k >= sum_j e_kj`` (equal for binaries, where at most
   one ``e`` per slot is 1): it keeps the coefficient of ``R^C_k`` in the trajectory step
   nonnegative, which the SCA minorant needs. (J-26) is then implied and dropped.
-- **Trajectory step**: entries of ``e`` (and of ``alpha - sum_j e``) below ``1e-6`` carry no
-  term; each QoS row may not fall below ``R_th`` or below its current value if that is
+- **Trajectory step**: entries of ``e`` (and of ``alpha - sum_j e``) below ``1e-4`` carry no
+  term. This matters: any ``e_kj[n] > 0`` imposes (J-27), sensing feasibility at
+  ``q[n]``, whatever its size, and an interior-point QP leaves ~1e-6 on every slot
+  where sensing is feasible; with a threshold of 1e-6 the step pinned FHF's hover
+  slots inside the sensing disc (K = J = 1 on the defaults: 10.30 instead of 12.27)
+  or failed in Clarabel. A failed step is retried once with ``1e-2``; each QoS row may not fall below ``R_th`` or below its current value if that is
   lower (the current point stays feasible); rows are scaled per slot (Clarabel fails
   on the unscaled rows); ``||q[n] - q[n-1]|| <= V_max dt (1 - 1e-6)``; a step whose
   minorant does not ascend (an inaccurate solve) is not taken.
@@ -102,7 +108,8 @@ from ..scenario import Scenario
 __all__ = ["PenaltySCAOptions", "PenaltySCAResult", "penalty_sca", "solve_penalty_sca"]
 
 _LN2 = math.log(2.0)
-_ACTIVE = 1e-6        # relaxed e (and alpha - sum e) below this carry no term in the SCA step
+_ACTIVE = 1e-4        # relaxed e (and alpha - sum e) below this carry no term in the SCA step
+_RETRY_ACTIVE = 1e-2  # ... in a retry of a failed trajectory step
 _SPEED_MARGIN = 1e-6  # relative margin on V_max dt inside the cone program
 _TIE = 1e-4
 _INITS = ("fly-hover-fly", "straight-flight", "low-complexity")
@@ -359,7 +366,7 @@ def _distance_cone(diff, z):
 
 
 def _trajectory_step(sc: Scenario, q0: NDArray[np.float64], alpha, e, frames: int,
-                     endpoints: bool, solver: str):
+                     endpoints: bool, solver: str, active: float = _ACTIVE):
     """Step c: one SCA step on q from ``q0`` with ``(alpha, e)`` fixed.
 
     Returns ``(q (N, 2), minorant value at q, minorant value at q0, seconds, accurate)``;
@@ -382,10 +389,10 @@ def _trajectory_step(sc: Scenario, q0: NDArray[np.float64], alpha, e, frames: in
     zc0 = 1.0 + np.sum((qn0[None] - un[:, None]) ** 2, axis=-1)      # (K, N)
     zr0 = 1.0 + np.sum((qn0[None] - vn[:, None]) ** 2, axis=-1)      # (J, N)
 
-    e_used = np.where(e > _ACTIVE, e, 0.0)
+    e_used = np.where(e > active, e, 0.0)
     s = e_used.sum(axis=1)                                            # (K, N)
     comm = np.maximum(alpha - s, 0.0)
-    comm = np.where(comm > _ACTIVE, comm, 0.0)
+    comm = np.where(comm > active, comm, 0.0)
     slope = -cn / (_LN2 * zc0 * (zc0 + cn))                           # d R^C / d z_c
     rc0 = np.log2(1.0 + cn / zc0)
     gcoef = comm * slope - s / (zc0 * _LN2)                           # coefficient of z_c
@@ -572,6 +579,11 @@ def penalty_sca(sc: Scenario, q0: ArrayLike, *, frames: int | None = None,
         q_new, val_new, val_old, dt, ok = _trajectory_step(
             sc, q, alpha, e, frames, opts.endpoints, opts.solver)               # step c
         calls["trajectory"] += 1
+        if not np.isfinite(val_new):       # failed: once more without the smallest entries
+            secs["trajectory"] += dt
+            q_new, val_new, val_old, dt, ok = _trajectory_step(
+                sc, q, alpha, e, frames, opts.endpoints, opts.solver, active=_RETRY_ACTIVE)
+            calls["trajectory"] += 1
         secs["trajectory"] += dt
         inaccurate += not ok
         if val_new >= val_old - 1e-9:      # an inaccurate step that lost ground is not taken
@@ -585,10 +597,10 @@ def penalty_sca(sc: Scenario, q0: ArrayLike, *, frames: int | None = None,
         viol = max(_violation(alpha, abar), _violation(e, ebar))
         history.append({"eta": eta, "objective": f_new, "bound_rate": rate, "violation": viol})
         inner += 1
-        if viol <= opts.xi:
-            converged = True
-            break
         settled = abs(f_new - f_old) <= opts.eps1
+        if viol <= opts.xi and (settled or inner >= opts.max_inner):
+            converged = True                             # inner loop done, binaries met
+            break
         if settled and eta <= eta_min:
             break                                        # stalled at the largest penalty
         if settled or inner >= opts.max_inner:
