@@ -10,7 +10,8 @@ Prints, on the journal's defaults (K = J = 4, T = 80 s, dt = 0.25 s, N = 320):
    positions' first ones), with the rate of every scheme (the journal's Fig. 8(b));
 3. sensitivity of penalty-sca to eta0, z, the sweeps per eta and the initial trajectory.
 
-Timings are wall-clock on whatever else the machine runs; one run each.
+Timings are wall-clock seconds (and, for the defaults and the sensitivity, CPU
+seconds of this process, which the machine's other load inflates less); one run each.
 ``--quick`` shortens the sweeps (T up to 160 s, fewer sensitivity points).
 """
 
@@ -28,12 +29,14 @@ SCHEMES = ("straight-flight", "fly-hover-fly", "low-complexity", "penalty-sca")
 
 
 def _run(sc: Scenario, scheme: str, **options) -> dict:
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         sol = solve(sc, scheme, **options)
     except InfeasibleError as exc:
-        return {"scheme": scheme, "rate": None, "seconds": time.perf_counter() - t0, "error": str(exc)}
-    row = {"scheme": scheme, "rate": sol.average_rate, "seconds": time.perf_counter() - t0}
+        return {"scheme": scheme, "rate": None, "seconds": time.perf_counter() - t0,
+                "cpu": time.process_time() - c0, "error": str(exc)}
+    row = {"scheme": scheme, "rate": sol.average_rate, "seconds": time.perf_counter() - t0,
+           "cpu": time.process_time() - c0}
     info = sol.info
     for key in ("iterations", "converged", "solver_calls", "seconds_per_call", "own_schedule_rate",
                 "own_schedule_feasible", "bound_rate", "initial_rate", "frame_rate", "phase",
@@ -67,14 +70,14 @@ def main(argv=None):
     out: dict = {}
 
     print("## Defaults (K = J = 4, T = 80 s, dt = 0.25 s, N = 320)\n")
-    print("| scheme | rate [bit/s/Hz] | seconds | sweeps | solver calls x time per call |")
+    print("| scheme | rate [bit/s/Hz] | seconds (CPU) | sweeps | solver calls x time per call |")
     print("|---|---|---|---|---|")
     out["defaults"] = []
     for scheme in SCHEMES:
         row = _run(base, scheme)
         out["defaults"].append(row)
         sweeps = row.get('iterations') if scheme in ('penalty-sca', 'low-complexity') else None
-        print(f"| {scheme} | {_fmt(row['rate'])} | {row['seconds']:.1f} | {_fmt(sweeps)} "
+        print(f"| {scheme} | {_fmt(row['rate'])} | {row['seconds']:.1f} ({row['cpu']:.1f}) | {_fmt(sweeps)} "
               f"| {_calls(row)} |", flush=True)
     psca = out["defaults"][-1]
     print(f"\npenalty-sca: own rounded schedule {_fmt(psca.get('own_schedule_rate'))} "
@@ -107,7 +110,7 @@ def main(argv=None):
         print(f"| {kj} | " + " | ".join(cells) + " |", flush=True)
 
     print("\n## Sensitivity of penalty-sca on the defaults\n")
-    print("| setting | rate | own schedule | sweeps | seconds |")
+    print("| setting | rate | own schedule | sweeps | seconds (CPU) |")
     print("|---|---|---|---|---|")
     n, r_ref = base.num_slots, None
     settings = [{"init": "fly-hover-fly"}, {"init": "straight-flight"}, {"init": "low-complexity"}]
@@ -133,7 +136,7 @@ def main(argv=None):
         out["sensitivity"].append(row)
         label = ", ".join(f"{k}={v}" for k, v in s.items())
         print(f"| {label} | {_fmt(row['rate'])} | {_fmt(row.get('own_schedule_rate'))} "
-              f"| {_fmt(row.get('iterations'))} | {row['seconds']:.1f} |", flush=True)
+              f"| {_fmt(row.get('iterations'))} | {row['seconds']:.1f} ({row['cpu']:.1f}) |", flush=True)
     if args.json:
         print(json.dumps(out, indent=1, default=str))
 
