@@ -48,7 +48,9 @@ def test_shuttle_meets_constraints_and_repeats_the_frame(small, rng, phase_frame
     sc = small.replace(duration=60.0)
     nl = sc.slots_per_frame
     path = random_path(sc, rng, (330.0, 250.0))
-    q, legs = lc.shuttle_trajectory(sc, path, phase_frames * nl)
+    shuttle = lc.shuttle_trajectory(sc, path, phase_frames * nl)
+    q, legs = shuttle.q, {"join": shuttle.join, "leave": shuttle.leave}
+    assert shuttle.phase == phase_frames * nl
     assert q.shape == (sc.num_slots, 2)
     steps = np.linalg.norm(np.diff(q, axis=0), axis=1)
     assert steps.max() <= sc.step * (1 + 1e-12)

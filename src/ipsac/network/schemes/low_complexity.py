@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -53,7 +54,7 @@ from numpy.typing import ArrayLike, NDArray
 from ...errors import InfeasibleError, ParameterError
 from ..scenario import Scenario
 
-__all__ = ["hover_start", "shuttle_trajectory", "solve_low_complexity"]
+__all__ = ["Shuttle", "hover_start", "shuttle_trajectory", "solve_low_complexity"]
 
 _ALIGNMENTS = ("frames", "immediate")
 _FALLBACK_PHASES = 4   # exact schedules tried when the chosen phases are infeasible
@@ -105,7 +106,27 @@ def _leg(a: NDArray[np.float64], b: NDArray[np.float64], slots: int, step: float
     return a + (b - a) * (s / d)[:, None] if d > 0 else np.repeat(a[None], slots, axis=0)
 
 
-def shuttle_trajectory(sc: Scenario, path: ArrayLike, phase: int) -> tuple[NDArray[np.float64], dict[str, int]]:
+@dataclass(frozen=True)
+class Shuttle:
+    """A full trajectory built on a one-frame path (:func:`shuttle_trajectory`).
+
+    Attributes
+    ----------
+    q : ndarray, shape (N, 2)
+        Positions [m].
+    phase : int
+        Shuttle phase (slot ``n`` is at index ``(n - phase) mod 2 N_L`` of ``P, reversed P``).
+    join, leave : int
+        First and last slot (0-based) on the shuttle.
+    """
+
+    q: NDArray[np.float64]
+    phase: int
+    join: int
+    leave: int
+
+
+def shuttle_trajectory(sc: Scenario, path: ArrayLike, phase: int) -> Shuttle:
     """The full trajectory for a one-frame ``path`` and a shuttle ``phase``.
 
     Parameters
@@ -119,9 +140,7 @@ def shuttle_trajectory(sc: Scenario, path: ArrayLike, phase: int) -> tuple[NDArr
 
     Returns
     -------
-    q : ndarray, shape (N, 2)
-    legs : dict
-        ``join`` and ``leave`` slots (0-based) of the shuttle.
+    Shuttle
 
     Raises
     ------
@@ -152,7 +171,7 @@ def shuttle_trajectory(sc: Scenario, path: ArrayLike, phase: int) -> tuple[NDArr
     q[join:leave + 1] = g[join:leave + 1]
     q[leave + 1:] = _leg(g[leave], sc.end_xy, n - 1 - leave, step)
     q[-1] = sc.end_xy
-    return q, {"join": join, "leave": leave}
+    return Shuttle(q=q, phase=int(phase), join=join, leave=leave)
 
 
 def _screened_phases(sc: Scenario, path: NDArray[np.float64], exclude: list[int]) -> list[int]:
@@ -166,7 +185,7 @@ def _screened_phases(sc: Scenario, path: NDArray[np.float64], exclude: list[int]
         if phase in exclude:
             continue
         try:
-            q, _ = shuttle_trajectory(sc, path, phase)
+            q = shuttle_trajectory(sc, path, phase).q
         except InfeasibleError:
             continue
         feas = model.sensing_feasible(sc, q).reshape(sc.num_frames, nl, -1).any(axis=1)
@@ -240,15 +259,16 @@ def solve_low_complexity(sc: Scenario, *, alignment: str = "frames", eta0: float
     def attempt(phase: int, fallback: bool) -> None:
         nonlocal best
         try:
-            q, legs = shuttle_trajectory(sc, path, phase)
-            sol = NetworkSolution.from_trajectory(sc, "low-complexity", q)
+            shuttle = shuttle_trajectory(sc, path, phase)
+            sol = NetworkSolution.from_trajectory(sc, "low-complexity", shuttle.q)
         except InfeasibleError as exc:
             failures.append(f"phase {phase}: {exc}")
             tried.append({"phase": phase, "average_rate": None, "fallback": fallback})
             return
-        tried.append({"phase": phase, "average_rate": sol.average_rate, "fallback": fallback, **legs})
+        tried.append({"phase": phase, "average_rate": sol.average_rate, "fallback": fallback,
+                      "join": shuttle.join, "leave": shuttle.leave})
         if best is None or sol.average_rate > best[0].average_rate:
-            best = (sol, phase, legs)
+            best = (sol, phase, {"join": shuttle.join, "leave": shuttle.leave})
 
     for phase in phases:
         attempt(phase, False)
