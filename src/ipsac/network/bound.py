@@ -333,8 +333,12 @@ class _DPResult:
 
 
 def _frame_dp(sc: Scenario, lat: CellLattice, rw: CellRewards, lam: NDArray[np.float64],
-              backtrack: bool) -> _DPResult:
-    """Maximize the Lagrangian over relaxed one-frame paths (steps 2-6)."""
+              backtrack: bool, start: tuple[int, int] | None = None,
+              end: tuple[int, int] | None = None) -> _DPResult:
+    """Maximize the Lagrangian over relaxed one-frame paths (steps 2-6).
+
+    ``start`` / ``end``: cell indices the first / last slot must be in (None: free).
+    """
     from scipy.ndimage import maximum_filter
 
     K, J, n = sc.num_users, sc.num_targets, sc.slots_per_frame
@@ -365,6 +369,15 @@ def _frame_dp(sc: Scenario, lat: CellLattice, rw: CellRewards, lam: NDArray[np.f
     for j in range(J):
         V[1 << j] = sens[j]
         out[1 << j] = sens_o[j]
+    if start is not None:
+        keep = np.full(lat.shape, _NEG)
+        keep[start] = 0.0
+        V = V + keep[None]
+        out[:] = _NEG
+    endmask = None
+    if end is not None:
+        endmask = np.full(lat.shape, _NEG)
+        endmask[end] = 0.0
     stored = [V.astype(np.float32)] if backtrack else None
     stored_out = [out.copy()] if backtrack else None
     for _ in range(1, n):
@@ -383,6 +396,9 @@ def _frame_dp(sc: Scenario, lat: CellLattice, rw: CellRewards, lam: NDArray[np.f
         if backtrack:
             stored.append(V.astype(np.float32))
             stored_out.append(out.copy())
+    if endmask is not None:
+        V = V + endmask[None]
+        out[:] = _NEG
     best_in = V[full].max()
     total = max(best_in, out[full])
     if not np.isfinite(total):
@@ -461,9 +477,10 @@ def _frame_dp(sc: Scenario, lat: CellLattice, rw: CellRewards, lam: NDArray[np.f
                      uses_outside=bool((path[:, 0] < 0).any()))
 
 
-def lagrangian_bound(sc: Scenario, lat: CellLattice, multipliers: ArrayLike,
+def lagrangian_bound(sc: Scenario, lat: CellLattice, multipliers: ArrayLike, *,
+                     start: ArrayLike | None = None, end: ArrayLike | None = None,
                      rewards: CellRewards | None = None) -> float:
-    """The relaxed DP's value at fixed multipliers: an upper bound on (J-12) for any ``lambda >= 0``.
+    """The relaxed one-frame DP's value at fixed multipliers (steps 2-6 of the module docstring).
 
     Parameters
     ----------
@@ -471,81 +488,123 @@ def lagrangian_bound(sc: Scenario, lat: CellLattice, multipliers: ArrayLike,
     lat : CellLattice
     multipliers : array_like, shape (K,)
         QoS multipliers ``lambda_k >= 0``.
+    start, end : array_like, shape (2,), optional
+        Positions [m] the frame's first / last slot must take (None: free).
     rewards : CellRewards, optional
         Precomputed :func:`cell_rewards` of ``lat``.
 
     Returns
     -------
     float
-        Upper bound on the average sum rate [bit/s/Hz] of every feasible solution.
+        Upper bound on the average rate [bit/s/Hz] of every frame feasible for the
+        one-frame problem (F) with those endpoint constraints.
     """
     lam = np.asarray(multipliers, dtype=float)
     if lam.shape != (sc.num_users,) or not np.all(lam >= 0) or not np.all(np.isfinite(lam)):
         raise ParameterError(f"multipliers: need {sc.num_users} finite values >= 0, got {multipliers!r}")
     rw = cell_rewards(sc, lat) if rewards is None else rewards
-    return _frame_dp(sc, lat, rw, lam, backtrack=False).value
+    return _frame_dp(sc, lat, rw, lam, False, _cell(lat, start), _cell(lat, end)).value
+
+
+def _cell(lat: CellLattice, q: ArrayLike | None) -> tuple[int, int] | None:
+    if q is None:
+        return None
+    c = lat.cell_of(q)
+    if not (0 <= c[0] < lat.shape[0] and 0 <= c[1] < lat.shape[1]):
+        raise ParameterError(f"position {np.asarray(q).tolist()} lies outside the lattice's box")
+    return (int(c[0]), int(c[1]))
 
 
 # ----------------------------------------------------------------------- result and driver
 @dataclass(frozen=True)
+class FrameBound:
+    """Bound on one kind of frame: free, from the start, to the end, or both.
+
+    Attributes
+    ----------
+    kind : str
+        ``"first"`` (starts at ``q_I``), ``"last"`` (ends at ``q_F``), ``"middle"``
+        (free), ``"only"`` (L = 1: both).
+    weight : int
+        How many frames it bounds.
+    value : float
+        Bound on the frame's average rate [bit/s/Hz].
+    multipliers : ndarray, shape (K,)
+    dual_values : tuple of float
+        Bounds at the successive multipliers of the dual method (each one valid).
+    uses_outside : bool
+        Whether the maximizing relaxed path (dual lattice) left the box.
+    path : ndarray, shape (N_L, 2)
+        Centres [m] of the maximizing relaxed cells on the dual lattice (NaN outside).
+    """
+
+    kind: str
+    weight: int
+    value: float
+    multipliers: NDArray[np.float64]
+    dual_values: tuple[float, ...]
+    uses_outside: bool
+    path: NDArray[np.float64] = field(repr=False)
+
+
+@dataclass(frozen=True)
 class NetworkBound:
     """Upper bound on the average sum rate of (J-12), with what produced it.
+
+    ``value = sum(part.weight * part.value) / L``: frame 1 starts at ``q_I``, frame L
+    ends at ``q_F``, frames in between are free (step 1 of the module docstring).
 
     Attributes
     ----------
     value : float
         The bound [bit/s/Hz]: no feasible solution of (J-12) has a larger average sum rate.
-    multipliers : ndarray, shape (K,)
-        The QoS multipliers ``lambda`` at which it was evaluated.
+    parts : tuple of FrameBound
     spacing : float
         Cell side of the final lattice [m].
     shape : tuple of int
         Cells of the final lattice.
     dual_spacing : float
         Cell side of the lattice on which the multipliers were chosen [m].
-    dual_values : tuple of float
-        Bounds at the successive multipliers on the dual lattice (each one valid).
-    uses_outside : bool
-        Whether the maximizing relaxed path on the dual lattice left the box.
-    path : ndarray, shape (N_L, 2)
-        Centres [m] of the maximizing relaxed cells on the dual lattice (NaN outside the box).
     seconds : float
         Wall time [s].
     """
 
     value: float
-    multipliers: NDArray[np.float64]
+    parts: tuple[FrameBound, ...]
     spacing: float
     shape: tuple[int, int]
     dual_spacing: float
-    dual_values: tuple[float, ...]
-    uses_outside: bool
-    path: NDArray[np.float64] = field(repr=False)
     seconds: float
 
+    @property
+    def uses_outside(self) -> bool:
+        """Whether any maximizing relaxed path left the lattice's box."""
+        return any(p.uses_outside for p in self.parts)
+
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready summary (no arrays but the multipliers)."""
-        return {"upper_bound": self.value, "multipliers": self.multipliers.tolist(),
-                "spacing": self.spacing, "cells": list(self.shape), "dual_spacing": self.dual_spacing,
-                "dual_iterations": len(self.dual_values), "uses_outside": self.uses_outside,
-                "seconds": self.seconds}
+        """JSON-ready summary."""
+        return {"upper_bound": self.value, "spacing": self.spacing, "cells": list(self.shape),
+                "dual_spacing": self.dual_spacing, "seconds": self.seconds,
+                "parts": [{"kind": p.kind, "weight": p.weight, "value": p.value,
+                           "multipliers": p.multipliers.tolist(), "dual_iterations": len(p.dual_values),
+                           "uses_outside": p.uses_outside} for p in self.parts]}
 
 
 def _dual(sc: Scenario, lat: CellLattice, rw: CellRewards, iterations: int, tol: float,
-          start: NDArray[np.float64] | None):
+          start, end):
     """Proximal cutting-plane minimization of the dual function over ``lambda >= 0``."""
     from scipy.optimize import linprog
 
     K = sc.num_users
-    lam = np.zeros(K) if start is None else np.maximum(np.asarray(start, dtype=float), 0.0)
+    lam = np.zeros(K)
     cuts: list[tuple[NDArray[np.float64], float, NDArray[np.float64]]] = []
     history: list[float] = []
     best = None
-    radius = 1.0
+    radius = 0.05
     for _ in range(iterations):
-        res = _frame_dp(sc, lat, rw, lam, backtrack=True)
+        res = _frame_dp(sc, lat, rw, lam, True, start, end)
         g = res.value
-        sub = res.served - sc.min_rate              # d g / d lambda
+        sub = res.served - sc.min_rate              # a subgradient d g / d lambda
         history.append(g)
         cuts.append((lam.copy(), g, sub))
         if best is None or g < best[0] - 1e-12:
@@ -553,34 +612,31 @@ def _dual(sc: Scenario, lat: CellLattice, rw: CellRewards, iterations: int, tol:
             radius = min(radius * 2.0, 64.0)
         else:
             radius *= 0.5
-        # model: min t s.t. t >= g_i + s_i (lam - lam_i), lam in box around best
         c = np.r_[np.zeros(K), 1.0]
-        A = np.array([np.r_[s, -1.0] for (_, _, s) in cuts])
-        bvec = np.array([float(s @ l) - gi for (l, gi, s) in cuts])
+        A = np.array([np.r_[sv, -1.0] for (_, _, sv) in cuts])
+        bvec = np.array([float(sv @ lv) - gv for (lv, gv, sv) in cuts])
         lo = np.maximum(best[1] - radius, 0.0)
         hi = best[1] + radius
         lp = linprog(c, A_ub=A, b_ub=bvec, bounds=list(zip(lo, hi)) + [(None, None)], method="highs")
         if lp.status != 0:
             break
-        predicted = lp.x[-1]
-        lam = lp.x[:K]
-        if best[0] - predicted <= tol * max(abs(best[0]), 1.0) and radius < 1e-3:
-            break
-        if best[0] - predicted <= tol * max(abs(best[0]), 1.0):
-            radius *= 0.5
+        if best[0] - lp.x[-1] <= tol * max(abs(best[0]), 1.0):
+            if radius < 1e-4:
+                break
+            radius *= 0.25
+        lam = np.maximum(lp.x[:K], 0.0)
     return best, history
 
 
 def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: float | None = None,
-                margin: float | None = None, iterations: int = 25, tol: float = 1e-4,
-                multipliers: ArrayLike | None = None) -> NetworkBound:
-    """Upper bound on (J-12): the relaxed-lattice DP at multipliers chosen by a dual method.
+                margin: float | None = None, iterations: int = 15, tol: float = 1e-4) -> NetworkBound:
+    """Upper bound on (J-12): relaxed-lattice DPs at multipliers chosen by a dual method.
 
     Parameters
     ----------
     sc : Scenario
     spacing : float, optional
-        Cell side of the final lattice [m]; default ``V_max dt / 4``.
+        Cell side of the final lattice [m]; default ``V_max dt / 2``.
     dual_spacing : float, optional
         Cell side of the lattice on which the multipliers are optimized [m];
         default ``V_max dt`` (coarse and fast: any multipliers give a valid bound).
@@ -588,11 +644,9 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
         Box around users, targets, start and end [m] (the exterior is one state);
         default as in :func:`cell_lattice`.
     iterations : int
-        Most dual iterations (each one DP on the dual lattice).
+        Most dual iterations per kind of frame (each one DP on the dual lattice).
     tol : float
         Relative stopping tolerance of the dual method.
-    multipliers : array_like, shape (K,), optional
-        Skip the dual method and evaluate at these multipliers.
 
     Returns
     -------
@@ -602,20 +656,28 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
     if not isinstance(iterations, int) or iterations < 1:
         raise ParameterError(f"iterations: must be an integer >= 1, got {iterations!r}")
     step = sc.step
-    fine = cell_lattice(sc, step / 4.0 if spacing is None else spacing, margin)
+    fine = cell_lattice(sc, step / 2.0 if spacing is None else spacing, margin)
     coarse = cell_lattice(sc, step if dual_spacing is None else dual_spacing, margin)
-    if multipliers is None:
-        rw_c = cell_rewards(sc, coarse)
-        (gc, lam, res), history = _dual(sc, coarse, rw_c, iterations, tol, None)
-        path = np.where(res.path[:, :1] < 0, np.nan, coarse.centers[res.path[:, 0], res.path[:, 1]])
-        uses_outside = res.uses_outside
-    else:
-        lam = np.asarray(multipliers, dtype=float)
-        history, path, uses_outside = [], np.full((sc.slots_per_frame, 2), np.nan), False
-    if fine.spacing == coarse.spacing and history:
-        value = min(history)
-    else:
-        value = lagrangian_bound(sc, fine, lam)
-    return NetworkBound(value=float(value), multipliers=np.asarray(lam, dtype=float), spacing=fine.spacing,
-                        shape=fine.shape, dual_spacing=coarse.spacing, dual_values=tuple(history),
-                        uses_outside=uses_outside, path=path, seconds=time.perf_counter() - t0)
+    L = sc.num_frames
+    qi, qf = sc.start_xy, sc.end_xy
+    kinds = [("only", 1, qi, qf)] if L == 1 else \
+        [("first", 1, qi, None), ("middle", L - 2, None, None), ("last", 1, None, qf)]
+    rw_c = cell_rewards(sc, coarse)
+    rw_f = rw_c if fine.spacing == coarse.spacing else cell_rewards(sc, fine)
+    parts = []
+    for kind, weight, a, b in kinds:
+        if weight == 0:
+            continue
+        (gc, lam, res), history = _dual(sc, coarse, rw_c, iterations, tol, _cell(coarse, a), _cell(coarse, b))
+        if rw_f is rw_c:
+            value = min(history)
+        else:
+            value = _frame_dp(sc, fine, rw_f, lam, False, _cell(fine, a), _cell(fine, b)).value
+        inside = res.path[:, 0] >= 0
+        path = np.full((sc.slots_per_frame, 2), np.nan)
+        path[inside] = coarse.centers[res.path[inside, 0], res.path[inside, 1]]
+        parts.append(FrameBound(kind=kind, weight=weight, value=float(value), multipliers=lam,
+                                dual_values=tuple(history), uses_outside=res.uses_outside, path=path))
+    value = sum(p.weight * p.value for p in parts) / L
+    return NetworkBound(value=float(value), parts=tuple(parts), spacing=fine.spacing, shape=fine.shape,
+                        dual_spacing=coarse.spacing, seconds=time.perf_counter() - t0)
