@@ -14,7 +14,7 @@ from typing import Any
 
 from ..errors import ParameterError
 from .scenario import Scenario
-from .schemes import benchmarks
+from .schemes import benchmarks, optimal
 from .solution import NetworkSolution
 
 __all__ = ["SCHEMES", "solve", "scheme_options"]
@@ -23,6 +23,7 @@ __all__ = ["SCHEMES", "solve", "scheme_options"]
 SCHEMES: dict[str, Callable[..., NetworkSolution]] = {
     "straight-flight": benchmarks.solve_straight_flight,
     "fly-hover-fly": benchmarks.solve_fly_hover_fly,
+    "optimal": optimal.solve_optimal,
 }
 
 
