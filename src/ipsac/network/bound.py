@@ -49,7 +49,11 @@ described in ``docs/network.md``):
      below ``1 / (M sin(pi t / 2))`` on ``[0, 1]``; with ``t_min`` the distance of the
      interval to the nearest even integer its maximum over the interval is at most
      ``max(D_M(t_min), 1/(M sin(pi/M)))`` if ``t_min < 2/M``, else
-     ``1/(M sin(pi t_min/2))`` (:func:`dirichlet_max`).
+     ``1/(M sin(pi t_min/2))``; and, being the modulus of
+     ``(1/M) sum_i exp(j pi (i - (M-1)/2) t)``, ``|D_M|`` is Lipschitz with constant
+     ``(pi/M) sum_i |i - (M-1)/2|``, so it is also at most its value at the
+     interval's centre plus that constant times the half-width (this one makes the
+     bound tight as cells shrink) (:func:`dirichlet_max`).
    A slot's optimistic reward is ``max_k (1 + lambda_k) R^C_k`` (serve only) or,
    sensing ``j``, ``max(0, max_k (1 + lambda_k) R^I_kj)``.
 5. **The dynamic programme.** The state is (cell, set of targets already sensed in
@@ -89,7 +93,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import beamforming
-from ..errors import ParameterError, SolverError
+from ..errors import InfeasibleError, ParameterError
 from .scenario import Scenario
 
 __all__ = ["CellLattice", "NetworkBound", "cell_lattice", "dirichlet_max", "cell_rewards",
@@ -244,6 +248,11 @@ def dirichlet_max(center: ArrayLike, radius: ArrayLike, m: int) -> NDArray[np.fl
     with np.errstate(divide="ignore"):
         env = 1.0 / (m * np.sin(0.5 * math.pi * tmin))
     bound = np.where(tmin < 2.0 / m, np.maximum(_dirichlet(tmin, m), side), env)
+    # Lipschitz bound (tight for short intervals): D_m is the modulus of
+    # (1/m) sum_i exp(j pi (i - (m-1)/2) t), whose derivative is at most
+    # (pi/m) sum_i |i - (m-1)/2|.
+    lip = math.pi / m * sum(abs(i - 0.5 * (m - 1)) for i in range(m))
+    bound = np.minimum(bound, _dirichlet(center, m) + lip * radius)
     return np.minimum(bound, 1.0)
 
 
@@ -402,7 +411,10 @@ def _frame_dp(sc: Scenario, lat: CellLattice, rw: CellRewards, lam: NDArray[np.f
     best_in = V[full].max()
     total = max(best_in, out[full])
     if not np.isfinite(total):
-        raise SolverError("bound: no relaxed path senses every target within one frame")
+        # the relaxation has no feasible point, so neither has (J-12)
+        raise InfeasibleError("bound: no relaxed path senses every target within the frame"
+                              + ("" if start is None and end is None else " from the start / to the end")
+                              + "; since every feasible frame is a relaxed path, (J-12) is infeasible")
     value = total / n - sc.min_rate * lam.sum()
     if not backtrack:
         return _DPResult(value=float(value), served=np.zeros(K), path=None, users=None, targets=None,
