@@ -1,0 +1,127 @@
+"""Scheme ``optimal``: the lattice DP against enumeration, feasibility, the polish, the certificate.
+
+References: an enumeration of every lattice path of a tiny instance (independent of
+the DP), the independent validator (steering vectors and precoders only), and the
+other schemes' values.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from ipsac.errors import ParameterError
+from ipsac.network import Scenario, model
+from ipsac.network.dispatch import SCHEMES, solve
+from ipsac.network.schedule import schedule
+from ipsac.network.schemes import optimal as O
+from ipsac.network.schemes.benchmarks import straight_flight_trajectory
+from ipsac.network.validate import validate_network
+
+
+def small(rng: np.random.Generator, **kw) -> Scenario:
+    pts = rng.uniform(0, 80, size=(6, 2))
+    base = dict(users=tuple(map(tuple, pts[:2])), targets=tuple(map(tuple, pts[2:4])),
+                start=tuple(pts[4]), end=tuple(pts[5]), gain_threshold=2e-4, duration=6.0,
+                frame_length=2.0, slot=0.25, min_rate=0.5)
+    base.update(kw)
+    return Scenario(**base)
+
+
+def test_true_moves_are_within_the_speed_limit():
+    for step, h in ((7.5, 7.5), (7.5, 3.75), (7.5, 2.5), (5.0, 1.3)):
+        m = O.true_moves(step, h)
+        assert np.all(h * np.hypot(m[:, 0], m[:, 1]) <= step * (1 + 1e-12))
+        # and every lattice vector within the limit is there
+        r = int(step // h) + 1
+        g = np.arange(-r, r + 1)
+        allv = np.stack(np.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2)
+        inside = allv[h * np.hypot(allv[:, 0], allv[:, 1]) <= step * (1 - 1e-9)]
+        assert {tuple(v) for v in inside} <= {tuple(v) for v in m}
+
+
+def _enumerate(sc: Scenario, h: float) -> float:
+    """Best Lagrangian value (lambda = 0) over every lattice path, by brute force."""
+    moves = O.true_moves(sc.step, h)
+    N, nl, J = sc.num_slots, sc.slots_per_frame, sc.num_targets
+    best = -np.inf
+    for seq in itertools.product(range(len(moves)), repeat=N - 2):
+        q = np.empty((N, 2))
+        q[0] = sc.start_xy
+        q[1:N - 1] = sc.start_xy + h * np.cumsum(moves[list(seq)], axis=0)
+        q[N - 1] = sc.end_xy
+        if np.linalg.norm(q[N - 1] - q[N - 2]) > sc.step * (1 + 1e-12):
+            continue
+        rc = model.comm_rate(sc, q).max(axis=1)                         # (N,)
+        ri = np.nan_to_num(model.isac_rate(sc, q), nan=-np.inf).max(axis=1)   # (N, J)
+        ri = np.where(np.isfinite(ri), np.maximum(ri, 0.0), -np.inf)
+        total = 0.0
+        for l in range(sc.num_frames):
+            sl = range(l * nl, (l + 1) * nl)
+            fb = -np.inf
+            for slots in itertools.permutations(sl, J):                 # slot sensing target j
+                v = rc[list(sl)].sum() + sum(ri[s, j] - rc[s] for j, s in enumerate(slots))
+                fb = max(fb, v)
+            total += fb
+        best = max(best, total)
+    return best
+
+
+def test_lattice_dp_equals_enumeration_of_every_lattice_path():
+    sc = Scenario(users=((0.0, 0.0), (30.0, 10.0)), targets=((10.0, 25.0),), start=(5.0, 5.0),
+                  end=(12.0, 8.0), gain_threshold=5e-4, duration=1.5, frame_length=0.75, slot=0.25,
+                  max_speed=20.0, min_rate=0.0)
+    h = sc.step / 1.0
+    q, value = O.lattice_trajectory(sc, h, np.zeros((2, 2)), margin=10.0)
+    assert value == pytest.approx(_enumerate(sc, h), rel=1e-12)
+    # the returned path is feasible and its value is what the DP says
+    assert np.all(np.linalg.norm(np.diff(q, axis=0), axis=1) <= sc.step * (1 + 1e-12))
+    assert np.array_equal(q[0], sc.start_xy) and np.array_equal(q[-1], sc.end_xy)
+
+
+def test_optimal_is_feasible_certified_and_beats_its_starts(rng):
+    for _ in range(2):
+        sc = small(rng)
+        sol = solve(sc, "optimal", polish_iterations=15)
+        rep = validate_network(sol)
+        assert rep.ok, [c.name for c in rep.failed]
+        cert = sol.certificate
+        assert cert is not None and cert["upper_bound"] >= sol.average_rate
+        assert cert["gap"] == pytest.approx((cert["upper_bound"] - sol.average_rate) / sol.average_rate)
+        for name, r in sol.info["start_rates"].items():
+            assert r is None or sol.average_rate >= r - 1e-12, name
+        sf = schedule(sc, straight_flight_trajectory(sc)).average_rate
+        assert sol.average_rate >= sf - 1e-12
+
+
+def test_polish_never_loses_and_keeps_feasibility(rng):
+    sc = small(rng)
+    q0 = straight_flight_trajectory(sc)
+    r0 = schedule(sc, q0).average_rate
+    q, s, steps = O.polish(sc, q0, iterations=10)
+    assert s.average_rate >= r0
+    assert steps >= 1 and s.average_rate > r0        # a straight flight is far from optimal
+    assert np.all(np.linalg.norm(np.diff(q, axis=0), axis=1) <= sc.step * (1 + 1e-12))
+    assert np.allclose(q[0], sc.start_xy) and np.allclose(q[-1], sc.end_xy)
+
+
+def test_registered_and_options_checked():
+    assert "optimal" in SCHEMES
+    sc = Scenario(duration=20.0, frame_length=10.0)
+    with pytest.raises(ParameterError, match="spacing"):
+        solve(sc, "optimal", spacing=100.0)
+    with pytest.raises(ParameterError, match="starts"):
+        solve(sc, "optimal", starts=("nope",))
+    with pytest.raises(ParameterError, match="polish_best"):
+        solve(sc, "optimal", polish_best=-1)
+
+
+@pytest.mark.slow
+def test_optimal_on_a_short_default_scenario_beats_the_benchmarks():
+    sc = Scenario(duration=20.0, frame_length=10.0)
+    sol = solve(sc, "optimal", polish_iterations=15, certify=False)
+    assert validate_network(sol).ok and sol.certificate is None
+    for name in ("straight-flight", "fly-hover-fly"):
+        assert sol.average_rate > solve(sc, name).average_rate
