@@ -9,17 +9,21 @@
    ``1 + lambda_lk`` to price each user's QoS in each frame (a Lagrangian
    heuristic: the QoS itself is enforced by the exact scheduling of step 2). The
    DP runs over all ``N`` slots and all frames with the start and end constraints.
-   Multipliers start at the bound's (``ipsac.network.bound``) and are raised for the
-   users whose QoS the DP's path misses.
+   Multipliers start at the bound's (``ipsac.network.bound``: frame 1 takes the
+   first frame's, frame L the last's, the others the free frame's) and are raised,
+   for all users alike, while the path admits no schedule that meets the QoS.
 2. **Exact scheduling** of the trajectory (``ipsac.network.schedule.schedule``):
    association and sensing slots are then optimal for it, QoS included.
 3. **Polish** (:func:`polish`): sequential convex programming on the trajectory with
-   the schedule fixed; ``R^C_k`` has the concave minorant
-   ``R(z0) - R'(z0)... `` in ``z = ||q - u_k||^2 + H^2`` (``R^C`` is convex in ``z``)
-   and the ISAC slots are linearized in a trust region; after every step the
-   trajectory is re-scheduled exactly and kept only if the true rate increased.
-   The polish starts from the lattice path and from other schemes' trajectories
-   (``starts``), and the best result is returned.
+   the schedule fixed. ``R^C_k`` is convex in ``z = ||q - u_k||^2 + H^2``, so its
+   tangent in ``z``, ``R(z0) - s (z - z0)`` with ``s = -dR/dz(z0) > 0``, is a global
+   lower bound and concave in ``q``; the few ISAC slots are linearized (true
+   Proposition 1 rate) with a proximal term in a trust region, inside their sensing
+   discs; QoS per user and frame on the same models; speed and endpoints exact.
+   A step is kept only if the true rate rises with QoS and sensing intact; when
+   the steps stall the trajectory is re-scheduled exactly and the loop continues
+   while that helps. It starts from the lattice path and from other schemes'
+   trajectories (``starts``); the best polished result is returned.
 4. **Certificate.** :func:`ipsac.network.bound.upper_bound` on the same scenario;
    ``certificate = {"upper_bound": U, "gap": (U - R) / R}`` with ``R`` the reported rate.
 """
@@ -33,7 +37,7 @@ from typing import Any, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ...errors import InfeasibleError, ParameterError, SolverError
+from ...errors import InfeasibleError, ParameterError
 from .. import model
 from ..bound import NetworkBound, upper_bound
 from ..scenario import Scenario
@@ -416,7 +420,7 @@ def polish(sc: Scenario, q: ArrayLike, *, iterations: int = 40, tol: float = 1e-
 
 # ----------------------------------------------------------------------- the scheme
 #: Schemes whose trajectories serve as extra starts by default (those registered).
-DEFAULT_STARTS = ("low-complexity", "fly-hover-fly")
+DEFAULT_STARTS = ("fly-hover-fly",)
 
 
 def _frame_multipliers(sc: Scenario, nb: NetworkBound | None) -> NDArray[np.float64]:
@@ -434,7 +438,7 @@ def _frame_multipliers(sc: Scenario, nb: NetworkBound | None) -> NDArray[np.floa
 
 def solve_optimal(sc: Scenario, *, spacing: float | None = None, bound_spacing: float | None = None,
                   starts: Sequence[str] | None = None, polish_iterations: int = 40,
-                  polish_best: int = 2, certify: bool = True) -> NetworkSolution:
+                  polish_best: int = 1, certify: bool = True) -> NetworkSolution:
     """Scheme ``optimal``: lattice DP, exact scheduling, polish, certificate (module docstring).
 
     Parameters
