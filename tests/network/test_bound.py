@@ -62,9 +62,10 @@ def test_gain_factor_is_monotone_as_the_bound_uses():
     assert np.all(np.diff(G, axis=1) <= 1e-12)      # nonincreasing in u
 
 
-def test_cell_rewards_dominate_the_true_rates_inside_each_cell(rng):
+@pytest.mark.parametrize("angle", [0.0, 0.4])
+def test_cell_rewards_dominate_the_true_rates_inside_each_cell(rng, angle):
     sc = Scenario()
-    lat = B.cell_lattice(sc, 7.5)
+    lat = B.cell_lattice(sc, 7.5, angle=angle)
     rw = B.cell_rewards(sc, lat)
     # cells near users and targets, where the rates vary most
     idx = np.stack([rng.integers(0, lat.shape[0], 300), rng.integers(0, lat.shape[1], 300)], axis=1)
@@ -73,7 +74,9 @@ def test_cell_rewards_dominate_the_true_rates_inside_each_cell(rng):
     offs = rng.uniform(0, 1, (200, 2))
     offs = np.vstack([offs, [[0, 0], [1, 1], [0, 1], [1, 0]]])
     for i, j in idx:
-        q = np.asarray(lat.origin) + lat.spacing * (np.array([i, j]) + offs)
+        qf = np.asarray(lat.origin) + lat.spacing * (np.array([i, j]) + offs)   # lattice frame
+        q = qf @ lat.rotation.T                                                # scene
+        assert np.all(lat.cell_of(q[:-4]) == [i, j])
         rc = model.comm_rate(sc, q)                     # (P, K)
         ri = model.isac_rate(sc, q)                     # (P, K, J), NaN infeasible
         assert np.all(rc <= rw.comm[:, i, j] + 1e-9)

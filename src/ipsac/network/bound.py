@@ -27,7 +27,8 @@ described in ``docs/network.md``):
    coordinate that moves by at most ``V_max dt``), (c) ``|di| + |dj| <=
    ceil(sqrt(2) V_max dt / h + 2) - 1`` (the same for ``x + y`` and ``x - y``,
    which move by at most ``sqrt(2) V_max dt``). Every cell path that satisfies
-   (a)-(c) is a *relaxed* path; each true trajectory gives one.
+   (a)-(c) is a *relaxed* path; each true trajectory gives one. The lattice may be
+   rotated (``angle``): distances and speeds do not depend on the frame.
 4. **Optimistic slot rewards (true maxima or proven upper bounds over a cell).**
    - ``R^C_k`` (J-19) decreases in the distance ``d_k``: its maximum over a cell
      is at the cell's point nearest ``u_k`` (exact).
@@ -75,11 +76,16 @@ described in ``docs/network.md``):
    multipliers found. Every number reported is a DP value at some ``lambda >= 0``,
    so no convergence claim is needed for validity.
 
-What the relaxation gives away: the start and end (J-12f); per step up to about
-one cell of extra travel (``h`` along an axis, ``sqrt(2) h`` diagonally, step 3);
-the slot rewards' slack over a cell; and the Lagrangian duality gap of a discrete
-schedule (small with many slots per frame). It decreases as the lattice refines
-(``bench/bench_network_bound.py``) but only as ``O(h / (V_max dt))``.
+What the relaxation gives away: the coupling of consecutive frames (step 1: the
+first frame may end, and the next start, anywhere); per step up to about one cell
+of extra travel (a relaxed path may move ``(2, 2)`` cells where a true step moves
+``2`` cells: 41% faster diagonally at ``h = V_max dt / 2``, 25% at ``V_max dt / 4``),
+which dominates when the optimum spends much of a frame flying; the slot rewards'
+slack over a cell; and the Lagrangian duality gap of a discrete schedule (on the
+defaults the QoS moves the bound by 0.006 and the best solution found by 0.05
+bit/s/Hz). It decreases as the lattice refines (``bench/bench_network_bound.py``),
+but only as ``O(h / (V_max dt))``; rotating the lattice changed the defaults' bound
+by less than 0.1%.
 """
 
 from __future__ import annotations
@@ -113,14 +119,18 @@ class CellLattice:
     spacing : float
         Cell side ``h`` [m].
     origin : tuple of float
-        Lower-left corner of the box [m]; cell ``(i, j)`` is
-        ``[x0 + i h, x0 + (i+1) h) x [y0 + j h, y0 + (j+1) h)``.
+        Lower-left corner of the box in the lattice's frame [m]; cell ``(i, j)`` is
+        ``[x0 + i h, x0 + (i+1) h) x [y0 + j h, y0 + (j+1) h)`` there.
     shape : tuple of int
         ``(nx, ny)`` cells.
     moves : ndarray, shape (P, 2), int
         Relaxed index moves ``(di, dj)`` (step 3 of the module docstring).
     band : int
         Cells within this many indices of the border connect to the outside state.
+    angle : float
+        Rotation of the lattice's axes from the scene's [rad]: a scene point ``p`` has
+        lattice-frame coordinates ``R(angle)^T p``. Every step of the module
+        docstring holds in any frame (distances and speeds do not depend on it).
     """
 
     spacing: float
@@ -128,14 +138,30 @@ class CellLattice:
     shape: tuple[int, int]
     moves: NDArray[np.int_] = field(repr=False)
     band: int
+    angle: float = 0.0
 
     @property
-    def centers(self) -> NDArray[np.float64]:
-        """Cell centres, shape (nx, ny, 2) [m]."""
+    def rotation(self) -> NDArray[np.float64]:
+        """``R(angle)``, shape (2, 2): scene = R @ lattice frame."""
+        c, s = math.cos(self.angle), math.sin(self.angle)
+        return np.array([[c, -s], [s, c]])
+
+    def to_frame(self, p: ArrayLike) -> NDArray[np.float64]:
+        """Scene positions (..., 2) in the lattice's frame."""
+        return np.asarray(p, dtype=float) @ self.rotation
+
+    @property
+    def frame_centers(self) -> NDArray[np.float64]:
+        """Cell centres in the lattice's frame, shape (nx, ny, 2) [m]."""
         h = self.spacing
         xs = self.origin[0] + h * (np.arange(self.shape[0]) + 0.5)
         ys = self.origin[1] + h * (np.arange(self.shape[1]) + 0.5)
         return np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1)
+
+    @property
+    def centers(self) -> NDArray[np.float64]:
+        """Cell centres in the scene, shape (nx, ny, 2) [m]."""
+        return self.frame_centers @ self.rotation.T
 
     @property
     def box(self) -> tuple[float, float, float, float]:
@@ -153,9 +179,8 @@ class CellLattice:
         return fp
 
     def cell_of(self, q: ArrayLike) -> NDArray[np.int_]:
-        """Index ``floor((q - origin) / h)`` of the cell holding each position, shape (..., 2)."""
-        q = np.asarray(q, dtype=float)
-        return np.floor((q - np.asarray(self.origin)) / self.spacing).astype(int)
+        """Index ``floor((R^T q - origin) / h)`` of the cell holding each scene position, shape (..., 2)."""
+        return np.floor((self.to_frame(q) - np.asarray(self.origin)) / self.spacing).astype(int)
 
 
 def relaxed_moves(step: float, spacing: float) -> NDArray[np.int_]:
@@ -184,7 +209,8 @@ def relaxed_moves(step: float, spacing: float) -> NDArray[np.int_]:
     return np.stack([di[ok], dj[ok]], axis=-1)
 
 
-def cell_lattice(sc: Scenario, spacing: float | None = None, margin: float | None = None) -> CellLattice:
+def cell_lattice(sc: Scenario, spacing: float | None = None, margin: float | None = None,
+                 angle: float = 0.0) -> CellLattice:
     """The lattice of the bound: cells over the box of the scene plus ``margin``.
 
     Parameters
@@ -196,6 +222,8 @@ def cell_lattice(sc: Scenario, spacing: float | None = None, margin: float | Non
         Box = bounding box of users, targets, start and end, enlarged by this [m].
         Default: the largest sensing radius plus two moves, so that no target can
         be sensed from outside the box (the outside state then only serves).
+    angle : float
+        Rotation of the lattice's axes [rad] (see :class:`CellLattice`).
     """
     step = sc.step
     if margin is None:
@@ -206,7 +234,8 @@ def cell_lattice(sc: Scenario, spacing: float | None = None, margin: float | Non
         raise ParameterError(f"spacing: must be a positive length [m], got {spacing!r}")
     if not (margin >= 0 and math.isfinite(margin)):
         raise ParameterError(f"margin: must be a nonnegative length [m], got {margin!r}")
-    pts = np.vstack([sc.user_xy, sc.target_xy, sc.start_xy[None], sc.end_xy[None]])
+    c_, s_ = math.cos(angle), math.sin(angle)
+    pts = np.vstack([sc.user_xy, sc.target_xy, sc.start_xy[None], sc.end_xy[None]]) @ np.array([[c_, -s_], [s_, c_]])
     lo = pts.min(axis=0) - margin
     hi = pts.max(axis=0) + margin
     shape = tuple(int(v) for v in np.maximum(np.ceil((hi - lo) / h), 1))
@@ -214,7 +243,8 @@ def cell_lattice(sc: Scenario, spacing: float | None = None, margin: float | Non
         raise ParameterError(f"spacing: {h:g} m gives {shape[0]} x {shape[1]} cells; use a coarser lattice")
     moves = relaxed_moves(step, h)
     band = int(np.abs(moves).max())
-    return CellLattice(spacing=h, origin=(float(lo[0]), float(lo[1])), shape=shape, moves=moves, band=band)
+    return CellLattice(spacing=h, origin=(float(lo[0]), float(lo[1])), shape=shape, moves=moves, band=band,
+                       angle=float(angle))
 
 
 # ----------------------------------------------------------------------- rewards
@@ -296,15 +326,17 @@ def cell_rewards(sc: Scenario, lat: CellLattice) -> CellRewards:
     -------
     CellRewards
     """
-    c = lat.centers                                   # (nx, ny, 2)
+    cf = lat.frame_centers                            # (nx, ny, 2), lattice frame
+    c = lat.centers                                   # the same in the scene
     a = 0.5 * lat.spacing
     r = a * math.sqrt(2.0)
     H2 = sc.altitude**2
 
     def geometry(points: NDArray[np.float64]):
-        near = np.clip(points[:, None, None, :], c - a, c + a)      # (P, nx, ny, 2)
-        dmin2 = H2 + np.sum((near - points[:, None, None, :]) ** 2, axis=-1)
-        diff = c[None] - points[:, None, None, :]
+        pf = lat.to_frame(points)[:, None, None, :]
+        near = np.clip(pf, cf - a, cf + a)                          # (P, nx, ny, 2)
+        dmin2 = H2 + np.sum((near - pf) ** 2, axis=-1)
+        diff = c[None] - points[:, None, None, :]                   # direction cosines in the scene
         d = np.sqrt(H2 + np.sum(diff**2, axis=-1))
         return dmin2, diff[..., 0] / d, diff[..., 1] / d
 
@@ -321,6 +353,7 @@ def cell_rewards(sc: Scenario, lat: CellLattice) -> CellRewards:
     x0, x1, y0, y1 = lat.box
 
     def exterior(points: NDArray[np.float64]) -> NDArray[np.float64]:
+        points = lat.to_frame(points)
         inside = np.minimum.reduce([points[:, 0] - x0, x1 - points[:, 0], points[:, 1] - y0, y1 - points[:, 1]])
         return H2 + np.maximum(inside, 0.0) ** 2
 
