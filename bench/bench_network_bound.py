@@ -3,7 +3,8 @@
 ``python bench/bench_network_bound.py resolution``
     On the defaults: the bound against the cell side of its final lattice (time,
     peak memory of the DP arrays, bound, gap to the best rate found), with the
-    multipliers chosen once on the coarse lattice.
+    multipliers chosen once on the coarse lattice (``--triangles``: the triangle
+    refinement of ``ipsac.network.bound``).
 
 ``python bench/bench_network_bound.py schemes``
     On the defaults: every scheme's rate, time and distance to the bound.
@@ -53,7 +54,7 @@ def resolution(args) -> None:
     best = args.best
     print(f"dual on h = {sc.step:g} m: {t_dual:.1f} s, bound {nb.value:.6f}")
     kinds = [(p.kind, p.weight, p.multipliers) for p in nb.parts]
-    print("| h [m] | cells | DP [s] | peak memory [MB] | bound | gap to best |")
+    print(f"| h [m] | cells | {'triangle ' if args.triangles else ''}DP [s] | peak memory [MB] | bound | gap to best |")
     print("|---|---|---|---|---|---|")
     for div in args.divisions:
         h = sc.step / div
@@ -65,7 +66,8 @@ def resolution(args) -> None:
         for kind, weight, lam in kinds:
             a = sc.start_xy if kind in ("first", "only") else None
             b = sc.end_xy if kind in ("last", "only") else None
-            total += weight * B.lagrangian_bound(sc, lat, lam, start=a, end=b, rewards=rw)
+            fn = B.triangle_bound if args.triangles else B.lagrangian_bound
+            total += weight * fn(sc, lat, lam, start=a, end=b, rewards=rw)
         sec = time.perf_counter() - t
         peak = tracemalloc.get_traced_memory()[1] / 2**20
         tracemalloc.stop()
@@ -118,6 +120,7 @@ def main(argv=None) -> None:
     ap.add_argument("--divisions", type=int, nargs="+", default=[1, 2, 3, 4],
                     help="final lattices with h = V_max dt / d")
     ap.add_argument("--iterations", type=int, default=15)
+    ap.add_argument("--triangles", action="store_true", help="resolution: evaluate on triangles")
     ap.add_argument("--best", type=float, default=None, help="best known rate, for the gap column")
     ap.add_argument("--skip", nargs="*", default=[], help="schemes to leave out")
     ap.add_argument("--only", nargs="*", default=None, help="figure points to run (labels)")

@@ -213,3 +213,46 @@ def test_bound_converges_to_the_enumerated_optimum():
     assert all(v >= opt - 1e-9 for v in values)
     assert values[-1] - opt < 0.5 * (values[0] - opt) + 1e-6     # first order in h
     assert values[-1] - opt < 0.02 * opt
+
+
+# --------------------------------------------------------------------- triangles
+def test_triangle_index_splits_each_cell_by_its_diagonals(rng):
+    sc = Scenario()
+    lat = B.cell_lattice(sc, 3.75, angle=0.3)
+    q = rng.uniform(150, 650, (5000, 2))
+    t = B.triangle_index(lat, q)
+    assert np.all(t[:, :2] == lat.cell_of(q))
+    s = (lat.to_frame(q) - np.asarray(lat.origin)) / lat.spacing - t[:, :2]   # position in the cell, [0, 1)^2
+    assert np.all(t[:, 2] == (s[:, 0] + s[:, 1] >= 1))                      # above the anti-diagonal
+    assert np.all(t[:, 3] == (s[:, 0] >= s[:, 1]))                          # below the diagonal
+
+
+def test_triangle_moves_contain_every_true_step(rng):
+    for step, h, angle in ((7.5, 3.75, 0.0), (7.5, 2.5, 0.7), (7.5, 7.5, 0.0)):
+        lat = B.CellLattice(spacing=h, origin=(-100.0, -100.0), shape=(100, 100),
+                            moves=B.relaxed_moves(step, h), band=1, angle=angle)
+        tm = {k: {tuple(m) for m in v} for k, v in B.triangle_moves(step, h).items()}
+        q = rng.uniform(-50, 50, (20000, 2))
+        ang = rng.uniform(0, 2 * np.pi, 20000)
+        r = step * np.sqrt(rng.uniform(0, 1, 20000))
+        r[:8000] = step
+        q2 = q + r[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        t1, t2 = B.triangle_index(lat, q), B.triangle_index(lat, q2)
+        for a, b in zip(t1, t2):
+            assert (b[0] - a[0], b[1] - a[1]) in tm[(a[2], a[3], b[2], b[3])]
+
+
+def test_triangle_bound_lies_between_the_cell_bound_and_every_scheme(rng):
+    sc = small(rng)
+    while True:
+        try:
+            best = solve(sc, "optimal", certify=False, polish_iterations=5).average_rate
+            break
+        except Exception:       # noqa: BLE001 - draw another scenario if this one is infeasible
+            sc = small(rng)
+    nb = B.upper_bound(sc, iterations=6)
+    tri = B.upper_bound(sc, iterations=6, triangles=True)
+    assert best <= tri.value + 1e-9
+    assert tri.value <= nb.value + 1e-9
+    for p, q in zip(tri.parts, nb.parts):          # the same multipliers: the refinement can only lower
+        assert p.value <= q.value + 1e-9

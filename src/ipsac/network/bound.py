@@ -76,6 +76,18 @@ described in ``docs/network.md``):
    multipliers found. Every number reported is a DP value at some ``lambda >= 0``,
    so no convergence claim is needed for validity.
 
+8. **Triangles (optional, tighter).** Steps 3-6 again with the state refined to
+   the four triangles into which a cell's diagonals cut it: with ``X = x + y``,
+   ``Y = x - y`` (lattice frame) a triangle is ``(i, j, a, b)``,
+   ``a = floor(X/h) - i - j``, ``b = floor(Y/h) - i + j + 1`` in {0, 1}. ``X`` and
+   ``Y`` move by at most ``sqrt(2) V_max dt`` per slot, so ``floor(X/h)`` and
+   ``floor(Y/h)`` move by at most ``ceil(sqrt(2) V_max dt / h)``: a constraint the
+   cell state cannot express (a cell path may go ``(2, 2)`` cells per slot at
+   ``h = V_max dt / 2``, 41% faster than the UAV along a diagonal; on triangles the
+   long-run relaxed speed is at most 12% above ``V_max`` in any direction).
+   Rewards stay those of the cell. :func:`triangle_bound`, ``upper_bound(...,
+   triangles=True)``; about 16 times the cost.
+
 What the relaxation gives away: the coupling of consecutive frames (step 1: the
 first frame may end, and the next start, anywhere); per step up to about one cell
 of extra travel (a relaxed path may move ``(2, 2)`` cells where a true step moves
@@ -90,6 +102,7 @@ by less than 0.1%.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass, field
@@ -102,8 +115,9 @@ from .. import beamforming
 from ..errors import InfeasibleError, ParameterError
 from .scenario import Scenario
 
-__all__ = ["CellLattice", "NetworkBound", "cell_lattice", "dirichlet_max", "cell_rewards",
-           "lagrangian_bound", "upper_bound"]
+__all__ = ["CellLattice", "NetworkBound", "FrameBound", "cell_lattice", "relaxed_moves", "dirichlet_max",
+           "cell_rewards", "lagrangian_bound", "triangle_index", "triangle_moves", "triangle_bound",
+           "upper_bound"]
 
 _LN2 = math.log(2.0)
 _NEG = -np.inf
@@ -522,6 +536,118 @@ def _frame_dp(sc: Scenario, lat: CellLattice, rw: CellRewards, lam: NDArray[np.f
                      uses_outside=bool((path[:, 0] < 0).any()))
 
 
+# ----------------------------------------------------------------------- triangle refinement
+def triangle_index(lat: CellLattice, q: ArrayLike) -> NDArray[np.int_]:
+    """``(i, j, a, b)`` of scene positions (..., 2): cell and the triangle of it (step 8).
+
+    ``a = floor((x + y)/h) - i - j`` and ``b = floor((x - y)/h) - i + j + 1``, both
+    in {0, 1}, in the lattice's frame: the cell's two diagonals cut it into four
+    triangles.
+    """
+    p = (lat.to_frame(q) - np.asarray(lat.origin)) / lat.spacing
+    i = np.floor(p[..., 0]).astype(int)
+    j = np.floor(p[..., 1]).astype(int)
+    a = np.floor(p[..., 0] + p[..., 1]).astype(int) - i - j
+    b = np.floor(p[..., 0] - p[..., 1]).astype(int) - i + j + 1
+    return np.stack([i, j, np.clip(a, 0, 1), np.clip(b, 0, 1)], axis=-1)
+
+
+def triangle_moves(step: float, spacing: float) -> dict[tuple[int, int, int, int], NDArray[np.int_]]:
+    """Cell moves ``(di, dj)`` allowed from triangle ``(a, b)`` to triangle ``(a2, b2)`` (step 8).
+
+    Returns
+    -------
+    dict
+        ``(a, b, a2, b2) -> ndarray (P, 2)``: the moves of :func:`relaxed_moves`
+        that also keep ``floor((x +- y)/h)`` within ``ceil(sqrt(2) V_max dt / h)``.
+    """
+    base = relaxed_moves(step, spacing)
+    lim = math.ceil(math.sqrt(2.0) * step / spacing - 1e-12)
+    out = {}
+    for a, b, a2, b2 in itertools.product((0, 1), repeat=4):
+        dk = base[:, 0] + base[:, 1] + a2 - a
+        dl = base[:, 0] - base[:, 1] + b2 - b
+        out[(a, b, a2, b2)] = base[(np.abs(dk) <= lim) & (np.abs(dl) <= lim)]
+    return out
+
+
+def _footprint(moves: NDArray[np.int_], r: int) -> NDArray[np.bool_]:
+    fp = np.zeros((2 * r + 1, 2 * r + 1), dtype=bool)
+    fp[moves[:, 0] + r, moves[:, 1] + r] = True
+    return fp
+
+
+def triangle_bound(sc: Scenario, lat: CellLattice, multipliers: ArrayLike, *,
+                   start: ArrayLike | None = None, end: ArrayLike | None = None,
+                   rewards: CellRewards | None = None) -> float:
+    """The one-frame relaxed DP on triangles (step 8): tighter than :func:`lagrangian_bound`.
+
+    Same arguments and meaning as :func:`lagrangian_bound`; about 16 times its cost.
+    """
+    from scipy.ndimage import maximum_filter
+
+    lam = np.asarray(multipliers, dtype=float)
+    if lam.shape != (sc.num_users,) or not np.all(lam >= 0) or not np.all(np.isfinite(lam)):
+        raise ParameterError(f"multipliers: need {sc.num_users} finite values >= 0, got {multipliers!r}")
+    rw = cell_rewards(sc, lat) if rewards is None else rewards
+    J, n = sc.num_targets, sc.slots_per_frame
+    wgt = 1.0 + lam
+    comm = (wgt[:, None, None] * rw.comm).max(axis=0)
+    iw = (wgt[:, None, None, None] * rw.isac).max(axis=0)
+    sens = np.maximum(iw, np.where(np.isfinite(rw.isac[0]), 0.0, _NEG))
+    comm_o = (wgt * rw.comm_out).max()
+    sens_o = np.maximum((wgt[:, None] * rw.isac_out).max(axis=0), np.where(np.isfinite(rw.isac_out[0]), 0.0, _NEG))
+    S = 1 << J
+    full = S - 1
+    members = [[j for j in range(J) if s >> j & 1] for s in range(S)]
+    tm = triangle_moves(sc.step, lat.spacing)
+    r = int(np.abs(lat.moves).max())
+    fps = {key: _footprint(m, r)[None] for key, m in tm.items() if len(m)}
+    b = lat.band
+    band = np.zeros(lat.shape, dtype=bool)
+    band[:b, :] = band[-b:, :] = band[:, :b] = band[:, -b:] = True
+    T = 4                                                 # triangles (a, b) -> 2 a + b
+    V = np.full((T, S) + lat.shape, _NEG)
+    out = np.full(S, _NEG)
+    V[:, 0] = comm
+    out[0] = comm_o
+    for j in range(J):
+        V[:, 1 << j] = sens[j]
+        out[1 << j] = sens_o[j]
+    if start is not None:
+        i0, j0, a0, b0 = triangle_index(lat, start)
+        keep = np.full((T,) + lat.shape, _NEG)
+        keep[2 * a0 + b0, i0, j0] = 0.0
+        V = V + keep[:, None]
+        out[:] = _NEG
+    for _ in range(1, n):
+        W = np.full_like(V, _NEG)
+        for (a, bb, a2, b2), fp in fps.items():
+            np.maximum(W[2 * a2 + b2], maximum_filter(V[2 * a + bb], footprint=fp, mode="constant", cval=_NEG),
+                       out=W[2 * a2 + b2])
+        Vmax = V.max(axis=0)                               # (S, nx, ny)
+        bandmax = np.where(band[None], Vmax, _NEG).reshape(S, -1).max(axis=1)
+        W = np.where(band[None, None], np.maximum(W, out[None, :, None, None]), W)
+        Wo = np.maximum(out, bandmax)
+        newV = W + comm
+        newo = Wo + comm_o
+        for s_ in range(1, S):
+            for j in members[s_]:
+                prev = s_ ^ (1 << j)
+                np.maximum(newV[:, s_], W[:, prev] + sens[j], out=newV[:, s_])
+                newo[s_] = max(newo[s_], Wo[prev] + sens_o[j])
+        V, out = newV, newo
+    if end is not None:
+        i1, j1, a1, b1 = triangle_index(lat, end)
+        total = V[2 * a1 + b1, full, i1, j1]
+    else:
+        total = max(V[:, full].max(), out[full])
+    if not np.isfinite(total):
+        raise InfeasibleError("bound: no relaxed triangle path senses every target within the frame; "
+                              "(J-12) is infeasible")
+    return float(total / n - sc.min_rate * lam.sum())
+
+
 def lagrangian_bound(sc: Scenario, lat: CellLattice, multipliers: ArrayLike, *,
                      start: ArrayLike | None = None, end: ArrayLike | None = None,
                      rewards: CellRewards | None = None) -> float:
@@ -608,6 +734,8 @@ class NetworkBound:
         Cell side of the final lattice [m].
     shape : tuple of int
         Cells of the final lattice.
+    triangles : bool
+        Whether the final lattice was evaluated on triangles.
     dual_spacing : float
         Cell side of the lattice on which the multipliers were chosen [m].
     seconds : float
@@ -620,6 +748,7 @@ class NetworkBound:
     shape: tuple[int, int]
     dual_spacing: float
     seconds: float
+    triangles: bool = False
 
     @property
     def uses_outside(self) -> bool:
@@ -629,6 +758,7 @@ class NetworkBound:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary."""
         return {"upper_bound": self.value, "spacing": self.spacing, "cells": list(self.shape),
+                "triangles": self.triangles,
                 "dual_spacing": self.dual_spacing, "seconds": self.seconds,
                 "parts": [{"kind": p.kind, "weight": p.weight, "value": p.value,
                            "multipliers": p.multipliers.tolist(), "dual_iterations": len(p.dual_values),
@@ -674,7 +804,8 @@ def _dual(sc: Scenario, lat: CellLattice, rw: CellRewards, iterations: int, tol:
 
 
 def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: float | None = None,
-                margin: float | None = None, iterations: int = 15, tol: float = 1e-4) -> NetworkBound:
+                margin: float | None = None, iterations: int = 15, tol: float = 1e-4,
+                triangles: bool = False) -> NetworkBound:
     """Upper bound on (J-12): relaxed-lattice DPs at multipliers chosen by a dual method.
 
     Parameters
@@ -692,6 +823,9 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
         Most dual iterations per kind of frame (each one DP on the dual lattice).
     tol : float
         Relative stopping tolerance of the dual method.
+    triangles : bool
+        Evaluate the final lattice on triangles (step 8 of the module docstring):
+        tighter, about 16 times slower.
 
     Returns
     -------
@@ -714,7 +848,9 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
         if weight == 0:
             continue
         (gc, lam, res), history = _dual(sc, coarse, rw_c, iterations, tol, _cell(coarse, a), _cell(coarse, b))
-        if rw_f is rw_c:
+        if triangles:
+            value = triangle_bound(sc, fine, lam, start=a, end=b, rewards=rw_f)
+        elif rw_f is rw_c:
             value = min(history)
         else:
             value = _frame_dp(sc, fine, rw_f, lam, False, _cell(fine, a), _cell(fine, b)).value
@@ -725,4 +861,4 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
                                 dual_values=tuple(history), uses_outside=res.uses_outside, path=path))
     value = sum(p.weight * p.value for p in parts) / L
     return NetworkBound(value=float(value), parts=tuple(parts), spacing=fine.spacing, shape=fine.shape,
-                        dual_spacing=coarse.spacing, seconds=time.perf_counter() - t0)
+                        dual_spacing=coarse.spacing, seconds=time.perf_counter() - t0, triangles=triangles)

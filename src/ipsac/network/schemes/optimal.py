@@ -438,7 +438,7 @@ def _frame_multipliers(sc: Scenario, nb: NetworkBound | None) -> NDArray[np.floa
 
 def solve_optimal(sc: Scenario, *, spacing: float | None = None, bound_spacing: float | None = None,
                   starts: Sequence[str] | None = None, polish_iterations: int = 40,
-                  polish_best: int = 1, certify: bool = True) -> NetworkSolution:
+                  polish_best: int = 1, certify: bool = True, tight_bound: bool = False) -> NetworkSolution:
     """Scheme ``optimal``: lattice DP, exact scheduling, polish, certificate (module docstring).
 
     Parameters
@@ -458,6 +458,9 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, bound_spacing: 
         How many of the best starts (by exactly scheduled rate) are polished.
     certify : bool
         Compute the bound and attach ``certificate = {"upper_bound", "gap"}``.
+    tight_bound : bool
+        Evaluate the bound on triangles (``upper_bound(..., triangles=True)``):
+        tighter certificate, several times slower.
 
     Returns
     -------
@@ -493,7 +496,7 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, bound_spacing: 
     info: dict[str, Any] = {"spacing": h}
     nb = None
     if certify:
-        nb = upper_bound(sc, bound_spacing)
+        nb = upper_bound(sc, bound_spacing, triangles=tight_bound)
         info["bound"] = nb.to_dict()
     lam = _frame_multipliers(sc, nb)
 
