@@ -602,7 +602,14 @@ def triangle_bound(sc: Scenario, lat: CellLattice, multipliers: ArrayLike, *,
     members = [[j for j in range(J) if s >> j & 1] for s in range(S)]
     tm = triangle_moves(sc.step, lat.spacing)
     r = int(np.abs(lat.moves).max())
-    fps = {key: _footprint(m, r)[None] for key, m in tm.items() if len(m)}
+    # moves allowed between every pair of triangles, and the few extra ones per pair
+    common = set.intersection(*[{tuple(v) for v in m} for m in tm.values()])
+    fp_common = _footprint(np.array(sorted(common)).reshape(-1, 2), r)[None]
+    fps = {}
+    for key, m in tm.items():
+        extra = np.array([v for v in map(tuple, m) if v not in common]).reshape(-1, 2)
+        if len(extra):
+            fps[key] = _footprint(extra, r)[None]
     b = lat.band
     band = np.zeros(lat.shape, dtype=bool)
     band[:b, :] = band[-b:, :] = band[:, :b] = band[:, -b:] = True
@@ -621,7 +628,8 @@ def triangle_bound(sc: Scenario, lat: CellLattice, multipliers: ArrayLike, *,
         V = V + keep[:, None]
         out[:] = _NEG
     for _ in range(1, n):
-        W = np.full_like(V, _NEG)
+        W = np.broadcast_to(maximum_filter(V.max(axis=0), footprint=fp_common, mode="constant", cval=_NEG),
+                            V.shape).copy()
         for (a, bb, a2, b2), fp in fps.items():
             np.maximum(W[2 * a2 + b2], maximum_filter(V[2 * a + bb], footprint=fp, mode="constant", cval=_NEG),
                        out=W[2 * a2 + b2])
