@@ -5,16 +5,19 @@ relaxation of (J-12) whose every ingredient is provably optimistic. The argument
 step by step (equation numbers (J-n) of Meng et al., IEEE TWC 2023; the model is
 described in ``docs/network.md``):
 
-1. **One frame suffices (Lemma 3's frame symmetry, used as a relaxation).** Let
+1. **Frames decouple (Lemma 3's frame symmetry, used as a relaxation).** Let
    ``(q, alpha, c, w)`` be feasible for (J-12) with average sum rate ``V``. Its
    value is the mean ``V = (1/L) sum_l V_l`` of the frames' average rates, and the
-   restriction to any frame ``l`` is feasible for the *one-frame problem* (F):
-   ``N_L`` slots, no start or end constraint, the speed limit between consecutive
-   slots, each target sensed exactly once (J-1), the QoS ``(1/N_L) sum alpha_k R_k
-   >= R_th`` of every user (J-12c). Hence ``V <= max_l V_l <= OPT(F)``. (Lemma 3
-   says more: without (J-12f) repeating the best frame, time-reversed every other
-   frame, is optimal, so ``OPT(F)`` is the value of (J-44); we only need the easy
-   direction.) The price is the start and end constraint (J-12f), dropped.
+   restriction to frame ``l`` is feasible for a *one-frame problem*: ``N_L`` slots,
+   the speed limit between consecutive slots, each target sensed exactly once
+   (J-1), the QoS ``(1/N_L) sum alpha_k R_k >= R_th`` of every user (J-12c), and
+   of (J-12f) only what concerns that frame: (F_first) starts at ``q_I``, (F_last)
+   ends at ``q_F``, (F) is free, (F_only) does both when ``L = 1``. Hence
+   ``V <= (OPT(F_first) + (L - 2) OPT(F) + OPT(F_last)) / L``. (Lemma 3 says more:
+   without (J-12f) repeating the best free frame, time-reversed every other frame,
+   is optimal, so ``OPT(F)`` is the value of (J-44) and nothing is lost on the
+   middle frames by dropping their coupling.) Three one-frame DPs with ``K``
+   multipliers each replace one ``L``-frame DP with ``L K``.
 2. **QoS into the objective (Lagrange).** For any ``lambda in R^K, lambda >= 0``
    and any frame feasible for (F),
    ``(1/N_L) sum_n R[n] <= (1/N_L) sum_n sum_k (1 + lambda_k) alpha_k[n] R_k[n]
@@ -83,10 +86,11 @@ described in ``docs/network.md``):
    ``Y`` move by at most ``sqrt(2) V_max dt`` per slot, so ``floor(X/h)`` and
    ``floor(Y/h)`` move by at most ``ceil(sqrt(2) V_max dt / h)``: a constraint the
    cell state cannot express (a cell path may go ``(2, 2)`` cells per slot at
-   ``h = V_max dt / 2``, 41% faster than the UAV along a diagonal; on triangles the
-   long-run relaxed speed is at most 12% above ``V_max`` in any direction).
+   ``h = V_max dt / 2``, 41% faster than the UAV along a diagonal; on triangles at
+   that ``h`` the long-run relaxed speed is at most 12% above ``V_max`` in any
+   direction, since ``|di|, |dj| <= 2`` and ``|di +- dj| <= 3`` per slot on average).
    Rewards stay those of the cell. :func:`triangle_bound`, ``upper_bound(...,
-   triangles=True)``; about 16 times the cost.
+   triangles=True)``; about 5 times the cost of the cell DP.
 
 What the relaxation gives away: the coupling of consecutive frames (step 1: the
 first frame may end, and the next start, anywhere); per step up to about one cell
@@ -582,7 +586,7 @@ def triangle_bound(sc: Scenario, lat: CellLattice, multipliers: ArrayLike, *,
                    rewards: CellRewards | None = None) -> float:
     """The one-frame relaxed DP on triangles (step 8): tighter than :func:`lagrangian_bound`.
 
-    Same arguments and meaning as :func:`lagrangian_bound`; about 16 times its cost.
+    Same arguments and meaning as :func:`lagrangian_bound`; about 5 times its cost.
     """
     from scipy.ndimage import maximum_filter
 
@@ -833,7 +837,7 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
         Relative stopping tolerance of the dual method.
     triangles : bool
         Evaluate the final lattice on triangles (step 8 of the module docstring):
-        tighter, about 16 times slower.
+        tighter, about 5 times slower.
 
     Returns
     -------
