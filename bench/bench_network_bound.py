@@ -15,8 +15,8 @@
     T_L in {40, 10, 5} s at T = 40 s; Fig. 9: path-loss exponent 4, Gamma = 8e-9;
     Fig. 4/6/8 at the defaults' T = 80 s: Gamma in {2e-5, 1e-4}, T_L = 10 s, T = 160 s).
 
-Timings are wall-clock on the machine at hand; on a shared machine they are
-inflated by the other load.
+Timings: wall-clock and CPU seconds of this process (on a shared machine the
+wall-clock is inflated by the other load).
 """
 
 from __future__ import annotations
@@ -54,13 +54,14 @@ def resolution(args) -> None:
     best = args.best
     print(f"dual on h = {sc.step:g} m: {t_dual:.1f} s, bound {nb.value:.6f}")
     kinds = [(p.kind, p.weight, p.multipliers) for p in nb.parts]
-    print(f"| h [m] | cells | {'triangle ' if args.triangles else ''}DP [s] | peak memory [MB] | bound | gap to best |")
+    print(f"| h [m] | cells | {'triangle ' if args.triangles else ''}DP [s] (CPU) | peak memory [MB] | bound | "
+          "gap to best |")
     print("|---|---|---|---|---|---|")
     for div in args.divisions:
         h = sc.step / div
         lat = B.cell_lattice(sc, h)
         tracemalloc.start()
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         rw = B.cell_rewards(sc, lat)
         total = 0.0
         for kind, weight, lam in kinds:
@@ -68,12 +69,12 @@ def resolution(args) -> None:
             b = sc.end_xy if kind in ("last", "only") else None
             fn = B.triangle_bound if args.triangles else B.lagrangian_bound
             total += weight * fn(sc, lat, lam, start=a, end=b, rewards=rw)
-        sec = time.perf_counter() - t
+        sec, cpu = time.perf_counter() - t, time.process_time() - c
         peak = tracemalloc.get_traced_memory()[1] / 2**20
         tracemalloc.stop()
         value = total / sc.num_frames
         gap = f"{(value - best) / best:.2%}" if best else "-"
-        print(f"| {h:.4g} | {lat.shape[0]} x {lat.shape[1]} | {sec:.1f} | {peak:.0f} | {value:.6f} | {gap} |",
+        print(f"| {h:.4g} | {lat.shape[0]} x {lat.shape[1]} | {sec:.1f} ({cpu:.1f}) | {peak:.0f} | {value:.6f} | {gap} |",
               flush=True)
 
 
@@ -82,14 +83,14 @@ def _row(label, sc, schemes):
     times = {}
     bound = None
     for name in schemes:
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         try:
             sol = solve(sc, name)
         except Exception as exc:  # noqa: BLE001 - a benchmark may be infeasible at a figure point
-            rates[name], times[name] = None, time.perf_counter() - t
+            rates[name], times[name] = None, (time.perf_counter() - t, time.process_time() - c)
             print(f"  {label}: {name} failed: {type(exc).__name__}: {exc}", file=sys.stderr)
             continue
-        times[name] = time.perf_counter() - t
+        times[name] = (time.perf_counter() - t, time.process_time() - c)
         rates[name] = sol.average_rate
         if sol.certificate:
             bound = sol.certificate["upper_bound"]
@@ -99,9 +100,9 @@ def _row(label, sc, schemes):
         if r is None:
             cells.append("infeasible / failed")
         elif bound is None:
-            cells.append(f"{r:.4f} ({times[name]:.0f} s)")
+            cells.append(f"{r:.4f} ({times[name][0]:.0f} s, CPU {times[name][1]:.0f} s)")
         else:
-            cells.append(f"{r:.4f}, {(bound - r) / r:.2%} ({times[name]:.0f} s)")
+            cells.append(f"{r:.4f}, {(bound - r) / r:.2%} ({times[name][0]:.0f} s, CPU {times[name][1]:.0f} s)")
     print(f"| {label} | {bound if bound is None else f'{bound:.4f}'} | " + " | ".join(cells) + " |", flush=True)
 
 
