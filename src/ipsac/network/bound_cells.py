@@ -1,0 +1,283 @@
+"""The relaxed lattice of the network upper bound: cells, relaxed moves, optimistic rewards.
+
+Steps 3, 4 and 6 of the argument in :mod:`ipsac.network.bound` (where it is written out
+in full, with the equation numbers (J-n) of the journal; model in ``docs/network.md``):
+the square cells of side ``h`` and the relaxed moves between them
+(:class:`CellLattice`, :func:`cell_lattice`, :func:`relaxed_moves`), the bound
+:func:`dirichlet_max` on the correlation over a cell, and the optimistic slot rewards
+of every cell and of the merged outside state (:class:`CellRewards`,
+:func:`cell_rewards`). The dynamic programme over them is in
+:mod:`ipsac.network.bound_dp`. Everything here is re-exported by
+:mod:`ipsac.network.bound`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .. import beamforming
+from ..errors import ParameterError
+from .scenario import Scenario
+
+
+_LN2 = math.log(2.0)
+_NEG = -np.inf
+
+
+# ----------------------------------------------------------------------- lattice
+@dataclass(frozen=True)
+class CellLattice:
+    """Square cells of side ``spacing`` covering a box, with the relaxed moves.
+
+    Attributes
+    ----------
+    spacing : float
+        Cell side ``h`` [m].
+    origin : tuple of float
+        Lower-left corner of the box in the lattice's frame [m]; cell ``(i, j)`` is
+        ``[x0 + i h, x0 + (i+1) h) x [y0 + j h, y0 + (j+1) h)`` there.
+    shape : tuple of int
+        ``(nx, ny)`` cells.
+    moves : ndarray, shape (P, 2), int
+        Relaxed index moves ``(di, dj)`` (step 3 of the module docstring).
+    band : int
+        Cells within this many indices of the border connect to the outside state.
+    angle : float
+        Rotation of the lattice's axes from the scene's [rad]: a scene point ``p`` has
+        lattice-frame coordinates ``R(angle)^T p``. Every step of the module
+        docstring holds in any frame (distances and speeds do not depend on it).
+    """
+
+    spacing: float
+    origin: tuple[float, float]
+    shape: tuple[int, int]
+    moves: NDArray[np.int_] = field(repr=False)
+    band: int
+    angle: float = 0.0
+
+    @property
+    def rotation(self) -> NDArray[np.float64]:
+        """``R(angle)``, shape (2, 2): scene = R @ lattice frame."""
+        c, s = math.cos(self.angle), math.sin(self.angle)
+        return np.array([[c, -s], [s, c]])
+
+    def to_frame(self, p: ArrayLike) -> NDArray[np.float64]:
+        """Scene positions (..., 2) in the lattice's frame."""
+        return np.asarray(p, dtype=float) @ self.rotation
+
+    @property
+    def frame_centers(self) -> NDArray[np.float64]:
+        """Cell centres in the lattice's frame, shape (nx, ny, 2) [m]."""
+        h = self.spacing
+        xs = self.origin[0] + h * (np.arange(self.shape[0]) + 0.5)
+        ys = self.origin[1] + h * (np.arange(self.shape[1]) + 0.5)
+        return np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1)
+
+    @property
+    def centers(self) -> NDArray[np.float64]:
+        """Cell centres in the scene, shape (nx, ny, 2) [m]."""
+        return self.frame_centers @ self.rotation.T
+
+    @property
+    def box(self) -> tuple[float, float, float, float]:
+        """``(x0, x1, y0, y1)`` [m] covered by the cells."""
+        h = self.spacing
+        return (self.origin[0], self.origin[0] + h * self.shape[0],
+                self.origin[1], self.origin[1] + h * self.shape[1])
+
+    @property
+    def footprint(self) -> NDArray[np.bool_]:
+        """Boolean footprint of the moves, shape (2R+1, 2R+1), centred."""
+        r = int(np.abs(self.moves).max())
+        fp = np.zeros((2 * r + 1, 2 * r + 1), dtype=bool)
+        fp[self.moves[:, 0] + r, self.moves[:, 1] + r] = True
+        return fp
+
+    def cell_of(self, q: ArrayLike) -> NDArray[np.int_]:
+        """Index ``floor((R^T q - origin) / h)`` of the cell holding each scene position, shape (..., 2)."""
+        return np.floor((self.to_frame(q) - np.asarray(self.origin)) / self.spacing).astype(int)
+
+
+def relaxed_moves(step: float, spacing: float) -> NDArray[np.int_]:
+    """Index moves a trajectory with steps ``<= step`` can make between cells of side ``spacing``.
+
+    Parameters
+    ----------
+    step : float
+        Largest move per slot ``V_max dt`` [m].
+    spacing : float
+        Cell side ``h`` [m].
+
+    Returns
+    -------
+    ndarray, shape (P, 2), int
+        Moves ``(di, dj)`` meeting conditions (a)-(c) of step 3 of the module
+        docstring (a superset of the moves of every true trajectory).
+    """
+    s = step / spacing
+    axis = math.ceil(s - 1e-12)
+    diag = math.ceil(math.sqrt(2.0) * s + 2.0 - 1e-12) - 1
+    r = np.arange(-axis, axis + 1)
+    di, dj = np.meshgrid(r, r, indexing="ij")
+    gap = np.hypot(np.maximum(np.abs(di) - 1, 0), np.maximum(np.abs(dj) - 1, 0))
+    ok = (gap <= s * (1 + 1e-12)) & (np.abs(di) + np.abs(dj) <= diag)
+    return np.stack([di[ok], dj[ok]], axis=-1)
+
+
+def cell_lattice(sc: Scenario, spacing: float | None = None, margin: float | None = None,
+                 angle: float = 0.0) -> CellLattice:
+    """The lattice of the bound: cells over the box of the scene plus ``margin``.
+
+    Parameters
+    ----------
+    sc : Scenario
+    spacing : float, optional
+        Cell side ``h`` [m]; default ``V_max dt / 2``.
+    margin : float, optional
+        Box = bounding box of users, targets, start and end, enlarged by this [m].
+        Default: the largest sensing radius plus two moves, so that no target can
+        be sensed from outside the box (the outside state then only serves).
+    angle : float
+        Rotation of the lattice's axes [rad] (see :class:`CellLattice`).
+    """
+    step = sc.step
+    if margin is None:
+        radius = sc.sensing_radius
+        margin = float(np.max(radius)) + 2.0 * step if np.all(np.isfinite(radius)) else 200.0
+    h = step / 2.0 if spacing is None else float(spacing)
+    if not (h > 0 and math.isfinite(h)):
+        raise ParameterError(f"spacing: must be a positive length [m], got {spacing!r}")
+    if not (margin >= 0 and math.isfinite(margin)):
+        raise ParameterError(f"margin: must be a nonnegative length [m], got {margin!r}")
+    c_, s_ = math.cos(angle), math.sin(angle)
+    pts = np.vstack([sc.user_xy, sc.target_xy, sc.start_xy[None], sc.end_xy[None]]) @ np.array([[c_, -s_], [s_, c_]])
+    lo = pts.min(axis=0) - margin
+    hi = pts.max(axis=0) + margin
+    shape = tuple(int(v) for v in np.maximum(np.ceil((hi - lo) / h), 1))
+    if shape[0] * shape[1] > 4_000_000:
+        raise ParameterError(f"spacing: {h:g} m gives {shape[0]} x {shape[1]} cells; use a coarser lattice")
+    moves = relaxed_moves(step, h)
+    band = int(np.abs(moves).max())
+    return CellLattice(spacing=h, origin=(float(lo[0]), float(lo[1])), shape=shape, moves=moves, band=band,
+                       angle=float(angle))
+
+
+# ----------------------------------------------------------------------- rewards
+def _dirichlet(t: NDArray[np.float64], m: int) -> NDArray[np.float64]:
+    return np.abs(np.sinc(0.5 * m * t) / np.sinc(0.5 * t))
+
+
+def dirichlet_max(center: ArrayLike, radius: ArrayLike, m: int) -> NDArray[np.float64]:
+    """Upper bound of ``|D_m(t)| = |sin(m pi t/2) / (m sin(pi t/2))|`` over ``[center +- radius]``.
+
+    Parameters
+    ----------
+    center, radius : array_like, broadcastable
+        The interval (``radius >= 0``).
+    m : int
+        Array size along the axis (``m = 1``: the kernel is 1).
+
+    Returns
+    -------
+    ndarray
+        ``>= max |D_m|`` over the interval, in ``[0, 1]`` (argument in step 4 of the
+        module docstring).
+    """
+    center = np.asarray(center, dtype=float)
+    radius = np.asarray(radius, dtype=float)
+    if m == 1:
+        return np.ones(np.broadcast(center, radius).shape)
+    t0 = np.abs(center - 2.0 * np.round(center / 2.0))          # distance to nearest even integer
+    tmin = np.clip(t0 - radius, 0.0, 1.0)
+    side = 1.0 / (m * math.sin(math.pi / m))                     # envelope at the first null
+    with np.errstate(divide="ignore"):
+        env = 1.0 / (m * np.sin(0.5 * math.pi * tmin))
+    bound = np.where(tmin < 2.0 / m, np.maximum(_dirichlet(tmin, m), side), env)
+    # Lipschitz bound (tight for short intervals): D_m is the modulus of
+    # (1/m) sum_i exp(j pi (i - (m-1)/2) t), whose derivative is at most
+    # (pi/m) sum_i |i - (m-1)/2|.
+    lip = math.pi / m * sum(abs(i - 0.5 * (m - 1)) for i in range(m))
+    bound = np.minimum(bound, _dirichlet(center, m) + lip * radius)
+    return np.minimum(bound, 1.0)
+
+
+@dataclass(frozen=True)
+class CellRewards:
+    """Optimistic slot rates over the cells and over the exterior of the box.
+
+    Attributes
+    ----------
+    comm : ndarray, shape (K, nx, ny)
+        Maximum of ``R^C_k`` over each cell [bit/s/Hz].
+    isac : ndarray, shape (K, J, nx, ny)
+        Upper bound of ``R^I_kj`` over each cell; ``-inf`` where no point of the cell
+        can sense ``j``.
+    comm_out : ndarray, shape (K,)
+        Supremum of ``R^C_k`` outside the box.
+    isac_out : ndarray, shape (K, J)
+        Upper bound of ``R^I_kj`` outside the box (``R^C_k`` there; ``-inf`` if no
+        exterior point can sense ``j``).
+    """
+
+    comm: NDArray[np.float64]
+    isac: NDArray[np.float64]
+    comm_out: NDArray[np.float64]
+    isac_out: NDArray[np.float64]
+
+
+def _rate(sc: Scenario, d2: NDArray[np.float64], factor: Any = 1.0) -> NDArray[np.float64]:
+    return np.log1p(sc.gamma0 * sc.antennas * sc.max_power * factor / d2) / _LN2
+
+
+def cell_rewards(sc: Scenario, lat: CellLattice) -> CellRewards:
+    """Optimistic rates of step 4 of the module docstring on every cell of ``lat``.
+
+    Parameters
+    ----------
+    sc : Scenario
+    lat : CellLattice
+
+    Returns
+    -------
+    CellRewards
+    """
+    cf = lat.frame_centers                            # (nx, ny, 2), lattice frame
+    c = lat.centers                                   # the same in the scene
+    a = 0.5 * lat.spacing
+    r = a * math.sqrt(2.0)
+    H2 = sc.altitude**2
+
+    def geometry(points: NDArray[np.float64]):
+        pf = lat.to_frame(points)[:, None, None, :]
+        near = np.clip(pf, cf - a, cf + a)                          # (P, nx, ny, 2)
+        dmin2 = H2 + np.sum((near - pf) ** 2, axis=-1)
+        diff = c[None] - points[:, None, None, :]                   # direction cosines in the scene
+        d = np.sqrt(H2 + np.sum(diff**2, axis=-1))
+        return dmin2, diff[..., 0] / d, diff[..., 1] / d
+
+    du2, phu, omu = geometry(sc.user_xy)              # (K, nx, ny)
+    dt2, pht, omt = geometry(sc.target_xy)            # (J, nx, ny)
+    comm = _rate(sc, du2)
+    rad = r * (1.0 / np.sqrt(dt2)[None] + 1.0 / np.sqrt(du2)[:, None])       # (K, J, nx, ny)
+    rho = (dirichlet_max(pht[None] - phu[:, None], rad, sc.antennas_x)
+           * dirichlet_max(omt[None] - omu[:, None], rad, sc.antennas_y))
+    umin = sc.thresholds[:, None, None] * dt2 ** (0.5 * sc.pathloss_exponent) / (sc.antennas * sc.max_power)
+    gain = beamforming.gain_factor(np.minimum(rho, 1.0), umin[None])         # NaN if infeasible
+    isac = np.where(np.isnan(gain), _NEG, _rate(sc, du2[:, None], np.nan_to_num(gain)))
+
+    x0, x1, y0, y1 = lat.box
+
+    def exterior(points: NDArray[np.float64]) -> NDArray[np.float64]:
+        points = lat.to_frame(points)
+        inside = np.minimum.reduce([points[:, 0] - x0, x1 - points[:, 0], points[:, 1] - y0, y1 - points[:, 1]])
+        return H2 + np.maximum(inside, 0.0) ** 2
+
+    comm_out = _rate(sc, exterior(sc.user_xy))
+    u_out = sc.thresholds * exterior(sc.target_xy) ** (0.5 * sc.pathloss_exponent) / (sc.antennas * sc.max_power)
+    isac_out = np.where(beamforming.sensing_feasible(u_out)[None, :], comm_out[:, None], _NEG)
+    return CellRewards(comm=comm, isac=isac, comm_out=comm_out, isac_out=isac_out)
