@@ -122,7 +122,7 @@ def test_trajectory_step_minorizes_and_ascends(small):
     qp = ps._AssociationQP(sc, sc.num_frames, "CLARABEL")
     alpha, e, _, _ = qp.solve(rc, rd, feas, np.zeros((k, n)), np.zeros((k, j, n)), 0.0, float(rc.max()))
     e = np.where(e > ps._ACTIVE, e, 0.0)   # what the step sees
-    q1, val_new, val_old, _, _ = ps._trajectory_step(sc, q0, alpha, e, sc.num_frames, True, "CLARABEL")
+    q1, val_new, val_old, _, _, _ = ps._trajectory_step(sc, q0, alpha, e, sc.num_frames, True, "CLARABEL")
     alpha_c = np.where(alpha - e.sum(axis=1) > ps._ACTIVE, alpha, e.sum(axis=1))
     # tangent exact at the current point
     assert_allclose(val_old, bound_objective(sc, q0, alpha_c, e), rtol=1e-9)

@@ -84,10 +84,22 @@ Choices the paper leaves open (defaults in :class:`PenaltySCAOptions`)
   rebuilt program holds only the active ``u_kj[n]``. The association QP (linear
   constraints only) is built once with DPP parameters and re-solved.
 - **Statuses**: ``optimal`` is accepted; ``optimal_inaccurate`` is accepted and counted
-  (``info["inaccurate_statuses"]``). An association step that is infeasible raises
-  ``InfeasibleError``, one that fails ``SolverError``. A trajectory step that fails or
-  reports infeasibility (numerically: its current point is feasible) is not taken
-  and is counted in the same number.
+  (``info["inaccurate_statuses"]``). A failed convex subproblem never aborts the
+  scheme; each one is recorded in ``info["failures"]`` (sweep, block, status, action)
+  and counted in ``info["failed_steps"]``:
+
+  * the initial LP, infeasible or failed (Lemma 2's rates are lower than the true
+    ones, so the QoS can be out of its reach where the exact scheduling meets it):
+    the start is the exact scheduling of the initial trajectory, binary;
+  * an association step, infeasible or failed: the last ``(alpha, e)`` are kept and
+    the sweep goes on with the trajectory step; a second failure in a row ends the
+    iterations (``info["stopped"] == "association_failed"``);
+  * a trajectory step that fails or reports infeasibility (numerically: its current
+    point is feasible): retried once (above), else not taken;
+  * if the final trajectory has no exact schedule (possible only after a fallback
+    start), the initial trajectory is returned (``info["fallback"]``).
+
+  Only an initial trajectory with no schedule at all raises ``InfeasibleError``.
 """
 
 from __future__ import annotations
@@ -213,6 +225,13 @@ class PenaltySCAResult:
         ``{"association": n, "trajectory": n}``.
     solver_seconds : dict
         Wall seconds in each block (build + solve).
+    failures : tuple of dict
+        Every convex subproblem that failed: ``sweep`` (0 = the initial LP), ``block``
+        (``"association"``, ``"trajectory"``), ``status`` (the solver's status or error)
+        and ``action`` (what the algorithm did instead).
+    stopped : str
+        Why the iterations ended: ``"binaries"``, ``"eta_min"``, ``"max_sweeps"`` or
+        ``"association_failed"``.
     """
 
     q: NDArray[np.float64]
@@ -227,6 +246,8 @@ class PenaltySCAResult:
     converged: bool
     solver_calls: dict[str, int] = field(default_factory=dict)
     solver_seconds: dict[str, float] = field(default_factory=dict)
+    failures: tuple[dict[str, Any], ...] = ()
+    stopped: str = ""
 
 
 # ----------------------------------------------------------------------------- rates
@@ -369,8 +390,9 @@ def _trajectory_step(sc: Scenario, q0: NDArray[np.float64], alpha, e, frames: in
                      endpoints: bool, solver: str, active: float = _ACTIVE):
     """Step c: one SCA step on q from ``q0`` with ``(alpha, e)`` fixed.
 
-    Returns ``(q (N, 2), minorant value at q, minorant value at q0, seconds, accurate)``;
-    the minorant is the (1/N) bound rate of the surrogate.
+    Returns ``(q (N, 2), minorant value at q, minorant value at q0, seconds, accurate,
+    status)``; the minorant is the (1/N) bound rate of the surrogate. A failed solve
+    returns ``q0`` with minorant ``-inf`` and the solver's status (or error) in ``status``.
     """
     import cvxpy as cp
     import scipy.sparse as sp
@@ -464,7 +486,7 @@ def _trajectory_step(sc: Scenario, q0: NDArray[np.float64], alpha, e, frames: in
         need = np.minimum(nl * sc.min_rate - value_kl0, 0.0)
         cons.append(sum(qos_rows) / nl >= need / nl)   # per-slot scale: Clarabel needs it
     if not terms:
-        return q0.copy(), 0.0, 0.0, time.perf_counter() - t0, True
+        return q0.copy(), 0.0, 0.0, time.perf_counter() - t0, True, "empty"
     prob = cp.Problem(cp.Maximize(sum(terms)), cons)
     value_old = float(value_kl0.sum()) / n
     try:
@@ -472,15 +494,18 @@ def _trajectory_step(sc: Scenario, q0: NDArray[np.float64], alpha, e, frames: in
             warnings.simplefilter("ignore", UserWarning)
             prob.solve(solver=solver)
         accurate = _check_status(prob, "trajectory")
-    except (cp.error.SolverError, InfeasibleError, SolverError):
+    except (cp.error.SolverError, InfeasibleError, SolverError) as exc:
         # The current point is feasible by construction, so a failed or "infeasible"
         # solve is numerical: the step is not taken (the caller counts it).
-        return q0.copy(), -np.inf, value_old, time.perf_counter() - t0, False
+        status = prob.status or f"{type(exc).__name__}: {exc}"
+        return q0.copy(), -np.inf, value_old, time.perf_counter() - t0, False, str(status)
+    if q.value is None or prob.value is None or not np.all(np.isfinite(q.value)):
+        return q0.copy(), -np.inf, value_old, time.perf_counter() - t0, False, f"{prob.status} (no value)"
     q_new = np.asarray(q.value) * h
     if endpoints:
         q_new[0], q_new[-1] = sc.start_xy, sc.end_xy
     value_new = (float(prob.value) + float(const.sum())) / n
-    return q_new, value_new, value_old, time.perf_counter() - t0, accurate
+    return q_new, value_new, value_old, time.perf_counter() - t0, accurate, str(prob.status)
 
 
 # ----------------------------------------------------------------------- Algorithm 1
@@ -533,10 +558,9 @@ def penalty_sca(sc: Scenario, q0: ArrayLike, *, frames: int | None = None,
     Raises
     ------
     InfeasibleError
-        If the initial trajectory admits no relaxed schedule (a target out of
-        sensing range for a whole frame, or the QoS out of reach with Lemma 2's rates).
-    SolverError
-        If cvxpy's solver fails.
+        If the initial trajectory admits no schedule at all (a target out of sensing
+        range for a whole frame, or the QoS out of reach). A convex subproblem that
+        fails never raises: it is recorded in ``failures`` (module docstring, "Statuses").
     """
     opts = options or PenaltySCAOptions()
     frames = sc.num_frames if frames is None else int(frames)
@@ -552,38 +576,61 @@ def penalty_sca(sc: Scenario, q0: ArrayLike, *, frames: int | None = None,
     rc, rd, feas = _slot_rates(sc, q)
     k, j = sc.num_users, sc.num_targets
     r_ref = max(float(rc.max()), 1e-9)
+    failures: list[dict[str, Any]] = []
     try:   # the LP relaxation of the bound scheduling on q0 (no penalty)
         alpha, e, dt, ok = qp.solve(rc, rd, feas, np.zeros((k, n)), np.zeros((k, j, n)), 0.0, r_ref)
-    except InfeasibleError as exc:
-        raise InfeasibleError("penalty-sca: the initial trajectory admits no schedule with Lemma 2's "
-                              "rates (a target out of sensing range for a whole frame, or the QoS "
-                              "out of reach); choose another init") from exc
+        secs["association"] += dt
+        inaccurate += not ok
+    except (InfeasibleError, SolverError) as exc:
+        # Lemma 2's rates are below the true ones, so the LP can be infeasible (or fail
+        # numerically) where the exact scheduling of q0 is not: start from the latter.
+        alpha, e = _exact_start(sc, q, frames, opts.endpoints)
+        failures.append({"sweep": 0, "block": "association", "status": _status_of(exc),
+                         "action": "started from the exact scheduling of the initial trajectory"})
     calls["association"] += 1
-    secs["association"] += dt
-    inaccurate += not ok
     eta = float(opts.eta0) if opts.eta0 is not None else n / r_ref
     eta_min = float(opts.eta_min) if opts.eta_min is not None else 1e-2 * n / r_ref
     eta = max(eta, eta_min)
 
     history: list[dict[str, float]] = []
     converged = False
+    stopped = "max_sweeps"
     outer, inner = 1, 0
     f_old = -np.inf
+    assoc_failed_last = False
     for sweep in range(1, opts.max_sweeps + 1):
         inv_eta = 1.0 / eta
         abar, ebar = _slack(alpha), _slack(e)                                   # step a
-        alpha, e, dt, ok = qp.solve(rc, rd, feas, abar, ebar, inv_eta, r_ref)   # step b
-        calls["association"] += 1
-        secs["association"] += dt
-        inaccurate += not ok
-        q_new, val_new, val_old, dt, ok = _trajectory_step(
+        try:                                                                    # step b
+            alpha_b, e_b, dt, ok = qp.solve(rc, rd, feas, abar, ebar, inv_eta, r_ref)
+            secs["association"] += dt
+            inaccurate += not ok
+            alpha, e = alpha_b, e_b
+            assoc_failed_last = False
+        except (InfeasibleError, SolverError) as exc:
+            # Not the end of the algorithm: (alpha, e) of the last sweep are kept (the
+            # trajectory step keeps them feasible); a second failure in a row stops it.
+            failures.append({"sweep": sweep, "block": "association", "status": _status_of(exc),
+                             "action": "stopped" if assoc_failed_last else "kept the last (alpha, e)"})
+            calls["association"] += 1
+            if assoc_failed_last:
+                stopped = "association_failed"
+                break
+            assoc_failed_last = True
+        else:
+            calls["association"] += 1
+        q_new, val_new, val_old, dt, ok, status = _trajectory_step(
             sc, q, alpha, e, frames, opts.endpoints, opts.solver)               # step c
         calls["trajectory"] += 1
         if not np.isfinite(val_new):       # failed: once more without the smallest entries
             secs["trajectory"] += dt
-            q_new, val_new, val_old, dt, ok = _trajectory_step(
+            first = status
+            q_new, val_new, val_old, dt, ok, status = _trajectory_step(
                 sc, q, alpha, e, frames, opts.endpoints, opts.solver, active=_RETRY_ACTIVE)
             calls["trajectory"] += 1
+            failures.append({"sweep": sweep, "block": "trajectory", "status": first,
+                             "action": "retried with entries below 1e-2 dropped"
+                             + ("" if np.isfinite(val_new) else f" (failed: {status}); step not taken")})
         secs["trajectory"] += dt
         inaccurate += not ok
         if val_new >= val_old - 1e-9:      # an inaccurate step that lost ground is not taken
@@ -600,8 +647,10 @@ def penalty_sca(sc: Scenario, q0: ArrayLike, *, frames: int | None = None,
         settled = abs(f_new - f_old) <= opts.eps1
         if viol <= opts.xi and (settled or inner >= opts.max_inner):
             converged = True                             # inner loop done, binaries met
+            stopped = "binaries"
             break
         if settled and eta <= eta_min:
+            stopped = "eta_min"
             break                                        # stalled at the largest penalty
         if settled or inner >= opts.max_inner:
             eta = max(eta * opts.shrink, eta_min)        # outer loop: eta <- z eta
@@ -614,8 +663,44 @@ def penalty_sca(sc: Scenario, q0: ArrayLike, *, frames: int | None = None,
     rate = float(_bound_objective(rc, rd, alpha, e).sum() / n)
     secs["inaccurate_statuses"] = float(inaccurate)
     return PenaltySCAResult(q=q, alpha=alpha, e=e, user=user, target=target, bound_rate=rate,
-                            history=tuple(history), iterations=sweep, outer_iterations=outer,
-                            converged=converged, solver_calls=calls, solver_seconds=secs)
+                            history=tuple(history), iterations=len(history), outer_iterations=outer,
+                            converged=converged, solver_calls=calls, solver_seconds=secs,
+                            failures=tuple(failures), stopped=stopped)
+
+
+def _status_of(exc: Exception) -> str:
+    """The solver status named in a step's error (its message), for ``failures``."""
+    return f"{type(exc).__name__}: {exc}"
+
+
+def _exact_start(sc: Scenario, q: NDArray[np.float64], frames: int, endpoints: bool):
+    """Binary ``(alpha, e)`` of the exact scheduling of ``q`` (the fallback start).
+
+    Raises
+    ------
+    InfeasibleError
+        If ``q`` admits no schedule at all: there is no feasible start.
+    """
+    from ..schedule import schedule
+
+    k, j, n = sc.num_users, sc.num_targets, q.shape[0]
+    sub = sc if frames == sc.num_frames and endpoints else sc.replace(
+        duration=frames * sc.frame_length, start=tuple(q[0]), end=tuple(q[-1]))
+    try:
+        sched = schedule(sub, q)
+    except InfeasibleError as exc:
+        raise InfeasibleError(f"penalty-sca: the initial trajectory admits no schedule ({exc}); "
+                              "choose another init") from exc
+    user = np.asarray(sched.user, dtype=int)
+    target = np.asarray(sched.target, dtype=int)
+    user = np.where((user < 0) & (target >= 0), 0, user)     # a sensing slot needs a user (J-24)
+    alpha = np.zeros((k, n))
+    cols = np.flatnonzero(user >= 0)
+    alpha[user[cols], cols] = 1.0
+    e = np.zeros((k, j, n))
+    cols = np.flatnonzero(target >= 0)
+    e[user[cols], target[cols], cols] = 1.0
+    return alpha, e
 
 
 # ------------------------------------------------------------------------ the scheme
@@ -673,12 +758,15 @@ def solve_penalty_sca(sc: Scenario, *, init: Any = "fly-hover-fly", eta0: float 
         ``iterations`` (block-ascent sweeps), ``outer_iterations``, ``converged``,
         ``solver_calls``, ``solver_seconds``, ``seconds_per_call``, ``history``.
 
+        ``failures`` (every failed convex subproblem: sweep, block, status, action),
+        ``failed_steps`` (their count per block), ``stopped`` (why the iterations
+        ended), ``fallback`` (None, or why the initial trajectory is returned).
+
     Raises
     ------
     InfeasibleError
-        If the initial trajectory admits no schedule.
-    SolverError
-        If a cone program fails.
+        If the initial trajectory admits no schedule. A failed convex subproblem does
+        not raise (module docstring, "Statuses").
     """
     from ..schedule import evaluate_schedule
     from ..solution import NetworkSolution
@@ -708,13 +796,23 @@ def solve_penalty_sca(sc: Scenario, *, init: Any = "fly-hover-fly", eta0: float 
         "options": {"eta0": eta0, "shrink": shrink, "eta_min": eta_min, "xi": xi, "eps1": eps1,
                     "max_inner": max_inner, "max_sweeps": max_sweeps, "solver": solver},
         "history": [dict(h) for h in res.history],
+        "failures": [dict(f) for f in res.failures],
+        "failed_steps": {b: sum(f["block"] == b for f in res.failures) for b in ("association", "trajectory")},
+        "stopped": res.stopped,
+        "fallback": None,
     }
     try:
         info["initial_rate"] = NetworkSolution.from_trajectory(sc, "init", q0).average_rate
     except InfeasibleError:
         info["initial_rate"] = None
-    sol = NetworkSolution.from_trajectory(sc, "penalty-sca", res.q, info,
-                                          own_schedule=(res.user, res.target))
+    try:
+        sol = NetworkSolution.from_trajectory(sc, "penalty-sca", res.q, info,
+                                              own_schedule=(res.user, res.target))
+    except InfeasibleError as exc:
+        if info["initial_rate"] is None:
+            raise
+        info["fallback"] = f"the final trajectory has no schedule ({exc}); the initial one is returned"
+        sol = NetworkSolution.from_trajectory(sc, "penalty-sca", q0, info)
     sol.info["seconds"] = time.perf_counter() - start
     return sol
 
