@@ -8,7 +8,11 @@
   point, stays below it at the new one (recomputed from the model), ascends, and
   keeps the speed and endpoint constraints;
 - the scheme: validated solutions, at least as good as both benchmarks (small
-  scenario; defaults and random scenarios in the slow tests), consistent diagnostics.
+  scenario; defaults and random scenarios in the slow tests), consistent diagnostics;
+- robustness: at T = T_L = 40 s (a reduced scenario) convex subproblems made to fail
+  (Clarabel's SolverError, an infeasible status) never abort the scheme, which
+  returns a validated solution at least as good as its start and records every
+  failure; the journal's figure points (1 s slots) all solve (slow).
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from ipsac import InfeasibleError, ParameterError
+from ipsac import InfeasibleError, ParameterError, SolverError
 from ipsac.network import Scenario
 from ipsac.network import model as nm
 from ipsac.network.dispatch import solve
@@ -181,7 +185,155 @@ def test_infeasible_initial_trajectory_is_reported(small):
         solve(sc, "penalty-sca", init="straight-flight")
 
 
+# ------------------------------------------------------------------- robustness
+@pytest.fixture(scope="module")
+def tl40() -> Scenario:
+    """T = T_L = 40 s (the journal's Figs. 5 and 7), 1 s slots, K = J = 2: one frame of 40 slots."""
+    base = Scenario()
+    return base.replace(users=base.users[:2], targets=base.targets[:2], duration=40.0,
+                        frame_length=40.0, slot=1.0)
+
+
+class Faults:
+    """Make chosen calls of the association and trajectory blocks fail, as Clarabel can."""
+
+    def __init__(self, monkeypatch, association=(), trajectory=(), error=SolverError):
+        self.calls = {"association": 0, "trajectory": 0}
+        self.injected = {"association": 0, "trajectory": 0}
+        solve_qp, step = ps._AssociationQP.solve, ps._trajectory_step
+
+        def qp(obj, *args, **kw):
+            self.calls["association"] += 1
+            if self.calls["association"] in association:
+                self.injected["association"] += 1
+                raise error("penalty-sca: the association step ended with status 'solver_error' (injected)")
+            return solve_qp(obj, *args, **kw)
+
+        def traj(sc, q0, *args, **kw):
+            self.calls["trajectory"] += 1
+            if self.calls["trajectory"] in trajectory:
+                self.injected["trajectory"] += 1
+                return q0.copy(), -np.inf, 0.0, 0.0, False, "solver_error (injected)"
+            return step(sc, q0, *args, **kw)
+
+        monkeypatch.setattr(ps._AssociationQP, "solve", qp)
+        monkeypatch.setattr(ps, "_trajectory_step", traj)
+
+
+def check_robust(sc, sol, faults, fhf_rate):
+    report = validate_network(sol)
+    assert report.ok, str(report)
+    info = sol.info
+    assert sum(f["block"] == "association" for f in info["failures"]) == faults.injected["association"]
+    if faults.injected["trajectory"]:   # a failed step and its retry make one record
+        assert info["failed_steps"]["trajectory"] >= 1
+    assert sum(info["failed_steps"].values()) == len(info["failures"])
+    assert all(set(f) == {"sweep", "block", "status", "action"} for f in info["failures"])
+    assert sol.average_rate >= fhf_rate - 1e-9       # never below the start (FHF)
+
+
+def test_tl40_unperturbed(tl40):
+    """The reduced T_L = 40 s point solves, validated, above FHF, with no failure."""
+    sol = solve(tl40, "penalty-sca")
+    assert validate_network(sol).ok
+    assert sol.average_rate >= solve(tl40, "fly-hover-fly").average_rate - 1e-9
+    assert sol.info["stopped"] in ("binaries", "eta_min", "max_sweeps")
+    assert sum(sol.info["failed_steps"].values()) == len(sol.info["failures"])
+
+
+@pytest.mark.parametrize("error", [SolverError, InfeasibleError])
+def test_tl40_failed_association_step_is_passed_over(tl40, monkeypatch, error):
+    """Sweep 2's association fails: (alpha, e) of sweep 1 are kept and the sweeps go on."""
+    fhf = solve(tl40, "fly-hover-fly").average_rate
+    faults = Faults(monkeypatch, association={3}, error=error)   # call 1 is the initial LP
+    sol = solve(tl40, "penalty-sca")
+    check_robust(tl40, sol, faults, fhf)
+    info = sol.info
+    assert [(f["sweep"], f["action"]) for f in info["failures"]] == [(2, "kept the last (alpha, e)")]
+    assert info["stopped"] != "association_failed"
+    assert error.__name__ in info["failures"][0]["status"]
+    assert sol.average_rate > fhf + 1e-3
+
+
+@pytest.mark.parametrize("error", [SolverError, InfeasibleError])
+def test_tl40_two_failed_association_steps_stop_cleanly(tl40, monkeypatch, error):
+    """Sweeps 1 and 2 fail in a row: the iterations stop with sweep 1's trajectory."""
+    fhf = solve(tl40, "fly-hover-fly").average_rate
+    faults = Faults(monkeypatch, association={2, 3}, error=error)
+    sol = solve(tl40, "penalty-sca")
+    check_robust(tl40, sol, faults, fhf)
+    info = sol.info
+    assert info["stopped"] == "association_failed"
+    assert [(f["sweep"], f["action"]) for f in info["failures"]] == [(1, "kept the last (alpha, e)"),
+                                                                     (2, "stopped")]
+    assert info["iterations"] == len(info["history"]) == 1
+    assert info["converged"] is False
+    assert sol.average_rate > fhf + 1e-3              # sweep 1's trajectory step was kept
+
+
+def test_tl40_failed_initial_lp_starts_from_exact_scheduling(tl40, monkeypatch):
+    fhf = solve(tl40, "fly-hover-fly").average_rate
+    faults = Faults(monkeypatch, association={1})
+    sol = solve(tl40, "penalty-sca")
+    check_robust(tl40, sol, faults, fhf)
+    assert sol.info["failures"][0]["sweep"] == 0
+    assert "exact scheduling" in sol.info["failures"][0]["action"]
+    assert sol.average_rate > fhf + 1e-3
+
+
+def test_tl40_failed_trajectory_steps_are_not_taken(tl40, monkeypatch):
+    """Every trajectory solve fails: the trajectory stays FHF's, and nothing raises."""
+    fhf = solve(tl40, "fly-hover-fly")
+    faults = Faults(monkeypatch, trajectory=set(range(1, 10_000)))
+    sol = solve(tl40, "penalty-sca")
+    check_robust(tl40, sol, faults, fhf.average_rate)
+    assert_allclose(sol.q, fhf.q, atol=1e-9)
+    assert sol.info["failed_steps"]["trajectory"] == sol.info["iterations"]
+    assert all("step not taken" in f["action"] for f in sol.info["failures"])
+    assert sol.info["solver_calls"]["trajectory"] == 2 * sol.info["iterations"]
+
+
+def test_exact_start_is_the_exact_schedule(small):
+    """The fallback start is binary, feasible for the relaxed polytope, and the exact schedule."""
+    q = ps.initial_trajectory(small, "fly-hover-fly")
+    alpha, e = ps._exact_start(small, q, small.num_frames, True)
+    from ipsac.network.schedule import schedule
+
+    sched = schedule(small, q)
+    assert set(np.unique(alpha)) <= {0.0, 1.0} and set(np.unique(e)) <= {0.0, 1.0}
+    assert np.all(alpha.sum(axis=0) <= 1)                                  # (J-7)
+    assert np.all(alpha >= e.sum(axis=1))                                  # (J-24)
+    sensed = e.sum(axis=0).reshape(small.num_targets, small.num_frames, -1).sum(axis=2)
+    assert np.all(sensed == 1)                                             # (J-25)
+    assert_allclose(np.where(alpha.max(axis=0) > 0, alpha.argmax(axis=0), -1)[sched.user >= 0],
+                    sched.user[sched.user >= 0])
+
+
 # -------------------------------------------------------------------- slow checks
+FIGURE_POINTS = {   # the journal's figure scenarios, 1 s slots (2 s at T = 320 s)
+    "fig5/7 T_L=40": dict(duration=40.0, frame_length=40.0),
+    "fig7 Gamma=1e-4": dict(duration=40.0, frame_length=40.0, gain_threshold=1e-4),
+    "fig5 T_L=10": dict(duration=40.0, frame_length=10.0),
+    "fig5 T_L=5": dict(duration=40.0, frame_length=5.0),
+    "fig3 Gamma=0": dict(duration=40.0, frame_length=20.0, gain_threshold=0.0),
+    "fig3 Gamma=12e-5": dict(duration=40.0, frame_length=20.0, gain_threshold=12e-5),
+    "fig4 Gamma=1.2e-4 T_L=5": dict(duration=40.0, frame_length=5.0, gain_threshold=1.2e-4),
+    "fig8b T=320": dict(duration=320.0, slot=2.0),
+    "fig9 a=4": dict(duration=40.0, frame_length=20.0, pathloss_exponent=4.0, gain_threshold=8e-9),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("point", list(FIGURE_POINTS))
+@pytest.mark.parametrize("scheme", ["penalty-sca", "low-complexity"])
+def test_figure_points_solve(point, scheme):
+    sc = Scenario(**{"slot": 1.0, **FIGURE_POINTS[point]})
+    sol = solve(sc, scheme)
+    report = validate_network(sol)
+    assert report.ok, str(report)
+    assert sol.average_rate >= solve(sc, "straight-flight").average_rate - 1e-9
+
+
 @pytest.mark.slow
 def test_defaults_beat_benchmarks():
     sc = Scenario()

@@ -218,7 +218,10 @@ def solve_low_complexity(sc: Scenario, *, alignment: str = "frames", eta0: float
         (J-44) it reaches), ``frame_bound_rate`` (Algorithm 1's Lemma 2 objective),
         ``phase``, ``join``, ``leave`` (0-based slots), ``transit_slots``,
         ``candidates`` (every phase tried), Algorithm 1's ``iterations``,
-        ``solver_calls``, ``solver_seconds``, ``seconds_per_call``.
+        ``converged``, ``stopped``, ``failures``, ``failed_steps`` (a failed convex
+        subproblem of the one-frame problem never aborts the design: see
+        :mod:`~ipsac.network.schemes.penalty_sca`, "Statuses"), ``solver_calls``,
+        ``solver_seconds``, ``seconds_per_call``.
 
     Raises
     ------
@@ -294,6 +297,9 @@ def solve_low_complexity(sc: Scenario, *, alignment: str = "frames", eta0: float
         "candidates": tried,
         "iterations": res.iterations,
         "converged": res.converged,
+        "stopped": res.stopped,
+        "failures": [dict(f) for f in res.failures],
+        "failed_steps": {b: sum(f["block"] == b for f in res.failures) for b in ("association", "trajectory")},
         "solver_calls": dict(calls),
         "solver_seconds": secs,
         "seconds_per_call": {k: secs[k] / max(calls[k], 1) for k in calls},
