@@ -1,6 +1,6 @@
 """Benchmark penalty-sca (Algorithm 1) and the low-complexity design of the network model.
 
-Run:  python bench/bench_network_sca.py [--quick] [--json]
+Run:  python bench/bench_network_sca.py [--quick] [--json] [--points]
 
 Prints, on the journal's defaults (K = J = 4, T = 80 s, dt = 0.25 s, N = 320):
 
@@ -8,7 +8,10 @@ Prints, on the journal's defaults (K = J = 4, T = 80 s, dt = 0.25 s, N = 320):
    block-ascent sweeps, solver calls and seconds per call of each block;
 2. growth with N (T = 40 ... 320 s, dt = 0.25 s) and with K = J (1 ... 4, the default
    positions' first ones), with the rate of every scheme (the journal's Fig. 8(b));
-3. sensitivity of penalty-sca to eta0, z, the sweeps per eta and the initial trajectory.
+3. sensitivity of penalty-sca to eta0, z, the sweeps per eta and the initial trajectory;
+4. the journal's figure points at T = 40 s (T_L = 40 s of Figs. 5 and 7 first) for
+   penalty-sca and low-complexity: rate, seconds, failed convex subproblems (which never
+   abort the scheme) and why Algorithm 1 stopped.
 
 Timings are wall-clock seconds (and, for the defaults and the sensitivity, CPU
 seconds of this process, which the machine's other load inflates less); one run each.
@@ -38,7 +41,7 @@ def _run(sc: Scenario, scheme: str, **options) -> dict:
     row = {"scheme": scheme, "rate": sol.average_rate, "seconds": time.perf_counter() - t0,
            "cpu": time.process_time() - c0}
     info = sol.info
-    for key in ("iterations", "converged", "solver_calls", "seconds_per_call", "own_schedule_rate",
+    for key in ("iterations", "converged", "stopped", "failed_steps", "solver_calls", "seconds_per_call", "own_schedule_rate",
                 "own_schedule_feasible", "bound_rate", "initial_rate", "frame_rate", "phase",
                 "transit_slots"):
         if key in info:
@@ -61,24 +64,63 @@ def _calls(row) -> str:
     return ", ".join(f"{k} {calls[k]} x {per[k] * 1e3:.0f} ms" for k in calls)
 
 
+def _failed(row) -> str:
+    f = row.get("failed_steps")
+    return "" if f is None else ", ".join(f"{k} {v}" for k, v in f.items())
+
+
+FIGURE_POINTS = {   # T = 40 s, dt = 0.25 s (N = 160)
+    "fig5/7 T_L=40": dict(duration=40.0, frame_length=40.0),
+    "fig7 T_L=40 Gamma=1e-4": dict(duration=40.0, frame_length=40.0, gain_threshold=1e-4),
+    "fig5 T_L=20": dict(duration=40.0, frame_length=20.0),
+    "fig5 T_L=10": dict(duration=40.0, frame_length=10.0),
+    "fig5 T_L=5": dict(duration=40.0, frame_length=5.0),
+    "fig3 Gamma=0": dict(duration=40.0, frame_length=20.0, gain_threshold=0.0),
+    "fig3 Gamma=12e-5": dict(duration=40.0, frame_length=20.0, gain_threshold=12e-5),
+    "fig9 a=4 Gamma=8e-9": dict(duration=40.0, frame_length=20.0, pathloss_exponent=4.0, gain_threshold=8e-9),
+}
+
+
+def figure_points(out: dict, quick: bool) -> None:
+    print("\n## The journal's figure points (T = 40 s, dt = 0.25 s, N = 160)\n")
+    print("| point | scheme | rate | seconds (CPU) | sweeps | stopped | failed steps |")
+    print("|---|---|---|---|---|---|---|")
+    out["figure_points"] = []
+    points = list(FIGURE_POINTS.items())[:2] if quick else FIGURE_POINTS.items()
+    for label, changes in points:
+        sc = Scenario().replace(**changes)
+        for scheme in ("penalty-sca", "low-complexity"):
+            row = _run(sc, scheme)
+            row["point"] = label
+            out["figure_points"].append(row)
+            print(f"| {label} | {scheme} | {_fmt(row['rate'])} | {row['seconds']:.1f} ({row['cpu']:.1f}) "
+                  f"| {_fmt(row.get('iterations'))} | {row.get('stopped', '-')} | {_failed(row)} |", flush=True)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--points", action="store_true", help="only the figure points (section 4)")
     args = ap.parse_args(argv)
     base = Scenario()
     out: dict = {}
+    if args.points:
+        figure_points(out, args.quick)
+        if args.json:
+            print(json.dumps(out, indent=1, default=str))
+        return
 
     print("## Defaults (K = J = 4, T = 80 s, dt = 0.25 s, N = 320)\n")
-    print("| scheme | rate [bit/s/Hz] | seconds (CPU) | sweeps | solver calls x time per call |")
-    print("|---|---|---|---|---|")
+    print("| scheme | rate [bit/s/Hz] | seconds (CPU) | sweeps | solver calls x time per call | failed steps |")
+    print("|---|---|---|---|---|---|")
     out["defaults"] = []
     for scheme in SCHEMES:
         row = _run(base, scheme)
         out["defaults"].append(row)
         sweeps = row.get('iterations') if scheme in ('penalty-sca', 'low-complexity') else None
         print(f"| {scheme} | {_fmt(row['rate'])} | {row['seconds']:.1f} ({row['cpu']:.1f}) | {_fmt(sweeps)} "
-              f"| {_calls(row)} |", flush=True)
+              f"| {_calls(row)} | {_failed(row)} |", flush=True)
     psca = out["defaults"][-1]
     print(f"\npenalty-sca: own rounded schedule {_fmt(psca.get('own_schedule_rate'))} "
           f"(feasible: {psca.get('own_schedule_feasible')}), exact scheduling {_fmt(psca['rate'])}, "
@@ -137,6 +179,7 @@ def main(argv=None):
         label = ", ".join(f"{k}={v}" for k, v in s.items())
         print(f"| {label} | {_fmt(row['rate'])} | {_fmt(row.get('own_schedule_rate'))} "
               f"| {_fmt(row.get('iterations'))} | {row['seconds']:.1f} ({row['cpu']:.1f}) |", flush=True)
+    figure_points(out, args.quick)
     if args.json:
         print(json.dumps(out, indent=1, default=str))
 

@@ -5,7 +5,10 @@
   shuttle equal to the one-frame path or its reversal (frame-aligned phases);
 - Lemma 3's time reversal: the path repeated and reversed frame after frame (no
   transit) schedules to exactly the one-frame rate (the exact scheduler run on both);
-- the scheme returns validated solutions whose diagnostics match the trajectory.
+- the scheme returns validated solutions whose diagnostics match the trajectory;
+- at T = T_L = 40 s (reduced), failed convex subproblems of the one-frame problem
+  (injected) do not abort the design and are recorded (the figure points, slow, are
+  in ``test_penalty_sca.py``).
 """
 
 from __future__ import annotations
@@ -14,11 +17,12 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from ipsac import InfeasibleError, ParameterError
+from ipsac import InfeasibleError, ParameterError, SolverError
 from ipsac.network import Scenario
 from ipsac.network.dispatch import solve
 from ipsac.network.schedule import schedule
 from ipsac.network.schemes import low_complexity as lc
+from ipsac.network.schemes import penalty_sca as ps
 from ipsac.network.validate import validate_network
 
 
@@ -129,6 +133,39 @@ def test_no_common_sensing_position(small):
     sc = small.replace(targets=((0.0, 0.0), (900.0, 0.0)), start=(10.0, 0.0), end=(20.0, 0.0))
     with pytest.raises(InfeasibleError, match="sensing"):
         lc.hover_start(sc)
+
+
+def test_tl40_failed_subproblems_do_not_abort(monkeypatch):
+    """T = T_L = 40 s, 1 s slots, K = J = 2: association call 3 and trajectory call 2 fail."""
+    base = Scenario()
+    sc = base.replace(users=base.users[:2], targets=base.targets[:2], duration=40.0,
+                      frame_length=40.0, slot=1.0)
+    clean = solve(sc, "low-complexity")
+    solve_qp, step = ps._AssociationQP.solve, ps._trajectory_step
+    calls = {"a": 0, "t": 0}
+
+    def qp(obj, *args, **kw):
+        calls["a"] += 1
+        if calls["a"] == 3:
+            raise SolverError("penalty-sca: the association step ended with status 'solver_error' (injected)")
+        return solve_qp(obj, *args, **kw)
+
+    def traj(sc_, q0, *args, **kw):
+        calls["t"] += 1
+        if calls["t"] == 2:
+            return q0.copy(), -np.inf, 0.0, 0.0, False, "solver_error (injected)"
+        return step(sc_, q0, *args, **kw)
+
+    monkeypatch.setattr(ps._AssociationQP, "solve", qp)
+    monkeypatch.setattr(ps, "_trajectory_step", traj)
+    sol = solve(sc, "low-complexity")
+    report = validate_network(sol)
+    assert report.ok, str(report)
+    blocks = [f["block"] for f in sol.info["failures"]]
+    assert blocks.count("association") == 1 and blocks.count("trajectory") == 1
+    assert sol.info["failed_steps"] == {"association": 1, "trajectory": 1}
+    assert clean.info["failed_steps"] == {"association": 0, "trajectory": 0}
+    assert sol.average_rate >= solve(sc, "straight-flight").average_rate - 1e-9
 
 
 @pytest.mark.slow
