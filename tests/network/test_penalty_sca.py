@@ -293,6 +293,24 @@ def test_tl40_failed_trajectory_steps_are_not_taken(tl40, monkeypatch):
     assert sol.info["solver_calls"]["trajectory"] == 2 * sol.info["iterations"]
 
 
+def test_tour_start_where_fly_hover_fly_is_infeasible(tl40):
+    """Gamma = 8e-4 (sensing radius 20 m): no position senses both targets, so FHF is
+    infeasible, but one 40 s frame can visit both; both schemes solve it."""
+    sc = tl40.replace(gain_threshold=8e-4)
+    with pytest.raises(InfeasibleError):
+        solve(sc, "fly-hover-fly")
+    q = ps.tour_trajectory(sc)
+    assert np.linalg.norm(np.diff(q, axis=0), axis=1).max() <= sc.step
+    assert_allclose(q[[0, -1]], [sc.start_xy, sc.end_xy], atol=1e-12)
+    near = np.linalg.norm(q[:, None] - sc.target_xy[None], axis=-1).min(axis=0)
+    assert np.all(near <= sc.sensing_radius)                 # passes within range of each target
+    for scheme in ("penalty-sca", "low-complexity"):
+        sol = solve(sc, scheme)
+        report = validate_network(sol)
+        assert report.ok, str(report)
+    assert sol.info["start"] == "tour"
+
+
 def test_exact_start_is_the_exact_schedule(small):
     """The fallback start is binary, feasible for the relaxed polytope, and the exact schedule."""
     q = ps.initial_trajectory(small, "fly-hover-fly")

@@ -10,6 +10,9 @@ needs optimizing. The design:
    ``endpoints=False``), started from hovering at the best static position of the
    fly-hover-fly benchmark's criterion (J-48) (:func:`~ipsac.network.schemes.benchmarks.hover_frame_value`
    on a grid over the positions that can sense every target). Its path is ``P[0..N_L-1]``.
+   Where no position senses every target (a large ``Gamma``), the start is instead a
+   tour over the targets within the frame (:func:`tour_frame`), if its exact
+   scheduling is feasible.
 2. **The shuttle**: the ``2 N_L``-periodic sequence ``P, reversed P, P, ...``
    (consecutive positions never move more than ``V_max dt``; at each turn the UAV
    stays put for one slot).
@@ -54,7 +57,7 @@ from numpy.typing import ArrayLike, NDArray
 from ...errors import InfeasibleError, ParameterError
 from ..scenario import Scenario
 
-__all__ = ["Shuttle", "hover_start", "shuttle_trajectory", "solve_low_complexity"]
+__all__ = ["Shuttle", "hover_start", "shuttle_trajectory", "solve_low_complexity", "tour_frame"]
 
 _ALIGNMENTS = ("frames", "immediate")
 _FALLBACK_PHASES = 4   # exact schedules tried when the chosen phases are infeasible
@@ -90,6 +93,31 @@ def hover_start(sc: Scenario, grid: int = 61) -> NDArray[np.float64]:
         raise InfeasibleError("low-complexity: no position can sense every target and meet the QoS "
                               "while hovering, so no hovering frame starts the one-frame design")
     return cand[int(np.nanargmax(np.where(np.isfinite(vals), vals, -np.inf)))]
+
+
+def tour_frame(sc: Scenario) -> NDArray[np.float64]:
+    """One frame that tours the targets, shape (N_L, 2) [m]: the fallback start.
+
+    :func:`~ipsac.network.schemes.penalty_sca.tour_trajectory` of a one-frame scenario
+    that starts and ends over the westmost target.
+
+    Raises
+    ------
+    InfeasibleError
+        If that frame has no exact schedule (some target missed, or the QoS out of reach).
+    """
+    from ..schedule import schedule
+    from .penalty_sca import tour_trajectory
+
+    west = tuple(sc.target_xy[int(np.argmin(sc.target_xy[:, 0]))])
+    one = sc.replace(duration=sc.frame_length, start=west, end=west)
+    path = tour_trajectory(one)
+    try:
+        schedule(one, path)
+    except InfeasibleError as exc:
+        raise InfeasibleError("low-complexity: no position can sense every target, and a frame "
+                              f"touring the targets has no schedule ({exc})") from exc
+    return path
 
 
 def _moves(dist: float, step: float) -> int:
@@ -226,8 +254,9 @@ def solve_low_complexity(sc: Scenario, *, alignment: str = "frames", eta0: float
     Raises
     ------
     InfeasibleError
-        If no position can sense every target, the path cannot be reached and left
-        in time, or no phase gives a feasible schedule.
+        If no position can sense every target and a frame touring them has no
+        schedule, the path cannot be reached and left in time, or no phase gives a
+        feasible schedule.
     """
     from ..solution import NetworkSolution
     from ..schedule import schedule
@@ -241,8 +270,12 @@ def solve_low_complexity(sc: Scenario, *, alignment: str = "frames", eta0: float
     nl = sc.slots_per_frame
     opts = PenaltySCAOptions(init="straight-flight", eta0=eta0, shrink=shrink, xi=xi, eps1=eps1,
                              max_inner=max_inner, max_sweeps=max_sweeps, solver=solver, endpoints=False)
-    p0 = hover_start(sc, grid)
-    res = penalty_sca(sc, np.repeat(p0[None], nl, axis=0), frames=1, options=opts)
+    try:
+        p0 = hover_start(sc, grid)
+        q0, start_kind = np.repeat(p0[None], nl, axis=0), "hover"
+    except InfeasibleError:
+        p0, q0, start_kind = None, tour_frame(sc), "tour"
+    res = penalty_sca(sc, q0, frames=1, options=opts)
     path = res.q
     # The one-frame value of (J-44): the path scheduled exactly as a frame of its own.
     one = sc.replace(duration=sc.frame_length, start=tuple(path[0]), end=tuple(path[-1]))
@@ -287,7 +320,8 @@ def solve_low_complexity(sc: Scenario, *, alignment: str = "frames", eta0: float
     secs = {k: v for k, v in res.solver_seconds.items() if k in calls}
     sol.info.update({
         "alignment": alignment,
-        "hover_start": p0.tolist(),
+        "start": start_kind,
+        "hover_start": None if p0 is None else p0.tolist(),
         "frame_rate": frame_rate,
         "frame_bound_rate": res.bound_rate,
         "phase": phase,

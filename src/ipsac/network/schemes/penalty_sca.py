@@ -36,7 +36,10 @@ Choices the paper leaves open (defaults in :class:`PenaltySCAOptions`)
 -----------------------------------------------------------------------
 - **Initial trajectory**: the fly-hover-fly benchmark's (``init``; also
   ``"straight-flight"``, ``"low-complexity"`` or an array). FHF's is feasible whenever
-  FHF is, which SF's often is not. The first ``(alpha, e)`` is the LP relaxation of the
+  FHF is, which SF's often is not. Where FHF is infeasible (no position senses every
+  target: a large ``Gamma``, which a long frame can still meet by flying between the
+  targets) the start is :func:`tour_trajectory` (over the targets in turn), else SF's,
+  whichever has an exact schedule. The first ``(alpha, e)`` is the LP relaxation of the
   bound scheduling on it (``1/eta = 0``).
 - **eta0, z, eta_min**: ``eta0 = N / R_ref`` with ``R_ref`` the largest communication
   rate on the initial trajectory, so that the first penalty weight ``1/(2 eta0)`` is
@@ -117,7 +120,8 @@ from ...errors import InfeasibleError, ParameterError, SolverError
 from .. import model
 from ..scenario import Scenario
 
-__all__ = ["PenaltySCAOptions", "PenaltySCAResult", "penalty_sca", "solve_penalty_sca"]
+__all__ = ["PenaltySCAOptions", "PenaltySCAResult", "initial_trajectory", "penalty_sca", "solve_penalty_sca",
+           "tour_trajectory"]
 
 _LN2 = math.log(2.0)
 _ACTIVE = 1e-4        # relaxed e (and alpha - sum e) below this carry no term in the SCA step
@@ -704,10 +708,51 @@ def _exact_start(sc: Scenario, q: NDArray[np.float64], frames: int, endpoints: b
 
 
 # ------------------------------------------------------------------------ the scheme
+def tour_trajectory(sc: Scenario) -> NDArray[np.float64]:
+    """A start that passes over every target in turn, shape (N, 2) [m].
+
+    The fallback of the default start where fly-hover-fly is infeasible (no position
+    senses every target, e.g. a large ``Gamma`` at ``T_L = T``): from ``q_I`` at
+    ``V_max`` to the targets sorted by x, back and forth over them
+    (``v_1 ... v_J ... v_1 ...``), leaving at the last slot from which ``q_F`` is still
+    reachable by slot N, straight to ``q_F`` at ``V_max``. Directly above a target it is
+    sensible whenever any position is (``Gamma_j <= M P_max / H^a``); whether every
+    frame passes over every target is left to the exact scheduling.
+    """
+    n, step = sc.num_slots, sc.step
+    order = np.argsort(sc.target_xy[:, 0], kind="stable")
+    v = sc.target_xy[order]
+    back = v[::-1][1:-1] if len(v) > 2 else np.zeros((0, 2))
+    cycle = np.vstack([v, back]) if len(v) > 1 else v
+    d_cycle = float(np.sum(np.linalg.norm(np.diff(np.vstack([cycle, cycle[:1]]), axis=0), axis=1)))
+    laps = 1 if d_cycle == 0 else int(math.ceil(n * step / d_cycle)) + 1
+    way = np.vstack([sc.start_xy[None], np.tile(cycle, (laps, 1))])
+    seg = np.linalg.norm(np.diff(way, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    s = np.minimum(step * np.arange(n) * (1.0 - 1e-9), arc[-1])
+    x = np.interp(s, arc, way[:, 0])
+    y = np.interp(s, arc, way[:, 1])
+    g = np.stack([x, y], axis=1)
+    left = n - 1 - np.arange(n)
+    reach = np.linalg.norm(g - sc.end_xy, axis=1) <= step * left * (1.0 - 1e-9)
+    leave = int(n - 1 - np.argmax(reach[::-1]))            # slot 0 always reaches (the scenario is valid)
+    q = g.copy()
+    rest = n - 1 - leave
+    if rest > 0:
+        a, b = g[leave], sc.end_xy
+        d = float(np.hypot(*(b - a)))
+        t = np.minimum(step * np.arange(1, rest + 1) * (1.0 - 1e-9), d)
+        q[leave + 1:] = a + (b - a) * (t / d)[:, None] if d > 0 else a
+    q[0], q[-1] = sc.start_xy, sc.end_xy
+    return q
+
+
 def initial_trajectory(sc: Scenario, init: Any) -> NDArray[np.float64]:
     """The initial trajectory of :func:`solve_penalty_sca`, shape (N, 2) [m].
 
-    ``"fly-hover-fly"`` and ``"straight-flight"``: the benchmarks' trajectories;
+    ``"fly-hover-fly"`` and ``"straight-flight"``: the benchmarks' trajectories
+    (where fly-hover-fly is infeasible: :func:`tour_trajectory` if its exact
+    scheduling is feasible, else straight flight's if that is, else the error);
     ``"low-complexity"``: the low-complexity design's; an array is checked against
     (J-12e) and (J-12f).
     """
@@ -717,7 +762,19 @@ def initial_trajectory(sc: Scenario, init: Any) -> NDArray[np.float64]:
         if init == "straight-flight":
             return benchmarks.straight_flight_trajectory(sc)
         if init == "fly-hover-fly":
-            return np.asarray(benchmarks.solve_fly_hover_fly(sc).q, dtype=float)
+            try:
+                return np.asarray(benchmarks.solve_fly_hover_fly(sc).q, dtype=float)
+            except InfeasibleError as exc:
+                from ..schedule import schedule
+
+                for q in (tour_trajectory(sc), benchmarks.straight_flight_trajectory(sc)):
+                    try:
+                        schedule(sc, q)
+                    except InfeasibleError:
+                        continue
+                    return q
+                raise InfeasibleError(f"{exc}; nor does a tour over the targets or the straight "
+                                      "flight give a feasible start") from exc
         if init == "low-complexity":
             from .low_complexity import solve_low_complexity
 
