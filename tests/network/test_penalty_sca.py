@@ -328,14 +328,15 @@ def test_exact_start_is_the_exact_schedule(small):
 
 
 # -------------------------------------------------------------------- slow checks
-FIGURE_POINTS = {   # the journal's figure scenarios, 1 s slots (2 s at T = 320 s)
+FIGURE_POINTS = {   # the journal's figure scenarios, 1 s slots unless stated
     "fig5/7 T_L=40": dict(duration=40.0, frame_length=40.0),
     "fig7 Gamma=1e-4": dict(duration=40.0, frame_length=40.0, gain_threshold=1e-4),
     "fig5 T_L=10": dict(duration=40.0, frame_length=10.0),
     "fig5 T_L=5": dict(duration=40.0, frame_length=5.0),
     "fig3 Gamma=0": dict(duration=40.0, frame_length=20.0, gain_threshold=0.0),
     "fig3 Gamma=12e-5": dict(duration=40.0, frame_length=20.0, gain_threshold=12e-5),
-    "fig4 Gamma=1.2e-4 T_L=5": dict(duration=40.0, frame_length=5.0, gain_threshold=1.2e-4),
+    # at 1 s slots the first 5 s frame cannot reach four targets (every scheme is infeasible)
+    "fig4 Gamma=1.2e-4 T_L=5": dict(duration=40.0, frame_length=5.0, gain_threshold=1.2e-4, slot=0.5),
     "fig8b T=320": dict(duration=320.0, slot=2.0),
     "fig9 a=4": dict(duration=40.0, frame_length=20.0, pathloss_exponent=4.0, gain_threshold=8e-9),
 }
@@ -349,7 +350,13 @@ def test_figure_points_solve(point, scheme):
     sol = solve(sc, scheme)
     report = validate_network(sol)
     assert report.ok, str(report)
-    assert sol.average_rate >= solve(sc, "straight-flight").average_rate - 1e-9
+    for benchmark in ("straight-flight", "fly-hover-fly"):   # SF is infeasible at T_L = 5 s
+        try:
+            rate = solve(sc, benchmark).average_rate
+        except InfeasibleError:
+            continue
+        if scheme == "penalty-sca" or benchmark == "straight-flight":   # penalty-sca starts at FHF
+            assert sol.average_rate >= rate - 1e-9, benchmark
 
 
 @pytest.mark.slow
