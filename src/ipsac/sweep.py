@@ -26,8 +26,10 @@ import multiprocessing
 import os
 import secrets
 import signal
+import threading
 import time
 import typing
+import warnings
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -45,13 +47,13 @@ from .progress import progress_bar
 from .schemes import SCHEMES, solve
 from .validate import validate
 
-__all__ = ["RESULT_COLUMNS", "SweepResult", "sweep", "worker_pool"]
+__all__ = ["RESULT_COLUMNS", "SweepResult", "sweep", "worker_pool", "max_workers", "check_dask_address"]
 
 #: Columns that follow the :class:`~ipsac.SystemParams` fields in every row.
 RESULT_COLUMNS = ("scheme", "average_rate", "valid", "seconds", "status")
 
 # Bump when the cached record or its key changes meaning.
-_CACHE_FORMAT = 1
+_CACHE_FORMAT = 2
 _CSV_FORMAT = "ipsac-sweep/1"
 # Header keys of a sweep CSV, in the order they are written.
 _INPUT_KEYS = ("params", "vary", "schemes", "options")
@@ -130,11 +132,16 @@ class SweepResult:
         ``ipsac.__version__`` of the code that computed the rows.
     created : str
         When the sweep finished (ISO 8601, UTC).
+    tasks : int
+        Distinct solves behind the rows (identical (point, scheme) rows share one);
+        0 for a table read from CSV.
+    cached : int
+        How many of those were read from the cache rather than computed.
 
     Notes
     -----
     Two results are equal if their columns, rows (NaN equal to NaN), inputs and
-    version are; ``created`` is not compared.
+    version are; ``created``, ``tasks`` and ``cached`` are not compared.
     """
 
     rows: tuple[dict[str, Any], ...]
@@ -142,6 +149,8 @@ class SweepResult:
     inputs: dict[str, Any]
     version: str
     created: str = ""
+    tasks: int = 0
+    cached: int = 0
 
     def __len__(self) -> int:
         return len(self.rows)
@@ -213,7 +222,7 @@ class SweepResult:
         rows = tuple(row for row in self.rows
                      if all(_same(row[k], v) for k, v in equal.items()))
         return SweepResult(rows=rows, columns=self.columns, inputs=self.inputs,
-                           version=self.version, created=self.created)
+                           version=self.version, created=self.created)  # counts: of the whole sweep only
 
     def _check_columns(self, names: Iterable[str]) -> None:
         missing = [n for n in names if n not in self.columns]
@@ -254,6 +263,9 @@ class SweepResult:
             text = Path(path).read_text(encoding="utf-8")
         except OSError as exc:
             raise ParameterError(f"sweep CSV: cannot read {str(path)!r}: {exc.strerror or exc}") from exc
+        except UnicodeDecodeError as exc:
+            raise ParameterError(f"sweep CSV: {str(path)!r} is not UTF-8 text (binary or UTF-16?): "
+                                 f"{exc.reason} at byte {exc.start}") from exc
         lines = text.splitlines(keepends=True)
         meta: dict[str, Any] = {}
         n = 0
@@ -354,9 +366,24 @@ def _cacheable(record: Mapping[str, Any]) -> bool:
     return not record["status"].startswith("failed")
 
 
-def _ignore_sigint() -> None:
-    """Worker initializer: Ctrl-C is handled by the parent, which cancels the pool."""
+def _worker_init(parent: int, interval: float = 0.25) -> None:
+    """Worker initializer: leave Ctrl-C to the parent (which cancels the pool), and
+    exit as soon as the parent is gone.
+
+    A parent killed with SIGKILL cannot stop its workers; without this they would
+    finish their queue (minutes of an ``optimal`` sweep) holding memory and the
+    caller's pipes. A daemon thread polls the parent's pid (portable: no prctl) and
+    ends the process; the resource tracker exits once its last client has.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def watch() -> None:
+        while True:
+            time.sleep(interval)
+            if os.getppid() != parent:
+                os._exit(3)
+
+    threading.Thread(target=watch, name="ipsac-parent-watchdog", daemon=True).start()
 
 
 # ------------------------------------------------------------------- execution
@@ -371,7 +398,8 @@ def _run_serial(pending: Pending) -> Iterator[tuple[str, dict[str, Any]]]:
 def _new_pool(workers: int) -> ProcessPoolExecutor:
     # "spawn": fresh interpreters, safe whatever threads the parent runs (the progress
     # bar's refresh thread, a Dask client, BLAS pools) and the same on every OS.
-    return ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint,
+    return ProcessPoolExecutor(max_workers=workers, initializer=_worker_init,
+                               initargs=(os.getpid(),),
                                mp_context=multiprocessing.get_context("spawn"))
 
 
@@ -431,18 +459,61 @@ def _terminate(executor: ProcessPoolExecutor) -> None:
         process.terminate()
 
 
-def _run_dask(pending: Pending, dask: Any) -> Iterator[tuple[str, dict[str, Any]]]:
+def _import_distributed() -> Any:
     try:
-        from distributed import Client, as_completed as dask_completed
-    except ImportError as exc:  # pragma: no cover - distributed is a dependency
-        raise ParameterError("dask: the 'distributed' package is required "
-                             "(pip install 'dask[distributed]')") from exc
+        import distributed
+    except ImportError as exc:
+        raise ParameterError("dask: the 'distributed' package is not installed; install the "
+                             "extra with pip install 'ipsac[dask]' (or pip install "
+                             "'dask[distributed]')") from exc
+    return distributed
+
+
+def check_dask_address(address: str) -> str:
+    """Check a scheduler address such as ``tcp://127.0.0.1:8786`` before connecting.
+
+    Raises
+    ------
+    ParameterError
+        If the address has no protocol or host, or no port for a network protocol
+        (``tcp``, ``tls``, ``ws``, ``wss``, ``ucx``), which distributed would otherwise
+        try to reach for a minute before failing.
+    """
+    from urllib.parse import urlsplit
+
+    proto, sep, rest = address.partition("://")
+    if not sep:
+        proto, rest = "tcp", address
+    if proto not in ("tcp", "tls", "ws", "wss", "ucx", "inproc"):
+        raise ParameterError(f"dask: unknown protocol {proto!r} in {address!r}; expected e.g. "
+                             "tcp://host:8786")
+    if proto == "inproc":
+        return address
+    try:
+        parts = urlsplit(f"{proto}://{rest}")
+        port = parts.port
+    except ValueError as exc:
+        raise ParameterError(f"dask: bad scheduler address {address!r}: {exc}") from exc
+    if not parts.hostname or port is None or parts.path not in ("", "/"):
+        raise ParameterError(f"dask: scheduler address {address!r} needs a host and a port, "
+                             "e.g. tcp://127.0.0.1:8786")
+    return address
+
+
+#: Seconds to wait for a Dask scheduler to answer before giving up.
+DASK_CONNECT_TIMEOUT = 10.0
+
+
+def _run_dask(pending: Pending, dask: Any) -> Iterator[tuple[str, dict[str, Any]]]:
+    distributed = _import_distributed()
     own = isinstance(dask, str)
     if own:
+        check_dask_address(dask)
         try:
-            client = Client(dask, set_as_default=False)
-        except (OSError, TimeoutError) as exc:
-            raise IpsacError(f"dask: cannot connect to the scheduler at {dask!r}: {exc}") from exc
+            client = distributed.Client(dask, set_as_default=False, timeout=DASK_CONNECT_TIMEOUT)
+        except Exception as exc:  # noqa: BLE001 - OSError, TimeoutError, CommClosedError, ...
+            raise IpsacError(f"dask: cannot connect to the scheduler at {dask!r}: "
+                             f"{type(exc).__name__}: {_one_line(exc) if str(exc) else 'no answer'}") from exc
     else:
         client = dask
     try:
@@ -450,8 +521,18 @@ def _run_dask(pending: Pending, dask: Any) -> Iterator[tuple[str, dict[str, Any]
                              key=[f"ipsac-sweep-{key}" for key, _ in pending])
         keys = {future.key: key for future, (key, _) in zip(futures, pending)}
         try:
-            for future in dask_completed(futures):
-                yield keys[future.key], future.result()
+            # The client's own loop: as_completed would otherwise look for a default
+            # client, and there is none when this sweep opened its own.
+            for future in distributed.as_completed(futures, loop=client.loop):
+                try:
+                    result = future.result()
+                except RuntimeError as exc:
+                    if "deserializ" not in str(exc):
+                        raise
+                    raise IpsacError("dask: the scheduler could not load the tasks; ipsac must be "
+                                     "importable where the scheduler and the workers run (the same "
+                                     "environment as this client)") from exc
+                yield keys[future.key], result
         except BaseException:
             client.cancel(futures)
             raise
@@ -561,28 +642,49 @@ def _check_workers(workers: int | None, dask: Any) -> int:
         if not (isinstance(dask, str) or (hasattr(dask, "map") and hasattr(dask, "cancel"))):
             raise ParameterError(f"dask: expected a scheduler address such as 'tcp://host:8786' or "
                                  f"a distributed.Client, got {type(dask).__name__}")
+        if isinstance(dask, str):
+            check_dask_address(dask)
+            _import_distributed()
         return 0
     if workers is None:
-        if hasattr(os, "process_cpu_count"):  # Python >= 3.13
-            return os.process_cpu_count() or 1
-        if hasattr(os, "sched_getaffinity"):
-            return len(os.sched_getaffinity(0)) or 1
-        return os.cpu_count() or 1
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ParameterError(f"workers: got {workers!r}; must be an integer >= 1 or None (all CPUs)")
+        return _cpus()
+    limit = max_workers()
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= limit:
+        raise ParameterError(f"workers: got {workers!r}; must be an integer in [1, {limit}] "
+                             "(4 x the CPUs, at least 32) or None (all CPUs)")
     return workers
 
 
+def _cpus() -> int:
+    if hasattr(os, "process_cpu_count"):  # Python >= 3.13
+        return os.process_cpu_count() or 1
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0)) or 1
+    return os.cpu_count() or 1
+
+
+def max_workers() -> int:
+    """Most local worker processes a sweep accepts: 4 x the CPUs, at least 32 (more only
+    cost memory and start-up time; a process per task of a large grid is a mistake)."""
+    return max(32, 4 * _cpus())
+
+
 def _points(base: SystemParams, axes: list[tuple[tuple[str, ...], list[tuple[Any, ...]]]]) -> list[SystemParams]:
-    points = []
-    for i, combo in enumerate(itertools.product(*(items for _, items in axes))):
+    """Every grid point, validated before any work; all invalid points in one error
+    (numbered from 1, like the rows of the result)."""
+    points, bad = [], []
+    for i, combo in enumerate(itertools.product(*(items for _, items in axes)), start=1):
         changes = {name: value for (names, _), values in zip(axes, combo)
                    for name, value in zip(names, values)}
         try:
             points.append(base.replace(**changes))
         except ParameterError as exc:
             where = ", ".join(f"{k}={v!r}" for k, v in changes.items())
-            raise ParameterError(f"vary: point {i} ({where}): {exc}") from exc
+            bad.append(f"point {i} ({where}): {exc}")
+    if bad:
+        shown = bad if len(bad) <= 5 else bad[:5] + [f"... and {len(bad) - 5} more"]
+        raise ParameterError(f"vary: {len(bad)} of {len(bad) + len(points)} point(s) are invalid: "
+                             + "; ".join(shown))
     return points
 
 
@@ -628,7 +730,8 @@ def sweep(params: SystemParams | Mapping[str, Any] | None = None,
     dask : str or distributed.Client, optional
         Run on a Dask cluster: a scheduler address (``"tcp://host:8786"``; the
         client is opened and closed here) or a connected ``distributed.Client``
-        (left open). The workers need ipsac installed.
+        (left open). The scheduler and the workers need ipsac installed (they
+        unpickle the tasks). Needs the ``dask`` extra (``pip install "ipsac[dask]"``).
     cache_dir : str or path-like, optional
         Directory keeping one JSON file per finished task, named by the SHA-256 of
         the point's parameters, the scheme, its options and the ipsac version. A
@@ -710,7 +813,7 @@ def sweep(params: SystemParams | Mapping[str, Any] | None = None,
     records: dict[str, dict[str, Any]] = {}
     cache = None if cache_dir is None else Path(cache_dir)
     if cache is not None:
-        cache.mkdir(parents=True, exist_ok=True)
+        _check_cache_dir(cache)
         for key, (_, canonical) in tasks.items():
             record = _read_cache(cache / f"{key}.json", canonical)
             if record is not None:
@@ -726,14 +829,20 @@ def sweep(params: SystemParams | Mapping[str, Any] | None = None,
     else:
         results = _run_processes(pending, min(workers, len(pending)))
 
+    from_cache = len(records)
+    unwritten = 0
     description = f"sweep: {len(points)} point(s) x {len(names)} scheme(s)"
     with progress_bar(len(tasks), description, progress, completed=len(records)) as bar, \
             contextlib.closing(results):
         for key, record in results:
             records[key] = record
             if cache is not None and _cacheable(record):
-                _write_cache(cache / f"{key}.json", tasks[key][1], record)
+                if not _write_cache(cache / f"{key}.json", tasks[key][1], record):
+                    unwritten += 1
             bar.advance()
+    if unwritten:
+        warnings.warn(f"sweep: {unwritten} finished task(s) could not be written to the cache "
+                      f"{str(cache)!r}; a rerun computes them again", RuntimeWarning, stacklevel=2)
 
     rows = []
     for i, key in enumerate(row_keys):
@@ -748,7 +857,8 @@ def sweep(params: SystemParams | Mapping[str, Any] | None = None,
               "schemes": list(names), "options": opts}
     return SweepResult(rows=tuple(rows), columns=SystemParams.field_names() + RESULT_COLUMNS,
                        inputs=inputs, version=version,
-                       created=datetime.now(timezone.utc).isoformat(timespec="seconds"))
+                       created=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                       tasks=len(tasks), cached=from_cache)
 
 
 # ------------------------------------------------------------------------ files
@@ -765,17 +875,62 @@ def _atomic_write_text(path: Path, text: str) -> None:
         raise
 
 
+def _record_checksum(task: Any, result: Any) -> str:
+    """sha256 of a cache record's task and result, as canonical JSON."""
+    text = json.dumps({"task": task, "result": result}, sort_keys=True, allow_nan=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
 def _read_cache(path: Path, canonical: str) -> dict[str, Any] | None:
-    """The cached record of a task, or None if absent, unreadable or not this task's."""
+    """The cached record of a task, or None if absent, unreadable, not this task's or
+    not verified by its checksum (an edited or truncated record is recomputed)."""
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-        if json.dumps(data["task"], sort_keys=True) != canonical:
+        if not path.is_file():
             return None
-        record = data["result"]
-        return {c: record[c] for c in RESULT_COLUMNS[1:]}
+        data = json.loads(path.read_text(encoding="utf-8"))
+        task, result = data["task"], data["result"]
+        if json.dumps(task, sort_keys=True) != canonical:
+            return None
+        if data["sha256"] != _record_checksum(task, result):
+            return None
+        record = {c: result[c] for c in RESULT_COLUMNS[1:]}
+        kinds = {"average_rate": float, "valid": bool, "seconds": float, "status": str}
+        if not all(type(record[c]) is k or (k is float and type(record[c]) is int)
+                   for c, k in kinds.items()):
+            return None
+        return record
     except (OSError, ValueError, KeyError, TypeError):
         return None
 
 
-def _write_cache(path: Path, canonical: str, record: Mapping[str, Any]) -> None:
-    _atomic_write_text(path, json.dumps({"task": json.loads(canonical), "result": dict(record)}))
+def _write_cache(path: Path, canonical: str, record: Mapping[str, Any]) -> bool:
+    """Keep a record; False (nothing kept) if the file cannot be written, e.g. because a
+    directory sits where the record belongs. The cache only saves time."""
+    task, result = json.loads(canonical), dict(record)
+    data = {"task": task, "result": result, "sha256": _record_checksum(task, result)}
+    try:
+        if path.is_dir():
+            with contextlib.suppress(OSError):
+                path.rmdir()  # an empty directory in the way; anything else is left alone
+        _atomic_write_text(path, json.dumps(data))
+    except OSError:
+        return False
+    return True
+
+
+def _check_cache_dir(cache: Path) -> None:
+    """Create the cache directory and prove it writable, before any work."""
+    try:
+        cache.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise ParameterError(f"cache_dir: {str(cache)!r} exists and is not a directory") from None
+    except OSError as exc:
+        raise ParameterError(f"cache_dir: cannot create {str(cache)!r}: {exc.strerror or exc}") from exc
+    if not cache.is_dir():
+        raise ParameterError(f"cache_dir: {str(cache)!r} is not a directory")
+    probe = cache / f".probe.{os.getpid()}.{secrets.token_hex(4)}"
+    try:
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise ParameterError(f"cache_dir: {str(cache)!r} is not writable: {exc.strerror or exc}") from exc
