@@ -61,7 +61,17 @@ SCHEME_STYLES: dict[str, dict[str, Any]] = {
     "time-division": {"label": "Time division", "color": "#9467bd", "marker": "^",
                       "linewidth": 1.1, "zorder": 2.2},
 }
-_PLOT_ORDER = ("upper-bound", "optimal", "proposed", "precoder-only", "time-division")
+# The network model's schemes (ipsac.network.SCHEMES).
+SCHEME_STYLES.update({
+    "penalty-sca": {"label": "Algorithm 1 (penalty SCA)", "color": "#d62728", "marker": "o",
+                    "linewidth": 1.8, "zorder": 2.4},
+    "low-complexity": {"label": "Low-complexity", "color": "#ff7f0e", "marker": "D", "linewidth": 1.1,
+                       "zorder": 2.35},
+    "fly-hover-fly": {"label": "FHF", "color": "#1f77b4", "marker": "s", "linewidth": 1.1, "zorder": 2.3},
+    "straight-flight": {"label": "SF", "color": "#9467bd", "marker": "^", "linewidth": 1.1, "zorder": 2.2},
+})
+_PLOT_ORDER = ("upper-bound", "optimal", "proposed", "precoder-only", "time-division",
+               "penalty-sca", "low-complexity", "fly-hover-fly", "straight-flight")
 
 #: Axis labels (with units) of the SystemParams fields, for sweeps.
 FIELD_LABELS: dict[str, str] = {

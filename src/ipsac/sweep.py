@@ -1,13 +1,20 @@
 """Parameter sweeps: solve a grid of scenarios with several schemes, tidily.
 
-:func:`sweep` varies :class:`~ipsac.SystemParams` fields over a Cartesian grid
-(optionally with fields zipped together), solves every point with every requested
-scheme (:func:`ipsac.schemes.solve`), checks each solution
-(:func:`ipsac.validate`) and returns a :class:`SweepResult`: a tidy table with one
-row per (point, scheme). It runs serially, on local processes or on a Dask
-cluster, with the same results whichever runs it, and it can resume: with a
+One engine for both models. :func:`sweep` varies the fields of a frozen scenario,
+:class:`~ipsac.SystemParams` (the letter) or :class:`ipsac.network.Scenario` (the
+journal's network model), over a Cartesian grid (optionally with fields zipped
+together), solves every point with every requested scheme (:func:`ipsac.solve` or
+:func:`ipsac.network.solve`), checks each solution (:func:`ipsac.validate` or
+:func:`ipsac.network.validate_network`) and returns a :class:`SweepResult`: a tidy
+table with one row per (point, scheme). It runs serially, on local processes or on
+a Dask cluster, with the same results whichever runs it, and it can resume: with a
 ``cache_dir`` every finished task is kept on disk and a rerun computes only what
 is missing.
+
+The network model has one more axis, ``seed``: each seed draws random user and
+target placements in an area (:func:`ipsac.network.sweep.random_placement`), for
+Monte Carlo curves; :func:`seed_summary` reduces them to a mean and a 95%
+confidence interval per point.
 
 The sweep computes; plotting its result is the business of the figure code.
 """
@@ -47,16 +54,22 @@ from .progress import progress_bar
 from .schemes import SCHEMES, solve
 from .validate import validate
 
-__all__ = ["RESULT_COLUMNS", "SweepResult", "sweep", "worker_pool", "max_workers", "check_dask_address"]
+__all__ = ["RESULT_COLUMNS", "NETWORK_RESULT_COLUMNS", "SweepResult", "sweep", "worker_pool",
+           "max_workers", "check_dask_address", "ConfidenceInterval", "confidence_interval",
+           "seed_summary"]
 
 #: Columns that follow the :class:`~ipsac.SystemParams` fields in every row.
 RESULT_COLUMNS = ("scheme", "average_rate", "valid", "seconds", "status")
+#: Columns that follow the :class:`ipsac.network.Scenario` fields (and ``seed``, when
+#: swept) in every row of a network sweep; ``upper_bound`` is the certificate's bound
+#: [bit/s/Hz] when the scheme gives one (``optimal``), NaN otherwise.
+NETWORK_RESULT_COLUMNS = ("scheme", "average_rate", "upper_bound", "valid", "seconds", "status")
 
 # Bump when the cached record or its key changes meaning.
 _CACHE_FORMAT = 2
 _CSV_FORMAT = "ipsac-sweep/1"
 # Header keys of a sweep CSV, in the order they are written.
-_INPUT_KEYS = ("params", "vary", "schemes", "options")
+_INPUT_KEYS = ("model", "params", "vary", "schemes", "options", "placement")
 
 VaryKey = Union[str, tuple[str, ...]]
 
@@ -79,7 +92,26 @@ _COLUMN_TYPES: dict[str, type] = {**_field_types(), "scheme": str, "average_rate
                                   "valid": bool, "seconds": float, "status": str}
 
 
+#: Kind of a column whose cells are JSON (the network model's points and lists).
+_JSON = "json"
+
+
+def _network_types() -> dict[str, Any]:
+    """Column types of a network sweep: every scenario field as JSON (points, lists)."""
+    from .network.scenario import Scenario
+
+    return {**{name: _JSON for name in Scenario.field_names()}, "seed": int, "scheme": str,
+            "average_rate": float, "upper_bound": float, "valid": bool, "seconds": float,
+            "status": str}
+
+
+def _types(inputs: Mapping[str, Any]) -> dict[str, Any]:
+    return _network_types() if inputs.get("model") == "network" else _COLUMN_TYPES
+
+
 def _format_cell(value: Any) -> str:
+    if isinstance(value, (list, tuple, dict)):
+        return json.dumps(_plain(value))
     if isinstance(value, bool):
         return "True" if value else "False"
     if isinstance(value, float):
@@ -87,7 +119,9 @@ def _format_cell(value: Any) -> str:
     return str(value)
 
 
-def _parse_cell(kind: type, text: str) -> Any:
+def _parse_cell(kind: Any, text: str) -> Any:
+    if kind == _JSON:
+        return json.loads(text)
     if kind is bool:
         if text not in ("True", "False"):
             raise ValueError(f"expected True or False, got {text!r}")
@@ -197,7 +231,9 @@ class SweepResult:
             If there is no column ``name``.
         """
         self._check_columns([name])
-        return np.array([row[name] for row in self.rows], dtype=_COLUMN_TYPES.get(name, object))
+        kind = _types(self.inputs).get(name, object)
+        return np.array([row[name] for row in self.rows],
+                        dtype=object if kind == _JSON else kind)
 
     def filter(self, **equal: Any) -> "SweepResult":
         """The rows whose columns equal the given values, e.g. ``filter(scheme="proposed")``.
@@ -285,7 +321,7 @@ class SweepResult:
             columns = tuple(next(reader))
         except StopIteration:
             raise ParameterError(f"sweep CSV {str(path)!r}: no header row") from None
-        kinds = [_COLUMN_TYPES.get(c, str) for c in columns]
+        kinds = [_types(meta).get(c, str) for c in columns]
         rows = []
         for lineno, cells in enumerate(reader, start=n + 2):
             if len(cells) != len(columns):
@@ -305,31 +341,44 @@ class SweepResult:
 class _Task:
     """One solve: a point's parameters and a scheme (picklable, module-level)."""
 
-    params: SystemParams
+    params: Any  # SystemParams, or ipsac.network.Scenario when model == "network"
     scheme: str
     options: dict[str, Any]
+    model: str = "letter"
 
     def canonical(self, version: str) -> str:
         """Sorted JSON of everything that determines the result; hashed for the cache."""
-        return json.dumps({"format": _CACHE_FORMAT, "version": version, "code": _code_fingerprint(),
-                           "params": self.params.to_dict(), "scheme": self.scheme,
-                           "options": self.options}, sort_keys=True)
+        spec = {"format": _CACHE_FORMAT, "version": version, "code": _code_fingerprint(),
+                "params": self.params.to_dict(), "scheme": self.scheme, "options": self.options}
+        if self.model != "letter":
+            spec["model"] = self.model
+        return json.dumps(spec, sort_keys=True)
 
 
 @functools.lru_cache(maxsize=1)
 def _code_fingerprint() -> str:
-    """sha256 of the package's source files: a cache entry is reused only by the very
-    code that computed it, even between releases (a development checkout)."""
+    """sha256 of the package's source files (subpackages included): a cache entry is
+    reused only by the very code that computed it, even between releases (a
+    development checkout)."""
     digest = hashlib.sha256()
-    for path in sorted(Path(__file__).parent.glob("*.py")):
-        digest.update(path.name.encode())
+    root = Path(__file__).parent
+    for path in sorted(root.rglob("*.py")):
+        digest.update(path.relative_to(root).as_posix().encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
 
 
+# Rough relative cost per slot of the network schemes (measured on the defaults).
+_NETWORK_COST = {"straight-flight": 1.0, "fly-hover-fly": 3.0, "low-complexity": 10.0,
+                 "penalty-sca": 30.0, "optimal": 100.0}
+
+
 def _cost(task: _Task) -> float:
     """Rough relative cost of a task: the optimal scheme's DP and refinement grow with
-    the number of frames; every other scheme is nearly free."""
+    the number of frames; every other scheme is nearly free. Network tasks grow with
+    the number of slots."""
+    if task.model == "network":
+        return float(task.params.num_slots) * _NETWORK_COST.get(task.scheme, 30.0)
     return float(task.params.frames) * (100.0 if task.scheme == "optimal" else 1.0)
 
 
@@ -344,6 +393,10 @@ def _run_task(task: _Task) -> dict[str, Any]:
     Infeasibility and solver failures are recorded in ``status``; a bad option is an
     error of the sweep's specification and raises :class:`ParameterError`.
     """
+    if task.model == "network":
+        from .network.sweep import run_network_task
+
+        return run_network_task(task.params, task.scheme, task.options)
     t0 = time.perf_counter()
     try:
         sol = solve(task.params, task.scheme, **task.options)
@@ -559,13 +612,15 @@ def _is_sequence(value: Any) -> bool:
     return isinstance(value, Iterable) and not isinstance(value, (str, bytes, Mapping))
 
 
-def _check_vary(vary: Mapping[VaryKey, Any] | None) -> list[tuple[tuple[str, ...], list[tuple[Any, ...]]]]:
-    """``vary`` as a list of axes ``(fields, [value tuple, ...])``."""
+def _check_vary(vary: Mapping[VaryKey, Any] | None,
+                known: Sequence[str] | None = None) -> list[tuple[tuple[str, ...], list[tuple[Any, ...]]]]:
+    """``vary`` as a list of axes ``(fields, [value tuple, ...])``; ``known``: the names
+    accepted (default: the letter's fields)."""
     if vary is None:
         return []
     if not isinstance(vary, Mapping):
         raise ParameterError(f"vary: expected a mapping FIELD -> values, got {type(vary).__name__}")
-    known = SystemParams.field_names()
+    known = SystemParams.field_names() if known is None else tuple(known)
     seen: set[str] = set()
     axes = []
     for key, values in vary.items():
@@ -585,6 +640,10 @@ def _check_vary(vary: Mapping[VaryKey, Any] | None) -> list[tuple[tuple[str, ...
         values = list(values)
         if not values:
             raise ParameterError(f"vary[{label}]: empty list of values")
+        if "seed" in names and (len(names) > 1 or not all(
+                isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 0 for v in values)):
+            raise ParameterError(f"vary[{label}]: seed is an axis of its own with integer values "
+                                 f">= 0, got {values!r}")
         if len(names) == 1:
             items = [(_plain(v),) for v in values]
         else:
@@ -598,7 +657,8 @@ def _check_vary(vary: Mapping[VaryKey, Any] | None) -> list[tuple[tuple[str, ...
     return axes
 
 
-def _check_schemes(schemes: str | Sequence[str]) -> tuple[str, ...]:
+def _check_schemes(schemes: str | Sequence[str], registry: Mapping[str, Any] = SCHEMES) -> tuple[str, ...]:
+    SCHEMES = registry  # noqa: N806 - the registry of the model swept
     names = (schemes,) if isinstance(schemes, str) else tuple(schemes)
     if not names:
         raise ParameterError("schemes: empty; give one or more of " + ", ".join(SCHEMES))
@@ -669,13 +729,17 @@ def max_workers() -> int:
     return max(32, 4 * _cpus())
 
 
-def _points(base: SystemParams, axes: list[tuple[tuple[str, ...], list[tuple[Any, ...]]]]) -> list[SystemParams]:
+def _points(base: Any, axes: list[tuple[tuple[str, ...], list[tuple[Any, ...]]]],
+            seeds: list[int | None] | None = None) -> list[Any]:
     """Every grid point, validated before any work; all invalid points in one error
-    (numbered from 1, like the rows of the result)."""
+    (numbered from 1, like the rows of the result). A ``seed`` axis is not a field:
+    its value goes to ``seeds`` (one per point) and is left out of the changes."""
     points, bad = [], []
     for i, combo in enumerate(itertools.product(*(items for _, items in axes)), start=1):
         changes = {name: value for (names, _), values in zip(axes, combo)
                    for name, value in zip(names, values)}
+        if seeds is not None:
+            seeds.append(changes.pop("seed", None))
         try:
             points.append(base.replace(**changes))
         except ParameterError as exc:
@@ -695,21 +759,44 @@ def _ipsac_version() -> str:
 
 
 # ------------------------------------------------------------------------ sweep
-def sweep(params: SystemParams | Mapping[str, Any] | None = None,
+def _check_model(params: Any, model: str | None) -> str:
+    """Which model a sweep runs: ``model`` if given, else the type of ``params``."""
+    if model is not None:
+        if model not in ("letter", "network"):
+            raise ParameterError(f"model: got {model!r}; must be 'letter' or 'network'")
+        if model == "letter" and not (params is None or isinstance(params, (SystemParams, Mapping))):
+            raise ParameterError(f"params: expected SystemParams for the letter's model, got "
+                                 f"{type(params).__name__}")
+        return model
+    if params is None or isinstance(params, (SystemParams, Mapping)):
+        return "letter"
+    from .network.scenario import Scenario
+
+    if isinstance(params, Scenario):
+        return "network"
+    raise ParameterError(f"params: expected SystemParams, ipsac.network.Scenario or a mapping, "
+                         f"got {type(params).__name__}")
+
+
+def sweep(params: Any = None,
           vary: Mapping[VaryKey, Any] | None = None,
-          schemes: str | Sequence[str] = ("proposed",), *,
+          schemes: str | Sequence[str] | None = None, *,
           options: Mapping[str, Mapping[str, Any]] | None = None,
           workers: int | None = None,
           dask: Any = None,
           cache_dir: str | PathLike[str] | None = None,
-          progress: bool | None = None) -> SweepResult:
+          progress: bool | None = None,
+          model: str | None = None,
+          placement: Mapping[str, Any] | None = None) -> SweepResult:
     """Solve every point of a parameter grid with every scheme.
 
     Parameters
     ----------
-    params : SystemParams or mapping or None, optional
-        Base scenario; a mapping goes through :meth:`SystemParams.from_dict`;
-        ``None`` is the paper's defaults.
+    params : SystemParams, ipsac.network.Scenario, mapping or None, optional
+        Base scenario. Its type chooses the model: a
+        :class:`~ipsac.network.Scenario` sweeps the network model with
+        :func:`ipsac.network.solve`. A mapping goes through ``from_dict`` of the
+        model's class; ``None`` is the paper's defaults (of ``model``).
     vary : mapping, optional
         ``FIELD -> sequence of values``; the grid is the Cartesian product over the
         keys (the first key varies slowest). A tuple key zips fields together:
@@ -718,8 +805,16 @@ def sweep(params: SystemParams | Mapping[str, Any] | None = None,
         ``{}`` is the single point ``params``. ``start`` and ``end`` default to
         ``None``, which follows ``target_distance``; so varying
         ``target_distance`` alone moves them along unless ``params`` sets them.
+        Network fields take their own values: points and lists of points as
+        sequences (``{"start": [(270, 200), (300, 200)]}``). The network model also
+        takes the axis ``"seed"`` (integers >= 0, an axis of its own): each seed
+        replaces ``users`` and ``targets`` by a random placement (see
+        ``placement``); rows keep the seed in a ``seed`` column and the placement
+        in ``users`` and ``targets``.
     schemes : str or sequence of str, optional
-        Names from :data:`ipsac.schemes.SCHEMES`; default ``("proposed",)``.
+        Names from :data:`ipsac.schemes.SCHEMES` (network:
+        :data:`ipsac.network.SCHEMES`); default ``("proposed",)`` (network:
+        ``("fly-hover-fly",)``).
     options : mapping, optional
         Per-scheme solver options, ``{scheme: {option: value}}``, passed to
         :func:`ipsac.schemes.solve` for that scheme only (values JSON-like:
@@ -743,6 +838,15 @@ def sweep(params: SystemParams | Mapping[str, Any] | None = None,
     progress : bool or None, optional
         Progress bar on stderr: ``True`` always, ``False`` never, ``None``
         (default) only if stderr is a terminal.
+    model : {"letter", "network"} or None, optional
+        The model swept; ``None`` (default) follows the type of ``params`` (the
+        letter for a mapping or ``None``).
+    placement : mapping, optional
+        Network model with a ``seed`` axis: ``area`` ``(x_min, y_min, x_max, y_max)``
+        [m] (default the journal's 1 km square, ``(0, 0, 1000, 1000)``) and
+        ``radius`` [m] (default: 0.9 x the smallest sensing radius over every point
+        of the sweep). The rule is :func:`ipsac.network.sweep.random_placement`'s;
+        it is recorded in :attr:`SweepResult.inputs` (``"placement"``).
 
     Returns
     -------
@@ -794,17 +898,39 @@ def sweep(params: SystemParams | Mapping[str, Any] | None = None,
     ...             >= res.filter(scheme="proposed").column("average_rate")))
     True
     """
-    if params is None:
-        base = SystemParams()
-    elif isinstance(params, SystemParams):
-        base = params
+    kind = _check_model(params, model)
+    if kind == "network":
+        from .network import sweep as net
+
+        base = net.base_scenario(params)
+        registry: Mapping[str, Any] = net.schemes()
+        known: tuple[str, ...] = (*base.field_names(), "seed")
+        result_columns = NETWORK_RESULT_COLUMNS
     else:
-        base = SystemParams.from_dict(params)
-    axes = _check_vary(vary)
-    names = _check_schemes(schemes)
+        if params is None:
+            base = SystemParams()
+        elif isinstance(params, SystemParams):
+            base = params
+        else:
+            base = SystemParams.from_dict(params)
+        registry, known, result_columns = SCHEMES, SystemParams.field_names(), RESULT_COLUMNS
+    if schemes is None:
+        schemes = ("fly-hover-fly",) if kind == "network" else ("proposed",)
+    axes = _check_vary(vary, known)
+    if kind != "network" and placement is not None:
+        raise ParameterError("placement: only the network model draws placements (a 'seed' axis)")
+    names = _check_schemes(schemes, registry)
     opts = _check_options(options, names)
     workers = _check_workers(workers, dask)
-    points = _points(base, axes)
+    seeds: list[int | None] = []
+    points = _points(base, axes, seeds)
+    seeded = any(fields == ("seed",) for fields, _ in axes)
+    place = None
+    if kind == "network":
+        if placement is not None and not seeded:
+            raise ParameterError("placement: only used with a 'seed' axis (vary={'seed': [...]})")
+        if seeded:
+            points, place = net.place(points, seeds, placement)
     version = _ipsac_version()
 
     # One task per row; rows with identical tasks share it.
@@ -812,7 +938,7 @@ def sweep(params: SystemParams | Mapping[str, Any] | None = None,
     tasks: dict[str, tuple[_Task, str]] = {}
     for point in points:
         for scheme in names:
-            task = _Task(point, scheme, opts.get(scheme, {}))
+            task = _Task(point, scheme, opts.get(scheme, {}), kind)
             canonical = task.canonical(version)
             key = hashlib.sha256(canonical.encode()).hexdigest()
             row_keys.append(key)
@@ -823,7 +949,7 @@ def sweep(params: SystemParams | Mapping[str, Any] | None = None,
     if cache is not None:
         _check_cache_dir(cache)
         for key, (_, canonical) in tasks.items():
-            record = _read_cache(cache / f"{key}.json", canonical)
+            record = _read_cache(cache / f"{key}.json", canonical, result_columns)
             if record is not None:
                 records[key] = record
 
@@ -856,14 +982,24 @@ def sweep(params: SystemParams | Mapping[str, Any] | None = None,
     for i, key in enumerate(row_keys):
         point, scheme = points[i // len(names)], names[i % len(names)]
         row = point.to_dict()
-        row.update(start=point.x_start, end=point.x_end, scheme=scheme)
-        row.update((c, records[key][c]) for c in RESULT_COLUMNS[1:])
+        if kind == "network":
+            if seeded:
+                row["seed"] = seeds[i // len(names)]
+        else:
+            row.update(start=point.x_start, end=point.x_end)
+        row["scheme"] = scheme
+        row.update((c, records[key][c]) for c in result_columns[1:])
         rows.append(row)
     inputs = {"params": base.to_dict(),
               "vary": {",".join(fields): [list(v) if len(fields) > 1 else v[0] for v in items]
                        for fields, items in axes},
               "schemes": list(names), "options": opts}
-    return SweepResult(rows=tuple(rows), columns=SystemParams.field_names() + RESULT_COLUMNS,
+    columns = type(base).field_names() + (("seed",) if seeded else ()) + result_columns
+    if kind == "network":
+        inputs = {"model": "network", **inputs}
+        if place is not None:
+            inputs["placement"] = place
+    return SweepResult(rows=tuple(rows), columns=columns,
                        inputs=inputs, version=version,
                        created=datetime.now(timezone.utc).isoformat(timespec="seconds"),
                        tasks=len(tasks), cached=from_cache)
@@ -889,7 +1025,8 @@ def _record_checksum(task: Any, result: Any) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _read_cache(path: Path, canonical: str) -> dict[str, Any] | None:
+def _read_cache(path: Path, canonical: str,
+                columns: Sequence[str] = RESULT_COLUMNS) -> dict[str, Any] | None:
     """The cached record of a task, or None if absent, unreadable, not this task's or
     not verified by its checksum (an edited or truncated record is recomputed)."""
     try:
@@ -901,8 +1038,10 @@ def _read_cache(path: Path, canonical: str) -> dict[str, Any] | None:
             return None
         if data["sha256"] != _record_checksum(task, result):
             return None
-        record = {c: result[c] for c in RESULT_COLUMNS[1:]}
-        kinds = {"average_rate": float, "valid": bool, "seconds": float, "status": str}
+        record = {c: result[c] for c in columns[1:]}
+        kinds = {"average_rate": float, "upper_bound": float, "valid": bool, "seconds": float,
+                 "status": str}
+        kinds = {c: kinds[c] for c in columns[1:]}
         if not all(type(record[c]) is k or (k is float and type(record[c]) is int)
                    for c, k in kinds.items()):
             return None
@@ -942,3 +1081,102 @@ def _check_cache_dir(cache: Path) -> None:
         probe.unlink()
     except OSError as exc:
         raise ParameterError(f"cache_dir: {str(cache)!r} is not writable: {exc.strerror or exc}") from exc
+
+
+# ------------------------------------------------------------------ Monte Carlo
+@dataclass(frozen=True)
+class ConfidenceInterval:
+    """Mean of a sample and its two-sided confidence interval (Student's t).
+
+    Attributes
+    ----------
+    mean : float
+        Sample mean (NaN for an empty sample).
+    low, high : float
+        ``mean -/+ t_{(1+level)/2, n-1} s / sqrt(n)``, ``s`` the sample standard
+        deviation (``ddof = 1``); equal to ``mean`` for ``n = 1``.
+    n : int
+        Sample size (finite values only).
+    level : float
+        Confidence level, e.g. 0.95.
+    """
+
+    mean: float
+    low: float
+    high: float
+    n: int
+    level: float
+
+    @property
+    def half_width(self) -> float:
+        """``(high - low) / 2``."""
+        return (self.high - self.low) / 2.0
+
+
+def confidence_interval(values: Any, level: float = 0.95) -> ConfidenceInterval:
+    """Mean and Student-t confidence interval of the finite entries of ``values``.
+
+    Parameters
+    ----------
+    values : array_like, shape (n,)
+        NaN entries (infeasible rows) are left out.
+    level : float
+        In (0, 1).
+
+    Returns
+    -------
+    ConfidenceInterval
+    """
+    if not 0.0 < float(level) < 1.0:
+        raise ParameterError(f"level: got {level!r}; must be in (0, 1)")
+    x = np.asarray(values, dtype=float).ravel()
+    x = x[np.isfinite(x)]
+    n = int(x.size)
+    if n == 0:
+        return ConfidenceInterval(math.nan, math.nan, math.nan, 0, float(level))
+    mean = float(np.mean(x))
+    if n == 1:
+        return ConfidenceInterval(mean, mean, mean, 1, float(level))
+    from scipy.stats import t as student_t
+
+    half = float(student_t.ppf(0.5 + float(level) / 2.0, n - 1) * np.std(x, ddof=1) / math.sqrt(n))
+    return ConfidenceInterval(mean, mean - half, mean + half, n, float(level))
+
+
+def seed_summary(result: SweepResult, value: str = "average_rate",
+                 level: float = 0.95) -> list[dict[str, Any]]:
+    """Reduce a sweep with a ``seed`` axis to one row per (point, scheme) over the seeds.
+
+    Parameters
+    ----------
+    result : SweepResult
+        With a ``seed`` column (network sweep with ``vary={"seed": [...], ...}``).
+    value : str
+        Column averaged, default ``"average_rate"``.
+    level : float
+        Confidence level of the interval.
+
+    Returns
+    -------
+    list of dict
+        Rows in the order of their first appearance, with every field that varies
+        other than ``seed``, ``users`` and ``targets`` (the placement), ``scheme``,
+        and ``mean``, ``ci_low``, ``ci_high`` (:func:`confidence_interval` over the
+        seeds with a finite value), ``n`` (those seeds) and ``n_missing`` (seeds
+        whose row has no value: infeasible or failed).
+    """
+    if "seed" not in result.columns:
+        raise ParameterError("seed_summary: the result has no 'seed' column (sweep a 'seed' axis)")
+    skip = {"seed", "users", "targets", *NETWORK_RESULT_COLUMNS}
+    keys = [c for c in result.columns if c not in skip]
+    groups: dict[str, tuple[dict[str, Any], list[float]]] = {}
+    for row in result.rows:
+        ident = json.dumps([_plain(row[k]) for k in keys] + [row["scheme"]])
+        head = groups.setdefault(ident, ({**{k: row[k] for k in keys}, "scheme": row["scheme"]}, []))
+        head[1].append(float(row[value]))
+    out = []
+    for head, vals in groups.values():
+        ci = confidence_interval(vals, level)
+        out.append({**head, "mean": ci.mean, "ci_low": ci.low, "ci_high": ci.high, "n": ci.n,
+                    "n_missing": len(vals) - ci.n})
+    return out

@@ -1,0 +1,203 @@
+"""The network model's side of :func:`ipsac.sweep`: tasks, and random placements for a seed axis.
+
+:func:`ipsac.sweep.sweep` is one engine for both models; when the base scenario is
+an :class:`~ipsac.network.Scenario` it calls this module to solve one task
+(:func:`run_network_task`: :func:`ipsac.network.solve`, then
+:func:`ipsac.network.validate_network`) and, for a ``seed`` axis, to draw the
+users and targets of each seed (:func:`random_placement`).
+
+Placement rule (documented in ``docs/network.md``)
+--------------------------------------------------
+With ``c`` the midpoint of ``q_I`` and ``q_F``, a seed's ``numpy.random.Generator``
+(``numpy.random.default_rng(seed)``) draws
+
+* the K users uniformly in the area (a rectangle, the journal's 1 km square by
+  default);
+* the J targets uniformly in the part of the area within ``radius`` of ``c``
+  (rejection sampling: uniform in the disc, redrawn while outside the area).
+
+The default ``radius`` is 0.9 times the smallest sensing radius ``r_j`` (the
+horizontal distance within which ``M P_max / d_j^a >= Gamma_j``) over every point of
+the sweep, so at every point and for every seed **every target is sensible from
+``c``**, with a 10% margin. A seed's placement is the same at every point of the
+sweep (common random numbers), so curves over another field compare like with
+like. Whether a scheme then finds a feasible schedule (reaching ``c`` in time, the
+QoS) is the scheme's business: an infeasible row is recorded as such, and
+:func:`ipsac.sweep.seed_summary` counts it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from ..errors import InfeasibleError, ParameterError, SolverError
+from .scenario import Scenario
+
+__all__ = ["DEFAULT_AREA", "PLACEMENT_MARGIN", "random_placement", "placement_radius",
+           "run_network_task"]
+
+#: The journal's 1 km square, ``(x_min, y_min, x_max, y_max)`` [m].
+DEFAULT_AREA = (0.0, 0.0, 1000.0, 1000.0)
+#: Targets lie within this fraction of the smallest sensing radius of the midpoint.
+PLACEMENT_MARGIN = 0.9
+
+
+def base_scenario(params: Any) -> Scenario:
+    """The base scenario of a network sweep: ``None`` -> defaults, a mapping -> ``from_dict``."""
+    if params is None:
+        return Scenario()
+    if isinstance(params, Scenario):
+        return params
+    if isinstance(params, Mapping):
+        return Scenario.from_dict(params)
+    raise ParameterError(f"params: expected an ipsac.network.Scenario or a mapping, got "
+                         f"{type(params).__name__}")
+
+
+def schemes() -> Mapping[str, Any]:
+    """The network schemes' registry (:data:`ipsac.network.SCHEMES`)."""
+    from .dispatch import SCHEMES
+
+    return SCHEMES
+
+
+def _one_line(exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines()
+    return lines[0] if lines else type(exc).__name__
+
+
+def run_network_task(sc: Scenario, scheme: str, options: Mapping[str, Any]) -> dict[str, Any]:
+    """Solve one (point, scheme) of a network sweep; the record of its row.
+
+    Returns
+    -------
+    dict
+        ``average_rate`` [bit/s/Hz] (NaN unless solved), ``upper_bound`` (the
+        certificate's, NaN without one), ``valid`` (:func:`validate_network`),
+        ``seconds``, ``status`` (``"ok"``, ``"infeasible: ..."``, ``"failed: ..."``).
+
+    Raises
+    ------
+    ParameterError
+        If the scheme rejects its options (an error of the sweep's specification).
+    """
+    from .dispatch import solve
+    from .validate import validate_network
+
+    t0 = time.perf_counter()
+    try:
+        sol = solve(sc, scheme, **dict(options))
+    except InfeasibleError as exc:
+        status = f"infeasible: {_one_line(exc)}"
+    except SolverError as exc:
+        status = f"failed: {type(exc).__name__}: {_one_line(exc)}"
+    except ParameterError as exc:
+        raise ParameterError(f"scheme {scheme!r}: {exc}") from exc
+    else:
+        cert = sol.certificate or {}
+        return {"average_rate": float(sol.average_rate),
+                "upper_bound": float(cert.get("upper_bound", math.nan)),
+                "valid": bool(validate_network(sol).ok),
+                "seconds": float(sol.info.get("seconds", time.perf_counter() - t0)),
+                "status": "ok"}
+    return {"average_rate": math.nan, "upper_bound": math.nan, "valid": False,
+            "seconds": time.perf_counter() - t0, "status": status}
+
+
+def placement_radius(points: Sequence[Scenario]) -> float:
+    """Default target radius: ``PLACEMENT_MARGIN`` x the smallest sensing radius [m]
+    over ``points`` (every target's, at every point)."""
+    r = min(float(np.min(p.sensing_radius)) for p in points)
+    return PLACEMENT_MARGIN * r
+
+
+def _check_area(area: Any) -> tuple[float, float, float, float]:
+    try:
+        x0, y0, x1, y1 = (float(v) for v in area)
+    except (TypeError, ValueError):
+        raise ParameterError(f"placement area: got {area!r}; expected (x_min, y_min, x_max, y_max) "
+                             "[m]") from None
+    if not all(map(math.isfinite, (x0, y0, x1, y1))) or not (x1 > x0 and y1 > y0):
+        raise ParameterError(f"placement area: got {area!r}; need finite x_min < x_max, y_min < y_max")
+    return x0, y0, x1, y1
+
+
+def random_placement(sc: Scenario, seed: int, *, area: Sequence[float] = DEFAULT_AREA,
+                     radius: float | None = None) -> Scenario:
+    """``sc`` with its K users and J targets drawn at random (the module's rule).
+
+    Parameters
+    ----------
+    sc : Scenario
+        Gives K, J, ``start``, ``end`` and (for the default ``radius``) the sensing radii.
+    seed : int
+        Seed of ``numpy.random.default_rng``; the same seed gives the same placement.
+    area : (x_min, y_min, x_max, y_max)
+        Rectangle [m] holding every user and target.
+    radius : float, optional
+        Targets lie within ``radius`` [m] of the midpoint ``c`` of ``start`` and
+        ``end``; default ``PLACEMENT_MARGIN`` x the smallest sensing radius of ``sc``.
+
+    Returns
+    -------
+    Scenario
+        Users uniform in ``area``; targets uniform in ``area`` within ``radius`` of ``c``.
+
+    Raises
+    ------
+    ParameterError
+        Bad seed, area or radius, or ``c`` farther than ``radius`` outside the area.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ParameterError(f"seed: got {seed!r}; must be an integer >= 0")
+    x0, y0, x1, y1 = _check_area(area)
+    if radius is None:
+        radius = placement_radius([sc])
+    radius = float(radius)
+    if not math.isfinite(radius):  # Gamma = 0: no sensing constraint; the whole area
+        radius = math.hypot(x1 - x0, y1 - y0)
+    if not radius > 0:
+        raise ParameterError(f"placement radius: got {radius!r}; must be > 0 m (a sensing radius of 0 "
+                             "leaves only the point above the target)")
+    c = (np.asarray(sc.start, dtype=float) + np.asarray(sc.end, dtype=float)) / 2.0
+    gap = np.hypot(max(x0 - c[0], 0.0, c[0] - x1), max(y0 - c[1], 0.0, c[1] - y1))
+    if gap >= radius:
+        raise ParameterError(f"placement area: the midpoint {c.tolist()} of start and end is "
+                             f"{gap:.6g} m outside it, beyond the target radius {radius:.6g} m")
+    rng = np.random.default_rng(int(seed))
+    lo, hi = np.array([x0, y0]), np.array([x1, y1])
+    users = lo + (hi - lo) * rng.random((sc.num_users, 2))
+    targets = np.empty((sc.num_targets, 2))
+    for j in range(sc.num_targets):
+        while True:  # a few draws: the disc mostly lies in the area
+            r = radius * math.sqrt(rng.random())
+            phi = 2.0 * math.pi * rng.random()
+            v = c + r * np.array([math.cos(phi), math.sin(phi)])
+            if np.all(v >= lo) and np.all(v <= hi):
+                targets[j] = v
+                break
+    return sc.replace(users=tuple(map(tuple, users.tolist())), targets=tuple(map(tuple, targets.tolist())))
+
+
+def place(points: list[Scenario], seeds: Sequence[int | None],
+          placement: Mapping[str, Any] | None) -> tuple[list[Scenario], dict[str, Any]]:
+    """Apply each point's seed (the sweep's seed axis): the placed points and the rule used."""
+    spec = dict(placement or {})
+    unknown = set(spec) - {"area", "radius"}
+    if unknown:
+        raise ParameterError(f"placement: unknown key(s) {', '.join(sorted(unknown))}; "
+                             "known keys are area, radius")
+    area = _check_area(spec.get("area", DEFAULT_AREA))
+    radius = spec.get("radius")
+    if radius is None:
+        radius = placement_radius(points)
+    elif isinstance(radius, bool) or not isinstance(radius, (int, float)) or not radius > 0:
+        raise ParameterError(f"placement radius: got {radius!r}; must be a number > 0 [m]")
+    placed = [random_placement(p, int(s), area=area, radius=radius) for p, s in zip(points, seeds)]
+    return placed, {"area": list(area), "radius": float(radius), "rule": "users uniform in area; "
+                    "targets uniform in area within radius of the midpoint of start and end"}
