@@ -124,3 +124,226 @@ def plot_network_solution(sol: NetworkSolution, path: str | PathLike[str] | None
         if path is not None:
             fig.savefig(path)
     return fig
+
+
+# ------------------------------------------------------------- journal figures
+# Appended for ipsac.network.figures (the journal's Figs. 3-9).
+__all__ += ["plot_trajectory_panels", "plot_trajectory_schedule", "plot_bound_gap", "plot_seed_summary"]
+
+def _scene(ax: Axes, sc: Any) -> None:
+    """Users, targets with their sensing discs, q_I and q_F."""
+    for (x, y), r in zip(sc.targets, sc.sensing_radius):
+        if np.isfinite(r) and r > 0:
+            ax.add_patch(Circle((x, y), r, facecolor="0.92", edgecolor="0.7", linewidth=0.4, zorder=0))
+    ax.scatter(sc.user_xy[:, 0], sc.user_xy[:, 1], s=18, c=_colors(sc.num_users), edgecolors="k",
+               linewidths=0.4, zorder=4)
+    ax.scatter(sc.target_xy[:, 0], sc.target_xy[:, 1], s=22, marker="x", color="k", linewidths=0.8, zorder=4)
+    ax.scatter(*sc.start, marker="s", s=18, facecolor="none", edgecolor="k", zorder=5)
+    ax.scatter(*sc.end, marker="^", s=18, facecolor="none", edgecolor="k", zorder=5)
+
+
+def plot_trajectory_panels(panels: Any, title: str = "") -> Figure:
+    """Trajectories of several schemes on several scenarios, one panel per scenario.
+
+    Parameters
+    ----------
+    panels : sequence of (label, Scenario, [(scheme, NetworkSolution or None, status)])
+        A solution ``None`` (infeasible) is listed in the panel's legend as such.
+    title : str
+
+    Returns
+    -------
+    Figure
+        Sensing slots are dots on each path; users are coloured circles, targets
+        crosses with their sensing discs, ``q_I`` a square, ``q_F`` a triangle.
+    """
+    from ..plotting import _scheme_style, scheme_label
+
+    n = len(panels)
+    cols = 2 if n > 1 else 1
+    rows = (n + cols - 1) // cols
+    with style():
+        fig = plt.figure(figsize=(2 * COLUMN_WIDTH if cols > 1 else COLUMN_WIDTH, 2.5 * rows + 0.5),
+                         layout="constrained")
+        axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False).ravel())
+        for ax, (label, sc, sols) in zip(axes, panels):
+            _scene(ax, sc)
+            for scheme, sol, status in sols:
+                st = _scheme_style(scheme)
+                if sol is None:
+                    ax.plot([], [], color=st["color"], linestyle=":", label=f"{scheme_label(scheme)}: infeasible")
+                    continue
+                ax.plot(sol.q[:, 0], sol.q[:, 1], color=st["color"], linewidth=1.0, zorder=2,
+                        label=f"{scheme_label(scheme)}: {sol.average_rate:.3f}")
+                s = sol.sensing_slots
+                ax.scatter(sol.q[s, 0], sol.q[s, 1], s=9, color=st["color"], marker=st.get("marker") or "o",
+                           edgecolors="k", linewidths=0.3, zorder=3)
+            ax.set_title(label)
+            ax.set_aspect("equal", adjustable="datalim")
+            ax.set_xlabel("x [m]")
+            ax.set_ylabel("y [m]")
+            ax.grid(True, linewidth=0.3)
+            ax.legend(loc="upper center", fontsize=5.5, title="rate [bit/s/Hz]", title_fontsize=5.5,
+                      framealpha=0.85)
+        for ax in axes[n:]:
+            ax.set_axis_off()
+        if title:
+            fig.suptitle(title + "\n(dots: sensing slots; x: targets, circles: users; "
+                         "square q_I, triangle q_F)", fontsize=7)
+    return fig
+
+
+def plot_trajectory_schedule(sol: NetworkSolution, title: str = "") -> Figure:
+    """Fig. 7: trajectory, speed, schedule and the beam pattern of two sensing slots.
+
+    Panels: (a) the trajectory with the sensing slots; (b) the speed
+    ``||q[n+1] - q[n]|| / dt`` [m/s] against ``V_max``; (c) the served user and the
+    sensed target of every slot; (d) the beam pattern gain ``|a(q, p)^H w|^2`` of the
+    first two sensing slots that also serve a user, along the ground line through
+    the served user (s = 0) and the sensed target (s = 1), with the required gain
+    ``Gamma d^a`` at the target.
+
+    Returns
+    -------
+    Figure
+    """
+    from . import model
+
+    sc = sol.scenario
+    t = (np.arange(sc.num_slots) + 0.5) * sc.slot
+    with style():
+        fig = plt.figure(figsize=(2 * COLUMN_WIDTH, 5.2), layout="constrained")
+        (ax_q, ax_v), (ax_s, ax_b) = fig.subplots(2, 2)
+        plot_network_trajectory(sol, ax_q)
+        ax_q.legend(loc="upper left", fontsize=5, frameon=True, framealpha=0.8)
+        ax_q.set_title(f"(a) trajectory: {sol.average_rate:.4g} bit/s/Hz")
+        speed = np.linalg.norm(np.diff(sol.q, axis=0), axis=1) / sc.slot
+        ax_v.step(t[:-1] + sc.slot / 2, speed, where="post", color="0.2", linewidth=0.9)
+        ax_v.axhline(sc.max_speed, color="#d62728", linestyle="--", linewidth=0.7, label=r"$V_{\max}$")
+        ax_v.set_xlabel("t [s]")
+        ax_v.set_ylabel("speed [m/s]")
+        ax_v.set_ylim(0, sc.max_speed * 1.15)
+        ax_v.set_title("(b) speed")
+        ax_v.legend(loc="lower right", fontsize=6)
+        ax_v.grid(True, linewidth=0.3)
+        colors = _colors(sc.num_users)
+        for k in range(sc.num_users):
+            on = sol.user == k
+            ax_s.scatter(t[on], np.full(on.sum(), k), s=4, color=colors[k], marker="|")
+        sens = sol.sensing_slots
+        ax_s.scatter(t[sens], sc.num_users + sol.target[sens], s=14, color="#d62728", marker="*")
+        ax_s.set_yticks(list(range(sc.num_users)) + [sc.num_users + j for j in range(sc.num_targets)])
+        ax_s.set_yticklabels([f"user {k}" for k in range(sc.num_users)]
+                             + [f"target {j}" for j in range(sc.num_targets)], fontsize=6)
+        ax_s.set_xlabel("t [s]")
+        ax_s.set_title("(c) schedule: served user, sensed target")
+        ax_s.grid(True, linewidth=0.3)
+        isac = [int(n) for n in sens if sol.user[n] >= 0][:2]
+        s = np.linspace(-0.5, 1.5, 801)
+        for i, n in enumerate(isac):
+            u, v = sc.user_xy[sol.user[n]], sc.target_xy[sol.target[n]]
+            pts = u[None, :] + s[:, None] * (v - u)[None, :]
+            q = np.broadcast_to(sol.q[n], pts.shape)
+            a = np.stack([model.steering_vector(sc, sol.q[n], p) for p in pts])  # (S, M)
+            gain = np.abs(np.conj(a) @ sol.precoder[n]) ** 2
+            del q
+            d = np.sqrt(sc.altitude**2 + np.sum((sol.q[n] - v) ** 2))
+            need = sc.thresholds[sol.target[n]] * d**sc.pathloss_exponent
+            line = ax_b.plot(s, 10 * np.log10(np.maximum(gain, 1e-12)), linewidth=0.9,
+                             linestyle=("-", "--")[i],
+                             label=f"slot {n} (t = {t[n]:.3g} s): user {sol.user[n]}, target {sol.target[n]}")
+            ax_b.plot([1.0], [10 * np.log10(need)], marker="v", color=line[0].get_color(), markersize=4)
+        ax_b.axvline(0.0, color="0.6", linewidth=0.5)
+        ax_b.axvline(1.0, color="0.6", linewidth=0.5)
+        ax_b.set_xlabel("ground point: s = 0 served user, s = 1 sensed target")
+        ax_b.set_ylabel(r"$|a^H w|^2$ [dB]")
+        ax_b.set_title(r"(d) beam pattern (triangles: required $\Gamma d^a$)")
+        if isac:
+            ax_b.legend(loc="lower center", fontsize=5.5)
+        ax_b.grid(True, linewidth=0.3)
+        if title:
+            fig.suptitle(title, fontsize=8)
+    return fig
+
+
+def plot_bound_gap(rows: Any, title: str = "") -> Figure:
+    """Fig. 8(a): the true average rate and the same schedule's Lemma 2 bound vs M.
+
+    Parameters
+    ----------
+    rows : sequence of mapping
+        ``M``, ``true_rate``, ``bound_rate`` [bit/s/Hz] (NaN where infeasible).
+
+    Returns
+    -------
+    Figure
+        Two panels: both rates, and their gap.
+    """
+    m = np.array([r["M"] for r in rows], dtype=float)
+    true = np.array([r["true_rate"] for r in rows], dtype=float)
+    low = np.array([r["bound_rate"] for r in rows], dtype=float)
+    with style():
+        fig = plt.figure(figsize=(COLUMN_WIDTH, 3.6), layout="constrained")
+        ax, ax_g = fig.subplots(2, 1, sharex=True, height_ratios=[1.4, 1.0])
+        ax.plot(m, true, marker="o", color="#d62728", label="true rate (Prop. 1)")
+        ax.plot(m, low, marker="s", color="#1f77b4", linestyle="--", label="Lemma 2 bound (J-21)")
+        ax.set_ylabel("Average rate [bit/s/Hz]")
+        ax.legend(loc="lower right", fontsize=6)
+        ax.grid(True, linewidth=0.3)
+        ax_g.plot(m, true - low, marker="o", color="0.2")
+        ax_g.set_xlabel(r"Antennas $M = M_x M_y$")
+        ax_g.set_ylabel("gap [bit/s/Hz]")
+        ax_g.grid(True, linewidth=0.3)
+        if title:
+            ax.set_title(title + f" ({rows[0]['scheme']})")
+    return fig
+
+
+def plot_seed_summary(summary: Any, x: str, *, scale: float = 1.0, xlabel: str = "", title: str = "",
+                      highlight: float | None = None) -> Figure:
+    """Monte Carlo curves: mean rate and its 95% confidence interval per scheme.
+
+    Parameters
+    ----------
+    summary : sequence of mapping
+        Rows of :func:`ipsac.sweep.seed_summary` (``scheme``, ``x``, ``mean``,
+        ``ci_low``, ``ci_high``, ``n``, ``n_missing``).
+    x : str
+        Column on the horizontal axis; plotted as ``value / scale``.
+    highlight : float, optional
+        ``x`` value of the default point (a star on every curve).
+
+    Returns
+    -------
+    Figure
+    """
+    from ..plotting import _PLOT_ORDER, _scheme_style, scheme_label
+
+    with style():
+        fig = plt.figure(figsize=(COLUMN_WIDTH, 2.8), layout="constrained")
+        ax = fig.add_subplot()
+        present = list(dict.fromkeys(r["scheme"] for r in summary))
+        for scheme in [s for s in _PLOT_ORDER if s in present] + [s for s in present if s not in _PLOT_ORDER]:
+            pts = sorted((r[x], r["mean"], r["ci_low"], r["ci_high"], r["n"], r["n_missing"])
+                         for r in summary if r["scheme"] == scheme)
+            xs, mean, lo, hi, n, miss = (np.array(c, dtype=float) for c in zip(*pts))
+            st = _scheme_style(scheme)
+            label = scheme_label(scheme)
+            if miss.sum():
+                label += f" ({int(miss.sum())} infeasible rows left out)"
+            ax.fill_between(xs / scale, lo, hi, color=st["color"], alpha=0.18, linewidth=0)
+            ax.errorbar(xs / scale, mean, yerr=[mean - lo, hi - mean], color=st["color"],
+                        marker=st.get("marker") or "o", markersize=3, capsize=2, linewidth=1.0,
+                        label=label)
+            if highlight is not None:
+                on = np.isclose(xs, highlight)
+                ax.scatter(xs[on] / scale, mean[on], marker="*", s=40, color=st["color"],
+                           edgecolors="k", linewidths=0.4, zorder=5)
+        ax.set_xlabel(xlabel or x)
+        ax.set_ylabel("Average rate [bit/s/Hz]")
+        ax.grid(True, linewidth=0.3)
+        ax.legend(loc="best", fontsize=6, title="mean, 95% CI (Student t); star: default Γ",
+                  title_fontsize=5.5)
+        if title:
+            ax.set_title(title)
+    return fig
