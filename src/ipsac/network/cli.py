@@ -179,7 +179,193 @@ def add_network_parser(sub: Any) -> None:
                                     "sensing radius of each target and Lemma 1's positions.")
     scenario_args(p)
     p.set_defaults(func=_cmd_summary)
+    _add_sweep_and_figures(nsub, scenario_args)
 
 
 def _missing(parser: argparse.ArgumentParser) -> int:
     raise ParameterError("network: missing command; choose solve or summary (see 'ipsac network --help')")
+
+
+# ------------------------------------------------------- sweep and figures
+# Appended for the network sweeps and the journal's figures (ipsac.sweep, ipsac.network.figures).
+def parse_network_vary(text: str) -> tuple[str, list[Any]]:
+    """A network ``--vary`` spec -> ``(field, values)``.
+
+    ``FIELD=[V1, V2, ...]`` with a TOML array (points as ``[x, y]``), or
+    ``FIELD=V1,V2,...`` for plain numbers; ``seed=A..B`` is the seeds A to B inclusive.
+
+    >>> parse_network_vary("gain_threshold=2e-5,6e-5")
+    ('gain_threshold', [2e-05, 6e-05])
+    >>> parse_network_vary("start=[[270,200],[300,200]]")
+    ('start', [[270, 200], [300, 200]])
+    >>> parse_network_vary("seed=0..3")
+    ('seed', [0, 1, 2, 3])
+    """
+    name, sep, value = text.partition("=")
+    name, value = name.strip(), value.strip()
+    if not sep or not name or not value:
+        raise ParameterError(f"--vary: expected FIELD=[V1,V2,...] or FIELD=V1,V2, got {text!r}")
+    lo, dots, hi = value.partition("..")
+    if dots:
+        try:
+            a, b = int(lo), int(hi)
+        except ValueError:
+            raise ParameterError(f"--vary {name}: A..B needs two integers, got {value!r}") from None
+        if b < a:
+            raise ParameterError(f"--vary {name}: empty range {value!r}")
+        return name, list(range(a, b + 1))
+    if value.startswith("["):
+        _, parsed = parse_set(f"{name}={value}", "--vary")
+        if not isinstance(parsed, list):
+            raise ParameterError(f"--vary {name}: {value!r} is not a TOML array")
+        return name, parsed
+    return name, [parse_set(f"{name}={v}", "--vary")[1] for v in value.split(",") if v.strip()]
+
+
+def _network_schemes(text: str | None) -> list[str] | None:
+    from .dispatch import SCHEMES
+
+    if text is None:
+        return None
+    names = [s.strip() for s in text.split(",") if s.strip()]
+    bad = [s for s in names if s not in SCHEMES]
+    if bad or not names:
+        raise ParameterError(f"--scheme: {', '.join(map(repr, bad)) or 'none given'}; must be from "
+                             f"{', '.join(SCHEMES)}")
+    return names
+
+
+def _network_options(items: Any) -> dict[str, dict[str, Any]]:
+    out: dict[str, dict[str, Any]] = {}
+    for item in items or ():
+        name, value = parse_set(item, "--option")
+        scheme, dot, key = name.partition(".")
+        if not dot or not key:
+            raise ParameterError(f"--option: expected SCHEME.KEY=VALUE, got {item!r}")
+        out.setdefault(scheme, {})[key] = value
+    return out
+
+
+def _cmd_network_sweep(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ..cli import _check_cache_option, _require_writable_parent
+    from ..sweep import sweep
+
+    sc = _scenario(args)
+    vary: dict[str, list[Any]] = {}
+    for spec in args.vary or ():
+        key, values = parse_network_vary(spec)
+        if key in vary:
+            raise ParameterError(f"--vary: {key} given twice")
+        vary[key] = values
+    if args.seeds is not None:
+        if "seed" in vary:
+            raise ParameterError("--seeds and --vary seed=...: give one")
+        if args.seeds < 1:
+            raise ParameterError(f"--seeds: got {args.seeds}; must be >= 1")
+        vary["seed"] = list(range(args.seeds))
+    placement = None
+    if args.area:
+        try:
+            area = [float(v) for v in args.area.split(",")]
+        except ValueError:
+            raise ParameterError(f"--area: expected X0,Y0,X1,Y1 [m], got {args.area!r}") from None
+        placement = {"area": area}
+    schemes = _network_schemes(args.scheme) or ["straight-flight", "fly-hover-fly"]
+    options = _network_options(args.option)
+    out = Path(args.out)
+    _require_writable_parent("--out", out)
+    if out.is_dir():
+        raise ParameterError(f"--out: {str(out)!r} is a directory; give a file name such as sweep.csv")
+    cache = None if args.no_cache else Path(args.cache or out.with_suffix(".cache"))
+    if cache is not None:
+        _check_cache_option(cache)
+    result = sweep(sc, vary, schemes, options=options or None, workers=args.workers, dask=args.dask,
+                   cache_dir=cache, progress=False if args.quiet else None, placement=placement)
+    try:
+        result.to_csv(out)
+    except OSError as exc:
+        raise ParameterError(f"--out: cannot write {str(out)!r}: {exc.strerror or exc}") from exc
+    status = [r["status"] for r in result.rows]
+    failed = sum(s.startswith("failed") for s in status)
+    invalid = sum(r["status"] == "ok" and r["valid"] is False for r in result.rows)
+    if not args.quiet:
+        if "seed" in vary:
+            from ..sweep import seed_summary
+
+            for r in seed_summary(result):
+                point = ", ".join(f"{k}={r[k]}" for k in vary if k != "seed")
+                print(f"{point or 'base'}  {r['scheme']}: mean {r['mean']:.6g} bit/s/Hz, 95% CI "
+                      f"[{r['ci_low']:.6g}, {r['ci_high']:.6g}], n = {r['n']} ({r['n_missing']} infeasible)")
+        infeasible = sum(s.startswith("infeasible") for s in status)
+        print(f"wrote {len(result)} rows to {out}; {infeasible} infeasible, {failed} failed, "
+              f"{invalid} invalid")
+        if cache is not None:
+            print(f"{result.cached} of {result.tasks} tasks from cache {str(cache)!r}")
+    return 1 if failed or invalid else 0
+
+
+def _cmd_network_figures(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ..cli import _check_cache_option, _probe_directory
+    from .figures import make_network_figures
+
+    sc = _scenario(args)
+    schemes = _network_schemes(args.scheme)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ParameterError(f"--out: {str(out)!r} exists and is not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(f"--out: cannot create {str(out)!r}: {exc.strerror or exc}") from None
+    _probe_directory("--out", out)
+    cache = None if args.no_cache else Path(args.cache or out / ".cache")
+    if cache is not None:
+        _check_cache_option(cache, create=False)
+    paths = make_network_figures(out, only=args.only, quick=args.quick, workers=args.workers,
+                                 dask=args.dask, progress=False if args.quiet else None, cache_dir=cache,
+                                 scenario=sc, schemes=schemes, options=_network_options(args.option) or None)
+    if not args.quiet:
+        for path in paths:
+            print(path)
+    return 0
+
+
+def _add_sweep_and_figures(nsub: Any, scenario_args: Any) -> None:
+    from .figures import NETWORK_FIGURE_KEYS
+
+    def run_args(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: all CPUs)")
+        p.add_argument("--dask", metavar="ADDRESS", help="run on a Dask scheduler, e.g. tcp://host:8786")
+        p.add_argument("--cache", metavar="DIR", help="task cache so that a rerun resumes")
+        p.add_argument("--no-cache", action="store_true", help="keep no task cache")
+        p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+        p.add_argument("--option", action="append", metavar="SCHEME.KEY=VALUE", help="scheme option")
+
+    p = nsub.add_parser("sweep", help="solve a grid of network scenarios (and random placements)",
+                        description="Sweep network scenario fields with ipsac.sweep: --vary FIELD=V1,V2 or "
+                                    "FIELD=[TOML array]; --seeds N adds a seed axis of random user and "
+                                    "target placements (mean and 95%% CI printed; the CSV keeps every seed).")
+    scenario_args(p)
+    p.add_argument("--vary", action="append", metavar="FIELD=VALUES", help="a sweep axis (repeatable)")
+    p.add_argument("--seeds", type=int, metavar="N", help="random placements for seeds 0..N-1")
+    p.add_argument("--area", metavar="X0,Y0,X1,Y1", help="placement area [m] (default 0,0,1000,1000)")
+    p.add_argument("--scheme", metavar="S1,S2", help="schemes (default straight-flight,fly-hover-fly)")
+    p.add_argument("--out", required=True, metavar="FILE.csv", help="CSV file to write")
+    run_args(p)
+    p.set_defaults(func=_cmd_network_sweep)
+
+    p = nsub.add_parser("figures", help="regenerate the journal's Figs. 3-9 and check its claims",
+                        description="Figs. 3-9 of the journal (and a Monte Carlo figure) as PNG, PDF and "
+                                    "CSV, and claims.md. Every scheme a figure names must be registered "
+                                    "unless --scheme chooses a subset.")
+    scenario_args(p)
+    p.add_argument("--out", default="figures", metavar="DIR", help="output directory")
+    p.add_argument("--only", metavar="LIST", help=f"comma-separated subset of {','.join(NETWORK_FIGURE_KEYS)}")
+    p.add_argument("--quick", action="store_true", help="coarse axes and 1 s slots (seconds, not minutes)")
+    p.add_argument("--scheme", metavar="S1,S2", help="draw only these schemes")
+    run_args(p)
+    p.set_defaults(func=_cmd_network_figures)

@@ -214,7 +214,7 @@ def _schemes_for(fig: NetworkFigure, selection: Sequence[str] | None) -> list[st
             raise ParameterError(
                 f"figure {fig.key} needs scheme(s) {', '.join(missing)}, not registered in "
                 f"ipsac.network.SCHEMES (available: {', '.join(SCHEMES)}); merge the branch that "
-                f"provides it, or choose the schemes to draw (schemes=... / --schemes)")
+                f"provides it, or choose the schemes to draw (schemes=... / --scheme)")
         return wanted
     used = [s for s in fig.schemes if s in selection]
     if not used:
