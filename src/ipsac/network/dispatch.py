@@ -15,6 +15,7 @@ from typing import Any
 from ..errors import ParameterError
 from .scenario import Scenario
 from .schemes import benchmarks, low_complexity, penalty_sca
+from .schemes import optimal
 from .solution import NetworkSolution
 
 __all__ = ["SCHEMES", "solve", "scheme_options"]
@@ -25,6 +26,7 @@ SCHEMES: dict[str, Callable[..., NetworkSolution]] = {
     "fly-hover-fly": benchmarks.solve_fly_hover_fly,
     "penalty-sca": penalty_sca.solve_penalty_sca,
     "low-complexity": low_complexity.solve_low_complexity,
+    "optimal": optimal.solve_optimal,
 }
 
 
