@@ -25,8 +25,8 @@ key    what                                               schemes
 9a     trajectories with sensing path-loss exponent 4,     penalty-sca, FHF, SF
        Gamma = 8e-9
 9b     rate vs Gamma with exponent 4                       penalty-sca, optimal, FHF, SF
-mc     Monte Carlo: rate vs Gamma over random placements   FHF, SF, penalty-sca
-       (seed axis), mean and 95% CI
+mc     Monte Carlo: rate vs Gamma over 8 random            low-complexity, FHF, SF
+       placements (seed axis), mean and 95% CI
 =====  ================================================  ======================================
 
 Fig. 7's Gamma. The journal prints Gamma = 1e-3 for Fig. 7; at H = 40 m,
@@ -154,7 +154,7 @@ NETWORK_FIGURES: tuple[NetworkFigure, ...] = (
                   base={"duration": 40.0, "frame_length": 40.0, "gain_threshold": FIG7_GAIN_THRESHOLD},
                   single=True),
     NetworkFigure("8a", "fig8a_bound_gap_vs_antennas", "fig8a", PRIMARY_SCHEMES,
-                  "Fig. 8(a): Lemma 2's bound vs the true rate", base=_T,
+                  "Fig. 8(a): Lemma 2 bound vs true rate", base=_T,
                   vary={"antennas": [3, 4, 6, 8, 10]}, quick_vary={"antennas": [3, 4]}, single=True),
     NetworkFigure("8b", "fig8b_rate_vs_duration", "rate",
                   ("penalty-sca", "low-complexity", "fly-hover-fly", "straight-flight"),
@@ -173,9 +173,9 @@ NETWORK_FIGURES: tuple[NetworkFigure, ...] = (
                   vary={"gain_threshold": [2e-9, 4e-9, 6e-9, 8e-9, 1e-8, 1.2e-8]},
                   quick_vary={"gain_threshold": [2e-9, 8e-9]}, x="gain_threshold",
                   xlabel=r"Sensing threshold $\Gamma$ [$\times 10^{-9}$]"),
-    NetworkFigure("mc", "mc_rate_vs_threshold", "mc", ("penalty-sca", "fly-hover-fly", "straight-flight"),
+    NetworkFigure("mc", "mc_rate_vs_threshold", "mc", ("low-complexity", "fly-hover-fly", "straight-flight"),
                   "Random placements: mean and 95% CI", base={**_T, "frame_length": 20.0},
-                  vary={"gain_threshold": [2e-5, 6e-5, 1e-4], "seed": list(range(12))},
+                  vary={"gain_threshold": [2e-5, 6e-5, 1e-4], "seed": list(range(8))},
                   quick_vary={"gain_threshold": [2e-5, 6e-5], "seed": [0, 1, 2]},
                   x="gain_threshold", xlabel=_GAMMA_LABEL),
 )
@@ -330,7 +330,14 @@ def _rate_figure(fig: NetworkFigure, base: Scenario, out: Path, quick: bool, sch
         fmt = lambda v: f"$T_L$ = {float(v):g} s"  # noqa: E731
     elif fig.group == "gain_threshold":
         fmt = lambda v: rf"$\Gamma$ = {float(v):g}"  # noqa: E731
-    ax = plot_sweep(result, fig.x, group=fig.group, xscale="log" if fig.x == "frame_length" else "linear",
+    drawn = result
+    bound = [{**r, "scheme": "upper-bound", "average_rate": r["upper_bound"]} for r in result.rows
+             if r["status"] == "ok" and math.isfinite(r["upper_bound"])]
+    if bound:  # the certificate's bound of "optimal", drawn as its own curve
+        import dataclasses
+
+        drawn = dataclasses.replace(result, rows=tuple(result.rows) + tuple(bound))
+    ax = plot_sweep(drawn, fig.x, group=fig.group, xscale="log" if fig.x == "frame_length" else "linear",
                     transform=transform, xlabel=fig.xlabel, group_format=fmt, title=fig.title,
                     highlight=highlight or None)
     _note_infeasible(ax, result)

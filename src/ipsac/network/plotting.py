@@ -163,7 +163,7 @@ def plot_trajectory_panels(panels: Any, title: str = "") -> Figure:
     cols = 2 if n > 1 else 1
     rows = (n + cols - 1) // cols
     with style():
-        fig = plt.figure(figsize=(2 * COLUMN_WIDTH if cols > 1 else COLUMN_WIDTH, 2.5 * rows + 0.5),
+        fig = plt.figure(figsize=(2 * COLUMN_WIDTH if cols > 1 else COLUMN_WIDTH, 3.0 * rows + 0.6),
                          layout="constrained")
         axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False).ravel())
         for ax, (label, sc, sols) in zip(axes, panels):
@@ -183,8 +183,8 @@ def plot_trajectory_panels(panels: Any, title: str = "") -> Figure:
             ax.set_xlabel("x [m]")
             ax.set_ylabel("y [m]")
             ax.grid(True, linewidth=0.3)
-            ax.legend(loc="upper center", fontsize=5.5, title="rate [bit/s/Hz]", title_fontsize=5.5,
-                      framealpha=0.85)
+            ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), fontsize=5.5, ncol=2,
+                      title="average rate [bit/s/Hz]", title_fontsize=5.5, frameon=False)
         for ax in axes[n:]:
             ax.set_axis_off()
         if title:
@@ -295,7 +295,9 @@ def plot_bound_gap(rows: Any, title: str = "") -> Figure:
         ax_g.set_ylabel("gap [bit/s/Hz]")
         ax_g.grid(True, linewidth=0.3)
         if title:
-            ax.set_title(title + f" ({rows[0]['scheme']})")
+            from ..plotting import scheme_label
+
+            ax.set_title(f"{title}\non the trajectories of {scheme_label(rows[0]['scheme'])}")
     return fig
 
 
@@ -320,7 +322,7 @@ def plot_seed_summary(summary: Any, x: str, *, scale: float = 1.0, xlabel: str =
     from ..plotting import _PLOT_ORDER, _scheme_style, scheme_label
 
     with style():
-        fig = plt.figure(figsize=(COLUMN_WIDTH, 2.8), layout="constrained")
+        fig = plt.figure(figsize=(COLUMN_WIDTH, 3.2), layout="constrained")
         ax = fig.add_subplot()
         present = list(dict.fromkeys(r["scheme"] for r in summary))
         for scheme in [s for s in _PLOT_ORDER if s in present] + [s for s in present if s not in _PLOT_ORDER]:
@@ -342,7 +344,8 @@ def plot_seed_summary(summary: Any, x: str, *, scale: float = 1.0, xlabel: str =
         ax.set_xlabel(xlabel or x)
         ax.set_ylabel("Average rate [bit/s/Hz]")
         ax.grid(True, linewidth=0.3)
-        ax.legend(loc="best", fontsize=6, title="mean, 95% CI (Student t); star: default Γ",
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=3, fontsize=6, frameon=False,
+                  title="mean and 95% CI (Student t) over the placements; star: default Γ",
                   title_fontsize=5.5)
         if title:
             ax.set_title(title)
