@@ -657,14 +657,15 @@ def _check_vary(vary: Mapping[VaryKey, Any] | None,
     return axes
 
 
-def _check_schemes(schemes: str | Sequence[str], registry: Mapping[str, Any] = SCHEMES) -> tuple[str, ...]:
-    SCHEMES = registry  # noqa: N806 - the registry of the model swept
+def _check_schemes(schemes: str | Sequence[str], registry: Mapping[str, Any] | None = None) -> tuple[str, ...]:
+    """Scheme names checked against ``registry`` (default: the letter's schemes)."""
+    known = SCHEMES if registry is None else registry
     names = (schemes,) if isinstance(schemes, str) else tuple(schemes)
     if not names:
-        raise ParameterError("schemes: empty; give one or more of " + ", ".join(SCHEMES))
+        raise ParameterError("schemes: empty; give one or more of " + ", ".join(known))
     for name in names:
-        if name not in SCHEMES:
-            raise ParameterError(f"schemes: unknown scheme {name!r}; must be one of {', '.join(SCHEMES)}")
+        if name not in known:
+            raise ParameterError(f"schemes: unknown scheme {name!r}; must be one of {', '.join(known)}")
     if len(set(names)) != len(names):
         raise ParameterError(f"schemes: {', '.join(names)} lists a scheme more than once")
     return names

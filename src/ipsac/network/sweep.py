@@ -6,7 +6,7 @@ an :class:`~ipsac.network.Scenario` it calls this module to solve one task
 :func:`ipsac.network.validate_network`) and, for a ``seed`` axis, to draw the
 users and targets of each seed (:func:`random_placement`).
 
-Placement rule (documented in ``docs/network.md``)
+Placement rule (also in ``docs/figures/network/README.md``)
 --------------------------------------------------
 With ``c`` the midpoint of ``q_I`` and ``q_F``, a seed's ``numpy.random.Generator``
 (``numpy.random.default_rng(seed)``) draws
