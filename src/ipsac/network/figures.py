@@ -174,7 +174,7 @@ NETWORK_FIGURES: tuple[NetworkFigure, ...] = (
                   quick_vary={"gain_threshold": [2e-9, 8e-9]}, x="gain_threshold",
                   xlabel=r"Sensing threshold $\Gamma$ [$\times 10^{-9}$]"),
     NetworkFigure("mc", "mc_rate_vs_threshold", "mc", ("low-complexity", "fly-hover-fly", "straight-flight"),
-                  "Random placements: mean and 95% CI", base={**_T, "frame_length": 20.0},
+                  "Random placements", base={**_T, "frame_length": 20.0},
                   vary={"gain_threshold": [2e-5, 6e-5, 1e-4], "seed": list(range(8))},
                   quick_vary={"gain_threshold": [2e-5, 6e-5], "seed": [0, 1, 2]},
                   x="gain_threshold", xlabel=_GAMMA_LABEL),
@@ -493,7 +493,7 @@ def _mc(fig: NetworkFigure, base: Scenario, out: Path, quick: bool, schemes: lis
     _atomic_write(summary_path, buf.getvalue())
     seeds = len(fig.grid(quick)["seed"])
     figure = plot_seed_summary(summary, "gain_threshold", scale=1e-5, xlabel=fig.xlabel,
-                               title=f"{fig.title} ({seeds} placements)", highlight=6e-5)
+                               title=f"{fig.title} ({seeds} seeds): mean, 95% CI", highlight=6e-5)
     if quick:
         stamp(figure, "quick run: 3 seeds, 1 s slots")
     try:
