@@ -38,6 +38,15 @@ SCHEME_STYLES: dict[str, dict[str, Any]] = {
     "time-division": {"label": "Time division", "color": "#9467bd", "marker": "^",
                       "linewidth": 1.1, "zorder": 2.2},
 }
+# The network model's schemes (ipsac.network.SCHEMES).
+SCHEME_STYLES.update({
+    "penalty-sca": {"label": "Algorithm 1 (penalty SCA)", "color": "#d62728", "marker": "o",
+                    "linewidth": 1.8, "zorder": 2.4},
+    "low-complexity": {"label": "Low-complexity", "color": "#ff7f0e", "marker": "D", "linewidth": 1.1,
+                       "zorder": 2.35},
+    "fly-hover-fly": {"label": "FHF", "color": "#1f77b4", "marker": "s", "linewidth": 1.1, "zorder": 2.3},
+    "straight-flight": {"label": "SF", "color": "#9467bd", "marker": "^", "linewidth": 1.1, "zorder": 2.2},
+})
 
 #: rcParams for IEEE-column figures: 8 pt text, thin lines, small markers.
 _RC: dict[str, Any] = {

@@ -19,7 +19,8 @@ from matplotlib.lines import Line2D
 from .plotting_style import _below_axes, _finish_axes, _new_axes, _scheme_style, style
 
 
-_PLOT_ORDER = ("upper-bound", "optimal", "proposed", "precoder-only", "time-division")
+_PLOT_ORDER = ("upper-bound", "optimal", "proposed", "precoder-only", "time-division",
+               "penalty-sca", "low-complexity", "fly-hover-fly", "straight-flight")
 
 #: Axis labels (with units) of the SystemParams fields, for sweeps.
 FIELD_LABELS: dict[str, str] = {
