@@ -249,7 +249,7 @@ def _network_options(items: Any) -> dict[str, dict[str, Any]]:
 def _cmd_network_sweep(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from ..cli import _check_cache_option, _require_writable_parent
+    from ..cli_support import _check_cache_option, _require_writable_parent
     from ..sweep import sweep
 
     sc = _scenario(args)
@@ -309,7 +309,7 @@ def _cmd_network_sweep(args: argparse.Namespace) -> int:
 def _cmd_network_figures(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from ..cli import _check_cache_option, _probe_directory
+    from ..cli_support import _check_cache_option, _probe_directory
     from .figures import make_network_figures
 
     sc = _scenario(args)
