@@ -25,7 +25,7 @@ from .model import (
     user_channel,
 )
 from .params import SystemParams
-from .schemes import SCHEMES, solve
+from .dispatch import SCHEMES, solve
 from .sdr import SdrResult, sdr_precoder
 from .solution import SensingInterval, Solution
 from .sweep import SweepResult, sweep

@@ -25,6 +25,7 @@ only if it is at least as good; it is exact and feasible like any plan.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -39,7 +40,7 @@ from .schemes import (plan_solution, plan_terms, plan_throughput, proposed_plan,
                       require_sensing_region, sensing_windows, viterbi)
 from .solution import SensingInterval, Solution
 
-__all__ = ["Lattice", "lattice_for", "optimal", "dp_solve", "DPResult"]
+__all__ = ["Lattice", "lattice_for", "lattice_cost", "optimal", "dp_solve", "DPResult", "refine_plan"]
 
 _NEG = -np.inf
 _MIN_STEPS = 5  # default lattices have at least this many steps per frame
@@ -77,9 +78,47 @@ class Lattice:
         return i if abs(self.positions[i] - x) <= 1e-9 * max(self.dx, 1.0) else None
 
 
+def _span(params: SystemParams, free_endpoints: bool) -> tuple[float, float]:
+    """Positions the lattice must cover [m].
+
+    The sensing-feasible interval and the user, clipped to what the UAV can use:
+    with fixed endpoints every position lies within ``V T`` of both ``x_I`` and
+    ``x_F``; with free endpoints the positions of ``ipsac.schemes.sensing_location``'s
+    search, ``|x| <= 2 D + 10 H`` (farther out both ``f`` and ``R_s`` only fall).
+    """
+    lo_s, hi_s = require_sensing_region(params)
+    d, h = params.target_distance, params.altitude
+    far = 2 * abs(d) + 10 * h
+    if free_endpoints:
+        lo, hi = max(min(0.0, lo_s), -far), min(max(0.0, hi_s), far)
+    else:
+        reach = params.max_speed * params.duration
+        lo = max(min(0.0, params.x_start, params.x_end, lo_s),
+                 max(params.x_start, params.x_end) - reach, -far - abs(params.x_start) - abs(params.x_end))
+        hi = min(max(0.0, params.x_start, params.x_end, hi_s),
+                 min(params.x_start, params.x_end) + reach, far + abs(params.x_start) + abs(params.x_end))
+    return lo, max(hi, lo)
+
+
+def lattice_cost(steps: int, sense_steps: int, cells: int, frames: int) -> tuple[float, float]:
+    """Estimated peak memory [bytes] and time [s] of :func:`dp_solve` on a lattice.
+
+    Memory: the ``sense_steps + 6`` float arrays of ``cells x cells`` that one frame's
+    run holds, plus the int8 decisions of the backtracking (``2 (steps + 1)`` arrays of
+    ``min(cells, frames) x cells``). Time: about 3e-8 s per cell pair and step, and
+    1e-8 s per cell pair and frame for the max-plus chain (measured on a 2-core
+    machine, with margin).
+    """
+    n2 = float(cells) ** 2
+    mem = 8.0 * n2 * (sense_steps + 6) + 2.0 * (steps + 1) * min(cells, frames) * cells
+    sec = 3e-8 * n2 * steps * 2 + 1e-8 * n2 * frames
+    return mem, sec
+
+
 def lattice_for(params: SystemParams, time_step: float | None = None, *,
-                free_endpoints: bool = False) -> Lattice:
-    """The DP lattice for ``params``.
+                free_endpoints: bool = False, memory_budget: float = 2e9,
+                time_budget: float = 60.0) -> Lattice:
+    """The DP lattice for ``params``, sized within a memory and time budget.
 
     Parameters
     ----------
@@ -87,43 +126,62 @@ def lattice_for(params: SystemParams, time_step: float | None = None, *,
         Target ``dt`` [s]; the actual ``dt = T_f / n`` with ``n = round(T_f / time_step)``.
         Default: ``tau0`` divided by the largest integer (or multiplied by the
         integer) that keeps the position spacing ``V_max dt`` near or above 1/250 of
-        the span of useful positions, so that the lattice has at most about 250
-        cells whatever ``V_max``, and at least 5 steps per frame. The refinement
-        that follows makes the result insensitive to this choice.
+        the span of useful positions (:func:`_span`), and at least 5 steps per
+        frame. The refinement that follows makes the result insensitive to this choice.
+    memory_budget, time_budget : float
+        Bytes and seconds (:func:`lattice_cost`) the DP may use: the lattice is made
+        coarser (fewer steps per frame) until it fits, whatever ``time_step`` asks.
+
+    Raises
+    ------
+    ParameterError
+        If not even one step per frame fits the budget (``optimal`` then falls back
+        on the Proposed plan, refined).
     """
     tf, tau0, v = params.frame_length, params.sensing_time, params.max_speed
-    lo_s, hi_s = require_sensing_region(params)
     d = params.target_distance
-    span_lo = min(0.0, lo_s) if free_endpoints else min(0.0, params.x_start, params.x_end, lo_s)
-    span_hi = max(0.0, hi_s) if free_endpoints else max(0.0, params.x_start, params.x_end, hi_s)
-    # Without a sensing constraint (gain_threshold = 0) the span is unbounded: keep
-    # what the UAV can use, the stretch between the user and the endpoints or target.
-    if not math.isfinite(span_lo):
-        span_lo = min(0.0, params.x_start, params.x_end, d) - params.altitude
-    if not math.isfinite(span_hi):
-        span_hi = max(0.0, params.x_start, params.x_end, d) + params.altitude
+    span_lo, span_hi = _span(params, free_endpoints)
     default_step = time_step is None
     if time_step is None:
         target_dx = max(span_hi - span_lo, params.altitude) / 250.0
         q = v * tau0 / target_dx
         time_step = tau0 / math.floor(q) if q >= 1 else tau0 * max(1, round(1 / q))
-    if not (isinstance(time_step, (int, float)) and math.isfinite(time_step) and time_step > 0):
+    if not (isinstance(time_step, (int, float)) and not isinstance(time_step, bool)
+            and math.isfinite(time_step) and time_step > 0):
         raise ParameterError(f"time_step: got {time_step!r}; must be a positive number of seconds")
-    n = max(1, int(round(tf / time_step)))
+    n = max(1, int(round(min(tf / time_step, 1e9))))
     if default_step:
         n = max(n, _MIN_STEPS)
-    dt = tf / n
-    k = max(1, int(math.ceil(tau0 / dt - 1e-9)))
-    if k > n:
-        k = n
-    dx = v * dt
-    i_lo = int(math.floor((span_lo - d) / dx)) - 1
-    i_hi = int(math.ceil((span_hi - d) / dx)) + 1
-    if i_hi - i_lo + 1 > 20000:
-        raise ParameterError(f"time_step: {time_step!r} s gives {i_hi - i_lo + 1} lattice cells; "
-                             "choose a coarser step")
-    return Lattice(steps=n, dt=dt, dx=dx, sense_steps=k,
-                   positions=d + dx * np.arange(i_lo, i_hi + 1, dtype=float))
+
+    def build(n: int) -> tuple[Lattice, float, float]:
+        dt = tf / n
+        k = min(max(1, int(math.ceil(tau0 / dt - 1e-9))), n)
+        dx = v * dt
+        i_lo = int(math.floor((span_lo - d) / dx)) - 1
+        i_hi = int(math.ceil((span_hi - d) / dx)) + 1
+        cells = i_hi - i_lo + 1
+        mem, sec = lattice_cost(n, k, cells, params.frames)
+        lat = Lattice(steps=n, dt=dt, dx=dx, sense_steps=k,
+                      positions=d + dx * np.arange(i_lo, i_hi + 1, dtype=float)) if (
+            mem <= memory_budget and sec <= time_budget) else None
+        return lat, mem, sec
+
+    while True:
+        # Size from the estimate before building anything (n can be huge).
+        dt = tf / n
+        k = min(max(1, int(math.ceil(tau0 / dt - 1e-9))), n)
+        cells = int((span_hi - span_lo) / (v * dt)) + 4
+        mem, sec = lattice_cost(n, k, cells, params.frames)
+        if mem <= memory_budget and sec <= time_budget:
+            lat, mem, sec = build(n)
+            if lat is not None:
+                return lat
+        if n == 1:
+            raise ParameterError(
+                f"memory_budget/time_budget: the coarsest lattice (one step per frame) needs "
+                f"{mem:.3g} bytes and {sec:.3g} s, over the budget of {memory_budget:.3g} bytes "
+                f"and {time_budget:.3g} s")
+        n = max(1, int(n / 1.5))
 
 
 # --------------------------------------------------------------------------- kernels
@@ -234,7 +292,8 @@ class DPResult:
 
 
 def dp_solve(params: SystemParams, time_step: float | None = None, *,
-             free_endpoints: bool = False) -> DPResult:
+             free_endpoints: bool = False, memory_budget: float = 2e9,
+             time_budget: float = 60.0) -> DPResult:
     """Globally optimal lattice trajectory of (P3) (or of (SP2) with ``free_endpoints``).
 
     Raises
@@ -242,7 +301,8 @@ def dp_solve(params: SystemParams, time_step: float | None = None, *,
     InfeasibleError
         If no lattice trajectory meets every constraint.
     """
-    lat = lattice_for(params, time_step, free_endpoints=free_endpoints)
+    lat = lattice_for(params, time_step, free_endpoints=free_endpoints,
+                      memory_budget=memory_budget, time_budget=time_budget)
     rw = _rewards(params, lat)
     L, N = params.frames, lat.size
     eye = np.where(np.eye(N, dtype=bool), 0.0, _NEG)
@@ -436,8 +496,9 @@ def refine_plan(params: SystemParams, xs: NDArray[np.float64], ts: NDArray[np.fl
 
 
 def optimal(params: SystemParams, *, time_step: float | None = None, refine: bool = True,
-            free_endpoints: bool = False) -> Solution:
-    """Certified optimum of (P3): lattice DP, then continuous refinement.
+            free_endpoints: bool = False, certify: bool = True, gap_tol: float = 1e-6,
+            memory_budget: float = 2e9, time_budget: float = 60.0) -> Solution:
+    """Optimum of (P3), bracketed: lattice DP, continuous refinement, rigorous upper bound.
 
     Parameters
     ----------
@@ -446,49 +507,88 @@ def optimal(params: SystemParams, *, time_step: float | None = None, refine: boo
         ``V_max * dt``. Smaller is finer and slower (time grows like ``1/dt^3``).
     refine : bool
         Refine the DP's sensing plan in the continuum (:func:`refine_plan`). With
-        ``False`` the lattice trajectory itself is returned.
+        ``False`` the lattice trajectory itself is returned (and not certified).
     free_endpoints : bool
         Drop (P1d), solving (SP2): the result then reproduces the upper bound of
-        Lemmas 2-3 within lattice error, an independent check of them.
+        Lemmas 2-3 within lattice error, an independent check of them (not certified).
+    certify : bool
+        Compute the rigorous upper bound of :mod:`ipsac.certificate` and attach it as
+        ``Solution.certificate`` (``upper_bound``, ``gap`` relative to the rate).
+    gap_tol : float
+        Relative gap at which the bound stops improving (default 1e-6); if the budget
+        runs out first, the certificate reports the gap it reached.
+    memory_budget, time_budget : float
+        Bytes (default 2e9) and seconds (default 60) the lattice DP may use (the
+        lattice is coarsened to fit) and seconds the whole solve aims at. A scenario
+        the lattice cannot resolve (no lattice trajectory, or not even one step per
+        frame within budget) still gets an answer: the Proposed plan, refined.
 
     Returns
     -------
     Solution
-        ``info`` holds ``lattice_rate`` (the DP's value / T), ``time_step``, ``dx``,
-        ``cells``, ``refined`` and ``refine_rounds``.
+        ``info`` holds ``lattice_rate`` (the DP's value / T, NaN without DP),
+        ``time_step``, ``dx``, ``cells``, ``refined``, ``refine_rounds``, ``refined_from``
+        and ``lattice`` (``"ok"``, ``"over budget"`` or ``"infeasible"``).
+
+    Raises
+    ------
+    InfeasibleError
+        Exactly when (P3) is infeasible (:func:`ipsac.schemes.sensing_windows`); the
+        lattice never overrules that verdict.
     """
+    t_start = time.perf_counter()
     if not free_endpoints:
         sensing_windows(params)  # raises InfeasibleError with the reason
-    step = time_step
-    for attempt in range(4):
-        try:
-            dp = dp_solve(params, step, free_endpoints=free_endpoints)
-            break
-        except InfeasibleError:
-            # (P3) is feasible (checked above) but not on this lattice: refine it.
-            if attempt == 3:
-                raise
-            step = 0.5 * lattice_for(params, step, free_endpoints=free_endpoints).dt
-    lat = dp.lattice
-    info: dict[str, Any] = {"lattice_rate": dp.throughput / params.duration,
-                            "time_step": lat.dt, "dx": lat.dx, "cells": lat.size,
-                            "refined": False, "refine_rounds": 0}
-    lattice = _lattice_solution(params, dp, free_endpoints, info)
-    if not refine or free_endpoints:
-        return lattice
-    xs, ts, value, rounds = refine_plan(params, dp.sensing_positions, dp.sensing_starts,
-                                        params.x_start, params.x_end, step=0.5 * lat.dx)
-    info = dict(info, refined=True, refine_rounds=rounds, refined_from="lattice")
-    # Multi-start safeguard: the pattern search is local, so if the Proposed plan
-    # (a different, structured feasible point) is better, refine from it too.
+    dp: DPResult | None = None
+    status = "ok"
+    try:
+        dp = dp_solve(params, time_step, free_endpoints=free_endpoints,
+                      memory_budget=memory_budget, time_budget=0.5 * time_budget)
+    except ParameterError as exc:
+        if "budget" not in str(exc):
+            raise
+        status = "over budget"
+    except InfeasibleError:
+        status = "infeasible"  # (P3) is feasible (checked above) but not on this lattice
+    if dp is None and (free_endpoints or not refine):
+        raise InfeasibleError(f"optimal: the lattice cannot resolve this scenario ({status}); "
+                              "use refine=True and free_endpoints=False for the Proposed-based answer")
+    info: dict[str, Any] = {"lattice_rate": math.nan, "time_step": math.nan, "dx": math.nan,
+                            "cells": 0, "refined": False, "refine_rounds": 0, "lattice": status}
+    lattice = None
+    if dp is not None:
+        lat = dp.lattice
+        info.update(lattice_rate=dp.throughput / params.duration, time_step=lat.dt, dx=lat.dx,
+                    cells=lat.size)
+        lattice = _lattice_solution(params, dp, free_endpoints, dict(info))
+        if not refine or free_endpoints:
+            return lattice
+    span = max(params.target_distance, params.altitude, 1.0)
+    step = 0.5 * dp.lattice.dx if dp is not None else 0.01 * span
+    starts: list[tuple[str, NDArray[np.float64], NDArray[np.float64]]] = []
+    if dp is not None:
+        starts.append(("lattice", dp.sensing_positions, dp.sensing_starts))
     p_xs, p_ts = proposed_plan(params)
-    p_value = plan_throughput(params, p_xs, p_ts, params.x_start, params.x_end)
-    if p_value > value:
-        q_xs, q_ts, q_value, q_rounds = refine_plan(params, p_xs, p_ts, params.x_start, params.x_end,
-                                                    step=0.5 * lat.dx)
-        info["refine_rounds"] = rounds + q_rounds
-        if q_value > value:
-            xs, ts, value = q_xs, q_ts, q_value
-            info["refined_from"] = "proposed"
-    refined = plan_solution(params, "optimal", xs, ts, start=params.x_start, end=params.x_end, info=info)
-    return refined if refined.throughput >= lattice.throughput else lattice
+    starts.append(("proposed", p_xs, p_ts))
+    best = None
+    rounds = 0
+    for name, xs0, ts0 in starts:
+        # Multi-start: the pattern search is local; refine the Proposed plan too when
+        # it starts better than the refined lattice plan (or when there is no lattice).
+        v0 = plan_throughput(params, xs0, ts0, params.x_start, params.x_end)
+        if best is not None and v0 <= best[2]:
+            continue
+        xs, ts, value, r = refine_plan(params, xs0, ts0, params.x_start, params.x_end, step=step)
+        rounds += r
+        if best is None or value > best[2]:
+            best = (xs, ts, value, name)
+    xs, ts, value, name = best
+    info.update(refined=True, refine_rounds=rounds, refined_from=name)
+    sol = plan_solution(params, "optimal", xs, ts, start=params.x_start, end=params.x_end, info=info)
+    if lattice is not None and lattice.throughput > sol.throughput:
+        sol = lattice
+    if not certify:
+        return sol
+    from .certificate import certify_solution
+    return certify_solution(sol, gap_tol=gap_tol,
+                            deadline=t_start + time_budget, step=step)

@@ -24,7 +24,6 @@ Schemes (names as :func:`solve` takes them):
 from __future__ import annotations
 
 import math
-import time
 from typing import Any, Callable
 
 import numpy as np
@@ -38,14 +37,9 @@ from .model import (communication_rate, mrt_precoder, optimal_precoder,
 from .params import SystemParams
 from .solution import SensingInterval, Solution, plan_breakpoints
 
-__all__ = ["SCHEMES", "SCHEME_OPTIONS", "solve", "require_sensing_region", "upper_bound", "proposed", "proposed_plan", "benchmark",
+__all__ = ["require_sensing_region", "upper_bound", "proposed", "proposed_plan", "benchmark",
            "frame_throughput", "plan_throughput", "plan_solution", "sensing_location",
            "sensing_windows", "plan_terms", "viterbi"]
-
-#: Scheme names accepted by :func:`solve`, in the order the paper lists them.
-SCHEMES = ("upper-bound", "proposed", "optimal", "precoder-only", "time-division")
-#: Options each scheme takes (keyword arguments of :func:`solve`).
-SCHEME_OPTIONS = {name: () for name in SCHEMES} | {"optimal": ("time_step", "refine", "free_endpoints")}
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -405,47 +399,10 @@ def benchmark(params: SystemParams, *, time_division: bool) -> Solution:
                          data=not time_division)
 
 
-# ------------------------------------------------------------------------------ solve
-def solve(params: SystemParams, scheme: str = "proposed", **options: Any) -> Solution:
-    """Solve (P1) with the named scheme.
-
-    Parameters
-    ----------
-    params : SystemParams
-    scheme : {"upper-bound", "proposed", "optimal", "precoder-only", "time-division"}
-    **options
-        Scheme options; only ``"optimal"`` takes any (see :func:`ipsac.optimal.optimal`).
-
-    Returns
-    -------
-    Solution
-        With ``info["seconds"]``, the wall time of the solve.
-
-    Raises
-    ------
-    ParameterError
-        Unknown scheme or option.
-    InfeasibleError
-        The scenario has no feasible solution for this scheme (the message says why).
-    """
-    if not isinstance(params, SystemParams):
-        raise ParameterError(f"params: expected SystemParams, got {type(params).__name__}")
-    if scheme not in SCHEMES:
-        raise ParameterError(f"scheme: got {scheme!r}; must be one of {', '.join(SCHEMES)}")
-    allowed = SCHEME_OPTIONS[scheme]
-    unknown = sorted(set(options) - set(allowed))
-    if unknown:
-        takes = f"takes options {', '.join(allowed)}" if allowed else "takes no options"
-        raise ParameterError(f"scheme {scheme!r} {takes}; got {', '.join(unknown)}")
-    t0 = time.perf_counter()
-    if scheme == "upper-bound":
-        sol = upper_bound(params)
-    elif scheme == "proposed":
-        sol = proposed(params)
-    elif scheme == "optimal":
-        from .optimal import optimal
-        sol = optimal(params, **options)
-    else:
-        sol = benchmark(params, time_division=(scheme == "time-division"))
-    sol.info["seconds"] = time.perf_counter() - t0
-    return sol
+def __getattr__(name: str) -> Any:
+    """``SCHEMES``, ``SCHEME_OPTIONS`` and ``solve`` moved to :mod:`ipsac.dispatch`; this
+    keeps ``ipsac.schemes.solve`` working without an import cycle (resolved on first use)."""
+    if name in ("SCHEMES", "SCHEME_OPTIONS", "solve"):
+        from . import dispatch
+        return getattr(dispatch, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

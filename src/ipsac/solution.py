@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .certificate import Certificate
 from .flight import connection_breakpoints, segment_throughput
 from .model import communication_rate
 from .params import SystemParams
@@ -96,6 +97,9 @@ class Solution:
         True for the upper bound of (SP2), which ignores (P1d).
     info : dict
         Scheme-specific diagnostics (e.g. the sensing location ``x_r``).
+    certificate : Certificate or None
+        For ``"optimal"``: the rigorous upper bound on (P3) and the relative gap of
+        this solution to it (:mod:`ipsac.certificate`); None otherwise.
     """
 
     scheme: str
@@ -107,6 +111,7 @@ class Solution:
     average_rate: float
     free_endpoints: bool = False
     info: dict[str, Any] = field(default_factory=dict)
+    certificate: Certificate | None = None
 
     # ------------------------------------------------------------- construction
     @classmethod
@@ -173,6 +178,7 @@ class Solution:
             "trajectory": {"t": self.times.tolist(), "x": self.positions.tolist()},
             "sensing": [s.to_dict() for s in self.sensing],
             "info": _jsonable(self.info),
+            "certificate": None if self.certificate is None else _jsonable(self.certificate.to_dict()),
         }
 
     def to_json(self, **kwargs: Any) -> str:
@@ -188,7 +194,9 @@ class Solution:
                    sensing=tuple(SensingInterval.from_dict(s) for s in d["sensing"]),
                    throughput=float(d["throughput"]), average_rate=float(d["average_rate"]),
                    free_endpoints=bool(d.get("free_endpoints", False)),
-                   info=dict(d.get("info", {})))
+                   info=dict(d.get("info", {})),
+                   certificate=(Certificate.from_dict(d["certificate"])
+                                if d.get("certificate") is not None else None))
 
     @classmethod
     def from_json(cls, text: str) -> "Solution":

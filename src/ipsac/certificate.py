@@ -1,0 +1,513 @@
+"""A rigorous upper bound on (P3), endpoints included, by branch and bound.
+
+What is bounded
+---------------
+Every solution of (P3) is, without loss, a sensing plan ``z_l = (x_l, t_l)`` (hover
+position and sensing start of frame ``l``) joined by optimal MRT flights
+(:mod:`ipsac.flight`), with throughput
+
+``Phi = G(x_I, x_1, t_1) + sum_l tau0 R_s(x_l) + sum_l G(x_l, x_{l+1}, t_{l+1} - t_l - tau0)
++ G(x_L, x_F, T - t_L - tau0)``
+
+where ``G(a, b, d)`` is the best MRT flight from ``a`` to ``b`` in time ``d``.
+
+The bound (every step an inequality)
+------------------------------------
+1. **Cutting the horizon.** Split ``[0, T]`` at ``K1 T_f`` and ``T - K2 T_f``. The
+   throughput of any feasible trajectory over the first ``K1`` frames is at most
+   ``Head(K1, x_I)``, the optimum of the same chain with a free end at ``K1 T_f``
+   (its last flight ends anywhere, so the best one flies toward the user:
+   ``J(|x|, s)`` below). By time reversal (the constraints of (P3) are symmetric in
+   time, frame ``l`` <-> ``L + 1 - l``), the last ``K2`` frames give at most
+   ``Head(K2, x_F)``. Each middle frame, with free endpoints, gives at most ``C* =
+   max_x C(x)``, ``C(x) = tau0 R_s(x) + J(|x|, T_f - tau0)`` (Lemma 2's frame:
+   sensing at ``x`` at instant ``t`` earns ``tau0 R_s(x) + J(|x|, a) + J(|x|, b)``
+   with ``a + b = T_f - tau0``, and ``J(r, .)`` is convex with ``J(r, 0) = 0``, hence
+   superadditive). So ``Phi <= Head(K1, x_I) + (L - K1 - K2) C* + Head(K2, x_F)``
+   for every ``K1 + K2 <= L``; for small ``L`` the whole chain is bounded at once.
+2. **Flights.** For every ``a`` in an interval ``A``, ``b`` in ``B`` and ``d <= d_max``,
+   the optimal flight satisfies ``|x(s)| >= e(s) = max(alpha - V s, beta - V (d - s), 0)``
+   with ``alpha = min_A |x|``, ``beta = min_B |x|`` (speed limit), and ``f`` decreases
+   in ``|x|``, so ``G(a, b, d) <= Gub(alpha, beta, d) = ∫_0^d f(e(s)) ds``, which is
+   nondecreasing in ``d`` (the integrand grows with ``d`` and ``f > 0``): evaluate it
+   at ``d_max``. ``Gub`` equals :func:`ipsac.flight.connection_throughput` when
+   ``|alpha - beta| <= V d`` and ``J(max(alpha, beta), d)`` otherwise, with
+   ``J(r, d) = ∫_0^d f(max(r - V s, 0)) ds``. A box pair whose positions are farther
+   apart than ``V d_max`` (or with ``d_max < 0``) admits no flight: ``-inf``.
+3. **Sensing rate.** ``R_s = log2(1 + gamma0 P_max M / (x^2 + H^2) * phi(u, rho))``
+   (Proposition 1) with ``phi = 1`` if ``rho^2 >= u``, else
+   ``(sqrt(u) rho + sqrt(1-rho^2) sqrt(1-u))^2``. Writing ``u = sin^2 a``,
+   ``rho = cos b`` the second branch is ``sin^2(a + b)`` on ``a + b >= pi/2``, so
+   ``phi`` is nonincreasing in ``u`` and nondecreasing in ``rho``. Over an interval
+   of ``x``: ``x^2 + H^2`` and ``u`` (proportional to ``(x - D)^2 + H^2``) take
+   their minima in closed form; ``Delta = s_c - s_r`` (difference of the direction
+   sines) lies in ``[min s_c - max s_r, max s_c - min s_r]`` (each sine is
+   monotone in the distance to its point); ``rho(Delta) = |(1/M) sum_m exp(j pi m
+   Delta)|`` is ``pi (M-1)/2``-Lipschitz, so on ``[D1, D2]`` it is at most
+   ``(rho(D1) + rho(D2))/2 + pi (M-1)/4 (D2 - D1)``, and at most 1.
+4. **Branch and bound.** Each frame's ``(x, t)`` domain is cut into boxes. With the
+   node bound (3) and the edge bounds (2), a max-plus forward and backward pass gives,
+   for every box, an upper bound on every plan through it; the largest is an upper
+   bound on the chain. A box whose bound is below a feasible chain's value (the
+   incumbent) holds no optimum and is dropped; the others are halved (in ``x`` or
+   in ``t``, whichever is wider in units of ``V t``) until the bracket is below the
+   tolerance or the budget is spent. The incumbent is the best of the plans handed
+   in and of the box centres chosen jointly by a Viterbi pass (exact values).
+   ``C*`` is bounded the same way in one dimension.
+
+Every bound is rounded up by a relative ``1e-12`` against floating-point error.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .flight import connection_throughput, rate_antiderivative
+from .model import communication_rate, sensing_rate
+from .params import SystemParams
+
+__all__ = ["Certificate", "sensing_rate_bound", "flight_bound", "frame_bound", "chain_bound",
+           "p3_upper_bound"]
+
+_NEG = -np.inf
+_SAFETY = 1e-12  # relative margin added to every upper bound
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """Bracket of the optimum of (P3): ``rate <= optimum <= upper_bound``.
+
+    Attributes
+    ----------
+    upper_bound : float
+        Rigorous upper bound on the average rate of (P3) [bit/s/Hz].
+    rate : float
+        Average rate of the reported (feasible) solution [bit/s/Hz].
+    gap : float
+        ``(upper_bound - rate) / rate``, relative.
+    tol : float
+        The gap that was asked for.
+    converged : bool
+        ``gap <= tol``.
+    seconds : float
+        Wall time spent on the bound.
+    method : str
+        How the bound was obtained (``"chain"``, ``"head+middle+tail"``).
+    """
+
+    upper_bound: float
+    rate: float
+    gap: float
+    tol: float
+    converged: bool
+    seconds: float
+    method: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"upper_bound": self.upper_bound, "rate": self.rate, "gap": self.gap,
+                "tol": self.tol, "converged": self.converged, "seconds": self.seconds,
+                "method": self.method}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Certificate":
+        return cls(upper_bound=float(d["upper_bound"]), rate=float(d["rate"]), gap=float(d["gap"]),
+                   tol=float(d.get("tol", math.nan)), converged=bool(d.get("converged", False)),
+                   seconds=float(d.get("seconds", math.nan)), method=str(d.get("method", "")))
+
+
+# ------------------------------------------------------------------ elementary bounds
+def _min_abs(lo: NDArray[np.float64], hi: NDArray[np.float64], c: float = 0.0) -> NDArray[np.float64]:
+    """``min |x - c|`` over ``[lo, hi]``."""
+    return np.maximum.reduce([lo - c, c - hi, np.zeros_like(lo)])
+
+
+def _rho(m: int, delta: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.abs(np.sinc(0.5 * m * delta) / np.sinc(0.5 * delta))
+
+
+def sensing_rate_bound(params: SystemParams, lo: NDArray[np.float64],
+                       hi: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Upper bound on ``R_s(x)`` [bit/s/Hz] over each interval ``[lo, hi]`` (step 3 of the module).
+
+    ``-inf`` where no position of the interval is sensing-feasible.
+
+    Parameters
+    ----------
+    lo, hi : ndarray, shape (N,)
+        Interval ends [m], ``lo <= hi``.
+    """
+    lo = np.asarray(lo, dtype=float)
+    hi = np.asarray(hi, dtype=float)
+    h, d, m = params.altitude, params.target_distance, params.antennas
+    dc = _min_abs(lo, hi)
+    dr = _min_abs(lo, hi, d)
+    u = params.gain_threshold * (dr**2 + h * h) / (m * params.max_power)
+    feasible = u <= 1.0 + 1e-12
+    u = np.minimum(u, 1.0)
+    far_c = np.maximum(np.abs(lo), np.abs(hi))
+    far_r = np.maximum(np.abs(lo - d), np.abs(hi - d))
+    sc_max, sc_min = h / np.hypot(dc, h), h / np.hypot(far_c, h)
+    sr_max, sr_min = h / np.hypot(dr, h), h / np.hypot(far_r, h)
+    d1, d2 = sc_min - sr_max, sc_max - sr_min
+    rho = 0.5 * (_rho(m, d1) + _rho(m, d2)) + 0.25 * math.pi * (m - 1) * (d2 - d1)
+    rho = np.minimum(rho, 1.0)
+    phi = np.where(rho**2 >= u, 1.0,
+                   (np.sqrt(u) * rho + np.sqrt(np.maximum(1.0 - rho**2, 0.0)) * np.sqrt(1.0 - u)) ** 2)
+    snr = params.gamma0 * params.max_power * m / (dc**2 + h * h) * np.minimum(phi, 1.0)
+    out = np.log1p(snr) / math.log(2.0)
+    return np.where(feasible, out * (1 + _SAFETY), _NEG)
+
+
+def _j(params: SystemParams, r: NDArray[np.float64], s: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``J(r, s)``: fly from ``|x| = r`` toward the user for ``s`` seconds, then hover."""
+    r = np.abs(r)
+    s = np.maximum(s, 0.0)
+    return connection_throughput(params, r, np.maximum(r - params.max_speed * s, 0.0), s)
+
+
+def flight_bound(params: SystemParams, alpha: NDArray[np.float64], beta: NDArray[np.float64],
+                 d: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``Gub(alpha, beta, d) = ∫_0^d f(max(alpha - V s, beta - V (d - s), 0)) ds`` (step 2).
+
+    An upper bound on every MRT flight of duration at most ``d`` from ``|a| >= alpha``
+    to ``|b| >= beta``; equal to the optimal flight when ``|alpha - beta| <= V d``.
+    """
+    alpha, beta, d = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (alpha, beta, d)))
+    d = np.maximum(d, 0.0)
+    ok = np.abs(alpha - beta) <= params.max_speed * d
+    conn = connection_throughput(params, alpha, np.where(ok, beta, alpha), d)
+    one = _j(params, np.maximum(alpha, beta), d)
+    return np.where(ok, conn, one)
+
+
+# ------------------------------------------------------------------------- C* in 1-D
+def _frame_value(params: SystemParams, x: NDArray[np.float64]) -> NDArray[np.float64]:
+    rs = sensing_rate(params, x)
+    return np.where(np.isfinite(rs), params.sensing_time * rs
+                    + _j(params, x, np.full_like(x, params.frame_length - params.sensing_time)), _NEG)
+
+
+def _position_range(params: SystemParams) -> tuple[float, float]:
+    """Sensing-feasible positions every (P3) hover lies in: S within reach of x_I and x_F."""
+    lo_s, hi_s = params.sensing_interval
+    reach = params.max_speed * params.duration
+    lo = max(lo_s, max(params.x_start, params.x_end) - reach)
+    hi = min(hi_s, min(params.x_start, params.x_end) + reach)
+    return lo, hi
+
+
+def frame_bound(params: SystemParams, *, tol: float = 1e-10, max_iter: int = 200) -> tuple[float, float]:
+    """Rigorous bracket ``(lower, upper)`` of ``C* = max_x C(x)`` [bit/Hz] over the
+    positions (P3) can use; 1-D branch and bound with the bounds of steps 2-3."""
+    lo, hi = _position_range(params)
+    tau0, fly = params.sensing_time, params.frame_length - params.sensing_time
+    a = np.linspace(lo, hi, 257)
+    xl, xh = a[:-1], a[1:]
+    best = _NEG
+    ub = np.inf
+    for _ in range(max_iter):
+        mid = 0.5 * (xl + xh)
+        best = max(best, float(np.max(np.r_[_frame_value(params, mid), _NEG])))
+        bound = (tau0 * sensing_rate_bound(params, xl, xh)
+                 + _j(params, _min_abs(xl, xh), np.full_like(xl, fly)) * (1 + _SAFETY))
+        ub = float(np.max(bound))
+        keep = bound >= best
+        scale = max(abs(best), 1e-300)
+        if ub - best <= tol * scale or not np.any(keep):
+            break
+        split = keep & (bound > best + 0.25 * tol * scale)
+        xl_k, xh_k = xl[keep & ~split], xh[keep & ~split]
+        c = 0.5 * (xl[split] + xh[split])
+        xl = np.concatenate([xl_k, xl[split], c])
+        xh = np.concatenate([xh_k, c, xh[split]])
+        if xl.size > 200_000:
+            break
+    return best, max(ub, best)
+
+
+# ------------------------------------------------------------------ chain B&B
+@dataclass
+class _Boxes:
+    xl: NDArray[np.float64]
+    xh: NDArray[np.float64]
+    tl: NDArray[np.float64]
+    th: NDArray[np.float64]
+
+    @property
+    def size(self) -> int:
+        return int(self.xl.size)
+
+    def take(self, idx: NDArray[np.bool_] | NDArray[np.intp]) -> "_Boxes":
+        return _Boxes(self.xl[idx], self.xh[idx], self.tl[idx], self.th[idx])
+
+    def split(self, idx: NDArray[np.bool_], speed: float) -> "_Boxes":
+        """Halve the boxes ``idx`` along their wider side (``x`` vs ``V t``); keep the rest."""
+        keep = self.take(~idx)
+        s = self.take(idx)
+        along_x = (s.xh - s.xl) >= speed * (s.th - s.tl)
+        xm, tm = 0.5 * (s.xl + s.xh), 0.5 * (s.tl + s.th)
+        a = _Boxes(s.xl, np.where(along_x, xm, s.xh), s.tl, np.where(along_x, s.th, tm))
+        b = _Boxes(np.where(along_x, xm, s.xl), s.xh, np.where(along_x, s.tl, tm), s.th)
+        return _Boxes(*(np.concatenate([getattr(keep, f), getattr(a, f), getattr(b, f)])
+                        for f in ("xl", "xh", "tl", "th")))
+
+
+def _edge_bound(params: SystemParams, a: _Boxes, b: _Boxes) -> NDArray[np.float64]:
+    v, tau0 = params.max_speed, params.sensing_time
+    dmax = b.th[None, :] - a.tl[:, None] - tau0
+    gap = np.maximum.reduce([b.xl[None, :] - a.xh[:, None], a.xl[:, None] - b.xh[None, :],
+                             np.zeros((a.size, b.size))])
+    ok = (dmax >= 0) & (gap <= v * np.maximum(dmax, 0.0) * (1 + 1e-12) + 1e-9)
+    val = flight_bound(params, _min_abs(a.xl, a.xh)[:, None], _min_abs(b.xl, b.xh)[None, :], dmax)
+    return np.where(ok, val * (1 + _SAFETY), _NEG)
+
+
+def _edge_exact(params: SystemParams, xa, ta, xb, tb) -> NDArray[np.float64]:
+    v, tau0 = params.max_speed, params.sensing_time
+    d = tb[None, :] - ta[:, None] - tau0
+    dist = np.abs(xb[None, :] - xa[:, None])
+    ok = (d >= 0) & (dist <= v * np.maximum(d, 0.0))
+    val = connection_throughput(params, xa[:, None], xb[None, :], np.maximum(d, 0.0))
+    return np.where(ok, val, _NEG)
+
+
+def _maxplus(score: NDArray[np.float64], edge: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
+    tot = score[:, None] + edge
+    arg = np.argmax(tot, axis=0)
+    return tot[arg, np.arange(edge.shape[1])], arg
+
+
+def _initial_boxes(params: SystemParams, l: int, x0: float, nx: int, nt: int) -> _Boxes:
+    tf, tau0, v = params.frame_length, params.sensing_time, params.max_speed
+    lo, hi = _position_range(params)
+    reach = v * (l * tf - l * tau0)
+    lo, hi = max(lo, x0 - reach), min(hi, x0 + reach)
+    if hi < lo:
+        return _Boxes(*(np.empty(0) for _ in range(4)))
+    xs = np.linspace(lo, hi, nx + 1)
+    ts = np.linspace((l - 1) * tf, l * tf - tau0, nt + 1)
+    X, T = np.meshgrid(np.arange(nx), np.arange(nt), indexing="ij")
+    X, T = X.ravel(), T.ravel()
+    return _Boxes(xs[X], xs[X + 1], ts[T], ts[T + 1])
+
+
+@dataclass(frozen=True)
+class ChainBound:
+    """Outcome of :func:`chain_bound` (throughputs in bit/Hz)."""
+
+    lower: float
+    upper: float
+    plan_x: NDArray[np.float64]
+    plan_t: NDArray[np.float64]
+    boxes: int
+    iterations: int
+
+
+def chain_bound(params: SystemParams, frames: int, start: float, end: float | None = None, *,
+                incumbent: float = -np.inf, tol: float = 1e-9, deadline: float = math.inf,
+                max_boxes: int = 1500, nx: int = 48, nt: int = 4) -> ChainBound:
+    """Bracket the optimum of the chain of the first ``frames`` frames from ``start`` at 0.
+
+    ``end=None``: free end at ``frames * T_f`` (``Head`` of the module docstring);
+    otherwise the UAV must be at ``end`` at ``T`` (then ``frames`` must be ``L``).
+    ``incumbent`` is the value of a known feasible chain (it only speeds pruning).
+    Stops when ``upper - lower <= tol * |lower|``, at ``deadline`` (``time.perf_counter``)
+    or when the boxes per frame would exceed ``max_boxes``.
+    """
+    tf, tau0 = params.frame_length, params.sensing_time
+    t_end = frames * tf if end is None else params.duration
+    boxes = [_initial_boxes(params, l, start, nx, nt) for l in range(1, frames + 1)]
+    if any(b.size == 0 for b in boxes):
+        return ChainBound(-np.inf, -np.inf, np.empty(0), np.empty(0), 0, 0)
+    lower = incumbent
+    best_x = best_t = np.empty(0)
+    upper = np.inf
+    it = 0
+    while True:
+        it += 1
+        node = [tau0 * sensing_rate_bound(params, b.xl, b.xh) for b in boxes]
+        b0 = boxes[0]
+        gap0 = _min_abs(b0.xl, b0.xh, start)
+        first = np.where(gap0 <= params.max_speed * b0.th * (1 + 1e-12) + 1e-9,
+                         flight_bound(params, abs(start), _min_abs(b0.xl, b0.xh), b0.th) * (1 + _SAFETY),
+                         _NEG)
+        bl = boxes[-1]
+        d_last = t_end - bl.tl - tau0
+        alpha = _min_abs(bl.xl, bl.xh)
+        if end is None:
+            last = np.where(d_last >= 0, _j(params, alpha, d_last) * (1 + _SAFETY), _NEG)
+        else:
+            gap1 = _min_abs(bl.xl, bl.xh, end)
+            last = np.where((d_last >= 0) & (gap1 <= params.max_speed * np.maximum(d_last, 0) * (1 + 1e-12) + 1e-9),
+                            flight_bound(params, alpha, abs(end), d_last) * (1 + _SAFETY), _NEG)
+        edges = [_edge_bound(params, boxes[l], boxes[l + 1]) for l in range(frames - 1)]
+        fwd = [first + node[0]]
+        for l in range(frames - 1):
+            fwd.append(_maxplus(fwd[-1], edges[l])[0] + node[l + 1])
+        bwd = [last]
+        for l in range(frames - 2, -1, -1):
+            bwd.insert(0, np.max(edges[l] + (node[l + 1] + bwd[0])[None, :], axis=1))
+        through = [f + b for f, b in zip(fwd, bwd)]
+        upper = float(np.max(through[0]))
+        # Incumbent: Viterbi over the box centres with exact values.
+        cx = [0.5 * (b.xl + b.xh) for b in boxes]
+        ct = [0.5 * (b.tl + b.th) for b in boxes]
+        rs = [params.sensing_time * np.nan_to_num(sensing_rate(params, x), nan=-np.inf) for x in cx]
+        ok0 = np.abs(cx[0] - start) <= params.max_speed * ct[0]
+        score = np.where(ok0, connection_throughput(params, start, cx[0], ct[0]), _NEG) + rs[0]
+        backs = []
+        for l in range(frames - 1):
+            score, arg = _maxplus(score, _edge_exact(params, cx[l], ct[l], cx[l + 1], ct[l + 1]))
+            score = score + rs[l + 1]
+            backs.append(arg)
+        dl = t_end - ct[-1] - tau0
+        if end is None:
+            fin = np.where(dl >= 0, _j(params, cx[-1], dl), _NEG)
+        else:
+            fin = np.where((dl >= 0) & (np.abs(cx[-1] - end) <= params.max_speed * np.maximum(dl, 0)),
+                           connection_throughput(params, cx[-1], end, np.maximum(dl, 0)), _NEG)
+        total = score + fin
+        k = int(np.argmax(total))
+        if total[k] > lower:
+            lower = float(total[k])
+            idx = [k]
+            for l in range(frames - 2, -1, -1):
+                idx.insert(0, int(backs[l][idx[0]]))
+            best_x = np.array([cx[l][i] for l, i in enumerate(idx)])
+            best_t = np.array([ct[l][i] for l, i in enumerate(idx)])
+        scale = max(abs(lower), 1.0)
+        if not np.isfinite(upper) or upper - lower <= tol * scale or time.perf_counter() > deadline:
+            break
+        margin = 1e-12 * scale
+        new = []
+        grow = False
+        for b, th in zip(boxes, through):
+            keep = th >= lower - margin
+            b, th = b.take(keep), th[keep]
+            split = th > lower + 0.5 * tol * scale
+            if b.size + int(split.sum()) > max_boxes:
+                # Split the most promising boxes only.
+                room = max(max_boxes - b.size, 0)
+                order = np.argsort(th)[::-1][:room]
+                split = np.zeros(b.size, dtype=bool)
+                split[order] = th[order] > lower + 0.5 * tol * scale
+            grow |= bool(np.any(split))
+            new.append(b.split(split, params.max_speed) if np.any(split) else b)
+        boxes = new
+        if not grow:
+            break
+    return ChainBound(lower=lower, upper=max(upper, lower), plan_x=best_x, plan_t=best_t,
+                      boxes=sum(b.size for b in boxes), iterations=it)
+
+
+@dataclass(frozen=True)
+class P3Bound:
+    """Outcome of :func:`p3_upper_bound` (throughputs in bit/Hz)."""
+
+    upper: float
+    method: str
+    parts: dict[str, float]
+    plan: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
+
+
+def p3_upper_bound(params: SystemParams, *, incumbent_plan: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
+                   tol: float = 1e-7, deadline: float = math.inf, max_head: int = 2,
+                   max_boxes: int = 600) -> P3Bound:
+    """Rigorous upper bound on the optimal throughput of (P3) (module docstring).
+
+    ``incumbent_plan`` (sensing positions and starts of a feasible plan) seeds the
+    pruning of every chain with the value of its own frames.
+    """
+    from .schemes import plan_terms  # lower layer; no cycle
+
+    L, tf = params.frames, params.frame_length
+    xi, xf = params.x_start, params.x_end
+
+    def head_incumbent(k: int, reverse: bool) -> float:
+        if incumbent_plan is None:
+            return -np.inf
+        xs, ts = incumbent_plan
+        if reverse:
+            xs, ts = xs[::-1], params.duration - ts[::-1] - params.sensing_time
+        x0 = xf if reverse else xi
+        node, edge, first, _ = plan_terms(params, xs[:k, None], ts[:k, None], x0, x0)
+        fin = _j(params, np.array([xs[k - 1]]), np.array([k * tf - ts[k - 1] - params.sensing_time]))
+        return float(node.sum() + edge.sum() + first[0] + fin[0])
+
+    if L <= 2 * max_head:
+        inc = -np.inf
+        if incumbent_plan is not None:
+            xs, ts = incumbent_plan
+            node, edge, first, last = plan_terms(params, xs[:, None], ts[:, None], xi, xf)
+            inc = float(node.sum() + edge.sum() + first[0] + last[0])
+        cb = chain_bound(params, L, xi, xf, incumbent=inc, tol=tol, deadline=deadline,
+                         max_boxes=max_boxes)
+        return P3Bound(upper=cb.upper, method="chain", parts={"chain": cb.upper, "lower": cb.lower},
+                       plan=(cb.plan_x, cb.plan_t))
+    c_lo, c_hi = frame_bound(params)
+    heads = {}
+    budget_each = (deadline - time.perf_counter()) / (2 * max_head) if math.isfinite(deadline) else math.inf
+    for rev, x0 in ((False, xi), (True, xf)):
+        for k in range(1, max_head + 1):
+            if rev and xi == xf:
+                heads[(rev, k)] = heads[(False, k)]
+                continue
+            dl = time.perf_counter() + budget_each
+            cb = chain_bound(params, k, x0, None, incumbent=max(head_incumbent(k, rev), -np.inf),
+                             tol=tol, deadline=min(dl, deadline), max_boxes=max_boxes)
+            heads[(rev, k)] = cb.upper
+    best, arg = np.inf, None
+    for k1 in range(1, max_head + 1):
+        for k2 in range(1, max_head + 1):
+            val = heads[(False, k1)] + (L - k1 - k2) * c_hi + heads[(True, k2)]
+            if val < best:
+                best, arg = val, (k1, k2)
+    return P3Bound(upper=best, method="head+middle+tail",
+                   parts={"head": heads[(False, arg[0])], "tail": heads[(True, arg[1])],
+                          "frame": c_hi, "frame_lower": c_lo, "k_head": arg[0], "k_tail": arg[1]})
+
+
+def certify_solution(sol: "Solution", *, gap_tol: float = 1e-6, deadline: float = math.inf,  # noqa: F821
+                     step: float | None = None) -> "Solution":  # noqa: F821
+    """Attach a :class:`Certificate` to a feasible (P3) solution (a new ``Solution``).
+
+    The bound of :func:`p3_upper_bound` is computed with the solution's own plan as
+    incumbent, until ``(upper - rate) / rate <= gap_tol`` or ``deadline``
+    (``time.perf_counter``). For a whole-horizon chain the best plan the bound finds
+    is refined (:func:`ipsac.optimal.refine_plan`) and replaces the solution if better.
+    """
+    import dataclasses
+
+    from .schemes import plan_solution, plan_throughput
+
+    params = sol.params
+    t0 = time.perf_counter()
+    plan = (sol.sensing_positions, sol.sensing_starts)
+    # The chains stop at a fraction of the tolerance: the rest of the gap is the lattice's.
+    bound = p3_upper_bound(params, incumbent_plan=plan, tol=0.5 * gap_tol, deadline=deadline)
+    best = sol
+    if bound.plan is not None and bound.plan[0].size == params.frames:
+        from .optimal import refine_plan
+        xs, ts = bound.plan
+        v0 = plan_throughput(params, xs, ts, params.x_start, params.x_end)
+        if np.isfinite(v0) and v0 > sol.throughput * (1 - 1e-3):
+            rx, rt, value, _ = refine_plan(params, xs, ts, params.x_start, params.x_end,
+                                           step=step or 0.01 * max(params.altitude, 1.0))
+            if value > sol.throughput:
+                info = dict(sol.info, refined_from="certificate")
+                best = plan_solution(params, sol.scheme, rx, rt, start=params.x_start,
+                                     end=params.x_end, info=info)
+    rate = best.average_rate
+    ub = max(bound.upper / params.duration, rate)
+    gap = (ub - rate) / abs(rate) if rate != 0 else (0.0 if ub == rate else math.inf)
+    cert = Certificate(upper_bound=float(ub), rate=float(rate), gap=float(gap), tol=float(gap_tol),
+                       converged=bool(gap <= gap_tol), seconds=time.perf_counter() - t0,
+                       method=bound.method)
+    info = dict(best.info, certificate_parts=dict(bound.parts))
+    return dataclasses.replace(best, certificate=cert, info=info)
