@@ -118,8 +118,63 @@ def test_declared_options_match_the_signature():
     # solve() and the CLI check option names against SCHEME_OPTIONS; it must not drift.
     import inspect
 
+    from ipsac.dispatch import SCHEME_OPTIONS
     from ipsac.optimal import optimal
-    from ipsac.schemes import SCHEME_OPTIONS
 
     sig = inspect.signature(optimal).parameters
     assert set(SCHEME_OPTIONS["optimal"]) == {n for n in sig if n != "params"}
+
+
+# ------------------------------------------------ reliability (budget, fallback, options)
+def test_lattice_is_sized_from_the_budget_not_the_scenario():
+    # 12,651 cells and a MemoryError at 8 GB before: the span is now clipped to the
+    # positions reachable in T, and every lattice fits the budget it is given.
+    from ipsac.optimal import lattice_cost
+    p = P.replace(gain_threshold=1e-7, max_speed=5, frame_length=0.5, sensing_time=0.25, duration=5)
+    lat = lattice_for(p)
+    mem, sec = lattice_cost(lat.steps, lat.sense_steps, lat.size, p.frames)
+    assert mem <= 2e9 and sec <= 60
+    assert lat.positions.min() >= p.x_start - p.max_speed * p.duration - 2 * lat.dx
+    sol = ipsac.solve(p, "optimal")
+    assert ipsac.validate(sol).ok
+    # V_max = 1e6 m/s would have needed millions of steps per frame: a small budget
+    # coarsens the lattice (or skips it) and the answer is still valid.
+    q = P.replace(max_speed=1e6, duration=50)
+    for budget in (1e8, 1e6):
+        try:
+            lat = lattice_for(q, memory_budget=budget, time_budget=1.0)
+        except ipsac.ParameterError as exc:
+            assert "budget" in str(exc)
+        else:
+            mem, sec = lattice_cost(lat.steps, lat.sense_steps, lat.size, q.frames)
+            assert mem <= budget and sec <= 1.0
+    sol = ipsac.solve(q, "optimal", time_budget=2.0)
+    assert ipsac.validate(sol).ok
+    assert sol.average_rate >= ipsac.solve(q, "proposed").average_rate * (1 - 1e-12)
+    assert sol.certificate.upper_bound >= sol.average_rate
+
+
+def test_feasibility_is_decided_exactly_not_by_the_lattice():
+    p = P.replace(gain_threshold=1e-7, sensing_time=3.6, end=150, frame_length=4, duration=40,
+                  max_speed=40, target_distance=300)
+    prop = ipsac.solve(p, "proposed")
+    sol = ipsac.solve(p, "optimal")
+    assert ipsac.validate(sol).ok
+    assert sol.average_rate >= prop.average_rate * (1 - 1e-12)
+    assert sol.certificate.upper_bound >= sol.average_rate
+
+
+def test_tiny_positive_threshold_needs_no_time_step():
+    p = P.replace(gain_threshold=1e-14)
+    sol = ipsac.solve(p, "optimal")
+    assert ipsac.validate(sol).ok
+    assert sol.average_rate >= ipsac.solve(p, "proposed").average_rate * (1 - 1e-12)
+
+
+@pytest.mark.parametrize("name, bad", [("free_endpoints", "maybe"), ("refine", "no"), ("refine", 1),
+                                       ("certify", None), ("time_step", True), ("time_step", "0.1"),
+                                       ("time_step", float("inf")), ("gap_tol", -1.0),
+                                       ("memory_budget", float("nan")), ("time_budget", False)])
+def test_options_are_validated_strictly(name, bad):
+    with pytest.raises(ipsac.ParameterError, match=name):
+        ipsac.solve(P, "optimal", **{name: bad})

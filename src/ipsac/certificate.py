@@ -462,25 +462,28 @@ def p3_upper_bound(params: SystemParams, *, incumbent_plan: tuple[NDArray[np.flo
             cb = chain_bound(params, k, x0, None, incumbent=max(head_incumbent(k, rev), -np.inf),
                              tol=tol, deadline=min(dl, deadline), max_boxes=max_boxes)
             heads[(rev, k)] = cb.upper
-    best, arg = np.inf, None
+    # Every frame, free endpoints, earns at most C* (the rigorous (SP2) bound).
+    best, arg = L * c_hi, (0, 0)
+    heads[(False, 0)] = heads[(True, 0)] = 0.0
     for k1 in range(1, max_head + 1):
         for k2 in range(1, max_head + 1):
             val = heads[(False, k1)] + (L - k1 - k2) * c_hi + heads[(True, k2)]
-            if val < best:
+            if val < best and k1 + k2 <= L:
                 best, arg = val, (k1, k2)
-    return P3Bound(upper=best, method="head+middle+tail",
+    return P3Bound(upper=best, method="head+middle+tail" if arg != (0, 0) else "frame",
                    parts={"head": heads[(False, arg[0])], "tail": heads[(True, arg[1])],
                           "frame": c_hi, "frame_lower": c_lo, "k_head": arg[0], "k_tail": arg[1]})
 
 
 def certify_solution(sol: "Solution", *, gap_tol: float = 1e-6, deadline: float = math.inf,  # noqa: F821
-                     step: float | None = None) -> "Solution":  # noqa: F821
+                     refine: Any = None) -> "Solution":  # noqa: F821
     """Attach a :class:`Certificate` to a feasible (P3) solution (a new ``Solution``).
 
     The bound of :func:`p3_upper_bound` is computed with the solution's own plan as
     incumbent, until ``(upper - rate) / rate <= gap_tol`` or ``deadline``
     (``time.perf_counter``). For a whole-horizon chain the best plan the bound finds
-    is refined (:func:`ipsac.optimal.refine_plan`) and replaces the solution if better.
+    is polished by ``refine(xs, ts) -> (xs, ts, value)`` (given by
+    :func:`ipsac.optimal.optimal`) and replaces the solution if better.
     """
     import dataclasses
 
@@ -489,16 +492,14 @@ def certify_solution(sol: "Solution", *, gap_tol: float = 1e-6, deadline: float 
     params = sol.params
     t0 = time.perf_counter()
     plan = (sol.sensing_positions, sol.sensing_starts)
-    # The chains stop at a fraction of the tolerance: the rest of the gap is the lattice's.
+    # The chains stop at a fraction of the tolerance: the rest of the gap is the plan's.
     bound = p3_upper_bound(params, incumbent_plan=plan, tol=0.5 * gap_tol, deadline=deadline)
     best = sol
-    if bound.plan is not None and bound.plan[0].size == params.frames:
-        from .optimal import refine_plan
+    if refine is not None and bound.plan is not None and bound.plan[0].size == params.frames:
         xs, ts = bound.plan
         v0 = plan_throughput(params, xs, ts, params.x_start, params.x_end)
         if np.isfinite(v0) and v0 > sol.throughput * (1 - 1e-3):
-            rx, rt, value, _ = refine_plan(params, xs, ts, params.x_start, params.x_end,
-                                           step=step or 0.01 * max(params.altitude, 1.0))
+            rx, rt, value = refine(xs, ts)
             if value > sol.throughput:
                 info = dict(sol.info, refined_from="certificate")
                 best = plan_solution(params, sol.scheme, rx, rt, start=params.x_start,

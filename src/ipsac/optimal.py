@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .certificate import certify_solution
 from .errors import InfeasibleError, ParameterError
 from .flight import segment_throughput
 from .model import communication_rate, optimal_precoder, sensing_feasible, sensing_rate, sensing_snr
@@ -106,12 +107,12 @@ def lattice_cost(steps: int, sense_steps: int, cells: int, frames: int) -> tuple
     Memory: the ``sense_steps + 6`` float arrays of ``cells x cells`` that one frame's
     run holds, plus the int8 decisions of the backtracking (``2 (steps + 1)`` arrays of
     ``min(cells, frames) x cells``). Time: about 3e-8 s per cell pair and step, and
-    1e-8 s per cell pair and frame for the max-plus chain (measured on a 2-core
-    machine, with margin).
+    1e-8 s per cell pair and frame for the max-plus chain, and 1.5e-4 s of
+    interpreter overhead per step (measured on a 2-core machine, with margin).
     """
     n2 = float(cells) ** 2
     mem = 8.0 * n2 * (sense_steps + 6) + 2.0 * (steps + 1) * min(cells, frames) * cells
-    sec = 3e-8 * n2 * steps * 2 + 1e-8 * n2 * frames
+    sec = 3e-8 * n2 * steps * 2 + 1e-8 * n2 * frames + 1.5e-4 * steps
     return mem, sec
 
 
@@ -589,6 +590,8 @@ def optimal(params: SystemParams, *, time_step: float | None = None, refine: boo
         sol = lattice
     if not certify:
         return sol
-    from .certificate import certify_solution
-    return certify_solution(sol, gap_tol=gap_tol,
-                            deadline=t_start + time_budget, step=step)
+
+    def polish(xs: NDArray[np.float64], ts: NDArray[np.float64]):
+        return refine_plan(params, xs, ts, params.x_start, params.x_end, step=step)[:3]
+
+    return certify_solution(sol, gap_tol=gap_tol, deadline=t_start + time_budget, refine=polish)

@@ -1,0 +1,176 @@
+"""The rigorous upper bound on (P3): each inequality, and the bound against brute force.
+
+Independent routes: the sensing rate and the flights are sampled densely inside the
+boxes the bounds cover; the bound is compared with an exhaustive search over a grid
+of sensing plans (a Viterbi pass over every grid point of every frame, which is an
+exact maximum over the grid), with every scheme and with the lattice DP.
+"""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import ipsac
+from ipsac.certificate import (chain_bound, flight_bound, frame_bound, p3_upper_bound,
+                               sensing_rate_bound)
+from ipsac.flight import connection_throughput
+from ipsac.schemes import frame_throughput, plan_terms, viterbi
+
+P = ipsac.SystemParams()
+
+
+def _random_params(rng, frames=None):
+    m = int(rng.integers(2, 16))
+    h = float(rng.uniform(20, 100))
+    d = float(rng.uniform(50, 600))
+    g = float(rng.uniform(0.05, 0.95)) * 0.1 * m / h**2
+    tf = float(rng.choice([1.0, 2.0, 2.5, 5.0]))
+    L = int(rng.integers(1, 9)) if frames is None else frames
+    v = float(rng.uniform(5, 60))
+    p = ipsac.SystemParams(antennas=m, altitude=h, target_distance=d, gain_threshold=g,
+                           frame_length=tf, duration=tf * L, max_speed=v)
+    lo, hi = p.sensing_interval
+    reach = v * (tf - p.sensing_time)
+    xi = float(rng.uniform(lo - 0.5 * reach, hi + 0.5 * reach))
+    xf = xi if L == 1 else float(rng.uniform(lo - 0.5 * reach, hi + 0.5 * reach))
+    return p.replace(start=xi, end=xf)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_sensing_rate_bound_dominates_the_rate_inside_each_interval(seed):
+    rng = np.random.default_rng(seed)
+    p = _random_params(rng)
+    lo, hi = p.sensing_interval
+    a = rng.uniform(lo, hi, 200)
+    w = rng.uniform(0, 0.2, 200) * (hi - lo) * rng.choice([1e-3, 1e-1, 1.0], 200)
+    b = np.minimum(a + w, hi)
+    ub = sensing_rate_bound(p, a, b)
+    s = np.linspace(0, 1, 401)
+    x = a[:, None] + (b - a)[:, None] * s
+    rs = ipsac.sensing_rate(p, x)
+    assert np.all(ub >= np.nanmax(rs, axis=1) - 1e-13)
+    # And it is tight on small intervals (first order).
+    small = (b - a) < 1e-5 * (hi - lo)
+    assert np.all(ub[small] - np.nanmax(rs[small], axis=1) < 1e-2)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_flight_bound_dominates_every_flight_from_the_boxes(seed):
+    rng = np.random.default_rng(100 + seed)
+    p = _random_params(rng)
+    v = p.max_speed
+    n = 20000
+    a = rng.uniform(-200, 600, n)
+    b = a + rng.uniform(-300, 300, n)
+    d = np.abs(a - b) / v + rng.uniform(0, 10, n)
+    # Boxes around (a, b) and a longer available time d_max >= d.
+    wa, wb = rng.uniform(0, 50, n), rng.uniform(0, 50, n)
+    a_lo, b_lo = a - rng.uniform(0, 1, n) * wa, b - rng.uniform(0, 1, n) * wb
+    alpha = np.maximum.reduce([a_lo, -(a_lo + wa), np.zeros(n)])
+    beta = np.maximum.reduce([b_lo, -(b_lo + wb), np.zeros(n)])
+    dmax = d + rng.uniform(0, 2, n)
+    g = connection_throughput(p, a, b, d)
+    assert np.all(flight_bound(p, alpha, beta, dmax) >= g * (1 - 1e-12))
+    # Equal to the optimal flight at the points themselves.
+    np.testing.assert_allclose(flight_bound(p, np.abs(a), np.abs(b), d), g, rtol=1e-12)
+
+
+def test_frame_bound_brackets_the_best_free_endpoint_frame():
+    lo_b, hi_b = frame_bound(P)
+    lo, hi = P.sensing_interval
+    x = np.linspace(lo, hi, 200001)
+    brute = float(np.nanmax(frame_throughput(P, x)))
+    assert brute <= hi_b and lo_b <= hi_b
+    assert (lo_b - brute) / brute < 1e-9   # the lower end is a value C(x) takes
+    assert (hi_b - lo_b) / hi_b < 1e-9
+    ub = ipsac.solve(P, "upper-bound").throughput / P.frames
+    assert hi_b >= ub * (1 - 1e-12)
+
+
+def _grid_optimum(p, nx=50, nt=30):
+    """Exact maximum of (P3) over a grid of sensing plans (every frame: nx x nt points)."""
+    lo, hi = p.sensing_interval
+    L, tf, tau0 = p.frames, p.frame_length, p.sensing_time
+    xs = np.linspace(lo, hi, nx)
+    cx, ct = [], []
+    for l in range(L):
+        t = np.linspace(l * tf, (l + 1) * tf - tau0, nt)
+        X, T = np.meshgrid(xs, t, indexing="ij")
+        cx.append(X.ravel())
+        ct.append(T.ravel())
+    node, edge, first, last = plan_terms(p, np.array(cx), np.array(ct), p.x_start, p.x_end)
+    node = np.nan_to_num(node, nan=-np.inf)
+    return viterbi(node, edge, first, last)[0]
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_bound_is_above_the_grid_brute_force_on_tiny_instances(seed):
+    rng = np.random.default_rng(200 + seed)
+    p = _random_params(rng, frames=int(rng.integers(1, 3)))
+    try:
+        ipsac.solve(p, "proposed")
+    except ipsac.InfeasibleError:
+        pytest.skip("infeasible draw")
+    brute = _grid_optimum(p)
+    bound = p3_upper_bound(p, tol=1e-6).upper
+    assert bound >= brute * (1 - 1e-12)
+    # Also with pruning seeded by a plan (must not cut the optimum).
+    sol = ipsac.solve(p, "optimal", certify=False)
+    seeded = p3_upper_bound(p, incumbent_plan=(sol.sensing_positions, sol.sensing_starts), tol=1e-6)
+    assert seeded.upper >= max(brute, sol.throughput) * (1 - 1e-12)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_certificate_is_above_every_scheme_on_random_scenarios(seed):
+    rng = np.random.default_rng(300 + seed)
+    p = _random_params(rng)
+    try:
+        opt = ipsac.solve(p, "optimal", time_budget=10.0)
+    except ipsac.InfeasibleError:
+        with pytest.raises(ipsac.InfeasibleError):
+            ipsac.solve(p, "proposed")
+        return
+    c = opt.certificate
+    assert c is not None and c.gap >= 0
+    ub_rate = c.upper_bound
+    assert ipsac.validate(opt).ok
+    for scheme in ipsac.SCHEMES:
+        if scheme == "upper-bound":
+            continue
+        try:
+            r = ipsac.solve(p, scheme, certify=False) if scheme == "optimal" else ipsac.solve(p, scheme)
+        except ipsac.InfeasibleError:
+            continue
+        assert ub_rate >= r.average_rate * (1 - 1e-12), scheme
+    lattice = ipsac.solve(p, "optimal", refine=False)
+    assert ub_rate >= lattice.average_rate * (1 - 1e-12)
+
+
+def test_chain_bound_is_exact_on_a_one_frame_head():
+    # One frame from x0 with a free end: sensing on the way at full speed is optimal, so
+    # the optimum is J(x0, T_f - tau0) + tau0 max R_s over the positions passed (derived
+    # in the test: the flights before and after sensing join into one straight flight).
+    from ipsac.certificate import _j
+    x0 = P.target_distance
+    v, tf, tau0 = P.max_speed, P.frame_length, P.sensing_time
+    x = np.linspace(x0 - v * (tf - tau0), x0, 400001)
+    expected = float(_j(P, np.array([x0]), np.array([tf - tau0]))[0]) + tau0 * float(np.nanmax(ipsac.sensing_rate(P, x)))
+    cb = chain_bound(P, 1, x0, None, tol=1e-7, max_boxes=4000)
+    assert cb.lower <= expected * (1 + 1e-12)
+    assert cb.upper >= expected * (1 - 1e-12)
+
+
+def test_optimal_reports_its_bracket_in_json():
+    sol = ipsac.solve(P, "optimal")
+    c = sol.certificate
+    assert c.upper_bound >= sol.average_rate
+    assert math.isclose(c.gap, (c.upper_bound - sol.average_rate) / sol.average_rate, rel_tol=1e-12)
+    # Tighter than the (SP2) bound and at least as high as the optimum.
+    assert c.upper_bound <= ipsac.solve(P, "upper-bound").average_rate * (1 + 1e-12)
+    d = json.loads(sol.to_json())
+    assert set(d["certificate"]) >= {"upper_bound", "gap"}
+    back = ipsac.Solution.from_dict(d)
+    assert back.certificate.upper_bound == c.upper_bound
+    assert ipsac.solve(P, "proposed").to_dict()["certificate"] is None
