@@ -221,3 +221,21 @@ def test_no_import_cycle_between_schemes_and_optimal():
 def test_scheme_name_must_be_a_string():
     with pytest.raises(ipsac.ParameterError, match="scheme"):
         ipsac.solve(P, ["proposed"])
+
+
+def test_proposed_senses_at_a_stationary_point_of_the_sensing_rate():
+    # Lemma 3: on the defaults the UAV leaves x = D and passes the local maximum of R_s
+    # near 341 m; sensing there beats sensing at D at t = 0. The derivative is checked
+    # by central differences of the signal model (independent of the grid search).
+    sol = ipsac.solve(P, "proposed")
+    first = sol.sensing[0]
+    x, h = first.position, 1e-3
+    d1 = (ipsac.sensing_rate(P, x + h) - ipsac.sensing_rate(P, x - h)) / (2 * h)
+    scale = abs(ipsac.sensing_rate(P, x + 5.0) - ipsac.sensing_rate(P, x - 5.0)) / 10.0 + 1e-3
+    assert abs(d1) < 1e-3 * scale + 1e-9
+    assert 300 < x < P.target_distance and first.start > 0
+    # The UAV flies at full speed from D to x before sensing (it passes x on its way).
+    assert abs(first.start - (P.target_distance - x) / P.max_speed) < 1e-9
+    opt = ipsac.solve(P, "optimal")
+    assert ipsac.validate(sol).ok
+    assert (opt.average_rate - sol.average_rate) / opt.average_rate < 1e-6

@@ -39,6 +39,7 @@ from .solution import SensingInterval, Solution, plan_breakpoints
 
 __all__ = ["require_sensing_region", "upper_bound", "proposed", "proposed_plan", "benchmark",
            "frame_throughput", "plan_throughput", "plan_solution", "sensing_location",
+           "rate_stationary_points",
            "sensing_windows", "plan_terms", "viterbi"]
 
 
@@ -266,6 +267,35 @@ def sensing_windows(params: SystemParams) -> tuple[NDArray[np.float64], NDArray[
     return t_lo, np.maximum(t_hi, t_lo)
 
 
+def rate_stationary_points(params: SystemParams, max_points: int = 4) -> NDArray[np.float64]:
+    """Local maxima of the sensing rate ``R_s`` inside the sensing-feasible interval [m].
+
+    Lemma 3 (``MultipleSensingLocation``) allows a sensing location where ``g'(x) = 0``
+    (``g`` read as ``R_s``): a UAV passing such a point at full speed loses nothing by
+    sensing there. Dense grid (spacing ``H / (40 M)``) over the interval clipped to
+    ``|x| <= 2 D + 10 H``, then bounded Brent around the grid's interior local maxima;
+    at most ``max_points``, best first.
+    """
+    lo, hi = require_sensing_region(params)
+    span = 2 * params.target_distance + 10 * params.altitude
+    lo, hi = max(lo, -span), min(hi, span)
+    if not hi > lo:
+        return np.empty(0)
+    step = params.altitude / (40 * params.antennas)
+    n = int(min(max(math.ceil((hi - lo) / step), 2000), 400_000)) + 1
+    grid = np.linspace(lo, hi, n)
+    vals = np.nan_to_num(sensing_rate(params, grid), nan=-np.inf)
+    inner = np.flatnonzero((vals[1:-1] > vals[:-2]) & (vals[1:-1] >= vals[2:])) + 1
+    inner = inner[np.argsort(vals[inner])[::-1][:max_points]]
+    out = []
+    for i in inner:
+        a, b = grid[i - 1], grid[i + 1]
+        res = minimize_scalar(lambda z: -float(np.nan_to_num(sensing_rate(params, z), nan=-np.inf)),
+                              bounds=(a, b), method="bounded", options={"xatol": 1e-10 * max(1.0, abs(b))})
+        out.append(float(res.x) if -res.fun >= vals[i] else float(grid[i]))
+    return np.array(out)
+
+
 def _proposed_plan(params: SystemParams, x_target: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Sensing plan of the Proposed design (see :func:`proposed`)."""
     lo_s, hi_s = require_sensing_region(params)
@@ -274,24 +304,39 @@ def _proposed_plan(params: SystemParams, x_target: float) -> tuple[NDArray[np.fl
     t_lo, t_hi = sensing_windows(params)
     l = np.arange(1, L + 1, dtype=float)
 
-    def reach(t: NDArray[np.float64], ll: NDArray[np.float64]) -> NDArray[np.float64]:
+    def reach(t: NDArray[np.float64], ll: NDArray[np.float64], target) -> NDArray[np.float64]:
         a = t - (ll - 1) * tau0                # flight time available since the start
         b = T - t - (L - ll + 1) * tau0        # flight time left to reach the end
         lo = np.maximum.reduce([xi - v * a, xf - v * b, np.full_like(t, lo_s)])
         hi = np.minimum.reduce([xi + v * a, xf + v * b, np.full_like(t, hi_s)])
-        return np.clip(x_target, lo, np.maximum(lo, hi))
+        return np.clip(target, lo, np.maximum(lo, hi))
+
+    def arrive_depart(x: float) -> list[NDArray[np.float64]]:
+        t_arr = np.clip(abs(x - xi) / v + (l - 1) * tau0, t_lo, t_hi)
+        t_dep = np.clip(T - (L - l + 1) * tau0 - abs(x - xf) / v, t_lo, t_hi)
+        return [t_arr, t_dep]
 
     # Lemma 4 candidates per frame: start of frame, end of frame, the instants at
     # which x_r* is first reachable (arrival) and last left (departure), and the
     # instants at which the reach from x_I and the reach to x_F cross (the turn back
     # "at T/2" when x_r* cannot be reached and left in time).
-    t_arr = np.clip(abs(x_target - xi) / v + (l - 1) * tau0, t_lo, t_hi)
-    t_dep = np.clip(T - (L - l + 1) * tau0 - abs(x_target - xf) / v, t_lo, t_hi)
     mid = 0.5 * ((l - 1) * tau0 + T - (L - l + 1) * tau0)
     t_down = np.clip(mid + 0.5 * (xi - xf) / v, t_lo, t_hi)
     t_up = np.clip(mid + 0.5 * (xf - xi) / v, t_lo, t_hi)
-    cand_t = np.stack([t_lo, t_hi, t_arr, t_dep, t_down, t_up], axis=1)  # (L, 6)
-    cand_x = reach(cand_t, l[:, None])
+    cand_t = np.stack([t_lo, t_hi, *arrive_depart(x_target), t_down, t_up], axis=1)  # (L, 6)
+    cand_x = reach(cand_t, l[:, None], x_target)
+    # Lemma 3's other case: a stationary point x_s of R_s, sensed when the UAV passes
+    # it (first reachable / last left) and, if it is out of reach, the nearest point.
+    extra_t, extra_x = [], []
+    for x_s in rate_stationary_points(params):
+        if abs(x_s - x_target) <= 1e-9 * max(1.0, abs(x_target)):
+            continue
+        t_s = np.stack(arrive_depart(x_s), axis=1)
+        extra_t.append(t_s)
+        extra_x.append(reach(t_s, l[:, None], x_s))
+    if extra_t:
+        cand_t = np.concatenate([cand_t, *extra_t], axis=1)
+        cand_x = np.concatenate([cand_x, *extra_x], axis=1)
     # Viterbi over the candidates of each frame; edges are optimal flights.
     _, choice = viterbi(*plan_terms(params, cand_x, cand_t, xi, xf))
     idx = np.arange(L)
@@ -354,7 +399,11 @@ def proposed(params: SystemParams) -> Solution:
        start, its end (``t_l = l T_f - tau0``; the paper's "t_l = l T_f" means the
        interval ends there), the instants at which ``x_r*`` becomes reachable or
        must be left, and the instant at which the reach from ``x_I`` meets the reach
-       to ``x_F`` (the turn back), by a Viterbi pass over the frames.
+       to ``x_F`` (the turn back), by a Viterbi pass over the frames. Lemma 3's
+       second case joins the candidates: every local maximum ``x_s`` of ``R_s``
+       (``g'(x) = 0``, :func:`rate_stationary_points`), sensed at the instants at
+       which it becomes reachable or must be left (the point of ``I_l(t)`` nearest
+       ``x_s`` then), so that a UAV passing ``x_s`` on its way senses there.
     4. Between sensing hovers the UAV flies the optimal MRT path (the hover-fly-hover
        sub-trajectories of eq. OptimalSubTrajectory).
 
