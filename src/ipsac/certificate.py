@@ -73,6 +73,7 @@ from .model import communication_rate, sensing_rate
 from .params import SystemParams
 
 __all__ = ["Certificate", "sensing_rate_bound", "flight_bound", "frame_bound", "chain_bound",
+           "head_one_bound",
            "p3_upper_bound"]
 
 _NEG = -np.inf
@@ -406,6 +407,74 @@ def chain_bound(params: SystemParams, frames: int, start: float, end: float | No
                       boxes=sum(b.size for b in boxes), iterations=it)
 
 
+def _head_one_values(params: SystemParams, x0: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Exact best one-frame head through a sensing position ``x`` (both vertex instants)."""
+    from .flight import segment_throughput
+    v, fly, tau0 = params.max_speed, params.frame_length - params.sensing_time, params.sensing_time
+    rs = np.nan_to_num(sensing_rate(params, x), nan=-np.inf)
+    d0 = np.abs(x - x0) / v
+    ok = d0 <= fly
+    a = segment_throughput(params, np.full_like(x, x0), x, d0) + _j(params, x, np.maximum(fly - d0, 0.0))
+    b = connection_throughput(params, np.full_like(x, x0), x, np.full_like(x, fly))
+    return np.where(ok, np.maximum(a, b) + tau0 * rs, _NEG)
+
+
+def head_one_bound(params: SystemParams, x0: float, *, tol: float = 1e-10,
+                   max_iter: int = 200, max_intervals: int = 400_000) -> tuple[float, float]:
+    """Rigorous bracket of ``Head(1, x0)`` [bit/Hz] by a 1-D branch and bound.
+
+    For a fixed sensing position ``x`` the head ``G(x0, x, t) + tau0 R_s(x) +
+    J(|x|, T_f - tau0 - t)`` is convex in ``t`` (``G`` and ``J`` are convex in their
+    time: their derivatives ``f(m)`` and ``f(max(r - V s, 0))`` grow with it), so its
+    maximum over ``t in [|x - x0|/V, T_f - tau0]`` is at an end: (a) arrive at full
+    speed and sense at once, or (b) sense at the frame's end. Over an interval ``I``
+    of positions: (b) <= ``Gub(|x0|, min_I |x|, T_f - tau0) + tau0 max_I R_s``; (a) <=
+    ``Gub(|x0|, min_I |x|, max_I d0) + J(min_I |x|, T_f - tau0 - min_I d0) + tau0
+    max_I R_s`` with ``d0 = |x - x0|/V``, and when ``I`` lies on the straight path
+    from ``x0`` toward the user, (a) is exactly ``J(|x0|, T_f - tau0) + tau0 R_s(x)``
+    (the flights before and after sensing join into one flight toward the user).
+    """
+    v, fly, tau0 = params.max_speed, params.frame_length - params.sensing_time, params.sensing_time
+    lo, hi = _position_range(params)
+    lo, hi = max(lo, x0 - v * fly), min(hi, x0 + v * fly)
+    if hi < lo:
+        return _NEG, _NEG
+    cuts = sorted({lo, hi} | {c for c in (0.0, x0, x0 - math.copysign(v * fly, x0)) if lo < c < hi})
+    pieces = [np.linspace(a, b, 65) for a, b in zip(cuts[:-1], cuts[1:])]
+    xl = np.concatenate([g[:-1] for g in pieces])
+    xh = np.concatenate([g[1:] for g in pieces])
+    j_full = float(_j(params, np.array([abs(x0)]), np.array([fly]))[0])
+    best, ub = _NEG, np.inf
+    for _ in range(max_iter):
+        mid = 0.5 * (xl + xh)
+        best = max(best, float(np.max(np.r_[_head_one_values(params, x0, np.r_[mid, xl, xh]), _NEG])))
+        rs = tau0 * sensing_rate_bound(params, xl, xh)
+        alpha = _min_abs(xl, xh)
+        d_lo = _min_abs(xl, xh, x0) / v
+        d_hi = np.maximum(np.abs(xl - x0), np.abs(xh - x0)) / v
+        b = flight_bound(params, abs(x0), alpha, np.full_like(xl, fly))
+        a = (flight_bound(params, abs(x0), alpha, np.minimum(d_hi, fly))
+             + _j(params, alpha, np.maximum(fly - d_lo, 0.0)))
+        on_path = ((np.sign(xl) * np.sign(x0) >= 0) & (np.sign(xh) * np.sign(x0) >= 0)
+                   & (np.maximum(np.abs(xl), np.abs(xh)) <= abs(x0))
+                   & (abs(x0) - np.minimum(np.abs(xl), np.abs(xh)) <= v * fly))
+        a = np.where(on_path, np.minimum(a, j_full), a)
+        bound = (np.maximum(a, b) * (1 + _SAFETY) + rs)
+        ub = float(np.max(bound))
+        scale = max(abs(best), 1.0)
+        keep = bound >= best - 1e-12 * scale
+        if ub - best <= tol * scale or not np.any(keep):
+            break
+        split = keep & (bound > best + 0.25 * tol * scale)
+        xl_k, xh_k = xl[keep & ~split], xh[keep & ~split]
+        c = 0.5 * (xl[split] + xh[split])
+        xl = np.concatenate([xl_k, xl[split], c])
+        xh = np.concatenate([xh_k, c, xh[split]])
+        if xl.size > max_intervals:
+            break
+    return best, max(ub, best)
+
+
 @dataclass(frozen=True)
 class P3Bound:
     """Outcome of :func:`p3_upper_bound` (throughputs in bit/Hz)."""
@@ -457,6 +526,9 @@ def p3_upper_bound(params: SystemParams, *, incumbent_plan: tuple[NDArray[np.flo
         for k in range(1, max_head + 1):
             if rev and xi == xf:
                 heads[(rev, k)] = heads[(False, k)]
+                continue
+            if k == 1:
+                heads[(rev, k)] = head_one_bound(params, x0, tol=0.1 * tol)[1]
                 continue
             dl = time.perf_counter() + budget_each
             cb = chain_bound(params, k, x0, None, incumbent=max(head_incumbent(k, rev), -np.inf),

@@ -1,0 +1,125 @@
+"""Certified gap of ``optimal`` at the defaults and at every point of the figures.
+
+Run:  python bench/bench_certificate.py [--csv OUT.csv] [--only 2a,3] [--budget-cases]
+
+For every scenario: the certified optimum (rate, rigorous upper bound, relative gap,
+seconds of the whole solve and of the bound) and Proposed's distance to it,
+``(optimal - proposed) / optimal``. ``--budget-cases`` also runs the reliability
+scenarios, each in a fresh process, and prints its peak RSS
+(``resource.getrusage``). Timings are wall-clock on whatever machine runs it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import itertools
+import json
+import statistics
+import subprocess
+import sys
+import time
+
+import ipsac
+from ipsac.figures import FIGURES
+
+BUDGET_CASES = {
+    "12651-cell lattice": dict(gain_threshold=1e-7, max_speed=5, frame_length=0.5, sensing_time=0.25, duration=5),
+    "V_max = 1e6": dict(max_speed=1e6, duration=50),
+    "no lattice trajectory": dict(gain_threshold=1e-7, sensing_time=3.6, end=150, frame_length=4,
+                                  duration=40, max_speed=40, target_distance=300),
+    "gain_threshold = 1e-14": dict(gain_threshold=1e-14),
+}
+
+_CHILD = """
+import json, resource, sys, time
+import ipsac
+p = ipsac.SystemParams().replace(**json.loads(sys.argv[1]))
+t0 = time.perf_counter()
+sol = ipsac.solve(p, "optimal")
+sec = time.perf_counter() - t0
+print(json.dumps({"seconds": sec, "rate": sol.average_rate, "gap": sol.certificate.gap,
+                  "valid": ipsac.validate(sol).ok, "lattice": sol.info["lattice"],
+                  "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+"""
+
+
+def points(only=None):
+    base = ipsac.SystemParams()
+    yield "defaults", {}, base
+    for spec in FIGURES:
+        if only and spec.key not in only:
+            continue
+        p0 = spec.scenario(base)
+        grid = spec.grid(p0)
+        keys = list(grid)
+        for combo in itertools.product(*(grid[k] for k in keys)):
+            changes = {}
+            for k, v in zip(keys, combo):
+                if isinstance(k, tuple):
+                    changes.update(dict(zip(k, v)))
+                else:
+                    changes[k] = v
+            try:
+                yield spec.key, changes, p0.replace(**changes)
+            except ipsac.ParameterError:
+                continue
+
+
+def run_point(p):
+    t0 = time.perf_counter()
+    try:
+        opt = ipsac.solve(p, "optimal")
+    except ipsac.InfeasibleError:
+        return None
+    sec = time.perf_counter() - t0
+    prop = ipsac.solve(p, "proposed").average_rate
+    c = opt.certificate
+    return {"rate": opt.average_rate, "upper_bound": c.upper_bound, "gap": c.gap, "seconds": sec,
+            "bound_seconds": c.seconds, "method": c.method,
+            "proposed_gap": (opt.average_rate - prop) / opt.average_rate}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--csv")
+    ap.add_argument("--only")
+    ap.add_argument("--budget-cases", action="store_true")
+    args = ap.parse_args(argv)
+    only = set(args.only.split(",")) if args.only else None
+    rows = []
+    print(f"{'figure':8s} {'changes':60s} {'rate':>12s} {'gap':>9s} {'s':>6s} {'prop gap':>9s}")
+    for key, changes, p in points(only):
+        r = run_point(p)
+        if r is None:
+            print(f"{key:8s} {json.dumps(changes):60s} infeasible")
+            continue
+        rows.append({"figure": key, "changes": json.dumps(changes), **r})
+        print(f"{key:8s} {json.dumps(changes):60s} {r['rate']:12.9f} {r['gap']:9.2e} "
+              f"{r['seconds']:6.2f} {r['proposed_gap']:9.2e}", flush=True)
+    fig = [r for r in rows if r["figure"] != "defaults"]
+    if fig:
+        gaps = sorted(r["gap"] for r in fig)
+        print(f"\n{len(fig)} figure points: gap median {statistics.median(gaps):.2e}, "
+              f"90% {gaps[int(0.9 * (len(gaps) - 1))]:.2e}, max {gaps[-1]:.2e}; "
+              f"<= 1e-5 at {sum(g <= 1e-5 for g in gaps)}, <= 1e-6 at {sum(g <= 1e-6 for g in gaps)}; "
+              f"seconds total {sum(r['seconds'] for r in fig):.1f}, max {max(r['seconds'] for r in fig):.2f}; "
+              f"Proposed below the optimum: median {statistics.median(r['proposed_gap'] for r in fig):.2e}, "
+              f"max {max(r['proposed_gap'] for r in fig):.2e}")
+    if args.csv:
+        with open(args.csv, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+    if args.budget_cases:
+        print("\nbudget cases (each in a fresh process):")
+        for name, changes in BUDGET_CASES.items():
+            out = subprocess.run([sys.executable, "-c", _CHILD, json.dumps(changes)],
+                                 capture_output=True, text=True, check=True).stdout
+            r = json.loads(out.strip().splitlines()[-1])
+            print(f"  {name:24s} {r['seconds']:6.1f} s  peak RSS {r['peak_rss_mb']:7.0f} MB  "
+                  f"gap {r['gap']:.2e}  lattice {r['lattice']}  valid {r['valid']}")
+
+
+if __name__ == "__main__":
+    main()
