@@ -73,7 +73,7 @@ from .model import communication_rate, sensing_rate
 from .params import SystemParams
 
 __all__ = ["Certificate", "sensing_rate_bound", "flight_bound", "frame_bound", "chain_bound",
-           "head_one_bound",
+           "head_one_bound", "head_two_bound",
            "p3_upper_bound"]
 
 _NEG = -np.inf
@@ -475,6 +475,97 @@ def head_one_bound(params: SystemParams, x0: float, *, tol: float = 1e-10,
     return best, max(ub, best)
 
 
+def _far(lo: NDArray[np.float64], hi: NDArray[np.float64], c) -> NDArray[np.float64]:
+    """``max |x - c|`` over ``[lo, hi]``."""
+    return np.maximum(np.abs(lo - c), np.abs(hi - c))
+
+
+def _pair_gap(al, ah, bl, bh):
+    """min and max of ``|a - b|`` over interval pairs (broadcast)."""
+    gap = np.maximum.reduce(np.broadcast_arrays(bl - ah, al - bh, 0.0 * (al + bl)))
+    span = np.maximum(np.abs(bh - al), np.abs(ah - bl))
+    return gap, span
+
+
+def head_two_bound(params: SystemParams, x0: float, *, incumbent: float = -np.inf,
+                   tol: float = 1e-9, deadline: float = math.inf, max_intervals: int = 2500,
+                   max_iter: int = 40) -> tuple[float, float]:
+    """Rigorous bracket of ``Head(2, x0)`` [bit/Hz]: two frames from ``x0``, free end.
+
+    Stages: the first sensing position ``x1``, the position ``y`` at ``T_f`` and the
+    second sensing position ``x2``, each cut into intervals. Frame 1 given ``(x1, y)``
+    is convex in its sensing instant (as in :func:`head_one_bound`), so it is at most
+    the larger of its two vertices: arrive at ``x1`` at full speed, or leave it at
+    full speed for ``y``; over an interval pair every flight is bounded by
+    :func:`flight_bound` at the nearest-to-the-user positions and the longest times.
+    Frame 2 given ``y`` is the one-frame head of :func:`head_one_bound` from ``y``.
+    The bound is the max over ``y`` of the best frame-1 pair plus the best frame-2
+    pair (a max-plus chain over the three stages); intervals whose bound is below
+    ``incumbent`` are dropped and the others halved.
+    """
+    v, tf, tau0 = params.max_speed, params.frame_length, params.sensing_time
+    fly = tf - tau0
+    lo, hi = _position_range(params)
+    a1, b1 = max(lo, x0 - v * fly), min(hi, x0 + v * fly)
+    ay, by = x0 - v * fly, x0 + v * fly
+    a2, b2 = max(lo, ay - v * fly), min(hi, by + v * fly)
+    if b1 < a1 or b2 < a2:
+        return _NEG, _NEG
+    X1 = np.linspace(a1, b1, 65)
+    Y = np.linspace(ay, by, 65)
+    X2 = np.linspace(a2, b2, 65)
+    x1l, x1h, yl, yh, x2l, x2h = X1[:-1], X1[1:], Y[:-1], Y[1:], X2[:-1], X2[1:]
+    ax0 = abs(x0)
+    lower, upper = incumbent, np.inf
+    for _ in range(max_iter):
+        n1 = tau0 * sensing_rate_bound(params, x1l, x1h)
+        n2 = tau0 * sensing_rate_bound(params, x2l, x2h)
+        al1, aly, al2 = _min_abs(x1l, x1h), _min_abs(yl, yh), _min_abs(x2l, x2h)
+        d01l, d01h = _min_abs(x1l, x1h, x0) / v, _far(x1l, x1h, x0) / v
+        g1y, s1y = _pair_gap(x1l[:, None], x1h[:, None], yl[None, :], yh[None, :])
+        d1yl, d1yh = g1y / v, s1y / v
+        ok1 = (d01l[:, None] + d1yl <= fly * (1 + 1e-12) + 1e-12)
+        va = (flight_bound(params, ax0, al1, np.minimum(d01h, fly))[:, None]
+              + flight_bound(params, al1[:, None], aly[None, :], np.maximum(fly - d01l, 0.0)[:, None]))
+        vb = (flight_bound(params, ax0, al1[:, None], np.maximum(fly - d1yl, 0.0))
+              + flight_bound(params, al1[:, None], aly[None, :], np.minimum(d1yh, fly)))
+        e1 = np.where(ok1, np.maximum(va, vb) * (1 + _SAFETY) + n1[:, None], _NEG)      # (N1, NY)
+        gy2, sy2 = _pair_gap(yl[:, None], yh[:, None], x2l[None, :], x2h[None, :])
+        dy2l, dy2h = gy2 / v, sy2 / v
+        ok2 = dy2l <= fly * (1 + 1e-12) + 1e-12
+        wa = (flight_bound(params, aly[:, None], al2[None, :], np.minimum(dy2h, fly))
+              + _j(params, np.broadcast_to(al2[None, :], dy2l.shape), np.maximum(fly - dy2l, 0.0)))
+        wb = flight_bound(params, aly[:, None], al2[None, :], np.full(dy2l.shape, fly))
+        e2 = np.where(ok2, np.maximum(wa, wb) * (1 + _SAFETY) + n2[None, :], _NEG)      # (NY, N2)
+        best1 = np.max(e1, axis=0)            # over x1, per y
+        best2 = np.max(e2, axis=1)            # over x2, per y
+        thr_y = best1 + best2
+        upper = float(np.max(thr_y))
+        thr_1 = np.max(e1 + best2[None, :], axis=1)
+        thr_2 = np.max(e2 + best1[:, None], axis=0)
+        scale = max(abs(lower), 1.0)
+        if upper - lower <= tol * scale or time.perf_counter() > deadline:
+            break
+        new = []
+        for l_, h_, thr in ((x1l, x1h, thr_1), (yl, yh, thr_y), (x2l, x2h, thr_2)):
+            keep = thr >= lower - 1e-12 * scale
+            split = keep & (thr > lower + 0.5 * tol * scale)
+            if keep.sum() + split.sum() > max_intervals:
+                order = np.argsort(thr)[::-1]
+                room = max(max_intervals - int(keep.sum()), 0)
+                chosen = np.zeros_like(split)
+                chosen[order[:room]] = True
+                split &= chosen
+            k = keep & ~split
+            m = 0.5 * (l_[split] + h_[split])
+            new.append((np.concatenate([l_[k], l_[split], m]), np.concatenate([h_[k], m, h_[split]])))
+        if all(n[0].size == o.size for n, o in zip(new, (x1l, yl, x2l))) and not any(
+                np.any(n[0] != o) for n, o in zip(new, (x1l, yl, x2l))):
+            break
+        (x1l, x1h), (yl, yh), (x2l, x2h) = new
+    return lower, max(upper, lower)
+
+
 @dataclass(frozen=True)
 class P3Bound:
     """Outcome of :func:`p3_upper_bound` (throughputs in bit/Hz)."""
@@ -486,12 +577,16 @@ class P3Bound:
 
 
 def p3_upper_bound(params: SystemParams, *, incumbent_plan: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
-                   tol: float = 1e-7, deadline: float = math.inf, max_head: int = 2,
-                   max_boxes: int = 600) -> P3Bound:
+                   tol: float = 1e-7, deadline: float = math.inf, chain_frames: int = 3,
+                   max_boxes: int = 600, head_two_intervals: int = 1000) -> P3Bound:
     """Rigorous upper bound on the optimal throughput of (P3) (module docstring).
 
+    The smallest of: ``L C*``; ``Head(K1, x_I) + (L - K1 - K2) C* + Head(K2, x_F)``
+    for ``K1, K2 in {1, 2}``, ``K1 + K2 <= L`` (``Head(1)`` by :func:`head_one_bound`,
+    ``Head(2)`` by :func:`head_two_bound` while time is left before ``deadline``);
+    and, for ``L <= chain_frames``, the whole chain (:func:`chain_bound`).
     ``incumbent_plan`` (sensing positions and starts of a feasible plan) seeds the
-    pruning of every chain with the value of its own frames.
+    pruning with the value of its own frames.
     """
     from .schemes import plan_terms  # lower layer; no cycle
 
@@ -499,7 +594,7 @@ def p3_upper_bound(params: SystemParams, *, incumbent_plan: tuple[NDArray[np.flo
     xi, xf = params.x_start, params.x_end
 
     def head_incumbent(k: int, reverse: bool) -> float:
-        if incumbent_plan is None:
+        if incumbent_plan is None or k > L:
             return -np.inf
         xs, ts = incumbent_plan
         if reverse:
@@ -509,42 +604,50 @@ def p3_upper_bound(params: SystemParams, *, incumbent_plan: tuple[NDArray[np.flo
         fin = _j(params, np.array([xs[k - 1]]), np.array([k * tf - ts[k - 1] - params.sensing_time]))
         return float(node.sum() + edge.sum() + first[0] + fin[0])
 
-    if L <= 2 * max_head:
+    c_lo, c_hi = frame_bound(params)
+    cands: dict[str, float] = {"frame": L * c_hi}
+    plan = None
+    heads: dict[tuple[bool, int], float] = {}
+    for rev, x0 in ((False, xi), (True, xf)):
+        heads[(rev, 1)] = (heads[(False, 1)] if rev and xi == xf
+                           else head_one_bound(params, x0, tol=0.1 * tol)[1])
+
+    def combine() -> None:
+        for (r1, k1), h1 in heads.items():
+            for (r2, k2), h2 in heads.items():
+                if not r1 and r2 and k1 + k2 <= L:
+                    cands[f"head{k1}+middle+tail{k2}"] = h1 + (L - k1 - k2) * c_hi + h2
+        if L == 1:
+            cands["head1"] = min(heads[(False, 1)], heads[(True, 1)])
+
+    combine()
+    if L <= chain_frames:
         inc = -np.inf
         if incumbent_plan is not None:
             xs, ts = incumbent_plan
             node, edge, first, last = plan_terms(params, xs[:, None], ts[:, None], xi, xf)
             inc = float(node.sum() + edge.sum() + first[0] + last[0])
-        cb = chain_bound(params, L, xi, xf, incumbent=inc, tol=tol, deadline=deadline,
+        left = deadline - time.perf_counter()
+        cb = chain_bound(params, L, xi, xf, incumbent=inc, tol=tol,
+                         deadline=time.perf_counter() + 0.5 * left if math.isfinite(left) else deadline,
                          max_boxes=max_boxes)
-        return P3Bound(upper=cb.upper, method="chain", parts={"chain": cb.upper, "lower": cb.lower},
-                       plan=(cb.plan_x, cb.plan_t))
-    c_lo, c_hi = frame_bound(params)
-    heads = {}
-    budget_each = (deadline - time.perf_counter()) / (2 * max_head) if math.isfinite(deadline) else math.inf
-    for rev, x0 in ((False, xi), (True, xf)):
-        for k in range(1, max_head + 1):
+        cands["chain"] = cb.upper
+        plan = (cb.plan_x, cb.plan_t)
+    if L >= 2 and min(cands.values()) > 0:
+        for rev, x0 in ((False, xi), (True, xf)):
             if rev and xi == xf:
-                heads[(rev, k)] = heads[(False, k)]
+                heads[(True, 2)] = heads[(False, 2)]
                 continue
-            if k == 1:
-                heads[(rev, k)] = head_one_bound(params, x0, tol=0.1 * tol)[1]
-                continue
-            dl = time.perf_counter() + budget_each
-            cb = chain_bound(params, k, x0, None, incumbent=max(head_incumbent(k, rev), -np.inf),
-                             tol=tol, deadline=min(dl, deadline), max_boxes=max_boxes)
-            heads[(rev, k)] = cb.upper
-    # Every frame, free endpoints, earns at most C* (the rigorous (SP2) bound).
-    best, arg = L * c_hi, (0, 0)
-    heads[(False, 0)] = heads[(True, 0)] = 0.0
-    for k1 in range(1, max_head + 1):
-        for k2 in range(1, max_head + 1):
-            val = heads[(False, k1)] + (L - k1 - k2) * c_hi + heads[(True, k2)]
-            if val < best and k1 + k2 <= L:
-                best, arg = val, (k1, k2)
-    return P3Bound(upper=best, method="head+middle+tail" if arg != (0, 0) else "frame",
-                   parts={"head": heads[(False, arg[0])], "tail": heads[(True, arg[1])],
-                          "frame": c_hi, "frame_lower": c_lo, "k_head": arg[0], "k_tail": arg[1]})
+            left = deadline - time.perf_counter()
+            if left <= 0:
+                break
+            dl = time.perf_counter() + (0.5 * left if not rev else left)
+            heads[(rev, 2)] = head_two_bound(params, x0, incumbent=head_incumbent(2, rev), tol=tol,
+                                             deadline=dl, max_intervals=head_two_intervals)[1]
+        combine()
+    method = min(cands, key=cands.get)
+    parts = dict(cands, frame_lower=c_lo, frame_upper=c_hi)
+    return P3Bound(upper=cands[method], method=method, parts=parts, plan=plan)
 
 
 def certify_solution(sol: "Solution", *, gap_tol: float = 1e-6, deadline: float = math.inf,  # noqa: F821
