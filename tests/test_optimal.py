@@ -93,8 +93,8 @@ def test_refine_plan_never_worsens_a_plan():
 
 
 def test_default_resolution_is_converged():
-    coarse = ipsac.solve(P, "optimal").average_rate
-    fine = ipsac.solve(P, "optimal", time_step=0.025).average_rate
+    coarse = ipsac.solve(P, "optimal", certify=False).average_rate
+    fine = ipsac.solve(P, "optimal", time_step=0.025, certify=False).average_rate
     assert abs(coarse - fine) / fine < 1e-4
 
 

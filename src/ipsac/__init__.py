@@ -8,6 +8,7 @@ Communication", IEEE Wireless Communications Letters, 2022.
 from importlib.metadata import PackageNotFoundError as _PackageNotFoundError
 from importlib.metadata import version as _version
 
+from .certificate import Certificate
 from .errors import InfeasibleError, IpsacError, ParameterError, SolverError
 from .model import (
     beam_pattern_gain,
@@ -62,6 +63,7 @@ __all__ = [
     "solve",
     "Solution",
     "SensingInterval",
+    "Certificate",
     "validate",
     "ValidationReport",
     "Check",

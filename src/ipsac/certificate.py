@@ -440,6 +440,8 @@ def head_one_bound(params: SystemParams, x0: float, *, tol: float = 1e-10,
     if hi < lo:
         return _NEG, _NEG
     cuts = sorted({lo, hi} | {c for c in (0.0, x0, x0 - math.copysign(v * fly, x0)) if lo < c < hi})
+    if len(cuts) < 2:
+        cuts = [lo, hi]
     pieces = [np.linspace(a, b, 65) for a, b in zip(cuts[:-1], cuts[1:])]
     xl = np.concatenate([g[:-1] for g in pieces])
     xh = np.concatenate([g[1:] for g in pieces])
@@ -668,7 +670,21 @@ def certify_solution(sol: "Solution", *, gap_tol: float = 1e-6, deadline: float 
     t0 = time.perf_counter()
     plan = (sol.sensing_positions, sol.sensing_starts)
     # The chains stop at a fraction of the tolerance: the rest of the gap is the plan's.
-    bound = p3_upper_bound(params, incumbent_plan=plan, tol=0.5 * gap_tol, deadline=deadline)
+    # Finer partitions (x1.5 intervals per round) while the gap is above the tolerance
+    # and the deadline allows another round (each round costs about 2.7x the last).
+    bound, n, last = None, 300, 0.0
+    while True:
+        t_round = time.perf_counter()
+        b = p3_upper_bound(params, incumbent_plan=plan, tol=0.5 * gap_tol, deadline=deadline,
+                           head_two_intervals=n)
+        if bound is None or b.upper < bound.upper:
+            bound = b
+        last = time.perf_counter() - t_round
+        if (bound.upper - sol.throughput) <= gap_tol * abs(sol.throughput):
+            break
+        if time.perf_counter() + 3.0 * last > deadline:
+            break
+        n = int(1.5 * n)
     best = sol
     if refine is not None and bound.plan is not None and bound.plan[0].size == params.frames:
         xs, ts = bound.plan
@@ -685,5 +701,5 @@ def certify_solution(sol: "Solution", *, gap_tol: float = 1e-6, deadline: float 
     cert = Certificate(upper_bound=float(ub), rate=float(rate), gap=float(gap), tol=float(gap_tol),
                        converged=bool(gap <= gap_tol), seconds=time.perf_counter() - t0,
                        method=bound.method)
-    info = dict(best.info, certificate_parts=dict(bound.parts))
+    info = dict(best.info, certificate_parts=dict(bound.parts), certificate_intervals=n)
     return dataclasses.replace(best, certificate=cert, info=info)

@@ -29,13 +29,14 @@ OPTION_KINDS: dict[str, str] = {
     "free_endpoints": "bool",
     "certify": "bool",
     "gap_tol": "positive",
+    "certify_time": "positive",
     "memory_budget": "positive",
     "time_budget": "positive",
 }
 
 #: Options each scheme takes (keyword arguments of :func:`solve`).
 SCHEME_OPTIONS: dict[str, tuple[str, ...]] = {name: () for name in SCHEMES} | {
-    "optimal": ("time_step", "refine", "free_endpoints", "certify", "gap_tol",
+    "optimal": ("time_step", "refine", "free_endpoints", "certify", "gap_tol", "certify_time",
                 "memory_budget", "time_budget")}
 
 

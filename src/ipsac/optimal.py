@@ -1,4 +1,10 @@
-"""Certified optimum of (P3) by dynamic programming on a time-position lattice.
+"""Optimum of (P3): lattice dynamic programming, continuous refinement, rigorous bracket.
+
+The best plan found comes with a rigorous upper bound on (P3) from
+:mod:`ipsac.certificate` (``Solution.certificate``): the optimum lies in
+``[average_rate, certificate.upper_bound]``. The lattice is sized from a memory and
+time budget (:func:`lattice_for`); when it cannot resolve a scenario, the Proposed
+plan, refined, is the answer, still certified.
 
 Time is cut into steps ``dt = T_f / n`` (``n`` steps per frame) and positions into
 a lattice of spacing ``dx = V_max dt`` anchored at the target ``D``; in each step
@@ -20,6 +26,9 @@ most. :func:`optimal` therefore takes the DP's sensing plan and improves it in t
 continuum by a Viterbi pattern search over small joint moves of all sensing points,
 with optimal flights between them (:mod:`ipsac.flight`). The refined plan is kept
 only if it is at least as good; it is exact and feasible like any plan.
+
+Feasibility of (P3) is decided exactly (:func:`ipsac.schemes.sensing_windows`) before
+the lattice is built; the lattice never overrules it.
 """
 
 from __future__ import annotations
@@ -498,7 +507,8 @@ def refine_plan(params: SystemParams, xs: NDArray[np.float64], ts: NDArray[np.fl
 
 def optimal(params: SystemParams, *, time_step: float | None = None, refine: bool = True,
             free_endpoints: bool = False, certify: bool = True, gap_tol: float = 1e-6,
-            memory_budget: float = 2e9, time_budget: float = 60.0) -> Solution:
+            certify_time: float = 2.0, memory_budget: float = 2e9,
+            time_budget: float = 60.0) -> Solution:
     """Optimum of (P3), bracketed: lattice DP, continuous refinement, rigorous upper bound.
 
     Parameters
@@ -516,8 +526,11 @@ def optimal(params: SystemParams, *, time_step: float | None = None, refine: boo
         Compute the rigorous upper bound of :mod:`ipsac.certificate` and attach it as
         ``Solution.certificate`` (``upper_bound``, ``gap`` relative to the rate).
     gap_tol : float
-        Relative gap at which the bound stops improving (default 1e-6); if the budget
-        runs out first, the certificate reports the gap it reached.
+        Relative gap at which the bound stops improving (default 1e-6); if
+        ``certify_time`` runs out first, the certificate reports the gap it reached.
+    certify_time : float
+        Seconds the bound may keep refining its partitions (default 2; capped by
+        ``time_budget``). The first round always completes.
     memory_budget, time_budget : float
         Bytes (default 2e9) and seconds (default 60) the lattice DP may use (the
         lattice is coarsened to fit) and seconds the whole solve aims at. A scenario
@@ -594,4 +607,5 @@ def optimal(params: SystemParams, *, time_step: float | None = None, refine: boo
     def polish(xs: NDArray[np.float64], ts: NDArray[np.float64]):
         return refine_plan(params, xs, ts, params.x_start, params.x_end, step=step)[:3]
 
-    return certify_solution(sol, gap_tol=gap_tol, deadline=t_start + time_budget, refine=polish)
+    deadline = min(t_start + time_budget, time.perf_counter() + certify_time)
+    return certify_solution(sol, gap_tol=gap_tol, deadline=deadline, refine=polish)

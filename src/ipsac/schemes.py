@@ -15,8 +15,8 @@ Schemes (names as :func:`solve` takes them):
     The paper's location-constrained design for (P3), Section III-C, made explicit
     (see :func:`proposed`).
 ``"optimal"``
-    Global optimum of (P3) on a time-position lattice by dynamic programming,
-    then a continuous refinement (:mod:`ipsac.optimal`).
+    Best plan of (P3) from a time-position lattice DP and a continuous refinement,
+    bracketed by a rigorous upper bound (:mod:`ipsac.optimal`, :mod:`ipsac.certificate`).
 ``"precoder-only"``, ``"time-division"``
     The benchmarks of Section IV.
 """
