@@ -48,8 +48,8 @@ def main(argv=None):
         worst = {"refined": 0.0, "lattice": 0.0, "points": 0, "seconds": 0.0}
         t0 = time.perf_counter()
         for p in _points(spec, base):
-            coarse = ipsac.solve(p, "optimal")
-            fine = ipsac.solve(p, "optimal", time_step=lattice_for(p).dt / args.factor)
+            coarse = ipsac.solve(p, "optimal", certify=False)
+            fine = ipsac.solve(p, "optimal", time_step=lattice_for(p).dt / args.factor, certify=False)
             worst["refined"] = max(worst["refined"], abs(coarse.average_rate - fine.average_rate)
                                    / fine.average_rate)
             worst["lattice"] = max(worst["lattice"], abs(coarse.info["lattice_rate"]

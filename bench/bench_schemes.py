@@ -41,13 +41,15 @@ def main(argv=None):
     for scheme in ipsac.SCHEMES:
         sec = _time(lambda: ipsac.solve(p, scheme), args.repeat)
         out["schemes"][scheme] = {"seconds": sec, "rate": ipsac.solve(p, scheme).average_rate}
+    sec = _time(lambda: ipsac.solve(p, "optimal", certify=False), args.repeat)
+    out["schemes"]["optimal (certify=False)"] = {"seconds": sec, "rate": ipsac.solve(p, "optimal", certify=False).average_rate}
     ub = out["schemes"]["upper-bound"]["rate"]
     for step in (0.2, 0.1, 0.05, 0.025, 0.0125):
         t0 = time.perf_counter()
         dp = dp_solve(p, step)
         t_dp = time.perf_counter() - t0
         t0 = time.perf_counter()
-        sol = ipsac.solve(p, "optimal", time_step=step)
+        sol = ipsac.solve(p, "optimal", time_step=step, certify=False)
         t_opt = time.perf_counter() - t0
         out["lattice"].append({"time_step": dp.lattice.dt, "dx": dp.lattice.dx, "cells": dp.lattice.size,
                                "dp_seconds": t_dp, "dp_rate": dp.throughput / p.duration,
