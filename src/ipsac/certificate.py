@@ -647,6 +647,15 @@ def p3_upper_bound(params: SystemParams, *, incumbent_plan: tuple[NDArray[np.flo
             heads[(rev, 2)] = head_two_bound(params, x0, incumbent=head_incumbent(2, rev), tol=tol,
                                              deadline=dl, max_intervals=head_two_intervals)[1]
         combine()
+    # A valid bound is finite and not below a feasible plan; anything else would be a
+    # numerical failure of one route, and is dropped (L C* always remains).
+    floor = -np.inf
+    if incumbent_plan is not None:
+        xs, ts = incumbent_plan
+        node, edge, first, last = plan_terms(params, xs[:, None], ts[:, None], xi, xf)
+        floor = float(node.sum() + edge.sum() + first[0] + last[0])
+        floor -= 1e-9 * abs(floor)
+    cands = {k: v for k, v in cands.items() if math.isfinite(v) and v >= floor} or {"frame": L * c_hi}
     method = min(cands, key=cands.get)
     parts = dict(cands, frame_lower=c_lo, frame_upper=c_hi)
     return P3Bound(upper=cands[method], method=method, parts=parts, plan=plan)
