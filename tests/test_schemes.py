@@ -174,7 +174,7 @@ def scenarios(draw):
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios())
 def test_random_scenarios_are_valid_and_ordered(params):
-    rates = {}
+    rates, sols = {}, {}
     for scheme in ipsac.SCHEMES:
         try:
             sol = ipsac.solve(params, scheme)
@@ -184,12 +184,18 @@ def test_random_scenarios_are_valid_and_ordered(params):
         report = ipsac.validate(sol)
         assert report.ok, (scheme, str(report))
         rates[scheme] = sol.average_rate
+        sols[scheme] = sol
     assert rates["upper-bound"] is not None  # gain_threshold < M P_max / H^2 here
     # Proposed and optimal give the same feasibility verdict for (P3).
     assert (rates["proposed"] is None) == (rates["optimal"] is None)
     if rates["proposed"] is None:
         return
     assert rates["upper-bound"] * (1 + 1e-12) >= rates["optimal"] >= rates["proposed"] * (1 - 1e-12)
+    # The rigorous bound on (P3) is above every (P3) plan, and below (SP2)'s bound
+    # within the latter's own 1-D search accuracy.
+    bound = sols["optimal"].certificate.upper_bound
+    assert all(bound >= r * (1 - 1e-12) for k, r in rates.items() if r is not None and k != "upper-bound")
+    assert bound <= rates["upper-bound"] * (1 + 1e-7)
     for b in ("precoder-only", "time-division"):
         if rates[b] is not None:
             assert rates["optimal"] >= rates[b] * (1 - 1e-12)
