@@ -25,6 +25,15 @@ The bound (every step an inequality)
    with ``a + b = T_f - tau0``, and ``J(r, .)`` is convex with ``J(r, 0) = 0``, hence
    superadditive). So ``Phi <= Head(K1, x_I) + (L - K1 - K2) C* + Head(K2, x_F)``
    for every ``K1 + K2 <= L``; for small ``L`` the whole chain is bounded at once.
+   ``Head(1)`` and ``Head(2)`` use that a plan's value is convex in its sensing
+   instants for fixed positions (each flight value ``G`` is convex in its duration),
+   so the instants sit at vertices (frame ends, or full-speed arrival/departure):
+   :func:`head_one_bound`, :func:`head_two_bound`. The least of all these is kept.
+
+   Known slack: free-end heads ignore the parity of the (SP2) two-frame cycle in
+   the middle (for odd ``L`` with ``x_I = x_F`` a frame is lost that the bound
+   does not see: the 20 s frames of the figures), and transients longer than two
+   frames (short frames) are cut after two frames.
 2. **Flights.** For every ``a`` in an interval ``A``, ``b`` in ``B`` and ``d <= d_max``,
    the optimal flight satisfies ``|x(s)| >= e(s) = max(alpha - V s, beta - V (d - s), 0)``
    with ``alpha = min_A |x|``, ``beta = min_B |x|`` (speed limit), and ``f`` decreases
