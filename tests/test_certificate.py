@@ -174,3 +174,96 @@ def test_optimal_reports_its_bracket_in_json():
     back = ipsac.Solution.from_dict(d)
     assert back.certificate.upper_bound == c.upper_bound
     assert ipsac.solve(P, "proposed").to_dict()["certificate"] is None
+
+
+# ------------------------------------------------ boundary-state chain (F_UB, V_k)
+def _frame_brute(p, a, b, nx=161, nt=161):
+    """Best one-frame throughput from a (at 0) to b (at T_f), one tau0 sensing hover:
+    exhaustive over a grid of sensing positions and instants (exact flights)."""
+    v, tau0 = p.max_speed, p.sensing_time
+    fly = p.frame_length - tau0
+    lo, hi = p.sensing_interval
+    x = np.linspace(lo, hi, nx)[:, None]
+    t = np.linspace(0.0, fly, nt)[None, :]
+    ok = (np.abs(x - a) <= v * t) & (np.abs(b - x) <= v * (fly - t))
+    rs = np.nan_to_num(ipsac.sensing_rate(p, x), nan=-np.inf)
+    val = (connection_throughput(p, a, x, t) + tau0 * rs
+           + connection_throughput(p, x, b, np.maximum(fly - t, 0.0)))
+    val = np.where(ok, val, -np.inf)
+    return float(np.max(val))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_frame_operator_bound_dominates_every_frame_between_the_boxes(seed):
+    from ipsac.certificate import frame_operator_bound
+    rng = np.random.default_rng(400 + seed)
+    p = _random_params(rng)
+    lo, hi = p.sensing_interval
+    reach = p.max_speed * (p.frame_length - p.sensing_time)
+    edges = np.sort(rng.uniform(lo - reach, hi + reach, 7))
+    pl, ph = edges[:-1], edges[1:]
+    xs = np.linspace(lo, hi, 9)
+    fub, _ = frame_operator_bound(p, pl, ph, xs[:-1], xs[1:])
+    worst = -np.inf
+    for i in range(pl.size):
+        for j in range(pl.size):
+            for _ in range(3):
+                a, b = rng.uniform(pl[i], ph[i]), rng.uniform(pl[j], ph[j])
+                f = _frame_brute(p, a, b)
+                if np.isfinite(f):
+                    assert fub[i, j] >= f * (1 - 1e-12), (i, j, a, b)
+                    worst = max(worst, f)
+    # And it is finite where a frame exists (the bound is not vacuous).
+    assert np.isfinite(worst) or not np.any(np.isfinite(fub))
+
+
+def test_two_frame_induction_bounds_every_later_power():
+    # V_k <= V_{k-2} + 2 g' pointwise  =>  V_{k+2m} <= V_k + 2 m g': checked against the
+    # max-plus powers themselves, for random matrices with forbidden (-inf) moves and
+    # both parities.
+    from ipsac.certificate import _extend, _powers
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        n = int(rng.integers(2, 9))
+        m = rng.normal(size=(n, n))
+        m[rng.uniform(size=(n, n)) < 0.3] = -np.inf
+        e = np.full(n, -np.inf)
+        e[int(rng.integers(n))] = 0.0
+        exact = _powers(e, m, 40)
+        k = int(rng.integers(3, 8))
+        for nn in range(k + 1, 41):
+            ext = _extend(exact[:k + 1], nn)
+            fin = np.isfinite(exact[nn])
+            assert np.all(ext[fin] >= exact[nn][fin] - 1e-9)
+
+
+def test_boundary_bound_is_above_the_grid_brute_force_and_the_optimum():
+    from ipsac.certificate import boundary_bound
+    done = 0
+    for seed in range(30):
+        rng = np.random.default_rng(500 + seed)
+        p = _random_params(rng, frames=int(rng.integers(2, 4)))
+        try:
+            sol = ipsac.solve(p, "optimal", certify=False)
+        except ipsac.InfeasibleError:
+            continue
+        brute = _grid_optimum(p, nx=40, nt=20)
+        bb = boundary_bound(p, incumbent=sol.throughput, tol=1e-7, max_iter=4)
+        assert bb.upper >= max(brute, sol.throughput) * (1 - 1e-12)
+        free = boundary_bound(p, tol=1e-7, max_iter=2)          # no incumbent, no pruning
+        assert free.upper >= max(brute, sol.throughput) * (1 - 1e-12)
+        done += 1
+        if done == 3:
+            break
+    assert done == 3
+
+
+@pytest.mark.slow
+def test_boundary_bound_sees_the_parity_of_odd_horizons():
+    # T_f = 20 s, L = 25 (odd), x_I = x_F = D: the cut at free-end heads loses about one
+    # frame's worth (8.9e-3); the boundary chain is far tighter and still above the optimum.
+    from ipsac.certificate import boundary_bound
+    p = P.replace(frame_length=20.0)
+    sol = ipsac.solve(p, "optimal", certify=False)
+    bb = boundary_bound(p, incumbent=sol.throughput, tol=1e-7, max_iter=4)
+    assert sol.throughput <= bb.upper <= sol.throughput * (1 + 2e-3)
