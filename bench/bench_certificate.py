@@ -1,6 +1,7 @@
 """Certified gap of ``optimal`` at the defaults and at every point of the figures.
 
 Run:  python bench/bench_certificate.py [--csv OUT.csv] [--only 2a,3] [--budget-cases]
+      [--certify-time SECONDS]
 
 For every scenario: the certified optimum (rate, rigorous upper bound, relative gap,
 seconds of the whole solve and of the bound) and Proposed's distance to it,
@@ -66,10 +67,11 @@ def points(only=None):
                 continue
 
 
-def run_point(p):
+def run_point(p, certify_time=None):
     t0 = time.perf_counter()
+    opts = {} if certify_time is None else {"certify_time": certify_time}
     try:
-        opt = ipsac.solve(p, "optimal")
+        opt = ipsac.solve(p, "optimal", **opts)
     except ipsac.InfeasibleError:
         return None
     sec = time.perf_counter() - t0
@@ -77,7 +79,8 @@ def run_point(p):
     c = opt.certificate
     return {"rate": opt.average_rate, "upper_bound": c.upper_bound, "gap": c.gap, "seconds": sec,
             "bound_seconds": c.seconds, "method": c.method,
-            "proposed_gap": (opt.average_rate - prop) / opt.average_rate}
+            "proposed_gap": (opt.average_rate - prop) / opt.average_rate,
+            "optimal_ge_proposed": bool(opt.average_rate >= prop - 1e-12)}
 
 
 def main(argv=None):
@@ -85,12 +88,14 @@ def main(argv=None):
     ap.add_argument("--csv")
     ap.add_argument("--only")
     ap.add_argument("--budget-cases", action="store_true")
+    ap.add_argument("--certify-time", type=float, default=None,
+                    help="seconds for the bound per point (default: optimal's own default)")
     args = ap.parse_args(argv)
     only = set(args.only.split(",")) if args.only else None
     rows = []
     print(f"{'figure':8s} {'changes':60s} {'rate':>12s} {'gap':>9s} {'s':>6s} {'prop gap':>9s}")
     for key, changes, p in points(only):
-        r = run_point(p)
+        r = run_point(p, args.certify_time)
         if r is None:
             print(f"{key:8s} {json.dumps(changes):60s} infeasible")
             continue
@@ -105,7 +110,8 @@ def main(argv=None):
               f"<= 1e-5 at {sum(g <= 1e-5 for g in gaps)}, <= 1e-6 at {sum(g <= 1e-6 for g in gaps)}; "
               f"seconds total {sum(r['seconds'] for r in fig):.1f}, max {max(r['seconds'] for r in fig):.2f}; "
               f"Proposed below the optimum: median {statistics.median(r['proposed_gap'] for r in fig):.2e}, "
-              f"max {max(r['proposed_gap'] for r in fig):.2e}")
+              f"max {max(r['proposed_gap'] for r in fig):.2e}; "
+              f"optimal < proposed at {sum(not r['optimal_ge_proposed'] for r in fig)} points")
     if args.csv:
         with open(args.csv, "w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=list(rows[0]))

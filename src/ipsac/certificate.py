@@ -64,6 +64,21 @@ The bound (every step an inequality)
    in and of the box centres chosen jointly by a Viterbi pass (exact values).
    ``C*`` is bounded the same way in one dimension.
 
+5. **Boundary-state chain** (:func:`boundary_bound`, the tightest route when ``L >= 2``).
+   Frames interact only through the positions ``p_l = x(l T_f)`` at their boundaries,
+   so the optimum is exactly the max-plus chain ``F(x_I, p_1) + ... + F(p_{L-1}, x_F)``
+   of the one-frame value ``F(p, p')`` (one frame from ``p`` to ``p'`` with one sensing
+   hover; the same function for every frame). Its interval bound ``F_UB``
+   (:func:`frame_operator_bound`) uses the vertex argument of step 1 for the sensing
+   instant, ties the two flights' durations (their sum is ``T_f - tau0``; the sum of
+   two flight bounds is convex in the split, so the split's ends suffice), and caps
+   each sensing box by its own free-endpoint value ``tau0 R_s + J(|x|, T_f - tau0)``
+   (step 1's superadditivity), which makes the periodic middle exact. Long horizons
+   cost a few frames: ``V_{k+2m} <= V_k + 2 m g'`` with ``g' = max (V_k - V_{k-2})/2``
+   (two-frame steps, so the parity of the (SP2) cycle is kept). State and sensing
+   intervals through which no chain can beat the incumbent are dropped, the others
+   halved.
+
 Every bound is rounded up by a relative ``1e-12`` against floating-point error.
 """
 
@@ -82,12 +97,11 @@ from .model import communication_rate, sensing_rate
 from .params import SystemParams
 
 __all__ = ["Certificate", "sensing_rate_bound", "flight_bound", "frame_bound", "chain_bound",
-           "head_one_bound", "head_two_bound",
+           "head_one_bound", "head_two_bound", "frame_operator_bound", "boundary_bound",
            "p3_upper_bound"]
 
 _NEG = -np.inf
 _SAFETY = 1e-12  # relative margin added to every upper bound
-_DEBUG = False
 
 
 @dataclass(frozen=True)
@@ -192,9 +206,12 @@ def flight_bound(params: SystemParams, alpha: NDArray[np.float64], beta: NDArray
     alpha, beta, d = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (alpha, beta, d)))
     d = np.maximum(d, 0.0)
     ok = np.abs(alpha - beta) <= params.max_speed * d
-    conn = connection_throughput(params, alpha, np.where(ok, beta, alpha), d)
-    one = _j(params, np.maximum(alpha, beta), d)
-    return np.where(ok, conn, one)
+    # Otherwise J(max(alpha, beta), d) = the flight from r = max(alpha, beta) to
+    # max(r - V d, 0) in d (one call for both cases).
+    r = np.maximum(np.abs(alpha), np.abs(beta))
+    a_ = np.where(ok, alpha, r)
+    b_ = np.where(ok, beta, np.maximum(r - params.max_speed * d, 0.0))
+    return connection_throughput(params, a_, b_, d)
 
 
 # ------------------------------------------------------------------------- C* in 1-D
@@ -675,8 +692,9 @@ def certify_solution(sol: "Solution", *, gap_tol: float = 1e-6, deadline: float 
                      refine: Any = None) -> "Solution":  # noqa: F821
     """Attach a :class:`Certificate` to a feasible (P3) solution (a new ``Solution``).
 
-    The bound of :func:`p3_upper_bound` is computed with the solution's own plan as
-    incumbent, until ``(upper - rate) / rate <= gap_tol`` or ``deadline``
+    The bound is the least of :func:`p3_upper_bound` and (``L >= 2``, when the first
+    round of the former is not within ``gap_tol``, with 80% of the time left)
+    :func:`boundary_bound`, each with the solution as incumbent, until ``(upper - rate) / rate <= gap_tol`` or ``deadline``
     (``time.perf_counter``). For a whole-horizon chain the best plan the bound finds
     is polished by ``refine(xs, ts) -> (xs, ts, value)`` (given by
     :func:`ipsac.optimal.optimal`) and replaces the solution if better.
@@ -702,12 +720,12 @@ def certify_solution(sol: "Solution", *, gap_tol: float = 1e-6, deadline: float 
         if (not tried_boundary and params.frames >= 2
                 and bound.upper - sol.throughput > gap_tol * abs(sol.throughput)):
             # The boundary-state chain sees what the cut at the heads cannot (the
-            # parity of the two-frame cycle, long transients); half the time left.
+            # parity of the two-frame cycle, long transients): most of the time left.
             tried_boundary = True
             left = deadline - time.perf_counter()
             if left > 0:
                 bb = boundary_bound(params, incumbent=sol.throughput, tol=0.5 * gap_tol,
-                                    deadline=time.perf_counter() + 0.5 * left if math.isfinite(left) else deadline)
+                                    deadline=time.perf_counter() + 0.8 * left if math.isfinite(left) else deadline)
                 floor_ = sol.throughput * (1 - 1e-9)
                 if math.isfinite(bb.upper) and floor_ <= bb.upper < bound.upper:
                     bound = dataclasses.replace(bound, upper=bb.upper, method="boundary",
@@ -760,11 +778,16 @@ def frame_operator_bound(params: SystemParams, pl: NDArray[np.float64], ph: NDAr
     ``G(p, x, t) + tau0 R_s(x) + G(x, p', T_f - tau0 - t)`` is convex in the sensing
     instant ``t`` (each ``G`` is convex in its duration), so it is largest at an end of
     ``t in [|x - p|/V, T_f - tau0 - |p' - x|/V]``: (a) arrive at full speed, or (b)
-    leave at full speed. Over the boxes, each flight is bounded by :func:`flight_bound`
-    at the nearest-to-the-user positions and its longest duration: (a) ``Gub(pP, aX,
-    dmax(P, X)/V) + Gub(aX, pP', T_f - tau0 - dmin(P, X)/V)``, (b) symmetrically; the
-    sensing term by :func:`sensing_rate_bound`. ``-inf`` where ``dmin(P, X) +
-    dmin(X, P') > V (T_f - tau0)`` (no such frame).
+    leave at full speed. At (a) the flights last ``d1 = |x - p|/V`` and ``T_f - tau0 -
+    d1``; over the boxes ``d1 in [dmin(P, X), dmax(P, X)]/V`` and each flight is at
+    most :func:`flight_bound` at the nearest-to-the-user positions (``Gub`` is
+    nondecreasing and convex in its duration: its derivative is ``f`` at a point that
+    moves toward the user), so ``Gub(|P|, |X|, d1) + Gub(|X|, |P'|, T_f - tau0 - d1)``
+    is convex in ``d1`` and at most its value at one end of the range; (b) is the same
+    with ``d2 = |p' - x|/V``. The sensing term is :func:`sensing_rate_bound`, and the
+    frame is capped by the sensing box's free-endpoint value ``tau0 max R_s +
+    J(min |X|, T_f - tau0)`` (no frame through ``X`` earns more, module step 1).
+    ``-inf`` where ``dmin(P, X) + dmin(X, P') > V (T_f - tau0)`` (no such frame).
 
     Returns
     -------
@@ -870,7 +893,7 @@ class BoundaryBound:
 
 
 def boundary_bound(params: SystemParams, *, incumbent: float = -np.inf, tol: float = 1e-7,
-                   deadline: float = math.inf, max_states: int = 700, max_sensing: int = 400,
+                   deadline: float = math.inf, max_states: int = 700, max_sensing: int = 2000,
                    steps: int = 40, max_iter: int = 60) -> BoundaryBound:
     """Rigorous upper bound on (P3)'s optimal throughput by a max-plus chain over the
     positions at the frame boundaries (branch and bound over intervals).
@@ -888,9 +911,14 @@ def boundary_bound(params: SystemParams, *, incumbent: float = -np.inf, tol: flo
     by induction: if ``V_k <= V_{k-2} + 2 g'`` pointwise (``g'`` = the largest
     half-difference) then ``V_{k+2} = T^2 V_k <= T^2 (V_{k-2} + 2 g') = V_k + 2 g'``,
     hence ``V_{k+2m} <= V_k + 2 m g'`` (two-frame steps, so the parity of a period-2
-    pattern is kept; odd counts start from ``V_{k-1}``). Intervals whose bound on the
-    chains through them exceeds the incumbent by more than ``tol`` are halved, until
-    the bracket is below ``tol`` (relative), ``deadline``, or the size caps.
+    pattern is kept; odd counts start from ``V_{k-1}``). For every state interval the
+    bound on the chains through it at boundary ``l`` is ``U_l + V_{L-l}`` (each exact or
+    extended as above), and for every sensing interval it is the frame's box value
+    plus ``max_l U_{l-1}(i) + V_{L-l}(j)``; intervals below the incumbent for every
+    ``l`` carry no chain better than it and are dropped (the bound is then that of the
+    other chains, or the incumbent), those above it by more than ``tol`` are halved,
+    until the bracket is below ``tol`` (relative), ``deadline``, ``max_iter`` or the
+    size caps.
     """
     from .params import SystemParams as _SP  # noqa: F401  (type only)
 
@@ -941,8 +969,6 @@ def boundary_bound(params: SystemParams, *, incumbent: float = -np.inf, tol: flo
         ub = float(np.max(total[fin])) if np.any(fin) else (_NEG if np.all(total == _NEG) else np.inf)
         if not np.isnan(ub):
             upper = min(upper, max(ub, incumbent))
-        if _DEBUG:
-            print(f"it {it}: states {pl.size} sensing {xl.size} upper {upper!r} gap {(upper - incumbent) / scale:.3e}", flush=True)
         if (upper - incumbent <= tol * scale) or time.perf_counter() > deadline or it >= max_iter:
             break
         # Bound on the chains through each state interval, at every boundary l (each
