@@ -973,30 +973,34 @@ def boundary_bound(params: SystemParams, *, incumbent: float = -np.inf, tol: flo
             break
         # Bound on the chains through each state interval, at every boundary l (each
         # term an upper bound: exact powers, or their extension by the induction).
-        ext_f = np.array([_extend(fwd, l) for l in range(L + 1)]) if L <= 4 * ks else None
+        # Between the exact ends, both extensions are linear in l for each parity of l,
+        # so the max over the middle boundaries is at the ends of each parity class:
+        # the boundaries near either end suffice.
+        edge_l = sorted({l for l in range(0, L + 1) if l <= ks + 3 or l >= L - ks - 3})
+        ef = {l: _extend(fwd, l) for l in edge_l}
+        eb = {l: _extend(bwd, l) for l in edge_l}
         thr_s = np.full(n, _NEG)
-        for l in range(1, L):
-            u = fwd[l] if l <= ks else (ext_f[l] if ext_f is not None else _extend(fwd, l))
-            thr_s = np.maximum(thr_s, u + _extend(bwd, L - l))
-        ls = np.unique(np.r_[np.arange(1, min(L, ks) + 1), np.arange(max(1, L - ks + 1), L + 1)])
+        for l in edge_l:
+            if 1 <= l <= L - 1:
+                thr_s = np.maximum(thr_s, ef[l] + eb[L - l])
         # Bound on the chains whose frame l (1..L) senses in X_k: the frame's box values
         # plus W[i, j] = max_l (bound on the first l-1 frames ending in P_i) + (bound on
         # the last L-l frames from P_j), every term an upper bound.
         if tensor is not None:
             wmat = np.full((n, n), _NEG)
-            for l in range(1, L + 1):
-                u = fwd[l - 1] if l - 1 <= ks else _extend(fwd, l - 1)
-                w = _extend(bwd, L - l)
-                np.maximum(wmat, u[:, None] + w[None, :], out=wmat)
+            for l in edge_l:
+                if 1 <= l <= L:
+                    u = ef[l - 1] if l - 1 in ef else _extend(fwd, l - 1)
+                    np.maximum(wmat, u[:, None] + eb[L - l][None, :], out=wmat)
             fin_w = np.isfinite(wmat)
             thr_x = np.full(xl.size, _NEG)
             if np.any(fin_w):
                 rows = np.flatnonzero(fin_w.any(axis=1))
                 cols = np.flatnonzero(fin_w.any(axis=0))
                 wsub = wmat[np.ix_(rows, cols)]
-                for c in range(xl.size):
-                    t_c = tensor[rows[:, None], c, cols[None, :]]
-                    thr_x[c] = float(np.max(t_c + wsub))
+                tsub = tensor[rows][:, :, cols]
+                for c0 in range(0, xl.size, 64):
+                    thr_x[c0:c0 + 64] = np.max(tsub[:, c0:c0 + 64, :] + wsub[:, None, :], axis=(0, 2))
         else:
             thr_x = np.full(xl.size, np.inf)
         if math.isfinite(incumbent):
