@@ -724,7 +724,7 @@ def certify_solution(sol: "Solution", *, gap_tol: float = 1e-6, deadline: float 
             tried_boundary = True
             left = deadline - time.perf_counter()
             if left > 0:
-                bb = boundary_bound(params, incumbent=sol.throughput, tol=0.5 * gap_tol,
+                bb = boundary_bound(params, incumbent=sol.throughput, tol=gap_tol,
                                     deadline=time.perf_counter() + 0.8 * left if math.isfinite(left) else deadline)
                 floor_ = sol.throughput * (1 - 1e-9)
                 if math.isfinite(bb.upper) and floor_ <= bb.upper < bound.upper:
@@ -947,6 +947,7 @@ def boundary_bound(params: SystemParams, *, incumbent: float = -np.inf, tol: flo
     c_star = frame_bound(params)[1]
     while True:
         it += 1
+        t_round = time.perf_counter()
         # Points x_I and x_F are their own states (index 0 and 1).
         sl = np.r_[xi, xf, pl]
         sh = np.r_[xi, xf, ph]
@@ -969,7 +970,9 @@ def boundary_bound(params: SystemParams, *, incumbent: float = -np.inf, tol: flo
         ub = float(np.max(total[fin])) if np.any(fin) else (_NEG if np.all(total == _NEG) else np.inf)
         if not np.isnan(ub):
             upper = min(upper, max(ub, incumbent))
-        if (upper - incumbent <= tol * scale) or time.perf_counter() > deadline or it >= max_iter:
+        now = time.perf_counter()
+        # The next round costs about as much as the last: stop if it would overrun.
+        if (upper - incumbent <= tol * scale) or now + (now - t_round) > deadline or it >= max_iter:
             break
         # Bound on the chains through each state interval, at every boundary l (each
         # term an upper bound: exact powers, or their extension by the induction).
