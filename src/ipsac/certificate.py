@@ -123,7 +123,8 @@ class Certificate:
     seconds : float
         Wall time spent on the bound.
     method : str
-        How the bound was obtained (``"chain"``, ``"head+middle+tail"``).
+        How the bound was obtained (``"boundary"``, ``"chain"``,
+        ``"head<k>+middle+tail<k>"``, ``"frame"``).
     """
 
     upper_bound: float
@@ -833,7 +834,10 @@ def frame_operator_bound(params: SystemParams, pl: NDArray[np.float64], ph: NDAr
         sub = np.ix_(near, near)
         out[sub] = np.maximum(out[sub], val)
         if tensor is not None:
-            tensor[near[:, None], c, near[None, :]] = val
+            # float32, rounded up (it is used to prune, so it must stay a bound).
+            v32 = val.astype(np.float32)
+            tensor[near[:, None], c, near[None, :]] = np.where(
+                np.isfinite(v32), np.nextafter(v32, np.float32(np.inf)), v32)
     return out, tensor
 
 

@@ -530,7 +530,10 @@ def optimal(params: SystemParams, *, time_step: float | None = None, refine: boo
         ``certify_time`` runs out first, the certificate reports the gap it reached.
     certify_time : float
         Seconds the bound may keep refining its partitions (default 2; capped by
-        ``time_budget``). The first round always completes.
+        ``time_budget``). The first round always completes. On the defaults 2 s give
+        a gap of about 1e-5 and ``certify_time=10`` reaches ``gap_tol = 1e-6`` (about
+        7 s on 2 shared cores, ``bench/bench_certificate.py``); the default is kept
+        short because sweeps and figures solve many scenarios.
     memory_budget, time_budget : float
         Bytes (default 2e9) and seconds (default 60) the lattice DP may use (the
         lattice is coarsened to fit) and seconds the whole solve aims at. A scenario
