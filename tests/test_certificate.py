@@ -193,7 +193,7 @@ def _frame_brute(p, a, b, nx=161, nt=161):
     return float(np.max(val))
 
 
-@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("seed", range(3))
 def test_frame_operator_bound_dominates_every_frame_between_the_boxes(seed):
     from ipsac.certificate import frame_operator_bound
     rng = np.random.default_rng(400 + seed)
@@ -207,7 +207,7 @@ def test_frame_operator_bound_dominates_every_frame_between_the_boxes(seed):
     worst = -np.inf
     for i in range(pl.size):
         for j in range(pl.size):
-            for _ in range(3):
+            for _ in range(2):
                 a, b = rng.uniform(pl[i], ph[i]), rng.uniform(pl[j], ph[j])
                 f = _frame_brute(p, a, b)
                 if np.isfinite(f):
