@@ -33,7 +33,7 @@ The bound (every step an inequality)
    Known slack: free-end heads ignore the parity of the (SP2) two-frame cycle in
    the middle (for odd ``L`` with ``x_I = x_F`` a frame is lost that the bound
    does not see: the 20 s frames of the figures), and transients longer than two
-   frames (short frames) are cut after two frames.
+   frames (short frames) are cut after two frames. Step 5 removes both.
 2. **Flights.** For every ``a`` in an interval ``A``, ``b`` in ``B`` and ``d <= d_max``,
    the optimal flight satisfies ``|x(s)| >= e(s) = max(alpha - V s, beta - V (d - s), 0)``
    with ``alpha = min_A |x|``, ``beta = min_B |x|`` (speed limit), and ``f`` decreases
