@@ -174,7 +174,7 @@ def scenarios(draw):
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios())
 def test_random_scenarios_are_valid_and_ordered(params):
-    rates = {}
+    rates, sols = {}, {}
     for scheme in ipsac.SCHEMES:
         try:
             sol = ipsac.solve(params, scheme)
@@ -184,12 +184,64 @@ def test_random_scenarios_are_valid_and_ordered(params):
         report = ipsac.validate(sol)
         assert report.ok, (scheme, str(report))
         rates[scheme] = sol.average_rate
+        sols[scheme] = sol
     assert rates["upper-bound"] is not None  # gain_threshold < M P_max / H^2 here
     # Proposed and optimal give the same feasibility verdict for (P3).
     assert (rates["proposed"] is None) == (rates["optimal"] is None)
     if rates["proposed"] is None:
         return
     assert rates["upper-bound"] * (1 + 1e-12) >= rates["optimal"] >= rates["proposed"] * (1 - 1e-12)
+    # The rigorous bound on (P3) is above every (P3) plan, and below (SP2)'s bound
+    # within the latter's own 1-D search accuracy.
+    bound = sols["optimal"].certificate.upper_bound
+    assert all(bound >= r * (1 - 1e-12) for k, r in rates.items() if r is not None and k != "upper-bound")
+    assert bound <= rates["upper-bound"] * (1 + 1e-7)
     for b in ("precoder-only", "time-division"):
         if rates[b] is not None:
             assert rates["optimal"] >= rates[b] * (1 - 1e-12)
+
+
+def test_no_import_cycle_between_schemes_and_optimal():
+    # schemes <- certificate <- optimal <- dispatch: no module imports one above it
+    # (lazily or not), except the compatibility shim ``schemes.__getattr__``.
+    import ast
+    import importlib.util
+
+    order = ["schemes", "certificate", "optimal", "dispatch"]
+    for i, name in enumerate(order):
+        src = open(importlib.util.find_spec(f"ipsac.{name}").origin).read()
+        imported = set()
+        tree = ast.parse(src)
+        shim = [n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "__getattr__"]
+        skip = {id(n) for f in shim for n in ast.walk(f)}
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.level == 1 and id(node) not in skip:
+                imported.add(node.module.split(".")[0] if node.module else "")
+                if not node.module:
+                    imported |= {a.name for a in node.names}
+        assert not imported & set(order[i + 1:]), (name, imported)
+    assert ipsac.solve is ipsac.dispatch.solve and ipsac.SCHEMES == ipsac.dispatch.SCHEMES
+    assert ipsac.schemes.solve is ipsac.dispatch.solve  # the old spelling still works
+
+
+def test_scheme_name_must_be_a_string():
+    with pytest.raises(ipsac.ParameterError, match="scheme"):
+        ipsac.solve(P, ["proposed"])
+
+
+def test_proposed_senses_at_a_stationary_point_of_the_sensing_rate():
+    # Lemma 3: on the defaults the UAV leaves x = D and passes the local maximum of R_s
+    # near 341 m; sensing there beats sensing at D at t = 0. The derivative is checked
+    # by central differences of the signal model (independent of the grid search).
+    sol = ipsac.solve(P, "proposed")
+    first = sol.sensing[0]
+    x, h = first.position, 1e-3
+    d1 = (ipsac.sensing_rate(P, x + h) - ipsac.sensing_rate(P, x - h)) / (2 * h)
+    scale = abs(ipsac.sensing_rate(P, x + 5.0) - ipsac.sensing_rate(P, x - 5.0)) / 10.0 + 1e-3
+    assert abs(d1) < 1e-3 * scale + 1e-9
+    assert 300 < x < P.target_distance and first.start > 0
+    # The UAV flies at full speed from D to x before sensing (it passes x on its way).
+    assert abs(first.start - (P.target_distance - x) / P.max_speed) < 1e-9
+    opt = ipsac.solve(P, "optimal")
+    assert ipsac.validate(sol).ok
+    assert (opt.average_rate - sol.average_rate) / opt.average_rate < 1e-6
