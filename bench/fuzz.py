@@ -48,7 +48,7 @@ import numpy as np
 import ipsac
 from ipsac.errors import InfeasibleError, ParameterError, SolverError
 from ipsac.params import BOUNDS
-from ipsac.schemes import SCHEMES
+from ipsac.dispatch import SCHEMES
 
 OUTCOMES = ("valid", "INVALID", "ParameterError", "InfeasibleError", "SolverError", "other")
 

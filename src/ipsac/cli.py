@@ -1,7 +1,7 @@
 """Command line interface: ``ipsac summary | solve | sweep | figures``.
 
 A thin layer over the public API (:class:`~ipsac.SystemParams`,
-:func:`ipsac.schemes.solve`, :func:`ipsac.validate`, :func:`ipsac.sweep.sweep`,
+:func:`ipsac.solve`, :func:`ipsac.validate`, :func:`ipsac.sweep.sweep`,
 :func:`ipsac.figures.make_figures`). Scenarios come from the paper's defaults, a
 TOML file (``--config``) and ``--set FIELD=VALUE`` overrides, applied in that order.
 
@@ -104,7 +104,7 @@ def _add_run(p: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """The ``ipsac`` argument parser (subcommands summary, solve, sweep, figures)."""
     from . import __version__
-    from .schemes import SCHEMES
+    from .dispatch import SCHEMES
 
     schemes = ", ".join(SCHEMES)
     parser = _Parser(prog=_PROG, formatter_class=argparse.RawDescriptionHelpFormatter,

@@ -162,7 +162,7 @@ def _plot_target(args: argparse.Namespace, p: SystemParams) -> tuple[int, int] |
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:
-    from .schemes import solve
+    from .dispatch import solve
 
     p = _scenario(args)
     scheme = _scheme_list(args.scheme)
@@ -223,7 +223,7 @@ def _info_item(key: str, value: Any) -> str:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from .schemes import SCHEMES
+    from .dispatch import SCHEMES
     from .sweep import sweep
 
     p = _scenario(args)

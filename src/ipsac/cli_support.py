@@ -103,7 +103,7 @@ def parse_vary(text: str) -> tuple[str | tuple[str, ...], list[Any]]:
 
 
 def _scheme_list(text: str) -> list[str]:
-    from .schemes import SCHEMES
+    from .dispatch import SCHEMES
 
     names = [s.strip() for s in text.split(",") if s.strip()]
     if not names:
@@ -240,7 +240,7 @@ def _check_option_names(scheme: str, options: dict[str, Any]) -> None:
     """Reject option names the scheme does not take (before any solve starts)."""
     if not options:
         return
-    from .schemes import SCHEME_OPTIONS
+    from .dispatch import SCHEME_OPTIONS
 
     known = SCHEME_OPTIONS[scheme]
     if not known:

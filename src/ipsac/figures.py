@@ -43,7 +43,7 @@ import numpy as np
 
 from .errors import ParameterError
 from .params import SystemParams
-from .schemes import SCHEMES, solve
+from .dispatch import SCHEMES, solve
 
 __all__ = ["FigureSpec", "FIGURES", "TRAJECTORY", "FIGURE_KEYS", "make_figures", "read_results", "Claim",
            "check_claims", "claims_markdown", "VERDICTS"]

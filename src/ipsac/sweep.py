@@ -51,7 +51,7 @@ from numpy.typing import NDArray
 from .errors import InfeasibleError, IpsacError, ParameterError, SolverError
 from .params import SystemParams
 from .progress import progress_bar
-from .schemes import SCHEMES, solve
+from .dispatch import SCHEMES, solve
 from .validate import validate
 
 __all__ = ["RESULT_COLUMNS", "NETWORK_RESULT_COLUMNS", "SweepResult", "sweep", "worker_pool",
@@ -818,7 +818,7 @@ def sweep(params: Any = None,
         ``("fly-hover-fly",)``).
     options : mapping, optional
         Per-scheme solver options, ``{scheme: {option: value}}``, passed to
-        :func:`ipsac.schemes.solve` for that scheme only (values JSON-like:
+        :func:`ipsac.solve` for that scheme only (values JSON-like:
         numbers, strings, booleans, lists).
     workers : int or None, optional
         Local processes: ``1`` runs serially in this process; ``None`` (default)

@@ -140,3 +140,29 @@ def test_infeasible_messages():
         schedule(sc, q[:10])
     with pytest.raises(InfeasibleError, match="slot 0"):
         evaluate_schedule(sc, far, np.zeros(sc.num_slots, int), np.zeros(sc.num_slots, int))
+
+
+def test_milp_time_limit_keeps_the_incumbent_and_reports_its_gap():
+    """A frame whose MILP cannot close in time (a random placement in the 1 km square
+    where HiGHS ran for minutes) returns HiGHS's best feasible schedule with the gap it
+    proved, or a SolverError naming the limit: never a hang, never a silent "optimal"."""
+    from ipsac.errors import SolverError
+    from ipsac.network.schedule import MIP_GAP, evaluate_schedule
+    from ipsac.network.schemes.benchmarks import straight_flight_trajectory
+    from ipsac.network.sweep import random_placement
+
+    sc = random_placement(Scenario(gain_threshold=2e-5, duration=20, frame_length=20), 1)
+    q = straight_flight_trajectory(sc)  # its MILP takes about a second
+    full = schedule(sc, q)  # default limit: solved to MIP_GAP
+    assert full.mip_gap <= MIP_GAP
+    try:
+        quick = schedule(sc, q, method="milp", time_limit=0.05)
+    except SolverError as err:
+        assert "MILP_TIME_LIMIT" in str(err)
+        return
+    assert 0.0 <= quick.mip_gap < 1.0
+    assert quick.average_rate <= full.average_rate + 1e-9 * full.average_rate
+    # The incumbent is a real schedule: its rates and QoS are those of the model.
+    again = evaluate_schedule(sc, q, quick.user, quick.target)
+    np.testing.assert_allclose(again.rate, quick.rate, rtol=1e-12)
+    assert np.all(quick.user_frame_rates >= sc.min_rate * (1 - 1e-9))

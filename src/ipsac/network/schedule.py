@@ -25,7 +25,11 @@ every slot. :func:`schedule` uses that:
    it is optimal with QoS too (the QoS only removes schedules).
 2. Otherwise a **MILP** over ``y[n,k]`` (serve k only) and ``z[n,k,j]`` (serve k,
    sense j), solved by HiGHS (:func:`scipy.optimize.milp`) to a relative gap of
-   ``MIP_GAP``.
+   ``MIP_GAP``. A frame whose MILP does not close within ``MILP_TIME_LIMIT``
+   seconds (rare: some random placements in a large area) keeps HiGHS's best
+   feasible schedule, and :attr:`Schedule.mip_gap` reports the gap HiGHS proved for
+   it, so the result is never silently called optimal; with no feasible schedule
+   found in time, :class:`~ipsac.errors.SolverError` says so.
 
 Frames flown over exactly the same positions (hovering) are solved once.
 ``tests/network/test_schedule.py`` checks both against an enumeration of every
@@ -48,10 +52,14 @@ from ..errors import InfeasibleError, ParameterError, SolverError
 from . import model
 from .scenario import Scenario
 
-__all__ = ["Schedule", "schedule", "evaluate_schedule", "slot_rates", "MIP_GAP", "QOS_RTOL"]
+__all__ = ["Schedule", "schedule", "evaluate_schedule", "slot_rates", "MIP_GAP", "MILP_TIME_LIMIT",
+           "QOS_RTOL"]
 
 #: Relative optimality gap asked of HiGHS for the per-frame MILP.
 MIP_GAP = 1e-9
+
+#: Wall-clock limit of one frame's MILP [s]; past it the best schedule found is kept.
+MILP_TIME_LIMIT = 20.0
 
 #: A frame's QoS counts as met when ``(1/N_L) sum R >= R_th (1 - QOS_RTOL)``.
 QOS_RTOL = 1e-9
@@ -76,6 +84,10 @@ class Schedule:
         :func:`evaluate_schedule`.
     seconds : float
         Wall-clock time of the scheduling [s].
+    mip_gap : float
+        Largest relative optimality gap proved over the frames: at most ``MIP_GAP``
+        when every frame was solved to optimality, larger only where a frame's MILP
+        reached ``MILP_TIME_LIMIT`` (0 for assignment frames).
     """
 
     user: NDArray[np.int_]
@@ -84,6 +96,7 @@ class Schedule:
     user_frame_rates: NDArray[np.float64]
     method: tuple[str, ...] = field(default=())
     seconds: float = 0.0
+    mip_gap: float = 0.0
 
     @property
     def average_rate(self) -> float:
@@ -93,7 +106,7 @@ class Schedule:
     def to_dict(self) -> dict[str, Any]:
         return {"user": self.user.tolist(), "target": self.target.tolist(), "rate": self.rate.tolist(),
                 "user_frame_rates": self.user_frame_rates.tolist(), "method": list(self.method),
-                "seconds": self.seconds, "average_rate": self.average_rate}
+                "seconds": self.seconds, "mip_gap": self.mip_gap, "average_rate": self.average_rate}
 
 
 def _trajectory(sc: Scenario, q: ArrayLike) -> NDArray[np.float64]:
@@ -135,8 +148,11 @@ def _assignment(rc: NDArray, ri: NDArray):
     return user, target
 
 
-def _milp(rc: NDArray, ri: NDArray, need: float):
+def _milp(rc: NDArray, ri: NDArray, need: float, time_limit: float = MILP_TIME_LIMIT):
     """Frame optimum with QoS ``sum_n alpha_k R_k >= need`` for every k. None if infeasible.
+
+    Returns ``(user, target, gap)``, ``gap`` the relative optimality gap HiGHS proved
+    (``<= MIP_GAP`` unless ``time_limit`` [s] stopped it with a feasible schedule).
 
     Binaries ``y[n,k]`` (serve k only) and ``z`` over the feasible (n, k, j) (serve k,
     sense j). Every slot serves exactly one user: by the dominance argument of the
@@ -163,9 +179,12 @@ def _milp(rc: NDArray, ri: NDArray, need: float):
                 LinearConstraint(a_qos, need + margin * max(1.0, need), np.inf),
                 LinearConstraint(a_served, 1.0 if need > 0 else 0.0, np.inf)]
         res = milp(-rate, constraints=cons, integrality=np.ones(nv), bounds=Bounds(0.0, 1.0),
-                   options={"mip_rel_gap": MIP_GAP})
-        if res.status == 0:
+                   options={"mip_rel_gap": MIP_GAP, "time_limit": time_limit})
+        if res.status == 0 or (res.status == 1 and res.x is not None):  # 1: limit, incumbent kept
             break
+        if res.status == 1:
+            raise SolverError(f"scheduling MILP (HiGHS) found no feasible schedule within "
+                              f"{time_limit:g} s (ipsac.network.schedule.MILP_TIME_LIMIT)")
         if res.status != 2:  # 2 = infeasible
             raise SolverError(f"scheduling MILP (HiGHS) failed: {res.message}")
     else:
@@ -176,7 +195,8 @@ def _milp(rc: NDArray, ri: NDArray, need: float):
     user[slot[x]] = who[x]
     pick = x[ny:]
     target[sz[pick]] = jz[pick]
-    return user, target
+    gap = res.mip_gap if res.mip_gap is not None and np.isfinite(res.mip_gap) else 0.0
+    return user, target, max(float(gap), 0.0)
 
 
 def _why_infeasible(sc: Scenario, frame: int, rc: NDArray, ri: NDArray, qos: bool) -> str:
@@ -200,7 +220,8 @@ def _why_infeasible(sc: Scenario, frame: int, rc: NDArray, ri: NDArray, qos: boo
             "together with sensing every target once")
 
 
-def schedule(sc: Scenario, q: ArrayLike, *, method: str = "auto") -> Schedule:
+def schedule(sc: Scenario, q: ArrayLike, *, method: str = "auto",
+             time_limit: float = MILP_TIME_LIMIT) -> Schedule:
     """Exactly optimal scheduling and association for the trajectory ``q``.
 
     Parameters
@@ -211,6 +232,8 @@ def schedule(sc: Scenario, q: ArrayLike, *, method: str = "auto") -> Schedule:
     method : {"auto", "milp"}
         ``"auto"`` (default): the assignment problem per frame, the MILP only where
         the QoS binds. ``"milp"``: the MILP in every frame (for tests and benchmarks).
+    time_limit : float
+        Wall-clock limit of one frame's MILP [s] (see :attr:`Schedule.mip_gap`).
 
     Returns
     -------
@@ -225,6 +248,8 @@ def schedule(sc: Scenario, q: ArrayLike, *, method: str = "auto") -> Schedule:
     """
     if method not in ("auto", "milp"):
         raise ParameterError(f"method: got {method!r}; must be 'auto' or 'milp'")
+    if isinstance(time_limit, bool) or not isinstance(time_limit, (int, float)) or not time_limit > 0:
+        raise ParameterError(f"time_limit: got {time_limit!r}; must be a positive number of seconds")
     start = time.perf_counter()
     q = _trajectory(sc, q)
     rc, ri = slot_rates(sc, q)
@@ -233,6 +258,7 @@ def schedule(sc: Scenario, q: ArrayLike, *, method: str = "auto") -> Schedule:
     users = np.empty(sc.num_slots, dtype=int)
     targets = np.empty(sc.num_slots, dtype=int)
     methods = []
+    gap = 0.0
     solved: dict[bytes, tuple[NDArray, NDArray, str]] = {}  # frames flown over the same positions
     for frame in range(sc.num_frames):
         sl = slice(frame * nl, (frame + 1) * nl)
@@ -253,9 +279,11 @@ def schedule(sc: Scenario, q: ArrayLike, *, method: str = "auto") -> Schedule:
             else:
                 methods.append("assignment")
         if got is None:
-            got = _milp(rc[sl], ri[sl], need)
+            got = _milp(rc[sl], ri[sl], need, time_limit)
             if got is None:
                 raise InfeasibleError(_why_infeasible(sc, frame, rc[sl], ri[sl], qos=need > 0))
+            *got, frame_gap = got
+            gap = max(gap, frame_gap)
             served = np.bincount(got[0][got[0] >= 0], weights=_rates(rc[sl], ri[sl], *got)[got[0] >= 0],
                                  minlength=sc.num_users)
             if np.any(served < need * (1.0 - QOS_RTOL)):
@@ -266,7 +294,7 @@ def schedule(sc: Scenario, q: ArrayLike, *, method: str = "auto") -> Schedule:
         solved[key] = (got[0], got[1], methods[-1])
     rate = _rates(rc, ri, users, targets)
     return Schedule(users, targets, rate, _frame_rates(sc, users, rate), tuple(methods),
-                    time.perf_counter() - start)
+                    time.perf_counter() - start, gap)
 
 
 def _rates(rc, ri, user, target) -> NDArray[np.float64]:

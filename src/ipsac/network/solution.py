@@ -152,6 +152,7 @@ class NetworkSolution:
         sched = schedule(sc, q)
         info["scheduling_seconds"] = sched.seconds
         info["scheduling_methods"] = list(sched.method)
+        info["scheduling_mip_gap"] = sched.mip_gap
         if own_schedule is not None:
             own = evaluate_schedule(sc, q, *own_schedule)
             info["own_schedule_rate"] = own.average_rate
