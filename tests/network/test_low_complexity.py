@@ -23,6 +23,7 @@ from ipsac.network.dispatch import solve
 from ipsac.network.schedule import schedule
 from ipsac.network.schemes import low_complexity as lc
 from ipsac.network.schemes import penalty_sca as ps
+from ipsac.network.schemes import penalty_sca_loop as ps_loop
 from ipsac.network.validate import validate_network
 
 
@@ -157,7 +158,7 @@ def test_tl40_failed_subproblems_do_not_abort(monkeypatch):
         return step(sc_, q0, *args, **kw)
 
     monkeypatch.setattr(ps._AssociationQP, "solve", qp)
-    monkeypatch.setattr(ps, "_trajectory_step", traj)
+    monkeypatch.setattr(ps_loop, "_trajectory_step", traj)  # the outer loop looks it up there
     sol = solve(sc, "low-complexity")
     report = validate_network(sol)
     assert report.ok, str(report)

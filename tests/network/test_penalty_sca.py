@@ -28,6 +28,7 @@ from ipsac.network import Scenario
 from ipsac.network import model as nm
 from ipsac.network.dispatch import solve
 from ipsac.network.schemes import penalty_sca as ps
+from ipsac.network.schemes import penalty_sca_loop as ps_loop
 from ipsac.network.schemes.benchmarks import fly_hover_fly_trajectory, straight_flight_trajectory
 from ipsac.network.validate import validate_network
 
@@ -217,7 +218,7 @@ class Faults:
             return step(sc, q0, *args, **kw)
 
         monkeypatch.setattr(ps._AssociationQP, "solve", qp)
-        monkeypatch.setattr(ps, "_trajectory_step", traj)
+        monkeypatch.setattr(ps_loop, "_trajectory_step", traj)  # the outer loop looks it up there
 
 
 def check_robust(sc, sol, faults, fhf_rate):

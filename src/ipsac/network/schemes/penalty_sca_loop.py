@@ -1,0 +1,347 @@
+"""Penalty-SCA, the outer loop: Algorithm 1's options, result, rounding and fallback start.
+
+:func:`penalty_sca` runs the penalty method and block coordinate ascent from a given
+trajectory (steps a and b from :mod:`~ipsac.network.schemes.penalty_sca_qp`, step c
+from :mod:`~ipsac.network.schemes.penalty_sca_trajectory`), with the fallbacks on a
+failed subproblem; :func:`_round` recovers the binary schedule and :func:`_exact_start`
+is the start where the initial LP fails. The scheme built on it (initial trajectory,
+exact re-scheduling) and every choice are described in
+:mod:`ipsac.network.schemes.penalty_sca`. Equation numbers (J-n) are the journal's.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ...errors import InfeasibleError, ParameterError, SolverError
+from ..scenario import Scenario
+from .penalty_sca_qp import (_RETRY_ACTIVE, _AssociationQP, _bound_objective, _penalty, _slack,
+                             _slot_rates, _violation)
+from .penalty_sca_trajectory import _trajectory_step
+
+__all__ = ["PenaltySCAOptions", "PenaltySCAResult", "penalty_sca"]
+
+_INITS = ("fly-hover-fly", "straight-flight", "low-complexity")
+
+
+@dataclass(frozen=True)
+class PenaltySCAOptions:
+    """Settings of Algorithm 1 (none are given by the paper).
+
+    Parameters
+    ----------
+    init : {"fly-hover-fly", "straight-flight", "low-complexity"} or array, shape (N, 2)
+        Initial trajectory [m]. An array must meet (J-12e) and, with ``endpoints``, (J-12f).
+    eta0 : float or None
+        Initial penalty parameter ``eta`` (> 0); None: ``N / R_ref`` (module docstring).
+    shrink : float
+        The paper's ``z`` in ``eta <- z eta``, in (0, 1).
+    eta_min : float or None
+        Floor of ``eta`` (> 0); None: ``1e-2 N / R_ref``.
+    xi : float
+        Binary tolerance of the outer loop, in (0, 0.5).
+    eps1 : float
+        Inner-loop tolerance on the change of the penalized objective [bit/s/Hz], > 0.
+    max_inner : int
+        Block-ascent sweeps per value of ``eta`` at most, >= 1.
+    max_sweeps : int
+        Block-ascent sweeps in all at most, >= 1 (``converged`` is False if reached).
+    solver : str
+        cvxpy solver name for both blocks (default ``"CLARABEL"``).
+    endpoints : bool
+        Impose ``q[1] = q_I``, ``q[N] = q_F`` (J-12f); False is problem (J-44).
+    """
+
+    init: Any = "fly-hover-fly"
+    eta0: float | None = None
+    shrink: float = 0.3
+    eta_min: float | None = None
+    xi: float = 1e-3
+    eps1: float = 1e-3
+    max_inner: int = 10
+    max_sweeps: int = 80
+    solver: str = "CLARABEL"
+    endpoints: bool = True
+
+    def __post_init__(self) -> None:
+        if isinstance(self.init, str):
+            if self.init not in _INITS:
+                raise ParameterError(f"init: got {self.init!r}; must be one of {', '.join(_INITS)} "
+                                     "or an array of shape (N, 2)")
+        else:
+            arr = np.asarray(self.init, dtype=float)
+            if arr.ndim != 2 or arr.shape[1] != 2 or not np.all(np.isfinite(arr)):
+                raise ParameterError(f"init: got an array of shape {arr.shape}; must be finite, shape (N, 2)")
+        for name in ("eta0", "eta_min"):
+            v = getattr(self, name)
+            if v is not None and not (_finite(v) and v > 0):
+                raise ParameterError(f"{name}: got {v!r}; must be > 0 or None")
+        if not (_finite(self.shrink) and 0 < self.shrink < 1):
+            raise ParameterError(f"shrink: got {self.shrink!r}; must be in (0, 1)")
+        if not (_finite(self.xi) and 0 < self.xi < 0.5):
+            raise ParameterError(f"xi: got {self.xi!r}; must be in (0, 0.5)")
+        if not (_finite(self.eps1) and self.eps1 > 0):
+            raise ParameterError(f"eps1: got {self.eps1!r}; must be > 0")
+        for name in ("max_inner", "max_sweeps"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ParameterError(f"{name}: got {v!r}; must be an integer >= 1")
+        if not isinstance(self.solver, str):
+            raise ParameterError(f"solver: got {self.solver!r}; must be a cvxpy solver name")
+
+
+def _finite(v: Any) -> bool:
+    return isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+@dataclass(frozen=True)
+class PenaltySCAResult:
+    """What Algorithm 1 delivers, before the exact re-scheduling.
+
+    Attributes
+    ----------
+    q : ndarray, shape (N, 2)
+        Trajectory [m].
+    alpha : ndarray, shape (K, N)
+        Relaxed association at the end (within ``xi`` of binary when ``converged``).
+    e : ndarray, shape (K, J, N)
+        Relaxed ``alpha_k c_j``.
+    user, target : ndarray of int, shape (N,)
+        The rounded schedule (-1 = none).
+    bound_rate : float
+        The Lemma 2 objective ``(1/N) sum rate`` of the relaxed variables [bit/s/Hz].
+    history : tuple of dict
+        One entry per block-ascent sweep: ``eta``, penalized objective, bound rate,
+        largest binary violation.
+    iterations : int
+        Block-ascent sweeps in all.
+    outer_iterations : int
+    converged : bool
+        Whether the binary tolerance ``xi`` was met.
+    solver_calls : dict
+        ``{"association": n, "trajectory": n}``.
+    solver_seconds : dict
+        Wall seconds in each block (build + solve).
+    failures : tuple of dict
+        Every convex subproblem that failed: ``sweep`` (0 = the initial LP), ``block``
+        (``"association"``, ``"trajectory"``), ``status`` (the solver's status or error)
+        and ``action`` (what the algorithm did instead).
+    stopped : str
+        Why the iterations ended: ``"binaries"``, ``"eta_min"``, ``"max_sweeps"`` or
+        ``"association_failed"``.
+    """
+
+    q: NDArray[np.float64]
+    alpha: NDArray[np.float64]
+    e: NDArray[np.float64]
+    user: NDArray[np.int_]
+    target: NDArray[np.int_]
+    bound_rate: float
+    history: tuple[dict[str, float], ...]
+    iterations: int
+    outer_iterations: int
+    converged: bool
+    solver_calls: dict[str, int] = field(default_factory=dict)
+    solver_seconds: dict[str, float] = field(default_factory=dict)
+    failures: tuple[dict[str, Any], ...] = ()
+    stopped: str = ""
+
+
+# ----------------------------------------------------------------------- Algorithm 1
+def _round(alpha, e, frames: int):
+    """Binary schedule from the relaxed one: user and target per slot (-1 = none).
+
+    Each target is sensed in the slot of its frame with the largest relaxed
+    ``c_j = sum_k e_kj`` (a slot already taken by a larger value passes to the next
+    best, so (J-1) and (J-2) hold whenever the frame has room); the user of a slot is
+    its largest ``alpha`` if above 1/2, or the user of the sensing ``e`` in a sensing slot.
+    """
+    k, j, n = e.shape
+    nl = n // frames
+    sensed = e.sum(axis=0)                                     # (J, N)
+    target = -np.ones(n, dtype=int)
+    for frame in range(frames):
+        block = sensed[:, frame * nl:(frame + 1) * nl]
+        for flat in np.argsort(-block, axis=None, kind="stable"):
+            jj, slot = divmod(int(flat), nl)
+            if block[jj, slot] <= 0:
+                break
+            if target[frame * nl + slot] < 0 and jj not in target[frame * nl:(frame + 1) * nl]:
+                target[frame * nl + slot] = jj
+    user = np.where(alpha.max(axis=0) > 0.5, np.argmax(alpha, axis=0), -1)
+    sensing = target >= 0
+    cols = np.flatnonzero(sensing)
+    user[cols] = np.argmax(e[:, target[cols], cols], axis=0)
+    return user.astype(int), target
+
+
+def penalty_sca(sc: Scenario, q0: ArrayLike, *, frames: int | None = None,
+                options: PenaltySCAOptions | None = None) -> PenaltySCAResult:
+    """Run Algorithm 1 from the trajectory ``q0``.
+
+    Parameters
+    ----------
+    sc : Scenario
+    q0 : array_like, shape (N, 2)
+        Initial trajectory [m], ``N = frames * sc.slots_per_frame``; it must meet the
+        speed limit (and the endpoints if ``options.endpoints``).
+    frames : int, optional
+        Number of frames ``L`` to optimize (default ``sc.num_frames``; 1 with
+        ``endpoints=False`` is the one-frame problem (J-44) of the low-complexity design).
+    options : PenaltySCAOptions, optional
+
+    Returns
+    -------
+    PenaltySCAResult
+
+    Raises
+    ------
+    InfeasibleError
+        If the initial trajectory admits no schedule at all (a target out of sensing
+        range for a whole frame, or the QoS out of reach). A convex subproblem that
+        fails never raises: it is recorded in ``failures`` (module docstring, "Statuses").
+    """
+    opts = options or PenaltySCAOptions()
+    frames = sc.num_frames if frames is None else int(frames)
+    n = frames * sc.slots_per_frame
+    q = np.array(q0, dtype=float)
+    if q.shape != (n, 2):
+        raise ParameterError(f"q0: got shape {q.shape}; must be ({n}, 2)")
+    qp = _AssociationQP(sc, frames, opts.solver)
+    calls = {"association": 0, "trajectory": 0}
+    secs = {"association": 0.0, "trajectory": 0.0}
+    inaccurate = 0
+
+    rc, rd, feas = _slot_rates(sc, q)
+    k, j = sc.num_users, sc.num_targets
+    r_ref = max(float(rc.max()), 1e-9)
+    failures: list[dict[str, Any]] = []
+    try:   # the LP relaxation of the bound scheduling on q0 (no penalty)
+        alpha, e, dt, ok = qp.solve(rc, rd, feas, np.zeros((k, n)), np.zeros((k, j, n)), 0.0, r_ref)
+        secs["association"] += dt
+        inaccurate += not ok
+    except (InfeasibleError, SolverError) as exc:
+        # Lemma 2's rates are below the true ones, so the LP can be infeasible (or fail
+        # numerically) where the exact scheduling of q0 is not: start from the latter.
+        alpha, e = _exact_start(sc, q, frames, opts.endpoints)
+        failures.append({"sweep": 0, "block": "association", "status": _status_of(exc),
+                         "action": "started from the exact scheduling of the initial trajectory"})
+    calls["association"] += 1
+    eta = float(opts.eta0) if opts.eta0 is not None else n / r_ref
+    eta_min = float(opts.eta_min) if opts.eta_min is not None else 1e-2 * n / r_ref
+    eta = max(eta, eta_min)
+
+    history: list[dict[str, float]] = []
+    converged = False
+    stopped = "max_sweeps"
+    outer, inner = 1, 0
+    f_old = -np.inf
+    assoc_failed_last = False
+    for sweep in range(1, opts.max_sweeps + 1):
+        inv_eta = 1.0 / eta
+        abar, ebar = _slack(alpha), _slack(e)                                   # step a
+        try:                                                                    # step b
+            alpha_b, e_b, dt, ok = qp.solve(rc, rd, feas, abar, ebar, inv_eta, r_ref)
+            secs["association"] += dt
+            inaccurate += not ok
+            alpha, e = alpha_b, e_b
+            assoc_failed_last = False
+        except (InfeasibleError, SolverError) as exc:
+            # Not the end of the algorithm: (alpha, e) of the last sweep are kept (the
+            # trajectory step keeps them feasible); a second failure in a row stops it.
+            failures.append({"sweep": sweep, "block": "association", "status": _status_of(exc),
+                             "action": "stopped" if assoc_failed_last else "kept the last (alpha, e)"})
+            calls["association"] += 1
+            if assoc_failed_last:
+                stopped = "association_failed"
+                break
+            assoc_failed_last = True
+        else:
+            calls["association"] += 1
+        q_new, val_new, val_old, dt, ok, status = _trajectory_step(
+            sc, q, alpha, e, frames, opts.endpoints, opts.solver)               # step c
+        calls["trajectory"] += 1
+        if not np.isfinite(val_new):       # failed: once more without the smallest entries
+            secs["trajectory"] += dt
+            first = status
+            q_new, val_new, val_old, dt, ok, status = _trajectory_step(
+                sc, q, alpha, e, frames, opts.endpoints, opts.solver, active=_RETRY_ACTIVE)
+            calls["trajectory"] += 1
+            failures.append({"sweep": sweep, "block": "trajectory", "status": first,
+                             "action": "retried with entries below 1e-2 dropped"
+                             + ("" if np.isfinite(val_new) else f" (failed: {status}); step not taken")})
+        secs["trajectory"] += dt
+        inaccurate += not ok
+        if val_new >= val_old - 1e-9:      # an inaccurate step that lost ground is not taken
+            q = q_new
+        rc, rd, feas = _slot_rates(sc, q)
+        # (J-27) at the new q: only entries the step treated as zero can be affected.
+        e = np.where(feas[None], e, 0.0)
+        rate = float(_bound_objective(rc, rd, alpha, e).sum() / n)
+        abar, ebar = _slack(alpha), _slack(e)
+        f_new = rate - 0.5 * inv_eta * (_penalty(alpha, abar) + _penalty(e, ebar))
+        viol = max(_violation(alpha, abar), _violation(e, ebar))
+        history.append({"eta": eta, "objective": f_new, "bound_rate": rate, "violation": viol})
+        inner += 1
+        settled = abs(f_new - f_old) <= opts.eps1
+        if viol <= opts.xi and (settled or inner >= opts.max_inner):
+            converged = True                             # inner loop done, binaries met
+            stopped = "binaries"
+            break
+        if settled and eta <= eta_min:
+            stopped = "eta_min"
+            break                                        # stalled at the largest penalty
+        if settled or inner >= opts.max_inner:
+            eta = max(eta * opts.shrink, eta_min)        # outer loop: eta <- z eta
+            outer += 1
+            inner = 0
+            f_old = -np.inf
+        else:
+            f_old = f_new
+    user, target = _round(alpha, e, frames)
+    rate = float(_bound_objective(rc, rd, alpha, e).sum() / n)
+    secs["inaccurate_statuses"] = float(inaccurate)
+    return PenaltySCAResult(q=q, alpha=alpha, e=e, user=user, target=target, bound_rate=rate,
+                            history=tuple(history), iterations=len(history), outer_iterations=outer,
+                            converged=converged, solver_calls=calls, solver_seconds=secs,
+                            failures=tuple(failures), stopped=stopped)
+
+
+def _status_of(exc: Exception) -> str:
+    """The solver status named in a step's error (its message), for ``failures``."""
+    return f"{type(exc).__name__}: {exc}"
+
+
+def _exact_start(sc: Scenario, q: NDArray[np.float64], frames: int, endpoints: bool):
+    """Binary ``(alpha, e)`` of the exact scheduling of ``q`` (the fallback start).
+
+    Raises
+    ------
+    InfeasibleError
+        If ``q`` admits no schedule at all: there is no feasible start.
+    """
+    from ..schedule import schedule
+
+    k, j, n = sc.num_users, sc.num_targets, q.shape[0]
+    sub = sc if frames == sc.num_frames and endpoints else sc.replace(
+        duration=frames * sc.frame_length, start=tuple(q[0]), end=tuple(q[-1]))
+    try:
+        sched = schedule(sub, q)
+    except InfeasibleError as exc:
+        raise InfeasibleError(f"penalty-sca: the initial trajectory admits no schedule ({exc}); "
+                              "choose another init") from exc
+    user = np.asarray(sched.user, dtype=int)
+    target = np.asarray(sched.target, dtype=int)
+    user = np.where((user < 0) & (target >= 0), 0, user)     # a sensing slot needs a user (J-24)
+    alpha = np.zeros((k, n))
+    cols = np.flatnonzero(user >= 0)
+    alpha[user[cols], cols] = 1.0
+    e = np.zeros((k, j, n))
+    cols = np.flatnonzero(target >= 0)
+    e[user[cols], target[cols], cols] = 1.0
+    return alpha, e
