@@ -56,6 +56,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from ...errors import InfeasibleError, ParameterError
 from ..scenario import Scenario
+from .penalty_sca_loop import PenaltySCAOptions, penalty_sca
+from .penalty_sca_trajectory import tour_trajectory
 
 __all__ = ["Shuttle", "hover_start", "shuttle_trajectory", "solve_low_complexity", "tour_frame"]
 
@@ -107,7 +109,6 @@ def tour_frame(sc: Scenario) -> NDArray[np.float64]:
         If that frame has no exact schedule (some target missed, or the QoS out of reach).
     """
     from ..schedule import schedule
-    from .penalty_sca import tour_trajectory
 
     west = tuple(sc.target_xy[int(np.argmin(sc.target_xy[:, 0]))])
     one = sc.replace(duration=sc.frame_length, start=west, end=west)
@@ -260,7 +261,6 @@ def solve_low_complexity(sc: Scenario, *, alignment: str = "frames", eta0: float
     """
     from ..solution import NetworkSolution
     from ..schedule import schedule
-    from .penalty_sca import PenaltySCAOptions, penalty_sca
 
     if alignment not in _ALIGNMENTS:
         raise ParameterError(f"alignment: got {alignment!r}; must be one of {', '.join(_ALIGNMENTS)}")

@@ -116,6 +116,7 @@ from numpy.typing import NDArray
 
 from ...errors import InfeasibleError, ParameterError
 from ..scenario import Scenario
+from .low_complexity import solve_low_complexity
 # The steps of Algorithm 1 live in penalty_sca_qp (step b and shared helpers),
 # penalty_sca_trajectory (step c, the tour start) and penalty_sca_loop (the outer loop);
 # their names are re-exported here, where tests and callers import them.
@@ -160,8 +161,6 @@ def initial_trajectory(sc: Scenario, init: Any) -> NDArray[np.float64]:
                 raise InfeasibleError(f"{exc}; nor does a tour over the targets or the straight "
                                       "flight give a feasible start") from exc
         if init == "low-complexity":
-            from .low_complexity import solve_low_complexity
-
             return np.asarray(solve_low_complexity(sc).q, dtype=float)
         raise ParameterError(f"init: got {init!r}; must be one of {', '.join(_INITS)} or an array")
     q = np.array(init, dtype=float)
