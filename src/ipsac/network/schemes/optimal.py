@@ -48,6 +48,8 @@ from ..schedule import schedule
 from ..solution import NetworkSolution
 from .optimal_lattice import lattice_trajectory, true_moves
 from .optimal_polish import _Polisher, polish
+from .registry import START_SCHEMES as SCHEMES  # every scheme but this one
+from .registry import run_scheme
 
 __all__ = ["solve_optimal", "lattice_trajectory", "polish", "true_moves"]
 
@@ -108,8 +110,6 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, bound_spacing: 
     InfeasibleError
         If no start admits a feasible schedule.
     """
-    from ..dispatch import SCHEMES, solve
-
     t0 = time.perf_counter()
     for name, value in (("polish_iterations", polish_iterations), ("polish_best", polish_best)):
         if not isinstance(value, int) or value < 0:
@@ -155,7 +155,7 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, bound_spacing: 
     start_rates = {"lattice": lattice_rate}
     for name in starts:
         try:
-            other = solve(sc, name)
+            other = run_scheme(SCHEMES, sc, name)
             s = schedule(sc, other.q)
         except InfeasibleError:
             start_rates[name] = None
