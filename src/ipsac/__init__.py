@@ -5,9 +5,7 @@ Reference implementation of K. Meng, Q. Wu, S. Ma, W. Chen and T. Q. S. Quek,
 Communication", IEEE Wireless Communications Letters, 2022.
 """
 
-from importlib.metadata import PackageNotFoundError as _PackageNotFoundError
-from importlib.metadata import version as _version
-
+from ._version import __version__
 from .errors import InfeasibleError, IpsacError, ParameterError, SolverError
 from .model import (
     beam_pattern_gain,
@@ -30,11 +28,6 @@ from .sdr import SdrResult, sdr_precoder
 from .solution import SensingInterval, Solution
 from .sweep import SweepResult, sweep
 from .validate import Check, ValidationReport, validate
-
-try:
-    __version__ = _version("ipsac")
-except _PackageNotFoundError:  # pragma: no cover - running from a source tree
-    __version__ = "0.0.0+unknown"
 
 __all__ = [
     "__version__",

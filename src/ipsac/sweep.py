@@ -689,7 +689,7 @@ def _points(base: SystemParams, axes: list[tuple[tuple[str, ...], list[tuple[Any
 
 
 def _ipsac_version() -> str:
-    from . import __version__  # at call time: the package may import this module
+    from ._version import __version__
 
     return __version__
 
