@@ -34,6 +34,17 @@ _SMALL = {
     "sweep": ["--set", "duration=20", "--no-cache", "--workers", "1"],
     "solve": ["--set", "duration=20"],
 }
+# The same for ``ipsac network <command>``.
+_SMALL_NETWORK = {
+    "solve": ["--set", "duration=20", "--set", "frame_length=20"],
+    "figures": ["--quick", "--only", "8a", "--scheme", "penalty-sca", "--no-cache", "--workers", "1"],
+}
+
+
+def _small(argv: list[str]) -> list[str]:
+    if argv[:1] == ["network"] and len(argv) > 1:
+        return argv + _SMALL_NETWORK.get(argv[1], [])
+    return argv + _SMALL.get(argv[0], []) if argv else argv
 
 
 def _blocks(lang: str) -> list[str]:
@@ -54,7 +65,7 @@ def _ipsac_commands(block: str) -> list[list[str]]:
     for line in text.splitlines():
         line = line.split("#", 1)[0]
         for part in line.split("&&"):
-            words = shlex.split(re.sub(r"\[[^\]]*\]", " ", part))  # drop synopsis brackets
+            words = shlex.split(re.sub(r"\[--[^\]]*\]", " ", part))  # drop synopsis brackets ([--opt ...])
             if words and words[0] == "ipsac":
                 commands.append(words[1:])
     return commands
@@ -76,8 +87,7 @@ def test_python_block_runs_as_a_script(index, tmp_path):
 
 
 def test_bash_block_commands_run(tmp_path):
-    commands = [argv + _SMALL.get(argv[0], []) if argv else argv
-                for block in _blocks("bash") for argv in _ipsac_commands(block)]
+    commands = [_small(argv) for block in _blocks("bash") for argv in _ipsac_commands(block)]
     code = ("import json, sys\n"
             "from ipsac.cli import main\n"
             "for argv in json.loads(sys.argv[1]):\n"

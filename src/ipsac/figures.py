@@ -44,6 +44,8 @@ from typing import Any
 from .errors import ParameterError
 # Re-exported: tests, benchmarks and the CLI import these names from ipsac.figures.
 from .figures_claims import VERDICTS, Claim, check_claims, claims_markdown, read_results  # noqa: F401
+# The trend machinery, also used by the network model's claims (ipsac.network.figures).
+from .figures_claims import _curve, _paired, _trend_claim, _values  # noqa: F401
 from .figures_specs import _QUICK, _QUICK_STAMP, FIGURE_KEYS, FIGURES, TRAJECTORY, FigureSpec
 from .params import SystemParams
 from .dispatch import SCHEMES, solve
