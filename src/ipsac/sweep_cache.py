@@ -24,6 +24,8 @@ from typing import Any
 from .errors import ParameterError
 from .sweep_result import RESULT_COLUMNS, _atomic_write_text
 
+__all__: list[str] = []  # private machinery of ipsac.sweep
+
 # Bump when the cached record or its key changes meaning.
 _CACHE_FORMAT = 2
 
