@@ -81,7 +81,7 @@ def test_summary_with_config_and_set(capsys, tmp_path):
 def test_solve_human(capsys):
     code, out, err = run(capsys, "solve", "--scheme", "proposed", *SMALL)
     assert code == 0, err
-    sol = ipsac.schemes.solve(SystemParams(duration=50), "proposed")
+    sol = ipsac.solve(SystemParams(duration=50), "proposed")
     assert "proposed" in out
     assert f"{sol.average_rate:.8g} bit/s/Hz" in out
     assert "validation" in out and "ok" in out
@@ -180,7 +180,7 @@ def test_unexpected_error_is_one_line_exit_1(capsys, monkeypatch):
     def boom(*args, **kwargs):
         raise RuntimeError("kaboom\nsecond line")
 
-    monkeypatch.setattr(ipsac.schemes, "solve", boom)
+    monkeypatch.setattr(ipsac.dispatch, "solve", boom)
     code, out, err = run(capsys, "solve")
     assert code == 1
     assert err.strip().splitlines() == [

@@ -109,18 +109,11 @@ def test_cycle_finder_finds_a_planted_cycle():
     assert _cycles({"a": {"b"}, "b": set()}) == []
 
 
-#: Cycles known and left to the modules' owners: the letter's ``schemes.solve`` runs
-#: ``optimal.optimal`` (a lazy import) while ``optimal`` builds on ``schemes``' plans.
-KNOWN = [["ipsac.optimal", "ipsac.schemes"]]
+#: Cycles known and left to the modules' owners (none today).
+KNOWN: list[list[str]] = []
 
 
 def test_no_import_cycle_but_the_known_ones():
     cycles = _cycles(_graph())
     new = [c for c in cycles if c not in KNOWN]
     assert not new, f"import cycles among ipsac modules: {new}"
-
-
-@pytest.mark.xfail(strict=True, reason="the known cycles (KNOWN): remove them from KNOWN when broken")
-def test_no_import_cycle():
-    cycles = _cycles(_graph())
-    assert not cycles, f"import cycles among ipsac modules: {cycles}"

@@ -137,9 +137,9 @@ def test_lattice_is_sized_from_the_budget_not_the_scenario():
     assert lat.positions.min() >= p.x_start - p.max_speed * p.duration - 2 * lat.dx
     sol = ipsac.solve(p, "optimal")
     assert ipsac.validate(sol).ok
-    # V_max = 1e6 m/s would have needed millions of steps per frame: a small budget
+    # V_max = 1e4 m/s would have needed hundreds of thousands of cells: a small budget
     # coarsens the lattice (or skips it) and the answer is still valid.
-    q = P.replace(max_speed=1e6, duration=50)
+    q = P.replace(max_speed=1e4, duration=50)  # the largest speed ipsac.params.BOUNDS allows
     for budget in (1e8, 1e6):
         try:
             lat = lattice_for(q, memory_budget=budget, time_budget=1.0)

@@ -201,27 +201,8 @@ def test_random_scenarios_are_valid_and_ordered(params):
             assert rates["optimal"] >= rates[b] * (1 - 1e-12)
 
 
-def test_no_import_cycle_between_schemes_and_optimal():
-    # schemes <- certificate <- optimal <- dispatch: no module imports one above it
-    # (lazily or not), except the compatibility shim ``schemes.__getattr__``.
-    import ast
-    import importlib.util
-
-    order = ["schemes", "certificate", "optimal", "dispatch"]
-    for i, name in enumerate(order):
-        src = open(importlib.util.find_spec(f"ipsac.{name}").origin).read()
-        imported = set()
-        tree = ast.parse(src)
-        shim = [n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "__getattr__"]
-        skip = {id(n) for f in shim for n in ast.walk(f)}
-        for node in ast.walk(tree):
-            if isinstance(node, ast.ImportFrom) and node.level == 1 and id(node) not in skip:
-                imported.add(node.module.split(".")[0] if node.module else "")
-                if not node.module:
-                    imported |= {a.name for a in node.names}
-        assert not imported & set(order[i + 1:]), (name, imported)
-    assert ipsac.solve is ipsac.dispatch.solve and ipsac.SCHEMES == ipsac.dispatch.SCHEMES
-    assert ipsac.schemes.solve is ipsac.dispatch.solve  # the old spelling still works
+# Import direction (schemes <- certificate <- optimal <- dispatch) is checked for every
+# module by tests/test_import_graph.py.
 
 
 def test_scheme_name_must_be_a_string():

@@ -13,7 +13,7 @@ import pytest
 import ipsac
 from ipsac import InfeasibleError, ParameterError, SystemParams
 from ipsac.progress import progress_bar
-from ipsac.schemes import solve
+from ipsac.dispatch import solve
 from ipsac.sweep import RESULT_COLUMNS, SweepResult, sweep, worker_pool
 
 # The module itself (``ipsac.sweep`` may be the function once the package exports it).

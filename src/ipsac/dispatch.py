@@ -3,7 +3,7 @@
 Import order: ``schemes`` (the paper's designs) <- ``optimal`` (lattice DP,
 refinement) <- ``certificate`` (upper bound of (P3)) <- ``dispatch``. Nothing below
 imports this module, so there is no import cycle; ``ipsac.solve``, ``ipsac.SCHEMES``
-(and, for compatibility, ``ipsac.schemes.solve``) resolve here.
+resolve here.
 """
 
 from __future__ import annotations

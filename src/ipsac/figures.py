@@ -192,7 +192,7 @@ def make_figures(out_dir: str | PathLike[str], only: str | Iterable[str] | None 
     params : SystemParams, optional
         Base scenario; default the paper's.
     schemes : sequence of str, optional
-        Default: all five of :data:`ipsac.schemes.SCHEMES`.
+        Default: all five of :data:`ipsac.SCHEMES`.
     options : mapping, optional
         Per-scheme solver options, ``{scheme: {option: value}}``.
 

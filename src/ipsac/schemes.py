@@ -446,12 +446,3 @@ def benchmark(params: SystemParams, *, time_division: bool) -> Solution:
     name = "time-division" if time_division else "precoder-only"
     return plan_solution(params, name, np.full(L, d), ts, start=params.x_start, end=params.x_end,
                          data=not time_division)
-
-
-def __getattr__(name: str) -> Any:
-    """``SCHEMES``, ``SCHEME_OPTIONS`` and ``solve`` moved to :mod:`ipsac.dispatch`; this
-    keeps ``ipsac.schemes.solve`` working without an import cycle (resolved on first use)."""
-    if name in ("SCHEMES", "SCHEME_OPTIONS", "solve"):
-        from . import dispatch
-        return getattr(dispatch, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .certificate import Certificate
+from .certificate_result import Certificate
 from .flight import connection_breakpoints, segment_throughput
 from .model import communication_rate
 from .errors import ParameterError

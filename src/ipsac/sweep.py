@@ -280,7 +280,7 @@ def sweep(params: Any = None,
         ``placement``); rows keep the seed in a ``seed`` column and the placement
         in ``users`` and ``targets``.
     schemes : str or sequence of str, optional
-        Names from :data:`ipsac.schemes.SCHEMES` (network:
+        Names from :data:`ipsac.SCHEMES` (network:
         :data:`ipsac.network.SCHEMES`); default ``("proposed",)`` (network:
         ``("fly-hover-fly",)``).
     options : mapping, optional
