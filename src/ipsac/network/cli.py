@@ -348,7 +348,7 @@ def _add_sweep_and_figures(nsub: Any, scenario_args: Any) -> None:
     p = nsub.add_parser("sweep", help="solve a grid of network scenarios (and random placements)",
                         description="Sweep network scenario fields with ipsac.sweep: --vary FIELD=V1,V2 or "
                                     "FIELD=[TOML array]; --seeds N adds a seed axis of random user and "
-                                    "target placements (mean and 95%% CI printed; the CSV keeps every seed).")
+                                    "target placements (mean and 95% CI printed; the CSV keeps every seed).")
     scenario_args(p)
     p.add_argument("--vary", action="append", metavar="FIELD=VALUES", help="a sweep axis (repeatable)")
     p.add_argument("--seeds", type=int, metavar="N", help="random placements for seeds 0..N-1")
