@@ -18,7 +18,7 @@ from matplotlib.figure import Figure  # noqa: E402
 from ipsac import SystemParams  # noqa: E402
 from ipsac.plotting import (SCHEME_STYLES, format_number, plot_solution, plot_sweep,  # noqa: E402
                             plot_trajectory, scheme_label)
-from ipsac.schemes import SCHEMES, solve  # noqa: E402
+from ipsac.dispatch import SCHEMES, solve  # noqa: E402
 
 PARAMS = SystemParams(duration=50.0)
 
