@@ -18,6 +18,7 @@ from os import PathLike
 from typing import Any
 
 from .errors import ParameterError
+from .link import LinkBudget
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -60,7 +61,7 @@ def _is_real(value: Any) -> bool:
 
 
 @dataclass(frozen=True)
-class SystemParams:
+class SystemParams(LinkBudget):
     """The UAV-enabled IPSAC scenario of Meng et al. (2022), Section II.
 
     Ground user at ``u = [0, 0]``, sensing target at ``v = [D, 0]``; the UAV flies
@@ -224,21 +225,6 @@ class SystemParams:
     def x_end(self) -> float:
         """Resolved final position ``x_F`` [m]."""
         return self.target_distance if self.end is None else self.end
-
-    @property
-    def beta0(self) -> float:
-        """Reference channel power gain ``beta0`` (linear)."""
-        return 10.0 ** (self.beta0_db / 10.0)
-
-    @property
-    def noise_power(self) -> float:
-        """Noise power ``sigma^2`` (linear) [W]."""
-        return 10.0 ** (self.noise_db / 10.0)
-
-    @property
-    def gamma0(self) -> float:
-        """Reference SNR ``gamma0 = beta0 / sigma^2`` (linear)."""
-        return 10.0 ** ((self.beta0_db - self.noise_db) / 10.0)
 
     @property
     def max_gain_threshold(self) -> float:

@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from ..beamforming import FEASIBLE_RTOL
 from ..errors import ParameterError
+from ..link import LinkBudget
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -61,7 +62,7 @@ def _points(name: str, value: Any) -> tuple[Point, ...]:
 
 
 @dataclass(frozen=True)
-class Scenario:
+class Scenario(LinkBudget):
     """A network IPSAC scenario (journal Section II); all lengths in m, times in s.
 
     Parameters
@@ -248,21 +249,6 @@ class Scenario:
     def antennas(self) -> int:
         """``M = M_x M_y``."""
         return self.antennas_x * self.antennas_y
-
-    @property
-    def beta0(self) -> float:
-        """``beta0`` (linear)."""
-        return 10.0 ** (self.beta0_db / 10.0)
-
-    @property
-    def noise_power(self) -> float:
-        """``sigma^2`` (linear) [W]."""
-        return 10.0 ** (self.noise_db / 10.0)
-
-    @property
-    def gamma0(self) -> float:
-        """Reference SNR ``gamma0 = beta0 / sigma^2`` (linear)."""
-        return 10.0 ** ((self.beta0_db - self.noise_db) / 10.0)
 
     @property
     def num_slots(self) -> int:
