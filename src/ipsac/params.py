@@ -7,23 +7,14 @@ are converted to linear scale by the properties of :class:`SystemParams`.
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 import numbers
-import sys
-from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
-from os import PathLike
 from typing import Any
 
 from .errors import ParameterError
-from .link import LinkBudget
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised on Python 3.10 only
-    import tomli as tomllib
+from .paramset import ParameterSet
 
 __all__ = ["SystemParams", "ARRAY_ORIENTATIONS", "BOUNDS", "MAX_FRAMES"]
 
@@ -61,7 +52,7 @@ def _is_real(value: Any) -> bool:
 
 
 @dataclass(frozen=True)
-class SystemParams(LinkBudget):
+class SystemParams(ParameterSet):
     """The UAV-enabled IPSAC scenario of Meng et al. (2022), Section II.
 
     Ground user at ``u = [0, 0]``, sensing target at ``v = [D, 0]``; the UAV flies
@@ -256,58 +247,9 @@ class SystemParams(LinkBudget):
         return (self.target_distance - r, self.target_distance + r)
 
     # ------------------------------------------------------------- construction
-    def replace(self, **changes: Any) -> "SystemParams":
-        """Return a copy with ``changes`` applied (validated); see `dataclasses.replace`."""
-        unknown = set(changes) - {f.name for f in fields(self)}
-        if unknown:
-            raise ParameterError(_unknown_message(unknown))
-        return dataclasses.replace(self, **changes)
-
     def to_dict(self) -> dict[str, Any]:
         """All fields by name; ``SystemParams.from_dict(p.to_dict()) == p``."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
-
-    @classmethod
-    def field_names(cls) -> tuple[str, ...]:
-        """Names of all parameter fields, in declaration order."""
-        return tuple(f.name for f in fields(cls))
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "SystemParams":
-        """Build from a mapping of field names to values; unknown names are rejected."""
-        if not isinstance(data, Mapping):
-            raise ParameterError(f"parameters: expected a mapping of field names, got {type(data).__name__}")
-        unknown = set(data) - set(cls.field_names())
-        if unknown:
-            raise ParameterError(_unknown_message(unknown))
-        return cls(**dict(data))
-
-    @classmethod
-    def from_toml(cls, path: str | PathLike[str]) -> "SystemParams":
-        """Read parameters from a TOML file.
-
-        The file holds the fields at top level or in a ``[params]`` table, e.g.::
-
-            frame_length = 2.0
-            gain_threshold = 1e-4
-        """
-        try:
-            with open(path, "rb") as fh:
-                data = tomllib.load(fh)
-        except OSError as exc:
-            raise ParameterError(f"config: cannot read {str(path)!r}: {exc.strerror or exc}") from exc
-        except tomllib.TOMLDecodeError as exc:
-            raise ParameterError(f"config: {str(path)!r} is not valid TOML: {exc}") from exc
-        except UnicodeDecodeError as exc:
-            raise ParameterError(f"config: {str(path)!r} is not UTF-8 text (binary or UTF-16?): "
-                                 f"{exc.reason} at byte {exc.start}") from exc
-        if "params" in data and isinstance(data["params"], Mapping):
-            extra = sorted(k for k in data if k != "params")
-            if extra:
-                raise ParameterError(f"config: {str(path)!r} has a [params] table and top-level "
-                                     f"keys {', '.join(extra)}; put every field in one place")
-            data = data["params"]
-        return cls.from_dict(data)
 
 
 def _check_range(name: str, value: float, *, open_low: bool) -> None:
@@ -337,7 +279,7 @@ def _checked_init(init: Any) -> Any:
     def __init__(self: SystemParams, *args: Any, **kwargs: Any) -> None:
         unknown = set(kwargs) - set(names)
         if unknown:
-            raise ParameterError(_unknown_message(unknown))
+            raise ParameterError(SystemParams._unknown_message(unknown))
         if len(args) > len(names):
             raise ParameterError(f"SystemParams takes at most {len(names)} positional "
                                  f"arguments ({', '.join(names)}); got {len(args)}")
@@ -350,9 +292,3 @@ def _checked_init(init: Any) -> Any:
 
 
 SystemParams.__init__ = _checked_init(SystemParams.__init__)  # type: ignore[method-assign]
-
-
-def _unknown_message(unknown: set[str]) -> str:
-    names = ", ".join(sorted(map(str, unknown)))
-    return (f"unknown parameter(s): {names}; known fields are "
-            f"{', '.join(SystemParams.field_names())}")

@@ -105,3 +105,15 @@ def test_integers_become_floats():
     sc = Scenario(altitude=40, users=[[250, 400]], gain_threshold=0)
     assert isinstance(sc.altitude, float) and isinstance(sc.users[0][0], float)
     assert sc.sensing_radius.tolist() == [math.inf] * 4
+
+
+def test_from_toml_rejects_non_utf8_files_with_a_parameter_error(tmp_path):
+    # The letter's SystemParams.from_toml had this check and the Scenario's copy lacked
+    # it (an internal error, exit 1, from the CLI); both now share ipsac.paramset.
+    path = tmp_path / "utf16.toml"
+    path.write_bytes('altitude = 50\n'.encode("utf-16"))
+    with pytest.raises(ParameterError, match="not UTF-8"):
+        Scenario.from_toml(path)
+    table = tmp_path / "table.toml"
+    table.write_text("[scenario]\naltitude = 50\n", encoding="utf-8")
+    assert Scenario.from_toml(table).altitude == 50

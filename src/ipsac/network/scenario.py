@@ -10,13 +10,10 @@ the properties.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import numbers
-import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
-from os import PathLike
 from typing import Any
 
 import numpy as np
@@ -24,12 +21,7 @@ from numpy.typing import NDArray
 
 from ..beamforming import FEASIBLE_RTOL
 from ..errors import ParameterError
-from ..link import LinkBudget
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised on Python 3.10 only
-    import tomli as tomllib
+from ..paramset import ParameterSet
 
 __all__ = ["Scenario"]
 
@@ -62,7 +54,7 @@ def _points(name: str, value: Any) -> tuple[Point, ...]:
 
 
 @dataclass(frozen=True)
-class Scenario(LinkBudget):
+class Scenario(ParameterSet):
     """A network IPSAC scenario (journal Section II); all lengths in m, times in s.
 
     Parameters
@@ -283,12 +275,10 @@ class Scenario(LinkBudget):
         return np.sqrt(np.maximum(reach - self.altitude**2, 0.0))
 
     # ------------------------------------------------------------- construction
-    def replace(self, **changes: Any) -> "Scenario":
-        """Return a validated copy with ``changes`` applied (unknown names are rejected)."""
-        unknown = set(changes) - set(self.field_names())
-        if unknown:
-            raise ParameterError(_unknown_message(unknown))
-        return dataclasses.replace(self, **changes)
+    # How ParameterSet's constructors and errors name this class's TOML table and fields.
+    _TABLE = "scenario"
+    _WHAT = "scenario"
+    _UNKNOWN = "scenario field(s)"
 
     def to_dict(self) -> dict[str, Any]:
         """Every field by name, JSON-ready (points as lists); ``from_dict`` inverts it."""
@@ -301,45 +291,3 @@ class Scenario(LinkBudget):
                 value = list(value)
             out[f.name] = value
         return out
-
-    @classmethod
-    def field_names(cls) -> tuple[str, ...]:
-        """Names of all fields, in declaration order."""
-        return tuple(f.name for f in fields(cls))
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "Scenario":
-        """Build from a mapping of field names to values; unknown names are rejected."""
-        if not isinstance(data, Mapping):
-            raise ParameterError(f"scenario: expected a mapping of field names, got {type(data).__name__}")
-        unknown = set(data) - set(cls.field_names())
-        if unknown:
-            raise ParameterError(_unknown_message(unknown))
-        return cls(**dict(data))
-
-    @classmethod
-    def from_toml(cls, path: str | PathLike[str]) -> "Scenario":
-        """Read a scenario from TOML: fields at top level or in a ``[scenario]`` table::
-
-            users = [[250, 400], [350, 450]]
-            gain_threshold = 4e-5
-        """
-        try:
-            with open(path, "rb") as fh:
-                data = tomllib.load(fh)
-        except OSError as exc:
-            raise ParameterError(f"config: cannot read {str(path)!r}: {exc.strerror or exc}") from exc
-        except tomllib.TOMLDecodeError as exc:
-            raise ParameterError(f"config: {str(path)!r} is not valid TOML: {exc}") from exc
-        if "scenario" in data and isinstance(data["scenario"], Mapping):
-            extra = sorted(k for k in data if k != "scenario")
-            if extra:
-                raise ParameterError(f"config: {str(path)!r} has a [scenario] table and top-level "
-                                     f"keys {', '.join(extra)}; put every field in one place")
-            data = data["scenario"]
-        return cls.from_dict(data)
-
-
-def _unknown_message(unknown: set[str]) -> str:
-    names = ", ".join(sorted(map(str, unknown)))
-    return f"unknown scenario field(s): {names}; known fields are {', '.join(Scenario.field_names())}"
