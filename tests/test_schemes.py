@@ -176,8 +176,10 @@ def scenarios(draw):
 def test_random_scenarios_are_valid_and_ordered(params):
     rates, sols = {}, {}
     for scheme in ipsac.SCHEMES:
+        # A short certification keeps the bound valid (only looser) and the test quick.
+        options = {"certify_time": 0.3} if scheme == "optimal" else {}
         try:
-            sol = ipsac.solve(params, scheme)
+            sol = ipsac.solve(params, scheme, **options)
         except ipsac.InfeasibleError:
             rates[scheme] = None
             continue
