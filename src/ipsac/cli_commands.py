@@ -9,7 +9,6 @@ the commands that draw.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from collections.abc import Sequence
@@ -17,7 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from .cli_support import (_PROG, _check_cache_option, _check_option_names, _check_option_values,
-                          _jsonable, _parse_frames, _print_pairs, _print_table, _probe_directory,
+                          _parse_frames, _print_json_solution, _print_pairs, _print_table,
+                          _probe_directory, _save_plot,
                           _progress, _require_writable_parent, _scenario, _scheme_list, _sweep_options,
                           parse_assignment, parse_vary)
 from .errors import ParameterError
@@ -177,19 +177,9 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     if args.plot:
         from .plotting import plot_solution
 
-        import matplotlib.pyplot as plt
-        try:
-            fig = plot_solution(sol, args.plot, frames=frames)
-        except OSError as exc:
-            raise ParameterError(f"--plot: cannot write {args.plot!r}: {exc.strerror or exc}") from exc
-        except ValueError as exc:  # e.g. an unknown image format
-            raise ParameterError(f"--plot: {exc}") from exc
-        plt.close(fig)
+        _save_plot(lambda: plot_solution(sol, args.plot, frames=frames), args.plot)
     if args.json:
-        data = sol.to_dict()
-        data["validation"] = report.to_dict()
-        print(json.dumps(_jsonable(data), allow_nan=False))
-        return 0 if report.ok else 1
+        return _print_json_solution(sol.to_dict(), report)
     info = {k: v for k, v in sol.info.items() if isinstance(v, (int, float, bool, str)) and k != "seconds"}
     pairs = [
         ("scheme", sol.scheme),

@@ -10,9 +10,10 @@ Imports run one way: ``cli`` -> ``cli_commands`` -> ``cli_support``.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -132,6 +133,30 @@ def _jsonable(obj: Any) -> Any:
     if isinstance(obj, (list, tuple)):
         return [_jsonable(v) for v in obj]
     return obj
+
+
+
+def _save_plot(draw: Callable[[], Any], path: str) -> None:
+    """Run ``draw()`` (a plot function that writes ``path`` and returns its figure) and
+    close the figure; unwritable paths and unknown formats become ``--plot`` errors."""
+    import matplotlib.pyplot as plt
+
+    try:
+        fig = draw()
+    except OSError as exc:
+        raise ParameterError(f"--plot: cannot write {path!r}: {exc.strerror or exc}") from exc
+    except ValueError as exc:  # e.g. an unknown image format
+        raise ParameterError(f"--plot: {exc}") from exc
+    plt.close(fig)
+
+
+def _print_json_solution(data: dict[str, Any], report: Any,
+                         jsonable: Callable[[Any], Any] = _jsonable) -> int:
+    """Print a solution's dict with its ``validation`` as one strict JSON object; the
+    exit code is 0 if the validation passed, else 1."""
+    data["validation"] = report.to_dict()
+    print(json.dumps(jsonable(data), allow_nan=False))
+    return 0 if report.ok else 1
 
 
 # ---------------------------------------------------------------------- output

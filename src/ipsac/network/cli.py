@@ -12,7 +12,6 @@ infeasible scenario, with one line on stderr).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from typing import Any
@@ -75,22 +74,14 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     sol = solve(sc, args.scheme, **options)
     report = validate_network(sol)
     if args.plot:
-        import matplotlib.pyplot as plt
-
+        from ..cli_support import _save_plot
         from .plotting import plot_network_solution
 
-        try:
-            fig = plot_network_solution(sol, args.plot)
-        except OSError as exc:
-            raise ParameterError(f"--plot: cannot write {args.plot!r}: {exc.strerror or exc}") from exc
-        except ValueError as exc:  # e.g. an unknown image format
-            raise ParameterError(f"--plot: {exc}") from exc
-        plt.close(fig)
+        _save_plot(lambda: plot_network_solution(sol, args.plot), args.plot)
     if args.json:
-        data = sol.to_dict()
-        data["validation"] = report.to_dict()
-        print(json.dumps(_jsonable(data), allow_nan=False))
-        return 0 if report.ok else 1
+        from ..cli_support import _print_json_solution
+
+        return _print_json_solution(sol.to_dict(), report, _jsonable)
     rates = sol.user_frame_rates
     lines = [
         ("scheme", sol.scheme),
