@@ -267,3 +267,102 @@ def test_boundary_bound_sees_the_parity_of_odd_horizons():
     sol = ipsac.solve(p, "optimal", certify=False)
     bb = boundary_bound(p, incumbent=sol.throughput, tol=1e-7, max_iter=4)
     assert sol.throughput <= bb.upper <= sol.throughput * (1 + 2e-3)
+
+
+def _grid_heads(p, k, x0, nx=40, nt=10, r_end=None):
+    """Exact maximum over a grid of sensing plans of the first ``k`` frames from ``x0``:
+    free end (the last flight flies toward the user), or, with ``r_end``, ending at a grid
+    point ``b`` with ``|b| >= r_end`` at ``k T_f`` (every flight the optimal MRT flight)."""
+    from ipsac.certificate import _j
+    lo, hi = p.sensing_interval
+    tf, tau0 = p.frame_length, p.sensing_time
+    xs = np.linspace(lo, hi, nx)
+    cx, ct = [], []
+    for l in range(k):
+        X, T = np.meshgrid(xs, np.linspace(l * tf, (l + 1) * tf - tau0, nt), indexing="ij")
+        cx.append(X.ravel())
+        ct.append(T.ravel())
+    cx, ct = np.array(cx), np.array(ct)
+    node, edge, first, _ = plan_terms(p, cx, ct, x0, x0)
+    node = np.nan_to_num(node, nan=-np.inf)
+    d_last = k * tf - ct[-1] - tau0
+    if r_end is None:
+        last = _j(p, cx[-1], d_last)
+    else:
+        ends = np.linspace(-700, 1200, 381)
+        ends = ends[np.abs(ends) >= r_end]
+        g = connection_throughput(p, cx[-1][:, None], ends[None, :], d_last[:, None])
+        ok = np.abs(ends[None, :] - cx[-1][:, None]) <= p.max_speed * d_last[:, None]
+        last = np.max(np.where(ok, g, -np.inf), axis=1)
+    if k == 1:
+        return float(np.max(first + node[0] + last))
+    return viterbi(node, edge, first, last)[0]
+
+
+@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)])
+def test_envelope_bounds_are_above_the_grid_heads(seed):
+    # Free end and end beyond a radius: the envelope bounds (free-end and two-sided) hold
+    # for every grid plan of the first k frames.
+    from ipsac.certificate_bounds import envelope_end_bound, envelope_head_bound, frame_bound
+    rng = np.random.default_rng(900 + seed)
+    for _ in range(20):
+        p = _random_params(rng, frames=3)
+        try:
+            ipsac.solve(p, "proposed")
+            break
+        except ipsac.InfeasibleError:
+            continue
+    c_star = frame_bound(p)[1]
+    free = envelope_head_bound(p, p.x_start, 3, c_star)
+    radii = np.array([0.0, 0.3, 0.7]) * abs(p.x_start) + rng.uniform(0, 30)
+    ends = envelope_end_bound(p, p.x_start, radii, 3, c_star)
+    for k in (1, 2, 3):
+        assert free[k] >= _grid_heads(p, k, p.x_start) * (1 - 1e-12)
+        for i, r in enumerate(radii):
+            brute = _grid_heads(p, k, p.x_start, r_end=r)
+            assert ends[k, i] >= brute * (1 - 1e-12) or brute == -np.inf
+
+
+def test_envelope_is_tight_on_a_full_speed_transient():
+    # T_f = 1 s from x_I = D = 400 m toward the user: the optimum flies at full speed and
+    # senses on the way for about ten frames, so the free-end envelope must equal its
+    # frames there (the optimum's throughput integrated numerically from its trajectory).
+    from ipsac.certificate_bounds import envelope_head_bound, frame_bound
+    p = P.replace(gain_threshold=1e-5, frame_length=1.0, duration=40.0)
+    sol = ipsac.solve(p, "optimal", certify=False)
+    env = envelope_head_bound(p, p.x_start, 10, frame_bound(p)[1])
+    t = np.linspace(0.0, 10.0, 10 * 40000 + 1)
+    tm = 0.5 * (t[1:] + t[:-1])
+    cum = np.r_[0.0, np.cumsum((sol.rate(tm) * (t[1] - t[0])).reshape(10, -1).sum(axis=1))]
+    assert np.all(env >= cum - 1e-6)
+    assert np.all(env - cum <= 2e-4)
+
+
+def test_capped_powers_and_their_induction_bound_every_later_power():
+    # Caps at or above the exact powers keep every capped power, and the two-frame
+    # induction read off the capped sequence (T^2 computed), above the exact powers.
+    from ipsac.certificate_boundary import _extend, _growths, _powers
+    rng = np.random.default_rng(8)
+    for _ in range(20):
+        n = int(rng.integers(2, 9))
+        m = rng.normal(size=(n, n))
+        m[rng.uniform(size=(n, n)) < 0.3] = -np.inf
+        e = np.full(n, -np.inf)
+        e[int(rng.integers(n))] = 0.0
+        exact = _powers(e, m, 40)
+        k = int(rng.integers(3, 8))
+        cap = np.array(exact[:k + 1]) + rng.uniform(0, 2, size=(k + 1, n)) * (rng.uniform(size=(k + 1, n)) < 0.5)
+        capped = _powers(e, m, k, cap=cap)
+        growth = _growths(capped, m)
+        for nn in range(0, 41):
+            ext = _extend(capped, nn, growth)
+            fin = np.isfinite(exact[nn])
+            assert np.all(ext[fin] >= exact[nn][fin] - 1e-9)
+
+
+def test_flight_bound_is_symmetric_in_its_positions():
+    # Used by frame_operator_bound: Gub(a, b, d) = Gub(b, a, d) (s -> d - s).
+    rng = np.random.default_rng(3)
+    a, b = rng.uniform(0, 600, 5000), rng.uniform(0, 600, 5000)
+    d = rng.uniform(0, 30, 5000)
+    np.testing.assert_allclose(flight_bound(P, a, b, d), flight_bound(P, b, a, d), rtol=1e-13)

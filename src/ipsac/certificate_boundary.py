@@ -18,8 +18,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .certificate_bounds import (_NEG, _SAFETY, _j, _min_abs, _position_range, flight_bound, frame_bound,
-                                 sensing_rate_bound)
+from .certificate_bounds import (_NEG, _SAFETY, _j, _min_abs, _position_range, envelope_end_bound,
+                                 envelope_head_bound, frame_bound, sensing_rate_bound,
+                                 sensing_sup_table)
+from .flight import rate_antiderivative
 from .params import SystemParams
 
 __all__ = ["BoundaryBound", "frame_operator_bound", "boundary_bound"]
@@ -32,6 +34,35 @@ def _dist_range(al: NDArray[np.float64], ah: NDArray[np.float64], bl: NDArray[np
     lo = np.maximum(np.maximum(bl - ah, al - bh), 0.0)
     hi = np.maximum(np.abs(bh - al), np.abs(ah - bl))
     return lo, hi
+
+
+def _gub(params: SystemParams, a: NDArray[np.float64], fa: NDArray[np.float64], b: NDArray[np.float64],
+         fb: NDArray[np.float64], d: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`flight_bound` ``(a, b, d)`` for ``a, b >= 0`` from precomputed antiderivatives
+    ``fa = F(a)``, ``fb = F(b)`` (:func:`ipsac.flight.rate_antiderivative`), broadcast.
+
+    The same closed form as :func:`ipsac.flight.connection_throughput`: when
+    ``|a - b| <= V d`` the flight turns at ``m = max((a + b - V d)/2, 0)`` and earns
+    ``(F(a) + F(b) - 2 F(m))/V + (d - (a + b - 2 m)/V) f(0)`` (the hover term is nonzero
+    only when ``m = 0``); otherwise ``J(r, d)`` with ``r = max(a, b)``, which is
+    ``(F(r) - F(r - V d))/V`` if ``r >= V d`` and ``F(r)/V + (d - r/V) f(0)`` if not.
+    Only the turning point's ``F`` is evaluated here, and only where it is not 0.
+    """
+    from .model import communication_rate
+    v = params.max_speed
+    f0 = float(communication_rate(params, 0.0))
+    a, fa, b, fb, d = np.broadcast_arrays(a, fa, b, fb, d)
+    ok = np.abs(a - b) <= v * d
+    m = np.maximum(0.5 * (a + b - v * d), 0.0)
+    r = np.maximum(a, b)
+    fr = np.where(a >= b, fa, fb)
+    z = np.where(ok, m, np.maximum(r - v * d, 0.0))
+    fz = np.zeros(z.shape)
+    pos = z > 0
+    fz[pos] = rate_antiderivative(params, z[pos])
+    val_ok = (fa + fb - 2.0 * fz) / v + (d - (a + b - 2.0 * m) / v) * f0
+    val_no = (fr - fz) / v + np.maximum(d - r / v, 0.0) * f0
+    return np.where(ok, val_ok, val_no)
 
 
 def frame_operator_bound(params: SystemParams, pl: NDArray[np.float64], ph: NDArray[np.float64],
@@ -66,6 +97,7 @@ def frame_operator_bound(params: SystemParams, pl: NDArray[np.float64], ph: NDAr
     v, tau0 = params.max_speed, params.sensing_time
     fly = params.frame_length - tau0
     ap, ax = _min_abs(pl, ph), _min_abs(xl, xh)
+    f_ap, f_ax = rate_antiderivative(params, ap), rate_antiderivative(params, ax)
     node = tau0 * sensing_rate_bound(params, xl, xh)              # (K,)
     # Whatever the endpoints, a frame sensing in X_k earns at most its free-endpoint
     # value tau0 R_s + J(|x|, T_f - tau0) (superadditivity of J, module step 1).
@@ -91,12 +123,14 @@ def frame_operator_bound(params: SystemParams, pl: NDArray[np.float64], ph: NDAr
         # d1 = |x - p| / V in [dlo, dhi]: (a) flies p -> x in d1 and x -> p' in fly - d1;
         # the sum of two flight bounds convex in d1 is largest at d1 = dlo or dhi.
         # (b) is the same with the roles of p and p' exchanged (d2 = |p' - x| / V).
+        fapn = f_ap[near]
         for d1 in (dlo_t[near, c], dhi_t[near, c]):
-            first = flight_bound(params, apn, ax[c], d1)                       # (n,)
-            rest = flight_bound(params, ax[c], apn[None, :], (fly - d1)[:, None])  # (n, n): [i, j]
+            first = _gub(params, apn, fapn, ax[c], f_ax[c], d1)                            # (n,)
+            rest = _gub(params, ax[c], f_ax[c], apn[None, :], fapn[None, :], (fly - d1)[:, None])  # [i, j]
             np.maximum(best, first[:, None] + rest, out=best)                  # (a)
-            rest_b = flight_bound(params, apn[:, None], ax[c], (fly - d1)[None, :])  # [i, j]: p_i -> x
-            np.maximum(best, rest_b + first[None, :], out=best)                # (b): x -> p'_j in d2
+            # [i, j] = Gub(|P_i|, |X|, fly - d1_j) = rest[j, i]: Gub is symmetric in its
+            # two positions (substitute s -> d - s in its integral).
+            np.maximum(best, rest.T + first[None, :], out=best)                # (b): x -> p'_j in d2
         val = np.where(ok, np.minimum(best + node[c], cap[c]) * (1 + _SAFETY), _NEG)
         sub = np.ix_(near, near)
         out[sub] = np.maximum(out[sub], val)
@@ -116,16 +150,33 @@ def _maxplus_vec(vec: NDArray[np.float64], mat: NDArray[np.float64]) -> NDArray[
     return np.max(vec[fin, None] + mat[fin], axis=0)
 
 
-def _powers(vec: NDArray[np.float64], mat: NDArray[np.float64], k: int) -> list[NDArray[np.float64]]:
-    out = [vec]
-    for _ in range(k):
-        out.append(_maxplus_vec(out[-1], mat))
+def _powers(vec: NDArray[np.float64], mat: NDArray[np.float64], k: int,
+            cap: NDArray[np.float64] | None = None) -> list[NDArray[np.float64]]:
+    """``out[l + 1] = min(T out[l], cap[l + 1])`` for ``l < k`` (``T`` the max-plus product
+    with ``mat``; no cap if ``cap`` is None or past its end). With ``V*_l <= cap[l]`` pointwise each
+    ``out[l]`` bounds ``V*_l``: ``V*_{l+1} <= T V*_l <= T out[l]`` (``T`` is monotone)."""
+    ncap = 0 if cap is None else len(cap)
+    out = [vec if ncap == 0 else np.minimum(vec, cap[0])]
+    for l in range(k):
+        nxt = _maxplus_vec(out[-1], mat)
+        out.append(nxt if l + 1 >= ncap else np.minimum(nxt, cap[l + 1]))
     return out
 
 
-def _growth(seq: list[NDArray[np.float64]], k: int) -> float:
-    """``g' = max_i (V_k(i) - V_{k-2}(i)) / 2`` (``+inf`` if some ``V_k(i) > V_{k-2}(i) = -inf``)."""
-    a, b = seq[k], seq[k - 2]
+def _growth(seq: list[NDArray[np.float64]], k: int, mat: NDArray[np.float64] | None = None) -> float:
+    """``g'`` with ``T^2 W <= W + 2 g'`` pointwise for ``W = seq[k]``.
+
+    Without ``mat`` the sequence must be the exact powers (``seq[k] = T^2 seq[k-2]``):
+    ``g' = max_i (V_k(i) - V_{k-2}(i)) / 2``, since ``V_k <= V_{k-2} + 2 g'`` gives
+    ``T^2 V_k <= T^2 V_{k-2} + 2 g' = V_k + 2 g'``. With ``mat`` (capped sequences, where
+    ``seq[k]`` may lie below ``T^2 seq[k-2]``) ``T^2 W`` is computed:
+    ``g' = max_i (T^2 W - W)(i) / 2``. ``+inf`` if ``T^2 W`` is finite where ``W`` is not.
+    """
+    if mat is None:
+        a, b = seq[k], seq[k - 2]
+    else:
+        b = seq[k]
+        a = _maxplus_vec(_maxplus_vec(b, mat), mat)
     fa = np.isfinite(a)
     if np.any(fa & ~np.isfinite(b)):
         return math.inf
@@ -134,17 +185,27 @@ def _growth(seq: list[NDArray[np.float64]], k: int) -> float:
     return float(np.max(a[fa] - b[fa])) / 2.0
 
 
-def _extend(seq: list[NDArray[np.float64]], n: int) -> NDArray[np.float64]:
+def _growths(seq: list[NDArray[np.float64]], mat: NDArray[np.float64] | None = None) -> dict[int, float]:
+    """:func:`_growth` at the last two steps (one per parity), for :func:`_extend`."""
+    kmax = len(seq) - 1
+    return {k: _growth(seq, k, mat) for k in (kmax, kmax - 1) if k >= 2}
+
+
+def _extend(seq: list[NDArray[np.float64]], n: int, growth: dict[int, float] | None = None) -> NDArray[np.float64]:
     """Pointwise upper bound on ``V_n`` from ``V_0 .. V_K`` (``seq``) by the induction
-    ``V_k <= V_{k-2} + 2 g'  =>  V_{k+2m} <= V_k + 2 m g'``."""
+    ``T^2 V_k <= V_k + 2 g'  =>  V_{k+2m} <= T^{2m} V_k <= V_k + 2 m g'`` (``T`` monotone,
+    ``T(V + c) = T V + c``); ``growth`` from :func:`_growths` (default: ``seq`` holds the
+    exact powers)."""
     kmax = len(seq) - 1
     if n <= kmax:
         return seq[n]
+    if growth is None:
+        growth = _growths(seq)
     best = np.full(seq[0].shape, np.inf)
     for k in (kmax, kmax - 1):
         if k < 2 or (n - k) % 2:
             continue
-        g = _growth(seq, k)
+        g = growth[k]
         if g == _NEG:
             return np.full(seq[0].shape, _NEG)
         if math.isfinite(g):
@@ -165,7 +226,8 @@ class BoundaryBound:
 
 def boundary_bound(params: SystemParams, *, incumbent: float = -np.inf, tol: float = 1e-7,
                    deadline: float = math.inf, max_states: int = 700, max_sensing: int = 2000,
-                   steps: int = 40, max_iter: int = 60) -> BoundaryBound:
+                   steps: int = 40, cap_steps: int = 40, max_iter: int = 60,
+                   split_fraction: float = 0.0) -> BoundaryBound:
     """Rigorous upper bound on (P3)'s optimal throughput by a max-plus chain over the
     positions at the frame boundaries (branch and bound over intervals).
 
@@ -191,7 +253,6 @@ def boundary_bound(params: SystemParams, *, incumbent: float = -np.inf, tol: flo
     until the bracket is below ``tol`` (relative), ``deadline``, ``max_iter`` or the
     size caps.
     """
-    from .params import SystemParams as _SP  # noqa: F401  (type only)
 
     L, v = params.frames, params.max_speed
     fly = params.frame_length - params.sensing_time
@@ -214,8 +275,17 @@ def boundary_bound(params: SystemParams, *, incumbent: float = -np.inf, tol: flo
     upper = np.inf
     it = 0
     scale = max(abs(incumbent), 1.0) if math.isfinite(incumbent) else 1.0
-    ks = min(steps, L)
+    # Envelope caps on the first (last) kc frames; exact powers until the chains from
+    # every state have had time to cross the state range (the capped vectors' transient
+    # must settle before the two-frame growth is read off), then the induction.
+    kc = min(cap_steps, L)
+    crossing = int(math.ceil((shi - slo) / max(v * fly, 1e-300))) if fly > 0 else 0
+    ks = min(L, max(steps, kc + min(crossing, 400) + 8))
     c_star = frame_bound(params)[1]
+    # Envelope bounds on the first / last l frames (time reversal for the last).
+    rbar = sensing_sup_table(params)
+    env_i = envelope_head_bound(params, xi, kc, c_star, rbar)
+    env_f = env_i if xf == xi else envelope_head_bound(params, xf, kc, c_star, rbar)
     while True:
         it += 1
         t_round = time.perf_counter()
@@ -233,10 +303,16 @@ def boundary_bound(params: SystemParams, *, incumbent: float = -np.inf, tol: flo
         e_i[0] = 0.0
         e_f = np.full(n, _NEG)
         e_f[1] = 0.0
-        fwd = _powers(e_i, mat, ks)
-        bwd = _powers(e_f, mat.T, ks)
+        # Each power is capped by the envelope bounds on the first (last) l frames: free
+        # end, and ending in the state (its point nearest the user).
+        r_end = _min_abs(sl, sh)
+        cap_i = np.minimum(env_i[:, None], envelope_end_bound(params, xi, r_end, kc, c_star, rbar))
+        cap_f = cap_i if xf == xi else np.minimum(env_f[:, None], envelope_end_bound(params, xf, r_end, kc, c_star, rbar))
+        fwd = _powers(e_i, mat, ks, cap=cap_i)
+        bwd = _powers(e_f, mat.T, ks, cap=cap_f)
+        g_f, g_b = _growths(fwd, mat), _growths(bwd, mat.T)
         a = min(ks, L)
-        total = fwd[a] + _extend(bwd, L - a)
+        total = fwd[a] + _extend(bwd, L - a, g_b)
         fin = np.isfinite(total)
         ub = float(np.max(total[fin])) if np.any(fin) else (_NEG if np.all(total == _NEG) else np.inf)
         if not np.isnan(ub):
@@ -251,8 +327,8 @@ def boundary_bound(params: SystemParams, *, incumbent: float = -np.inf, tol: flo
         # so the max over the middle boundaries is at the ends of each parity class:
         # the boundaries near either end suffice.
         edge_l = sorted({l for l in range(0, L + 1) if l <= ks + 3 or l >= L - ks - 3})
-        ef = {l: _extend(fwd, l) for l in edge_l}
-        eb = {l: _extend(bwd, l) for l in edge_l}
+        ef = {l: _extend(fwd, l, g_f) for l in edge_l}
+        eb = {l: _extend(bwd, l, g_b) for l in edge_l}
         thr_s = np.full(n, _NEG)
         for l in edge_l:
             if 1 <= l <= L - 1:
@@ -264,7 +340,7 @@ def boundary_bound(params: SystemParams, *, incumbent: float = -np.inf, tol: flo
             wmat = np.full((n, n), _NEG)
             for l in edge_l:
                 if 1 <= l <= L:
-                    u = ef[l - 1] if l - 1 in ef else _extend(fwd, l - 1)
+                    u = ef[l - 1] if l - 1 in ef else _extend(fwd, l - 1, g_f)
                     np.maximum(wmat, u[:, None] + eb[L - l][None, :], out=wmat)
             fin_w = np.isfinite(wmat)
             thr_x = np.full(xl.size, _NEG)
@@ -281,7 +357,9 @@ def boundary_bound(params: SystemParams, *, incumbent: float = -np.inf, tol: flo
             live_x = thr_x >= incumbent - 1e-12 * scale
             if not np.all(live_x):
                 xl, xh, thr_x = xl[live_x], xh[live_x], thr_x[live_x]
-        target = incumbent + 0.5 * tol * scale
+        # Best first: halve only the intervals in the upper part of the remaining bracket
+        # (the others are kept as they are; every interval still bounds its chains).
+        target = max(incumbent + 0.5 * tol * scale, incumbent + split_fraction * (upper - incumbent))
         grew = False
         s_thr = thr_s[2:]
         # Prune: no chain better than the incumbent passes through these states at any

@@ -137,3 +137,111 @@ def frame_bound(params: SystemParams, *, tol: float = 1e-10, max_iter: int = 200
         if xl.size > 200_000:
             break
     return best, max(ub, best)
+
+
+# ------------------------------------------------------------- envelope of the head
+def sensing_sup_table(params: SystemParams, intervals: int = 65536) -> "callable":
+    """``Rbar(e) >= sup{R_s(x) : x sensing-feasible in the (P3) range, |x| >= e}`` [bit/s/Hz]
+    for arrays ``e`` (nonincreasing in ``e``; ``-inf`` where no such ``x``).
+
+    The range is cut into ``intervals`` equal intervals, each bounded by
+    :func:`sensing_rate_bound`; ``Rbar(e)`` is the largest bound over the intervals that
+    meet ``{|x| >= e}`` (those whose farthest point from the user is at least ``e``).
+    """
+    lo, hi = _position_range(params)
+    if not hi >= lo:
+        return lambda e: np.full(np.shape(e), _NEG)
+    g = np.linspace(lo, hi, intervals + 1)
+    b = sensing_rate_bound(params, g[:-1], g[1:])
+    far = np.maximum(np.abs(g[:-1]), np.abs(g[1:]))
+    order = np.argsort(-far)
+    far_s, b_s = far[order], np.maximum.accumulate(b[order])   # far_s decreasing
+
+    def rbar(e: NDArray[np.float64]) -> NDArray[np.float64]:
+        e = np.asarray(e, dtype=float)
+        # Intervals with far >= e are a prefix of the sorted order.
+        n = np.searchsorted(-far_s, -e, side="right")
+        return np.where(n > 0, b_s[np.maximum(n - 1, 0)], _NEG)
+
+    return rbar
+
+
+def envelope_end_bound(params: SystemParams, r0: float, r_end: NDArray[np.float64], frames: int,
+                       frame_cap: float = np.inf, rbar=None) -> NDArray[np.float64]:
+    """Bounds ``H[k, i]`` [bit/Hz] on the first ``k = 0 .. frames`` frames of every
+    trajectory with ``|x(0)| = r0`` and ``|x(k T_f)| >= r_end[i]``.
+
+    **Two-sided envelope.** In frame ``j <= k`` let ``a`` be the flight (non-sensing)
+    time elapsed in the frame. Every earlier frame has hovered ``tau0`` and every later
+    one (up to ``k``) will, so ``|x| >= F_j - V a`` with ``F_j = r0 - V (j - 1) d``
+    (``d = T_f - tau0``) and, flying backward from the end, ``|x| >= B_jk + V a`` with
+    ``B_jk = r_end - V (k - j + 1) d``. Over the frame's ``d`` seconds of flight
+    ``f(|x|) <= f(max(F_j - V a, B_jk + V a, 0))``, whose integral is
+    :func:`flight_bound` ``(max(F_j, 0), max(B_jk + V d, 0), d)``; the hover is at some
+    ``a`` in ``[0, d]``, at ``|x| >= e_jk = max(0, F_j - V d, B_jk, (F_j + B_jk) / 2)``
+    (the least of the convex envelope ``max(F_j - V a, B_jk + V a)``), so it earns at
+    most ``tau0 Rbar(e_jk)`` (:func:`sensing_sup_table`). Each frame is also capped by
+    ``frame_cap``. With ``r_end = 0`` this is the free-end :func:`envelope_head_bound`
+    up to the resolution of ``Rbar``.
+
+    Returns
+    -------
+    ndarray, shape (frames + 1, N)
+    """
+    v, tf, tau0 = params.max_speed, params.frame_length, params.sensing_time
+    d = tf - tau0
+    r_end = np.abs(np.asarray(r_end, dtype=float))
+    rbar = sensing_sup_table(params) if rbar is None else rbar
+    out = np.zeros((frames + 1, r_end.size))
+    if frames == 0:
+        return out
+    k = np.arange(1, frames + 1)[:, None, None]            # (k, 1, 1)
+    j = np.arange(1, frames + 1)[None, :, None]            # (1, j, 1)
+    fj = abs(r0) - v * (j - 1) * d
+    bjk = r_end[None, None, :] - v * (k - j + 1) * d       # (k, j, N)
+    live = np.broadcast_to(j <= k, bjk.shape)
+    fjb = np.broadcast_to(fj, bjk.shape)
+    comm = flight_bound(params, np.maximum(fjb, 0.0)[live], np.maximum(bjk + v * d, 0.0)[live],
+                        np.full(int(live.sum()), d))
+    e = np.maximum.reduce([np.zeros_like(bjk), fjb - v * d, bjk, 0.5 * (fjb + bjk)])[live]
+    sens = rbar(e)
+    term = np.full(bjk.shape, 0.0)
+    val = np.where(np.isfinite(sens), np.minimum((comm + tau0 * sens) * (1 + _SAFETY), frame_cap), _NEG)
+    term[live] = val
+    out[1:] = term.sum(axis=1)
+    return out
+
+
+def envelope_head_bound(params: SystemParams, r0: float, frames: int,
+                        frame_cap: float = np.inf, rbar=None) -> NDArray[np.float64]:
+    """Bounds ``H[k]`` [bit/Hz] on the throughput of the first ``k = 0 .. frames`` frames
+    of every trajectory that starts at ``|x(0)| = r0`` (its end is free).
+
+    **Envelope.** A frame's sensing hover ends inside the frame, so by the start of frame
+    ``j`` the UAV has hovered ``(j - 1) tau0`` and flown at most ``V ((j - 1)(T_f - tau0))``:
+    ``|x| >= R_j = max(r0 - V (j - 1)(T_f - tau0), 0)`` there; during frame ``j`` outside
+    its own hover it keeps moving at speed ``<= V``, so at the ``s``-th second of its
+    non-sensing time ``|x| >= max(R_j - V s, 0)``, and it senses at ``|x| >= R_{j+1}``
+    (the farthest the envelope can get before the hover ends). ``f`` decreases in
+    ``|x|``, hence frame ``j`` earns at most
+
+    ``B_j = J(R_j, T_f - tau0) + tau0 sup{R_s(x): |x| >= R_{j+1}}``
+
+    whatever its sensing instant (``J`` of :func:`_j`, ``Rbar`` of
+    :func:`sensing_sup_table`, or ``rbar`` if given; the comm part is the same for
+    every instant because ``J(R, a) + J(max(R - V a, 0), b) = J(R, a + b)``). Every
+    frame also earns at most ``frame_cap`` (pass ``C*``, module step 1 of
+    :mod:`ipsac.certificate`), so ``H[k] = sum_{j <= k} min(B_j, frame_cap)``. The
+    bound is exact while the optimum flies at full speed toward the user (the long
+    transients of short frames), where interval bounds lose a box width per frame.
+    By time reversal the same bounds hold for the last ``k`` frames with
+    ``r0 = |x_F|``. ``H[k] = -inf`` once a frame has no sensing-feasible position.
+    """
+    v, tf, tau0 = params.max_speed, params.frame_length, params.sensing_time
+    j = np.arange(frames + 1, dtype=float)
+    r = np.maximum(abs(r0) - v * j * (tf - tau0), 0.0)        # r[j] = R_{j+1}
+    comm = _j(params, r[:-1], np.full(frames, tf - tau0))
+    sens = (sensing_sup_table(params) if rbar is None else rbar)(r[1:])
+    b = (comm + tau0 * sens) * (1 + _SAFETY)
+    b = np.where(np.isfinite(sens), np.minimum(b, frame_cap), _NEG)
+    return np.r_[0.0, np.cumsum(b)]
