@@ -213,9 +213,10 @@ def certify_solution(sol: "Solution", *, gap_tol: float = 1e-6, deadline: float 
                      refine: Any = None) -> "Solution":  # noqa: F821
     """Attach a :class:`Certificate` to a feasible (P3) solution (a new ``Solution``).
 
-    The bound is the least of :func:`p3_upper_bound` and (``L >= 2``, when the first
-    round of the former is not within ``gap_tol``, with 80% of the time left)
-    :func:`boundary_bound`, each with the solution as incumbent, until ``(upper - rate) / rate <= gap_tol`` or ``deadline``
+    The bound is the least of :func:`p3_upper_bound` and :func:`boundary_bound` (the
+    latter first, with all the time, when ``L > 3``; for ``2 <= L <= 3`` after a first
+    round of the former, with 80% of the time left, if that round is not within
+    ``gap_tol``), each with the solution as incumbent, until ``(upper - rate) / rate <= gap_tol`` or ``deadline``
     (``time.perf_counter``). For a whole-horizon chain the best plan the bound finds
     is polished by ``refine(xs, ts) -> (xs, ts, value)`` (given by
     :func:`ipsac.optimal.optimal`) and replaces the solution if better.
@@ -232,29 +233,44 @@ def certify_solution(sol: "Solution", *, gap_tol: float = 1e-6, deadline: float 
     # and the deadline allows another round (each round costs about 2.7x the last).
     bound, n, last = None, 300, 0.0
     tried_boundary = False
-    while True:
+
+    def gap_left(b) -> bool:
+        return b is None or b.upper - sol.throughput > gap_tol * abs(sol.throughput)
+
+    def run_boundary(b, share: float):
+        # The boundary-state chain sees what the cut at the heads cannot (the parity of
+        # the two-frame cycle, long transients through the envelope caps).
+        left = deadline - time.perf_counter()
+        if left <= 0:
+            return b
+        bb = boundary_bound(params, incumbent=sol.throughput, tol=gap_tol,
+                            deadline=time.perf_counter() + share * left if math.isfinite(left) else deadline)
+        floor_ = sol.throughput * (1 - 1e-9)
+        if not (math.isfinite(bb.upper) and floor_ <= bb.upper):
+            return b
+        if b is None:
+            return P3Bound(upper=bb.upper, method="boundary", parts={"boundary": bb.upper})
+        if bb.upper < b.upper:
+            return dataclasses.replace(b, upper=bb.upper, method="boundary", parts=dict(b.parts, boundary=bb.upper))
+        return b
+
+    if params.frames > 3:
+        # Long horizons: the boundary chain is the tight route; give it most of the time.
+        tried_boundary = True
+        bound = run_boundary(bound, 1.0)
+    while gap_left(bound):
         t_round = time.perf_counter()
         b = p3_upper_bound(params, incumbent_plan=plan, tol=0.5 * gap_tol, deadline=deadline,
                            head_two_intervals=n)
         if bound is None or b.upper < bound.upper:
-            bound = b
-        if (not tried_boundary and params.frames >= 2
-                and bound.upper - sol.throughput > gap_tol * abs(sol.throughput)):
-            # The boundary-state chain sees what the cut at the heads cannot (the
-            # parity of the two-frame cycle, long transients): most of the time left.
+            bound = dataclasses.replace(b, parts=dict(bound.parts, **b.parts)) if bound is not None else b
+        elif bound.plan is None and b.plan is not None:
+            bound = dataclasses.replace(bound, plan=b.plan)
+        if not tried_boundary and params.frames >= 2 and gap_left(bound):
             tried_boundary = True
-            left = deadline - time.perf_counter()
-            if left > 0:
-                bb = boundary_bound(params, incumbent=sol.throughput, tol=gap_tol,
-                                    deadline=time.perf_counter() + 0.8 * left if math.isfinite(left) else deadline)
-                floor_ = sol.throughput * (1 - 1e-9)
-                if math.isfinite(bb.upper) and floor_ <= bb.upper < bound.upper:
-                    bound = dataclasses.replace(bound, upper=bb.upper, method="boundary",
-                                                parts=dict(bound.parts, boundary=bb.upper))
+            bound = run_boundary(bound, 0.8)
         last = time.perf_counter() - t_round
-        if (bound.upper - sol.throughput) <= gap_tol * abs(sol.throughput):
-            break
-        if time.perf_counter() + 3.0 * last > deadline:
+        if not gap_left(bound) or time.perf_counter() + 3.0 * last > deadline:
             break
         n = int(1.5 * n)
     best = sol

@@ -65,6 +65,46 @@ def _gub(params: SystemParams, a: NDArray[np.float64], fa: NDArray[np.float64], 
     return np.where(ok, val_ok, val_no)
 
 
+def _frame_values(params: SystemParams, pl: NDArray[np.float64], ph: NDArray[np.float64],
+                  xl: NDArray[np.float64], xh: NDArray[np.float64]):
+    """Yield ``(c, near, val)``: the bound of :func:`frame_operator_bound` for frames that
+    sense in ``[xl_c, xh_c]``, on the states ``near`` within one frame's flight of it
+    (``val[i, j]`` for ``near[i] -> near[j]``)."""
+    v, tau0 = params.max_speed, params.sensing_time
+    fly = params.frame_length - tau0
+    ap, ax = _min_abs(pl, ph), _min_abs(xl, xh)
+    f_ap, f_ax = rate_antiderivative(params, ap), rate_antiderivative(params, ax)
+    node = tau0 * sensing_rate_bound(params, xl, xh)              # (K,)
+    # Whatever the endpoints, a frame sensing in X_k earns at most its free-endpoint
+    # value tau0 R_s + J(|x|, T_f - tau0) (superadditivity of J, module step 1).
+    cap = node + _j(params, ax, np.full_like(ax, fly))
+    dpx_lo, dpx_hi = _dist_range(pl, ph, xl, xh)                  # (N, K)
+    dlo_t, dhi_t = np.minimum(dpx_lo / v, fly), np.minimum(dpx_hi / v, fly)
+    slack = v * fly * (1 + 1e-12) + 1e-9
+    for c in range(ax.size):
+        if not np.isfinite(node[c]):
+            continue
+        near = np.flatnonzero(dpx_lo[:, c] <= slack)   # states within one frame's flight
+        if near.size == 0:
+            continue
+        dl = dpx_lo[near, c]
+        ok = (dl[:, None] + dl[None, :]) <= slack
+        apn = ap[near]
+        best = np.full((near.size, near.size), _NEG)
+        # d1 = |x - p| / V in [dlo, dhi]: (a) flies p -> x in d1 and x -> p' in fly - d1;
+        # the sum of two flight bounds convex in d1 is largest at d1 = dlo or dhi.
+        # (b) is the same with the roles of p and p' exchanged (d2 = |p' - x| / V).
+        fapn = f_ap[near]
+        for d1 in (dlo_t[near, c], dhi_t[near, c]):
+            first = _gub(params, apn, fapn, ax[c], f_ax[c], d1)                            # (n,)
+            rest = _gub(params, ax[c], f_ax[c], apn[None, :], fapn[None, :], (fly - d1)[:, None])  # [i, j]
+            np.maximum(best, first[:, None] + rest, out=best)                  # (a)
+            # [i, j] = Gub(|P_i|, |X|, fly - d1_j) = rest[j, i]: Gub is symmetric in its
+            # two positions (substitute s -> d - s in its integral).
+            np.maximum(best, rest.T + first[None, :], out=best)                # (b): x -> p'_j in d2
+        yield c, near, np.where(ok, np.minimum(best + node[c], cap[c]) * (1 + _SAFETY), _NEG)
+
+
 def frame_operator_bound(params: SystemParams, pl: NDArray[np.float64], ph: NDArray[np.float64],
                          xl: NDArray[np.float64], xh: NDArray[np.float64], *,
                          keep_tensor: bool = False) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
@@ -94,44 +134,10 @@ def frame_operator_bound(params: SystemParams, pl: NDArray[np.float64], ph: NDAr
     tensor : ndarray, shape (N, K, N), float32, or None
         The per-sensing-interval values (for choosing what to split), if asked.
     """
-    v, tau0 = params.max_speed, params.sensing_time
-    fly = params.frame_length - tau0
-    ap, ax = _min_abs(pl, ph), _min_abs(xl, xh)
-    f_ap, f_ax = rate_antiderivative(params, ap), rate_antiderivative(params, ax)
-    node = tau0 * sensing_rate_bound(params, xl, xh)              # (K,)
-    # Whatever the endpoints, a frame sensing in X_k earns at most its free-endpoint
-    # value tau0 R_s + J(|x|, T_f - tau0) (superadditivity of J, module step 1).
-    cap = node + _j(params, ax, np.full_like(ax, fly))
-    dpx_lo, dpx_hi = _dist_range(pl, ph, xl, xh)                  # (N, K)
-    dlo_t, dhi_t = np.minimum(dpx_lo / v, fly), np.minimum(dpx_hi / v, fly)
-    n, k = ap.size, ax.size
+    n, k = pl.size, xl.size
     out = np.full((n, n), _NEG)
-    tensor = np.empty((n, k, n), dtype=np.float32) if keep_tensor else None
-    slack = v * fly * (1 + 1e-12) + 1e-9
-    for c in range(k):
-        if tensor is not None:
-            tensor[:, c, :] = -np.inf
-        if not np.isfinite(node[c]):
-            continue
-        near = np.flatnonzero(dpx_lo[:, c] <= slack)   # states within one frame's flight
-        if near.size == 0:
-            continue
-        dl = dpx_lo[near, c]
-        ok = (dl[:, None] + dl[None, :]) <= slack
-        apn = ap[near]
-        best = np.full((near.size, near.size), _NEG)
-        # d1 = |x - p| / V in [dlo, dhi]: (a) flies p -> x in d1 and x -> p' in fly - d1;
-        # the sum of two flight bounds convex in d1 is largest at d1 = dlo or dhi.
-        # (b) is the same with the roles of p and p' exchanged (d2 = |p' - x| / V).
-        fapn = f_ap[near]
-        for d1 in (dlo_t[near, c], dhi_t[near, c]):
-            first = _gub(params, apn, fapn, ax[c], f_ax[c], d1)                            # (n,)
-            rest = _gub(params, ax[c], f_ax[c], apn[None, :], fapn[None, :], (fly - d1)[:, None])  # [i, j]
-            np.maximum(best, first[:, None] + rest, out=best)                  # (a)
-            # [i, j] = Gub(|P_i|, |X|, fly - d1_j) = rest[j, i]: Gub is symmetric in its
-            # two positions (substitute s -> d - s in its integral).
-            np.maximum(best, rest.T + first[None, :], out=best)                # (b): x -> p'_j in d2
-        val = np.where(ok, np.minimum(best + node[c], cap[c]) * (1 + _SAFETY), _NEG)
+    tensor = np.full((n, k, n), -np.inf, dtype=np.float32) if keep_tensor else None
+    for c, near, val in _frame_values(params, pl, ph, xl, xh):
         sub = np.ix_(near, near)
         out[sub] = np.maximum(out[sub], val)
         if tensor is not None:
@@ -225,9 +231,8 @@ class BoundaryBound:
 
 
 def boundary_bound(params: SystemParams, *, incumbent: float = -np.inf, tol: float = 1e-7,
-                   deadline: float = math.inf, max_states: int = 700, max_sensing: int = 2000,
-                   steps: int = 40, cap_steps: int = 40, max_iter: int = 60,
-                   split_fraction: float = 0.0) -> BoundaryBound:
+                   deadline: float = math.inf, max_states: int = 700, max_sensing: int = 4000,
+                   steps: int = 40, cap_steps: int = 40, max_iter: int = 60) -> BoundaryBound:
     """Rigorous upper bound on (P3)'s optimal throughput by a max-plus chain over the
     positions at the frame boundaries (branch and bound over intervals).
 
@@ -336,14 +341,14 @@ def boundary_bound(params: SystemParams, *, incumbent: float = -np.inf, tol: flo
         # Bound on the chains whose frame l (1..L) senses in X_k: the frame's box values
         # plus W[i, j] = max_l (bound on the first l-1 frames ending in P_i) + (bound on
         # the last L-l frames from P_j), every term an upper bound.
+        wmat = np.full((n, n), _NEG)
+        for l in edge_l:
+            if 1 <= l <= L:
+                u = ef[l - 1] if l - 1 in ef else _extend(fwd, l - 1, g_f)
+                np.maximum(wmat, u[:, None] + eb[L - l][None, :], out=wmat)
+        thr_x = np.full(xl.size, _NEG)
         if tensor is not None:
-            wmat = np.full((n, n), _NEG)
-            for l in edge_l:
-                if 1 <= l <= L:
-                    u = ef[l - 1] if l - 1 in ef else _extend(fwd, l - 1, g_f)
-                    np.maximum(wmat, u[:, None] + eb[L - l][None, :], out=wmat)
             fin_w = np.isfinite(wmat)
-            thr_x = np.full(xl.size, _NEG)
             if np.any(fin_w):
                 rows = np.flatnonzero(fin_w.any(axis=1))
                 cols = np.flatnonzero(fin_w.any(axis=0))
@@ -352,14 +357,15 @@ def boundary_bound(params: SystemParams, *, incumbent: float = -np.inf, tol: flo
                 for c0 in range(0, xl.size, 64):
                     thr_x[c0:c0 + 64] = np.max(tsub[:, c0:c0 + 64, :] + wsub[:, None, :], axis=(0, 2))
         else:
-            thr_x = np.full(xl.size, np.inf)
+            # Too many (state, sensing, state) triples to keep: a second pass over the
+            # frame values, reduced on the fly (the same bounds, twice the cost).
+            for c, near, val in _frame_values(params, sl, sh, xl, xh):
+                thr_x[c] = np.max(val + wmat[np.ix_(near, near)])
         if math.isfinite(incumbent):
             live_x = thr_x >= incumbent - 1e-12 * scale
             if not np.all(live_x):
                 xl, xh, thr_x = xl[live_x], xh[live_x], thr_x[live_x]
-        # Best first: halve only the intervals in the upper part of the remaining bracket
-        # (the others are kept as they are; every interval still bounds its chains).
-        target = max(incumbent + 0.5 * tol * scale, incumbent + split_fraction * (upper - incumbent))
+        target = incumbent + 0.5 * tol * scale
         grew = False
         s_thr = thr_s[2:]
         # Prune: no chain better than the incumbent passes through these states at any
