@@ -366,3 +366,27 @@ def test_flight_bound_is_symmetric_in_its_positions():
     a, b = rng.uniform(0, 600, 5000), rng.uniform(0, 600, 5000)
     d = rng.uniform(0, 30, 5000)
     np.testing.assert_allclose(flight_bound(P, a, b, d), flight_bound(P, b, a, d), rtol=1e-13)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_frame_envelopes_bound_every_frame_of_feasible_trajectories(seed):
+    # Each frame's envelope bound B_j (sensing tied to the flight) is above that frame's
+    # throughput for the optimum and Proposed on random scenarios (their rates
+    # integrated numerically along their trajectories), and, summed, above the grid heads.
+    from ipsac.certificate_bounds import _frame_envelopes
+    rng = np.random.default_rng(1200 + seed)
+    for _ in range(30):
+        p = _random_params(rng, frames=int(rng.integers(3, 7)))
+        try:
+            sols = [ipsac.solve(p, "optimal", certify=False), ipsac.solve(p, "proposed")]
+            break
+        except ipsac.InfeasibleError:
+            continue
+    L, tf = p.frames, p.frame_length
+    env = _frame_envelopes(p, p.x_start, L)
+    t = np.linspace(0.0, p.duration, L * 20000 + 1)
+    tm = 0.5 * (t[1:] + t[:-1])
+    for sol in sols:
+        per = (sol.rate(tm) * (t[1] - t[0])).reshape(L, -1).sum(axis=1)
+        assert np.all(env >= per - 1e-6 * tf)
+    assert np.sum(env[:2]) >= _grid_heads(p, 2, p.x_start) * (1 - 1e-12)

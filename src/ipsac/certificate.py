@@ -79,6 +79,21 @@ The bound (every step an inequality)
    intervals through which no chain can beat the incumbent are dropped, the others
    halved.
 
+6. **Envelope caps** (:func:`envelope_head_bound`, :func:`envelope_end_bound`). Interval
+   states let a chain gain up to a box width at every frame boundary (the frame before
+   and the frame after each take the interval's point nearest the user); over the
+   dozens of full-speed transient frames of short frames that dominated the gap. The
+   speed limit alone bounds a head without any interval: by the start of frame ``j``
+   the UAV has hovered ``(j - 1) tau0`` and flown at most ``V (j - 1)(T_f - tau0)``,
+   so during the frame's flight ``|x| >= R_j - V a`` (``a`` the flight time elapsed in
+   the frame) and frame ``j`` earns at most ``J(R_j, T_f - tau0) + tau0 sup{R_s :
+   |x| >= R_{j+1}}``; ending at ``|x| >= r`` after ``k`` frames adds the backward
+   envelope ``|x| >= r - V (flight time left)``. The chain's powers are capped by
+   these (``V*_{l+1} <= T V*_l <= T min(U_l, cap_l)``), and the two-frame induction is
+   read off ``T^2`` of the capped vector itself (``T^2 W <= W + 2 g'`` for any upper
+   bound ``W``), after exact powers long enough for every state's chain to cross the
+   range.
+
 Every bound is rounded up by a relative ``1e-12`` against floating-point error.
 
 Layout
@@ -89,7 +104,14 @@ step and re-exported here: steps 2-3 and ``C*`` (:func:`sensing_rate_bound`,
 :func:`flight_bound`, :func:`frame_bound`) in :mod:`ipsac.certificate_bounds`; steps
 1 and 4 (:func:`chain_bound`, :func:`head_one_bound`, :func:`head_two_bound`) in
 :mod:`ipsac.certificate_chain`; step 5 (:func:`frame_operator_bound`,
-:func:`boundary_bound`) in :mod:`ipsac.certificate_boundary`.
+:func:`boundary_bound`) in :mod:`ipsac.certificate_boundary`; step 6's envelopes in
+:mod:`ipsac.certificate_bounds`.
+
+What is left: the interval states' error is first order in their width, about
+``2 f(0) w / V`` per boundary where the UAV must fly at full speed on both sides of
+it (a millimetre-scale state width would be needed for ``1e-5`` through the few
+frames where a short-frame transient turns into the periodic cycle); the envelope
+removes it on the straight part of the transient only.
 """
 
 from __future__ import annotations
@@ -106,12 +128,14 @@ from numpy.typing import NDArray
 # (``_j``, ``_powers`` and ``_extend`` are imported by the tests).
 from .certificate_boundary import (BoundaryBound, _extend, _powers,  # noqa: F401
                                    boundary_bound, frame_operator_bound)
-from .certificate_bounds import _j, flight_bound, frame_bound, sensing_rate_bound  # noqa: F401
+from .certificate_bounds import (_j, envelope_end_bound, envelope_head_bound,  # noqa: F401
+                                 flight_bound, frame_bound, sensing_rate_bound)
 from .certificate_chain import ChainBound, chain_bound, head_one_bound, head_two_bound  # noqa: F401
 from .certificate_result import Certificate
 from .params import SystemParams
 
-__all__ = ["Certificate", "sensing_rate_bound", "flight_bound", "frame_bound", "chain_bound",
+__all__ = ["Certificate", "sensing_rate_bound", "flight_bound", "frame_bound", "envelope_head_bound",
+           "envelope_end_bound", "chain_bound",
            "head_one_bound", "head_two_bound", "frame_operator_bound", "boundary_bound",
            "p3_upper_bound"]
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .certificate_bounds import (_NEG, _SAFETY, _j, _min_abs, _position_range, envelope_end_bound,
+from .certificate_bounds import (_NEG, _SAFETY, _frame_envelopes, _j, _min_abs, _position_range, envelope_end_bound,
                                  envelope_head_bound, frame_bound, sensing_rate_bound,
                                  sensing_sup_table)
 from .flight import rate_antiderivative
@@ -289,8 +289,10 @@ def boundary_bound(params: SystemParams, *, incumbent: float = -np.inf, tol: flo
     c_star = frame_bound(params)[1]
     # Envelope bounds on the first / last l frames (time reversal for the last).
     rbar = sensing_sup_table(params)
-    env_i = envelope_head_bound(params, xi, kc, c_star, rbar)
-    env_f = env_i if xf == xi else envelope_head_bound(params, xf, kc, c_star, rbar)
+    fe_i = _frame_envelopes(params, xi, kc)
+    fe_f = fe_i if xf == xi else _frame_envelopes(params, xf, kc)
+    env_i = envelope_head_bound(params, xi, kc, c_star, rbar, fe_i)
+    env_f = env_i if xf == xi else envelope_head_bound(params, xf, kc, c_star, rbar, fe_f)
     while True:
         it += 1
         t_round = time.perf_counter()
@@ -311,8 +313,8 @@ def boundary_bound(params: SystemParams, *, incumbent: float = -np.inf, tol: flo
         # Each power is capped by the envelope bounds on the first (last) l frames: free
         # end, and ending in the state (its point nearest the user).
         r_end = _min_abs(sl, sh)
-        cap_i = np.minimum(env_i[:, None], envelope_end_bound(params, xi, r_end, kc, c_star, rbar))
-        cap_f = cap_i if xf == xi else np.minimum(env_f[:, None], envelope_end_bound(params, xf, r_end, kc, c_star, rbar))
+        cap_i = np.minimum(env_i[:, None], envelope_end_bound(params, xi, r_end, kc, c_star, rbar, fe_i))
+        cap_f = cap_i if xf == xi else np.minimum(env_f[:, None], envelope_end_bound(params, xf, r_end, kc, c_star, rbar, fe_f))
         fwd = _powers(e_i, mat, ks, cap=cap_i)
         bwd = _powers(e_f, mat.T, ks, cap=cap_f)
         g_f, g_b = _growths(fwd, mat), _growths(bwd, mat.T)

@@ -4,7 +4,9 @@ Steps 2 and 3 of the argument written out in :mod:`ipsac.certificate`: the inter
 bound on the sensing rate (:func:`sensing_rate_bound`, Proposition 1's gain factor
 bounded over an interval of ``x``) and on the best MRT flight between two position
 intervals (:func:`flight_bound`, via ``J(r, d)``), and step 1's free-endpoint frame
-value ``C* = max_x C(x)`` bracketed in one dimension (:func:`frame_bound`). The chain
+value ``C* = max_x C(x)`` bracketed in one dimension (:func:`frame_bound`), and step
+6's speed-limit envelopes of the first frames (:func:`envelope_head_bound`,
+:func:`envelope_end_bound`, with :func:`sensing_sup_table`). The chain
 and boundary bounds (:mod:`ipsac.certificate_chain`,
 :mod:`ipsac.certificate_boundary`) are built on these; every public name is
 re-exported by :mod:`ipsac.certificate`.
@@ -21,7 +23,8 @@ from .flight import connection_throughput
 from .model import sensing_rate
 from .params import SystemParams
 
-__all__ = ["sensing_rate_bound", "flight_bound", "frame_bound"]
+__all__ = ["sensing_rate_bound", "flight_bound", "frame_bound", "sensing_sup_table", "envelope_head_bound",
+           "envelope_end_bound"]
 
 _NEG = -np.inf
 _SAFETY = 1e-12  # relative margin added to every upper bound
@@ -166,8 +169,54 @@ def sensing_sup_table(params: SystemParams, intervals: int = 65536) -> "callable
     return rbar
 
 
+def _frame_envelopes(params: SystemParams, r0: float, frames: int,
+                     intervals: int = 16384) -> NDArray[np.float64]:
+    """Bounds ``B_j`` (``j = 1 .. frames``) on frame ``j``'s throughput for every trajectory
+    from ``|x(0)| = r0``, with the sensing position tied to the flight.
+
+    Frame ``j`` starts at ``|x| >= R_j`` (:func:`envelope_head_bound`). If it senses at
+    radius ``rho`` after ``a`` seconds of its flight, its flight before the hover stays
+    at ``|x| >= max(R_j - V s, rho - V (a - s))`` (speed limit from both ends), which
+    earns at most ``Gub(R_j, rho, a)`` (:func:`flight_bound`), and after the hover at
+    ``|x| >= rho - V s``: at most ``J(rho, d - a)`` (``d = T_f - tau0``). The sum is
+    convex in ``a`` (each term's derivative is ``f`` at a point that moves toward the user
+    as its time grows), and ``a >= (R_j - rho)/V``, so it is largest at ``a = d``
+    (``Gub(R_j, rho, d)``) or at the earliest ``a``: ``J(rho, d)`` if ``rho >= R_j``,
+    ``J(R_j, d)`` otherwise (the two flights join into one straight flight). Over an
+    interval of sensing positions these are bounded at its radius nearest the user,
+    and ``tau0 R_s`` by :func:`sensing_rate_bound`; intervals wholly nearer the user than
+    ``R_{j+1}`` cannot be reached before the hover and are skipped.
+    """
+    v, tf, tau0 = params.max_speed, params.frame_length, params.sensing_time
+    d = tf - tau0
+    lo, hi = _position_range(params)
+    out = np.full(frames, _NEG)
+    if not hi >= lo or frames == 0:
+        return out
+    g = np.linspace(lo, hi, intervals + 1)
+    node = tau0 * sensing_rate_bound(params, g[:-1], g[1:])
+    keep = np.isfinite(node)
+    xl, xh, node = g[:-1][keep], g[1:][keep], node[keep]
+    if node.size == 0:
+        return out
+    near = _min_abs(xl, xh)
+    far = np.maximum(np.abs(xl), np.abs(xh))
+    r = np.maximum(abs(r0) - v * np.arange(frames + 1) * d, 0.0)       # r[j - 1] = R_j
+    for j in range(frames):
+        rj, rn = r[j], r[j + 1]
+        ok = far >= rn
+        if not np.any(ok):
+            continue
+        e1 = flight_bound(params, np.full(int(ok.sum()), rj), near[ok], np.full(int(ok.sum()), d))
+        e2 = np.where(near[ok] >= rj, _j(params, near[ok], np.full(int(ok.sum()), d)),
+                      float(_j(params, np.array([rj]), np.array([d]))[0]))
+        out[j] = float(np.max(node[ok] + np.maximum(e1, e2) * (1 + _SAFETY)))
+    return out
+
+
 def envelope_end_bound(params: SystemParams, r0: float, r_end: NDArray[np.float64], frames: int,
-                       frame_cap: float = np.inf, rbar=None) -> NDArray[np.float64]:
+                       frame_cap: float = np.inf, rbar=None,
+                       frame_env: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
     """Bounds ``H[k, i]`` [bit/Hz] on the first ``k = 0 .. frames`` frames of every
     trajectory with ``|x(0)| = r0`` and ``|x(k T_f)| >= r_end[i]``.
 
@@ -181,8 +230,9 @@ def envelope_end_bound(params: SystemParams, r0: float, r_end: NDArray[np.float6
     ``a`` in ``[0, d]``, at ``|x| >= e_jk = max(0, F_j - V d, B_jk, (F_j + B_jk) / 2)``
     (the least of the convex envelope ``max(F_j - V a, B_jk + V a)``), so it earns at
     most ``tau0 Rbar(e_jk)`` (:func:`sensing_sup_table`). Each frame is also capped by
-    ``frame_cap``. With ``r_end = 0`` this is the free-end :func:`envelope_head_bound`
-    up to the resolution of ``Rbar``.
+    ``frame_cap`` and, if given, by ``frame_env[j - 1]`` (any bound on frame ``j`` of
+    every trajectory from ``r0``, e.g. :func:`_frame_envelopes`). With ``r_end = 0``
+    this is the free-end :func:`envelope_head_bound` up to the resolution of ``Rbar``.
 
     Returns
     -------
@@ -206,14 +256,16 @@ def envelope_end_bound(params: SystemParams, r0: float, r_end: NDArray[np.float6
     e = np.maximum.reduce([np.zeros_like(bjk), fjb - v * d, bjk, 0.5 * (fjb + bjk)])[live]
     sens = rbar(e)
     term = np.full(bjk.shape, 0.0)
-    val = np.where(np.isfinite(sens), np.minimum((comm + tau0 * sens) * (1 + _SAFETY), frame_cap), _NEG)
+    cap = frame_cap if frame_env is None else np.minimum(frame_cap, np.broadcast_to(frame_env[None, :, None], bjk.shape)[live])
+    val = np.where(np.isfinite(sens), np.minimum((comm + tau0 * sens) * (1 + _SAFETY), cap), _NEG)
     term[live] = val
     out[1:] = term.sum(axis=1)
     return out
 
 
 def envelope_head_bound(params: SystemParams, r0: float, frames: int,
-                        frame_cap: float = np.inf, rbar=None) -> NDArray[np.float64]:
+                        frame_cap: float = np.inf, rbar=None,
+                        frame_env: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
     """Bounds ``H[k]`` [bit/Hz] on the throughput of the first ``k = 0 .. frames`` frames
     of every trajectory that starts at ``|x(0)| = r0`` (its end is free).
 
@@ -243,5 +295,6 @@ def envelope_head_bound(params: SystemParams, r0: float, frames: int,
     comm = _j(params, r[:-1], np.full(frames, tf - tau0))
     sens = (sensing_sup_table(params) if rbar is None else rbar)(r[1:])
     b = (comm + tau0 * sens) * (1 + _SAFETY)
-    b = np.where(np.isfinite(sens), np.minimum(b, frame_cap), _NEG)
+    env = _frame_envelopes(params, r0, frames) if frame_env is None else frame_env
+    b = np.where(np.isfinite(sens), np.minimum(np.minimum(b, frame_cap), env), _NEG)
     return np.r_[0.0, np.cumsum(b)]
