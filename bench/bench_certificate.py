@@ -2,6 +2,7 @@
 
 Run:  python bench/bench_certificate.py [--csv OUT.csv] [--only 2a,3] [--budget-cases]
       [--certify-time SECONDS]
+      python bench/bench_certificate.py --table OUT.csv [OUT10.csv ...]   (markdown, no solving)
 
 For every scenario: the certified optimum (rate, rigorous upper bound, relative gap,
 seconds of the whole solve and of the bound) and Proposed's distance to it,
@@ -83,14 +84,50 @@ def run_point(p, certify_time=None):
             "optimal_ge_proposed": bool(opt.average_rate >= prop - 1e-12)}
 
 
+def _fmt(g):
+    return f"{g:.1e}".replace("e-0", "e-")
+
+
+def table(paths):
+    """Markdown: for each figure, the certified gap at every point (one CSV per column
+    value pair ``a / b`` when several CSVs are given, e.g. two ``--certify-time`` runs)."""
+    runs = []
+    for path in paths:
+        with open(path, newline="") as fh:
+            runs.append({(r["figure"], r["changes"]): float(r["gap"]) for r in csv.DictReader(fh)})
+    specs = {spec.key: spec for spec in FIGURES}
+    keys = list(runs[0])
+    out = []
+    for fig in dict.fromkeys(k[0] for k in keys if k[0] != "defaults"):
+        spec = specs[fig]
+        pts = [(json.loads(c), c) for f, c in keys if f == fig]
+        xs = sorted({d[spec.x] for d, _ in pts})
+        groups = sorted({d.get(spec.group) for d, _ in pts}, key=lambda g: (g is None, g))
+        out.append(f"\n**Fig. {fig}** (rows: {spec.group}, columns: {spec.x})\n")
+        out.append("| " + " | ".join([spec.group or ""] + [f"{x:g}" for x in xs]) + " |")
+        out.append("|---" * (len(xs) + 1) + "|")
+        for g in groups:
+            cells = []
+            for x in xs:
+                c = next((c for d, c in pts if d[spec.x] == x and d.get(spec.group) == g), None)
+                cells.append("-" if c is None else " / ".join(_fmt(run[(fig, c)]) for run in runs if (fig, c) in run))
+            out.append("| " + " | ".join([f"{g:g}" if g is not None else ""] + cells) + " |")
+    print("\n".join(out))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--csv")
     ap.add_argument("--only")
     ap.add_argument("--budget-cases", action="store_true")
+    ap.add_argument("--table", nargs="+", metavar="CSV",
+                    help="print markdown tables of the gaps in these CSVs (from --csv) and exit")
     ap.add_argument("--certify-time", type=float, default=None,
                     help="seconds for the bound per point (default: optimal's own default)")
     args = ap.parse_args(argv)
+    if args.table:
+        table(args.table)
+        return
     only = set(args.only.split(",")) if args.only else None
     rows = []
     print(f"{'figure':8s} {'changes':60s} {'rate':>12s} {'gap':>9s} {'s':>6s} {'prop gap':>9s}")
