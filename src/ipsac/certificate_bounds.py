@@ -15,6 +15,7 @@ re-exported by :mod:`ipsac.certificate`.
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,6 +28,7 @@ __all__ = ["sensing_rate_bound", "flight_bound", "frame_bound", "sensing_sup_tab
            "envelope_end_bound"]
 
 _NEG = -np.inf
+_Table = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 _SAFETY = 1e-12  # relative margin added to every upper bound
 
 
@@ -143,7 +145,7 @@ def frame_bound(params: SystemParams, *, tol: float = 1e-10, max_iter: int = 200
 
 
 # ------------------------------------------------------------- envelope of the head
-def sensing_sup_table(params: SystemParams, intervals: int = 65536) -> "callable":
+def sensing_sup_table(params: SystemParams, intervals: int = 65536) -> _Table:
     """``Rbar(e) >= sup{R_s(x) : x sensing-feasible in the (P3) range, |x| >= e}`` [bit/s/Hz]
     for arrays ``e`` (nonincreasing in ``e``; ``-inf`` where no such ``x``).
 
@@ -202,20 +204,18 @@ def _frame_envelopes(params: SystemParams, r0: float, frames: int,
     near = _min_abs(xl, xh)
     far = np.maximum(np.abs(xl), np.abs(xh))
     r = np.maximum(abs(r0) - v * np.arange(frames + 1) * d, 0.0)       # r[j - 1] = R_j
-    for j in range(frames):
-        rj, rn = r[j], r[j + 1]
-        ok = far >= rn
-        if not np.any(ok):
-            continue
-        e1 = flight_bound(params, np.full(int(ok.sum()), rj), near[ok], np.full(int(ok.sum()), d))
-        e2 = np.where(near[ok] >= rj, _j(params, near[ok], np.full(int(ok.sum()), d)),
-                      float(_j(params, np.array([rj]), np.array([d]))[0]))
-        out[j] = float(np.max(node[ok] + np.maximum(e1, e2) * (1 + _SAFETY)))
+    rj, rn = r[:-1, None], r[1:, None]                                 # (frames, 1)
+    shape = (frames, near.size)
+    e1 = flight_bound(params, np.broadcast_to(rj, shape), np.broadcast_to(near, shape), np.full(shape, d))
+    e2 = np.where(near[None, :] >= rj, _j(params, near, np.full_like(near, d))[None, :],
+                  _j(params, r[:-1], np.full(frames, d))[:, None])
+    val = np.where(far[None, :] >= rn, node[None, :] + np.maximum(e1, e2) * (1 + _SAFETY), _NEG)
+    out[:] = np.max(val, axis=1)
     return out
 
 
 def envelope_end_bound(params: SystemParams, r0: float, r_end: NDArray[np.float64], frames: int,
-                       frame_cap: float = np.inf, rbar=None,
+                       frame_cap: float = np.inf, rbar: _Table | None = None,
                        frame_env: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
     """Bounds ``H[k, i]`` [bit/Hz] on the first ``k = 0 .. frames`` frames of every
     trajectory with ``|x(0)| = r0`` and ``|x(k T_f)| >= r_end[i]``.
@@ -256,7 +256,8 @@ def envelope_end_bound(params: SystemParams, r0: float, r_end: NDArray[np.float6
     e = np.maximum.reduce([np.zeros_like(bjk), fjb - v * d, bjk, 0.5 * (fjb + bjk)])[live]
     sens = rbar(e)
     term = np.full(bjk.shape, 0.0)
-    cap = frame_cap if frame_env is None else np.minimum(frame_cap, np.broadcast_to(frame_env[None, :, None], bjk.shape)[live])
+    cap = (frame_cap if frame_env is None
+           else np.minimum(frame_cap, np.broadcast_to(frame_env[None, :, None], bjk.shape)[live]))
     val = np.where(np.isfinite(sens), np.minimum((comm + tau0 * sens) * (1 + _SAFETY), cap), _NEG)
     term[live] = val
     out[1:] = term.sum(axis=1)
@@ -264,7 +265,7 @@ def envelope_end_bound(params: SystemParams, r0: float, r_end: NDArray[np.float6
 
 
 def envelope_head_bound(params: SystemParams, r0: float, frames: int,
-                        frame_cap: float = np.inf, rbar=None,
+                        frame_cap: float = np.inf, rbar: _Table | None = None,
                         frame_env: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
     """Bounds ``H[k]`` [bit/Hz] on the throughput of the first ``k = 0 .. frames`` frames
     of every trajectory that starts at ``|x(0)| = r0`` (its end is free).
