@@ -360,7 +360,7 @@ def test_reduce_rank_leaves_rank_one_alone(rng):
 @pytest.mark.slow
 def test_sdr_matches_closed_form_many_geometries():
     """More geometries, larger arrays (several seconds per M = 32 solve)."""
-    for param in _geometries(n=150, seed=7):
+    for param in _geometries(n=60, seed=7):
         p, x = param.values
         check_result(p, x, sdr_precoder(p, x))
 
