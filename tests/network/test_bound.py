@@ -112,7 +112,9 @@ def test_bad_options_raise():
 def test_bound_dominates_every_scheme_on_random_scenarios(rng):
     for _ in range(3):
         sc = small(rng)
-        nb = B.upper_bound(sc, iterations=8)
+        nb = B.upper_bound(sc, iterations=8, method="cells")
+        faces = B.upper_bound(sc, iterations=8)                 # the default: faces (step 9)
+        assert faces.method == "faces" and faces.to_dict()["method"] == "faces"
         values = {}
         for name in ("straight-flight", "fly-hover-fly"):
             try:
@@ -123,6 +125,7 @@ def test_bound_dominates_every_scheme_on_random_scenarios(rng):
         assert values, "no scheme solved the scenario"
         for name, v in values.items():
             assert v <= nb.value + 1e-9, (name, v, nb.value)
+            assert v <= faces.value + 1e-9, (name, v, faces.value)
         # any multipliers give a bound, in particular zero
         lat = B.cell_lattice(sc, sc.step)
         assert max(values.values()) <= B.lagrangian_bound(sc, lat, np.zeros(2)) + 1e-9
@@ -130,7 +133,7 @@ def test_bound_dominates_every_scheme_on_random_scenarios(rng):
 
 def test_bound_on_the_defaults_dominates_the_straight_flight():
     sc = Scenario(duration=40.0)
-    nb = B.upper_bound(sc, sc.step, iterations=6)
+    nb = B.upper_bound(sc, sc.step, iterations=6, method="cells")
     sf = schedule(sc, straight_flight_trajectory(sc)).average_rate
     assert sf <= nb.value
     assert len(nb.parts) == 2 and {p.kind for p in nb.parts} == {"first", "last"}
@@ -213,6 +216,12 @@ def test_bound_converges_to_the_enumerated_optimum():
     assert all(v >= opt - 1e-9 for v in values)
     assert values[-1] - opt < 0.5 * (values[0] - opt) + 1e-6     # first order in h
     assert values[-1] - opt < 0.02 * opt
+    # faces (step 9) with lines 50 m apart: six hops per slot
+    lat = B.face_lattice(sc, 50.0, 4, margin=90.0)
+    rw = B.face_rewards(sc, lat)
+    v = sum(B.face_bound(sc, lat, np.zeros(2), start=a, end=b, rewards=rw)
+            for a, b in ((sc.start_xy, None), (None, None), (None, sc.end_xy))) / 3
+    assert lat.hops == 6 and opt - 1e-9 <= v < opt + 0.1 * opt
 
 
 # --------------------------------------------------------------------- triangles
@@ -256,3 +265,98 @@ def test_triangle_bound_lies_between_the_cell_bound_and_every_scheme(rng):
     assert tri.value <= nb.value + 1e-9
     for p, q in zip(tri.parts, nb.parts):          # the same multipliers: the refinement can only lower
         assert p.value <= q.value + 1e-9
+
+
+# --------------------------------------------------------------------- faces (step 9)
+def _tiny(**kw) -> Scenario:
+    # a low altitude makes the rates vary on the scale of the faces
+    base = dict(users=((6.0, 3.0),), targets=((9.0, 5.0),), start=(0.0, 0.0), end=(4.0, 0.0),
+                altitude=5.0, gain_threshold=0.025, duration=0.75, frame_length=0.75, slot=0.25, max_speed=10.0,
+                min_rate=0.2)
+    base.update(kw)
+    return Scenario(**base)
+
+
+@pytest.mark.parametrize("directions, spacing, angle", [(4, None, 0.0), (4, 3.75, 0.3), (6, None, 0.5)])
+def test_every_true_step_is_a_relaxed_face_move(rng, directions, spacing, angle):
+    sc = small(rng)
+    lat = B.face_lattice(sc, spacing, directions, angle=angle)
+    x0, x1, y0, y1 = lat.base.box
+    q = rng.uniform(0, 1, (20000, 2)) * [x1 - x0 - 2 * sc.step, y1 - y0 - 2 * sc.step] + [x0 + sc.step, y0 + sc.step]
+    q = q @ lat.base.rotation.T                                   # inside the box, a step away from its border
+    ang = rng.uniform(0, 2 * np.pi, q.shape[0])
+    r = sc.step * np.sqrt(rng.uniform(0, 1, q.shape[0]))
+    r[:8000] = sc.step
+    q2 = q + r[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    f1, f2 = lat.faces_of(q), lat.faces_of(q2)
+    assert lat.face_of(q[0]) == f1[0]
+    # each position lies in its face's closed polygon, within the radius of its centre
+    z = lat.local(q) @ lat.normals.T / lat.spacing
+    assert np.all((z >= lat.index[f1] - 1e-9) & (z <= lat.index[f1] + 1 + 1e-9))
+    assert np.all(np.linalg.norm(q - lat.centers[f1], axis=1) <= lat.radius[f1] + 1e-9)
+    nb = lat.neighbors
+    if lat.hops == 1:
+        assert np.all(np.any(nb[f2] == f1[:, None], axis=1))
+    else:
+        assert lat.hops == 2
+        assert np.all(np.any(nb[nb[f2]] == f1[:, None, None], axis=(1, 2)))
+
+
+def test_face_rewards_dominate_the_true_rates_inside_each_face(rng):
+    sc = small(rng)
+    lat = B.face_lattice(sc, 3.75, 4, angle=0.2)
+    rw = B.face_rewards(sc, lat)
+    q = np.vstack([sc.user_xy, sc.target_xy]).repeat(1500, axis=0) + rng.uniform(-40, 40, (6000, 2))
+    f = lat.faces_of(q)
+    rc = model.comm_rate(sc, q)                         # (P, K)
+    ri = model.isac_rate(sc, q)                         # (P, K, J), NaN infeasible
+    assert np.all(rc <= rw.comm[:, f].T + 1e-9)
+    ub = np.moveaxis(rw.isac[:, :, f], -1, 0)
+    feas = ~np.isnan(ri)
+    assert np.all(ri[feas] <= ub[feas] + 1e-9) and np.all(np.isfinite(ub[feas]))
+
+
+def _face_brute_force(sc: Scenario, lat, rw, lam, start=None, end=None) -> float:
+    """The relaxed face DP by enumerating every state sequence (faces and the outside state)."""
+    import itertools
+
+    F, n, J = lat.size, sc.slots_per_frame, sc.num_targets
+    wgt = 1.0 + np.asarray(lam)
+    out = F                                             # the outside state
+
+    def allowed(a, b):                                  # one slot: hops moves of the definition (step 9)
+        if a == out or b == out:
+            return a == b or lat.band[a if b == out else b]
+        ell = sc.step / lat.hops
+        n_i = int(np.ceil(ell / lat.spacing - 1e-12))
+        if lat.hops != 1:
+            raise NotImplementedError
+        return (a == b or (np.all(np.abs(lat.index[a] - lat.index[b]) <= n_i)
+                           and np.linalg.norm(lat.centers[a] - lat.centers[b]) <= ell + lat.radius[a] + lat.radius[b]))
+
+    def reward(f, j):                                   # j = -1: serve only
+        if j < 0:
+            return (wgt * (rw.comm_out if f == out else rw.comm[:, f])).max()
+        r = rw.isac_out[:, j] if f == out else rw.isac[:, j, f]
+        return -np.inf if not np.isfinite(r[0]) else max(0.0, (wgt * r).max())
+
+    firsts = [lat.face_of(start)] if start is not None else list(range(F + 1))
+    lasts = {lat.face_of(end)} if end is not None else set(range(F + 1))
+    best = -np.inf
+    for path in itertools.product(range(F + 1), repeat=n):
+        if path[0] not in firsts or path[-1] not in lasts or not all(allowed(a, b) for a, b in zip(path, path[1:])):
+            continue
+        for acts in itertools.permutations(list(range(J)) + [-1] * (n - J)):
+            best = max(best, sum(reward(f, j) for f, j in zip(path, acts)))
+    return best / n - sc.min_rate * float(np.sum(lam))
+
+
+def test_face_bound_equals_a_brute_force_over_relaxed_paths():
+    sc = _tiny()
+    lat = B.face_lattice(sc, 5.0, 4, margin=1.0)
+    assert lat.hops == 1 and 10 <= lat.size <= 30 and not lat.band.all()
+    rw = B.face_rewards(sc, lat)
+    lam = np.array([0.3])
+    for a, b in ((None, None), (sc.start_xy, None), (None, sc.end_xy), (sc.start_xy, sc.end_xy)):
+        ref = _face_brute_force(sc, lat, rw, lam, a, b)
+        assert B.face_bound(sc, lat, lam, start=a, end=b, rewards=rw) == pytest.approx(ref, abs=1e-5)

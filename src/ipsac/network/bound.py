@@ -92,6 +92,30 @@ described in ``docs/network.md``):
    Rewards stay those of the cell. :func:`triangle_bound`, ``upper_bound(...,
    triangles=True)``; about 5 times the cost of the cell DP.
 
+9. **Faces: speed exact in the long run (optional, default).** Cut the plane by
+   ``m`` (even) families of parallel lines with spacing ``c``, family ``i`` normal to
+   ``e_i = (cos(i pi/m), sin(i pi/m))`` in the lattice's frame; with ``z`` the
+   lattice-frame position minus the box's corner, a point's *face* is its index
+   tuple ``k_i = floor(z . e_i / c)`` (families ``0`` and ``m/2`` give the cells of
+   side ``c``). A true step changes every ``z . e_i`` by at most
+   ``|dq| <= V_max dt`` (Cauchy-Schwarz, ``|e_i| = 1``), hence every ``k_i`` by at
+   most ``n = ceil(V_max dt / c)`` (``floor(t + d) <= floor(t) + n`` for
+   ``d <= n``), and the two faces' centres lie within ``V_max dt + r + r'`` of each
+   other (``r``: a radius about the centre holding the face); consecutive faces of a
+   true trajectory satisfy both, which define the relaxed moves. The state is (face,
+   targets sensed), the rewards are step 4's over the face (nearest points: the
+   distance to a convex polygon; correlation: the face's centre and radius), the
+   exterior is step 6's (faces within ``V_max dt`` of it connect to it); a face is
+   every index tuple whose *closed* polygon is nonempty (a superset of the tuples
+   points take). Why tighter: the index bounds telescope. Over ``s`` slots ``k_i``
+   moves by at most ``s n`` while ``z . e_i`` of the UAV moves by at most
+   ``s V_max dt = s n c`` when ``c = V_max dt / n``, so a relaxed path is, over any
+   stretch of slots, at most one face ahead of the UAV's speed limit along every
+   ``e_i``: its long-run speed lies in the ``2m``-gon ``|v . e_i| <= V_max``
+   (8% above ``V_max`` at worst for ``m = 4``, exact along the axes and diagonals),
+   where the cell DP gains up to a cell *per slot* (41% along a diagonal).
+   :func:`face_bound`, ``upper_bound(..., method="faces")``.
+
 What the relaxation gives away: the coupling of consecutive frames (step 1: the
 first frame may end, and the next start, anywhere); per step up to about one cell
 of extra travel (a relaxed path may move ``(2, 2)`` cells where a true step moves
@@ -105,7 +129,8 @@ by less than 0.1%.
 
 Layout: the lattice and the rewards (steps 3, 4, 6) are in
 :mod:`ipsac.network.bound_cells`, the relaxed DP on cells and triangles (steps 2, 5,
-8) in :mod:`ipsac.network.bound_dp`; this module holds the result objects, the
+8) in :mod:`ipsac.network.bound_dp`, the faces (step 9) in
+:mod:`ipsac.network.bound_faces`; this module holds the result objects, the
 minimization over ``lambda`` (step 7) and :func:`upper_bound`, and re-exports the
 public names of both.
 """
@@ -122,11 +147,15 @@ from numpy.typing import NDArray
 from ..errors import ParameterError
 from .bound_cells import CellLattice, CellRewards, cell_lattice, cell_rewards, dirichlet_max, relaxed_moves
 from .bound_dp import _cell, _frame_dp, lagrangian_bound, triangle_bound, triangle_index, triangle_moves
+from .bound_faces import FaceLattice, face_bound, face_lattice, face_rewards
 from .scenario import Scenario
 
 __all__ = ["CellLattice", "NetworkBound", "FrameBound", "cell_lattice", "relaxed_moves", "dirichlet_max",
            "cell_rewards", "lagrangian_bound", "triangle_index", "triangle_moves", "triangle_bound",
-           "upper_bound"]
+           "FaceLattice", "face_lattice", "face_rewards", "face_bound", "upper_bound", "METHODS"]
+
+#: Final evaluations of :func:`upper_bound`: steps 5 (cells), 8 (triangles), 9 (faces).
+METHODS = ("cells", "triangles", "faces")
 
 
 # ----------------------------------------------------------------------- result and driver
@@ -179,6 +208,9 @@ class NetworkBound:
         Cells of the final lattice.
     triangles : bool
         Whether the final lattice was evaluated on triangles.
+    method : str
+        The final evaluation, one of :data:`METHODS`; for ``"faces"``, ``spacing``
+        is the lines' spacing and ``shape`` that of its cells.
     dual_spacing : float
         Cell side of the lattice on which the multipliers were chosen [m].
     seconds : float
@@ -192,6 +224,7 @@ class NetworkBound:
     dual_spacing: float
     seconds: float
     triangles: bool = False
+    method: str = "cells"
 
     @property
     def uses_outside(self) -> bool:
@@ -201,7 +234,7 @@ class NetworkBound:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary."""
         return {"upper_bound": self.value, "spacing": self.spacing, "cells": list(self.shape),
-                "triangles": self.triangles,
+                "triangles": self.triangles, "method": self.method,
                 "dual_spacing": self.dual_spacing, "seconds": self.seconds,
                 "parts": [{"kind": p.kind, "weight": p.weight, "value": p.value,
                            "multipliers": p.multipliers.tolist(), "dual_iterations": len(p.dual_values),
@@ -248,7 +281,7 @@ def _dual(sc: Scenario, lat: CellLattice, rw: CellRewards, iterations: int, tol:
 
 def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: float | None = None,
                 margin: float | None = None, iterations: int = 15, tol: float = 1e-4,
-                triangles: bool = False) -> NetworkBound:
+                triangles: bool = False, method: str | None = None, directions: int = 4) -> NetworkBound:
     """Upper bound on (J-12): relaxed-lattice DPs at multipliers chosen by a dual method.
 
     Parameters
@@ -268,7 +301,14 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
         Relative stopping tolerance of the dual method.
     triangles : bool
         Evaluate the final lattice on triangles (step 8 of the module docstring):
-        tighter, about 5 times slower.
+        tighter, about 5 times slower. Same as ``method="triangles"``.
+    method : str, optional
+        Final evaluation, one of :data:`METHODS`: ``"cells"`` (step 5), ``"triangles"``
+        (step 8), ``"faces"`` (step 9: speed exact along ``directions`` directions in
+        the long run; ``spacing`` is then the lines' spacing, default ``V_max dt``).
+        Default ``"faces"`` (``"triangles"`` if ``triangles``).
+    directions : int
+        Families of lines of ``method="faces"`` (even; 4: axes and diagonals).
 
     Returns
     -------
@@ -277,21 +317,32 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
     t0 = time.perf_counter()
     if not isinstance(iterations, int) or iterations < 1:
         raise ParameterError(f"iterations: must be an integer >= 1, got {iterations!r}")
+    if method is None:
+        method = "triangles" if triangles else "faces"
+    if method not in METHODS or (triangles and method != "triangles"):
+        raise ParameterError(f"method: one of {', '.join(METHODS)} (triangles=True means 'triangles'), "
+                             f"got {method!r}")
     step = sc.step
-    fine = cell_lattice(sc, step / 2.0 if spacing is None else spacing, margin)
+    faces = face_lattice(sc, spacing, directions, margin) if method == "faces" else None
+    fine = faces.base if faces is not None else cell_lattice(sc, step / 2.0 if spacing is None else spacing, margin)
     coarse = cell_lattice(sc, step if dual_spacing is None else dual_spacing, margin)
     L = sc.num_frames
     qi, qf = sc.start_xy, sc.end_xy
     kinds = [("only", 1, qi, qf)] if L == 1 else \
         [("first", 1, qi, None), ("middle", L - 2, None, None), ("last", 1, None, qf)]
     rw_c = cell_rewards(sc, coarse)
-    rw_f = rw_c if fine.spacing == coarse.spacing else cell_rewards(sc, fine)
+    if faces is not None:
+        rw_f = face_rewards(sc, faces)
+    else:
+        rw_f = rw_c if fine.spacing == coarse.spacing else cell_rewards(sc, fine)
     parts = []
     for kind, weight, a, b in kinds:
         if weight == 0:
             continue
         (gc, lam, res), history = _dual(sc, coarse, rw_c, iterations, tol, _cell(coarse, a), _cell(coarse, b))
-        if triangles:
+        if faces is not None:
+            value = face_bound(sc, faces, lam, start=a, end=b, rewards=rw_f)
+        elif method == "triangles":
             value = triangle_bound(sc, fine, lam, start=a, end=b, rewards=rw_f)
         elif rw_f is rw_c:
             value = min(history)
@@ -304,4 +355,5 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
                                 dual_values=tuple(history), uses_outside=res.uses_outside, path=path))
     value = sum(p.weight * p.value for p in parts) / L
     return NetworkBound(value=float(value), parts=tuple(parts), spacing=fine.spacing, shape=fine.shape,
-                        dual_spacing=coarse.spacing, seconds=time.perf_counter() - t0, triangles=triangles)
+                        dual_spacing=coarse.spacing, seconds=time.perf_counter() - t0,
+                        triangles=method == "triangles", method=method)

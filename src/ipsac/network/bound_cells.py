@@ -234,6 +234,50 @@ def _rate(sc: Scenario, d2: NDArray[np.float64], factor: Any = 1.0) -> NDArray[n
     return np.log1p(sc.gamma0 * sc.antennas * sc.max_power * factor / d2) / _LN2
 
 
+def region_rewards(sc: Scenario, centers: NDArray[np.float64], radius: NDArray[np.float64],
+                   du2: NDArray[np.float64],
+                   dt2: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Optimistic rates of step 4 of the module docstring over regions of any shape.
+
+    Parameters
+    ----------
+    sc : Scenario
+    centers : ndarray, shape (*G, 2)
+        A point ``c`` of each region, in the scene [m].
+    radius : ndarray, shape (*G,)
+        ``r`` with every point of the region within ``r`` of ``c`` [m].
+    du2, dt2 : ndarray, shape (K, *G) and (J, *G)
+        Squared 3-D distances from the region's nearest point to each user / target
+        (``H^2`` plus the squared ground distance) [m^2].
+
+    Returns
+    -------
+    comm : ndarray, shape (K, *G)
+        ``max R^C_k`` over the region (J-19).
+    isac : ndarray, shape (K, J, *G)
+        Upper bound of ``R^I_kj`` (J-20) over the region; ``-inf`` where no point of
+        it can sense ``j``.
+    """
+    H2 = sc.altitude**2
+
+    def cosines(points: NDArray[np.float64]):
+        diff = centers[None] - points.reshape((-1,) + (1,) * (centers.ndim - 1) + (2,))
+        d = np.sqrt(H2 + np.sum(diff**2, axis=-1))
+        return diff[..., 0] / d, diff[..., 1] / d
+
+    phu, omu = cosines(sc.user_xy)                    # (K, *G)
+    pht, omt = cosines(sc.target_xy)                  # (J, *G)
+    comm = _rate(sc, du2)
+    rad = radius * (1.0 / np.sqrt(dt2)[None] + 1.0 / np.sqrt(du2)[:, None])   # (K, J, *G)
+    rho = (dirichlet_max(pht[None] - phu[:, None], rad, sc.antennas_x)
+           * dirichlet_max(omt[None] - omu[:, None], rad, sc.antennas_y))
+    ext = (slice(None),) + (None,) * (centers.ndim - 1)
+    umin = sc.thresholds[ext] * dt2 ** (0.5 * sc.pathloss_exponent) / (sc.antennas * sc.max_power)
+    gain = beamforming.gain_factor(np.minimum(rho, 1.0), umin[None])         # NaN if infeasible
+    isac = np.where(np.isnan(gain), _NEG, _rate(sc, du2[:, None], np.nan_to_num(gain)))
+    return comm, isac
+
+
 def cell_rewards(sc: Scenario, lat: CellLattice) -> CellRewards:
     """Optimistic rates of step 4 of the module docstring on every cell of ``lat``.
 
@@ -247,29 +291,24 @@ def cell_rewards(sc: Scenario, lat: CellLattice) -> CellRewards:
     CellRewards
     """
     cf = lat.frame_centers                            # (nx, ny, 2), lattice frame
-    c = lat.centers                                   # the same in the scene
     a = 0.5 * lat.spacing
-    r = a * math.sqrt(2.0)
     H2 = sc.altitude**2
 
-    def geometry(points: NDArray[np.float64]):
+    def dmin2(points: NDArray[np.float64]) -> NDArray[np.float64]:
         pf = lat.to_frame(points)[:, None, None, :]
         near = np.clip(pf, cf - a, cf + a)                          # (P, nx, ny, 2)
-        dmin2 = H2 + np.sum((near - pf) ** 2, axis=-1)
-        diff = c[None] - points[:, None, None, :]                   # direction cosines in the scene
-        d = np.sqrt(H2 + np.sum(diff**2, axis=-1))
-        return dmin2, diff[..., 0] / d, diff[..., 1] / d
+        return H2 + np.sum((near - pf) ** 2, axis=-1)
 
-    du2, phu, omu = geometry(sc.user_xy)              # (K, nx, ny)
-    dt2, pht, omt = geometry(sc.target_xy)            # (J, nx, ny)
-    comm = _rate(sc, du2)
-    rad = r * (1.0 / np.sqrt(dt2)[None] + 1.0 / np.sqrt(du2)[:, None])       # (K, J, nx, ny)
-    rho = (dirichlet_max(pht[None] - phu[:, None], rad, sc.antennas_x)
-           * dirichlet_max(omt[None] - omu[:, None], rad, sc.antennas_y))
-    umin = sc.thresholds[:, None, None] * dt2 ** (0.5 * sc.pathloss_exponent) / (sc.antennas * sc.max_power)
-    gain = beamforming.gain_factor(np.minimum(rho, 1.0), umin[None])         # NaN if infeasible
-    isac = np.where(np.isnan(gain), _NEG, _rate(sc, du2[:, None], np.nan_to_num(gain)))
+    comm, isac = region_rewards(sc, lat.centers, np.full(lat.shape, a * math.sqrt(2.0)),
+                                dmin2(sc.user_xy), dmin2(sc.target_xy))
 
+    comm_out, isac_out = exterior_rewards(sc, lat)
+    return CellRewards(comm=comm, isac=isac, comm_out=comm_out, isac_out=isac_out)
+
+
+def exterior_rewards(sc: Scenario, lat: CellLattice) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``comm_out`` (K,) and ``isac_out`` (K, J) of :class:`CellRewards`: the exterior of ``lat``'s box (step 6)."""
+    H2 = sc.altitude**2
     x0, x1, y0, y1 = lat.box
 
     def exterior(points: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -280,4 +319,4 @@ def cell_rewards(sc: Scenario, lat: CellLattice) -> CellRewards:
     comm_out = _rate(sc, exterior(sc.user_xy))
     u_out = sc.thresholds * exterior(sc.target_xy) ** (0.5 * sc.pathloss_exponent) / (sc.antennas * sc.max_power)
     isac_out = np.where(beamforming.sensing_feasible(u_out)[None, :], comm_out[:, None], _NEG)
-    return CellRewards(comm=comm, isac=isac, comm_out=comm_out, isac_out=isac_out)
+    return comm_out, isac_out

@@ -1,0 +1,334 @@
+"""The relaxed DP of the network upper bound on faces: speed exact along several directions.
+
+Step 9 of the argument in :mod:`ipsac.network.bound` (written out there with the
+journal's equation numbers (J-n); model in ``docs/network.md``). The plane is cut by
+``m`` families of parallel lines, family ``i`` normal to ``e_i`` (angle ``i pi / m``
+in the lattice's frame) with spacing ``c``; a *face* is the set of points with the
+same ``m`` indices ``k_i = floor(z . e_i / c)`` (``z`` = lattice-frame position
+minus the box's corner). Families ``0`` and ``m / 2`` are the cells of side ``c``.
+A true step (``|dq| <= V_max dt``) changes every ``z . e_i`` by at most ``V_max dt``
+(Cauchy-Schwarz), hence every index by at most ``n = ceil(V_max dt / c)``; and these
+index bounds *telescope*: over ``s`` slots ``k_i`` moves by at most ``s n`` while
+``z . e_i`` moves by at most ``s V_max dt``, so with ``c = V_max dt / n`` a relaxed
+face path is no faster than the UAV along every ``e_i`` in the long run (the cell
+DP of step 5 bounds each step separately, with an error of up to a cell *per
+step*). The faces, their geometry and the moves between them are in
+:class:`FaceLattice` (:func:`face_lattice`); rewards (step 4 over a face) in
+:func:`face_rewards`; the DP in :func:`face_bound`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import InfeasibleError, ParameterError
+from .bound_cells import _NEG, CellLattice, CellRewards, cell_lattice, exterior_rewards, region_rewards
+from .scenario import Scenario
+
+__all__ = ["FaceLattice", "face_lattice", "face_rewards", "face_bound"]
+
+
+@dataclass(frozen=True)
+class FaceLattice:
+    """Faces of ``m`` families of lines over the box of a :class:`CellLattice`, with the moves.
+
+    Attributes
+    ----------
+    base : CellLattice
+        Cells of side ``c`` (families ``0`` and ``m/2``); gives the box and the frame.
+    normals : ndarray, shape (m, 2)
+        ``e_i`` in the lattice's frame.
+    index : ndarray, shape (F, m), int
+        ``k_i`` of every face.
+    centers : ndarray, shape (F, 2)
+        A point of each face, in the scene [m].
+    radius : ndarray, shape (F,)
+        Every point of the face lies within this of its centre [m].
+    local_vertices : ndarray, shape (F, V, 2)
+        Vertices in ``z`` coordinates [m] (repeated to a fixed count).
+    neighbors : ndarray, shape (F, D), int
+        Face ``f`` is reachable in one *hop* from the faces ``neighbors[f]`` (itself
+        included; rows padded with ``f``).
+    band : ndarray, shape (F,), bool
+        Faces within ``V_max dt`` of the exterior of the box (joined to the outside state).
+    hops : int
+        ``H``: a slot's move is ``H`` hops of at most ``V_max dt / H`` each.
+    """
+
+    base: CellLattice
+    normals: NDArray[np.float64] = field(repr=False)
+    index: NDArray[np.int_] = field(repr=False)
+    centers: NDArray[np.float64] = field(repr=False)
+    radius: NDArray[np.float64] = field(repr=False)
+    local_vertices: NDArray[np.float64] = field(repr=False)
+    neighbors: NDArray[np.intp] = field(repr=False)
+    band: NDArray[np.bool_] = field(repr=False)
+    hops: int
+
+    @property
+    def spacing(self) -> float:
+        """Line spacing ``c`` [m]."""
+        return self.base.spacing
+
+    @property
+    def size(self) -> int:
+        """Number of faces."""
+        return int(self.index.shape[0])
+
+    def local(self, q: ArrayLike) -> NDArray[np.float64]:
+        """``z``: scene positions (..., 2) in the lattice's frame, from the box's corner."""
+        return self.base.to_frame(q) - np.asarray(self.base.origin)
+
+    def faces_of(self, q: ArrayLike) -> NDArray[np.intp]:
+        """Index of the face holding each scene position (..., 2); ParameterError if one is outside the box."""
+        q = np.asarray(q, dtype=float)
+        k = np.floor(self.local(q.reshape(-1, 2)) @ self.normals.T / self.spacing).astype(np.int64)
+        lo = self.index.min(axis=0)
+        span = self.index.max(axis=0) - lo + 1
+        radix = np.cumprod(np.r_[1, span[:-1]]).astype(np.int64)
+        keys = (self.index - lo) @ radix
+        order = np.argsort(keys)
+        inside = np.all((k >= lo) & (k < lo + span), axis=1)
+        want = np.where(inside, (np.clip(k, lo, lo + span - 1) - lo) @ radix, -1)
+        pos = np.clip(np.searchsorted(keys[order], want), 0, keys.size - 1)
+        hit = inside & (keys[order][pos] == want)
+        if not hit.all():
+            bad = q.reshape(-1, 2)[np.flatnonzero(~hit)[0]]
+            raise ParameterError(f"position {bad.tolist()} lies outside the lattice's box")
+        return order[pos].reshape(q.shape[:-1])
+
+    def face_of(self, q: ArrayLike) -> int:
+        """Index of the face holding the scene position ``q`` (ParameterError outside the box)."""
+        return int(self.faces_of(np.asarray(q, dtype=float).reshape(2)))
+
+
+def _normals(m: int) -> NDArray[np.float64]:
+    t = np.pi * np.arange(m) / m
+    e = np.stack([np.cos(t), np.sin(t)], axis=1)
+    e[m // 2] = (0.0, 1.0)                   # exactly the y axis (and e[0] = x)
+    return e
+
+
+def face_lattice(sc: Scenario, spacing: float | None = None, directions: int = 4,
+                 margin: float | None = None, angle: float = 0.0) -> FaceLattice:
+    """The faces of step 9 over the box of :func:`cell_lattice`, their geometry and moves.
+
+    Parameters
+    ----------
+    sc : Scenario
+    spacing : float, optional
+        Line spacing ``c`` [m]; default ``V_max dt`` (then ``n = 1``: exact in the long run).
+    directions : int
+        ``m``, even, >= 2 (2: cells of side ``c``; 4: also the diagonals).
+    margin, angle : float, optional
+        As in :func:`cell_lattice`.
+    """
+    from scipy.spatial import cKDTree
+
+    if not (isinstance(directions, int) and directions >= 2 and directions % 2 == 0):
+        raise ParameterError(f"directions: must be an even integer >= 2, got {directions!r}")
+    step = sc.step
+    base = cell_lattice(sc, step if spacing is None else spacing, margin, angle)
+    c = base.spacing
+    m = directions
+    e = _normals(m)
+    others = [i for i in range(m) if i not in (0, m // 2)]
+    nx, ny = base.shape
+    ci, cj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    ci, cj = ci.ravel(), cj.ravel()
+    corners = np.stack([np.stack([ci + a, cj + b], -1) for a in (0, 1) for b in (0, 1)], 1) * c   # (C, 4, 2)
+    # candidate index tuples: every k_i that the closed cell's projection reaches
+    cand = [np.stack([ci, cj], 1)]
+    for i in others:
+        proj = corners @ e[i]
+        lo = np.floor(proj.min(axis=1) / c).astype(int)
+        hi = np.floor(proj.max(axis=1) / c).astype(int)
+        width = int((hi - lo).max()) + 1
+        rep = [np.repeat(t, width, axis=0) for t in cand]
+        kk = (np.repeat(lo, width) + np.tile(np.arange(width), lo.size)).reshape(-1, 1)
+        ok = kk[:, 0] <= np.repeat(hi, width)
+        cand = [t[ok] for t in rep] + [kk[ok]]
+        ci = np.repeat(ci, width)[ok]
+        cj = np.repeat(cj, width)[ok]
+        corners = np.repeat(corners, width, axis=0)[ok]
+    idx = np.concatenate(cand, axis=1)            # (N, m) in the order [x, y, others...]
+    order = [0, m // 2] + others
+    index = np.empty_like(idx)
+    index[:, order] = idx
+    # vertices of the closed face {k_i c <= z.e_i <= (k_i + 1) c}: pairwise line intersections
+    tol = 1e-9 * c
+    lo_v = index * c
+    verts = []
+    for a in range(m):
+        for b in range(a + 1, m):
+            inv = np.linalg.inv(np.stack([e[a], e[b]]))
+            for sa in (0, 1):
+                for sb in (0, 1):
+                    rhs = np.stack([lo_v[:, a] + sa * c, lo_v[:, b] + sb * c], 1)
+                    verts.append(rhs @ inv.T)
+    verts = np.stack(verts, 1)                    # (N, P, 2)
+    proj = verts @ e.T                            # (N, P, m)
+    valid = np.all((proj >= lo_v[:, None] - tol) & (proj <= lo_v[:, None] + c + tol), axis=2)
+    keep = valid.any(axis=1)                      # nonempty (closed) faces: a superset of those needed
+    index, verts, valid = index[keep], verts[keep], valid[keep]
+    cnt = valid.sum(axis=1)
+    center_z = np.sum(np.where(valid[..., None], verts, 0.0), axis=1) / cnt[:, None]
+    # sort each face's valid vertices by angle; pad with the first one (closed polygon)
+    ang = np.where(valid, np.arctan2(verts[..., 1] - center_z[:, None, 1], verts[..., 0] - center_z[:, None, 0]),
+                   np.inf)
+    srt = np.argsort(ang, axis=1)
+    verts = np.take_along_axis(verts, srt[..., None], axis=1)
+    valid = np.take_along_axis(valid, srt, axis=1)
+    verts = np.where(valid[..., None], verts, verts[:, :1])
+    radius = np.sqrt(np.max(np.sum((verts - center_z[:, None]) ** 2, axis=-1), axis=1)) + tol
+    centers = (center_z + np.asarray(base.origin)) @ base.rotation.T
+    # hops of length <= ell = V_max dt / H: every index within ceil(ell / c), centres within ell + r + r'
+    H = math.ceil(step / c - 1e-9)
+    ell = step / H
+    n = math.ceil(ell / c - 1e-12)
+    pairs = cKDTree(center_z).query_pairs(ell + 2.0 * float(radius.max()) + tol, output_type="ndarray")
+    if pairs.size:
+        ok = np.all(np.abs(index[pairs[:, 0]] - index[pairs[:, 1]]) <= n, axis=1)
+        a, b = pairs[:, 0], pairs[:, 1]
+        gap = np.linalg.norm(center_z[a] - center_z[b], axis=1) - radius[a] - radius[b]
+        pairs = pairs[ok & (gap <= ell * (1 + 1e-12))]
+    F = index.shape[0]
+    src = np.concatenate([pairs[:, 0], pairs[:, 1]]) if pairs.size else np.zeros(0, dtype=int)
+    dst = np.concatenate([pairs[:, 1], pairs[:, 0]]) if pairs.size else np.zeros(0, dtype=int)
+    o = np.lexsort((src, dst))
+    src, dst = src[o], dst[o]
+    deg = np.bincount(dst, minlength=F)
+    neighbors = np.repeat(np.arange(F)[:, None], deg.max(initial=0) + 1, axis=1)
+    first = np.cumsum(deg) - deg
+    neighbors[dst, 1 + np.arange(dst.size) - first[dst]] = src
+    W, Hh = c * nx, c * ny
+    edge = np.minimum.reduce([verts[..., 0], W - verts[..., 0], verts[..., 1], Hh - verts[..., 1]]).min(axis=1)
+    band = edge <= step * (1 + 1e-12)
+    return FaceLattice(base=base, normals=e, index=index, centers=centers, radius=radius, local_vertices=verts,
+                       neighbors=neighbors.astype(np.intp), band=band, hops=H)
+
+
+def _polygon_dist2(lat: FaceLattice, points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Squared ground distance from each point (P, 2, scene) to each face (closed), shape (P, F)."""
+    z = lat.local(points)                                        # (P, 2)
+    c = lat.spacing
+    proj = z @ lat.normals.T                                     # (P, m)
+    lo = lat.index * c
+    inside = np.all((proj[:, None] >= lo[None]) & (proj[:, None] <= lo[None] + c), axis=2)
+    a = lat.local_vertices                                       # (F, V, 2)
+    b = np.roll(a, -1, axis=1)
+    ab = b - a
+    L2 = np.maximum(np.sum(ab**2, axis=-1), 1e-300)
+    out = np.empty((z.shape[0], a.shape[0]))
+    for p in range(z.shape[0]):                                  # P is K or J: a handful
+        ap = z[p] - a
+        t = np.clip(np.sum(ap * ab, axis=-1) / L2, 0.0, 1.0)
+        d2 = np.sum((ap - t[..., None] * ab) ** 2, axis=-1).min(axis=1)
+        out[p] = np.where(inside[p], 0.0, d2)
+    return out
+
+
+def face_rewards(sc: Scenario, lat: FaceLattice) -> CellRewards:
+    """Optimistic rates of step 4 over every face (nearest points exact, correlation by the radius).
+
+    Returns a :class:`CellRewards` whose grid axes are one axis of faces: ``comm``
+    (K, F), ``isac`` (K, J, F); the exterior is that of the box, as for cells.
+    """
+    H2 = sc.altitude**2
+    comm, isac = region_rewards(sc, lat.centers, lat.radius, H2 + _polygon_dist2(lat, sc.user_xy),
+                                H2 + _polygon_dist2(lat, sc.target_xy))
+    comm_out, isac_out = exterior_rewards(sc, lat.base)
+    return CellRewards(comm=comm, isac=isac, comm_out=comm_out, isac_out=isac_out)
+
+
+def _round_up(x: NDArray[np.float64]) -> NDArray[np.float32]:
+    """``x`` in float32, rounded up (so a max-plus DP on it stays an upper bound)."""
+    y = x.astype(np.float32)
+    return np.where(y < x, np.nextafter(y, np.float32(np.inf)), y)
+
+
+def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
+               start: ArrayLike | None = None, end: ArrayLike | None = None,
+               rewards: CellRewards | None = None) -> float:
+    """The one-frame relaxed DP on faces (step 9): state (face, targets sensed), moves of ``lat``.
+
+    Parameters
+    ----------
+    sc : Scenario
+    lat : FaceLattice
+    multipliers : array_like, shape (K,)
+        QoS multipliers ``lambda_k >= 0`` (step 2).
+    start, end : array_like, shape (2,), optional
+        Positions [m] the frame's first / last slot must take (None: free).
+    rewards : CellRewards, optional
+        Precomputed :func:`face_rewards` of ``lat``.
+
+    Returns
+    -------
+    float
+        Upper bound on the average rate [bit/s/Hz] of every frame feasible for the
+        one-frame problem (F) with those endpoint constraints.
+    """
+    lam = np.asarray(multipliers, dtype=float)
+    if lam.shape != (sc.num_users,) or not np.all(lam >= 0) or not np.all(np.isfinite(lam)):
+        raise ParameterError(f"multipliers: need {sc.num_users} finite values >= 0, got {multipliers!r}")
+    rw = face_rewards(sc, lat) if rewards is None else rewards
+    J, n = sc.num_targets, sc.slots_per_frame
+    wgt = 1.0 + lam
+    comm = (wgt[:, None] * rw.comm).max(axis=0)                                   # (F,)
+    sens = np.maximum((wgt[:, None, None] * rw.isac).max(axis=0),                 # (J, F); serve nobody: 0
+                      np.where(np.isfinite(rw.isac[0]), 0.0, _NEG))
+    comm_o = (wgt * rw.comm_out).max()
+    sens_o = np.maximum((wgt[:, None] * rw.isac_out).max(axis=0), np.where(np.isfinite(rw.isac_out[0]), 0.0, _NEG))
+    S = 1 << J
+    full = S - 1
+    members = [[j for j in range(J) if s >> j & 1] for s in range(S)]
+    V = np.full((lat.size, S), _NEG)                 # rows: faces (gathered whole), columns: sets
+    out = np.full(S, _NEG)
+    V[:, 0] = comm
+    out[0] = comm_o
+    for j in range(J):
+        V[:, 1 << j] = sens[j]
+        out[1 << j] = sens_o[j]
+    if start is not None:
+        f0 = lat.face_of(start)
+        V[np.arange(lat.size) != f0] = _NEG
+        out[:] = _NEG
+    band = lat.band
+    nbr = np.ascontiguousarray(lat.neighbors.T)     # (D, F)
+    V32 = _round_up(V)
+    tmp = np.empty_like(V32)
+    for _ in range(1, n):
+        W32 = V32
+        for _ in range(lat.hops):                    # max over each face's neighbours: exact in float32
+            acc = W32[nbr[0]]
+            for row in nbr[1:]:
+                np.take(W32, row, axis=0, out=tmp)
+                np.maximum(acc, tmp, out=acc)
+            W32 = acc
+        W = W32.astype(float)
+        bandmax = V[band].max(axis=0) if band.any() else np.full(S, _NEG)
+        W[band] = np.maximum(W[band], out[None, :])
+        Wo = np.maximum(out, bandmax)
+        newV = W + comm[:, None]
+        newo = Wo + comm_o
+        for s in range(1, S):
+            for j in members[s]:
+                prev = s ^ (1 << j)
+                np.maximum(newV[:, s], W[:, prev] + sens[j], out=newV[:, s])
+                newo[s] = max(newo[s], Wo[prev] + sens_o[j])
+        V, out = newV, newo
+        V32 = _round_up(V)
+    if end is not None:
+        total = V[lat.face_of(end), full]
+    else:
+        total = max(V[:, full].max(), out[full])
+    if not np.isfinite(total):
+        raise InfeasibleError("bound: no relaxed face path senses every target within the frame"
+                              + ("" if start is None and end is None else " from the start / to the end")
+                              + "; since every feasible frame is a relaxed path, (J-12) is infeasible")
+    return float(total / n - sc.min_rate * lam.sum())
