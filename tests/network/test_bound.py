@@ -110,10 +110,10 @@ def test_bad_options_raise():
 
 # --------------------------------------------------------------------- the bound
 def test_bound_dominates_every_scheme_on_random_scenarios(rng):
-    for _ in range(3):
+    for i in range(3):
         sc = small(rng)
         nb = B.upper_bound(sc, iterations=8, method="cells")
-        faces = B.upper_bound(sc, iterations=8)                 # the default: faces (step 9)
+        faces = B.upper_bound(sc, iterations=8, rotations=2 if i == 0 else 1)   # default: faces (step 9)
         assert faces.method == "faces" and faces.to_dict()["method"] == "faces"
         values = {}
         for name in ("straight-flight", "fly-hover-fly"):
@@ -259,7 +259,7 @@ def test_triangle_bound_lies_between_the_cell_bound_and_every_scheme(rng):
             break
         except Exception:       # noqa: BLE001 - draw another scenario if this one is infeasible
             sc = small(rng)
-    nb = B.upper_bound(sc, iterations=6)
+    nb = B.upper_bound(sc, iterations=6, method="cells")
     tri = B.upper_bound(sc, iterations=6, triangles=True)
     assert best <= tri.value + 1e-9
     assert tri.value <= nb.value + 1e-9
@@ -317,37 +317,60 @@ def test_face_rewards_dominate_the_true_rates_inside_each_face(rng):
 
 
 def _face_brute_force(sc: Scenario, lat, rw, lam, start=None, end=None) -> float:
-    """The relaxed face DP by enumerating every state sequence (faces and the outside state)."""
+    """The relaxed face DP by enumerating every state sequence: faces, the outside, the endpoints as points."""
     import itertools
 
     F, n, J = lat.size, sc.slots_per_frame, sc.num_targets
     wgt = 1.0 + np.asarray(lam)
-    out = F                                             # the outside state
+    out, pt = F, F + 1                                  # the outside state; an endpoint (slot 0 or n - 1)
+    assert lat.hops == 1
+    x0, x1, y0, y1 = lat.base.box
 
-    def allowed(a, b):                                  # one slot: hops moves of the definition (step 9)
-        if a == out or b == out:
-            return a == b or lat.band[a if b == out else b]
-        ell = sc.step / lat.hops
-        n_i = int(np.ceil(ell / lat.spacing - 1e-12))
-        if lat.hops != 1:
-            raise NotImplementedError
-        return (a == b or (np.all(np.abs(lat.index[a] - lat.index[b]) <= n_i)
-                           and np.linalg.norm(lat.centers[a] - lat.centers[b]) <= ell + lat.radius[a] + lat.radius[b]))
+    def k_of(q):
+        return np.floor(lat.local(q) @ lat.normals.T / lat.spacing)
 
-    def reward(f, j):                                   # j = -1: serve only
+    def adjacent_face(a, ka, ca, ra, b):                # the relaxed move of step 9 between regions
+        return (np.all(np.abs(ka - lat.index[b]) <= np.ceil(sc.step / lat.spacing - 1e-12))
+                and np.linalg.norm(ca - lat.centers[b]) <= sc.step + ra + lat.radius[b] + 1e-9)
+
+    def allowed(a, b, q):                               # q: the endpoint if a or b is it
+        if a == b and a != pt:
+            return True
+        if pt in (a, b):
+            o = b if a == pt else a
+            if o == out:
+                z = lat.base.to_frame(q)
+                return min(z[0] - x0, x1 - z[0], z[1] - y0, y1 - z[1]) <= sc.step
+            return o != pt and adjacent_face(pt, k_of(q), q, 0.0, o)
+        if out in (a, b):
+            return bool(lat.band[a if b == out else b])
+        return adjacent_face(a, lat.index[a], lat.centers[a], lat.radius[a], b)
+
+    point_rates = {}
+
+    def reward(f, j, q):                                # j = -1: serve only
+        if f == pt:
+            key = tuple(q)
+            if key not in point_rates:
+                point_rates[key] = (model.comm_rate(sc, q[None])[0], model.isac_rate(sc, q[None])[0])
+            rc, ri = point_rates[key]                   # (K,), (K, J) with NaN: infeasible
+            if j < 0:
+                return (wgt * rc).max()
+            return -np.inf if np.isnan(ri[0, j]) else max(0.0, (wgt * ri[:, j]).max())
         if j < 0:
             return (wgt * (rw.comm_out if f == out else rw.comm[:, f])).max()
         r = rw.isac_out[:, j] if f == out else rw.isac[:, j, f]
         return -np.inf if not np.isfinite(r[0]) else max(0.0, (wgt * r).max())
 
-    firsts = [lat.face_of(start)] if start is not None else list(range(F + 1))
-    lasts = {lat.face_of(end)} if end is not None else set(range(F + 1))
+    middle = list(range(F + 1))
+    slots = [[pt] if start is not None else middle] + [middle] * (n - 2) + [[pt] if end is not None else middle]
     best = -np.inf
-    for path in itertools.product(range(F + 1), repeat=n):
-        if path[0] not in firsts or path[-1] not in lasts or not all(allowed(a, b) for a, b in zip(path, path[1:])):
+    for path in itertools.product(*slots):
+        qs = [start if t == 0 else end for t in range(n)]
+        if not all(allowed(a, b, qs[t] if a == pt else qs[t + 1]) for t, (a, b) in enumerate(zip(path, path[1:]))):
             continue
         for acts in itertools.permutations(list(range(J)) + [-1] * (n - J)):
-            best = max(best, sum(reward(f, j) for f, j in zip(path, acts)))
+            best = max(best, sum(reward(f, j, qs[t]) for t, (f, j) in enumerate(zip(path, acts))))
     return best / n - sc.min_rate * float(np.sum(lam))
 
 

@@ -76,7 +76,8 @@ described in ``docs/network.md``):
    cutting-plane method (the dual function is convex and piecewise linear, its
    subgradient is the relaxed path's QoS slack) picks a good one on a coarse
    lattice, and the bound is the relaxed DP on the requested lattice at the best
-   multipliers found. Every number reported is a DP value at some ``lambda >= 0``,
+   multipliers found (on faces, step 9, the smaller of its values there and at
+   ``lambda = 0``). Every number reported is a DP value at some ``lambda >= 0``,
    so no convergence claim is needed for validity.
 
 8. **Triangles (optional, tighter).** Steps 3-6 again with the state refined to
@@ -114,6 +115,12 @@ described in ``docs/network.md``):
    ``e_i``: its long-run speed lies in the ``2m``-gon ``|v . e_i| <= V_max``
    (8% above ``V_max`` at worst for ``m = 4``, exact along the axes and diagonals),
    where the cell DP gains up to a cell *per slot* (41% along a diagonal).
+   The endpoints ``q_I``, ``q_F`` are states of their own (a point is a region of
+   radius 0: its rates are exact, and it joins the faces a true hop from it can
+   reach). A slot may be ``H`` hops of ``V_max dt / H`` (``c = V_max dt / H``; a
+   true step is ``H`` true hops along its segment, each one a relaxed hop). The DP
+   runs in float32: a max is exact, every sum is rounded up. Rotating the families
+   (``rotations``) gives other bounds; each frame takes the smallest.
    :func:`face_bound`, ``upper_bound(..., method="faces")``.
 
 What the relaxation gives away: the coupling of consecutive frames (step 1: the
@@ -137,6 +144,7 @@ public names of both.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -281,7 +289,8 @@ def _dual(sc: Scenario, lat: CellLattice, rw: CellRewards, iterations: int, tol:
 
 def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: float | None = None,
                 margin: float | None = None, iterations: int = 15, tol: float = 1e-4,
-                triangles: bool = False, method: str | None = None, directions: int = 4) -> NetworkBound:
+                triangles: bool = False, method: str | None = None, directions: int = 4,
+                rotations: int = 2) -> NetworkBound:
     """Upper bound on (J-12): relaxed-lattice DPs at multipliers chosen by a dual method.
 
     Parameters
@@ -309,6 +318,11 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
         Default ``"faces"`` (``"triangles"`` if ``triangles``).
     directions : int
         Families of lines of ``method="faces"`` (even; 4: axes and diagonals).
+    rotations : int
+        ``method="faces"``: the families are laid ``rotations`` times, turned by
+        ``k pi / (directions rotations)``, and each frame's bound is the smallest
+        (each one is a bound; 2 puts the second octagon's normals between the
+        first's).
 
     Returns
     -------
@@ -323,8 +337,14 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
         raise ParameterError(f"method: one of {', '.join(METHODS)} (triangles=True means 'triangles'), "
                              f"got {method!r}")
     step = sc.step
-    faces = face_lattice(sc, spacing, directions, margin) if method == "faces" else None
-    fine = faces.base if faces is not None else cell_lattice(sc, step / 2.0 if spacing is None else spacing, margin)
+    if not isinstance(rotations, int) or rotations < 1:
+        raise ParameterError(f"rotations: must be an integer >= 1, got {rotations!r}")
+    faces = None
+    if method == "faces":
+        faces = [face_lattice(sc, spacing, directions, margin, angle=k * math.pi / (directions * rotations))
+                 for k in range(rotations)]
+    fine = faces[0].base if faces is not None else cell_lattice(sc, step / 2.0 if spacing is None else spacing,
+                                                                 margin)
     coarse = cell_lattice(sc, step if dual_spacing is None else dual_spacing, margin)
     L = sc.num_frames
     qi, qf = sc.start_xy, sc.end_xy
@@ -332,7 +352,7 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
         [("first", 1, qi, None), ("middle", L - 2, None, None), ("last", 1, None, qf)]
     rw_c = cell_rewards(sc, coarse)
     if faces is not None:
-        rw_f = face_rewards(sc, faces)
+        rw_f = [face_rewards(sc, f) for f in faces]
     else:
         rw_f = rw_c if fine.spacing == coarse.spacing else cell_rewards(sc, fine)
     parts = []
@@ -341,7 +361,12 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
             continue
         (gc, lam, res), history = _dual(sc, coarse, rw_c, iterations, tol, _cell(coarse, a), _cell(coarse, b))
         if faces is not None:
-            value = face_bound(sc, faces, lam, start=a, end=b, rewards=rw_f)
+            # the coarse lattice's multipliers, or none (the faces' relaxed paths often meet the
+            # QoS at 0), chosen on the first lattice; then the smallest over the rotated ones
+            value, lam = min((face_bound(sc, faces[0], m, start=a, end=b, rewards=rw_f[0]), m)
+                             for m in (lam, np.zeros_like(lam)))
+            value = min([value] + [face_bound(sc, f, lam, start=a, end=b, rewards=r)
+                                   for f, r in zip(faces[1:], rw_f[1:])])
         elif method == "triangles":
             value = triangle_bound(sc, fine, lam, start=a, end=b, rewards=rw_f)
         elif rw_f is rw_c:

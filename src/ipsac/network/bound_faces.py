@@ -113,6 +113,36 @@ def _normals(m: int) -> NDArray[np.float64]:
     return e
 
 
+def _face_vertices(index: NDArray[np.int_], e: NDArray[np.float64], c: float, tol: float):
+    """Vertices of the closed faces ``{k_i c <= z . e_i <= (k_i + 1) c}`` of the candidate tuples.
+
+    Returns the mask of nonempty candidates, their vertices sorted by angle about
+    their mean and padded with the first (shape (F, V, 2), a closed polygon), and
+    that mean (a point of the face).
+    """
+    m = e.shape[0]
+    lo = index * c
+    verts = []
+    for a in range(m):                               # the vertices are pairwise intersections of boundary lines
+        for b in range(a + 1, m):
+            inv = np.linalg.inv(np.stack([e[a], e[b]]))
+            for sa in (0, 1):
+                for sb in (0, 1):
+                    verts.append(np.stack([lo[:, a] + sa * c, lo[:, b] + sb * c], 1) @ inv.T)
+    verts = np.stack(verts, 1)                       # (N, P, 2)
+    proj = verts @ e.T                               # (N, P, m)
+    valid = np.all((proj >= lo[:, None] - tol) & (proj <= lo[:, None] + c + tol), axis=2)
+    keep = valid.any(axis=1)
+    verts, valid = verts[keep], valid[keep]
+    center = np.sum(np.where(valid[..., None], verts, 0.0), axis=1) / valid.sum(axis=1)[:, None]
+    ang = np.where(valid, np.arctan2(verts[..., 1] - center[:, None, 1], verts[..., 0] - center[:, None, 0]), np.inf)
+    srt = np.argsort(ang, axis=1)
+    verts = np.take_along_axis(verts, srt[..., None], axis=1)
+    valid = np.take_along_axis(valid, srt, axis=1)
+    verts = np.where(valid[..., None], verts, verts[:, :1])[:, :max(int(valid.sum(axis=1).max(initial=1)), 1)]
+    return keep, verts, center
+
+
 def face_lattice(sc: Scenario, spacing: float | None = None, directions: int = 4,
                  margin: float | None = None, angle: float = 0.0) -> FaceLattice:
     """The faces of step 9 over the box of :func:`cell_lattice`, their geometry and moves.
@@ -159,31 +189,14 @@ def face_lattice(sc: Scenario, spacing: float | None = None, directions: int = 4
     order = [0, m // 2] + others
     index = np.empty_like(idx)
     index[:, order] = idx
-    # vertices of the closed face {k_i c <= z.e_i <= (k_i + 1) c}: pairwise line intersections
     tol = 1e-9 * c
-    lo_v = index * c
-    verts = []
-    for a in range(m):
-        for b in range(a + 1, m):
-            inv = np.linalg.inv(np.stack([e[a], e[b]]))
-            for sa in (0, 1):
-                for sb in (0, 1):
-                    rhs = np.stack([lo_v[:, a] + sa * c, lo_v[:, b] + sb * c], 1)
-                    verts.append(rhs @ inv.T)
-    verts = np.stack(verts, 1)                    # (N, P, 2)
-    proj = verts @ e.T                            # (N, P, m)
-    valid = np.all((proj >= lo_v[:, None] - tol) & (proj <= lo_v[:, None] + c + tol), axis=2)
-    keep = valid.any(axis=1)                      # nonempty (closed) faces: a superset of those needed
-    index, verts, valid = index[keep], verts[keep], valid[keep]
-    cnt = valid.sum(axis=1)
-    center_z = np.sum(np.where(valid[..., None], verts, 0.0), axis=1) / cnt[:, None]
-    # sort each face's valid vertices by angle; pad with the first one (closed polygon)
-    ang = np.where(valid, np.arctan2(verts[..., 1] - center_z[:, None, 1], verts[..., 0] - center_z[:, None, 0]),
-                   np.inf)
-    srt = np.argsort(ang, axis=1)
-    verts = np.take_along_axis(verts, srt[..., None], axis=1)
-    valid = np.take_along_axis(valid, srt, axis=1)
-    verts = np.where(valid[..., None], verts, verts[:, :1])
+    parts = [_face_vertices(index[a:a + 20000], e, c, tol) for a in range(0, index.shape[0], 20000)]
+    keep = np.concatenate([p[0] for p in parts])  # nonempty (closed) faces: a superset of those needed
+    width = max(p[1].shape[1] for p in parts)
+    verts = np.concatenate([np.concatenate([p[1], np.repeat(p[1][:, :1], width - p[1].shape[1], axis=1)], axis=1)
+                            for p in parts])
+    center_z = np.concatenate([p[2] for p in parts])
+    index = index[keep]
     radius = np.sqrt(np.max(np.sum((verts - center_z[:, None]) ** 2, axis=-1), axis=1)) + tol
     centers = (center_z + np.asarray(base.origin)) @ base.rotation.T
     # hops of length <= ell = V_max dt / H: every index within ceil(ell / c), centres within ell + r + r'
@@ -192,10 +205,13 @@ def face_lattice(sc: Scenario, spacing: float | None = None, directions: int = 4
     n = math.ceil(ell / c - 1e-12)
     pairs = cKDTree(center_z).query_pairs(ell + 2.0 * float(radius.max()) + tol, output_type="ndarray")
     if pairs.size:
-        ok = np.all(np.abs(index[pairs[:, 0]] - index[pairs[:, 1]]) <= n, axis=1)
-        a, b = pairs[:, 0], pairs[:, 1]
-        gap = np.linalg.norm(center_z[a] - center_z[b], axis=1) - radius[a] - radius[b]
-        pairs = pairs[ok & (gap <= ell * (1 + 1e-12))]
+        pairs = pairs.astype(np.int32)
+        ok = np.empty(pairs.shape[0], dtype=bool)
+        for s0 in range(0, pairs.shape[0], 2**18):
+            a, b = pairs[s0:s0 + 2**18, 0], pairs[s0:s0 + 2**18, 1]
+            gap = np.linalg.norm(center_z[a] - center_z[b], axis=1) - radius[a] - radius[b]
+            ok[s0:s0 + 2**18] = np.all(np.abs(index[a] - index[b]) <= n, axis=1) & (gap <= ell * (1 + 1e-12))
+        pairs = pairs[ok]
     F = index.shape[0]
     src = np.concatenate([pairs[:, 0], pairs[:, 1]]) if pairs.size else np.zeros(0, dtype=int)
     dst = np.concatenate([pairs[:, 1], pairs[:, 0]]) if pairs.size else np.zeros(0, dtype=int)
@@ -251,6 +267,32 @@ def _round_up(x: NDArray[np.float64]) -> NDArray[np.float32]:
     return np.where(y < x, np.nextafter(y, np.float32(np.inf)), y)
 
 
+def _point(sc: Scenario, lat: FaceLattice, q: ArrayLike, wgt: NDArray[np.float64]):
+    """An endpoint as a state of its own (step 9): the faces one hop away, and its exact slot values.
+
+    Returns the faces ``g`` with every index within ``ceil(ell / c)`` of the point's
+    and ``|c_g - q| <= ell + r_g`` (``ell = V_max dt / H``: those a true hop from
+    ``q`` can reach), whether ``q`` is within ``V_max dt`` of the box's exterior, and
+    the weighted rates at ``q`` itself (serve; sense each target, ``-inf`` if not feasible).
+    """
+    q = np.asarray(q, dtype=float).reshape(2)
+    lat.face_of(q)                                    # inside the box, or ParameterError
+    z = lat.local(q)
+    k = np.floor(z @ lat.normals.T / lat.spacing)
+    ell = sc.step / lat.hops
+    n_i = math.ceil(ell / lat.spacing - 1e-12)
+    d = np.linalg.norm(lat.centers - q, axis=1)
+    near = np.flatnonzero(np.all(np.abs(lat.index - k) <= n_i, axis=1) & (d <= ell + lat.radius + 1e-9 * ell))
+    W, Hh = lat.spacing * np.array(lat.base.shape)
+    in_band = min(z[0], W - z[0], z[1], Hh - z[1]) <= sc.step * (1 + 1e-12)
+    H2 = sc.altitude**2
+    comm, isac = region_rewards(sc, q[None], np.zeros(1), H2 + np.sum((sc.user_xy - q) ** 2, axis=1)[:, None],
+                                H2 + np.sum((sc.target_xy - q) ** 2, axis=1)[:, None])
+    c_p = float((wgt * comm[:, 0]).max())
+    s_p = np.where(np.isfinite(isac[0, :, 0]), np.maximum((wgt[:, None] * isac[:, :, 0]).max(axis=0), 0.0), _NEG)
+    return near, in_band, c_p, s_p
+
+
 def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
                start: ArrayLike | None = None, end: ArrayLike | None = None,
                rewards: CellRewards | None = None) -> float:
@@ -287,43 +329,71 @@ def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
     S = 1 << J
     full = S - 1
     members = [[j for j in range(J) if s >> j & 1] for s in range(S)]
-    V = np.full((lat.size, S), _NEG)                 # rows: faces (gathered whole), columns: sets
-    out = np.full(S, _NEG)
-    V[:, 0] = comm
-    out[0] = comm_o
-    for j in range(J):
-        V[:, 1 << j] = sens[j]
-        out[1 << j] = sens_o[j]
-    if start is not None:
-        f0 = lat.face_of(start)
-        V[np.arange(lat.size) != f0] = _NEG
-        out[:] = _NEG
-    band = lat.band
-    nbr = np.ascontiguousarray(lat.neighbors.T)     # (D, F)
-    V32 = _round_up(V)
-    tmp = np.empty_like(V32)
-    for _ in range(1, n):
-        W32 = V32
-        for _ in range(lat.hops):                    # max over each face's neighbours: exact in float32
+
+    def slot_values(c: NDArray[np.float64], s_: NDArray[np.float64], c_o: float, s_o: NDArray[np.float64]):
+        """Values after one slot from nothing: serve (empty set) or sense one target."""
+        v = np.full(np.shape(c) + (S,), _NEG)
+        o = np.full(S, _NEG)
+        v[..., 0], o[0] = c, c_o
+        for j in range(J):
+            v[..., 1 << j], o[1 << j] = s_[j], s_o[j]
+        return v, o
+
+    def add_slot(W: NDArray[np.float64], Wo: NDArray[np.float64], c, s_, c_o, s_o):
+        """Bellman step: the slot's reward, serving only or sensing a target not yet sensed."""
+        newV = W + np.asarray(c)[..., None]
+        newo = Wo + c_o
+        for s in range(1, S):
+            for j in members[s]:
+                prev = s ^ (1 << j)
+                np.maximum(newV[..., s], W[..., prev] + s_[j], out=newV[..., s])
+                newo[s] = max(newo[s], Wo[prev] + s_o[j])
+        return newV, newo
+
+    nbr = np.ascontiguousarray(lat.neighbors.T)      # (D, F)
+    tmp = np.empty((lat.size, S), dtype=np.float32)
+
+    def hops(W32: NDArray[np.float32], k: int) -> NDArray[np.float32]:
+        for _ in range(k):                            # max over each face's neighbours: exact in float32
             acc = W32[nbr[0]]
             for row in nbr[1:]:
                 np.take(W32, row, axis=0, out=tmp)
                 np.maximum(acc, tmp, out=acc)
             W32 = acc
-        W = W32.astype(float)
+        return W32
+
+    band = lat.band
+    exact = [q is not None and n >= 3 for q in (start, end)]      # endpoints as points (step 9)
+    points = [_point(sc, lat, q, wgt) if ex else None for q, ex in zip((start, end), exact)]
+    if exact[0]:
+        near, in_band, c_p, s_p = points[0]
+        Vp, _ = slot_values(c_p, s_p, _NEG, np.full(J, _NEG))
+        acc = np.full((lat.size, S), _NEG, dtype=np.float32)
+        acc[near] = _round_up(Vp)
+        W = hops(acc, lat.hops - 1).astype(float)
+        Wo = Vp if in_band else np.full(S, _NEG)
+        V, out = add_slot(W, Wo, comm, sens, comm_o, sens_o)
+        first = 2
+    else:
+        V, out = slot_values(comm, sens, comm_o, sens_o)
+        if start is not None:
+            V[np.arange(lat.size) != lat.face_of(start)] = _NEG
+            out[:] = _NEG
+        first = 1
+    last = n - 1 if exact[1] else n
+    for _ in range(first, last):
+        W = hops(_round_up(V), lat.hops).astype(float)
         bandmax = V[band].max(axis=0) if band.any() else np.full(S, _NEG)
         W[band] = np.maximum(W[band], out[None, :])
-        Wo = np.maximum(out, bandmax)
-        newV = W + comm[:, None]
-        newo = Wo + comm_o
-        for s in range(1, S):
-            for j in members[s]:
-                prev = s ^ (1 << j)
-                np.maximum(newV[:, s], W[:, prev] + sens[j], out=newV[:, s])
-                newo[s] = max(newo[s], Wo[prev] + sens_o[j])
-        V, out = newV, newo
-        V32 = _round_up(V)
-    if end is not None:
+        V, out = add_slot(W, np.maximum(out, bandmax), comm, sens, comm_o, sens_o)
+    if exact[1]:
+        near, in_band, c_p, s_p = points[1]
+        Wp = hops(_round_up(V), lat.hops - 1)[near].astype(float).max(axis=0)
+        if in_band:
+            Wp = np.maximum(Wp, np.maximum(out, V[band].max(axis=0) if band.any() else _NEG))
+        Vp, _ = add_slot(Wp, np.full(S, _NEG), c_p, s_p, _NEG, np.full(J, _NEG))
+        total = Vp[full]
+    elif end is not None:
         total = V[lat.face_of(end), full]
     else:
         total = max(V[:, full].max(), out[full])
