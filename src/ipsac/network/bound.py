@@ -76,8 +76,8 @@ described in ``docs/network.md``):
    cutting-plane method (the dual function is convex and piecewise linear, its
    subgradient is the relaxed path's QoS slack) picks a good one on a coarse
    lattice, and the bound is the relaxed DP on the requested lattice at the best
-   multipliers found (on faces, step 9, the smaller of its values there and at
-   ``lambda = 0``). Every number reported is a DP value at some ``lambda >= 0``,
+   multipliers found (on faces, step 9, the smallest of its values there and at
+   ``lambda = 0`` on every rotated copy). Every number reported is a DP value at some ``lambda >= 0``,
    so no convergence claim is needed for validity.
 
 8. **Triangles (optional, tighter).** Steps 3-6 again with the state refined to
@@ -124,15 +124,18 @@ described in ``docs/network.md``):
    :func:`face_bound`, ``upper_bound(..., method="faces")``.
 
 What the relaxation gives away: the coupling of consecutive frames (step 1: the
-first frame may end, and the next start, anywhere); per step up to about one cell
-of extra travel (a relaxed path may move ``(2, 2)`` cells where a true step moves
-``2`` cells: 41% faster diagonally at ``h = V_max dt / 2``, 25% at ``V_max dt / 4``),
-which dominates when the optimum spends much of a frame flying; the slot rewards'
-slack over a cell; and the Lagrangian duality gap of a discrete schedule (on the
-defaults the QoS moves the bound by 0.006 and the best solution found by 0.05
-bit/s/Hz). It decreases as the lattice refines (``bench/bench_network_bound.py``),
-but only as ``O(h / (V_max dt))``; rotating the lattice changed the defaults' bound
-by less than 0.1%.
+first frame may end, and the next start, anywhere); on cells, per step up to about
+one cell of extra travel (a relaxed path may move ``(2, 2)`` cells where a true step
+moves ``2`` cells: 41% faster diagonally at ``h = V_max dt / 2``, 25% at
+``V_max dt / 4``), which dominates when the optimum spends much of a frame flying,
+and shrinks only as ``O(h / (V_max dt))``; on faces (step 9) one face per leg of the
+flight (and per sensing slot, where a path turns) and the polygon's excess between
+the families (up to 8% for the octagon; the copy turned by ``pi/8`` is a separate
+bound, better for a frame whose legs lie between the first copy's families); the slot
+rewards' slack over a cell or face; and the Lagrangian duality gap of a discrete
+schedule (on the defaults the QoS moves the cell bound by 0.006 and the best
+solution found by 0.05 bit/s/Hz, the face bound by nothing). Measured in
+``bench/bench_network_bound.py`` (``resolution``, ``gap``).
 
 Layout: the lattice and the rewards (steps 3, 4, 6) are in
 :mod:`ipsac.network.bound_cells`, the relaxed DP on cells and triangles (steps 2, 5,
@@ -322,7 +325,7 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
         ``method="faces"``: the families are laid ``rotations`` times, turned by
         ``k pi / (directions rotations)``, and each frame's bound is the smallest
         (each one is a bound; 2 puts the second octagon's normals between the
-        first's).
+        first's). Each copy is evaluated at the coarse dual's multipliers and at 0.
 
     Returns
     -------
@@ -361,12 +364,12 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
             continue
         (gc, lam, res), history = _dual(sc, coarse, rw_c, iterations, tol, _cell(coarse, a), _cell(coarse, b))
         if faces is not None:
-            # the coarse lattice's multipliers, or none (the faces' relaxed paths often meet the
-            # QoS at 0), chosen on the first lattice; then the smallest over the rotated ones
-            value, lam = min((face_bound(sc, faces[0], m, start=a, end=b, rewards=rw_f[0]), m)
-                             for m in (lam, np.zeros_like(lam)))
-            value = min([value] + [face_bound(sc, f, lam, start=a, end=b, rewards=r)
-                                   for f, r in zip(faces[1:], rw_f[1:])])
+            # the coarse lattice's multipliers or none (the faces' relaxed paths often meet the
+            # QoS at 0), on every rotated copy: the smallest of these bounds
+            cands = [lam] + ([np.zeros_like(lam)] if np.any(lam > 0) else [])
+            value, _, lam = min(((face_bound(sc, f, m, start=a, end=b, rewards=r), i, m)
+                                 for f, r in zip(faces, rw_f) for i, m in enumerate(cands)),
+                                key=lambda t: t[0])
         elif method == "triangles":
             value = triangle_bound(sc, fine, lam, start=a, end=b, rewards=rw_f)
         elif rw_f is rw_c:

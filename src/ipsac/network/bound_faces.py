@@ -262,9 +262,14 @@ def face_rewards(sc: Scenario, lat: FaceLattice) -> CellRewards:
 
 
 def _round_up(x: NDArray[np.float64]) -> NDArray[np.float32]:
-    """``x`` in float32, rounded up (so a max-plus DP on it stays an upper bound)."""
-    y = x.astype(np.float32)
-    return np.where(y < x, np.nextafter(y, np.float32(np.inf)), y)
+    """``x >= 0`` (or ``-inf``) in float32, C-contiguous, never below ``x``.
+
+    ``x (1 + 2^-22)`` rounded to the nearest float32 is at least
+    ``x (1 + 2^-22)(1 - 2^-24) >= x``, so a max-plus DP on these stays an upper bound
+    (every value of the DP is a sum of rewards ``>= 0``); the inflation is at most
+    ``2^-22`` per slot, below ``2e-5`` relative over 80 slots.
+    """
+    return np.multiply(x, 1.0 + 2.0**-22).astype(np.float32, order="C")
 
 
 def _point(sc: Scenario, lat: FaceLattice, q: ArrayLike, wgt: NDArray[np.float64]):
@@ -305,7 +310,10 @@ def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
     multipliers : array_like, shape (K,)
         QoS multipliers ``lambda_k >= 0`` (step 2).
     start, end : array_like, shape (2,), optional
-        Positions [m] the frame's first / last slot must take (None: free).
+        Positions [m] the frame's first / last slot must take (None: free), i.e.
+        ``q_I`` and ``q_F`` of (J-12f). With at least 3 slots each is a state of its
+        own, with the exact rates (J-19), (J-20) at the point and the faces one hop
+        from it; otherwise the state is its face.
     rewards : CellRewards, optional
         Precomputed :func:`face_rewards` of ``lat``.
 
@@ -313,7 +321,8 @@ def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
     -------
     float
         Upper bound on the average rate [bit/s/Hz] of every frame feasible for the
-        one-frame problem (F) with those endpoint constraints.
+        one-frame problem (F) with those endpoint constraints (the Lagrangian of
+        step 2 at ``multipliers``, maximized over relaxed face paths).
     """
     lam = np.asarray(multipliers, dtype=float)
     if lam.shape != (sc.num_users,) or not np.all(lam >= 0) or not np.all(np.isfinite(lam)):
@@ -331,36 +340,40 @@ def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
     members = [[j for j in range(J) if s >> j & 1] for s in range(S)]
 
     def slot_values(c: NDArray[np.float64], s_: NDArray[np.float64], c_o: float, s_o: NDArray[np.float64]):
-        """Values after one slot from nothing: serve (empty set) or sense one target."""
-        v = np.full(np.shape(c) + (S,), _NEG)
+        """Values (sets, faces) after one slot from nothing: serve (empty set) or sense one target."""
+        v = np.full((S,) + np.shape(c), _NEG)
         o = np.full(S, _NEG)
-        v[..., 0], o[0] = c, c_o
+        v[0], o[0] = c, c_o
         for j in range(J):
-            v[..., 1 << j], o[1 << j] = s_[j], s_o[j]
+            v[1 << j], o[1 << j] = s_[j], s_o[j]
         return v, o
 
     def add_slot(W: NDArray[np.float64], Wo: NDArray[np.float64], c, s_, c_o, s_o):
         """Bellman step: the slot's reward, serving only or sensing a target not yet sensed."""
-        newV = W + np.asarray(c)[..., None]
+        newV = W + np.asarray(c)[None]
         newo = Wo + c_o
         for s in range(1, S):
             for j in members[s]:
                 prev = s ^ (1 << j)
-                np.maximum(newV[..., s], W[..., prev] + s_[j], out=newV[..., s])
+                np.maximum(newV[s], W[prev] + s_[j], out=newV[s])
                 newo[s] = max(newo[s], Wo[prev] + s_o[j])
         return newV, newo
 
     nbr = np.ascontiguousarray(lat.neighbors.T)      # (D, F)
     tmp = np.empty((lat.size, S), dtype=np.float32)
 
-    def hops(W32: NDArray[np.float32], k: int) -> NDArray[np.float32]:
-        for _ in range(k):                            # max over each face's neighbours: exact in float32
+    def hops(V: NDArray[np.float64], k: int, rows=None) -> NDArray[np.float64]:
+        """``k`` hops on (sets, faces) values, gathering face rows of float32 (a max is exact)."""
+        W32 = _round_up(V.T)                            # (F, S), every value rounded up
+        for _ in range(k):
             acc = W32[nbr[0]]
             for row in nbr[1:]:
                 np.take(W32, row, axis=0, out=tmp)
                 np.maximum(acc, tmp, out=acc)
             W32 = acc
-        return W32
+        if rows is not None:
+            W32 = W32[rows]
+        return W32.T.astype(np.float64, order="C")
 
     band = lat.band
     exact = [q is not None and n >= 3 for q in (start, end)]      # endpoints as points (step 9)
@@ -368,35 +381,35 @@ def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
     if exact[0]:
         near, in_band, c_p, s_p = points[0]
         Vp, _ = slot_values(c_p, s_p, _NEG, np.full(J, _NEG))
-        acc = np.full((lat.size, S), _NEG, dtype=np.float32)
-        acc[near] = _round_up(Vp)
-        W = hops(acc, lat.hops - 1).astype(float)
+        V = np.full((S, lat.size), _NEG)
+        V[:, near] = Vp[:, None]
+        W = hops(V, lat.hops - 1)
         Wo = Vp if in_band else np.full(S, _NEG)
         V, out = add_slot(W, Wo, comm, sens, comm_o, sens_o)
         first = 2
     else:
         V, out = slot_values(comm, sens, comm_o, sens_o)
         if start is not None:
-            V[np.arange(lat.size) != lat.face_of(start)] = _NEG
+            V[:, np.arange(lat.size) != lat.face_of(start)] = _NEG
             out[:] = _NEG
         first = 1
     last = n - 1 if exact[1] else n
     for _ in range(first, last):
-        W = hops(_round_up(V), lat.hops).astype(float)
-        bandmax = V[band].max(axis=0) if band.any() else np.full(S, _NEG)
-        W[band] = np.maximum(W[band], out[None, :])
+        W = hops(V, lat.hops)
+        bandmax = V[:, band].max(axis=1) if band.any() else np.full(S, _NEG)
+        W[:, band] = np.maximum(W[:, band], out[:, None])
         V, out = add_slot(W, np.maximum(out, bandmax), comm, sens, comm_o, sens_o)
     if exact[1]:
         near, in_band, c_p, s_p = points[1]
-        Wp = hops(_round_up(V), lat.hops - 1)[near].astype(float).max(axis=0)
-        if in_band:
-            Wp = np.maximum(Wp, np.maximum(out, V[band].max(axis=0) if band.any() else _NEG))
-        Vp, _ = add_slot(Wp, np.full(S, _NEG), c_p, s_p, _NEG, np.full(J, _NEG))
-        total = Vp[full]
+        Wp = hops(V, lat.hops - 1, rows=near).max(axis=1)
+        if in_band:                                   # from the outside state
+            Wp = np.maximum(Wp, out)
+        Vp, _ = add_slot(Wp[:, None], np.full(S, _NEG), np.array([c_p]), s_p[:, None], _NEG, np.full(J, _NEG))
+        total = Vp[full, 0]
     elif end is not None:
-        total = V[lat.face_of(end), full]
+        total = V[full, lat.face_of(end)]
     else:
-        total = max(V[:, full].max(), out[full])
+        total = max(V[full].max(), out[full])
     if not np.isfinite(total):
         raise InfeasibleError("bound: no relaxed face path senses every target within the frame"
                               + ("" if start is None and end is None else " from the start / to the end")
