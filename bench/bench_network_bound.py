@@ -3,8 +3,15 @@
 ``python bench/bench_network_bound.py resolution``
     On the defaults: the bound against the cell side of its final lattice (time,
     peak memory of the DP arrays, bound, gap to the best rate found), with the
-    multipliers chosen once on the coarse lattice (``--triangles``: the triangle
-    refinement of ``ipsac.network.bound``).
+    multipliers chosen once on the coarse lattice; ``--method`` cells, triangles
+    (``--triangles``) or faces (default; ``h`` is then the lines' spacing and a slot
+    ``V_max dt / h`` hops, ``--directions`` families of lines, ``--rotations`` copies).
+
+``python bench/bench_network_bound.py gap``
+    On the defaults: the default bound (time, peak memory) and what its gap is made
+    of, one ingredient changed at a time: one rotation, no QoS, true rates at the
+    face centres (a diagnostic, not a bound), 6 line directions, 4 rotations, lines
+    half as far apart (``--skip 6 4 lines`` leaves the slow ones out).
 
 ``python bench/bench_network_bound.py schemes``
     On the defaults: every scheme's rate, time and distance to the bound.
@@ -26,6 +33,8 @@ import sys
 import time
 import tracemalloc
 
+import numpy as np
+
 from ipsac.network import Scenario
 from ipsac.network import bound as B
 from ipsac.network.dispatch import SCHEMES, solve
@@ -46,36 +55,105 @@ FIGURE_POINTS = {
 }
 
 
+def _final(sc, method, h, directions, angle=0.0):
+    """The final lattice of ``method`` with cell / line spacing ``h``, its rewards and its DP."""
+    if method == "faces":
+        lat = B.face_lattice(sc, h, directions, angle=angle)
+        return lat, B.face_rewards(sc, lat), B.face_bound, f"{lat.size} faces, {lat.hops} hop(s)"
+    lat = B.cell_lattice(sc, h)
+    fn = B.triangle_bound if method == "triangles" else B.lagrangian_bound
+    return lat, B.cell_rewards(sc, lat), fn, f"{lat.shape[0]} x {lat.shape[1]} cells"
+
+
+def _evaluate(sc, kinds, method, h, directions, rewards=None, rotations=1):
+    """Each frame's smallest bound over its multipliers and (faces) the rotated families, as upper_bound."""
+    angles = [k * np.pi / (directions * rotations) for k in range(rotations if method == "faces" else 1)]
+    parts = [np.inf] * len(kinds)
+    for angle in angles:
+        lat, rw, fn, label = _final(sc, method, h, directions, angle)
+        if rewards is not None:
+            rw = rewards(sc, lat, rw)
+        for i, (kind, weight, lams) in enumerate(kinds):
+            a = sc.start_xy if kind in ("first", "only") else None
+            b = sc.end_xy if kind in ("last", "only") else None
+            parts[i] = min([parts[i]] + [fn(sc, lat, lam, start=a, end=b, rewards=rw) for lam in lams])
+    value = sum(w * v for (_, w, _), v in zip(kinds, parts)) / sc.num_frames
+    return value, parts, label + (f", {rotations} rotations" if len(angles) > 1 else "")
+
+
+def _kinds(sc, nb, method):
+    # the multipliers upper_bound uses: the coarse dual's, and on faces also zero
+    return [(p.kind, p.weight, [p.multipliers] + ([0 * p.multipliers] if method == "faces" else []))
+            for p in nb.parts]
+
+
 def resolution(args) -> None:
     sc = Scenario()
-    t0 = time.perf_counter()
-    nb = B.upper_bound(sc, sc.step, iterations=args.iterations)
-    t_dual = time.perf_counter() - t0
+    t0, c0 = time.perf_counter(), time.process_time()
+    nb = B.upper_bound(sc, sc.step, iterations=args.iterations, method="cells")
+    t_dual, c_dual = time.perf_counter() - t0, time.process_time() - c0
     best = args.best
-    print(f"dual on h = {sc.step:g} m: {t_dual:.1f} s, bound {nb.value:.6f}")
-    kinds = [(p.kind, p.weight, p.multipliers) for p in nb.parts]
-    print(f"| h [m] | cells | {'triangle ' if args.triangles else ''}DP [s] (CPU) | peak memory [MB] | bound | "
-          "gap to best |")
+    print(f"dual on h = {sc.step:g} m: {t_dual:.1f} s (CPU {c_dual:.1f} s), bound {nb.value:.6f}")
+    kinds = _kinds(sc, nb, args.method)
+    what = {"cells": "cell", "triangles": "triangle", "faces": f"face ({args.directions} directions)"}[args.method]
+    print(f"| h [m] | lattice | {what} DP [s] (CPU) | peak memory [MB] | bound | gap to best |")
     print("|---|---|---|---|---|---|")
     for div in args.divisions:
         h = sc.step / div
-        lat = B.cell_lattice(sc, h)
         tracemalloc.start()
         t, c = time.perf_counter(), time.process_time()
-        rw = B.cell_rewards(sc, lat)
-        total = 0.0
-        for kind, weight, lam in kinds:
-            a = sc.start_xy if kind in ("first", "only") else None
-            b = sc.end_xy if kind in ("last", "only") else None
-            fn = B.triangle_bound if args.triangles else B.lagrangian_bound
-            total += weight * fn(sc, lat, lam, start=a, end=b, rewards=rw)
+        value, _, label = _evaluate(sc, kinds, args.method, h, args.directions, rotations=args.rotations)
         sec, cpu = time.perf_counter() - t, time.process_time() - c
         peak = tracemalloc.get_traced_memory()[1] / 2**20
         tracemalloc.stop()
-        value = total / sc.num_frames
         gap = f"{(value - best) / best:.2%}" if best else "-"
-        print(f"| {h:.4g} | {lat.shape[0]} x {lat.shape[1]} | {sec:.1f} ({cpu:.1f}) | {peak:.0f} | {value:.6f} | {gap} |",
-              flush=True)
+        print(f"| {h:.4g} | {label} | {sec:.1f} ({cpu:.1f}) | {peak:.0f} | {value:.6f} | {gap} |", flush=True)
+
+
+def _centre_rewards(sc, lat, rw):
+    """Diagnostic only (NOT a bound): the true rates at each face's centre instead of its optimistic ones."""
+    from ipsac.network import model
+    from ipsac.network.bound_cells import CellRewards
+
+    ri = model.isac_rate(sc, lat.centers)                            # (F, K, J)
+    isac = np.where(np.isnan(ri), -np.inf, ri).transpose(1, 2, 0)
+    return CellRewards(comm=model.comm_rate(sc, lat.centers).T, isac=isac, comm_out=rw.comm_out, isac_out=rw.isac_out)
+
+
+def gap(args) -> None:
+    """What the default bound's gap consists of: one ingredient changed at a time."""
+    sc = Scenario()
+    t, c = time.perf_counter(), time.process_time()
+    tracemalloc.start()
+    nb = B.upper_bound(sc)
+    peak = tracemalloc.get_traced_memory()[1] / 2**20
+    tracemalloc.stop()
+    sec, cpu = time.perf_counter() - t, time.process_time() - c
+    best = args.best
+
+    def row(label, value, parts=None):
+        g = f"{(value - best) / best:.2%}" if best else "-"
+        extra = "" if parts is None else " / ".join(f"{v:.4f}" for v in parts)
+        print(f"| {label} | {value:.6f} | {g} | {extra} |", flush=True)
+
+    print(f"default upper_bound: {sec:.1f} s (CPU {cpu:.1f} s), peak traced memory {peak:.0f} MB")
+    print("| variant | bound | gap to best | first / middle / last |")
+    print("|---|---|---|---|")
+    row("default (faces, 4 directions, lines V dt apart, 2 rotations)", nb.value, [p.value for p in nb.parts])
+    kinds = _kinds(sc, nb, "faces")
+    v, parts, _ = _evaluate(sc, kinds, "faces", None, 4)
+    row("1 rotation", v, parts)
+    nq = sc.replace(min_rate=0.0)
+    v, parts, _ = _evaluate(nq, [(k, w, [0 * lams[0]]) for k, w, lams in kinds], "faces", None, 4, rotations=2)
+    row("no QoS (R_th = 0, lambda = 0)", v, parts)
+    v, parts, _ = _evaluate(sc, kinds, "faces", None, 4, rewards=_centre_rewards, rotations=2)
+    row("true rates at face centres (diagnostic, not a bound)", v, parts)
+    for label, h, m, r in (("6 directions, 1 rotation", None, 6, 1), ("4 rotations", None, 4, 4),
+                           ("lines V dt / 2 apart (2 hops), 1 rotation", sc.step / 2, 4, 1)):
+        if label.split()[0] in args.skip:
+            continue
+        v, parts, _ = _evaluate(sc, kinds, "faces", h, m, rotations=r)
+        row(label, v, parts)
 
 
 def _row(label, sc, schemes):
@@ -117,17 +195,24 @@ def schemes_table(args, points) -> None:
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", choices=["resolution", "schemes", "figures"])
+    ap.add_argument("what", choices=["resolution", "gap", "schemes", "figures"])
     ap.add_argument("--divisions", type=int, nargs="+", default=[1, 2, 3, 4],
                     help="final lattices with h = V_max dt / d")
     ap.add_argument("--iterations", type=int, default=15)
-    ap.add_argument("--triangles", action="store_true", help="resolution: evaluate on triangles")
+    ap.add_argument("--triangles", action="store_true", help="resolution: evaluate on triangles (--method triangles)")
+    ap.add_argument("--method", choices=B.METHODS, default=None,
+                    help="resolution: final evaluation (default faces; h = line spacing, V dt / h hops)")
+    ap.add_argument("--directions", type=int, default=4, help="resolution: line families of the faces")
+    ap.add_argument("--rotations", type=int, default=2, help="resolution: rotated copies of the faces' families")
     ap.add_argument("--best", type=float, default=None, help="best known rate, for the gap column")
     ap.add_argument("--skip", nargs="*", default=[], help="schemes to leave out")
     ap.add_argument("--only", nargs="*", default=None, help="figure points to run (labels)")
     args = ap.parse_args(argv)
+    args.method = args.method or ("triangles" if args.triangles else "faces")
     if args.what == "resolution":
         resolution(args)
+    elif args.what == "gap":
+        gap(args)
     elif args.what == "schemes":
         schemes_table(args, {"defaults": {}})
     else:
