@@ -93,7 +93,7 @@ described in ``docs/network.md``):
    Rewards stay those of the cell. :func:`triangle_bound`, ``upper_bound(...,
    triangles=True)``; about 5 times the cost of the cell DP.
 
-9. **Faces: speed exact in the long run (optional, default).** Cut the plane by
+9. **Faces: speed exact in the long run (the default).** Cut the plane by
    ``m`` (even) families of parallel lines with spacing ``c``, family ``i`` normal to
    ``e_i = (cos(i pi/m), sin(i pi/m))`` in the lattice's frame; with ``z`` the
    lattice-frame position minus the box's corner, a point's *face* is its index
@@ -119,7 +119,8 @@ described in ``docs/network.md``):
    radius 0: its rates are exact, and it joins the faces a true hop from it can
    reach). A slot may be ``H`` hops of ``V_max dt / H`` (``c = V_max dt / H``; a
    true step is ``H`` true hops along its segment, each one a relaxed hop). The DP
-   runs in float32: a max is exact, every sum is rounded up. Rotating the families
+   gathers float32 copies: a max is exact, and each copy is rounded up (see
+   :func:`ipsac.network.bound_faces._round_up`). Rotating the families
    (``rotations``) gives other bounds; each frame takes the smallest.
    :func:`face_bound`, ``upper_bound(..., method="faces")``.
 
