@@ -51,8 +51,12 @@ class _Polisher:
         self.radius = cp.Parameter(N, nonneg=True)
         self.tradius = cp.Parameter(N, nonneg=True)      # trust region |delta| <= t
         self.const = cp.Parameter(N)                     # each slot's model value at q0
-        self.member = cp.Parameter((L * K, N), nonneg=True)   # slot n serves user k in frame l
-        self.need = cp.Parameter(L * K)
+        nl = sc.slots_per_frame
+        # serves[k][l, i] = 1 if slot l N_L + i serves user k: elementwise products keep the
+        # parameter-to-data map small (a dense (L K, N) parameter matrix made each solve
+        # spend most of its time in cvxpy's sparse products)
+        self.serves = [cp.Parameter((L, nl), nonneg=True) for _ in range(K)]
+        self.need = cp.Parameter(L)
         t = cp.Variable(N)                               # epigraph of each slot's model
         d = self.d
         sq = cp.sum(cp.square(d), axis=1)
@@ -62,7 +66,9 @@ class _Polisher:
                 cp.norm(d - self.center, 2, axis=1) <= self.radius,
                 cp.norm(d, 2, axis=1) <= self.tradius]
         cons += [t <= self.const + cp.sum(cp.multiply(self.b, d), axis=1) - cp.multiply(self.c, sq),
-                 self.member @ t >= self.need]
+                 ]
+        t_frames = cp.reshape(t, (L, nl), order="C")
+        cons += [cp.sum(cp.multiply(m, t_frames), axis=1) >= self.need for m in self.serves]
         self.problem = cp.Problem(cp.Maximize(cp.sum(t)), cons)
 
     def step(self, q0: NDArray[np.float64], user: NDArray[np.int_], target: NDArray[np.int_],
@@ -99,13 +105,10 @@ class _Polisher:
         self.c.value, self.b.value = c, b
         self.center.value, self.radius.value = center, np.minimum(radius, 1e4)
         self.tradius.value = np.where(sens, trust, 1e4)
-        member = np.zeros((L, K, N))
-        frame = np.arange(N) // nl
-        served = user >= 0
-        member[frame[served], user[served], np.flatnonzero(served)] = 1.0
-        self.member.value = member.reshape(L * K, N)
+        for k, m in enumerate(self.serves):
+            m.value = (user == k).astype(float).reshape(L, nl)
         self.const.value = const
-        self.need.value = np.full(L * K, nl * sc.min_rate)
+        self.need.value = np.full(L, nl * sc.min_rate)
         try:
             self.problem.solve(solver="CLARABEL")
         except Exception:  # noqa: BLE001 - any solver failure ends the polish
