@@ -15,7 +15,7 @@ import pytest
 from ipsac.errors import ParameterError
 from ipsac.network import Scenario, model
 from ipsac.network.dispatch import SCHEMES, solve
-from ipsac.network.schedule import schedule
+from ipsac.network.schedule import Schedule, schedule
 from ipsac.network.schemes import optimal as O
 from ipsac.network.schemes.benchmarks import straight_flight_trajectory
 from ipsac.network.validate import validate_network
@@ -42,9 +42,11 @@ def test_true_moves_are_within_the_speed_limit():
         assert {tuple(v) for v in inside} <= {tuple(v) for v in m}
 
 
-def _enumerate(sc: Scenario, h: float) -> float:
+def _enumerate(sc: Scenario, h: float, angle: float = 0.0) -> float:
     """Best Lagrangian value (lambda = 0) over every lattice path, by brute force."""
     moves = O.true_moves(sc.step, h)
+    c, s = np.cos(angle), np.sin(angle)
+    moves = moves @ np.array([[c, s], [-s, c]])          # rows rotated by +angle
     N, nl, J = sc.num_slots, sc.slots_per_frame, sc.num_targets
     best = -np.inf
     for seq in itertools.product(range(len(moves)), repeat=N - 2):
@@ -79,6 +81,88 @@ def test_lattice_dp_equals_enumeration_of_every_lattice_path():
     # the returned path is feasible and its value is what the DP says
     assert np.all(np.linalg.norm(np.diff(q, axis=0), axis=1) <= sc.step * (1 + 1e-12))
     assert np.array_equal(q[0], sc.start_xy) and np.array_equal(q[-1], sc.end_xy)
+
+
+def test_rotated_lattice_dp_equals_enumeration_and_flies_true_moves():
+    sc = Scenario(users=((0.0, 0.0), (30.0, 10.0)), targets=((10.0, 25.0),), start=(5.0, 5.0),
+                  end=(12.0, 8.0), gain_threshold=5e-4, duration=1.5, frame_length=0.75, slot=0.25,
+                  max_speed=20.0, min_rate=0.0)
+    h, angle = sc.step / 1.0, 0.6
+    q, value = O.lattice_trajectory(sc, h, np.zeros((2, 2)), margin=10.0, angle=angle)
+    assert value == pytest.approx(_enumerate(sc, h, angle), rel=1e-12)
+    assert abs(value - _enumerate(sc, h, 0.0)) > 1e-6             # it is another lattice
+    steps = np.diff(q[:-1], axis=0)                 # lattice moves: rotated lattice vectors
+    c, s = np.cos(angle), np.sin(angle)
+    local = steps @ np.array([[c, -s], [s, c]]) / h
+    assert np.allclose(local, np.round(local), atol=1e-9)
+    assert np.all(np.linalg.norm(np.diff(q, axis=0), axis=1) <= sc.step * (1 + 1e-12))
+
+
+def _random_candidates(rng, sc: Scenario, C: int):
+    """C feasible trajectories, offsets of a random walk (some too far apart to switch
+    between), and random schedules sensing every target once per frame."""
+    N, nl, J, K = sc.num_slots, sc.slots_per_frame, sc.num_targets, sc.num_users
+    base = sc.start_xy + np.cumsum(rng.uniform(-0.3, 0.3, (N, 2)) * sc.step, axis=0)
+    qs, scheds = [], []
+    for _ in range(C):      # own steps <= (0.3 + 0.2) sqrt(2) V dt < V dt
+        q = base + rng.uniform(-1.0, 1.0, 2) * sc.step + rng.uniform(-0.1, 0.1, (N, 2)) * sc.step
+        target = np.full(N, -1)
+        for l in range(sc.num_frames):
+            target[l * nl + rng.choice(nl, J, replace=False)] = np.arange(J)
+        user = rng.integers(0, K, N)
+        rate = rng.uniform(0.0, 1.0, N)
+        qs.append(q)
+        scheds.append(Schedule(user, target, rate, np.zeros((sc.num_frames, K))))
+    return qs, scheds
+
+
+def test_splice_equals_enumeration_of_every_piece_sequence(rng):
+    sc = Scenario(users=((0.0, 0.0), (30.0, 10.0)), targets=((10.0, 25.0), (20.0, 5.0)), start=(5.0, 5.0),
+                  end=(12.0, 8.0), gain_threshold=5e-4, duration=2.0, frame_length=1.0, slot=0.25,
+                  max_speed=20.0, min_rate=0.0)
+    N, nl, J, C = sc.num_slots, sc.slots_per_frame, sc.num_targets, 3
+    mixed = 0
+    for _ in range(3):
+        qs, scheds = _random_candidates(rng, sc, C)
+        Q = np.stack(qs)
+        R = np.stack([s.rate for s in scheds])
+        T = np.stack([s.target for s in scheds])
+        assert all(np.all(np.linalg.norm(np.diff(q, axis=0), axis=1) <= sc.step) for q in qs)
+        best_rule, best_any = -np.inf, -np.inf
+        blocked = 0
+        for seq in itertools.product(range(C), repeat=N):
+            seq = np.array(seq)
+            q = Q[seq, np.arange(N)]
+            if np.any(np.linalg.norm(np.diff(q, axis=0), axis=1) > sc.step * (1 + 1e-12)):
+                blocked += 1
+                continue
+            t = T[seq, np.arange(N)].reshape(sc.num_frames, nl)
+            once = all(sorted(row[row >= 0].tolist()) == list(range(J)) for row in t)
+            if not once:
+                continue
+            v = R[seq, np.arange(N)].mean()
+            best_any = max(best_any, v)
+            # the splice's rule: inside a frame, switch only where both have sensed the same targets
+            ok = True
+            for n in range(N - 1):
+                a, b = seq[n], seq[n + 1]
+                if a != b and (n + 1) % nl:
+                    fs = n - n % nl
+                    if set(T[a, fs:n + 1][T[a, fs:n + 1] >= 0]) != set(T[b, fs:n + 1][T[b, fs:n + 1] >= 0]):
+                        ok = False
+                        break
+            if ok:
+                best_rule = max(best_rule, v)
+        assert blocked > 0                               # the speed rule matters here
+        q, value, pieces = O.splice(sc, qs, scheds)
+        assert value == pytest.approx(best_rule, rel=1e-12)
+        assert value <= best_any + 1e-12                 # the rule is sufficient, not necessary
+        assert np.all(np.linalg.norm(np.diff(q, axis=0), axis=1) <= sc.step * (1 + 1e-12))
+        t = T[pieces, np.arange(N)].reshape(sc.num_frames, nl)
+        assert all(sorted(row[row >= 0].tolist()) == list(range(J)) for row in t)
+        assert value >= max(R.mean(axis=1)) - 1e-12      # never below the best single candidate
+        mixed += bool(np.any(pieces != pieces[0]))
+    assert mixed                                         # some optimum switches candidates
 
 
 def test_optimal_is_feasible_certified_and_beats_its_starts(rng):

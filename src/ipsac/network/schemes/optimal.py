@@ -1,9 +1,9 @@
 """Scheme ``optimal``: a global search on a lattice, exact scheduling, a continuous polish, a certificate.
 
-1. **Lattice DP with true moves.** Lattice points of spacing ``h`` anchored at the
-   start ``q_I``; a move is any lattice vector of length ``<= V_max dt``, so every
-   lattice path is a feasible trajectory. The last slot is ``q_F`` itself, joined
-   from the lattice points within ``V_max dt`` of it. The state is (point, set of
+1. **Lattice DPs with true moves.** Lattice points of spacing ``h`` anchored at the
+   start ``q_I``, possibly rotated about it; a move is any lattice vector of length
+   ``<= V_max dt``, so every lattice path is a feasible trajectory. The last slot is
+   ``q_F`` itself, joined from the lattice points within ``V_max dt`` of it. The state is (point, set of
    targets sensed in the current frame); rewards are the *true* rates at the points
    (``R^C_k``, Proposition 1's ``R^I_kj`` with the true correlation), weighted by
    ``1 + lambda_lk`` to price each user's QoS in each frame (a Lagrangian
@@ -12,6 +12,12 @@
    Multipliers start at the bound's (``ipsac.network.bound``: frame 1 takes the
    first frame's, frame L the last's, the others the free frame's) and are raised,
    for all users alike, while the path admits no schedule that meets the QoS.
+   A lattice flies at full speed only along its longest moves (over several slots:
+   at the radius of the convex hull of its moves, direction by direction), so its
+   DP favours routes in those directions; several lattices
+   (:data:`DEFAULT_LATTICES`: spacings ``V_max dt / sqrt(5)`` and ``V_max dt / 2``,
+   rotations 0, 22.5, 45 deg) give several routes (which user to hover over in
+   which frame, where to sense), each a start of steps 2-3.
 2. **Exact scheduling** of the trajectory (``ipsac.network.schedule.schedule``):
    association and sensing slots are then optimal for it, QoS included.
 3. **Polish** (:func:`polish`): sequential convex programming on the trajectory with
@@ -22,19 +28,29 @@
    discs; QoS per user and frame on the same models; speed and endpoints exact.
    A step is kept only if the true rate rises with QoS and sensing intact; when
    the steps stall the trajectory is re-scheduled exactly and the loop continues
-   while that helps. It starts from the lattice path and from other schemes'
-   trajectories (``starts``); the best polished result is returned.
+   while that helps. Every start within :data:`PRE_POLISH_RTOL` of the best (the
+   lattice paths and other schemes' trajectories, ``starts``) is polished briefly
+   (``start_iterations``).
+3b. **Splice** (:func:`splice`): the polished starts end in different local optima,
+   each better on some stretches (the first frame's climb, an excursion to the
+   targets, the last frame's descent). A DP over (slot, start) picks which one to
+   follow in each slot, switching only where the speed limit allows it and, inside
+   a frame, where both have sensed the same targets so far; the result is
+   scheduled exactly, and the better of it and the best start is polished fully
+   (``polish_iterations``).
 4. **Certificate.** :func:`ipsac.network.bound.upper_bound` on the same scenario;
    ``certificate = {"upper_bound": U, "gap": (U - R) / R}`` with ``R`` the reported rate.
 
 Layout: step 1 is in :mod:`ipsac.network.schemes.optimal_lattice`, step 3 in
-:mod:`ipsac.network.schemes.optimal_polish`; this module runs the scheme
-(:func:`solve_optimal`) and re-exports :func:`lattice_trajectory`, :func:`true_moves`
-and :func:`polish`.
+:mod:`ipsac.network.schemes.optimal_polish`, step 3b in
+:mod:`ipsac.network.schemes.optimal_splice`; this module runs the scheme
+(:func:`solve_optimal`) and re-exports :func:`lattice_trajectory`, :func:`true_moves`,
+:func:`polish` and :func:`splice`.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any, Sequence
 
@@ -44,19 +60,34 @@ from numpy.typing import NDArray
 from ...errors import InfeasibleError, ParameterError
 from ..bound import NetworkBound, upper_bound
 from ..scenario import Scenario
-from ..schedule import schedule
+from ..schedule import Schedule, schedule
 from ..solution import NetworkSolution
 from .optimal_lattice import lattice_trajectory, true_moves
 from .optimal_polish import _Polisher, polish
+from .optimal_splice import splice
 from .registry import START_SCHEMES as SCHEMES  # every scheme but this one
 from .registry import run_scheme
 
-__all__ = ["solve_optimal", "lattice_trajectory", "polish", "true_moves"]
+__all__ = ["solve_optimal", "lattice_trajectory", "polish", "splice", "true_moves"]
 
 
 # ----------------------------------------------------------------------- the scheme
 #: Schemes whose trajectories serve as extra starts by default (those registered).
 DEFAULT_STARTS = ("fly-hover-fly",)
+
+#: Search lattices by default: (spacing / ``V_max dt``, rotation [deg]). On a lattice
+#: the UAV flies at full speed only along its longest moves, and over several slots
+#: at the speed of the convex hull of its moves: with ``h = V_max dt / sqrt(5)`` the
+#: moves ``(2, 1)`` are exactly ``V_max dt`` long and the hull's radius is 89-100% of
+#: ``V_max dt`` in every direction; with ``h = V_max dt / 2`` (moves ``(2, 0)``,
+#: ``(1, 1)``) it is 71-100%: full along the axes, 71% along the diagonals. Each lattice thus prefers other
+#: routes, and the splice takes the best stretches of each.
+DEFAULT_LATTICES = ((1 / math.sqrt(5.0), 0.0), (0.5, 45.0), (1 / math.sqrt(5.0), 22.5))
+
+
+#: Starts whose exactly scheduled rate is within this fraction of the best start's are
+#: polished before the splice (the others join the splice as they are).
+PRE_POLISH_RTOL = 0.05
 
 
 def _frame_multipliers(sc: Scenario, nb: NetworkBound | None) -> NDArray[np.float64]:
@@ -72,16 +103,50 @@ def _frame_multipliers(sc: Scenario, nb: NetworkBound | None) -> NDArray[np.floa
     return lam
 
 
-def solve_optimal(sc: Scenario, *, spacing: float | None = None, bound_spacing: float | None = None,
-                  starts: Sequence[str] | None = None, polish_iterations: int = 40,
-                  polish_best: int = 1, certify: bool = True, tight_bound: bool = False) -> NetworkSolution:
-    """Scheme ``optimal``: lattice DP, exact scheduling, polish, certificate (module docstring).
+def _lattice_start(sc: Scenario, h: float, angle: float, lam: NDArray[np.float64]):
+    """Step 1 on one lattice: the DP path and its exact schedule, raising the
+    multipliers while the path misses the QoS; None if no lattice path is feasible."""
+    for attempt in range(5):
+        try:
+            q, _ = lattice_trajectory(sc, h, lam, angle=math.radians(angle))
+        except InfeasibleError:
+            return None
+        try:
+            return q, schedule(sc, q)
+        except InfeasibleError:
+            lam = lam + 0.05 * 2**attempt       # QoS missed: price every user's rate more
+    return None
+
+
+def _lattices(sc: Scenario, spacing, lattices) -> tuple[tuple[float, float], ...]:
+    if lattices is None:
+        if spacing is not None:
+            lattices = ((float(spacing), 0.0),)
+        else:
+            lattices = tuple((f * sc.step, a) for f, a in DEFAULT_LATTICES)
+    lattices = tuple((float(h), float(a)) for h, a in lattices)
+    if not lattices:
+        raise ParameterError("lattices: give at least one (spacing, angle) pair")
+    for h, _ in lattices:
+        if not (0 < h <= sc.step):
+            raise ParameterError(f"spacing: must be in (0, V_max dt = {sc.step:g}] m, got {h!r}")
+    return lattices
+
+
+def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Sequence[tuple[float, float]] | None = None,
+                  bound_spacing: float | None = None, starts: Sequence[str] | None = None,
+                  polish_iterations: int = 40, start_iterations: int = 15, polish_best: int | None = None,
+                  certify: bool = True, tight_bound: bool = False) -> NetworkSolution:
+    """Scheme ``optimal``: lattice DPs, exact scheduling, polish, splice, certificate (module docstring).
 
     Parameters
     ----------
     sc : Scenario
     spacing : float, optional
-        Spacing of the search lattice [m]; default ``V_max dt / 2``.
+        One search lattice of this spacing [m] (not rotated) instead of :data:`DEFAULT_LATTICES`.
+    lattices : sequence of (float, float), optional
+        The search lattices as (spacing [m], rotation [deg]) pairs; default
+        :data:`DEFAULT_LATTICES` (spacings in units of ``V_max dt``).
     bound_spacing : float, optional
         Cell side of the bound's final lattice [m] (:func:`ipsac.network.bound.upper_bound`).
     starts : sequence of str, optional
@@ -89,9 +154,12 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, bound_spacing: 
         :func:`ipsac.network.dispatch.solve`); default: those of
         :data:`DEFAULT_STARTS` that are registered. ``()`` for none.
     polish_iterations : int
-        Most convex steps per polished start.
-    polish_best : int
-        How many of the best starts (by exactly scheduled rate) are polished.
+        Most convex steps of the final polish (of the splice or of the best start).
+    start_iterations : int
+        Most convex steps per start before the splice (at most ``polish_iterations``).
+    polish_best : int, optional
+        How many of the best starts (by exactly scheduled rate) are polished before
+        the splice; default those within :data:`PRE_POLISH_RTOL` of the best.
     certify : bool
         Compute the bound and attach ``certificate = {"upper_bound", "gap"}``.
     tight_bound : bool
@@ -101,9 +169,11 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, bound_spacing: 
     Returns
     -------
     NetworkSolution
-        ``info``: ``lattice_rate`` (the DP path, exactly scheduled), ``start_rates``
-        (every start), ``polished_from`` (the start of the returned solution),
-        ``polish_steps``, ``bound`` (the bound's summary), timings.
+        ``info``: ``lattice_rate`` (the first lattice's DP path, exactly scheduled),
+        ``start_rates`` (every start, exactly scheduled), ``polished_rates`` (after
+        their own polish), ``splice_rate`` (the splice, exactly scheduled; None if
+        it is one start's trajectory), ``polished_from`` (``"splice"`` or the start
+        of the returned solution), ``polish_steps``, ``bound`` (the bound's summary), timings.
 
     Raises
     ------
@@ -111,14 +181,13 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, bound_spacing: 
         If no start admits a feasible schedule.
     """
     t0 = time.perf_counter()
-    for name, value in (("polish_iterations", polish_iterations), ("polish_best", polish_best)):
+    for name, value in (("polish_iterations", polish_iterations), ("start_iterations", start_iterations),
+                        ("polish_best", 0 if polish_best is None else polish_best)):
         if not isinstance(value, int) or value < 0:
             raise ParameterError(f"{name}: must be an integer >= 0, got {value!r}")
     if sc.num_slots < 2:
         raise ParameterError("duration: the optimal scheme needs at least two slots (N >= 2)")
-    h = sc.step / 2.0 if spacing is None else float(spacing)
-    if not (0 < h <= sc.step):
-        raise ParameterError(f"spacing: must be in (0, V_max dt = {sc.step:g}] m, got {spacing!r}")
+    grids = _lattices(sc, spacing, lattices)
     if starts is None:
         starts = tuple(s for s in DEFAULT_STARTS if s in SCHEMES)
     else:
@@ -127,32 +196,24 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, bound_spacing: 
         if bad:
             raise ParameterError(f"starts: unknown scheme {bad[0]!r}; choose among "
                                  f"{', '.join(s for s in SCHEMES if s != 'optimal')}")
-    info: dict[str, Any] = {"spacing": h}
+    info: dict[str, Any] = {"spacing": grids[0][0], "lattices": [list(g) for g in grids]}
     nb = None
     if certify:
         nb = upper_bound(sc, bound_spacing, triangles=tight_bound)
         info["bound"] = nb.to_dict()
     lam = _frame_multipliers(sc, nb)
 
-    candidates: list[tuple[float, str, NDArray[np.float64]]] = []
+    candidates: list[tuple[float, str, NDArray[np.float64], Schedule]] = []
+    start_rates: dict[str, float | None] = {}
     t1 = time.perf_counter()
-    lattice_rate = None
-    for attempt in range(5):
-        try:
-            q_lat, _ = lattice_trajectory(sc, h, lam)
-        except InfeasibleError:
-            break
-        try:
-            s = schedule(sc, q_lat)
-        except InfeasibleError:
-            lam = lam + 0.05 * 2**attempt       # QoS missed: price every user's rate more
-            continue
-        lattice_rate = s.average_rate
-        candidates.append((s.average_rate, "lattice", q_lat))
-        break
+    for h, angle in grids:
+        name = "lattice" if not candidates and not start_rates else f"lattice {h:g} m {angle:g} deg"
+        got = _lattice_start(sc, h, angle, lam)
+        start_rates[name] = None if got is None else got[1].average_rate
+        if got is not None:
+            candidates.append((got[1].average_rate, name, got[0], got[1]))
     info["lattice_seconds"] = time.perf_counter() - t1
-    info["lattice_rate"] = lattice_rate
-    start_rates = {"lattice": lattice_rate}
+    info["lattice_rate"] = start_rates.get("lattice")
     for name in starts:
         try:
             other = run_scheme(SCHEMES, sc, name)
@@ -161,27 +222,46 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, bound_spacing: 
             start_rates[name] = None
             continue
         start_rates[name] = s.average_rate
-        candidates.append((s.average_rate, name, np.array(other.q)))
+        candidates.append((s.average_rate, name, np.array(other.q), s))
     info["start_rates"] = start_rates
     if not candidates:
         raise InfeasibleError("optimal: neither the lattice nor any start scheme gives a feasible trajectory")
     candidates.sort(key=lambda c: -c[0])
+
+    # step 3: polish every start a little, splice the results, polish the splice
     t2 = time.perf_counter()
-    best = None
-    pol = _Polisher(sc) if polish_iterations > 0 and polish_best > 0 else None
-    for rate, name, q in candidates[:max(polish_best, 1)]:
-        if pol is not None:
-            qp, sp, steps = polish(sc, q, iterations=polish_iterations, polisher=pol)
-        else:
-            qp, sp, steps = q, schedule(sc, q), 0
-        if best is None or sp.average_rate > best[1].average_rate:
-            best = (qp, sp, name, steps)
+    pol = _Polisher(sc) if polish_iterations > 0 else None
+    top = candidates[0][0]
+    first = min(start_iterations, polish_iterations)
+    polished = []
+    for i, (rate, name, q, s) in enumerate(candidates):
+        chosen = rate >= (1 - PRE_POLISH_RTOL) * top if polish_best is None else i < polish_best
+        if pol is not None and chosen and first > 0:
+            q, s, _ = polish(sc, q, iterations=first, polisher=pol)
+        polished.append((s.average_rate, name, q, s))
+    info["polished_rates"] = {name: r for r, name, _, _ in polished}
+    polished.sort(key=lambda c: -c[0])
+    best_rate, best_name, best_q, best_s = polished[0]
+    info["splice_rate"] = None
+    if len(polished) > 1:
+        qs, _, pieces = splice(sc, [c[2] for c in polished], [c[3] for c in polished])
+        if np.any(pieces != pieces[0]):
+            try:
+                ss = schedule(sc, qs)
+            except InfeasibleError:         # the pieces' association may miss a QoS that no
+                ss = None                   # schedule of the spliced path can meet
+            if ss is not None:
+                info["splice_rate"] = ss.average_rate
+                if ss.average_rate > best_rate:
+                    best_rate, best_name, best_q, best_s = ss.average_rate, "splice", qs, ss
+    steps = 0
+    if pol is not None:
+        best_q, best_s, steps = polish(sc, best_q, iterations=polish_iterations, polisher=pol)
     info["polish_seconds"] = time.perf_counter() - t2
-    q, sched, name, steps = best
-    info.update(polished_from=name, polish_steps=steps)
+    info.update(polished_from=best_name, polish_steps=steps)
     certificate = None
     if nb is not None:
-        r = sched.average_rate
+        r = best_s.average_rate
         certificate = {"upper_bound": nb.value, "gap": (nb.value - r) / r}
     info["seconds"] = time.perf_counter() - t0
-    return NetworkSolution.from_schedule(sc, "optimal", q, sched, info, certificate)
+    return NetworkSolution.from_schedule(sc, "optimal", best_q, best_s, info, certificate)

@@ -31,20 +31,23 @@ def true_moves(step: float, spacing: float) -> NDArray[np.int_]:
 
 
 class _Grid:
-    """Lattice points ``q_I + h (i - i0, j - j0)`` over a box."""
+    """Lattice points ``q_I + h R(angle) (i - i0, j - j0)`` over a box (in the rotated frame)."""
 
-    def __init__(self, sc: Scenario, spacing: float, margin: float):
-        pts = np.vstack([sc.user_xy, sc.target_xy, sc.start_xy[None], sc.end_xy[None]])
-        lo = pts.min(axis=0) - margin
-        hi = pts.max(axis=0) + margin
+    def __init__(self, sc: Scenario, spacing: float, margin: float, angle: float = 0.0):
         q0 = sc.start_xy
+        c, s = math.cos(angle), math.sin(angle)
+        rot = np.array([[c, -s], [s, c]])                 # lattice frame -> plane
+        pts = np.vstack([sc.user_xy, sc.target_xy, sc.start_xy[None], sc.end_xy[None]])
+        loc = (pts - q0) @ rot                            # coordinates in the lattice frame
+        lo = loc.min(axis=0) - margin
+        hi = loc.max(axis=0) + margin
         self.h = spacing
-        self.i0 = np.floor((q0 - lo) / spacing).astype(int)
-        n = self.i0 + np.floor((hi - q0) / spacing).astype(int) + 1
+        self.i0 = np.floor(-lo / spacing).astype(int)
+        n = self.i0 + np.floor(hi / spacing).astype(int) + 1
         self.shape = (int(n[0]), int(n[1]))
-        xs = q0[0] + spacing * (np.arange(self.shape[0]) - self.i0[0])
-        ys = q0[1] + spacing * (np.arange(self.shape[1]) - self.i0[1])
-        self.points = np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1)
+        ii, jj = np.meshgrid(np.arange(self.shape[0]) - self.i0[0], np.arange(self.shape[1]) - self.i0[1],
+                             indexing="ij")
+        self.points = q0 + spacing * np.stack([ii, jj], axis=-1) @ rot.T
         self.moves = true_moves(sc.step, spacing)
         r = int(np.abs(self.moves).max())
         fp = np.zeros((2 * r + 1, 2 * r + 1), dtype=bool)
@@ -76,7 +79,7 @@ def _best_pred(arr: NDArray[np.float64], cell, g: _Grid):
 
 
 def lattice_trajectory(sc: Scenario, spacing: float, multipliers: ArrayLike, *,
-                       margin: float = 30.0) -> tuple[NDArray[np.float64], float]:
+                       margin: float = 30.0, angle: float = 0.0) -> tuple[NDArray[np.float64], float]:
     """Best lattice trajectory for the Lagrangian with per-frame multipliers (step 1).
 
     Parameters
@@ -88,6 +91,9 @@ def lattice_trajectory(sc: Scenario, spacing: float, multipliers: ArrayLike, *,
         ``lambda_lk >= 0`` weighting user k's rate in frame l by ``1 + lambda_lk``.
     margin : float
         Box of the lattice: bounding box of the scene plus this [m].
+    angle : float
+        Rotation of the lattice about ``q_I`` [rad]: lengths are unchanged, so its
+        paths are feasible too; the directions it flies at full speed turn with it.
 
     Returns
     -------
@@ -109,7 +115,7 @@ def lattice_trajectory(sc: Scenario, spacing: float, multipliers: ArrayLike, *,
         raise ParameterError(f"multipliers: expected shape ({L}, {K}), got {lam.shape}")
     if spacing > sc.step:
         raise ParameterError(f"spacing: must not exceed V_max dt = {sc.step:g} m, got {spacing!r}")
-    g = _Grid(sc, spacing, margin)
+    g = _Grid(sc, spacing, margin, angle)
     S = 1 << J
     full = S - 1
     members = [[j for j in range(J) if s >> j & 1] for s in range(S)]
