@@ -176,6 +176,11 @@ def test_optimal_is_feasible_certified_and_beats_its_starts(rng):
         assert cert["gap"] == pytest.approx((cert["upper_bound"] - sol.average_rate) / sol.average_rate)
         for name, r in sol.info["start_rates"].items():
             assert r is None or sol.average_rate >= r - 1e-12, name
+        for name, r in sol.info["polished_rates"].items():     # never below a start after its polish
+            assert r >= sol.info["start_rates"][name] - 1e-12 and sol.average_rate >= r - 1e-12, name
+        splice_rate = sol.info["splice_rate"]
+        assert splice_rate is None or sol.average_rate >= splice_rate - 1e-12
+        assert len(sol.info["lattices"]) == 3
         sf = schedule(sc, straight_flight_trajectory(sc)).average_rate
         assert sol.average_rate >= sf - 1e-12
 
@@ -200,6 +205,14 @@ def test_registered_and_options_checked():
         solve(sc, "optimal", starts=("nope",))
     with pytest.raises(ParameterError, match="polish_best"):
         solve(sc, "optimal", polish_best=-1)
+    with pytest.raises(ParameterError, match="start_iterations"):
+        solve(sc, "optimal", start_iterations=-1)
+    with pytest.raises(ParameterError, match="lattices"):
+        solve(sc, "optimal", lattices=())
+    with pytest.raises(ParameterError, match="spacing"):
+        solve(sc, "optimal", lattices=((1.0, 0.0), (9.0, 45.0)))
+    with pytest.raises(ParameterError, match="workers"):
+        solve(sc, "optimal", workers=0)
 
 
 @pytest.mark.slow

@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Sequence
 
 import numpy as np
@@ -136,7 +137,7 @@ def _lattices(sc: Scenario, spacing, lattices) -> tuple[tuple[float, float], ...
 def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Sequence[tuple[float, float]] | None = None,
                   bound_spacing: float | None = None, starts: Sequence[str] | None = None,
                   polish_iterations: int = 40, start_iterations: int = 15, polish_best: int | None = None,
-                  certify: bool = True, tight_bound: bool = False) -> NetworkSolution:
+                  certify: bool = True, tight_bound: bool = False, workers: int = 2) -> NetworkSolution:
     """Scheme ``optimal``: lattice DPs, exact scheduling, polish, splice, certificate (module docstring).
 
     Parameters
@@ -165,6 +166,8 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
     tight_bound : bool
         Evaluate the bound on triangles (``upper_bound(..., triangles=True)``):
         tighter certificate, several times slower.
+    workers : int
+        Threads running the lattice DPs side by side (1: one after the other).
 
     Returns
     -------
@@ -185,6 +188,8 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
                         ("polish_best", 0 if polish_best is None else polish_best)):
         if not isinstance(value, int) or value < 0:
             raise ParameterError(f"{name}: must be an integer >= 0, got {value!r}")
+    if not isinstance(workers, int) or workers < 1:
+        raise ParameterError(f"workers: must be an integer >= 1, got {workers!r}")
     if sc.num_slots < 2:
         raise ParameterError("duration: the optimal scheme needs at least two slots (N >= 2)")
     grids = _lattices(sc, spacing, lattices)
@@ -206,9 +211,12 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
     candidates: list[tuple[float, str, NDArray[np.float64], Schedule]] = []
     start_rates: dict[str, float | None] = {}
     t1 = time.perf_counter()
-    for h, angle in grids:
-        name = "lattice" if not candidates and not start_rates else f"lattice {h:g} m {angle:g} deg"
-        got = _lattice_start(sc, h, angle, lam)
+    # the DPs are independent and spend their time in numpy/scipy kernels that release
+    # the GIL: threads run them side by side (same results in any order)
+    with ThreadPoolExecutor(max_workers=max(1, min(workers, len(grids)))) as pool:
+        found = list(pool.map(lambda g: _lattice_start(sc, g[0], g[1], lam), grids))
+    for i, ((h, angle), got) in enumerate(zip(grids, found)):
+        name = "lattice" if i == 0 else f"lattice {h:g} m {angle:g} deg"
         start_rates[name] = None if got is None else got[1].average_rate
         if got is not None:
             candidates.append((got[1].average_rate, name, got[0], got[1]))
