@@ -9,9 +9,10 @@
    ``1 + lambda_lk`` to price each user's QoS in each frame (a Lagrangian
    heuristic: the QoS itself is enforced by the exact scheduling of step 2). The
    DP runs over all ``N`` slots and all frames with the start and end constraints.
-   Multipliers start at the bound's (``ipsac.network.bound``: frame 1 takes the
-   first frame's, frame L the last's, the others the free frame's) and are raised,
-   for all users alike, while the path admits no schedule that meets the QoS.
+   The weights start at zero and are raised, for all users alike, while the path
+   admits no schedule that meets the QoS. (Starting from the bound's multipliers
+   gave no better rate on the defaults, a worse one at Fig. 3's ``Gamma = 6e-5``,
+   and made the DPs wait for the bound; now the bound and the DPs run side by side.)
    A lattice flies at full speed only along its longest moves (over several slots:
    at the radius of the convex hull of its moves, direction by direction), so its
    DP favours routes in those directions; several lattices
@@ -59,7 +60,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ...errors import InfeasibleError, ParameterError
-from ..bound import NetworkBound, upper_bound
+from ..bound import upper_bound
 from ..scenario import Scenario
 from ..schedule import Schedule, schedule
 from ..solution import NetworkSolution
@@ -91,19 +92,6 @@ DEFAULT_LATTICES = ((1 / math.sqrt(5.0), 0.0), (0.5, 45.0), (1 / math.sqrt(5.0),
 PRE_POLISH_RTOL = 0.05
 
 
-def _frame_multipliers(sc: Scenario, nb: NetworkBound | None) -> NDArray[np.float64]:
-    """Per-frame multipliers (L, K) from the bound's parts (zeros without a bound)."""
-    L, K = sc.num_frames, sc.num_users
-    lam = np.zeros((L, K))
-    if nb is None:
-        return lam
-    by_kind = {p.kind: p.multipliers for p in nb.parts}
-    for l in range(L):
-        kind = "only" if L == 1 else ("first" if l == 0 else "last" if l == L - 1 else "middle")
-        lam[l] = by_kind.get(kind, 0.0)
-    return lam
-
-
 def _lattice_start(sc: Scenario, h: float, angle: float, lam: NDArray[np.float64]):
     """Step 1 on one lattice: the DP path and its exact schedule, raising the
     multipliers while the path misses the QoS; None if no lattice path is feasible."""
@@ -132,6 +120,42 @@ def _lattices(sc: Scenario, spacing, lattices) -> tuple[tuple[float, float], ...
         if not (0 < h <= sc.step):
             raise ParameterError(f"spacing: must be in (0, V_max dt = {sc.step:g}] m, got {h!r}")
     return lattices
+
+
+def _polish_and_splice(sc: Scenario, candidates, info: dict[str, Any], polish_iterations: int,
+                       start_iterations: int, polish_best: int | None):
+    """Steps 3 and 3b: polish the starts briefly, splice them, polish the best fully."""
+    candidates = sorted(candidates, key=lambda c: -c[0])
+    t2 = time.perf_counter()
+    pol = _Polisher(sc) if polish_iterations > 0 else None
+    top = candidates[0][0]
+    first = min(start_iterations, polish_iterations)
+    polished = []
+    for i, (rate, name, q, s) in enumerate(candidates):
+        chosen = rate >= (1 - PRE_POLISH_RTOL) * top if polish_best is None else i < polish_best
+        if pol is not None and chosen and first > 0:
+            q, s, _ = polish(sc, q, iterations=first, polisher=pol)
+        polished.append((s.average_rate, name, q, s))
+    info["polished_rates"] = {name: r for r, name, _, _ in polished}
+    polished.sort(key=lambda c: -c[0])
+    best_rate, best_name, best_q, best_s = polished[0]
+    info["splice_rate"] = None
+    if len(polished) > 1:
+        qs, _, pieces = splice(sc, [c[2] for c in polished], [c[3] for c in polished])
+        if np.any(pieces != pieces[0]):
+            try:
+                ss = schedule(sc, qs)
+            except InfeasibleError:         # the pieces' association may miss a QoS that no
+                ss = None                   # schedule of the spliced path can meet
+            if ss is not None:
+                info["splice_rate"] = ss.average_rate
+                if ss.average_rate > best_rate:
+                    best_rate, best_name, best_q, best_s = ss.average_rate, "splice", qs, ss
+    steps = 0
+    if pol is not None:
+        best_q, best_s, steps = polish(sc, best_q, iterations=polish_iterations, polisher=pol)
+    info["polish_seconds"] = time.perf_counter() - t2
+    return best_q, best_s, best_name, steps
 
 
 def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Sequence[tuple[float, float]] | None = None,
@@ -167,7 +191,8 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
         Evaluate the bound on triangles (``upper_bound(..., triangles=True)``):
         tighter certificate, several times slower.
     workers : int
-        Threads running the lattice DPs side by side (1: one after the other).
+        Threads running the bound and the lattice DPs side by side (1: one after
+        the other); the polish runs in the calling thread meanwhile.
 
     Returns
     -------
@@ -202,73 +227,46 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
             raise ParameterError(f"starts: unknown scheme {bad[0]!r}; choose among "
                                  f"{', '.join(s for s in SCHEMES if s != 'optimal')}")
     info: dict[str, Any] = {"spacing": grids[0][0], "lattices": [list(g) for g in grids]}
-    nb = None
-    if certify:
-        nb = upper_bound(sc, bound_spacing, triangles=tight_bound)
-        info["bound"] = nb.to_dict()
-    lam = _frame_multipliers(sc, nb)
-
-    candidates: list[tuple[float, str, NDArray[np.float64], Schedule]] = []
-    start_rates: dict[str, float | None] = {}
+    # The bound and the lattice DPs are independent (the DPs price the QoS only by
+    # raising zero weights, step 1) and spend their time in numpy/scipy kernels that
+    # release the GIL: threads run them side by side while this thread runs the
+    # other starts; the results do not depend on the order.
+    lam = np.zeros((sc.num_frames, sc.num_users))
     t1 = time.perf_counter()
-    # the DPs are independent and spend their time in numpy/scipy kernels that release
-    # the GIL: threads run them side by side (same results in any order)
-    with ThreadPoolExecutor(max_workers=max(1, min(workers, len(grids)))) as pool:
-        found = list(pool.map(lambda g: _lattice_start(sc, g[0], g[1], lam), grids))
-    for i, ((h, angle), got) in enumerate(zip(grids, found)):
-        name = "lattice" if i == 0 else f"lattice {h:g} m {angle:g} deg"
-        start_rates[name] = None if got is None else got[1].average_rate
-        if got is not None:
-            candidates.append((got[1].average_rate, name, got[0], got[1]))
-    info["lattice_seconds"] = time.perf_counter() - t1
-    info["lattice_rate"] = start_rates.get("lattice")
-    for name in starts:
-        try:
-            other = run_scheme(SCHEMES, sc, name)
-            s = schedule(sc, other.q)
-        except InfeasibleError:
-            start_rates[name] = None
-            continue
-        start_rates[name] = s.average_rate
-        candidates.append((s.average_rate, name, np.array(other.q), s))
-    info["start_rates"] = start_rates
-    if not candidates:
-        raise InfeasibleError("optimal: neither the lattice nor any start scheme gives a feasible trajectory")
-    candidates.sort(key=lambda c: -c[0])
-
-    # step 3: polish every start a little, splice the results, polish the splice
-    t2 = time.perf_counter()
-    pol = _Polisher(sc) if polish_iterations > 0 else None
-    top = candidates[0][0]
-    first = min(start_iterations, polish_iterations)
-    polished = []
-    for i, (rate, name, q, s) in enumerate(candidates):
-        chosen = rate >= (1 - PRE_POLISH_RTOL) * top if polish_best is None else i < polish_best
-        if pol is not None and chosen and first > 0:
-            q, s, _ = polish(sc, q, iterations=first, polisher=pol)
-        polished.append((s.average_rate, name, q, s))
-    info["polished_rates"] = {name: r for r, name, _, _ in polished}
-    polished.sort(key=lambda c: -c[0])
-    best_rate, best_name, best_q, best_s = polished[0]
-    info["splice_rate"] = None
-    if len(polished) > 1:
-        qs, _, pieces = splice(sc, [c[2] for c in polished], [c[3] for c in polished])
-        if np.any(pieces != pieces[0]):
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        bound_job = pool.submit(upper_bound, sc, bound_spacing, triangles=tight_bound) if certify else None
+        dp_jobs = [pool.submit(_lattice_start, sc, h, angle, lam) for h, angle in grids]
+        others = []
+        for name in starts:
             try:
-                ss = schedule(sc, qs)
-            except InfeasibleError:         # the pieces' association may miss a QoS that no
-                ss = None                   # schedule of the spliced path can meet
-            if ss is not None:
-                info["splice_rate"] = ss.average_rate
-                if ss.average_rate > best_rate:
-                    best_rate, best_name, best_q, best_s = ss.average_rate, "splice", qs, ss
-    steps = 0
-    if pol is not None:
-        best_q, best_s, steps = polish(sc, best_q, iterations=polish_iterations, polisher=pol)
-    info["polish_seconds"] = time.perf_counter() - t2
+                other = run_scheme(SCHEMES, sc, name)
+                others.append((name, np.array(other.q), schedule(sc, other.q)))
+            except InfeasibleError:
+                others.append((name, None, None))
+        found = [job.result() for job in dp_jobs]
+        info["lattice_seconds"] = time.perf_counter() - t1
+        candidates: list[tuple[float, str, NDArray[np.float64], Schedule]] = []
+        start_rates: dict[str, float | None] = {}
+        for i, ((h, angle), got) in enumerate(zip(grids, found)):
+            name = "lattice" if i == 0 else f"lattice {h:g} m {angle:g} deg"
+            start_rates[name] = None if got is None else got[1].average_rate
+            if got is not None:
+                candidates.append((got[1].average_rate, name, got[0], got[1]))
+        info["lattice_rate"] = start_rates.get("lattice")
+        for name, q, s in others:
+            start_rates[name] = None if s is None else s.average_rate
+            if s is not None:
+                candidates.append((s.average_rate, name, q, s))
+        info["start_rates"] = start_rates
+        if not candidates:
+            raise InfeasibleError("optimal: neither the lattice nor any start scheme gives a feasible trajectory")
+        best_q, best_s, best_name, steps = _polish_and_splice(sc, candidates, info, polish_iterations,
+                                                              start_iterations, polish_best)
+        nb = None if bound_job is None else bound_job.result()
     info.update(polished_from=best_name, polish_steps=steps)
     certificate = None
     if nb is not None:
+        info["bound"] = nb.to_dict()
         r = best_s.average_rate
         certificate = {"upper_bound": nb.value, "gap": (nb.value - r) / r}
     info["seconds"] = time.perf_counter() - t0
