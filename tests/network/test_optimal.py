@@ -180,7 +180,7 @@ def test_optimal_is_feasible_certified_and_beats_its_starts(rng):
             assert r >= sol.info["start_rates"][name] - 1e-12 and sol.average_rate >= r - 1e-12, name
         splice_rate = sol.info["splice_rate"]
         assert splice_rate is None or sol.average_rate >= splice_rate - 1e-12
-        assert len(sol.info["lattices"]) == 3
+        assert len(sol.info["lattices"]) == len(O.DEFAULT_LATTICES)
         sf = schedule(sc, straight_flight_trajectory(sc)).average_rate
         assert sol.average_rate >= sf - 1e-12
 

@@ -16,8 +16,8 @@
    A lattice flies at full speed only along its longest moves (over several slots:
    at the radius of the convex hull of its moves, direction by direction), so its
    DP favours routes in those directions; several lattices
-   (:data:`DEFAULT_LATTICES`: spacings ``V_max dt / sqrt(5)`` and ``V_max dt / 2``,
-   rotations 0, 22.5, 45 deg) give several routes (which user to hover over in
+   (:data:`DEFAULT_LATTICES`: spacings ``V_max dt / 3``, ``V_max dt / sqrt(5)`` and
+   ``V_max dt / 2``, rotated by 0, 22.5 and 45 deg) give several routes (which user to hover over in
    which frame, where to sense), each a start of steps 2-3.
 2. **Exact scheduling** of the trajectory (``ipsac.network.schedule.schedule``):
    association and sensing slots are then optimal for it, QoS included.
@@ -79,12 +79,13 @@ DEFAULT_STARTS = ("fly-hover-fly",)
 
 #: Search lattices by default: (spacing / ``V_max dt``, rotation [deg]). On a lattice
 #: the UAV flies at full speed only along its longest moves, and over several slots
-#: at the speed of the convex hull of its moves: with ``h = V_max dt / sqrt(5)`` the
-#: moves ``(2, 1)`` are exactly ``V_max dt`` long and the hull's radius is 89-100% of
-#: ``V_max dt`` in every direction; with ``h = V_max dt / 2`` (moves ``(2, 0)``,
-#: ``(1, 1)``) it is 71-100%: full along the axes, 71% along the diagonals. Each lattice thus prefers other
-#: routes, and the splice takes the best stretches of each.
-DEFAULT_LATTICES = ((1 / math.sqrt(5.0), 0.0), (0.5, 45.0), (1 / math.sqrt(5.0), 22.5))
+#: at the speed of the convex hull of its moves: 89-100% of ``V_max dt`` in every
+#: direction with ``h = V_max dt / 3`` (moves ``(3, 0)``, ``(2, 2)``) or
+#: ``V_max dt / sqrt(5)`` (moves ``(2, 1)``, exactly ``V_max dt`` long), 71-100% with
+#: ``V_max dt / 2`` (moves ``(2, 0)``, ``(1, 1)``: full along the axes, 71% along the
+#: diagonals). Each lattice thus prefers other routes, and the splice takes the best
+#: stretches of each.
+DEFAULT_LATTICES = ((1 / 3, 0.0), (1 / math.sqrt(5.0), 0.0), (1 / math.sqrt(5.0), 22.5), (0.5, 45.0))
 
 
 #: Starts whose exactly scheduled rate is within this fraction of the best start's are
