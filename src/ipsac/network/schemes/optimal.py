@@ -16,8 +16,8 @@
    A lattice flies at full speed only along its longest moves (over several slots:
    at the radius of the convex hull of its moves, direction by direction), so its
    DP favours routes in those directions; several lattices
-   (:data:`DEFAULT_LATTICES`: spacings ``V_max dt / 3``, ``V_max dt / sqrt(5)`` and
-   ``V_max dt / 2``, rotated by 0, 22.5 and 45 deg) give several routes (which user to hover over in
+   (:data:`DEFAULT_LATTICES`: spacing ``V_max dt / sqrt(5)`` at 0 and 22.5 deg,
+   ``V_max dt / 2`` at 45 deg) give several routes (which user to hover over in
    which frame, where to sense), each a start of steps 2-3.
 2. **Exact scheduling** of the trajectory (``ipsac.network.schedule.schedule``):
    association and sensing slots are then optimal for it, QoS included.
@@ -85,7 +85,12 @@ DEFAULT_STARTS = ("fly-hover-fly",)
 #: ``V_max dt / 2`` (moves ``(2, 0)``, ``(1, 1)``: full along the axes, 71% along the
 #: diagonals). Each lattice thus prefers other routes, and the splice takes the best
 #: stretches of each.
-DEFAULT_LATTICES = ((1 / 3, 0.0), (1 / math.sqrt(5.0), 0.0), (1 / math.sqrt(5.0), 22.5), (0.5, 45.0))
+DEFAULT_LATTICES = ((1 / math.sqrt(5.0), 0.0), (1 / math.sqrt(5.0), 22.5), (0.5, 45.0))
+
+#: A fourth lattice (``V_max dt / 3``, not rotated) adds 0.004 bit/s/Hz on the defaults
+#: (12.030 -> 12.034) for about 8 s of CPU (its DP is the costliest):
+#: ``lattices=[(f * sc.step, a) for f, a in EXTRA_LATTICES]``.
+EXTRA_LATTICES = ((1 / 3, 0.0),) + DEFAULT_LATTICES
 
 
 #: Starts whose exactly scheduled rate is within this fraction of the best start's are
@@ -161,7 +166,7 @@ def _polish_and_splice(sc: Scenario, candidates, info: dict[str, Any], polish_it
 
 def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Sequence[tuple[float, float]] | None = None,
                   bound_spacing: float | None = None, starts: Sequence[str] | None = None,
-                  polish_iterations: int = 40, start_iterations: int = 15, polish_best: int | None = None,
+                  polish_iterations: int = 40, start_iterations: int = 8, polish_best: int | None = None,
                   certify: bool = True, tight_bound: bool = False, workers: int = 2) -> NetworkSolution:
     """Scheme ``optimal``: lattice DPs, exact scheduling, polish, splice, certificate (module docstring).
 
