@@ -194,8 +194,9 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
     certify : bool
         Compute the bound and attach ``certificate = {"upper_bound", "gap"}``.
     tight_bound : bool
-        Evaluate the bound on triangles (``upper_bound(..., triangles=True)``):
-        tighter certificate, several times slower.
+        Lay the bound's line families four times instead of twice
+        (``upper_bound(..., rotations=4)``): a tighter certificate (12.227 instead of
+        12.237 on the defaults) at about twice the bound's cost.
     workers : int
         Threads running the bound and the lattice DPs side by side (1: one after
         the other); the polish runs in the calling thread meanwhile.
@@ -240,7 +241,8 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
     lam = np.zeros((sc.num_frames, sc.num_users))
     t1 = time.perf_counter()
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        bound_job = pool.submit(upper_bound, sc, bound_spacing, triangles=tight_bound) if certify else None
+        bound_job = (pool.submit(upper_bound, sc, bound_spacing, rotations=4 if tight_bound else 2)
+                     if certify else None)
         dp_jobs = [pool.submit(_lattice_start, sc, h, angle, lam) for h, angle in grids]
         others = []
         for name in starts:
