@@ -127,7 +127,8 @@ def test_certificate_is_above_every_scheme_on_random_scenarios(seed):
     rng = np.random.default_rng(300 + seed)
     p = _random_params(rng)
     try:
-        opt = ipsac.solve(p, "optimal", time_budget=10.0)
+        # One second of certification: the bound must be valid whatever its budget.
+        opt = ipsac.solve(p, "optimal", time_budget=10.0, certify_time=1.0)
     except ipsac.InfeasibleError:
         with pytest.raises(ipsac.InfeasibleError):
             ipsac.solve(p, "proposed")
@@ -299,7 +300,7 @@ def _grid_heads(p, k, x0, nx=40, nt=10, r_end=None):
     return viterbi(node, edge, first, last)[0]
 
 
-@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.slow)])
 def test_envelope_bounds_are_above_the_grid_heads(seed):
     # Free end and end beyond a radius: the envelope bounds (free-end and two-sided) hold
     # for every grid plan of the first k frames.

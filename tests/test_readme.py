@@ -31,7 +31,8 @@ BEGIN, END = "<!-- claims:begin -->\n", "<!-- claims:end -->"
 # Small parameters added to the commands of each subcommand (later options win).
 _SMALL = {
     "figures": ["--quick", "--only", "3", "--no-cache", "--workers", "1"],
-    "sweep": ["--set", "duration=20", "--no-cache", "--workers", "1"],
+    # A short certificate is still a valid bound (only looser); the sweeps solve optimal.
+    "sweep": ["--set", "duration=20", "--no-cache", "--workers", "1", "--option", "optimal.certify_time=0.3"],
     "solve": ["--set", "duration=20"],
 }
 # The same for ``ipsac network <command>``.
@@ -44,7 +45,8 @@ _SMALL_NETWORK = {
 def _small(argv: list[str]) -> list[str]:
     if argv[:1] == ["network"] and len(argv) > 1:
         return argv + _SMALL_NETWORK.get(argv[1], [])
-    return argv + _SMALL.get(argv[0], []) if argv else argv
+    extra = ["--option", "certify_time=0.3"] if argv[:1] == ["solve"] and "optimal" in argv else []
+    return argv + _SMALL.get(argv[0], []) + extra if argv else argv
 
 
 def _blocks(lang: str) -> list[str]:

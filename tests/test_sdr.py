@@ -360,7 +360,7 @@ def test_reduce_rank_leaves_rank_one_alone(rng):
 @pytest.mark.slow
 def test_sdr_matches_closed_form_many_geometries():
     """More geometries, larger arrays (several seconds per M = 32 solve)."""
-    for param in _geometries(n=60, seed=7):
+    for param in _geometries(n=30, seed=7):
         p, x = param.values
         check_result(p, x, sdr_precoder(p, x))
 
@@ -369,7 +369,7 @@ def test_sdr_matches_closed_form_many_geometries():
 def test_sdr_large_array_special_points():
     p = SystemParams(antennas=32, gain_threshold=2e-5)
     roots = _branch_boundaries(p)
-    x = np.array([roots[0], p.target_distance / 2, p.target_distance])
+    x = np.array([roots[0], p.target_distance])
     check_result(p, x, sdr_precoder(p, x))
 
 

@@ -160,6 +160,10 @@ def _trajectory_figure(params: SystemParams, out: Path, *, quick: bool, schemes:
         plt.close(ax.figure)
 
 
+#: Seconds of certification per ``optimal`` point in quick figures.
+QUICK_CERTIFY_TIME = 0.25
+
+
 def make_figures(out_dir: str | PathLike[str], only: str | Iterable[str] | None = None,
                  quick: bool = False, workers: int | None = None, dask: Any = None,
                  progress: bool | None = None, cache_dir: str | PathLike[str] | None = None, *,
@@ -184,8 +188,10 @@ def make_figures(out_dir: str | PathLike[str], only: str | Iterable[str] | None 
         ``"3"``, ``"trajectory"``); a string may list several separated by commas.
         Default: all.
     quick : bool
-        Coarse grids (2-3 points per curve, fewer groups, ``T = 40 s``): seconds
-        instead of minutes, for tests and smoke runs.
+        Coarse grids (2-3 points per curve, fewer groups, ``T = 40 s``) and
+        ``optimal`` certified for :data:`QUICK_CERTIFY_TIME` seconds (a valid, looser
+        bound) unless ``options`` says otherwise: seconds instead of minutes, for tests
+        and smoke runs.
     workers, dask, progress, cache_dir
         Passed to :func:`ipsac.sweep` (``progress`` also announces each figure on
         stderr).
@@ -207,6 +213,10 @@ def make_figures(out_dir: str | PathLike[str], only: str | Iterable[str] | None 
         Unknown figure, scheme or option.
     """
     keys = _select(only)
+    if quick:
+        opt = dict((options or {}).get("optimal", {}))
+        opt.setdefault("certify_time", QUICK_CERTIFY_TIME)
+        options = {**(options or {}), "optimal": opt}
     base = SystemParams() if params is None else params
     if not isinstance(base, SystemParams):
         raise ParameterError(f"params: expected SystemParams, got {type(base).__name__}")

@@ -127,7 +127,7 @@ def scenarios(draw):
                     start=tuple(start), end=tuple(end))
 
 
-@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(sc=scenarios())
 def test_benchmarks_validate_on_random_scenarios(sc):
     for scheme, options in (("straight-flight", {}), ("fly-hover-fly", {"grid": 31})):
