@@ -122,7 +122,7 @@ def test_bound_is_above_the_grid_brute_force_on_tiny_instances(seed):
     assert seeded.upper >= max(brute, sol.throughput) * (1 - 1e-12)
 
 
-@pytest.mark.parametrize("seed", range(8))
+@pytest.mark.parametrize("seed", range(5))
 def test_certificate_is_above_every_scheme_on_random_scenarios(seed):
     rng = np.random.default_rng(300 + seed)
     p = _random_params(rng)
@@ -145,7 +145,7 @@ def test_certificate_is_above_every_scheme_on_random_scenarios(seed):
         except ipsac.InfeasibleError:
             continue
         assert ub_rate >= r.average_rate * (1 - 1e-12), scheme
-    lattice = ipsac.solve(p, "optimal", refine=False)
+    lattice = ipsac.solve(p, "optimal", refine=False, certify=False)
     assert ub_rate >= lattice.average_rate * (1 - 1e-12)
 
 

@@ -117,7 +117,8 @@ def test_a_worker_killed_mid_sweep_is_survived(cluster):
 
     def run() -> None:
         try:
-            box["result"] = sweep(base, grid, ["optimal"], dask=cluster.address, progress=False)
+            box["result"] = sweep(base, grid, ["optimal"], dask=cluster.address, progress=False,
+                                  options={"optimal": {"certify_time": 0.3}})
         except BaseException as exc:  # noqa: BLE001 - reported below
             box["error"] = exc
 
@@ -140,7 +141,7 @@ def test_a_worker_killed_mid_sweep_is_survived(cluster):
     res = box["result"]
     assert [r["status"] for r in res.rows] == ["ok"] * 4
     # An independent serial solve, in this process, of one point.
-    ref = ipsac.solve(base.replace(target_distance=300.0), "optimal")
+    ref = ipsac.solve(base.replace(target_distance=300.0), "optimal", certify_time=0.3)
     assert res.filter(target_distance=300.0).rows[0]["average_rate"] == ref.average_rate
 
 

@@ -77,7 +77,7 @@ def test_free_endpoint_dp_reproduces_the_upper_bound():
 
 
 def test_refinement_improves_and_keeps_feasibility():
-    sol = ipsac.solve(P, "optimal")
+    sol = ipsac.solve(P, "optimal", certify=False)
     assert sol.info["refined"]
     assert sol.average_rate >= sol.info["lattice_rate"]
     assert ipsac.validate(sol).ok
@@ -135,7 +135,7 @@ def test_lattice_is_sized_from_the_budget_not_the_scenario():
     mem, sec = lattice_cost(lat.steps, lat.sense_steps, lat.size, p.frames)
     assert mem <= 2e9 and sec <= 60
     assert lat.positions.min() >= p.x_start - p.max_speed * p.duration - 2 * lat.dx
-    sol = ipsac.solve(p, "optimal")
+    sol = ipsac.solve(p, "optimal", certify=False)
     assert ipsac.validate(sol).ok
     # V_max = 1e4 m/s would have needed hundreds of thousands of cells: a small budget
     # coarsens the lattice (or skips it) and the answer is still valid.
@@ -166,7 +166,7 @@ def test_feasibility_is_decided_exactly_not_by_the_lattice():
 
 def test_tiny_positive_threshold_needs_no_time_step():
     p = P.replace(gain_threshold=1e-14)
-    sol = ipsac.solve(p, "optimal")
+    sol = ipsac.solve(p, "optimal", certify=False)
     assert ipsac.validate(sol).ok
     assert sol.average_rate >= ipsac.solve(p, "proposed").average_rate * (1 - 1e-12)
 

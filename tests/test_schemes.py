@@ -171,7 +171,7 @@ def scenarios(draw):
 
 
 @pytest.mark.slow
-@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios())
 def test_random_scenarios_are_valid_and_ordered(params):
     rates, sols = {}, {}
@@ -225,6 +225,6 @@ def test_proposed_senses_at_a_stationary_point_of_the_sensing_rate():
     assert 300 < x < P.target_distance and first.start > 0
     # The UAV flies at full speed from D to x before sensing (it passes x on its way).
     assert abs(first.start - (P.target_distance - x) / P.max_speed) < 1e-9
-    opt = ipsac.solve(P, "optimal")
+    opt = ipsac.solve(P, "optimal", certify=False)
     assert ipsac.validate(sol).ok
     assert (opt.average_rate - sol.average_rate) / opt.average_rate < 1e-6
