@@ -218,20 +218,26 @@ def test_frame_operator_bound_dominates_every_frame_between_the_boxes(seed):
     assert np.isfinite(worst) or not np.any(np.isfinite(fub))
 
 
+def _random_maxplus(rng):
+    """A random max-plus matrix with forbidden (-inf) moves, a unit start vector, its
+    first 40 exact powers and a random horizon k to extrapolate from."""
+    from ipsac.certificate import _powers
+    n = int(rng.integers(2, 9))
+    m = rng.normal(size=(n, n))
+    m[rng.uniform(size=(n, n)) < 0.3] = -np.inf
+    e = np.full(n, -np.inf)
+    e[int(rng.integers(n))] = 0.0
+    return n, m, e, _powers(e, m, 40), int(rng.integers(3, 8))
+
+
 def test_two_frame_induction_bounds_every_later_power():
     # V_k <= V_{k-2} + 2 g' pointwise  =>  V_{k+2m} <= V_k + 2 m g': checked against the
     # max-plus powers themselves, for random matrices with forbidden (-inf) moves and
     # both parities.
-    from ipsac.certificate import _extend, _powers
+    from ipsac.certificate import _extend
     rng = np.random.default_rng(7)
     for _ in range(20):
-        n = int(rng.integers(2, 9))
-        m = rng.normal(size=(n, n))
-        m[rng.uniform(size=(n, n)) < 0.3] = -np.inf
-        e = np.full(n, -np.inf)
-        e[int(rng.integers(n))] = 0.0
-        exact = _powers(e, m, 40)
-        k = int(rng.integers(3, 8))
+        n, m, e, exact, k = _random_maxplus(rng)
         for nn in range(k + 1, 41):
             ext = _extend(exact[:k + 1], nn)
             fin = np.isfinite(exact[nn])
@@ -345,13 +351,7 @@ def test_capped_powers_and_their_induction_bound_every_later_power():
     from ipsac.certificate_boundary import _extend, _growths, _powers
     rng = np.random.default_rng(8)
     for _ in range(20):
-        n = int(rng.integers(2, 9))
-        m = rng.normal(size=(n, n))
-        m[rng.uniform(size=(n, n)) < 0.3] = -np.inf
-        e = np.full(n, -np.inf)
-        e[int(rng.integers(n))] = 0.0
-        exact = _powers(e, m, 40)
-        k = int(rng.integers(3, 8))
+        n, m, e, exact, k = _random_maxplus(rng)
         cap = np.array(exact[:k + 1]) + rng.uniform(0, 2, size=(k + 1, n)) * (rng.uniform(size=(k + 1, n)) < 0.5)
         capped = _powers(e, m, k, cap=cap)
         growth = _growths(capped, m)
