@@ -279,7 +279,8 @@ def certify_solution(sol: "Solution", *, gap_tol: float = 1e-6, deadline: float 
         return b
 
     if params.frames > 3:
-        # Long horizons: the boundary chain is the tight route; give it most of the time.
+        # Long horizons: the boundary chain is the tight route; it gets all of the time
+        # (the head/middle/tail route still runs after it while its gap is above tolerance).
         tried_boundary = True
         bound = run_boundary(bound, 1.0)
     while gap_left(bound):
