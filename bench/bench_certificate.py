@@ -1,8 +1,9 @@
 """Certified gap of ``optimal`` at the defaults and at every point of the figures.
 
 Run:  python bench/bench_certificate.py [--csv OUT.csv] [--only 2a,3] [--budget-cases]
-      [--certify-time SECONDS]
-      python bench/bench_certificate.py --table OUT.csv [OUT10.csv ...]   (markdown, no solving)
+      [--certify-time SECONDS] [--gap-tol TOL] [--time-budget SECONDS]
+      python bench/bench_certificate.py --table OUT.csv [OUT10.csv ...] [--seconds OUT10.csv]
+      (markdown tables of the gaps, or of a run's seconds, from the CSVs; no solving)
 
 For every scenario: the certified optimum (rate, rigorous upper bound, relative gap,
 seconds of the whole solve and of the bound) and Proposed's distance to it,
@@ -68,9 +69,10 @@ def points(only=None):
                 continue
 
 
-def run_point(p, certify_time=None):
+def run_point(p, certify_time=None, gap_tol=None, time_budget=None):
     t0 = time.perf_counter()
-    opts = {} if certify_time is None else {"certify_time": certify_time}
+    opts = {k: v for k, v in (("certify_time", certify_time), ("gap_tol", gap_tol),
+                              ("time_budget", time_budget)) if v is not None}
     try:
         opt = ipsac.solve(p, "optimal", **opts)
     except ipsac.InfeasibleError:
@@ -84,17 +86,20 @@ def run_point(p, certify_time=None):
             "optimal_ge_proposed": bool(opt.average_rate >= prop - 1e-12)}
 
 
-def _fmt(g):
-    return f"{g:.1e}".replace("e-0", "e-")
+def _fmt(cell):
+    field, v = cell
+    return f"{v:.0f} s" if field == "seconds" else f"{v:.1e}".replace("e-0", "e-")
 
 
-def table(paths):
+def table(paths, seconds=()):
     """Markdown: for each figure, the certified gap at every point (one CSV per column
-    value pair ``a / b`` when several CSVs are given, e.g. two ``--certify-time`` runs)."""
+    value pair ``a / b`` when several CSVs are given, e.g. two ``--certify-time`` runs);
+    for a CSV also in ``seconds``, the seconds of its solves instead (``12 s``)."""
     runs = []
     for path in paths:
+        field = "seconds" if path in seconds else "gap"
         with open(path, newline="") as fh:
-            runs.append({(r["figure"], r["changes"]): float(r["gap"]) for r in csv.DictReader(fh)})
+            runs.append({(r["figure"], r["changes"]): (field, float(r[field])) for r in csv.DictReader(fh)})
     specs = {spec.key: spec for spec in FIGURES}
     keys = list(runs[0])
     out = []
@@ -122,17 +127,24 @@ def main(argv=None):
     ap.add_argument("--budget-cases", action="store_true")
     ap.add_argument("--table", nargs="+", metavar="CSV",
                     help="print markdown tables of the gaps in these CSVs (from --csv) and exit")
+    ap.add_argument("--seconds", nargs="+", metavar="CSV", default=(),
+                    help="with --table: print these CSVs' seconds per point instead of their gaps")
     ap.add_argument("--certify-time", type=float, default=None,
                     help="seconds for the bound per point (default: optimal's own default)")
+    ap.add_argument("--gap-tol", type=float, default=None,
+                    help="relative gap at which the bound stops (default: optimal's own, 1e-6)")
+    ap.add_argument("--time-budget", type=float, default=None,
+                    help="seconds the whole solve aims at, which caps --certify-time "
+                         "(default: optimal's own, 60)")
     args = ap.parse_args(argv)
     if args.table:
-        table(args.table)
+        table(args.table, args.seconds)
         return
     only = set(args.only.split(",")) if args.only else None
     rows = []
     print(f"{'figure':8s} {'changes':60s} {'rate':>12s} {'gap':>9s} {'s':>6s} {'prop gap':>9s}")
     for key, changes, p in points(only):
-        r = run_point(p, args.certify_time)
+        r = run_point(p, args.certify_time, args.gap_tol, args.time_budget)
         if r is None:
             print(f"{key:8s} {json.dumps(changes):60s} infeasible")
             continue

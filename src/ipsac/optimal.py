@@ -148,9 +148,11 @@ def optimal(params: SystemParams, *, time_step: float | None = None, refine: boo
     certify_time : float
         Seconds the bound may keep refining its partitions (default 2; capped by
         ``time_budget``). The first round always completes. On the defaults 2 s give
-        a gap of about 1e-5 and ``certify_time=10`` reaches ``gap_tol = 1e-6`` (about
-        7 s on 2 shared cores, ``bench/bench_certificate.py``); the default is kept
-        short because sweeps and figures solve many scenarios.
+        a gap of about 2e-6 and ``certify_time=10`` reaches ``gap_tol = 1e-6`` (7.4e-7
+        in about 7 s); with ``gap_tol=1e-5`` every point of the letter's figures gets
+        there, in at most about 110 s for the 20 s frames (``time_budget=200``;
+        ``bench/bench_certificate.py``). The default is kept short because sweeps and
+        figures solve many scenarios.
     memory_budget, time_budget : float
         Bytes (default 2e9) and seconds (default 60) the lattice DP may use (the
         lattice is coarsened to fit) and seconds the whole solve aims at. A scenario
