@@ -316,11 +316,16 @@ def test_face_rewards_dominate_the_true_rates_inside_each_face(rng):
     assert np.all(ri[feas] <= ub[feas] + 1e-9) and np.all(np.isfinite(ub[feas]))
 
 
-def _face_brute_force(sc: Scenario, lat, rw, lam, start=None, end=None) -> float:
-    """The relaxed face DP by enumerating every state sequence: faces, the outside, the endpoints as points."""
+def _face_brute_force(sc: Scenario, lat, rw, lam, start=None, end=None, frames=1) -> float:
+    """The relaxed face DP by enumerating every state sequence: faces, the outside, the endpoints as points.
+
+    ``frames`` consecutive frames of ``N_L`` slots: every target once in each frame.
+    """
     import itertools
 
-    F, n, J = lat.size, sc.slots_per_frame, sc.num_targets
+    F, J = lat.size, sc.num_targets
+    nl = sc.slots_per_frame
+    n = frames * nl
     wgt = 1.0 + np.asarray(lam)
     out, pt = F, F + 1                                  # the outside state; an endpoint (slot 0 or n - 1)
     assert lat.hops == 1
@@ -369,7 +374,9 @@ def _face_brute_force(sc: Scenario, lat, rw, lam, start=None, end=None) -> float
         qs = [start if t == 0 else end for t in range(n)]
         if not all(allowed(a, b, qs[t] if a == pt else qs[t + 1]) for t, (a, b) in enumerate(zip(path, path[1:]))):
             continue
-        for acts in itertools.permutations(list(range(J)) + [-1] * (n - J)):
+        one = list(itertools.permutations(list(range(J)) + [-1] * (nl - J)))
+        for acts in itertools.product(one, repeat=frames):
+            acts = sum(acts, ())
             best = max(best, sum(reward(f, j, qs[t]) for t, (f, j) in enumerate(zip(path, acts))))
     return best / n - sc.min_rate * float(np.sum(lam))
 
@@ -383,3 +390,38 @@ def test_face_bound_equals_a_brute_force_over_relaxed_paths():
     for a, b in ((None, None), (sc.start_xy, None), (None, sc.end_xy), (sc.start_xy, sc.end_xy)):
         ref = _face_brute_force(sc, lat, rw, lam, a, b)
         assert B.face_bound(sc, lat, lam, start=a, end=b, rewards=rw) == pytest.approx(ref, abs=1e-5)
+
+
+def test_chained_face_bound_equals_a_brute_force_over_two_frames():
+    # step 10: two frames of three slots, one relaxed move between them, each target
+    # once in each frame; coarse faces keep the enumeration small. The DP rounds each
+    # slot's float32 values up by at most 2^-22 relative: six slots allow 6 * 2^-22.
+    sc = _tiny(duration=1.5)
+    lam = np.array([0.3])
+    for spacing, ends in ((12.0, ((sc.start_xy, None), (None, sc.end_xy))), (10.0, ((sc.start_xy, sc.end_xy),))):
+        lat = B.face_lattice(sc, spacing, 4, margin=1.0)
+        assert lat.hops == 1 and 4 <= lat.size <= 10
+        rw = B.face_rewards(sc, lat)
+        for a, b in ends:
+            ref = _face_brute_force(sc, lat, rw, lam, a, b, frames=2)
+            v = B.face_bound(sc, lat, lam, start=a, end=b, rewards=rw, frames=2)
+            assert ref - 1e-12 <= v <= ref + 6 * 2.0**-22 * (ref + sc.min_rate * lam.sum()), (spacing, a, b)
+        # and coupling only restricts: at most the two frames bounded apart (up to the rounding)
+        apart = (B.face_bound(sc, lat, lam, start=sc.start_xy, rewards=rw)
+                 + B.face_bound(sc, lat, lam, end=sc.end_xy, rewards=rw)) / 2
+        chained = B.face_bound(sc, lat, lam, start=sc.start_xy, end=sc.end_xy, rewards=rw, frames=2)
+        assert chained <= apart + 6 * 2.0**-22 * (apart + sc.min_rate * lam.sum())
+
+
+def test_chain_bound_is_at_most_the_frame_by_frame_bound(rng):
+    # with one copy of the faces the chain runs at the frames' own multipliers, so it
+    # can only be lower (up to the float32 rounding, at most 2^-22 relative per slot);
+    # on L = 8 the chained head and tail frames meet free frames
+    for sc in (small(rng), small(rng, duration=16.0)):
+        nb = B.upper_bound(sc, iterations=6, rotations=1)
+        slack = sc.num_slots * 2.0**-22 * (nb.frames_value + sc.min_rate * 2 * max(p.multipliers.max() for p in nb.parts))
+        assert np.isfinite(nb.chain_value) and nb.chain_value <= nb.frames_value + slack
+        assert nb.value == min(nb.chain_value, nb.frames_value)
+        off = B.upper_bound(sc, iterations=6, rotations=1, chain_frames=0)
+        assert off.value == off.frames_value == nb.frames_value and np.isinf(off.chain_value)
+        assert off.to_dict()["chain_value"] is None

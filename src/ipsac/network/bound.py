@@ -124,8 +124,26 @@ described in ``docs/network.md``):
    (``rotations``) gives other bounds; each frame takes the smallest.
    :func:`face_bound`, ``upper_bound(..., method="faces")``.
 
+10. **Chained frames (faces).** Step 1 lets the first frame end, and the next start,
+    anywhere; on short horizons that is most of the slack (on ``T = 2 T_L`` the first
+    frame ends over one user and the last starts over another, and nobody pays for
+    the flight between them). The face DP of step 9 runs through consecutive frames
+    as well: the last slot of a frame and the first of the next are one relaxed move
+    apart (they are consecutive slots of the same trajectory, (J-12e)), the set of
+    targets sensed starts empty again, and each frame has its own multipliers (its
+    own QoS, step 2). A run of frames of a feasible solution is a relaxed path of the
+    chain, so the chain's value bounds the run's mean rate. ``L <= 2 k``
+    (``k = chain_frames``, default 3): one chain of all ``L`` frames from ``q_I`` to
+    ``q_F``; otherwise a chain of ``k`` frames from ``q_I``, one of ``k`` frames to
+    ``q_F``, and step 1's free-frame bound for the ``L - 2 k`` frames between (by
+    Lemma 3 nothing is lost on those). Each chain is evaluated on every rotated copy
+    at the frames' multipliers and at 0; the bound is the smaller of the chain's and
+    step 1's (``NetworkBound.chain_value``, ``frames_value``). ``face_bound(...,
+    frames=...)``.
+
 What the relaxation gives away: the coupling of consecutive frames (step 1: the
-first frame may end, and the next start, anywhere); on cells, per step up to about
+first frame may end, and the next start, anywhere; step 10 restores it on faces
+except between the chained head and tail when ``L > 2 k``); on cells, per step up to about
 one cell of extra travel (a relaxed path may move ``(2, 2)`` cells where a true step
 moves ``2`` cells: 41% faster diagonally at ``h = V_max dt / 2``, 25% at
 ``V_max dt / 4``), which dominates when the optimum spends much of a frame flying,
@@ -206,8 +224,9 @@ class FrameBound:
 class NetworkBound:
     """Upper bound on the average sum rate of (J-12), with what produced it.
 
-    ``value = sum(part.weight * part.value) / L``: frame 1 starts at ``q_I``, frame L
-    ends at ``q_F``, frames in between are free (step 1 of the module docstring).
+    ``frames_value = sum(part.weight * part.value) / L``: frame 1 starts at ``q_I``,
+    frame L ends at ``q_F``, frames in between are free (step 1 of the module
+    docstring); ``value`` is the smaller of that and ``chain_value`` (step 10).
 
     Attributes
     ----------
@@ -227,6 +246,11 @@ class NetworkBound:
         Cell side of the lattice on which the multipliers were chosen [m].
     seconds : float
         Wall time [s].
+    frames_value : float
+        ``sum(part.weight * part.value) / L``, the frame-by-frame bound (step 1).
+    chain_value : float
+        The bound with the first and last frames chained to their neighbours (step
+        10; ``inf`` when not computed). ``value`` is the smaller of the two.
     """
 
     value: float
@@ -237,6 +261,8 @@ class NetworkBound:
     seconds: float
     triangles: bool = False
     method: str = "cells"
+    frames_value: float = math.nan
+    chain_value: float = math.inf
 
     @property
     def uses_outside(self) -> bool:
@@ -248,6 +274,8 @@ class NetworkBound:
         return {"upper_bound": self.value, "spacing": self.spacing, "cells": list(self.shape),
                 "triangles": self.triangles, "method": self.method,
                 "dual_spacing": self.dual_spacing, "seconds": self.seconds,
+                "frames_value": self.frames_value,
+                "chain_value": None if math.isinf(self.chain_value) else self.chain_value,
                 "parts": [{"kind": p.kind, "weight": p.weight, "value": p.value,
                            "multipliers": p.multipliers.tolist(), "dual_iterations": len(p.dual_values),
                            "uses_outside": p.uses_outside} for p in self.parts]}
@@ -294,7 +322,7 @@ def _dual(sc: Scenario, lat: CellLattice, rw: CellRewards, iterations: int, tol:
 def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: float | None = None,
                 margin: float | None = None, iterations: int = 15, tol: float = 1e-4,
                 triangles: bool = False, method: str | None = None, directions: int = 4,
-                rotations: int = 2) -> NetworkBound:
+                rotations: int = 2, chain_frames: int = 3) -> NetworkBound:
     """Upper bound on (J-12): relaxed-lattice DPs at multipliers chosen by a dual method.
 
     Parameters
@@ -327,6 +355,10 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
         ``k pi / (directions rotations)``, and each frame's bound is the smallest
         (each one is a bound; 2 puts the second octagon's normals between the
         first's). Each copy is evaluated at the coarse dual's multipliers and at 0.
+    chain_frames : int
+        ``method="faces"``: step 10, the first and last ``chain_frames`` frames are
+        chained (all ``L`` frames when ``L <= 2 chain_frames``); the bound is the
+        smaller of that and the frame-by-frame one. 0 turns it off.
 
     Returns
     -------
@@ -343,6 +375,8 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
     step = sc.step
     if not isinstance(rotations, int) or rotations < 1:
         raise ParameterError(f"rotations: must be an integer >= 1, got {rotations!r}")
+    if not isinstance(chain_frames, int) or chain_frames < 0:
+        raise ParameterError(f"chain_frames: must be an integer >= 0, got {chain_frames!r}")
     faces = None
     if method == "faces":
         faces = [face_lattice(sc, spacing, directions, margin, angle=k * math.pi / (directions * rotations))
@@ -383,6 +417,40 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
         parts.append(FrameBound(kind=kind, weight=weight, value=float(value), multipliers=lam,
                                 dual_values=tuple(history), uses_outside=res.uses_outside, path=path))
     value = sum(p.weight * p.value for p in parts) / L
-    return NetworkBound(value=float(value), parts=tuple(parts), spacing=fine.spacing, shape=fine.shape,
-                        dual_spacing=coarse.spacing, seconds=time.perf_counter() - t0,
-                        triangles=method == "triangles", method=method)
+    chain = math.inf
+    if faces is not None and L > 1 and chain_frames > 0:
+        chain = _chain_bound(sc, faces, rw_f, parts, chain_frames)
+    return NetworkBound(value=float(min(value, chain)), parts=tuple(parts), spacing=fine.spacing,
+                        shape=fine.shape, dual_spacing=coarse.spacing, seconds=time.perf_counter() - t0,
+                        triangles=method == "triangles", method=method, frames_value=float(value),
+                        chain_value=float(chain))
+
+
+def _chain_bound(sc: Scenario, faces, rewards, parts, chain_frames: int) -> float:
+    """Step 10: the first and last frames chained to their neighbours on faces.
+
+    ``L <= 2 chain_frames``: one chain of all ``L`` frames from ``q_I`` to ``q_F``.
+    Otherwise a chain of ``chain_frames`` frames from ``q_I`` (free end), one of as many
+    frames to ``q_F`` (free start), and the free frames' bound for those in between.
+    Each chain is evaluated on every rotated copy, at the frames' multipliers and at 0,
+    and the smallest value kept.
+    """
+    L = sc.num_frames
+    lam = {p.kind: p.multipliers for p in parts}
+    middle = next((p.value for p in parts if p.kind == "middle"), 0.0)
+    zero = np.zeros(sc.num_users)
+
+    def best(frames: int, start, end, rows) -> float:
+        cands = [np.array(rows)]
+        if np.any(cands[0] > 0):
+            cands.append(np.zeros_like(cands[0]))
+        return min(face_bound(sc, f, m, start=start, end=end, rewards=r, frames=frames)
+                   for f, r in zip(faces, rewards) for m in cands)
+
+    if L <= 2 * chain_frames:
+        rows = [lam["first"]] + [lam.get("middle", zero)] * (L - 2) + [lam["last"]]
+        return best(L, sc.start_xy, sc.end_xy, rows)
+    k = chain_frames
+    head = best(k, sc.start_xy, None, [lam["first"]] + [lam["middle"]] * (k - 1))
+    tail = best(k, None, sc.end_xy, [lam["middle"]] * (k - 1) + [lam["last"]])
+    return (k * head + (L - 2 * k) * middle + k * tail) / L

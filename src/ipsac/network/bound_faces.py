@@ -300,44 +300,61 @@ def _point(sc: Scenario, lat: FaceLattice, q: ArrayLike, wgt: NDArray[np.float64
 
 def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
                start: ArrayLike | None = None, end: ArrayLike | None = None,
-               rewards: CellRewards | None = None) -> float:
-    """The one-frame relaxed DP on faces (step 9): state (face, targets sensed), moves of ``lat``.
+               rewards: CellRewards | None = None, frames: int = 1) -> float:
+    """The relaxed DP on faces (step 9): state (face, targets sensed), moves of ``lat``.
+
+    One frame by default; ``frames > 1`` chains that many consecutive frames (step 10
+    of :mod:`ipsac.network.bound`): the last slot of a frame and the first of the next
+    are one relaxed move apart, and the set of targets sensed starts empty again.
 
     Parameters
     ----------
     sc : Scenario
     lat : FaceLattice
-    multipliers : array_like, shape (K,)
-        QoS multipliers ``lambda_k >= 0`` (step 2).
+    multipliers : array_like, shape (K,) or (frames, K)
+        QoS multipliers ``lambda_k >= 0`` (step 2), the same for every frame or one
+        row per frame.
     start, end : array_like, shape (2,), optional
-        Positions [m] the frame's first / last slot must take (None: free), i.e.
-        ``q_I`` and ``q_F`` of (J-12f). With at least 3 slots each is a state of its
-        own, with the exact rates (J-19), (J-20) at the point and the faces one hop
-        from it; otherwise the state is its face.
+        Positions [m] the first frame's first slot / the last frame's last slot must
+        take (None: free), i.e. ``q_I`` and ``q_F`` of (J-12f). With at least 3 slots
+        per frame each is a state of its own, with the exact rates (J-19), (J-20) at
+        the point and the faces one hop from it; otherwise the state is its face.
     rewards : CellRewards, optional
         Precomputed :func:`face_rewards` of ``lat``.
+    frames : int
+        Consecutive frames of the chain (default 1).
 
     Returns
     -------
     float
-        Upper bound on the average rate [bit/s/Hz] of every frame feasible for the
-        one-frame problem (F) with those endpoint constraints (the Lagrangian of
-        step 2 at ``multipliers``, maximized over relaxed face paths).
+        Upper bound on the mean over the ``frames`` frames of the average rate
+        [bit/s/Hz] of every feasible run of consecutive frames with those endpoint
+        constraints (the Lagrangian of step 2 at ``multipliers``, maximized over
+        relaxed face paths).
     """
+    if not isinstance(frames, int) or frames < 1:
+        raise ParameterError(f"frames: must be an integer >= 1, got {frames!r}")
     lam = np.asarray(multipliers, dtype=float)
-    if lam.shape != (sc.num_users,) or not np.all(lam >= 0) or not np.all(np.isfinite(lam)):
-        raise ParameterError(f"multipliers: need {sc.num_users} finite values >= 0, got {multipliers!r}")
+    K = sc.num_users
+    if lam.shape == (K,):
+        lam = np.broadcast_to(lam, (frames, K))
+    if lam.shape != (frames, K) or not np.all(lam >= 0) or not np.all(np.isfinite(lam)):
+        raise ParameterError(f"multipliers: need {K} (or {frames} x {K}) finite values >= 0, got {multipliers!r}")
     rw = face_rewards(sc, lat) if rewards is None else rewards
     J, n = sc.num_targets, sc.slots_per_frame
-    wgt = 1.0 + lam
-    comm = (wgt[:, None] * rw.comm).max(axis=0)                                   # (F,)
-    sens = np.maximum((wgt[:, None, None] * rw.isac).max(axis=0),                 # (J, F); serve nobody: 0
-                      np.where(np.isfinite(rw.isac[0]), 0.0, _NEG))
-    comm_o = (wgt * rw.comm_out).max()
-    sens_o = np.maximum((wgt[:, None] * rw.isac_out).max(axis=0), np.where(np.isfinite(rw.isac_out[0]), 0.0, _NEG))
     S = 1 << J
     full = S - 1
     members = [[j for j in range(J) if s >> j & 1] for s in range(S)]
+
+    def weighted(wgt: NDArray[np.float64]):
+        """Slot rewards at weights ``1 + lambda``: serve (F,), sense (J, F), and outside."""
+        comm = (wgt[:, None] * rw.comm).max(axis=0)
+        sens = np.maximum((wgt[:, None, None] * rw.isac).max(axis=0),             # serve nobody: 0
+                          np.where(np.isfinite(rw.isac[0]), 0.0, _NEG))
+        comm_o = (wgt * rw.comm_out).max()
+        sens_o = np.maximum((wgt[:, None] * rw.isac_out).max(axis=0),
+                            np.where(np.isfinite(rw.isac_out[0]), 0.0, _NEG))
+        return comm, sens, comm_o, sens_o
 
     def slot_values(c: NDArray[np.float64], s_: NDArray[np.float64], c_o: float, s_o: NDArray[np.float64]):
         """Values (sets, faces) after one slot from nothing: serve (empty set) or sense one target."""
@@ -364,43 +381,61 @@ def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
 
     def hops(V: NDArray[np.float64], k: int, rows=None) -> NDArray[np.float64]:
         """``k`` hops on (sets, faces) values, gathering face rows of float32 (a max is exact)."""
-        W32 = _round_up(V.T)                            # (F, S), every value rounded up
+        W32 = _round_up(V.T)                            # (F, S'), every value rounded up
+        buf = tmp if W32.shape[1] == S else np.empty(W32.shape, dtype=np.float32)
         for _ in range(k):
             acc = W32[nbr[0]]
             for row in nbr[1:]:
-                np.take(W32, row, axis=0, out=tmp)
-                np.maximum(acc, tmp, out=acc)
+                np.take(W32, row, axis=0, out=buf)
+                np.maximum(acc, buf, out=acc)
             W32 = acc
         if rows is not None:
             W32 = W32[rows]
         return W32.T.astype(np.float64, order="C")
 
     band = lat.band
-    exact = [q is not None and n >= 3 for q in (start, end)]      # endpoints as points (step 9)
-    points = [_point(sc, lat, q, wgt) if ex else None for q, ex in zip((start, end), exact)]
-    if exact[0]:
-        near, in_band, c_p, s_p = points[0]
-        Vp, _ = slot_values(c_p, s_p, _NEG, np.full(J, _NEG))
-        V = np.full((S, lat.size), _NEG)
-        V[:, near] = Vp[:, None]
-        W = hops(V, lat.hops - 1)
-        Wo = Vp if in_band else np.full(S, _NEG)
-        V, out = add_slot(W, Wo, comm, sens, comm_o, sens_o)
-        first = 2
-    else:
-        V, out = slot_values(comm, sens, comm_o, sens_o)
-        if start is not None:
-            V[:, np.arange(lat.size) != lat.face_of(start)] = _NEG
-            out[:] = _NEG
-        first = 1
-    last = n - 1 if exact[1] else n
-    for _ in range(first, last):
+
+    def move(V: NDArray[np.float64], out: NDArray[np.float64]):
+        """One relaxed move between slots, through the outside state too."""
         W = hops(V, lat.hops)
-        bandmax = V[:, band].max(axis=1) if band.any() else np.full(S, _NEG)
+        bandmax = V[:, band].max(axis=1) if band.any() else np.full(len(out), _NEG)
         W[:, band] = np.maximum(W[:, band], out[:, None])
-        V, out = add_slot(W, np.maximum(out, bandmax), comm, sens, comm_o, sens_o)
+        return W, np.maximum(out, bandmax)
+
+    exact = [q is not None and n >= 3 for q in (start, end)]      # endpoints as points (step 9)
+    ends = [_point(sc, lat, q, 1.0 + lam[i]) if ex else None
+            for q, ex, i in zip((start, end), exact, (0, frames - 1))]
+    total = 0.0
+    for f in range(frames):
+        comm, sens, comm_o, sens_o = weighted(1.0 + lam[f])
+        last = n - 1 if exact[1] and f == frames - 1 else n
+        if f > 0:                                     # a move, then the sensed set starts empty
+            W, Wo = move(V[full:], out[full:])
+            Wr = np.full((S, lat.size), _NEG)
+            Wor = np.full(S, _NEG)
+            Wr[0], Wor[0] = W[0], Wo[0]
+            V, out = add_slot(Wr, Wor, comm, sens, comm_o, sens_o)
+            first = 1
+        elif exact[0]:
+            near, in_band, c_p, s_p = ends[0]
+            Vp, _ = slot_values(c_p, s_p, _NEG, np.full(J, _NEG))
+            V = np.full((S, lat.size), _NEG)
+            V[:, near] = Vp[:, None]
+            W = hops(V, lat.hops - 1)
+            Wo = Vp if in_band else np.full(S, _NEG)
+            V, out = add_slot(W, Wo, comm, sens, comm_o, sens_o)
+            first = 2
+        else:
+            V, out = slot_values(comm, sens, comm_o, sens_o)
+            if start is not None:
+                V[:, np.arange(lat.size) != lat.face_of(start)] = _NEG
+                out[:] = _NEG
+            first = 1
+        for _ in range(first, last):
+            W, Wo = move(V, out)
+            V, out = add_slot(W, Wo, comm, sens, comm_o, sens_o)
     if exact[1]:
-        near, in_band, c_p, s_p = points[1]
+        near, in_band, c_p, s_p = ends[1]
         Wp = hops(V, lat.hops - 1, rows=near).max(axis=1)
         if in_band:                                   # from the outside state
             Wp = np.maximum(Wp, out)
@@ -414,4 +449,4 @@ def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
         raise InfeasibleError("bound: no relaxed face path senses every target within the frame"
                               + ("" if start is None and end is None else " from the start / to the end")
                               + "; since every feasible frame is a relaxed path, (J-12) is infeasible")
-    return float(total / n - sc.min_rate * lam.sum())
+    return float((total / n - sc.min_rate * lam.sum()) / frames)
