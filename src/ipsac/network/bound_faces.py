@@ -405,7 +405,7 @@ def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
     exact = [q is not None and n >= 3 for q in (start, end)]      # endpoints as points (step 9)
     ends = [_point(sc, lat, q, 1.0 + lam[i]) if ex else None
             for q, ex, i in zip((start, end), exact, (0, frames - 1))]
-    total = 0.0
+    V = out = np.empty(0)                             # set by the first frame
     for f in range(frames):
         comm, sens, comm_o, sens_o = weighted(1.0 + lam[f])
         last = n - 1 if exact[1] and f == frames - 1 else n
