@@ -125,8 +125,8 @@ described in ``docs/network.md``):
    :func:`face_bound`, ``upper_bound(..., method="faces")``.
 
 10. **Chained frames (faces).** Step 1 lets the first frame end, and the next start,
-    anywhere; on short horizons that is most of the slack (on ``T = 2 T_L`` the first
-    frame ends over one user and the last starts over another, and nobody pays for
+    anywhere; on short horizons that is much of the slack (on ``T = 2 T_L`` the first
+    frame may end over one user and the last start over another, and nobody pays for
     the flight between them). The face DP of step 9 runs through consecutive frames
     as well: the last slot of a frame and the first of the next are one relaxed move
     apart (they are consecutive slots of the same trajectory, (J-12e)), the set of
@@ -135,16 +135,17 @@ described in ``docs/network.md``):
     chain, so the chain's value bounds the run's mean rate. ``L <= 2 k``
     (``k = chain_frames``, default 3): one chain of all ``L`` frames from ``q_I`` to
     ``q_F``; otherwise a chain of ``k`` frames from ``q_I``, one of ``k`` frames to
-    ``q_F``, and step 1's free-frame bound for the ``L - 2 k`` frames between (by
-    Lemma 3 nothing is lost on those). Each chain is evaluated on every rotated copy
-    at the frames' multipliers and at 0; the bound is the smaller of the chain's and
-    step 1's (``NetworkBound.chain_value``, ``frames_value``). ``face_bound(...,
-    frames=...)``.
+    ``q_F``, and step 1's free-frame bound for the ``L - 2 k`` frames between (Lemma
+    3: without endpoints the free frame repeated, time-reversed every other frame, is
+    optimal, so chaining frames far from the endpoints gains little). Each chain is
+    evaluated on every rotated copy at the multipliers its frames chose in step 9;
+    the bound is the smaller of the chain's and step 1's
+    (``NetworkBound.chain_value``, ``frames_value``). ``face_bound(..., frames=...)``.
 
 What the relaxation gives away: the coupling of consecutive frames (step 1: the
-first frame may end, and the next start, anywhere; step 10 restores it on faces
-except between the chained head and tail when ``L > 2 k``); on cells, per step up to about
-one cell of extra travel (a relaxed path may move ``(2, 2)`` cells where a true step
+first frame may end, and the next start, anywhere; step 10 restores it on faces,
+except around the free frames when ``L > 2 k``); on cells, per step up to about one
+cell of extra travel (a relaxed path may move ``(2, 2)`` cells where a true step
 moves ``2`` cells: 41% faster diagonally at ``h = V_max dt / 2``, 25% at
 ``V_max dt / 4``), which dominates when the optimum spends much of a frame flying,
 and shrinks only as ``O(h / (V_max dt))``; on faces (step 9) one face per leg of the
@@ -432,8 +433,8 @@ def _chain_bound(sc: Scenario, faces, rewards, parts, chain_frames: int) -> floa
     ``L <= 2 chain_frames``: one chain of all ``L`` frames from ``q_I`` to ``q_F``.
     Otherwise a chain of ``chain_frames`` frames from ``q_I`` (free end), one of as many
     frames to ``q_F`` (free start), and the free frames' bound for those in between.
-    Each chain is evaluated on every rotated copy, at the frames' multipliers and at 0,
-    and the smallest value kept.
+    Each chain is evaluated on every rotated copy at the multipliers its frames chose
+    (the better of the dual's and 0, step 9), and the smallest value kept.
     """
     L = sc.num_frames
     lam = {p.kind: p.multipliers for p in parts}
@@ -441,11 +442,8 @@ def _chain_bound(sc: Scenario, faces, rewards, parts, chain_frames: int) -> floa
     zero = np.zeros(sc.num_users)
 
     def best(frames: int, start, end, rows) -> float:
-        cands = [np.array(rows)]
-        if np.any(cands[0] > 0):
-            cands.append(np.zeros_like(cands[0]))
-        return min(face_bound(sc, f, m, start=start, end=end, rewards=r, frames=frames)
-                   for f, r in zip(faces, rewards) for m in cands)
+        return min(face_bound(sc, f, np.array(rows), start=start, end=end, rewards=r, frames=frames)
+                   for f, r in zip(faces, rewards))
 
     if L <= 2 * chain_frames:
         rows = [lam["first"]] + [lam.get("middle", zero)] * (L - 2) + [lam["last"]]
