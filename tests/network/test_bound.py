@@ -413,15 +413,24 @@ def test_chained_face_bound_equals_a_brute_force_over_two_frames():
         assert chained <= apart + 6 * 2.0**-22 * (apart + sc.min_rate * lam.sum())
 
 
-def test_chain_bound_is_at_most_the_frame_by_frame_bound(rng):
-    # with one copy of the faces the chain runs at the frames' own multipliers, so it
-    # can only be lower (up to the float32 rounding, at most 2^-22 relative per slot);
-    # on L = 8 the chained head and tail frames meet free frames
-    for sc in (small(rng), small(rng, duration=16.0)):
-        nb = B.upper_bound(sc, iterations=6, rotations=1)
-        slack = sc.num_slots * 2.0**-22 * (nb.frames_value + sc.min_rate * 2 * max(p.multipliers.max() for p in nb.parts))
-        assert np.isfinite(nb.chain_value) and nb.chain_value <= nb.frames_value + slack
-        assert nb.value == min(nb.chain_value, nb.frames_value)
-        off = B.upper_bound(sc, iterations=6, rotations=1, chain_frames=0)
-        assert off.value == off.frames_value == nb.frames_value and np.isinf(off.chain_value)
-        assert off.to_dict()["chain_value"] is None
+def test_chain_is_at_most_its_frames_bounded_apart_and_above_every_scheme(rng):
+    # coupling only restricts: at the same multipliers the chain of three frames is at
+    # most the three frames bounded apart (up to the float32 rounding, at most 2^-22
+    # relative per slot); and through upper_bound (L = 3: one chain; L = 8: chained
+    # head and tail around free frames) it stays above the schemes' rates
+    sc = small(rng)
+    lat = B.face_lattice(sc, None, 4, angle=0.4)
+    rw = B.face_rewards(sc, lat)
+    lam = rng.uniform(0, 0.3, (3, 2))
+    chained = B.face_bound(sc, lat, lam, start=sc.start_xy, end=sc.end_xy, rewards=rw, frames=3)
+    apart = (B.face_bound(sc, lat, lam[0], start=sc.start_xy, rewards=rw) + B.face_bound(sc, lat, lam[1], rewards=rw)
+             + B.face_bound(sc, lat, lam[2], end=sc.end_xy, rewards=rw)) / 3
+    slack = sc.num_slots * 2.0**-22 * (apart + sc.min_rate * lam.sum())
+    assert chained <= apart + slack
+    for s_ in (sc, small(rng, duration=16.0)):
+        nb = B.upper_bound(s_, iterations=6, rotations=1)
+        assert np.isfinite(nb.chain_value) and nb.value == min(nb.chain_value, nb.frames_value)
+        rate = solve(s_, "fly-hover-fly").average_rate
+        assert rate <= nb.value
+    off = B.upper_bound(s_, iterations=6, rotations=1, chain_frames=0)
+    assert off.value == off.frames_value and np.isinf(off.chain_value) and off.to_dict()["chain_value"] is None

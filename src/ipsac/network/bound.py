@@ -138,9 +138,10 @@ described in ``docs/network.md``):
     ``q_F``, and step 1's free-frame bound for the ``L - 2 k`` frames between (Lemma
     3: without endpoints the free frame repeated, time-reversed every other frame, is
     optimal, so chaining frames far from the endpoints gains little). Each chain is
-    evaluated on every rotated copy at the multipliers its frames chose in step 9;
-    the bound is the smaller of the chain's and step 1's
-    (``NetworkBound.chain_value``, ``frames_value``). ``face_bound(..., frames=...)``.
+    evaluated on every rotated copy at the dual's multipliers and at 0; the bound is
+    the smaller of the chain's and step 1's (``NetworkBound.chain_value``,
+    ``frames_value``; in the latter a frame the chain covers keeps its coarse cell
+    bound, so its faces are not solved twice). ``face_bound(..., frames=...)``.
 
 What the relaxation gives away: the coupling of consecutive frames (step 1: the
 first frame may end, and the next start, anywhere; step 10 restores it on faces,
@@ -202,7 +203,9 @@ class FrameBound:
     weight : int
         How many frames it bounds.
     value : float
-        Bound on the frame's average rate [bit/s/Hz].
+        Bound on the frame's average rate [bit/s/Hz]. On faces, for a frame that the
+        chain of step 10 covers (all of them when ``L <= 2 chain_frames``, else the
+        first and last), the coarse lattice's bound: the chain bounds it on faces.
     multipliers : ndarray, shape (K,)
     dual_values : tuple of float
         Bounds at the successive multipliers of the dual method (each one valid).
@@ -394,12 +397,16 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
         rw_f = [face_rewards(sc, f) for f in faces]
     else:
         rw_f = rw_c if fine.spacing == coarse.spacing else cell_rewards(sc, fine)
+    chained = faces is not None and L > 1 and chain_frames > 0
+    whole = chained and L <= 2 * chain_frames
     parts = []
     for kind, weight, a, b in kinds:
         if weight == 0:
             continue
         (gc, lam, res), history = _dual(sc, coarse, rw_c, iterations, tol, _cell(coarse, a), _cell(coarse, b))
-        if faces is not None:
+        if chained and (whole or kind != "middle"):
+            value = min(history)        # the chain (step 10) bounds this frame on faces
+        elif faces is not None:
             # the coarse lattice's multipliers or none (the faces' relaxed paths often meet the
             # QoS at 0), on every rotated copy: the smallest of these bounds
             cands = [lam] + ([np.zeros_like(lam)] if np.any(lam > 0) else [])
@@ -418,9 +425,7 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
         parts.append(FrameBound(kind=kind, weight=weight, value=float(value), multipliers=lam,
                                 dual_values=tuple(history), uses_outside=res.uses_outside, path=path))
     value = sum(p.weight * p.value for p in parts) / L
-    chain = math.inf
-    if faces is not None and L > 1 and chain_frames > 0:
-        chain = _chain_bound(sc, faces, rw_f, parts, chain_frames)
+    chain = _chain_bound(sc, faces, rw_f, parts, chain_frames) if chained else math.inf
     return NetworkBound(value=float(min(value, chain)), parts=tuple(parts), spacing=fine.spacing,
                         shape=fine.shape, dual_spacing=coarse.spacing, seconds=time.perf_counter() - t0,
                         triangles=method == "triangles", method=method, frames_value=float(value),
@@ -433,8 +438,8 @@ def _chain_bound(sc: Scenario, faces, rewards, parts, chain_frames: int) -> floa
     ``L <= 2 chain_frames``: one chain of all ``L`` frames from ``q_I`` to ``q_F``.
     Otherwise a chain of ``chain_frames`` frames from ``q_I`` (free end), one of as many
     frames to ``q_F`` (free start), and the free frames' bound for those in between.
-    Each chain is evaluated on every rotated copy at the multipliers its frames chose
-    (the better of the dual's and 0, step 9), and the smallest value kept.
+    Each chain is evaluated on every rotated copy at the dual's multipliers of its
+    frames (the free frames': those step 9 chose) and at 0, and the smallest value kept.
     """
     L = sc.num_frames
     lam = {p.kind: p.multipliers for p in parts}
@@ -442,8 +447,11 @@ def _chain_bound(sc: Scenario, faces, rewards, parts, chain_frames: int) -> floa
     zero = np.zeros(sc.num_users)
 
     def best(frames: int, start, end, rows) -> float:
-        return min(face_bound(sc, f, np.array(rows), start=start, end=end, rewards=r, frames=frames)
-                   for f, r in zip(faces, rewards))
+        cands = [np.array(rows)]
+        if np.any(cands[0] > 0):
+            cands.append(np.zeros_like(cands[0]))
+        return min(face_bound(sc, f, m, start=start, end=end, rewards=r, frames=frames)
+                   for f, r in zip(faces, rewards) for m in cands)
 
     if L <= 2 * chain_frames:
         rows = [lam["first"]] + [lam.get("middle", zero)] * (L - 2) + [lam["last"]]
