@@ -185,6 +185,14 @@ def test_optimal_is_feasible_certified_and_beats_its_starts(rng):
         assert sol.average_rate >= sf - 1e-12
 
 
+def test_tight_bound_lays_faces_half_as_large_once_and_still_bounds(rng):
+    sc = small(rng)
+    sol = solve(sc, "optimal", polish_iterations=3, start_iterations=2, tight_bound=True)
+    bound = sol.info["bound"]
+    assert bound["spacing"] == pytest.approx(sc.step / 2) and bound["method"] == "faces"
+    assert sol.certificate["upper_bound"] == bound["upper_bound"] >= sol.average_rate
+
+
 def test_polish_never_loses_and_keeps_feasibility(rng):
     sc = small(rng)
     q0 = straight_flight_trajectory(sc)

@@ -138,10 +138,13 @@ described in ``docs/network.md``):
     ``q_F``, and step 1's free-frame bound for the ``L - 2 k`` frames between (Lemma
     3: without endpoints the free frame repeated, time-reversed every other frame, is
     optimal, so chaining frames far from the endpoints gains little). Each chain is
-    evaluated on every rotated copy at the dual's multipliers and at 0; the bound is
+    evaluated on every rotated copy at its frames' multipliers and at 0; the bound is
     the smaller of the chain's and step 1's (``NetworkBound.chain_value``,
-    ``frames_value``; in the latter a frame the chain covers keeps its coarse cell
-    bound, so its faces are not solved twice). ``face_bound(..., frames=...)``.
+    ``frames_value``). When one chain covers all ``L`` frames, step 1 keeps the
+    coarse dual's frame bounds (its faces are not solved a second time); otherwise
+    it is evaluated on faces as in step 9, so that the chained head and tail, which
+    take one multiplier vector and one rotation each, are never looser than it.
+    ``face_bound(..., frames=...)``.
 
 What the relaxation gives away: the coupling of consecutive frames (step 1: the
 first frame may end, and the next start, anywhere; step 10 restores it on faces,
@@ -203,9 +206,9 @@ class FrameBound:
     weight : int
         How many frames it bounds.
     value : float
-        Bound on the frame's average rate [bit/s/Hz]. On faces, for a frame that the
-        chain of step 10 covers (all of them when ``L <= 2 chain_frames``, else the
-        first and last), the coarse lattice's bound: the chain bounds it on faces.
+        Bound on the frame's average rate [bit/s/Hz]. On faces with one chain over
+        all frames (step 10, ``L <= 2 chain_frames``), the coarse lattice's bound:
+        the chain bounds them on faces.
     multipliers : ndarray, shape (K,)
     dual_values : tuple of float
         Bounds at the successive multipliers of the dual method (each one valid).
@@ -404,8 +407,8 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
         if weight == 0:
             continue
         (gc, lam, res), history = _dual(sc, coarse, rw_c, iterations, tol, _cell(coarse, a), _cell(coarse, b))
-        if chained and (whole or kind != "middle"):
-            value = min(history)        # the chain (step 10) bounds this frame on faces
+        if whole:
+            value = min(history)        # the chain (step 10) bounds every frame on faces
         elif faces is not None:
             # the coarse lattice's multipliers or none (the faces' relaxed paths often meet the
             # QoS at 0), on every rotated copy: the smallest of these bounds
@@ -438,8 +441,9 @@ def _chain_bound(sc: Scenario, faces, rewards, parts, chain_frames: int) -> floa
     ``L <= 2 chain_frames``: one chain of all ``L`` frames from ``q_I`` to ``q_F``.
     Otherwise a chain of ``chain_frames`` frames from ``q_I`` (free end), one of as many
     frames to ``q_F`` (free start), and the free frames' bound for those in between.
-    Each chain is evaluated on every rotated copy at the dual's multipliers of its
-    frames (the free frames': those step 9 chose) and at 0, and the smallest value kept.
+    Each chain is evaluated on every rotated copy at its frames' multipliers (the
+    dual's, or those step 9 chose when the frames were solved on faces) and at 0, and
+    the smallest value kept.
     """
     L = sc.num_frames
     lam = {p.kind: p.multipliers for p in parts}

@@ -179,7 +179,8 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
         The search lattices as (spacing [m], rotation [deg]) pairs; default
         :data:`DEFAULT_LATTICES` (spacings in units of ``V_max dt``).
     bound_spacing : float, optional
-        Cell side of the bound's final lattice [m] (:func:`ipsac.network.bound.upper_bound`).
+        Line spacing of the bound's faces [m] (:func:`ipsac.network.bound.upper_bound`;
+        default ``V_max dt``, ``V_max dt / 2`` with ``tight_bound``).
     starts : sequence of str, optional
         Other schemes whose trajectories are polished too (through
         :func:`ipsac.network.dispatch.solve`); default: those of
@@ -194,9 +195,9 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
     certify : bool
         Compute the bound and attach ``certificate = {"upper_bound", "gap"}``.
     tight_bound : bool
-        Lay the bound's line families four times instead of twice
-        (``upper_bound(..., rotations=4)``): a tighter certificate (12.227 instead of
-        12.237 on the defaults) at about twice the bound's cost.
+        Faces half as large, laid once (``upper_bound(..., spacing=V_max dt / 2,
+        rotations=1)``, two hops per slot): a tighter certificate (12.188 instead of
+        12.218 on the defaults) at about five times the bound's CPU (about 160 s).
     workers : int
         Threads running the bound and the lattice DPs side by side (1: one after
         the other); the polish runs in the calling thread meanwhile.
@@ -241,7 +242,8 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
     lam = np.zeros((sc.num_frames, sc.num_users))
     t1 = time.perf_counter()
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        bound_job = (pool.submit(upper_bound, sc, bound_spacing, rotations=4 if tight_bound else 2)
+        tight = dict(spacing=sc.step / 2 if bound_spacing is None else bound_spacing, rotations=1)
+        bound_job = (pool.submit(upper_bound, sc, **(tight if tight_bound else dict(spacing=bound_spacing)))
                      if certify else None)
         dp_jobs = [pool.submit(_lattice_start, sc, h, angle, lam) for h, angle in grids]
         others = []
