@@ -1,17 +1,18 @@
 """Benchmark of the network bound and of the ``optimal`` scheme.
 
 ``python bench/bench_network_bound.py resolution``
-    On the defaults: the bound against the cell side of its final lattice (time,
-    peak memory of the DP arrays, bound, gap to the best rate found), with the
-    multipliers chosen once on the coarse lattice; ``--method`` cells, triangles
+    On the defaults: the frame-by-frame bound against the cell side of its final
+    lattice (time, peak memory of the DP arrays, bound, gap to the best rate found),
+    with the multipliers chosen once on the coarse lattice; ``--method`` cells, triangles
     (``--triangles``) or faces (default; ``h`` is then the lines' spacing and a slot
     ``V_max dt / h`` hops, ``--directions`` families of lines, ``--rotations`` copies).
 
 ``python bench/bench_network_bound.py gap``
-    On the defaults: the default bound (time, peak memory) and what its gap is made
-    of, one ingredient changed at a time: one rotation, no QoS, true rates at the
-    face centres (a diagnostic, not a bound), 6 line directions, 4 rotations, lines
-    half as far apart (``--skip 6 4 lines`` leaves the slow ones out).
+    On the defaults: the default bound (frames chained; time, peak memory) and what
+    the frame-by-frame bound's gap is made of, one ingredient changed at a time: one
+    rotation, no QoS, true rates at the face centres (a diagnostic, not a bound), 6
+    line directions, 4 rotations, lines half as far apart (``--skip 6 4 lines``
+    leaves the slow ones out).
 
 ``python bench/bench_network_bound.py schemes``
     On the defaults: every scheme's rate, time and distance to the bound.
@@ -139,10 +140,13 @@ def gap(args) -> None:
     print(f"default upper_bound: {sec:.1f} s (CPU {cpu:.1f} s), peak traced memory {peak:.0f} MB")
     print("| variant | bound | gap to best | first / middle / last |")
     print("|---|---|---|---|")
-    row("default (faces, 4 directions, lines V dt apart, 2 rotations)", nb.value, [p.value for p in nb.parts])
+    row("default: frames chained (faces, 4 directions, lines V dt apart, 2 rotations)", nb.value)
     kinds = _kinds(sc, nb, "faces")
+    # the ingredients below are measured frame by frame (step 1), as before the chaining
+    v, parts, _ = _evaluate(sc, kinds, "faces", None, 4, rotations=2)
+    row("frame by frame, 2 rotations", v, parts)
     v, parts, _ = _evaluate(sc, kinds, "faces", None, 4)
-    row("1 rotation", v, parts)
+    row("frame by frame, 1 rotation", v, parts)
     nq = sc.replace(min_rate=0.0)
     v, parts, _ = _evaluate(nq, [(k, w, [0 * lams[0]]) for k, w, lams in kinds], "faces", None, 4, rotations=2)
     row("no QoS (R_th = 0, lambda = 0)", v, parts)
