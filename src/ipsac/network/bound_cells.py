@@ -129,6 +129,46 @@ def relaxed_moves(step: float, spacing: float) -> NDArray[np.int_]:
     return np.stack([di[ok], dj[ok]], axis=-1)
 
 
+def sensing_step(W: NDArray[np.float64], Wo: NDArray[np.float64], comm: Any, sens: Any, comm_o: Any,
+                 sens_o: Any, axis: int = 0) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Bellman step of the relaxed DPs (step 5 of :mod:`ipsac.network.bound`): one slot's reward.
+
+    The slot serves only (the set of targets sensed stays) or senses a target ``j``
+    not yet in the set (the set gains ``j``).
+
+    Parameters
+    ----------
+    W : ndarray
+        Best values after the move into the slot, the sets along ``axis`` (``2^J`` of
+        them, set ``s`` holding target ``j`` iff bit ``j`` of ``s`` is set).
+    Wo : ndarray, shape (2^J,)
+        The same for the outside state.
+    comm, sens : array_like
+        Serve-only rewards (broadcast against ``W``, from its last axes) and sensing
+        rewards, one row per target (each broadcast against a set's values).
+    comm_o, sens_o : float, array_like of shape (J,)
+        The outside state's.
+    axis : int
+        Axis of ``W`` that holds the sets.
+
+    Returns
+    -------
+    V, Vo : ndarray
+        Values after the slot, shaped as ``W`` and ``Wo``.
+    """
+    S = Wo.shape[0]
+    Wv = np.moveaxis(W, axis, 0)
+    newV = np.moveaxis(W + comm, axis, 0).copy()
+    newo = Wo + comm_o
+    for s in range(1, S):
+        for j in range(S.bit_length() - 1):
+            if s >> j & 1:
+                prev = s ^ (1 << j)
+                np.maximum(newV[s], Wv[prev] + sens[j], out=newV[s])
+                newo[s] = max(newo[s], Wo[prev] + sens_o[j])
+    return np.moveaxis(newV, 0, axis), newo
+
+
 def cell_lattice(sc: Scenario, spacing: float | None = None, margin: float | None = None,
                  angle: float = 0.0) -> CellLattice:
     """The lattice of the bound: cells over the box of the scene plus ``margin``.

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InfeasibleError, ParameterError
-from .bound_cells import _NEG, CellLattice, CellRewards, cell_rewards, relaxed_moves
+from .bound_cells import _NEG, CellLattice, CellRewards, cell_rewards, relaxed_moves, sensing_step
 from .scenario import Scenario
 
 
@@ -88,14 +88,7 @@ def _frame_dp(sc: Scenario, lat: CellLattice, rw: CellRewards, lam: NDArray[np.f
         bandmax = np.where(band[None], V, _NEG).reshape(S, -1).max(axis=1)
         W = np.where(band[None], np.maximum(W, out[:, None, None]), W)
         Wo = np.maximum(out, bandmax)
-        newV = W + comm[None]
-        newo = Wo + comm_o
-        for s in range(1, S):
-            for j in members[s]:
-                prev = s ^ (1 << j)
-                np.maximum(newV[s], W[prev] + sens[j], out=newV[s])
-                newo[s] = max(newo[s], Wo[prev] + sens_o[j])
-        V, out = newV, newo
+        V, out = sensing_step(W, Wo, comm, sens, comm_o, sens_o)
         if backtrack:
             stored.append(V.astype(np.float32))
             stored_out.append(out.copy())
@@ -246,7 +239,6 @@ def triangle_bound(sc: Scenario, lat: CellLattice, multipliers: ArrayLike, *,
     sens_o = np.maximum((wgt[:, None] * rw.isac_out).max(axis=0), np.where(np.isfinite(rw.isac_out[0]), 0.0, _NEG))
     S = 1 << J
     full = S - 1
-    members = [[j for j in range(J) if s >> j & 1] for s in range(S)]
     tm = triangle_moves(sc.step, lat.spacing)
     r = int(np.abs(lat.moves).max())
     # moves allowed between every pair of triangles, and the few extra ones per pair
@@ -284,14 +276,7 @@ def triangle_bound(sc: Scenario, lat: CellLattice, multipliers: ArrayLike, *,
         bandmax = np.where(band[None], Vmax, _NEG).reshape(S, -1).max(axis=1)
         W = np.where(band[None, None], np.maximum(W, out[None, :, None, None]), W)
         Wo = np.maximum(out, bandmax)
-        newV = W + comm
-        newo = Wo + comm_o
-        for s_ in range(1, S):
-            for j in members[s_]:
-                prev = s_ ^ (1 << j)
-                np.maximum(newV[:, s_], W[:, prev] + sens[j], out=newV[:, s_])
-                newo[s_] = max(newo[s_], Wo[prev] + sens_o[j])
-        V, out = newV, newo
+        V, out = sensing_step(W, Wo, comm, sens, comm_o, sens_o, axis=1)
     if end is not None:
         i1, j1, a1, b1 = triangle_index(lat, end)
         total = V[2 * a1 + b1, full, i1, j1]

@@ -26,7 +26,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InfeasibleError, ParameterError
-from .bound_cells import _NEG, CellLattice, CellRewards, cell_lattice, exterior_rewards, region_rewards
+from .bound_cells import (_NEG, CellLattice, CellRewards, cell_lattice, exterior_rewards, region_rewards,
+                          sensing_step)
 from .scenario import Scenario
 
 __all__ = ["FaceLattice", "face_lattice", "face_rewards", "face_bound"]
@@ -344,7 +345,6 @@ def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
     J, n = sc.num_targets, sc.slots_per_frame
     S = 1 << J
     full = S - 1
-    members = [[j for j in range(J) if s >> j & 1] for s in range(S)]
 
     def weighted(wgt: NDArray[np.float64]):
         """Slot rewards at weights ``1 + lambda``: serve (F,), sense (J, F), and outside."""
@@ -364,17 +364,6 @@ def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
         for j in range(J):
             v[1 << j], o[1 << j] = s_[j], s_o[j]
         return v, o
-
-    def add_slot(W: NDArray[np.float64], Wo: NDArray[np.float64], c, s_, c_o, s_o):
-        """Bellman step: the slot's reward, serving only or sensing a target not yet sensed."""
-        newV = W + np.asarray(c)[None]
-        newo = Wo + c_o
-        for s in range(1, S):
-            for j in members[s]:
-                prev = s ^ (1 << j)
-                np.maximum(newV[s], W[prev] + s_[j], out=newV[s])
-                newo[s] = max(newo[s], Wo[prev] + s_o[j])
-        return newV, newo
 
     nbr = np.ascontiguousarray(lat.neighbors.T)      # (D, F)
     tmp = np.empty((lat.size, S), dtype=np.float32)
@@ -414,7 +403,7 @@ def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
             Wr = np.full((S, lat.size), _NEG)
             Wor = np.full(S, _NEG)
             Wr[0], Wor[0] = W[0], Wo[0]
-            V, out = add_slot(Wr, Wor, comm, sens, comm_o, sens_o)
+            V, out = sensing_step(Wr, Wor, comm, sens, comm_o, sens_o)
             first = 1
         elif exact[0]:
             near, in_band, c_p, s_p = ends[0]
@@ -423,7 +412,7 @@ def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
             V[:, near] = Vp[:, None]
             W = hops(V, lat.hops - 1)
             Wo = Vp if in_band else np.full(S, _NEG)
-            V, out = add_slot(W, Wo, comm, sens, comm_o, sens_o)
+            V, out = sensing_step(W, Wo, comm, sens, comm_o, sens_o)
             first = 2
         else:
             V, out = slot_values(comm, sens, comm_o, sens_o)
@@ -433,13 +422,13 @@ def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
             first = 1
         for _ in range(first, last):
             W, Wo = move(V, out)
-            V, out = add_slot(W, Wo, comm, sens, comm_o, sens_o)
+            V, out = sensing_step(W, Wo, comm, sens, comm_o, sens_o)
     if exact[1]:
         near, in_band, c_p, s_p = ends[1]
         Wp = hops(V, lat.hops - 1, rows=near).max(axis=1)
         if in_band:                                   # from the outside state
             Wp = np.maximum(Wp, out)
-        Vp, _ = add_slot(Wp[:, None], np.full(S, _NEG), np.array([c_p]), s_p[:, None], _NEG, np.full(J, _NEG))
+        Vp, _ = sensing_step(Wp[:, None], np.full(S, _NEG), np.array([c_p]), s_p[:, None], _NEG, np.full(J, _NEG))
         total = Vp[full, 0]
     elif end is not None:
         total = V[full, lat.face_of(end)]
