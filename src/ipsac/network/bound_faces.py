@@ -356,14 +356,12 @@ def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
                             np.where(np.isfinite(rw.isac_out[0]), 0.0, _NEG))
         return comm, sens, comm_o, sens_o
 
-    def slot_values(c: NDArray[np.float64], s_: NDArray[np.float64], c_o: float, s_o: NDArray[np.float64]):
-        """Values (sets, faces) after one slot from nothing: serve (empty set) or sense one target."""
-        v = np.full((S,) + np.shape(c), _NEG)
-        o = np.full(S, _NEG)
-        v[0], o[0] = c, c_o
-        for j in range(J):
-            v[1 << j], o[1 << j] = s_[j], s_o[j]
-        return v, o
+    def nothing_sensed(W0: NDArray[np.float64], Wo0: float):
+        """Values (sets, faces) before a frame's first slot: ``W0`` with no target sensed."""
+        W = np.full((S,) + np.shape(W0), _NEG)
+        Wo = np.full(S, _NEG)
+        W[0], Wo[0] = W0, Wo0
+        return W, Wo
 
     nbr = np.ascontiguousarray(lat.neighbors.T)      # (D, F)
     tmp = np.empty((lat.size, S), dtype=np.float32)
@@ -400,14 +398,12 @@ def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
         last = n - 1 if exact[1] and f == frames - 1 else n
         if f > 0:                                     # a move, then the sensed set starts empty
             W, Wo = move(V[full:], out[full:])
-            Wr = np.full((S, lat.size), _NEG)
-            Wor = np.full(S, _NEG)
-            Wr[0], Wor[0] = W[0], Wo[0]
-            V, out = sensing_step(Wr, Wor, comm, sens, comm_o, sens_o)
+            V, out = sensing_step(*nothing_sensed(W[0], Wo[0]), comm, sens, comm_o, sens_o)
             first = 1
         elif exact[0]:
             near, in_band, c_p, s_p = ends[0]
-            Vp, _ = slot_values(c_p, s_p, _NEG, np.full(J, _NEG))
+            Vp = sensing_step(*nothing_sensed(np.zeros(1), _NEG), np.array([c_p]), s_p[:, None],
+                              _NEG, np.full(J, _NEG))[0][:, 0]            # (S,): the point's first slot
             V = np.full((S, lat.size), _NEG)
             V[:, near] = Vp[:, None]
             W = hops(V, lat.hops - 1)
@@ -415,7 +411,7 @@ def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
             V, out = sensing_step(W, Wo, comm, sens, comm_o, sens_o)
             first = 2
         else:
-            V, out = slot_values(comm, sens, comm_o, sens_o)
+            V, out = sensing_step(*nothing_sensed(np.zeros(lat.size), 0.0), comm, sens, comm_o, sens_o)
             if start is not None:
                 V[:, np.arange(lat.size) != lat.face_of(start)] = _NEG
                 out[:] = _NEG
