@@ -185,12 +185,17 @@ def test_optimal_is_feasible_certified_and_beats_its_starts(rng):
         assert sol.average_rate >= sf - 1e-12
 
 
-def test_tight_bound_lays_faces_half_as_large_once_and_still_bounds(rng):
+def test_tight_bound_refines_the_chain_on_faces_half_as_large_and_still_bounds(rng):
     sc = small(rng)
     sol = solve(sc, "optimal", polish_iterations=3, start_iterations=2, tight_bound=True)
     bound = sol.info["bound"]
-    assert bound["spacing"] == pytest.approx(sc.step / 2) and bound["method"] == "faces"
-    assert sol.certificate["upper_bound"] == bound["upper_bound"] >= sol.average_rate
+    ref = bound["refined"]
+    assert ref["factor"] == 2 and ref["spacing"] == pytest.approx(bound["spacing"] / 2) and bound["method"] == "faces"
+    assert ref["floor"] == sol.average_rate and 0 < ref["kept"] < 1
+    assert sol.certificate["upper_bound"] == bound["upper_bound"] == min(bound["chain_value"], ref["value"])
+    assert bound["upper_bound"] >= sol.average_rate
+    with pytest.raises(ParameterError, match="refine"):
+        solve(sc, "optimal", refine=0)
 
 
 def test_polish_never_loses_and_keeps_feasibility(rng):

@@ -146,6 +146,16 @@ described in ``docs/network.md``):
     take one multiplier vector and one rotation each, are never looser than it.
     ``face_bound(..., frames=...)``.
 
+11. **Finer faces where they matter (optional).** The chain of step 10 again on faces
+    ``r`` times smaller (every ``r``-th line one of the coarse faces', so each fine
+    face lies in one coarse face), skipping every state through which no coarse
+    relaxed path is worth a given ``theta``: each fine relaxed path maps to a coarse
+    one worth at least as much, so the result ``max(theta, pruned fine DP)`` is a
+    bound for any ``theta``, and with ``theta`` a feasible rate it is exactly the
+    fine DP's value. The argument in full is in :mod:`ipsac.network.bound_refine`.
+    On the defaults (``r = 2``, ``theta`` = ``optimal``'s rate) about 4% of the fine
+    states are kept. :func:`refine_bound`; ``optimal``'s ``refine`` / ``tight_bound``.
+
 What the relaxation gives away: the coupling of consecutive frames (step 1: the
 first frame may end, and the next start, anywhere; step 10 restores it on faces,
 except around the free frames when ``L > 2 k``); on cells, per step up to about one
@@ -163,8 +173,9 @@ solution found by 0.05 bit/s/Hz, the face bound by nothing). Measured in
 
 Layout: the lattice and the rewards (steps 3, 4, 6) are in
 :mod:`ipsac.network.bound_cells`, the relaxed DP on cells and triangles (steps 2, 5,
-8) in :mod:`ipsac.network.bound_dp`, the faces (step 9) in
-:mod:`ipsac.network.bound_faces`; this module holds the result objects, the
+8) in :mod:`ipsac.network.bound_dp`, the faces (steps 9, 10) in
+:mod:`ipsac.network.bound_faces`, the pruned finer faces (step 11) in
+:mod:`ipsac.network.bound_refine`; this module holds the result objects, the
 minimization over ``lambda`` (step 7) and :func:`upper_bound`, and re-exports the
 public names of both.
 """
@@ -173,7 +184,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -183,11 +194,12 @@ from ..errors import ParameterError
 from .bound_cells import CellLattice, CellRewards, cell_lattice, cell_rewards, dirichlet_max, relaxed_moves
 from .bound_dp import _cell, _frame_dp, lagrangian_bound, triangle_bound, triangle_index, triangle_moves
 from .bound_faces import FaceLattice, face_bound, face_lattice, face_rewards
+from .bound_refine import refined_face_bound
 from .scenario import Scenario
 
 __all__ = ["CellLattice", "NetworkBound", "FrameBound", "cell_lattice", "relaxed_moves", "dirichlet_max",
            "cell_rewards", "lagrangian_bound", "triangle_index", "triangle_moves", "triangle_bound",
-           "FaceLattice", "face_lattice", "face_rewards", "face_bound", "upper_bound", "METHODS"]
+           "FaceLattice", "face_lattice", "face_rewards", "face_bound", "upper_bound", "refine_bound", "METHODS"]
 
 #: Final evaluations of :func:`upper_bound`: steps 5 (cells), 8 (triangles), 9 (faces).
 METHODS = ("cells", "triangles", "faces")
@@ -258,6 +270,14 @@ class NetworkBound:
     chain_value : float
         The bound with the first and last frames chained to their neighbours (step
         10; ``inf`` when not computed). ``value`` is the smaller of the two.
+    chain_angle : float
+        When one chain covers all frames: the rotation [rad] of the faces that gave
+        ``chain_value`` (NaN otherwise).
+    chain_multipliers : ndarray, shape (L, K), optional
+        The multipliers that gave ``chain_value`` (one row per frame).
+    refined : dict, optional
+        Step 11 (:func:`refine_bound`): ``factor``, ``spacing``, ``faces``, ``floor``,
+        ``value`` (the refined chain), ``kept`` (fraction of states kept), ``seconds``.
     """
 
     value: float
@@ -270,6 +290,11 @@ class NetworkBound:
     method: str = "cells"
     frames_value: float = math.nan
     chain_value: float = math.inf
+    chain_angle: float = math.nan
+    chain_multipliers: NDArray[np.float64] | None = field(default=None, repr=False)
+    directions: int = 4
+    margin: float | None = None
+    refined: dict[str, Any] | None = None
 
     @property
     def uses_outside(self) -> bool:
@@ -283,6 +308,7 @@ class NetworkBound:
                 "dual_spacing": self.dual_spacing, "seconds": self.seconds,
                 "frames_value": self.frames_value,
                 "chain_value": None if math.isinf(self.chain_value) else self.chain_value,
+                "refined": self.refined,
                 "parts": [{"kind": p.kind, "weight": p.weight, "value": p.value,
                            "multipliers": p.multipliers.tolist(), "dual_iterations": len(p.dual_values),
                            "uses_outside": p.uses_outside} for p in self.parts]}
@@ -428,14 +454,15 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
         parts.append(FrameBound(kind=kind, weight=weight, value=float(value), multipliers=lam,
                                 dual_values=tuple(history), uses_outside=res.uses_outside, path=path))
     value = sum(p.weight * p.value for p in parts) / L
-    chain = _chain_bound(sc, faces, rw_f, parts, chain_frames) if chained else math.inf
+    chain, angle, rows = _chain_bound(sc, faces, rw_f, parts, chain_frames) if chained else (math.inf, math.nan, None)
     return NetworkBound(value=float(min(value, chain)), parts=tuple(parts), spacing=fine.spacing,
                         shape=fine.shape, dual_spacing=coarse.spacing, seconds=time.perf_counter() - t0,
                         triangles=method == "triangles", method=method, frames_value=float(value),
-                        chain_value=float(chain))
+                        chain_value=float(chain), chain_angle=angle, chain_multipliers=rows,
+                        directions=directions, margin=margin)
 
 
-def _chain_bound(sc: Scenario, faces, rewards, parts, chain_frames: int) -> float:
+def _chain_bound(sc: Scenario, faces, rewards, parts, chain_frames: int):
     """Step 10: the first and last frames chained to their neighbours on faces.
 
     ``L <= 2 chain_frames``: one chain of all ``L`` frames from ``q_I`` to ``q_F``.
@@ -443,24 +470,62 @@ def _chain_bound(sc: Scenario, faces, rewards, parts, chain_frames: int) -> floa
     frames to ``q_F`` (free start), and the free frames' bound for those in between.
     Each chain is evaluated on every rotated copy at its frames' multipliers (the
     dual's, or those step 9 chose when the frames were solved on faces) and at 0, and
-    the smallest value kept.
+    the smallest value kept. Returns it, and when one chain covers all frames the
+    rotation [rad] and the multipliers (L, K) that gave it (NaN and None otherwise).
     """
     L = sc.num_frames
     lam = {p.kind: p.multipliers for p in parts}
     middle = next((p.value for p in parts if p.kind == "middle"), 0.0)
     zero = np.zeros(sc.num_users)
 
-    def best(frames: int, start, end, rows) -> float:
+    def best(frames: int, start, end, rows):
         cands = [np.array(rows)]
         if np.any(cands[0] > 0):
             cands.append(np.zeros_like(cands[0]))
-        return min(face_bound(sc, f, m, start=start, end=end, rewards=r, frames=frames)
-                   for f, r in zip(faces, rewards) for m in cands)
+        return min(((face_bound(sc, f, m, start=start, end=end, rewards=r, frames=frames), f.base.angle, i, m)
+                    for f, r in zip(faces, rewards) for i, m in enumerate(cands)), key=lambda t: t[:3])
 
     if L <= 2 * chain_frames:
         rows = [lam["first"]] + [lam.get("middle", zero)] * (L - 2) + [lam["last"]]
-        return best(L, sc.start_xy, sc.end_xy, rows)
+        value, angle, _, m = best(L, sc.start_xy, sc.end_xy, rows)
+        return value, angle, m
     k = chain_frames
-    head = best(k, sc.start_xy, None, [lam["first"]] + [lam["middle"]] * (k - 1))
-    tail = best(k, None, sc.end_xy, [lam["middle"]] * (k - 1) + [lam["last"]])
-    return (k * head + (L - 2 * k) * middle + k * tail) / L
+    head = best(k, sc.start_xy, None, [lam["first"]] + [lam["middle"]] * (k - 1))[0]
+    tail = best(k, None, sc.end_xy, [lam["middle"]] * (k - 1) + [lam["last"]])[0]
+    return (k * head + (L - 2 * k) * middle + k * tail) / L, math.nan, None
+
+
+def refine_bound(sc: Scenario, nb: NetworkBound, floor: float, factor: int = 2) -> NetworkBound:
+    """Step 11: the chain of ``nb`` again on faces ``factor`` times smaller, pruned by its own faces.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario ``nb`` bounds.
+    nb : NetworkBound
+        From :func:`upper_bound` on faces with one chain over all frames (``L <= 2
+        chain_frames``), at the default line spacing ``V_max dt`` or coarser.
+    floor : float
+        ``theta`` of step 11 [bit/s/Hz]: any value gives a bound (never below it);
+        the average rate of a feasible solution loses nothing and prunes the most.
+    factor : int
+        The finer faces' spacing is ``nb.spacing / factor``.
+
+    Returns
+    -------
+    NetworkBound
+        ``nb`` with ``value = min(nb.value, refined chain)`` and ``refined`` filled in.
+    """
+    if nb.chain_multipliers is None or nb.method != "faces":
+        raise ParameterError("refine: needs a bound on faces with one chain over all frames "
+                             "(upper_bound(..., method='faces') with L <= 2 chain_frames)")
+    if not (isinstance(factor, int) and factor >= 2):
+        raise ParameterError(f"factor: must be an integer >= 2, got {factor!r}")
+    t0 = time.perf_counter()
+    lat = face_lattice(sc, nb.spacing, nb.directions, nb.margin, angle=nb.chain_angle)
+    got = refined_face_bound(sc, lat, factor, nb.chain_multipliers, float(floor), start=sc.start_xy,
+                             end=sc.end_xy, frames=sc.num_frames)
+    refined = {"factor": factor, "spacing": got.spacing, "faces": got.faces, "floor": got.floor,
+               "value": got.value, "kept": got.kept, "seconds": time.perf_counter() - t0}
+    return replace(nb, value=float(min(nb.value, got.value)), refined=refined,
+                   seconds=nb.seconds + refined["seconds"])

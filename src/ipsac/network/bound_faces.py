@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InfeasibleError, ParameterError
 from .bound_cells import (_NEG, CellLattice, CellRewards, cell_lattice, exterior_rewards, region_rewards,
-                          sensing_step)
+                          relaxed_moves, sensing_step)
 from .scenario import Scenario
 
 __all__ = ["FaceLattice", "face_lattice", "face_rewards", "face_bound"]
@@ -58,6 +58,9 @@ class FaceLattice:
         Faces within ``V_max dt`` of the exterior of the box (joined to the outside state).
     hops : int
         ``H``: a slot's move is ``H`` hops of at most ``V_max dt / H`` each.
+    slack : float
+        An endpoint's first hop reaches faces up to this much [m] farther than a true
+        hop (0; :mod:`ipsac.network.bound_refine` needs more).
     """
 
     base: CellLattice
@@ -69,6 +72,7 @@ class FaceLattice:
     neighbors: NDArray[np.intp] = field(repr=False)
     band: NDArray[np.bool_] = field(repr=False)
     hops: int
+    slack: float = 0.0
 
     @property
     def spacing(self) -> float:
@@ -84,23 +88,30 @@ class FaceLattice:
         """``z``: scene positions (..., 2) in the lattice's frame, from the box's corner."""
         return self.base.to_frame(q) - np.asarray(self.base.origin)
 
-    def faces_of(self, q: ArrayLike) -> NDArray[np.intp]:
-        """Index of the face holding each scene position (..., 2); ParameterError if one is outside the box."""
-        q = np.asarray(q, dtype=float)
-        k = np.floor(self.local(q.reshape(-1, 2)) @ self.normals.T / self.spacing).astype(np.int64)
+    def lookup(self, index: ArrayLike) -> NDArray[np.intp]:
+        """Faces with the given index tuples (..., m); -1 where a tuple is not a face."""
+        k = np.asarray(index, dtype=np.int64)
         lo = self.index.min(axis=0)
         span = self.index.max(axis=0) - lo + 1
         radix = np.cumprod(np.r_[1, span[:-1]]).astype(np.int64)
         keys = (self.index - lo) @ radix
         order = np.argsort(keys)
-        inside = np.all((k >= lo) & (k < lo + span), axis=1)
-        want = np.where(inside, (np.clip(k, lo, lo + span - 1) - lo) @ radix, -1)
+        flat = k.reshape(-1, k.shape[-1])
+        inside = np.all((flat >= lo) & (flat < lo + span), axis=1)
+        want = np.where(inside, (np.clip(flat, lo, lo + span - 1) - lo) @ radix, -1)
         pos = np.clip(np.searchsorted(keys[order], want), 0, keys.size - 1)
         hit = inside & (keys[order][pos] == want)
-        if not hit.all():
-            bad = q.reshape(-1, 2)[np.flatnonzero(~hit)[0]]
+        return np.where(hit, order[pos], -1).reshape(k.shape[:-1])
+
+    def faces_of(self, q: ArrayLike) -> NDArray[np.intp]:
+        """Index of the face holding each scene position (..., 2); ParameterError if one is outside the box."""
+        q = np.asarray(q, dtype=float)
+        k = np.floor(self.local(q.reshape(-1, 2)) @ self.normals.T / self.spacing).astype(np.int64)
+        got = self.lookup(k)
+        if np.any(got < 0):
+            bad = q.reshape(-1, 2)[np.flatnonzero(got < 0)[0]]
             raise ParameterError(f"position {bad.tolist()} lies outside the lattice's box")
-        return order[pos].reshape(q.shape[:-1])
+        return got.reshape(q.shape[:-1])
 
     def face_of(self, q: ArrayLike) -> int:
         """Index of the face holding the scene position ``q`` (ParameterError outside the box)."""
@@ -158,12 +169,37 @@ def face_lattice(sc: Scenario, spacing: float | None = None, directions: int = 4
     margin, angle : float, optional
         As in :func:`cell_lattice`.
     """
-    from scipy.spatial import cKDTree
-
     if not (isinstance(directions, int) and directions >= 2 and directions % 2 == 0):
         raise ParameterError(f"directions: must be an even integer >= 2, got {directions!r}")
+    return _faces_over(sc, cell_lattice(sc, sc.step if spacing is None else spacing, margin, angle), directions)
+
+
+def refine_lattice(sc: Scenario, lat: FaceLattice, factor: int) -> FaceLattice:
+    """The faces of ``lat``'s families at ``1 / factor`` of its spacing, over the same box.
+
+    Every line of ``lat`` is a line of the result (same corner, same normals), so each
+    face of the result lies in one face of ``lat`` (:func:`parent_faces`), and the
+    exterior of the box is the same region.
+    """
+    if not (isinstance(factor, int) and factor >= 1):
+        raise ParameterError(f"factor: must be an integer >= 1, got {factor!r}")
+    b = lat.base
+    h = b.spacing / factor
+    moves = relaxed_moves(sc.step, h)
+    base = CellLattice(spacing=h, origin=b.origin, shape=(b.shape[0] * factor, b.shape[1] * factor),
+                       moves=moves, band=int(np.abs(moves).max()), angle=b.angle)
+    return _faces_over(sc, base, lat.normals.shape[0])
+
+
+def parent_faces(coarse: FaceLattice, fine: FaceLattice) -> NDArray[np.intp]:
+    """The face of ``coarse`` that holds each face of ``fine = refine_lattice(sc, coarse, r)``."""
+    r = round(coarse.spacing / fine.spacing)
+    return coarse.lookup(np.floor_divide(fine.index, r))
+
+
+def _faces_over(sc: Scenario, base: CellLattice, directions: int) -> FaceLattice:
+    """The faces of ``directions`` families of lines over ``base``'s box (body of :func:`face_lattice`)."""
     step = sc.step
-    base = cell_lattice(sc, step if spacing is None else spacing, margin, angle)
     c = base.spacing
     m = directions
     e = _normals(m)
@@ -202,16 +238,28 @@ def face_lattice(sc: Scenario, spacing: float | None = None, directions: int = 4
     centers = (center_z + np.asarray(base.origin)) @ base.rotation.T
     # hops of length <= ell = V_max dt / H: every index within ceil(ell / c), centres within ell + r + r'
     H = math.ceil(step / c - 1e-9)
-    ell = step / H
-    n = math.ceil(ell / c - 1e-12)
-    pairs = cKDTree(center_z).query_pairs(ell + 2.0 * float(radius.max()) + tol, output_type="ndarray")
+    neighbors = _hop_neighbors(center_z, radius, index, step / H, math.ceil(step / H / c - 1e-12), tol=tol)
+    W, Hh = c * nx, c * ny
+    edge = np.minimum.reduce([verts[..., 0], W - verts[..., 0], verts[..., 1], Hh - verts[..., 1]]).min(axis=1)
+    band = edge <= step * (1 + 1e-12)
+    return FaceLattice(base=base, normals=e, index=index, centers=centers, radius=radius, local_vertices=verts,
+                       neighbors=neighbors, band=band, hops=H)
+
+
+def _hop_neighbors(center_z: NDArray[np.float64], radius: NDArray[np.float64], index: NDArray[np.int_],
+                   ell: float, n: int, tol: float = 0.0) -> NDArray[np.intp]:
+    """Rows of faces one hop away: every index within ``n``, centres within ``ell + r + r'``."""
+    from scipy.spatial import cKDTree
+
+    reach = ell
+    pairs = cKDTree(center_z).query_pairs(reach + 2.0 * float(radius.max()) + tol, output_type="ndarray")
     if pairs.size:
         pairs = pairs.astype(np.int32)
         ok = np.empty(pairs.shape[0], dtype=bool)
         for s0 in range(0, pairs.shape[0], 2**18):
             a, b = pairs[s0:s0 + 2**18, 0], pairs[s0:s0 + 2**18, 1]
             gap = np.linalg.norm(center_z[a] - center_z[b], axis=1) - radius[a] - radius[b]
-            ok[s0:s0 + 2**18] = np.all(np.abs(index[a] - index[b]) <= n, axis=1) & (gap <= ell * (1 + 1e-12))
+            ok[s0:s0 + 2**18] = np.all(np.abs(index[a] - index[b]) <= n, axis=1) & (gap <= reach * (1 + 1e-12))
         pairs = pairs[ok]
     F = index.shape[0]
     src = np.concatenate([pairs[:, 0], pairs[:, 1]]) if pairs.size else np.zeros(0, dtype=int)
@@ -222,11 +270,7 @@ def face_lattice(sc: Scenario, spacing: float | None = None, directions: int = 4
     neighbors = np.repeat(np.arange(F)[:, None], deg.max(initial=0) + 1, axis=1)
     first = np.cumsum(deg) - deg
     neighbors[dst, 1 + np.arange(dst.size) - first[dst]] = src
-    W, Hh = c * nx, c * ny
-    edge = np.minimum.reduce([verts[..., 0], W - verts[..., 0], verts[..., 1], Hh - verts[..., 1]]).min(axis=1)
-    band = edge <= step * (1 + 1e-12)
-    return FaceLattice(base=base, normals=e, index=index, centers=centers, radius=radius, local_vertices=verts,
-                       neighbors=neighbors.astype(np.intp), band=band, hops=H)
+    return neighbors.astype(np.intp)
 
 
 def _polygon_dist2(lat: FaceLattice, points: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -288,7 +332,8 @@ def _point(sc: Scenario, lat: FaceLattice, q: ArrayLike, wgt: NDArray[np.float64
     ell = sc.step / lat.hops
     n_i = math.ceil(ell / lat.spacing - 1e-12)
     d = np.linalg.norm(lat.centers - q, axis=1)
-    near = np.flatnonzero(np.all(np.abs(lat.index - k) <= n_i, axis=1) & (d <= ell + lat.radius + 1e-9 * ell))
+    near = np.flatnonzero(np.all(np.abs(lat.index - k) <= n_i, axis=1)
+                          & (d <= ell + lat.slack + lat.radius + 1e-9 * ell))
     W, Hh = lat.spacing * np.array(lat.base.shape)
     in_band = min(z[0], W - z[0], z[1], Hh - z[1]) <= sc.step * (1 + 1e-12)
     H2 = sc.altitude**2
@@ -342,6 +387,90 @@ def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
     if lam.shape != (frames, K) or not np.all(lam >= 0) or not np.all(np.isfinite(lam)):
         raise ParameterError(f"multipliers: need {K} (or {frames} x {K}) finite values >= 0, got {multipliers!r}")
     rw = face_rewards(sc, lat) if rewards is None else rewards
+    total = _run(_face_slots(sc, lat, np.asarray(lam, dtype=float), rw, start, end))
+    if not np.isfinite(total):
+        raise InfeasibleError("bound: no relaxed face path senses every target within the frame"
+                              + ("" if start is None and end is None else " from the start / to the end")
+                              + "; since every feasible frame is a relaxed path, (J-12) is infeasible")
+    return float((total / sc.slots_per_frame - sc.min_rate * lam.sum()) / frames)
+
+
+def _hops(nbr: NDArray[np.intp], V: NDArray[np.float64], k: int, rows=None, tmp=None) -> NDArray[np.float64]:
+    """``k`` hops on (sets, faces) values, gathering face rows of float32 (a max is exact).
+
+    ``nbr``: the lattice's neighbours transposed, (D, F); ``rows``: return only these faces.
+    """
+    W32 = _round_up(V.T)                            # (F, S'), every value rounded up
+    buf = tmp if tmp is not None and tmp.shape == W32.shape else np.empty(W32.shape, dtype=np.float32)
+    for _ in range(k):
+        acc = W32[nbr[0]]
+        for row in nbr[1:]:
+            np.take(W32, row, axis=0, out=buf)
+            np.maximum(acc, buf, out=acc)
+        W32 = acc
+    if rows is not None:
+        W32 = W32[rows]
+    return W32.T.astype(np.float64, order="C")
+
+
+def _hops_to(nbr: NDArray[np.intp], V: NDArray[np.float64], k: int, rows: NDArray[np.intp]) -> NDArray[np.float64]:
+    """``_hops(nbr, V, k, rows)``, computing each hop only on the faces the later hops need."""
+    need = [rows]
+    for _ in range(k - 1):
+        mark = np.zeros(nbr.shape[1], dtype=bool)
+        mark[nbr[:, need[-1]]] = True
+        need.append(np.flatnonzero(mark))
+    W32 = _round_up(V.T)
+    for i, r in enumerate(reversed(need)):
+        idx = nbr[:, r]
+        acc = np.take(W32, idx[0], axis=0)
+        buf = np.empty_like(acc)
+        for row in idx[1:]:
+            np.take(W32, row, axis=0, out=buf)
+            np.maximum(acc, buf, out=acc)
+        if i == k - 1:
+            return acc.T.astype(np.float64, order="C")
+        W32 = np.full_like(W32, -np.inf)
+        W32[r] = acc
+    return W32[rows].T.astype(np.float64, order="C")             # k == 0
+
+
+def _move(lat: FaceLattice, nbr: NDArray[np.intp], V: NDArray[np.float64], out: NDArray[np.float64], tmp=None):
+    """One relaxed move between slots (``lat.hops`` hops), through the outside state too."""
+    band = lat.band
+    W = _hops(nbr, V, lat.hops, None, tmp)
+    bandmax = V[:, band].max(axis=1) if band.any() else np.full(len(out), _NEG)
+    W[:, band] = np.maximum(W[:, band], out[:, None])
+    return W, np.maximum(out, bandmax)
+
+
+def _run(slots) -> float:
+    """Exhaust a :func:`_face_slots` generator and return its total."""
+    while True:
+        try:
+            next(slots)
+        except StopIteration as stop:
+            return stop.value
+
+
+def _face_slots(sc: Scenario, lat: FaceLattice, lam: NDArray[np.float64], rw: CellRewards,
+                start: ArrayLike | None, end: ArrayLike | None, alive=None):
+    """The DP of :func:`face_bound`, one slot at a time (a generator).
+
+    ``lam`` has one row of multipliers per frame. After every slot whose states are
+    faces (not the endpoint points of step 9) it yields ``(t, V, out)``: the values
+    (sets, faces) and of the outside state after slot ``t``'s reward. It returns the
+    DP's total (weighted rewards, before the constant ``- R_th sum lambda`` of step 2;
+    ``-inf`` if no relaxed path senses every target).
+
+    ``alive`` (optional) prunes: ``alive(t)`` is called before slot ``t`` is computed
+    and returns ``None`` (keep every state) or ``(rows, mask)``: only the faces
+    ``rows`` are computed, and of those only the states where ``mask`` (sets, rows)
+    holds are kept (the others, and every face not in ``rows``, get ``-inf``); the
+    outside state is never pruned. :mod:`ipsac.network.bound_refine` says why that is
+    still a bound.
+    """
+    frames = lam.shape[0]
     J, n = sc.num_targets, sc.slots_per_frame
     S = 1 << J
     full = S - 1
@@ -365,34 +494,40 @@ def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
 
     nbr = np.ascontiguousarray(lat.neighbors.T)      # (D, F)
     tmp = np.empty((lat.size, S), dtype=np.float32)
-
-    def hops(V: NDArray[np.float64], k: int, rows=None) -> NDArray[np.float64]:
-        """``k`` hops on (sets, faces) values, gathering face rows of float32 (a max is exact)."""
-        W32 = _round_up(V.T)                            # (F, S'), every value rounded up
-        buf = tmp if W32.shape[1] == S else np.empty(W32.shape, dtype=np.float32)
-        for _ in range(k):
-            acc = W32[nbr[0]]
-            for row in nbr[1:]:
-                np.take(W32, row, axis=0, out=buf)
-                np.maximum(acc, buf, out=acc)
-            W32 = acc
-        if rows is not None:
-            W32 = W32[rows]
-        return W32.T.astype(np.float64, order="C")
-
     band = lat.band
 
+    def hops(V: NDArray[np.float64], k: int, rows=None) -> NDArray[np.float64]:
+        return _hops(nbr, V, k, rows, tmp)
+
     def move(V: NDArray[np.float64], out: NDArray[np.float64]):
-        """One relaxed move between slots, through the outside state too."""
-        W = hops(V, lat.hops)
+        return _move(lat, nbr, V, out, tmp)
+
+    def pruned_slot(V, out, rows, mask, comm, sens, comm_o, sens_o):
+        """A move and a slot computed on the faces ``rows`` only, then masked."""
+        W = _hops_to(nbr, V, lat.hops, rows)
         bandmax = V[:, band].max(axis=1) if band.any() else np.full(len(out), _NEG)
-        W[:, band] = np.maximum(W[:, band], out[:, None])
-        return W, np.maximum(out, bandmax)
+        inb = band[rows]
+        W[:, inb] = np.maximum(W[:, inb], out[:, None])
+        Vr, out = sensing_step(W, np.maximum(out, bandmax), comm[rows], sens[:, rows], comm_o, sens_o)
+        Vr[~mask] = _NEG
+        V = np.full((S, lat.size), _NEG)
+        V[:, rows] = Vr
+        return V, out
+
+    def prune(t: int, V: NDArray[np.float64]) -> NDArray[np.float64]:
+        got = None if alive is None else alive(t)
+        if got is not None:
+            rows, mask = got
+            keep = np.zeros_like(V, dtype=bool)
+            keep[:, rows] = mask
+            V = np.where(keep, V, _NEG)
+        return V
 
     exact = [q is not None and n >= 3 for q in (start, end)]      # endpoints as points (step 9)
     ends = [_point(sc, lat, q, 1.0 + lam[i]) if ex else None
             for q, ex, i in zip((start, end), exact, (0, frames - 1))]
     V = out = np.empty(0)                             # set by the first frame
+    t = 0
     for f in range(frames):
         comm, sens, comm_o, sens_o = weighted(1.0 + lam[f])
         last = n - 1 if exact[1] and f == frames - 1 else n
@@ -409,6 +544,7 @@ def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
             W = hops(V, lat.hops - 1)
             Wo = Vp if in_band else np.full(S, _NEG)
             V, out = sensing_step(W, Wo, comm, sens, comm_o, sens_o)
+            t += 1                                    # slot 0 was the point
             first = 2
         else:
             V, out = sensing_step(*nothing_sensed(np.zeros(lat.size), 0.0), comm, sens, comm_o, sens_o)
@@ -416,22 +552,25 @@ def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
                 V[:, np.arange(lat.size) != lat.face_of(start)] = _NEG
                 out[:] = _NEG
             first = 1
+        V = prune(t, V)
+        yield t, V, out
+        t += 1
         for _ in range(first, last):
-            W, Wo = move(V, out)
-            V, out = sensing_step(W, Wo, comm, sens, comm_o, sens_o)
+            got = None if alive is None else alive(t)
+            if got is None:
+                W, Wo = move(V, out)
+                V, out = sensing_step(W, Wo, comm, sens, comm_o, sens_o)
+            else:
+                V, out = pruned_slot(V, out, *got, comm, sens, comm_o, sens_o)
+            yield t, V, out
+            t += 1
     if exact[1]:
         near, in_band, c_p, s_p = ends[1]
         Wp = hops(V, lat.hops - 1, rows=near).max(axis=1)
         if in_band:                                   # from the outside state
             Wp = np.maximum(Wp, out)
         Vp, _ = sensing_step(Wp[:, None], np.full(S, _NEG), np.array([c_p]), s_p[:, None], _NEG, np.full(J, _NEG))
-        total = Vp[full, 0]
-    elif end is not None:
-        total = V[full, lat.face_of(end)]
-    else:
-        total = max(V[full].max(), out[full])
-    if not np.isfinite(total):
-        raise InfeasibleError("bound: no relaxed face path senses every target within the frame"
-                              + ("" if start is None and end is None else " from the start / to the end")
-                              + "; since every feasible frame is a relaxed path, (J-12) is infeasible")
-    return float((total / n - sc.min_rate * lam.sum()) / frames)
+        return Vp[full, 0]
+    if end is not None:
+        return V[full, lat.face_of(end)]
+    return max(V[full].max(), out[full])

@@ -60,7 +60,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ...errors import InfeasibleError, ParameterError
-from ..bound import upper_bound
+from ..bound import refine_bound, upper_bound
 from ..scenario import Scenario
 from ..schedule import Schedule, schedule
 from ..solution import NetworkSolution
@@ -167,7 +167,8 @@ def _polish_and_splice(sc: Scenario, candidates, info: dict[str, Any], polish_it
 def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Sequence[tuple[float, float]] | None = None,
                   bound_spacing: float | None = None, starts: Sequence[str] | None = None,
                   polish_iterations: int = 40, start_iterations: int = 8, polish_best: int | None = None,
-                  certify: bool = True, tight_bound: bool = False, workers: int = 2) -> NetworkSolution:
+                  certify: bool = True, tight_bound: bool = False, refine: int | None = None,
+                  workers: int = 2) -> NetworkSolution:
     """Scheme ``optimal``: lattice DPs, exact scheduling, polish, splice, certificate (module docstring).
 
     Parameters
@@ -180,7 +181,7 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
         :data:`DEFAULT_LATTICES` (spacings in units of ``V_max dt``).
     bound_spacing : float, optional
         Line spacing of the bound's faces [m] (:func:`ipsac.network.bound.upper_bound`;
-        default ``V_max dt``, ``V_max dt / 2`` with ``tight_bound``).
+        default ``V_max dt``).
     starts : sequence of str, optional
         Other schemes whose trajectories are polished too (through
         :func:`ipsac.network.dispatch.solve`); default: those of
@@ -195,9 +196,14 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
     certify : bool
         Compute the bound and attach ``certificate = {"upper_bound", "gap"}``.
     tight_bound : bool
-        Faces half as large, laid once (``upper_bound(..., spacing=V_max dt / 2,
-        rotations=1)``, two hops per slot): a tighter certificate (12.188 instead of
-        12.218 on the defaults) at about five times the bound's CPU (about 160 s).
+        ``refine=2``: a tighter certificate (12.1736 instead of 12.2183 on the
+        defaults) for about 40 s more.
+    refine : int, optional
+        Step 11 of :mod:`ipsac.network.bound` (:func:`~ipsac.network.bound.refine_bound`):
+        once the plan is polished, the bound's chain again on faces ``refine`` times
+        smaller, pruned by the coarse chain with the plan's rate as ``theta`` (which
+        loses nothing). Default 1 (off), 2 with ``tight_bound``. Applies when one
+        chain covers all frames (``2 <= L <= 6``); otherwise the coarse bound stays.
     workers : int
         Threads running the bound and the lattice DPs side by side (1: one after
         the other); the polish runs in the calling thread meanwhile.
@@ -223,6 +229,10 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
             raise ParameterError(f"{name}: must be an integer >= 0, got {value!r}")
     if not isinstance(workers, int) or workers < 1:
         raise ParameterError(f"workers: must be an integer >= 1, got {workers!r}")
+    if refine is None:
+        refine = 2 if tight_bound else 1
+    if not isinstance(refine, int) or refine < 1:
+        raise ParameterError(f"refine: must be an integer >= 1, got {refine!r}")
     if sc.num_slots < 2:
         raise ParameterError("duration: the optimal scheme needs at least two slots (N >= 2)")
     grids = _lattices(sc, spacing, lattices)
@@ -242,9 +252,7 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
     lam = np.zeros((sc.num_frames, sc.num_users))
     t1 = time.perf_counter()
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        tight = dict(spacing=sc.step / 2 if bound_spacing is None else bound_spacing, rotations=1)
-        bound_job = (pool.submit(upper_bound, sc, **(tight if tight_bound else dict(spacing=bound_spacing)))
-                     if certify else None)
+        bound_job = pool.submit(upper_bound, sc, spacing=bound_spacing) if certify else None
         dp_jobs = [pool.submit(_lattice_start, sc, h, angle, lam) for h, angle in grids]
         others = []
         for name in starts:
@@ -274,6 +282,8 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
                                                               start_iterations, polish_best)
         nb = None if bound_job is None else bound_job.result()
     info.update(polished_from=best_name, polish_steps=steps)
+    if nb is not None and refine > 1 and nb.chain_multipliers is not None:
+        nb = refine_bound(sc, nb, best_s.average_rate, refine)       # a feasible rate: nothing lost
     certificate = None
     if nb is not None:
         info["bound"] = nb.to_dict()

@@ -1,0 +1,117 @@
+"""Step 11 of the network bound: the face DP on finer faces, pruned by a coarser one.
+
+The pruned DP is checked against the unpruned one on the same fine faces (which
+the brute-force tests of ``test_bound.py`` check against enumeration), the parent
+map against geometry, and the bound against the schemes' feasible rates.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ipsac.errors import ParameterError
+from ipsac.network import bound_faces as BF
+from ipsac.network.bound_cells import CellRewards
+from ipsac.network.bound_refine import image_lattice, refined_face_bound
+from ipsac.network.dispatch import solve
+
+from .test_bound import small
+
+
+def _fine_rewards(sc, coarse, fine):
+    """Fine rewards capped by the parents' (the rewards step 11 uses), computed here from the parts."""
+    rc, rf = BF.face_rewards(sc, coarse), BF.face_rewards(sc, fine)
+    par = BF.parent_faces(coarse, fine)              # checked against the geometry above
+    return CellRewards(comm=np.minimum(rf.comm, rc.comm[:, par]), isac=np.minimum(rf.isac, rc.isac[:, :, par]),
+                       comm_out=rf.comm_out, isac_out=rf.isac_out)
+
+
+def test_parents_hold_the_fine_faces(rng):
+    sc = small(rng)
+    coarse = BF.face_lattice(sc, None, 4, angle=0.3)
+    for factor in (2, 3):
+        fine = BF.refine_lattice(sc, coarse, factor)
+        par = BF.parent_faces(coarse, fine)
+        assert fine.spacing == pytest.approx(coarse.spacing / factor) and fine.hops == factor
+        assert np.all(par >= 0)
+        # every vertex of a fine face lies in (the closure of) its parent: all of its index bands
+        z = fine.local_vertices                                           # (F, V, 2) lattice-frame coordinates
+        proj = z @ coarse.normals.T / coarse.spacing                      # (F, V, m)
+        k = coarse.index[par][:, None, :]
+        assert np.all((proj >= k - 1e-9) & (proj <= k + 1 + 1e-9))
+
+
+def test_image_moves_hold_every_fine_slot(rng):
+    # a fine slot is fine.hops hops; its first and last faces' parents must be image neighbours
+    sc = small(rng)
+    coarse = BF.face_lattice(sc, None, 4, angle=0.7)
+    fine = BF.refine_lattice(sc, coarse, 2)
+    par = BF.parent_faces(coarse, fine)
+    img = image_lattice(coarse, fine, par)
+    pairs = {(int(a), int(b)) for a in range(coarse.size) for b in img.neighbors[a]}
+    a = rng.integers(0, fine.size, 300)
+    b = fine.neighbors[a, rng.integers(0, fine.neighbors.shape[1], 300)]
+    c = fine.neighbors[b, rng.integers(0, fine.neighbors.shape[1], 300)]
+    assert all((int(par[y]), int(par[x])) in pairs for x, y in zip(a, c))
+    # and it keeps every coarse move that a fine slot realises: at least the parent's own staying
+    assert all((i, i) in pairs for i in range(coarse.size))
+
+
+@pytest.mark.parametrize("ends", ["both", "start", "end", "none"])
+def test_pruned_dp_equals_the_fine_dp_when_the_floor_is_feasible(rng, ends):
+    sc = small(rng)
+    a = sc.start_xy if ends in ("both", "start") else None
+    b = sc.end_xy if ends in ("both", "end") else None
+    coarse = BF.face_lattice(sc, None, 4, angle=0.2)
+    fine = BF.refine_lattice(sc, coarse, 2)
+    rw = _fine_rewards(sc, coarse, fine)
+    lam = rng.uniform(0, 0.2, (sc.num_frames, sc.num_users))
+    L = sc.num_frames
+    exact = BF.face_bound(sc, fine, lam, start=a, end=b, rewards=rw, frames=L)
+    floor = solve(sc, "fly-hover-fly").average_rate          # feasible, so nothing is lost (step 11.4)
+    assert floor <= exact
+    got = refined_face_bound(sc, coarse, 2, lam, floor, start=a, end=b, frames=L)
+    assert got.fine == pytest.approx(exact, rel=1e-12) and got.value == got.fine
+    assert 0 < got.kept < 1                                  # it pruned something, and kept something
+    coarse_value = BF.face_bound(sc, coarse, lam, start=a, end=b, frames=L)
+    assert got.value <= coarse_value + 1e-9
+
+
+def test_pruning_above_the_fine_value_returns_the_floor_and_below_loses_nothing(rng):
+    sc = small(rng)
+    coarse = BF.face_lattice(sc, None, 4, angle=1.0)
+    lam = np.zeros(sc.num_users)
+    L = sc.num_frames
+    low = refined_face_bound(sc, coarse, 2, lam, 0.0, start=sc.start_xy, end=sc.end_xy, frames=L)
+    high = refined_face_bound(sc, coarse, 2, lam, low.fine + 0.5, start=sc.start_xy, end=sc.end_xy, frames=L)
+    assert high.value == low.fine + 0.5 and high.fine < high.value
+    mid = refined_face_bound(sc, coarse, 2, lam, low.fine - 1e-3, start=sc.start_xy, end=sc.end_xy, frames=L)
+    assert mid.fine == pytest.approx(low.fine, rel=1e-12) and mid.kept <= low.kept
+
+
+def test_refined_bound_is_above_every_scheme_on_random_scenarios(rng):
+    for _ in range(2):
+        sc = small(rng)
+        coarse = BF.face_lattice(sc, None, 4, angle=rng.uniform(0, np.pi / 4))
+        got = refined_face_bound(sc, coarse, 3, np.zeros(sc.num_users), 0.0, start=sc.start_xy, end=sc.end_xy,
+                                 frames=sc.num_frames)
+        for scheme in ("fly-hover-fly", "straight-flight", "low-complexity"):
+            try:
+                rate = solve(sc, scheme).average_rate
+            except Exception:                                # infeasible for that scheme: nothing to compare
+                continue
+            assert rate <= got.value
+
+
+def test_refined_bound_rejects_bad_input(rng):
+    sc = small(rng)
+    coarse = BF.face_lattice(sc, None, 4)
+    with pytest.raises(ParameterError, match="one hop a slot"):
+        refined_face_bound(sc, BF.face_lattice(sc, sc.step / 2, 4), 2, np.zeros(2), 0.0)
+    with pytest.raises(ParameterError, match="factor"):
+        refined_face_bound(sc, coarse, 0, np.zeros(2), 0.0)
+    with pytest.raises(ParameterError, match="floor"):
+        refined_face_bound(sc, coarse, 2, np.zeros(2), float("nan"))
+    with pytest.raises(ParameterError, match="multipliers"):
+        refined_face_bound(sc, coarse, 2, -np.ones(2), 0.0)
