@@ -13,7 +13,7 @@ import pytest
 from ipsac.errors import ParameterError
 from ipsac.network import bound_faces as BF
 from ipsac.network.bound_cells import CellRewards
-from ipsac.network.bound_refine import image_lattice, refined_face_bound
+from ipsac.network.bound_refine import refined_face_bound, slack_lattice
 from ipsac.network.dispatch import solve
 
 from .test_bound import small
@@ -42,20 +42,25 @@ def test_parents_hold_the_fine_faces(rng):
         assert np.all((proj >= k - 1e-9) & (proj <= k + 1 + 1e-9))
 
 
-def test_image_moves_hold_every_fine_slot(rng):
-    # a fine slot is fine.hops hops; its first and last faces' parents must be image neighbours
+def test_slack_moves_hold_every_fine_slot(rng):
+    # a fine slot is fine.hops hops; the parents of its first and last faces must be
+    # neighbours on the coarse lattice with step 11.1's slack, and the fine faces are
+    # the coarse ones scaled down (the radius the slack assumes)
     sc = small(rng)
     coarse = BF.face_lattice(sc, None, 4, angle=0.7)
-    fine = BF.refine_lattice(sc, coarse, 2)
-    par = BF.parent_faces(coarse, fine)
-    img = image_lattice(coarse, fine, par)
-    pairs = {(int(a), int(b)) for a in range(coarse.size) for b in img.neighbors[a]}
-    a = rng.integers(0, fine.size, 300)
-    b = fine.neighbors[a, rng.integers(0, fine.neighbors.shape[1], 300)]
-    c = fine.neighbors[b, rng.integers(0, fine.neighbors.shape[1], 300)]
-    assert all((int(par[y]), int(par[x])) in pairs for x, y in zip(a, c))
-    # and it keeps every coarse move that a fine slot realises: at least the parent's own staying
-    assert all((i, i) in pairs for i in range(coarse.size))
+    for factor in (2, 3):
+        fine = BF.refine_lattice(sc, coarse, factor)
+        assert fine.radius.max() == pytest.approx(coarse.radius.max() / factor, rel=1e-6)
+        par = BF.parent_faces(coarse, fine)
+        slack = slack_lattice(sc, coarse, 2 * fine.hops * coarse.radius.max() / factor * (1 + 1e-9))
+        pairs = {(int(a), int(b)) for a in range(coarse.size) for b in slack.neighbors[a]}
+        assert all((int(a), int(b)) in pairs for a in range(coarse.size) for b in coarse.neighbors[a])
+        for _ in range(4):
+            a = rng.integers(0, fine.size, 500)
+            path = [a]
+            for _ in range(fine.hops):
+                path.append(fine.neighbors[path[-1], rng.integers(0, fine.neighbors.shape[1], 500)])
+            assert all((int(par[y]), int(par[x])) in pairs for x, y in zip(path[0], path[-1]))
 
 
 @pytest.mark.parametrize("ends", ["both", "start", "end", "none"])

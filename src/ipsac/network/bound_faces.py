@@ -174,12 +174,13 @@ def face_lattice(sc: Scenario, spacing: float | None = None, directions: int = 4
     return _faces_over(sc, cell_lattice(sc, sc.step if spacing is None else spacing, margin, angle), directions)
 
 
-def refine_lattice(sc: Scenario, lat: FaceLattice, factor: int) -> FaceLattice:
+def refine_lattice(sc: Scenario, lat: FaceLattice, factor: int, keep: NDArray[np.bool_] | None = None) -> FaceLattice:
     """The faces of ``lat``'s families at ``1 / factor`` of its spacing, over the same box.
 
     Every line of ``lat`` is a line of the result (same corner, same normals), so each
     face of the result lies in one face of ``lat`` (:func:`parent_faces`), and the
-    exterior of the box is the same region.
+    exterior of the box is the same region. ``keep`` (bool, one per face of ``lat``):
+    only the faces inside those (hops then join only faces kept).
     """
     if not (isinstance(factor, int) and factor >= 1):
         raise ParameterError(f"factor: must be an integer >= 1, got {factor!r}")
@@ -188,7 +189,19 @@ def refine_lattice(sc: Scenario, lat: FaceLattice, factor: int) -> FaceLattice:
     moves = relaxed_moves(sc.step, h)
     base = CellLattice(spacing=h, origin=b.origin, shape=(b.shape[0] * factor, b.shape[1] * factor),
                        moves=moves, band=int(np.abs(moves).max()), angle=b.angle)
-    return _faces_over(sc, base, lat.normals.shape[0])
+    m = lat.normals.shape[0]
+    if keep is None:
+        return _faces_over(sc, base, m)
+    keep = np.asarray(keep, dtype=bool)
+    coarse_cells = np.zeros(b.shape, dtype=bool)
+    coarse_cells[lat.index[keep, 0], lat.index[keep, m // 2]] = True
+    cells = np.repeat(np.repeat(coarse_cells, factor, axis=0), factor, axis=1)
+
+    def select(index: NDArray[np.int_]) -> NDArray[np.bool_]:
+        got = lat.lookup(np.floor_divide(index, factor))
+        return (got >= 0) & keep[np.maximum(got, 0)]
+
+    return _faces_over(sc, base, m, cells, select)
 
 
 def parent_faces(coarse: FaceLattice, fine: FaceLattice) -> NDArray[np.intp]:
@@ -197,8 +210,12 @@ def parent_faces(coarse: FaceLattice, fine: FaceLattice) -> NDArray[np.intp]:
     return coarse.lookup(np.floor_divide(fine.index, r))
 
 
-def _faces_over(sc: Scenario, base: CellLattice, directions: int) -> FaceLattice:
-    """The faces of ``directions`` families of lines over ``base``'s box (body of :func:`face_lattice`)."""
+def _faces_over(sc: Scenario, base: CellLattice, directions: int, cells=None, select=None) -> FaceLattice:
+    """The faces of ``directions`` families of lines over ``base``'s box (body of :func:`face_lattice`).
+
+    ``cells`` (bool, ``base.shape``) and ``select`` (index tuples (N, m) -> bool) keep
+    only some faces: those in the cells given, and of those the ones selected.
+    """
     step = sc.step
     c = base.spacing
     m = directions
@@ -207,6 +224,9 @@ def _faces_over(sc: Scenario, base: CellLattice, directions: int) -> FaceLattice
     nx, ny = base.shape
     ci, cj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
     ci, cj = ci.ravel(), cj.ravel()
+    if cells is not None:
+        inside = cells[ci, cj]
+        ci, cj = ci[inside], cj[inside]
     corners = np.stack([np.stack([ci + a, cj + b], -1) for a in (0, 1) for b in (0, 1)], 1) * c   # (C, 4, 2)
     # candidate index tuples: every k_i that the closed cell's projection reaches
     cand = [np.stack([ci, cj], 1)]
@@ -226,6 +246,8 @@ def _faces_over(sc: Scenario, base: CellLattice, directions: int) -> FaceLattice
     order = [0, m // 2] + others
     index = np.empty_like(idx)
     index[:, order] = idx
+    if select is not None:
+        index = index[select(index)]
     tol = 1e-9 * c
     parts = [_face_vertices(index[a:a + 20000], e, c, tol) for a in range(0, index.shape[0], 20000)]
     keep = np.concatenate([p[0] for p in parts])  # nonempty (closed) faces: a superset of those needed
@@ -247,11 +269,11 @@ def _faces_over(sc: Scenario, base: CellLattice, directions: int) -> FaceLattice
 
 
 def _hop_neighbors(center_z: NDArray[np.float64], radius: NDArray[np.float64], index: NDArray[np.int_],
-                   ell: float, n: int, tol: float = 0.0) -> NDArray[np.intp]:
-    """Rows of faces one hop away: every index within ``n``, centres within ``ell + r + r'``."""
+                   ell: float, n: int, tol: float = 0.0, slack: float = 0.0) -> NDArray[np.intp]:
+    """Rows of faces one hop away: every index within ``n``, centres within ``ell + slack + r + r'``."""
     from scipy.spatial import cKDTree
 
-    reach = ell
+    reach = ell + slack
     pairs = cKDTree(center_z).query_pairs(reach + 2.0 * float(radius.max()) + tol, output_type="ndarray")
     if pairs.size:
         pairs = pairs.astype(np.int32)
@@ -414,14 +436,31 @@ def _hops(nbr: NDArray[np.intp], V: NDArray[np.float64], k: int, rows=None, tmp=
 
 
 def _hops_to(nbr: NDArray[np.intp], V: NDArray[np.float64], k: int, rows: NDArray[np.intp]) -> NDArray[np.float64]:
-    """``_hops(nbr, V, k, rows)``, computing each hop only on the faces the later hops need."""
+    """``_hops(nbr, V, k, rows)``, computing each hop only where it can matter.
+
+    After hop ``i`` a face can hold a finite value only within ``i`` hops of a face
+    where ``V`` is finite, and it matters only within ``k - i`` hops of ``rows``: each
+    hop is computed on the faces that are both (the others stay ``-inf`` or unused).
+    """
+    F = nbr.shape[1]
+
+    def grow(r: NDArray[np.intp]) -> NDArray[np.bool_]:
+        mark = np.zeros(F, dtype=bool)
+        mark[nbr[:, r]] = True
+        return mark
+
     need = [rows]
     for _ in range(k - 1):
-        mark = np.zeros(nbr.shape[1], dtype=bool)
-        mark[nbr[:, need[-1]]] = True
-        need.append(np.flatnonzero(mark))
+        need.append(np.flatnonzero(grow(need[-1])))
+    need = need[::-1]                                 # need[i]: faces hop i + 1 must fill
+    have = np.flatnonzero(np.isfinite(V).any(axis=0))
     W32 = _round_up(V.T)
-    for i, r in enumerate(reversed(need)):
+    for i in range(k):
+        if i == k - 1:
+            r = need[i]
+        else:
+            reach = grow(have)
+            r = need[i][reach[need[i]]]
         idx = nbr[:, r]
         acc = np.take(W32, idx[0], axis=0)
         buf = np.empty_like(acc)
@@ -432,6 +471,7 @@ def _hops_to(nbr: NDArray[np.intp], V: NDArray[np.float64], k: int, rows: NDArra
             return acc.T.astype(np.float64, order="C")
         W32 = np.full_like(W32, -np.inf)
         W32[r] = acc
+        have = r
     return W32[rows].T.astype(np.float64, order="C")             # k == 0
 
 

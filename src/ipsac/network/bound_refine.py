@@ -52,6 +52,7 @@ are kept for every slot (float32, ``2^J x faces`` a slot).
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, replace
 
@@ -60,10 +61,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InfeasibleError, ParameterError
 from .bound_cells import _NEG, CellRewards
-from .bound_faces import FaceLattice, _face_slots, _move, _round_up, _run, face_rewards, parent_faces, refine_lattice
+from .bound_faces import (FaceLattice, _face_slots, _hop_neighbors, _move, _point, _round_up, _run, face_rewards, parent_faces,
+                          refine_lattice)
 from .scenario import Scenario
 
-__all__ = ["RefinedBound", "refined_face_bound"]
+__all__ = ["RefinedBound", "refined_face_bound", "slack_lattice"]
 
 
 @dataclass(frozen=True)
@@ -81,9 +83,10 @@ class RefinedBound:
     spacing : float
         The fine faces' line spacing [m].
     faces : int
-        Fine faces.
+        Fine faces built: those inside a coarse face kept at some slot.
     kept : float
-        Mean fraction of the fine DP's (set, face) states kept per slot.
+        Mean fraction of the coarse (set, face) states kept per slot (the fine DP
+        computes the fine states inside them).
     seconds : float
         Wall time [s].
     """
@@ -97,32 +100,16 @@ class RefinedBound:
     seconds: float
 
 
-def image_lattice(coarse: FaceLattice, fine: FaceLattice, parent: NDArray[np.intp]) -> FaceLattice:
-    """``coarse`` with the moves and endpoint hops that hold the parents of every fine slot (step 11.1).
+def slack_lattice(sc: Scenario, coarse: FaceLattice, slack: float) -> FaceLattice:
+    """``coarse`` whose hops (and endpoint hops) reach ``slack`` [m] farther (step 11.1).
 
-    A coarse move joins ``C`` to ``C'`` iff some fine slot (``fine.hops`` hops) goes
-    from a face in ``C`` to one in ``C'``; an endpoint reaches the coarse faces whose
-    centres are within ``V_max dt + 2 H rho_max`` more than the point's own hop.
+    Every relaxed path of ``coarse`` is one of the result, and so is the image of
+    every fine relaxed path when ``slack = 2 H rho`` (``H`` fine hops a slot, ``rho``
+    the largest fine face radius).
     """
-    import scipy.sparse as sp
-
-    Ff, Fc = fine.size, coarse.size
-    D = fine.neighbors.shape[1]
-    A = sp.csr_matrix((np.ones(Ff * D, dtype=np.float32), (np.repeat(np.arange(Ff), D), fine.neighbors.ravel())),
-                      shape=(Ff, Ff))
-    M = A
-    for _ in range(fine.hops - 1):
-        M = M @ A
-    P = sp.csr_matrix((np.ones(Ff, dtype=np.float32), (np.arange(Ff), parent)), shape=(Ff, Fc))
-    C = (P.T @ (M @ P)).tocsr()
-    C.setdiag(1.0)                                    # staying is a move
-    C.eliminate_zeros()
-    deg = np.diff(C.indptr)
-    nbr = np.repeat(np.arange(Fc)[:, None], int(deg.max()), axis=1)
-    pos = np.arange(C.indices.size) - np.repeat(C.indptr[:-1], deg)
-    nbr[np.repeat(np.arange(Fc), deg), pos] = C.indices
-    slack = 2.0 * fine.hops * float(fine.radius.max())
-    return replace(coarse, neighbors=nbr.astype(np.intp), slack=coarse.slack + slack)
+    nbr = _hop_neighbors(coarse.local(coarse.centers), coarse.radius, coarse.index, sc.step / coarse.hops,
+                         1, tol=1e-9 * coarse.spacing, slack=slack)
+    return replace(coarse, neighbors=nbr, slack=coarse.slack + slack)
 
 
 def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multipliers: ArrayLike, floor: float, *,
@@ -157,6 +144,8 @@ def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multiplie
                              f"got spacing {coarse.spacing:g} m")
     if not (isinstance(frames, int) and frames >= 1):
         raise ParameterError(f"frames: must be an integer >= 1, got {frames!r}")
+    if not (isinstance(factor, int) and factor >= 1):
+        raise ParameterError(f"factor: must be an integer >= 1, got {factor!r}")
     if not np.isfinite(floor):
         raise ParameterError(f"floor: must be a finite rate, got {floor!r}")
     K = sc.num_users
@@ -166,19 +155,18 @@ def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multiplie
     if lam.shape != (frames, K) or not np.all(lam >= 0) or not np.all(np.isfinite(lam)):
         raise ParameterError(f"multipliers: need {K} (or {frames} x {K}) finite values >= 0, got {multipliers!r}")
     lam = np.ascontiguousarray(lam)
-    fine = refine_lattice(sc, coarse, factor)
-    parent = parent_faces(coarse, fine)
-    prune = image_lattice(coarse, fine, parent)                                  # step 11.1
-    rw_c = face_rewards(sc, coarse) if rewards is None else rewards
-    rw_f = face_rewards(sc, fine)
-    rw_f = CellRewards(comm=np.minimum(rw_f.comm, rw_c.comm[:, parent]),       # step 11.2
-                       isac=np.minimum(rw_f.isac, rw_c.isac[:, :, parent]),
-                       comm_out=rw_f.comm_out, isac_out=rw_f.isac_out)
     n = sc.slots_per_frame
     N = n * frames
     J = sc.num_targets
-    full = (1 << J) - 1
-    comp = full ^ np.arange(full + 1)                 # the complementary set of targets
+    S = 1 << J
+    full = S - 1
+    comp = full ^ np.arange(S)                        # the complementary set of targets
+    # step 11.1: the fine faces are the coarse ones scaled by 1 / factor about the box's
+    # corner, so their largest radius is the coarse one's over factor (checked below)
+    hops = math.ceil(sc.step / (coarse.spacing / factor) - 1e-9)
+    rho = float(coarse.radius.max()) / factor * (1 + 1e-9)
+    prune = slack_lattice(sc, coarse, 2.0 * hops * rho)
+    rw_c = face_rewards(sc, coarse) if rewards is None else rewards
     # step 11.3: the reversed coarse DP's values after every slot (rounded up)
     back = {}
     gen = _face_slots(sc, prune, lam[::-1], rw_c, end, start)
@@ -191,30 +179,58 @@ def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multiplie
     theta = n * (floor * frames + sc.min_rate * float(lam.sum()))
     theta -= 1e-9 * abs(theta)                         # keeps a little more: never fewer
     nbr = np.ascontiguousarray(prune.neighbors.T)
-    ahead = _face_slots(sc, prune, lam, rw_c, start, end)
-    kept: list[float] = []
-
-    def alive(t: int):
-        tc, F, _ = next(ahead)
-        assert tc == t, (tc, t)                       # both DPs have the same face slots
+    exact_end = end is not None and n >= 3
+    if exact_end:                                     # the last slot is the point q_F (step 9)
+        near, in_band, c_p, s_p = _point(sc, prune, end, 1.0 + lam[-1])
+        last = np.full(S, _NEG)                       # its reward, by the set sensed before it
+        last[full] = c_p
+        last[full ^ (1 << np.arange(J))] = s_p
+    keep: dict[int, NDArray[np.bool_]] = {}           # coarse states kept at every slot
+    gen = _face_slots(sc, prune, lam, rw_c, start, end)
+    while True:
+        try:
+            t, F, _ = next(gen)
+        except StopIteration:
+            break
         nxt = back.pop(t + 1, None)
         back.pop(t, None)
-        if nxt is None:                               # the slot after t is an endpoint: keep all
-            return None
-        R, Ro = nxt
-        if (t + 1) % n == 0:                          # across a frame boundary: the full set
-            P = np.full(R.shape, -np.inf)
-            P[full] = R[full]
-            Po = np.full(Ro.shape, _NEG)
-            Po[full] = Ro[full]
-        else:
-            P, Po = R[comp].astype(np.float64), Ro[comp]
-        B, _ = _move(prune, nbr, P, Po)
-        ok = F + B >= theta
+        if nxt is not None:
+            R, Ro = nxt
+            if (t + 1) % n == 0:                      # across a frame boundary: the full set
+                P = np.full(R.shape, _NEG)
+                P[full] = R[full]
+                Po = np.full(Ro.shape, _NEG)
+                Po[full] = Ro[full]
+            else:
+                P, Po = R[comp].astype(np.float64), Ro[comp]
+            B, _ = _move(prune, nbr, P, Po)
+        elif t == N - 2 and exact_end:                # the next slot is q_F: faces one slot from it
+            B = np.full(F.shape, _NEG)
+            B[:, near] = last[:, None]
+        else:                                         # the last slot, free end: the frame must be done
+            B = np.full(F.shape, _NEG)
+            B[full] = 0.0
+        keep[t] = F + B >= theta
+    ever = np.zeros(coarse.size, dtype=bool)
+    for ok in keep.values():
+        ever |= ok.any(axis=0)
+    for q in (start, end):                            # the endpoints' own faces (the point's state)
+        if q is not None:
+            ever[coarse.face_of(q)] = True
+    fine = refine_lattice(sc, coarse, factor, keep=ever)
+    parent = parent_faces(coarse, fine)
+    if fine.hops != hops or fine.radius.max() > rho:
+        raise AssertionError("step 11.1: the fine faces must hop and extend as assumed")
+    rw_f = face_rewards(sc, fine)
+    rw_f = CellRewards(comm=np.minimum(rw_f.comm, rw_c.comm[:, parent]),       # step 11.2
+                       isac=np.minimum(rw_f.isac, rw_c.isac[:, :, parent]),
+                       comm_out=rw_f.comm_out, isac_out=rw_f.isac_out)
+    kept = [float(ok.mean()) for ok in keep.values()]
+
+    def alive(t: int):
+        ok = keep.pop(t)
         rows = np.flatnonzero(ok.any(axis=0)[parent])
-        mask = ok[:, parent[rows]]
-        kept.append(mask.sum() / (ok.shape[0] * fine.size))
-        return rows, mask
+        return rows, ok[:, parent[rows]]
 
     total = _run(_face_slots(sc, fine, lam, rw_f, start, end, alive=alive))
     value = (total / n - sc.min_rate * float(lam.sum())) / frames if np.isfinite(total) else -np.inf

@@ -168,7 +168,7 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
                   bound_spacing: float | None = None, starts: Sequence[str] | None = None,
                   polish_iterations: int = 40, start_iterations: int = 8, polish_best: int | None = None,
                   certify: bool = True, tight_bound: bool = False, refine: int | None = None,
-                  workers: int = 2) -> NetworkSolution:
+                  gap_tol: float = 0.0, workers: int = 2) -> NetworkSolution:
     """Scheme ``optimal``: lattice DPs, exact scheduling, polish, splice, certificate (module docstring).
 
     Parameters
@@ -204,6 +204,11 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
         smaller, pruned by the coarse chain with the plan's rate as ``theta`` (which
         loses nothing). Default 1 (off), 2 with ``tight_bound``. Applies when one
         chain covers all frames (``2 <= L <= 6``); otherwise the coarse bound stays.
+    gap_tol : float
+        With ``refine``: ``theta`` is the plan's rate times ``1 + gap_tol``. The
+        refined bound is then exact where the gap is larger than ``gap_tol`` and
+        ``rate (1 + gap_tol)`` where it is smaller; the larger ``theta``, the fewer
+        states are kept (0: exact, and slowest).
     workers : int
         Threads running the bound and the lattice DPs side by side (1: one after
         the other); the polish runs in the calling thread meanwhile.
@@ -233,6 +238,8 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
         refine = 2 if tight_bound else 1
     if not isinstance(refine, int) or refine < 1:
         raise ParameterError(f"refine: must be an integer >= 1, got {refine!r}")
+    if not (isinstance(gap_tol, (int, float)) and 0 <= gap_tol < 1):
+        raise ParameterError(f"gap_tol: must be a number in [0, 1), got {gap_tol!r}")
     if sc.num_slots < 2:
         raise ParameterError("duration: the optimal scheme needs at least two slots (N >= 2)")
     grids = _lattices(sc, spacing, lattices)
@@ -283,7 +290,7 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
         nb = None if bound_job is None else bound_job.result()
     info.update(polished_from=best_name, polish_steps=steps)
     if nb is not None and refine > 1 and nb.chain_multipliers is not None:
-        nb = refine_bound(sc, nb, best_s.average_rate, refine)       # a feasible rate: nothing lost
+        nb = refine_bound(sc, nb, best_s.average_rate * (1.0 + gap_tol), refine)
     certificate = None
     if nb is not None:
         info["bound"] = nb.to_dict()
