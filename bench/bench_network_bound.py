@@ -14,8 +14,16 @@
     line directions, 4 rotations, lines half as far apart (``--skip 6 4 lines``
     leaves the slow ones out).
 
+``python bench/bench_network_bound.py refine``
+    On the defaults: step 11, the chain on faces ``V_max dt / r`` apart pruned by the
+    default bound's chain, for ``--factors`` r and ``--gap-tols`` (theta = the best
+    rate times ``1 + gap_tol``): the refined value, the bound, its gap to the best
+    rate, the fine faces built, the coarse states kept, wall and CPU seconds and the
+    peak memory of the refinement (``--workers`` threads).
+
 ``python bench/bench_network_bound.py schemes``
-    On the defaults: every scheme's rate, time and distance to the bound.
+    On the defaults: every scheme's rate, time and distance to the bound
+    (``--refine r --gap-tol g``: ``optimal`` refines its certificate so).
 
 ``python bench/bench_network_bound.py figures``
     The same at the points of the journal's figures that fix their parameters
@@ -160,14 +168,40 @@ def gap(args) -> None:
         row(label, v, parts)
 
 
-def _row(label, sc, schemes):
+def refine(args) -> None:
+    sc = Scenario()
+    best = args.best
+    if best is None:
+        best = solve(sc, "optimal", certify=False).average_rate
+    t, c = time.perf_counter(), time.process_time()
+    nb = B.upper_bound(sc)
+    print(f"default bound {nb.value:.4f} (gap {(nb.value - best) / best:.2%}; {time.perf_counter() - t:.0f} s, "
+          f"CPU {time.process_time() - c:.0f} s); best rate {best:.4f}", flush=True)
+    print("| faces apart | theta | refined | bound | gap | fine faces | coarse states kept | wall | CPU | peak memory |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for factor in args.factors:
+        for tol in args.gap_tols:
+            theta = best * (1.0 + tol)
+            tracemalloc.start()
+            t, c = time.perf_counter(), time.process_time()
+            got = B.refine_bound(sc, nb, theta, factor, workers=args.workers)
+            wall, cpu = time.perf_counter() - t, time.process_time() - c
+            peak = tracemalloc.get_traced_memory()[1]
+            tracemalloc.stop()
+            r = got.refined
+            print(f"| V_max dt / {factor} | {theta:.4f} | {r['value'] if r['value'] > theta else float('nan'):.4f} "
+                  f"| {got.value:.4f} | {(got.value - best) / best:.2%} | {r['faces']} | {r['kept']:.2%} "
+                  f"| {wall:.0f} s | {cpu:.0f} s | {peak / 2**20:.0f} MB |", flush=True)
+
+
+def _row(label, sc, schemes, optimal_kw=None):
     rates = {}
     times = {}
     bound = None
     for name in schemes:
         t, c = time.perf_counter(), time.process_time()
         try:
-            sol = solve(sc, name)
+            sol = solve(sc, name, **((optimal_kw or {}) if name == "optimal" else {}))
         except Exception as exc:  # noqa: BLE001 - a benchmark may be infeasible at a figure point
             rates[name], times[name] = None, (time.perf_counter() - t, time.process_time() - c)
             print(f"  {label}: {name} failed: {type(exc).__name__}: {exc}", file=sys.stderr)
@@ -193,13 +227,14 @@ def schemes_table(args, points) -> None:
              if s in SCHEMES and s not in args.skip]
     print("| point | bound | " + " | ".join(f"{n}: rate, gap to bound (time)" for n in names) + " |")
     print("|---|---|" + "---|" * len(names))
+    kw = dict(refine=args.refine, gap_tol=args.gap_tol) if args.refine > 1 else {}
     for label, changes in points.items():
-        _row(label, Scenario().replace(**changes), names)
+        _row(label, Scenario().replace(**changes), names, kw)
 
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", choices=["resolution", "gap", "schemes", "figures"])
+    ap.add_argument("what", choices=["resolution", "gap", "refine", "schemes", "figures"])
     ap.add_argument("--divisions", type=int, nargs="+", default=[1, 2, 3, 4],
                     help="final lattices with h = V_max dt / d")
     ap.add_argument("--iterations", type=int, default=15)
@@ -211,12 +246,20 @@ def main(argv=None) -> None:
     ap.add_argument("--best", type=float, default=None, help="best known rate, for the gap column")
     ap.add_argument("--skip", nargs="*", default=[], help="schemes to leave out")
     ap.add_argument("--only", nargs="*", default=None, help="figure points to run (labels)")
+    ap.add_argument("--factors", type=int, nargs="+", default=[2, 3, 4], help="refine: faces V_max dt / r apart")
+    ap.add_argument("--gap-tols", type=float, nargs="+", default=[0.0, 0.0099],
+                    help="refine: theta = best rate (1 + gap_tol)")
+    ap.add_argument("--workers", type=int, default=2, help="refine: threads of the refined DP")
+    ap.add_argument("--refine", type=int, default=1, help="schemes/figures: optimal's refine factor")
+    ap.add_argument("--gap-tol", type=float, default=0.0, help="schemes/figures: optimal's gap_tol")
     args = ap.parse_args(argv)
     args.method = args.method or ("triangles" if args.triangles else "faces")
     if args.what == "resolution":
         resolution(args)
     elif args.what == "gap":
         gap(args)
+    elif args.what == "refine":
+        refine(args)
     elif args.what == "schemes":
         schemes_table(args, {"defaults": {}})
     else:

@@ -495,7 +495,7 @@ def _chain_bound(sc: Scenario, faces, rewards, parts, chain_frames: int):
     return (k * head + (L - 2 * k) * middle + k * tail) / L, math.nan, None
 
 
-def refine_bound(sc: Scenario, nb: NetworkBound, floor: float, factor: int = 2) -> NetworkBound:
+def refine_bound(sc: Scenario, nb: NetworkBound, floor: float, factor: int = 2, workers: int = 1) -> NetworkBound:
     """Step 11: the chain of ``nb`` again on faces ``factor`` times smaller, pruned by its own faces.
 
     Parameters
@@ -510,6 +510,8 @@ def refine_bound(sc: Scenario, nb: NetworkBound, floor: float, factor: int = 2) 
         the average rate of a feasible solution loses nothing and prunes the most.
     factor : int
         The finer faces' spacing is ``nb.spacing / factor``.
+    workers : int
+        Threads sharing the finer DP's hops.
 
     Returns
     -------
@@ -524,7 +526,7 @@ def refine_bound(sc: Scenario, nb: NetworkBound, floor: float, factor: int = 2) 
     t0 = time.perf_counter()
     lat = face_lattice(sc, nb.spacing, nb.directions, nb.margin, angle=nb.chain_angle)
     got = refined_face_bound(sc, lat, factor, nb.chain_multipliers, float(floor), start=sc.start_xy,
-                             end=sc.end_xy, frames=sc.num_frames)
+                             end=sc.end_xy, frames=sc.num_frames, workers=workers)
     refined = {"factor": factor, "spacing": got.spacing, "faces": got.faces, "floor": got.floor,
                "value": got.value, "kept": got.kept, "seconds": time.perf_counter() - t0}
     return replace(nb, value=float(min(nb.value, got.value)), refined=refined,

@@ -435,7 +435,24 @@ def _hops(nbr: NDArray[np.intp], V: NDArray[np.float64], k: int, rows=None, tmp=
     return W32.T.astype(np.float64, order="C")
 
 
-def _hops_to(nbr: NDArray[np.intp], V: NDArray[np.float64], k: int, rows: NDArray[np.intp]) -> NDArray[np.float64]:
+def _gather_max(W32: NDArray[np.float32], idx: NDArray[np.intp], pool=None) -> NDArray[np.float32]:
+    """``max_d W32[idx[d]]`` (rows of float32), on the threads of ``pool`` if given (numpy releases the GIL)."""
+    def part(cols: NDArray[np.intp]) -> NDArray[np.float32]:
+        acc = np.take(W32, cols[0], axis=0)
+        buf = np.empty_like(acc)
+        for row in cols[1:]:
+            np.take(W32, row, axis=0, out=buf)
+            np.maximum(acc, buf, out=acc)
+        return acc
+
+    if pool is None or idx.shape[1] < 8192:
+        return part(idx)
+    chunks = np.array_split(np.arange(idx.shape[1]), pool._max_workers)
+    return np.concatenate(list(pool.map(lambda c: part(idx[:, c]), chunks)))
+
+
+def _hops_to(nbr: NDArray[np.intp], V: NDArray[np.float64], k: int, rows: NDArray[np.intp],
+             pool=None) -> NDArray[np.float64]:
     """``_hops(nbr, V, k, rows)``, computing each hop only where it can matter.
 
     After hop ``i`` a face can hold a finite value only within ``i`` hops of a face
@@ -461,12 +478,7 @@ def _hops_to(nbr: NDArray[np.intp], V: NDArray[np.float64], k: int, rows: NDArra
         else:
             reach = grow(have)
             r = need[i][reach[need[i]]]
-        idx = nbr[:, r]
-        acc = np.take(W32, idx[0], axis=0)
-        buf = np.empty_like(acc)
-        for row in idx[1:]:
-            np.take(W32, row, axis=0, out=buf)
-            np.maximum(acc, buf, out=acc)
+        acc = _gather_max(W32, nbr[:, r], pool)
         if i == k - 1:
             return acc.T.astype(np.float64, order="C")
         W32 = np.full_like(W32, -np.inf)
@@ -494,7 +506,7 @@ def _run(slots) -> float:
 
 
 def _face_slots(sc: Scenario, lat: FaceLattice, lam: NDArray[np.float64], rw: CellRewards,
-                start: ArrayLike | None, end: ArrayLike | None, alive=None):
+                start: ArrayLike | None, end: ArrayLike | None, alive=None, pool=None):
     """The DP of :func:`face_bound`, one slot at a time (a generator).
 
     ``lam`` has one row of multipliers per frame. After every slot whose states are
@@ -508,7 +520,7 @@ def _face_slots(sc: Scenario, lat: FaceLattice, lam: NDArray[np.float64], rw: Ce
     ``rows`` are computed, and of those only the states where ``mask`` (sets, rows)
     holds are kept (the others, and every face not in ``rows``, get ``-inf``); the
     outside state is never pruned. :mod:`ipsac.network.bound_refine` says why that is
-    still a bound.
+    still a bound. ``pool`` (a thread pool, optional) shares the pruned slots' hops.
     """
     frames = lam.shape[0]
     J, n = sc.num_targets, sc.slots_per_frame
@@ -544,7 +556,7 @@ def _face_slots(sc: Scenario, lat: FaceLattice, lam: NDArray[np.float64], rw: Ce
 
     def pruned_slot(V, out, rows, mask, comm, sens, comm_o, sens_o):
         """A move and a slot computed on the faces ``rows`` only, then masked."""
-        W = _hops_to(nbr, V, lat.hops, rows)
+        W = _hops_to(nbr, V, lat.hops, rows, pool)
         bandmax = V[:, band].max(axis=1) if band.any() else np.full(len(out), _NEG)
         inb = band[rows]
         W[:, inb] = np.maximum(W[:, inb], out[:, None])

@@ -47,13 +47,15 @@ state and the endpoints map to themselves).
    then returns exactly the fine DP's value.
 
 Cost: the coarse DP twice and the fine DP on the states kept; the reversed values
-are kept for every slot (float32, ``2^J x faces`` a slot).
+are kept for every slot (half precision, rounded up: ``2^J x faces`` a slot, 2 bytes
+each).
 """
 
 from __future__ import annotations
 
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -61,7 +63,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InfeasibleError, ParameterError
 from .bound_cells import _NEG, CellRewards
-from .bound_faces import (FaceLattice, _face_slots, _hop_neighbors, _move, _point, _round_up, _run, face_rewards, parent_faces,
+from .bound_faces import (FaceLattice, _face_slots, _hop_neighbors, _move, _point, _run, face_rewards, parent_faces,
                           refine_lattice)
 from .scenario import Scenario
 
@@ -100,6 +102,28 @@ class RefinedBound:
     seconds: float
 
 
+def _pack_up(V: NDArray[np.float64]):
+    """``V`` in half precision about its largest value, never below ``V`` (decoded by :func:`_unpack`).
+
+    The reversed values only decide which states are kept; rounding them up keeps
+    more, never fewer (a relative error of 2^-11 of the distance to the slot's best,
+    values more than 6e4 below it raised to that).
+    """
+    top = float(V.max())
+    if not np.isfinite(top):
+        return top, np.full(V.shape, -np.inf, dtype=np.float16)
+    d = np.where(np.isfinite(V), np.maximum(V - top, -6.0e4), -np.inf)
+    h = d.astype(np.float16)
+    low = h.astype(np.float64) < d
+    h[low] = np.nextafter(h[low], np.float16(np.inf))
+    return top, h
+
+
+def _unpack(packed) -> NDArray[np.float64]:
+    top, h = packed
+    return h.astype(np.float64) + top
+
+
 def slack_lattice(sc: Scenario, coarse: FaceLattice, slack: float) -> FaceLattice:
     """``coarse`` whose hops (and endpoint hops) reach ``slack`` [m] farther (step 11.1).
 
@@ -114,7 +138,7 @@ def slack_lattice(sc: Scenario, coarse: FaceLattice, slack: float) -> FaceLattic
 
 def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multipliers: ArrayLike, floor: float, *,
                        start: ArrayLike | None = None, end: ArrayLike | None = None, frames: int = 1,
-                       rewards: CellRewards | None = None) -> RefinedBound:
+                       rewards: CellRewards | None = None, workers: int = 1) -> RefinedBound:
     """The face DP (steps 9-10) on faces ``factor`` times smaller, pruned by ``coarse`` (step 11).
 
     Parameters
@@ -133,6 +157,8 @@ def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multiplie
         As in :func:`~ipsac.network.bound_faces.face_bound`.
     rewards : CellRewards, optional
         :func:`~ipsac.network.bound_faces.face_rewards` of ``coarse``.
+    workers : int
+        Threads sharing the fine DP's hops (the result does not depend on it).
 
     Returns
     -------
@@ -146,6 +172,8 @@ def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multiplie
         raise ParameterError(f"frames: must be an integer >= 1, got {frames!r}")
     if not (isinstance(factor, int) and factor >= 1):
         raise ParameterError(f"factor: must be an integer >= 1, got {factor!r}")
+    if not (isinstance(workers, int) and workers >= 1):
+        raise ParameterError(f"workers: must be an integer >= 1, got {workers!r}")
     if not np.isfinite(floor):
         raise ParameterError(f"floor: must be a finite rate, got {floor!r}")
     K = sc.num_users
@@ -175,7 +203,7 @@ def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multiplie
             t, V, out = next(gen)
         except StopIteration:
             break
-        back[N - 1 - t] = (_round_up(V), out.copy())
+        back[N - 1 - t] = (_pack_up(V), out.copy())
     theta = n * (floor * frames + sc.min_rate * float(lam.sum()))
     theta -= 1e-9 * abs(theta)                         # keeps a little more: never fewer
     nbr = np.ascontiguousarray(prune.neighbors.T)
@@ -195,14 +223,14 @@ def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multiplie
         nxt = back.pop(t + 1, None)
         back.pop(t, None)
         if nxt is not None:
-            R, Ro = nxt
+            R, Ro = _unpack(nxt[0]), nxt[1]
             if (t + 1) % n == 0:                      # across a frame boundary: the full set
                 P = np.full(R.shape, _NEG)
                 P[full] = R[full]
                 Po = np.full(Ro.shape, _NEG)
                 Po[full] = Ro[full]
             else:
-                P, Po = R[comp].astype(np.float64), Ro[comp]
+                P, Po = R[comp], Ro[comp]
             B, _ = _move(prune, nbr, P, Po)
         elif t == N - 2 and exact_end:                # the next slot is q_F: faces one slot from it
             B = np.full(F.shape, _NEG)
@@ -232,7 +260,11 @@ def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multiplie
         rows = np.flatnonzero(ok.any(axis=0)[parent])
         return rows, ok[:, parent[rows]]
 
-    total = _run(_face_slots(sc, fine, lam, rw_f, start, end, alive=alive))
+    if workers > 1:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            total = _run(_face_slots(sc, fine, lam, rw_f, start, end, alive=alive, pool=pool))
+    else:
+        total = _run(_face_slots(sc, fine, lam, rw_f, start, end, alive=alive))
     value = (total / n - sc.min_rate * float(lam.sum())) / frames if np.isfinite(total) else -np.inf
     if not np.isfinite(value) and not np.isfinite(_run(_face_slots(sc, coarse, lam, rw_c, start, end))):
         raise InfeasibleError("bound: no relaxed face path senses every target within the frame; since every "

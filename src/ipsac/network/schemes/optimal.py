@@ -290,7 +290,7 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
         nb = None if bound_job is None else bound_job.result()
     info.update(polished_from=best_name, polish_steps=steps)
     if nb is not None and refine > 1 and nb.chain_multipliers is not None:
-        nb = refine_bound(sc, nb, best_s.average_rate * (1.0 + gap_tol), refine)
+        nb = refine_bound(sc, nb, best_s.average_rate * (1.0 + gap_tol), refine, workers)
     certificate = None
     if nb is not None:
         info["bound"] = nb.to_dict()
