@@ -109,6 +109,17 @@ def test_refined_bound_is_above_every_scheme_on_random_scenarios(rng):
             assert rate <= got.value
 
 
+def test_threads_give_the_same_bound(rng, monkeypatch):
+    sc = small(rng)
+    coarse = BF.face_lattice(sc, None, 4, angle=0.5)
+    lam = np.zeros(sc.num_users)
+    one = refined_face_bound(sc, coarse, 2, lam, 0.0, start=sc.start_xy, end=sc.end_xy, frames=sc.num_frames)
+    monkeypatch.setattr(BF, "_THREAD_ROWS", 1)          # every hop shared between the threads
+    two = refined_face_bound(sc, coarse, 2, lam, 0.0, start=sc.start_xy, end=sc.end_xy, frames=sc.num_frames,
+                             workers=2)
+    assert two.fine == one.fine
+
+
 def test_refined_bound_rejects_bad_input(rng):
     sc = small(rng)
     coarse = BF.face_lattice(sc, None, 4)
@@ -120,3 +131,20 @@ def test_refined_bound_rejects_bad_input(rng):
         refined_face_bound(sc, coarse, 2, np.zeros(2), float("nan"))
     with pytest.raises(ParameterError, match="multipliers"):
         refined_face_bound(sc, coarse, 2, -np.ones(2), 0.0)
+    with pytest.raises(ParameterError, match="workers"):
+        refined_face_bound(sc, coarse, 2, np.zeros(2), 0.0, workers=0)
+
+
+def test_refine_bound_tightens_the_chain_of_upper_bound(rng):
+    from ipsac.network import bound as B
+
+    sc = small(rng)
+    nb = B.upper_bound(sc, iterations=4, rotations=1)
+    rate = solve(sc, "fly-hover-fly").average_rate
+    got = B.refine_bound(sc, nb, rate, 2)
+    assert rate <= got.value <= nb.value and got.refined["factor"] == 2
+    assert got.value == min(nb.value, got.refined["value"]) and got.to_dict()["refined"] == got.refined
+    with pytest.raises(ParameterError, match="one chain"):
+        B.refine_bound(sc, B.upper_bound(sc, iterations=4, rotations=1, chain_frames=0), rate)
+    with pytest.raises(ParameterError, match="factor"):
+        B.refine_bound(sc, nb, rate, 1)

@@ -435,6 +435,10 @@ def _hops(nbr: NDArray[np.intp], V: NDArray[np.float64], k: int, rows=None, tmp=
     return W32.T.astype(np.float64, order="C")
 
 
+#: Fewest faces a hop must fill before :func:`_gather_max` shares it between threads.
+_THREAD_ROWS = 8192
+
+
 def _gather_max(W32: NDArray[np.float32], idx: NDArray[np.intp], pool=None) -> NDArray[np.float32]:
     """``max_d W32[idx[d]]`` (rows of float32), on the threads of ``pool`` if given (numpy releases the GIL)."""
     def part(cols: NDArray[np.intp]) -> NDArray[np.float32]:
@@ -445,7 +449,7 @@ def _gather_max(W32: NDArray[np.float32], idx: NDArray[np.intp], pool=None) -> N
             np.maximum(acc, buf, out=acc)
         return acc
 
-    if pool is None or idx.shape[1] < 8192:
+    if pool is None or idx.shape[1] < _THREAD_ROWS:
         return part(idx)
     chunks = np.array_split(np.arange(idx.shape[1]), pool._max_workers)
     return np.concatenate(list(pool.map(lambda c: part(idx[:, c]), chunks)))
