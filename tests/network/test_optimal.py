@@ -196,6 +196,13 @@ def test_tight_bound_refines_the_chain_on_faces_half_as_large_and_still_bounds(r
     assert bound["upper_bound"] >= sol.average_rate
     with pytest.raises(ParameterError, match="refine"):
         solve(sc, "optimal", refine=0)
+    # L = 8 > 2 * 3: refining chains all frames at once, so it applies there too
+    long = small(rng, duration=16.0)
+    sol = solve(long, "optimal", polish_iterations=2, start_iterations=1, refine=2, gap_tol=0.01)
+    ref = sol.info["bound"]["refined"]
+    assert long.num_frames == 8 and ref is not None and ref["floor"] == pytest.approx(sol.average_rate * 1.01)
+    b = sol.info["bound"]
+    assert sol.certificate["upper_bound"] == min(b["frames_value"], b["chain_value"], ref["value"]) >= sol.average_rate
 
 
 def test_polish_never_loses_and_keeps_feasibility(rng):

@@ -20,10 +20,11 @@ state and the endpoints map to themselves).
    (``rho``: the radius about the centre), so the first and last fine faces of the
    slot have centres within ``V_max dt + 2 r' rho_max``, and their parents, which
    hold those centres, within ``V_max dt + 2 r' rho_max + rho_C + rho_C'``: a hop of
-   the coarse lattice given that much slack
-   (:func:`~ipsac.network.bound_faces.with_slack`; the same for an endpoint's first
-   and last slot). Outside-state moves join band faces, and the parent of a band
-   face is a band face.
+   the coarse lattice given that much slack (:func:`slack_lattice`; the same for an
+   endpoint's first and last slot). The fine faces are the coarse ones scaled by
+   ``1 / r`` about the box's corner, so ``rho_max`` is the coarse one over ``r``
+   (checked on the faces built). Outside-state moves join band faces, and the
+   parent of a band face is a band face.
 2. *``C(P)`` is worth at least ``P``.* A slot's reward is a supremum (or a proven
    bound) over its face; the fine DP takes the smaller of the fine face's and its
    parent's (both bound the fine face), the outside state and the endpoints are
@@ -34,11 +35,14 @@ state and the endpoints map to themselves).
    the time-reversed chain (moves are symmetric; frames, multipliers, start and end
    reversed) it gives the best value of the slots after ``t`` from ``(s, C)``,
    ``B_t(s, C)``: the reversed values at ``t + 1`` for the complementary set of
-   targets (the full set across a frame boundary), moved one slot. Every value is
-   rounded up (step 9), so ``F_t + B_t`` is at least the value of every coarse
-   path through ``(s, C)``. Given any ``theta``: if ``F_t(s, C(a)) + B_t(s, C(a)) <
-   theta`` then every fine path through ``(s, a)`` at ``t`` is worth less than
-   ``theta`` (by 1 and 2), so the fine DP may drop that state. Hence
+   targets (the full set across a frame boundary), moved one slot (before an exact
+   end: the point's own rate from the faces one slot from it; at a free last slot:
+   0 with every target sensed). Every value is rounded up (step 9; the reversed
+   values are kept in half precision, rounded up again), so ``F_t + B_t`` is at
+   least the value of every coarse path through ``(s, C)``. Given any ``theta``: if
+   ``F_t(s, C(a)) + B_t(s, C(a)) < theta`` then every fine path through ``(s, a)``
+   at ``t`` is worth less than ``theta`` (by 1 and 2), so the fine DP may drop that
+   state (and the fine faces of a coarse face never kept are not built). Hence
    ``max(theta, fine DP over the states kept)`` is at least every fine path's
    value, which step 9 shows bounds every feasible run of frames.
 4. *No loss when ``theta`` is a lower bound of the optimum* (e.g. the rate of a
@@ -213,7 +217,7 @@ def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multiplie
         last = np.full(S, _NEG)                       # its reward, by the set sensed before it
         last[full] = c_p
         last[full ^ (1 << np.arange(J))] = s_p
-    keep: dict[int, NDArray[np.bool_]] = {}           # coarse states kept at every slot
+    keep: dict[int, tuple] = {}                       # coarse states kept at every slot
     gen = _face_slots(sc, prune, lam, rw_c, start, end)
     while True:
         try:
@@ -238,10 +242,12 @@ def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multiplie
         else:                                         # the last slot, free end: the frame must be done
             B = np.full(F.shape, _NEG)
             B[full] = 0.0
-        keep[t] = F + B >= theta
+        ok = F + B >= theta
+        rows = np.flatnonzero(ok.any(axis=0))
+        keep[t] = (rows, ok[:, rows])                 # compact: the coarse faces with a state kept
     ever = np.zeros(coarse.size, dtype=bool)
-    for ok in keep.values():
-        ever |= ok.any(axis=0)
+    for rows, _ in keep.values():
+        ever[rows] = True
     for q in (start, end):                            # the endpoints' own faces (the point's state)
         if q is not None:
             ever[coarse.face_of(q)] = True
@@ -253,10 +259,12 @@ def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multiplie
     rw_f = CellRewards(comm=np.minimum(rw_f.comm, rw_c.comm[:, parent]),       # step 11.2
                        isac=np.minimum(rw_f.isac, rw_c.isac[:, :, parent]),
                        comm_out=rw_f.comm_out, isac_out=rw_f.isac_out)
-    kept = [float(ok.mean()) for ok in keep.values()]
+    kept = [float(m.sum()) / (S * coarse.size) for _, m in keep.values()]
 
     def alive(t: int):
-        ok = keep.pop(t)
+        rows_c, m = keep.pop(t)
+        ok = np.zeros((S, coarse.size), dtype=bool)
+        ok[:, rows_c] = m
         rows = np.flatnonzero(ok.any(axis=0)[parent])
         return rows, ok[:, parent[rows]]
 

@@ -202,8 +202,9 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
         Step 11 of :mod:`ipsac.network.bound` (:func:`~ipsac.network.bound.refine_bound`):
         once the plan is polished, the bound's chain again on faces ``refine`` times
         smaller, pruned by the coarse chain with the plan's rate as ``theta`` (which
-        loses nothing). Default 1 (off), 2 with ``tight_bound``. Applies when one
-        chain covers all frames (``2 <= L <= 6``); otherwise the coarse bound stays.
+        loses nothing). Default 1 (off), 2 with ``tight_bound``. The bound then
+        chains all ``L >= 2`` frames at once (``chain_frames = ceil(L / 2)``), which
+        refining needs; with ``L = 1`` the coarse bound stays.
     gap_tol : float
         With ``refine``: ``theta`` is the plan's rate times ``1 + gap_tol``. The
         refined bound is then exact where the gap is larger than ``gap_tol`` and
@@ -259,7 +260,9 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
     lam = np.zeros((sc.num_frames, sc.num_users))
     t1 = time.perf_counter()
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        bound_job = pool.submit(upper_bound, sc, spacing=bound_spacing) if certify else None
+        # refining needs one chain over all frames (step 11): chain them all when asked to
+        whole = dict(chain_frames=max(3, -(-sc.num_frames // 2))) if refine > 1 else {}
+        bound_job = pool.submit(upper_bound, sc, spacing=bound_spacing, **whole) if certify else None
         dp_jobs = [pool.submit(_lattice_start, sc, h, angle, lam) for h, angle in grids]
         others = []
         for name in starts:
