@@ -417,19 +417,14 @@ def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
     return float((total / sc.slots_per_frame - sc.min_rate * lam.sum()) / frames)
 
 
-def _hops(nbr: NDArray[np.intp], V: NDArray[np.float64], k: int, rows=None, tmp=None) -> NDArray[np.float64]:
+def _hops(nbr: NDArray[np.intp], V: NDArray[np.float64], k: int, rows=None) -> NDArray[np.float64]:
     """``k`` hops on (sets, faces) values, gathering face rows of float32 (a max is exact).
 
     ``nbr``: the lattice's neighbours transposed, (D, F); ``rows``: return only these faces.
     """
     W32 = _round_up(V.T)                            # (F, S'), every value rounded up
-    buf = tmp if tmp is not None and tmp.shape == W32.shape else np.empty(W32.shape, dtype=np.float32)
     for _ in range(k):
-        acc = W32[nbr[0]]
-        for row in nbr[1:]:
-            np.take(W32, row, axis=0, out=buf)
-            np.maximum(acc, buf, out=acc)
-        W32 = acc
+        W32 = _gather_max(W32, nbr)
     if rows is not None:
         W32 = W32[rows]
     return W32.T.astype(np.float64, order="C")
@@ -491,10 +486,10 @@ def _hops_to(nbr: NDArray[np.intp], V: NDArray[np.float64], k: int, rows: NDArra
     return W32[rows].T.astype(np.float64, order="C")             # k == 0
 
 
-def _move(lat: FaceLattice, nbr: NDArray[np.intp], V: NDArray[np.float64], out: NDArray[np.float64], tmp=None):
+def _move(lat: FaceLattice, nbr: NDArray[np.intp], V: NDArray[np.float64], out: NDArray[np.float64]):
     """One relaxed move between slots (``lat.hops`` hops), through the outside state too."""
     band = lat.band
-    W = _hops(nbr, V, lat.hops, None, tmp)
+    W = _hops(nbr, V, lat.hops)
     bandmax = V[:, band].max(axis=1) if band.any() else np.full(len(out), _NEG)
     W[:, band] = np.maximum(W[:, band], out[:, None])
     return W, np.maximum(out, bandmax)
@@ -549,14 +544,13 @@ def _face_slots(sc: Scenario, lat: FaceLattice, lam: NDArray[np.float64], rw: Ce
         return W, Wo
 
     nbr = np.ascontiguousarray(lat.neighbors.T)      # (D, F)
-    tmp = np.empty((lat.size, S), dtype=np.float32)
     band = lat.band
 
     def hops(V: NDArray[np.float64], k: int, rows=None) -> NDArray[np.float64]:
-        return _hops(nbr, V, k, rows, tmp)
+        return _hops(nbr, V, k, rows)
 
     def move(V: NDArray[np.float64], out: NDArray[np.float64]):
-        return _move(lat, nbr, V, out, tmp)
+        return _move(lat, nbr, V, out)
 
     def pruned_slot(V, out, rows, mask, comm, sens, comm_o, sens_o):
         """A move and a slot computed on the faces ``rows`` only, then masked."""

@@ -39,7 +39,9 @@
    a frame, where both have sensed the same targets so far; the result is
    scheduled exactly, and the better of it and the best start is polished fully
    (``polish_iterations``).
-4. **Certificate.** :func:`ipsac.network.bound.upper_bound` on the same scenario;
+4. **Certificate.** :func:`ipsac.network.bound.upper_bound` on the same scenario
+   (and with ``refine``, :func:`ipsac.network.bound.refine_bound` once the plan is
+   polished: its step 11, pruned by a threshold built from the plan's rate);
    ``certificate = {"upper_bound": U, "gap": (U - R) / R}`` with ``R`` the reported rate.
 
 Layout: step 1 is in :mod:`ipsac.network.schemes.optimal_lattice`, step 3 in
@@ -201,8 +203,8 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
     refine : int, optional
         Step 11 of :mod:`ipsac.network.bound` (:func:`~ipsac.network.bound.refine_bound`):
         once the plan is polished, the bound's chain again on faces ``refine`` times
-        smaller, pruned by the coarse chain with the plan's rate as ``theta`` (which
-        loses nothing). Default 1 (off), 2 with ``tight_bound``. The bound then
+        smaller, pruned by the coarse chain with ``theta`` = the plan's rate times
+        ``1 + gap_tol``. Default 1 (off), 2 with ``tight_bound``. The bound then
         chains all ``L >= 2`` frames at once (``chain_frames = ceil(L / 2)``), which
         refining needs; with ``L = 1`` the coarse bound stays.
     gap_tol : float
