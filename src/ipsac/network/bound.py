@@ -275,6 +275,10 @@ class NetworkBound:
         ``chain_value`` (NaN otherwise).
     chain_multipliers : ndarray, shape (L, K), optional
         The multipliers that gave ``chain_value`` (one row per frame).
+    directions : int
+        Families of lines of the faces.
+    margin : float, optional
+        The box's margin as given to :func:`upper_bound` (None: the default).
     refined : dict, optional
         Step 11 (:func:`refine_bound`): ``factor``, ``spacing``, ``faces``, ``floor``,
         ``value`` (the refined chain), ``kept`` (fraction of states kept), ``seconds``.
