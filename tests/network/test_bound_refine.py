@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ipsac.errors import ParameterError
+from ipsac.errors import InfeasibleError, ParameterError
 from ipsac.network import bound_faces as BF
 from ipsac.network.bound_cells import CellRewards
 from ipsac.network.bound_refine import refined_face_bound, slack_lattice
@@ -104,7 +104,7 @@ def test_refined_bound_is_above_every_scheme_on_random_scenarios(rng):
         for scheme in ("fly-hover-fly", "straight-flight", "low-complexity"):
             try:
                 rate = solve(sc, scheme).average_rate
-            except Exception:                                # infeasible for that scheme: nothing to compare
+            except InfeasibleError:                          # infeasible for that scheme: nothing to compare
                 continue
             assert rate <= got.value
 

@@ -486,12 +486,17 @@ def _hops_to(nbr: NDArray[np.intp], V: NDArray[np.float64], k: int, rows: NDArra
     return W32[rows].T.astype(np.float64, order="C")             # k == 0
 
 
-def _move(lat: FaceLattice, nbr: NDArray[np.intp], V: NDArray[np.float64], out: NDArray[np.float64]):
-    """One relaxed move between slots (``lat.hops`` hops), through the outside state too."""
+def _move(lat: FaceLattice, nbr: NDArray[np.intp], V: NDArray[np.float64], out: NDArray[np.float64],
+          rows: NDArray[np.intp] | None = None, pool=None):
+    """One relaxed move between slots (``lat.hops`` hops), through the outside state too.
+
+    ``rows``: compute the faces' values there only (:func:`_hops_to`), shape (sets, rows).
+    """
     band = lat.band
-    W = _hops(nbr, V, lat.hops)
+    W = _hops(nbr, V, lat.hops) if rows is None else _hops_to(nbr, V, lat.hops, rows, pool)
+    inb = band if rows is None else band[rows]
     bandmax = V[:, band].max(axis=1) if band.any() else np.full(len(out), _NEG)
-    W[:, band] = np.maximum(W[:, band], out[:, None])
+    W[:, inb] = np.maximum(W[:, inb], out[:, None])
     return W, np.maximum(out, bandmax)
 
 
@@ -544,7 +549,6 @@ def _face_slots(sc: Scenario, lat: FaceLattice, lam: NDArray[np.float64], rw: Ce
         return W, Wo
 
     nbr = np.ascontiguousarray(lat.neighbors.T)      # (D, F)
-    band = lat.band
 
     def hops(V: NDArray[np.float64], k: int, rows=None) -> NDArray[np.float64]:
         return _hops(nbr, V, k, rows)
@@ -554,11 +558,8 @@ def _face_slots(sc: Scenario, lat: FaceLattice, lam: NDArray[np.float64], rw: Ce
 
     def pruned_slot(V, out, rows, mask, comm, sens, comm_o, sens_o):
         """A move and a slot computed on the faces ``rows`` only, then masked."""
-        W = _hops_to(nbr, V, lat.hops, rows, pool)
-        bandmax = V[:, band].max(axis=1) if band.any() else np.full(len(out), _NEG)
-        inb = band[rows]
-        W[:, inb] = np.maximum(W[:, inb], out[:, None])
-        Vr, out = sensing_step(W, np.maximum(out, bandmax), comm[rows], sens[:, rows], comm_o, sens_o)
+        W, Wo = _move(lat, nbr, V, out, rows, pool)
+        Vr, out = sensing_step(W, Wo, comm[rows], sens[:, rows], comm_o, sens_o)
         Vr[~mask] = _NEG
         V = np.full((S, lat.size), _NEG)
         V[:, rows] = Vr

@@ -201,12 +201,7 @@ def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multiplie
     rw_c = face_rewards(sc, coarse) if rewards is None else rewards
     # step 11.3: the reversed coarse DP's values after every slot (rounded up)
     back = {}
-    gen = _face_slots(sc, prune, lam[::-1], rw_c, end, start)
-    while True:
-        try:
-            t, V, out = next(gen)
-        except StopIteration:
-            break
+    for t, V, out in _face_slots(sc, prune, lam[::-1], rw_c, end, start):
         back[N - 1 - t] = (_pack_up(V), out.copy())
     theta = n * (floor * frames + sc.min_rate * float(lam.sum()))
     theta -= 1e-9 * abs(theta)                         # keeps a little more: never fewer
@@ -218,14 +213,9 @@ def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multiplie
         last[full] = c_p
         last[full ^ (1 << np.arange(J))] = s_p
     keep: dict[int, tuple] = {}                       # coarse states kept at every slot
-    gen = _face_slots(sc, prune, lam, rw_c, start, end)
-    while True:
-        try:
-            t, F, _ = next(gen)
-        except StopIteration:
-            break
+    for t, F, _ in _face_slots(sc, prune, lam, rw_c, start, end):
         nxt = back.pop(t + 1, None)
-        back.pop(t, None)
+        back.pop(t, None)                             # unused when no face slot came before t
         if nxt is not None:
             R, Ro = _unpack(nxt[0]), nxt[1]
             if (t + 1) % n == 0:                      # across a frame boundary: the full set
