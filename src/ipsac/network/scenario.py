@@ -267,10 +267,10 @@ class Scenario(ParameterSet):
         """Horizontal radius ``r_j`` [m] within which target j can be sensed, shape (J,).
 
         ``M P_max / d_j^a >= Gamma_j`` iff ``||q - v_j||^2 <= (M P_max / Gamma_j)^(2/a) - H^2``;
-        ``inf`` where ``Gamma_j = 0``.
+        ``inf`` where ``Gamma_j = 0`` (and where it is so small that the power overflows).
         """
         g = self.thresholds
-        with np.errstate(divide="ignore"):
+        with np.errstate(divide="ignore", over="ignore"):
             reach = (self.antennas * self.max_power / g) ** (2.0 / self.pathloss_exponent)
         return np.sqrt(np.maximum(reach - self.altitude**2, 0.0))
 
