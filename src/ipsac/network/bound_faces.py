@@ -450,52 +450,64 @@ def _gather_max(W32: NDArray[np.float32], idx: NDArray[np.intp], pool=None) -> N
     return np.concatenate(list(pool.map(lambda c: part(idx[:, c]), chunks)))
 
 
-def _hops_to(nbr: NDArray[np.intp], V: NDArray[np.float64], k: int, rows: NDArray[np.intp],
-             pool=None) -> NDArray[np.float64]:
-    """``_hops(nbr, V, k, rows)``, computing each hop only where it can matter.
+def _hops_to(nbr: NDArray[np.intp], W32: NDArray[np.float32], have: NDArray[np.intp], k: int,
+             rows: NDArray[np.intp] | None = None, pool=None) -> NDArray[np.float64]:
+    """``k >= 1`` hops on rows of float32 (faces, sets), each computed only where a value can be finite.
 
-    After hop ``i`` a face can hold a finite value only within ``i`` hops of a face
-    where ``V`` is finite, and it matters only within ``k - i`` hops of ``rows``: each
-    hop is computed on the faces that are both (the others stay ``-inf`` or unused).
+    ``have``: the faces where ``W32`` is finite. After hop ``i`` a face can hold a
+    finite value only within ``i`` hops of those: each hop fills those faces (the
+    others stay ``-inf``), the last one only those of ``rows`` (None: every face).
+    Returns (sets, rows) values.
     """
     F = nbr.shape[1]
-
-    def grow(r: NDArray[np.intp]) -> NDArray[np.bool_]:
-        mark = np.zeros(F, dtype=bool)
-        mark[nbr[:, r]] = True
-        return mark
-
-    need = [rows]
-    for _ in range(k - 1):
-        need.append(np.flatnonzero(grow(need[-1])))
-    need = need[::-1]                                 # need[i]: faces hop i + 1 must fill
-    have = np.flatnonzero(np.isfinite(V).any(axis=0))
-    W32 = _round_up(V.T)
     for i in range(k):
-        if i == k - 1:
-            r = need[i]
+        reach = np.zeros(F, dtype=bool)
+        reach[nbr[:, have]] = True
+        if i == k - 1 and rows is not None:
+            pos = np.flatnonzero(reach[rows])
+            r = rows[pos]
         else:
-            reach = grow(have)
-            r = need[i][reach[need[i]]]
+            r = pos = np.flatnonzero(reach)
         acc = _gather_max(W32, nbr[:, r], pool)
-        if i == k - 1:
-            return acc.T.astype(np.float64, order="C")
-        W32 = np.full_like(W32, -np.inf)
-        W32[r] = acc
-        have = r
-    return W32[rows].T.astype(np.float64, order="C")             # k == 0
+        if i < k - 1:
+            W32 = np.full_like(W32, -np.inf)
+            W32[r] = acc
+            have = r
+    out = np.full((W32.shape[1], F if rows is None else rows.size), _NEG)
+    out[:, pos] = acc.T
+    return out
 
 
-def _move(lat: FaceLattice, nbr: NDArray[np.intp], V: NDArray[np.float64], out: NDArray[np.float64],
-          rows: NDArray[np.intp] | None = None, pool=None):
-    """One relaxed move between slots (``lat.hops`` hops), through the outside state too.
-
-    ``rows``: compute the faces' values there only (:func:`_hops_to`), shape (sets, rows).
-    """
+def _move(lat: FaceLattice, nbr: NDArray[np.intp], V: NDArray[np.float64], out: NDArray[np.float64]):
+    """One relaxed move between slots (``lat.hops`` hops), through the outside state too."""
     band = lat.band
-    W = _hops(nbr, V, lat.hops) if rows is None else _hops_to(nbr, V, lat.hops, rows, pool)
-    inb = band if rows is None else band[rows]
+    W = _hops(nbr, V, lat.hops)
     bandmax = V[:, band].max(axis=1) if band.any() else np.full(len(out), _NEG)
+    W[:, band] = np.maximum(W[:, band], out[:, None])
+    return W, np.maximum(out, bandmax)
+
+
+def _sparse_move(lat: FaceLattice, nbr: NDArray[np.intp], V: NDArray[np.float64], at: NDArray[np.intp] | None,
+                 out: NDArray[np.float64], rows: NDArray[np.intp] | None, sets: NDArray[np.intp], pool=None):
+    """:func:`_move` from values ``V`` (sets, faces ``at``; None: every face; ``-inf`` elsewhere) onto ``rows``.
+
+    Computes the faces' values of ``sets`` only (the others ``-inf`` but for what the
+    outside state brings; the outside state's own values are computed for all), and
+    only where they can be finite (:func:`_hops_to`). Returns (sets, rows) values
+    (``rows`` None: every face) and the outside state's.
+    """
+    F = lat.size
+    Vs = V[sets]
+    fin = np.isfinite(Vs).any(axis=0)
+    have = np.flatnonzero(fin) if at is None else at[fin]
+    W = np.full((V.shape[0], F if rows is None else rows.size), _NEG)
+    if have.size:
+        W32 = np.full((F, sets.size), -np.inf, dtype=np.float32)
+        W32[have] = _round_up(Vs[:, fin].T)
+        W[sets] = _hops_to(nbr, W32, have, lat.hops, rows, pool)
+    inb = lat.band if rows is None else lat.band[rows]
+    src = lat.band if at is None else lat.band[at]
+    bandmax = V[:, src].max(axis=1) if src.any() else np.full(len(out), _NEG)
     W[:, inb] = np.maximum(W[:, inb], out[:, None])
     return W, np.maximum(out, bandmax)
 
@@ -510,26 +522,37 @@ def _run(slots) -> float:
 
 
 def _face_slots(sc: Scenario, lat: FaceLattice, lam: NDArray[np.float64], rw: CellRewards,
-                start: ArrayLike | None, end: ArrayLike | None, alive=None, pool=None):
+                start: ArrayLike | None, end: ArrayLike | None, scope=None, cut=None, pool=None):
     """The DP of :func:`face_bound`, one slot at a time (a generator).
 
     ``lam`` has one row of multipliers per frame. After every slot whose states are
     faces (not the endpoint points of step 9) it yields ``(t, V, out)``: the values
-    (sets, faces) and of the outside state after slot ``t``'s reward. It returns the
+    (sets, faces; with ``scope``, only on the faces it gave for the slot) and of the
+    outside state after slot ``t``'s reward. It returns the
     DP's total (weighted rewards, before the constant ``- R_th sum lambda`` of step 2;
     ``-inf`` if no relaxed path senses every target).
 
-    ``alive`` (optional) prunes: ``alive(t)`` is called before slot ``t`` is computed
-    and returns ``None`` (keep every state) or ``(rows, mask)``: only the faces
-    ``rows`` are computed, and of those only the states where ``mask`` (sets, rows)
-    holds are kept (the others, and every face not in ``rows``, get ``-inf``); the
-    outside state is never pruned. :mod:`ipsac.network.bound_refine` says why that is
-    still a bound. ``pool`` (a thread pool, optional) shares the pruned slots' hops.
+    Pruning (both optional) drops states *entering* a slot (after the move into it,
+    before its reward; the outside state is never dropped).
+    :mod:`ipsac.network.bound_refine` says why the result still bounds what it needs to.
+
+    - ``scope(t)``, called before slot ``t`` is computed, returns ``None`` or
+      ``(rows, sets)``: only the faces ``rows`` may hold a state kept at ``t`` (None:
+      any face), and only the sets where ``sets`` (bool, (sets,)) holds (None: any).
+    - ``cut(t, W, Wo, rows)``, called once the entering values ``W`` (sets, ``rows``,
+      or every face when ``rows`` is None) and ``Wo`` (outside) of slot ``t`` are known,
+      returns the mask (shaped as ``W``) of the states kept.
+
+    With either, every move is computed sparsely: from the faces and sets holding a
+    finite value, onto the faces within reach (:func:`_hops_to`). Pruned values are
+    sparse, and so is their cost. ``pool`` (a thread pool, optional) shares those
+    moves' hops.
     """
     frames = lam.shape[0]
     J, n = sc.num_targets, sc.slots_per_frame
     S = 1 << J
     full = S - 1
+    pruned = scope is not None or cut is not None
 
     def weighted(wgt: NDArray[np.float64]):
         """Slot rewards at weights ``1 + lambda``: serve (F,), sense (J, F), and outside."""
@@ -556,35 +579,56 @@ def _face_slots(sc: Scenario, lat: FaceLattice, lam: NDArray[np.float64], rw: Ce
     def move(V: NDArray[np.float64], out: NDArray[np.float64]):
         return _move(lat, nbr, V, out)
 
-    def pruned_slot(V, out, rows, mask, comm, sens, comm_o, sens_o):
-        """A move and a slot computed on the faces ``rows`` only, then masked."""
-        W, Wo = _move(lat, nbr, V, out, rows, pool)
-        Vr, out = sensing_step(W, Wo, comm[rows], sens[:, rows], comm_o, sens_o)
-        Vr[~mask] = _NEG
-        V = np.full((S, lat.size), _NEG)
-        V[:, rows] = Vr
-        return V, out
+    def reward(t, W, Wo, rows, rewards):
+        """Slot ``t``'s reward on the entering values ``W`` (sets, ``rows`` or every face), cut."""
+        comm, sens, comm_o, sens_o = rewards
+        if cut is not None:
+            W = np.where(cut(t, W, Wo, rows), W, _NEG)
+        if rows is None:
+            return sensing_step(W, Wo, comm, sens, comm_o, sens_o)
+        return sensing_step(W, Wo, comm[rows], sens[:, rows], comm_o, sens_o)
 
-    def prune(t: int, V: NDArray[np.float64]) -> NDArray[np.float64]:
-        got = None if alive is None else alive(t)
-        if got is not None:
-            rows, mask = got
-            keep = np.zeros_like(V, dtype=bool)
-            keep[:, rows] = mask
-            V = np.where(keep, V, _NEG)
-        return V
+    def entered(t, W, Wo, rewards):
+        """A slot whose entering values ``W`` (sets, faces) are already known (a frame's first)."""
+        rows = None if scope is None else (scope(t) or (None, None))[0]
+        return (*reward(t, W if rows is None else W[:, rows], Wo, rows, rewards), rows)
+
+    def slot(t, V, at, out, rewards):
+        """The move into slot ``t`` and its reward: the values (sets, faces ``at``) after it, and ``at``."""
+        if not pruned:
+            W, Wo = move(V, out)
+            return (*sensing_step(W, Wo, *rewards), None)
+        rows, want = (None, None) if scope is None else (scope(t) or (None, None))
+        sets = np.isfinite(V).any(axis=1)
+        if want is not None:
+            sets &= want
+        W, Wo = _sparse_move(lat, nbr, V, at, out, rows, np.flatnonzero(sets), pool)
+        return (*reward(t, W, Wo, rows, rewards), rows)
+
+    def spread(V, at):
+        """Values on every face."""
+        if at is None:
+            return V
+        out = np.full((S, lat.size), _NEG)
+        out[:, at] = V
+        return out
 
     exact = [q is not None and n >= 3 for q in (start, end)]      # endpoints as points (step 9)
     ends = [_point(sc, lat, q, 1.0 + lam[i]) if ex else None
             for q, ex, i in zip((start, end), exact, (0, frames - 1))]
     V = out = np.empty(0)                             # set by the first frame
+    at = None                                         # the faces of V's columns (None: every face)
     t = 0
     for f in range(frames):
-        comm, sens, comm_o, sens_o = weighted(1.0 + lam[f])
+        rewards = weighted(1.0 + lam[f])
         last = n - 1 if exact[1] and f == frames - 1 else n
         if f > 0:                                     # a move, then the sensed set starts empty
-            W, Wo = move(V[full:], out[full:])
-            V, out = sensing_step(*nothing_sensed(W[0], Wo[0]), comm, sens, comm_o, sens_o)
+            if pruned:
+                W, Wo = _sparse_move(lat, nbr, V, at, out, None, np.array([full]), pool)
+                W, Wo = W[full:], Wo[full:]
+            else:
+                W, Wo = move(V[full:], out[full:])
+            W, Wo = nothing_sensed(W[0], Wo[0])
             first = 1
         elif exact[0]:
             near, in_band, c_p, s_p = ends[0]
@@ -594,27 +638,22 @@ def _face_slots(sc: Scenario, lat: FaceLattice, lam: NDArray[np.float64], rw: Ce
             V[:, near] = Vp[:, None]
             W = hops(V, lat.hops - 1)
             Wo = Vp if in_band else np.full(S, _NEG)
-            V, out = sensing_step(W, Wo, comm, sens, comm_o, sens_o)
             t += 1                                    # slot 0 was the point
             first = 2
         else:
-            V, out = sensing_step(*nothing_sensed(np.zeros(lat.size), 0.0), comm, sens, comm_o, sens_o)
+            W, Wo = nothing_sensed(np.zeros(lat.size), 0.0)
             if start is not None:
-                V[:, np.arange(lat.size) != lat.face_of(start)] = _NEG
-                out[:] = _NEG
+                W[:, np.arange(lat.size) != lat.face_of(start)] = _NEG
+                Wo[:] = _NEG
             first = 1
-        V = prune(t, V)
+        V, out, at = entered(t, W, Wo, rewards)
         yield t, V, out
         t += 1
         for _ in range(first, last):
-            got = None if alive is None else alive(t)
-            if got is None:
-                W, Wo = move(V, out)
-                V, out = sensing_step(W, Wo, comm, sens, comm_o, sens_o)
-            else:
-                V, out = pruned_slot(V, out, *got, comm, sens, comm_o, sens_o)
+            V, out, at = slot(t, V, at, out, rewards)
             yield t, V, out
             t += 1
+    V = spread(V, at)
     if exact[1]:
         near, in_band, c_p, s_p = ends[1]
         Wp = hops(V, lat.hops - 1, rows=near).max(axis=1)

@@ -30,35 +30,53 @@ state and the endpoints map to themselves).
    parent's (both bound the fine face), the outside state and the endpoints are
    the same. So every reward of ``C(P)`` is at least that of ``P``, at the same
    multipliers.
-3. *Pruning.* The coarse DP run forward gives ``F_t(s, C)``, the best value of the
-   slots up to ``t`` over coarse relaxed paths in state ``(s, C)`` at ``t``; run on
-   the time-reversed chain (moves are symmetric; frames, multipliers, start and end
-   reversed) it gives the best value of the slots after ``t`` from ``(s, C)``,
-   ``B_t(s, C)``: the reversed values at ``t + 1`` for the complementary set of
-   targets (the full set across a frame boundary), moved one slot (before an exact
-   end: the point's own rate from the faces one slot from it; at a free last slot:
-   0 with every target sensed). Every value is rounded up (step 9; the reversed
-   values are kept in half precision, rounded up again), so ``F_t + B_t`` is at
-   least the value of every coarse path through ``(s, C)``. Given any ``theta``: if
-   ``F_t(s, C(a)) + B_t(s, C(a)) < theta`` then every fine path through ``(s, a)``
-   at ``t`` is worth less than ``theta`` (by 1 and 2), so the fine DP may drop that
-   state (and the fine faces of a coarse face never kept are not built). Hence
-   ``max(theta, fine DP over the states kept)`` is at least every fine path's
-   value, which step 9 shows bounds every feasible run of frames.
+3. *Pruning.* Call a state *entering* slot ``t`` the (set sensed so far in the
+   frame, face) after the move into ``t`` and before ``t``'s reward. Run on the
+   time-reversed chain (moves are symmetric; frames, multipliers, start and end
+   reversed), the coarse DP with the slack of 1 (*the coarse DP* from here on)
+   gives ``R_t(s', C)``: the best value of the slots ``t, t + 1, ...`` over coarse
+   relaxed paths at ``C`` in slot ``t`` that sense the targets ``s'`` in the rest of
+   that frame. A path entering ``t`` in ``(s, C)`` must
+   sense the complementary set there, so ``R_t(full - s, C)`` bounds the rest of its
+   value (across a frame boundary ``s`` is empty and the set is full; the endpoints
+   are the reversed chain's start and end). Every value is rounded up (step 9; the
+   reversed values are kept in half precision, rounded up again).
+   - *The coarse DP forward*, with ``E_t(s, C)`` its value entering ``t`` (the slots
+     before ``t``), drops every state with ``E_t + R_t(full - s) < theta``. A coarse
+     path worth at least ``theta`` keeps all its states: by induction over ``t``,
+     each one's ``E_t`` is at least the path's value before ``t`` (its earlier states
+     were kept), so ``E_t + R_t`` is at least the path's value.
+   - *The fine DP* computes only the faces inside a coarse face with a state kept
+     (the others are not even built), and drops a state ``(s, a)`` entering ``t``
+     unless ``(s, C(a))`` was kept and ``E^fine_t(s, a) + R_t(full - s, C(a)) >=
+     theta``. By 1 and 2 the rest of a fine path is worth at most the rest of its
+     coarse image, which ``R_t`` bounds, and the image of a fine path worth at least
+     ``theta`` is a coarse path worth at least ``theta``, whose states were kept;
+     by the same induction, a fine path worth at least ``theta`` keeps all its
+     states.
+
+   Hence the pruned fine DP's value is at least that of every fine path worth at
+   least ``theta``, and ``max(theta, pruned fine DP)`` is at least every fine
+   path's value, which step 9 shows bounds every feasible run of frames. The
+   outside state is never dropped.
 4. *No loss when ``theta`` is a lower bound of the optimum* (e.g. the rate of a
    feasible solution): the fine DP's best path is worth at least the optimum, hence
-   at least ``theta``, and so is each of its states' ``F_t + B_t``; the pruned DP
-   then returns exactly the fine DP's value.
+   at least ``theta``, so it keeps all its states and the pruned DP returns exactly
+   the fine DP's value. Above the fine DP's value, nothing survives (``fine`` is
+   ``-inf``) and the bound is ``theta`` itself.
 
-Cost: the coarse DP twice and the fine DP on the states kept; the reversed values
-are kept for every slot (half precision, rounded up: ``2^J x faces`` a slot, 2 bytes
-each).
+Cost: the reversed coarse DP in full; the forward coarse DP and the fine DP only on
+the states kept, their moves gathering only the faces and sets that hold a finite
+value. The reversed values are kept for every slot (half precision, rounded up:
+``2^J x faces`` a slot, 2 bytes each) until the forward coarse DP has used them, and
+then for the states kept only.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from contextlib import nullcontext
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
@@ -66,8 +84,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InfeasibleError, ParameterError
-from .bound_cells import _NEG, CellRewards
-from .bound_faces import (FaceLattice, _face_slots, _hop_neighbors, _move, _point, _run, face_rewards, parent_faces,
+from .bound_cells import CellRewards
+from .bound_faces import (FaceLattice, _face_slots, _hop_neighbors, _run, face_rewards, parent_faces,
                           refine_lattice)
 from .scenario import Scenario
 
@@ -199,74 +217,64 @@ def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multiplie
     rho = float(coarse.radius.max()) / factor * (1 + 1e-9)
     prune = slack_lattice(sc, coarse, 2.0 * hops * rho)
     rw_c = face_rewards(sc, coarse) if rewards is None else rewards
-    # step 11.3: the reversed coarse DP's values after every slot (rounded up)
-    back = {}
-    for t, V, out in _face_slots(sc, prune, lam[::-1], rw_c, end, start):
-        back[N - 1 - t] = (_pack_up(V), out.copy())
-    theta = n * (floor * frames + sc.min_rate * float(lam.sum()))
-    theta -= 1e-9 * abs(theta)                         # keeps a little more: never fewer
-    nbr = np.ascontiguousarray(prune.neighbors.T)
-    exact_end = end is not None and n >= 3
-    if exact_end:                                     # the last slot is the point q_F (step 9)
-        near, in_band, c_p, s_p = _point(sc, prune, end, 1.0 + lam[-1])
-        last = np.full(S, _NEG)                       # its reward, by the set sensed before it
-        last[full] = c_p
-        last[full ^ (1 << np.arange(J))] = s_p
-    keep: dict[int, tuple] = {}                       # coarse states kept at every slot
-    for t, F, _ in _face_slots(sc, prune, lam, rw_c, start, end):
-        nxt = back.pop(t + 1, None)
-        back.pop(t, None)                             # unused when no face slot came before t
-        if nxt is not None:
-            R, Ro = _unpack(nxt[0]), nxt[1]
-            if (t + 1) % n == 0:                      # across a frame boundary: the full set
-                P = np.full(R.shape, _NEG)
-                P[full] = R[full]
-                Po = np.full(Ro.shape, _NEG)
-                Po[full] = Ro[full]
-            else:
-                P, Po = R[comp], Ro[comp]
-            B, _ = _move(prune, nbr, P, Po)
-        elif t == N - 2 and exact_end:                # the next slot is q_F: faces one slot from it
-            B = np.full(F.shape, _NEG)
-            B[:, near] = last[:, None]
-        else:                                         # the last slot, free end: the frame must be done
-            B = np.full(F.shape, _NEG)
-            B[full] = 0.0
-        ok = F + B >= theta
-        rows = np.flatnonzero(ok.any(axis=0))
-        keep[t] = (rows, ok[:, rows])                 # compact: the coarse faces with a state kept
-    ever = np.zeros(coarse.size, dtype=bool)
-    for rows, _ in keep.values():
-        ever[rows] = True
-    for q in (start, end):                            # the endpoints' own faces (the point's state)
-        if q is not None:
-            ever[coarse.face_of(q)] = True
-    fine = refine_lattice(sc, coarse, factor, keep=ever)
-    parent = parent_faces(coarse, fine)
-    if fine.hops != hops or fine.radius.max() > rho:
-        raise AssertionError("step 11.1: the fine faces must hop and extend as assumed")
-    rw_f = face_rewards(sc, fine)
-    rw_f = CellRewards(comm=np.minimum(rw_f.comm, rw_c.comm[:, parent]),       # step 11.2
-                       isac=np.minimum(rw_f.isac, rw_c.isac[:, :, parent]),
-                       comm_out=rw_f.comm_out, isac_out=rw_f.isac_out)
-    kept = [float(m.sum()) / (S * coarse.size) for _, m in keep.values()]
+    with ThreadPoolExecutor(max_workers=workers) if workers > 1 else nullcontext() as pool:
+        # step 11.3: the reversed coarse DP's values from every slot on (rounded up)
+        back = {}
+        reverse = _face_slots(sc, prune, lam[::-1], rw_c, end, start)
+        while True:
+            try:
+                t, V, _ = next(reverse)
+            except StopIteration as stop:             # its total: -inf if no relaxed path at all
+                feasible = bool(np.isfinite(stop.value))
+                break
+            back[N - 1 - t] = _pack_up(V)
+        if not feasible:                              # the slack lattice relaxes the coarse one
+            raise InfeasibleError("bound: no relaxed face path senses every target within the frame; since "
+                                  "every feasible frame is a relaxed path, (J-12) is infeasible")
+        theta = n * (floor * frames + sc.min_rate * float(lam.sum()))
+        theta -= 1e-9 * abs(theta)                    # keeps a little more: never fewer
+        keep: dict[int, tuple] = {}                   # coarse states kept entering every slot
 
-    def alive(t: int):
-        rows_c, m = keep.pop(t)
-        ok = np.zeros((S, coarse.size), dtype=bool)
-        ok[:, rows_c] = m
-        rows = np.flatnonzero(ok.any(axis=0)[parent])
-        return rows, ok[:, parent[rows]]
+        def cut(t: int, W: NDArray[np.float64], Wo: NDArray[np.float64], rows) -> NDArray[np.bool_]:
+            top, h = back.pop(t)
+            ok = W + (h[comp].astype(np.float64) + top) >= theta
+            r = np.flatnonzero(ok.any(axis=0))        # compact: the faces with a state kept, and
+            keep[t] = (r, top, np.where(ok[:, r], h[comp][:, r], -np.inf))   # their values to go
+            return ok
 
-    if workers > 1:
-        with ThreadPoolExecutor(max_workers=workers) as pool:
-            total = _run(_face_slots(sc, fine, lam, rw_f, start, end, alive=alive, pool=pool))
-    else:
-        total = _run(_face_slots(sc, fine, lam, rw_f, start, end, alive=alive))
+        _run(_face_slots(sc, prune, lam, rw_c, start, end, cut=cut, pool=pool))
+        ever = np.zeros(coarse.size, dtype=bool)
+        for r, _, _ in keep.values():
+            ever[r] = True
+        for q in (start, end):                        # the endpoints' own faces (the point's state)
+            if q is not None:
+                ever[coarse.face_of(q)] = True
+        fine = refine_lattice(sc, coarse, factor, keep=ever)
+        parent = parent_faces(coarse, fine)
+        if fine.hops != hops or fine.radius.max() > rho:
+            raise AssertionError("step 11.1: the fine faces must hop and extend as assumed")
+        rw_f = face_rewards(sc, fine)
+        rw_f = CellRewards(comm=np.minimum(rw_f.comm, rw_c.comm[:, parent]),       # step 11.2
+                           isac=np.minimum(rw_f.isac, rw_c.isac[:, :, parent]),
+                           comm_out=rw_f.comm_out, isac_out=rw_f.isac_out)
+        kept = [float(np.isfinite(g).sum()) / (S * coarse.size) for _, _, g in keep.values()]
+        where = np.full(coarse.size, -1)
+        at: dict[int, NDArray[np.intp]] = {}
+
+        def scope(t: int):
+            r, _, g = keep[t]
+            where[:] = -1
+            where[r] = np.arange(r.size)
+            rows = np.flatnonzero(where[parent] >= 0)   # the fine faces of the coarse faces kept
+            at[t] = where[parent[rows]]
+            return rows, np.isfinite(g).any(axis=1)
+
+        def cut_fine(t: int, W: NDArray[np.float64], Wo: NDArray[np.float64], rows) -> NDArray[np.bool_]:
+            _, top, g = keep.pop(t)
+            return W + (g[:, at.pop(t)].astype(np.float64) + top) >= theta
+
+        total = _run(_face_slots(sc, fine, lam, rw_f, start, end, scope=scope, cut=cut_fine, pool=pool))
     value = (total / n - sc.min_rate * float(lam.sum())) / frames if np.isfinite(total) else -np.inf
-    if not np.isfinite(value) and not np.isfinite(_run(_face_slots(sc, coarse, lam, rw_c, start, end))):
-        raise InfeasibleError("bound: no relaxed face path senses every target within the frame; since every "
-                              "feasible frame is a relaxed path, (J-12) is infeasible")
     return RefinedBound(value=float(max(floor, value)), fine=float(value), floor=float(floor),
                         spacing=fine.spacing, faces=fine.size, kept=float(np.mean(kept)) if kept else 1.0,
                         seconds=time.perf_counter() - t0)
