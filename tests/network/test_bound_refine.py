@@ -148,3 +148,49 @@ def test_refine_bound_tightens_the_chain_of_upper_bound(rng):
         B.refine_bound(sc, B.upper_bound(sc, iterations=4, rotations=1, chain_frames=0), rate)
     with pytest.raises(ParameterError, match="factor"):
         B.refine_bound(sc, nb, rate, 1)
+
+
+def test_prepared_refinement_is_the_refinement_of_its_chain(rng):
+    # step 11 split at theta: the chain at lambda = 0 on each rotated copy (from face_bound
+    # directly), upper_bound told those values (the same bound), and the rest of step 11
+    # (the same value as refined_face_bound run in one go on the copy chosen)
+    from ipsac.network import bound as B
+
+    sc = small(rng)
+    L, K = sc.num_frames, sc.num_users
+    prep = B.prepare_refinement(sc, 2, rotations=2)
+    faces = [BF.face_lattice(sc, None, 4, angle=k * np.pi / 8) for k in range(2)]
+    zero = [BF.face_bound(sc, f, np.zeros((L, K)), start=sc.start_xy, end=sc.end_xy, frames=L) for f in faces]
+    assert prep.zero == pytest.approx(zero, rel=1e-12)
+    assert prep.angle == faces[int(np.argmin(zero))].base.angle
+    told = B.upper_bound(sc, iterations=4, chain_zero=prep.zero)
+    plain = B.upper_bound(sc, iterations=4)
+    assert (told.value, told.chain_value, told.chain_angle) == (plain.value, plain.chain_value, plain.chain_angle)
+    rate = solve(sc, "fly-hover-fly").average_rate
+    got = prep.run(rate)
+    again = refined_face_bound(sc, faces[int(np.argmin(zero))], 2, np.zeros(K), rate, start=sc.start_xy,
+                               end=sc.end_xy, frames=L)
+    assert (got.value, got.fine) == (again.value, again.fine)
+    nb = B.attach_refinement(plain, prep, got)
+    assert nb.value == min(plain.value, got.value) and nb.refined["angle"] == prep.angle
+    with pytest.raises(ParameterError, match="used already"):
+        prep.run(rate)
+    with pytest.raises(ParameterError, match="chain_zero"):
+        B.upper_bound(sc, iterations=4, chain_zero=prep.zero[:1])
+    with pytest.raises(ParameterError, match="two frames"):
+        B.prepare_refinement(small(rng, duration=2.0, start=tuple(sc.start_xy), end=tuple(sc.start_xy)), 2)
+
+
+def test_half_precision_values_are_rounded_up(rng):
+    # the reversed values only prune: each must decode to at least itself (and -inf stay -inf)
+    from ipsac.network.bound_refine import _pack_up
+
+    for scale in (1e-7, 1e-3, 1.0, 300.0, 5e4):
+        V = 2500.0 - rng.uniform(0, scale, (16, 3000))
+        V[rng.random(V.shape) < 0.3] = -np.inf
+        top, h = _pack_up(V)
+        d = V - top                                  # what is packed, exactly as float64
+        fin = np.isfinite(V)
+        assert h.dtype == np.float16 and np.array_equal(np.isfinite(h), fin)
+        assert np.all(h[fin].astype(np.float64) >= d[fin])
+        assert np.all(h[fin].astype(np.float64) - d[fin] <= 1.5 * 2.0**-10 * np.abs(d[fin]) + 2.0**-23)

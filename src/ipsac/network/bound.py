@@ -185,7 +185,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -194,12 +194,13 @@ from ..errors import ParameterError
 from .bound_cells import CellLattice, CellRewards, cell_lattice, cell_rewards, dirichlet_max, relaxed_moves
 from .bound_dp import _cell, _frame_dp, lagrangian_bound, triangle_bound, triangle_index, triangle_moves
 from .bound_faces import FaceLattice, face_bound, face_lattice, face_rewards
-from .bound_refine import refined_face_bound
+from .bound_refine import RefinedBound, ReversedPass, refined_face_bound, reversed_pass
 from .scenario import Scenario
 
 __all__ = ["CellLattice", "NetworkBound", "FrameBound", "cell_lattice", "relaxed_moves", "dirichlet_max",
            "cell_rewards", "lagrangian_bound", "triangle_index", "triangle_moves", "triangle_bound",
-           "FaceLattice", "face_lattice", "face_rewards", "face_bound", "upper_bound", "refine_bound", "METHODS"]
+           "FaceLattice", "face_lattice", "face_rewards", "face_bound", "upper_bound", "refine_bound",
+           "PreparedRefinement", "prepare_refinement", "attach_refinement", "METHODS"]
 
 #: Final evaluations of :func:`upper_bound`: steps 5 (cells), 8 (triangles), 9 (faces).
 METHODS = ("cells", "triangles", "faces")
@@ -359,7 +360,8 @@ def _dual(sc: Scenario, lat: CellLattice, rw: CellRewards, iterations: int, tol:
 def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: float | None = None,
                 margin: float | None = None, iterations: int = 15, tol: float = 1e-4,
                 triangles: bool = False, method: str | None = None, directions: int = 4,
-                rotations: int = 2, chain_frames: int = 3) -> NetworkBound:
+                rotations: int = 2, chain_frames: int = 3,
+                chain_zero: Sequence[float] | None = None) -> NetworkBound:
     """Upper bound on (J-12): relaxed-lattice DPs at multipliers chosen by a dual method.
 
     Parameters
@@ -396,6 +398,10 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
         ``method="faces"``: step 10, the first and last ``chain_frames`` frames are
         chained (all ``L`` frames when ``L <= 2 chain_frames``); the bound is the
         smaller of that and the frame-by-frame one. 0 turns it off.
+    chain_zero : sequence of float, optional
+        When one chain covers all frames: its values at ``lambda = 0`` on each rotated
+        copy, computed already (:func:`prepare_refinement` does); they are not
+        computed again.
 
     Returns
     -------
@@ -458,7 +464,11 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
         parts.append(FrameBound(kind=kind, weight=weight, value=float(value), multipliers=lam,
                                 dual_values=tuple(history), uses_outside=res.uses_outside, path=path))
     value = sum(p.weight * p.value for p in parts) / L
-    chain, angle, rows = _chain_bound(sc, faces, rw_f, parts, chain_frames) if chained else (math.inf, math.nan, None)
+    if chain_zero is not None and (not whole or len(chain_zero) != rotations):
+        raise ParameterError(f"chain_zero: needs one value per rotation ({rotations}) and one chain over all "
+                             f"frames (L <= 2 chain_frames), got {chain_zero!r}")
+    chain, angle, rows = (_chain_bound(sc, faces, rw_f, parts, chain_frames, chain_zero) if chained
+                          else (math.inf, math.nan, None))
     return NetworkBound(value=float(min(value, chain)), parts=tuple(parts), spacing=fine.spacing,
                         shape=fine.shape, dual_spacing=coarse.spacing, seconds=time.perf_counter() - t0,
                         triangles=method == "triangles", method=method, frames_value=float(value),
@@ -466,7 +476,7 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
                         directions=directions, margin=margin)
 
 
-def _chain_bound(sc: Scenario, faces, rewards, parts, chain_frames: int):
+def _chain_bound(sc: Scenario, faces, rewards, parts, chain_frames: int, zero=None):
     """Step 10: the first and last frames chained to their neighbours on faces.
 
     ``L <= 2 chain_frames``: one chain of all ``L`` frames from ``q_I`` to ``q_F``.
@@ -474,29 +484,128 @@ def _chain_bound(sc: Scenario, faces, rewards, parts, chain_frames: int):
     frames to ``q_F`` (free start), and the free frames' bound for those in between.
     Each chain is evaluated on every rotated copy at its frames' multipliers (the
     dual's, or those step 9 chose when the frames were solved on faces) and at 0, and
-    the smallest value kept. Returns it, and when one chain covers all frames the
-    rotation [rad] and the multipliers (L, K) that gave it (NaN and None otherwise).
+    the smallest value kept (``zero``: the whole chain's values at 0, known already).
+    Returns it, and when one chain covers all frames the rotation [rad] and the
+    multipliers (L, K) that gave it (NaN and None otherwise).
     """
     L = sc.num_frames
     lam = {p.kind: p.multipliers for p in parts}
     middle = next((p.value for p in parts if p.kind == "middle"), 0.0)
-    zero = np.zeros(sc.num_users)
 
-    def best(frames: int, start, end, rows):
+    def best(frames: int, start, end, rows, known=None):
         cands = [np.array(rows)]
         if np.any(cands[0] > 0):
             cands.append(np.zeros_like(cands[0]))
-        return min(((face_bound(sc, f, m, start=start, end=end, rewards=r, frames=frames), f.base.angle, i, m)
-                    for f, r in zip(faces, rewards) for i, m in enumerate(cands)), key=lambda t: t[:3])
 
+        def value(k: int, m: NDArray[np.float64]) -> float:
+            if known is not None and not np.any(m > 0):
+                return float(known[k])
+            return face_bound(sc, faces[k], m, start=start, end=end, rewards=rewards[k], frames=frames)
+
+        return min(((value(k, m), faces[k].base.angle, i, m) for k in range(len(faces))
+                    for i, m in enumerate(cands)), key=lambda t: t[:3])
+
+    none = np.zeros(sc.num_users)
     if L <= 2 * chain_frames:
-        rows = [lam["first"]] + [lam.get("middle", zero)] * (L - 2) + [lam["last"]]
-        value, angle, _, m = best(L, sc.start_xy, sc.end_xy, rows)
+        rows = [lam["first"]] + [lam.get("middle", none)] * (L - 2) + [lam["last"]]
+        value, angle, _, m = best(L, sc.start_xy, sc.end_xy, rows, zero)
         return value, angle, m
     k = chain_frames
     head = best(k, sc.start_xy, None, [lam["first"]] + [lam["middle"]] * (k - 1))[0]
     tail = best(k, None, sc.end_xy, [lam["middle"]] * (k - 1) + [lam["last"]])[0]
     return (k * head + (L - 2 * k) * middle + k * tail) / L, math.nan, None
+
+
+@dataclass
+class PreparedRefinement:
+    """What step 11 can do before ``theta`` is known (:func:`prepare_refinement`).
+
+    Attributes
+    ----------
+    factor : int
+        The finer faces' spacing is the coarse one's over ``factor``.
+    angle : float
+        Rotation [rad] of the faces refined.
+    multipliers : ndarray, shape (L, K)
+        The chain's multipliers.
+    zero : tuple of float, optional
+        The whole chain's values at ``lambda = 0`` on each rotated copy (for
+        ``upper_bound(..., chain_zero=...)``).
+    reversed : ReversedPass
+        The reversed coarse DP (consumed by :meth:`run`).
+    """
+
+    factor: int
+    angle: float
+    multipliers: NDArray[np.float64]
+    zero: tuple[float, ...] | None
+    reversed: ReversedPass
+
+    def run(self, floor: float, workers: int = 1) -> RefinedBound:
+        """The rest of step 11 at ``theta = floor`` (once: the reversed pass is consumed)."""
+        rp = self.reversed
+        return refined_face_bound(rp.scenario, rp.coarse, self.factor, self.multipliers, float(floor),
+                                  workers=workers, prepared=rp)
+
+
+def _check_factor(factor) -> None:
+    if not (isinstance(factor, int) and factor >= 2):
+        raise ParameterError(f"factor: must be an integer >= 2, got {factor!r}")
+
+
+def prepare_refinement(sc: Scenario, factor: int = 2, *, spacing: float | None = None, directions: int = 4,
+                       margin: float | None = None, rotations: int = 2, workers: int = 1) -> PreparedRefinement:
+    """Step 11 up to ``theta``, at ``lambda = 0``: for running it beside the search for a feasible rate.
+
+    Evaluates the chain of all ``L`` frames from ``q_I`` to ``q_F`` (step 10) at
+    ``lambda = 0`` on each rotated copy of the faces, as :func:`upper_bound` lays them,
+    and runs the reversed coarse DP of step 11 on the copy with the smallest value.
+    Any multipliers give a bound; on faces the relaxed paths tend to meet the QoS at
+    0, which gave the smallest chain of :func:`upper_bound`'s candidates at the
+    defaults and at every point of the journal's figures with ``L >= 2`` but one
+    (Fig. 5 at ``T_L = 5`` s, where the dual's multipliers gave a chain 0.015% lower).
+
+    Parameters
+    ----------
+    sc : Scenario
+        With ``L >= 2`` frames.
+    factor : int
+        The finer faces' spacing is the coarse one's over ``factor``.
+    spacing, directions, margin, rotations
+        As in :func:`upper_bound` (faces).
+    workers : int
+        Threads sharing the reversed pass's moves.
+
+    Returns
+    -------
+    PreparedRefinement
+        Its :meth:`~PreparedRefinement.run` gives the refined chain at a ``theta``;
+        :func:`attach_refinement` joins that to :func:`upper_bound`'s result.
+    """
+    _check_factor(factor)
+    if not isinstance(rotations, int) or rotations < 1:
+        raise ParameterError(f"rotations: must be an integer >= 1, got {rotations!r}")
+    L = sc.num_frames
+    if L < 2:
+        raise ParameterError("refine: needs a chain of at least two frames (L >= 2)")
+    none = np.zeros((L, sc.num_users))
+    faces = [face_lattice(sc, spacing, directions, margin, angle=k * math.pi / (directions * rotations))
+             for k in range(rotations)]
+    rewards = [face_rewards(sc, f) for f in faces]
+    zero = tuple(face_bound(sc, f, none, start=sc.start_xy, end=sc.end_xy, rewards=r, frames=L)
+                 for f, r in zip(faces, rewards))
+    k = int(np.argmin(zero))
+    rp = reversed_pass(sc, faces[k], factor, none, start=sc.start_xy, end=sc.end_xy, frames=L, rewards=rewards[k],
+                       workers=workers)
+    return PreparedRefinement(factor=factor, angle=faces[k].base.angle, multipliers=none, zero=zero, reversed=rp)
+
+
+def attach_refinement(nb: NetworkBound, prepared: PreparedRefinement, got: RefinedBound) -> NetworkBound:
+    """``nb`` with the refined chain ``got`` (of ``prepared``): ``value = min(nb.value, got.value)``."""
+    refined = {"factor": prepared.factor, "spacing": got.spacing, "angle": prepared.angle,
+               "multipliers": np.asarray(prepared.multipliers).tolist(), "faces": got.faces, "floor": got.floor,
+               "value": got.value, "kept": got.kept, "seconds": got.seconds}
+    return replace(nb, value=float(min(nb.value, got.value)), refined=refined, seconds=nb.seconds + got.seconds)
 
 
 def refine_bound(sc: Scenario, nb: NetworkBound, floor: float, factor: int = 2, workers: int = 1) -> NetworkBound:
@@ -515,7 +624,7 @@ def refine_bound(sc: Scenario, nb: NetworkBound, floor: float, factor: int = 2, 
     factor : int
         The finer faces' spacing is ``nb.spacing / factor``.
     workers : int
-        Threads sharing the finer DP's hops.
+        Threads sharing the DPs' moves.
 
     Returns
     -------
@@ -525,13 +634,10 @@ def refine_bound(sc: Scenario, nb: NetworkBound, floor: float, factor: int = 2, 
     if nb.chain_multipliers is None or nb.method != "faces":
         raise ParameterError("refine: needs a bound on faces with one chain over all frames "
                              "(upper_bound(..., method='faces') with L <= 2 chain_frames)")
-    if not (isinstance(factor, int) and factor >= 2):
-        raise ParameterError(f"factor: must be an integer >= 2, got {factor!r}")
-    t0 = time.perf_counter()
+    _check_factor(factor)
     lat = face_lattice(sc, nb.spacing, nb.directions, nb.margin, angle=nb.chain_angle)
-    got = refined_face_bound(sc, lat, factor, nb.chain_multipliers, float(floor), start=sc.start_xy,
-                             end=sc.end_xy, frames=sc.num_frames, workers=workers)
-    refined = {"factor": factor, "spacing": got.spacing, "faces": got.faces, "floor": got.floor,
-               "value": got.value, "kept": got.kept, "seconds": time.perf_counter() - t0}
-    return replace(nb, value=float(min(nb.value, got.value)), refined=refined,
-                   seconds=nb.seconds + refined["seconds"])
+    rp = reversed_pass(sc, lat, factor, nb.chain_multipliers, start=sc.start_xy, end=sc.end_xy,
+                       frames=sc.num_frames, workers=workers)
+    prepared = PreparedRefinement(factor=factor, angle=nb.chain_angle, multipliers=nb.chain_multipliers,
+                                  zero=None, reversed=rp)
+    return attach_refinement(nb, prepared, prepared.run(float(floor), workers))

@@ -417,14 +417,15 @@ def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
     return float((total / sc.slots_per_frame - sc.min_rate * lam.sum()) / frames)
 
 
-def _hops(nbr: NDArray[np.intp], V: NDArray[np.float64], k: int, rows=None) -> NDArray[np.float64]:
+def _hops(nbr: NDArray[np.intp], V: NDArray[np.float64], k: int, rows=None, pool=None) -> NDArray[np.float64]:
     """``k`` hops on (sets, faces) values, gathering face rows of float32 (a max is exact).
 
-    ``nbr``: the lattice's neighbours transposed, (D, F); ``rows``: return only these faces.
+    ``nbr``: the lattice's neighbours transposed, (D, F); ``rows``: return only these
+    faces; ``pool``: threads sharing each hop (:func:`_gather_max`).
     """
     W32 = _round_up(V.T)                            # (F, S'), every value rounded up
     for _ in range(k):
-        W32 = _gather_max(W32, nbr)
+        W32 = _gather_max(W32, nbr, pool)
     if rows is not None:
         W32 = W32[rows]
     return W32.T.astype(np.float64, order="C")
@@ -460,28 +461,29 @@ def _hops_to(nbr: NDArray[np.intp], W32: NDArray[np.float32], have: NDArray[np.i
     Returns (sets, rows) values.
     """
     F = nbr.shape[1]
+    sub = nbr[:, have]                                # the neighbours of the faces filled
     for i in range(k):
-        reach = np.zeros(F, dtype=bool)
-        reach[nbr[:, have]] = True
+        reach = np.zeros(F, dtype=bool)               # (moves are symmetric)
+        reach[sub] = True
         if i == k - 1 and rows is not None:
             pos = np.flatnonzero(reach[rows])
             r = rows[pos]
         else:
             r = pos = np.flatnonzero(reach)
-        acc = _gather_max(W32, nbr[:, r], pool)
+        sub = nbr[:, r]
+        acc = _gather_max(W32, sub, pool)
         if i < k - 1:
             W32 = np.full_like(W32, -np.inf)
             W32[r] = acc
-            have = r
     out = np.full((W32.shape[1], F if rows is None else rows.size), _NEG)
     out[:, pos] = acc.T
     return out
 
 
-def _move(lat: FaceLattice, nbr: NDArray[np.intp], V: NDArray[np.float64], out: NDArray[np.float64]):
+def _move(lat: FaceLattice, nbr: NDArray[np.intp], V: NDArray[np.float64], out: NDArray[np.float64], pool=None):
     """One relaxed move between slots (``lat.hops`` hops), through the outside state too."""
     band = lat.band
-    W = _hops(nbr, V, lat.hops)
+    W = _hops(nbr, V, lat.hops, pool=pool)
     bandmax = V[:, band].max(axis=1) if band.any() else np.full(len(out), _NEG)
     W[:, band] = np.maximum(W[:, band], out[:, None])
     return W, np.maximum(out, bandmax)
@@ -545,7 +547,7 @@ def _face_slots(sc: Scenario, lat: FaceLattice, lam: NDArray[np.float64], rw: Ce
 
     With either, every move is computed sparsely: from the faces and sets holding a
     finite value, onto the faces within reach (:func:`_hops_to`). Pruned values are
-    sparse, and so is their cost. ``pool`` (a thread pool, optional) shares those
+    sparse, and so is their cost. ``pool`` (a thread pool, optional) shares the
     moves' hops.
     """
     frames = lam.shape[0]
@@ -571,13 +573,13 @@ def _face_slots(sc: Scenario, lat: FaceLattice, lam: NDArray[np.float64], rw: Ce
         W[0], Wo[0] = W0, Wo0
         return W, Wo
 
-    nbr = np.ascontiguousarray(lat.neighbors.T)      # (D, F)
+    nbr = np.ascontiguousarray(lat.neighbors.T.astype(np.int32))      # (D, F); half the index traffic
 
     def hops(V: NDArray[np.float64], k: int, rows=None) -> NDArray[np.float64]:
         return _hops(nbr, V, k, rows)
 
     def move(V: NDArray[np.float64], out: NDArray[np.float64]):
-        return _move(lat, nbr, V, out)
+        return _move(lat, nbr, V, out, pool)
 
     def reward(t, W, Wo, rows, rewards):
         """Slot ``t``'s reward on the entering values ``W`` (sets, ``rows`` or every face), cut."""

@@ -89,7 +89,7 @@ from .bound_faces import (FaceLattice, _face_slots, _hop_neighbors, _run, face_r
                           refine_lattice)
 from .scenario import Scenario
 
-__all__ = ["RefinedBound", "refined_face_bound", "slack_lattice"]
+__all__ = ["RefinedBound", "ReversedPass", "refined_face_bound", "reversed_pass", "slack_lattice"]
 
 
 @dataclass(frozen=True)
@@ -112,7 +112,7 @@ class RefinedBound:
         Mean fraction of the coarse (set, face) states kept per slot (the fine DP
         computes the fine states inside them).
     seconds : float
-        Wall time [s].
+        Wall time [s], the reversed pass's included.
     """
 
     value: float
@@ -128,17 +128,19 @@ def _pack_up(V: NDArray[np.float64]):
     """``V`` in half precision about its largest value, never below ``V`` (decoded by :func:`_unpack`).
 
     The reversed values only decide which states are kept; rounding them up keeps
-    more, never fewer (a relative error of 2^-11 of the distance to the slot's best,
-    values more than 6e4 below it raised to that).
+    more, never fewer. With ``d = V - max V`` in ``[-6e4, 0]`` (lower values raised to
+    ``-6e4``), ``d' = d (1 - 2^-10) + 2^-24`` rounds to the nearest half ``h`` with
+    ``|h - d'| <= max(|d'| 2^-11, 2^-25)``, so ``h >= d + |d| 2^-11 >= d`` (normal)
+    or ``h >= d + 2^-25`` (subnormal): at most 1.5 half-precision steps above ``d``.
     """
     top = float(V.max())
     if not np.isfinite(top):
         return top, np.full(V.shape, -np.inf, dtype=np.float16)
-    d = np.where(np.isfinite(V), np.maximum(V - top, -6.0e4), -np.inf)
-    h = d.astype(np.float16)
-    low = h.astype(np.float64) < d
-    h[low] = np.nextafter(h[low], np.float16(np.inf))
-    return top, h
+    d = V - top
+    np.maximum(d, -6.0e4, out=d, where=np.isfinite(d))
+    d *= 1.0 - 2.0**-10
+    d += 2.0**-24
+    return top, d.astype(np.float16)
 
 
 def _unpack(packed) -> NDArray[np.float64]:
@@ -158,9 +160,84 @@ def slack_lattice(sc: Scenario, coarse: FaceLattice, slack: float) -> FaceLattic
     return replace(coarse, neighbors=nbr, slack=coarse.slack + slack)
 
 
+class ReversedPass:
+    """The reversed coarse DP of step 11.3, run before ``theta`` is known (:func:`reversed_pass`).
+
+    Holds the values ``R_t`` of every slot (half precision, rounded up) for one
+    :func:`refined_face_bound`, which consumes them.
+
+    Attributes
+    ----------
+    coarse, factor, multipliers, start, end, frames, rewards
+        What it was run on (``multipliers`` (frames, K)).
+    seconds : float
+        Wall time [s].
+    """
+
+    def __init__(self, sc: Scenario, coarse: FaceLattice, factor: int, multipliers: ArrayLike, *,
+                 start: ArrayLike | None = None, end: ArrayLike | None = None, frames: int = 1,
+                 rewards: CellRewards | None = None, workers: int = 1):
+        t0 = time.perf_counter()
+        if coarse.hops != 1:
+            raise ParameterError(f"coarse: needs one hop a slot (spacing >= V_max dt = {sc.step:g} m), "
+                                 f"got spacing {coarse.spacing:g} m")
+        if not (isinstance(frames, int) and frames >= 1):
+            raise ParameterError(f"frames: must be an integer >= 1, got {frames!r}")
+        if not (isinstance(factor, int) and factor >= 1):
+            raise ParameterError(f"factor: must be an integer >= 1, got {factor!r}")
+        K = sc.num_users
+        lam = np.asarray(multipliers, dtype=float)
+        if lam.shape == (K,):
+            lam = np.broadcast_to(lam, (frames, K))
+        if lam.shape != (frames, K) or not np.all(lam >= 0) or not np.all(np.isfinite(lam)):
+            raise ParameterError(f"multipliers: need {K} (or {frames} x {K}) finite values >= 0, "
+                                 f"got {multipliers!r}")
+        self.scenario, self.coarse, self.factor, self.frames = sc, coarse, factor, frames
+        self.multipliers = np.ascontiguousarray(lam)
+        self.start, self.end = start, end
+        self.rewards = face_rewards(sc, coarse) if rewards is None else rewards
+        # step 11.1: the fine faces are the coarse ones scaled by 1 / factor about the box's
+        # corner, so their largest radius is the coarse one's over factor (checked when built)
+        self.hops = math.ceil(sc.step / (coarse.spacing / factor) - 1e-9)
+        self.rho = float(coarse.radius.max()) / factor * (1 + 1e-9)
+        self.lattice = slack_lattice(sc, coarse, 2.0 * self.hops * self.rho)
+        # step 11.3: the reversed coarse DP's values from every slot on (rounded up)
+        N = sc.slots_per_frame * frames
+        self.values: dict[int, tuple] = {}
+        with ThreadPoolExecutor(max_workers=workers) if workers > 1 else nullcontext() as pool:
+            slots = _face_slots(sc, self.lattice, self.multipliers[::-1], self.rewards, end, start, pool=pool)
+            while True:
+                try:
+                    t, V, _ = next(slots)
+                except StopIteration as stop:         # its total: -inf if no relaxed path at all
+                    feasible = bool(np.isfinite(stop.value))
+                    break
+                self.values[N - 1 - t] = _pack_up(V)
+        if not feasible:                              # the slack lattice relaxes the coarse one
+            raise InfeasibleError("bound: no relaxed face path senses every target within the frame; since "
+                                  "every feasible frame is a relaxed path, (J-12) is infeasible")
+        self.seconds = time.perf_counter() - t0
+
+
+def reversed_pass(sc: Scenario, coarse: FaceLattice, factor: int, multipliers: ArrayLike, *,
+                  start: ArrayLike | None = None, end: ArrayLike | None = None, frames: int = 1,
+                  rewards: CellRewards | None = None, workers: int = 1) -> ReversedPass:
+    """Step 11.3's reversed coarse DP for :func:`refined_face_bound` (which needs ``theta``; this does not).
+
+    Parameters as in :func:`refined_face_bound` (``workers``: threads sharing its
+    moves). Raises ``InfeasibleError`` if no relaxed path exists (then neither does
+    a feasible solution).
+    """
+    if not (isinstance(workers, int) and workers >= 1):
+        raise ParameterError(f"workers: must be an integer >= 1, got {workers!r}")
+    return ReversedPass(sc, coarse, factor, multipliers, start=start, end=end, frames=frames, rewards=rewards,
+                        workers=workers)
+
+
 def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multipliers: ArrayLike, floor: float, *,
                        start: ArrayLike | None = None, end: ArrayLike | None = None, frames: int = 1,
-                       rewards: CellRewards | None = None, workers: int = 1) -> RefinedBound:
+                       rewards: CellRewards | None = None, workers: int = 1,
+                       prepared: ReversedPass | None = None) -> RefinedBound:
     """The face DP (steps 9-10) on faces ``factor`` times smaller, pruned by ``coarse`` (step 11).
 
     Parameters
@@ -180,64 +257,46 @@ def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multiplie
     rewards : CellRewards, optional
         :func:`~ipsac.network.bound_faces.face_rewards` of ``coarse``.
     workers : int
-        Threads sharing the fine DP's hops (the result does not depend on it).
+        Threads sharing the DPs' moves (the result does not depend on it).
+    prepared : ReversedPass, optional
+        :func:`reversed_pass` run on the same arguments (consumed): the reversed DP,
+        already done. ``coarse``, ``factor``, ``multipliers``, ``start``, ``end``,
+        ``frames`` and ``rewards`` are then its own and the ones given are ignored.
 
     Returns
     -------
     RefinedBound
     """
     t0 = time.perf_counter()
-    if coarse.hops != 1:
-        raise ParameterError(f"coarse: needs one hop a slot (spacing >= V_max dt = {sc.step:g} m), "
-                             f"got spacing {coarse.spacing:g} m")
-    if not (isinstance(frames, int) and frames >= 1):
-        raise ParameterError(f"frames: must be an integer >= 1, got {frames!r}")
-    if not (isinstance(factor, int) and factor >= 1):
-        raise ParameterError(f"factor: must be an integer >= 1, got {factor!r}")
     if not (isinstance(workers, int) and workers >= 1):
         raise ParameterError(f"workers: must be an integer >= 1, got {workers!r}")
     if not np.isfinite(floor):
         raise ParameterError(f"floor: must be a finite rate, got {floor!r}")
-    K = sc.num_users
-    lam = np.asarray(multipliers, dtype=float)
-    if lam.shape == (K,):
-        lam = np.broadcast_to(lam, (frames, K))
-    if lam.shape != (frames, K) or not np.all(lam >= 0) or not np.all(np.isfinite(lam)):
-        raise ParameterError(f"multipliers: need {K} (or {frames} x {K}) finite values >= 0, got {multipliers!r}")
-    lam = np.ascontiguousarray(lam)
+    earlier = 0.0 if prepared is None else prepared.seconds
+    if prepared is None:
+        prepared = ReversedPass(sc, coarse, factor, multipliers, start=start, end=end, frames=frames,
+                                rewards=rewards, workers=workers)
+    elif prepared.values is None:
+        raise ParameterError("prepared: this reversed pass was used already")
+    elif prepared.scenario is not sc:
+        raise ParameterError("prepared: was run on another scenario")
+    coarse, factor, lam, frames = prepared.coarse, prepared.factor, prepared.multipliers, prepared.frames
+    start, end, rw_c, prune, hops, rho = (prepared.start, prepared.end, prepared.rewards, prepared.lattice,
+                                          prepared.hops, prepared.rho)
+    back, prepared.values = prepared.values, None
     n = sc.slots_per_frame
-    N = n * frames
     J = sc.num_targets
     S = 1 << J
     full = S - 1
     comp = full ^ np.arange(S)                        # the complementary set of targets
-    # step 11.1: the fine faces are the coarse ones scaled by 1 / factor about the box's
-    # corner, so their largest radius is the coarse one's over factor (checked below)
-    hops = math.ceil(sc.step / (coarse.spacing / factor) - 1e-9)
-    rho = float(coarse.radius.max()) / factor * (1 + 1e-9)
-    prune = slack_lattice(sc, coarse, 2.0 * hops * rho)
-    rw_c = face_rewards(sc, coarse) if rewards is None else rewards
     with ThreadPoolExecutor(max_workers=workers) if workers > 1 else nullcontext() as pool:
-        # step 11.3: the reversed coarse DP's values from every slot on (rounded up)
-        back = {}
-        reverse = _face_slots(sc, prune, lam[::-1], rw_c, end, start)
-        while True:
-            try:
-                t, V, _ = next(reverse)
-            except StopIteration as stop:             # its total: -inf if no relaxed path at all
-                feasible = bool(np.isfinite(stop.value))
-                break
-            back[N - 1 - t] = _pack_up(V)
-        if not feasible:                              # the slack lattice relaxes the coarse one
-            raise InfeasibleError("bound: no relaxed face path senses every target within the frame; since "
-                                  "every feasible frame is a relaxed path, (J-12) is infeasible")
         theta = n * (floor * frames + sc.min_rate * float(lam.sum()))
         theta -= 1e-9 * abs(theta)                    # keeps a little more: never fewer
         keep: dict[int, tuple] = {}                   # coarse states kept entering every slot
 
         def cut(t: int, W: NDArray[np.float64], Wo: NDArray[np.float64], rows) -> NDArray[np.bool_]:
             top, h = back.pop(t)
-            ok = W + (h[comp].astype(np.float64) + top) >= theta
+            ok = W + _unpack((top, h[comp])) >= theta
             r = np.flatnonzero(ok.any(axis=0))        # compact: the faces with a state kept, and
             keep[t] = (r, top, np.where(ok[:, r], h[comp][:, r], -np.inf))   # their values to go
             return ok
@@ -271,10 +330,10 @@ def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multiplie
 
         def cut_fine(t: int, W: NDArray[np.float64], Wo: NDArray[np.float64], rows) -> NDArray[np.bool_]:
             _, top, g = keep.pop(t)
-            return W + (g[:, at.pop(t)].astype(np.float64) + top) >= theta
+            return W + _unpack((top, g[:, at.pop(t)])) >= theta
 
         total = _run(_face_slots(sc, fine, lam, rw_f, start, end, scope=scope, cut=cut_fine, pool=pool))
     value = (total / n - sc.min_rate * float(lam.sum())) / frames if np.isfinite(total) else -np.inf
     return RefinedBound(value=float(max(floor, value)), fine=float(value), floor=float(floor),
                         spacing=fine.spacing, faces=fine.size, kept=float(np.mean(kept)) if kept else 1.0,
-                        seconds=time.perf_counter() - t0)
+                        seconds=earlier + time.perf_counter() - t0)

@@ -62,7 +62,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ...errors import InfeasibleError, ParameterError
-from ..bound import refine_bound, upper_bound
+from ..bound import attach_refinement, prepare_refinement, upper_bound
 from ..scenario import Scenario
 from ..schedule import Schedule, schedule
 from ..solution import NetworkSolution
@@ -264,7 +264,12 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
     with ThreadPoolExecutor(max_workers=workers) as pool:
         # refining needs one chain over all frames (step 11): chain them all when asked to
         whole = dict(chain_frames=max(3, -(-sc.num_frames // 2))) if refine > 1 else {}
-        bound_job = pool.submit(upper_bound, sc, spacing=bound_spacing, **whole) if certify else None
+        refining = certify and refine > 1 and sc.num_frames > 1
+        if refining:        # step 11 up to theta now, the rest of the bound once the plan is known
+            prep_job = pool.submit(prepare_refinement, sc, refine, spacing=bound_spacing, workers=workers)
+            bound_job = None
+        else:
+            bound_job = pool.submit(upper_bound, sc, spacing=bound_spacing, **whole) if certify else None
         dp_jobs = [pool.submit(_lattice_start, sc, h, angle, lam) for h, angle in grids]
         others = []
         for name in starts:
@@ -292,10 +297,14 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
             raise InfeasibleError("optimal: neither the lattice nor any start scheme gives a feasible trajectory")
         best_q, best_s, best_name, steps = _polish_and_splice(sc, candidates, info, polish_iterations,
                                                               start_iterations, polish_best)
-        nb = None if bound_job is None else bound_job.result()
+        if refining:        # the rest of the bound on one thread, the refinement on this one
+            prep = prep_job.result()
+            bound_job = pool.submit(upper_bound, sc, spacing=bound_spacing, chain_zero=prep.zero, **whole)
+            got = prep.run(best_s.average_rate * (1.0 + gap_tol))
+            nb = attach_refinement(bound_job.result(), prep, got)
+        else:
+            nb = None if bound_job is None else bound_job.result()
     info.update(polished_from=best_name, polish_steps=steps)
-    if nb is not None and refine > 1 and nb.chain_multipliers is not None:
-        nb = refine_bound(sc, nb, best_s.average_rate * (1.0 + gap_tol), refine, workers)
     certificate = None
     if nb is not None:
         info["bound"] = nb.to_dict()
