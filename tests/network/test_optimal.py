@@ -202,7 +202,10 @@ def test_tight_bound_refines_the_chain_on_faces_half_as_large_and_still_bounds(r
     ref = sol.info["bound"]["refined"]
     assert long.num_frames == 8 and ref is not None and ref["floor"] == pytest.approx(sol.average_rate * 1.01)
     b = sol.info["bound"]
-    assert sol.certificate["upper_bound"] == min(b["frames_value"], b["chain_value"], ref["value"]) >= sol.average_rate
+    # refining, the certificate is the chains alone (no frame-by-frame bound, multipliers 0)
+    assert b["frames_value"] is None and b["parts"] == [] and ref["multipliers"] == [[0.0] * 2] * 8
+    assert sol.certificate["upper_bound"] == min(b["chain_value"], ref["value"]) >= sol.average_rate
+    assert sol.certificate["upper_bound"] >= solve(long, "fly-hover-fly").average_rate
 
 
 def test_polish_never_loses_and_keeps_feasibility(rng):

@@ -267,7 +267,8 @@ class NetworkBound:
     seconds : float
         Wall time [s].
     frames_value : float
-        ``sum(part.weight * part.value) / L``, the frame-by-frame bound (step 1).
+        ``sum(part.weight * part.value) / L``, the frame-by-frame bound (step 1;
+        ``inf`` when not computed).
     chain_value : float
         The bound with the first and last frames chained to their neighbours (step
         10; ``inf`` when not computed). ``value`` is the smaller of the two.
@@ -310,8 +311,9 @@ class NetworkBound:
         """JSON-ready summary."""
         return {"upper_bound": self.value, "spacing": self.spacing, "cells": list(self.shape),
                 "triangles": self.triangles, "method": self.method,
-                "dual_spacing": self.dual_spacing, "seconds": self.seconds,
-                "frames_value": self.frames_value,
+                "dual_spacing": self.dual_spacing if math.isfinite(self.dual_spacing) else None,
+                "seconds": self.seconds,
+                "frames_value": self.frames_value if math.isfinite(self.frames_value) else None,
                 "chain_value": None if math.isinf(self.chain_value) else self.chain_value,
                 "refined": self.refined,
                 "parts": [{"kind": p.kind, "weight": p.weight, "value": p.value,
@@ -533,6 +535,10 @@ class PreparedRefinement:
         ``upper_bound(..., chain_zero=...)``).
     reversed : ReversedPass
         The reversed coarse DP (consumed by :meth:`run`).
+    margin : float, optional
+        The box's margin as given (None: the default).
+    seconds : float
+        Wall time of the chains at ``lambda = 0`` [s] (the reversed pass has its own).
     """
 
     factor: int
@@ -540,12 +546,30 @@ class PreparedRefinement:
     multipliers: NDArray[np.float64]
     zero: tuple[float, ...] | None
     reversed: ReversedPass
+    margin: float | None = None
+    seconds: float = 0.0
 
     def run(self, floor: float, workers: int = 1) -> RefinedBound:
         """The rest of step 11 at ``theta = floor`` (once: the reversed pass is consumed)."""
         rp = self.reversed
         return refined_face_bound(rp.scenario, rp.coarse, self.factor, self.multipliers, float(floor),
                                   workers=workers, prepared=rp)
+
+    def bound(self, got: RefinedBound) -> NetworkBound:
+        """The bound of these chains alone: the smallest of the chains at ``lambda = 0`` and ``got``.
+
+        No frame-by-frame bound (``parts`` empty) and no other multipliers: where
+        step 11 pays, its chain is far below every coarse one (:func:`upper_bound` and
+        :func:`attach_refinement` give those too).
+        """
+        if self.zero is None:
+            raise ParameterError("bound: needs the chains at lambda = 0 (from prepare_refinement)")
+        lat = self.reversed.coarse
+        nb = NetworkBound(value=float(min(self.zero)), parts=(), spacing=lat.spacing, shape=lat.base.shape,
+                          dual_spacing=math.nan, seconds=self.seconds, method="faces", frames_value=math.inf,
+                          chain_value=float(min(self.zero)), chain_angle=self.angle,
+                          chain_multipliers=self.multipliers, directions=lat.normals.shape[0], margin=self.margin)
+        return attach_refinement(nb, self, got)
 
 
 def _check_factor(factor) -> None:
@@ -554,7 +578,7 @@ def _check_factor(factor) -> None:
 
 
 def prepare_refinement(sc: Scenario, factor: int = 2, *, spacing: float | None = None, directions: int = 4,
-                       margin: float | None = None, rotations: int = 2, workers: int = 1) -> PreparedRefinement:
+                       margin: float | None = None, rotations: int = 2) -> PreparedRefinement:
     """Step 11 up to ``theta``, at ``lambda = 0``: for running it beside the search for a feasible rate.
 
     Evaluates the chain of all ``L`` frames from ``q_I`` to ``q_F`` (step 10) at
@@ -573,8 +597,6 @@ def prepare_refinement(sc: Scenario, factor: int = 2, *, spacing: float | None =
         The finer faces' spacing is the coarse one's over ``factor``.
     spacing, directions, margin, rotations
         As in :func:`upper_bound` (faces).
-    workers : int
-        Threads sharing the reversed pass's moves.
 
     Returns
     -------
@@ -588,6 +610,7 @@ def prepare_refinement(sc: Scenario, factor: int = 2, *, spacing: float | None =
     L = sc.num_frames
     if L < 2:
         raise ParameterError("refine: needs a chain of at least two frames (L >= 2)")
+    t0 = time.perf_counter()
     none = np.zeros((L, sc.num_users))
     faces = [face_lattice(sc, spacing, directions, margin, angle=k * math.pi / (directions * rotations))
              for k in range(rotations)]
@@ -595,9 +618,10 @@ def prepare_refinement(sc: Scenario, factor: int = 2, *, spacing: float | None =
     zero = tuple(face_bound(sc, f, none, start=sc.start_xy, end=sc.end_xy, rewards=r, frames=L)
                  for f, r in zip(faces, rewards))
     k = int(np.argmin(zero))
-    rp = reversed_pass(sc, faces[k], factor, none, start=sc.start_xy, end=sc.end_xy, frames=L, rewards=rewards[k],
-                       workers=workers)
-    return PreparedRefinement(factor=factor, angle=faces[k].base.angle, multipliers=none, zero=zero, reversed=rp)
+    seconds = time.perf_counter() - t0
+    rp = reversed_pass(sc, faces[k], factor, none, start=sc.start_xy, end=sc.end_xy, frames=L, rewards=rewards[k])
+    return PreparedRefinement(factor=factor, angle=faces[k].base.angle, multipliers=none, zero=zero, reversed=rp,
+                              margin=margin, seconds=seconds)
 
 
 def attach_refinement(nb: NetworkBound, prepared: PreparedRefinement, got: RefinedBound) -> NetworkBound:
@@ -623,8 +647,6 @@ def refine_bound(sc: Scenario, nb: NetworkBound, floor: float, factor: int = 2, 
         the average rate of a feasible solution loses nothing and prunes the most.
     factor : int
         The finer faces' spacing is ``nb.spacing / factor``.
-    workers : int
-        Threads sharing the DPs' moves.
 
     Returns
     -------
@@ -637,7 +659,7 @@ def refine_bound(sc: Scenario, nb: NetworkBound, floor: float, factor: int = 2, 
     _check_factor(factor)
     lat = face_lattice(sc, nb.spacing, nb.directions, nb.margin, angle=nb.chain_angle)
     rp = reversed_pass(sc, lat, factor, nb.chain_multipliers, start=sc.start_xy, end=sc.end_xy,
-                       frames=sc.num_frames, workers=workers)
+                       frames=sc.num_frames)
     prepared = PreparedRefinement(factor=factor, angle=nb.chain_angle, multipliers=nb.chain_multipliers,
                                   zero=None, reversed=rp)
     return attach_refinement(nb, prepared, prepared.run(float(floor), workers))

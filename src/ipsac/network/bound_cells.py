@@ -130,7 +130,7 @@ def relaxed_moves(step: float, spacing: float) -> NDArray[np.int_]:
 
 
 def sensing_step(W: NDArray[np.float64], Wo: NDArray[np.float64], comm: Any, sens: Any, comm_o: Any,
-                 sens_o: Any, axis: int = 0) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+                 sens_o: Any, axis: int = 0, sparse: bool = False) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Bellman step of the relaxed DPs (step 5 of :mod:`ipsac.network.bound`): one slot's reward.
 
     The slot serves only (the set of targets sensed stays) or senses a target ``j``
@@ -150,6 +150,9 @@ def sensing_step(W: NDArray[np.float64], Wo: NDArray[np.float64], comm: Any, sen
         The outside state's.
     axis : int
         Axis of ``W`` that holds the sets.
+    sparse : bool
+        Skip the sets whose values are all ``-inf`` (the same result, faster when
+        few sets hold a value).
 
     Returns
     -------
@@ -160,11 +163,13 @@ def sensing_step(W: NDArray[np.float64], Wo: NDArray[np.float64], comm: Any, sen
     Wv = np.moveaxis(W, axis, 0)
     newV = np.moveaxis(W + comm, axis, 0).copy()
     newo = Wo + comm_o
+    live = np.isfinite(Wv.reshape(S, -1)).any(axis=1) if sparse else np.ones(S, dtype=bool)
     for s in range(1, S):
         for j in range(S.bit_length() - 1):
             if s >> j & 1:
                 prev = s ^ (1 << j)
-                np.maximum(newV[s], Wv[prev] + sens[j], out=newV[s])
+                if live[prev]:
+                    np.maximum(newV[s], Wv[prev] + sens[j], out=newV[s])
                 newo[s] = max(newo[s], Wo[prev] + sens_o[j])
     return np.moveaxis(newV, 0, axis), newo
 

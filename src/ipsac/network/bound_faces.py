@@ -417,15 +417,14 @@ def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
     return float((total / sc.slots_per_frame - sc.min_rate * lam.sum()) / frames)
 
 
-def _hops(nbr: NDArray[np.intp], V: NDArray[np.float64], k: int, rows=None, pool=None) -> NDArray[np.float64]:
+def _hops(nbr: NDArray[np.intp], V: NDArray[np.float64], k: int, rows=None) -> NDArray[np.float64]:
     """``k`` hops on (sets, faces) values, gathering face rows of float32 (a max is exact).
 
-    ``nbr``: the lattice's neighbours transposed, (D, F); ``rows``: return only these
-    faces; ``pool``: threads sharing each hop (:func:`_gather_max`).
+    ``nbr``: the lattice's neighbours transposed, (D, F); ``rows``: return only these faces.
     """
     W32 = _round_up(V.T)                            # (F, S'), every value rounded up
     for _ in range(k):
-        W32 = _gather_max(W32, nbr, pool)
+        W32 = _gather_max(W32, nbr)
     if rows is not None:
         W32 = W32[rows]
     return W32.T.astype(np.float64, order="C")
@@ -480,10 +479,10 @@ def _hops_to(nbr: NDArray[np.intp], W32: NDArray[np.float32], have: NDArray[np.i
     return out
 
 
-def _move(lat: FaceLattice, nbr: NDArray[np.intp], V: NDArray[np.float64], out: NDArray[np.float64], pool=None):
+def _move(lat: FaceLattice, nbr: NDArray[np.intp], V: NDArray[np.float64], out: NDArray[np.float64]):
     """One relaxed move between slots (``lat.hops`` hops), through the outside state too."""
     band = lat.band
-    W = _hops(nbr, V, lat.hops, pool=pool)
+    W = _hops(nbr, V, lat.hops)
     bandmax = V[:, band].max(axis=1) if band.any() else np.full(len(out), _NEG)
     W[:, band] = np.maximum(W[:, band], out[:, None])
     return W, np.maximum(out, bandmax)
@@ -499,6 +498,8 @@ def _sparse_move(lat: FaceLattice, nbr: NDArray[np.intp], V: NDArray[np.float64]
     (``rows`` None: every face) and the outside state's.
     """
     F = lat.size
+    if sets.size & (sets.size - 1):                   # rows of 1, 2, 4, 8, ... floats gather fastest
+        sets = np.r_[sets, np.full((1 << sets.size.bit_length()) - sets.size, sets[-1])]
     Vs = V[sets]
     fin = np.isfinite(Vs).any(axis=0)
     have = np.flatnonzero(fin) if at is None else at[fin]
@@ -547,7 +548,7 @@ def _face_slots(sc: Scenario, lat: FaceLattice, lam: NDArray[np.float64], rw: Ce
 
     With either, every move is computed sparsely: from the faces and sets holding a
     finite value, onto the faces within reach (:func:`_hops_to`). Pruned values are
-    sparse, and so is their cost. ``pool`` (a thread pool, optional) shares the
+    sparse, and so is their cost. ``pool`` (a thread pool, optional) shares those
     moves' hops.
     """
     frames = lam.shape[0]
@@ -573,13 +574,13 @@ def _face_slots(sc: Scenario, lat: FaceLattice, lam: NDArray[np.float64], rw: Ce
         W[0], Wo[0] = W0, Wo0
         return W, Wo
 
-    nbr = np.ascontiguousarray(lat.neighbors.T.astype(np.int32))      # (D, F); half the index traffic
+    nbr = np.ascontiguousarray(lat.neighbors.T)      # (D, F)
 
     def hops(V: NDArray[np.float64], k: int, rows=None) -> NDArray[np.float64]:
         return _hops(nbr, V, k, rows)
 
     def move(V: NDArray[np.float64], out: NDArray[np.float64]):
-        return _move(lat, nbr, V, out, pool)
+        return _move(lat, nbr, V, out)
 
     def reward(t, W, Wo, rows, rewards):
         """Slot ``t``'s reward on the entering values ``W`` (sets, ``rows`` or every face), cut."""
@@ -587,8 +588,8 @@ def _face_slots(sc: Scenario, lat: FaceLattice, lam: NDArray[np.float64], rw: Ce
         if cut is not None:
             W = np.where(cut(t, W, Wo, rows), W, _NEG)
         if rows is None:
-            return sensing_step(W, Wo, comm, sens, comm_o, sens_o)
-        return sensing_step(W, Wo, comm[rows], sens[:, rows], comm_o, sens_o)
+            return sensing_step(W, Wo, comm, sens, comm_o, sens_o, sparse=True)
+        return sensing_step(W, Wo, comm[rows], sens[:, rows], comm_o, sens_o, sparse=True)
 
     def entered(t, W, Wo, rewards):
         """A slot whose entering values ``W`` (sets, faces) are already known (a frame's first)."""

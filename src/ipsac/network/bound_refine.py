@@ -176,7 +176,7 @@ class ReversedPass:
 
     def __init__(self, sc: Scenario, coarse: FaceLattice, factor: int, multipliers: ArrayLike, *,
                  start: ArrayLike | None = None, end: ArrayLike | None = None, frames: int = 1,
-                 rewards: CellRewards | None = None, workers: int = 1):
+                 rewards: CellRewards | None = None):
         t0 = time.perf_counter()
         if coarse.hops != 1:
             raise ParameterError(f"coarse: needs one hop a slot (spacing >= V_max dt = {sc.step:g} m), "
@@ -204,15 +204,14 @@ class ReversedPass:
         # step 11.3: the reversed coarse DP's values from every slot on (rounded up)
         N = sc.slots_per_frame * frames
         self.values: dict[int, tuple] = {}
-        with ThreadPoolExecutor(max_workers=workers) if workers > 1 else nullcontext() as pool:
-            slots = _face_slots(sc, self.lattice, self.multipliers[::-1], self.rewards, end, start, pool=pool)
-            while True:
-                try:
-                    t, V, _ = next(slots)
-                except StopIteration as stop:         # its total: -inf if no relaxed path at all
-                    feasible = bool(np.isfinite(stop.value))
-                    break
-                self.values[N - 1 - t] = _pack_up(V)
+        slots = _face_slots(sc, self.lattice, self.multipliers[::-1], self.rewards, end, start)
+        while True:
+            try:
+                t, V, _ = next(slots)
+            except StopIteration as stop:             # its total: -inf if no relaxed path at all
+                feasible = bool(np.isfinite(stop.value))
+                break
+            self.values[N - 1 - t] = _pack_up(V)
         if not feasible:                              # the slack lattice relaxes the coarse one
             raise InfeasibleError("bound: no relaxed face path senses every target within the frame; since "
                                   "every feasible frame is a relaxed path, (J-12) is infeasible")
@@ -221,17 +220,13 @@ class ReversedPass:
 
 def reversed_pass(sc: Scenario, coarse: FaceLattice, factor: int, multipliers: ArrayLike, *,
                   start: ArrayLike | None = None, end: ArrayLike | None = None, frames: int = 1,
-                  rewards: CellRewards | None = None, workers: int = 1) -> ReversedPass:
+                  rewards: CellRewards | None = None) -> ReversedPass:
     """Step 11.3's reversed coarse DP for :func:`refined_face_bound` (which needs ``theta``; this does not).
 
-    Parameters as in :func:`refined_face_bound` (``workers``: threads sharing its
-    moves). Raises ``InfeasibleError`` if no relaxed path exists (then neither does
-    a feasible solution).
+    Parameters as in :func:`refined_face_bound`. Raises ``InfeasibleError`` if no
+    relaxed path exists (then neither does a feasible solution).
     """
-    if not (isinstance(workers, int) and workers >= 1):
-        raise ParameterError(f"workers: must be an integer >= 1, got {workers!r}")
-    return ReversedPass(sc, coarse, factor, multipliers, start=start, end=end, frames=frames, rewards=rewards,
-                        workers=workers)
+    return ReversedPass(sc, coarse, factor, multipliers, start=start, end=end, frames=frames, rewards=rewards)
 
 
 def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multipliers: ArrayLike, floor: float, *,
@@ -275,7 +270,7 @@ def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multiplie
     earlier = 0.0 if prepared is None else prepared.seconds
     if prepared is None:
         prepared = ReversedPass(sc, coarse, factor, multipliers, start=start, end=end, frames=frames,
-                                rewards=rewards, workers=workers)
+                                rewards=rewards)
     elif prepared.values is None:
         raise ParameterError("prepared: this reversed pass was used already")
     elif prepared.scenario is not sc:

@@ -62,7 +62,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ...errors import InfeasibleError, ParameterError
-from ..bound import attach_refinement, prepare_refinement, upper_bound
+from ..bound import prepare_refinement, upper_bound
 from ..scenario import Scenario
 from ..schedule import Schedule, schedule
 from ..solution import NetworkSolution
@@ -266,7 +266,7 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
         whole = dict(chain_frames=max(3, -(-sc.num_frames // 2))) if refine > 1 else {}
         refining = certify and refine > 1 and sc.num_frames > 1
         if refining:        # step 11 up to theta now, the rest of the bound once the plan is known
-            prep_job = pool.submit(prepare_refinement, sc, refine, spacing=bound_spacing, workers=workers)
+            prep_job = pool.submit(prepare_refinement, sc, refine, spacing=bound_spacing)
             bound_job = None
         else:
             bound_job = pool.submit(upper_bound, sc, spacing=bound_spacing, **whole) if certify else None
@@ -297,11 +297,9 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
             raise InfeasibleError("optimal: neither the lattice nor any start scheme gives a feasible trajectory")
         best_q, best_s, best_name, steps = _polish_and_splice(sc, candidates, info, polish_iterations,
                                                               start_iterations, polish_best)
-        if refining:        # the rest of the bound on one thread, the refinement on this one
+        if refining:        # the refined chain is the certificate (with the chains at 0 it refines)
             prep = prep_job.result()
-            bound_job = pool.submit(upper_bound, sc, spacing=bound_spacing, chain_zero=prep.zero, **whole)
-            got = prep.run(best_s.average_rate * (1.0 + gap_tol))
-            nb = attach_refinement(bound_job.result(), prep, got)
+            nb = prep.bound(prep.run(best_s.average_rate * (1.0 + gap_tol)))   # one thread: faster
         else:
             nb = None if bound_job is None else bound_job.result()
     info.update(polished_from=best_name, polish_steps=steps)
