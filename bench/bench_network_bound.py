@@ -249,7 +249,7 @@ def main(argv=None) -> None:
     ap.add_argument("--factors", type=int, nargs="+", default=[2, 3, 4], help="refine: faces V_max dt / r apart")
     ap.add_argument("--gap-tols", type=float, nargs="+", default=[0.0, 0.0099],
                     help="refine: theta = best rate (1 + gap_tol)")
-    ap.add_argument("--workers", type=int, default=2, help="refine: threads of the refined DP")
+    ap.add_argument("--workers", type=int, default=1, help="refine: threads of the refined DP (on 2 cores, 2 were slower)")
     ap.add_argument("--refine", type=int, default=1, help="schemes/figures: optimal's refine factor")
     ap.add_argument("--gap-tol", type=float, default=0.0, help="schemes/figures: optimal's gap_tol")
     args = ap.parse_args(argv)

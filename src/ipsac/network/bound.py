@@ -153,8 +153,11 @@ described in ``docs/network.md``):
     one worth at least as much, so the result ``max(theta, pruned fine DP)`` is a
     bound for any ``theta``, and with ``theta`` a feasible rate it is exactly the
     fine DP's value. The argument in full is in :mod:`ipsac.network.bound_refine`.
-    On the defaults (``r = 2``, ``theta`` = ``optimal``'s rate) about 4% of the fine
-    states are kept. :func:`refine_bound`; ``optimal``'s ``refine`` / ``tight_bound``.
+    On the defaults (``theta`` = ``optimal``'s rate) about 4% of the coarse states
+    are kept. Nothing but the fine chain needs ``theta``: :func:`prepare_refinement`
+    runs the chain at ``lambda = 0`` and the reversed coarse DP before it is known,
+    :meth:`PreparedRefinement.run` the rest. :func:`refine_bound`; ``optimal``'s
+    ``refine`` / ``tight_bound``.
 
 What the relaxation gives away: the coupling of consecutive frames (step 1: the
 first frame may end, and the next start, anywhere; step 10 restores it on faces,

@@ -39,10 +39,17 @@
    a frame, where both have sensed the same targets so far; the result is
    scheduled exactly, and the better of it and the best start is polished fully
    (``polish_iterations``).
-4. **Certificate.** :func:`ipsac.network.bound.upper_bound` on the same scenario
-   (and with ``refine``, :func:`ipsac.network.bound.refine_bound` once the plan is
-   polished: its step 11, pruned by a threshold built from the plan's rate);
-   ``certificate = {"upper_bound": U, "gap": (U - R) / R}`` with ``R`` the reported rate.
+4. **Certificate.** :func:`ipsac.network.bound.upper_bound` on the same scenario,
+   run beside steps 1-3. With ``refine`` (and ``L >= 2``) instead its step 11:
+   :func:`ipsac.network.bound.prepare_refinement` beside steps 1-3 (the chain of all
+   frames at ``lambda = 0`` on each rotated copy, and the reversed coarse DP on the
+   better one: nothing there needs the plan), then, once the plan is polished, the
+   refined chain pruned by ``theta`` = the plan's rate times ``1 + gap_tol``; the
+   certificate is the smaller of it and the chains at 0
+   (:meth:`~ipsac.network.bound.PreparedRefinement.bound`; no frame-by-frame bound or
+   dual multipliers, which never came near the refined chain and took half a core
+   from it). ``certificate = {"upper_bound": U, "gap": (U - R) / R}`` with ``R`` the
+   reported rate.
 
 Layout: step 1 is in :mod:`ipsac.network.schemes.optimal_lattice`, step 3 in
 :mod:`ipsac.network.schemes.optimal_polish`, step 3b in
@@ -199,14 +206,14 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
         Compute the bound and attach ``certificate = {"upper_bound", "gap"}``.
     tight_bound : bool
         ``refine=2``: a tighter certificate (12.1736 instead of 12.2183 on the
-        defaults) for about 40 s more.
+        defaults).
     refine : int, optional
-        Step 11 of :mod:`ipsac.network.bound` (:func:`~ipsac.network.bound.refine_bound`):
-        once the plan is polished, the bound's chain again on faces ``refine`` times
-        smaller, pruned by the coarse chain with ``theta`` = the plan's rate times
-        ``1 + gap_tol``. Default 1 (off), 2 with ``tight_bound``. The bound then
-        chains all ``L >= 2`` frames at once (``chain_frames = ceil(L / 2)``), which
-        refining needs; with ``L = 1`` the coarse bound stays.
+        Step 11 of :mod:`ipsac.network.bound` (step 4 above): the chain of all
+        ``L >= 2`` frames again on faces ``refine`` times smaller, pruned by the
+        coarse chain with ``theta`` = the plan's rate times ``1 + gap_tol``. Default 1
+        (off), 2 with ``tight_bound``. With ``L = 1`` there is no chain and the
+        coarse bound stays. On the defaults ``refine=4, gap_tol=0.0099`` certifies
+        0.99% in about 55 s on two cores.
     gap_tol : float
         With ``refine``: ``theta`` is the plan's rate times ``1 + gap_tol``. The
         refined bound is then exact where the gap is larger than ``gap_tol`` and
