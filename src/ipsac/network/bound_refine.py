@@ -109,8 +109,8 @@ class RefinedBound:
     faces : int
         Fine faces built: those inside a coarse face kept at some slot.
     kept : float
-        Mean fraction of the coarse (set, face) states kept per slot (the fine DP
-        computes the fine states inside them).
+        Mean fraction of the coarse (set, face) states kept entering a slot (the fine
+        DP computes only the fine states inside them).
     seconds : float
         Wall time [s], the reversed pass's included.
     """
