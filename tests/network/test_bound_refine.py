@@ -152,8 +152,8 @@ def test_refine_bound_tightens_the_chain_of_upper_bound(rng):
 
 def test_prepared_refinement_is_the_refinement_of_its_chain(rng):
     # step 11 split at theta: the chain at lambda = 0 on each rotated copy (from face_bound
-    # directly), upper_bound told those values (the same bound), and the rest of step 11
-    # (the same value as refined_face_bound run in one go on the copy chosen)
+    # directly), and the rest of step 11 (the same value as refined_face_bound run in one
+    # go on the copy chosen)
     from ipsac.network import bound as B
 
     sc = small(rng)
@@ -163,9 +163,7 @@ def test_prepared_refinement_is_the_refinement_of_its_chain(rng):
     zero = [BF.face_bound(sc, f, np.zeros((L, K)), start=sc.start_xy, end=sc.end_xy, frames=L) for f in faces]
     assert prep.zero == pytest.approx(zero, rel=1e-12)
     assert prep.angle == faces[int(np.argmin(zero))].base.angle
-    told = B.upper_bound(sc, iterations=4, chain_zero=prep.zero)
     plain = B.upper_bound(sc, iterations=4)
-    assert (told.value, told.chain_value, told.chain_angle) == (plain.value, plain.chain_value, plain.chain_angle)
     rate = solve(sc, "fly-hover-fly").average_rate
     got = prep.run(rate)
     again = refined_face_bound(sc, faces[int(np.argmin(zero))], 2, np.zeros(K), rate, start=sc.start_xy,
@@ -175,8 +173,8 @@ def test_prepared_refinement_is_the_refinement_of_its_chain(rng):
     assert nb.value == min(plain.value, got.value) and nb.refined["angle"] == prep.angle
     with pytest.raises(ParameterError, match="used already"):
         prep.run(rate)
-    with pytest.raises(ParameterError, match="chain_zero"):
-        B.upper_bound(sc, iterations=4, chain_zero=prep.zero[:1])
+    with pytest.raises(ParameterError, match="another"):
+        refined_face_bound(sc, faces[0], 3, np.zeros(K), rate, prepared=B.prepare_refinement(sc, 2).reversed)
     with pytest.raises(ParameterError, match="two frames"):
         B.prepare_refinement(small(rng, duration=2.0, start=tuple(sc.start_xy), end=tuple(sc.start_xy)), 2)
 

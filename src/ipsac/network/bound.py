@@ -188,7 +188,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -197,7 +197,7 @@ from ..errors import ParameterError
 from .bound_cells import CellLattice, CellRewards, cell_lattice, cell_rewards, dirichlet_max, relaxed_moves
 from .bound_dp import _cell, _frame_dp, lagrangian_bound, triangle_bound, triangle_index, triangle_moves
 from .bound_faces import FaceLattice, face_bound, face_lattice, face_rewards
-from .bound_refine import RefinedBound, ReversedPass, refined_face_bound, reversed_pass
+from .bound_refine import RefinedBound, ReversedPass, refined_face_bound
 from .scenario import Scenario
 
 __all__ = ["CellLattice", "NetworkBound", "FrameBound", "cell_lattice", "relaxed_moves", "dirichlet_max",
@@ -365,8 +365,7 @@ def _dual(sc: Scenario, lat: CellLattice, rw: CellRewards, iterations: int, tol:
 def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: float | None = None,
                 margin: float | None = None, iterations: int = 15, tol: float = 1e-4,
                 triangles: bool = False, method: str | None = None, directions: int = 4,
-                rotations: int = 2, chain_frames: int = 3,
-                chain_zero: Sequence[float] | None = None) -> NetworkBound:
+                rotations: int = 2, chain_frames: int = 3) -> NetworkBound:
     """Upper bound on (J-12): relaxed-lattice DPs at multipliers chosen by a dual method.
 
     Parameters
@@ -403,10 +402,6 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
         ``method="faces"``: step 10, the first and last ``chain_frames`` frames are
         chained (all ``L`` frames when ``L <= 2 chain_frames``); the bound is the
         smaller of that and the frame-by-frame one. 0 turns it off.
-    chain_zero : sequence of float, optional
-        When one chain covers all frames: its values at ``lambda = 0`` on each rotated
-        copy, computed already (:func:`prepare_refinement` does); they are not
-        computed again.
 
     Returns
     -------
@@ -469,11 +464,7 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
         parts.append(FrameBound(kind=kind, weight=weight, value=float(value), multipliers=lam,
                                 dual_values=tuple(history), uses_outside=res.uses_outside, path=path))
     value = sum(p.weight * p.value for p in parts) / L
-    if chain_zero is not None and (not whole or len(chain_zero) != rotations):
-        raise ParameterError(f"chain_zero: needs one value per rotation ({rotations}) and one chain over all "
-                             f"frames (L <= 2 chain_frames), got {chain_zero!r}")
-    chain, angle, rows = (_chain_bound(sc, faces, rw_f, parts, chain_frames, chain_zero) if chained
-                          else (math.inf, math.nan, None))
+    chain, angle, rows = _chain_bound(sc, faces, rw_f, parts, chain_frames) if chained else (math.inf, math.nan, None)
     return NetworkBound(value=float(min(value, chain)), parts=tuple(parts), spacing=fine.spacing,
                         shape=fine.shape, dual_spacing=coarse.spacing, seconds=time.perf_counter() - t0,
                         triangles=method == "triangles", method=method, frames_value=float(value),
@@ -481,7 +472,7 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
                         directions=directions, margin=margin)
 
 
-def _chain_bound(sc: Scenario, faces, rewards, parts, chain_frames: int, zero=None):
+def _chain_bound(sc: Scenario, faces, rewards, parts, chain_frames: int):
     """Step 10: the first and last frames chained to their neighbours on faces.
 
     ``L <= 2 chain_frames``: one chain of all ``L`` frames from ``q_I`` to ``q_F``.
@@ -489,31 +480,24 @@ def _chain_bound(sc: Scenario, faces, rewards, parts, chain_frames: int, zero=No
     frames to ``q_F`` (free start), and the free frames' bound for those in between.
     Each chain is evaluated on every rotated copy at its frames' multipliers (the
     dual's, or those step 9 chose when the frames were solved on faces) and at 0, and
-    the smallest value kept (``zero``: the whole chain's values at 0, known already).
-    Returns it, and when one chain covers all frames the rotation [rad] and the
-    multipliers (L, K) that gave it (NaN and None otherwise).
+    the smallest value kept. Returns it, and when one chain covers all frames the
+    rotation [rad] and the multipliers (L, K) that gave it (NaN and None otherwise).
     """
     L = sc.num_frames
     lam = {p.kind: p.multipliers for p in parts}
     middle = next((p.value for p in parts if p.kind == "middle"), 0.0)
+    zero = np.zeros(sc.num_users)
 
-    def best(frames: int, start, end, rows, known=None):
+    def best(frames: int, start, end, rows):
         cands = [np.array(rows)]
         if np.any(cands[0] > 0):
             cands.append(np.zeros_like(cands[0]))
+        return min(((face_bound(sc, f, m, start=start, end=end, rewards=r, frames=frames), f.base.angle, i, m)
+                    for f, r in zip(faces, rewards) for i, m in enumerate(cands)), key=lambda t: t[:3])
 
-        def value(k: int, m: NDArray[np.float64]) -> float:
-            if known is not None and not np.any(m > 0):
-                return float(known[k])
-            return face_bound(sc, faces[k], m, start=start, end=end, rewards=rewards[k], frames=frames)
-
-        return min(((value(k, m), faces[k].base.angle, i, m) for k in range(len(faces))
-                    for i, m in enumerate(cands)), key=lambda t: t[:3])
-
-    none = np.zeros(sc.num_users)
     if L <= 2 * chain_frames:
-        rows = [lam["first"]] + [lam.get("middle", none)] * (L - 2) + [lam["last"]]
-        value, angle, _, m = best(L, sc.start_xy, sc.end_xy, rows, zero)
+        rows = [lam["first"]] + [lam.get("middle", zero)] * (L - 2) + [lam["last"]]
+        value, angle, _, m = best(L, sc.start_xy, sc.end_xy, rows)
         return value, angle, m
     k = chain_frames
     head = best(k, sc.start_xy, None, [lam["first"]] + [lam["middle"]] * (k - 1))[0]
@@ -527,35 +511,41 @@ class PreparedRefinement:
 
     Attributes
     ----------
-    factor : int
-        The finer faces' spacing is the coarse one's over ``factor``.
-    angle : float
-        Rotation [rad] of the faces refined.
-    multipliers : ndarray, shape (L, K)
-        The chain's multipliers.
-    zero : tuple of float, optional
-        The whole chain's values at ``lambda = 0`` on each rotated copy (for
-        ``upper_bound(..., chain_zero=...)``).
     reversed : ReversedPass
-        The reversed coarse DP (consumed by :meth:`run`).
+        The reversed coarse DP (consumed by :meth:`run`): its faces, factor and
+        multipliers are the refinement's.
+    zero : tuple of float, optional
+        The whole chain's values at ``lambda = 0`` on each rotated copy.
     margin : float, optional
         The box's margin as given (None: the default).
     seconds : float
         Wall time of the chains at ``lambda = 0`` [s] (the reversed pass has its own).
     """
 
-    factor: int
-    angle: float
-    multipliers: NDArray[np.float64]
-    zero: tuple[float, ...] | None
     reversed: ReversedPass
+    zero: tuple[float, ...] | None = None
     margin: float | None = None
     seconds: float = 0.0
+
+    @property
+    def factor(self) -> int:
+        """The finer faces' spacing is the coarse one's over ``factor``."""
+        return self.reversed.factor
+
+    @property
+    def angle(self) -> float:
+        """Rotation [rad] of the faces refined."""
+        return self.reversed.coarse.base.angle
+
+    @property
+    def multipliers(self) -> NDArray[np.float64]:
+        """The chain's multipliers, shape (L, K)."""
+        return self.reversed.multipliers
 
     def run(self, floor: float, workers: int = 1) -> RefinedBound:
         """The rest of step 11 at ``theta = floor`` (once: the reversed pass is consumed)."""
         rp = self.reversed
-        return refined_face_bound(rp.scenario, rp.coarse, self.factor, self.multipliers, float(floor),
+        return refined_face_bound(rp.scenario, rp.coarse, rp.factor, rp.multipliers, float(floor),
                                   workers=workers, prepared=rp)
 
     def bound(self, got: RefinedBound) -> NetworkBound:
@@ -622,9 +612,8 @@ def prepare_refinement(sc: Scenario, factor: int = 2, *, spacing: float | None =
                  for f, r in zip(faces, rewards))
     k = int(np.argmin(zero))
     seconds = time.perf_counter() - t0
-    rp = reversed_pass(sc, faces[k], factor, none, start=sc.start_xy, end=sc.end_xy, frames=L, rewards=rewards[k])
-    return PreparedRefinement(factor=factor, angle=faces[k].base.angle, multipliers=none, zero=zero, reversed=rp,
-                              margin=margin, seconds=seconds)
+    rp = ReversedPass(sc, faces[k], factor, none, start=sc.start_xy, end=sc.end_xy, frames=L, rewards=rewards[k])
+    return PreparedRefinement(reversed=rp, zero=zero, margin=margin, seconds=seconds)
 
 
 def attach_refinement(nb: NetworkBound, prepared: PreparedRefinement, got: RefinedBound) -> NetworkBound:
@@ -661,8 +650,7 @@ def refine_bound(sc: Scenario, nb: NetworkBound, floor: float, factor: int = 2, 
                              "(upper_bound(..., method='faces') with L <= 2 chain_frames)")
     _check_factor(factor)
     lat = face_lattice(sc, nb.spacing, nb.directions, nb.margin, angle=nb.chain_angle)
-    rp = reversed_pass(sc, lat, factor, nb.chain_multipliers, start=sc.start_xy, end=sc.end_xy,
-                       frames=sc.num_frames)
-    prepared = PreparedRefinement(factor=factor, angle=nb.chain_angle, multipliers=nb.chain_multipliers,
-                                  zero=None, reversed=rp)
+    rp = ReversedPass(sc, lat, factor, nb.chain_multipliers, start=sc.start_xy, end=sc.end_xy,
+                      frames=sc.num_frames)
+    prepared = PreparedRefinement(reversed=rp)
     return attach_refinement(nb, prepared, prepared.run(float(floor), workers))

@@ -89,7 +89,7 @@ from .bound_faces import (FaceLattice, _face_slots, _hop_neighbors, _run, face_r
                           refine_lattice)
 from .scenario import Scenario
 
-__all__ = ["RefinedBound", "ReversedPass", "refined_face_bound", "reversed_pass", "slack_lattice"]
+__all__ = ["RefinedBound", "ReversedPass", "refined_face_bound", "slack_lattice"]
 
 
 @dataclass(frozen=True)
@@ -161,10 +161,12 @@ def slack_lattice(sc: Scenario, coarse: FaceLattice, slack: float) -> FaceLattic
 
 
 class ReversedPass:
-    """The reversed coarse DP of step 11.3, run before ``theta`` is known (:func:`reversed_pass`).
+    """The reversed coarse DP of step 11.3, run before ``theta`` is known.
 
     Holds the values ``R_t`` of every slot (half precision, rounded up) for one
-    :func:`refined_face_bound`, which consumes them.
+    :func:`refined_face_bound`, which consumes them. Parameters as in
+    :func:`refined_face_bound`; raises ``InfeasibleError`` if no relaxed path exists
+    (then neither does a feasible solution).
 
     Attributes
     ----------
@@ -218,17 +220,6 @@ class ReversedPass:
         self.seconds = time.perf_counter() - t0
 
 
-def reversed_pass(sc: Scenario, coarse: FaceLattice, factor: int, multipliers: ArrayLike, *,
-                  start: ArrayLike | None = None, end: ArrayLike | None = None, frames: int = 1,
-                  rewards: CellRewards | None = None) -> ReversedPass:
-    """Step 11.3's reversed coarse DP for :func:`refined_face_bound` (which needs ``theta``; this does not).
-
-    Parameters as in :func:`refined_face_bound`. Raises ``InfeasibleError`` if no
-    relaxed path exists (then neither does a feasible solution).
-    """
-    return ReversedPass(sc, coarse, factor, multipliers, start=start, end=end, frames=frames, rewards=rewards)
-
-
 def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multipliers: ArrayLike, floor: float, *,
                        start: ArrayLike | None = None, end: ArrayLike | None = None, frames: int = 1,
                        rewards: CellRewards | None = None, workers: int = 1,
@@ -254,9 +245,8 @@ def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multiplie
     workers : int
         Threads sharing the DPs' moves (the result does not depend on it).
     prepared : ReversedPass, optional
-        :func:`reversed_pass` run on the same arguments (consumed): the reversed DP,
-        already done. ``coarse``, ``factor``, ``multipliers``, ``start``, ``end``,
-        ``frames`` and ``rewards`` are then its own and the ones given are ignored.
+        The reversed DP, already run on ``coarse`` and ``factor`` (consumed); its
+        ``multipliers``, ``start``, ``end``, ``frames`` and ``rewards`` are then used.
 
     Returns
     -------
@@ -273,8 +263,8 @@ def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multiplie
                                 rewards=rewards)
     elif prepared.values is None:
         raise ParameterError("prepared: this reversed pass was used already")
-    elif prepared.scenario is not sc:
-        raise ParameterError("prepared: was run on another scenario")
+    elif prepared.scenario is not sc or prepared.coarse is not coarse or prepared.factor != factor:
+        raise ParameterError("prepared: was run on another scenario, lattice or factor")
     coarse, factor, lam, frames = prepared.coarse, prepared.factor, prepared.multipliers, prepared.frames
     start, end, rw_c, prune, hops, rho = (prepared.start, prepared.end, prepared.rewards, prepared.lattice,
                                           prepared.hops, prepared.rho)

@@ -272,7 +272,7 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
         # refining needs one chain over all frames (step 11): chain them all when asked to
         whole = dict(chain_frames=max(3, -(-sc.num_frames // 2))) if refine > 1 else {}
         refining = certify and refine > 1 and sc.num_frames > 1
-        if refining:        # step 11 up to theta now, the rest of the bound once the plan is known
+        if refining:        # step 11 up to theta now, beside the plan search
             prep_job = pool.submit(prepare_refinement, sc, refine, spacing=bound_spacing)
             bound_job = None
         else:
