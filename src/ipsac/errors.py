@@ -6,7 +6,7 @@ caller (and the CLI) can tell a bad input or an infeasible scenario from a bug.
 
 from __future__ import annotations
 
-__all__ = ["IpsacError", "ParameterError", "InfeasibleError", "SolverError"]
+__all__ = ["IpsacError", "ParameterError", "InfeasibleError", "SolverError", "PlausibilityWarning"]
 
 
 class IpsacError(Exception):
@@ -31,3 +31,11 @@ class InfeasibleError(IpsacError, ValueError):
 
 class SolverError(IpsacError, RuntimeError):
     """A numerical solver (cvxpy, scipy) failed or returned an unusable status."""
+
+
+class PlausibilityWarning(UserWarning):
+    """A parameter is valid but implausible, likely a mistake of units or sign.
+
+    The message names the field, the value and the likely mistake (e.g. an altitude
+    of 0.04 m: km given for m?). The computation goes on with the value as given.
+    """

@@ -7,14 +7,13 @@ are converted to linear scale by the properties of :class:`SystemParams`.
 
 from __future__ import annotations
 
-import functools
 import math
 import numbers
 from dataclasses import dataclass, field, fields
 from typing import Any
 
 from .errors import ParameterError
-from .paramset import ParameterSet
+from .paramset import ParameterSet, checked_init
 
 __all__ = ["SystemParams", "ARRAY_ORIENTATIONS", "BOUNDS", "MAX_FRAMES"]
 
@@ -51,6 +50,7 @@ def _is_real(value: Any) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
+@checked_init
 @dataclass(frozen=True)
 class SystemParams(ParameterSet):
     """The UAV-enabled IPSAC scenario of Meng et al. (2022), Section II.
@@ -268,27 +268,3 @@ def _multiple_hint(duration: float, frame_length: float) -> str:
     lengths = sorted({duration / n for n in counts})
     return (f"nearest valid: duration={durations} (with frame_length={frame_length:g}), or "
             f"frame_length={' or '.join(f'{v:.10g}' for v in lengths)} (with duration={duration:g})")
-
-
-def _checked_init(init: Any) -> Any:
-    """Wrap the dataclass ``__init__``: unknown or surplus arguments raise ParameterError
-    (not TypeError), like :meth:`SystemParams.from_dict`."""
-    names = tuple(f.name for f in fields(SystemParams))
-
-    @functools.wraps(init)
-    def __init__(self: SystemParams, *args: Any, **kwargs: Any) -> None:
-        unknown = set(kwargs) - set(names)
-        if unknown:
-            raise ParameterError(SystemParams._unknown_message(unknown))
-        if len(args) > len(names):
-            raise ParameterError(f"SystemParams takes at most {len(names)} positional "
-                                 f"arguments ({', '.join(names)}); got {len(args)}")
-        twice = sorted(set(names[:len(args)]) & set(kwargs))
-        if twice:
-            raise ParameterError(f"SystemParams: {', '.join(twice)} given by position and by name")
-        init(self, *args, **kwargs)
-
-    return __init__
-
-
-SystemParams.__init__ = _checked_init(SystemParams.__init__)  # type: ignore[method-assign]

@@ -6,11 +6,14 @@ both the dB fields as linear quantities (converted once, at the edge) and the sa
 constructors: :meth:`~ParameterSet.replace`, :meth:`~ParameterSet.field_names`,
 :meth:`~ParameterSet.from_dict` and :meth:`~ParameterSet.from_toml`, which reject
 unknown names and unreadable files with a :class:`~ipsac.errors.ParameterError`.
+:func:`checked_init` makes the class's own constructor do the same for unknown or
+surplus arguments (a dataclass ``__init__`` raises ``TypeError`` for them).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import sys
 from collections.abc import Mapping
 from os import PathLike
@@ -23,7 +26,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["ParameterSet"]
+__all__ = ["ParameterSet", "checked_init"]
 
 _P = TypeVar("_P", bound="ParameterSet")
 
@@ -87,6 +90,9 @@ class ParameterSet:
     @classmethod
     def from_toml(cls: type[_P], path: str | PathLike[str]) -> _P:
         """Read the fields from a TOML file: at top level, or all in the ``_TABLE`` table."""
+        if not isinstance(path, (str, bytes, PathLike)):
+            raise ParameterError(f"config: expected a path to a TOML file, got {path!r} "
+                                 f"of type {type(path).__name__}")
         try:
             with open(path, "rb") as fh:
                 data = tomllib.load(fh)
@@ -105,3 +111,30 @@ class ParameterSet:
                                      f"keys {', '.join(extra)}; put every field in one place")
             data = data[table]
         return cls.from_dict(data)
+
+
+_C = TypeVar("_C", bound=type)
+
+
+def checked_init(cls: _C) -> _C:
+    """Class decorator over ``@dataclass``: unknown, surplus or doubled constructor
+    arguments raise :class:`~ipsac.errors.ParameterError` (not ``TypeError``), with the
+    message of :meth:`ParameterSet.from_dict`."""
+    init = cls.__init__
+    names = tuple(f.name for f in dataclasses.fields(cls))
+
+    @functools.wraps(init)
+    def __init__(self: Any, *args: Any, **kwargs: Any) -> None:
+        unknown = set(kwargs) - set(names)
+        if unknown:
+            raise ParameterError(cls._unknown_message(unknown))
+        if len(args) > len(names):
+            raise ParameterError(f"{cls.__name__} takes at most {len(names)} positional "
+                                 f"arguments ({', '.join(names)}); got {len(args)}")
+        twice = sorted(set(names[:len(args)]) & set(kwargs))
+        if twice:
+            raise ParameterError(f"{cls.__name__}: {', '.join(twice)} given by position and by name")
+        init(self, *args, **kwargs)
+
+    cls.__init__ = __init__  # type: ignore[misc]
+    return cls

@@ -4,14 +4,19 @@ Defaults are those of Section V of Meng et al., "Throughput Maximization for
 UAV-Enabled Integrated Periodic Sensing and Communication" (IEEE TWC, 2023), with
 the user, target, start and end coordinates *assumed* (the journal draws them but
 does not print them; see ``docs/network.md``). Values are validated once, here;
-the kernels of :mod:`ipsac.network.model` trust them. dB values are converted by
-the properties.
+the kernels of :mod:`ipsac.network.model` trust them. Besides the model's own
+constraints every field has generous physical bounds (:data:`BOUNDS`), and the sizes
+K, J, M and N are bounded so that no scheme's arrays grow without limit; implausible
+values that are still valid (an altitude under 1 m, ``beta0_db`` above 0, ``noise_db``
+above -30) give a :class:`~ipsac.errors.PlausibilityWarning`. dB values are converted
+by the properties.
 """
 
 from __future__ import annotations
 
 import math
 import numbers
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from typing import Any
@@ -20,10 +25,48 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..beamforming import FEASIBLE_RTOL
-from ..errors import ParameterError
-from ..paramset import ParameterSet
+from ..errors import ParameterError, PlausibilityWarning
+from ..paramset import ParameterSet, checked_init
 
-__all__ = ["Scenario"]
+__all__ = ["Scenario", "BOUNDS", "MAX_SLOT_ANTENNAS", "MAX_SLOT_PAIRS"]
+
+#: Allowed ranges, ``name -> (low, high)``, inclusive (the positive fields, whose low
+#: is 0, exclude it). Field names bound the field (``users``, ``targets``, ``start``,
+#: ``end``: every coordinate); ``num_users`` (K), ``num_targets`` (J) and ``num_slots``
+#: (N) bound derived sizes. Generous: no physical scenario of the model needs to
+#: exceed them; beyond them the numerics overflow (``10**(beta0_db/10)``,
+#: ``d**pathloss_exponent``) or the arrays of the schemes outgrow any memory (the
+#: optimal scheme's and the bound's DPs keep ``2**J`` sets of targets per cell).
+BOUNDS: dict[str, tuple[float, float]] = {
+    "users": (-1e6, 1e6),              # [m], every coordinate: 1000 km
+    "targets": (-1e6, 1e6),            # [m]
+    "start": (-1e6, 1e6),              # [m]
+    "end": (-1e6, 1e6),                # [m]
+    "num_users": (1, 64),              # K
+    "num_targets": (1, 16),            # J
+    "antennas_x": (1, 64),             # M_x (M = M_x M_y <= 4096, as the letter's ULA)
+    "antennas_y": (1, 64),             # M_y
+    "altitude": (0.0, 1e5),            # [m], up to 100 km
+    "max_power": (0.0, 1e6),           # [W]
+    "beta0_db": (-200.0, 50.0),        # [dB]
+    "noise_db": (-300.0, 50.0),        # [dB]
+    "gain_threshold": (0.0, 1e12),     # linear
+    "min_rate": (0.0, 1e3),            # [bit/s/Hz]
+    "duration": (0.0, 1e6),            # [s], up to 11.6 days
+    "frame_length": (0.0, 1e6),        # [s]
+    "slot": (1e-6, 1e6),               # [s]
+    "max_speed": (0.0, 1e4),           # [m/s]
+    "pathloss_exponent": (0.0, 10.0),  # free space 2, the journal's Fig. 9: 4
+    "num_slots": (1, 100_000),         # N
+}
+#: Largest ``N M``: every solution holds an (N, M) complex precoder array (16 bytes an entry).
+MAX_SLOT_ANTENNAS = 10_000_000
+#: Largest ``N K J``: the rates of every (slot, user, target), float64 (8 bytes an entry).
+MAX_SLOT_PAIRS = 10_000_000
+# Below these a value is valid but likely a mistake of units or sign (PlausibilityWarning).
+_PLAUSIBLE_ALTITUDE = 1.0      # [m]
+_PLAUSIBLE_BETA0_DB = 0.0      # [dB]: a channel gain above 1 at 1 m
+_PLAUSIBLE_NOISE_DB = -30.0    # [dB]: a receiver noise of 1 mW
 
 # Relative tolerance for "T is a whole number of frames" and "a frame is a whole
 # number of slots", and for "q_F is reachable from q_I in time".
@@ -39,20 +82,53 @@ def _is_real(value: Any) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
-def _point(name: str, value: Any) -> Point:
+def _point(name: str, value: Any, field: str | None = None) -> Point:
     if (isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray))
             or len(value) != 2 or not all(_is_real(v) and math.isfinite(float(v)) for v in value)):
         raise ParameterError(f"{name}: got {value!r}; must be a point [x, y] of two finite numbers in m")
+    lo, hi = BOUNDS[field or name]
+    if not all(lo <= float(v) <= hi for v in value):
+        raise ParameterError(f"{name}: got {list(value)!r}; every coordinate must lie in [{lo:g}, {hi:g}] m "
+                             "(ipsac.network.BOUNDS: generous physical bounds): move the point, "
+                             "or shift the whole scenario nearer the origin")
     return (float(value[0]), float(value[1]))
 
 
-def _points(name: str, value: Any) -> tuple[Point, ...]:
+def _points(name: str, value: Any, count: str) -> tuple[Point, ...]:
     if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)) or len(value) < 1:
         raise ParameterError(f"{name}: got {value!r}; must be a non-empty list of points "
                              f"[[x1, y1], [x2, y2], ...] in m")
-    return tuple(_point(f"{name}[{i}]", v) for i, v in enumerate(value))
+    most = int(BOUNDS[count][1])
+    if len(value) > most:
+        raise ParameterError(f"{name}: got {len(value)} points; at most {most} are allowed "
+                             f"(ipsac.network.BOUNDS[{count!r}]): give fewer {name}")
+    return tuple(_point(f"{name}[{i}]", v, name) for i, v in enumerate(value))
 
 
+def _check_range(name: str, value: float, *, open_low: bool) -> None:
+    lo, hi = BOUNDS[name]
+    if value > hi or value < lo:
+        low = f"({lo:g}" if open_low else f"[{lo:g}"
+        raise ParameterError(f"{name}: got {value!r}; must lie in {low}, {hi:g}] "
+                             "(ipsac.network.BOUNDS: generous physical bounds)")
+
+
+def _warn_implausible(sc: "Scenario") -> None:
+    """A :class:`PlausibilityWarning` for each value that is likely a mistake of units or sign."""
+    found = []
+    if sc.altitude < _PLAUSIBLE_ALTITUDE:
+        found.append(f"altitude {sc.altitude:g} m is under {_PLAUSIBLE_ALTITUDE:g} m: km given for m?")
+    if sc.beta0_db > _PLAUSIBLE_BETA0_DB:
+        found.append(f"beta0_db {sc.beta0_db:g} dB is above {_PLAUSIBLE_BETA0_DB:g} dB (a channel gain "
+                     "above 1 at 1 m): sign dropped (the journal's -30 dB)?")
+    if sc.noise_db > _PLAUSIBLE_NOISE_DB:
+        found.append(f"noise_db {sc.noise_db:g} dB is above {_PLAUSIBLE_NOISE_DB:g} dB (a noise power of "
+                     f"{sc.noise_power:.3g} W): sign dropped (the journal's -100 dB)?")
+    for text in found:
+        warnings.warn(text, PlausibilityWarning, stacklevel=5)   # at the Scenario(...) call
+
+
+@checked_init
 @dataclass(frozen=True)
 class Scenario(ParameterSet):
     """A network IPSAC scenario (journal Section II); all lengths in m, times in s.
@@ -129,15 +205,22 @@ class Scenario(ParameterSet):
 
     # ------------------------------------------------------------------ validation
     def __post_init__(self) -> None:
+        self._check_fields()
+        self._check_sizes()
+        self._check_feasible()
+        _warn_implausible(self)
+
+    def _check_fields(self) -> None:
+        """Types and :data:`BOUNDS` of every field, each on its own."""
         set_ = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
-        set_("users", _points("users", self.users))
-        set_("targets", _points("targets", self.targets))
+        set_("users", _points("users", self.users, "num_users"))
+        set_("targets", _points("targets", self.targets, "num_targets"))
         for name in ("antennas_x", "antennas_y"):
-            m = getattr(self, name)
-            if _is_real(m) and math.isfinite(m) and float(m).is_integer() and m >= 1:
+            m, most = getattr(self, name), int(BOUNDS[name][1])
+            if _is_real(m) and math.isfinite(m) and float(m).is_integer() and 1 <= m <= most:
                 set_(name, int(m))
             else:
-                raise ParameterError(f"{name}: got {m!r}; must be an integer >= 1")
+                raise ParameterError(f"{name}: got {m!r}; must be an integer in [1, {most}]")
         positive = ("altitude", "max_power", "duration", "frame_length", "slot", "max_speed",
                     "pathloss_exponent")
         for name in positive + ("beta0_db", "noise_db", "min_rate"):
@@ -150,10 +233,14 @@ class Scenario(ParameterSet):
             set_(name, value)
         if self.min_rate < 0:
             raise ParameterError(f"min_rate: got {self.min_rate!r}; must be >= 0 bit/s/Hz")
+        for name in positive + ("beta0_db", "noise_db", "min_rate"):
+            _check_range(name, getattr(self, name), open_low=name in positive and BOUNDS[name][0] == 0)
         set_("gain_threshold", self._thresholds_field(self.gain_threshold))
         set_("start", _point("start", self.start))
         set_("end", _point("end", self.end))
 
+    def _check_sizes(self) -> None:
+        """Whole numbers of frames and slots, and the sizes N, N M and N K J."""
         frames = self.duration / self.frame_length
         if abs(frames - round(frames)) > _MULTIPLE_RTOL * max(1.0, frames) or round(frames) < 1:
             raise ParameterError(
@@ -164,11 +251,31 @@ class Scenario(ParameterSet):
             raise ParameterError(
                 f"frame_length: got {self.frame_length!r}; must be a whole number of slots "
                 f"(slot = {self.slot!r} s): change frame_length or slot")
+        n, most = round(frames) * round(slots), int(BOUNDS["num_slots"][1])
+        if n > most:
+            raise ParameterError(
+                f"slot: duration {self.duration:g} s in slots of {self.slot:g} s gives N = {n} slots; at "
+                f"most {most} are allowed (ipsac.network.BOUNDS['num_slots']): lengthen slot or "
+                "shorten duration")
+        if n * self.antennas > MAX_SLOT_ANTENNAS:
+            raise ParameterError(
+                f"antennas_x: N M = {n} slots x {self.antennas} antennas = {n * self.antennas} precoder "
+                f"entries; at most {MAX_SLOT_ANTENNAS} are allowed (ipsac.network.MAX_SLOT_ANTENNAS): "
+                "fewer antennas, or fewer slots (lengthen slot or shorten duration)")
+        pairs = n * self.num_users * self.num_targets
+        if pairs > MAX_SLOT_PAIRS:
+            raise ParameterError(
+                f"users: N K J = {n} slots x {self.num_users} users x {self.num_targets} targets = {pairs} "
+                f"rates; at most {MAX_SLOT_PAIRS} are allowed (ipsac.network.MAX_SLOT_PAIRS): fewer "
+                "users or targets, or fewer slots (lengthen slot or shorten duration)")
         if self.slots_per_frame < self.num_targets:
             raise ParameterError(
                 f"frame_length: {self.frame_length!r} s holds {self.slots_per_frame} slot(s) but there "
                 f"are {self.num_targets} targets, each sensed in its own slot of every frame: "
                 "lengthen frame_length or shorten slot")
+
+    def _check_feasible(self) -> None:
+        """Every target sensible from above, and ``end`` reachable from ``start``."""
         # A target is sensible somewhere iff it is from directly above: Gamma H^a <= M P.
         budget = self.antennas * self.max_power
         above = self.thresholds * self.altitude**self.pathloss_exponent / budget
@@ -177,9 +284,9 @@ class Scenario(ParameterSet):
             j = int(bad[0])
             limit = budget / self.altitude**self.pathloss_exponent
             raise ParameterError(
-                f"gain_threshold: {self.thresholds[j]:.6g} for target {j} cannot be met from any position "
-                f"(even directly above it, M*P_max/H^a = {limit:.6g}): lower gain_threshold below "
-                f"{limit:.6g}, or lower altitude, or raise max_power or the antennas")
+                f"gain_threshold: {self.thresholds[j]:.6g} for target {j + 1} (of {self.num_targets}) cannot "
+                f"be met from any position (even directly above it, M*P_max/H^a = {limit:.6g}): lower "
+                f"gain_threshold below {limit:.6g}, or lower altitude, or raise max_power or the antennas")
         dist = math.dist(self.start, self.end)
         reach = self.step * (self.num_slots - 1)
         if dist > reach * (1.0 + _MULTIPLE_RTOL) + 1e-9:
@@ -189,16 +296,17 @@ class Scenario(ParameterSet):
                 "move end closer, or raise duration or max_speed")
 
     def _thresholds_field(self, value: Any) -> float | tuple[float, ...]:
+        hi = BOUNDS["gain_threshold"][1]
         if _is_real(value):
-            if not math.isfinite(float(value)) or value < 0:
-                raise ParameterError(f"gain_threshold: got {value!r}; must be a finite number >= 0")
+            if not math.isfinite(float(value)) or not 0 <= value <= hi:
+                raise ParameterError(f"gain_threshold: got {value!r}; must be a finite number in [0, {hi:g}]")
             return float(value)
         j = len(self.targets)
         if (isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray))
                 or len(value) != j
-                or not all(_is_real(v) and math.isfinite(float(v)) and v >= 0 for v in value)):
-            raise ParameterError(f"gain_threshold: got {value!r}; must be a number >= 0 or a list of "
-                                 f"{j} numbers >= 0 (one per target)")
+                or not all(_is_real(v) and math.isfinite(float(v)) and 0 <= v <= hi for v in value)):
+            raise ParameterError(f"gain_threshold: got {value!r}; must be a number in [0, {hi:g}] or a list "
+                                 f"of {j} such numbers (one per target)")
         return tuple(float(v) for v in value)
 
     # ----------------------------------------------------------- derived quantities
