@@ -65,9 +65,9 @@ def test_config_file(capsys, tmp_path):
     (["network", "solve"], "--scheme"),
     (["network"], "missing command"),
     (["network", "solve", "--scheme", "straight-flight", "--set", "gain_threshold=5e-3"], "gain_threshold"),
-    # infeasible: the straight flight passes too far from the targets in frame 0
+    # infeasible: the straight flight passes too far from the targets in frame 1 (counted from 1)
     (["network", "solve", "--scheme", "straight-flight", "--set", "start=[270,700]", "--set", "end=[530,700]"],
-     "frame 0"),
+     "frame 1 "),
 ])
 def test_bad_input_exits_2_with_one_line(capsys, argv, needle):
     code, out, err = run(capsys, argv)

@@ -159,7 +159,7 @@ def test_infeasible_is_nan_and_precoder_raises():
     q = np.array([900.0, 900.0])
     assert not nm.sensing_feasible(sc, q).any()
     assert np.isnan(nm.isac_rate(sc, q)).all() and np.isnan(nm.isac_rate_bound(sc, q)).all()
-    with pytest.raises(InfeasibleError, match="target 2"):
+    with pytest.raises(InfeasibleError, match=r"target 3 \(index 2\)"):
         nm.isac_precoder(sc, q, 0, 2)
     with pytest.raises(ParameterError, match="k"):
         nm.isac_precoder(sc, q, 7, 0)

@@ -131,14 +131,14 @@ def test_qos_binds_on_straight_flight():
 def test_infeasible_messages():
     sc = Scenario()
     far = np.tile([[900.0, 900.0]], (sc.num_slots, 1))
-    with pytest.raises(InfeasibleError, match="frame 0.*target 0 cannot be sensed"):
+    with pytest.raises(InfeasibleError, match=r"frame 1 \(slots 1\.\.80\).*target 1 cannot be sensed"):
         schedule(sc, far)
     q = np.tile([[400.0, 140.0]], (sc.num_slots, 1))
     with pytest.raises(InfeasibleError, match="user .* at most"):
         schedule(sc.replace(min_rate=9.0), q)
     with pytest.raises(ParameterError, match="q"):
         schedule(sc, q[:10])
-    with pytest.raises(InfeasibleError, match="slot 0"):
+    with pytest.raises(InfeasibleError, match=r"slot 1 \(index 0\) senses target 1"):
         evaluate_schedule(sc, far, np.zeros(sc.num_slots, int), np.zeros(sc.num_slots, int))
 
 

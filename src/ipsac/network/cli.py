@@ -52,11 +52,19 @@ def parse_set(text: str, what: str = "--set") -> tuple[str, Any]:
 
 
 def _scenario(args: argparse.Namespace):
+    import warnings
+
+    from ..errors import PlausibilityWarning
     from .scenario import Scenario
 
-    sc = Scenario.from_toml(args.config) if args.config else Scenario()
-    changes = dict(parse_set(item) for item in args.set or ())
-    return sc.replace(**changes) if changes else sc
+    with warnings.catch_warnings():     # said once below, for the final scenario only
+        warnings.simplefilter("ignore", PlausibilityWarning)
+        sc = Scenario.from_toml(args.config) if args.config else Scenario()
+        changes = dict(parse_set(item) for item in args.set or ())
+        sc = sc.replace(**changes) if changes else sc
+    for text in sc.implausible():
+        print(f"ipsac: warning: {text}", file=sys.stderr)
+    return sc
 
 
 def _jsonable(obj: Any) -> Any:
@@ -122,16 +130,16 @@ def _cmd_summary(args: argparse.Namespace) -> int:
           f"V_max dt = {sc.step:.6g} m")
     above = model.comm_rate(sc, sc.user_xy)  # (K, K): hovering above user i, rate of user k
     print("users: R^C hovering above (an upper limit on the average sum rate)")
-    for k, (x, y) in enumerate(sc.users):
-        print(f"  {k}: ({x:g}, {y:g})  R^C = {above[k, k]:.6g} bit/s/Hz")
+    for k, (x, y) in enumerate(sc.users):       # users and targets counted from 1, as in messages
+        print(f"  {k + 1}: ({x:g}, {y:g})  R^C = {above[k, k]:.6g} bit/s/Hz")
     print("targets: horizontal sensing radius, and Lemma 1's large-array position with the best user")
     for j, (x, y) in enumerate(sc.targets):
         pos = np.array([model.large_array_position(sc, k, j) for k in range(sc.num_users)])
         rate = model.isac_rate(sc, pos)[np.arange(sc.num_users), np.arange(sc.num_users), j]
         k = int(np.nanargmax(np.where(np.isnan(rate), -np.inf, rate))) if np.any(~np.isnan(rate)) else -1
-        where = (f"user {k} at ({pos[k, 0]:.6g}, {pos[k, 1]:.6g}): R^I = {rate[k]:.6g} bit/s/Hz" if k >= 0
+        where = (f"user {k + 1} at ({pos[k, 0]:.6g}, {pos[k, 1]:.6g}): R^I = {rate[k]:.6g} bit/s/Hz" if k >= 0
                  else "none of them sensing-feasible")
-        print(f"  {j}: ({x:g}, {y:g})  Gamma = {sc.thresholds[j]:.6g}, radius {sc.sensing_radius[j]:.6g} m; {where}")
+        print(f"  {j + 1}: ({x:g}, {y:g})  Gamma = {sc.thresholds[j]:.6g}, radius {sc.sensing_radius[j]:.6g} m; {where}")
     return 0
 
 

@@ -242,10 +242,11 @@ def isac_precoder(sc: Scenario, q: ArrayLike, k: ArrayLike, j: ArrayLike) -> NDA
     u = sc.thresholds[j] * d2 ** (0.5 * sc.pathloss_exponent) / (sc.antennas * sc.max_power)
     bad = ~beamforming.sensing_feasible(u)
     if np.any(bad):
-        first = np.argwhere(bad)[0]
+        first = tuple(np.argwhere(bad)[0])
+        jf = int(j[first])
         raise InfeasibleError(
-            f"sensing target {int(j[tuple(first)])} is infeasible at q = {q[tuple(first)].tolist()} "
-            f"(more than {float(sc.sensing_radius[j[tuple(first)]]):.6g} m away horizontally)")
+            f"sensing target {jf + 1} (index {jf}) is infeasible at q = {q[first].tolist()} "
+            f"(more than {float(sc.sensing_radius[jf]):.6g} m away horizontally)")
     root_m = math.sqrt(sc.antennas)
     e_c = steering_vector(sc, q, pu) / root_m
     e_r = steering_vector(sc, q, pt) / root_m

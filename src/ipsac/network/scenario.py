@@ -113,21 +113,6 @@ def _check_range(name: str, value: float, *, open_low: bool) -> None:
                              "(ipsac.network.BOUNDS: generous physical bounds)")
 
 
-def _warn_implausible(sc: "Scenario") -> None:
-    """A :class:`PlausibilityWarning` for each value that is likely a mistake of units or sign."""
-    found = []
-    if sc.altitude < _PLAUSIBLE_ALTITUDE:
-        found.append(f"altitude {sc.altitude:g} m is under {_PLAUSIBLE_ALTITUDE:g} m: km given for m?")
-    if sc.beta0_db > _PLAUSIBLE_BETA0_DB:
-        found.append(f"beta0_db {sc.beta0_db:g} dB is above {_PLAUSIBLE_BETA0_DB:g} dB (a channel gain "
-                     "above 1 at 1 m): sign dropped (the journal's -30 dB)?")
-    if sc.noise_db > _PLAUSIBLE_NOISE_DB:
-        found.append(f"noise_db {sc.noise_db:g} dB is above {_PLAUSIBLE_NOISE_DB:g} dB (a noise power of "
-                     f"{sc.noise_power:.3g} W): sign dropped (the journal's -100 dB)?")
-    for text in found:
-        warnings.warn(text, PlausibilityWarning, stacklevel=5)   # at the Scenario(...) call
-
-
 @checked_init
 @dataclass(frozen=True)
 class Scenario(ParameterSet):
@@ -208,7 +193,8 @@ class Scenario(ParameterSet):
         self._check_fields()
         self._check_sizes()
         self._check_feasible()
-        _warn_implausible(self)
+        for text in self.implausible():
+            warnings.warn(text, PlausibilityWarning, stacklevel=5)   # at the Scenario(...) call
 
     def _check_fields(self) -> None:
         """Types and :data:`BOUNDS` of every field, each on its own."""
@@ -294,6 +280,20 @@ class Scenario(ParameterSet):
                 f"end: {list(self.end)} is {dist:.6g} m from start {list(self.start)} but the UAV "
                 f"can fly at most {reach:.6g} m in {self.num_slots - 1} moves of {self.step:.6g} m: "
                 "move end closer, or raise duration or max_speed")
+
+    def implausible(self) -> tuple[str, ...]:
+        """Why a valid value is likely a mistake of units or sign, one message per field
+        (empty if none); each is also a :class:`PlausibilityWarning` at construction."""
+        found = []
+        if self.altitude < _PLAUSIBLE_ALTITUDE:
+            found.append(f"altitude {self.altitude:g} m is under {_PLAUSIBLE_ALTITUDE:g} m: km given for m?")
+        if self.beta0_db > _PLAUSIBLE_BETA0_DB:
+            found.append(f"beta0_db {self.beta0_db:g} dB is above {_PLAUSIBLE_BETA0_DB:g} dB (a channel gain "
+                         "above 1 at 1 m): sign dropped (the journal's -30 dB)?")
+        if self.noise_db > _PLAUSIBLE_NOISE_DB:
+            found.append(f"noise_db {self.noise_db:g} dB is above {_PLAUSIBLE_NOISE_DB:g} dB (a noise power of "
+                         f"{self.noise_power:.3g} W): sign dropped (the journal's -100 dB)?")
+        return tuple(found)
 
     def _thresholds_field(self, value: Any) -> float | tuple[float, ...]:
         hi = BOUNDS["gain_threshold"][1]

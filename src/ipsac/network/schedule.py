@@ -110,7 +110,11 @@ class Schedule:
 
 
 def _trajectory(sc: Scenario, q: ArrayLike) -> NDArray[np.float64]:
-    q = np.asarray(q, dtype=float)
+    try:
+        q = np.asarray(q, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"q: got {q!r:.80}; expected finite positions of shape ({sc.num_slots}, 2) "
+                             "[m], one per slot") from None
     if q.shape != (sc.num_slots, 2) or not np.all(np.isfinite(q)):
         raise ParameterError(f"q: expected finite positions of shape ({sc.num_slots}, 2) "
                              f"(one per slot), got shape {q.shape}")
@@ -200,12 +204,12 @@ def _milp(rc: NDArray, ri: NDArray, need: float, time_limit: float = MILP_TIME_L
 
 
 def _why_infeasible(sc: Scenario, frame: int, rc: NDArray, ri: NDArray, qos: bool) -> str:
-    where = f"frame {frame} (slots {frame * sc.slots_per_frame}..{(frame + 1) * sc.slots_per_frame - 1})"
+    where = f"frame {frame + 1} (slots {frame * sc.slots_per_frame + 1}..{(frame + 1) * sc.slots_per_frame})"
     feas = np.any(~np.isnan(ri), axis=1)  # (n, J)
     never = np.flatnonzero(~feas.any(axis=0))
     if never.size:
         j = int(never[0])
-        return (f"{where}: target {j} cannot be sensed from any slot (the trajectory stays more than "
+        return (f"{where}: target {j + 1} cannot be sensed from any slot (the trajectory stays more than "
                 f"{float(sc.sensing_radius[j]):.6g} m from it horizontally)")
     if not qos:
         return (f"{where}: the targets cannot each be sensed in a slot of their own (too few slots "
@@ -214,7 +218,7 @@ def _why_infeasible(sc: Scenario, frame: int, rc: NDArray, ri: NDArray, qos: boo
     short = np.flatnonzero(best < sc.min_rate)
     if short.size:
         k = int(short[0])
-        return (f"{where}: user {k} gets at most {best[k]:.6g} bit/s/Hz even if served in every slot, "
+        return (f"{where}: user {k + 1} gets at most {best[k]:.6g} bit/s/Hz even if served in every slot, "
                 f"below min_rate = {sc.min_rate:.6g}")
     return (f"{where}: the users' QoS (min_rate = {sc.min_rate:.6g} bit/s/Hz each) cannot be met "
             "together with sensing every target once")
@@ -287,7 +291,7 @@ def schedule(sc: Scenario, q: ArrayLike, *, method: str = "auto",
             served = np.bincount(got[0][got[0] >= 0], weights=_rates(rc[sl], ri[sl], *got)[got[0] >= 0],
                                  minlength=sc.num_users)
             if np.any(served < need * (1.0 - QOS_RTOL)):
-                raise InfeasibleError(f"frame {frame}: the QoS (min_rate = {sc.min_rate:.6g}) can be met "
+                raise InfeasibleError(f"frame {frame + 1}: the QoS (min_rate = {sc.min_rate:.6g}) can be met "
                                       "only within the MILP solver's tolerance; lower min_rate slightly")
             methods.append("milp")
         users[sl], targets[sl] = got
@@ -337,7 +341,8 @@ def evaluate_schedule(sc: Scenario, q: ArrayLike, user: ArrayLike, target: Array
     bad = (target >= 0) & ~model.sensing_feasible(sc, q)[np.arange(sc.num_slots), np.maximum(target, 0)]
     if np.any(bad):
         n = int(np.flatnonzero(bad)[0])
-        raise InfeasibleError(f"slot {n} senses target {int(target[n])} from q = {q[n].tolist()}, "
+        raise InfeasibleError(f"slot {n + 1} (index {n}) senses target {int(target[n]) + 1} "
+                              f"from q = {q[n].tolist()}, "
                               "where sensing it is infeasible")
     return Schedule(user, target, rate, _frame_rates(sc, user, rate), ("given",) * sc.num_frames,
                     time.perf_counter() - start)

@@ -42,6 +42,22 @@ def _frozen(a: ArrayLike, dtype) -> NDArray:
     return arr
 
 
+def _exact(name: str, arr: NDArray, dtype) -> NDArray:
+    """``arr`` as ``dtype``, refusing what the cast would change: a fraction, a bool or a
+    non-finite value as an index, an imaginary part as a real."""
+    if dtype is int and arr.size and not np.issubdtype(arr.dtype, np.integer):
+        flat = arr.ravel()
+        bad = np.zeros(1, dtype=int)            # not real numbers at all: report the first
+        if np.issubdtype(arr.dtype, np.floating):
+            bad = np.flatnonzero(~np.isfinite(flat) | (flat != np.round(flat)))
+        if bad.size:
+            raise ParameterError(f"{name}: got {flat[bad[0]].item()!r}; indices must be integers "
+                                 "(0-based, -1 for none)")
+    if dtype is float and np.iscomplexobj(arr) and np.any(arr.imag != 0):
+        raise ParameterError(f"{name}: got complex values; must be real")
+    return _frozen(arr, dtype)
+
+
 @dataclass(frozen=True)
 class NetworkSolution:
     """A solution of (J-12): trajectory, schedule and precoders, slot by slot.
@@ -84,10 +100,18 @@ class NetworkSolution:
         shapes = {"q": ((n, 2), float), "user": ((n,), int), "target": ((n,), int),
                   "precoder": ((n, m), complex), "rate": ((n,), float)}
         for name, (shape, dtype) in shapes.items():
-            arr = np.asarray(getattr(self, name))
+            try:
+                arr = np.asarray(getattr(self, name))
+            except (TypeError, ValueError) as exc:       # ragged nested lists
+                raise ParameterError(f"{name}: not an array of shape {shape} ({exc})") from exc
             if arr.shape != shape:
                 raise ParameterError(f"{name}: expected shape {shape} for this scenario, got {arr.shape}")
-            set_(name, _frozen(arr, dtype))
+            try:
+                set_(name, _exact(name, arr, dtype))
+            except (TypeError, ValueError) as exc:
+                if isinstance(exc, ParameterError):
+                    raise
+                raise ParameterError(f"{name}: not numbers of shape {shape} ({exc})") from exc
         set_("info", dict(self.info or {}))
         if self.certificate is not None:
             set_("certificate", {str(k): float(v) for k, v in dict(self.certificate).items()})
@@ -189,14 +213,21 @@ class NetworkSolution:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "NetworkSolution":
         """Inverse of :meth:`to_dict` (extra keys such as ``validation`` are ignored)."""
+        if not isinstance(data, dict):
+            raise ParameterError(f"solution: expected a mapping (the JSON object of to_dict), got "
+                                 f"{type(data).__name__}")
         try:
             sc = Scenario.from_dict(data["scenario"])
             slots = data["slots"]
-            w = np.asarray(slots["precoder"]["re"], dtype=float) + 1j * np.asarray(slots["precoder"]["im"],
-                                                                                     dtype=float)
+            shape = (sc.num_slots, sc.antennas)
+            parts = {k: np.asarray(slots["precoder"][k], dtype=float) for k in ("re", "im")}
+            for k, part in parts.items():       # each part on its own: re + 1j im would broadcast
+                if part.shape != shape:
+                    raise ParameterError(f"precoder: {k} has shape {part.shape}; expected {shape} for this "
+                                         "scenario (one row of M antennas per slot)")
             return cls(sc, str(data["scheme"]), np.asarray(slots["q"], dtype=float),
-                       np.asarray(slots["user"], dtype=int), np.asarray(slots["target"], dtype=int),
-                       w.reshape(sc.num_slots, sc.antennas), np.asarray(slots["rate"], dtype=float),
+                       np.asarray(slots["user"]), np.asarray(slots["target"]),
+                       parts["re"] + 1j * parts["im"], np.asarray(slots["rate"], dtype=float),
                        dict(data.get("info") or {}), data.get("certificate"))
         except (KeyError, TypeError, ValueError) as exc:
             if isinstance(exc, ParameterError):

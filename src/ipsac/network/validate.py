@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 
+from ..errors import ParameterError
 from ..validate import Check, ValidationReport
 from .model import steering_vector
 from .solution import NetworkSolution
@@ -32,7 +33,8 @@ def _check(name: str, ok: bool, detail: str, worst: float | None = None) -> Chec
 def validate_network(sol: NetworkSolution) -> ValidationReport:
     """Check a network solution against every constraint of (J-12) and recompute its rate.
 
-    Checks (names in the report):
+    Checks (names in the report; their details count frames, slots, users and targets
+    from 1, as the journal does, while the arrays are indexed from 0):
 
     - ``schedule``: user indices in ``[-1, K)``, target indices in ``[-1, J)``
       (TDMA (J-7) and one target per slot (J-2) hold by the one-index-per-slot form);
@@ -51,7 +53,17 @@ def validate_network(sol: NetworkSolution) -> ValidationReport:
     -------
     ValidationReport
         ``recomputed_rate`` is the time-average sum rate from the channels [bit/s/Hz].
+
+    Raises
+    ------
+    ParameterError
+        ``sol`` is not a :class:`NetworkSolution` (a letter's solution goes to
+        :func:`ipsac.validate`; JSON to :meth:`NetworkSolution.from_json` first).
     """
+    if not isinstance(sol, NetworkSolution):
+        raise ParameterError(f"solution: expected an ipsac.network.NetworkSolution, got {type(sol).__name__} "
+                             "(read JSON with NetworkSolution.from_json; a letter's Solution goes to "
+                             "ipsac.validate)")
     sc = sol.scenario
     n, k, j, m = sc.num_slots, sc.num_users, sc.num_targets, sc.antennas
     q = np.asarray(sol.q, dtype=float)
@@ -65,7 +77,7 @@ def validate_network(sol: NetworkSolution) -> ValidationReport:
     finite = bool(np.all(np.isfinite(q)) and np.all(np.isfinite(w)) and np.all(np.isfinite(reported)))
     idx_ok = bool(user.min() >= -1 and user.max() < k and target.min() >= -1 and target.max() < j)
     checks.append(_check("schedule", finite and idx_ok,
-                         f"one user in [-1, {k - 1}] and one target in [-1, {j - 1}] per slot, finite values"
+                         f"one user index in [-1, {k - 1}] and one target index in [-1, {j - 1}] per slot, finite values"
                          if finite and idx_ok else "indices out of range or non-finite positions/precoders/rates"))
     if not (finite and idx_ok):
         return ValidationReport(False, tuple(checks), reported_avg, math.nan, RTOL)
@@ -89,7 +101,8 @@ def validate_network(sol: NetworkSolution) -> ValidationReport:
     bad = np.argwhere(counts != 1)
     checks.append(_check("sensing once per frame", once,
                          "every target sensed in exactly one slot of every frame" if once else
-                         f"frame {int(bad[0][0])} senses target {int(bad[0][1])} {int(counts[tuple(bad[0])])} times"))
+                         f"frame {int(bad[0][0]) + 1} senses target {int(bad[0][1]) + 1} "
+                         f"{int(counts[tuple(bad[0])])} times"))
 
     # Sensing gain from the steering vectors: |a(q, v_j)^H w|^2 / d_j^a >= Gamma_j.
     if sensing.size:
@@ -102,7 +115,7 @@ def validate_network(sol: NetworkSolution) -> ValidationReport:
         ok = bool(np.all(margin >= -RTOL * np.maximum(need, 1e-300)))
         worst = int(np.argmin(margin / np.maximum(need, 1e-300)))
         checks.append(_check("sensing gain", ok,
-                             f"{sensing.size} sensing slots; tightest: slot {int(sensing[worst])}, gain/d^a "
+                             f"{sensing.size} sensing slots; tightest: slot {int(sensing[worst]) + 1}, gain/d^a "
                              f"{margin[worst] + need[worst]:.6g} vs Gamma {need[worst]:.6g}", float(margin[worst])))
     else:
         checks.append(_check("sensing gain", True, "no sensing slots"))
@@ -124,7 +137,7 @@ def validate_network(sol: NetworkSolution) -> ValidationReport:
     err = np.abs(reported - rate) / np.maximum(np.abs(rate), 1.0)
     worst = int(np.argmax(err))
     checks.append(_check("slot rates", bool(err[worst] <= RTOL),
-                         f"largest relative error {float(err[worst]):.3g} (slot {worst}: reported "
+                         f"largest relative error {float(err[worst]):.3g} (slot {worst + 1}: reported "
                          f"{reported[worst]:.12g}, recomputed {rate[worst]:.12g})", float(err[worst])))
 
     per_user = np.zeros((frames, k))
@@ -133,7 +146,8 @@ def validate_network(sol: NetworkSolution) -> ValidationReport:
     low = float(per_user.min())
     lf, lk = np.unravel_index(int(np.argmin(per_user)), per_user.shape)
     checks.append(_check("QoS", low >= sc.min_rate * (1 - RTOL),
-                         f"lowest user frame rate {low:.9g} (frame {lf}, user {lk}) vs min_rate {sc.min_rate:.9g}",
+                         f"lowest user frame rate {low:.9g} (frame {lf + 1}, user {lk + 1}) "
+                         f"vs min_rate {sc.min_rate:.9g}",
                          low - sc.min_rate))
 
     recomputed = float(np.mean(rate))
