@@ -42,3 +42,17 @@ def test_network_exports_are_declared_and_documented():
         if inspect.isfunction(obj):
             for p in list(inspect.signature(obj).parameters)[1:]:
                 assert p in doc or "Parameters" in doc, (name, p)
+
+
+def test_a_scheme_that_is_not_a_name_and_a_q_that_is_not_numbers():
+    from ipsac.network import schedule
+
+    sc = Scenario(duration=20.0)
+    with pytest.raises(ParameterError, match=r"scheme: expected one scheme name \(a str\), got \['straight"):
+        solve(sc, ["straight-flight"])              # TypeError (unhashable) before
+    with pytest.raises(ParameterError, match="scheme: expected one scheme name"):
+        scheme_options(None)
+    with pytest.raises(ParameterError, match=r"q: got 'abc'; expected finite positions of shape \(80, 2\)"):
+        schedule(sc, "abc")                          # ValueError before
+    with pytest.raises(ParameterError, match="q: got"):
+        schedule(sc, [[0, 0], [1]])

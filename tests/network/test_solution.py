@@ -79,3 +79,44 @@ def test_slot_precoders_meet_sensing(sf):
     d2 = sc.altitude**2 + np.sum((sf.q[s] - sc.target_xy[sf.target[s]]) ** 2, axis=1)
     gain = np.array([nm.beam_pattern_gain(sc, sf.q[i], sf.precoder[i], sc.target_xy[sf.target[i]]) for i in s])
     assert np.all(gain / d2 >= sc.thresholds[sf.target[s]] * (1 - 1e-10))
+
+
+def test_from_dict_refuses_what_a_cast_or_broadcast_would_change(sf):
+    sc = sf.scenario
+    good = json.loads(sf.to_json())
+
+    def changed(edit):
+        data = json.loads(json.dumps(good))
+        edit(data["slots"])
+        return data
+
+    # im of shape (N, 1) broadcast against re (N, M) before
+    bad = changed(lambda s: s["precoder"].update(im=[[0.0] for _ in range(sc.num_slots)]))
+    with pytest.raises(ParameterError, match=r"precoder: im has shape \(160, 1\); expected \(160, 16\)"):
+        NetworkSolution.from_dict(bad)
+    # a user index of 0.5 was truncated to 0
+    bad = changed(lambda s: s["user"].__setitem__(3, 0.5))
+    with pytest.raises(ParameterError, match="user: got 0.5; indices must be integers"):
+        NetworkSolution.from_dict(bad)
+    bad = changed(lambda s: s["target"].__setitem__(0, "a"))
+    with pytest.raises(ParameterError, match="target"):
+        NetworkSolution.from_dict(bad)
+    # an integral float is an index
+    ok = changed(lambda s: s["user"].__setitem__(3, 2.0))
+    assert NetworkSolution.from_dict(ok).user[3] == 2
+    for data in (None, "x", [1, 2]):
+        with pytest.raises(ParameterError, match="expected a mapping"):
+            NetworkSolution.from_dict(data)
+
+
+def test_the_constructor_refuses_fractional_indices_and_ragged_arrays(sf):
+    user = sf.user.astype(float)
+    user[0] = 1.5
+    with pytest.raises(ParameterError, match="user: got 1.5"):
+        NetworkSolution(sf.scenario, "x", sf.q, user, sf.target, sf.precoder, sf.rate)
+    target = sf.target.astype(float)
+    target[1] = np.nan
+    with pytest.raises(ParameterError, match="target: got nan"):
+        NetworkSolution(sf.scenario, "x", sf.q, sf.user, target, sf.precoder, sf.rate)
+    with pytest.raises(ParameterError, match="rate: got complex"):
+        NetworkSolution(sf.scenario, "x", sf.q, sf.user, sf.target, sf.precoder, sf.rate + 1j)

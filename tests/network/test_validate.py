@@ -139,3 +139,32 @@ def test_benchmarks_validate_on_random_scenarios(sc):
         event(f"{scheme} feasible")
         rep = validate_network(sol)
         assert rep.ok, str(rep)
+
+
+@pytest.mark.parametrize("bad", ["x", None, {"scheme": "x"}])
+def test_a_non_solution_is_a_parameter_error(bad):
+    from ipsac import ParameterError
+
+    with pytest.raises(ParameterError, match="expected an ipsac.network.NetworkSolution"):
+        validate_network(bad)                     # AttributeError before
+
+
+def test_details_count_frames_slots_users_and_targets_from_1(defaults):
+    sol = defaults["straight-flight"]
+    sc = sol.scenario
+    s = sol.sensing_slots
+    target = sol.target.copy()
+    free = np.setdiff1d(np.arange(sc.slots_per_frame), s)[0]
+    target[free] = sol.target[s[0]]              # the first frame senses that target twice
+    first = int(sol.target[s[0]])
+    rep = validate_network(tamper(sol, target=target))
+    detail = {c.name: c.detail for c in rep.checks}
+    assert detail["sensing once per frame"] == f"frame 1 senses target {first + 1} 2 times"
+    rate = sol.rate.copy()
+    rate[0] *= 1 + 1e-6                          # array index 0 is slot 1
+    detail = {c.name: c.detail for c in validate_network(tamper(sol, rate=rate)).checks}
+    assert "(slot 1: reported" in detail["slot rates"]
+    user = sol.user.copy()
+    user[user == 0] = 1                          # user index 0 (user 1) never served
+    detail = {c.name: c.detail for c in validate_network(tamper(sol, user=user)).checks}
+    assert "user 1)" in detail["QoS"] and "(frame 1," in detail["QoS"]

@@ -15,13 +15,14 @@ models share :mod:`ipsac.beamforming` and :mod:`ipsac.errors`.
 
 from . import model
 from .dispatch import SCHEMES, scheme_options, solve
-from .scenario import Scenario
+from .scenario import BOUNDS, Scenario
 from .schedule import Schedule, evaluate_schedule, schedule
 from .solution import NetworkSolution
 from .validate import validate_network
 
 __all__ = [
     "Scenario",
+    "BOUNDS",
     "model",
     "Schedule",
     "schedule",

@@ -299,14 +299,15 @@ class Scenario(ParameterSet):
         hi = BOUNDS["gain_threshold"][1]
         if _is_real(value):
             if not math.isfinite(float(value)) or not 0 <= value <= hi:
-                raise ParameterError(f"gain_threshold: got {value!r}; must be a finite number in [0, {hi:g}]")
+                raise ParameterError(f"gain_threshold: got {value!r}; must be a finite number in [0, {hi:g}] "
+                                     "(ipsac.network.BOUNDS)")
             return float(value)
         j = len(self.targets)
         if (isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray))
                 or len(value) != j
                 or not all(_is_real(v) and math.isfinite(float(v)) and 0 <= v <= hi for v in value)):
             raise ParameterError(f"gain_threshold: got {value!r}; must be a number in [0, {hi:g}] or a list "
-                                 f"of {j} such numbers (one per target)")
+                                 f"of {j} such numbers (one per target; ipsac.network.BOUNDS)")
         return tuple(float(v) for v in value)
 
     # ----------------------------------------------------------- derived quantities
