@@ -159,7 +159,18 @@ class Scenario(ParameterSet):
         Naming the field, the value and what to change: wrong type or range, a
         duration that is not a whole number of frames, a frame that is not a whole
         number of slots or has fewer slots than targets, a target that cannot be
-        sensed from any position, an end that cannot be reached in time.
+        sensed from any position, an end that cannot be reached in time, an unknown
+        argument. Every field has generous physical bounds (:data:`BOUNDS`: every
+        coordinate within 1000 km, H <= 100 km, P_max <= 1 MW, beta0 in [-200, 50] dB,
+        sigma^2 in [-300, 50] dB, a <= 10, V_max <= 10 km/s, ...), and the sizes are
+        bounded: K <= 64, J <= 16, M_x, M_y <= 64, N <= 100,000,
+        ``N M <= MAX_SLOT_ANTENNAS`` and ``N K J <= MAX_SLOT_PAIRS`` (1e7 each).
+
+    Warns
+    -----
+    PlausibilityWarning
+        An altitude under 1 m, ``beta0_db`` above 0 or ``noise_db`` above -30: valid,
+        but likely a mistake of units or sign (:meth:`implausible` lists them).
 
     Examples
     --------
