@@ -12,15 +12,14 @@ import argparse
 import math
 import sys
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
-from .cli_support import (_PROG, _check_cache_option, _check_option_names, _check_option_values,
-                          _parse_frames, _print_json_solution, _print_pairs, _print_table,
-                          _probe_directory, _save_plot,
-                          _progress, _require_writable_parent, _scenario, _scheme_list, _sweep_options,
+from .cli_support import (_PROG, _cache_path, _check_cache_option, _check_option_names, _check_option_values,
+                          _check_out_dir, _check_plot, _parse_frames, _print_json_solution, _print_pairs,
+                          _print_table, _progress, _save_plot, _scenario, _scheme_list, _sweep_options,
                           parse_assignment, parse_vary)
 from .errors import ParameterError
+from .fileio import FIGURE_FORMATS, check_output_file
 from .params import SystemParams
 
 
@@ -50,7 +49,7 @@ _INFO_UNITS: dict[str, str] = {
 }
 
 #: Image formats that ``solve --plot`` writes (by file suffix).
-PLOT_FORMATS = (".png", ".pdf", ".svg")
+PLOT_FORMATS = FIGURE_FORMATS
 
 #: Frames drawn by ``solve --plot`` when ``--frames`` is not given and there are more.
 DEFAULT_PLOT_FRAMES = 3
@@ -144,15 +143,11 @@ def _sensing_summary(sol: Any) -> str:
 def _plot_target(args: argparse.Namespace, p: SystemParams) -> tuple[int, int] | None:
     """Check ``--plot`` and ``--frames`` before solving; the frame window to draw."""
     frames = _parse_frames(args.frames)
-    if not args.plot:
+    if args.plot is None:
         if frames is not None:
             raise ParameterError("--frames: only zooms a plot; give --plot FILE too")
         return None
-    suffix = Path(args.plot).suffix.lower()
-    if suffix not in PLOT_FORMATS:
-        raise ParameterError(f"--plot: {args.plot!r} is not one of the supported formats "
-                             f"{', '.join(PLOT_FORMATS)} (chosen by the file suffix)")
-    _require_writable_parent("--plot", Path(args.plot))
+    _check_plot(args.plot)
     if frames is not None and frames[1] > p.frames:
         raise ParameterError(f"--frames: got {args.frames!r}; the scenario has {p.frames} frame(s), "
                              f"so need 1 <= FIRST <= LAST <= {p.frames}")
@@ -174,10 +169,11 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     _check_option_values("--option", options)
     sol = solve(p, scheme[0], **options)
     report = _validation(sol)
-    if args.plot:
+    plot = None
+    if args.plot is not None:
         from .plotting import plot_solution
 
-        _save_plot(lambda: plot_solution(sol, args.plot, frames=frames), args.plot)
+        plot = _save_plot(lambda: plot_solution(sol, None, frames=frames), args.plot)
     if args.json:
         return _print_json_solution(sol.to_dict(), report)
     info = {k: v for k, v in sol.info.items() if isinstance(v, (int, float, bool, str)) and k != "seconds"}
@@ -195,11 +191,11 @@ def _cmd_solve(args: argparse.Namespace) -> int:
                f"{report.recomputed_rate:.10g} bit/s/Hz)" if report.ok
                else f"FAILED ({len(failed)} of {len(report.checks)} checks)")
     pairs.append(("validation", verdict))
-    if args.plot:
+    if plot is not None:
         window = "" if frames is None else (
             f" (frames {frames[0]}-{frames[1]} of {p.frames}"
             + ("; --frames FIRST,LAST for others)" if args.frames is None else ")"))
-        pairs.append(("plot", f"{args.plot}{window}"))
+        pairs.append(("plot", f"{plot}{window}"))
     _print_pairs(pairs)
     for c in failed:
         print(f"    FAIL {c.name}: {c.detail}")
@@ -225,15 +221,13 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             raise ParameterError(f"--vary: {key if isinstance(key, str) else ','.join(key)} given twice")
         vary[key] = values
     options = _sweep_options(args.option or (), schemes)
-    out = Path(args.out)
-    _require_writable_parent("--out", out)
-    if out.is_dir():
-        raise ParameterError(f"--out: {str(out)!r} is a directory; give a file name such as sweep.csv")
-    cache = None if args.no_cache else Path(args.cache or out.with_suffix(".cache"))
+    out = check_output_file("--out", args.out)
+    cache = _cache_path(args, out.with_suffix(".cache"))
     if cache is not None:
         _check_cache_option(cache)
     result = sweep(p, vary, schemes, options=options or None, workers=args.workers,
                    dask=args.dask, cache_dir=cache, progress=_progress(args))
+    check_output_file("--out", out)  # again: minutes may have passed
     try:
         result.to_csv(out)
     except OSError as exc:
@@ -281,15 +275,11 @@ def _cmd_figures(args: argparse.Namespace) -> int:
 
     p = _scenario(args)
     schemes = _scheme_list(args.scheme) if args.scheme else None
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ParameterError(f"--out: {str(out)!r} exists and is not a directory")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ParameterError(f"--out: cannot create {str(out)!r}: {exc.strerror or exc}") from None
-    _probe_directory("--out", out)
-    cache = None if args.no_cache else Path(args.cache or Path(args.out) / ".cache")
+    from .figures_specs import FIGURES, TRAJECTORY
+
+    out = _check_out_dir("--out", args.out, [f.stem for f in FIGURES] + [TRAJECTORY["stem"]],
+                         (".csv", ".png", ".pdf"))
+    cache = _cache_path(args, out / ".cache")
     if cache is not None:  # created by the first sweep that needs it
         _check_cache_option(cache, create=False)
     paths = make_figures(args.out, only=args.only, quick=args.quick, workers=args.workers,

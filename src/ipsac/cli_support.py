@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from .errors import ParameterError
+from .fileio import FIGURE_FORMATS, check_dir_entries, check_output_dir, check_output_file, save_figure
 from .params import SystemParams
 
 if sys.version_info >= (3, 11):
@@ -116,7 +117,8 @@ def _scheme_list(text: str) -> list[str]:
 
 
 def _scenario(args: argparse.Namespace) -> SystemParams:
-    params = SystemParams.from_toml(args.config) if args.config else SystemParams()
+    _check_config(args.config)
+    params = SystemParams.from_toml(args.config) if args.config is not None else SystemParams()
     changes: dict[str, Any] = {}
     for item in args.set or ():
         name, value = parse_assignment(item)
@@ -136,18 +138,32 @@ def _jsonable(obj: Any) -> Any:
 
 
 
-def _save_plot(draw: Callable[[], Any], path: str) -> None:
-    """Run ``draw()`` (a plot function that writes ``path`` and returns its figure) and
-    close the figure; unwritable paths and unknown formats become ``--plot`` errors."""
+def _save_plot(draw: Callable[[], Any], path: str) -> Path:
+    """Draw the figure (``draw()`` returns it, unsaved), write it to ``path`` with
+    :func:`ipsac.fileio.save_figure` in the plotting style, close it; the file written.
+
+    ``path`` was checked by :func:`_check_plot` before the solve; it is checked again
+    here, and an unwritable path becomes a ``--plot`` error."""
     import matplotlib.pyplot as plt
 
+    from .plotting import style
+
+    fig = draw()
     try:
-        fig = draw()
+        with style():
+            return save_figure(fig, path, "--plot")
     except OSError as exc:
         raise ParameterError(f"--plot: cannot write {path!r}: {exc.strerror or exc}") from exc
-    except ValueError as exc:  # e.g. an unknown image format
-        raise ParameterError(f"--plot: {exc}") from exc
-    plt.close(fig)
+    finally:
+        plt.close(fig)
+
+
+def _check_plot(path: str | None) -> Path | None:
+    """``--plot``, before any solve: a known suffix (the format), a writable directory,
+    and nothing but a regular file in its place. None if not given."""
+    if path is None:
+        return None
+    return check_output_file("--plot", path, FIGURE_FORMATS)
 
 
 def _print_json_solution(data: dict[str, Any], report: Any,
@@ -216,39 +232,43 @@ def _parse_frames(text: str | None) -> tuple[int, int] | None:
 
 
 def _check_cache_option(cache: Path, create: bool = True) -> None:
-    """``--cache`` (or its default) is a directory this process can write in."""
-    if cache.exists() and not cache.is_dir():
-        raise ParameterError(f"--cache: {str(cache)!r} exists and is not a directory")
-    if not create:
-        if cache.is_dir():
-            _probe_directory("--cache", cache)
-        return
-    try:
-        cache.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ParameterError(f"--cache: cannot create {str(cache)!r}: {exc.strerror or exc}") from None
-    _probe_directory("--cache", cache)
+    """``--cache`` (or its default) is a directory this process can write in (created
+    unless ``create`` is False), not a file, a device or a FIFO."""
+    check_output_dir("--cache", cache, create)
+
+
+def _cache_path(args: argparse.Namespace, default: Path) -> Path | None:
+    """``--cache DIR`` (``--cache ""`` is an error), ``default``, or None with ``--no-cache``."""
+    if args.cache is not None and not args.cache.strip():
+        raise ParameterError("--cache: the path is empty; give a directory, or --no-cache")
+    if args.no_cache:
+        return None
+    return Path(args.cache) if args.cache is not None else default
+
+
+def _check_config(path: str | None) -> None:
+    """``--config ""`` is an error, not "no config"."""
+    if path is not None and not path.strip():
+        raise ParameterError("--config: the path is empty; give a TOML file or leave --config out")
 
 
 def _require_writable_parent(what: str, path: Path) -> None:
-    """The directory that will hold ``path`` exists and takes a new file (checked by
-    creating one: permission bits say nothing to root or on read-only mounts)."""
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise ParameterError(f"{what}: directory {str(parent)!r} does not exist")
-    _probe_directory(what, parent)
+    """``path`` can be written as a file: its directory exists and takes a new file,
+    and nothing but a regular file sits at ``path`` (:func:`ipsac.fileio.check_output_file`)."""
+    check_output_file(what, path)
+
+
+def _check_out_dir(what: str, path: str, stems: Sequence[str], suffixes: Sequence[str]) -> Path:
+    """A figures directory, before any work: created and writable, and none of the
+    files ``stem + suffix`` (and ``claims.md``) it will hold is a device, FIFO or directory."""
+    out = check_output_dir(what, path)
+    check_dir_entries(what, out, ["claims.md", *(s + x for s in stems for x in suffixes)])
+    return out
 
 
 def _probe_directory(what: str, directory: Path) -> None:
-    import os
-    import secrets
-
-    probe = directory / f".ipsac-probe.{os.getpid()}.{secrets.token_hex(4)}"
-    try:
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as exc:
-        raise ParameterError(f"{what}: cannot write in {str(directory)!r}: {exc.strerror or exc}") from None
+    """``directory`` takes a new file (checked by creating one)."""
+    check_output_dir(what, directory, create=False)
 
 
 def _check_option_values(where: str, options: dict[str, Any]) -> None:

@@ -42,6 +42,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ParameterError
+from .fileio import atomic_text_file, atomic_write_text, save_figure
 # Re-exported: tests, benchmarks and the CLI import these names from ipsac.figures.
 from .figures_claims import VERDICTS, Claim, check_claims, claims_markdown, read_results  # noqa: F401
 # The trend machinery, also used by the network model's claims (ipsac.network.figures).
@@ -83,7 +84,7 @@ def _save(fig: Any, out: Path, stem: str) -> list[Path]:
             path = out / f"{stem}{suffix}"
             # No creation date in the PDF, so that regenerated files only differ
             # where the figure does.
-            fig.savefig(path, metadata={"CreationDate": None} if suffix == ".pdf" else None)
+            save_figure(fig, path, metadata={"CreationDate": None} if suffix == ".pdf" else None)
             paths.append(path)
     return paths
 
@@ -138,7 +139,7 @@ def _trajectory_figure(params: SystemParams, out: Path, *, quick: bool, schemes:
     first, last = TRAJECTORY["frames"]
     last = min(last, p.frames)
     csv_path = out / f"{TRAJECTORY['stem']}.csv"
-    with open(csv_path, "w", newline="", encoding="utf-8") as fh:
+    with atomic_text_file(csv_path) as fh:  # never over a device or a FIFO
         fh.write(f"# params: {json.dumps(p.to_dict())}\n")
         writer = csv.writer(fh, lineterminator="\n")
         writer.writerow(["scheme", "kind", "t", "x", "average_rate"])
@@ -274,6 +275,4 @@ def _make(keys, specs, base, out, quick, chosen, options, run, announce, results
 
 
 def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
+    atomic_write_text(path, text)

@@ -26,6 +26,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
+from .fileio import save_figure
 from .plotting_style import (COLUMN_WIDTH, SCHEME_STYLES, _below_axes, _finish_axes, _new_axes, _scheme_style,
                              scheme_label, stamp, style)
 from .plotting_sweep import FIELD_LABELS, format_number, plot_sweep
@@ -305,5 +306,5 @@ def plot_solution(solution: Solution, path: str | PathLike[str] | None = None, *
         ax_x.set_title(f"{st['label']}: {solution.average_rate:.4f} bit/s/Hz over "
                        f"T = {p.duration:g} s{frames_note}")
         if path is not None:
-            fig.savefig(path)
+            save_figure(fig, path, formats=None)  # atomic; never over a device or FIFO
     return fig

@@ -14,14 +14,13 @@ import contextlib
 import functools
 import hashlib
 import json
-import os
-import secrets
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from .errors import ParameterError
+from .fileio import check_output_dir
 from .sweep_result import RESULT_COLUMNS, _atomic_write_text
 
 __all__: list[str] = []  # private machinery of ipsac.sweep
@@ -101,32 +100,21 @@ def _read_cache(path: Path, canonical: str,
 
 def _write_cache(path: Path, canonical: str, record: Mapping[str, Any]) -> bool:
     """Keep a record; False (nothing kept) if the file cannot be written, e.g. because a
-    directory sits where the record belongs. The cache only saves time."""
+    directory, a FIFO or a device sits where the record belongs (it is left as it is).
+    The cache only saves time."""
     task, result = json.loads(canonical), dict(record)
     data = {"task": task, "result": result, "sha256": _record_checksum(task, result)}
     try:
         if path.is_dir():
             with contextlib.suppress(OSError):
                 path.rmdir()  # an empty directory in the way; anything else is left alone
-        _atomic_write_text(path, json.dumps(data))
-    except OSError:
+        _atomic_write_text(path, json.dumps(data), "cache_dir")
+    except (OSError, ParameterError):
         return False
     return True
 
 
 def _check_cache_dir(cache: Path) -> None:
-    """Create the cache directory and prove it writable, before any work."""
-    try:
-        cache.mkdir(parents=True, exist_ok=True)
-    except FileExistsError:
-        raise ParameterError(f"cache_dir: {str(cache)!r} exists and is not a directory") from None
-    except OSError as exc:
-        raise ParameterError(f"cache_dir: cannot create {str(cache)!r}: {exc.strerror or exc}") from exc
-    if not cache.is_dir():
-        raise ParameterError(f"cache_dir: {str(cache)!r} is not a directory")
-    probe = cache / f".probe.{os.getpid()}.{secrets.token_hex(4)}"
-    try:
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as exc:
-        raise ParameterError(f"cache_dir: {str(cache)!r} is not writable: {exc.strerror or exc}") from exc
+    """Create the cache directory and prove it writable, before any work; refuse a
+    file, a device or a FIFO in its place (:func:`ipsac.fileio.check_output_dir`)."""
+    check_output_dir("cache_dir", cache)

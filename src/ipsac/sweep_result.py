@@ -9,13 +9,10 @@ Every public name is re-exported by :mod:`ipsac.sweep`.
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import io
 import json
 import math
-import os
-import secrets
 import typing
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
@@ -27,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import ParameterError
+from .fileio import atomic_write_text
 from .params import SystemParams
 from .sweep_spec import _plain
 
@@ -46,17 +44,16 @@ _INPUT_KEYS = ("model", "params", "vary", "schemes", "options", "placement")
 
 
 # ------------------------------------------------------------------------ files
-def _atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` via a temporary file in the same directory."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-    try:
-        with open(tmp, "x", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
+def _atomic_write_text(path: Path, text: str, what: str = "path") -> None:
+    """Write ``text`` to ``path`` via a temporary file in the same directory, never
+    over anything but a regular file (:func:`ipsac.fileio.atomic_write_text`).
+
+    Raises
+    ------
+    ParameterError
+        ``path`` exists and is a directory, a device, a FIFO or a socket (left as it is).
+    """
+    atomic_write_text(path, text, what)
 
 
 # ------------------------------------------------------------------ column types
@@ -259,6 +256,12 @@ class SweepResult:
         format, ipsac version, date, base parameters, vary spec, schemes, options);
         then a header row and one line per row. Floats are written exactly
         (``repr``), so :meth:`from_csv` reads back an equal result.
+
+        Raises
+        ------
+        ParameterError
+            ``path`` exists and is not a regular file (a directory, a device, a
+            FIFO); it is left as it is.
         """
         buf = io.StringIO()
         for key, value in self.metadata.items():
@@ -268,7 +271,7 @@ class SweepResult:
         for row in self.rows:
             writer.writerow([_format_cell(row[c]) for c in self.columns])
         path = Path(path)
-        _atomic_write_text(path, buf.getvalue())
+        _atomic_write_text(path, buf.getvalue(), "to_csv")
         return path
 
     @classmethod

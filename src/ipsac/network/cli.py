@@ -52,9 +52,11 @@ def parse_set(text: str, what: str = "--set") -> tuple[str, Any]:
 
 
 def _scenario(args: argparse.Namespace):
+    from ..cli_support import _check_config
     from .scenario import Scenario
 
-    sc = Scenario.from_toml(args.config) if args.config else Scenario()
+    _check_config(args.config)
+    sc = Scenario.from_toml(args.config) if args.config is not None else Scenario()
     changes = dict(parse_set(item) for item in args.set or ())
     return sc.replace(**changes) if changes else sc
 
@@ -69,15 +71,19 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     from .dispatch import solve
     from .validate import validate_network
 
+    from ..cli_support import _check_plot
+
     sc = _scenario(args)
     options = dict(parse_set(o, "--option") for o in args.option or ())
+    _check_plot(args.plot)  # before the solve
     sol = solve(sc, args.scheme, **options)
     report = validate_network(sol)
-    if args.plot:
+    plot = None
+    if args.plot is not None:
         from ..cli_support import _save_plot
         from .plotting import plot_network_solution
 
-        _save_plot(lambda: plot_network_solution(sol, args.plot), args.plot)
+        plot = _save_plot(lambda: plot_network_solution(sol, None), args.plot)
     if args.json:
         from ..cli_support import _print_json_solution
 
@@ -98,8 +104,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     lines.append(("validation", f"ok ({len(report.checks)} checks; recomputed rate "
                                 f"{report.recomputed_rate:.10g})" if report.ok
                   else f"FAILED ({len(failed)} of {len(report.checks)} checks)"))
-    if args.plot:
-        lines.append(("plot", str(args.plot)))
+    if plot is not None:
+        lines.append(("plot", str(plot)))
     width = max(len(k) for k, _ in lines)
     for key, value in lines:
         print(f"{key:<{width}}  {value}")
@@ -238,9 +244,8 @@ def _network_options(items: Any) -> dict[str, dict[str, Any]]:
 
 
 def _cmd_network_sweep(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
-    from ..cli_support import _check_cache_option, _require_writable_parent
+    from ..cli_support import _cache_path, _check_cache_option
+    from ..fileio import check_output_file
     from ..sweep import sweep
 
     sc = _scenario(args)
@@ -265,15 +270,13 @@ def _cmd_network_sweep(args: argparse.Namespace) -> int:
         placement = {"area": area}
     schemes = _network_schemes(args.scheme) or ["straight-flight", "fly-hover-fly"]
     options = _network_options(args.option)
-    out = Path(args.out)
-    _require_writable_parent("--out", out)
-    if out.is_dir():
-        raise ParameterError(f"--out: {str(out)!r} is a directory; give a file name such as sweep.csv")
-    cache = None if args.no_cache else Path(args.cache or out.with_suffix(".cache"))
+    out = check_output_file("--out", args.out)
+    cache = _cache_path(args, out.with_suffix(".cache"))
     if cache is not None:
         _check_cache_option(cache)
     result = sweep(sc, vary, schemes, options=options or None, workers=args.workers, dask=args.dask,
                    cache_dir=cache, progress=False if args.quiet else None, placement=placement)
+    check_output_file("--out", out)  # again: minutes may have passed
     try:
         result.to_csv(out)
     except OSError as exc:
@@ -298,22 +301,14 @@ def _cmd_network_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_network_figures(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
-    from ..cli_support import _check_cache_option, _probe_directory
-    from .figures import make_network_figures
+    from ..cli_support import _cache_path, _check_cache_option, _check_out_dir
+    from .figures import NETWORK_FIGURES, make_network_figures
 
     sc = _scenario(args)
     schemes = _network_schemes(args.scheme)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ParameterError(f"--out: {str(out)!r} exists and is not a directory")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ParameterError(f"--out: cannot create {str(out)!r}: {exc.strerror or exc}") from None
-    _probe_directory("--out", out)
-    cache = None if args.no_cache else Path(args.cache or out / ".cache")
+    out = _check_out_dir("--out", args.out, [f.stem for f in NETWORK_FIGURES],
+                         (".csv", ".png", ".pdf", "_summary.csv"))
+    cache = _cache_path(args, out / ".cache")
     if cache is not None:
         _check_cache_option(cache, create=False)
     paths = make_network_figures(out, only=args.only, quick=args.quick, workers=args.workers,

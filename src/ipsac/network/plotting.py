@@ -17,6 +17,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
+from ..fileio import save_figure
 from ..plotting import COLUMN_WIDTH, style
 from .solution import NetworkSolution
 
@@ -122,7 +123,7 @@ def plot_network_solution(sol: NetworkSolution, path: str | PathLike[str] | None
         ax_r.legend(loc="best", fontsize=6, frameon=False, ncol=3)
         ax_r.grid(True, linewidth=0.3)
         if path is not None:
-            fig.savefig(path)
+            save_figure(fig, path, formats=None)  # atomic; never over a device or FIFO
     return fig
 
 

@@ -250,6 +250,9 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
         raise ParameterError(f"refine: must be an integer >= 1, got {refine!r}")
     if not (isinstance(gap_tol, (int, float)) and 0 <= gap_tol < 1):
         raise ParameterError(f"gap_tol: must be a number in [0, 1), got {gap_tol!r}")
+    if bound_spacing is not None and (isinstance(bound_spacing, bool) or not isinstance(bound_spacing, (int, float))
+                                      or not 0 < bound_spacing < math.inf):
+        raise ParameterError(f"bound_spacing: must be a positive length [m], got {bound_spacing!r}")
     if sc.num_slots < 2:
         raise ParameterError("duration: the optimal scheme needs at least two slots (N >= 2)")
     grids = _lattices(sc, spacing, lattices)
