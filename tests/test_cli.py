@@ -262,3 +262,30 @@ def test_figures_only_subset(capsys, tmp_path):
     assert code == 0, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["trajectory.csv", "trajectory.pdf",
                                                            "trajectory.png"]
+
+
+# ------------------------------------------- empty paths and --plot (issue 18, item 3)
+@pytest.mark.parametrize("argv, needle", [
+    (["solve", *SMALL, "--config", ""], "--config"),          # before: ignored, exit 0
+    (["summary", "--config", " "], "--config"),
+    (["solve", *SMALL, "--plot", ""], "--plot"),              # before: ignored, exit 0
+    (["solve", *SMALL, "--plot", "noext"], "suffix"),
+    (["sweep", "--scheme", "proposed", *SMALL, "--out", "x.csv", "--cache", ""], "--cache"),  # before: x.cache
+    (["figures", "--out", "", "--quick", "--only", "2a"], "--out"),  # before: figures in the working directory
+])
+def test_empty_or_suffixless_paths_are_one_line_errors(capsys, tmp_path, monkeypatch, argv, needle):
+    monkeypatch.chdir(tmp_path)
+    code, out, err = run(capsys, *argv)
+    assert code == 2, err
+    assert err.startswith("ipsac: error: ") and err.count("\n") == 1 and needle in err, err
+    assert list(tmp_path.iterdir()) == []  # nothing written, no cache directory made
+
+
+def test_solve_plot_reports_the_file_written(capsys, tmp_path):
+    path = tmp_path / "sol.SVG"
+    code, out, err = run(capsys, "solve", *SMALL, "--plot", str(path))
+    assert code == 0, err
+    assert [p.name for p in tmp_path.iterdir()] == ["sol.SVG"]
+    assert path.read_bytes().lstrip().startswith(b"<?xml")
+    (line,) = [ln for ln in out.splitlines() if ln.strip().startswith("plot ")]
+    assert line.split()[1] == str(path)

@@ -100,3 +100,54 @@ def test_parse_set():
     assert parse_set("start = [1.5, 2]") == ("start", [1.5, 2])
     assert parse_set("gain_threshold=6e-5") == ("gain_threshold", 6e-5)
     assert parse_set("x=abc") == ("x", "abc")
+
+
+# ----------------------------------------------- paths and messages (issue 18, item 3)
+@pytest.fixture
+def no_solve(monkeypatch):
+    import ipsac.network.dispatch as d
+
+    def fail(*args, **kwargs):
+        raise AssertionError("solved before the arguments were checked")
+
+    monkeypatch.setattr(d, "solve", fail)
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--config", ""], "--config"),                         # before: ignored
+    (["--plot", ""], "--plot"),                             # before: ignored
+    (["--plot", "noext"], "suffix"),                        # before: wrote noext.png, reported noext
+    (["--plot", "plot.txt"], "suffix"),                     # before: found after the solve
+    (["--plot", "missing/plot.png"], "does not exist"),     # before: found after the solve
+])
+def test_bad_paths_exit_2_before_solving(capsys, tmp_path, monkeypatch, no_solve, argv, needle):
+    monkeypatch.chdir(tmp_path)
+    code, out, err = run(capsys, ["network", "solve", "--scheme", "straight-flight", *SHORT, *argv])
+    assert code == 2 and out == ""
+    assert err.count("\n") == 1 and err.startswith("ipsac: error:") and needle in err, err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("command", [["sweep", "--out", "s.csv"], ["figures", "--out", "figs", "--quick"]])
+def test_empty_cache_or_config_is_an_error(capsys, tmp_path, monkeypatch, command):
+    monkeypatch.chdir(tmp_path)
+    for extra, needle in ((["--cache", ""], "--cache"), (["--config", ""], "--config")):
+        code, out, err = run(capsys, ["network", *command, *extra, "--set", "duration=20", "--set", "slot=1"])
+        assert code == 2 and err.count("\n") == 1 and needle in err, err
+    assert not (tmp_path / "s.cache").exists() and not (tmp_path / "s.csv").exists()
+
+
+def test_solve_plot_reports_the_file_written(capsys, tmp_path):
+    path = tmp_path / "plot.pdf"
+    code, out, err = run(capsys, ["network", "solve", "--scheme", "straight-flight", *SHORT, "--plot", str(path)])
+    assert code == 0, err
+    assert [p.name for p in tmp_path.iterdir()] == ["plot.pdf"] and path.read_bytes()[:5] == b"%PDF-"
+    (line,) = [ln for ln in out.splitlines() if ln.startswith("plot ")]
+    assert line.split()[1] == str(path)
+
+
+def test_bound_spacing_is_named_in_its_error(capsys):
+    # Before: "spacing: must be a positive length [m], got 0" (the lattice's option).
+    code, out, err = run(capsys, ["network", "solve", "--scheme", "optimal", *SHORT, "--option", "bound_spacing=0"])
+    assert code == 2 and err.count("\n") == 1
+    assert err.startswith("ipsac: error: bound_spacing: ") and "got 0" in err, err
