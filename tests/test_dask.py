@@ -14,6 +14,7 @@ import subprocess
 import sys
 import threading
 import time
+import types
 from pathlib import Path
 
 import pytest
@@ -156,7 +157,7 @@ def test_address_without_port_is_exit_2_at_once(capsys, tmp_path):
 
 
 def test_unreachable_scheduler_is_exit_2(capsys, tmp_path, monkeypatch):
-    monkeypatch.setattr(sys.modules["ipsac.sweep"], "DASK_CONNECT_TIMEOUT", 2.0)
+    monkeypatch.setattr(sys.modules["ipsac.sweep_dask"], "DASK_CONNECT_TIMEOUT", 2.0)
     code = main(["sweep", "--scheme", "proposed", "--set", "duration=50", "--dask",
                  f"tcp://127.0.0.1:{_free_port()}", "--out", str(tmp_path / "d.csv"), "--no-cache"])
     err = capsys.readouterr().err
@@ -171,3 +172,132 @@ def test_cli_figures_on_a_scheduler_address(cluster, tmp_path, capsys):
     (csv,) = tmp_path.glob("fig2b*.csv")
     res = ipsac.SweepResult.from_csv(csv)
     assert len(res) > 0 and set(res.column("status")) == {"ok"}
+
+
+# ------------------------------------------- cluster faults (issue 18, item 2)
+def _sweep_cli(address: str, out: Path, env: dict[str, str]) -> subprocess.Popen:
+    """`ipsac sweep` of four optimal solves (seconds each) on ``address``, as a process of its
+    own, so that everything it prints on stderr is seen."""
+    argv = [sys.executable, "-m", "ipsac", "sweep", "--scheme", "optimal", "--set", "duration=400",
+            "--set", "frame_length=1", "--option", "optimal.certify_time=0.3",
+            "--vary", "target_distance=300,400,500,550", "--dask", address, "--out", str(out),
+            "--no-cache", "--quiet"]
+    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env,
+                            start_new_session=True)
+
+
+def _wait_until_running(cluster: Cluster, proc: subprocess.Popen) -> None:
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if any(str(k).startswith("ipsac-sweep-") for keys in cluster.client.processing().values()
+               for k in keys):
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"no task was seen running (sweep exit {proc.poll()})")
+
+
+def _finish(proc: subprocess.Popen, bound: float) -> tuple[int, str]:
+    """Exit code and stderr; a sweep still running after ``bound`` seconds fails the test
+    (before the fix it waited forever)."""
+    try:
+        _, err = proc.communicate(timeout=bound)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        raise AssertionError(f"the sweep was still waiting {bound:g} s after the fault") from None
+    return proc.returncode, err.decode()
+
+
+@pytest.mark.slow
+def test_scheduler_lost_mid_sweep_is_one_line_and_exit_2(tmp_path):
+    # Before: exit 1 and a 24-line traceback (FutureCancelledError, scheduler-connection-lost).
+    cluster = Cluster(tmp_path, n_workers=1)
+    try:
+        proc = _sweep_cli(cluster.address, tmp_path / "s.csv", _env())
+        _wait_until_running(cluster, proc)
+        os.killpg(cluster.procs[0].pid, signal.SIGKILL)  # the scheduler
+        code, err = _finish(proc, 120)
+    finally:
+        cluster.close()
+    assert code == 2, err
+    assert err.count("\n") == 1 and err.startswith("ipsac: error: dask: lost the connection"), err
+    assert "of 4 task(s) had finished" in err
+    assert not (tmp_path / "s.csv").exists()
+
+
+@pytest.mark.slow
+def test_every_worker_lost_gives_up_after_the_timeout(tmp_path):
+    # Before: the sweep waited forever, silently.
+    cluster = Cluster(tmp_path, n_workers=1)
+    try:
+        env = {**_env(), "IPSAC_DASK_WORKER_TIMEOUT": "3"}
+        proc = _sweep_cli(cluster.address, tmp_path / "s.csv", env)
+        _wait_until_running(cluster, proc)
+        for worker in cluster.workers.values():
+            os.killpg(worker.pid, signal.SIGKILL)
+        code, err = _finish(proc, 120)
+    finally:
+        cluster.close()
+    assert code == 2, err
+    assert err.count("\n") == 1 and "no worker connected" in err and "for 3 s" in err, err
+    assert "IPSAC_DASK_WORKER_TIMEOUT" in err
+
+
+def test_a_cluster_without_workers_gives_up_after_the_timeout(monkeypatch):
+    # In-process scheduler with no worker at all; before: sweep() never returned.
+    monkeypatch.setattr(sys.modules["ipsac.sweep_dask"], "DASK_WORKER_TIMEOUT", 1.0)
+    monkeypatch.delenv("IPSAC_DASK_WORKER_TIMEOUT", raising=False)
+    cluster = distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=":0")
+    client = distributed.Client(cluster, set_as_default=False)
+    box: dict[str, object] = {}
+
+    def run() -> None:
+        try:
+            box["result"] = sweep(SystemParams(duration=50), dask=client, progress=False)
+        except BaseException as exc:  # noqa: BLE001 - checked below
+            box["error"] = exc
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    thread.join(60)  # a bound on a hang, not a measured time
+    try:
+        assert not thread.is_alive(), "sweep() still waiting for a worker"
+        assert isinstance(box.get("error"), ipsac.ClusterError), box
+        assert "no worker connected" in str(box["error"]) and "for 1 s" in str(box["error"])
+    finally:
+        client.close()
+        cluster.close()
+
+
+@pytest.mark.parametrize("value", ["abc", "0", "-1", "inf"])
+def test_bad_worker_timeout_variable_is_exit_2(capsys, tmp_path, monkeypatch, value):
+    monkeypatch.setenv("IPSAC_DASK_WORKER_TIMEOUT", value)
+    code = main(["sweep", "--scheme", "proposed", "--set", "duration=50", "--dask",
+                 f"tcp://127.0.0.1:{_free_port()}", "--out", str(tmp_path / "d.csv"), "--no-cache"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "IPSAC_DASK_WORKER_TIMEOUT" in err, err
+
+
+def test_killed_worker_is_a_cluster_error():
+    # The scheduler gives up on a task whose workers kept dying: one line, not an internal error.
+    from ipsac.sweep_dask import _result, _Watch
+
+    class Fake:
+        status = "error"
+        key = "ipsac-sweep-x"
+
+        def cancelled(self):
+            return False
+
+        def result(self):
+            worker = types.SimpleNamespace(address="tcp://127.0.0.1:1")
+            raise distributed.KilledWorker("ipsac-sweep-x", worker, allowed_failures=3)
+
+    class Client:
+        class scheduler:
+            address = "tcp://127.0.0.1:2"
+
+    watch = _Watch(Client(), total=3, timeout=10.0)
+    watch.done = 1
+    with pytest.raises(ipsac.ClusterError, match="kept dying.*1 of 3 task"):
+        _result(Fake(), watch, distributed)

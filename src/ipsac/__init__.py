@@ -7,7 +7,7 @@ Communication", IEEE Wireless Communications Letters, 2022.
 
 from ._version import __version__
 from .certificate import Certificate
-from .errors import InfeasibleError, IpsacError, ParameterError, SolverError
+from .errors import ClusterError, InfeasibleError, IpsacError, ParameterError, SolverError
 from .model import (
     beam_pattern_gain,
     communication_rate,
@@ -36,6 +36,7 @@ __all__ = [
     "ParameterError",
     "InfeasibleError",
     "SolverError",
+    "ClusterError",
     "SystemParams",
     "steering_vector",
     "user_channel",

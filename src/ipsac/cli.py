@@ -93,7 +93,9 @@ def _add_run(p: argparse.ArgumentParser) -> None:
                         "CPUs, at least 32)")
     g.add_argument("--dask", metavar="ADDRESS",
                    help="run on a Dask scheduler, e.g. tcp://host:8786 (needs pip install "
-                        "'ipsac[dask]'; ipsac must be installed where the scheduler and workers run)")
+                        "'ipsac[dask]'; ipsac must be installed where the scheduler and workers run); "
+                        "exit 2 if the scheduler is lost or no worker is connected for "
+                        "IPSAC_DASK_WORKER_TIMEOUT seconds (default 120)")
     g.add_argument("--cache", metavar="DIR",
                    help="keep finished tasks in DIR so that a rerun resumes (default: "
                         "FILE.cache beside a sweep's --out, DIR/.cache inside the figures' --out)")

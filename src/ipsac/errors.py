@@ -6,7 +6,7 @@ caller (and the CLI) can tell a bad input or an infeasible scenario from a bug.
 
 from __future__ import annotations
 
-__all__ = ["IpsacError", "ParameterError", "InfeasibleError", "SolverError"]
+__all__ = ["IpsacError", "ParameterError", "InfeasibleError", "SolverError", "ClusterError"]
 
 
 class IpsacError(Exception):
@@ -31,3 +31,11 @@ class InfeasibleError(IpsacError, ValueError):
 
 class SolverError(IpsacError, RuntimeError):
     """A numerical solver (cvxpy, scipy) failed or returned an unusable status."""
+
+
+class ClusterError(IpsacError, RuntimeError):
+    """The Dask cluster running a sweep failed it: the scheduler was lost, no worker
+    was left for longer than the stated timeout, or workers kept dying on a task.
+
+    The message says what happened and how many tasks had finished.
+    """

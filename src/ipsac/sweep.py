@@ -19,8 +19,8 @@ confidence interval per point.
 The sweep computes; plotting its result is the business of the figure code.
 
 Layout: this module holds solving one task (``_run_task``), the executors (serial,
-local processes with a parent watchdog and :func:`worker_pool`, Dask) and
-:func:`sweep` itself; the result table and the seed statistics
+local processes with a parent watchdog and :func:`worker_pool`) and :func:`sweep`
+itself; the Dask executor and its fault handling are in :mod:`ipsac.sweep_dask`; the result table and the seed statistics
 (:class:`SweepResult`, :func:`confidence_interval`, :func:`seed_summary`) live in
 :mod:`ipsac.sweep_result`, the tasks and the checksummed cache in
 :mod:`ipsac.sweep_cache`, the checks of a sweep's specification
@@ -46,7 +46,7 @@ from os import PathLike
 from pathlib import Path
 from typing import Any
 
-from .errors import InfeasibleError, IpsacError, ParameterError, SolverError
+from .errors import InfeasibleError, ParameterError, SolverError
 from .params import SystemParams
 from .progress import progress_bar
 from .dispatch import SCHEMES, solve
@@ -56,9 +56,9 @@ from .validate import validate
 from .sweep_cache import _Task, _cacheable, _check_cache_dir, _read_cache, _write_cache
 from .sweep_result import (NETWORK_RESULT_COLUMNS, RESULT_COLUMNS, ConfidenceInterval,  # noqa: F401
                            SweepResult, _atomic_write_text, confidence_interval, seed_summary)
+from .sweep_dask import DASK_CONNECT_TIMEOUT, DASK_WORKER_TIMEOUT, _run_dask  # noqa: F401
 from .sweep_spec import (VaryKey, _check_model, _check_options, _check_schemes, _check_vary,
-                         _check_workers, _import_distributed, _ipsac_version, _points,
-                         check_dask_address, max_workers)
+                         _check_workers, _ipsac_version, _points, check_dask_address, max_workers)
 
 __all__ = ["RESULT_COLUMNS", "NETWORK_RESULT_COLUMNS", "SweepResult", "sweep", "worker_pool",
            "max_workers", "check_dask_address", "ConfidenceInterval", "confidence_interval",
@@ -204,47 +204,6 @@ def _terminate(executor: ProcessPoolExecutor) -> None:
         process.terminate()
 
 
-#: Seconds to wait for a Dask scheduler to answer before giving up.
-DASK_CONNECT_TIMEOUT = 10.0
-
-
-def _run_dask(pending: Pending, dask: Any) -> Iterator[tuple[str, dict[str, Any]]]:
-    distributed = _import_distributed()
-    own = isinstance(dask, str)
-    if own:
-        check_dask_address(dask)
-        try:
-            client = distributed.Client(dask, set_as_default=False, timeout=DASK_CONNECT_TIMEOUT)
-        except Exception as exc:  # noqa: BLE001 - OSError, TimeoutError, CommClosedError, ...
-            raise IpsacError(f"dask: cannot connect to the scheduler at {dask!r}: "
-                             f"{type(exc).__name__}: {_one_line(exc) if str(exc) else 'no answer'}") from exc
-    else:
-        client = dask
-    try:
-        futures = client.map(_run_task, [task for _, task in pending],
-                             key=[f"ipsac-sweep-{key}" for key, _ in pending])
-        keys = {future.key: key for future, (key, _) in zip(futures, pending)}
-        try:
-            # The client's own loop: as_completed would otherwise look for a default
-            # client, and there is none when this sweep opened its own.
-            for future in distributed.as_completed(futures, loop=client.loop):
-                try:
-                    result = future.result()
-                except RuntimeError as exc:
-                    if "deserializ" not in str(exc):
-                        raise
-                    raise IpsacError("dask: the scheduler could not load the tasks; ipsac must be "
-                                     "importable where the scheduler and the workers run (the same "
-                                     "environment as this client)") from exc
-                yield keys[future.key], result
-        except BaseException:
-            client.cancel(futures)
-            raise
-    finally:
-        if own:
-            client.close()
-
-
 # ------------------------------------------------------------------------ sweep
 def sweep(params: Any = None,
           vary: Mapping[VaryKey, Any] | None = None,
@@ -333,6 +292,11 @@ def sweep(params: Any = None,
         options.
     IpsacError
         If the Dask scheduler cannot be reached.
+    ClusterError
+        On Dask, if the scheduler is lost mid-sweep, if no worker is connected for
+        ``IPSAC_DASK_WORKER_TIMEOUT`` seconds (default
+        :data:`ipsac.sweep_dask.DASK_WORKER_TIMEOUT`), or if the workers running a
+        task keep dying. Finished tasks are in the cache, if there is one.
 
     Notes
     -----
@@ -425,7 +389,7 @@ def sweep(params: Any = None,
     # Longest first, so that parallel workers finish together (rows keep their order).
     pending.sort(key=lambda item: _cost(item[1]), reverse=True)
     if dask is not None and pending:
-        results = _run_dask(pending, dask)
+        results = _run_dask(pending, dask, _run_task)
     elif dask is not None or workers == 1 or len(pending) <= 1:
         results = _run_serial(pending)
     else:

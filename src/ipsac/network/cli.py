@@ -325,7 +325,9 @@ def _add_sweep_and_figures(nsub: Any, scenario_args: Any) -> None:
 
     def run_args(p: argparse.ArgumentParser) -> None:
         p.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: all CPUs)")
-        p.add_argument("--dask", metavar="ADDRESS", help="run on a Dask scheduler, e.g. tcp://host:8786")
+        p.add_argument("--dask", metavar="ADDRESS", help="run on a Dask scheduler, e.g. tcp://host:8786 "
+                       "(exit 2 if it is lost or no worker is connected for IPSAC_DASK_WORKER_TIMEOUT s, "
+                       "default 120)")
         p.add_argument("--cache", metavar="DIR", help="task cache so that a rerun resumes")
         p.add_argument("--no-cache", action="store_true", help="keep no task cache")
         p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
