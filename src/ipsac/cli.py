@@ -11,7 +11,9 @@ Exit codes
 1  the computation ran but a solution failed validation or a solver failed; or an
    unexpected internal error (one line on stderr; ``--debug`` shows the traceback).
 2  bad input: unknown field, scheme or option, bad value, infeasible scenario,
-   unreadable config, bad syntax. One line ``ipsac: error: ...`` on stderr.
+   unreadable config, bad syntax, an output path that is not a regular file (or not a
+   directory where one is meant); or a Dask cluster that failed the sweep (scheduler
+   lost, no worker left). One line ``ipsac: error: ...`` on stderr.
 130  interrupted (Ctrl-C).
 143  terminated (SIGTERM); worker processes are stopped first.
 
@@ -64,7 +66,8 @@ class _Parser(argparse.ArgumentParser):
 # ---------------------------------------------------------------------- parser
 _EPILOG = """\
 exit codes: 0 ok; 1 a solution failed validation, a solver failed or an internal
-error; 2 bad input (one line on stderr); 130 interrupted; 143 terminated (SIGTERM).
+error; 2 bad input or a Dask cluster fault (one line on stderr); 130 interrupted;
+143 terminated (SIGTERM).
 
 examples:
   ipsac summary --set gain_threshold=1e-4

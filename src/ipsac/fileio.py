@@ -31,7 +31,8 @@ __all__ = ["check_output_file", "check_output_dir", "check_dir_entries", "atomic
 FIGURE_FORMATS = (".png", ".pdf", ".svg")
 
 _KINDS = ((stat.S_ISCHR, "character device"), (stat.S_ISBLK, "block device"),
-          (stat.S_ISFIFO, "FIFO (named pipe)"), (stat.S_ISSOCK, "socket"), (stat.S_ISDIR, "directory"))
+          (stat.S_ISFIFO, "FIFO (named pipe)"), (stat.S_ISSOCK, "socket"), (stat.S_ISDIR, "directory"),
+          (stat.S_ISREG, "regular file"))
 
 
 def _kind(mode: int) -> str:
