@@ -266,11 +266,6 @@ def _check_out_dir(what: str, path: str, stems: Sequence[str], suffixes: Sequenc
     return out
 
 
-def _probe_directory(what: str, directory: Path) -> None:
-    """``directory`` takes a new file (checked by creating one)."""
-    check_output_dir(what, directory, create=False)
-
-
 def _check_option_values(where: str, options: dict[str, Any]) -> None:
     """Booleans must be true/false and numbers numbers: ``--option free_endpoints=maybe``
     is an error here, not a truthy string for the solver."""

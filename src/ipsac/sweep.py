@@ -20,10 +20,10 @@ The sweep computes; plotting its result is the business of the figure code.
 
 Layout: this module holds solving one task (``_run_task``), the executors (serial,
 local processes with a parent watchdog and :func:`worker_pool`) and :func:`sweep`
-itself; the Dask executor and its fault handling are in :mod:`ipsac.sweep_dask`; the result table and the seed statistics
-(:class:`SweepResult`, :func:`confidence_interval`, :func:`seed_summary`) live in
-:mod:`ipsac.sweep_result`, the tasks and the checksummed cache in
-:mod:`ipsac.sweep_cache`, the checks of a sweep's specification
+itself; the Dask executor and its fault handling are in :mod:`ipsac.sweep_dask`; the
+result table and the seed statistics (:class:`SweepResult`, :func:`confidence_interval`,
+:func:`seed_summary`) live in :mod:`ipsac.sweep_result`, the tasks and the checksummed
+cache in :mod:`ipsac.sweep_cache`, the checks of a sweep's specification
 (:func:`max_workers`, :func:`check_dask_address`) in :mod:`ipsac.sweep_spec`. Every
 public name is re-exported here.
 """
@@ -56,7 +56,7 @@ from .validate import validate
 from .sweep_cache import _Task, _cacheable, _check_cache_dir, _read_cache, _write_cache
 from .sweep_result import (NETWORK_RESULT_COLUMNS, RESULT_COLUMNS, ConfidenceInterval,  # noqa: F401
                            SweepResult, _atomic_write_text, confidence_interval, seed_summary)
-from .sweep_dask import DASK_CONNECT_TIMEOUT, DASK_WORKER_TIMEOUT, _run_dask  # noqa: F401
+from .sweep_dask import _run_dask
 from .sweep_spec import (VaryKey, _check_model, _check_options, _check_schemes, _check_vary,
                          _check_workers, _ipsac_version, _points, check_dask_address, max_workers)
 
