@@ -205,3 +205,12 @@ def test_plot_solution_writes_the_path_it_is_given(tmp_path):
     assert list(tmp_path.iterdir()) == []
     plot_solution(sol, tmp_path / "a.SVG")
     assert (tmp_path / "a.SVG").read_bytes().lstrip().startswith(b"<?xml")
+
+
+@pytest.mark.parametrize("command", [["solve", *LETTER], ["network", "summary"]])
+def test_a_config_that_is_a_device_is_refused(tmp_path, capsys, no_solve, command):
+    # Before: the device read as an empty file, and the defaults ran without a word
+    # (a FIFO made it wait forever).
+    node = _make(tmp_path / "c.toml", "chr")
+    code = main([*command, "--config", str(node)])
+    _one_line(capsys, code, "--config", "character device")

@@ -18,7 +18,8 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from .errors import ParameterError
-from .fileio import FIGURE_FORMATS, check_dir_entries, check_output_dir, check_output_file, save_figure
+from .fileio import (FIGURE_FORMATS, check_dir_entries, check_input_file, check_output_dir, check_output_file,
+                     save_figure)
 from .params import SystemParams
 
 if sys.version_info >= (3, 11):
@@ -247,9 +248,13 @@ def _cache_path(args: argparse.Namespace, default: Path) -> Path | None:
 
 
 def _check_config(path: str | None) -> None:
-    """``--config ""`` is an error, not "no config"."""
-    if path is not None and not path.strip():
+    """``--config ""`` is an error, not "no config"; a FIFO or a device would be read
+    forever."""
+    if path is None:
+        return
+    if not path.strip():
         raise ParameterError("--config: the path is empty; give a TOML file or leave --config out")
+    check_input_file("--config", path)
 
 
 def _require_writable_parent(what: str, path: Path) -> None:

@@ -24,7 +24,7 @@ from typing import Any
 
 from .errors import ParameterError
 
-__all__ = ["check_output_file", "check_output_dir", "check_dir_entries", "atomic_write_bytes",
+__all__ = ["check_output_file", "check_input_file", "check_output_dir", "check_dir_entries", "atomic_write_bytes",
            "atomic_write_text", "atomic_text_file", "save_figure", "FIGURE_FORMATS"]
 
 #: Figure formats written by :func:`save_figure`, chosen by the file suffix.
@@ -121,6 +121,23 @@ def check_output_file(what: str, path: str | PathLike[str], suffixes: Iterable[s
     if not parent.is_dir():
         raise ParameterError(f"{what}: directory {str(p.parent)!r} does not exist")
     _probe(what, parent)
+    return p
+
+
+def check_input_file(what: str, path: str | PathLike[str]) -> Path:
+    """A file to read is, if it exists, a regular file: reading a FIFO or a device
+    (``/dev/zero``) would wait or read forever. A missing file is left to the reader.
+
+    Raises
+    ------
+    ParameterError
+        Empty path, or a directory, device, FIFO or socket.
+    """
+    p = _as_path(what, path, "file")
+    st = _status(what, p)
+    if st is not None and not stat.S_ISREG(st.st_mode):
+        raise ParameterError(f"{what}: {str(p)!r} is a {_kind(st.st_mode)}, not a regular file; "
+                             "give a TOML file")
     return p
 
 
