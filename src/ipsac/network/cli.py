@@ -68,10 +68,9 @@ def _jsonable(obj: Any) -> Any:
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:
+    from ..cli_support import _check_plot
     from .dispatch import solve
     from .validate import validate_network
-
-    from ..cli_support import _check_plot
 
     sc = _scenario(args)
     options = dict(parse_set(o, "--option") for o in args.option or ())
