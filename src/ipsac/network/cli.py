@@ -54,12 +54,14 @@ def parse_set(text: str, what: str = "--set") -> tuple[str, Any]:
 def _scenario(args: argparse.Namespace):
     import warnings
 
+    from ..cli_support import _check_config
     from ..errors import PlausibilityWarning
     from .scenario import Scenario
 
+    _check_config(args.config)
     with warnings.catch_warnings():     # said once below, for the final scenario only
         warnings.simplefilter("ignore", PlausibilityWarning)
-        sc = Scenario.from_toml(args.config) if args.config else Scenario()
+        sc = Scenario.from_toml(args.config) if args.config is not None else Scenario()
         changes = dict(parse_set(item) for item in args.set or ())
         sc = sc.replace(**changes) if changes else sc
     for text in sc.implausible():
@@ -74,18 +76,21 @@ def _jsonable(obj: Any) -> Any:
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:
+    from ..cli_support import _check_plot
     from .dispatch import solve
     from .validate import validate_network
 
     sc = _scenario(args)
     options = dict(parse_set(o, "--option") for o in args.option or ())
+    _check_plot(args.plot)  # before the solve
     sol = solve(sc, args.scheme, **options)
     report = validate_network(sol)
-    if args.plot:
+    plot = None
+    if args.plot is not None:
         from ..cli_support import _save_plot
         from .plotting import plot_network_solution
 
-        _save_plot(lambda: plot_network_solution(sol, args.plot), args.plot)
+        plot = _save_plot(lambda: plot_network_solution(sol, None), args.plot)
     if args.json:
         from ..cli_support import _print_json_solution
 
@@ -106,8 +111,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     lines.append(("validation", f"ok ({len(report.checks)} checks; recomputed rate "
                                 f"{report.recomputed_rate:.10g})" if report.ok
                   else f"FAILED ({len(failed)} of {len(report.checks)} checks)"))
-    if args.plot:
-        lines.append(("plot", str(args.plot)))
+    if plot is not None:
+        lines.append(("plot", str(plot)))
     width = max(len(k) for k, _ in lines)
     for key, value in lines:
         print(f"{key:<{width}}  {value}")
@@ -246,9 +251,8 @@ def _network_options(items: Any) -> dict[str, dict[str, Any]]:
 
 
 def _cmd_network_sweep(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
-    from ..cli_support import _check_cache_option, _require_writable_parent
+    from ..cli_support import _cache_path, _check_cache_option
+    from ..fileio import check_output_file
     from ..sweep import sweep
 
     sc = _scenario(args)
@@ -273,15 +277,13 @@ def _cmd_network_sweep(args: argparse.Namespace) -> int:
         placement = {"area": area}
     schemes = _network_schemes(args.scheme) or ["straight-flight", "fly-hover-fly"]
     options = _network_options(args.option)
-    out = Path(args.out)
-    _require_writable_parent("--out", out)
-    if out.is_dir():
-        raise ParameterError(f"--out: {str(out)!r} is a directory; give a file name such as sweep.csv")
-    cache = None if args.no_cache else Path(args.cache or out.with_suffix(".cache"))
+    out = check_output_file("--out", args.out)
+    cache = _cache_path(args, out.with_suffix(".cache"))
     if cache is not None:
         _check_cache_option(cache)
     result = sweep(sc, vary, schemes, options=options or None, workers=args.workers, dask=args.dask,
                    cache_dir=cache, progress=False if args.quiet else None, placement=placement)
+    check_output_file("--out", out)  # again: minutes may have passed
     try:
         result.to_csv(out)
     except OSError as exc:
@@ -306,22 +308,14 @@ def _cmd_network_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_network_figures(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
-    from ..cli_support import _check_cache_option, _probe_directory
-    from .figures import make_network_figures
+    from ..cli_support import _cache_path, _check_cache_option, _check_out_dir
+    from .figures import NETWORK_FIGURES, make_network_figures
 
     sc = _scenario(args)
     schemes = _network_schemes(args.scheme)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ParameterError(f"--out: {str(out)!r} exists and is not a directory")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ParameterError(f"--out: cannot create {str(out)!r}: {exc.strerror or exc}") from None
-    _probe_directory("--out", out)
-    cache = None if args.no_cache else Path(args.cache or out / ".cache")
+    out = _check_out_dir("--out", args.out, [f.stem for f in NETWORK_FIGURES],
+                         (".csv", ".png", ".pdf", "_summary.csv"))
+    cache = _cache_path(args, out / ".cache")
     if cache is not None:
         _check_cache_option(cache, create=False)
     paths = make_network_figures(out, only=args.only, quick=args.quick, workers=args.workers,
@@ -338,7 +332,9 @@ def _add_sweep_and_figures(nsub: Any, scenario_args: Any) -> None:
 
     def run_args(p: argparse.ArgumentParser) -> None:
         p.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: all CPUs)")
-        p.add_argument("--dask", metavar="ADDRESS", help="run on a Dask scheduler, e.g. tcp://host:8786")
+        p.add_argument("--dask", metavar="ADDRESS", help="run on a Dask scheduler, e.g. tcp://host:8786 "
+                       "(exit 2 if it is lost or no worker is connected for IPSAC_DASK_WORKER_TIMEOUT s, "
+                       "default 120)")
         p.add_argument("--cache", metavar="DIR", help="task cache so that a rerun resumes")
         p.add_argument("--no-cache", action="store_true", help="keep no task cache")
         p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
