@@ -1,6 +1,8 @@
 """Benchmark penalty-sca (Algorithm 1) and the low-complexity design of the network model.
 
 Run:  python bench/bench_network_sca.py [--quick] [--json] [--points]
+      python bench/bench_network_sca.py --scan bench/results/network_sca_scan.csv
+      python bench/bench_network_sca.py --table bench/results/network_sca_scan.csv
 
 Prints, on the journal's defaults (K = J = 4, T = 80 s, dt = 0.25 s, N = 320):
 
@@ -12,6 +14,13 @@ Prints, on the journal's defaults (K = J = 4, T = 80 s, dt = 0.25 s, N = 320):
 4. the journal's figure points at T = 40 s (T_L = 40 s of Figs. 5 and 7 first) for
    penalty-sca and low-complexity: rate, seconds, failed convex subproblems (which never
    abort the scheme) and why Algorithm 1 stopped.
+
+``--scan FILE`` is the scan that chose Algorithm 1's settings: eta0 (relative to
+N / R_ref and absolute up to the public MATLAB reproduction's 1e6) x shrink, and the
+initial trajectory, over the defaults, two figure points and a seeded random
+placement; one CSV row per run (appended as it goes, so an interrupted scan keeps
+its rows). ``--table FILE`` prints the scan as a Markdown table (settings x scenarios,
+with the mean over the scenarios).
 
 Timings are wall-clock seconds (and, for the defaults and the sensitivity, CPU
 seconds of this process, which the machine's other load inflates less); one run each.
@@ -97,12 +106,97 @@ def figure_points(out: dict, quick: bool) -> None:
                   f"| {_fmt(row.get('iterations'))} | {row.get('stopped', '-')} | {_failed(row)} |", flush=True)
 
 
+SCAN_SCENARIOS = {   # name -> Scenario changes (defaults: K = J = 4); the costliest last
+    "fig5 T_L=10, T=40": dict(duration=40.0, frame_length=10.0),
+    "fig3 Gamma=12e-5, T=40": dict(duration=40.0, frame_length=20.0, gain_threshold=12e-5),
+    "random K=3 J=3, T=40": dict(duration=40.0, frame_length=20.0,
+                                 users=[(180.0, 330.0), (420.0, 520.0), (600.0, 300.0)],
+                                 targets=[(300.0, 150.0), (380.0, 230.0), (470.0, 130.0)],
+                                 start=(200.0, 120.0), end=(560.0, 180.0)),
+    "defaults": {},
+}
+
+
+def scan_settings() -> list[dict]:
+    """eta0 (``"xN/R"``: times N / R_ref; a number: absolute) x shrink, then the inits."""
+    out = [{"eta0": e, "shrink": z} for z in (0.3, 0.5) for e in ("x1", "x10", "x100", 1e4, 1e6)]
+    out += [{"eta0": "x1", "shrink": 0.3, "init": "low-complexity"},
+            {"eta0": 1e6, "shrink": 0.5, "init": "low-complexity"}]
+    return out
+
+
+def _scan(path: str) -> None:
+    import csv
+    import os
+
+    from ipsac.network import model
+    from ipsac.network.schemes.penalty_sca import initial_trajectory
+
+    fields = ["scenario", "eta0", "shrink", "init", "eta0_value", "rate", "sweeps", "stopped", "seconds", "cpu"]
+    done = set()
+    if os.path.exists(path):
+        with open(path, newline="") as fh:
+            done = {(r["scenario"], r["eta0"], r["shrink"], r["init"]) for r in csv.DictReader(fh)}
+    new = not os.path.exists(path)
+    with open(path, "a", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=fields)
+        if new:
+            writer.writeheader()
+        for name, changes in SCAN_SCENARIOS.items():
+            sc = Scenario().replace(**changes)
+            r_ref = None
+            for s in scan_settings():
+                init = s.get("init", "fly-hover-fly")
+                key = (name, str(s["eta0"]), str(s["shrink"]), init)
+                if key in done:
+                    continue
+                eta0 = s["eta0"]
+                if isinstance(eta0, str):
+                    if r_ref is None:   # the default's R_ref: FHF's start (the scheme's default)
+                        r_ref = float(model.comm_rate(sc, initial_trajectory(sc, "fly-hover-fly")).max())
+                    eta0 = float(eta0[1:]) * sc.num_slots / r_ref
+                row = _run(sc, "penalty-sca", eta0=eta0, shrink=s["shrink"], init=init)
+                writer.writerow({"scenario": name, "eta0": s["eta0"], "shrink": s["shrink"], "init": init,
+                                 "eta0_value": eta0, "rate": row["rate"], "sweeps": row.get("iterations"),
+                                 "stopped": row.get("stopped"), "seconds": round(row["seconds"], 2),
+                                 "cpu": round(row["cpu"], 2)})
+                fh.flush()
+                print(name, key, row["rate"], f"{row['seconds']:.1f} s", flush=True)
+
+
+def _table(path: str) -> None:
+    import csv
+    from collections import defaultdict
+
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    names = list(dict.fromkeys(r["scenario"] for r in rows))
+    cells: dict = defaultdict(dict)
+    for r in rows:
+        cells[(r["init"], r["eta0"], r["shrink"])][r["scenario"]] = r
+    print("| init | eta0 | shrink | " + " | ".join(names) + " | mean | sweeps (defaults) |")
+    print("|---|---|---|" + "---|" * (len(names) + 2))
+    for (init, eta0, shrink), by in cells.items():
+        rates = [float(by[n]["rate"]) if n in by and by[n]["rate"] else None for n in names]
+        mean = sum(rates) / len(rates) if all(r is not None for r in rates) else None
+        label = eta0.replace("x", "") + " N/R_ref" if eta0.startswith("x") else f"{float(eta0):g}"
+        sweeps = by.get("defaults", {}).get("sweeps", "-")
+        print(f"| {init} | {label} | {shrink} | " + " | ".join(_fmt(r) for r in rates)
+              + f" | {_fmt(mean)} | {sweeps} |")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--points", action="store_true", help="only the figure points (section 4)")
+    ap.add_argument("--scan", metavar="CSV", help="the settings scan (appends to CSV, resumes)")
+    ap.add_argument("--table", metavar="CSV", help="print a scan CSV as a table")
     args = ap.parse_args(argv)
+    if args.scan:
+        return _scan(args.scan)
+    if args.table:
+        return _table(args.table)
     base = Scenario()
     out: dict = {}
     if args.points:

@@ -282,16 +282,84 @@ def test_tl40_failed_initial_lp_starts_from_exact_scheduling(tl40, monkeypatch):
     assert sol.average_rate > fhf + 1e-3
 
 
-def test_tl40_failed_trajectory_steps_are_not_taken(tl40, monkeypatch):
-    """Every trajectory solve fails: the trajectory stays FHF's, and nothing raises."""
+def test_tl40_no_trajectory_step_solves_is_a_solver_error(tl40, monkeypatch):
+    """Every trajectory solve fails: returning FHF's trajectory as if solved would hide
+    it, so the scheme raises SolverError naming the failure."""
+    Faults(monkeypatch, trajectory=set(range(1, 10_000)))
+    with pytest.raises(SolverError, match="no trajectory step solved.*injected"):
+        solve(tl40, "penalty-sca")
+
+
+def test_tl40_some_failed_trajectory_steps_are_recovered(tl40, monkeypatch):
+    """The first trajectory solve and its retry fail: recorded, passed over, and later
+    steps still move the trajectory."""
     fhf = solve(tl40, "fly-hover-fly")
-    faults = Faults(monkeypatch, trajectory=set(range(1, 10_000)))
+    faults = Faults(monkeypatch, trajectory={1, 2})
     sol = solve(tl40, "penalty-sca")
     check_robust(tl40, sol, faults, fhf.average_rate)
-    assert_allclose(sol.q, fhf.q, atol=1e-9)
-    assert sol.info["failed_steps"]["trajectory"] == sol.info["iterations"]
-    assert all("step not taken" in f["action"] for f in sol.info["failures"])
-    assert sol.info["solver_calls"]["trajectory"] == 2 * sol.info["iterations"]
+    assert sol.info["failures"][0]["block"] == "trajectory"
+    assert "step not taken" in sol.info["failures"][0]["action"]
+    assert sol.average_rate > fhf.average_rate + 1e-3
+
+
+def test_unknown_solver_is_rejected_up_front(small):
+    with pytest.raises(ParameterError, match="solver.*BOGUS"):
+        solve(small, "penalty-sca", solver="BOGUS")
+
+
+def test_real_solver_failure_mid_run_raises(small, monkeypatch):
+    """cvxpy's own SolverError from every trajectory solve (not an injected return):
+    raised as ipsac's SolverError, not swallowed."""
+    import cvxpy as cp
+
+    real = cp.Problem.solve
+
+    def failing(self, *args, **kw):
+        if any(isinstance(c, cp.constraints.SOC) for c in self.constraints):   # the trajectory step
+            raise cp.error.SolverError("Solver 'CLARABEL' failed (injected)")
+        return real(self, *args, **kw)
+
+    monkeypatch.setattr(cp.Problem, "solve", failing)
+    with pytest.raises(SolverError, match="no trajectory step solved"):
+        solve(small, "penalty-sca")
+
+
+# ------------------------------------------------------------------- budgets
+def test_memory_estimate_is_checked_before_work(small):
+    need = ps.memory_estimate(small, small.num_slots)
+    k, j, n = small.num_users, small.num_targets, small.num_slots
+    assert need == ps_loop.BYTES_PER_ENTRY * k * n * (j + 1)
+    with pytest.raises(ParameterError, match="memory_budget.*duration"):
+        solve(small, "penalty-sca", memory_budget=need / 2)
+    with pytest.raises(ParameterError, match="memory_budget"):
+        solve(small, "penalty-sca", memory_budget=-1.0)
+
+
+def test_issue_18_scenario_fits_and_a_small_budget_refuses_it():
+    """K = J = 8, T = 320 s, 0.25 s slots: the DPP form asked for 8 (K J N)^2 = 50 GiB;
+    the constant form needs 4 KB per K N (J + 1) entry, 0.38 GB, inside the default
+    2 GB, and a budget below that is refused before any start is searched."""
+    base = Scenario()
+    users = [(250.0 + 45 * i, 400.0 + 10 * (i % 2)) for i in range(8)]
+    targets = [(360.0 + 12 * i, 130.0 + 8 * (i % 3)) for i in range(8)]
+    sc = base.replace(users=users, targets=targets, duration=320.0)
+    need = ps.memory_estimate(sc, sc.num_slots)
+    assert need == 4096 * 8 * 1280 * 9 < 2e9 < 8 * (8 * 8 * 1280) ** 2
+    with pytest.raises(ParameterError, match="memory_budget.*0.377 GB.*N = 1280"):
+        solve(sc, "penalty-sca", memory_budget=1e8)
+
+
+def test_work_budget_stops_and_says_so(small):
+    sol = solve(small, "penalty-sca", max_solver_calls=5)
+    info = sol.info
+    assert validate_network(sol).ok
+    assert info["stopped"] == "max_solver_calls" and info["budget_hit"] is True
+    assert sum(info["solver_calls"].values()) <= 5
+    assert not small_default_hits_budget(small)
+
+
+def small_default_hits_budget(sc):
+    return solve(sc, "penalty-sca").info["budget_hit"]
 
 
 def test_tour_start_where_fly_hover_fly_is_infeasible(tl40):

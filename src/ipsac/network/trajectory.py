@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import ParameterError, SolverError
 from .scenario import Scenario
 
-__all__ = ["project_trajectory", "is_feasible_trajectory", "SPEED_MARGIN"]
+__all__ = ["project_trajectory", "is_feasible_trajectory", "ensure_valid", "SPEED_MARGIN"]
 
 #: Relative margin below ``V_max dt`` of the moves the repair makes.
 SPEED_MARGIN = 1e-12
@@ -181,3 +181,21 @@ def _within_validator(sc: Scenario, q: NDArray[np.float64], endpoints: bool) -> 
         err = max(float(np.max(np.abs(q[0] - sc.start_xy))), float(np.max(np.abs(q[-1] - sc.end_xy))))
         ok = ok and err <= 1e-9 * scale
     return ok
+
+
+def ensure_valid(sol):
+    """Return ``sol`` if :func:`~ipsac.network.validate.validate_network` accepts it.
+
+    Raises
+    ------
+    SolverError
+        Naming the scheme and every failed check with its detail: a scheme never
+        returns a solution its validator rejects.
+    """
+    from .validate import validate_network
+
+    report = validate_network(sol)
+    if not report.ok:
+        failed = "; ".join(f"{c.name}: {c.detail}" for c in report.failed)
+        raise SolverError(f"{sol.scheme}: the solution fails validation ({failed})")
+    return sol

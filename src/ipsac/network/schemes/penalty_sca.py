@@ -116,12 +116,13 @@ from numpy.typing import NDArray
 
 from ...errors import InfeasibleError, ParameterError
 from ..scenario import Scenario
+from ..trajectory import ensure_valid, project_trajectory
 from .low_complexity import solve_low_complexity
 # The steps of Algorithm 1 live in penalty_sca_qp (step b and shared helpers),
 # penalty_sca_trajectory (step c, the tour start) and penalty_sca_loop (the outer loop);
 # their names are re-exported here, where tests and callers import them.
-from .penalty_sca_loop import (_INITS, PenaltySCAOptions, PenaltySCAResult, _exact_start, _round,  # noqa: F401
-                               _status_of, penalty_sca)
+from .penalty_sca_loop import (_INITS, PenaltySCAOptions, PenaltySCAResult, _check_memory,  # noqa: F401
+                               _exact_start, _round, _status_of, memory_estimate, penalty_sca)
 from .penalty_sca_qp import (_ACTIVE, _LN2, _RETRY_ACTIVE, _SPEED_MARGIN, _TIE,  # noqa: F401
                              _AssociationQP, _bound_objective, _check_status, _penalty, _slack,
                              _slot_rates, _violation)
@@ -172,19 +173,20 @@ def initial_trajectory(sc: Scenario, init: Any) -> NDArray[np.float64]:
         raise ParameterError(f"init: a move of {steps.max():.6g} m exceeds V_max dt = {sc.step:.6g} m (J-12e)")
     if not (np.allclose(q[0], sc.start_xy, atol=1e-9) and np.allclose(q[-1], sc.end_xy, atol=1e-9)):
         raise ParameterError("init: must start at scenario.start and end at scenario.end (J-12f)")
-    return q
+    return project_trajectory(sc, q)      # exact, not to the 1e-9 accepted here
 
 
 def solve_penalty_sca(sc: Scenario, *, init: Any = "fly-hover-fly", eta0: float | None = None,
                       shrink: float = 0.3, eta_min: float | None = None, xi: float = 1e-3,
                       eps1: float = 1e-3, max_inner: int = 10, max_sweeps: int = 80,
-                      solver: str = "CLARABEL") -> "NetworkSolution":
+                      solver: str = "CLARABEL", max_solver_calls: int = 400,
+                      memory_budget: float = 2e9) -> "NetworkSolution":
     """Scheme ``"penalty-sca"``: the journal's Algorithm 1 as corrected (module docstring).
 
     Parameters
     ----------
     sc : Scenario
-    init, eta0, shrink, eta_min, xi, eps1, max_inner, max_sweeps, solver
+    init, eta0, shrink, eta_min, xi, eps1, max_inner, max_sweeps, solver, max_solver_calls, memory_budget
         See :class:`PenaltySCAOptions`.
 
     Returns
@@ -200,24 +202,33 @@ def solve_penalty_sca(sc: Scenario, *, init: Any = "fly-hover-fly", eta0: float 
 
         ``failures`` (every failed convex subproblem: sweep, block, status, action),
         ``failed_steps`` (their count per block), ``stopped`` (why the iterations
-        ended), ``fallback`` (None, or why the initial trajectory is returned).
+        ended; ``"max_solver_calls"`` if the work budget ended them),
+        ``budget_hit`` (bool), ``memory_estimate`` [B], ``fallback`` (None, or why
+        the initial trajectory is returned).
 
     Raises
     ------
     InfeasibleError
-        If the initial trajectory admits no schedule. A failed convex subproblem does
-        not raise (module docstring, "Statuses").
+        If the initial trajectory admits no schedule.
+    ParameterError
+        Bad options, or the memory estimate over ``memory_budget``.
+    SolverError
+        No trajectory step solved, or the solution fails validation (module
+        docstring, "Statuses").
     """
     from ..schedule import evaluate_schedule
     from ..solution import NetworkSolution
 
     opts = PenaltySCAOptions(init=init, eta0=eta0, shrink=shrink, eta_min=eta_min, xi=xi, eps1=eps1,
-                             max_inner=max_inner, max_sweeps=max_sweeps, solver=solver)
+                             max_inner=max_inner, max_sweeps=max_sweeps, solver=solver,
+                             max_solver_calls=max_solver_calls, memory_budget=memory_budget)
+    _check_memory(sc, sc.num_slots, memory_budget)     # before the start is searched
     start = time.perf_counter()
-    q0 = initial_trajectory(sc, init)
+    q0 = project_trajectory(sc, initial_trajectory(sc, init))
     t_init = time.perf_counter() - start
     res = penalty_sca(sc, q0, options=opts)
-    own = evaluate_schedule(sc, res.q, res.user, res.target)
+    q = project_trajectory(sc, res.q)         # every step's is repaired already: a no-op check
+    own = evaluate_schedule(sc, q, res.user, res.target)
     own_feasible = bool(_own_feasible(sc, res.user, res.target, own.user_frame_rates))
     calls = res.solver_calls
     secs = {k: v for k, v in res.solver_seconds.items() if k in calls}
@@ -234,11 +245,14 @@ def solve_penalty_sca(sc: Scenario, *, init: Any = "fly-hover-fly", eta0: float 
         "seconds_per_call": {k: secs[k] / max(calls[k], 1) for k in calls},
         "inaccurate_statuses": int(res.solver_seconds.get("inaccurate_statuses", 0)),
         "options": {"eta0": eta0, "shrink": shrink, "eta_min": eta_min, "xi": xi, "eps1": eps1,
-                    "max_inner": max_inner, "max_sweeps": max_sweeps, "solver": solver},
+                    "max_inner": max_inner, "max_sweeps": max_sweeps, "solver": solver,
+                    "max_solver_calls": max_solver_calls, "memory_budget": memory_budget},
         "history": [dict(h) for h in res.history],
         "failures": [dict(f) for f in res.failures],
         "failed_steps": {b: sum(f["block"] == b for f in res.failures) for b in ("association", "trajectory")},
         "stopped": res.stopped,
+        "budget_hit": res.stopped == "max_solver_calls",
+        "memory_estimate": memory_estimate(sc, sc.num_slots),
         "fallback": None,
     }
     try:
@@ -246,7 +260,7 @@ def solve_penalty_sca(sc: Scenario, *, init: Any = "fly-hover-fly", eta0: float 
     except InfeasibleError:
         info["initial_rate"] = None
     try:
-        sol = NetworkSolution.from_trajectory(sc, "penalty-sca", res.q, info,
+        sol = NetworkSolution.from_trajectory(sc, "penalty-sca", q, info,
                                               own_schedule=(res.user, res.target))
     except InfeasibleError as exc:
         if info["initial_rate"] is None:
@@ -254,7 +268,7 @@ def solve_penalty_sca(sc: Scenario, *, init: Any = "fly-hover-fly", eta0: float 
         info["fallback"] = f"the final trajectory has no schedule ({exc}); the initial one is returned"
         sol = NetworkSolution.from_trajectory(sc, "penalty-sca", q0, info)
     sol.info["seconds"] = time.perf_counter() - start
-    return sol
+    return ensure_valid(sol)
 
 
 def _own_feasible(sc: Scenario, user, target, frame_rates) -> bool:

@@ -24,7 +24,7 @@ from .penalty_sca_qp import (_RETRY_ACTIVE, _AssociationQP, _bound_objective, _p
                              _slot_rates, _violation)
 from .penalty_sca_trajectory import _trajectory_step
 
-__all__ = ["PenaltySCAOptions", "PenaltySCAResult", "penalty_sca"]
+__all__ = ["PenaltySCAOptions", "PenaltySCAResult", "memory_estimate", "penalty_sca"]
 
 _INITS = ("fly-hover-fly", "straight-flight", "low-complexity")
 
@@ -52,7 +52,13 @@ class PenaltySCAOptions:
     max_sweeps : int
         Block-ascent sweeps in all at most, >= 1 (``converged`` is False if reached).
     solver : str
-        cvxpy solver name for both blocks (default ``"CLARABEL"``).
+        cvxpy solver name for both blocks (default ``"CLARABEL"``); must be installed.
+    max_solver_calls : int
+        Work budget: convex solves (both blocks, retries included) at most, >= 1.
+        Reached: the iterations stop and ``stopped`` says ``"max_solver_calls"``.
+    memory_budget : float
+        Bytes the convex steps may take [B], > 0; the estimate
+        :func:`memory_estimate` is checked before anything is built.
     endpoints : bool
         Impose ``q[1] = q_I``, ``q[N] = q_F`` (J-12f); False is problem (J-44).
     """
@@ -66,6 +72,8 @@ class PenaltySCAOptions:
     max_inner: int = 10
     max_sweeps: int = 80
     solver: str = "CLARABEL"
+    max_solver_calls: int = 400
+    memory_budget: float = 2e9
     endpoints: bool = True
 
     def __post_init__(self) -> None:
@@ -87,12 +95,35 @@ class PenaltySCAOptions:
             raise ParameterError(f"xi: got {self.xi!r}; must be in (0, 0.5)")
         if not (_finite(self.eps1) and self.eps1 > 0):
             raise ParameterError(f"eps1: got {self.eps1!r}; must be > 0")
-        for name in ("max_inner", "max_sweeps"):
+        if not (_finite(self.memory_budget) and self.memory_budget > 0):
+            raise ParameterError(f"memory_budget: got {self.memory_budget!r}; must be > 0 bytes")
+        for name in ("max_inner", "max_sweeps", "max_solver_calls"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ParameterError(f"{name}: got {v!r}; must be an integer >= 1")
         if not isinstance(self.solver, str):
             raise ParameterError(f"solver: got {self.solver!r}; must be a cvxpy solver name")
+        import cvxpy as cp
+
+        installed = cp.installed_solvers()
+        if self.solver.upper() not in installed:
+            raise ParameterError(f"solver: got {self.solver!r}; must be an installed cvxpy solver "
+                                 f"({', '.join(installed)})")
+
+
+#: Bytes the convex steps take per entry of ``K N (J + 1)`` (measured peak RSS above the
+#: interpreter's: 3.3-3.5 KB at K = J = 4, N = 320 and K = J = 8, N = 320 and 1280).
+BYTES_PER_ENTRY = 4096
+
+
+def memory_estimate(sc: Scenario, slots: int) -> float:
+    """Bytes Algorithm 1's convex steps need for ``slots`` slots [B].
+
+    Both blocks hold one variable per ``alpha_k[n]`` and ``e_kj[n]`` (the association QP)
+    or per ``z_c``, ``u_kj`` (the trajectory step), with a few constraint entries each:
+    ``BYTES_PER_ENTRY * K N (J + 1)``.
+    """
+    return float(BYTES_PER_ENTRY) * sc.num_users * slots * (sc.num_targets + 1)
 
 
 def _finite(v: Any) -> bool:
@@ -132,8 +163,10 @@ class PenaltySCAResult:
         (``"association"``, ``"trajectory"``), ``status`` (the solver's status or error)
         and ``action`` (what the algorithm did instead).
     stopped : str
-        Why the iterations ended: ``"binaries"``, ``"eta_min"``, ``"max_sweeps"`` or
-        ``"association_failed"``.
+        Why the iterations ended: ``"binaries"``, ``"eta_min"``, ``"max_sweeps"``,
+        ``"max_solver_calls"`` (the work budget) or ``"association_failed"``.
+    trajectory_steps : int
+        Trajectory steps that solved and were taken.
     """
 
     q: NDArray[np.float64]
@@ -150,6 +183,7 @@ class PenaltySCAResult:
     solver_seconds: dict[str, float] = field(default_factory=dict)
     failures: tuple[dict[str, Any], ...] = ()
     stopped: str = ""
+    trajectory_steps: int = 0
 
 
 # ----------------------------------------------------------------------- Algorithm 1
@@ -204,7 +238,11 @@ def penalty_sca(sc: Scenario, q0: ArrayLike, *, frames: int | None = None,
     InfeasibleError
         If the initial trajectory admits no schedule at all (a target out of sensing
         range for a whole frame, or the QoS out of reach). A convex subproblem that
-        fails never raises: it is recorded in ``failures`` (module docstring, "Statuses").
+        fails is recorded in ``failures`` and passed over (module docstring, "Statuses").
+    ParameterError
+        If :func:`memory_estimate` exceeds ``options.memory_budget``.
+    SolverError
+        If trajectory steps failed and none solved: the result would be ``q0``.
     """
     opts = options or PenaltySCAOptions()
     frames = sc.num_frames if frames is None else int(frames)
@@ -212,6 +250,7 @@ def penalty_sca(sc: Scenario, q0: ArrayLike, *, frames: int | None = None,
     q = np.array(q0, dtype=float)
     if q.shape != (n, 2):
         raise ParameterError(f"q0: got shape {q.shape}; must be ({n}, 2)")
+    _check_memory(sc, n, opts.memory_budget)
     qp = _AssociationQP(sc, frames, opts.solver)
     calls = {"association": 0, "trajectory": 0}
     secs = {"association": 0.0, "trajectory": 0.0}
@@ -242,7 +281,11 @@ def penalty_sca(sc: Scenario, q0: ArrayLike, *, frames: int | None = None,
     outer, inner = 1, 0
     f_old = -np.inf
     assoc_failed_last = False
+    taken = 0
     for sweep in range(1, opts.max_sweeps + 1):
+        if sum(calls.values()) + 2 > opts.max_solver_calls:
+            stopped = "max_solver_calls"                 # the work budget: no room for a sweep
+            break
         inv_eta = 1.0 / eta
         abar, ebar = _slack(alpha), _slack(e)                                   # step a
         try:                                                                    # step b
@@ -279,6 +322,7 @@ def penalty_sca(sc: Scenario, q0: ArrayLike, *, frames: int | None = None,
         inaccurate += not ok
         if val_new >= val_old - 1e-9:      # an inaccurate step that lost ground is not taken
             q = q_new
+            taken += 1
         rc, rd, feas = _slot_rates(sc, q)
         # (J-27) at the new q: only entries the step treated as zero can be affected.
         e = np.where(feas[None], e, 0.0)
@@ -303,13 +347,28 @@ def penalty_sca(sc: Scenario, q0: ArrayLike, *, frames: int | None = None,
             f_old = -np.inf
         else:
             f_old = f_new
+    failed = [f for f in failures if f["block"] == "trajectory"]
+    if failed and not taken:
+        raise SolverError(f"penalty-sca: no trajectory step solved ({len(failed)} failed; first: "
+                          f"{failed[0]['status']}); the result would be the initial trajectory: "
+                          f"try another solver (solver={opts.solver!r})")
     user, target = _round(alpha, e, frames)
     rate = float(_bound_objective(rc, rd, alpha, e).sum() / n)
     secs["inaccurate_statuses"] = float(inaccurate)
     return PenaltySCAResult(q=q, alpha=alpha, e=e, user=user, target=target, bound_rate=rate,
                             history=tuple(history), iterations=len(history), outer_iterations=outer,
                             converged=converged, solver_calls=calls, solver_seconds=secs,
-                            failures=tuple(failures), stopped=stopped)
+                            failures=tuple(failures), stopped=stopped, trajectory_steps=taken)
+
+
+def _check_memory(sc: Scenario, slots: int, budget: float) -> None:
+    need = memory_estimate(sc, slots)
+    if need > budget:
+        raise ParameterError(
+            f"memory_budget: penalty-sca needs about {need / 1e9:.3g} GB for K = {sc.num_users} users, "
+            f"J = {sc.num_targets} targets and N = {slots} slots ({BYTES_PER_ENTRY} bytes per K N (J + 1)), "
+            f"over memory_budget = {budget / 1e9:.3g} GB: raise memory_budget, or shorten duration, "
+            "lengthen slot, or use fewer users or targets")
 
 
 def _status_of(exc: Exception) -> str:

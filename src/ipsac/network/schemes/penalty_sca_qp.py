@@ -69,10 +69,16 @@ def _check_status(prob, block: str) -> bool:
 
 # ------------------------------------------------------------------ association QP
 class _AssociationQP:
-    """Step b: ``max lin . x - ||w o x||^2`` over the relaxed scheduling polytope (DPP)."""
+    """Step b: ``max lin . x - ||w o x||^2`` over the relaxed scheduling polytope.
+
+    Rebuilt with constants at every call. With cvxpy parameters (DPP) every
+    elementwise product of a parameter and a variable of ``P`` entries is stored as a
+    stacked sparse tensor with ``P^2`` rows, so its memory grows with ``(K J N)^2``
+    (50 GiB at K = J = 8, N = 1280); with constants the program is linear in
+    ``K J N`` and costs about as much to build as to solve.
+    """
 
     def __init__(self, sc: Scenario, frames: int, solver: str) -> None:
-        import cvxpy as cp
         import scipy.sparse as sp
 
         k, j, nl = sc.num_users, sc.num_targets, sc.slots_per_frame
@@ -86,32 +92,29 @@ class _AssociationQP:
         # cannot resolve (a saddle of the penalized objective).
         self.tie = _TIE * np.random.default_rng(20230101).random((k + k * j, n))
         self.solver = solver
-        self.a = cp.Variable((k, n), nonneg=True)
-        self.e = cp.Variable((k * j, n), nonneg=True)      # row k J + j
-        self.lin_a = cp.Parameter((k, n))
-        self.lin_e = cp.Parameter((k * j, n))
-        self.w_a = cp.Parameter((k, n), nonneg=True)
-        self.w_e = cp.Parameter((k * j, n), nonneg=True)
-        self.rc = cp.Parameter((k, n))
-        self.rd = cp.Parameter((k * j, n))
-        self.mask = cp.Parameter((j, n), nonneg=True)
-        self.qos = cp.Parameter(nonneg=True)
-        sum_j = sp.csr_array(np.kron(np.eye(k), np.ones((1, j))))   # (K, KJ)
-        sum_k = sp.csr_array(np.kron(np.ones((1, k)), np.eye(j)))   # (J, KJ)
-        per_frame = sp.csr_array(np.kron(np.eye(frames), np.ones((nl, 1))))  # (N, L)
-        sensed = sum_k @ self.e                                       # (J, N): c_j[n]
-        rate = cp.multiply(self.rc, self.a) + sum_j @ cp.multiply(self.rd, self.e)
+        self.sum_j = sp.csr_array(np.kron(np.eye(k), np.ones((1, j))))   # (K, KJ)
+        self.sum_k = sp.csr_array(np.kron(np.ones((1, k)), np.eye(j)))   # (J, KJ)
+        self.per_frame = sp.csr_array(np.kron(np.eye(frames), np.ones((nl, 1))))  # (N, L)
+
+    def _problem(self, rc, rdf, mask, lin_a, lin_e, w_a, w_e, qos):
+        import cvxpy as cp
+
+        k, j, n = self.shape
+        a = cp.Variable((k, n), nonneg=True)
+        e = cp.Variable((k * j, n), nonneg=True)      # row k J + j
+        sensed = self.sum_k @ e                        # (J, N): c_j[n]
         cons = [
-            cp.sum(self.a, axis=0) <= 1,          # (J-7)
-            self.a >= sum_j @ self.e,             # (J-24), tightened: alpha_k >= sum_j e_kj
-            sensed @ per_frame == 1,              # (J-25): each target once per frame
-            sensed <= self.mask,                  # (J-27) for the current q
+            cp.sum(a, axis=0) <= 1,                    # (J-7)
+            a >= self.sum_j @ e,                       # (J-24), tightened: alpha_k >= sum_j e_kj
+            sensed @ self.per_frame == 1,              # (J-25): each target once per frame
+            sensed <= mask,                            # (J-27) for the current q
         ]
-        if sc.min_rate > 0:
-            cons.append(rate @ per_frame >= self.qos)           # (J-12c), rates / R_ref
-        obj = (cp.sum(cp.multiply(self.lin_a, self.a)) + cp.sum(cp.multiply(self.lin_e, self.e))
-               - cp.sum_squares(cp.multiply(self.w_a, self.a)) - cp.sum_squares(cp.multiply(self.w_e, self.e)))
-        self.problem = cp.Problem(cp.Maximize(obj), cons)
+        if self.min_rate > 0:
+            rate = cp.multiply(rc, a) + self.sum_j @ cp.multiply(rdf, e)
+            cons.append(rate @ self.per_frame >= qos)              # (J-12c), rates / R_ref
+        obj = (cp.sum(cp.multiply(lin_a, a)) + cp.sum(cp.multiply(lin_e, e))
+               - cp.sum_squares(cp.multiply(w_a, a)) - cp.sum_squares(cp.multiply(w_e, e)))
+        return cp.Problem(cp.Maximize(obj), cons), a, e
 
     def solve(self, rc, rd, feas, abar, ebar, inv_eta: float, r_ref: float):
         """Return ``(alpha (K, N), e (K, J, N), seconds, accurate)``.
@@ -124,26 +127,25 @@ class _AssociationQP:
         k, j, n = self.shape
         rdf = rd.reshape(k * j, n)
         scale = 1.0 / (r_ref / n + inv_eta)
-        self.rc.value = rc / r_ref
-        self.rd.value = rdf / r_ref
-        self.mask.value = feas.astype(float)
-        self.qos.value = self.shape[2] // self.frames * self.min_rate / r_ref
+        qos = self.shape[2] // self.frames * self.min_rate / r_ref
         # F = (1/N) rate - (1/(2 eta)) [x^2 ((1 - xbar)^2 + 1) - 2 x xbar + xbar^2]
         tie = self.tie * r_ref / n
-        self.lin_a.value = scale * (rc / n + inv_eta * abar + tie[:k])
-        self.lin_e.value = scale * (rdf / n + inv_eta * ebar.reshape(k * j, n) + tie[k:])
-        self.w_a.value = np.sqrt(0.5 * scale * inv_eta * ((1.0 - abar) ** 2 + 1.0))
-        self.w_e.value = np.sqrt(0.5 * scale * inv_eta * ((1.0 - ebar.reshape(k * j, n)) ** 2 + 1.0))
+        lin_a = scale * (rc / n + inv_eta * abar + tie[:k])
+        lin_e = scale * (rdf / n + inv_eta * ebar.reshape(k * j, n) + tie[k:])
+        w_a = np.sqrt(0.5 * scale * inv_eta * ((1.0 - abar) ** 2 + 1.0))
+        w_e = np.sqrt(0.5 * scale * inv_eta * ((1.0 - ebar.reshape(k * j, n)) ** 2 + 1.0))
         t0 = time.perf_counter()
+        problem, a_var, e_var = self._problem(rc / r_ref, rdf / r_ref, feas.astype(float),
+                                              lin_a, lin_e, w_a, w_e, qos)
         try:
             with warnings.catch_warnings():   # "may be inaccurate": counted by the caller
                 warnings.simplefilter("ignore", UserWarning)
-                self.problem.solve(solver=self.solver)
+                problem.solve(solver=self.solver)
         except cp.error.SolverError as exc:
             raise SolverError(f"penalty-sca: the association step failed ({self.solver}): {exc}") from exc
         seconds = time.perf_counter() - t0
-        accurate = _check_status(self.problem, "association")
-        alpha = np.clip(self.a.value, 0.0, 1.0)
-        e = np.clip(self.e.value, 0.0, 1.0).reshape(k, j, n)
+        accurate = _check_status(problem, "association")
+        alpha = np.clip(a_var.value, 0.0, 1.0)
+        e = np.clip(e_var.value, 0.0, 1.0).reshape(k, j, n)
         e = np.where(feas[None], e, 0.0)     # (J-27) exactly, not to the solver's tolerance
         return alpha, e, seconds, accurate

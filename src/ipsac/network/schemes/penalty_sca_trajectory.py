@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 from ...errors import InfeasibleError, SolverError
 from ..scenario import Scenario
+from ..trajectory import project_trajectory
 from .penalty_sca_qp import _ACTIVE, _LN2, _SPEED_MARGIN, _check_status
 
 __all__ = ["tour_trajectory"]
@@ -152,9 +153,9 @@ def _trajectory_step(sc: Scenario, q0: NDArray[np.float64], alpha, e, frames: in
         return q0.copy(), -np.inf, value_old, time.perf_counter() - t0, False, str(status)
     if q.value is None or prob.value is None or not np.all(np.isfinite(q.value)):
         return q0.copy(), -np.inf, value_old, time.perf_counter() - t0, False, f"{prob.status} (no value)"
-    q_new = np.asarray(q.value) * h
-    if endpoints:
-        q_new[0], q_new[-1] = sc.start_xy, sc.end_xy
+    # the solver meets the speed cone and the endpoints to its tolerance only: repair
+    # both (moves of 1e-5 m too long were left where the pinned endpoints moved)
+    q_new = project_trajectory(sc, np.asarray(q.value) * h, endpoints=endpoints)
     value_new = (float(prob.value) + float(const.sum())) / n
     return q_new, value_new, value_old, time.perf_counter() - t0, accurate, str(prob.status)
 
