@@ -118,8 +118,13 @@ SCAN_SCENARIOS = {   # name -> Scenario changes (defaults: K = J = 4); the costl
 
 
 def scan_settings() -> list[dict]:
-    """eta0 (``"xN/R"``: times N / R_ref; a number: absolute) x shrink, then the inits."""
-    out = [{"eta0": e, "shrink": z} for z in (0.3, 0.5) for e in ("x1", "x10", "x100", 1e4, 1e6)]
+    """eta0 (``"xN/R"``: times N / R_ref; a number: absolute) x shrink, then the inits.
+
+    In the order run (most informative first, so that a scan cut short still has them).
+    """
+    grid = [("x1", 0.3), (1e6, 0.3), (1e6, 0.5), ("x100", 0.3), (1e4, 0.3), ("x10", 0.3),
+            ("x100", 0.5), (1e4, 0.5), ("x1", 0.5), ("x10", 0.5)]
+    out = [{"eta0": e, "shrink": z} for e, z in grid]
     out += [{"eta0": "x1", "shrink": 0.3, "init": "low-complexity"},
             {"eta0": 1e6, "shrink": 0.5, "init": "low-complexity"}]
     return out

@@ -83,7 +83,7 @@ def test_summary(capsys):
     assert "radius" in out and "13.2879" in out and "Lemma 1" in out
 
 
-def test_validation_failure_exits_1(capsys, monkeypatch):
+def test_validation_failure_exits_2_with_one_line(capsys, monkeypatch):
     import ipsac.network.validate as v
     from ipsac.validate import Check, ValidationReport
 
@@ -91,8 +91,16 @@ def test_validation_failure_exits_1(capsys, monkeypatch):
         return ValidationReport(False, (Check("x", False, "forced"),), sol.average_rate, 0.0)
 
     monkeypatch.setattr(v, "validate_network", broken)
-    code, out, _ = run(capsys, ["network", "solve", "--scheme", "straight-flight", *SHORT])
-    assert code == 1 and "FAIL x" in out
+    code, out, err = run(capsys, ["network", "solve", "--scheme", "straight-flight", *SHORT])
+    assert code == 2 and out == ""
+    assert err.count("\n") == 1 and "fails validation (x: forced)" in err
+
+
+def test_unknown_solver_exits_2(capsys):
+    code, out, err = run(capsys, ["network", "solve", "--scheme", "penalty-sca", "--option", "solver=BOGUS",
+                                  *SHORT])
+    assert code == 2 and out == ""
+    assert err.count("\n") == 1 and "BOGUS" in err
 
 
 def test_parse_set():

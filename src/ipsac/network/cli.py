@@ -5,8 +5,9 @@ and :func:`ipsac.network.validate_network`, hooked into the ``ipsac`` parser by
 :func:`add_network_parser`. Scenarios come from the defaults, a TOML file
 (``--config``) and ``--set FIELD=VALUE`` overrides, in that order; VALUE is a TOML
 literal, so points and lists work: ``--set users=[[250,400],[350,450]]``.
-Exit codes are those of ``ipsac`` (0 ok, 1 validation failed, 2 bad input or an
-infeasible scenario, with one line on stderr).
+Exit codes are those of ``ipsac`` (0 ok: a validated solution; 2 bad input, an
+infeasible scenario or a solution that fails validation (a ``SolverError``), with
+one line on stderr).
 """
 
 from __future__ import annotations
@@ -73,6 +74,11 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     options = dict(parse_set(o, "--option") for o in args.option or ())
     sol = solve(sc, args.scheme, **options)
     report = validate_network(sol)
+    if not report.ok:   # exit 0 only with a valid solution; main prints one line, exit 2
+        from ..errors import SolverError
+
+        raise SolverError(f"{sol.scheme}: the solution fails validation ("
+                          + "; ".join(f"{c.name}: {c.detail}" for c in report.failed) + ")")
     if args.plot:
         from ..cli_support import _save_plot
         from .plotting import plot_network_solution
@@ -155,7 +161,7 @@ def add_network_parser(sub: Any) -> None:
 
     p = nsub.add_parser("solve", help="solve with one scheme and validate",
                         description=f"Solve (J-12) with one scheme ({schemes}) and check the solution "
-                                    "with ipsac.network.validate_network. Exit 1 if validation fails.")
+                                    "with ipsac.network.validate_network. Exit 2 if validation fails.")
     p.add_argument("--scheme", required=True, metavar="NAME", help=f"one of {schemes}")
     scenario_args(p)
     p.add_argument("--option", action="append", metavar="KEY=VALUE",
