@@ -39,6 +39,7 @@ from ...errors import InfeasibleError, ParameterError
 from .. import model
 from ..scenario import Scenario
 from ..solution import NetworkSolution
+from ..trajectory import project_trajectory
 
 __all__ = ["solve_straight_flight", "solve_fly_hover_fly", "straight_flight_trajectory",
            "fly_hover_fly_trajectory", "hover_frame_value"]
@@ -64,7 +65,8 @@ def solve_straight_flight(sc: Scenario) -> NetworkSolution:
         If some frame of the straight flight cannot sense every target (or meet the QoS).
     """
     start = time.perf_counter()
-    sol = NetworkSolution.from_trajectory(sc, "straight-flight", straight_flight_trajectory(sc),
+    q = project_trajectory(sc, straight_flight_trajectory(sc))
+    sol = NetworkSolution.from_trajectory(sc, "straight-flight", q,
                                           {"iterations": 0})
     sol.info["seconds"] = time.perf_counter() - start
     return sol
@@ -220,7 +222,8 @@ def solve_fly_hover_fly(sc: Scenario, *, grid: int = 121, candidates: int = 3) -
                                 "fatol": 1e-10, "maxiter": 300})
         p = res.x if np.isfinite(score(res.x)) and -res.fun >= float(score(p0)) else p0
         try:
-            sol = NetworkSolution.from_trajectory(sc, "fly-hover-fly", fly_hover_fly_trajectory(sc, p))
+            q = project_trajectory(sc, fly_hover_fly_trajectory(sc, p))
+            sol = NetworkSolution.from_trajectory(sc, "fly-hover-fly", q)
         except InfeasibleError as exc:
             failures.append(str(exc))
             continue

@@ -56,6 +56,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ...errors import InfeasibleError, ParameterError
 from ..scenario import Scenario
+from ..trajectory import project_trajectory
 from .penalty_sca_loop import PenaltySCAOptions, penalty_sca
 from .penalty_sca_trajectory import tour_trajectory
 
@@ -296,7 +297,7 @@ def solve_low_complexity(sc: Scenario, *, alignment: str = "frames", eta0: float
         nonlocal best
         try:
             shuttle = shuttle_trajectory(sc, path, phase)
-            sol = NetworkSolution.from_trajectory(sc, "low-complexity", shuttle.q)
+            sol = NetworkSolution.from_trajectory(sc, "low-complexity", project_trajectory(sc, shuttle.q))
         except InfeasibleError as exc:
             failures.append(f"phase {phase}: {exc}")
             tried.append({"phase": phase, "average_rate": None, "fallback": fallback})
