@@ -16,8 +16,8 @@ over ``x`` in ``{alpha, e}`` (the corrected (J-31): no extra ``alpha`` factor). 
 coordinate ascent on ``F``:
 
 a. slacks in closed form, ``xbar = (x + x^2) / (1 + x^2)`` (the maximizer of F in xbar);
-b. association and sensing selection ``(alpha, e)``: a concave QP (cvxpy, built once
-   with DPP parameters, re-solved);
+b. association and sensing selection ``(alpha, e)``: a concave QP (cvxpy, rebuilt with
+   constants at every call);
 c. trajectory: one SCA step. With ``z_c >= ||q - u_k||^2 + H^2`` and
    ``z_r >= ||q - v_j||^2 + H^2``, ``R^C_k = log2(1 + gamma0 M P_max / z_c)`` (convex in
    ``z_c``) is replaced by its tangent, and the bound by the correction's
@@ -73,22 +73,34 @@ Choices the paper leaves open (defaults in :class:`PenaltySCAOptions`)
   or failed in Clarabel. A failed step is retried once with ``1e-2``; each QoS row may not fall below ``R_th`` or below its current value if that is
   lower (the current point stays feasible); rows are scaled per slot (Clarabel fails
   on the unscaled rows); ``||q[n] - q[n-1]|| <= V_max dt (1 - 1e-6)``; a step whose
-  minorant does not ascend (an inaccurate solve) is not taken.
+  minorant does not ascend (an inaccurate solve) is not taken. The solver meets the
+  cone and the endpoints to its tolerance only (pinning the endpoints afterwards left
+  first and last moves up to 9e-5 m too long), so every step's trajectory is repaired
+  by :func:`ipsac.network.trajectory.project_trajectory`, and the scheme returns only
+  a solution :func:`~ipsac.network.validate.validate_network` accepts (else
+  ``SolverError``).
 - **Association step**: the objective is divided by ``R_ref / N + 1/eta`` (its
   coefficients stay of order one); a fixed perturbation of relative size ``1e-4``
   breaks ties between identical slots (hovering), where an interior-point solver
   would return the centre of the tied face, a fractional point the penalty cannot
   leave; entries of ``e`` where sensing is infeasible are set to exactly 0.
 - **Normalization**: lengths in units of ``H`` and ``u`` in units of ``gamma0 M P_max``.
-- **The trajectory step is rebuilt at every call** (with constants) instead of with DPP
-  parameters: cvxpy's DPP canonicalization of that cone program is quadratic in
-  ``N`` (it reshapes a tensor of (variables + 1) x (parameters + 1) columns; measured
-  about 90 s for the default ``N = 320``) against about 0.05 s to rebuild it, and a
-  rebuilt program holds only the active ``u_kj[n]``. The association QP (linear
-  constraints only) is built once with DPP parameters and re-solved.
+- **Both convex steps are rebuilt at every call** (with constants) instead of with DPP
+  parameters: cvxpy's DPP canonicalization is quadratic in the problem's size. For
+  the trajectory step it took about 90 s at the default ``N = 320`` against 0.05 s
+  to rebuild; for the association QP every product of a parameter and a variable of
+  ``P = K J N`` entries is stored with ``P^2`` rows (8 (K J N)^2 bytes: 210 MB on
+  the defaults, 50 GiB at K = J = 8, N = 1280), against a program linear in size.
+- **Budgets**: ``memory_budget`` (2 GB, as the letter's) is checked against
+  :func:`~ipsac.network.schemes.penalty_sca_loop.memory_estimate`
+  (``4096 K N (J + 1)`` bytes, measured 3.3-3.5 KB per entry) before any work, a
+  ``ParameterError`` naming what to change if over; ``max_solver_calls`` (400, above
+  the 1 + 3 ``max_sweeps`` a run can make, so it binds only when asked for) counts
+  every convex solve, and ``info["stopped"] == "max_solver_calls"``,
+  ``info["budget_hit"]`` say it ended the run.
 - **Statuses**: ``optimal`` is accepted; ``optimal_inaccurate`` is accepted and counted
-  (``info["inaccurate_statuses"]``). A failed convex subproblem never aborts the
-  scheme; each one is recorded in ``info["failures"]`` (sweep, block, status, action)
+  (``info["inaccurate_statuses"]``). A failed convex subproblem is recovered
+  where a fallback exists (below), else raised; each one is recorded in ``info["failures"]`` (sweep, block, status, action)
   and counted in ``info["failed_steps"]``:
 
   * the initial LP, infeasible or failed (Lemma 2's rates are lower than the true
@@ -98,11 +110,13 @@ Choices the paper leaves open (defaults in :class:`PenaltySCAOptions`)
     the sweep goes on with the trajectory step; a second failure in a row ends the
     iterations (``info["stopped"] == "association_failed"``);
   * a trajectory step that fails or reports infeasibility (numerically: its current
-    point is feasible): retried once (above), else not taken;
+    point is feasible): retried once (above), else not taken; if no trajectory step
+    of the run solved, ``SolverError`` (the result would be the start, unsolved);
+  * an unknown or uninstalled ``solver`` is a ``ParameterError`` before any work;
   * if the final trajectory has no exact schedule (possible only after a fallback
     start), the initial trajectory is returned (``info["fallback"]``).
 
-  Only an initial trajectory with no schedule at all raises ``InfeasibleError``.
+  An initial trajectory with no schedule at all raises ``InfeasibleError``.
 """
 
 

@@ -2,7 +2,7 @@
 
 Holds the relaxed slot rates and Lemma 2 bound objective, the penalty terms and the
 closed-form slacks (step a), the solver-status check and :class:`_AssociationQP` (the
-concave association / sensing-selection QP, built once with DPP parameters). The
+concave association / sensing-selection QP, rebuilt with constants at every call). The
 algorithm and its choices are described in :mod:`ipsac.network.schemes.penalty_sca`.
 Equation numbers (J-n) are the journal's (Meng et al., IEEE TWC 2023).
 """
