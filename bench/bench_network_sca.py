@@ -126,7 +126,8 @@ def scan_settings() -> list[dict]:
             ("x100", 0.5), (1e4, 0.5), ("x1", 0.5), ("x10", 0.5)]
     out = [{"eta0": e, "shrink": z} for e, z in grid]
     out += [{"eta0": "x1", "shrink": 0.3, "init": "low-complexity"},
-            {"eta0": 1e6, "shrink": 0.5, "init": "low-complexity"}]
+            {"eta0": 1e6, "shrink": 0.5, "init": "low-complexity"},
+            {"eta0": 1e6, "shrink": 0.3, "init": "low-complexity"}]
     return out
 
 

@@ -168,8 +168,8 @@ def test_long_horizon_optimal_matches_the_letter(t, dt):
 
 
 _CERT_XFAIL = pytest.mark.xfail(strict=True, reason=(
-    "the network certificate's gap exceeds 2% on this horizon (29.6% at T = 50 s, slot 0.1 s: bound "
-    "9.799 against 7.562); engineer opt's certificate work; flip after merging it"))
+    "the network certificate's gap exceeds 2% beyond T = 10 s (measured 29.6% at T = 50 s, slot 0.1 s, "
+    "and 28.5% at T = 100 s, slot 0.2 s); engineer opt's certificate work: flip after merging it"))
 
 
 @pytest.mark.slow
