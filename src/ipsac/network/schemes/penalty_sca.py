@@ -41,17 +41,23 @@ Choices the paper leaves open (defaults in :class:`PenaltySCAOptions`)
   targets) the start is :func:`tour_trajectory` (over the targets in turn), else SF's,
   whichever has an exact schedule. The first ``(alpha, e)`` is the LP relaxation of the
   bound scheduling on it (``1/eta = 0``).
-- **eta0, z, eta_min**: ``eta0 = N / R_ref`` with ``R_ref`` the largest communication
-  rate on the initial trajectory, so that the first penalty weight ``1/(2 eta0)`` is
-  ``R_ref / (2N)``, half the rate weight of a slot, whatever ``N`` is; ``z = 0.3``;
-  ``eta`` stops shrinking at ``eta_min = 1e-2 N / R_ref`` (a penalty a hundred times
-  the rate, which then no longer steers the association).
+- **eta0, z, eta_min**: ``eta0 = 1e6`` (the public MATLAB reproduction's), so that the
+  first inner loop optimizes the relaxed problem with a negligible penalty and the
+  penalty then rises by ``1/z``; chosen by the scan of ``bench/bench_network_sca.py
+  --scan`` (eta0 from ``N / R_ref`` to 1e6, ``z`` 0.3 and 0.5, two starts, over the
+  defaults, two figure points and a random placement; ``docs/network.md``), where it
+  was best or within 0.08 of the best on each of the four. ``eta0=None`` gives the
+  former ``N / R_ref`` (``R_ref`` the largest communication rate on the initial
+  trajectory: first penalty weight half the rate weight of a slot), 0.34 lower on
+  the defaults. ``z = 0.3`` (0.5 gave the same rates with more sweeps); ``eta``
+  stops shrinking at ``eta_min = 1e-2 N / R_ref`` (a penalty a hundred times the
+  rate, which then no longer steers the association).
 - **Inner loop**: at most ``max_inner = 10`` sweeps per ``eta``, fewer when ``F`` changes by
   less than ``eps1 = 1e-3`` bit/s/Hz between sweeps; the binary test of the outer loop
   is made only when an inner loop ends (binaries can be met by the start already,
   e.g. K = J = 1 from FHF, while the trajectory has not moved). Most of the trajectory's gain is
   made at the first, mildest penalty: on the defaults ``max_inner = 3`` ends 0.73
-  bit/s/Hz lower (10.36 against 11.10). **Outer loop**: until every
+  bit/s/Hz lower (10.36 against 11.10, with the former eta0 = N / R_ref). **Outer loop**: until every
   ``|x (1 - xbar)|``, ``|x - xbar|`` is at most ``xi = 1e-3``, or ``F`` settles at
   ``eta_min`` (``converged`` False), or ``max_sweeps = 80``. On the defaults the
   binaries do *not* all converge: a target's sensing spread over a few slots is a
@@ -190,7 +196,7 @@ def initial_trajectory(sc: Scenario, init: Any) -> NDArray[np.float64]:
     return project_trajectory(sc, q)      # exact, not to the 1e-9 accepted here
 
 
-def solve_penalty_sca(sc: Scenario, *, init: Any = "fly-hover-fly", eta0: float | None = None,
+def solve_penalty_sca(sc: Scenario, *, init: Any = "fly-hover-fly", eta0: float | None = 1e6,
                       shrink: float = 0.3, eta_min: float | None = None, xi: float = 1e-3,
                       eps1: float = 1e-3, max_inner: int = 10, max_sweeps: int = 80,
                       solver: str = "CLARABEL", max_solver_calls: int = 400,

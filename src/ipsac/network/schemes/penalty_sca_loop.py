@@ -38,7 +38,8 @@ class PenaltySCAOptions:
     init : {"fly-hover-fly", "straight-flight", "low-complexity"} or array, shape (N, 2)
         Initial trajectory [m]. An array must meet (J-12e) and, with ``endpoints``, (J-12f).
     eta0 : float or None
-        Initial penalty parameter ``eta`` (> 0); None: ``N / R_ref`` (module docstring).
+        Initial penalty parameter ``eta`` (> 0; default 1e6); None: ``N / R_ref``
+        (module docstring).
     shrink : float
         The paper's ``z`` in ``eta <- z eta``, in (0, 1).
     eta_min : float or None
@@ -64,7 +65,7 @@ class PenaltySCAOptions:
     """
 
     init: Any = "fly-hover-fly"
-    eta0: float | None = None
+    eta0: float | None = 1e6
     shrink: float = 0.3
     eta_min: float | None = None
     xi: float = 1e-3
