@@ -335,6 +335,28 @@ def test_memory_estimate_is_checked_before_work(small):
         solve(small, "penalty-sca", memory_budget=-1.0)
 
 
+def test_association_qp_memory_is_linear_in_size():
+    """Traced bytes of building and solving one association QP (K = J = 4, N = 160):
+    within the estimate, and far below the 8 (K J N)^2 bytes of the former DPP form
+    (264 MB measured there against 4 MB)."""
+    import tracemalloc
+
+    sc = Scenario(duration=40.0)
+    q = straight_flight_trajectory(sc)
+    rc, rd, feas = ps._slot_rates(sc, q)
+    k, j, n = sc.num_users, sc.num_targets, sc.num_slots
+    args = (rc, rd, feas, np.zeros((k, n)), np.zeros((k, j, n)), 0.01, float(rc.max()))
+    ps._AssociationQP(sc, sc.num_frames, "CLARABEL").solve(*args)    # cvxpy's lazy imports, untraced
+    tracemalloc.start()
+    try:
+        ps._AssociationQP(sc, sc.num_frames, "CLARABEL").solve(*args)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak <= (k * j * n) ** 2
+    assert peak <= ps.memory_estimate(sc, n)
+
+
 def test_issue_18_scenario_fits_and_a_small_budget_refuses_it():
     """K = J = 8, T = 320 s, 0.25 s slots: the DPP form asked for 8 (K J N)^2 = 50 GiB;
     the constant form needs 4 KB per K N (J + 1) entry, 0.38 GB, inside the default
