@@ -10,7 +10,8 @@ Prints, on the journal's defaults (K = J = 4, T = 80 s, dt = 0.25 s, N = 320):
    block-ascent sweeps, solver calls and seconds per call of each block;
 2. growth with N (T = 40 ... 320 s, dt = 0.25 s) and with K = J (1 ... 4, the default
    positions' first ones), with the rate of every scheme (the journal's Fig. 8(b));
-3. sensitivity of penalty-sca to eta0, z, the sweeps per eta and the initial trajectory;
+3. sensitivity of penalty-sca to eta0 (0.01-10 N / R_ref; the wider scan is --scan), z,
+   the sweeps per eta and the initial trajectory;
 4. the journal's figure points at T = 40 s (T_L = 40 s of Figs. 5 and 7 first) for
    penalty-sca and low-complexity: rate, seconds, failed convex subproblems (which never
    abort the scheme) and why Algorithm 1 stopped.
@@ -256,7 +257,7 @@ def main(argv=None):
     print("|---|---|---|---|---|")
     n, r_ref = base.num_slots, None
     settings = [{"init": "fly-hover-fly"}, {"init": "straight-flight"}, {"init": "low-complexity"}]
-    # eta0 relative to the default N / R_ref (R_ref ~ 13 bit/s/Hz on the defaults' start)
+    # eta0 relative to N / R_ref, the former default (R_ref ~ 13 bit/s/Hz on the defaults' start); --scan goes to 1e6
     for factor in ((0.1, 10.0) if args.quick else (0.01, 0.1, 10.0)):
         settings.append({"eta0_factor": factor})
     for z in ((0.1, 0.6) if args.quick else (0.1, 0.6)):
