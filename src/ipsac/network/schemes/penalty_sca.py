@@ -106,8 +106,9 @@ Choices the paper leaves open (defaults in :class:`PenaltySCAOptions`)
   ``info["budget_hit"]`` say it ended the run.
 - **Statuses**: ``optimal`` is accepted; ``optimal_inaccurate`` is accepted and counted
   (``info["inaccurate_statuses"]``). A failed convex subproblem is recovered
-  where a fallback exists (below), else raised; each one is recorded in ``info["failures"]`` (sweep, block, status, action)
-  and counted in ``info["failed_steps"]``:
+  where a fallback exists (below), else raised; each one is recorded in
+  ``info["failures"]`` (sweep, block, status, action) and counted in
+  ``info["failed_steps"]``:
 
   * the initial LP, infeasible or failed (Lemma 2's rates are lower than the true
     ones, so the QoS can be out of its reach where the exact scheduling meets it):
