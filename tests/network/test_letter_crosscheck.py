@@ -103,7 +103,9 @@ def test_penalty_sca_gap_shrinks_with_dt():
     for dt in (0.2, 0.05):
         p = letter_params(dt)
         ref = ipsac.solve(p, "optimal").average_rate
-        gaps.append(abs(solve(network_scenario(p, dt), "penalty-sca").average_rate - ref))
+        sol = solve(network_scenario(p, dt), "penalty-sca")
+        assert validate_network(sol).ok            # a rate counts only for a valid solution
+        gaps.append(abs(sol.average_rate - ref))
     assert gaps[1] < gaps[0]
 
 
