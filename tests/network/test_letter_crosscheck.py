@@ -19,9 +19,12 @@ check that penalty-sca's difference shrinks as dt does.
 Longer horizons (slow, T = 10, 50, 100 s): every solution validates, ``optimal`` is
 within that scale of the letter's optimum and its certificate must bracket the
 letter's optimum with a gap of at most 2%. penalty-sca and low-complexity are held
-to the letter's optimum from below only: at T = 50 s, slot 0.1 s, the letter gives
-7.5469, ``optimal`` 7.5623, penalty-sca 7.2553 (-3.9%) and low-complexity 7.1898
-(-4.7%): both leave the user's hover too early in some frames, a local optimum.
+to the letter's optimum from below only. Measured: at T = 50 s, slot 0.1 s, the
+letter gives 7.5469, ``optimal`` 7.5623 (+0.20%), penalty-sca 7.2553 (-3.9%) and
+low-complexity 7.1898 (-4.7%); at T = 100 s, slot 0.2 s, 7.6185, 7.6532 (+0.46%),
+7.2841 (-4.4%) and 7.4360 (-2.4%); at T = 10 s all three are within 0.03% but
+low-complexity at slot 0.2 s (-0.81%). The certificate's gap is 0.99% at T = 10 s
+and 29.6% / 28.5% at T = 50 / 100 s.
 
 Validity on the geometry of issue 17 (T in {10, 20, 30, 40, 50, 100} s, slot in
 {0.05, 0.1, 0.2} s): penalty-sca's SCA step left its first and last moves up to
