@@ -87,6 +87,8 @@ _SCA = {
 _GRID = Option("int", 3, 1001, why="grid points per axis of the hover-position search; its arrays grow "
                                    "as grid^2: lower grid")
 
+_BUDGET = Option("real", 1e6, 1e12, why="bytes the scheme may allocate; the machine's memory is the limit")
+
 #: Scheme name -> option name -> :class:`Option`, for every registered scheme.
 OPTION_SPECS: dict[str, dict[str, Option]] = {
     "straight-flight": {},
@@ -100,6 +102,8 @@ OPTION_SPECS: dict[str, dict[str, Option]] = {
         **{k: v for k, v in _SCA.items() if k in ("eta0", "shrink")},
         "eta_min": Option("real", 0.0, None, open_low=True, none=True),
         **{k: v for k, v in _SCA.items() if k not in ("eta0", "shrink")},
+        "max_solver_calls": Option("int", 1, 100_000, why=f"{_WORK}: lower max_solver_calls"),
+        "memory_budget": _BUDGET,
     },
     "low-complexity": {
         "alignment": Option("choice", choices=("frames", "immediate")),

@@ -16,8 +16,8 @@ over ``x`` in ``{alpha, e}`` (the corrected (J-31): no extra ``alpha`` factor). 
 coordinate ascent on ``F``:
 
 a. slacks in closed form, ``xbar = (x + x^2) / (1 + x^2)`` (the maximizer of F in xbar);
-b. association and sensing selection ``(alpha, e)``: a concave QP (cvxpy, built once
-   with DPP parameters, re-solved);
+b. association and sensing selection ``(alpha, e)``: a concave QP (cvxpy, rebuilt with
+   constants at every call);
 c. trajectory: one SCA step. With ``z_c >= ||q - u_k||^2 + H^2`` and
    ``z_r >= ||q - v_j||^2 + H^2``, ``R^C_k = log2(1 + gamma0 M P_max / z_c)`` (convex in
    ``z_c``) is replaced by its tangent, and the bound by the correction's
@@ -41,17 +41,23 @@ Choices the paper leaves open (defaults in :class:`PenaltySCAOptions`)
   targets) the start is :func:`tour_trajectory` (over the targets in turn), else SF's,
   whichever has an exact schedule. The first ``(alpha, e)`` is the LP relaxation of the
   bound scheduling on it (``1/eta = 0``).
-- **eta0, z, eta_min**: ``eta0 = N / R_ref`` with ``R_ref`` the largest communication
-  rate on the initial trajectory, so that the first penalty weight ``1/(2 eta0)`` is
-  ``R_ref / (2N)``, half the rate weight of a slot, whatever ``N`` is; ``z = 0.3``;
-  ``eta`` stops shrinking at ``eta_min = 1e-2 N / R_ref`` (a penalty a hundred times
-  the rate, which then no longer steers the association).
+- **eta0, z, eta_min**: ``eta0 = 1e6`` (the public MATLAB reproduction's), so that the
+  first inner loop optimizes the relaxed problem with a negligible penalty and the
+  penalty then rises by ``1/z``; chosen by the scan of ``bench/bench_network_sca.py
+  --scan`` (eta0 from ``N / R_ref`` to 1e6, ``z`` 0.3 and 0.5, two starts, over the
+  defaults, two figure points and a random placement; ``docs/network.md``), where it
+  was best or within 0.08 of the best on each of the four. ``eta0=None`` gives the
+  former ``N / R_ref`` (``R_ref`` the largest communication rate on the initial
+  trajectory: first penalty weight half the rate weight of a slot), 0.34 lower on
+  the defaults. ``z = 0.3`` (0.5 gave the same rates with more sweeps); ``eta``
+  stops shrinking at ``eta_min = 1e-2 N / R_ref`` (a penalty a hundred times the
+  rate, which then no longer steers the association).
 - **Inner loop**: at most ``max_inner = 10`` sweeps per ``eta``, fewer when ``F`` changes by
   less than ``eps1 = 1e-3`` bit/s/Hz between sweeps; the binary test of the outer loop
   is made only when an inner loop ends (binaries can be met by the start already,
   e.g. K = J = 1 from FHF, while the trajectory has not moved). Most of the trajectory's gain is
   made at the first, mildest penalty: on the defaults ``max_inner = 3`` ends 0.73
-  bit/s/Hz lower (10.36 against 11.10). **Outer loop**: until every
+  bit/s/Hz lower (10.36 against 11.10, with the former eta0 = N / R_ref). **Outer loop**: until every
   ``|x (1 - xbar)|``, ``|x - xbar|`` is at most ``xi = 1e-3``, or ``F`` settles at
   ``eta_min`` (``converged`` False), or ``max_sweeps = 80``. On the defaults the
   binaries do *not* all converge: a target's sensing spread over a few slots is a
@@ -73,23 +79,36 @@ Choices the paper leaves open (defaults in :class:`PenaltySCAOptions`)
   or failed in Clarabel. A failed step is retried once with ``1e-2``; each QoS row may not fall below ``R_th`` or below its current value if that is
   lower (the current point stays feasible); rows are scaled per slot (Clarabel fails
   on the unscaled rows); ``||q[n] - q[n-1]|| <= V_max dt (1 - 1e-6)``; a step whose
-  minorant does not ascend (an inaccurate solve) is not taken.
+  minorant does not ascend (an inaccurate solve) is not taken. The solver meets the
+  cone and the endpoints to its tolerance only (pinning the endpoints afterwards left
+  first and last moves up to 9e-5 m too long), so every step's trajectory is repaired
+  by :func:`ipsac.network.trajectory.project_trajectory`, and the scheme returns only
+  a solution :func:`~ipsac.network.validate.validate_network` accepts (else
+  ``SolverError``).
 - **Association step**: the objective is divided by ``R_ref / N + 1/eta`` (its
   coefficients stay of order one); a fixed perturbation of relative size ``1e-4``
   breaks ties between identical slots (hovering), where an interior-point solver
   would return the centre of the tied face, a fractional point the penalty cannot
   leave; entries of ``e`` where sensing is infeasible are set to exactly 0.
 - **Normalization**: lengths in units of ``H`` and ``u`` in units of ``gamma0 M P_max``.
-- **The trajectory step is rebuilt at every call** (with constants) instead of with DPP
-  parameters: cvxpy's DPP canonicalization of that cone program is quadratic in
-  ``N`` (it reshapes a tensor of (variables + 1) x (parameters + 1) columns; measured
-  about 90 s for the default ``N = 320``) against about 0.05 s to rebuild it, and a
-  rebuilt program holds only the active ``u_kj[n]``. The association QP (linear
-  constraints only) is built once with DPP parameters and re-solved.
+- **Both convex steps are rebuilt at every call** (with constants) instead of with DPP
+  parameters: cvxpy's DPP canonicalization is quadratic in the problem's size. For
+  the trajectory step it took about 90 s at the default ``N = 320`` against 0.05 s
+  to rebuild; for the association QP every product of a parameter and a variable of
+  ``P = K J N`` entries is stored with ``P^2`` rows (8 (K J N)^2 bytes: 210 MB on
+  the defaults, 50 GiB at K = J = 8, N = 1280), against a program linear in size.
+- **Budgets**: ``memory_budget`` (2 GB, as the letter's) is checked against
+  :func:`~ipsac.network.schemes.penalty_sca_loop.memory_estimate`
+  (``4096 K N (J + 1)`` bytes, measured 3.3-3.5 KB per entry) before any work, a
+  ``ParameterError`` naming what to change if over; ``max_solver_calls`` (400, above
+  the 1 + 3 ``max_sweeps`` a run can make, so it binds only when asked for) counts
+  every convex solve, and ``info["stopped"] == "max_solver_calls"``,
+  ``info["budget_hit"]`` say it ended the run.
 - **Statuses**: ``optimal`` is accepted; ``optimal_inaccurate`` is accepted and counted
-  (``info["inaccurate_statuses"]``). A failed convex subproblem never aborts the
-  scheme; each one is recorded in ``info["failures"]`` (sweep, block, status, action)
-  and counted in ``info["failed_steps"]``:
+  (``info["inaccurate_statuses"]``). A failed convex subproblem is recovered
+  where a fallback exists (below), else raised; each one is recorded in
+  ``info["failures"]`` (sweep, block, status, action) and counted in
+  ``info["failed_steps"]``:
 
   * the initial LP, infeasible or failed (Lemma 2's rates are lower than the true
     ones, so the QoS can be out of its reach where the exact scheduling meets it):
@@ -98,11 +117,13 @@ Choices the paper leaves open (defaults in :class:`PenaltySCAOptions`)
     the sweep goes on with the trajectory step; a second failure in a row ends the
     iterations (``info["stopped"] == "association_failed"``);
   * a trajectory step that fails or reports infeasibility (numerically: its current
-    point is feasible): retried once (above), else not taken;
+    point is feasible): retried once (above), else not taken; if no trajectory step
+    of the run solved, ``SolverError`` (the result would be the start, unsolved);
+  * an unknown or uninstalled ``solver`` is a ``ParameterError`` before any work;
   * if the final trajectory has no exact schedule (possible only after a fallback
     start), the initial trajectory is returned (``info["fallback"]``).
 
-  Only an initial trajectory with no schedule at all raises ``InfeasibleError``.
+  An initial trajectory with no schedule at all raises ``InfeasibleError``.
 """
 
 
@@ -116,12 +137,13 @@ from numpy.typing import NDArray
 
 from ...errors import InfeasibleError, ParameterError
 from ..scenario import Scenario
+from ..trajectory import ensure_valid, project_trajectory
 from .low_complexity import solve_low_complexity
 # The steps of Algorithm 1 live in penalty_sca_qp (step b and shared helpers),
 # penalty_sca_trajectory (step c, the tour start) and penalty_sca_loop (the outer loop);
 # their names are re-exported here, where tests and callers import them.
-from .penalty_sca_loop import (_INITS, PenaltySCAOptions, PenaltySCAResult, _exact_start, _round,  # noqa: F401
-                               _status_of, penalty_sca)
+from .penalty_sca_loop import (_INITS, PenaltySCAOptions, PenaltySCAResult, _check_memory,  # noqa: F401
+                               _exact_start, _round, _status_of, memory_estimate, penalty_sca)
 from .penalty_sca_qp import (_ACTIVE, _LN2, _RETRY_ACTIVE, _SPEED_MARGIN, _TIE,  # noqa: F401
                              _AssociationQP, _bound_objective, _check_status, _penalty, _slack,
                              _slot_rates, _violation)
@@ -172,19 +194,20 @@ def initial_trajectory(sc: Scenario, init: Any) -> NDArray[np.float64]:
         raise ParameterError(f"init: a move of {steps.max():.6g} m exceeds V_max dt = {sc.step:.6g} m (J-12e)")
     if not (np.allclose(q[0], sc.start_xy, atol=1e-9) and np.allclose(q[-1], sc.end_xy, atol=1e-9)):
         raise ParameterError("init: must start at scenario.start and end at scenario.end (J-12f)")
-    return q
+    return project_trajectory(sc, q)      # exact, not to the 1e-9 accepted here
 
 
-def solve_penalty_sca(sc: Scenario, *, init: Any = "fly-hover-fly", eta0: float | None = None,
+def solve_penalty_sca(sc: Scenario, *, init: Any = "fly-hover-fly", eta0: float | None = 1e6,
                       shrink: float = 0.3, eta_min: float | None = None, xi: float = 1e-3,
                       eps1: float = 1e-3, max_inner: int = 10, max_sweeps: int = 80,
-                      solver: str = "CLARABEL") -> "NetworkSolution":
+                      solver: str = "CLARABEL", max_solver_calls: int = 400,
+                      memory_budget: float = 2e9) -> "NetworkSolution":
     """Scheme ``"penalty-sca"``: the journal's Algorithm 1 as corrected (module docstring).
 
     Parameters
     ----------
     sc : Scenario
-    init, eta0, shrink, eta_min, xi, eps1, max_inner, max_sweeps, solver
+    init, eta0, shrink, eta_min, xi, eps1, max_inner, max_sweeps, solver, max_solver_calls, memory_budget
         See :class:`PenaltySCAOptions`.
 
     Returns
@@ -200,24 +223,33 @@ def solve_penalty_sca(sc: Scenario, *, init: Any = "fly-hover-fly", eta0: float 
 
         ``failures`` (every failed convex subproblem: sweep, block, status, action),
         ``failed_steps`` (their count per block), ``stopped`` (why the iterations
-        ended), ``fallback`` (None, or why the initial trajectory is returned).
+        ended; ``"max_solver_calls"`` if the work budget ended them),
+        ``budget_hit`` (bool), ``memory_estimate`` [B], ``fallback`` (None, or why
+        the initial trajectory is returned).
 
     Raises
     ------
     InfeasibleError
-        If the initial trajectory admits no schedule. A failed convex subproblem does
-        not raise (module docstring, "Statuses").
+        If the initial trajectory admits no schedule.
+    ParameterError
+        Bad options, or the memory estimate over ``memory_budget``.
+    SolverError
+        No trajectory step solved, or the solution fails validation (module
+        docstring, "Statuses").
     """
     from ..schedule import evaluate_schedule
     from ..solution import NetworkSolution
 
     opts = PenaltySCAOptions(init=init, eta0=eta0, shrink=shrink, eta_min=eta_min, xi=xi, eps1=eps1,
-                             max_inner=max_inner, max_sweeps=max_sweeps, solver=solver)
+                             max_inner=max_inner, max_sweeps=max_sweeps, solver=solver,
+                             max_solver_calls=max_solver_calls, memory_budget=memory_budget)
+    _check_memory(sc, sc.num_slots, memory_budget)     # before the start is searched
     start = time.perf_counter()
-    q0 = initial_trajectory(sc, init)
+    q0 = project_trajectory(sc, initial_trajectory(sc, init))
     t_init = time.perf_counter() - start
     res = penalty_sca(sc, q0, options=opts)
-    own = evaluate_schedule(sc, res.q, res.user, res.target)
+    q = project_trajectory(sc, res.q)         # every step's is repaired already: a no-op check
+    own = evaluate_schedule(sc, q, res.user, res.target)
     own_feasible = bool(_own_feasible(sc, res.user, res.target, own.user_frame_rates))
     calls = res.solver_calls
     secs = {k: v for k, v in res.solver_seconds.items() if k in calls}
@@ -234,11 +266,14 @@ def solve_penalty_sca(sc: Scenario, *, init: Any = "fly-hover-fly", eta0: float 
         "seconds_per_call": {k: secs[k] / max(calls[k], 1) for k in calls},
         "inaccurate_statuses": int(res.solver_seconds.get("inaccurate_statuses", 0)),
         "options": {"eta0": eta0, "shrink": shrink, "eta_min": eta_min, "xi": xi, "eps1": eps1,
-                    "max_inner": max_inner, "max_sweeps": max_sweeps, "solver": solver},
+                    "max_inner": max_inner, "max_sweeps": max_sweeps, "solver": solver,
+                    "max_solver_calls": max_solver_calls, "memory_budget": memory_budget},
         "history": [dict(h) for h in res.history],
         "failures": [dict(f) for f in res.failures],
         "failed_steps": {b: sum(f["block"] == b for f in res.failures) for b in ("association", "trajectory")},
         "stopped": res.stopped,
+        "budget_hit": res.stopped == "max_solver_calls",
+        "memory_estimate": memory_estimate(sc, sc.num_slots),
         "fallback": None,
     }
     try:
@@ -246,7 +281,7 @@ def solve_penalty_sca(sc: Scenario, *, init: Any = "fly-hover-fly", eta0: float 
     except InfeasibleError:
         info["initial_rate"] = None
     try:
-        sol = NetworkSolution.from_trajectory(sc, "penalty-sca", res.q, info,
+        sol = NetworkSolution.from_trajectory(sc, "penalty-sca", q, info,
                                               own_schedule=(res.user, res.target))
     except InfeasibleError as exc:
         if info["initial_rate"] is None:
@@ -254,7 +289,7 @@ def solve_penalty_sca(sc: Scenario, *, init: Any = "fly-hover-fly", eta0: float 
         info["fallback"] = f"the final trajectory has no schedule ({exc}); the initial one is returned"
         sol = NetworkSolution.from_trajectory(sc, "penalty-sca", q0, info)
     sol.info["seconds"] = time.perf_counter() - start
-    return sol
+    return ensure_valid(sol)
 
 
 def _own_feasible(sc: Scenario, user, target, frame_rates) -> bool:
