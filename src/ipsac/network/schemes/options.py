@@ -87,7 +87,7 @@ _SCA = {
 _GRID = Option("int", 3, 1001, why="grid points per axis of the hover-position search; its arrays grow "
                                    "as grid^2: lower grid")
 
-_BUDGET = Option("real", 1e6, 1e12, why="bytes the scheme may allocate; the machine's memory is the limit")
+_BUDGET = Option("real", 0.0, 1e13, open_low=True, why="bytes the scheme may allocate; the machine's memory is the limit")
 
 #: Scheme name -> option name -> :class:`Option`, for every registered scheme.
 OPTION_SPECS: dict[str, dict[str, Option]] = {
