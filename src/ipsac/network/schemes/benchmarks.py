@@ -28,6 +28,7 @@ scheduling) of those candidates; the best exact rate wins.
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -39,9 +40,11 @@ from ...errors import InfeasibleError, ParameterError
 from .. import model
 from ..scenario import Scenario
 from ..solution import NetworkSolution
+from .frame_cache import FrameScheduler
 
 __all__ = ["solve_straight_flight", "solve_fly_hover_fly", "straight_flight_trajectory",
-           "fly_hover_fly_trajectory", "hover_frame_value"]
+           "fly_hover_fly_trajectory", "hover_frame_value", "grid_top", "score_bytes_per_point",
+           "MAX_CANDIDATES", "POINT_BUDGET"]
 
 
 def straight_flight_trajectory(sc: Scenario) -> NDArray[np.float64]:
@@ -163,26 +166,123 @@ def _search_box(sc: Scenario) -> tuple[NDArray[np.float64], NDArray[np.float64]]
     return lo, hi
 
 
-def solve_fly_hover_fly(sc: Scenario, *, grid: int = 121, candidates: int = 3) -> NetworkSolution:
+def score_bytes_per_point(sc: Scenario) -> int:
+    """Peak bytes per position of scoring a chunk of the hover grid (upper estimate).
+
+    :func:`hover_frame_value` holds about eight float64 arrays of shape (..., K, J)
+    and four of shape (..., K) or (..., J) at once; the reach test, the positions, their
+    grid indices and the merge of the best points add about 32 floats a position.
+    """
+    k, j = sc.num_users, sc.num_targets
+    return 8 * (10 * k * j + 6 * (k + j) + 32)
+
+
+def grid_top(sc: Scenario, score, lo: ArrayLike, hi: ArrayLike, grid: int, keep: int,
+             memory_budget: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The ``keep`` best finite scores on a ``grid x grid`` grid over the box ``[lo, hi]``.
+
+    The grid is scored in chunks of at most ``memory_budget`` bytes
+    (:func:`score_bytes_per_point`), never materialized whole; point ``i`` is
+    ``(gx[i // grid], gy[i % grid])`` (``numpy.meshgrid(..., indexing="ij")`` order).
+
+    Parameters
+    ----------
+    score : callable
+        Positions (P, 2) [m] -> scores (P,), ``-inf`` where infeasible.
+    keep : int
+        How many of the best points to return.
+
+    Returns
+    -------
+    pts : ndarray, shape (M, 2)
+        ``M <= keep`` positions [m], by decreasing score, ties by grid index.
+    vals : ndarray, shape (M,)
+
+    Raises
+    ------
+    ParameterError
+        ``memory_budget`` below one point's score.
+    """
+    per = score_bytes_per_point(sc)
+    chunk = int(memory_budget // per)
+    if chunk < 1:
+        raise ParameterError(f"memory_budget: got {memory_budget!r} bytes, below the {per} bytes that scoring "
+                             "one hover position needs; raise memory_budget")
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    gx, gy = np.linspace(lo[0], hi[0], grid), np.linspace(lo[1], hi[1], grid)
+    total = grid * grid
+    chunk = min(chunk, total)
+    best_i = np.zeros(0, dtype=np.int64)
+    best_v = np.zeros(0)
+    for first in range(0, total, chunk):
+        idx = np.arange(first, min(first + chunk, total), dtype=np.int64)
+        v = np.asarray(score(np.stack([gx[idx // grid], gy[idx % grid]], axis=-1)), dtype=float)
+        ok = np.isfinite(v)
+        idx, v = np.concatenate([best_i, idx[ok]]), np.concatenate([best_v, v[ok]])
+        top = np.lexsort((idx, -v))[:keep]
+        best_i, best_v = idx[top], v[top]
+    return np.stack([gx[best_i // grid], gy[best_i % grid]], axis=-1), best_v
+
+
+def _separated(pts: NDArray[np.float64], spacing: NDArray[np.float64], count: int) -> list[NDArray[np.float64]]:
+    """The first ``count`` of ``pts`` (in order) each more than two cells from every earlier pick."""
+    chosen = np.zeros((0, 2))
+    for p in pts:
+        if not np.any(np.all(np.abs(chosen - p) <= 2 * spacing, axis=1)):
+            chosen = np.vstack([chosen, p])
+            if len(chosen) == count:
+                break
+    return list(chosen)
+
+
+#: Most candidates fly-hover-fly refines and schedules exactly (each is a full schedule).
+MAX_CANDIDATES = 100
+
+#: Default work budget of the hover grid: positions scored (``grid`` is lowered to fit).
+POINT_BUDGET = 1_000_000
+
+
+def _check_fhf_options(grid: Any, candidates: Any, point_budget: Any, memory_budget: Any) -> None:
+    for name, value, low in (("grid", grid, 3), ("candidates", candidates, 1), ("point_budget", point_budget, 9)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+            raise ParameterError(f"{name}: got {value!r}; must be an integer >= {low}")
+    if candidates > MAX_CANDIDATES:
+        raise ParameterError(f"candidates: got {candidates!r}; must be at most {MAX_CANDIDATES} (each "
+                             "candidate is refined and scheduled exactly): lower candidates")
+    if isinstance(memory_budget, bool) or not isinstance(memory_budget, (int, float)) or not memory_budget > 0:
+        raise ParameterError(f"memory_budget: got {memory_budget!r}; must be a positive number of bytes")
+
+
+def solve_fly_hover_fly(sc: Scenario, *, grid: int = 121, candidates: int = 3,
+                        point_budget: int = POINT_BUDGET, memory_budget: float = 2e9) -> NetworkSolution:
     """FHF benchmark: fly at V_max to the best static position, hover, fly at V_max to q_F.
 
     Parameters
     ----------
     grid : int
-        Grid points per axis of the hover-position search (>= 3).
+        Grid points per axis of the hover-position search (>= 3); lowered to
+        ``isqrt(point_budget)`` if ``grid^2`` exceeds the work budget (``info["grid"]`` is
+        the grid used, ``info["grid_requested"]`` the one asked for).
     candidates : int
-        Best distinct grid points refined and evaluated exactly (>= 1).
+        Best distinct grid points refined and evaluated exactly (1 .. ``MAX_CANDIDATES``).
+        A candidate whose cheap bound (each frame's optimum without the QoS,
+        :meth:`~ipsac.network.schemes.frame_cache.FrameScheduler.bound`) is no better
+        than the best exact rate so far is not scheduled (``"pruned"`` in
+        ``info["candidates"]``); frames shared by candidates are scheduled once.
+    point_budget : int
+        Most hover positions scored on the grid (work budget).
+    memory_budget : float
+        Bytes the grid's scoring may hold at once; the grid is scored in chunks of that size.
 
     Raises
     ------
+    ParameterError
+        A bad option, or ``memory_budget`` below one position's score.
     InfeasibleError
         No position senses every target and fits the flight time, or no candidate
         trajectory admits a feasible schedule.
     """
-    if not (isinstance(grid, int) and grid >= 3):
-        raise ParameterError(f"grid: got {grid!r}; must be an integer >= 3")
-    if not (isinstance(candidates, int) and candidates >= 1):
-        raise ParameterError(f"candidates: got {candidates!r}; must be an integer >= 1")
+    _check_fhf_options(grid, candidates, point_budget, memory_budget)
     start = time.perf_counter()
     lo, hi = _search_box(sc)
     if np.any(lo > hi):
@@ -195,51 +295,68 @@ def solve_fly_hover_fly(sc: Scenario, *, grid: int = 121, candidates: int = 3) -
             _moves(np.linalg.norm(p - sc.end_xy, axis=-1), sc.step)
         return np.where(reach <= sc.num_slots - 1, v, -np.inf)
 
-    gx, gy = np.linspace(lo[0], hi[0], grid), np.linspace(lo[1], hi[1], grid)
-    pts = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
-    vals = score(pts)
-    order = np.argsort(-vals)
-    order = order[np.isfinite(vals[order])]
-    if order.size == 0:
+    used = min(int(grid), math.isqrt(int(point_budget)))
+    # Each pick rules out at most the 25 grid points within two cells of it, so the
+    # first `candidates` picks lie among the 25 * candidates best points.
+    pts, vals = grid_top(sc, score, lo, hi, used, min(25 * int(candidates), used * used), memory_budget)
+    if pts.shape[0] == 0:
         raise InfeasibleError("fly-hover-fly: no position senses every target, meets the QoS while "
                               "hovering and fits the flight time")
-    spacing = np.maximum((hi - lo) / (grid - 1), 1e-9)
-    chosen: list[NDArray[np.float64]] = []
-    for i in order:  # best grid points at least two cells apart
-        if all(np.any(np.abs(pts[i] - c) > 2 * spacing) for c in chosen):
-            chosen.append(pts[i])
-        if len(chosen) == candidates:
-            break
+    spacing = np.maximum((hi - lo) / (used - 1), 1e-9)
+    chosen = _separated(pts, spacing, int(candidates))
+    frames = FrameScheduler(sc)
+    best, evaluated, failures = _evaluate_candidates(sc, score, chosen, spacing, frames)
+    if best is None:
+        raise InfeasibleError(f"fly-hover-fly: no candidate trajectory can be scheduled: {failures[0]}")
+    p = np.asarray(max((e for e in evaluated if "average_rate" in e),
+                       key=lambda e: e["average_rate"])["hover_position"])
+    n1 = int(_moves(np.hypot(*(p - sc.start_xy)), sc.step))
+    n2 = int(_moves(np.hypot(*(sc.end_xy - p)), sc.step))
+    best.info.update({
+        "iterations": sum("average_rate" in e for e in evaluated),
+        "hover_position": p.tolist(),
+        "hover_slots": sc.num_slots - n1 - n2,
+        "transit_moves": [n1, n2],
+        "grid": used,
+        "grid_requested": int(grid),
+        "candidates": evaluated,
+        "pruned": sum(bool(e.get("pruned")) for e in evaluated),
+        **frames.stats(),
+        "seconds": time.perf_counter() - start,
+    })
+    return best
+
+
+def _refine(score, p0: NDArray[np.float64], spacing: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Nelder-Mead from the grid point ``p0`` (kept if the refinement does not improve it)."""
+    simplex = np.array([p0, p0 + [spacing[0], 0.0], p0 + [0.0, spacing[1]]])
+    res = minimize(_finite_or_big(score), p0, method="Nelder-Mead",
+                   options={"initial_simplex": simplex, "xatol": 1e-4 * max(1.0, float(np.max(spacing))),
+                            "fatol": 1e-10, "maxiter": 300})
+    return res.x if np.isfinite(score(res.x)) and -res.fun >= float(score(p0)) else p0
+
+
+def _evaluate_candidates(sc: Scenario, score, chosen, spacing, frames: FrameScheduler):
+    """Refine each candidate, then schedule its trajectory exactly unless its bound cannot
+    beat the best so far. Returns ``(best solution or None, records, failure messages)``."""
     best: NetworkSolution | None = None
     failures: list[str] = []
     evaluated: list[dict[str, Any]] = []
     for p0 in chosen:
-        simplex = np.array([p0, p0 + [spacing[0], 0.0], p0 + [0.0, spacing[1]]])
-        res = minimize(_finite_or_big(score), p0, method="Nelder-Mead",
-                       options={"initial_simplex": simplex, "xatol": 1e-4 * max(1.0, float(np.max(spacing))),
-                                "fatol": 1e-10, "maxiter": 300})
-        p = res.x if np.isfinite(score(res.x)) and -res.fun >= float(score(p0)) else p0
+        p = _refine(score, p0, spacing)
+        record: dict[str, Any] = {"hover_position": p.tolist(), "hover_frame_value": float(score(p))}
         try:
-            sol = NetworkSolution.from_trajectory(sc, "fly-hover-fly", fly_hover_fly_trajectory(sc, p))
+            q = fly_hover_fly_trajectory(sc, p)
+            if best is not None:
+                bound = frames.bound(q)
+                if bound <= best.average_rate:
+                    evaluated.append({**record, "pruned": True, "bound": bound})
+                    continue
+            sol = frames.solution("fly-hover-fly", q)
         except InfeasibleError as exc:
             failures.append(str(exc))
             continue
-        evaluated.append({"hover_position": p.tolist(), "hover_frame_value": float(score(p)),
-                          "average_rate": sol.average_rate})
+        evaluated.append({**record, "average_rate": sol.average_rate})
         if best is None or sol.average_rate > best.average_rate:
             best = sol
-    if best is None:
-        raise InfeasibleError(f"fly-hover-fly: no candidate trajectory can be scheduled: {failures[0]}")
-    p = np.asarray(max(evaluated, key=lambda e: e["average_rate"])["hover_position"])
-    n1 = int(_moves(np.hypot(*(p - sc.start_xy)), sc.step))
-    n2 = int(_moves(np.hypot(*(sc.end_xy - p)), sc.step))
-    best.info.update({
-        "iterations": len(evaluated),
-        "hover_position": p.tolist(),
-        "hover_slots": sc.num_slots - n1 - n2,
-        "transit_moves": [n1, n2],
-        "grid": grid,
-        "candidates": evaluated,
-        "seconds": time.perf_counter() - start,
-    })
-    return best
+    return best, evaluated, failures

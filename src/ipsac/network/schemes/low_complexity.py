@@ -34,7 +34,8 @@ needs optimizing. The design:
    the UAV arrives there (the literal reading; frames are then cut out of the
    shuttle at an arbitrary phase).
 4. **Re-scheduling**: the scheduling of the whole trajectory is re-optimized exactly
-   (:meth:`NetworkSolution.from_trajectory`); of the candidate phases the best
+   (:class:`~ipsac.network.schemes.frame_cache.FrameScheduler`: each distinct frame, or
+   its reversal, solved once over all phases); of the candidate phases the best
    feasible one is returned. If neither is feasible (a frame cut by a transit leg
    that cannot sense some target), the other phases are tried as a fallback:
    screened by "every target within range somewhere in every frame", best summed
@@ -42,6 +43,14 @@ needs optimizing. The design:
    marks them ``fallback``).
 
 Every move is at most ``V_max dt``, ``q[1] = q_I`` and ``q[N] = q_F``.
+
+**Budgets.** Algorithm 1 on the one frame costs about ``(N_L K J)^2`` bytes (its QP's
+construction) and time that grows with ``N_L K J``. Where that exceeds ``frame_budget``
+variables or ``memory_budget`` bytes (T = 320 s, K = J = 8, slot 0.05 s: 25,600
+variables), step 1 runs in slots of ``c dt`` for the smallest divisor ``c`` of ``N_L`` that
+fits (:func:`frame_coarsening`); its path, each move then split into ``c`` equal moves
+(:func:`refine_path`), is the one-frame path of steps 2-4, which schedule it in slots of
+``dt`` exactly as before. ``info["frame_coarsening"]`` reports ``c`` (1: not coarsened).
 """
 
 from __future__ import annotations
@@ -56,27 +65,33 @@ from numpy.typing import ArrayLike, NDArray
 
 from ...errors import InfeasibleError, ParameterError
 from ..scenario import Scenario
+from .frame_cache import FrameScheduler
 from .penalty_sca_loop import PenaltySCAOptions, penalty_sca
 from .penalty_sca_trajectory import tour_trajectory
 
-__all__ = ["Shuttle", "hover_start", "shuttle_trajectory", "solve_low_complexity", "tour_frame"]
+__all__ = ["Shuttle", "hover_start", "shuttle_trajectory", "solve_low_complexity", "tour_frame",
+           "FRAME_BUDGET", "frame_problem_bytes", "frame_coarsening", "refine_path"]
 
 _ALIGNMENTS = ("frames", "immediate")
 _FALLBACK_PHASES = 4   # exact schedules tried when the chosen phases are infeasible
 
 
-def hover_start(sc: Scenario, grid: int = 61) -> NDArray[np.float64]:
+def hover_start(sc: Scenario, grid: int = 61, memory_budget: float = 2e9) -> NDArray[np.float64]:
     """Best static position by the fly-hover-fly criterion (J-48), shape (2,) [m].
 
     A ``grid x grid`` search over the box of positions within sensing range of
-    every target (vectorized :func:`~ipsac.network.schemes.benchmarks.hover_frame_value`).
+    every target (:func:`~ipsac.network.schemes.benchmarks.hover_frame_value`, scored
+    in chunks of at most ``memory_budget`` bytes by
+    :func:`~ipsac.network.schemes.benchmarks.grid_top`).
 
     Raises
     ------
     InfeasibleError
         If no position can sense every target.
+    ParameterError
+        ``memory_budget`` below one position's score.
     """
-    from .benchmarks import hover_frame_value
+    from .benchmarks import grid_top, hover_frame_value
 
     r = sc.sensing_radius
     finite = np.isfinite(r)
@@ -88,13 +103,11 @@ def hover_start(sc: Scenario, grid: int = 61) -> NDArray[np.float64]:
     if np.any(lo > hi):
         raise InfeasibleError("low-complexity: no position can sense every target (their sensing "
                               "discs do not intersect), so no hovering frame starts the one-frame design")
-    gx, gy = np.linspace(lo[0], hi[0], grid), np.linspace(lo[1], hi[1], grid)
-    cand = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
-    vals = hover_frame_value(sc, cand)
-    if not np.any(np.isfinite(vals)):
+    best, _ = grid_top(sc, lambda p: hover_frame_value(sc, p), lo, hi, grid, 1, memory_budget)
+    if best.shape[0] == 0:
         raise InfeasibleError("low-complexity: no position can sense every target and meet the QoS "
                               "while hovering, so no hovering frame starts the one-frame design")
-    return cand[int(np.nanargmax(np.where(np.isfinite(vals), vals, -np.inf)))]
+    return best[0]
 
 
 def tour_frame(sc: Scenario) -> NDArray[np.float64]:
@@ -119,6 +132,61 @@ def tour_frame(sc: Scenario) -> NDArray[np.float64]:
         raise InfeasibleError("low-complexity: no position can sense every target, and a frame "
                               f"touring the targets has no schedule ({exc})") from exc
     return path
+
+
+#: Default work budget of the one-frame problem: Algorithm 1's association variables ``N_L K J``.
+FRAME_BUDGET = 5120
+
+
+def frame_problem_bytes(slots: int, users: int, targets: int) -> float:
+    """Peak bytes of Algorithm 1 on a one-frame problem of ``slots`` slots (upper estimate).
+
+    Its association QP (cvxpy, :mod:`~ipsac.network.schemes.penalty_sca_qp`) holds
+    about 32 bytes per pair of its ``n = slots K J`` variables while it is built; the
+    estimate is ``40 n^2`` bytes plus 64 MB.
+    """
+    n = float(slots) * users * targets
+    return 40.0 * n * n + 64e6
+
+
+def frame_coarsening(sc: Scenario, frame_budget: int = FRAME_BUDGET, memory_budget: float = 2e9) -> int:
+    """Smallest factor ``c`` (a divisor of ``N_L``) whose one-frame problem of ``N_L / c``
+    slots of ``c dt`` fits both budgets: ``(N_L / c) K J <= frame_budget`` variables and
+    :func:`frame_problem_bytes` ``<= memory_budget``. ``N_L / c >= J`` (a slot per target).
+
+    Raises
+    ------
+    ParameterError
+        If even ``N_L / c = J`` (or the fewest slots ``c`` can give) exceeds a budget.
+    """
+    nl, k, j = sc.slots_per_frame, sc.num_users, sc.num_targets
+    fewest = nl
+    for c in range(1, nl + 1):
+        if nl % c or nl // c < j:
+            continue
+        m = nl // c
+        fewest = m
+        if m * k * j <= frame_budget and frame_problem_bytes(m, k, j) <= memory_budget:
+            return c
+    raise ParameterError(
+        f"frame_budget/memory_budget: the coarsest one-frame problem ({fewest} slots, {fewest * k * j} "
+        f"variables, about {frame_problem_bytes(fewest, k, j):.3g} bytes) exceeds frame_budget = "
+        f"{frame_budget} or memory_budget = {memory_budget:.3g}; raise them, or use fewer users or targets")
+
+
+def refine_path(coarse: ArrayLike, factor: int) -> NDArray[np.float64]:
+    """A path of ``M`` positions in slots of ``factor dt`` as ``factor M`` slots of ``dt``.
+
+    Coarse position ``i`` is slot ``i factor``, the moves between are straight and
+    equal (each at most ``V_max dt`` when the coarse moves are at most ``V_max factor dt``),
+    and the last position is held for ``factor - 1`` slots. Shape (factor M, 2) [m].
+    """
+    coarse = np.asarray(coarse, dtype=float)
+    m = coarse.shape[0]
+    t = np.arange(m * factor) / factor
+    i = np.minimum(np.floor(t).astype(int), m - 1)
+    frac = np.where(i == m - 1, 0.0, t - i)
+    return coarse[i] + (coarse[np.minimum(i + 1, m - 1)] - coarse[i]) * frac[:, None]
 
 
 def _moves(dist: float, step: float) -> int:
@@ -226,7 +294,7 @@ def _screened_phases(sc: Scenario, path: NDArray[np.float64], exclude: list[int]
 def solve_low_complexity(sc: Scenario, *, alignment: str = "frames", eta0: float | None = None,
                          shrink: float = 0.3, xi: float = 1e-3, eps1: float = 1e-3,
                          max_inner: int = 10, max_sweeps: int = 80, solver: str = "CLARABEL",
-                         grid: int = 61) -> Any:
+                         grid: int = 61, frame_budget: int = FRAME_BUDGET, memory_budget: float = 2e9) -> Any:
     """Scheme ``"low-complexity"``: the one-frame design of Section IV (module docstring).
 
     Parameters
@@ -239,6 +307,14 @@ def solve_low_complexity(sc: Scenario, *, alignment: str = "frames", eta0: float
         (:class:`~ipsac.network.schemes.penalty_sca.PenaltySCAOptions`).
     grid : int
         Grid points per axis of the hovering start of the one-frame problem (>= 3).
+    frame_budget : int
+        Most association variables ``N_L K J`` of the one-frame problem (work budget).
+    memory_budget : float
+        Bytes the one-frame problem (:func:`frame_problem_bytes`) and the grid's
+        scoring may hold. Over either budget the one-frame problem is solved in slots of
+        ``c dt`` (:func:`frame_coarsening`), its path refined to slots of ``dt``
+        (:func:`refine_path`) and then scheduled exactly as usual; ``info["frame_coarsening"]``
+        is ``c``, ``info["frame_slot"]`` the slot it used [s].
 
     Returns
     -------
@@ -246,6 +322,8 @@ def solve_low_complexity(sc: Scenario, *, alignment: str = "frames", eta0: float
         ``info``: ``frame_rate`` (the one-frame path's exact rate, the value of
         (J-44) it reaches), ``frame_bound_rate`` (Algorithm 1's Lemma 2 objective),
         ``phase``, ``join``, ``leave`` (0-based slots), ``transit_slots``,
+        ``frame_coarsening``, ``frame_slot``, ``frames_scheduled`` and ``frames_reused``
+        (frames, or their reversals, shared by the phases are scheduled once),
         ``candidates`` (every phase tried), Algorithm 1's ``iterations``,
         ``converged``, ``stopped``, ``failures``, ``failed_steps`` (a failed convex
         subproblem of the one-frame problem never aborts the design: see
@@ -254,32 +332,37 @@ def solve_low_complexity(sc: Scenario, *, alignment: str = "frames", eta0: float
 
     Raises
     ------
+    ParameterError
+        A bad option, or budgets that not even the coarsest one-frame problem fits.
     InfeasibleError
         If no position can sense every target and a frame touring them has no
         schedule, the path cannot be reached and left in time, or no phase gives a
         feasible schedule.
     """
-    from ..solution import NetworkSolution
-    from ..schedule import schedule
-
     if alignment not in _ALIGNMENTS:
         raise ParameterError(f"alignment: got {alignment!r}; must be one of {', '.join(_ALIGNMENTS)}")
     if isinstance(grid, bool) or not isinstance(grid, int) or grid < 3:
         raise ParameterError(f"grid: got {grid!r}; must be an integer >= 3")
+    if isinstance(frame_budget, bool) or not isinstance(frame_budget, int) or frame_budget < 1:
+        raise ParameterError(f"frame_budget: got {frame_budget!r}; must be an integer >= 1")
+    if isinstance(memory_budget, bool) or not isinstance(memory_budget, (int, float)) or not memory_budget > 0:
+        raise ParameterError(f"memory_budget: got {memory_budget!r}; must be a positive number of bytes")
     start = time.perf_counter()
     nl = sc.slots_per_frame
+    factor = frame_coarsening(sc, frame_budget, memory_budget)
+    coarse = sc if factor == 1 else sc.replace(slot=sc.frame_length / (nl // factor), end=sc.start)
     opts = PenaltySCAOptions(init="straight-flight", eta0=eta0, shrink=shrink, xi=xi, eps1=eps1,
                              max_inner=max_inner, max_sweeps=max_sweeps, solver=solver, endpoints=False)
     try:
-        p0 = hover_start(sc, grid)
-        q0, start_kind = np.repeat(p0[None], nl, axis=0), "hover"
+        p0 = hover_start(sc, grid, memory_budget)
+        q0, start_kind = np.repeat(p0[None], nl // factor, axis=0), "hover"
     except InfeasibleError:
-        p0, q0, start_kind = None, tour_frame(sc), "tour"
-    res = penalty_sca(sc, q0, frames=1, options=opts)
-    path = res.q
+        p0, q0, start_kind = None, tour_frame(coarse), "tour"
+    res = penalty_sca(coarse, q0, frames=1, options=opts)
+    path = res.q if factor == 1 else refine_path(res.q, factor)
     # The one-frame value of (J-44): the path scheduled exactly as a frame of its own.
-    one = sc.replace(duration=sc.frame_length, start=tuple(path[0]), end=tuple(path[-1]))
-    frame_rate = schedule(one, path).average_rate
+    frames = FrameScheduler(sc)
+    frame_rate = frames.frame_rate(path)
 
     if alignment == "frames":
         phases = [0, nl]
@@ -296,7 +379,7 @@ def solve_low_complexity(sc: Scenario, *, alignment: str = "frames", eta0: float
         nonlocal best
         try:
             shuttle = shuttle_trajectory(sc, path, phase)
-            sol = NetworkSolution.from_trajectory(sc, "low-complexity", shuttle.q)
+            sol = frames.solution("low-complexity", shuttle.q)
         except InfeasibleError as exc:
             failures.append(f"phase {phase}: {exc}")
             tried.append({"phase": phase, "average_rate": None, "fallback": fallback})
@@ -324,6 +407,9 @@ def solve_low_complexity(sc: Scenario, *, alignment: str = "frames", eta0: float
         "hover_start": None if p0 is None else p0.tolist(),
         "frame_rate": frame_rate,
         "frame_bound_rate": res.bound_rate,
+        "frame_coarsening": factor,
+        "frame_slot": coarse.slot,
+        **frames.stats(),
         "phase": phase,
         "join": legs["join"],
         "leave": legs["leave"],
