@@ -175,3 +175,77 @@ def test_defaults():
     sol = solve(sc, "low-complexity")
     assert validate_network(sol).ok
     assert sol.average_rate >= solve(sc, "straight-flight").average_rate
+
+
+# ----------------------------------------------------------------- budgets (issue 18)
+def test_refine_path_keeps_the_coarse_positions_and_the_speed(small, rng):
+    for factor in (1, 2, 4, 5):                                 # divisors of N_L = 20
+        c_sc = small.replace(slot=small.slot * factor)
+        coarse = random_path(c_sc, rng, (330.0, 250.0))[: small.slots_per_frame // factor]
+        fine = lc.refine_path(coarse, factor)
+        assert fine.shape == (coarse.shape[0] * factor, 2)
+        assert_allclose(fine[::factor], coarse, rtol=0, atol=1e-12)
+        assert np.all(np.linalg.norm(np.diff(fine, axis=0), axis=1) <= small.step * (1 + 1e-9))
+        assert_allclose(fine[-factor:], np.tile(coarse[-1], (factor, 1)), atol=1e-12)
+
+
+def test_frame_coarsening_is_the_smallest_divisor_that_fits(small):
+    """Against a brute-force scan written from the definition."""
+    sc = small.replace(frame_length=12.0, duration=24.0)       # N_L = 24, K = J = 2
+    nl, kj = sc.slots_per_frame, sc.num_users * sc.num_targets
+    for budget in (200, 96, 48, 24, 8):
+        ref = min(c for c in range(1, nl + 1) if nl % c == 0 and nl // c >= 2 and (nl // c) * kj <= budget)
+        assert lc.frame_coarsening(sc, budget, 1e12) == ref
+    mem = lc.frame_problem_bytes(6, 2, 2)
+    assert lc.frame_coarsening(sc, 10**6, mem) == 4            # the memory budget binds: 24 / 4 = 6 slots
+    with pytest.raises(ParameterError, match="frame_budget/memory_budget"):
+        lc.frame_coarsening(sc, 7, 1e12)                        # not even 2 slots x 4 variables fit
+
+
+def test_frame_problem_bytes_covers_algorithm_1(small):
+    """tracemalloc's peak of Algorithm 1 on one frame (two sweeps) is below the estimate."""
+    import tracemalloc
+
+    from ipsac.network.schemes.penalty_sca_loop import PenaltySCAOptions, penalty_sca
+
+    sc = small.replace(slot=0.25)                               # N_L = 40, K = J = 2
+    nl = sc.slots_per_frame
+    q0 = np.repeat(lc.hover_start(sc)[None], nl, axis=0)
+    opts = PenaltySCAOptions(init="straight-flight", endpoints=False, max_sweeps=2)
+    tracemalloc.start()
+    penalty_sca(sc, q0, frames=1, options=opts)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak <= lc.frame_problem_bytes(nl, sc.num_users, sc.num_targets)
+
+
+def test_over_budget_coarsens_the_frame_and_reports_it(small, small_solution):
+    sc = small
+    nl = sc.slots_per_frame                                     # 20 slots of 0.5 s, K = J = 2
+    sol = solve(sc, "low-complexity", frame_budget=10 * 4)      # 10 slots at most
+    info = sol.info
+    assert info["frame_coarsening"] == 2 and info["frame_slot"] == pytest.approx(2 * sc.slot)
+    assert small_solution.info["frame_coarsening"] == 1
+    report = validate_network(sol)
+    assert report.ok, str(report)
+    # the exact schedule of the trajectory returned, whole (the reference scheduler)
+    assert sol.average_rate == pytest.approx(schedule(sc, sol.q).average_rate, rel=1e-12)
+    with pytest.raises(ParameterError, match="frame_budget"):
+        solve(sc, "low-complexity", frame_budget=3)
+    with pytest.raises(ParameterError, match="memory_budget"):
+        solve(sc, "low-complexity", memory_budget=-1.0)
+    assert nl == 20
+
+
+def test_phases_share_frames_and_match_whole_scheduling(small):
+    """The rate = the returned trajectory scheduled whole by schedule(); the phases and
+    the one-frame value share frames (each counted once, solved or reused)."""
+    sc = small.replace(duration=50.0)                           # 5 frames: the middle ones on the shuttle
+    sol = solve(sc, "low-complexity")
+    info = sol.info
+    assert sol.average_rate == pytest.approx(schedule(sc, sol.q).average_rate, rel=1e-12)
+    tried = sum(c["average_rate"] is not None for c in info["candidates"])
+    assert info["frames_scheduled"] + info["frames_reused"] == 1 + sc.num_frames * tried
+    # P and reversed P are solved once for the one-frame value; at most the two frames
+    # cut by transit legs are new in each phase
+    assert info["frames_scheduled"] <= 1 + 2 * tried
