@@ -2,7 +2,7 @@
 
 Run:  python bench/bench_network_heuristics.py [--cases defaults,fig8b-240,...]
           [--schemes straight-flight,fly-hover-fly,low-complexity] [--out results.csv]
-          [--rates rates.json] [--timeout 300] [--max-memory-mb 4096]
+          [--rates rates.json] [--timeout 300] [--max-memory-mb 4096] [--option NAME=VALUE]
 
 Each (case, scheme) runs in a subprocess of its own, so that its peak RSS
 (``resource.getrusage(RUSAGE_CHILDREN).ru_maxrss`` of that child alone) is the
@@ -16,7 +16,9 @@ Cases: ``defaults`` (T = 80 s), the figure points ``fig3-g0`` (T = 40 s, Gamma =
 Gamma = 1e-4), ``fig8b-240`` (T = 240 s), ``fig9-pl4`` (T = 40 s, path-loss exponent 4,
 Gamma = 8e-9), ``mc-seed0`` (the Monte Carlo figure's placement of seed 0, Gamma = 6e-5),
 and the large scenarios ``large-0.25`` / ``large-0.05`` (T = 320 s, K = J = 8, slot
-0.25 s / 0.05 s: N = 1280 / 6400).
+0.25 s / 0.05 s: N = 1280 / 6400), also without QoS (``large-0.05-noqos``: min_rate = 0,
+where exact scheduling is the assignment problem alone, so the time is the scheme's own).
+``--option grid=100000`` etc. passes a scheme option to every scheme run.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ import sys
 _LARGE_USERS = [[250, 400], [350, 450], [450, 450], [550, 400], [200, 300], [600, 300], [300, 0], [500, 0]]
 
 CASES = ("defaults", "fig3-g0", "fig4-g12-tl5", "fig7", "fig8b-240", "fig9-pl4", "mc-seed0",
-         "large-0.25", "large-0.05")
+         "large-0.25", "large-0.05", "large-0.05-noqos")
 SCHEMES = ("straight-flight", "fly-hover-fly", "low-complexity")
 
 
@@ -58,13 +60,15 @@ def scenario(case: str):
         from ipsac.network.sweep import random_placement
         return random_placement(base.replace(duration=40.0), 0, area=MC_AREA)
     if case.startswith("large-"):
+        slot, _, qos = case[6:].partition("-")
         ang = np.arange(8) * 2 * np.pi / 8
         targets = np.c_[400 + 25 * np.cos(ang), 170 + 25 * np.sin(ang)].round(3).tolist()
-        return base.replace(users=_LARGE_USERS, targets=targets, duration=320.0, slot=float(case[6:]))
+        sc = base.replace(users=_LARGE_USERS, targets=targets, duration=320.0, slot=float(slot))
+        return sc.replace(min_rate=0.0) if qos == "noqos" else sc
     raise SystemExit(f"unknown case {case!r}; one of {', '.join(CASES)}")
 
 
-def _child(case: str, scheme: str) -> None:
+def _child(case: str, scheme: str, options: dict | None = None) -> None:
     """Solve one (case, scheme) and print one JSON line: rate, seconds, info excerpts."""
     import time
 
@@ -74,7 +78,7 @@ def _child(case: str, scheme: str) -> None:
     sc = scenario(case)
     t0 = time.perf_counter()
     try:
-        sol = solve(sc, scheme)
+        sol = solve(sc, scheme, **(options or {}))
     except IpsacError as exc:
         print(json.dumps({"error": f"{type(exc).__name__}: {exc}"[:300], "seconds": time.perf_counter() - t0}))
         return
@@ -85,7 +89,7 @@ def _child(case: str, scheme: str) -> None:
                       "info": info}))
 
 
-def run(case: str, scheme: str, timeout: float, max_memory_mb: float) -> dict:
+def run(case: str, scheme: str, timeout: float, max_memory_mb: float, options: dict | None = None) -> dict:
     """One case in a subprocess (address space capped at ``max_memory_mb``): its JSON
     line plus the child's peak RSS [MB]."""
     import resource
@@ -93,7 +97,7 @@ def run(case: str, scheme: str, timeout: float, max_memory_mb: float) -> dict:
     cap = int(max_memory_mb * 2**20)
     code = (f"import sys, resource; resource.setrlimit(resource.RLIMIT_AS, ({cap}, {cap})); "
             f"sys.path.insert(0, {sys.path[0]!r}); import bench_network_heuristics as b; "
-            f"b._child({case!r}, {scheme!r})")
+            f"b._child({case!r}, {scheme!r}, {options!r})")
     try:
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
@@ -114,17 +118,21 @@ def main(argv=None) -> None:
     ap.add_argument("--timeout", type=float, default=300.0, help="safety stop per solve [s] (reported)")
     ap.add_argument("--max-memory-mb", type=float, default=4096.0,
                     help="address-space cap of each solve [MB]: a larger allocation fails there (reported)")
+    ap.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
+                    help="scheme option (a Python literal), for every scheme run")
     args = ap.parse_args(argv)
+    import ast
+    opts = {kv.split("=", 1)[0]: ast.literal_eval(kv.split("=", 1)[1]) for kv in args.option}
     rows, rates = [], {}
     for case in args.cases.split(","):
         for scheme in args.schemes.split(","):
             # RUSAGE_CHILDREN is the maximum over the children so far: run each in a
             # fresh intermediate process so that the number is this child's own.
             code = (f"import sys, json; sys.path.insert(0, {sys.path[0]!r}); import bench_network_heuristics as b; "
-                    f"print(json.dumps(b.run({case!r}, {scheme!r}, {args.timeout!r}, {args.max_memory_mb!r})))")
+                    f"print(json.dumps(b.run({case!r}, {scheme!r}, {args.timeout!r}, {args.max_memory_mb!r}, {opts!r})))")
             out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
             row = json.loads(out.stdout.strip().splitlines()[-1])
-            row.update(case=case, scheme=scheme)
+            row.update(case=case, scheme=scheme, options=opts)
             rows.append(row)
             rates.setdefault(case, {})[scheme] = row.get("rate")
             print(f"{case:14s} {scheme:16s} rate {row.get('rate', float('nan')):.15g}  "
@@ -133,9 +141,9 @@ def main(argv=None) -> None:
     if args.out:
         with open(args.out, "w", newline="") as fh:
             w = csv.writer(fh)
-            w.writerow(["case", "scheme", "slots", "rate", "seconds", "peak_rss_mb", "error", "info"])
+            w.writerow(["case", "scheme", "options", "slots", "rate", "seconds", "peak_rss_mb", "error", "info"])
             for r in rows:
-                w.writerow([r["case"], r["scheme"], r.get("slots", ""), r.get("rate", ""),
+                w.writerow([r["case"], r["scheme"], json.dumps(r["options"]), r.get("slots", ""), r.get("rate", ""),
                             f"{r.get('seconds', float('nan')):.3f}", f"{r['peak_rss_mb']:.1f}",
                             r.get("error", ""), json.dumps(r.get("info", {}))])
     if args.rates:

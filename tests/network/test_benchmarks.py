@@ -108,8 +108,9 @@ def _placed(rng, k, j):
                         targets=(np.array([400.0, 180.0]) + rng.uniform(-30, 30, (j, 2))).tolist(), duration=40.0)
 
 
+@pytest.mark.parametrize("ties", ["index", "argsort"])
 @pytest.mark.parametrize("k,j", [(1, 1), (4, 4), (8, 8), (6, 2)])
-def test_score_memory_estimate_covers_the_actual_peak(rng, k, j):
+def test_score_memory_estimate_covers_the_actual_peak(rng, k, j, ties):
     """tracemalloc's peak of scoring a chunk (the fly-hover-fly score and the merge)
     is below the estimate, and the estimate is not more than three times it."""
     sc = _placed(rng, k, j)
@@ -124,7 +125,7 @@ def test_score_memory_estimate_covers_the_actual_peak(rng, k, j):
         return np.where(reach <= sc.num_slots - 1, v, -np.inf)
 
     tracemalloc.start()
-    B.grid_top(sc, score, lo, hi, grid, 75, memory_budget=per * grid * grid)   # one chunk
+    B.grid_top(sc, score, lo, hi, grid, 75, memory_budget=per * grid * grid, ties=ties)   # one chunk
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     assert peak <= per * grid * grid
@@ -145,6 +146,23 @@ def test_grid_top_in_chunks_is_the_full_grid_sorted(rng):
     got_p, got_v = B.grid_top(sc, score, lo, hi, grid, 40, memory_budget=7.5 * B.score_bytes_per_point(sc))
     assert_array_equal(got_p, pts[order[:40]])
     assert_array_equal(got_v, vals[order[:40]])
+
+
+def test_grid_top_argsort_ties_are_fly_hover_fly_s_old_ranking():
+    """In one chunk, ties="argsort" ranks as the old full-grid search did:
+    numpy.argsort(-values) over the whole meshgrid, infinite scores dropped."""
+    sc = Scenario(duration=40.0, gain_threshold=0.0)            # mirror-symmetric users: ties
+    lo, hi = B._search_box(sc)
+    grid = 31
+    gx, gy = np.linspace(lo[0], hi[0], grid), np.linspace(lo[1], hi[1], grid)
+    pts = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
+    score = lambda p: np.round(hover_frame_value(sc, p), 2)  # noqa: E731
+    vals = score(pts)
+    order = np.argsort(-vals)
+    order = order[np.isfinite(vals[order])]
+    got_p, got_v = B.grid_top(sc, score, lo, hi, grid, 60, memory_budget=2e9, ties="argsort")
+    assert_array_equal(got_p, pts[order[:60]])
+    assert len(set(vals[order[:60]].tolist())) < 60                 # the ranking met ties
 
 
 def test_separated_among_the_best_25_per_pick_equals_the_full_greedy(rng):

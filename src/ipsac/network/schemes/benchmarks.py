@@ -178,7 +178,7 @@ def score_bytes_per_point(sc: Scenario) -> int:
 
 
 def grid_top(sc: Scenario, score, lo: ArrayLike, hi: ArrayLike, grid: int, keep: int,
-             memory_budget: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+             memory_budget: float, ties: str = "index") -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The ``keep`` best finite scores on a ``grid x grid`` grid over the box ``[lo, hi]``.
 
     The grid is scored in chunks of at most ``memory_budget`` bytes
@@ -191,11 +191,15 @@ def grid_top(sc: Scenario, score, lo: ArrayLike, hi: ArrayLike, grid: int, keep:
         Positions (P, 2) [m] -> scores (P,), ``-inf`` where infeasible.
     keep : int
         How many of the best points to return.
+    ties : {"index", "argsort"}
+        Equal scores in grid-index order, or (``"argsort"``, where the grid is scored
+        in one chunk) in the order of ``numpy.argsort(-scores)`` over the whole grid,
+        as fly-hover-fly always ranked them (in several chunks: grid-index order).
 
     Returns
     -------
     pts : ndarray, shape (M, 2)
-        ``M <= keep`` positions [m], by decreasing score, ties by grid index.
+        ``M <= keep`` positions [m], by decreasing score.
     vals : ndarray, shape (M,)
 
     Raises
@@ -212,6 +216,12 @@ def grid_top(sc: Scenario, score, lo: ArrayLike, hi: ArrayLike, grid: int, keep:
     gx, gy = np.linspace(lo[0], hi[0], grid), np.linspace(lo[1], hi[1], grid)
     total = grid * grid
     chunk = min(chunk, total)
+    if ties == "argsort" and chunk == total:
+        pts = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
+        v = np.asarray(score(pts), dtype=float)
+        order = np.argsort(-v)
+        order = order[np.isfinite(v[order])][:keep]
+        return pts[order], v[order]
     best_i = np.zeros(0, dtype=np.int64)
     best_v = np.zeros(0)
     for first in range(0, total, chunk):
@@ -298,7 +308,8 @@ def solve_fly_hover_fly(sc: Scenario, *, grid: int = 121, candidates: int = 3,
     used = min(int(grid), math.isqrt(int(point_budget)))
     # Each pick rules out at most the 25 grid points within two cells of it, so the
     # first `candidates` picks lie among the 25 * candidates best points.
-    pts, vals = grid_top(sc, score, lo, hi, used, min(25 * int(candidates), used * used), memory_budget)
+    pts, vals = grid_top(sc, score, lo, hi, used, min(25 * int(candidates), used * used), memory_budget,
+                         ties="argsort")
     if pts.shape[0] == 0:
         raise InfeasibleError("fly-hover-fly: no position senses every target, meets the QoS while "
                               "hovering and fits the flight time")
