@@ -183,9 +183,8 @@ def refine_path(coarse: ArrayLike, factor: int) -> NDArray[np.float64]:
     """
     coarse = np.asarray(coarse, dtype=float)
     m = coarse.shape[0]
-    t = np.arange(m * factor) / factor
-    i = np.minimum(np.floor(t).astype(int), m - 1)
-    frac = np.where(i == m - 1, 0.0, t - i)
+    i, r = np.divmod(np.arange(m * factor), factor)
+    frac = np.where(i == m - 1, 0.0, r / factor)
     return coarse[i] + (coarse[np.minimum(i + 1, m - 1)] - coarse[i]) * frac[:, None]
 
 
