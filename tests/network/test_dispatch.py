@@ -10,7 +10,7 @@ from ipsac.network import SCHEMES, NetworkSolution, Scenario, scheme_options, so
 
 def test_registry_has_the_benchmarks():
     assert {"straight-flight", "fly-hover-fly"} <= set(SCHEMES)
-    assert scheme_options("fly-hover-fly") == ("grid", "candidates")
+    assert scheme_options("fly-hover-fly") == ("grid", "candidates", "point_budget", "memory_budget")
     assert scheme_options("straight-flight") == ()
 
 
