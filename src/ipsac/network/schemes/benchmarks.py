@@ -177,12 +177,16 @@ def score_bytes_per_point(sc: Scenario) -> int:
     return 8 * (10 * k * j + 6 * (k + j) + 32)
 
 
+#: Most grid positions scored at once (fewer where ``memory_budget`` says so).
+CHUNK_POINTS = 1 << 16
+
+
 def grid_top(sc: Scenario, score, lo: ArrayLike, hi: ArrayLike, grid: int, keep: int,
              memory_budget: float, ties: str = "index") -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The ``keep`` best finite scores on a ``grid x grid`` grid over the box ``[lo, hi]``.
 
-    The grid is scored in chunks of at most ``memory_budget`` bytes
-    (:func:`score_bytes_per_point`), never materialized whole; point ``i`` is
+    The grid is scored in chunks of at most ``CHUNK_POINTS`` positions and
+    ``memory_budget`` bytes (:func:`score_bytes_per_point`), never materialized whole; point ``i`` is
     ``(gx[i // grid], gy[i % grid])`` (``numpy.meshgrid(..., indexing="ij")`` order).
 
     Parameters
@@ -215,7 +219,7 @@ def grid_top(sc: Scenario, score, lo: ArrayLike, hi: ArrayLike, grid: int, keep:
     lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
     gx, gy = np.linspace(lo[0], hi[0], grid), np.linspace(lo[1], hi[1], grid)
     total = grid * grid
-    chunk = min(chunk, total)
+    chunk = min(chunk, CHUNK_POINTS, total)
     if ties == "argsort" and chunk == total:
         pts = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
         v = np.asarray(score(pts), dtype=float)
