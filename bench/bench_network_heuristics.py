@@ -3,6 +3,7 @@
 Run:  python bench/bench_network_heuristics.py [--cases defaults,fig8b-240,...]
           [--schemes straight-flight,fly-hover-fly,low-complexity] [--out results.csv]
           [--rates rates.json] [--timeout 300] [--max-memory-mb 4096] [--option NAME=VALUE]
+      python bench/bench_network_heuristics.py --table before.csv after.csv
 
 Each (case, scheme) runs in a subprocess of its own, so that its peak RSS
 (``resource.getrusage(RUSAGE_CHILDREN).ru_maxrss`` of that child alone) is the
@@ -109,6 +110,33 @@ def run(case: str, scheme: str, timeout: float, max_memory_mb: float, options: d
     return row
 
 
+def table(before: str, after: str) -> str:
+    """Markdown table of two CSVs written by ``--out`` (same cases): rate, seconds and peak RSS
+    before and after, and whether the rates agree to 1e-12."""
+    def rows(path):
+        with open(path, newline="") as fh:
+            return {(r["case"], r["scheme"], r.setdefault("options", "{}") or "{}"): r for r in csv.DictReader(fh)}
+
+    old, new = rows(before), rows(after)
+    out = ["| case | scheme | options | before: rate, s, MB | after: rate, s, MB | same rate |",
+           "|---|---|---|---|---|---|"]
+    for key, b in old.items():
+        a = new.get(key)
+        if a is None:
+            continue
+
+        def cell(r):
+            what = f"{float(r['rate']):.12g}" if r["rate"] else r["error"].split(":")[0] or "?"
+            return f"{what}, {r['seconds']}, {r['peak_rss_mb']}"
+        same = ""
+        if b["rate"] and a["rate"]:
+            same = "yes" if abs(float(a["rate"]) - float(b["rate"])) <= 1e-12 * max(1.0, abs(float(b["rate"]))) \
+                else f"no ({float(a['rate']) - float(b['rate']):+.3g})"
+        opts = "" if b["options"] in ("{}", "") else b["options"]
+        out.append(f"| {key[0]} | {key[1]} | {opts} | {cell(b)} | {cell(a)} | {same} |")
+    return "\n".join(out)
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default=",".join(CASES))
@@ -120,7 +148,12 @@ def main(argv=None) -> None:
                     help="address-space cap of each solve [MB]: a larger allocation fails there (reported)")
     ap.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                     help="scheme option (a Python literal), for every scheme run")
+    ap.add_argument("--table", nargs=2, metavar=("BEFORE_CSV", "AFTER_CSV"),
+                    help="print the markdown comparison of two --out files and exit")
     args = ap.parse_args(argv)
+    if args.table:
+        print(table(*args.table))
+        return
     import ast
     opts = {kv.split("=", 1)[0]: ast.literal_eval(kv.split("=", 1)[1]) for kv in args.option}
     rows, rates = [], {}
