@@ -193,8 +193,9 @@ def test_fhf_point_budget_coarsens_the_grid_and_says_so():
 
 def test_fhf_budgets_and_caps_are_clean_errors():
     sc = Scenario(duration=40.0)
-    with pytest.raises(ParameterError, match="memory_budget"):
+    with pytest.raises(ParameterError, match="memory_budget: got 100.0 bytes, below"):
         solve(sc, "fly-hover-fly", memory_budget=100.0)
+    assert B.MAX_CANDIDATES == 100
     with pytest.raises(ParameterError, match="candidates.*at most"):
         solve(sc, "fly-hover-fly", candidates=1_000_000_000)
     with pytest.raises(ParameterError, match="point_budget"):
