@@ -96,6 +96,9 @@ OPTION_SPECS: dict[str, dict[str, Option]] = {
         "grid": _GRID,
         "candidates": Option("int", 1, 100, why="hover positions refined and scheduled exactly, one "
                                                 "full schedule each: lower candidates"),
+        "point_budget": Option("int", 9, 10**8, why="hover positions scored in all; a larger grid is "
+                                                    "lowered to fit: lower point_budget"),
+        "memory_budget": _BUDGET,
     },
     "penalty-sca": {
         "init": Option("init", choices=("fly-hover-fly", "straight-flight", "low-complexity")),
@@ -109,6 +112,9 @@ OPTION_SPECS: dict[str, dict[str, Option]] = {
         "alignment": Option("choice", choices=("frames", "immediate")),
         **_SCA,
         "grid": _GRID,
+        "frame_budget": Option("int", 1, 10**7, why="variables N_L K J of the one-frame problem; a larger "
+                                                    "frame is solved on coarser slots: lower frame_budget"),
+        "memory_budget": _BUDGET,
     },
     "optimal": {
         "spacing": Option("real", _MIN_FACE, 1.0, none=True, per_step=True,
