@@ -142,27 +142,100 @@ def test_infeasible_messages():
         evaluate_schedule(sc, far, np.zeros(sc.num_slots, int), np.zeros(sc.num_slots, int))
 
 
-def test_milp_time_limit_keeps_the_incumbent_and_reports_its_gap():
-    """A frame whose MILP cannot close in time (a random placement in the 1 km square
-    where HiGHS ran for minutes) returns HiGHS's best feasible schedule with the gap it
-    proved, or a SolverError naming the limit: never a hang, never a silent "optimal"."""
-    from ipsac.errors import SolverError
-    from ipsac.network.schedule import MIP_GAP, evaluate_schedule
+def test_node_limit_keeps_the_incumbent_and_reports_its_gap():
+    """A frame whose MILP reaches its work budget (branch-and-bound nodes) returns
+    HiGHS's best feasible schedule, says so in ``method`` and reports the gap it
+    proved: never a silent "optimal", and the same on every machine."""
+    from ipsac.network.schedule import MIP_GAP
     from ipsac.network.schemes.benchmarks import straight_flight_trajectory
     from ipsac.network.sweep import random_placement
 
-    sc = random_placement(Scenario(gain_threshold=2e-5, duration=20, frame_length=20), 1)
-    q = straight_flight_trajectory(sc)  # its MILP takes about a second
-    full = schedule(sc, q)  # default limit: solved to MIP_GAP
-    assert full.mip_gap <= MIP_GAP
-    try:
-        quick = schedule(sc, q, method="milp", time_limit=0.05)
-    except SolverError as err:
-        assert "MILP_TIME_LIMIT" in str(err)
-        return
-    assert 0.0 <= quick.mip_gap < 1.0
-    assert quick.average_rate <= full.average_rate + 1e-9 * full.average_rate
+    sc = random_placement(Scenario(gain_threshold=2e-5, duration=20, frame_length=20), 4)
+    q = straight_flight_trajectory(sc)
+    full = schedule(sc, q)
+    assert full.method == ("milp",) and full.mip_gap <= MIP_GAP and full.proved
+    quick = schedule(sc, q, node_limit=1)
+    assert quick.method == ("milp (node limit)",)
+    assert MIP_GAP < quick.mip_gap < 1e-2 and not quick.proved
+    assert quick.average_rate <= full.average_rate * (1 + 1e-9)
+    assert quick.average_rate >= full.average_rate * (1 - quick.mip_gap) - 1e-9
     # The incumbent is a real schedule: its rates and QoS are those of the model.
     again = evaluate_schedule(sc, q, quick.user, quick.target)
     np.testing.assert_allclose(again.rate, quick.rate, rtol=1e-12)
     assert np.all(quick.user_frame_rates >= sc.min_rate * (1 - 1e-9))
+    assert quick.to_dict()["mip_gap"] == quick.mip_gap
+
+
+def test_budget_arguments_are_checked():
+    sc = Scenario()
+    q = np.tile([[400.0, 140.0]], (sc.num_slots, 1))
+    for bad in (0, 2.5, True):
+        with pytest.raises(ParameterError, match="node_limit"):
+            schedule(sc, q, node_limit=bad)
+    with pytest.raises(ParameterError, match="time_limit"):
+        schedule(sc, q, time_limit=0.0)
+
+
+def test_hovering_slots_against_brute_force(rng):
+    """Frames with repeated positions (hovering): the merged classes of "auto" give
+    the enumeration's optimum, with binding and non-binding QoS."""
+    checked = binding = 0
+    for _ in range(12):
+        k, j = int(rng.integers(1, 3)), int(rng.integers(1, 3))
+        nl = 3 if k * j < 4 else 2 + int(rng.integers(0, 2))
+        sc = tiny(rng, k, j, nl, frames=1, min_rate=0.0)
+        spots = rng.uniform(0, 300, (2, 2))
+        q = spots[rng.integers(0, 2, nl)]
+        q[0] = spots[0]
+        try:
+            share = schedule(sc, q).user_frame_rates.sum() / k
+        except InfeasibleError:
+            continue
+        sc = sc.replace(min_rate=float(rng.uniform(0.3, 1.1)) * share)
+        if check_against_brute_force(sc, q):
+            checked += 1
+            binding += "milp" in schedule(sc, q).method
+    assert checked >= 4 and binding >= 2
+
+
+def test_hover_frame_merged_equals_per_slot_milp():
+    """A mid-size frame (N_L = 80, K = J = 4) of the defaults hovering at two spots:
+    the merged MILP of "auto" and the per-slot reference MILP agree."""
+    sc = Scenario(duration=20, frame_length=20)
+    q = np.repeat([[400.0, 200.0], [420.0, 230.0], [380.0, 160.0], [400.0, 200.0]], 20, axis=0)
+    a, m = schedule(sc, q), schedule(sc, q, method="milp")
+    assert a.method == ("milp",) and m.method == ("milp",)
+    assert a.average_rate == pytest.approx(m.average_rate, rel=1e-9)
+    assert np.all(a.user_frame_rates >= sc.min_rate * (1 - 1e-9))
+    ev = evaluate_schedule(sc, q, a.user, a.target)
+    assert_allclose(ev.rate, a.rate, rtol=1e-14)
+
+
+def test_highs_prints_nothing(capfd):
+    """A frame whose MILP made HiGHS print ``HighsMipSolverData::transformNewInteger
+    FeasibleSolution`` from C++ to fd 1: nothing reaches stdout or stderr now."""
+    from ipsac.network.schemes.benchmarks import straight_flight_trajectory
+    from ipsac.network.sweep import random_placement
+
+    sc = random_placement(Scenario(gain_threshold=6e-5, duration=20, frame_length=20), 5)
+    q = straight_flight_trajectory(sc)
+    capfd.readouterr()
+    schedule(sc, q, method="milp")
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
+
+
+def test_native_quiet_guards_file_descriptors(capfd):
+    import os
+
+    from ipsac.quiet import native_quiet
+
+    with native_quiet():
+        os.write(1, b"native stdout\n")
+        os.write(2, b"native stderr\n")
+        with native_quiet():  # nested (another thread's solve) keeps the guard
+            os.write(1, b"inner\n")
+        os.write(1, b"after inner\n")
+    os.write(1, b"visible\n")
+    out, err = capfd.readouterr()
+    assert out == "visible\n" and err == ""

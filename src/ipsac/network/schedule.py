@@ -25,11 +25,16 @@ every slot. :func:`schedule` uses that:
    it is optimal with QoS too (the QoS only removes schedules).
 2. Otherwise a **MILP** over ``y[n,k]`` (serve k only) and ``z[n,k,j]`` (serve k,
    sense j), solved by HiGHS (:func:`scipy.optimize.milp`) to a relative gap of
-   ``MIP_GAP``. A frame whose MILP does not close within ``MILP_TIME_LIMIT``
-   seconds (rare: some random placements in a large area) keeps HiGHS's best
-   feasible schedule, and :attr:`Schedule.mip_gap` reports the gap HiGHS proved for
-   it, so the result is never silently called optimal; with no feasible schedule
-   found in time, :class:`~ipsac.errors.SolverError` says so.
+   ``MIP_GAP``. Slots of a frame at identical positions (hovering) have identical
+   rates, so ``"auto"`` merges them into one class whose ``y`` is an integer count
+   (no symmetric copies for the branch and bound). The MILP's budget counts work,
+   ``MILP_NODE_LIMIT`` branch-and-bound nodes, so a result never depends on the
+   machine's speed; a frame that reaches it keeps HiGHS's best feasible schedule,
+   its ``method`` entry says ``"milp (node limit)"`` and :attr:`Schedule.mip_gap`
+   reports the gap HiGHS proved, so the result is never silently called optimal.
+   A wall-clock ``time_limit`` exists only as an optional safety stop and says when
+   it fired. HiGHS's own output is kept off stdout and stderr
+   (:func:`ipsac.quiet.native_quiet`).
 
 Frames flown over exactly the same positions (hovering) are solved once.
 ``tests/network/test_schedule.py`` checks both against an enumeration of every
@@ -49,17 +54,19 @@ from scipy import sparse
 from scipy.optimize import Bounds, LinearConstraint, linear_sum_assignment, milp
 
 from ..errors import InfeasibleError, ParameterError, SolverError
+from ..quiet import native_quiet
 from . import model
 from .scenario import Scenario
 
-__all__ = ["Schedule", "schedule", "evaluate_schedule", "slot_rates", "MIP_GAP", "MILP_TIME_LIMIT",
+__all__ = ["Schedule", "schedule", "evaluate_schedule", "slot_rates", "MIP_GAP", "MILP_NODE_LIMIT",
            "QOS_RTOL"]
 
 #: Relative optimality gap asked of HiGHS for the per-frame MILP.
 MIP_GAP = 1e-9
 
-#: Wall-clock limit of one frame's MILP [s]; past it the best schedule found is kept.
-MILP_TIME_LIMIT = 20.0
+#: Work budget of one frame's MILP in branch-and-bound nodes; past it the best schedule
+#: found is kept and its proved gap reported (:attr:`Schedule.mip_gap`).
+MILP_NODE_LIMIT = 20_000
 
 #: A frame's QoS counts as met when ``(1/N_L) sum R >= R_th (1 - QOS_RTOL)``.
 QOS_RTOL = 1e-9
@@ -80,14 +87,15 @@ class Schedule:
     user_frame_rates : ndarray, shape (L, K)
         ``(1/N_L) sum_{n in frame l} alpha_k[n] R_k[n]`` [bit/s/Hz] (the QoS of J-12c).
     method : tuple of str
-        Per frame: ``"assignment"`` (no QoS binding) or ``"milp"``; ``"given"`` for
-        :func:`evaluate_schedule`.
+        Per frame: ``"assignment"`` (no QoS binding), ``"milp"`` (proved to
+        ``MIP_GAP``), ``"milp (node limit)"`` or ``"milp (time limit)"`` (a budget
+        stopped it: see ``mip_gap``); ``"given"`` for :func:`evaluate_schedule`.
     seconds : float
         Wall-clock time of the scheduling [s].
     mip_gap : float
         Largest relative optimality gap proved over the frames: at most ``MIP_GAP``
         when every frame was solved to optimality, larger only where a frame's MILP
-        reached ``MILP_TIME_LIMIT`` (0 for assignment frames).
+        reached its budget (0 for assignment frames).
     """
 
     user: NDArray[np.int_]
@@ -102,6 +110,11 @@ class Schedule:
     def average_rate(self) -> float:
         """Time-average sum rate ``(1/N) sum_n R[n]`` [bit/s/Hz] (objective of J-12)."""
         return float(np.mean(self.rate))
+
+    @property
+    def proved(self) -> bool:
+        """True when every frame is proved optimal (``mip_gap <= MIP_GAP``)."""
+        return self.mip_gap <= MIP_GAP
 
     def to_dict(self) -> dict[str, Any]:
         return {"user": self.user.tolist(), "target": self.target.tolist(), "rate": self.rate.tolist(),
@@ -148,17 +161,31 @@ def _assignment(rc: NDArray, ri: NDArray):
     return user, target
 
 
-def _milp(rc: NDArray, ri: NDArray, need: float, time_limit: float = MILP_TIME_LIMIT):
+def _classes(q: NDArray) -> tuple[NDArray, NDArray]:
+    """Slots of a frame at identical positions: ``(first, label)``, ``first[c]`` a slot of
+    class ``c`` and ``label[n]`` the class of slot ``n`` (identical positions have
+    identical rates, so their slots are interchangeable)."""
+    _, first, label = np.unique(q, axis=0, return_index=True, return_inverse=True)
+    return first, label.ravel()
+
+
+def _milp(rc: NDArray, ri: NDArray, need: float, node_limit: int = MILP_NODE_LIMIT,
+          time_limit: float | None = None, count: NDArray | None = None):
     """Frame optimum with QoS ``sum_n alpha_k R_k >= need`` for every k. None if infeasible.
 
-    Returns ``(user, target, gap)``, ``gap`` the relative optimality gap HiGHS proved
-    (``<= MIP_GAP`` unless ``time_limit`` [s] stopped it with a feasible schedule).
+    Returns ``(choice, gap, stop)``: per row of ``rc`` (a slot, or a class of
+    ``count[c]`` identical slots) the options chosen as ``(row, user, target,
+    how_many)`` arrays; ``gap`` the relative optimality gap HiGHS proved (``<=
+    MIP_GAP`` unless a budget stopped it with a feasible schedule); ``stop`` None,
+    ``"node limit"`` or ``"time limit"``.
 
-    Binaries ``y[n,k]`` (serve k only) and ``z`` over the feasible (n, k, j) (serve k,
-    sense j). Every slot serves exactly one user: by the dominance argument of the
-    module docstring an optimum of that form exists.
+    Integers ``y[c,k]`` in ``[0, count[c]]`` (serve k only) and binaries ``z`` over
+    the feasible (c, k, j) (serve k, sense j). Every slot serves exactly one user: by
+    the dominance argument of the module docstring an optimum of that form exists.
+    With ``count`` all ones this is the per-slot MILP (``method="milp"``).
     """
     n, k = rc.shape
+    count = np.ones(n) if count is None else np.asarray(count, dtype=float)
     sz, kz, jz = np.nonzero(~np.isnan(ri))         # feasible sensing options
     ny, nz = n * k, sz.size
     nv = ny + nz
@@ -174,29 +201,62 @@ def _milp(rc: NDArray, ri: NDArray, need: float, time_limit: float = MILP_TIME_L
     # explicitly because HiGHS's feasibility tolerance (1e-7) would accept 0 >= need
     # for a tiny need.
     a_served = sparse.csr_matrix((np.ones(nv), (who, cols)), shape=(k, nv))
+    upper = np.concatenate([count[sy], np.ones(nz)])
+    options = {"mip_rel_gap": MIP_GAP, "node_limit": int(node_limit), "disp": False}
+    if time_limit is not None:
+        options["time_limit"] = float(time_limit)
     for margin in (1e-7, 0.0):  # aim slightly above R_th so HiGHS's tolerance cannot undercut it
-        cons = [LinearConstraint(a_slot, 1.0, 1.0), LinearConstraint(a_target, 1.0, 1.0),
+        cons = [LinearConstraint(a_slot, count, count), LinearConstraint(a_target, 1.0, 1.0),
                 LinearConstraint(a_qos, need + margin * max(1.0, need), np.inf),
                 LinearConstraint(a_served, 1.0 if need > 0 else 0.0, np.inf)]
-        res = milp(-rate, constraints=cons, integrality=np.ones(nv), bounds=Bounds(0.0, 1.0),
-                   options={"mip_rel_gap": MIP_GAP, "time_limit": time_limit})
-        if res.status == 0 or (res.status == 1 and res.x is not None):  # 1: limit, incumbent kept
+        with native_quiet():
+            res = milp(-rate, constraints=cons, integrality=np.ones(nv), bounds=Bounds(0.0, upper),
+                       options=options)
+        limited = _limited(res)
+        if res.status == 0 or (limited and res.x is not None):  # budget hit, incumbent kept
             break
-        if res.status == 1:
-            raise SolverError(f"scheduling MILP (HiGHS) found no feasible schedule within "
-                              f"{time_limit:g} s (ipsac.network.schedule.MILP_TIME_LIMIT)")
+        if limited:
+            raise SolverError(f"scheduling MILP (HiGHS) stopped with no feasible schedule: {_stop(res)} "
+                              f"(node_limit = {int(node_limit)} nodes, time_limit = {time_limit}); "
+                              "raise the limit that fired")
         if res.status != 2:  # 2 = infeasible
             raise SolverError(f"scheduling MILP (HiGHS) failed: {res.message}")
     else:
         return None
-    x = np.round(res.x).astype(bool)
-    user = np.full(n, -1)
-    target = np.full(n, -1)
-    user[slot[x]] = who[x]
-    pick = x[ny:]
-    target[sz[pick]] = jz[pick]
+    x = np.round(res.x).astype(int)
+    pick = np.flatnonzero(x > 0)
+    tgt = np.concatenate([np.full(ny, -1), jz])
+    choice = (slot[pick], who[pick], tgt[pick], x[pick])
     gap = res.mip_gap if res.mip_gap is not None and np.isfinite(res.mip_gap) else 0.0
-    return user, target, max(float(gap), 0.0)
+    stop = _stop(res) if limited else None
+    return choice, max(float(gap), 0.0), stop
+
+
+def _limited(res) -> bool:
+    """HiGHS stopped at a budget (scipy reports the node limit as an unknown status 16)."""
+    return res.status == 1 or (res.status == 4 and "limit" in str(res.message).lower())
+
+
+def _stop(res) -> str:
+    """Which budget stopped HiGHS: ``"time limit"`` (the safety stop) or ``"node limit"``."""
+    return "time limit" if "time" in str(res.message).lower() else "node limit"
+
+
+def _expand(choice, label: NDArray) -> tuple[NDArray, NDArray]:
+    """Per-slot ``(user, target)`` from a class-level choice (slots of a class in order)."""
+    row, who, tgt, many = choice
+    order = np.lexsort((tgt < 0, row))  # within a class: sensing options first
+    users = np.repeat(who[order], many[order])
+    targets = np.repeat(tgt[order], many[order])
+    classes = np.repeat(row[order], many[order])
+    slots = np.argsort(label, kind="stable")  # slots grouped by class, classes ascending
+    if not np.array_equal(np.sort(classes, kind="stable"), label[slots]):
+        raise SolverError("scheduling MILP (HiGHS) returned counts that do not fill every slot once")
+    user = np.empty(label.size, dtype=int)
+    target = np.empty(label.size, dtype=int)
+    user[slots] = users[np.argsort(classes, kind="stable")]
+    target[slots] = targets[np.argsort(classes, kind="stable")]
+    return user, target
 
 
 def _why_infeasible(sc: Scenario, frame: int, rc: NDArray, ri: NDArray, qos: bool) -> str:
@@ -220,8 +280,34 @@ def _why_infeasible(sc: Scenario, frame: int, rc: NDArray, ri: NDArray, qos: boo
             "together with sensing every target once")
 
 
-def schedule(sc: Scenario, q: ArrayLike, *, method: str = "auto",
-             time_limit: float = MILP_TIME_LIMIT) -> Schedule:
+def _check_budget(node_limit: Any, time_limit: Any) -> None:
+    if isinstance(node_limit, bool) or not isinstance(node_limit, (int, np.integer)) or node_limit < 1:
+        raise ParameterError(f"node_limit: got {node_limit!r}; must be a positive whole number of "
+                             "branch-and-bound nodes")
+    if time_limit is not None and (isinstance(time_limit, bool) or not isinstance(time_limit, (int, float))
+                                   or not time_limit > 0):
+        raise ParameterError(f"time_limit: got {time_limit!r}; must be None or a positive number of seconds")
+
+
+def _frame_milp(rc: NDArray, ri: NDArray, q: NDArray, need: float, aggregate: bool,
+                node_limit: int, time_limit: float | None):
+    """One frame by MILP: ``(user, target, gap, how)`` or None if infeasible."""
+    if aggregate:
+        first, label = _classes(q)
+        count = np.bincount(label, minlength=first.size)
+        got = _milp(rc[first], ri[first], need, node_limit, time_limit, count)
+    else:
+        label = np.arange(rc.shape[0])
+        got = _milp(rc, ri, need, node_limit, time_limit)
+    if got is None:
+        return None
+    choice, gap, stop = got
+    user, target = _expand(choice, label)
+    return user, target, gap, "milp" if stop is None else f"milp ({stop})"
+
+
+def schedule(sc: Scenario, q: ArrayLike, *, method: str = "auto", node_limit: int = MILP_NODE_LIMIT,
+             time_limit: float | None = None) -> Schedule:
     """Exactly optimal scheduling and association for the trajectory ``q``.
 
     Parameters
@@ -231,9 +317,17 @@ def schedule(sc: Scenario, q: ArrayLike, *, method: str = "auto",
         UAV position of each slot [m].
     method : {"auto", "milp"}
         ``"auto"`` (default): the assignment problem per frame, the MILP only where
-        the QoS binds. ``"milp"``: the MILP in every frame (for tests and benchmarks).
-    time_limit : float
-        Wall-clock limit of one frame's MILP [s] (see :attr:`Schedule.mip_gap`).
+        the QoS binds, with the slots of a frame at identical positions (hovering)
+        merged into one integer count each. ``"milp"``: the per-slot MILP in every
+        frame (the reference, for tests and benchmarks).
+    node_limit : int
+        Work budget of one frame's MILP in branch-and-bound nodes
+        (``MILP_NODE_LIMIT``). If it is reached, the best schedule found is kept and
+        its proved gap is reported (:attr:`Schedule.mip_gap`, ``method`` entry
+        ``"milp (node limit)"``).
+    time_limit : float, optional
+        A wall-clock safety stop per frame [s], off by default; when it fires the
+        frame's ``method`` says ``"milp (time limit)"`` and its gap is reported.
 
     Returns
     -------
@@ -248,8 +342,7 @@ def schedule(sc: Scenario, q: ArrayLike, *, method: str = "auto",
     """
     if method not in ("auto", "milp"):
         raise ParameterError(f"method: got {method!r}; must be 'auto' or 'milp'")
-    if isinstance(time_limit, bool) or not isinstance(time_limit, (int, float)) or not time_limit > 0:
-        raise ParameterError(f"time_limit: got {time_limit!r}; must be a positive number of seconds")
+    _check_budget(node_limit, time_limit)
     start = time.perf_counter()
     q = _trajectory(sc, q)
     rc, ri = slot_rates(sc, q)
@@ -279,17 +372,17 @@ def schedule(sc: Scenario, q: ArrayLike, *, method: str = "auto",
             else:
                 methods.append("assignment")
         if got is None:
-            got = _milp(rc[sl], ri[sl], need, time_limit)
+            got = _frame_milp(rc[sl], ri[sl], q[sl], need, method == "auto", node_limit, time_limit)
             if got is None:
                 raise InfeasibleError(_why_infeasible(sc, frame, rc[sl], ri[sl], qos=need > 0))
-            *got, frame_gap = got
+            *got, frame_gap, how = got
             gap = max(gap, frame_gap)
             served = np.bincount(got[0][got[0] >= 0], weights=_rates(rc[sl], ri[sl], *got)[got[0] >= 0],
                                  minlength=sc.num_users)
             if np.any(served < need * (1.0 - QOS_RTOL)):
                 raise InfeasibleError(f"frame {frame}: the QoS (min_rate = {sc.min_rate:.6g}) can be met "
                                       "only within the MILP solver's tolerance; lower min_rate slightly")
-            methods.append("milp")
+            methods.append(how)
         users[sl], targets[sl] = got
         solved[key] = (got[0], got[1], methods[-1])
     rate = _rates(rc, ri, users, targets)
