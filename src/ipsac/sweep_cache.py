@@ -88,8 +88,8 @@ def _read_cache(path: Path, canonical: str,
         if data["sha256"] != _record_checksum(task, result):
             return None
         record = {c: result[c] for c in columns[1:]}
-        kinds = {"average_rate": float, "upper_bound": float, "valid": bool, "seconds": float,
-                 "status": str}
+        kinds = {"average_rate": float, "upper_bound": float, "schedule_gap": float, "valid": bool,
+                 "seconds": float, "status": str}
         kinds = {c: kinds[c] for c in columns[1:]}
         if not all(type(record[c]) is k or (k is float and type(record[c]) is int)
                    for c, k in kinds.items()):

@@ -37,8 +37,11 @@ __all__ = ["RESULT_COLUMNS", "NETWORK_RESULT_COLUMNS", "SweepResult", "Confidenc
 RESULT_COLUMNS = ("scheme", "average_rate", "valid", "seconds", "status")
 #: Columns that follow the :class:`ipsac.network.Scenario` fields (and ``seed``, when
 #: swept) in every row of a network sweep; ``upper_bound`` is the certificate's bound
-#: [bit/s/Hz] when the scheme gives one (``optimal``), NaN otherwise.
-NETWORK_RESULT_COLUMNS = ("scheme", "average_rate", "upper_bound", "valid", "seconds", "status")
+#: [bit/s/Hz] when the scheme gives one (``optimal``), NaN otherwise; ``schedule_gap``
+#: the exact scheduling's proved relative gap (0 when proved optimal, and then
+#: ``status`` is ``"ok"``; ``"gap"`` otherwise).
+NETWORK_RESULT_COLUMNS = ("scheme", "average_rate", "upper_bound", "schedule_gap", "valid", "seconds",
+                          "status")
 
 _CSV_FORMAT = "ipsac-sweep/1"
 # Header keys of a sweep CSV, in the order they are written.
@@ -86,8 +89,8 @@ def _network_types() -> dict[str, Any]:
     from .network.scenario import Scenario
 
     return {**{name: _JSON for name in Scenario.field_names()}, "seed": int, "scheme": str,
-            "average_rate": float, "upper_bound": float, "valid": bool, "seconds": float,
-            "status": str}
+            "average_rate": float, "upper_bound": float, "schedule_gap": float, "valid": bool,
+            "seconds": float, "status": str}
 
 
 def _types(inputs: Mapping[str, Any]) -> dict[str, Any]:

@@ -239,3 +239,33 @@ def test_native_quiet_guards_file_descriptors(capfd):
     os.write(1, b"visible\n")
     out, err = capfd.readouterr()
     assert out == "visible\n" and err == ""
+
+
+def test_schedule_gap_reaches_json_sweep_row_and_csv(monkeypatch, tmp_path):
+    """An unproved schedule says so: ``schedule_gap`` in the solution's JSON, the sweep
+    row's ``schedule_gap`` column and ``status == "gap"``, while ``valid`` stays about
+    the constraints; a proved one has gap 0 and status "ok"."""
+    import functools
+    import json
+
+    from ipsac.network import NetworkSolution
+    from ipsac.network import solution as ns
+    from ipsac.network.sweep import random_placement, run_network_task
+    from ipsac.sweep import sweep
+    from ipsac.sweep_result import SweepResult
+
+    sc = random_placement(Scenario(gain_threshold=2e-5, duration=20, frame_length=20), 4)
+    proved = run_network_task(sc, "straight-flight", {})
+    assert proved["status"] == "ok" and proved["schedule_gap"] == 0.0 and proved["valid"] is True
+    monkeypatch.setattr(ns, "schedule", functools.partial(schedule, node_limit=1))
+    row = run_network_task(sc, "straight-flight", {})
+    assert row["status"] == "gap" and 1e-9 < row["schedule_gap"] < 1e-2 and row["valid"] is True
+    sol = ns.NetworkSolution.from_trajectory(sc, "straight-flight", np.linspace(sc.start_xy, sc.end_xy,
+                                                                                sc.num_slots))
+    data = json.loads(sol.to_json())
+    assert data["schedule_gap"] == row["schedule_gap"] > 0
+    assert NetworkSolution.from_dict(data).schedule_gap == data["schedule_gap"]
+    res = sweep(sc, {"min_rate": [sc.min_rate]}, ["straight-flight"], workers=1, progress=False)
+    path = res.to_csv(tmp_path / "s.csv")
+    back = SweepResult.from_csv(path).rows[0]
+    assert back["status"] == "gap" and back["schedule_gap"] == row["schedule_gap"]

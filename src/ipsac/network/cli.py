@@ -90,6 +90,9 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         ("sensing slots", f"{sol.sensing_slots.size} ({sc.num_targets} targets x {sc.num_frames} frames)"),
         ("solve time", f"{sol.info.get('seconds', math.nan):.3g} s"),
     ]
+    if sol.schedule_gap > 0:
+        lines.append(("schedule gap", f"{sol.schedule_gap:.3g} (the scheduling MILP stopped at its budget "
+                                      "before proving optimality)"))
     scalars = {k: v for k, v in sol.info.items() if isinstance(v, (int, float, str)) and k != "seconds"}
     if scalars:
         lines.append(("info", ", ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}"
@@ -280,7 +283,7 @@ def _cmd_network_sweep(args: argparse.Namespace) -> int:
         raise ParameterError(f"--out: cannot write {str(out)!r}: {exc.strerror or exc}") from exc
     status = [r["status"] for r in result.rows]
     failed = sum(s.startswith("failed") for s in status)
-    invalid = sum(r["status"] == "ok" and r["valid"] is False for r in result.rows)
+    invalid = sum(r["status"] in ("ok", "gap") and r["valid"] is False for r in result.rows)
     if not args.quiet:
         if "seed" in vary:
             from ..sweep import seed_summary
@@ -290,8 +293,9 @@ def _cmd_network_sweep(args: argparse.Namespace) -> int:
                 print(f"{point or 'base'}  {r['scheme']}: mean {r['mean']:.6g} bit/s/Hz, 95% CI "
                       f"[{r['ci_low']:.6g}, {r['ci_high']:.6g}], n = {r['n']} ({r['n_missing']} infeasible)")
         infeasible = sum(s.startswith("infeasible") for s in status)
+        gaps = sum(s == "gap" for s in status)
         print(f"wrote {len(result)} rows to {out}; {infeasible} infeasible, {failed} failed, "
-              f"{invalid} invalid")
+              f"{invalid} invalid" + (f", {gaps} with a schedule gap (not proved optimal)" if gaps else ""))
         if cache is not None:
             print(f"{result.cached} of {result.tasks} tasks from cache {str(cache)!r}")
     return 1 if failed or invalid else 0

@@ -106,6 +106,12 @@ class NetworkSolution:
         return served.reshape(sc.num_frames, sc.slots_per_frame, sc.num_users).sum(axis=1) / sc.slots_per_frame
 
     @property
+    def schedule_gap(self) -> float:
+        """Relative optimality gap of the exact scheduling (``info["scheduling_mip_gap"]``;
+        0 when proved optimal or when the scheme scheduled itself)."""
+        return float(self.info.get("scheduling_mip_gap", 0.0) or 0.0)
+
+    @property
     def sensing_slots(self) -> NDArray[np.int_]:
         """Indices of the slots that sense a target, shape (L J,)."""
         return np.flatnonzero(self.target >= 0)
@@ -120,7 +126,10 @@ class NetworkSolution:
         zero in idle slots) and the schedule's rates."""
         q = np.asarray(q, dtype=float)
         w = model.slot_precoders(sc, q, sched.user, sched.target)
-        return cls(sc, scheme, q, sched.user, sched.target, w, sched.rate, dict(info or {}), certificate)
+        info = dict(info or {})
+        if sched.method and sched.method[0] != "given":  # exact scheduling: its proved gap
+            info.setdefault("scheduling_mip_gap", sched.mip_gap)
+        return cls(sc, scheme, q, sched.user, sched.target, w, sched.rate, info, certificate)
 
     @classmethod
     def from_trajectory(cls, sc: Scenario, scheme: str, q: ArrayLike, info: dict[str, Any] | None = None, *,
@@ -176,6 +185,7 @@ class NetworkSolution:
                 "rate": self.rate.tolist(),
             },
             "user_frame_rates": self.user_frame_rates.tolist(),
+            "schedule_gap": self.schedule_gap,
             "info": jsonable(self.info),
         }
         if self.certificate is not None:

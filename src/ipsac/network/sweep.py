@@ -37,6 +37,7 @@ import numpy as np
 
 from ..errors import InfeasibleError, ParameterError, SolverError
 from .scenario import Scenario
+from .schedule import MIP_GAP
 
 __all__ = ["DEFAULT_AREA", "PLACEMENT_MARGIN", "random_placement", "placement_radius",
            "run_network_task"]
@@ -78,8 +79,11 @@ def run_network_task(sc: Scenario, scheme: str, options: Mapping[str, Any]) -> d
     -------
     dict
         ``average_rate`` [bit/s/Hz] (NaN unless solved), ``upper_bound`` (the
-        certificate's, NaN without one), ``valid`` (:func:`validate_network`),
-        ``seconds``, ``status`` (``"ok"``, ``"infeasible: ..."``, ``"failed: ..."``).
+        certificate's, NaN without one), ``schedule_gap`` (the exact scheduling's
+        proved relative gap, :attr:`NetworkSolution.schedule_gap`), ``valid``
+        (:func:`validate_network`, about the constraints only), ``seconds``,
+        ``status`` (``"ok"``; ``"gap"`` when a frame's scheduling MILP stopped at its
+        budget before proving optimality; ``"infeasible: ..."``, ``"failed: ..."``).
 
     Raises
     ------
@@ -100,12 +104,14 @@ def run_network_task(sc: Scenario, scheme: str, options: Mapping[str, Any]) -> d
         raise ParameterError(f"scheme {scheme!r}: {exc}") from exc
     else:
         cert = sol.certificate or {}
+        gap = sol.schedule_gap
         return {"average_rate": float(sol.average_rate),
                 "upper_bound": float(cert.get("upper_bound", math.nan)),
+                "schedule_gap": gap,
                 "valid": bool(validate_network(sol).ok),
                 "seconds": float(sol.info.get("seconds", time.perf_counter() - t0)),
-                "status": "ok"}
-    return {"average_rate": math.nan, "upper_bound": math.nan, "valid": False,
+                "status": "ok" if gap <= MIP_GAP else "gap"}
+    return {"average_rate": math.nan, "upper_bound": math.nan, "schedule_gap": math.nan, "valid": False,
             "seconds": time.perf_counter() - t0, "status": status}
 
 
