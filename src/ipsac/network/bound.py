@@ -329,6 +329,8 @@ def _dual(sc: Scenario, lat: CellLattice, rw: CellRewards, iterations: int, tol:
     """Proximal cutting-plane minimization of the dual function over ``lambda >= 0``."""
     from scipy.optimize import linprog
 
+    from ..quiet import native_quiet
+
     K = sc.num_users
     lam = np.zeros(K)
     cuts: list[tuple[NDArray[np.float64], float, NDArray[np.float64]]] = []
@@ -351,7 +353,8 @@ def _dual(sc: Scenario, lat: CellLattice, rw: CellRewards, iterations: int, tol:
         bvec = np.array([float(sv @ lv) - gv for (lv, gv, sv) in cuts])
         lo = np.maximum(best[1] - radius, 0.0)
         hi = best[1] + radius
-        lp = linprog(c, A_ub=A, b_ub=bvec, bounds=list(zip(lo, hi)) + [(None, None)], method="highs")
+        with native_quiet():  # HiGHS's C++ may print to fd 1 whatever its options say
+            lp = linprog(c, A_ub=A, b_ub=bvec, bounds=list(zip(lo, hi)) + [(None, None)], method="highs")
         if lp.status != 0:
             break
         if best[0] - lp.x[-1] <= tol * max(abs(best[0]), 1.0):
