@@ -2,6 +2,7 @@
 
 Run:  python bench/bench_network_schedule.py [--count 1000] [--seed 0] [--csv F]
                                              [--methods auto milp] [--time-limit S]
+      python bench/bench_network_schedule.py --summarize F.csv   (the figures of a CSV)
 
 Placement ``i`` (``numpy.random.default_rng(seed + i)``): K and J uniform in 1..8,
 users uniform in the square, a frame centre ``c`` uniform in [200, 800]^2 m, the J
@@ -103,7 +104,18 @@ def main(argv=None):
     ap.add_argument("--methods", nargs="+", default=["auto", "milp"])
     ap.add_argument("--time-limit", type=float, default=None)
     ap.add_argument("--csv", default=None)
+    ap.add_argument("--summarize", metavar="CSV", help="print the figures of a CSV this script wrote")
     args = ap.parse_args(argv)
+    if args.summarize:
+        with open(args.summarize, newline="") as fh:
+            rows = [{**r, "seconds": float(r["seconds"]), "mip_gap": float(r["mip_gap"])}
+                    for r in csv.DictReader(fh)]
+        done = {r["index"] for r in rows if r["method"] == args.methods[-1]}
+        rows = [r for r in rows if r["index"] in done]  # placements every method finished
+        print(f"{len(done)} placements")
+        for method in args.methods:
+            print(summary(rows, method))
+        return
     rows = []
     fields = ["index", "seed", "draw", "K", "J", "min_rate", "method", "seconds", "status", "mip_gap",
               "average_rate", "how"]
