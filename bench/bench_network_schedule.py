@@ -2,6 +2,7 @@
 
 Run:  python bench/bench_network_schedule.py [--count 1000] [--seed 0] [--csv F]
                                              [--methods auto milp] [--time-limit S]
+                                             [--trajectory straight|hover]
       python bench/bench_network_schedule.py --summarize F.csv   (the figures of a CSV)
 
 Placement ``i`` (``numpy.random.default_rng(seed + i)``): K and J uniform in 1..8,
@@ -9,7 +10,9 @@ users uniform in the square, a frame centre ``c`` uniform in [200, 800]^2 m, the
 targets uniform in the disc of 0.9 sensing radii around ``c`` (redrawn outside the
 square), Gamma = 2e-5 (radius 280 m), one frame of N_L = 80 slots of 0.25 s. The
 trajectory is a straight flight through ``c`` in a random direction, of random
-length up to what V_max allows. The QoS is made to bind: with ``f_k`` the users'
+length up to what V_max allows; with ``--trajectory hover`` it flies to ``c`` in 20
+slots, hovers over ``c`` for 40 and flies on in 20 (the shape of fly-hover-fly, whose
+hovering slots ``"auto"`` merges), its length again up to what V_max allows. The QoS is made to bind: with ``f_k`` the users'
 frame rates of the schedule without QoS (the assignment problem) and ``hi`` half of
 the smaller of the equal split and the weakest user's rate when served in every
 slot, ``min_rate = f_min + u (hi - f_min)``, ``u`` uniform in [0.05, 1]; placements
@@ -39,7 +42,16 @@ AREA = 1000.0
 GAMMA = 2e-5
 
 
-def placement(seed: int):
+def _path(sc, shape: str):
+    line = np.linspace(0.0, 1.0, sc.num_slots)[:, None]
+    if shape == "hover":
+        n = sc.num_slots
+        line = np.concatenate([np.linspace(0.0, 0.5, n // 4), np.full(n - 2 * (n // 4), 0.5),
+                               np.linspace(0.5, 1.0, n // 4)])[:, None]
+    return sc.start_xy + (sc.end_xy - sc.start_xy) * line
+
+
+def placement(seed: int, shape: str = "straight"):
     """(scenario with binding QoS, trajectory (80, 2), draws) for one seed's stream."""
     rng = np.random.default_rng(seed)
     base = Scenario(gain_threshold=GAMMA, duration=20.0, frame_length=20.0, slot=0.25)
@@ -55,11 +67,12 @@ def placement(seed: int):
             if np.all((v >= 0) & (v <= AREA)):
                 targets.append(v)
         phi = 2 * math.pi * rng.random()
-        half = rng.uniform(0.0, 0.99) * base.max_speed * base.slot * (base.num_slots - 1) / 2
+        moves = (base.num_slots - 1) / 2 if shape == "straight" else base.num_slots // 4 - 1
+        half = rng.uniform(0.0, 0.99) * base.max_speed * base.slot * moves
         d = half * np.array([math.cos(phi), math.sin(phi)])
         sc = base.replace(users=users.tolist(), targets=np.array(targets).tolist(),
                           start=tuple(c - d), end=tuple(c + d), min_rate=0.0)
-        q = sc.start_xy + (sc.end_xy - sc.start_xy) * np.linspace(0.0, 1.0, sc.num_slots)[:, None]
+        q = _path(sc, shape)
         try:
             free = schedule(sc, q).user_frame_rates[0]
         except InfeasibleError:
@@ -104,6 +117,7 @@ def main(argv=None):
     ap.add_argument("--methods", nargs="+", default=["auto", "milp"])
     ap.add_argument("--time-limit", type=float, default=None)
     ap.add_argument("--csv", default=None)
+    ap.add_argument("--trajectory", choices=("straight", "hover"), default="straight")
     ap.add_argument("--summarize", metavar="CSV", help="print the figures of a CSV this script wrote")
     args = ap.parse_args(argv)
     if args.summarize:
@@ -126,7 +140,7 @@ def main(argv=None):
     try:
         for i in range(args.count):
             seed = args.seed + i
-            sc, q, draw = placement(seed)
+            sc, q, draw = placement(seed, args.trajectory)
             for method in args.methods:
                 row = {"index": i, "seed": seed, "draw": draw, "K": sc.num_users, "J": sc.num_targets,
                        "min_rate": sc.min_rate, "method": method, **run(sc, q, method, args.time_limit)}
