@@ -269,3 +269,28 @@ def test_schedule_gap_reaches_json_sweep_row_and_csv(monkeypatch, tmp_path):
     path = res.to_csv(tmp_path / "s.csv")
     back = SweepResult.from_csv(path).rows[0]
     assert back["status"] == "gap" and back["schedule_gap"] == row["schedule_gap"]
+
+
+def test_cli_solve_prints_the_schedule_gap_and_json_parses(capsys, monkeypatch):
+    """``ipsac network solve``: a line "schedule gap" when the scheduling was not proved
+    (none when it was), and ``--json`` output that is JSON alone (no HiGHS lines)."""
+    import functools
+    import json
+
+    from ipsac.cli import main
+    from ipsac.network import solution as ns
+    from ipsac.network.sweep import random_placement
+
+    sc = random_placement(Scenario(gain_threshold=2e-5, duration=20, frame_length=20), 4)
+    argv = ["network", "solve", "--scheme", "straight-flight", "--set", "duration=20", "--set",
+            "frame_length=20", "--set", "gain_threshold=2e-5", "--set", f"users={[list(u) for u in sc.users]}",
+            "--set", f"targets={[list(t) for t in sc.targets]}"]
+    assert main(argv) == 0
+    assert "schedule gap" not in capsys.readouterr().out
+    monkeypatch.setattr(ns, "schedule", functools.partial(schedule, node_limit=1))
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "schedule gap" in out
+    assert main([*argv, "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["schedule_gap"] > 1e-9
