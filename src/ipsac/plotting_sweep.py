@@ -89,7 +89,8 @@ def format_number(value: float) -> str:
 
 
 def _is_ok(status: Any) -> bool:
-    return status is None or str(status).lower() in ("ok", "cached", "")
+    # "gap": a feasible, validated network solution whose scheduling was not proved optimal
+    return status is None or str(status).lower() in ("ok", "gap", "cached", "")
 
 
 def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequence[str] | None = None,

@@ -200,7 +200,7 @@ def _rate_figure(fig: NetworkFigure, base: Scenario, out: Path, quick: bool, sch
 
 
 def _note_infeasible(ax: Any, result: Any) -> None:
-    bad = [r for r in result.rows if r["status"] != "ok"]
+    bad = [r for r in result.rows if r["status"] not in ("ok", "gap")]
     if bad:
         from ..plotting import scheme_label
 
