@@ -124,8 +124,8 @@ def main(argv=None):
         with open(args.summarize, newline="") as fh:
             rows = [{**r, "seconds": float(r["seconds"]), "mip_gap": float(r["mip_gap"])}
                     for r in csv.DictReader(fh)]
-        done = {r["index"] for r in rows if r["method"] == args.methods[-1]}
-        rows = [r for r in rows if r["index"] in done]  # placements every method finished
+        done = {r["seed"] for r in rows if r["method"] == args.methods[-1]}
+        rows = [r for r in rows if r["seed"] in done]  # placements every method finished
         print(f"{len(done)} placements")
         for method in args.methods:
             print(summary(rows, method))
