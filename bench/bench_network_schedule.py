@@ -114,6 +114,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--count", type=int, default=1000)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seeds", type=int, nargs="+", help="these seeds instead of --seed/--count")
     ap.add_argument("--methods", nargs="+", default=["auto", "milp"])
     ap.add_argument("--time-limit", type=float, default=None)
     ap.add_argument("--csv", default=None)
@@ -138,8 +139,8 @@ def main(argv=None):
     if writer:
         writer.writeheader()
     try:
-        for i in range(args.count):
-            seed = args.seed + i
+        seeds = args.seeds or [args.seed + i for i in range(args.count)]
+        for i, seed in enumerate(seeds):
             sc, q, draw = placement(seed, args.trajectory)
             for method in args.methods:
                 row = {"index": i, "seed": seed, "draw": draw, "K": sc.num_users, "J": sc.num_targets,

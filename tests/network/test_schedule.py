@@ -154,6 +154,8 @@ def test_node_limit_keeps_the_incumbent_and_reports_its_gap():
     q = straight_flight_trajectory(sc)
     full = schedule(sc, q)
     assert full.method == ("milp",) and full.mip_gap <= MIP_GAP and full.proved
+    ref = schedule(sc, q, method="milp")  # the per-slot reference, without the cut
+    assert ref.proved and full.average_rate == pytest.approx(ref.average_rate, rel=1e-9)
     quick = schedule(sc, q, node_limit=1)
     assert quick.method == ("milp (node limit)",)
     assert MIP_GAP < quick.mip_gap < 1e-2 and not quick.proved
@@ -294,3 +296,23 @@ def test_cli_solve_prints_the_schedule_gap_and_json_parses(capsys, monkeypatch):
     assert main([*argv, "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert data["schedule_gap"] > 1e-9
+
+
+def test_min_slots_cut_against_subsets(rng):
+    """The cut "user k is served in at least m_k slots" of the merged MILP: m_k is the
+    smallest size of a set of slots whose R^C_k reach the need, found here by trying
+    every set of slots (classes expanded), so it never cuts off a schedule."""
+    from ipsac.network.schedule import _min_slots
+
+    for _ in range(40):
+        classes, k = int(rng.integers(1, 5)), int(rng.integers(1, 4))
+        rc = rng.uniform(0.5, 10.0, (classes, k))
+        count = rng.integers(1, 3, classes)
+        slots = np.repeat(rc, count, axis=0)
+        need = float(rng.uniform(0.5, slots.sum(axis=0).max() * 1.1))
+        got = _min_slots(rc, count.astype(float), need)
+        for user in range(k):
+            sizes = [len(s) for r in range(1, len(slots) + 1)
+                     for s in itertools.combinations(range(len(slots)), r)
+                     if slots[list(s), user].sum() >= need]
+            assert got[user] == (min(sizes) if sizes else len(slots) + 1)

@@ -27,7 +27,9 @@ every slot. :func:`schedule` uses that:
    sense j), solved by HiGHS (:func:`scipy.optimize.milp`) to a relative gap of
    ``MIP_GAP``. Slots of a frame at identical positions (hovering) have identical
    rates, so ``"auto"`` merges them into one class whose ``y`` is an integer count
-   (no symmetric copies for the branch and bound). The MILP's budget counts work,
+   (no symmetric copies for the branch and bound), and adds the valid cut "user k
+   is served in at least m_k slots", m_k the fewest slots whose largest ``R^C_k``
+   reach the QoS (:func:`_min_slots`). The MILP's budget counts work,
    ``MILP_NODE_LIMIT`` branch-and-bound nodes, so a result never depends on the
    machine's speed; a frame that reaches it keeps HiGHS's best feasible schedule,
    its ``method`` entry says ``"milp (node limit)"`` and :attr:`Schedule.mip_gap`
@@ -169,8 +171,25 @@ def _classes(q: NDArray) -> tuple[NDArray, NDArray]:
     return first, label.ravel()
 
 
+def _min_slots(rc: NDArray, count: NDArray, need: float) -> NDArray[np.float64]:
+    """Fewest slots in which each user can collect ``need``: a valid cut, shape (K,).
+
+    A slot gives user k at most ``R^C_k[n]`` (``R^I_kj <= R^C_k``), so a user served
+    in m slots collects at most the sum of its m largest ``R^C_k`` (a class counted
+    ``count[c]`` times). The smallest m whose sum reaches ``need (1 - 2 QOS_RTOL)``
+    (the QoS accepts ``need (1 - QOS_RTOL)``; the extra margin covers the rounding of
+    the sums) is a lower bound on the slots of k in every accepted schedule;
+    ``sum(count) + 1`` if no m does (the QoS is then infeasible).
+    """
+    per_slot = np.repeat(rc, count.astype(int), axis=0)        # (N_L, K)
+    top = np.cumsum(-np.sort(-per_slot, axis=0), axis=0)        # sums of the m largest
+    goal = need * (1.0 - 2.0 * QOS_RTOL)
+    m = np.array([np.searchsorted(top[:, k], goal) + 1 for k in range(rc.shape[1])], dtype=float)
+    return np.maximum(m, 1.0)
+
+
 def _milp(rc: NDArray, ri: NDArray, need: float, node_limit: int = MILP_NODE_LIMIT,
-          time_limit: float | None = None, count: NDArray | None = None):
+          time_limit: float | None = None, count: NDArray | None = None, tight: bool = False):
     """Frame optimum with QoS ``sum_n alpha_k R_k >= need`` for every k. None if infeasible.
 
     Returns ``(choice, gap, stop)``: per row of ``rc`` (a slot, or a class of
@@ -197,10 +216,11 @@ def _milp(rc: NDArray, ri: NDArray, need: float, node_limit: int = MILP_NODE_LIM
     a_slot = sparse.csr_matrix((np.ones(nv), (slot, cols)), shape=(n, nv))
     a_target = sparse.csr_matrix((np.ones(nz), (jz, ny + np.arange(nz))), shape=(ri.shape[2], nv))
     a_qos = sparse.csr_matrix((rate, (who, cols)), shape=(k, nv))
-    # Implied by a positive QoS: every user is served in at least one slot. Stated
-    # explicitly because HiGHS's feasibility tolerance (1e-7) would accept 0 >= need
-    # for a tiny need.
+    # Implied by a positive QoS: every user is served in at least one slot (stated
+    # because HiGHS's feasibility tolerance, 1e-7, would accept 0 >= need for a tiny
+    # need), and with ``tight`` in at least ``_min_slots`` slots.
     a_served = sparse.csr_matrix((np.ones(nv), (who, cols)), shape=(k, nv))
+    served_lo = (_min_slots(rc, count, need) if tight else np.ones(k)) if need > 0 else np.zeros(k)
     upper = np.concatenate([count[sy], np.ones(nz)])
     options = {"mip_rel_gap": MIP_GAP, "node_limit": int(node_limit), "disp": False}
     if time_limit is not None:
@@ -208,7 +228,7 @@ def _milp(rc: NDArray, ri: NDArray, need: float, node_limit: int = MILP_NODE_LIM
     for margin in (1e-7, 0.0):  # aim slightly above R_th so HiGHS's tolerance cannot undercut it
         cons = [LinearConstraint(a_slot, count, count), LinearConstraint(a_target, 1.0, 1.0),
                 LinearConstraint(a_qos, need + margin * max(1.0, need), np.inf),
-                LinearConstraint(a_served, 1.0 if need > 0 else 0.0, np.inf)]
+                LinearConstraint(a_served, served_lo, np.inf)]
         with native_quiet():
             res = milp(-rate, constraints=cons, integrality=np.ones(nv), bounds=Bounds(0.0, upper),
                        options=options)
@@ -295,7 +315,7 @@ def _frame_milp(rc: NDArray, ri: NDArray, q: NDArray, need: float, aggregate: bo
     if aggregate:
         first, label = _classes(q)
         count = np.bincount(label, minlength=first.size)
-        got = _milp(rc[first], ri[first], need, node_limit, time_limit, count)
+        got = _milp(rc[first], ri[first], need, node_limit, time_limit, count, tight=True)
     else:
         label = np.arange(rc.shape[0])
         got = _milp(rc, ri, need, node_limit, time_limit)
