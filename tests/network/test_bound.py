@@ -303,7 +303,7 @@ def test_every_true_step_is_a_relaxed_face_move(rng, directions, spacing, angle)
 
 
 def test_face_rewards_dominate_the_true_rates_inside_each_face(rng):
-    sc = small(rng)
+    sc = small(rng, duration=30.0)                      # the box (cut to the reachable region) holds every sample
     lat = B.face_lattice(sc, 3.75, 4, angle=0.2)
     rw = B.face_rewards(sc, lat)
     q = np.vstack([sc.user_xy, sc.target_xy]).repeat(1500, axis=0) + rng.uniform(-40, 40, (6000, 2))
@@ -383,13 +383,13 @@ def _face_brute_force(sc: Scenario, lat, rw, lam, start=None, end=None, frames=1
 
 def test_face_bound_equals_a_brute_force_over_relaxed_paths():
     sc = _tiny()
-    lat = B.face_lattice(sc, 5.0, 4, margin=1.0)
+    lat = B.face_lattice(sc, 5.0, 4, margin=1.0, reach=False)
     assert lat.hops == 1 and 10 <= lat.size <= 30 and not lat.band.all()
     rw = B.face_rewards(sc, lat)
     lam = np.array([0.3])
     for a, b in ((None, None), (sc.start_xy, None), (None, sc.end_xy), (sc.start_xy, sc.end_xy)):
         ref = _face_brute_force(sc, lat, rw, lam, a, b)
-        assert B.face_bound(sc, lat, lam, start=a, end=b, rewards=rw) == pytest.approx(ref, abs=1e-5)
+        assert B.face_bound(sc, lat, lam, start=a, end=b, rewards=rw, reach=False) == pytest.approx(ref, abs=1e-5)
 
 
 def test_chained_face_bound_equals_a_brute_force_over_two_frames():
@@ -399,12 +399,12 @@ def test_chained_face_bound_equals_a_brute_force_over_two_frames():
     sc = _tiny(duration=1.5)
     lam = np.array([0.3])
     for spacing, ends in ((12.0, ((sc.start_xy, None), (None, sc.end_xy))), (10.0, ((sc.start_xy, sc.end_xy),))):
-        lat = B.face_lattice(sc, spacing, 4, margin=1.0)
+        lat = B.face_lattice(sc, spacing, 4, margin=1.0, reach=False)
         assert lat.hops == 1 and 4 <= lat.size <= 10
         rw = B.face_rewards(sc, lat)
         for a, b in ends:
             ref = _face_brute_force(sc, lat, rw, lam, a, b, frames=2)
-            v = B.face_bound(sc, lat, lam, start=a, end=b, rewards=rw, frames=2)
+            v = B.face_bound(sc, lat, lam, start=a, end=b, rewards=rw, frames=2, reach=False)
             assert ref - 1e-12 <= v <= ref + 6 * 2.0**-22 * (ref + sc.min_rate * lam.sum()), (spacing, a, b)
         # and coupling only restricts: at most the two frames bounded apart (up to the rounding)
         apart = (B.face_bound(sc, lat, lam, start=sc.start_xy, rewards=rw)

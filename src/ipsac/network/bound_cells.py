@@ -51,6 +51,10 @@ class CellLattice:
         Rotation of the lattice's axes from the scene's [rad]: a scene point ``p`` has
         lattice-frame coordinates ``R(angle)^T p``. Every step of the module
         docstring holds in any frame (distances and speeds do not depend on it).
+    closed : bool
+        The box holds the whole reachable region (:func:`reachable_box`): no feasible
+        trajectory leaves it, so the outside state of step 6 is dropped (its rewards
+        are ``-inf``).
     """
 
     spacing: float
@@ -59,6 +63,7 @@ class CellLattice:
     moves: NDArray[np.int_] = field(repr=False)
     band: int
     angle: float = 0.0
+    closed: bool = False
 
     @property
     def rotation(self) -> NDArray[np.float64]:
@@ -174,8 +179,36 @@ def sensing_step(W: NDArray[np.float64], Wo: NDArray[np.float64], comm: Any, sen
     return np.moveaxis(newV, 0, axis), newo
 
 
+def reachable_box(sc: Scenario, angle: float = 0.0) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Bounding box, in the frame turned by ``angle``, of every point a feasible trajectory visits.
+
+    Slot ``n`` lies within ``n V_max dt`` of ``q_I`` and ``(N - 1 - n) V_max dt`` of
+    ``q_F`` (J-12e, J-12f), so every position lies in the ellipse
+    ``|q - q_I| + |q - q_F| <= (N - 1) V_max dt``; its support in a unit direction
+    ``e`` is ``c . e + sqrt(a^2 (u . e)^2 + b^2 (1 - (u . e)^2))`` (centre ``c``,
+    semi-axes ``a``, ``b``, major axis ``u``).
+
+    Returns
+    -------
+    lo, hi : ndarray, shape (2,)
+        Corners [m] in the turned frame (coordinates ``R(angle)^T p``).
+    """
+    qi, qf = sc.start_xy, sc.end_xy
+    a = 0.5 * (sc.num_slots - 1) * sc.step
+    d = qf - qi
+    f = 0.5 * float(np.hypot(*d))
+    b = math.sqrt(max(a * a - f * f, 0.0))
+    u = d / (2.0 * f) if f > 0 else np.array([1.0, 0.0])
+    c_, s_ = math.cos(angle), math.sin(angle)
+    axes = np.array([[c_, s_], [-s_, c_]])            # the frame's axes in the scene
+    centre = axes @ (0.5 * (qi + qf))
+    cu = axes @ u
+    half = np.sqrt(a * a * cu**2 + b * b * (1.0 - cu**2))
+    return centre - half, centre + half
+
+
 def cell_lattice(sc: Scenario, spacing: float | None = None, margin: float | None = None,
-                 angle: float = 0.0) -> CellLattice:
+                 angle: float = 0.0, reach: bool = True) -> CellLattice:
     """The lattice of the bound: cells over the box of the scene plus ``margin``.
 
     Parameters
@@ -184,11 +217,15 @@ def cell_lattice(sc: Scenario, spacing: float | None = None, margin: float | Non
     spacing : float, optional
         Cell side ``h`` [m]; default ``V_max dt / 2``.
     margin : float, optional
-        Box = bounding box of users, targets, start and end, enlarged by this [m].
-        Default: the largest sensing radius plus two moves, so that no target can
-        be sensed from outside the box (the outside state then only serves).
+        Box = bounding box of users, targets, start and end, enlarged by this [m],
+        cut to the reachable region (:func:`reachable_box`, plus a move); when that
+        region fits in the box the lattice is ``closed``. ``math.inf``: the reachable
+        region's box. Default: the largest sensing radius plus two moves, so that no
+        target can be sensed from outside the box (the outside state then only serves).
     angle : float
         Rotation of the lattice's axes [rad] (see :class:`CellLattice`).
+    reach : bool
+        Cut the box to the reachable region (False: the scene's box plus ``margin``).
     """
     step = sc.step
     if margin is None:
@@ -197,19 +234,24 @@ def cell_lattice(sc: Scenario, spacing: float | None = None, margin: float | Non
     h = step / 2.0 if spacing is None else float(spacing)
     if not (h > 0 and math.isfinite(h)):
         raise ParameterError(f"spacing: must be a positive length [m], got {spacing!r}")
-    if not (margin >= 0 and math.isfinite(margin)):
+    if not (margin >= 0 and not math.isnan(margin)):
         raise ParameterError(f"margin: must be a nonnegative length [m], got {margin!r}")
     c_, s_ = math.cos(angle), math.sin(angle)
     pts = np.vstack([sc.user_xy, sc.target_xy, sc.start_xy[None], sc.end_xy[None]]) @ np.array([[c_, -s_], [s_, c_]])
-    lo = pts.min(axis=0) - margin
-    hi = pts.max(axis=0) + margin
+    r_lo, r_hi = reachable_box(sc, angle)
+    r_lo, r_hi = r_lo - step, r_hi + step             # a move of room: every reachable point strictly inside
+    if not reach:
+        r_lo, r_hi = np.full(2, -np.inf), np.full(2, np.inf)
+    lo = np.maximum(pts.min(axis=0) - margin, r_lo)
+    hi = np.minimum(pts.max(axis=0) + margin, r_hi)
+    closed = bool(np.all(lo <= r_lo) and np.all(hi >= r_hi))
     shape = tuple(int(v) for v in np.maximum(np.ceil((hi - lo) / h), 1))
     if shape[0] * shape[1] > 4_000_000:
         raise ParameterError(f"spacing: {h:g} m gives {shape[0]} x {shape[1]} cells; use a coarser lattice")
     moves = relaxed_moves(step, h)
     band = int(np.abs(moves).max())
     return CellLattice(spacing=h, origin=(float(lo[0]), float(lo[1])), shape=shape, moves=moves, band=band,
-                       angle=float(angle))
+                       angle=float(angle), closed=closed)
 
 
 # ----------------------------------------------------------------------- rewards
@@ -352,7 +394,12 @@ def cell_rewards(sc: Scenario, lat: CellLattice) -> CellRewards:
 
 
 def exterior_rewards(sc: Scenario, lat: CellLattice) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """``comm_out`` (K,) and ``isac_out`` (K, J) of :class:`CellRewards`: the exterior of ``lat``'s box (step 6)."""
+    """``comm_out`` (K,) and ``isac_out`` (K, J) of :class:`CellRewards`: the exterior of ``lat``'s box (step 6).
+
+    ``-inf`` when ``lat.closed`` (no feasible trajectory reaches the exterior).
+    """
+    if lat.closed:
+        return np.full(sc.num_users, _NEG), np.full((sc.num_users, sc.num_targets), _NEG)
     H2 = sc.altitude**2
     x0, x1, y0, y1 = lat.box
 

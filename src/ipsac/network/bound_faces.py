@@ -156,7 +156,7 @@ def _face_vertices(index: NDArray[np.int_], e: NDArray[np.float64], c: float, to
 
 
 def face_lattice(sc: Scenario, spacing: float | None = None, directions: int = 4,
-                 margin: float | None = None, angle: float = 0.0) -> FaceLattice:
+                 margin: float | None = None, angle: float = 0.0, reach: bool = True) -> FaceLattice:
     """The faces of step 9 over the box of :func:`cell_lattice`, their geometry and moves.
 
     Parameters
@@ -166,12 +166,12 @@ def face_lattice(sc: Scenario, spacing: float | None = None, directions: int = 4
         Line spacing ``c`` [m]; default ``V_max dt`` (then ``n = 1``: exact in the long run).
     directions : int
         ``m``, even, >= 2 (2: cells of side ``c``; 4: also the diagonals).
-    margin, angle : float, optional
+    margin, angle, reach : optional
         As in :func:`cell_lattice`.
     """
     if not (isinstance(directions, int) and directions >= 2 and directions % 2 == 0):
         raise ParameterError(f"directions: must be an even integer >= 2, got {directions!r}")
-    return _faces_over(sc, cell_lattice(sc, sc.step if spacing is None else spacing, margin, angle), directions)
+    return _faces_over(sc, cell_lattice(sc, sc.step if spacing is None else spacing, margin, angle, reach), directions)
 
 
 def refine_lattice(sc: Scenario, lat: FaceLattice, factor: int, keep: NDArray[np.bool_] | None = None) -> FaceLattice:
@@ -188,7 +188,8 @@ def refine_lattice(sc: Scenario, lat: FaceLattice, factor: int, keep: NDArray[np
     h = b.spacing / factor
     moves = relaxed_moves(sc.step, h)
     base = CellLattice(spacing=h, origin=b.origin, shape=(b.shape[0] * factor, b.shape[1] * factor),
-                       moves=moves, band=int(np.abs(moves).max()), angle=b.angle)
+                       moves=moves, band=int(np.abs(moves).max()), angle=b.angle,
+                       closed=b.closed)
     m = lat.normals.shape[0]
     if keep is None:
         return _faces_over(sc, base, m)
@@ -368,7 +369,7 @@ def _point(sc: Scenario, lat: FaceLattice, q: ArrayLike, wgt: NDArray[np.float64
 
 def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
                start: ArrayLike | None = None, end: ArrayLike | None = None,
-               rewards: CellRewards | None = None, frames: int = 1) -> float:
+               rewards: CellRewards | None = None, frames: int = 1, reach: bool = True) -> float:
     """The relaxed DP on faces (step 9): state (face, targets sensed), moves of ``lat``.
 
     One frame by default; ``frames > 1`` chains that many consecutive frames (step 10
@@ -391,6 +392,9 @@ def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
         Precomputed :func:`face_rewards` of ``lat``.
     frames : int
         Consecutive frames of the chain (default 1).
+    reach : bool
+        Drop, at each slot, the faces no trajectory from ``start`` / to ``end`` can
+        occupy then (:func:`_reach_limits`; False: keep every face).
 
     Returns
     -------
@@ -409,7 +413,7 @@ def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
     if lam.shape != (frames, K) or not np.all(lam >= 0) or not np.all(np.isfinite(lam)):
         raise ParameterError(f"multipliers: need {K} (or {frames} x {K}) finite values >= 0, got {multipliers!r}")
     rw = face_rewards(sc, lat) if rewards is None else rewards
-    total = _run(_face_slots(sc, lat, np.asarray(lam, dtype=float), rw, start, end))
+    total = _run(_face_slots(sc, lat, np.asarray(lam, dtype=float), rw, start, end, reach=reach))
     if not np.isfinite(total):
         raise InfeasibleError("bound: no relaxed face path senses every target within the frame"
                               + ("" if start is None and end is None else " from the start / to the end")
@@ -515,6 +519,29 @@ def _sparse_move(lat: FaceLattice, nbr: NDArray[np.intp], V: NDArray[np.float64]
     return W, np.maximum(out, bandmax)
 
 
+def _reach_limits(sc: Scenario, lat: FaceLattice, start: ArrayLike | None, end: ArrayLike | None, slots: int):
+    """Which faces a trajectory of ``slots`` slots from ``start`` to ``end`` can occupy at slot ``t``.
+
+    Slot ``t`` lies within ``t V_max dt`` of ``start`` and ``(slots - 1 - t) V_max dt``
+    of ``end`` (J-12e, J-12f), so its face's nearest point does too: a face farther
+    holds no slot of any feasible trajectory, and dropping it removes no relaxed path
+    that a feasible one maps to. Returns ``t -> bool (F,)``, or None with neither end given.
+    """
+    ends = [(np.asarray(q, dtype=float).reshape(1, 2), k) for q, k in ((start, 0), (end, 1)) if q is not None]
+    if not ends:
+        return None
+    dist = [(np.sqrt(_polygon_dist2(lat, q)[0]), k) for q, k in ends]
+    tol = 1e-9 * sc.step + 1e-9
+
+    def within(t: int) -> NDArray[np.bool_]:
+        ok = np.ones(lat.size, dtype=bool)
+        for d, k in dist:
+            ok &= d <= (t if k == 0 else slots - 1 - t) * sc.step * (1 + 1e-12) + tol
+        return ok
+
+    return within
+
+
 def _run(slots) -> float:
     """Exhaust a :func:`_face_slots` generator and return its total."""
     while True:
@@ -525,7 +552,8 @@ def _run(slots) -> float:
 
 
 def _face_slots(sc: Scenario, lat: FaceLattice, lam: NDArray[np.float64], rw: CellRewards,
-                start: ArrayLike | None, end: ArrayLike | None, scope=None, cut=None, pool=None):
+                start: ArrayLike | None, end: ArrayLike | None, scope=None, cut=None, pool=None,
+                reach: bool = True):
     """The DP of :func:`face_bound`, one slot at a time (a generator).
 
     ``lam`` has one row of multipliers per frame. After every slot whose states are
@@ -616,6 +644,18 @@ def _face_slots(sc: Scenario, lat: FaceLattice, lam: NDArray[np.float64], rw: Ce
         out[:, at] = V
         return out
 
+    within = _reach_limits(sc, lat, start, end, frames * n) if reach else None
+
+    def reachable(t, V, at):
+        """``V`` (sets, faces ``at``) with the faces no trajectory can occupy at slot ``t`` set to ``-inf``."""
+        if within is None:
+            return V
+        far = ~within(t) if at is None else ~within(t)[at]
+        if far.any():
+            V = V.copy()
+            V[:, far] = _NEG
+        return V
+
     exact = [q is not None and n >= 3 for q in (start, end)]      # endpoints as points (step 9)
     ends = [_point(sc, lat, q, 1.0 + lam[i]) if ex else None
             for q, ex, i in zip((start, end), exact, (0, frames - 1))]
@@ -650,10 +690,12 @@ def _face_slots(sc: Scenario, lat: FaceLattice, lam: NDArray[np.float64], rw: Ce
                 Wo[:] = _NEG
             first = 1
         V, out, at = entered(t, W, Wo, rewards)
+        V = reachable(t, V, at)
         yield t, V, out
         t += 1
         for _ in range(first, last):
             V, out, at = slot(t, V, at, out, rewards)
+            V = reachable(t, V, at)
             yield t, V, out
             t += 1
     V = spread(V, at)

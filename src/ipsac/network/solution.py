@@ -90,7 +90,8 @@ class NetworkSolution:
             set_(name, _frozen(arr, dtype))
         set_("info", dict(self.info or {}))
         if self.certificate is not None:
-            set_("certificate", {str(k): float(v) for k, v in dict(self.certificate).items()})
+            set_("certificate", {str(k): v if isinstance(v, str) else float(v)     # a note stays text
+                                 for k, v in dict(self.certificate).items()})
 
     # ----------------------------------------------------------------- derived
     @property

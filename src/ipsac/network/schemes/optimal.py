@@ -69,22 +69,38 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ...errors import InfeasibleError, ParameterError
-from ..bound import prepare_refinement, upper_bound
+from ..bound import prepare_refinement
 from ..scenario import Scenario
-from ..schedule import Schedule, schedule
+from ..schedule import Schedule, evaluate_schedule, schedule
 from ..solution import NetworkSolution
+from ..validate import validate_network
+from .optimal_budget import fit_lattice
+from .optimal_certify import certify, plan_certificate
 from .optimal_lattice import lattice_trajectory, true_moves
 from .optimal_polish import _Polisher, polish
 from .optimal_splice import splice
 from .registry import START_SCHEMES as SCHEMES  # every scheme but this one
 from .registry import run_scheme
 
+certify_ = certify          # the module-level step 4 (``certify`` is also an option's name)
+
 __all__ = ["solve_optimal", "lattice_trajectory", "polish", "splice", "true_moves"]
 
 
 # ----------------------------------------------------------------------- the scheme
-#: Schemes whose trajectories serve as extra starts by default (those registered).
-DEFAULT_STARTS = ("fly-hover-fly",)
+#: Schemes whose trajectories serve as extra starts by default (those registered); the
+#: result is never below any of them. ``penalty-sca`` only while
+#: ``N (K + J) <= PENALTY_SCA_WORK`` (its cost grows with the slots; the defaults skip it).
+DEFAULT_STARTS = ("straight-flight", "fly-hover-fly", "low-complexity", "penalty-sca")
+
+#: Largest ``N (K + J)`` at which ``penalty-sca`` is a default start.
+PENALTY_SCA_WORK = 2000
+
+#: Shares of ``memory_budget``: each lattice DP (one runs beside the bound), the bound.
+LATTICE_MEMORY_SHARE, BOUND_MEMORY_SHARE = 0.2, 0.65
+
+#: Shares of ``work_budget``: each lattice DP, the bound.
+LATTICE_WORK_SHARE, BOUND_WORK_SHARE = 0.1, 0.5
 
 #: Search lattices by default: (spacing / ``V_max dt``, rotation [deg]). On a lattice
 #: the UAV flies at full speed only along its longest moves, and over several slots
@@ -105,6 +121,50 @@ EXTRA_LATTICES = ((1 / 3, 0.0),) + DEFAULT_LATTICES
 #: Starts whose exactly scheduled rate is within this fraction of the best start's are
 #: polished before the splice (the others join the splice as they are).
 PRE_POLISH_RTOL = 0.05
+
+
+def _default_starts(sc: Scenario) -> tuple[str, ...]:
+    cheap = sc.num_slots * (sc.num_users + sc.num_targets) <= PENALTY_SCA_WORK
+    return tuple(s for s in DEFAULT_STARTS if s in SCHEMES and (s != "penalty-sca" or cheap))
+
+
+def _fit_lattices(sc: Scenario, grids, memory: float, work: float, info: dict[str, Any]):
+    """The lattices within the budgets: each at the finest spacing that fits, or dropped."""
+    kept, coarsened, dropped = [], [], []
+    for h, a in grids:
+        h2 = fit_lattice(sc, h, LATTICE_MEMORY_SHARE * memory, LATTICE_WORK_SHARE * work)
+        if h2 is None:
+            dropped.append([h, a])
+        else:
+            kept.append((h2, a))
+            if h2 > h:
+                coarsened.append([h, a, h2])
+    info["lattices_coarsened"], info["lattices_dropped"] = coarsened, dropped
+    return tuple(kept)
+
+
+def _own_start(sc: Scenario, name: str):
+    """A start scheme's trajectory, its exact schedule, and its own solution (None if infeasible)."""
+    try:
+        other = run_scheme(SCHEMES, sc, name)
+    except InfeasibleError:
+        return name, None, None, None
+    try:
+        s = schedule(sc, other.q)
+    except InfeasibleError:
+        s = None
+    return name, np.array(other.q), s, other
+
+
+def _not_below_starts(sc: Scenario, best_q, best_s, best_name, others):
+    """The final max: a start scheme's own valid solution if it beats the result."""
+    for name, q, _, sol in others:
+        if sol is None or sol.average_rate <= best_s.average_rate:
+            continue
+        if validate_network(sol).ok:
+            best_q, best_name = q, name
+            best_s = evaluate_schedule(sc, q, sol.user, sol.target)
+    return best_q, best_s, best_name
 
 
 def _lattice_start(sc: Scenario, h: float, angle: float, lam: NDArray[np.float64]):
@@ -177,7 +237,8 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
                   bound_spacing: float | None = None, starts: Sequence[str] | None = None,
                   polish_iterations: int = 40, start_iterations: int = 8, polish_best: int | None = None,
                   certify: bool = True, tight_bound: bool = False, refine: int | None = None,
-                  gap_tol: float = 0.0, workers: int = 2) -> NetworkSolution:
+                  gap_tol: float = 0.0, workers: int = 2, memory_budget: float = 2e9,
+                  work_budget: float = 2e11) -> NetworkSolution:
     """Scheme ``optimal``: lattice DPs, exact scheduling, polish, splice, certificate (module docstring).
 
     Parameters
@@ -194,7 +255,9 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
     starts : sequence of str, optional
         Other schemes whose trajectories are polished too (through
         :func:`ipsac.network.dispatch.solve`); default: those of
-        :data:`DEFAULT_STARTS` that are registered. ``()`` for none.
+        :data:`DEFAULT_STARTS` that are registered (``penalty-sca`` while
+        ``N (K + J) <= PENALTY_SCA_WORK``). ``()`` for none. The result's rate is never
+        below a start's own valid solution.
     polish_iterations : int
         Most convex steps of the final polish (of the splice or of the best start).
     start_iterations : int
@@ -222,6 +285,15 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
     workers : int
         Threads running the bound and the lattice DPs side by side (1: one after
         the other); the polish runs in the calling thread meanwhile.
+    memory_budget : float
+        Bytes for the big arrays, estimated from the scenario before any is allocated
+        (:mod:`~ipsac.network.schemes.optimal_budget`): each lattice DP gets
+        :data:`LATTICE_MEMORY_SHARE` of it (a coarser lattice, or none, if it does not
+        fit), the bound :data:`BOUND_MEMORY_SHARE` (the reachable region's box if it
+        fits, else the scene's plus the margin, else coarser faces; else no certificate).
+    work_budget : float
+        Array elements the DPs may touch, shared likewise (:data:`LATTICE_WORK_SHARE`,
+        :data:`BOUND_WORK_SHARE`): results are shaped by work, not seconds.
 
     Returns
     -------
@@ -230,7 +302,11 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
         ``start_rates`` (every start, exactly scheduled), ``polished_rates`` (after
         their own polish), ``splice_rate`` (the splice, exactly scheduled; None if
         it is one start's trajectory), ``polished_from`` (``"splice"`` or the start
-        of the returned solution), ``polish_steps``, ``bound`` (the bound's summary), timings.
+        of the returned solution), ``polish_steps``, ``bound`` (the bound's summary),
+        ``lattices_coarsened`` / ``lattices_dropped`` (by the budgets), ``bound_margin``
+        (None: the reachable region), ``bound_skipped`` (why there is no certificate), timings.
+        ``certificate``: ``upper_bound``, ``gap``, and ``loose_because`` when a budget
+        made the bound looser.
 
     Raises
     ------
@@ -244,6 +320,9 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
             raise ParameterError(f"{name}: must be an integer >= 0, got {value!r}")
     if not isinstance(workers, int) or workers < 1:
         raise ParameterError(f"workers: must be an integer >= 1, got {workers!r}")
+    for name, value in (("memory_budget", memory_budget), ("work_budget", work_budget)):
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise ParameterError(f"{name}: must be a positive number, got {value!r}")
     if refine is None:
         refine = 2 if tight_bound else 1
     if not isinstance(refine, int) or refine < 1:
@@ -252,16 +331,26 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
         raise ParameterError(f"gap_tol: must be a number in [0, 1), got {gap_tol!r}")
     if sc.num_slots < 2:
         raise ParameterError("duration: the optimal scheme needs at least two slots (N >= 2)")
-    grids = _lattices(sc, spacing, lattices)
+    info: dict[str, Any] = {}
+    grids = _fit_lattices(sc, _lattices(sc, spacing, lattices), memory_budget, work_budget, info)
     if starts is None:
-        starts = tuple(s for s in DEFAULT_STARTS if s in SCHEMES)
+        starts = _default_starts(sc)
     else:
         starts = tuple(starts)
         bad = [s for s in starts if s not in SCHEMES or s == "optimal"]
         if bad:
             raise ParameterError(f"starts: unknown scheme {bad[0]!r}; choose among "
                                  f"{', '.join(s for s in SCHEMES if s != 'optimal')}")
-    info: dict[str, Any] = {"spacing": grids[0][0], "lattices": [list(g) for g in grids]}
+    info.update(spacing=grids[0][0] if grids else None, lattices=[list(g) for g in grids])
+    plan = None
+    if certify:
+        plan = plan_certificate(sc, bound_spacing, BOUND_MEMORY_SHARE * memory_budget,
+                                BOUND_WORK_SHARE * work_budget, refine)
+        if plan is None:
+            info["bound_skipped"] = ("the bound's faces do not fit memory_budget / work_budget even 64 times "
+                                     "coarser; raise them for a certificate")
+        else:
+            info["bound_margin"] = plan.margin if math.isfinite(plan.margin) else None
     # The bound and the lattice DPs are independent (the DPs price the QoS only by
     # raising zero weights, step 1) and spend their time in numpy/scipy kernels that
     # release the GIL: threads run them side by side while this thread runs the
@@ -271,20 +360,14 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
     with ThreadPoolExecutor(max_workers=workers) as pool:
         # refining needs one chain over all frames (step 11): chain them all when asked to
         whole = dict(chain_frames=max(3, -(-sc.num_frames // 2))) if refine > 1 else {}
-        refining = certify and refine > 1 and sc.num_frames > 1
+        refining = plan is not None and refine > 1 and sc.num_frames > 1
         if refining:        # step 11 up to theta now, beside the plan search
-            prep_job = pool.submit(prepare_refinement, sc, refine, spacing=bound_spacing)
+            prep_job = pool.submit(prepare_refinement, sc, refine, spacing=plan.spacing, margin=plan.margin)
             bound_job = None
         else:
-            bound_job = pool.submit(upper_bound, sc, spacing=bound_spacing, **whole) if certify else None
+            bound_job = pool.submit(certify_, sc, plan, **whole) if plan is not None else None
         dp_jobs = [pool.submit(_lattice_start, sc, h, angle, lam) for h, angle in grids]
-        others = []
-        for name in starts:
-            try:
-                other = run_scheme(SCHEMES, sc, name)
-                others.append((name, np.array(other.q), schedule(sc, other.q)))
-            except InfeasibleError:
-                others.append((name, None, None))
+        others = [_own_start(sc, name) for name in starts]
         found = [job.result() for job in dp_jobs]
         info["lattice_seconds"] = time.perf_counter() - t1
         candidates: list[tuple[float, str, NDArray[np.float64], Schedule]] = []
@@ -295,25 +378,32 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
             if got is not None:
                 candidates.append((got[1].average_rate, name, got[0], got[1]))
         info["lattice_rate"] = start_rates.get("lattice")
-        for name, q, s in others:
+        for name, q, s, _ in others:
             start_rates[name] = None if s is None else s.average_rate
             if s is not None:
                 candidates.append((s.average_rate, name, q, s))
         info["start_rates"] = start_rates
         if not candidates:
+            if not grids:
+                raise ParameterError("memory_budget: no search lattice fits memory_budget / work_budget and no "
+                                     "start scheme is feasible; raise memory_budget or work_budget")
             raise InfeasibleError("optimal: neither the lattice nor any start scheme gives a feasible trajectory")
         best_q, best_s, best_name, steps = _polish_and_splice(sc, candidates, info, polish_iterations,
                                                               start_iterations, polish_best)
+        best_q, best_s, best_name = _not_below_starts(sc, best_q, best_s, best_name, others)
+        notes = [] if plan is None else list(plan.notes)
         if refining:        # the refined chain is the certificate (with the chains at 0 it refines)
             prep = prep_job.result()
             nb = prep.bound(prep.run(best_s.average_rate * (1.0 + gap_tol)))   # one thread: faster
         else:
-            nb = None if bound_job is None else bound_job.result()
+            nb, notes = (None, notes) if bound_job is None else bound_job.result()
     info.update(polished_from=best_name, polish_steps=steps)
     certificate = None
     if nb is not None:
         info["bound"] = nb.to_dict()
         r = best_s.average_rate
         certificate = {"upper_bound": nb.value, "gap": (nb.value - r) / r}
+        if notes:
+            certificate["loose_because"] = "; ".join(notes)
     info["seconds"] = time.perf_counter() - t0
     return NetworkSolution.from_schedule(sc, "optimal", best_q, best_s, info, certificate)

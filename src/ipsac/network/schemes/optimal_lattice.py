@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ...errors import InfeasibleError, ParameterError
 from .. import model
+from ..bound_cells import reachable_box
 from ..scenario import Scenario
 
 
@@ -31,7 +32,11 @@ def true_moves(step: float, spacing: float) -> NDArray[np.int_]:
 
 
 class _Grid:
-    """Lattice points ``q_I + h R(angle) (i - i0, j - j0)`` over a box (in the rotated frame)."""
+    """Lattice points ``q_I + h R(angle) (i - i0, j - j0)`` over a box (in the rotated frame).
+
+    The box is the scene's plus ``margin``, cut to the reachable region
+    (:func:`ipsac.network.bound_cells.reachable_box`, plus a move).
+    """
 
     def __init__(self, sc: Scenario, spacing: float, margin: float, angle: float = 0.0):
         q0 = sc.start_xy
@@ -39,8 +44,10 @@ class _Grid:
         rot = np.array([[c, -s], [s, c]])                 # lattice frame -> plane
         pts = np.vstack([sc.user_xy, sc.target_xy, sc.start_xy[None], sc.end_xy[None]])
         loc = (pts - q0) @ rot                            # coordinates in the lattice frame
-        lo = loc.min(axis=0) - margin
-        hi = loc.max(axis=0) + margin
+        r_lo, r_hi = reachable_box(sc, angle)             # no feasible path leaves it (J-12e, J-12f)
+        shift = q0 @ rot
+        lo = np.maximum(loc.min(axis=0) - margin, r_lo - shift - sc.step)
+        hi = np.minimum(loc.max(axis=0) + margin, r_hi - shift + sc.step)
         self.h = spacing
         self.i0 = np.floor(-lo / spacing).astype(int)
         n = self.i0 + np.floor(hi / spacing).astype(int) + 1
@@ -90,7 +97,8 @@ def lattice_trajectory(sc: Scenario, spacing: float, multipliers: ArrayLike, *,
     multipliers : array_like, shape (L, K)
         ``lambda_lk >= 0`` weighting user k's rate in frame l by ``1 + lambda_lk``.
     margin : float
-        Box of the lattice: bounding box of the scene plus this [m].
+        Box of the lattice: bounding box of the scene plus this [m], cut to the
+        reachable region.
     angle : float
         Rotation of the lattice about ``q_I`` [rad]: lengths are unchanged, so its
         paths are feasible too; the directions it flies at full speed turn with it.

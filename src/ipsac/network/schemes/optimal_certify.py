@@ -1,0 +1,64 @@
+"""Step 4 of the scheme ``optimal`` within its budgets: which bound to run, and why it may be loose.
+
+:func:`plan_certificate` picks, before anything is allocated
+(:mod:`ipsac.network.schemes.optimal_budget`), the line spacing and the box of the
+bound: the reachable region when it fits (no trajectory leaves it, so there is no
+exterior state: :func:`ipsac.network.bound_cells.reachable_box`), else the scene's
+box plus the margin, else coarser faces. :func:`certify` runs
+:func:`ipsac.network.bound.upper_bound` on that plan and, if the maximizing relaxed
+paths used the merged exterior (a path may leave the box and come back anywhere on
+its border), once more on the widest box that fits; the certificate is the smaller
+(each is a bound). What the budget made looser is returned as notes, which
+``optimal`` reports as the certificate's ``loose_because``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from ..bound import NetworkBound, upper_bound
+from ..scenario import Scenario
+from .optimal_budget import default_margin, fit_bound, widest_margin
+
+__all__ = ["CertificatePlan", "plan_certificate", "certify"]
+
+
+@dataclass
+class CertificatePlan:
+    """Spacing [m] and margin [m] (inf: the reachable region) of the bound, the budgets it had, and notes."""
+
+    spacing: float
+    margin: float
+    memory: float
+    work: float
+    notes: list[str] = field(default_factory=list)
+
+
+def plan_certificate(sc: Scenario, spacing: float | None, memory: float, work: float,
+                     refine: int = 1) -> CertificatePlan | None:
+    """The bound's plan within ``memory`` bytes and ``work`` (None: not even the coarsest faces fit)."""
+    c = sc.step if spacing is None else float(spacing)
+    got = fit_bound(sc, c, default_margin(sc), memory, work, refine=refine)
+    if got is None:
+        return None
+    c2, margin, notes = got
+    return CertificatePlan(spacing=c2, margin=margin, memory=memory, work=work, notes=list(notes))
+
+
+def certify(sc: Scenario, plan: CertificatePlan, **options) -> tuple[NetworkBound, list[str]]:
+    """:func:`upper_bound` on ``plan``, widened once if its relaxed paths used the exterior.
+
+    Returns the smaller bound and the notes of what kept it loose.
+    """
+    nb = upper_bound(sc, spacing=plan.spacing, margin=plan.margin, **options)
+    notes = list(plan.notes)
+    if nb.uses_outside and math.isfinite(plan.margin):
+        wide = widest_margin(sc, plan.spacing, plan.margin, plan.memory, plan.work)
+        if wide > 1.5 * plan.margin:
+            nb2 = upper_bound(sc, spacing=plan.spacing, margin=wide, **options)
+            if nb2.value < nb.value:
+                nb = nb2
+    if nb.uses_outside:
+        notes.append("exterior used: the box is smaller than the reachable region (memory or work budget)")
+    return nb, notes
