@@ -18,6 +18,7 @@ from ipsac.network import bound as B
 from ipsac.network.dispatch import solve
 from ipsac.network.schedule import schedule
 from ipsac.network.schemes.benchmarks import straight_flight_trajectory
+from ipsac.network.validate import validate_network
 
 
 def small(rng: np.random.Generator, **kw) -> Scenario:
@@ -434,3 +435,70 @@ def test_chain_is_at_most_its_frames_bounded_apart_and_above_every_scheme(rng):
         assert rate <= nb.value
     off = B.upper_bound(s_, iterations=6, rotations=1, chain_frames=0)
     assert off.value == off.frames_value and np.isinf(off.chain_value) and off.to_dict()["chain_value"] is None
+
+
+# --------------------------------------------------------------------- the reachable region
+def test_reachable_box_is_the_ellipse_of_the_flight_time(rng):
+    # every position lies in |q - q_I| + |q - q_F| <= (N - 1) V_max dt: the box of
+    # that ellipse, from its parametric boundary, in a turned frame
+    for _ in range(4):
+        sc = small(rng, duration=float(rng.choice([2.0, 6.0])), max_speed=float(rng.uniform(5, 40)))
+        angle = float(rng.uniform(0, np.pi))
+        lo, hi = B.reachable_box(sc, angle)
+        qi, qf = sc.start_xy, sc.end_xy
+        a = 0.5 * (sc.num_slots - 1) * sc.step
+        f = 0.5 * np.linalg.norm(qf - qi)
+        b = np.sqrt(a * a - f * f)
+        u = (qf - qi) / (2 * f)
+        t = np.linspace(0, 2 * np.pi, 200001)
+        pts = 0.5 * (qi + qf) + np.outer(a * np.cos(t), u) + np.outer(b * np.sin(t), [-u[1], u[0]])
+        assert np.allclose(np.abs(np.linalg.norm(pts - qi, axis=1) + np.linalg.norm(pts - qf, axis=1)), 2 * a)
+        c, s = np.cos(angle), np.sin(angle)
+        loc = pts @ np.array([[c, -s], [s, c]])
+        assert np.allclose(loc.min(axis=0), lo, atol=1e-6 * a) and np.allclose(loc.max(axis=0), hi, atol=1e-6 * a)
+
+
+def test_closed_box_and_reachable_faces_only_tighten_and_still_bound(rng):
+    # short flights: the box is the reachable region (no exterior), and each slot keeps
+    # only the faces it can reach; the bound is at most the one without either and at
+    # least every scheme's validated rate
+    for _ in range(2):
+        sc = small(rng, duration=4.0, min_rate=0.0)
+        lat = B.face_lattice(sc)
+        assert lat.base.closed and not B.face_lattice(sc, reach=False).base.closed
+        lam = np.zeros((sc.num_frames, sc.num_users))
+        tight = B.face_bound(sc, lat, lam, start=sc.start_xy, end=sc.end_xy, frames=sc.num_frames)
+        loose = B.face_bound(sc, B.face_lattice(sc, reach=False), lam, start=sc.start_xy, end=sc.end_xy,
+                             frames=sc.num_frames, reach=False)
+        assert tight <= loose + 1e-9
+        for name in ("straight-flight", "fly-hover-fly", "optimal"):
+            try:
+                sol = solve(sc, name, **({"certify": False, "polish_iterations": 10} if name == "optimal" else {}))
+            except Exception:       # noqa: BLE001 - an infeasible benchmark has no value to compare
+                continue
+            assert validate_network(sol).ok
+            assert sol.average_rate <= tight + 1e-9, name
+
+
+def test_reachable_faces_bite_when_the_flight_is_short():
+    # start = end 200 m from the only user, 1 s at 20 m/s: no trajectory comes within
+    # 190 m of the user; without the per-slot limits a relaxed path could fly there
+    sc = Scenario(users=((0.0, 0.0),), targets=((200.0, 10.0),), start=(200.0, 0.0), end=(200.0, 0.0),
+                  gain_threshold=2e-4, duration=2.0, frame_length=1.0, slot=0.1, max_speed=20.0, min_rate=0.0)
+    lat = B.face_lattice(sc, margin=250.0, reach=False)
+    lam = np.zeros((2, 1))
+    free = B.face_bound(sc, lat, lam, start=sc.start_xy, end=sc.end_xy, frames=2, reach=False)
+    held = B.face_bound(sc, lat, lam, start=sc.start_xy, end=sc.end_xy, frames=2)
+    # closed form: slot t is at least d_t = 200 - V_max dt min(t, N - 1 - t) from the
+    # user (R^I <= R^C), so no trajectory beats the mean of R^C at d_t; the faces' own
+    # slack (a face's nearest point) is at most a few moves
+    t = np.arange(sc.num_slots)
+    d = 200.0 - sc.step * np.minimum(t, sc.num_slots - 1 - t)
+
+    def mean_rate(dist):
+        return float(np.mean(model.comm_rate(sc, np.c_[np.maximum(dist, 0.0), np.zeros_like(dist)])[:, 0]))
+
+    assert held < free and held <= mean_rate(d - 3 * sc.step)
+    for name in ("straight-flight", "fly-hover-fly"):                     # and it still bounds
+        sol = solve(sc, name)
+        assert validate_network(sol).ok and sol.average_rate <= held + 1e-9

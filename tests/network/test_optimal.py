@@ -8,11 +8,12 @@ other schemes' values.
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 import pytest
 
-from ipsac.errors import ParameterError
+from ipsac.errors import InfeasibleError, ParameterError
 from ipsac.network import Scenario, model
 from ipsac.network.dispatch import SCHEMES, solve
 from ipsac.network.schedule import Schedule, schedule
@@ -245,3 +246,79 @@ def test_optimal_on_a_short_default_scenario_beats_the_benchmarks():
     assert validate_network(sol).ok and sol.certificate is None
     for name in ("straight-flight", "fly-hover-fly"):
         assert sol.average_rate > solve(sc, name).average_rate
+
+
+def test_optimal_is_never_below_a_start_scheme_run_alone(rng):
+    # every cheap scheme is a start by default, and the result is at least each one's
+    # validated rate (each scheme run independently as the reference)
+    for _ in range(2):
+        sc = small(rng)
+        sol = solve(sc, "optimal", polish_iterations=8, certify=False)
+        assert validate_network(sol).ok
+        assert set(sol.info["start_rates"]) >= {"straight-flight", "fly-hover-fly", "low-complexity", "penalty-sca"}
+        for name in ("straight-flight", "fly-hover-fly", "low-complexity", "penalty-sca"):
+            try:
+                other = solve(sc, name)
+            except InfeasibleError:
+                continue
+            if validate_network(other).ok:
+                assert sol.average_rate >= other.average_rate - 1e-12, name
+
+
+def test_budgets_coarsen_or_drop_lattices_and_size_the_bound_before_allocating(rng):
+    from ipsac.network.schemes import optimal_budget as OB
+
+    sc = small(rng)
+    h = sc.step / 2
+    mem, work = OB.lattice_cost(sc, h)
+    # a budget that holds the lattice only at a coarser spacing: coarsened, still valid
+    budget = 0.9 * mem / O.LATTICE_MEMORY_SHARE
+    sol = solve(sc, "optimal", lattices=[(h, 0.0)], memory_budget=budget, polish_iterations=3, starts=())
+    (h0, a0, h1), = sol.info["lattices_coarsened"]
+    assert h0 == h and h < h1 <= sc.step and OB.lattice_cost(sc, h1)[0] <= O.LATTICE_MEMORY_SHARE * budget
+    assert validate_network(sol).ok and sol.info["spacing"] == h1
+    # a budget that holds nothing: no lattice, no certificate (said why), the starts' plan
+    sol = solve(sc, "optimal", memory_budget=1e3, polish_iterations=3)
+    assert sol.info["lattices"] == [] and len(sol.info["lattices_dropped"]) == len(O.DEFAULT_LATTICES)
+    assert sol.certificate is None and "memory_budget" in sol.info["bound_skipped"]
+    assert validate_network(sol).ok
+    with pytest.raises(ParameterError, match="memory_budget"):
+        solve(sc, "optimal", memory_budget=1e3, starts=())
+    with pytest.raises(ParameterError, match="work_budget"):
+        solve(sc, "optimal", work_budget=-1.0)
+
+
+def test_budget_estimates_hold_the_measured_peaks(rng):
+    # the estimates must not undercount: tracemalloc's peak of a lattice DP and of the
+    # bound stays below them (the budgets rely on it)
+    import tracemalloc
+
+    from ipsac.network.bound import upper_bound
+    from ipsac.network.schemes import optimal_budget as OB
+
+    sc = small(rng, targets=((10.0, 10.0), (70.0, 60.0), (40.0, 20.0)))
+    h = sc.step / 2
+    tracemalloc.start()
+    O.lattice_trajectory(sc, h, np.zeros((sc.num_frames, sc.num_users)))
+    lattice_peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.reset_peak()
+    upper_bound(sc, margin=math.inf, chain_frames=3)
+    bound_peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert lattice_peak <= OB.lattice_cost(sc, h)[0]
+    assert bound_peak <= OB.bound_cost(sc, sc.step, math.inf)[0]
+
+
+def test_issue_scenario_with_ten_slots_builds_faces_only_where_it_can_fly():
+    # issue 18: K = 3, J = 7, N = 10 took 3.2 GB building faces over the whole scene;
+    # the UAV flies 34 m in all, so the box is the reachable region's (closed, small)
+    from ipsac.network.bound import face_lattice
+
+    sc = Scenario(users=((381.715, 236.58), (609.143, 636.051), (362.57, 705.563)),
+                  targets=((620.381, -5.278), (669.127, 52.712), (608.191, -3.542), (704.433, 39.492),
+                           (504.574, -98.395), (723.748, 145.092), (638.763, 106.46)),
+                  altitude=31.54, max_power=1.0, gain_threshold=3.3734e-05, min_rate=0.4885, duration=2.5,
+                  frame_length=2.5, slot=0.25, max_speed=15.0, start=(584.821, 8.244), end=(593.443, 35.706))
+    lat = face_lattice(sc)
+    x0, x1, y0, y1 = lat.base.box
+    assert lat.base.closed and (x1 - x0) * (y1 - y0) <= (34.0 + 2 * sc.step) ** 2 and lat.size < 1000

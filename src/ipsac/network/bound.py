@@ -194,13 +194,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import ParameterError
-from .bound_cells import CellLattice, CellRewards, cell_lattice, cell_rewards, dirichlet_max, relaxed_moves
+from .bound_cells import (CellLattice, CellRewards, cell_lattice, cell_rewards, dirichlet_max, reachable_box,
+                          relaxed_moves)
 from .bound_dp import _cell, _frame_dp, lagrangian_bound, triangle_bound, triangle_index, triangle_moves
 from .bound_faces import FaceLattice, face_bound, face_lattice, face_rewards
 from .bound_refine import RefinedBound, ReversedPass, refined_face_bound
 from .scenario import Scenario
 
-__all__ = ["CellLattice", "NetworkBound", "FrameBound", "cell_lattice", "relaxed_moves", "dirichlet_max",
+__all__ = ["CellLattice", "NetworkBound", "FrameBound", "cell_lattice", "reachable_box", "relaxed_moves", "dirichlet_max",
            "cell_rewards", "lagrangian_bound", "triangle_index", "triangle_moves", "triangle_bound",
            "FaceLattice", "face_lattice", "face_rewards", "face_bound", "upper_bound", "refine_bound",
            "PreparedRefinement", "prepare_refinement", "attach_refinement", "METHODS"]

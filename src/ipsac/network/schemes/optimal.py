@@ -358,8 +358,9 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
     lam = np.zeros((sc.num_frames, sc.num_users))
     t1 = time.perf_counter()
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        # refining needs one chain over all frames (step 11): chain them all when asked to
-        whole = dict(chain_frames=max(3, -(-sc.num_frames // 2))) if refine > 1 else {}
+        # one chain over all frames (step 10): the endpoints' reach then limits every slot, and
+        # refining needs it (step 11); its work is that of the budget's estimate (all N slots)
+        whole = dict(chain_frames=max(3, -(-sc.num_frames // 2)))
         refining = plan is not None and refine > 1 and sc.num_frames > 1
         if refining:        # step 11 up to theta now, beside the plan search
             prep_job = pool.submit(prepare_refinement, sc, refine, spacing=plan.spacing, margin=plan.margin)

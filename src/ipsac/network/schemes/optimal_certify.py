@@ -4,7 +4,8 @@
 (:mod:`ipsac.network.schemes.optimal_budget`), the line spacing and the box of the
 bound: the reachable region when it fits (no trajectory leaves it, so there is no
 exterior state: :func:`ipsac.network.bound_cells.reachable_box`), else the scene's
-box plus the margin, else coarser faces. :func:`certify` runs
+box plus the margin, else coarser faces; on small scenarios finer faces
+(:data:`FINER`). :func:`certify` runs
 :func:`ipsac.network.bound.upper_bound` on that plan and, if the maximizing relaxed
 paths used the merged exterior (a path may leave the box and come back anywhere on
 its border), once more on the widest box that fits; the certificate is the smaller
@@ -35,10 +36,21 @@ class CertificatePlan:
     notes: list[str] = field(default_factory=list)
 
 
+#: Without a ``bound_spacing``, finer lines (``V_max dt / k``, ``k`` in :data:`FINER`) are used
+#: while their estimated work stays below :data:`FINE_WORK` (small scenarios, where the
+#: faces' reward slack dominates the gap; the defaults keep ``V_max dt``).
+FINER, FINE_WORK = (4, 3, 2), 1e10
+
+
 def plan_certificate(sc: Scenario, spacing: float | None, memory: float, work: float,
                      refine: int = 1) -> CertificatePlan | None:
     """The bound's plan within ``memory`` bytes and ``work`` (None: not even the coarsest faces fit)."""
     c = sc.step if spacing is None else float(spacing)
+    if spacing is None and refine == 1:
+        for k in FINER:
+            got = fit_bound(sc, sc.step / k, default_margin(sc), memory, min(work, FINE_WORK))
+            if got is not None and not got[2]:
+                return CertificatePlan(spacing=got[0], margin=got[1], memory=memory, work=work)
     got = fit_bound(sc, c, default_margin(sc), memory, work, refine=refine)
     if got is None:
         return None
