@@ -39,8 +39,8 @@
    a frame, where both have sensed the same targets so far; the result is
    scheduled exactly, and the better of it and the best start is polished fully
    (``polish_iterations``).
-4. **Certificate.** :func:`ipsac.network.bound.upper_bound` on the same scenario,
-   run beside steps 1-3. With ``refine`` (and ``L >= 2``) instead its step 11:
+4. **Certificate.** :func:`ipsac.network.bound.upper_bound` on the same scenario
+   (one chain over all frames), run beside steps 1-3. With ``refine`` (and ``L >= 2``) instead its step 11:
    :func:`ipsac.network.bound.prepare_refinement` beside steps 1-3 (the chain of all
    frames at ``lambda = 0`` on each rotated copy, and the reversed coarse DP on the
    better one: nothing there needs the plan), then, once the plan is polished, the
@@ -50,6 +50,15 @@
    dual multipliers, which never came near the refined chain and took half a core
    from it). ``certificate = {"upper_bound": U, "gap": (U - R) / R}`` with ``R`` the
    reported rate.
+
+Budgets: before anything is allocated, every lattice DP and the bound are sized
+from the scenario (:mod:`ipsac.network.schemes.optimal_budget`) within
+``memory_budget`` bytes and ``work_budget`` array elements: a lattice is coarsened
+or dropped, the bound takes the reachable region's box (no exterior state) if it
+fits, else the scene's box plus the margin (widened once if the relaxed paths used
+the exterior), else coarser faces, else no certificate
+(:mod:`ipsac.network.schemes.optimal_certify`). The result is never below a start
+scheme's own valid solution (the final max after the polish).
 
 Layout: step 1 is in :mod:`ipsac.network.schemes.optimal_lattice`, step 3 in
 :mod:`ipsac.network.schemes.optimal_polish`, step 3b in

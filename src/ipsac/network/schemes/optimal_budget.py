@@ -20,8 +20,9 @@ frames):
   ``700 + 8 (K J + K + J)`` bytes a face (geometry, neighbour table, rewards),
   and ``2600`` a face once (building a copy's neighbour table) and ``64 S F`` for the DP's values; with ``refine = r``
   also the reversed values ``2 S F N`` (half precision) and the fine faces'
-  ``r^2`` times the geometry of those kept. Work: ``4 N H F D S`` for the chains and
-  ``45 N_L C 9 S`` for the dual on cells.
+  ``r^2`` times the geometry of those kept; the dual on cells of side
+  ``max(c, V_max dt)`` (``C_d`` of them) stores ``4 N_L S C_d`` bytes for its
+  backtrack. Work: ``4 N H F D S`` for the chains and ``45 N_L C_d 9 S`` for the dual.
 """
 
 from __future__ import annotations
@@ -77,7 +78,9 @@ def bound_cost(sc: Scenario, spacing: float, margin: float, rotations: int = 2,
     mem = F * (2600.0 + rotations * (700.0 + 8.0 * (K * J + K + J))) + 64.0 * S * F
     if refine > 1:
         mem += 2.0 * S * F * N + 0.1 * refine**2 * F * 2600.0
-    work = 2.0 * rotations * N * H * F * NEIGHBORS * S + 45.0 * sc.slots_per_frame * C * 9.0 * S
+    Cd = box_cells(sc, max(spacing, sc.step), margin)     # the dual's cells (dual_spacing, backtracked)
+    mem += 4.0 * sc.slots_per_frame * S * Cd + 32.0 * S * Cd
+    work = 2.0 * rotations * N * H * F * NEIGHBORS * S + 45.0 * sc.slots_per_frame * Cd * 9.0 * S
     if refine > 1:
         work *= 1.0 + 0.2 * refine**2
     return mem, work

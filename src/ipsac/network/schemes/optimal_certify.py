@@ -63,6 +63,8 @@ def certify(sc: Scenario, plan: CertificatePlan, **options) -> tuple[NetworkBoun
 
     Returns the smaller bound and the notes of what kept it loose.
     """
+    if plan.spacing > sc.step:          # coarsened faces: the dual's cells too (its backtrack is per slot)
+        options = dict(options, dual_spacing=plan.spacing)
     nb = upper_bound(sc, spacing=plan.spacing, margin=plan.margin, **options)
     notes = list(plan.notes)
     if nb.uses_outside and math.isfinite(plan.margin):
