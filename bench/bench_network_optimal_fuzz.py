@@ -9,7 +9,8 @@ reproduces alone with ``--first i --n 1``): K users and J targets (1-4 each, J u
 the start, the targets within a third of a frame's flight of a point of the straight
 flight, altitude 20-200 m, arrays 1x1-8x8, the threshold as a fraction (0.05-0.8)
 of the largest one at which a target can be sensed from above it, 1-4 frames of
-1-10 s, slots of 0.1-0.5 s (at most 50 a frame, 200 in all), speeds 10-40 m/s (``--issue-case`` adds issue 18's K = 3, J = 7, N = 10 scenario), and QoS 0 (non-binding) or 0.05-0.5 bit/s/Hz (binding, sometimes infeasible). Every scenario runs ``solve(sc, "optimal")`` in a child process under
+1-10 s, slots of 0.1-0.5 s (at most 50 a frame, 200 in all), speeds 10-40 m/s (``--issue-case`` adds issue 18's K = 3, J = 7, N = 10 scenario,
+``--stress`` two of its sizes that ran out of memory), and QoS 0 (non-binding) or 0.05-0.5 bit/s/Hz (binding, sometimes infeasible). Every scenario runs ``solve(sc, "optimal")`` in a child process under
 ``resource.setrlimit(RLIMIT_AS, cap)``; the child validates the solution and reports
 the certificate's gap, its ``loose_because``, whether the rate is at least every
 start's, its peak resident memory and the solve's seconds. ``--timeout`` is a safety
@@ -119,6 +120,15 @@ ISSUE_CASE = dict(users=[[381.715, 236.58], [609.143, 636.051], [362.57, 705.563
                   frame_length=2.5, slot=0.25, max_speed=15.0, start=[584.821, 8.244], end=[593.443, 35.706])
 
 
+def stress_case(k: int) -> dict:
+    """Issue 18's sizes that ran out of memory: K = 5, J = 7, N = 54 (k = 0); K = J = 8, T = 320 s (k = 1)."""
+    rng = np.random.default_rng([18, k])
+    K, J, T, frame = ((5, 7, 13.5, 13.5), (8, 8, 320.0, 20.0))[k]
+    pts = rng.uniform(0.0, 1000.0, (K + J, 2)).round(3).tolist()
+    return dict(users=pts[:K], targets=pts[K:], start=[500.0, 500.0], end=[520.0, 480.0], duration=T,
+                frame_length=frame, slot=0.25, gain_threshold=1e-6, min_rate=0.1)
+
+
 def run_one(fields: dict, cap: int, timeout: float) -> dict:
     """One scenario in a child process capped at ``cap`` bytes of address space."""
     try:
@@ -143,6 +153,7 @@ def main(argv=None) -> int:
     ap.add_argument("--timeout", type=float, default=600.0)
     ap.add_argument("--csv", default=None)
     ap.add_argument("--issue-case", action="store_true", help="also run ISSUE_CASE (row index -1)")
+    ap.add_argument("--stress", action="store_true", help="also run stress_case(0), (1) (row indices -2, -3)")
     args = ap.parse_args(argv)
     cap = int(args.cap_gb * 2**30)
     rows = []
@@ -151,9 +162,10 @@ def main(argv=None) -> int:
     if fh is not None:
         writer = csv.DictWriter(fh, fieldnames=FIELDS)
         writer.writeheader()
-    todo = ([-1] if args.issue_case else []) + list(range(args.first, args.first + args.n))
+    todo = ([-1] if args.issue_case else []) + ([-2, -3] if args.stress else []) \
+        + list(range(args.first, args.first + args.n))
     for i in todo:
-        fields = ISSUE_CASE if i < 0 else draw(args.seed, i)
+        fields = ISSUE_CASE if i == -1 else stress_case(-2 - i) if i < 0 else draw(args.seed, i)
         got = run_one(fields, cap, args.timeout)
         row = {"index": i, "K": len(fields["users"]), "J": len(fields["targets"]), **got}
         row = {k: row.get(k, "") for k in FIELDS}
