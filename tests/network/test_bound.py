@@ -502,3 +502,24 @@ def test_reachable_faces_bite_when_the_flight_is_short():
     for name in ("straight-flight", "fly-hover-fly"):                     # and it still bounds
         sol = solve(sc, name)
         assert validate_network(sol).ok and sol.average_rate <= held + 1e-9
+
+
+def test_certificate_brackets_the_letters_optimum_at_its_geometry():
+    # issue 17: the letter's geometry (one user, one target 400 m away, start = end at the
+    # target) with T = 10 s; the box is the reachable region (no exterior), and the chain
+    # over all frames with each slot's reach brings the bound within 2% of the letter's
+    # certified optimum (the network is the letter sampled at dt; reference: ipsac.solve)
+    import ipsac
+    from ipsac.network.schemes.optimal_certify import certify, plan_certificate
+
+    p = ipsac.SystemParams(duration=10.0, frame_length=5.0, sensing_time=0.1, array="horizontal")
+    ref = ipsac.solve(p, "optimal").average_rate
+    d = p.target_distance
+    sc = Scenario(users=[(0.0, 0.0)], targets=[(d, 0.0)], antennas_x=p.antennas, antennas_y=1,
+                  altitude=p.altitude, max_power=p.max_power, beta0_db=p.beta0_db, noise_db=p.noise_db,
+                  gain_threshold=p.gain_threshold, min_rate=0.0, duration=p.duration,
+                  frame_length=p.frame_length, slot=0.1, max_speed=p.max_speed, start=(d, 0.0), end=(d, 0.0))
+    plan = plan_certificate(sc, None, 1.3e9, 1e11)
+    nb, notes = certify(sc, plan, chain_frames=3)
+    assert plan.margin == np.inf and not nb.uses_outside and notes == []
+    assert ref <= nb.value <= 1.02 * ref

@@ -46,14 +46,14 @@ def plan_certificate(sc: Scenario, spacing: float | None, memory: float, work: f
                      refine: int = 1) -> CertificatePlan | None:
     """The bound's plan within ``memory`` bytes and ``work`` (None: not even the coarsest faces fit)."""
     c = sc.step if spacing is None else float(spacing)
-    if spacing is None and refine == 1:
-        for k in FINER:
-            got = fit_bound(sc, sc.step / k, default_margin(sc), memory, min(work, FINE_WORK))
-            if got is not None and not got[2]:
-                return CertificatePlan(spacing=got[0], margin=got[1], memory=memory, work=work)
     got = fit_bound(sc, c, default_margin(sc), memory, work, refine=refine)
     if got is None:
         return None
+    if spacing is None and refine == 1:     # finer faces, but never on a smaller box
+        for k in FINER:
+            fine = fit_bound(sc, sc.step / k, default_margin(sc), memory, min(work, FINE_WORK))
+            if fine is not None and not fine[2] and fine[1] >= got[1]:
+                return CertificatePlan(spacing=fine[0], margin=fine[1], memory=memory, work=work)
     c2, margin, notes = got
     return CertificatePlan(spacing=c2, margin=margin, memory=memory, work=work, notes=list(notes))
 
