@@ -322,3 +322,19 @@ def test_issue_scenario_with_ten_slots_builds_faces_only_where_it_can_fly():
     lat = face_lattice(sc)
     x0, x1, y0, y1 = lat.base.box
     assert lat.base.closed and (x1 - x0) * (y1 - y0) <= (34.0 + 2 * sc.step) ** 2 and lat.size < 1000
+
+
+def test_an_allocation_failure_beyond_the_estimates_degrades_instead_of_raising(rng, monkeypatch):
+    # a safety net behind the budgets: a MemoryError in the bound or a lattice DP leaves
+    # the plan of the other starts, and the missing certificate says why
+    from ipsac.network.schemes import optimal_certify as OC
+
+    def no_memory(*args, **kwargs):
+        raise MemoryError
+
+    sc = small(rng)
+    monkeypatch.setattr(OC, "upper_bound", no_memory)
+    monkeypatch.setattr(O, "lattice_trajectory", no_memory)
+    sol = solve(sc, "optimal", polish_iterations=3)
+    assert validate_network(sol).ok and sol.certificate is None
+    assert "memory" in sol.info["bound_skipped"] and sol.info["lattice_rate"] is None

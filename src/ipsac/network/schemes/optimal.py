@@ -182,7 +182,7 @@ def _lattice_start(sc: Scenario, h: float, angle: float, lam: NDArray[np.float64
     for attempt in range(5):
         try:
             q, _ = lattice_trajectory(sc, h, lam, angle=math.radians(angle))
-        except InfeasibleError:
+        except (InfeasibleError, MemoryError):     # MemoryError: a safety net, the budget's estimate fits
             return None
         try:
             return q, schedule(sc, q)
@@ -408,6 +408,8 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
         else:
             nb, notes = (None, notes) if bound_job is None else bound_job.result()
     info.update(polished_from=best_name, polish_steps=steps)
+    if nb is None and notes:
+        info["bound_skipped"] = "; ".join(notes)
     certificate = None
     if nb is not None:
         info["bound"] = nb.to_dict()

@@ -58,11 +58,19 @@ def plan_certificate(sc: Scenario, spacing: float | None, memory: float, work: f
     return CertificatePlan(spacing=c2, margin=margin, memory=memory, work=work, notes=list(notes))
 
 
-def certify(sc: Scenario, plan: CertificatePlan, **options) -> tuple[NetworkBound, list[str]]:
+def certify(sc: Scenario, plan: CertificatePlan, **options) -> tuple[NetworkBound | None, list[str]]:
     """:func:`upper_bound` on ``plan``, widened once if its relaxed paths used the exterior.
 
-    Returns the smaller bound and the notes of what kept it loose.
+    Returns the smaller bound and the notes of what kept it loose; ``(None, notes)``
+    if an allocation failed all the same (a safety net: the plan's estimate fits).
     """
+    try:
+        return _certify(sc, plan, **options)
+    except MemoryError:
+        return None, plan.notes + ["the bound ran out of memory beyond its estimate; lower memory_budget"]
+
+
+def _certify(sc: Scenario, plan: CertificatePlan, **options) -> tuple[NetworkBound, list[str]]:
     if plan.spacing > sc.step:          # coarsened faces: the dual's cells too (its backtrack is per slot)
         options = dict(options, dual_spacing=plan.spacing)
     nb = upper_bound(sc, spacing=plan.spacing, margin=plan.margin, **options)
