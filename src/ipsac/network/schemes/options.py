@@ -133,6 +133,10 @@ OPTION_SPECS: dict[str, dict[str, Option]] = {
                                                      "0.99% on the defaults): lower refine"),
         "gap_tol": Option("real", 0.0, 1.0, open_high=True),
         "workers": Option("int", 1, 64, why="threads: lower workers"),
+        "memory_budget": _BUDGET,
+        "work_budget": Option("real", 0.0, 1e16, open_low=True,
+                              why="elementary DP steps of the lattices and the bound; over it they are "
+                                  "coarsened or dropped, and info says so"),
     },
 }
 
