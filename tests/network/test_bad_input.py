@@ -1,5 +1,5 @@
 """The command line on the bad inputs of issues 17 and 18: exit 2 with one line, or a
-one-line warning; the rows of ``docs/bad-input-network-api.md`` that go through the CLI."""
+one-line warning; the rows of ``docs/bad-input.md`` that go through the CLI."""
 
 from __future__ import annotations
 
