@@ -28,12 +28,13 @@ from matplotlib.lines import Line2D
 
 from .plotting_style import (COLUMN_WIDTH, SCHEME_STYLES, _below_axes, _finish_axes, _new_axes, _scheme_style,
                              scheme_label, stamp, style)
-from .plotting_sweep import FIELD_LABELS, format_number, plot_sweep
+from .plotting_sweep import FIELD_LABELS, PLOT_ORDER, format_number, plot_sweep
 from .solution import Solution
 
 __all__ = [
     "SCHEME_STYLES",
     "FIELD_LABELS",
+    "PLOT_ORDER",
     "COLUMN_WIDTH",
     "scheme_label",
     "format_number",

@@ -1,7 +1,9 @@
 """Sweep plots: the average rate of every scheme against a swept parameter.
 
-:func:`plot_sweep` (the paper's Figs. 2-3), :func:`format_number` and the axis labels
-of the parameter fields :data:`FIELD_LABELS`, with their private helpers. Styles come
+:func:`plot_sweep` (the paper's Figs. 2-3, and the mean with its 95% confidence
+interval of a sweep with a ``seed`` axis), :func:`format_number`, the axis labels of
+the parameter fields :data:`FIELD_LABELS` and the drawing order of the schemes
+:data:`PLOT_ORDER`, with their private helpers. Styles come
 from :mod:`ipsac.plotting_style`; import the public names from :mod:`ipsac.plotting`,
 which re-exports them. Imports matplotlib (only the plotting modules do).
 """
@@ -15,11 +17,13 @@ from typing import Any
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
 
 from .plotting_style import _below_axes, _finish_axes, _new_axes, _scheme_style, style
 
 
-_PLOT_ORDER = ("upper-bound", "optimal", "proposed", "precoder-only", "time-division",
+#: Order in which the schemes are drawn and listed in legends (others follow).
+PLOT_ORDER = ("upper-bound", "optimal", "proposed", "precoder-only", "time-division",
                "penalty-sca", "low-complexity", "fly-hover-fly", "straight-flight")
 
 #: Axis labels (with units) of the SystemParams fields, for sweeps.
@@ -102,7 +106,10 @@ def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequen
                vlines: Sequence[tuple[float, str]] = ()) -> Axes:
     """Average rate versus a varied field: one line per scheme and group value.
 
-    A scheme whose curves coincide for every group value (e.g. "Time division",
+    A sweep with a ``seed`` axis (random placements) is drawn as the mean over the
+    seeds with its Student-t 95% confidence interval (a band with error bars;
+    :func:`ipsac.sweep.seed_summary`); seeds without a feasible row are left out of
+    the mean and counted in the legend. A scheme whose curves coincide for every group value (e.g. "Time division",
     which does not depend on Γ̃) is drawn once, and its legend entry says so; if
     they differ by less than 1% its entry gives the largest spread.
 
@@ -149,6 +156,9 @@ def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequen
         Colors and markers identify schemes (the same in every figure), linestyles
         the groups; the legend lists the two separately.
     """
+    seeds = _seed_means(result, x, group)
+    if seeds is not None:
+        result = seeds
     xs = _column(result, x)
     rate = np.asarray(_column(result, "average_rate"), dtype=float)
     scheme_col = _column(result, "scheme").astype(str)
@@ -160,7 +170,7 @@ def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequen
     groups_col = _column(result, group) if group is not None else np.zeros(rate.shape, dtype=object)
     present = list(dict.fromkeys(scheme_col))
     if schemes is None:
-        chosen = [s for s in _PLOT_ORDER if s in present] + [s for s in present if s not in _PLOT_ORDER]
+        chosen = [s for s in PLOT_ORDER if s in present] + [s for s in present if s not in PLOT_ORDER]
     else:
         chosen = list(schemes)
         unknown = [s for s in chosen if s not in present]
@@ -210,6 +220,8 @@ def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequen
                 ax.plot(xv, yv, color=st["color"], marker=st["marker"],
                         markerfacecolor="none", markeredgewidth=0.8, linestyle=linestyle,
                         linewidth=st.get("linewidth"), zorder=st.get("zorder", 2))
+                if seeds is not None:
+                    _draw_ci(ax, xv, seeds, rows, st["color"])
                 if highlight:
                     for k, row in enumerate(rows):
                         if all(_matches(marked[name][row], value)
@@ -238,8 +250,12 @@ def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequen
                               label=_scheme_style(s)["label"]
                               # on a second line: the legend keeps two narrow columns
                               + (f"\n(one curve: same for all {every})" if s in merged else "")
-                              + (f"\n({every} curves within {_percent(near[s])})" if s in near else ""))
+                              + (f"\n({every} curves within {_percent(near[s])})" if s in near else "")
+                              + (seeds.missing_note(s) if seeds is not None else ""))
                        for s in chosen]
+            if seeds is not None:
+                handles.append(Patch(facecolor="0.5", alpha=0.3, edgecolor="none",
+                                     label=f"mean, 95% CI (Student t)\nover {seeds.seeds} placements"))
             handles += [Line2D([], [], label=text, **_VLINE_STYLE) for _, text in vlines]
             if stars:
                 handles.append(Line2D([], [], linestyle="none", marker="*", markersize=8,
@@ -262,6 +278,44 @@ def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequen
             _log_ticks(ax.yaxis)
         _finish_axes(ax)
     return ax
+
+
+class _SeedMeans:
+    """A sweep with a seed axis as one row per point and scheme: the mean over the seeds
+    (``average_rate``), ``ci_low``, ``ci_high``, ``n`` and ``n_missing``."""
+
+    def __init__(self, rows: list[dict[str, Any]], seeds: int) -> None:
+        self.rows, self.seeds = rows, seeds
+
+    def column(self, name: str) -> np.ndarray:
+        if not self.rows or name not in self.rows[0]:
+            raise KeyError(name)
+        return np.array([r[name] for r in self.rows], dtype=object)
+
+    def missing_note(self, scheme: str) -> str:
+        missing = sum(int(r["n_missing"]) for r in self.rows if r["scheme"] == scheme)
+        return f"\n({missing} infeasible rows left out)" if missing else ""
+
+
+def _seed_means(result: Any, x: str, group: str | None) -> _SeedMeans | None:
+    """``result`` reduced over its ``seed`` axis, or None if it has none (or plots it)."""
+    if "seed" not in getattr(result, "columns", ()) or "seed" in (x, group):
+        return None
+    from .sweep_result import seed_summary
+
+    rows = [{**r, "average_rate": r["mean"], "status": "ok" if r["n"] else "no feasible seed"}
+            for r in seed_summary(result)]
+    return _SeedMeans(rows, len(set(result.column("seed").tolist())))
+
+
+def _draw_ci(ax: Axes, xv: np.ndarray, seeds: _SeedMeans, rows: np.ndarray, color: Any) -> None:
+    """The 95% confidence interval of a curve of means: a light band with error bars."""
+    mean = np.asarray(seeds.column("average_rate")[rows], dtype=float)
+    low = np.asarray(seeds.column("ci_low")[rows], dtype=float)
+    high = np.asarray(seeds.column("ci_high")[rows], dtype=float)
+    ax.fill_between(xv, low, high, color=color, alpha=0.15, linewidth=0, zorder=1)
+    ax.errorbar(xv, mean, yerr=[mean - low, high - mean], fmt="none", ecolor=color, elinewidth=0.6,
+                capsize=2, zorder=1.5)
 
 
 def _percent(fraction: float) -> str:

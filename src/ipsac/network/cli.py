@@ -272,12 +272,22 @@ def _cmd_network_sweep(args: argparse.Namespace) -> int:
     cache = None if args.no_cache else Path(args.cache or out.with_suffix(".cache"))
     if cache is not None:
         _check_cache_option(cache)
+    if args.plot:  # checked before any work; a seed axis is drawn as its mean and 95% CI
+        from .plotting import sweep_plot_axes
+
+        plot_axes = sweep_plot_axes(vary, args.plot)
+        _require_writable_parent("--plot", Path(args.plot))
     result = sweep(sc, vary, schemes, options=options or None, workers=args.workers, dask=args.dask,
                    cache_dir=cache, progress=False if args.quiet else None, placement=placement)
     try:
         result.to_csv(out)
     except OSError as exc:
         raise ParameterError(f"--out: cannot write {str(out)!r}: {exc.strerror or exc}") from exc
+    if args.plot:
+        from ..cli_support import _save_plot
+        from .plotting import plot_network_sweep
+
+        _save_plot(lambda: plot_network_sweep(result, *plot_axes, path=args.plot), args.plot)
     status = [r["status"] for r in result.rows]
     failed = sum(s.startswith("failed") for s in status)
     invalid = sum(r["status"] == "ok" and r["valid"] is False for r in result.rows)
@@ -346,6 +356,8 @@ def _add_sweep_and_figures(nsub: Any, scenario_args: Any) -> None:
     p.add_argument("--area", metavar="X0,Y0,X1,Y1", help="placement area [m] (default 0,0,1000,1000)")
     p.add_argument("--scheme", metavar="S1,S2", help="schemes (default straight-flight,fly-hover-fly)")
     p.add_argument("--out", required=True, metavar="FILE.csv", help="CSV file to write")
+    p.add_argument("--plot", metavar="FILE.png", help="draw the rate vs the first --vary axis (PNG, PDF, SVG); "
+                                                      "with --seeds, the mean and its 95%% CI")
     run_args(p)
     p.set_defaults(func=_cmd_network_sweep)
 

@@ -33,10 +33,8 @@ FIG7_GAIN_THRESHOLD = 1e-4
 _DEFAULT_POINT = {"gain_threshold": 6e-5, "frame_length": 20.0}
 # Quick figures: slots of 1 s (N = 40 at T = 40 s) and coarse axes.
 _QUICK = {"slot": 1.0}
-#: Monte Carlo figure: placement area (a 500 m square around the midpoint of the
-#: default q_I, q_F). The journal's 1 km square is the API's default; in it, the exact
-#: scheduling MILP of a few placements takes minutes (HiGHS), too slow for a figure.
-MC_AREA = (150.0, -50.0, 650.0, 450.0)
+#: Monte Carlo figure: placement area [m], the journal's 1 km square (the API's default).
+MC_AREA = (0.0, 0.0, 1000.0, 1000.0)
 
 
 @dataclass(frozen=True)
@@ -324,9 +322,8 @@ def _mc(fig: NetworkFigure, base: Scenario, out: Path, quick: bool, schemes: lis
         options: Mapping[str, Any], run: Mapping[str, Any]) -> tuple[list[Path], Any]:
     import matplotlib.pyplot as plt
 
-    from ..plotting import stamp
+    from ..plotting import plot_sweep, stamp
     from ..sweep import seed_summary, sweep
-    from .plotting import plot_seed_summary
 
     sc = fig.scenario(base, quick)
     opts = {k: v for k, v in options.items() if k in schemes} or None
@@ -341,12 +338,13 @@ def _mc(fig: NetworkFigure, base: Scenario, out: Path, quick: bool, schemes: lis
     writer.writerows([[repr(r[c]) if isinstance(r[c], float) else r[c] for c in cols] for r in summary])
     summary_path = out / f"{fig.stem}_summary.csv"
     _atomic_write(summary_path, buf.getvalue())
-    seeds = len(fig.grid(quick)["seed"])
-    figure = plot_seed_summary(summary, "gain_threshold", scale=1e-5, xlabel=fig.xlabel,
-                               title=f"{fig.title} ({seeds} seeds): mean, 95% CI", highlight=6e-5)
+    x0, y0, x1, y1 = MC_AREA
+    ax = plot_sweep(result, fig.x, transform=lambda v: np.asarray(v, dtype=float) / 1e-5, xlabel=fig.xlabel,
+                    title=f"{fig.title} in a {(x1 - x0) / 1e3:g} km x {(y1 - y0) / 1e3:g} km square",
+                    highlight={"gain_threshold": _DEFAULT_POINT["gain_threshold"]})
     if quick:
-        stamp(figure, "quick run: 3 seeds, 1 s slots")
+        stamp(ax.figure, f"quick run: {len(fig.grid(quick)['seed'])} seeds, 1 s slots")
     try:
-        return [path, summary_path, *_save(figure, out, fig.stem)], result
+        return [path, summary_path, *_save(ax.figure, out, fig.stem)], result
     finally:
-        plt.close(figure)
+        plt.close(ax.figure)

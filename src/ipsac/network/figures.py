@@ -25,8 +25,9 @@ key    what                                               schemes
 9a     trajectories with sensing path-loss exponent 4,     penalty-sca, FHF, SF
        Gamma = 8e-9
 9b     rate vs Gamma with exponent 4                       penalty-sca, optimal, FHF, SF
-mc     Monte Carlo: rate vs Gamma over 8 random            low-complexity, FHF, SF
-       placements (seed axis), mean and 95% CI
+mc     Monte Carlo: rate vs Gamma over 32 random           low-complexity, FHF, SF
+       placements in the 1 km square (seed axis), mean
+       and 95% CI
 =====  ================================================  ======================================
 
 Fig. 7's Gamma. The journal prints Gamma = 1e-3 for Fig. 7; at H = 40 m,
@@ -119,7 +120,7 @@ NETWORK_FIGURES: tuple[NetworkFigure, ...] = (
                   xlabel=r"Sensing threshold $\Gamma$ [$\times 10^{-9}$]"),
     NetworkFigure("mc", "mc_rate_vs_threshold", "mc", ("low-complexity", "fly-hover-fly", "straight-flight"),
                   "Random placements", base={**_T, "frame_length": 20.0},
-                  vary={"gain_threshold": [2e-5, 6e-5, 1e-4], "seed": list(range(8))},
+                  vary={"gain_threshold": [2e-5, 6e-5, 1e-4], "seed": list(range(32))},
                   quick_vary={"gain_threshold": [2e-5, 6e-5], "seed": [0, 1, 2]},
                   x="gain_threshold", xlabel=_GAMMA_LABEL),
 )

@@ -128,7 +128,7 @@ def plot_network_solution(sol: NetworkSolution, path: str | PathLike[str] | None
 
 # ------------------------------------------------------------- journal figures
 # Appended for ipsac.network.figures (the journal's Figs. 3-9).
-__all__ += ["plot_trajectory_panels", "plot_trajectory_schedule", "plot_bound_gap", "plot_seed_summary"]
+__all__ += ["plot_trajectory_panels", "plot_trajectory_schedule", "plot_bound_gap"]
 
 def _scene(ax: Axes, sc: Any) -> None:
     """Users, targets with their sensing discs, q_I and q_F."""
@@ -301,52 +301,79 @@ def plot_bound_gap(rows: Any, title: str = "") -> Figure:
     return fig
 
 
-def plot_seed_summary(summary: Any, x: str, *, scale: float = 1.0, xlabel: str = "", title: str = "",
-                      highlight: float | None = None) -> Figure:
-    """Monte Carlo curves: mean rate and its 95% confidence interval per scheme.
+# ------------------------------------------------------------- network sweeps
+__all__ += ["sweep_plot_axes", "plot_network_sweep"]
+
+_PLOT_SUFFIXES = (".png", ".pdf", ".svg")
+
+
+def sweep_plot_axes(vary: Any, path: str | PathLike[str]) -> tuple[str, str | None]:
+    """The horizontal axis and the curve groups of a sweep's plot, checked before any work.
 
     Parameters
     ----------
-    summary : sequence of mapping
-        Rows of :func:`ipsac.sweep.seed_summary` (``scheme``, ``x``, ``mean``,
-        ``ci_low``, ``ci_high``, ``n``, ``n_missing``).
-    x : str
-        Column on the horizontal axis; plotted as ``value / scale``.
-    highlight : float, optional
-        ``x`` value of the default point (a star on every curve).
+    vary : mapping
+        The sweep's axes ``{field: values}``; ``seed`` (random placements) is averaged,
+        the first other field is the horizontal axis, a second one splits the curves.
+    path : path-like
+        The plot file; its suffix picks the format (PNG, PDF or SVG).
+
+    Returns
+    -------
+    (str, str or None)
+        ``x`` and ``group`` for :func:`plot_network_sweep`.
+
+    Raises
+    ------
+    ParameterError
+        No axis but ``seed``, more than two, an axis whose values are not numbers, or
+        an unknown format.
+    """
+    from pathlib import Path
+
+    from ..errors import ParameterError
+
+    suffix = Path(path).suffix.lower()
+    if suffix not in _PLOT_SUFFIXES:
+        raise ParameterError(f"--plot: {str(path)!r} has suffix {suffix or '(none)'!r}; "
+                             f"give a file ending in {', '.join(_PLOT_SUFFIXES)}")
+    axes = [k for k in vary if k != "seed"]
+    if not axes or len(axes) > 2:
+        raise ParameterError(f"--plot: draws the rate against one --vary axis (and curves for a second); "
+                             f"got {len(axes)} axes besides seed ({', '.join(axes) or 'none'}): "
+                             f"vary one or two fields")
+    for name in axes:
+        values = np.asarray(vary[name], dtype=object)
+        if values.ndim != 1 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+            raise ParameterError(f"--plot: the values of --vary {name} are not numbers; "
+                                 "plot a field with numeric values")
+    return axes[0], (axes[1] if len(axes) > 1 else None)
+
+
+def plot_network_sweep(result: Any, x: str, group: str | None = None, *,
+                       path: str | PathLike[str] | None = None) -> Figure:
+    """The average rate of every scheme of a network sweep against ``x``.
+
+    A ``seed`` axis is drawn as the mean over the placements with its 95% confidence
+    interval (:func:`ipsac.plotting.plot_sweep`); ``group`` splits the curves.
+
+    Parameters
+    ----------
+    result : SweepResult
+    x, group : str
+        Fields of the sweep (:func:`sweep_plot_axes`).
+    path : path-like, optional
+        Save the figure there (format from the suffix).
 
     Returns
     -------
     Figure
     """
-    from ..plotting import _PLOT_ORDER, _scheme_style, scheme_label
+    from ..plotting import plot_sweep
 
-    with style():
-        fig = plt.figure(figsize=(COLUMN_WIDTH, 3.2), layout="constrained")
-        ax = fig.add_subplot()
-        present = list(dict.fromkeys(r["scheme"] for r in summary))
-        for scheme in [s for s in _PLOT_ORDER if s in present] + [s for s in present if s not in _PLOT_ORDER]:
-            pts = sorted((r[x], r["mean"], r["ci_low"], r["ci_high"], r["n"], r["n_missing"])
-                         for r in summary if r["scheme"] == scheme)
-            xs, mean, lo, hi, n, miss = (np.array(c, dtype=float) for c in zip(*pts))
-            st = _scheme_style(scheme)
-            label = scheme_label(scheme)
-            if miss.sum():
-                label += f" ({int(miss.sum())} infeasible rows left out)"
-            ax.fill_between(xs / scale, lo, hi, color=st["color"], alpha=0.18, linewidth=0)
-            ax.errorbar(xs / scale, mean, yerr=[mean - lo, hi - mean], color=st["color"],
-                        marker=st.get("marker") or "o", markersize=3, capsize=2, linewidth=1.0,
-                        label=label)
-            if highlight is not None:
-                on = np.isclose(xs, highlight)
-                ax.scatter(xs[on] / scale, mean[on], marker="*", s=40, color=st["color"],
-                           edgecolors="k", linewidths=0.4, zorder=5)
-        ax.set_xlabel(xlabel or x)
-        ax.set_ylabel("Average rate [bit/s/Hz]")
-        ax.grid(True, linewidth=0.3)
-        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=3, fontsize=6, frameon=False,
-                  title="mean and 95% CI (Student t) over the placements; star: default Γ",
-                  title_fontsize=5.5)
-        if title:
-            ax.set_title(title)
-    return fig
+    fmt = (lambda v: f"{group} = {float(v):g}") if group is not None else None  # noqa: E731
+    ax = plot_sweep(result, x, group=group, xlabel=x, group_format=fmt)
+    if path is not None:
+        with style():
+            ax.figure.savefig(path)
+    return ax.figure
