@@ -118,9 +118,14 @@ def _finish_axes(ax: Axes) -> None:
 def stamp(fig: Figure, text: str) -> Any:
     """Write ``text`` across the top of ``fig`` in red (e.g. "QUICK RUN ..."); return the Text.
 
-    The figure's constrained layout makes room for it, so nothing is covered.
+    A figure that has a title of its own (``suptitle``) keeps it, and the stamp goes
+    across its bottom instead. The figure's constrained layout makes room for it, so
+    nothing is covered.
     """
     if not isinstance(fig, Figure):
         raise TypeError(f"fig: expected a matplotlib Figure, got {type(fig).__name__}")
+    own = fig._suptitle  # Figure.get_suptitle needs matplotlib 3.8; ipsac supports 3.7
+    titled = own is not None and bool(own.get_text())
     with style():
-        return fig.suptitle(text, color="#c00000", fontsize=7, fontweight="bold")
+        put = fig.supxlabel if titled else fig.suptitle
+        return put(text, color="#c00000", fontsize=7, fontweight="bold")
