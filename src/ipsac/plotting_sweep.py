@@ -103,7 +103,8 @@ def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequen
                group_format: Callable[[Any], str] | None = None,
                title: str | None = None, legend: bool | str = True,
                highlight: Mapping[str, Any] | None = None,
-               vlines: Sequence[tuple[float, str]] = ()) -> Axes:
+               vlines: Sequence[tuple[float, str]] = (),
+               labels: Mapping[str, str] | None = None) -> Axes:
     """Average rate versus a varied field: one line per scheme and group value.
 
     A sweep with a ``seed`` axis (random placements) is drawn as the mean over the
@@ -149,6 +150,9 @@ def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequen
     vlines : sequence of (float, str)
         Vertical reference lines at these ``x`` values (before ``transform``), each
         explained by its text in the legend (e.g. the largest feasible Γ̃).
+    labels : mapping, optional
+        Legend text of some schemes instead of their display names
+        (:func:`ipsac.plotting.scheme_label`).
 
     Returns
     -------
@@ -247,7 +251,7 @@ def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequen
                               markerfacecolor="none", linewidth=_scheme_style(s).get("linewidth"),
                               linestyle=(_scheme_style(s).get("linestyle", "-")
                                          if group is None or s in merged else "-"),
-                              label=_scheme_style(s)["label"]
+                              label=(labels or {}).get(s, _scheme_style(s)["label"])
                               # on a second line: the legend keeps two narrow columns
                               + (f"\n(one curve: same for all {every})" if s in merged else "")
                               + (f"\n({every} curves within {_percent(near[s])})" if s in near else "")

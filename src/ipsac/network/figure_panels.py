@@ -26,7 +26,7 @@ import numpy as np
 from ..errors import InfeasibleError, ParameterError, SolverError
 from .scenario import Scenario
 
-__all__ = ["NetworkFigure", "FIG7_GAIN_THRESHOLD", "MC_AREA", "read_slots", "bound_gap"]
+__all__ = ["NetworkFigure", "FIG7_GAIN_THRESHOLD", "MC_AREA", "read_slots", "bound_gap", "running_min_bound"]
 
 #: Fig. 7's threshold: the printed 1e-3 is M P_max / H^2 (sensible only from above).
 FIG7_GAIN_THRESHOLD = 1e-4
@@ -156,9 +156,6 @@ def read_slots(path: str | PathLike[str]) -> dict[str, Any]:
 # --------------------------------------------------------------------- figures
 def _rate_figure(fig: NetworkFigure, base: Scenario, out: Path, quick: bool, schemes: list[str],
                  options: Mapping[str, Any], run: Mapping[str, Any]) -> tuple[list[Path], Any]:
-    import matplotlib.pyplot as plt
-
-    from ..plotting import plot_sweep, stamp
     from ..sweep import sweep
 
     sc = fig.scenario(base, quick)
@@ -166,7 +163,18 @@ def _rate_figure(fig: NetworkFigure, base: Scenario, out: Path, quick: bool, sch
     result = sweep(sc, fig.grid(quick), schemes, options=opts, **run)
     path = out / f"{fig.stem}.csv"
     result.to_csv(path)
-    scale = {"gain_threshold": 1e-9 if sc.pathloss_exponent == 4 else 1e-5}.get(fig.x)
+    return [path, *draw_rate_figure(fig, result, out, quick)], result
+
+
+def draw_rate_figure(fig: NetworkFigure, result: Any, out: Path, quick: bool) -> list[Path]:
+    """Draw a rate figure from its sweep result (e.g. read back from its CSV) and save
+    ``<stem>.png`` and ``.pdf`` in ``out``; the paths written."""
+    import matplotlib.pyplot as plt
+
+    from ..plotting import plot_sweep, stamp
+
+    exponent = float(result.rows[0]["pathloss_exponent"]) if result.rows else 2.0
+    scale = {"gain_threshold": 1e-9 if exponent == 4 else 1e-5}.get(fig.x)
     transform = ((lambda v: 1.0 / np.asarray(v, dtype=float)) if fig.x == "frame_length"
                  else (lambda v, s=scale: np.asarray(v, dtype=float) / s) if scale else None)
     highlight = {k: v for k, v in {**_DEFAULT_POINT, "duration": 80.0}.items()
@@ -178,23 +186,75 @@ def _rate_figure(fig: NetworkFigure, base: Scenario, out: Path, quick: bool, sch
         fmt = lambda v: f"$T_L$ = {float(v):g} s"  # noqa: E731
     elif fig.group == "gain_threshold":
         fmt = lambda v: rf"$\Gamma$ = {float(v):g}"  # noqa: E731
-    drawn = result
-    bound = [{**r, "scheme": "upper-bound", "average_rate": r["upper_bound"]} for r in result.rows
-             if r["status"] == "ok" and math.isfinite(r["upper_bound"])]
+    drawn, labels = result, None
+    bound = [r for r in result.rows if r["status"] == "ok" and math.isfinite(r["upper_bound"])]
     if bound:  # the certificate's bound of "optimal", drawn as its own curve
         import dataclasses
 
-        drawn = dataclasses.replace(result, rows=tuple(result.rows) + tuple(bound))
+        tight = running_min_bound(bound)
+        drawn = dataclasses.replace(result, rows=tuple(result.rows) + tuple(
+            {**r, "scheme": "upper-bound", "average_rate": u} for r, u in zip(bound, tight)))
+        labels = _bound_label(fig)
     ax = plot_sweep(drawn, fig.x, group=fig.group, xscale="log" if fig.x == "frame_length" else "linear",
                     transform=transform, xlabel=fig.xlabel, group_format=fmt, title=fig.title,
-                    highlight=highlight or None)
+                    highlight=highlight or None, labels=labels)
     _note_infeasible(ax, result)
     if quick:
         stamp(ax.figure, "quick run: coarse axes, 1 s slots")
     try:
-        return [path, *_save(ax.figure, out, fig.stem)], result
+        return _save(ax.figure, out, fig.stem)
     finally:
         plt.close(ax.figure)
+
+
+#: Fields along which the optimum of (J-12) provably never rises (the figures README):
+#: a larger Gamma shrinks the feasible set; a frame_length that divides a longer one
+#: gives a solution for the longer one (keep each target's first sensing slot of the
+#: long frame, serve by MRT in the others: no rate falls, every per-frame QoS holds).
+_MONOTONE = {"gain_threshold": r"smaller $\Gamma$", "frame_length": r"longer $T_L$ (multiples)"}
+
+
+def running_min_bound(rows: Sequence[Mapping[str, Any]]) -> np.ndarray:
+    """Each row's upper bound tightened by the bounds of the rows whose optimum is
+    provably no smaller: the same scenario but a Gamma at most as large and a
+    ``frame_length`` that is a whole multiple of the row's.
+
+    Parameters
+    ----------
+    rows : sequence of mapping
+        Sweep rows (every :class:`Scenario` field and ``upper_bound`` [bit/s/Hz]).
+
+    Returns
+    -------
+    ndarray, shape (len(rows),)
+        ``min`` of ``upper_bound`` over the dominating rows (the row itself included);
+        a valid upper bound on the row's optimum.
+    """
+    from ..sweep_result import NETWORK_RESULT_COLUMNS
+
+    if not rows:
+        return np.zeros(0)
+    skip = {*_MONOTONE, *NETWORK_RESULT_COLUMNS}
+    keys = [json.dumps([_plain_cell(r[c]) for c in r if c not in skip]) for r in rows]
+    same = np.array(keys)[:, None] == np.array(keys)[None, :]
+    gamma = np.array([float(r["gain_threshold"]) for r in rows])
+    period = np.array([float(r["frame_length"]) for r in rows])
+    ratio = period[:, None] / period[None, :]  # [a, b]: T_L of row a over that of row b
+    nested = (ratio >= 1.0 - 1e-9) & (np.abs(ratio - np.round(ratio)) <= 1e-9 * ratio)
+    dominates = same & (gamma[:, None] <= gamma[None, :]) & nested  # [a, b]: opt(b) <= opt(a)
+    ub = np.array([float(r["upper_bound"]) for r in rows])
+    return np.min(np.where(dominates, ub[:, None], np.inf), axis=0)
+
+
+def _plain_cell(value: Any) -> Any:
+    return value.tolist() if isinstance(value, np.ndarray) else value
+
+
+def _bound_label(fig: NetworkFigure) -> dict[str, str] | None:
+    over = [text for name, text in _MONOTONE.items() if name in fig.vary]
+    if not over:
+        return None
+    return {"upper-bound": "Upper bound: running min.\nover " + " and ".join(over)}
 
 
 def _note_infeasible(ax: Any, result: Any) -> None:

@@ -21,7 +21,8 @@ key    what                                               schemes
        printed 1e-3 = M P_max / H^2 is sensible only from
        directly above a target: see below)
 8a     rate with Lemma 2's bound vs the true rate vs M     the first of penalty-sca, optimal, FHF
-8b     rate vs T (40..240 s)                               penalty-sca, low-complexity, FHF, SF
+8b     rate vs T (40..240 s)                               penalty-sca, optimal (with its bound),
+                                                          low-complexity, FHF, SF
 9a     trajectories with sensing path-loss exponent 4,     penalty-sca, FHF, SF
        Gamma = 8e-9
 9b     rate vs Gamma with exponent 4                       penalty-sca, optimal, FHF, SF
@@ -36,6 +37,14 @@ from the single point above it (sensing radius 0), which no trajectory of a 2-D
 flight with four targets and slots of positive length meets with margin: a
 misprint. ipsac uses Gamma = 1e-4 (sensing radius 120 m), the printed mantissa
 with the exponent of the other figures' values, and says so on the figure.
+
+Bounds. A figure that draws ``optimal`` draws its certificate's upper bound too;
+along Gamma and ``frame_length`` it draws, at each point, the smallest bound of any
+point whose optimum is provably no smaller (a smaller Gamma, a period that is a
+whole multiple: :func:`running_min_bound`), and its legend says so. Along T the
+optimum is not provably monotone, and each point's own bound is drawn; along M it
+provably never falls, but no figure draws a bound over M
+(``docs/figures/network/README.md`` argues each axis).
 
 Schemes. ``schemes=None`` asks for every scheme a figure names; a scheme missing
 from :data:`ipsac.network.SCHEMES` (its branch not merged) is then a
@@ -61,11 +70,13 @@ from typing import Any
 from ..errors import ParameterError
 from .claims import PRIMARY_SCHEMES, check_network_claims
 from .figure_panels import (FIG7_GAIN_THRESHOLD, MC_AREA, NetworkFigure, _atomic_write,  # noqa: F401
-                            _fig7, _fig8a, _mc, _rate_figure, _trajectory_figure, bound_gap, read_slots)
+                            _fig7, _fig8a, _mc, _rate_figure, _trajectory_figure, bound_gap, read_slots,
+                            running_min_bound)
 from .scenario import Scenario
 
 __all__ = ["NetworkFigure", "NETWORK_FIGURES", "NETWORK_FIGURE_KEYS", "PRIMARY_SCHEMES",
-           "FIG7_GAIN_THRESHOLD", "make_network_figures", "check_network_claims"]
+           "FIG7_GAIN_THRESHOLD", "make_network_figures", "redraw_network_figures", "check_network_claims",
+           "running_min_bound"]
 
 _ALL_RATE = ("penalty-sca", "optimal", "fly-hover-fly", "straight-flight")
 _T = {"duration": 40.0}
@@ -102,7 +113,7 @@ NETWORK_FIGURES: tuple[NetworkFigure, ...] = (
                   "Fig. 8(a): Lemma 2 bound vs true rate", base=_T,
                   vary={"antennas": [3, 4, 6, 8, 10]}, quick_vary={"antennas": [3, 4]}, single=True),
     NetworkFigure("8b", "fig8b_rate_vs_duration", "rate",
-                  ("penalty-sca", "low-complexity", "fly-hover-fly", "straight-flight"),
+                  ("penalty-sca", "optimal", "low-complexity", "fly-hover-fly", "straight-flight"),
                   "Fig. 8(b): rate vs flight time ($T_L$ = 20 s)",
                   vary={"duration": [40.0, 80.0, 120.0, 160.0, 200.0, 240.0]},
                   quick_vary={"duration": [40.0, 80.0]}, x="duration",
@@ -269,6 +280,39 @@ def make_network_figures(out_dir: str | PathLike[str], only: str | Iterable[str]
         path = out / "claims.md"
         _atomic_write(path, head + text)
         written.append(path)
+    return written
+
+
+def redraw_network_figures(out_dir: str | PathLike[str], only: str | Iterable[str] | None = None,
+                           quick: bool = False) -> list[Path]:
+    """Redraw the rate figures (PNG, PDF) from the CSVs in ``out_dir``, solving nothing.
+
+    For a change of drawing only (the CSVs, the numbers, stay as they are). Figures
+    of another kind, or whose CSV is missing, are skipped.
+
+    Parameters
+    ----------
+    out_dir : path-like
+        A directory written by :func:`make_network_figures`.
+    only : str or iterable of str, optional
+        Keys as for :func:`make_network_figures`; default all.
+    quick : bool
+        Stamp the figures as a quick run.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    from ..sweep import SweepResult
+    from .figure_panels import draw_rate_figure
+
+    out, written = Path(out_dir), []
+    figs = {f.key: f for f in NETWORK_FIGURES}
+    for key in _select(only):
+        path = out / f"{figs[key].stem}.csv"
+        if figs[key].kind == "rate" and path.is_file():
+            written += draw_rate_figure(figs[key], SweepResult.from_csv(path), out, quick)
     return written
 
 
