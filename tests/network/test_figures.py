@@ -187,6 +187,15 @@ def test_mc_figure_is_drawn_on_the_1km_square(tmp_path):
     res = SweepResult.from_csv(tmp_path / "mc_rate_vs_threshold.csv")
     users = np.array([u for r in res.rows for u in r["users"]])
     assert users.min() >= 0.0 and users.max() <= 1000.0 and np.ptp(users) > 500.0
+    # redrawn from its CSV alone: the same summary, the figure back
+    from ipsac.network.figures import redraw_network_figures
+
+    summary = (tmp_path / "mc_rate_vs_threshold_summary.csv").read_text()
+    (tmp_path / "mc_rate_vs_threshold.png").unlink()
+    (tmp_path / "mc_rate_vs_threshold_summary.csv").unlink()
+    redraw_network_figures(tmp_path, only="mc", quick=True)
+    assert (tmp_path / "mc_rate_vs_threshold_summary.csv").read_text() == summary
+    assert (tmp_path / "mc_rate_vs_threshold.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_running_min_bound_only_over_provably_monotone_points():

@@ -380,16 +380,24 @@ def _fig8a(fig: NetworkFigure, base: Scenario, out: Path, quick: bool, schemes: 
 
 def _mc(fig: NetworkFigure, base: Scenario, out: Path, quick: bool, schemes: list[str],
         options: Mapping[str, Any], run: Mapping[str, Any]) -> tuple[list[Path], Any]:
-    import matplotlib.pyplot as plt
-
-    from ..plotting import plot_sweep, stamp
-    from ..sweep import seed_summary, sweep
+    from ..sweep import sweep
 
     sc = fig.scenario(base, quick)
     opts = {k: v for k, v in options.items() if k in schemes} or None
     result = sweep(sc, fig.grid(quick), schemes, options=opts, placement={"area": MC_AREA}, **run)
     path = out / f"{fig.stem}.csv"
     result.to_csv(path)
+    return [path, *draw_mc_figure(fig, result, out, quick)], result
+
+
+def draw_mc_figure(fig: NetworkFigure, result: Any, out: Path, quick: bool) -> list[Path]:
+    """Draw the Monte Carlo figure from its sweep result (e.g. read back from its CSV):
+    ``<stem>_summary.csv`` (mean and 95% CI per point and scheme), ``.png``, ``.pdf``."""
+    import matplotlib.pyplot as plt
+
+    from ..plotting import plot_sweep, stamp
+    from ..sweep import seed_summary
+
     summary = seed_summary(result)
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
@@ -398,13 +406,13 @@ def _mc(fig: NetworkFigure, base: Scenario, out: Path, quick: bool, schemes: lis
     writer.writerows([[repr(r[c]) if isinstance(r[c], float) else r[c] for c in cols] for r in summary])
     summary_path = out / f"{fig.stem}_summary.csv"
     _atomic_write(summary_path, buf.getvalue())
-    x0, y0, x1, y1 = MC_AREA
+    x0, y0, x1, y1 = (result.inputs.get("placement") or {}).get("area", MC_AREA)
     ax = plot_sweep(result, fig.x, transform=lambda v: np.asarray(v, dtype=float) / 1e-5, xlabel=fig.xlabel,
                     title=f"{fig.title} in a {(x1 - x0) / 1e3:g} km x {(y1 - y0) / 1e3:g} km square",
                     highlight={"gain_threshold": _DEFAULT_POINT["gain_threshold"]})
     if quick:
-        stamp(ax.figure, f"quick run: {len(fig.grid(quick)['seed'])} seeds, 1 s slots")
+        stamp(ax.figure, f"quick run: {len(set(result.column('seed').tolist()))} seeds, 1 s slots")
     try:
-        return [path, summary_path, *_save(ax.figure, out, fig.stem)], result
+        return [summary_path, *_save(ax.figure, out, fig.stem)]
     finally:
         plt.close(ax.figure)

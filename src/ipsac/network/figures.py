@@ -285,7 +285,8 @@ def make_network_figures(out_dir: str | PathLike[str], only: str | Iterable[str]
 
 def redraw_network_figures(out_dir: str | PathLike[str], only: str | Iterable[str] | None = None,
                            quick: bool = False) -> list[Path]:
-    """Redraw the rate figures (PNG, PDF) from the CSVs in ``out_dir``, solving nothing.
+    """Redraw the rate and Monte Carlo figures (PNG, PDF; the Monte Carlo summary CSV)
+    from the CSVs in ``out_dir``, solving nothing.
 
     For a change of drawing only (the CSVs, the numbers, stay as they are). Figures
     of another kind, or whose CSV is missing, are skipped.
@@ -305,14 +306,15 @@ def redraw_network_figures(out_dir: str | PathLike[str], only: str | Iterable[st
         The files written.
     """
     from ..sweep import SweepResult
-    from .figure_panels import draw_rate_figure
+    from .figure_panels import draw_mc_figure, draw_rate_figure
 
     out, written = Path(out_dir), []
     figs = {f.key: f for f in NETWORK_FIGURES}
+    draw = {"rate": draw_rate_figure, "mc": draw_mc_figure}
     for key in _select(only):
         path = out / f"{figs[key].stem}.csv"
-        if figs[key].kind == "rate" and path.is_file():
-            written += draw_rate_figure(figs[key], SweepResult.from_csv(path), out, quick)
+        if figs[key].kind in draw and path.is_file():
+            written += draw[figs[key].kind](figs[key], SweepResult.from_csv(path), out, quick)
     return written
 
 
