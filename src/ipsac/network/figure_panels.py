@@ -211,7 +211,7 @@ def draw_rate_figure(fig: NetworkFigure, result: Any, out: Path, quick: bool) ->
 #: a larger Gamma shrinks the feasible set; a frame_length that divides a longer one
 #: gives a solution for the longer one (keep each target's first sensing slot of the
 #: long frame, serve by MRT in the others: no rate falls, every per-frame QoS holds).
-_MONOTONE = {"gain_threshold": r"smaller $\Gamma$", "frame_length": r"longer $T_L$ (multiples)"}
+_MONOTONE = {"gain_threshold": r"smaller $\Gamma$", "frame_length": r"multiples of $T_L$"}
 
 
 def running_min_bound(rows: Sequence[Mapping[str, Any]]) -> np.ndarray:
@@ -254,7 +254,7 @@ def _bound_label(fig: NetworkFigure) -> dict[str, str] | None:
     over = [text for name, text in _MONOTONE.items() if name in fig.vary]
     if not over:
         return None
-    return {"upper-bound": "Upper bound: running min.\nover " + " and ".join(over)}
+    return {"upper-bound": "Upper bound: running min.\nover " + ", ".join(over)}
 
 
 def _note_infeasible(ax: Any, result: Any) -> None:

@@ -267,26 +267,30 @@ def make_network_figures(out_dir: str | PathLike[str], only: str | Iterable[str]
             paths = _fig8a(fig, base, out, quick, used, opts)
         written += paths
     _load_missing(results, out, keys)
-    claims = check_network_claims(results)
-    if claims:
-        from ..figures import claims_markdown
+    return written + _write_claims(out, results, quick)
 
-        text = claims_markdown(claims)
-        head = ("Claims of the journal (Meng et al., IEEE TWC 2023) checked on the regenerated "
-                "numbers (`ipsac.network.figures.check_network_claims`); every point of every "
-                "curve counts.\n\n")
-        if quick:
-            head = "Quick run (coarse axes, 1 s slots): a smoke test, not the journal's scenario.\n\n" + head
-        path = out / "claims.md"
-        _atomic_write(path, head + text)
-        written.append(path)
-    return written
+
+def _write_claims(out: Path, results: dict[str, Any], quick: bool) -> list[Path]:
+    """``claims.md`` from the figures' results (none if no claim applies)."""
+    claims = check_network_claims(results)
+    if not claims:
+        return []
+    from ..figures import claims_markdown
+
+    head = ("Claims of the journal (Meng et al., IEEE TWC 2023) checked on the regenerated "
+            "numbers (`ipsac.network.figures.check_network_claims`); every point of every "
+            "curve counts.\n\n")
+    if quick:
+        head = "Quick run (coarse axes, 1 s slots): a smoke test, not the journal's scenario.\n\n" + head
+    path = out / "claims.md"
+    _atomic_write(path, head + claims_markdown(claims))
+    return [path]
 
 
 def redraw_network_figures(out_dir: str | PathLike[str], only: str | Iterable[str] | None = None,
                            quick: bool = False) -> list[Path]:
     """Redraw the rate and Monte Carlo figures (PNG, PDF; the Monte Carlo summary CSV)
-    from the CSVs in ``out_dir``, solving nothing.
+    and ``claims.md`` from the CSVs in ``out_dir``, solving nothing.
 
     For a change of drawing only (the CSVs, the numbers, stay as they are). Figures
     of another kind, or whose CSV is missing, are skipped.
@@ -315,7 +319,9 @@ def redraw_network_figures(out_dir: str | PathLike[str], only: str | Iterable[st
         path = out / f"{figs[key].stem}.csv"
         if figs[key].kind in draw and path.is_file():
             written += draw[figs[key].kind](figs[key], SweepResult.from_csv(path), out, quick)
-    return written
+    results: dict[str, Any] = {}
+    _load_missing(results, out, [])
+    return written + _write_claims(out, results, quick)
 
 
 def _load_missing(results: dict[str, Any], out: Path, keys: Sequence[str]) -> None:
