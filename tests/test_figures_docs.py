@@ -7,8 +7,8 @@ first cell such as ``| `fig3_trajectories` |`` stands for its PNG, PDF and CSV;
 ``(+ `_summary.csv`)`` after it adds ``<stem>_summary.csv``). Then
 ``ipsac figures --quick`` writes into a directory laid out like ``docs/figures``
 (the network's figures in ``network/``, from ``ipsac network figures --quick``),
-and each of those names must be there, and be what the committed copy is (a PNG a
-PNG, a PDF a PDF).
+and each of those names must be there, in the committed copy's format (a PNG a PNG,
+a PDF a PDF).
 """
 
 from __future__ import annotations
@@ -60,6 +60,6 @@ def test_quick_runs_write_every_documented_file(tmp_path):
     names = documented_files()
     missing = sorted(n for n in names if not (out / n).is_file())
     assert not missing, f"the quick runs do not write: {missing}"
-    for name in names:
+    for name in (n for n in names if n.endswith((".png", ".pdf"))):
         head = (out / name).read_bytes()[:4]
         assert head == (FIGURES / name).read_bytes()[:4], name  # same format as the committed file
