@@ -24,7 +24,8 @@ letter gives 7.5469, ``optimal`` 7.5623 (+0.20%), penalty-sca 7.2553 (-3.9%) and
 low-complexity 7.1898 (-4.7%); at T = 100 s, slot 0.2 s, 7.6185, 7.6532 (+0.46%),
 7.2841 (-4.4%) and 7.4360 (-2.4%); at T = 10 s all three are within 0.03% but
 low-complexity at slot 0.2 s (-0.81%). The certificate's gap is 0.99% at T = 10 s
-and 29.6% / 28.5% at T = 50 / 100 s.
+and 0.43% / 0.55% at T = 50 / 100 s (29.6% / 28.5% before its box was the reachable
+region).
 
 Validity on the geometry of issue 17 (T in {10, 20, 30, 40, 50, 100} s, slot in
 {0.05, 0.1, 0.2} s): penalty-sca's SCA step left its first and last moves up to
@@ -172,13 +173,8 @@ def test_long_horizon_optimal_matches_the_letter(t, dt):
     assert abs(sol.average_rate - ref) <= scale
 
 
-_CERT_XFAIL = pytest.mark.xfail(strict=True, reason=(
-    "the network certificate's gap exceeds 2% beyond T = 10 s (measured 29.6% at T = 50 s, slot 0.1 s, "
-    "and 28.5% at T = 100 s, slot 0.2 s); engineer opt's certificate work: flip after merging it"))
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("t,dt", [p if p[0] == 10.0 else pytest.param(*p, marks=_CERT_XFAIL) for p in LONG_POINTS])
+@pytest.mark.parametrize("t,dt", LONG_POINTS)
 def test_long_horizon_certificate_brackets_the_letter(t, dt):
     ref, scale, sol = _long(t, dt, "optimal")
     cert = sol.certificate
