@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any
 
 from .errors import ParameterError
-from .paramset import ParameterSet, checked_init
+from .paramset import ParameterSet, check_range, checked_init
 
 __all__ = ["SystemParams", "ARRAY_ORIENTATIONS", "BOUNDS", "MAX_FRAMES"]
 
@@ -253,11 +253,7 @@ class SystemParams(ParameterSet):
 
 
 def _check_range(name: str, value: float, *, open_low: bool) -> None:
-    lo, hi = BOUNDS[name]
-    if value > hi or value < lo:
-        low = f"({lo:g}" if open_low else f"[{lo:g}"
-        raise ParameterError(f"{name}: got {value!r}; must lie in {low}, {hi:g}] "
-                             "(ipsac.params.BOUNDS: generous physical bounds)")
+    check_range(name, value, BOUNDS, "ipsac.params.BOUNDS", open_low=open_low)
 
 
 def _multiple_hint(duration: float, frame_length: float) -> str:

@@ -26,7 +26,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["ParameterSet", "checked_init"]
+__all__ = ["ParameterSet", "checked_init", "check_range"]
 
 _P = TypeVar("_P", bound="ParameterSet")
 
@@ -138,3 +138,17 @@ def checked_init(cls: _C) -> _C:
 
     cls.__init__ = __init__  # type: ignore[misc]
     return cls
+
+
+def check_range(name: str, value: float, bounds: Mapping[str, tuple[float, float]], where: str, *,
+                open_low: bool) -> None:
+    """Raise a :class:`~ipsac.errors.ParameterError` unless ``bounds[name]`` holds ``value``.
+
+    ``where`` names the table in the message (``"ipsac.params.BOUNDS"``); ``open_low``
+    shows the lower limit as excluded (a field that must be > 0).
+    """
+    lo, hi = bounds[name]
+    if value > hi or value < lo:
+        low = f"({lo:g}" if open_low else f"[{lo:g}"
+        raise ParameterError(f"{name}: got {value!r}; must lie in {low}, {hi:g}] "
+                             f"({where}: generous physical bounds)")

@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from ..beamforming import FEASIBLE_RTOL
 from ..errors import ParameterError, PlausibilityWarning
-from ..paramset import ParameterSet, checked_init
+from ..paramset import ParameterSet, check_range, checked_init
 
 __all__ = ["Scenario", "BOUNDS", "MAX_SLOT_ANTENNAS", "MAX_SLOT_PAIRS"]
 
@@ -106,11 +106,7 @@ def _points(name: str, value: Any, count: str) -> tuple[Point, ...]:
 
 
 def _check_range(name: str, value: float, *, open_low: bool) -> None:
-    lo, hi = BOUNDS[name]
-    if value > hi or value < lo:
-        low = f"({lo:g}" if open_low else f"[{lo:g}"
-        raise ParameterError(f"{name}: got {value!r}; must lie in {low}, {hi:g}] "
-                             "(ipsac.network.BOUNDS: generous physical bounds)")
+    check_range(name, value, BOUNDS, "ipsac.network.BOUNDS", open_low=open_low)
 
 
 @checked_init
