@@ -240,10 +240,13 @@ def fuzz(n: int = 10_000, schemes: tuple[str, ...] = CHEAP, seed: int = 0, first
     size = 1 if fresh else max(1, min(25, n // (8 * workers) or 1))
     chunks = [(seed, indices[k:k + size], schemes, timeout) for k in range(0, n, size)]
     t0 = time.perf_counter()
-    ctx = get_context("spawn")
-    with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(memory_gb,),
-                             max_tasks_per_child=1 if fresh else None) as pool:
-        records = [r for part in pool.map(_chunk, chunks) for r in part]
+    if workers == 1 and memory_gb <= 0 and not fresh:   # in this process (no cap to set on it)
+        records = [r for c in chunks for r in _chunk(c)]
+    else:
+        ctx = get_context("spawn")
+        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(memory_gb,),
+                                 max_tasks_per_child=1 if fresh else None) as pool:
+            records = [r for part in pool.map(_chunk, chunks) for r in part]
     wall = time.perf_counter() - t0
     counts = {s: Counter(r["outcome"] for r in records if r["scheme"] == s) for s in schemes}
     bugs = [r for r in records if r["outcome"] in ("INVALID", "other", "hang")]

@@ -274,7 +274,7 @@ def test_cli_network_sweep_plots_seed_means(tmp_path, capsys):
     assert main(argv + ["--plot", str(png)]) == 0
     assert png.read_bytes()[:4] == b"\x89PNG"
     capsys.readouterr()
-    for bad, msg in ((["--plot", str(tmp_path / "x.jpg")], "suffix '.jpg'"),):
+    for bad, msg in ((["--plot", str(tmp_path / "x.jpg")], "does not end in one of .png, .pdf, .svg"),):
         assert main(argv + bad) == 2
         assert msg in capsys.readouterr().err
     assert main(argv[:4] + argv[6:] + ["--plot", str(png)]) == 2  # no axis besides seed

@@ -59,17 +59,14 @@ def test_cross_checks_flag_a_bound_below_a_rate_and_optimal_alone_infeasible(fuz
                                          "optimal infeasible where another solved": 1}
 
 
-def _check(summary, n, schemes):
-    assert summary["bugs"] == [], summary["bugs"][:5]
-    for scheme in schemes:
-        assert sum(summary["counts"][scheme].values()) == n
-    assert sum(summary["counts"][s]["valid"] for s in schemes) > 0  # not all infeasible
-
-
 @pytest.mark.slow
 def test_sample_of_random_scenarios_with_the_cheap_schemes(fuzz):
-    summary = fuzz.fuzz(12, fuzz.CHEAP, seed=1, workers=1, timeout=300)
-    _check(summary, 12, fuzz.CHEAP)
+    # The first 8 scenarios of seed 1 with N <= 150 slots (the full runs are the bench's).
+    small = [i for i in range(80) if _slots(fuzz.scenario(1, i)) <= 150][:8]
+    records = [r for i in small for r in fuzz.run_one(1, i, fuzz.CHEAP, timeout=300)]
+    assert not [r for r in records if r["outcome"] in ("INVALID", "other", "hang")]
+    assert len(records) == 8 * len(fuzz.CHEAP) and any(r["outcome"] == "valid" for r in records)
+    assert fuzz.cross_checks(records)["optimal_infeasible"] == []
 
 
 @pytest.mark.slow

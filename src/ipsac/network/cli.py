@@ -290,11 +290,12 @@ def _cmd_network_sweep(args: argparse.Namespace) -> int:
     cache = _cache_path(args, out.with_suffix(".cache"))
     if cache is not None:
         _check_cache_option(cache)
-    if args.plot:  # checked before any work; a seed axis is drawn as its mean and 95% CI
+    if args.plot is not None:  # checked before any work; a seed axis is drawn as its mean and 95% CI
+        from ..cli_support import _check_plot
         from .plotting import sweep_plot_axes
 
+        _check_plot(args.plot)
         plot_axes = sweep_plot_axes(vary, args.plot)
-        _require_writable_parent("--plot", Path(args.plot))
     result = sweep(sc, vary, schemes, options=options or None, workers=args.workers, dask=args.dask,
                    cache_dir=cache, progress=False if args.quiet else None, placement=placement)
     check_output_file("--out", out)  # again: minutes may have passed
@@ -302,11 +303,13 @@ def _cmd_network_sweep(args: argparse.Namespace) -> int:
         result.to_csv(out)
     except OSError as exc:
         raise ParameterError(f"--out: cannot write {str(out)!r}: {exc.strerror or exc}") from exc
-    if args.plot:
+    if args.plot is not None:
         from ..cli_support import _save_plot
         from .plotting import plot_network_sweep
 
-        _save_plot(lambda: plot_network_sweep(result, *plot_axes, path=args.plot), args.plot)
+        plot = _save_plot(lambda: plot_network_sweep(result, *plot_axes), args.plot)
+        if not args.quiet:
+            print(f"plot {plot}")
     status = [r["status"] for r in result.rows]
     failed = sum(s.startswith("failed") for s in status)
     invalid = sum(r["status"] in ("ok", "gap") and r["valid"] is False for r in result.rows)

@@ -68,7 +68,7 @@ MIP_GAP = 1e-9
 
 #: Work budget of one frame's MILP in branch-and-bound nodes; past it the best schedule
 #: found is kept and its proved gap reported (:attr:`Schedule.mip_gap`).
-MILP_NODE_LIMIT = 20_000
+MILP_NODE_LIMIT = 2_000
 
 #: A frame's QoS counts as met when ``(1/N_L) sum R >= R_th (1 - QOS_RTOL)``.
 QOS_RTOL = 1e-9
