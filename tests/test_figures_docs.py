@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from ipsac.cli import main
+from ipsac.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]
 FIGURES = ROOT / "docs" / "figures"

@@ -2,11 +2,11 @@
 
 Python blocks are saved as scripts in a temporary directory and run in a fresh
 interpreter (so a sweep's "spawn" workers re-import them, as they would for a
-user). Bash blocks: every ``ipsac ...`` command runs through ``ipsac.cli.main``
+user). Bash blocks: every ``ipsac ...`` command runs through ``ipsac.cli.main.main``
 in one subprocess, with synopsis brackets (``[--quick]``) dropped and small
 parameters added so that the whole file stays fast; ``pip``/``pytest`` lines are
 not run. The claims table between the README's markers must equal
-``docs/figures/claims.md`` and what :func:`ipsac.figures.check_claims` gives on the
+``docs/figures/claims.md`` and what :func:`ipsac.letter.figures.make.check_claims` gives on the
 committed CSVs of ``docs/figures``.
 """
 
@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from ipsac.figures import check_claims, claims_markdown, read_results
+from ipsac.letter.figures.make import check_claims, claims_markdown, read_results
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text(encoding="utf-8")
@@ -91,7 +91,7 @@ def test_python_block_runs_as_a_script(index, tmp_path):
 def test_bash_block_commands_run(tmp_path):
     commands = [_small(argv) for block in _blocks("bash") for argv in _ipsac_commands(block)]
     code = ("import json, sys\n"
-            "from ipsac.cli import main\n"
+            "from ipsac.cli.main import main\n"
             "for argv in json.loads(sys.argv[1]):\n"
             "    rc = main(argv)\n"
             "    if rc != 0:\n"

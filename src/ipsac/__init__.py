@@ -5,10 +5,10 @@ Reference implementation of K. Meng, Q. Wu, S. Ma, W. Chen and T. Q. S. Quek,
 Communication", IEEE Wireless Communications Letters, 2022.
 """
 
-from ._version import __version__
-from .certificate import Certificate
-from .errors import ClusterError, InfeasibleError, IpsacError, ParameterError, SolverError
-from .model import (
+from ipsac._version import __version__
+from ipsac.letter.certificate.certify import Certificate
+from ipsac.core.errors import ClusterError, InfeasibleError, IpsacError, ParameterError, SolverError
+from ipsac.letter.model import (
     beam_pattern_gain,
     communication_rate,
     communication_snr,
@@ -23,12 +23,12 @@ from .model import (
     steering_vector,
     user_channel,
 )
-from .params import SystemParams
-from .dispatch import SCHEMES, solve
-from .sdr import SdrResult, sdr_precoder
-from .solution import SensingInterval, Solution
-from .sweep import SweepResult, sweep
-from .validate import Check, ValidationReport, validate
+from ipsac.letter.params import SystemParams
+from ipsac.letter.dispatch import SCHEMES, solve
+from ipsac.letter.sdr import SdrResult, sdr_precoder
+from ipsac.letter.solution import SensingInterval, Solution
+from ipsac.sweep import SweepResult, sweep
+from ipsac.letter.validate import Check, ValidationReport, validate
 
 __all__ = [
     "__version__",

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from ipsac.cli import main
+from ipsac.cli.main import main
 
 SHORT = ["--set", "duration=20", "--set", "frame_length=20"]
 

@@ -11,10 +11,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ipsac import beamforming
-from ipsac.errors import ParameterError
+from ipsac.core import beamforming
+from ipsac.core.errors import ParameterError
 from ipsac.network import Scenario, model
-from ipsac.network import bound as B
+from ipsac.network.certificate import certify as B
 from ipsac.network.dispatch import solve
 from ipsac.network.schedule import schedule
 from ipsac.network.schemes.benchmarks import straight_flight_trajectory

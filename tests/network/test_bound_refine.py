@@ -10,10 +10,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ipsac.errors import InfeasibleError, ParameterError
-from ipsac.network import bound_faces as BF
-from ipsac.network.bound_cells import CellRewards
-from ipsac.network.bound_refine import refined_face_bound, slack_lattice
+from ipsac.core.errors import InfeasibleError, ParameterError
+from ipsac.network.certificate import faces as BF
+from ipsac.network.certificate.cells import CellRewards
+from ipsac.network.certificate.refine import refined_face_bound, slack_lattice
 from ipsac.network.dispatch import solve
 
 from .test_bound import small
@@ -136,7 +136,7 @@ def test_refined_bound_rejects_bad_input(rng):
 
 
 def test_refine_bound_tightens_the_chain_of_upper_bound(rng):
-    from ipsac.network import bound as B
+    from ipsac.network.certificate import certify as B
 
     sc = small(rng)
     nb = B.upper_bound(sc, iterations=4, rotations=1)
@@ -154,7 +154,7 @@ def test_prepared_refinement_is_the_refinement_of_its_chain(rng):
     # step 11 split at theta: the chain at lambda = 0 on each rotated copy (from face_bound
     # directly), and the rest of step 11 (the same value as refined_face_bound run in one
     # go on the copy chosen)
-    from ipsac.network import bound as B
+    from ipsac.network.certificate import certify as B
 
     sc = small(rng)
     L, K = sc.num_frames, sc.num_users
@@ -181,7 +181,7 @@ def test_prepared_refinement_is_the_refinement_of_its_chain(rng):
 
 def test_half_precision_values_are_rounded_up(rng):
     # the reversed values only prune: each must decode to at least itself (and -inf stay -inf)
-    from ipsac.network.bound_refine import _pack_up
+    from ipsac.network.certificate.refine import _pack_up
 
     for scale in (1e-7, 1e-3, 1.0, 300.0, 5e4):
         V = 2500.0 - rng.uniform(0, scale, (16, 3000))

@@ -9,9 +9,9 @@ import pytest
 
 matplotlib.use("Agg")
 
-from ipsac.cli import main
+from ipsac.cli.main import main
 from ipsac.network import NetworkSolution, Scenario, validate_network
-from ipsac.network.cli import parse_set
+from ipsac.cli.network import parse_set
 
 SHORT = ["--set", "duration=20", "--set", "frame_length=10"]
 
@@ -85,7 +85,7 @@ def test_summary(capsys):
 
 def test_validation_failure_exits_2_with_one_line(capsys, monkeypatch):
     import ipsac.network.validate as v
-    from ipsac.validate import Check, ValidationReport
+    from ipsac.letter.validate import Check, ValidationReport
 
     def broken(sol):
         return ValidationReport(False, (Check("x", False, "forced"),), sol.average_rate, 0.0)

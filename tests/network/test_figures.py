@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from ipsac import ParameterError
-from ipsac.cli import main
+from ipsac.cli.main import main
 from ipsac.network import Scenario
-from ipsac.network.figures import (NETWORK_FIGURE_KEYS, bound_gap, check_network_claims,
+from ipsac.network.figures.make import (NETWORK_FIGURE_KEYS, bound_gap, check_network_claims,
                                    make_network_figures, read_slots)
 
 
@@ -127,7 +127,7 @@ def test_trajectory_figure_and_bound_gap(tmp_path):
 # ------------------------------------------------ seed axis, bounds, titles, CLI --plot
 def _seed_result():
     """A SweepResult with a seed axis: 2 Gamma x 4 seeds x 2 schemes, one infeasible row."""
-    from ipsac.sweep import SweepResult
+    from ipsac.engine.run import SweepResult
 
     rates = {"fly-hover-fly": [[10.0, 11.0, 12.0, 13.0], [9.0, 9.5, 10.0, float("nan")]],
              "straight-flight": [[8.0, 8.0, 8.5, 7.5], [8.0, 8.1, 7.9, 8.0]]}
@@ -148,7 +148,7 @@ def test_plot_sweep_draws_the_seed_mean_and_its_confidence_interval():
     import matplotlib.pyplot as plt
     from scipy import stats
 
-    from ipsac.plotting import plot_sweep
+    from ipsac.letter.plotting import plot_sweep
 
     result, rates = _seed_result()
     ax = plot_sweep(result, "gain_threshold")  # raised "several rows share a value" before
@@ -168,15 +168,15 @@ def test_plot_sweep_draws_the_seed_mean_and_its_confidence_interval():
 
 
 def test_plot_order_is_public():
-    import ipsac.plotting as plotting
-    import ipsac.plotting_sweep as sweep_plots
+    import ipsac.letter.plotting as plotting
+    import ipsac.plotting.sweep as sweep_plots
 
     assert plotting.PLOT_ORDER is sweep_plots.PLOT_ORDER and "low-complexity" in plotting.PLOT_ORDER
 
 
 def test_mc_figure_is_drawn_on_the_1km_square(tmp_path):
-    from ipsac.network.figures import MC_AREA
-    from ipsac.sweep import SweepResult
+    from ipsac.network.figures.make import MC_AREA
+    from ipsac.engine.run import SweepResult
 
     paths = make_network_figures(tmp_path, only="mc", quick=True, schemes=["straight-flight"],
                                  workers=1, progress=False)
@@ -188,7 +188,7 @@ def test_mc_figure_is_drawn_on_the_1km_square(tmp_path):
     users = np.array([u for r in res.rows for u in r["users"]])
     assert users.min() >= 0.0 and users.max() <= 1000.0 and np.ptp(users) > 500.0
     # redrawn from its CSV alone: the same summary, the figure back
-    from ipsac.network.figures import redraw_network_figures
+    from ipsac.network.figures.make import redraw_network_figures
 
     summary = (tmp_path / "mc_rate_vs_threshold_summary.csv").read_text()
     (tmp_path / "mc_rate_vs_threshold.png").unlink()
@@ -199,7 +199,7 @@ def test_mc_figure_is_drawn_on_the_1km_square(tmp_path):
 
 
 def test_running_min_bound_only_over_provably_monotone_points():
-    from ipsac.network.figures import running_min_bound
+    from ipsac.network.figures.make import running_min_bound
 
     def row(g, tl, ub, duration=40.0):
         return {"gain_threshold": g, "frame_length": tl, "duration": duration, "scheme": "optimal",
@@ -219,9 +219,9 @@ def test_running_min_bound_only_over_provably_monotone_points():
 
 
 def test_rate_figures_say_their_bound_is_a_running_minimum(tmp_path, monkeypatch):
-    import ipsac.network.figure_panels as panels
-    from ipsac.network.figures import NETWORK_FIGURES
-    from ipsac.sweep import SweepResult
+    import ipsac.network.figures.panels as panels
+    from ipsac.network.figures.make import NETWORK_FIGURES
+    from ipsac.engine.run import SweepResult
 
     drawn = {}
     monkeypatch.setattr(panels, "_save", lambda fig, out, stem: drawn.setdefault(stem, fig) and [])
@@ -250,9 +250,9 @@ def test_quick_stamp_keeps_a_figure_title():
     import matplotlib.pyplot as plt
 
     from ipsac.network import solve
-    from ipsac.network.figures import NETWORK_FIGURES
+    from ipsac.network.figures.make import NETWORK_FIGURES
     from ipsac.network.plotting import plot_trajectory_schedule
-    from ipsac.plotting import stamp
+    from ipsac.letter.plotting import stamp
 
     fig7 = {f.key: f for f in NETWORK_FIGURES}["7"]
     sol = solve(Scenario(duration=20.0, frame_length=20.0, slot=1.0), "straight-flight")

@@ -1,4 +1,4 @@
-"""A sample of ``bench/network_fuzz.py``: random scenarios through the schemes and the validator.
+"""A sample of ``bench/network/network_fuzz.py``: random scenarios through the schemes and the validator.
 
 No returned solution may fail ``validate_network``, no exception other than
 ParameterError, InfeasibleError or SolverError may escape, no solve may run into the
@@ -14,13 +14,13 @@ from pathlib import Path
 
 import pytest
 
-FUZZ = Path(__file__).resolve().parents[2] / "bench" / "network_fuzz.py"
+FUZZ = Path(__file__).resolve().parents[2] / "bench" / "network" / "network_fuzz.py"
 
 
 @pytest.fixture(scope="module")
 def fuzz():
     if not FUZZ.is_file():
-        pytest.skip("bench/network_fuzz.py is not in this checkout")
+        pytest.skip("bench/network/network_fuzz.py is not in this checkout")
     spec = importlib.util.spec_from_file_location("ipsac_bench_network_fuzz", FUZZ)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)

@@ -62,7 +62,7 @@ def network_scenario(p: ipsac.SystemParams, dt: float) -> Scenario:
 def discretization_scale(p: ipsac.SystemParams, dt: float) -> float:
     """``max |f'| V_max dt / 2`` [bit/s/Hz]: the rate change over half a move."""
     x = np.linspace(-p.altitude * 20, p.altitude * 20, 400001)
-    f = ipsac.model.communication_rate(p, x)
+    f = ipsac.letter.model.communication_rate(p, x)
     return float(np.max(np.abs(np.diff(f) / np.diff(x)))) * p.max_speed * dt / 2
 
 
@@ -73,14 +73,14 @@ def test_steering_vectors_are_conjugate_and_rates_agree():
     q = np.stack([x, np.zeros_like(x)], axis=1)
     for point in (0.0, p.target_distance):
         a_net = nm.steering_vector(sc, q, (point, 0.0))
-        a_let = ipsac.model.steering_vector(p, x, point)
+        a_let = ipsac.letter.model.steering_vector(p, x, point)
         assert_allclose(a_net, np.conj(a_let), atol=1e-12)
-    assert_allclose(nm.comm_rate(sc, q)[:, 0], ipsac.model.communication_rate(p, x), rtol=1e-13)
+    assert_allclose(nm.comm_rate(sc, q)[:, 0], ipsac.letter.model.communication_rate(p, x), rtol=1e-13)
     feasible = nm.sensing_feasible(sc, q)[:, 0]
     assert feasible.any() and not feasible.all()
-    assert_allclose(nm.isac_rate(sc, q)[feasible, 0, 0], ipsac.model.sensing_rate(p, x[feasible]), rtol=1e-12)
+    assert_allclose(nm.isac_rate(sc, q)[feasible, 0, 0], ipsac.letter.model.sensing_rate(p, x[feasible]), rtol=1e-12)
     # the letter's vertical array is another model: its sensing rates differ
-    vertical = ipsac.model.sensing_rate(letter_params(0.1, "vertical"), x[feasible])
+    vertical = ipsac.letter.model.sensing_rate(letter_params(0.1, "vertical"), x[feasible])
     assert np.max(np.abs(vertical - nm.isac_rate(sc, q)[feasible, 0, 0])) > 1e-3
 
 

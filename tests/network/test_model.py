@@ -3,7 +3,7 @@
 - steering vectors: built element by element from their definition;
 - correlation: the explicit |a(q,u)^H a(q,v)| / M;
 - Proposition 1 with the planar array: an SDR of the precoder problem solved by
-  cvxpy/Clarabel (the letter's parametrised SDP, ``ipsac.sdr``), on random geometries;
+  cvxpy/Clarabel (the letter's parametrised SDP, ``ipsac.letter.sdr``), on random geometries;
 - rates: |h^H w|^2 / sigma^2 of the reported precoders;
 - Lemma 2: never above the true rate; Lemma 1: a 2-D numerical maximization over the plane;
 - the letter: K = J = 1 on the x-axis with a ULA is the letter's horizontal array.
@@ -114,7 +114,7 @@ def feasible_cases(rng, n, pathloss=2.0, mmax=4):
 
 
 def check_prop1_against_sdr(cases):
-    from ipsac.sdr import _Sdp
+    from ipsac.letter.sdr import _Sdp
 
     sdps = {}
     branches = set()

@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from ipsac.errors import InfeasibleError, ParameterError
+from ipsac.core.errors import InfeasibleError, ParameterError
 from ipsac.network import Scenario, model
 from ipsac.network.dispatch import SCHEMES, solve
 from ipsac.network.schedule import Schedule, schedule
@@ -293,7 +293,7 @@ def test_budget_estimates_hold_the_measured_peaks(rng):
     # bound stays below them (the budgets rely on it)
     import tracemalloc
 
-    from ipsac.network.bound import upper_bound
+    from ipsac.network.certificate.certify import upper_bound
     from ipsac.network.schemes import optimal_budget as OB
 
     sc = small(rng, targets=((10.0, 10.0), (70.0, 60.0), (40.0, 20.0)))
@@ -312,7 +312,7 @@ def test_budget_estimates_hold_the_measured_peaks(rng):
 def test_issue_scenario_with_ten_slots_builds_faces_only_where_it_can_fly():
     # issue 18: K = 3, J = 7, N = 10 took 3.2 GB building faces over the whole scene;
     # the UAV flies 34 m in all, so the box is the reachable region's (closed, small)
-    from ipsac.network.bound import face_lattice
+    from ipsac.network.certificate.certify import face_lattice
 
     sc = Scenario(users=((381.715, 236.58), (609.143, 636.051), (362.57, 705.563)),
                   targets=((620.381, -5.278), (669.127, 52.712), (608.191, -3.542), (704.433, 39.492),

@@ -29,7 +29,7 @@ def test_numerical_modules_do_not_import_matplotlib():
     import subprocess
     import sys
 
-    code = ("import sys, ipsac.network, ipsac.network.cli, ipsac.network.schemes.benchmarks; "
+    code = ("import sys, ipsac.network, ipsac.cli.network, ipsac.network.schemes.benchmarks; "
             "print('matplotlib' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

@@ -109,7 +109,7 @@ def test_integers_become_floats():
 
 def test_from_toml_rejects_non_utf8_files_with_a_parameter_error(tmp_path):
     # The letter's SystemParams.from_toml had this check and the Scenario's copy lacked
-    # it (an internal error, exit 1, from the CLI); both now share ipsac.paramset.
+    # it (an internal error, exit 1, from the CLI); both now share ipsac.core.paramset.
     path = tmp_path / "utf16.toml"
     path.write_bytes('altitude = 50\n'.encode("utf-16"))
     with pytest.raises(ParameterError, match="not UTF-8"):
@@ -199,7 +199,7 @@ def test_from_toml_of_a_non_path_names_the_config(path):
     ({"noise_db": -20.0}, r"noise_db -20 dB is above -30 dB .*0.01 W.*sign dropped"),
 ])
 def test_implausible_values_warn_naming_the_field_and_the_likely_mistake(changes, needle):
-    from ipsac.errors import PlausibilityWarning
+    from ipsac.core.errors import PlausibilityWarning
 
     with pytest.warns(PlausibilityWarning, match=needle):
         sc = Scenario(**changes)

@@ -230,7 +230,7 @@ def test_highs_prints_nothing(capfd):
 def test_native_quiet_guards_file_descriptors(capfd):
     import os
 
-    from ipsac.quiet import native_quiet
+    from ipsac.core.quiet import native_quiet
 
     with native_quiet():
         os.write(1, b"native stdout\n")
@@ -253,8 +253,8 @@ def test_schedule_gap_reaches_json_sweep_row_and_csv(monkeypatch, tmp_path):
     from ipsac.network import NetworkSolution
     from ipsac.network import solution as ns
     from ipsac.network.sweep import random_placement, run_network_task
-    from ipsac.sweep import sweep
-    from ipsac.sweep_result import SweepResult
+    from ipsac.engine.run import sweep
+    from ipsac.engine.result import SweepResult
 
     sc = random_placement(Scenario(gain_threshold=2e-5, duration=20, frame_length=20), 4)
     proved = run_network_task(sc, "straight-flight", {})
@@ -279,7 +279,7 @@ def test_cli_solve_prints_the_schedule_gap_and_json_parses(capsys, monkeypatch):
     import functools
     import json
 
-    from ipsac.cli import main
+    from ipsac.cli.main import main
     from ipsac.network import solution as ns
     from ipsac.network.sweep import random_placement
 

@@ -13,7 +13,7 @@ import pytest
 from ipsac import ParameterError, SystemParams
 from ipsac.network import Scenario, solve
 from ipsac.network.sweep import random_placement
-from ipsac.sweep import (NETWORK_RESULT_COLUMNS, SweepResult, confidence_interval, seed_summary,
+from ipsac.engine.run import (NETWORK_RESULT_COLUMNS, SweepResult, confidence_interval, seed_summary,
                          sweep)
 
 # Tiny scenario: 20 slots of 1 s in one frame; SF solves in well under a second.

@@ -7,18 +7,18 @@ decisions taken where the journal is silent are described in ``docs/network.md``
 
 Import direction: scenario -> model -> schedule -> solution -> validate -> schemes,
 bound -> dispatch -> cli. Nothing here is imported by the letter's modules; both
-models share :mod:`ipsac.beamforming` and :mod:`ipsac.errors`.
+models share :mod:`ipsac.core.beamforming` and :mod:`ipsac.core.errors`.
 
 >>> from ipsac.network import Scenario, solve
 >>> sol = solve(Scenario(), "straight-flight")   # doctest: +SKIP
 """
 
-from . import model
-from .dispatch import SCHEMES, scheme_options, solve
-from .scenario import BOUNDS, Scenario
-from .schedule import Schedule, evaluate_schedule, schedule
-from .solution import NetworkSolution
-from .validate import validate_network
+from ipsac.network import model
+from ipsac.network.dispatch import SCHEMES, scheme_options, solve
+from ipsac.network.scenario import BOUNDS, Scenario
+from ipsac.network.schedule import Schedule, evaluate_schedule, schedule
+from ipsac.network.solution import NetworkSolution
+from ipsac.network.validate import validate_network
 
 __all__ = [
     "Scenario",

@@ -11,10 +11,10 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from .scenario import Scenario
-from .schemes import optimal
-from .schemes.registry import START_SCHEMES, options_of, run_scheme
-from .solution import NetworkSolution
+from ipsac.network.scenario import Scenario
+from ipsac.network.schemes import optimal
+from ipsac.network.schemes.registry import START_SCHEMES, options_of, run_scheme
+from ipsac.network.solution import NetworkSolution
 
 __all__ = ["SCHEMES", "solve", "scheme_options"]
 

@@ -14,7 +14,7 @@ element ``(m_x, m_y)`` sits at flat index ``m_x M_y + m_y``. This order is fixed
 (precoders travel in JSON).
 
 Proposition 1 (the optimal ISAC precoder and its SNR) is
-:mod:`ipsac.beamforming`, shared with the letter; here it receives the planar
+:mod:`ipsac.core.beamforming`, shared with the letter; here it receives the planar
 array's correlation ``rho_kj`` and the power fraction ``u_j = Gamma_j d_j^a / (M P_max)``.
 """
 
@@ -26,9 +26,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import minimize_scalar
 
-from .. import beamforming
-from ..errors import InfeasibleError, ParameterError
-from .scenario import Scenario
+from ipsac.core import beamforming
+from ipsac.core.errors import InfeasibleError, ParameterError
+from ipsac.network.scenario import Scenario
 
 __all__ = [
     "steering_vector",

@@ -3,7 +3,7 @@
 :func:`plot_network_solution` draws the 2-D trajectory with the users, the targets
 (and their sensing discs), the start and end and the sensing slots marked, and the
 rate per slot coloured by the served user. It uses the letter's IEEE-column style
-(:func:`ipsac.plotting.style`).
+(:func:`ipsac.letter.plotting.style`).
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
-from ..fileio import save_figure
-from ..plotting import COLUMN_WIDTH, style
-from .solution import NetworkSolution
+from ipsac.core.files import save_figure
+from ipsac.letter.plotting import COLUMN_WIDTH, style
+from ipsac.network.solution import NetworkSolution
 
 __all__ = ["plot_network_trajectory", "plot_network_solution"]
 
@@ -128,7 +128,7 @@ def plot_network_solution(sol: NetworkSolution, path: str | PathLike[str] | None
 
 
 # ------------------------------------------------------------- journal figures
-# Appended for ipsac.network.figures (the journal's Figs. 3-9).
+# Appended for ipsac.network.figures.make (the journal's Figs. 3-9).
 __all__ += ["plot_trajectory_panels", "plot_trajectory_schedule", "plot_bound_gap"]
 
 def _scene(ax: Axes, sc: Any) -> None:
@@ -158,7 +158,7 @@ def plot_trajectory_panels(panels: Any, title: str = "") -> Figure:
         Sensing slots are dots on each path; users are coloured circles, targets
         crosses with their sensing discs, ``q_I`` a square, ``q_F`` a triangle.
     """
-    from ..plotting import _scheme_style, scheme_label
+    from ipsac.letter.plotting import _scheme_style, scheme_label
 
     n = len(panels)
     cols = 2 if n > 1 else 1
@@ -208,7 +208,7 @@ def plot_trajectory_schedule(sol: NetworkSolution, title: str = "") -> Figure:
     -------
     Figure
     """
-    from . import model
+    from ipsac.network import model
 
     sc = sol.scenario
     t = (np.arange(sc.num_slots) + 0.5) * sc.slot
@@ -296,7 +296,7 @@ def plot_bound_gap(rows: Any, title: str = "") -> Figure:
         ax_g.set_ylabel("gap [bit/s/Hz]")
         ax_g.grid(True, linewidth=0.3)
         if title:
-            from ..plotting import scheme_label
+            from ipsac.letter.plotting import scheme_label
 
             ax.set_title(f"{title}\non the trajectories of {scheme_label(rows[0]['scheme'])}")
     return fig
@@ -332,7 +332,7 @@ def sweep_plot_axes(vary: Any, path: str | PathLike[str]) -> tuple[str, str | No
     """
     from pathlib import Path
 
-    from ..errors import ParameterError
+    from ipsac.core.errors import ParameterError
 
     suffix = Path(path).suffix.lower()
     if suffix not in _PLOT_SUFFIXES:
@@ -356,7 +356,7 @@ def plot_network_sweep(result: Any, x: str, group: str | None = None, *,
     """The average rate of every scheme of a network sweep against ``x``.
 
     A ``seed`` axis is drawn as the mean over the placements with its 95% confidence
-    interval (:func:`ipsac.plotting.plot_sweep`); ``group`` splits the curves.
+    interval (:func:`ipsac.letter.plotting.plot_sweep`); ``group`` splits the curves.
 
     Parameters
     ----------
@@ -370,7 +370,7 @@ def plot_network_sweep(result: Any, x: str, group: str | None = None, *,
     -------
     Figure
     """
-    from ..plotting import plot_sweep
+    from ipsac.letter.plotting import plot_sweep
 
     fmt = (lambda v: f"{group} = {float(v):g}") if group is not None else None  # noqa: E731
     ax = plot_sweep(result, x, group=group, xlabel=x, group_format=fmt)

@@ -8,7 +8,7 @@ the kernels of :mod:`ipsac.network.model` trust them. Besides the model's own
 constraints every field has generous physical bounds (:data:`BOUNDS`), and the sizes
 K, J, M and N are bounded so that no scheme's arrays grow without limit; implausible
 values that are still valid (an altitude under 1 m, ``beta0_db`` above 0, ``noise_db``
-above -30) give a :class:`~ipsac.errors.PlausibilityWarning`. dB values are converted
+above -30) give a :class:`~ipsac.core.errors.PlausibilityWarning`. dB values are converted
 by the properties.
 """
 
@@ -24,9 +24,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..beamforming import FEASIBLE_RTOL
-from ..errors import ParameterError, PlausibilityWarning
-from ..paramset import ParameterSet, check_range, checked_init
+from ipsac.core.beamforming import FEASIBLE_RTOL
+from ipsac.core.errors import ParameterError, PlausibilityWarning
+from ipsac.core.paramset import ParameterSet, check_range, checked_init
 
 __all__ = ["Scenario", "BOUNDS", "MAX_SLOT_ANTENNAS", "MAX_SLOT_PAIRS"]
 

@@ -36,7 +36,7 @@ every slot. :func:`schedule` uses that:
    reports the gap HiGHS proved, so the result is never silently called optimal.
    A wall-clock ``time_limit`` exists only as an optional safety stop and says when
    it fired. HiGHS's own output is kept off stdout and stderr
-   (:func:`ipsac.quiet.native_quiet`).
+   (:func:`ipsac.core.quiet.native_quiet`).
 
 Frames flown over exactly the same positions (hovering) are solved once.
 ``tests/network/test_schedule.py`` checks both against an enumeration of every
@@ -55,10 +55,10 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import sparse
 from scipy.optimize import Bounds, LinearConstraint, linear_sum_assignment, milp
 
-from ..errors import InfeasibleError, ParameterError, SolverError
-from ..quiet import native_quiet
-from . import model
-from .scenario import Scenario
+from ipsac.core.errors import InfeasibleError, ParameterError, SolverError
+from ipsac.core.quiet import native_quiet
+from ipsac.network import model
+from ipsac.network.scenario import Scenario
 
 __all__ = ["Schedule", "schedule", "evaluate_schedule", "slot_rates", "MIP_GAP", "MILP_NODE_LIMIT",
            "QOS_RTOL"]

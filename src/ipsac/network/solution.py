@@ -10,10 +10,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import ParameterError
-from . import model
-from .scenario import Scenario
-from .schedule import Schedule, evaluate_schedule, schedule
+from ipsac.core.errors import ParameterError
+from ipsac.network import model
+from ipsac.network.scenario import Scenario
+from ipsac.network.schedule import Schedule, evaluate_schedule, schedule
 
 __all__ = ["NetworkSolution", "jsonable"]
 

@@ -1,6 +1,6 @@
 """The network model's side of :func:`ipsac.sweep`: tasks, and random placements for a seed axis.
 
-:func:`ipsac.sweep.sweep` is one engine for both models; when the base scenario is
+:func:`ipsac.engine.run.sweep` is one engine for both models; when the base scenario is
 an :class:`~ipsac.network.Scenario` it calls this module to solve one task
 (:func:`run_network_task`: :func:`ipsac.network.solve`, then
 :func:`ipsac.network.validate_network`) and, for a ``seed`` axis, to draw the
@@ -23,7 +23,7 @@ the sweep, so at every point and for every seed **every target is sensible from
 sweep (common random numbers), so curves over another field compare like with
 like. Whether a scheme then finds a feasible schedule (reaching ``c`` in time, the
 QoS) is the scheme's business: an infeasible row is recorded as such, and
-:func:`ipsac.sweep.seed_summary` counts it.
+:func:`ipsac.engine.run.seed_summary` counts it.
 """
 
 from __future__ import annotations
@@ -35,9 +35,9 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InfeasibleError, ParameterError, SolverError
-from .scenario import Scenario
-from .schedule import MIP_GAP
+from ipsac.core.errors import InfeasibleError, ParameterError, SolverError
+from ipsac.network.scenario import Scenario
+from ipsac.network.schedule import MIP_GAP
 
 __all__ = ["DEFAULT_AREA", "PLACEMENT_MARGIN", "random_placement", "placement_radius",
            "run_network_task"]
@@ -62,7 +62,7 @@ def base_scenario(params: Any) -> Scenario:
 
 def schemes() -> Mapping[str, Any]:
     """The network schemes' registry (:data:`ipsac.network.SCHEMES`)."""
-    from .dispatch import SCHEMES
+    from ipsac.network.dispatch import SCHEMES
 
     return SCHEMES
 
@@ -90,8 +90,8 @@ def run_network_task(sc: Scenario, scheme: str, options: Mapping[str, Any]) -> d
     ParameterError
         If the scheme rejects its options (an error of the sweep's specification).
     """
-    from .dispatch import solve
-    from .validate import validate_network
+    from ipsac.network.dispatch import solve
+    from ipsac.network.validate import validate_network
 
     t0 = time.perf_counter()
     try:

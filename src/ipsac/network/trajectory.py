@@ -23,8 +23,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import ParameterError, SolverError
-from .scenario import Scenario
+from ipsac.core.errors import ParameterError, SolverError
+from ipsac.network.scenario import Scenario
 
 __all__ = ["project_trajectory", "is_feasible_trajectory", "ensure_valid", "SPEED_MARGIN"]
 
@@ -192,7 +192,7 @@ def ensure_valid(sol):
         Naming the scheme and every failed check with its detail: a scheme never
         returns a solution its validator rejects.
     """
-    from .validate import validate_network
+    from ipsac.network.validate import validate_network
 
     report = validate_network(sol)
     if not report.ok:

@@ -6,7 +6,7 @@ steering vectors, ``h_k = sqrt(beta0) / d_k a(q, u_k)``, checks every constraint
 of (J-12) and recomputes each slot's rate as ``log2(1 + |h_k^H w|^2 / sigma^2)``.
 It shares no code with the schemes beyond :func:`ipsac.network.model.steering_vector`
 and the scenario (in particular not Proposition 1, the rate formulas or the
-scheduler). The result is the letter's :class:`ipsac.validate.ValidationReport`.
+scheduler). The result is the letter's :class:`ipsac.letter.validate.ValidationReport`.
 """
 
 from __future__ import annotations
@@ -15,10 +15,10 @@ import math
 
 import numpy as np
 
-from ..errors import ParameterError
-from ..validate import Check, ValidationReport
-from .model import steering_vector
-from .solution import NetworkSolution
+from ipsac.core.errors import ParameterError
+from ipsac.core.checks import Check, ValidationReport
+from ipsac.network.model import steering_vector
+from ipsac.network.solution import NetworkSolution
 
 __all__ = ["validate_network", "RTOL"]
 

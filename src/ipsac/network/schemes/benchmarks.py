@@ -36,12 +36,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import minimize
 
-from ...errors import InfeasibleError, ParameterError
-from .. import model
-from ..scenario import Scenario
-from ..solution import NetworkSolution
-from ..trajectory import project_trajectory
-from .frame_cache import FrameScheduler
+from ipsac.core.errors import InfeasibleError, ParameterError
+from ipsac.network import model
+from ipsac.network.scenario import Scenario
+from ipsac.network.solution import NetworkSolution
+from ipsac.network.trajectory import project_trajectory
+from ipsac.network.schemes.frame_cache import FrameScheduler
 
 __all__ = ["solve_straight_flight", "solve_fly_hover_fly", "straight_flight_trajectory",
            "fly_hover_fly_trajectory", "hover_frame_value", "grid_top", "score_bytes_per_point",

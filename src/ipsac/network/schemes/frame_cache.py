@@ -26,10 +26,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import linear_sum_assignment
 
-from ...errors import InfeasibleError
-from .. import model
-from ..scenario import Scenario
-from ..schedule import Schedule, schedule
+from ipsac.core.errors import InfeasibleError
+from ipsac.network import model
+from ipsac.network.scenario import Scenario
+from ipsac.network.schedule import Schedule, schedule
 
 __all__ = ["FrameScheduler"]
 
@@ -122,7 +122,7 @@ class FrameScheduler:
         InfeasibleError
             Some frame has no feasible schedule.
         """
-        from ..solution import NetworkSolution
+        from ipsac.network.solution import NetworkSolution
 
         sched = self.schedule(q)
         info = dict(info or {})

@@ -63,12 +63,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ...errors import InfeasibleError, ParameterError
-from ..scenario import Scenario
-from ..trajectory import project_trajectory
-from .frame_cache import FrameScheduler
-from .penalty_sca_loop import PenaltySCAOptions, penalty_sca
-from .penalty_sca_trajectory import tour_trajectory
+from ipsac.core.errors import InfeasibleError, ParameterError
+from ipsac.network.scenario import Scenario
+from ipsac.network.trajectory import project_trajectory
+from ipsac.network.schemes.frame_cache import FrameScheduler
+from ipsac.network.schemes.penalty_sca_loop import PenaltySCAOptions, penalty_sca
+from ipsac.network.schemes.penalty_sca_trajectory import tour_trajectory
 
 __all__ = ["Shuttle", "hover_start", "shuttle_trajectory", "solve_low_complexity", "tour_frame",
            "FRAME_BUDGET", "frame_problem_bytes", "frame_coarsening", "refine_path"]
@@ -92,7 +92,7 @@ def hover_start(sc: Scenario, grid: int = 61, memory_budget: float = 2e9) -> NDA
     ParameterError
         ``memory_budget`` below one position's score.
     """
-    from .benchmarks import grid_top, hover_frame_value
+    from ipsac.network.schemes.benchmarks import grid_top, hover_frame_value
 
     r = sc.sensing_radius
     finite = np.isfinite(r)
@@ -122,7 +122,7 @@ def tour_frame(sc: Scenario) -> NDArray[np.float64]:
     InfeasibleError
         If that frame has no exact schedule (some target missed, or the QoS out of reach).
     """
-    from ..schedule import schedule
+    from ipsac.network.schedule import schedule
 
     west = tuple(sc.target_xy[int(np.argmin(sc.target_xy[:, 0]))])
     one = sc.replace(duration=sc.frame_length, start=west, end=west)
@@ -274,7 +274,7 @@ def shuttle_trajectory(sc: Scenario, path: ArrayLike, phase: int) -> Shuttle:
 def _screened_phases(sc: Scenario, path: NDArray[np.float64], exclude: list[int]) -> list[int]:
     """Shuttle phases whose trajectory fits and senses every target somewhere in every
     frame, by decreasing sum over slots of the best user's ``R^C`` (cheap proxies)."""
-    from .. import model
+    from ipsac.network import model
 
     nl = sc.slots_per_frame
     scored: list[tuple[float, int]] = []

@@ -39,14 +39,14 @@
    a frame, where both have sensed the same targets so far; the result is
    scheduled exactly, and the better of it and the best start is polished fully
    (``polish_iterations``).
-4. **Certificate.** :func:`ipsac.network.bound.upper_bound` on the same scenario
+4. **Certificate.** :func:`ipsac.network.certificate.certify.upper_bound` on the same scenario
    (one chain over all frames), run beside steps 1-3. With ``refine`` (and ``L >= 2``) instead its step 11:
-   :func:`ipsac.network.bound.prepare_refinement` beside steps 1-3 (the chain of all
+   :func:`ipsac.network.certificate.certify.prepare_refinement` beside steps 1-3 (the chain of all
    frames at ``lambda = 0`` on each rotated copy, and the reversed coarse DP on the
    better one: nothing there needs the plan), then, once the plan is polished, the
    refined chain pruned by ``theta`` = the plan's rate times ``1 + gap_tol``; the
    certificate is the smaller of it and the chains at 0
-   (:meth:`~ipsac.network.bound.PreparedRefinement.bound`; no frame-by-frame bound or
+   (:meth:`~ipsac.network.certificate.certify.PreparedRefinement.bound`; no frame-by-frame bound or
    dual multipliers, which never came near the refined chain and took half a core
    from it). ``certificate = {"upper_bound": U, "gap": (U - R) / R}`` with ``R`` the
    reported rate.
@@ -77,19 +77,19 @@ from typing import Any, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from ...errors import InfeasibleError, ParameterError
-from ..bound import prepare_refinement
-from ..scenario import Scenario
-from ..schedule import Schedule, evaluate_schedule, schedule
-from ..solution import NetworkSolution
-from ..validate import validate_network
-from .optimal_budget import fit_lattice
-from .optimal_certify import certify, plan_certificate
-from .optimal_lattice import lattice_trajectory, true_moves
-from .optimal_polish import _Polisher, polish
-from .optimal_splice import splice
-from .registry import START_SCHEMES as SCHEMES  # every scheme but this one
-from .registry import run_scheme
+from ipsac.core.errors import InfeasibleError, ParameterError
+from ipsac.network.certificate.certify import prepare_refinement
+from ipsac.network.scenario import Scenario
+from ipsac.network.schedule import Schedule, evaluate_schedule, schedule
+from ipsac.network.solution import NetworkSolution
+from ipsac.network.validate import validate_network
+from ipsac.network.schemes.optimal_budget import fit_lattice
+from ipsac.network.schemes.optimal_certify import certify, plan_certificate
+from ipsac.network.schemes.optimal_lattice import lattice_trajectory, true_moves
+from ipsac.network.schemes.optimal_polish import _Polisher, polish
+from ipsac.network.schemes.optimal_splice import splice
+from ipsac.network.schemes.registry import START_SCHEMES as SCHEMES  # every scheme but this one
+from ipsac.network.schemes.registry import run_scheme
 
 certify_ = certify          # the module-level step 4 (``certify`` is also an option's name)
 
@@ -259,7 +259,7 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
         The search lattices as (spacing [m], rotation [deg]) pairs; default
         :data:`DEFAULT_LATTICES` (spacings in units of ``V_max dt``).
     bound_spacing : float, optional
-        Line spacing of the bound's faces [m] (:func:`ipsac.network.bound.upper_bound`;
+        Line spacing of the bound's faces [m] (:func:`ipsac.network.certificate.certify.upper_bound`;
         default ``V_max dt``).
     starts : sequence of str, optional
         Other schemes whose trajectories are polished too (through
@@ -280,7 +280,7 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
         ``refine=2``: a tighter certificate (12.1736 instead of 12.2183 on the
         defaults).
     refine : int, optional
-        Step 11 of :mod:`ipsac.network.bound` (step 4 above): the chain of all
+        Step 11 of :mod:`ipsac.network.certificate.certify` (step 4 above): the chain of all
         ``L >= 2`` frames again on faces ``refine`` times smaller, pruned by the
         coarse chain with ``theta`` = the plan's rate times ``1 + gap_tol``. Default 1
         (off), 2 with ``tight_bound``. With ``L = 1`` there is no chain and the

@@ -3,7 +3,7 @@
 Before anything is allocated, :func:`lattice_cost` and :func:`bound_cost` estimate
 the peak bytes and the work (array elements touched) of a lattice DP (step 1 of
 :mod:`ipsac.network.schemes.optimal`) and of the certificate (step 4,
-:func:`ipsac.network.bound.upper_bound` on faces), from the box's cells, ``2^J``
+:func:`ipsac.network.certificate.certify.upper_bound` on faces), from the box's cells, ``2^J``
 sets, the moves and the slots. :func:`fit_lattice` and :func:`fit_bound` then pick
 the finest spacing (and for the bound the widest box, up to the reachable region)
 whose estimate fits, or say that none does. Counting work rather than seconds gives
@@ -31,8 +31,8 @@ import math
 
 import numpy as np
 
-from ..bound_cells import reachable_box
-from ..scenario import Scenario
+from ipsac.network.certificate.cells import reachable_box
+from ipsac.network.scenario import Scenario
 
 __all__ = ["box_cells", "lattice_cost", "bound_cost", "fit_lattice", "fit_bound", "widest_margin", "default_margin"]
 
@@ -42,7 +42,7 @@ NEIGHBORS = 34
 
 
 def default_margin(sc: Scenario) -> float:
-    """The bound's default margin [m] (:func:`ipsac.network.bound.cell_lattice`)."""
+    """The bound's default margin [m] (:func:`ipsac.network.certificate.certify.cell_lattice`)."""
     radius = sc.sensing_radius
     return float(np.max(radius)) + 2.0 * sc.step if np.all(np.isfinite(radius)) else 200.0
 

@@ -3,10 +3,10 @@
 :func:`plan_certificate` picks, before anything is allocated
 (:mod:`ipsac.network.schemes.optimal_budget`), the line spacing and the box of the
 bound: the reachable region when it fits (no trajectory leaves it, so there is no
-exterior state: :func:`ipsac.network.bound_cells.reachable_box`), else the scene's
+exterior state: :func:`ipsac.network.certificate.cells.reachable_box`), else the scene's
 box plus the margin, else coarser faces; on small scenarios finer faces
 (:data:`FINER`). :func:`certify` runs
-:func:`ipsac.network.bound.upper_bound` on that plan and, if the maximizing relaxed
+:func:`ipsac.network.certificate.certify.upper_bound` on that plan and, if the maximizing relaxed
 paths used the merged exterior (a path may leave the box and come back anywhere on
 its border), once more on the widest box that fits; the certificate is the smaller
 (each is a bound). What the budget made looser is returned as notes, which
@@ -18,9 +18,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from ..bound import NetworkBound, upper_bound
-from ..scenario import Scenario
-from .optimal_budget import default_margin, fit_bound, widest_margin
+from ipsac.network.certificate.certify import NetworkBound, upper_bound
+from ipsac.network.scenario import Scenario
+from ipsac.network.schemes.optimal_budget import default_margin, fit_bound, widest_margin
 
 __all__ = ["CertificatePlan", "plan_certificate", "certify"]
 

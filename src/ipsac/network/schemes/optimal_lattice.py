@@ -13,10 +13,10 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ...errors import InfeasibleError, ParameterError
-from .. import model
-from ..bound_cells import reachable_box
-from ..scenario import Scenario
+from ipsac.core.errors import InfeasibleError, ParameterError
+from ipsac.network import model
+from ipsac.network.certificate.cells import reachable_box
+from ipsac.network.scenario import Scenario
 
 
 _NEG = -np.inf
@@ -35,7 +35,7 @@ class _Grid:
     """Lattice points ``q_I + h R(angle) (i - i0, j - j0)`` over a box (in the rotated frame).
 
     The box is the scene's plus ``margin``, cut to the reachable region
-    (:func:`ipsac.network.bound_cells.reachable_box`, plus a move).
+    (:func:`ipsac.network.certificate.cells.reachable_box`, plus a move).
     """
 
     def __init__(self, sc: Scenario, spacing: float, margin: float, angle: float = 0.0):

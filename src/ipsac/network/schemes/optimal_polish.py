@@ -13,10 +13,10 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ...errors import InfeasibleError
-from .. import model
-from ..scenario import Scenario
-from ..schedule import QOS_RTOL, evaluate_schedule, schedule
+from ipsac.core.errors import InfeasibleError
+from ipsac.network import model
+from ipsac.network.scenario import Scenario
+from ipsac.network.schedule import QOS_RTOL, evaluate_schedule, schedule
 
 
 # ----------------------------------------------------------------------- polish

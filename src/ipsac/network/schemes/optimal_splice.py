@@ -15,9 +15,9 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from ...errors import ParameterError
-from ..scenario import Scenario
-from ..schedule import Schedule
+from ipsac.core.errors import ParameterError
+from ipsac.network.scenario import Scenario
+from ipsac.network.schedule import Schedule
 
 __all__ = ["splice"]
 

@@ -33,8 +33,8 @@ from typing import Any
 
 import numpy as np
 
-from ...errors import ParameterError
-from ..scenario import BOUNDS, Scenario
+from ipsac.core.errors import ParameterError
+from ipsac.network.scenario import BOUNDS, Scenario
 
 __all__ = ["Option", "OPTION_SPECS", "check_options", "derived_spec", "conic_solvers"]
 

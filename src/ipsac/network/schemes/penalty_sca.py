@@ -43,7 +43,7 @@ Choices the paper leaves open (defaults in :class:`PenaltySCAOptions`)
   bound scheduling on it (``1/eta = 0``).
 - **eta0, z, eta_min**: ``eta0 = 1e6`` (the public MATLAB reproduction's), so that the
   first inner loop optimizes the relaxed problem with a negligible penalty and the
-  penalty then rises by ``1/z``; chosen by the scan of ``bench/bench_network_sca.py
+  penalty then rises by ``1/z``; chosen by the scan of ``bench/network/bench_network_sca.py
   --scan`` (eta0 from ``N / R_ref`` to 1e6, ``z`` 0.3 and 0.5, two starts, over the
   defaults, two figure points and a random placement; ``docs/network.md``), where it
   was best or within 0.08 of the best on each of the four. ``eta0=None`` gives the
@@ -135,19 +135,19 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ...errors import InfeasibleError, ParameterError
-from ..scenario import Scenario
-from ..trajectory import ensure_valid, project_trajectory
-from .low_complexity import solve_low_complexity
+from ipsac.core.errors import InfeasibleError, ParameterError
+from ipsac.network.scenario import Scenario
+from ipsac.network.trajectory import ensure_valid, project_trajectory
+from ipsac.network.schemes.low_complexity import solve_low_complexity
 # The steps of Algorithm 1 live in penalty_sca_qp (step b and shared helpers),
 # penalty_sca_trajectory (step c, the tour start) and penalty_sca_loop (the outer loop);
 # their names are re-exported here, where tests and callers import them.
-from .penalty_sca_loop import (_INITS, PenaltySCAOptions, PenaltySCAResult, _check_memory,  # noqa: F401
+from ipsac.network.schemes.penalty_sca_loop import (_INITS, PenaltySCAOptions, PenaltySCAResult, _check_memory,  # noqa: F401
                                _exact_start, _round, _status_of, memory_estimate, penalty_sca)
-from .penalty_sca_qp import (_ACTIVE, _LN2, _RETRY_ACTIVE, _SPEED_MARGIN, _TIE,  # noqa: F401
+from ipsac.network.schemes.penalty_sca_qp import (_ACTIVE, _LN2, _RETRY_ACTIVE, _SPEED_MARGIN, _TIE,  # noqa: F401
                              _AssociationQP, _bound_objective, _check_status, _penalty, _slack,
                              _slot_rates, _violation)
-from .penalty_sca_trajectory import _distance_cone, _trajectory_step, tour_trajectory  # noqa: F401
+from ipsac.network.schemes.penalty_sca_trajectory import _distance_cone, _trajectory_step, tour_trajectory  # noqa: F401
 
 __all__ = ["PenaltySCAOptions", "PenaltySCAResult", "initial_trajectory", "penalty_sca", "solve_penalty_sca",
            "tour_trajectory"]
@@ -163,7 +163,7 @@ def initial_trajectory(sc: Scenario, init: Any) -> NDArray[np.float64]:
     ``"low-complexity"``: the low-complexity design's; an array is checked against
     (J-12e) and (J-12f).
     """
-    from . import benchmarks
+    from ipsac.network.schemes import benchmarks
 
     if isinstance(init, str):
         if init == "straight-flight":
@@ -172,7 +172,7 @@ def initial_trajectory(sc: Scenario, init: Any) -> NDArray[np.float64]:
             try:
                 return np.asarray(benchmarks.solve_fly_hover_fly(sc).q, dtype=float)
             except InfeasibleError as exc:
-                from ..schedule import schedule
+                from ipsac.network.schedule import schedule
 
                 for q in (tour_trajectory(sc), benchmarks.straight_flight_trajectory(sc)):
                     try:
@@ -237,8 +237,8 @@ def solve_penalty_sca(sc: Scenario, *, init: Any = "fly-hover-fly", eta0: float 
         No trajectory step solved, or the solution fails validation (module
         docstring, "Statuses").
     """
-    from ..schedule import evaluate_schedule
-    from ..solution import NetworkSolution
+    from ipsac.network.schedule import evaluate_schedule
+    from ipsac.network.solution import NetworkSolution
 
     opts = PenaltySCAOptions(init=init, eta0=eta0, shrink=shrink, eta_min=eta_min, xi=xi, eps1=eps1,
                              max_inner=max_inner, max_sweeps=max_sweeps, solver=solver,

@@ -18,11 +18,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ...errors import InfeasibleError, ParameterError, SolverError
-from ..scenario import Scenario
-from .penalty_sca_qp import (_RETRY_ACTIVE, _AssociationQP, _bound_objective, _penalty, _slack,
+from ipsac.core.errors import InfeasibleError, ParameterError, SolverError
+from ipsac.network.scenario import Scenario
+from ipsac.network.schemes.penalty_sca_qp import (_RETRY_ACTIVE, _AssociationQP, _bound_objective, _penalty, _slack,
                              _slot_rates, _violation)
-from .penalty_sca_trajectory import _trajectory_step
+from ipsac.network.schemes.penalty_sca_trajectory import _trajectory_step
 
 __all__ = ["PenaltySCAOptions", "PenaltySCAResult", "memory_estimate", "penalty_sca"]
 
@@ -385,7 +385,7 @@ def _exact_start(sc: Scenario, q: NDArray[np.float64], frames: int, endpoints: b
     InfeasibleError
         If ``q`` admits no schedule at all: there is no feasible start.
     """
-    from ..schedule import schedule
+    from ipsac.network.schedule import schedule
 
     k, j, n = sc.num_users, sc.num_targets, q.shape[0]
     sub = sc if frames == sc.num_frames and endpoints else sc.replace(

@@ -16,9 +16,9 @@ import warnings
 import numpy as np
 from numpy.typing import NDArray
 
-from ...errors import InfeasibleError, SolverError
-from .. import model
-from ..scenario import Scenario
+from ipsac.core.errors import InfeasibleError, SolverError
+from ipsac.network import model
+from ipsac.network.scenario import Scenario
 
 _LN2 = math.log(2.0)
 _ACTIVE = 1e-4        # relaxed e (and alpha - sum e) below this carry no term in the SCA step

@@ -17,10 +17,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ...errors import InfeasibleError, SolverError
-from ..scenario import Scenario
-from ..trajectory import project_trajectory
-from .penalty_sca_qp import _ACTIVE, _LN2, _SPEED_MARGIN, _check_status
+from ipsac.core.errors import InfeasibleError, SolverError
+from ipsac.network.scenario import Scenario
+from ipsac.network.trajectory import project_trajectory
+from ipsac.network.schemes.penalty_sca_qp import _ACTIVE, _LN2, _SPEED_MARGIN, _check_status
 
 __all__ = ["tour_trajectory"]
 

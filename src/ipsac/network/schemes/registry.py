@@ -17,11 +17,11 @@ import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from ...errors import InfeasibleError, ParameterError
-from ..scenario import Scenario
-from ..solution import NetworkSolution
-from . import benchmarks, low_complexity, penalty_sca
-from .options import OPTION_SPECS, Option, check_options, derived_spec
+from ipsac.core.errors import InfeasibleError, ParameterError
+from ipsac.network.scenario import Scenario
+from ipsac.network.solution import NetworkSolution
+from ipsac.network.schemes import benchmarks, low_complexity, penalty_sca
+from ipsac.network.schemes.options import OPTION_SPECS, Option, check_options, derived_spec
 
 __all__ = ["START_SCHEMES", "run_scheme", "options_of", "option_spec", "check_qos_reachable"]
 

@@ -1,0 +1,289 @@
+"""Benchmark penalty-sca (Algorithm 1) and the low-complexity design of the network model.
+
+Run:  python bench/network/bench_network_sca.py [--quick] [--json] [--points]
+      python bench/network/bench_network_sca.py --scan bench/results/network_sca_scan.csv
+      python bench/network/bench_network_sca.py --table bench/results/network_sca_scan.csv
+
+Prints, on the journal's defaults (K = J = 4, T = 80 s, dt = 0.25 s, N = 320):
+
+1. every scheme's rate and seconds, and for penalty-sca / low-complexity the
+   block-ascent sweeps, solver calls and seconds per call of each block;
+2. growth with N (T = 40 ... 320 s, dt = 0.25 s) and with K = J (1 ... 4, the default
+   positions' first ones), with the rate of every scheme (the journal's Fig. 8(b));
+3. sensitivity of penalty-sca to eta0 (0.01-10 N / R_ref; the wider scan is --scan), z,
+   the sweeps per eta and the initial trajectory;
+4. the journal's figure points at T = 40 s (T_L = 40 s of Figs. 5 and 7 first) for
+   penalty-sca and low-complexity: rate, seconds, failed convex subproblems (which never
+   abort the scheme) and why Algorithm 1 stopped.
+
+``--scan FILE`` is the scan that chose Algorithm 1's settings: eta0 (relative to
+N / R_ref and absolute up to the public MATLAB reproduction's 1e6) x shrink, and the
+initial trajectory, over the defaults, two figure points and a seeded random
+placement; one CSV row per run (appended as it goes, so an interrupted scan keeps
+its rows). ``--table FILE`` prints the scan as a Markdown table (settings x scenarios,
+with the mean over the scenarios).
+
+Timings are wall-clock seconds (and, for the defaults and the sensitivity, CPU
+seconds of this process, which the machine's other load inflates less); one run each.
+``--quick`` shortens the sweeps (T up to 160 s, fewer sensitivity points).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+from ipsac.core.errors import InfeasibleError
+from ipsac.network import Scenario
+from ipsac.network.dispatch import solve
+
+SCHEMES = ("straight-flight", "fly-hover-fly", "low-complexity", "penalty-sca")
+
+
+def _run(sc: Scenario, scheme: str, **options) -> dict:
+    t0, c0 = time.perf_counter(), time.process_time()
+    try:
+        sol = solve(sc, scheme, **options)
+    except InfeasibleError as exc:
+        return {"scheme": scheme, "rate": None, "seconds": time.perf_counter() - t0,
+                "cpu": time.process_time() - c0, "error": str(exc)}
+    row = {"scheme": scheme, "rate": sol.average_rate, "seconds": time.perf_counter() - t0,
+           "cpu": time.process_time() - c0}
+    info = sol.info
+    for key in ("iterations", "converged", "stopped", "failed_steps", "solver_calls", "seconds_per_call", "own_schedule_rate",
+                "own_schedule_feasible", "bound_rate", "initial_rate", "frame_rate", "phase",
+                "transit_slots"):
+        if key in info:
+            row[key] = info[key]
+    return row
+
+
+def _fmt(v, digits=4):
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.{digits}f}"
+    return str(v)
+
+
+def _calls(row) -> str:
+    calls, per = row.get("solver_calls"), row.get("seconds_per_call")
+    if not calls:
+        return ""
+    return ", ".join(f"{k} {calls[k]} x {per[k] * 1e3:.0f} ms" for k in calls)
+
+
+def _failed(row) -> str:
+    f = row.get("failed_steps")
+    return "" if f is None else ", ".join(f"{k} {v}" for k, v in f.items())
+
+
+FIGURE_POINTS = {   # T = 40 s, dt = 0.25 s (N = 160)
+    "fig5/7 T_L=40": dict(duration=40.0, frame_length=40.0),
+    "fig7 T_L=40 Gamma=1e-4": dict(duration=40.0, frame_length=40.0, gain_threshold=1e-4),
+    "fig5 T_L=20": dict(duration=40.0, frame_length=20.0),
+    "fig5 T_L=10": dict(duration=40.0, frame_length=10.0),
+    "fig5 T_L=5": dict(duration=40.0, frame_length=5.0),
+    "fig3 Gamma=0": dict(duration=40.0, frame_length=20.0, gain_threshold=0.0),
+    "fig3 Gamma=12e-5": dict(duration=40.0, frame_length=20.0, gain_threshold=12e-5),
+    "fig9 a=4 Gamma=8e-9": dict(duration=40.0, frame_length=20.0, pathloss_exponent=4.0, gain_threshold=8e-9),
+}
+
+
+def figure_points(out: dict, quick: bool) -> None:
+    print("\n## The journal's figure points (T = 40 s, dt = 0.25 s, N = 160)\n")
+    print("| point | scheme | rate | seconds (CPU) | sweeps | stopped | failed steps |")
+    print("|---|---|---|---|---|---|---|")
+    out["figure_points"] = []
+    points = list(FIGURE_POINTS.items())[:2] if quick else FIGURE_POINTS.items()
+    for label, changes in points:
+        sc = Scenario().replace(**changes)
+        for scheme in ("penalty-sca", "low-complexity"):
+            row = _run(sc, scheme)
+            row["point"] = label
+            out["figure_points"].append(row)
+            print(f"| {label} | {scheme} | {_fmt(row['rate'])} | {row['seconds']:.1f} ({row['cpu']:.1f}) "
+                  f"| {_fmt(row.get('iterations'))} | {row.get('stopped', '-')} | {_failed(row)} |", flush=True)
+
+
+SCAN_SCENARIOS = {   # name -> Scenario changes (defaults: K = J = 4); the costliest last
+    "fig5 T_L=10, T=40": dict(duration=40.0, frame_length=10.0),
+    "fig3 Gamma=12e-5, T=40": dict(duration=40.0, frame_length=20.0, gain_threshold=12e-5),
+    "random K=3 J=3, T=40": dict(duration=40.0, frame_length=20.0,
+                                 users=[(180.0, 330.0), (420.0, 520.0), (600.0, 300.0)],
+                                 targets=[(300.0, 150.0), (380.0, 230.0), (470.0, 130.0)],
+                                 start=(200.0, 120.0), end=(560.0, 180.0)),
+    "defaults": {},
+}
+
+
+def scan_settings() -> list[dict]:
+    """eta0 (``"xN/R"``: times N / R_ref; a number: absolute) x shrink, then the inits.
+
+    In the order run (most informative first, so that a scan cut short still has them).
+    """
+    grid = [("x1", 0.3), (1e6, 0.3), (1e6, 0.5), ("x100", 0.3), (1e4, 0.3), ("x10", 0.3),
+            ("x100", 0.5), (1e4, 0.5), ("x1", 0.5), ("x10", 0.5)]
+    out = [{"eta0": e, "shrink": z} for e, z in grid]
+    out += [{"eta0": "x1", "shrink": 0.3, "init": "low-complexity"},
+            {"eta0": 1e6, "shrink": 0.5, "init": "low-complexity"},
+            {"eta0": 1e6, "shrink": 0.3, "init": "low-complexity"}]
+    return out
+
+
+def _scan(path: str) -> None:
+    import csv
+    import os
+
+    from ipsac.network import model
+    from ipsac.network.schemes.penalty_sca import initial_trajectory
+
+    fields = ["scenario", "eta0", "shrink", "init", "eta0_value", "rate", "sweeps", "stopped", "seconds", "cpu"]
+    done = set()
+    if os.path.exists(path):
+        with open(path, newline="") as fh:
+            done = {(r["scenario"], r["eta0"], r["shrink"], r["init"]) for r in csv.DictReader(fh)}
+    new = not os.path.exists(path)
+    with open(path, "a", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=fields)
+        if new:
+            writer.writeheader()
+        for name, changes in SCAN_SCENARIOS.items():
+            sc = Scenario().replace(**changes)
+            r_ref = None
+            for s in scan_settings():
+                init = s.get("init", "fly-hover-fly")
+                key = (name, str(s["eta0"]), str(s["shrink"]), init)
+                if key in done:
+                    continue
+                eta0 = s["eta0"]
+                if isinstance(eta0, str):
+                    if r_ref is None:   # the default's R_ref: FHF's start (the scheme's default)
+                        r_ref = float(model.comm_rate(sc, initial_trajectory(sc, "fly-hover-fly")).max())
+                    eta0 = float(eta0[1:]) * sc.num_slots / r_ref
+                row = _run(sc, "penalty-sca", eta0=eta0, shrink=s["shrink"], init=init)
+                writer.writerow({"scenario": name, "eta0": s["eta0"], "shrink": s["shrink"], "init": init,
+                                 "eta0_value": eta0, "rate": row["rate"], "sweeps": row.get("iterations"),
+                                 "stopped": row.get("stopped"), "seconds": round(row["seconds"], 2),
+                                 "cpu": round(row["cpu"], 2)})
+                fh.flush()
+                print(name, key, row["rate"], f"{row['seconds']:.1f} s", flush=True)
+
+
+def _table(path: str) -> None:
+    import csv
+    from collections import defaultdict
+
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    names = list(dict.fromkeys(r["scenario"] for r in rows))
+    cells: dict = defaultdict(dict)
+    for r in rows:
+        cells[(r["init"], r["eta0"], r["shrink"])][r["scenario"]] = r
+    print("| init | eta0 | shrink | " + " | ".join(names) + " | mean | sweeps (defaults) |")
+    print("|---|---|---|" + "---|" * (len(names) + 2))
+    for (init, eta0, shrink), by in cells.items():
+        rates = [float(by[n]["rate"]) if n in by and by[n]["rate"] else None for n in names]
+        mean = sum(rates) / len(rates) if all(r is not None for r in rates) else None
+        label = eta0.replace("x", "") + " N/R_ref" if eta0.startswith("x") else f"{float(eta0):g}"
+        sweeps = by.get("defaults", {}).get("sweeps", "-")
+        print(f"| {init} | {label} | {shrink} | " + " | ".join(_fmt(r) for r in rates)
+              + f" | {_fmt(mean)} | {sweeps} |")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--points", action="store_true", help="only the figure points (section 4)")
+    ap.add_argument("--scan", metavar="CSV", help="the settings scan (appends to CSV, resumes)")
+    ap.add_argument("--table", metavar="CSV", help="print a scan CSV as a table")
+    args = ap.parse_args(argv)
+    if args.scan:
+        return _scan(args.scan)
+    if args.table:
+        return _table(args.table)
+    base = Scenario()
+    out: dict = {}
+    if args.points:
+        figure_points(out, args.quick)
+        if args.json:
+            print(json.dumps(out, indent=1, default=str))
+        return
+
+    print("## Defaults (K = J = 4, T = 80 s, dt = 0.25 s, N = 320)\n")
+    print("| scheme | rate [bit/s/Hz] | seconds (CPU) | sweeps | solver calls x time per call | failed steps |")
+    print("|---|---|---|---|---|---|")
+    out["defaults"] = []
+    for scheme in SCHEMES:
+        row = _run(base, scheme)
+        out["defaults"].append(row)
+        sweeps = row.get('iterations') if scheme in ('penalty-sca', 'low-complexity') else None
+        print(f"| {scheme} | {_fmt(row['rate'])} | {row['seconds']:.1f} ({row['cpu']:.1f}) | {_fmt(sweeps)} "
+              f"| {_calls(row)} | {_failed(row)} |", flush=True)
+    psca = out["defaults"][-1]
+    print(f"\npenalty-sca: own rounded schedule {_fmt(psca.get('own_schedule_rate'))} "
+          f"(feasible: {psca.get('own_schedule_feasible')}), exact scheduling {_fmt(psca['rate'])}, "
+          f"Lemma 2 objective {_fmt(psca.get('bound_rate'))}, start {_fmt(psca.get('initial_rate'))}, "
+          f"converged (xi): {psca.get('converged')}\n")
+
+    durations = (40.0, 80.0, 160.0) if args.quick else (40.0, 80.0, 160.0, 320.0)
+    print("## Growth with N (dt = 0.25 s, T_L = 20 s): rate / seconds\n")
+    print("| T [s] | N | " + " | ".join(SCHEMES) + " |")
+    print("|---|---|" + "---|" * len(SCHEMES))
+    out["duration"] = []
+    for t in durations:
+        sc = base.replace(duration=t)
+        rows = [_run(sc, s) for s in SCHEMES]
+        out["duration"].append({"duration": t, "rows": rows})
+        cells = [f"{_fmt(r['rate'])} / {r['seconds']:.1f}" for r in rows]
+        print(f"| {t:g} | {sc.num_slots} | " + " | ".join(cells) + " |", flush=True)
+
+    print("\n## Growth with K = J (T = 80 s): rate / seconds (penalty-sca: sweeps)\n")
+    print("| K = J | " + " | ".join(SCHEMES) + " |")
+    print("|---|" + "---|" * len(SCHEMES))
+    out["size"] = []
+    for kj in ((1, 2, 3, 4) if not args.quick else (1, 2, 4)):
+        sc = base.replace(users=base.users[:kj], targets=base.targets[:kj])
+        rows = [_run(sc, s) for s in SCHEMES]
+        out["size"].append({"k": kj, "rows": rows})
+        cells = [f"{_fmt(r['rate'])} / {r['seconds']:.1f}" for r in rows]
+        cells[-1] += f" ({_fmt(rows[-1].get('iterations'))})"
+        print(f"| {kj} | " + " | ".join(cells) + " |", flush=True)
+
+    print("\n## Sensitivity of penalty-sca on the defaults\n")
+    print("| setting | rate | own schedule | sweeps | seconds (CPU) |")
+    print("|---|---|---|---|---|")
+    n, r_ref = base.num_slots, None
+    settings = [{"init": "fly-hover-fly"}, {"init": "straight-flight"}, {"init": "low-complexity"}]
+    # eta0 relative to N / R_ref, the former default (R_ref ~ 13 bit/s/Hz on the defaults' start); --scan goes to 1e6
+    for factor in ((0.1, 10.0) if args.quick else (0.01, 0.1, 10.0)):
+        settings.append({"eta0_factor": factor})
+    for z in ((0.1, 0.6) if args.quick else (0.1, 0.6)):
+        settings.append({"shrink": z})
+    for inner in ((3,) if args.quick else (3, 20)):
+        settings.append({"max_inner": inner})
+    out["sensitivity"] = []
+    from ipsac.network import model
+
+    for s in settings:
+        opts = dict(s)
+        if "eta0_factor" in opts:
+            if r_ref is None:
+                from ipsac.network.schemes.penalty_sca import initial_trajectory
+                r_ref = float(model.comm_rate(base, initial_trajectory(base, "fly-hover-fly")).max())
+            opts = {"eta0": opts.pop("eta0_factor") * n / r_ref}
+        row = _run(base, "penalty-sca", **opts)
+        row["setting"] = s
+        out["sensitivity"].append(row)
+        label = ", ".join(f"{k}={v}" for k, v in s.items())
+        print(f"| {label} | {_fmt(row['rate'])} | {_fmt(row.get('own_schedule_rate'))} "
+              f"| {_fmt(row.get('iterations'))} | {row['seconds']:.1f} ({row['cpu']:.1f}) |", flush=True)
+    figure_points(out, args.quick)
+    if args.json:
+        print(json.dumps(out, indent=1, default=str))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""The letter's certificate: a rigorous upper bound on the optimum's throughput."""

@@ -1,0 +1,1 @@
+"""The letter's figures and their claims."""

@@ -1,0 +1,1 @@
+"""The letter's schemes beyond the closed forms: the certified optimum."""

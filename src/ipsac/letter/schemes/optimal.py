@@ -1,0 +1,233 @@
+"""Optimum of (P3): lattice dynamic programming, continuous refinement, rigorous bracket.
+
+The best plan found comes with a rigorous upper bound on (P3) from
+:mod:`ipsac.letter.certificate.certify` (``Solution.certificate``): the optimum lies in
+``[average_rate, certificate.upper_bound]``. The lattice is sized from a memory and
+time budget (:func:`lattice_for`); when it cannot resolve a scenario, the Proposed
+plan, refined, is the answer, still certified.
+
+Time is cut into steps ``dt = T_f / n`` (``n`` steps per frame) and positions into
+a lattice of spacing ``dx = V_max dt`` anchored at the target ``D``; in each step
+the UAV moves one cell either way at ``V_max`` or hovers. A frame's sensing is a
+hover of ``k = ceil(tau0 / dt)`` steps (sensing during its first ``tau0``, MRT for
+the rest). Rewards are the exact throughputs of the steps, so the value the DP
+finds is the exact rate of the lattice trajectory it returns: a feasible
+trajectory, hence an achievable rate, and the best one on the lattice.
+
+All frames are alike, so the DP runs one frame for every start cell at once
+(vectorized over start and current cell), giving the frame transfer matrix ``W``
+(best throughput from cell ``p`` at a frame's start to cell ``q`` at its end), and
+then chains the frames by max-plus products ``U_l = max_p U_{l-1}(p) + W(p, q)``.
+Starts and ends off the lattice are joined by one partial step.
+
+Refinement: the lattice puts the sensing hovers on lattice cells and instants;
+near the edge of the sensing-feasible interval, where ``R_s`` is steep, that costs
+most. :func:`optimal` therefore takes the DP's sensing plan and improves it in the
+continuum by a Viterbi pattern search over small joint moves of all sensing points,
+with optimal flights between them (:mod:`ipsac.letter.flight`). The refined plan is kept
+only if it is at least as good; it is exact and feasible like any plan.
+
+Feasibility of (P3) is decided exactly (:func:`ipsac.letter.plans.sensing_windows`) before
+the lattice is built; the lattice never overrules it.
+
+Layout: the lattice and its DP (:class:`Lattice`, :func:`lattice_for`,
+:func:`lattice_cost`, :func:`dp_solve`, :class:`DPResult` and the one-frame kernels)
+live in :mod:`ipsac.letter.schemes.optimal_lattice` and are re-exported here; this module holds the
+continuous refinement (:func:`refine_plan`) and the certified entry point
+:func:`optimal`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ipsac.letter.certificate.certify import certify_solution
+from ipsac.core.errors import InfeasibleError, ParameterError
+from ipsac.letter.model import optimal_precoder, sensing_snr
+from ipsac.letter.schemes.optimal_lattice import DPResult, Lattice, dp_solve, lattice_cost, lattice_for
+from ipsac.letter.params import SystemParams
+from ipsac.letter.plans import plan_solution, plan_terms, plan_throughput, proposed_plan, sensing_windows, viterbi
+from ipsac.letter.solution import SensingInterval, Solution
+
+__all__ = ["Lattice", "lattice_for", "lattice_cost", "optimal", "dp_solve", "DPResult", "refine_plan"]
+
+
+def _lattice_solution(params: SystemParams, dp: DPResult, free_endpoints: bool,
+                      info: dict[str, Any]) -> Solution:
+    w = optimal_precoder(params, dp.sensing_positions)
+    snr = sensing_snr(params, dp.sensing_positions)
+    sensing = [SensingInterval(frame=l + 1, start=float(t), end=float(t + params.sensing_time),
+                               position=float(x), precoder=w[l], snr=float(snr[l]))
+               for l, (t, x) in enumerate(zip(dp.sensing_starts, dp.sensing_positions))]
+    return Solution.build(params, "optimal", dp.times, dp.positions, sensing,
+                          free_endpoints=free_endpoints, info=info)
+
+
+def refine_plan(params: SystemParams, xs: NDArray[np.float64], ts: NDArray[np.float64],
+                start: float, end: float, *, step: float, tol: float = 1e-8,
+                max_rounds: int = 400) -> tuple[NDArray[np.float64], NDArray[np.float64], float, int]:
+    """Improve a feasible sensing plan in the continuum by Viterbi pattern search.
+
+    Each round offers every sensing point the 9 joint moves ``(x + i h, t + j h / V)``,
+    ``i, j in {-1, 0, 1}`` (projected onto its frame and the sensing-feasible
+    interval) and the jumps to its frame's start and end (Lemma 4), and picks the
+    best combination over all frames at once by a Viterbi pass (flights between
+    points are the optimal ones). The step ``h`` starts at
+    ``step``, grows after a success and halves after a failure, until it is below
+    ``tol`` times the span of the scenario. Moves along ``x +- V t`` keep points on
+    the max-speed lines that bind them, and joint moves keep back-to-back hovers
+    together.
+
+    Returns
+    -------
+    xs, ts, value, rounds
+        The refined plan, its throughput [bit/Hz] and the number of rounds.
+    """
+    lo_s, hi_s = params.sensing_interval
+    v, tf, tau0 = params.max_speed, params.frame_length, params.sensing_time
+    L = xs.size
+    l = np.arange(L)
+    t_min = l * tf
+    t_max = (l + 1) * tf - tau0
+    di = np.array([-1, -1, -1, 0, 0, 0, 1, 1, 1], dtype=float)
+    dj = np.array([-1, 0, 1, -1, 0, 1, -1, 0, 1], dtype=float)
+    node, edge, first, last = plan_terms(params, xs[:, None], ts[:, None], start, end)
+    value, _ = viterbi(node, edge, first, last)
+    if not np.isfinite(value):
+        raise ValueError("refine_plan: the initial plan is not feasible")
+    h = step
+    floor = tol * max(params.target_distance, params.altitude, abs(start), abs(end), 1.0)
+    rounds = 0
+    while h > floor and rounds < max_rounds:
+        rounds += 1
+        cx = np.clip(xs[:, None] + h * di, lo_s, hi_s)
+        ct = np.clip(ts[:, None] + (h / v) * dj, t_min[:, None], t_max[:, None])
+        # Lemma 4's instants as two more candidates: sensing at the frame's start or
+        # end, where it stands. The joint choice can then flip which frames of a
+        # back-to-back pair sense first, which no small move reaches.
+        cx = np.concatenate([cx, xs[:, None], xs[:, None]], axis=1)
+        ct = np.concatenate([ct, t_min[:, None], t_max[:, None]], axis=1)
+        node, edge, first, last = plan_terms(params, cx, ct, start, end)
+        new, choice = viterbi(node, edge, first, last)
+        if new > value * (1 + 1e-15) and np.isfinite(new):
+            xs, ts, value = cx[l, choice], ct[l, choice], new
+            h *= 2.0
+        else:
+            h *= 0.5
+    return xs, ts, value, rounds
+
+
+def optimal(params: SystemParams, *, time_step: float | None = None, refine: bool = True,
+            free_endpoints: bool = False, certify: bool = True, gap_tol: float = 1e-6,
+            certify_time: float = 2.0, memory_budget: float = 2e9,
+            time_budget: float = 60.0) -> Solution:
+    """Optimum of (P3), bracketed: lattice DP, continuous refinement, rigorous upper bound.
+
+    Parameters
+    ----------
+    time_step : float, optional
+        Lattice time step [s] (see :func:`lattice_for`); the position spacing is
+        ``V_max * dt``. Smaller is finer and slower (time grows like ``1/dt^3``).
+    refine : bool
+        Refine the DP's sensing plan in the continuum (:func:`refine_plan`). With
+        ``False`` the lattice trajectory itself is returned (and not certified).
+    free_endpoints : bool
+        Drop (P1d), solving (SP2): the result then reproduces the upper bound of
+        Lemmas 2-3 within lattice error, an independent check of them (not certified).
+    certify : bool
+        Compute the rigorous upper bound of :mod:`ipsac.letter.certificate.certify` and attach it as
+        ``Solution.certificate`` (``upper_bound``, ``gap`` relative to the rate).
+    gap_tol : float
+        Relative gap at which the bound stops improving (default 1e-6); if
+        ``certify_time`` runs out first, the certificate reports the gap it reached.
+    certify_time : float
+        Seconds the bound may keep refining its partitions (default 2; capped by
+        ``time_budget``). The first round always completes. On the defaults 2 s give
+        a gap of about 2e-6 and ``certify_time=10`` reaches ``gap_tol = 1e-6`` (7.4e-7
+        in about 7 s); with ``gap_tol=1e-5`` every point of the letter's figures gets
+        there, in at most about 110 s for the 20 s frames (``time_budget=200``;
+        ``bench/letter/bench_certificate.py``). The default is kept short because sweeps and
+        figures solve many scenarios.
+    memory_budget, time_budget : float
+        Bytes (default 2e9) and seconds (default 60) the lattice DP may use (the
+        lattice is coarsened to fit) and seconds the whole solve aims at. A scenario
+        the lattice cannot resolve (no lattice trajectory, or not even one step per
+        frame within budget) still gets an answer: the Proposed plan, refined.
+
+    Returns
+    -------
+    Solution
+        ``info`` holds ``lattice_rate`` (the DP's value / T, NaN without DP),
+        ``time_step``, ``dx``, ``cells``, ``refined``, ``refine_rounds``, ``refined_from``
+        and ``lattice`` (``"ok"``, ``"over budget"`` or ``"infeasible"``).
+
+    Raises
+    ------
+    InfeasibleError
+        Exactly when (P3) is infeasible (:func:`ipsac.letter.plans.sensing_windows`); the
+        lattice never overrules that verdict.
+    """
+    t_start = time.perf_counter()
+    if not free_endpoints:
+        sensing_windows(params)  # raises InfeasibleError with the reason
+    dp: DPResult | None = None
+    status = "ok"
+    try:
+        dp = dp_solve(params, time_step, free_endpoints=free_endpoints,
+                      memory_budget=memory_budget, time_budget=0.5 * time_budget)
+    except ParameterError as exc:
+        if "budget" not in str(exc):
+            raise
+        status = "over budget"
+    except InfeasibleError:
+        status = "infeasible"  # (P3) is feasible (checked above) but not on this lattice
+    if dp is None and (free_endpoints or not refine):
+        raise InfeasibleError(f"optimal: the lattice cannot resolve this scenario ({status}); "
+                              "use refine=True and free_endpoints=False for the Proposed-based answer")
+    info: dict[str, Any] = {"lattice_rate": math.nan, "time_step": math.nan, "dx": math.nan,
+                            "cells": 0, "refined": False, "refine_rounds": 0, "lattice": status}
+    lattice = None
+    if dp is not None:
+        lat = dp.lattice
+        info.update(lattice_rate=dp.throughput / params.duration, time_step=lat.dt, dx=lat.dx,
+                    cells=lat.size)
+        lattice = _lattice_solution(params, dp, free_endpoints, dict(info))
+        if not refine or free_endpoints:
+            return lattice
+    span = max(params.target_distance, params.altitude, 1.0)
+    step = 0.5 * dp.lattice.dx if dp is not None else 0.01 * span
+    starts: list[tuple[str, NDArray[np.float64], NDArray[np.float64]]] = []
+    if dp is not None:
+        starts.append(("lattice", dp.sensing_positions, dp.sensing_starts))
+    p_xs, p_ts = proposed_plan(params)
+    starts.append(("proposed", p_xs, p_ts))
+    best = None
+    rounds = 0
+    for name, xs0, ts0 in starts:
+        # Multi-start: the pattern search is local; refine the Proposed plan too when
+        # it starts better than the refined lattice plan (or when there is no lattice).
+        v0 = plan_throughput(params, xs0, ts0, params.x_start, params.x_end)
+        if best is not None and v0 <= best[2]:
+            continue
+        xs, ts, value, r = refine_plan(params, xs0, ts0, params.x_start, params.x_end, step=step)
+        rounds += r
+        if best is None or value > best[2]:
+            best = (xs, ts, value, name)
+    xs, ts, value, name = best
+    info.update(refined=True, refine_rounds=rounds, refined_from=name)
+    sol = plan_solution(params, "optimal", xs, ts, start=params.x_start, end=params.x_end, info=info)
+    if lattice is not None and lattice.throughput > sol.throughput:
+        sol = lattice
+    if not certify:
+        return sol
+
+    def polish(xs: NDArray[np.float64], ts: NDArray[np.float64]):
+        return refine_plan(params, xs, ts, params.x_start, params.x_end, step=step)[:3]
+
+    deadline = min(t_start + time_budget, time.perf_counter() + certify_time)
+    return certify_solution(sol, gap_tol=gap_tol, deadline=deadline, refine=polish)

@@ -1,0 +1,1 @@
+"""The network's certificate: a rigorous upper bound on the optimum's rate."""

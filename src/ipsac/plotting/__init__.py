@@ -1,0 +1,1 @@
+"""Plotting shared by both models: the style, sweep plots."""
