@@ -35,8 +35,12 @@ def documented_files() -> set[str]:
         rel = doc.parent.relative_to(FIGURES)
         text = doc.read_text(encoding="utf-8")
         local = set(re.findall(rf"`([A-Za-z0-9][\w-]*{_SUFFIX})`", text))  # not a "_suffix.csv"
-        for stem, extra in re.findall(r"^\| `([\w-]+)`(?: \(\+ `([\w-]+\.\w+)`\))? \|", text, flags=re.M):
-            local |= {f"{stem}.png", f"{stem}.pdf", f"{stem}.csv"} | ({stem + extra} if extra else set())
+        for stem, extra in re.findall(
+            r"^\| `([\w-]+)`(?: \(\+ `([\w-]+\.\w+)`\))? \|", text, flags=re.M
+        ):
+            local |= {f"{stem}.png", f"{stem}.pdf", f"{stem}.csv"} | (
+                {stem + extra} if extra else set()
+            )
         names |= {str(rel / n) if str(rel) != "." else n for n in local}
     return {n for n in names if not n.endswith("README.md")}
 
@@ -44,8 +48,13 @@ def documented_files() -> set[str]:
 def test_the_docs_name_the_figures():
     names = documented_files()
     # the parse finds the figures of both models (a broken regex would pass the slow test vacuously)
-    assert {"fig2a_rate_vs_frequency.png", "claims.md", "network/mc_rate_vs_threshold_summary.csv",
-            "network/fig7_trajectory_schedule.pdf", "network/claims.md"} <= names
+    assert {
+        "fig2a_rate_vs_frequency.png",
+        "claims.md",
+        "network/mc_rate_vs_threshold_summary.csv",
+        "network/fig7_trajectory_schedule.pdf",
+        "network/claims.md",
+    } <= names
     assert len([n for n in names if n.startswith("network/")]) >= 31
     missing = sorted(n for n in names if not (FIGURES / n).is_file())
     assert not missing, f"the docs name files that are not committed: {missing}"
@@ -54,9 +63,26 @@ def test_the_docs_name_the_figures():
 @pytest.mark.slow
 def test_quick_runs_write_every_documented_file(tmp_path):
     out = tmp_path / "figures"
-    assert main(["figures", "--quick", "--out", str(out), "--no-cache", "--workers", "1", "--quiet"]) == 0
-    assert main(["network", "figures", "--quick", "--out", str(out / "network"), "--no-cache",
-                 "--workers", "1", "--quiet"]) == 0
+    assert (
+        main(["figures", "--quick", "--out", str(out), "--no-cache", "--workers", "1", "--quiet"])
+        == 0
+    )
+    assert (
+        main(
+            [
+                "network",
+                "figures",
+                "--quick",
+                "--out",
+                str(out / "network"),
+                "--no-cache",
+                "--workers",
+                "1",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     names = documented_files()
     missing = sorted(n for n in names if not (out / n).is_file())
     assert not missing, f"the quick runs do not write: {missing}"

@@ -13,8 +13,6 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-import pytest
-
 SRC = Path(__file__).resolve().parents[1] / "src"
 
 
@@ -44,7 +42,7 @@ def _graph() -> dict[str, set[str]]:
             elif isinstance(node, ast.ImportFrom):
                 if node.level:
                     base = package.split(".")
-                    base = base[:len(base) - (node.level - 1)]
+                    base = base[: len(base) - (node.level - 1)]
                     origin = ".".join(base + ([node.module] if node.module else []))
                 else:
                     origin = node.module or ""
@@ -100,7 +98,7 @@ def test_the_graph_is_read():
     graph = _graph()
     assert "ipsac.network.scenario" in graph["ipsac.network.dispatch"]
     assert "ipsac.network.schemes.penalty_sca_loop" in graph["ipsac.network.schemes.low_complexity"]
-    assert "ipsac.sweep" in graph["ipsac"]                      # a re-export of the package
+    assert "ipsac.sweep" in graph["ipsac"]  # a re-export of the package
 
 
 def test_cycle_finder_finds_a_planted_cycle():

@@ -32,13 +32,30 @@ BEGIN, END = "<!-- claims:begin -->\n", "<!-- claims:end -->"
 _SMALL = {
     "figures": ["--quick", "--only", "3", "--no-cache", "--workers", "1"],
     # A short certificate is still a valid bound (only looser); the sweeps solve optimal.
-    "sweep": ["--set", "duration=20", "--no-cache", "--workers", "1", "--option", "optimal.certify_time=0.3"],
+    "sweep": [
+        "--set",
+        "duration=20",
+        "--no-cache",
+        "--workers",
+        "1",
+        "--option",
+        "optimal.certify_time=0.3",
+    ],
     "solve": ["--set", "duration=20"],
 }
 # The same for ``ipsac network <command>``.
 _SMALL_NETWORK = {
     "solve": ["--set", "duration=20", "--set", "frame_length=20"],
-    "figures": ["--quick", "--only", "8a", "--scheme", "penalty-sca", "--no-cache", "--workers", "1"],
+    "figures": [
+        "--quick",
+        "--only",
+        "8a",
+        "--scheme",
+        "penalty-sca",
+        "--no-cache",
+        "--workers",
+        "1",
+    ],
 }
 
 
@@ -55,7 +72,9 @@ def _blocks(lang: str) -> list[str]:
 
 def _env() -> dict[str, str]:
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "src"), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "src"), env.get("PYTHONPATH", "")]).rstrip(
+        os.pathsep
+    )
     env["MPLBACKEND"] = "Agg"
     return env
 
@@ -67,7 +86,9 @@ def _ipsac_commands(block: str) -> list[list[str]]:
     for line in text.splitlines():
         line = line.split("#", 1)[0]
         for part in line.split("&&"):
-            words = shlex.split(re.sub(r"\[--[^\]]*\]", " ", part))  # drop synopsis brackets ([--opt ...])
+            words = shlex.split(
+                re.sub(r"\[--[^\]]*\]", " ", part)
+            )  # drop synopsis brackets ([--opt ...])
             if words and words[0] == "ipsac":
                 commands.append(words[1:])
     return commands
@@ -82,22 +103,36 @@ def test_readme_has_code_blocks():
 def test_python_block_runs_as_a_script(index, tmp_path):
     script = tmp_path / f"readme_block_{index}.py"
     script.write_text(_blocks("python")[index], encoding="utf-8")
-    out = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=_env(),
-                         capture_output=True, text=True, timeout=300)
+    out = subprocess.run(
+        [sys.executable, str(script)],
+        cwd=tmp_path,
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     assert "Error" not in out.stderr, out.stderr[-3000:]
 
 
 def test_bash_block_commands_run(tmp_path):
     commands = [_small(argv) for block in _blocks("bash") for argv in _ipsac_commands(block)]
-    code = ("import json, sys\n"
-            "from ipsac.cli.main import main\n"
-            "for argv in json.loads(sys.argv[1]):\n"
-            "    rc = main(argv)\n"
-            "    if rc != 0:\n"
-            "        sys.exit(f'ipsac {\" \".join(argv)} exited with {rc}')\n")
-    out = subprocess.run([sys.executable, "-c", code, json.dumps(commands)], cwd=tmp_path, env=_env(),
-                         capture_output=True, text=True, timeout=600)
+    code = (
+        "import json, sys\n"
+        "from ipsac.cli.main import main\n"
+        "for argv in json.loads(sys.argv[1]):\n"
+        "    rc = main(argv)\n"
+        "    if rc != 0:\n"
+        "        sys.exit(f'ipsac {\" \".join(argv)} exited with {rc}')\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, json.dumps(commands)],
+        cwd=tmp_path,
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert out.returncode == 0, out.stderr[-3000:]
 
 

@@ -27,10 +27,19 @@ import ipsac
 from ipsac.letter.figures.make import FIGURES
 
 BUDGET_CASES = {
-    "12651-cell lattice": dict(gain_threshold=1e-7, max_speed=5, frame_length=0.5, sensing_time=0.25, duration=5),
+    "12651-cell lattice": dict(
+        gain_threshold=1e-7, max_speed=5, frame_length=0.5, sensing_time=0.25, duration=5
+    ),
     "V_max = 1e6": dict(max_speed=1e6, duration=50),
-    "no lattice trajectory": dict(gain_threshold=1e-7, sensing_time=3.6, end=150, frame_length=4,
-                                  duration=40, max_speed=40, target_distance=300),
+    "no lattice trajectory": dict(
+        gain_threshold=1e-7,
+        sensing_time=3.6,
+        end=150,
+        frame_length=4,
+        duration=40,
+        max_speed=40,
+        target_distance=300,
+    ),
     "gain_threshold = 1e-14": dict(gain_threshold=1e-14),
 }
 
@@ -71,8 +80,15 @@ def points(only=None):
 
 def run_point(p, certify_time=None, gap_tol=None, time_budget=None):
     t0 = time.perf_counter()
-    opts = {k: v for k, v in (("certify_time", certify_time), ("gap_tol", gap_tol),
-                              ("time_budget", time_budget)) if v is not None}
+    opts = {
+        k: v
+        for k, v in (
+            ("certify_time", certify_time),
+            ("gap_tol", gap_tol),
+            ("time_budget", time_budget),
+        )
+        if v is not None
+    }
     try:
         opt = ipsac.solve(p, "optimal", **opts)
     except ipsac.InfeasibleError:
@@ -80,10 +96,16 @@ def run_point(p, certify_time=None, gap_tol=None, time_budget=None):
     sec = time.perf_counter() - t0
     prop = ipsac.solve(p, "proposed").average_rate
     c = opt.certificate
-    return {"rate": opt.average_rate, "upper_bound": c.upper_bound, "gap": c.gap, "seconds": sec,
-            "bound_seconds": c.seconds, "method": c.method,
-            "proposed_gap": (opt.average_rate - prop) / opt.average_rate,
-            "optimal_ge_proposed": bool(opt.average_rate >= prop - 1e-12)}
+    return {
+        "rate": opt.average_rate,
+        "upper_bound": c.upper_bound,
+        "gap": c.gap,
+        "seconds": sec,
+        "bound_seconds": c.seconds,
+        "method": c.method,
+        "proposed_gap": (opt.average_rate - prop) / opt.average_rate,
+        "optimal_ge_proposed": bool(opt.average_rate >= prop - 1e-12),
+    }
 
 
 def _fmt(cell):
@@ -99,7 +121,9 @@ def table(paths, seconds=()):
     for path in paths:
         field = "seconds" if path in seconds else "gap"
         with open(path, newline="") as fh:
-            runs.append({(r["figure"], r["changes"]): (field, float(r[field])) for r in csv.DictReader(fh)})
+            runs.append(
+                {(r["figure"], r["changes"]): (field, float(r[field])) for r in csv.DictReader(fh)}
+            )
     specs = {spec.key: spec for spec in FIGURES}
     keys = list(runs[0])
     out = []
@@ -115,7 +139,11 @@ def table(paths, seconds=()):
             cells = []
             for x in xs:
                 c = next((c for d, c in pts if d[spec.x] == x and d.get(spec.group) == g), None)
-                cells.append("-" if c is None else " / ".join(_fmt(run[(fig, c)]) for run in runs if (fig, c) in run))
+                cells.append(
+                    "-"
+                    if c is None
+                    else " / ".join(_fmt(run[(fig, c)]) for run in runs if (fig, c) in run)
+                )
             out.append("| " + " | ".join([f"{g:g}" if g is not None else ""] + cells) + " |")
     print("\n".join(out))
 
@@ -125,17 +153,38 @@ def main(argv=None):
     ap.add_argument("--csv")
     ap.add_argument("--only")
     ap.add_argument("--budget-cases", action="store_true")
-    ap.add_argument("--table", nargs="+", metavar="CSV",
-                    help="print markdown tables of the gaps in these CSVs (from --csv) and exit")
-    ap.add_argument("--seconds", nargs="+", metavar="CSV", default=(),
-                    help="with --table: print these CSVs' seconds per point instead of their gaps")
-    ap.add_argument("--certify-time", type=float, default=None,
-                    help="seconds for the bound per point (default: optimal's own default)")
-    ap.add_argument("--gap-tol", type=float, default=None,
-                    help="relative gap at which the bound stops (default: optimal's own, 1e-6)")
-    ap.add_argument("--time-budget", type=float, default=None,
-                    help="seconds the whole solve aims at, which caps --certify-time "
-                         "(default: optimal's own, 60)")
+    ap.add_argument(
+        "--table",
+        nargs="+",
+        metavar="CSV",
+        help="print markdown tables of the gaps in these CSVs (from --csv) and exit",
+    )
+    ap.add_argument(
+        "--seconds",
+        nargs="+",
+        metavar="CSV",
+        default=(),
+        help="with --table: print these CSVs' seconds per point instead of their gaps",
+    )
+    ap.add_argument(
+        "--certify-time",
+        type=float,
+        default=None,
+        help="seconds for the bound per point (default: optimal's own default)",
+    )
+    ap.add_argument(
+        "--gap-tol",
+        type=float,
+        default=None,
+        help="relative gap at which the bound stops (default: optimal's own, 1e-6)",
+    )
+    ap.add_argument(
+        "--time-budget",
+        type=float,
+        default=None,
+        help="seconds the whole solve aims at, which caps --certify-time "
+        "(default: optimal's own, 60)",
+    )
     args = ap.parse_args(argv)
     if args.table:
         table(args.table, args.seconds)
@@ -149,18 +198,23 @@ def main(argv=None):
             print(f"{key:8s} {json.dumps(changes):60s} infeasible")
             continue
         rows.append({"figure": key, "changes": json.dumps(changes), **r})
-        print(f"{key:8s} {json.dumps(changes):60s} {r['rate']:12.9f} {r['gap']:9.2e} "
-              f"{r['seconds']:6.2f} {r['proposed_gap']:9.2e}", flush=True)
+        print(
+            f"{key:8s} {json.dumps(changes):60s} {r['rate']:12.9f} {r['gap']:9.2e} "
+            f"{r['seconds']:6.2f} {r['proposed_gap']:9.2e}",
+            flush=True,
+        )
     fig = [r for r in rows if r["figure"] != "defaults"]
     if fig:
         gaps = sorted(r["gap"] for r in fig)
-        print(f"\n{len(fig)} figure points: gap median {statistics.median(gaps):.2e}, "
-              f"90% {gaps[int(0.9 * (len(gaps) - 1))]:.2e}, max {gaps[-1]:.2e}; "
-              f"<= 1e-5 at {sum(g <= 1e-5 for g in gaps)}, <= 1e-6 at {sum(g <= 1e-6 for g in gaps)}; "
-              f"seconds total {sum(r['seconds'] for r in fig):.1f}, max {max(r['seconds'] for r in fig):.2f}; "
-              f"Proposed below the optimum: median {statistics.median(r['proposed_gap'] for r in fig):.2e}, "
-              f"max {max(r['proposed_gap'] for r in fig):.2e}; "
-              f"optimal < proposed at {sum(not r['optimal_ge_proposed'] for r in fig)} points")
+        print(
+            f"\n{len(fig)} figure points: gap median {statistics.median(gaps):.2e}, "
+            f"90% {gaps[int(0.9 * (len(gaps) - 1))]:.2e}, max {gaps[-1]:.2e}; "
+            f"<= 1e-5 at {sum(g <= 1e-5 for g in gaps)}, <= 1e-6 at {sum(g <= 1e-6 for g in gaps)}; "
+            f"seconds total {sum(r['seconds'] for r in fig):.1f}, max {max(r['seconds'] for r in fig):.2f}; "
+            f"Proposed below the optimum: median {statistics.median(r['proposed_gap'] for r in fig):.2e}, "
+            f"max {max(r['proposed_gap'] for r in fig):.2e}; "
+            f"optimal < proposed at {sum(not r['optimal_ge_proposed'] for r in fig)} points"
+        )
     if args.csv:
         with open(args.csv, "w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=list(rows[0]))
@@ -169,11 +223,17 @@ def main(argv=None):
     if args.budget_cases:
         print("\nbudget cases (each in a fresh process):")
         for name, changes in BUDGET_CASES.items():
-            out = subprocess.run([sys.executable, "-c", _CHILD, json.dumps(changes)],
-                                 capture_output=True, text=True, check=True).stdout
+            out = subprocess.run(
+                [sys.executable, "-c", _CHILD, json.dumps(changes)],
+                capture_output=True,
+                text=True,
+                check=True,
+            ).stdout
             r = json.loads(out.strip().splitlines()[-1])
-            print(f"  {name:24s} {r['seconds']:6.1f} s  peak RSS {r['peak_rss_mb']:7.0f} MB  "
-                  f"gap {r['gap']:.2e}  lattice {r['lattice']}  valid {r['valid']}")
+            print(
+                f"  {name:24s} {r['seconds']:6.1f} s  peak RSS {r['peak_rss_mb']:7.0f} MB  "
+                f"gap {r['gap']:.2e}  lattice {r['lattice']}  valid {r['valid']}"
+            )
 
 
 if __name__ == "__main__":

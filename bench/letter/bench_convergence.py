@@ -49,12 +49,17 @@ def main(argv=None):
         t0 = time.perf_counter()
         for p in _points(spec, base):
             coarse = ipsac.solve(p, "optimal", certify=False)
-            fine = ipsac.solve(p, "optimal", time_step=lattice_for(p).dt / args.factor, certify=False)
-            worst["refined"] = max(worst["refined"], abs(coarse.average_rate - fine.average_rate)
-                                   / fine.average_rate)
-            worst["lattice"] = max(worst["lattice"], abs(coarse.info["lattice_rate"]
-                                                         - fine.info["lattice_rate"])
-                                   / fine.info["lattice_rate"])
+            fine = ipsac.solve(
+                p, "optimal", time_step=lattice_for(p).dt / args.factor, certify=False
+            )
+            worst["refined"] = max(
+                worst["refined"], abs(coarse.average_rate - fine.average_rate) / fine.average_rate
+            )
+            worst["lattice"] = max(
+                worst["lattice"],
+                abs(coarse.info["lattice_rate"] - fine.info["lattice_rate"])
+                / fine.info["lattice_rate"],
+            )
             worst["points"] += 1
         worst["seconds"] = time.perf_counter() - t0
         out[spec.key] = worst
@@ -64,7 +69,9 @@ def main(argv=None):
     print(f"optimal: default lattice vs {args.factor:g}x finer, largest relative difference")
     print(f"{'figure':<8}{'points':>7}{'refined':>12}{'lattice':>12}{'seconds':>9}")
     for k, w in out.items():
-        print(f"{k:<8}{w['points']:>7d}{w['refined']:>12.2e}{w['lattice']:>12.2e}{w['seconds']:>9.1f}")
+        print(
+            f"{k:<8}{w['points']:>7d}{w['refined']:>12.2e}{w['lattice']:>12.2e}{w['seconds']:>9.1f}"
+        )
 
 
 if __name__ == "__main__":

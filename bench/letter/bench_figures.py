@@ -31,8 +31,13 @@ def main(argv=None):
     args = ap.parse_args(argv)
     serial, n_files = _run(1, args.only)
     parallel, _ = _run(None, args.only)
-    out = {"cores": os.cpu_count(), "files": n_files, "serial_seconds": serial,
-           "parallel_seconds": parallel, "speedup": serial / parallel}
+    out = {
+        "cores": os.cpu_count(),
+        "files": n_files,
+        "serial_seconds": serial,
+        "parallel_seconds": parallel,
+        "speedup": serial / parallel,
+    }
     if args.json:
         print(json.dumps(out, indent=2))
         return

@@ -37,7 +37,9 @@ def _best_of(fn, runs=3):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--positions", type=int, default=10**6, help="closed-form positions (default 1e6)")
+    ap.add_argument(
+        "--positions", type=int, default=10**6, help="closed-form positions (default 1e6)"
+    )
     ap.add_argument("--sdr-positions", type=int, default=30, help="SDR solves (default 30)")
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = ap.parse_args(argv)
@@ -89,21 +91,29 @@ def main(argv=None):
         print(json.dumps(out, indent=2))
         return 0
 
-    print(f"Sensing precoder, Section IV defaults (M = {p.antennas}), positions in "
-          f"[{lo:.1f}, {hi:.1f}] m")
+    print(
+        f"Sensing precoder, Section IV defaults (M = {p.antennas}), positions in "
+        f"[{lo:.1f}, {hi:.1f}] m"
+    )
     print()
     print(f"{'method':<42} {'positions/s':>14} {'s/position':>12}")
     print("-" * 70)
     print(f"{'closed form: sensing_snr':<42} {n / t_snr:>14.4g} {snr_per_pos:>12.3g}")
     print(f"{'closed form: optimal_precoder':<42} {n / t_pre:>14.4g} {pre_per_pos:>12.3g}")
-    print(f"{f'SDR ({batch.solver}), median of {xs.size} single solves':<42} "
-          f"{1 / sdr_median:>14.4g} {sdr_median:>12.3g}")
-    print(f"{f'SDR ({batch.solver}), {xs.size} positions in one call':<42} "
-          f"{1 / t_batch:>14.4g} {t_batch:>12.3g}")
+    print(
+        f"{f'SDR ({batch.solver}), median of {xs.size} single solves':<42} "
+        f"{1 / sdr_median:>14.4g} {sdr_median:>12.3g}"
+    )
+    print(
+        f"{f'SDR ({batch.solver}), {xs.size} positions in one call':<42} "
+        f"{1 / t_batch:>14.4g} {t_batch:>12.3g}"
+    )
     print("-" * 70)
     print(f"ratio SDR solve / sensing_snr          : {out['ratio_sdr_to_sensing_snr']:.3g}")
     print(f"ratio SDR solve / optimal_precoder     : {out['ratio_sdr_to_optimal_precoder']:.3g}")
-    print(f"ratio SDR batched / optimal_precoder   : {out['ratio_sdr_batched_to_optimal_precoder']:.3g}")
+    print(
+        f"ratio SDR batched / optimal_precoder   : {out['ratio_sdr_batched_to_optimal_precoder']:.3g}"
+    )
     print(f"max |SNR_closed / SNR_SDR - 1| on the SDR positions: {max_rel_gap:.2g}")
     return 0
 

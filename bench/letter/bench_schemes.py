@@ -42,7 +42,10 @@ def main(argv=None):
         sec = _time(lambda: ipsac.solve(p, scheme), args.repeat)
         out["schemes"][scheme] = {"seconds": sec, "rate": ipsac.solve(p, scheme).average_rate}
     sec = _time(lambda: ipsac.solve(p, "optimal", certify=False), args.repeat)
-    out["schemes"]["optimal (certify=False)"] = {"seconds": sec, "rate": ipsac.solve(p, "optimal", certify=False).average_rate}
+    out["schemes"]["optimal (certify=False)"] = {
+        "seconds": sec,
+        "rate": ipsac.solve(p, "optimal", certify=False).average_rate,
+    }
     ub = out["schemes"]["upper-bound"]["rate"]
     for step in (0.2, 0.1, 0.05, 0.025, 0.0125):
         t0 = time.perf_counter()
@@ -51,16 +54,26 @@ def main(argv=None):
         t0 = time.perf_counter()
         sol = ipsac.solve(p, "optimal", time_step=step, certify=False)
         t_opt = time.perf_counter() - t0
-        out["lattice"].append({"time_step": dp.lattice.dt, "dx": dp.lattice.dx, "cells": dp.lattice.size,
-                               "dp_seconds": t_dp, "dp_rate": dp.throughput / p.duration,
-                               "refined_seconds": t_opt, "refined_rate": sol.average_rate,
-                               "gap_to_upper_bound": (ub - sol.average_rate) / ub})
+        out["lattice"].append(
+            {
+                "time_step": dp.lattice.dt,
+                "dx": dp.lattice.dx,
+                "cells": dp.lattice.size,
+                "dp_seconds": t_dp,
+                "dp_rate": dp.throughput / p.duration,
+                "refined_seconds": t_opt,
+                "refined_rate": sol.average_rate,
+                "gap_to_upper_bound": (ub - sol.average_rate) / ub,
+            }
+        )
     prof = cProfile.Profile()
     prof.enable()
     ipsac.solve(p, "optimal")
     prof.disable()
     stats = pstats.Stats(prof)
-    total = sum(v[3] for k, v in stats.stats.items() if k[2] == "optimal")  # cumulative of optimal()
+    total = sum(
+        v[3] for k, v in stats.stats.items() if k[2] == "optimal"
+    )  # cumulative of optimal()
     for name in ("viterbi", "dp_solve", "_trace", "_run_frame"):
         cum = sum(v[3] for k, v in stats.stats.items() if k[2] == name)
         out["loops"][name] = {"seconds": cum, "share": cum / total if total else float("nan")}
@@ -72,12 +85,16 @@ def main(argv=None):
     for k, v in out["schemes"].items():
         print(f"{k:<15}{v['seconds']:>10.4f}{v['rate']:>18.9f}")
     print("\nLattice refinement of the optimal scheme (upper bound %.9f)" % ub)
-    print(f"{'dt [s]':>8}{'dx [m]':>8}{'cells':>7}{'DP [s]':>9}{'DP rate':>14}{'total [s]':>11}"
-          f"{'refined rate':>15}{'gap to UB':>11}")
+    print(
+        f"{'dt [s]':>8}{'dx [m]':>8}{'cells':>7}{'DP [s]':>9}{'DP rate':>14}{'total [s]':>11}"
+        f"{'refined rate':>15}{'gap to UB':>11}"
+    )
     for r in out["lattice"]:
-        print(f"{r['time_step']:>8.4f}{r['dx']:>8.3f}{r['cells']:>7d}{r['dp_seconds']:>9.3f}"
-              f"{r['dp_rate']:>14.9f}{r['refined_seconds']:>11.3f}{r['refined_rate']:>15.9f}"
-              f"{r['gap_to_upper_bound']:>11.2e}")
+        print(
+            f"{r['time_step']:>8.4f}{r['dx']:>8.3f}{r['cells']:>7d}{r['dp_seconds']:>9.3f}"
+            f"{r['dp_rate']:>14.9f}{r['refined_seconds']:>11.3f}{r['refined_rate']:>15.9f}"
+            f"{r['gap_to_upper_bound']:>11.2e}"
+        )
     print("\nTime inside the optimal scheme's loops (cumulative, default lattice)")
     for k, v in out["loops"].items():
         print(f"{k:<12}{v['seconds']:>8.3f} s  ({100 * v['share']:.0f}% of the solve)")

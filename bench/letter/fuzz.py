@@ -47,8 +47,8 @@ import numpy as np
 
 import ipsac
 from ipsac.core.errors import InfeasibleError, ParameterError, SolverError
-from ipsac.letter.params import BOUNDS
 from ipsac.letter.dispatch import SCHEMES
+from ipsac.letter.params import BOUNDS
 
 OUTCOMES = ("valid", "INVALID", "ParameterError", "InfeasibleError", "SolverError", "other")
 
@@ -57,26 +57,42 @@ def scenario(seed: int, i: int) -> dict[str, Any]:
     """The parameter mapping of scenario ``i`` (possibly invalid on purpose)."""
     rng = np.random.default_rng([seed, i])
     m = int(rng.choice([1, 2, 3, 4, 8, 10, 16, 32, 64]))
-    far = rng.random() < 0.1                           # far and faint: low SNR, long flights
-    h = float(10 ** rng.uniform(0.7, 4.0 if far else 2.7))   # 5 m - 10 km (5 - 500 m)
+    far = rng.random() < 0.1  # far and faint: low SNR, long flights
+    h = float(10 ** rng.uniform(0.7, 4.0 if far else 2.7))  # 5 m - 10 km (5 - 500 m)
     d = float(10 ** rng.uniform(2, 5) if far else rng.uniform(0.0, 1000.0))
-    power = float(10 ** rng.uniform(-3, 1))            # 1 mW - 10 W
+    power = float(10 ** rng.uniform(-3, 1))  # 1 mW - 10 W
     beta0 = float(rng.uniform(-60, -20))
     noise = float(rng.uniform(-120, -80) if not far else beta0 + rng.uniform(-40, 30))
     g_max = m * power / h**2
     u = rng.random()
-    gain = 0.0 if u < 0.05 else float(g_max * (rng.uniform(1.0, 1.3) if u < 0.1 else rng.uniform(0.0, 1.0)))
+    gain = (
+        0.0
+        if u < 0.05
+        else float(g_max * (rng.uniform(1.0, 1.3) if u < 0.1 else rng.uniform(0.0, 1.0)))
+    )
     frames = int(rng.integers(1, 31))
-    tf = float(10 ** rng.uniform(-0.7, 1.3))           # 0.2 - 20 s
+    tf = float(10 ** rng.uniform(-0.7, 1.3))  # 0.2 - 20 s
     v = rng.random()
-    tau0 = tf if v < 0.05 else float(tf * (1 - 10 ** rng.uniform(-9, -2)) if v < 0.1
-                                     else tf * 10 ** rng.uniform(-3, 0))
+    tau0 = (
+        tf
+        if v < 0.05
+        else float(
+            tf * (1 - 10 ** rng.uniform(-9, -2)) if v < 0.1 else tf * 10 ** rng.uniform(-3, 0)
+        )
+    )
     speed = float(10 ** rng.uniform(0, 3 if far else 2))
     reach = speed * tf * rng.uniform(0.0, 3.0)
     p: dict[str, Any] = {
-        "antennas": m, "altitude": h, "target_distance": d, "max_power": power,
-        "beta0_db": beta0, "noise_db": noise, "gain_threshold": gain,
-        "duration": frames * tf, "frame_length": tf, "sensing_time": min(tau0, tf),
+        "antennas": m,
+        "altitude": h,
+        "target_distance": d,
+        "max_power": power,
+        "beta0_db": beta0,
+        "noise_db": noise,
+        "gain_threshold": gain,
+        "duration": frames * tf,
+        "frame_length": tf,
+        "sensing_time": min(tau0, tf),
         "max_speed": speed,
         "start": None if rng.random() < 0.4 else float(d + rng.uniform(-1, 1) * reach),
         "end": None if rng.random() < 0.4 else float(d + rng.uniform(-1, 1) * reach),
@@ -103,10 +119,20 @@ def run_one(seed: int, i: int, schemes: tuple[str, ...]) -> list[dict[str, Any]]
     out = []
     try:
         params = ipsac.SystemParams.from_dict(scenario(seed, i))
-    except BaseException as exc:  # noqa: BLE001 - classified
+    except BaseException as exc:
         kind = _classify(exc)
-        return [{"i": i, "scheme": s, "outcome": kind, "seconds": 0.0, "peak_mb": None,
-                 "warned": False, "message": f"{type(exc).__name__}: {exc}"[:300]} for s in schemes]
+        return [
+            {
+                "i": i,
+                "scheme": s,
+                "outcome": kind,
+                "seconds": 0.0,
+                "peak_mb": None,
+                "warned": False,
+                "message": f"{type(exc).__name__}: {exc}"[:300],
+            }
+            for s in schemes
+        ]
     for scheme in schemes:
         rec: dict[str, Any] = {"i": i, "scheme": scheme, "peak_mb": None, "message": ""}
         trace = scheme == "optimal"
@@ -121,7 +147,7 @@ def run_one(seed: int, i: int, schemes: tuple[str, ...]) -> list[dict[str, Any]]
                 rec["outcome"] = "valid" if report.ok else "INVALID"
                 if not report.ok:
                     rec["message"] = "; ".join(f"{c.name}: {c.detail}" for c in report.failed)[:300]
-            except BaseException as exc:  # noqa: BLE001 - classified
+            except BaseException as exc:
                 if isinstance(exc, KeyboardInterrupt):
                     raise
                 rec["outcome"] = _classify(exc)
@@ -140,8 +166,13 @@ def _chunk(args: tuple[int, list[int], tuple[str, ...]]) -> list[dict[str, Any]]
     return [r for i in idx for r in run_one(seed, i, schemes)]
 
 
-def fuzz(n: int = 10_000, schemes: tuple[str, ...] = SCHEMES, seed: int = 0, first: int = 0,
-         workers: int | None = None) -> dict[str, Any]:
+def fuzz(
+    n: int = 10_000,
+    schemes: tuple[str, ...] = SCHEMES,
+    seed: int = 0,
+    first: int = 0,
+    workers: int | None = None,
+) -> dict[str, Any]:
     """Run scenarios ``first .. first + n - 1``; the summary as a dict (see :func:`report`)."""
     workers = workers or os.cpu_count() or 1
     indices = list(range(first, first + n))
@@ -150,7 +181,7 @@ def fuzz(n: int = 10_000, schemes: tuple[str, ...] = SCHEMES, seed: int = 0, fir
         records = _chunk((seed, indices, schemes))
     else:
         size = max(1, min(25, n // (8 * workers) or 1))
-        chunks = [(seed, indices[k:k + size], schemes) for k in range(0, n, size)]
+        chunks = [(seed, indices[k : k + size], schemes) for k in range(0, n, size)]
         with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
             records = [r for part in pool.map(_chunk, chunks) for r in part]
     wall = time.perf_counter() - t0
@@ -158,14 +189,24 @@ def fuzz(n: int = 10_000, schemes: tuple[str, ...] = SCHEMES, seed: int = 0, fir
     bugs = [r for r in records if r["outcome"] in ("INVALID", "other")]
     peaks = [r["peak_mb"] for r in records if r["peak_mb"] is not None]
     return {
-        "n": n, "seed": seed, "first": first, "schemes": list(schemes), "workers": workers,
+        "n": n,
+        "seed": seed,
+        "first": first,
+        "schemes": list(schemes),
+        "workers": workers,
         "wall_seconds": wall,
         "counts": {s: {o: counts[s].get(o, 0) for o in OUTCOMES} for s in schemes},
         "bugs": bugs,
         "slowest": sorted(records, key=lambda r: -r["seconds"])[:8],
-        "optimal_peak_mb": {"max": max(peaks), "median": statistics.median(peaks),
-                            "worst": max((r for r in records if r["peak_mb"] is not None),
-                                         key=lambda r: r["peak_mb"])} if peaks else None,
+        "optimal_peak_mb": {
+            "max": max(peaks),
+            "median": statistics.median(peaks),
+            "worst": max(
+                (r for r in records if r["peak_mb"] is not None), key=lambda r: r["peak_mb"]
+            ),
+        }
+        if peaks
+        else None,
         "warned": {s: sum(r["warned"] for r in records if r["scheme"] == s) for s in schemes},
         "examples": _examples(records),
     }
@@ -186,13 +227,24 @@ def _examples(records: list[dict[str, Any]], k: int = 2) -> dict[str, list[str]]
 def report(summary: dict[str, Any], out: Any = sys.stdout, verbose: bool = False) -> None:
     """Print a summary of :func:`fuzz` as plain text."""
     s = summary
-    print(f"fuzz: {s['n']} scenarios (seed {s['seed']}, first {s['first']}) x {len(s['schemes'])} "
-          f"scheme(s) on {s['workers']} process(es) in {s['wall_seconds']:.1f} s", file=out)
+    print(
+        f"fuzz: {s['n']} scenarios (seed {s['seed']}, first {s['first']}) x {len(s['schemes'])} "
+        f"scheme(s) on {s['workers']} process(es) in {s['wall_seconds']:.1f} s",
+        file=out,
+    )
     width = max(len(x) for x in s["schemes"])
-    print("  " + "scheme".ljust(width) + "".join(f"{o:>16}" for o in OUTCOMES) + f"{'warned':>9}", file=out)
+    print(
+        "  " + "scheme".ljust(width) + "".join(f"{o:>16}" for o in OUTCOMES) + f"{'warned':>9}",
+        file=out,
+    )
     for scheme, c in s["counts"].items():
-        print("  " + scheme.ljust(width) + "".join(f"{c[o]:>16}" for o in OUTCOMES)
-              + f"{s['warned'][scheme]:>9}", file=out)
+        print(
+            "  "
+            + scheme.ljust(width)
+            + "".join(f"{c[o]:>16}" for o in OUTCOMES)
+            + f"{s['warned'][scheme]:>9}",
+            file=out,
+        )
     print(f"bugs (INVALID or other): {len(s['bugs'])}", file=out)
     for r in s["bugs"][:20]:
         print(f"  scenario {r['i']} {r['scheme']}: {r['outcome']}: {r['message']}", file=out)
@@ -203,11 +255,16 @@ def report(summary: dict[str, Any], out: Any = sys.stdout, verbose: bool = False
                 print(f"  {key}: {m}", file=out)
     print("slowest solves:", file=out)
     for r in s["slowest"]:
-        print(f"  {r['seconds']:8.3f} s  scenario {r['i']} {r['scheme']} ({r['outcome']})", file=out)
+        print(
+            f"  {r['seconds']:8.3f} s  scenario {r['i']} {r['scheme']} ({r['outcome']})", file=out
+        )
     pk = s["optimal_peak_mb"]
     if pk:
-        print(f"optimal peak memory (tracemalloc): max {pk['max']:.1f} MiB (scenario {pk['worst']['i']}), "
-              f"median {pk['median']:.2f} MiB", file=out)
+        print(
+            f"optimal peak memory (tracemalloc): max {pk['max']:.1f} MiB (scenario {pk['worst']['i']}), "
+            f"median {pk['median']:.2f} MiB",
+            file=out,
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -226,7 +283,12 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"unknown scheme(s) {', '.join(bad)}" if bad else "--n must be >= 1")
     summary = fuzz(args.n, schemes, args.seed, args.first, args.workers)
     if args.json:
-        print(json.dumps(summary, default=lambda o: None if isinstance(o, float) and math.isnan(o) else str(o)))
+        print(
+            json.dumps(
+                summary,
+                default=lambda o: None if isinstance(o, float) and math.isnan(o) else str(o),
+            )
+        )
     else:
         report(summary, verbose=args.examples)
     return 1 if summary["bugs"] else 0

@@ -23,7 +23,6 @@ from ipsac import InfeasibleError
 from ipsac.network import Scenario, schedule, solve
 from ipsac.network.schemes.benchmarks import straight_flight_trajectory
 
-
 CPU: dict[int, float] = {}  # id of the last timed call -> median CPU seconds
 
 
@@ -55,8 +54,12 @@ def _scaled(k: int, j: int, seed: int = 1) -> Scenario:
     """Defaults with K users and J targets: the default ones first, then seeded extras."""
     rng = np.random.default_rng(seed)
     base = Scenario()
-    users = list(base.users)[:k] + [tuple(p) for p in rng.uniform([250, 380], [550, 470], (max(k - 4, 0), 2))]
-    targets = list(base.targets)[:j] + [tuple(p) for p in rng.uniform([340, 120], [460, 170], (max(j - 4, 0), 2))]
+    users = list(base.users)[:k] + [
+        tuple(p) for p in rng.uniform([250, 380], [550, 470], (max(k - 4, 0), 2))
+    ]
+    targets = list(base.targets)[:j] + [
+        tuple(p) for p in rng.uniform([340, 120], [460, 170], (max(j - 4, 0), 2))
+    ]
     return base.replace(users=users, targets=targets)
 
 
@@ -69,19 +72,23 @@ def main(argv=None):
     sc = Scenario()
     for scheme in ("straight-flight", "fly-hover-fly"):
         sol = solve(sc, scheme)
-        out["defaults"][scheme] = {"seconds": _time(lambda: solve(sc, scheme), args.repeat),
-                                   "cpu_seconds": CPU[-1],
-                                   "average_rate": sol.average_rate,
-                                   "scheduling": sol.info["scheduling_methods"]}
+        out["defaults"][scheme] = {
+            "seconds": _time(lambda: solve(sc, scheme), args.repeat),
+            "cpu_seconds": CPU[-1],
+            "average_rate": sol.average_rate,
+            "scheduling": sol.info["scheduling_methods"],
+        }
     q = straight_flight_trajectory(sc)
     for label, s in (("QoS (R_th = 0.25)", sc), ("no QoS", sc.replace(min_rate=0.0))):
         for method in ("auto", "milp"):
             sched = schedule(s, q, method=method)
             sec = _time(lambda: schedule(s, q, method=method), args.repeat)
-            out["per_frame"][f"{label}, {method}"] = {"seconds_per_frame": sec / s.num_frames,
-                                                      "cpu_seconds_per_frame": CPU[-1] / s.num_frames,
-                                                      "methods": list(sched.method),
-                                                      "average_rate": sched.average_rate}
+            out["per_frame"][f"{label}, {method}"] = {
+                "seconds_per_frame": sec / s.num_frames,
+                "cpu_seconds_per_frame": CPU[-1] / s.num_frames,
+                "methods": list(sched.method),
+                "average_rate": sched.average_rate,
+            }
     for duration in (40.0, 80.0, 160.0, 320.0):
         s = sc.replace(duration=duration)
         row = {"T": duration, "N": s.num_slots}
@@ -99,16 +106,22 @@ def main(argv=None):
         return
     print("defaults (K = J = 4, N = 320, exact scheduling)")
     for scheme, r in out["defaults"].items():
-        print(f"  {scheme:<16} {r['seconds']:.3f} s (CPU {r['cpu_seconds']:.3f} s)   rate {r['average_rate']:.6f} bit/s/Hz   "
-              f"frames: {', '.join(r['scheduling'])}")
+        print(
+            f"  {scheme:<16} {r['seconds']:.3f} s (CPU {r['cpu_seconds']:.3f} s)   rate {r['average_rate']:.6f} bit/s/Hz   "
+            f"frames: {', '.join(r['scheduling'])}"
+        )
     print("exact scheduling of the SF trajectory, seconds per frame (N_L = 80 slots)")
     for label, r in out["per_frame"].items():
-        print(f"  {label:<24} {r['seconds_per_frame'] * 1e3:8.2f} ms (CPU {r['cpu_seconds_per_frame'] * 1e3:.2f} ms)"
-              f"   ({', '.join(r['methods'])})")
+        print(
+            f"  {label:<24} {r['seconds_per_frame'] * 1e3:8.2f} ms (CPU {r['cpu_seconds_per_frame'] * 1e3:.2f} ms)"
+            f"   ({', '.join(r['methods'])})"
+        )
     print("growth with T (T_L = 20 s, dt = 0.25 s): seconds")
     print("  T [s]   N     SF       FHF")
     for r in out["duration"]:
-        print(f"  {r['T']:<6g} {r['N']:<5d} {_fmt(r['straight-flight'])}   {_fmt(r['fly-hover-fly'])}")
+        print(
+            f"  {r['T']:<6g} {r['N']:<5d} {_fmt(r['straight-flight'])}   {_fmt(r['fly-hover-fly'])}"
+        )
     print("growth with K, J (T = 80 s): seconds")
     print("  K  J   SF       FHF")
     for r in out["size"]:

@@ -76,7 +76,9 @@ def _final(sc, method, h, directions, angle=0.0):
 
 def _evaluate(sc, kinds, method, h, directions, rewards=None, rotations=1):
     """Each frame's smallest bound over its multipliers and (faces) the rotated families, as upper_bound."""
-    angles = [k * np.pi / (directions * rotations) for k in range(rotations if method == "faces" else 1)]
+    angles = [
+        k * np.pi / (directions * rotations) for k in range(rotations if method == "faces" else 1)
+    ]
     parts = [np.inf] * len(kinds)
     for angle in angles:
         lat, rw, fn, label = _final(sc, method, h, directions, angle)
@@ -85,15 +87,19 @@ def _evaluate(sc, kinds, method, h, directions, rewards=None, rotations=1):
         for i, (kind, weight, lams) in enumerate(kinds):
             a = sc.start_xy if kind in ("first", "only") else None
             b = sc.end_xy if kind in ("last", "only") else None
-            parts[i] = min([parts[i]] + [fn(sc, lat, lam, start=a, end=b, rewards=rw) for lam in lams])
+            parts[i] = min(
+                [parts[i]] + [fn(sc, lat, lam, start=a, end=b, rewards=rw) for lam in lams]
+            )
     value = sum(w * v for (_, w, _), v in zip(kinds, parts)) / sc.num_frames
     return value, parts, label + (f", {rotations} rotations" if len(angles) > 1 else "")
 
 
 def _kinds(sc, nb, method):
     # the multipliers upper_bound uses: the coarse dual's, and on faces also zero
-    return [(p.kind, p.weight, [p.multipliers] + ([0 * p.multipliers] if method == "faces" else []))
-            for p in nb.parts]
+    return [
+        (p.kind, p.weight, [p.multipliers] + ([0 * p.multipliers] if method == "faces" else []))
+        for p in nb.parts
+    ]
 
 
 def resolution(args) -> None:
@@ -104,19 +110,28 @@ def resolution(args) -> None:
     best = args.best
     print(f"dual on h = {sc.step:g} m: {t_dual:.1f} s (CPU {c_dual:.1f} s), bound {nb.value:.6f}")
     kinds = _kinds(sc, nb, args.method)
-    what = {"cells": "cell", "triangles": "triangle", "faces": f"face ({args.directions} directions)"}[args.method]
+    what = {
+        "cells": "cell",
+        "triangles": "triangle",
+        "faces": f"face ({args.directions} directions)",
+    }[args.method]
     print(f"| h [m] | lattice | {what} DP [s] (CPU) | peak memory [MB] | bound | gap to best |")
     print("|---|---|---|---|---|---|")
     for div in args.divisions:
         h = sc.step / div
         tracemalloc.start()
         t, c = time.perf_counter(), time.process_time()
-        value, _, label = _evaluate(sc, kinds, args.method, h, args.directions, rotations=args.rotations)
+        value, _, label = _evaluate(
+            sc, kinds, args.method, h, args.directions, rotations=args.rotations
+        )
         sec, cpu = time.perf_counter() - t, time.process_time() - c
         peak = tracemalloc.get_traced_memory()[1] / 2**20
         tracemalloc.stop()
         gap = f"{(value - best) / best:.2%}" if best else "-"
-        print(f"| {h:.4g} | {label} | {sec:.1f} ({cpu:.1f}) | {peak:.0f} | {value:.6f} | {gap} |", flush=True)
+        print(
+            f"| {h:.4g} | {label} | {sec:.1f} ({cpu:.1f}) | {peak:.0f} | {value:.6f} | {gap} |",
+            flush=True,
+        )
 
 
 def _centre_rewards(sc, lat, rw):
@@ -124,9 +139,14 @@ def _centre_rewards(sc, lat, rw):
     from ipsac.network import model
     from ipsac.network.certificate.cells import CellRewards
 
-    ri = model.isac_rate(sc, lat.centers)                            # (F, K, J)
+    ri = model.isac_rate(sc, lat.centers)  # (F, K, J)
     isac = np.where(np.isnan(ri), -np.inf, ri).transpose(1, 2, 0)
-    return CellRewards(comm=model.comm_rate(sc, lat.centers).T, isac=isac, comm_out=rw.comm_out, isac_out=rw.isac_out)
+    return CellRewards(
+        comm=model.comm_rate(sc, lat.centers).T,
+        isac=isac,
+        comm_out=rw.comm_out,
+        isac_out=rw.isac_out,
+    )
 
 
 def gap(args) -> None:
@@ -156,12 +176,17 @@ def gap(args) -> None:
     v, parts, _ = _evaluate(sc, kinds, "faces", None, 4)
     row("frame by frame, 1 rotation", v, parts)
     nq = sc.replace(min_rate=0.0)
-    v, parts, _ = _evaluate(nq, [(k, w, [0 * lams[0]]) for k, w, lams in kinds], "faces", None, 4, rotations=2)
+    v, parts, _ = _evaluate(
+        nq, [(k, w, [0 * lams[0]]) for k, w, lams in kinds], "faces", None, 4, rotations=2
+    )
     row("no QoS (R_th = 0, lambda = 0)", v, parts)
     v, parts, _ = _evaluate(sc, kinds, "faces", None, 4, rewards=_centre_rewards, rotations=2)
     row("true rates at face centres (diagnostic, not a bound)", v, parts)
-    for label, h, m, r in (("6 directions, 1 rotation", None, 6, 1), ("4 rotations", None, 4, 4),
-                           ("lines V dt / 2 apart (2 hops), 1 rotation", sc.step / 2, 4, 1)):
+    for label, h, m, r in (
+        ("6 directions, 1 rotation", None, 6, 1),
+        ("4 rotations", None, 4, 4),
+        ("lines V dt / 2 apart (2 hops), 1 rotation", sc.step / 2, 4, 1),
+    ):
         if label.split()[0] in args.skip:
             continue
         v, parts, _ = _evaluate(sc, kinds, "faces", h, m, rotations=r)
@@ -175,9 +200,14 @@ def refine(args) -> None:
         best = solve(sc, "optimal", certify=False).average_rate
     t, c = time.perf_counter(), time.process_time()
     nb = B.upper_bound(sc)
-    print(f"default bound {nb.value:.4f} (gap {(nb.value - best) / best:.2%}; {time.perf_counter() - t:.0f} s, "
-          f"CPU {time.process_time() - c:.0f} s); best rate {best:.4f}", flush=True)
-    print("| faces apart | theta | refined | bound | gap | fine faces | coarse states kept | wall | CPU | peak memory |")
+    print(
+        f"default bound {nb.value:.4f} (gap {(nb.value - best) / best:.2%}; {time.perf_counter() - t:.0f} s, "
+        f"CPU {time.process_time() - c:.0f} s); best rate {best:.4f}",
+        flush=True,
+    )
+    print(
+        "| faces apart | theta | refined | bound | gap | fine faces | coarse states kept | wall | CPU | peak memory |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|")
     for factor in args.factors:
         for tol in args.gap_tols:
@@ -189,9 +219,12 @@ def refine(args) -> None:
             peak = tracemalloc.get_traced_memory()[1]
             tracemalloc.stop()
             r = got.refined
-            print(f"| V_max dt / {factor} | {theta:.4f} | {r['value'] if r['value'] > theta else float('nan'):.4f} "
-                  f"| {got.value:.4f} | {(got.value - best) / best:.2%} | {r['faces']} | {r['kept']:.2%} "
-                  f"| {wall:.0f} s | {cpu:.0f} s | {peak / 2**20:.0f} MB |", flush=True)
+            print(
+                f"| V_max dt / {factor} | {theta:.4f} | {r['value'] if r['value'] > theta else float('nan'):.4f} "
+                f"| {got.value:.4f} | {(got.value - best) / best:.2%} | {r['faces']} | {r['kept']:.2%} "
+                f"| {wall:.0f} s | {cpu:.0f} s | {peak / 2**20:.0f} MB |",
+                flush=True,
+            )
 
 
 def _row(label, sc, schemes, optimal_kw=None):
@@ -202,7 +235,7 @@ def _row(label, sc, schemes, optimal_kw=None):
         t, c = time.perf_counter(), time.process_time()
         try:
             sol = solve(sc, name, **((optimal_kw or {}) if name == "optimal" else {}))
-        except Exception as exc:  # noqa: BLE001 - a benchmark may be infeasible at a figure point
+        except Exception as exc:
             rates[name], times[name] = None, (time.perf_counter() - t, time.process_time() - c)
             print(f"  {label}: {name} failed: {type(exc).__name__}: {exc}", file=sys.stderr)
             continue
@@ -218,14 +251,24 @@ def _row(label, sc, schemes, optimal_kw=None):
         elif bound is None:
             cells.append(f"{r:.4f} ({times[name][0]:.0f} s, CPU {times[name][1]:.0f} s)")
         else:
-            cells.append(f"{r:.4f}, {(bound - r) / r:.2%} ({times[name][0]:.0f} s, CPU {times[name][1]:.0f} s)")
-    print(f"| {label} | {bound if bound is None else f'{bound:.4f}'} | " + " | ".join(cells) + " |", flush=True)
+            cells.append(
+                f"{r:.4f}, {(bound - r) / r:.2%} ({times[name][0]:.0f} s, CPU {times[name][1]:.0f} s)"
+            )
+    print(
+        f"| {label} | {bound if bound is None else f'{bound:.4f}'} | " + " | ".join(cells) + " |",
+        flush=True,
+    )
 
 
 def schemes_table(args, points) -> None:
-    names = [s for s in ("optimal", "penalty-sca", "low-complexity", "fly-hover-fly", "straight-flight")
-             if s in SCHEMES and s not in args.skip]
-    print("| point | bound | " + " | ".join(f"{n}: rate, gap to bound (time)" for n in names) + " |")
+    names = [
+        s
+        for s in ("optimal", "penalty-sca", "low-complexity", "fly-hover-fly", "straight-flight")
+        if s in SCHEMES and s not in args.skip
+    ]
+    print(
+        "| point | bound | " + " | ".join(f"{n}: rate, gap to bound (time)" for n in names) + " |"
+    )
     print("|---|---|" + "---|" * len(names))
     kw = dict(refine=args.refine, gap_tol=args.gap_tol) if args.refine > 1 else {}
     for label, changes in points.items():
@@ -235,22 +278,53 @@ def schemes_table(args, points) -> None:
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("what", choices=["resolution", "gap", "refine", "schemes", "figures"])
-    ap.add_argument("--divisions", type=int, nargs="+", default=[1, 2, 3, 4],
-                    help="final lattices with h = V_max dt / d")
+    ap.add_argument(
+        "--divisions",
+        type=int,
+        nargs="+",
+        default=[1, 2, 3, 4],
+        help="final lattices with h = V_max dt / d",
+    )
     ap.add_argument("--iterations", type=int, default=15)
-    ap.add_argument("--triangles", action="store_true", help="resolution: evaluate on triangles (--method triangles)")
-    ap.add_argument("--method", choices=B.METHODS, default=None,
-                    help="resolution: final evaluation (default faces; h = line spacing, V dt / h hops)")
-    ap.add_argument("--directions", type=int, default=4, help="resolution: line families of the faces")
-    ap.add_argument("--rotations", type=int, default=2, help="resolution: rotated copies of the faces' families")
+    ap.add_argument(
+        "--triangles",
+        action="store_true",
+        help="resolution: evaluate on triangles (--method triangles)",
+    )
+    ap.add_argument(
+        "--method",
+        choices=B.METHODS,
+        default=None,
+        help="resolution: final evaluation (default faces; h = line spacing, V dt / h hops)",
+    )
+    ap.add_argument(
+        "--directions", type=int, default=4, help="resolution: line families of the faces"
+    )
+    ap.add_argument(
+        "--rotations", type=int, default=2, help="resolution: rotated copies of the faces' families"
+    )
     ap.add_argument("--best", type=float, default=None, help="best known rate, for the gap column")
     ap.add_argument("--skip", nargs="*", default=[], help="schemes to leave out")
     ap.add_argument("--only", nargs="*", default=None, help="figure points to run (labels)")
-    ap.add_argument("--factors", type=int, nargs="+", default=[2, 3, 4], help="refine: faces V_max dt / r apart")
-    ap.add_argument("--gap-tols", type=float, nargs="+", default=[0.0, 0.0099],
-                    help="refine: theta = best rate (1 + gap_tol)")
-    ap.add_argument("--workers", type=int, default=1, help="refine: threads of the refined DP (on 2 cores, 2 were slower)")
-    ap.add_argument("--refine", type=int, default=1, help="schemes/figures: optimal's refine factor")
+    ap.add_argument(
+        "--factors", type=int, nargs="+", default=[2, 3, 4], help="refine: faces V_max dt / r apart"
+    )
+    ap.add_argument(
+        "--gap-tols",
+        type=float,
+        nargs="+",
+        default=[0.0, 0.0099],
+        help="refine: theta = best rate (1 + gap_tol)",
+    )
+    ap.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="refine: threads of the refined DP (on 2 cores, 2 were slower)",
+    )
+    ap.add_argument(
+        "--refine", type=int, default=1, help="schemes/figures: optimal's refine factor"
+    )
     ap.add_argument("--gap-tol", type=float, default=0.0, help="schemes/figures: optimal's gap_tol")
     args = ap.parse_args(argv)
     args.method = args.method or ("triangles" if args.triangles else "faces")

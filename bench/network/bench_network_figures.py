@@ -35,25 +35,44 @@ def run(out: Path, keys, quick: bool, workers) -> dict:
     for key in keys:
         t, c = time.perf_counter(), _cpu()
         # every figure but the last rewrites claims.md with what is there so far
-        make_network_figures(out, only=key, quick=quick, workers=workers, progress=False, cache_dir=None)
-        rows.append({"figure": key, "wall_seconds": time.perf_counter() - t, "cpu_seconds": _cpu() - c})
-        print(f"  {key:>3}: {rows[-1]['wall_seconds']:7.1f} s wall, {rows[-1]['cpu_seconds']:7.1f} s CPU",
-              flush=True)
-    return {"cores": os.cpu_count(), "quick": quick, "workers": workers, "figures": rows,
-            "wall_seconds": time.perf_counter() - wall0, "cpu_seconds": _cpu() - cpu0}
+        make_network_figures(
+            out, only=key, quick=quick, workers=workers, progress=False, cache_dir=None
+        )
+        rows.append(
+            {"figure": key, "wall_seconds": time.perf_counter() - t, "cpu_seconds": _cpu() - c}
+        )
+        print(
+            f"  {key:>3}: {rows[-1]['wall_seconds']:7.1f} s wall, {rows[-1]['cpu_seconds']:7.1f} s CPU",
+            flush=True,
+        )
+    return {
+        "cores": os.cpu_count(),
+        "quick": quick,
+        "workers": workers,
+        "figures": rows,
+        "wall_seconds": time.perf_counter() - wall0,
+        "cpu_seconds": _cpu() - cpu0,
+    }
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=None, help="keep the files in this directory")
-    ap.add_argument("--only", default=None, help=f"comma-separated subset of {','.join(NETWORK_FIGURE_KEYS)}")
-    ap.add_argument("--quick", action="store_true", help="the quick figures (coarse axes, 1 s slots)")
+    ap.add_argument(
+        "--only", default=None, help=f"comma-separated subset of {','.join(NETWORK_FIGURE_KEYS)}"
+    )
+    ap.add_argument(
+        "--quick", action="store_true", help="the quick figures (coarse axes, 1 s slots)"
+    )
     ap.add_argument("--workers", type=int, default=None, help="local processes (default: all CPUs)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     keys = args.only.split(",") if args.only else list(NETWORK_FIGURE_KEYS)
-    print(f"ipsac network figures ({'quick' if args.quick else 'full'}; figures {','.join(keys)}; "
-          f"workers={args.workers or os.cpu_count()}; no cache)", flush=True)
+    print(
+        f"ipsac network figures ({'quick' if args.quick else 'full'}; figures {','.join(keys)}; "
+        f"workers={args.workers or os.cpu_count()}; no cache)",
+        flush=True,
+    )
     if args.out:
         Path(args.out).mkdir(parents=True, exist_ok=True)
         out = run(Path(args.out), keys, args.quick, args.workers)
@@ -62,8 +81,10 @@ def main(argv=None):
             out = run(Path(tmp), keys, args.quick, args.workers)
     if args.json:
         print(json.dumps(out, indent=2))
-    print(f"total: {out['wall_seconds']:.1f} s wall, {out['cpu_seconds']:.1f} s CPU on "
-          f"{out['cores']} cores (shared machine: the wall time includes others' load)")
+    print(
+        f"total: {out['wall_seconds']:.1f} s wall, {out['cpu_seconds']:.1f} s CPU on "
+        f"{out['cores']} cores (shared machine: the wall time includes others' load)"
+    )
 
 
 if __name__ == "__main__":

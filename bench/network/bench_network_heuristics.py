@@ -30,10 +30,29 @@ import json
 import subprocess
 import sys
 
-_LARGE_USERS = [[250, 400], [350, 450], [450, 450], [550, 400], [200, 300], [600, 300], [300, 0], [500, 0]]
+_LARGE_USERS = [
+    [250, 400],
+    [350, 450],
+    [450, 450],
+    [550, 400],
+    [200, 300],
+    [600, 300],
+    [300, 0],
+    [500, 0],
+]
 
-CASES = ("defaults", "fig3-g0", "fig4-g12-tl5", "fig7", "fig8b-240", "fig9-pl4", "mc-seed0",
-         "large-0.25", "large-0.05", "large-0.05-noqos")
+CASES = (
+    "defaults",
+    "fig3-g0",
+    "fig4-g12-tl5",
+    "fig7",
+    "fig8b-240",
+    "fig9-pl4",
+    "mc-seed0",
+    "large-0.25",
+    "large-0.05",
+    "large-0.05-noqos",
+)
 SCHEMES = ("straight-flight", "fly-hover-fly", "low-complexity")
 
 
@@ -59,6 +78,7 @@ def scenario(case: str):
     if case == "mc-seed0":
         from ipsac.network.figures.panels import MC_AREA
         from ipsac.network.sweep import random_placement
+
         return random_placement(base.replace(duration=40.0), 0, area=MC_AREA)
     if case.startswith("large-"):
         slot, _, qos = case[6:].partition("-")
@@ -81,31 +101,61 @@ def _child(case: str, scheme: str, options: dict | None = None) -> None:
     try:
         sol = solve(sc, scheme, **(options or {}))
     except IpsacError as exc:
-        print(json.dumps({"error": f"{type(exc).__name__}: {exc}"[:300], "seconds": time.perf_counter() - t0}))
+        print(
+            json.dumps(
+                {"error": f"{type(exc).__name__}: {exc}"[:300], "seconds": time.perf_counter() - t0}
+            )
+        )
         return
-    keep = ("grid", "grid_requested", "frame_slot", "frame_coarsening", "iterations", "pruned",
-            "scheduling_seconds", "frames_scheduled")
+    keep = (
+        "grid",
+        "grid_requested",
+        "frame_slot",
+        "frame_coarsening",
+        "iterations",
+        "pruned",
+        "scheduling_seconds",
+        "frames_scheduled",
+    )
     info = {k: sol.info[k] for k in keep if k in sol.info}
-    print(json.dumps({"rate": sol.average_rate, "seconds": time.perf_counter() - t0, "slots": sc.num_slots,
-                      "info": info}))
+    print(
+        json.dumps(
+            {
+                "rate": sol.average_rate,
+                "seconds": time.perf_counter() - t0,
+                "slots": sc.num_slots,
+                "info": info,
+            }
+        )
+    )
 
 
-def run(case: str, scheme: str, timeout: float, max_memory_mb: float, options: dict | None = None) -> dict:
+def run(
+    case: str, scheme: str, timeout: float, max_memory_mb: float, options: dict | None = None
+) -> dict:
     """One case in a subprocess (address space capped at ``max_memory_mb``): its JSON
     line plus the child's peak RSS [MB]."""
     import resource
 
     cap = int(max_memory_mb * 2**20)
-    code = (f"import sys, resource; resource.setrlimit(resource.RLIMIT_AS, ({cap}, {cap})); "
-            f"sys.path.insert(0, {sys.path[0]!r}); import bench_network_heuristics as b; "
-            f"b._child({case!r}, {scheme!r}, {options!r})")
+    code = (
+        f"import sys, resource; resource.setrlimit(resource.RLIMIT_AS, ({cap}, {cap})); "
+        f"sys.path.insert(0, {sys.path[0]!r}); import bench_network_heuristics as b; "
+        f"b._child({case!r}, {scheme!r}, {options!r})"
+    )
     try:
-        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout)
+        out = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout
+        )
     except subprocess.TimeoutExpired:
         return {"error": f"timeout after {timeout:g} s", "peak_rss_mb": float("nan")}
     rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
     lines = [ln for ln in out.stdout.splitlines() if ln.startswith("{")]
-    row = json.loads(lines[-1]) if lines else {"error": (out.stderr.strip().splitlines() or ["?"])[-1][:300]}
+    row = (
+        json.loads(lines[-1])
+        if lines
+        else {"error": (out.stderr.strip().splitlines() or ["?"])[-1][:300]}
+    )
     row["peak_rss_mb"] = rss
     return row
 
@@ -113,13 +163,19 @@ def run(case: str, scheme: str, timeout: float, max_memory_mb: float, options: d
 def table(before: str, after: str) -> str:
     """Markdown table of two CSVs written by ``--out`` (same cases): rate, seconds and peak RSS
     before and after, and whether the rates agree to 1e-12."""
+
     def rows(path):
         with open(path, newline="") as fh:
-            return {(r["case"], r["scheme"], r.setdefault("options", "{}") or "{}"): r for r in csv.DictReader(fh)}
+            return {
+                (r["case"], r["scheme"], r.setdefault("options", "{}") or "{}"): r
+                for r in csv.DictReader(fh)
+            }
 
     old, new = rows(before), rows(after)
-    out = ["| case | scheme | options | before: rate, s, MB | after: rate, s, MB | same rate |",
-           "|---|---|---|---|---|---|"]
+    out = [
+        "| case | scheme | options | before: rate, s, MB | after: rate, s, MB | same rate |",
+        "|---|---|---|---|---|---|",
+    ]
     for key, b in old.items():
         a = new.get(key)
         if a is None:
@@ -128,10 +184,15 @@ def table(before: str, after: str) -> str:
         def cell(r):
             what = f"{float(r['rate']):.12g}" if r["rate"] else r["error"].split(":")[0] or "?"
             return f"{what}, {r['seconds']}, {r['peak_rss_mb']}"
+
         same = ""
         if b["rate"] and a["rate"]:
-            same = "yes" if abs(float(a["rate"]) - float(b["rate"])) <= 1e-12 * max(1.0, abs(float(b["rate"]))) \
+            same = (
+                "yes"
+                if abs(float(a["rate"]) - float(b["rate"]))
+                <= 1e-12 * max(1.0, abs(float(b["rate"])))
                 else f"no ({float(a['rate']) - float(b['rate']):+.3g})"
+            )
         opts = "" if b["options"] in ("{}", "") else b["options"]
         out.append(f"| {key[0]} | {key[1]} | {opts} | {cell(b)} | {cell(a)} | {same} |")
     return "\n".join(out)
@@ -141,44 +202,89 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--schemes", default=",".join(SCHEMES))
-    ap.add_argument("--out", help="CSV of case, scheme, slots, rate, seconds, peak_rss_mb, error, info")
+    ap.add_argument(
+        "--out", help="CSV of case, scheme, slots, rate, seconds, peak_rss_mb, error, info"
+    )
     ap.add_argument("--rates", help="JSON {case: {scheme: rate}}")
-    ap.add_argument("--timeout", type=float, default=300.0, help="safety stop per solve [s] (reported)")
-    ap.add_argument("--max-memory-mb", type=float, default=4096.0,
-                    help="address-space cap of each solve [MB]: a larger allocation fails there (reported)")
-    ap.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
-                    help="scheme option (a Python literal), for every scheme run")
-    ap.add_argument("--table", nargs=2, metavar=("BEFORE_CSV", "AFTER_CSV"),
-                    help="print the markdown comparison of two --out files and exit")
+    ap.add_argument(
+        "--timeout", type=float, default=300.0, help="safety stop per solve [s] (reported)"
+    )
+    ap.add_argument(
+        "--max-memory-mb",
+        type=float,
+        default=4096.0,
+        help="address-space cap of each solve [MB]: a larger allocation fails there (reported)",
+    )
+    ap.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="scheme option (a Python literal), for every scheme run",
+    )
+    ap.add_argument(
+        "--table",
+        nargs=2,
+        metavar=("BEFORE_CSV", "AFTER_CSV"),
+        help="print the markdown comparison of two --out files and exit",
+    )
     args = ap.parse_args(argv)
     if args.table:
         print(table(*args.table))
         return
     import ast
+
     opts = {kv.split("=", 1)[0]: ast.literal_eval(kv.split("=", 1)[1]) for kv in args.option}
     rows, rates = [], {}
     for case in args.cases.split(","):
         for scheme in args.schemes.split(","):
             # RUSAGE_CHILDREN is the maximum over the children so far: run each in a
             # fresh intermediate process so that the number is this child's own.
-            code = (f"import sys, json; sys.path.insert(0, {sys.path[0]!r}); import bench_network_heuristics as b; "
-                    f"print(json.dumps(b.run({case!r}, {scheme!r}, {args.timeout!r}, {args.max_memory_mb!r}, {opts!r})))")
+            code = (
+                f"import sys, json; sys.path.insert(0, {sys.path[0]!r}); import bench_network_heuristics as b; "
+                f"print(json.dumps(b.run({case!r}, {scheme!r}, {args.timeout!r}, {args.max_memory_mb!r}, {opts!r})))"
+            )
             out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
             row = json.loads(out.stdout.strip().splitlines()[-1])
             row.update(case=case, scheme=scheme, options=opts)
             rows.append(row)
             rates.setdefault(case, {})[scheme] = row.get("rate")
-            print(f"{case:14s} {scheme:16s} rate {row.get('rate', float('nan')):.15g}  "
-                  f"{row.get('seconds', float('nan')):7.2f} s  {row['peak_rss_mb']:8.1f} MB  "
-                  f"{row.get('error', '')} {json.dumps(row.get('info', {}))}", flush=True)
+            print(
+                f"{case:14s} {scheme:16s} rate {row.get('rate', float('nan')):.15g}  "
+                f"{row.get('seconds', float('nan')):7.2f} s  {row['peak_rss_mb']:8.1f} MB  "
+                f"{row.get('error', '')} {json.dumps(row.get('info', {}))}",
+                flush=True,
+            )
     if args.out:
         with open(args.out, "w", newline="") as fh:
             w = csv.writer(fh)
-            w.writerow(["case", "scheme", "options", "slots", "rate", "seconds", "peak_rss_mb", "error", "info"])
+            w.writerow(
+                [
+                    "case",
+                    "scheme",
+                    "options",
+                    "slots",
+                    "rate",
+                    "seconds",
+                    "peak_rss_mb",
+                    "error",
+                    "info",
+                ]
+            )
             for r in rows:
-                w.writerow([r["case"], r["scheme"], json.dumps(r["options"]), r.get("slots", ""), r.get("rate", ""),
-                            f"{r.get('seconds', float('nan')):.3f}", f"{r['peak_rss_mb']:.1f}",
-                            r.get("error", ""), json.dumps(r.get("info", {}))])
+                w.writerow(
+                    [
+                        r["case"],
+                        r["scheme"],
+                        json.dumps(r["options"]),
+                        r.get("slots", ""),
+                        r.get("rate", ""),
+                        f"{r.get('seconds', float('nan')):.3f}",
+                        f"{r['peak_rss_mb']:.1f}",
+                        r.get("error", ""),
+                        json.dumps(r.get("info", {})),
+                    ]
+                )
     if args.rates:
         with open(args.rates, "w") as fh:
             json.dump(rates, fh, indent=1)

@@ -26,15 +26,28 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import resource
 import statistics
 import subprocess
 import sys
 
 import numpy as np
 
-FIELDS = ["index", "K", "J", "N", "L", "outcome", "rate", "upper_bound", "gap", "loose_because",
-          "not_below_starts", "peak_mb", "seconds", "message"]
+FIELDS = [
+    "index",
+    "K",
+    "J",
+    "N",
+    "L",
+    "outcome",
+    "rate",
+    "upper_bound",
+    "gap",
+    "loose_because",
+    "not_below_starts",
+    "peak_mb",
+    "seconds",
+    "message",
+]
 
 
 def draw(seed: int, i: int) -> dict:
@@ -48,28 +61,47 @@ def draw(seed: int, i: int) -> dict:
     frame = float(rng.choice([1.0, 2.0, 2.5, 5.0, 10.0]))
     L = int(rng.integers(1, 5))
     slot = float(rng.choice([0.1, 0.2, 0.25, 0.5]))
-    if abs(frame / slot - round(frame / slot)) > 1e-9:   # 2.5 s frames: no 0.2 s slots
+    if abs(frame / slot - round(frame / slot)) > 1e-9:  # 2.5 s frames: no 0.2 s slots
         slot = 0.25
-    if frame / slot > 50 or L * frame / slot > 200:      # keep N in what one machine solves in minutes
+    if frame / slot > 50 or L * frame / slot > 200:  # keep N in what one machine solves in minutes
         slot = max(slot, frame / 50.0, L * frame / 200.0)
-        slot = float(next(s for s in (0.1, 0.2, 0.25, 0.5, 1.0, 2.0) if s >= slot - 1e-12 and
-                          abs(frame / s - round(frame / s)) < 1e-9))
+        slot = float(
+            next(
+                s
+                for s in (0.1, 0.2, 0.25, 0.5, 1.0, 2.0)
+                if s >= slot - 1e-12 and abs(frame / s - round(frame / s)) < 1e-9
+            )
+        )
     speed = float(rng.uniform(10.0, 40.0))
-    reach = speed * (L * frame - slot)                   # (N - 1) V_max dt
+    reach = speed * (L * frame - slot)  # (N - 1) V_max dt
     start = rng.uniform(0.0, 1000.0, 2)
     end = np.clip(start + rng.uniform(-0.6, 0.6, 2) * reach / np.sqrt(2.0), 0.0, 1000.0)
     # targets near one point of the straight flight, within a third of a frame's flight of it
     centre = start + rng.uniform(0.0, 1.0) * (end - start)
-    targets = centre + rng.uniform(-1.0, 1.0, (J, 2)) * min(speed * frame / 3.0, 300.0) / np.sqrt(2.0)
+    targets = centre + rng.uniform(-1.0, 1.0, (J, 2)) * min(speed * frame / 3.0, 300.0) / np.sqrt(
+        2.0
+    )
     users = rng.uniform(0.0, 1000.0, (K, 2))
     # Gamma at which a target is sensed only from right above it: M P_max / H^2 (path loss 2)
     gamma = float(rng.uniform(0.05, 0.8)) * mx * my * p_max / H**2
     binding = rng.random() < 0.5
-    r3 = lambda a: np.round(a, 3).tolist()                # noqa: E731
-    return dict(users=r3(users), targets=r3(targets), start=r3(start), end=r3(end), altitude=round(H, 2),
-                antennas_x=mx, antennas_y=my, max_power=p_max, gain_threshold=gamma, duration=L * frame,
-                frame_length=frame, slot=slot, max_speed=speed,
-                min_rate=float(rng.uniform(0.05, 0.5)) if binding else 0.0)
+    r3 = lambda a: np.round(a, 3).tolist()  # noqa: E731
+    return dict(
+        users=r3(users),
+        targets=r3(targets),
+        start=r3(start),
+        end=r3(end),
+        altitude=round(H, 2),
+        antennas_x=mx,
+        antennas_y=my,
+        max_power=p_max,
+        gain_threshold=gamma,
+        duration=L * frame,
+        frame_length=frame,
+        slot=slot,
+        max_speed=speed,
+        min_rate=float(rng.uniform(0.05, 0.5)) if binding else 0.0,
+    )
 
 
 CHILD = r"""
@@ -113,11 +145,28 @@ print(json.dumps(out))
 
 
 #: Issue 18's scenario that took 3.2 GB building faces over the whole scene (K = 3, J = 7, N = 10).
-ISSUE_CASE = dict(users=[[381.715, 236.58], [609.143, 636.051], [362.57, 705.563]],
-                  targets=[[620.381, -5.278], [669.127, 52.712], [608.191, -3.542], [704.433, 39.492],
-                           [504.574, -98.395], [723.748, 145.092], [638.763, 106.46]],
-                  altitude=31.54, max_power=1.0, gain_threshold=3.3734e-05, min_rate=0.4885, duration=2.5,
-                  frame_length=2.5, slot=0.25, max_speed=15.0, start=[584.821, 8.244], end=[593.443, 35.706])
+ISSUE_CASE = dict(
+    users=[[381.715, 236.58], [609.143, 636.051], [362.57, 705.563]],
+    targets=[
+        [620.381, -5.278],
+        [669.127, 52.712],
+        [608.191, -3.542],
+        [704.433, 39.492],
+        [504.574, -98.395],
+        [723.748, 145.092],
+        [638.763, 106.46],
+    ],
+    altitude=31.54,
+    max_power=1.0,
+    gain_threshold=3.3734e-05,
+    min_rate=0.4885,
+    duration=2.5,
+    frame_length=2.5,
+    slot=0.25,
+    max_speed=15.0,
+    start=[584.821, 8.244],
+    end=[593.443, 35.706],
+)
 
 
 def stress_case(k: int) -> dict:
@@ -125,22 +174,38 @@ def stress_case(k: int) -> dict:
     rng = np.random.default_rng([18, k])
     K, J, T, frame = ((5, 7, 13.5, 13.5), (8, 8, 320.0, 20.0))[k]
     pts = rng.uniform(0.0, 1000.0, (K + J, 2)).round(3).tolist()
-    return dict(users=pts[:K], targets=pts[K:], start=[500.0, 500.0], end=[520.0, 480.0], duration=T,
-                frame_length=frame, slot=0.25, gain_threshold=1e-6, min_rate=0.1)
+    return dict(
+        users=pts[:K],
+        targets=pts[K:],
+        start=[500.0, 500.0],
+        end=[520.0, 480.0],
+        duration=T,
+        frame_length=frame,
+        slot=0.25,
+        gain_threshold=1e-6,
+        min_rate=0.1,
+    )
 
 
 def run_one(fields: dict, cap: int, timeout: float) -> dict:
     """One scenario in a child process capped at ``cap`` bytes of address space."""
     try:
-        got = subprocess.run([sys.executable, "-c", CHILD, str(cap)], input=json.dumps(fields), text=True,
-                             capture_output=True, timeout=timeout)
+        got = subprocess.run(
+            [sys.executable, "-c", CHILD, str(cap)],
+            input=json.dumps(fields),
+            text=True,
+            capture_output=True,
+            timeout=timeout,
+        )
     except subprocess.TimeoutExpired:
         return {"outcome": "timeout", "message": f"safety stop: no answer in {timeout:g} s"}
     lines = [ln for ln in got.stdout.splitlines() if ln.startswith("{")]
-    if not lines:                                     # killed (std::bad_alloc, a signal): no report
+    if not lines:  # killed (std::bad_alloc, a signal): no report
         tail = (got.stderr.strip().splitlines() or [""])[-1]
-        return {"outcome": "MemoryError" if "alloc" in got.stderr else "other",
-                "message": f"exit {got.returncode}: {tail}"[:200]}
+        return {
+            "outcome": "MemoryError" if "alloc" in got.stderr else "other",
+            "message": f"exit {got.returncode}: {tail}"[:200],
+        }
     return json.loads(lines[-1])
 
 
@@ -153,7 +218,9 @@ def main(argv=None) -> int:
     ap.add_argument("--timeout", type=float, default=600.0)
     ap.add_argument("--csv", default=None)
     ap.add_argument("--issue-case", action="store_true", help="also run ISSUE_CASE (row index -1)")
-    ap.add_argument("--stress", action="store_true", help="also run stress_case(0), (1) (row indices -2, -3)")
+    ap.add_argument(
+        "--stress", action="store_true", help="also run stress_case(0), (1) (row indices -2, -3)"
+    )
     args = ap.parse_args(argv)
     cap = int(args.cap_gb * 2**30)
     rows = []
@@ -162,8 +229,11 @@ def main(argv=None) -> int:
     if fh is not None:
         writer = csv.DictWriter(fh, fieldnames=FIELDS)
         writer.writeheader()
-    todo = ([-1] if args.issue_case else []) + ([-2, -3] if args.stress else []) \
+    todo = (
+        ([-1] if args.issue_case else [])
+        + ([-2, -3] if args.stress else [])
         + list(range(args.first, args.first + args.n))
+    )
     for i in todo:
         fields = ISSUE_CASE if i == -1 else stress_case(-2 - i) if i < 0 else draw(args.seed, i)
         got = run_one(fields, cap, args.timeout)
@@ -182,16 +252,22 @@ def main(argv=None) -> int:
     gaps = [float(r["gap"]) for r in rows if r["gap"] not in ("", None)]
     print("outcomes:", outcomes)
     if gaps:
-        print(f"gap: median {100 * statistics.median(gaps):.3f}%, worst {100 * max(gaps):.3f}% "
-              f"over {len(gaps)} certified")
+        print(
+            f"gap: median {100 * statistics.median(gaps):.3f}%, worst {100 * max(gaps):.3f}% "
+            f"over {len(gaps)} certified"
+        )
     peaks = [float(r["peak_mb"]) for r in rows if r["peak_mb"] not in ("", None)]
     secs = [(float(r["seconds"]), r["index"]) for r in rows if r["seconds"] not in ("", None)]
     if peaks:
         print(f"peak memory: {max(peaks):.0f} MB")
     if secs:
         print(f"slowest solve: {max(secs)[0]:.1f} s (scenario {max(secs)[1]})")
-    print("MemoryErrors:", outcomes.get("MemoryError", 0),
-          "; below a start:", sum(1 for r in rows if r["not_below_starts"] is False))
+    print(
+        "MemoryErrors:",
+        outcomes.get("MemoryError", 0),
+        "; below a start:",
+        sum(1 for r in rows if r["not_below_starts"] is False),
+    )
     return 0
 
 

@@ -46,14 +46,35 @@ def _run(sc: Scenario, scheme: str, **options) -> dict:
     try:
         sol = solve(sc, scheme, **options)
     except InfeasibleError as exc:
-        return {"scheme": scheme, "rate": None, "seconds": time.perf_counter() - t0,
-                "cpu": time.process_time() - c0, "error": str(exc)}
-    row = {"scheme": scheme, "rate": sol.average_rate, "seconds": time.perf_counter() - t0,
-           "cpu": time.process_time() - c0}
+        return {
+            "scheme": scheme,
+            "rate": None,
+            "seconds": time.perf_counter() - t0,
+            "cpu": time.process_time() - c0,
+            "error": str(exc),
+        }
+    row = {
+        "scheme": scheme,
+        "rate": sol.average_rate,
+        "seconds": time.perf_counter() - t0,
+        "cpu": time.process_time() - c0,
+    }
     info = sol.info
-    for key in ("iterations", "converged", "stopped", "failed_steps", "solver_calls", "seconds_per_call", "own_schedule_rate",
-                "own_schedule_feasible", "bound_rate", "initial_rate", "frame_rate", "phase",
-                "transit_slots"):
+    for key in (
+        "iterations",
+        "converged",
+        "stopped",
+        "failed_steps",
+        "solver_calls",
+        "seconds_per_call",
+        "own_schedule_rate",
+        "own_schedule_feasible",
+        "bound_rate",
+        "initial_rate",
+        "frame_rate",
+        "phase",
+        "transit_slots",
+    ):
         if key in info:
             row[key] = info[key]
     return row
@@ -79,7 +100,7 @@ def _failed(row) -> str:
     return "" if f is None else ", ".join(f"{k} {v}" for k, v in f.items())
 
 
-FIGURE_POINTS = {   # T = 40 s, dt = 0.25 s (N = 160)
+FIGURE_POINTS = {  # T = 40 s, dt = 0.25 s (N = 160)
     "fig5/7 T_L=40": dict(duration=40.0, frame_length=40.0),
     "fig7 T_L=40 Gamma=1e-4": dict(duration=40.0, frame_length=40.0, gain_threshold=1e-4),
     "fig5 T_L=20": dict(duration=40.0, frame_length=20.0),
@@ -87,7 +108,9 @@ FIGURE_POINTS = {   # T = 40 s, dt = 0.25 s (N = 160)
     "fig5 T_L=5": dict(duration=40.0, frame_length=5.0),
     "fig3 Gamma=0": dict(duration=40.0, frame_length=20.0, gain_threshold=0.0),
     "fig3 Gamma=12e-5": dict(duration=40.0, frame_length=20.0, gain_threshold=12e-5),
-    "fig9 a=4 Gamma=8e-9": dict(duration=40.0, frame_length=20.0, pathloss_exponent=4.0, gain_threshold=8e-9),
+    "fig9 a=4 Gamma=8e-9": dict(
+        duration=40.0, frame_length=20.0, pathloss_exponent=4.0, gain_threshold=8e-9
+    ),
 }
 
 
@@ -103,17 +126,24 @@ def figure_points(out: dict, quick: bool) -> None:
             row = _run(sc, scheme)
             row["point"] = label
             out["figure_points"].append(row)
-            print(f"| {label} | {scheme} | {_fmt(row['rate'])} | {row['seconds']:.1f} ({row['cpu']:.1f}) "
-                  f"| {_fmt(row.get('iterations'))} | {row.get('stopped', '-')} | {_failed(row)} |", flush=True)
+            print(
+                f"| {label} | {scheme} | {_fmt(row['rate'])} | {row['seconds']:.1f} ({row['cpu']:.1f}) "
+                f"| {_fmt(row.get('iterations'))} | {row.get('stopped', '-')} | {_failed(row)} |",
+                flush=True,
+            )
 
 
-SCAN_SCENARIOS = {   # name -> Scenario changes (defaults: K = J = 4); the costliest last
+SCAN_SCENARIOS = {  # name -> Scenario changes (defaults: K = J = 4); the costliest last
     "fig5 T_L=10, T=40": dict(duration=40.0, frame_length=10.0),
     "fig3 Gamma=12e-5, T=40": dict(duration=40.0, frame_length=20.0, gain_threshold=12e-5),
-    "random K=3 J=3, T=40": dict(duration=40.0, frame_length=20.0,
-                                 users=[(180.0, 330.0), (420.0, 520.0), (600.0, 300.0)],
-                                 targets=[(300.0, 150.0), (380.0, 230.0), (470.0, 130.0)],
-                                 start=(200.0, 120.0), end=(560.0, 180.0)),
+    "random K=3 J=3, T=40": dict(
+        duration=40.0,
+        frame_length=20.0,
+        users=[(180.0, 330.0), (420.0, 520.0), (600.0, 300.0)],
+        targets=[(300.0, 150.0), (380.0, 230.0), (470.0, 130.0)],
+        start=(200.0, 120.0),
+        end=(560.0, 180.0),
+    ),
     "defaults": {},
 }
 
@@ -123,12 +153,24 @@ def scan_settings() -> list[dict]:
 
     In the order run (most informative first, so that a scan cut short still has them).
     """
-    grid = [("x1", 0.3), (1e6, 0.3), (1e6, 0.5), ("x100", 0.3), (1e4, 0.3), ("x10", 0.3),
-            ("x100", 0.5), (1e4, 0.5), ("x1", 0.5), ("x10", 0.5)]
+    grid = [
+        ("x1", 0.3),
+        (1e6, 0.3),
+        (1e6, 0.5),
+        ("x100", 0.3),
+        (1e4, 0.3),
+        ("x10", 0.3),
+        ("x100", 0.5),
+        (1e4, 0.5),
+        ("x1", 0.5),
+        ("x10", 0.5),
+    ]
     out = [{"eta0": e, "shrink": z} for e, z in grid]
-    out += [{"eta0": "x1", "shrink": 0.3, "init": "low-complexity"},
-            {"eta0": 1e6, "shrink": 0.5, "init": "low-complexity"},
-            {"eta0": 1e6, "shrink": 0.3, "init": "low-complexity"}]
+    out += [
+        {"eta0": "x1", "shrink": 0.3, "init": "low-complexity"},
+        {"eta0": 1e6, "shrink": 0.5, "init": "low-complexity"},
+        {"eta0": 1e6, "shrink": 0.3, "init": "low-complexity"},
+    ]
     return out
 
 
@@ -139,7 +181,18 @@ def _scan(path: str) -> None:
     from ipsac.network import model
     from ipsac.network.schemes.penalty_sca import initial_trajectory
 
-    fields = ["scenario", "eta0", "shrink", "init", "eta0_value", "rate", "sweeps", "stopped", "seconds", "cpu"]
+    fields = [
+        "scenario",
+        "eta0",
+        "shrink",
+        "init",
+        "eta0_value",
+        "rate",
+        "sweeps",
+        "stopped",
+        "seconds",
+        "cpu",
+    ]
     done = set()
     if os.path.exists(path):
         with open(path, newline="") as fh:
@@ -159,14 +212,26 @@ def _scan(path: str) -> None:
                     continue
                 eta0 = s["eta0"]
                 if isinstance(eta0, str):
-                    if r_ref is None:   # the default's R_ref: FHF's start (the scheme's default)
-                        r_ref = float(model.comm_rate(sc, initial_trajectory(sc, "fly-hover-fly")).max())
+                    if r_ref is None:  # the default's R_ref: FHF's start (the scheme's default)
+                        r_ref = float(
+                            model.comm_rate(sc, initial_trajectory(sc, "fly-hover-fly")).max()
+                        )
                     eta0 = float(eta0[1:]) * sc.num_slots / r_ref
                 row = _run(sc, "penalty-sca", eta0=eta0, shrink=s["shrink"], init=init)
-                writer.writerow({"scenario": name, "eta0": s["eta0"], "shrink": s["shrink"], "init": init,
-                                 "eta0_value": eta0, "rate": row["rate"], "sweeps": row.get("iterations"),
-                                 "stopped": row.get("stopped"), "seconds": round(row["seconds"], 2),
-                                 "cpu": round(row["cpu"], 2)})
+                writer.writerow(
+                    {
+                        "scenario": name,
+                        "eta0": s["eta0"],
+                        "shrink": s["shrink"],
+                        "init": init,
+                        "eta0_value": eta0,
+                        "rate": row["rate"],
+                        "sweeps": row.get("iterations"),
+                        "stopped": row.get("stopped"),
+                        "seconds": round(row["seconds"], 2),
+                        "cpu": round(row["cpu"], 2),
+                    }
+                )
                 fh.flush()
                 print(name, key, row["rate"], f"{row['seconds']:.1f} s", flush=True)
 
@@ -188,8 +253,11 @@ def _table(path: str) -> None:
         mean = sum(rates) / len(rates) if all(r is not None for r in rates) else None
         label = eta0.replace("x", "") + " N/R_ref" if eta0.startswith("x") else f"{float(eta0):g}"
         sweeps = by.get("defaults", {}).get("sweeps", "-")
-        print(f"| {init} | {label} | {shrink} | " + " | ".join(_fmt(r) for r in rates)
-              + f" | {_fmt(mean)} | {sweeps} |")
+        print(
+            f"| {init} | {label} | {shrink} | "
+            + " | ".join(_fmt(r) for r in rates)
+            + f" | {_fmt(mean)} | {sweeps} |"
+        )
 
 
 def main(argv=None):
@@ -213,20 +281,27 @@ def main(argv=None):
         return
 
     print("## Defaults (K = J = 4, T = 80 s, dt = 0.25 s, N = 320)\n")
-    print("| scheme | rate [bit/s/Hz] | seconds (CPU) | sweeps | solver calls x time per call | failed steps |")
+    print(
+        "| scheme | rate [bit/s/Hz] | seconds (CPU) | sweeps | solver calls x time per call | failed steps |"
+    )
     print("|---|---|---|---|---|---|")
     out["defaults"] = []
     for scheme in SCHEMES:
         row = _run(base, scheme)
         out["defaults"].append(row)
-        sweeps = row.get('iterations') if scheme in ('penalty-sca', 'low-complexity') else None
-        print(f"| {scheme} | {_fmt(row['rate'])} | {row['seconds']:.1f} ({row['cpu']:.1f}) | {_fmt(sweeps)} "
-              f"| {_calls(row)} | {_failed(row)} |", flush=True)
+        sweeps = row.get("iterations") if scheme in ("penalty-sca", "low-complexity") else None
+        print(
+            f"| {scheme} | {_fmt(row['rate'])} | {row['seconds']:.1f} ({row['cpu']:.1f}) | {_fmt(sweeps)} "
+            f"| {_calls(row)} | {_failed(row)} |",
+            flush=True,
+        )
     psca = out["defaults"][-1]
-    print(f"\npenalty-sca: own rounded schedule {_fmt(psca.get('own_schedule_rate'))} "
-          f"(feasible: {psca.get('own_schedule_feasible')}), exact scheduling {_fmt(psca['rate'])}, "
-          f"Lemma 2 objective {_fmt(psca.get('bound_rate'))}, start {_fmt(psca.get('initial_rate'))}, "
-          f"converged (xi): {psca.get('converged')}\n")
+    print(
+        f"\npenalty-sca: own rounded schedule {_fmt(psca.get('own_schedule_rate'))} "
+        f"(feasible: {psca.get('own_schedule_feasible')}), exact scheduling {_fmt(psca['rate'])}, "
+        f"Lemma 2 objective {_fmt(psca.get('bound_rate'))}, start {_fmt(psca.get('initial_rate'))}, "
+        f"converged (xi): {psca.get('converged')}\n"
+    )
 
     durations = (40.0, 80.0, 160.0) if args.quick else (40.0, 80.0, 160.0, 320.0)
     print("## Growth with N (dt = 0.25 s, T_L = 20 s): rate / seconds\n")
@@ -244,7 +319,7 @@ def main(argv=None):
     print("| K = J | " + " | ".join(SCHEMES) + " |")
     print("|---|" + "---|" * len(SCHEMES))
     out["size"] = []
-    for kj in ((1, 2, 3, 4) if not args.quick else (1, 2, 4)):
+    for kj in (1, 2, 3, 4) if not args.quick else (1, 2, 4):
         sc = base.replace(users=base.users[:kj], targets=base.targets[:kj])
         rows = [_run(sc, s) for s in SCHEMES]
         out["size"].append({"k": kj, "rows": rows})
@@ -258,11 +333,11 @@ def main(argv=None):
     n, r_ref = base.num_slots, None
     settings = [{"init": "fly-hover-fly"}, {"init": "straight-flight"}, {"init": "low-complexity"}]
     # eta0 relative to N / R_ref, the former default (R_ref ~ 13 bit/s/Hz on the defaults' start); --scan goes to 1e6
-    for factor in ((0.1, 10.0) if args.quick else (0.01, 0.1, 10.0)):
+    for factor in (0.1, 10.0) if args.quick else (0.01, 0.1, 10.0):
         settings.append({"eta0_factor": factor})
-    for z in ((0.1, 0.6) if args.quick else (0.1, 0.6)):
+    for z in (0.1, 0.6) if args.quick else (0.1, 0.6):
         settings.append({"shrink": z})
-    for inner in ((3,) if args.quick else (3, 20)):
+    for inner in (3,) if args.quick else (3, 20):
         settings.append({"max_inner": inner})
     out["sensitivity"] = []
     from ipsac.network import model
@@ -272,14 +347,20 @@ def main(argv=None):
         if "eta0_factor" in opts:
             if r_ref is None:
                 from ipsac.network.schemes.penalty_sca import initial_trajectory
-                r_ref = float(model.comm_rate(base, initial_trajectory(base, "fly-hover-fly")).max())
+
+                r_ref = float(
+                    model.comm_rate(base, initial_trajectory(base, "fly-hover-fly")).max()
+                )
             opts = {"eta0": opts.pop("eta0_factor") * n / r_ref}
         row = _run(base, "penalty-sca", **opts)
         row["setting"] = s
         out["sensitivity"].append(row)
         label = ", ".join(f"{k}={v}" for k, v in s.items())
-        print(f"| {label} | {_fmt(row['rate'])} | {_fmt(row.get('own_schedule_rate'))} "
-              f"| {_fmt(row.get('iterations'))} | {row['seconds']:.1f} ({row['cpu']:.1f}) |", flush=True)
+        print(
+            f"| {label} | {_fmt(row['rate'])} | {_fmt(row.get('own_schedule_rate'))} "
+            f"| {_fmt(row.get('iterations'))} | {row['seconds']:.1f} ({row['cpu']:.1f}) |",
+            flush=True,
+        )
     figure_points(out, args.quick)
     if args.json:
         print(json.dumps(out, indent=1, default=str))

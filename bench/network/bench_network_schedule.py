@@ -46,8 +46,13 @@ def _path(sc, shape: str):
     line = np.linspace(0.0, 1.0, sc.num_slots)[:, None]
     if shape == "hover":
         n = sc.num_slots
-        line = np.concatenate([np.linspace(0.0, 0.5, n // 4), np.full(n - 2 * (n // 4), 0.5),
-                               np.linspace(0.5, 1.0, n // 4)])[:, None]
+        line = np.concatenate(
+            [
+                np.linspace(0.0, 0.5, n // 4),
+                np.full(n - 2 * (n // 4), 0.5),
+                np.linspace(0.5, 1.0, n // 4),
+            ]
+        )[:, None]
     return sc.start_xy + (sc.end_xy - sc.start_xy) * line
 
 
@@ -70,8 +75,13 @@ def placement(seed: int, shape: str = "straight"):
         moves = (base.num_slots - 1) / 2 if shape == "straight" else base.num_slots // 4 - 1
         half = rng.uniform(0.0, 0.99) * base.max_speed * base.slot * moves
         d = half * np.array([math.cos(phi), math.sin(phi)])
-        sc = base.replace(users=users.tolist(), targets=np.array(targets).tolist(),
-                          start=tuple(c - d), end=tuple(c + d), min_rate=0.0)
+        sc = base.replace(
+            users=users.tolist(),
+            targets=np.array(targets).tolist(),
+            start=tuple(c - d),
+            end=tuple(c + d),
+            min_rate=0.0,
+        )
         q = _path(sc, shape)
         try:
             free = schedule(sc, q).user_frame_rates[0]
@@ -91,12 +101,23 @@ def run(sc, q, method, time_limit):
     try:
         s = schedule(sc, q, method=method, time_limit=time_limit)
     except InfeasibleError:
-        return {"seconds": time.perf_counter() - t0, "status": "infeasible", "mip_gap": math.nan,
-                "average_rate": math.nan, "how": ""}
+        return {
+            "seconds": time.perf_counter() - t0,
+            "status": "infeasible",
+            "mip_gap": math.nan,
+            "average_rate": math.nan,
+            "how": "",
+        }
     sec = time.perf_counter() - t0
-    return {"seconds": sec, "status": "proved" if s.mip_gap <= MIP_GAP and s.method[0] in
-            ("milp", "assignment") else "gap", "mip_gap": s.mip_gap, "average_rate": s.average_rate,
-            "how": s.method[0]}
+    return {
+        "seconds": sec,
+        "status": "proved"
+        if s.mip_gap <= MIP_GAP and s.method[0] in ("milp", "assignment")
+        else "gap",
+        "mip_gap": s.mip_gap,
+        "average_rate": s.average_rate,
+        "how": s.method[0],
+    }
 
 
 def summary(rows, method):
@@ -105,9 +126,11 @@ def summary(rows, method):
         return f"{method}: no feasible placement"
     sec = np.array([r["seconds"] for r in mine])
     proved = sum(r["status"] == "proved" for r in mine)
-    return (f"{method}: {len(mine)} feasible frames, median {np.median(sec):.3f} s, p99 "
-            f"{np.percentile(sec, 99):.3f} s, worst {sec.max():.3f} s; proved optimal {proved} of {len(mine)}; "
-            f"largest gap {max(r['mip_gap'] for r in mine):.3g}")
+    return (
+        f"{method}: {len(mine)} feasible frames, median {np.median(sec):.3f} s, p99 "
+        f"{np.percentile(sec, 99):.3f} s, worst {sec.max():.3f} s; proved optimal {proved} of {len(mine)}; "
+        f"largest gap {max(r['mip_gap'] for r in mine):.3g}"
+    )
 
 
 def main(argv=None):
@@ -119,12 +142,16 @@ def main(argv=None):
     ap.add_argument("--time-limit", type=float, default=None)
     ap.add_argument("--csv", default=None)
     ap.add_argument("--trajectory", choices=("straight", "hover"), default="straight")
-    ap.add_argument("--summarize", metavar="CSV", help="print the figures of a CSV this script wrote")
+    ap.add_argument(
+        "--summarize", metavar="CSV", help="print the figures of a CSV this script wrote"
+    )
     args = ap.parse_args(argv)
     if args.summarize:
         with open(args.summarize, newline="") as fh:
-            rows = [{**r, "seconds": float(r["seconds"]), "mip_gap": float(r["mip_gap"])}
-                    for r in csv.DictReader(fh)]
+            rows = [
+                {**r, "seconds": float(r["seconds"]), "mip_gap": float(r["mip_gap"])}
+                for r in csv.DictReader(fh)
+            ]
         done = {r["seed"] for r in rows if r["method"] == args.methods[-1]}
         rows = [r for r in rows if r["seed"] in done]  # placements every method finished
         print(f"{len(done)} placements")
@@ -132,8 +159,20 @@ def main(argv=None):
             print(summary(rows, method))
         return
     rows = []
-    fields = ["index", "seed", "draw", "K", "J", "min_rate", "method", "seconds", "status", "mip_gap",
-              "average_rate", "how"]
+    fields = [
+        "index",
+        "seed",
+        "draw",
+        "K",
+        "J",
+        "min_rate",
+        "method",
+        "seconds",
+        "status",
+        "mip_gap",
+        "average_rate",
+        "how",
+    ]
     fh = open(args.csv, "w", newline="") if args.csv else None
     writer = csv.DictWriter(fh, fieldnames=fields) if fh else None
     if writer:
@@ -143,8 +182,16 @@ def main(argv=None):
         for i, seed in enumerate(seeds):
             sc, q, draw = placement(seed, args.trajectory)
             for method in args.methods:
-                row = {"index": i, "seed": seed, "draw": draw, "K": sc.num_users, "J": sc.num_targets,
-                       "min_rate": sc.min_rate, "method": method, **run(sc, q, method, args.time_limit)}
+                row = {
+                    "index": i,
+                    "seed": seed,
+                    "draw": draw,
+                    "K": sc.num_users,
+                    "J": sc.num_targets,
+                    "min_rate": sc.min_rate,
+                    "method": method,
+                    **run(sc, q, method, args.time_limit),
+                }
                 rows.append(row)
                 if writer:
                     writer.writerow(row)

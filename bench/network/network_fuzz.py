@@ -79,7 +79,7 @@ def scenario(seed: int, i: int) -> dict[str, Any]:
     j = int(rng.integers(1, 9))
     mx, my = int(rng.integers(1, 9)), int(rng.integers(1, 9))
     h = float(rng.uniform(20.0, 200.0))
-    power = float(10 ** rng.uniform(-2, 0))           # 10 mW - 1 W
+    power = float(10 ** rng.uniform(-2, 0))  # 10 mW - 1 W
     beta0 = float(rng.uniform(-40, -30))
     noise = float(rng.uniform(-110, -90))
     a = 2.0 if rng.random() < 0.9 else float(rng.uniform(3.0, 4.0))
@@ -101,7 +101,9 @@ def scenario(seed: int, i: int) -> dict[str, Any]:
     if clustered:
         radius = min(SIDE / 2, rng.uniform(0.05, 0.5) * speed * nl * slot)
         ang, rad = rng.uniform(0, 2 * np.pi, j), radius * np.sqrt(rng.random(j))
-        targets = np.clip(centre + rad[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=1), 0.0, SIDE)
+        targets = np.clip(
+            centre + rad[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=1), 0.0, SIDE
+        )
     else:
         targets = rng.uniform(0.0, SIDE, (j, 2))
     start = rng.uniform(0.0, SIDE, 2)
@@ -112,20 +114,44 @@ def scenario(seed: int, i: int) -> dict[str, Any]:
         end = start.copy()
     else:
         ang = rng.uniform(0, 2 * np.pi)
-        end = start + rng.uniform(0.0, 0.95) * min(reach, SIDE) * np.array([np.cos(ang), np.sin(ang)])
+        end = start + rng.uniform(0.0, 0.95) * min(reach, SIDE) * np.array(
+            [np.cos(ang), np.sin(ang)]
+        )
         end = np.clip(end, 0.0, SIDE)  # a projection onto the square: no farther from the start
     users = rng.uniform(0.0, SIDE, (k, 2))
     # A QoS scale: an equal time share of each user's rate from straight above the start.
-    snr = mx * my * power * 10 ** ((beta0 - noise) / 10) / (h**2 + np.sum((users - start) ** 2, axis=1))
+    snr = (
+        mx
+        * my
+        * power
+        * 10 ** ((beta0 - noise) / 10)
+        / (h**2 + np.sum((users - start) ** 2, axis=1))
+    )
     share = float(np.min(np.log2(1 + snr))) / k
     v = rng.random()
-    qos = 0.0 if v < 0.3 else float(share * (rng.uniform(0.0, 0.5) if v < 0.6 else rng.uniform(0.5, 1.5)))
+    qos = (
+        0.0
+        if v < 0.3
+        else float(share * (rng.uniform(0.0, 0.5) if v < 0.6 else rng.uniform(0.5, 1.5)))
+    )
     return {
-        "users": users.round(3).tolist(), "targets": targets.round(3).tolist(),
-        "antennas_x": mx, "antennas_y": my, "altitude": h, "max_power": power, "beta0_db": beta0,
-        "noise_db": noise, "gain_threshold": gain, "pathloss_exponent": a, "min_rate": qos,
-        "duration": frames * nl * slot, "frame_length": nl * slot, "slot": slot, "max_speed": speed,
-        "start": start.round(3).tolist(), "end": end.round(3).tolist(),
+        "users": users.round(3).tolist(),
+        "targets": targets.round(3).tolist(),
+        "antennas_x": mx,
+        "antennas_y": my,
+        "altitude": h,
+        "max_power": power,
+        "beta0_db": beta0,
+        "noise_db": noise,
+        "gain_threshold": gain,
+        "pathloss_exponent": a,
+        "min_rate": qos,
+        "duration": frames * nl * slot,
+        "frame_length": nl * slot,
+        "slot": slot,
+        "max_speed": speed,
+        "start": start.round(3).tolist(),
+        "end": end.round(3).tolist(),
     }
 
 
@@ -142,18 +168,31 @@ def _alarm(signum, frame):  # pragma: no cover - runs in workers
     raise _Hang("safety stop: the solve ran past --timeout")
 
 
-def run_one(seed: int, i: int, schemes: tuple[str, ...], timeout: float = 600.0) -> list[dict[str, Any]]:
+def run_one(
+    seed: int, i: int, schemes: tuple[str, ...], timeout: float = 600.0
+) -> list[dict[str, Any]]:
     """Solve and validate scenario ``i`` with every scheme; one record each, plus the cross checks."""
-    base = {"i": i, "K": None, "J": None, "N": None, "rate": math.nan, "bound": math.nan,
-            "seconds": 0.0, "message": "", "warned": False}
+    base = {
+        "i": i,
+        "K": None,
+        "J": None,
+        "N": None,
+        "rate": math.nan,
+        "bound": math.nan,
+        "seconds": 0.0,
+        "message": "",
+        "warned": False,
+    }
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             sc = Scenario.from_dict(scenario(seed, i))
-    except BaseException as exc:  # noqa: BLE001 - classified
+    except BaseException as exc:
         kind = _classify(exc)
-        return [{**base, "scheme": s, "outcome": kind, "message": f"{type(exc).__name__}: {exc}"[:300]}
-                for s in schemes]
+        return [
+            {**base, "scheme": s, "outcome": kind, "message": f"{type(exc).__name__}: {exc}"[:300]}
+            for s in schemes
+        ]
     base.update(K=sc.num_users, J=sc.num_targets, N=sc.num_slots)
     out = []
     use_alarm = hasattr(signal, "SIGALRM") and timeout > 0
@@ -174,7 +213,7 @@ def run_one(seed: int, i: int, schemes: tuple[str, ...], timeout: float = 600.0)
                     rec["bound"] = float(sol.certificate["upper_bound"])
                 if not report.ok:
                     rec["message"] = "; ".join(f"{c.name}: {c.detail}" for c in report.failed)[:300]
-            except BaseException as exc:  # noqa: BLE001 - classified
+            except BaseException as exc:
                 if isinstance(exc, KeyboardInterrupt):
                     raise
                 rec["outcome"] = _classify(exc)
@@ -207,18 +246,24 @@ def cross_checks(records: list[dict[str, Any]]) -> dict[str, Any]:
             splits[" ".join(sorted(infeasible)) + " infeasible where another solved"] += 1
             if "optimal" in infeasible:
                 opt_infeasible.append(i)
-    return {"bound_below_rate": below, "feasibility_splits": dict(splits), "optimal_infeasible": opt_infeasible}
+    return {
+        "bound_below_rate": below,
+        "feasibility_splits": dict(splits),
+        "optimal_infeasible": opt_infeasible,
+    }
 
 
 def _init_worker(memory_gb: float) -> None:  # pragma: no cover - runs in workers
     if memory_gb > 0:
         import resource
+
         cap = int(memory_gb * 2**30)
         resource.setrlimit(resource.RLIMIT_AS, (cap, cap))
 
 
 def _peak_mb() -> float:
     import resource
+
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
@@ -231,40 +276,76 @@ def _chunk(args: tuple[int, list[int], tuple[str, ...], float]) -> list[dict[str
     return out
 
 
-def fuzz(n: int = 10_000, schemes: tuple[str, ...] = CHEAP, seed: int = 0, first: int = 0,
-         workers: int | None = None, memory_gb: float = 4.0, timeout: float = 600.0,
-         fresh: bool = False) -> dict[str, Any]:
+def fuzz(
+    n: int = 10_000,
+    schemes: tuple[str, ...] = CHEAP,
+    seed: int = 0,
+    first: int = 0,
+    workers: int | None = None,
+    memory_gb: float = 4.0,
+    timeout: float = 600.0,
+    fresh: bool = False,
+) -> dict[str, Any]:
     """Run scenarios ``first .. first + n - 1``; the summary as a dict (see :func:`report`)."""
     workers = workers or os.cpu_count() or 1
     indices = list(range(first, first + n))
     size = 1 if fresh else max(1, min(25, n // (8 * workers) or 1))
-    chunks = [(seed, indices[k:k + size], schemes, timeout) for k in range(0, n, size)]
+    chunks = [(seed, indices[k : k + size], schemes, timeout) for k in range(0, n, size)]
     t0 = time.perf_counter()
-    if workers == 1 and memory_gb <= 0 and not fresh:   # in this process (no cap to set on it)
+    if workers == 1 and memory_gb <= 0 and not fresh:  # in this process (no cap to set on it)
         records = [r for c in chunks for r in _chunk(c)]
     else:
         ctx = get_context("spawn")
-        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(memory_gb,),
-                                 max_tasks_per_child=1 if fresh else None) as pool:
+        with ProcessPoolExecutor(
+            workers,
+            mp_context=ctx,
+            initializer=_init_worker,
+            initargs=(memory_gb,),
+            max_tasks_per_child=1 if fresh else None,
+        ) as pool:
             records = [r for part in pool.map(_chunk, chunks) for r in part]
     wall = time.perf_counter() - t0
     counts = {s: Counter(r["outcome"] for r in records if r["scheme"] == s) for s in schemes}
     bugs = [r for r in records if r["outcome"] in ("INVALID", "other", "hang")]
     cross = cross_checks(records)
-    gaps = [(r["bound"] - r["rate"]) / r["rate"] for r in records
-            if r["scheme"] == "optimal" and r["outcome"] == "valid" and r["rate"] > 0]
+    gaps = [
+        (r["bound"] - r["rate"]) / r["rate"]
+        for r in records
+        if r["scheme"] == "optimal" and r["outcome"] == "valid" and r["rate"] > 0
+    ]
     return {
-        "n": n, "seed": seed, "first": first, "schemes": list(schemes), "workers": workers,
-        "memory_gb": memory_gb, "wall_seconds": wall,
+        "n": n,
+        "seed": seed,
+        "first": first,
+        "schemes": list(schemes),
+        "workers": workers,
+        "memory_gb": memory_gb,
+        "wall_seconds": wall,
         "counts": {s: {o: counts[s].get(o, 0) for o in OUTCOMES} for s in schemes},
-        "bugs": bugs + [{"i": b["i"], "scheme": b["scheme"], "outcome": "bound below rate",
-                         "message": f"bound {b['bound']:.9g} < rate {b['rate']:.9g}"}
-                        for b in cross["bound_below_rate"]]
-                     + [{"i": i, "scheme": "optimal", "outcome": "infeasible where another solved",
-                         "message": ""} for i in cross["optimal_infeasible"]],
+        "bugs": bugs
+        + [
+            {
+                "i": b["i"],
+                "scheme": b["scheme"],
+                "outcome": "bound below rate",
+                "message": f"bound {b['bound']:.9g} < rate {b['rate']:.9g}",
+            }
+            for b in cross["bound_below_rate"]
+        ]
+        + [
+            {
+                "i": i,
+                "scheme": "optimal",
+                "outcome": "infeasible where another solved",
+                "message": "",
+            }
+            for i in cross["optimal_infeasible"]
+        ],
         "feasibility_splits": cross["feasibility_splits"],
         "slowest": sorted(records, key=lambda r: -r["seconds"])[:8],
-        "seconds": {s: _quantiles([r["seconds"] for r in records if r["scheme"] == s]) for s in schemes},
+        "seconds": {
+            s: _quantiles([r["seconds"] for r in records if r["scheme"] == s]) for s in schemes
+        },
         "peak_mb": max((r["peak_mb"] for r in records), default=math.nan),
         "optimal_gap": _quantiles(gaps) if gaps else None,
         "warned": {s: sum(r["warned"] for r in records if r["scheme"] == s) for s in schemes},
@@ -276,25 +357,43 @@ def _quantiles(xs: list[float]) -> dict[str, float]:
     if not xs:
         return {"n": 0}
     xs = sorted(xs)
-    return {"n": len(xs), "median": statistics.median(xs), "p99": xs[min(len(xs) - 1, int(0.99 * len(xs)))],
-            "max": xs[-1]}
+    return {
+        "n": len(xs),
+        "median": statistics.median(xs),
+        "p99": xs[min(len(xs) - 1, int(0.99 * len(xs)))],
+        "max": xs[-1],
+    }
 
 
 def report(s: dict[str, Any], out: Any = sys.stdout) -> None:
     """Print a summary of :func:`fuzz` as plain text."""
-    print(f"network fuzz: {s['n']} scenarios (seed {s['seed']}, first {s['first']}) x {len(s['schemes'])} "
-          f"scheme(s) on {s['workers']} process(es), {s['memory_gb']:g} GB cap, in {s['wall_seconds']:.1f} s",
-          file=out)
+    print(
+        f"network fuzz: {s['n']} scenarios (seed {s['seed']}, first {s['first']}) x {len(s['schemes'])} "
+        f"scheme(s) on {s['workers']} process(es), {s['memory_gb']:g} GB cap, in {s['wall_seconds']:.1f} s",
+        file=out,
+    )
     width = max(len(x) for x in s["schemes"])
-    print("  " + "scheme".ljust(width) + "".join(f"{o:>16}" for o in OUTCOMES) + f"{'warned':>9}"
-          + f"{'median s':>10}{'max s':>9}", file=out)
+    print(
+        "  "
+        + "scheme".ljust(width)
+        + "".join(f"{o:>16}" for o in OUTCOMES)
+        + f"{'warned':>9}"
+        + f"{'median s':>10}{'max s':>9}",
+        file=out,
+    )
     for scheme, c in s["counts"].items():
         t = s["seconds"][scheme]
-        print("  " + scheme.ljust(width) + "".join(f"{c[o]:>16}" for o in OUTCOMES)
-              + f"{s['warned'][scheme]:>9}{t.get('median', math.nan):>10.2f}{t.get('max', math.nan):>9.2f}",
-              file=out)
-    print(f"bugs (INVALID, other, hang, bound below a rate, optimal alone infeasible): {len(s['bugs'])}",
-          file=out)
+        print(
+            "  "
+            + scheme.ljust(width)
+            + "".join(f"{c[o]:>16}" for o in OUTCOMES)
+            + f"{s['warned'][scheme]:>9}{t.get('median', math.nan):>10.2f}{t.get('max', math.nan):>9.2f}",
+            file=out,
+        )
+    print(
+        f"bugs (INVALID, other, hang, bound below a rate, optimal alone infeasible): {len(s['bugs'])}",
+        file=out,
+    )
     for r in s["bugs"][:20]:
         print(f"  scenario {r['i']} {r['scheme']}: {r['outcome']}: {r['message']}", file=out)
     if s["feasibility_splits"]:
@@ -303,16 +402,35 @@ def report(s: dict[str, Any], out: Any = sys.stdout) -> None:
             print(f"  {c:6d}  {key}", file=out)
     print("slowest solves:", file=out)
     for r in s["slowest"]:
-        print(f"  {r['seconds']:8.2f} s  scenario {r['i']} {r['scheme']} (K={r['K']}, J={r['J']}, N={r['N']}; "
-              f"{r['outcome']})", file=out)
+        print(
+            f"  {r['seconds']:8.2f} s  scenario {r['i']} {r['scheme']} (K={r['K']}, J={r['J']}, N={r['N']}; "
+            f"{r['outcome']})",
+            file=out,
+        )
     print(f"peak resident memory of a worker: {s['peak_mb']:.0f} MiB", file=out)
     if s["optimal_gap"]:
         g = s["optimal_gap"]
-        print(f"optimal's certified gap over {g['n']} solved scenarios: median {100 * g['median']:.2f}%, "
-              f"p99 {100 * g['p99']:.2f}%, worst {100 * g['max']:.2f}%", file=out)
+        print(
+            f"optimal's certified gap over {g['n']} solved scenarios: median {100 * g['median']:.2f}%, "
+            f"p99 {100 * g['p99']:.2f}%, worst {100 * g['max']:.2f}%",
+            file=out,
+        )
 
 
-FIELDS = ("i", "scheme", "outcome", "K", "J", "N", "rate", "bound", "seconds", "peak_mb", "warned", "message")
+FIELDS = (
+    "i",
+    "scheme",
+    "outcome",
+    "K",
+    "J",
+    "N",
+    "rate",
+    "bound",
+    "seconds",
+    "peak_mb",
+    "warned",
+    "message",
+)
 
 
 def write_csv(s: dict[str, Any], path: str) -> None:
@@ -328,12 +446,18 @@ def write_csv(s: dict[str, Any], path: str) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=10_000, help="number of scenarios (default 10000)")
-    ap.add_argument("--schemes", default=",".join(CHEAP), help=f"comma-separated (default {','.join(CHEAP)})")
+    ap.add_argument(
+        "--schemes", default=",".join(CHEAP), help=f"comma-separated (default {','.join(CHEAP)})"
+    )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--first", type=int, default=0, help="index of the first scenario")
     ap.add_argument("--workers", type=int, default=None, help="processes (default: all CPUs)")
-    ap.add_argument("--memory-gb", type=float, default=4.0, help="address-space cap per process (0: none)")
-    ap.add_argument("--timeout", type=float, default=600.0, help="safety stop per solve [s] (0: none)")
+    ap.add_argument(
+        "--memory-gb", type=float, default=4.0, help="address-space cap per process (0: none)"
+    )
+    ap.add_argument(
+        "--timeout", type=float, default=600.0, help="safety stop per solve [s] (0: none)"
+    )
     ap.add_argument("--fresh", action="store_true", help="a new process for every scenario")
     ap.add_argument("--csv", default=None, help="write one row per (scenario, scheme)")
     ap.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -342,12 +466,25 @@ def main(argv: list[str] | None = None) -> int:
     bad = [x for x in schemes if x not in ALL]
     if bad or args.n < 1:
         ap.error(f"unknown scheme(s) {', '.join(bad)}" if bad else "--n must be >= 1")
-    s = fuzz(args.n, schemes, args.seed, args.first, args.workers, args.memory_gb, args.timeout, args.fresh)
+    s = fuzz(
+        args.n,
+        schemes,
+        args.seed,
+        args.first,
+        args.workers,
+        args.memory_gb,
+        args.timeout,
+        args.fresh,
+    )
     if args.csv:
         write_csv(s, args.csv)
     if args.json:
-        print(json.dumps({k: v for k, v in s.items() if k != "records"},
-                         default=lambda o: None if isinstance(o, float) and math.isnan(o) else str(o)))
+        print(
+            json.dumps(
+                {k: v for k, v in s.items() if k != "records"},
+                default=lambda o: None if isinstance(o, float) and math.isnan(o) else str(o),
+            )
+        )
     else:
         report(s)
     return 1 if s["bugs"] else 0

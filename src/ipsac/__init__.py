@@ -6,8 +6,9 @@ Communication", IEEE Wireless Communications Letters, 2022.
 """
 
 from ipsac._version import __version__
-from ipsac.letter.certificate.certify import Certificate
 from ipsac.core.errors import ClusterError, InfeasibleError, IpsacError, ParameterError, SolverError
+from ipsac.letter.certificate.certify import Certificate
+from ipsac.letter.dispatch import SCHEMES, solve
 from ipsac.letter.model import (
     beam_pattern_gain,
     communication_rate,
@@ -24,11 +25,10 @@ from ipsac.letter.model import (
     user_channel,
 )
 from ipsac.letter.params import SystemParams
-from ipsac.letter.dispatch import SCHEMES, solve
 from ipsac.letter.sdr import SdrResult, sdr_precoder
 from ipsac.letter.solution import SensingInterval, Solution
-from ipsac.sweep import SweepResult, sweep
 from ipsac.letter.validate import Check, ValidationReport, validate
+from ipsac.sweep import SweepResult, sweep
 
 __all__ = [
     "__version__",

@@ -21,12 +21,14 @@ def brute_force_gain(rho: float, u: float) -> float:
     if u > 1:
         return float("nan")
     tmax = np.arccos(np.sqrt(u))  # cos(t)^2 >= u  <=>  |t| <= tmax
-    f = lambda t: -(rho * np.cos(t) + np.sqrt(1 - rho**2) * np.sin(t)) ** 2  # noqa: E731
+    f = lambda t: -((rho * np.cos(t) + np.sqrt(1 - rho**2) * np.sin(t)) ** 2)  # noqa: E731
     grid = np.linspace(-tmax, tmax, 4001)
     i = int(np.argmin(f(grid)))
     lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
-    best = min(f(grid[i]), minimize_scalar(f, bounds=(lo, hi), method="bounded",
-                                           options={"xatol": 1e-13}).fun)
+    best = min(
+        f(grid[i]),
+        minimize_scalar(f, bounds=(lo, hi), method="bounded", options={"xatol": 1e-13}).fun,
+    )
     return -best
 
 

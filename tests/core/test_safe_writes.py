@@ -21,15 +21,15 @@ import pytest
 
 matplotlib.use("Agg")
 
-import ipsac  # noqa: E402
-import ipsac.letter.dispatch  # noqa: E402
-import ipsac.letter.figures.make  # noqa: E402
-import ipsac.network.dispatch  # noqa: E402
-import ipsac.network.figures.make  # noqa: E402
-import ipsac.engine.run  # noqa: E402
-from ipsac import ParameterError, SystemParams  # noqa: E402
-from ipsac.cli.main import main  # noqa: E402
-from ipsac.engine.cache import _write_cache  # noqa: E402
+import ipsac
+import ipsac.engine.run
+import ipsac.letter.dispatch
+import ipsac.letter.figures.make
+import ipsac.network.dispatch
+import ipsac.network.figures.make
+from ipsac import ParameterError, SystemParams
+from ipsac.cli.main import main
+from ipsac.engine.cache import _write_cache
 
 LETTER = ["--set", "duration=20"]
 NETWORK = ["--set", "duration=20", "--set", "slot=1"]
@@ -59,8 +59,13 @@ def _make(path: Path, kind: str) -> Path:
     return path
 
 
-_TESTS = {"chr": stat.S_ISCHR, "fifo": stat.S_ISFIFO, "sock": stat.S_ISSOCK, "dir": stat.S_ISDIR,
-          "file": stat.S_ISREG}
+_TESTS = {
+    "chr": stat.S_ISCHR,
+    "fifo": stat.S_ISFIFO,
+    "sock": stat.S_ISSOCK,
+    "dir": stat.S_ISDIR,
+    "file": stat.S_ISREG,
+}
 
 
 def _is(path: Path, kind: str) -> bool:
@@ -70,12 +75,17 @@ def _is(path: Path, kind: str) -> bool:
 @pytest.fixture
 def no_solve(monkeypatch):
     """Every solve or sweep fails the test: the path must be refused before."""
+
     def fail(*args, **kwargs):
         raise AssertionError("a solve ran before the path was checked")
 
-    for module, name in (("ipsac.letter.dispatch", "solve"), ("ipsac.network.dispatch", "solve"),
-                         ("ipsac.engine.run", "sweep"), ("ipsac.letter.figures.make", "make_figures"),
-                         ("ipsac.network.figures.make", "make_network_figures")):
+    for module, name in (
+        ("ipsac.letter.dispatch", "solve"),
+        ("ipsac.network.dispatch", "solve"),
+        ("ipsac.engine.run", "sweep"),
+        ("ipsac.letter.figures.make", "make_figures"),
+        ("ipsac.network.figures.make", "make_network_figures"),
+    ):
         monkeypatch.setattr(sys.modules[module], name, fail)
 
 
@@ -88,38 +98,83 @@ def _one_line(capsys, code, *needles):
 
 
 FILE_COMMANDS = {
-    "letter sweep --out": lambda p: ["sweep", "--scheme", "proposed", *LETTER, "--out", p, "--no-cache"],
-    "network sweep --out": lambda p: ["network", "sweep", "--scheme", "straight-flight", *NETWORK,
-                                      "--out", p, "--no-cache"],
+    "letter sweep --out": lambda p: [
+        "sweep",
+        "--scheme",
+        "proposed",
+        *LETTER,
+        "--out",
+        p,
+        "--no-cache",
+    ],
+    "network sweep --out": lambda p: [
+        "network",
+        "sweep",
+        "--scheme",
+        "straight-flight",
+        *NETWORK,
+        "--out",
+        p,
+        "--no-cache",
+    ],
     "letter solve --plot": lambda p: ["solve", *LETTER, "--plot", p],
-    "network solve --plot": lambda p: ["network", "solve", "--scheme", "straight-flight", *NETWORK,
-                                       "--plot", p],
+    "network solve --plot": lambda p: [
+        "network",
+        "solve",
+        "--scheme",
+        "straight-flight",
+        *NETWORK,
+        "--plot",
+        p,
+    ],
 }
 
 
 @pytest.mark.parametrize("kind", ["chr", "fifo", "sock", "dir"])
 @pytest.mark.parametrize("command", list(FILE_COMMANDS))
-def test_a_file_option_naming_a_node_is_refused_before_solving(tmp_path, capsys, no_solve, command, kind):
+def test_a_file_option_naming_a_node_is_refused_before_solving(
+    tmp_path, capsys, no_solve, command, kind
+):
     node = _make(tmp_path / "x.png", kind)
     code = main(FILE_COMMANDS[command](str(node)))
-    _one_line(capsys, code, command.split()[-1], "directory" if kind == "dir" else "not a regular file")
+    _one_line(
+        capsys, code, command.split()[-1], "directory" if kind == "dir" else "not a regular file"
+    )
     assert _is(node, kind)
 
 
 DIR_COMMANDS = {
     "letter figures --out": lambda p: ["figures", "--out", p, "--quick", "--only", "2a"],
     "network figures --out": lambda p: ["network", "figures", "--out", p, "--quick"],
-    "letter sweep --cache": lambda p: ["sweep", "--scheme", "proposed", *LETTER, "--out",
-                                       str(Path(p).parent / "s.csv"), "--cache", p],
-    "network sweep --cache": lambda p: ["network", "sweep", "--scheme", "straight-flight", *NETWORK,
-                                        "--out", str(Path(p).parent / "s.csv"), "--cache", p],
+    "letter sweep --cache": lambda p: [
+        "sweep",
+        "--scheme",
+        "proposed",
+        *LETTER,
+        "--out",
+        str(Path(p).parent / "s.csv"),
+        "--cache",
+        p,
+    ],
+    "network sweep --cache": lambda p: [
+        "network",
+        "sweep",
+        "--scheme",
+        "straight-flight",
+        *NETWORK,
+        "--out",
+        str(Path(p).parent / "s.csv"),
+        "--cache",
+        p,
+    ],
 }
 
 
 @pytest.mark.parametrize("kind", ["chr", "fifo", "file"])
 @pytest.mark.parametrize("command", list(DIR_COMMANDS))
-def test_a_directory_option_naming_a_node_is_refused_before_solving(tmp_path, capsys, no_solve, command,
-                                                                    kind):
+def test_a_directory_option_naming_a_node_is_refused_before_solving(
+    tmp_path, capsys, no_solve, command, kind
+):
     node = _make(tmp_path / "d", kind)
     code = main(DIR_COMMANDS[command](str(node)))
     _one_line(capsys, code, command.split()[-1], "not a directory")
@@ -128,14 +183,20 @@ def test_a_directory_option_naming_a_node_is_refused_before_solving(tmp_path, ca
         assert node.read_text() == "keep me"
 
 
-@pytest.mark.parametrize("argv, name", [
-    (["figures", "--quick", "--only", "2a"], "fig2a_rate_vs_frequency.png"),
-    (["figures", "--quick", "--only", "2a"], "claims.md"),
-    (["network", "figures", "--quick", "--only", "4"], "fig4_rate_vs_threshold.csv"),
-])
-def test_a_node_inside_the_figures_directory_is_refused_before_solving(tmp_path, capsys, no_solve,
-                                                                        argv, name):
-    stems = [f.stem for f in ipsac.network.figures.make.NETWORK_FIGURES] + [f.stem for f in ipsac.letter.figures.make.FIGURES]
+@pytest.mark.parametrize(
+    "argv, name",
+    [
+        (["figures", "--quick", "--only", "2a"], "fig2a_rate_vs_frequency.png"),
+        (["figures", "--quick", "--only", "2a"], "claims.md"),
+        (["network", "figures", "--quick", "--only", "4"], "fig4_rate_vs_threshold.csv"),
+    ],
+)
+def test_a_node_inside_the_figures_directory_is_refused_before_solving(
+    tmp_path, capsys, no_solve, argv, name
+):
+    stems = [f.stem for f in ipsac.network.figures.make.NETWORK_FIGURES] + [
+        f.stem for f in ipsac.letter.figures.make.FIGURES
+    ]
     assert name.rsplit(".", 1)[0] in stems + ["claims"], "the test names a file the figures write"
     out = tmp_path / "figs"
     out.mkdir()

@@ -44,8 +44,13 @@ def _free_port() -> int:
 def _start(args: list[str], log: Path) -> subprocess.Popen:
     fh = open(log, "wb")
     try:
-        return subprocess.Popen([sys.executable, "-m", *args], stdout=fh, stderr=subprocess.STDOUT,
-                                env=_env(), start_new_session=True)
+        return subprocess.Popen(
+            [sys.executable, "-m", *args],
+            stdout=fh,
+            stderr=subprocess.STDOUT,
+            env=_env(),
+            start_new_session=True,
+        )
     finally:
         fh.close()
 
@@ -66,15 +71,40 @@ class Cluster:
         port = self.address.rsplit(":", 1)[1]
         self.procs: list[subprocess.Popen] = []
         self.workers: dict[str, subprocess.Popen] = {}
-        self.procs.append(_start(["distributed.cli.dask_scheduler", "--host", "127.0.0.1",
-                                  "--port", port, "--dashboard-address", ":0"],
-                                 tmp / "scheduler.log"))
+        self.procs.append(
+            _start(
+                [
+                    "distributed.cli.dask_scheduler",
+                    "--host",
+                    "127.0.0.1",
+                    "--port",
+                    port,
+                    "--dashboard-address",
+                    ":0",
+                ],
+                tmp / "scheduler.log",
+            )
+        )
         for i in range(n_workers):
             name = f"w{i}"
-            proc = _start(["distributed.cli.dask_worker", self.address, "--name", name,
-                           "--nthreads", "1", "--no-nanny", "--dashboard-address", ":0",
-                           "--host", "127.0.0.1", "--death-timeout", "60"],
-                          tmp / f"{name}.log")
+            proc = _start(
+                [
+                    "distributed.cli.dask_worker",
+                    self.address,
+                    "--name",
+                    name,
+                    "--nthreads",
+                    "1",
+                    "--no-nanny",
+                    "--dashboard-address",
+                    ":0",
+                    "--host",
+                    "127.0.0.1",
+                    "--death-timeout",
+                    "60",
+                ],
+                tmp / f"{name}.log",
+            )
             self.procs.append(proc)
             self.workers[name] = proc
         self.client = distributed.Client(self.address, set_as_default=False, timeout=60)
@@ -99,8 +129,21 @@ def cluster(tmp_path_factory):
 
 def test_cli_sweep_on_a_scheduler_address(cluster, tmp_path, capsys):
     out = tmp_path / "d.csv"
-    code = main(["sweep", "--scheme", "proposed", "--set", "duration=50", "--dask", cluster.address,
-                 "--out", str(out), "--no-cache", "--quiet"])
+    code = main(
+        [
+            "sweep",
+            "--scheme",
+            "proposed",
+            "--set",
+            "duration=50",
+            "--dask",
+            cluster.address,
+            "--out",
+            str(out),
+            "--no-cache",
+            "--quiet",
+        ]
+    )
     assert code == 0, capsys.readouterr().err
     res = ipsac.SweepResult.from_csv(out)
     ref = ipsac.solve(SystemParams(duration=50), "proposed")
@@ -118,9 +161,15 @@ def test_a_worker_killed_mid_sweep_is_survived(cluster):
 
     def run() -> None:
         try:
-            box["result"] = sweep(base, grid, ["optimal"], dask=cluster.address, progress=False,
-                                  options={"optimal": {"certify_time": 0.3}})
-        except BaseException as exc:  # noqa: BLE001 - reported below
+            box["result"] = sweep(
+                base,
+                grid,
+                ["optimal"],
+                dask=cluster.address,
+                progress=False,
+                options={"optimal": {"certify_time": 0.3}},
+            )
+        except BaseException as exc:
             box["error"] = exc
 
     thread = threading.Thread(target=run)
@@ -128,8 +177,11 @@ def test_a_worker_killed_mid_sweep_is_survived(cluster):
     victim = None
     deadline = time.monotonic() + 60
     while victim is None and time.monotonic() < deadline and thread.is_alive():
-        busy = {a: keys for a, keys in cluster.client.processing().items()
-                if any(str(k).startswith("ipsac-sweep-") for k in keys)}
+        busy = {
+            a: keys
+            for a, keys in cluster.client.processing().items()
+            if any(str(k).startswith("ipsac-sweep-") for k in keys)
+        }
         if len(busy) == 2 or (busy and time.monotonic() > deadline - 55):
             victim = cluster.worker_names()[next(iter(busy))]
         else:
@@ -148,8 +200,20 @@ def test_a_worker_killed_mid_sweep_is_survived(cluster):
 
 def test_address_without_port_is_exit_2_at_once(capsys, tmp_path):
     t0 = time.monotonic()
-    code = main(["sweep", "--scheme", "proposed", "--set", "duration=50", "--dask", "tcp://127.0.0.1",
-                 "--out", str(tmp_path / "d.csv"), "--no-cache"])
+    code = main(
+        [
+            "sweep",
+            "--scheme",
+            "proposed",
+            "--set",
+            "duration=50",
+            "--dask",
+            "tcp://127.0.0.1",
+            "--out",
+            str(tmp_path / "d.csv"),
+            "--no-cache",
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 2
     assert err.count("\n") == 1 and "port" in err
@@ -158,16 +222,42 @@ def test_address_without_port_is_exit_2_at_once(capsys, tmp_path):
 
 def test_unreachable_scheduler_is_exit_2(capsys, tmp_path, monkeypatch):
     monkeypatch.setattr(sys.modules["ipsac.engine.cluster"], "DASK_CONNECT_TIMEOUT", 2.0)
-    code = main(["sweep", "--scheme", "proposed", "--set", "duration=50", "--dask",
-                 f"tcp://127.0.0.1:{_free_port()}", "--out", str(tmp_path / "d.csv"), "--no-cache"])
+    code = main(
+        [
+            "sweep",
+            "--scheme",
+            "proposed",
+            "--set",
+            "duration=50",
+            "--dask",
+            f"tcp://127.0.0.1:{_free_port()}",
+            "--out",
+            str(tmp_path / "d.csv"),
+            "--no-cache",
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "cannot connect" in err
 
 
 def test_cli_figures_on_a_scheduler_address(cluster, tmp_path, capsys):
     # figures --dask goes through the same sweep path (failed with "No clients found").
-    code = main(["figures", "--out", str(tmp_path), "--quick", "--only", "2b", "--scheme",
-                 "proposed,upper-bound", "--dask", cluster.address, "--no-cache", "--quiet"])
+    code = main(
+        [
+            "figures",
+            "--out",
+            str(tmp_path),
+            "--quick",
+            "--only",
+            "2b",
+            "--scheme",
+            "proposed,upper-bound",
+            "--dask",
+            cluster.address,
+            "--no-cache",
+            "--quiet",
+        ]
+    )
     assert code == 0, capsys.readouterr().err
     (csv,) = tmp_path.glob("fig2b*.csv")
     res = ipsac.SweepResult.from_csv(csv)
@@ -178,19 +268,41 @@ def test_cli_figures_on_a_scheduler_address(cluster, tmp_path, capsys):
 def _sweep_cli(address: str, out: Path, env: dict[str, str]) -> subprocess.Popen:
     """`ipsac sweep` of four optimal solves (seconds each) on ``address``, as a process of its
     own, so that everything it prints on stderr is seen."""
-    argv = [sys.executable, "-m", "ipsac", "sweep", "--scheme", "optimal", "--set", "duration=400",
-            "--set", "frame_length=1", "--option", "optimal.certify_time=0.3",
-            "--vary", "target_distance=300,400,500,550", "--dask", address, "--out", str(out),
-            "--no-cache", "--quiet"]
-    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env,
-                            start_new_session=True)
+    argv = [
+        sys.executable,
+        "-m",
+        "ipsac",
+        "sweep",
+        "--scheme",
+        "optimal",
+        "--set",
+        "duration=400",
+        "--set",
+        "frame_length=1",
+        "--option",
+        "optimal.certify_time=0.3",
+        "--vary",
+        "target_distance=300,400,500,550",
+        "--dask",
+        address,
+        "--out",
+        str(out),
+        "--no-cache",
+        "--quiet",
+    ]
+    return subprocess.Popen(
+        argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, start_new_session=True
+    )
 
 
 def _wait_until_running(cluster: Cluster, proc: subprocess.Popen) -> None:
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None:
-        if any(str(k).startswith("ipsac-sweep-") for keys in cluster.client.processing().values()
-               for k in keys):
+        if any(
+            str(k).startswith("ipsac-sweep-")
+            for keys in cluster.client.processing().values()
+            for k in keys
+        ):
             return
         time.sleep(0.05)
     raise AssertionError(f"no task was seen running (sweep exit {proc.poll()})")
@@ -254,7 +366,7 @@ def test_a_cluster_without_workers_gives_up_after_the_timeout(monkeypatch):
     def run() -> None:
         try:
             box["result"] = sweep(SystemParams(duration=50), dask=client, progress=False)
-        except BaseException as exc:  # noqa: BLE001 - checked below
+        except BaseException as exc:
             box["error"] = exc
 
     thread = threading.Thread(target=run, daemon=True)
@@ -272,8 +384,20 @@ def test_a_cluster_without_workers_gives_up_after_the_timeout(monkeypatch):
 @pytest.mark.parametrize("value", ["abc", "0", "-1", "inf"])
 def test_bad_worker_timeout_variable_is_exit_2(capsys, tmp_path, monkeypatch, value):
     monkeypatch.setenv("IPSAC_DASK_WORKER_TIMEOUT", value)
-    code = main(["sweep", "--scheme", "proposed", "--set", "duration=50", "--dask",
-                 f"tcp://127.0.0.1:{_free_port()}", "--out", str(tmp_path / "d.csv"), "--no-cache"])
+    code = main(
+        [
+            "sweep",
+            "--scheme",
+            "proposed",
+            "--set",
+            "duration=50",
+            "--dask",
+            f"tcp://127.0.0.1:{_free_port()}",
+            "--out",
+            str(tmp_path / "d.csv"),
+            "--no-cache",
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "IPSAC_DASK_WORKER_TIMEOUT" in err, err
 

@@ -21,8 +21,9 @@ import pytest
 
 import ipsac
 
-pytestmark = pytest.mark.skipif(not Path("/proc/self/task").is_dir(),
-                                reason="inspects the process tree through Linux procfs")
+pytestmark = pytest.mark.skipif(
+    not Path("/proc/self/task").is_dir(), reason="inspects the process tree through Linux procfs"
+)
 
 SRC = str(Path(ipsac.__file__).resolve().parents[1])
 
@@ -58,10 +59,31 @@ def _alive(pid: int) -> bool:
 def _start_sweep(tmp_path: Path) -> tuple[subprocess.Popen, set[int]]:
     env = dict(os.environ, PYTHONPATH=SRC + os.pathsep + os.environ.get("PYTHONPATH", ""))
     proc = subprocess.Popen(
-        [sys.executable, "-m", "ipsac", "sweep", "--scheme", "optimal", "--set", "duration=50",
-         "--vary", "target_distance=300,500", "--option", "optimal.time_step=0.0125",
-         "--workers", "2", "--no-cache", "--quiet", "--out", str(tmp_path / "d.csv")],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, start_new_session=True)
+        [
+            sys.executable,
+            "-m",
+            "ipsac",
+            "sweep",
+            "--scheme",
+            "optimal",
+            "--set",
+            "duration=50",
+            "--vary",
+            "target_distance=300,500",
+            "--option",
+            "optimal.time_step=0.0125",
+            "--workers",
+            "2",
+            "--no-cache",
+            "--quiet",
+            "--out",
+            str(tmp_path / "d.csv"),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=env,
+        start_new_session=True,
+    )
     deadline = time.monotonic() + 60
     kids: set[int] = set()
     while time.monotonic() < deadline and proc.poll() is None:

@@ -13,8 +13,8 @@ import pytest
 import ipsac
 from ipsac import InfeasibleError, ParameterError, SystemParams
 from ipsac.core.progress import progress_bar
-from ipsac.letter.dispatch import solve
 from ipsac.engine.run import RESULT_COLUMNS, SweepResult, sweep, worker_pool
+from ipsac.letter.dispatch import solve
 
 # The module itself (``ipsac.sweep`` may be the function once the package exports it).
 sweep_module = importlib.import_module("ipsac.engine.run")
@@ -80,8 +80,10 @@ def test_column_and_filter(serial):
     assert len(one) == 1
     assert one.rows[0]["average_rate"] == solve(BASE, "upper-bound").average_rate
     # The upper bound of (SP2) is above the proposed design at every point.
-    assert np.all(serial.filter(scheme="upper-bound").column("average_rate")
-                  >= proposed.column("average_rate"))
+    assert np.all(
+        serial.filter(scheme="upper-bound").column("average_rate")
+        >= proposed.column("average_rate")
+    )
     with pytest.raises(KeyError, match="nope"):
         serial.column("nope")
     with pytest.raises(KeyError, match="nope"):
@@ -89,23 +91,36 @@ def test_column_and_filter(serial):
 
 
 def test_zipped_fields_and_start_end_follow_target():
-    res = sweep(BASE, {("target_distance", "start", "end"): [(100, 100, 100), (200, 150, 250)]},
-                "precoder-only", workers=1, progress=False)
+    res = sweep(
+        BASE,
+        {("target_distance", "start", "end"): [(100, 100, 100), (200, 150, 250)]},
+        "precoder-only",
+        workers=1,
+        progress=False,
+    )
     assert [(r["target_distance"], r["start"], r["end"]) for r in res] == [
-        (100.0, 100.0, 100.0), (200.0, 150.0, 250.0)]
+        (100.0, 100.0, 100.0),
+        (200.0, 150.0, 250.0),
+    ]
     direct = solve(BASE.replace(target_distance=200, start=150, end=250), "precoder-only")
     assert res.rows[1]["average_rate"] == direct.average_rate
     # start/end left at None follow target_distance; a set one stays put.
     moved = sweep(BASE, {"target_distance": [100, 300]}, "proposed", workers=1, progress=False)
     assert [(r["start"], r["end"]) for r in moved] == [(100.0, 100.0), (300.0, 300.0)]
-    fixed = sweep(BASE.replace(start=350), {"target_distance": [300]}, "proposed",
-                  workers=1, progress=False)
+    fixed = sweep(
+        BASE.replace(start=350), {"target_distance": [300]}, "proposed", workers=1, progress=False
+    )
     assert (fixed.rows[0]["start"], fixed.rows[0]["end"]) == (350.0, 300.0)
 
 
 def test_infeasible_point_is_a_row_not_an_abort():
-    res = sweep(BASE, {"gain_threshold": [6e-5, 1e-3]}, ["proposed", "upper-bound"],
-                workers=1, progress=False)
+    res = sweep(
+        BASE,
+        {"gain_threshold": [6e-5, 1e-3]},
+        ["proposed", "upper-bound"],
+        workers=1,
+        progress=False,
+    )
     ok, bad = res.filter(gain_threshold=6e-5), res.filter(gain_threshold=1e-3)
     assert [r["status"] for r in ok] == ["ok", "ok"]
     for row in bad:
@@ -132,9 +147,12 @@ def test_shared_worker_pool_equals_serial(serial):
 
 def test_dask_cluster_equals_serial(serial):
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster, \
-            distributed.Client(cluster) as client:
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
         by_client = sweep(BASE, GRID, SCHEMES, dask=client, progress=False)
         by_address = sweep(BASE, GRID, SCHEMES, dask=cluster.scheduler_address, progress=False)
         assert client.status == "running"  # a client we were given is left open
@@ -186,7 +204,9 @@ def test_interrupted_sweep_resumes(tmp_path, monkeypatch, serial):
     assert [p.name for p in tmp_path.iterdir() if not p.name.endswith(".json")] == []
 
     calls.clear()
-    monkeypatch.setattr(sweep_module, "solve", lambda p, s, **o: calls.append(s) or solve(p, s, **o))
+    monkeypatch.setattr(
+        sweep_module, "solve", lambda p, s, **o: calls.append(s) or solve(p, s, **o)
+    )
     resumed = sweep(BASE, GRID, SCHEMES, workers=1, cache_dir=tmp_path, progress=False)
     assert len(calls) == N_TASKS - done
     assert _without_seconds(resumed) == _without_seconds(serial)
@@ -200,8 +220,13 @@ def test_identical_tasks_are_solved_once(count_solves):
 
 # ------------------------------------------------------------------------ CSV
 def test_csv_round_trip_and_header(tmp_path):
-    res = sweep(BASE, {"gain_threshold": [4e-5, 1e-3], ("start", "end"): [(400, 380)]},
-                ["proposed", "time-division"], workers=1, progress=False)
+    res = sweep(
+        BASE,
+        {"gain_threshold": [4e-5, 1e-3], ("start", "end"): [(400, 380)]},
+        ["proposed", "time-division"],
+        workers=1,
+        progress=False,
+    )
     path = res.to_csv(tmp_path / "sweep.csv")
     assert [p.name for p in tmp_path.iterdir()] == ["sweep.csv"]  # no temporary left
     back = SweepResult.from_csv(path)
@@ -227,7 +252,7 @@ def test_csv_round_trip_and_header(tmp_path):
 
 def test_from_csv_rejects_other_files(tmp_path):
     bad = tmp_path / "bad.csv"
-    bad.write_text("# format: \"other/9\"\na,b\n1,2\n")
+    bad.write_text('# format: "other/9"\na,b\n1,2\n')
     with pytest.raises(ParameterError, match="format"):
         SweepResult.from_csv(bad)
     with pytest.raises(ParameterError, match="cannot read"):
@@ -235,31 +260,38 @@ def test_from_csv_rejects_other_files(tmp_path):
 
 
 # ------------------------------------------------------------------ bad specs
-@pytest.mark.parametrize("kwargs, match", [
-    ({"vary": {"speed": [1, 2]}}, "speed"),
-    ({"vary": {("target_distance", "strat"): [(1, 1)]}}, "strat"),
-    ({"vary": {"max_speed": []}}, "max_speed.*empty"),
-    ({"vary": {"max_speed": 30}}, "max_speed"),
-    ({"vary": {"max_speed": "30"}}, "max_speed"),
-    ({"vary": {("start", "end"): [(1, 2, 3)]}}, "start,end"),
-    ({"vary": {"start": [1], ("start", "end"): [(1, 2)]}}, "start.*more than once"),
-    ({"vary": {"altitude": [50, -1]}}, r"point 2 \(altitude=-1\): altitude"),
-    ({"vary": {"frame_length": [5, 3]}}, r"point 2 \(frame_length=3\): duration"),
-    ({"schemes": ["proposed", "best"]}, "best"),
-    ({"schemes": []}, "schemes"),
-    ({"schemes": ["proposed", "proposed"]}, "more than once"),
-    ({"options": {"upper-bound": {"x": 1}}}, "upper-bound.*not swept"),
-    ({"options": {"proposed": {"x": object()}}}, "options"),
-    ({"workers": 0}, "workers"),
-    ({"workers": 2, "dask": "tcp://127.0.0.1:1"}, "workers and dask"),
-    ({"dask": 42}, "dask"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"vary": {"speed": [1, 2]}}, "speed"),
+        ({"vary": {("target_distance", "strat"): [(1, 1)]}}, "strat"),
+        ({"vary": {"max_speed": []}}, "max_speed.*empty"),
+        ({"vary": {"max_speed": 30}}, "max_speed"),
+        ({"vary": {"max_speed": "30"}}, "max_speed"),
+        ({"vary": {("start", "end"): [(1, 2, 3)]}}, "start,end"),
+        ({"vary": {"start": [1], ("start", "end"): [(1, 2)]}}, "start.*more than once"),
+        ({"vary": {"altitude": [50, -1]}}, r"point 2 \(altitude=-1\): altitude"),
+        ({"vary": {"frame_length": [5, 3]}}, r"point 2 \(frame_length=3\): duration"),
+        ({"schemes": ["proposed", "best"]}, "best"),
+        ({"schemes": []}, "schemes"),
+        ({"schemes": ["proposed", "proposed"]}, "more than once"),
+        ({"options": {"upper-bound": {"x": 1}}}, "upper-bound.*not swept"),
+        ({"options": {"proposed": {"x": object()}}}, "options"),
+        ({"workers": 0}, "workers"),
+        ({"workers": 2, "dask": "tcp://127.0.0.1:1"}, "workers and dask"),
+        ({"dask": 42}, "dask"),
+    ],
+)
 def test_bad_spec_raises_before_running(kwargs, match, count_solves, tmp_path):
     spec = {"vary": {"max_speed": [30]}, "schemes": ["proposed"], **kwargs}
     with pytest.raises(ParameterError, match=match):
-        sweep(BASE, workers=kwargs.get("workers", None if "dask" in kwargs else 1),
-              cache_dir=tmp_path / "cache", progress=False,
-              **{k: v for k, v in spec.items() if k != "workers"})
+        sweep(
+            BASE,
+            workers=kwargs.get("workers", None if "dask" in kwargs else 1),
+            cache_dir=tmp_path / "cache",
+            progress=False,
+            **{k: v for k, v in spec.items() if k != "workers"},
+        )
     assert count_solves == []
     assert not (tmp_path / "cache").exists()
 
@@ -296,8 +328,14 @@ def test_sweep_progress_on_stderr(capsys):
 def test_scheme_options_reach_their_scheme_only(count_solves):
     pytest.importorskip("ipsac.letter.schemes.optimal")
     opts = {"refine": False}
-    res = sweep(BASE, {"frame_length": [5.0]}, ["optimal", "proposed"],
-                options={"optimal": opts}, workers=1, progress=False)
+    res = sweep(
+        BASE,
+        {"frame_length": [5.0]},
+        ["optimal", "proposed"],
+        options={"optimal": opts},
+        workers=1,
+        progress=False,
+    )
     assert count_solves == [("optimal", opts), ("proposed", {})]
     assert res.rows[0]["average_rate"] == solve(BASE, "optimal", **opts).average_rate
     assert res.rows[0]["valid"] is True

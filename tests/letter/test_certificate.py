@@ -13,8 +13,13 @@ import numpy as np
 import pytest
 
 import ipsac
-from ipsac.letter.certificate.certify import (chain_bound, flight_bound, frame_bound, p3_upper_bound,
-                               sensing_rate_bound)
+from ipsac.letter.certificate.certify import (
+    chain_bound,
+    flight_bound,
+    frame_bound,
+    p3_upper_bound,
+    sensing_rate_bound,
+)
 from ipsac.letter.flight import connection_throughput
 from ipsac.letter.plans import frame_throughput, plan_terms, viterbi
 
@@ -29,8 +34,15 @@ def _random_params(rng, frames=None):
     tf = float(rng.choice([1.0, 2.0, 2.5, 5.0]))
     L = int(rng.integers(1, 9)) if frames is None else frames
     v = float(rng.uniform(5, 60))
-    p = ipsac.SystemParams(antennas=m, altitude=h, target_distance=d, gain_threshold=g,
-                           frame_length=tf, duration=tf * L, max_speed=v)
+    p = ipsac.SystemParams(
+        antennas=m,
+        altitude=h,
+        target_distance=d,
+        gain_threshold=g,
+        frame_length=tf,
+        duration=tf * L,
+        max_speed=v,
+    )
     lo, hi = p.sensing_interval
     reach = v * (tf - p.sensing_time)
     xi = float(rng.uniform(lo - 0.5 * reach, hi + 0.5 * reach))
@@ -83,7 +95,7 @@ def test_frame_bound_brackets_the_best_free_endpoint_frame():
     x = np.linspace(lo, hi, 200001)
     brute = float(np.nanmax(frame_throughput(P, x)))
     assert brute <= hi_b and lo_b <= hi_b
-    assert (lo_b - brute) / brute < 1e-9   # the lower end is a value C(x) takes
+    assert (lo_b - brute) / brute < 1e-9  # the lower end is a value C(x) takes
     assert (hi_b - lo_b) / hi_b < 1e-9
     ub = ipsac.solve(P, "upper-bound").throughput / P.frames
     assert hi_b >= ub * (1 - 1e-12)
@@ -141,7 +153,11 @@ def test_certificate_is_above_every_scheme_on_random_scenarios(seed):
         if scheme == "upper-bound":
             continue
         try:
-            r = ipsac.solve(p, scheme, certify=False) if scheme == "optimal" else ipsac.solve(p, scheme)
+            r = (
+                ipsac.solve(p, scheme, certify=False)
+                if scheme == "optimal"
+                else ipsac.solve(p, scheme)
+            )
         except ipsac.InfeasibleError:
             continue
         assert ub_rate >= r.average_rate * (1 - 1e-12), scheme
@@ -154,10 +170,13 @@ def test_chain_bound_is_exact_on_a_one_frame_head():
     # the optimum is J(x0, T_f - tau0) + tau0 max R_s over the positions passed (derived
     # in the test: the flights before and after sensing join into one straight flight).
     from ipsac.letter.certificate.certify import _j
+
     x0 = P.target_distance
     v, tf, tau0 = P.max_speed, P.frame_length, P.sensing_time
     x = np.linspace(x0 - v * (tf - tau0), x0, 400001)
-    expected = float(_j(P, np.array([x0]), np.array([tf - tau0]))[0]) + tau0 * float(np.nanmax(ipsac.sensing_rate(P, x)))
+    expected = float(_j(P, np.array([x0]), np.array([tf - tau0]))[0]) + tau0 * float(
+        np.nanmax(ipsac.sensing_rate(P, x))
+    )
     cb = chain_bound(P, 1, x0, None, tol=1e-7, max_boxes=4000)
     assert cb.lower <= expected * (1 + 1e-12)
     assert cb.upper >= expected * (1 - 1e-12)
@@ -188,8 +207,11 @@ def _frame_brute(p, a, b, nx=161, nt=161):
     t = np.linspace(0.0, fly, nt)[None, :]
     ok = (np.abs(x - a) <= v * t) & (np.abs(b - x) <= v * (fly - t))
     rs = np.nan_to_num(ipsac.sensing_rate(p, x), nan=-np.inf)
-    val = (connection_throughput(p, a, x, t) + tau0 * rs
-           + connection_throughput(p, x, b, np.maximum(fly - t, 0.0)))
+    val = (
+        connection_throughput(p, a, x, t)
+        + tau0 * rs
+        + connection_throughput(p, x, b, np.maximum(fly - t, 0.0))
+    )
     val = np.where(ok, val, -np.inf)
     return float(np.max(val))
 
@@ -197,6 +219,7 @@ def _frame_brute(p, a, b, nx=161, nt=161):
 @pytest.mark.parametrize("seed", range(3))
 def test_frame_operator_bound_dominates_every_frame_between_the_boxes(seed):
     from ipsac.letter.certificate.certify import frame_operator_bound
+
     rng = np.random.default_rng(400 + seed)
     p = _random_params(rng)
     lo, hi = p.sensing_interval
@@ -222,6 +245,7 @@ def _random_maxplus(rng):
     """A random max-plus matrix with forbidden (-inf) moves, a unit start vector, its
     first 40 exact powers and a random horizon k to extrapolate from."""
     from ipsac.letter.certificate.certify import _powers
+
     n = int(rng.integers(2, 9))
     m = rng.normal(size=(n, n))
     m[rng.uniform(size=(n, n)) < 0.3] = -np.inf
@@ -235,17 +259,19 @@ def test_two_frame_induction_bounds_every_later_power():
     # max-plus powers themselves, for random matrices with forbidden (-inf) moves and
     # both parities.
     from ipsac.letter.certificate.certify import _extend
+
     rng = np.random.default_rng(7)
     for _ in range(20):
         n, m, e, exact, k = _random_maxplus(rng)
         for nn in range(k + 1, 41):
-            ext = _extend(exact[:k + 1], nn)
+            ext = _extend(exact[: k + 1], nn)
             fin = np.isfinite(exact[nn])
             assert np.all(ext[fin] >= exact[nn][fin] - 1e-9)
 
 
 def test_boundary_bound_is_above_the_grid_brute_force_and_the_optimum():
     from ipsac.letter.certificate.certify import boundary_bound
+
     done = 0
     for seed in range(30):
         rng = np.random.default_rng(500 + seed)
@@ -257,7 +283,7 @@ def test_boundary_bound_is_above_the_grid_brute_force_and_the_optimum():
         brute = _grid_optimum(p, nx=40, nt=20)
         bb = boundary_bound(p, incumbent=sol.throughput, tol=1e-7, max_iter=4)
         assert bb.upper >= max(brute, sol.throughput) * (1 - 1e-12)
-        free = boundary_bound(p, tol=1e-7, max_iter=2)          # no incumbent, no pruning
+        free = boundary_bound(p, tol=1e-7, max_iter=2)  # no incumbent, no pruning
         assert free.upper >= max(brute, sol.throughput) * (1 - 1e-12)
         done += 1
         if done == 3:
@@ -270,6 +296,7 @@ def test_boundary_bound_sees_the_parity_of_odd_horizons():
     # T_f = 20 s, L = 25 (odd), x_I = x_F = D: the cut at free-end heads loses about one
     # frame's worth (8.9e-3); the boundary chain is far tighter and still above the optimum.
     from ipsac.letter.certificate.certify import boundary_bound
+
     p = P.replace(frame_length=20.0)
     sol = ipsac.solve(p, "optimal", certify=False)
     bb = boundary_bound(p, incumbent=sol.throughput, tol=1e-7, max_iter=4)
@@ -281,6 +308,7 @@ def _grid_heads(p, k, x0, nx=40, nt=10, r_end=None):
     free end (the last flight flies toward the user), or, with ``r_end``, ending at a grid
     point ``b`` with ``|b| >= r_end`` at ``k T_f`` (every flight the optimal MRT flight)."""
     from ipsac.letter.certificate.certify import _j
+
     lo, hi = p.sensing_interval
     tf, tau0 = p.frame_length, p.sensing_time
     xs = np.linspace(lo, hi, nx)
@@ -311,6 +339,7 @@ def test_envelope_bounds_are_above_the_grid_heads(seed):
     # Free end and end beyond a radius: the envelope bounds (free-end and two-sided) hold
     # for every grid plan of the first k frames.
     from ipsac.letter.certificate.bounds import envelope_end_bound, envelope_head_bound, frame_bound
+
     rng = np.random.default_rng(900 + seed)
     for _ in range(20):
         p = _random_params(rng, frames=3)
@@ -335,6 +364,7 @@ def test_envelope_is_tight_on_a_full_speed_transient():
     # senses on the way for about ten frames, so the free-end envelope must equal its
     # frames there (the optimum's throughput integrated numerically from its trajectory).
     from ipsac.letter.certificate.bounds import envelope_head_bound, frame_bound
+
     p = P.replace(gain_threshold=1e-5, frame_length=1.0, duration=40.0)
     sol = ipsac.solve(p, "optimal", certify=False)
     env = envelope_head_bound(p, p.x_start, 10, frame_bound(p)[1])
@@ -349,10 +379,13 @@ def test_capped_powers_and_their_induction_bound_every_later_power():
     # Caps at or above the exact powers keep every capped power, and the two-frame
     # induction read off the capped sequence (T^2 computed), above the exact powers.
     from ipsac.letter.certificate.boundary import _extend, _growths, _powers
+
     rng = np.random.default_rng(8)
     for _ in range(20):
         n, m, e, exact, k = _random_maxplus(rng)
-        cap = np.array(exact[:k + 1]) + rng.uniform(0, 2, size=(k + 1, n)) * (rng.uniform(size=(k + 1, n)) < 0.5)
+        cap = np.array(exact[: k + 1]) + rng.uniform(0, 2, size=(k + 1, n)) * (
+            rng.uniform(size=(k + 1, n)) < 0.5
+        )
         capped = _powers(e, m, k, cap=cap)
         growth = _growths(capped, m)
         for nn in range(0, 41):
@@ -375,6 +408,7 @@ def test_frame_envelopes_bound_every_frame_of_feasible_trajectories(seed):
     # throughput for the optimum and Proposed on random scenarios (their rates
     # integrated numerically along their trajectories), and, summed, above the grid heads.
     from ipsac.letter.certificate.bounds import _frame_envelopes
+
     rng = np.random.default_rng(1200 + seed)
     for _ in range(30):
         p = _random_params(rng, frames=int(rng.integers(3, 7)))

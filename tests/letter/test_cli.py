@@ -8,11 +8,11 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import pytest  # noqa: E402
+import pytest
 
-import ipsac  # noqa: E402
-from ipsac import SystemParams  # noqa: E402
-from ipsac.cli.main import main, parse_value, parse_vary  # noqa: E402
+import ipsac
+from ipsac import SystemParams
+from ipsac.cli.main import main, parse_value, parse_vary
 
 SMALL = ["--set", "duration=50"]
 
@@ -30,8 +30,16 @@ def test_version(capsys):
     assert out.strip() == f"ipsac {ipsac.__version__}"
 
 
-@pytest.mark.parametrize("argv", [["--help"], ["solve", "--help"], ["sweep", "--help"],
-                                  ["summary", "--help"], ["figures", "--help"]])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--help"],
+        ["solve", "--help"],
+        ["sweep", "--help"],
+        ["summary", "--help"],
+        ["figures", "--help"],
+    ],
+)
 def test_help(capsys, argv):
     code, out, err = run(capsys, *argv)
     assert code == 0
@@ -51,7 +59,9 @@ def test_parse_value():
 def test_parse_vary():
     assert parse_vary("frame_length=2.5,5") == ("frame_length", [2.5, 5])
     assert parse_vary("target_distance,start,end=50:50:50,100:none:none") == (
-        ("target_distance", "start", "end"), [(50, 50, 50), (100, None, None)])
+        ("target_distance", "start", "end"),
+        [(50, 50, 50), (100, None, None)],
+    )
 
 
 # ------------------------------------------------------------------ summary
@@ -107,15 +117,33 @@ def test_solve_json(capsys):
 
 def test_solve_json_upper_bound_is_strict_json(capsys):
     # the upper bound's info may hold NaN (condition residual at a boundary optimum)
-    code, out, err = run(capsys, "solve", "--scheme", "upper-bound", "--json",
-                         "--set", "duration=50", "--set", "gain_threshold=4e-4")
+    code, out, err = run(
+        capsys,
+        "solve",
+        "--scheme",
+        "upper-bound",
+        "--json",
+        "--set",
+        "duration=50",
+        "--set",
+        "gain_threshold=4e-4",
+    )
     assert code == 0, err
     json.loads(out, parse_constant=lambda c: pytest.fail(f"non-strict JSON constant {c}"))
 
 
 def test_solve_optimal_with_option(capsys):
-    code, out, err = run(capsys, "solve", "--scheme", "optimal", "--option", "time_step=0.1",
-                         "--set", "duration=20", "--json")
+    code, out, err = run(
+        capsys,
+        "solve",
+        "--scheme",
+        "optimal",
+        "--option",
+        "time_step=0.1",
+        "--set",
+        "duration=20",
+        "--json",
+    )
     assert code == 0, err
     data = json.loads(out)
     assert data["scheme"] == "optimal" and data["validation"]["ok"] is True
@@ -130,23 +158,23 @@ def test_solve_plot(capsys, tmp_path):
 
 BAD_INPUT = [
     ["solve", "--scheme", "nope"],
-    ["solve", "--set", "antenas=10"],                       # unknown field
-    ["solve", "--set", "antennas=abc"],                     # bad value
-    ["solve", "--set", "max_speed=-1"],                     # out of range
-    ["solve", "--set", "gain_threshold=1e-3"],              # infeasible Gamma
+    ["solve", "--set", "antenas=10"],  # unknown field
+    ["solve", "--set", "antennas=abc"],  # bad value
+    ["solve", "--set", "max_speed=-1"],  # out of range
+    ["solve", "--set", "gain_threshold=1e-3"],  # infeasible Gamma
     ["summary", "--set", "gain_threshold=1e-3"],
-    ["solve", "--set", "frame_length=3"],                   # T not a multiple of T_f
-    ["solve", "--set", "start=5000"],                       # start out of reach
-    ["solve", "--config", "does-not-exist.toml"],           # unreadable config
-    ["solve", "--set", "duration"],                         # bad --set syntax
+    ["solve", "--set", "frame_length=3"],  # T not a multiple of T_f
+    ["solve", "--set", "start=5000"],  # start out of reach
+    ["solve", "--config", "does-not-exist.toml"],  # unreadable config
+    ["solve", "--set", "duration"],  # bad --set syntax
     ["solve", "--set", "=3"],
-    ["solve", "--option", "time_step=0.1"],                 # proposed takes no options
+    ["solve", "--option", "time_step=0.1"],  # proposed takes no options
     ["solve", "--scheme", "optimal", "--option", "bogus=1"],
     ["solve", "--frames", "x"],
-    ["solve", "--no-such-flag"],                            # argparse error
+    ["solve", "--no-such-flag"],  # argparse error
     ["frobnicate"],
     [],
-    ["sweep", "--vary", "frame_length=2.5"],                # --out missing
+    ["sweep", "--vary", "frame_length=2.5"],  # --out missing
     ["sweep", "--vary", "nope=1,2", "--out", "x.csv"],
     ["sweep", "--vary", "frame_length", "--out", "x.csv"],
     ["sweep", "--vary", "target_distance,start=1:2,3", "--out", "x.csv"],
@@ -185,7 +213,8 @@ def test_unexpected_error_is_one_line_exit_1(capsys, monkeypatch):
     assert code == 1
     assert err.strip().splitlines() == [
         "ipsac: error: internal error: RuntimeError: kaboom second line "
-        "(rerun with --debug for the traceback)"]
+        "(rerun with --debug for the traceback)"
+    ]
     with pytest.raises(RuntimeError):
         main(["--debug", "solve"])
 
@@ -195,9 +224,21 @@ def test_sweep_to_csv(capsys, tmp_path):
     from ipsac.engine.run import SweepResult
 
     path = tmp_path / "s.csv"
-    code, out, err = run(capsys, "sweep", "--vary", "frame_length=2.5,5",
-                         "--vary", "gain_threshold=4e-5,6e-5", "--scheme", "proposed,upper-bound",
-                         *SMALL, "--workers", "1", "--out", str(path))
+    code, out, err = run(
+        capsys,
+        "sweep",
+        "--vary",
+        "frame_length=2.5,5",
+        "--vary",
+        "gain_threshold=4e-5,6e-5",
+        "--scheme",
+        "proposed,upper-bound",
+        *SMALL,
+        "--workers",
+        "1",
+        "--out",
+        str(path),
+    )
     assert code == 0, err
     res = SweepResult.from_csv(path)
     assert len(res) == 2 * 2 * 2
@@ -206,8 +247,20 @@ def test_sweep_to_csv(capsys, tmp_path):
     assert all(res.column("valid"))
     assert "wrote 8 rows" in out and "proposed" in out
     # quiet: nothing on stdout, file rewritten
-    code, out, err = run(capsys, "sweep", "--vary", "frame_length=5", "--scheme", "proposed",
-                         *SMALL, "--workers", "1", "--out", str(path), "--quiet")
+    code, out, err = run(
+        capsys,
+        "sweep",
+        "--vary",
+        "frame_length=5",
+        "--scheme",
+        "proposed",
+        *SMALL,
+        "--workers",
+        "1",
+        "--out",
+        str(path),
+        "--quiet",
+    )
     assert code == 0 and out == "" and err == ""
     assert len(SweepResult.from_csv(path)) == 1
 
@@ -216,9 +269,20 @@ def test_sweep_zipped_fields(capsys, tmp_path):
     from ipsac.engine.run import SweepResult
 
     path = tmp_path / "z.csv"
-    code, out, err = run(capsys, "sweep", "--vary", "target_distance,start,end=100:100:100,200:150:none",
-                         "--scheme", "proposed", *SMALL, "--workers", "1", "--out", str(path),
-                         "--quiet")
+    code, out, err = run(
+        capsys,
+        "sweep",
+        "--vary",
+        "target_distance,start,end=100:100:100,200:150:none",
+        "--scheme",
+        "proposed",
+        *SMALL,
+        "--workers",
+        "1",
+        "--out",
+        str(path),
+        "--quiet",
+    )
     assert code == 0, err
     res = SweepResult.from_csv(path)
     assert list(res.column("target_distance")) == [100.0, 200.0]
@@ -230,8 +294,19 @@ def test_sweep_infeasible_points_are_rows(capsys, tmp_path):
     from ipsac.engine.run import SweepResult
 
     path = tmp_path / "i.csv"
-    code, out, err = run(capsys, "sweep", "--vary", "gain_threshold=6e-5,1e-3", "--scheme", "proposed",
-                         *SMALL, "--workers", "1", "--out", str(path))
+    code, out, err = run(
+        capsys,
+        "sweep",
+        "--vary",
+        "gain_threshold=6e-5,1e-3",
+        "--scheme",
+        "proposed",
+        *SMALL,
+        "--workers",
+        "1",
+        "--out",
+        str(path),
+    )
     assert code == 0, err
     status = list(SweepResult.from_csv(path).column("status"))
     assert status[0] == "ok" and status[1].startswith("infeasible")
@@ -257,22 +332,44 @@ def test_figures_quick_writes_every_file(capsys, tmp_path):
 
 
 def test_figures_only_subset(capsys, tmp_path):
-    code, out, err = run(capsys, "figures", "--out", str(tmp_path), "--quick", "--only", "trajectory",
-                         "--quiet", "--scheme", "proposed,upper-bound")
+    code, out, err = run(
+        capsys,
+        "figures",
+        "--out",
+        str(tmp_path),
+        "--quick",
+        "--only",
+        "trajectory",
+        "--quiet",
+        "--scheme",
+        "proposed,upper-bound",
+    )
     assert code == 0, err
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["trajectory.csv", "trajectory.pdf",
-                                                           "trajectory.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "trajectory.csv",
+        "trajectory.pdf",
+        "trajectory.png",
+    ]
 
 
 # ------------------------------------------- empty paths and --plot (issue 18, item 3)
-@pytest.mark.parametrize("argv, needle", [
-    (["solve", *SMALL, "--config", ""], "--config"),          # before: ignored, exit 0
-    (["summary", "--config", " "], "--config"),
-    (["solve", *SMALL, "--plot", ""], "--plot"),              # before: ignored, exit 0
-    (["solve", *SMALL, "--plot", "noext"], "suffix"),
-    (["sweep", "--scheme", "proposed", *SMALL, "--out", "x.csv", "--cache", ""], "--cache"),  # before: x.cache
-    (["figures", "--out", "", "--quick", "--only", "2a"], "--out"),  # before: figures in the working directory
-])
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["solve", *SMALL, "--config", ""], "--config"),  # before: ignored, exit 0
+        (["summary", "--config", " "], "--config"),
+        (["solve", *SMALL, "--plot", ""], "--plot"),  # before: ignored, exit 0
+        (["solve", *SMALL, "--plot", "noext"], "suffix"),
+        (
+            ["sweep", "--scheme", "proposed", *SMALL, "--out", "x.csv", "--cache", ""],
+            "--cache",
+        ),  # before: x.cache
+        (
+            ["figures", "--out", "", "--quick", "--only", "2a"],
+            "--out",
+        ),  # before: figures in the working directory
+    ],
+)
 def test_empty_or_suffixless_paths_are_one_line_errors(capsys, tmp_path, monkeypatch, argv, needle):
     monkeypatch.chdir(tmp_path)
     code, out, err = run(capsys, *argv)

@@ -10,8 +10,12 @@ from numpy.testing import assert_allclose
 from scipy.integrate import quad
 
 import ipsac
-from ipsac.letter.flight import (connection_breakpoints, connection_throughput, rate_antiderivative,
-                          segment_throughput)
+from ipsac.letter.flight import (
+    connection_breakpoints,
+    connection_throughput,
+    rate_antiderivative,
+    segment_throughput,
+)
 
 P = ipsac.SystemParams()
 
@@ -43,14 +47,22 @@ def _path_throughput(params, s, x):
     total = 0.0
     for k in range(len(s) - 1):
         if s[k + 1] > s[k]:
-            total += quad(lambda u: f(params, np.interp(u, s, x)), s[k], s[k + 1],
-                          epsabs=0, epsrel=1e-13)[0]
+            total += quad(
+                lambda u: f(params, np.interp(u, s, x)), s[k], s[k + 1], epsabs=0, epsrel=1e-13
+            )[0]
     return total
 
 
 CASES = [  # (a, b, tau): turn before the user, reach the user and hover, cross the user, tight
-    (400.0, 400.0, 4.9), (283.0, 250.0, 9.8), (50.0, 30.0, 4.9), (-20.0, 30.0, 4.9),
-    (-80.0, -10.0, 3.0), (100.0, 10.0, 3.0), (0.0, 0.0, 1.0), (12.0, 12.0, 0.0)]
+    (400.0, 400.0, 4.9),
+    (283.0, 250.0, 9.8),
+    (50.0, 30.0, 4.9),
+    (-20.0, 30.0, 4.9),
+    (-80.0, -10.0, 3.0),
+    (100.0, 10.0, 3.0),
+    (0.0, 0.0, 1.0),
+    (12.0, 12.0, 0.0),
+]
 
 
 @pytest.mark.parametrize("a,b,tau", CASES)
@@ -67,7 +79,9 @@ def test_connection_path_is_admissible(a, b, tau):
 @pytest.mark.parametrize("a,b,tau", CASES)
 def test_connection_throughput_matches_quadrature_of_its_path(a, b, tau):
     s, x = connection_breakpoints(P, a, b, tau)
-    assert_allclose(connection_throughput(P, a, b, tau), _path_throughput(P, s, x), rtol=1e-12, atol=1e-12)
+    assert_allclose(
+        connection_throughput(P, a, b, tau), _path_throughput(P, s, x), rtol=1e-12, atol=1e-12
+    )
 
 
 def test_connection_beats_random_admissible_paths():

@@ -56,8 +56,16 @@ def ref_snr_paper(p: SystemParams, x):
     d2 = x**2 + p.altitude**2
     rho = ref_rho(p, x)
     mrt = gamma0 * power * m / d2
-    g = gamma0 * dv2 * (rho * np.sqrt(gamma)
-                        + np.sqrt(1 - rho**2) * np.sqrt(np.maximum(m * power / dv2 - gamma, 0.0))) ** 2 / d2
+    g = (
+        gamma0
+        * dv2
+        * (
+            rho * np.sqrt(gamma)
+            + np.sqrt(1 - rho**2) * np.sqrt(np.maximum(m * power / dv2 - gamma, 0.0))
+        )
+        ** 2
+        / d2
+    )
     return np.where(m * power * rho**2 / dv2 >= gamma, mrt, g)
 
 
@@ -76,8 +84,14 @@ def random_params(rng, orientation="vertical", m_max=32):
     d = float(rng.uniform(0.0, 800.0))
     power = float(rng.uniform(0.01, 1.0))
     gamma = float(rng.uniform(0.05, 0.95)) * m * power / h**2
-    return SystemParams(antennas=m, altitude=h, target_distance=d, max_power=power,
-                        gain_threshold=gamma, array=orientation)
+    return SystemParams(
+        antennas=m,
+        altitude=h,
+        target_distance=d,
+        max_power=power,
+        gain_threshold=gamma,
+        array=orientation,
+    )
 
 
 def feasible_positions(rng, p, size):
@@ -91,7 +105,9 @@ def test_steering_and_channels_match_the_formulas(rng, orientation):
     for _ in range(20):
         p = random_params(rng, orientation)
         x = rng.uniform(-500.0, 1200.0, size=7)
-        assert_allclose(model.steering_vector(p, x, 0.0), ref_steering(p, x, 0.0), rtol=0, atol=1e-12)
+        assert_allclose(
+            model.steering_vector(p, x, 0.0), ref_steering(p, x, 0.0), rtol=0, atol=1e-12
+        )
         beta0 = 10 ** (p.beta0_db / 10)
         hc = np.sqrt(beta0 / (x**2 + p.altitude**2))[:, None] * ref_steering(p, x, 0.0)
         assert_allclose(model.user_channel(p, x), hc, rtol=1e-12, atol=0)
@@ -145,7 +161,9 @@ def test_dirichlet_nulls():
         target = -2 * k / m
         if not delta(p.target_distance) < target:
             continue
-        x0 = brentq(lambda t: delta(t) - target, p.target_distance / 2, p.target_distance, xtol=1e-13)
+        x0 = brentq(
+            lambda t: delta(t) - target, p.target_distance / 2, p.target_distance, xtol=1e-13
+        )
         assert ref_rho(p, x0) < 1e-12
         assert model.correlation(p, x0) < 1e-12
         found += 1
@@ -167,8 +185,14 @@ def test_shapes(rng, default_params, shape):
     assert model.mrt_precoder(p, x, 0.0).shape == vec
     w = model.optimal_precoder(p, x)
     assert w.shape == vec and np.iscomplexobj(w)
-    for f in (model.correlation, model.communication_snr, model.communication_rate,
-              model.sensing_feasible, model.sensing_snr, model.sensing_rate):
+    for f in (
+        model.correlation,
+        model.communication_snr,
+        model.communication_rate,
+        model.sensing_feasible,
+        model.sensing_snr,
+        model.sensing_rate,
+    ):
         assert np.shape(f(p, x)) == shape, f.__name__
     assert model.sensing_feasible(p, x).dtype == bool
     assert np.shape(model.beam_pattern_gain(p, x, w, p.target_distance)) == shape
@@ -198,8 +222,9 @@ def test_mrt_towards_target_gain(default_params):
     p = default_params
     x = np.linspace(300.0, 500.0, 9)
     w = model.mrt_precoder(p, x, p.target_distance)
-    assert_allclose(model.beam_pattern_gain(p, x, w, p.target_distance), p.antennas * p.max_power,
-                    rtol=1e-12)
+    assert_allclose(
+        model.beam_pattern_gain(p, x, w, p.target_distance), p.antennas * p.max_power, rtol=1e-12
+    )
 
 
 # ------------------------------------------------------ closed-form optimum (P2)
@@ -232,13 +257,22 @@ def test_closed_form_precoder_is_feasible_and_attains_proposition_1(rng, orienta
 def test_closed_form_at_defaults_and_interval_ends(default_params):
     p = default_params
     r = ref_radius(p)
-    x = np.array([p.target_distance - r, p.target_distance + r, p.target_distance,
-                  p.target_distance - 0.5 * r])
+    x = np.array(
+        [
+            p.target_distance - r,
+            p.target_distance + r,
+            p.target_distance,
+            p.target_distance - 0.5 * r,
+        ]
+    )
     check_closed_form(p, x)
     # At the ends the whole budget goes along e_r: SNR = MRT SNR * rho^2.
     ends = x[:2]
-    assert_allclose(model.sensing_snr(p, ends), model.communication_snr(p, ends) * ref_rho(p, ends) ** 2,
-                    rtol=1e-9)
+    assert_allclose(
+        model.sensing_snr(p, ends),
+        model.communication_snr(p, ends) * ref_rho(p, ends) ** 2,
+        rtol=1e-9,
+    )
 
 
 def test_closed_form_with_zero_threshold_is_mrt(rng):
@@ -334,7 +368,11 @@ def test_snr_continuous_at_mrt_boundary(orientation):
         # cos^2(arccos(rho) - arccos(sqrt(u_s))) leaves 1 only quadratically, so
         # look a little further out to see it.
         xs = xb + np.array([-1e-2, 1e-2])
-        u = p.gain_threshold * ((p.target_distance - xs) ** 2 + p.altitude**2) / (p.antennas * p.max_power)
+        u = (
+            p.gain_threshold
+            * ((p.target_distance - xs) ** 2 + p.altitude**2)
+            / (p.antennas * p.max_power)
+        )
         is_mrt = ref_rho(p, xs) ** 2 >= u
         assert is_mrt[0] != is_mrt[1]
         ratio = model.sensing_snr(p, xs) / model.communication_snr(p, xs)
@@ -348,7 +386,11 @@ def test_constrained_branch_dominates_mrt_elsewhere(rng):
     """Where MRT misses the target, the SNR is strictly below MRT (constraint active)."""
     p = SystemParams()
     x = feasible_positions(rng, p, 200)
-    u = p.gain_threshold * ((p.target_distance - x) ** 2 + p.altitude**2) / (p.antennas * p.max_power)
+    u = (
+        p.gain_threshold
+        * ((p.target_distance - x) ** 2 + p.altitude**2)
+        / (p.antennas * p.max_power)
+    )
     constrained = ref_rho(p, x) ** 2 < u
     assert constrained.any()
     ratio = model.sensing_snr(p, x) / model.communication_snr(p, x)
@@ -371,8 +413,9 @@ def test_constrained_branch_dominates_mrt_elsewhere(rng):
     seed=st.integers(0, 2**32 - 1),
     orientation=st.sampled_from(ORIENTATIONS),
 )
-def test_no_feasible_precoder_beats_the_closed_form(m, h, d, gamma_frac, t, power_frac, share_frac,
-                                                    closeness, phase, seed, orientation):
+def test_no_feasible_precoder_beats_the_closed_form(
+    m, h, d, gamma_frac, t, power_frac, share_frac, closeness, phase, seed, orientation
+):
     """Every precoder meeting (P1a) and (P1b) has SNR <= Proposition 1's value.
 
     Every feasible w can be written w = sqrt(P_max tau) (sqrt(q) e^{j phi} e_r +
@@ -383,8 +426,14 @@ def test_no_feasible_precoder_beats_the_closed_form(m, h, d, gamma_frac, t, powe
     """
     power = 0.1
     gamma = gamma_frac * m * power / h**2
-    p = SystemParams(antennas=m, altitude=h, target_distance=d, max_power=power,
-                     gain_threshold=gamma, array=orientation)
+    p = SystemParams(
+        antennas=m,
+        altitude=h,
+        target_distance=d,
+        max_power=power,
+        gain_threshold=gamma,
+        array=orientation,
+    )
     x = d + t * ref_radius(p) * (1 - 1e-9)
     u = gamma * ((d - x) ** 2 + h**2) / (m * power)
     assert u <= 1.0

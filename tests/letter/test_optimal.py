@@ -8,16 +8,24 @@ from numpy.testing import assert_allclose
 from scipy.integrate import quad
 
 import ipsac
-from ipsac.letter.schemes.optimal import dp_solve, lattice_for, refine_plan
 from ipsac.letter.plans import plan_throughput
+from ipsac.letter.schemes.optimal import dp_solve, lattice_for, refine_plan
 
 P = ipsac.SystemParams()
 
 
 def _tiny():
     # Two frames of four 0.1 s steps; dx = 3 m; a narrow sensing region around D = 60 m.
-    return ipsac.SystemParams(antennas=4, altitude=50.0, target_distance=60.0, gain_threshold=1.4e-4,
-                              frame_length=0.4, duration=0.8, sensing_time=0.1, max_speed=30.0)
+    return ipsac.SystemParams(
+        antennas=4,
+        altitude=50.0,
+        target_distance=60.0,
+        gain_threshold=1.4e-4,
+        frame_length=0.4,
+        duration=0.8,
+        sensing_time=0.1,
+        max_speed=30.0,
+    )
 
 
 def test_dp_equals_brute_force_on_a_tiny_lattice():
@@ -27,15 +35,27 @@ def test_dp_equals_brute_force_on_a_tiny_lattice():
     x = lat.positions
     f = lambda z: float(ipsac.communication_rate(p, z))
     # Step rewards from the definitions, by adaptive quadrature (independent of ipsac.letter.flight).
-    move = np.array([quad(lambda s: f(x[c] + (x[c + 1] - x[c]) * s / lat.dt), 0, lat.dt,
-                          epsabs=0, epsrel=1e-13)[0] for c in range(x.size - 1)])
+    move = np.array(
+        [
+            quad(
+                lambda s: f(x[c] + (x[c + 1] - x[c]) * s / lat.dt),
+                0,
+                lat.dt,
+                epsabs=0,
+                epsrel=1e-13,
+            )[0]
+            for c in range(x.size - 1)
+        ]
+    )
     hover = np.array([f(z) * lat.dt for z in x])
     feasible = ipsac.sensing_feasible(p, x)
     sense = np.where(feasible, p.sensing_time * np.nan_to_num(ipsac.sensing_rate(p, x)), -np.inf)
     i0 = lat.index(p.x_start)
     steps = 2 * lat.steps
     moves = np.array(list(itertools.product((-1, 0, 1), repeat=steps)))
-    path = i0 + np.concatenate([np.zeros((moves.shape[0], 1), int), np.cumsum(moves, axis=1)], axis=1)
+    path = i0 + np.concatenate(
+        [np.zeros((moves.shape[0], 1), int), np.cumsum(moves, axis=1)], axis=1
+    )
     ok = np.all((path >= 0) & (path < x.size), axis=1) & (path[:, -1] == i0)
     moves, path = moves[ok], path[ok]
     lo_cell = np.minimum(path[:, :-1], path[:, 1:])
@@ -52,8 +72,15 @@ def test_dp_equals_brute_force_on_a_tiny_lattice():
     assert_allclose(dp.throughput, best, rtol=1e-12)
 
 
-@pytest.mark.parametrize("changes", [{}, {"start": 300.3, "end": 351.7}, {"duration": 5.0},
-                                     {"duration": 10.0, "start": 330.3, "end": 401.0}])
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {},
+        {"start": 300.3, "end": 351.7},
+        {"duration": 5.0},
+        {"duration": 10.0, "start": 330.3, "end": 401.0},
+    ],
+)
 @pytest.mark.parametrize("free", [False, True])
 def test_lattice_trajectory_is_feasible_and_achieves_the_dp_value(changes, free):
     p = P.replace(**changes)
@@ -71,9 +98,9 @@ def test_free_endpoint_dp_reproduces_the_upper_bound():
     for step in (0.1, 0.05, 0.025):
         dp = dp_solve(P, step, free_endpoints=True)
         gaps.append((ub - dp.throughput / P.duration) / ub)
-    assert all(g >= -1e-12 for g in gaps)           # nothing beats the upper bound
-    assert gaps[0] < 2e-4                           # lattice error at the default step
-    assert gaps[-1] < gaps[0]                       # and it shrinks as the lattice is refined
+    assert all(g >= -1e-12 for g in gaps)  # nothing beats the upper bound
+    assert gaps[0] < 2e-4  # lattice error at the default step
+    assert gaps[-1] < gaps[0]  # and it shrinks as the lattice is refined
 
 
 def test_refinement_improves_and_keeps_feasibility():
@@ -99,8 +126,17 @@ def test_default_resolution_is_converged():
 
 
 def test_one_frame_scenario_with_off_lattice_endpoints():
-    p = ipsac.SystemParams(antennas=2, altitude=20.0, target_distance=418.0, gain_threshold=2.5e-4,
-                           duration=1.0, frame_length=1.0, max_speed=5.0, start=396.0, end=396.0)
+    p = ipsac.SystemParams(
+        antennas=2,
+        altitude=20.0,
+        target_distance=418.0,
+        gain_threshold=2.5e-4,
+        duration=1.0,
+        frame_length=1.0,
+        max_speed=5.0,
+        start=396.0,
+        end=396.0,
+    )
     sol = ipsac.solve(p, "optimal")
     assert ipsac.validate(sol).ok
     assert sol.average_rate >= ipsac.solve(p, "proposed").average_rate * (1 - 1e-12)
@@ -130,6 +166,7 @@ def test_lattice_is_sized_from_the_budget_not_the_scenario():
     # 12,651 cells and a MemoryError at 8 GB before: the span is now clipped to the
     # positions reachable in T, and every lattice fits the budget it is given.
     from ipsac.letter.schemes.optimal import lattice_cost
+
     p = P.replace(gain_threshold=1e-7, max_speed=5, frame_length=0.5, sensing_time=0.25, duration=5)
     lat = lattice_for(p)
     mem, sec = lattice_cost(lat.steps, lat.sense_steps, lat.size, p.frames)
@@ -155,8 +192,15 @@ def test_lattice_is_sized_from_the_budget_not_the_scenario():
 
 
 def test_feasibility_is_decided_exactly_not_by_the_lattice():
-    p = P.replace(gain_threshold=1e-7, sensing_time=3.6, end=150, frame_length=4, duration=40,
-                  max_speed=40, target_distance=300)
+    p = P.replace(
+        gain_threshold=1e-7,
+        sensing_time=3.6,
+        end=150,
+        frame_length=4,
+        duration=40,
+        max_speed=40,
+        target_distance=300,
+    )
     prop = ipsac.solve(p, "proposed")
     sol = ipsac.solve(p, "optimal")
     assert ipsac.validate(sol).ok
@@ -171,10 +215,21 @@ def test_tiny_positive_threshold_needs_no_time_step():
     assert sol.average_rate >= ipsac.solve(p, "proposed").average_rate * (1 - 1e-12)
 
 
-@pytest.mark.parametrize("name, bad", [("free_endpoints", "maybe"), ("refine", "no"), ("refine", 1),
-                                       ("certify", None), ("time_step", True), ("time_step", "0.1"),
-                                       ("time_step", float("inf")), ("gap_tol", -1.0),
-                                       ("memory_budget", float("nan")), ("time_budget", False)])
+@pytest.mark.parametrize(
+    "name, bad",
+    [
+        ("free_endpoints", "maybe"),
+        ("refine", "no"),
+        ("refine", 1),
+        ("certify", None),
+        ("time_step", True),
+        ("time_step", "0.1"),
+        ("time_step", float("inf")),
+        ("gap_tol", -1.0),
+        ("memory_budget", float("nan")),
+        ("time_budget", False),
+    ],
+)
 def test_options_are_validated_strictly(name, bad):
     with pytest.raises(ipsac.ParameterError, match=name):
         ipsac.solve(P, "optimal", **{name: bad})

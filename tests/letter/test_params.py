@@ -117,8 +117,15 @@ def test_boundary_values_are_accepted():
 
 # ------------------------------------------------------- (de)serialisation
 def test_to_dict_from_dict_round_trip():
-    p = SystemParams(antennas=12, altitude=80.0, gain_threshold=1e-4, frame_length=2.0,
-                     start=100.0, end=-20.0, array="horizontal")
+    p = SystemParams(
+        antennas=12,
+        altitude=80.0,
+        gain_threshold=1e-4,
+        frame_length=2.0,
+        start=100.0,
+        end=-20.0,
+        array="horizontal",
+    )
     d = p.to_dict()
     assert set(d) == set(SystemParams.field_names())
     assert SystemParams.from_dict(d) == p
@@ -134,7 +141,9 @@ def test_replace_changes_only_the_given_field():
 
 def test_from_toml_top_level(tmp_path):
     path = tmp_path / "scenario.toml"
-    path.write_text('frame_length = 2.0\ngain_threshold = 1e-4\nantennas = 16\narray = "horizontal"\n')
+    path.write_text(
+        'frame_length = 2.0\ngain_threshold = 1e-4\nantennas = 16\narray = "horizontal"\n'
+    )
     p = SystemParams.from_toml(path)
     assert p == SystemParams(frame_length=2.0, gain_threshold=1e-4, antennas=16, array="horizontal")
 
@@ -212,8 +221,9 @@ def test_sensing_interval_by_hand():
 
 
 def test_sensing_interval_other_values():
-    p = SystemParams(antennas=4, max_power=0.5, gain_threshold=1e-4, altitude=100.0,
-                     target_distance=250.0)
+    p = SystemParams(
+        antennas=4, max_power=0.5, gain_threshold=1e-4, altitude=100.0, target_distance=250.0
+    )
     r = math.sqrt(4 * 0.5 / 1e-4 - 100.0**2)
     assert p.sensing_interval == pytest.approx((250.0 - r, 250.0 + r), rel=1e-12)
 

@@ -9,16 +9,22 @@ import matplotlib
 
 matplotlib.use("Agg")  # before pyplot is imported anywhere in this process
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-from matplotlib.axes import Axes  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
 
-from ipsac import SystemParams  # noqa: E402
-from ipsac.letter.plotting import (SCHEME_STYLES, format_number, plot_solution, plot_sweep,  # noqa: E402
-                            plot_trajectory, scheme_label)
-from ipsac.letter.dispatch import SCHEMES, solve  # noqa: E402
+from ipsac import SystemParams
+from ipsac.letter.dispatch import SCHEMES, solve
+from ipsac.letter.plotting import (
+    SCHEME_STYLES,
+    format_number,
+    plot_solution,
+    plot_sweep,
+    plot_trajectory,
+    scheme_label,
+)
 
 PARAMS = SystemParams(duration=50.0)
 
@@ -52,16 +58,35 @@ def fake_sweep():
     for scheme, offset in (("upper-bound", 1.0), ("proposed", 0.9), ("time-division", 0.0)):
         for gamma in (6e-5, 1e-4):
             for tf in (1.0, 5.0, 20.0):
-                rows.append({"frame_length": tf, "gain_threshold": gamma, "scheme": scheme,
-                             "average_rate": 6 + offset + np.log(tf) - 1e4 * gamma, "status": "ok"})
-    rows.append({"frame_length": 2.0, "gain_threshold": 6e-5, "scheme": "proposed",
-                 "average_rate": float("nan"), "status": "infeasible: no"})
+                rows.append(
+                    {
+                        "frame_length": tf,
+                        "gain_threshold": gamma,
+                        "scheme": scheme,
+                        "average_rate": 6 + offset + np.log(tf) - 1e4 * gamma,
+                        "status": "ok",
+                    }
+                )
+    rows.append(
+        {
+            "frame_length": 2.0,
+            "gain_threshold": 6e-5,
+            "scheme": "proposed",
+            "average_rate": float("nan"),
+            "status": "infeasible: no",
+        }
+    )
     return FakeSweep(rows)
 
 
 def test_scheme_labels_match_the_paper():
     assert [scheme_label(s) for s in SCHEMES] == [
-        "Upper bound", "Proposed", "Optimal (DP)", "Optimal precoder only", "Time division"]
+        "Upper bound",
+        "Proposed",
+        "Optimal (DP)",
+        "Optimal precoder only",
+        "Time division",
+    ]
     assert set(SCHEMES) <= set(SCHEME_STYLES)
     colors = [SCHEME_STYLES[s]["color"] for s in SCHEMES]
     assert len(set(colors)) == len(colors)
@@ -82,8 +107,11 @@ def test_trajectory_returns_axes_with_labels(solutions):
     for name in ("Upper bound", "Proposed", "Optimal precoder only", "Time division"):
         assert any(lab.startswith(name) for lab in labels), (name, labels)
     # user and target lines
-    hlines = [ln.get_ydata()[0] for ln in ax.get_lines() if ln.get_linestyle() == "--"
-              and np.ptp(ln.get_ydata()) == 0]
+    hlines = [
+        ln.get_ydata()[0]
+        for ln in ax.get_lines()
+        if ln.get_linestyle() == "--" and np.ptp(ln.get_ydata()) == 0
+    ]
     assert 0.0 in hlines and PARAMS.target_distance in hlines
 
 
@@ -119,8 +147,14 @@ def test_plot_solution_two_panels_and_file(solutions, tmp_path):
 
 
 def test_plot_sweep_lines_per_scheme_and_group(fake_sweep):
-    ax = plot_sweep(fake_sweep, "frame_length", group="gain_threshold",
-                    transform=lambda tf: 1 / tf, xscale="log", xlabel="Sensing frequency [Hz]")
+    ax = plot_sweep(
+        fake_sweep,
+        "frame_length",
+        group="gain_threshold",
+        transform=lambda tf: 1 / tf,
+        xscale="log",
+        xlabel="Sensing frequency [Hz]",
+    )
     assert isinstance(ax, Axes)
     assert ax.get_xscale() == "log"
     assert ax.get_xlabel() == "Sensing frequency [Hz]"
@@ -142,8 +176,14 @@ def test_plot_sweep_lines_per_scheme_and_group(fake_sweep):
 
 def test_plot_sweep_given_ax_subset_and_errors(fake_sweep):
     fig, ax = plt.subplots()
-    out = plot_sweep(fake_sweep, "frame_length", group="gain_threshold", schemes=["proposed"],
-                     ax=ax, legend=False)
+    out = plot_sweep(
+        fake_sweep,
+        "frame_length",
+        group="gain_threshold",
+        schemes=["proposed"],
+        ax=ax,
+        legend=False,
+    )
     assert out is ax and ax.get_legend() is None
     assert len(ax.get_lines()) == 2  # one per gain_threshold value
     with pytest.raises(ValueError, match="group"):  # gain_threshold varies too
@@ -158,22 +198,29 @@ def test_plot_sweep_given_ax_subset_and_errors(fake_sweep):
 
 def test_plot_sweep_on_a_real_sweep():
     sweep = pytest.importorskip("ipsac.sweep").sweep
-    res = sweep(SystemParams(duration=20.0), {"max_speed": [10.0, 30.0]},
-                ["proposed", "precoder-only"], workers=1, progress=False)
+    res = sweep(
+        SystemParams(duration=20.0),
+        {"max_speed": [10.0, 30.0]},
+        ["proposed", "precoder-only"],
+        workers=1,
+        progress=False,
+    )
     ax = plot_sweep(res, "max_speed")
     assert len([ln for ln in ax.get_lines() if len(ln.get_xdata()) == 2]) == 2
     assert "[m/s]" in ax.get_xlabel()
 
 
 def test_core_does_not_import_matplotlib():
-    code = ("import sys, ipsac, ipsac.letter.plans, ipsac.letter.model, ipsac.letter.solution, ipsac.letter.params\n"
-            "for m in ('ipsac.sweep', 'ipsac.validate', 'ipsac.letter.figures.make', 'ipsac.cli.main'):\n"
-            "    try:\n"
-            "        __import__(m)\n"
-            "    except ImportError:\n"
-            "        pass\n"
-            "bad = sorted(m for m in sys.modules if m == 'matplotlib' or m.startswith('matplotlib.'))\n"
-            "print(len(bad))\n")
+    code = (
+        "import sys, ipsac, ipsac.letter.plans, ipsac.letter.model, ipsac.letter.solution, ipsac.letter.params\n"
+        "for m in ('ipsac.sweep', 'ipsac.validate', 'ipsac.letter.figures.make', 'ipsac.cli.main'):\n"
+        "    try:\n"
+        "        __import__(m)\n"
+        "    except ImportError:\n"
+        "        pass\n"
+        "bad = sorted(m for m in sys.modules if m == 'matplotlib' or m.startswith('matplotlib.'))\n"
+        "print(len(bad))\n"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "0", out.stderr
 
@@ -203,12 +250,20 @@ def _curves_of(ax, scheme):
 
 
 def test_plot_sweep_marks_the_default_point_and_reference_lines(fake_sweep):
-    ax = plot_sweep(fake_sweep, "frame_length", group="gain_threshold", transform=lambda tf: 1 / tf,
-                    highlight={"frame_length": 5.0, "gain_threshold": 6e-5},
-                    vlines=[(2.0, "a reference")])
+    ax = plot_sweep(
+        fake_sweep,
+        "frame_length",
+        group="gain_threshold",
+        transform=lambda tf: 1 / tf,
+        highlight={"frame_length": 5.0, "gain_threshold": 6e-5},
+        vlines=[(2.0, "a reference")],
+    )
     (stars,) = [ln for ln in ax.get_lines() if ln.get_marker() == "*"]
-    expected = sorted(r["average_rate"] for r in fake_sweep.rows
-                      if r["frame_length"] == 5.0 and r["gain_threshold"] == 6e-5)
+    expected = sorted(
+        r["average_rate"]
+        for r in fake_sweep.rows
+        if r["frame_length"] == 5.0 and r["gain_threshold"] == 6e-5
+    )
     assert sorted(stars.get_ydata()) == pytest.approx(expected)
     assert np.allclose(stars.get_xdata(), 1 / 5.0)
     (ref,) = [ln for ln in ax.get_lines() if ln.get_label() == "a reference"]
@@ -227,9 +282,14 @@ def test_trajectory_shows_every_scheme(all_solutions):
     lines = {}
     for sol in all_solutions:
         color = SCHEME_STYLES[sol.scheme]["color"]
-        path = [ln for ln in ax.get_lines() if ln.get_color() == color and ln.get_linestyle() != "None"]
-        marks = [ln for ln in ax.get_lines()
-                 if ln.get_linestyle() == "None" and ln.get_markeredgecolor() == color]
+        path = [
+            ln for ln in ax.get_lines() if ln.get_color() == color and ln.get_linestyle() != "None"
+        ]
+        marks = [
+            ln
+            for ln in ax.get_lines()
+            if ln.get_linestyle() == "None" and ln.get_markeredgecolor() == color
+        ]
         assert path and marks, sol.scheme
         lines[sol.scheme] = (path[0], marks[0])
     # Where two paths coincide (time division flies precoder-only's path; the optimum
@@ -270,7 +330,9 @@ def test_plot_solution_defaults_to_a_readable_window():
     value = float(label.rsplit(":", 1)[1])
     (avg_line,) = [ln for ln in ax_r.get_lines() if ln.get_linestyle() == "--"]
     # the windowed average, against midpoint quadrature of R(t) over the window
-    assert avg_line.get_ydata()[0] == pytest.approx(_numeric_average(sol, 0.0, 3 * p.frame_length), rel=1e-5)
+    assert avg_line.get_ydata()[0] == pytest.approx(
+        _numeric_average(sol, 0.0, 3 * p.frame_length), rel=1e-5
+    )
     assert value == pytest.approx(avg_line.get_ydata()[0], abs=1e-4)
     assert "frames 1-3 of 100" in ax_x.get_title()
     # the first and last sensing markers are drawn unclipped; the target label fits
@@ -290,14 +352,17 @@ def test_quick_figures_are_stamped(tmp_path, monkeypatch):
     seen = {}
 
     def record(fig, out, stem):
-        seen[stem] = (fig.get_suptitle(), [t.get_text() for ax in fig.axes
-                                           for t in ax.get_legend().get_texts()])
+        seen[stem] = (
+            fig.get_suptitle(),
+            [t.get_text() for ax in fig.axes for t in ax.get_legend().get_texts()],
+        )
         return []
 
-    monkeypatch.setattr(figures, "_save", record)
+    monkeypatch.setattr(figures, "save_png_pdf", record)
     schemes = ["upper-bound", "proposed", "time-division"]
-    figures.make_figures(tmp_path, only="2b,trajectory", quick=True, workers=1, progress=False,
-                         schemes=schemes)
+    figures.make_figures(
+        tmp_path, only="2b,trajectory", quick=True, workers=1, progress=False, schemes=schemes
+    )
     assert set(seen) == {"fig2b_rate_vs_threshold", "trajectory"}
     for stem, (suptitle, _) in seen.items():
         assert "QUICK" in suptitle, stem
@@ -308,7 +373,9 @@ def test_quick_figures_are_stamped(tmp_path, monkeypatch):
 def test_plot_sweep_says_when_curves_nearly_coincide(fake_sweep):
     for r in fake_sweep.rows:
         if r["scheme"] == "time-division":  # 0.2% apart across Γ̃
-            r["average_rate"] = (5.0 + np.log(r["frame_length"])) * (1.002 if r["gain_threshold"] == 1e-4 else 1)
+            r["average_rate"] = (5.0 + np.log(r["frame_length"])) * (
+                1.002 if r["gain_threshold"] == 1e-4 else 1
+            )
     ax = plot_sweep(fake_sweep, "frame_length", group="gain_threshold")
     assert _curves_of(ax, "time-division") == 2
     (label,) = [lab for lab in _legend_labels(ax) if lab.startswith("Time division")]

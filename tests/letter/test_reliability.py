@@ -15,14 +15,14 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
+import numpy as np
+import pytest
 
-import ipsac  # noqa: E402
-from ipsac import ParameterError, Solution, SystemParams, validate  # noqa: E402
-from ipsac.cli.main import main  # noqa: E402
-from ipsac.letter.solution import SensingInterval  # noqa: E402
-from ipsac.engine.run import sweep  # noqa: E402
+import ipsac
+from ipsac import ParameterError, Solution, SystemParams, validate
+from ipsac.cli.main import main
+from ipsac.engine.run import sweep
+from ipsac.letter.solution import SensingInterval
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -62,16 +62,36 @@ def test_dask_is_an_extra_covered_by_the_test_extra():
 
 def test_dask_option_without_distributed_is_exit_2(capsys, tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
-    code, out, err = run(capsys, "sweep", "--scheme", "proposed", *SMALL, "--dask",
-                         "tcp://127.0.0.1:8786", "--out", str(tmp_path / "d.csv"), "--no-cache")
+    code, out, err = run(
+        capsys,
+        "sweep",
+        "--scheme",
+        "proposed",
+        *SMALL,
+        "--dask",
+        "tcp://127.0.0.1:8786",
+        "--out",
+        str(tmp_path / "d.csv"),
+        "--no-cache",
+    )
     one_line_error(code, err, "ipsac[dask]")
 
 
 # ---------------------------------------- item 5: the package accepts its own output
 def test_breakpoint_one_float_step_past_T_is_snapped(capsys):
     # Before: the last breakpoint was 13.000000000000002 and validate failed (exit 1).
-    code, out, err = run(capsys, "solve", "--scheme", "proposed", "--set", "frame_length=1.3",
-                         "--set", "sensing_time=1.3", "--set", "duration=13")
+    code, out, err = run(
+        capsys,
+        "solve",
+        "--scheme",
+        "proposed",
+        "--set",
+        "frame_length=1.3",
+        "--set",
+        "sensing_time=1.3",
+        "--set",
+        "duration=13",
+    )
     assert code == 0, out + err
     sol = ipsac.solve(SystemParams(frame_length=1.3, sensing_time=1.3, duration=13), "proposed")
     assert sol.times[-1] == 13.0 and np.all(np.diff(sol.times) > 0)
@@ -79,8 +99,16 @@ def test_breakpoint_one_float_step_past_T_is_snapped(capsys):
 
 def test_time_division_without_cancellation(capsys):
     # Before: flight throughput = all - hover integrals cancelled to 1e-8 relative (exit 1).
-    code, out, err = run(capsys, "solve", "--scheme", "time-division", "--set",
-                         "sensing_time=4.9999999", "--set", "duration=50")
+    code, out, err = run(
+        capsys,
+        "solve",
+        "--scheme",
+        "time-division",
+        "--set",
+        "sensing_time=4.9999999",
+        "--set",
+        "duration=50",
+    )
     assert code == 0, out + err
     p = SystemParams(sensing_time=4.9999999, duration=50)
     sol = ipsac.solve(p, "time-division")
@@ -89,7 +117,11 @@ def test_time_division_without_cancellation(capsys):
     # Independent: the UAV hovers over D except for 1e-7 s per frame, during which it
     # moves at most 1.5e-6 m; no data while sensing. So the throughput is
     # L (T_f - tau0) f(D) to first order.
-    approx = p.frames * (p.frame_length - p.sensing_time) * float(ipsac.letter.model.communication_rate(p, 400.0))
+    approx = (
+        p.frames
+        * (p.frame_length - p.sensing_time)
+        * float(ipsac.letter.model.communication_rate(p, 400.0))
+    )
     assert sol.throughput == pytest.approx(approx, rel=1e-6)
 
 
@@ -111,7 +143,9 @@ def test_tiny_pieces_are_merged():
 
 
 # --------------------------------------------------- item 6: clear exit 2, not exit 1
-@pytest.mark.parametrize("content", [b"\x00\x01\x02\xff\xfe binary", "antennas = 8\n".encode("utf-16")])
+@pytest.mark.parametrize(
+    "content", [b"\x00\x01\x02\xff\xfe binary", "antennas = 8\n".encode("utf-16")]
+)
 def test_binary_or_utf16_config(capsys, tmp_path, content):
     path = tmp_path / "bad.toml"
     path.write_bytes(content)
@@ -130,28 +164,57 @@ def test_binary_csv_is_a_parameter_error(tmp_path):
 
 def test_cache_that_is_a_file(capsys, tmp_path):
     (tmp_path / "file").write_text("x")
-    code, out, err = run(capsys, "sweep", "--scheme", "proposed", *SMALL, "--out",
-                         str(tmp_path / "d.csv"), "--cache", str(tmp_path / "file"))
+    code, out, err = run(
+        capsys,
+        "sweep",
+        "--scheme",
+        "proposed",
+        *SMALL,
+        "--out",
+        str(tmp_path / "d.csv"),
+        "--cache",
+        str(tmp_path / "file"),
+    )
     one_line_error(code, err, "--cache", "not a directory")
-    code, out, err = run(capsys, "sweep", "--scheme", "proposed", *SMALL, "--out",
-                         str(tmp_path / "d.csv"), "--cache", str(tmp_path / "file" / "sub"))
+    code, out, err = run(
+        capsys,
+        "sweep",
+        "--scheme",
+        "proposed",
+        *SMALL,
+        "--out",
+        str(tmp_path / "d.csv"),
+        "--cache",
+        str(tmp_path / "file" / "sub"),
+    )
     one_line_error(code, err, "--cache")
     with pytest.raises(ParameterError, match="cache_dir"):
         sweep(SystemParams(duration=50), workers=1, cache_dir=tmp_path / "file", progress=False)
 
 
-@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() == 0,
-                    reason="permission bits do not stop root")
+@pytest.mark.skipif(
+    not hasattr(os, "geteuid") or os.geteuid() == 0, reason="permission bits do not stop root"
+)
 def test_unwritable_out_and_cache_directories(capsys, tmp_path):
     locked = tmp_path / "locked"
     locked.mkdir()
     locked.chmod(0o500)
     try:
-        code, out, err = run(capsys, "sweep", "--scheme", "proposed", *SMALL, "--out",
-                             str(locked / "d.csv"))
+        code, out, err = run(
+            capsys, "sweep", "--scheme", "proposed", *SMALL, "--out", str(locked / "d.csv")
+        )
         one_line_error(code, err, "--out")
-        code, out, err = run(capsys, "sweep", "--scheme", "proposed", *SMALL, "--out",
-                             str(tmp_path / "d.csv"), "--cache", str(locked))
+        code, out, err = run(
+            capsys,
+            "sweep",
+            "--scheme",
+            "proposed",
+            *SMALL,
+            "--out",
+            str(tmp_path / "d.csv"),
+            "--cache",
+            str(locked),
+        )
         one_line_error(code, err, "--cache")
     finally:
         locked.chmod(0o700)
@@ -161,17 +224,31 @@ def test_unwritable_out_and_cache_directories(capsys, tmp_path):
 def test_out_where_nothing_can_be_created(capsys):
     # procfs takes no new files, not even from root: before, the default cache
     # directory beside --out failed with an internal error (exit 1).
-    code, out, err = run(capsys, "sweep", "--scheme", "proposed", *SMALL, "--out", "/proc/ipsac-d.csv")
+    code, out, err = run(
+        capsys, "sweep", "--scheme", "proposed", *SMALL, "--out", "/proc/ipsac-d.csv"
+    )
     one_line_error(code, err, "--out")
 
 
 # --------------------------------------------------------- item 8: nonsense rejected
-@pytest.mark.parametrize("field, value", [("antennas", 1e8), ("duration", 5e9), ("altitude", 1e308),
-                                          ("beta0_db", 5000), ("max_speed", 1e300),
-                                          ("noise_db", -1e6), ("target_distance", 1e12),
-                                          ("start", -1e200), ("max_power", 1e30)])
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("antennas", 1e8),
+        ("duration", 5e9),
+        ("altitude", 1e308),
+        ("beta0_db", 5000),
+        ("max_speed", 1e300),
+        ("noise_db", -1e6),
+        ("target_distance", 1e12),
+        ("start", -1e200),
+        ("max_power", 1e30),
+    ],
+)
 def test_unphysical_values_name_field_and_range(field, value):
-    with pytest.raises(ParameterError, match=rf"^{field}: got .*must (lie in|be an integer in) [\[(]"):
+    with pytest.raises(
+        ParameterError, match=rf"^{field}: got .*must (lie in|be an integer in) [\[(]"
+    ):
         SystemParams(**{field: value})
 
 
@@ -182,8 +259,16 @@ def test_too_many_frames():
 
 def test_generous_bounds_still_solve():
     # Near the ends of the ranges the solutions are still valid.
-    p = SystemParams(antennas=256, altitude=5000.0, target_distance=50_000.0, max_speed=300.0,
-                     gain_threshold=1e-6, duration=200.0, frame_length=20.0, sensing_time=1.0)
+    p = SystemParams(
+        antennas=256,
+        altitude=5000.0,
+        target_distance=50_000.0,
+        max_speed=300.0,
+        gain_threshold=1e-6,
+        duration=200.0,
+        frame_length=20.0,
+        sensing_time=1.0,
+    )
     for scheme in ("proposed", "upper-bound", "precoder-only"):
         try:
             sol = ipsac.solve(p, scheme)
@@ -193,8 +278,17 @@ def test_generous_bounds_still_solve():
 
 
 def test_workers_100000_is_exit_2(capsys, tmp_path):
-    code, out, err = run(capsys, "sweep", "--scheme", "proposed", *SMALL, "--out",
-                         str(tmp_path / "d.csv"), "--workers", "100000")
+    code, out, err = run(
+        capsys,
+        "sweep",
+        "--scheme",
+        "proposed",
+        *SMALL,
+        "--out",
+        str(tmp_path / "d.csv"),
+        "--workers",
+        "100000",
+    )
     one_line_error(code, err, "workers", "100000")
 
 
@@ -205,8 +299,17 @@ def test_option_values_are_checked(capsys, option):
 
 
 def test_sweep_option_values_are_checked(capsys, tmp_path):
-    code, out, err = run(capsys, "sweep", "--scheme", "optimal", *SMALL, "--out", str(tmp_path / "d.csv"),
-                         "--option", "optimal.free_endpoints=maybe")
+    code, out, err = run(
+        capsys,
+        "sweep",
+        "--scheme",
+        "optimal",
+        *SMALL,
+        "--out",
+        str(tmp_path / "d.csv"),
+        "--option",
+        "optimal.free_endpoints=maybe",
+    )
     one_line_error(code, err, "free_endpoints")
 
 
@@ -245,8 +348,16 @@ def test_directory_in_place_of_a_record(tmp_path):
 
 
 def test_cli_reports_cache_reuse(capsys, tmp_path):
-    argv = ["sweep", "--scheme", "proposed,upper-bound", "--vary", "frame_length=2.5,5", *SMALL,
-            "--out", str(tmp_path / "d.csv")]
+    argv = [
+        "sweep",
+        "--scheme",
+        "proposed,upper-bound",
+        "--vary",
+        "frame_length=2.5,5",
+        *SMALL,
+        "--out",
+        str(tmp_path / "d.csv"),
+    ]
     code, out, err = run(capsys, *argv)
     assert code == 0 and "0 of 4 tasks from cache" in out
     code, out, err = run(capsys, *argv)
@@ -303,21 +414,36 @@ def test_duration_error_suggests_valid_values():
 
 
 def test_summary_marks_its_own_interval_ends_feasible(capsys):
-    code, out, err = run(capsys, "summary", "--set", "antennas=16", "--set", "altitude=80",
-                         "--set", "gain_threshold=8e-5")
+    code, out, err = run(
+        capsys,
+        "summary",
+        "--set",
+        "antennas=16",
+        "--set",
+        "altitude=80",
+        "--set",
+        "gain_threshold=8e-5",
+    )
     assert code == 0
-    edge_rows = [line.split() for line in out.splitlines() if line.rstrip().endswith("r") and "D " in line]
+    edge_rows = [
+        line.split() for line in out.splitlines() if line.rstrip().endswith("r") and "D " in line
+    ]
     assert len(edge_rows) == 2 and all(r[1] == "yes" for r in edge_rows)
 
 
-@pytest.mark.parametrize("argv, needles", [
-    (["--plot", "PLOT", "--frames", "5,200"], ["100 frame(s)", "LAST <= 100"]),
-    (["--frames", "1,2"], ["--plot"]),
-    (["--plot", "out.jpg"], [".png", ".pdf", ".svg"]),
-])
+@pytest.mark.parametrize(
+    "argv, needles",
+    [
+        (["--plot", "PLOT", "--frames", "5,200"], ["100 frame(s)", "LAST <= 100"]),
+        (["--frames", "1,2"], ["--plot"]),
+        (["--plot", "out.jpg"], [".png", ".pdf", ".svg"]),
+    ],
+)
 def test_solve_plot_options_checked(capsys, tmp_path, argv, needles):
-    argv = [str(tmp_path / "p.png") if a == "PLOT" else (str(tmp_path / a) if a.endswith(".jpg") else a)
-            for a in argv]
+    argv = [
+        str(tmp_path / "p.png") if a == "PLOT" else (str(tmp_path / a) if a.endswith(".jpg") else a)
+        for a in argv
+    ]
     code, out, err = run(capsys, "solve", *argv)
     one_line_error(code, err, *needles)
 
@@ -336,14 +462,26 @@ def test_solve_prints_units_of_info(capsys):
 
 def test_python_dash_m_ipsac():
     env = dict(os.environ, PYTHONPATH=SRC + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    done = subprocess.run([sys.executable, "-m", "ipsac", "--version"], capture_output=True,
-                          text=True, env=env, timeout=60)
+    done = subprocess.run(
+        [sys.executable, "-m", "ipsac", "--version"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+    )
     assert done.returncode == 0 and done.stdout.strip() == f"ipsac {ipsac.__version__}"
 
 
 # ------------------------------------- low SNR and far flights: the flight integral
-@pytest.mark.parametrize("gamma0_db, h, x0, x1", [(13.8, 790.0, 222462.3, 222087.7), (-20.0, 50.0, 400.0, 25.0),
-                                                  (-30.0, 5.0, 31388.0, 31378.0), (70.0, 50.0, 400.0, -400.0)])
+@pytest.mark.parametrize(
+    "gamma0_db, h, x0, x1",
+    [
+        (13.8, 790.0, 222462.3, 222087.7),
+        (-20.0, 50.0, 400.0, 25.0),
+        (-30.0, 5.0, 31388.0, 31378.0),
+        (70.0, 50.0, 400.0, -400.0),
+    ],
+)
 def test_flight_integral_at_low_snr_matches_quadrature(gamma0_db, h, x0, x1):
     # Before: 2A arctan(x/A) - 2H arctan(x/H) cancelled when K << H^2 (relative error
     # 4e-7 at the first case), and the difference quotient cancelled far from the user.
@@ -352,10 +490,25 @@ def test_flight_integral_at_low_snr_matches_quadrature(gamma0_db, h, x0, x1):
     from ipsac.letter.flight import segment_throughput
     from ipsac.letter.model import communication_rate
 
-    p = SystemParams(beta0_db=gamma0_db - 100.0, noise_db=-100.0, altitude=h, antennas=16,
-                     max_power=0.2, gain_threshold=0.0)
-    ref = quad(lambda s: float(communication_rate(p, x0 + (x1 - x0) * s)), 0.0, 1.0,
-               epsabs=0.0, epsrel=1e-13, limit=200)[0] * 20.0
+    p = SystemParams(
+        beta0_db=gamma0_db - 100.0,
+        noise_db=-100.0,
+        altitude=h,
+        antennas=16,
+        max_power=0.2,
+        gain_threshold=0.0,
+    )
+    ref = (
+        quad(
+            lambda s: float(communication_rate(p, x0 + (x1 - x0) * s)),
+            0.0,
+            1.0,
+            epsabs=0.0,
+            epsrel=1e-13,
+            limit=200,
+        )[0]
+        * 20.0
+    )
     assert float(segment_throughput(p, x0, x1, 20.0)) == pytest.approx(ref, rel=1e-10)
 
 
@@ -364,11 +517,19 @@ def test_far_low_snr_scenarios_validate():
     checked = 0
     for _ in range(40):
         tf = float(10 ** rng.uniform(-1, 2))
-        p = SystemParams(beta0_db=float(rng.uniform(-30, 40)), noise_db=0.0,
-                         altitude=float(10 ** rng.uniform(0.7, 4)), target_distance=float(10 ** rng.uniform(2, 5.5)),
-                         antennas=int(rng.choice([1, 4, 16])), max_power=float(10 ** rng.uniform(-3, 0)),
-                         gain_threshold=0.0, max_speed=float(10 ** rng.uniform(0, 3)), frame_length=tf,
-                         duration=5 * tf, sensing_time=tf / 10)
+        p = SystemParams(
+            beta0_db=float(rng.uniform(-30, 40)),
+            noise_db=0.0,
+            altitude=float(10 ** rng.uniform(0.7, 4)),
+            target_distance=float(10 ** rng.uniform(2, 5.5)),
+            antennas=int(rng.choice([1, 4, 16])),
+            max_power=float(10 ** rng.uniform(-3, 0)),
+            gain_threshold=0.0,
+            max_speed=float(10 ** rng.uniform(0, 3)),
+            frame_length=tf,
+            duration=5 * tf,
+            sensing_time=tf / 10,
+        )
         for scheme in ("proposed", "upper-bound", "precoder-only"):
             try:
                 sol = ipsac.solve(p, scheme)

@@ -5,7 +5,6 @@ upper bound by quadrature of the signal model, a brute-force grid over sensing
 locations, and the validator (steering vectors + quadrature) for every rate.
 """
 
-
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -46,8 +45,14 @@ def test_frame_throughput_equals_signal_model_quadrature():
     v, fly = P.max_speed, P.frame_length - P.sensing_time
     for x_r in (282.0, 300.0, 400.0, 510.0):
         traj = lambda t: max(x_r - v * t, 0.0)
-        flight = quad(lambda t: float(ipsac.communication_rate(P, traj(t))), 0, fly,
-                      epsabs=0, epsrel=1e-13, points=[x_r / v] if x_r / v < fly else None)[0]
+        flight = quad(
+            lambda t: float(ipsac.communication_rate(P, traj(t))),
+            0,
+            fly,
+            epsabs=0,
+            epsrel=1e-13,
+            points=[x_r / v] if x_r / v < fly else None,
+        )[0]
         ref = P.sensing_time * float(ipsac.sensing_rate(P, x_r)) + flight
         assert_allclose(frame_throughput(P, x_r), ref, rtol=1e-12)
 
@@ -58,18 +63,38 @@ def test_frame_throughput_hovers_over_the_user_when_reached():
     fly = p.frame_length - p.sensing_time
     assert x_r < p.max_speed * fly  # the user is reached
     f0 = float(ipsac.communication_rate(p, 0.0))
-    flight = quad(lambda t: float(ipsac.communication_rate(p, max(x_r - p.max_speed * t, 0.0))),
-                  0, x_r / p.max_speed, epsabs=0, epsrel=1e-13)[0] + (fly - x_r / p.max_speed) * f0
+    flight = (
+        quad(
+            lambda t: float(ipsac.communication_rate(p, max(x_r - p.max_speed * t, 0.0))),
+            0,
+            x_r / p.max_speed,
+            epsabs=0,
+            epsrel=1e-13,
+        )[0]
+        + (fly - x_r / p.max_speed) * f0
+    )
     ref = p.sensing_time * float(ipsac.sensing_rate(p, x_r)) + flight
     assert_allclose(frame_throughput(p, x_r), ref, rtol=1e-12)
 
 
-@pytest.mark.parametrize("params", [P, P.replace(gain_threshold=1e-4), P.replace(frame_length=20.0),
-                                    P.replace(antennas=4, altitude=80.0), P.replace(target_distance=90.0)])
+@pytest.mark.parametrize(
+    "params",
+    [
+        P,
+        P.replace(gain_threshold=1e-4),
+        P.replace(frame_length=20.0),
+        P.replace(antennas=4, altitude=80.0),
+        P.replace(target_distance=90.0),
+    ],
+)
 def test_sensing_location_is_the_global_maximum(params):
     loc = sensing_location(params)
     lo, hi = params.sensing_interval
-    grid = np.linspace(max(lo, -2 * params.target_distance - 500), min(hi, 2 * params.target_distance + 500), 200001)
+    grid = np.linspace(
+        max(lo, -2 * params.target_distance - 500),
+        min(hi, 2 * params.target_distance + 500),
+        200001,
+    )
     best = np.nanmax(frame_throughput(params, grid))
     assert loc["frame_throughput"] >= best * (1 - 1e-13)
     if loc["interior"]:
@@ -161,8 +186,15 @@ def scenarios(draw):
     tf = draw(st.sampled_from([1.0, 2.0, 2.5, 5.0]))
     frames = draw(st.integers(1, 8))
     v = draw(st.floats(5, 60))
-    p = ipsac.SystemParams(antennas=m, altitude=h, target_distance=d, gain_threshold=g,
-                           frame_length=tf, duration=tf * frames, max_speed=v)
+    p = ipsac.SystemParams(
+        antennas=m,
+        altitude=h,
+        target_distance=d,
+        gain_threshold=g,
+        frame_length=tf,
+        duration=tf * frames,
+        max_speed=v,
+    )
     lo, hi = p.sensing_interval
     reach = v * (tf - p.sensing_time)
     xi = draw(st.floats(lo - 0.8 * reach, hi + 0.8 * reach))
@@ -196,7 +228,9 @@ def test_random_scenarios_are_valid_and_ordered(params):
     # The rigorous bound on (P3) is above every (P3) plan, and below (SP2)'s bound
     # within the latter's own 1-D search accuracy.
     bound = sols["optimal"].certificate.upper_bound
-    assert all(bound >= r * (1 - 1e-12) for k, r in rates.items() if r is not None and k != "upper-bound")
+    assert all(
+        bound >= r * (1 - 1e-12) for k, r in rates.items() if r is not None and k != "upper-bound"
+    )
     assert bound <= rates["upper-bound"] * (1 + 1e-7)
     for b in ("precoder-only", "time-division"):
         if rates[b] is not None:

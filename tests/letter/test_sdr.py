@@ -24,8 +24,7 @@ from numpy.testing import assert_allclose
 from scipy.optimize import brentq
 
 from ipsac import InfeasibleError, ParameterError, SystemParams
-from ipsac.letter import model
-from ipsac.letter import sdr
+from ipsac.letter import model, sdr
 from ipsac.letter.sdr import reduce_rank, sdr_precoder
 
 SNR_RTOL = 1e-5  # SDR optimum vs closed form
@@ -45,13 +44,20 @@ def ref_unit_steering(p, x, point):
 
 
 def ref_rho(p, x):
-    return np.abs(np.sum(np.conj(ref_unit_steering(p, x, 0.0)) * ref_unit_steering(p, x, p.target_distance),
-                         axis=-1))
+    return np.abs(
+        np.sum(
+            np.conj(ref_unit_steering(p, x, 0.0)) * ref_unit_steering(p, x, p.target_distance),
+            axis=-1,
+        )
+    )
 
 
 def ref_power_fraction(p, x):
-    return p.gain_threshold * ((p.target_distance - np.asarray(x)) ** 2 + p.altitude**2) / (
-        p.antennas * p.max_power)
+    return (
+        p.gain_threshold
+        * ((p.target_distance - np.asarray(x)) ** 2 + p.altitude**2)
+        / (p.antennas * p.max_power)
+    )
 
 
 def ref_radius(p):
@@ -87,8 +93,58 @@ def check_result(p, x, res, snr_rtol=SNR_RTOL, con_rtol=CON_RTOL):
 def _geometries(n=50, seed=2022):
     gen = np.random.default_rng(seed)
     # M from 2 to 32; mostly small M (an M = 32 solve takes seconds).
-    ms = [2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 16, 2, 3, 4, 5, 6, 8, 10, 12, 2, 4, 6, 8, 10,
-          3, 5, 7, 9, 11, 2, 4, 6, 8, 10, 12, 14, 16, 3, 6, 9, 12, 5, 10, 15, 20, 24, 32]
+    ms = [
+        2,
+        3,
+        4,
+        5,
+        6,
+        7,
+        8,
+        9,
+        10,
+        11,
+        12,
+        13,
+        14,
+        16,
+        2,
+        3,
+        4,
+        5,
+        6,
+        8,
+        10,
+        12,
+        2,
+        4,
+        6,
+        8,
+        10,
+        3,
+        5,
+        7,
+        9,
+        11,
+        2,
+        4,
+        6,
+        8,
+        10,
+        12,
+        14,
+        16,
+        3,
+        6,
+        9,
+        12,
+        5,
+        10,
+        15,
+        20,
+        24,
+        32,
+    ]
     out = []
     for i in range(n):
         m = ms[i % len(ms)]
@@ -97,8 +153,14 @@ def _geometries(n=50, seed=2022):
         power = float(gen.choice([0.1, 0.05, 0.5]))
         gamma = float(gen.uniform(0.02, 0.9)) * m * power / h**2
         orientation = "horizontal" if i % 6 == 5 else "vertical"
-        p = SystemParams(antennas=m, altitude=h, target_distance=d, max_power=power,
-                         gain_threshold=gamma, array=orientation)
+        p = SystemParams(
+            antennas=m,
+            altitude=h,
+            target_distance=d,
+            max_power=power,
+            gain_threshold=gamma,
+            array=orientation,
+        )
         npos = 1 if m >= 24 else 2
         x = d + ref_radius(p) * gen.uniform(-0.98, 0.98, size=npos)
         out.append(pytest.param(p, x, id=f"g{i}-M{m}-{orientation[0]}"))
@@ -123,8 +185,10 @@ def _branch_boundaries(p):
 
     grid = np.linspace(d - 0.999 * r, d + 0.999 * r, 2001)
     values = gap(grid)
-    return [brentq(gap, grid[i], grid[i + 1], xtol=1e-12, rtol=1e-15)
-            for i in np.nonzero(np.sign(values[:-1]) * np.sign(values[1:]) < 0)[0]]
+    return [
+        brentq(gap, grid[i], grid[i + 1], xtol=1e-12, rtol=1e-15)
+        for i in np.nonzero(np.sign(values[:-1]) * np.sign(values[1:]) < 0)[0]
+    ]
 
 
 @pytest.mark.parametrize("m", [4, 10])
@@ -324,8 +388,9 @@ def test_reduce_rank_on_constructed_optimal_rank_two_solution():
 
     # Delta falls from -0.21 at the interval's lower end to -0.88 at x = D:
     # Delta = -2 * 3 / M = -0.6 (a null) lies in between.
-    x0 = brentq(lambda t: delta(t) + 6 / m, p.target_distance - ref_radius(p), p.target_distance,
-                xtol=1e-13)
+    x0 = brentq(
+        lambda t: delta(t) + 6 / m, p.target_distance - ref_radius(p), p.target_distance, xtol=1e-13
+    )
     assert model.sensing_feasible(p, x0)
     e_c = ref_unit_steering(p, x0, 0.0)
     e_r = ref_unit_steering(p, x0, p.target_distance)
@@ -375,7 +440,9 @@ def test_sdr_large_array_special_points():
 
 
 # ------------------------------------------- constraints met exactly at small M
-EXACT_RTOL = 1e-9  # the returned precoder meets (P1a) and (P1b) to this, not to the solver's tolerance
+EXACT_RTOL = (
+    1e-9  # the returned precoder meets (P1a) and (P1b) to this, not to the solver's tolerance
+)
 
 
 def _small_m_positions(m, seed):
@@ -427,5 +494,12 @@ def test_sdr_precoder_meets_constraints_to_rounding_small_m(m, seed):
     power = np.sum(np.abs(w) ** 2, axis=-1)
     assert np.all(power <= p.max_power * (1 + EXACT_RTOL)), np.max(power / p.max_power - 1)
     # ... and still optimal: the user SNR of w is Proposition 1's.
-    snr_w = p.gamma0 * p.max_power * p.antennas / (x**2 + p.altitude**2) * np.abs(inner(e_c, w)) ** 2 / p.max_power
+    snr_w = (
+        p.gamma0
+        * p.max_power
+        * p.antennas
+        / (x**2 + p.altitude**2)
+        * np.abs(inner(e_c, w)) ** 2
+        / p.max_power
+    )
     assert_allclose(snr_w, model.sensing_snr(p, x), rtol=SNR_RTOL)

@@ -36,15 +36,23 @@ def test_json_round_trip():
         assert back.average_rate == sol.average_rate
         for a, b in zip(back.sensing, sol.sensing):
             assert_allclose(a.precoder, b.precoder, rtol=0)
-            assert (a.frame, a.start, a.end, a.position, a.snr, a.data) == \
-                   (b.frame, b.start, b.end, b.position, b.snr, b.data)
+            assert (a.frame, a.start, a.end, a.position, a.snr, a.data) == (
+                b.frame,
+                b.start,
+                b.end,
+                b.position,
+                b.snr,
+                b.data,
+            )
         assert ipsac.validate(back).ok
         d = json.loads(sol.to_json())
         assert set(d["params"]) == set(ipsac.SystemParams.field_names())
 
 
 def test_exported_names_match_all():
-    public = {n for n, v in vars(ipsac).items() if not n.startswith("_") and not inspect.ismodule(v)}
+    public = {
+        n for n, v in vars(ipsac).items() if not n.startswith("_") and not inspect.ismodule(v)
+    }
     assert set(ipsac.__all__) - {"__version__"} == public
     for name in ipsac.__all__:
         assert hasattr(ipsac, name)

@@ -25,16 +25,31 @@ def rebuild(sol, **changes):
     """A copy of ``sol`` with fields changed, its rate recomputed by Solution.build."""
     fields = dict(times=sol.times, positions=sol.positions, sensing=sol.sensing)
     fields.update(changes)
-    return Solution.build(sol.params, sol.scheme, fields["times"], fields["positions"],
-                          fields["sensing"], free_endpoints=sol.free_endpoints)
+    return Solution.build(
+        sol.params,
+        sol.scheme,
+        fields["times"],
+        fields["positions"],
+        fields["sensing"],
+        free_endpoints=sol.free_endpoints,
+    )
 
 
 def test_sound_solution_passes(good):
     report = ipsac.validate(good)
     assert report.ok, str(report)
     assert_allclose(report.recomputed_rate, good.average_rate, rtol=1e-9)
-    assert {c.name for c in report.checks} >= {"speed", "start", "end", "frames", "hover", "power",
-                                                "sensing gain", "snr", "rate"}
+    assert {c.name for c in report.checks} >= {
+        "speed",
+        "start",
+        "end",
+        "frames",
+        "hover",
+        "power",
+        "sensing gain",
+        "snr",
+        "rate",
+    }
 
 
 def test_speed_violation(good):
@@ -77,8 +92,10 @@ def test_sensing_gain_violation(good):
     # MRT to the user does not meet the beam pattern gain at the sensing position.
     s = list(good.sensing)
     w = ipsac.mrt_precoder(P, s[1].position, 0.0)
-    assert ipsac.beam_pattern_gain(P, s[1].position, w, P.target_distance) < \
-        ((P.target_distance - s[1].position) ** 2 + P.altitude**2) * P.gain_threshold
+    assert (
+        ipsac.beam_pattern_gain(P, s[1].position, w, P.target_distance)
+        < ((P.target_distance - s[1].position) ** 2 + P.altitude**2) * P.gain_threshold
+    )
     s[1] = dataclasses.replace(s[1], precoder=w)
     assert "sensing gain" in failed(rebuild(good, sensing=tuple(s)))
 

@@ -8,8 +8,11 @@ from numpy.testing import assert_allclose, assert_array_equal
 
 from ipsac import InfeasibleError
 from ipsac.network import Scenario, schedule, solve
-from ipsac.network.schemes.benchmarks import (fly_hover_fly_trajectory, hover_frame_value,
-                                              straight_flight_trajectory)
+from ipsac.network.schemes.benchmarks import (
+    fly_hover_fly_trajectory,
+    hover_frame_value,
+    straight_flight_trajectory,
+)
 
 
 def test_straight_flight_trajectory():
@@ -34,9 +37,9 @@ def test_fly_hover_fly_trajectory(p):
     d1, d2 = np.linalg.norm(np.subtract(p, sc.start_xy)), np.linalg.norm(np.subtract(p, sc.end_xy))
     n1, n2 = int(np.ceil(d1 / sc.step - 1e-12)), int(np.ceil(d2 / sc.step - 1e-12))
     # full-speed moves except the last move of each leg; hovering in between
-    assert_allclose(steps[:max(n1 - 1, 0)], sc.step, rtol=1e-12)
-    assert_allclose(steps[len(steps) - max(n2 - 1, 0):], sc.step, rtol=1e-12)
-    hover = q[n1:sc.num_slots - n2]
+    assert_allclose(steps[: max(n1 - 1, 0)], sc.step, rtol=1e-12)
+    assert_allclose(steps[len(steps) - max(n2 - 1, 0) :], sc.step, rtol=1e-12)
+    hover = q[n1 : sc.num_slots - n2]
     assert_allclose(hover, np.tile(p, (len(hover), 1)), atol=1e-9)
     assert np.count_nonzero(steps > 1e-9) == n1 + n2
 
@@ -104,8 +107,11 @@ from ipsac.network.schemes import benchmarks as B  # noqa: E402
 
 def _placed(rng, k, j):
     base = Scenario()
-    return base.replace(users=rng.uniform(200, 600, (k, 2)).tolist(),
-                        targets=(np.array([400.0, 180.0]) + rng.uniform(-30, 30, (j, 2))).tolist(), duration=40.0)
+    return base.replace(
+        users=rng.uniform(200, 600, (k, 2)).tolist(),
+        targets=(np.array([400.0, 180.0]) + rng.uniform(-30, 30, (j, 2))).tolist(),
+        duration=40.0,
+    )
 
 
 @pytest.mark.parametrize("ties", ["index", "argsort"])
@@ -120,12 +126,13 @@ def test_score_memory_estimate_covers_the_actual_peak(rng, k, j, ties):
 
     def score(p):
         v = B.hover_frame_value(sc, p)
-        reach = B._moves(np.linalg.norm(p - sc.start_xy, axis=-1), sc.step) + \
-            B._moves(np.linalg.norm(p - sc.end_xy, axis=-1), sc.step)
+        reach = B._moves(np.linalg.norm(p - sc.start_xy, axis=-1), sc.step) + B._moves(
+            np.linalg.norm(p - sc.end_xy, axis=-1), sc.step
+        )
         return np.where(reach <= sc.num_slots - 1, v, -np.inf)
 
     tracemalloc.start()
-    B.grid_top(sc, score, lo, hi, grid, 75, memory_budget=per * grid * grid, ties=ties)   # one chunk
+    B.grid_top(sc, score, lo, hi, grid, 75, memory_budget=per * grid * grid, ties=ties)  # one chunk
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     assert peak <= per * grid * grid
@@ -140,10 +147,14 @@ def test_grid_top_in_chunks_is_the_full_grid_sorted(rng):
     grid = 23
     gx, gy = np.linspace(lo[0], hi[0], grid), np.linspace(lo[1], hi[1], grid)
     pts = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
-    vals = np.round(hover_frame_value(sc, pts), 1)          # rounded: many ties
-    order = [i for i in sorted(range(len(vals)), key=lambda i: (-vals[i], i)) if np.isfinite(vals[i])]
+    vals = np.round(hover_frame_value(sc, pts), 1)  # rounded: many ties
+    order = [
+        i for i in sorted(range(len(vals)), key=lambda i: (-vals[i], i)) if np.isfinite(vals[i])
+    ]
     score = lambda p: np.round(hover_frame_value(sc, p), 1)  # noqa: E731
-    got_p, got_v = B.grid_top(sc, score, lo, hi, grid, 40, memory_budget=7.5 * B.score_bytes_per_point(sc))
+    got_p, got_v = B.grid_top(
+        sc, score, lo, hi, grid, 40, memory_budget=7.5 * B.score_bytes_per_point(sc)
+    )
     assert_array_equal(got_p, pts[order[:40]])
     assert_array_equal(got_v, vals[order[:40]])
 
@@ -151,7 +162,7 @@ def test_grid_top_in_chunks_is_the_full_grid_sorted(rng):
 def test_grid_top_argsort_ties_are_fly_hover_fly_s_old_ranking():
     """In one chunk, ties="argsort" ranks as the old full-grid search did:
     numpy.argsort(-values) over the whole meshgrid, infinite scores dropped."""
-    sc = Scenario(duration=40.0, gain_threshold=0.0)            # mirror-symmetric users: ties
+    sc = Scenario(duration=40.0, gain_threshold=0.0)  # mirror-symmetric users: ties
     lo, hi = B._search_box(sc)
     grid = 31
     gx, gy = np.linspace(lo[0], hi[0], grid), np.linspace(lo[1], hi[1], grid)
@@ -162,24 +173,29 @@ def test_grid_top_argsort_ties_are_fly_hover_fly_s_old_ranking():
     order = order[np.isfinite(vals[order])]
     got_p, got_v = B.grid_top(sc, score, lo, hi, grid, 60, memory_budget=2e9, ties="argsort")
     assert_array_equal(got_p, pts[order[:60]])
-    assert len(set(vals[order[:60]].tolist())) < 60                 # the ranking met ties
+    assert len(set(vals[order[:60]].tolist())) < 60  # the ranking met ties
 
 
 def test_separated_among_the_best_25_per_pick_equals_the_full_greedy(rng):
     """The first c picks two cells apart, from the 25 c best points only = from all points."""
     grid = 30
     spacing = np.array([1.0, 1.0])
-    pts = np.stack(np.meshgrid(np.arange(grid), np.arange(grid), indexing="ij"), axis=-1).reshape(-1, 2) * 1.0
+    pts = (
+        np.stack(np.meshgrid(np.arange(grid), np.arange(grid), indexing="ij"), axis=-1).reshape(
+            -1, 2
+        )
+        * 1.0
+    )
     for _ in range(5):
-        order = rng.permutation(len(pts))                      # any ranking of the grid
+        order = rng.permutation(len(pts))  # any ranking of the grid
         ranked = pts[order]
         full: list = []
-        for p in ranked:                                       # the original loop, over every point
+        for p in ranked:  # the original loop, over every point
             if all(np.any(np.abs(p - c) > 2 * spacing) for c in full):
                 full.append(p)
             if len(full) == 7:
                 break
-        got = B._separated(ranked[:25 * 7], spacing, 7)
+        got = B._separated(ranked[: 25 * 7], spacing, 7)
         assert_array_equal(np.array(got), np.array(full))
 
 
@@ -196,9 +212,9 @@ def test_fhf_budgets_and_caps_are_clean_errors():
     with pytest.raises(ParameterError, match="memory_budget: got 100.0 bytes, below"):
         solve(sc, "fly-hover-fly", memory_budget=100.0)
     assert B.MAX_CANDIDATES == 100
-    with pytest.raises(ParameterError, match=r"candidates.*\[1, 100\]"):   # the option check, first
+    with pytest.raises(ParameterError, match=r"candidates.*\[1, 100\]"):  # the option check, first
         solve(sc, "fly-hover-fly", candidates=1_000_000_000)
-    with pytest.raises(ParameterError, match="candidates.*at most"):     # the scheme's own cap
+    with pytest.raises(ParameterError, match="candidates.*at most"):  # the scheme's own cap
         B.solve_fly_hover_fly(sc, candidates=1_000_000_000)
     with pytest.raises(ParameterError, match="point_budget"):
         solve(sc, "fly-hover-fly", point_budget=0)
@@ -222,7 +238,9 @@ def test_fhf_pruned_candidates_could_not_win():
     rates = []
     for c in cands:
         try:
-            rates.append(schedule(sc, fly_hover_fly_trajectory(sc, c["hover_position"])).average_rate)
+            rates.append(
+                schedule(sc, fly_hover_fly_trajectory(sc, c["hover_position"])).average_rate
+            )
         except InfeasibleError:
             continue
         if c.get("pruned"):

@@ -24,9 +24,17 @@ from ipsac.network.validate import validate_network
 def small(rng: np.random.Generator, **kw) -> Scenario:
     """A random small scenario: 2 users, 2 targets in an 80 m square, 3 frames of 8 slots."""
     pts = rng.uniform(0, 80, size=(6, 2))
-    base = dict(users=tuple(map(tuple, pts[:2])), targets=tuple(map(tuple, pts[2:4])),
-                start=tuple(pts[4]), end=tuple(pts[5]), gain_threshold=2e-4, duration=6.0,
-                frame_length=2.0, slot=0.25, min_rate=0.5)
+    base = dict(
+        users=tuple(map(tuple, pts[:2])),
+        targets=tuple(map(tuple, pts[2:4])),
+        start=tuple(pts[4]),
+        end=tuple(pts[5]),
+        gain_threshold=2e-4,
+        duration=6.0,
+        frame_length=2.0,
+        slot=0.25,
+        min_rate=0.5,
+    )
     base.update(kw)
     return Scenario(**base)
 
@@ -35,7 +43,7 @@ def small(rng: np.random.Generator, **kw) -> Scenario:
 def test_dirichlet_max_bounds_the_kernel_on_random_intervals(rng):
     for m in (2, 3, 4, 8):
         c = rng.uniform(-2, 2, 400)
-        r = rng.uniform(0, 0.6, 400) * rng.integers(0, 2, 400)   # half of them points
+        r = rng.uniform(0, 0.6, 400) * rng.integers(0, 2, 400)  # half of them points
         ub = B.dirichlet_max(c, r, m)
         t = c[:, None] + r[:, None] * np.linspace(-1, 1, 2001)
         true = np.abs(np.sinc(0.5 * m * t) / np.sinc(0.5 * t)).max(axis=1)
@@ -59,8 +67,8 @@ def test_gain_factor_is_monotone_as_the_bound_uses():
     rho = np.linspace(0, 1, 301)
     u = np.linspace(0, 1, 301)
     G = beamforming.gain_factor(rho[:, None], u[None, :])
-    assert np.all(np.diff(G, axis=0) >= -1e-12)     # nondecreasing in rho
-    assert np.all(np.diff(G, axis=1) <= 1e-12)      # nonincreasing in u
+    assert np.all(np.diff(G, axis=0) >= -1e-12)  # nondecreasing in rho
+    assert np.all(np.diff(G, axis=1) <= 1e-12)  # nonincreasing in u
 
 
 @pytest.mark.parametrize("angle", [0.0, 0.4])
@@ -75,16 +83,16 @@ def test_cell_rewards_dominate_the_true_rates_inside_each_cell(rng, angle):
     offs = rng.uniform(0, 1, (200, 2))
     offs = np.vstack([offs, [[0, 0], [1, 1], [0, 1], [1, 0]]])
     for i, j in idx:
-        qf = np.asarray(lat.origin) + lat.spacing * (np.array([i, j]) + offs)   # lattice frame
-        q = qf @ lat.rotation.T                                                # scene
+        qf = np.asarray(lat.origin) + lat.spacing * (np.array([i, j]) + offs)  # lattice frame
+        q = qf @ lat.rotation.T  # scene
         assert np.all(lat.cell_of(q[:-4]) == [i, j])
-        rc = model.comm_rate(sc, q)                     # (P, K)
-        ri = model.isac_rate(sc, q)                     # (P, K, J), NaN infeasible
+        rc = model.comm_rate(sc, q)  # (P, K)
+        ri = model.isac_rate(sc, q)  # (P, K, J), NaN infeasible
         assert np.all(rc <= rw.comm[:, i, j] + 1e-9)
         feas = ~np.isnan(ri)
         ub = np.broadcast_to(rw.isac[:, :, i, j], ri.shape)
         assert np.all(ri[feas] <= ub[feas] + 1e-9)
-        assert np.all(np.isfinite(ub[feas]))            # feasible somewhere => allowed
+        assert np.all(np.isfinite(ub[feas]))  # feasible somewhere => allowed
 
 
 def test_relaxed_moves_contain_every_true_step(rng):
@@ -93,7 +101,7 @@ def test_relaxed_moves_contain_every_true_step(rng):
         q = rng.uniform(-50, 50, (20000, 2))
         ang = rng.uniform(0, 2 * np.pi, 20000)
         r = step * np.sqrt(rng.uniform(0, 1, 20000))
-        r[:5000] = step                                 # full-speed steps
+        r[:5000] = step  # full-speed steps
         q2 = q + r[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=1)
         d = np.floor(q2 / h).astype(int) - np.floor(q / h).astype(int)
         assert {tuple(x) for x in d} <= moves
@@ -114,13 +122,15 @@ def test_bound_dominates_every_scheme_on_random_scenarios(rng):
     for i in range(3):
         sc = small(rng)
         nb = B.upper_bound(sc, iterations=8, method="cells")
-        faces = B.upper_bound(sc, iterations=8, rotations=2 if i == 0 else 1)   # default: faces (step 9)
+        faces = B.upper_bound(
+            sc, iterations=8, rotations=2 if i == 0 else 1
+        )  # default: faces (step 9)
         assert faces.method == "faces" and faces.to_dict()["method"] == "faces"
         values = {}
         for name in ("straight-flight", "fly-hover-fly"):
             try:
                 values[name] = solve(sc, name).average_rate
-            except Exception:       # noqa: BLE001 - an infeasible benchmark has no value to compare
+            except Exception:
                 pass
         values["optimal"] = solve(sc, "optimal", certify=False, polish_iterations=10).average_rate
         assert values, "no scheme solved the scenario"
@@ -154,10 +164,10 @@ def _enumerated_optimum(sc: Scenario) -> float:
     from scipy.optimize import minimize
 
     K, J, nl, L = sc.num_users, sc.num_targets, sc.slots_per_frame, sc.num_frames
-    c_star = model.comm_rate(sc, sc.user_xy[:1])[0, 0]          # right above a user
+    c_star = model.comm_rate(sc, sc.user_xy[:1])[0, 0]  # right above a user
     g = np.linspace(-60, 180, 481)
     grid = np.stack(np.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2)
-    ri = np.nan_to_num(model.isac_rate(sc, grid), nan=-1.0)     # (P, K, J)
+    ri = np.nan_to_num(model.isac_rate(sc, grid), nan=-1.0)  # (P, K, J)
     s_star = np.empty(J)
     for j in range(J):
         best = -1.0
@@ -167,13 +177,16 @@ def _enumerated_optimum(sc: Scenario) -> float:
             best = max(best, -res.fun, ri[:, :, j].max())
         s_star[j] = best
 
-    def fixed(q):       # value of a slot at q: comm, or sensing j (NaN if infeasible)
-        return model.comm_rate(sc, q).max(), np.nan_to_num(model.isac_rate(sc, q).max(axis=0), nan=-np.inf)
+    def fixed(q):  # value of a slot at q: comm, or sensing j (NaN if infeasible)
+        return model.comm_rate(sc, q).max(), np.nan_to_num(
+            model.isac_rate(sc, q).max(axis=0), nan=-np.inf
+        )
 
     def frame(fixed_slots):
         # fixed_slots: list of (comm, sens) for slots at fixed positions; the others free
         best = -np.inf
         import itertools
+
         for choice in itertools.product(range(-1, J), repeat=len(fixed_slots)):
             used = [j for j in choice if j >= 0]
             if len(set(used)) != len(used):
@@ -202,26 +215,42 @@ def test_bound_converges_to_the_enumerated_optimum():
     # V_max dt = 300 m: a step reaches any point of the box, so (J-12) is the
     # enumeration above; the relaxed DP then differs from it only by the cells'
     # reward slack, which vanishes as the cells shrink.
-    sc = Scenario(users=((0.0, 0.0), (100.0, 40.0)), targets=((60.0, 100.0),), start=(0.0, 100.0),
-                  end=(100.0, 100.0), gain_threshold=2e-4, duration=3.0, frame_length=1.0, slot=0.25,
-                  max_speed=1200.0, min_rate=0.0)
+    sc = Scenario(
+        users=((0.0, 0.0), (100.0, 40.0)),
+        targets=((60.0, 100.0),),
+        start=(0.0, 100.0),
+        end=(100.0, 100.0),
+        gain_threshold=2e-4,
+        duration=3.0,
+        frame_length=1.0,
+        slot=0.25,
+        max_speed=1200.0,
+        min_rate=0.0,
+    )
     opt = _enumerated_optimum(sc)
     values = []
     for h in (20.0, 10.0, 5.0):
         lat = B.cell_lattice(sc, h, margin=90.0)
         rw = B.cell_rewards(sc, lat)
-        parts = [B.lagrangian_bound(sc, lat, np.zeros(2), start=sc.start_xy, rewards=rw),
-                 B.lagrangian_bound(sc, lat, np.zeros(2), rewards=rw),
-                 B.lagrangian_bound(sc, lat, np.zeros(2), end=sc.end_xy, rewards=rw)]
+        parts = [
+            B.lagrangian_bound(sc, lat, np.zeros(2), start=sc.start_xy, rewards=rw),
+            B.lagrangian_bound(sc, lat, np.zeros(2), rewards=rw),
+            B.lagrangian_bound(sc, lat, np.zeros(2), end=sc.end_xy, rewards=rw),
+        ]
         values.append((parts[0] + parts[1] + parts[2]) / 3)
     assert all(v >= opt - 1e-9 for v in values)
-    assert values[-1] - opt < 0.5 * (values[0] - opt) + 1e-6     # first order in h
+    assert values[-1] - opt < 0.5 * (values[0] - opt) + 1e-6  # first order in h
     assert values[-1] - opt < 0.02 * opt
     # faces (step 9) with lines 50 m apart: six hops per slot
     lat = B.face_lattice(sc, 50.0, 4, margin=90.0)
     rw = B.face_rewards(sc, lat)
-    v = sum(B.face_bound(sc, lat, np.zeros(2), start=a, end=b, rewards=rw)
-            for a, b in ((sc.start_xy, None), (None, None), (None, sc.end_xy))) / 3
+    v = (
+        sum(
+            B.face_bound(sc, lat, np.zeros(2), start=a, end=b, rewards=rw)
+            for a, b in ((sc.start_xy, None), (None, None), (None, sc.end_xy))
+        )
+        / 3
+    )
     assert lat.hops == 6 and opt - 1e-9 <= v < opt + 0.1 * opt
 
 
@@ -232,15 +261,23 @@ def test_triangle_index_splits_each_cell_by_its_diagonals(rng):
     q = rng.uniform(150, 650, (5000, 2))
     t = B.triangle_index(lat, q)
     assert np.all(t[:, :2] == lat.cell_of(q))
-    s = (lat.to_frame(q) - np.asarray(lat.origin)) / lat.spacing - t[:, :2]   # position in the cell, [0, 1)^2
-    assert np.all(t[:, 2] == (s[:, 0] + s[:, 1] >= 1))                      # above the anti-diagonal
-    assert np.all(t[:, 3] == (s[:, 0] >= s[:, 1]))                          # below the diagonal
+    s = (lat.to_frame(q) - np.asarray(lat.origin)) / lat.spacing - t[
+        :, :2
+    ]  # position in the cell, [0, 1)^2
+    assert np.all(t[:, 2] == (s[:, 0] + s[:, 1] >= 1))  # above the anti-diagonal
+    assert np.all(t[:, 3] == (s[:, 0] >= s[:, 1]))  # below the diagonal
 
 
 def test_triangle_moves_contain_every_true_step(rng):
     for step, h, angle in ((7.5, 3.75, 0.0), (7.5, 2.5, 0.7), (7.5, 7.5, 0.0)):
-        lat = B.CellLattice(spacing=h, origin=(-100.0, -100.0), shape=(100, 100),
-                            moves=B.relaxed_moves(step, h), band=1, angle=angle)
+        lat = B.CellLattice(
+            spacing=h,
+            origin=(-100.0, -100.0),
+            shape=(100, 100),
+            moves=B.relaxed_moves(step, h),
+            band=1,
+            angle=angle,
+        )
         tm = {k: {tuple(m) for m in v} for k, v in B.triangle_moves(step, h).items()}
         q = rng.uniform(-50, 50, (20000, 2))
         ang = rng.uniform(0, 2 * np.pi, 20000)
@@ -258,33 +295,48 @@ def test_triangle_bound_lies_between_the_cell_bound_and_every_scheme(rng):
         try:
             best = solve(sc, "optimal", certify=False, polish_iterations=5).average_rate
             break
-        except Exception:       # noqa: BLE001 - draw another scenario if this one is infeasible
+        except Exception:
             sc = small(rng)
     nb = B.upper_bound(sc, iterations=6, method="cells")
     tri = B.upper_bound(sc, iterations=6, triangles=True)
     assert best <= tri.value + 1e-9
     assert tri.value <= nb.value + 1e-9
-    for p, q in zip(tri.parts, nb.parts):          # the same multipliers: the refinement can only lower
+    for p, q in zip(tri.parts, nb.parts):  # the same multipliers: the refinement can only lower
         assert p.value <= q.value + 1e-9
 
 
 # --------------------------------------------------------------------- faces (step 9)
 def _tiny(**kw) -> Scenario:
     # a low altitude makes the rates vary on the scale of the faces
-    base = dict(users=((6.0, 3.0),), targets=((9.0, 5.0),), start=(0.0, 0.0), end=(4.0, 0.0),
-                altitude=5.0, gain_threshold=0.025, duration=0.75, frame_length=0.75, slot=0.25, max_speed=10.0,
-                min_rate=0.2)
+    base = dict(
+        users=((6.0, 3.0),),
+        targets=((9.0, 5.0),),
+        start=(0.0, 0.0),
+        end=(4.0, 0.0),
+        altitude=5.0,
+        gain_threshold=0.025,
+        duration=0.75,
+        frame_length=0.75,
+        slot=0.25,
+        max_speed=10.0,
+        min_rate=0.2,
+    )
     base.update(kw)
     return Scenario(**base)
 
 
-@pytest.mark.parametrize("directions, spacing, angle", [(4, None, 0.0), (4, 3.75, 0.3), (6, None, 0.5)])
+@pytest.mark.parametrize(
+    "directions, spacing, angle", [(4, None, 0.0), (4, 3.75, 0.3), (6, None, 0.5)]
+)
 def test_every_true_step_is_a_relaxed_face_move(rng, directions, spacing, angle):
     sc = small(rng)
     lat = B.face_lattice(sc, spacing, directions, angle=angle)
     x0, x1, y0, y1 = lat.base.box
-    q = rng.uniform(0, 1, (20000, 2)) * [x1 - x0 - 2 * sc.step, y1 - y0 - 2 * sc.step] + [x0 + sc.step, y0 + sc.step]
-    q = q @ lat.base.rotation.T                                   # inside the box, a step away from its border
+    q = rng.uniform(0, 1, (20000, 2)) * [x1 - x0 - 2 * sc.step, y1 - y0 - 2 * sc.step] + [
+        x0 + sc.step,
+        y0 + sc.step,
+    ]
+    q = q @ lat.base.rotation.T  # inside the box, a step away from its border
     ang = rng.uniform(0, 2 * np.pi, q.shape[0])
     r = sc.step * np.sqrt(rng.uniform(0, 1, q.shape[0]))
     r[:8000] = sc.step
@@ -304,13 +356,13 @@ def test_every_true_step_is_a_relaxed_face_move(rng, directions, spacing, angle)
 
 
 def test_face_rewards_dominate_the_true_rates_inside_each_face(rng):
-    sc = small(rng, duration=30.0)                      # the box (cut to the reachable region) holds every sample
+    sc = small(rng, duration=30.0)  # the box (cut to the reachable region) holds every sample
     lat = B.face_lattice(sc, 3.75, 4, angle=0.2)
     rw = B.face_rewards(sc, lat)
     q = np.vstack([sc.user_xy, sc.target_xy]).repeat(1500, axis=0) + rng.uniform(-40, 40, (6000, 2))
     f = lat.faces_of(q)
-    rc = model.comm_rate(sc, q)                         # (P, K)
-    ri = model.isac_rate(sc, q)                         # (P, K, J), NaN infeasible
+    rc = model.comm_rate(sc, q)  # (P, K)
+    ri = model.isac_rate(sc, q)  # (P, K, J), NaN infeasible
     assert np.all(rc <= rw.comm[:, f].T + 1e-9)
     ub = np.moveaxis(rw.isac[:, :, f], -1, 0)
     feas = ~np.isnan(ri)
@@ -328,18 +380,20 @@ def _face_brute_force(sc: Scenario, lat, rw, lam, start=None, end=None, frames=1
     nl = sc.slots_per_frame
     n = frames * nl
     wgt = 1.0 + np.asarray(lam)
-    out, pt = F, F + 1                                  # the outside state; an endpoint (slot 0 or n - 1)
+    out, pt = F, F + 1  # the outside state; an endpoint (slot 0 or n - 1)
     assert lat.hops == 1
     x0, x1, y0, y1 = lat.base.box
 
     def k_of(q):
         return np.floor(lat.local(q) @ lat.normals.T / lat.spacing)
 
-    def adjacent_face(a, ka, ca, ra, b):                # the relaxed move of step 9 between regions
-        return (np.all(np.abs(ka - lat.index[b]) <= np.ceil(sc.step / lat.spacing - 1e-12))
-                and np.linalg.norm(ca - lat.centers[b]) <= sc.step + ra + lat.radius[b] + 1e-9)
+    def adjacent_face(a, ka, ca, ra, b):  # the relaxed move of step 9 between regions
+        return (
+            np.all(np.abs(ka - lat.index[b]) <= np.ceil(sc.step / lat.spacing - 1e-12))
+            and np.linalg.norm(ca - lat.centers[b]) <= sc.step + ra + lat.radius[b] + 1e-9
+        )
 
-    def allowed(a, b, q):                               # q: the endpoint if a or b is it
+    def allowed(a, b, q):  # q: the endpoint if a or b is it
         if a == b and a != pt:
             return True
         if pt in (a, b):
@@ -354,12 +408,15 @@ def _face_brute_force(sc: Scenario, lat, rw, lam, start=None, end=None, frames=1
 
     point_rates = {}
 
-    def reward(f, j, q):                                # j = -1: serve only
+    def reward(f, j, q):  # j = -1: serve only
         if f == pt:
             key = tuple(q)
             if key not in point_rates:
-                point_rates[key] = (model.comm_rate(sc, q[None])[0], model.isac_rate(sc, q[None])[0])
-            rc, ri = point_rates[key]                   # (K,), (K, J) with NaN: infeasible
+                point_rates[key] = (
+                    model.comm_rate(sc, q[None])[0],
+                    model.isac_rate(sc, q[None])[0],
+                )
+            rc, ri = point_rates[key]  # (K,), (K, J) with NaN: infeasible
             if j < 0:
                 return (wgt * rc).max()
             return -np.inf if np.isnan(ri[0, j]) else max(0.0, (wgt * ri[:, j]).max())
@@ -369,11 +426,18 @@ def _face_brute_force(sc: Scenario, lat, rw, lam, start=None, end=None, frames=1
         return -np.inf if not np.isfinite(r[0]) else max(0.0, (wgt * r).max())
 
     middle = list(range(F + 1))
-    slots = [[pt] if start is not None else middle] + [middle] * (n - 2) + [[pt] if end is not None else middle]
+    slots = (
+        [[pt] if start is not None else middle]
+        + [middle] * (n - 2)
+        + [[pt] if end is not None else middle]
+    )
     best = -np.inf
     for path in itertools.product(*slots):
         qs = [start if t == 0 else end for t in range(n)]
-        if not all(allowed(a, b, qs[t] if a == pt else qs[t + 1]) for t, (a, b) in enumerate(zip(path, path[1:]))):
+        if not all(
+            allowed(a, b, qs[t] if a == pt else qs[t + 1])
+            for t, (a, b) in enumerate(zip(path, path[1:]))
+        ):
             continue
         one = list(itertools.permutations(list(range(J)) + [-1] * (nl - J)))
         for acts in itertools.product(one, repeat=frames):
@@ -390,7 +454,9 @@ def test_face_bound_equals_a_brute_force_over_relaxed_paths():
     lam = np.array([0.3])
     for a, b in ((None, None), (sc.start_xy, None), (None, sc.end_xy), (sc.start_xy, sc.end_xy)):
         ref = _face_brute_force(sc, lat, rw, lam, a, b)
-        assert B.face_bound(sc, lat, lam, start=a, end=b, rewards=rw, reach=False) == pytest.approx(ref, abs=1e-5)
+        assert B.face_bound(sc, lat, lam, start=a, end=b, rewards=rw, reach=False) == pytest.approx(
+            ref, abs=1e-5
+        )
 
 
 def test_chained_face_bound_equals_a_brute_force_over_two_frames():
@@ -399,17 +465,26 @@ def test_chained_face_bound_equals_a_brute_force_over_two_frames():
     # slot's float32 values up by at most 2^-22 relative: six slots allow 6 * 2^-22.
     sc = _tiny(duration=1.5)
     lam = np.array([0.3])
-    for spacing, ends in ((12.0, ((sc.start_xy, None), (None, sc.end_xy))), (10.0, ((sc.start_xy, sc.end_xy),))):
+    for spacing, ends in (
+        (12.0, ((sc.start_xy, None), (None, sc.end_xy))),
+        (10.0, ((sc.start_xy, sc.end_xy),)),
+    ):
         lat = B.face_lattice(sc, spacing, 4, margin=1.0, reach=False)
         assert lat.hops == 1 and 4 <= lat.size <= 10
         rw = B.face_rewards(sc, lat)
         for a, b in ends:
             ref = _face_brute_force(sc, lat, rw, lam, a, b, frames=2)
             v = B.face_bound(sc, lat, lam, start=a, end=b, rewards=rw, frames=2, reach=False)
-            assert ref - 1e-12 <= v <= ref + 6 * 2.0**-22 * (ref + sc.min_rate * lam.sum()), (spacing, a, b)
+            assert ref - 1e-12 <= v <= ref + 6 * 2.0**-22 * (ref + sc.min_rate * lam.sum()), (
+                spacing,
+                a,
+                b,
+            )
         # and coupling only restricts: at most the two frames bounded apart (up to the rounding)
-        apart = (B.face_bound(sc, lat, lam, start=sc.start_xy, rewards=rw)
-                 + B.face_bound(sc, lat, lam, end=sc.end_xy, rewards=rw)) / 2
+        apart = (
+            B.face_bound(sc, lat, lam, start=sc.start_xy, rewards=rw)
+            + B.face_bound(sc, lat, lam, end=sc.end_xy, rewards=rw)
+        ) / 2
         chained = B.face_bound(sc, lat, lam, start=sc.start_xy, end=sc.end_xy, rewards=rw, frames=2)
         assert chained <= apart + 6 * 2.0**-22 * (apart + sc.min_rate * lam.sum())
 
@@ -424,8 +499,11 @@ def test_chain_is_at_most_its_frames_bounded_apart_and_above_every_scheme(rng):
     rw = B.face_rewards(sc, lat)
     lam = rng.uniform(0, 0.3, (3, 2))
     chained = B.face_bound(sc, lat, lam, start=sc.start_xy, end=sc.end_xy, rewards=rw, frames=3)
-    apart = (B.face_bound(sc, lat, lam[0], start=sc.start_xy, rewards=rw) + B.face_bound(sc, lat, lam[1], rewards=rw)
-             + B.face_bound(sc, lat, lam[2], end=sc.end_xy, rewards=rw)) / 3
+    apart = (
+        B.face_bound(sc, lat, lam[0], start=sc.start_xy, rewards=rw)
+        + B.face_bound(sc, lat, lam[1], rewards=rw)
+        + B.face_bound(sc, lat, lam[2], end=sc.end_xy, rewards=rw)
+    ) / 3
     slack = sc.num_slots * 2.0**-22 * (apart + sc.min_rate * lam.sum())
     assert chained <= apart + slack
     for s_ in (sc, small(rng, duration=16.0)):
@@ -434,7 +512,11 @@ def test_chain_is_at_most_its_frames_bounded_apart_and_above_every_scheme(rng):
         rate = solve(s_, "fly-hover-fly").average_rate
         assert rate <= nb.value
     off = B.upper_bound(s_, iterations=6, rotations=1, chain_frames=0)
-    assert off.value == off.frames_value and np.isinf(off.chain_value) and off.to_dict()["chain_value"] is None
+    assert (
+        off.value == off.frames_value
+        and np.isinf(off.chain_value)
+        and off.to_dict()["chain_value"] is None
+    )
 
 
 # --------------------------------------------------------------------- the reachable region
@@ -452,10 +534,14 @@ def test_reachable_box_is_the_ellipse_of_the_flight_time(rng):
         u = (qf - qi) / (2 * f)
         t = np.linspace(0, 2 * np.pi, 200001)
         pts = 0.5 * (qi + qf) + np.outer(a * np.cos(t), u) + np.outer(b * np.sin(t), [-u[1], u[0]])
-        assert np.allclose(np.abs(np.linalg.norm(pts - qi, axis=1) + np.linalg.norm(pts - qf, axis=1)), 2 * a)
+        assert np.allclose(
+            np.abs(np.linalg.norm(pts - qi, axis=1) + np.linalg.norm(pts - qf, axis=1)), 2 * a
+        )
         c, s = np.cos(angle), np.sin(angle)
         loc = pts @ np.array([[c, -s], [s, c]])
-        assert np.allclose(loc.min(axis=0), lo, atol=1e-6 * a) and np.allclose(loc.max(axis=0), hi, atol=1e-6 * a)
+        assert np.allclose(loc.min(axis=0), lo, atol=1e-6 * a) and np.allclose(
+            loc.max(axis=0), hi, atol=1e-6 * a
+        )
 
 
 def test_closed_box_and_reachable_faces_only_tighten_and_still_bound(rng):
@@ -468,13 +554,24 @@ def test_closed_box_and_reachable_faces_only_tighten_and_still_bound(rng):
         assert lat.base.closed and not B.face_lattice(sc, reach=False).base.closed
         lam = np.zeros((sc.num_frames, sc.num_users))
         tight = B.face_bound(sc, lat, lam, start=sc.start_xy, end=sc.end_xy, frames=sc.num_frames)
-        loose = B.face_bound(sc, B.face_lattice(sc, reach=False), lam, start=sc.start_xy, end=sc.end_xy,
-                             frames=sc.num_frames, reach=False)
+        loose = B.face_bound(
+            sc,
+            B.face_lattice(sc, reach=False),
+            lam,
+            start=sc.start_xy,
+            end=sc.end_xy,
+            frames=sc.num_frames,
+            reach=False,
+        )
         assert tight <= loose + 1e-9
         for name in ("straight-flight", "fly-hover-fly", "optimal"):
             try:
-                sol = solve(sc, name, **({"certify": False, "polish_iterations": 10} if name == "optimal" else {}))
-            except Exception:       # noqa: BLE001 - an infeasible benchmark has no value to compare
+                sol = solve(
+                    sc,
+                    name,
+                    **({"certify": False, "polish_iterations": 10} if name == "optimal" else {}),
+                )
+            except Exception:
                 continue
             assert validate_network(sol).ok
             assert sol.average_rate <= tight + 1e-9, name
@@ -483,8 +580,18 @@ def test_closed_box_and_reachable_faces_only_tighten_and_still_bound(rng):
 def test_reachable_faces_bite_when_the_flight_is_short():
     # start = end 200 m from the only user, 1 s at 20 m/s: no trajectory comes within
     # 190 m of the user; without the per-slot limits a relaxed path could fly there
-    sc = Scenario(users=((0.0, 0.0),), targets=((200.0, 10.0),), start=(200.0, 0.0), end=(200.0, 0.0),
-                  gain_threshold=2e-4, duration=2.0, frame_length=1.0, slot=0.1, max_speed=20.0, min_rate=0.0)
+    sc = Scenario(
+        users=((0.0, 0.0),),
+        targets=((200.0, 10.0),),
+        start=(200.0, 0.0),
+        end=(200.0, 0.0),
+        gain_threshold=2e-4,
+        duration=2.0,
+        frame_length=1.0,
+        slot=0.1,
+        max_speed=20.0,
+        min_rate=0.0,
+    )
     lat = B.face_lattice(sc, margin=250.0, reach=False)
     lam = np.zeros((2, 1))
     free = B.face_bound(sc, lat, lam, start=sc.start_xy, end=sc.end_xy, frames=2, reach=False)
@@ -496,10 +603,12 @@ def test_reachable_faces_bite_when_the_flight_is_short():
     d = 200.0 - sc.step * np.minimum(t, sc.num_slots - 1 - t)
 
     def mean_rate(dist):
-        return float(np.mean(model.comm_rate(sc, np.c_[np.maximum(dist, 0.0), np.zeros_like(dist)])[:, 0]))
+        return float(
+            np.mean(model.comm_rate(sc, np.c_[np.maximum(dist, 0.0), np.zeros_like(dist)])[:, 0])
+        )
 
     assert held < free and held <= mean_rate(d - 3 * sc.step)
-    for name in ("straight-flight", "fly-hover-fly"):                     # and it still bounds
+    for name in ("straight-flight", "fly-hover-fly"):  # and it still bounds
         sol = solve(sc, name)
         assert validate_network(sol).ok and sol.average_rate <= held + 1e-9
 
@@ -515,10 +624,24 @@ def test_certificate_brackets_the_letters_optimum_at_its_geometry():
     p = ipsac.SystemParams(duration=10.0, frame_length=5.0, sensing_time=0.1, array="horizontal")
     ref = ipsac.solve(p, "optimal").average_rate
     d = p.target_distance
-    sc = Scenario(users=[(0.0, 0.0)], targets=[(d, 0.0)], antennas_x=p.antennas, antennas_y=1,
-                  altitude=p.altitude, max_power=p.max_power, beta0_db=p.beta0_db, noise_db=p.noise_db,
-                  gain_threshold=p.gain_threshold, min_rate=0.0, duration=p.duration,
-                  frame_length=p.frame_length, slot=0.1, max_speed=p.max_speed, start=(d, 0.0), end=(d, 0.0))
+    sc = Scenario(
+        users=[(0.0, 0.0)],
+        targets=[(d, 0.0)],
+        antennas_x=p.antennas,
+        antennas_y=1,
+        altitude=p.altitude,
+        max_power=p.max_power,
+        beta0_db=p.beta0_db,
+        noise_db=p.noise_db,
+        gain_threshold=p.gain_threshold,
+        min_rate=0.0,
+        duration=p.duration,
+        frame_length=p.frame_length,
+        slot=0.1,
+        max_speed=p.max_speed,
+        start=(d, 0.0),
+        end=(d, 0.0),
+    )
     plan = plan_certificate(sc, None, 1.3e9, 1e11)
     nb, notes = certify(sc, plan, chain_frames=3)
     assert plan.margin == np.inf and not nb.uses_outside and notes == []

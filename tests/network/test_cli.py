@@ -10,8 +10,8 @@ import pytest
 matplotlib.use("Agg")
 
 from ipsac.cli.main import main
-from ipsac.network import NetworkSolution, Scenario, validate_network
 from ipsac.cli.network import parse_set
+from ipsac.network import NetworkSolution, Scenario, validate_network
 
 SHORT = ["--set", "duration=20", "--set", "frame_length=10"]
 
@@ -23,11 +23,30 @@ def run(capsys, argv):
 
 
 def test_solve_json(capsys):
-    code, out, err = run(capsys, ["network", "solve", "--scheme", "straight-flight", "--json", *SHORT,
-                                  "--set", "users=[[250,400],[350,450]]"])
+    code, out, err = run(
+        capsys,
+        [
+            "network",
+            "solve",
+            "--scheme",
+            "straight-flight",
+            "--json",
+            *SHORT,
+            "--set",
+            "users=[[250,400],[350,450]]",
+        ],
+    )
     assert code == 0 and err == ""
     data = json.loads(out)
-    assert set(data) >= {"scheme", "scenario", "average_rate", "slots", "user_frame_rates", "validation", "info"}
+    assert set(data) >= {
+        "scheme",
+        "scenario",
+        "average_rate",
+        "slots",
+        "user_frame_rates",
+        "validation",
+        "info",
+    }
     assert set(data["slots"]) >= {"q", "user", "target", "precoder"}
     assert set(data["slots"]["precoder"]) == {"re", "im"}
     assert set(data["scenario"]) == set(Scenario.field_names())
@@ -41,8 +60,20 @@ def test_solve_json(capsys):
 
 def test_solve_text_and_plot(capsys, tmp_path):
     path = tmp_path / "fhf.png"
-    code, out, err = run(capsys, ["network", "solve", "--scheme", "fly-hover-fly", *SHORT,
-                                  "--option", "grid=21", "--plot", str(path)])
+    code, out, err = run(
+        capsys,
+        [
+            "network",
+            "solve",
+            "--scheme",
+            "fly-hover-fly",
+            *SHORT,
+            "--option",
+            "grid=21",
+            "--plot",
+            str(path),
+        ],
+    )
     assert code == 0, err
     assert "validation" in out and "ok" in out
     assert path.stat().st_size > 1000
@@ -51,24 +82,52 @@ def test_solve_text_and_plot(capsys, tmp_path):
 def test_config_file(capsys, tmp_path):
     cfg = tmp_path / "s.toml"
     cfg.write_text("duration = 20\nframe_length = 10\nmin_rate = 0\n")
-    code, out, _ = run(capsys, ["network", "solve", "--scheme", "straight-flight", "--config", str(cfg), "--json"])
+    code, out, _ = run(
+        capsys, ["network", "solve", "--scheme", "straight-flight", "--config", str(cfg), "--json"]
+    )
     assert code == 0 and json.loads(out)["scenario"]["min_rate"] == 0.0
 
 
-@pytest.mark.parametrize("argv, needle", [
-    (["network", "solve", "--scheme", "nope"], "unknown scheme 'nope'"),
-    (["network", "solve", "--scheme", "straight-flight", "--set", "duration=50"], "duration"),
-    (["network", "solve", "--scheme", "straight-flight", "--set", "altitud=3"], "unknown scenario field"),
-    (["network", "solve", "--scheme", "straight-flight", "--set", "users"], "NAME=VALUE"),
-    (["network", "solve", "--scheme", "fly-hover-fly", "--option", "grd=3", *SHORT], "no option 'grd'"),
-    (["network", "solve", "--scheme", "straight-flight", "--config", "/nonexistent.toml"], "cannot read"),
-    (["network", "solve"], "--scheme"),
-    (["network"], "missing command"),
-    (["network", "solve", "--scheme", "straight-flight", "--set", "gain_threshold=5e-3"], "gain_threshold"),
-    # infeasible: the straight flight passes too far from the targets in frame 1 (counted from 1)
-    (["network", "solve", "--scheme", "straight-flight", "--set", "start=[270,700]", "--set", "end=[530,700]"],
-     "frame 1 "),
-])
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["network", "solve", "--scheme", "nope"], "unknown scheme 'nope'"),
+        (["network", "solve", "--scheme", "straight-flight", "--set", "duration=50"], "duration"),
+        (
+            ["network", "solve", "--scheme", "straight-flight", "--set", "altitud=3"],
+            "unknown scenario field",
+        ),
+        (["network", "solve", "--scheme", "straight-flight", "--set", "users"], "NAME=VALUE"),
+        (
+            ["network", "solve", "--scheme", "fly-hover-fly", "--option", "grd=3", *SHORT],
+            "no option 'grd'",
+        ),
+        (
+            ["network", "solve", "--scheme", "straight-flight", "--config", "/nonexistent.toml"],
+            "cannot read",
+        ),
+        (["network", "solve"], "--scheme"),
+        (["network"], "missing command"),
+        (
+            ["network", "solve", "--scheme", "straight-flight", "--set", "gain_threshold=5e-3"],
+            "gain_threshold",
+        ),
+        # infeasible: the straight flight passes too far from the targets in frame 1 (counted from 1)
+        (
+            [
+                "network",
+                "solve",
+                "--scheme",
+                "straight-flight",
+                "--set",
+                "start=[270,700]",
+                "--set",
+                "end=[530,700]",
+            ],
+            "frame 1 ",
+        ),
+    ],
+)
 def test_bad_input_exits_2_with_one_line(capsys, argv, needle):
     code, out, err = run(capsys, argv)
     assert code == 2
@@ -78,7 +137,9 @@ def test_bad_input_exits_2_with_one_line(capsys, argv, needle):
 
 
 def test_summary(capsys):
-    code, out, err = run(capsys, ["network", "summary", "--set", "gain_threshold=[1e-5,2e-5,3e-5,4e-5]"])
+    code, out, err = run(
+        capsys, ["network", "summary", "--set", "gain_threshold=[1e-5,2e-5,3e-5,4e-5]"]
+    )
     assert code == 0 and err == ""
     assert "radius" in out and "13.2879" in out and "Lemma 1" in out
 
@@ -97,8 +158,9 @@ def test_validation_failure_exits_2_with_one_line(capsys, monkeypatch):
 
 
 def test_unknown_solver_exits_2(capsys):
-    code, out, err = run(capsys, ["network", "solve", "--scheme", "penalty-sca", "--option", "solver=BOGUS",
-                                  *SHORT])
+    code, out, err = run(
+        capsys, ["network", "solve", "--scheme", "penalty-sca", "--option", "solver=BOGUS", *SHORT]
+    )
     assert code == 2 and out == ""
     assert err.count("\n") == 1 and "BOGUS" in err
 
@@ -121,13 +183,16 @@ def no_solve(monkeypatch):
     monkeypatch.setattr(d, "solve", fail)
 
 
-@pytest.mark.parametrize("argv, needle", [
-    (["--config", ""], "--config"),                         # before: ignored
-    (["--plot", ""], "--plot"),                             # before: ignored
-    (["--plot", "noext"], "suffix"),                        # before: wrote noext.png, reported noext
-    (["--plot", "plot.txt"], "suffix"),                     # before: found after the solve
-    (["--plot", "missing/plot.png"], "does not exist"),     # before: found after the solve
-])
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["--config", ""], "--config"),  # before: ignored
+        (["--plot", ""], "--plot"),  # before: ignored
+        (["--plot", "noext"], "suffix"),  # before: wrote noext.png, reported noext
+        (["--plot", "plot.txt"], "suffix"),  # before: found after the solve
+        (["--plot", "missing/plot.png"], "does not exist"),  # before: found after the solve
+    ],
+)
 def test_bad_paths_exit_2_before_solving(capsys, tmp_path, monkeypatch, no_solve, argv, needle):
     monkeypatch.chdir(tmp_path)
     code, out, err = run(capsys, ["network", "solve", "--scheme", "straight-flight", *SHORT, *argv])
@@ -136,26 +201,36 @@ def test_bad_paths_exit_2_before_solving(capsys, tmp_path, monkeypatch, no_solve
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.parametrize("command", [["sweep", "--out", "s.csv"], ["figures", "--out", "figs", "--quick"]])
+@pytest.mark.parametrize(
+    "command", [["sweep", "--out", "s.csv"], ["figures", "--out", "figs", "--quick"]]
+)
 def test_empty_cache_or_config_is_an_error(capsys, tmp_path, monkeypatch, command):
     monkeypatch.chdir(tmp_path)
     for extra, needle in ((["--cache", ""], "--cache"), (["--config", ""], "--config")):
-        code, out, err = run(capsys, ["network", *command, *extra, "--set", "duration=20", "--set", "slot=1"])
+        code, out, err = run(
+            capsys, ["network", *command, *extra, "--set", "duration=20", "--set", "slot=1"]
+        )
         assert code == 2 and err.count("\n") == 1 and needle in err, err
     assert not (tmp_path / "s.cache").exists() and not (tmp_path / "s.csv").exists()
 
 
 def test_solve_plot_reports_the_file_written(capsys, tmp_path):
     path = tmp_path / "plot.pdf"
-    code, out, err = run(capsys, ["network", "solve", "--scheme", "straight-flight", *SHORT, "--plot", str(path)])
+    code, out, err = run(
+        capsys, ["network", "solve", "--scheme", "straight-flight", *SHORT, "--plot", str(path)]
+    )
     assert code == 0, err
-    assert [p.name for p in tmp_path.iterdir()] == ["plot.pdf"] and path.read_bytes()[:5] == b"%PDF-"
+    assert [p.name for p in tmp_path.iterdir()] == ["plot.pdf"] and path.read_bytes()[
+        :5
+    ] == b"%PDF-"
     (line,) = [ln for ln in out.splitlines() if ln.startswith("plot ")]
     assert line.split()[1] == str(path)
 
 
 def test_bound_spacing_is_named_in_its_error(capsys):
     # Before: "spacing: must be a positive length [m], got 0" (the lattice's option).
-    code, out, err = run(capsys, ["network", "solve", "--scheme", "optimal", *SHORT, "--option", "bound_spacing=0"])
+    code, out, err = run(
+        capsys, ["network", "solve", "--scheme", "optimal", *SHORT, "--option", "bound_spacing=0"]
+    )
     assert code == 2 and err.count("\n") == 1
     assert err.startswith("ipsac: error: ") and "bound_spacing: got 0" in err, err

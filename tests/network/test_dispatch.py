@@ -10,7 +10,12 @@ from ipsac.network import SCHEMES, NetworkSolution, Scenario, scheme_options, so
 
 def test_registry_has_the_benchmarks():
     assert {"straight-flight", "fly-hover-fly"} <= set(SCHEMES)
-    assert scheme_options("fly-hover-fly") == ("grid", "candidates", "point_budget", "memory_budget")
+    assert scheme_options("fly-hover-fly") == (
+        "grid",
+        "candidates",
+        "point_budget",
+        "memory_budget",
+    )
     assert scheme_options("straight-flight") == ()
 
 
@@ -48,11 +53,15 @@ def test_a_scheme_that_is_not_a_name_and_a_q_that_is_not_numbers():
     from ipsac.network import schedule
 
     sc = Scenario(duration=20.0)
-    with pytest.raises(ParameterError, match=r"scheme: expected one scheme name \(a str\), got \['straight"):
-        solve(sc, ["straight-flight"])              # TypeError (unhashable) before
+    with pytest.raises(
+        ParameterError, match=r"scheme: expected one scheme name \(a str\), got \['straight"
+    ):
+        solve(sc, ["straight-flight"])  # TypeError (unhashable) before
     with pytest.raises(ParameterError, match="scheme: expected one scheme name"):
         scheme_options(None)
-    with pytest.raises(ParameterError, match=r"q: got 'abc'; expected finite positions of shape \(80, 2\)"):
-        schedule(sc, "abc")                          # ValueError before
+    with pytest.raises(
+        ParameterError, match=r"q: got 'abc'; expected finite positions of shape \(80, 2\)"
+    ):
+        schedule(sc, "abc")  # ValueError before
     with pytest.raises(ParameterError, match="q: got"):
         schedule(sc, [[0, 0], [1]])

@@ -14,8 +14,7 @@ import pytest
 from numpy.testing import assert_array_equal
 
 from ipsac import InfeasibleError
-from ipsac.network import Scenario, schedule
-from ipsac.network import model
+from ipsac.network import Scenario, model, schedule
 from ipsac.network.schemes.frame_cache import FrameScheduler
 
 
@@ -30,8 +29,15 @@ def walk(sc, rng, centre, n):
 @pytest.fixture
 def sc():
     base = Scenario()
-    return base.replace(users=base.users[:3], targets=base.targets[:2], duration=30.0,
-                        frame_length=5.0, slot=0.5, start=(400.0, 200.0), end=(400.0, 200.0))
+    return base.replace(
+        users=base.users[:3],
+        targets=base.targets[:2],
+        duration=30.0,
+        frame_length=5.0,
+        slot=0.5,
+        start=(400.0, 200.0),
+        end=(400.0, 200.0),
+    )
 
 
 @pytest.mark.parametrize("min_rate", [0.0, 0.25, 1.5])
@@ -73,7 +79,9 @@ def test_frame_rate_is_the_one_frame_schedule(sc, rng):
     nl = sc.slots_per_frame
     p = walk(sc, rng, (400.0, 180.0), nl)
     one = sc.replace(duration=sc.frame_length, start=tuple(p[0]), end=tuple(p[-1]))
-    assert FrameScheduler(sc).frame_rate(p) == pytest.approx(schedule(one, p).average_rate, rel=1e-12)
+    assert FrameScheduler(sc).frame_rate(p) == pytest.approx(
+        schedule(one, p).average_rate, rel=1e-12
+    )
 
 
 def _enumerated_no_qos(sc, qf):
@@ -82,15 +90,17 @@ def _enumerated_no_qos(sc, qf):
     best_c = rc.max(axis=1)
     best = -np.inf
     for slots in itertools.permutations(range(qf.shape[0]), sc.num_targets):
-        vals = [np.nanmax(ri[n, :, j]) if not np.all(np.isnan(ri[n, :, j])) else -np.inf
-                for j, n in enumerate(slots)]
+        vals = [
+            np.nanmax(ri[n, :, j]) if not np.all(np.isnan(ri[n, :, j])) else -np.inf
+            for j, n in enumerate(slots)
+        ]
         rest = best_c.sum() - best_c[list(slots)].sum()
         best = max(best, rest + sum(vals))
     return best
 
 
 def test_bound_against_enumeration_and_exact(sc, rng):
-    tiny = sc.replace(frame_length=2.0, duration=4.0)           # 4 slots a frame, 2 frames
+    tiny = sc.replace(frame_length=2.0, duration=4.0)  # 4 slots a frame, 2 frames
     for _ in range(6):
         q = walk(tiny, rng, rng.uniform(330, 470, 2), tiny.num_slots)
         fs = FrameScheduler(tiny)
@@ -111,7 +121,7 @@ def test_bound_against_enumeration_and_exact(sc, rng):
 def test_infeasible_frame_is_named(sc, rng):
     nl = sc.slots_per_frame
     p = walk(sc, rng, (400.0, 180.0), nl)
-    far = np.tile([[2000.0, 2000.0]], (nl, 1))                 # no target within reach
+    far = np.tile([[2000.0, 2000.0]], (nl, 1))  # no target within reach
     q = np.vstack([p] * 3 + [far] + [p] * 2)
     with pytest.raises(InfeasibleError, match=rf"^frame 4 \(slots {3 * nl + 1}\.\.{4 * nl}\)"):
         FrameScheduler(sc.replace(min_rate=0.0)).schedule(q)

@@ -37,7 +37,9 @@ def test_scenarios_are_reproducible_and_span_the_space(fuzz):
     assert {d["antennas_x"] for d in draws} == set(range(1, 9))
     heights = [d["altitude"] for d in draws]
     assert 20 <= min(heights) < 40 and 180 < max(heights) <= 200
-    coords = [c for d in draws for p in d["users"] + d["targets"] + [d["start"], d["end"]] for c in p]
+    coords = [
+        c for d in draws for p in d["users"] + d["targets"] + [d["start"], d["end"]] for c in p
+    ]
     assert min(coords) >= -1e-9 and max(coords) <= 1000 + 1e-9
     assert any(d["min_rate"] == 0 for d in draws) and any(d["min_rate"] > 0 for d in draws)
     assert any(d["gain_threshold"] == 0 for d in draws)
@@ -48,15 +50,24 @@ def test_cross_checks_flag_a_bound_below_a_rate_and_optimal_alone_infeasible(fuz
     def rec(i, scheme, outcome, rate=float("nan"), bound=float("nan")):
         return {"i": i, "scheme": scheme, "outcome": outcome, "rate": rate, "bound": bound}
 
-    records = [rec(0, "optimal", "valid", 10.0, 10.5), rec(0, "penalty-sca", "valid", 10.6),
-               rec(0, "straight-flight", "InfeasibleError"),
-               rec(1, "optimal", "InfeasibleError"), rec(1, "fly-hover-fly", "valid", 3.0),
-               rec(2, "optimal", "valid", 5.0, 5.0), rec(2, "low-complexity", "valid", 5.0)]
+    records = [
+        rec(0, "optimal", "valid", 10.0, 10.5),
+        rec(0, "penalty-sca", "valid", 10.6),
+        rec(0, "straight-flight", "InfeasibleError"),
+        rec(1, "optimal", "InfeasibleError"),
+        rec(1, "fly-hover-fly", "valid", 3.0),
+        rec(2, "optimal", "valid", 5.0, 5.0),
+        rec(2, "low-complexity", "valid", 5.0),
+    ]
     got = fuzz.cross_checks(records)
-    assert got["bound_below_rate"] == [{"i": 0, "scheme": "penalty-sca", "rate": 10.6, "bound": 10.5}]
+    assert got["bound_below_rate"] == [
+        {"i": 0, "scheme": "penalty-sca", "rate": 10.6, "bound": 10.5}
+    ]
     assert got["optimal_infeasible"] == [1]
-    assert got["feasibility_splits"] == {"straight-flight infeasible where another solved": 1,
-                                         "optimal infeasible where another solved": 1}
+    assert got["feasibility_splits"] == {
+        "straight-flight infeasible where another solved": 1,
+        "optimal infeasible where another solved": 1,
+    }
 
 
 @pytest.mark.slow

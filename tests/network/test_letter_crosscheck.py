@@ -46,17 +46,32 @@ from ipsac.network.dispatch import solve
 from ipsac.network.validate import validate_network
 
 
-def letter_params(dt: float, array: str = "horizontal", duration: float = 10.0) -> ipsac.SystemParams:
+def letter_params(
+    dt: float, array: str = "horizontal", duration: float = 10.0
+) -> ipsac.SystemParams:
     return ipsac.SystemParams(duration=duration, frame_length=5.0, sensing_time=dt, array=array)
 
 
 def network_scenario(p: ipsac.SystemParams, dt: float) -> Scenario:
     d = p.target_distance
-    return Scenario(users=[(0.0, 0.0)], targets=[(d, 0.0)], antennas_x=p.antennas, antennas_y=1,
-                    altitude=p.altitude, max_power=p.max_power, beta0_db=p.beta0_db,
-                    noise_db=p.noise_db, gain_threshold=p.gain_threshold, min_rate=0.0,
-                    duration=p.duration, frame_length=p.frame_length, slot=dt,
-                    max_speed=p.max_speed, start=(d, 0.0), end=(d, 0.0))
+    return Scenario(
+        users=[(0.0, 0.0)],
+        targets=[(d, 0.0)],
+        antennas_x=p.antennas,
+        antennas_y=1,
+        altitude=p.altitude,
+        max_power=p.max_power,
+        beta0_db=p.beta0_db,
+        noise_db=p.noise_db,
+        gain_threshold=p.gain_threshold,
+        min_rate=0.0,
+        duration=p.duration,
+        frame_length=p.frame_length,
+        slot=dt,
+        max_speed=p.max_speed,
+        start=(d, 0.0),
+        end=(d, 0.0),
+    )
 
 
 def discretization_scale(p: ipsac.SystemParams, dt: float) -> float:
@@ -75,10 +90,16 @@ def test_steering_vectors_are_conjugate_and_rates_agree():
         a_net = nm.steering_vector(sc, q, (point, 0.0))
         a_let = ipsac.letter.model.steering_vector(p, x, point)
         assert_allclose(a_net, np.conj(a_let), atol=1e-12)
-    assert_allclose(nm.comm_rate(sc, q)[:, 0], ipsac.letter.model.communication_rate(p, x), rtol=1e-13)
+    assert_allclose(
+        nm.comm_rate(sc, q)[:, 0], ipsac.letter.model.communication_rate(p, x), rtol=1e-13
+    )
     feasible = nm.sensing_feasible(sc, q)[:, 0]
     assert feasible.any() and not feasible.all()
-    assert_allclose(nm.isac_rate(sc, q)[feasible, 0, 0], ipsac.letter.model.sensing_rate(p, x[feasible]), rtol=1e-12)
+    assert_allclose(
+        nm.isac_rate(sc, q)[feasible, 0, 0],
+        ipsac.letter.model.sensing_rate(p, x[feasible]),
+        rtol=1e-12,
+    )
     # the letter's vertical array is another model: its sensing rates differ
     vertical = ipsac.letter.model.sensing_rate(letter_params(0.1, "vertical"), x[feasible])
     assert np.max(np.abs(vertical - nm.isac_rate(sc, q)[feasible, 0, 0])) > 1e-3
@@ -108,14 +129,14 @@ def test_penalty_sca_gap_shrinks_with_dt():
         p = letter_params(dt)
         ref = ipsac.solve(p, "optimal").average_rate
         sol = solve(network_scenario(p, dt), "penalty-sca")
-        assert validate_network(sol).ok            # a rate counts only for a valid solution
+        assert validate_network(sol).ok  # a rate counts only for a valid solution
         gaps.append(abs(sol.average_rate - ref))
     assert gaps[1] < gaps[0]
 
 
 # ----------------------------------------------------------- issue 17: validity
 ISSUE_RUNS = [(t, dt) for t in (10.0, 20.0, 30.0, 40.0, 50.0, 100.0) for dt in (0.05, 0.1, 0.2)]
-FAST_RUNS = [(50.0, 0.1), (10.0, 0.05), (100.0, 0.2)]     # the first failed by 1.6e-5 m
+FAST_RUNS = [(50.0, 0.1), (10.0, 0.05), (100.0, 0.2)]  # the first failed by 1.6e-5 m
 
 
 def _issue_run(t: float, dt: float, scheme: str) -> None:
@@ -124,7 +145,7 @@ def _issue_run(t: float, dt: float, scheme: str) -> None:
     report = validate_network(sol)
     assert report.ok, str(report)
     moves = np.linalg.norm(np.diff(sol.q, axis=0), axis=1)
-    assert moves.max() <= sc.step                       # not merely within the validator's 1e-9
+    assert moves.max() <= sc.step  # not merely within the validator's 1e-9
     assert np.array_equal(sol.q[0], sc.start_xy) and np.array_equal(sol.q[-1], sc.end_xy)
 
 
@@ -179,5 +200,5 @@ def test_long_horizon_certificate_brackets_the_letter(t, dt):
     ref, scale, sol = _long(t, dt, "optimal")
     cert = sol.certificate
     assert cert is not None
-    assert cert["upper_bound"] >= ref - scale             # brackets the letter's optimum
+    assert cert["upper_bound"] >= ref - scale  # brackets the letter's optimum
     assert cert["gap"] <= 0.02

@@ -30,8 +30,14 @@ from ipsac.network.validate import validate_network
 @pytest.fixture(scope="module")
 def small() -> Scenario:
     base = Scenario()
-    return base.replace(users=base.users[:2], targets=base.targets[:2], duration=20.0,
-                        frame_length=10.0, slot=0.5, end=(400.0, 200.0))
+    return base.replace(
+        users=base.users[:2],
+        targets=base.targets[:2],
+        duration=20.0,
+        frame_length=10.0,
+        slot=0.5,
+        end=(400.0, 200.0),
+    )
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +72,7 @@ def test_shuttle_meets_constraints_and_repeats_the_frame(small, rng, phase_frame
         lo, hi = frame * nl, (frame + 1) * nl - 1
         if lo >= legs["join"] and hi <= legs["leave"]:
             expect = path if (frame + phase_frames) % 2 == 0 else path[::-1]
-            assert_allclose(q[lo:hi + 1], expect, atol=0)
+            assert_allclose(q[lo : hi + 1], expect, atol=0)
             full += 1
     assert full >= 1
     # on the shuttle between join and leave, and on straight legs outside
@@ -74,7 +80,7 @@ def test_shuttle_meets_constraints_and_repeats_the_frame(small, rng, phase_frame
 
 
 def test_shuttle_that_does_not_fit_is_reported(small, rng):
-    path = random_path(small, rng, (2000.0, 2000.0))   # far beyond reach in 20 s
+    path = random_path(small, rng, (2000.0, 2000.0))  # far beyond reach in 20 s
     with pytest.raises(InfeasibleError, match="reached"):
         lc.shuttle_trajectory(small, path, 0)
 
@@ -87,8 +93,9 @@ def test_time_reversed_frames_keep_the_frame_rate(small, rng):
     rate_one = schedule(one, path).average_rate
     frames = 4
     periodic = np.vstack([path if f % 2 == 0 else path[::-1] for f in range(frames)])
-    many = small.replace(duration=frames * small.frame_length, start=tuple(periodic[0]),
-                         end=tuple(periodic[-1]))
+    many = small.replace(
+        duration=frames * small.frame_length, start=tuple(periodic[0]), end=tuple(periodic[-1])
+    )
     assert_allclose(schedule(many, periodic).average_rate, rate_one, rtol=1e-12)
 
 
@@ -97,12 +104,14 @@ def test_solution_validates(small, small_solution):
     report = validate_network(sol)
     assert report.ok, str(report)
     info = sol.info
-    assert info["phase"] in (0, small.slots_per_frame)     # frame-aligned on this scenario
+    assert info["phase"] in (0, small.slots_per_frame)  # frame-aligned on this scenario
     assert 0 <= info["join"] <= info["leave"] <= small.num_slots - 1
     assert info["transit_slots"] == info["join"] + small.num_slots - 1 - info["leave"]
     chosen = [c for c in info["candidates"] if c["phase"] == info["phase"]]
     assert chosen[0]["average_rate"] == pytest.approx(sol.average_rate, rel=1e-12)
-    assert sol.average_rate == max(c["average_rate"] for c in info["candidates"] if c["average_rate"])
+    assert sol.average_rate == max(
+        c["average_rate"] for c in info["candidates"] if c["average_rate"]
+    )
     # the one-frame path is the stretch of q from the join on (its first full copy)
     q = sol.q
     assert np.all(np.linalg.norm(np.diff(q, axis=0), axis=1) <= small.step * (1 + 1e-9))
@@ -139,8 +148,9 @@ def test_no_common_sensing_position(small):
 def test_tl40_failed_subproblems_do_not_abort(monkeypatch):
     """T = T_L = 40 s, 1 s slots, K = J = 2: association call 3 and trajectory call 2 fail."""
     base = Scenario()
-    sc = base.replace(users=base.users[:2], targets=base.targets[:2], duration=40.0,
-                      frame_length=40.0, slot=1.0)
+    sc = base.replace(
+        users=base.users[:2], targets=base.targets[:2], duration=40.0, frame_length=40.0, slot=1.0
+    )
     clean = solve(sc, "low-complexity")
     solve_qp, step = ps._AssociationQP.solve, ps._trajectory_step
     calls = {"a": 0, "t": 0}
@@ -148,7 +158,9 @@ def test_tl40_failed_subproblems_do_not_abort(monkeypatch):
     def qp(obj, *args, **kw):
         calls["a"] += 1
         if calls["a"] == 3:
-            raise SolverError("penalty-sca: the association step ended with status 'solver_error' (injected)")
+            raise SolverError(
+                "penalty-sca: the association step ended with status 'solver_error' (injected)"
+            )
         return solve_qp(obj, *args, **kw)
 
     def traj(sc_, q0, *args, **kw):
@@ -179,7 +191,7 @@ def test_defaults():
 
 # ----------------------------------------------------------------- budgets (issue 18)
 def test_refine_path_keeps_the_coarse_positions_and_the_speed(small, rng):
-    for factor in (1, 2, 4, 5):                                 # divisors of N_L = 20
+    for factor in (1, 2, 4, 5):  # divisors of N_L = 20
         c_sc = small.replace(slot=small.slot * factor)
         coarse = random_path(c_sc, rng, (330.0, 250.0))[: small.slots_per_frame // factor]
         fine = lc.refine_path(coarse, factor)
@@ -191,15 +203,17 @@ def test_refine_path_keeps_the_coarse_positions_and_the_speed(small, rng):
 
 def test_frame_coarsening_is_the_smallest_divisor_that_fits(small):
     """Against a brute-force scan written from the definition."""
-    sc = small.replace(frame_length=12.0, duration=24.0)       # N_L = 24, K = J = 2
+    sc = small.replace(frame_length=12.0, duration=24.0)  # N_L = 24, K = J = 2
     nl, kj = sc.slots_per_frame, sc.num_users * sc.num_targets
     for budget in (200, 96, 48, 24, 8):
-        ref = min(c for c in range(1, nl + 1) if nl % c == 0 and nl // c >= 2 and (nl // c) * kj <= budget)
+        ref = min(
+            c for c in range(1, nl + 1) if nl % c == 0 and nl // c >= 2 and (nl // c) * kj <= budget
+        )
         assert lc.frame_coarsening(sc, budget, 1e12) == ref
     mem = lc.frame_problem_bytes(6, 2, 2)
-    assert lc.frame_coarsening(sc, 10**6, mem) == 4            # the memory budget binds: 24 / 4 = 6 slots
+    assert lc.frame_coarsening(sc, 10**6, mem) == 4  # the memory budget binds: 24 / 4 = 6 slots
     with pytest.raises(ParameterError, match="frame_budget/memory_budget"):
-        lc.frame_coarsening(sc, 7, 1e12)                        # not even 2 slots x 4 variables fit
+        lc.frame_coarsening(sc, 7, 1e12)  # not even 2 slots x 4 variables fit
 
 
 def test_frame_problem_bytes_covers_algorithm_1(small):
@@ -208,7 +222,7 @@ def test_frame_problem_bytes_covers_algorithm_1(small):
 
     from ipsac.network.schemes.penalty_sca_loop import PenaltySCAOptions, penalty_sca
 
-    sc = small.replace(slot=0.25)                               # N_L = 40, K = J = 2
+    sc = small.replace(slot=0.25)  # N_L = 40, K = J = 2
     nl = sc.slots_per_frame
     q0 = np.repeat(lc.hover_start(sc)[None], nl, axis=0)
     opts = PenaltySCAOptions(init="straight-flight", endpoints=False, max_sweeps=2)
@@ -221,8 +235,8 @@ def test_frame_problem_bytes_covers_algorithm_1(small):
 
 def test_over_budget_coarsens_the_frame_and_reports_it(small, small_solution):
     sc = small
-    nl = sc.slots_per_frame                                     # 20 slots of 0.5 s, K = J = 2
-    sol = solve(sc, "low-complexity", frame_budget=10 * 4)      # 10 slots at most
+    nl = sc.slots_per_frame  # 20 slots of 0.5 s, K = J = 2
+    sol = solve(sc, "low-complexity", frame_budget=10 * 4)  # 10 slots at most
     info = sol.info
     assert info["frame_coarsening"] == 2 and info["frame_slot"] == pytest.approx(2 * sc.slot)
     assert small_solution.info["frame_coarsening"] == 1
@@ -240,7 +254,7 @@ def test_over_budget_coarsens_the_frame_and_reports_it(small, small_solution):
 def test_phases_share_frames_and_match_whole_scheduling(small):
     """The rate = the returned trajectory scheduled whole by schedule(); the phases and
     the one-frame value share frames (each counted once, solved or reused)."""
-    sc = small.replace(duration=50.0)                           # 5 frames: the middle ones on the shuttle
+    sc = small.replace(duration=50.0)  # 5 frames: the middle ones on the shuttle
     sol = solve(sc, "low-complexity")
     info = sol.info
     assert sol.average_rate == pytest.approx(schedule(sc, sol.q).average_rate, rel=1e-12)

@@ -33,17 +33,25 @@ def ref_steering(sc, q, p):
     a = np.empty(sc.antennas_x * sc.antennas_y, dtype=complex)
     for mx in range(sc.antennas_x):
         for my in range(sc.antennas_y):
-            a[mx * sc.antennas_y + my] = complex(math.cos(-math.pi * (mx * phi + my * omega)),
-                                                 math.sin(-math.pi * (mx * phi + my * omega)))
+            a[mx * sc.antennas_y + my] = complex(
+                math.cos(-math.pi * (mx * phi + my * omega)),
+                math.sin(-math.pi * (mx * phi + my * omega)),
+            )
     return a
 
 
 def random_scenario(rng, mx=None, my=None, k=3, j=3, **kw):
     kw.setdefault("altitude", float(rng.uniform(20, 100)))
     kw.setdefault("gain_threshold", 0.0)
-    return Scenario(users=rng.uniform(0, 400, (k, 2)).tolist(), targets=rng.uniform(0, 400, (j, 2)).tolist(),
-                    antennas_x=mx or int(rng.integers(1, 7)), antennas_y=my or int(rng.integers(1, 7)),
-                    start=(200.0, 200.0), end=(200.0, 200.0), **kw)
+    return Scenario(
+        users=rng.uniform(0, 400, (k, 2)).tolist(),
+        targets=rng.uniform(0, 400, (j, 2)).tolist(),
+        antennas_x=mx or int(rng.integers(1, 7)),
+        antennas_y=my or int(rng.integers(1, 7)),
+        start=(200.0, 200.0),
+        end=(200.0, 200.0),
+        **kw,
+    )
 
 
 def test_steering_vector_definition(rng):
@@ -68,7 +76,7 @@ def test_correlation_against_explicit_inner_product(rng):
         q = rng.uniform(-200, 600, (20, 2))
         rho = nm.correlation(sc, q)
         assert rho.shape == (20, sc.num_users, sc.num_targets)
-        au = np.stack([nm.steering_vector(sc, q, u) for u in sc.user_xy], axis=-2)   # (N, K, M)
+        au = np.stack([nm.steering_vector(sc, q, u) for u in sc.user_xy], axis=-2)  # (N, K, M)
         av = np.stack([nm.steering_vector(sc, q, v) for v in sc.target_xy], axis=-2)  # (N, J, M)
         ref = np.abs(np.einsum("nkm,njm->nkj", np.conj(au), av)) / sc.antennas
         assert_allclose(rho, ref, rtol=1e-10, atol=1e-12)
@@ -101,10 +109,20 @@ def isac_case(sc, q, k, j):
 def feasible_cases(rng, n, pathloss=2.0, mmax=4):
     out = []
     while len(out) < n:
-        mx, my, h = int(rng.integers(1, mmax + 1)), int(rng.integers(1, mmax + 1)), float(rng.uniform(20, 100))
+        mx, my, h = (
+            int(rng.integers(1, mmax + 1)),
+            int(rng.integers(1, mmax + 1)),
+            float(rng.uniform(20, 100)),
+        )
         limit = mx * my * 0.1 / h**pathloss  # sensible from directly above
-        sc = random_scenario(rng, mx=mx, my=my, altitude=h, gain_threshold=float(rng.uniform(0.05, 1.0)) * limit,
-                             pathloss_exponent=pathloss)
+        sc = random_scenario(
+            rng,
+            mx=mx,
+            my=my,
+            altitude=h,
+            gain_threshold=float(rng.uniform(0.05, 1.0)) * limit,
+            pathloss_exponent=pathloss,
+        )
         q = rng.uniform(0, 400, 2)
         u = nm.power_fraction(sc, q)
         ok = np.flatnonzero(u < 1 - 1e-4)
@@ -138,20 +156,26 @@ def check_prop1_against_sdr(cases):
 
 
 def test_prop1_against_sdr(rng):
-    branches = check_prop1_against_sdr(feasible_cases(rng, 14) + feasible_cases(rng, 4, pathloss=4.0))
+    branches = check_prop1_against_sdr(
+        feasible_cases(rng, 14) + feasible_cases(rng, 4, pathloss=4.0)
+    )
     assert branches == {True, False}  # both the MRT and the constrained branch were met
 
 
 @pytest.mark.slow
 def test_prop1_against_sdr_large_arrays(rng):
-    check_prop1_against_sdr(feasible_cases(rng, 5, mmax=6) + feasible_cases(rng, 2, pathloss=3.0, mmax=6))
+    check_prop1_against_sdr(
+        feasible_cases(rng, 5, mmax=6) + feasible_cases(rng, 2, pathloss=3.0, mmax=6)
+    )
 
 
 def test_mrt_branch_when_target_and_user_align():
     sc = Scenario(users=[[100, 100]], targets=[[100, 100]], start=(0, 0), end=(0, 0))
     q = np.array([120.0, 90.0])
     assert_allclose(nm.isac_snr(sc, q), nm.comm_snr(sc, q)[:, None], rtol=1e-13)
-    assert_allclose(nm.isac_precoder(sc, q, 0, 0), nm.mrt_precoder(sc, q, sc.user_xy[0]), atol=1e-14)
+    assert_allclose(
+        nm.isac_precoder(sc, q, 0, 0), nm.mrt_precoder(sc, q, sc.user_xy[0]), atol=1e-14
+    )
 
 
 def test_infeasible_is_nan_and_precoder_raises():
@@ -173,17 +197,31 @@ def test_feasibility_matches_radius(rng):
 
 
 @settings(max_examples=60, deadline=None)
-@given(mx=st.integers(1, 8), my=st.integers(1, 8), h=st.floats(10, 150), gamma=st.floats(0, 3e-4),
-       seed=st.integers(0, 2**31), a=st.sampled_from([2.0, 3.0, 4.0]))
+@given(
+    mx=st.integers(1, 8),
+    my=st.integers(1, 8),
+    h=st.floats(10, 150),
+    gamma=st.floats(0, 3e-4),
+    seed=st.integers(0, 2**31),
+    a=st.sampled_from([2.0, 3.0, 4.0]),
+)
 def test_lemma2_bound_never_above_true_rate(mx, my, h, gamma, seed, a):
     rng = np.random.default_rng(seed)
     gamma = gamma if a == 2.0 else gamma * 1e-4
     mp = mx * my * 0.1
     if gamma * h**a > mp:
         return
-    sc = Scenario(users=rng.uniform(0, 300, (3, 2)).tolist(), targets=rng.uniform(0, 300, (2, 2)).tolist(),
-                  antennas_x=mx, antennas_y=my, altitude=h, gain_threshold=gamma, pathloss_exponent=a,
-                  start=(0, 0), end=(0, 0))
+    sc = Scenario(
+        users=rng.uniform(0, 300, (3, 2)).tolist(),
+        targets=rng.uniform(0, 300, (2, 2)).tolist(),
+        antennas_x=mx,
+        antennas_y=my,
+        altitude=h,
+        gain_threshold=gamma,
+        pathloss_exponent=a,
+        start=(0, 0),
+        end=(0, 0),
+    )
     q = rng.uniform(-50, 350, (50, 2))
     true, bound = nm.isac_rate(sc, q), nm.isac_rate_bound(sc, q)
     assert (np.isnan(true) == np.isnan(bound)).all()
@@ -212,12 +250,16 @@ def test_lemma1_against_2d_maximization(a):
         mp, h2 = sc.antennas * sc.max_power, sc.altitude**2
 
         def neg(z):
-            return -(mp - gamma * (h2 + np.sum((z - vj) ** 2, axis=-1)) ** (a / 2)) / (h2 + np.sum((z - uk) ** 2, axis=-1))
+            return -(mp - gamma * (h2 + np.sum((z - vj) ** 2, axis=-1)) ** (a / 2)) / (
+                h2 + np.sum((z - uk) ** 2, axis=-1)
+            )
 
         gx, gy = np.meshgrid(np.linspace(150, 650, 251), np.linspace(50, 500, 226))
         grid = np.stack([gx, gy], -1)
         z0 = grid.reshape(-1, 2)[np.argmin(neg(grid).ravel())]
-        res = minimize(neg, z0, method="Nelder-Mead", options={"xatol": 1e-8, "fatol": 1e-16, "maxiter": 4000})
+        res = minimize(
+            neg, z0, method="Nelder-Mead", options={"xatol": 1e-8, "fatol": 1e-16, "maxiter": 4000}
+        )
         assert_allclose(p, res.x, atol=1e-3)
         # on the segment from u_k to v_j
         t = np.dot(p - uk, vj - uk) / np.dot(vj - uk, vj - uk)
@@ -235,15 +277,30 @@ def test_lemma1_degenerate_cases():
 @pytest.mark.parametrize("m", [1, 4, 10])
 def test_reduces_to_the_letter(m):
     """K = J = 1 on the x-axis with a ULA along x is the letter's horizontal array."""
-    p = ipsac.SystemParams(antennas=m, array="horizontal", altitude=50.0, target_distance=300.0,
-                           gain_threshold=1e-5 * m)
-    sc = Scenario(users=[[0, 0]], targets=[[300, 0]], antennas_x=m, antennas_y=1, altitude=50.0,
-                  gain_threshold=p.gain_threshold, start=(0, 0), end=(0, 0))
+    p = ipsac.SystemParams(
+        antennas=m,
+        array="horizontal",
+        altitude=50.0,
+        target_distance=300.0,
+        gain_threshold=1e-5 * m,
+    )
+    sc = Scenario(
+        users=[[0, 0]],
+        targets=[[300, 0]],
+        antennas_x=m,
+        antennas_y=1,
+        altitude=50.0,
+        gain_threshold=p.gain_threshold,
+        start=(0, 0),
+        end=(0, 0),
+    )
     x = np.linspace(150, 450, 301)
     q = np.stack([x, np.zeros_like(x)], -1)
     assert_allclose(nm.correlation(sc, q)[:, 0, 0], ipsac.correlation(p, x), rtol=1e-12, atol=1e-14)
     assert_allclose(nm.comm_rate(sc, q)[:, 0], ipsac.communication_rate(p, x), rtol=1e-13)
-    assert_allclose(nm.isac_snr(sc, q)[:, 0, 0], ipsac.sensing_snr(p, x), rtol=1e-12, equal_nan=True)
+    assert_allclose(
+        nm.isac_snr(sc, q)[:, 0, 0], ipsac.sensing_snr(p, x), rtol=1e-12, equal_nan=True
+    )
     assert (nm.sensing_feasible(sc, q)[:, 0] == ipsac.sensing_feasible(p, x)).all()
 
 

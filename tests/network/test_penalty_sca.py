@@ -29,7 +29,7 @@ from ipsac.network import model as nm
 from ipsac.network.dispatch import solve
 from ipsac.network.schemes import penalty_sca as ps
 from ipsac.network.schemes import penalty_sca_loop as ps_loop
-from ipsac.network.schemes.benchmarks import fly_hover_fly_trajectory, straight_flight_trajectory
+from ipsac.network.schemes.benchmarks import straight_flight_trajectory
 from ipsac.network.validate import validate_network
 
 
@@ -37,8 +37,14 @@ from ipsac.network.validate import validate_network
 def small() -> Scenario:
     """T = 20 s, dt = 0.5 s, two frames, K = J = 2 (the default geometry's first two)."""
     base = Scenario()
-    return base.replace(users=base.users[:2], targets=base.targets[:2], duration=20.0,
-                        frame_length=10.0, slot=0.5, end=(400.0, 200.0))
+    return base.replace(
+        users=base.users[:2],
+        targets=base.targets[:2],
+        duration=20.0,
+        frame_length=10.0,
+        slot=0.5,
+        end=(400.0, 200.0),
+    )
 
 
 @pytest.fixture(scope="module")
@@ -56,9 +62,20 @@ def bound_objective(sc, q, alpha, e):
 
 
 # ------------------------------------------------------------------------ options
-@pytest.mark.parametrize("field,value", [("shrink", 1.5), ("shrink", 0.0), ("xi", 0.7), ("eps1", -1.0),
-                                         ("eta0", 0.0), ("eta_min", -2.0), ("max_sweeps", 0),
-                                         ("max_inner", 2.5), ("init", "hover")])
+@pytest.mark.parametrize(
+    "field,value",
+    [
+        ("shrink", 1.5),
+        ("shrink", 0.0),
+        ("xi", 0.7),
+        ("eps1", -1.0),
+        ("eta0", 0.0),
+        ("eta_min", -2.0),
+        ("max_sweeps", 0),
+        ("max_inner", 2.5),
+        ("init", "hover"),
+    ],
+)
 def test_options_are_validated(field, value):
     with pytest.raises(ParameterError, match=field):
         ps.PenaltySCAOptions(**{field: value})
@@ -94,18 +111,27 @@ def test_slack_update_minimizes_penalty():
 # ------------------------------------------------------------------------- step b
 def test_association_lp_equals_enumeration():
     """No penalty: the relaxed scheduling optimum equals the best integral schedule."""
-    sc = Scenario(users=[(0.0, 0.0), (120.0, 30.0)], targets=[(60.0, -40.0), (90.0, 80.0)],
-                  duration=2.0, frame_length=2.0, slot=0.5, min_rate=0.0,
-                  start=(30.0, 10.0), end=(40.0, 20.0))
+    sc = Scenario(
+        users=[(0.0, 0.0), (120.0, 30.0)],
+        targets=[(60.0, -40.0), (90.0, 80.0)],
+        duration=2.0,
+        frame_length=2.0,
+        slot=0.5,
+        min_rate=0.0,
+        start=(30.0, 10.0),
+        end=(40.0, 20.0),
+    )
     q = np.array([[30.0, 10.0], [35.0, 14.0], [50.0, 20.0], [40.0, 20.0]])
     rc, rd, feas = ps._slot_rates(sc, q)
     qp = ps._AssociationQP(sc, 1, "CLARABEL")
     k, j, n = sc.num_users, sc.num_targets, q.shape[0]
-    alpha, e, _, _ = qp.solve(rc, rd, feas, np.zeros((k, n)), np.zeros((k, j, n)), 0.0, float(rc.max()))
+    alpha, e, _, _ = qp.solve(
+        rc, rd, feas, np.zeros((k, n)), np.zeros((k, j, n)), 0.0, float(rc.max())
+    )
     got = bound_objective(sc, q, alpha, e)
     # enumeration: targets to distinct slots, each with a user; other slots serve the best user
-    rcm = nm.comm_rate(sc, q)                      # (N, K)
-    rb = nm.isac_rate_bound(sc, q)                 # (N, K, J)
+    rcm = nm.comm_rate(sc, q)  # (N, K)
+    rb = nm.isac_rate_bound(sc, q)  # (N, K, J)
     best = -np.inf
     for slots in itertools.permutations(range(n), j):
         for users in itertools.product(range(k), repeat=j):
@@ -125,15 +151,19 @@ def test_trajectory_step_minorizes_and_ascends(small):
     rc, rd, feas = ps._slot_rates(sc, q0)
     k, j, n = sc.num_users, sc.num_targets, sc.num_slots
     qp = ps._AssociationQP(sc, sc.num_frames, "CLARABEL")
-    alpha, e, _, _ = qp.solve(rc, rd, feas, np.zeros((k, n)), np.zeros((k, j, n)), 0.0, float(rc.max()))
-    e = np.where(e > ps._ACTIVE, e, 0.0)   # what the step sees
-    q1, val_new, val_old, _, _, _ = ps._trajectory_step(sc, q0, alpha, e, sc.num_frames, True, "CLARABEL")
+    alpha, e, _, _ = qp.solve(
+        rc, rd, feas, np.zeros((k, n)), np.zeros((k, j, n)), 0.0, float(rc.max())
+    )
+    e = np.where(e > ps._ACTIVE, e, 0.0)  # what the step sees
+    q1, val_new, val_old, _, _, _ = ps._trajectory_step(
+        sc, q0, alpha, e, sc.num_frames, True, "CLARABEL"
+    )
     alpha_c = np.where(alpha - e.sum(axis=1) > ps._ACTIVE, alpha, e.sum(axis=1))
     # tangent exact at the current point
     assert_allclose(val_old, bound_objective(sc, q0, alpha_c, e), rtol=1e-9)
     # a minorant below the true objective at the new point, and an ascent
     feas1 = nm.sensing_feasible(sc, q1).T
-    assert np.all(feas1[e.sum(axis=0) > 0])          # (J-27) where the step senses
+    assert np.all(feas1[e.sum(axis=0) > 0])  # (J-27) where the step senses
     assert val_new <= bound_objective(sc, q1, alpha_c, e) + 1e-7
     assert val_new >= val_old - 1e-7
     steps = np.linalg.norm(np.diff(q1, axis=0), axis=1)
@@ -158,8 +188,8 @@ def test_solution_validates_and_beats_benchmarks(small, small_solution):
 def test_diagnostics_are_consistent(small_solution):
     info = small_solution.info
     assert info["iterations"] == len(info["history"]) >= 1
-    assert info["solver_calls"]["trajectory"] >= info["iterations"]     # + retries of failed steps
-    assert info["solver_calls"]["association"] == info["iterations"] + 1   # + the LP start
+    assert info["solver_calls"]["trajectory"] >= info["iterations"]  # + retries of failed steps
+    assert info["solver_calls"]["association"] == info["iterations"] + 1  # + the LP start
     for block in ("association", "trajectory"):
         assert info["seconds_per_call"][block] > 0
     # the exact scheduling is optimal for the trajectory: a feasible own schedule cannot beat it
@@ -168,7 +198,7 @@ def test_diagnostics_are_consistent(small_solution):
     # Lemma 2 is a lower bound of the true rate on the algorithm's own relaxed variables
     assert info["bound_rate"] <= small_solution.average_rate + 0.5
     etas = [h["eta"] for h in info["history"]]
-    assert all(b <= a for a, b in zip(etas, etas[1:]))      # eta only shrinks
+    assert all(b <= a for a, b in zip(etas, etas[1:]))  # eta only shrinks
 
 
 def test_block_ascent_is_monotone_for_fixed_eta(small_solution):
@@ -191,8 +221,9 @@ def test_infeasible_initial_trajectory_is_reported(small):
 def tl40() -> Scenario:
     """T = T_L = 40 s (the journal's Figs. 5 and 7), 1 s slots, K = J = 2: one frame of 40 slots."""
     base = Scenario()
-    return base.replace(users=base.users[:2], targets=base.targets[:2], duration=40.0,
-                        frame_length=40.0, slot=1.0)
+    return base.replace(
+        users=base.users[:2], targets=base.targets[:2], duration=40.0, frame_length=40.0, slot=1.0
+    )
 
 
 class Faults:
@@ -207,7 +238,9 @@ class Faults:
             self.calls["association"] += 1
             if self.calls["association"] in association:
                 self.injected["association"] += 1
-                raise error("penalty-sca: the association step ended with status 'solver_error' (injected)")
+                raise error(
+                    "penalty-sca: the association step ended with status 'solver_error' (injected)"
+                )
             return solve_qp(obj, *args, **kw)
 
         def traj(sc, q0, *args, **kw):
@@ -225,12 +258,14 @@ def check_robust(sc, sol, faults, fhf_rate):
     report = validate_network(sol)
     assert report.ok, str(report)
     info = sol.info
-    assert sum(f["block"] == "association" for f in info["failures"]) == faults.injected["association"]
-    if faults.injected["trajectory"]:   # a failed step and its retry make one record
+    assert (
+        sum(f["block"] == "association" for f in info["failures"]) == faults.injected["association"]
+    )
+    if faults.injected["trajectory"]:  # a failed step and its retry make one record
         assert info["failed_steps"]["trajectory"] >= 1
     assert sum(info["failed_steps"].values()) == len(info["failures"])
     assert all(set(f) == {"sweep", "block", "status", "action"} for f in info["failures"])
-    assert sol.average_rate >= fhf_rate - 1e-9       # never below the start (FHF)
+    assert sol.average_rate >= fhf_rate - 1e-9  # never below the start (FHF)
 
 
 def test_tl40_unperturbed(tl40):
@@ -246,11 +281,13 @@ def test_tl40_unperturbed(tl40):
 def test_tl40_failed_association_step_is_passed_over(tl40, monkeypatch, error):
     """Sweep 2's association fails: (alpha, e) of sweep 1 are kept and the sweeps go on."""
     fhf = solve(tl40, "fly-hover-fly").average_rate
-    faults = Faults(monkeypatch, association={3}, error=error)   # call 1 is the initial LP
+    faults = Faults(monkeypatch, association={3}, error=error)  # call 1 is the initial LP
     sol = solve(tl40, "penalty-sca")
     check_robust(tl40, sol, faults, fhf)
     info = sol.info
-    assert [(f["sweep"], f["action"]) for f in info["failures"]] == [(2, "kept the last (alpha, e)")]
+    assert [(f["sweep"], f["action"]) for f in info["failures"]] == [
+        (2, "kept the last (alpha, e)")
+    ]
     assert info["stopped"] != "association_failed"
     assert error.__name__ in info["failures"][0]["status"]
     assert sol.average_rate > fhf + 1e-3
@@ -265,11 +302,13 @@ def test_tl40_two_failed_association_steps_stop_cleanly(tl40, monkeypatch, error
     check_robust(tl40, sol, faults, fhf)
     info = sol.info
     assert info["stopped"] == "association_failed"
-    assert [(f["sweep"], f["action"]) for f in info["failures"]] == [(1, "kept the last (alpha, e)"),
-                                                                     (2, "stopped")]
+    assert [(f["sweep"], f["action"]) for f in info["failures"]] == [
+        (1, "kept the last (alpha, e)"),
+        (2, "stopped"),
+    ]
     assert info["iterations"] == len(info["history"]) == 1
     assert info["converged"] is False
-    assert sol.average_rate > fhf + 1e-3              # sweep 1's trajectory step was kept
+    assert sol.average_rate > fhf + 1e-3  # sweep 1's trajectory step was kept
 
 
 def test_tl40_failed_initial_lp_starts_from_exact_scheduling(tl40, monkeypatch):
@@ -315,7 +354,7 @@ def test_real_solver_failure_mid_run_raises(small, monkeypatch):
     real = cp.Problem.solve
 
     def failing(self, *args, **kw):
-        if any(isinstance(c, cp.constraints.SOC) for c in self.constraints):   # the trajectory step
+        if any(isinstance(c, cp.constraints.SOC) for c in self.constraints):  # the trajectory step
             raise cp.error.SolverError("Solver 'CLARABEL' failed (injected)")
         return real(self, *args, **kw)
 
@@ -346,7 +385,7 @@ def test_association_qp_memory_is_linear_in_size():
     rc, rd, feas = ps._slot_rates(sc, q)
     k, j, n = sc.num_users, sc.num_targets, sc.num_slots
     args = (rc, rd, feas, np.zeros((k, n)), np.zeros((k, j, n)), 0.01, float(rc.max()))
-    ps._AssociationQP(sc, sc.num_frames, "CLARABEL").solve(*args)    # cvxpy's lazy imports, untraced
+    ps._AssociationQP(sc, sc.num_frames, "CLARABEL").solve(*args)  # cvxpy's lazy imports, untraced
     tracemalloc.start()
     try:
         ps._AssociationQP(sc, sc.num_frames, "CLARABEL").solve(*args)
@@ -394,7 +433,7 @@ def test_tour_start_where_fly_hover_fly_is_infeasible(tl40):
     assert np.linalg.norm(np.diff(q, axis=0), axis=1).max() <= sc.step
     assert_allclose(q[[0, -1]], [sc.start_xy, sc.end_xy], atol=1e-12)
     near = np.linalg.norm(q[:, None] - sc.target_xy[None], axis=-1).min(axis=0)
-    assert np.all(near <= sc.sensing_radius)                 # passes within range of each target
+    assert np.all(near <= sc.sensing_radius)  # passes within range of each target
     for scheme in ("penalty-sca", "low-complexity"):
         sol = solve(sc, scheme)
         report = validate_network(sol)
@@ -410,16 +449,18 @@ def test_exact_start_is_the_exact_schedule(small):
 
     sched = schedule(small, q)
     assert set(np.unique(alpha)) <= {0.0, 1.0} and set(np.unique(e)) <= {0.0, 1.0}
-    assert np.all(alpha.sum(axis=0) <= 1)                                  # (J-7)
-    assert np.all(alpha >= e.sum(axis=1))                                  # (J-24)
+    assert np.all(alpha.sum(axis=0) <= 1)  # (J-7)
+    assert np.all(alpha >= e.sum(axis=1))  # (J-24)
     sensed = e.sum(axis=0).reshape(small.num_targets, small.num_frames, -1).sum(axis=2)
-    assert np.all(sensed == 1)                                             # (J-25)
-    assert_allclose(np.where(alpha.max(axis=0) > 0, alpha.argmax(axis=0), -1)[sched.user >= 0],
-                    sched.user[sched.user >= 0])
+    assert np.all(sensed == 1)  # (J-25)
+    assert_allclose(
+        np.where(alpha.max(axis=0) > 0, alpha.argmax(axis=0), -1)[sched.user >= 0],
+        sched.user[sched.user >= 0],
+    )
 
 
 # -------------------------------------------------------------------- slow checks
-FIGURE_POINTS = {   # the journal's figure scenarios, 1 s slots unless stated
+FIGURE_POINTS = {  # the journal's figure scenarios, 1 s slots unless stated
     "fig5/7 T_L=40": dict(duration=40.0, frame_length=40.0),
     "fig7 Gamma=1e-4": dict(duration=40.0, frame_length=40.0, gain_threshold=1e-4),
     "fig5 T_L=10": dict(duration=40.0, frame_length=10.0),
@@ -427,7 +468,9 @@ FIGURE_POINTS = {   # the journal's figure scenarios, 1 s slots unless stated
     "fig3 Gamma=0": dict(duration=40.0, frame_length=20.0, gain_threshold=0.0),
     "fig3 Gamma=12e-5": dict(duration=40.0, frame_length=20.0, gain_threshold=12e-5),
     # at 1 s slots the first 5 s frame cannot reach four targets (every scheme is infeasible)
-    "fig4 Gamma=1.2e-4 T_L=5": dict(duration=40.0, frame_length=5.0, gain_threshold=1.2e-4, slot=0.5),
+    "fig4 Gamma=1.2e-4 T_L=5": dict(
+        duration=40.0, frame_length=5.0, gain_threshold=1.2e-4, slot=0.5
+    ),
     "fig8b T=320": dict(duration=320.0, slot=2.0),
     "fig9 a=4": dict(duration=40.0, frame_length=20.0, pathloss_exponent=4.0, gain_threshold=8e-9),
 }
@@ -441,12 +484,12 @@ def test_figure_points_solve(point, scheme):
     sol = solve(sc, scheme)
     report = validate_network(sol)
     assert report.ok, str(report)
-    for benchmark in ("straight-flight", "fly-hover-fly"):   # SF is infeasible at T_L = 5 s
+    for benchmark in ("straight-flight", "fly-hover-fly"):  # SF is infeasible at T_L = 5 s
         try:
             rate = solve(sc, benchmark).average_rate
         except InfeasibleError:
             continue
-        if scheme == "penalty-sca" or benchmark == "straight-flight":   # penalty-sca starts at FHF
+        if scheme == "penalty-sca" or benchmark == "straight-flight":  # penalty-sca starts at FHF
             assert sol.average_rate >= rate - 1e-9, benchmark
 
 
@@ -465,10 +508,16 @@ def test_random_scenarios_beat_benchmarks(rng):
     while done < 3:
         k, j = int(rng.integers(1, 4)), int(rng.integers(1, 4))
         try:
-            sc = Scenario(users=rng.uniform(0, 500, (k, 2)).tolist(), targets=rng.uniform(0, 500, (j, 2)).tolist(),
-                          start=rng.uniform(0, 500, 2).tolist(), end=rng.uniform(0, 500, 2).tolist(),
-                          duration=20.0, frame_length=10.0, slot=0.5,
-                          min_rate=float(rng.choice([0.0, 0.25])))
+            sc = Scenario(
+                users=rng.uniform(0, 500, (k, 2)).tolist(),
+                targets=rng.uniform(0, 500, (j, 2)).tolist(),
+                start=rng.uniform(0, 500, 2).tolist(),
+                end=rng.uniform(0, 500, 2).tolist(),
+                duration=20.0,
+                frame_length=10.0,
+                slot=0.5,
+                min_rate=float(rng.choice([0.0, 0.25])),
+            )
         except ParameterError:
             continue
         rates = {}

@@ -6,11 +6,11 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import matplotlib.pyplot as plt  # noqa: E402
-import pytest  # noqa: E402
+import matplotlib.pyplot as plt
+import pytest
 
-from ipsac.network import Scenario, solve  # noqa: E402
-from ipsac.network.plotting import plot_network_solution, plot_network_trajectory  # noqa: E402
+from ipsac.network import Scenario, solve
+from ipsac.network.plotting import plot_network_solution, plot_network_trajectory
 
 
 def test_plots(tmp_path):
@@ -29,7 +29,9 @@ def test_numerical_modules_do_not_import_matplotlib():
     import subprocess
     import sys
 
-    code = ("import sys, ipsac.network, ipsac.cli.network, ipsac.network.schemes.benchmarks; "
-            "print('matplotlib' in sys.modules)")
+    code = (
+        "import sys, ipsac.network, ipsac.cli.network, ipsac.network.schemes.benchmarks; "
+        "print('matplotlib' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

@@ -27,8 +27,12 @@ def brute_force_frame(sc, q):
     """Best frame sum rate over all schedules (None if infeasible); q (N_L, 2)."""
     k, j, nl = sc.num_users, sc.num_targets, q.shape[0]
     rc, ri = nm.comm_rate(sc, q), nm.isac_rate(sc, q)
-    options = [(u, -1) for u in range(k)] + [(u, t) for u in range(k) for t in range(j)] \
-        + [(-1, t) for t in range(j)] + [(-1, -1)]
+    options = (
+        [(u, -1) for u in range(k)]
+        + [(u, t) for u in range(k) for t in range(j)]
+        + [(-1, t) for t in range(j)]
+        + [(-1, -1)]
+    )
     best = None
     for combo in itertools.product(options, repeat=nl):
         targets = [t for _, t in combo if t >= 0]
@@ -52,15 +56,25 @@ def brute_force_frame(sc, q):
 def tiny(rng, k, j, nl, frames, min_rate):
     users = rng.uniform(0, 300, (k, 2))
     targets = rng.uniform(0, 300, (j, 2))
-    return Scenario(users=users.tolist(), targets=targets.tolist(), antennas_x=2, antennas_y=3,
-                    gain_threshold=float(rng.uniform(1e-6, 3e-5)), min_rate=min_rate,
-                    duration=frames * nl * 0.5, frame_length=nl * 0.5, slot=0.5,
-                    start=(150.0, 150.0), end=(150.0, 150.0), max_speed=1000.0)
+    return Scenario(
+        users=users.tolist(),
+        targets=targets.tolist(),
+        antennas_x=2,
+        antennas_y=3,
+        gain_threshold=float(rng.uniform(1e-6, 3e-5)),
+        min_rate=min_rate,
+        duration=frames * nl * 0.5,
+        frame_length=nl * 0.5,
+        slot=0.5,
+        start=(150.0, 150.0),
+        end=(150.0, 150.0),
+        max_speed=1000.0,
+    )
 
 
 def check_against_brute_force(sc, q):
     nl = sc.slots_per_frame
-    refs = [brute_force_frame(sc, q[f * nl:(f + 1) * nl]) for f in range(sc.num_frames)]
+    refs = [brute_force_frame(sc, q[f * nl : (f + 1) * nl]) for f in range(sc.num_frames)]
     if any(r is None for r in refs):
         with pytest.raises(InfeasibleError, match="frame"):
             schedule(sc, q)
@@ -76,7 +90,7 @@ def check_against_brute_force(sc, q):
         assert_allclose(ev.rate, s.rate, rtol=1e-14)
         assert np.all(s.user_frame_rates >= sc.min_rate * (1 - 1e-9))
         for f in range(sc.num_frames):
-            t = s.target[f * nl:(f + 1) * nl]
+            t = s.target[f * nl : (f + 1) * nl]
             assert sorted(t[t >= 0].tolist()) == list(range(sc.num_targets))
     return True
 
@@ -131,7 +145,9 @@ def test_qos_binds_on_straight_flight():
 def test_infeasible_messages():
     sc = Scenario()
     far = np.tile([[900.0, 900.0]], (sc.num_slots, 1))
-    with pytest.raises(InfeasibleError, match=r"frame 1 \(slots 1\.\.80\).*target 1 cannot be sensed"):
+    with pytest.raises(
+        InfeasibleError, match=r"frame 1 \(slots 1\.\.80\).*target 1 cannot be sensed"
+    ):
         schedule(sc, far)
     q = np.tile([[400.0, 140.0]], (sc.num_slots, 1))
     with pytest.raises(InfeasibleError, match="user .* at most"):
@@ -250,11 +266,11 @@ def test_schedule_gap_reaches_json_sweep_row_and_csv(monkeypatch, tmp_path):
     import functools
     import json
 
+    from ipsac.engine.result import SweepResult
+    from ipsac.engine.run import sweep
     from ipsac.network import NetworkSolution
     from ipsac.network import solution as ns
     from ipsac.network.sweep import random_placement, run_network_task
-    from ipsac.engine.run import sweep
-    from ipsac.engine.result import SweepResult
 
     sc = random_placement(Scenario(gain_threshold=2e-5, duration=20, frame_length=20), 4)
     proved = run_network_task(sc, "straight-flight", {})
@@ -262,8 +278,9 @@ def test_schedule_gap_reaches_json_sweep_row_and_csv(monkeypatch, tmp_path):
     monkeypatch.setattr(ns, "schedule", functools.partial(schedule, node_limit=1))
     row = run_network_task(sc, "straight-flight", {})
     assert row["status"] == "gap" and 1e-9 < row["schedule_gap"] < 1e-2 and row["valid"] is True
-    sol = ns.NetworkSolution.from_trajectory(sc, "straight-flight", np.linspace(sc.start_xy, sc.end_xy,
-                                                                                sc.num_slots))
+    sol = ns.NetworkSolution.from_trajectory(
+        sc, "straight-flight", np.linspace(sc.start_xy, sc.end_xy, sc.num_slots)
+    )
     data = json.loads(sol.to_json())
     assert data["schedule_gap"] == row["schedule_gap"] > 0
     assert NetworkSolution.from_dict(data).schedule_gap == data["schedule_gap"]
@@ -284,9 +301,22 @@ def test_cli_solve_prints_the_schedule_gap_and_json_parses(capsys, monkeypatch):
     from ipsac.network.sweep import random_placement
 
     sc = random_placement(Scenario(gain_threshold=2e-5, duration=20, frame_length=20), 4)
-    argv = ["network", "solve", "--scheme", "straight-flight", "--set", "duration=20", "--set",
-            "frame_length=20", "--set", "gain_threshold=2e-5", "--set", f"users={[list(u) for u in sc.users]}",
-            "--set", f"targets={[list(t) for t in sc.targets]}"]
+    argv = [
+        "network",
+        "solve",
+        "--scheme",
+        "straight-flight",
+        "--set",
+        "duration=20",
+        "--set",
+        "frame_length=20",
+        "--set",
+        "gain_threshold=2e-5",
+        "--set",
+        f"users={[list(u) for u in sc.users]}",
+        "--set",
+        f"targets={[list(t) for t in sc.targets]}",
+    ]
     assert main(argv) == 0
     assert "schedule gap" not in capsys.readouterr().out
     monkeypatch.setattr(ns, "schedule", functools.partial(schedule, node_limit=1))
@@ -312,7 +342,10 @@ def test_min_slots_cut_against_subsets(rng):
         need = float(rng.uniform(0.5, slots.sum(axis=0).max() * 1.1))
         got = _min_slots(rc, count.astype(float), need)
         for user in range(k):
-            sizes = [len(s) for r in range(1, len(slots) + 1)
-                     for s in itertools.combinations(range(len(slots)), r)
-                     if slots[list(s), user].sum() >= need]
+            sizes = [
+                len(s)
+                for r in range(1, len(slots) + 1)
+                for s in itertools.combinations(range(len(slots)), r)
+                if slots[list(s), user].sum() >= need
+            ]
             assert got[user] == (min(sizes) if sizes else len(slots) + 1)

@@ -17,7 +17,9 @@ from ipsac.network.schemes.benchmarks import straight_flight_trajectory
 @pytest.fixture(scope="module")
 def sf():
     sc = Scenario(duration=40.0)
-    return NetworkSolution.from_trajectory(sc, "straight-flight", straight_flight_trajectory(sc), {"iterations": 0})
+    return NetworkSolution.from_trajectory(
+        sc, "straight-flight", straight_flight_trajectory(sc), {"iterations": 0}
+    )
 
 
 def test_from_trajectory(sf):
@@ -54,9 +56,12 @@ def test_json_round_trip_is_exact(sf):
 def test_certificate_and_own_schedule(sf):
     sc = sf.scenario
     own = (np.zeros(sc.num_slots, int), sf.target.copy())  # always serve user 0
-    sol = NetworkSolution.from_trajectory(sc, "x", sf.q, own_schedule=own,
-                                          certificate={"upper_bound": 20.0, "gap": 0.5})
-    assert sol.info["scheduling_gain"] == pytest.approx(sol.average_rate - sol.info["own_schedule_rate"])
+    sol = NetworkSolution.from_trajectory(
+        sc, "x", sf.q, own_schedule=own, certificate={"upper_bound": 20.0, "gap": 0.5}
+    )
+    assert sol.info["scheduling_gain"] == pytest.approx(
+        sol.average_rate - sol.info["own_schedule_rate"]
+    )
     assert sol.info["scheduling_gain"] > 0
     back = NetworkSolution.from_json(sol.to_json())
     assert back.certificate == {"upper_bound": 20.0, "gap": 0.5}
@@ -77,7 +82,9 @@ def test_slot_precoders_meet_sensing(sf):
     sc = sf.scenario
     s = sf.sensing_slots
     d2 = sc.altitude**2 + np.sum((sf.q[s] - sc.target_xy[sf.target[s]]) ** 2, axis=1)
-    gain = np.array([nm.beam_pattern_gain(sc, sf.q[i], sf.precoder[i], sc.target_xy[sf.target[i]]) for i in s])
+    gain = np.array(
+        [nm.beam_pattern_gain(sc, sf.q[i], sf.precoder[i], sc.target_xy[sf.target[i]]) for i in s]
+    )
     assert np.all(gain / d2 >= sc.thresholds[sf.target[s]] * (1 - 1e-10))
 
 
@@ -92,7 +99,9 @@ def test_from_dict_refuses_what_a_cast_or_broadcast_would_change(sf):
 
     # im of shape (N, 1) broadcast against re (N, M) before
     bad = changed(lambda s: s["precoder"].update(im=[[0.0] for _ in range(sc.num_slots)]))
-    with pytest.raises(ParameterError, match=r"precoder: im has shape \(160, 1\); expected \(160, 16\)"):
+    with pytest.raises(
+        ParameterError, match=r"precoder: im has shape \(160, 1\); expected \(160, 16\)"
+    ):
         NetworkSolution.from_dict(bad)
     # a user index of 0.5 was truncated to 0
     bad = changed(lambda s: s["user"].__setitem__(3, 0.5))

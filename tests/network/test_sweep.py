@@ -11,10 +11,15 @@ import numpy as np
 import pytest
 
 from ipsac import ParameterError, SystemParams
+from ipsac.engine.run import (
+    NETWORK_RESULT_COLUMNS,
+    SweepResult,
+    confidence_interval,
+    seed_summary,
+    sweep,
+)
 from ipsac.network import Scenario, solve
 from ipsac.network.sweep import random_placement
-from ipsac.engine.run import (NETWORK_RESULT_COLUMNS, SweepResult, confidence_interval, seed_summary,
-                         sweep)
 
 # Tiny scenario: 20 slots of 1 s in one frame; SF solves in well under a second.
 BASE = Scenario(duration=20.0, frame_length=20.0, slot=1.0)
@@ -63,7 +68,9 @@ def test_csv_round_trip_keeps_points(serial, tmp_path):
 
 def test_resume_from_cache_solves_only_missing(tmp_path, monkeypatch):
     cache = tmp_path / "cache"
-    first = sweep(BASE, {"gain_threshold": [2e-5]}, SCHEMES, workers=1, progress=False, cache_dir=cache)
+    first = sweep(
+        BASE, {"gain_threshold": [2e-5]}, SCHEMES, workers=1, progress=False, cache_dir=cache
+    )
     assert first.cached == 0 and first.tasks == 1
     import ipsac.network.sweep as net
 
@@ -75,15 +82,21 @@ def test_resume_from_cache_solves_only_missing(tmp_path, monkeypatch):
         return real(sc, scheme, options)
 
     monkeypatch.setattr(net, "run_network_task", counting)
-    again = sweep(BASE, {"gain_threshold": [2e-5, 6e-5]}, SCHEMES, workers=1, progress=False,
-                  cache_dir=cache)
+    again = sweep(
+        BASE, {"gain_threshold": [2e-5, 6e-5]}, SCHEMES, workers=1, progress=False, cache_dir=cache
+    )
     assert again.cached == 1 and calls == ["straight-flight"]  # only the new point
     assert again.rows[0]["average_rate"] == first.rows[0]["average_rate"]
 
 
 def test_letter_sweep_is_unchanged():
-    res = sweep(SystemParams(duration=50.0), {"frame_length": [5.0]}, ["upper-bound"], workers=1,
-                progress=False)
+    res = sweep(
+        SystemParams(duration=50.0),
+        {"frame_length": [5.0]},
+        ["upper-bound"],
+        workers=1,
+        progress=False,
+    )
     assert "model" not in res.inputs and res.columns[-5:][0] == "scheme"
 
 
@@ -128,7 +141,9 @@ def test_seed_axis_reproducible_and_kept_in_csv(tmp_path):
     assert res.rows[0]["targets"] == res.rows[3]["targets"]
     assert res.rows[0]["targets"] != res.rows[1]["targets"]
     radius = res.inputs["placement"]["radius"]
-    assert radius == pytest.approx(0.9 * float(np.min(BASE.replace(gain_threshold=6e-5).sensing_radius)))
+    assert radius == pytest.approx(
+        0.9 * float(np.min(BASE.replace(gain_threshold=6e-5).sensing_radius))
+    )
     # the row's placement is the rule's, and its rate is the direct solve's
     sc = random_placement(BASE.replace(gain_threshold=6e-5), 1, area=AREA, radius=radius)
     assert res.rows[4]["targets"] == [list(t) for t in sc.targets]
@@ -137,8 +152,10 @@ def test_seed_axis_reproducible_and_kept_in_csv(tmp_path):
     assert [r["seed"] for r in back.rows] == [0, 1, 2, 0, 1, 2] and back == res
 
     summary = seed_summary(res)
-    assert [(s["gain_threshold"], s["scheme"]) for s in summary] == [(2e-5, "straight-flight"),
-                                                                     (6e-5, "straight-flight")]
+    assert [(s["gain_threshold"], s["scheme"]) for s in summary] == [
+        (2e-5, "straight-flight"),
+        (6e-5, "straight-flight"),
+    ]
     # hand computation of the 95% CI: t_{0.975, 2} = 4.302652729749464 (tables)
     x = np.array([r["average_rate"] for r in res.rows[3:]])
     mean = x.sum() / 3
@@ -169,9 +186,18 @@ def test_seed_summary_needs_a_seed_axis(serial):
 
 
 def test_placement_json_recorded(tmp_path):
-    res = sweep(BASE, {"seed": [0]}, SCHEMES, workers=1, progress=False,
-                placement={"area": AREA, "radius": 50.0})
+    res = sweep(
+        BASE,
+        {"seed": [0]},
+        SCHEMES,
+        workers=1,
+        progress=False,
+        placement={"area": AREA, "radius": 50.0},
+    )
     assert res.inputs["placement"]["radius"] == 50.0
     text = res.to_csv(tmp_path / "p.csv").read_text()
-    assert json.loads(text.splitlines()[[ln.startswith("# placement") for ln in text.splitlines()].index(True)]
-                      .split(": ", 1)[1])["area"] == list(AREA)
+    assert json.loads(
+        text.splitlines()[
+            [ln.startswith("# placement") for ln in text.splitlines()].index(True)
+        ].split(": ", 1)[1]
+    )["area"] == list(AREA)

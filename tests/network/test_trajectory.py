@@ -19,7 +19,7 @@ from ipsac.network.trajectory import _nearest_in_discs, is_feasible_trajectory, 
 
 @pytest.fixture(scope="module")
 def sc() -> Scenario:
-    return Scenario(duration=20.0, frame_length=10.0, slot=0.5)      # step 15 m, N = 40
+    return Scenario(duration=20.0, frame_length=10.0, slot=0.5)  # step 15 m, N = 40
 
 
 def moves(q):
@@ -61,7 +61,7 @@ def test_random_infeasible_trajectories_are_repaired(sc):
 def test_micrometre_excess_on_the_first_and_last_moves(sc):
     """What the SCA step left: the endpoints pinned after a solve moved them 1e-5 m."""
     q = random_feasible(sc, np.random.default_rng(3))
-    q[1] = q[0] + (q[1] - q[0]) / np.linalg.norm(q[1] - q[0]) * sc.step     # first move at full speed
+    q[1] = q[0] + (q[1] - q[0]) / np.linalg.norm(q[1] - q[0]) * sc.step  # first move at full speed
     q[-2] = q[-1] + (q[-2] - q[-1]) / np.linalg.norm(q[-2] - q[-1]) * sc.step
     q[1] += 4e-5 * (q[1] - q[0]) / sc.step
     q[-2] += 9e-5 * (q[-2] - q[-1]) / sc.step
@@ -90,8 +90,15 @@ def test_endpoints_off_only_the_speed(sc):
 
 def test_full_speed_span():
     """q_F exactly N - 1 moves away: the only feasible trajectory is the straight line at V_max."""
-    sc = Scenario(duration=4.0, frame_length=4.0, slot=1.0, start=(0.0, 0.0), end=(90.0, 0.0),
-                  users=[(0.0, 0.0)], targets=[(10.0, 0.0)])
+    sc = Scenario(
+        duration=4.0,
+        frame_length=4.0,
+        slot=1.0,
+        start=(0.0, 0.0),
+        end=(90.0, 0.0),
+        users=[(0.0, 0.0)],
+        targets=[(10.0, 0.0)],
+    )
     q = np.array([[0.0, 0.0], [40.0, 10.0], [40.0, -5.0], [90.0, 0.0]])
     out = project_trajectory(sc, q)
     assert_valid(sc, out)
@@ -109,13 +116,15 @@ def test_nearest_in_discs_against_brute_force():
         if math.dist(c1, c2) > r1 + r2:
             continue
         x = rng.uniform(-3, 3, 2)
-        pts = c1 + r1 * np.stack([radius * np.cos(angle), radius * np.sin(angle)], -1).reshape(-1, 2)
+        pts = c1 + r1 * np.stack([radius * np.cos(angle), radius * np.sin(angle)], -1).reshape(
+            -1, 2
+        )
         pts = pts[np.linalg.norm(pts - c2, axis=1) <= r2]
         best = np.min(np.linalg.norm(pts - x, axis=1))
         p = _nearest_in_discs(x, c1, r1, c2, r2)
         assert math.dist(p, c1) <= r1 + 1e-12 and math.dist(p, c2) <= r2 + 1e-12
         assert math.dist(p, x) <= best + 1e-12
-        assert math.dist(p, x) >= best - 5e-3          # the grid's resolution
+        assert math.dist(p, x) >= best - 5e-3  # the grid's resolution
 
 
 def test_bad_input_is_a_parameter_error(sc):

@@ -27,8 +27,17 @@ def test_benchmarks_validate_on_defaults(defaults, scheme):
     rep = validate_network(sol)
     assert rep.ok, str(rep)
     assert rep.recomputed_rate == pytest.approx(sol.average_rate, rel=1e-12)
-    assert {c.name for c in rep.checks} >= {"schedule", "start/end", "speed", "sensing once per frame",
-                                            "sensing gain", "power", "slot rates", "QoS", "average rate"}
+    assert {c.name for c in rep.checks} >= {
+        "schedule",
+        "start/end",
+        "speed",
+        "sensing once per frame",
+        "sensing gain",
+        "power",
+        "slot rates",
+        "QoS",
+        "average rate",
+    }
     # JSON round trip keeps it valid
     assert validate_network(NetworkSolution.from_json(sol.to_json())).ok
 
@@ -90,8 +99,12 @@ def test_tampering_breaks_each_check(defaults):
     user[user == 0] = 1
     assert "QoS" in failed(tamper(sol, user=user))
     # certificate below the rate
-    assert "certificate" in failed(tamper(sol, certificate={"upper_bound": sol.average_rate - 0.1, "gap": 0.0}))
-    assert validate_network(tamper(sol, certificate={"upper_bound": sol.average_rate + 0.1, "gap": 0.1})).ok
+    assert "certificate" in failed(
+        tamper(sol, certificate={"upper_bound": sol.average_rate - 0.1, "gap": 0.0})
+    )
+    assert validate_network(
+        tamper(sol, certificate={"upper_bound": sol.average_rate + 0.1, "gap": 0.1})
+    ).ok
     # non-finite values
     w = sol.precoder.copy()
     w[0, 0] = np.nan
@@ -119,12 +132,21 @@ def scenarios(draw):
     reach = speed * slot * (n - 1) * 0.99
     direction = rng.normal(size=2)
     end = start + direction / np.linalg.norm(direction) * min(reach, draw(st.floats(0, 300)))
-    return Scenario(users=rng.uniform(0, 400, (k, 2)).tolist(),
-                    targets=(centre + rng.uniform(-60, 60, (j, 2))).tolist(),
-                    antennas_x=mx, antennas_y=my, altitude=h, gain_threshold=gamma,
-                    min_rate=draw(st.sampled_from([0.0, 0.05, 0.25, 1.0])),
-                    duration=frames * nl * slot, frame_length=nl * slot, slot=slot, max_speed=speed,
-                    start=tuple(start), end=tuple(end))
+    return Scenario(
+        users=rng.uniform(0, 400, (k, 2)).tolist(),
+        targets=(centre + rng.uniform(-60, 60, (j, 2))).tolist(),
+        antennas_x=mx,
+        antennas_y=my,
+        altitude=h,
+        gain_threshold=gamma,
+        min_rate=draw(st.sampled_from([0.0, 0.05, 0.25, 1.0])),
+        duration=frames * nl * slot,
+        frame_length=nl * slot,
+        slot=slot,
+        max_speed=speed,
+        start=tuple(start),
+        end=tuple(end),
+    )
 
 
 @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -146,7 +168,7 @@ def test_a_non_solution_is_a_parameter_error(bad):
     from ipsac import ParameterError
 
     with pytest.raises(ParameterError, match="expected an ipsac.network.NetworkSolution"):
-        validate_network(bad)                     # AttributeError before
+        validate_network(bad)  # AttributeError before
 
 
 def test_details_count_frames_slots_users_and_targets_from_1(defaults):
@@ -155,16 +177,16 @@ def test_details_count_frames_slots_users_and_targets_from_1(defaults):
     s = sol.sensing_slots
     target = sol.target.copy()
     free = np.setdiff1d(np.arange(sc.slots_per_frame), s)[0]
-    target[free] = sol.target[s[0]]              # the first frame senses that target twice
+    target[free] = sol.target[s[0]]  # the first frame senses that target twice
     first = int(sol.target[s[0]])
     rep = validate_network(tamper(sol, target=target))
     detail = {c.name: c.detail for c in rep.checks}
     assert detail["sensing once per frame"] == f"frame 1 senses target {first + 1} 2 times"
     rate = sol.rate.copy()
-    rate[0] *= 1 + 1e-6                          # array index 0 is slot 1
+    rate[0] *= 1 + 1e-6  # array index 0 is slot 1
     detail = {c.name: c.detail for c in validate_network(tamper(sol, rate=rate)).checks}
     assert "(slot 1: reported" in detail["slot rates"]
     user = sol.user.copy()
-    user[user == 0] = 1                          # user index 0 (user 1) never served
+    user[user == 0] = 1  # user index 0 (user 1) never served
     detail = {c.name: c.detail for c in validate_network(tamper(sol, user=user)).checks}
     assert "user 1)" in detail["QoS"] and "(frame 1," in detail["QoS"]

@@ -14,14 +14,29 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from ipsac.cli.support import (_PROG, _cache_path, _check_cache_option, _check_option_names, _check_option_values,
-                          _check_out_dir, _check_plot, _parse_frames, _print_json_solution, _print_pairs,
-                          _print_table, _progress, _save_plot, _scenario, _scheme_list, _sweep_options,
-                          parse_assignment, parse_vary)
+from ipsac.cli.support import (
+    _PROG,
+    _cache_path,
+    _check_cache_option,
+    _check_option_names,
+    _check_option_values,
+    _check_out_dir,
+    _check_plot,
+    _parse_frames,
+    _print_json_solution,
+    _print_pairs,
+    _print_table,
+    _progress,
+    _save_plot,
+    _scenario,
+    _scheme_list,
+    _sweep_options,
+    parse_assignment,
+    parse_vary,
+)
 from ipsac.core.errors import ParameterError
 from ipsac.core.files import FIGURE_FORMATS, check_output_file
 from ipsac.letter.params import SystemParams
-
 
 #: Units and symbols of the parameter fields, for the summary.
 _FIELD_INFO: dict[str, tuple[str, str]] = {
@@ -44,8 +59,12 @@ _FIELD_INFO: dict[str, tuple[str, str]] = {
 
 #: Units of the diagnostics in ``Solution.info`` that ``solve`` prints.
 _INFO_UNITS: dict[str, str] = {
-    "x_r": "m", "turn": "m", "frame_throughput": "bit/Hz", "lattice_rate": "bit/s/Hz",
-    "time_step": "s", "dx": "m",
+    "x_r": "m",
+    "turn": "m",
+    "frame_throughput": "bit/Hz",
+    "lattice_rate": "bit/s/Hz",
+    "time_step": "s",
+    "dx": "m",
 }
 
 #: Image formats that ``solve --plot`` writes (by file suffix).
@@ -83,16 +102,25 @@ def _cmd_summary(args: argparse.Namespace) -> int:
     loc = sensing_location(p)
     f0 = float(model.communication_rate(p, 0.0))
     print("derived:")
-    _print_pairs([
-        ("frames L = T / T_f", f"{p.frames}"),
-        ("gamma0 = beta0 / sigma^2", f"{p.gamma0:.6g} ({10 * math.log10(p.gamma0):.4g} dB)"),
-        ("largest feasible Gamma", f"M P_max / H^2 = {p.max_gain_threshold:.6g}"),
-        ("sensing-feasible interval", f"[D - r, D + r] = [{lo:.6g}, {hi:.6g}] m (r = {r:.6g} m)"
-         if math.isfinite(r) else "every position (Gamma = 0)"),
-        ("MRT rate over the user f(0)", f"{f0:.6g} bit/s/Hz"),
-        ("upper bound x_r*", f"{loc['x_r']:.6g} m (turn point x' = {loc['turn']:.6g} m, "
-         f"rate C(x_r*)/T_f = {loc['frame_throughput'] / p.frame_length:.6g} bit/s/Hz)"),
-    ])
+    _print_pairs(
+        [
+            ("frames L = T / T_f", f"{p.frames}"),
+            ("gamma0 = beta0 / sigma^2", f"{p.gamma0:.6g} ({10 * math.log10(p.gamma0):.4g} dB)"),
+            ("largest feasible Gamma", f"M P_max / H^2 = {p.max_gain_threshold:.6g}"),
+            (
+                "sensing-feasible interval",
+                f"[D - r, D + r] = [{lo:.6g}, {hi:.6g}] m (r = {r:.6g} m)"
+                if math.isfinite(r)
+                else "every position (Gamma = 0)",
+            ),
+            ("MRT rate over the user f(0)", f"{f0:.6g} bit/s/Hz"),
+            (
+                "upper bound x_r*",
+                f"{loc['x_r']:.6g} m (turn point x' = {loc['turn']:.6g} m, "
+                f"rate C(x_r*)/T_f = {loc['frame_throughput'] / p.frame_length:.6g} bit/s/Hz)",
+            ),
+        ]
+    )
 
     top = hi if math.isfinite(hi) else max(p.target_distance, p.x_start, p.x_end) + p.altitude
     bottom = min(0.0, lo) if math.isfinite(lo) else 0.0
@@ -115,12 +143,23 @@ def _cmd_summary(args: argparse.Namespace) -> int:
     rows = []
     for i, x in enumerate(xs):
         ok = bool(feasible[i])
-        rows.append([f"{x:.2f}", "yes" if ok else "no", f"{rho[i]:.4f}",
-                     f"{10 * math.log10(snr[i]):.2f}" if ok and snr[i] > 0 else "-",
-                     f"{rs[i]:.4f}" if ok else "-", f"{f[i]:.4f}", notes.get(float(x), "")])
+        rows.append(
+            [
+                f"{x:.2f}",
+                "yes" if ok else "no",
+                f"{rho[i]:.4f}",
+                f"{10 * math.log10(snr[i]):.2f}" if ok and snr[i] > 0 else "-",
+                f"{rs[i]:.4f}" if ok else "-",
+                f"{f[i]:.4f}",
+                notes.get(float(x), ""),
+            ]
+        )
     print()
-    _print_table(["x [m]", "feasible", "rho", "SNR* [dB]", "R_s [bit/s/Hz]", "f(x) [bit/s/Hz]", "note"],
-                 rows, title="along the axis (R_s: rate while sensing, Proposition 1; f: MRT rate)")
+    _print_table(
+        ["x [m]", "feasible", "rho", "SNR* [dB]", "R_s [bit/s/Hz]", "f(x) [bit/s/Hz]", "note"],
+        rows,
+        title="along the axis (R_s: rate while sensing, Proposition 1; f: MRT rate)",
+    )
     return 0
 
 
@@ -136,8 +175,7 @@ def _sensing_summary(sol: Any) -> str:
         return "none"
     first = ", ".join(f"{x:.6g}" for x in xs[:4])
     more = ", ..." if xs.size > 4 else ""
-    return (f"{xs.size} intervals; x_l in [{xs.min():.6g}, {xs.max():.6g}] m; "
-            f"first: {first}{more} m")
+    return f"{xs.size} intervals; x_l in [{xs.min():.6g}, {xs.max():.6g}] m; first: {first}{more} m"
 
 
 def _plot_target(args: argparse.Namespace, p: SystemParams) -> tuple[int, int] | None:
@@ -149,8 +187,10 @@ def _plot_target(args: argparse.Namespace, p: SystemParams) -> tuple[int, int] |
         return None
     _check_plot(args.plot)
     if frames is not None and frames[1] > p.frames:
-        raise ParameterError(f"--frames: got {args.frames!r}; the scenario has {p.frames} frame(s), "
-                             f"so need 1 <= FIRST <= LAST <= {p.frames}")
+        raise ParameterError(
+            f"--frames: got {args.frames!r}; the scenario has {p.frames} frame(s), "
+            f"so need 1 <= FIRST <= LAST <= {p.frames}"
+        )
     if frames is None and p.frames > DEFAULT_PLOT_FRAMES:
         frames = (1, DEFAULT_PLOT_FRAMES)
     return frames
@@ -176,25 +216,40 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         plot = _save_plot(lambda: plot_solution(sol, None, frames=frames), args.plot)
     if args.json:
         return _print_json_solution(sol.to_dict(), report)
-    info = {k: v for k, v in sol.info.items() if isinstance(v, (int, float, bool, str)) and k != "seconds"}
+    info = {
+        k: v
+        for k, v in sol.info.items()
+        if isinstance(v, (int, float, bool, str)) and k != "seconds"
+    }
     pairs = [
         ("scheme", sol.scheme),
-        ("average rate", f"{sol.average_rate:.8g} bit/s/Hz (throughput {sol.throughput:.6g} bit/Hz "
-                         f"over T = {p.duration:g} s)"),
+        (
+            "average rate",
+            f"{sol.average_rate:.8g} bit/s/Hz (throughput {sol.throughput:.6g} bit/Hz "
+            f"over T = {p.duration:g} s)",
+        ),
         ("sensing", _sensing_summary(sol)),
         ("solve time", f"{sol.info.get('seconds', float('nan')):.3g} s"),
     ]
     if info:
         pairs.append(("info", ", ".join(_info_item(k, v) for k, v in info.items())))
     failed = [c for c in report.checks if not c.ok]
-    verdict = (f"ok ({len(report.checks)} checks passed; recomputed rate "
-               f"{report.recomputed_rate:.10g} bit/s/Hz)" if report.ok
-               else f"FAILED ({len(failed)} of {len(report.checks)} checks)")
+    verdict = (
+        f"ok ({len(report.checks)} checks passed; recomputed rate "
+        f"{report.recomputed_rate:.10g} bit/s/Hz)"
+        if report.ok
+        else f"FAILED ({len(failed)} of {len(report.checks)} checks)"
+    )
     pairs.append(("validation", verdict))
     if plot is not None:
-        window = "" if frames is None else (
-            f" (frames {frames[0]}-{frames[1]} of {p.frames}"
-            + ("; --frames FIRST,LAST for others)" if args.frames is None else ")"))
+        window = (
+            ""
+            if frames is None
+            else (
+                f" (frames {frames[0]}-{frames[1]} of {p.frames}"
+                + ("; --frames FIRST,LAST for others)" if args.frames is None else ")")
+            )
+        )
         pairs.append(("plot", f"{plot}{window}"))
     _print_pairs(pairs)
     for c in failed:
@@ -209,8 +264,8 @@ def _info_item(key: str, value: Any) -> str:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from ipsac.letter.dispatch import SCHEMES
     from ipsac.engine.run import sweep
+    from ipsac.letter.dispatch import SCHEMES
 
     p = _scenario(args)
     schemes = _scheme_list(args.scheme) if args.scheme else list(SCHEMES)
@@ -218,15 +273,25 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     for spec in args.vary or ():
         key, values = parse_vary(spec)
         if key in vary:
-            raise ParameterError(f"--vary: {key if isinstance(key, str) else ','.join(key)} given twice")
+            raise ParameterError(
+                f"--vary: {key if isinstance(key, str) else ','.join(key)} given twice"
+            )
         vary[key] = values
     options = _sweep_options(args.option or (), schemes)
     out = check_output_file("--out", args.out)
     cache = _cache_path(args, out.with_suffix(".cache"))
     if cache is not None:
         _check_cache_option(cache)
-    result = sweep(p, vary, schemes, options=options or None, workers=args.workers,
-                   dask=args.dask, cache_dir=cache, progress=_progress(args))
+    result = sweep(
+        p,
+        vary,
+        schemes,
+        options=options or None,
+        workers=args.workers,
+        dask=args.dask,
+        cache_dir=cache,
+        progress=_progress(args),
+    )
     check_output_file("--out", out)  # again: minutes may have passed
     try:
         result.to_csv(out)
@@ -239,14 +304,19 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     invalid = sum(s == "ok" and v is False for s, v in zip(status, valid))
     if not args.quiet:
         _print_sweep_table(result, vary, schemes)
-        print(f"wrote {len(result)} rows ({len(result) // len(schemes)} point(s) x {len(schemes)} "
-              f"scheme(s)) to {out}; {infeasible} infeasible, {failed} failed, {invalid} invalid")
+        print(
+            f"wrote {len(result)} rows ({len(result) // len(schemes)} point(s) x {len(schemes)} "
+            f"scheme(s)) to {out}; {infeasible} infeasible, {failed} failed, {invalid} invalid"
+        )
         if cache is not None:
             print(f"{result.cached} of {result.tasks} tasks from cache {str(cache)!r}")
     for s, v, row in zip(status, valid, result.rows):
         if s.startswith("failed") or (s == "ok" and v is False):
-            print(f"{_PROG}: warning: scheme {row['scheme']!r}: "
-                  f"{s if s != 'ok' else 'solution failed validation'}", file=sys.stderr)
+            print(
+                f"{_PROG}: warning: scheme {row['scheme']!r}: "
+                f"{s if s != 'ok' else 'solution failed validation'}",
+                file=sys.stderr,
+            )
     return 1 if failed or invalid else 0
 
 
@@ -259,14 +329,17 @@ def _print_sweep_table(result: Any, vary: dict[Any, list[Any]], schemes: Sequenc
     for row in result.rows:
         point = tuple(row[f] for f in fields)
         rate = row["average_rate"]
-        cell = (f"{rate:.6f}" if row["status"] == "ok" else row["status"].split(":")[0])
+        cell = f"{rate:.6f}" if row["status"] == "ok" else row["status"].split(":")[0]
         if row["status"] == "ok" and row["valid"] is False:
             cell += " (invalid)"
         points.setdefault(point, {})[row["scheme"]] = cell
     if len(points) > 60:
         return
-    rows = [[f"{v:g}" if isinstance(v, float) else str(v) for v in point]
-            + [cells.get(s, "") for s in schemes] for point, cells in points.items()]
+    rows = [
+        [f"{v:g}" if isinstance(v, float) else str(v) for v in point]
+        + [cells.get(s, "") for s in schemes]
+        for point, cells in points.items()
+    ]
     _print_table(fields + list(schemes), rows, title="average rate [bit/s/Hz]")
 
 
@@ -277,14 +350,26 @@ def _cmd_figures(args: argparse.Namespace) -> int:
     schemes = _scheme_list(args.scheme) if args.scheme else None
     from ipsac.letter.figures.specs import FIGURES, TRAJECTORY
 
-    out = _check_out_dir("--out", args.out, [f.stem for f in FIGURES] + [TRAJECTORY["stem"]],
-                         (".csv", ".png", ".pdf"))
+    out = _check_out_dir(
+        "--out",
+        args.out,
+        [f.stem for f in FIGURES] + [TRAJECTORY["stem"]],
+        (".csv", ".png", ".pdf"),
+    )
     cache = _cache_path(args, out / ".cache")
     if cache is not None:  # created by the first sweep that needs it
         _check_cache_option(cache, create=False)
-    paths = make_figures(args.out, only=args.only, quick=args.quick, workers=args.workers,
-                         dask=args.dask, progress=_progress(args), cache_dir=cache,
-                         params=p, schemes=schemes)
+    paths = make_figures(
+        args.out,
+        only=args.only,
+        quick=args.quick,
+        workers=args.workers,
+        dask=args.dask,
+        progress=_progress(args),
+        cache_dir=cache,
+        params=p,
+        schemes=schemes,
+    )
     if not args.quiet:
         for path in paths:
             print(path)

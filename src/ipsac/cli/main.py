@@ -33,13 +33,24 @@ import threading
 from collections.abc import Sequence
 from typing import Any, NoReturn
 
-from ipsac.cli.letter import DEFAULT_PLOT_FRAMES, PLOT_FORMATS, _cmd_figures, _cmd_solve, _cmd_summary, _cmd_sweep
-from ipsac.cli.support import _PROG, parse_assignment, parse_value, parse_vary
-from ipsac.core.errors import IpsacError
+from ipsac.cli.letter import (
+    DEFAULT_PLOT_FRAMES,
+    PLOT_FORMATS,
+    _cmd_figures,
+    _cmd_solve,
+    _cmd_summary,
+    _cmd_sweep,
+)
 
 # Kept importable from ipsac.cli.main after the split (moved to cli_support / cli_commands).
-from ipsac.cli.support import (_check_option_names, _check_option_values, _fmt, _jsonable,  # noqa: F401
-                          _print_pairs, _print_table, _scenario, _scheme_list)
+from ipsac.cli.support import (
+    _PROG,
+    _jsonable,  # noqa: F401
+    parse_assignment,
+    parse_value,
+    parse_vary,
+)
+from ipsac.core.errors import IpsacError
 
 __all__ = ["main", "parse_value", "parse_assignment", "parse_vary", "build_parser"]
 
@@ -82,26 +93,43 @@ examples:
 
 def _add_scenario(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("scenario")
-    g.add_argument("--config", metavar="FILE.toml",
-                   help="TOML file with parameter fields (top level or a [params] table)")
-    g.add_argument("--set", action="append", metavar="FIELD=VALUE",
-                   help="override a parameter (repeatable); VALUE is a TOML-ish literal: "
-                        "int, float, true/false, none (start=none follows D), or a string")
+    g.add_argument(
+        "--config",
+        metavar="FILE.toml",
+        help="TOML file with parameter fields (top level or a [params] table)",
+    )
+    g.add_argument(
+        "--set",
+        action="append",
+        metavar="FIELD=VALUE",
+        help="override a parameter (repeatable); VALUE is a TOML-ish literal: "
+        "int, float, true/false, none (start=none follows D), or a string",
+    )
 
 
 def _add_run(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("execution")
-    g.add_argument("--workers", type=int, metavar="N",
-                   help="local worker processes (default: all CPUs; 1 = serial; at most 4 x the "
-                        "CPUs, at least 32)")
-    g.add_argument("--dask", metavar="ADDRESS",
-                   help="run on a Dask scheduler, e.g. tcp://host:8786 (needs pip install "
-                        "'ipsac[dask]'; ipsac must be installed where the scheduler and workers run); "
-                        "exit 2 if the scheduler is lost or no worker is connected for "
-                        "IPSAC_DASK_WORKER_TIMEOUT seconds (default 120)")
-    g.add_argument("--cache", metavar="DIR",
-                   help="keep finished tasks in DIR so that a rerun resumes (default: "
-                        "FILE.cache beside a sweep's --out, DIR/.cache inside the figures' --out)")
+    g.add_argument(
+        "--workers",
+        type=int,
+        metavar="N",
+        help="local worker processes (default: all CPUs; 1 = serial; at most 4 x the "
+        "CPUs, at least 32)",
+    )
+    g.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        help="run on a Dask scheduler, e.g. tcp://host:8786 (needs pip install "
+        "'ipsac[dask]'; ipsac must be installed where the scheduler and workers run); "
+        "exit 2 if the scheduler is lost or no worker is connected for "
+        "IPSAC_DASK_WORKER_TIMEOUT seconds (default 120)",
+    )
+    g.add_argument(
+        "--cache",
+        metavar="DIR",
+        help="keep finished tasks in DIR so that a rerun resumes (default: "
+        "FILE.cache beside a sweep's --out, DIR/.cache inside the figures' --out)",
+    )
     g.add_argument("--no-cache", action="store_true", help="keep no task cache")
     g.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
 
@@ -112,66 +140,108 @@ def build_parser() -> argparse.ArgumentParser:
     from ipsac.letter.dispatch import SCHEMES
 
     schemes = ", ".join(SCHEMES)
-    parser = _Parser(prog=_PROG, formatter_class=argparse.RawDescriptionHelpFormatter,
-                     description="UAV trajectory and beamforming for integrated periodic sensing "
-                                 "and communication (Meng et al., IEEE WCL 2022).",
-                     epilog=_EPILOG)
+    parser = _Parser(
+        prog=_PROG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="UAV trajectory and beamforming for integrated periodic sensing "
+        "and communication (Meng et al., IEEE WCL 2022).",
+        epilog=_EPILOG,
+    )
     parser.add_argument("--version", action="version", version=f"{_PROG} {__version__}")
-    parser.add_argument("--debug", action="store_true",
-                        help="show the traceback of unexpected errors")
+    parser.add_argument(
+        "--debug", action="store_true", help="show the traceback of unexpected errors"
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
-    p = sub.add_parser("summary", help="one-screen summary of a scenario",
-                       description="Parameters, sensing-feasible interval, the upper bound's sensing "
-                                   "location x_r* and a table along the x-axis of feasibility, "
-                                   "correlation rho, optimal sensing SNR and rate R_s, and MRT rate f(x).")
+    p = sub.add_parser(
+        "summary",
+        help="one-screen summary of a scenario",
+        description="Parameters, sensing-feasible interval, the upper bound's sensing "
+        "location x_r* and a table along the x-axis of feasibility, "
+        "correlation rho, optimal sensing SNR and rate R_s, and MRT rate f(x).",
+    )
     _add_scenario(p)
     p.set_defaults(func=_cmd_summary)
 
-    p = sub.add_parser("solve", help="solve a scenario with one scheme and validate it",
-                       description=f"Solve (P1) with one scheme ({schemes}) and check the "
-                                   "solution with ipsac.validate. Exit 1 if validation fails.")
-    p.add_argument("--scheme", default="proposed", metavar="NAME",
-                   help=f"one of {schemes} (default: proposed)")
+    p = sub.add_parser(
+        "solve",
+        help="solve a scenario with one scheme and validate it",
+        description=f"Solve (P1) with one scheme ({schemes}) and check the "
+        "solution with ipsac.validate. Exit 1 if validation fails.",
+    )
+    p.add_argument(
+        "--scheme", default="proposed", metavar="NAME", help=f"one of {schemes} (default: proposed)"
+    )
     _add_scenario(p)
-    p.add_argument("--option", action="append", metavar="KEY=VALUE",
-                   help="scheme option (repeatable), e.g. time_step=0.05 for optimal")
-    p.add_argument("--json", action="store_true",
-                   help="print one JSON object: the solution (Solution.to_dict) plus 'validation'; "
-                        "NaN and infinities are written as null")
-    p.add_argument("--plot", metavar="FILE.png", help="write the x(t) and R(t) figure; the suffix picks the format: "
-                        + ", ".join(PLOT_FORMATS))
-    p.add_argument("--frames", metavar="FIRST,LAST", help="zoom the plot into these frames (1-based; default: the first "
-                        f"{DEFAULT_PLOT_FRAMES} when there are more)")
+    p.add_argument(
+        "--option",
+        action="append",
+        metavar="KEY=VALUE",
+        help="scheme option (repeatable), e.g. time_step=0.05 for optimal",
+    )
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print one JSON object: the solution (Solution.to_dict) plus 'validation'; "
+        "NaN and infinities are written as null",
+    )
+    p.add_argument(
+        "--plot",
+        metavar="FILE.png",
+        help="write the x(t) and R(t) figure; the suffix picks the format: "
+        + ", ".join(PLOT_FORMATS),
+    )
+    p.add_argument(
+        "--frames",
+        metavar="FIRST,LAST",
+        help="zoom the plot into these frames (1-based; default: the first "
+        f"{DEFAULT_PLOT_FRAMES} when there are more)",
+    )
     p.set_defaults(func=_cmd_solve)
 
-    p = sub.add_parser("sweep", help="solve a parameter grid with several schemes, write a CSV",
-                       formatter_class=argparse.RawDescriptionHelpFormatter,
-                       description="Sweep a grid of scenarios (ipsac.sweep): the Cartesian product "
-                                   "of the --vary axes, every point solved by every scheme.",
-                       epilog="--vary syntax:\n"
-                              "  FIELD=V1,V2,...           one field, comma-separated values\n"
-                              "  F1,F2,...=A1:A2,B1:B2     zipped fields: each value gives one\n"
-                              "                            colon-separated entry per field, e.g.\n"
-                              "  target_distance,start,end=50:50:50,100:100:100\n"
-                              "values are TOML-ish literals (none, true, 5, 6e-5, vertical).\n"
-                              "exit 1 if a solver failed or a solution failed validation;\n"
-                              "infeasible points are rows with status 'infeasible: ...'.")
+    p = sub.add_parser(
+        "sweep",
+        help="solve a parameter grid with several schemes, write a CSV",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Sweep a grid of scenarios (ipsac.sweep): the Cartesian product "
+        "of the --vary axes, every point solved by every scheme.",
+        epilog="--vary syntax:\n"
+        "  FIELD=V1,V2,...           one field, comma-separated values\n"
+        "  F1,F2,...=A1:A2,B1:B2     zipped fields: each value gives one\n"
+        "                            colon-separated entry per field, e.g.\n"
+        "  target_distance,start,end=50:50:50,100:100:100\n"
+        "values are TOML-ish literals (none, true, 5, 6e-5, vertical).\n"
+        "exit 1 if a solver failed or a solution failed validation;\n"
+        "infeasible points are rows with status 'infeasible: ...'.",
+    )
     p.add_argument("--vary", action="append", metavar="SPEC", help="a sweep axis (repeatable)")
-    p.add_argument("--scheme", metavar="S1,S2", help=f"comma-separated schemes (default: all: {schemes})")
+    p.add_argument(
+        "--scheme", metavar="S1,S2", help=f"comma-separated schemes (default: all: {schemes})"
+    )
     _add_scenario(p)
-    p.add_argument("--option", action="append", metavar="SCHEME.KEY=VALUE",
-                   help="scheme option (repeatable), e.g. optimal.time_step=0.05")
+    p.add_argument(
+        "--option",
+        action="append",
+        metavar="SCHEME.KEY=VALUE",
+        help="scheme option (repeatable), e.g. optimal.time_step=0.05",
+    )
     p.add_argument("--out", required=True, metavar="FILE.csv", help="CSV file to write")
     _add_run(p)
     p.set_defaults(func=_cmd_sweep)
 
-    p = sub.add_parser("figures", help="regenerate the paper's Section IV figures",
-                       description="Sweep, CSV, PNG and PDF for Figs. 2a, 2b, 2c, 3 and the "
-                                   "trajectory figure (ipsac.letter.figures.make.make_figures).")
-    p.add_argument("--out", default="figures", metavar="DIR", help="output directory (default: figures)")
+    p = sub.add_parser(
+        "figures",
+        help="regenerate the paper's Section IV figures",
+        description="Sweep, CSV, PNG and PDF for Figs. 2a, 2b, 2c, 3 and the "
+        "trajectory figure (ipsac.letter.figures.make.make_figures).",
+    )
+    p.add_argument(
+        "--out", default="figures", metavar="DIR", help="output directory (default: figures)"
+    )
     p.add_argument("--only", metavar="LIST", help="comma-separated subset of 2a,2b,2c,3,trajectory")
-    p.add_argument("--quick", action="store_true", help="coarse grids and T = 40 s (seconds, not minutes)")
+    p.add_argument(
+        "--quick", action="store_true", help="coarse grids and T = 40 s (seconds, not minutes)"
+    )
     p.add_argument("--scheme", metavar="S1,S2", help=f"schemes to draw (default: all: {schemes})")
     _add_scenario(p)
     _add_run(p)
@@ -217,10 +287,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UnicodeDecodeError as exc:  # a file given on the command line that is not text
         _error(f"cannot read a file as UTF-8 text: {exc.reason} at byte {exc.start}")
         return 2
-    except Exception as exc:  # noqa: BLE001 - the CLI reports, --debug re-raises
+    except Exception as exc:
         if args.debug:
             raise
-        _error(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)")
+        _error(
+            f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)"
+        )
         return 1
     finally:
         if previous is not None:

@@ -60,7 +60,7 @@ def _scenario(args: argparse.Namespace):
     from ipsac.network.scenario import Scenario
 
     _check_config(args.config)
-    with warnings.catch_warnings():     # said once below, for the final scenario only
+    with warnings.catch_warnings():  # said once below, for the final scenario only
         warnings.simplefilter("ignore", PlausibilityWarning)
         sc = Scenario.from_toml(args.config) if args.config is not None else Scenario()
         changes = dict(parse_set(item) for item in args.set or ())
@@ -86,11 +86,14 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     _check_plot(args.plot)  # before the solve
     sol = solve(sc, args.scheme, **options)
     report = validate_network(sol)
-    if not report.ok:   # exit 0 only with a valid solution; main prints one line, exit 2
+    if not report.ok:  # exit 0 only with a valid solution; main prints one line, exit 2
         from ipsac.core.errors import SolverError
 
-        raise SolverError(f"{sol.scheme}: the solution fails validation ("
-                          + "; ".join(f"{c.name}: {c.detail}" for c in report.failed) + ")")
+        raise SolverError(
+            f"{sol.scheme}: the solution fails validation ("
+            + "; ".join(f"{c.name}: {c.detail}" for c in report.failed)
+            + ")"
+        )
     plot = None
     if args.plot is not None:
         from ipsac.cli.support import _save_plot
@@ -104,22 +107,50 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     rates = sol.user_frame_rates
     lines = [
         ("scheme", sol.scheme),
-        ("average rate", f"{sol.average_rate:.8g} bit/s/Hz over T = {sc.duration:g} s ({sc.num_slots} slots)"),
-        ("user frame rates", f"min {rates.min():.6g}, max {rates.max():.6g} bit/s/Hz (min_rate {sc.min_rate:g})"),
-        ("sensing slots", f"{sol.sensing_slots.size} ({sc.num_targets} targets x {sc.num_frames} frames)"),
+        (
+            "average rate",
+            f"{sol.average_rate:.8g} bit/s/Hz over T = {sc.duration:g} s ({sc.num_slots} slots)",
+        ),
+        (
+            "user frame rates",
+            f"min {rates.min():.6g}, max {rates.max():.6g} bit/s/Hz (min_rate {sc.min_rate:g})",
+        ),
+        (
+            "sensing slots",
+            f"{sol.sensing_slots.size} ({sc.num_targets} targets x {sc.num_frames} frames)",
+        ),
         ("solve time", f"{sol.info.get('seconds', math.nan):.3g} s"),
     ]
     if sol.schedule_gap > 0:
-        lines.append(("schedule gap", f"{sol.schedule_gap:.3g} (the scheduling MILP stopped at its budget "
-                                      "before proving optimality)"))
-    scalars = {k: v for k, v in sol.info.items() if isinstance(v, (int, float, str)) and k != "seconds"}
+        lines.append(
+            (
+                "schedule gap",
+                f"{sol.schedule_gap:.3g} (the scheduling MILP stopped at its budget "
+                "before proving optimality)",
+            )
+        )
+    scalars = {
+        k: v for k, v in sol.info.items() if isinstance(v, (int, float, str)) and k != "seconds"
+    }
     if scalars:
-        lines.append(("info", ", ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}"
-                                        for k, v in scalars.items())))
+        lines.append(
+            (
+                "info",
+                ", ".join(
+                    f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}"
+                    for k, v in scalars.items()
+                ),
+            )
+        )
     failed = report.failed
-    lines.append(("validation", f"ok ({len(report.checks)} checks; recomputed rate "
-                                f"{report.recomputed_rate:.10g})" if report.ok
-                  else f"FAILED ({len(failed)} of {len(report.checks)} checks)"))
+    lines.append(
+        (
+            "validation",
+            f"ok ({len(report.checks)} checks; recomputed rate {report.recomputed_rate:.10g})"
+            if report.ok
+            else f"FAILED ({len(failed)} of {len(report.checks)} checks)",
+        )
+    )
     if plot is not None:
         lines.append(("plot", str(plot)))
     width = max(len(k) for k, _ in lines)
@@ -139,21 +170,34 @@ def _cmd_summary(args: argparse.Namespace) -> int:
     print("scenario")
     for name, value in sc.to_dict().items():
         print(f"  {name:<18} {value}")
-    print(f"derived: K = {sc.num_users}, J = {sc.num_targets}, M = {sc.antennas}, N = {sc.num_slots} slots, "
-          f"L = {sc.num_frames} frames of N_L = {sc.slots_per_frame}, gamma0 = {sc.gamma0:.6g}, "
-          f"V_max dt = {sc.step:.6g} m")
+    print(
+        f"derived: K = {sc.num_users}, J = {sc.num_targets}, M = {sc.antennas}, N = {sc.num_slots} slots, "
+        f"L = {sc.num_frames} frames of N_L = {sc.slots_per_frame}, gamma0 = {sc.gamma0:.6g}, "
+        f"V_max dt = {sc.step:.6g} m"
+    )
     above = model.comm_rate(sc, sc.user_xy)  # (K, K): hovering above user i, rate of user k
     print("users: R^C hovering above (an upper limit on the average sum rate)")
-    for k, (x, y) in enumerate(sc.users):       # users and targets counted from 1, as in messages
+    for k, (x, y) in enumerate(sc.users):  # users and targets counted from 1, as in messages
         print(f"  {k + 1}: ({x:g}, {y:g})  R^C = {above[k, k]:.6g} bit/s/Hz")
-    print("targets: horizontal sensing radius, and Lemma 1's large-array position with the best user")
+    print(
+        "targets: horizontal sensing radius, and Lemma 1's large-array position with the best user"
+    )
     for j, (x, y) in enumerate(sc.targets):
         pos = np.array([model.large_array_position(sc, k, j) for k in range(sc.num_users)])
         rate = model.isac_rate(sc, pos)[np.arange(sc.num_users), np.arange(sc.num_users), j]
-        k = int(np.nanargmax(np.where(np.isnan(rate), -np.inf, rate))) if np.any(~np.isnan(rate)) else -1
-        where = (f"user {k + 1} at ({pos[k, 0]:.6g}, {pos[k, 1]:.6g}): R^I = {rate[k]:.6g} bit/s/Hz" if k >= 0
-                 else "none of them sensing-feasible")
-        print(f"  {j + 1}: ({x:g}, {y:g})  Gamma = {sc.thresholds[j]:.6g}, radius {sc.sensing_radius[j]:.6g} m; {where}")
+        k = (
+            int(np.nanargmax(np.where(np.isnan(rate), -np.inf, rate)))
+            if np.any(~np.isnan(rate))
+            else -1
+        )
+        where = (
+            f"user {k + 1} at ({pos[k, 0]:.6g}, {pos[k, 1]:.6g}): R^I = {rate[k]:.6g} bit/s/Hz"
+            if k >= 0
+            else "none of them sensing-feasible"
+        )
+        print(
+            f"  {j + 1}: ({x:g}, {y:g})  Gamma = {sc.thresholds[j]:.6g}, radius {sc.sensing_radius[j]:.6g} m; {where}"
+        )
     return 0
 
 
@@ -162,41 +206,68 @@ def add_network_parser(sub: Any) -> None:
     from ipsac.network.dispatch import SCHEMES
 
     schemes = ", ".join(SCHEMES)
-    net = sub.add_parser("network", help="the network model (K users, J targets, planar array)",
-                         description="The journal's network model: solve with one scheme, or summarize "
-                                     "a scenario. Points and lists are TOML literals: "
-                                     "--set users=[[250,400],[350,450]].")
+    net = sub.add_parser(
+        "network",
+        help="the network model (K users, J targets, planar array)",
+        description="The journal's network model: solve with one scheme, or summarize "
+        "a scenario. Points and lists are TOML literals: "
+        "--set users=[[250,400],[350,450]].",
+    )
     nsub = net.add_subparsers(dest="network_command", metavar="COMMAND")
     net.set_defaults(func=lambda args: _missing(net))
 
     def scenario_args(p: argparse.ArgumentParser) -> None:
-        p.add_argument("--config", metavar="FILE.toml",
-                       help="TOML file with scenario fields (top level or a [scenario] table)")
-        p.add_argument("--set", action="append", metavar="FIELD=VALUE",
-                       help="override a scenario field (repeatable); VALUE is a TOML literal")
+        p.add_argument(
+            "--config",
+            metavar="FILE.toml",
+            help="TOML file with scenario fields (top level or a [scenario] table)",
+        )
+        p.add_argument(
+            "--set",
+            action="append",
+            metavar="FIELD=VALUE",
+            help="override a scenario field (repeatable); VALUE is a TOML literal",
+        )
 
-    p = nsub.add_parser("solve", help="solve with one scheme and validate",
-                        description=f"Solve (J-12) with one scheme ({schemes}) and check the solution "
-                                    "with ipsac.network.validate_network. Exit 2 if validation fails.")
+    p = nsub.add_parser(
+        "solve",
+        help="solve with one scheme and validate",
+        description=f"Solve (J-12) with one scheme ({schemes}) and check the solution "
+        "with ipsac.network.validate_network. Exit 2 if validation fails.",
+    )
     p.add_argument("--scheme", required=True, metavar="NAME", help=f"one of {schemes}")
     scenario_args(p)
-    p.add_argument("--option", action="append", metavar="KEY=VALUE",
-                   help="scheme option (repeatable), e.g. grid=61 for fly-hover-fly")
-    p.add_argument("--json", action="store_true",
-                   help="print one JSON object: the solution, its 'validation' and 'info'")
-    p.add_argument("--plot", metavar="FILE.png", help="write the trajectory and rate figure (PNG, PDF, SVG)")
+    p.add_argument(
+        "--option",
+        action="append",
+        metavar="KEY=VALUE",
+        help="scheme option (repeatable), e.g. grid=61 for fly-hover-fly",
+    )
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print one JSON object: the solution, its 'validation' and 'info'",
+    )
+    p.add_argument(
+        "--plot", metavar="FILE.png", help="write the trajectory and rate figure (PNG, PDF, SVG)"
+    )
     p.set_defaults(func=_cmd_solve)
 
-    p = nsub.add_parser("summary", help="one-screen summary of a network scenario",
-                        description="Fields, derived sizes, the rate hovering above each user, the "
-                                    "sensing radius of each target and Lemma 1's positions.")
+    p = nsub.add_parser(
+        "summary",
+        help="one-screen summary of a network scenario",
+        description="Fields, derived sizes, the rate hovering above each user, the "
+        "sensing radius of each target and Lemma 1's positions.",
+    )
     scenario_args(p)
     p.set_defaults(func=_cmd_summary)
     _add_sweep_and_figures(nsub, scenario_args)
 
 
 def _missing(parser: argparse.ArgumentParser) -> int:
-    raise ParameterError("network: missing command; choose solve or summary (see 'ipsac network --help')")
+    raise ParameterError(
+        "network: missing command; choose solve or summary (see 'ipsac network --help')"
+    )
 
 
 # ------------------------------------------------------- sweep and figures
@@ -243,8 +314,10 @@ def _network_schemes(text: str | None) -> list[str] | None:
     names = [s.strip() for s in text.split(",") if s.strip()]
     bad = [s for s in names if s not in SCHEMES]
     if bad or not names:
-        raise ParameterError(f"--scheme: {', '.join(map(repr, bad)) or 'none given'}; must be from "
-                             f"{', '.join(SCHEMES)}")
+        raise ParameterError(
+            f"--scheme: {', '.join(map(repr, bad)) or 'none given'}; must be from "
+            f"{', '.join(SCHEMES)}"
+        )
     return names
 
 
@@ -290,14 +363,25 @@ def _cmd_network_sweep(args: argparse.Namespace) -> int:
     cache = _cache_path(args, out.with_suffix(".cache"))
     if cache is not None:
         _check_cache_option(cache)
-    if args.plot is not None:  # checked before any work; a seed axis is drawn as its mean and 95% CI
+    if (
+        args.plot is not None
+    ):  # checked before any work; a seed axis is drawn as its mean and 95% CI
         from ipsac.cli.support import _check_plot
         from ipsac.network.plotting import sweep_plot_axes
 
         _check_plot(args.plot)
         plot_axes = sweep_plot_axes(vary, args.plot)
-    result = sweep(sc, vary, schemes, options=options or None, workers=args.workers, dask=args.dask,
-                   cache_dir=cache, progress=False if args.quiet else None, placement=placement)
+    result = sweep(
+        sc,
+        vary,
+        schemes,
+        options=options or None,
+        workers=args.workers,
+        dask=args.dask,
+        cache_dir=cache,
+        progress=False if args.quiet else None,
+        placement=placement,
+    )
     check_output_file("--out", out)  # again: minutes may have passed
     try:
         result.to_csv(out)
@@ -319,12 +403,17 @@ def _cmd_network_sweep(args: argparse.Namespace) -> int:
 
             for r in seed_summary(result):
                 point = ", ".join(f"{k}={r[k]}" for k in vary if k != "seed")
-                print(f"{point or 'base'}  {r['scheme']}: mean {r['mean']:.6g} bit/s/Hz, 95% CI "
-                      f"[{r['ci_low']:.6g}, {r['ci_high']:.6g}], n = {r['n']} ({r['n_missing']} infeasible)")
+                print(
+                    f"{point or 'base'}  {r['scheme']}: mean {r['mean']:.6g} bit/s/Hz, 95% CI "
+                    f"[{r['ci_low']:.6g}, {r['ci_high']:.6g}], n = {r['n']} ({r['n_missing']} infeasible)"
+                )
         infeasible = sum(s.startswith("infeasible") for s in status)
         gaps = sum(s == "gap" for s in status)
-        print(f"wrote {len(result)} rows to {out}; {infeasible} infeasible, {failed} failed, "
-              f"{invalid} invalid" + (f", {gaps} with a schedule gap (not proved optimal)" if gaps else ""))
+        print(
+            f"wrote {len(result)} rows to {out}; {infeasible} infeasible, {failed} failed, "
+            f"{invalid} invalid"
+            + (f", {gaps} with a schedule gap (not proved optimal)" if gaps else "")
+        )
         if cache is not None:
             print(f"{result.cached} of {result.tasks} tasks from cache {str(cache)!r}")
     return 1 if failed or invalid else 0
@@ -336,14 +425,27 @@ def _cmd_network_figures(args: argparse.Namespace) -> int:
 
     sc = _scenario(args)
     schemes = _network_schemes(args.scheme)
-    out = _check_out_dir("--out", args.out, [f.stem for f in NETWORK_FIGURES],
-                         (".csv", ".png", ".pdf", "_summary.csv"))
+    out = _check_out_dir(
+        "--out",
+        args.out,
+        [f.stem for f in NETWORK_FIGURES],
+        (".csv", ".png", ".pdf", "_summary.csv"),
+    )
     cache = _cache_path(args, out / ".cache")
     if cache is not None:
         _check_cache_option(cache, create=False)
-    paths = make_network_figures(out, only=args.only, quick=args.quick, workers=args.workers,
-                                 dask=args.dask, progress=False if args.quiet else None, cache_dir=cache,
-                                 scenario=sc, schemes=schemes, options=_network_options(args.option) or None)
+    paths = make_network_figures(
+        out,
+        only=args.only,
+        quick=args.quick,
+        workers=args.workers,
+        dask=args.dask,
+        progress=False if args.quiet else None,
+        cache_dir=cache,
+        scenario=sc,
+        schemes=schemes,
+        options=_network_options(args.option) or None,
+    )
     if not args.quiet:
         for path in paths:
             print(path)
@@ -354,38 +456,66 @@ def _add_sweep_and_figures(nsub: Any, scenario_args: Any) -> None:
     from ipsac.network.figures.make import NETWORK_FIGURE_KEYS
 
     def run_args(p: argparse.ArgumentParser) -> None:
-        p.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: all CPUs)")
-        p.add_argument("--dask", metavar="ADDRESS", help="run on a Dask scheduler, e.g. tcp://host:8786 "
-                       "(exit 2 if it is lost or no worker is connected for IPSAC_DASK_WORKER_TIMEOUT s, "
-                       "default 120)")
+        p.add_argument(
+            "--workers", type=int, metavar="N", help="local worker processes (default: all CPUs)"
+        )
+        p.add_argument(
+            "--dask",
+            metavar="ADDRESS",
+            help="run on a Dask scheduler, e.g. tcp://host:8786 "
+            "(exit 2 if it is lost or no worker is connected for IPSAC_DASK_WORKER_TIMEOUT s, "
+            "default 120)",
+        )
         p.add_argument("--cache", metavar="DIR", help="task cache so that a rerun resumes")
         p.add_argument("--no-cache", action="store_true", help="keep no task cache")
         p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
-        p.add_argument("--option", action="append", metavar="SCHEME.KEY=VALUE", help="scheme option")
+        p.add_argument(
+            "--option", action="append", metavar="SCHEME.KEY=VALUE", help="scheme option"
+        )
 
-    p = nsub.add_parser("sweep", help="solve a grid of network scenarios (and random placements)",
-                        description="Sweep network scenario fields with ipsac.sweep: --vary FIELD=V1,V2 or "
-                                    "FIELD=[TOML array]; --seeds N adds a seed axis of random user and "
-                                    "target placements (mean and 95% CI printed; the CSV keeps every seed).")
+    p = nsub.add_parser(
+        "sweep",
+        help="solve a grid of network scenarios (and random placements)",
+        description="Sweep network scenario fields with ipsac.sweep: --vary FIELD=V1,V2 or "
+        "FIELD=[TOML array]; --seeds N adds a seed axis of random user and "
+        "target placements (mean and 95% CI printed; the CSV keeps every seed).",
+    )
     scenario_args(p)
-    p.add_argument("--vary", action="append", metavar="FIELD=VALUES", help="a sweep axis (repeatable)")
+    p.add_argument(
+        "--vary", action="append", metavar="FIELD=VALUES", help="a sweep axis (repeatable)"
+    )
     p.add_argument("--seeds", type=int, metavar="N", help="random placements for seeds 0..N-1")
-    p.add_argument("--area", metavar="X0,Y0,X1,Y1", help="placement area [m] (default 0,0,1000,1000)")
-    p.add_argument("--scheme", metavar="S1,S2", help="schemes (default straight-flight,fly-hover-fly)")
+    p.add_argument(
+        "--area", metavar="X0,Y0,X1,Y1", help="placement area [m] (default 0,0,1000,1000)"
+    )
+    p.add_argument(
+        "--scheme", metavar="S1,S2", help="schemes (default straight-flight,fly-hover-fly)"
+    )
     p.add_argument("--out", required=True, metavar="FILE.csv", help="CSV file to write")
-    p.add_argument("--plot", metavar="FILE.png", help="draw the rate vs the first --vary axis (PNG, PDF, SVG); "
-                                                      "with --seeds, the mean and its 95%% CI")
+    p.add_argument(
+        "--plot",
+        metavar="FILE.png",
+        help="draw the rate vs the first --vary axis (PNG, PDF, SVG); "
+        "with --seeds, the mean and its 95%% CI",
+    )
     run_args(p)
     p.set_defaults(func=_cmd_network_sweep)
 
-    p = nsub.add_parser("figures", help="regenerate the journal's Figs. 3-9 and check its claims",
-                        description="Figs. 3-9 of the journal (and a Monte Carlo figure) as PNG, PDF and "
-                                    "CSV, and claims.md. Every scheme a figure names must be registered "
-                                    "unless --scheme chooses a subset.")
+    p = nsub.add_parser(
+        "figures",
+        help="regenerate the journal's Figs. 3-9 and check its claims",
+        description="Figs. 3-9 of the journal (and a Monte Carlo figure) as PNG, PDF and "
+        "CSV, and claims.md. Every scheme a figure names must be registered "
+        "unless --scheme chooses a subset.",
+    )
     scenario_args(p)
     p.add_argument("--out", default="figures", metavar="DIR", help="output directory")
-    p.add_argument("--only", metavar="LIST", help=f"comma-separated subset of {','.join(NETWORK_FIGURE_KEYS)}")
-    p.add_argument("--quick", action="store_true", help="coarse axes and 1 s slots (seconds, not minutes)")
+    p.add_argument(
+        "--only", metavar="LIST", help=f"comma-separated subset of {','.join(NETWORK_FIGURE_KEYS)}"
+    )
+    p.add_argument(
+        "--quick", action="store_true", help="coarse axes and 1 s slots (seconds, not minutes)"
+    )
     p.add_argument("--scheme", metavar="S1,S2", help="draw only these schemes")
     run_args(p)
     p.set_defaults(func=_cmd_network_figures)

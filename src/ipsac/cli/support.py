@@ -18,8 +18,14 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from ipsac.core.errors import ParameterError
-from ipsac.core.files import (FIGURE_FORMATS, check_dir_entries, check_input_file, check_output_dir, check_output_file,
-                     save_figure)
+from ipsac.core.files import (
+    FIGURE_FORMATS,
+    check_dir_entries,
+    check_input_file,
+    check_output_dir,
+    check_output_file,
+    save_figure,
+)
 from ipsac.letter.params import SystemParams
 
 if sys.version_info >= (3, 11):
@@ -98,9 +104,11 @@ def parse_vary(text: str) -> tuple[str | tuple[str, ...], list[Any]]:
     for item in items:
         parts = item.split(":")
         if len(parts) != len(names):
-            raise ParameterError(f"--vary {names_text}: value {item!r} has {len(parts)} "
-                                 f"colon-separated entr{'y' if len(parts) == 1 else 'ies'}, "
-                                 f"expected {len(names)} (one per field)")
+            raise ParameterError(
+                f"--vary {names_text}: value {item!r} has {len(parts)} "
+                f"colon-separated entr{'y' if len(parts) == 1 else 'ies'}, "
+                f"expected {len(names)} (one per field)"
+            )
         values.append(tuple(parse_value(p) for p in parts))
     return tuple(names), values
 
@@ -113,7 +121,9 @@ def _scheme_list(text: str) -> list[str]:
         raise ParameterError(f"--scheme: no scheme given; choose from {', '.join(SCHEMES)}")
     bad = [s for s in names if s not in SCHEMES]
     if bad:
-        raise ParameterError(f"--scheme: unknown scheme {bad[0]!r}; must be one of {', '.join(SCHEMES)}")
+        raise ParameterError(
+            f"--scheme: unknown scheme {bad[0]!r}; must be one of {', '.join(SCHEMES)}"
+        )
     return names
 
 
@@ -136,7 +146,6 @@ def _jsonable(obj: Any) -> Any:
     if isinstance(obj, (list, tuple)):
         return [_jsonable(v) for v in obj]
     return obj
-
 
 
 def _save_plot(draw: Callable[[], Any], path: str) -> Path:
@@ -167,8 +176,9 @@ def _check_plot(path: str | None) -> Path | None:
     return check_output_file("--plot", path, FIGURE_FORMATS)
 
 
-def _print_json_solution(data: dict[str, Any], report: Any,
-                         jsonable: Callable[[Any], Any] = _jsonable) -> int:
+def _print_json_solution(
+    data: dict[str, Any], report: Any, jsonable: Callable[[Any], Any] = _jsonable
+) -> int:
     """Print a solution's dict with its ``validation`` as one strict JSON object; the
     exit code is 0 if the validation passed, else 1."""
     data["validation"] = report.to_dict()
@@ -184,8 +194,12 @@ def _is_terminal(stream: TextIO) -> bool:
         return False
 
 
-def _print_table(headers: Sequence[str], rows: Sequence[Sequence[str]], title: str | None = None,
-                 out: TextIO | None = None) -> None:
+def _print_table(
+    headers: Sequence[str],
+    rows: Sequence[Sequence[str]],
+    title: str | None = None,
+    out: TextIO | None = None,
+) -> None:
     """A table: rich on a terminal, aligned plain text otherwise (right-aligned cells)."""
     out = sys.stdout if out is None else out
     if _is_terminal(out):
@@ -199,7 +213,9 @@ def _print_table(headers: Sequence[str], rows: Sequence[Sequence[str]], title: s
             table.add_row(*r)
         Console(file=out).print(table)
         return
-    widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(headers)]
+    widths = [
+        max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(headers)
+    ]
     if title:
         print(title, file=out)
     print("  ".join(h.rjust(w) for h, w in zip(headers, widths)), file=out)
@@ -216,7 +232,11 @@ def _print_pairs(pairs: Sequence[tuple[str, str]], out: TextIO | None = None) ->
 
 
 def _fmt(value: float, spec: str = ".6g", none: str = "-") -> str:
-    return none if value is None or (isinstance(value, float) and math.isnan(value)) else format(value, spec)
+    return (
+        none
+        if value is None or (isinstance(value, float) and math.isnan(value))
+        else format(value, spec)
+    )
 
 
 def _parse_frames(text: str | None) -> tuple[int, int] | None:
@@ -226,7 +246,9 @@ def _parse_frames(text: str | None) -> tuple[int, int] | None:
     try:
         first, last = (int(s) for s in parts)
     except ValueError:
-        raise ParameterError(f"--frames: expected FIRST,LAST (1-based frame numbers), got {text!r}") from None
+        raise ParameterError(
+            f"--frames: expected FIRST,LAST (1-based frame numbers), got {text!r}"
+        ) from None
     if not 1 <= first <= last:
         raise ParameterError(f"--frames: got {text!r}; need 1 <= FIRST <= LAST")
     return first, last
@@ -277,7 +299,9 @@ def _check_option_values(where: str, options: dict[str, Any]) -> None:
     for key, value in options.items():
         if key in _BOOL_OPTIONS and not isinstance(value, bool):
             raise ParameterError(f"{where} {key}: got {value!r}; must be true or false")
-        if key in _NUMBER_OPTIONS and (isinstance(value, bool) or not isinstance(value, (int, float))):
+        if key in _NUMBER_OPTIONS and (
+            isinstance(value, bool) or not isinstance(value, (int, float))
+        ):
             raise ParameterError(f"{where} {key}: got {value!r}; must be a number")
 
 
@@ -289,11 +313,15 @@ def _check_option_names(scheme: str, options: dict[str, Any]) -> None:
 
     known = SCHEME_OPTIONS[scheme]
     if not known:
-        raise ParameterError(f"--option: scheme {scheme!r} takes no options; got {', '.join(options)}")
+        raise ParameterError(
+            f"--option: scheme {scheme!r} takes no options; got {', '.join(options)}"
+        )
     bad = [n for n in options if n not in known]
     if bad:
-        raise ParameterError(f"--option: scheme {scheme!r} has no option {bad[0]!r}; "
-                             f"its options are {', '.join(known)}")
+        raise ParameterError(
+            f"--option: scheme {scheme!r} has no option {bad[0]!r}; "
+            f"its options are {', '.join(known)}"
+        )
 
 
 def _sweep_options(items: Sequence[str], schemes: Sequence[str]) -> dict[str, dict[str, Any]]:
@@ -304,8 +332,9 @@ def _sweep_options(items: Sequence[str], schemes: Sequence[str]) -> dict[str, di
         if not dot or not key:
             raise ParameterError(f"--option: expected SCHEME.KEY=VALUE in a sweep, got {item!r}")
         if scheme not in schemes:
-            raise ParameterError(f"--option {name}: scheme {scheme!r} is not swept "
-                                 f"(schemes: {', '.join(schemes)})")
+            raise ParameterError(
+                f"--option {name}: scheme {scheme!r} is not swept (schemes: {', '.join(schemes)})"
+            )
         out.setdefault(scheme, {})[key] = value
     for scheme, opts in out.items():
         _check_option_names(scheme, opts)

@@ -32,7 +32,13 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["FEASIBLE_RTOL", "sensing_feasible", "gain_factor", "optimal_direction", "optimal_precoder"]
+__all__ = [
+    "FEASIBLE_RTOL",
+    "sensing_feasible",
+    "gain_factor",
+    "optimal_direction",
+    "optimal_precoder",
+]
 
 #: Power fractions ``u`` that exceed 1 by less than this count as on the feasibility
 #: boundary (``u = 1``) rather than infeasible: it absorbs the rounding of a boundary
@@ -118,6 +124,8 @@ def optimal_direction(e_c: ArrayLike, e_r: ArrayLike, u: ArrayLike) -> NDArray[n
     return np.where(mrt[..., None], e_c, constrained)
 
 
-def optimal_precoder(e_c: ArrayLike, e_r: ArrayLike, u: ArrayLike, max_power: float) -> NDArray[np.complex128]:
+def optimal_precoder(
+    e_c: ArrayLike, e_r: ArrayLike, u: ArrayLike, max_power: float
+) -> NDArray[np.complex128]:
     """Optimal precoder ``w* = sqrt(P_max) optimal_direction(e_c, e_r, u)``, shape (..., M)."""
     return math.sqrt(max_power) * optimal_direction(e_c, e_r, u)

@@ -54,14 +54,19 @@ class ValidationReport:
         return tuple(c for c in self.checks if not c.ok)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"ok": self.ok, "reported_rate": self.reported_rate,
-                "recomputed_rate": self.recomputed_rate, "rtol": self.rtol,
-                "checks": [c.to_dict() for c in self.checks]}
+        return {
+            "ok": self.ok,
+            "reported_rate": self.reported_rate,
+            "recomputed_rate": self.recomputed_rate,
+            "rtol": self.rtol,
+            "checks": [c.to_dict() for c in self.checks],
+        }
 
     def __str__(self) -> str:
         head = "valid" if self.ok else f"INVALID ({len(self.failed)} check(s) failed)"
-        lines = [f"{head}: recomputed rate {self.recomputed_rate:.10g} vs reported "
-                 f"{self.reported_rate:.10g} bit/s/Hz"]
+        lines = [
+            f"{head}: recomputed rate {self.recomputed_rate:.10g} vs reported "
+            f"{self.reported_rate:.10g} bit/s/Hz"
+        ]
         lines += [f"  [{'ok' if c.ok else 'FAIL'}] {c.name}: {c.detail}" for c in self.checks]
         return "\n".join(lines)
-

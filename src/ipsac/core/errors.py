@@ -6,8 +6,14 @@ caller (and the CLI) can tell a bad input or an infeasible scenario from a bug.
 
 from __future__ import annotations
 
-__all__ = ["IpsacError", "ParameterError", "InfeasibleError", "SolverError", "ClusterError",
-           "PlausibilityWarning"]
+__all__ = [
+    "IpsacError",
+    "ParameterError",
+    "InfeasibleError",
+    "SolverError",
+    "ClusterError",
+    "PlausibilityWarning",
+]
 
 
 class IpsacError(Exception):

@@ -24,15 +24,29 @@ from typing import Any
 
 from ipsac.core.errors import ParameterError
 
-__all__ = ["check_output_file", "check_input_file", "check_output_dir", "check_dir_entries", "atomic_write_bytes",
-           "atomic_write_text", "atomic_text_file", "save_figure", "FIGURE_FORMATS"]
+__all__ = [
+    "check_output_file",
+    "check_input_file",
+    "check_output_dir",
+    "check_dir_entries",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "atomic_text_file",
+    "save_figure",
+    "FIGURE_FORMATS",
+]
 
 #: Figure formats written by :func:`save_figure`, chosen by the file suffix.
 FIGURE_FORMATS = (".png", ".pdf", ".svg")
 
-_KINDS = ((stat.S_ISCHR, "character device"), (stat.S_ISBLK, "block device"),
-          (stat.S_ISFIFO, "FIFO (named pipe)"), (stat.S_ISSOCK, "socket"), (stat.S_ISDIR, "directory"),
-          (stat.S_ISREG, "regular file"))
+_KINDS = (
+    (stat.S_ISCHR, "character device"),
+    (stat.S_ISBLK, "block device"),
+    (stat.S_ISFIFO, "FIFO (named pipe)"),
+    (stat.S_ISSOCK, "socket"),
+    (stat.S_ISDIR, "directory"),
+    (stat.S_ISREG, "regular file"),
+)
 
 
 def _kind(mode: int) -> str:
@@ -49,7 +63,9 @@ def _status(what: str, path: Path) -> os.stat_result | None:
     except FileNotFoundError:
         return None
     except OSError as exc:  # a loop of links, a path through a file, ...
-        raise ParameterError(f"{what}: cannot inspect {str(path)!r}: {exc.strerror or exc}") from None
+        raise ParameterError(
+            f"{what}: cannot inspect {str(path)!r}: {exc.strerror or exc}"
+        ) from None
 
 
 def _as_path(what: str, path: str | PathLike[str], noun: str) -> Path:
@@ -68,12 +84,15 @@ def _refuse_special(what: str, path: Path, *, directory: bool = False) -> bool:
         return True
     kind = _kind(st.st_mode)
     if directory:
-        raise ParameterError(f"{what}: {str(path)!r} exists and is a {kind}, not a directory; "
-                             "give a directory name")
+        raise ParameterError(
+            f"{what}: {str(path)!r} exists and is a {kind}, not a directory; give a directory name"
+        )
     if kind == "directory":
         raise ParameterError(f"{what}: {str(path)!r} is a directory; give a file name")
-    raise ParameterError(f"{what}: {str(path)!r} exists and is a {kind}, not a regular file; "
-                         "ipsac writes over regular files only; give another path")
+    raise ParameterError(
+        f"{what}: {str(path)!r} exists and is a {kind}, not a regular file; "
+        "ipsac writes over regular files only; give another path"
+    )
 
 
 def _probe(what: str, directory: Path) -> None:
@@ -84,10 +103,14 @@ def _probe(what: str, directory: Path) -> None:
         probe.write_bytes(b"")
         probe.unlink()
     except OSError as exc:
-        raise ParameterError(f"{what}: cannot write in {str(directory)!r}: {exc.strerror or exc}") from None
+        raise ParameterError(
+            f"{what}: cannot write in {str(directory)!r}: {exc.strerror or exc}"
+        ) from None
 
 
-def check_output_file(what: str, path: str | PathLike[str], suffixes: Iterable[str] | None = None) -> Path:
+def check_output_file(
+    what: str, path: str | PathLike[str], suffixes: Iterable[str] | None = None
+) -> Path:
     """Check, before any work, that ``path`` can be written as a file.
 
     Parameters
@@ -114,8 +137,10 @@ def check_output_file(what: str, path: str | PathLike[str], suffixes: Iterable[s
     if suffixes is not None:
         allowed = tuple(suffixes)
         if p.suffix.lower() not in allowed:
-            raise ParameterError(f"{what}: {str(p)!r} does not end in one of {', '.join(allowed)} "
-                                 "(the suffix chooses the format)")
+            raise ParameterError(
+                f"{what}: {str(p)!r} does not end in one of {', '.join(allowed)} "
+                "(the suffix chooses the format)"
+            )
     _refuse_special(what, p)
     parent = Path(os.path.realpath(p)).parent
     if not parent.is_dir():
@@ -136,8 +161,9 @@ def check_input_file(what: str, path: str | PathLike[str]) -> Path:
     p = _as_path(what, path, "file")
     st = _status(what, p)
     if st is not None and not stat.S_ISREG(st.st_mode):
-        raise ParameterError(f"{what}: {str(p)!r} is a {_kind(st.st_mode)}, not a regular file; "
-                             "give a TOML file")
+        raise ParameterError(
+            f"{what}: {str(p)!r} is a {_kind(st.st_mode)}, not a regular file; give a TOML file"
+        )
     return p
 
 
@@ -158,7 +184,9 @@ def check_output_dir(what: str, path: str | PathLike[str], create: bool = True) 
         try:
             p.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
-            raise ParameterError(f"{what}: cannot create {str(p)!r}: {exc.strerror or exc}") from None
+            raise ParameterError(
+                f"{what}: cannot create {str(p)!r}: {exc.strerror or exc}"
+            ) from None
     _probe(what, p)
     return p
 
@@ -229,8 +257,13 @@ def atomic_text_file(path: str | PathLike[str], what: str = "path") -> Iterator[
     atomic_write_text(path, buf.getvalue(), what)
 
 
-def save_figure(fig: Any, path: str | PathLike[str], what: str = "path",
-                formats: Iterable[str] | None = FIGURE_FORMATS, **kwargs: Any) -> Path:
+def save_figure(
+    fig: Any,
+    path: str | PathLike[str],
+    what: str = "path",
+    formats: Iterable[str] | None = FIGURE_FORMATS,
+    **kwargs: Any,
+) -> Path:
     """``fig.savefig`` into memory, then :func:`atomic_write_bytes` to ``path``.
 
     The format is the suffix of ``path``, so the file written is ``path`` itself
@@ -246,11 +279,16 @@ def save_figure(fig: Any, path: str | PathLike[str], what: str = "path",
     """
     path = Path(path)
     suffix = path.suffix.lower()
-    allowed = (tuple(formats) if formats is not None
-               else tuple(f".{k}" for k in fig.canvas.get_supported_filetypes()))
+    allowed = (
+        tuple(formats)
+        if formats is not None
+        else tuple(f".{k}" for k in fig.canvas.get_supported_filetypes())
+    )
     if suffix not in allowed:
-        raise ParameterError(f"{what}: {str(path)!r} does not end in one of {', '.join(allowed)} "
-                             "(the suffix chooses the format)")
+        raise ParameterError(
+            f"{what}: {str(path)!r} does not end in one of {', '.join(allowed)} "
+            "(the suffix chooses the format)"
+        )
     _target(path, what)  # refuse before drawing
     buf = io.BytesIO()
     fig.savefig(buf, format=suffix[1:], **kwargs)

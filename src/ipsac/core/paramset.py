@@ -81,7 +81,9 @@ class ParameterSet:
     def from_dict(cls: type[_P], data: Mapping[str, Any]) -> _P:
         """Build from a mapping of field names to values; unknown names are rejected."""
         if not isinstance(data, Mapping):
-            raise ParameterError(f"{cls._WHAT}: expected a mapping of field names, got {type(data).__name__}")
+            raise ParameterError(
+                f"{cls._WHAT}: expected a mapping of field names, got {type(data).__name__}"
+            )
         unknown = set(data) - set(cls.field_names())
         if unknown:
             raise ParameterError(cls._unknown_message(unknown))
@@ -91,24 +93,32 @@ class ParameterSet:
     def from_toml(cls: type[_P], path: str | PathLike[str]) -> _P:
         """Read the fields from a TOML file: at top level, or all in the ``_TABLE`` table."""
         if not isinstance(path, (str, bytes, PathLike)):
-            raise ParameterError(f"config: expected a path to a TOML file, got {path!r} "
-                                 f"of type {type(path).__name__}")
+            raise ParameterError(
+                f"config: expected a path to a TOML file, got {path!r} "
+                f"of type {type(path).__name__}"
+            )
         try:
             with open(path, "rb") as fh:
                 data = tomllib.load(fh)
         except OSError as exc:
-            raise ParameterError(f"config: cannot read {str(path)!r}: {exc.strerror or exc}") from exc
+            raise ParameterError(
+                f"config: cannot read {str(path)!r}: {exc.strerror or exc}"
+            ) from exc
         except tomllib.TOMLDecodeError as exc:
             raise ParameterError(f"config: {str(path)!r} is not valid TOML: {exc}") from exc
         except UnicodeDecodeError as exc:
-            raise ParameterError(f"config: {str(path)!r} is not UTF-8 text (binary or UTF-16?): "
-                                 f"{exc.reason} at byte {exc.start}") from exc
+            raise ParameterError(
+                f"config: {str(path)!r} is not UTF-8 text (binary or UTF-16?): "
+                f"{exc.reason} at byte {exc.start}"
+            ) from exc
         table = cls._TABLE
         if table in data and isinstance(data[table], Mapping):
             extra = sorted(k for k in data if k != table)
             if extra:
-                raise ParameterError(f"config: {str(path)!r} has a [{table}] table and top-level "
-                                     f"keys {', '.join(extra)}; put every field in one place")
+                raise ParameterError(
+                    f"config: {str(path)!r} has a [{table}] table and top-level "
+                    f"keys {', '.join(extra)}; put every field in one place"
+                )
             data = data[table]
         return cls.from_dict(data)
 
@@ -129,19 +139,29 @@ def checked_init(cls: _C) -> _C:
         if unknown:
             raise ParameterError(cls._unknown_message(unknown))
         if len(args) > len(names):
-            raise ParameterError(f"{cls.__name__} takes at most {len(names)} positional "
-                                 f"arguments ({', '.join(names)}); got {len(args)}")
-        twice = sorted(set(names[:len(args)]) & set(kwargs))
+            raise ParameterError(
+                f"{cls.__name__} takes at most {len(names)} positional "
+                f"arguments ({', '.join(names)}); got {len(args)}"
+            )
+        twice = sorted(set(names[: len(args)]) & set(kwargs))
         if twice:
-            raise ParameterError(f"{cls.__name__}: {', '.join(twice)} given by position and by name")
+            raise ParameterError(
+                f"{cls.__name__}: {', '.join(twice)} given by position and by name"
+            )
         init(self, *args, **kwargs)
 
     cls.__init__ = __init__  # type: ignore[misc]
     return cls
 
 
-def check_range(name: str, value: float, bounds: Mapping[str, tuple[float, float]], where: str, *,
-                open_low: bool) -> None:
+def check_range(
+    name: str,
+    value: float,
+    bounds: Mapping[str, tuple[float, float]],
+    where: str,
+    *,
+    open_low: bool,
+) -> None:
     """Raise a :class:`~ipsac.core.errors.ParameterError` unless ``bounds[name]`` holds ``value``.
 
     ``where`` names the table in the message (``"ipsac.letter.params.BOUNDS"``); ``open_low``
@@ -150,5 +170,6 @@ def check_range(name: str, value: float, bounds: Mapping[str, tuple[float, float
     lo, hi = bounds[name]
     if value > hi or value < lo:
         low = f"({lo:g}" if open_low else f"[{lo:g}"
-        raise ParameterError(f"{name}: got {value!r}; must lie in {low}, {hi:g}] "
-                             f"({where}: generous physical bounds)")
+        raise ParameterError(
+            f"{name}: got {value!r}; must lie in {low}, {hi:g}] ({where}: generous physical bounds)"
+        )

@@ -43,8 +43,9 @@ def stderr_is_terminal() -> bool:
 
 
 @contextmanager
-def progress_bar(total: int, description: str = "", enabled: bool | None = None, *,
-                 completed: int = 0) -> Iterator[ProgressBar]:
+def progress_bar(
+    total: int, description: str = "", enabled: bool | None = None, *, completed: int = 0
+) -> Iterator[ProgressBar]:
     """Show a progress bar on stderr while the ``with`` block runs.
 
     Parameters
@@ -77,12 +78,23 @@ def progress_bar(total: int, description: str = "", enabled: bool | None = None,
         yield ProgressBar()
         return
     from rich.console import Console
-    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
-                               TimeElapsedColumn, TimeRemainingColumn)
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
 
-    columns = (TextColumn("[progress.description]{task.description}"), BarColumn(),
-               MofNCompleteColumn(), TimeElapsedColumn(), TextColumn("eta"),
-               TimeRemainingColumn())
+    columns = (
+        TextColumn("[progress.description]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TextColumn("eta"),
+        TimeRemainingColumn(),
+    )
     with Progress(*columns, console=Console(stderr=True)) as progress:
         task = progress.add_task(description, total=total, completed=completed)
         yield ProgressBar(progress, task)

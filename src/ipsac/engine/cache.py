@@ -3,7 +3,7 @@
 A task (``_Task``: a point's parameters, a scheme, its options) has a canonical
 JSON form keyed by the package version and a fingerprint of the package's source
 (``_code_fingerprint``); a cache entry is a checksummed record under the sha256 of
-that form, written atomically (``ipsac.engine.result._atomic_write_text``) and reused only if its
+that form, written atomically (``ipsac.core.files.atomic_write_text``) and reused only if its
 checksum and key match (``_read_cache``, ``_write_cache``, ``_check_cache_dir``).
 Solving a task and running tasks on processes or Dask stay in :mod:`ipsac.sweep`.
 """
@@ -20,8 +20,8 @@ from pathlib import Path
 from typing import Any
 
 from ipsac.core.errors import ParameterError
-from ipsac.core.files import check_output_dir
-from ipsac.engine.result import RESULT_COLUMNS, _atomic_write_text
+from ipsac.core.files import atomic_write_text, check_output_dir
+from ipsac.engine.result import RESULT_COLUMNS
 
 __all__: list[str] = []  # private machinery of ipsac.sweep
 
@@ -41,8 +41,14 @@ class _Task:
 
     def canonical(self, version: str) -> str:
         """Sorted JSON of everything that determines the result; hashed for the cache."""
-        spec = {"format": _CACHE_FORMAT, "version": version, "code": _code_fingerprint(),
-                "params": self.params.to_dict(), "scheme": self.scheme, "options": self.options}
+        spec = {
+            "format": _CACHE_FORMAT,
+            "version": version,
+            "code": _code_fingerprint(),
+            "params": self.params.to_dict(),
+            "scheme": self.scheme,
+            "options": self.options,
+        }
         if self.model != "letter":
             spec["model"] = self.model
         return json.dumps(spec, sort_keys=True)
@@ -73,8 +79,9 @@ def _record_checksum(task: Any, result: Any) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _read_cache(path: Path, canonical: str,
-                columns: Sequence[str] = RESULT_COLUMNS) -> dict[str, Any] | None:
+def _read_cache(
+    path: Path, canonical: str, columns: Sequence[str] = RESULT_COLUMNS
+) -> dict[str, Any] | None:
     """The cached record of a task, or None if absent, unreadable, not this task's or
     not verified by its checksum (an edited or truncated record is recomputed)."""
     try:
@@ -87,11 +94,19 @@ def _read_cache(path: Path, canonical: str,
         if data["sha256"] != _record_checksum(task, result):
             return None
         record = {c: result[c] for c in columns[1:]}
-        kinds = {"average_rate": float, "upper_bound": float, "schedule_gap": float, "valid": bool,
-                 "seconds": float, "status": str}
+        kinds = {
+            "average_rate": float,
+            "upper_bound": float,
+            "schedule_gap": float,
+            "valid": bool,
+            "seconds": float,
+            "status": str,
+        }
         kinds = {c: kinds[c] for c in columns[1:]}
-        if not all(type(record[c]) is k or (k is float and type(record[c]) is int)
-                   for c, k in kinds.items()):
+        if not all(
+            type(record[c]) is k or (k is float and type(record[c]) is int)
+            for c, k in kinds.items()
+        ):
             return None
         return record
     except (OSError, ValueError, KeyError, TypeError):
@@ -108,7 +123,7 @@ def _write_cache(path: Path, canonical: str, record: Mapping[str, Any]) -> bool:
         if path.is_dir():
             with contextlib.suppress(OSError):
                 path.rmdir()  # an empty directory in the way; anything else is left alone
-        _atomic_write_text(path, json.dumps(data), "cache_dir")
+        atomic_write_text(path, json.dumps(data), "cache_dir")
     except (OSError, ParameterError):
         return False
     return True

@@ -63,7 +63,9 @@ def worker_timeout() -> float:
     except ValueError:
         value = math.nan
     if not (value > 0 and math.isfinite(value)):
-        raise ParameterError(f"{_WORKER_TIMEOUT_ENV}: got {text!r}; must be a positive number of seconds")
+        raise ParameterError(
+            f"{_WORKER_TIMEOUT_ENV}: got {text!r}; must be a positive number of seconds"
+        )
     return value
 
 
@@ -71,10 +73,12 @@ def _connect(distributed: Any, address: str) -> Any:
     check_dask_address(address)
     try:
         return distributed.Client(address, set_as_default=False, timeout=DASK_CONNECT_TIMEOUT)
-    except Exception as exc:  # noqa: BLE001 - OSError, TimeoutError, CommClosedError, ...
+    except Exception as exc:
         text = str(exc).strip().splitlines()
-        raise IpsacError(f"dask: cannot connect to the scheduler at {address!r}: "
-                         f"{type(exc).__name__}: {text[0] if text else 'no answer'}") from exc
+        raise IpsacError(
+            f"dask: cannot connect to the scheduler at {address!r}: "
+            f"{type(exc).__name__}: {text[0] if text else 'no answer'}"
+        ) from exc
 
 
 class _Watch:
@@ -88,11 +92,15 @@ class _Watch:
         self.next_look = 0.0
 
     def progress(self) -> str:
-        return (f"{self.done} of {self.total} task(s) had finished (kept in the cache, if the sweep "
-                "has one: a rerun resumes)")
+        return (
+            f"{self.done} of {self.total} task(s) had finished (kept in the cache, if the sweep "
+            "has one: a rerun resumes)"
+        )
 
     def lost(self) -> ClusterError:
-        return ClusterError(f"dask: lost the connection to {self.where} mid-sweep; {self.progress()}")
+        return ClusterError(
+            f"dask: lost the connection to {self.where} mid-sweep; {self.progress()}"
+        )
 
     def look(self) -> None:
         """Raise if the scheduler is gone, or if no worker has been seen for ``timeout`` s."""
@@ -104,13 +112,15 @@ class _Watch:
         self.next_look = now + DASK_POLL_INTERVAL
         try:
             workers = len(self.client.nthreads(callback_timeout=max(DASK_POLL_INTERVAL, 5.0)))
-        except Exception:  # noqa: BLE001 - a lost scheduler shows in the status and the futures
+        except Exception:
             return
         if workers:
             self.last_worker = now
         elif now - self.last_worker >= self.timeout:
-            raise ClusterError(f"dask: no worker connected to {self.where} for {self.timeout:g} s "
-                               f"(the limit; {_WORKER_TIMEOUT_ENV} changes it); {self.progress()}")
+            raise ClusterError(
+                f"dask: no worker connected to {self.where} for {self.timeout:g} s "
+                f"(the limit; {_WORKER_TIMEOUT_ENV} changes it); {self.progress()}"
+            )
 
 
 def _result(future: Any, watch: _Watch, distributed: Any) -> Any:
@@ -122,12 +132,16 @@ def _result(future: Any, watch: _Watch, distributed: Any) -> Any:
     except RuntimeError as exc:
         if "deserializ" not in str(exc):
             raise
-        raise IpsacError("dask: the scheduler could not load the tasks; ipsac must be "
-                         "importable where the scheduler and the workers run (the same "
-                         "environment as this client)") from exc
+        raise IpsacError(
+            "dask: the scheduler could not load the tasks; ipsac must be "
+            "importable where the scheduler and the workers run (the same "
+            "environment as this client)"
+        ) from exc
     except distributed.KilledWorker as exc:
-        raise ClusterError(f"dask: the workers running one task kept dying ({type(exc).__name__}: "
-                           f"{str(exc).splitlines()[0] if str(exc) else 'no detail'}); {watch.progress()}") from exc
+        raise ClusterError(
+            f"dask: the workers running one task kept dying ({type(exc).__name__}: "
+            f"{str(exc).splitlines()[0] if str(exc) else 'no detail'}); {watch.progress()}"
+        ) from exc
 
 
 @contextlib.contextmanager
@@ -138,8 +152,11 @@ def _quiet(own: bool) -> Iterator[None]:
         yield
         return
     loggers = [logging.getLogger("distributed")]
-    loggers += [lg for name, lg in logging.Logger.manager.loggerDict.items()
-                if name.startswith("distributed.") and isinstance(lg, logging.Logger)]
+    loggers += [
+        lg
+        for name, lg in logging.Logger.manager.loggerDict.items()
+        if name.startswith("distributed.") and isinstance(lg, logging.Logger)
+    ]
     levels = [lg.level for lg in loggers]
     for lg in loggers:
         lg.setLevel(logging.CRITICAL + 1)
@@ -150,8 +167,9 @@ def _quiet(own: bool) -> Iterator[None]:
             lg.setLevel(level)
 
 
-def _run_dask(pending: Sequence[tuple[str, Any]], dask: Any,
-              run: Callable[[Any], dict[str, Any]]) -> Iterator[tuple[str, dict[str, Any]]]:
+def _run_dask(
+    pending: Sequence[tuple[str, Any]], dask: Any, run: Callable[[Any], dict[str, Any]]
+) -> Iterator[tuple[str, dict[str, Any]]]:
     """Run ``run(task)`` for ``(key, task)`` pairs on a cluster (an address or a
     ``distributed.Client``); yield ``(key, record)`` as they finish.
 
@@ -176,10 +194,16 @@ def _run_dask(pending: Sequence[tuple[str, Any]], dask: Any,
                     client.close(timeout=DASK_CONNECT_TIMEOUT)
 
 
-def _collect(client: Any, pending: Sequence[tuple[str, Any]], distributed: Any, timeout: float,
-             run: Callable[[Any], dict[str, Any]]) -> Iterator[tuple[str, dict[str, Any]]]:
-    futures = client.map(run, [task for _, task in pending],
-                         key=[f"ipsac-sweep-{key}" for key, _ in pending])
+def _collect(
+    client: Any,
+    pending: Sequence[tuple[str, Any]],
+    distributed: Any,
+    timeout: float,
+    run: Callable[[Any], dict[str, Any]],
+) -> Iterator[tuple[str, dict[str, Any]]]:
+    futures = client.map(
+        run, [task for _, task in pending], key=[f"ipsac-sweep-{key}" for key, _ in pending]
+    )
     keys = {future.key: key for future, (key, _) in zip(futures, pending)}
     watch = _Watch(client, len(futures), timeout)
     try:

@@ -25,11 +25,17 @@ from numpy.typing import NDArray
 
 from ipsac.core.errors import ParameterError
 from ipsac.core.files import atomic_write_text
-from ipsac.letter.params import SystemParams
 from ipsac.engine.spec import _plain
+from ipsac.letter.params import SystemParams
 
-__all__ = ["RESULT_COLUMNS", "NETWORK_RESULT_COLUMNS", "SweepResult", "ConfidenceInterval",
-           "confidence_interval", "seed_summary"]
+__all__ = [
+    "RESULT_COLUMNS",
+    "NETWORK_RESULT_COLUMNS",
+    "SweepResult",
+    "ConfidenceInterval",
+    "confidence_interval",
+    "seed_summary",
+]
 
 #: Columns that follow the :class:`~ipsac.SystemParams` fields in every row.
 RESULT_COLUMNS = ("scheme", "average_rate", "valid", "seconds", "status")
@@ -38,25 +44,19 @@ RESULT_COLUMNS = ("scheme", "average_rate", "valid", "seconds", "status")
 #: [bit/s/Hz] when the scheme gives one (``optimal``), NaN otherwise; ``schedule_gap``
 #: the exact scheduling's proved relative gap (0 when proved optimal, and then
 #: ``status`` is ``"ok"``; ``"gap"`` otherwise).
-NETWORK_RESULT_COLUMNS = ("scheme", "average_rate", "upper_bound", "schedule_gap", "valid", "seconds",
-                          "status")
+NETWORK_RESULT_COLUMNS = (
+    "scheme",
+    "average_rate",
+    "upper_bound",
+    "schedule_gap",
+    "valid",
+    "seconds",
+    "status",
+)
 
 _CSV_FORMAT = "ipsac-sweep/1"
 # Header keys of a sweep CSV, in the order they are written.
 _INPUT_KEYS = ("model", "params", "vary", "schemes", "options", "placement")
-
-
-# ------------------------------------------------------------------------ files
-def _atomic_write_text(path: Path, text: str, what: str = "path") -> None:
-    """Write ``text`` to ``path`` via a temporary file in the same directory, never
-    over anything but a regular file (:func:`ipsac.core.files.atomic_write_text`).
-
-    Raises
-    ------
-    ParameterError
-        ``path`` exists and is a directory, a device, a FIFO or a socket (left as it is).
-    """
-    atomic_write_text(path, text, what)
 
 
 # ------------------------------------------------------------------ column types
@@ -73,8 +73,14 @@ def _field_types() -> dict[str, type]:
     return out
 
 
-_COLUMN_TYPES: dict[str, type] = {**_field_types(), "scheme": str, "average_rate": float,
-                                  "valid": bool, "seconds": float, "status": str}
+_COLUMN_TYPES: dict[str, type] = {
+    **_field_types(),
+    "scheme": str,
+    "average_rate": float,
+    "valid": bool,
+    "seconds": float,
+    "status": str,
+}
 
 
 #: Kind of a column whose cells are JSON (the network model's points and lists).
@@ -85,9 +91,17 @@ def _network_types() -> dict[str, Any]:
     """Column types of a network sweep: every scenario field as JSON (points, lists)."""
     from ipsac.network.scenario import Scenario
 
-    return {**{name: _JSON for name in Scenario.field_names()}, "seed": int, "scheme": str,
-            "average_rate": float, "upper_bound": float, "schedule_gap": float, "valid": bool,
-            "seconds": float, "status": str}
+    return {
+        **{name: _JSON for name in Scenario.field_names()},
+        "seed": int,
+        "scheme": str,
+        "average_rate": float,
+        "upper_bound": float,
+        "schedule_gap": float,
+        "valid": bool,
+        "seconds": float,
+        "status": str,
+    }
 
 
 def _types(inputs: Mapping[str, Any]) -> dict[str, Any]:
@@ -180,22 +194,34 @@ class SweepResult:
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, SweepResult):
             return NotImplemented
-        return (self.columns == other.columns and self.inputs == other.inputs
-                and self.version == other.version and len(self.rows) == len(other.rows)
-                and all(a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
-                        for a, b in zip(self.rows, other.rows)))
+        return (
+            self.columns == other.columns
+            and self.inputs == other.inputs
+            and self.version == other.version
+            and len(self.rows) == len(other.rows)
+            and all(
+                a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+                for a, b in zip(self.rows, other.rows)
+            )
+        )
 
     __hash__ = None  # type: ignore[assignment]
 
     def __repr__(self) -> str:
-        return (f"SweepResult({len(self.rows)} rows, schemes={self.inputs.get('schemes')}, "
-                f"vary={list(self.inputs.get('vary', {}))}, version={self.version!r})")
+        return (
+            f"SweepResult({len(self.rows)} rows, schemes={self.inputs.get('schemes')}, "
+            f"vary={list(self.inputs.get('vary', {}))}, version={self.version!r})"
+        )
 
     @property
     def metadata(self) -> dict[str, Any]:
         """What the CSV header records: format, ipsac version, date and :attr:`inputs`."""
-        return {"format": _CSV_FORMAT, "ipsac_version": self.version, "created": self.created,
-                **self.inputs}
+        return {
+            "format": _CSV_FORMAT,
+            "ipsac_version": self.version,
+            "created": self.created,
+            **self.inputs,
+        }
 
     def column(self, name: str) -> NDArray[Any]:
         """The values of one column, as an array.
@@ -217,10 +243,9 @@ class SweepResult:
         """
         self._check_columns([name])
         kind = _types(self.inputs).get(name, object)
-        return np.array([row[name] for row in self.rows],
-                        dtype=object if kind == _JSON else kind)
+        return np.array([row[name] for row in self.rows], dtype=object if kind == _JSON else kind)
 
-    def filter(self, **equal: Any) -> "SweepResult":
+    def filter(self, **equal: Any) -> SweepResult:
         """The rows whose columns equal the given values, e.g. ``filter(scheme="proposed")``.
 
         Parameters
@@ -240,16 +265,21 @@ class SweepResult:
             If a name is not a column.
         """
         self._check_columns(equal)
-        rows = tuple(row for row in self.rows
-                     if all(_same(row[k], v) for k, v in equal.items()))
-        return SweepResult(rows=rows, columns=self.columns, inputs=self.inputs,
-                           version=self.version, created=self.created)  # counts: of the whole sweep only
+        rows = tuple(row for row in self.rows if all(_same(row[k], v) for k, v in equal.items()))
+        return SweepResult(
+            rows=rows,
+            columns=self.columns,
+            inputs=self.inputs,
+            version=self.version,
+            created=self.created,
+        )  # counts: of the whole sweep only
 
     def _check_columns(self, names: Iterable[str]) -> None:
         missing = [n for n in names if n not in self.columns]
         if missing:
-            raise KeyError(f"no column {', '.join(map(repr, missing))}; columns are "
-                           f"{', '.join(self.columns)}")
+            raise KeyError(
+                f"no column {', '.join(map(repr, missing))}; columns are {', '.join(self.columns)}"
+            )
 
     # ------------------------------------------------------------------------ CSV
     def to_csv(self, path: str | PathLike[str]) -> Path:
@@ -274,11 +304,11 @@ class SweepResult:
         for row in self.rows:
             writer.writerow([_format_cell(row[c]) for c in self.columns])
         path = Path(path)
-        _atomic_write_text(path, buf.getvalue(), "to_csv")
+        atomic_write_text(path, buf.getvalue(), "to_csv")
         return path
 
     @classmethod
-    def from_csv(cls, path: str | PathLike[str]) -> "SweepResult":
+    def from_csv(cls, path: str | PathLike[str]) -> SweepResult:
         """Read a table written by :meth:`to_csv`, with typed columns and its metadata.
 
         Raises
@@ -289,10 +319,14 @@ class SweepResult:
         try:
             text = Path(path).read_text(encoding="utf-8")
         except OSError as exc:
-            raise ParameterError(f"sweep CSV: cannot read {str(path)!r}: {exc.strerror or exc}") from exc
+            raise ParameterError(
+                f"sweep CSV: cannot read {str(path)!r}: {exc.strerror or exc}"
+            ) from exc
         except UnicodeDecodeError as exc:
-            raise ParameterError(f"sweep CSV: {str(path)!r} is not UTF-8 text (binary or UTF-16?): "
-                                 f"{exc.reason} at byte {exc.start}") from exc
+            raise ParameterError(
+                f"sweep CSV: {str(path)!r} is not UTF-8 text (binary or UTF-16?): "
+                f"{exc.reason} at byte {exc.start}"
+            ) from exc
         lines = text.splitlines(keepends=True)
         meta: dict[str, Any] = {}
         n = 0
@@ -301,12 +335,14 @@ class SweepResult:
             try:
                 meta[key] = json.loads(value) if sep else None
             except ValueError as exc:
-                raise ParameterError(f"sweep CSV {str(path)!r}: bad header line {n + 1}: "
-                                     f"{lines[n].strip()!r}") from exc
+                raise ParameterError(
+                    f"sweep CSV {str(path)!r}: bad header line {n + 1}: {lines[n].strip()!r}"
+                ) from exc
             n += 1
         if meta.get("format", _CSV_FORMAT) != _CSV_FORMAT:
-            raise ParameterError(f"sweep CSV {str(path)!r}: format {meta['format']!r} is not "
-                                 f"{_CSV_FORMAT!r}")
+            raise ParameterError(
+                f"sweep CSV {str(path)!r}: format {meta['format']!r} is not {_CSV_FORMAT!r}"
+            )
         reader = csv.reader(io.StringIO("".join(lines[n:])))
         try:
             columns = tuple(next(reader))
@@ -316,15 +352,21 @@ class SweepResult:
         rows = []
         for lineno, cells in enumerate(reader, start=n + 2):
             if len(cells) != len(columns):
-                raise ParameterError(f"sweep CSV {str(path)!r} line {lineno}: {len(cells)} "
-                                     f"cells, expected {len(columns)}")
+                raise ParameterError(
+                    f"sweep CSV {str(path)!r} line {lineno}: {len(cells)} "
+                    f"cells, expected {len(columns)}"
+                )
             try:
                 rows.append({c: _parse_cell(k, s) for c, k, s in zip(columns, kinds, cells)})
             except ValueError as exc:
                 raise ParameterError(f"sweep CSV {str(path)!r} line {lineno}: {exc}") from exc
-        return cls(rows=tuple(rows), columns=columns,
-                   inputs={k: meta[k] for k in _INPUT_KEYS if k in meta},
-                   version=str(meta.get("ipsac_version", "")), created=str(meta.get("created", "")))
+        return cls(
+            rows=tuple(rows),
+            columns=columns,
+            inputs={k: meta[k] for k in _INPUT_KEYS if k in meta},
+            version=str(meta.get("ipsac_version", "")),
+            created=str(meta.get("created", "")),
+        )
 
 
 # ------------------------------------------------------------------ Monte Carlo
@@ -387,8 +429,9 @@ def confidence_interval(values: Any, level: float = 0.95) -> ConfidenceInterval:
     return ConfidenceInterval(mean, mean - half, mean + half, n, float(level))
 
 
-def seed_summary(result: SweepResult, value: str = "average_rate",
-                 level: float = 0.95) -> list[dict[str, Any]]:
+def seed_summary(
+    result: SweepResult, value: str = "average_rate", level: float = 0.95
+) -> list[dict[str, Any]]:
     """Reduce a sweep with a ``seed`` axis to one row per (point, scheme) over the seeds.
 
     Parameters
@@ -416,11 +459,21 @@ def seed_summary(result: SweepResult, value: str = "average_rate",
     groups: dict[str, tuple[dict[str, Any], list[float]]] = {}
     for row in result.rows:
         ident = json.dumps([_plain(row[k]) for k in keys] + [row["scheme"]])
-        head = groups.setdefault(ident, ({**{k: row[k] for k in keys}, "scheme": row["scheme"]}, []))
+        head = groups.setdefault(
+            ident, ({**{k: row[k] for k in keys}, "scheme": row["scheme"]}, [])
+        )
         head[1].append(float(row[value]))
     out = []
     for head, vals in groups.values():
         ci = confidence_interval(vals, level)
-        out.append({**head, "mean": ci.mean, "ci_low": ci.low, "ci_high": ci.high, "n": ci.n,
-                    "n_missing": len(vals) - ci.n})
+        out.append(
+            {
+                **head,
+                "mean": ci.mean,
+                "ci_low": ci.low,
+                "ci_high": ci.high,
+                "n": ci.n,
+                "n_missing": len(vals) - ci.n,
+            }
+        )
     return out

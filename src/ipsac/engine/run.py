@@ -47,27 +47,58 @@ from pathlib import Path
 from typing import Any
 
 from ipsac.core.errors import InfeasibleError, ParameterError, SolverError
-from ipsac.letter.params import SystemParams
 from ipsac.core.progress import progress_bar
-from ipsac.letter.dispatch import SCHEMES, solve
-from ipsac.letter.validate import validate
+
 # The parts of the sweep live in the modules named in the Layout paragraph above;
 # their public names (and the private ones other modules import) are re-exported.
-from ipsac.engine.cache import _Task, _cacheable, _check_cache_dir, _read_cache, _write_cache
-from ipsac.engine.result import (NETWORK_RESULT_COLUMNS, RESULT_COLUMNS, ConfidenceInterval,  # noqa: F401
-                           SweepResult, _atomic_write_text, confidence_interval, seed_summary)
+from ipsac.engine.cache import _cacheable, _check_cache_dir, _read_cache, _Task, _write_cache
 from ipsac.engine.cluster import _run_dask
-from ipsac.engine.spec import (VaryKey, _check_model, _check_options, _check_schemes, _check_vary,
-                         _check_workers, _ipsac_version, _points, check_dask_address, max_workers)
+from ipsac.engine.result import (
+    NETWORK_RESULT_COLUMNS,
+    RESULT_COLUMNS,
+    ConfidenceInterval,
+    SweepResult,
+    confidence_interval,
+    seed_summary,
+)
+from ipsac.engine.spec import (
+    VaryKey,
+    _check_model,
+    _check_options,
+    _check_schemes,
+    _check_vary,
+    _check_workers,
+    _ipsac_version,
+    _points,
+    check_dask_address,
+    max_workers,
+)
+from ipsac.letter.dispatch import SCHEMES, solve
+from ipsac.letter.params import SystemParams
+from ipsac.letter.validate import validate
 
-__all__ = ["RESULT_COLUMNS", "NETWORK_RESULT_COLUMNS", "SweepResult", "sweep", "worker_pool",
-           "max_workers", "check_dask_address", "ConfidenceInterval", "confidence_interval",
-           "seed_summary"]
+__all__ = [
+    "RESULT_COLUMNS",
+    "NETWORK_RESULT_COLUMNS",
+    "SweepResult",
+    "sweep",
+    "worker_pool",
+    "max_workers",
+    "check_dask_address",
+    "ConfidenceInterval",
+    "confidence_interval",
+    "seed_summary",
+]
 
 
 # Rough relative cost per slot of the network schemes (measured on the defaults).
-_NETWORK_COST = {"straight-flight": 1.0, "fly-hover-fly": 3.0, "low-complexity": 10.0,
-                 "penalty-sca": 30.0, "optimal": 100.0}
+_NETWORK_COST = {
+    "straight-flight": 1.0,
+    "fly-hover-fly": 3.0,
+    "low-complexity": 10.0,
+    "penalty-sca": 30.0,
+    "optimal": 100.0,
+}
 
 
 def _cost(task: _Task) -> float:
@@ -104,11 +135,18 @@ def _run_task(task: _Task) -> dict[str, Any]:
     except ParameterError as exc:
         raise ParameterError(f"scheme {task.scheme!r}: {exc}") from exc
     else:
-        return {"average_rate": float(sol.average_rate), "valid": bool(validate(sol).ok),
-                "seconds": float(sol.info.get("seconds", time.perf_counter() - t0)),
-                "status": "ok"}
-    return {"average_rate": math.nan, "valid": False,
-            "seconds": time.perf_counter() - t0, "status": status}
+        return {
+            "average_rate": float(sol.average_rate),
+            "valid": bool(validate(sol).ok),
+            "seconds": float(sol.info.get("seconds", time.perf_counter() - t0)),
+            "status": "ok",
+        }
+    return {
+        "average_rate": math.nan,
+        "valid": False,
+        "seconds": time.perf_counter() - t0,
+        "status": status,
+    }
 
 
 def _worker_init(parent: int, interval: float = 0.25) -> None:
@@ -143,9 +181,12 @@ def _run_serial(pending: Pending) -> Iterator[tuple[str, dict[str, Any]]]:
 def _new_pool(workers: int) -> ProcessPoolExecutor:
     # "spawn": fresh interpreters, safe whatever threads the parent runs (the progress
     # bar's refresh thread, a Dask client, BLAS pools) and the same on every OS.
-    return ProcessPoolExecutor(max_workers=workers, initializer=_worker_init,
-                               initargs=(os.getpid(),),
-                               mp_context=multiprocessing.get_context("spawn"))
+    return ProcessPoolExecutor(
+        max_workers=workers,
+        initializer=_worker_init,
+        initargs=(os.getpid(),),
+        mp_context=multiprocessing.get_context("spawn"),
+    )
 
 
 # The pool of an enclosing `worker_pool` block, reused by every sweep inside it.
@@ -205,16 +246,19 @@ def _terminate(executor: ProcessPoolExecutor) -> None:
 
 
 # ------------------------------------------------------------------------ sweep
-def sweep(params: Any = None,
-          vary: Mapping[VaryKey, Any] | None = None,
-          schemes: str | Sequence[str] | None = None, *,
-          options: Mapping[str, Mapping[str, Any]] | None = None,
-          workers: int | None = None,
-          dask: Any = None,
-          cache_dir: str | PathLike[str] | None = None,
-          progress: bool | None = None,
-          model: str | None = None,
-          placement: Mapping[str, Any] | None = None) -> SweepResult:
+def sweep(
+    params: Any = None,
+    vary: Mapping[VaryKey, Any] | None = None,
+    schemes: str | Sequence[str] | None = None,
+    *,
+    options: Mapping[str, Mapping[str, Any]] | None = None,
+    workers: int | None = None,
+    dask: Any = None,
+    cache_dir: str | PathLike[str] | None = None,
+    progress: bool | None = None,
+    model: str | None = None,
+    placement: Mapping[str, Any] | None = None,
+) -> SweepResult:
     """Solve every point of a parameter grid with every scheme.
 
     Parameters
@@ -398,8 +442,10 @@ def sweep(params: Any = None,
     from_cache = len(records)
     unwritten = 0
     description = f"sweep: {len(points)} point(s) x {len(names)} scheme(s)"
-    with progress_bar(len(tasks), description, progress, completed=len(records)) as bar, \
-            contextlib.closing(results):
+    with (
+        progress_bar(len(tasks), description, progress, completed=len(records)) as bar,
+        contextlib.closing(results),
+    ):
         for key, record in results:
             records[key] = record
             if cache is not None and _cacheable(record):
@@ -407,8 +453,12 @@ def sweep(params: Any = None,
                     unwritten += 1
             bar.advance()
     if unwritten:
-        warnings.warn(f"sweep: {unwritten} finished task(s) could not be written to the cache "
-                      f"{str(cache)!r}; a rerun computes them again", RuntimeWarning, stacklevel=2)
+        warnings.warn(
+            f"sweep: {unwritten} finished task(s) could not be written to the cache "
+            f"{str(cache)!r}; a rerun computes them again",
+            RuntimeWarning,
+            stacklevel=2,
+        )
 
     rows = []
     for i, key in enumerate(row_keys):
@@ -422,16 +472,26 @@ def sweep(params: Any = None,
         row["scheme"] = scheme
         row.update((c, records[key][c]) for c in result_columns[1:])
         rows.append(row)
-    inputs = {"params": base.to_dict(),
-              "vary": {",".join(fields): [list(v) if len(fields) > 1 else v[0] for v in items]
-                       for fields, items in axes},
-              "schemes": list(names), "options": opts}
+    inputs = {
+        "params": base.to_dict(),
+        "vary": {
+            ",".join(fields): [list(v) if len(fields) > 1 else v[0] for v in items]
+            for fields, items in axes
+        },
+        "schemes": list(names),
+        "options": opts,
+    }
     columns = type(base).field_names() + (("seed",) if seeded else ()) + result_columns
     if kind == "network":
         inputs = {"model": "network", **inputs}
         if place is not None:
             inputs["placement"] = place
-    return SweepResult(rows=tuple(rows), columns=columns,
-                       inputs=inputs, version=version,
-                       created=datetime.now(timezone.utc).isoformat(timespec="seconds"),
-                       tasks=len(tasks), cached=from_cache)
+    return SweepResult(
+        rows=tuple(rows),
+        columns=columns,
+        inputs=inputs,
+        version=version,
+        created=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        tasks=len(tasks),
+        cached=from_cache,
+    )

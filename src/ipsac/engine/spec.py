@@ -19,8 +19,8 @@ from typing import Any, Union
 import numpy as np
 
 from ipsac.core.errors import ParameterError
-from ipsac.letter.params import SystemParams
 from ipsac.letter.dispatch import SCHEMES
+from ipsac.letter.params import SystemParams
 
 __all__ = ["max_workers"]
 
@@ -45,8 +45,9 @@ def _is_sequence(value: Any) -> bool:
     return isinstance(value, Iterable) and not isinstance(value, (str, bytes, Mapping))
 
 
-def _check_vary(vary: Mapping[VaryKey, Any] | None,
-                known: Sequence[str] | None = None) -> list[tuple[tuple[str, ...], list[tuple[Any, ...]]]]:
+def _check_vary(
+    vary: Mapping[VaryKey, Any] | None, known: Sequence[str] | None = None
+) -> list[tuple[tuple[str, ...], list[tuple[Any, ...]]]]:
     """``vary`` as a list of axes ``(fields, [value tuple, ...])``; ``known``: the names
     accepted (default: the letter's fields)."""
     if vary is None:
@@ -59,11 +60,14 @@ def _check_vary(vary: Mapping[VaryKey, Any] | None,
     for key, values in vary.items():
         names = (key,) if isinstance(key, str) else key
         if not isinstance(names, tuple) or not names:
-            raise ParameterError(f"vary: key {key!r} must be a field name or a non-empty tuple of them")
+            raise ParameterError(
+                f"vary: key {key!r} must be a field name or a non-empty tuple of them"
+            )
         for name in names:
             if name not in known:
-                raise ParameterError(f"vary: unknown parameter {name!r}; known fields are "
-                                     f"{', '.join(known)}")
+                raise ParameterError(
+                    f"vary: unknown parameter {name!r}; known fields are {', '.join(known)}"
+                )
             if name in seen:
                 raise ParameterError(f"vary: parameter {name!r} is varied more than once")
             seen.add(name)
@@ -73,24 +77,35 @@ def _check_vary(vary: Mapping[VaryKey, Any] | None,
         values = list(values)
         if not values:
             raise ParameterError(f"vary[{label}]: empty list of values")
-        if "seed" in names and (len(names) > 1 or not all(
-                isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 0 for v in values)):
-            raise ParameterError(f"vary[{label}]: seed is an axis of its own with integer values "
-                                 f">= 0, got {values!r}")
+        if "seed" in names and (
+            len(names) > 1
+            or not all(
+                isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 0
+                for v in values
+            )
+        ):
+            raise ParameterError(
+                f"vary[{label}]: seed is an axis of its own with integer values "
+                f">= 0, got {values!r}"
+            )
         if len(names) == 1:
             items = [(_plain(v),) for v in values]
         else:
             items = []
             for v in values:
                 if not _is_sequence(v) or len(v := tuple(v)) != len(names):
-                    raise ParameterError(f"vary[{label}]: each value must be a tuple of "
-                                         f"{len(names)} values ({label}), got {v!r}")
+                    raise ParameterError(
+                        f"vary[{label}]: each value must be a tuple of "
+                        f"{len(names)} values ({label}), got {v!r}"
+                    )
                 items.append(tuple(_plain(x) for x in v))
         axes.append((names, items))
     return axes
 
 
-def _check_schemes(schemes: str | Sequence[str], registry: Mapping[str, Any] | None = None) -> tuple[str, ...]:
+def _check_schemes(
+    schemes: str | Sequence[str], registry: Mapping[str, Any] | None = None
+) -> tuple[str, ...]:
     """Scheme names checked against ``registry`` (default: the letter's schemes)."""
     known = SCHEMES if registry is None else registry
     names = (schemes,) if isinstance(schemes, str) else tuple(schemes)
@@ -98,31 +113,41 @@ def _check_schemes(schemes: str | Sequence[str], registry: Mapping[str, Any] | N
         raise ParameterError("schemes: empty; give one or more of " + ", ".join(known))
     for name in names:
         if name not in known:
-            raise ParameterError(f"schemes: unknown scheme {name!r}; must be one of {', '.join(known)}")
+            raise ParameterError(
+                f"schemes: unknown scheme {name!r}; must be one of {', '.join(known)}"
+            )
     if len(set(names)) != len(names):
         raise ParameterError(f"schemes: {', '.join(names)} lists a scheme more than once")
     return names
 
 
-def _check_options(options: Mapping[str, Mapping[str, Any]] | None,
-                   schemes: tuple[str, ...]) -> dict[str, dict[str, Any]]:
+def _check_options(
+    options: Mapping[str, Mapping[str, Any]] | None, schemes: tuple[str, ...]
+) -> dict[str, dict[str, Any]]:
     if options is None:
         return {}
     if not isinstance(options, Mapping):
-        raise ParameterError("options: expected a mapping SCHEME -> {option: value}, "
-                             f"got {type(options).__name__}")
+        raise ParameterError(
+            f"options: expected a mapping SCHEME -> {{option: value}}, got {type(options).__name__}"
+        )
     out = {}
     for scheme, opts in options.items():
         if scheme not in schemes:
-            raise ParameterError(f"options: scheme {scheme!r} is not swept (schemes: {', '.join(schemes)})")
+            raise ParameterError(
+                f"options: scheme {scheme!r} is not swept (schemes: {', '.join(schemes)})"
+            )
         if not isinstance(opts, Mapping) or not all(isinstance(k, str) for k in opts):
-            raise ParameterError(f"options[{scheme!r}]: expected a mapping of option names to values")
+            raise ParameterError(
+                f"options[{scheme!r}]: expected a mapping of option names to values"
+            )
         opts = _plain(opts)
         try:
             json.dumps(opts)
         except (TypeError, ValueError) as exc:
-            raise ParameterError(f"options[{scheme!r}]: values must be numbers, strings, booleans "
-                                 f"or lists of them (they are recorded and hashed): {exc}") from exc
+            raise ParameterError(
+                f"options[{scheme!r}]: values must be numbers, strings, booleans "
+                f"or lists of them (they are recorded and hashed): {exc}"
+            ) from exc
         if opts:
             out[scheme] = opts
     return out
@@ -131,11 +156,15 @@ def _check_options(options: Mapping[str, Mapping[str, Any]] | None,
 def _check_workers(workers: int | None, dask: Any) -> int:
     if dask is not None:
         if workers is not None:
-            raise ParameterError("workers and dask: give one or the other (a Dask cluster's "
-                                 "workers are set when the cluster is started)")
+            raise ParameterError(
+                "workers and dask: give one or the other (a Dask cluster's "
+                "workers are set when the cluster is started)"
+            )
         if not (isinstance(dask, str) or (hasattr(dask, "map") and hasattr(dask, "cancel"))):
-            raise ParameterError(f"dask: expected a scheduler address such as 'tcp://host:8786' or "
-                                 f"a distributed.Client, got {type(dask).__name__}")
+            raise ParameterError(
+                f"dask: expected a scheduler address such as 'tcp://host:8786' or "
+                f"a distributed.Client, got {type(dask).__name__}"
+            )
         if isinstance(dask, str):
             check_dask_address(dask)
             _import_distributed()
@@ -144,8 +173,10 @@ def _check_workers(workers: int | None, dask: Any) -> int:
         return _cpus()
     limit = max_workers()
     if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= limit:
-        raise ParameterError(f"workers: got {workers!r}; must be an integer in [1, {limit}] "
-                             "(4 x the CPUs, at least 32) or None (all CPUs)")
+        raise ParameterError(
+            f"workers: got {workers!r}; must be an integer in [1, {limit}] "
+            "(4 x the CPUs, at least 32) or None (all CPUs)"
+        )
     return workers
 
 
@@ -163,15 +194,21 @@ def max_workers() -> int:
     return max(32, 4 * _cpus())
 
 
-def _points(base: Any, axes: list[tuple[tuple[str, ...], list[tuple[Any, ...]]]],
-            seeds: list[int | None] | None = None) -> list[Any]:
+def _points(
+    base: Any,
+    axes: list[tuple[tuple[str, ...], list[tuple[Any, ...]]]],
+    seeds: list[int | None] | None = None,
+) -> list[Any]:
     """Every grid point, validated before any work; all invalid points in one error
     (numbered from 1, like the rows of the result). A ``seed`` axis is not a field:
     its value goes to ``seeds`` (one per point) and is left out of the changes."""
     points, bad = [], []
     for i, combo in enumerate(itertools.product(*(items for _, items in axes)), start=1):
-        changes = {name: value for (names, _), values in zip(axes, combo)
-                   for name, value in zip(names, values)}
+        changes = {
+            name: value
+            for (names, _), values in zip(axes, combo)
+            for name, value in zip(names, values)
+        }
         if seeds is not None:
             seeds.append(changes.pop("seed", None))
         try:
@@ -181,8 +218,10 @@ def _points(base: Any, axes: list[tuple[tuple[str, ...], list[tuple[Any, ...]]]]
             bad.append(f"point {i} ({where}): {exc}")
     if bad:
         shown = bad if len(bad) <= 5 else bad[:5] + [f"... and {len(bad) - 5} more"]
-        raise ParameterError(f"vary: {len(bad)} of {len(bad) + len(points)} point(s) are invalid: "
-                             + "; ".join(shown))
+        raise ParameterError(
+            f"vary: {len(bad)} of {len(bad) + len(points)} point(s) are invalid: "
+            + "; ".join(shown)
+        )
     return points
 
 
@@ -197,9 +236,12 @@ def _check_model(params: Any, model: str | None) -> str:
     if model is not None:
         if model not in ("letter", "network"):
             raise ParameterError(f"model: got {model!r}; must be 'letter' or 'network'")
-        if model == "letter" and not (params is None or isinstance(params, (SystemParams, Mapping))):
-            raise ParameterError(f"params: expected SystemParams for the letter's model, got "
-                                 f"{type(params).__name__}")
+        if model == "letter" and not (
+            params is None or isinstance(params, (SystemParams, Mapping))
+        ):
+            raise ParameterError(
+                f"params: expected SystemParams for the letter's model, got {type(params).__name__}"
+            )
         return model
     if params is None or isinstance(params, (SystemParams, Mapping)):
         return "letter"
@@ -207,17 +249,21 @@ def _check_model(params: Any, model: str | None) -> str:
 
     if isinstance(params, Scenario):
         return "network"
-    raise ParameterError(f"params: expected SystemParams, ipsac.network.Scenario or a mapping, "
-                         f"got {type(params).__name__}")
+    raise ParameterError(
+        f"params: expected SystemParams, ipsac.network.Scenario or a mapping, "
+        f"got {type(params).__name__}"
+    )
 
 
 def _import_distributed() -> Any:
     try:
         import distributed
     except ImportError as exc:
-        raise ParameterError("dask: the 'distributed' package is not installed; install the "
-                             "extra with pip install 'ipsac[dask]' (or pip install "
-                             "'dask[distributed]')") from exc
+        raise ParameterError(
+            "dask: the 'distributed' package is not installed; install the "
+            "extra with pip install 'ipsac[dask]' (or pip install "
+            "'dask[distributed]')"
+        ) from exc
     return distributed
 
 
@@ -237,8 +283,9 @@ def check_dask_address(address: str) -> str:
     if not sep:
         proto, rest = "tcp", address
     if proto not in ("tcp", "tls", "ws", "wss", "ucx", "inproc"):
-        raise ParameterError(f"dask: unknown protocol {proto!r} in {address!r}; expected e.g. "
-                             "tcp://host:8786")
+        raise ParameterError(
+            f"dask: unknown protocol {proto!r} in {address!r}; expected e.g. tcp://host:8786"
+        )
     if proto == "inproc":
         return address
     try:
@@ -247,6 +294,8 @@ def check_dask_address(address: str) -> str:
     except ValueError as exc:
         raise ParameterError(f"dask: bad scheduler address {address!r}: {exc}") from exc
     if not parts.hostname or port is None or parts.path not in ("", "/"):
-        raise ParameterError(f"dask: scheduler address {address!r} needs a host and a port, "
-                             "e.g. tcp://127.0.0.1:8786")
+        raise ParameterError(
+            f"dask: scheduler address {address!r} needs a host and a port, "
+            "e.g. tcp://127.0.0.1:8786"
+        )
     return address

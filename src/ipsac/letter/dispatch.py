@@ -36,8 +36,17 @@ OPTION_KINDS: dict[str, str] = {
 
 #: Options each scheme takes (keyword arguments of :func:`solve`).
 SCHEME_OPTIONS: dict[str, tuple[str, ...]] = {name: () for name in SCHEMES} | {
-    "optimal": ("time_step", "refine", "free_endpoints", "certify", "gap_tol", "certify_time",
-                "memory_budget", "time_budget")}
+    "optimal": (
+        "time_step",
+        "refine",
+        "free_endpoints",
+        "certify",
+        "gap_tol",
+        "certify_time",
+        "memory_budget",
+        "time_budget",
+    )
+}
 
 
 def check_options(scheme: str, options: dict[str, Any]) -> None:
@@ -59,14 +68,18 @@ def check_options(scheme: str, options: dict[str, Any]) -> None:
             continue
         if kind == "positive-or-none" and value is None:
             continue
-        ok = (isinstance(value, (int, float)) and not isinstance(value, bool)
-              and math.isfinite(value) and value > 0)
+        ok = (
+            isinstance(value, (int, float))
+            and not isinstance(value, bool)
+            and math.isfinite(value)
+            and value > 0
+        )
         if not ok:
             extra = " or None" if kind == "positive-or-none" else ""
             raise ParameterError(f"{name}: got {value!r}; must be a finite positive number{extra}")
 
 
-def solve(params: SystemParams, scheme: str = "proposed", **options: Any) -> "Solution":  # noqa: F821
+def solve(params: SystemParams, scheme: str = "proposed", **options: Any) -> Solution:  # noqa: F821
     """Solve (P1) with the named scheme.
 
     Parameters
@@ -101,6 +114,7 @@ def solve(params: SystemParams, scheme: str = "proposed", **options: Any) -> "So
         sol = proposed(params)
     elif scheme == "optimal":
         from ipsac.letter.schemes.optimal import optimal
+
         sol = optimal(params, **options)
     else:
         sol = benchmark(params, time_division=(scheme == "time-division"))

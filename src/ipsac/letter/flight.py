@@ -52,12 +52,16 @@ def rate_antiderivative(params: SystemParams, x: ArrayLike) -> NDArray[np.float6
     # 2A arctan(x/A) - 2H arctan(x/H) without cancellation at low SNR (K << H^2):
     # with d = A - H = K / (A + H), it is 2 d arctan(x/A) + 2 H arctan(-x d / (A H + x^2)).
     d = k / (a + h)
-    return (x * np.log1p(k / (x * x + h * h)) + 2 * d * np.arctan(x / a)
-            - 2 * h * np.arctan(x * d / (a * h + x * x))) / _LN2
+    return (
+        x * np.log1p(k / (x * x + h * h))
+        + 2 * d * np.arctan(x / a)
+        - 2 * h * np.arctan(x * d / (a * h + x * x))
+    ) / _LN2
 
 
-def segment_throughput(params: SystemParams, x0: ArrayLike, x1: ArrayLike,
-                       duration: ArrayLike) -> NDArray[np.float64]:
+def segment_throughput(
+    params: SystemParams, x0: ArrayLike, x1: ArrayLike, duration: ArrayLike
+) -> NDArray[np.float64]:
     """``∫ f(x(t)) dt`` [bit/Hz] over straight segments from ``x0`` to ``x1`` in ``duration``.
 
     Exact: ``duration * (F(x1) - F(x0)) / (x1 - x0)``; hovers (``x0 == x1``) give
@@ -70,14 +74,22 @@ def segment_throughput(params: SystemParams, x0: ArrayLike, x1: ArrayLike,
     x0, x1, duration : array_like, broadcastable
         End positions [m] and durations [s] (>= 0).
     """
-    x0, x1, duration = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (x0, x1, duration)))
-    return _polyline(params, x0, x1, duration,
-                     rate_antiderivative(params, x0), rate_antiderivative(params, x1))
+    x0, x1, duration = np.broadcast_arrays(
+        *(np.asarray(v, dtype=float) for v in (x0, x1, duration))
+    )
+    return _polyline(
+        params, x0, x1, duration, rate_antiderivative(params, x0), rate_antiderivative(params, x1)
+    )
 
 
-def _polyline(params: SystemParams, x0: NDArray[np.float64], x1: NDArray[np.float64],
-              duration: NDArray[np.float64], f0: NDArray[np.float64],
-              f1: NDArray[np.float64]) -> NDArray[np.float64]:
+def _polyline(
+    params: SystemParams,
+    x0: NDArray[np.float64],
+    x1: NDArray[np.float64],
+    duration: NDArray[np.float64],
+    f0: NDArray[np.float64],
+    f1: NDArray[np.float64],
+) -> NDArray[np.float64]:
     """Segment throughputs given the antiderivative ``f0 = F(x0)``, ``f1 = F(x1)``."""
     length = x1 - x0
     alen = np.abs(length)
@@ -98,8 +110,9 @@ def _polyline(params: SystemParams, x0: NDArray[np.float64], x1: NDArray[np.floa
     return out
 
 
-def connection_breakpoints(params: SystemParams, a: ArrayLike, b: ArrayLike,
-                           tau: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def connection_breakpoints(
+    params: SystemParams, a: ArrayLike, b: ArrayLike, tau: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Breakpoints of the optimal MRT flight from ``a`` to ``b`` in time ``tau``.
 
     Parameters
@@ -117,11 +130,19 @@ def connection_breakpoints(params: SystemParams, a: ArrayLike, b: ArrayLike,
     """
     a, b, tau = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (a, b, tau)))
     v = params.max_speed
-    cand = np.stack([
-        np.zeros_like(tau), tau,
-        (a - b + v * tau) / (2 * v), (b - a + v * tau) / (2 * v),  # lo and hi switch branch
-        a / v, tau - b / v, -a / v, tau + b / v,                   # a branch crosses x = 0
-    ], axis=-1)
+    cand = np.stack(
+        [
+            np.zeros_like(tau),
+            tau,
+            (a - b + v * tau) / (2 * v),
+            (b - a + v * tau) / (2 * v),  # lo and hi switch branch
+            a / v,
+            tau - b / v,
+            -a / v,
+            tau + b / v,  # a branch crosses x = 0
+        ],
+        axis=-1,
+    )
     s = np.sort(np.clip(cand, 0.0, tau[..., None]), axis=-1)
     lo = np.maximum(a[..., None] - v * s, b[..., None] - v * (tau[..., None] - s))
     hi = np.minimum(a[..., None] + v * s, b[..., None] + v * (tau[..., None] - s))
@@ -132,8 +153,9 @@ def connection_breakpoints(params: SystemParams, a: ArrayLike, b: ArrayLike,
     return s, x
 
 
-def connection_throughput(params: SystemParams, a: ArrayLike, b: ArrayLike,
-                          tau: ArrayLike) -> NDArray[np.float64]:
+def connection_throughput(
+    params: SystemParams, a: ArrayLike, b: ArrayLike, tau: ArrayLike
+) -> NDArray[np.float64]:
     """Throughput [bit/Hz] of the optimal MRT flight from ``a`` to ``b`` in ``tau`` seconds.
 
     The path runs from ``|a|`` down to ``m = max((|a| + |b| - V tau) / 2, 0)`` and up to
@@ -145,8 +167,10 @@ def connection_throughput(params: SystemParams, a: ArrayLike, b: ArrayLike,
     Its absolute rounding error is ``~eps |F| / V`` whatever the segment lengths.
     Vectorized over broadcast shapes; meaningful where ``|a - b| <= V_max tau``.
     """
-    a, b, tau = (np.abs(np.asarray(v, dtype=float)) if i < 2 else np.asarray(v, dtype=float)
-                 for i, v in enumerate((a, b, tau)))
+    a, b, tau = (
+        np.abs(np.asarray(v, dtype=float)) if i < 2 else np.asarray(v, dtype=float)
+        for i, v in enumerate((a, b, tau))
+    )
     v = params.max_speed
     m = np.maximum(0.5 * (a + b - v * tau), 0.0)
     big_f = rate_antiderivative(params, np.stack(np.broadcast_arrays(a, b, m)))

@@ -177,7 +177,9 @@ def sensing_rate(params: SystemParams, x: ArrayLike) -> NDArray[np.float64]:
     return np.log1p(sensing_snr(params, x)) / _LN2
 
 
-def beam_pattern_gain(params: SystemParams, x: ArrayLike, w: ArrayLike, point: ArrayLike) -> NDArray[np.float64]:
+def beam_pattern_gain(
+    params: SystemParams, x: ArrayLike, w: ArrayLike, point: ArrayLike
+) -> NDArray[np.float64]:
     """Transmit beam pattern gain ``|a(x, p)^H w|^2`` (eq. BeampatternGain).
 
     Parameters
@@ -207,9 +209,11 @@ def require_sensing_feasible(params: SystemParams, x: ArrayLike) -> None:
         return
     lo, hi = params.sensing_interval
     where = x[bad].ravel()
-    region = ("no position (gain_threshold exceeds M*P_max/H^2 = "
-              f"{params.max_gain_threshold:.6g})" if math.isnan(lo)
-              else f"positions in [{lo:.6g}, {hi:.6g}] m")
+    region = (
+        f"no position (gain_threshold exceeds M*P_max/H^2 = {params.max_gain_threshold:.6g})"
+        if math.isnan(lo)
+        else f"positions in [{lo:.6g}, {hi:.6g}] m"
+    )
     raise InfeasibleError(
         f"sensing is infeasible at x = {where[0]:.6g} m"
         + (f" (and {where.size - 1} more)" if where.size > 1 else "")

@@ -28,19 +28,19 @@ _MULTIPLE_RTOL = 1e-9
 #: model needs to exceed; beyond them the numerics overflow, run out of memory or
 #: lose every digit, so they are errors rather than silent garbage.
 BOUNDS: dict[str, tuple[float, float]] = {
-    "antennas": (1, 4096),             # elements of the ULA
-    "altitude": (0.0, 1e5),            # [m], up to 100 km
-    "target_distance": (0.0, 1e6),     # [m], up to 1000 km
-    "max_power": (0.0, 1e6),           # [W]
-    "beta0_db": (-200.0, 50.0),        # [dB]
-    "noise_db": (-300.0, 50.0),        # [dB]
-    "gain_threshold": (0.0, 1e12),     # linear; above M P_max / H^2 nothing is feasible
-    "duration": (0.0, 1e6),            # [s], up to 11.6 days
-    "frame_length": (1e-3, 1e6),       # [s]
-    "sensing_time": (1e-6, 1e6),       # [s], and <= frame_length
-    "max_speed": (0.0, 1e4),           # [m/s]
-    "start": (-1e6, 1e6),              # [m]
-    "end": (-1e6, 1e6),                # [m]
+    "antennas": (1, 4096),  # elements of the ULA
+    "altitude": (0.0, 1e5),  # [m], up to 100 km
+    "target_distance": (0.0, 1e6),  # [m], up to 1000 km
+    "max_power": (0.0, 1e6),  # [W]
+    "beta0_db": (-200.0, 50.0),  # [dB]
+    "noise_db": (-300.0, 50.0),  # [dB]
+    "gain_threshold": (0.0, 1e12),  # linear; above M P_max / H^2 nothing is feasible
+    "duration": (0.0, 1e6),  # [s], up to 11.6 days
+    "frame_length": (1e-3, 1e6),  # [s]
+    "sensing_time": (1e-6, 1e6),  # [s], and <= frame_length
+    "max_speed": (0.0, 1e4),  # [m/s]
+    "start": (-1e6, 1e6),  # [m]
+    "end": (-1e6, 1e6),  # [m]
 }
 #: Largest number of frames ``L = T / T_f``.
 MAX_FRAMES = 100_000
@@ -135,16 +135,21 @@ class SystemParams(ParameterSet):
             if _is_real(m) and math.isfinite(m) and float(m).is_integer():
                 object.__setattr__(self, "antennas", int(m))
             else:
-                raise ParameterError(
-                    f"antennas: got {m!r}; must be an integer >= 1"
-                )
+                raise ParameterError(f"antennas: got {m!r}; must be an integer >= 1")
         object.__setattr__(self, "antennas", int(self.antennas))
         if not 1 <= self.antennas <= BOUNDS["antennas"][1]:
-            raise ParameterError(f"antennas: got {self.antennas}; must be an integer in "
-                                 f"[1, {BOUNDS['antennas'][1]}]")
+            raise ParameterError(
+                f"antennas: got {self.antennas}; must be an integer in [1, {BOUNDS['antennas'][1]}]"
+            )
 
-        positive = ("altitude", "max_power", "duration", "frame_length",
-                    "sensing_time", "max_speed")
+        positive = (
+            "altitude",
+            "max_power",
+            "duration",
+            "frame_length",
+            "sensing_time",
+            "max_speed",
+        )
         finite = ("target_distance", "beta0_db", "noise_db", "gain_threshold")
         for name in positive + finite:
             value = getattr(self, name)
@@ -159,16 +164,16 @@ class SystemParams(ParameterSet):
                 raise ParameterError(f"{name}: got {value!r}; must be > 0")
             object.__setattr__(self, name, value)
         for name in positive + finite:
-            _check_range(name, getattr(self, name), open_low=name in positive and BOUNDS[name][0] == 0)
+            _check_range(
+                name, getattr(self, name), open_low=name in positive and BOUNDS[name][0] == 0
+            )
         if self.target_distance < 0:
             raise ParameterError(
                 f"target_distance: got {self.target_distance!r}; must be >= 0 "
                 "(the target lies on the positive x-axis, the user at 0)"
             )
         if self.gain_threshold < 0:
-            raise ParameterError(
-                f"gain_threshold: got {self.gain_threshold!r}; must be >= 0"
-            )
+            raise ParameterError(f"gain_threshold: got {self.gain_threshold!r}; must be >= 0")
         for name in ("start", "end"):
             value = getattr(self, name)
             if value is None:
@@ -262,5 +267,7 @@ def _multiple_hint(duration: float, frame_length: float) -> str:
     counts = sorted({max(1, math.floor(ratio)), max(1, math.ceil(ratio))})
     durations = " or ".join(f"{n * frame_length:.10g}" for n in counts)
     lengths = sorted({duration / n for n in counts})
-    return (f"nearest valid: duration={durations} (with frame_length={frame_length:g}), or "
-            f"frame_length={' or '.join(f'{v:.10g}' for v in lengths)} (with duration={duration:g})")
+    return (
+        f"nearest valid: duration={durations} (with frame_length={frame_length:g}), or "
+        f"frame_length={' or '.join(f'{v:.10g}' for v in lengths)} (with duration={duration:g})"
+    )

@@ -24,23 +24,38 @@ Schemes (names as :func:`solve` takes them):
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import minimize_scalar
 
-from ipsac.core.errors import InfeasibleError, ParameterError
+from ipsac.core.errors import InfeasibleError
 from ipsac.letter.flight import connection_throughput, segment_throughput
-from ipsac.letter.model import (communication_rate, mrt_precoder, optimal_precoder,
-                    sensing_feasible, sensing_rate, sensing_snr)
+from ipsac.letter.model import (
+    communication_rate,
+    mrt_precoder,
+    optimal_precoder,
+    sensing_feasible,
+    sensing_rate,
+    sensing_snr,
+)
 from ipsac.letter.params import SystemParams
 from ipsac.letter.solution import SensingInterval, Solution, plan_breakpoints
 
-__all__ = ["require_sensing_region", "proposed_plan",
-           "frame_throughput", "plan_throughput", "plan_solution", "sensing_location",
-           "rate_stationary_points",
-           "sensing_windows", "plan_terms", "viterbi"]
+__all__ = [
+    "require_sensing_region",
+    "proposed_plan",
+    "frame_throughput",
+    "plan_throughput",
+    "plan_solution",
+    "sensing_location",
+    "rate_stationary_points",
+    "sensing_windows",
+    "plan_terms",
+    "viterbi",
+]
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -51,7 +66,8 @@ def require_sensing_region(params: SystemParams) -> tuple[float, float]:
         raise InfeasibleError(
             f"gain_threshold = {params.gain_threshold:g} exceeds M*P_max/H^2 = "
             f"{params.max_gain_threshold:.6g}: no UAV position can meet the beam pattern "
-            "gain constraint (P1a)")
+            "gain constraint (P1a)"
+        )
     return lo, hi
 
 
@@ -59,21 +75,32 @@ def _distance_to_interval(x: float, lo: float, hi: float) -> float:
     return max(lo - x, 0.0, x - hi)
 
 
-def plan_throughput(params: SystemParams, xs: NDArray[np.float64], ts: NDArray[np.float64],
-                    start: float, end: float) -> float:
+def plan_throughput(
+    params: SystemParams, xs: NDArray[np.float64], ts: NDArray[np.float64], start: float, end: float
+) -> float:
     """Throughput [bit/Hz] of the sensing plan ``(xs, ts)`` with optimal flights between.
 
     ``sum_l tau0 R_s(x_l)`` plus the optimal MRT flights start -> x_1 -> ... -> x_L -> end;
     ``-inf`` if some flight would exceed ``V_max``.
     """
-    node, edge, first, last = plan_terms(params, np.asarray(xs, float)[:, None],
-                                         np.asarray(ts, float)[:, None], start, end)
+    node, edge, first, last = plan_terms(
+        params, np.asarray(xs, float)[:, None], np.asarray(ts, float)[:, None], start, end
+    )
     return float(node.sum() + edge.sum() + first[0] + last[0])
 
 
-def plan_solution(params: SystemParams, scheme: str, xs: NDArray[np.float64], ts: NDArray[np.float64],
-                  *, start: float, end: float, data: bool = True, free_endpoints: bool = False,
-                  info: dict[str, Any] | None = None) -> Solution:
+def plan_solution(
+    params: SystemParams,
+    scheme: str,
+    xs: NDArray[np.float64],
+    ts: NDArray[np.float64],
+    *,
+    start: float,
+    end: float,
+    data: bool = True,
+    free_endpoints: bool = False,
+    info: dict[str, Any] | None = None,
+) -> Solution:
     """Solution of a sensing plan: hovers at ``(xs, ts)``, optimal flights in between.
 
     With ``data=True`` the optimal precoder (Proposition 1) serves the user during
@@ -92,16 +119,25 @@ def plan_solution(params: SystemParams, scheme: str, xs: NDArray[np.float64], ts
         w = mrt_precoder(params, xs, params.target_distance)
         snr = np.zeros_like(xs)
     frames = np.floor(ts / params.frame_length + 1e-9).astype(int) + 1
-    sensing = [SensingInterval(frame=int(l), start=float(t), end=float(t + tau0), position=float(x),
-                               precoder=w[i], snr=float(snr[i]), data=data)
-               for i, (l, t, x) in enumerate(zip(frames, ts, xs))]
+    sensing = [
+        SensingInterval(
+            frame=int(l),
+            start=float(t),
+            end=float(t + tau0),
+            position=float(x),
+            precoder=w[i],
+            snr=float(snr[i]),
+            data=data,
+        )
+        for i, (l, t, x) in enumerate(zip(frames, ts, xs))
+    ]
     t, x = plan_breakpoints(params, xs, ts, start, end)
     return Solution.build(params, scheme, t, x, sensing, free_endpoints=free_endpoints, info=info)
 
 
-def plan_terms(params: SystemParams, xs: NDArray[np.float64], ts: NDArray[np.float64],
-                start: float, end: float) -> tuple[NDArray[np.float64], NDArray[np.float64],
-                                                   NDArray[np.float64], NDArray[np.float64]]:
+def plan_terms(
+    params: SystemParams, xs: NDArray[np.float64], ts: NDArray[np.float64], start: float, end: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Node values ``tau0 R_s(x_l)``, and inner, first and last flight values of plans.
 
     ``xs``, ``ts`` have shape (L, C) (C candidate points per frame). Returns node (L, C),
@@ -126,8 +162,12 @@ def plan_terms(params: SystemParams, xs: NDArray[np.float64], ts: NDArray[np.flo
     return node, edge, first, last
 
 
-def viterbi(node: NDArray[np.float64], edge: NDArray[np.float64], first: NDArray[np.float64],
-            last: NDArray[np.float64]) -> tuple[float, NDArray[np.intp]]:
+def viterbi(
+    node: NDArray[np.float64],
+    edge: NDArray[np.float64],
+    first: NDArray[np.float64],
+    last: NDArray[np.float64],
+) -> tuple[float, NDArray[np.intp]]:
     """Best choice of one candidate per frame: max of first + sum node + sum edge + last.
 
     Shapes: node (L, C), edge (L-1, C, C) (from candidate i of frame l to j of l+1),
@@ -149,7 +189,6 @@ def viterbi(node: NDArray[np.float64], edge: NDArray[np.float64], first: NDArray
     return float(total[choice[-1]]), choice
 
 
-
 # ------------------------------------------------------------------------- upper bound
 def frame_throughput(params: SystemParams, x_r: NDArray[np.float64] | float) -> NDArray[np.float64]:
     """Per-frame throughput ``C(x_r)`` [bit/Hz] of (SP2), eq. (TotalCommunicationRate).
@@ -166,13 +205,20 @@ def frame_throughput(params: SystemParams, x_r: NDArray[np.float64] | float) -> 
     r = np.abs(x_r)
     turn = np.maximum(r - v * fly, 0.0)
     flight_time = (r - turn) / v
-    return (params.sensing_time * sensing_rate(params, x_r)
-            + segment_throughput(params, r, turn, flight_time)
-            + (fly - flight_time) * communication_rate(params, 0.0))
+    return (
+        params.sensing_time * sensing_rate(params, x_r)
+        + segment_throughput(params, r, turn, flight_time)
+        + (fly - flight_time) * communication_rate(params, 0.0)
+    )
 
 
-def _maximize_1d(func: Callable[[NDArray[np.float64]], NDArray[np.float64]], lo: float, hi: float,
-                 step: float, n_refine: int = 4) -> tuple[float, float]:
+def _maximize_1d(
+    func: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+    lo: float,
+    hi: float,
+    step: float,
+    n_refine: int = 4,
+) -> tuple[float, float]:
     """Global maximum of a 1-D function on ``[lo, hi]``: dense grid, then bounded Brent
     refinement around the best local maxima of the grid."""
     if hi - lo <= 1e-12 * max(1.0, abs(lo)):
@@ -186,9 +232,12 @@ def _maximize_1d(func: Callable[[NDArray[np.float64]], NDArray[np.float64]], lo:
     best_x, best_v = float(grid[peaks[0]]), float(vals[peaks[0]])
     for i in peaks:
         a, b = grid[max(i - 1, 0)], grid[min(i + 1, n - 1)]
-        res = minimize_scalar(lambda z: -float(np.nan_to_num(func(np.array([z]))[0], nan=-np.inf)),
-                              bounds=(a, b), method="bounded",
-                              options={"xatol": 1e-10 * max(1.0, abs(b))})
+        res = minimize_scalar(
+            lambda z: -float(np.nan_to_num(func(np.array([z]))[0], nan=-np.inf)),
+            bounds=(a, b),
+            method="bounded",
+            options={"xatol": 1e-10 * max(1.0, abs(b))},
+        )
         if -res.fun > best_v:
             best_x, best_v = float(res.x), float(-res.fun)
     return best_x, best_v
@@ -217,11 +266,13 @@ def sensing_location(params: SystemParams) -> dict[str, float]:
     rhs = float(communication_rate(params, turn) - communication_rate(params, x_r))
     scale = max(abs(lhs), abs(rhs), 1e-300)
     interior = (x_r - lo > 10 * h) and (hi - x_r > 10 * h) and abs(x_r) > 10 * h
-    return {"x_r": x_r, "turn": turn, "frame_throughput": c,
-            "condition_residual": abs(lhs - rhs) / scale if interior else float("nan"),
-            "interior": bool(interior)}
-
-
+    return {
+        "x_r": x_r,
+        "turn": turn,
+        "frame_throughput": c,
+        "condition_residual": abs(lhs - rhs) / scale if interior else float("nan"),
+        "interior": bool(interior),
+    }
 
 
 # ---------------------------------------------------------------------------- proposed
@@ -239,7 +290,13 @@ def sensing_windows(params: SystemParams) -> tuple[NDArray[np.float64], NDArray[
         If (P3) has no feasible solution, with the reason.
     """
     lo_s, hi_s = require_sensing_region(params)
-    L, tf, tau0, v, T = params.frames, params.frame_length, params.sensing_time, params.max_speed, params.duration
+    L, tf, tau0, v, T = (
+        params.frames,
+        params.frame_length,
+        params.sensing_time,
+        params.max_speed,
+        params.duration,
+    )
     d_i = _distance_to_interval(params.x_start, lo_s, hi_s)
     d_f = _distance_to_interval(params.x_end, lo_s, hi_s)
     l = np.arange(1, L + 1, dtype=float)
@@ -272,13 +329,19 @@ def rate_stationary_points(params: SystemParams, max_points: int = 4) -> NDArray
     out = []
     for i in inner:
         a, b = grid[i - 1], grid[i + 1]
-        res = minimize_scalar(lambda z: -float(np.nan_to_num(sensing_rate(params, z), nan=-np.inf)),
-                              bounds=(a, b), method="bounded", options={"xatol": 1e-10 * max(1.0, abs(b))})
+        res = minimize_scalar(
+            lambda z: -float(np.nan_to_num(sensing_rate(params, z), nan=-np.inf)),
+            bounds=(a, b),
+            method="bounded",
+            options={"xatol": 1e-10 * max(1.0, abs(b))},
+        )
         out.append(float(res.x) if -res.fun >= vals[i] else float(grid[i]))
     return np.array(out)
 
 
-def _proposed_plan(params: SystemParams, x_target: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def _proposed_plan(
+    params: SystemParams, x_target: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Sensing plan of the Proposed design (see :func:`proposed`)."""
     lo_s, hi_s = require_sensing_region(params)
     L, tau0, v, T = params.frames, params.sensing_time, params.max_speed, params.duration
@@ -287,8 +350,8 @@ def _proposed_plan(params: SystemParams, x_target: float) -> tuple[NDArray[np.fl
     l = np.arange(1, L + 1, dtype=float)
 
     def reach(t: NDArray[np.float64], ll: NDArray[np.float64], target) -> NDArray[np.float64]:
-        a = t - (ll - 1) * tau0                # flight time available since the start
-        b = T - t - (L - ll + 1) * tau0        # flight time left to reach the end
+        a = t - (ll - 1) * tau0  # flight time available since the start
+        b = T - t - (L - ll + 1) * tau0  # flight time left to reach the end
         lo = np.maximum.reduce([xi - v * a, xf - v * b, np.full_like(t, lo_s)])
         hi = np.minimum.reduce([xi + v * a, xf + v * b, np.full_like(t, hi_s)])
         return np.clip(target, lo, np.maximum(lo, hi))
@@ -325,8 +388,13 @@ def _proposed_plan(params: SystemParams, x_target: float) -> tuple[NDArray[np.fl
     return cand_x[idx, choice], cand_t[idx, choice]
 
 
-def _check_p3_feasible(params: SystemParams, t_lo: NDArray[np.float64], t_hi: NDArray[np.float64],
-                       d_i: float, d_f: float) -> None:
+def _check_p3_feasible(
+    params: SystemParams,
+    t_lo: NDArray[np.float64],
+    t_hi: NDArray[np.float64],
+    d_i: float,
+    d_f: float,
+) -> None:
     """Raise InfeasibleError with the reason if (P3) has no feasible solution.
 
     (P3) is feasible iff for every frame some instant in it lets a sensing position be
@@ -341,25 +409,28 @@ def _check_p3_feasible(params: SystemParams, t_lo: NDArray[np.float64], t_hi: ND
         raise InfeasibleError(
             f"start = {params.x_start:g} m is {d_i:.6g} m from the sensing-feasible positions "
             f"[{lo_s:.6g}, {hi_s:.6g}] m, farther than the {reach:.6g} m the UAV can fly in the "
-            "first frame before its sensing must begin")
+            "first frame before its sensing must begin"
+        )
     if d_f > reach * (1 + 1e-12):
         raise InfeasibleError(
             f"end = {params.x_end:g} m is {d_f:.6g} m from the sensing-feasible positions "
             f"[{lo_s:.6g}, {hi_s:.6g}] m, farther than the {reach:.6g} m the UAV can fly in the "
-            "last frame after its sensing")
-    if abs(params.x_start - params.x_end) > v * (params.duration - params.frames * tau0) * (1 + 1e-12):
-        raise InfeasibleError("start and end are too far apart to fly between in the time left by sensing")
+            "last frame after its sensing"
+        )
+    if abs(params.x_start - params.x_end) > v * (params.duration - params.frames * tau0) * (
+        1 + 1e-12
+    ):
+        raise InfeasibleError(
+            "start and end are too far apart to fly between in the time left by sensing"
+        )
     bad = np.flatnonzero(t_lo > t_hi + tol)
     if bad.size:
         raise InfeasibleError(
             f"frame {bad[0] + 1}: no sensing instant lets the UAV reach the sensing-feasible "
-            f"positions [{lo_s:.6g}, {hi_s:.6g}] m from the start and still reach the end in time")
+            f"positions [{lo_s:.6g}, {hi_s:.6g}] m from the start and still reach the end in time"
+        )
 
 
 def proposed_plan(params: SystemParams) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Sensing positions and instants ``(x_l, t_l)`` of the Proposed design (see :func:`proposed`)."""
     return _proposed_plan(params, sensing_location(params)["x_r"])
-
-
-
-

@@ -27,10 +27,19 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from ipsac.core.files import save_figure
-from ipsac.plotting.style import (COLUMN_WIDTH, SCHEME_STYLES, _below_axes, _finish_axes, _new_axes, _scheme_style,
-                             scheme_label, stamp, style)
-from ipsac.plotting.sweep import FIELD_LABELS, PLOT_ORDER, format_number, plot_sweep
 from ipsac.letter.solution import Solution
+from ipsac.plotting.style import (
+    COLUMN_WIDTH,
+    SCHEME_STYLES,
+    below_axes,
+    finish_axes,
+    new_axes,
+    scheme_label,
+    scheme_style,
+    stamp,
+    style,
+)
+from ipsac.plotting.sweep import FIELD_LABELS, PLOT_ORDER, format_number, plot_sweep
 
 __all__ = [
     "SCHEME_STYLES",
@@ -80,12 +89,17 @@ _TRAJECTORY_STYLES: dict[str, dict[str, Any]] = {
     "proposed": {"linestyle": "-", "linewidth": 2.6, "markersize": 7.5, "zorder": 2.3},
     "optimal": {"linestyle": (0, (2.5, 1.5)), "linewidth": 1.0, "markersize": 4.5, "zorder": 2.7},
     "precoder-only": {"linestyle": "-", "linewidth": 2.6, "markersize": 7.5, "zorder": 2.2},
-    "time-division": {"linestyle": (0, (2.5, 1.5)), "linewidth": 1.0, "markersize": 4.5, "zorder": 2.5},
+    "time-division": {
+        "linestyle": (0, (2.5, 1.5)),
+        "linewidth": 1.0,
+        "markersize": 4.5,
+        "zorder": 2.5,
+    },
 }
 
 
 def _trajectory_style(scheme: str, alone: bool = False) -> dict[str, Any]:
-    st = dict(_scheme_style(scheme))
+    st = dict(scheme_style(scheme))
     if alone:  # nothing to tell apart: the scheme's own line, a solid one
         st.update({"linestyle": "-", "linewidth": 1.3, "markersize": 6.0, "zorder": 2.5})
     else:
@@ -106,8 +120,9 @@ def _same_path(a: Solution, b: Solution, t0: float, t1: float) -> bool:
     return len(sa) == len(sb) and bool(np.allclose(sa, sb, rtol=0.0, atol=scale)) if sa else not sb
 
 
-def _draw_trajectory(ax: Axes, sols: Sequence[Solution], frames: tuple[int, int] | None,
-                     legend: bool | str = True) -> None:
+def _draw_trajectory(
+    ax: Axes, sols: Sequence[Solution], frames: tuple[int, int] | None, legend: bool | str = True
+) -> None:
     t0, t1 = _window(sols[0], frames)
     p = sols[0].params
     labels, lows, highs = [], [0.0, p.target_distance], [0.0, p.target_distance]
@@ -121,30 +136,60 @@ def _draw_trajectory(ax: Axes, sols: Sequence[Solution], frames: tuple[int, int]
         label = st["label"]
         twin = next((o for o in sols[:k] if _same_path(o, sol, t0, t1)), None)
         if twin is not None:
-            label += f" (= path of {_scheme_style(twin.scheme)['label']})"
+            label += f" (= path of {scheme_style(twin.scheme)['label']})"
         if sol.free_endpoints:
             label += r" ($x(0)$, $x(T)$ free)"
         labels.append(label)
-        ax.plot(t, x, color=st["color"], linestyle=st["linestyle"], linewidth=st["linewidth"],
-                zorder=st["zorder"], label=label, solid_capstyle="butt", dash_capstyle="butt")
+        ax.plot(
+            t,
+            x,
+            color=st["color"],
+            linestyle=st["linestyle"],
+            linewidth=st["linewidth"],
+            zorder=st["zorder"],
+            label=label,
+            solid_capstyle="butt",
+            dash_capstyle="butt",
+        )
         hov = [s for s in sol.sensing if s.end > t0 and s.start < t1]
         if hov:
             mid = np.clip([0.5 * (s.start + s.end) for s in hov], t0, t1)
             pos = np.array([s.position for s in hov])
             # A thick tick shows the hover itself; the marker makes it visible at any zoom.
-            ax.hlines(pos, [max(s.start, t0) for s in hov], [min(s.end, t1) for s in hov],
-                      colors=st["color"], linewidth=3.0, zorder=3)
-            ax.plot(mid, pos, linestyle="none", marker=st["marker"], markerfacecolor="none",
-                    markeredgecolor=st["color"],
-                    markersize=st["markersize"] if len(hov) <= 20 else 3,
-                    markeredgewidth=0.9, zorder=3.5 + 0.1 * st["zorder"], clip_on=False)
+            ax.hlines(
+                pos,
+                [max(s.start, t0) for s in hov],
+                [min(s.end, t1) for s in hov],
+                colors=st["color"],
+                linewidth=3.0,
+                zorder=3,
+            )
+            ax.plot(
+                mid,
+                pos,
+                linestyle="none",
+                marker=st["marker"],
+                markerfacecolor="none",
+                markeredgecolor=st["color"],
+                markersize=st["markersize"] if len(hov) <= 20 else 3,
+                markeredgewidth=0.9,
+                zorder=3.5 + 0.1 * st["zorder"],
+                clip_on=False,
+            )
         if sol.free_endpoints:
             for te, ha, dx in ((0.0, "left", 6), (p.duration, "right", -6)):
                 if t0 <= te <= t1:
-                    ax.annotate("free\nendpoint", xy=(te, float(sol.position(te))),
-                                xytext=(dx, -14), textcoords="offset points", ha=ha, va="top",
-                                fontsize=6, color=st["color"],
-                                arrowprops={"arrowstyle": "-", "color": st["color"], "linewidth": 0.5})
+                    ax.annotate(
+                        "free\nendpoint",
+                        xy=(te, float(sol.position(te))),
+                        xytext=(dx, -14),
+                        textcoords="offset points",
+                        ha=ha,
+                        va="top",
+                        fontsize=6,
+                        color=st["color"],
+                        arrowprops={"arrowstyle": "-", "color": st["color"], "linewidth": 0.5},
+                    )
     ax.axhline(0.0, color="0.35", linestyle="--", linewidth=0.7, zorder=1)
     ax.axhline(p.target_distance, color="0.35", linestyle="--", linewidth=0.7, zorder=1)
     lo, hi = min(lows), max(highs)
@@ -152,8 +197,16 @@ def _draw_trajectory(ax: Axes, sols: Sequence[Solution], frames: tuple[int, int]
     ax.set_ylim(lo - pad, hi + pad)  # room for the labels and the markers on the lines
     trans = ax.get_yaxis_transform()
     ax.text(0.995, 0.0, "user", transform=trans, ha="right", va="bottom", fontsize=6.5, color="0.3")
-    ax.text(0.995, p.target_distance, "target", transform=trans, ha="right", va="bottom",
-            fontsize=6.5, color="0.3")
+    ax.text(
+        0.995,
+        p.target_distance,
+        "target",
+        transform=trans,
+        ha="right",
+        va="bottom",
+        fontsize=6.5,
+        color="0.3",
+    )
     if frames is not None:
         for l in range(int(round(t0 / p.frame_length)), int(round(t1 / p.frame_length)) + 1):
             ax.axvline(l * p.frame_length, color="0.8", linewidth=0.5, zorder=0.5)
@@ -164,21 +217,51 @@ def _draw_trajectory(ax: Axes, sols: Sequence[Solution], frames: tuple[int, int]
         handles = []
         for sol, label in zip(sols, labels):
             st = _trajectory_style(sol.scheme, alone=len(sols) == 1)
-            handles.append(Line2D([], [], color=st["color"], linestyle=st["linestyle"],
-                                  linewidth=st["linewidth"], marker=st["marker"],
-                                  markersize=st["markersize"], markerfacecolor="none", label=label))
-        handles.append(Line2D([], [], color="0.3", linestyle="none", marker="o", markersize=5,
-                              markerfacecolor="none", label=r"marker: sensing ($\tau_0$ hover)"))
+            handles.append(
+                Line2D(
+                    [],
+                    [],
+                    color=st["color"],
+                    linestyle=st["linestyle"],
+                    linewidth=st["linewidth"],
+                    marker=st["marker"],
+                    markersize=st["markersize"],
+                    markerfacecolor="none",
+                    label=label,
+                )
+            )
+        handles.append(
+            Line2D(
+                [],
+                [],
+                color="0.3",
+                linestyle="none",
+                marker="o",
+                markersize=5,
+                markerfacecolor="none",
+                label=r"marker: sensing ($\tau_0$ hover)",
+            )
+        )
         if legend == "below":
-            ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 0.0), bbox_transform=_below_axes(ax),
-                      ncols=1 if any(len(h.get_label()) > 30 for h in handles) else 2,
-                      borderaxespad=0.0)
+            ax.legend(
+                handles=handles,
+                loc="upper center",
+                bbox_to_anchor=(0.5, 0.0),
+                bbox_transform=below_axes(ax),
+                ncols=1 if any(len(h.get_label()) > 30 for h in handles) else 2,
+                borderaxespad=0.0,
+            )
         else:
             ax.legend(handles=handles, loc="best", ncols=1 if len(handles) <= 3 else 2)
 
 
-def plot_trajectory(solution_or_list: Solution | Iterable[Solution], ax: Axes | None = None,
-                    frames: tuple[int, int] | None = None, *, title: str | None = None) -> Axes:
+def plot_trajectory(
+    solution_or_list: Solution | Iterable[Solution],
+    ax: Axes | None = None,
+    frames: tuple[int, int] | None = None,
+    *,
+    title: str | None = None,
+) -> Axes:
     """Plot the UAV position ``x(t)`` of one or more solutions, sensing marked.
 
     Parameters
@@ -201,15 +284,17 @@ def plot_trajectory(solution_or_list: Solution | Iterable[Solution], ax: Axes | 
     sols = _as_solutions(solution_or_list)
     with style():
         created = ax is None
-        ax = _new_axes(ax, height=3.2 if len(sols) > 2 else 2.5)
+        ax = new_axes(ax, height=3.2 if len(sols) > 2 else 2.5)
         _draw_trajectory(ax, sols, frames, legend="below" if created and len(sols) > 2 else True)
         if title:
             ax.set_title(title)
-        _finish_axes(ax)
+        finish_axes(ax)
     return ax
 
 
-def _rate_samples(sol: Solution, t0: float, t1: float, n: int = 2000) -> tuple[np.ndarray, np.ndarray]:
+def _rate_samples(
+    sol: Solution, t0: float, t1: float, n: int = 2000
+) -> tuple[np.ndarray, np.ndarray]:
     """Sample ``R(t)`` on ``[t0, t1]``, resolving the jumps at the sensing edges."""
     p = sol.params
     eps = 1e-9 * p.duration
@@ -248,8 +333,12 @@ def window_average(solution: Solution, t0: float, t1: float) -> float:
     return total / (t1 - t0)
 
 
-def plot_solution(solution: Solution, path: str | PathLike[str] | None = None, *,
-                  frames: tuple[int, int] | str | None = None) -> Figure:
+def plot_solution(
+    solution: Solution,
+    path: str | PathLike[str] | None = None,
+    *,
+    frames: tuple[int, int] | str | None = None,
+) -> Figure:
     """Two stacked panels: ``x(t)`` with sensing marked, and the rate ``R(t)``.
 
     The sensing hovers carry the scheme's marker in the upper panel and show as
@@ -287,13 +376,22 @@ def plot_solution(solution: Solution, path: str | PathLike[str] | None = None, *
         t0, t1 = _window(solution, frames)
         first, last = int(round(t0 / p.frame_length)) + 1, int(round(t1 / p.frame_length))
         t, r = _rate_samples(solution, t0, t1)
-        st = _scheme_style(solution.scheme)
+        st = scheme_style(solution.scheme)
         ax_r.plot(t, r, color=st["color"], linewidth=0.9)
         whole = first == 1 and last == p.frames
-        shown = "whole flight" if whole else (f"frame {first}" if first == last else f"frames {first}-{last}")
+        shown = (
+            "whole flight"
+            if whole
+            else (f"frame {first}" if first == last else f"frames {first}-{last}")
+        )
         avg = solution.average_rate if whole else window_average(solution, t0, t1)
-        ax_r.axhline(avg, color="0.3", linestyle="--", linewidth=0.7,
-                     label=f"average over {shown}: {avg:.4f}")
+        ax_r.axhline(
+            avg,
+            color="0.3",
+            linestyle="--",
+            linewidth=0.7,
+            label=f"average over {shown}: {avg:.4f}",
+        )
         lo, hi = float(np.min(r)), float(np.max(r))
         pad = 0.08 * max(hi - lo, 1e-3 * max(abs(hi), 1.0))
         ax_r.set_ylim(lo - pad, hi + 3.5 * pad)  # room for the legend above the curve
@@ -302,10 +400,12 @@ def plot_solution(solution: Solution, path: str | PathLike[str] | None = None, *
         ax_r.set_ylabel("Rate $R(t)$ [bit/s/Hz]")
         ax_r.legend(loc="upper right")
         for ax in (ax_x, ax_r):
-            _finish_axes(ax)
+            finish_axes(ax)
         frames_note = "" if whole else f"\n({shown} of {p.frames} shown)"
-        ax_x.set_title(f"{st['label']}: {solution.average_rate:.4f} bit/s/Hz over "
-                       f"T = {p.duration:g} s{frames_note}")
+        ax_x.set_title(
+            f"{st['label']}: {solution.average_rate:.4f} bit/s/Hz over "
+            f"T = {p.duration:g} s{frames_note}"
+        )
         if path is not None:
             save_figure(fig, path, formats=None)  # atomic; never over a device or FIFO
     return fig

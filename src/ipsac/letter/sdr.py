@@ -113,12 +113,15 @@ _NOISE_RTOL = 1e-12
 _CLARABEL_ATTEMPTS: tuple[dict, ...] = (
     {"static_regularization_enable": False, "dynamic_regularization_enable": False},
     {"tol_feas": 1e-7, "tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7},
-    {"static_regularization_enable": False, "dynamic_regularization_enable": False,
-     "tol_feas": 1e-7, "tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7},
+    {
+        "static_regularization_enable": False,
+        "dynamic_regularization_enable": False,
+        "tol_feas": 1e-7,
+        "tol_gap_abs": 1e-7,
+        "tol_gap_rel": 1e-7,
+    },
 )
-_SCS_ATTEMPTS: tuple[dict, ...] = (
-    {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 200_000},
-)
+_SCS_ATTEMPTS: tuple[dict, ...] = ({"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 200_000},)
 
 
 @dataclass(frozen=True)
@@ -233,7 +236,9 @@ def reduce_rank(
         b = [f.conj().T @ a @ f for a in mats]
         basis = _hermitian_basis(r)
         # tr(B_i G_k) is real for Hermitian B_i, G_k.
-        system = np.array([[np.real(np.trace(bi @ g)) for g in basis] for bi in b]).reshape(m, r * r)
+        system = np.array([[np.real(np.trace(bi @ g)) for g in basis] for bi in b]).reshape(
+            m, r * r
+        )
         _, _, vh = np.linalg.svd(system)  # full_matrices: vh is (r^2, r^2)
         coeffs = vh[-1]  # a null vector: r^2 > m so rank(system) <= m < r^2
         delta = np.tensordot(coeffs, np.asarray(basis), axes=1)
@@ -285,8 +290,12 @@ def _rank_one(w_mat: NDArray[np.complex128], matrices: Sequence[NDArray[np.compl
     return evals, rank, reduced[:, 0]
 
 
-def _restore_feasibility(vec: NDArray[np.complex128], e_c: NDArray[np.complex128],
-                         e_r: NDArray[np.complex128], u_s: float) -> NDArray[np.complex128]:
+def _restore_feasibility(
+    vec: NDArray[np.complex128],
+    e_c: NDArray[np.complex128],
+    e_r: NDArray[np.complex128],
+    u_s: float,
+) -> NDArray[np.complex128]:
     """Move a recovered unit-scale precoder into the feasible set of the scaled (P2).
 
     The solver meets its constraints only to its tolerance, and dropping the
@@ -380,8 +389,12 @@ class _Sdp:
         detail = f"status {status!r}" if status is not None else f"error: {failure}"
         raise SolverError(
             f"(SDR2.1) with {self.name} failed at x = {x:.6g} m (u_s = {u_s:.12g}): {detail}"
-            + ("; positions this close to the edge of the sensing-feasible interval "
-               "make the SDP degenerate (no Slater point as u_s -> 1)" if u_s > 1.0 - 1e-5 else "")
+            + (
+                "; positions this close to the edge of the sensing-feasible interval "
+                "make the SDP degenerate (no Slater point as u_s -> 1)"
+                if u_s > 1.0 - 1e-5
+                else ""
+            )
         )
 
 

@@ -17,10 +17,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ipsac.core.errors import ParameterError
 from ipsac.letter.certificate.result import Certificate
 from ipsac.letter.flight import connection_breakpoints, segment_throughput
 from ipsac.letter.model import communication_rate
-from ipsac.core.errors import ParameterError
 from ipsac.letter.params import SystemParams
 
 __all__ = ["SensingInterval", "Solution"]
@@ -64,16 +64,30 @@ class SensingInterval:
 
     def to_dict(self) -> dict[str, Any]:
         w = np.asarray(self.precoder)
-        return {"frame": self.frame, "start": self.start, "end": self.end,
-                "x": self.position, "snr": self.snr, "data": self.data,
-                "precoder": {"re": w.real.tolist(), "im": w.imag.tolist()}}
+        return {
+            "frame": self.frame,
+            "start": self.start,
+            "end": self.end,
+            "x": self.position,
+            "snr": self.snr,
+            "data": self.data,
+            "precoder": {"re": w.real.tolist(), "im": w.imag.tolist()},
+        }
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "SensingInterval":
-        w = np.asarray(d["precoder"]["re"], dtype=float) + 1j * np.asarray(d["precoder"]["im"], dtype=float)
-        return cls(frame=int(d["frame"]), start=float(d["start"]), end=float(d["end"]),
-                   position=float(d["x"]), precoder=w, snr=float(d["snr"]),
-                   data=bool(d.get("data", True)))
+    def from_dict(cls, d: Mapping[str, Any]) -> SensingInterval:
+        w = np.asarray(d["precoder"]["re"], dtype=float) + 1j * np.asarray(
+            d["precoder"]["im"], dtype=float
+        )
+        return cls(
+            frame=int(d["frame"]),
+            start=float(d["start"]),
+            end=float(d["end"]),
+            position=float(d["x"]),
+            precoder=w,
+            snr=float(d["snr"]),
+            data=bool(d.get("data", True)),
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -116,22 +130,39 @@ class Solution:
 
     # ------------------------------------------------------------- construction
     @classmethod
-    def build(cls, params: SystemParams, scheme: str, times: ArrayLike, positions: ArrayLike,
-              sensing: Sequence[SensingInterval], *, free_endpoints: bool = False,
-              info: Mapping[str, Any] | None = None) -> "Solution":
+    def build(
+        cls,
+        params: SystemParams,
+        scheme: str,
+        times: ArrayLike,
+        positions: ArrayLike,
+        sensing: Sequence[SensingInterval],
+        *,
+        free_endpoints: bool = False,
+        info: Mapping[str, Any] | None = None,
+    ) -> Solution:
         """Assemble a solution and compute its exact throughput.
 
         Breakpoints are cleaned (repeated times dropped, collinear runs merged).
         Throughput = exact MRT flight integral of every segment, with each sensing
         interval's ``tau0 * f(x)`` replaced by ``tau0 * rate`` of its precoder.
         """
-        t, x = _clean_breakpoints(np.asarray(times, dtype=float), np.asarray(positions, dtype=float),
-                                  params)
+        t, x = _clean_breakpoints(
+            np.asarray(times, dtype=float), np.asarray(positions, dtype=float), params
+        )
         sensing = tuple(sensing)
         flight = _throughput(params, t, x, sensing)
-        return cls(scheme=scheme, params=params, times=t, positions=x, sensing=sensing,
-                   throughput=flight, average_rate=flight / params.duration,
-                   free_endpoints=free_endpoints, info=dict(info or {}))
+        return cls(
+            scheme=scheme,
+            params=params,
+            times=t,
+            positions=x,
+            sensing=sensing,
+            throughput=flight,
+            average_rate=flight / params.duration,
+            free_endpoints=free_endpoints,
+            info=dict(info or {}),
+        )
 
     # ---------------------------------------------------------------- evaluation
     def position(self, t: ArrayLike) -> NDArray[np.float64]:
@@ -195,7 +226,9 @@ class Solution:
             "trajectory": {"t": self.times.tolist(), "x": self.positions.tolist()},
             "sensing": [s.to_dict() for s in self.sensing],
             "info": _jsonable(self.info),
-            "certificate": None if self.certificate is None else _jsonable(self.certificate.to_dict()),
+            "certificate": None
+            if self.certificate is None
+            else _jsonable(self.certificate.to_dict()),
         }
 
     def to_json(self, **kwargs: Any) -> str:
@@ -203,7 +236,7 @@ class Solution:
         return json.dumps(self.to_dict(), **kwargs)
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "Solution":
+    def from_dict(cls, d: Mapping[str, Any]) -> Solution:
         """Inverse of :meth:`to_dict` (the rate is taken as stored, not recomputed).
 
         Raises
@@ -213,32 +246,43 @@ class Solution:
             type (the message names the key).
         """
         if not isinstance(d, Mapping):
-            raise ParameterError(f"solution: expected a mapping (Solution.to_dict), got {type(d).__name__}")
+            raise ParameterError(
+                f"solution: expected a mapping (Solution.to_dict), got {type(d).__name__}"
+            )
         try:
             return cls._from_dict(d)
         except ParameterError:
             raise
         except KeyError as exc:
-            raise ParameterError(f"solution: missing key {exc.args[0]!r}; a solution has "
-                                 "scheme, params, average_rate, throughput, trajectory {t, x} "
-                                 "and sensing") from exc
+            raise ParameterError(
+                f"solution: missing key {exc.args[0]!r}; a solution has "
+                "scheme, params, average_rate, throughput, trajectory {t, x} "
+                "and sensing"
+            ) from exc
         except (TypeError, ValueError, AttributeError, IndexError) as exc:
             raise ParameterError(f"solution: malformed value: {exc}") from exc
 
     @classmethod
-    def _from_dict(cls, d: Mapping[str, Any]) -> "Solution":
-        return cls(scheme=str(d["scheme"]), params=SystemParams.from_dict(d["params"]),
-                   times=np.asarray(d["trajectory"]["t"], dtype=float),
-                   positions=np.asarray(d["trajectory"]["x"], dtype=float),
-                   sensing=tuple(SensingInterval.from_dict(s) for s in d["sensing"]),
-                   throughput=float(d["throughput"]), average_rate=float(d["average_rate"]),
-                   free_endpoints=bool(d.get("free_endpoints", False)),
-                   info=dict(d.get("info", {})),
-                   certificate=(Certificate.from_dict(d["certificate"])
-                                if d.get("certificate") is not None else None))
+    def _from_dict(cls, d: Mapping[str, Any]) -> Solution:
+        return cls(
+            scheme=str(d["scheme"]),
+            params=SystemParams.from_dict(d["params"]),
+            times=np.asarray(d["trajectory"]["t"], dtype=float),
+            positions=np.asarray(d["trajectory"]["x"], dtype=float),
+            sensing=tuple(SensingInterval.from_dict(s) for s in d["sensing"]),
+            throughput=float(d["throughput"]),
+            average_rate=float(d["average_rate"]),
+            free_endpoints=bool(d.get("free_endpoints", False)),
+            info=dict(d.get("info", {})),
+            certificate=(
+                Certificate.from_dict(d["certificate"])
+                if d.get("certificate") is not None
+                else None
+            ),
+        )
 
     @classmethod
-    def from_json(cls, text: str) -> "Solution":
+    def from_json(cls, text: str) -> Solution:
         """Inverse of :meth:`to_json`; ParameterError for text that is not one."""
         try:
             data = json.loads(text)
@@ -247,8 +291,10 @@ class Solution:
         return cls.from_dict(data)
 
     def __repr__(self) -> str:
-        return (f"Solution(scheme={self.scheme!r}, average_rate={self.average_rate:.6f} bit/s/Hz, "
-                f"frames={len(self.sensing)}, breakpoints={self.times.size})")
+        return (
+            f"Solution(scheme={self.scheme!r}, average_rate={self.average_rate:.6f} bit/s/Hz, "
+            f"frames={len(self.sensing)}, breakpoints={self.times.size})"
+        )
 
 
 def _jsonable(obj: Any) -> Any:
@@ -263,8 +309,12 @@ def _jsonable(obj: Any) -> Any:
     return obj
 
 
-def _throughput(params: SystemParams, t: NDArray[np.float64], x: NDArray[np.float64],
-                sensing: Sequence[SensingInterval]) -> float:
+def _throughput(
+    params: SystemParams,
+    t: NDArray[np.float64],
+    x: NDArray[np.float64],
+    sensing: Sequence[SensingInterval],
+) -> float:
     """``∫_0^T R(t) dt`` [bit/Hz]: exact MRT flight integral outside the sensing
     intervals plus ``(end - start) * rate`` inside them.
 
@@ -290,8 +340,9 @@ def _throughput(params: SystemParams, t: NDArray[np.float64], x: NDArray[np.floa
     return float(pieces[~inside].sum() + np.sum(dur * rates))
 
 
-def _clean_breakpoints(t: NDArray[np.float64], x: NDArray[np.float64],
-                       params: SystemParams | None = None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def _clean_breakpoints(
+    t: NDArray[np.float64], x: NDArray[np.float64], params: SystemParams | None = None
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Snap times into ``[0, T]``, drop negligible steps, merge collinear segments.
 
     A step is negligible when it lasts at most ``1e-12 T`` and moves at most ``1e-12``
@@ -337,8 +388,9 @@ def _clean_breakpoints(t: NDArray[np.float64], x: NDArray[np.float64],
     return t[inner], x[inner]
 
 
-def plan_breakpoints(params: SystemParams, xs: ArrayLike, ts: ArrayLike,
-                     start: float, end: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def plan_breakpoints(
+    params: SystemParams, xs: ArrayLike, ts: ArrayLike, start: float, end: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Trajectory of a sensing plan: hover ``tau0`` at ``(xs[l], ts[l])``, optimal MRT
     flights (:func:`ipsac.letter.flight.connection_breakpoints`) in between, from ``start`` at
     0 to ``end`` at ``T``. Returns breakpoints ``(t, x)`` before cleaning."""

@@ -12,18 +12,15 @@ Proposition 1).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ipsac.core.checks import RTOL, Check, ValidationReport
 from ipsac.core.errors import ParameterError
 from ipsac.letter.model import steering_vector
 from ipsac.letter.params import SystemParams
 from ipsac.letter.solution import Solution
-
-from ipsac.core.checks import RTOL, Check, ValidationReport
 
 __all__ = ["Check", "ValidationReport", "validate"]
 
@@ -31,10 +28,6 @@ __all__ = ["Check", "ValidationReport", "validate"]
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(8)
 _CHUNK = 8192
 _LN2 = math.log(2.0)
-
-
-
-
 
 
 def _check(name: str, ok: bool, detail: str, worst: float | None = None) -> Check:
@@ -70,15 +63,23 @@ def validate(solution: Solution) -> ValidationReport:
     # Positions to 1e-9 of the scenario's length scale (the farthest of the trajectory,
     # the target and the altitude): a scheme that puts x_r* a few nanometres from the
     # user computes it by differences of such lengths.
-    xtol = RTOL * max(1.0, float(np.max(np.abs(x))) if x.size else 1.0, p.target_distance, p.altitude)
+    xtol = RTOL * max(
+        1.0, float(np.max(np.abs(x))) if x.size else 1.0, p.target_distance, p.altitude
+    )
     checks: list[Check] = []
 
     shape_ok = t.ndim == 1 and t.shape == x.shape and t.size >= 2
     increasing = shape_ok and bool(np.all(np.diff(t) > 0))
     span_ok = shape_ok and abs(t[0]) <= ttol and abs(t[-1] - T) <= ttol
-    checks.append(_check("time", increasing and span_ok,
-                         "breakpoints increase from 0 to T" if increasing and span_ok
-                         else "breakpoint times must increase strictly from 0 to T"))
+    checks.append(
+        _check(
+            "time",
+            increasing and span_ok,
+            "breakpoints increase from 0 to T"
+            if increasing and span_ok
+            else "breakpoint times must increase strictly from 0 to T",
+        )
+    )
     if not (increasing and span_ok):
         return ValidationReport(False, tuple(checks), solution.average_rate, math.nan)
 
@@ -87,15 +88,23 @@ def validate(solution: Solution) -> ValidationReport:
     excess = step - v * np.diff(t) * (1 + RTOL)
     i = int(np.argmax(excess))
     speed = step / np.diff(t)
-    checks.append(_check("speed", excess[i] <= xtol,
-                         f"max |dx/dt| = {np.max(speed):.12g} m/s (limit {v:g}); largest excess over "
-                         f"V dt: {max(excess[i], 0.0):.3g} m at t = {t[i]:.6g} s", excess[i]))
+    checks.append(
+        _check(
+            "speed",
+            excess[i] <= xtol,
+            f"max |dx/dt| = {np.max(speed):.12g} m/s (limit {v:g}); largest excess over "
+            f"V dt: {max(excess[i], 0.0):.3g} m at t = {t[i]:.6g} s",
+            excess[i],
+        )
+    )
 
     if solution.free_endpoints:
         checks.append(_check("endpoints", True, "skipped: free-endpoint solution (upper bound)"))
     else:
         e0, e1 = abs(x[0] - p.x_start), abs(x[-1] - p.x_end)
-        checks.append(_check("start", e0 <= xtol, f"x(0) = {x[0]:.12g} m, x_I = {p.x_start:g} m", e0))
+        checks.append(
+            _check("start", e0 <= xtol, f"x(0) = {x[0]:.12g} m, x_I = {p.x_start:g} m", e0)
+        )
         checks.append(_check("end", e1 <= xtol, f"x(T) = {x[-1]:.12g} m, x_F = {p.x_end:g} m", e1))
 
     sens = solution.sensing
@@ -115,63 +124,103 @@ def validate(solution: Solution) -> ValidationReport:
         missing = np.arange(1, p.frames + 1)
         inside = length_ok = reported = np.zeros(0, dtype=bool)
         ordered = True
-    checks.append(_check(
-        "frames", missing.size == 0 and bool(np.all(reported)) and ordered,
-        "every frame has a sensing interval of length tau0 inside it" if missing.size == 0
-        else f"{missing.size} frame(s) lack a sensing interval of length tau0 inside them, first: frame {missing[0]}"
-        + ("" if np.all(reported) else "; a reported frame index is wrong")))
+    checks.append(
+        _check(
+            "frames",
+            missing.size == 0 and bool(np.all(reported)) and ordered,
+            "every frame has a sensing interval of length tau0 inside it"
+            if missing.size == 0
+            else f"{missing.size} frame(s) lack a sensing interval of length tau0 inside them, first: frame {missing[0]}"
+            + ("" if np.all(reported) else "; a reported frame index is wrong"),
+        )
+    )
 
     if sens:
         probe = np.concatenate([starts, ends, 0.5 * (starts + ends)])
         drift = np.abs(np.interp(probe, t, x) - np.tile(where, 3))
         # Breakpoints strictly inside an interval must sit at its position too.
         k = np.searchsorted(starts, t, side="right") - 1
-        inner = (k >= 0) & (t > starts[np.clip(k, 0, None)] + ttol) & (t < ends[np.clip(k, 0, None)] - ttol)
+        inner = (
+            (k >= 0)
+            & (t > starts[np.clip(k, 0, None)] + ttol)
+            & (t < ends[np.clip(k, 0, None)] - ttol)
+        )
         if np.any(inner):
             drift = np.concatenate([drift, np.abs(x[inner] - where[k[inner]])])
         j = int(np.argmax(drift))
-        checks.append(_check("hover", drift[j] <= xtol,
-                             f"max distance from the reported sensing position while sensing: {drift[j]:.3g} m",
-                             drift[j]))
+        checks.append(
+            _check(
+                "hover",
+                drift[j] <= xtol,
+                f"max distance from the reported sensing position while sensing: {drift[j]:.3g} m",
+                drift[j],
+            )
+        )
 
         w = np.array([s.precoder for s in sens])
         if w.ndim != 2 or w.shape[1] != p.antennas:
-            checks.append(_check("precoder", False, f"precoders must have shape (M,) = ({p.antennas},)"))
+            checks.append(
+                _check("precoder", False, f"precoders must have shape (M,) = ({p.antennas},)")
+            )
             return ValidationReport(False, tuple(checks), solution.average_rate, math.nan)
         power = np.sum(np.abs(w) ** 2, axis=1)
         j = int(np.argmax(power))
-        checks.append(_check("power", power[j] <= p.max_power * (1 + RTOL),
-                             f"max ||w||^2 = {power[j]:.12g} W (limit {p.max_power:g}) in frame {sens[j].frame}",
-                             power[j] - p.max_power))
+        checks.append(
+            _check(
+                "power",
+                power[j] <= p.max_power * (1 + RTOL),
+                f"max ||w||^2 = {power[j]:.12g} W (limit {p.max_power:g}) in frame {sens[j].frame}",
+                power[j] - p.max_power,
+            )
+        )
         a_v = steering_vector(p, where, p.target_distance)
         gain = np.abs(np.sum(np.conj(a_v) * w, axis=1)) ** 2
         need = ((p.target_distance - where) ** 2 + p.altitude**2) * p.gain_threshold
         margin = gain / np.where(need > 0, need, 1.0) - 1.0
         j = int(np.argmin(margin))
-        checks.append(_check("sensing gain", bool(np.all(gain >= need * (1 - RTOL))),
-                             f"min |a^H w|^2 / (d_v^2 Γ) - 1 = {margin[j]:.3g} in frame {sens[j].frame}",
-                             margin[j]))
+        checks.append(
+            _check(
+                "sensing gain",
+                bool(np.all(gain >= need * (1 - RTOL))),
+                f"min |a^H w|^2 / (d_v^2 Γ) - 1 = {margin[j]:.3g} in frame {sens[j].frame}",
+                margin[j],
+            )
+        )
         snr = _user_snr(p, where, w)
         data = np.array([s.data for s in sens])
         rep = np.array([s.snr for s in sens])
         err = np.where(data, np.abs(rep - snr) / np.maximum(snr, 1e-300), np.abs(rep))
         j = int(np.argmax(err))
-        checks.append(_check("snr", err[j] <= 1e-8,
-                             f"max relative error of the reported sensing SNR: {err[j]:.3g}", err[j]))
+        checks.append(
+            _check(
+                "snr",
+                err[j] <= 1e-8,
+                f"max relative error of the reported sensing SNR: {err[j]:.3g}",
+                err[j],
+            )
+        )
     else:
         w = np.zeros((0, p.antennas), dtype=complex)
         data = np.zeros(0, dtype=bool)
 
     recomputed = _recompute_throughput(p, t, x, starts, ends, w, data) / T
     rel = abs(recomputed - solution.average_rate) / max(abs(recomputed), 1e-300)
-    checks.append(_check("rate", rel <= RTOL,
-                         f"recomputed {recomputed:.12g} vs reported {solution.average_rate:.12g} "
-                         f"bit/s/Hz (relative difference {rel:.2g})", rel))
+    checks.append(
+        _check(
+            "rate",
+            rel <= RTOL,
+            f"recomputed {recomputed:.12g} vs reported {solution.average_rate:.12g} "
+            f"bit/s/Hz (relative difference {rel:.2g})",
+            rel,
+        )
+    )
     ok = all(c.ok for c in checks)
     return ValidationReport(ok, tuple(checks), solution.average_rate, recomputed)
 
 
-def _user_snr(p: SystemParams, x: NDArray[np.float64], w: NDArray[np.complex128]) -> NDArray[np.float64]:
+def _user_snr(
+    p: SystemParams, x: NDArray[np.float64], w: NDArray[np.complex128]
+) -> NDArray[np.float64]:
     """``|h_c^H w|^2 / sigma^2`` with ``h_c = sqrt(beta0/(x^2+H^2)) a(x, u)``."""
     h_c = np.sqrt(p.beta0 / (x**2 + p.altitude**2))[:, None] * steering_vector(p, x, 0.0)
     return np.abs(np.sum(np.conj(h_c) * w, axis=1)) ** 2 / p.noise_power
@@ -182,18 +231,24 @@ def _mrt_rate(p: SystemParams, x: NDArray[np.float64]) -> NDArray[np.float64]:
     out = np.empty(x.size)
     flat = x.ravel()
     for k in range(0, flat.size, _CHUNK):  # chunks bound the (n, M) temporaries
-        xs = flat[k:k + _CHUNK]
+        xs = flat[k : k + _CHUNK]
         h_c = np.sqrt(p.beta0 / (xs**2 + p.altitude**2))[:, None] * steering_vector(p, xs, 0.0)
         norm = np.linalg.norm(h_c, axis=1)
         w = math.sqrt(p.max_power) * h_c / norm[:, None]
         snr = np.abs(np.sum(np.conj(h_c) * w, axis=1)) ** 2 / p.noise_power
-        out[k:k + _CHUNK] = np.log1p(snr) / _LN2  # log1p: exact at tiny SNR
+        out[k : k + _CHUNK] = np.log1p(snr) / _LN2  # log1p: exact at tiny SNR
     return out.reshape(x.shape)
 
 
-def _recompute_throughput(p: SystemParams, t: NDArray[np.float64], x: NDArray[np.float64],
-                          starts: NDArray[np.float64], ends: NDArray[np.float64],
-                          w: NDArray[np.complex128], data: NDArray[np.bool_]) -> float:
+def _recompute_throughput(
+    p: SystemParams,
+    t: NDArray[np.float64],
+    x: NDArray[np.float64],
+    starts: NDArray[np.float64],
+    ends: NDArray[np.float64],
+    w: NDArray[np.complex128],
+    data: NDArray[np.bool_],
+) -> float:
     """``∫_0^T R(t) dt`` by composite 8-point Gauss-Legendre quadrature.
 
     The time axis is cut at every breakpoint and sensing edge, and each piece into

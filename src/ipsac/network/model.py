@@ -68,12 +68,16 @@ def _cosines(sc: Scenario, q: NDArray[np.float64], points: NDArray[np.float64]):
     return diff[..., 0] / d, diff[..., 1] / d, d
 
 
-def _dist2(q: NDArray[np.float64], points: NDArray[np.float64], altitude: float) -> NDArray[np.float64]:
+def _dist2(
+    q: NDArray[np.float64], points: NDArray[np.float64], altitude: float
+) -> NDArray[np.float64]:
     """``H^2 + ||q - p||^2``, shape (..., P)."""
     return altitude**2 + np.sum((q[..., None, :] - points) ** 2, axis=-1)
 
 
-def _steer(sc: Scenario, phi: NDArray[np.float64], omega: NDArray[np.float64]) -> NDArray[np.complex128]:
+def _steer(
+    sc: Scenario, phi: NDArray[np.float64], omega: NDArray[np.float64]
+) -> NDArray[np.complex128]:
     """``kron(a_x(phi), a_y(omega))`` over leading dims, shape (..., M)."""
     ax = np.exp(-1j * np.pi * phi[..., None] * np.arange(sc.antennas_x))
     ay = np.exp(-1j * np.pi * omega[..., None] * np.arange(sc.antennas_y))
@@ -201,7 +205,9 @@ def isac_rate_bound(sc: Scenario, q: ArrayLike) -> NDArray[np.float64]:
 
 def _index(name: str, value: ArrayLike, size: int) -> NDArray[np.int_]:
     idx = np.asarray(value)
-    if idx.size and (not np.issubdtype(idx.dtype, np.integer) or idx.min() < 0 or idx.max() >= size):
+    if idx.size and (
+        not np.issubdtype(idx.dtype, np.integer) or idx.min() < 0 or idx.max() >= size
+    ):
         raise ParameterError(f"{name}: got {value!r}; must be integers in [0, {size - 1}]")
     return idx.astype(int)
 
@@ -246,14 +252,17 @@ def isac_precoder(sc: Scenario, q: ArrayLike, k: ArrayLike, j: ArrayLike) -> NDA
         jf = int(j[first])
         raise InfeasibleError(
             f"sensing target {jf + 1} (index {jf}) is infeasible at q = {q[first].tolist()} "
-            f"(more than {float(sc.sensing_radius[jf]):.6g} m away horizontally)")
+            f"(more than {float(sc.sensing_radius[jf]):.6g} m away horizontally)"
+        )
     root_m = math.sqrt(sc.antennas)
     e_c = steering_vector(sc, q, pu) / root_m
     e_r = steering_vector(sc, q, pt) / root_m
     return beamforming.optimal_precoder(e_c, e_r, u, sc.max_power)
 
 
-def slot_precoders(sc: Scenario, q: ArrayLike, user: ArrayLike, target: ArrayLike) -> NDArray[np.complex128]:
+def slot_precoders(
+    sc: Scenario, q: ArrayLike, user: ArrayLike, target: ArrayLike
+) -> NDArray[np.complex128]:
     """The precoder of each slot for a schedule: Proposition 1 by case.
 
     - serve ``k``, sense ``j``: :func:`isac_precoder`;
@@ -288,7 +297,9 @@ def slot_precoders(sc: Scenario, q: ArrayLike, user: ArrayLike, target: ArrayLik
     return w
 
 
-def beam_pattern_gain(sc: Scenario, q: ArrayLike, w: ArrayLike, p: ArrayLike) -> NDArray[np.float64]:
+def beam_pattern_gain(
+    sc: Scenario, q: ArrayLike, w: ArrayLike, p: ArrayLike
+) -> NDArray[np.float64]:
     """Transmit beam pattern gain ``|a(q, p)^H w|^2`` toward ground point ``p``.
 
     Parameters
@@ -331,7 +342,11 @@ def large_array_position(sc: Scenario, k: int, j: int) -> NDArray[np.float64]:
     h2 = sc.altitude**2
     if sc.pathloss_exponent == 2.0:
         b = budget / (gamma * dist) - dist
-        x = 2.0 * h2 / (b + math.sqrt(b * b + 4.0 * h2)) if b > 0 else 0.5 * (-b + math.sqrt(b * b + 4.0 * h2))
+        x = (
+            2.0 * h2 / (b + math.sqrt(b * b + 4.0 * h2))
+            if b > 0
+            else 0.5 * (-b + math.sqrt(b * b + 4.0 * h2))
+        )
     else:
         a = sc.pathloss_exponent
 
@@ -342,8 +357,9 @@ def large_array_position(sc: Scenario, k: int, j: int) -> NDArray[np.float64]:
         vals = -(budget - gamma * (h2 + (dist - grid) ** 2) ** (0.5 * a)) / (h2 + grid**2)
         i = int(np.argmin(vals))
         lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
-        res = minimize_scalar(neg, bounds=(lo, hi), method="bounded",
-                              options={"xatol": 1e-10 * max(dist, 1.0)})
+        res = minimize_scalar(
+            neg, bounds=(lo, hi), method="bounded", options={"xatol": 1e-10 * max(dist, 1.0)}
+        )
         x = float(res.x) if res.fun <= vals[i] else float(grid[i])
     x = min(max(x, 0.0), dist)
     return uk + (vj - uk) * (x / dist)

@@ -2,8 +2,8 @@
 
 :func:`plot_network_solution` draws the 2-D trajectory with the users, the targets
 (and their sensing discs), the start and end and the sensing slots marked, and the
-rate per slot coloured by the served user. It uses the letter's IEEE-column style
-(:func:`ipsac.letter.plotting.style`).
+rate per slot coloured by the served user. It uses the shared IEEE-column style
+(:func:`ipsac.plotting.style.style`).
 """
 
 from __future__ import annotations
@@ -18,8 +18,9 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
 from ipsac.core.files import save_figure
-from ipsac.letter.plotting import COLUMN_WIDTH, style
 from ipsac.network.solution import NetworkSolution
+from ipsac.plotting.style import COLUMN_WIDTH, scheme_label, scheme_style, style
+from ipsac.plotting.sweep import plot_sweep
 
 __all__ = ["plot_network_trajectory", "plot_network_solution"]
 
@@ -29,7 +30,9 @@ def _colors(k: int) -> list[Any]:
     return [cmap(i % 10) for i in range(k)]
 
 
-def plot_network_trajectory(sol: NetworkSolution, ax: Axes | None = None, *, discs: bool = True) -> Axes:
+def plot_network_trajectory(
+    sol: NetworkSolution, ax: Axes | None = None, *, discs: bool = True
+) -> Axes:
     """Draw the trajectory of ``sol`` in the horizontal plane.
 
     Users are filled circles, targets crosses (with their sensing discs if
@@ -59,21 +62,55 @@ def plot_network_trajectory(sol: NetworkSolution, ax: Axes | None = None, *, dis
         if discs:
             for (x, y), r in zip(sc.targets, sc.sensing_radius):
                 if np.isfinite(r):
-                    ax.add_patch(Circle((x, y), r, facecolor="0.9", edgecolor="0.6", linewidth=0.5,
-                                        alpha=0.4, zorder=0))
+                    ax.add_patch(
+                        Circle(
+                            (x, y),
+                            r,
+                            facecolor="0.9",
+                            edgecolor="0.6",
+                            linewidth=0.5,
+                            alpha=0.4,
+                            zorder=0,
+                        )
+                    )
         ax.plot(sol.q[:, 0], sol.q[:, 1], color="0.2", linewidth=1.0, zorder=2, label="trajectory")
         s = sol.sensing_slots
         for n in s:
             v = sc.target_xy[sol.target[n]]
-            ax.plot([sol.q[n, 0], v[0]], [sol.q[n, 1], v[1]], color="#d62728", linewidth=0.3, alpha=0.6,
-                    zorder=1)
+            ax.plot(
+                [sol.q[n, 0], v[0]],
+                [sol.q[n, 1], v[1]],
+                color="#d62728",
+                linewidth=0.3,
+                alpha=0.6,
+                zorder=1,
+            )
         ax.scatter(sol.q[s, 0], sol.q[s, 1], s=10, color="#d62728", zorder=3, label="sensing slot")
-        ax.scatter(sc.user_xy[:, 0], sc.user_xy[:, 1], s=25, c=colors, edgecolors="k", linewidths=0.4,
-                   zorder=4, label="users")
-        ax.scatter(sc.target_xy[:, 0], sc.target_xy[:, 1], s=30, marker="x", color="k", zorder=4,
-                   label="targets")
-        ax.scatter(*sc.start, marker="s", s=25, facecolor="none", edgecolor="k", zorder=5, label=r"$q_I$")
-        ax.scatter(*sc.end, marker="^", s=25, facecolor="none", edgecolor="k", zorder=5, label=r"$q_F$")
+        ax.scatter(
+            sc.user_xy[:, 0],
+            sc.user_xy[:, 1],
+            s=25,
+            c=colors,
+            edgecolors="k",
+            linewidths=0.4,
+            zorder=4,
+            label="users",
+        )
+        ax.scatter(
+            sc.target_xy[:, 0],
+            sc.target_xy[:, 1],
+            s=30,
+            marker="x",
+            color="k",
+            zorder=4,
+            label="targets",
+        )
+        ax.scatter(
+            *sc.start, marker="s", s=25, facecolor="none", edgecolor="k", zorder=5, label=r"$q_I$"
+        )
+        ax.scatter(
+            *sc.end, marker="^", s=25, facecolor="none", edgecolor="k", zorder=5, label=r"$q_F$"
+        )
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
@@ -112,8 +149,15 @@ def plot_network_solution(sol: NetworkSolution, path: str | PathLike[str] | None
             on = sol.user == k
             ax_r.scatter(t[on], sol.rate[on], s=3, color=colors[k], label=f"user {k}")
         s = sol.sensing_slots
-        ax_r.scatter(t[s], sol.rate[s], s=12, facecolor="none", edgecolor="#d62728", linewidths=0.5,
-                     label="sensing")
+        ax_r.scatter(
+            t[s],
+            sol.rate[s],
+            s=12,
+            facecolor="none",
+            edgecolor="#d62728",
+            linewidths=0.5,
+            label="sensing",
+        )
         ax_r.axhline(sol.average_rate, color="0.3", linestyle="--", linewidth=0.7)
         for f in range(1, sc.num_frames):
             ax_r.axvline(f * sc.frame_length, color="0.7", linewidth=0.4)
@@ -131,14 +175,32 @@ def plot_network_solution(sol: NetworkSolution, path: str | PathLike[str] | None
 # Appended for ipsac.network.figures.make (the journal's Figs. 3-9).
 __all__ += ["plot_trajectory_panels", "plot_trajectory_schedule", "plot_bound_gap"]
 
+
 def _scene(ax: Axes, sc: Any) -> None:
     """Users, targets with their sensing discs, q_I and q_F."""
     for (x, y), r in zip(sc.targets, sc.sensing_radius):
         if np.isfinite(r) and r > 0:
-            ax.add_patch(Circle((x, y), r, facecolor="0.92", edgecolor="0.7", linewidth=0.4, zorder=0))
-    ax.scatter(sc.user_xy[:, 0], sc.user_xy[:, 1], s=18, c=_colors(sc.num_users), edgecolors="k",
-               linewidths=0.4, zorder=4)
-    ax.scatter(sc.target_xy[:, 0], sc.target_xy[:, 1], s=22, marker="x", color="k", linewidths=0.8, zorder=4)
+            ax.add_patch(
+                Circle((x, y), r, facecolor="0.92", edgecolor="0.7", linewidth=0.4, zorder=0)
+            )
+    ax.scatter(
+        sc.user_xy[:, 0],
+        sc.user_xy[:, 1],
+        s=18,
+        c=_colors(sc.num_users),
+        edgecolors="k",
+        linewidths=0.4,
+        zorder=4,
+    )
+    ax.scatter(
+        sc.target_xy[:, 0],
+        sc.target_xy[:, 1],
+        s=22,
+        marker="x",
+        color="k",
+        linewidths=0.8,
+        zorder=4,
+    )
     ax.scatter(*sc.start, marker="s", s=18, facecolor="none", edgecolor="k", zorder=5)
     ax.scatter(*sc.end, marker="^", s=18, facecolor="none", edgecolor="k", zorder=5)
 
@@ -158,39 +220,70 @@ def plot_trajectory_panels(panels: Any, title: str = "") -> Figure:
         Sensing slots are dots on each path; users are coloured circles, targets
         crosses with their sensing discs, ``q_I`` a square, ``q_F`` a triangle.
     """
-    from ipsac.letter.plotting import _scheme_style, scheme_label
 
     n = len(panels)
     cols = 2 if n > 1 else 1
     rows = (n + cols - 1) // cols
     with style():
-        fig = plt.figure(figsize=(2 * COLUMN_WIDTH if cols > 1 else COLUMN_WIDTH, 3.0 * rows + 0.6),
-                         layout="constrained")
+        fig = plt.figure(
+            figsize=(2 * COLUMN_WIDTH if cols > 1 else COLUMN_WIDTH, 3.0 * rows + 0.6),
+            layout="constrained",
+        )
         axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False).ravel())
         for ax, (label, sc, sols) in zip(axes, panels):
             _scene(ax, sc)
             for scheme, sol, status in sols:
-                st = _scheme_style(scheme)
+                st = scheme_style(scheme)
                 if sol is None:
-                    ax.plot([], [], color=st["color"], linestyle=":", label=f"{scheme_label(scheme)}: infeasible")
+                    ax.plot(
+                        [],
+                        [],
+                        color=st["color"],
+                        linestyle=":",
+                        label=f"{scheme_label(scheme)}: infeasible",
+                    )
                     continue
-                ax.plot(sol.q[:, 0], sol.q[:, 1], color=st["color"], linewidth=1.0, zorder=2,
-                        label=f"{scheme_label(scheme)}: {sol.average_rate:.3f}")
+                ax.plot(
+                    sol.q[:, 0],
+                    sol.q[:, 1],
+                    color=st["color"],
+                    linewidth=1.0,
+                    zorder=2,
+                    label=f"{scheme_label(scheme)}: {sol.average_rate:.3f}",
+                )
                 s = sol.sensing_slots
-                ax.scatter(sol.q[s, 0], sol.q[s, 1], s=9, color=st["color"], marker=st.get("marker") or "o",
-                           edgecolors="k", linewidths=0.3, zorder=3)
+                ax.scatter(
+                    sol.q[s, 0],
+                    sol.q[s, 1],
+                    s=9,
+                    color=st["color"],
+                    marker=st.get("marker") or "o",
+                    edgecolors="k",
+                    linewidths=0.3,
+                    zorder=3,
+                )
             ax.set_title(label)
             ax.set_aspect("equal", adjustable="datalim")
             ax.set_xlabel("x [m]")
             ax.set_ylabel("y [m]")
             ax.grid(True, linewidth=0.3)
-            ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), fontsize=5.5, ncol=2,
-                      title="average rate [bit/s/Hz]", title_fontsize=5.5, frameon=False)
+            ax.legend(
+                loc="upper center",
+                bbox_to_anchor=(0.5, -0.16),
+                fontsize=5.5,
+                ncol=2,
+                title="average rate [bit/s/Hz]",
+                title_fontsize=5.5,
+                frameon=False,
+            )
         for ax in axes[n:]:
             ax.set_axis_off()
         if title:
-            fig.suptitle(title + "\n(dots: sensing slots; x: targets, circles: users; "
-                         "square q_I, triangle q_F)", fontsize=7)
+            fig.suptitle(
+                title + "\n(dots: sensing slots; x: targets, circles: users; "
+                "square q_I, triangle q_F)",
+                fontsize=7,
+            )
     return fig
 
 
@@ -220,7 +313,9 @@ def plot_trajectory_schedule(sol: NetworkSolution, title: str = "") -> Figure:
         ax_q.set_title(f"(a) trajectory: {sol.average_rate:.4g} bit/s/Hz")
         speed = np.linalg.norm(np.diff(sol.q, axis=0), axis=1) / sc.slot
         ax_v.step(t[:-1] + sc.slot / 2, speed, where="post", color="0.2", linewidth=0.9)
-        ax_v.axhline(sc.max_speed, color="#d62728", linestyle="--", linewidth=0.7, label=r"$V_{\max}$")
+        ax_v.axhline(
+            sc.max_speed, color="#d62728", linestyle="--", linewidth=0.7, label=r"$V_{\max}$"
+        )
         ax_v.set_xlabel("t [s]")
         ax_v.set_ylabel("speed [m/s]")
         ax_v.set_ylim(0, sc.max_speed * 1.15)
@@ -233,9 +328,14 @@ def plot_trajectory_schedule(sol: NetworkSolution, title: str = "") -> Figure:
             ax_s.scatter(t[on], np.full(on.sum(), k), s=4, color=colors[k], marker="|")
         sens = sol.sensing_slots
         ax_s.scatter(t[sens], sc.num_users + sol.target[sens], s=14, color="#d62728", marker="*")
-        ax_s.set_yticks(list(range(sc.num_users)) + [sc.num_users + j for j in range(sc.num_targets)])
-        ax_s.set_yticklabels([f"user {k}" for k in range(sc.num_users)]
-                             + [f"target {j}" for j in range(sc.num_targets)], fontsize=6)
+        ax_s.set_yticks(
+            list(range(sc.num_users)) + [sc.num_users + j for j in range(sc.num_targets)]
+        )
+        ax_s.set_yticklabels(
+            [f"user {k}" for k in range(sc.num_users)]
+            + [f"target {j}" for j in range(sc.num_targets)],
+            fontsize=6,
+        )
         ax_s.set_xlabel("t [s]")
         ax_s.set_title("(c) schedule: served user, sensed target")
         ax_s.grid(True, linewidth=0.3)
@@ -250,10 +350,16 @@ def plot_trajectory_schedule(sol: NetworkSolution, title: str = "") -> Figure:
             del q
             d = np.sqrt(sc.altitude**2 + np.sum((sol.q[n] - v) ** 2))
             need = sc.thresholds[sol.target[n]] * d**sc.pathloss_exponent
-            line = ax_b.plot(s, 10 * np.log10(np.maximum(gain, 1e-12)), linewidth=0.9,
-                             linestyle=("-", "--")[i],
-                             label=f"slot {n} (t = {t[n]:.3g} s): user {sol.user[n]}, target {sol.target[n]}")
-            ax_b.plot([1.0], [10 * np.log10(need)], marker="v", color=line[0].get_color(), markersize=4)
+            line = ax_b.plot(
+                s,
+                10 * np.log10(np.maximum(gain, 1e-12)),
+                linewidth=0.9,
+                linestyle=("-", "--")[i],
+                label=f"slot {n} (t = {t[n]:.3g} s): user {sol.user[n]}, target {sol.target[n]}",
+            )
+            ax_b.plot(
+                [1.0], [10 * np.log10(need)], marker="v", color=line[0].get_color(), markersize=4
+            )
         ax_b.axvline(0.0, color="0.6", linewidth=0.5)
         ax_b.axvline(1.0, color="0.6", linewidth=0.5)
         ax_b.set_xlabel("ground point: s = 0 served user, s = 1 sensed target")
@@ -296,8 +402,6 @@ def plot_bound_gap(rows: Any, title: str = "") -> Figure:
         ax_g.set_ylabel("gap [bit/s/Hz]")
         ax_g.grid(True, linewidth=0.3)
         if title:
-            from ipsac.letter.plotting import scheme_label
-
             ax.set_title(f"{title}\non the trajectories of {scheme_label(rows[0]['scheme'])}")
     return fig
 
@@ -336,27 +440,36 @@ def sweep_plot_axes(vary: Any, path: str | PathLike[str]) -> tuple[str, str | No
 
     suffix = Path(path).suffix.lower()
     if suffix not in _PLOT_SUFFIXES:
-        raise ParameterError(f"--plot: {str(path)!r} has suffix {suffix or '(none)'!r}; "
-                             f"give a file ending in {', '.join(_PLOT_SUFFIXES)}")
+        raise ParameterError(
+            f"--plot: {str(path)!r} has suffix {suffix or '(none)'!r}; "
+            f"give a file ending in {', '.join(_PLOT_SUFFIXES)}"
+        )
     axes = [k for k in vary if k != "seed"]
     if not axes or len(axes) > 2:
-        raise ParameterError(f"--plot: draws the rate against one --vary axis (and curves for a second); "
-                             f"got {len(axes)} axes besides seed ({', '.join(axes) or 'none'}): "
-                             f"vary one or two fields")
+        raise ParameterError(
+            f"--plot: draws the rate against one --vary axis (and curves for a second); "
+            f"got {len(axes)} axes besides seed ({', '.join(axes) or 'none'}): "
+            f"vary one or two fields"
+        )
     for name in axes:
         values = np.asarray(vary[name], dtype=object)
-        if values.ndim != 1 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
-            raise ParameterError(f"--plot: the values of --vary {name} are not numbers; "
-                                 "plot a field with numeric values")
+        if values.ndim != 1 or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in values
+        ):
+            raise ParameterError(
+                f"--plot: the values of --vary {name} are not numbers; "
+                "plot a field with numeric values"
+            )
     return axes[0], (axes[1] if len(axes) > 1 else None)
 
 
-def plot_network_sweep(result: Any, x: str, group: str | None = None, *,
-                       path: str | PathLike[str] | None = None) -> Figure:
+def plot_network_sweep(
+    result: Any, x: str, group: str | None = None, *, path: str | PathLike[str] | None = None
+) -> Figure:
     """The average rate of every scheme of a network sweep against ``x``.
 
     A ``seed`` axis is drawn as the mean over the placements with its 95% confidence
-    interval (:func:`ipsac.letter.plotting.plot_sweep`); ``group`` splits the curves.
+    interval (:func:`ipsac.plotting.sweep.plot_sweep`); ``group`` splits the curves.
 
     Parameters
     ----------
@@ -370,9 +483,8 @@ def plot_network_sweep(result: Any, x: str, group: str | None = None, *,
     -------
     Figure
     """
-    from ipsac.letter.plotting import plot_sweep
 
-    fmt = (lambda v: f"{group} = {float(v):g}") if group is not None else None  # noqa: E731
+    fmt = (lambda v: f"{group} = {float(v):g}") if group is not None else None
     ax = plot_sweep(result, x, group=group, xlabel=x, group_format=fmt)
     if path is not None:
         with style():

@@ -38,35 +38,35 @@ __all__ = ["Scenario", "BOUNDS", "MAX_SLOT_ANTENNAS", "MAX_SLOT_PAIRS"]
 #: ``d**pathloss_exponent``) or the arrays of the schemes outgrow any memory (the
 #: optimal scheme's and the bound's DPs keep ``2**J`` sets of targets per cell).
 BOUNDS: dict[str, tuple[float, float]] = {
-    "users": (-1e6, 1e6),              # [m], every coordinate: 1000 km
-    "targets": (-1e6, 1e6),            # [m]
-    "start": (-1e6, 1e6),              # [m]
-    "end": (-1e6, 1e6),                # [m]
-    "num_users": (1, 64),              # K
-    "num_targets": (1, 16),            # J
-    "antennas_x": (1, 64),             # M_x (M = M_x M_y <= 4096, as the letter's ULA)
-    "antennas_y": (1, 64),             # M_y
-    "altitude": (0.0, 1e5),            # [m], up to 100 km
-    "max_power": (0.0, 1e6),           # [W]
-    "beta0_db": (-200.0, 50.0),        # [dB]
-    "noise_db": (-300.0, 50.0),        # [dB]
-    "gain_threshold": (0.0, 1e12),     # linear
-    "min_rate": (0.0, 1e3),            # [bit/s/Hz]
-    "duration": (0.0, 1e6),            # [s], up to 11.6 days
-    "frame_length": (0.0, 1e6),        # [s]
-    "slot": (1e-6, 1e6),               # [s]
-    "max_speed": (0.0, 1e4),           # [m/s]
+    "users": (-1e6, 1e6),  # [m], every coordinate: 1000 km
+    "targets": (-1e6, 1e6),  # [m]
+    "start": (-1e6, 1e6),  # [m]
+    "end": (-1e6, 1e6),  # [m]
+    "num_users": (1, 64),  # K
+    "num_targets": (1, 16),  # J
+    "antennas_x": (1, 64),  # M_x (M = M_x M_y <= 4096, as the letter's ULA)
+    "antennas_y": (1, 64),  # M_y
+    "altitude": (0.0, 1e5),  # [m], up to 100 km
+    "max_power": (0.0, 1e6),  # [W]
+    "beta0_db": (-200.0, 50.0),  # [dB]
+    "noise_db": (-300.0, 50.0),  # [dB]
+    "gain_threshold": (0.0, 1e12),  # linear
+    "min_rate": (0.0, 1e3),  # [bit/s/Hz]
+    "duration": (0.0, 1e6),  # [s], up to 11.6 days
+    "frame_length": (0.0, 1e6),  # [s]
+    "slot": (1e-6, 1e6),  # [s]
+    "max_speed": (0.0, 1e4),  # [m/s]
     "pathloss_exponent": (0.0, 10.0),  # free space 2, the journal's Fig. 9: 4
-    "num_slots": (1, 100_000),         # N
+    "num_slots": (1, 100_000),  # N
 }
 #: Largest ``N M``: every solution holds an (N, M) complex precoder array (16 bytes an entry).
 MAX_SLOT_ANTENNAS = 10_000_000
 #: Largest ``N K J``: the rates of every (slot, user, target), float64 (8 bytes an entry).
 MAX_SLOT_PAIRS = 10_000_000
 # Below these a value is valid but likely a mistake of units or sign (PlausibilityWarning).
-_PLAUSIBLE_ALTITUDE = 1.0      # [m]
-_PLAUSIBLE_BETA0_DB = 0.0      # [dB]: a channel gain above 1 at 1 m
-_PLAUSIBLE_NOISE_DB = -30.0    # [dB]: a receiver noise of 1 mW
+_PLAUSIBLE_ALTITUDE = 1.0  # [m]
+_PLAUSIBLE_BETA0_DB = 0.0  # [dB]: a channel gain above 1 at 1 m
+_PLAUSIBLE_NOISE_DB = -30.0  # [dB]: a receiver noise of 1 mW
 
 # Relative tolerance for "T is a whole number of frames" and "a frame is a whole
 # number of slots", and for "q_F is reachable from q_I in time".
@@ -75,7 +75,12 @@ _MULTIPLE_RTOL = 1e-9
 Point = tuple[float, float]
 
 _DEFAULT_USERS: tuple[Point, ...] = ((250.0, 400.0), (350.0, 450.0), (450.0, 450.0), (550.0, 400.0))
-_DEFAULT_TARGETS: tuple[Point, ...] = ((320.0, 160.0), (360.0, 120.0), (440.0, 120.0), (480.0, 160.0))
+_DEFAULT_TARGETS: tuple[Point, ...] = (
+    (320.0, 160.0),
+    (360.0, 120.0),
+    (440.0, 120.0),
+    (480.0, 160.0),
+)
 
 
 def _is_real(value: Any) -> bool:
@@ -83,25 +88,41 @@ def _is_real(value: Any) -> bool:
 
 
 def _point(name: str, value: Any, field: str | None = None) -> Point:
-    if (isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray))
-            or len(value) != 2 or not all(_is_real(v) and math.isfinite(float(v)) for v in value)):
-        raise ParameterError(f"{name}: got {value!r}; must be a point [x, y] of two finite numbers in m")
+    if (
+        isinstance(value, (str, bytes))
+        or not isinstance(value, (Sequence, np.ndarray))
+        or len(value) != 2
+        or not all(_is_real(v) and math.isfinite(float(v)) for v in value)
+    ):
+        raise ParameterError(
+            f"{name}: got {value!r}; must be a point [x, y] of two finite numbers in m"
+        )
     lo, hi = BOUNDS[field or name]
     if not all(lo <= float(v) <= hi for v in value):
-        raise ParameterError(f"{name}: got {list(value)!r}; every coordinate must lie in [{lo:g}, {hi:g}] m "
-                             "(ipsac.network.BOUNDS: generous physical bounds): move the point, "
-                             "or shift the whole scenario nearer the origin")
+        raise ParameterError(
+            f"{name}: got {list(value)!r}; every coordinate must lie in [{lo:g}, {hi:g}] m "
+            "(ipsac.network.BOUNDS: generous physical bounds): move the point, "
+            "or shift the whole scenario nearer the origin"
+        )
     return (float(value[0]), float(value[1]))
 
 
 def _points(name: str, value: Any, count: str) -> tuple[Point, ...]:
-    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)) or len(value) < 1:
-        raise ParameterError(f"{name}: got {value!r}; must be a non-empty list of points "
-                             f"[[x1, y1], [x2, y2], ...] in m")
+    if (
+        isinstance(value, (str, bytes))
+        or not isinstance(value, (Sequence, np.ndarray))
+        or len(value) < 1
+    ):
+        raise ParameterError(
+            f"{name}: got {value!r}; must be a non-empty list of points "
+            f"[[x1, y1], [x2, y2], ...] in m"
+        )
     most = int(BOUNDS[count][1])
     if len(value) > most:
-        raise ParameterError(f"{name}: got {len(value)} points; at most {most} are allowed "
-                             f"(ipsac.network.BOUNDS[{count!r}]): give fewer {name}")
+        raise ParameterError(
+            f"{name}: got {len(value)} points; at most {most} are allowed "
+            f"(ipsac.network.BOUNDS[{count!r}]): give fewer {name}"
+        )
     return tuple(_point(f"{name}[{i}]", v, name) for i, v in enumerate(value))
 
 
@@ -201,7 +222,7 @@ class Scenario(ParameterSet):
         self._check_sizes()
         self._check_feasible()
         for text in self.implausible():
-            warnings.warn(text, PlausibilityWarning, stacklevel=5)   # at the Scenario(...) call
+            warnings.warn(text, PlausibilityWarning, stacklevel=5)  # at the Scenario(...) call
 
     def _check_fields(self) -> None:
         """Types and :data:`BOUNDS` of every field, each on its own."""
@@ -214,8 +235,15 @@ class Scenario(ParameterSet):
                 set_(name, int(m))
             else:
                 raise ParameterError(f"{name}: got {m!r}; must be an integer in [1, {most}]")
-        positive = ("altitude", "max_power", "duration", "frame_length", "slot", "max_speed",
-                    "pathloss_exponent")
+        positive = (
+            "altitude",
+            "max_power",
+            "duration",
+            "frame_length",
+            "slot",
+            "max_speed",
+            "pathloss_exponent",
+        )
         for name in positive + ("beta0_db", "noise_db", "min_rate"):
             value = getattr(self, name)
             if not _is_real(value) or not math.isfinite(float(value)):
@@ -227,7 +255,9 @@ class Scenario(ParameterSet):
         if self.min_rate < 0:
             raise ParameterError(f"min_rate: got {self.min_rate!r}; must be >= 0 bit/s/Hz")
         for name in positive + ("beta0_db", "noise_db", "min_rate"):
-            _check_range(name, getattr(self, name), open_low=name in positive and BOUNDS[name][0] == 0)
+            _check_range(
+                name, getattr(self, name), open_low=name in positive and BOUNDS[name][0] == 0
+            )
         set_("gain_threshold", self._thresholds_field(self.gain_threshold))
         set_("start", _point("start", self.start))
         set_("end", _point("end", self.end))
@@ -238,34 +268,40 @@ class Scenario(ParameterSet):
         if abs(frames - round(frames)) > _MULTIPLE_RTOL * max(1.0, frames) or round(frames) < 1:
             raise ParameterError(
                 f"duration: got {self.duration!r}; must be a whole number of frames "
-                f"(frame_length = {self.frame_length!r} s): change duration or frame_length")
+                f"(frame_length = {self.frame_length!r} s): change duration or frame_length"
+            )
         slots = self.frame_length / self.slot
         if abs(slots - round(slots)) > _MULTIPLE_RTOL * max(1.0, slots) or round(slots) < 1:
             raise ParameterError(
                 f"frame_length: got {self.frame_length!r}; must be a whole number of slots "
-                f"(slot = {self.slot!r} s): change frame_length or slot")
+                f"(slot = {self.slot!r} s): change frame_length or slot"
+            )
         n, most = round(frames) * round(slots), int(BOUNDS["num_slots"][1])
         if n > most:
             raise ParameterError(
                 f"slot: duration {self.duration:g} s in slots of {self.slot:g} s gives N = {n} slots; at "
                 f"most {most} are allowed (ipsac.network.BOUNDS['num_slots']): lengthen slot or "
-                "shorten duration")
+                "shorten duration"
+            )
         if n * self.antennas > MAX_SLOT_ANTENNAS:
             raise ParameterError(
                 f"antennas_x: N M = {n} slots x {self.antennas} antennas = {n * self.antennas} precoder "
                 f"entries; at most {MAX_SLOT_ANTENNAS} are allowed (ipsac.network.MAX_SLOT_ANTENNAS): "
-                "fewer antennas, or fewer slots (lengthen slot or shorten duration)")
+                "fewer antennas, or fewer slots (lengthen slot or shorten duration)"
+            )
         pairs = n * self.num_users * self.num_targets
         if pairs > MAX_SLOT_PAIRS:
             raise ParameterError(
                 f"users: N K J = {n} slots x {self.num_users} users x {self.num_targets} targets = {pairs} "
                 f"rates; at most {MAX_SLOT_PAIRS} are allowed (ipsac.network.MAX_SLOT_PAIRS): fewer "
-                "users or targets, or fewer slots (lengthen slot or shorten duration)")
+                "users or targets, or fewer slots (lengthen slot or shorten duration)"
+            )
         if self.slots_per_frame < self.num_targets:
             raise ParameterError(
                 f"frame_length: {self.frame_length!r} s holds {self.slots_per_frame} slot(s) but there "
                 f"are {self.num_targets} targets, each sensed in its own slot of every frame: "
-                "lengthen frame_length or shorten slot")
+                "lengthen frame_length or shorten slot"
+            )
 
     def _check_feasible(self) -> None:
         """Every target sensible from above, and ``end`` reachable from ``start``."""
@@ -279,42 +315,57 @@ class Scenario(ParameterSet):
             raise ParameterError(
                 f"gain_threshold: {self.thresholds[j]:.6g} for target {j + 1} (of {self.num_targets}) cannot "
                 f"be met from any position (even directly above it, M*P_max/H^a = {limit:.6g}): lower "
-                f"gain_threshold below {limit:.6g}, or lower altitude, or raise max_power or the antennas")
+                f"gain_threshold below {limit:.6g}, or lower altitude, or raise max_power or the antennas"
+            )
         dist = math.dist(self.start, self.end)
         reach = self.step * (self.num_slots - 1)
         if dist > reach * (1.0 + _MULTIPLE_RTOL) + 1e-9:
             raise ParameterError(
                 f"end: {list(self.end)} is {dist:.6g} m from start {list(self.start)} but the UAV "
                 f"can fly at most {reach:.6g} m in {self.num_slots - 1} moves of {self.step:.6g} m: "
-                "move end closer, or raise duration or max_speed")
+                "move end closer, or raise duration or max_speed"
+            )
 
     def implausible(self) -> tuple[str, ...]:
         """Why a valid value is likely a mistake of units or sign, one message per field
         (empty if none); each is also a :class:`PlausibilityWarning` at construction."""
         found = []
         if self.altitude < _PLAUSIBLE_ALTITUDE:
-            found.append(f"altitude {self.altitude:g} m is under {_PLAUSIBLE_ALTITUDE:g} m: km given for m?")
+            found.append(
+                f"altitude {self.altitude:g} m is under {_PLAUSIBLE_ALTITUDE:g} m: km given for m?"
+            )
         if self.beta0_db > _PLAUSIBLE_BETA0_DB:
-            found.append(f"beta0_db {self.beta0_db:g} dB is above {_PLAUSIBLE_BETA0_DB:g} dB (a channel gain "
-                         "above 1 at 1 m): sign dropped (the journal's -30 dB)?")
+            found.append(
+                f"beta0_db {self.beta0_db:g} dB is above {_PLAUSIBLE_BETA0_DB:g} dB (a channel gain "
+                "above 1 at 1 m): sign dropped (the journal's -30 dB)?"
+            )
         if self.noise_db > _PLAUSIBLE_NOISE_DB:
-            found.append(f"noise_db {self.noise_db:g} dB is above {_PLAUSIBLE_NOISE_DB:g} dB (a noise power of "
-                         f"{self.noise_power:.3g} W): sign dropped (the journal's -100 dB)?")
+            found.append(
+                f"noise_db {self.noise_db:g} dB is above {_PLAUSIBLE_NOISE_DB:g} dB (a noise power of "
+                f"{self.noise_power:.3g} W): sign dropped (the journal's -100 dB)?"
+            )
         return tuple(found)
 
     def _thresholds_field(self, value: Any) -> float | tuple[float, ...]:
         hi = BOUNDS["gain_threshold"][1]
         if _is_real(value):
             if not math.isfinite(float(value)) or not 0 <= value <= hi:
-                raise ParameterError(f"gain_threshold: got {value!r}; must be a finite number in [0, {hi:g}] "
-                                     "(ipsac.network.BOUNDS)")
+                raise ParameterError(
+                    f"gain_threshold: got {value!r}; must be a finite number in [0, {hi:g}] "
+                    "(ipsac.network.BOUNDS)"
+                )
             return float(value)
         j = len(self.targets)
-        if (isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray))
-                or len(value) != j
-                or not all(_is_real(v) and math.isfinite(float(v)) and 0 <= v <= hi for v in value)):
-            raise ParameterError(f"gain_threshold: got {value!r}; must be a number in [0, {hi:g}] or a list "
-                                 f"of {j} such numbers (one per target; ipsac.network.BOUNDS)")
+        if (
+            isinstance(value, (str, bytes))
+            or not isinstance(value, (Sequence, np.ndarray))
+            or len(value) != j
+            or not all(_is_real(v) and math.isfinite(float(v)) and 0 <= v <= hi for v in value)
+        ):
+            raise ParameterError(
+                f"gain_threshold: got {value!r}; must be a number in [0, {hi:g}] or a list "
+                f"of {j} such numbers (one per target; ipsac.network.BOUNDS)"
+            )
         return tuple(float(v) for v in value)
 
     # ----------------------------------------------------------- derived quantities
@@ -341,7 +392,9 @@ class Scenario(ParameterSet):
     @property
     def thresholds(self) -> NDArray[np.float64]:
         """``Gamma_j`` per target, shape (J,)."""
-        return np.broadcast_to(np.asarray(self.gain_threshold, dtype=float), (self.num_targets,)).copy()
+        return np.broadcast_to(
+            np.asarray(self.gain_threshold, dtype=float), (self.num_targets,)
+        ).copy()
 
     @property
     def num_users(self) -> int:

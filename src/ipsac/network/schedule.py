@@ -60,8 +60,15 @@ from ipsac.core.quiet import native_quiet
 from ipsac.network import model
 from ipsac.network.scenario import Scenario
 
-__all__ = ["Schedule", "schedule", "evaluate_schedule", "slot_rates", "MIP_GAP", "MILP_NODE_LIMIT",
-           "QOS_RTOL"]
+__all__ = [
+    "Schedule",
+    "schedule",
+    "evaluate_schedule",
+    "slot_rates",
+    "MIP_GAP",
+    "MILP_NODE_LIMIT",
+    "QOS_RTOL",
+]
 
 #: Relative optimality gap asked of HiGHS for the per-frame MILP.
 MIP_GAP = 1e-9
@@ -119,20 +126,31 @@ class Schedule:
         return self.mip_gap <= MIP_GAP
 
     def to_dict(self) -> dict[str, Any]:
-        return {"user": self.user.tolist(), "target": self.target.tolist(), "rate": self.rate.tolist(),
-                "user_frame_rates": self.user_frame_rates.tolist(), "method": list(self.method),
-                "seconds": self.seconds, "mip_gap": self.mip_gap, "average_rate": self.average_rate}
+        return {
+            "user": self.user.tolist(),
+            "target": self.target.tolist(),
+            "rate": self.rate.tolist(),
+            "user_frame_rates": self.user_frame_rates.tolist(),
+            "method": list(self.method),
+            "seconds": self.seconds,
+            "mip_gap": self.mip_gap,
+            "average_rate": self.average_rate,
+        }
 
 
 def _trajectory(sc: Scenario, q: ArrayLike) -> NDArray[np.float64]:
     try:
         q = np.asarray(q, dtype=float)
     except (TypeError, ValueError):
-        raise ParameterError(f"q: got {q!r:.80}; expected finite positions of shape ({sc.num_slots}, 2) "
-                             "[m], one per slot") from None
+        raise ParameterError(
+            f"q: got {q!r:.80}; expected finite positions of shape ({sc.num_slots}, 2) "
+            "[m], one per slot"
+        ) from None
     if q.shape != (sc.num_slots, 2) or not np.all(np.isfinite(q)):
-        raise ParameterError(f"q: expected finite positions of shape ({sc.num_slots}, 2) "
-                             f"(one per slot), got shape {q.shape}")
+        raise ParameterError(
+            f"q: expected finite positions of shape ({sc.num_slots}, 2) "
+            f"(one per slot), got shape {q.shape}"
+        )
     return q
 
 
@@ -185,15 +203,22 @@ def _min_slots(rc: NDArray, count: NDArray, need: float) -> NDArray[np.float64]:
     the sums) is a lower bound on the slots of k in every accepted schedule;
     ``sum(count) + 1`` if no m does (the QoS is then infeasible).
     """
-    per_slot = np.repeat(rc, count.astype(int), axis=0)        # (N_L, K)
-    top = np.cumsum(-np.sort(-per_slot, axis=0), axis=0)        # sums of the m largest
+    per_slot = np.repeat(rc, count.astype(int), axis=0)  # (N_L, K)
+    top = np.cumsum(-np.sort(-per_slot, axis=0), axis=0)  # sums of the m largest
     goal = need * (1.0 - 2.0 * QOS_RTOL)
     m = np.array([np.searchsorted(top[:, k], goal) + 1 for k in range(rc.shape[1])], dtype=float)
     return np.maximum(m, 1.0)
 
 
-def _milp(rc: NDArray, ri: NDArray, need: float, node_limit: int = MILP_NODE_LIMIT,
-          time_limit: float | None = None, count: NDArray | None = None, tight: bool = False):
+def _milp(
+    rc: NDArray,
+    ri: NDArray,
+    need: float,
+    node_limit: int = MILP_NODE_LIMIT,
+    time_limit: float | None = None,
+    count: NDArray | None = None,
+    tight: bool = False,
+):
     """Frame optimum with QoS ``sum_n alpha_k R_k >= need`` for every k. None if infeasible.
 
     Returns ``(choice, gap, stop)``: per row of ``rc`` (a slot, or a class of
@@ -209,7 +234,7 @@ def _milp(rc: NDArray, ri: NDArray, need: float, node_limit: int = MILP_NODE_LIM
     """
     n, k = rc.shape
     count = np.ones(n) if count is None else np.asarray(count, dtype=float)
-    sz, kz, jz = np.nonzero(~np.isnan(ri))         # feasible sensing options
+    sz, kz, jz = np.nonzero(~np.isnan(ri))  # feasible sensing options
     ny, nz = n * k, sz.size
     nv = ny + nz
     sy, ky = np.divmod(np.arange(ny), k)
@@ -230,19 +255,29 @@ def _milp(rc: NDArray, ri: NDArray, need: float, node_limit: int = MILP_NODE_LIM
     if time_limit is not None:
         options["time_limit"] = float(time_limit)
     for margin in (1e-7, 0.0):  # aim slightly above R_th so HiGHS's tolerance cannot undercut it
-        cons = [LinearConstraint(a_slot, count, count), LinearConstraint(a_target, 1.0, 1.0),
-                LinearConstraint(a_qos, need + margin * max(1.0, need), np.inf),
-                LinearConstraint(a_served, served_lo, np.inf)]
+        cons = [
+            LinearConstraint(a_slot, count, count),
+            LinearConstraint(a_target, 1.0, 1.0),
+            LinearConstraint(a_qos, need + margin * max(1.0, need), np.inf),
+            LinearConstraint(a_served, served_lo, np.inf),
+        ]
         with native_quiet():
-            res = milp(-rate, constraints=cons, integrality=np.ones(nv), bounds=Bounds(0.0, upper),
-                       options=options)
+            res = milp(
+                -rate,
+                constraints=cons,
+                integrality=np.ones(nv),
+                bounds=Bounds(0.0, upper),
+                options=options,
+            )
         limited = _limited(res)
         if res.status == 0 or (limited and res.x is not None):  # budget hit, incumbent kept
             break
         if limited:
-            raise SolverError(f"scheduling MILP (HiGHS) stopped with no feasible schedule: {_stop(res)} "
-                              f"(node_limit = {int(node_limit)} nodes, time_limit = {time_limit}); "
-                              "raise the limit that fired")
+            raise SolverError(
+                f"scheduling MILP (HiGHS) stopped with no feasible schedule: {_stop(res)} "
+                f"(node_limit = {int(node_limit)} nodes, time_limit = {time_limit}); "
+                "raise the limit that fired"
+            )
         if res.status != 2:  # 2 = infeasible
             raise SolverError(f"scheduling MILP (HiGHS) failed: {res.message}")
     else:
@@ -275,7 +310,9 @@ def _expand(choice, label: NDArray) -> tuple[NDArray, NDArray]:
     classes = np.repeat(row[order], many[order])
     slots = np.argsort(label, kind="stable")  # slots grouped by class, classes ascending
     if not np.array_equal(np.sort(classes, kind="stable"), label[slots]):
-        raise SolverError("scheduling MILP (HiGHS) returned counts that do not fill every slot once")
+        raise SolverError(
+            "scheduling MILP (HiGHS) returned counts that do not fill every slot once"
+        )
     user = np.empty(label.size, dtype=int)
     target = np.empty(label.size, dtype=int)
     user[slots] = users[np.argsort(classes, kind="stable")]
@@ -289,32 +326,58 @@ def _why_infeasible(sc: Scenario, frame: int, rc: NDArray, ri: NDArray, qos: boo
     never = np.flatnonzero(~feas.any(axis=0))
     if never.size:
         j = int(never[0])
-        return (f"{where}: target {j + 1} cannot be sensed from any slot (the trajectory stays more than "
-                f"{float(sc.sensing_radius[j]):.6g} m from it horizontally)")
+        return (
+            f"{where}: target {j + 1} cannot be sensed from any slot (the trajectory stays more than "
+            f"{float(sc.sensing_radius[j]):.6g} m from it horizontally)"
+        )
     if not qos:
-        return (f"{where}: the targets cannot each be sensed in a slot of their own (too few slots "
-                "within sensing range of them)")
+        return (
+            f"{where}: the targets cannot each be sensed in a slot of their own (too few slots "
+            "within sensing range of them)"
+        )
     best = rc.sum(axis=0) / sc.slots_per_frame
     short = np.flatnonzero(best < sc.min_rate)
     if short.size:
         k = int(short[0])
-        return (f"{where}: user {k + 1} gets at most {best[k]:.6g} bit/s/Hz even if served in every slot, "
-                f"below min_rate = {sc.min_rate:.6g}")
-    return (f"{where}: the users' QoS (min_rate = {sc.min_rate:.6g} bit/s/Hz each) cannot be met "
-            "together with sensing every target once")
+        return (
+            f"{where}: user {k + 1} gets at most {best[k]:.6g} bit/s/Hz even if served in every slot, "
+            f"below min_rate = {sc.min_rate:.6g}"
+        )
+    return (
+        f"{where}: the users' QoS (min_rate = {sc.min_rate:.6g} bit/s/Hz each) cannot be met "
+        "together with sensing every target once"
+    )
 
 
 def _check_budget(node_limit: Any, time_limit: Any) -> None:
-    if isinstance(node_limit, bool) or not isinstance(node_limit, (int, np.integer)) or node_limit < 1:
-        raise ParameterError(f"node_limit: got {node_limit!r}; must be a positive whole number of "
-                             "branch-and-bound nodes")
-    if time_limit is not None and (isinstance(time_limit, bool) or not isinstance(time_limit, (int, float))
-                                   or not time_limit > 0):
-        raise ParameterError(f"time_limit: got {time_limit!r}; must be None or a positive number of seconds")
+    if (
+        isinstance(node_limit, bool)
+        or not isinstance(node_limit, (int, np.integer))
+        or node_limit < 1
+    ):
+        raise ParameterError(
+            f"node_limit: got {node_limit!r}; must be a positive whole number of "
+            "branch-and-bound nodes"
+        )
+    if time_limit is not None and (
+        isinstance(time_limit, bool)
+        or not isinstance(time_limit, (int, float))
+        or not time_limit > 0
+    ):
+        raise ParameterError(
+            f"time_limit: got {time_limit!r}; must be None or a positive number of seconds"
+        )
 
 
-def _frame_milp(rc: NDArray, ri: NDArray, q: NDArray, need: float, aggregate: bool,
-                node_limit: int, time_limit: float | None):
+def _frame_milp(
+    rc: NDArray,
+    ri: NDArray,
+    q: NDArray,
+    need: float,
+    aggregate: bool,
+    node_limit: int,
+    time_limit: float | None,
+):
     """One frame by MILP: ``(user, target, gap, how)`` or None if infeasible."""
     if aggregate:
         first, label = _classes(q)
@@ -330,8 +393,14 @@ def _frame_milp(rc: NDArray, ri: NDArray, q: NDArray, need: float, aggregate: bo
     return user, target, gap, "milp" if stop is None else f"milp ({stop})"
 
 
-def schedule(sc: Scenario, q: ArrayLike, *, method: str = "auto", node_limit: int = MILP_NODE_LIMIT,
-             time_limit: float | None = None) -> Schedule:
+def schedule(
+    sc: Scenario,
+    q: ArrayLike,
+    *,
+    method: str = "auto",
+    node_limit: int = MILP_NODE_LIMIT,
+    time_limit: float | None = None,
+) -> Schedule:
     """Exactly optimal scheduling and association for the trajectory ``q``.
 
     Parameters
@@ -401,17 +470,29 @@ def schedule(sc: Scenario, q: ArrayLike, *, method: str = "auto", node_limit: in
                 raise InfeasibleError(_why_infeasible(sc, frame, rc[sl], ri[sl], qos=need > 0))
             *got, frame_gap, how = got
             gap = max(gap, frame_gap)
-            served = np.bincount(got[0][got[0] >= 0], weights=_rates(rc[sl], ri[sl], *got)[got[0] >= 0],
-                                 minlength=sc.num_users)
+            served = np.bincount(
+                got[0][got[0] >= 0],
+                weights=_rates(rc[sl], ri[sl], *got)[got[0] >= 0],
+                minlength=sc.num_users,
+            )
             if np.any(served < need * (1.0 - QOS_RTOL)):
-                raise InfeasibleError(f"frame {frame + 1}: the QoS (min_rate = {sc.min_rate:.6g}) can be met "
-                                      "only within the MILP solver's tolerance; lower min_rate slightly")
+                raise InfeasibleError(
+                    f"frame {frame + 1}: the QoS (min_rate = {sc.min_rate:.6g}) can be met "
+                    "only within the MILP solver's tolerance; lower min_rate slightly"
+                )
             methods.append(how)
         users[sl], targets[sl] = got
         solved[key] = (got[0], got[1], methods[-1])
     rate = _rates(rc, ri, users, targets)
-    return Schedule(users, targets, rate, _frame_rates(sc, users, rate), tuple(methods),
-                    time.perf_counter() - start, gap)
+    return Schedule(
+        users,
+        targets,
+        rate,
+        _frame_rates(sc, users, rate),
+        tuple(methods),
+        time.perf_counter() - start,
+        gap,
+    )
 
 
 def _rates(rc, ri, user, target) -> NDArray[np.float64]:
@@ -445,17 +526,31 @@ def evaluate_schedule(sc: Scenario, q: ArrayLike, user: ArrayLike, target: Array
     user = np.asarray(user)
     target = np.asarray(target)
     for name, arr, size in (("user", user, sc.num_users), ("target", target, sc.num_targets)):
-        if arr.shape != (sc.num_slots,) or not np.issubdtype(arr.dtype, np.integer) \
-                or arr.min() < -1 or arr.max() >= size:
+        if (
+            arr.shape != (sc.num_slots,)
+            or not np.issubdtype(arr.dtype, np.integer)
+            or arr.min() < -1
+            or arr.max() >= size
+        ):
             raise ParameterError(f"{name}: expected {sc.num_slots} integers in [-1, {size - 1}]")
     user, target = user.astype(int), target.astype(int)
     rc, ri = slot_rates(sc, q)
     rate = _rates(rc, ri, user, target)
-    bad = (target >= 0) & ~model.sensing_feasible(sc, q)[np.arange(sc.num_slots), np.maximum(target, 0)]
+    bad = (target >= 0) & ~model.sensing_feasible(sc, q)[
+        np.arange(sc.num_slots), np.maximum(target, 0)
+    ]
     if np.any(bad):
         n = int(np.flatnonzero(bad)[0])
-        raise InfeasibleError(f"slot {n + 1} (index {n}) senses target {int(target[n]) + 1} "
-                              f"from q = {q[n].tolist()}, "
-                              "where sensing it is infeasible")
-    return Schedule(user, target, rate, _frame_rates(sc, user, rate), ("given",) * sc.num_frames,
-                    time.perf_counter() - start)
+        raise InfeasibleError(
+            f"slot {n + 1} (index {n}) senses target {int(target[n]) + 1} "
+            f"from q = {q[n].tolist()}, "
+            "where sensing it is infeasible"
+        )
+    return Schedule(
+        user,
+        target,
+        rate,
+        _frame_rates(sc, user, rate),
+        ("given",) * sc.num_frames,
+        time.perf_counter() - start,
+    )

@@ -47,12 +47,14 @@ def _exact(name: str, arr: NDArray, dtype) -> NDArray:
     non-finite value as an index, an imaginary part as a real."""
     if dtype is int and arr.size and not np.issubdtype(arr.dtype, np.integer):
         flat = arr.ravel()
-        bad = np.zeros(1, dtype=int)            # not real numbers at all: report the first
+        bad = np.zeros(1, dtype=int)  # not real numbers at all: report the first
         if np.issubdtype(arr.dtype, np.floating):
             bad = np.flatnonzero(~np.isfinite(flat) | (flat != np.round(flat)))
         if bad.size:
-            raise ParameterError(f"{name}: got {flat[bad[0]].item()!r}; indices must be integers "
-                                 "(0-based, -1 for none)")
+            raise ParameterError(
+                f"{name}: got {flat[bad[0]].item()!r}; indices must be integers "
+                "(0-based, -1 for none)"
+            )
     if dtype is float and np.iscomplexobj(arr) and np.any(arr.imag != 0):
         raise ParameterError(f"{name}: got complex values; must be real")
     return _frozen(arr, dtype)
@@ -97,15 +99,22 @@ class NetworkSolution:
             raise ParameterError(f"scenario: expected a Scenario, got {type(sc).__name__}")
         n, m = sc.num_slots, sc.antennas
         set_ = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
-        shapes = {"q": ((n, 2), float), "user": ((n,), int), "target": ((n,), int),
-                  "precoder": ((n, m), complex), "rate": ((n,), float)}
+        shapes = {
+            "q": ((n, 2), float),
+            "user": ((n,), int),
+            "target": ((n,), int),
+            "precoder": ((n, m), complex),
+            "rate": ((n,), float),
+        }
         for name, (shape, dtype) in shapes.items():
             try:
                 arr = np.asarray(getattr(self, name))
-            except (TypeError, ValueError) as exc:       # ragged nested lists
+            except (TypeError, ValueError) as exc:  # ragged nested lists
                 raise ParameterError(f"{name}: not an array of shape {shape} ({exc})") from exc
             if arr.shape != shape:
-                raise ParameterError(f"{name}: expected shape {shape} for this scenario, got {arr.shape}")
+                raise ParameterError(
+                    f"{name}: expected shape {shape} for this scenario, got {arr.shape}"
+                )
             try:
                 set_(name, _exact(name, arr, dtype))
             except (TypeError, ValueError) as exc:
@@ -114,8 +123,13 @@ class NetworkSolution:
                 raise ParameterError(f"{name}: not numbers of shape {shape} ({exc})") from exc
         set_("info", dict(self.info or {}))
         if self.certificate is not None:
-            set_("certificate", {str(k): v if isinstance(v, str) else float(v)     # a note stays text
-                                 for k, v in dict(self.certificate).items()})
+            set_(
+                "certificate",
+                {
+                    str(k): v if isinstance(v, str) else float(v)  # a note stays text
+                    for k, v in dict(self.certificate).items()
+                },
+            )
 
     # ----------------------------------------------------------------- derived
     @property
@@ -128,7 +142,10 @@ class NetworkSolution:
         """``(1/N_L) sum_{n in frame l} alpha_k[n] R[n]``, shape (L, K) [bit/s/Hz] (J-12c)."""
         sc = self.scenario
         served = (self.user[:, None] == np.arange(sc.num_users)) * self.rate[:, None]
-        return served.reshape(sc.num_frames, sc.slots_per_frame, sc.num_users).sum(axis=1) / sc.slots_per_frame
+        return (
+            served.reshape(sc.num_frames, sc.slots_per_frame, sc.num_users).sum(axis=1)
+            / sc.slots_per_frame
+        )
 
     @property
     def schedule_gap(self) -> float:
@@ -143,9 +160,15 @@ class NetworkSolution:
 
     # ------------------------------------------------------------ construction
     @classmethod
-    def from_schedule(cls, sc: Scenario, scheme: str, q: ArrayLike, sched: Schedule,
-                      info: dict[str, Any] | None = None,
-                      certificate: dict[str, float] | None = None) -> "NetworkSolution":
+    def from_schedule(
+        cls,
+        sc: Scenario,
+        scheme: str,
+        q: ArrayLike,
+        sched: Schedule,
+        info: dict[str, Any] | None = None,
+        certificate: dict[str, float] | None = None,
+    ) -> NetworkSolution:
         """Assemble a solution from a trajectory and a schedule: Proposition 1 precoders
         (MRT in communication-only slots, MRT toward the target in sensing-only slots,
         zero in idle slots) and the schedule's rates."""
@@ -157,9 +180,16 @@ class NetworkSolution:
         return cls(sc, scheme, q, sched.user, sched.target, w, sched.rate, info, certificate)
 
     @classmethod
-    def from_trajectory(cls, sc: Scenario, scheme: str, q: ArrayLike, info: dict[str, Any] | None = None, *,
-                        own_schedule: tuple[ArrayLike, ArrayLike] | None = None,
-                        certificate: dict[str, float] | None = None) -> "NetworkSolution":
+    def from_trajectory(
+        cls,
+        sc: Scenario,
+        scheme: str,
+        q: ArrayLike,
+        info: dict[str, Any] | None = None,
+        *,
+        own_schedule: tuple[ArrayLike, ArrayLike] | None = None,
+        certificate: dict[str, float] | None = None,
+    ) -> NetworkSolution:
         """Exactly schedule the trajectory ``q`` (:func:`ipsac.network.schedule.schedule`)
         and build the solution.
 
@@ -222,35 +252,47 @@ class NetworkSolution:
         return json.dumps(self.to_dict(), allow_nan=False, **kwargs)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "NetworkSolution":
+    def from_dict(cls, data: dict[str, Any]) -> NetworkSolution:
         """Inverse of :meth:`to_dict` (extra keys such as ``validation`` are ignored)."""
         if not isinstance(data, dict):
-            raise ParameterError(f"solution: expected a mapping (the JSON object of to_dict), got "
-                                 f"{type(data).__name__}")
+            raise ParameterError(
+                f"solution: expected a mapping (the JSON object of to_dict), got "
+                f"{type(data).__name__}"
+            )
         try:
             sc = Scenario.from_dict(data["scenario"])
             slots = data["slots"]
             shape = (sc.num_slots, sc.antennas)
             parts = {k: np.asarray(slots["precoder"][k], dtype=float) for k in ("re", "im")}
-            for k, part in parts.items():       # each part on its own: re + 1j im would broadcast
+            for k, part in parts.items():  # each part on its own: re + 1j im would broadcast
                 if part.shape != shape:
-                    raise ParameterError(f"precoder: {k} has shape {part.shape}; expected {shape} for this "
-                                         "scenario (one row of M antennas per slot)")
-            return cls(sc, str(data["scheme"]), np.asarray(slots["q"], dtype=float),
-                       np.asarray(slots["user"]), np.asarray(slots["target"]),
-                       parts["re"] + 1j * parts["im"], np.asarray(slots["rate"], dtype=float),
-                       dict(data.get("info") or {}), data.get("certificate"))
+                    raise ParameterError(
+                        f"precoder: {k} has shape {part.shape}; expected {shape} for this "
+                        "scenario (one row of M antennas per slot)"
+                    )
+            return cls(
+                sc,
+                str(data["scheme"]),
+                np.asarray(slots["q"], dtype=float),
+                np.asarray(slots["user"]),
+                np.asarray(slots["target"]),
+                parts["re"] + 1j * parts["im"],
+                np.asarray(slots["rate"], dtype=float),
+                dict(data.get("info") or {}),
+                data.get("certificate"),
+            )
         except (KeyError, TypeError, ValueError) as exc:
             if isinstance(exc, ParameterError):
                 raise
-            raise ParameterError(f"solution: malformed solution data ({type(exc).__name__}: {exc})") from exc
+            raise ParameterError(
+                f"solution: malformed solution data ({type(exc).__name__}: {exc})"
+            ) from exc
 
     @classmethod
-    def from_json(cls, text: str) -> "NetworkSolution":
+    def from_json(cls, text: str) -> NetworkSolution:
         """Inverse of :meth:`to_json`."""
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
             raise ParameterError(f"solution: not valid JSON: {exc}") from exc
         return cls.from_dict(data)
-

@@ -39,8 +39,13 @@ from ipsac.core.errors import InfeasibleError, ParameterError, SolverError
 from ipsac.network.scenario import Scenario
 from ipsac.network.schedule import MIP_GAP
 
-__all__ = ["DEFAULT_AREA", "PLACEMENT_MARGIN", "random_placement", "placement_radius",
-           "run_network_task"]
+__all__ = [
+    "DEFAULT_AREA",
+    "PLACEMENT_MARGIN",
+    "random_placement",
+    "placement_radius",
+    "run_network_task",
+]
 
 #: The journal's 1 km square, ``(x_min, y_min, x_max, y_max)`` [m].
 DEFAULT_AREA = (0.0, 0.0, 1000.0, 1000.0)
@@ -56,8 +61,9 @@ def base_scenario(params: Any) -> Scenario:
         return params
     if isinstance(params, Mapping):
         return Scenario.from_dict(params)
-    raise ParameterError(f"params: expected an ipsac.network.Scenario or a mapping, got "
-                         f"{type(params).__name__}")
+    raise ParameterError(
+        f"params: expected an ipsac.network.Scenario or a mapping, got {type(params).__name__}"
+    )
 
 
 def schemes() -> Mapping[str, Any]:
@@ -105,14 +111,22 @@ def run_network_task(sc: Scenario, scheme: str, options: Mapping[str, Any]) -> d
     else:
         cert = sol.certificate or {}
         gap = sol.schedule_gap
-        return {"average_rate": float(sol.average_rate),
-                "upper_bound": float(cert.get("upper_bound", math.nan)),
-                "schedule_gap": gap,
-                "valid": bool(validate_network(sol).ok),
-                "seconds": float(sol.info.get("seconds", time.perf_counter() - t0)),
-                "status": "ok" if gap <= MIP_GAP else "gap"}
-    return {"average_rate": math.nan, "upper_bound": math.nan, "schedule_gap": math.nan, "valid": False,
-            "seconds": time.perf_counter() - t0, "status": status}
+        return {
+            "average_rate": float(sol.average_rate),
+            "upper_bound": float(cert.get("upper_bound", math.nan)),
+            "schedule_gap": gap,
+            "valid": bool(validate_network(sol).ok),
+            "seconds": float(sol.info.get("seconds", time.perf_counter() - t0)),
+            "status": "ok" if gap <= MIP_GAP else "gap",
+        }
+    return {
+        "average_rate": math.nan,
+        "upper_bound": math.nan,
+        "schedule_gap": math.nan,
+        "valid": False,
+        "seconds": time.perf_counter() - t0,
+        "status": status,
+    }
 
 
 def placement_radius(points: Sequence[Scenario]) -> float:
@@ -126,15 +140,19 @@ def _check_area(area: Any) -> tuple[float, float, float, float]:
     try:
         x0, y0, x1, y1 = (float(v) for v in area)
     except (TypeError, ValueError):
-        raise ParameterError(f"placement area: got {area!r}; expected (x_min, y_min, x_max, y_max) "
-                             "[m]") from None
+        raise ParameterError(
+            f"placement area: got {area!r}; expected (x_min, y_min, x_max, y_max) [m]"
+        ) from None
     if not all(map(math.isfinite, (x0, y0, x1, y1))) or not (x1 > x0 and y1 > y0):
-        raise ParameterError(f"placement area: got {area!r}; need finite x_min < x_max, y_min < y_max")
+        raise ParameterError(
+            f"placement area: got {area!r}; need finite x_min < x_max, y_min < y_max"
+        )
     return x0, y0, x1, y1
 
 
-def random_placement(sc: Scenario, seed: int, *, area: Sequence[float] = DEFAULT_AREA,
-                     radius: float | None = None) -> Scenario:
+def random_placement(
+    sc: Scenario, seed: int, *, area: Sequence[float] = DEFAULT_AREA, radius: float | None = None
+) -> Scenario:
     """``sc`` with its K users and J targets drawn at random (the module's rule).
 
     Parameters
@@ -168,13 +186,17 @@ def random_placement(sc: Scenario, seed: int, *, area: Sequence[float] = DEFAULT
     if not math.isfinite(radius):  # Gamma = 0: no sensing constraint; the whole area
         radius = math.hypot(x1 - x0, y1 - y0)
     if not radius > 0:
-        raise ParameterError(f"placement radius: got {radius!r}; must be > 0 m (a sensing radius of 0 "
-                             "leaves only the point above the target)")
+        raise ParameterError(
+            f"placement radius: got {radius!r}; must be > 0 m (a sensing radius of 0 "
+            "leaves only the point above the target)"
+        )
     c = (np.asarray(sc.start, dtype=float) + np.asarray(sc.end, dtype=float)) / 2.0
     gap = np.hypot(max(x0 - c[0], 0.0, c[0] - x1), max(y0 - c[1], 0.0, c[1] - y1))
     if gap >= radius:
-        raise ParameterError(f"placement area: the midpoint {c.tolist()} of start and end is "
-                             f"{gap:.6g} m outside it, beyond the target radius {radius:.6g} m")
+        raise ParameterError(
+            f"placement area: the midpoint {c.tolist()} of start and end is "
+            f"{gap:.6g} m outside it, beyond the target radius {radius:.6g} m"
+        )
     rng = np.random.default_rng(int(seed))
     lo, hi = np.array([x0, y0]), np.array([x1, y1])
     users = lo + (hi - lo) * rng.random((sc.num_users, 2))
@@ -187,17 +209,21 @@ def random_placement(sc: Scenario, seed: int, *, area: Sequence[float] = DEFAULT
             if np.all(v >= lo) and np.all(v <= hi):
                 targets[j] = v
                 break
-    return sc.replace(users=tuple(map(tuple, users.tolist())), targets=tuple(map(tuple, targets.tolist())))
+    return sc.replace(
+        users=tuple(map(tuple, users.tolist())), targets=tuple(map(tuple, targets.tolist()))
+    )
 
 
-def place(points: list[Scenario], seeds: Sequence[int | None],
-          placement: Mapping[str, Any] | None) -> tuple[list[Scenario], dict[str, Any]]:
+def place(
+    points: list[Scenario], seeds: Sequence[int | None], placement: Mapping[str, Any] | None
+) -> tuple[list[Scenario], dict[str, Any]]:
     """Apply each point's seed (the sweep's seed axis): the placed points and the rule used."""
     spec = dict(placement or {})
     unknown = set(spec) - {"area", "radius"}
     if unknown:
-        raise ParameterError(f"placement: unknown key(s) {', '.join(sorted(unknown))}; "
-                             "known keys are area, radius")
+        raise ParameterError(
+            f"placement: unknown key(s) {', '.join(sorted(unknown))}; known keys are area, radius"
+        )
     area = _check_area(spec.get("area", DEFAULT_AREA))
     radius = spec.get("radius")
     if radius is None:
@@ -205,5 +231,9 @@ def place(points: list[Scenario], seeds: Sequence[int | None],
     elif isinstance(radius, bool) or not isinstance(radius, (int, float)) or not radius > 0:
         raise ParameterError(f"placement radius: got {radius!r}; must be a number > 0 [m]")
     placed = [random_placement(p, int(s), area=area, radius=radius) for p, s in zip(points, seeds)]
-    return placed, {"area": list(area), "radius": float(radius), "rule": "users uniform in area; "
-                    "targets uniform in area within radius of the midpoint of start and end"}
+    return placed, {
+        "area": list(area),
+        "radius": float(radius),
+        "rule": "users uniform in area; "
+        "targets uniform in area within radius of the midpoint of start and end",
+    }

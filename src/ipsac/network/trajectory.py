@@ -53,7 +53,9 @@ def is_feasible_trajectory(sc: Scenario, q: ArrayLike, *, endpoints: bool = True
     return bool(moves.size == 0 or moves.max() <= sc.step)
 
 
-def project_trajectory(sc: Scenario, q: ArrayLike, *, endpoints: bool = True) -> NDArray[np.float64]:
+def project_trajectory(
+    sc: Scenario, q: ArrayLike, *, endpoints: bool = True
+) -> NDArray[np.float64]:
     """Repair ``q`` onto the speed limit (J-12e) and, with ``endpoints``, (J-12f).
 
     Parameters
@@ -95,16 +97,24 @@ def project_trajectory(sc: Scenario, q: ArrayLike, *, endpoints: bool = True) ->
     if endpoints and n > 1:
         span = math.dist(q[0], end)
         if span > (n - 1) * sc.step * (1.0 + 1e-9) + 1e-9:
-            raise SolverError(f"trajectory: q_F is {span:.9g} m from q_I, more than {n - 1} moves of "
-                              f"V_max dt = {sc.step:.9g} m")
+            raise SolverError(
+                f"trajectory: q_F is {span:.9g} m from q_I, more than {n - 1} moves of "
+                f"V_max dt = {sc.step:.9g} m"
+            )
         limit = max(limit, span / (n - 1))
     out = _forward_pass(q, limit, end)
-    if not is_feasible_trajectory(sc, out, endpoints=endpoints) and not _within_validator(sc, out, endpoints):
-        raise SolverError("trajectory: the repair left a move above V_max dt (rounding beyond 1e-9)")
+    if not is_feasible_trajectory(sc, out, endpoints=endpoints) and not _within_validator(
+        sc, out, endpoints
+    ):
+        raise SolverError(
+            "trajectory: the repair left a move above V_max dt (rounding beyond 1e-9)"
+        )
     return out
 
 
-def _forward_pass(q: NDArray[np.float64], limit: float, end: NDArray[np.float64] | None) -> NDArray[np.float64]:
+def _forward_pass(
+    q: NDArray[np.float64], limit: float, end: NDArray[np.float64] | None
+) -> NDArray[np.float64]:
     """The forward walk of the module docstring.
 
     Sequential by nature (slot ``n`` depends on the repaired slot ``n - 1``); only
@@ -118,7 +128,7 @@ def _forward_pass(q: NDArray[np.float64], limit: float, end: NDArray[np.float64]
     if end is not None:
         left = (n - 1 - np.arange(n)) * limit
         bad |= np.hypot(*(q - end).T) > left
-    bad[0] = False                       # q[1] is pinned (or kept)
+    bad[0] = False  # q[1] is pinned (or kept)
     todo = np.flatnonzero(bad)
     i = 0
     while i < todo.size:
@@ -178,7 +188,9 @@ def _within_validator(sc: Scenario, q: NDArray[np.float64], endpoints: bool) -> 
     moves = np.hypot(*np.diff(q, axis=0).T) if q.shape[0] > 1 else np.zeros(1)
     ok = float(moves.max()) <= sc.step * (1 + 1e-9) + 1e-9 * scale
     if endpoints:
-        err = max(float(np.max(np.abs(q[0] - sc.start_xy))), float(np.max(np.abs(q[-1] - sc.end_xy))))
+        err = max(
+            float(np.max(np.abs(q[0] - sc.start_xy))), float(np.max(np.abs(q[-1] - sc.end_xy)))
+        )
         ok = ok and err <= 1e-9 * scale
     return ok
 

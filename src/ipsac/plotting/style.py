@@ -18,7 +18,6 @@ import matplotlib.pyplot as plt
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-
 #: IEEE single-column width [in].
 COLUMN_WIDTH = 3.5
 
@@ -26,27 +25,77 @@ COLUMN_WIDTH = 3.5
 #: are hollow so that near-coincident curves (upper bound, optimum, proposed) stay
 #: distinguishable; unknown schemes get a gray style.
 SCHEME_STYLES: dict[str, dict[str, Any]] = {
-    "upper-bound": {"label": "Upper bound", "color": "black", "marker": "",
-                    "linestyle": (0, (4, 1.5)), "linewidth": 1.0, "zorder": 2.6},
+    "upper-bound": {
+        "label": "Upper bound",
+        "color": "black",
+        "marker": "",
+        "linestyle": (0, (4, 1.5)),
+        "linewidth": 1.0,
+        "zorder": 2.6,
+    },
     # Thin over a thick "Proposed": the two nearly coincide and both stay visible.
-    "optimal": {"label": "Optimal (DP)", "color": "#2ca02c", "marker": "x", "linewidth": 0.8,
-                "zorder": 2.5},
-    "proposed": {"label": "Proposed", "color": "#d62728", "marker": "o", "linewidth": 1.8,
-                 "zorder": 2.4},
-    "precoder-only": {"label": "Optimal precoder only", "color": "#1f77b4", "marker": "s",
-                      "linewidth": 1.1, "zorder": 2.3},
-    "time-division": {"label": "Time division", "color": "#9467bd", "marker": "^",
-                      "linewidth": 1.1, "zorder": 2.2},
+    "optimal": {
+        "label": "Optimal (DP)",
+        "color": "#2ca02c",
+        "marker": "x",
+        "linewidth": 0.8,
+        "zorder": 2.5,
+    },
+    "proposed": {
+        "label": "Proposed",
+        "color": "#d62728",
+        "marker": "o",
+        "linewidth": 1.8,
+        "zorder": 2.4,
+    },
+    "precoder-only": {
+        "label": "Optimal precoder only",
+        "color": "#1f77b4",
+        "marker": "s",
+        "linewidth": 1.1,
+        "zorder": 2.3,
+    },
+    "time-division": {
+        "label": "Time division",
+        "color": "#9467bd",
+        "marker": "^",
+        "linewidth": 1.1,
+        "zorder": 2.2,
+    },
 }
 # The network model's schemes (ipsac.network.SCHEMES).
-SCHEME_STYLES.update({
-    "penalty-sca": {"label": "Algorithm 1 (penalty SCA)", "color": "#d62728", "marker": "o",
-                    "linewidth": 1.8, "zorder": 2.4},
-    "low-complexity": {"label": "Low-complexity", "color": "#ff7f0e", "marker": "D", "linewidth": 1.1,
-                       "zorder": 2.35},
-    "fly-hover-fly": {"label": "FHF", "color": "#1f77b4", "marker": "s", "linewidth": 1.1, "zorder": 2.3},
-    "straight-flight": {"label": "SF", "color": "#9467bd", "marker": "^", "linewidth": 1.1, "zorder": 2.2},
-})
+SCHEME_STYLES.update(
+    {
+        "penalty-sca": {
+            "label": "Algorithm 1 (penalty SCA)",
+            "color": "#d62728",
+            "marker": "o",
+            "linewidth": 1.8,
+            "zorder": 2.4,
+        },
+        "low-complexity": {
+            "label": "Low-complexity",
+            "color": "#ff7f0e",
+            "marker": "D",
+            "linewidth": 1.1,
+            "zorder": 2.35,
+        },
+        "fly-hover-fly": {
+            "label": "FHF",
+            "color": "#1f77b4",
+            "marker": "s",
+            "linewidth": 1.1,
+            "zorder": 2.3,
+        },
+        "straight-flight": {
+            "label": "SF",
+            "color": "#9467bd",
+            "marker": "^",
+            "linewidth": 1.1,
+            "zorder": 2.2,
+        },
+    }
+)
 
 #: rcParams for IEEE-column figures: 8 pt text, thin lines, small markers.
 _RC: dict[str, Any] = {
@@ -86,14 +135,16 @@ def style() -> Iterator[None]:
 
 def scheme_label(scheme: str) -> str:
     """Display name of a scheme (the paper's names; "Optimal (DP)" for ipsac's optimum)."""
-    return _scheme_style(scheme)["label"]
+    return scheme_style(scheme)["label"]
 
 
-def _scheme_style(scheme: str) -> dict[str, Any]:
-    return SCHEME_STYLES.get(scheme, {"label": str(scheme), "color": "0.4", "marker": "v", "zorder": 2.0})
+def scheme_style(scheme: str) -> dict[str, Any]:
+    return SCHEME_STYLES.get(
+        scheme, {"label": str(scheme), "color": "0.4", "marker": "v", "zorder": 2.0}
+    )
 
 
-def _new_axes(ax: Axes | None, height: float = 2.4) -> Axes:
+def new_axes(ax: Axes | None, height: float = 2.4) -> Axes:
     if ax is not None:
         if not isinstance(ax, Axes):
             raise TypeError(f"ax: expected a matplotlib Axes, got {type(ax).__name__}")
@@ -102,7 +153,7 @@ def _new_axes(ax: Axes | None, height: float = 2.4) -> Axes:
     return fig.add_subplot()
 
 
-def _below_axes(ax: Axes) -> Any:
+def below_axes(ax: Axes) -> Any:
     """Axes coordinates shifted down past the tick labels and the x label (fixed in
     points, so a legend anchored there never covers the label, whatever the axes height)."""
     from matplotlib.transforms import offset_copy
@@ -110,7 +161,7 @@ def _below_axes(ax: Axes) -> Any:
     return offset_copy(ax.transAxes, fig=ax.figure, y=-31, units="points")
 
 
-def _finish_axes(ax: Axes) -> None:
+def finish_axes(ax: Axes) -> None:
     ax.tick_params(labelsize=_RC["xtick.labelsize"], width=0.6, length=3)
     ax.grid(True, which="major")
 

@@ -19,12 +19,20 @@ from matplotlib.axes import Axes
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from ipsac.plotting.style import _below_axes, _finish_axes, _new_axes, _scheme_style, style
-
+from ipsac.plotting.style import below_axes, finish_axes, new_axes, scheme_style, style
 
 #: Order in which the schemes are drawn and listed in legends (others follow).
-PLOT_ORDER = ("upper-bound", "optimal", "proposed", "precoder-only", "time-division",
-               "penalty-sca", "low-complexity", "fly-hover-fly", "straight-flight")
+PLOT_ORDER = (
+    "upper-bound",
+    "optimal",
+    "proposed",
+    "precoder-only",
+    "time-division",
+    "penalty-sca",
+    "low-complexity",
+    "fly-hover-fly",
+    "straight-flight",
+)
 
 #: Axis labels (with units) of the SystemParams fields, for sweeps.
 FIELD_LABELS: dict[str, str] = {
@@ -79,6 +87,7 @@ def _default_group_format(field: str) -> Callable[[Any], str]:
         if isinstance(value, float):
             return f"{sym} = ${format_number(value)}${unit}"
         return f"{sym} = {value}{unit}"
+
     return fmt
 
 
@@ -97,15 +106,25 @@ def _is_ok(status: Any) -> bool:
     return status is None or str(status).lower() in ("ok", "gap", "cached", "")
 
 
-def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequence[str] | None = None,
-               ax: Axes | None = None, xscale: str = "linear", yscale: str = "linear",
-               transform: Callable[[np.ndarray], np.ndarray] | None = None,
-               xlabel: str | None = None, ylabel: str = _RATE_LABEL,
-               group_format: Callable[[Any], str] | None = None,
-               title: str | None = None, legend: bool | str = True,
-               highlight: Mapping[str, Any] | None = None,
-               vlines: Sequence[tuple[float, str]] = (),
-               labels: Mapping[str, str] | None = None) -> Axes:
+def plot_sweep(
+    result: Any,
+    x: str,
+    *,
+    group: str | None = None,
+    schemes: Sequence[str] | None = None,
+    ax: Axes | None = None,
+    xscale: str = "linear",
+    yscale: str = "linear",
+    transform: Callable[[np.ndarray], np.ndarray] | None = None,
+    xlabel: str | None = None,
+    ylabel: str = _RATE_LABEL,
+    group_format: Callable[[Any], str] | None = None,
+    title: str | None = None,
+    legend: bool | str = True,
+    highlight: Mapping[str, Any] | None = None,
+    vlines: Sequence[tuple[float, str]] = (),
+    labels: Mapping[str, str] | None = None,
+) -> Axes:
     """Average rate versus a varied field: one line per scheme and group value.
 
     A sweep with a ``seed`` axis (random placements) is drawn as the mean over the
@@ -175,24 +194,28 @@ def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequen
     groups_col = _column(result, group) if group is not None else np.zeros(rate.shape, dtype=object)
     present = list(dict.fromkeys(scheme_col))
     if schemes is None:
-        chosen = [s for s in PLOT_ORDER if s in present] + [s for s in present if s not in PLOT_ORDER]
+        chosen = [s for s in PLOT_ORDER if s in present] + [
+            s for s in present if s not in PLOT_ORDER
+        ]
     else:
         chosen = list(schemes)
         unknown = [s for s in chosen if s not in present]
         if unknown:
-            raise ValueError(f"schemes: {', '.join(unknown)} not in the sweep result "
-                             f"(it holds {', '.join(present)})")
+            raise ValueError(
+                f"schemes: {', '.join(unknown)} not in the sweep result "
+                f"(it holds {', '.join(present)})"
+            )
     group_values = sorted(set(groups_col.tolist()), key=lambda v: (v is None, v))
     fmt = group_format or (_default_group_format(group) if group is not None else str)
     with style():
         created = ax is None
-        ax = _new_axes(ax, height=3.3 if legend is True else 2.4)
+        ax = new_axes(ax, height=3.3 if legend is True else 2.4)
         merged: set[str] = set()
         near: dict[str, float] = {}  # scheme -> largest relative spread of its nearly equal curves
         stars: list[tuple[float, float]] = []
         marked = {name: _column(result, name) for name in (highlight or {})}
         for scheme in chosen:
-            st = _scheme_style(scheme)
+            st = scheme_style(scheme)
             curves = []
             for g_idx, gv in enumerate(group_values):
                 sel = keep & (scheme_col == scheme) & (groups_col == gv)
@@ -204,13 +227,16 @@ def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequen
                 if np.unique(xv).size != xv.size:
                     raise ValueError(
                         f"scheme {scheme!r}: several rows share a value of {x!r}; another field "
-                        "varies too, pass it as group= (or filter the result first)")
+                        "varies too, pass it as group= (or filter the result first)"
+                    )
                 order = np.argsort(xv)
                 rows = np.nonzero(sel)[0][order]
                 curves.append((g_idx, gv, xv[order], rate[sel][order], rows))
             same = len(curves) > 1 and all(
                 np.array_equal(c[2], curves[0][2])
-                and np.allclose(c[3], curves[0][3], rtol=1e-9, atol=0.0) for c in curves[1:])
+                and np.allclose(c[3], curves[0][3], rtol=1e-9, atol=0.0)
+                for c in curves[1:]
+            )
             if same:
                 merged.add(scheme)
                 curves = curves[:1]
@@ -220,25 +246,52 @@ def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequen
                 if spread < _NEAR:
                     near[scheme] = spread
             for g_idx, gv, xv, yv, rows in curves:
-                linestyle = (_GROUP_LINESTYLES[g_idx % len(_GROUP_LINESTYLES)]
-                             if group is not None and not same else st.get("linestyle", "-"))
-                ax.plot(xv, yv, color=st["color"], marker=st["marker"],
-                        markerfacecolor="none", markeredgewidth=0.8, linestyle=linestyle,
-                        linewidth=st.get("linewidth"), zorder=st.get("zorder", 2))
+                linestyle = (
+                    _GROUP_LINESTYLES[g_idx % len(_GROUP_LINESTYLES)]
+                    if group is not None and not same
+                    else st.get("linestyle", "-")
+                )
+                ax.plot(
+                    xv,
+                    yv,
+                    color=st["color"],
+                    marker=st["marker"],
+                    markerfacecolor="none",
+                    markeredgewidth=0.8,
+                    linestyle=linestyle,
+                    linewidth=st.get("linewidth"),
+                    zorder=st.get("zorder", 2),
+                )
                 if seeds is not None:
                     _draw_ci(ax, xv, seeds, rows, st["color"])
                 if highlight:
                     for k, row in enumerate(rows):
-                        if all(_matches(marked[name][row], value)
-                               for name, value in highlight.items() if not (same and name == group)):
+                        if all(
+                            _matches(marked[name][row], value)
+                            for name, value in highlight.items()
+                            if not (same and name == group)
+                        ):
                             stars.append((xv[k], yv[k]))
         if stars:
             pts = np.array(stars)
-            ax.plot(pts[:, 0], pts[:, 1], linestyle="none", marker="*", markersize=8,
-                    markerfacecolor="gold", markeredgecolor="black", markeredgewidth=0.5,
-                    zorder=4, clip_on=False)
+            ax.plot(
+                pts[:, 0],
+                pts[:, 1],
+                linestyle="none",
+                marker="*",
+                markersize=8,
+                markerfacecolor="gold",
+                markeredgecolor="black",
+                markeredgewidth=0.5,
+                zorder=4,
+                clip_on=False,
+            )
         for xv_line, text in vlines:
-            xl = float(np.asarray(transform(np.array([xv_line], dtype=float)))[0]) if transform else float(xv_line)
+            xl = (
+                float(np.asarray(transform(np.array([xv_line], dtype=float)))[0])
+                if transform
+                else float(xv_line)
+            )
             ax.axvline(xl, label=text, zorder=0.8, **_VLINE_STYLE)
         ax.set_xscale(xscale)
         ax.set_yscale(yscale)
@@ -248,40 +301,83 @@ def plot_sweep(result: Any, x: str, *, group: str | None = None, schemes: Sequen
             ax.set_title(title)
         if legend:
             every = _FIELD_SYMBOLS.get(group, (group, ""))[0] if group is not None else ""
-            handles = [Line2D([], [], color=_scheme_style(s)["color"], marker=_scheme_style(s)["marker"],
-                              markerfacecolor="none", linewidth=_scheme_style(s).get("linewidth"),
-                              linestyle=(_scheme_style(s).get("linestyle", "-")
-                                         if group is None or s in merged else "-"),
-                              label=(labels or {}).get(s, _scheme_style(s)["label"])
-                              # on a second line: the legend keeps two narrow columns
-                              + (f"\n(one curve: same for all {every})" if s in merged else "")
-                              + (f"\n({every} curves within {_percent(near[s])})" if s in near else "")
-                              + (seeds.missing_note(s) if seeds is not None else ""))
-                       for s in chosen]
+            handles = [
+                Line2D(
+                    [],
+                    [],
+                    color=scheme_style(s)["color"],
+                    marker=scheme_style(s)["marker"],
+                    markerfacecolor="none",
+                    linewidth=scheme_style(s).get("linewidth"),
+                    linestyle=(
+                        scheme_style(s).get("linestyle", "-")
+                        if group is None or s in merged
+                        else "-"
+                    ),
+                    label=(labels or {}).get(s, scheme_style(s)["label"])
+                    # on a second line: the legend keeps two narrow columns
+                    + (f"\n(one curve: same for all {every})" if s in merged else "")
+                    + (f"\n({every} curves within {_percent(near[s])})" if s in near else "")
+                    + (seeds.missing_note(s) if seeds is not None else ""),
+                )
+                for s in chosen
+            ]
             if seeds is not None:
-                handles.append(Patch(facecolor="0.5", alpha=0.3, edgecolor="none",
-                                     label=f"mean, 95% CI (Student t)\nover {seeds.seeds} placements"))
+                handles.append(
+                    Patch(
+                        facecolor="0.5",
+                        alpha=0.3,
+                        edgecolor="none",
+                        label=f"mean, 95% CI (Student t)\nover {seeds.seeds} placements",
+                    )
+                )
             handles += [Line2D([], [], label=text, **_VLINE_STYLE) for _, text in vlines]
             if stars:
-                handles.append(Line2D([], [], linestyle="none", marker="*", markersize=8,
-                                      markerfacecolor="gold", markeredgecolor="black",
-                                      markeredgewidth=0.5, label="default point"))
+                handles.append(
+                    Line2D(
+                        [],
+                        [],
+                        linestyle="none",
+                        marker="*",
+                        markersize=8,
+                        markerfacecolor="gold",
+                        markeredgecolor="black",
+                        markeredgewidth=0.5,
+                        label="default point",
+                    )
+                )
             if group is not None and len(group_values) > 1:
-                handles += [Line2D([], [], color="0.3",
-                                   linestyle=_GROUP_LINESTYLES[i % len(_GROUP_LINESTYLES)],
-                                   label=fmt(gv)) for i, gv in enumerate(group_values)]
+                handles += [
+                    Line2D(
+                        [],
+                        [],
+                        color="0.3",
+                        linestyle=_GROUP_LINESTYLES[i % len(_GROUP_LINESTYLES)],
+                        label=fmt(gv),
+                    )
+                    for i, gv in enumerate(group_values)
+                ]
             if legend == "below" or (legend is True and created):
                 # Outside the axes, under the x label: never hides a curve.
-                ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 0.0), bbox_transform=_below_axes(ax),
-                          ncols=2, borderaxespad=0.0)
+                ax.legend(
+                    handles=handles,
+                    loc="upper center",
+                    bbox_to_anchor=(0.5, 0.0),
+                    bbox_transform=below_axes(ax),
+                    ncols=2,
+                    borderaxespad=0.0,
+                )
             else:
-                ax.legend(handles=handles, loc="best" if legend is True else legend,
-                          ncols=2 if len(handles) > 5 else 1)
+                ax.legend(
+                    handles=handles,
+                    loc="best" if legend is True else legend,
+                    ncols=2 if len(handles) > 5 else 1,
+                )
         if xscale == "log":
             _log_ticks(ax.xaxis)
         if yscale == "log":
             _log_ticks(ax.yaxis)
-        _finish_axes(ax)
+        finish_axes(ax)
     return ax
 
 
@@ -308,8 +404,10 @@ def _seed_means(result: Any, x: str, group: str | None) -> _SeedMeans | None:
         return None
     from ipsac.engine.result import seed_summary
 
-    rows = [{**r, "average_rate": r["mean"], "status": "ok" if r["n"] else "no feasible seed"}
-            for r in seed_summary(result)]
+    rows = [
+        {**r, "average_rate": r["mean"], "status": "ok" if r["n"] else "no feasible seed"}
+        for r in seed_summary(result)
+    ]
     return _SeedMeans(rows, len(set(result.column("seed").tolist())))
 
 
@@ -319,8 +417,16 @@ def _draw_ci(ax: Axes, xv: np.ndarray, seeds: _SeedMeans, rows: np.ndarray, colo
     low = np.asarray(seeds.column("ci_low")[rows], dtype=float)
     high = np.asarray(seeds.column("ci_high")[rows], dtype=float)
     ax.fill_between(xv, low, high, color=color, alpha=0.15, linewidth=0, zorder=1)
-    ax.errorbar(xv, mean, yerr=[mean - low, high - mean], fmt="none", ecolor=color, elinewidth=0.6,
-                capsize=2, zorder=1.5)
+    ax.errorbar(
+        xv,
+        mean,
+        yerr=[mean - low, high - mean],
+        fmt="none",
+        ecolor=color,
+        elinewidth=0.6,
+        capsize=2,
+        zorder=1.5,
+    )
 
 
 def _percent(fraction: float) -> str:

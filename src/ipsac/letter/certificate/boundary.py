@@ -18,17 +18,31 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ipsac.letter.certificate.bounds import (_NEG, _SAFETY, _frame_envelopes, _j, _min_abs, _position_range, envelope_end_bound,
-                                 envelope_head_bound, frame_bound, sensing_rate_bound,
-                                 sensing_sup_table)
+from ipsac.letter.certificate.bounds import (
+    _NEG,
+    _SAFETY,
+    _frame_envelopes,
+    _j,
+    _min_abs,
+    _position_range,
+    envelope_end_bound,
+    envelope_head_bound,
+    frame_bound,
+    sensing_rate_bound,
+    sensing_sup_table,
+)
 from ipsac.letter.flight import rate_antiderivative
 from ipsac.letter.params import SystemParams
 
 __all__ = ["BoundaryBound", "frame_operator_bound", "boundary_bound"]
 
 
-def _dist_range(al: NDArray[np.float64], ah: NDArray[np.float64], bl: NDArray[np.float64],
-                bh: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def _dist_range(
+    al: NDArray[np.float64],
+    ah: NDArray[np.float64],
+    bl: NDArray[np.float64],
+    bh: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """min and max of ``|a - b|`` over ``a in [al, ah]`` (rows), ``b in [bl, bh]`` (columns)."""
     al, ah, bl, bh = al[:, None], ah[:, None], bl[None, :], bh[None, :]
     lo = np.maximum(np.maximum(bl - ah, al - bh), 0.0)
@@ -36,8 +50,14 @@ def _dist_range(al: NDArray[np.float64], ah: NDArray[np.float64], bl: NDArray[np
     return lo, hi
 
 
-def _gub(params: SystemParams, a: NDArray[np.float64], fa: NDArray[np.float64], b: NDArray[np.float64],
-         fb: NDArray[np.float64], d: NDArray[np.float64]) -> NDArray[np.float64]:
+def _gub(
+    params: SystemParams,
+    a: NDArray[np.float64],
+    fa: NDArray[np.float64],
+    b: NDArray[np.float64],
+    fb: NDArray[np.float64],
+    d: NDArray[np.float64],
+) -> NDArray[np.float64]:
     """:func:`flight_bound` ``(a, b, d)`` for ``a, b >= 0`` from precomputed antiderivatives
     ``fa = F(a)``, ``fb = F(b)`` (:func:`ipsac.letter.flight.rate_antiderivative`), broadcast.
 
@@ -49,6 +69,7 @@ def _gub(params: SystemParams, a: NDArray[np.float64], fa: NDArray[np.float64], 
     Only the turning point's ``F`` is evaluated here, and only where it is not 0.
     """
     from ipsac.letter.model import communication_rate
+
     v = params.max_speed
     f0 = float(communication_rate(params, 0.0))
     a, fa, b, fb, d = np.broadcast_arrays(a, fa, b, fb, d)
@@ -65,8 +86,13 @@ def _gub(params: SystemParams, a: NDArray[np.float64], fa: NDArray[np.float64], 
     return np.where(ok, val_ok, val_no)
 
 
-def _frame_values(params: SystemParams, pl: NDArray[np.float64], ph: NDArray[np.float64],
-                  xl: NDArray[np.float64], xh: NDArray[np.float64]):
+def _frame_values(
+    params: SystemParams,
+    pl: NDArray[np.float64],
+    ph: NDArray[np.float64],
+    xl: NDArray[np.float64],
+    xh: NDArray[np.float64],
+):
     """Yield ``(c, near, val)``: the bound of :func:`frame_operator_bound` for frames that
     sense in ``[xl_c, xh_c]``, on the states ``near`` within one frame's flight of it
     (``val[i, j]`` for ``near[i] -> near[j]``)."""
@@ -74,17 +100,17 @@ def _frame_values(params: SystemParams, pl: NDArray[np.float64], ph: NDArray[np.
     fly = params.frame_length - tau0
     ap, ax = _min_abs(pl, ph), _min_abs(xl, xh)
     f_ap, f_ax = rate_antiderivative(params, ap), rate_antiderivative(params, ax)
-    node = tau0 * sensing_rate_bound(params, xl, xh)              # (K,)
+    node = tau0 * sensing_rate_bound(params, xl, xh)  # (K,)
     # Whatever the endpoints, a frame sensing in X_k earns at most its free-endpoint
     # value tau0 R_s + J(|x|, T_f - tau0) (superadditivity of J, module step 1).
     cap = node + _j(params, ax, np.full_like(ax, fly))
-    dpx_lo, dpx_hi = _dist_range(pl, ph, xl, xh)                  # (N, K)
+    dpx_lo, dpx_hi = _dist_range(pl, ph, xl, xh)  # (N, K)
     dlo_t, dhi_t = np.minimum(dpx_lo / v, fly), np.minimum(dpx_hi / v, fly)
     slack = v * fly * (1 + 1e-12) + 1e-9
     for c in range(ax.size):
         if not np.isfinite(node[c]):
             continue
-        near = np.flatnonzero(dpx_lo[:, c] <= slack)   # states within one frame's flight
+        near = np.flatnonzero(dpx_lo[:, c] <= slack)  # states within one frame's flight
         if near.size == 0:
             continue
         dl = dpx_lo[near, c]
@@ -96,18 +122,26 @@ def _frame_values(params: SystemParams, pl: NDArray[np.float64], ph: NDArray[np.
         # (b) is the same with the roles of p and p' exchanged (d2 = |p' - x| / V).
         fapn = f_ap[near]
         for d1 in (dlo_t[near, c], dhi_t[near, c]):
-            first = _gub(params, apn, fapn, ax[c], f_ax[c], d1)                            # (n,)
-            rest = _gub(params, ax[c], f_ax[c], apn[None, :], fapn[None, :], (fly - d1)[:, None])  # [i, j]
-            np.maximum(best, first[:, None] + rest, out=best)                  # (a)
+            first = _gub(params, apn, fapn, ax[c], f_ax[c], d1)  # (n,)
+            rest = _gub(
+                params, ax[c], f_ax[c], apn[None, :], fapn[None, :], (fly - d1)[:, None]
+            )  # [i, j]
+            np.maximum(best, first[:, None] + rest, out=best)  # (a)
             # [i, j] = Gub(|P_i|, |X|, fly - d1_j) = rest[j, i]: Gub is symmetric in its
             # two positions (substitute s -> d - s in its integral).
-            np.maximum(best, rest.T + first[None, :], out=best)                # (b): x -> p'_j in d2
+            np.maximum(best, rest.T + first[None, :], out=best)  # (b): x -> p'_j in d2
         yield c, near, np.where(ok, np.minimum(best + node[c], cap[c]) * (1 + _SAFETY), _NEG)
 
 
-def frame_operator_bound(params: SystemParams, pl: NDArray[np.float64], ph: NDArray[np.float64],
-                         xl: NDArray[np.float64], xh: NDArray[np.float64], *,
-                         keep_tensor: bool = False) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+def frame_operator_bound(
+    params: SystemParams,
+    pl: NDArray[np.float64],
+    ph: NDArray[np.float64],
+    xl: NDArray[np.float64],
+    xh: NDArray[np.float64],
+    *,
+    keep_tensor: bool = False,
+) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
     """``F_UB[i, j] >= F(p, p')`` for every ``p in [pl_i, ph_i]``, ``p' in [pl_j, ph_j]``.
 
     ``F(p, p')`` is the best throughput [bit/Hz] of one frame flown from ``p`` (at the
@@ -144,7 +178,8 @@ def frame_operator_bound(params: SystemParams, pl: NDArray[np.float64], ph: NDAr
             # float32, rounded up (it is used to prune, so it must stay a bound).
             v32 = val.astype(np.float32)
             tensor[near[:, None], c, near[None, :]] = np.where(
-                np.isfinite(v32), np.nextafter(v32, np.float32(np.inf)), v32)
+                np.isfinite(v32), np.nextafter(v32, np.float32(np.inf)), v32
+            )
     return out, tensor
 
 
@@ -156,8 +191,12 @@ def _maxplus_vec(vec: NDArray[np.float64], mat: NDArray[np.float64]) -> NDArray[
     return np.max(vec[fin, None] + mat[fin], axis=0)
 
 
-def _powers(vec: NDArray[np.float64], mat: NDArray[np.float64], k: int,
-            cap: NDArray[np.float64] | None = None) -> list[NDArray[np.float64]]:
+def _powers(
+    vec: NDArray[np.float64],
+    mat: NDArray[np.float64],
+    k: int,
+    cap: NDArray[np.float64] | None = None,
+) -> list[NDArray[np.float64]]:
     """``out[l + 1] = min(T out[l], cap[l + 1])`` for ``l < k`` (``T`` the max-plus product
     with ``mat``; no cap if ``cap`` is None or past its end). With ``V*_l <= cap[l]`` pointwise each
     ``out[l]`` bounds ``V*_l``: ``V*_{l+1} <= T V*_l <= T out[l]`` (``T`` is monotone)."""
@@ -169,7 +208,9 @@ def _powers(vec: NDArray[np.float64], mat: NDArray[np.float64], k: int,
     return out
 
 
-def _growth(seq: list[NDArray[np.float64]], k: int, mat: NDArray[np.float64] | None = None) -> float:
+def _growth(
+    seq: list[NDArray[np.float64]], k: int, mat: NDArray[np.float64] | None = None
+) -> float:
     """``g'`` with ``T^2 W <= W + 2 g'`` pointwise for ``W = seq[k]``.
 
     Without ``mat`` the sequence must be the exact powers (``seq[k] = T^2 seq[k-2]``):
@@ -191,13 +232,17 @@ def _growth(seq: list[NDArray[np.float64]], k: int, mat: NDArray[np.float64] | N
     return float(np.max(a[fa] - b[fa])) / 2.0
 
 
-def _growths(seq: list[NDArray[np.float64]], mat: NDArray[np.float64] | None = None) -> dict[int, float]:
+def _growths(
+    seq: list[NDArray[np.float64]], mat: NDArray[np.float64] | None = None
+) -> dict[int, float]:
     """:func:`_growth` at the last two steps (one per parity), for :func:`_extend`."""
     kmax = len(seq) - 1
     return {k: _growth(seq, k, mat) for k in (kmax, kmax - 1) if k >= 2}
 
 
-def _extend(seq: list[NDArray[np.float64]], n: int, growth: dict[int, float] | None = None) -> NDArray[np.float64]:
+def _extend(
+    seq: list[NDArray[np.float64]], n: int, growth: dict[int, float] | None = None
+) -> NDArray[np.float64]:
     """Pointwise upper bound on ``V_n`` from ``V_0 .. V_K`` (``seq``) by the induction
     ``T^2 V_k <= V_k + 2 g'  =>  V_{k+2m} <= T^{2m} V_k <= V_k + 2 m g'`` (``T`` monotone,
     ``T(V + c) = T V + c``); ``growth`` from :func:`_growths` (default: ``seq`` holds the
@@ -230,9 +275,18 @@ class BoundaryBound:
     steps: int
 
 
-def boundary_bound(params: SystemParams, *, incumbent: float = -np.inf, tol: float = 1e-7,
-                   deadline: float = math.inf, max_states: int = 700, max_sensing: int = 4000,
-                   steps: int = 40, cap_steps: int = 40, max_iter: int = 60) -> BoundaryBound:
+def boundary_bound(
+    params: SystemParams,
+    *,
+    incumbent: float = -np.inf,
+    tol: float = 1e-7,
+    deadline: float = math.inf,
+    max_states: int = 700,
+    max_sensing: int = 4000,
+    steps: int = 40,
+    cap_steps: int = 40,
+    max_iter: int = 60,
+) -> BoundaryBound:
     """Rigorous upper bound on (P3)'s optimal throughput by a max-plus chain over the
     positions at the frame boundaries (branch and bound over intervals).
 
@@ -270,12 +324,22 @@ def boundary_bound(params: SystemParams, *, incumbent: float = -np.inf, tol: flo
     if shi < slo:
         slo = shi = 0.5 * (slo + shi)
     cuts = sorted({slo, shi} | {c for c in (0.0, xi, xf) if slo < c < shi})
-    sp = np.unique(np.concatenate([np.linspace(a, b, max(2, int(48 * (b - a) / max(shi - slo, 1e-300)) + 1))
-                                   for a, b in zip(cuts[:-1], cuts[1:])] or [np.array([slo, shi])]))
+    sp = np.unique(
+        np.concatenate(
+            [
+                np.linspace(a, b, max(2, int(48 * (b - a) / max(shi - slo, 1e-300)) + 1))
+                for a, b in zip(cuts[:-1], cuts[1:])
+            ]
+            or [np.array([slo, shi])]
+        )
+    )
     pl, ph = (sp[:-1], sp[1:]) if sp.size > 1 else (sp, sp)
     xcuts = sorted({xlo, xhi} | {c for c in (0.0, params.target_distance) if xlo < c < xhi})
-    xp = np.unique(np.concatenate([np.linspace(a, b, 33) for a, b in zip(xcuts[:-1], xcuts[1:])]
-                                  or [np.array([xlo, xhi])]))
+    xp = np.unique(
+        np.concatenate(
+            [np.linspace(a, b, 33) for a, b in zip(xcuts[:-1], xcuts[1:])] or [np.array([xlo, xhi])]
+        )
+    )
     xl, xh = (xp[:-1], xp[1:]) if xp.size > 1 else (xp, xp)
     upper = np.inf
     it = 0
@@ -313,15 +377,27 @@ def boundary_bound(params: SystemParams, *, incumbent: float = -np.inf, tol: flo
         # Each power is capped by the envelope bounds on the first (last) l frames: free
         # end, and ending in the state (its point nearest the user).
         r_end = _min_abs(sl, sh)
-        cap_i = np.minimum(env_i[:, None], envelope_end_bound(params, xi, r_end, kc, c_star, rbar, fe_i))
-        cap_f = cap_i if xf == xi else np.minimum(env_f[:, None], envelope_end_bound(params, xf, r_end, kc, c_star, rbar, fe_f))
+        cap_i = np.minimum(
+            env_i[:, None], envelope_end_bound(params, xi, r_end, kc, c_star, rbar, fe_i)
+        )
+        cap_f = (
+            cap_i
+            if xf == xi
+            else np.minimum(
+                env_f[:, None], envelope_end_bound(params, xf, r_end, kc, c_star, rbar, fe_f)
+            )
+        )
         fwd = _powers(e_i, mat, ks, cap=cap_i)
         bwd = _powers(e_f, mat.T, ks, cap=cap_f)
         g_f, g_b = _growths(fwd, mat), _growths(bwd, mat.T)
         a = min(ks, L)
         total = fwd[a] + _extend(bwd, L - a, g_b)
         fin = np.isfinite(total)
-        ub = float(np.max(total[fin])) if np.any(fin) else (_NEG if np.all(total == _NEG) else np.inf)
+        ub = (
+            float(np.max(total[fin]))
+            if np.any(fin)
+            else (_NEG if np.all(total == _NEG) else np.inf)
+        )
         if not np.isnan(ub):
             upper = min(upper, max(ub, incumbent))
         now = time.perf_counter()
@@ -357,7 +433,9 @@ def boundary_bound(params: SystemParams, *, incumbent: float = -np.inf, tol: flo
                 wsub = wmat[np.ix_(rows, cols)]
                 tsub = tensor[rows][:, :, cols]
                 for c0 in range(0, xl.size, 64):
-                    thr_x[c0:c0 + 64] = np.max(tsub[:, c0:c0 + 64, :] + wsub[:, None, :], axis=(0, 2))
+                    thr_x[c0 : c0 + 64] = np.max(
+                        tsub[:, c0 : c0 + 64, :] + wsub[:, None, :], axis=(0, 2)
+                    )
         else:
             # Too many (state, sensing, state) triples to keep: a second pass over the
             # frame values, reduced on the fly (the same bounds, twice the cost).
@@ -401,5 +479,10 @@ def boundary_bound(params: SystemParams, *, incumbent: float = -np.inf, tol: flo
             grew = True
         if not grew:
             break
-    return BoundaryBound(upper=upper, states=int(pl.size) + 2, sensing_intervals=int(xl.size),
-                         iterations=it, steps=ks)
+    return BoundaryBound(
+        upper=upper,
+        states=int(pl.size) + 2,
+        sensing_intervals=int(xl.size),
+        iterations=it,
+        steps=ks,
+    )

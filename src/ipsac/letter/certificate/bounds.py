@@ -15,7 +15,7 @@ re-exported by :mod:`ipsac.letter.certificate.certify`.
 from __future__ import annotations
 
 import math
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -24,15 +24,23 @@ from ipsac.letter.flight import connection_throughput
 from ipsac.letter.model import sensing_rate
 from ipsac.letter.params import SystemParams
 
-__all__ = ["sensing_rate_bound", "flight_bound", "frame_bound", "sensing_sup_table", "envelope_head_bound",
-           "envelope_end_bound"]
+__all__ = [
+    "sensing_rate_bound",
+    "flight_bound",
+    "frame_bound",
+    "sensing_sup_table",
+    "envelope_head_bound",
+    "envelope_end_bound",
+]
 
 _NEG = -np.inf
 _Table = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 _SAFETY = 1e-12  # relative margin added to every upper bound
 
 
-def _min_abs(lo: NDArray[np.float64], hi: NDArray[np.float64], c: float = 0.0) -> NDArray[np.float64]:
+def _min_abs(
+    lo: NDArray[np.float64], hi: NDArray[np.float64], c: float = 0.0
+) -> NDArray[np.float64]:
     """``min |x - c|`` over ``[lo, hi]``."""
     return np.maximum.reduce([lo - c, c - hi, np.zeros_like(lo)])
 
@@ -41,8 +49,9 @@ def _rho(m: int, delta: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.abs(np.sinc(0.5 * m * delta) / np.sinc(0.5 * delta))
 
 
-def sensing_rate_bound(params: SystemParams, lo: NDArray[np.float64],
-                       hi: NDArray[np.float64]) -> NDArray[np.float64]:
+def sensing_rate_bound(
+    params: SystemParams, lo: NDArray[np.float64], hi: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """Upper bound on ``R_s(x)`` [bit/s/Hz] over each interval ``[lo, hi]`` (step 3 of the module).
 
     ``-inf`` where no position of the interval is sensing-feasible.
@@ -67,8 +76,11 @@ def sensing_rate_bound(params: SystemParams, lo: NDArray[np.float64],
     d1, d2 = sc_min - sr_max, sc_max - sr_min
     rho = 0.5 * (_rho(m, d1) + _rho(m, d2)) + 0.25 * math.pi * (m - 1) * (d2 - d1)
     rho = np.minimum(rho, 1.0)
-    phi = np.where(rho**2 >= u, 1.0,
-                   (np.sqrt(u) * rho + np.sqrt(np.maximum(1.0 - rho**2, 0.0)) * np.sqrt(1.0 - u)) ** 2)
+    phi = np.where(
+        rho**2 >= u,
+        1.0,
+        (np.sqrt(u) * rho + np.sqrt(np.maximum(1.0 - rho**2, 0.0)) * np.sqrt(1.0 - u)) ** 2,
+    )
     snr = params.gamma0 * params.max_power * m / (dc**2 + h * h) * np.minimum(phi, 1.0)
     out = np.log1p(snr) / math.log(2.0)
     return np.where(feasible, out * (1 + _SAFETY), _NEG)
@@ -81,8 +93,12 @@ def _j(params: SystemParams, r: NDArray[np.float64], s: NDArray[np.float64]) -> 
     return connection_throughput(params, r, np.maximum(r - params.max_speed * s, 0.0), s)
 
 
-def flight_bound(params: SystemParams, alpha: NDArray[np.float64], beta: NDArray[np.float64],
-                 d: NDArray[np.float64]) -> NDArray[np.float64]:
+def flight_bound(
+    params: SystemParams,
+    alpha: NDArray[np.float64],
+    beta: NDArray[np.float64],
+    d: NDArray[np.float64],
+) -> NDArray[np.float64]:
     """``Gub(alpha, beta, d) = ∫_0^d f(max(alpha - V s, beta - V (d - s), 0)) ds`` (step 2).
 
     An upper bound on every MRT flight of duration at most ``d`` from ``|a| >= alpha``
@@ -102,8 +118,12 @@ def flight_bound(params: SystemParams, alpha: NDArray[np.float64], beta: NDArray
 # ------------------------------------------------------------------------- C* in 1-D
 def _frame_value(params: SystemParams, x: NDArray[np.float64]) -> NDArray[np.float64]:
     rs = sensing_rate(params, x)
-    return np.where(np.isfinite(rs), params.sensing_time * rs
-                    + _j(params, x, np.full_like(x, params.frame_length - params.sensing_time)), _NEG)
+    return np.where(
+        np.isfinite(rs),
+        params.sensing_time * rs
+        + _j(params, x, np.full_like(x, params.frame_length - params.sensing_time)),
+        _NEG,
+    )
 
 
 def _position_range(params: SystemParams) -> tuple[float, float]:
@@ -115,7 +135,9 @@ def _position_range(params: SystemParams) -> tuple[float, float]:
     return lo, hi
 
 
-def frame_bound(params: SystemParams, *, tol: float = 1e-10, max_iter: int = 200) -> tuple[float, float]:
+def frame_bound(
+    params: SystemParams, *, tol: float = 1e-10, max_iter: int = 200
+) -> tuple[float, float]:
     """Rigorous bracket ``(lower, upper)`` of ``C* = max_x C(x)`` [bit/Hz] over the
     positions (P3) can use; 1-D branch and bound with the bounds of steps 2-3."""
     lo, hi = _position_range(params)
@@ -127,8 +149,9 @@ def frame_bound(params: SystemParams, *, tol: float = 1e-10, max_iter: int = 200
     for _ in range(max_iter):
         mid = 0.5 * (xl + xh)
         best = max(best, float(np.max(np.r_[_frame_value(params, mid), _NEG])))
-        bound = (tau0 * sensing_rate_bound(params, xl, xh)
-                 + _j(params, _min_abs(xl, xh), np.full_like(xl, fly)) * (1 + _SAFETY))
+        bound = tau0 * sensing_rate_bound(params, xl, xh) + _j(
+            params, _min_abs(xl, xh), np.full_like(xl, fly)
+        ) * (1 + _SAFETY)
         ub = float(np.max(bound))
         keep = bound >= best
         scale = max(abs(best), 1e-300)
@@ -160,7 +183,7 @@ def sensing_sup_table(params: SystemParams, intervals: int = 65536) -> _Table:
     b = sensing_rate_bound(params, g[:-1], g[1:])
     far = np.maximum(np.abs(g[:-1]), np.abs(g[1:]))
     order = np.argsort(-far)
-    far_s, b_s = far[order], np.maximum.accumulate(b[order])   # far_s decreasing
+    far_s, b_s = far[order], np.maximum.accumulate(b[order])  # far_s decreasing
 
     def rbar(e: NDArray[np.float64]) -> NDArray[np.float64]:
         e = np.asarray(e, dtype=float)
@@ -171,8 +194,9 @@ def sensing_sup_table(params: SystemParams, intervals: int = 65536) -> _Table:
     return rbar
 
 
-def _frame_envelopes(params: SystemParams, r0: float, frames: int,
-                     intervals: int = 16384) -> NDArray[np.float64]:
+def _frame_envelopes(
+    params: SystemParams, r0: float, frames: int, intervals: int = 16384
+) -> NDArray[np.float64]:
     """Bounds ``B_j`` (``j = 1 .. frames``) on frame ``j``'s throughput for every trajectory
     from ``|x(0)| = r0``, with the sensing position tied to the flight.
 
@@ -203,20 +227,31 @@ def _frame_envelopes(params: SystemParams, r0: float, frames: int,
         return out
     near = _min_abs(xl, xh)
     far = np.maximum(np.abs(xl), np.abs(xh))
-    r = np.maximum(abs(r0) - v * np.arange(frames + 1) * d, 0.0)       # r[j - 1] = R_j
-    rj, rn = r[:-1, None], r[1:, None]                                 # (frames, 1)
+    r = np.maximum(abs(r0) - v * np.arange(frames + 1) * d, 0.0)  # r[j - 1] = R_j
+    rj, rn = r[:-1, None], r[1:, None]  # (frames, 1)
     shape = (frames, near.size)
-    e1 = flight_bound(params, np.broadcast_to(rj, shape), np.broadcast_to(near, shape), np.full(shape, d))
-    e2 = np.where(near[None, :] >= rj, _j(params, near, np.full_like(near, d))[None, :],
-                  _j(params, r[:-1], np.full(frames, d))[:, None])
+    e1 = flight_bound(
+        params, np.broadcast_to(rj, shape), np.broadcast_to(near, shape), np.full(shape, d)
+    )
+    e2 = np.where(
+        near[None, :] >= rj,
+        _j(params, near, np.full_like(near, d))[None, :],
+        _j(params, r[:-1], np.full(frames, d))[:, None],
+    )
     val = np.where(far[None, :] >= rn, node[None, :] + np.maximum(e1, e2) * (1 + _SAFETY), _NEG)
     out[:] = np.max(val, axis=1)
     return out
 
 
-def envelope_end_bound(params: SystemParams, r0: float, r_end: NDArray[np.float64], frames: int,
-                       frame_cap: float = np.inf, rbar: _Table | None = None,
-                       frame_env: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+def envelope_end_bound(
+    params: SystemParams,
+    r0: float,
+    r_end: NDArray[np.float64],
+    frames: int,
+    frame_cap: float = np.inf,
+    rbar: _Table | None = None,
+    frame_env: NDArray[np.float64] | None = None,
+) -> NDArray[np.float64]:
     """Bounds ``H[k, i]`` [bit/Hz] on the first ``k = 0 .. frames`` frames of every
     trajectory with ``|x(0)| = r0`` and ``|x(k T_f)| >= r_end[i]``.
 
@@ -245,28 +280,40 @@ def envelope_end_bound(params: SystemParams, r0: float, r_end: NDArray[np.float6
     out = np.zeros((frames + 1, r_end.size))
     if frames == 0:
         return out
-    k = np.arange(1, frames + 1)[:, None, None]            # (k, 1, 1)
-    j = np.arange(1, frames + 1)[None, :, None]            # (1, j, 1)
+    k = np.arange(1, frames + 1)[:, None, None]  # (k, 1, 1)
+    j = np.arange(1, frames + 1)[None, :, None]  # (1, j, 1)
     fj = abs(r0) - v * (j - 1) * d
-    bjk = r_end[None, None, :] - v * (k - j + 1) * d       # (k, j, N)
+    bjk = r_end[None, None, :] - v * (k - j + 1) * d  # (k, j, N)
     live = np.broadcast_to(j <= k, bjk.shape)
     fjb = np.broadcast_to(fj, bjk.shape)
-    comm = flight_bound(params, np.maximum(fjb, 0.0)[live], np.maximum(bjk + v * d, 0.0)[live],
-                        np.full(int(live.sum()), d))
+    comm = flight_bound(
+        params,
+        np.maximum(fjb, 0.0)[live],
+        np.maximum(bjk + v * d, 0.0)[live],
+        np.full(int(live.sum()), d),
+    )
     e = np.maximum.reduce([np.zeros_like(bjk), fjb - v * d, bjk, 0.5 * (fjb + bjk)])[live]
     sens = rbar(e)
     term = np.full(bjk.shape, 0.0)
-    cap = (frame_cap if frame_env is None
-           else np.minimum(frame_cap, np.broadcast_to(frame_env[None, :, None], bjk.shape)[live]))
+    cap = (
+        frame_cap
+        if frame_env is None
+        else np.minimum(frame_cap, np.broadcast_to(frame_env[None, :, None], bjk.shape)[live])
+    )
     val = np.where(np.isfinite(sens), np.minimum((comm + tau0 * sens) * (1 + _SAFETY), cap), _NEG)
     term[live] = val
     out[1:] = term.sum(axis=1)
     return out
 
 
-def envelope_head_bound(params: SystemParams, r0: float, frames: int,
-                        frame_cap: float = np.inf, rbar: _Table | None = None,
-                        frame_env: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+def envelope_head_bound(
+    params: SystemParams,
+    r0: float,
+    frames: int,
+    frame_cap: float = np.inf,
+    rbar: _Table | None = None,
+    frame_env: NDArray[np.float64] | None = None,
+) -> NDArray[np.float64]:
     """Bounds ``H[k]`` [bit/Hz] on the throughput of the first ``k = 0 .. frames`` frames
     of every trajectory that starts at ``|x(0)| = r0`` (its end is free).
 
@@ -292,7 +339,7 @@ def envelope_head_bound(params: SystemParams, r0: float, frames: int,
     """
     v, tf, tau0 = params.max_speed, params.frame_length, params.sensing_time
     j = np.arange(frames + 1, dtype=float)
-    r = np.maximum(abs(r0) - v * j * (tf - tau0), 0.0)        # r[j] = R_{j+1}
+    r = np.maximum(abs(r0) - v * j * (tf - tau0), 0.0)  # r[j] = R_{j+1}
     comm = _j(params, r[:-1], np.full(frames, tf - tau0))
     sens = (sensing_sup_table(params) if rbar is None else rbar)(r[1:])
     b = (comm + tau0 * sens) * (1 + _SAFETY)

@@ -126,18 +126,41 @@ from numpy.typing import NDArray
 
 # Re-exported: the bounds live in the modules named in the Layout paragraph above
 # (``_j``, ``_powers`` and ``_extend`` are imported by the tests).
-from ipsac.letter.certificate.boundary import (BoundaryBound, _extend, _powers,  # noqa: F401
-                                   boundary_bound, frame_operator_bound)
-from ipsac.letter.certificate.bounds import (_j, envelope_end_bound, envelope_head_bound,  # noqa: F401
-                                 flight_bound, frame_bound, sensing_rate_bound)
+from ipsac.letter.certificate.boundary import (
+    _powers,  # noqa: F401
+    boundary_bound,
+    frame_operator_bound,
+)
+from ipsac.letter.certificate.bounds import (
+    _j,
+    envelope_end_bound,
+    envelope_head_bound,
+    flight_bound,
+    frame_bound,
+    sensing_rate_bound,
+)
 from ipsac.letter.certificate.chain import ChainBound, chain_bound, head_one_bound, head_two_bound  # noqa: F401
 from ipsac.letter.certificate.result import Certificate
 from ipsac.letter.params import SystemParams
 
-__all__ = ["Certificate", "sensing_rate_bound", "flight_bound", "frame_bound", "envelope_head_bound",
-           "envelope_end_bound", "chain_bound",
-           "head_one_bound", "head_two_bound", "frame_operator_bound", "boundary_bound",
-           "p3_upper_bound"]
+# Re-exported for the tests (explicit ``as`` form).
+from ipsac.letter.certificate.boundary import BoundaryBound as BoundaryBound
+from ipsac.letter.certificate.boundary import _extend as _extend
+
+__all__ = [
+    "Certificate",
+    "sensing_rate_bound",
+    "flight_bound",
+    "frame_bound",
+    "envelope_head_bound",
+    "envelope_end_bound",
+    "chain_bound",
+    "head_one_bound",
+    "head_two_bound",
+    "frame_operator_bound",
+    "boundary_bound",
+    "p3_upper_bound",
+]
 
 
 @dataclass(frozen=True)
@@ -150,9 +173,16 @@ class P3Bound:
     plan: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
 
 
-def p3_upper_bound(params: SystemParams, *, incumbent_plan: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
-                   tol: float = 1e-7, deadline: float = math.inf, chain_frames: int = 3,
-                   max_boxes: int = 600, head_two_intervals: int = 1000) -> P3Bound:
+def p3_upper_bound(
+    params: SystemParams,
+    *,
+    incumbent_plan: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
+    tol: float = 1e-7,
+    deadline: float = math.inf,
+    chain_frames: int = 3,
+    max_boxes: int = 600,
+    head_two_intervals: int = 1000,
+) -> P3Bound:
     """Rigorous upper bound on the optimal throughput of (P3) (module docstring).
 
     The smallest of: ``L C*``; ``Head(K1, x_I) + (L - K1 - K2) C* + Head(K2, x_F)``
@@ -175,7 +205,9 @@ def p3_upper_bound(params: SystemParams, *, incumbent_plan: tuple[NDArray[np.flo
             xs, ts = xs[::-1], params.duration - ts[::-1] - params.sensing_time
         x0 = xf if reverse else xi
         node, edge, first, _ = plan_terms(params, xs[:k, None], ts[:k, None], x0, x0)
-        fin = _j(params, np.array([xs[k - 1]]), np.array([k * tf - ts[k - 1] - params.sensing_time]))
+        fin = _j(
+            params, np.array([xs[k - 1]]), np.array([k * tf - ts[k - 1] - params.sensing_time])
+        )
         return float(node.sum() + edge.sum() + first[0] + fin[0])
 
     c_lo, c_hi = frame_bound(params)
@@ -183,8 +215,9 @@ def p3_upper_bound(params: SystemParams, *, incumbent_plan: tuple[NDArray[np.flo
     plan = None
     heads: dict[tuple[bool, int], float] = {}
     for rev, x0 in ((False, xi), (True, xf)):
-        heads[(rev, 1)] = (heads[(False, 1)] if rev and xi == xf
-                           else head_one_bound(params, x0, tol=0.1 * tol)[1])
+        heads[(rev, 1)] = (
+            heads[(False, 1)] if rev and xi == xf else head_one_bound(params, x0, tol=0.1 * tol)[1]
+        )
 
     def combine() -> None:
         for (r1, k1), h1 in heads.items():
@@ -202,9 +235,16 @@ def p3_upper_bound(params: SystemParams, *, incumbent_plan: tuple[NDArray[np.flo
             node, edge, first, last = plan_terms(params, xs[:, None], ts[:, None], xi, xf)
             inc = float(node.sum() + edge.sum() + first[0] + last[0])
         left = deadline - time.perf_counter()
-        cb = chain_bound(params, L, xi, xf, incumbent=inc, tol=tol,
-                         deadline=time.perf_counter() + 0.5 * left if math.isfinite(left) else deadline,
-                         max_boxes=max_boxes)
+        cb = chain_bound(
+            params,
+            L,
+            xi,
+            xf,
+            incumbent=inc,
+            tol=tol,
+            deadline=time.perf_counter() + 0.5 * left if math.isfinite(left) else deadline,
+            max_boxes=max_boxes,
+        )
         cands["chain"] = cb.upper
         plan = (cb.plan_x, cb.plan_t)
     if L >= 2 and min(cands.values()) > 0:
@@ -216,8 +256,14 @@ def p3_upper_bound(params: SystemParams, *, incumbent_plan: tuple[NDArray[np.flo
             if left <= 0:
                 break
             dl = time.perf_counter() + (0.5 * left if not rev else left)
-            heads[(rev, 2)] = head_two_bound(params, x0, incumbent=head_incumbent(2, rev), tol=tol,
-                                             deadline=dl, max_intervals=head_two_intervals)[1]
+            heads[(rev, 2)] = head_two_bound(
+                params,
+                x0,
+                incumbent=head_incumbent(2, rev),
+                tol=tol,
+                deadline=dl,
+                max_intervals=head_two_intervals,
+            )[1]
         combine()
     # A valid bound is finite and not below a feasible plan; anything else would be a
     # numerical failure of one route, and is dropped (L C* always remains).
@@ -227,14 +273,21 @@ def p3_upper_bound(params: SystemParams, *, incumbent_plan: tuple[NDArray[np.flo
         node, edge, first, last = plan_terms(params, xs[:, None], ts[:, None], xi, xf)
         floor = float(node.sum() + edge.sum() + first[0] + last[0])
         floor -= 1e-9 * abs(floor)
-    cands = {k: v for k, v in cands.items() if math.isfinite(v) and v >= floor} or {"frame": L * c_hi}
+    cands = {k: v for k, v in cands.items() if math.isfinite(v) and v >= floor} or {
+        "frame": L * c_hi
+    }
     method = min(cands, key=cands.get)
     parts = dict(cands, frame_lower=c_lo, frame_upper=c_hi)
     return P3Bound(upper=cands[method], method=method, parts=parts, plan=plan)
 
 
-def certify_solution(sol: "Solution", *, gap_tol: float = 1e-6, deadline: float = math.inf,  # noqa: F821
-                     refine: Any = None) -> "Solution":  # noqa: F821
+def certify_solution(
+    sol: Solution,
+    *,
+    gap_tol: float = 1e-6,
+    deadline: float = math.inf,
+    refine: Any = None,
+) -> Solution:  # noqa: F821
     """Attach a :class:`Certificate` to a feasible (P3) solution (a new ``Solution``).
 
     The bound is the least of :func:`p3_upper_bound` and :func:`boundary_bound` (the
@@ -267,15 +320,21 @@ def certify_solution(sol: "Solution", *, gap_tol: float = 1e-6, deadline: float 
         left = deadline - time.perf_counter()
         if left <= 0:
             return b
-        bb = boundary_bound(params, incumbent=sol.throughput, tol=gap_tol,
-                            deadline=time.perf_counter() + share * left if math.isfinite(left) else deadline)
+        bb = boundary_bound(
+            params,
+            incumbent=sol.throughput,
+            tol=gap_tol,
+            deadline=time.perf_counter() + share * left if math.isfinite(left) else deadline,
+        )
         floor_ = sol.throughput * (1 - 1e-9)
         if not (math.isfinite(bb.upper) and floor_ <= bb.upper):
             return b
         if b is None:
             return P3Bound(upper=bb.upper, method="boundary", parts={"boundary": bb.upper})
         if bb.upper < b.upper:
-            return dataclasses.replace(b, upper=bb.upper, method="boundary", parts=dict(b.parts, boundary=bb.upper))
+            return dataclasses.replace(
+                b, upper=bb.upper, method="boundary", parts=dict(b.parts, boundary=bb.upper)
+            )
         return b
 
     if params.frames > 3:
@@ -285,10 +344,15 @@ def certify_solution(sol: "Solution", *, gap_tol: float = 1e-6, deadline: float 
         bound = run_boundary(bound, 1.0)
     while gap_left(bound):
         t_round = time.perf_counter()
-        b = p3_upper_bound(params, incumbent_plan=plan, tol=0.5 * gap_tol, deadline=deadline,
-                           head_two_intervals=n)
+        b = p3_upper_bound(
+            params, incumbent_plan=plan, tol=0.5 * gap_tol, deadline=deadline, head_two_intervals=n
+        )
         if bound is None or b.upper < bound.upper:
-            bound = dataclasses.replace(b, parts=dict(bound.parts, **b.parts)) if bound is not None else b
+            bound = (
+                dataclasses.replace(b, parts=dict(bound.parts, **b.parts))
+                if bound is not None
+                else b
+            )
         elif bound.plan is None and b.plan is not None:
             bound = dataclasses.replace(bound, plan=b.plan)
         if not tried_boundary and params.frames >= 2 and gap_left(bound):
@@ -306,13 +370,20 @@ def certify_solution(sol: "Solution", *, gap_tol: float = 1e-6, deadline: float 
             rx, rt, value = refine(xs, ts)
             if value > sol.throughput:
                 info = dict(sol.info, refined_from="certificate")
-                best = plan_solution(params, sol.scheme, rx, rt, start=params.x_start,
-                                     end=params.x_end, info=info)
+                best = plan_solution(
+                    params, sol.scheme, rx, rt, start=params.x_start, end=params.x_end, info=info
+                )
     rate = best.average_rate
     ub = max(bound.upper / params.duration, rate)
     gap = (ub - rate) / abs(rate) if rate != 0 else (0.0 if ub == rate else math.inf)
-    cert = Certificate(upper_bound=float(ub), rate=float(rate), gap=float(gap), tol=float(gap_tol),
-                       converged=bool(gap <= gap_tol), seconds=time.perf_counter() - t0,
-                       method=bound.method)
+    cert = Certificate(
+        upper_bound=float(ub),
+        rate=float(rate),
+        gap=float(gap),
+        tol=float(gap_tol),
+        converged=bool(gap <= gap_tol),
+        seconds=time.perf_counter() - t0,
+        method=bound.method,
+    )
     info = dict(best.info, certificate_parts=dict(bound.parts), certificate_intervals=n)
     return dataclasses.replace(best, certificate=cert, info=info)

@@ -18,7 +18,15 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ipsac.letter.certificate.bounds import _NEG, _SAFETY, _j, _min_abs, _position_range, flight_bound, sensing_rate_bound
+from ipsac.letter.certificate.bounds import (
+    _NEG,
+    _SAFETY,
+    _j,
+    _min_abs,
+    _position_range,
+    flight_bound,
+    sensing_rate_bound,
+)
 from ipsac.letter.flight import connection_throughput
 from ipsac.letter.model import sensing_rate
 from ipsac.letter.params import SystemParams
@@ -38,10 +46,10 @@ class _Boxes:
     def size(self) -> int:
         return int(self.xl.size)
 
-    def take(self, idx: NDArray[np.bool_] | NDArray[np.intp]) -> "_Boxes":
+    def take(self, idx: NDArray[np.bool_] | NDArray[np.intp]) -> _Boxes:
         return _Boxes(self.xl[idx], self.xh[idx], self.tl[idx], self.th[idx])
 
-    def split(self, idx: NDArray[np.bool_], speed: float) -> "_Boxes":
+    def split(self, idx: NDArray[np.bool_], speed: float) -> _Boxes:
         """Halve the boxes ``idx`` along their wider side (``x`` vs ``V t``); keep the rest."""
         keep = self.take(~idx)
         s = self.take(idx)
@@ -49,15 +57,20 @@ class _Boxes:
         xm, tm = 0.5 * (s.xl + s.xh), 0.5 * (s.tl + s.th)
         a = _Boxes(s.xl, np.where(along_x, xm, s.xh), s.tl, np.where(along_x, s.th, tm))
         b = _Boxes(np.where(along_x, xm, s.xl), s.xh, np.where(along_x, s.tl, tm), s.th)
-        return _Boxes(*(np.concatenate([getattr(keep, f), getattr(a, f), getattr(b, f)])
-                        for f in ("xl", "xh", "tl", "th")))
+        return _Boxes(
+            *(
+                np.concatenate([getattr(keep, f), getattr(a, f), getattr(b, f)])
+                for f in ("xl", "xh", "tl", "th")
+            )
+        )
 
 
 def _edge_bound(params: SystemParams, a: _Boxes, b: _Boxes) -> NDArray[np.float64]:
     v, tau0 = params.max_speed, params.sensing_time
     dmax = b.th[None, :] - a.tl[:, None] - tau0
-    gap = np.maximum.reduce([b.xl[None, :] - a.xh[:, None], a.xl[:, None] - b.xh[None, :],
-                             np.zeros((a.size, b.size))])
+    gap = np.maximum.reduce(
+        [b.xl[None, :] - a.xh[:, None], a.xl[:, None] - b.xh[None, :], np.zeros((a.size, b.size))]
+    )
     ok = (dmax >= 0) & (gap <= v * np.maximum(dmax, 0.0) * (1 + 1e-12) + 1e-9)
     val = flight_bound(params, _min_abs(a.xl, a.xh)[:, None], _min_abs(b.xl, b.xh)[None, :], dmax)
     return np.where(ok, val * (1 + _SAFETY), _NEG)
@@ -72,7 +85,9 @@ def _edge_exact(params: SystemParams, xa, ta, xb, tb) -> NDArray[np.float64]:
     return np.where(ok, val, _NEG)
 
 
-def _maxplus(score: NDArray[np.float64], edge: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
+def _maxplus(
+    score: NDArray[np.float64], edge: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
     tot = score[:, None] + edge
     arg = np.argmax(tot, axis=0)
     return tot[arg, np.arange(edge.shape[1])], arg
@@ -104,9 +119,19 @@ class ChainBound:
     iterations: int
 
 
-def chain_bound(params: SystemParams, frames: int, start: float, end: float | None = None, *,
-                incumbent: float = -np.inf, tol: float = 1e-9, deadline: float = math.inf,
-                max_boxes: int = 1500, nx: int = 48, nt: int = 4) -> ChainBound:
+def chain_bound(
+    params: SystemParams,
+    frames: int,
+    start: float,
+    end: float | None = None,
+    *,
+    incumbent: float = -np.inf,
+    tol: float = 1e-9,
+    deadline: float = math.inf,
+    max_boxes: int = 1500,
+    nx: int = 48,
+    nt: int = 4,
+) -> ChainBound:
     """Bracket the optimum of the chain of the first ``frames`` frames from ``start`` at 0.
 
     ``end=None``: free end at ``frames * T_f`` (``Head`` of the module docstring);
@@ -129,9 +154,11 @@ def chain_bound(params: SystemParams, frames: int, start: float, end: float | No
         node = [tau0 * sensing_rate_bound(params, b.xl, b.xh) for b in boxes]
         b0 = boxes[0]
         gap0 = _min_abs(b0.xl, b0.xh, start)
-        first = np.where(gap0 <= params.max_speed * b0.th * (1 + 1e-12) + 1e-9,
-                         flight_bound(params, abs(start), _min_abs(b0.xl, b0.xh), b0.th) * (1 + _SAFETY),
-                         _NEG)
+        first = np.where(
+            gap0 <= params.max_speed * b0.th * (1 + 1e-12) + 1e-9,
+            flight_bound(params, abs(start), _min_abs(b0.xl, b0.xh), b0.th) * (1 + _SAFETY),
+            _NEG,
+        )
         bl = boxes[-1]
         d_last = t_end - bl.tl - tau0
         alpha = _min_abs(bl.xl, bl.xh)
@@ -139,8 +166,12 @@ def chain_bound(params: SystemParams, frames: int, start: float, end: float | No
             last = np.where(d_last >= 0, _j(params, alpha, d_last) * (1 + _SAFETY), _NEG)
         else:
             gap1 = _min_abs(bl.xl, bl.xh, end)
-            last = np.where((d_last >= 0) & (gap1 <= params.max_speed * np.maximum(d_last, 0) * (1 + 1e-12) + 1e-9),
-                            flight_bound(params, alpha, abs(end), d_last) * (1 + _SAFETY), _NEG)
+            last = np.where(
+                (d_last >= 0)
+                & (gap1 <= params.max_speed * np.maximum(d_last, 0) * (1 + 1e-12) + 1e-9),
+                flight_bound(params, alpha, abs(end), d_last) * (1 + _SAFETY),
+                _NEG,
+            )
         edges = [_edge_bound(params, boxes[l], boxes[l + 1]) for l in range(frames - 1)]
         fwd = [first + node[0]]
         for l in range(frames - 1):
@@ -165,8 +196,11 @@ def chain_bound(params: SystemParams, frames: int, start: float, end: float | No
         if end is None:
             fin = np.where(dl >= 0, _j(params, cx[-1], dl), _NEG)
         else:
-            fin = np.where((dl >= 0) & (np.abs(cx[-1] - end) <= params.max_speed * np.maximum(dl, 0)),
-                           connection_throughput(params, cx[-1], end, np.maximum(dl, 0)), _NEG)
+            fin = np.where(
+                (dl >= 0) & (np.abs(cx[-1] - end) <= params.max_speed * np.maximum(dl, 0)),
+                connection_throughput(params, cx[-1], end, np.maximum(dl, 0)),
+                _NEG,
+            )
         total = score + fin
         k = int(np.argmax(total))
         if total[k] > lower:
@@ -197,24 +231,41 @@ def chain_bound(params: SystemParams, frames: int, start: float, end: float | No
         boxes = new
         if not grow:
             break
-    return ChainBound(lower=lower, upper=max(upper, lower), plan_x=best_x, plan_t=best_t,
-                      boxes=sum(b.size for b in boxes), iterations=it)
+    return ChainBound(
+        lower=lower,
+        upper=max(upper, lower),
+        plan_x=best_x,
+        plan_t=best_t,
+        boxes=sum(b.size for b in boxes),
+        iterations=it,
+    )
 
 
-def _head_one_values(params: SystemParams, x0: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
+def _head_one_values(
+    params: SystemParams, x0: float, x: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """Exact best one-frame head through a sensing position ``x`` (both vertex instants)."""
     from ipsac.letter.flight import segment_throughput
+
     v, fly, tau0 = params.max_speed, params.frame_length - params.sensing_time, params.sensing_time
     rs = np.nan_to_num(sensing_rate(params, x), nan=-np.inf)
     d0 = np.abs(x - x0) / v
     ok = d0 <= fly
-    a = segment_throughput(params, np.full_like(x, x0), x, d0) + _j(params, x, np.maximum(fly - d0, 0.0))
+    a = segment_throughput(params, np.full_like(x, x0), x, d0) + _j(
+        params, x, np.maximum(fly - d0, 0.0)
+    )
     b = connection_throughput(params, np.full_like(x, x0), x, np.full_like(x, fly))
     return np.where(ok, np.maximum(a, b) + tau0 * rs, _NEG)
 
 
-def head_one_bound(params: SystemParams, x0: float, *, tol: float = 1e-10,
-                   max_iter: int = 200, max_intervals: int = 400_000) -> tuple[float, float]:
+def head_one_bound(
+    params: SystemParams,
+    x0: float,
+    *,
+    tol: float = 1e-10,
+    max_iter: int = 200,
+    max_intervals: int = 400_000,
+) -> tuple[float, float]:
     """Rigorous bracket of ``Head(1, x0)`` [bit/Hz] by a 1-D branch and bound.
 
     For a fixed sensing position ``x`` the head ``G(x0, x, t) + tau0 R_s(x) +
@@ -243,19 +294,25 @@ def head_one_bound(params: SystemParams, x0: float, *, tol: float = 1e-10,
     best, ub = _NEG, np.inf
     for _ in range(max_iter):
         mid = 0.5 * (xl + xh)
-        best = max(best, float(np.max(np.r_[_head_one_values(params, x0, np.r_[mid, xl, xh]), _NEG])))
+        best = max(
+            best, float(np.max(np.r_[_head_one_values(params, x0, np.r_[mid, xl, xh]), _NEG]))
+        )
         rs = tau0 * sensing_rate_bound(params, xl, xh)
         alpha = _min_abs(xl, xh)
         d_lo = _min_abs(xl, xh, x0) / v
         d_hi = np.maximum(np.abs(xl - x0), np.abs(xh - x0)) / v
         b = flight_bound(params, abs(x0), alpha, np.full_like(xl, fly))
-        a = (flight_bound(params, abs(x0), alpha, np.minimum(d_hi, fly))
-             + _j(params, alpha, np.maximum(fly - d_lo, 0.0)))
-        on_path = ((np.sign(xl) * np.sign(x0) >= 0) & (np.sign(xh) * np.sign(x0) >= 0)
-                   & (np.maximum(np.abs(xl), np.abs(xh)) <= abs(x0))
-                   & (abs(x0) - np.minimum(np.abs(xl), np.abs(xh)) <= v * fly))
+        a = flight_bound(params, abs(x0), alpha, np.minimum(d_hi, fly)) + _j(
+            params, alpha, np.maximum(fly - d_lo, 0.0)
+        )
+        on_path = (
+            (np.sign(xl) * np.sign(x0) >= 0)
+            & (np.sign(xh) * np.sign(x0) >= 0)
+            & (np.maximum(np.abs(xl), np.abs(xh)) <= abs(x0))
+            & (abs(x0) - np.minimum(np.abs(xl), np.abs(xh)) <= v * fly)
+        )
         a = np.where(on_path, np.minimum(a, j_full), a)
-        bound = (np.maximum(a, b) * (1 + _SAFETY) + rs)
+        bound = np.maximum(a, b) * (1 + _SAFETY) + rs
         ub = float(np.max(bound))
         scale = max(abs(best), 1.0)
         keep = bound >= best - 1e-12 * scale
@@ -283,9 +340,16 @@ def _pair_gap(al, ah, bl, bh):
     return gap, span
 
 
-def head_two_bound(params: SystemParams, x0: float, *, incumbent: float = -np.inf,
-                   tol: float = 1e-9, deadline: float = math.inf, max_intervals: int = 2500,
-                   max_iter: int = 40) -> tuple[float, float]:
+def head_two_bound(
+    params: SystemParams,
+    x0: float,
+    *,
+    incumbent: float = -np.inf,
+    tol: float = 1e-9,
+    deadline: float = math.inf,
+    max_intervals: int = 2500,
+    max_iter: int = 40,
+) -> tuple[float, float]:
     """Rigorous bracket of ``Head(2, x0)`` [bit/Hz]: two frames from ``x0``, free end.
 
     Stages: the first sensing position ``x1``, the position ``y`` at ``T_f`` and the
@@ -320,21 +384,24 @@ def head_two_bound(params: SystemParams, x0: float, *, incumbent: float = -np.in
         d01l, d01h = _min_abs(x1l, x1h, x0) / v, _far(x1l, x1h, x0) / v
         g1y, s1y = _pair_gap(x1l[:, None], x1h[:, None], yl[None, :], yh[None, :])
         d1yl, d1yh = g1y / v, s1y / v
-        ok1 = (d01l[:, None] + d1yl <= fly * (1 + 1e-12) + 1e-12)
-        va = (flight_bound(params, ax0, al1, np.minimum(d01h, fly))[:, None]
-              + flight_bound(params, al1[:, None], aly[None, :], np.maximum(fly - d01l, 0.0)[:, None]))
-        vb = (flight_bound(params, ax0, al1[:, None], np.maximum(fly - d1yl, 0.0))
-              + flight_bound(params, al1[:, None], aly[None, :], np.minimum(d1yh, fly)))
-        e1 = np.where(ok1, np.maximum(va, vb) * (1 + _SAFETY) + n1[:, None], _NEG)      # (N1, NY)
+        ok1 = d01l[:, None] + d1yl <= fly * (1 + 1e-12) + 1e-12
+        va = flight_bound(params, ax0, al1, np.minimum(d01h, fly))[:, None] + flight_bound(
+            params, al1[:, None], aly[None, :], np.maximum(fly - d01l, 0.0)[:, None]
+        )
+        vb = flight_bound(params, ax0, al1[:, None], np.maximum(fly - d1yl, 0.0)) + flight_bound(
+            params, al1[:, None], aly[None, :], np.minimum(d1yh, fly)
+        )
+        e1 = np.where(ok1, np.maximum(va, vb) * (1 + _SAFETY) + n1[:, None], _NEG)  # (N1, NY)
         gy2, sy2 = _pair_gap(yl[:, None], yh[:, None], x2l[None, :], x2h[None, :])
         dy2l, dy2h = gy2 / v, sy2 / v
         ok2 = dy2l <= fly * (1 + 1e-12) + 1e-12
-        wa = (flight_bound(params, aly[:, None], al2[None, :], np.minimum(dy2h, fly))
-              + _j(params, np.broadcast_to(al2[None, :], dy2l.shape), np.maximum(fly - dy2l, 0.0)))
+        wa = flight_bound(params, aly[:, None], al2[None, :], np.minimum(dy2h, fly)) + _j(
+            params, np.broadcast_to(al2[None, :], dy2l.shape), np.maximum(fly - dy2l, 0.0)
+        )
         wb = flight_bound(params, aly[:, None], al2[None, :], np.full(dy2l.shape, fly))
-        e2 = np.where(ok2, np.maximum(wa, wb) * (1 + _SAFETY) + n2[None, :], _NEG)      # (NY, N2)
-        best1 = np.max(e1, axis=0)            # over x1, per y
-        best2 = np.max(e2, axis=1)            # over x2, per y
+        e2 = np.where(ok2, np.maximum(wa, wb) * (1 + _SAFETY) + n2[None, :], _NEG)  # (NY, N2)
+        best1 = np.max(e1, axis=0)  # over x1, per y
+        best2 = np.max(e2, axis=1)  # over x2, per y
         thr_y = best1 + best2
         upper = float(np.max(thr_y))
         thr_1 = np.max(e1 + best2[None, :], axis=1)
@@ -354,9 +421,12 @@ def head_two_bound(params: SystemParams, x0: float, *, incumbent: float = -np.in
                 split &= chosen
             k = keep & ~split
             m = 0.5 * (l_[split] + h_[split])
-            new.append((np.concatenate([l_[k], l_[split], m]), np.concatenate([h_[k], m, h_[split]])))
+            new.append(
+                (np.concatenate([l_[k], l_[split], m]), np.concatenate([h_[k], m, h_[split]]))
+            )
         if all(n[0].size == o.size for n, o in zip(new, (x1l, yl, x2l))) and not any(
-                np.any(n[0] != o) for n, o in zip(new, (x1l, yl, x2l))):
+            np.any(n[0] != o) for n, o in zip(new, (x1l, yl, x2l))
+        ):
             break
         (x1l, x1h), (yl, yh), (x2l, x2h) = new
     return lower, max(upper, lower)

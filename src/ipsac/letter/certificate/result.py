@@ -46,12 +46,24 @@ class Certificate:
     method: str
 
     def to_dict(self) -> dict[str, Any]:
-        return {"upper_bound": self.upper_bound, "rate": self.rate, "gap": self.gap,
-                "tol": self.tol, "converged": self.converged, "seconds": self.seconds,
-                "method": self.method}
+        return {
+            "upper_bound": self.upper_bound,
+            "rate": self.rate,
+            "gap": self.gap,
+            "tol": self.tol,
+            "converged": self.converged,
+            "seconds": self.seconds,
+            "method": self.method,
+        }
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "Certificate":
-        return cls(upper_bound=float(d["upper_bound"]), rate=float(d["rate"]), gap=float(d["gap"]),
-                   tol=float(d.get("tol", math.nan)), converged=bool(d.get("converged", False)),
-                   seconds=float(d.get("seconds", math.nan)), method=str(d.get("method", "")))
+    def from_dict(cls, d: dict[str, Any]) -> Certificate:
+        return cls(
+            upper_bound=float(d["upper_bound"]),
+            rate=float(d["rate"]),
+            gap=float(d["gap"]),
+            tol=float(d.get("tol", math.nan)),
+            converged=bool(d.get("converged", False)),
+            seconds=float(d.get("seconds", math.nan)),
+            method=str(d.get("method", "")),
+        )

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from os import PathLike
 from pathlib import Path
 from typing import Any
@@ -21,6 +20,18 @@ import numpy as np
 from ipsac.core.errors import ParameterError
 from ipsac.letter.figures.specs import FIGURES
 from ipsac.letter.params import SystemParams
+from ipsac.plotting.claims import (
+    FLAT,
+    VERDICTS,
+    Claim,
+    claims_markdown,
+    combine_verdicts,
+    curve,
+    paired,
+    short_number,
+    trend_claim,
+    values,
+)
 
 __all__ = ["read_results", "Claim", "check_claims", "claims_markdown", "VERDICTS"]
 
@@ -31,8 +42,9 @@ def _normalized_grid(grid: Mapping[Any, Sequence[Any]]) -> Any:
     return json.loads(json.dumps(named))
 
 
-def read_results(directory: str | PathLike[str], params: SystemParams | None = None,
-                 quick: bool = False) -> dict[str, Any]:
+def read_results(
+    directory: str | PathLike[str], params: SystemParams | None = None, quick: bool = False
+) -> dict[str, Any]:
     """The sweep results of the figures whose CSVs are in ``directory``.
 
     Only CSVs made for the figure's scenario and grid (of the full or, with
@@ -65,124 +77,11 @@ def read_results(directory: str | PathLike[str], params: SystemParams | None = N
         except ParameterError:
             continue
         scenario = spec.scenario(base, quick)
-        if (res.inputs.get("params") == json.loads(json.dumps(scenario.to_dict()))
-                and res.inputs.get("vary") == _normalized_grid(spec.grid(scenario, quick))):
+        if res.inputs.get("params") == json.loads(
+            json.dumps(scenario.to_dict())
+        ) and res.inputs.get("vary") == _normalized_grid(spec.grid(scenario, quick)):
             found[spec.key] = res
     return found
-
-
-# ---------------------------------------------------------------------- claims
-#: The verdicts of a claim: it holds at every point, at none, or at some.
-VERDICTS = ("yes", "no", "mixed")
-
-# Rate differences below this [bit/s/Hz] count as flat: they neither support nor
-# contradict a trend (the solvers agree to far better than this).
-_FLAT = 1e-6
-
-
-@dataclass(frozen=True)
-class Claim:
-    """One claim of the paper's Section IV checked on the regenerated numbers.
-
-    Attributes
-    ----------
-    claim : str
-        The claim, in the paper's words (shortened).
-    figure : str
-        The figure(s) whose numbers decide it (``"2a"``, or ``"2a, 2b, 2c, 3"``).
-    verdict : {"yes", "no", "mixed"}
-        ``"yes"``: the claim holds at every point (every step of every curve) it
-        speaks about; ``"no"``: at none; ``"mixed"``: at some and not at others
-        (for a trend: the curve is not monotone).
-    evidence : str
-        The numbers that decide it, including where a trend breaks.
-    """
-
-    claim: str
-    figure: str
-    verdict: str
-    evidence: str
-
-    def __post_init__(self) -> None:
-        if self.verdict not in VERDICTS:
-            raise ParameterError(f"verdict: got {self.verdict!r}; must be one of {', '.join(VERDICTS)}")
-
-    @property
-    def holds(self) -> bool:
-        """True when the verdict is ``"yes"``."""
-        return self.verdict == "yes"
-
-
-def _curve(result: Any, scheme: str, x: str, **fixed: Any) -> tuple[np.ndarray, np.ndarray]:
-    rows = [r for r in result.rows if r["scheme"] == scheme and r["status"] == "ok"
-            and all(r[k] == v for k, v in fixed.items())]
-    rows.sort(key=lambda r: r[x])
-    return (np.array([r[x] for r in rows], dtype=float),
-            np.array([r["average_rate"] for r in rows], dtype=float))
-
-
-def _paired(result: Any, a: str, b: str, x: str, **fixed: Any) -> tuple[np.ndarray, np.ndarray]:
-    """``rate_a - rate_b`` at the values of ``x`` where both schemes have a rate."""
-    xa, ra = _curve(result, a, x, **fixed)
-    xb, rb = _curve(result, b, x, **fixed)
-    common, ia, ib = np.intersect1d(xa, xb, return_indices=True)
-    return common, ra[ia] - rb[ib]
-
-
-def _values(result: Any, name: str) -> list[Any]:
-    return sorted({r[name] for r in result.rows})
-
-
-def _combine(verdicts: Sequence[str]) -> str:
-    """One verdict from several: all the same, or mixed."""
-    return verdicts[0] if len(set(verdicts)) == 1 else "mixed"
-
-
-def _trend(y: np.ndarray) -> tuple[str, list[int]]:
-    """Whether ``y`` increases along its points: verdict and the steps that go down.
-
-    ``"yes"``: no step down (and some step up); ``"no"``: no step up; ``"mixed"``:
-    steps both ways. Steps smaller than ``_FLAT`` count as neither.
-    """
-    step = np.diff(np.asarray(y, dtype=float))
-    up, down = step > _FLAT, step < -_FLAT
-    verdict = "no" if not np.any(up) else ("yes" if not np.any(down) else "mixed")
-    return verdict, [int(i) for i in np.nonzero(down)[0]]
-
-
-def _num(v: float) -> str:
-    return f"{v:g}"
-
-
-def _trend_claim(claim: str, figure: str, curves: Sequence[tuple[str, np.ndarray, np.ndarray]],
-                 unit: str, what: str, increasing_x: bool) -> Claim | None:
-    """A claim that ``what`` grows along ``x`` (or as ``x`` falls), on every curve.
-
-    ``curves``: (label, x, y) with x ascending. Every step of every curve counts.
-    """
-    verdicts, parts = [], []
-    for label, x, y in curves:
-        if x.size < 2:
-            continue
-        xs, ys = (x, y) if increasing_x else (x[::-1], y[::-1])
-        verdict, breaks = _trend(ys)
-        verdicts.append(verdict)
-        text = (f"{label}: {ys[0]:.3f} at {_num(xs[0])} {unit} to {ys[-1]:.3f} at "
-                f"{_num(xs[-1])} {unit}")
-        if verdict == "mixed":
-            top = int(np.argmax(ys))
-            i = breaks[0]
-            text += (f", but {len(breaks)} of {ys.size - 1} steps go the other way (first: "
-                     f"{ys[i]:.3f} at {_num(xs[i])} to {ys[i + 1]:.3f} at {_num(xs[i + 1])} {unit}); "
-                     f"largest {ys[top]:.3f} at {_num(xs[top])} {unit}")
-        elif verdict == "no":
-            text += ", never growing"
-        parts.append(text)
-    if not verdicts:
-        return None
-    steps = sum(c[1].size - 1 for c in curves if c[1].size >= 2)
-    return Claim(claim, figure, _combine(verdicts),
-                 f"{what} [bit/s/Hz] over {steps} steps of {len(verdicts)} curve(s): " + "; ".join(parts))
 
 
 def _gamma(g: float) -> str:
@@ -226,59 +125,86 @@ def check_claims(results: Mapping[str, Any]) -> list[Claim]:
         if gaps:
             g = np.array(gaps)
             far = int(np.sum(g >= 0.05))
-            extra = (f"; Proposed is below the certified optimum by at most "
-                     f"{100 * max(opt_gaps):.3f}% (median {100 * float(np.median(opt_gaps)):.4f}%), "
-                     "so what separates it from the bound is the cost of x(0) = x_I, x(T) = x_F"
-                     if opt_gaps else "")
-            claims.append(Claim(
-                "Proposed is close to the upper bound (within 5%)", ", ".join(sorted(sweeps)),
-                "yes" if far == 0 else ("no" if far == g.size else "mixed"),
-                f"over {g.size} points, (UB - Proposed)/UB is at most {100 * np.max(g):.2f}% "
-                f"(median {100 * float(np.median(g)):.2f}%)"
-                + (f", 5% or more at {far} point(s)" if far else "") + extra))
+            extra = (
+                f"; Proposed is below the certified optimum by at most "
+                f"{100 * max(opt_gaps):.3f}% (median {100 * float(np.median(opt_gaps)):.4f}%), "
+                "so what separates it from the bound is the cost of x(0) = x_I, x(T) = x_F"
+                if opt_gaps
+                else ""
+            )
+            claims.append(
+                Claim(
+                    "Proposed is close to the upper bound (within 5%)",
+                    ", ".join(sorted(sweeps)),
+                    "yes" if far == 0 else ("no" if far == g.size else "mixed"),
+                    f"over {g.size} points, (UB - Proposed)/UB is at most {100 * np.max(g):.2f}% "
+                    f"(median {100 * float(np.median(g)):.2f}%)"
+                    + (f", 5% or more at {far} point(s)" if far else "")
+                    + extra,
+                )
+            )
     fig = results.get("2a")
     if fig is not None:
-        gammas = _values(fig, "gain_threshold")
+        gammas = values(fig, "gain_threshold")
         curves = []
         for gm in gammas:
-            tf, gain = _paired(fig, "proposed", "precoder-only", "frame_length", gain_threshold=gm)
+            tf, gain = paired(fig, "proposed", "precoder-only", "frame_length", gain_threshold=gm)
             curves.append((_gamma(gm), (1 / tf)[::-1], gain[::-1]))  # frequency ascending
-        claim = _trend_claim("Gain over \"Optimal precoder only\" grows as the sensing frequency falls",
-                             "2a", curves, "Hz", "Proposed - Optimal precoder only", increasing_x=False)
+        claim = trend_claim(
+            'Gain over "Optimal precoder only" grows as the sensing frequency falls',
+            "2a",
+            curves,
+            "Hz",
+            "Proposed - Optimal precoder only",
+            increasing_x=False,
+        )
         if claim is not None:
             claims.append(claim)
         verdicts, parts, points = [], [], 0
         for gm in gammas:
-            tf, adv = _paired(fig, "proposed", "time-division", "frame_length", gain_threshold=gm)
+            tf, adv = paired(fig, "proposed", "time-division", "frame_length", gain_threshold=gm)
             if tf.size == 0:
                 continue
-            tf_td, td = _curve(fig, "time-division", "frame_length", gain_threshold=gm)
+            tf_td, td = curve(fig, "time-division", "frame_length", gain_threshold=gm)
             rel = adv / td[np.searchsorted(tf_td, tf)]
             points += tf.size
-            wins = adv > _FLAT
+            wins = adv > FLAT
             verdicts.append("yes" if np.all(wins) else ("no" if not np.any(wins) else "mixed"))
             low = int(np.argmin(adv))
             # tf ascending: index 0 is the highest sensing frequency
-            text = (f"{_gamma(gm)}: +{adv[0]:.3f} ({100 * rel[0]:.0f}%) at {_num(1 / tf[0])} Hz, "
-                    f"smallest {adv[low]:+.3f} ({100 * rel[low]:.0f}%) at {_num(1 / tf[low])} Hz")
+            text = (
+                f"{_gamma(gm)}: +{adv[0]:.3f} ({100 * rel[0]:.0f}%) at {short_number(1 / tf[0])} Hz, "
+                f"smallest {adv[low]:+.3f} ({100 * rel[low]:.0f}%) at {short_number(1 / tf[low])} Hz"
+            )
             if not np.all(wins):
                 text += f", not ahead at {int(np.sum(~wins))} point(s)"
             parts.append(text)
         if verdicts:
-            claims.append(Claim("Proposed beats \"Time division\" at high sensing frequency", "2a",
-                                _combine(verdicts),
-                                f"Proposed - Time division [bit/s/Hz] at all {points} points: "
-                                + "; ".join(parts)))
+            claims.append(
+                Claim(
+                    'Proposed beats "Time division" at high sensing frequency',
+                    "2a",
+                    combine_verdicts(verdicts),
+                    f"Proposed - Time division [bit/s/Hz] at all {points} points: "
+                    + "; ".join(parts),
+                )
+            )
         if len(gammas) >= 2:
             curves = []
             for g_lo, g_hi in zip(gammas, gammas[1:]):
-                tf_lo, lo = _curve(fig, "proposed", "frame_length", gain_threshold=g_lo)
-                tf_hi, hi_ = _curve(fig, "proposed", "frame_length", gain_threshold=g_hi)
+                tf_lo, lo = curve(fig, "proposed", "frame_length", gain_threshold=g_lo)
+                tf_hi, hi_ = curve(fig, "proposed", "frame_length", gain_threshold=g_hi)
                 common, i_lo, i_hi = np.intersect1d(tf_lo, tf_hi, return_indices=True)
                 freq = 1 / common[::-1]
                 curves.append((f"Γ̃ {g_lo:g} to {g_hi:g}", freq, (lo[i_lo] - hi_[i_hi])[::-1]))
-            claim = _trend_claim("Higher Γ̃ hurts more at high sensing frequency", "2a", curves,
-                                 "Hz", "Loss of Proposed as Γ̃ steps up", increasing_x=True)
+            claim = trend_claim(
+                "Higher Γ̃ hurts more at high sensing frequency",
+                "2a",
+                curves,
+                "Hz",
+                "Loss of Proposed as Γ̃ steps up",
+                increasing_x=True,
+            )
             if claim is not None:
                 claims.append(claim)
     fig = results.get("2b")
@@ -287,9 +213,11 @@ def check_claims(results: Mapping[str, Any]) -> list[Claim]:
         if claim is not None:
             claims.append(claim)
     fig = results.get("2c")
-    if fig is not None and len(_values(fig, "gain_threshold")) >= 2:
-        curves = [_curve(fig, "proposed", "target_distance", gain_threshold=g)
-                  for g in _values(fig, "gain_threshold")]
+    if fig is not None and len(values(fig, "gain_threshold")) >= 2:
+        curves = [
+            curve(fig, "proposed", "target_distance", gain_threshold=g)
+            for g in values(fig, "gain_threshold")
+        ]
         d = curves[0][0]
         if all(np.array_equal(c[0], d) for c in curves) and d.size:
             rates = np.array([c[1] for c in curves])
@@ -298,19 +226,34 @@ def check_claims(results: Mapping[str, Any]) -> list[Claim]:
             far = int(np.argmax(spread))
             if np.any(near):
                 close = (spread[near] < 0.01) & (spread[near] < 0.2 * spread[far])
-                claims.append(Claim(
-                    "For D below about 100 m the rates under different Γ̃ almost coincide", "2c",
-                    "yes" if np.all(close) else ("no" if not np.any(close) else "mixed"),
-                    "spread (max - min)/mean of Proposed across Γ̃: "
-                    + ", ".join(f"{100 * s:.2f}% at D = {_num(x)} m" for x, s in zip(d[near], spread[near]))
-                    + f" (coinciding: below 1% and below a fifth of the largest spread, "
-                    f"{100 * spread[far]:.1f}% at D = {_num(d[far])} m)"))
+                claims.append(
+                    Claim(
+                        "For D below about 100 m the rates under different Γ̃ almost coincide",
+                        "2c",
+                        "yes" if np.all(close) else ("no" if not np.any(close) else "mixed"),
+                        "spread (max - min)/mean of Proposed across Γ̃: "
+                        + ", ".join(
+                            f"{100 * s:.2f}% at D = {short_number(x)} m"
+                            for x, s in zip(d[near], spread[near])
+                        )
+                        + f" (coinciding: below 1% and below a fifth of the largest spread, "
+                        f"{100 * spread[far]:.1f}% at D = {short_number(d[far])} m)",
+                    )
+                )
     fig = results.get("3")
     if fig is not None:
-        curves = [(_gamma(gm), *_paired(fig, "proposed", "precoder-only", "max_speed", gain_threshold=gm))
-                  for gm in _values(fig, "gain_threshold")]
-        claim = _trend_claim("Gain over \"Optimal precoder only\" grows with V_max", "3", curves, "m/s",
-                             "Proposed - Optimal precoder only", increasing_x=True)
+        curves = [
+            (_gamma(gm), *paired(fig, "proposed", "precoder-only", "max_speed", gain_threshold=gm))
+            for gm in values(fig, "gain_threshold")
+        ]
+        claim = trend_claim(
+            'Gain over "Optimal precoder only" grows with V_max',
+            "3",
+            curves,
+            "m/s",
+            "Proposed - Optimal precoder only",
+            increasing_x=True,
+        )
         if claim is not None:
             claims.append(claim)
     return claims
@@ -325,10 +268,10 @@ def _base_value(result: Any, name: str = "gain_threshold") -> Any:
 def _degrades_faster(fig: Any) -> Claim | None:
     """Fig. 2(b): at every Γ̃ of the axis, the loss since the smallest Γ̃ is larger at a
     higher sensing frequency (every pair of neighbouring frequencies, every Γ̃)."""
-    tfs = _values(fig, "frame_length")  # ascending T_f: descending frequency
+    tfs = values(fig, "frame_length")  # ascending T_f: descending frequency
     losses, grid = [], None
     for tf in tfs:
-        g, p = _curve(fig, "proposed", "gain_threshold", frame_length=tf)
+        g, p = curve(fig, "proposed", "gain_threshold", frame_length=tf)
         if g.size < 2:
             continue
         if grid is None:
@@ -339,28 +282,32 @@ def _degrades_faster(fig: Any) -> Claim | None:
     if len(losses) < 2 or grid is None:
         return None
     loss = np.array([lo for _, lo in losses])  # (frequencies, gammas), highest frequency first
-    freq = [f"{_num(1 / tf)} Hz" for tf, _ in losses]
+    freq = [f"{short_number(1 / tf)} Hz" for tf, _ in losses]
     # Every neighbouring pair of frequencies at every Γ̃ beyond the first: does the
     # higher frequency lose more?
     more = loss[:-1, 1:] - loss[1:, 1:]
-    ordered, against = more > _FLAT, more < -_FLAT
+    ordered, against = more > FLAT, more < -FLAT
     verdict = "yes" if not np.any(against) else ("no" if not np.any(ordered) else "mixed")
-    pairs = [f"{freq[k]} loses more than {freq[k + 1]} at {int(np.sum(ordered[k]))} of "
-             f"{ordered.shape[1]} Γ̃ values" for k in range(len(freq) - 1)]
+    pairs = [
+        f"{freq[k]} loses more than {freq[k + 1]} at {int(np.sum(ordered[k]))} of "
+        f"{ordered.shape[1]} Γ̃ values"
+        for k in range(len(freq) - 1)
+    ]
     shown = [k for k in range(1, grid.size) if k == grid.size - 1 or grid[k] == _base_value(fig)]
-    text = ("; ".join(pairs) + f". Loss of Proposed since Γ̃ = {grid[0]:g} at "
-            f"{', '.join(freq)}: " + "; ".join(
-                f"{loss[0, k]:.3f}, " + ", ".join(f"{v:.3f}" for v in loss[1:, k]) + f" at Γ̃ = {grid[k]:g}"
-                for k in shown))
-    text += (" (the paper's sentence is garbled: \"...under higher sensing frequency degrades "
-             "faster as compared to that with a higher one\"; read as: than with a lower one)")
-    return Claim("As Γ̃ grows, the rate at higher sensing frequency degrades faster", "2b",
-                 verdict, text)
-
-
-def claims_markdown(claims: Sequence[Claim]) -> str:
-    """The claims as a Markdown table (verdicts other than "yes" in bold)."""
-    lines = ["| claim | figure | holds | evidence |", "|---|---|---|---|"]
-    lines += [f"| {c.claim} | {c.figure} | {c.verdict if c.verdict == 'yes' else f'**{c.verdict}**'} "
-              f"| {c.evidence} |" for c in claims]
-    return "\n".join(lines) + "\n"
+    text = (
+        "; ".join(pairs) + f". Loss of Proposed since Γ̃ = {grid[0]:g} at "
+        f"{', '.join(freq)}: "
+        + "; ".join(
+            f"{loss[0, k]:.3f}, "
+            + ", ".join(f"{v:.3f}" for v in loss[1:, k])
+            + f" at Γ̃ = {grid[k]:g}"
+            for k in shown
+        )
+    )
+    text += (
+        " (the paper's sentence is garbled: \"...under higher sensing frequency degrades "
+        'faster as compared to that with a higher one"; read as: than with a lower one)'
+    )
+    return Claim(
+        "As Γ̃ grows, the rate at higher sensing frequency degrades faster", "2b", verdict, text
+    )

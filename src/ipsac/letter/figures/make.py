@@ -42,69 +42,81 @@ from pathlib import Path
 from typing import Any
 
 from ipsac.core.errors import ParameterError
-from ipsac.core.files import atomic_text_file, atomic_write_text, save_figure
-# Re-exported: tests, benchmarks and the CLI import these names from ipsac.letter.figures.make.
-from ipsac.letter.figures.claims import VERDICTS, Claim, check_claims, claims_markdown, read_results  # noqa: F401
-# The trend machinery, also used by the network model's claims (ipsac.network.figures.make).
-from ipsac.letter.figures.claims import _curve, _paired, _trend_claim, _values  # noqa: F401
-from ipsac.letter.figures.specs import _QUICK, _QUICK_STAMP, FIGURE_KEYS, FIGURES, TRAJECTORY, FigureSpec
-from ipsac.letter.params import SystemParams
+from ipsac.core.files import atomic_text_file, atomic_write_text
 from ipsac.letter.dispatch import SCHEMES, solve
 
-__all__ = ["FigureSpec", "FIGURES", "TRAJECTORY", "FIGURE_KEYS", "make_figures", "read_results", "Claim",
-           "check_claims", "claims_markdown", "VERDICTS"]
+# Re-exported: tests, benchmarks and the CLI import these names from ipsac.letter.figures.make.
+from ipsac.letter.figures.claims import VERDICTS, Claim, check_claims, claims_markdown, read_results
+
+# The trend machinery, also used by the network model's claims (ipsac.network.figures.make).
+from ipsac.letter.figures.specs import (
+    _QUICK,
+    _QUICK_STAMP,
+    FIGURE_KEYS,
+    FIGURES,
+    TRAJECTORY,
+    FigureSpec,
+)
+from ipsac.letter.params import SystemParams
+from ipsac.plotting.output import progress_enabled, save_png_pdf
+
+__all__ = [
+    "FigureSpec",
+    "FIGURES",
+    "TRAJECTORY",
+    "FIGURE_KEYS",
+    "make_figures",
+    "read_results",
+    "Claim",
+    "check_claims",
+    "claims_markdown",
+    "VERDICTS",
+]
 
 
 def _select(only: str | Iterable[str] | None) -> list[str]:
     if only is None:
         return list(FIGURE_KEYS)
-    names = [s.strip() for s in only.split(",")] if isinstance(only, str) else [str(s) for s in only]
+    names = (
+        [s.strip() for s in only.split(",")] if isinstance(only, str) else [str(s) for s in only]
+    )
     names = [n for n in names if n]
     names = [n[3:] if n.startswith("fig") and n[3:] in FIGURE_KEYS else n for n in names]
     unknown = [n for n in names if n not in FIGURE_KEYS]
     if unknown or not names:
-        raise ParameterError(f"only: unknown figure(s) {', '.join(map(repr, unknown)) or '(none given)'}; "
-                             f"choose from {', '.join(FIGURE_KEYS)}")
+        raise ParameterError(
+            f"only: unknown figure(s) {', '.join(map(repr, unknown)) or '(none given)'}; "
+            f"choose from {', '.join(FIGURE_KEYS)}"
+        )
     return [k for k in FIGURE_KEYS if k in names]
-
-
-def _progress_enabled(progress: bool | None) -> bool:
-    if progress is not None:
-        return bool(progress)
-    from ipsac.core.progress import stderr_is_terminal
-    return stderr_is_terminal()
-
-
-def _save(fig: Any, out: Path, stem: str) -> list[Path]:
-    from ipsac.letter.plotting import style
-
-    paths = []
-    with style():
-        for suffix in (".png", ".pdf"):
-            path = out / f"{stem}{suffix}"
-            # No creation date in the PDF, so that regenerated files only differ
-            # where the figure does.
-            save_figure(fig, path, metadata={"CreationDate": None} if suffix == ".pdf" else None)
-            paths.append(path)
-    return paths
 
 
 def _warn_invalid(result: Any, stem: str) -> None:
     bad = [r for r in result.rows if r["status"] == "ok" and r["valid"] is False]
     if bad:
         first = bad[0]
-        warnings.warn(f"{stem}: {len(bad)} solution(s) failed validation, e.g. scheme "
-                      f"{first['scheme']!r}; their rates are plotted anyway", RuntimeWarning,
-                      stacklevel=3)
+        warnings.warn(
+            f"{stem}: {len(bad)} solution(s) failed validation, e.g. scheme "
+            f"{first['scheme']!r}; their rates are plotted anyway",
+            RuntimeWarning,
+            stacklevel=3,
+        )
 
 
-def _sweep_figure(spec: FigureSpec, params: SystemParams, out: Path, *, quick: bool,
-                  schemes: Sequence[str], options: Mapping[str, Any] | None,
-                  run: Mapping[str, Any]) -> tuple[list[Path], Any]:
+def _sweep_figure(
+    spec: FigureSpec,
+    params: SystemParams,
+    out: Path,
+    *,
+    quick: bool,
+    schemes: Sequence[str],
+    options: Mapping[str, Any] | None,
+    run: Mapping[str, Any],
+) -> tuple[list[Path], Any]:
     import matplotlib.pyplot as plt
 
-    from ipsac.letter.plotting import plot_sweep, stamp
     from ipsac.engine.run import sweep
+    from ipsac.letter.plotting import plot_sweep, stamp
 
     base = spec.scenario(params, quick)
     opts = {k: v for k, v in (options or {}).items() if k in schemes} or None
@@ -115,21 +127,34 @@ def _sweep_figure(spec: FigureSpec, params: SystemParams, out: Path, *, quick: b
     default = {spec.x: getattr(base, spec.x)}
     if spec.group is not None:
         default[spec.group] = getattr(base, spec.group)
-    ax = plot_sweep(result, spec.x, group=spec.group, xscale=spec.xscale,
-                    transform=spec.transform, xlabel=spec.xlabel,
-                    group_format=spec.group_format, title=spec.title,
-                    highlight=None if quick else default,
-                    vlines=spec.marks(base) if spec.marks else ())
+    ax = plot_sweep(
+        result,
+        spec.x,
+        group=spec.group,
+        xscale=spec.xscale,
+        transform=spec.transform,
+        xlabel=spec.xlabel,
+        group_format=spec.group_format,
+        title=spec.title,
+        highlight=None if quick else default,
+        vlines=spec.marks(base) if spec.marks else (),
+    )
     if quick:
         stamp(ax.figure, _QUICK_STAMP)
     try:
-        return [csv_path, *_save(ax.figure, out, spec.stem)], result
+        return [csv_path, *save_png_pdf(ax.figure, out, spec.stem)], result
     finally:
         plt.close(ax.figure)
 
 
-def _trajectory_figure(params: SystemParams, out: Path, *, quick: bool, schemes: Sequence[str],
-                       options: Mapping[str, Any] | None) -> list[Path]:
+def _trajectory_figure(
+    params: SystemParams,
+    out: Path,
+    *,
+    quick: bool,
+    schemes: Sequence[str],
+    options: Mapping[str, Any] | None,
+) -> list[Path]:
     import matplotlib.pyplot as plt
 
     from ipsac.letter.plotting import plot_trajectory, stamp
@@ -145,18 +170,29 @@ def _trajectory_figure(params: SystemParams, out: Path, *, quick: bool, schemes:
         writer.writerow(["scheme", "kind", "t", "x", "average_rate"])
         for sol in sols:
             for t, x in zip(sol.times, sol.positions):
-                writer.writerow([sol.scheme, "breakpoint", repr(float(t)), repr(float(x)),
-                                 repr(sol.average_rate)])
+                writer.writerow(
+                    [
+                        sol.scheme,
+                        "breakpoint",
+                        repr(float(t)),
+                        repr(float(x)),
+                        repr(sol.average_rate),
+                    ]
+                )
             for s in sol.sensing:
-                writer.writerow([sol.scheme, "sensing", repr(s.start), repr(s.position),
-                                 repr(sol.average_rate)])
-    ax = plot_trajectory(sols, frames=(first, last),
-                         title=f"Trajectories, frames {first}-{last} "
-                               f"($T_f$ = {p.frame_length:g} s, $D$ = {p.target_distance:g} m)")
+                writer.writerow(
+                    [sol.scheme, "sensing", repr(s.start), repr(s.position), repr(sol.average_rate)]
+                )
+    ax = plot_trajectory(
+        sols,
+        frames=(first, last),
+        title=f"Trajectories, frames {first}-{last} "
+        f"($T_f$ = {p.frame_length:g} s, $D$ = {p.target_distance:g} m)",
+    )
     if quick:
         stamp(ax.figure, _QUICK_STAMP)
     try:
-        return [csv_path, *_save(ax.figure, out, TRAJECTORY["stem"])]
+        return [csv_path, *save_png_pdf(ax.figure, out, TRAJECTORY["stem"])]
     finally:
         plt.close(ax.figure)
 
@@ -165,11 +201,19 @@ def _trajectory_figure(params: SystemParams, out: Path, *, quick: bool, schemes:
 QUICK_CERTIFY_TIME = 0.25
 
 
-def make_figures(out_dir: str | PathLike[str], only: str | Iterable[str] | None = None,
-                 quick: bool = False, workers: int | None = None, dask: Any = None,
-                 progress: bool | None = None, cache_dir: str | PathLike[str] | None = None, *,
-                 params: SystemParams | None = None, schemes: Sequence[str] | None = None,
-                 options: Mapping[str, Mapping[str, Any]] | None = None) -> list[Path]:
+def make_figures(
+    out_dir: str | PathLike[str],
+    only: str | Iterable[str] | None = None,
+    quick: bool = False,
+    workers: int | None = None,
+    dask: Any = None,
+    progress: bool | None = None,
+    cache_dir: str | PathLike[str] | None = None,
+    *,
+    params: SystemParams | None = None,
+    schemes: Sequence[str] | None = None,
+    options: Mapping[str, Mapping[str, Any]] | None = None,
+) -> list[Path]:
     """Regenerate the paper's Section IV figures: sweep, CSV, PNG and PDF.
 
     Parameters
@@ -224,14 +268,16 @@ def make_figures(out_dir: str | PathLike[str], only: str | Iterable[str] | None 
     chosen = tuple(SCHEMES if schemes is None else schemes)
     bad = [s for s in chosen if s not in SCHEMES]
     if bad or not chosen:
-        raise ParameterError(f"schemes: unknown scheme(s) {', '.join(map(repr, bad)) or '(none)'}; "
-                             f"must be from {', '.join(SCHEMES)}")
+        raise ParameterError(
+            f"schemes: unknown scheme(s) {', '.join(map(repr, bad)) or '(none)'}; "
+            f"must be from {', '.join(SCHEMES)}"
+        )
     out = Path(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ParameterError(f"out_dir: cannot create {str(out)!r}: {exc.strerror or exc}") from exc
-    announce = _progress_enabled(progress)
+    announce = progress_enabled(progress)
     run = {"workers": workers, "dask": dask, "cache_dir": cache_dir, "progress": progress}
     written: list[Path] = []
     results: dict[str, Any] = {}
@@ -252,8 +298,10 @@ def make_figures(out_dir: str | PathLike[str], only: str | Iterable[str] | None 
         path = out / "claims.md"
         text = claims_markdown(claims)
         if quick:
-            text = ("Quick run (T = 40 s, coarse axes): a smoke test, not the paper's scenario; "
-                    "with few frames the start and end constraints weigh far more.\n\n" + text)
+            text = (
+                "Quick run (T = 40 s, coarse axes): a smoke test, not the paper's scenario; "
+                "with few frames the start and end constraints weigh far more.\n\n" + text
+            )
         _atomic_write(path, text)
         written.append(path)
     return written
@@ -264,10 +312,13 @@ def _make(keys, specs, base, out, quick, chosen, options, run, announce, results
     for key in keys:
         stem = specs[key].stem if key in specs else TRAJECTORY["stem"]
         if announce:
-            print(f"ipsac figures: {stem}{' (quick)' if quick else ''}", file=sys.stderr, flush=True)
+            print(
+                f"ipsac figures: {stem}{' (quick)' if quick else ''}", file=sys.stderr, flush=True
+            )
         if key in specs:
-            paths, results[key] = _sweep_figure(specs[key], base, out, quick=quick, schemes=chosen,
-                                                options=options, run=run)
+            paths, results[key] = _sweep_figure(
+                specs[key], base, out, quick=quick, schemes=chosen, options=options, run=run
+            )
             written += paths
         else:
             written += _trajectory_figure(base, out, quick=quick, schemes=chosen, options=options)

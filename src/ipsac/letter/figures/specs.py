@@ -45,17 +45,18 @@ def _gamma_label(gamma: Any) -> str:
 
 def _gamma_axis(fractions: Sequence[float]) -> Callable[[SystemParams], list[float]]:
     """Γ̃ values as fractions of the largest feasible one, ``M P_max / H^2``."""
+
     def values(base: SystemParams) -> list[float]:
         top = base.max_gain_threshold
         # Round all but the top value so that 0.025 * 4e-4 reads as 1e-05.
         return [top if f == 1 else float(f"{f * top:.12g}") for f in fractions]
+
     return values
 
 
 def _gamma_limit(base: SystemParams) -> list[tuple[float, str]]:
     """Fig. 2(b)'s right end: no position can sense beyond Γ̃ = M P_max / H^2."""
-    return [(base.max_gain_threshold,
-             r"largest $\tilde{\Gamma}$: $M P_{\max}/H^2$")]
+    return [(base.max_gain_threshold, r"largest $\tilde{\Gamma}$: $M P_{\max}/H^2$")]
 
 
 def _zip_distance(distances: Sequence[float]) -> list[tuple[float, float, float]]:
@@ -126,40 +127,74 @@ _QUICK_STAMP = "QUICK RUN (T = 40 s, coarse axes): not the paper's figure"
 
 FIGURES: tuple[FigureSpec, ...] = (
     FigureSpec(
-        key="2a", stem="fig2a_rate_vs_frequency", title="(a) Rate vs sensing frequency",
-        x="frame_length", group="gain_threshold",
-        vary={"frame_length": [0.5, 1.0, 2.0, 2.5, 4.0, 5.0, 10.0, 20.0],
-              "gain_threshold": [4e-5, 6e-5, 1e-4]},
+        key="2a",
+        stem="fig2a_rate_vs_frequency",
+        title="(a) Rate vs sensing frequency",
+        x="frame_length",
+        group="gain_threshold",
+        vary={
+            "frame_length": [0.5, 1.0, 2.0, 2.5, 4.0, 5.0, 10.0, 20.0],
+            "gain_threshold": [4e-5, 6e-5, 1e-4],
+        },
         quick_vary={"frame_length": [1.0, 5.0, 20.0], "gain_threshold": [6e-5, 1e-4]},
-        quick_base=_QUICK, xscale="log", transform=_sensing_frequency,
-        xlabel="Sensing frequency $1/T_f$ [Hz]", group_format=_gamma_label),
-    FigureSpec(
-        key="2b", stem="fig2b_rate_vs_threshold", title="(b) Rate vs beam pattern gain threshold",
-        x="gain_threshold", group="frame_length",
-        vary={"gain_threshold": _gamma_axis([0.025, 0.05, 0.1, 0.15, 0.2, 0.25, 0.375, 0.5,
-                                             0.625, 0.75, 0.875, 0.975, 1.0]),
-              "frame_length": [1.0, 5.0, 20.0]},
-        quick_vary={"gain_threshold": _gamma_axis([0.025, 0.5, 1.0]), "frame_length": [5.0, 20.0]},
-        quick_base=_QUICK, transform=_per_1e4,
-        xlabel=r"Beam pattern gain threshold $\tilde{\Gamma}$ [$\times 10^{-4}$]",
-        group_format=_frequency_label, marks=_gamma_limit),
-    FigureSpec(
-        key="2c", stem="fig2c_rate_vs_distance", title="(c) Rate vs target distance",
-        x="target_distance", group="gain_threshold",
-        vary={("target_distance", "start", "end"): _zip_distance(range(50, 601, 50)),
-              "gain_threshold": [4e-5, 6e-5, 1e-4]},
-        quick_vary={("target_distance", "start", "end"): _zip_distance([50, 300, 600]),
-                    "gain_threshold": [6e-5]},
         quick_base=_QUICK,
-        xlabel=r"Target distance $D$ [m] ($x_I = x_F = D$)", group_format=_gamma_label),
+        xscale="log",
+        transform=_sensing_frequency,
+        xlabel="Sensing frequency $1/T_f$ [Hz]",
+        group_format=_gamma_label,
+    ),
     FigureSpec(
-        key="3", stem="fig3_rate_vs_speed", title="Rate vs maximum speed",
-        x="max_speed", group="gain_threshold",
-        vary={"max_speed": [5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0, 60.0],
-              "gain_threshold": [6e-5, 1e-4]},
+        key="2b",
+        stem="fig2b_rate_vs_threshold",
+        title="(b) Rate vs beam pattern gain threshold",
+        x="gain_threshold",
+        group="frame_length",
+        vary={
+            "gain_threshold": _gamma_axis(
+                [0.025, 0.05, 0.1, 0.15, 0.2, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875, 0.975, 1.0]
+            ),
+            "frame_length": [1.0, 5.0, 20.0],
+        },
+        quick_vary={"gain_threshold": _gamma_axis([0.025, 0.5, 1.0]), "frame_length": [5.0, 20.0]},
+        quick_base=_QUICK,
+        transform=_per_1e4,
+        xlabel=r"Beam pattern gain threshold $\tilde{\Gamma}$ [$\times 10^{-4}$]",
+        group_format=_frequency_label,
+        marks=_gamma_limit,
+    ),
+    FigureSpec(
+        key="2c",
+        stem="fig2c_rate_vs_distance",
+        title="(c) Rate vs target distance",
+        x="target_distance",
+        group="gain_threshold",
+        vary={
+            ("target_distance", "start", "end"): _zip_distance(range(50, 601, 50)),
+            "gain_threshold": [4e-5, 6e-5, 1e-4],
+        },
+        quick_vary={
+            ("target_distance", "start", "end"): _zip_distance([50, 300, 600]),
+            "gain_threshold": [6e-5],
+        },
+        quick_base=_QUICK,
+        xlabel=r"Target distance $D$ [m] ($x_I = x_F = D$)",
+        group_format=_gamma_label,
+    ),
+    FigureSpec(
+        key="3",
+        stem="fig3_rate_vs_speed",
+        title="Rate vs maximum speed",
+        x="max_speed",
+        group="gain_threshold",
+        vary={
+            "max_speed": [5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0, 60.0],
+            "gain_threshold": [6e-5, 1e-4],
+        },
         quick_vary={"max_speed": [5.0, 30.0, 60.0], "gain_threshold": [6e-5]},
         quick_base=_QUICK,
-        xlabel=r"Maximum speed $V_{\max}$ [m/s]", group_format=_gamma_label),
+        xlabel=r"Maximum speed $V_{\max}$ [m/s]",
+        group_format=_gamma_label,
+    ),
 )
 
 #: The trajectory figure: stem and the frames shown.

@@ -12,8 +12,12 @@ import numpy as np
 
 from ipsac.core.errors import InfeasibleError
 from ipsac.letter.params import SystemParams
-from ipsac.letter.plans import (_proposed_plan, plan_solution, require_sensing_region,
-                                sensing_location)
+from ipsac.letter.plans import (
+    _proposed_plan,
+    plan_solution,
+    require_sensing_region,
+    sensing_location,
+)
 from ipsac.letter.solution import Solution
 
 __all__ = ["upper_bound", "proposed", "benchmark"]
@@ -34,8 +38,16 @@ def upper_bound(params: SystemParams) -> Solution:
     ts = np.where(l % 2 == 1, (l - 1) * tf, l * tf - tau0)
     xs = np.full(L, loc["x_r"])
     end = loc["x_r"] if L % 2 == 0 else math.copysign(loc["turn"], loc["x_r"])
-    sol = plan_solution(params, "upper-bound", xs, ts, start=loc["x_r"], end=end,
-                        free_endpoints=True, info=dict(loc))
+    sol = plan_solution(
+        params,
+        "upper-bound",
+        xs,
+        ts,
+        start=loc["x_r"],
+        end=end,
+        free_endpoints=True,
+        info=dict(loc),
+    )
     return sol
 
 
@@ -73,8 +85,9 @@ def proposed(params: SystemParams) -> Solution:
     """
     loc = sensing_location(params)
     xs, ts = _proposed_plan(params, loc["x_r"])
-    return plan_solution(params, "proposed", xs, ts, start=params.x_start, end=params.x_end,
-                         info={"x_r": loc["x_r"]})
+    return plan_solution(
+        params, "proposed", xs, ts, start=params.x_start, end=params.x_end, info={"x_r": loc["x_r"]}
+    )
 
 
 def benchmark(params: SystemParams, *, time_division: bool) -> Solution:
@@ -97,11 +110,22 @@ def benchmark(params: SystemParams, *, time_division: bool) -> Solution:
     ts = (np.arange(L) * tf).astype(float)
     ts[0] = abs(params.x_start - d) / v
     if ts[0] > tf - tau0 + 1e-12 * tf:
-        raise InfeasibleError(f"benchmarks: start = {params.x_start:g} m is too far from the target "
-                              f"D = {d:g} m to begin sensing over it within the first frame")
+        raise InfeasibleError(
+            f"benchmarks: start = {params.x_start:g} m is too far from the target "
+            f"D = {d:g} m to begin sensing over it within the first frame"
+        )
     if abs(params.x_end - d) > v * (params.duration - ts[-1] - tau0) * (1 + 1e-12):
-        raise InfeasibleError(f"benchmarks: end = {params.x_end:g} m cannot be reached from the "
-                              f"target D = {d:g} m after the last frame's sensing")
+        raise InfeasibleError(
+            f"benchmarks: end = {params.x_end:g} m cannot be reached from the "
+            f"target D = {d:g} m after the last frame's sensing"
+        )
     name = "time-division" if time_division else "precoder-only"
-    return plan_solution(params, name, np.full(L, d), ts, start=params.x_start, end=params.x_end,
-                         data=not time_division)
+    return plan_solution(
+        params,
+        name,
+        np.full(L, d),
+        ts,
+        start=params.x_start,
+        end=params.x_end,
+        data=not time_division,
+    )

@@ -46,31 +46,70 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ipsac.letter.certificate.certify import certify_solution
 from ipsac.core.errors import InfeasibleError, ParameterError
+from ipsac.letter.certificate.certify import certify_solution
 from ipsac.letter.model import optimal_precoder, sensing_snr
-from ipsac.letter.schemes.optimal_lattice import DPResult, Lattice, dp_solve, lattice_cost, lattice_for
 from ipsac.letter.params import SystemParams
-from ipsac.letter.plans import plan_solution, plan_terms, plan_throughput, proposed_plan, sensing_windows, viterbi
+from ipsac.letter.plans import (
+    plan_solution,
+    plan_terms,
+    plan_throughput,
+    proposed_plan,
+    sensing_windows,
+    viterbi,
+)
+from ipsac.letter.schemes.optimal_lattice import (
+    DPResult,
+    Lattice,
+    dp_solve,
+    lattice_cost,
+    lattice_for,
+)
 from ipsac.letter.solution import SensingInterval, Solution
 
-__all__ = ["Lattice", "lattice_for", "lattice_cost", "optimal", "dp_solve", "DPResult", "refine_plan"]
+__all__ = [
+    "Lattice",
+    "lattice_for",
+    "lattice_cost",
+    "optimal",
+    "dp_solve",
+    "DPResult",
+    "refine_plan",
+]
 
 
-def _lattice_solution(params: SystemParams, dp: DPResult, free_endpoints: bool,
-                      info: dict[str, Any]) -> Solution:
+def _lattice_solution(
+    params: SystemParams, dp: DPResult, free_endpoints: bool, info: dict[str, Any]
+) -> Solution:
     w = optimal_precoder(params, dp.sensing_positions)
     snr = sensing_snr(params, dp.sensing_positions)
-    sensing = [SensingInterval(frame=l + 1, start=float(t), end=float(t + params.sensing_time),
-                               position=float(x), precoder=w[l], snr=float(snr[l]))
-               for l, (t, x) in enumerate(zip(dp.sensing_starts, dp.sensing_positions))]
-    return Solution.build(params, "optimal", dp.times, dp.positions, sensing,
-                          free_endpoints=free_endpoints, info=info)
+    sensing = [
+        SensingInterval(
+            frame=l + 1,
+            start=float(t),
+            end=float(t + params.sensing_time),
+            position=float(x),
+            precoder=w[l],
+            snr=float(snr[l]),
+        )
+        for l, (t, x) in enumerate(zip(dp.sensing_starts, dp.sensing_positions))
+    ]
+    return Solution.build(
+        params, "optimal", dp.times, dp.positions, sensing, free_endpoints=free_endpoints, info=info
+    )
 
 
-def refine_plan(params: SystemParams, xs: NDArray[np.float64], ts: NDArray[np.float64],
-                start: float, end: float, *, step: float, tol: float = 1e-8,
-                max_rounds: int = 400) -> tuple[NDArray[np.float64], NDArray[np.float64], float, int]:
+def refine_plan(
+    params: SystemParams,
+    xs: NDArray[np.float64],
+    ts: NDArray[np.float64],
+    start: float,
+    end: float,
+    *,
+    step: float,
+    tol: float = 1e-8,
+    max_rounds: int = 400,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], float, int]:
     """Improve a feasible sensing plan in the continuum by Viterbi pattern search.
 
     Each round offers every sensing point the 9 joint moves ``(x + i h, t + j h / V)``,
@@ -122,10 +161,18 @@ def refine_plan(params: SystemParams, xs: NDArray[np.float64], ts: NDArray[np.fl
     return xs, ts, value, rounds
 
 
-def optimal(params: SystemParams, *, time_step: float | None = None, refine: bool = True,
-            free_endpoints: bool = False, certify: bool = True, gap_tol: float = 1e-6,
-            certify_time: float = 2.0, memory_budget: float = 2e9,
-            time_budget: float = 60.0) -> Solution:
+def optimal(
+    params: SystemParams,
+    *,
+    time_step: float | None = None,
+    refine: bool = True,
+    free_endpoints: bool = False,
+    certify: bool = True,
+    gap_tol: float = 1e-6,
+    certify_time: float = 2.0,
+    memory_budget: float = 2e9,
+    time_budget: float = 60.0,
+) -> Solution:
     """Optimum of (P3), bracketed: lattice DP, continuous refinement, rigorous upper bound.
 
     Parameters
@@ -178,8 +225,13 @@ def optimal(params: SystemParams, *, time_step: float | None = None, refine: boo
     dp: DPResult | None = None
     status = "ok"
     try:
-        dp = dp_solve(params, time_step, free_endpoints=free_endpoints,
-                      memory_budget=memory_budget, time_budget=0.5 * time_budget)
+        dp = dp_solve(
+            params,
+            time_step,
+            free_endpoints=free_endpoints,
+            memory_budget=memory_budget,
+            time_budget=0.5 * time_budget,
+        )
     except ParameterError as exc:
         if "budget" not in str(exc):
             raise
@@ -187,15 +239,28 @@ def optimal(params: SystemParams, *, time_step: float | None = None, refine: boo
     except InfeasibleError:
         status = "infeasible"  # (P3) is feasible (checked above) but not on this lattice
     if dp is None and (free_endpoints or not refine):
-        raise InfeasibleError(f"optimal: the lattice cannot resolve this scenario ({status}); "
-                              "use refine=True and free_endpoints=False for the Proposed-based answer")
-    info: dict[str, Any] = {"lattice_rate": math.nan, "time_step": math.nan, "dx": math.nan,
-                            "cells": 0, "refined": False, "refine_rounds": 0, "lattice": status}
+        raise InfeasibleError(
+            f"optimal: the lattice cannot resolve this scenario ({status}); "
+            "use refine=True and free_endpoints=False for the Proposed-based answer"
+        )
+    info: dict[str, Any] = {
+        "lattice_rate": math.nan,
+        "time_step": math.nan,
+        "dx": math.nan,
+        "cells": 0,
+        "refined": False,
+        "refine_rounds": 0,
+        "lattice": status,
+    }
     lattice = None
     if dp is not None:
         lat = dp.lattice
-        info.update(lattice_rate=dp.throughput / params.duration, time_step=lat.dt, dx=lat.dx,
-                    cells=lat.size)
+        info.update(
+            lattice_rate=dp.throughput / params.duration,
+            time_step=lat.dt,
+            dx=lat.dx,
+            cells=lat.size,
+        )
         lattice = _lattice_solution(params, dp, free_endpoints, dict(info))
         if not refine or free_endpoints:
             return lattice
@@ -220,7 +285,9 @@ def optimal(params: SystemParams, *, time_step: float | None = None, refine: boo
             best = (xs, ts, value, name)
     xs, ts, value, name = best
     info.update(refined=True, refine_rounds=rounds, refined_from=name)
-    sol = plan_solution(params, "optimal", xs, ts, start=params.x_start, end=params.x_end, info=info)
+    sol = plan_solution(
+        params, "optimal", xs, ts, start=params.x_start, end=params.x_end, info=info
+    )
     if lattice is not None and lattice.throughput > sol.throughput:
         sol = lattice
     if not certify:

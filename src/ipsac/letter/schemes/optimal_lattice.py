@@ -76,10 +76,16 @@ def _span(params: SystemParams, free_endpoints: bool) -> tuple[float, float]:
         lo, hi = max(min(0.0, lo_s), -far), min(max(0.0, hi_s), far)
     else:
         reach = params.max_speed * params.duration
-        lo = max(min(0.0, params.x_start, params.x_end, lo_s),
-                 max(params.x_start, params.x_end) - reach, -far - abs(params.x_start) - abs(params.x_end))
-        hi = min(max(0.0, params.x_start, params.x_end, hi_s),
-                 min(params.x_start, params.x_end) + reach, far + abs(params.x_start) + abs(params.x_end))
+        lo = max(
+            min(0.0, params.x_start, params.x_end, lo_s),
+            max(params.x_start, params.x_end) - reach,
+            -far - abs(params.x_start) - abs(params.x_end),
+        )
+        hi = min(
+            max(0.0, params.x_start, params.x_end, hi_s),
+            min(params.x_start, params.x_end) + reach,
+            far + abs(params.x_start) + abs(params.x_end),
+        )
     return lo, max(hi, lo)
 
 
@@ -98,9 +104,14 @@ def lattice_cost(steps: int, sense_steps: int, cells: int, frames: int) -> tuple
     return mem, sec
 
 
-def lattice_for(params: SystemParams, time_step: float | None = None, *,
-                free_endpoints: bool = False, memory_budget: float = 2e9,
-                time_budget: float = 60.0) -> Lattice:
+def lattice_for(
+    params: SystemParams,
+    time_step: float | None = None,
+    *,
+    free_endpoints: bool = False,
+    memory_budget: float = 2e9,
+    time_budget: float = 60.0,
+) -> Lattice:
     """The DP lattice for ``params``, sized within a memory and time budget.
 
     Parameters
@@ -129,8 +140,12 @@ def lattice_for(params: SystemParams, time_step: float | None = None, *,
         target_dx = max(span_hi - span_lo, params.altitude) / 250.0
         q = v * tau0 / target_dx
         time_step = tau0 / math.floor(q) if q >= 1 else tau0 * max(1, round(1 / q))
-    if not (isinstance(time_step, (int, float)) and not isinstance(time_step, bool)
-            and math.isfinite(time_step) and time_step > 0):
+    if not (
+        isinstance(time_step, (int, float))
+        and not isinstance(time_step, bool)
+        and math.isfinite(time_step)
+        and time_step > 0
+    ):
         raise ParameterError(f"time_step: got {time_step!r}; must be a positive number of seconds")
     n = max(1, int(round(min(tf / time_step, 1e9))))
     if default_step:
@@ -144,9 +159,17 @@ def lattice_for(params: SystemParams, time_step: float | None = None, *,
         i_hi = int(math.ceil((span_hi - d) / dx)) + 1
         cells = i_hi - i_lo + 1
         mem, sec = lattice_cost(n, k, cells, params.frames)
-        lat = Lattice(steps=n, dt=dt, dx=dx, sense_steps=k,
-                      positions=d + dx * np.arange(i_lo, i_hi + 1, dtype=float)) if (
-            mem <= memory_budget and sec <= time_budget) else None
+        lat = (
+            Lattice(
+                steps=n,
+                dt=dt,
+                dx=dx,
+                sense_steps=k,
+                positions=d + dx * np.arange(i_lo, i_hi + 1, dtype=float),
+            )
+            if (mem <= memory_budget and sec <= time_budget)
+            else None
+        )
         return lat, mem, sec
 
     while True:
@@ -163,16 +186,17 @@ def lattice_for(params: SystemParams, time_step: float | None = None, *,
             raise ParameterError(
                 f"memory_budget/time_budget: the coarsest lattice (one step per frame) needs "
                 f"{mem:.3g} bytes and {sec:.3g} s, over the budget of {memory_budget:.3g} bytes "
-                f"and {time_budget:.3g} s")
+                f"and {time_budget:.3g} s"
+            )
         n = max(1, int(n / 1.5))
 
 
 # --------------------------------------------------------------------------- kernels
 @dataclass(frozen=True)
 class _Rewards:
-    hover: NDArray[np.float64]   # (N,)   f(x_c) dt
-    move: NDArray[np.float64]    # (N-1,) throughput of one step between c and c+1
-    sense: NDArray[np.float64]   # (N,)   k-step sensing hover, -inf where infeasible
+    hover: NDArray[np.float64]  # (N,)   f(x_c) dt
+    move: NDArray[np.float64]  # (N-1,) throughput of one step between c and c+1
+    sense: NDArray[np.float64]  # (N,)   k-step sensing hover, -inf where infeasible
 
 
 def _rewards(params: SystemParams, lat: Lattice) -> _Rewards:
@@ -180,13 +204,18 @@ def _rewards(params: SystemParams, lat: Lattice) -> _Rewards:
     f = communication_rate(params, x)
     hold = lat.sense_steps * lat.dt
     feasible = sensing_feasible(params, x)
-    rs = np.where(feasible, sensing_rate(params, np.where(feasible, x, params.target_distance)), 0.0)
+    rs = np.where(
+        feasible, sensing_rate(params, np.where(feasible, x, params.target_distance)), 0.0
+    )
     sense = np.where(feasible, params.sensing_time * rs + (hold - params.sensing_time) * f, _NEG)
-    return _Rewards(hover=f * lat.dt, move=segment_throughput(params, x[:-1], x[1:], lat.dt), sense=sense)
+    return _Rewards(
+        hover=f * lat.dt, move=segment_throughput(params, x[:-1], x[1:], lat.dt), sense=sense
+    )
 
 
-def _step(values: NDArray[np.float64], rw: _Rewards, record: bool
-          ) -> tuple[NDArray[np.float64], NDArray[np.int8] | None]:
+def _step(
+    values: NDArray[np.float64], rw: _Rewards, record: bool
+) -> tuple[NDArray[np.float64], NDArray[np.int8] | None]:
     """One lattice step: stay (0), arrive from the left (1) or from the right (2)."""
     stay = values + rw.hover
     left = np.full_like(values, _NEG)
@@ -202,15 +231,16 @@ def _step(values: NDArray[np.float64], rw: _Rewards, record: bool
 
 @dataclass
 class _FrameRun:
-    before_last: NDArray[np.float64]   # sensed-state values after n-1 steps, (B, N)
-    last: NDArray[np.float64]          # sensed-state values after n steps, (B, N)
+    before_last: NDArray[np.float64]  # sensed-state values after n-1 steps, (B, N)
+    last: NDArray[np.float64]  # sensed-state values after n steps, (B, N)
     choice_a: NDArray[np.int8] | None  # (n+1, B, N) moves into the not-yet-sensed state
     choice_b: NDArray[np.int8] | None  # (n+1, B, N) moves into the sensed state, 3 = sensing
-    first: int                         # first step computed by the lattice recursion
+    first: int  # first step computed by the lattice recursion
 
 
-def _run_frame(lat: Lattice, rw: _Rewards, init: NDArray[np.float64], first: int,
-               record: bool = False) -> _FrameRun:
+def _run_frame(
+    lat: Lattice, rw: _Rewards, init: NDArray[np.float64], first: int, record: bool = False
+) -> _FrameRun:
     """Run one frame from not-yet-sensed values ``init`` (B, N) given at step ``first``."""
     n, k = lat.steps, lat.sense_steps
     a_hist = {first: init}
@@ -274,9 +304,14 @@ class DPResult:
     sensing_positions: NDArray[np.float64]
 
 
-def dp_solve(params: SystemParams, time_step: float | None = None, *,
-             free_endpoints: bool = False, memory_budget: float = 2e9,
-             time_budget: float = 60.0) -> DPResult:
+def dp_solve(
+    params: SystemParams,
+    time_step: float | None = None,
+    *,
+    free_endpoints: bool = False,
+    memory_budget: float = 2e9,
+    time_budget: float = 60.0,
+) -> DPResult:
     """Globally optimal lattice trajectory of (P3) (or of (SP2) with ``free_endpoints``).
 
     Raises
@@ -284,8 +319,13 @@ def dp_solve(params: SystemParams, time_step: float | None = None, *,
     InfeasibleError
         If no lattice trajectory meets every constraint.
     """
-    lat = lattice_for(params, time_step, free_endpoints=free_endpoints,
-                      memory_budget=memory_budget, time_budget=time_budget)
+    lat = lattice_for(
+        params,
+        time_step,
+        free_endpoints=free_endpoints,
+        memory_budget=memory_budget,
+        time_budget=time_budget,
+    )
     rw = _rewards(params, lat)
     L, N = params.frames, lat.size
     eye = np.where(np.eye(N, dtype=bool), 0.0, _NEG)
@@ -319,8 +359,10 @@ def dp_solve(params: SystemParams, time_step: float | None = None, *,
         last_mid = u + end_vals
         value = float(np.max(last_mid)) if L > 1 else float(np.max(start_vals))
     if not np.isfinite(value):
-        raise InfeasibleError("no lattice trajectory meets the constraints (P1a)-(P1d): the "
-                              "scenario is infeasible or the lattice too coarse (try a smaller time_step)")
+        raise InfeasibleError(
+            "no lattice trajectory meets the constraints (P1a)-(P1d): the "
+            "scenario is infeasible or the lattice too coarse (try a smaller time_step)"
+        )
 
     # Frame boundaries (cells at the end of frames 1..L-1), by backtracking.
     if L == 1:
@@ -331,12 +373,24 @@ def dp_solve(params: SystemParams, time_step: float | None = None, *,
         for l in range(L - 3, -1, -1):
             bounds[l] = back[l, bounds[l + 1]]
     times, positions, s_t, s_x = _trace(params, lat, rw, bounds, free_endpoints, W)
-    return DPResult(lattice=lat, throughput=float(value), times=times, positions=positions,
-                    sensing_starts=s_t, sensing_positions=s_x)
+    return DPResult(
+        lattice=lat,
+        throughput=float(value),
+        times=times,
+        positions=positions,
+        sensing_starts=s_t,
+        sensing_positions=s_x,
+    )
 
 
-def _trace(params: SystemParams, lat: Lattice, rw: _Rewards, bounds: NDArray[np.intp],
-           free_endpoints: bool, W: NDArray[np.float64]):
+def _trace(
+    params: SystemParams,
+    lat: Lattice,
+    rw: _Rewards,
+    bounds: NDArray[np.intp],
+    free_endpoints: bool,
+    W: NDArray[np.float64],
+):
     """Recover the lattice path of every frame, given the cells at frame boundaries.
 
     The frames are re-run with their decisions recorded, one batch row per distinct
@@ -406,7 +460,7 @@ def _trace(params: SystemParams, lat: Lattice, rw: _Rewards, bounds: NDArray[np.
         grid_x[frames, first] = pos[cell]
         if first == 1:
             grid_x[frames, 0] = start_x
-    times = (np.arange(L)[:, None] * params.frame_length + np.arange(n + 1)[None] * dt)
+    times = np.arange(L)[:, None] * params.frame_length + np.arange(n + 1)[None] * dt
     times[:, -1] = (np.arange(L) + 1) * params.frame_length
     t = np.concatenate([times[:, :-1].ravel(), [params.duration]])
     x = np.concatenate([grid_x[:, :-1].ravel(), [grid_x[-1, -1]]])

@@ -24,7 +24,6 @@ from ipsac.core import beamforming
 from ipsac.core.errors import ParameterError
 from ipsac.network.scenario import Scenario
 
-
 _LN2 = math.log(2.0)
 _NEG = -np.inf
 
@@ -92,8 +91,12 @@ class CellLattice:
     def box(self) -> tuple[float, float, float, float]:
         """``(x0, x1, y0, y1)`` [m] covered by the cells."""
         h = self.spacing
-        return (self.origin[0], self.origin[0] + h * self.shape[0],
-                self.origin[1], self.origin[1] + h * self.shape[1])
+        return (
+            self.origin[0],
+            self.origin[0] + h * self.shape[0],
+            self.origin[1],
+            self.origin[1] + h * self.shape[1],
+        )
 
     @property
     def footprint(self) -> NDArray[np.bool_]:
@@ -134,8 +137,16 @@ def relaxed_moves(step: float, spacing: float) -> NDArray[np.int_]:
     return np.stack([di[ok], dj[ok]], axis=-1)
 
 
-def sensing_step(W: NDArray[np.float64], Wo: NDArray[np.float64], comm: Any, sens: Any, comm_o: Any,
-                 sens_o: Any, axis: int = 0, sparse: bool = False) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def sensing_step(
+    W: NDArray[np.float64],
+    Wo: NDArray[np.float64],
+    comm: Any,
+    sens: Any,
+    comm_o: Any,
+    sens_o: Any,
+    axis: int = 0,
+    sparse: bool = False,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Bellman step of the relaxed DPs (step 5 of :mod:`ipsac.network.certificate.certify`): one slot's reward.
 
     The slot serves only (the set of targets sensed stays) or senses a target ``j``
@@ -179,7 +190,9 @@ def sensing_step(W: NDArray[np.float64], Wo: NDArray[np.float64], comm: Any, sen
     return np.moveaxis(newV, 0, axis), newo
 
 
-def reachable_box(sc: Scenario, angle: float = 0.0) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def reachable_box(
+    sc: Scenario, angle: float = 0.0
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Bounding box, in the frame turned by ``angle``, of every point a feasible trajectory visits.
 
     Slot ``n`` lies within ``n V_max dt`` of ``q_I`` and ``(N - 1 - n) V_max dt`` of
@@ -200,15 +213,20 @@ def reachable_box(sc: Scenario, angle: float = 0.0) -> tuple[NDArray[np.float64]
     b = math.sqrt(max(a * a - f * f, 0.0))
     u = d / (2.0 * f) if f > 0 else np.array([1.0, 0.0])
     c_, s_ = math.cos(angle), math.sin(angle)
-    axes = np.array([[c_, s_], [-s_, c_]])            # the frame's axes in the scene
+    axes = np.array([[c_, s_], [-s_, c_]])  # the frame's axes in the scene
     centre = axes @ (0.5 * (qi + qf))
     cu = axes @ u
     half = np.sqrt(a * a * cu**2 + b * b * (1.0 - cu**2))
     return centre - half, centre + half
 
 
-def cell_lattice(sc: Scenario, spacing: float | None = None, margin: float | None = None,
-                 angle: float = 0.0, reach: bool = True) -> CellLattice:
+def cell_lattice(
+    sc: Scenario,
+    spacing: float | None = None,
+    margin: float | None = None,
+    angle: float = 0.0,
+    reach: bool = True,
+) -> CellLattice:
     """The lattice of the bound: cells over the box of the scene plus ``margin``.
 
     Parameters
@@ -237,9 +255,11 @@ def cell_lattice(sc: Scenario, spacing: float | None = None, margin: float | Non
     if not (margin >= 0 and not math.isnan(margin)):
         raise ParameterError(f"margin: must be a nonnegative length [m], got {margin!r}")
     c_, s_ = math.cos(angle), math.sin(angle)
-    pts = np.vstack([sc.user_xy, sc.target_xy, sc.start_xy[None], sc.end_xy[None]]) @ np.array([[c_, -s_], [s_, c_]])
+    pts = np.vstack([sc.user_xy, sc.target_xy, sc.start_xy[None], sc.end_xy[None]]) @ np.array(
+        [[c_, -s_], [s_, c_]]
+    )
     r_lo, r_hi = reachable_box(sc, angle)
-    r_lo, r_hi = r_lo - step, r_hi + step             # a move of room: every reachable point strictly inside
+    r_lo, r_hi = r_lo - step, r_hi + step  # a move of room: every reachable point strictly inside
     if not reach:
         r_lo, r_hi = np.full(2, -np.inf), np.full(2, np.inf)
     lo = np.maximum(pts.min(axis=0) - margin, r_lo)
@@ -247,11 +267,20 @@ def cell_lattice(sc: Scenario, spacing: float | None = None, margin: float | Non
     closed = bool(np.all(lo <= r_lo) and np.all(hi >= r_hi))
     shape = tuple(int(v) for v in np.maximum(np.ceil((hi - lo) / h), 1))
     if shape[0] * shape[1] > 4_000_000:
-        raise ParameterError(f"spacing: {h:g} m gives {shape[0]} x {shape[1]} cells; use a coarser lattice")
+        raise ParameterError(
+            f"spacing: {h:g} m gives {shape[0]} x {shape[1]} cells; use a coarser lattice"
+        )
     moves = relaxed_moves(step, h)
     band = int(np.abs(moves).max())
-    return CellLattice(spacing=h, origin=(float(lo[0]), float(lo[1])), shape=shape, moves=moves, band=band,
-                       angle=float(angle), closed=closed)
+    return CellLattice(
+        spacing=h,
+        origin=(float(lo[0]), float(lo[1])),
+        shape=shape,
+        moves=moves,
+        band=band,
+        angle=float(angle),
+        closed=closed,
+    )
 
 
 # ----------------------------------------------------------------------- rewards
@@ -279,9 +308,9 @@ def dirichlet_max(center: ArrayLike, radius: ArrayLike, m: int) -> NDArray[np.fl
     radius = np.asarray(radius, dtype=float)
     if m == 1:
         return np.ones(np.broadcast(center, radius).shape)
-    t0 = np.abs(center - 2.0 * np.round(center / 2.0))          # distance to nearest even integer
+    t0 = np.abs(center - 2.0 * np.round(center / 2.0))  # distance to nearest even integer
     tmin = np.clip(t0 - radius, 0.0, 1.0)
-    side = 1.0 / (m * math.sin(math.pi / m))                     # envelope at the first null
+    side = 1.0 / (m * math.sin(math.pi / m))  # envelope at the first null
     with np.errstate(divide="ignore"):
         env = 1.0 / (m * np.sin(0.5 * math.pi * tmin))
     bound = np.where(tmin < 2.0 / m, np.maximum(_dirichlet(tmin, m), side), env)
@@ -321,9 +350,13 @@ def _rate(sc: Scenario, d2: NDArray[np.float64], factor: Any = 1.0) -> NDArray[n
     return np.log1p(sc.gamma0 * sc.antennas * sc.max_power * factor / d2) / _LN2
 
 
-def region_rewards(sc: Scenario, centers: NDArray[np.float64], radius: NDArray[np.float64],
-                   du2: NDArray[np.float64],
-                   dt2: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def region_rewards(
+    sc: Scenario,
+    centers: NDArray[np.float64],
+    radius: NDArray[np.float64],
+    du2: NDArray[np.float64],
+    dt2: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Optimistic rates of step 4 of the module docstring over regions of any shape.
 
     Parameters
@@ -352,15 +385,16 @@ def region_rewards(sc: Scenario, centers: NDArray[np.float64], radius: NDArray[n
         d = np.sqrt(H2 + np.sum(diff**2, axis=-1))
         return diff[..., 0] / d, diff[..., 1] / d
 
-    phu, omu = cosines(sc.user_xy)                    # (K, *G)
-    pht, omt = cosines(sc.target_xy)                  # (J, *G)
+    phu, omu = cosines(sc.user_xy)  # (K, *G)
+    pht, omt = cosines(sc.target_xy)  # (J, *G)
     comm = _rate(sc, du2)
-    rad = radius * (1.0 / np.sqrt(dt2)[None] + 1.0 / np.sqrt(du2)[:, None])   # (K, J, *G)
-    rho = (dirichlet_max(pht[None] - phu[:, None], rad, sc.antennas_x)
-           * dirichlet_max(omt[None] - omu[:, None], rad, sc.antennas_y))
+    rad = radius * (1.0 / np.sqrt(dt2)[None] + 1.0 / np.sqrt(du2)[:, None])  # (K, J, *G)
+    rho = dirichlet_max(pht[None] - phu[:, None], rad, sc.antennas_x) * dirichlet_max(
+        omt[None] - omu[:, None], rad, sc.antennas_y
+    )
     ext = (slice(None),) + (None,) * (centers.ndim - 1)
     umin = sc.thresholds[ext] * dt2 ** (0.5 * sc.pathloss_exponent) / (sc.antennas * sc.max_power)
-    gain = beamforming.gain_factor(np.minimum(rho, 1.0), umin[None])         # NaN if infeasible
+    gain = beamforming.gain_factor(np.minimum(rho, 1.0), umin[None])  # NaN if infeasible
     isac = np.where(np.isnan(gain), _NEG, _rate(sc, du2[:, None], np.nan_to_num(gain)))
     return comm, isac
 
@@ -377,23 +411,30 @@ def cell_rewards(sc: Scenario, lat: CellLattice) -> CellRewards:
     -------
     CellRewards
     """
-    cf = lat.frame_centers                            # (nx, ny, 2), lattice frame
+    cf = lat.frame_centers  # (nx, ny, 2), lattice frame
     a = 0.5 * lat.spacing
     H2 = sc.altitude**2
 
     def dmin2(points: NDArray[np.float64]) -> NDArray[np.float64]:
         pf = lat.to_frame(points)[:, None, None, :]
-        near = np.clip(pf, cf - a, cf + a)                          # (P, nx, ny, 2)
+        near = np.clip(pf, cf - a, cf + a)  # (P, nx, ny, 2)
         return H2 + np.sum((near - pf) ** 2, axis=-1)
 
-    comm, isac = region_rewards(sc, lat.centers, np.full(lat.shape, a * math.sqrt(2.0)),
-                                dmin2(sc.user_xy), dmin2(sc.target_xy))
+    comm, isac = region_rewards(
+        sc,
+        lat.centers,
+        np.full(lat.shape, a * math.sqrt(2.0)),
+        dmin2(sc.user_xy),
+        dmin2(sc.target_xy),
+    )
 
     comm_out, isac_out = exterior_rewards(sc, lat)
     return CellRewards(comm=comm, isac=isac, comm_out=comm_out, isac_out=isac_out)
 
 
-def exterior_rewards(sc: Scenario, lat: CellLattice) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def exterior_rewards(
+    sc: Scenario, lat: CellLattice
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``comm_out`` (K,) and ``isac_out`` (K, J) of :class:`CellRewards`: the exterior of ``lat``'s box (step 6).
 
     ``-inf`` when ``lat.closed`` (no feasible trajectory reaches the exterior).
@@ -405,10 +446,16 @@ def exterior_rewards(sc: Scenario, lat: CellLattice) -> tuple[NDArray[np.float64
 
     def exterior(points: NDArray[np.float64]) -> NDArray[np.float64]:
         points = lat.to_frame(points)
-        inside = np.minimum.reduce([points[:, 0] - x0, x1 - points[:, 0], points[:, 1] - y0, y1 - points[:, 1]])
+        inside = np.minimum.reduce(
+            [points[:, 0] - x0, x1 - points[:, 0], points[:, 1] - y0, y1 - points[:, 1]]
+        )
         return H2 + np.maximum(inside, 0.0) ** 2
 
     comm_out = _rate(sc, exterior(sc.user_xy))
-    u_out = sc.thresholds * exterior(sc.target_xy) ** (0.5 * sc.pathloss_exponent) / (sc.antennas * sc.max_power)
+    u_out = (
+        sc.thresholds
+        * exterior(sc.target_xy) ** (0.5 * sc.pathloss_exponent)
+        / (sc.antennas * sc.max_power)
+    )
     isac_out = np.where(beamforming.sensing_feasible(u_out)[None, :], comm_out[:, None], _NEG)
     return comm_out, isac_out

@@ -194,17 +194,51 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ipsac.core.errors import ParameterError
-from ipsac.network.certificate.cells import (CellLattice, CellRewards, cell_lattice, cell_rewards, dirichlet_max, reachable_box,
-                          relaxed_moves)
-from ipsac.network.certificate.dp import _cell, _frame_dp, lagrangian_bound, triangle_bound, triangle_index, triangle_moves
+from ipsac.network.certificate.cells import (
+    CellLattice,
+    CellRewards,
+    cell_lattice,
+    cell_rewards,
+    dirichlet_max,
+    reachable_box,
+    relaxed_moves,
+)
+from ipsac.network.certificate.dp import (
+    _cell,
+    _frame_dp,
+    lagrangian_bound,
+    triangle_bound,
+    triangle_index,
+    triangle_moves,
+)
 from ipsac.network.certificate.faces import FaceLattice, face_bound, face_lattice, face_rewards
 from ipsac.network.certificate.refine import RefinedBound, ReversedPass, refined_face_bound
 from ipsac.network.scenario import Scenario
 
-__all__ = ["CellLattice", "NetworkBound", "FrameBound", "cell_lattice", "reachable_box", "relaxed_moves", "dirichlet_max",
-           "cell_rewards", "lagrangian_bound", "triangle_index", "triangle_moves", "triangle_bound",
-           "FaceLattice", "face_lattice", "face_rewards", "face_bound", "upper_bound", "refine_bound",
-           "PreparedRefinement", "prepare_refinement", "attach_refinement", "METHODS"]
+__all__ = [
+    "CellLattice",
+    "NetworkBound",
+    "FrameBound",
+    "cell_lattice",
+    "reachable_box",
+    "relaxed_moves",
+    "dirichlet_max",
+    "cell_rewards",
+    "lagrangian_bound",
+    "triangle_index",
+    "triangle_moves",
+    "triangle_bound",
+    "FaceLattice",
+    "face_lattice",
+    "face_rewards",
+    "face_bound",
+    "upper_bound",
+    "refine_bound",
+    "PreparedRefinement",
+    "prepare_refinement",
+    "attach_refinement",
+    "METHODS",
+]
 
 #: Final evaluations of :func:`upper_bound`: steps 5 (cells), 8 (triangles), 9 (faces).
 METHODS = ("cells", "triangles", "faces")
@@ -313,20 +347,32 @@ class NetworkBound:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary."""
-        return {"upper_bound": self.value, "spacing": self.spacing, "cells": list(self.shape),
-                "triangles": self.triangles, "method": self.method,
-                "dual_spacing": self.dual_spacing if math.isfinite(self.dual_spacing) else None,
-                "seconds": self.seconds,
-                "frames_value": self.frames_value if math.isfinite(self.frames_value) else None,
-                "chain_value": None if math.isinf(self.chain_value) else self.chain_value,
-                "refined": self.refined,
-                "parts": [{"kind": p.kind, "weight": p.weight, "value": p.value,
-                           "multipliers": p.multipliers.tolist(), "dual_iterations": len(p.dual_values),
-                           "uses_outside": p.uses_outside} for p in self.parts]}
+        return {
+            "upper_bound": self.value,
+            "spacing": self.spacing,
+            "cells": list(self.shape),
+            "triangles": self.triangles,
+            "method": self.method,
+            "dual_spacing": self.dual_spacing if math.isfinite(self.dual_spacing) else None,
+            "seconds": self.seconds,
+            "frames_value": self.frames_value if math.isfinite(self.frames_value) else None,
+            "chain_value": None if math.isinf(self.chain_value) else self.chain_value,
+            "refined": self.refined,
+            "parts": [
+                {
+                    "kind": p.kind,
+                    "weight": p.weight,
+                    "value": p.value,
+                    "multipliers": p.multipliers.tolist(),
+                    "dual_iterations": len(p.dual_values),
+                    "uses_outside": p.uses_outside,
+                }
+                for p in self.parts
+            ],
+        }
 
 
-def _dual(sc: Scenario, lat: CellLattice, rw: CellRewards, iterations: int, tol: float,
-          start, end):
+def _dual(sc: Scenario, lat: CellLattice, rw: CellRewards, iterations: int, tol: float, start, end):
     """Proximal cutting-plane minimization of the dual function over ``lambda >= 0``."""
     from scipy.optimize import linprog
 
@@ -341,7 +387,7 @@ def _dual(sc: Scenario, lat: CellLattice, rw: CellRewards, iterations: int, tol:
     for _ in range(iterations):
         res = _frame_dp(sc, lat, rw, lam, True, start, end)
         g = res.value
-        sub = res.served - sc.min_rate              # a subgradient d g / d lambda
+        sub = res.served - sc.min_rate  # a subgradient d g / d lambda
         history.append(g)
         cuts.append((lam.copy(), g, sub))
         if best is None or g < best[0] - 1e-12:
@@ -355,7 +401,9 @@ def _dual(sc: Scenario, lat: CellLattice, rw: CellRewards, iterations: int, tol:
         lo = np.maximum(best[1] - radius, 0.0)
         hi = best[1] + radius
         with native_quiet():  # HiGHS's C++ may print to fd 1 whatever its options say
-            lp = linprog(c, A_ub=A, b_ub=bvec, bounds=list(zip(lo, hi)) + [(None, None)], method="highs")
+            lp = linprog(
+                c, A_ub=A, b_ub=bvec, bounds=list(zip(lo, hi)) + [(None, None)], method="highs"
+            )
         if lp.status != 0:
             break
         if best[0] - lp.x[-1] <= tol * max(abs(best[0]), 1.0):
@@ -366,10 +414,20 @@ def _dual(sc: Scenario, lat: CellLattice, rw: CellRewards, iterations: int, tol:
     return best, history
 
 
-def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: float | None = None,
-                margin: float | None = None, iterations: int = 15, tol: float = 1e-4,
-                triangles: bool = False, method: str | None = None, directions: int = 4,
-                rotations: int = 2, chain_frames: int = 3) -> NetworkBound:
+def upper_bound(
+    sc: Scenario,
+    spacing: float | None = None,
+    *,
+    dual_spacing: float | None = None,
+    margin: float | None = None,
+    iterations: int = 15,
+    tol: float = 1e-4,
+    triangles: bool = False,
+    method: str | None = None,
+    directions: int = 4,
+    rotations: int = 2,
+    chain_frames: int = 3,
+) -> NetworkBound:
     """Upper bound on (J-12): relaxed-lattice DPs at multipliers chosen by a dual method.
 
     Parameters
@@ -417,8 +475,10 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
     if method is None:
         method = "triangles" if triangles else "faces"
     if method not in METHODS or (triangles and method != "triangles"):
-        raise ParameterError(f"method: one of {', '.join(METHODS)} (triangles=True means 'triangles'), "
-                             f"got {method!r}")
+        raise ParameterError(
+            f"method: one of {', '.join(METHODS)} (triangles=True means 'triangles'), "
+            f"got {method!r}"
+        )
     step = sc.step
     if not isinstance(rotations, int) or rotations < 1:
         raise ParameterError(f"rotations: must be an integer >= 1, got {rotations!r}")
@@ -426,15 +486,25 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
         raise ParameterError(f"chain_frames: must be an integer >= 0, got {chain_frames!r}")
     faces = None
     if method == "faces":
-        faces = [face_lattice(sc, spacing, directions, margin, angle=k * math.pi / (directions * rotations))
-                 for k in range(rotations)]
-    fine = faces[0].base if faces is not None else cell_lattice(sc, step / 2.0 if spacing is None else spacing,
-                                                                 margin)
+        faces = [
+            face_lattice(
+                sc, spacing, directions, margin, angle=k * math.pi / (directions * rotations)
+            )
+            for k in range(rotations)
+        ]
+    fine = (
+        faces[0].base
+        if faces is not None
+        else cell_lattice(sc, step / 2.0 if spacing is None else spacing, margin)
+    )
     coarse = cell_lattice(sc, step if dual_spacing is None else dual_spacing, margin)
     L = sc.num_frames
     qi, qf = sc.start_xy, sc.end_xy
-    kinds = [("only", 1, qi, qf)] if L == 1 else \
-        [("first", 1, qi, None), ("middle", L - 2, None, None), ("last", 1, None, qf)]
+    kinds = (
+        [("only", 1, qi, qf)]
+        if L == 1
+        else [("first", 1, qi, None), ("middle", L - 2, None, None), ("last", 1, None, qf)]
+    )
     rw_c = cell_rewards(sc, coarse)
     if faces is not None:
         rw_f = [face_rewards(sc, f) for f in faces]
@@ -446,16 +516,23 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
     for kind, weight, a, b in kinds:
         if weight == 0:
             continue
-        (gc, lam, res), history = _dual(sc, coarse, rw_c, iterations, tol, _cell(coarse, a), _cell(coarse, b))
+        (gc, lam, res), history = _dual(
+            sc, coarse, rw_c, iterations, tol, _cell(coarse, a), _cell(coarse, b)
+        )
         if whole:
-            value = min(history)        # the chain (step 10) bounds every frame on faces
+            value = min(history)  # the chain (step 10) bounds every frame on faces
         elif faces is not None:
             # the coarse lattice's multipliers or none (the faces' relaxed paths often meet the
             # QoS at 0), on every rotated copy: the smallest of these bounds
             cands = [lam] + ([np.zeros_like(lam)] if np.any(lam > 0) else [])
-            value, _, lam = min(((face_bound(sc, f, m, start=a, end=b, rewards=r), i, m)
-                                 for f, r in zip(faces, rw_f) for i, m in enumerate(cands)),
-                                key=lambda t: t[0])
+            value, _, lam = min(
+                (
+                    (face_bound(sc, f, m, start=a, end=b, rewards=r), i, m)
+                    for f, r in zip(faces, rw_f)
+                    for i, m in enumerate(cands)
+                ),
+                key=lambda t: t[0],
+            )
         elif method == "triangles":
             value = triangle_bound(sc, fine, lam, start=a, end=b, rewards=rw_f)
         elif rw_f is rw_c:
@@ -465,15 +542,39 @@ def upper_bound(sc: Scenario, spacing: float | None = None, *, dual_spacing: flo
         inside = res.path[:, 0] >= 0
         path = np.full((sc.slots_per_frame, 2), np.nan)
         path[inside] = coarse.centers[res.path[inside, 0], res.path[inside, 1]]
-        parts.append(FrameBound(kind=kind, weight=weight, value=float(value), multipliers=lam,
-                                dual_values=tuple(history), uses_outside=res.uses_outside, path=path))
+        parts.append(
+            FrameBound(
+                kind=kind,
+                weight=weight,
+                value=float(value),
+                multipliers=lam,
+                dual_values=tuple(history),
+                uses_outside=res.uses_outside,
+                path=path,
+            )
+        )
     value = sum(p.weight * p.value for p in parts) / L
-    chain, angle, rows = _chain_bound(sc, faces, rw_f, parts, chain_frames) if chained else (math.inf, math.nan, None)
-    return NetworkBound(value=float(min(value, chain)), parts=tuple(parts), spacing=fine.spacing,
-                        shape=fine.shape, dual_spacing=coarse.spacing, seconds=time.perf_counter() - t0,
-                        triangles=method == "triangles", method=method, frames_value=float(value),
-                        chain_value=float(chain), chain_angle=angle, chain_multipliers=rows,
-                        directions=directions, margin=margin)
+    chain, angle, rows = (
+        _chain_bound(sc, faces, rw_f, parts, chain_frames)
+        if chained
+        else (math.inf, math.nan, None)
+    )
+    return NetworkBound(
+        value=float(min(value, chain)),
+        parts=tuple(parts),
+        spacing=fine.spacing,
+        shape=fine.shape,
+        dual_spacing=coarse.spacing,
+        seconds=time.perf_counter() - t0,
+        triangles=method == "triangles",
+        method=method,
+        frames_value=float(value),
+        chain_value=float(chain),
+        chain_angle=angle,
+        chain_multipliers=rows,
+        directions=directions,
+        margin=margin,
+    )
 
 
 def _chain_bound(sc: Scenario, faces, rewards, parts, chain_frames: int):
@@ -496,8 +597,19 @@ def _chain_bound(sc: Scenario, faces, rewards, parts, chain_frames: int):
         cands = [np.array(rows)]
         if np.any(cands[0] > 0):
             cands.append(np.zeros_like(cands[0]))
-        return min(((face_bound(sc, f, m, start=start, end=end, rewards=r, frames=frames), f.base.angle, i, m)
-                    for f, r in zip(faces, rewards) for i, m in enumerate(cands)), key=lambda t: t[:3])
+        return min(
+            (
+                (
+                    face_bound(sc, f, m, start=start, end=end, rewards=r, frames=frames),
+                    f.base.angle,
+                    i,
+                    m,
+                )
+                for f, r in zip(faces, rewards)
+                for i, m in enumerate(cands)
+            ),
+            key=lambda t: t[:3],
+        )
 
     if L <= 2 * chain_frames:
         rows = [lam["first"]] + [lam.get("middle", zero)] * (L - 2) + [lam["last"]]
@@ -549,8 +661,15 @@ class PreparedRefinement:
     def run(self, floor: float, workers: int = 1) -> RefinedBound:
         """The rest of step 11 at ``theta = floor`` (once: the reversed pass is consumed)."""
         rp = self.reversed
-        return refined_face_bound(rp.scenario, rp.coarse, rp.factor, rp.multipliers, float(floor),
-                                  workers=workers, prepared=rp)
+        return refined_face_bound(
+            rp.scenario,
+            rp.coarse,
+            rp.factor,
+            rp.multipliers,
+            float(floor),
+            workers=workers,
+            prepared=rp,
+        )
 
     def bound(self, got: RefinedBound) -> NetworkBound:
         """The bound of these chains alone: the smallest of the chains at ``lambda = 0`` and ``got``.
@@ -562,10 +681,21 @@ class PreparedRefinement:
         if self.zero is None:
             raise ParameterError("bound: needs the chains at lambda = 0 (from prepare_refinement)")
         lat = self.reversed.coarse
-        nb = NetworkBound(value=float(min(self.zero)), parts=(), spacing=lat.spacing, shape=lat.base.shape,
-                          dual_spacing=math.nan, seconds=self.seconds, method="faces", frames_value=math.inf,
-                          chain_value=float(min(self.zero)), chain_angle=self.angle,
-                          chain_multipliers=self.multipliers, directions=lat.normals.shape[0], margin=self.margin)
+        nb = NetworkBound(
+            value=float(min(self.zero)),
+            parts=(),
+            spacing=lat.spacing,
+            shape=lat.base.shape,
+            dual_spacing=math.nan,
+            seconds=self.seconds,
+            method="faces",
+            frames_value=math.inf,
+            chain_value=float(min(self.zero)),
+            chain_angle=self.angle,
+            chain_multipliers=self.multipliers,
+            directions=lat.normals.shape[0],
+            margin=self.margin,
+        )
         return attach_refinement(nb, self, got)
 
 
@@ -574,8 +704,15 @@ def _check_factor(factor) -> None:
         raise ParameterError(f"factor: must be an integer >= 2, got {factor!r}")
 
 
-def prepare_refinement(sc: Scenario, factor: int = 2, *, spacing: float | None = None, directions: int = 4,
-                       margin: float | None = None, rotations: int = 2) -> PreparedRefinement:
+def prepare_refinement(
+    sc: Scenario,
+    factor: int = 2,
+    *,
+    spacing: float | None = None,
+    directions: int = 4,
+    margin: float | None = None,
+    rotations: int = 2,
+) -> PreparedRefinement:
     """Step 11 up to ``theta``, at ``lambda = 0``: for running it beside the search for a feasible rate.
 
     Evaluates the chain of all ``L`` frames from ``q_I`` to ``q_F`` (step 10) at
@@ -609,26 +746,46 @@ def prepare_refinement(sc: Scenario, factor: int = 2, *, spacing: float | None =
         raise ParameterError("refine: needs a chain of at least two frames (L >= 2)")
     t0 = time.perf_counter()
     none = np.zeros((L, sc.num_users))
-    faces = [face_lattice(sc, spacing, directions, margin, angle=k * math.pi / (directions * rotations))
-             for k in range(rotations)]
+    faces = [
+        face_lattice(sc, spacing, directions, margin, angle=k * math.pi / (directions * rotations))
+        for k in range(rotations)
+    ]
     rewards = [face_rewards(sc, f) for f in faces]
-    zero = tuple(face_bound(sc, f, none, start=sc.start_xy, end=sc.end_xy, rewards=r, frames=L)
-                 for f, r in zip(faces, rewards))
+    zero = tuple(
+        face_bound(sc, f, none, start=sc.start_xy, end=sc.end_xy, rewards=r, frames=L)
+        for f, r in zip(faces, rewards)
+    )
     k = int(np.argmin(zero))
     seconds = time.perf_counter() - t0
-    rp = ReversedPass(sc, faces[k], factor, none, start=sc.start_xy, end=sc.end_xy, frames=L, rewards=rewards[k])
+    rp = ReversedPass(
+        sc, faces[k], factor, none, start=sc.start_xy, end=sc.end_xy, frames=L, rewards=rewards[k]
+    )
     return PreparedRefinement(reversed=rp, zero=zero, margin=margin, seconds=seconds)
 
 
-def attach_refinement(nb: NetworkBound, prepared: PreparedRefinement, got: RefinedBound) -> NetworkBound:
+def attach_refinement(
+    nb: NetworkBound, prepared: PreparedRefinement, got: RefinedBound
+) -> NetworkBound:
     """``nb`` with the refined chain ``got`` (of ``prepared``): ``value = min(nb.value, got.value)``."""
-    refined = {"factor": prepared.factor, "spacing": got.spacing, "angle": prepared.angle,
-               "multipliers": np.asarray(prepared.multipliers).tolist(), "faces": got.faces, "floor": got.floor,
-               "value": got.value, "kept": got.kept, "seconds": got.seconds}
-    return replace(nb, value=float(min(nb.value, got.value)), refined=refined, seconds=nb.seconds + got.seconds)
+    refined = {
+        "factor": prepared.factor,
+        "spacing": got.spacing,
+        "angle": prepared.angle,
+        "multipliers": np.asarray(prepared.multipliers).tolist(),
+        "faces": got.faces,
+        "floor": got.floor,
+        "value": got.value,
+        "kept": got.kept,
+        "seconds": got.seconds,
+    }
+    return replace(
+        nb, value=float(min(nb.value, got.value)), refined=refined, seconds=nb.seconds + got.seconds
+    )
 
 
-def refine_bound(sc: Scenario, nb: NetworkBound, floor: float, factor: int = 2, workers: int = 1) -> NetworkBound:
+def refine_bound(
+    sc: Scenario, nb: NetworkBound, floor: float, factor: int = 2, workers: int = 1
+) -> NetworkBound:
     """Step 11: the chain of ``nb`` again on faces ``factor`` times smaller, pruned by its own faces.
 
     Parameters
@@ -650,11 +807,20 @@ def refine_bound(sc: Scenario, nb: NetworkBound, floor: float, factor: int = 2, 
         ``nb`` with ``value = min(nb.value, refined chain)`` and ``refined`` filled in.
     """
     if nb.chain_multipliers is None or nb.method != "faces":
-        raise ParameterError("refine: needs a bound on faces with one chain over all frames "
-                             "(upper_bound(..., method='faces') with L <= 2 chain_frames)")
+        raise ParameterError(
+            "refine: needs a bound on faces with one chain over all frames "
+            "(upper_bound(..., method='faces') with L <= 2 chain_frames)"
+        )
     _check_factor(factor)
     lat = face_lattice(sc, nb.spacing, nb.directions, nb.margin, angle=nb.chain_angle)
-    rp = ReversedPass(sc, lat, factor, nb.chain_multipliers, start=sc.start_xy, end=sc.end_xy,
-                      frames=sc.num_frames)
+    rp = ReversedPass(
+        sc,
+        lat,
+        factor,
+        nb.chain_multipliers,
+        start=sc.start_xy,
+        end=sc.end_xy,
+        frames=sc.num_frames,
+    )
     prepared = PreparedRefinement(reversed=rp)
     return attach_refinement(nb, prepared, prepared.run(float(floor), workers))

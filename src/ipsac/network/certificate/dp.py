@@ -20,24 +20,37 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ipsac.core.errors import InfeasibleError, ParameterError
-from ipsac.network.certificate.cells import _NEG, CellLattice, CellRewards, cell_rewards, relaxed_moves, sensing_step
+from ipsac.network.certificate.cells import (
+    _NEG,
+    CellLattice,
+    CellRewards,
+    cell_rewards,
+    relaxed_moves,
+    sensing_step,
+)
 from ipsac.network.scenario import Scenario
 
 
 # ----------------------------------------------------------------------- the DP
 @dataclass(frozen=True)
 class _DPResult:
-    value: float                      # relaxed objective (1/N_L) sum weighted rewards - R_th sum lambda
-    served: NDArray[np.float64]       # (K,) (1/N_L) sum of optimistic R_k over slots serving k (path)
-    path: NDArray[np.int_] | None     # (N_L, 2) cell indices, (-1, -1) = outside
-    users: NDArray[np.int_] | None    # (N_L,) served user (-1 none)
+    value: float  # relaxed objective (1/N_L) sum weighted rewards - R_th sum lambda
+    served: NDArray[np.float64]  # (K,) (1/N_L) sum of optimistic R_k over slots serving k (path)
+    path: NDArray[np.int_] | None  # (N_L, 2) cell indices, (-1, -1) = outside
+    users: NDArray[np.int_] | None  # (N_L,) served user (-1 none)
     targets: NDArray[np.int_] | None  # (N_L,) sensed target (-1 none)
     uses_outside: bool
 
 
-def _frame_dp(sc: Scenario, lat: CellLattice, rw: CellRewards, lam: NDArray[np.float64],
-              backtrack: bool, start: tuple[int, int] | None = None,
-              end: tuple[int, int] | None = None) -> _DPResult:
+def _frame_dp(
+    sc: Scenario,
+    lat: CellLattice,
+    rw: CellRewards,
+    lam: NDArray[np.float64],
+    backtrack: bool,
+    start: tuple[int, int] | None = None,
+    end: tuple[int, int] | None = None,
+) -> _DPResult:
     """Maximize the Lagrangian over relaxed one-frame paths (steps 2-6).
 
     ``start`` / ``end``: cell indices the first / last slot must be in (None: free).
@@ -49,8 +62,10 @@ def _frame_dp(sc: Scenario, lat: CellLattice, rw: CellRewards, lam: NDArray[np.f
     cw = wgt[:, None, None] * rw.comm
     comm = cw.max(axis=0)
     comm_k = cw.argmax(axis=0)
-    iw = wgt[:, None, None, None] * rw.isac                        # (K, J, nx, ny)
-    sens = np.maximum(iw.max(axis=0), np.where(np.isfinite(rw.isac[0]), 0.0, _NEG))   # serve nobody: 0
+    iw = wgt[:, None, None, None] * rw.isac  # (K, J, nx, ny)
+    sens = np.maximum(
+        iw.max(axis=0), np.where(np.isfinite(rw.isac[0]), 0.0, _NEG)
+    )  # serve nobody: 0
     sens_k = np.where(iw.max(axis=0) > 0, iw.argmax(axis=0), -1)
     cwo = wgt * rw.comm_out
     comm_o = cwo.max()
@@ -99,13 +114,21 @@ def _frame_dp(sc: Scenario, lat: CellLattice, rw: CellRewards, lam: NDArray[np.f
     total = max(best_in, out[full])
     if not np.isfinite(total):
         # the relaxation has no feasible point, so neither has (J-12)
-        raise InfeasibleError("bound: no relaxed path senses every target within the frame"
-                              + ("" if start is None and end is None else " from the start / to the end")
-                              + "; since every feasible frame is a relaxed path, (J-12) is infeasible")
+        raise InfeasibleError(
+            "bound: no relaxed path senses every target within the frame"
+            + ("" if start is None and end is None else " from the start / to the end")
+            + "; since every feasible frame is a relaxed path, (J-12) is infeasible"
+        )
     value = total / n - sc.min_rate * lam.sum()
     if not backtrack:
-        return _DPResult(value=float(value), served=np.zeros(K), path=None, users=None, targets=None,
-                         uses_outside=False)
+        return _DPResult(
+            value=float(value),
+            served=np.zeros(K),
+            path=None,
+            users=None,
+            targets=None,
+            uses_outside=False,
+        )
 
     # Backtrack one maximizing path on the stored (float32) values: for the subgradient only.
     moves = lat.moves
@@ -121,22 +144,33 @@ def _frame_dp(sc: Scenario, lat: CellLattice, rw: CellRewards, lam: NDArray[np.f
         cand_actions = [(-1, s)] + [(j, s ^ (1 << j)) for j in members[s]]
         for j, prev in cand_actions:
             if t == 0:
-                if (prev != 0):
+                if prev != 0:
                     continue
-                rew = (comm_o if j < 0 else sens_o[j]) if cell is None else (comm[cell] if j < 0 else sens[j][cell])
+                rew = (
+                    (comm_o if j < 0 else sens_o[j])
+                    if cell is None
+                    else (comm[cell] if j < 0 else sens[j][cell])
+                )
                 score = rew
                 pred = None
                 if best is None or score > best[0]:
                     best = (score, j, prev, pred)
                 continue
-            rew = (comm_o if j < 0 else sens_o[j]) if cell is None else (comm[cell] if j < 0 else sens[j][cell])
+            rew = (
+                (comm_o if j < 0 else sens_o[j])
+                if cell is None
+                else (comm[cell] if j < 0 else sens[j][cell])
+            )
             if not np.isfinite(rew):
                 continue
             # predecessors: cells within a move (or the outside state on the band)
             if cell is None:
                 vals = np.where(band, stored[t - 1][prev], _NEG)
                 idx = int(np.argmax(vals))
-                cand = [(float(vals.flat[idx]), np.unravel_index(idx, lat.shape)), (stored_out[t - 1][prev], None)]
+                cand = [
+                    (float(vals.flat[idx]), np.unravel_index(idx, lat.shape)),
+                    (stored_out[t - 1][prev], None),
+                ]
             else:
                 pi = cell[0] - moves[:, 0]
                 pj = cell[1] - moves[:, 1]
@@ -159,7 +193,11 @@ def _frame_dp(sc: Scenario, lat: CellLattice, rw: CellRewards, lam: NDArray[np.f
                 targets[t] = j
                 users[t] = sens_k[j][cell]
         else:
-            users[t] = int(np.argmax(cwo)) if j < 0 else (int(np.argmax(iwo[:, j])) if iwo[:, j].max() > 0 else -1)
+            users[t] = (
+                int(np.argmax(cwo))
+                if j < 0
+                else (int(np.argmax(iwo[:, j])) if iwo[:, j].max() > 0 else -1)
+            )
             targets[t] = j
         s, cell = prev, pc
     served = np.zeros(K)
@@ -172,8 +210,14 @@ def _frame_dp(sc: Scenario, lat: CellLattice, rw: CellRewards, lam: NDArray[np.f
         else:
             ij = tuple(path[t])
             served[k] += rw.comm[(k,) + ij] if targets[t] < 0 else rw.isac[(k, targets[t]) + ij]
-    return _DPResult(value=float(value), served=served / n, path=path, users=users, targets=targets,
-                     uses_outside=bool((path[:, 0] < 0).any()))
+    return _DPResult(
+        value=float(value),
+        served=served / n,
+        path=path,
+        users=users,
+        targets=targets,
+        uses_outside=bool((path[:, 0] < 0).any()),
+    )
 
 
 # ----------------------------------------------------------------------- triangle refinement
@@ -192,7 +236,9 @@ def triangle_index(lat: CellLattice, q: ArrayLike) -> NDArray[np.int_]:
     return np.stack([i, j, np.clip(a, 0, 1), np.clip(b, 0, 1)], axis=-1)
 
 
-def triangle_moves(step: float, spacing: float) -> dict[tuple[int, int, int, int], NDArray[np.int_]]:
+def triangle_moves(
+    step: float, spacing: float
+) -> dict[tuple[int, int, int, int], NDArray[np.int_]]:
     """Cell moves ``(di, dj)`` allowed from triangle ``(a, b)`` to triangle ``(a2, b2)`` (step 8).
 
     Returns
@@ -217,9 +263,15 @@ def _footprint(moves: NDArray[np.int_], r: int) -> NDArray[np.bool_]:
     return fp
 
 
-def triangle_bound(sc: Scenario, lat: CellLattice, multipliers: ArrayLike, *,
-                   start: ArrayLike | None = None, end: ArrayLike | None = None,
-                   rewards: CellRewards | None = None) -> float:
+def triangle_bound(
+    sc: Scenario,
+    lat: CellLattice,
+    multipliers: ArrayLike,
+    *,
+    start: ArrayLike | None = None,
+    end: ArrayLike | None = None,
+    rewards: CellRewards | None = None,
+) -> float:
     """The one-frame relaxed DP on triangles (step 8): tighter than :func:`lagrangian_bound`.
 
     Same arguments and meaning as :func:`lagrangian_bound`; about 5 times its cost.
@@ -228,7 +280,9 @@ def triangle_bound(sc: Scenario, lat: CellLattice, multipliers: ArrayLike, *,
 
     lam = np.asarray(multipliers, dtype=float)
     if lam.shape != (sc.num_users,) or not np.all(lam >= 0) or not np.all(np.isfinite(lam)):
-        raise ParameterError(f"multipliers: need {sc.num_users} finite values >= 0, got {multipliers!r}")
+        raise ParameterError(
+            f"multipliers: need {sc.num_users} finite values >= 0, got {multipliers!r}"
+        )
     rw = cell_rewards(sc, lat) if rewards is None else rewards
     J, n = sc.num_targets, sc.slots_per_frame
     wgt = 1.0 + lam
@@ -236,7 +290,9 @@ def triangle_bound(sc: Scenario, lat: CellLattice, multipliers: ArrayLike, *,
     iw = (wgt[:, None, None, None] * rw.isac).max(axis=0)
     sens = np.maximum(iw, np.where(np.isfinite(rw.isac[0]), 0.0, _NEG))
     comm_o = (wgt * rw.comm_out).max()
-    sens_o = np.maximum((wgt[:, None] * rw.isac_out).max(axis=0), np.where(np.isfinite(rw.isac_out[0]), 0.0, _NEG))
+    sens_o = np.maximum(
+        (wgt[:, None] * rw.isac_out).max(axis=0), np.where(np.isfinite(rw.isac_out[0]), 0.0, _NEG)
+    )
     S = 1 << J
     full = S - 1
     tm = triangle_moves(sc.step, lat.spacing)
@@ -252,7 +308,7 @@ def triangle_bound(sc: Scenario, lat: CellLattice, multipliers: ArrayLike, *,
     b = lat.band
     band = np.zeros(lat.shape, dtype=bool)
     band[:b, :] = band[-b:, :] = band[:, :b] = band[:, -b:] = True
-    T = 4                                                 # triangles (a, b) -> 2 a + b
+    T = 4  # triangles (a, b) -> 2 a + b
     V = np.full((T, S) + lat.shape, _NEG)
     out = np.full(S, _NEG)
     V[:, 0] = comm
@@ -267,12 +323,16 @@ def triangle_bound(sc: Scenario, lat: CellLattice, multipliers: ArrayLike, *,
         V = V + keep[:, None]
         out[:] = _NEG
     for _ in range(1, n):
-        W = np.broadcast_to(maximum_filter(V.max(axis=0), footprint=fp_common, mode="constant", cval=_NEG),
-                            V.shape).copy()
+        W = np.broadcast_to(
+            maximum_filter(V.max(axis=0), footprint=fp_common, mode="constant", cval=_NEG), V.shape
+        ).copy()
         for (a, bb, a2, b2), fp in fps.items():
-            np.maximum(W[2 * a2 + b2], maximum_filter(V[2 * a + bb], footprint=fp, mode="constant", cval=_NEG),
-                       out=W[2 * a2 + b2])
-        Vmax = V.max(axis=0)                               # (S, nx, ny)
+            np.maximum(
+                W[2 * a2 + b2],
+                maximum_filter(V[2 * a + bb], footprint=fp, mode="constant", cval=_NEG),
+                out=W[2 * a2 + b2],
+            )
+        Vmax = V.max(axis=0)  # (S, nx, ny)
         bandmax = np.where(band[None], Vmax, _NEG).reshape(S, -1).max(axis=1)
         W = np.where(band[None, None], np.maximum(W, out[None, :, None, None]), W)
         Wo = np.maximum(out, bandmax)
@@ -283,14 +343,22 @@ def triangle_bound(sc: Scenario, lat: CellLattice, multipliers: ArrayLike, *,
     else:
         total = max(V[:, full].max(), out[full])
     if not np.isfinite(total):
-        raise InfeasibleError("bound: no relaxed triangle path senses every target within the frame; "
-                              "(J-12) is infeasible")
+        raise InfeasibleError(
+            "bound: no relaxed triangle path senses every target within the frame; "
+            "(J-12) is infeasible"
+        )
     return float(total / n - sc.min_rate * lam.sum())
 
 
-def lagrangian_bound(sc: Scenario, lat: CellLattice, multipliers: ArrayLike, *,
-                     start: ArrayLike | None = None, end: ArrayLike | None = None,
-                     rewards: CellRewards | None = None) -> float:
+def lagrangian_bound(
+    sc: Scenario,
+    lat: CellLattice,
+    multipliers: ArrayLike,
+    *,
+    start: ArrayLike | None = None,
+    end: ArrayLike | None = None,
+    rewards: CellRewards | None = None,
+) -> float:
     """The relaxed one-frame DP's value at fixed multipliers (steps 2-6 of the module docstring).
 
     Parameters
@@ -312,7 +380,9 @@ def lagrangian_bound(sc: Scenario, lat: CellLattice, multipliers: ArrayLike, *,
     """
     lam = np.asarray(multipliers, dtype=float)
     if lam.shape != (sc.num_users,) or not np.all(lam >= 0) or not np.all(np.isfinite(lam)):
-        raise ParameterError(f"multipliers: need {sc.num_users} finite values >= 0, got {multipliers!r}")
+        raise ParameterError(
+            f"multipliers: need {sc.num_users} finite values >= 0, got {multipliers!r}"
+        )
     rw = cell_rewards(sc, lat) if rewards is None else rewards
     return _frame_dp(sc, lat, rw, lam, False, _cell(lat, start), _cell(lat, end)).value
 

@@ -26,8 +26,16 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ipsac.core.errors import InfeasibleError, ParameterError
-from ipsac.network.certificate.cells import (_NEG, CellLattice, CellRewards, cell_lattice, exterior_rewards, region_rewards,
-                          relaxed_moves, sensing_step)
+from ipsac.network.certificate.cells import (
+    _NEG,
+    CellLattice,
+    CellRewards,
+    cell_lattice,
+    exterior_rewards,
+    region_rewards,
+    relaxed_moves,
+    sensing_step,
+)
 from ipsac.network.scenario import Scenario
 
 __all__ = ["FaceLattice", "face_lattice", "face_rewards", "face_bound"]
@@ -121,7 +129,7 @@ class FaceLattice:
 def _normals(m: int) -> NDArray[np.float64]:
     t = np.pi * np.arange(m) / m
     e = np.stack([np.cos(t), np.sin(t)], axis=1)
-    e[m // 2] = (0.0, 1.0)                   # exactly the y axis (and e[0] = x)
+    e[m // 2] = (0.0, 1.0)  # exactly the y axis (and e[0] = x)
     return e
 
 
@@ -135,28 +143,40 @@ def _face_vertices(index: NDArray[np.int_], e: NDArray[np.float64], c: float, to
     m = e.shape[0]
     lo = index * c
     verts = []
-    for a in range(m):                               # the vertices are pairwise intersections of boundary lines
+    for a in range(m):  # the vertices are pairwise intersections of boundary lines
         for b in range(a + 1, m):
             inv = np.linalg.inv(np.stack([e[a], e[b]]))
             for sa in (0, 1):
                 for sb in (0, 1):
                     verts.append(np.stack([lo[:, a] + sa * c, lo[:, b] + sb * c], 1) @ inv.T)
-    verts = np.stack(verts, 1)                       # (N, P, 2)
-    proj = verts @ e.T                               # (N, P, m)
+    verts = np.stack(verts, 1)  # (N, P, 2)
+    proj = verts @ e.T  # (N, P, m)
     valid = np.all((proj >= lo[:, None] - tol) & (proj <= lo[:, None] + c + tol), axis=2)
     keep = valid.any(axis=1)
     verts, valid = verts[keep], valid[keep]
     center = np.sum(np.where(valid[..., None], verts, 0.0), axis=1) / valid.sum(axis=1)[:, None]
-    ang = np.where(valid, np.arctan2(verts[..., 1] - center[:, None, 1], verts[..., 0] - center[:, None, 0]), np.inf)
+    ang = np.where(
+        valid,
+        np.arctan2(verts[..., 1] - center[:, None, 1], verts[..., 0] - center[:, None, 0]),
+        np.inf,
+    )
     srt = np.argsort(ang, axis=1)
     verts = np.take_along_axis(verts, srt[..., None], axis=1)
     valid = np.take_along_axis(valid, srt, axis=1)
-    verts = np.where(valid[..., None], verts, verts[:, :1])[:, :max(int(valid.sum(axis=1).max(initial=1)), 1)]
+    verts = np.where(valid[..., None], verts, verts[:, :1])[
+        :, : max(int(valid.sum(axis=1).max(initial=1)), 1)
+    ]
     return keep, verts, center
 
 
-def face_lattice(sc: Scenario, spacing: float | None = None, directions: int = 4,
-                 margin: float | None = None, angle: float = 0.0, reach: bool = True) -> FaceLattice:
+def face_lattice(
+    sc: Scenario,
+    spacing: float | None = None,
+    directions: int = 4,
+    margin: float | None = None,
+    angle: float = 0.0,
+    reach: bool = True,
+) -> FaceLattice:
     """The faces of step 9 over the box of :func:`cell_lattice`, their geometry and moves.
 
     Parameters
@@ -171,10 +191,16 @@ def face_lattice(sc: Scenario, spacing: float | None = None, directions: int = 4
     """
     if not (isinstance(directions, int) and directions >= 2 and directions % 2 == 0):
         raise ParameterError(f"directions: must be an even integer >= 2, got {directions!r}")
-    return _faces_over(sc, cell_lattice(sc, sc.step if spacing is None else spacing, margin, angle, reach), directions)
+    return _faces_over(
+        sc,
+        cell_lattice(sc, sc.step if spacing is None else spacing, margin, angle, reach),
+        directions,
+    )
 
 
-def refine_lattice(sc: Scenario, lat: FaceLattice, factor: int, keep: NDArray[np.bool_] | None = None) -> FaceLattice:
+def refine_lattice(
+    sc: Scenario, lat: FaceLattice, factor: int, keep: NDArray[np.bool_] | None = None
+) -> FaceLattice:
     """The faces of ``lat``'s families at ``1 / factor`` of its spacing, over the same box.
 
     Every line of ``lat`` is a line of the result (same corner, same normals), so each
@@ -187,9 +213,15 @@ def refine_lattice(sc: Scenario, lat: FaceLattice, factor: int, keep: NDArray[np
     b = lat.base
     h = b.spacing / factor
     moves = relaxed_moves(sc.step, h)
-    base = CellLattice(spacing=h, origin=b.origin, shape=(b.shape[0] * factor, b.shape[1] * factor),
-                       moves=moves, band=int(np.abs(moves).max()), angle=b.angle,
-                       closed=b.closed)
+    base = CellLattice(
+        spacing=h,
+        origin=b.origin,
+        shape=(b.shape[0] * factor, b.shape[1] * factor),
+        moves=moves,
+        band=int(np.abs(moves).max()),
+        angle=b.angle,
+        closed=b.closed,
+    )
     m = lat.normals.shape[0]
     if keep is None:
         return _faces_over(sc, base, m)
@@ -211,7 +243,9 @@ def parent_faces(coarse: FaceLattice, fine: FaceLattice) -> NDArray[np.intp]:
     return coarse.lookup(np.floor_divide(fine.index, r))
 
 
-def _faces_over(sc: Scenario, base: CellLattice, directions: int, cells=None, select=None) -> FaceLattice:
+def _faces_over(
+    sc: Scenario, base: CellLattice, directions: int, cells=None, select=None
+) -> FaceLattice:
     """The faces of ``directions`` families of lines over ``base``'s box (body of :func:`face_lattice`).
 
     ``cells`` (bool, ``base.shape``) and ``select`` (index tuples (N, m) -> bool) keep
@@ -228,7 +262,9 @@ def _faces_over(sc: Scenario, base: CellLattice, directions: int, cells=None, se
     if cells is not None:
         inside = cells[ci, cj]
         ci, cj = ci[inside], cj[inside]
-    corners = np.stack([np.stack([ci + a, cj + b], -1) for a in (0, 1) for b in (0, 1)], 1) * c   # (C, 4, 2)
+    corners = (
+        np.stack([np.stack([ci + a, cj + b], -1) for a in (0, 1) for b in (0, 1)], 1) * c
+    )  # (C, 4, 2)
     # candidate index tuples: every k_i that the closed cell's projection reaches
     cand = [np.stack([ci, cj], 1)]
     for i in others:
@@ -243,46 +279,78 @@ def _faces_over(sc: Scenario, base: CellLattice, directions: int, cells=None, se
         ci = np.repeat(ci, width)[ok]
         cj = np.repeat(cj, width)[ok]
         corners = np.repeat(corners, width, axis=0)[ok]
-    idx = np.concatenate(cand, axis=1)            # (N, m) in the order [x, y, others...]
+    idx = np.concatenate(cand, axis=1)  # (N, m) in the order [x, y, others...]
     order = [0, m // 2] + others
     index = np.empty_like(idx)
     index[:, order] = idx
     if select is not None:
         index = index[select(index)]
     tol = 1e-9 * c
-    parts = [_face_vertices(index[a:a + 20000], e, c, tol) for a in range(0, index.shape[0], 20000)]
-    keep = np.concatenate([p[0] for p in parts])  # nonempty (closed) faces: a superset of those needed
+    parts = [
+        _face_vertices(index[a : a + 20000], e, c, tol) for a in range(0, index.shape[0], 20000)
+    ]
+    keep = np.concatenate(
+        [p[0] for p in parts]
+    )  # nonempty (closed) faces: a superset of those needed
     width = max(p[1].shape[1] for p in parts)
-    verts = np.concatenate([np.concatenate([p[1], np.repeat(p[1][:, :1], width - p[1].shape[1], axis=1)], axis=1)
-                            for p in parts])
+    verts = np.concatenate(
+        [
+            np.concatenate([p[1], np.repeat(p[1][:, :1], width - p[1].shape[1], axis=1)], axis=1)
+            for p in parts
+        ]
+    )
     center_z = np.concatenate([p[2] for p in parts])
     index = index[keep]
     radius = np.sqrt(np.max(np.sum((verts - center_z[:, None]) ** 2, axis=-1), axis=1)) + tol
     centers = (center_z + np.asarray(base.origin)) @ base.rotation.T
     # hops of length <= ell = V_max dt / H: every index within ceil(ell / c), centres within ell + r + r'
     H = math.ceil(step / c - 1e-9)
-    neighbors = _hop_neighbors(center_z, radius, index, step / H, math.ceil(step / H / c - 1e-12), tol=tol)
+    neighbors = _hop_neighbors(
+        center_z, radius, index, step / H, math.ceil(step / H / c - 1e-12), tol=tol
+    )
     W, Hh = c * nx, c * ny
-    edge = np.minimum.reduce([verts[..., 0], W - verts[..., 0], verts[..., 1], Hh - verts[..., 1]]).min(axis=1)
+    edge = np.minimum.reduce(
+        [verts[..., 0], W - verts[..., 0], verts[..., 1], Hh - verts[..., 1]]
+    ).min(axis=1)
     band = edge <= step * (1 + 1e-12)
-    return FaceLattice(base=base, normals=e, index=index, centers=centers, radius=radius, local_vertices=verts,
-                       neighbors=neighbors, band=band, hops=H)
+    return FaceLattice(
+        base=base,
+        normals=e,
+        index=index,
+        centers=centers,
+        radius=radius,
+        local_vertices=verts,
+        neighbors=neighbors,
+        band=band,
+        hops=H,
+    )
 
 
-def _hop_neighbors(center_z: NDArray[np.float64], radius: NDArray[np.float64], index: NDArray[np.int_],
-                   ell: float, n: int, tol: float = 0.0, slack: float = 0.0) -> NDArray[np.intp]:
+def _hop_neighbors(
+    center_z: NDArray[np.float64],
+    radius: NDArray[np.float64],
+    index: NDArray[np.int_],
+    ell: float,
+    n: int,
+    tol: float = 0.0,
+    slack: float = 0.0,
+) -> NDArray[np.intp]:
     """Rows of faces one hop away: every index within ``n``, centres within ``ell + slack + r + r'``."""
     from scipy.spatial import cKDTree
 
     reach = ell + slack
-    pairs = cKDTree(center_z).query_pairs(reach + 2.0 * float(radius.max()) + tol, output_type="ndarray")
+    pairs = cKDTree(center_z).query_pairs(
+        reach + 2.0 * float(radius.max()) + tol, output_type="ndarray"
+    )
     if pairs.size:
         pairs = pairs.astype(np.int32)
         ok = np.empty(pairs.shape[0], dtype=bool)
         for s0 in range(0, pairs.shape[0], 2**18):
-            a, b = pairs[s0:s0 + 2**18, 0], pairs[s0:s0 + 2**18, 1]
+            a, b = pairs[s0 : s0 + 2**18, 0], pairs[s0 : s0 + 2**18, 1]
             gap = np.linalg.norm(center_z[a] - center_z[b], axis=1) - radius[a] - radius[b]
-            ok[s0:s0 + 2**18] = np.all(np.abs(index[a] - index[b]) <= n, axis=1) & (gap <= reach * (1 + 1e-12))
+            ok[s0 : s0 + 2**18] = np.all(np.abs(index[a] - index[b]) <= n, axis=1) & (
+                gap <= reach * (1 + 1e-12)
+            )
         pairs = pairs[ok]
     F = index.shape[0]
     src = np.concatenate([pairs[:, 0], pairs[:, 1]]) if pairs.size else np.zeros(0, dtype=int)
@@ -298,17 +366,17 @@ def _hop_neighbors(center_z: NDArray[np.float64], radius: NDArray[np.float64], i
 
 def _polygon_dist2(lat: FaceLattice, points: NDArray[np.float64]) -> NDArray[np.float64]:
     """Squared ground distance from each point (P, 2, scene) to each face (closed), shape (P, F)."""
-    z = lat.local(points)                                        # (P, 2)
+    z = lat.local(points)  # (P, 2)
     c = lat.spacing
-    proj = z @ lat.normals.T                                     # (P, m)
+    proj = z @ lat.normals.T  # (P, m)
     lo = lat.index * c
     inside = np.all((proj[:, None] >= lo[None]) & (proj[:, None] <= lo[None] + c), axis=2)
-    a = lat.local_vertices                                       # (F, V, 2)
+    a = lat.local_vertices  # (F, V, 2)
     b = np.roll(a, -1, axis=1)
     ab = b - a
     L2 = np.maximum(np.sum(ab**2, axis=-1), 1e-300)
     out = np.empty((z.shape[0], a.shape[0]))
-    for p in range(z.shape[0]):                                  # P is K or J: a handful
+    for p in range(z.shape[0]):  # P is K or J: a handful
         ap = z[p] - a
         t = np.clip(np.sum(ap * ab, axis=-1) / L2, 0.0, 1.0)
         d2 = np.sum((ap - t[..., None] * ab) ** 2, axis=-1).min(axis=1)
@@ -323,8 +391,13 @@ def face_rewards(sc: Scenario, lat: FaceLattice) -> CellRewards:
     (K, F), ``isac`` (K, J, F); the exterior is that of the box, as for cells.
     """
     H2 = sc.altitude**2
-    comm, isac = region_rewards(sc, lat.centers, lat.radius, H2 + _polygon_dist2(lat, sc.user_xy),
-                                H2 + _polygon_dist2(lat, sc.target_xy))
+    comm, isac = region_rewards(
+        sc,
+        lat.centers,
+        lat.radius,
+        H2 + _polygon_dist2(lat, sc.user_xy),
+        H2 + _polygon_dist2(lat, sc.target_xy),
+    )
     comm_out, isac_out = exterior_rewards(sc, lat.base)
     return CellRewards(comm=comm, isac=isac, comm_out=comm_out, isac_out=isac_out)
 
@@ -349,27 +422,46 @@ def _point(sc: Scenario, lat: FaceLattice, q: ArrayLike, wgt: NDArray[np.float64
     the weighted rates at ``q`` itself (serve; sense each target, ``-inf`` if not feasible).
     """
     q = np.asarray(q, dtype=float).reshape(2)
-    lat.face_of(q)                                    # inside the box, or ParameterError
+    lat.face_of(q)  # inside the box, or ParameterError
     z = lat.local(q)
     k = np.floor(z @ lat.normals.T / lat.spacing)
     ell = sc.step / lat.hops
     n_i = math.ceil(ell / lat.spacing - 1e-12)
     d = np.linalg.norm(lat.centers - q, axis=1)
-    near = np.flatnonzero(np.all(np.abs(lat.index - k) <= n_i, axis=1)
-                          & (d <= ell + lat.slack + lat.radius + 1e-9 * ell))
+    near = np.flatnonzero(
+        np.all(np.abs(lat.index - k) <= n_i, axis=1)
+        & (d <= ell + lat.slack + lat.radius + 1e-9 * ell)
+    )
     W, Hh = lat.spacing * np.array(lat.base.shape)
     in_band = min(z[0], W - z[0], z[1], Hh - z[1]) <= sc.step * (1 + 1e-12)
     H2 = sc.altitude**2
-    comm, isac = region_rewards(sc, q[None], np.zeros(1), H2 + np.sum((sc.user_xy - q) ** 2, axis=1)[:, None],
-                                H2 + np.sum((sc.target_xy - q) ** 2, axis=1)[:, None])
+    comm, isac = region_rewards(
+        sc,
+        q[None],
+        np.zeros(1),
+        H2 + np.sum((sc.user_xy - q) ** 2, axis=1)[:, None],
+        H2 + np.sum((sc.target_xy - q) ** 2, axis=1)[:, None],
+    )
     c_p = float((wgt * comm[:, 0]).max())
-    s_p = np.where(np.isfinite(isac[0, :, 0]), np.maximum((wgt[:, None] * isac[:, :, 0]).max(axis=0), 0.0), _NEG)
+    s_p = np.where(
+        np.isfinite(isac[0, :, 0]),
+        np.maximum((wgt[:, None] * isac[:, :, 0]).max(axis=0), 0.0),
+        _NEG,
+    )
     return near, in_band, c_p, s_p
 
 
-def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
-               start: ArrayLike | None = None, end: ArrayLike | None = None,
-               rewards: CellRewards | None = None, frames: int = 1, reach: bool = True) -> float:
+def face_bound(
+    sc: Scenario,
+    lat: FaceLattice,
+    multipliers: ArrayLike,
+    *,
+    start: ArrayLike | None = None,
+    end: ArrayLike | None = None,
+    rewards: CellRewards | None = None,
+    frames: int = 1,
+    reach: bool = True,
+) -> float:
     """The relaxed DP on faces (step 9): state (face, targets sensed), moves of ``lat``.
 
     One frame by default; ``frames > 1`` chains that many consecutive frames (step 10
@@ -411,13 +503,17 @@ def face_bound(sc: Scenario, lat: FaceLattice, multipliers: ArrayLike, *,
     if lam.shape == (K,):
         lam = np.broadcast_to(lam, (frames, K))
     if lam.shape != (frames, K) or not np.all(lam >= 0) or not np.all(np.isfinite(lam)):
-        raise ParameterError(f"multipliers: need {K} (or {frames} x {K}) finite values >= 0, got {multipliers!r}")
+        raise ParameterError(
+            f"multipliers: need {K} (or {frames} x {K}) finite values >= 0, got {multipliers!r}"
+        )
     rw = face_rewards(sc, lat) if rewards is None else rewards
     total = _run(_face_slots(sc, lat, np.asarray(lam, dtype=float), rw, start, end, reach=reach))
     if not np.isfinite(total):
-        raise InfeasibleError("bound: no relaxed face path senses every target within the frame"
-                              + ("" if start is None and end is None else " from the start / to the end")
-                              + "; since every feasible frame is a relaxed path, (J-12) is infeasible")
+        raise InfeasibleError(
+            "bound: no relaxed face path senses every target within the frame"
+            + ("" if start is None and end is None else " from the start / to the end")
+            + "; since every feasible frame is a relaxed path, (J-12) is infeasible"
+        )
     return float((total / sc.slots_per_frame - sc.min_rate * lam.sum()) / frames)
 
 
@@ -426,7 +522,7 @@ def _hops(nbr: NDArray[np.intp], V: NDArray[np.float64], k: int, rows=None) -> N
 
     ``nbr``: the lattice's neighbours transposed, (D, F); ``rows``: return only these faces.
     """
-    W32 = _round_up(V.T)                            # (F, S'), every value rounded up
+    W32 = _round_up(V.T)  # (F, S'), every value rounded up
     for _ in range(k):
         W32 = _gather_max(W32, nbr)
     if rows is not None:
@@ -440,6 +536,7 @@ _THREAD_ROWS = 8192
 
 def _gather_max(W32: NDArray[np.float32], idx: NDArray[np.intp], pool=None) -> NDArray[np.float32]:
     """``max_d W32[idx[d]]`` (rows of float32), on the threads of ``pool`` if given (numpy releases the GIL)."""
+
     def part(cols: NDArray[np.intp]) -> NDArray[np.float32]:
         acc = np.take(W32, cols[0], axis=0)
         buf = np.empty_like(acc)
@@ -454,8 +551,14 @@ def _gather_max(W32: NDArray[np.float32], idx: NDArray[np.intp], pool=None) -> N
     return np.concatenate(list(pool.map(lambda c: part(idx[:, c]), chunks)))
 
 
-def _hops_to(nbr: NDArray[np.intp], W32: NDArray[np.float32], have: NDArray[np.intp], k: int,
-             rows: NDArray[np.intp] | None = None, pool=None) -> NDArray[np.float64]:
+def _hops_to(
+    nbr: NDArray[np.intp],
+    W32: NDArray[np.float32],
+    have: NDArray[np.intp],
+    k: int,
+    rows: NDArray[np.intp] | None = None,
+    pool=None,
+) -> NDArray[np.float64]:
     """``k >= 1`` hops on rows of float32 (faces, sets), each computed only where a value can be finite.
 
     ``have``: the faces where ``W32`` is finite. After hop ``i`` a face can hold a
@@ -464,9 +567,9 @@ def _hops_to(nbr: NDArray[np.intp], W32: NDArray[np.float32], have: NDArray[np.i
     Returns (sets, rows) values.
     """
     F = nbr.shape[1]
-    sub = nbr[:, have]                                # the neighbours of the faces filled
+    sub = nbr[:, have]  # the neighbours of the faces filled
     for i in range(k):
-        reach = np.zeros(F, dtype=bool)               # (moves are symmetric)
+        reach = np.zeros(F, dtype=bool)  # (moves are symmetric)
         reach[sub] = True
         if i == k - 1 and rows is not None:
             pos = np.flatnonzero(reach[rows])
@@ -483,7 +586,9 @@ def _hops_to(nbr: NDArray[np.intp], W32: NDArray[np.float32], have: NDArray[np.i
     return out
 
 
-def _move(lat: FaceLattice, nbr: NDArray[np.intp], V: NDArray[np.float64], out: NDArray[np.float64]):
+def _move(
+    lat: FaceLattice, nbr: NDArray[np.intp], V: NDArray[np.float64], out: NDArray[np.float64]
+):
     """One relaxed move between slots (``lat.hops`` hops), through the outside state too."""
     band = lat.band
     W = _hops(nbr, V, lat.hops)
@@ -492,8 +597,16 @@ def _move(lat: FaceLattice, nbr: NDArray[np.intp], V: NDArray[np.float64], out: 
     return W, np.maximum(out, bandmax)
 
 
-def _sparse_move(lat: FaceLattice, nbr: NDArray[np.intp], V: NDArray[np.float64], at: NDArray[np.intp] | None,
-                 out: NDArray[np.float64], rows: NDArray[np.intp] | None, sets: NDArray[np.intp], pool=None):
+def _sparse_move(
+    lat: FaceLattice,
+    nbr: NDArray[np.intp],
+    V: NDArray[np.float64],
+    at: NDArray[np.intp] | None,
+    out: NDArray[np.float64],
+    rows: NDArray[np.intp] | None,
+    sets: NDArray[np.intp],
+    pool=None,
+):
     """:func:`_move` from values ``V`` (sets, faces ``at``; None: every face; ``-inf`` elsewhere) onto ``rows``.
 
     Computes the faces' values of ``sets`` only (the others ``-inf`` but for what the
@@ -502,7 +615,7 @@ def _sparse_move(lat: FaceLattice, nbr: NDArray[np.intp], V: NDArray[np.float64]
     (``rows`` None: every face) and the outside state's.
     """
     F = lat.size
-    if sets.size & (sets.size - 1):                   # rows of 1, 2, 4, 8, ... floats gather fastest
+    if sets.size & (sets.size - 1):  # rows of 1, 2, 4, 8, ... floats gather fastest
         sets = np.r_[sets, np.full((1 << sets.size.bit_length()) - sets.size, sets[-1])]
     Vs = V[sets]
     fin = np.isfinite(Vs).any(axis=0)
@@ -519,7 +632,9 @@ def _sparse_move(lat: FaceLattice, nbr: NDArray[np.intp], V: NDArray[np.float64]
     return W, np.maximum(out, bandmax)
 
 
-def _reach_limits(sc: Scenario, lat: FaceLattice, start: ArrayLike | None, end: ArrayLike | None, slots: int):
+def _reach_limits(
+    sc: Scenario, lat: FaceLattice, start: ArrayLike | None, end: ArrayLike | None, slots: int
+):
     """Which faces a trajectory of ``slots`` slots from ``start`` to ``end`` can occupy at slot ``t``.
 
     Slot ``t`` lies within ``t V_max dt`` of ``start`` and ``(slots - 1 - t) V_max dt``
@@ -527,7 +642,11 @@ def _reach_limits(sc: Scenario, lat: FaceLattice, start: ArrayLike | None, end: 
     holds no slot of any feasible trajectory, and dropping it removes no relaxed path
     that a feasible one maps to. Returns ``t -> bool (F,)``, or None with neither end given.
     """
-    ends = [(np.asarray(q, dtype=float).reshape(1, 2), k) for q, k in ((start, 0), (end, 1)) if q is not None]
+    ends = [
+        (np.asarray(q, dtype=float).reshape(1, 2), k)
+        for q, k in ((start, 0), (end, 1))
+        if q is not None
+    ]
     if not ends:
         return None
     dist = [(np.sqrt(_polygon_dist2(lat, q)[0]), k) for q, k in ends]
@@ -551,9 +670,18 @@ def _run(slots) -> float:
             return stop.value
 
 
-def _face_slots(sc: Scenario, lat: FaceLattice, lam: NDArray[np.float64], rw: CellRewards,
-                start: ArrayLike | None, end: ArrayLike | None, scope=None, cut=None, pool=None,
-                reach: bool = True):
+def _face_slots(
+    sc: Scenario,
+    lat: FaceLattice,
+    lam: NDArray[np.float64],
+    rw: CellRewards,
+    start: ArrayLike | None,
+    end: ArrayLike | None,
+    scope=None,
+    cut=None,
+    pool=None,
+    reach: bool = True,
+):
     """The DP of :func:`face_bound`, one slot at a time (a generator).
 
     ``lam`` has one row of multipliers per frame. After every slot whose states are
@@ -588,11 +716,15 @@ def _face_slots(sc: Scenario, lat: FaceLattice, lam: NDArray[np.float64], rw: Ce
     def weighted(wgt: NDArray[np.float64]):
         """Slot rewards at weights ``1 + lambda``: serve (F,), sense (J, F), and outside."""
         comm = (wgt[:, None] * rw.comm).max(axis=0)
-        sens = np.maximum((wgt[:, None, None] * rw.isac).max(axis=0),             # serve nobody: 0
-                          np.where(np.isfinite(rw.isac[0]), 0.0, _NEG))
+        sens = np.maximum(
+            (wgt[:, None, None] * rw.isac).max(axis=0),  # serve nobody: 0
+            np.where(np.isfinite(rw.isac[0]), 0.0, _NEG),
+        )
         comm_o = (wgt * rw.comm_out).max()
-        sens_o = np.maximum((wgt[:, None] * rw.isac_out).max(axis=0),
-                            np.where(np.isfinite(rw.isac_out[0]), 0.0, _NEG))
+        sens_o = np.maximum(
+            (wgt[:, None] * rw.isac_out).max(axis=0),
+            np.where(np.isfinite(rw.isac_out[0]), 0.0, _NEG),
+        )
         return comm, sens, comm_o, sens_o
 
     def nothing_sensed(W0: NDArray[np.float64], Wo0: float):
@@ -602,7 +734,7 @@ def _face_slots(sc: Scenario, lat: FaceLattice, lam: NDArray[np.float64], rw: Ce
         W[0], Wo[0] = W0, Wo0
         return W, Wo
 
-    nbr = np.ascontiguousarray(lat.neighbors.T)      # (D, F)
+    nbr = np.ascontiguousarray(lat.neighbors.T)  # (D, F)
 
     def hops(V: NDArray[np.float64], k: int, rows=None) -> NDArray[np.float64]:
         return _hops(nbr, V, k, rows)
@@ -656,16 +788,18 @@ def _face_slots(sc: Scenario, lat: FaceLattice, lam: NDArray[np.float64], rw: Ce
             V[:, far] = _NEG
         return V
 
-    exact = [q is not None and n >= 3 for q in (start, end)]      # endpoints as points (step 9)
-    ends = [_point(sc, lat, q, 1.0 + lam[i]) if ex else None
-            for q, ex, i in zip((start, end), exact, (0, frames - 1))]
-    V = out = np.empty(0)                             # set by the first frame
-    at = None                                         # the faces of V's columns (None: every face)
+    exact = [q is not None and n >= 3 for q in (start, end)]  # endpoints as points (step 9)
+    ends = [
+        _point(sc, lat, q, 1.0 + lam[i]) if ex else None
+        for q, ex, i in zip((start, end), exact, (0, frames - 1))
+    ]
+    V = out = np.empty(0)  # set by the first frame
+    at = None  # the faces of V's columns (None: every face)
     t = 0
     for f in range(frames):
         rewards = weighted(1.0 + lam[f])
         last = n - 1 if exact[1] and f == frames - 1 else n
-        if f > 0:                                     # a move, then the sensed set starts empty
+        if f > 0:  # a move, then the sensed set starts empty
             if pruned:
                 W, Wo = _sparse_move(lat, nbr, V, at, out, None, np.array([full]), pool)
                 W, Wo = W[full:], Wo[full:]
@@ -675,13 +809,18 @@ def _face_slots(sc: Scenario, lat: FaceLattice, lam: NDArray[np.float64], rw: Ce
             first = 1
         elif exact[0]:
             near, in_band, c_p, s_p = ends[0]
-            Vp = sensing_step(*nothing_sensed(np.zeros(1), _NEG), np.array([c_p]), s_p[:, None],
-                              _NEG, np.full(J, _NEG))[0][:, 0]            # (S,): the point's first slot
+            Vp = sensing_step(
+                *nothing_sensed(np.zeros(1), _NEG),
+                np.array([c_p]),
+                s_p[:, None],
+                _NEG,
+                np.full(J, _NEG),
+            )[0][:, 0]  # (S,): the point's first slot
             V = np.full((S, lat.size), _NEG)
             V[:, near] = Vp[:, None]
             W = hops(V, lat.hops - 1)
             Wo = Vp if in_band else np.full(S, _NEG)
-            t += 1                                    # slot 0 was the point
+            t += 1  # slot 0 was the point
             first = 2
         else:
             W, Wo = nothing_sensed(np.zeros(lat.size), 0.0)
@@ -702,9 +841,11 @@ def _face_slots(sc: Scenario, lat: FaceLattice, lam: NDArray[np.float64], rw: Ce
     if exact[1]:
         near, in_band, c_p, s_p = ends[1]
         Wp = hops(V, lat.hops - 1, rows=near).max(axis=1)
-        if in_band:                                   # from the outside state
+        if in_band:  # from the outside state
             Wp = np.maximum(Wp, out)
-        Vp, _ = sensing_step(Wp[:, None], np.full(S, _NEG), np.array([c_p]), s_p[:, None], _NEG, np.full(J, _NEG))
+        Vp, _ = sensing_step(
+            Wp[:, None], np.full(S, _NEG), np.array([c_p]), s_p[:, None], _NEG, np.full(J, _NEG)
+        )
         return Vp[full, 0]
     if end is not None:
         return V[full, lat.face_of(end)]

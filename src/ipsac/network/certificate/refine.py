@@ -76,8 +76,8 @@ from __future__ import annotations
 
 import math
 import time
-from contextlib import nullcontext
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import nullcontext
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -85,8 +85,15 @@ from numpy.typing import ArrayLike, NDArray
 
 from ipsac.core.errors import InfeasibleError, ParameterError
 from ipsac.network.certificate.cells import CellRewards
-from ipsac.network.certificate.faces import (FaceLattice, _face_slots, _hop_neighbors, _run, face_rewards, parent_faces,
-                          refine_lattice)
+from ipsac.network.certificate.faces import (
+    FaceLattice,
+    _face_slots,
+    _hop_neighbors,
+    _run,
+    face_rewards,
+    parent_faces,
+    refine_lattice,
+)
 from ipsac.network.scenario import Scenario
 
 __all__ = ["RefinedBound", "ReversedPass", "refined_face_bound", "slack_lattice"]
@@ -155,8 +162,15 @@ def slack_lattice(sc: Scenario, coarse: FaceLattice, slack: float) -> FaceLattic
     every fine relaxed path when ``slack = 2 H rho`` (``H`` fine hops a slot, ``rho``
     the largest fine face radius).
     """
-    nbr = _hop_neighbors(coarse.local(coarse.centers), coarse.radius, coarse.index, sc.step / coarse.hops,
-                         1, tol=1e-9 * coarse.spacing, slack=slack)
+    nbr = _hop_neighbors(
+        coarse.local(coarse.centers),
+        coarse.radius,
+        coarse.index,
+        sc.step / coarse.hops,
+        1,
+        tol=1e-9 * coarse.spacing,
+        slack=slack,
+    )
     return replace(coarse, neighbors=nbr, slack=coarse.slack + slack)
 
 
@@ -176,13 +190,24 @@ class ReversedPass:
         Wall time [s].
     """
 
-    def __init__(self, sc: Scenario, coarse: FaceLattice, factor: int, multipliers: ArrayLike, *,
-                 start: ArrayLike | None = None, end: ArrayLike | None = None, frames: int = 1,
-                 rewards: CellRewards | None = None):
+    def __init__(
+        self,
+        sc: Scenario,
+        coarse: FaceLattice,
+        factor: int,
+        multipliers: ArrayLike,
+        *,
+        start: ArrayLike | None = None,
+        end: ArrayLike | None = None,
+        frames: int = 1,
+        rewards: CellRewards | None = None,
+    ):
         t0 = time.perf_counter()
         if coarse.hops != 1:
-            raise ParameterError(f"coarse: needs one hop a slot (spacing >= V_max dt = {sc.step:g} m), "
-                                 f"got spacing {coarse.spacing:g} m")
+            raise ParameterError(
+                f"coarse: needs one hop a slot (spacing >= V_max dt = {sc.step:g} m), "
+                f"got spacing {coarse.spacing:g} m"
+            )
         if not (isinstance(frames, int) and frames >= 1):
             raise ParameterError(f"frames: must be an integer >= 1, got {frames!r}")
         if not (isinstance(factor, int) and factor >= 1):
@@ -192,8 +217,9 @@ class ReversedPass:
         if lam.shape == (K,):
             lam = np.broadcast_to(lam, (frames, K))
         if lam.shape != (frames, K) or not np.all(lam >= 0) or not np.all(np.isfinite(lam)):
-            raise ParameterError(f"multipliers: need {K} (or {frames} x {K}) finite values >= 0, "
-                                 f"got {multipliers!r}")
+            raise ParameterError(
+                f"multipliers: need {K} (or {frames} x {K}) finite values >= 0, got {multipliers!r}"
+            )
         self.scenario, self.coarse, self.factor, self.frames = sc, coarse, factor, frames
         self.multipliers = np.ascontiguousarray(lam)
         self.start, self.end = start, end
@@ -210,20 +236,32 @@ class ReversedPass:
         while True:
             try:
                 t, V, _ = next(slots)
-            except StopIteration as stop:             # its total: -inf if no relaxed path at all
+            except StopIteration as stop:  # its total: -inf if no relaxed path at all
                 feasible = bool(np.isfinite(stop.value))
                 break
             self.values[N - 1 - t] = _pack_up(V)
-        if not feasible:                              # the slack lattice relaxes the coarse one
-            raise InfeasibleError("bound: no relaxed face path senses every target within the frame; since "
-                                  "every feasible frame is a relaxed path, (J-12) is infeasible")
+        if not feasible:  # the slack lattice relaxes the coarse one
+            raise InfeasibleError(
+                "bound: no relaxed face path senses every target within the frame; since "
+                "every feasible frame is a relaxed path, (J-12) is infeasible"
+            )
         self.seconds = time.perf_counter() - t0
 
 
-def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multipliers: ArrayLike, floor: float, *,
-                       start: ArrayLike | None = None, end: ArrayLike | None = None, frames: int = 1,
-                       rewards: CellRewards | None = None, workers: int = 1,
-                       prepared: ReversedPass | None = None) -> RefinedBound:
+def refined_face_bound(
+    sc: Scenario,
+    coarse: FaceLattice,
+    factor: int,
+    multipliers: ArrayLike,
+    floor: float,
+    *,
+    start: ArrayLike | None = None,
+    end: ArrayLike | None = None,
+    frames: int = 1,
+    rewards: CellRewards | None = None,
+    workers: int = 1,
+    prepared: ReversedPass | None = None,
+) -> RefinedBound:
     """The face DP (steps 9-10) on faces ``factor`` times smaller, pruned by ``coarse`` (step 11).
 
     Parameters
@@ -259,38 +297,50 @@ def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multiplie
         raise ParameterError(f"floor: must be a finite rate, got {floor!r}")
     earlier = 0.0 if prepared is None else prepared.seconds
     if prepared is None:
-        prepared = ReversedPass(sc, coarse, factor, multipliers, start=start, end=end, frames=frames,
-                                rewards=rewards)
+        prepared = ReversedPass(
+            sc, coarse, factor, multipliers, start=start, end=end, frames=frames, rewards=rewards
+        )
     elif prepared.values is None:
         raise ParameterError("prepared: this reversed pass was used already")
     elif prepared.scenario is not sc or prepared.coarse is not coarse or prepared.factor != factor:
         raise ParameterError("prepared: was run on another scenario, lattice or factor")
-    coarse, factor, lam, frames = prepared.coarse, prepared.factor, prepared.multipliers, prepared.frames
-    start, end, rw_c, prune, hops, rho = (prepared.start, prepared.end, prepared.rewards, prepared.lattice,
-                                          prepared.hops, prepared.rho)
+    coarse, factor, lam, frames = (
+        prepared.coarse,
+        prepared.factor,
+        prepared.multipliers,
+        prepared.frames,
+    )
+    start, end, rw_c, prune, hops, rho = (
+        prepared.start,
+        prepared.end,
+        prepared.rewards,
+        prepared.lattice,
+        prepared.hops,
+        prepared.rho,
+    )
     back, prepared.values = prepared.values, None
     n = sc.slots_per_frame
     J = sc.num_targets
     S = 1 << J
     full = S - 1
-    comp = full ^ np.arange(S)                        # the complementary set of targets
+    comp = full ^ np.arange(S)  # the complementary set of targets
     with ThreadPoolExecutor(max_workers=workers) if workers > 1 else nullcontext() as pool:
         theta = n * (floor * frames + sc.min_rate * float(lam.sum()))
-        theta -= 1e-9 * abs(theta)                    # keeps a little more: never fewer
-        keep: dict[int, tuple] = {}                   # coarse states kept entering every slot
+        theta -= 1e-9 * abs(theta)  # keeps a little more: never fewer
+        keep: dict[int, tuple] = {}  # coarse states kept entering every slot
 
         def cut(t: int, W: NDArray[np.float64], Wo: NDArray[np.float64], rows) -> NDArray[np.bool_]:
             top, h = back.pop(t)
             ok = W + _unpack((top, h[comp])) >= theta
-            r = np.flatnonzero(ok.any(axis=0))        # compact: the faces with a state kept, and
-            keep[t] = (r, top, np.where(ok[:, r], h[comp][:, r], -np.inf))   # their values to go
+            r = np.flatnonzero(ok.any(axis=0))  # compact: the faces with a state kept, and
+            keep[t] = (r, top, np.where(ok[:, r], h[comp][:, r], -np.inf))  # their values to go
             return ok
 
         _run(_face_slots(sc, prune, lam, rw_c, start, end, cut=cut, pool=pool))
         ever = np.zeros(coarse.size, dtype=bool)
         for r, _, _ in keep.values():
             ever[r] = True
-        for q in (start, end):                        # the endpoints' own faces (the point's state)
+        for q in (start, end):  # the endpoints' own faces (the point's state)
             if q is not None:
                 ever[coarse.face_of(q)] = True
         fine = refine_lattice(sc, coarse, factor, keep=ever)
@@ -298,9 +348,12 @@ def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multiplie
         if fine.hops != hops or fine.radius.max() > rho:
             raise AssertionError("step 11.1: the fine faces must hop and extend as assumed")
         rw_f = face_rewards(sc, fine)
-        rw_f = CellRewards(comm=np.minimum(rw_f.comm, rw_c.comm[:, parent]),       # step 11.2
-                           isac=np.minimum(rw_f.isac, rw_c.isac[:, :, parent]),
-                           comm_out=rw_f.comm_out, isac_out=rw_f.isac_out)
+        rw_f = CellRewards(
+            comm=np.minimum(rw_f.comm, rw_c.comm[:, parent]),  # step 11.2
+            isac=np.minimum(rw_f.isac, rw_c.isac[:, :, parent]),
+            comm_out=rw_f.comm_out,
+            isac_out=rw_f.isac_out,
+        )
         kept = [float(np.isfinite(g).sum()) / (S * coarse.size) for _, _, g in keep.values()]
         where = np.full(coarse.size, -1)
         at: dict[int, NDArray[np.intp]] = {}
@@ -309,16 +362,26 @@ def refined_face_bound(sc: Scenario, coarse: FaceLattice, factor: int, multiplie
             r, _, g = keep[t]
             where[:] = -1
             where[r] = np.arange(r.size)
-            rows = np.flatnonzero(where[parent] >= 0)   # the fine faces of the coarse faces kept
+            rows = np.flatnonzero(where[parent] >= 0)  # the fine faces of the coarse faces kept
             at[t] = where[parent[rows]]
             return rows, np.isfinite(g).any(axis=1)
 
-        def cut_fine(t: int, W: NDArray[np.float64], Wo: NDArray[np.float64], rows) -> NDArray[np.bool_]:
+        def cut_fine(
+            t: int, W: NDArray[np.float64], Wo: NDArray[np.float64], rows
+        ) -> NDArray[np.bool_]:
             _, top, g = keep.pop(t)
             return W + _unpack((top, g[:, at.pop(t)])) >= theta
 
-        total = _run(_face_slots(sc, fine, lam, rw_f, start, end, scope=scope, cut=cut_fine, pool=pool))
+        total = _run(
+            _face_slots(sc, fine, lam, rw_f, start, end, scope=scope, cut=cut_fine, pool=pool)
+        )
     value = (total / n - sc.min_rate * float(lam.sum())) / frames if np.isfinite(total) else -np.inf
-    return RefinedBound(value=float(max(floor, value)), fine=float(value), floor=float(floor),
-                        spacing=fine.spacing, faces=fine.size, kept=float(np.mean(kept)) if kept else 1.0,
-                        seconds=earlier + time.perf_counter() - t0)
+    return RefinedBound(
+        value=float(max(floor, value)),
+        fine=float(value),
+        floor=float(floor),
+        spacing=fine.spacing,
+        faces=fine.size,
+        kept=float(np.mean(kept)) if kept else 1.0,
+        seconds=earlier + time.perf_counter() - t0,
+    )

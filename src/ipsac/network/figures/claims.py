@@ -2,7 +2,7 @@
 
 :func:`check_network_claims` reads the results of :func:`ipsac.network.figures.make.make_network_figures`
 (sweep tables and per-slot rows) and checks the trends the journal states, with the
-letter's machinery (:class:`ipsac.letter.figures.make.Claim` and its trend test). The figure
+letter's machinery (:class:`ipsac.plotting.claims.Claim` and its trend test). The figure
 specs and their making live in :mod:`ipsac.network.figures.make`, which re-exports
 :func:`check_network_claims` and :data:`PRIMARY_SCHEMES`; this module imports nothing
 from it.
@@ -14,6 +14,9 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+
+from ipsac.plotting.claims import Claim, curve, paired, trend_claim
+from ipsac.plotting.claims import values as column_values
 
 __all__ = ["PRIMARY_SCHEMES", "check_network_claims"]
 
@@ -27,7 +30,6 @@ def _primary(result: Any) -> str | None:
 
 
 def _fraction_claim(claim: str, figure: str, hits: int, total: int, evidence: str) -> Any:
-    from ipsac.letter.figures.make import Claim
 
     verdict = "yes" if hits == total else ("no" if hits == 0 else "mixed")
     return Claim(claim, figure, verdict, evidence)
@@ -36,7 +38,7 @@ def _fraction_claim(claim: str, figure: str, hits: int, total: int, evidence: st
 def check_network_claims(results: Mapping[str, Any]) -> list[Any]:
     """Check the journal's stated claims on figure results, on every point of each curve.
 
-    Uses the letter's machinery (:class:`ipsac.letter.figures.make.Claim`, its trend test: a
+    Uses the letter's machinery (:class:`ipsac.plotting.claims.Claim`, its trend test: a
     trend holds only if every step of every curve goes its way; ``"mixed"``
     otherwise, with the steps that break it named).
 
@@ -50,15 +52,13 @@ def check_network_claims(results: Mapping[str, Any]) -> list[Any]:
 
     Returns
     -------
-    list of ipsac.letter.figures.make.Claim
+    list of ipsac.plotting.claims.Claim
         Rate falls as Gamma grows (4, 9b, mc); rate falls as the sensing frequency
         grows (6); the gain over SF grows as sensing gets looser (4: as Gamma falls;
         6: as the frequency falls); the gain over FHF is largest at the lowest
         sensing frequency (6); the UAV serves the user nearest the sensed target
         (every ISAC slot of 3, 5, 7, 9a).
     """
-    from ipsac.letter.figures.make import _curve, _paired, _trend_claim, _values
-
     claims: list[Any] = []
     # 1. Rate falls as Gamma grows.
     curves = []
@@ -66,11 +66,11 @@ def check_network_claims(results: Mapping[str, Any]) -> list[Any]:
         res = results.get(key)
         if res is None:
             continue
-        groups = _values(res, "frame_length") if key == "4" else [None]
+        groups = column_values(res, "frame_length") if key == "4" else [None]
         for scheme in dict.fromkeys(r["scheme"] for r in res.rows):
             for tl in groups:
                 fixed = {"frame_length": tl} if tl is not None else {}
-                g, rate = _curve(res, scheme, "gain_threshold", **fixed)
+                g, rate = curve(res, scheme, "gain_threshold", **fixed)
                 label = f"Fig. {key} {scheme}" + (f" T_L={tl:g} s" if tl is not None else "")
                 curves.append((label, g, rate))
     res = results.get("mc")
@@ -79,13 +79,22 @@ def check_network_claims(results: Mapping[str, Any]) -> list[Any]:
 
         summ = seed_summary(res)
         for scheme in dict.fromkeys(r["scheme"] for r in summ):
-            pts = sorted((r["gain_threshold"], r["mean"]) for r in summ if r["scheme"] == scheme
-                         and r["n_missing"] == 0)
+            pts = sorted(
+                (r["gain_threshold"], r["mean"])
+                for r in summ
+                if r["scheme"] == scheme and r["n_missing"] == 0
+            )
             if pts:
                 g, m = np.array(pts).T
                 curves.append((f"MC mean {scheme}", g, m))
-    claim = _trend_claim("Rate falls as Γ grows", ", ".join(k for k in ("4", "9b", "mc") if k in results),
-                         curves, "", "Average rate", increasing_x=False)
+    claim = trend_claim(
+        "Rate falls as Γ grows",
+        ", ".join(k for k in ("4", "9b", "mc") if k in results),
+        curves,
+        "",
+        "Average rate",
+        increasing_x=False,
+    )
     if claim is not None:
         claims.append(claim)
     # 2. Rate falls as the sensing frequency grows; 3b and 4 on Fig. 6.
@@ -93,15 +102,24 @@ def check_network_claims(results: Mapping[str, Any]) -> list[Any]:
     if res is not None:
         curves = []
         for scheme in dict.fromkeys(r["scheme"] for r in res.rows):
-            for gm in _values(res, "gain_threshold"):
-                tl, rate = _curve(res, scheme, "frame_length", gain_threshold=gm)
+            for gm in column_values(res, "gain_threshold"):
+                tl, rate = curve(res, scheme, "frame_length", gain_threshold=gm)
                 curves.append((f"{scheme} Γ={gm:g}", (1 / tl)[::-1], rate[::-1]))
-        claim = _trend_claim("Rate falls as the sensing frequency grows", "6", curves, "Hz",
-                             "Average rate", increasing_x=False)
+        claim = trend_claim(
+            "Rate falls as the sensing frequency grows",
+            "6",
+            curves,
+            "Hz",
+            "Average rate",
+            increasing_x=False,
+        )
         if claim is not None:
             claims.append(claim)
     # 3. Gain over SF grows as sensing gets looser.
-    for key, x, name in (("4", "gain_threshold", "Γ falls"), ("6", "frame_length", "the sensing frequency falls")):
+    for key, x, name in (
+        ("4", "gain_threshold", "Γ falls"),
+        ("6", "frame_length", "the sensing frequency falls"),
+    ):
         res = results.get(key)
         if res is None:
             continue
@@ -110,15 +128,24 @@ def check_network_claims(results: Mapping[str, Any]) -> list[Any]:
         if prim is None or "straight-flight" not in schemes:
             continue
         curves = []
-        group, values = (("frame_length", _values(res, "frame_length")) if key == "4"
-                         else ("gain_threshold", _values(res, "gain_threshold")))
+        group, values = (
+            ("frame_length", column_values(res, "frame_length"))
+            if key == "4"
+            else ("gain_threshold", column_values(res, "gain_threshold"))
+        )
         for v in values:
-            xs, gain = _paired(res, prim, "straight-flight", x, **{group: v})
+            xs, gain = paired(res, prim, "straight-flight", x, **{group: v})
             if key == "6":
                 xs, gain = (1 / xs)[::-1], gain[::-1]
             curves.append((f"{group}={v:g}", xs, gain))
-        claim = _trend_claim(f"Gain over SF grows as sensing gets looser ({name})", key, curves,
-                             "Hz" if key == "6" else "", f"{prim} - SF", increasing_x=False)
+        claim = trend_claim(
+            f"Gain over SF grows as sensing gets looser ({name})",
+            key,
+            curves,
+            "Hz" if key == "6" else "",
+            f"{prim} - SF",
+            increasing_x=False,
+        )
         if claim is not None:
             claims.append(claim)
     # 4. Gain over FHF is largest at low sensing frequency (Fig. 6): the lowest
@@ -126,11 +153,15 @@ def check_network_claims(results: Mapping[str, Any]) -> list[Any]:
     res = results.get("6")
     if res is not None:
         prim = _primary(res)
-        if prim is not None and prim != "fly-hover-fly" and "fly-hover-fly" in {r["scheme"] for r in res.rows}:
+        if (
+            prim is not None
+            and prim != "fly-hover-fly"
+            and "fly-hover-fly" in {r["scheme"] for r in res.rows}
+        ):
             hits = total = 0
             parts = []
-            for gm in _values(res, "gain_threshold"):
-                tl, gain = _paired(res, prim, "fly-hover-fly", "frame_length", gain_threshold=gm)
+            for gm in column_values(res, "gain_threshold"):
+                tl, gain = paired(res, prim, "fly-hover-fly", "frame_length", gain_threshold=gm)
                 if tl.size < 2:
                     continue
                 low = int(np.argmax(tl))  # longest period = lowest frequency
@@ -138,13 +169,21 @@ def check_network_claims(results: Mapping[str, Any]) -> list[Any]:
                 hits += int(np.sum(gain[low] >= others - 1e-6))
                 total += others.size
                 top = int(np.argmax(gain))
-                parts.append(f"Γ={gm:g}: {gain[low]:.3f} at {1 / tl[low]:g} Hz, largest {gain[top]:.3f} "
-                             f"at {1 / tl[top]:g} Hz")
+                parts.append(
+                    f"Γ={gm:g}: {gain[low]:.3f} at {1 / tl[low]:g} Hz, largest {gain[top]:.3f} "
+                    f"at {1 / tl[top]:g} Hz"
+                )
             if total:
-                claims.append(_fraction_claim(
-                    "Gain over FHF is largest at low sensing frequency", "6", hits, total,
-                    f"{prim} - FHF [bit/s/Hz]; the lowest frequency's gain is at least that of "
-                    f"{hits} of {total} other points: " + "; ".join(parts)))
+                claims.append(
+                    _fraction_claim(
+                        "Gain over FHF is largest at low sensing frequency",
+                        "6",
+                        hits,
+                        total,
+                        f"{prim} - FHF [bit/s/Hz]; the lowest frequency's gain is at least that of "
+                        f"{hits} of {total} other points: " + "; ".join(parts),
+                    )
+                )
     # 5. The UAV serves the user nearest the sensed target (ISAC slots of the designs).
     hits = total = 0
     figs = []
@@ -154,7 +193,11 @@ def check_network_claims(results: Mapping[str, Any]) -> list[Any]:
             continue
         users, targets = got["scenario"].user_xy, got["scenario"].target_xy
         for r in got["rows"]:
-            if r["scheme"] in ("straight-flight",) or r.get("user") in (None, "") or r.get("target") in (None, ""):
+            if (
+                r["scheme"] in ("straight-flight",)
+                or r.get("user") in (None, "")
+                or r.get("target") in (None, "")
+            ):
                 continue
             k, j = int(r["user"]), int(r["target"])
             if k < 0 or j < 0:
@@ -164,8 +207,14 @@ def check_network_claims(results: Mapping[str, Any]) -> list[Any]:
             total += 1
         figs.append(key)
     if total:
-        claims.append(_fraction_claim(
-            "The UAV serves the user nearest the sensed target", ", ".join(figs), hits, total,
-            f"in {hits} of {total} sensing slots that also serve a user (every scheme but SF, "
-            f"whose path is fixed) the served user is the one nearest the sensed target"))
+        claims.append(
+            _fraction_claim(
+                "The UAV serves the user nearest the sensed target",
+                ", ".join(figs),
+                hits,
+                total,
+                f"in {hits} of {total} sensing slots that also serve a user (every scheme but SF, "
+                f"whose path is fixed) the served user is the one nearest the sensed target",
+            )
+        )
     return claims

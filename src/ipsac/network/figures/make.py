@@ -69,14 +69,37 @@ from typing import Any
 
 from ipsac.core.errors import ParameterError
 from ipsac.network.figures.claims import PRIMARY_SCHEMES, check_network_claims
-from ipsac.network.figures.panels import (FIG7_GAIN_THRESHOLD, MC_AREA, NetworkFigure, _atomic_write,  # noqa: F401
-                            _fig7, _fig8a, _mc, _rate_figure, _trajectory_figure, bound_gap, read_slots,
-                            running_min_bound)
+from ipsac.network.figures.panels import (
+    FIG7_GAIN_THRESHOLD,
+    NetworkFigure,
+    _atomic_write,
+    _fig7,
+    _fig8a,
+    _mc,
+    _rate_figure,
+    _trajectory_figure,
+    read_slots,
+    running_min_bound,
+)
 from ipsac.network.scenario import Scenario
+from ipsac.plotting.claims import claims_markdown
+from ipsac.plotting.output import progress_enabled
 
-__all__ = ["NetworkFigure", "NETWORK_FIGURES", "NETWORK_FIGURE_KEYS", "PRIMARY_SCHEMES",
-           "FIG7_GAIN_THRESHOLD", "make_network_figures", "redraw_network_figures", "check_network_claims",
-           "running_min_bound"]
+# Re-exported for the tests (explicit ``as`` form).
+from ipsac.network.figures.panels import MC_AREA as MC_AREA
+from ipsac.network.figures.panels import bound_gap as bound_gap
+
+__all__ = [
+    "NetworkFigure",
+    "NETWORK_FIGURES",
+    "NETWORK_FIGURE_KEYS",
+    "PRIMARY_SCHEMES",
+    "FIG7_GAIN_THRESHOLD",
+    "make_network_figures",
+    "redraw_network_figures",
+    "check_network_claims",
+    "running_min_bound",
+]
 
 _ALL_RATE = ("penalty-sca", "optimal", "fly-hover-fly", "straight-flight")
 _T = {"duration": 40.0}
@@ -84,56 +107,121 @@ _T = {"duration": 40.0}
 _GAMMA_LABEL = r"Sensing threshold $\Gamma$ [$\times 10^{-5}$]"
 
 NETWORK_FIGURES: tuple[NetworkFigure, ...] = (
-    NetworkFigure("3", "fig3_trajectories", "trajectory", ("penalty-sca", "fly-hover-fly", "straight-flight"),
-                  "Fig. 3: trajectories, $T$ = 40 s, $T_L$ = 20 s", base=_T,
-                  vary={"gain_threshold": [0.0, 2e-5, 6e-5, 12e-5]},
-                  quick_vary={"gain_threshold": [0.0, 6e-5]}),
-    NetworkFigure("4", "fig4_rate_vs_threshold", "rate", _ALL_RATE,
-                  "Fig. 4: rate vs sensing threshold ($T$ = 40 s)", base=_T,
-                  vary={"gain_threshold": [0.0, 1e-5, 2e-5, 4e-5, 6e-5, 8e-5, 1e-4, 1.2e-4],
-                        "frame_length": [20.0, 5.0]},
-                  quick_vary={"gain_threshold": [0.0, 6e-5, 1.2e-4], "frame_length": [20.0]},
-                  x="gain_threshold", group="frame_length", xlabel=_GAMMA_LABEL),
-    NetworkFigure("5", "fig5_trajectories_vs_period", "trajectory", PRIMARY_SCHEMES,
-                  "Fig. 5: trajectories vs sensing period, $T$ = 40 s", base=_T,
-                  vary={"frame_length": [40.0, 20.0, 10.0, 5.0]},
-                  quick_vary={"frame_length": [40.0, 10.0]}, single=True),
-    NetworkFigure("6", "fig6_rate_vs_frequency", "rate", _ALL_RATE,
-                  "Fig. 6: rate vs sensing frequency ($T$ = 40 s)", base=_T,
-                  vary={"frame_length": [40.0, 20.0, 10.0, 5.0],
-                        "gain_threshold": [2e-5, 6e-5, 1e-4]},
-                  quick_vary={"frame_length": [40.0, 10.0], "gain_threshold": [6e-5]},
-                  x="frame_length", group="gain_threshold",
-                  xlabel="Sensing frequency $1/T_L$ [Hz]"),
-    NetworkFigure("7", "fig7_trajectory_schedule", "fig7", PRIMARY_SCHEMES,
-                  "Fig. 7: $T = T_L$ = 40 s, $\\Gamma$ = 1e-4 (printed 1e-3: infeasible)",
-                  base={"duration": 40.0, "frame_length": 40.0, "gain_threshold": FIG7_GAIN_THRESHOLD},
-                  single=True),
-    NetworkFigure("8a", "fig8a_bound_gap_vs_antennas", "fig8a", PRIMARY_SCHEMES,
-                  "Fig. 8(a): Lemma 2 bound vs true rate", base=_T,
-                  vary={"antennas": [3, 4, 6, 8, 10]}, quick_vary={"antennas": [3, 4]}, single=True),
-    NetworkFigure("8b", "fig8b_rate_vs_duration", "rate",
-                  ("penalty-sca", "optimal", "low-complexity", "fly-hover-fly", "straight-flight"),
-                  "Fig. 8(b): rate vs flight time ($T_L$ = 20 s)",
-                  vary={"duration": [40.0, 80.0, 120.0, 160.0, 200.0, 240.0]},
-                  quick_vary={"duration": [40.0, 80.0]}, x="duration",
-                  xlabel="Flight time $T$ [s]"),
-    NetworkFigure("9a", "fig9a_trajectories_pathloss4", "trajectory",
-                  ("penalty-sca", "fly-hover-fly", "straight-flight"),
-                  "Fig. 9(a): sensing path-loss exponent 4, $\\Gamma$ = 8e-9",
-                  base={**_T, "pathloss_exponent": 4.0, "gain_threshold": 8e-9},
-                  vary={"gain_threshold": [8e-9]}, quick_vary={"gain_threshold": [8e-9]}),
-    NetworkFigure("9b", "fig9b_rate_vs_threshold_pathloss4", "rate", _ALL_RATE,
-                  "Fig. 9(b): rate vs $\\Gamma$, path-loss exponent 4",
-                  base={**_T, "pathloss_exponent": 4.0, "gain_threshold": 8e-9},
-                  vary={"gain_threshold": [2e-9, 4e-9, 6e-9, 8e-9, 1e-8, 1.2e-8]},
-                  quick_vary={"gain_threshold": [2e-9, 8e-9]}, x="gain_threshold",
-                  xlabel=r"Sensing threshold $\Gamma$ [$\times 10^{-9}$]"),
-    NetworkFigure("mc", "mc_rate_vs_threshold", "mc", ("low-complexity", "fly-hover-fly", "straight-flight"),
-                  "Random placements", base={**_T, "frame_length": 20.0},
-                  vary={"gain_threshold": [2e-5, 6e-5, 1e-4], "seed": list(range(32))},
-                  quick_vary={"gain_threshold": [2e-5, 6e-5], "seed": [0, 1, 2]},
-                  x="gain_threshold", xlabel=_GAMMA_LABEL),
+    NetworkFigure(
+        "3",
+        "fig3_trajectories",
+        "trajectory",
+        ("penalty-sca", "fly-hover-fly", "straight-flight"),
+        "Fig. 3: trajectories, $T$ = 40 s, $T_L$ = 20 s",
+        base=_T,
+        vary={"gain_threshold": [0.0, 2e-5, 6e-5, 12e-5]},
+        quick_vary={"gain_threshold": [0.0, 6e-5]},
+    ),
+    NetworkFigure(
+        "4",
+        "fig4_rate_vs_threshold",
+        "rate",
+        _ALL_RATE,
+        "Fig. 4: rate vs sensing threshold ($T$ = 40 s)",
+        base=_T,
+        vary={
+            "gain_threshold": [0.0, 1e-5, 2e-5, 4e-5, 6e-5, 8e-5, 1e-4, 1.2e-4],
+            "frame_length": [20.0, 5.0],
+        },
+        quick_vary={"gain_threshold": [0.0, 6e-5, 1.2e-4], "frame_length": [20.0]},
+        x="gain_threshold",
+        group="frame_length",
+        xlabel=_GAMMA_LABEL,
+    ),
+    NetworkFigure(
+        "5",
+        "fig5_trajectories_vs_period",
+        "trajectory",
+        PRIMARY_SCHEMES,
+        "Fig. 5: trajectories vs sensing period, $T$ = 40 s",
+        base=_T,
+        vary={"frame_length": [40.0, 20.0, 10.0, 5.0]},
+        quick_vary={"frame_length": [40.0, 10.0]},
+        single=True,
+    ),
+    NetworkFigure(
+        "6",
+        "fig6_rate_vs_frequency",
+        "rate",
+        _ALL_RATE,
+        "Fig. 6: rate vs sensing frequency ($T$ = 40 s)",
+        base=_T,
+        vary={"frame_length": [40.0, 20.0, 10.0, 5.0], "gain_threshold": [2e-5, 6e-5, 1e-4]},
+        quick_vary={"frame_length": [40.0, 10.0], "gain_threshold": [6e-5]},
+        x="frame_length",
+        group="gain_threshold",
+        xlabel="Sensing frequency $1/T_L$ [Hz]",
+    ),
+    NetworkFigure(
+        "7",
+        "fig7_trajectory_schedule",
+        "fig7",
+        PRIMARY_SCHEMES,
+        "Fig. 7: $T = T_L$ = 40 s, $\\Gamma$ = 1e-4 (printed 1e-3: infeasible)",
+        base={"duration": 40.0, "frame_length": 40.0, "gain_threshold": FIG7_GAIN_THRESHOLD},
+        single=True,
+    ),
+    NetworkFigure(
+        "8a",
+        "fig8a_bound_gap_vs_antennas",
+        "fig8a",
+        PRIMARY_SCHEMES,
+        "Fig. 8(a): Lemma 2 bound vs true rate",
+        base=_T,
+        vary={"antennas": [3, 4, 6, 8, 10]},
+        quick_vary={"antennas": [3, 4]},
+        single=True,
+    ),
+    NetworkFigure(
+        "8b",
+        "fig8b_rate_vs_duration",
+        "rate",
+        ("penalty-sca", "optimal", "low-complexity", "fly-hover-fly", "straight-flight"),
+        "Fig. 8(b): rate vs flight time ($T_L$ = 20 s)",
+        vary={"duration": [40.0, 80.0, 120.0, 160.0, 200.0, 240.0]},
+        quick_vary={"duration": [40.0, 80.0]},
+        x="duration",
+        xlabel="Flight time $T$ [s]",
+    ),
+    NetworkFigure(
+        "9a",
+        "fig9a_trajectories_pathloss4",
+        "trajectory",
+        ("penalty-sca", "fly-hover-fly", "straight-flight"),
+        "Fig. 9(a): sensing path-loss exponent 4, $\\Gamma$ = 8e-9",
+        base={**_T, "pathloss_exponent": 4.0, "gain_threshold": 8e-9},
+        vary={"gain_threshold": [8e-9]},
+        quick_vary={"gain_threshold": [8e-9]},
+    ),
+    NetworkFigure(
+        "9b",
+        "fig9b_rate_vs_threshold_pathloss4",
+        "rate",
+        _ALL_RATE,
+        "Fig. 9(b): rate vs $\\Gamma$, path-loss exponent 4",
+        base={**_T, "pathloss_exponent": 4.0, "gain_threshold": 8e-9},
+        vary={"gain_threshold": [2e-9, 4e-9, 6e-9, 8e-9, 1e-8, 1.2e-8]},
+        quick_vary={"gain_threshold": [2e-9, 8e-9]},
+        x="gain_threshold",
+        xlabel=r"Sensing threshold $\Gamma$ [$\times 10^{-9}$]",
+    ),
+    NetworkFigure(
+        "mc",
+        "mc_rate_vs_threshold",
+        "mc",
+        ("low-complexity", "fly-hover-fly", "straight-flight"),
+        "Random placements",
+        base={**_T, "frame_length": 20.0},
+        vary={"gain_threshold": [2e-5, 6e-5, 1e-4], "seed": list(range(32))},
+        quick_vary={"gain_threshold": [2e-5, 6e-5], "seed": [0, 1, 2]},
+        x="gain_threshold",
+        xlabel=_GAMMA_LABEL,
+    ),
 )
 
 #: Keys accepted by ``make_network_figures(only=...)``.
@@ -144,12 +232,16 @@ NETWORK_FIGURE_KEYS: tuple[str, ...] = tuple(f.key for f in NETWORK_FIGURES)
 def _select(only: str | Iterable[str] | None) -> list[str]:
     if only is None:
         return list(NETWORK_FIGURE_KEYS)
-    names = [s.strip() for s in only.split(",")] if isinstance(only, str) else [str(s) for s in only]
+    names = (
+        [s.strip() for s in only.split(",")] if isinstance(only, str) else [str(s) for s in only]
+    )
     names = [n[3:] if n.startswith("fig") else n for n in names if n]
     unknown = [n for n in names if n not in NETWORK_FIGURE_KEYS]
     if unknown or not names:
-        raise ParameterError(f"only: unknown figure(s) {', '.join(map(repr, unknown)) or '(none given)'}; "
-                             f"choose from {', '.join(NETWORK_FIGURE_KEYS)}")
+        raise ParameterError(
+            f"only: unknown figure(s) {', '.join(map(repr, unknown)) or '(none given)'}; "
+            f"choose from {', '.join(NETWORK_FIGURE_KEYS)}"
+        )
     return [k for k in NETWORK_FIGURE_KEYS if k in names]
 
 
@@ -162,20 +254,25 @@ def _schemes_for(fig: NetworkFigure, selection: Sequence[str] | None) -> list[st
         if fig.single:  # the first that is registered; error only if none is
             have = [s for s in wanted if s in SCHEMES]
             if not have:
-                raise ParameterError(f"figure {fig.key}: none of its schemes ({', '.join(wanted)}) is "
-                                     "registered in ipsac.network.SCHEMES")
+                raise ParameterError(
+                    f"figure {fig.key}: none of its schemes ({', '.join(wanted)}) is "
+                    "registered in ipsac.network.SCHEMES"
+                )
             return have[:1]
         missing = [s for s in wanted if s not in SCHEMES]
         if missing:
             raise ParameterError(
                 f"figure {fig.key} needs scheme(s) {', '.join(missing)}, not registered in "
                 f"ipsac.network.SCHEMES (available: {', '.join(SCHEMES)}); merge the branch that "
-                f"provides it, or choose the schemes to draw (schemes=... / --scheme)")
+                f"provides it, or choose the schemes to draw (schemes=... / --scheme)"
+            )
         return wanted
     used = [s for s in fig.schemes if s in selection]
     if not used:
-        raise ParameterError(f"figure {fig.key} draws {', '.join(fig.schemes)}; none of them is in "
-                             f"the chosen schemes ({', '.join(selection)})")
+        raise ParameterError(
+            f"figure {fig.key} draws {', '.join(fig.schemes)}; none of them is in "
+            f"the chosen schemes ({', '.join(selection)})"
+        )
     return used[:1] if fig.single else used
 
 
@@ -187,17 +284,26 @@ def _check_selection(schemes: Sequence[str] | None) -> list[str] | None:
     chosen = [schemes] if isinstance(schemes, str) else list(schemes)
     bad = [s for s in chosen if s not in SCHEMES]
     if bad or not chosen:
-        raise ParameterError(f"schemes: {', '.join(map(repr, bad)) or '(none)'} not registered in "
-                             f"ipsac.network.SCHEMES; available: {', '.join(SCHEMES)}")
+        raise ParameterError(
+            f"schemes: {', '.join(map(repr, bad)) or '(none)'} not registered in "
+            f"ipsac.network.SCHEMES; available: {', '.join(SCHEMES)}"
+        )
     return chosen
 
 
-
-def make_network_figures(out_dir: str | PathLike[str], only: str | Iterable[str] | None = None,
-                         quick: bool = False, workers: int | None = None, dask: Any = None,
-                         progress: bool | None = None, cache_dir: str | PathLike[str] | None = None, *,
-                         scenario: Scenario | None = None, schemes: Sequence[str] | None = None,
-                         options: Mapping[str, Mapping[str, Any]] | None = None) -> list[Path]:
+def make_network_figures(
+    out_dir: str | PathLike[str],
+    only: str | Iterable[str] | None = None,
+    quick: bool = False,
+    workers: int | None = None,
+    dask: Any = None,
+    progress: bool | None = None,
+    cache_dir: str | PathLike[str] | None = None,
+    *,
+    scenario: Scenario | None = None,
+    schemes: Sequence[str] | None = None,
+    options: Mapping[str, Mapping[str, Any]] | None = None,
+) -> list[Path]:
     """Regenerate the journal's Figs. 3-9 (and the Monte Carlo figure): CSV, PNG, PDF, claims.
 
     Parameters
@@ -233,7 +339,9 @@ def make_network_figures(out_dir: str | PathLike[str], only: str | Iterable[str]
     keys = _select(only)
     base = Scenario() if scenario is None else scenario
     if not isinstance(base, Scenario):
-        raise ParameterError(f"scenario: expected an ipsac.network.Scenario, got {type(base).__name__}")
+        raise ParameterError(
+            f"scenario: expected an ipsac.network.Scenario, got {type(base).__name__}"
+        )
     selection = _check_selection(schemes)
     figs = {f.key: f for f in NETWORK_FIGURES}
     plan = {k: _schemes_for(figs[k], selection) for k in keys}  # every error before any work
@@ -243,18 +351,24 @@ def make_network_figures(out_dir: str | PathLike[str], only: str | Iterable[str]
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ParameterError(f"out_dir: cannot create {str(out)!r}: {exc.strerror or exc}") from exc
-    from ipsac.letter.figures.make import _progress_enabled
 
-    announce = _progress_enabled(progress)
+    announce = progress_enabled(progress)
     written: list[Path] = []
     results: dict[str, Any] = {}
     for key in keys:
         fig, used = figs[key], plan[key]
-        run = {"workers": workers, "dask": dask, "progress": progress,
-               "cache_dir": None if cache_dir is None else Path(cache_dir)}
+        run = {
+            "workers": workers,
+            "dask": dask,
+            "progress": progress,
+            "cache_dir": None if cache_dir is None else Path(cache_dir),
+        }
         if announce:
-            print(f"ipsac network figures: {fig.stem} ({', '.join(used)}){' (quick)' if quick else ''}",
-                  file=sys.stderr, flush=True)
+            print(
+                f"ipsac network figures: {fig.stem} ({', '.join(used)}){' (quick)' if quick else ''}",
+                file=sys.stderr,
+                flush=True,
+            )
         if fig.kind == "rate":
             paths, results[key] = _rate_figure(fig, base, out, quick, used, opts, run)
         elif fig.kind == "mc":
@@ -275,20 +389,25 @@ def _write_claims(out: Path, results: dict[str, Any], quick: bool) -> list[Path]
     claims = check_network_claims(results)
     if not claims:
         return []
-    from ipsac.letter.figures.make import claims_markdown
 
-    head = ("Claims of the journal (Meng et al., IEEE TWC 2023) checked on the regenerated "
-            "numbers (`ipsac.network.figures.make.check_network_claims`); every point of every "
-            "curve counts.\n\n")
+    head = (
+        "Claims of the journal (Meng et al., IEEE TWC 2023) checked on the regenerated "
+        "numbers (`ipsac.network.figures.make.check_network_claims`); every point of every "
+        "curve counts.\n\n"
+    )
     if quick:
-        head = "Quick run (coarse axes, 1 s slots): a smoke test, not the journal's scenario.\n\n" + head
+        head = (
+            "Quick run (coarse axes, 1 s slots): a smoke test, not the journal's scenario.\n\n"
+            + head
+        )
     path = out / "claims.md"
     _atomic_write(path, head + claims_markdown(claims))
     return [path]
 
 
-def redraw_network_figures(out_dir: str | PathLike[str], only: str | Iterable[str] | None = None,
-                           quick: bool = False) -> list[Path]:
+def redraw_network_figures(
+    out_dir: str | PathLike[str], only: str | Iterable[str] | None = None, quick: bool = False
+) -> list[Path]:
     """Redraw the rate and Monte Carlo figures (PNG, PDF; the Monte Carlo summary CSV)
     and ``claims.md`` from the CSVs in ``out_dir``, solving nothing.
 
@@ -335,7 +454,8 @@ def _load_missing(results: dict[str, Any], out: Path, keys: Sequence[str]) -> No
         if not path.is_file():
             continue
         try:
-            results[fig.key] = (SweepResult.from_csv(path) if fig.kind in ("rate", "mc")
-                                else read_slots(path))
+            results[fig.key] = (
+                SweepResult.from_csv(path) if fig.kind in ("rate", "mc") else read_slots(path)
+            )
         except (ParameterError, ValueError, KeyError):
             continue

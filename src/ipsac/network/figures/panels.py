@@ -25,8 +25,16 @@ import numpy as np
 
 from ipsac.core.errors import InfeasibleError, ParameterError, SolverError
 from ipsac.network.scenario import Scenario
+from ipsac.plotting.output import save_png_pdf
 
-__all__ = ["NetworkFigure", "FIG7_GAIN_THRESHOLD", "MC_AREA", "read_slots", "bound_gap", "running_min_bound"]
+__all__ = [
+    "NetworkFigure",
+    "FIG7_GAIN_THRESHOLD",
+    "MC_AREA",
+    "read_slots",
+    "bound_gap",
+    "running_min_bound",
+]
 
 #: Fig. 7's threshold: the printed 1e-3 is M P_max / H^2 (sensible only from above).
 FIG7_GAIN_THRESHOLD = 1e-4
@@ -85,15 +93,14 @@ class NetworkFigure:
 
 
 def _save(fig: Any, out: Path, stem: str) -> list[Path]:
-    from ipsac.letter.figures.make import _save as save_letter
 
-    return save_letter(fig, out, stem)
+    return save_png_pdf(fig, out, stem)
 
 
 def _atomic_write(path: Path, text: str) -> None:
-    from ipsac.engine.run import _atomic_write_text
+    from ipsac.core.files import atomic_write_text
 
-    _atomic_write_text(path, text)
+    atomic_write_text(path, text)
 
 
 def _solve(sc: Scenario, scheme: str, options: Mapping[str, Any]) -> tuple[Any, str]:
@@ -113,12 +120,37 @@ def _slot_rows(label: Any, sol: Any, scheme: str, status: str) -> list[list[Any]
         return [[json.dumps(label), scheme, "", "", "", "", "", "", "", "", status]]
     sc = sol.scenario
     t = (np.arange(sc.num_slots) + 0.5) * sc.slot
-    return [[json.dumps(label), scheme, n, repr(float(t[n])), repr(float(sol.q[n, 0])),
-             repr(float(sol.q[n, 1])), int(sol.user[n]), int(sol.target[n]), repr(float(sol.rate[n])),
-             repr(float(sol.average_rate)), status] for n in range(sc.num_slots)]
+    return [
+        [
+            json.dumps(label),
+            scheme,
+            n,
+            repr(float(t[n])),
+            repr(float(sol.q[n, 0])),
+            repr(float(sol.q[n, 1])),
+            int(sol.user[n]),
+            int(sol.target[n]),
+            repr(float(sol.rate[n])),
+            repr(float(sol.average_rate)),
+            status,
+        ]
+        for n in range(sc.num_slots)
+    ]
 
 
-_SLOT_HEADER = ["panel", "scheme", "slot", "t", "x", "y", "user", "target", "rate", "average_rate", "status"]
+_SLOT_HEADER = [
+    "panel",
+    "scheme",
+    "slot",
+    "t",
+    "x",
+    "y",
+    "user",
+    "target",
+    "rate",
+    "average_rate",
+    "status",
+]
 
 
 def _write_slots(path: Path, sc: Scenario, rows: list[list[Any]], note: str = "") -> None:
@@ -139,7 +171,7 @@ def read_slots(path: str | PathLike[str]) -> dict[str, Any]:
     head = [ln for ln in text if ln.startswith("# scenario: ")]
     if not head:
         raise ParameterError(f"{str(path)!r}: no '# scenario:' line; not a trajectory figure's CSV")
-    sc = Scenario.from_dict(json.loads(head[0][len("# scenario: "):]))
+    sc = Scenario.from_dict(json.loads(head[0][len("# scenario: ") :]))
     lines = [ln for ln in text if not ln.startswith("#")]
     out = []
     for r in csv.DictReader(lines):
@@ -154,8 +186,15 @@ def read_slots(path: str | PathLike[str]) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------- figures
-def _rate_figure(fig: NetworkFigure, base: Scenario, out: Path, quick: bool, schemes: list[str],
-                 options: Mapping[str, Any], run: Mapping[str, Any]) -> tuple[list[Path], Any]:
+def _rate_figure(
+    fig: NetworkFigure,
+    base: Scenario,
+    out: Path,
+    quick: bool,
+    schemes: list[str],
+    options: Mapping[str, Any],
+    run: Mapping[str, Any],
+) -> tuple[list[Path], Any]:
     from ipsac.engine.run import sweep
 
     sc = fig.scenario(base, quick)
@@ -171,14 +210,23 @@ def draw_rate_figure(fig: NetworkFigure, result: Any, out: Path, quick: bool) ->
     ``<stem>.png`` and ``.pdf`` in ``out``; the paths written."""
     import matplotlib.pyplot as plt
 
-    from ipsac.letter.plotting import plot_sweep, stamp
+    from ipsac.plotting.style import stamp
+    from ipsac.plotting.sweep import plot_sweep
 
     exponent = float(result.rows[0]["pathloss_exponent"]) if result.rows else 2.0
     scale = {"gain_threshold": 1e-9 if exponent == 4 else 1e-5}.get(fig.x)
-    transform = ((lambda v: 1.0 / np.asarray(v, dtype=float)) if fig.x == "frame_length"
-                 else (lambda v, s=scale: np.asarray(v, dtype=float) / s) if scale else None)
-    highlight = {k: v for k, v in {**_DEFAULT_POINT, "duration": 80.0}.items()
-                 if k in (fig.x, fig.group) and k in result.columns}
+    transform = (
+        (lambda v: 1.0 / np.asarray(v, dtype=float))
+        if fig.x == "frame_length"
+        else (lambda v, s=scale: np.asarray(v, dtype=float) / s)
+        if scale
+        else None
+    )
+    highlight = {
+        k: v
+        for k, v in {**_DEFAULT_POINT, "duration": 80.0}.items()
+        if k in (fig.x, fig.group) and k in result.columns
+    }
     if fig.key == "9b":
         highlight = {"gain_threshold": 8e-9}
     fmt = None
@@ -192,12 +240,26 @@ def draw_rate_figure(fig: NetworkFigure, result: Any, out: Path, quick: bool) ->
         import dataclasses
 
         tight = running_min_bound(bound)
-        drawn = dataclasses.replace(result, rows=tuple(result.rows) + tuple(
-            {**r, "scheme": "upper-bound", "average_rate": u} for r, u in zip(bound, tight)))
+        drawn = dataclasses.replace(
+            result,
+            rows=tuple(result.rows)
+            + tuple(
+                {**r, "scheme": "upper-bound", "average_rate": u} for r, u in zip(bound, tight)
+            ),
+        )
         labels = _bound_label(fig)
-    ax = plot_sweep(drawn, fig.x, group=fig.group, xscale="log" if fig.x == "frame_length" else "linear",
-                    transform=transform, xlabel=fig.xlabel, group_format=fmt, title=fig.title,
-                    highlight=highlight or None, labels=labels)
+    ax = plot_sweep(
+        drawn,
+        fig.x,
+        group=fig.group,
+        xscale="log" if fig.x == "frame_length" else "linear",
+        transform=transform,
+        xlabel=fig.xlabel,
+        group_format=fmt,
+        title=fig.title,
+        highlight=highlight or None,
+        labels=labels,
+    )
     _note_infeasible(ax, result)
     if quick:
         stamp(ax.figure, "quick run: coarse axes, 1 s slots")
@@ -260,22 +322,35 @@ def _bound_label(fig: NetworkFigure) -> dict[str, str] | None:
 def _note_infeasible(ax: Any, result: Any) -> None:
     bad = [r for r in result.rows if r["status"] not in ("ok", "gap")]
     if bad:
-        from ipsac.letter.plotting import scheme_label
+        from ipsac.plotting.style import scheme_label
 
         names = sorted({scheme_label(r["scheme"]) for r in bad})
-        ax.text(0.01, 0.01, f"{len(bad)} point(s) infeasible or failed ({', '.join(names)}): not drawn",
-                transform=ax.transAxes, fontsize=5.5, color="0.3", va="bottom")
+        ax.text(
+            0.01,
+            0.01,
+            f"{len(bad)} point(s) infeasible or failed ({', '.join(names)}): not drawn",
+            transform=ax.transAxes,
+            fontsize=5.5,
+            color="0.3",
+            va="bottom",
+        )
 
 
-def _trajectory_figure(fig: NetworkFigure, base: Scenario, out: Path, quick: bool, schemes: list[str],
-                       options: Mapping[str, Any]) -> tuple[list[Path], list[dict[str, Any]]]:
+def _trajectory_figure(
+    fig: NetworkFigure,
+    base: Scenario,
+    out: Path,
+    quick: bool,
+    schemes: list[str],
+    options: Mapping[str, Any],
+) -> tuple[list[Path], list[dict[str, Any]]]:
     import matplotlib.pyplot as plt
 
-    from ipsac.letter.plotting import stamp
     from ipsac.network.plotting import plot_trajectory_panels
+    from ipsac.plotting.style import stamp
 
     sc0 = fig.scenario(base, quick)
-    (name, values), = fig.grid(quick).items()
+    ((name, values),) = fig.grid(quick).items()
     panels, rows = [], []
     for v in values:
         sc = sc0.replace(**{name: v})
@@ -284,7 +359,7 @@ def _trajectory_figure(fig: NetworkFigure, base: Scenario, out: Path, quick: boo
             sol, status = _solve(sc, s, options)
             sols.append((s, sol, status))
             rows += _slot_rows({name: v}, sol, s, status)
-        label = (rf"$\Gamma$ = {v:g}" if name == "gain_threshold" else f"$T_L$ = {v:g} s")
+        label = rf"$\Gamma$ = {v:g}" if name == "gain_threshold" else f"$T_L$ = {v:g} s"
         panels.append((label, sc, sols))
     path = out / f"{fig.stem}.csv"
     _write_slots(path, sc0, rows)
@@ -307,22 +382,35 @@ def _slots_result(sc: Scenario, rows: list[list[Any]]) -> dict[str, Any]:
     return {"scenario": sc, "rows": out}
 
 
-def _fig7(fig: NetworkFigure, base: Scenario, out: Path, quick: bool, schemes: list[str],
-          options: Mapping[str, Any]) -> tuple[list[Path], list[dict[str, Any]]]:
+def _fig7(
+    fig: NetworkFigure,
+    base: Scenario,
+    out: Path,
+    quick: bool,
+    schemes: list[str],
+    options: Mapping[str, Any],
+) -> tuple[list[Path], list[dict[str, Any]]]:
     import matplotlib.pyplot as plt
 
-    from ipsac.letter.plotting import stamp
     from ipsac.network.plotting import plot_trajectory_schedule
+    from ipsac.plotting.style import stamp
 
     sc = fig.scenario(base, quick)
     scheme = schemes[0]
     sol, status = _solve(sc, scheme, options)
     if sol is None:
-        raise InfeasibleError(f"figure 7: {scheme} finds no solution at Gamma = {sc.thresholds[0]:g}: {status}")
+        raise InfeasibleError(
+            f"figure 7: {scheme} finds no solution at Gamma = {sc.thresholds[0]:g}: {status}"
+        )
     rows = _slot_rows({"gain_threshold": FIG7_GAIN_THRESHOLD}, sol, scheme, status)
     path = out / f"{fig.stem}.csv"
-    _write_slots(path, sc, rows, note="Gamma = 1e-4 instead of the printed 1e-3 = M P_max / H^2, "
-                                      "which is sensible only from directly above a target")
+    _write_slots(
+        path,
+        sc,
+        rows,
+        note="Gamma = 1e-4 instead of the printed 1e-3 = M P_max / H^2, "
+        "which is sensible only from directly above a target",
+    )
     figure = plot_trajectory_schedule(sol, title=fig.title)
     if quick:
         stamp(figure, "quick run: 1 s slots")
@@ -346,12 +434,18 @@ def bound_gap(sol: Any) -> tuple[float, float]:
     return float(sol.average_rate), float(np.mean(rate))
 
 
-def _fig8a(fig: NetworkFigure, base: Scenario, out: Path, quick: bool, schemes: list[str],
-           options: Mapping[str, Any]) -> list[Path]:
+def _fig8a(
+    fig: NetworkFigure,
+    base: Scenario,
+    out: Path,
+    quick: bool,
+    schemes: list[str],
+    options: Mapping[str, Any],
+) -> list[Path]:
     import matplotlib.pyplot as plt
 
-    from ipsac.letter.plotting import stamp
     from ipsac.network.plotting import plot_bound_gap
+    from ipsac.plotting.style import stamp
 
     sc0 = fig.scenario(base, quick)
     scheme = schemes[0]
@@ -360,14 +454,26 @@ def _fig8a(fig: NetworkFigure, base: Scenario, out: Path, quick: bool, schemes: 
         sc = sc0.replace(antennas_x=m, antennas_y=m)
         sol, status = _solve(sc, scheme, options)
         true, lower = bound_gap(sol) if sol is not None else (math.nan, math.nan)
-        rows.append({"antennas_x": m, "antennas_y": m, "M": m * m, "scheme": scheme, "true_rate": true,
-                     "bound_rate": lower, "gap": true - lower, "status": status})
+        rows.append(
+            {
+                "antennas_x": m,
+                "antennas_y": m,
+                "M": m * m,
+                "scheme": scheme,
+                "true_rate": true,
+                "bound_rate": lower,
+                "gap": true - lower,
+                "status": status,
+            }
+        )
     path = out / f"{fig.stem}.csv"
     buf = io.StringIO()
     buf.write(f"# scenario: {json.dumps(sc0.to_dict())}\n")
     writer = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
     writer.writeheader()
-    writer.writerows({k: repr(v) if isinstance(v, float) else v for k, v in r.items()} for r in rows)
+    writer.writerows(
+        {k: repr(v) if isinstance(v, float) else v for k, v in r.items()} for r in rows
+    )
     _atomic_write(path, buf.getvalue())
     figure = plot_bound_gap(rows, title=fig.title)
     if quick:
@@ -378,8 +484,15 @@ def _fig8a(fig: NetworkFigure, base: Scenario, out: Path, quick: bool, schemes: 
         plt.close(figure)
 
 
-def _mc(fig: NetworkFigure, base: Scenario, out: Path, quick: bool, schemes: list[str],
-        options: Mapping[str, Any], run: Mapping[str, Any]) -> tuple[list[Path], Any]:
+def _mc(
+    fig: NetworkFigure,
+    base: Scenario,
+    out: Path,
+    quick: bool,
+    schemes: list[str],
+    options: Mapping[str, Any],
+    run: Mapping[str, Any],
+) -> tuple[list[Path], Any]:
     from ipsac.engine.run import sweep
 
     sc = fig.scenario(base, quick)
@@ -395,21 +508,29 @@ def draw_mc_figure(fig: NetworkFigure, result: Any, out: Path, quick: bool) -> l
     ``<stem>_summary.csv`` (mean and 95% CI per point and scheme), ``.png``, ``.pdf``."""
     import matplotlib.pyplot as plt
 
-    from ipsac.letter.plotting import plot_sweep, stamp
     from ipsac.engine.run import seed_summary
+    from ipsac.plotting.style import stamp
+    from ipsac.plotting.sweep import plot_sweep
 
     summary = seed_summary(result)
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     cols = ["gain_threshold", "scheme", "mean", "ci_low", "ci_high", "n", "n_missing"]
     writer.writerow(cols)
-    writer.writerows([[repr(r[c]) if isinstance(r[c], float) else r[c] for c in cols] for r in summary])
+    writer.writerows(
+        [[repr(r[c]) if isinstance(r[c], float) else r[c] for c in cols] for r in summary]
+    )
     summary_path = out / f"{fig.stem}_summary.csv"
     _atomic_write(summary_path, buf.getvalue())
     x0, y0, x1, y1 = (result.inputs.get("placement") or {}).get("area", MC_AREA)
-    ax = plot_sweep(result, fig.x, transform=lambda v: np.asarray(v, dtype=float) / 1e-5, xlabel=fig.xlabel,
-                    title=f"{fig.title} in a {(x1 - x0) / 1e3:g} km x {(y1 - y0) / 1e3:g} km square",
-                    highlight={"gain_threshold": _DEFAULT_POINT["gain_threshold"]})
+    ax = plot_sweep(
+        result,
+        fig.x,
+        transform=lambda v: np.asarray(v, dtype=float) / 1e-5,
+        xlabel=fig.xlabel,
+        title=f"{fig.title} in a {(x1 - x0) / 1e3:g} km x {(y1 - y0) / 1e3:g} km square",
+        highlight={"gain_threshold": _DEFAULT_POINT["gain_threshold"]},
+    )
     if quick:
         stamp(ax.figure, f"quick run: {len(set(result.column('seed').tolist()))} seeds, 1 s slots")
     try:

@@ -39,13 +39,21 @@ from scipy.optimize import minimize
 from ipsac.core.errors import InfeasibleError, ParameterError
 from ipsac.network import model
 from ipsac.network.scenario import Scenario
+from ipsac.network.schemes.frame_cache import FrameScheduler
 from ipsac.network.solution import NetworkSolution
 from ipsac.network.trajectory import project_trajectory
-from ipsac.network.schemes.frame_cache import FrameScheduler
 
-__all__ = ["solve_straight_flight", "solve_fly_hover_fly", "straight_flight_trajectory",
-           "fly_hover_fly_trajectory", "hover_frame_value", "grid_top", "score_bytes_per_point",
-           "MAX_CANDIDATES", "POINT_BUDGET"]
+__all__ = [
+    "solve_straight_flight",
+    "solve_fly_hover_fly",
+    "straight_flight_trajectory",
+    "fly_hover_fly_trajectory",
+    "hover_frame_value",
+    "grid_top",
+    "score_bytes_per_point",
+    "MAX_CANDIDATES",
+    "POINT_BUDGET",
+]
 
 
 def straight_flight_trajectory(sc: Scenario) -> NDArray[np.float64]:
@@ -69,8 +77,7 @@ def solve_straight_flight(sc: Scenario) -> NetworkSolution:
     """
     start = time.perf_counter()
     q = project_trajectory(sc, straight_flight_trajectory(sc))
-    sol = NetworkSolution.from_trajectory(sc, "straight-flight", q,
-                                          {"iterations": 0})
+    sol = NetworkSolution.from_trajectory(sc, "straight-flight", q, {"iterations": 0})
     sol.info["seconds"] = time.perf_counter() - start
     return sol
 
@@ -94,14 +101,18 @@ def fly_hover_fly_trajectory(sc: Scenario, p: ArrayLike) -> NDArray[np.float64]:
     d2 = float(np.hypot(*(sc.end_xy - p)))
     n1, n2 = int(_moves(d1, step)), int(_moves(d2, step))
     if n1 + n2 > n - 1:
-        raise InfeasibleError(f"hover position {p.tolist()} needs {n1 + n2} moves of {step:.6g} m "
-                              f"but the flight has {n - 1}")
+        raise InfeasibleError(
+            f"hover position {p.tolist()} needs {n1 + n2} moves of {step:.6g} m "
+            f"but the flight has {n - 1}"
+        )
     q = np.tile(p, (n, 1))
     if d1 > 0:
-        q[:n1 + 1] = sc.start_xy + np.minimum(np.arange(n1 + 1) * step, d1)[:, None] * ((p - sc.start_xy) / d1)
+        q[: n1 + 1] = sc.start_xy + np.minimum(np.arange(n1 + 1) * step, d1)[:, None] * (
+            (p - sc.start_xy) / d1
+        )
     if d2 > 0:
         back = np.arange(n2, -1, -1)  # moves left before q_F, for slots N-1-n2 .. N-1
-        q[n - 1 - n2:] = sc.end_xy + np.minimum(back * step, d2)[:, None] * ((p - sc.end_xy) / d2)
+        q[n - 1 - n2 :] = sc.end_xy + np.minimum(back * step, d2)[:, None] * ((p - sc.end_xy) / d2)
     q[0], q[-1] = sc.start_xy, sc.end_xy
     return q
 
@@ -129,33 +140,39 @@ def hover_frame_value(sc: Scenario, p: ArrayLike) -> NDArray[np.float64]:
     """
     p = np.asarray(p, dtype=float)
     nl, k, j = sc.slots_per_frame, sc.num_users, sc.num_targets
-    rc = model.comm_rate(sc, p)                   # (..., K)
-    ri = model.isac_rate(sc, p)                   # (..., K, J)
+    rc = model.comm_rate(sc, p)  # (..., K)
+    ri = model.isac_rate(sc, p)  # (..., K, J)
     ok = np.all(~np.isnan(ri[..., 0, :]), axis=-1)
     ri = np.where(np.isnan(ri), -np.inf, ri)
-    best_i = ri.max(axis=-2)                      # (..., J)
-    who = ri.argmax(axis=-2)                      # (..., J)
+    best_i = ri.max(axis=-2)  # (..., J)
+    who = ri.argmax(axis=-2)  # (..., J)
     kstar = rc.argmax(axis=-1)
     best_c = rc.max(axis=-1)
     free = nl - j
     sense_rate = np.where(ok[..., None], best_i, 0.0)
     # frame rate each user gets from the sensing slots
-    sense_got = np.sum((who[..., None, :] == np.arange(k)[:, None]) * sense_rate[..., None, :], axis=-1)
-    others = np.arange(k) != kstar[..., None]                      # (..., K)
+    sense_got = np.sum(
+        (who[..., None, :] == np.arange(k)[:, None]) * sense_rate[..., None, :], axis=-1
+    )
+    others = np.arange(k) != kstar[..., None]  # (..., K)
     need = nl * sc.min_rate
     slots = np.where(others, np.maximum(need - sense_got, 0.0) / rc, 0.0)
-    kept = free - slots.sum(axis=-1)                               # slots left to k*
+    kept = free - slots.sum(axis=-1)  # slots left to k*
     kstar_rate = np.take_along_axis(sense_got, kstar[..., None], axis=-1)[..., 0] + kept * best_c
-    value = (sense_rate.sum(axis=-1) + free * best_c - np.sum(slots * (best_c[..., None] - rc), axis=-1)) / nl
+    value = (
+        sense_rate.sum(axis=-1) + free * best_c - np.sum(slots * (best_c[..., None] - rc), axis=-1)
+    ) / nl
     feasible = ok & (kept >= -1e-12) & (kstar_rate >= need * (1 - 1e-12))
     return np.where(feasible, value, -np.inf)
 
 
 def _finite_or_big(score):
     """``-score(z)``, or a large number where the score is -inf (for Nelder-Mead)."""
+
     def fn(z: NDArray[np.float64]) -> float:
         v = float(score(z))
         return -v if np.isfinite(v) else 1e9
+
     return fn
 
 
@@ -183,8 +200,16 @@ def score_bytes_per_point(sc: Scenario) -> int:
 CHUNK_POINTS = 1 << 16
 
 
-def grid_top(sc: Scenario, score, lo: ArrayLike, hi: ArrayLike, grid: int, keep: int,
-             memory_budget: float, ties: str = "index") -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def grid_top(
+    sc: Scenario,
+    score,
+    lo: ArrayLike,
+    hi: ArrayLike,
+    grid: int,
+    keep: int,
+    memory_budget: float,
+    ties: str = "index",
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The ``keep`` best finite scores on a ``grid x grid`` grid over the box ``[lo, hi]``.
 
     The grid is scored in chunks of at most ``CHUNK_POINTS`` positions and
@@ -216,8 +241,10 @@ def grid_top(sc: Scenario, score, lo: ArrayLike, hi: ArrayLike, grid: int, keep:
     per = score_bytes_per_point(sc)
     chunk = int(memory_budget // per)
     if chunk < 1:
-        raise ParameterError(f"memory_budget: got {memory_budget!r} bytes, below the {per} bytes that scoring "
-                             "one hover position needs; raise memory_budget")
+        raise ParameterError(
+            f"memory_budget: got {memory_budget!r} bytes, below the {per} bytes that scoring "
+            "one hover position needs; raise memory_budget"
+        )
     lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
     gx, gy = np.linspace(lo[0], hi[0], grid), np.linspace(lo[1], hi[1], grid)
     total = grid * grid
@@ -240,7 +267,9 @@ def grid_top(sc: Scenario, score, lo: ArrayLike, hi: ArrayLike, grid: int, keep:
     return np.stack([gx[best_i // grid], gy[best_i % grid]], axis=-1), best_v
 
 
-def _separated(pts: NDArray[np.float64], spacing: NDArray[np.float64], count: int) -> list[NDArray[np.float64]]:
+def _separated(
+    pts: NDArray[np.float64], spacing: NDArray[np.float64], count: int
+) -> list[NDArray[np.float64]]:
     """The first ``count`` of ``pts`` (in order) each more than two cells from every earlier pick."""
     chosen = np.zeros((0, 2))
     for p in pts:
@@ -259,18 +288,36 @@ POINT_BUDGET = 1_000_000
 
 
 def _check_fhf_options(grid: Any, candidates: Any, point_budget: Any, memory_budget: Any) -> None:
-    for name, value, low in (("grid", grid, 3), ("candidates", candidates, 1), ("point_budget", point_budget, 9)):
+    for name, value, low in (
+        ("grid", grid, 3),
+        ("candidates", candidates, 1),
+        ("point_budget", point_budget, 9),
+    ):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
             raise ParameterError(f"{name}: got {value!r}; must be an integer >= {low}")
     if candidates > MAX_CANDIDATES:
-        raise ParameterError(f"candidates: got {candidates!r}; must be at most {MAX_CANDIDATES} (each "
-                             "candidate is refined and scheduled exactly): lower candidates")
-    if isinstance(memory_budget, bool) or not isinstance(memory_budget, (int, float)) or not memory_budget > 0:
-        raise ParameterError(f"memory_budget: got {memory_budget!r}; must be a positive number of bytes")
+        raise ParameterError(
+            f"candidates: got {candidates!r}; must be at most {MAX_CANDIDATES} (each "
+            "candidate is refined and scheduled exactly): lower candidates"
+        )
+    if (
+        isinstance(memory_budget, bool)
+        or not isinstance(memory_budget, (int, float))
+        or not memory_budget > 0
+    ):
+        raise ParameterError(
+            f"memory_budget: got {memory_budget!r}; must be a positive number of bytes"
+        )
 
 
-def solve_fly_hover_fly(sc: Scenario, *, grid: int = 121, candidates: int = 3,
-                        point_budget: int = POINT_BUDGET, memory_budget: float = 2e9) -> NetworkSolution:
+def solve_fly_hover_fly(
+    sc: Scenario,
+    *,
+    grid: int = 121,
+    candidates: int = 3,
+    point_budget: int = POINT_BUDGET,
+    memory_budget: float = 2e9,
+) -> NetworkSolution:
     """FHF benchmark: fly at V_max to the best static position, hover, fly at V_max to q_F.
 
     Parameters
@@ -302,54 +349,82 @@ def solve_fly_hover_fly(sc: Scenario, *, grid: int = 121, candidates: int = 3,
     start = time.perf_counter()
     lo, hi = _search_box(sc)
     if np.any(lo > hi):
-        raise InfeasibleError("fly-hover-fly: no position from which every target can be sensed "
-                              "(their sensing discs do not intersect)")
+        raise InfeasibleError(
+            "fly-hover-fly: no position from which every target can be sensed "
+            "(their sensing discs do not intersect)"
+        )
 
     def score(p: NDArray[np.float64]) -> NDArray[np.float64]:
         v = hover_frame_value(sc, p)
-        reach = _moves(np.linalg.norm(p - sc.start_xy, axis=-1), sc.step) + \
-            _moves(np.linalg.norm(p - sc.end_xy, axis=-1), sc.step)
+        reach = _moves(np.linalg.norm(p - sc.start_xy, axis=-1), sc.step) + _moves(
+            np.linalg.norm(p - sc.end_xy, axis=-1), sc.step
+        )
         return np.where(reach <= sc.num_slots - 1, v, -np.inf)
 
     used = min(int(grid), math.isqrt(int(point_budget)))
     # Each pick rules out at most the 25 grid points within two cells of it, so the
     # first `candidates` picks lie among the 25 * candidates best points.
-    pts, vals = grid_top(sc, score, lo, hi, used, min(25 * int(candidates), used * used), memory_budget,
-                         ties="argsort")
+    pts, vals = grid_top(
+        sc,
+        score,
+        lo,
+        hi,
+        used,
+        min(25 * int(candidates), used * used),
+        memory_budget,
+        ties="argsort",
+    )
     if pts.shape[0] == 0:
-        raise InfeasibleError("fly-hover-fly: no position senses every target, meets the QoS while "
-                              "hovering and fits the flight time")
+        raise InfeasibleError(
+            "fly-hover-fly: no position senses every target, meets the QoS while "
+            "hovering and fits the flight time"
+        )
     spacing = np.maximum((hi - lo) / (used - 1), 1e-9)
     chosen = _separated(pts, spacing, int(candidates))
     frames = FrameScheduler(sc)
     best, evaluated, failures = _evaluate_candidates(sc, score, chosen, spacing, frames)
     if best is None:
-        raise InfeasibleError(f"fly-hover-fly: no candidate trajectory can be scheduled: {failures[0]}")
-    p = np.asarray(max((e for e in evaluated if "average_rate" in e),
-                       key=lambda e: e["average_rate"])["hover_position"])
+        raise InfeasibleError(
+            f"fly-hover-fly: no candidate trajectory can be scheduled: {failures[0]}"
+        )
+    p = np.asarray(
+        max((e for e in evaluated if "average_rate" in e), key=lambda e: e["average_rate"])[
+            "hover_position"
+        ]
+    )
     n1 = int(_moves(np.hypot(*(p - sc.start_xy)), sc.step))
     n2 = int(_moves(np.hypot(*(sc.end_xy - p)), sc.step))
-    best.info.update({
-        "iterations": sum("average_rate" in e for e in evaluated),
-        "hover_position": p.tolist(),
-        "hover_slots": sc.num_slots - n1 - n2,
-        "transit_moves": [n1, n2],
-        "grid": used,
-        "grid_requested": int(grid),
-        "candidates": evaluated,
-        "pruned": sum(bool(e.get("pruned")) for e in evaluated),
-        **frames.stats(),
-        "seconds": time.perf_counter() - start,
-    })
+    best.info.update(
+        {
+            "iterations": sum("average_rate" in e for e in evaluated),
+            "hover_position": p.tolist(),
+            "hover_slots": sc.num_slots - n1 - n2,
+            "transit_moves": [n1, n2],
+            "grid": used,
+            "grid_requested": int(grid),
+            "candidates": evaluated,
+            "pruned": sum(bool(e.get("pruned")) for e in evaluated),
+            **frames.stats(),
+            "seconds": time.perf_counter() - start,
+        }
+    )
     return best
 
 
 def _refine(score, p0: NDArray[np.float64], spacing: NDArray[np.float64]) -> NDArray[np.float64]:
     """Nelder-Mead from the grid point ``p0`` (kept if the refinement does not improve it)."""
     simplex = np.array([p0, p0 + [spacing[0], 0.0], p0 + [0.0, spacing[1]]])
-    res = minimize(_finite_or_big(score), p0, method="Nelder-Mead",
-                   options={"initial_simplex": simplex, "xatol": 1e-4 * max(1.0, float(np.max(spacing))),
-                            "fatol": 1e-10, "maxiter": 300})
+    res = minimize(
+        _finite_or_big(score),
+        p0,
+        method="Nelder-Mead",
+        options={
+            "initial_simplex": simplex,
+            "xatol": 1e-4 * max(1.0, float(np.max(spacing))),
+            "fatol": 1e-10,
+            "maxiter": 300,
+        },
+    )
     return res.x if np.isfinite(score(res.x)) and -res.fun >= float(score(p0)) else p0
 
 
@@ -361,7 +436,10 @@ def _evaluate_candidates(sc: Scenario, score, chosen, spacing, frames: FrameSche
     evaluated: list[dict[str, Any]] = []
     for p0 in chosen:
         p = _refine(score, p0, spacing)
-        record: dict[str, Any] = {"hover_position": p.tolist(), "hover_frame_value": float(score(p))}
+        record: dict[str, Any] = {
+            "hover_position": p.tolist(),
+            "hover_frame_value": float(score(p)),
+        }
         try:
             q = project_trajectory(sc, fly_hover_fly_trajectory(sc, p))
             if best is not None:

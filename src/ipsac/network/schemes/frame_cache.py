@@ -49,7 +49,9 @@ class FrameScheduler:
         self.sc = sc
         # One frame of the scenario; start and end play no part in scheduling.
         self._one = sc.replace(duration=sc.frame_length, end=sc.start)
-        self._frames: dict[bytes, tuple[NDArray[np.int_], NDArray[np.int_], NDArray[np.float64], str, float]] = {}
+        self._frames: dict[
+            bytes, tuple[NDArray[np.int_], NDArray[np.int_], NDArray[np.float64], str, float]
+        ] = {}
         self._bounds: dict[bytes, float] = {}
         self.solved = 0
         self.reused = 0
@@ -68,7 +70,13 @@ class FrameScheduler:
         back = self._frames.get(np.ascontiguousarray(qf[::-1]).tobytes())
         if back is not None:
             self.reused += 1
-            got = (back[0][::-1].copy(), back[1][::-1].copy(), back[2][::-1].copy(), back[3], back[4])
+            got = (
+                back[0][::-1].copy(),
+                back[1][::-1].copy(),
+                back[2][::-1].copy(),
+                back[3],
+                back[4],
+            )
         else:
             try:
                 s = schedule(self._one, qf)
@@ -109,9 +117,15 @@ class FrameScheduler:
         nl, k = self.sc.slots_per_frame, self.sc.num_users
         served = (user[:, None] == np.arange(k)) * rate[:, None]
         frame_rates = served.reshape(self.sc.num_frames, nl, k).sum(axis=1) / nl
-        return Schedule(user=user, target=target, rate=rate, user_frame_rates=frame_rates,
-                        method=tuple(p[3] for p in parts), seconds=time.perf_counter() - start,
-                        mip_gap=max(p[4] for p in parts))
+        return Schedule(
+            user=user,
+            target=target,
+            rate=rate,
+            user_frame_rates=frame_rates,
+            method=tuple(p[3] for p in parts),
+            seconds=time.perf_counter() - start,
+            mip_gap=max(p[4] for p in parts),
+        )
 
     def solution(self, scheme: str, q: ArrayLike, info: dict[str, Any] | None = None):
         """:meth:`NetworkSolution.from_trajectory` with the frames taken from this cache
@@ -144,8 +158,11 @@ class FrameScheduler:
 
     def stats(self) -> dict[str, Any]:
         """``frames_scheduled``, ``frames_reused`` and their ``scheduling_seconds``."""
-        return {"frames_scheduled": self.solved, "frames_reused": self.reused,
-                "frame_scheduling_seconds": self.seconds}
+        return {
+            "frames_scheduled": self.solved,
+            "frames_reused": self.reused,
+            "frame_scheduling_seconds": self.seconds,
+        }
 
 
 def _frame_bound(sc: Scenario, qf: NDArray[np.float64]) -> float:
@@ -154,8 +171,8 @@ def _frame_bound(sc: Scenario, qf: NDArray[np.float64]) -> float:
     rc = model.comm_rate(sc, qf)
     ri = model.isac_rate(sc, qf)
     best_c = rc.max(axis=1)
-    best_i = np.max(np.where(np.isnan(ri), -np.inf, ri), axis=1)       # (N_L, J)
-    cost = (best_c[:, None] - best_i).T                                # (J, N_L); inf: infeasible
+    best_i = np.max(np.where(np.isnan(ri), -np.inf, ri), axis=1)  # (N_L, J)
+    cost = (best_c[:, None] - best_i).T  # (J, N_L); inf: infeasible
     try:
         rows, cols = linear_sum_assignment(cost)
     except ValueError:  # "cost matrix is infeasible": too few slots within range of the targets

@@ -65,16 +65,25 @@ from numpy.typing import ArrayLike, NDArray
 
 from ipsac.core.errors import InfeasibleError, ParameterError
 from ipsac.network.scenario import Scenario
-from ipsac.network.trajectory import project_trajectory
 from ipsac.network.schemes.frame_cache import FrameScheduler
 from ipsac.network.schemes.penalty_sca_loop import PenaltySCAOptions, penalty_sca
 from ipsac.network.schemes.penalty_sca_trajectory import tour_trajectory
+from ipsac.network.trajectory import project_trajectory
 
-__all__ = ["Shuttle", "hover_start", "shuttle_trajectory", "solve_low_complexity", "tour_frame",
-           "FRAME_BUDGET", "frame_problem_bytes", "frame_coarsening", "refine_path"]
+__all__ = [
+    "Shuttle",
+    "hover_start",
+    "shuttle_trajectory",
+    "solve_low_complexity",
+    "tour_frame",
+    "FRAME_BUDGET",
+    "frame_problem_bytes",
+    "frame_coarsening",
+    "refine_path",
+]
 
 _ALIGNMENTS = ("frames", "immediate")
-_FALLBACK_PHASES = 4   # exact schedules tried when the chosen phases are infeasible
+_FALLBACK_PHASES = 4  # exact schedules tried when the chosen phases are infeasible
 
 
 def hover_start(sc: Scenario, grid: int = 61, memory_budget: float = 2e9) -> NDArray[np.float64]:
@@ -102,12 +111,16 @@ def hover_start(sc: Scenario, grid: int = 61, memory_budget: float = 2e9) -> NDA
         lo = np.maximum(lo, np.max(sc.target_xy[finite] - r[finite, None], axis=0))
         hi = np.minimum(hi, np.min(sc.target_xy[finite] + r[finite, None], axis=0))
     if np.any(lo > hi):
-        raise InfeasibleError("low-complexity: no position can sense every target (their sensing "
-                              "discs do not intersect), so no hovering frame starts the one-frame design")
+        raise InfeasibleError(
+            "low-complexity: no position can sense every target (their sensing "
+            "discs do not intersect), so no hovering frame starts the one-frame design"
+        )
     best, _ = grid_top(sc, lambda p: hover_frame_value(sc, p), lo, hi, grid, 1, memory_budget)
     if best.shape[0] == 0:
-        raise InfeasibleError("low-complexity: no position can sense every target and meet the QoS "
-                              "while hovering, so no hovering frame starts the one-frame design")
+        raise InfeasibleError(
+            "low-complexity: no position can sense every target and meet the QoS "
+            "while hovering, so no hovering frame starts the one-frame design"
+        )
     return best[0]
 
 
@@ -130,8 +143,10 @@ def tour_frame(sc: Scenario) -> NDArray[np.float64]:
     try:
         schedule(one, path)
     except InfeasibleError as exc:
-        raise InfeasibleError("low-complexity: no position can sense every target, and a frame "
-                              f"touring the targets has no schedule ({exc})") from exc
+        raise InfeasibleError(
+            "low-complexity: no position can sense every target, and a frame "
+            f"touring the targets has no schedule ({exc})"
+        ) from exc
     return path
 
 
@@ -150,7 +165,9 @@ def frame_problem_bytes(slots: int, users: int, targets: int) -> float:
     return 40.0 * n * n + 64e6
 
 
-def frame_coarsening(sc: Scenario, frame_budget: int = FRAME_BUDGET, memory_budget: float = 2e9) -> int:
+def frame_coarsening(
+    sc: Scenario, frame_budget: int = FRAME_BUDGET, memory_budget: float = 2e9
+) -> int:
     """Smallest factor ``c`` (a divisor of ``N_L``) whose one-frame problem of ``N_L / c``
     slots of ``c dt`` fits both budgets: ``(N_L / c) K J <= frame_budget`` variables and
     :func:`frame_problem_bytes` ``<= memory_budget``. ``N_L / c >= J`` (a slot per target).
@@ -172,7 +189,8 @@ def frame_coarsening(sc: Scenario, frame_budget: int = FRAME_BUDGET, memory_budg
     raise ParameterError(
         f"frame_budget/memory_budget: the coarsest one-frame problem ({fewest} slots, {fewest * k * j} "
         f"variables, about {frame_problem_bytes(fewest, k, j):.3g} bytes) exceeds frame_budget = "
-        f"{frame_budget} or memory_budget = {memory_budget:.3g}; raise them, or use fewer users or targets")
+        f"{frame_budget} or memory_budget = {memory_budget:.3g}; raise them, or use fewer users or targets"
+    )
 
 
 def refine_path(coarse: ArrayLike, factor: int) -> NDArray[np.float64]:
@@ -194,7 +212,9 @@ def _moves(dist: float, step: float) -> int:
     return int(math.ceil(dist / step * (1.0 - 1e-12))) if dist > 0 else 0
 
 
-def _leg(a: NDArray[np.float64], b: NDArray[np.float64], slots: int, step: float) -> NDArray[np.float64]:
+def _leg(
+    a: NDArray[np.float64], b: NDArray[np.float64], slots: int, step: float
+) -> NDArray[np.float64]:
     """``slots`` positions from ``a`` (excluded) toward ``b`` at ``step`` per slot, then at ``b``."""
     d = float(np.hypot(*(b - a)))
     if slots <= 0:
@@ -248,25 +268,29 @@ def shuttle_trajectory(sc: Scenario, path: ArrayLike, phase: int) -> Shuttle:
     nl, n, step = sc.slots_per_frame, sc.num_slots, sc.step
     cycle = np.vstack([p, p[::-1]])
     idx = (np.arange(n) - int(phase)) % (2 * nl)
-    g = cycle[idx]                                                   # (N, 2)
+    g = cycle[idx]  # (N, 2)
     slots = np.arange(n)
     d_in = np.linalg.norm(g - sc.start_xy, axis=1)
     d_out = np.linalg.norm(g - sc.end_xy, axis=1)
     reach_in = np.ceil(d_in / step * (1.0 - 1e-12)) <= slots
     reach_out = np.ceil(d_out / step * (1.0 - 1e-12)) <= n - 1 - slots
     if not reach_in.any() or not reach_out.any():
-        raise InfeasibleError("low-complexity: the one-frame path cannot be reached from start and left "
-                              "for end in time (raise duration, or use another scheme)")
+        raise InfeasibleError(
+            "low-complexity: the one-frame path cannot be reached from start and left "
+            "for end in time (raise duration, or use another scheme)"
+        )
     join = int(np.argmax(reach_in))
     leave = int(n - 1 - np.argmax(reach_out[::-1]))
     if leave < join:
-        raise InfeasibleError("low-complexity: the one-frame path cannot be reached from start and left "
-                              "for end in time (raise duration, or use another scheme)")
+        raise InfeasibleError(
+            "low-complexity: the one-frame path cannot be reached from start and left "
+            "for end in time (raise duration, or use another scheme)"
+        )
     q = np.empty((n, 2))
     q[0] = sc.start_xy
-    q[1:join + 1] = _leg(sc.start_xy, g[join], join, step)
-    q[join:leave + 1] = g[join:leave + 1]
-    q[leave + 1:] = _leg(g[leave], sc.end_xy, n - 1 - leave, step)
+    q[1 : join + 1] = _leg(sc.start_xy, g[join], join, step)
+    q[join : leave + 1] = g[join : leave + 1]
+    q[leave + 1 :] = _leg(g[leave], sc.end_xy, n - 1 - leave, step)
     q[-1] = sc.end_xy
     return Shuttle(q=q, phase=int(phase), join=join, leave=leave)
 
@@ -291,10 +315,21 @@ def _screened_phases(sc: Scenario, path: NDArray[np.float64], exclude: list[int]
     return [phase for _, phase in sorted(scored, reverse=True)]
 
 
-def solve_low_complexity(sc: Scenario, *, alignment: str = "frames", eta0: float | None = None,
-                         shrink: float = 0.3, xi: float = 1e-3, eps1: float = 1e-3,
-                         max_inner: int = 10, max_sweeps: int = 80, solver: str = "CLARABEL",
-                         grid: int = 61, frame_budget: int = FRAME_BUDGET, memory_budget: float = 2e9) -> Any:
+def solve_low_complexity(
+    sc: Scenario,
+    *,
+    alignment: str = "frames",
+    eta0: float | None = None,
+    shrink: float = 0.3,
+    xi: float = 1e-3,
+    eps1: float = 1e-3,
+    max_inner: int = 10,
+    max_sweeps: int = 80,
+    solver: str = "CLARABEL",
+    grid: int = 61,
+    frame_budget: int = FRAME_BUDGET,
+    memory_budget: float = 2e9,
+) -> Any:
     """Scheme ``"low-complexity"``: the one-frame design of Section IV (module docstring).
 
     Parameters
@@ -340,19 +375,36 @@ def solve_low_complexity(sc: Scenario, *, alignment: str = "frames", eta0: float
         feasible schedule.
     """
     if alignment not in _ALIGNMENTS:
-        raise ParameterError(f"alignment: got {alignment!r}; must be one of {', '.join(_ALIGNMENTS)}")
+        raise ParameterError(
+            f"alignment: got {alignment!r}; must be one of {', '.join(_ALIGNMENTS)}"
+        )
     if isinstance(grid, bool) or not isinstance(grid, int) or grid < 3:
         raise ParameterError(f"grid: got {grid!r}; must be an integer >= 3")
     if isinstance(frame_budget, bool) or not isinstance(frame_budget, int) or frame_budget < 1:
         raise ParameterError(f"frame_budget: got {frame_budget!r}; must be an integer >= 1")
-    if isinstance(memory_budget, bool) or not isinstance(memory_budget, (int, float)) or not memory_budget > 0:
-        raise ParameterError(f"memory_budget: got {memory_budget!r}; must be a positive number of bytes")
+    if (
+        isinstance(memory_budget, bool)
+        or not isinstance(memory_budget, (int, float))
+        or not memory_budget > 0
+    ):
+        raise ParameterError(
+            f"memory_budget: got {memory_budget!r}; must be a positive number of bytes"
+        )
     start = time.perf_counter()
     nl = sc.slots_per_frame
     factor = frame_coarsening(sc, frame_budget, memory_budget)
     coarse = sc if factor == 1 else sc.replace(slot=sc.frame_length / (nl // factor), end=sc.start)
-    opts = PenaltySCAOptions(init="straight-flight", eta0=eta0, shrink=shrink, xi=xi, eps1=eps1,
-                             max_inner=max_inner, max_sweeps=max_sweeps, solver=solver, endpoints=False)
+    opts = PenaltySCAOptions(
+        init="straight-flight",
+        eta0=eta0,
+        shrink=shrink,
+        xi=xi,
+        eps1=eps1,
+        max_inner=max_inner,
+        max_sweeps=max_sweeps,
+        solver=solver,
+        endpoints=False,
+    )
     try:
         p0 = hover_start(sc, grid, memory_budget)
         q0, start_kind = np.repeat(p0[None], nl // factor, axis=0), "hover"
@@ -384,8 +436,15 @@ def solve_low_complexity(sc: Scenario, *, alignment: str = "frames", eta0: float
             failures.append(f"phase {phase}: {exc}")
             tried.append({"phase": phase, "average_rate": None, "fallback": fallback})
             return
-        tried.append({"phase": phase, "average_rate": sol.average_rate, "fallback": fallback,
-                      "join": shuttle.join, "leave": shuttle.leave})
+        tried.append(
+            {
+                "phase": phase,
+                "average_rate": sol.average_rate,
+                "fallback": fallback,
+                "join": shuttle.join,
+                "leave": shuttle.leave,
+            }
+        )
         if best is None or sol.average_rate > best[0].average_rate:
             best = (sol, phase, {"join": shuttle.join, "leave": shuttle.leave})
 
@@ -397,32 +456,38 @@ def solve_low_complexity(sc: Scenario, *, alignment: str = "frames", eta0: float
         for phase in _screened_phases(sc, path, exclude=phases)[:_FALLBACK_PHASES]:
             attempt(phase, True)
     if best is None:
-        raise InfeasibleError("low-complexity: no shuttle phase gives a feasible schedule: " + "; ".join(failures))
+        raise InfeasibleError(
+            "low-complexity: no shuttle phase gives a feasible schedule: " + "; ".join(failures)
+        )
     sol, phase, legs = best
     calls = res.solver_calls
     secs = {k: v for k, v in res.solver_seconds.items() if k in calls}
-    sol.info.update({
-        "alignment": alignment,
-        "start": start_kind,
-        "hover_start": None if p0 is None else p0.tolist(),
-        "frame_rate": frame_rate,
-        "frame_bound_rate": res.bound_rate,
-        "frame_coarsening": factor,
-        "frame_slot": coarse.slot,
-        **frames.stats(),
-        "phase": phase,
-        "join": legs["join"],
-        "leave": legs["leave"],
-        "transit_slots": legs["join"] + (sc.num_slots - 1 - legs["leave"]),
-        "candidates": tried,
-        "iterations": res.iterations,
-        "converged": res.converged,
-        "stopped": res.stopped,
-        "failures": [dict(f) for f in res.failures],
-        "failed_steps": {b: sum(f["block"] == b for f in res.failures) for b in ("association", "trajectory")},
-        "solver_calls": dict(calls),
-        "solver_seconds": secs,
-        "seconds_per_call": {k: secs[k] / max(calls[k], 1) for k in calls},
-        "seconds": time.perf_counter() - start,
-    })
+    sol.info.update(
+        {
+            "alignment": alignment,
+            "start": start_kind,
+            "hover_start": None if p0 is None else p0.tolist(),
+            "frame_rate": frame_rate,
+            "frame_bound_rate": res.bound_rate,
+            "frame_coarsening": factor,
+            "frame_slot": coarse.slot,
+            **frames.stats(),
+            "phase": phase,
+            "join": legs["join"],
+            "leave": legs["leave"],
+            "transit_slots": legs["join"] + (sc.num_slots - 1 - legs["leave"]),
+            "candidates": tried,
+            "iterations": res.iterations,
+            "converged": res.converged,
+            "stopped": res.stopped,
+            "failures": [dict(f) for f in res.failures],
+            "failed_steps": {
+                b: sum(f["block"] == b for f in res.failures) for b in ("association", "trajectory")
+            },
+            "solver_calls": dict(calls),
+            "solver_seconds": secs,
+            "seconds_per_call": {k: secs[k] / max(calls[k], 1) for k in calls},
+            "seconds": time.perf_counter() - start,
+        }
+    )
     return sol

@@ -71,8 +71,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -81,8 +82,6 @@ from ipsac.core.errors import InfeasibleError, ParameterError
 from ipsac.network.certificate.certify import prepare_refinement
 from ipsac.network.scenario import Scenario
 from ipsac.network.schedule import Schedule, evaluate_schedule, schedule
-from ipsac.network.solution import NetworkSolution
-from ipsac.network.validate import validate_network
 from ipsac.network.schemes.optimal_budget import fit_lattice
 from ipsac.network.schemes.optimal_certify import certify, plan_certificate
 from ipsac.network.schemes.optimal_lattice import lattice_trajectory, true_moves
@@ -90,8 +89,10 @@ from ipsac.network.schemes.optimal_polish import _Polisher, polish
 from ipsac.network.schemes.optimal_splice import splice
 from ipsac.network.schemes.registry import START_SCHEMES as SCHEMES  # every scheme but this one
 from ipsac.network.schemes.registry import run_scheme
+from ipsac.network.solution import NetworkSolution
+from ipsac.network.validate import validate_network
 
-certify_ = certify          # the module-level step 4 (``certify`` is also an option's name)
+certify_ = certify  # the module-level step 4 (``certify`` is also an option's name)
 
 __all__ = ["solve_optimal", "lattice_trajectory", "polish", "splice", "true_moves"]
 
@@ -182,12 +183,15 @@ def _lattice_start(sc: Scenario, h: float, angle: float, lam: NDArray[np.float64
     for attempt in range(5):
         try:
             q, _ = lattice_trajectory(sc, h, lam, angle=math.radians(angle))
-        except (InfeasibleError, MemoryError):     # MemoryError: a safety net, the budget's estimate fits
+        except (
+            InfeasibleError,
+            MemoryError,
+        ):  # MemoryError: a safety net, the budget's estimate fits
             return None
         try:
             return q, schedule(sc, q)
         except InfeasibleError:
-            lam = lam + 0.05 * 2**attempt       # QoS missed: price every user's rate more
+            lam = lam + 0.05 * 2**attempt  # QoS missed: price every user's rate more
     return None
 
 
@@ -206,8 +210,14 @@ def _lattices(sc: Scenario, spacing, lattices) -> tuple[tuple[float, float], ...
     return lattices
 
 
-def _polish_and_splice(sc: Scenario, candidates, info: dict[str, Any], polish_iterations: int,
-                       start_iterations: int, polish_best: int | None):
+def _polish_and_splice(
+    sc: Scenario,
+    candidates,
+    info: dict[str, Any],
+    polish_iterations: int,
+    start_iterations: int,
+    polish_best: int | None,
+):
     """Steps 3 and 3b: polish the starts briefly, splice them, polish the best fully."""
     candidates = sorted(candidates, key=lambda c: -c[0])
     t2 = time.perf_counter()
@@ -229,8 +239,8 @@ def _polish_and_splice(sc: Scenario, candidates, info: dict[str, Any], polish_it
         if np.any(pieces != pieces[0]):
             try:
                 ss = schedule(sc, qs)
-            except InfeasibleError:         # the pieces' association may miss a QoS that no
-                ss = None                   # schedule of the spliced path can meet
+            except InfeasibleError:  # the pieces' association may miss a QoS that no
+                ss = None  # schedule of the spliced path can meet
             if ss is not None:
                 info["splice_rate"] = ss.average_rate
                 if ss.average_rate > best_rate:
@@ -242,12 +252,24 @@ def _polish_and_splice(sc: Scenario, candidates, info: dict[str, Any], polish_it
     return best_q, best_s, best_name, steps
 
 
-def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Sequence[tuple[float, float]] | None = None,
-                  bound_spacing: float | None = None, starts: Sequence[str] | None = None,
-                  polish_iterations: int = 40, start_iterations: int = 8, polish_best: int | None = None,
-                  certify: bool = True, tight_bound: bool = False, refine: int | None = None,
-                  gap_tol: float = 0.0, workers: int = 2, memory_budget: float = 2e9,
-                  work_budget: float = 2e11) -> NetworkSolution:
+def solve_optimal(
+    sc: Scenario,
+    *,
+    spacing: float | None = None,
+    lattices: Sequence[tuple[float, float]] | None = None,
+    bound_spacing: float | None = None,
+    starts: Sequence[str] | None = None,
+    polish_iterations: int = 40,
+    start_iterations: int = 8,
+    polish_best: int | None = None,
+    certify: bool = True,
+    tight_bound: bool = False,
+    refine: int | None = None,
+    gap_tol: float = 0.0,
+    workers: int = 2,
+    memory_budget: float = 2e9,
+    work_budget: float = 2e11,
+) -> NetworkSolution:
     """Scheme ``optimal``: lattice DPs, exact scheduling, polish, splice, certificate (module docstring).
 
     Parameters
@@ -323,8 +345,11 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
         If no start admits a feasible schedule.
     """
     t0 = time.perf_counter()
-    for name, value in (("polish_iterations", polish_iterations), ("start_iterations", start_iterations),
-                        ("polish_best", 0 if polish_best is None else polish_best)):
+    for name, value in (
+        ("polish_iterations", polish_iterations),
+        ("start_iterations", start_iterations),
+        ("polish_best", 0 if polish_best is None else polish_best),
+    ):
         if not isinstance(value, int) or value < 0:
             raise ParameterError(f"{name}: must be an integer >= 0, got {value!r}")
     if not isinstance(workers, int) or workers < 1:
@@ -338,8 +363,11 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
         raise ParameterError(f"refine: must be an integer >= 1, got {refine!r}")
     if not (isinstance(gap_tol, (int, float)) and 0 <= gap_tol < 1):
         raise ParameterError(f"gap_tol: must be a number in [0, 1), got {gap_tol!r}")
-    if bound_spacing is not None and (isinstance(bound_spacing, bool) or not isinstance(bound_spacing, (int, float))
-                                      or not 0 < bound_spacing < math.inf):
+    if bound_spacing is not None and (
+        isinstance(bound_spacing, bool)
+        or not isinstance(bound_spacing, (int, float))
+        or not 0 < bound_spacing < math.inf
+    ):
         raise ParameterError(f"bound_spacing: must be a positive length [m], got {bound_spacing!r}")
     if sc.num_slots < 2:
         raise ParameterError("duration: the optimal scheme needs at least two slots (N >= 2)")
@@ -351,16 +379,25 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
         starts = tuple(starts)
         bad = [s for s in starts if s not in SCHEMES or s == "optimal"]
         if bad:
-            raise ParameterError(f"starts: unknown scheme {bad[0]!r}; choose among "
-                                 f"{', '.join(s for s in SCHEMES if s != 'optimal')}")
+            raise ParameterError(
+                f"starts: unknown scheme {bad[0]!r}; choose among "
+                f"{', '.join(s for s in SCHEMES if s != 'optimal')}"
+            )
     info.update(spacing=grids[0][0] if grids else None, lattices=[list(g) for g in grids])
     plan = None
     if certify:
-        plan = plan_certificate(sc, bound_spacing, BOUND_MEMORY_SHARE * memory_budget,
-                                BOUND_WORK_SHARE * work_budget, refine)
+        plan = plan_certificate(
+            sc,
+            bound_spacing,
+            BOUND_MEMORY_SHARE * memory_budget,
+            BOUND_WORK_SHARE * work_budget,
+            refine,
+        )
         if plan is None:
-            info["bound_skipped"] = ("the bound's faces do not fit memory_budget / work_budget even 64 times "
-                                     "coarser; raise them for a certificate")
+            info["bound_skipped"] = (
+                "the bound's faces do not fit memory_budget / work_budget even 64 times "
+                "coarser; raise them for a certificate"
+            )
         else:
             info["bound_margin"] = plan.margin if math.isfinite(plan.margin) else None
     # The bound and the lattice DPs are independent (the DPs price the QoS only by
@@ -374,8 +411,10 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
         # refining needs it (step 11); its work is that of the budget's estimate (all N slots)
         whole = dict(chain_frames=max(3, -(-sc.num_frames // 2)))
         refining = plan is not None and refine > 1 and sc.num_frames > 1
-        if refining:        # step 11 up to theta now, beside the plan search
-            prep_job = pool.submit(prepare_refinement, sc, refine, spacing=plan.spacing, margin=plan.margin)
+        if refining:  # step 11 up to theta now, beside the plan search
+            prep_job = pool.submit(
+                prepare_refinement, sc, refine, spacing=plan.spacing, margin=plan.margin
+            )
             bound_job = None
         else:
             bound_job = pool.submit(certify_, sc, plan, **whole) if plan is not None else None
@@ -398,16 +437,21 @@ def solve_optimal(sc: Scenario, *, spacing: float | None = None, lattices: Seque
         info["start_rates"] = start_rates
         if not candidates:
             if not grids:
-                raise ParameterError("memory_budget: no search lattice fits memory_budget / work_budget and no "
-                                     "start scheme is feasible; raise memory_budget or work_budget")
-            raise InfeasibleError("optimal: neither the lattice nor any start scheme gives a feasible trajectory")
-        best_q, best_s, best_name, steps = _polish_and_splice(sc, candidates, info, polish_iterations,
-                                                              start_iterations, polish_best)
+                raise ParameterError(
+                    "memory_budget: no search lattice fits memory_budget / work_budget and no "
+                    "start scheme is feasible; raise memory_budget or work_budget"
+                )
+            raise InfeasibleError(
+                "optimal: neither the lattice nor any start scheme gives a feasible trajectory"
+            )
+        best_q, best_s, best_name, steps = _polish_and_splice(
+            sc, candidates, info, polish_iterations, start_iterations, polish_best
+        )
         best_q, best_s, best_name = _not_below_starts(sc, best_q, best_s, best_name, others)
         notes = [] if plan is None else list(plan.notes)
-        if refining:        # the refined chain is the certificate (with the chains at 0 it refines)
+        if refining:  # the refined chain is the certificate (with the chains at 0 it refines)
             prep = prep_job.result()
-            nb = prep.bound(prep.run(best_s.average_rate * (1.0 + gap_tol)))   # one thread: faster
+            nb = prep.bound(prep.run(best_s.average_rate * (1.0 + gap_tol)))  # one thread: faster
         else:
             nb, notes = (None, notes) if bound_job is None else bound_job.result()
     info.update(polished_from=best_name, polish_steps=steps)

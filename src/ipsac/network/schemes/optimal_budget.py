@@ -34,7 +34,15 @@ import numpy as np
 from ipsac.network.certificate.cells import reachable_box
 from ipsac.network.scenario import Scenario
 
-__all__ = ["box_cells", "lattice_cost", "bound_cost", "fit_lattice", "fit_bound", "widest_margin", "default_margin"]
+__all__ = [
+    "box_cells",
+    "lattice_cost",
+    "bound_cost",
+    "fit_lattice",
+    "fit_bound",
+    "widest_margin",
+    "default_margin",
+]
 
 #: Faces per cell and neighbours per face of 4 families of lines (measured on lattices of any size).
 FACES_PER_CELL = 4.9
@@ -50,7 +58,9 @@ def default_margin(sc: Scenario) -> float:
 def box_cells(sc: Scenario, spacing: float, margin: float, angle: float = 0.0) -> int:
     """Cells of side ``spacing`` [m] over the scene's box plus ``margin`` [m], cut to the reachable region."""
     c_, s_ = math.cos(angle), math.sin(angle)
-    pts = np.vstack([sc.user_xy, sc.target_xy, sc.start_xy[None], sc.end_xy[None]]) @ np.array([[c_, -s_], [s_, c_]])
+    pts = np.vstack([sc.user_xy, sc.target_xy, sc.start_xy[None], sc.end_xy[None]]) @ np.array(
+        [[c_, -s_], [s_, c_]]
+    )
     r_lo, r_hi = reachable_box(sc, angle)
     lo = np.maximum(pts.min(axis=0) - margin, r_lo - sc.step)
     hi = np.minimum(pts.max(axis=0) + margin, r_hi + sc.step)
@@ -60,16 +70,19 @@ def box_cells(sc: Scenario, spacing: float, margin: float, angle: float = 0.0) -
 
 def lattice_cost(sc: Scenario, spacing: float, margin: float = 30.0) -> tuple[float, float]:
     """(bytes, work) of one lattice DP at ``spacing`` [m] (module docstring)."""
-    C = box_cells(sc, spacing, margin, math.pi / 8)       # the widest of the rotations, near enough
+    C = box_cells(sc, spacing, margin, math.pi / 8)  # the widest of the rotations, near enough
     S, J, K = 1 << sc.num_targets, sc.num_targets, sc.num_users
     r = sc.step / spacing
     P = math.pi * r * r + 4.0 * r + 1.0
-    mem = 8.0 * S * C * (sc.num_frames + sc.slots_per_frame + 5) + 8.0 * C * (sc.num_frames * (J + 1) + 4 * K * J)
+    mem = 8.0 * S * C * (sc.num_frames + sc.slots_per_frame + 5) + 8.0 * C * (
+        sc.num_frames * (J + 1) + 4 * K * J
+    )
     return mem, float(sc.num_slots) * S * C * (P + J)
 
 
-def bound_cost(sc: Scenario, spacing: float, margin: float, rotations: int = 2,
-               refine: int = 1) -> tuple[float, float]:
+def bound_cost(
+    sc: Scenario, spacing: float, margin: float, rotations: int = 2, refine: int = 1
+) -> tuple[float, float]:
     """(bytes, work) of the certificate on faces of line spacing ``spacing`` [m] (module docstring)."""
     C = box_cells(sc, spacing, margin, math.pi / 8)
     F = FACES_PER_CELL * C
@@ -78,7 +91,9 @@ def bound_cost(sc: Scenario, spacing: float, margin: float, rotations: int = 2,
     mem = F * (2600.0 + rotations * (700.0 + 8.0 * (K * J + K + J))) + 64.0 * S * F
     if refine > 1:
         mem += 2.0 * S * F * N + 0.1 * refine**2 * F * 2600.0
-    Cd = box_cells(sc, max(spacing, sc.step), margin)     # the dual's cells (dual_spacing, backtracked)
+    Cd = box_cells(
+        sc, max(spacing, sc.step), margin
+    )  # the dual's cells (dual_spacing, backtracked)
     mem += 4.0 * sc.slots_per_frame * S * Cd + 32.0 * S * Cd
     work = 2.0 * rotations * N * H * F * NEIGHBORS * S + 45.0 * sc.slots_per_frame * Cd * 9.0 * S
     if refine > 1:
@@ -98,8 +113,15 @@ def fit_lattice(sc: Scenario, spacing: float, memory: float, work: float) -> flo
         h = min(sc.step, h * max(1.1, math.sqrt(max(mem / memory, w / work))))
 
 
-def fit_bound(sc: Scenario, spacing: float, margin: float, memory: float, work: float, rotations: int = 2,
-              refine: int = 1) -> tuple[float, float, list[str]] | None:
+def fit_bound(
+    sc: Scenario,
+    spacing: float,
+    margin: float,
+    memory: float,
+    work: float,
+    rotations: int = 2,
+    refine: int = 1,
+) -> tuple[float, float, list[str]] | None:
     """Spacing and margin [m] of a certificate that fits ``memory`` bytes and ``work``, and what was given up.
 
     First the widest box (the reachable region, ``margin = inf``) at ``spacing``; if it
@@ -114,12 +136,17 @@ def fit_bound(sc: Scenario, spacing: float, margin: float, memory: float, work: 
     while c < 64.0 * sc.step:
         c *= 1.25
         if _fits(sc, c, margin, memory, work, rotations, refine):
-            return c, margin, [f"faces coarsened from {spacing:.4g} m to {c:.4g} m (memory or work budget)"]
+            return (
+                c,
+                margin,
+                [f"faces coarsened from {spacing:.4g} m to {c:.4g} m (memory or work budget)"],
+            )
     return None
 
 
-def widest_margin(sc: Scenario, spacing: float, margin: float, memory: float, work: float,
-                  rotations: int = 2) -> float:
+def widest_margin(
+    sc: Scenario, spacing: float, margin: float, memory: float, work: float, rotations: int = 2
+) -> float:
     """The largest margin [m] (at least ``margin``; inf: the reachable region) whose certificate fits."""
     if _fits(sc, spacing, math.inf, memory, work, rotations, 1):
         return math.inf
@@ -130,6 +157,8 @@ def widest_margin(sc: Scenario, spacing: float, margin: float, memory: float, wo
     return lo
 
 
-def _fits(sc: Scenario, c: float, m: float, memory: float, work: float, rotations: int, refine: int) -> bool:
+def _fits(
+    sc: Scenario, c: float, m: float, memory: float, work: float, rotations: int, refine: int
+) -> bool:
     mem, w = bound_cost(sc, c, m, rotations, refine)
     return mem <= memory and w <= work

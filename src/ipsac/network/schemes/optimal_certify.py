@@ -42,14 +42,15 @@ class CertificatePlan:
 FINER, FINE_WORK = (4, 3, 2), 1e10
 
 
-def plan_certificate(sc: Scenario, spacing: float | None, memory: float, work: float,
-                     refine: int = 1) -> CertificatePlan | None:
+def plan_certificate(
+    sc: Scenario, spacing: float | None, memory: float, work: float, refine: int = 1
+) -> CertificatePlan | None:
     """The bound's plan within ``memory`` bytes and ``work`` (None: not even the coarsest faces fit)."""
     c = sc.step if spacing is None else float(spacing)
     got = fit_bound(sc, c, default_margin(sc), memory, work, refine=refine)
     if got is None:
         return None
-    if spacing is None and refine == 1:     # finer faces, but never on a smaller box
+    if spacing is None and refine == 1:  # finer faces, but never on a smaller box
         for k in FINER:
             fine = fit_bound(sc, sc.step / k, default_margin(sc), memory, min(work, FINE_WORK))
             if fine is not None and not fine[2] and fine[1] >= got[1]:
@@ -58,7 +59,9 @@ def plan_certificate(sc: Scenario, spacing: float | None, memory: float, work: f
     return CertificatePlan(spacing=c2, margin=margin, memory=memory, work=work, notes=list(notes))
 
 
-def certify(sc: Scenario, plan: CertificatePlan, **options) -> tuple[NetworkBound | None, list[str]]:
+def certify(
+    sc: Scenario, plan: CertificatePlan, **options
+) -> tuple[NetworkBound | None, list[str]]:
     """:func:`upper_bound` on ``plan``, widened once if its relaxed paths used the exterior.
 
     Returns the smaller bound and the notes of what kept it loose; ``(None, notes)``
@@ -67,11 +70,13 @@ def certify(sc: Scenario, plan: CertificatePlan, **options) -> tuple[NetworkBoun
     try:
         return _certify(sc, plan, **options)
     except MemoryError:
-        return None, plan.notes + ["the bound ran out of memory beyond its estimate; lower memory_budget"]
+        return None, plan.notes + [
+            "the bound ran out of memory beyond its estimate; lower memory_budget"
+        ]
 
 
 def _certify(sc: Scenario, plan: CertificatePlan, **options) -> tuple[NetworkBound, list[str]]:
-    if plan.spacing > sc.step:          # coarsened faces: the dual's cells too (its backtrack is per slot)
+    if plan.spacing > sc.step:  # coarsened faces: the dual's cells too (its backtrack is per slot)
         options = dict(options, dual_spacing=plan.spacing)
     nb = upper_bound(sc, spacing=plan.spacing, margin=plan.margin, **options)
     notes = list(plan.notes)
@@ -82,5 +87,7 @@ def _certify(sc: Scenario, plan: CertificatePlan, **options) -> tuple[NetworkBou
             if nb2.value < nb.value:
                 nb = nb2
     if nb.uses_outside:
-        notes.append("exterior used: the box is smaller than the reachable region (memory or work budget)")
+        notes.append(
+            "exterior used: the box is smaller than the reachable region (memory or work budget)"
+        )
     return nb, notes

@@ -18,7 +18,6 @@ from ipsac.network import model
 from ipsac.network.certificate.cells import reachable_box
 from ipsac.network.scenario import Scenario
 
-
 _NEG = -np.inf
 
 
@@ -41,10 +40,10 @@ class _Grid:
     def __init__(self, sc: Scenario, spacing: float, margin: float, angle: float = 0.0):
         q0 = sc.start_xy
         c, s = math.cos(angle), math.sin(angle)
-        rot = np.array([[c, -s], [s, c]])                 # lattice frame -> plane
+        rot = np.array([[c, -s], [s, c]])  # lattice frame -> plane
         pts = np.vstack([sc.user_xy, sc.target_xy, sc.start_xy[None], sc.end_xy[None]])
-        loc = (pts - q0) @ rot                            # coordinates in the lattice frame
-        r_lo, r_hi = reachable_box(sc, angle)             # no feasible path leaves it (J-12e, J-12f)
+        loc = (pts - q0) @ rot  # coordinates in the lattice frame
+        r_lo, r_hi = reachable_box(sc, angle)  # no feasible path leaves it (J-12e, J-12f)
         shift = q0 @ rot
         lo = np.maximum(loc.min(axis=0) - margin, r_lo - shift - sc.step)
         hi = np.minimum(loc.max(axis=0) + margin, r_hi - shift + sc.step)
@@ -52,8 +51,11 @@ class _Grid:
         self.i0 = np.floor(-lo / spacing).astype(int)
         n = self.i0 + np.floor(hi / spacing).astype(int) + 1
         self.shape = (int(n[0]), int(n[1]))
-        ii, jj = np.meshgrid(np.arange(self.shape[0]) - self.i0[0], np.arange(self.shape[1]) - self.i0[1],
-                             indexing="ij")
+        ii, jj = np.meshgrid(
+            np.arange(self.shape[0]) - self.i0[0],
+            np.arange(self.shape[1]) - self.i0[1],
+            indexing="ij",
+        )
         self.points = q0 + spacing * np.stack([ii, jj], axis=-1) @ rot.T
         self.moves = true_moves(sc.step, spacing)
         r = int(np.abs(self.moves).max())
@@ -65,9 +67,9 @@ class _Grid:
 def _rewards(sc: Scenario, pts: NDArray[np.float64], lam: NDArray[np.float64]):
     """Weighted true rewards: comm (..., ), sense (J, ...) with -inf where infeasible."""
     wgt = 1.0 + lam
-    rc = model.comm_rate(sc, pts) * wgt                          # (..., K)
-    ri = model.isac_rate(sc, pts)                                # (..., K, J)
-    feas = model.sensing_feasible(sc, pts)                       # (..., J)
+    rc = model.comm_rate(sc, pts) * wgt  # (..., K)
+    ri = model.isac_rate(sc, pts)  # (..., K, J)
+    feas = model.sensing_feasible(sc, pts)  # (..., J)
     ri = np.where(np.isnan(ri), 0.0, ri) * wgt[:, None]
     sens = np.where(feas, np.maximum(ri.max(axis=-2), 0.0), _NEG)
     return rc.max(axis=-1), np.moveaxis(sens, -1, 0)
@@ -85,8 +87,14 @@ def _best_pred(arr: NDArray[np.float64], cell, g: _Grid):
     return (int(pi[ok][k]), int(pj[ok][k]))
 
 
-def lattice_trajectory(sc: Scenario, spacing: float, multipliers: ArrayLike, *,
-                       margin: float = 30.0, angle: float = 0.0) -> tuple[NDArray[np.float64], float]:
+def lattice_trajectory(
+    sc: Scenario,
+    spacing: float,
+    multipliers: ArrayLike,
+    *,
+    margin: float = 30.0,
+    angle: float = 0.0,
+) -> tuple[NDArray[np.float64], float]:
     """Best lattice trajectory for the Lagrangian with per-frame multipliers (step 1).
 
     Parameters
@@ -134,7 +142,7 @@ def lattice_trajectory(sc: Scenario, spacing: float, multipliers: ArrayLike, *,
     N = sc.num_slots
 
     def step(V, comm, sens, reset):
-        if reset:                                  # a new frame: only the full set carries over
+        if reset:  # a new frame: only the full set carries over
             W0 = maximum_filter(V[full], footprint=g.footprint, mode="constant", cval=_NEG)
             W = np.full_like(V, _NEG)
             W[0] = W0
@@ -175,8 +183,10 @@ def lattice_trajectory(sc: Scenario, spacing: float, multipliers: ArrayLike, *,
             if np.isfinite(r) and cand[idx] + r > best[0]:
                 best = (cand[idx] + r, idx, s_prev)
     if not np.isfinite(best[0]):
-        raise InfeasibleError("optimal: no lattice trajectory senses every target in every frame "
-                              "and reaches the end; try a finer lattice")
+        raise InfeasibleError(
+            "optimal: no lattice trajectory senses every target in every frame "
+            "and reaches the end; try a finer lattice"
+        )
     value, cell, s = best
 
     # backtrack frame by frame, recomputing each frame's values from its checkpoint
@@ -189,14 +199,15 @@ def lattice_trajectory(sc: Scenario, spacing: float, multipliers: ArrayLike, *,
         store = [checkpoints[fs]]
         for n in range(fs + 1, fe + 1):
             store.append(step(store[-1], rew[n // nl][0], rew[n // nl][1], reset=False))
-        if first_cell is not None:              # end of this frame: predecessor of the next frame's first cell
+        if first_cell is not None:  # end of this frame: predecessor of the next frame's first cell
             cell, s = _best_pred(store[-1][full], first_cell, g), full
         for n in range(fe, fs, -1):
             path[n] = cell
             comm, sens = rew[n // nl]
             prev = store[n - fs - 1]
-            opts = [(prev[s], s, comm[cell])] + [(prev[s ^ (1 << j)], s ^ (1 << j), sens[j][cell])
-                                                  for j in members[s]]
+            opts = [(prev[s], s, comm[cell])] + [
+                (prev[s ^ (1 << j)], s ^ (1 << j), sens[j][cell]) for j in members[s]
+            ]
             bv, bc, bs = _NEG, None, None
             for arr, sp, r in opts:
                 c = _best_pred(arr, cell, g)

@@ -20,8 +20,13 @@ from ipsac.network.schedule import QOS_RTOL, evaluate_schedule, schedule
 
 
 # ----------------------------------------------------------------------- polish
-def _isac_grad(sc: Scenario, q: NDArray[np.float64], k: NDArray[np.int_], j: NDArray[np.int_],
-               eps: float = 1e-4) -> NDArray[np.float64]:
+def _isac_grad(
+    sc: Scenario,
+    q: NDArray[np.float64],
+    k: NDArray[np.int_],
+    j: NDArray[np.int_],
+    eps: float = 1e-4,
+) -> NDArray[np.float64]:
     """Central-difference gradient of the true ``R^I_{k j}`` at ``q`` (P, 2) [bit/s/Hz/m]."""
     g = np.zeros_like(q)
     idx = np.arange(len(q))
@@ -45,34 +50,44 @@ class _Polisher:
         N, L, K = sc.num_slots, sc.num_frames, sc.num_users
         self.d = cp.Variable((N, 2))
         self.q0 = cp.Parameter((N, 2))
-        self.c = cp.Parameter(N, nonneg=True)            # curvature of each slot's model
-        self.b = cp.Parameter((N, 2))                    # gradient of each slot's model at q0
-        self.center = cp.Parameter((N, 2))               # sensing disc centre minus q0
+        self.c = cp.Parameter(N, nonneg=True)  # curvature of each slot's model
+        self.b = cp.Parameter((N, 2))  # gradient of each slot's model at q0
+        self.center = cp.Parameter((N, 2))  # sensing disc centre minus q0
         self.radius = cp.Parameter(N, nonneg=True)
-        self.tradius = cp.Parameter(N, nonneg=True)      # trust region |delta| <= t
-        self.const = cp.Parameter(N)                     # each slot's model value at q0
+        self.tradius = cp.Parameter(N, nonneg=True)  # trust region |delta| <= t
+        self.const = cp.Parameter(N)  # each slot's model value at q0
         nl = sc.slots_per_frame
         # serves[k][l, i] = 1 if slot l N_L + i serves user k: elementwise products keep the
         # parameter-to-data map small (a dense (L K, N) parameter matrix made each solve
         # spend most of its time in cvxpy's sparse products)
         self.serves = [cp.Parameter((L, nl), nonneg=True) for _ in range(K)]
         self.need = cp.Parameter(L)
-        t = cp.Variable(N)                               # epigraph of each slot's model
+        t = cp.Variable(N)  # epigraph of each slot's model
         d = self.d
         sq = cp.sum(cp.square(d), axis=1)
         q = self.q0 + d
-        cons = [d[0] == 0, d[N - 1] == 0,
-                cp.norm(q[1:] - q[:-1], 2, axis=1) <= sc.step,
-                cp.norm(d - self.center, 2, axis=1) <= self.radius,
-                cp.norm(d, 2, axis=1) <= self.tradius]
-        cons += [t <= self.const + cp.sum(cp.multiply(self.b, d), axis=1) - cp.multiply(self.c, sq),
-                 ]
+        cons = [
+            d[0] == 0,
+            d[N - 1] == 0,
+            cp.norm(q[1:] - q[:-1], 2, axis=1) <= sc.step,
+            cp.norm(d - self.center, 2, axis=1) <= self.radius,
+            cp.norm(d, 2, axis=1) <= self.tradius,
+        ]
+        cons += [
+            t <= self.const + cp.sum(cp.multiply(self.b, d), axis=1) - cp.multiply(self.c, sq),
+        ]
         t_frames = cp.reshape(t, (L, nl), order="C")
         cons += [cp.sum(cp.multiply(m, t_frames), axis=1) >= self.need for m in self.serves]
         self.problem = cp.Problem(cp.Maximize(cp.sum(t)), cons)
 
-    def step(self, q0: NDArray[np.float64], user: NDArray[np.int_], target: NDArray[np.int_],
-             tau: float, trust: float) -> NDArray[np.float64] | None:
+    def step(
+        self,
+        q0: NDArray[np.float64],
+        user: NDArray[np.int_],
+        target: NDArray[np.int_],
+        tau: float,
+        trust: float,
+    ) -> NDArray[np.float64] | None:
         """One convex step from ``q0`` with the schedule fixed; None if the solver fails."""
         sc = self.sc
         N, L, K, nl = sc.num_slots, sc.num_frames, sc.num_users, sc.slots_per_frame
@@ -81,7 +96,7 @@ class _Polisher:
         u = sc.user_xy[np.maximum(user, 0)]
         z0 = H2 + np.sum((q0 - u) ** 2, axis=1)
         r0 = np.log1p(A / z0) / math.log(2.0)
-        slope = A / (math.log(2.0) * z0 * (z0 + A))     # -dR/dz > 0; R >= r0 - slope (z - z0)
+        slope = A / (math.log(2.0) * z0 * (z0 + A))  # -dR/dz > 0; R >= r0 - slope (z - z0)
         # comm slot: R^C(q0 + d) >= r0 - slope (2 (q0 - u).d + |d|^2)   (R^C convex in z)
         c = slope.copy()
         b = -2 * slope[:, None] * (q0 - u)
@@ -111,7 +126,7 @@ class _Polisher:
         self.need.value = np.full(L, nl * sc.min_rate)
         try:
             self.problem.solve(solver="CLARABEL")
-        except Exception:  # noqa: BLE001 - any solver failure ends the polish
+        except Exception:
             return None
         if self.problem.status not in ("optimal", "optimal_inaccurate") or self.d.value is None:
             return None
@@ -149,8 +164,14 @@ def _fixed_rate(sc: Scenario, q: NDArray[np.float64], user, target) -> float | N
     return ev.average_rate
 
 
-def polish(sc: Scenario, q: ArrayLike, *, iterations: int = 40, tol: float = 1e-7,
-           polisher: _Polisher | None = None):
+def polish(
+    sc: Scenario,
+    q: ArrayLike,
+    *,
+    iterations: int = 40,
+    tol: float = 1e-7,
+    polisher: _Polisher | None = None,
+):
     """Improve a feasible trajectory by sequential convex programming with exact re-scheduling.
 
     With the schedule fixed, every communication slot's ``R^C_k`` is replaced by a

@@ -10,7 +10,7 @@ programming over (slot, candidate), as described in
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,8 +30,9 @@ def _sensed_so_far(sc: Scenario, target: NDArray[np.int_]) -> NDArray[np.int_]:
     return np.bitwise_or.accumulate(frames, axis=2).reshape(C, N)
 
 
-def splice(sc: Scenario, trajectories: Sequence[NDArray[np.float64]],
-           schedules: Sequence[Schedule]) -> tuple[NDArray[np.float64], float, NDArray[np.int_]]:
+def splice(
+    sc: Scenario, trajectories: Sequence[NDArray[np.float64]], schedules: Sequence[Schedule]
+) -> tuple[NDArray[np.float64], float, NDArray[np.int_]]:
     """Best trajectory made of pieces of the candidates, under their own schedules.
 
     Slot ``n`` of the result is slot ``n`` of some candidate ``c[n]``, with that
@@ -70,19 +71,21 @@ def splice(sc: Scenario, trajectories: Sequence[NDArray[np.float64]],
     """
     if len(trajectories) != len(schedules) or not trajectories:
         raise ParameterError("splice: needs as many schedules as trajectories, at least one")
-    Q = np.stack([np.asarray(q, dtype=float) for q in trajectories])          # (C, N, 2)
-    R = np.stack([s.rate for s in schedules])                                 # (C, N)
+    Q = np.stack([np.asarray(q, dtype=float) for q in trajectories])  # (C, N, 2)
+    R = np.stack([s.rate for s in schedules])  # (C, N)
     T = np.stack([s.target for s in schedules])
     C, N = R.shape
     nl = sc.slots_per_frame
     mask = _sensed_so_far(sc, T)
-    jump = np.linalg.norm(Q[:, None, :-1] - Q[None, :, 1:], axis=-1) <= sc.step * (1 + 1e-12)  # (a, b, n)
+    jump = np.linalg.norm(Q[:, None, :-1] - Q[None, :, 1:], axis=-1) <= sc.step * (
+        1 + 1e-12
+    )  # (a, b, n)
     same = mask[:, None, :-1] == mask[None, :, :-1]
     boundary = (np.arange(1, N) % nl) == 0
     allowed = jump & (same | boundary)
     V = R[:, 0].copy()
     back = np.zeros((N, C), dtype=int)
-    for n in range(N - 1):                 # N C^2 work: negligible next to one polish step
+    for n in range(N - 1):  # N C^2 work: negligible next to one polish step
         cand = np.where(allowed[:, :, n], V[:, None], -np.inf)
         back[n + 1] = np.argmax(cand, axis=0)
         V = cand[back[n + 1], np.arange(C)] + R[:, n + 1]
@@ -93,4 +96,3 @@ def splice(sc: Scenario, trajectories: Sequence[NDArray[np.float64]],
         c = back[n][c]
     q = Q[pieces, np.arange(N)]
     return q, float(np.mean(R[pieces, np.arange(N)])), pieces
-

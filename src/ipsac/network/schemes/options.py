@@ -73,7 +73,7 @@ class Option:
 
 
 _WORK = "a count of work, each a convex solve"
-_MIN_FACE = 1 / 8       # the finest lattice or bound face: V_max dt / 8 (documented: / 4)
+_MIN_FACE = 1 / 8  # the finest lattice or bound face: V_max dt / 8 (documented: / 4)
 
 _SCA = {
     "eta0": Option("real", 0.0, None, open_low=True, none=True),
@@ -84,20 +84,40 @@ _SCA = {
     "max_sweeps": Option("int", 1, 10_000, why=f"sweeps in all, {_WORK}: lower max_sweeps"),
     "solver": Option("solver"),
 }
-_GRID = Option("int", 3, 1001, why="grid points per axis of the hover-position search; its arrays grow "
-                                   "as grid^2: lower grid")
+_GRID = Option(
+    "int",
+    3,
+    1001,
+    why="grid points per axis of the hover-position search; its arrays grow as grid^2: lower grid",
+)
 
-_BUDGET = Option("real", 0.0, 1e13, open_low=True, why="bytes the scheme may allocate; the machine's memory is the limit")
+_BUDGET = Option(
+    "real",
+    0.0,
+    1e13,
+    open_low=True,
+    why="bytes the scheme may allocate; the machine's memory is the limit",
+)
 
 #: Scheme name -> option name -> :class:`Option`, for every registered scheme.
 OPTION_SPECS: dict[str, dict[str, Option]] = {
     "straight-flight": {},
     "fly-hover-fly": {
         "grid": _GRID,
-        "candidates": Option("int", 1, 100, why="hover positions refined and scheduled exactly, one "
-                                                "full schedule each: lower candidates"),
-        "point_budget": Option("int", 9, 10**8, why="hover positions scored in all; a larger grid is "
-                                                    "lowered to fit: lower point_budget"),
+        "candidates": Option(
+            "int",
+            1,
+            100,
+            why="hover positions refined and scheduled exactly, one "
+            "full schedule each: lower candidates",
+        ),
+        "point_budget": Option(
+            "int",
+            9,
+            10**8,
+            why="hover positions scored in all; a larger grid is "
+            "lowered to fit: lower point_budget",
+        ),
         "memory_budget": _BUDGET,
     },
     "penalty-sca": {
@@ -112,31 +132,65 @@ OPTION_SPECS: dict[str, dict[str, Option]] = {
         "alignment": Option("choice", choices=("frames", "immediate")),
         **_SCA,
         "grid": _GRID,
-        "frame_budget": Option("int", 1, 10**7, why="variables N_L K J of the one-frame problem; a larger "
-                                                    "frame is solved on coarser slots: lower frame_budget"),
+        "frame_budget": Option(
+            "int",
+            1,
+            10**7,
+            why="variables N_L K J of the one-frame problem; a larger "
+            "frame is solved on coarser slots: lower frame_budget",
+        ),
         "memory_budget": _BUDGET,
     },
     "optimal": {
-        "spacing": Option("real", _MIN_FACE, 1.0, none=True, per_step=True,
-                          why="the search lattice's points grow as 1/spacing^2: raise spacing"),
-        "lattices": Option("lattices", 1, 16, none=True, per_step=True,
-                           why="each spacing sizes a lattice DP as 1/spacing^2: raise the spacings"),
-        "bound_spacing": Option("real", _MIN_FACE, 16.0, none=True, per_step=True,
-                                why="the bound's faces grow as 1/bound_spacing^2: raise bound_spacing"),
+        "spacing": Option(
+            "real",
+            _MIN_FACE,
+            1.0,
+            none=True,
+            per_step=True,
+            why="the search lattice's points grow as 1/spacing^2: raise spacing",
+        ),
+        "lattices": Option(
+            "lattices",
+            1,
+            16,
+            none=True,
+            per_step=True,
+            why="each spacing sizes a lattice DP as 1/spacing^2: raise the spacings",
+        ),
+        "bound_spacing": Option(
+            "real",
+            _MIN_FACE,
+            16.0,
+            none=True,
+            per_step=True,
+            why="the bound's faces grow as 1/bound_spacing^2: raise bound_spacing",
+        ),
         "starts": Option("names", 0, 16, none=True),
         "polish_iterations": Option("int", 0, 10_000, why=f"{_WORK}: lower polish_iterations"),
         "start_iterations": Option("int", 0, 10_000, why=f"{_WORK}: lower start_iterations"),
         "polish_best": Option("int", 0, 1000, none=True, why="starts polished: lower polish_best"),
         "certify": Option("bool"),
         "tight_bound": Option("bool"),
-        "refine": Option("int", 1, 8, none=True, why="the refined faces grow as refine^2 (4 certifies "
-                                                     "0.99% on the defaults): lower refine"),
+        "refine": Option(
+            "int",
+            1,
+            8,
+            none=True,
+            why="the refined faces grow as refine^2 (4 certifies "
+            "0.99% on the defaults): lower refine",
+        ),
         "gap_tol": Option("real", 0.0, 1.0, open_high=True),
         "workers": Option("int", 1, 64, why="threads: lower workers"),
         "memory_budget": _BUDGET,
-        "work_budget": Option("real", 0.0, 1e16, open_low=True,
-                              why="elementary DP steps of the lattices and the bound; over it they are "
-                                  "coarsened or dropped, and info says so"),
+        "work_budget": Option(
+            "real",
+            0.0,
+            1e16,
+            open_low=True,
+            why="elementary DP steps of the lattices and the bound; over it they are "
+            "coarsened or dropped, and info says so",
+        ),
     },
 }
 
@@ -156,8 +210,13 @@ def _interval(opt: Option, sc: Scenario) -> tuple[str, float, float]:
             return "inf"
         return f"V_max dt * {v:g} = {scaled:.6g}" if opt.per_step else f"{scaled:g}"
 
-    text = ("(" if opt.open_low else "[") + show(opt.low, lo) + ", " + show(opt.high, hi) + \
-        (")" if opt.open_high or opt.high is None else "]")
+    text = (
+        ("(" if opt.open_low else "[")
+        + show(opt.low, lo)
+        + ", "
+        + show(opt.high, hi)
+        + (")" if opt.open_high or opt.high is None else "]")
+    )
     return text, lo, hi
 
 
@@ -170,7 +229,9 @@ def _in_range(value: float, opt: Option, lo: float, hi: float) -> bool:
 def _fail(where: str, value: Any, must: str, opt: Option) -> ParameterError:
     why = f" ({opt.why})" if opt.why else ""
     shown = f"an array of shape {np.shape(value)}" if isinstance(value, np.ndarray) else repr(value)
-    return ParameterError(f"{where}: got {shown}; must be {must}{' or None' if opt.none else ''}{why}")
+    return ParameterError(
+        f"{where}: got {shown}; must be {must}{' or None' if opt.none else ''}{why}"
+    )
 
 
 def _number(where: str, value: Any, opt: Option, sc: Scenario, integer: bool) -> int | float:
@@ -191,8 +252,13 @@ def _solver(where: str, value: Any, opt: Option) -> str:
     names = conic_solvers()
     if isinstance(value, str) and value.upper() in names:
         return value.upper()
-    raise _fail(where, value, f"an installed cvxpy solver of exponential-cone programs: one of "
-                              f"{', '.join(names) or '(none installed)'}", opt)
+    raise _fail(
+        where,
+        value,
+        f"an installed cvxpy solver of exponential-cone programs: one of "
+        f"{', '.join(names) or '(none installed)'}",
+        opt,
+    )
 
 
 def conic_solvers() -> tuple[str, ...]:
@@ -202,8 +268,12 @@ def conic_solvers() -> tuple[str, ...]:
     from cvxpy.constraints import SOC, ExpCone
     from cvxpy.reductions.solvers.defines import SOLVER_MAP_CONIC
 
-    return tuple(n for n in cvxpy.installed_solvers() if n in SOLVER_MAP_CONIC
-                 and {SOC, ExpCone} <= set(SOLVER_MAP_CONIC[n].SUPPORTED_CONSTRAINTS))
+    return tuple(
+        n
+        for n in cvxpy.installed_solvers()
+        if n in SOLVER_MAP_CONIC
+        and {SOC, ExpCone} <= set(SOLVER_MAP_CONIC[n].SUPPORTED_CONSTRAINTS)
+    )
 
 
 def _sequence(value: Any) -> bool:
@@ -213,13 +283,17 @@ def _sequence(value: Any) -> bool:
 def _names(where: str, value: Any, opt: Option) -> tuple[str, ...]:
     most = int(opt.high or 0)
     if not _sequence(value) or len(value) > most or not all(isinstance(v, str) for v in value):
-        raise _fail(where, value, f"a list of at most {most} scheme names, such as [\"fly-hover-fly\"]", opt)
+        raise _fail(
+            where, value, f'a list of at most {most} scheme names, such as ["fly-hover-fly"]', opt
+        )
     return tuple(value)
 
 
 def _lattices(where: str, value: Any, opt: Option, sc: Scenario) -> tuple[tuple[float, float], ...]:
     lo, hi = int(opt.low or 1), int(opt.high or 1)
-    must = f"a list of {lo} to {hi} (spacing [m], angle [deg]) pairs, such as [[2.5, 0], [3.75, 45]]"
+    must = (
+        f"a list of {lo} to {hi} (spacing [m], angle [deg]) pairs, such as [[2.5, 0], [3.75, 45]]"
+    )
     if not _sequence(value) or not lo <= len(value) <= hi:
         raise _fail(where, value, must, opt)
     spacing = Option("real", _MIN_FACE, 1.0, per_step=True, why=opt.why)
@@ -227,9 +301,15 @@ def _lattices(where: str, value: Any, opt: Option, sc: Scenario) -> tuple[tuple[
     out = []
     for i, pair in enumerate(value):
         if not _sequence(pair) or len(pair) != 2:
-            raise _fail(f"{where}[{i}]", pair, "a pair (spacing [m], angle [deg])", Option("lattices"))
-        out.append((_number(f"{where}[{i}] spacing", pair[0], spacing, sc, False),
-                    _number(f"{where}[{i}] angle", pair[1], angle, sc, False)))
+            raise _fail(
+                f"{where}[{i}]", pair, "a pair (spacing [m], angle [deg])", Option("lattices")
+            )
+        out.append(
+            (
+                _number(f"{where}[{i}] spacing", pair[0], spacing, sc, False),
+                _number(f"{where}[{i}] angle", pair[1], angle, sc, False),
+            )
+        )
     return tuple(out)
 
 
@@ -237,16 +317,29 @@ def _init(where: str, value: Any, opt: Option, sc: Scenario) -> Any:
     if isinstance(value, str):
         if value in opt.choices:
             return value
-        raise _fail(where, value, f"one of {', '.join(opt.choices)} or an array of shape "
-                                  f"({sc.num_slots}, 2)", opt)
+        raise _fail(
+            where,
+            value,
+            f"one of {', '.join(opt.choices)} or an array of shape ({sc.num_slots}, 2)",
+            opt,
+        )
     lo, hi = BOUNDS["start"]
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError):
         arr = np.zeros(0)
-    if arr.shape != (sc.num_slots, 2) or not np.all(np.isfinite(arr)) or not np.all((arr >= lo) & (arr <= hi)):
-        raise _fail(where, value, f"one of {', '.join(opt.choices)} or a finite array of shape "
-                                  f"({sc.num_slots}, 2) [m] within [{lo:g}, {hi:g}]", opt)
+    if (
+        arr.shape != (sc.num_slots, 2)
+        or not np.all(np.isfinite(arr))
+        or not np.all((arr >= lo) & (arr <= hi))
+    ):
+        raise _fail(
+            where,
+            value,
+            f"one of {', '.join(opt.choices)} or a finite array of shape "
+            f"({sc.num_slots}, 2) [m] within [{lo:g}, {hi:g}]",
+            opt,
+        )
     return arr
 
 
@@ -272,7 +365,9 @@ def check_value(where: str, opt: Option, value: Any, sc: Scenario) -> Any:
         return _lattices(where, value, opt, sc)
     if opt.kind == "init":
         return _init(where, value, opt, sc)
-    raise ParameterError(f"{where}: option kind {opt.kind!r} is not known to ipsac.network.schemes.options")
+    raise ParameterError(
+        f"{where}: option kind {opt.kind!r} is not known to ipsac.network.schemes.options"
+    )
 
 
 def derived_spec(fn: Callable[..., Any]) -> dict[str, Option]:
@@ -283,15 +378,23 @@ def derived_spec(fn: Callable[..., Any]) -> dict[str, Option]:
         if p.kind not in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD):
             continue
         d = p.default
-        kind = ("bool" if isinstance(d, bool) else "int" if isinstance(d, int) else
-                "real" if isinstance(d, float) else None)
+        kind = (
+            "bool"
+            if isinstance(d, bool)
+            else "int"
+            if isinstance(d, int)
+            else "real"
+            if isinstance(d, float)
+            else None
+        )
         if kind is not None:
             out[p.name] = Option(kind)
     return out
 
 
-def check_options(scheme: str, spec: Mapping[str, Option], sc: Scenario,
-                  options: Mapping[str, Any]) -> dict[str, Any]:
+def check_options(
+    scheme: str, spec: Mapping[str, Option], sc: Scenario, options: Mapping[str, Any]
+) -> dict[str, Any]:
     """Every option of ``options`` checked against ``spec`` (names not in ``spec`` pass
     unchanged); returns them normalized.
 
@@ -300,8 +403,12 @@ def check_options(scheme: str, spec: Mapping[str, Option], sc: Scenario,
     ParameterError
         Naming the option, the value, the allowed kind and range and what to change.
     """
-    out = {name: check_value(f"{scheme} option {name}", spec[name], value, sc) if name in spec else value
-           for name, value in options.items()}
+    out = {
+        name: check_value(f"{scheme} option {name}", spec[name], value, sc)
+        if name in spec
+        else value
+        for name, value in options.items()
+    }
     if scheme == "optimal":
         _check_finest_faces(out, sc)
     return out
@@ -316,4 +423,5 @@ def _check_finest_faces(opts: Mapping[str, Any], sc: Scenario) -> None:
         raise ParameterError(
             f"optimal option refine: bound_spacing / refine = {spacing:.6g} / {refine} = "
             f"{spacing / refine:.6g} m is below V_max dt * {_MIN_FACE:g} = {_MIN_FACE * sc.step:.6g} m "
-            "(the refined faces grow as (refine / bound_spacing)^2): lower refine or raise bound_spacing")
+            "(the refined faces grow as (refine / bound_spacing)^2): lower refine or raise bound_spacing"
+        )

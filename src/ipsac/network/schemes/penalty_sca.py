@@ -126,7 +126,6 @@ Choices the paper leaves open (defaults in :class:`PenaltySCAOptions`)
   An initial trajectory with no schedule at all raises ``InfeasibleError``.
 """
 
-
 from __future__ import annotations
 
 import time
@@ -137,20 +136,53 @@ from numpy.typing import NDArray
 
 from ipsac.core.errors import InfeasibleError, ParameterError
 from ipsac.network.scenario import Scenario
-from ipsac.network.trajectory import ensure_valid, project_trajectory
 from ipsac.network.schemes.low_complexity import solve_low_complexity
+
 # The steps of Algorithm 1 live in penalty_sca_qp (step b and shared helpers),
 # penalty_sca_trajectory (step c, the tour start) and penalty_sca_loop (the outer loop);
 # their names are re-exported here, where tests and callers import them.
-from ipsac.network.schemes.penalty_sca_loop import (_INITS, PenaltySCAOptions, PenaltySCAResult, _check_memory,  # noqa: F401
-                               _exact_start, _round, _status_of, memory_estimate, penalty_sca)
-from ipsac.network.schemes.penalty_sca_qp import (_ACTIVE, _LN2, _RETRY_ACTIVE, _SPEED_MARGIN, _TIE,  # noqa: F401
-                             _AssociationQP, _bound_objective, _check_status, _penalty, _slack,
-                             _slot_rates, _violation)
-from ipsac.network.schemes.penalty_sca_trajectory import _distance_cone, _trajectory_step, tour_trajectory  # noqa: F401
+from ipsac.network.schemes.penalty_sca_loop import (
+    _INITS,
+    PenaltySCAOptions,
+    PenaltySCAResult,
+    _check_memory,
+    memory_estimate,
+    penalty_sca,
+)
+from ipsac.network.schemes.penalty_sca_qp import (
+    _TIE,  # noqa: F401
+)
+from ipsac.network.schemes.penalty_sca_trajectory import (
+    tour_trajectory,
+)
+from ipsac.network.trajectory import ensure_valid, project_trajectory
 
-__all__ = ["PenaltySCAOptions", "PenaltySCAResult", "initial_trajectory", "penalty_sca", "solve_penalty_sca",
-           "tour_trajectory"]
+# Re-exported for the tests (explicit ``as`` form).
+from ipsac.network.schemes.penalty_sca_qp import _ACTIVE as _ACTIVE
+from ipsac.network.schemes.penalty_sca_qp import _AssociationQP as _AssociationQP
+from ipsac.network.schemes.penalty_sca_qp import _LN2 as _LN2
+from ipsac.network.schemes.penalty_sca_qp import _RETRY_ACTIVE as _RETRY_ACTIVE
+from ipsac.network.schemes.penalty_sca_qp import _SPEED_MARGIN as _SPEED_MARGIN
+from ipsac.network.schemes.penalty_sca_qp import _bound_objective as _bound_objective
+from ipsac.network.schemes.penalty_sca_qp import _check_status as _check_status
+from ipsac.network.schemes.penalty_sca_trajectory import _distance_cone as _distance_cone
+from ipsac.network.schemes.penalty_sca_loop import _exact_start as _exact_start
+from ipsac.network.schemes.penalty_sca_qp import _penalty as _penalty
+from ipsac.network.schemes.penalty_sca_loop import _round as _round
+from ipsac.network.schemes.penalty_sca_qp import _slack as _slack
+from ipsac.network.schemes.penalty_sca_qp import _slot_rates as _slot_rates
+from ipsac.network.schemes.penalty_sca_loop import _status_of as _status_of
+from ipsac.network.schemes.penalty_sca_trajectory import _trajectory_step as _trajectory_step
+from ipsac.network.schemes.penalty_sca_qp import _violation as _violation
+
+__all__ = [
+    "PenaltySCAOptions",
+    "PenaltySCAResult",
+    "initial_trajectory",
+    "penalty_sca",
+    "solve_penalty_sca",
+    "tour_trajectory",
+]
 
 
 # ------------------------------------------------------------------------ the scheme
@@ -180,8 +212,10 @@ def initial_trajectory(sc: Scenario, init: Any) -> NDArray[np.float64]:
                     except InfeasibleError:
                         continue
                     return q
-                raise InfeasibleError(f"{exc}; nor does a tour over the targets or the straight "
-                                      "flight give a feasible start") from exc
+                raise InfeasibleError(
+                    f"{exc}; nor does a tour over the targets or the straight "
+                    "flight give a feasible start"
+                ) from exc
         if init == "low-complexity":
             return np.asarray(solve_low_complexity(sc).q, dtype=float)
         raise ParameterError(f"init: got {init!r}; must be one of {', '.join(_INITS)} or an array")
@@ -191,17 +225,29 @@ def initial_trajectory(sc: Scenario, init: Any) -> NDArray[np.float64]:
         raise ParameterError(f"init: got shape {q.shape}; must be ({n}, 2)")
     steps = np.linalg.norm(np.diff(q, axis=0), axis=1)
     if steps.size and steps.max() > sc.step * (1.0 + 1e-9):
-        raise ParameterError(f"init: a move of {steps.max():.6g} m exceeds V_max dt = {sc.step:.6g} m (J-12e)")
+        raise ParameterError(
+            f"init: a move of {steps.max():.6g} m exceeds V_max dt = {sc.step:.6g} m (J-12e)"
+        )
     if not (np.allclose(q[0], sc.start_xy, atol=1e-9) and np.allclose(q[-1], sc.end_xy, atol=1e-9)):
         raise ParameterError("init: must start at scenario.start and end at scenario.end (J-12f)")
-    return project_trajectory(sc, q)      # exact, not to the 1e-9 accepted here
+    return project_trajectory(sc, q)  # exact, not to the 1e-9 accepted here
 
 
-def solve_penalty_sca(sc: Scenario, *, init: Any = "fly-hover-fly", eta0: float | None = 1e6,
-                      shrink: float = 0.3, eta_min: float | None = None, xi: float = 1e-3,
-                      eps1: float = 1e-3, max_inner: int = 10, max_sweeps: int = 80,
-                      solver: str = "CLARABEL", max_solver_calls: int = 400,
-                      memory_budget: float = 2e9) -> "NetworkSolution":
+def solve_penalty_sca(
+    sc: Scenario,
+    *,
+    init: Any = "fly-hover-fly",
+    eta0: float | None = 1e6,
+    shrink: float = 0.3,
+    eta_min: float | None = None,
+    xi: float = 1e-3,
+    eps1: float = 1e-3,
+    max_inner: int = 10,
+    max_sweeps: int = 80,
+    solver: str = "CLARABEL",
+    max_solver_calls: int = 400,
+    memory_budget: float = 2e9,
+) -> NetworkSolution:
     """Scheme ``"penalty-sca"``: the journal's Algorithm 1 as corrected (module docstring).
 
     Parameters
@@ -240,15 +286,25 @@ def solve_penalty_sca(sc: Scenario, *, init: Any = "fly-hover-fly", eta0: float 
     from ipsac.network.schedule import evaluate_schedule
     from ipsac.network.solution import NetworkSolution
 
-    opts = PenaltySCAOptions(init=init, eta0=eta0, shrink=shrink, eta_min=eta_min, xi=xi, eps1=eps1,
-                             max_inner=max_inner, max_sweeps=max_sweeps, solver=solver,
-                             max_solver_calls=max_solver_calls, memory_budget=memory_budget)
-    _check_memory(sc, sc.num_slots, memory_budget)     # before the start is searched
+    opts = PenaltySCAOptions(
+        init=init,
+        eta0=eta0,
+        shrink=shrink,
+        eta_min=eta_min,
+        xi=xi,
+        eps1=eps1,
+        max_inner=max_inner,
+        max_sweeps=max_sweeps,
+        solver=solver,
+        max_solver_calls=max_solver_calls,
+        memory_budget=memory_budget,
+    )
+    _check_memory(sc, sc.num_slots, memory_budget)  # before the start is searched
     start = time.perf_counter()
     q0 = project_trajectory(sc, initial_trajectory(sc, init))
     t_init = time.perf_counter() - start
     res = penalty_sca(sc, q0, options=opts)
-    q = project_trajectory(sc, res.q)         # every step's is repaired already: a no-op check
+    q = project_trajectory(sc, res.q)  # every step's is repaired already: a no-op check
     own = evaluate_schedule(sc, q, res.user, res.target)
     own_feasible = bool(_own_feasible(sc, res.user, res.target, own.user_frame_rates))
     calls = res.solver_calls
@@ -265,12 +321,23 @@ def solve_penalty_sca(sc: Scenario, *, init: Any = "fly-hover-fly", eta0: float 
         "solver_seconds": secs,
         "seconds_per_call": {k: secs[k] / max(calls[k], 1) for k in calls},
         "inaccurate_statuses": int(res.solver_seconds.get("inaccurate_statuses", 0)),
-        "options": {"eta0": eta0, "shrink": shrink, "eta_min": eta_min, "xi": xi, "eps1": eps1,
-                    "max_inner": max_inner, "max_sweeps": max_sweeps, "solver": solver,
-                    "max_solver_calls": max_solver_calls, "memory_budget": memory_budget},
+        "options": {
+            "eta0": eta0,
+            "shrink": shrink,
+            "eta_min": eta_min,
+            "xi": xi,
+            "eps1": eps1,
+            "max_inner": max_inner,
+            "max_sweeps": max_sweeps,
+            "solver": solver,
+            "max_solver_calls": max_solver_calls,
+            "memory_budget": memory_budget,
+        },
         "history": [dict(h) for h in res.history],
         "failures": [dict(f) for f in res.failures],
-        "failed_steps": {b: sum(f["block"] == b for f in res.failures) for b in ("association", "trajectory")},
+        "failed_steps": {
+            b: sum(f["block"] == b for f in res.failures) for b in ("association", "trajectory")
+        },
         "stopped": res.stopped,
         "budget_hit": res.stopped == "max_solver_calls",
         "memory_estimate": memory_estimate(sc, sc.num_slots),
@@ -281,12 +348,15 @@ def solve_penalty_sca(sc: Scenario, *, init: Any = "fly-hover-fly", eta0: float 
     except InfeasibleError:
         info["initial_rate"] = None
     try:
-        sol = NetworkSolution.from_trajectory(sc, "penalty-sca", q, info,
-                                              own_schedule=(res.user, res.target))
+        sol = NetworkSolution.from_trajectory(
+            sc, "penalty-sca", q, info, own_schedule=(res.user, res.target)
+        )
     except InfeasibleError as exc:
         if info["initial_rate"] is None:
             raise
-        info["fallback"] = f"the final trajectory has no schedule ({exc}); the initial one is returned"
+        info["fallback"] = (
+            f"the final trajectory has no schedule ({exc}); the initial one is returned"
+        )
         sol = NetworkSolution.from_trajectory(sc, "penalty-sca", q0, info)
     sol.info["seconds"] = time.perf_counter() - start
     return ensure_valid(sol)

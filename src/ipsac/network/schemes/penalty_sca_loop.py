@@ -20,8 +20,15 @@ from numpy.typing import ArrayLike, NDArray
 
 from ipsac.core.errors import InfeasibleError, ParameterError, SolverError
 from ipsac.network.scenario import Scenario
-from ipsac.network.schemes.penalty_sca_qp import (_RETRY_ACTIVE, _AssociationQP, _bound_objective, _penalty, _slack,
-                             _slot_rates, _violation)
+from ipsac.network.schemes.penalty_sca_qp import (
+    _RETRY_ACTIVE,
+    _AssociationQP,
+    _bound_objective,
+    _penalty,
+    _slack,
+    _slot_rates,
+    _violation,
+)
 from ipsac.network.schemes.penalty_sca_trajectory import _trajectory_step
 
 __all__ = ["PenaltySCAOptions", "PenaltySCAResult", "memory_estimate", "penalty_sca"]
@@ -80,12 +87,16 @@ class PenaltySCAOptions:
     def __post_init__(self) -> None:
         if isinstance(self.init, str):
             if self.init not in _INITS:
-                raise ParameterError(f"init: got {self.init!r}; must be one of {', '.join(_INITS)} "
-                                     "or an array of shape (N, 2)")
+                raise ParameterError(
+                    f"init: got {self.init!r}; must be one of {', '.join(_INITS)} "
+                    "or an array of shape (N, 2)"
+                )
         else:
             arr = np.asarray(self.init, dtype=float)
             if arr.ndim != 2 or arr.shape[1] != 2 or not np.all(np.isfinite(arr)):
-                raise ParameterError(f"init: got an array of shape {arr.shape}; must be finite, shape (N, 2)")
+                raise ParameterError(
+                    f"init: got an array of shape {arr.shape}; must be finite, shape (N, 2)"
+                )
         for name in ("eta0", "eta_min"):
             v = getattr(self, name)
             if v is not None and not (_finite(v) and v > 0):
@@ -108,8 +119,10 @@ class PenaltySCAOptions:
 
         installed = cp.installed_solvers()
         if self.solver.upper() not in installed:
-            raise ParameterError(f"solver: got {self.solver!r}; must be an installed cvxpy solver "
-                                 f"({', '.join(installed)})")
+            raise ParameterError(
+                f"solver: got {self.solver!r}; must be an installed cvxpy solver "
+                f"({', '.join(installed)})"
+            )
 
 
 #: Bytes the convex steps take per entry of ``K N (J + 1)`` (measured peak RSS above the
@@ -128,7 +141,11 @@ def memory_estimate(sc: Scenario, slots: int) -> float:
 
 
 def _finite(v: Any) -> bool:
-    return isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool) and math.isfinite(v)
+    return (
+        isinstance(v, (int, float, np.floating, np.integer))
+        and not isinstance(v, bool)
+        and math.isfinite(v)
+    )
 
 
 @dataclass(frozen=True)
@@ -198,15 +215,15 @@ def _round(alpha, e, frames: int):
     """
     k, j, n = e.shape
     nl = n // frames
-    sensed = e.sum(axis=0)                                     # (J, N)
+    sensed = e.sum(axis=0)  # (J, N)
     target = -np.ones(n, dtype=int)
     for frame in range(frames):
-        block = sensed[:, frame * nl:(frame + 1) * nl]
+        block = sensed[:, frame * nl : (frame + 1) * nl]
         for flat in np.argsort(-block, axis=None, kind="stable"):
             jj, slot = divmod(int(flat), nl)
             if block[jj, slot] <= 0:
                 break
-            if target[frame * nl + slot] < 0 and jj not in target[frame * nl:(frame + 1) * nl]:
+            if target[frame * nl + slot] < 0 and jj not in target[frame * nl : (frame + 1) * nl]:
                 target[frame * nl + slot] = jj
     user = np.where(alpha.max(axis=0) > 0.5, np.argmax(alpha, axis=0), -1)
     sensing = target >= 0
@@ -215,8 +232,13 @@ def _round(alpha, e, frames: int):
     return user.astype(int), target
 
 
-def penalty_sca(sc: Scenario, q0: ArrayLike, *, frames: int | None = None,
-                options: PenaltySCAOptions | None = None) -> PenaltySCAResult:
+def penalty_sca(
+    sc: Scenario,
+    q0: ArrayLike,
+    *,
+    frames: int | None = None,
+    options: PenaltySCAOptions | None = None,
+) -> PenaltySCAResult:
     """Run Algorithm 1 from the trajectory ``q0``.
 
     Parameters
@@ -261,7 +283,7 @@ def penalty_sca(sc: Scenario, q0: ArrayLike, *, frames: int | None = None,
     k, j = sc.num_users, sc.num_targets
     r_ref = max(float(rc.max()), 1e-9)
     failures: list[dict[str, Any]] = []
-    try:   # the LP relaxation of the bound scheduling on q0 (no penalty)
+    try:  # the LP relaxation of the bound scheduling on q0 (no penalty)
         alpha, e, dt, ok = qp.solve(rc, rd, feas, np.zeros((k, n)), np.zeros((k, j, n)), 0.0, r_ref)
         secs["association"] += dt
         inaccurate += not ok
@@ -269,8 +291,14 @@ def penalty_sca(sc: Scenario, q0: ArrayLike, *, frames: int | None = None,
         # Lemma 2's rates are below the true ones, so the LP can be infeasible (or fail
         # numerically) where the exact scheduling of q0 is not: start from the latter.
         alpha, e = _exact_start(sc, q, frames, opts.endpoints)
-        failures.append({"sweep": 0, "block": "association", "status": _status_of(exc),
-                         "action": "started from the exact scheduling of the initial trajectory"})
+        failures.append(
+            {
+                "sweep": 0,
+                "block": "association",
+                "status": _status_of(exc),
+                "action": "started from the exact scheduling of the initial trajectory",
+            }
+        )
     calls["association"] += 1
     eta = float(opts.eta0) if opts.eta0 is not None else n / r_ref
     eta_min = float(opts.eta_min) if opts.eta_min is not None else 1e-2 * n / r_ref
@@ -285,11 +313,11 @@ def penalty_sca(sc: Scenario, q0: ArrayLike, *, frames: int | None = None,
     taken = 0
     for sweep in range(1, opts.max_sweeps + 1):
         if sum(calls.values()) + 2 > opts.max_solver_calls:
-            stopped = "max_solver_calls"                 # the work budget: no room for a sweep
+            stopped = "max_solver_calls"  # the work budget: no room for a sweep
             break
         inv_eta = 1.0 / eta
-        abar, ebar = _slack(alpha), _slack(e)                                   # step a
-        try:                                                                    # step b
+        abar, ebar = _slack(alpha), _slack(e)  # step a
+        try:  # step b
             alpha_b, e_b, dt, ok = qp.solve(rc, rd, feas, abar, ebar, inv_eta, r_ref)
             secs["association"] += dt
             inaccurate += not ok
@@ -298,8 +326,14 @@ def penalty_sca(sc: Scenario, q0: ArrayLike, *, frames: int | None = None,
         except (InfeasibleError, SolverError) as exc:
             # Not the end of the algorithm: (alpha, e) of the last sweep are kept (the
             # trajectory step keeps them feasible); a second failure in a row stops it.
-            failures.append({"sweep": sweep, "block": "association", "status": _status_of(exc),
-                             "action": "stopped" if assoc_failed_last else "kept the last (alpha, e)"})
+            failures.append(
+                {
+                    "sweep": sweep,
+                    "block": "association",
+                    "status": _status_of(exc),
+                    "action": "stopped" if assoc_failed_last else "kept the last (alpha, e)",
+                }
+            )
             calls["association"] += 1
             if assoc_failed_last:
                 stopped = "association_failed"
@@ -308,20 +342,28 @@ def penalty_sca(sc: Scenario, q0: ArrayLike, *, frames: int | None = None,
         else:
             calls["association"] += 1
         q_new, val_new, val_old, dt, ok, status = _trajectory_step(
-            sc, q, alpha, e, frames, opts.endpoints, opts.solver)               # step c
+            sc, q, alpha, e, frames, opts.endpoints, opts.solver
+        )  # step c
         calls["trajectory"] += 1
-        if not np.isfinite(val_new):       # failed: once more without the smallest entries
+        if not np.isfinite(val_new):  # failed: once more without the smallest entries
             secs["trajectory"] += dt
             first = status
             q_new, val_new, val_old, dt, ok, status = _trajectory_step(
-                sc, q, alpha, e, frames, opts.endpoints, opts.solver, active=_RETRY_ACTIVE)
+                sc, q, alpha, e, frames, opts.endpoints, opts.solver, active=_RETRY_ACTIVE
+            )
             calls["trajectory"] += 1
-            failures.append({"sweep": sweep, "block": "trajectory", "status": first,
-                             "action": "retried with entries below 1e-2 dropped"
-                             + ("" if np.isfinite(val_new) else f" (failed: {status}); step not taken")})
+            failures.append(
+                {
+                    "sweep": sweep,
+                    "block": "trajectory",
+                    "status": first,
+                    "action": "retried with entries below 1e-2 dropped"
+                    + ("" if np.isfinite(val_new) else f" (failed: {status}); step not taken"),
+                }
+            )
         secs["trajectory"] += dt
         inaccurate += not ok
-        if val_new >= val_old - 1e-9:      # an inaccurate step that lost ground is not taken
+        if val_new >= val_old - 1e-9:  # an inaccurate step that lost ground is not taken
             q = q_new
             taken += 1
         rc, rd, feas = _slot_rates(sc, q)
@@ -335,14 +377,14 @@ def penalty_sca(sc: Scenario, q0: ArrayLike, *, frames: int | None = None,
         inner += 1
         settled = abs(f_new - f_old) <= opts.eps1
         if viol <= opts.xi and (settled or inner >= opts.max_inner):
-            converged = True                             # inner loop done, binaries met
+            converged = True  # inner loop done, binaries met
             stopped = "binaries"
             break
         if settled and eta <= eta_min:
             stopped = "eta_min"
-            break                                        # stalled at the largest penalty
+            break  # stalled at the largest penalty
         if settled or inner >= opts.max_inner:
-            eta = max(eta * opts.shrink, eta_min)        # outer loop: eta <- z eta
+            eta = max(eta * opts.shrink, eta_min)  # outer loop: eta <- z eta
             outer += 1
             inner = 0
             f_old = -np.inf
@@ -350,16 +392,31 @@ def penalty_sca(sc: Scenario, q0: ArrayLike, *, frames: int | None = None,
             f_old = f_new
     failed = [f for f in failures if f["block"] == "trajectory"]
     if failed and not taken:
-        raise SolverError(f"penalty-sca: no trajectory step solved ({len(failed)} failed; first: "
-                          f"{failed[0]['status']}); the result would be the initial trajectory: "
-                          f"try another solver (solver={opts.solver!r})")
+        raise SolverError(
+            f"penalty-sca: no trajectory step solved ({len(failed)} failed; first: "
+            f"{failed[0]['status']}); the result would be the initial trajectory: "
+            f"try another solver (solver={opts.solver!r})"
+        )
     user, target = _round(alpha, e, frames)
     rate = float(_bound_objective(rc, rd, alpha, e).sum() / n)
     secs["inaccurate_statuses"] = float(inaccurate)
-    return PenaltySCAResult(q=q, alpha=alpha, e=e, user=user, target=target, bound_rate=rate,
-                            history=tuple(history), iterations=len(history), outer_iterations=outer,
-                            converged=converged, solver_calls=calls, solver_seconds=secs,
-                            failures=tuple(failures), stopped=stopped, trajectory_steps=taken)
+    return PenaltySCAResult(
+        q=q,
+        alpha=alpha,
+        e=e,
+        user=user,
+        target=target,
+        bound_rate=rate,
+        history=tuple(history),
+        iterations=len(history),
+        outer_iterations=outer,
+        converged=converged,
+        solver_calls=calls,
+        solver_seconds=secs,
+        failures=tuple(failures),
+        stopped=stopped,
+        trajectory_steps=taken,
+    )
 
 
 def _check_memory(sc: Scenario, slots: int, budget: float) -> None:
@@ -369,7 +426,8 @@ def _check_memory(sc: Scenario, slots: int, budget: float) -> None:
             f"memory_budget: penalty-sca needs about {need / 1e9:.3g} GB for K = {sc.num_users} users, "
             f"J = {sc.num_targets} targets and N = {slots} slots ({BYTES_PER_ENTRY} bytes per K N (J + 1)), "
             f"over memory_budget = {budget / 1e9:.3g} GB: raise memory_budget, or shorten duration, "
-            "lengthen slot, or use fewer users or targets")
+            "lengthen slot, or use fewer users or targets"
+        )
 
 
 def _status_of(exc: Exception) -> str:
@@ -388,16 +446,20 @@ def _exact_start(sc: Scenario, q: NDArray[np.float64], frames: int, endpoints: b
     from ipsac.network.schedule import schedule
 
     k, j, n = sc.num_users, sc.num_targets, q.shape[0]
-    sub = sc if frames == sc.num_frames and endpoints else sc.replace(
-        duration=frames * sc.frame_length, start=tuple(q[0]), end=tuple(q[-1]))
+    sub = (
+        sc
+        if frames == sc.num_frames and endpoints
+        else sc.replace(duration=frames * sc.frame_length, start=tuple(q[0]), end=tuple(q[-1]))
+    )
     try:
         sched = schedule(sub, q)
     except InfeasibleError as exc:
-        raise InfeasibleError(f"penalty-sca: the initial trajectory admits no schedule ({exc}); "
-                              "choose another init") from exc
+        raise InfeasibleError(
+            f"penalty-sca: the initial trajectory admits no schedule ({exc}); choose another init"
+        ) from exc
     user = np.asarray(sched.user, dtype=int)
     target = np.asarray(sched.target, dtype=int)
-    user = np.where((user < 0) & (target >= 0), 0, user)     # a sensing slot needs a user (J-24)
+    user = np.where((user < 0) & (target >= 0), 0, user)  # a sensing slot needs a user (J-24)
     alpha = np.zeros((k, n))
     cols = np.flatnonzero(user >= 0)
     alpha[user[cols], cols] = 1.0

@@ -21,7 +21,7 @@ from ipsac.network import model
 from ipsac.network.scenario import Scenario
 
 _LN2 = math.log(2.0)
-_ACTIVE = 1e-4        # relaxed e (and alpha - sum e) below this carry no term in the SCA step
+_ACTIVE = 1e-4  # relaxed e (and alpha - sum e) below this carry no term in the SCA step
 _RETRY_ACTIVE = 1e-2  # ... in a retry of a failed trajectory step
 _SPEED_MARGIN = 1e-6  # relative margin on V_max dt inside the cone program
 _TIE = 1e-4
@@ -29,9 +29,9 @@ _TIE = 1e-4
 
 def _slot_rates(sc: Scenario, q: NDArray[np.float64]):
     """``R^C`` (K, N), ``Rb - R^C`` (K, J, N) (0 where infeasible) and the mask (J, N)."""
-    rc = model.comm_rate(sc, q).T                          # (K, N)
-    feas = model.sensing_feasible(sc, q).T                 # (J, N)
-    rb = np.transpose(model.isac_rate_bound(sc, q), (1, 2, 0))   # (K, J, N)
+    rc = model.comm_rate(sc, q).T  # (K, N)
+    feas = model.sensing_feasible(sc, q).T  # (J, N)
+    rb = np.transpose(model.isac_rate_bound(sc, q), (1, 2, 0))  # (K, J, N)
     rd = np.where(feas[None], np.nan_to_num(rb) - rc[:, None, :], 0.0)
     return rc, rd, feas
 
@@ -92,8 +92,8 @@ class _AssociationQP:
         # cannot resolve (a saddle of the penalized objective).
         self.tie = _TIE * np.random.default_rng(20230101).random((k + k * j, n))
         self.solver = solver
-        self.sum_j = sp.csr_array(np.kron(np.eye(k), np.ones((1, j))))   # (K, KJ)
-        self.sum_k = sp.csr_array(np.kron(np.ones((1, k)), np.eye(j)))   # (J, KJ)
+        self.sum_j = sp.csr_array(np.kron(np.eye(k), np.ones((1, j))))  # (K, KJ)
+        self.sum_k = sp.csr_array(np.kron(np.ones((1, k)), np.eye(j)))  # (J, KJ)
         self.per_frame = sp.csr_array(np.kron(np.eye(frames), np.ones((nl, 1))))  # (N, L)
 
     def _problem(self, rc, rdf, mask, lin_a, lin_e, w_a, w_e, qos):
@@ -101,19 +101,23 @@ class _AssociationQP:
 
         k, j, n = self.shape
         a = cp.Variable((k, n), nonneg=True)
-        e = cp.Variable((k * j, n), nonneg=True)      # row k J + j
-        sensed = self.sum_k @ e                        # (J, N): c_j[n]
+        e = cp.Variable((k * j, n), nonneg=True)  # row k J + j
+        sensed = self.sum_k @ e  # (J, N): c_j[n]
         cons = [
-            cp.sum(a, axis=0) <= 1,                    # (J-7)
-            a >= self.sum_j @ e,                       # (J-24), tightened: alpha_k >= sum_j e_kj
-            sensed @ self.per_frame == 1,              # (J-25): each target once per frame
-            sensed <= mask,                            # (J-27) for the current q
+            cp.sum(a, axis=0) <= 1,  # (J-7)
+            a >= self.sum_j @ e,  # (J-24), tightened: alpha_k >= sum_j e_kj
+            sensed @ self.per_frame == 1,  # (J-25): each target once per frame
+            sensed <= mask,  # (J-27) for the current q
         ]
         if self.min_rate > 0:
             rate = cp.multiply(rc, a) + self.sum_j @ cp.multiply(rdf, e)
-            cons.append(rate @ self.per_frame >= qos)              # (J-12c), rates / R_ref
-        obj = (cp.sum(cp.multiply(lin_a, a)) + cp.sum(cp.multiply(lin_e, e))
-               - cp.sum_squares(cp.multiply(w_a, a)) - cp.sum_squares(cp.multiply(w_e, e)))
+            cons.append(rate @ self.per_frame >= qos)  # (J-12c), rates / R_ref
+        obj = (
+            cp.sum(cp.multiply(lin_a, a))
+            + cp.sum(cp.multiply(lin_e, e))
+            - cp.sum_squares(cp.multiply(w_a, a))
+            - cp.sum_squares(cp.multiply(w_e, e))
+        )
         return cp.Problem(cp.Maximize(obj), cons), a, e
 
     def solve(self, rc, rd, feas, abar, ebar, inv_eta: float, r_ref: float):
@@ -135,17 +139,20 @@ class _AssociationQP:
         w_a = np.sqrt(0.5 * scale * inv_eta * ((1.0 - abar) ** 2 + 1.0))
         w_e = np.sqrt(0.5 * scale * inv_eta * ((1.0 - ebar.reshape(k * j, n)) ** 2 + 1.0))
         t0 = time.perf_counter()
-        problem, a_var, e_var = self._problem(rc / r_ref, rdf / r_ref, feas.astype(float),
-                                              lin_a, lin_e, w_a, w_e, qos)
+        problem, a_var, e_var = self._problem(
+            rc / r_ref, rdf / r_ref, feas.astype(float), lin_a, lin_e, w_a, w_e, qos
+        )
         try:
-            with warnings.catch_warnings():   # "may be inaccurate": counted by the caller
+            with warnings.catch_warnings():  # "may be inaccurate": counted by the caller
                 warnings.simplefilter("ignore", UserWarning)
                 problem.solve(solver=self.solver)
         except cp.error.SolverError as exc:
-            raise SolverError(f"penalty-sca: the association step failed ({self.solver}): {exc}") from exc
+            raise SolverError(
+                f"penalty-sca: the association step failed ({self.solver}): {exc}"
+            ) from exc
         seconds = time.perf_counter() - t0
         accurate = _check_status(problem, "association")
         alpha = np.clip(a_var.value, 0.0, 1.0)
         e = np.clip(e_var.value, 0.0, 1.0).reshape(k, j, n)
-        e = np.where(feas[None], e, 0.0)     # (J-27) exactly, not to the solver's tolerance
+        e = np.where(feas[None], e, 0.0)  # (J-27) exactly, not to the solver's tolerance
         return alpha, e, seconds, accurate

@@ -19,8 +19,8 @@ from numpy.typing import NDArray
 
 from ipsac.core.errors import InfeasibleError, SolverError
 from ipsac.network.scenario import Scenario
-from ipsac.network.trajectory import project_trajectory
 from ipsac.network.schemes.penalty_sca_qp import _ACTIVE, _LN2, _SPEED_MARGIN, _check_status
+from ipsac.network.trajectory import project_trajectory
 
 __all__ = ["tour_trajectory"]
 
@@ -38,8 +38,16 @@ def _distance_cone(diff, z):
     return cp.SOC(w + 1.0, stacked, axis=1)
 
 
-def _trajectory_step(sc: Scenario, q0: NDArray[np.float64], alpha, e, frames: int,
-                     endpoints: bool, solver: str, active: float = _ACTIVE):
+def _trajectory_step(
+    sc: Scenario,
+    q0: NDArray[np.float64],
+    alpha,
+    e,
+    frames: int,
+    endpoints: bool,
+    solver: str,
+    active: float = _ACTIVE,
+):
     """Step c: one SCA step on q from ``q0`` with ``(alpha, e)`` fixed.
 
     Returns ``(q (N, 2), minorant value at q, minorant value at q0, seconds, accurate,
@@ -55,29 +63,29 @@ def _trajectory_step(sc: Scenario, q0: NDArray[np.float64], alpha, e, frames: in
     h = sc.altitude
     a_exp = sc.pathloss_exponent
     budget = sc.antennas * sc.max_power
-    cn = sc.gamma0 * budget / h**2                              # gamma0 M P_max in units of H^2
-    bn = sc.thresholds * h**a_exp / budget                      # Gamma d^a/(M P) = bn z^(a/2)
+    cn = sc.gamma0 * budget / h**2  # gamma0 M P_max in units of H^2
+    bn = sc.thresholds * h**a_exp / budget  # Gamma d^a/(M P) = bn z^(a/2)
     qn0 = q0 / h
     un = sc.user_xy / h
     vn = sc.target_xy / h
-    zc0 = 1.0 + np.sum((qn0[None] - un[:, None]) ** 2, axis=-1)      # (K, N)
-    zr0 = 1.0 + np.sum((qn0[None] - vn[:, None]) ** 2, axis=-1)      # (J, N)
+    zc0 = 1.0 + np.sum((qn0[None] - un[:, None]) ** 2, axis=-1)  # (K, N)
+    zr0 = 1.0 + np.sum((qn0[None] - vn[:, None]) ** 2, axis=-1)  # (J, N)
 
     e_used = np.where(e > active, e, 0.0)
-    s = e_used.sum(axis=1)                                            # (K, N)
+    s = e_used.sum(axis=1)  # (K, N)
     comm = np.maximum(alpha - s, 0.0)
     comm = np.where(comm > active, comm, 0.0)
-    slope = -cn / (_LN2 * zc0 * (zc0 + cn))                           # d R^C / d z_c
+    slope = -cn / (_LN2 * zc0 * (zc0 + cn))  # d R^C / d z_c
     rc0 = np.log2(1.0 + cn / zc0)
-    gcoef = comm * slope - s / (zc0 * _LN2)                           # coefficient of z_c
+    gcoef = comm * slope - s / (zc0 * _LN2)  # coefficient of z_c
     const = comm * (rc0 - slope * zc0) + s * (math.log2(cn) - np.log2(zc0) + 1.0 / _LN2)
 
-    pc_k, pc_n = np.nonzero(gcoef < 0)                                # z_c variables
-    ps_k, ps_j, ps_n = np.nonzero(e_used)                             # u variables
+    pc_k, pc_n = np.nonzero(gcoef < 0)  # z_c variables
+    ps_k, ps_j, ps_n = np.nonzero(e_used)  # u variables
     sens = np.zeros((j_targets, n), dtype=bool)
     sens[ps_j, ps_n] = True
     sens &= (sc.thresholds > 0)[:, None]
-    pr_j, pr_n = np.nonzero(sens)                                     # z_r variables
+    pr_j, pr_n = np.nonzero(sens)  # z_r variables
     n_c, n_s, n_r = pc_k.size, ps_k.size, pr_j.size
     idx_c = -np.ones((k_users, n), dtype=int)
     idx_c[pc_k, pc_n] = np.arange(n_c)
@@ -94,31 +102,40 @@ def _trajectory_step(sc: Scenario, q0: NDArray[np.float64], alpha, e, frames: in
     qos_rows: list[Any] = []
     frame_kl_c = pc_k * frames + pc_n // nl
     value_kl0 = np.zeros(k_users * frames)
-    np.add.at(value_kl0, (np.arange(k_users)[:, None] * frames + np.arange(n)[None] // nl).ravel(),
-              (const + gcoef * zc0).ravel())
+    np.add.at(
+        value_kl0,
+        (np.arange(k_users)[:, None] * frames + np.arange(n)[None] // nl).ravel(),
+        (const + gcoef * zc0).ravel(),
+    )
     if n_c:
         zc = cp.Variable(n_c)
         cons.append(_distance_cone(q[pc_n] - un[pc_k], zc))
         terms.append(gcoef[pc_k, pc_n] @ zc)
-        qos_rows.append(sp.csr_array((gcoef[pc_k, pc_n], (frame_kl_c, np.arange(n_c))),
-                                     shape=(k_users * frames, n_c)) @ (zc - zc0[pc_k, pc_n]))
+        qos_rows.append(
+            sp.csr_array(
+                (gcoef[pc_k, pc_n], (frame_kl_c, np.arange(n_c))), shape=(k_users * frames, n_c)
+            )
+            @ (zc - zc0[pc_k, pc_n])
+        )
     if n_s:
         un_var = cp.Variable(n_s)
         rhs = 1.0 + (zc[idx_c[ps_k, ps_n]] / cn if n_c else 0.0)
         if n_r:
             zr = cp.Variable(n_r)
             cons.append(_distance_cone(q[pr_n] - vn[pr_j], zr))
-            cons.append(zr <= bn[pr_j] ** (-2.0 / a_exp))                 # (J-27)
+            cons.append(zr <= bn[pr_j] ** (-2.0 / a_exp))  # (J-27)
             has_r = idx_r[ps_j, ps_n] >= 0
             which = np.flatnonzero(has_r)
             rsel = idx_r[ps_j[which], ps_n[which]]
             zr_s = zr[rsel]
             if a_exp >= 2.0:
                 power = zr_s if a_exp == 2.0 else cp.power(zr_s, 0.5 * a_exp)
-            else:   # z^(a/2) concave: its tangent is a conservative (inner) replacement
+            else:  # z^(a/2) concave: its tangent is a conservative (inner) replacement
                 z0 = zr0[ps_j[which], ps_n[which]]
                 power = z0 ** (0.5 * a_exp) + 0.5 * a_exp * z0 ** (0.5 * a_exp - 1.0) * (zr_s - z0)
-            sel = sp.csr_array((np.ones(which.size), (which, np.arange(which.size))), shape=(n_s, which.size))
+            sel = sp.csr_array(
+                (np.ones(which.size), (which, np.arange(which.size))), shape=(n_s, which.size)
+            )
             cons.append(un_var <= rhs - sel @ cp.multiply(bn[ps_j[which]], power))
         else:
             cons.append(un_var <= rhs)
@@ -126,23 +143,31 @@ def _trajectory_step(sc: Scenario, q0: NDArray[np.float64], alpha, e, frames: in
         logs = cp.log(un_var)
         terms.append(weights @ logs)
         # value at q0 of the log terms: u0 = z_c0 / cn + 1 - bn z_r0^(a/2)
-        u0 = zc0[ps_k, ps_n] / cn + 1.0 - np.where(sc.thresholds[ps_j] > 0,
-                                                    bn[ps_j] * zr0[ps_j, ps_n] ** (0.5 * a_exp), 0.0)
+        u0 = (
+            zc0[ps_k, ps_n] / cn
+            + 1.0
+            - np.where(sc.thresholds[ps_j] > 0, bn[ps_j] * zr0[ps_j, ps_n] ** (0.5 * a_exp), 0.0)
+        )
         log_u0 = np.log(np.maximum(u0, 1e-300))
         np.add.at(value_kl0, ps_k * frames + ps_n // nl, weights * log_u0)
-        qos_rows.append(sp.csr_array((weights, (ps_k * frames + ps_n // nl, np.arange(n_s))),
-                                     shape=(k_users * frames, n_s)) @ (logs - log_u0))
+        qos_rows.append(
+            sp.csr_array(
+                (weights, (ps_k * frames + ps_n // nl, np.arange(n_s))),
+                shape=(k_users * frames, n_s),
+            )
+            @ (logs - log_u0)
+        )
     if sc.min_rate > 0 and qos_rows:
         # centered at q0: the change of each user's frame sum may not push it below
         # R_th (or below its current value where that is already lower)
         need = np.minimum(nl * sc.min_rate - value_kl0, 0.0)
-        cons.append(sum(qos_rows) / nl >= need / nl)   # per-slot scale: Clarabel needs it
+        cons.append(sum(qos_rows) / nl >= need / nl)  # per-slot scale: Clarabel needs it
     if not terms:
         return q0.copy(), 0.0, 0.0, time.perf_counter() - t0, True, "empty"
     prob = cp.Problem(cp.Maximize(sum(terms)), cons)
     value_old = float(value_kl0.sum()) / n
     try:
-        with warnings.catch_warnings():   # "may be inaccurate": counted by the caller
+        with warnings.catch_warnings():  # "may be inaccurate": counted by the caller
             warnings.simplefilter("ignore", UserWarning)
             prob.solve(solver=solver)
         accurate = _check_status(prob, "trajectory")
@@ -152,7 +177,14 @@ def _trajectory_step(sc: Scenario, q0: NDArray[np.float64], alpha, e, frames: in
         status = prob.status or f"{type(exc).__name__}: {exc}"
         return q0.copy(), -np.inf, value_old, time.perf_counter() - t0, False, str(status)
     if q.value is None or prob.value is None or not np.all(np.isfinite(q.value)):
-        return q0.copy(), -np.inf, value_old, time.perf_counter() - t0, False, f"{prob.status} (no value)"
+        return (
+            q0.copy(),
+            -np.inf,
+            value_old,
+            time.perf_counter() - t0,
+            False,
+            f"{prob.status} (no value)",
+        )
     # the solver meets the speed cone and the endpoints to its tolerance only: repair
     # both (moves of 1e-5 m too long were left where the pinned endpoints moved)
     q_new = project_trajectory(sc, np.asarray(q.value) * h, endpoints=endpoints)
@@ -187,13 +219,13 @@ def tour_trajectory(sc: Scenario) -> NDArray[np.float64]:
     g = np.stack([x, y], axis=1)
     left = n - 1 - np.arange(n)
     reach = np.linalg.norm(g - sc.end_xy, axis=1) <= step * left * (1.0 - 1e-9)
-    leave = int(n - 1 - np.argmax(reach[::-1]))            # slot 0 always reaches (the scenario is valid)
+    leave = int(n - 1 - np.argmax(reach[::-1]))  # slot 0 always reaches (the scenario is valid)
     q = g.copy()
     rest = n - 1 - leave
     if rest > 0:
         a, b = g[leave], sc.end_xy
         d = float(np.hypot(*(b - a)))
         t = np.minimum(step * np.arange(1, rest + 1) * (1.0 - 1e-9), d)
-        q[leave + 1:] = a + (b - a) * (t / d)[:, None] if d > 0 else a
+        q[leave + 1 :] = a + (b - a) * (t / d)[:, None] if d > 0 else a
     q[0], q[-1] = sc.start_xy, sc.end_xy
     return q

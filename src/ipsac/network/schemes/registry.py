@@ -19,9 +19,9 @@ from typing import Any
 
 from ipsac.core.errors import InfeasibleError, ParameterError
 from ipsac.network.scenario import Scenario
-from ipsac.network.solution import NetworkSolution
 from ipsac.network.schemes import benchmarks, low_complexity, penalty_sca
 from ipsac.network.schemes.options import OPTION_SPECS, Option, check_options, derived_spec
+from ipsac.network.solution import NetworkSolution
 
 __all__ = ["START_SCHEMES", "run_scheme", "options_of", "option_spec", "check_qos_reachable"]
 
@@ -34,16 +34,24 @@ START_SCHEMES: dict[str, Callable[..., NetworkSolution]] = {
 }
 
 
-def _lookup(schemes: Mapping[str, Callable[..., NetworkSolution]], scheme: str) -> Callable[..., NetworkSolution]:
+def _lookup(
+    schemes: Mapping[str, Callable[..., NetworkSolution]], scheme: str
+) -> Callable[..., NetworkSolution]:
     if not isinstance(scheme, str):
-        raise ParameterError(f"scheme: expected one scheme name (a str), got {scheme!r} of type "
-                             f"{type(scheme).__name__}; must be one of {', '.join(schemes)}")
+        raise ParameterError(
+            f"scheme: expected one scheme name (a str), got {scheme!r} of type "
+            f"{type(scheme).__name__}; must be one of {', '.join(schemes)}"
+        )
     if scheme not in schemes:
-        raise ParameterError(f"scheme: unknown scheme {scheme!r}; must be one of {', '.join(schemes)}")
+        raise ParameterError(
+            f"scheme: unknown scheme {scheme!r}; must be one of {', '.join(schemes)}"
+        )
     return schemes[scheme]
 
 
-def options_of(schemes: Mapping[str, Callable[..., NetworkSolution]], scheme: str) -> tuple[str, ...]:
+def options_of(
+    schemes: Mapping[str, Callable[..., NetworkSolution]], scheme: str
+) -> tuple[str, ...]:
     """Names of the keyword options of ``schemes[scheme]``.
 
     Raises
@@ -56,7 +64,9 @@ def options_of(schemes: Mapping[str, Callable[..., NetworkSolution]], scheme: st
     return tuple(p.name for p in params if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD))
 
 
-def option_spec(schemes: Mapping[str, Callable[..., NetworkSolution]], scheme: str) -> dict[str, Option]:
+def option_spec(
+    schemes: Mapping[str, Callable[..., NetworkSolution]], scheme: str
+) -> dict[str, Option]:
     """How the options of ``schemes[scheme]`` are checked: its declared
     :data:`~ipsac.network.schemes.options.OPTION_SPECS` entry if that declares exactly the
     function's options, else :func:`~ipsac.network.schemes.options.derived_spec`."""
@@ -79,11 +89,16 @@ def check_qos_reachable(sc: Scenario) -> None:
         raise InfeasibleError(
             f"min_rate: the QoS of {sc.min_rate:.6g} bit/s/Hz for each of the {k} user(s) cannot be met by any "
             f"trajectory: one user is served per slot, at most {ceiling:.6g} bit/s/Hz (directly above it), so "
-            f"the users share at most {ceiling:.6g} per frame: lower min_rate to at most {ceiling / k:.6g}")
+            f"the users share at most {ceiling:.6g} per frame: lower min_rate to at most {ceiling / k:.6g}"
+        )
 
 
-def run_scheme(schemes: Mapping[str, Callable[..., NetworkSolution]], scenario: Scenario, scheme: str,
-               **options: Any) -> NetworkSolution:
+def run_scheme(
+    schemes: Mapping[str, Callable[..., NetworkSolution]],
+    scenario: Scenario,
+    scheme: str,
+    **options: Any,
+) -> NetworkSolution:
     """Solve ``scenario`` with ``schemes[scheme]``, its options checked first.
 
     Parameters
@@ -116,8 +131,10 @@ def run_scheme(schemes: Mapping[str, Callable[..., NetworkSolution]], scenario: 
     known = options_of(schemes, scheme)
     bad = sorted(set(options) - set(known))
     if bad:
-        raise ParameterError(f"option: {scheme!r} takes no option {bad[0]!r}; "
-                             f"its options are {', '.join(known) or '(none)'}")
+        raise ParameterError(
+            f"option: {scheme!r} takes no option {bad[0]!r}; "
+            f"its options are {', '.join(known) or '(none)'}"
+        )
     options = check_options(scheme, option_spec(schemes, scheme), scenario, options)
     check_qos_reachable(scenario)
     start = time.perf_counter()
