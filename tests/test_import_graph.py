@@ -111,7 +111,23 @@ def test_cycle_finder_finds_a_planted_cycle():
 KNOWN: list[list[str]] = []
 
 
+#: Matplotlib's gate (issue 20): the solutions' ``plot`` and ``animate`` methods import
+#: the drawing modules inside the method, so that importing a model never imports
+#: matplotlib. These edges point up to the drawing modules and are left out; they must
+#: stay function-level imports.
+GATES = {
+    "ipsac.letter.solution": {"ipsac.letter.plotting", "ipsac.letter.animate"},
+    "ipsac.network.solution": {"ipsac.network.plotting", "ipsac.network.animate"},
+}
+
+
 def test_no_import_cycle_but_the_known_ones():
-    cycles = _cycles(_graph())
+    graph = _graph()
+    mods = _modules()
+    for mod, gated in GATES.items():
+        top = ast.parse(mods[mod].read_text()).body
+        assert not {n.module for n in top if isinstance(n, ast.ImportFrom)} & gated
+        graph[mod] -= gated
+    cycles = _cycles(graph)
     new = [c for c in cycles if c not in KNOWN]
     assert not new, f"import cycles among ipsac modules: {new}"

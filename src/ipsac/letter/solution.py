@@ -12,7 +12,9 @@ import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from os import PathLike
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -22,6 +24,9 @@ from ipsac.letter.certificate.result import Certificate
 from ipsac.letter.flight import connection_breakpoints, segment_throughput
 from ipsac.letter.model import communication_rate
 from ipsac.letter.params import SystemParams
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["SensingInterval", "Solution"]
 
@@ -212,6 +217,20 @@ class Solution:
     def sensing_starts(self) -> NDArray[np.float64]:
         """Sensing start instants ``t_l`` [s], one per frame."""
         return np.array([s.start for s in self.sensing])
+
+    # ------------------------------------------------------------------ drawing
+    def plot(self, path: str | PathLike[str] | None = None, **kwargs: Any) -> Figure:
+        """:func:`ipsac.letter.plotting.plot_solution` of this solution: the Figure."""
+        from ipsac.letter.plotting import plot_solution  # matplotlib's gate
+
+        return plot_solution(self, path, **kwargs)
+
+    def animate(self, path: str | PathLike[str], **kwargs: Any) -> Path:
+        """:func:`ipsac.letter.animate.animate_solution` of this solution: the GIF
+        (or MP4) written to ``path``."""
+        from ipsac.letter.animate import animate_solution  # matplotlib's gate
+
+        return animate_solution(self, path, **kwargs)
 
     # ------------------------------------------------------------ serialization
     def to_dict(self) -> dict[str, Any]:

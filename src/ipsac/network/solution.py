@@ -5,7 +5,9 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from os import PathLike
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -14,6 +16,9 @@ from ipsac.core.errors import ParameterError
 from ipsac.network import model
 from ipsac.network.scenario import Scenario
 from ipsac.network.schedule import Schedule, evaluate_schedule, schedule
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["NetworkSolution", "jsonable"]
 
@@ -222,6 +227,20 @@ class NetworkSolution:
             info["own_schedule_rate"] = own.average_rate
             info["scheduling_gain"] = sched.average_rate - own.average_rate
         return cls.from_schedule(sc, scheme, q, sched, info, certificate)
+
+    # ----------------------------------------------------------------- drawing
+    def plot(self, path: str | PathLike[str] | None = None) -> Figure:
+        """:func:`ipsac.network.plotting.plot_network_solution` of this solution: the Figure."""
+        from ipsac.network.plotting import plot_network_solution  # matplotlib's gate
+
+        return plot_network_solution(self, path)
+
+    def animate(self, path: str | PathLike[str], **kwargs: Any) -> Path:
+        """:func:`ipsac.network.animate.animate_network_solution` of this solution: the
+        GIF (or MP4) written to ``path``."""
+        from ipsac.network.animate import animate_network_solution  # matplotlib's gate
+
+        return animate_network_solution(self, path, **kwargs)
 
     # -------------------------------------------------------------------- JSON
     def to_dict(self) -> dict[str, Any]:
