@@ -205,6 +205,10 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         raise ParameterError(f"--scheme: solve takes one scheme, got {args.scheme!r}")
     options = dict(parse_assignment(o, "--option") for o in args.option or ())
     frames = _plot_target(args, p)
+    if args.animate is not None:
+        from ipsac.plotting.animate import check_animation_path
+
+        check_animation_path(args.animate)  # before the solve
     _check_option_names(scheme[0], options)
     _check_option_values("--option", options)
     sol = solve(p, scheme[0], **options)
@@ -214,6 +218,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         from ipsac.letter.plotting import plot_solution
 
         plot = _save_plot(lambda: plot_solution(sol, None, frames=frames), args.plot)
+    animation = None if args.animate is None else sol.animate(args.animate, what="--animate")
     if args.json:
         return _print_json_solution(sol.to_dict(), report)
     info = {
@@ -251,6 +256,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
             )
         )
         pairs.append(("plot", f"{plot}{window}"))
+    if animation is not None:
+        pairs.append(("animation", str(animation)))
     _print_pairs(pairs)
     for c in failed:
         print(f"    FAIL {c.name}: {c.detail}")

@@ -197,6 +197,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="zoom the plot into these frames (1-based; default: the first "
         f"{DEFAULT_PLOT_FRAMES} when there are more)",
     )
+    p.add_argument(
+        "--animate",
+        metavar="FILE.gif",
+        help="write an animation of the flight (GIF; MP4 with ffmpeg)",
+    )
     p.set_defaults(func=_cmd_solve)
 
     p = sub.add_parser(

@@ -84,6 +84,10 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     sc = _scenario(args)
     options = dict(parse_set(o, "--option") for o in args.option or ())
     _check_plot(args.plot)  # before the solve
+    if args.animate is not None:
+        from ipsac.plotting.animate import check_animation_path
+
+        check_animation_path(args.animate)
     sol = solve(sc, args.scheme, **options)
     report = validate_network(sol)
     if not report.ok:  # exit 0 only with a valid solution; main prints one line, exit 2
@@ -100,6 +104,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         from ipsac.network.plotting import plot_network_solution
 
         plot = _save_plot(lambda: plot_network_solution(sol, None), args.plot)
+    animation = None if args.animate is None else sol.animate(args.animate, what="--animate")
     if args.json:
         from ipsac.cli.support import _print_json_solution
 
@@ -153,6 +158,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     )
     if plot is not None:
         lines.append(("plot", str(plot)))
+    if animation is not None:
+        lines.append(("animation", str(animation)))
     width = max(len(k) for k, _ in lines)
     for key, value in lines:
         print(f"{key:<{width}}  {value}")
@@ -250,6 +257,11 @@ def add_network_parser(sub: Any) -> None:
     )
     p.add_argument(
         "--plot", metavar="FILE.png", help="write the trajectory and rate figure (PNG, PDF, SVG)"
+    )
+    p.add_argument(
+        "--animate",
+        metavar="FILE.gif",
+        help="write an animation of the flight (GIF; MP4 with ffmpeg)",
     )
     p.set_defaults(func=_cmd_solve)
 
