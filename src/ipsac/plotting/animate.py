@@ -139,7 +139,8 @@ class BlitPillowWriter(PillowWriter):
 
     ``PillowWriter`` redraws the whole figure for every frame (axes, ticks, legends);
     here the figure is drawn once without ``moving``, and each frame restores that
-    background and draws ``moving`` over it, in z-order.
+    background and draws ``moving`` over it, in z-order, then quantizes it to a
+    palette (what GIF stores).
     """
 
     _frames: list[Any]  # PillowWriter's frames, set by its setup
@@ -165,7 +166,12 @@ class BlitPillowWriter(PillowWriter):
             self.fig.draw_artist(artist)
         size = canvas.get_width_height()
         frame = Image.frombuffer("RGBA", size, canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
-        self._frames.append(frame.convert("RGB"))
+        # An octree palette per frame, no dithering: flat plot colours stay flat, and
+        # it is many times faster than the median cut the GIF encoder applies to RGB.
+        rgb = frame.convert("RGB")
+        self._frames.append(
+            rgb.quantize(256, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
+        )
 
 
 def write_animation(
