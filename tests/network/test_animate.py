@@ -157,3 +157,17 @@ def test_cli_bad_path_exits_2_before_solving(capsys, tmp_path, monkeypatch, name
     out, err = capsys.readouterr()
     assert code == 2 and out == ""
     assert len(err.strip().splitlines()) == 1 and "--animate" in err
+
+
+def test_writer_without_blitting(tmp_path):
+    """write_animation with no moving artists named redraws the whole figure per frame."""
+    from ipsac.plotting.animate import write_animation
+
+    fig = Figure(figsize=(1.0, 0.8), dpi=50)
+    ax = fig.subplots()
+    (line,) = ax.plot([], [])
+    ax.set_xlim(0, 5)
+    ax.set_ylim(0, 5)
+    path = write_animation(fig, lambda i: line.set_data([0, i], [0, i]), 5, tmp_path / "w.gif")
+    with Image.open(path) as im:
+        assert im.n_frames == 5 and im.size == (50, 40)

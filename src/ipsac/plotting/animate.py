@@ -174,6 +174,13 @@ class BlitPillowWriter(PillowWriter):
         )
 
 
+def _writer(suffix: str, moving: Sequence[Artist], fps: int) -> PillowWriter | FFMpegWriter:
+    """The matplotlib writer of a suffix (checked): blitted GIF, full-redraw GIF or MP4."""
+    if suffix == ".mp4":
+        return FFMpegWriter(fps=fps)
+    return BlitPillowWriter(moving, fps) if moving else PillowWriter(fps=fps)
+
+
 def write_animation(
     fig: Figure,
     draw: Callable[[int], object],
@@ -221,11 +228,7 @@ def write_animation(
     if count < 1:
         raise ParameterError(f"{what}: no frame to write (the solution has no slot)")
     suffix = target.suffix.lower()
-    writer: PillowWriter | FFMpegWriter
-    if suffix == ".mp4":
-        writer = FFMpegWriter(fps=fps)
-    else:
-        writer = BlitPillowWriter(moving, fps) if moving else PillowWriter(fps=fps)
+    writer = _writer(suffix, moving, fps)
     try:
         with tempfile.TemporaryDirectory(prefix="ipsac-animate-") as tmp:
             out = Path(tmp) / f"animation{suffix}"
