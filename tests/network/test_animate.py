@@ -168,6 +168,10 @@ def test_writer_without_blitting(tmp_path):
     (line,) = ax.plot([], [])
     ax.set_xlim(0, 5)
     ax.set_ylim(0, 5)
-    path = write_animation(fig, lambda i: line.set_data([0, i], [0, i]), 5, tmp_path / "w.gif")
+
+    def draw(i):
+        line.set_data([0, i], [0, i])
+
+    path = write_animation(fig, draw, 5, tmp_path / "w.gif", dpi=50)
     with Image.open(path) as im:
         assert im.n_frames == 5 and im.size == (50, 40)
