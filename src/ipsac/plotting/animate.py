@@ -152,6 +152,7 @@ class BlitPillowWriter(PillowWriter):
 
     def setup(self, fig: Figure, outfile: Any, dpi: float | None = None) -> None:
         super().setup(fig, outfile, dpi)
+        fig.set_dpi(self.dpi)  # the canvas draws at the figure's resolution
         canvas = FigureCanvasAgg(fig)
         for artist in self._moving:
             artist.set_animated(True)  # left out of the background
@@ -166,11 +167,12 @@ class BlitPillowWriter(PillowWriter):
             self.fig.draw_artist(artist)
         size = canvas.get_width_height()
         frame = Image.frombuffer("RGBA", size, canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
-        # An octree palette per frame, no dithering: flat plot colours stay flat, and
-        # it is many times faster than the median cut the GIF encoder applies to RGB.
+        # A median-cut palette per frame without dithering: flat plot colours and the
+        # faint grid stay flat, and it is several times faster than the conversion the
+        # GIF encoder would apply to an RGB frame.
         rgb = frame.convert("RGB")
         self._frames.append(
-            rgb.quantize(256, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
+            rgb.quantize(256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
         )
 
 
@@ -203,7 +205,7 @@ def write_animation(
     moving : sequence of Artist
         The artists ``draw`` changes. If given, a GIF is drawn by
         :class:`BlitPillowWriter` (only these redrawn per frame); else, and for MP4,
-        the whole figure is redrawn per frame. ``fig.dpi`` must then equal ``dpi``.
+        the whole figure is redrawn per frame.
     count : int
         Number of frames, at least 1.
     path : path-like
