@@ -87,7 +87,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     if args.animate is not None:
         from ipsac.plotting.animate import check_animation_path
 
-        check_animation_path(args.animate)
+        check_animation_path(args.animate)  # before the solve
     sol = solve(sc, args.scheme, **options)
     report = validate_network(sol)
     if not report.ok:  # exit 0 only with a valid solution; main prints one line, exit 2
