@@ -13,11 +13,12 @@ import pytest
 import ipsac
 from ipsac import InfeasibleError, ParameterError, SystemParams
 from ipsac.core.progress import progress_bar
-from ipsac.engine.run import RESULT_COLUMNS, SweepResult, sweep, worker_pool
+from ipsac.engine.run import SweepResult, sweep, worker_pool
 from ipsac.letter.dispatch import solve
+from ipsac.letter.sweep import RESULT_COLUMNS
 
-# The module itself (``ipsac.sweep`` may be the function once the package exports it).
-sweep_module = importlib.import_module("ipsac.engine.run")
+# The module whose ``solve`` the letter's tasks call (its adapter, ipsac.letter.sweep).
+sweep_module = importlib.import_module("ipsac.letter.sweep")
 
 BASE = SystemParams(duration=50.0)
 GRID = {"frame_length": [2.5, 5.0], "gain_threshold": [4e-5, 6e-5]}

@@ -12,14 +12,13 @@ import pytest
 
 from ipsac import ParameterError, SystemParams
 from ipsac.engine.run import (
-    NETWORK_RESULT_COLUMNS,
     SweepResult,
     confidence_interval,
     seed_summary,
     sweep,
 )
 from ipsac.network import Scenario, solve
-from ipsac.network.sweep import random_placement
+from ipsac.network.sweep import NETWORK_RESULT_COLUMNS, random_placement
 
 # Tiny scenario: 20 slots of 1 s in one frame; SF solves in well under a second.
 BASE = Scenario(duration=20.0, frame_length=20.0, slot=1.0)

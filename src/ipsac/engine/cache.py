@@ -1,11 +1,13 @@
 """Tasks and the on-disk cache of :func:`ipsac.engine.run.sweep`.
 
-A task (``_Task``: a point's parameters, a scheme, its options) has a canonical
-JSON form keyed by the package version and a fingerprint of the package's source
-(``_code_fingerprint``); a cache entry is a checksummed record under the sha256 of
-that form, written atomically (``ipsac.core.files.atomic_write_text``) and reused only if its
-checksum and key match (``_read_cache``, ``_write_cache``, ``_check_cache_dir``).
-Solving a task and running tasks on processes or Dask stay in :mod:`ipsac.sweep`.
+A task (``_Task``: a point's parameters, a scheme, its options, its model's
+adapter) has a canonical JSON form keyed by the package version and a fingerprint
+of the package's source (``_code_fingerprint``); a cache entry is a checksummed
+record under the sha256 of that form, written atomically
+(``ipsac.core.files.atomic_write_text``) and reused only if its checksum and key
+match and its cells have the model's column types (``_read_cache``,
+``_write_cache``, ``_check_cache_dir``). Solving a task and running tasks on
+processes or Dask are in :mod:`ipsac.engine.run`.
 """
 
 from __future__ import annotations
@@ -21,9 +23,9 @@ from typing import Any
 
 from ipsac.core.errors import ParameterError
 from ipsac.core.files import atomic_write_text, check_output_dir
-from ipsac.engine.result import RESULT_COLUMNS
+from ipsac.engine.adapter import ModelAdapter
 
-__all__: list[str] = []  # private machinery of ipsac.sweep
+__all__: list[str] = []  # private machinery of ipsac.engine.run
 
 # Bump when the cached record or its key changes meaning.
 _CACHE_FORMAT = 2
@@ -32,12 +34,15 @@ _CACHE_FORMAT = 2
 # ------------------------------------------------------------------------ tasks
 @dataclass(frozen=True)
 class _Task:
-    """One solve: a point's parameters and a scheme (picklable, module-level)."""
+    """One solve: a point's parameters, a scheme and its model (picklable: the
+    adapter's functions are module-level). ``model`` is the name recorded in the
+    canonical form, ``None`` for the default model."""
 
-    params: Any  # SystemParams, or ipsac.network.Scenario when model == "network"
+    params: Any  # an instance of adapter.params_type
     scheme: str
     options: dict[str, Any]
-    model: str = "letter"
+    adapter: ModelAdapter
+    model: str | None = None
 
     def canonical(self, version: str) -> str:
         """Sorted JSON of everything that determines the result; hashed for the cache."""
@@ -49,18 +54,18 @@ class _Task:
             "scheme": self.scheme,
             "options": self.options,
         }
-        if self.model != "letter":
+        if self.model is not None:
             spec["model"] = self.model
         return json.dumps(spec, sort_keys=True)
 
 
 @functools.lru_cache(maxsize=1)
 def _code_fingerprint() -> str:
-    """sha256 of the package's source files (subpackages included): a cache entry is
+    """sha256 of the package's source files (every subpackage): a cache entry is
     reused only by the very code that computed it, even between releases (a
     development checkout)."""
     digest = hashlib.sha256()
-    root = Path(__file__).parent
+    root = Path(__file__).parents[1]  # the package ipsac, not only the engine
     for path in sorted(root.rglob("*.py")):
         digest.update(path.relative_to(root).as_posix().encode())
         digest.update(path.read_bytes())
@@ -80,10 +85,11 @@ def _record_checksum(task: Any, result: Any) -> str:
 
 
 def _read_cache(
-    path: Path, canonical: str, columns: Sequence[str] = RESULT_COLUMNS
+    path: Path, canonical: str, columns: Sequence[str], types: Mapping[str, Any]
 ) -> dict[str, Any] | None:
-    """The cached record of a task, or None if absent, unreadable, not this task's or
-    not verified by its checksum (an edited or truncated record is recomputed)."""
+    """The cached record of a task, or None if absent, unreadable, not this task's, not
+    verified by its checksum (an edited or truncated record is recomputed) or with a
+    cell not of its column's type (``types``: the model's column types)."""
     try:
         if not path.is_file():
             return None
@@ -94,15 +100,7 @@ def _read_cache(
         if data["sha256"] != _record_checksum(task, result):
             return None
         record = {c: result[c] for c in columns[1:]}
-        kinds = {
-            "average_rate": float,
-            "upper_bound": float,
-            "schedule_gap": float,
-            "valid": bool,
-            "seconds": float,
-            "status": str,
-        }
-        kinds = {c: kinds[c] for c in columns[1:]}
+        kinds = {c: types[c] for c in columns[1:]}
         if not all(
             type(record[c]) is k or (k is float and type(record[c]) is int)
             for c, k in kinds.items()

@@ -22,7 +22,7 @@ import logging
 import math
 import os
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Generator, Iterator, Sequence
 from typing import Any
 
 from ipsac.core.errors import ClusterError, IpsacError, ParameterError
@@ -169,7 +169,7 @@ def _quiet(own: bool) -> Iterator[None]:
 
 def _run_dask(
     pending: Sequence[tuple[str, Any]], dask: Any, run: Callable[[Any], dict[str, Any]]
-) -> Iterator[tuple[str, dict[str, Any]]]:
+) -> Generator[tuple[str, dict[str, Any]], None, None]:
     """Run ``run(task)`` for ``(key, task)`` pairs on a cluster (an address or a
     ``distributed.Client``); yield ``(key, record)`` as they finish.
 

@@ -4,7 +4,9 @@
 its inputs in a header and read back exactly: ``to_csv`` / ``from_csv``), the column
 types and cell formatting it uses, and the seed axis's statistics
 (:class:`ConfidenceInterval`, :func:`confidence_interval`, :func:`seed_summary`).
-Every public name is re-exported by :mod:`ipsac.sweep`.
+A table's model, and with it its column types, is the adapter named by its
+``model`` input (:func:`ipsac.engine.adapter.adapter_of`). Every public name is
+re-exported by :mod:`ipsac.sweep`.
 """
 
 from __future__ import annotations
@@ -13,7 +15,6 @@ import csv
 import io
 import json
 import math
-import typing
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from os import PathLike
@@ -25,34 +26,15 @@ from numpy.typing import NDArray
 
 from ipsac.core.errors import ParameterError
 from ipsac.core.files import atomic_write_text
-from ipsac.engine.spec import _plain
-from ipsac.letter.params import SystemParams
+from ipsac.engine.adapter import JSON_COLUMN, adapter_of
+from ipsac.engine.spec import plain
 
 __all__ = [
-    "RESULT_COLUMNS",
-    "NETWORK_RESULT_COLUMNS",
     "SweepResult",
     "ConfidenceInterval",
     "confidence_interval",
     "seed_summary",
 ]
-
-#: Columns that follow the :class:`~ipsac.SystemParams` fields in every row.
-RESULT_COLUMNS = ("scheme", "average_rate", "valid", "seconds", "status")
-#: Columns that follow the :class:`ipsac.network.Scenario` fields (and ``seed``, when
-#: swept) in every row of a network sweep; ``upper_bound`` is the certificate's bound
-#: [bit/s/Hz] when the scheme gives one (``optimal``), NaN otherwise; ``schedule_gap``
-#: the exact scheduling's proved relative gap (0 when proved optimal, and then
-#: ``status`` is ``"ok"``; ``"gap"`` otherwise).
-NETWORK_RESULT_COLUMNS = (
-    "scheme",
-    "average_rate",
-    "upper_bound",
-    "schedule_gap",
-    "valid",
-    "seconds",
-    "status",
-)
 
 _CSV_FORMAT = "ipsac-sweep/1"
 # Header keys of a sweep CSV, in the order they are written.
@@ -60,57 +42,14 @@ _INPUT_KEYS = ("model", "params", "vary", "schemes", "options", "placement")
 
 
 # ------------------------------------------------------------------ column types
-def _field_types() -> dict[str, type]:
-    """Python type of each SystemParams column; optional fields are stored resolved."""
-    hints = typing.get_type_hints(SystemParams)
-    out: dict[str, type] = {}
-    for name in SystemParams.field_names():
-        hint = hints[name]
-        args = [a for a in typing.get_args(hint) if a is not type(None)]
-        if len(args) == 1:  # Optional[X]: start/end are written as x_start/x_end
-            hint = args[0]
-        out[name] = hint if hint in (int, float, str, bool) else str
-    return out
-
-
-_COLUMN_TYPES: dict[str, type] = {
-    **_field_types(),
-    "scheme": str,
-    "average_rate": float,
-    "valid": bool,
-    "seconds": float,
-    "status": str,
-}
-
-
-#: Kind of a column whose cells are JSON (the network model's points and lists).
-_JSON = "json"
-
-
-def _network_types() -> dict[str, Any]:
-    """Column types of a network sweep: every scenario field as JSON (points, lists)."""
-    from ipsac.network.scenario import Scenario
-
-    return {
-        **{name: _JSON for name in Scenario.field_names()},
-        "seed": int,
-        "scheme": str,
-        "average_rate": float,
-        "upper_bound": float,
-        "schedule_gap": float,
-        "valid": bool,
-        "seconds": float,
-        "status": str,
-    }
-
-
-def _types(inputs: Mapping[str, Any]) -> dict[str, Any]:
-    return _network_types() if inputs.get("model") == "network" else _COLUMN_TYPES
+def _types(inputs: Mapping[str, Any]) -> Mapping[str, Any]:
+    """Column types of a table whose sweep had these ``inputs``."""
+    return adapter_of(inputs).column_types
 
 
 def _format_cell(value: Any) -> str:
     if isinstance(value, (list, tuple, dict)):
-        return json.dumps(_plain(value))
+        return json.dumps(plain(value))
     if isinstance(value, bool):
         return "True" if value else "False"
     if isinstance(value, float):
@@ -119,7 +58,7 @@ def _format_cell(value: Any) -> str:
 
 
 def _parse_cell(kind: Any, text: str) -> Any:
-    if kind == _JSON:
+    if kind == JSON_COLUMN:
         return json.loads(text)
     if kind is bool:
         if text not in ("True", "False"):
@@ -150,17 +89,17 @@ class SweepResult:
         One dict per row, keyed by :attr:`columns`. Rows are ordered point by point
         (the first ``vary`` key varies slowest), schemes in the order requested.
     columns : tuple of str
-        Every :class:`~ipsac.SystemParams` field by name, with ``start`` and ``end``
-        resolved to the positions used (``x_start``, ``x_end`` [m]); then
+        Every parameter field of the model by name (as its adapter's ``row``
+        writes it); ``seed`` if swept; then the model's result columns:
         ``scheme``; ``average_rate`` [bit/s/Hz] (NaN unless ``status == "ok"``);
-        ``valid`` (``ipsac.validate(solution).ok``; False for a row without a
-        solution); ``seconds`` (wall time of
-        the solve); ``status`` (``"ok"``, ``"infeasible: <reason>"`` or
-        ``"failed: <solver error>"``).
+        any of the model's own; ``valid`` (the model's validation; False for a row without a solution);
+        ``seconds`` (wall time of the solve); ``status`` (``"ok"``,
+        ``"infeasible: <reason>"`` or ``"failed: <solver error>"``).
     inputs : dict
-        The sweep's specification, JSON-ready: ``params`` (base parameters),
-        ``vary`` (zipped fields joined by commas, e.g. ``"target_distance,start"``),
-        ``schemes``, ``options``.
+        The sweep's specification, JSON-ready: ``model`` (absent for the default
+        model), ``params`` (base parameters), ``vary`` (zipped fields
+        joined by commas, e.g. ``"target_distance,start"``), ``schemes``,
+        ``options``, ``placement`` (a seed axis's rule).
     version : str
         ``ipsac.__version__`` of the code that computed the rows.
     created : str
@@ -243,7 +182,9 @@ class SweepResult:
         """
         self._check_columns([name])
         kind = _types(self.inputs).get(name, object)
-        return np.array([row[name] for row in self.rows], dtype=object if kind == _JSON else kind)
+        return np.array(
+            [row[name] for row in self.rows], dtype=object if kind == JSON_COLUMN else kind
+        )
 
     def filter(self, **equal: Any) -> SweepResult:
         """The rows whose columns equal the given values, e.g. ``filter(scheme="proposed")``.
@@ -316,39 +257,18 @@ class SweepResult:
         ParameterError
             If the file cannot be read or is not a sweep table.
         """
-        try:
-            text = Path(path).read_text(encoding="utf-8")
-        except OSError as exc:
-            raise ParameterError(
-                f"sweep CSV: cannot read {str(path)!r}: {exc.strerror or exc}"
-            ) from exc
-        except UnicodeDecodeError as exc:
-            raise ParameterError(
-                f"sweep CSV: {str(path)!r} is not UTF-8 text (binary or UTF-16?): "
-                f"{exc.reason} at byte {exc.start}"
-            ) from exc
-        lines = text.splitlines(keepends=True)
-        meta: dict[str, Any] = {}
-        n = 0
-        while n < len(lines) and lines[n].startswith("#"):
-            key, sep, value = lines[n][1:].strip().partition(": ")
-            try:
-                meta[key] = json.loads(value) if sep else None
-            except ValueError as exc:
-                raise ParameterError(
-                    f"sweep CSV {str(path)!r}: bad header line {n + 1}: {lines[n].strip()!r}"
-                ) from exc
-            n += 1
-        if meta.get("format", _CSV_FORMAT) != _CSV_FORMAT:
-            raise ParameterError(
-                f"sweep CSV {str(path)!r}: format {meta['format']!r} is not {_CSV_FORMAT!r}"
-            )
+        lines = _read_lines(path)
+        meta, n = _read_header(lines, path)
         reader = csv.reader(io.StringIO("".join(lines[n:])))
         try:
             columns = tuple(next(reader))
         except StopIteration:
             raise ParameterError(f"sweep CSV {str(path)!r}: no header row") from None
-        kinds = [_types(meta).get(c, str) for c in columns]
+        try:
+            types = _types(meta)
+        except ParameterError as exc:
+            raise ParameterError(f"sweep CSV {str(path)!r}: {exc}") from None
+        kinds = [types.get(c, str) for c in columns]
         rows = []
         for lineno, cells in enumerate(reader, start=n + 2):
             if len(cells) != len(columns):
@@ -367,6 +287,42 @@ class SweepResult:
             version=str(meta.get("ipsac_version", "")),
             created=str(meta.get("created", "")),
         )
+
+
+def _read_lines(path: str | PathLike[str]) -> list[str]:
+    """The lines of a sweep CSV (ends kept); :class:`ParameterError` if unreadable."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ParameterError(
+            f"sweep CSV: cannot read {str(path)!r}: {exc.strerror or exc}"
+        ) from exc
+    except UnicodeDecodeError as exc:
+        raise ParameterError(
+            f"sweep CSV: {str(path)!r} is not UTF-8 text (binary or UTF-16?): "
+            f"{exc.reason} at byte {exc.start}"
+        ) from exc
+    return text.splitlines(keepends=True)
+
+
+def _read_header(lines: list[str], path: str | PathLike[str]) -> tuple[dict[str, Any], int]:
+    """The ``# key: <json>`` lines of a sweep CSV, and how many there are."""
+    meta: dict[str, Any] = {}
+    n = 0
+    while n < len(lines) and lines[n].startswith("#"):
+        key, sep, value = lines[n][1:].strip().partition(": ")
+        try:
+            meta[key] = json.loads(value) if sep else None
+        except ValueError as exc:
+            raise ParameterError(
+                f"sweep CSV {str(path)!r}: bad header line {n + 1}: {lines[n].strip()!r}"
+            ) from exc
+        n += 1
+    if meta.get("format", _CSV_FORMAT) != _CSV_FORMAT:
+        raise ParameterError(
+            f"sweep CSV {str(path)!r}: format {meta['format']!r} is not {_CSV_FORMAT!r}"
+        )
+    return meta, n
 
 
 # ------------------------------------------------------------------ Monte Carlo
@@ -437,7 +393,7 @@ def seed_summary(
     Parameters
     ----------
     result : SweepResult
-        With a ``seed`` column (network sweep with ``vary={"seed": [...], ...}``).
+        With a ``seed`` column (a sweep with ``vary={"seed": [...], ...}``).
     value : str
         Column averaged, default ``"average_rate"``.
     level : float
@@ -447,28 +403,29 @@ def seed_summary(
     -------
     list of dict
         Rows in the order of their first appearance, with every field that varies
-        other than ``seed``, ``users`` and ``targets`` (the placement), ``scheme``,
+        other than ``seed`` and the placement's fields, ``scheme``,
         and ``mean``, ``ci_low``, ``ci_high`` (:func:`confidence_interval` over the
         seeds with a finite value), ``n`` (those seeds) and ``n_missing`` (seeds
         whose row has no value: infeasible or failed).
     """
     if "seed" not in result.columns:
         raise ParameterError("seed_summary: the result has no 'seed' column (sweep a 'seed' axis)")
-    skip = {"seed", "users", "targets", *NETWORK_RESULT_COLUMNS}
+    adapter = adapter_of(result.inputs)
+    skip = {"seed", *adapter.placement_fields, *adapter.result_columns}
     keys = [c for c in result.columns if c not in skip]
     groups: dict[str, tuple[dict[str, Any], list[float]]] = {}
     for row in result.rows:
-        ident = json.dumps([_plain(row[k]) for k in keys] + [row["scheme"]])
+        ident = json.dumps([plain(row[k]) for k in keys] + [row["scheme"]])
         head = groups.setdefault(
             ident, ({**{k: row[k] for k in keys}, "scheme": row["scheme"]}, [])
         )
         head[1].append(float(row[value]))
     out = []
-    for head, vals in groups.values():
+    for cells, vals in groups.values():
         ci = confidence_interval(vals, level)
         out.append(
             {
-                **head,
+                **cells,
                 "mean": ci.mean,
                 "ci_low": ci.low,
                 "ci_high": ci.high,

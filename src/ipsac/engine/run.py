@@ -1,69 +1,62 @@
-"""Parameter sweeps: solve a grid of scenarios with several schemes, tidily.
+"""Parameter sweeps: solve a grid of points with several schemes, tidily.
 
-One engine for both models. :func:`sweep` varies the fields of a frozen scenario,
-:class:`~ipsac.SystemParams` (the letter) or :class:`ipsac.network.Scenario` (the
-journal's network model), over a Cartesian grid (optionally with fields zipped
-together), solves every point with every requested scheme (:func:`ipsac.solve` or
-:func:`ipsac.network.solve`), checks each solution (:func:`ipsac.validate` or
-:func:`ipsac.network.validate_network`) and returns a :class:`SweepResult`: a tidy
+:func:`sweep` varies the fields of a model's frozen parameters over a Cartesian
+grid (optionally with fields zipped together), solves every point with every
+requested scheme, checks each solution and returns a :class:`SweepResult`: a tidy
 table with one row per (point, scheme). It runs serially, on local processes or on
 a Dask cluster, with the same results whichever runs it, and it can resume: with a
 ``cache_dir`` every finished task is kept on disk and a rerun computes only what
-is missing.
+is missing. A model with a seed axis draws a random placement per seed, for Monte
+Carlo curves; :func:`seed_summary` reduces them to a mean and a confidence interval.
 
-The network model has one more axis, ``seed``: each seed draws random user and
-target placements in an area (:func:`ipsac.network.sweep.random_placement`), for
-Monte Carlo curves; :func:`seed_summary` reduces them to a mean and a 95%
-confidence interval per point.
+The engine knows a model only through its adapter
+(:class:`~ipsac.engine.adapter.ModelAdapter`, chosen by
+:func:`~ipsac.engine.adapter.adapter_for`): its parameters, schemes, one task's
+solve and validation, cost and columns. ``ipsac.sweep`` registers the package's
+models; ``docs/engine.md`` describes the design.
 
-The sweep computes; plotting its result is the business of the figure code.
-
-Layout: this module holds solving one task (``_run_task``), the executors (serial,
-local processes with a parent watchdog and :func:`worker_pool`) and :func:`sweep`
-itself; the Dask executor and its fault handling are in :mod:`ipsac.engine.cluster`; the
-result table and the seed statistics (:class:`SweepResult`, :func:`confidence_interval`,
-:func:`seed_summary`) live in :mod:`ipsac.engine.result`, the tasks and the checksummed
-cache in :mod:`ipsac.engine.cache`, the checks of a sweep's specification
-(:func:`max_workers`, :func:`check_dask_address`) in :mod:`ipsac.engine.spec`. Every
-public name is re-exported here.
+Layout: this module holds the steps of :func:`sweep` (check the specification,
+plan the tasks, read the cache, run, assemble the table) and the local executors
+(serial; processes with a parent watchdog and :func:`worker_pool`); the Dask
+executor is in :mod:`ipsac.engine.cluster`, the result table and the seed statistics
+in :mod:`ipsac.engine.result`, the tasks and the checksummed cache in
+:mod:`ipsac.engine.cache`, the checks of a specification in :mod:`ipsac.engine.spec`.
 """
 
 from __future__ import annotations
 
 import contextlib
 import hashlib
-import math
 import multiprocessing
 import os
 import signal
+import sys
 import threading
 import time
 import warnings
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Generator, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from os import PathLike
 from pathlib import Path
 from typing import Any
 
-from ipsac.core.errors import InfeasibleError, ParameterError, SolverError
+from ipsac.core.errors import ParameterError
 from ipsac.core.progress import progress_bar
-
-# The parts of the sweep live in the modules named in the Layout paragraph above;
-# their public names (and the private ones other modules import) are re-exported.
+from ipsac.engine.adapter import (
+    ModelAdapter,
+    adapter_for,
+    adapter_named,
+    recorded_name,
+    registered_models,
+)
 from ipsac.engine.cache import _cacheable, _check_cache_dir, _read_cache, _Task, _write_cache
 from ipsac.engine.cluster import _run_dask
-from ipsac.engine.result import (
-    NETWORK_RESULT_COLUMNS,
-    RESULT_COLUMNS,
-    ConfidenceInterval,
-    SweepResult,
-    confidence_interval,
-    seed_summary,
-)
+from ipsac.engine.result import ConfidenceInterval, SweepResult, confidence_interval, seed_summary
 from ipsac.engine.spec import (
+    Axes,
     VaryKey,
-    _check_model,
     _check_options,
     _check_schemes,
     _check_vary,
@@ -73,13 +66,8 @@ from ipsac.engine.spec import (
     check_dask_address,
     max_workers,
 )
-from ipsac.letter.dispatch import SCHEMES, solve
-from ipsac.letter.params import SystemParams
-from ipsac.letter.validate import validate
 
 __all__ = [
-    "RESULT_COLUMNS",
-    "NETWORK_RESULT_COLUMNS",
     "SweepResult",
     "sweep",
     "worker_pool",
@@ -91,62 +79,10 @@ __all__ = [
 ]
 
 
-# Rough relative cost per slot of the network schemes (measured on the defaults).
-_NETWORK_COST = {
-    "straight-flight": 1.0,
-    "fly-hover-fly": 3.0,
-    "low-complexity": 10.0,
-    "penalty-sca": 30.0,
-    "optimal": 100.0,
-}
-
-
-def _cost(task: _Task) -> float:
-    """Rough relative cost of a task: the optimal scheme's DP and refinement grow with
-    the number of frames; every other scheme is nearly free. Network tasks grow with
-    the number of slots."""
-    if task.model == "network":
-        return float(task.params.num_slots) * _NETWORK_COST.get(task.scheme, 30.0)
-    return float(task.params.frames) * (100.0 if task.scheme == "optimal" else 1.0)
-
-
-def _one_line(exc: BaseException) -> str:
-    lines = str(exc).strip().splitlines()
-    return lines[0] if lines else type(exc).__name__
-
-
 def _run_task(task: _Task) -> dict[str, Any]:
-    """Solve one (point, scheme); the record of its row (without the parameters).
-
-    Infeasibility and solver failures are recorded in ``status``; a bad option is an
-    error of the sweep's specification and raises :class:`ParameterError`.
-    """
-    if task.model == "network":
-        from ipsac.network.sweep import run_network_task
-
-        return run_network_task(task.params, task.scheme, task.options)
-    t0 = time.perf_counter()
-    try:
-        sol = solve(task.params, task.scheme, **task.options)
-    except InfeasibleError as exc:
-        status = f"infeasible: {_one_line(exc)}"
-    except SolverError as exc:
-        status = f"failed: {type(exc).__name__}: {_one_line(exc)}"
-    except ParameterError as exc:
-        raise ParameterError(f"scheme {task.scheme!r}: {exc}") from exc
-    else:
-        return {
-            "average_rate": float(sol.average_rate),
-            "valid": bool(validate(sol).ok),
-            "seconds": float(sol.info.get("seconds", time.perf_counter() - t0)),
-            "status": "ok",
-        }
-    return {
-        "average_rate": math.nan,
-        "valid": False,
-        "seconds": time.perf_counter() - t0,
-        "status": status,
-    }
+    """Solve one (point, scheme) with its model's ``run``; the record of its row
+    (without the parameters). Module-level, so that workers can unpickle it."""
+    return task.adapter.run(task.params, task.scheme, task.options)
 
 
 def _worker_init(parent: int, interval: float = 0.25) -> None:
@@ -171,9 +107,11 @@ def _worker_init(parent: int, interval: float = 0.25) -> None:
 
 # ------------------------------------------------------------------- execution
 Pending = Sequence[tuple[str, _Task]]
+#: ``(task key, record)`` pairs as the tasks finish.
+Records = Generator[tuple[str, dict[str, Any]], None, None]
 
 
-def _run_serial(pending: Pending) -> Iterator[tuple[str, dict[str, Any]]]:
+def _run_serial(pending: Pending) -> Records:
     for key, task in pending:
         yield key, _run_task(task)
 
@@ -198,7 +136,7 @@ def worker_pool(workers: int | None = None) -> Iterator[None]:
     """Let every local-process sweep inside the block share one pool of workers.
 
     Starting worker processes costs about a second (a fresh interpreter importing
-    numpy and scipy); a sequence of sweeps, such as :func:`ipsac.letter.figures.make.make_figures`,
+    numpy and scipy); a sequence of sweeps, such as the figures of a paper,
     pays it once. Sweeps with ``workers=1`` or ``dask`` are unaffected.
 
     Examples
@@ -220,7 +158,7 @@ def worker_pool(workers: int | None = None) -> Iterator[None]:
     pool.shutdown(wait=True)
 
 
-def _run_processes(pending: Pending, workers: int) -> Iterator[tuple[str, dict[str, Any]]]:
+def _run_processes(pending: Pending, workers: int) -> Records:
     shared = bool(_shared_pool)
     executor = _shared_pool[-1] if shared else _new_pool(workers)
     try:
@@ -246,6 +184,188 @@ def _terminate(executor: ProcessPoolExecutor) -> None:
 
 
 # ------------------------------------------------------------------------ sweep
+@dataclass
+class _Spec:
+    """A sweep's checked specification: its model, grid and schemes."""
+
+    adapter: ModelAdapter
+    base: Any
+    axes: Axes
+    names: tuple[str, ...]
+    options: dict[str, dict[str, Any]]
+    workers: int
+    points: list[Any]
+    seeds: list[int | None]
+    seeded: bool
+    placement: dict[str, Any] | None
+    version: str
+
+
+def _check_spec(
+    params: Any,
+    vary: Mapping[VaryKey, Any] | None,
+    schemes: str | Sequence[str] | None,
+    options: Mapping[str, Mapping[str, Any]] | None,
+    workers: int | None,
+    dask: Any,
+    model: str | None,
+    placement: Mapping[str, Any] | None,
+) -> _Spec:
+    """Step 1: check everything given, before any work (:class:`ParameterError`)."""
+    adapter = adapter_for(params, model)
+    base = adapter.base(params)
+    if schemes is None:
+        schemes = adapter.default_schemes
+    known = (*type(base).field_names(), *(("seed",) if adapter.seeded else ()))
+    axes = _check_vary(vary, known)
+    if not adapter.seeded and placement is not None:
+        raise ParameterError(f"placement: {_placement_models()} (a 'seed' axis)")
+    names = _check_schemes(schemes, adapter.schemes)
+    opts = _check_options(options, names)
+    n_workers = _check_workers(workers, dask)
+    seeds: list[int | None] = []
+    points = _points(base, axes, seeds)
+    seeded = any(fields == ("seed",) for fields, _ in axes)
+    rule = None
+    if placement is not None and not seeded:
+        raise ParameterError("placement: only used with a 'seed' axis (vary={'seed': [...]})")
+    if seeded and adapter.place is not None:
+        points, rule = adapter.place(points, [s for s in seeds if s is not None], placement)
+    return _Spec(
+        adapter, base, axes, names, opts, n_workers, points, seeds, seeded, rule, _ipsac_version()
+    )
+
+
+def _placement_models() -> str:
+    """Which registered models draw placements, for an error message."""
+    models = [name for name in registered_models() if adapter_named(name).seeded]
+    if not models:
+        return "no registered model draws placements"
+    return f"only the {' or '.join(models)} model draws placements"
+
+
+@dataclass
+class _Plan:
+    """One task per distinct (point, scheme): ``row_keys[i]`` is row i's task key,
+    ``tasks[key]`` the task and its canonical form."""
+
+    row_keys: list[str]
+    tasks: dict[str, tuple[_Task, str]]
+
+
+def _plan_tasks(spec: _Spec) -> _Plan:
+    """Step 2: one task per row; rows with identical tasks share it."""
+    model = recorded_name(spec.adapter)
+    plan = _Plan([], {})
+    for point in spec.points:
+        for scheme in spec.names:
+            task = _Task(point, scheme, spec.options.get(scheme, {}), spec.adapter, model)
+            canonical = task.canonical(spec.version)
+            key = hashlib.sha256(canonical.encode()).hexdigest()
+            plan.row_keys.append(key)
+            plan.tasks.setdefault(key, (task, canonical))
+    return plan
+
+
+def _read_cached(plan: _Plan, adapter: ModelAdapter, cache: Path | None) -> dict[str, Any]:
+    """Step 3: the records of the tasks already in the cache (checked writable first)."""
+    records: dict[str, dict[str, Any]] = {}
+    if cache is None:
+        return records
+    _check_cache_dir(cache)
+    for key, (_, canonical) in plan.tasks.items():
+        record = _read_cache(
+            cache / f"{key}.json", canonical, adapter.result_columns, adapter.column_types
+        )
+        if record is not None:
+            records[key] = record
+    return records
+
+
+def _execute(
+    spec: _Spec,
+    plan: _Plan,
+    records: dict[str, Any],
+    dask: Any,
+    cache: Path | None,
+    progress: bool | None,
+) -> int:
+    """Step 4: run the missing tasks into ``records`` (and the cache); return how many
+    finished records could not be written to the cache."""
+    pending = [(key, task) for key, (task, _) in plan.tasks.items() if key not in records]
+    # Longest first, so that parallel workers finish together (rows keep their order).
+    pending.sort(
+        key=lambda item: item[1].adapter.cost(item[1].params, item[1].scheme), reverse=True
+    )
+    if dask is not None and pending:
+        results = _run_dask(pending, dask, _run_task)
+    elif dask is not None or spec.workers == 1 or len(pending) <= 1:
+        results = _run_serial(pending)
+    else:
+        results = _run_processes(pending, min(spec.workers, len(pending)))
+    unwritten = 0
+    description = f"sweep: {len(spec.points)} point(s) x {len(spec.names)} scheme(s)"
+    with (
+        progress_bar(len(plan.tasks), description, progress, completed=len(records)) as bar,
+        contextlib.closing(results),
+    ):
+        for key, record in results:
+            records[key] = record
+            if cache is not None and _cacheable(record):
+                if not _write_cache(cache / f"{key}.json", plan.tasks[key][1], record):
+                    unwritten += 1
+            bar.advance()
+    return unwritten
+
+
+def _assemble(spec: _Spec, plan: _Plan, records: Mapping[str, Any], cached: int) -> SweepResult:
+    """Step 5: the table, rows in grid order, with the specification it came from."""
+    adapter, names = spec.adapter, spec.names
+    rows = []
+    for i, key in enumerate(plan.row_keys):
+        point, scheme = spec.points[i // len(names)], names[i % len(names)]
+        row = adapter.row(point)
+        if spec.seeded:
+            row["seed"] = spec.seeds[i // len(names)]
+        row["scheme"] = scheme
+        row.update((c, records[key][c]) for c in adapter.result_columns[1:])
+        rows.append(row)
+    inputs: dict[str, Any] = {
+        "params": spec.base.to_dict(),
+        "vary": {
+            ",".join(fields): [list(v) if len(fields) > 1 else v[0] for v in items]
+            for fields, items in spec.axes
+        },
+        "schemes": list(names),
+        "options": spec.options,
+    }
+    model = recorded_name(adapter)
+    if model is not None:
+        inputs = {"model": model, **inputs}
+    if spec.placement is not None:
+        inputs["placement"] = spec.placement
+    seed = ("seed",) if spec.seeded else ()
+    return SweepResult(
+        rows=tuple(rows),
+        columns=type(spec.base).field_names() + seed + adapter.result_columns,
+        inputs=inputs,
+        version=spec.version,
+        created=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        tasks=len(plan.tasks),
+        cached=cached,
+    )
+
+
+def _caller_stacklevel() -> int:
+    """``stacklevel`` of a warning issued by this module that names the first caller
+    outside it and outside ``ipsac/sweep.py`` (the public wrapper)."""
+    here = (Path(__file__).resolve(), Path(__file__).resolve().parents[1] / "sweep.py")
+    frame, level = sys._getframe(1), 1
+    while frame.f_back is not None and Path(frame.f_code.co_filename).resolve() in here:
+        frame, level = frame.f_back, level + 1
+    return level
+
+
 def sweep(
     params: Any = None,
     vary: Mapping[VaryKey, Any] | None = None,
@@ -259,65 +379,15 @@ def sweep(
     model: str | None = None,
     placement: Mapping[str, Any] | None = None,
 ) -> SweepResult:
-    """Solve every point of a parameter grid with every scheme.
+    """Solve every point of a parameter grid with every scheme, for any registered model.
 
-    Parameters
-    ----------
-    params : SystemParams, ipsac.network.Scenario, mapping or None, optional
-        Base scenario. Its type chooses the model: a
-        :class:`~ipsac.network.Scenario` sweeps the network model with
-        :func:`ipsac.network.solve`. A mapping goes through ``from_dict`` of the
-        model's class; ``None`` is the paper's defaults (of ``model``).
-    vary : mapping, optional
-        ``FIELD -> sequence of values``; the grid is the Cartesian product over the
-        keys (the first key varies slowest). A tuple key zips fields together:
-        ``{("target_distance", "start", "end"): [(50, 50, 50), (100, 100, 100)]}``
-        gives two points, each value a tuple with one entry per field. ``None`` or
-        ``{}`` is the single point ``params``. ``start`` and ``end`` default to
-        ``None``, which follows ``target_distance``; so varying
-        ``target_distance`` alone moves them along unless ``params`` sets them.
-        Network fields take their own values: points and lists of points as
-        sequences (``{"start": [(270, 200), (300, 200)]}``). The network model also
-        takes the axis ``"seed"`` (integers >= 0, an axis of its own): each seed
-        replaces ``users`` and ``targets`` by a random placement (see
-        ``placement``); rows keep the seed in a ``seed`` column and the placement
-        in ``users`` and ``targets``.
-    schemes : str or sequence of str, optional
-        Names from :data:`ipsac.SCHEMES` (network:
-        :data:`ipsac.network.SCHEMES`); default ``("proposed",)`` (network:
-        ``("fly-hover-fly",)``).
-    options : mapping, optional
-        Per-scheme solver options, ``{scheme: {option: value}}``, passed to
-        :func:`ipsac.solve` for that scheme only (values JSON-like:
-        numbers, strings, booleans, lists).
-    workers : int or None, optional
-        Local processes: ``1`` runs serially in this process; ``None`` (default)
-        uses every available CPU. Give either ``workers`` or ``dask``.
-    dask : str or distributed.Client, optional
-        Run on a Dask cluster: a scheduler address (``"tcp://host:8786"``; the
-        client is opened and closed here) or a connected ``distributed.Client``
-        (left open). The scheduler and the workers need ipsac installed (they
-        unpickle the tasks). Needs the ``dask`` extra (``pip install "ipsac[dask]"``).
-    cache_dir : str or path-like, optional
-        Directory keeping one JSON file per finished task, named by the SHA-256 of
-        the point's parameters, the scheme, its options and the ipsac version. A
-        rerun reads what is there and computes only the missing tasks, so an
-        interrupted sweep resumes. Each record carries a SHA-256 checksum of its
-        task and result; a record that does not verify (edited, truncated, of
-        another task, or a directory in its place) is recomputed. The directory is
-        created and checked writable before any work. ``None`` (default): no cache.
-    progress : bool or None, optional
-        Progress bar on stderr: ``True`` always, ``False`` never, ``None``
-        (default) only if stderr is a terminal.
-    model : {"letter", "network"} or None, optional
-        The model swept; ``None`` (default) follows the type of ``params`` (the
-        letter for a mapping or ``None``).
-    placement : mapping, optional
-        Network model with a ``seed`` axis: ``area`` ``(x_min, y_min, x_max, y_max)``
-        [m] (default the journal's 1 km square, ``(0, 0, 1000, 1000)``) and
-        ``radius`` [m] (default: 0.9 x the smallest sensing radius over every point
-        of the sweep). The rule is :func:`ipsac.network.sweep.random_placement`'s;
-        it is recorded in :attr:`SweepResult.inputs` (``"placement"``).
+    The engine behind :func:`ipsac.sweep`, whose docstring describes every argument
+    for the package's models. Here they are model-agnostic: ``params`` (``None``, a
+    mapping or an instance of a registered adapter's ``params_type``) and ``model``
+    choose the adapter (:func:`~ipsac.engine.adapter.adapter_for`); ``vary`` maps
+    fields (and ``"seed"``, for a model with a placement) to values; ``schemes`` and
+    ``options`` are checked against the adapter's schemes; ``workers``, ``dask``,
+    ``cache_dir`` and ``progress`` choose how the tasks run.
 
     Returns
     -------
@@ -327,171 +397,22 @@ def sweep(
     Raises
     ------
     ParameterError
-        For a bad specification, before anything runs: an unknown field, an empty
-        value list, an unknown or repeated scheme, points whose parameters are
-        invalid (all of them in one message, numbered from 1, each with its
-        field), bad ``options``, ``workers`` (at most :func:`max_workers`) or
-        ``dask`` (an address without a port; distributed not installed), a cache
-        directory that cannot be created or written. Also if a scheme rejects its
+        For a bad specification, before anything runs, or if a scheme rejects its
         options.
-    IpsacError
-        If the Dask scheduler cannot be reached.
-    ClusterError
-        On Dask, if the scheduler is lost mid-sweep, if no worker is connected for
-        ``IPSAC_DASK_WORKER_TIMEOUT`` seconds (default
-        :data:`ipsac.engine.cluster.DASK_WORKER_TIMEOUT`), or if the workers running a
-        task keep dying. Finished tasks are in the cache, if there is one.
-
-    Notes
-    -----
-    * Infeasible points do not stop the sweep: their rows have ``average_rate``
-      NaN, ``valid`` False and ``status`` ``"infeasible: <reason>"``, even if every
-      point is infeasible (``status`` tells; a figure shows a gap). A
-      :class:`~ipsac.SolverError` gives ``status`` ``"failed: ..."`` and is not
-      cached, so a rerun tries again. Any other exception aborts the sweep.
-    * Results do not depend on how the sweep runs: every task is a deterministic
-      solve of one (point, scheme); identical tasks are solved once. Only the
-      ``seconds`` column differs between runs.
-    * Local processes are started with the ``"spawn"`` method (safe alongside
-      threads, the same on every OS); a script calling :func:`sweep` with
-      ``workers != 1`` needs the usual ``if __name__ == "__main__":`` guard.
-      Starting them costs about a second; ``workers=1`` is faster for a few
-      quick solves.
-    * Worker processes exit by themselves within a second when the parent dies
-      (even by SIGKILL), so a killed sweep leaves no process computing on.
-    * Ctrl-C cancels the tasks not yet started and re-raises
-      :class:`KeyboardInterrupt`; cache files are written atomically (temporary
-      file, then :func:`os.replace`), so no partial file is left and the finished
-      tasks are kept for the rerun.
-
-    Examples
-    --------
-    >>> res = sweep(SystemParams(duration=50), {"frame_length": [2.5, 5]},
-    ...             ["proposed", "upper-bound"], workers=1, progress=False)
-    >>> len(res), res.columns[-5:]
-    (4, ('scheme', 'average_rate', 'valid', 'seconds', 'status'))
-    >>> bool(np.all(res.filter(scheme="upper-bound").column("average_rate")
-    ...             >= res.filter(scheme="proposed").column("average_rate")))
-    True
+    IpsacError, ClusterError
+        On Dask, if the scheduler cannot be reached or the cluster fails mid-sweep.
     """
-    kind = _check_model(params, model)
-    if kind == "network":
-        from ipsac.network import sweep as net
-
-        base = net.base_scenario(params)
-        registry: Mapping[str, Any] = net.schemes()
-        known: tuple[str, ...] = (*base.field_names(), "seed")
-        result_columns = NETWORK_RESULT_COLUMNS
-    else:
-        if params is None:
-            base = SystemParams()
-        elif isinstance(params, SystemParams):
-            base = params
-        else:
-            base = SystemParams.from_dict(params)
-        registry, known, result_columns = SCHEMES, SystemParams.field_names(), RESULT_COLUMNS
-    if schemes is None:
-        schemes = ("fly-hover-fly",) if kind == "network" else ("proposed",)
-    axes = _check_vary(vary, known)
-    if kind != "network" and placement is not None:
-        raise ParameterError("placement: only the network model draws placements (a 'seed' axis)")
-    names = _check_schemes(schemes, registry)
-    opts = _check_options(options, names)
-    workers = _check_workers(workers, dask)
-    seeds: list[int | None] = []
-    points = _points(base, axes, seeds)
-    seeded = any(fields == ("seed",) for fields, _ in axes)
-    place = None
-    if kind == "network":
-        if placement is not None and not seeded:
-            raise ParameterError("placement: only used with a 'seed' axis (vary={'seed': [...]})")
-        if seeded:
-            points, place = net.place(points, seeds, placement)
-    version = _ipsac_version()
-
-    # One task per row; rows with identical tasks share it.
-    row_keys: list[str] = []
-    tasks: dict[str, tuple[_Task, str]] = {}
-    for point in points:
-        for scheme in names:
-            task = _Task(point, scheme, opts.get(scheme, {}), kind)
-            canonical = task.canonical(version)
-            key = hashlib.sha256(canonical.encode()).hexdigest()
-            row_keys.append(key)
-            tasks.setdefault(key, (task, canonical))
-
-    records: dict[str, dict[str, Any]] = {}
+    spec = _check_spec(params, vary, schemes, options, workers, dask, model, placement)
+    plan = _plan_tasks(spec)
     cache = None if cache_dir is None else Path(cache_dir)
-    if cache is not None:
-        _check_cache_dir(cache)
-        for key, (_, canonical) in tasks.items():
-            record = _read_cache(cache / f"{key}.json", canonical, result_columns)
-            if record is not None:
-                records[key] = record
-
-    pending = [(key, task) for key, (task, _) in tasks.items() if key not in records]
-    # Longest first, so that parallel workers finish together (rows keep their order).
-    pending.sort(key=lambda item: _cost(item[1]), reverse=True)
-    if dask is not None and pending:
-        results = _run_dask(pending, dask, _run_task)
-    elif dask is not None or workers == 1 or len(pending) <= 1:
-        results = _run_serial(pending)
-    else:
-        results = _run_processes(pending, min(workers, len(pending)))
-
-    from_cache = len(records)
-    unwritten = 0
-    description = f"sweep: {len(points)} point(s) x {len(names)} scheme(s)"
-    with (
-        progress_bar(len(tasks), description, progress, completed=len(records)) as bar,
-        contextlib.closing(results),
-    ):
-        for key, record in results:
-            records[key] = record
-            if cache is not None and _cacheable(record):
-                if not _write_cache(cache / f"{key}.json", tasks[key][1], record):
-                    unwritten += 1
-            bar.advance()
+    records = _read_cached(plan, spec.adapter, cache)
+    cached = len(records)
+    unwritten = _execute(spec, plan, records, dask, cache, progress)
     if unwritten:
         warnings.warn(
             f"sweep: {unwritten} finished task(s) could not be written to the cache "
             f"{str(cache)!r}; a rerun computes them again",
             RuntimeWarning,
-            stacklevel=2,
+            stacklevel=_caller_stacklevel(),
         )
-
-    rows = []
-    for i, key in enumerate(row_keys):
-        point, scheme = points[i // len(names)], names[i % len(names)]
-        row = point.to_dict()
-        if kind == "network":
-            if seeded:
-                row["seed"] = seeds[i // len(names)]
-        else:
-            row.update(start=point.x_start, end=point.x_end)
-        row["scheme"] = scheme
-        row.update((c, records[key][c]) for c in result_columns[1:])
-        rows.append(row)
-    inputs = {
-        "params": base.to_dict(),
-        "vary": {
-            ",".join(fields): [list(v) if len(fields) > 1 else v[0] for v in items]
-            for fields, items in axes
-        },
-        "schemes": list(names),
-        "options": opts,
-    }
-    columns = type(base).field_names() + (("seed",) if seeded else ()) + result_columns
-    if kind == "network":
-        inputs = {"model": "network", **inputs}
-        if place is not None:
-            inputs["placement"] = place
-    return SweepResult(
-        rows=tuple(rows),
-        columns=columns,
-        inputs=inputs,
-        version=version,
-        created=datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        tasks=len(tasks),
-        cached=from_cache,
-    )
+    return _assemble(spec, plan, records, cached)

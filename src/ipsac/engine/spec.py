@@ -1,11 +1,12 @@
 """Checking the specification of :func:`ipsac.engine.run.sweep` before any work.
 
-The model of the base scenario (``_check_model``), the varied fields and zipped
-axes (``_check_vary``, ``VaryKey``), the schemes and their options
-(``_check_schemes``, ``_check_options``), the workers (``_check_workers``,
-:func:`max_workers`), and the grid of points (``_points``). Each raises
-:class:`~ipsac.core.errors.ParameterError` naming the offending field.
-:func:`max_workers` is re-exported by :mod:`ipsac.sweep`.
+The varied fields and zipped axes (``_check_vary``, ``VaryKey``), the schemes and
+their options (``_check_schemes``, ``_check_options``), the workers
+(``_check_workers``, :func:`max_workers`, :func:`check_dask_address`), and the grid
+of points (``_points``). Each raises :class:`~ipsac.core.errors.ParameterError`
+naming the offending field. The model itself is chosen by
+:func:`ipsac.engine.adapter.adapter_for`. :func:`max_workers` is re-exported by
+:mod:`ipsac.sweep`.
 """
 
 from __future__ import annotations
@@ -14,30 +15,30 @@ import itertools
 import json
 import os
 from collections.abc import Iterable, Mapping, Sequence
-from typing import Any, Union
+from typing import Any
+from urllib.parse import urlsplit
 
 import numpy as np
 
+from ipsac._version import __version__
 from ipsac.core.errors import ParameterError
-from ipsac.letter.dispatch import SCHEMES
-from ipsac.letter.params import SystemParams
 
-__all__ = ["max_workers"]
+__all__ = ["max_workers", "check_dask_address", "plain"]
 
-VaryKey = Union[str, tuple[str, ...]]
+VaryKey = str | tuple[str, ...]
 
 
 # ---------------------------------------------------------------- spec checking
-def _plain(value: Any) -> Any:
+def plain(value: Any) -> Any:
     """numpy scalars and arrays to Python values (JSON-ready, canonical for hashing)."""
     if isinstance(value, np.generic):
         return value.item()
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, Mapping):
-        return {k: _plain(v) for k, v in value.items()}
+        return {k: plain(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
+        return [plain(v) for v in value]
     return value
 
 
@@ -45,16 +46,17 @@ def _is_sequence(value: Any) -> bool:
     return isinstance(value, Iterable) and not isinstance(value, (str, bytes, Mapping))
 
 
-def _check_vary(
-    vary: Mapping[VaryKey, Any] | None, known: Sequence[str] | None = None
-) -> list[tuple[tuple[str, ...], list[tuple[Any, ...]]]]:
+Axes = list[tuple[tuple[str, ...], list[tuple[Any, ...]]]]
+
+
+def _check_vary(vary: Mapping[VaryKey, Any] | None, known: Sequence[str]) -> Axes:
     """``vary`` as a list of axes ``(fields, [value tuple, ...])``; ``known``: the names
-    accepted (default: the letter's fields)."""
+    accepted."""
     if vary is None:
         return []
     if not isinstance(vary, Mapping):
         raise ParameterError(f"vary: expected a mapping FIELD -> values, got {type(vary).__name__}")
-    known = SystemParams.field_names() if known is None else tuple(known)
+    known = tuple(known)
     seen: set[str] = set()
     axes = []
     for key, values in vary.items():
@@ -89,7 +91,7 @@ def _check_vary(
                 f">= 0, got {values!r}"
             )
         if len(names) == 1:
-            items = [(_plain(v),) for v in values]
+            items = [(plain(v),) for v in values]
         else:
             items = []
             for v in values:
@@ -98,16 +100,13 @@ def _check_vary(
                         f"vary[{label}]: each value must be a tuple of "
                         f"{len(names)} values ({label}), got {v!r}"
                     )
-                items.append(tuple(_plain(x) for x in v))
+                items.append(tuple(plain(x) for x in v))
         axes.append((names, items))
     return axes
 
 
-def _check_schemes(
-    schemes: str | Sequence[str], registry: Mapping[str, Any] | None = None
-) -> tuple[str, ...]:
-    """Scheme names checked against ``registry`` (default: the letter's schemes)."""
-    known = SCHEMES if registry is None else registry
+def _check_schemes(schemes: str | Sequence[str], known: Sequence[str]) -> tuple[str, ...]:
+    """Scheme names checked against ``known``."""
     names = (schemes,) if isinstance(schemes, str) else tuple(schemes)
     if not names:
         raise ParameterError("schemes: empty; give one or more of " + ", ".join(known))
@@ -140,7 +139,7 @@ def _check_options(
             raise ParameterError(
                 f"options[{scheme!r}]: expected a mapping of option names to values"
             )
-        opts = _plain(opts)
+        opts = plain(opts)
         try:
             json.dumps(opts)
         except (TypeError, ValueError) as exc:
@@ -196,7 +195,7 @@ def max_workers() -> int:
 
 def _points(
     base: Any,
-    axes: list[tuple[tuple[str, ...], list[tuple[Any, ...]]]],
+    axes: Axes,
     seeds: list[int | None] | None = None,
 ) -> list[Any]:
     """Every grid point, validated before any work; all invalid points in one error
@@ -226,33 +225,7 @@ def _points(
 
 
 def _ipsac_version() -> str:
-    from ipsac._version import __version__
-
     return __version__
-
-
-def _check_model(params: Any, model: str | None) -> str:
-    """Which model a sweep runs: ``model`` if given, else the type of ``params``."""
-    if model is not None:
-        if model not in ("letter", "network"):
-            raise ParameterError(f"model: got {model!r}; must be 'letter' or 'network'")
-        if model == "letter" and not (
-            params is None or isinstance(params, (SystemParams, Mapping))
-        ):
-            raise ParameterError(
-                f"params: expected SystemParams for the letter's model, got {type(params).__name__}"
-            )
-        return model
-    if params is None or isinstance(params, (SystemParams, Mapping)):
-        return "letter"
-    from ipsac.network.scenario import Scenario
-
-    if isinstance(params, Scenario):
-        return "network"
-    raise ParameterError(
-        f"params: expected SystemParams, ipsac.network.Scenario or a mapping, "
-        f"got {type(params).__name__}"
-    )
 
 
 def _import_distributed() -> Any:
@@ -277,8 +250,6 @@ def check_dask_address(address: str) -> str:
         (``tcp``, ``tls``, ``ws``, ``wss``, ``ucx``), which distributed would otherwise
         try to reach for a minute before failing.
     """
-    from urllib.parse import urlsplit
-
     proto, sep, rest = address.partition("://")
     if not sep:
         proto, rest = "tcp", address

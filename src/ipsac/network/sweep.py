@@ -35,17 +35,41 @@ from typing import Any
 
 import numpy as np
 
-from ipsac.core.errors import InfeasibleError, ParameterError, SolverError
+from ipsac.core.errors import ParameterError
+from ipsac.engine.adapter import JSON_COLUMN, ModelAdapter, task_record
+from ipsac.network import dispatch
 from ipsac.network.scenario import Scenario
 from ipsac.network.schedule import MIP_GAP
+from ipsac.network.solution import NetworkSolution
+from ipsac.network.validate import validate_network
 
 __all__ = [
+    "NETWORK_RESULT_COLUMNS",
+    "ADAPTER",
     "DEFAULT_AREA",
     "PLACEMENT_MARGIN",
     "random_placement",
     "placement_radius",
     "run_network_task",
+    "base_scenario",
+    "place",
+    "task_cost",
 ]
+
+#: Columns that follow the :class:`ipsac.network.Scenario` fields (and ``seed``, when
+#: swept) in every row of a network sweep; ``upper_bound`` is the certificate's bound
+#: [bit/s/Hz] when the scheme gives one (``optimal``), NaN otherwise; ``schedule_gap``
+#: the exact scheduling's proved relative gap (0 when proved optimal, and then
+#: ``status`` is ``"ok"``; ``"gap"`` otherwise).
+NETWORK_RESULT_COLUMNS = (
+    "scheme",
+    "average_rate",
+    "upper_bound",
+    "schedule_gap",
+    "valid",
+    "seconds",
+    "status",
+)
 
 #: The journal's 1 km square, ``(x_min, y_min, x_max, y_max)`` [m].
 DEFAULT_AREA = (0.0, 0.0, 1000.0, 1000.0)
@@ -66,16 +90,17 @@ def base_scenario(params: Any) -> Scenario:
     )
 
 
-def schemes() -> Mapping[str, Any]:
-    """The network schemes' registry (:data:`ipsac.network.SCHEMES`)."""
-    from ipsac.network.dispatch import SCHEMES
-
-    return SCHEMES
-
-
-def _one_line(exc: BaseException) -> str:
-    lines = str(exc).strip().splitlines()
-    return lines[0] if lines else type(exc).__name__
+def _record(sol: NetworkSolution, t0: float) -> dict[str, Any]:
+    cert = sol.certificate or {}
+    gap = sol.schedule_gap
+    return {
+        "average_rate": float(sol.average_rate),
+        "upper_bound": float(cert.get("upper_bound", math.nan)),
+        "schedule_gap": gap,
+        "valid": bool(validate_network(sol).ok),
+        "seconds": float(sol.info.get("seconds", time.perf_counter() - t0)),
+        "status": "ok" if gap <= MIP_GAP else "gap",
+    }
 
 
 def run_network_task(sc: Scenario, scheme: str, options: Mapping[str, Any]) -> dict[str, Any]:
@@ -96,37 +121,10 @@ def run_network_task(sc: Scenario, scheme: str, options: Mapping[str, Any]) -> d
     ParameterError
         If the scheme rejects its options (an error of the sweep's specification).
     """
-    from ipsac.network.dispatch import solve
-    from ipsac.network.validate import validate_network
-
-    t0 = time.perf_counter()
-    try:
-        sol = solve(sc, scheme, **dict(options))
-    except InfeasibleError as exc:
-        status = f"infeasible: {_one_line(exc)}"
-    except SolverError as exc:
-        status = f"failed: {type(exc).__name__}: {_one_line(exc)}"
-    except ParameterError as exc:
-        raise ParameterError(f"scheme {scheme!r}: {exc}") from exc
-    else:
-        cert = sol.certificate or {}
-        gap = sol.schedule_gap
-        return {
-            "average_rate": float(sol.average_rate),
-            "upper_bound": float(cert.get("upper_bound", math.nan)),
-            "schedule_gap": gap,
-            "valid": bool(validate_network(sol).ok),
-            "seconds": float(sol.info.get("seconds", time.perf_counter() - t0)),
-            "status": "ok" if gap <= MIP_GAP else "gap",
-        }
-    return {
-        "average_rate": math.nan,
-        "upper_bound": math.nan,
-        "schedule_gap": math.nan,
-        "valid": False,
-        "seconds": time.perf_counter() - t0,
-        "status": status,
-    }
+    # dispatch.solve is looked up at call time, so that a test can stand in for it.
+    return task_record(
+        scheme, lambda: dispatch.solve(sc, scheme, **dict(options)), _record, NETWORK_RESULT_COLUMNS
+    )
 
 
 def placement_radius(points: Sequence[Scenario]) -> float:
@@ -215,7 +213,7 @@ def random_placement(
 
 
 def place(
-    points: list[Scenario], seeds: Sequence[int | None], placement: Mapping[str, Any] | None
+    points: list[Scenario], seeds: Sequence[int], placement: Mapping[str, Any] | None
 ) -> tuple[list[Scenario], dict[str, Any]]:
     """Apply each point's seed (the sweep's seed axis): the placed points and the rule used."""
     spec = dict(placement or {})
@@ -237,3 +235,56 @@ def place(
         "rule": "users uniform in area; "
         "targets uniform in area within radius of the midpoint of start and end",
     }
+
+
+# Rough relative cost per slot of the network schemes (the defaults' ordering).
+_SCHEME_COST = {
+    "straight-flight": 1.0,
+    "fly-hover-fly": 3.0,
+    "low-complexity": 10.0,
+    "penalty-sca": 30.0,
+    "optimal": 100.0,
+}
+
+
+def task_cost(sc: Scenario, scheme: str) -> float:
+    """Relative cost of a task: the slots times the scheme's rough cost per slot."""
+    return float(sc.num_slots) * _SCHEME_COST.get(scheme, 30.0)
+
+
+def _row(sc: Scenario) -> dict[str, Any]:
+    return sc.to_dict()
+
+
+def _run(sc: Scenario, scheme: str, options: Mapping[str, Any]) -> dict[str, Any]:
+    # Looked up at call time, so that a test can stand in for run_network_task.
+    return run_network_task(sc, scheme, options)
+
+
+#: The network model as the sweep engine sees it: every scenario field is a JSON
+#: column (points, lists of points).
+ADAPTER = ModelAdapter(
+    name="network",
+    params_type=Scenario,
+    params_label="ipsac.network.Scenario",
+    schemes=tuple(dispatch.SCHEMES),
+    default_schemes=("fly-hover-fly",),
+    base=base_scenario,
+    run=_run,
+    cost=task_cost,
+    result_columns=NETWORK_RESULT_COLUMNS,
+    column_types={
+        **{name: JSON_COLUMN for name in Scenario.field_names()},
+        "seed": int,
+        "scheme": str,
+        "average_rate": float,
+        "upper_bound": float,
+        "schedule_gap": float,
+        "valid": bool,
+        "seconds": float,
+        "status": str,
+    },
+    row=_row,
+    place=place,
+    placement_fields=("users", "targets"),
+)

@@ -292,7 +292,7 @@ def running_min_bound(rows: Sequence[Mapping[str, Any]]) -> np.ndarray:
         ``min`` of ``upper_bound`` over the dominating rows (the row itself included);
         a valid upper bound on the row's optimum.
     """
-    from ipsac.engine.result import NETWORK_RESULT_COLUMNS
+    from ipsac.network.sweep import NETWORK_RESULT_COLUMNS
 
     if not rows:
         return np.zeros(0)
