@@ -32,6 +32,7 @@ __all__ = [
     "adapter_for",
     "adapter_of",
     "default_model",
+    "recorded_name",
     "one_line",
     "task_record",
 ]
