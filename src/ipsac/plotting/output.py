@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from ipsac.core.files import save_figure
 from ipsac.core.progress import stderr_is_terminal
+from ipsac.plotting.rcparams import RC_PARAMS
 
 __all__ = ["save_png_pdf", "progress_enabled"]
 
@@ -24,10 +25,10 @@ def save_png_pdf(fig: Any, out: Path, stem: str) -> list[Path]:
     The PDF carries no creation date, so that regenerated files differ only where the
     figure does.
     """
-    from ipsac.plotting.style import style  # matplotlib: imported only to draw
+    import matplotlib  # only to draw: importing this module does not load it
 
     paths = []
-    with style():
+    with matplotlib.rc_context(cast(Any, RC_PARAMS)):  # the stubs want literal keys
         for suffix in (".png", ".pdf"):
             path = out / f"{stem}{suffix}"
             save_figure(fig, path, metadata={"CreationDate": None} if suffix == ".pdf" else None)

@@ -11,12 +11,15 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Iterator
-from typing import Any
+from typing import Any, cast
 
 import matplotlib as mpl
 import matplotlib.pyplot as plt
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
+from matplotlib.transforms import offset_copy
+
+from ipsac.plotting.rcparams import RC_PARAMS
 
 #: IEEE single-column width [in].
 COLUMN_WIDTH = 3.5
@@ -97,30 +100,6 @@ SCHEME_STYLES.update(
     }
 )
 
-#: rcParams for IEEE-column figures: 8 pt text, thin lines, small markers.
-_RC: dict[str, Any] = {
-    "font.size": 8,
-    "axes.labelsize": 8,
-    "axes.titlesize": 8,
-    "legend.fontsize": 7,
-    "xtick.labelsize": 7.5,
-    "ytick.labelsize": 7.5,
-    "lines.linewidth": 1.1,
-    "lines.markersize": 3.5,
-    "axes.linewidth": 0.6,
-    "grid.linewidth": 0.4,
-    "grid.alpha": 0.5,
-    "legend.frameon": True,
-    "legend.framealpha": 0.85,
-    "legend.handlelength": 2.6,
-    "legend.borderpad": 0.3,
-    "legend.labelspacing": 0.25,
-    "savefig.dpi": 300,
-    "savefig.bbox": "standard",
-    "pdf.fonttype": 42,
-    "mathtext.fontset": "dejavusans",
-}
-
 
 @contextlib.contextmanager
 def style() -> Iterator[None]:
@@ -129,7 +108,7 @@ def style() -> Iterator[None]:
     The plot functions apply it themselves while drawing; wrap ``savefig`` in it
     too if you save the figures yourself.
     """
-    with mpl.rc_context(_RC):
+    with mpl.rc_context(cast(Any, RC_PARAMS)):  # the stubs want literal keys
         yield
 
 
@@ -156,13 +135,11 @@ def new_axes(ax: Axes | None, height: float = 2.4) -> Axes:
 def below_axes(ax: Axes) -> Any:
     """Axes coordinates shifted down past the tick labels and the x label (fixed in
     points, so a legend anchored there never covers the label, whatever the axes height)."""
-    from matplotlib.transforms import offset_copy
-
-    return offset_copy(ax.transAxes, fig=ax.figure, y=-31, units="points")
+    return offset_copy(ax.transAxes, fig=cast(Figure, ax.figure), y=-31, units="points")
 
 
 def finish_axes(ax: Axes) -> None:
-    ax.tick_params(labelsize=_RC["xtick.labelsize"], width=0.6, length=3)
+    ax.tick_params(labelsize=RC_PARAMS["xtick.labelsize"], width=0.6, length=3)
     ax.grid(True, which="major")
 
 
@@ -175,7 +152,8 @@ def stamp(fig: Figure, text: str) -> Any:
     """
     if not isinstance(fig, Figure):
         raise TypeError(f"fig: expected a matplotlib Figure, got {type(fig).__name__}")
-    own = fig._suptitle  # Figure.get_suptitle needs matplotlib 3.8; ipsac supports 3.7
+    # Figure.get_suptitle needs matplotlib 3.8; ipsac supports 3.7.
+    own = getattr(fig, "_suptitle", None)
     titled = own is not None and bool(own.get_text())
     with style():
         put = fig.supxlabel if titled else fig.suptitle

@@ -12,13 +12,22 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from matplotlib.artist import Artist
 from matplotlib.axes import Axes
-from matplotlib.lines import Line2D
-from matplotlib.patches import Patch
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
+from ipsac.plotting.legend import (
+    FIELD_SYMBOLS,
+    GROUP_LINESTYLES,
+    STAR,
+    VLINE_STYLE,
+    legend_handles,
+)
+from ipsac.plotting.seeds import SeedMeans, draw_ci, seed_means
 from ipsac.plotting.style import below_axes, finish_axes, new_axes, scheme_style, style
 
 #: Order in which the schemes are drawn and listed in legends (others follow).
@@ -51,24 +60,8 @@ FIELD_LABELS: dict[str, str] = {
     "end": "Final position $x_F$ [m]",
 }
 
-#: Symbols of the fields, for legend entries of groups ("$T_f$ = 5 s").
-_FIELD_SYMBOLS: dict[str, tuple[str, str]] = {
-    "antennas": ("$M$", ""),
-    "altitude": ("$H$", " m"),
-    "target_distance": ("$D$", " m"),
-    "max_power": (r"$P_{\max}$", " W"),
-    "gain_threshold": (r"$\tilde{\Gamma}$", ""),
-    "duration": ("$T$", " s"),
-    "frame_length": ("$T_f$", " s"),
-    "sensing_time": (r"$\tau_0$", " s"),
-    "max_speed": (r"$V_{\max}$", " m/s"),
-}
-
-# Reference lines: a wide light band, unlike any curve's or group's line.
-_VLINE_STYLE: dict[str, Any] = {"color": "0.55", "linestyle": "-", "linewidth": 2.2, "alpha": 0.45}
-# Curves of one scheme closer than this (relative) hide each other: the legend says so.
+#: Curves of one scheme closer than this (relative) hide each other: the legend says so.
 _NEAR = 0.01
-_GROUP_LINESTYLES = ("-", "--", ":", "-.", (0, (5, 1, 1, 1, 1, 1)))
 _RATE_LABEL = "Average rate [bit/s/Hz]"
 
 
@@ -81,7 +74,7 @@ def _column(result: Any, name: str) -> np.ndarray:
 
 
 def _default_group_format(field: str) -> Callable[[Any], str]:
-    sym, unit = _FIELD_SYMBOLS.get(field, (field, ""))
+    sym, unit = FIELD_SYMBOLS.get(field, (field, ""))
 
     def fmt(value: Any) -> str:
         if isinstance(value, float):
@@ -180,9 +173,78 @@ def plot_sweep(
         Colors and markers identify schemes (the same in every figure), linestyles
         the groups; the legend lists the two separately.
     """
-    seeds = _seed_means(result, x, group)
-    if seeds is not None:
-        result = seeds
+    seeds = seed_means(result, x, group)
+    table = _sweep_table(result if seeds is None else seeds, x, group, schemes)
+    fmt = group_format or (_default_group_format(group) if group is not None else str)
+    with style():
+        created = ax is None
+        ax = new_axes(ax, height=3.3 if legend is True else 2.4)
+        drawn = _Drawn(set(), {}, [])
+        marked = {name: _column(table.source, name) for name in (highlight or {})}
+        for scheme in table.chosen:
+            curves, same = _scheme_curves(table, scheme, x, transform, drawn)
+            _draw_curves(ax, curves, scheme, same, group is not None, seeds)
+            if highlight:
+                drawn.stars += _highlighted(curves, marked, highlight, group if same else None)
+        _draw_marks(ax, drawn.stars, vlines, transform)
+        ax.set_xscale(xscale)
+        ax.set_yscale(yscale)
+        ax.set_xlabel(xlabel if xlabel is not None else FIELD_LABELS.get(x, x))
+        ax.set_ylabel(ylabel)
+        if title:
+            ax.set_title(title)
+        if legend:
+            handles = legend_handles(
+                table.chosen,
+                drawn.merged,
+                drawn.near,
+                seeds,
+                group,
+                table.group_values,
+                vlines,
+                labels,
+                fmt,
+                bool(drawn.stars),
+            )
+            _place_legend(ax, handles, legend, created)
+        if xscale == "log":
+            _log_ticks(ax.xaxis)
+        if yscale == "log":
+            _log_ticks(ax.yaxis)
+        finish_axes(ax)
+    return ax
+
+
+# ------------------------------------------------------------- the steps of a plot
+@dataclass
+class _Table:
+    """The rows a sweep plot draws: columns as arrays, the schemes and group values."""
+
+    source: Any  # the result (or its seed means), for the highlighted columns
+    xs: np.ndarray
+    rate: np.ndarray
+    scheme: np.ndarray
+    group: np.ndarray
+    keep: np.ndarray  # rows with a finite rate and an ok status
+    chosen: list[str]
+    group_values: list[Any]
+
+
+@dataclass
+class _Drawn:
+    """What the legend must explain: merged schemes, nearly equal curves, stars."""
+
+    merged: set[str]
+    near: dict[str, float]  # scheme -> largest relative spread of its nearly equal curves
+    stars: list[tuple[float, float]]
+
+
+#: A curve: group index, group value, x, y, row indices (sorted by x).
+_Curve = tuple[int, Any, np.ndarray, np.ndarray, np.ndarray]
+
+
+def _sweep_table(result: Any, x: str, group: str | None, schemes: Sequence[str] | None) -> _Table:
+    """Step 1: read the columns and choose the schemes (ValueError for unknown ones)."""
     xs = _column(result, x)
     rate = np.asarray(_column(result, "average_rate"), dtype=float)
     scheme_col = _column(result, "scheme").astype(str)
@@ -206,234 +268,138 @@ def plot_sweep(
                 f"(it holds {', '.join(present)})"
             )
     group_values = sorted(set(groups_col.tolist()), key=lambda v: (v is None, v))
-    fmt = group_format or (_default_group_format(group) if group is not None else str)
-    with style():
-        created = ax is None
-        ax = new_axes(ax, height=3.3 if legend is True else 2.4)
-        merged: set[str] = set()
-        near: dict[str, float] = {}  # scheme -> largest relative spread of its nearly equal curves
-        stars: list[tuple[float, float]] = []
-        marked = {name: _column(result, name) for name in (highlight or {})}
-        for scheme in chosen:
-            st = scheme_style(scheme)
-            curves = []
-            for g_idx, gv in enumerate(group_values):
-                sel = keep & (scheme_col == scheme) & (groups_col == gv)
-                if not np.any(sel):
-                    continue
-                xv = np.asarray(xs[sel], dtype=float)
-                if transform is not None:
-                    xv = np.asarray(transform(xv), dtype=float)
-                if np.unique(xv).size != xv.size:
-                    raise ValueError(
-                        f"scheme {scheme!r}: several rows share a value of {x!r}; another field "
-                        "varies too, pass it as group= (or filter the result first)"
-                    )
-                order = np.argsort(xv)
-                rows = np.nonzero(sel)[0][order]
-                curves.append((g_idx, gv, xv[order], rate[sel][order], rows))
-            same = len(curves) > 1 and all(
-                np.array_equal(c[2], curves[0][2])
-                and np.allclose(c[3], curves[0][3], rtol=1e-9, atol=0.0)
-                for c in curves[1:]
+    return _Table(result, xs, rate, scheme_col, groups_col, keep, chosen, group_values)
+
+
+def _scheme_curves(
+    table: _Table,
+    scheme: str,
+    x: str,
+    transform: Callable[[np.ndarray], np.ndarray] | None,
+    drawn: _Drawn,
+) -> tuple[list[_Curve], bool]:
+    """Step 2: a scheme's curves, one per group value; one only if they coincide
+    (recorded in ``drawn``, as are curves within :data:`_NEAR` of each other)."""
+    curves: list[_Curve] = []
+    for g_idx, gv in enumerate(table.group_values):
+        sel = table.keep & (table.scheme == scheme) & (table.group == gv)
+        if not np.any(sel):
+            continue
+        xv = np.asarray(table.xs[sel], dtype=float)
+        if transform is not None:
+            xv = np.asarray(transform(xv), dtype=float)
+        if np.unique(xv).size != xv.size:
+            raise ValueError(
+                f"scheme {scheme!r}: several rows share a value of {x!r}; another field "
+                "varies too, pass it as group= (or filter the result first)"
             )
-            if same:
-                merged.add(scheme)
-                curves = curves[:1]
-            elif len(curves) > 1 and all(np.array_equal(c[2], curves[0][2]) for c in curves[1:]):
-                ys = np.array([c[3] for c in curves])
-                spread = float(np.max((ys.max(axis=0) - ys.min(axis=0)) / np.abs(ys).max(axis=0)))
-                if spread < _NEAR:
-                    near[scheme] = spread
-            for g_idx, gv, xv, yv, rows in curves:
-                linestyle = (
-                    _GROUP_LINESTYLES[g_idx % len(_GROUP_LINESTYLES)]
-                    if group is not None and not same
-                    else st.get("linestyle", "-")
-                )
-                ax.plot(
-                    xv,
-                    yv,
-                    color=st["color"],
-                    marker=st["marker"],
-                    markerfacecolor="none",
-                    markeredgewidth=0.8,
-                    linestyle=linestyle,
-                    linewidth=st.get("linewidth"),
-                    zorder=st.get("zorder", 2),
-                )
-                if seeds is not None:
-                    _draw_ci(ax, xv, seeds, rows, st["color"])
-                if highlight:
-                    for k, row in enumerate(rows):
-                        if all(
-                            _matches(marked[name][row], value)
-                            for name, value in highlight.items()
-                            if not (same and name == group)
-                        ):
-                            stars.append((xv[k], yv[k]))
-        if stars:
-            pts = np.array(stars)
-            ax.plot(
-                pts[:, 0],
-                pts[:, 1],
-                linestyle="none",
-                marker="*",
-                markersize=8,
-                markerfacecolor="gold",
-                markeredgecolor="black",
-                markeredgewidth=0.5,
-                zorder=4,
-                clip_on=False,
-            )
-        for xv_line, text in vlines:
-            xl = (
-                float(np.asarray(transform(np.array([xv_line], dtype=float)))[0])
-                if transform
-                else float(xv_line)
-            )
-            ax.axvline(xl, label=text, zorder=0.8, **_VLINE_STYLE)
-        ax.set_xscale(xscale)
-        ax.set_yscale(yscale)
-        ax.set_xlabel(xlabel if xlabel is not None else FIELD_LABELS.get(x, x))
-        ax.set_ylabel(ylabel)
-        if title:
-            ax.set_title(title)
-        if legend:
-            every = _FIELD_SYMBOLS.get(group, (group, ""))[0] if group is not None else ""
-            handles = [
-                Line2D(
-                    [],
-                    [],
-                    color=scheme_style(s)["color"],
-                    marker=scheme_style(s)["marker"],
-                    markerfacecolor="none",
-                    linewidth=scheme_style(s).get("linewidth"),
-                    linestyle=(
-                        scheme_style(s).get("linestyle", "-")
-                        if group is None or s in merged
-                        else "-"
-                    ),
-                    label=(labels or {}).get(s, scheme_style(s)["label"])
-                    # on a second line: the legend keeps two narrow columns
-                    + (f"\n(one curve: same for all {every})" if s in merged else "")
-                    + (f"\n({every} curves within {_percent(near[s])})" if s in near else "")
-                    + (seeds.missing_note(s) if seeds is not None else ""),
-                )
-                for s in chosen
-            ]
-            if seeds is not None:
-                handles.append(
-                    Patch(
-                        facecolor="0.5",
-                        alpha=0.3,
-                        edgecolor="none",
-                        label=f"mean, 95% CI (Student t)\nover {seeds.seeds} placements",
-                    )
-                )
-            handles += [Line2D([], [], label=text, **_VLINE_STYLE) for _, text in vlines]
-            if stars:
-                handles.append(
-                    Line2D(
-                        [],
-                        [],
-                        linestyle="none",
-                        marker="*",
-                        markersize=8,
-                        markerfacecolor="gold",
-                        markeredgecolor="black",
-                        markeredgewidth=0.5,
-                        label="default point",
-                    )
-                )
-            if group is not None and len(group_values) > 1:
-                handles += [
-                    Line2D(
-                        [],
-                        [],
-                        color="0.3",
-                        linestyle=_GROUP_LINESTYLES[i % len(_GROUP_LINESTYLES)],
-                        label=fmt(gv),
-                    )
-                    for i, gv in enumerate(group_values)
-                ]
-            if legend == "below" or (legend is True and created):
-                # Outside the axes, under the x label: never hides a curve.
-                ax.legend(
-                    handles=handles,
-                    loc="upper center",
-                    bbox_to_anchor=(0.5, 0.0),
-                    bbox_transform=below_axes(ax),
-                    ncols=2,
-                    borderaxespad=0.0,
-                )
-            else:
-                ax.legend(
-                    handles=handles,
-                    loc="best" if legend is True else legend,
-                    ncols=2 if len(handles) > 5 else 1,
-                )
-        if xscale == "log":
-            _log_ticks(ax.xaxis)
-        if yscale == "log":
-            _log_ticks(ax.yaxis)
-        finish_axes(ax)
-    return ax
-
-
-class _SeedMeans:
-    """A sweep with a seed axis as one row per point and scheme: the mean over the seeds
-    (``average_rate``), ``ci_low``, ``ci_high``, ``n`` and ``n_missing``."""
-
-    def __init__(self, rows: list[dict[str, Any]], seeds: int) -> None:
-        self.rows, self.seeds = rows, seeds
-
-    def column(self, name: str) -> np.ndarray:
-        if not self.rows or name not in self.rows[0]:
-            raise KeyError(name)
-        return np.array([r[name] for r in self.rows], dtype=object)
-
-    def missing_note(self, scheme: str) -> str:
-        missing = sum(int(r["n_missing"]) for r in self.rows if r["scheme"] == scheme)
-        return f"\n({missing} infeasible rows left out)" if missing else ""
-
-
-def _seed_means(result: Any, x: str, group: str | None) -> _SeedMeans | None:
-    """``result`` reduced over its ``seed`` axis, or None if it has none (or plots it)."""
-    if "seed" not in getattr(result, "columns", ()) or "seed" in (x, group):
-        return None
-    from ipsac.engine.result import seed_summary
-
-    rows = [
-        {**r, "average_rate": r["mean"], "status": "ok" if r["n"] else "no feasible seed"}
-        for r in seed_summary(result)
-    ]
-    return _SeedMeans(rows, len(set(result.column("seed").tolist())))
-
-
-def _draw_ci(ax: Axes, xv: np.ndarray, seeds: _SeedMeans, rows: np.ndarray, color: Any) -> None:
-    """The 95% confidence interval of a curve of means: a light band with error bars."""
-    mean = np.asarray(seeds.column("average_rate")[rows], dtype=float)
-    low = np.asarray(seeds.column("ci_low")[rows], dtype=float)
-    high = np.asarray(seeds.column("ci_high")[rows], dtype=float)
-    ax.fill_between(xv, low, high, color=color, alpha=0.15, linewidth=0, zorder=1)
-    ax.errorbar(
-        xv,
-        mean,
-        yerr=[mean - low, high - mean],
-        fmt="none",
-        ecolor=color,
-        elinewidth=0.6,
-        capsize=2,
-        zorder=1.5,
+        order = np.argsort(xv)
+        rows = np.nonzero(sel)[0][order]
+        curves.append((g_idx, gv, xv[order], table.rate[sel][order], rows))
+    same = len(curves) > 1 and all(
+        np.array_equal(c[2], curves[0][2]) and np.allclose(c[3], curves[0][3], rtol=1e-9, atol=0.0)
+        for c in curves[1:]
     )
+    if same:
+        drawn.merged.add(scheme)
+        curves = curves[:1]
+    elif len(curves) > 1 and all(np.array_equal(c[2], curves[0][2]) for c in curves[1:]):
+        ys = np.array([c[3] for c in curves])
+        spread = float(np.max((ys.max(axis=0) - ys.min(axis=0)) / np.abs(ys).max(axis=0)))
+        if spread < _NEAR:
+            drawn.near[scheme] = spread
+    return curves, same
 
 
-def _percent(fraction: float) -> str:
-    """A small relative spread as a short percentage, rounded up: 0.0031 -> '0.4%'."""
-    pct = 100 * fraction
-    step = 0.1 if pct >= 0.1 else 0.01
-    return f"{math.ceil(pct / step - 1e-9) * step:.{1 if step == 0.1 else 2}f}%"
+def _draw_curves(
+    ax: Axes,
+    curves: list[_Curve],
+    scheme: str,
+    same: bool,
+    grouped: bool,
+    seeds: SeedMeans | None,
+) -> None:
+    """Step 3: draw a scheme's curves (linestyle per group unless all the same), with their
+    confidence intervals for a seed axis."""
+    st = scheme_style(scheme)
+    for g_idx, _, xv, yv, rows in curves:
+        linestyle = (
+            GROUP_LINESTYLES[g_idx % len(GROUP_LINESTYLES)]
+            if grouped and not same
+            else st.get("linestyle", "-")
+        )
+        ax.plot(
+            xv,
+            yv,
+            color=st["color"],
+            marker=st["marker"],
+            markerfacecolor="none",
+            markeredgewidth=0.8,
+            linestyle=linestyle,
+            linewidth=st.get("linewidth"),
+            zorder=st.get("zorder", 2),
+        )
+        if seeds is not None:
+            draw_ci(ax, xv, seeds, rows, st["color"])
+
+
+def _highlighted(
+    curves: list[_Curve],
+    marked: Mapping[str, np.ndarray],
+    highlight: Mapping[str, Any],
+    merged_group: str | None,
+) -> list[tuple[float, float]]:
+    """The points of ``curves`` at the highlighted column values (a merged curve
+    ignores its group's value)."""
+    stars = []
+    for _, _, xv, yv, rows in curves:
+        for k, row in enumerate(rows):
+            if all(
+                _matches(marked[name][row], value)
+                for name, value in highlight.items()
+                if name != merged_group
+            ):
+                stars.append((xv[k], yv[k]))
+    return stars
+
+
+def _draw_marks(
+    ax: Axes,
+    stars: list[tuple[float, float]],
+    vlines: Sequence[tuple[float, str]],
+    transform: Callable[[np.ndarray], np.ndarray] | None,
+) -> None:
+    """Step 4: the stars of the highlighted point and the vertical reference lines."""
+    if stars:
+        pts = np.array(stars)
+        ax.plot(pts[:, 0], pts[:, 1], linestyle="none", zorder=4, clip_on=False, **STAR)
+    for xv_line, text in vlines:
+        xl = (
+            float(np.asarray(transform(np.array([xv_line], dtype=float)))[0])
+            if transform
+            else float(xv_line)
+        )
+        ax.axvline(xl, label=text, zorder=0.8, **VLINE_STYLE)
+
+
+def _place_legend(ax: Axes, handles: list[Artist], legend: bool | str, created: bool) -> None:
+    """Step 5: below the axes (a figure of our own, or ``"below"``) or inside."""
+    if legend == "below" or (legend is True and created):
+        # Outside the axes, under the x label: never hides a curve.
+        ax.legend(
+            handles=handles,
+            loc="upper center",
+            bbox_to_anchor=(0.5, 0.0),
+            bbox_transform=below_axes(ax),
+            ncols=2,
+            borderaxespad=0.0,
+        )
+    else:
+        ax.legend(
+            handles=handles,
+            loc="best" if legend is True else legend,  # type: ignore[arg-type]
+            ncols=2 if len(handles) > 5 else 1,
+        )
 
 
 def _matches(a: Any, b: Any) -> bool:
@@ -445,8 +411,6 @@ def _matches(a: Any, b: Any) -> bool:
 
 def _log_ticks(axis: Any) -> None:
     """Log-axis ticks at 1, 2, 5 times powers of ten, labelled as plain numbers."""
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
-
     axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
     axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
     axis.set_minor_formatter(NullFormatter())
