@@ -25,6 +25,7 @@ class Check:
     worst: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
+        """The check as a JSON-ready dict."""
         return {"name": self.name, "ok": self.ok, "detail": self.detail, "worst": self.worst}
 
 
@@ -54,6 +55,7 @@ class ValidationReport:
         return tuple(c for c in self.checks if not c.ok)
 
     def to_dict(self) -> dict[str, Any]:
+        """The report as a JSON-ready dict, its checks included."""
         return {
             "ok": self.ok,
             "reported_rate": self.reported_rate,

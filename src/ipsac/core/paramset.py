@@ -123,15 +123,15 @@ class ParameterSet:
         return cls.from_dict(data)
 
 
-_C = TypeVar("_C", bound=type)
+_C = TypeVar("_C", bound="type[ParameterSet]")
 
 
 def checked_init(cls: _C) -> _C:
     """Class decorator over ``@dataclass``: unknown, surplus or doubled constructor
     arguments raise :class:`~ipsac.core.errors.ParameterError` (not ``TypeError``), with the
     message of :meth:`ParameterSet.from_dict`."""
-    init = cls.__init__
-    names = tuple(f.name for f in dataclasses.fields(cls))
+    init = vars(cls)["__init__"]  # the dataclass's own
+    names = cls.field_names()
 
     @functools.wraps(init)
     def __init__(self: Any, *args: Any, **kwargs: Any) -> None:
@@ -150,7 +150,7 @@ def checked_init(cls: _C) -> _C:
             )
         init(self, *args, **kwargs)
 
-    cls.__init__ = __init__  # type: ignore[misc]
+    cls.__init__ = __init__  # type: ignore[method-assign]
     return cls
 
 

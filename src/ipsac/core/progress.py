@@ -77,6 +77,7 @@ def progress_bar(
     if not enabled:
         yield ProgressBar()
         return
+    # rich takes a noticeable part of a second to import: only when a bar is shown.
     from rich.console import Console
     from rich.progress import (
         BarColumn,

@@ -49,11 +49,17 @@ class ModelParams(Protocol):
     """What the engine uses of a model's parameters (:class:`ipsac.core.paramset.ParamSet`)."""
 
     @classmethod
-    def field_names(cls) -> tuple[str, ...]: ...
+    def field_names(cls) -> tuple[str, ...]:
+        """Names of the fields, in order (the varied fields must be among them)."""
+        ...
 
-    def replace(self, **changes: Any) -> Any: ...
+    def replace(self, **changes: Any) -> Any:
+        """A validated copy with ``changes``; :class:`ParameterError` if invalid."""
+        ...
 
-    def to_dict(self) -> dict[str, Any]: ...
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as a JSON-ready dict (hashed for the cache, written to the CSV)."""
+        ...
 
 
 @dataclass(frozen=True)

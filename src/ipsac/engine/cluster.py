@@ -92,12 +92,14 @@ class _Watch:
         self.next_look = 0.0
 
     def progress(self) -> str:
+        """How many tasks had finished, for an error message."""
         return (
             f"{self.done} of {self.total} task(s) had finished (kept in the cache, if the sweep "
             "has one: a rerun resumes)"
         )
 
     def lost(self) -> ClusterError:
+        """The error of a scheduler lost mid-sweep."""
         return ClusterError(
             f"dask: lost the connection to {self.where} mid-sweep; {self.progress()}"
         )

@@ -1,10 +1,10 @@
-"""The network model's side of :func:`ipsac.sweep`: tasks, and random placements for a seed axis.
+"""The network model's side of :func:`ipsac.sweep`: its adapter, tasks, and random placements.
 
-:func:`ipsac.engine.run.sweep` is one engine for both models; when the base scenario is
-an :class:`~ipsac.network.Scenario` it calls this module to solve one task
-(:func:`run_network_task`: :func:`ipsac.network.solve`, then
-:func:`ipsac.network.validate_network`) and, for a ``seed`` axis, to draw the
-users and targets of each seed (:func:`random_placement`).
+:data:`ADAPTER` tells the sweep engine (:mod:`ipsac.engine`) how to sweep an
+:class:`~ipsac.network.Scenario`: one task is :func:`ipsac.network.solve` then
+:func:`ipsac.network.validate_network` (:func:`run_network_task`); every field is a
+JSON column; a ``seed`` axis draws the users and targets of each seed
+(:func:`random_placement`, through :func:`place`). :mod:`ipsac.sweep` registers it.
 
 Placement rule (also in ``docs/figures/network/README.md``)
 --------------------------------------------------
@@ -23,7 +23,7 @@ the sweep, so at every point and for every seed **every target is sensible from
 sweep (common random numbers), so curves over another field compare like with
 like. Whether a scheme then finds a feasible schedule (reaching ``c`` in time, the
 QoS) is the scheme's business: an infeasible row is recorded as such, and
-:func:`ipsac.engine.run.seed_summary` counts it.
+:func:`ipsac.engine.result.seed_summary` counts it.
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ipsac.core.errors import ParameterError
 from ipsac.engine.adapter import JSON_COLUMN, ModelAdapter, task_record
@@ -198,8 +199,24 @@ def random_placement(
     rng = np.random.default_rng(int(seed))
     lo, hi = np.array([x0, y0]), np.array([x1, y1])
     users = lo + (hi - lo) * rng.random((sc.num_users, 2))
-    targets = np.empty((sc.num_targets, 2))
-    for j in range(sc.num_targets):
+    targets = _draw_targets(rng, sc.num_targets, c, radius, lo, hi)
+    return sc.replace(
+        users=tuple(map(tuple, users.tolist())), targets=tuple(map(tuple, targets.tolist()))
+    )
+
+
+def _draw_targets(
+    rng: np.random.Generator,
+    n: int,
+    c: NDArray[np.float64],
+    radius: float,
+    lo: NDArray[np.float64],
+    hi: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """``n`` targets, shape (n, 2) [m], uniform in the disc of ``radius`` around ``c``
+    within the box ``lo``-``hi`` (rejection: a point outside the box is redrawn)."""
+    targets = np.empty((n, 2))
+    for j in range(n):
         while True:  # a few draws: the disc mostly lies in the area
             r = radius * math.sqrt(rng.random())
             phi = 2.0 * math.pi * rng.random()
@@ -207,9 +224,7 @@ def random_placement(
             if np.all(v >= lo) and np.all(v <= hi):
                 targets[j] = v
                 break
-    return sc.replace(
-        users=tuple(map(tuple, users.tolist())), targets=tuple(map(tuple, targets.tolist()))
-    )
+    return targets
 
 
 def place(

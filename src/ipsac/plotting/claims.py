@@ -76,6 +76,8 @@ class Claim:
 
 
 def curve(result: Any, scheme: str, x: str, **fixed: Any) -> tuple[np.ndarray, np.ndarray]:
+    """A scheme's ``ok`` rows at the ``fixed`` column values, sorted by ``x``: the x
+    values and the average rates, shapes (n,) and (n,)."""
     rows = [
         r
         for r in result.rows
@@ -99,6 +101,7 @@ def paired(result: Any, a: str, b: str, x: str, **fixed: Any) -> tuple[np.ndarra
 
 
 def values(result: Any, name: str) -> list[Any]:
+    """The distinct values of a column, sorted."""
     return sorted({r[name] for r in result.rows})
 
 
@@ -120,6 +123,7 @@ def _trend(y: np.ndarray) -> tuple[str, list[int]]:
 
 
 def short_number(v: float) -> str:
+    """A number in a claim's text, in its shortest form (``%g``)."""
     return f"{v:g}"
 
 

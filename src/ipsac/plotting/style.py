@@ -1,7 +1,7 @@
 """The shared look of ipsac's plots: IEEE-column rcParams, scheme styles, axes helpers.
 
 :data:`COLUMN_WIDTH`, :data:`SCHEME_STYLES`, :func:`style`, :func:`scheme_label` and
-:func:`stamp`, and the private helpers that create, finish and annotate axes, used by
+:func:`stamp`, and the helpers that create, finish and annotate axes, used by
 the solution plots (:mod:`ipsac.letter.plotting`) and the sweep plots
 (:mod:`ipsac.plotting.sweep`). Import them from :mod:`ipsac.letter.plotting`, which
 re-exports every public name. Imports matplotlib (only the plotting modules do).
@@ -118,12 +118,14 @@ def scheme_label(scheme: str) -> str:
 
 
 def scheme_style(scheme: str) -> dict[str, Any]:
+    """Label, color, marker (and line) style of a scheme; gray for an unknown one."""
     return SCHEME_STYLES.get(
         scheme, {"label": str(scheme), "color": "0.4", "marker": "v", "zorder": 2.0}
     )
 
 
 def new_axes(ax: Axes | None, height: float = 2.4) -> Axes:
+    """``ax``, checked, or the axes of a new one-column figure ``height`` [in] tall."""
     if ax is not None:
         if not isinstance(ax, Axes):
             raise TypeError(f"ax: expected a matplotlib Axes, got {type(ax).__name__}")
@@ -139,6 +141,7 @@ def below_axes(ax: Axes) -> Any:
 
 
 def finish_axes(ax: Axes) -> None:
+    """The common last touches: tick sizes and a major grid."""
     ax.tick_params(labelsize=RC_PARAMS["xtick.labelsize"], width=0.6, length=3)
     ax.grid(True, which="major")
 
