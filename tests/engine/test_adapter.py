@@ -7,7 +7,9 @@ from __future__ import annotations
 import ast
 import dataclasses
 import math
+import multiprocessing
 from collections.abc import Mapping
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -16,8 +18,9 @@ import pytest
 from ipsac.core.errors import InfeasibleError, ParameterError
 from ipsac.engine import adapter as registry
 from ipsac.engine.adapter import ModelAdapter, adapter_for, register_model, task_record
+from ipsac.engine.cache import _Task
 from ipsac.engine.result import SweepResult
-from ipsac.engine.run import sweep
+from ipsac.engine.run import _run_task, sweep
 
 ENGINE = Path(__file__).resolve().parents[2] / "src" / "ipsac" / "engine"
 
@@ -157,6 +160,19 @@ def test_toy_runs_on_spawned_workers(toy):
     res = sweep(Toy(), GRID, ["full", "half"], workers=2, progress=False)
     assert [row["rate"] for row in res.rows] == EXPECTED
     assert CALLS == []  # every solve ran in a worker
+
+
+@pytest.mark.parametrize("method", ["forkserver", "fork"])
+def test_a_task_runs_under_other_start_methods(method):
+    """The worker function and a task (its adapter included) pickle by reference; a
+    worker needs no registration, here none at all (the toy is not registered)."""
+    if method not in multiprocessing.get_all_start_methods():
+        pytest.skip(f"no {method} start method here")
+    task = _Task(Toy(snr=3.0, bandwidth=2.0), "half", {}, TOY, "toy")
+    context = multiprocessing.get_context(method)
+    with ProcessPoolExecutor(max_workers=1, mp_context=context) as pool:
+        record = pool.submit(_run_task, task).result()
+    assert record == {"rate": 2.0, "valid": True, "seconds": 0.0, "status": "ok"}
 
 
 def test_unregistered_model_is_refused():
