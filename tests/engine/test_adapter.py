@@ -146,6 +146,13 @@ def test_toy_csv_round_trip_finds_the_model_from_the_header(toy, tmp_path):
     assert back == res and back.column("snr").dtype == float
 
 
+def test_a_csv_of_an_unregistered_model_is_refused(toy, tmp_path):
+    path = sweep(Toy(), None, workers=1, progress=False).to_csv(tmp_path / "toy.csv")
+    registry.unregister_model("toy")
+    with pytest.raises(ParameterError, match=r"toy.csv'.*model: got 'toy'"):
+        SweepResult.from_csv(path)
+
+
 def test_toy_cache_resumes(toy, tmp_path):
     first = sweep(Toy(), GRID, ["full"], workers=1, progress=False, cache_dir=tmp_path)
     CALLS.clear()
