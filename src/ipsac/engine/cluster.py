@@ -22,7 +22,7 @@ import logging
 import math
 import os
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Generator, Iterator, Sequence
 from typing import Any
 
 from ipsac.core.errors import ClusterError, IpsacError, ParameterError
@@ -92,12 +92,14 @@ class _Watch:
         self.next_look = 0.0
 
     def progress(self) -> str:
+        """How many tasks had finished, for an error message."""
         return (
             f"{self.done} of {self.total} task(s) had finished (kept in the cache, if the sweep "
             "has one: a rerun resumes)"
         )
 
     def lost(self) -> ClusterError:
+        """The error of a scheduler lost mid-sweep."""
         return ClusterError(
             f"dask: lost the connection to {self.where} mid-sweep; {self.progress()}"
         )
@@ -169,7 +171,7 @@ def _quiet(own: bool) -> Iterator[None]:
 
 def _run_dask(
     pending: Sequence[tuple[str, Any]], dask: Any, run: Callable[[Any], dict[str, Any]]
-) -> Iterator[tuple[str, dict[str, Any]]]:
+) -> Generator[tuple[str, dict[str, Any]], None, None]:
     """Run ``run(task)`` for ``(key, task)`` pairs on a cluster (an address or a
     ``distributed.Client``); yield ``(key, record)`` as they finish.
 

@@ -1,10 +1,10 @@
-"""The network model's side of :func:`ipsac.sweep`: tasks, and random placements for a seed axis.
+"""The network model's side of :func:`ipsac.sweep`: its adapter, tasks, and random placements.
 
-:func:`ipsac.engine.run.sweep` is one engine for both models; when the base scenario is
-an :class:`~ipsac.network.Scenario` it calls this module to solve one task
-(:func:`run_network_task`: :func:`ipsac.network.solve`, then
-:func:`ipsac.network.validate_network`) and, for a ``seed`` axis, to draw the
-users and targets of each seed (:func:`random_placement`).
+:data:`ADAPTER` tells the sweep engine (:mod:`ipsac.engine`) how to sweep an
+:class:`~ipsac.network.Scenario`: one task is :func:`ipsac.network.solve` then
+:func:`ipsac.network.validate_network` (:func:`run_network_task`); every field is a
+JSON column; a ``seed`` axis draws the users and targets of each seed
+(:func:`random_placement`, through :func:`place`). :mod:`ipsac.sweep` registers it.
 
 Placement rule (also in ``docs/figures/network/README.md``)
 --------------------------------------------------
@@ -23,7 +23,7 @@ the sweep, so at every point and for every seed **every target is sensible from
 sweep (common random numbers), so curves over another field compare like with
 like. Whether a scheme then finds a feasible schedule (reaching ``c`` in time, the
 QoS) is the scheme's business: an infeasible row is recorded as such, and
-:func:`ipsac.engine.run.seed_summary` counts it.
+:func:`ipsac.engine.result.seed_summary` counts it.
 """
 
 from __future__ import annotations
@@ -34,18 +34,43 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
-from ipsac.core.errors import InfeasibleError, ParameterError, SolverError
+from ipsac.core.errors import ParameterError
+from ipsac.engine.adapter import JSON_COLUMN, ModelAdapter, task_record
+from ipsac.network import dispatch
 from ipsac.network.scenario import Scenario
 from ipsac.network.schedule import MIP_GAP
+from ipsac.network.solution import NetworkSolution
+from ipsac.network.validate import validate_network
 
 __all__ = [
+    "NETWORK_RESULT_COLUMNS",
+    "ADAPTER",
     "DEFAULT_AREA",
     "PLACEMENT_MARGIN",
     "random_placement",
     "placement_radius",
     "run_network_task",
+    "base_scenario",
+    "place",
+    "task_cost",
 ]
+
+#: Columns that follow the :class:`ipsac.network.Scenario` fields (and ``seed``, when
+#: swept) in every row of a network sweep; ``upper_bound`` is the certificate's bound
+#: [bit/s/Hz] when the scheme gives one (``optimal``), NaN otherwise; ``schedule_gap``
+#: the exact scheduling's proved relative gap (0 when proved optimal, and then
+#: ``status`` is ``"ok"``; ``"gap"`` otherwise).
+NETWORK_RESULT_COLUMNS = (
+    "scheme",
+    "average_rate",
+    "upper_bound",
+    "schedule_gap",
+    "valid",
+    "seconds",
+    "status",
+)
 
 #: The journal's 1 km square, ``(x_min, y_min, x_max, y_max)`` [m].
 DEFAULT_AREA = (0.0, 0.0, 1000.0, 1000.0)
@@ -66,16 +91,17 @@ def base_scenario(params: Any) -> Scenario:
     )
 
 
-def schemes() -> Mapping[str, Any]:
-    """The network schemes' registry (:data:`ipsac.network.SCHEMES`)."""
-    from ipsac.network.dispatch import SCHEMES
-
-    return SCHEMES
-
-
-def _one_line(exc: BaseException) -> str:
-    lines = str(exc).strip().splitlines()
-    return lines[0] if lines else type(exc).__name__
+def _record(sol: NetworkSolution, t0: float) -> dict[str, Any]:
+    cert = sol.certificate or {}
+    gap = sol.schedule_gap
+    return {
+        "average_rate": float(sol.average_rate),
+        "upper_bound": float(cert.get("upper_bound", math.nan)),
+        "schedule_gap": gap,
+        "valid": bool(validate_network(sol).ok),
+        "seconds": float(sol.info.get("seconds", time.perf_counter() - t0)),
+        "status": "ok" if gap <= MIP_GAP else "gap",
+    }
 
 
 def run_network_task(sc: Scenario, scheme: str, options: Mapping[str, Any]) -> dict[str, Any]:
@@ -96,37 +122,10 @@ def run_network_task(sc: Scenario, scheme: str, options: Mapping[str, Any]) -> d
     ParameterError
         If the scheme rejects its options (an error of the sweep's specification).
     """
-    from ipsac.network.dispatch import solve
-    from ipsac.network.validate import validate_network
-
-    t0 = time.perf_counter()
-    try:
-        sol = solve(sc, scheme, **dict(options))
-    except InfeasibleError as exc:
-        status = f"infeasible: {_one_line(exc)}"
-    except SolverError as exc:
-        status = f"failed: {type(exc).__name__}: {_one_line(exc)}"
-    except ParameterError as exc:
-        raise ParameterError(f"scheme {scheme!r}: {exc}") from exc
-    else:
-        cert = sol.certificate or {}
-        gap = sol.schedule_gap
-        return {
-            "average_rate": float(sol.average_rate),
-            "upper_bound": float(cert.get("upper_bound", math.nan)),
-            "schedule_gap": gap,
-            "valid": bool(validate_network(sol).ok),
-            "seconds": float(sol.info.get("seconds", time.perf_counter() - t0)),
-            "status": "ok" if gap <= MIP_GAP else "gap",
-        }
-    return {
-        "average_rate": math.nan,
-        "upper_bound": math.nan,
-        "schedule_gap": math.nan,
-        "valid": False,
-        "seconds": time.perf_counter() - t0,
-        "status": status,
-    }
+    # dispatch.solve is looked up at call time, so that a test can stand in for it.
+    return task_record(
+        scheme, lambda: dispatch.solve(sc, scheme, **dict(options)), _record, NETWORK_RESULT_COLUMNS
+    )
 
 
 def placement_radius(points: Sequence[Scenario]) -> float:
@@ -200,8 +199,24 @@ def random_placement(
     rng = np.random.default_rng(int(seed))
     lo, hi = np.array([x0, y0]), np.array([x1, y1])
     users = lo + (hi - lo) * rng.random((sc.num_users, 2))
-    targets = np.empty((sc.num_targets, 2))
-    for j in range(sc.num_targets):
+    targets = _draw_targets(rng, sc.num_targets, c, radius, lo, hi)
+    return sc.replace(
+        users=tuple(map(tuple, users.tolist())), targets=tuple(map(tuple, targets.tolist()))
+    )
+
+
+def _draw_targets(
+    rng: np.random.Generator,
+    n: int,
+    c: NDArray[np.float64],
+    radius: float,
+    lo: NDArray[np.float64],
+    hi: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """``n`` targets, shape (n, 2) [m], uniform in the disc of ``radius`` around ``c``
+    within the box ``lo``-``hi`` (rejection: a point outside the box is redrawn)."""
+    targets = np.empty((n, 2))
+    for j in range(n):
         while True:  # a few draws: the disc mostly lies in the area
             r = radius * math.sqrt(rng.random())
             phi = 2.0 * math.pi * rng.random()
@@ -209,13 +224,11 @@ def random_placement(
             if np.all(v >= lo) and np.all(v <= hi):
                 targets[j] = v
                 break
-    return sc.replace(
-        users=tuple(map(tuple, users.tolist())), targets=tuple(map(tuple, targets.tolist()))
-    )
+    return targets
 
 
 def place(
-    points: list[Scenario], seeds: Sequence[int | None], placement: Mapping[str, Any] | None
+    points: list[Scenario], seeds: Sequence[int], placement: Mapping[str, Any] | None
 ) -> tuple[list[Scenario], dict[str, Any]]:
     """Apply each point's seed (the sweep's seed axis): the placed points and the rule used."""
     spec = dict(placement or {})
@@ -237,3 +250,56 @@ def place(
         "rule": "users uniform in area; "
         "targets uniform in area within radius of the midpoint of start and end",
     }
+
+
+# Rough relative cost per slot of the network schemes (the defaults' ordering).
+_SCHEME_COST = {
+    "straight-flight": 1.0,
+    "fly-hover-fly": 3.0,
+    "low-complexity": 10.0,
+    "penalty-sca": 30.0,
+    "optimal": 100.0,
+}
+
+
+def task_cost(sc: Scenario, scheme: str) -> float:
+    """Relative cost of a task: the slots times the scheme's rough cost per slot."""
+    return float(sc.num_slots) * _SCHEME_COST.get(scheme, 30.0)
+
+
+def _row(sc: Scenario) -> dict[str, Any]:
+    return sc.to_dict()
+
+
+def _run(sc: Scenario, scheme: str, options: Mapping[str, Any]) -> dict[str, Any]:
+    # Looked up at call time, so that a test can stand in for run_network_task.
+    return run_network_task(sc, scheme, options)
+
+
+#: The network model as the sweep engine sees it: every scenario field is a JSON
+#: column (points, lists of points).
+ADAPTER = ModelAdapter(
+    name="network",
+    params_type=Scenario,
+    params_label="ipsac.network.Scenario",
+    schemes=tuple(dispatch.SCHEMES),
+    default_schemes=("fly-hover-fly",),
+    base=base_scenario,
+    run=_run,
+    cost=task_cost,
+    result_columns=NETWORK_RESULT_COLUMNS,
+    column_types={
+        **{name: JSON_COLUMN for name in Scenario.field_names()},
+        "seed": int,
+        "scheme": str,
+        "average_rate": float,
+        "upper_bound": float,
+        "schedule_gap": float,
+        "valid": bool,
+        "seconds": float,
+        "status": str,
+    },
+    row=_row,
+    place=place,
+    placement_fields=("users", "targets"),
+)
