@@ -23,16 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 # Small parameters added to the commands of each subcommand (later options win).
 SMALL = {
     "figures": ["--quick", "--only", "3", "--no-cache", "--workers", "1"],
-    # A short certificate is still a valid bound (only looser); the sweeps solve optimal.
-    "sweep": [
-        "--set",
-        "duration=20",
-        "--no-cache",
-        "--workers",
-        "1",
-        "--option",
-        "optimal.certify_time=0.3",
-    ],
+    "sweep": ["--set", "duration=20", "--no-cache", "--workers", "1"],
     "solve": ["--set", "duration=20"],
 }
 # The same for ``ipsac network <command>``.
@@ -56,8 +47,13 @@ def small(argv: list[str]) -> list[str]:
     """``argv`` (without "ipsac") with the small parameters of its subcommand appended."""
     if argv[:1] == ["network"] and len(argv) > 1:
         return argv + SMALL_NETWORK.get(argv[1], [])
-    extra = ["--option", "certify_time=0.3"] if argv[:1] == ["solve"] and "optimal" in argv else []
-    return argv + SMALL.get(argv[0], []) + extra if argv else argv
+    if not argv:
+        return argv
+    extra = []
+    if "optimal" in " ".join(argv):  # a short certificate is still a valid bound (only looser)
+        option = "certify_time=0.3" if argv[0] == "solve" else "optimal.certify_time=0.3"
+        extra = ["--option", option] if argv[0] in ("solve", "sweep") else []
+    return argv + SMALL.get(argv[0], []) + extra
 
 
 def blocks(text: str, lang: str) -> list[str]:

@@ -1,6 +1,6 @@
 """The docs site runs as written: code blocks, examples, generated tables, claims, nav.
 
-Every ```python block of every page under ``docs/`` runs as a script in a temporary
+Every ```python block of every page of the site (``mkdocs.yml``'s nav) runs as a script in a temporary
 directory, and every ``ipsac ...`` command of its ```bash blocks through the CLI
 (machinery in ``doc_blocks.py``, shared with ``test_readme.py``); so does every
 script in ``examples/``. Blocks and examples that take more than a few seconds are
@@ -23,7 +23,10 @@ from doc_blocks import ROOT, blocks, ipsac_commands, run_commands, run_script, s
 from ipsac.letter.figures.make import check_claims, claims_markdown, read_results
 
 DOCS = ROOT / "docs"
-PAGES = sorted(p.relative_to(DOCS).as_posix() for p in DOCS.rglob("*.md"))
+NAV = re.findall(r":\s+([\w/.-]+\.md)$", (ROOT / "mkdocs.yml").read_text(), flags=re.M)
+# The pages of the site (a page missing from a branch, written by another helper, is
+# skipped here; test_nav_lists_every_page_once holds ours).
+PAGES = [page for page in NAV if (DOCS / page).is_file()]
 EXAMPLES = sorted(p.name for p in (ROOT / "examples").glob("*.py"))
 
 # Blocks (page, index) and examples that take more than a few seconds on 2 cores.
@@ -33,8 +36,15 @@ SLOW_BLOCKS = {
     ("tutorials/monte-carlo.md", 0),  # 16 network solves
     ("tutorials/cluster.md", 0),  # a Dask LocalCluster
 }
-SLOW_BASH = {"tutorials/monte-carlo.md", "getting-started.md"}
-SLOW_EXAMPLES = {"monte_carlo.py", "letter_edit_and_run.py"}
+SLOW_BASH = {
+    "getting-started.md",  # the letter's figures and sweeps
+    "tutorials/monte-carlo.md",
+    "tutorials/network.md",
+    "theory/network.md",
+    "reproducing/letter.md",  # ipsac figures, twice
+    "reproducing/network.md",  # ipsac network figures
+}
+SLOW_EXAMPLES = {"monte_carlo.py", "letter_edit_and_run.py", "network_edit_and_run.py"}
 
 
 def _text(page: str) -> str:
@@ -42,21 +52,17 @@ def _text(page: str) -> str:
 
 
 def _params(cases, slow):
-    return [pytest.param(*c, marks=pytest.mark.slow) if c in slow else c for c in cases]
+    return [pytest.param(*c, marks=[pytest.mark.slow] if c in slow else []) for c in cases]
 
 
 PYTHON_BLOCKS = [(page, i) for page in PAGES for i in range(len(blocks(_text(page), "python")))]
-BASH_PAGES = [
-    page for page in PAGES if any(ipsac_commands(b) for b in blocks(_text(page), "bash"))
-]
+BASH_PAGES = [page for page in PAGES if any(ipsac_commands(b) for b in blocks(_text(page), "bash"))]
 
 
 def test_the_docs_have_code_to_run():
     # a broken block regex or page glob would make the tests below pass vacuously
     assert len(PYTHON_BLOCKS) >= 8 and "tutorials/letter.md" in BASH_PAGES
-    assert {"letter_edit_and_run.py", "network_edit_and_run.py", "monte_carlo.py"} <= set(
-        EXAMPLES
-    )
+    assert {"letter_edit_and_run.py", "network_edit_and_run.py", "monte_carlo.py"} <= set(EXAMPLES)
 
 
 @pytest.mark.parametrize(("page", "index"), _params(PYTHON_BLOCKS, SLOW_BLOCKS))
@@ -110,8 +116,8 @@ def test_committed_claims_are_the_computed_ones():
 
 
 def test_nav_lists_every_page_once():
-    nav = re.findall(r":\s+([\w/.-]+\.md)$", (ROOT / "mkdocs.yml").read_text(), flags=re.M)
-    assert len(nav) == len(set(nav))
+    nav = NAV
+    assert len(nav) == len(set(nav)) and len(nav) >= 25
     # pages written by other helpers may be missing in a single branch; ours must exist
     theirs = {
         "tutorials/bring-your-own.md",

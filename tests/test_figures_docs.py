@@ -1,7 +1,8 @@
 """Every figure file the docs name is one that the quick runs of both models write.
 
 The names come from the docs, not from the code: paths under ``docs/figures/`` that
-``README.md`` and ``docs/*.md`` link to, the names with a file suffix in the
+``README.md`` and the pages under ``docs/`` link to (``../figures/...`` from a page one
+folder down), the names with a file suffix in the
 markdown files under ``docs/figures/``, and the stems of their figure tables (a
 first cell such as ``| `fig3_trajectories` |`` stands for its PNG, PDF and CSV;
 ``(+ `_summary.csv`)`` after it adds ``<stem>_summary.csv``). Then
@@ -28,9 +29,10 @@ _SUFFIX = r"\.(?:png|pdf|csv|md)"
 def documented_files() -> set[str]:
     """Paths relative to ``docs/figures`` of every figure file the docs name."""
     names: set[str] = set()
-    for doc in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+    for doc in [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]:
         text = doc.read_text(encoding="utf-8")
         names |= set(re.findall(rf"docs/figures/([\w/-]+{_SUFFIX})", text))
+        names |= set(re.findall(rf"\]\(\.\./figures/([\w/-]+{_SUFFIX})\)", text))
     for doc in sorted(FIGURES.rglob("*.md")):
         rel = doc.parent.relative_to(FIGURES)
         text = doc.read_text(encoding="utf-8")

@@ -1,146 +1,110 @@
-"""The README runs as written, and its claims table is the one the code computes.
+"""The README runs as written, and every rate in its schemes tables has a source.
 
-Python blocks are saved as scripts in a temporary directory and run in a fresh
-interpreter (so a sweep's "spawn" workers re-import them, as they would for a
-user). Bash blocks: every ``ipsac ...`` command runs through ``ipsac.cli.main.main``
-in one subprocess, with synopsis brackets (``[--quick]``) dropped and small
-parameters added so that the whole file stays fast; ``pip``/``pytest`` lines are
-not run. The claims table between the README's markers must equal
-``docs/figures/claims.md`` and what :func:`ipsac.letter.figures.make.check_claims` gives on the
-committed CSVs of ``docs/figures``.
+Python blocks run as scripts in a temporary directory, and the ``ipsac ...``
+commands of its bash blocks through the CLI (machinery in ``doc_blocks.py``, shared
+with ``test_docs.py``). The rates tables: the letter's rates are computed here from
+the defaults, the network's cheap schemes and Algorithm 1 are read from the
+committed ``bench/results/`` files, and the network's ``optimal`` is computed here
+(slow). The letter's claims table lives on the Reproducing page
+(``tests/test_docs.py`` checks it).
 """
 
 from __future__ import annotations
 
-import json
-import os
+import csv
 import re
-import shlex
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
+from doc_blocks import ROOT, blocks, ipsac_commands, run_commands, run_script, small
 
-from ipsac.letter.figures.make import check_claims, claims_markdown, read_results
+import ipsac
+from ipsac.network import Scenario
+from ipsac.network import solve as network_solve
 
-ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text(encoding="utf-8")
-BEGIN, END = "<!-- claims:begin -->\n", "<!-- claims:end -->"
-
-# Small parameters added to the commands of each subcommand (later options win).
-_SMALL = {
-    "figures": ["--quick", "--only", "3", "--no-cache", "--workers", "1"],
-    # A short certificate is still a valid bound (only looser); the sweeps solve optimal.
-    "sweep": [
-        "--set",
-        "duration=20",
-        "--no-cache",
-        "--workers",
-        "1",
-        "--option",
-        "optimal.certify_time=0.3",
-    ],
-    "solve": ["--set", "duration=20"],
-}
-# The same for ``ipsac network <command>``.
-_SMALL_NETWORK = {
-    "solve": ["--set", "duration=20", "--set", "frame_length=20"],
-    "figures": [
-        "--quick",
-        "--only",
-        "8a",
-        "--scheme",
-        "penalty-sca",
-        "--no-cache",
-        "--workers",
-        "1",
-    ],
-}
+RESULTS = ROOT / "bench" / "results"
 
 
-def _small(argv: list[str]) -> list[str]:
-    if argv[:1] == ["network"] and len(argv) > 1:
-        return argv + _SMALL_NETWORK.get(argv[1], [])
-    extra = ["--option", "certify_time=0.3"] if argv[:1] == ["solve"] and "optimal" in argv else []
-    return argv + _SMALL.get(argv[0], []) + extra if argv else argv
+def _table(title: str) -> dict[str, str]:
+    """``scheme -> printed rate`` of the README table that follows the line ``title``."""
+    after = README.split(title, 1)[1]
+    table = re.search(r"^\|.*?(?=\n\n)", after, flags=re.S | re.M)
+    assert table is not None
+    rows = {}
+    for line in table.group(0).splitlines()[2:]:
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        rows[cells[0].strip("`")] = cells[-1]
+    return rows
 
 
-def _blocks(lang: str) -> list[str]:
-    return re.findall(rf"^```{lang}\n(.*?)^```", README, flags=re.S | re.M)
+LETTER = _table("Letter (Section IV's defaults")
+NETWORK = _table("Network (the journal's defaults")
 
 
-def _env() -> dict[str, str]:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "src"), env.get("PYTHONPATH", "")]).rstrip(
-        os.pathsep
-    )
-    env["MPLBACKEND"] = "Agg"
-    return env
+def _printed(value: float, text: str) -> bool:
+    """``value`` rounded to the decimals of ``text`` reads ``text``."""
+    decimals = len(text.split(".")[1])
+    return f"{value:.{decimals}f}" == text
 
 
-def _ipsac_commands(block: str) -> list[list[str]]:
-    """The ``ipsac ...`` commands of a bash block, as argument lists (without "ipsac")."""
-    text = re.sub(r"\\\n\s*", " ", block)  # line continuations
-    commands = []
-    for line in text.splitlines():
-        line = line.split("#", 1)[0]
-        for part in line.split("&&"):
-            words = shlex.split(
-                re.sub(r"\[--[^\]]*\]", " ", part)
-            )  # drop synopsis brackets ([--opt ...])
-            if words and words[0] == "ipsac":
-                commands.append(words[1:])
-    return commands
+def _csv_rows(name: str) -> list[dict[str, str]]:
+    with open(RESULTS / name, encoding="utf-8", newline="") as fh:
+        return list(csv.DictReader(line for line in fh if not line.startswith("#")))
 
 
 def test_readme_has_code_blocks():
-    assert _blocks("python") and _blocks("bash")
-    assert any(_ipsac_commands(b) for b in _blocks("bash"))
+    assert blocks(README, "python") and blocks(README, "bash")
+    assert any(ipsac_commands(b) for b in blocks(README, "bash"))
+    assert len(README.splitlines()) <= 160  # a newcomer reads it in one sitting
 
 
-@pytest.mark.parametrize("index", range(len(_blocks("python"))))
+@pytest.mark.parametrize("index", range(len(blocks(README, "python"))))
 def test_python_block_runs_as_a_script(index, tmp_path):
-    script = tmp_path / f"readme_block_{index}.py"
-    script.write_text(_blocks("python")[index], encoding="utf-8")
-    out = subprocess.run(
-        [sys.executable, str(script)],
-        cwd=tmp_path,
-        env=_env(),
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert out.returncode == 0, out.stderr[-3000:]
-    assert "Error" not in out.stderr, out.stderr[-3000:]
+    run_script(blocks(README, "python")[index], tmp_path, f"readme_block_{index}.py")
 
 
+@pytest.mark.slow  # ipsac figures, a certified solve and a sweep: about a minute
 def test_bash_block_commands_run(tmp_path):
-    commands = [_small(argv) for block in _blocks("bash") for argv in _ipsac_commands(block)]
-    code = (
-        "import json, sys\n"
-        "from ipsac.cli.main import main\n"
-        "for argv in json.loads(sys.argv[1]):\n"
-        "    rc = main(argv)\n"
-        "    if rc != 0:\n"
-        "        sys.exit(f'ipsac {\" \".join(argv)} exited with {rc}')\n"
-    )
-    out = subprocess.run(
-        [sys.executable, "-c", code, json.dumps(commands)],
-        cwd=tmp_path,
-        env=_env(),
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert out.returncode == 0, out.stderr[-3000:]
+    commands = [small(argv) for block in blocks(README, "bash") for argv in ipsac_commands(block)]
+    run_commands(commands, tmp_path)
 
 
-def test_readme_claims_table_is_the_computed_one():
-    assert README.count(BEGIN) == 1 and README.count(END) == 1
-    table = README.split(BEGIN, 1)[1].split(END, 1)[0]
-    committed = (ROOT / "docs" / "figures" / "claims.md").read_text(encoding="utf-8")
-    assert table == committed
-    results = read_results(ROOT / "docs" / "figures")
-    assert sorted(results) == ["2a", "2b", "2c", "3"]  # every sweep figure's CSV is there
-    assert committed == claims_markdown(check_claims(results))
+def test_letter_rates_are_the_computed_ones():
+    assert set(LETTER) == set(ipsac.SCHEMES)  # every scheme, none invented
+    p = ipsac.SystemParams()
+    for scheme, text in LETTER.items():
+        options = {"certify": False} if scheme == "optimal" else {}
+        rate = ipsac.solve(p, scheme, **options).average_rate
+        assert _printed(rate, text), (scheme, rate, text)
+
+
+def test_letter_bound_is_the_committed_one():
+    defaults = next(r for r in _csv_rows("certificate_2s.csv") if r["figure"] == "defaults")
+    assert f"certified bound on the defaults is {float(defaults['upper_bound']):.9f}" in " ".join(
+        README.split()
+    )
+    rate = float(defaults["rate"])
+    assert _printed(rate, LETTER["optimal"])
+
+
+def test_network_rates_are_the_committed_ones():
+    assert set(NETWORK) == set(ipsac.network.SCHEMES)
+    cheap = {
+        r["scheme"]: float(r["rate"])
+        for r in _csv_rows("network_heuristics_after.csv")
+        if r["case"] == "defaults" and r["options"] == "{}"
+    }
+    for scheme in ("straight-flight", "fly-hover-fly", "low-complexity"):
+        assert _printed(cheap[scheme], NETWORK[scheme]), scheme
+    sca = next(
+        float(r["rate"])
+        for r in _csv_rows("network_sca_scan.csv")
+        if r["scenario"] == "defaults" and float(r["eta0_value"]) == 1e6 and r["shrink"] == "0.3"
+    )
+    assert _printed(sca, NETWORK["penalty-sca"])
+
+
+@pytest.mark.slow
+def test_network_optimal_rate_is_the_computed_one():
+    rate = network_solve(Scenario(), "optimal", certify=False).average_rate
+    assert _printed(rate, NETWORK["optimal"]), rate

@@ -101,9 +101,7 @@ def certificate_points() -> str:
                 continue
             changes = json.loads(r["changes"])
             seconds = float(slow[key]["seconds"]) if key in slow else float("nan")
-            cells[(changes[row_key], changes[col_key])] = (
-                f"{_g(float(r['gap']))} / {seconds:.0f} s"
-            )
+            cells[(changes[row_key], changes[col_key])] = f"{_g(float(r['gap']))} / {seconds:.0f} s"
         row_values = sorted({k[0] for k in cells})
         col_values = sorted({k[1] for k in cells})
         table = markdown_table(
