@@ -5,7 +5,9 @@ interpreter (so a sweep's "spawn" workers re-import them, as they would for a us
 Bash blocks: every ``ipsac ...`` command runs through ``ipsac.cli.main.main`` in one
 subprocess, with synopsis brackets (``[--quick]``) dropped and small parameters added
 (:data:`SMALL`) so that the files stay fast; other commands (``pip``, ``pytest``,
-``mkdocs``) are not run.
+``mkdocs``) are not run. A ```toml block whose first line is a comment naming a
+file (``# s.toml``) is written to that file first, so that a page can show the
+config its ``--config s.toml`` reads.
 """
 
 from __future__ import annotations
@@ -61,6 +63,17 @@ def blocks(text: str, lang: str) -> list[str]:
     return re.findall(rf"^```{lang}\n(.*?)^```", text, flags=re.S | re.M)
 
 
+def config_files(text: str) -> dict[str, str]:
+    """``name -> content`` of the ```toml blocks of ``text`` that start with ``# NAME.toml``."""
+    out = {}
+    for block in blocks(text, "toml"):
+        first = block.split("\n", 1)[0]
+        match = re.fullmatch(r"#\s*([\w.-]+\.toml)\s*", first)
+        if match:
+            out[match.group(1)] = block
+    return out
+
+
 def env() -> dict[str, str]:
     """The environment of a run: this checkout's ``src`` first, matplotlib headless."""
     out = dict(os.environ)
@@ -101,8 +114,18 @@ def run_script(code: str, directory: Path, name: str, timeout: float = 300) -> N
     assert "Error" not in out.stderr, out.stderr[-3000:]
 
 
-def run_commands(commands: list[list[str]], directory: Path, timeout: float = 600) -> None:
-    """Run ``ipsac`` commands (argument lists) in one subprocess in ``directory``."""
+def run_commands(
+    commands: list[list[str]],
+    directory: Path,
+    timeout: float = 600,
+    files: dict[str, str] | None = None,
+) -> None:
+    """Run ``ipsac`` commands (argument lists) in one subprocess in ``directory``.
+
+    ``files`` (``name -> content``, from :func:`config_files`) are written there first.
+    """
+    for name, content in (files or {}).items():
+        (directory / name).write_text(content, encoding="utf-8")
     code = (
         "import json, sys\n"
         "from ipsac.cli.main import main\n"

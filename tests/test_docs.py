@@ -18,7 +18,15 @@ import re
 from pathlib import Path
 
 import pytest
-from doc_blocks import ROOT, blocks, ipsac_commands, run_commands, run_script, small
+from doc_blocks import (
+    ROOT,
+    blocks,
+    config_files,
+    ipsac_commands,
+    run_commands,
+    run_script,
+    small,
+)
 
 from ipsac.letter.figures.make import check_claims, claims_markdown, read_results
 
@@ -73,14 +81,26 @@ def test_python_block_runs(page, index, tmp_path):
 
 @pytest.mark.parametrize("page", _params([(p,) for p in BASH_PAGES], {(p,) for p in SLOW_BASH}))
 def test_bash_block_commands_run(page, tmp_path):
-    commands = [small(argv) for b in blocks(_text(page), "bash") for argv in ipsac_commands(b)]
-    run_commands(commands, tmp_path)
+    text = _text(page)
+    commands = [small(argv) for b in blocks(text, "bash") for argv in ipsac_commands(b)]
+    run_commands(commands, tmp_path, files=config_files(text))
 
 
 @pytest.mark.parametrize("name", _params([(n,) for n in EXAMPLES], {(n,) for n in SLOW_EXAMPLES}))
 def test_example_runs(name, tmp_path):
     code = (ROOT / "examples" / name).read_text(encoding="utf-8")
     run_script(code, tmp_path, name)
+
+
+def test_config_blocks_are_written_for_the_commands(tmp_path):
+    page = "```toml\n# s.toml\ngain_threshold = 4e-5\n```\n```toml\nnot = 'a file'\n```\n"
+    files = config_files(page)
+    assert files == {"s.toml": "# s.toml\ngain_threshold = 4e-5\n"}
+    run_commands([["network", "summary", "--config", "s.toml"]], tmp_path, files=files)
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(AssertionError):  # without the file the command fails
+        run_commands([["network", "summary", "--config", "s.toml"]], empty, files={})
 
 
 def _hook():
