@@ -2,6 +2,8 @@ site_name: ipsac
 site_description: UAV trajectory and beamforming optimization for integrated periodic sensing and communication
 repo_name: ipsac
 docs_dir: docs
+exclude_docs: |
+  hooks/
 strict: true
 validation:
   omitted_files: info

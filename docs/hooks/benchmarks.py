@@ -116,8 +116,9 @@ def network_heuristics() -> str:
     """The cheap network schemes on the defaults and the figure cases (after issue 18)."""
     rows = []
     for r in read_rows("network_heuristics_after.csv"):
-        rate = f"{float(r['rate']):.4f}" if r["rate"] else r["error"]
-        rows.append([r["case"], r["scheme"], r["options"], rate, r["seconds"], r["peak_rss_mb"]])
+        rate = f"{float(r['rate']):.4f}" if r["rate"] else r["error"].split(":", 1)[0]
+        options = "" if r["options"] == "{}" else f"`{r['options']}`"
+        rows.append([r["case"], r["scheme"], options, rate, r["seconds"], r["peak_rss_mb"]])
     return markdown_table(
         ["case", "scheme", "options", "rate [bit/s/Hz]", "wall s", "peak RSS [MB]"], rows
     )
