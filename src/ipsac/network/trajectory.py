@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ipsac.core.errors import ParameterError, SolverError
+from ipsac.network import validate
 from ipsac.network.scenario import Scenario
 
 __all__ = ["project_trajectory", "is_feasible_trajectory", "ensure_valid", "SPEED_MARGIN"]
@@ -204,9 +205,7 @@ def ensure_valid(sol):
         Naming the scheme and every failed check with its detail: a scheme never
         returns a solution its validator rejects.
     """
-    from ipsac.network.validate import validate_network
-
-    report = validate_network(sol)
+    report = validate.validate_network(sol)
     if not report.ok:
         failed = "; ".join(f"{c.name}: {c.detail}" for c in report.failed)
         raise SolverError(f"{sol.scheme}: the solution fails validation ({failed})")

@@ -30,6 +30,7 @@ from ipsac.core.errors import InfeasibleError
 from ipsac.network import model
 from ipsac.network.scenario import Scenario
 from ipsac.network.schedule import Schedule, schedule
+from ipsac.network.solution import NetworkSolution
 
 __all__ = ["FrameScheduler"]
 
@@ -136,8 +137,6 @@ class FrameScheduler:
         InfeasibleError
             Some frame has no feasible schedule.
         """
-        from ipsac.network.solution import NetworkSolution
-
         sched = self.schedule(q)
         info = dict(info or {})
         info["scheduling_seconds"] = sched.seconds
