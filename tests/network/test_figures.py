@@ -93,13 +93,13 @@ def test_nearest_user_claim_counts_every_isac_slot():
     sc = Scenario()
     near = [int(np.argmin(np.hypot(*(sc.user_xy - v).T))) for v in sc.target_xy]
     far = [(k + 2) % sc.num_users for k in near]
-    rows = lambda users: (
-        [
+
+    def rows(users):
+        return [
             {"scheme": "penalty-sca", "user": k, "target": j, "panel": {}}
             for j, k in enumerate(users)
-        ]
-        + [{"scheme": "penalty-sca", "user": 0, "target": -1, "panel": {}}]
-    )
+        ] + [{"scheme": "penalty-sca", "user": 0, "target": -1, "panel": {}}]
+
     for users, verdict in ((near, "yes"), (far, "no"), (near[:2] + far[2:], "mixed")):
         claims = check_network_claims({"3": {"scenario": sc, "rows": rows(users)}})
         assert _verdict(claims, "The UAV serves the user nearest") == verdict
@@ -308,12 +308,14 @@ def test_running_min_bound_only_over_provably_monotone_points():
 
 
 def test_rate_figures_say_their_bound_is_a_running_minimum(tmp_path, monkeypatch):
-    import ipsac.network.figures.panels as panels
+    import ipsac.network.figures.rates as rates
     from ipsac.engine.run import SweepResult
     from ipsac.network.figures.make import NETWORK_FIGURES
 
     drawn = {}
-    monkeypatch.setattr(panels, "_save", lambda fig, out, stem: drawn.setdefault(stem, fig) and [])
+    monkeypatch.setattr(
+        rates, "save_png_pdf", lambda fig, out, stem: drawn.setdefault(stem, fig) and []
+    )
     figs = {f.key: f for f in NETWORK_FIGURES}
 
     def result(x, values):
@@ -335,10 +337,10 @@ def test_rate_figures_say_their_bound_is_a_running_minimum(tmp_path, monkeypatch
         ]
         return SweepResult(rows=tuple(rows), columns=tuple(rows[0]), inputs={}, version="test")
 
-    panels.draw_rate_figure(
+    rates.draw_rate_figure(
         figs["9b"], result("gain_threshold", [(2e-9, 11.0), (4e-9, 11.2)]), tmp_path, False
     )
-    panels.draw_rate_figure(
+    rates.draw_rate_figure(
         figs["8b"], result("duration", [(40.0, 11.0), (80.0, 11.2)]), tmp_path, False
     )
     ax9, ax8 = (
@@ -362,7 +364,7 @@ def test_quick_stamp_keeps_a_figure_title():
     from ipsac.letter.plotting import stamp
     from ipsac.network import solve
     from ipsac.network.figures.make import NETWORK_FIGURES
-    from ipsac.network.plotting import plot_trajectory_schedule
+    from ipsac.network.figures.plots import plot_trajectory_schedule
 
     fig7 = {f.key: f for f in NETWORK_FIGURES}["7"]
     sol = solve(Scenario(duration=20.0, frame_length=20.0, slot=1.0), "straight-flight")

@@ -97,7 +97,7 @@ def check_against_brute_force(sc, q):
 
 def test_brute_force_random_instances(rng):
     feasible = binding = 0
-    for trial in range(30):
+    for _trial in range(30):
         k, j = int(rng.integers(1, 3)), int(rng.integers(1, 3))
         nl = 3 if k * j < 4 else 2 + int(rng.integers(0, 2))
         sc = tiny(rng, k, j, nl, frames=2, min_rate=0.0)
@@ -332,7 +332,7 @@ def test_min_slots_cut_against_subsets(rng):
     """The cut "user k is served in at least m_k slots" of the merged MILP: m_k is the
     smallest size of a set of slots whose R^C_k reach the need, found here by trying
     every set of slots (classes expanded), so it never cuts off a schedule."""
-    from ipsac.network.schedule import _min_slots
+    from ipsac.network.schedule_milp import min_slots
 
     for _ in range(40):
         classes, k = int(rng.integers(1, 5)), int(rng.integers(1, 4))
@@ -340,7 +340,7 @@ def test_min_slots_cut_against_subsets(rng):
         count = rng.integers(1, 3, classes)
         slots = np.repeat(rc, count, axis=0)
         need = float(rng.uniform(0.5, slots.sum(axis=0).max() * 1.1))
-        got = _min_slots(rc, count.astype(float), need)
+        got = min_slots(rc, count.astype(float), need)
         for user in range(k):
             sizes = [
                 len(s)

@@ -2,11 +2,12 @@
 
 Each figure is sweep (or a few solves) + plot + save: a CSV with the numbers behind
 it, a PNG and a PDF, written by :func:`make_network_figures`. The journal did not
-publish its values; the axes below are ipsac's (``docs/network.md``). Every figure
-starts from the default scenario of ``docs/network.md`` (the coordinates of the
-journal's figures are not given: the default users, targets, ``q_I`` and ``q_F``
-are assumed), with ``T = 40 s`` unless the axis is ``T``, and marks the default
-point (``Gamma = 6e-5``, ``T_L = 20 s``) with a star.
+publish its values; the axes below are ipsac's. Every figure starts from the default
+scenario (the journal's figures give no coordinates), with ``T = 40 s`` unless the
+axis is ``T``, and marks the default point (``Gamma = 6e-5``, ``T_L = 20 s``) with a
+star. Fig. 7 uses ``Gamma = 1e-4`` for the printed, infeasible ``1e-3``, and the
+bounds drawn with ``optimal`` are running minima along the provably monotone axes:
+both are argued in ``docs/theory/network.md``, "Figures".
 
 =====  ================================================  ======================================
 key    what                                               schemes
@@ -14,49 +15,22 @@ key    what                                               schemes
 3      trajectories, Gamma in {0, 2e-5, 6e-5, 12e-5}      penalty-sca, fly-hover-fly, straight-flight
 4      rate vs Gamma (0..1.2e-4), T_L in {20, 5} s         + optimal (with its bound)
 5      trajectories, T_L in {40, 20, 10, 5} s              the first of penalty-sca, optimal, FHF
-6      rate vs sensing frequency 1/T_L, Gamma in           penalty-sca, optimal, FHF, SF
-       {2e-5, 6e-5, 1e-4}
-7      trajectory, speed, schedule and two sensing slots'  the first of penalty-sca, optimal, FHF
-       beam patterns, T = T_L = 40 s, Gamma = 1e-4 (the
-       printed 1e-3 = M P_max / H^2 is sensible only from
-       directly above a target: see below)
+6      rate vs 1/T_L, Gamma in {2e-5, 6e-5, 1e-4}          penalty-sca, optimal, FHF, SF
+7      trajectory, speed, schedule, two beam patterns,     the first of penalty-sca, optimal, FHF
+       T = T_L = 40 s, Gamma = 1e-4
 8a     rate with Lemma 2's bound vs the true rate vs M     the first of penalty-sca, optimal, FHF
-8b     rate vs T (40..240 s)                               penalty-sca, optimal (with its bound),
-                                                          low-complexity, FHF, SF
-9a     trajectories with sensing path-loss exponent 4,     penalty-sca, FHF, SF
-       Gamma = 8e-9
+8b     rate vs T (40..240 s)                               penalty-sca, optimal, low-complexity, FHF, SF
+9a     trajectories, path-loss exponent 4, Gamma = 8e-9   penalty-sca, FHF, SF
 9b     rate vs Gamma with exponent 4                       penalty-sca, optimal, FHF, SF
-mc     Monte Carlo: rate vs Gamma over 32 random           low-complexity, FHF, SF
-       placements in the 1 km square (seed axis), mean
-       and 95% CI
+mc     rate vs Gamma over 32 random placements in the      low-complexity, FHF, SF
+       1 km square: mean and 95% CI
 =====  ================================================  ======================================
 
-Fig. 7's Gamma. The journal prints Gamma = 1e-3 for Fig. 7; at H = 40 m,
-M P_max / H^2 = 16 x 0.1 / 1600 = 1e-3 exactly, so every target can be sensed only
-from the single point above it (sensing radius 0), which no trajectory of a 2-D
-flight with four targets and slots of positive length meets with margin: a
-misprint. ipsac uses Gamma = 1e-4 (sensing radius 120 m), the printed mantissa
-with the exponent of the other figures' values, and says so on the figure.
-
-Bounds. A figure that draws ``optimal`` draws its certificate's upper bound too;
-along Gamma and ``frame_length`` it draws, at each point, the smallest bound of any
-point whose optimum is provably no smaller (a smaller Gamma, a period that is a
-whole multiple: :func:`running_min_bound`), and its legend says so. Along T the
-optimum is not provably monotone, and each point's own bound is drawn; along M it
-provably never falls, but no figure draws a bound over M
-(``docs/figures/network/README.md`` argues each axis).
-
-Schemes. ``schemes=None`` asks for every scheme a figure names; a scheme missing
-from :data:`ipsac.network.SCHEMES` (its branch not merged) is then a
-:class:`~ipsac.core.errors.ParameterError` naming it. Give ``schemes`` to draw a subset
-(the figures then use the schemes they name that are in it).
-
-Layout: this module holds the table of the figures (:data:`NETWORK_FIGURES`) and the
-driver :func:`make_network_figures`; the figure record :class:`NetworkFigure` and the
-makers of each kind of figure (with :func:`read_slots`, :func:`bound_gap`) live in
-:mod:`ipsac.network.figures.panels`, the claims checked on their numbers
-(:func:`check_network_claims`, :data:`PRIMARY_SCHEMES`) in :mod:`ipsac.network.figures.claims`;
-all are re-exported here.
+``schemes=None`` asks for every scheme a figure names; a scheme missing from
+:data:`ipsac.network.SCHEMES` is then a :class:`~ipsac.core.errors.ParameterError`
+naming it. Give ``schemes`` to draw a subset. The makers of each kind of figure are in
+:mod:`ipsac.network.figures.panels` and :mod:`ipsac.network.figures.rates`, the
+claims in :mod:`ipsac.network.figures.claims`.
 """
 
 from __future__ import annotations
@@ -68,26 +42,30 @@ from pathlib import Path
 from typing import Any
 
 from ipsac.core.errors import ParameterError
+from ipsac.core.files import atomic_write_text
+from ipsac.engine.run import SweepResult
+from ipsac.network import dispatch
 from ipsac.network.figures.claims import PRIMARY_SCHEMES, check_network_claims
 from ipsac.network.figures.panels import (
     FIG7_GAIN_THRESHOLD,
+    MC_AREA,
     NetworkFigure,
-    _atomic_write,
-    _fig7,
-    _fig8a,
-    _mc,
-    _rate_figure,
-    _trajectory_figure,
+    bound_gap,
+    make_fig7,
+    make_fig8a,
+    make_trajectory_figure,
     read_slots,
+)
+from ipsac.network.figures.rates import (
+    draw_mc_figure,
+    draw_rate_figure,
+    make_mc_figure,
+    make_rate_figure,
     running_min_bound,
 )
 from ipsac.network.scenario import Scenario
 from ipsac.plotting.claims import claims_markdown
 from ipsac.plotting.output import progress_enabled
-
-# Re-exported for the tests (explicit ``as`` form).
-from ipsac.network.figures.panels import MC_AREA as MC_AREA
-from ipsac.network.figures.panels import bound_gap as bound_gap
 
 __all__ = [
     "NetworkFigure",
@@ -95,10 +73,13 @@ __all__ = [
     "NETWORK_FIGURE_KEYS",
     "PRIMARY_SCHEMES",
     "FIG7_GAIN_THRESHOLD",
+    "MC_AREA",
     "make_network_figures",
     "redraw_network_figures",
     "check_network_claims",
     "running_min_bound",
+    "read_slots",
+    "bound_gap",
 ]
 
 _ALL_RATE = ("penalty-sca", "optimal", "fly-hover-fly", "straight-flight")
@@ -247,8 +228,7 @@ def _select(only: str | Iterable[str] | None) -> list[str]:
 
 def _schemes_for(fig: NetworkFigure, selection: Sequence[str] | None) -> list[str]:
     """The schemes a figure draws; a missing one is a clear error."""
-    from ipsac.network.dispatch import SCHEMES
-
+    SCHEMES = dispatch.SCHEMES
     if selection is None:
         wanted = list(fig.schemes)
         if fig.single:  # the first that is registered; error only if none is
@@ -279,8 +259,7 @@ def _schemes_for(fig: NetworkFigure, selection: Sequence[str] | None) -> list[st
 def _check_selection(schemes: Sequence[str] | None) -> list[str] | None:
     if schemes is None:
         return None
-    from ipsac.network.dispatch import SCHEMES
-
+    SCHEMES = dispatch.SCHEMES
     chosen = [schemes] if isinstance(schemes, str) else list(schemes)
     bad = [s for s in chosen if s not in SCHEMES]
     if bad or not chosen:
@@ -320,7 +299,7 @@ def make_network_figures(
         Passed to :func:`ipsac.engine.run.sweep` for the rate and Monte Carlo figures
         (trajectory figures solve their few points serially, uncached).
     scenario : Scenario, optional
-        Base scenario; default the journal's defaults (``docs/network.md``).
+        Base scenario; default the journal's defaults (``docs/theory/network.md``).
     schemes : sequence of str, optional
         Draw only these schemes (module docstring); default every scheme a figure names.
     options : mapping, optional
@@ -346,42 +325,63 @@ def make_network_figures(
     figs = {f.key: f for f in NETWORK_FIGURES}
     plan = {k: _schemes_for(figs[k], selection) for k in keys}  # every error before any work
     opts = dict(options or {})
-    out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ParameterError(f"out_dir: cannot create {str(out)!r}: {exc.strerror or exc}") from exc
-
+    out = _out_dir(out_dir)
     announce = progress_enabled(progress)
+    run = {
+        "workers": workers,
+        "dask": dask,
+        "progress": progress,
+        "cache_dir": None if cache_dir is None else Path(cache_dir),
+    }
     written: list[Path] = []
     results: dict[str, Any] = {}
     for key in keys:
         fig, used = figs[key], plan[key]
-        run = {
-            "workers": workers,
-            "dask": dask,
-            "progress": progress,
-            "cache_dir": None if cache_dir is None else Path(cache_dir),
-        }
         if announce:
             print(
                 f"ipsac network figures: {fig.stem} ({', '.join(used)}){' (quick)' if quick else ''}",
                 file=sys.stderr,
                 flush=True,
             )
-        if fig.kind == "rate":
-            paths, results[key] = _rate_figure(fig, base, out, quick, used, opts, run)
-        elif fig.kind == "mc":
-            paths, results[key] = _mc(fig, base, out, quick, used, opts, run)
-        elif fig.kind == "trajectory":
-            paths, results[key] = _trajectory_figure(fig, base, out, quick, used, opts)
-        elif fig.kind == "fig7":
-            paths, results[key] = _fig7(fig, base, out, quick, used, opts)
-        else:
-            paths = _fig8a(fig, base, out, quick, used, opts)
+        paths, result = _make_one(fig, base, out, quick, used, opts, run)
+        if fig.kind != "fig8a":
+            results[key] = result
         written += paths
     _load_missing(results, out, keys)
     return written + _write_claims(out, results, quick)
+
+
+def _out_dir(out_dir: str | PathLike[str]) -> Path:
+    """``out_dir`` as a Path, created if missing."""
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(f"out_dir: cannot create {str(out)!r}: {exc.strerror or exc}") from exc
+    return out
+
+
+def _make_one(
+    fig: NetworkFigure,
+    base: Scenario,
+    out: Path,
+    quick: bool,
+    schemes: list[str],
+    options: Mapping[str, Any],
+    run: Mapping[str, Any],
+) -> tuple[list[Path], Any]:
+    """One figure by the maker of its kind: the paths written and its result for the
+    claims (None for Fig. 8a). Trajectory figures solve their few points serially,
+    uncached, so ``run`` goes to the sweeps only."""
+    if fig.kind == "rate":
+        return make_rate_figure(fig, base, out, quick, schemes, options, run)
+    if fig.kind == "mc":
+        return make_mc_figure(fig, base, out, quick, schemes, options, run)
+    if fig.kind == "trajectory":
+        return make_trajectory_figure(fig, base, out, quick, schemes, options)
+    if fig.kind == "fig7":
+        return make_fig7(fig, base, out, quick, schemes, options)
+    return make_fig8a(fig, base, out, quick, schemes, options), None
 
 
 def _write_claims(out: Path, results: dict[str, Any], quick: bool) -> list[Path]:
@@ -401,7 +401,7 @@ def _write_claims(out: Path, results: dict[str, Any], quick: bool) -> list[Path]
             + head
         )
     path = out / "claims.md"
-    _atomic_write(path, head + claims_markdown(claims))
+    atomic_write_text(path, head + claims_markdown(claims))
     return [path]
 
 
@@ -428,9 +428,6 @@ def redraw_network_figures(
     list of Path
         The files written.
     """
-    from ipsac.engine.run import SweepResult
-    from ipsac.network.figures.panels import draw_mc_figure, draw_rate_figure
-
     out, written = Path(out_dir), []
     figs = {f.key: f for f in NETWORK_FIGURES}
     draw = {"rate": draw_rate_figure, "mc": draw_mc_figure}
@@ -445,8 +442,6 @@ def redraw_network_figures(
 
 def _load_missing(results: dict[str, Any], out: Path, keys: Sequence[str]) -> None:
     """Claims of figures not rerun: read from their CSVs in ``out`` when present."""
-    from ipsac.engine.run import SweepResult
-
     for fig in NETWORK_FIGURES:
         if fig.key in results or fig.kind not in ("rate", "trajectory", "fig7", "mc"):
             continue

@@ -1,12 +1,13 @@
-"""The journal's figures drawn one by one: solves, per-slot CSVs, sweeps and plots.
+"""The journal's figures drawn one by one: the figure record and the trajectory figures.
 
-The record of one figure (:class:`NetworkFigure`) and one maker per kind (rate
-sweep, trajectory panels, Fig. 7's schedule, Fig. 8a's bound gap, the Monte Carlo
-seed axis), with the per-slot CSV they write, :func:`read_slots` that reads it back,
-and :func:`bound_gap`. The table of the figures (:data:`ipsac.network.figures.make.NETWORK_FIGURES`) and the driver
-:func:`ipsac.network.figures.make.make_network_figures` live in
-:mod:`ipsac.network.figures.make`, which re-exports the public names here; this module
-imports nothing from it.
+:class:`NetworkFigure` (one journal figure: its schemes, base scenario, axes), the
+per-slot CSV of the trajectory figures (written by them, read back by
+:func:`read_slots`), and the makers of the figures that solve a few points serially:
+the trajectory panels (Figs. 3, 5, 9a, :func:`make_trajectory_figure`), Fig. 7's
+schedule (:func:`make_fig7`) and Fig. 8a's bound gap (:func:`make_fig8a`,
+:func:`bound_gap`). The rate and Monte Carlo figures are in
+:mod:`ipsac.network.figures.rates`; the table of the figures and the driver in
+:mod:`ipsac.network.figures.make`.
 """
 
 from __future__ import annotations
@@ -21,24 +22,39 @@ from os import PathLike
 from pathlib import Path
 from typing import Any
 
+import matplotlib.pyplot as plt
 import numpy as np
 
 from ipsac.core.errors import InfeasibleError, ParameterError, SolverError
+from ipsac.core.files import atomic_write_text
+from ipsac.network import dispatch, model
+from ipsac.network.figures.plots import (
+    plot_bound_gap,
+    plot_trajectory_panels,
+    plot_trajectory_schedule,
+)
 from ipsac.network.scenario import Scenario
+from ipsac.network.solution import NetworkSolution
 from ipsac.plotting.output import save_png_pdf
+from ipsac.plotting.style import stamp
 
 __all__ = [
     "NetworkFigure",
     "FIG7_GAIN_THRESHOLD",
     "MC_AREA",
+    "DEFAULT_POINT",
+    "solve_point",
     "read_slots",
     "bound_gap",
-    "running_min_bound",
+    "make_trajectory_figure",
+    "make_fig7",
+    "make_fig8a",
 ]
 
 #: Fig. 7's threshold: the printed 1e-3 is M P_max / H^2 (sensible only from above).
 FIG7_GAIN_THRESHOLD = 1e-4
-_DEFAULT_POINT = {"gain_threshold": 6e-5, "frame_length": 20.0}
+#: The default point every figure marks with a star.
+DEFAULT_POINT = {"gain_threshold": 6e-5, "frame_length": 20.0}
 # Quick figures: slots of 1 s (N = 40 at T = 40 s) and coarse axes.
 _QUICK = {"slot": 1.0}
 #: Monte Carlo figure: placement area [m], the journal's 1 km square (the API's default).
@@ -92,23 +108,14 @@ class NetworkFigure:
         return {k: list(v) for k, v in (self.quick_vary if quick else self.vary).items()}
 
 
-def _save(fig: Any, out: Path, stem: str) -> list[Path]:
-
-    return save_png_pdf(fig, out, stem)
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    from ipsac.core.files import atomic_write_text
-
-    atomic_write_text(path, text)
-
-
-def _solve(sc: Scenario, scheme: str, options: Mapping[str, Any]) -> tuple[Any, str]:
-    """A solution (or None) and its status."""
-    from ipsac.network.dispatch import solve
-
+def solve_point(
+    sc: Scenario, scheme: str, options: Mapping[str, Any]
+) -> tuple[NetworkSolution | None, str]:
+    """``scheme`` on ``sc`` with its options from ``options`` (``{scheme: {option: value}}``):
+    the solution, or None if infeasible or failed, and its status (``"ok"``,
+    ``"infeasible: ..."``, ``"failed: ..."``)."""
     try:
-        return solve(sc, scheme, **dict(options.get(scheme, {}))), "ok"
+        return dispatch.solve(sc, scheme, **dict(options.get(scheme, {}))), "ok"
     except InfeasibleError as exc:
         return None, f"infeasible: {str(exc).splitlines()[0]}"
     except SolverError as exc:
@@ -161,7 +168,7 @@ def _write_slots(path: Path, sc: Scenario, rows: list[list[Any]], note: str = ""
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(_SLOT_HEADER)
     writer.writerows(rows)
-    _atomic_write(path, buf.getvalue())
+    atomic_write_text(path, buf.getvalue())
 
 
 def read_slots(path: str | PathLike[str]) -> dict[str, Any]:
@@ -186,169 +193,17 @@ def read_slots(path: str | PathLike[str]) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------- figures
-def _rate_figure(
+def make_trajectory_figure(
     fig: NetworkFigure,
     base: Scenario,
     out: Path,
     quick: bool,
     schemes: list[str],
     options: Mapping[str, Any],
-    run: Mapping[str, Any],
-) -> tuple[list[Path], Any]:
-    from ipsac.engine.run import sweep
-
-    sc = fig.scenario(base, quick)
-    opts = {k: v for k, v in options.items() if k in schemes} or None
-    result = sweep(sc, fig.grid(quick), schemes, options=opts, **run)
-    path = out / f"{fig.stem}.csv"
-    result.to_csv(path)
-    return [path, *draw_rate_figure(fig, result, out, quick)], result
-
-
-def draw_rate_figure(fig: NetworkFigure, result: Any, out: Path, quick: bool) -> list[Path]:
-    """Draw a rate figure from its sweep result (e.g. read back from its CSV) and save
-    ``<stem>.png`` and ``.pdf`` in ``out``; the paths written."""
-    import matplotlib.pyplot as plt
-
-    from ipsac.plotting.style import stamp
-    from ipsac.plotting.sweep import plot_sweep
-
-    exponent = float(result.rows[0]["pathloss_exponent"]) if result.rows else 2.0
-    scale = {"gain_threshold": 1e-9 if exponent == 4 else 1e-5}.get(fig.x)
-    transform = (
-        (lambda v: 1.0 / np.asarray(v, dtype=float))
-        if fig.x == "frame_length"
-        else (lambda v, s=scale: np.asarray(v, dtype=float) / s)
-        if scale
-        else None
-    )
-    highlight = {
-        k: v
-        for k, v in {**_DEFAULT_POINT, "duration": 80.0}.items()
-        if k in (fig.x, fig.group) and k in result.columns
-    }
-    if fig.key == "9b":
-        highlight = {"gain_threshold": 8e-9}
-    fmt = None
-    if fig.group == "frame_length":
-        fmt = lambda v: f"$T_L$ = {float(v):g} s"  # noqa: E731
-    elif fig.group == "gain_threshold":
-        fmt = lambda v: rf"$\Gamma$ = {float(v):g}"  # noqa: E731
-    drawn, labels = result, None
-    bound = [r for r in result.rows if r["status"] == "ok" and math.isfinite(r["upper_bound"])]
-    if bound:  # the certificate's bound of "optimal", drawn as its own curve
-        import dataclasses
-
-        tight = running_min_bound(bound)
-        drawn = dataclasses.replace(
-            result,
-            rows=tuple(result.rows)
-            + tuple(
-                {**r, "scheme": "upper-bound", "average_rate": u} for r, u in zip(bound, tight)
-            ),
-        )
-        labels = _bound_label(fig)
-    ax = plot_sweep(
-        drawn,
-        fig.x,
-        group=fig.group,
-        xscale="log" if fig.x == "frame_length" else "linear",
-        transform=transform,
-        xlabel=fig.xlabel,
-        group_format=fmt,
-        title=fig.title,
-        highlight=highlight or None,
-        labels=labels,
-    )
-    _note_infeasible(ax, result)
-    if quick:
-        stamp(ax.figure, "quick run: coarse axes, 1 s slots")
-    try:
-        return _save(ax.figure, out, fig.stem)
-    finally:
-        plt.close(ax.figure)
-
-
-#: Fields along which the optimum of (J-12) provably never rises (the figures README):
-#: a larger Gamma shrinks the feasible set; a frame_length that divides a longer one
-#: gives a solution for the longer one (keep each target's first sensing slot of the
-#: long frame, serve by MRT in the others: no rate falls, every per-frame QoS holds).
-_MONOTONE = {"gain_threshold": r"smaller $\Gamma$", "frame_length": r"multiples of $T_L$"}
-
-
-def running_min_bound(rows: Sequence[Mapping[str, Any]]) -> np.ndarray:
-    """Each row's upper bound tightened by the bounds of the rows whose optimum is
-    provably no smaller: the same scenario but a Gamma at most as large and a
-    ``frame_length`` that is a whole multiple of the row's.
-
-    Parameters
-    ----------
-    rows : sequence of mapping
-        Sweep rows (every :class:`Scenario` field and ``upper_bound`` [bit/s/Hz]).
-
-    Returns
-    -------
-    ndarray, shape (len(rows),)
-        ``min`` of ``upper_bound`` over the dominating rows (the row itself included);
-        a valid upper bound on the row's optimum.
-    """
-    from ipsac.engine.result import NETWORK_RESULT_COLUMNS
-
-    if not rows:
-        return np.zeros(0)
-    skip = {*_MONOTONE, *NETWORK_RESULT_COLUMNS}
-    keys = [json.dumps([_plain_cell(r[c]) for c in r if c not in skip]) for r in rows]
-    same = np.array(keys)[:, None] == np.array(keys)[None, :]
-    gamma = np.array([float(r["gain_threshold"]) for r in rows])
-    period = np.array([float(r["frame_length"]) for r in rows])
-    ratio = period[:, None] / period[None, :]  # [a, b]: T_L of row a over that of row b
-    nested = (ratio >= 1.0 - 1e-9) & (np.abs(ratio - np.round(ratio)) <= 1e-9 * ratio)
-    dominates = same & (gamma[:, None] <= gamma[None, :]) & nested  # [a, b]: opt(b) <= opt(a)
-    ub = np.array([float(r["upper_bound"]) for r in rows])
-    return np.min(np.where(dominates, ub[:, None], np.inf), axis=0)
-
-
-def _plain_cell(value: Any) -> Any:
-    return value.tolist() if isinstance(value, np.ndarray) else value
-
-
-def _bound_label(fig: NetworkFigure) -> dict[str, str] | None:
-    over = [text for name, text in _MONOTONE.items() if name in fig.vary]
-    if not over:
-        return None
-    return {"upper-bound": "Upper bound: running min.\nover " + ", ".join(over)}
-
-
-def _note_infeasible(ax: Any, result: Any) -> None:
-    bad = [r for r in result.rows if r["status"] not in ("ok", "gap")]
-    if bad:
-        from ipsac.plotting.style import scheme_label
-
-        names = sorted({scheme_label(r["scheme"]) for r in bad})
-        ax.text(
-            0.01,
-            0.01,
-            f"{len(bad)} point(s) infeasible or failed ({', '.join(names)}): not drawn",
-            transform=ax.transAxes,
-            fontsize=5.5,
-            color="0.3",
-            va="bottom",
-        )
-
-
-def _trajectory_figure(
-    fig: NetworkFigure,
-    base: Scenario,
-    out: Path,
-    quick: bool,
-    schemes: list[str],
-    options: Mapping[str, Any],
-) -> tuple[list[Path], list[dict[str, Any]]]:
-    import matplotlib.pyplot as plt
-
-    from ipsac.network.plotting import plot_trajectory_panels
-    from ipsac.plotting.style import stamp
-
+) -> tuple[list[Path], dict[str, Any]]:
+    """Trajectory panels (Figs. 3, 5, 9a): every scheme at each panel value, solved
+    serially; ``<stem>.csv`` (per slot), ``.png``, ``.pdf``. Returns the paths written
+    and the per-slot rows as :func:`read_slots` gives them."""
     sc0 = fig.scenario(base, quick)
     ((name, values),) = fig.grid(quick).items()
     panels, rows = [], []
@@ -356,7 +211,7 @@ def _trajectory_figure(
         sc = sc0.replace(**{name: v})
         sols = []
         for s in schemes:
-            sol, status = _solve(sc, s, options)
+            sol, status = solve_point(sc, s, options)
             sols.append((s, sol, status))
             rows += _slot_rows({name: v}, sol, s, status)
         label = rf"$\Gamma$ = {v:g}" if name == "gain_threshold" else f"$T_L$ = {v:g} s"
@@ -367,7 +222,7 @@ def _trajectory_figure(
     if quick:
         stamp(figure, "quick run: 1 s slots")
     try:
-        return [path, *_save(figure, out, fig.stem)], _slots_result(sc0, rows)
+        return [path, *save_png_pdf(figure, out, fig.stem)], _slots_result(sc0, rows)
     finally:
         plt.close(figure)
 
@@ -382,22 +237,26 @@ def _slots_result(sc: Scenario, rows: list[list[Any]]) -> dict[str, Any]:
     return {"scenario": sc, "rows": out}
 
 
-def _fig7(
+def make_fig7(
     fig: NetworkFigure,
     base: Scenario,
     out: Path,
     quick: bool,
     schemes: list[str],
     options: Mapping[str, Any],
-) -> tuple[list[Path], list[dict[str, Any]]]:
-    import matplotlib.pyplot as plt
+) -> tuple[list[Path], dict[str, Any]]:
+    """Fig. 7: one solution's trajectory, speed, schedule and two sensing slots' beam
+    patterns at Gamma = :data:`FIG7_GAIN_THRESHOLD`; outputs as
+    :func:`make_trajectory_figure`.
 
-    from ipsac.network.plotting import plot_trajectory_schedule
-    from ipsac.plotting.style import stamp
-
+    Raises
+    ------
+    InfeasibleError
+        The figure's scheme finds no solution.
+    """
     sc = fig.scenario(base, quick)
     scheme = schemes[0]
-    sol, status = _solve(sc, scheme, options)
+    sol, status = solve_point(sc, scheme, options)
     if sol is None:
         raise InfeasibleError(
             f"figure 7: {scheme} finds no solution at Gamma = {sc.thresholds[0]:g}: {status}"
@@ -415,7 +274,7 @@ def _fig7(
     if quick:
         stamp(figure, "quick run: 1 s slots")
     try:
-        return [path, *_save(figure, out, fig.stem)], _slots_result(sc, rows)
+        return [path, *save_png_pdf(figure, out, fig.stem)], _slots_result(sc, rows)
     finally:
         plt.close(figure)
 
@@ -423,8 +282,6 @@ def _fig7(
 def bound_gap(sol: Any) -> tuple[float, float]:
     """True average rate of ``sol`` and the same schedule's rate with Lemma 2's bound (J-21)
     in its ISAC slots, [bit/s/Hz]."""
-    from ipsac.network import model
-
     sc = sol.scenario
     rate = np.array(sol.rate, dtype=float)
     isac = np.flatnonzero((sol.target >= 0) & (sol.user >= 0))
@@ -434,7 +291,7 @@ def bound_gap(sol: Any) -> tuple[float, float]:
     return float(sol.average_rate), float(np.mean(rate))
 
 
-def _fig8a(
+def make_fig8a(
     fig: NetworkFigure,
     base: Scenario,
     out: Path,
@@ -442,17 +299,14 @@ def _fig8a(
     schemes: list[str],
     options: Mapping[str, Any],
 ) -> list[Path]:
-    import matplotlib.pyplot as plt
-
-    from ipsac.network.plotting import plot_bound_gap
-    from ipsac.plotting.style import stamp
-
+    """Fig. 8a: the rate with Lemma 2's bound (J-21) against the true rate over the
+    array size ``M = m x m`` (:func:`bound_gap`); ``<stem>.csv``, ``.png``, ``.pdf``."""
     sc0 = fig.scenario(base, quick)
     scheme = schemes[0]
     rows = []
     for m in fig.grid(quick)["antennas"]:
         sc = sc0.replace(antennas_x=m, antennas_y=m)
-        sol, status = _solve(sc, scheme, options)
+        sol, status = solve_point(sc, scheme, options)
         true, lower = bound_gap(sol) if sol is not None else (math.nan, math.nan)
         rows.append(
             {
@@ -474,66 +328,11 @@ def _fig8a(
     writer.writerows(
         {k: repr(v) if isinstance(v, float) else v for k, v in r.items()} for r in rows
     )
-    _atomic_write(path, buf.getvalue())
+    atomic_write_text(path, buf.getvalue())
     figure = plot_bound_gap(rows, title=fig.title)
     if quick:
         stamp(figure, "quick run: 1 s slots")
     try:
-        return [path, *_save(figure, out, fig.stem)]
+        return [path, *save_png_pdf(figure, out, fig.stem)]
     finally:
         plt.close(figure)
-
-
-def _mc(
-    fig: NetworkFigure,
-    base: Scenario,
-    out: Path,
-    quick: bool,
-    schemes: list[str],
-    options: Mapping[str, Any],
-    run: Mapping[str, Any],
-) -> tuple[list[Path], Any]:
-    from ipsac.engine.run import sweep
-
-    sc = fig.scenario(base, quick)
-    opts = {k: v for k, v in options.items() if k in schemes} or None
-    result = sweep(sc, fig.grid(quick), schemes, options=opts, placement={"area": MC_AREA}, **run)
-    path = out / f"{fig.stem}.csv"
-    result.to_csv(path)
-    return [path, *draw_mc_figure(fig, result, out, quick)], result
-
-
-def draw_mc_figure(fig: NetworkFigure, result: Any, out: Path, quick: bool) -> list[Path]:
-    """Draw the Monte Carlo figure from its sweep result (e.g. read back from its CSV):
-    ``<stem>_summary.csv`` (mean and 95% CI per point and scheme), ``.png``, ``.pdf``."""
-    import matplotlib.pyplot as plt
-
-    from ipsac.engine.run import seed_summary
-    from ipsac.plotting.style import stamp
-    from ipsac.plotting.sweep import plot_sweep
-
-    summary = seed_summary(result)
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    cols = ["gain_threshold", "scheme", "mean", "ci_low", "ci_high", "n", "n_missing"]
-    writer.writerow(cols)
-    writer.writerows(
-        [[repr(r[c]) if isinstance(r[c], float) else r[c] for c in cols] for r in summary]
-    )
-    summary_path = out / f"{fig.stem}_summary.csv"
-    _atomic_write(summary_path, buf.getvalue())
-    x0, y0, x1, y1 = (result.inputs.get("placement") or {}).get("area", MC_AREA)
-    ax = plot_sweep(
-        result,
-        fig.x,
-        transform=lambda v: np.asarray(v, dtype=float) / 1e-5,
-        xlabel=fig.xlabel,
-        title=f"{fig.title} in a {(x1 - x0) / 1e3:g} km x {(y1 - y0) / 1e3:g} km square",
-        highlight={"gain_threshold": _DEFAULT_POINT["gain_threshold"]},
-    )
-    if quick:
-        stamp(ax.figure, f"quick run: {len(set(result.column('seed').tolist()))} seeds, 1 s slots")
-    try:
-        return [summary_path, *_save(ax.figure, out, fig.stem)]
-    finally:
-        plt.close(ax.figure)
