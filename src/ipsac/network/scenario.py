@@ -226,7 +226,10 @@ class Scenario(ParameterSet):
 
     def _check_fields(self) -> None:
         """Types and :data:`BOUNDS` of every field, each on its own."""
-        set_ = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
+
+        def set_(name: str, value: Any) -> None:  # a frozen dataclass sets its own fields
+            object.__setattr__(self, name, value)
+
         set_("users", _points("users", self.users, "num_users"))
         set_("targets", _points("targets", self.targets, "num_targets"))
         for name in ("antennas_x", "antennas_y"):

@@ -98,7 +98,10 @@ class NetworkSolution:
         if not isinstance(sc, Scenario):
             raise ParameterError(f"scenario: expected a Scenario, got {type(sc).__name__}")
         n, m = sc.num_slots, sc.antennas
-        set_ = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
+
+        def set_(name: str, value: Any) -> None:  # a frozen dataclass sets its own fields
+            object.__setattr__(self, name, value)
+
         shapes = {
             "q": ((n, 2), float),
             "user": ((n,), int),

@@ -96,7 +96,7 @@ def project_trajectory(
     end = q[-1].copy() if endpoints else None
     limit = sc.step * (1.0 - SPEED_MARGIN)
     if endpoints and n > 1:
-        span = math.dist(q[0], end)
+        span = math.dist(q[0], q[-1])  # q[-1] is q_F here
         if span > (n - 1) * sc.step * (1.0 + 1e-9) + 1e-9:
             raise SolverError(
                 f"trajectory: q_F is {span:.9g} m from q_I, more than {n - 1} moves of "

@@ -28,8 +28,10 @@ scheduling) of those candidates; the best exact rate wins.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -353,34 +355,9 @@ def solve_fly_hover_fly(
             "fly-hover-fly: no position from which every target can be sensed "
             "(their sensing discs do not intersect)"
         )
-
-    def score(p: NDArray[np.float64]) -> NDArray[np.float64]:
-        v = hover_frame_value(sc, p)
-        reach = _moves(np.linalg.norm(p - sc.start_xy, axis=-1), sc.step) + _moves(
-            np.linalg.norm(p - sc.end_xy, axis=-1), sc.step
-        )
-        return np.where(reach <= sc.num_slots - 1, v, -np.inf)
-
+    score = functools.partial(_reachable_hover_value, sc)
     used = min(int(grid), math.isqrt(int(point_budget)))
-    # Each pick rules out at most the 25 grid points within two cells of it, so the
-    # first `candidates` picks lie among the 25 * candidates best points.
-    pts, vals = grid_top(
-        sc,
-        score,
-        lo,
-        hi,
-        used,
-        min(25 * int(candidates), used * used),
-        memory_budget,
-        ties="argsort",
-    )
-    if pts.shape[0] == 0:
-        raise InfeasibleError(
-            "fly-hover-fly: no position senses every target, meets the QoS while "
-            "hovering and fits the flight time"
-        )
-    spacing = np.maximum((hi - lo) / (used - 1), 1e-9)
-    chosen = _separated(pts, spacing, int(candidates))
+    chosen, spacing = _grid_candidates(sc, score, lo, hi, used, int(candidates), memory_budget)
     frames = FrameScheduler(sc)
     best, evaluated, failures = _evaluate_candidates(sc, score, chosen, spacing, frames)
     if best is None:
@@ -409,6 +386,41 @@ def solve_fly_hover_fly(
         }
     )
     return best
+
+
+def _reachable_hover_value(sc: Scenario, p: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`hover_frame_value` of positions ``p`` (P, 2), ``-inf`` where the flight
+    ``q_I -> p -> q_F`` at ``V_max`` does not fit in ``N - 1`` moves."""
+    v = hover_frame_value(sc, p)
+    reach = _moves(np.linalg.norm(p - sc.start_xy, axis=-1), sc.step) + _moves(
+        np.linalg.norm(p - sc.end_xy, axis=-1), sc.step
+    )
+    return np.where(reach <= sc.num_slots - 1, v, -np.inf)
+
+
+def _grid_candidates(
+    sc: Scenario,
+    score: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+    lo: NDArray[np.float64],
+    hi: NDArray[np.float64],
+    used: int,
+    candidates: int,
+    memory_budget: float,
+) -> tuple[list[NDArray[np.float64]], NDArray[np.float64]]:
+    """The ``candidates`` best grid points of the ``used x used`` grid over ``[lo, hi]``,
+    each more than two cells from the others, and the grid spacing [m]."""
+    # Each pick rules out at most the 25 grid points within two cells of it, so the
+    # first `candidates` picks lie among the 25 * candidates best points.
+    pts, _ = grid_top(
+        sc, score, lo, hi, used, min(25 * candidates, used * used), memory_budget, ties="argsort"
+    )
+    if pts.shape[0] == 0:
+        raise InfeasibleError(
+            "fly-hover-fly: no position senses every target, meets the QoS while "
+            "hovering and fits the flight time"
+        )
+    spacing = np.maximum((hi - lo) / (used - 1), 1e-9)
+    return _separated(pts, spacing, candidates), spacing
 
 
 def _refine(score, p0: NDArray[np.float64], spacing: NDArray[np.float64]) -> NDArray[np.float64]:
