@@ -13,6 +13,7 @@ in reach. Timings on a shared machine are inflated by its other load.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import statistics
 import time
@@ -73,7 +74,7 @@ def main(argv=None):
     for scheme in ("straight-flight", "fly-hover-fly"):
         sol = solve(sc, scheme)
         out["defaults"][scheme] = {
-            "seconds": _time(lambda: solve(sc, scheme), args.repeat),
+            "seconds": _time(functools.partial(solve, sc, scheme), args.repeat),
             "cpu_seconds": CPU[-1],
             "average_rate": sol.average_rate,
             "scheduling": sol.info["scheduling_methods"],
@@ -82,7 +83,7 @@ def main(argv=None):
     for label, s in (("QoS (R_th = 0.25)", sc), ("no QoS", sc.replace(min_rate=0.0))):
         for method in ("auto", "milp"):
             sched = schedule(s, q, method=method)
-            sec = _time(lambda: schedule(s, q, method=method), args.repeat)
+            sec = _time(functools.partial(schedule, s, q, method=method), args.repeat)
             out["per_frame"][f"{label}, {method}"] = {
                 "seconds_per_frame": sec / s.num_frames,
                 "cpu_seconds_per_frame": CPU[-1] / s.num_frames,
@@ -93,13 +94,13 @@ def main(argv=None):
         s = sc.replace(duration=duration)
         row = {"T": duration, "N": s.num_slots}
         for scheme in ("straight-flight", "fly-hover-fly"):
-            row[scheme] = _time_or_none(lambda: solve(s, scheme), 1)
+            row[scheme] = _time_or_none(functools.partial(solve, s, scheme), 1)
         out["duration"].append(row)
     for k, j in ((2, 2), (4, 4), (6, 4), (4, 6), (8, 8)):
         s = _scaled(k, j)
         row = {"K": k, "J": j}
         for scheme in ("straight-flight", "fly-hover-fly"):
-            row[scheme] = _time_or_none(lambda: solve(s, scheme), 1)
+            row[scheme] = _time_or_none(functools.partial(solve, s, scheme), 1)
         out["size"].append(row)
     if args.json:
         print(json.dumps(out, indent=1))

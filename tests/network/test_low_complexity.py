@@ -87,7 +87,6 @@ def test_shuttle_that_does_not_fit_is_reported(small, rng):
 
 def test_time_reversed_frames_keep_the_frame_rate(small, rng):
     """Lemma 3: P, reversed P, P, ... has the one-frame rate (each frame is a permutation of P)."""
-    nl = small.slots_per_frame
     path = random_path(small, rng, (340.0, 200.0))
     one = small.replace(duration=small.frame_length, start=tuple(path[0]), end=tuple(path[-1]))
     rate_one = schedule(one, path).average_rate

@@ -249,7 +249,7 @@ def test_lemma1_against_2d_maximization(a):
         uk, vj = sc.user_xy[k], sc.target_xy[j]
         mp, h2 = sc.antennas * sc.max_power, sc.altitude**2
 
-        def neg(z):
+        def neg(z, mp=mp, h2=h2, uk=uk, vj=vj):
             return -(mp - gamma * (h2 + np.sum((z - vj) ** 2, axis=-1)) ** (a / 2)) / (
                 h2 + np.sum((z - uk) ** 2, axis=-1)
             )
