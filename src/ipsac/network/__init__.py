@@ -3,11 +3,12 @@
 K. Meng, Q. Wu, S. Ma, W. Chen, K. Wang, J. Li, "Throughput Maximization for
 UAV-Enabled Integrated Periodic Sensing and Communication", IEEE Trans. Wireless
 Commun. 22(1), 2023, with its 2025 correction. The model, its conventions and the
-decisions taken where the journal is silent are described in ``docs/network.md``.
+decisions taken where the journal is silent are described in ``docs/theory/network.md``.
 
-Import direction: scenario -> model -> schedule -> solution -> validate -> schemes,
-bound -> dispatch -> cli. Nothing here is imported by the letter's modules; both
-models share :mod:`ipsac.core.beamforming` and :mod:`ipsac.core.errors`.
+Import direction: scenario -> model -> schedule -> solution -> validate -> trajectory
+-> schemes -> certificate -> dispatch -> figures, plotting. The network and the letter
+are peers that import nothing of each other; both stand on :mod:`ipsac.core`
+(Proposition 1 in :mod:`ipsac.core.beamforming`).
 
 >>> from ipsac.network import Scenario, solve
 >>> sol = solve(Scenario(), "straight-flight")   # doctest: +SKIP

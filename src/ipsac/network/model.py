@@ -3,7 +3,7 @@
 Pure numpy kernels vectorized over the leading dimensions of the UAV positions
 ``q`` (shape ``(..., 2)``, horizontal coordinates [m]; the altitude is
 ``sc.altitude``). Equation numbers (J-n) are those of Meng et al., IEEE TWC 2023;
-conventions are stated in ``docs/network.md``.
+conventions are stated in ``docs/theory/network.md``.
 
 Array: a uniform planar array parallel to the ground, ``M = M_x M_y`` elements at
 half-wave spacing. Toward a ground point ``p`` the direction cosines are

@@ -3,7 +3,7 @@
 Defaults are those of Section V of Meng et al., "Throughput Maximization for
 UAV-Enabled Integrated Periodic Sensing and Communication" (IEEE TWC, 2023), with
 the user, target, start and end coordinates *assumed* (the journal draws them but
-does not print them; see ``docs/network.md``). Values are validated once, here;
+does not print them; see ``docs/theory/network.md``). Values are validated once, here;
 the kernels of :mod:`ipsac.network.model` trust them. Besides the model's own
 constraints every field has generous physical bounds (:data:`BOUNDS`), and the sizes
 K, J, M and N are bounded so that no scheme's arrays grow without limit; implausible

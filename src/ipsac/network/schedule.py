@@ -97,6 +97,7 @@ class Schedule:
         return self.mip_gap <= MIP_GAP
 
     def to_dict(self) -> dict[str, Any]:
+        """The schedule as plain lists and numbers (JSON-ready), with ``average_rate``."""
         return {
             "user": self.user.tolist(),
             "target": self.target.tolist(),
@@ -126,7 +127,21 @@ def _trajectory(sc: Scenario, q: ArrayLike) -> NDArray[np.float64]:
 
 
 def slot_rates(sc: Scenario, q: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """``R^C`` (N, K) and the true ``R^I`` (N, K, J), NaN where sensing is infeasible."""
+    """Every slot's rate for every option, [bit/s/Hz].
+
+    Parameters
+    ----------
+    sc : Scenario
+    q : array_like, shape (N, 2)
+        UAV position of each slot [m].
+
+    Returns
+    -------
+    rc : ndarray, shape (N, K)
+        ``R^C_k[n]``, serving user k only (J-19).
+    ri : ndarray, shape (N, K, J)
+        The true ``R^I_kj[n]`` (Proposition 1, (J-20)), NaN where sensing j is infeasible.
+    """
     q = np.asarray(q, dtype=float)
     return model.comm_rate(sc, q), model.isac_rate(sc, q)
 

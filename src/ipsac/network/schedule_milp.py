@@ -198,6 +198,8 @@ def _expand(choice, label: NDArray) -> tuple[NDArray, NDArray]:
 
 
 def check_budget(node_limit: Any, time_limit: Any) -> None:
+    """Raise :class:`ParameterError` unless ``node_limit`` is a positive integer and
+    ``time_limit`` None or a positive number of seconds."""
     if (
         isinstance(node_limit, bool)
         or not isinstance(node_limit, (int, np.integer))

@@ -14,12 +14,11 @@ length is relative to ``V_max dt``. The table is tied to the signatures by a tes
 (the same names, every default accepted). A scheme without a declared table (one
 registered by a user) gets one derived from its defaults (:func:`derived_spec`).
 
-The limits are generous: at least twice every documented value (README,
-``docs/network.md``, ``bench/``, tests: ``grid=121``, ``refine=4``, lattices of
-``V_max dt / 3``, ``polish_iterations=40``); they refuse, cheaply and first, the values
-that ask for tens of gigabytes or hours (``grid=100000``: 74.5 GiB). Memory budgets
-inside the schemes are the second line. Beyond them the message names the option, its allowed range and what the
-limit protects.
+The limits are generous: at least twice every documented value (README, the docs,
+``bench/``, tests: ``grid=121``, ``refine=4``, lattices of ``V_max dt / 3``,
+``polish_iterations=40``); they refuse, cheaply and first, the values that ask for tens
+of gigabytes or hours. Memory budgets inside the schemes are the second line. Beyond
+them the message names the option, its allowed range and what the limit protects.
 """
 
 from __future__ import annotations
