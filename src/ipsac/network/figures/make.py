@@ -228,22 +228,22 @@ def _select(only: str | Iterable[str] | None) -> list[str]:
 
 def _schemes_for(fig: NetworkFigure, selection: Sequence[str] | None) -> list[str]:
     """The schemes a figure draws; a missing one is a clear error."""
-    SCHEMES = dispatch.SCHEMES
+    registered = dispatch.SCHEMES  # looked up at call time (tests replace it)
     if selection is None:
         wanted = list(fig.schemes)
         if fig.single:  # the first that is registered; error only if none is
-            have = [s for s in wanted if s in SCHEMES]
+            have = [s for s in wanted if s in registered]
             if not have:
                 raise ParameterError(
                     f"figure {fig.key}: none of its schemes ({', '.join(wanted)}) is "
                     "registered in ipsac.network.SCHEMES"
                 )
             return have[:1]
-        missing = [s for s in wanted if s not in SCHEMES]
+        missing = [s for s in wanted if s not in registered]
         if missing:
             raise ParameterError(
                 f"figure {fig.key} needs scheme(s) {', '.join(missing)}, not registered in "
-                f"ipsac.network.SCHEMES (available: {', '.join(SCHEMES)}); merge the branch that "
+                f"ipsac.network.SCHEMES (available: {', '.join(registered)}); merge the branch that "
                 f"provides it, or choose the schemes to draw (schemes=... / --scheme)"
             )
         return wanted
@@ -259,13 +259,13 @@ def _schemes_for(fig: NetworkFigure, selection: Sequence[str] | None) -> list[st
 def _check_selection(schemes: Sequence[str] | None) -> list[str] | None:
     if schemes is None:
         return None
-    SCHEMES = dispatch.SCHEMES
+    registered = dispatch.SCHEMES  # looked up at call time (tests replace it)
     chosen = [schemes] if isinstance(schemes, str) else list(schemes)
-    bad = [s for s in chosen if s not in SCHEMES]
+    bad = [s for s in chosen if s not in registered]
     if bad or not chosen:
         raise ParameterError(
             f"schemes: {', '.join(map(repr, bad)) or '(none)'} not registered in "
-            f"ipsac.network.SCHEMES; available: {', '.join(SCHEMES)}"
+            f"ipsac.network.SCHEMES; available: {', '.join(registered)}"
         )
     return chosen
 
