@@ -122,7 +122,9 @@ def solve_point(
         return None, f"failed: {str(exc).splitlines()[0]}"
 
 
-def _slot_rows(label: Any, sol: Any, scheme: str, status: str) -> list[list[Any]]:
+def _slot_rows(
+    label: Any, sol: NetworkSolution | None, scheme: str, status: str
+) -> list[list[Any]]:
     if sol is None:
         return [[json.dumps(label), scheme, "", "", "", "", "", "", "", "", status]]
     sc = sol.scenario
@@ -279,7 +281,7 @@ def make_fig7(
         plt.close(figure)
 
 
-def bound_gap(sol: Any) -> tuple[float, float]:
+def bound_gap(sol: NetworkSolution) -> tuple[float, float]:
     """True average rate of ``sol`` and the same schedule's rate with Lemma 2's bound (J-21)
     in its ISAC slots, [bit/s/Hz]."""
     sc = sol.scenario
