@@ -7,8 +7,10 @@ Communication", IEEE Wireless Communications Letters, 2022.
 
 from ipsac._version import __version__
 from ipsac.core.errors import ClusterError, InfeasibleError, IpsacError, ParameterError, SolverError
+from ipsac.core.evaluation import Evaluation, Violation
 from ipsac.letter.certificate.certify import Certificate
 from ipsac.letter.dispatch import SCHEMES, solve
+from ipsac.letter.evaluate import evaluate
 from ipsac.letter.model import (
     beam_pattern_gain,
     communication_rate,
@@ -61,6 +63,9 @@ __all__ = [
     "validate",
     "ValidationReport",
     "Check",
+    "evaluate",
+    "Evaluation",
+    "Violation",
     "sweep",
     "SweepResult",
 ]

@@ -15,6 +15,7 @@ models share :mod:`ipsac.core.beamforming` and :mod:`ipsac.core.errors`.
 
 from ipsac.network import model
 from ipsac.network.dispatch import SCHEMES, scheme_options, solve
+from ipsac.network.evaluate import evaluate
 from ipsac.network.scenario import BOUNDS, Scenario
 from ipsac.network.schedule import Schedule, evaluate_schedule, schedule
 from ipsac.network.solution import NetworkSolution
@@ -32,4 +33,5 @@ __all__ = [
     "solve",
     "scheme_options",
     "validate_network",
+    "evaluate",
 ]
