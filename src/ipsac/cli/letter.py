@@ -14,10 +14,13 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
+
 from ipsac.cli.support import (
     _PROG,
     _cache_path,
     _check_cache_option,
+    _check_mat,
     _check_option_names,
     _check_option_values,
     _check_out_dir,
@@ -36,7 +39,18 @@ from ipsac.cli.support import (
 )
 from ipsac.core.errors import ParameterError
 from ipsac.core.files import FIGURE_FORMATS, check_output_file
+from ipsac.core.trajectory_io import save_mat
+from ipsac.engine.run import sweep
+from ipsac.letter import (
+    dispatch,  # dispatch.solve looked up per call (tests replace it)
+    model,
+)
+from ipsac.letter.dispatch import SCHEMES
+from ipsac.letter.figures.make import make_figures
+from ipsac.letter.figures.specs import FIGURES, TRAJECTORY
 from ipsac.letter.params import SystemParams
+from ipsac.letter.plans import require_sensing_region, sensing_location
+from ipsac.letter.validate import validate
 
 #: Units and symbols of the parameter fields, for the summary.
 _FIELD_INFO: dict[str, tuple[str, str]] = {
@@ -76,15 +90,26 @@ DEFAULT_PLOT_FRAMES = 3
 
 # -------------------------------------------------------------------- commands
 def _cmd_summary(args: argparse.Namespace) -> int:
-    import numpy as np
-
-    from ipsac.letter import model
-    from ipsac.letter.plans import require_sensing_region, sensing_location
-
     p = _scenario(args)
     require_sensing_region(p)
     print("ipsac scenario summary (Meng et al. 2022, Section II; defaults of Section IV)")
     print("parameters:")
+    _print_pairs(_parameter_pairs(p))
+    derived = _derived_pairs(p)  # computed before printing, as one step
+    print("derived:")
+    _print_pairs(derived)
+    rows = _axis_rows(p)
+    print()
+    _print_table(
+        ["x [m]", "feasible", "rho", "SNR* [dB]", "R_s [bit/s/Hz]", "f(x) [bit/s/Hz]", "note"],
+        rows,
+        title="along the axis (R_s: rate while sensing, Proposition 1; f: MRT rate)",
+    )
+    return 0
+
+
+def _parameter_pairs(p: SystemParams) -> list[tuple[str, str]]:
+    """Each parameter field with its symbol and unit."""
     pairs = []
     for name in SystemParams.field_names():
         sym, unit = _FIELD_INFO.get(name, ("", ""))
@@ -95,33 +120,39 @@ def _cmd_summary(args: argparse.Namespace) -> int:
         else:
             text = f"{value:g} {unit}" if isinstance(value, float) else f"{value} {unit}"
         pairs.append((f"{name}" + (f" ({sym})" if sym else ""), text.rstrip()))
-    _print_pairs(pairs)
+    return pairs
 
+
+def _derived_pairs(p: SystemParams) -> list[tuple[str, str]]:
+    """Frames, gamma0, the feasible interval, f(0) and the upper bound's x_r*."""
     lo, hi = p.sensing_interval
     r = p.sensing_radius
     loc = sensing_location(p)
     f0 = float(model.communication_rate(p, 0.0))
-    print("derived:")
-    _print_pairs(
-        [
-            ("frames L = T / T_f", f"{p.frames}"),
-            ("gamma0 = beta0 / sigma^2", f"{p.gamma0:.6g} ({10 * math.log10(p.gamma0):.4g} dB)"),
-            ("largest feasible Gamma", f"M P_max / H^2 = {p.max_gain_threshold:.6g}"),
-            (
-                "sensing-feasible interval",
-                f"[D - r, D + r] = [{lo:.6g}, {hi:.6g}] m (r = {r:.6g} m)"
-                if math.isfinite(r)
-                else "every position (Gamma = 0)",
-            ),
-            ("MRT rate over the user f(0)", f"{f0:.6g} bit/s/Hz"),
-            (
-                "upper bound x_r*",
-                f"{loc['x_r']:.6g} m (turn point x' = {loc['turn']:.6g} m, "
-                f"rate C(x_r*)/T_f = {loc['frame_throughput'] / p.frame_length:.6g} bit/s/Hz)",
-            ),
-        ]
-    )
+    return [
+        ("frames L = T / T_f", f"{p.frames}"),
+        ("gamma0 = beta0 / sigma^2", f"{p.gamma0:.6g} ({10 * math.log10(p.gamma0):.4g} dB)"),
+        ("largest feasible Gamma", f"M P_max / H^2 = {p.max_gain_threshold:.6g}"),
+        (
+            "sensing-feasible interval",
+            f"[D - r, D + r] = [{lo:.6g}, {hi:.6g}] m (r = {r:.6g} m)"
+            if math.isfinite(r)
+            else "every position (Gamma = 0)",
+        ),
+        ("MRT rate over the user f(0)", f"{f0:.6g} bit/s/Hz"),
+        (
+            "upper bound x_r*",
+            f"{loc['x_r']:.6g} m (turn point x' = {loc['turn']:.6g} m, "
+            f"rate C(x_r*)/T_f = {loc['frame_throughput'] / p.frame_length:.6g} bit/s/Hz)",
+        ),
+    ]
 
+
+def _axis_rows(p: SystemParams) -> list[list[str]]:
+    """The table along the axis: a grid plus the special points (user, D, D -+ r, x_r*)."""
+    lo, hi = p.sensing_interval
+    r = p.sensing_radius
+    loc = sensing_location(p)
     top = hi if math.isfinite(hi) else max(p.target_distance, p.x_start, p.x_end) + p.altitude
     bottom = min(0.0, lo) if math.isfinite(lo) else 0.0
     special = {p.target_distance: "D (target)", loc["x_r"]: "x_r*", 0.0: "user"}
@@ -154,18 +185,10 @@ def _cmd_summary(args: argparse.Namespace) -> int:
                 notes.get(float(x), ""),
             ]
         )
-    print()
-    _print_table(
-        ["x [m]", "feasible", "rho", "SNR* [dB]", "R_s [bit/s/Hz]", "f(x) [bit/s/Hz]", "note"],
-        rows,
-        title="along the axis (R_s: rate while sensing, Proposition 1; f: MRT rate)",
-    )
-    return 0
+    return rows
 
 
 def _validation(sol: Any) -> Any:
-    from ipsac.letter.validate import validate
-
     return validate(sol)
 
 
@@ -197,50 +220,26 @@ def _plot_target(args: argparse.Namespace, p: SystemParams) -> tuple[int, int] |
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:
-    from ipsac.letter.dispatch import solve
-
     p = _scenario(args)
     scheme = _scheme_list(args.scheme)
     if len(scheme) != 1:
         raise ParameterError(f"--scheme: solve takes one scheme, got {args.scheme!r}")
     options = dict(parse_assignment(o, "--option") for o in args.option or ())
     frames = _plot_target(args, p)
+    _check_mat(args.mat)
     _check_option_names(scheme[0], options)
     _check_option_values("--option", options)
-    sol = solve(p, scheme[0], **options)
+    sol = dispatch.solve(p, scheme[0], **options)
     report = _validation(sol)
     plot = None
     if args.plot is not None:
-        from ipsac.letter.plotting import plot_solution
+        from ipsac.letter.plotting import plot_solution  # matplotlib: only to draw
 
         plot = _save_plot(lambda: plot_solution(sol, None, frames=frames), args.plot)
+    mat = None if args.mat is None else save_mat(sol, args.mat)
     if args.json:
         return _print_json_solution(sol.to_dict(), report)
-    info = {
-        k: v
-        for k, v in sol.info.items()
-        if isinstance(v, (int, float, bool, str)) and k != "seconds"
-    }
-    pairs = [
-        ("scheme", sol.scheme),
-        (
-            "average rate",
-            f"{sol.average_rate:.8g} bit/s/Hz (throughput {sol.throughput:.6g} bit/Hz "
-            f"over T = {p.duration:g} s)",
-        ),
-        ("sensing", _sensing_summary(sol)),
-        ("solve time", f"{sol.info.get('seconds', float('nan')):.3g} s"),
-    ]
-    if info:
-        pairs.append(("info", ", ".join(_info_item(k, v) for k, v in info.items())))
-    failed = [c for c in report.checks if not c.ok]
-    verdict = (
-        f"ok ({len(report.checks)} checks passed; recomputed rate "
-        f"{report.recomputed_rate:.10g} bit/s/Hz)"
-        if report.ok
-        else f"FAILED ({len(failed)} of {len(report.checks)} checks)"
-    )
-    pairs.append(("validation", verdict))
+    pairs = _solve_pairs(sol, report)
     if plot is not None:
         window = (
             ""
@@ -251,10 +250,42 @@ def _cmd_solve(args: argparse.Namespace) -> int:
             )
         )
         pairs.append(("plot", f"{plot}{window}"))
+    if mat is not None:
+        pairs.append(("mat", str(mat)))
     _print_pairs(pairs)
-    for c in failed:
+    for c in report.failed:
         print(f"    FAIL {c.name}: {c.detail}")
     return 0 if report.ok else 1
+
+
+def _solve_pairs(sol: Any, report: Any) -> list[tuple[str, str]]:
+    """The summary of a solved scenario: scheme, rate, sensing, time, info, validation."""
+    info = {
+        k: v
+        for k, v in sol.info.items()
+        if isinstance(v, (int, float, bool, str)) and k != "seconds"
+    }
+    pairs = [
+        ("scheme", sol.scheme),
+        (
+            "average rate",
+            f"{sol.average_rate:.8g} bit/s/Hz (throughput {sol.throughput:.6g} bit/Hz "
+            f"over T = {sol.params.duration:g} s)",
+        ),
+        ("sensing", _sensing_summary(sol)),
+        ("solve time", f"{sol.info.get('seconds', float('nan')):.3g} s"),
+    ]
+    if info:
+        pairs.append(("info", ", ".join(_info_item(k, v) for k, v in info.items())))
+    failed = report.failed
+    verdict = (
+        f"ok ({len(report.checks)} checks passed; recomputed rate "
+        f"{report.recomputed_rate:.10g} bit/s/Hz)"
+        if report.ok
+        else f"FAILED ({len(failed)} of {len(report.checks)} checks)"
+    )
+    pairs.append(("validation", verdict))
+    return pairs
 
 
 def _info_item(key: str, value: Any) -> str:
@@ -264,9 +295,6 @@ def _info_item(key: str, value: Any) -> str:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from ipsac.engine.run import sweep
-    from ipsac.letter.dispatch import SCHEMES
-
     p = _scenario(args)
     schemes = _scheme_list(args.scheme) if args.scheme else list(SCHEMES)
     vary: dict[Any, list[Any]] = {}
@@ -344,16 +372,12 @@ def _print_sweep_table(result: Any, vary: dict[Any, list[Any]], schemes: Sequenc
 
 
 def _cmd_figures(args: argparse.Namespace) -> int:
-    from ipsac.letter.figures.make import make_figures
-
     p = _scenario(args)
     schemes = _scheme_list(args.scheme) if args.scheme else None
-    from ipsac.letter.figures.specs import FIGURES, TRAJECTORY
-
     out = _check_out_dir(
         "--out",
         args.out,
-        [f.stem for f in FIGURES] + [TRAJECTORY["stem"]],
+        [f.stem for f in FIGURES] + [str(TRAJECTORY["stem"])],
         (".csv", ".png", ".pdf"),
     )
     cache = _cache_path(args, out / ".cache")

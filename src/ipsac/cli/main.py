@@ -1,4 +1,4 @@
-"""Command line interface: ``ipsac summary | solve | sweep | figures``.
+"""Command line interface: ``ipsac summary | solve | sweep | figures | evaluate | network``.
 
 A thin layer over the public API (:class:`~ipsac.SystemParams`,
 :func:`ipsac.solve`, :func:`ipsac.validate`, :func:`ipsac.engine.run.sweep`,
@@ -8,8 +8,8 @@ TOML file (``--config``) and ``--set FIELD=VALUE`` overrides, applied in that or
 Exit codes
 ----------
 0  success.
-1  the computation ran but a solution failed validation or a solver failed; or an
-   unexpected internal error (one line on stderr; ``--debug`` shows the traceback).
+1  the computation ran but a solution failed validation or a solver failed, or an
+   evaluated trajectory is invalid (``evaluate``); or an unexpected internal error (one line on stderr; ``--debug`` shows the traceback).
 2  bad input: unknown field, scheme or option, bad value, infeasible scenario,
    unreadable config, bad syntax, an output path that is not a regular file (or not a
    directory where one is meant); or a Dask cluster that failed the sweep (scheduler
@@ -19,7 +19,8 @@ Exit codes
 
 Matplotlib is imported only by the commands that draw (``solve --plot``, ``figures``).
 
-The commands are in :mod:`ipsac.cli.letter`, the parsing, checks and output helpers in
+The commands are in :mod:`ipsac.cli.letter`, :mod:`ipsac.cli.evaluate` and
+:mod:`ipsac.cli.network`, the parsing, checks and output helpers in
 :mod:`ipsac.cli.support` (re-exported here: ``parse_value``, ``parse_assignment``,
 ``parse_vary``); this module builds the parser and runs :func:`main`.
 """
@@ -33,6 +34,8 @@ import threading
 from collections.abc import Sequence
 from typing import Any, NoReturn
 
+from ipsac._version import __version__
+from ipsac.cli.evaluate import add_letter_evaluate
 from ipsac.cli.letter import (
     DEFAULT_PLOT_FRAMES,
     PLOT_FORMATS,
@@ -41,16 +44,16 @@ from ipsac.cli.letter import (
     _cmd_summary,
     _cmd_sweep,
 )
-
-# Kept importable from ipsac.cli.main after the split (moved to cli_support / cli_commands).
+from ipsac.cli.network import add_network_parser
 from ipsac.cli.support import (
     _PROG,
-    _jsonable,  # noqa: F401
+    add_scenario_options,
     parse_assignment,
     parse_value,
     parse_vary,
 )
 from ipsac.core.errors import IpsacError
+from ipsac.letter.dispatch import SCHEMES
 
 __all__ = ["main", "parse_value", "parse_assignment", "parse_vary", "build_parser"]
 
@@ -76,8 +79,8 @@ class _Parser(argparse.ArgumentParser):
 
 # ---------------------------------------------------------------------- parser
 _EPILOG = """\
-exit codes: 0 ok; 1 a solution failed validation, a solver failed or an internal
-error; 2 bad input or a Dask cluster fault (one line on stderr); 130 interrupted;
+exit codes: 0 ok; 1 a solution failed validation, a solver failed, an evaluated
+trajectory is invalid or an internal error; 2 bad input or a Dask cluster fault (one line on stderr); 130 interrupted;
 143 terminated (SIGTERM).
 
 examples:
@@ -88,23 +91,8 @@ examples:
               --scheme proposed,upper-bound --set duration=50 --out sweep.csv
   ipsac sweep --vary target_distance,start,end=100:100:100,200:200:200 --out d.csv
   ipsac figures --out figures --only 2a,trajectory
+  ipsac evaluate --trajectory my_trajectory.csv --certify
 """
-
-
-def _add_scenario(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("scenario")
-    g.add_argument(
-        "--config",
-        metavar="FILE.toml",
-        help="TOML file with parameter fields (top level or a [params] table)",
-    )
-    g.add_argument(
-        "--set",
-        action="append",
-        metavar="FIELD=VALUE",
-        help="override a parameter (repeatable); VALUE is a TOML-ish literal: "
-        "int, float, true/false, none (start=none follows D), or a string",
-    )
 
 
 def _add_run(p: argparse.ArgumentParser) -> None:
@@ -135,11 +123,8 @@ def _add_run(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The ``ipsac`` argument parser (subcommands summary, solve, sweep, figures)."""
-    from ipsac import __version__
-    from ipsac.letter.dispatch import SCHEMES
-
-    schemes = ", ".join(SCHEMES)
+    """The ``ipsac`` argument parser (subcommands summary, solve, sweep, figures,
+    evaluate, network)."""
     parser = _Parser(
         prog=_PROG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -152,7 +137,6 @@ def build_parser() -> argparse.ArgumentParser:
         "--debug", action="store_true", help="show the traceback of unexpected errors"
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-
     p = sub.add_parser(
         "summary",
         help="one-screen summary of a scenario",
@@ -160,9 +144,18 @@ def build_parser() -> argparse.ArgumentParser:
         "location x_r* and a table along the x-axis of feasibility, "
         "correlation rho, optimal sensing SNR and rate R_s, and MRT rate f(x).",
     )
-    _add_scenario(p)
+    add_scenario_options(p)
     p.set_defaults(func=_cmd_summary)
+    _add_solve(sub)
+    _add_sweep(sub)
+    _add_figures(sub)
+    add_network_parser(sub)  # `ipsac network solve|summary|evaluate|sweep|figures`
+    add_letter_evaluate(sub)
+    return parser
 
+
+def _add_solve(sub: Any) -> None:
+    schemes = ", ".join(SCHEMES)
     p = sub.add_parser(
         "solve",
         help="solve a scenario with one scheme and validate it",
@@ -172,7 +165,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--scheme", default="proposed", metavar="NAME", help=f"one of {schemes} (default: proposed)"
     )
-    _add_scenario(p)
+    add_scenario_options(p)
     p.add_argument(
         "--option",
         action="append",
@@ -197,8 +190,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="zoom the plot into these frames (1-based; default: the first "
         f"{DEFAULT_PLOT_FRAMES} when there are more)",
     )
+    p.add_argument(
+        "--mat",
+        metavar="OUT.mat",
+        help="also write the solution to a MATLAB file (t, x, W, rate, sensing)",
+    )
     p.set_defaults(func=_cmd_solve)
 
+
+def _add_sweep(sub: Any) -> None:
+    schemes = ", ".join(SCHEMES)
     p = sub.add_parser(
         "sweep",
         help="solve a parameter grid with several schemes, write a CSV",
@@ -218,7 +219,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--scheme", metavar="S1,S2", help=f"comma-separated schemes (default: all: {schemes})"
     )
-    _add_scenario(p)
+    add_scenario_options(p)
     p.add_argument(
         "--option",
         action="append",
@@ -229,6 +230,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run(p)
     p.set_defaults(func=_cmd_sweep)
 
+
+def _add_figures(sub: Any) -> None:
     p = sub.add_parser(
         "figures",
         help="regenerate the paper's Section IV figures",
@@ -242,14 +245,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--quick", action="store_true", help="coarse grids and T = 40 s (seconds, not minutes)"
     )
-    p.add_argument("--scheme", metavar="S1,S2", help=f"schemes to draw (default: all: {schemes})")
-    _add_scenario(p)
+    p.add_argument(
+        "--scheme", metavar="S1,S2", help=f"schemes to draw (default: all: {', '.join(SCHEMES)})"
+    )
+    add_scenario_options(p)
     _add_run(p)
     p.set_defaults(func=_cmd_figures)
-    from ipsac.cli.network import add_network_parser  # `ipsac network solve|summary`
-
-    add_network_parser(sub)
-    return parser
 
 
 # ------------------------------------------------------------------------ main
@@ -276,7 +277,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args))
     except IpsacError as exc:
-        _error(exc)
+        _error(str(exc))
         return 2
     except KeyboardInterrupt:
         print(f"{_PROG}: interrupted", file=sys.stderr)

@@ -4,7 +4,7 @@ Holds the parsing of ``--set``/``--vary``/``--scheme``/``--frames`` values, the 
 of options and of output/cache directories that run before any solve, and the plain
 or rich tables the commands print. The commands themselves are in
 :mod:`ipsac.cli.letter`; :mod:`ipsac.cli.main` builds the parser and runs ``main``.
-Imports run one way: ``cli`` -> ``cli_commands`` -> ``cli_support``.
+Imports run one way: :mod:`~ipsac.cli.main` -> the command modules -> this one.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from ipsac.core.files import (
     check_output_file,
     save_figure,
 )
+from ipsac.letter.dispatch import SCHEME_OPTIONS, SCHEMES
 from ipsac.letter.params import SystemParams
 
 if sys.version_info >= (3, 11):
@@ -42,6 +43,23 @@ _NUMBER_OPTIONS = {"time_step"}
 
 
 # --------------------------------------------------------------------- parsing
+def add_scenario_options(p: argparse.ArgumentParser) -> None:
+    """``--config`` and ``--set`` of a letter command (group "scenario")."""
+    g = p.add_argument_group("scenario")
+    g.add_argument(
+        "--config",
+        metavar="FILE.toml",
+        help="TOML file with parameter fields (top level or a [params] table)",
+    )
+    g.add_argument(
+        "--set",
+        action="append",
+        metavar="FIELD=VALUE",
+        help="override a parameter (repeatable); VALUE is a TOML-ish literal: "
+        "int, float, true/false, none (start=none follows D), or a string",
+    )
+
+
 def parse_value(text: str) -> Any:
     """A TOML-ish literal: ``none`` -> None, ``true``/``false``, int, float, else str.
 
@@ -114,8 +132,6 @@ def parse_vary(text: str) -> tuple[str | tuple[str, ...], list[Any]]:
 
 
 def _scheme_list(text: str) -> list[str]:
-    from ipsac.letter.dispatch import SCHEMES
-
     names = [s.strip() for s in text.split(",") if s.strip()]
     if not names:
         raise ParameterError(f"--scheme: no scheme given; choose from {', '.join(SCHEMES)}")
@@ -156,7 +172,7 @@ def _save_plot(draw: Callable[[], Any], path: str) -> Path:
     here, and an unwritable path becomes a ``--plot`` error."""
     import matplotlib.pyplot as plt
 
-    from ipsac.letter.plotting import style
+    from ipsac.plotting.style import style  # matplotlib
 
     fig = draw()
     try:
@@ -166,6 +182,13 @@ def _save_plot(draw: Callable[[], Any], path: str) -> Path:
         raise ParameterError(f"--plot: cannot write {path!r}: {exc.strerror or exc}") from exc
     finally:
         plt.close(fig)
+
+
+def _check_mat(path: str | None) -> Path | None:
+    """``--mat``, before any solve: a ``.mat`` file that can be written; None if not given."""
+    if path is None:
+        return None
+    return check_output_file("--mat", path, (".mat",))
 
 
 def _check_plot(path: str | None) -> Path | None:
@@ -309,8 +332,6 @@ def _check_option_names(scheme: str, options: dict[str, Any]) -> None:
     """Reject option names the scheme does not take (before any solve starts)."""
     if not options:
         return
-    from ipsac.letter.dispatch import SCHEME_OPTIONS
-
     known = SCHEME_OPTIONS[scheme]
     if not known:
         raise ParameterError(

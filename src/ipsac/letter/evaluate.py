@@ -32,6 +32,10 @@ from ipsac.letter.validate import validate
 
 __all__ = ["evaluate", "trajectory_breakpoints"]
 
+#: Checks of the rate itself: a consequence of a broken constraint when there is one
+#: (the solution's rate assumes a feasible trajectory), listed only when there is none.
+_DERIVED = ("rate",)
+
 #: The validator's checks that :func:`evaluate` reports as violations of its own.
 _NAMED = {
     "frames": ("sensing window",),
@@ -250,6 +254,8 @@ def evaluate(
     report = validate(sol)
     named = {v.constraint for v in violations}
     for check in report.failed:
+        if check.name in _DERIVED and violations:
+            continue
         if not set(_NAMED.get(check.name, (check.name,))) & named:
             worst = math.nan if check.worst is None else float(check.worst)
             violations.append(Violation(check.name, "solution", worst, check.detail))

@@ -29,6 +29,10 @@ from ipsac.network.validate import validate_network
 
 __all__ = ["evaluate", "trajectory_positions"]
 
+#: Checks of the rate itself: a consequence of a broken constraint when there is one
+#: (the solution's rate assumes a feasible trajectory), listed only when there is none.
+_DERIVED = ("slot rates", "average rate")
+
 #: The validator's checks that :func:`evaluate` reports as violations of its own.
 _NAMED = {"speed": ("speed",), "start/end": ("start", "end")}
 
@@ -240,8 +244,10 @@ def evaluate(
             violations.append(_unschedulable(exc))
     if sol is not None:
         report = validate_network(sol)
-        named = {c for v in violations for c in (v.constraint,)}
+        named = {v.constraint for v in violations}
         for check in report.failed:
+            if check.name in _DERIVED and violations:
+                continue
             if not set(_NAMED.get(check.name, (check.name,))) & named:
                 worst = math.nan if check.worst is None else float(check.worst)
                 violations.append(Violation(check.name, "solution", worst, check.detail))
