@@ -60,6 +60,8 @@ def read_trajectory(path: str | PathLike[str]) -> dict[str, NDArray[np.float64]]
     """
     file = check_input_file("trajectory", path)
     name = str(path)
+    if not file.is_file():
+        raise ParameterError(f"trajectory {name!r}: the file does not exist")
     suffix = file.suffix.lower()
     if suffix not in TRAJECTORY_FORMATS:
         raise ParameterError(
@@ -83,9 +85,12 @@ def read_trajectory(path: str | PathLike[str]) -> dict[str, NDArray[np.float64]]
 
 def _loadmat(name: str, file: Path) -> dict[str, Any]:
     import scipy.io
+    from scipy.io.matlab import MatReadError
 
     try:
         data = scipy.io.loadmat(file)
+    except MatReadError as exc:
+        raise ParameterError(f"trajectory {name!r}: not a MATLAB .mat file ({exc})") from exc
     except (NotImplementedError, TypeError) as exc:  # MATLAB v7.3 (HDF5) files
         raise ParameterError(
             f"trajectory {name!r}: not a MATLAB v5/v7 .mat file ({exc}); save it with "
