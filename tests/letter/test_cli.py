@@ -38,6 +38,8 @@ def test_version(capsys):
         ["sweep", "--help"],
         ["summary", "--help"],
         ["figures", "--help"],
+        ["evaluate", "--help"],
+        ["network", "evaluate", "--help"],
     ],
 )
 def test_help(capsys, argv):
@@ -386,3 +388,78 @@ def test_solve_plot_reports_the_file_written(capsys, tmp_path):
     assert path.read_bytes().lstrip().startswith(b"<?xml")
     (line,) = [ln for ln in out.splitlines() if ln.strip().startswith("plot ")]
     assert line.split()[1] == str(path)
+
+
+# ------------------------------------------------------------- evaluate (issue 20)
+EVAL = ["--set", "duration=20"]  # four frames of 5 s; x_I = x_F = D = 400 m
+
+
+def _hover_csv(path, starts=(1.0, 6.0, 11.0, 16.0), x=400.0) -> str:
+    rows = [f"0,{x},{starts[0]}", f"20,{x},{starts[1]}"] + [f",,{s}" for s in starts[2:]]
+    path.write_text("t,x,sensing\n" + "\n".join(rows) + "\n")
+    return str(path)
+
+
+def test_evaluate_a_valid_trajectory_exits_0(capsys, tmp_path):
+    traj = _hover_csv(tmp_path / "t.csv")
+    code, out, err = run(capsys, "evaluate", *EVAL, "--trajectory", traj, "--json")
+    assert code == 0 and err == ""
+    data = json.loads(out)
+    assert set(data) == {"ok", "rate", "upper_bound", "gap", "violations", "validation", "solution"}
+    assert data["ok"] is True and data["validation"]["ok"] is True
+    assert data["solution"]["scheme"] == "user"
+    code, out, err = run(capsys, "evaluate", *EVAL, "--trajectory", traj)
+    assert code == 0 and "verdict       valid" in out
+
+
+def test_evaluate_an_invalid_trajectory_exits_1_naming_the_violations(capsys, tmp_path):
+    traj = _hover_csv(tmp_path / "t.csv", x=350.0)
+    code, out, err = run(capsys, "evaluate", *EVAL, "--trajectory", traj)
+    assert code == 1 and err == ""
+    assert "VIOLATION start at t = 0 s" in out and "VIOLATION end at t = 20 s" in out
+
+
+def test_evaluate_with_a_separate_sensing_file_and_certify(capsys, tmp_path):
+    traj = tmp_path / "t.csv"
+    traj.write_text("t,x\n0,400\n5,400\n")
+    sensing = tmp_path / "s.csv"
+    sensing.write_text("sensing\n1\n")
+    argv = ["evaluate", "--set", "duration=5", "--trajectory", str(traj)]
+    code, out, err = run(capsys, *argv, "--sensing", str(sensing), "--certify", "--json")
+    data = json.loads(out)
+    assert code == 0 and data["upper_bound"] >= data["rate"] > 0
+    code, out, err = run(capsys, *argv)
+    assert code == 2 and "no sensing instants" in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize(
+    "text, needle",
+    [
+        ("t,x,sensing\n0,400,1\n10,400,6\n", "must start at 0 and end at T = 20"),
+        ("t,x,sensing\n0,400,1\n20,400,6\n", "need one per frame"),
+        ("x,y\n0,1\n", "holds a network trajectory q"),
+        ("t,x,sensing\n0,400,1\n20,nan?,6\n", "'nan?' is not a number"),
+    ],
+)
+def test_evaluate_bad_input_is_one_line_exit_2(capsys, tmp_path, text, needle):
+    path = tmp_path / "t.csv"
+    path.write_text(text)
+    code, out, err = run(capsys, "evaluate", *EVAL, "--trajectory", str(path))
+    assert code == 2 and out == ""
+    assert err.count("\n") == 1 and err.startswith("ipsac: error: ") and needle in err
+
+
+def test_solve_mat_round_trips_through_evaluate(capsys, tmp_path):
+    import scipy.io
+
+    mat, plot = tmp_path / "sol.mat", tmp_path / "e.png"
+    code, out, err = run(capsys, "solve", *EVAL, "--mat", str(mat))
+    assert code == 0 and f"mat           {mat}" in out
+    assert set(scipy.io.loadmat(mat)) >= {"t", "x", "W", "rate", "sensing"}
+    code, out, err = run(
+        capsys, "evaluate", *EVAL, "--trajectory", str(mat), "--plot", str(plot), "--json"
+    )
+    assert code == 0 and plot.stat().st_size > 0
+    assert json.loads(out)["rate"] == pytest.approx(
+        ipsac.solve(SystemParams(duration=20)).average_rate
+    )

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import matplotlib
+import numpy as np
 import pytest
 
 matplotlib.use("Agg")
@@ -234,3 +235,95 @@ def test_bound_spacing_is_named_in_its_error(capsys):
     )
     assert code == 2 and err.count("\n") == 1
     assert err.startswith("ipsac: error: ") and "bound_spacing: got 0" in err, err
+
+
+# ------------------------------------------------------------- evaluate (issue 20)
+TINY = ["--set", "duration=20", "--set", "frame_length=20", "--set", "slot=1.0"]
+
+
+def _write_q(path, q) -> str:
+    path.write_text("x,y\n" + "".join(f"{a!r},{b!r}\n" for a, b in q))
+    return str(path)
+
+
+def _line() -> list[tuple[float, float]]:
+    sc = Scenario(duration=20, frame_length=20, slot=1.0)
+    return [(float(a), float(b)) for a, b in np.linspace(sc.start_xy, sc.end_xy, sc.num_slots)]
+
+
+def test_evaluate_a_valid_trajectory_exits_0_with_its_rate(capsys, tmp_path):
+    traj = _write_q(tmp_path / "q.csv", _line())
+    code, out, err = run(capsys, ["network", "evaluate", *TINY, "--trajectory", traj, "--json"])
+    assert code == 0 and err == ""
+    data = json.loads(out)
+    assert set(data) == {"ok", "rate", "upper_bound", "gap", "violations", "validation", "solution"}
+    assert data["ok"] is True and data["violations"] == [] and data["upper_bound"] is None
+    sol = NetworkSolution.from_dict(data["solution"])
+    assert validate_network(sol).ok and data["rate"] == sol.average_rate
+    code, out, err = run(capsys, ["network", "evaluate", *TINY, "--trajectory", traj])
+    assert code == 0 and "verdict" in out and "valid" in out
+
+
+def test_evaluate_an_invalid_trajectory_exits_1_naming_the_violations(capsys, tmp_path):
+    q = _line()
+    q[5] = (q[5][0], q[5][1] + 100.0)
+    traj = _write_q(tmp_path / "q.csv", q)
+    code, out, err = run(capsys, ["network", "evaluate", *TINY, "--trajectory", traj])
+    assert code == 1 and err == ""
+    assert "VIOLATION speed at slots 5-6" in out and "VIOLATION speed at slots 6-7" in out
+    code, out, err = run(capsys, ["network", "evaluate", *TINY, "--trajectory", traj, "--json"])
+    data = json.loads(out)
+    assert code == 1 and data["ok"] is False
+    assert [v["where"] for v in data["violations"]] == ["slots 5-6", "slots 6-7"]
+
+
+def test_evaluate_an_unschedulable_trajectory_writes_no_solution(capsys, tmp_path):
+    q = [(270.0, 200.0)] * 20  # hovering at the start: end missed, far targets unsensed
+    traj = _write_q(tmp_path / "q.csv", q)
+    mat = tmp_path / "out.mat"
+    argv = ["network", "evaluate", *TINY, "--trajectory", traj, "--mat", str(mat)]
+    code, out, err = run(capsys, argv)
+    assert code == 1 and not mat.exists()
+    assert "cannot be scheduled" in out and "VIOLATION sensing gain at frame 1, target" in out
+    assert err.count("\n") == 1 and "--mat: nothing written" in err
+
+
+@pytest.mark.parametrize(
+    "text, needle",
+    [
+        ("x,y\n1,2\n", "got 1 slot positions"),
+        ("x,y\n1,abc\n", "row 2, column y"),
+        ("t,x\n0,1\n20,1\n", "a letter trajectory"),
+        ("", "empty"),
+    ],
+)
+def test_evaluate_bad_input_is_one_line_exit_2(capsys, tmp_path, text, needle):
+    path = tmp_path / "q.csv"
+    path.write_text(text)
+    code, out, err = run(capsys, ["network", "evaluate", *TINY, "--trajectory", str(path)])
+    assert code == 2 and out == ""
+    assert err.count("\n") == 1 and err.startswith("ipsac: error: ") and needle in err
+
+
+def test_evaluate_certify_plot_and_mat(capsys, tmp_path):
+    import scipy.io
+
+    traj = _write_q(tmp_path / "q.csv", _line())
+    plot, mat = tmp_path / "e.png", tmp_path / "e.mat"
+    argv = ["network", "evaluate", *TINY, "--trajectory", traj, "--certify"]
+    code, out, err = run(capsys, [*argv, "--plot", str(plot), "--mat", str(mat), "--json"])
+    data = json.loads(out)
+    assert code == 0 and data["upper_bound"] >= data["rate"] and data["gap"] >= 0
+    assert plot.stat().st_size > 0
+    assert scipy.io.loadmat(mat)["q"].shape == (20, 2)
+
+
+def test_solve_writes_mat_that_evaluate_reads(capsys, tmp_path):
+    mat = tmp_path / "sol.mat"
+    solve = ["network", "solve", "--scheme", "straight-flight", *TINY, "--mat", str(mat)]
+    code, out, err = run(capsys, solve)
+    assert code == 0 and f"mat               {mat}" in out
+    code, out, err = run(capsys, ["network", "evaluate", *TINY, "--trajectory", str(mat)])
+    assert code == 0
+    code, out, err = run(capsys, [*solve[:-1], str(tmp_path / "sol.txt")])
+    assert code == 2 and "--mat" in err and "does not end in one of .mat" in err
