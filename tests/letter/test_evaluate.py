@@ -9,6 +9,12 @@ Proposition 1).
 from __future__ import annotations
 
 import math
+import os
+import re
+import shlex
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -167,3 +173,53 @@ def test_certify_gives_the_letters_bound_and_the_gap():
     best = ipsac.solve(p, "proposed").average_rate
     assert best <= ev.upper_bound * (1 + 1e-12)
     assert ev.to_dict()["upper_bound"] == ev.upper_bound
+
+
+# ------------------------------------------- the tutorial page and the example run
+ROOT = Path(__file__).resolve().parents[2]
+PAGE = ROOT / "docs" / "tutorials" / "bring-your-own.md"
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ, MPLBACKEND="Agg")
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "src"), env.get("PYTHONPATH", "")])
+    return env
+
+
+def _blocks(lang: str) -> list[str]:
+    return re.findall(rf"^```{lang}\n(.*?)^```", PAGE.read_text(encoding="utf-8"), re.S | re.M)
+
+
+@pytest.mark.parametrize("index", range(len(_blocks("python"))))
+def test_the_tutorials_python_blocks_run(tmp_path, index):
+    script = tmp_path / "block.py"
+    script.write_text(_blocks("python")[index])
+    run = subprocess.run(
+        [sys.executable, str(script)], cwd=tmp_path, env=_env(), capture_output=True, text=True
+    )
+    assert run.returncode == 0, run.stderr
+
+
+def test_the_tutorials_commands_run_and_exit_0(tmp_path):
+    (block,) = _blocks("bash")
+    commands = [shlex.split(line)[1:] for line in block.splitlines() if line.startswith("ipsac ")]
+    assert len(commands) == 4
+    code = (
+        "import sys\nfrom ipsac.cli.main import main\n"
+        f"codes = [main(argv) for argv in {commands!r}]\n"
+        "print(codes, file=sys.stderr)\nsys.exit(max(codes))\n"
+    )
+    run = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, env=_env(), capture_output=True, text=True
+    )
+    assert run.returncode == 0, run.stderr
+    assert (tmp_path / "q.mat").is_file() and (tmp_path / "letter.mat").is_file()
+
+
+def test_the_example_runs(tmp_path):
+    script = ROOT / "examples" / "bring_your_own.py"
+    run = subprocess.run(
+        [sys.executable, str(script)], cwd=tmp_path, env=_env(), capture_output=True, text=True
+    )
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.startswith("valid: rate")
