@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -131,13 +132,19 @@ def _verdict(ev: Evaluation) -> list[tuple[str, str]]:
     return lines
 
 
-def _finish(args: argparse.Namespace, ev: Evaluation, lines: list[tuple[str, str]]) -> int:
-    """Print the summary (or ``--json``) and the violations; exit 0 if valid, else 1."""
+def _finish(
+    args: argparse.Namespace,
+    ev: Evaluation,
+    lines: list[tuple[str, str]],
+    show: Callable[[list[tuple[str, str]]], None],
+) -> int:
+    """Print the summary with ``show`` (or ``--json``) and the violations; exit 0 if
+    valid, else 1."""
     if args.json:
         print(json.dumps(network_jsonable(ev.to_dict()), allow_nan=False))
     else:
         lines.extend(_verdict(ev))
-        (_print_pairs if args.command == "evaluate" else print_lines)(lines)
+        show(lines)
         for v in ev.violations:
             print(f"    VIOLATION {v}")
     return 0 if ev.ok else 1
@@ -167,7 +174,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         ),
         ("sensing", _sensing_summary(sol)),
     ]
-    return _finish(args, ev, lines + written)
+    return _finish(args, ev, lines + written, _print_pairs)
 
 
 def _cmd_network_evaluate(args: argparse.Namespace) -> int:
@@ -190,7 +197,7 @@ def _cmd_network_evaluate(args: argparse.Namespace) -> int:
     else:
         keep = ("average rate", "user frame rates", "sensing slots", "schedule gap")
         lines += [line for line in solution_lines(ev.solution) if line[0] in keep]
-    return _finish(args, ev, lines + written)
+    return _finish(args, ev, lines + written, print_lines)
 
 
 # --------------------------------------------------------------------- parsers
