@@ -86,7 +86,7 @@ class Evaluation:
         return (
             self.solution is not None
             and bool(self.report and self.report.ok)
-            and not (self.violations)
+            and not self.violations
         )
 
     @property
