@@ -215,7 +215,10 @@ def _common(p: argparse.ArgumentParser, what: str) -> None:
         "solution; NaN and infinities are written as null",
     )
     p.add_argument(
-        "--certify", action="store_true", help="also compute the certified upper bound and gap"
+        "--certify",
+        action="store_true",
+        help="also compute the certified upper bound and the gap to it (the network's "
+        "bound grows with the number of slots: minutes on long scenarios)",
     )
     p.add_argument(
         "--mat", metavar="OUT.mat", help="write the solution to a MATLAB file (scipy.io)"
