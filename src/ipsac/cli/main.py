@@ -80,8 +80,8 @@ class _Parser(argparse.ArgumentParser):
 # ---------------------------------------------------------------------- parser
 _EPILOG = """\
 exit codes: 0 ok; 1 a solution failed validation, a solver failed, an evaluated
-trajectory is invalid or an internal error; 2 bad input or a Dask cluster fault (one line on stderr); 130 interrupted;
-143 terminated (SIGTERM).
+trajectory is invalid or an internal error; 2 bad input or a Dask cluster fault
+(one line on stderr); 130 interrupted; 143 terminated (SIGTERM).
 
 examples:
   ipsac summary --set gain_threshold=1e-4
