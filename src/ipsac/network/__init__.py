@@ -16,6 +16,7 @@ are peers that import nothing of each other; both stand on :mod:`ipsac.core`
 
 from ipsac.network import model
 from ipsac.network.dispatch import SCHEMES, scheme_options, solve
+from ipsac.network.evaluate import evaluate
 from ipsac.network.scenario import BOUNDS, Scenario
 from ipsac.network.schedule import Schedule, evaluate_schedule, schedule
 from ipsac.network.solution import NetworkSolution
@@ -33,4 +34,5 @@ __all__ = [
     "solve",
     "scheme_options",
     "validate_network",
+    "evaluate",
 ]

@@ -24,7 +24,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Polygon
 from numpy.typing import NDArray
 
-from ipsac.network.plotting import _colors, _scene
+from ipsac.network.plotting import draw_map, user_colors
 from ipsac.network.solution import NetworkSolution
 from ipsac.plotting.animate import (
     DEFAULT_DPI,
@@ -91,7 +91,7 @@ def network_scene(sol: NetworkSolution, dpi: float = DEFAULT_DPI) -> NetworkScen
     with style():
         fig = Figure(figsize=FIGSIZE, dpi=dpi, layout="constrained")
         ax_q, ax_r = fig.subplots(2, 1, height_ratios=[1.6, 1.0])
-        _scene(ax_q, sc)
+        draw_map(ax_q, sc)
         ax_q.plot(sol.q[:, 0], sol.q[:, 1], color="0.8", linewidth=0.6, zorder=1)
         art: dict[str, Any] = {
             "trail": ax_q.plot([], [], color=st["color"], linewidth=1.0, zorder=2)[0],
@@ -147,7 +147,7 @@ def draw_network_frame(scene: NetworkScene, n: int) -> list[Artist]:
         u = sc.user_xy[k]
         art["link"].set_data([q[0], u[0]], [q[1], u[1]])
         art["ring"].set_data([u[0]], [u[1]])
-        art["ring"].set_markeredgecolor(_colors(sc.num_users)[k])
+        art["ring"].set_markeredgecolor(user_colors(sc.num_users)[k])
     art["link"].set_visible(k >= 0)
     art["ring"].set_visible(k >= 0)
     j = int(sol.target[n])

@@ -25,7 +25,7 @@ from ipsac.network.solution import NetworkSolution
 from ipsac.plotting.style import COLUMN_WIDTH, style
 from ipsac.plotting.sweep import plot_sweep
 
-__all__ = ["plot_network_trajectory", "plot_network_solution", "user_colors"]
+__all__ = ["plot_network_trajectory", "plot_network_solution", "user_colors", "draw_map"]
 
 
 def user_colors(k: int) -> list[Any]:
@@ -74,6 +74,35 @@ def plot_network_trajectory(
         ax.legend(loc="best", fontsize=6, frameon=False)
         ax.grid(True, linewidth=0.3)
     return ax
+
+
+def draw_map(ax: Axes, sc: Scenario) -> None:
+    """Users, targets with their sensing discs, q_I and q_F: the map of the figures and animations."""
+    for (x, y), r in zip(sc.targets, sc.sensing_radius):
+        if np.isfinite(r) and r > 0:
+            ax.add_patch(
+                Circle((x, y), r, facecolor="0.92", edgecolor="0.7", linewidth=0.4, zorder=0)
+            )
+    ax.scatter(
+        sc.user_xy[:, 0],
+        sc.user_xy[:, 1],
+        s=18,
+        c=user_colors(sc.num_users),
+        edgecolors="k",
+        linewidths=0.4,
+        zorder=4,
+    )
+    ax.scatter(
+        sc.target_xy[:, 0],
+        sc.target_xy[:, 1],
+        s=22,
+        marker="x",
+        color="k",
+        linewidths=0.8,
+        zorder=4,
+    )
+    for (x, y), marker in ((sc.start, "s"), (sc.end, "^")):
+        ax.scatter(x, y, marker=marker, s=18, facecolor="none", edgecolor="k", zorder=5)
 
 
 def _draw_discs(ax: Axes, sc: Scenario) -> None:

@@ -13,44 +13,13 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
-from matplotlib.patches import Circle
 
 from ipsac.network import model
-from ipsac.network.plotting import plot_network_trajectory, user_colors
-from ipsac.network.scenario import Scenario
+from ipsac.network.plotting import draw_map, plot_network_trajectory, user_colors
 from ipsac.network.solution import NetworkSolution
 from ipsac.plotting.style import COLUMN_WIDTH, scheme_label, scheme_style, style
 
 __all__ = ["plot_trajectory_panels", "plot_trajectory_schedule", "plot_bound_gap"]
-
-
-def _scene(ax: Axes, sc: Scenario) -> None:
-    """Users, targets with their sensing discs, q_I and q_F."""
-    for (x, y), r in zip(sc.targets, sc.sensing_radius):
-        if np.isfinite(r) and r > 0:
-            ax.add_patch(
-                Circle((x, y), r, facecolor="0.92", edgecolor="0.7", linewidth=0.4, zorder=0)
-            )
-    ax.scatter(
-        sc.user_xy[:, 0],
-        sc.user_xy[:, 1],
-        s=18,
-        c=user_colors(sc.num_users),
-        edgecolors="k",
-        linewidths=0.4,
-        zorder=4,
-    )
-    ax.scatter(
-        sc.target_xy[:, 0],
-        sc.target_xy[:, 1],
-        s=22,
-        marker="x",
-        color="k",
-        linewidths=0.8,
-        zorder=4,
-    )
-    for (x, y), marker in ((sc.start, "s"), (sc.end, "^")):
-        ax.scatter(x, y, marker=marker, s=18, facecolor="none", edgecolor="k", zorder=5)
 
 
 def plot_trajectory_panels(panels: Any, title: str = "") -> Figure:
@@ -79,7 +48,7 @@ def plot_trajectory_panels(panels: Any, title: str = "") -> Figure:
         )
         axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False).ravel())
         for ax, (label, sc, sols) in zip(axes, panels):
-            _scene(ax, sc)
+            draw_map(ax, sc)
             for scheme, sol, _status in sols:
                 _draw_path(ax, scheme, sol)
             _finish_panel(ax, label)

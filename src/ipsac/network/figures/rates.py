@@ -24,10 +24,10 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from ipsac.core.files import atomic_write_text
-from ipsac.network.sweep import NETWORK_RESULT_COLUMNS
 from ipsac.engine.run import SweepResult, seed_summary, sweep
 from ipsac.network.figures.panels import DEFAULT_POINT, MC_AREA, NetworkFigure
 from ipsac.network.scenario import Scenario
+from ipsac.network.sweep import NETWORK_RESULT_COLUMNS
 from ipsac.plotting.output import save_png_pdf
 from ipsac.plotting.style import scheme_label, stamp
 from ipsac.plotting.sweep import plot_sweep
