@@ -43,6 +43,7 @@ from ipsac.cli.letter import (
 )
 
 # Kept importable from ipsac.cli.main after the split (moved to cli_support / cli_commands).
+from ipsac.cli.benchmark import add_benchmark_parser
 from ipsac.cli.support import (
     _PROG,
     _jsonable,  # noqa: F401
@@ -246,6 +247,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario(p)
     _add_run(p)
     p.set_defaults(func=_cmd_figures)
+    add_benchmark_parser(sub, "letter")
     from ipsac.cli.network import add_network_parser  # `ipsac network solve|summary`
 
     add_network_parser(sub)

@@ -17,6 +17,7 @@ import math
 import sys
 from typing import Any
 
+from ipsac.cli.benchmark import add_benchmark_parser
 from ipsac.core.errors import ParameterError
 
 if sys.version_info >= (3, 11):
@@ -519,3 +520,4 @@ def _add_sweep_and_figures(nsub: Any, scenario_args: Any) -> None:
     p.add_argument("--scheme", metavar="S1,S2", help="draw only these schemes")
     run_args(p)
     p.set_defaults(func=_cmd_network_figures)
+    add_benchmark_parser(nsub, "network")

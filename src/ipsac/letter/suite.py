@@ -1,0 +1,134 @@
+"""The letter's benchmark suite: shared scenarios with certified upper bounds.
+
+:func:`suite_recipe` lists the scenarios: the letter's Section IV defaults and its
+geometry at a few durations T, frame lengths T_f and target distances D.
+``bench/letter/make_suite.py`` solves each with every built-in scheme, keeps the best
+validated average rate and the certificate of ``optimal``, and writes the versioned
+file :func:`load_suite` reads. :func:`score` runs a user's solver on the suite: it
+takes a :class:`~ipsac.SystemParams` and returns a :class:`~ipsac.Solution`, which is
+validated independently (:func:`ipsac.validate`) before it is scored.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Sequence
+from importlib import resources
+from typing import Any
+
+from ipsac.core.errors import IpsacError, ParameterError
+from ipsac.core.suite import Judgement, SuiteEntry, SuiteScores, run_suite
+from ipsac.letter.params import SystemParams
+from ipsac.letter.solution import Solution
+from ipsac.letter.validate import validate
+
+__all__ = ["SUITE_VERSION", "suite_recipe", "load_suite", "judge", "score", "suite_data"]
+
+#: Version of the shipped suite; a new recipe or new numbers get a new version.
+SUITE_VERSION = "1"
+
+
+def suite_recipe() -> list[tuple[str, SystemParams, tuple[str, ...]]]:
+    """The suite's scenarios as ``(name, params, tags)``, in order."""
+    points: list[tuple[str, dict[str, Any], tuple[str, ...]]] = [
+        ("defaults", {}, ("defaults", "figure")),
+        ("T-50", {"duration": 50.0}, ("duration",)),
+        ("T-100", {"duration": 100.0}, ("duration",)),
+        ("T-200", {"duration": 200.0}, ("duration",)),
+        ("Tf-2", {"frame_length": 2.0}, ("figure",)),
+        ("Tf-10", {"frame_length": 10.0}, ("figure",)),
+        ("Tf-20", {"frame_length": 20.0}, ("figure",)),
+        ("D-200", {"target_distance": 200.0}, ("figure",)),
+        ("D-800", {"target_distance": 800.0}, ("figure",)),
+        ("gamma-2e-4", {"gain_threshold": 2e-4}, ("figure",)),
+        ("speed-10", {"max_speed": 10.0}, ("figure",)),
+        ("endpoints", {"duration": 100.0, "start": 100.0, "end": 700.0}, ("endpoints",)),
+    ]
+    return [(name, SystemParams(**fields), tags) for name, fields, tags in points]
+
+
+def suite_data(version: str = SUITE_VERSION) -> dict[str, Any]:
+    """The shipped suite file ``ipsac/letter/data/suite-<version>.json``, parsed."""
+    name = f"suite-{version}.json"
+    try:
+        text = resources.files("ipsac.letter").joinpath("data").joinpath(name).read_text()
+    except FileNotFoundError:
+        raise ParameterError(
+            f"suite version {version!r}: no file {name} in ipsac.letter.data"
+        ) from None
+    return json.loads(text)
+
+
+def load_suite(
+    version: str = SUITE_VERSION, names: Sequence[str] | None = None
+) -> list[SuiteEntry]:
+    """The suite's entries: parameters, best known validated rate, certified bound.
+
+    ``names`` keeps only those scenarios (in the suite's order); an unknown name is a
+    :class:`ParameterError`.
+    """
+    data = suite_data(version)
+    entries = [
+        SuiteEntry(
+            name=e["name"],
+            params=SystemParams(**e["params"]),
+            best_rate=float(e["best_rate"]),
+            best_scheme=e["best_scheme"],
+            certified_bound=float(e["certified_bound"]),
+            tags=tuple(e["tags"]),
+            rates={k: float(v) for k, v in e["rates"].items()},
+        )
+        for e in data["entries"]
+    ]
+    if names is not None:
+        known = {e.name for e in entries}
+        unknown = [n for n in names if n not in known]
+        if unknown:
+            raise ParameterError(
+                f"suite scenarios: unknown {', '.join(map(repr, unknown))}; choose from "
+                f"{', '.join(sorted(known))}"
+            )
+        entries = [e for e in entries if e.name in set(names)]
+    return entries
+
+
+def judge(entry: SuiteEntry, returned: Any) -> Judgement:
+    """Validate a returned :class:`Solution` for ``entry`` (never raises for bad output)."""
+    if not isinstance(returned, Solution):
+        return Judgement(
+            math.nan, False, f"expected an ipsac.Solution, got {type(returned).__name__}"
+        )
+    if returned.params != entry.params:
+        return Judgement(math.nan, False, "the solution is for other parameters")
+    try:
+        report = validate(returned)
+    except (IpsacError, ValueError, TypeError) as exc:
+        return Judgement(math.nan, False, f"{type(exc).__name__}: {exc}")
+    if not report.ok:
+        failed = "; ".join(f"{c.name}: {c.detail}" for c in report.failed)
+        return Judgement(math.nan, False, f"invalid ({failed})")
+    return Judgement(float(report.recomputed_rate), True)
+
+
+def score(
+    solver: Callable[[SystemParams], Any],
+    *,
+    version: str = SUITE_VERSION,
+    names: Sequence[str] | None = None,
+    time_limit: float = 60.0,
+    solver_name: str | None = None,
+    progress: Callable[[int, int, str], None] | None = None,
+) -> SuiteScores:
+    """Score ``solver`` on the letter's suite (see the module docstring)."""
+    entries = load_suite(version, names)
+    name = solver_name or getattr(solver, "__name__", repr(solver))
+    return run_suite(
+        entries,
+        solver,
+        judge,
+        solver_name=name,
+        suite_name=f"letter-{version}",
+        time_limit=time_limit,
+        progress=progress,
+    )
