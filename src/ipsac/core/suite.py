@@ -17,17 +17,19 @@ from __future__ import annotations
 import csv
 import importlib
 import io
+import json
 import math
 import multiprocessing
 import time
 import traceback
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, fields
+from importlib import resources
 from os import PathLike
 from pathlib import Path
 from typing import Any
 
-from ipsac.core.errors import ParameterError
+from ipsac.core.errors import IpsacError, ParameterError
 from ipsac.core.files import atomic_write_text
 
 __all__ = [
@@ -39,6 +41,9 @@ __all__ = [
     "run_suite",
     "call_with_limit",
     "names_of",
+    "read_suite_file",
+    "judgement_of",
+    "entries_from_data",
     "SCORE_COLUMNS",
 ]
 
@@ -316,6 +321,19 @@ def run_suite(
     return SuiteScores(solver_name, suite_name, tuple(scores))
 
 
+def judgement_of(validate: Callable[[Any], Any], solution: Any) -> Judgement:
+    """Run a model's independent validator on ``solution``; a valid report gives its
+    recomputed rate, a failed one names the failed checks, an error says what it was."""
+    try:
+        report = validate(solution)
+    except (IpsacError, ValueError, TypeError) as exc:
+        return Judgement(math.nan, False, f"{type(exc).__name__}: {exc}")
+    if not report.ok:
+        failed = "; ".join(f"{c.name}: {c.detail}" for c in report.failed)
+        return Judgement(math.nan, False, f"invalid ({failed})")
+    return Judgement(float(report.recomputed_rate), True)
+
+
 def _score(entry: SuiteEntry, verdict: Judgement, seconds: float) -> Score:
     ok = verdict.valid and math.isfinite(verdict.rate)
     rate = float(verdict.rate) if ok else math.nan
@@ -328,3 +346,49 @@ def _score(entry: SuiteEntry, verdict: Judgement, seconds: float) -> Score:
 def names_of(entries: Iterable[SuiteEntry]) -> list[str]:
     """The entries' names, in order."""
     return [e.name for e in entries]
+
+
+def read_suite_file(package: str, version: str) -> dict[str, Any]:
+    """The shipped suite file ``<package>/data/suite-<version>.json``, parsed."""
+    name = f"suite-{version}.json"
+    try:
+        text = resources.files(package).joinpath("data").joinpath(name).read_text()
+    except FileNotFoundError:
+        raise ParameterError(
+            f"suite version {version!r}: no file {name} in {package}.data"
+        ) from None
+    data: dict[str, Any] = json.loads(text)
+    return data
+
+
+def entries_from_data(
+    data: dict[str, Any],
+    key: str,
+    make_params: Callable[..., Any],
+    names: Sequence[str] | None = None,
+) -> list[SuiteEntry]:
+    """The entries of a parsed suite file; ``data["entries"][i][key]`` holds the
+    scenario's fields for ``make_params``. ``names`` keeps only those (in the suite's
+    order); an unknown name is a :class:`ParameterError`."""
+    entries = [
+        SuiteEntry(
+            name=e["name"],
+            params=make_params(**e[key]),
+            best_rate=float(e["best_rate"]),
+            best_scheme=e["best_scheme"],
+            certified_bound=float(e["certified_bound"]),
+            tags=tuple(e["tags"]),
+            rates={k: float(v) for k, v in e["rates"].items()},
+        )
+        for e in data["entries"]
+    ]
+    if names is None:
+        return entries
+    known = {e.name for e in entries}
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise ParameterError(
+            f"suite scenarios: unknown {', '.join(map(repr, unknown))}; choose from "
+            f"{', '.join(sorted(known))}"
+        )
+    return [e for e in entries if e.name in set(names)]

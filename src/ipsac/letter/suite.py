@@ -11,14 +11,19 @@ validated independently (:func:`ipsac.validate`) before it is scored.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable, Sequence
-from importlib import resources
 from typing import Any
 
-from ipsac.core.errors import IpsacError, ParameterError
-from ipsac.core.suite import Judgement, SuiteEntry, SuiteScores, run_suite
+from ipsac.core.suite import (
+    Judgement,
+    SuiteEntry,
+    SuiteScores,
+    entries_from_data,
+    judgement_of,
+    read_suite_file,
+    run_suite,
+)
 from ipsac.letter.params import SystemParams
 from ipsac.letter.solution import Solution
 from ipsac.letter.validate import validate
@@ -50,47 +55,18 @@ def suite_recipe() -> list[tuple[str, SystemParams, tuple[str, ...]]]:
 
 def suite_data(version: str = SUITE_VERSION) -> dict[str, Any]:
     """The shipped suite file ``ipsac/letter/data/suite-<version>.json``, parsed."""
-    name = f"suite-{version}.json"
-    try:
-        text = resources.files("ipsac.letter").joinpath("data").joinpath(name).read_text()
-    except FileNotFoundError:
-        raise ParameterError(
-            f"suite version {version!r}: no file {name} in ipsac.letter.data"
-        ) from None
-    return json.loads(text)
+    return read_suite_file("ipsac.letter", version)
 
 
 def load_suite(
     version: str = SUITE_VERSION, names: Sequence[str] | None = None
 ) -> list[SuiteEntry]:
-    """The suite's entries: parameters, best known validated rate, certified bound.
+    """The suite's entries: scenario, best known validated rate, certified bound.
 
     ``names`` keeps only those scenarios (in the suite's order); an unknown name is a
-    :class:`ParameterError`.
+    :class:`~ipsac.core.errors.ParameterError`.
     """
-    data = suite_data(version)
-    entries = [
-        SuiteEntry(
-            name=e["name"],
-            params=SystemParams(**e["params"]),
-            best_rate=float(e["best_rate"]),
-            best_scheme=e["best_scheme"],
-            certified_bound=float(e["certified_bound"]),
-            tags=tuple(e["tags"]),
-            rates={k: float(v) for k, v in e["rates"].items()},
-        )
-        for e in data["entries"]
-    ]
-    if names is not None:
-        known = {e.name for e in entries}
-        unknown = [n for n in names if n not in known]
-        if unknown:
-            raise ParameterError(
-                f"suite scenarios: unknown {', '.join(map(repr, unknown))}; choose from "
-                f"{', '.join(sorted(known))}"
-            )
-        entries = [e for e in entries if e.name in set(names)]
-    return entries
+    return entries_from_data(suite_data(version), "params", SystemParams, names)
 
 
 def judge(entry: SuiteEntry, returned: Any) -> Judgement:
@@ -101,14 +77,7 @@ def judge(entry: SuiteEntry, returned: Any) -> Judgement:
         )
     if returned.params != entry.params:
         return Judgement(math.nan, False, "the solution is for other parameters")
-    try:
-        report = validate(returned)
-    except (IpsacError, ValueError, TypeError) as exc:
-        return Judgement(math.nan, False, f"{type(exc).__name__}: {exc}")
-    if not report.ok:
-        failed = "; ".join(f"{c.name}: {c.detail}" for c in report.failed)
-        return Judgement(math.nan, False, f"invalid ({failed})")
-    return Judgement(float(report.recomputed_rate), True)
+    return judgement_of(validate, returned)
 
 
 def score(

@@ -13,16 +13,22 @@ each result is scheduled exactly where needed and validated independently
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable, Sequence
-from importlib import resources
 from typing import Any
 
 import numpy as np
 
-from ipsac.core.errors import IpsacError, ParameterError
-from ipsac.core.suite import Judgement, SuiteEntry, SuiteScores, run_suite
+from ipsac.core.errors import IpsacError
+from ipsac.core.suite import (
+    Judgement,
+    SuiteEntry,
+    SuiteScores,
+    entries_from_data,
+    judgement_of,
+    read_suite_file,
+    run_suite,
+)
 from ipsac.network.scenario import Scenario
 from ipsac.network.solution import NetworkSolution
 from ipsac.network.sweep import random_placement
@@ -95,14 +101,7 @@ def suite_recipe() -> list[tuple[str, Scenario, tuple[str, ...]]]:
 
 def suite_data(version: str = SUITE_VERSION) -> dict[str, Any]:
     """The shipped suite file ``ipsac/network/data/suite-<version>.json``, parsed."""
-    name = f"suite-{version}.json"
-    try:
-        text = resources.files("ipsac.network").joinpath("data").joinpath(name).read_text()
-    except FileNotFoundError:
-        raise ParameterError(
-            f"suite version {version!r}: no file {name} in ipsac.network.data"
-        ) from None
-    return json.loads(text)
+    return read_suite_file("ipsac.network", version)
 
 
 def load_suite(
@@ -110,36 +109,10 @@ def load_suite(
 ) -> list[SuiteEntry]:
     """The suite's entries: scenario, best known validated rate, certified bound.
 
-    Parameters
-    ----------
-    version : str
-        Suite version (default :data:`SUITE_VERSION`).
-    names : sequence of str, optional
-        Keep only these scenarios (in the suite's order); an unknown name is an error.
+    ``names`` keeps only those scenarios (in the suite's order); an unknown name is a
+    :class:`~ipsac.core.errors.ParameterError`.
     """
-    data = suite_data(version)
-    entries = [
-        SuiteEntry(
-            name=e["name"],
-            params=Scenario(**e["scenario"]),
-            best_rate=float(e["best_rate"]),
-            best_scheme=e["best_scheme"],
-            certified_bound=float(e["certified_bound"]),
-            tags=tuple(e["tags"]),
-            rates={k: float(v) for k, v in e["rates"].items()},
-        )
-        for e in data["entries"]
-    ]
-    if names is not None:
-        known = {e.name for e in entries}
-        unknown = [n for n in names if n not in known]
-        if unknown:
-            raise ParameterError(
-                f"suite scenarios: unknown {', '.join(map(repr, unknown))}; choose from "
-                f"{', '.join(sorted(known))}"
-            )
-        entries = [e for e in entries if e.name in set(names)]
-    return entries
+    return entries_from_data(suite_data(version), "scenario", Scenario, names)
 
 
 def judge(entry: SuiteEntry, returned: Any) -> Judgement:
@@ -150,29 +123,25 @@ def judge(entry: SuiteEntry, returned: Any) -> Judgement:
     (:meth:`NetworkSolution.from_trajectory`) and then validated.
     """
     sc = entry.params
+    if isinstance(returned, NetworkSolution):
+        if returned.scenario != sc:
+            return Judgement(math.nan, False, "the solution is for another scenario")
+        return judgement_of(validate_network, returned)
     try:
-        if isinstance(returned, NetworkSolution):
-            if returned.scenario != sc:
-                return Judgement(math.nan, False, "the solution is for another scenario")
-            sol = returned
-        else:
-            q = np.asarray(returned, dtype=float)
-            if q.shape != (sc.num_slots, 2):
-                return Judgement(
-                    math.nan,
-                    False,
-                    f"q has shape {q.shape}; expected ({sc.num_slots}, 2) slot positions",
-                )
-            if not np.all(np.isfinite(q)):
-                return Judgement(math.nan, False, "q has non-finite entries")
-            sol = NetworkSolution.from_trajectory(sc, "user", q)
-        report = validate_network(sol)
-    except (IpsacError, ValueError, TypeError) as exc:
+        q = np.asarray(returned, dtype=float)
+    except (ValueError, TypeError) as exc:
+        return Judgement(math.nan, False, f"q is not an array of numbers ({exc})")
+    if q.shape != (sc.num_slots, 2):
+        return Judgement(
+            math.nan, False, f"q has shape {q.shape}; expected ({sc.num_slots}, 2) slot positions"
+        )
+    if not np.all(np.isfinite(q)):
+        return Judgement(math.nan, False, "q has non-finite entries")
+    try:
+        sol = NetworkSolution.from_trajectory(sc, "user", q)
+    except (IpsacError, ValueError) as exc:
         return Judgement(math.nan, False, f"{type(exc).__name__}: {exc}")
-    if not report.ok:
-        failed = "; ".join(f"{c.name}: {c.detail}" for c in report.failed)
-        return Judgement(math.nan, False, f"invalid ({failed})")
-    return Judgement(float(report.recomputed_rate), True)
+    return judgement_of(validate_network, sol)
 
 
 def score(
