@@ -35,6 +35,7 @@ from collections.abc import Sequence
 from typing import Any, NoReturn
 
 from ipsac._version import __version__
+from ipsac.cli.benchmark import add_benchmark_parser
 from ipsac.cli.evaluate import add_letter_evaluate
 from ipsac.cli.letter import (
     DEFAULT_PLOT_FRAMES,
@@ -149,6 +150,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_solve(sub)
     _add_sweep(sub)
     _add_figures(sub)
+    add_benchmark_parser(sub, "letter")
     add_network_parser(sub)  # `ipsac network solve|summary|evaluate|sweep|figures`
     add_letter_evaluate(sub)
     return parser

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from ipsac.cli.benchmark import add_benchmark_parser
 from ipsac.cli.evaluate import add_network_evaluate
 from ipsac.cli.network_support import (
     add_scenario_args,
@@ -146,6 +147,7 @@ def add_network_parser(sub: Any) -> None:
     p.set_defaults(func=_cmd_summary)
     add_sweep_and_figures(nsub)
     add_network_evaluate(nsub)
+    add_benchmark_parser(nsub, "network")
 
 
 def _add_solve(nsub: Any) -> None:
