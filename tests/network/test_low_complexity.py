@@ -22,8 +22,8 @@ from ipsac.network import Scenario
 from ipsac.network.dispatch import solve
 from ipsac.network.schedule import schedule
 from ipsac.network.schemes import low_complexity as lc
-from ipsac.network.schemes import penalty_sca as ps
 from ipsac.network.schemes import penalty_sca_loop as ps_loop
+from ipsac.network.schemes import penalty_sca_qp as ps_qp
 from ipsac.network.validate import validate_network
 
 
@@ -152,7 +152,7 @@ def test_tl40_failed_subproblems_do_not_abort(monkeypatch):
         users=base.users[:2], targets=base.targets[:2], duration=40.0, frame_length=40.0, slot=1.0
     )
     clean = solve(sc, "low-complexity")
-    solve_qp, step = ps._AssociationQP.solve, ps._trajectory_step
+    solve_qp, step = ps_qp.AssociationQP.solve, ps_loop._trajectory_step
     calls = {"a": 0, "t": 0}
 
     def qp(obj, *args, **kw):
@@ -169,7 +169,7 @@ def test_tl40_failed_subproblems_do_not_abort(monkeypatch):
             return q0.copy(), -np.inf, 0.0, 0.0, False, "solver_error (injected)"
         return step(sc_, q0, *args, **kw)
 
-    monkeypatch.setattr(ps._AssociationQP, "solve", qp)
+    monkeypatch.setattr(ps_qp.AssociationQP, "solve", qp)
     monkeypatch.setattr(ps_loop, "_trajectory_step", traj)  # the outer loop looks it up there
     sol = solve(sc, "low-complexity")
     report = validate_network(sol)

@@ -29,6 +29,8 @@ from ipsac.network import model as nm
 from ipsac.network.dispatch import solve
 from ipsac.network.schemes import penalty_sca as ps
 from ipsac.network.schemes import penalty_sca_loop as ps_loop
+from ipsac.network.schemes import penalty_sca_qp as ps_qp
+from ipsac.network.schemes import penalty_sca_trajectory as ps_traj
 from ipsac.network.schemes.benchmarks import straight_flight_trajectory
 from ipsac.network.validate import validate_network
 
@@ -105,7 +107,7 @@ def test_slack_update_minimizes_penalty():
     grid = np.linspace(-0.5, 1.5, 200001)
     for x in (0.0, 0.1, 0.37, 0.5, 0.82, 1.0):
         pen = (x * (1 - grid)) ** 2 + (x - grid) ** 2
-        assert abs(grid[np.argmin(pen)] - ps._slack(np.array(x))) < 2e-5
+        assert abs(grid[np.argmin(pen)] - ps_qp._slack(np.array(x))) < 2e-5
 
 
 # ------------------------------------------------------------------------- step b
@@ -122,8 +124,8 @@ def test_association_lp_equals_enumeration():
         end=(40.0, 20.0),
     )
     q = np.array([[30.0, 10.0], [35.0, 14.0], [50.0, 20.0], [40.0, 20.0]])
-    rc, rd, feas = ps._slot_rates(sc, q)
-    qp = ps._AssociationQP(sc, 1, "CLARABEL")
+    rc, rd, feas = ps_qp._slot_rates(sc, q)
+    qp = ps_qp.AssociationQP(sc, 1, "CLARABEL")
     k, j, n = sc.num_users, sc.num_targets, q.shape[0]
     alpha, e, _, _ = qp.solve(
         rc, rd, feas, np.zeros((k, n)), np.zeros((k, j, n)), 0.0, float(rc.max())
@@ -148,17 +150,17 @@ def test_association_lp_equals_enumeration():
 def test_trajectory_step_minorizes_and_ascends(small):
     sc = small
     q0 = straight_flight_trajectory(sc)
-    rc, rd, feas = ps._slot_rates(sc, q0)
+    rc, rd, feas = ps_qp._slot_rates(sc, q0)
     k, j, n = sc.num_users, sc.num_targets, sc.num_slots
-    qp = ps._AssociationQP(sc, sc.num_frames, "CLARABEL")
+    qp = ps_qp.AssociationQP(sc, sc.num_frames, "CLARABEL")
     alpha, e, _, _ = qp.solve(
         rc, rd, feas, np.zeros((k, n)), np.zeros((k, j, n)), 0.0, float(rc.max())
     )
-    e = np.where(e > ps._ACTIVE, e, 0.0)  # what the step sees
-    q1, val_new, val_old, _, _, _ = ps._trajectory_step(
+    e = np.where(e > ps_qp._ACTIVE, e, 0.0)  # what the step sees
+    q1, val_new, val_old, _, _, _ = ps_traj._trajectory_step(
         sc, q0, alpha, e, sc.num_frames, True, "CLARABEL"
     )
-    alpha_c = np.where(alpha - e.sum(axis=1) > ps._ACTIVE, alpha, e.sum(axis=1))
+    alpha_c = np.where(alpha - e.sum(axis=1) > ps_qp._ACTIVE, alpha, e.sum(axis=1))
     # tangent exact at the current point
     assert_allclose(val_old, bound_objective(sc, q0, alpha_c, e), rtol=1e-9)
     # a minorant below the true objective at the new point, and an ascent
@@ -232,7 +234,7 @@ class Faults:
     def __init__(self, monkeypatch, association=(), trajectory=(), error=SolverError):
         self.calls = {"association": 0, "trajectory": 0}
         self.injected = {"association": 0, "trajectory": 0}
-        solve_qp, step = ps._AssociationQP.solve, ps._trajectory_step
+        solve_qp, step = ps_qp.AssociationQP.solve, ps_traj._trajectory_step
 
         def qp(obj, *args, **kw):
             self.calls["association"] += 1
@@ -250,7 +252,7 @@ class Faults:
                 return q0.copy(), -np.inf, 0.0, 0.0, False, "solver_error (injected)"
             return step(sc, q0, *args, **kw)
 
-        monkeypatch.setattr(ps._AssociationQP, "solve", qp)
+        monkeypatch.setattr(ps_qp.AssociationQP, "solve", qp)
         monkeypatch.setattr(ps_loop, "_trajectory_step", traj)  # the outer loop looks it up there
 
 
@@ -347,8 +349,24 @@ def test_unknown_solver_is_rejected_up_front(small):
 
 
 def test_real_solver_failure_mid_run_raises(small, monkeypatch):
-    """cvxpy's own SolverError from every trajectory solve (not an injected return):
+    """Clarabel's own exception from every trajectory solve (not an injected return):
     raised as ipsac's SolverError, not swallowed."""
+    import clarabel
+
+    real = clarabel.DefaultSolver
+
+    def failing(P, c, A, b, cones, settings):
+        if any(isinstance(k, clarabel.SecondOrderConeT) for k in cones):  # the trajectory step
+            raise RuntimeError("Clarabel failed (injected)")
+        return real(P, c, A, b, cones, settings)
+
+    monkeypatch.setattr(clarabel, "DefaultSolver", failing)
+    with pytest.raises(SolverError, match="no trajectory step solved.*injected"):
+        solve(small, "penalty-sca")
+
+
+def test_real_solver_failure_mid_run_raises_on_the_cvxpy_route(small, monkeypatch):
+    """cvxpy's own SolverError from every trajectory solve of the reference route."""
     import cvxpy as cp
 
     real = cp.Problem.solve
@@ -360,12 +378,11 @@ def test_real_solver_failure_mid_run_raises(small, monkeypatch):
 
     monkeypatch.setattr(cp.Problem, "solve", failing)
     with pytest.raises(SolverError, match="no trajectory step solved"):
-        solve(small, "penalty-sca")
+        ps.run_penalty_sca(small, ps.PenaltySCAOptions(backend="cvxpy"))
 
 
-# ------------------------------------------------------------------- budgets
 def test_memory_estimate_is_checked_before_work(small):
-    need = ps.memory_estimate(small, small.num_slots)
+    need = ps_loop.memory_estimate(small, small.num_slots)
     k, j, n = small.num_users, small.num_targets, small.num_slots
     assert need == ps_loop.BYTES_PER_ENTRY * k * n * (j + 1)
     with pytest.raises(ParameterError, match="memory_budget.*duration"):
@@ -382,18 +399,20 @@ def test_association_qp_memory_is_linear_in_size():
 
     sc = Scenario(duration=40.0)
     q = straight_flight_trajectory(sc)
-    rc, rd, feas = ps._slot_rates(sc, q)
+    rc, rd, feas = ps_qp._slot_rates(sc, q)
     k, j, n = sc.num_users, sc.num_targets, sc.num_slots
     args = (rc, rd, feas, np.zeros((k, n)), np.zeros((k, j, n)), 0.01, float(rc.max()))
-    ps._AssociationQP(sc, sc.num_frames, "CLARABEL").solve(*args)  # cvxpy's lazy imports, untraced
+    ps_qp.AssociationQP(sc, sc.num_frames, "CLARABEL").solve(
+        *args
+    )  # cvxpy's lazy imports, untraced
     tracemalloc.start()
     try:
-        ps._AssociationQP(sc, sc.num_frames, "CLARABEL").solve(*args)
+        ps_qp.AssociationQP(sc, sc.num_frames, "CLARABEL").solve(*args)
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
     assert peak <= (k * j * n) ** 2
-    assert peak <= ps.memory_estimate(sc, n)
+    assert peak <= ps_loop.memory_estimate(sc, n)
 
 
 def test_issue_18_scenario_fits_and_a_small_budget_refuses_it():
@@ -404,7 +423,7 @@ def test_issue_18_scenario_fits_and_a_small_budget_refuses_it():
     users = [(250.0 + 45 * i, 400.0 + 10 * (i % 2)) for i in range(8)]
     targets = [(360.0 + 12 * i, 130.0 + 8 * (i % 3)) for i in range(8)]
     sc = base.replace(users=users, targets=targets, duration=320.0)
-    need = ps.memory_estimate(sc, sc.num_slots)
+    need = ps_loop.memory_estimate(sc, sc.num_slots)
     assert need == 4096 * 8 * 1280 * 9 < 2e9 < 8 * (8 * 8 * 1280) ** 2
     with pytest.raises(ParameterError, match="memory_budget.*0.377 GB.*N = 1280"):
         solve(sc, "penalty-sca", memory_budget=1e8)
@@ -444,7 +463,7 @@ def test_tour_start_where_fly_hover_fly_is_infeasible(tl40):
 def test_exact_start_is_the_exact_schedule(small):
     """The fallback start is binary, feasible for the relaxed polytope, and the exact schedule."""
     q = ps.initial_trajectory(small, "fly-hover-fly")
-    alpha, e = ps._exact_start(small, q, small.num_frames, True)
+    alpha, e = ps_loop._exact_start(small, q, small.num_frames, True)
     from ipsac.network.schedule import schedule
 
     sched = schedule(small, q)

@@ -16,8 +16,8 @@ over ``x`` in ``{alpha, e}`` (the corrected (J-31): no extra ``alpha`` factor). 
 coordinate ascent on ``F``:
 
 a. slacks in closed form, ``xbar = (x + x^2) / (1 + x^2)`` (the maximizer of F in xbar);
-b. association and sensing selection ``(alpha, e)``: a concave QP (cvxpy, rebuilt with
-   constants at every call);
+b. association and sensing selection ``(alpha, e)``: a concave QP (assembled in numpy
+   at every call and solved by Clarabel's own API; cvxpy is the reference);
 c. trajectory: one SCA step. With ``z_c >= ||q - u_k||^2 + H^2`` and
    ``z_r >= ||q - v_j||^2 + H^2``, ``R^C_k = log2(1 + gamma0 M P_max / z_c)`` (convex in
    ``z_c``) is replaced by its tangent, and the bound by the correction's
@@ -136,11 +136,9 @@ from numpy.typing import NDArray
 
 from ipsac.core.errors import InfeasibleError, ParameterError
 from ipsac.network.scenario import Scenario
+from ipsac.network.schedule import evaluate_schedule, schedule
+from ipsac.network.schemes import benchmarks
 from ipsac.network.schemes.low_complexity import solve_low_complexity
-
-# The steps of Algorithm 1 live in penalty_sca_qp (step b and shared helpers),
-# penalty_sca_trajectory (step c, the tour start) and penalty_sca_loop (the outer loop);
-# their names are re-exported here, where tests and callers import them.
 from ipsac.network.schemes.penalty_sca_loop import (
     _INITS,
     PenaltySCAOptions,
@@ -149,40 +147,33 @@ from ipsac.network.schemes.penalty_sca_loop import (
     memory_estimate,
     penalty_sca,
 )
-from ipsac.network.schemes.penalty_sca_qp import (
-    _TIE,  # noqa: F401
-)
-from ipsac.network.schemes.penalty_sca_trajectory import (
-    tour_trajectory,
-)
+from ipsac.network.schemes.penalty_sca_trajectory import tour_trajectory
+from ipsac.network.solution import NetworkSolution
 from ipsac.network.trajectory import ensure_valid, project_trajectory
-
-# Re-exported for the tests (explicit ``as`` form).
-from ipsac.network.schemes.penalty_sca_qp import _ACTIVE as _ACTIVE
-from ipsac.network.schemes.penalty_sca_qp import _AssociationQP as _AssociationQP
-from ipsac.network.schemes.penalty_sca_qp import _LN2 as _LN2
-from ipsac.network.schemes.penalty_sca_qp import _RETRY_ACTIVE as _RETRY_ACTIVE
-from ipsac.network.schemes.penalty_sca_qp import _SPEED_MARGIN as _SPEED_MARGIN
-from ipsac.network.schemes.penalty_sca_qp import _bound_objective as _bound_objective
-from ipsac.network.schemes.penalty_sca_qp import _check_status as _check_status
-from ipsac.network.schemes.penalty_sca_trajectory import _distance_cone as _distance_cone
-from ipsac.network.schemes.penalty_sca_loop import _exact_start as _exact_start
-from ipsac.network.schemes.penalty_sca_qp import _penalty as _penalty
-from ipsac.network.schemes.penalty_sca_loop import _round as _round
-from ipsac.network.schemes.penalty_sca_qp import _slack as _slack
-from ipsac.network.schemes.penalty_sca_qp import _slot_rates as _slot_rates
-from ipsac.network.schemes.penalty_sca_loop import _status_of as _status_of
-from ipsac.network.schemes.penalty_sca_trajectory import _trajectory_step as _trajectory_step
-from ipsac.network.schemes.penalty_sca_qp import _violation as _violation
 
 __all__ = [
     "PenaltySCAOptions",
     "PenaltySCAResult",
     "initial_trajectory",
     "penalty_sca",
+    "run_penalty_sca",
     "solve_penalty_sca",
     "tour_trajectory",
 ]
+
+#: The options of :func:`solve_penalty_sca` recorded in ``info["options"]``.
+_RECORDED = (
+    "eta0",
+    "shrink",
+    "eta_min",
+    "xi",
+    "eps1",
+    "max_inner",
+    "max_sweeps",
+    "solver",
+    "max_solver_calls",
+    "memory_budget",
+)
 
 
 # ------------------------------------------------------------------------ the scheme
@@ -195,27 +186,11 @@ def initial_trajectory(sc: Scenario, init: Any) -> NDArray[np.float64]:
     ``"low-complexity"``: the low-complexity design's; an array is checked against
     (J-12e) and (J-12f).
     """
-    from ipsac.network.schemes import benchmarks
-
     if isinstance(init, str):
         if init == "straight-flight":
             return benchmarks.straight_flight_trajectory(sc)
         if init == "fly-hover-fly":
-            try:
-                return np.asarray(benchmarks.solve_fly_hover_fly(sc).q, dtype=float)
-            except InfeasibleError as exc:
-                from ipsac.network.schedule import schedule
-
-                for q in (tour_trajectory(sc), benchmarks.straight_flight_trajectory(sc)):
-                    try:
-                        schedule(sc, q)
-                    except InfeasibleError:
-                        continue
-                    return q
-                raise InfeasibleError(
-                    f"{exc}; nor does a tour over the targets or the straight "
-                    "flight give a feasible start"
-                ) from exc
+            return _fly_hover_fly_start(sc)
         if init == "low-complexity":
             return np.asarray(solve_low_complexity(sc).q, dtype=float)
         raise ParameterError(f"init: got {init!r}; must be one of {', '.join(_INITS)} or an array")
@@ -231,6 +206,22 @@ def initial_trajectory(sc: Scenario, init: Any) -> NDArray[np.float64]:
     if not (np.allclose(q[0], sc.start_xy, atol=1e-9) and np.allclose(q[-1], sc.end_xy, atol=1e-9)):
         raise ParameterError("init: must start at scenario.start and end at scenario.end (J-12f)")
     return project_trajectory(sc, q)  # exact, not to the 1e-9 accepted here
+
+
+def _fly_hover_fly_start(sc: Scenario) -> NDArray[np.float64]:
+    """Fly-hover-fly's trajectory, else the tour's or straight flight's, whichever schedules."""
+    try:
+        return np.asarray(benchmarks.solve_fly_hover_fly(sc).q, dtype=float)
+    except InfeasibleError as exc:
+        for q in (tour_trajectory(sc), benchmarks.straight_flight_trajectory(sc)):
+            try:
+                schedule(sc, q)
+            except InfeasibleError:
+                continue
+            return q
+        raise InfeasibleError(
+            f"{exc}; nor does a tour over the targets or the straight flight give a feasible start"
+        ) from exc
 
 
 def solve_penalty_sca(
@@ -283,9 +274,6 @@ def solve_penalty_sca(
         No trajectory step solved, or the solution fails validation (module
         docstring, "Statuses").
     """
-    from ipsac.network.schedule import evaluate_schedule
-    from ipsac.network.solution import NetworkSolution
-
     opts = PenaltySCAOptions(
         init=init,
         eta0=eta0,
@@ -299,50 +287,22 @@ def solve_penalty_sca(
         max_solver_calls=max_solver_calls,
         memory_budget=memory_budget,
     )
-    _check_memory(sc, sc.num_slots, memory_budget)  # before the start is searched
+    return run_penalty_sca(sc, opts)
+
+
+def run_penalty_sca(sc: Scenario, opts: PenaltySCAOptions) -> NetworkSolution:
+    """:func:`solve_penalty_sca` with its options as a :class:`PenaltySCAOptions`.
+
+    The route to ``opts.backend`` (the speed bench runs ``"cvxpy"``, the reference,
+    and ``"direct"`` side by side). Returns and raises as :func:`solve_penalty_sca`.
+    """
+    _check_memory(sc, sc.num_slots, opts.memory_budget)  # before the start is searched
     start = time.perf_counter()
-    q0 = project_trajectory(sc, initial_trajectory(sc, init))
+    q0 = project_trajectory(sc, initial_trajectory(sc, opts.init))
     t_init = time.perf_counter() - start
     res = penalty_sca(sc, q0, options=opts)
     q = project_trajectory(sc, res.q)  # every step's is repaired already: a no-op check
-    own = evaluate_schedule(sc, q, res.user, res.target)
-    own_feasible = bool(_own_feasible(sc, res.user, res.target, own.user_frame_rates))
-    calls = res.solver_calls
-    secs = {k: v for k, v in res.solver_seconds.items() if k in calls}
-    info: dict[str, Any] = {
-        "init": init if isinstance(init, str) else "array",
-        "initial_seconds": t_init,
-        "bound_rate": res.bound_rate,
-        "own_schedule_feasible": own_feasible,
-        "iterations": res.iterations,
-        "outer_iterations": res.outer_iterations,
-        "converged": res.converged,
-        "solver_calls": dict(calls),
-        "solver_seconds": secs,
-        "seconds_per_call": {k: secs[k] / max(calls[k], 1) for k in calls},
-        "inaccurate_statuses": int(res.solver_seconds.get("inaccurate_statuses", 0)),
-        "options": {
-            "eta0": eta0,
-            "shrink": shrink,
-            "eta_min": eta_min,
-            "xi": xi,
-            "eps1": eps1,
-            "max_inner": max_inner,
-            "max_sweeps": max_sweeps,
-            "solver": solver,
-            "max_solver_calls": max_solver_calls,
-            "memory_budget": memory_budget,
-        },
-        "history": [dict(h) for h in res.history],
-        "failures": [dict(f) for f in res.failures],
-        "failed_steps": {
-            b: sum(f["block"] == b for f in res.failures) for b in ("association", "trajectory")
-        },
-        "stopped": res.stopped,
-        "budget_hit": res.stopped == "max_solver_calls",
-        "memory_estimate": memory_estimate(sc, sc.num_slots),
-        "fallback": None,
-    }
+    info = _info(sc, opts, res, q, t_init)
     try:
         info["initial_rate"] = NetworkSolution.from_trajectory(sc, "init", q0).average_rate
     except InfeasibleError:
@@ -360,6 +320,40 @@ def solve_penalty_sca(
         sol = NetworkSolution.from_trajectory(sc, "penalty-sca", q0, info)
     sol.info["seconds"] = time.perf_counter() - start
     return ensure_valid(sol)
+
+
+def _info(
+    sc: Scenario, opts: PenaltySCAOptions, res: PenaltySCAResult, q, t_init: float
+) -> dict[str, Any]:
+    """The scheme's ``info`` from Algorithm 1's result (:func:`solve_penalty_sca`)."""
+    own = evaluate_schedule(sc, q, res.user, res.target)
+    own_feasible = bool(_own_feasible(sc, res.user, res.target, own.user_frame_rates))
+    calls = res.solver_calls
+    secs = {k: v for k, v in res.solver_seconds.items() if k in calls}
+    options = {name: getattr(opts, name) for name in _RECORDED}
+    return {
+        "init": opts.init if isinstance(opts.init, str) else "array",
+        "initial_seconds": t_init,
+        "bound_rate": res.bound_rate,
+        "own_schedule_feasible": own_feasible,
+        "iterations": res.iterations,
+        "outer_iterations": res.outer_iterations,
+        "converged": res.converged,
+        "solver_calls": dict(calls),
+        "solver_seconds": secs,
+        "seconds_per_call": {k: secs[k] / max(calls[k], 1) for k in calls},
+        "inaccurate_statuses": int(res.solver_seconds.get("inaccurate_statuses", 0)),
+        "options": options,
+        "history": [dict(h) for h in res.history],
+        "failures": [dict(f) for f in res.failures],
+        "failed_steps": {
+            b: sum(f["block"] == b for f in res.failures) for b in ("association", "trajectory")
+        },
+        "stopped": res.stopped,
+        "budget_hit": res.stopped == "max_solver_calls",
+        "memory_estimate": memory_estimate(sc, sc.num_slots),
+        "fallback": None,
+    }
 
 
 def _own_feasible(sc: Scenario, user, target, frame_rates) -> bool:

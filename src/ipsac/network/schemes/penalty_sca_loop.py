@@ -20,9 +20,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from ipsac.core.errors import InfeasibleError, ParameterError, SolverError
 from ipsac.network.scenario import Scenario
+from ipsac.network.schedule import schedule
+from ipsac.network.schemes.penalty_sca_cvxpy import CvxpyAssociationQP, cvxpy_trajectory_step
 from ipsac.network.schemes.penalty_sca_qp import (
     _RETRY_ACTIVE,
-    _AssociationQP,
+    AssociationQP,
     _bound_objective,
     _penalty,
     _slack,
@@ -34,6 +36,7 @@ from ipsac.network.schemes.penalty_sca_trajectory import _trajectory_step
 __all__ = ["PenaltySCAOptions", "PenaltySCAResult", "memory_estimate", "penalty_sca"]
 
 _INITS = ("fly-hover-fly", "straight-flight", "low-complexity")
+_BACKENDS = ("direct", "cvxpy")
 
 
 @dataclass(frozen=True)
@@ -60,7 +63,12 @@ class PenaltySCAOptions:
     max_sweeps : int
         Block-ascent sweeps in all at most, >= 1 (``converged`` is False if reached).
     solver : str
-        cvxpy solver name for both blocks (default ``"CLARABEL"``); must be installed.
+        Solver of both blocks (default ``"CLARABEL"``); any other installed cvxpy
+        solver runs the cvxpy formulation.
+    backend : {"direct", "cvxpy"}
+        ``"direct"``: with Clarabel, both blocks are assembled in numpy and passed to
+        Clarabel's own API; ``"cvxpy"``: their cvxpy formulation (the reference that
+        the speed bench and the tests compare against).
     max_solver_calls : int
         Work budget: convex solves (both blocks, retries included) at most, >= 1.
         Reached: the iterations stop and ``stopped`` says ``"max_solver_calls"``.
@@ -80,6 +88,7 @@ class PenaltySCAOptions:
     max_inner: int = 10
     max_sweeps: int = 80
     solver: str = "CLARABEL"
+    backend: str = "direct"
     max_solver_calls: int = 400
     memory_budget: float = 2e9
     endpoints: bool = True
@@ -113,8 +122,14 @@ class PenaltySCAOptions:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ParameterError(f"{name}: got {v!r}; must be an integer >= 1")
+        if self.backend not in _BACKENDS:
+            raise ParameterError(
+                f"backend: got {self.backend!r}; must be one of {', '.join(_BACKENDS)}"
+            )
         if not isinstance(self.solver, str):
             raise ParameterError(f"solver: got {self.solver!r}; must be a cvxpy solver name")
+        if self.solver.upper() == "CLARABEL":
+            return  # imported by penalty_sca_qp: installed
         import cvxpy as cp
 
         installed = cp.installed_solvers()
@@ -274,7 +289,7 @@ def penalty_sca(
     if q.shape != (n, 2):
         raise ParameterError(f"q0: got shape {q.shape}; must be ({n}, 2)")
     _check_memory(sc, n, opts.memory_budget)
-    qp = _AssociationQP(sc, frames, opts.solver)
+    qp, trajectory_step = _blocks(sc, frames, opts)
     calls = {"association": 0, "trajectory": 0}
     secs = {"association": 0.0, "trajectory": 0.0}
     inaccurate = 0
@@ -341,14 +356,14 @@ def penalty_sca(
             assoc_failed_last = True
         else:
             calls["association"] += 1
-        q_new, val_new, val_old, dt, ok, status = _trajectory_step(
+        q_new, val_new, val_old, dt, ok, status = trajectory_step(
             sc, q, alpha, e, frames, opts.endpoints, opts.solver
         )  # step c
         calls["trajectory"] += 1
         if not np.isfinite(val_new):  # failed: once more without the smallest entries
             secs["trajectory"] += dt
             first = status
-            q_new, val_new, val_old, dt, ok, status = _trajectory_step(
+            q_new, val_new, val_old, dt, ok, status = trajectory_step(
                 sc, q, alpha, e, frames, opts.endpoints, opts.solver, active=_RETRY_ACTIVE
             )
             calls["trajectory"] += 1
@@ -419,6 +434,13 @@ def penalty_sca(
     )
 
 
+def _blocks(sc: Scenario, frames: int, opts: PenaltySCAOptions):
+    """The association QP and the trajectory step of ``opts.backend`` and ``opts.solver``."""
+    if opts.backend == "direct" and opts.solver.upper() == "CLARABEL":
+        return AssociationQP(sc, frames, opts.solver), _trajectory_step
+    return CvxpyAssociationQP(sc, frames, opts.solver), cvxpy_trajectory_step
+
+
 def _check_memory(sc: Scenario, slots: int, budget: float) -> None:
     need = memory_estimate(sc, slots)
     if need > budget:
@@ -443,8 +465,6 @@ def _exact_start(sc: Scenario, q: NDArray[np.float64], frames: int, endpoints: b
     InfeasibleError
         If ``q`` admits no schedule at all: there is no feasible start.
     """
-    from ipsac.network.schedule import schedule
-
     k, j, n = sc.num_users, sc.num_targets, q.shape[0]
     sub = (
         sc

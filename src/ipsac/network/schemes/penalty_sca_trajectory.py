@@ -1,63 +1,84 @@
 """Penalty-SCA, step c: the SCA trajectory step, and the tour start.
 
-:func:`_trajectory_step` is one SCA step on the trajectory with the association fixed
-(a second-order cone program rebuilt at every call); :func:`tour_trajectory` is the
-start over the targets used where fly-hover-fly is infeasible. The algorithm and its
-choices are described in :mod:`ipsac.network.schemes.penalty_sca`. Equation numbers
-(J-n) are the journal's (Meng et al., IEEE TWC 2023).
+:func:`step_terms` gathers the step's coefficients (tangents at the current point,
+the variables it keeps, the QoS rows); :func:`_trajectory_step` is one SCA step on the
+trajectory with the association fixed, a second-order and exponential cone program
+assembled in numpy and passed to Clarabel's own API at every call (its cvxpy
+formulation, the reference, is
+:func:`~ipsac.network.schemes.penalty_sca_cvxpy.cvxpy_trajectory_step`);
+:func:`tour_trajectory` is the start over the targets used where fly-hover-fly is
+infeasible. The algorithm and its choices are described in
+:mod:`ipsac.network.schemes.penalty_sca`. Equation numbers (J-n) are the journal's
+(Meng et al., IEEE TWC 2023).
 """
 
 from __future__ import annotations
 
 import math
 import time
-import warnings
-from typing import Any
+from dataclasses import dataclass
 
+import clarabel
 import numpy as np
+import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from ipsac.core.errors import InfeasibleError, SolverError
 from ipsac.network.scenario import Scenario
-from ipsac.network.schemes.penalty_sca_qp import _ACTIVE, _LN2, _SPEED_MARGIN, _check_status
+from ipsac.network.schemes.penalty_sca_qp import (
+    _ACTIVE,
+    _LN2,
+    _SPEED_MARGIN,
+    _check_status,
+    clarabel_solve,
+    clarabel_status,
+)
 from ipsac.network.trajectory import project_trajectory
 
-__all__ = ["tour_trajectory"]
+__all__ = ["StepTerms", "step_terms", "tour_trajectory"]
 
 
 # ------------------------------------------------------------------ trajectory step
-def _distance_cone(diff, z):
-    """``z >= ||diff||^2 + 1`` row-wise, as one 4-D second-order cone per row.
+@dataclass(frozen=True)
+class StepTerms:
+    """The coefficients of one SCA trajectory step, lengths in units of ``H``.
 
-    ``||d||^2 <= w`` with ``w = z - 1`` is ``||(2 d, w - 1)|| <= w + 1``.
+    ``zc`` variables at ``(pc_k, pc_n)`` (where ``gcoef < 0``), ``u`` at
+    ``(ps_k, ps_j, ps_n)`` (the kept entries of ``e``), ``zr`` at ``(pr_j, pr_n)``;
+    the objective is ``gcoef[pc] . zc + weights . log(u) + const.sum()``.
     """
-    import cvxpy as cp
 
-    w = z - 1.0
-    stacked = cp.hstack([2.0 * diff, cp.reshape(w - 1.0, (diff.shape[0], 1), order="C")])
-    return cp.SOC(w + 1.0, stacked, axis=1)
+    n: int
+    nl: int
+    frames: int
+    cn: float  # gamma0 M P_max / H^2
+    bn: NDArray[np.float64]  # (J,) Gamma d^a / (M P) = bn z^(a/2)
+    a_exp: float
+    un: NDArray[np.float64]  # (K, 2) users / H
+    vn: NDArray[np.float64]  # (J, 2) targets / H
+    zc0: NDArray[np.float64]  # (K, N)
+    zr0: NDArray[np.float64]  # (J, N)
+    gcoef: NDArray[np.float64]  # (K, N) coefficient of z_c
+    const: NDArray[np.float64]  # (K, N)
+    pc_k: NDArray[np.int_]
+    pc_n: NDArray[np.int_]
+    ps_k: NDArray[np.int_]
+    ps_j: NDArray[np.int_]
+    ps_n: NDArray[np.int_]
+    pr_j: NDArray[np.int_]
+    pr_n: NDArray[np.int_]
+    idx_c: NDArray[np.int_]  # (K, N) index of z_c, -1 if none
+    idx_r: NDArray[np.int_]  # (J, N) index of z_r, -1 if none
+    weights: NDArray[np.float64]  # (n_s,) e / ln 2
+    log_u0: NDArray[np.float64]  # (n_s,) log u at the current point
+    value_kl0: NDArray[np.float64]  # (K L,) minorant's frame sums at the current point
 
 
-def _trajectory_step(
-    sc: Scenario,
-    q0: NDArray[np.float64],
-    alpha,
-    e,
-    frames: int,
-    endpoints: bool,
-    solver: str,
-    active: float = _ACTIVE,
-):
-    """Step c: one SCA step on q from ``q0`` with ``(alpha, e)`` fixed.
+def step_terms(sc: Scenario, q0, alpha, e, frames: int, active: float = _ACTIVE) -> StepTerms:
+    """The tangents and index sets of step c at ``q0`` (N, 2) [m] with ``(alpha, e)`` fixed.
 
-    Returns ``(q (N, 2), minorant value at q, minorant value at q0, seconds, accurate,
-    status)``; the minorant is the (1/N) bound rate of the surrogate. A failed solve
-    returns ``q0`` with minorant ``-inf`` and the solver's status (or error) in ``status``.
+    Entries of ``e`` and of ``alpha - sum_j e`` at most ``active`` carry no term.
     """
-    import cvxpy as cp
-    import scipy.sparse as sp
-
-    t0 = time.perf_counter()
     k_users, j_targets, n = e.shape
     nl = sc.slots_per_frame
     h = sc.altitude
@@ -86,110 +107,230 @@ def _trajectory_step(
     sens[ps_j, ps_n] = True
     sens &= (sc.thresholds > 0)[:, None]
     pr_j, pr_n = np.nonzero(sens)  # z_r variables
-    n_c, n_s, n_r = pc_k.size, ps_k.size, pr_j.size
     idx_c = -np.ones((k_users, n), dtype=int)
-    idx_c[pc_k, pc_n] = np.arange(n_c)
+    idx_c[pc_k, pc_n] = np.arange(pc_k.size)
     idx_r = -np.ones((j_targets, n), dtype=int)
-    idx_r[pr_j, pr_n] = np.arange(n_r)
+    idx_r[pr_j, pr_n] = np.arange(pr_j.size)
 
-    q = cp.Variable((n, 2))
-    cons = []
-    if n > 1:
-        cons.append(cp.norm(q[1:] - q[:-1], 2, axis=1) <= sc.step / h * (1.0 - _SPEED_MARGIN))
-    if endpoints:
-        cons += [q[0] == sc.start_xy / h, q[n - 1] == sc.end_xy / h]
-    terms = []
-    qos_rows: list[Any] = []
-    frame_kl_c = pc_k * frames + pc_n // nl
     value_kl0 = np.zeros(k_users * frames)
     np.add.at(
         value_kl0,
         (np.arange(k_users)[:, None] * frames + np.arange(n)[None] // nl).ravel(),
         (const + gcoef * zc0).ravel(),
     )
-    if n_c:
-        zc = cp.Variable(n_c)
-        cons.append(_distance_cone(q[pc_n] - un[pc_k], zc))
-        terms.append(gcoef[pc_k, pc_n] @ zc)
-        qos_rows.append(
-            sp.csr_array(
-                (gcoef[pc_k, pc_n], (frame_kl_c, np.arange(n_c))), shape=(k_users * frames, n_c)
-            )
-            @ (zc - zc0[pc_k, pc_n])
-        )
-    if n_s:
-        un_var = cp.Variable(n_s)
-        rhs = 1.0 + (zc[idx_c[ps_k, ps_n]] / cn if n_c else 0.0)
-        if n_r:
-            zr = cp.Variable(n_r)
-            cons.append(_distance_cone(q[pr_n] - vn[pr_j], zr))
-            cons.append(zr <= bn[pr_j] ** (-2.0 / a_exp))  # (J-27)
-            has_r = idx_r[ps_j, ps_n] >= 0
-            which = np.flatnonzero(has_r)
-            rsel = idx_r[ps_j[which], ps_n[which]]
-            zr_s = zr[rsel]
-            if a_exp >= 2.0:
-                power = zr_s if a_exp == 2.0 else cp.power(zr_s, 0.5 * a_exp)
-            else:  # z^(a/2) concave: its tangent is a conservative (inner) replacement
-                z0 = zr0[ps_j[which], ps_n[which]]
-                power = z0 ** (0.5 * a_exp) + 0.5 * a_exp * z0 ** (0.5 * a_exp - 1.0) * (zr_s - z0)
-            sel = sp.csr_array(
-                (np.ones(which.size), (which, np.arange(which.size))), shape=(n_s, which.size)
-            )
-            cons.append(un_var <= rhs - sel @ cp.multiply(bn[ps_j[which]], power))
-        else:
-            cons.append(un_var <= rhs)
-        weights = e_used[ps_k, ps_j, ps_n] / _LN2
-        logs = cp.log(un_var)
-        terms.append(weights @ logs)
-        # value at q0 of the log terms: u0 = z_c0 / cn + 1 - bn z_r0^(a/2)
-        u0 = (
-            zc0[ps_k, ps_n] / cn
-            + 1.0
-            - np.where(sc.thresholds[ps_j] > 0, bn[ps_j] * zr0[ps_j, ps_n] ** (0.5 * a_exp), 0.0)
-        )
-        log_u0 = np.log(np.maximum(u0, 1e-300))
+    weights = e_used[ps_k, ps_j, ps_n] / _LN2
+    # value at q0 of the log terms: u0 = z_c0 / cn + 1 - bn z_r0^(a/2)
+    u0 = (
+        zc0[ps_k, ps_n] / cn
+        + 1.0
+        - np.where(sc.thresholds[ps_j] > 0, bn[ps_j] * zr0[ps_j, ps_n] ** (0.5 * a_exp), 0.0)
+    )
+    log_u0 = np.log(np.maximum(u0, 1e-300))
+    if ps_k.size:
         np.add.at(value_kl0, ps_k * frames + ps_n // nl, weights * log_u0)
-        qos_rows.append(
-            sp.csr_array(
-                (weights, (ps_k * frames + ps_n // nl, np.arange(n_s))),
-                shape=(k_users * frames, n_s),
-            )
-            @ (logs - log_u0)
-        )
-    if sc.min_rate > 0 and qos_rows:
-        # centered at q0: the change of each user's frame sum may not push it below
-        # R_th (or below its current value where that is already lower)
-        need = np.minimum(nl * sc.min_rate - value_kl0, 0.0)
-        cons.append(sum(qos_rows) / nl >= need / nl)  # per-slot scale: Clarabel needs it
-    if not terms:
+    return StepTerms(
+        n, nl, frames, cn, bn, a_exp, un, vn, zc0, zr0, gcoef, const,
+        pc_k, pc_n, ps_k, ps_j, ps_n, pr_j, pr_n, idx_c, idx_r, weights, log_u0, value_kl0,
+    )  # fmt: skip
+
+
+class _Rows:
+    """Rows of a conic program ``b - A x`` in cones, appended block by block."""
+
+    def __init__(self) -> None:
+        self.parts: list[tuple[NDArray, NDArray, NDArray]] = []
+        self.b: list[NDArray[np.float64]] = []
+        self.cones: list = []
+        self.count = 0
+
+    def add(self, size: int, entries, b, cones: list) -> None:
+        """Append ``size`` rows in ``cones``: ``entries`` are (row in block, column, value)."""
+        for r, col, val in entries:
+            self.parts.append((self.count + np.asarray(r), np.asarray(col), np.asarray(val, float)))
+        self.b.append(np.broadcast_to(np.asarray(b, dtype=float), (size,)))
+        self.cones.extend(cones)
+        self.count += size
+
+    def matrix(self, columns: int):
+
+        r, col, val = (np.concatenate(p) for p in zip(*self.parts))
+        A = sp.csc_matrix((val, (r, col)), shape=(self.count, columns))
+        return A, np.concatenate(self.b)
+
+
+def _cones(sc: Scenario, t: StepTerms, endpoints: bool):
+    """Clarabel's data ``(c, A, b, cones)`` of step c, and the number of ``q`` entries.
+
+    Variables: ``q`` (N, 2) row-major, ``z_c``, ``u``, ``s <= log u`` (one per ``u``),
+    ``z_r`` and, for ``a > 2``, ``p >= z_r^(a/2)`` (one per ``u`` that senses).
+    """
+
+    n, h, a_exp = t.n, sc.altitude, t.a_exp
+    n_c, n_s, n_r = t.pc_k.size, t.ps_k.size, t.pr_j.size
+    has_r = t.idx_r[t.ps_j, t.ps_n] >= 0
+    which = np.flatnonzero(has_r)
+    n_p = which.size if (n_r and a_exp > 2.0) else 0
+    o_c = 2 * n
+    o_u = o_c + n_c
+    o_s = o_u + n_s
+    o_r = o_s + n_s
+    o_p = o_r + n_r
+    rows = _Rows()
+    if endpoints:  # (J-12f)
+        ends = np.concatenate([sc.start_xy, sc.end_xy]) / h
+        rows.add(4, [(np.arange(4), [0, 1, 2 * n - 2, 2 * n - 1], -np.ones(4))], -ends,
+                 [clarabel.ZeroConeT(4)])  # fmt: skip
+    if n_r:  # (J-27): z_r <= bn^(-2/a)
+        rows.add(n_r, [(np.arange(n_r), o_r + np.arange(n_r), np.ones(n_r))],
+                 t.bn[t.pr_j] ** (-2.0 / a_exp), [clarabel.NonnegativeConeT(n_r)])  # fmt: skip
+    if n_s:  # u <= 1 + z_c / cn - bn z_r^(a/2)
+        rows.add(n_s, _u_rows(t, which, o_c, o_u, o_r, o_p), _u_bound(t, which),
+                 [clarabel.NonnegativeConeT(n_s)])  # fmt: skip
+    if sc.min_rate > 0 and (n_c or n_s):
+        _qos_rows(sc, t, rows, o_c, o_s)
+    if n > 1:  # (J-12e): ||q[i+1] - q[i]|| <= V_max dt (1 - margin)
+        i = np.arange(n - 1)
+        entries = [(3 * i + 1 + d, 2 * (i + 1) + d, -np.ones(n - 1)) for d in (0, 1)]
+        entries += [(3 * i + 1 + d, 2 * i + d, np.ones(n - 1)) for d in (0, 1)]
+        b = np.zeros((n - 1, 3))
+        b[:, 0] = sc.step / h * (1.0 - _SPEED_MARGIN)
+        rows.add(3 * (n - 1), entries, b.ravel(), [clarabel.SecondOrderConeT(3)] * (n - 1))
+    _distance_rows(rows, t.pc_n, t.un[t.pc_k], o_c)
+    _distance_rows(rows, t.pr_n, t.vn[t.pr_j], o_r)
+    if n_s:  # (s, 1, u) in the exponential cone: s <= log u
+        m = np.arange(n_s)
+        entries = [(3 * m, o_s + m, -np.ones(n_s)), (3 * m + 2, o_u + m, -np.ones(n_s))]
+        b = np.zeros((n_s, 3))
+        b[:, 1] = 1.0
+        rows.add(3 * n_s, entries, b.ravel(), [clarabel.ExponentialConeT()] * n_s)
+    if n_p:  # (p, 1, z_r) in the power cone of exponent 2/a: z_r^(a/2) <= p
+        m = np.arange(n_p)
+        rsel = t.idx_r[t.ps_j[which], t.ps_n[which]]
+        entries = [(3 * m, o_p + m, -np.ones(n_p)), (3 * m + 2, o_r + rsel, -np.ones(n_p))]
+        b = np.zeros((n_p, 3))
+        b[:, 1] = 1.0
+        rows.add(3 * n_p, entries, b.ravel(), [clarabel.PowerConeT(2.0 / a_exp)] * n_p)
+    c = np.zeros(o_p + n_p)
+    c[o_c:o_u] = -t.gcoef[t.pc_k, t.pc_n]
+    c[o_s:o_r] = -t.weights
+    A, b = rows.matrix(c.size)
+    return c, A, b, rows.cones
+
+
+def _u_rows(t: StepTerms, which, o_c, o_u, o_r, o_p):
+    """Entries of ``u - z_c / cn + bn z_r^(a/2) <= 1`` (the ``z_r`` part as a tangent for a < 2)."""
+    n_s = t.ps_k.size
+    m = np.arange(n_s)
+    entries = [(m, o_u + m, np.ones(n_s))]
+    if t.pc_k.size:
+        entries.append((m, o_c + t.idx_c[t.ps_k, t.ps_n], np.full(n_s, -1.0 / t.cn)))
+    if t.pr_j.size:
+        rsel = t.idx_r[t.ps_j[which], t.ps_n[which]]
+        bw = t.bn[t.ps_j[which]]
+        if t.a_exp == 2.0:
+            entries.append((which, o_r + rsel, bw))
+        elif t.a_exp > 2.0:
+            entries.append((which, o_p + np.arange(which.size), bw))
+        else:  # z^(a/2) concave: its tangent is a conservative (inner) replacement
+            z0 = t.zr0[t.ps_j[which], t.ps_n[which]]
+            entries.append((which, o_r + rsel, bw * 0.5 * t.a_exp * z0 ** (0.5 * t.a_exp - 1.0)))
+    return entries
+
+
+def _u_bound(t: StepTerms, which) -> NDArray[np.float64]:
+    """Right-hand side of the ``u`` rows: 1, less the tangent's constant for a < 2."""
+    b = np.ones(t.ps_k.size)
+    if t.pr_j.size and t.a_exp < 2.0:
+        p = 0.5 * t.a_exp
+        z0 = t.zr0[t.ps_j[which], t.ps_n[which]]
+        b[which] -= t.bn[t.ps_j[which]] * (z0**p - p * z0**p)
+    return b
+
+
+def _qos_rows(sc: Scenario, t: StepTerms, rows: _Rows, o_c: int, o_s: int) -> None:
+    """(J-12c) centred at the current point, per slot: no frame sum below ``R_th`` (or lower)."""
+
+    kl = sc.num_users * t.frames
+    need = np.minimum(t.nl * sc.min_rate - t.value_kl0, 0.0)
+    rhs = -need
+    entries = []
+    if t.pc_k.size:
+        g = t.gcoef[t.pc_k, t.pc_n]
+        row = t.pc_k * t.frames + t.pc_n // t.nl
+        entries.append((row, o_c + np.arange(g.size), -g / t.nl))
+        rhs = rhs - np.bincount(row, g * t.zc0[t.pc_k, t.pc_n], minlength=kl)
+    if t.ps_k.size:
+        row = t.ps_k * t.frames + t.ps_n // t.nl
+        entries.append((row, o_s + np.arange(t.ps_k.size), -t.weights / t.nl))
+        rhs = rhs - np.bincount(row, t.weights * t.log_u0, minlength=kl)
+    rows.add(kl, entries, rhs / t.nl, [clarabel.NonnegativeConeT(kl)])
+
+
+def _distance_rows(rows: _Rows, slot, point, offset: int) -> None:
+    """``z >= ||q[slot] - point||^2 + 1`` as ``(z, 2 (q - point), z - 2)`` in 4-D cones."""
+
+    m = slot.size
+    if not m:
+        return
+    i = np.arange(m)
+    entries = [(4 * i, offset + i, -np.ones(m)), (4 * i + 3, offset + i, -np.ones(m))]
+    entries += [(4 * i + 1 + d, 2 * slot + d, np.full(m, -2.0)) for d in (0, 1)]
+    b = np.zeros((m, 4))
+    b[:, 1:3] = -2.0 * point
+    b[:, 3] = -2.0
+    rows.add(4 * m, entries, b.ravel(), [clarabel.SecondOrderConeT(4)] * m)
+
+
+def _trajectory_step(
+    sc: Scenario,
+    q0: NDArray[np.float64],
+    alpha,
+    e,
+    frames: int,
+    endpoints: bool,
+    solver: str = "CLARABEL",
+    active: float = _ACTIVE,
+):
+    """Step c: one SCA step on q from ``q0`` with ``(alpha, e)`` fixed, solved by Clarabel.
+
+    Returns ``(q (N, 2), minorant value at q, minorant value at q0, seconds, accurate,
+    status)``; the minorant is the (1/N) bound rate of the surrogate. A failed solve
+    returns ``q0`` with minorant ``-inf`` and the solver's status (or error) in
+    ``status``. ``solver`` is unused (the cvxpy route's argument).
+    """
+
+    t0 = time.perf_counter()
+    t = step_terms(sc, q0, alpha, e, frames, active)
+    n = t.n
+    if not (t.pc_k.size or t.ps_k.size):
         return q0.copy(), 0.0, 0.0, time.perf_counter() - t0, True, "empty"
-    prob = cp.Problem(cp.Maximize(sum(terms)), cons)
-    value_old = float(value_kl0.sum()) / n
+    value_old = float(t.value_kl0.sum()) / n
+    c, A, b, cones = _cones(sc, t, endpoints)
+    status = ""
     try:
-        with warnings.catch_warnings():  # "may be inaccurate": counted by the caller
-            warnings.simplefilter("ignore", UserWarning)
-            prob.solve(solver=solver)
-        accurate = _check_status(prob, "trajectory")
-    except (cp.error.SolverError, InfeasibleError, SolverError) as exc:
+        solution = clarabel_solve(sp.csc_matrix((c.size, c.size)), c, A, b, cones)
+        status = clarabel_status(solution)
+        accurate = _check_status(status, "trajectory")
+    except (InfeasibleError, SolverError) as exc:
         # The current point is feasible by construction, so a failed or "infeasible"
         # solve is numerical: the step is not taken (the caller counts it).
-        status = prob.status or f"{type(exc).__name__}: {exc}"
-        return q0.copy(), -np.inf, value_old, time.perf_counter() - t0, False, str(status)
-    if q.value is None or prob.value is None or not np.all(np.isfinite(q.value)):
+        status = status or f"{type(exc).__name__}: {exc}"
+        return q0.copy(), -np.inf, value_old, time.perf_counter() - t0, False, status
+    x = np.asarray(solution.x)
+    if not np.all(np.isfinite(x[: 2 * n])):
         return (
             q0.copy(),
             -np.inf,
             value_old,
             time.perf_counter() - t0,
             False,
-            f"{prob.status} (no value)",
+            f"{status} (no value)",
         )
     # the solver meets the speed cone and the endpoints to its tolerance only: repair
     # both (moves of 1e-5 m too long were left where the pinned endpoints moved)
-    q_new = project_trajectory(sc, np.asarray(q.value) * h, endpoints=endpoints)
-    value_new = (float(prob.value) + float(const.sum())) / n
-    return q_new, value_new, value_old, time.perf_counter() - t0, accurate, str(prob.status)
+    q_new = project_trajectory(sc, x[: 2 * n].reshape(n, 2) * sc.altitude, endpoints=endpoints)
+    value_new = (-float(solution.obj_val) + float(t.const.sum())) / n
+    return q_new, value_new, value_old, time.perf_counter() - t0, accurate, status
 
 
 def tour_trajectory(sc: Scenario) -> NDArray[np.float64]:
