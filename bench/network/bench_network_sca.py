@@ -1,6 +1,7 @@
 """Benchmark penalty-sca (Algorithm 1) and the low-complexity design of the network model.
 
 Run:  python bench/network/bench_network_sca.py [--quick] [--json] [--points]
+      python bench/network/bench_network_sca.py --speed [STEM]
       python bench/network/bench_network_sca.py --scan bench/results/network_sca_scan.csv
       python bench/network/bench_network_sca.py --table bench/results/network_sca_scan.csv
 
@@ -26,17 +27,29 @@ with the mean over the scenarios).
 Timings are wall-clock seconds (and, for the defaults and the sensitivity, CPU
 seconds of this process, which the machine's other load inflates less); one run each.
 ``--quick`` shortens the sweeps (T up to 160 s, fewer sensitivity points).
+
+``--speed [STEM]`` (default ``bench/results/network_sca_speed``) runs penalty-sca by
+its cvxpy route (``backend="cvxpy"``, the former default) and by the direct Clarabel
+route (the default) one after the other on the defaults and the figure points of
+section 4, and writes both side by side to ``STEM.csv`` (one row a run, the rate
+in full precision, whether ``validate_network`` accepts it, wall and CPU seconds,
+calls and seconds per block) and ``STEM.md``.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import json
+import os
 import time
+from collections import defaultdict
 
 from ipsac.core.errors import InfeasibleError
-from ipsac.network import Scenario
+from ipsac.network import Scenario, model
 from ipsac.network.dispatch import solve
+from ipsac.network.schemes.penalty_sca import PenaltySCAOptions, initial_trajectory, run_penalty_sca
+from ipsac.network.validate import validate_network
 
 SCHEMES = ("straight-flight", "fly-hover-fly", "low-complexity", "penalty-sca")
 
@@ -175,12 +188,6 @@ def scan_settings() -> list[dict]:
 
 
 def _scan(path: str) -> None:
-    import csv
-    import os
-
-    from ipsac.network import model
-    from ipsac.network.schemes.penalty_sca import initial_trajectory
-
     fields = [
         "scenario",
         "eta0",
@@ -237,9 +244,6 @@ def _scan(path: str) -> None:
 
 
 def _table(path: str) -> None:
-    import csv
-    from collections import defaultdict
-
     with open(path, newline="") as fh:
         rows = list(csv.DictReader(fh))
     names = list(dict.fromkeys(r["scenario"] for r in rows))
@@ -260,6 +264,90 @@ def _table(path: str) -> None:
         )
 
 
+SPEED_FIELDS = [
+    "point",
+    "slots",
+    "backend",
+    "rate",
+    "validated",
+    "seconds",
+    "cpu",
+    "sweeps",
+    "association_calls",
+    "trajectory_calls",
+    "association_seconds",
+    "trajectory_seconds",
+    "stopped",
+    "failed_steps",
+]
+
+
+def _speed_row(label: str, sc: Scenario, backend: str) -> dict:
+    """One penalty-sca solve by ``backend``: rate (full precision), validation, times."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    sol = run_penalty_sca(sc, PenaltySCAOptions(backend=backend))
+    seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
+    info = sol.info
+    return {
+        "point": label,
+        "slots": sc.num_slots,
+        "backend": backend,
+        "rate": repr(sol.average_rate),
+        "validated": validate_network(sol).ok,
+        "seconds": round(seconds, 3),
+        "cpu": round(cpu, 3),
+        "sweeps": info["iterations"],
+        "association_calls": info["solver_calls"]["association"],
+        "trajectory_calls": info["solver_calls"]["trajectory"],
+        "association_seconds": round(info["solver_seconds"]["association"], 3),
+        "trajectory_seconds": round(info["solver_seconds"]["trajectory"], 3),
+        "stopped": info["stopped"],
+        "failed_steps": sum(info["failed_steps"].values()),
+    }
+
+
+def _speed(stem: str, quick: bool) -> None:
+    """penalty-sca by the cvxpy route (the former default) and the direct Clarabel route,
+    side by side on the defaults and the figure points; ``stem``.csv and ``stem``.md."""
+    points = {"defaults": {}, **FIGURE_POINTS}
+    rows = []
+    with open(stem + ".csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=SPEED_FIELDS)
+        writer.writeheader()
+        for label, changes in list(points.items())[: 2 if quick else None]:
+            sc = Scenario().replace(**changes)
+            for backend in ("cvxpy", "direct"):  # one after the other: the same load on both
+                row = _speed_row(label, sc, backend)
+                writer.writerow(row)
+                fh.flush()
+                rows.append(row)
+                print(label, backend, row["rate"], f"{row['seconds']:.2f} s", flush=True)
+    with open(stem + ".md", "w") as fh:
+        fh.write(_speed_table(rows))
+    print(_speed_table(rows))
+
+
+def _speed_table(rows: list[dict]) -> str:
+    """Markdown: per point, both routes' rate, relative change, seconds (CPU), speed-up."""
+    lines = [
+        "| point | N | rate, cvxpy | rate, direct | relative change | validated | "
+        "seconds (CPU), cvxpy | seconds (CPU), direct | speed-up (CPU) | sweeps |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    by = {(r["point"], r["backend"]): r for r in rows}
+    for point in dict.fromkeys(r["point"] for r in rows):
+        old, new = by[(point, "cvxpy")], by[(point, "direct")]
+        r_old, r_new = float(old["rate"]), float(new["rate"])
+        lines.append(
+            f"| {point} | {old['slots']} | {r_old:.10f} | {r_new:.10f} | "
+            f"{(r_new - r_old) / r_old:+.2e} | {old['validated']}, {new['validated']} | "
+            f"{old['seconds']:.2f} ({old['cpu']:.2f}) | {new['seconds']:.2f} ({new['cpu']:.2f}) | "
+            f"{old['seconds'] / new['seconds']:.1f} ({old['cpu'] / new['cpu']:.1f}) | "
+            f"{old['sweeps']}, {new['sweeps']} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
@@ -267,19 +355,32 @@ def main(argv=None):
     ap.add_argument("--points", action="store_true", help="only the figure points (section 4)")
     ap.add_argument("--scan", metavar="CSV", help="the settings scan (appends to CSV, resumes)")
     ap.add_argument("--table", metavar="CSV", help="print a scan CSV as a table")
+    ap.add_argument(
+        "--speed",
+        nargs="?",
+        const="bench/results/network_sca_speed",
+        metavar="STEM",
+        help="the cvxpy and direct routes side by side: STEM.csv and STEM.md",
+    )
     args = ap.parse_args(argv)
+    if args.speed:
+        return _speed(args.speed, args.quick)
     if args.scan:
         return _scan(args.scan)
     if args.table:
         return _table(args.table)
-    base = Scenario()
     out: dict = {}
-    if args.points:
-        figure_points(out, args.quick)
-        if args.json:
-            print(json.dumps(out, indent=1, default=str))
-        return
+    if not args.points:
+        _defaults(out)
+        _growth(out, args.quick)
+        _sensitivity(out, args.quick)
+    figure_points(out, args.quick)
+    if args.json:
+        print(json.dumps(out, indent=1, default=str))
 
+
+def _defaults(out: dict) -> None:
+    base = Scenario()
     print("## Defaults (K = J = 4, T = 80 s, dt = 0.25 s, N = 320)\n")
     print(
         "| scheme | rate [bit/s/Hz] | seconds (CPU) | sweeps | solver calls x time per call | failed steps |"
@@ -303,7 +404,10 @@ def main(argv=None):
         f"converged (xi): {psca.get('converged')}\n"
     )
 
-    durations = (40.0, 80.0, 160.0) if args.quick else (40.0, 80.0, 160.0, 320.0)
+
+def _growth(out: dict, quick: bool) -> None:
+    base = Scenario()
+    durations = (40.0, 80.0, 160.0) if quick else (40.0, 80.0, 160.0, 320.0)
     print("## Growth with N (dt = 0.25 s, T_L = 20 s): rate / seconds\n")
     print("| T [s] | N | " + " | ".join(SCHEMES) + " |")
     print("|---|---|" + "---|" * len(SCHEMES))
@@ -319,7 +423,7 @@ def main(argv=None):
     print("| K = J | " + " | ".join(SCHEMES) + " |")
     print("|---|" + "---|" * len(SCHEMES))
     out["size"] = []
-    for kj in (1, 2, 3, 4) if not args.quick else (1, 2, 4):
+    for kj in (1, 2, 3, 4) if not quick else (1, 2, 4):
         sc = base.replace(users=base.users[:kj], targets=base.targets[:kj])
         rows = [_run(sc, s) for s in SCHEMES]
         out["size"].append({"k": kj, "rows": rows})
@@ -327,27 +431,26 @@ def main(argv=None):
         cells[-1] += f" ({_fmt(rows[-1].get('iterations'))})"
         print(f"| {kj} | " + " | ".join(cells) + " |", flush=True)
 
+
+def _sensitivity(out: dict, quick: bool) -> None:
+    base = Scenario()
     print("\n## Sensitivity of penalty-sca on the defaults\n")
     print("| setting | rate | own schedule | sweeps | seconds (CPU) |")
     print("|---|---|---|---|---|")
     n, r_ref = base.num_slots, None
     settings = [{"init": "fly-hover-fly"}, {"init": "straight-flight"}, {"init": "low-complexity"}]
     # eta0 relative to N / R_ref, the former default (R_ref ~ 13 bit/s/Hz on the defaults' start); --scan goes to 1e6
-    for factor in (0.1, 10.0) if args.quick else (0.01, 0.1, 10.0):
+    for factor in (0.1, 10.0) if quick else (0.01, 0.1, 10.0):
         settings.append({"eta0_factor": factor})
-    for z in (0.1, 0.6) if args.quick else (0.1, 0.6):
+    for z in (0.1, 0.6):
         settings.append({"shrink": z})
-    for inner in (3,) if args.quick else (3, 20):
+    for inner in (3,) if quick else (3, 20):
         settings.append({"max_inner": inner})
     out["sensitivity"] = []
-    from ipsac.network import model
-
     for s in settings:
         opts = dict(s)
         if "eta0_factor" in opts:
             if r_ref is None:
-                from ipsac.network.schemes.penalty_sca import initial_trajectory
-
                 r_ref = float(
                     model.comm_rate(base, initial_trajectory(base, "fly-hover-fly")).max()
                 )
@@ -361,9 +464,6 @@ def main(argv=None):
             f"| {_fmt(row.get('iterations'))} | {row['seconds']:.1f} ({row['cpu']:.1f}) |",
             flush=True,
         )
-    figure_points(out, args.quick)
-    if args.json:
-        print(json.dumps(out, indent=1, default=str))
 
 
 if __name__ == "__main__":

@@ -1,129 +1,30 @@
 """The journal's Algorithm 1 as corrected: penalty method + block coordinate ascent + SCA.
 
-Meng et al., IEEE TWC 2023, Section III, with the 2025 correction; the model is
-described in ``docs/network.md``, the decisions this module takes are listed below.
-Equation numbers (J-n) are the journal's.
+Meng et al., IEEE TWC 2023, Section III, with the 2025 correction. The problem (J-12)
+with every ISAC rate replaced by Lemma 2's bound (J-21) is written with
+``e_kj[n] = alpha_k[n] c_j[n]``; the binaries are relaxed to ``[0, 1]`` and penalized
+with slack copies ``xbar`` (the corrected (J-31)), and block coordinate ascent on the
+penalized objective ``F`` runs
 
-The problem (J-12) with every ISAC rate replaced by Lemma 2's lower bound (J-21)
-``Rb_kj = log2(1 + gamma0 (M P_max - d_j^a Gamma_j) / d_k^2)`` is written with
-``e_kj[n] = alpha_k[n] c_j[n]``: the rate of user k in slot n is
-``alpha_k R^C_k + sum_j e_kj (Rb_kj - R^C_k)``. The binaries are relaxed to
-``[0, 1]`` and penalized with slack copies ``xbar``::
+a. the slacks in closed form (:func:`~ipsac.network.schemes.penalty_sca_qp._slack`);
+b. the association and sensing selection ``(alpha, e)``, a concave QP
+   (:class:`~ipsac.network.schemes.penalty_sca_qp.AssociationQP`);
+c. one SCA step on the trajectory, a cone program with the rates' tangents
+   (:mod:`~ipsac.network.schemes.penalty_sca_trajectory`);
 
-    F = (1/N) sum_n sum_k rate_k[n] - (1/(2 eta)) sum_x (x (1 - xbar))^2 + (x - xbar)^2
+with ``eta <- z eta`` until the binaries are met
+(:mod:`~ipsac.network.schemes.penalty_sca_loop`). Both convex steps are assembled in
+numpy and solved by Clarabel's own API; their cvxpy formulation
+(:mod:`~ipsac.network.schemes.penalty_sca_cvxpy`) is the reference
+(``PenaltySCAOptions(backend="cvxpy")``). The trajectory is what the algorithm
+delivers: :func:`solve_penalty_sca` schedules it exactly
+(:meth:`NetworkSolution.from_trajectory`) and records the algorithm's own rounded
+schedule and its true rate in ``info``.
 
-over ``x`` in ``{alpha, e}`` (the corrected (J-31): no extra ``alpha`` factor). Block
-coordinate ascent on ``F``:
-
-a. slacks in closed form, ``xbar = (x + x^2) / (1 + x^2)`` (the maximizer of F in xbar);
-b. association and sensing selection ``(alpha, e)``: a concave QP (assembled in numpy
-   at every call and solved by Clarabel's own API; cvxpy is the reference);
-c. trajectory: one SCA step. With ``z_c >= ||q - u_k||^2 + H^2`` and
-   ``z_r >= ||q - v_j||^2 + H^2``, ``R^C_k = log2(1 + gamma0 M P_max / z_c)`` (convex in
-   ``z_c``) is replaced by its tangent, and the bound by the correction's
-   ``log2(u_kj) - log2(z_c)`` with ``u_kj <= z_c + gamma0 (M P_max - Gamma_j z_r^(a/2))``
-   and ``log2(z_c)`` (concave) replaced by its tangent. The per-user per-frame QoS
-   (J-12c) is kept in this step, written with the same minorant.
-
-The outer loop shrinks ``eta <- z eta`` until every ``|x (1 - xbar)|`` and ``|x - xbar|``
-is at most ``xi``; then ``c`` is recovered from ``e``, the precoders from Proposition 1,
-and the rate is evaluated with the true Proposition 1 rates. The trajectory is what
-the algorithm delivers: :func:`solve_penalty_sca` re-optimizes the scheduling for it
-exactly (:meth:`NetworkSolution.from_trajectory`) and records the algorithm's own
-rounded schedule and its true rate in ``info``.
-
-Choices the paper leaves open (defaults in :class:`PenaltySCAOptions`)
------------------------------------------------------------------------
-- **Initial trajectory**: the fly-hover-fly benchmark's (``init``; also
-  ``"straight-flight"``, ``"low-complexity"`` or an array). FHF's is feasible whenever
-  FHF is, which SF's often is not. Where FHF is infeasible (no position senses every
-  target: a large ``Gamma``, which a long frame can still meet by flying between the
-  targets) the start is :func:`tour_trajectory` (over the targets in turn), else SF's,
-  whichever has an exact schedule. The first ``(alpha, e)`` is the LP relaxation of the
-  bound scheduling on it (``1/eta = 0``).
-- **eta0, z, eta_min**: ``eta0 = 1e6`` (the public MATLAB reproduction's), so that the
-  first inner loop optimizes the relaxed problem with a negligible penalty and the
-  penalty then rises by ``1/z``; chosen by the scan of ``bench/network/bench_network_sca.py
-  --scan`` (eta0 from ``N / R_ref`` to 1e6, ``z`` 0.3 and 0.5, two starts, over the
-  defaults, two figure points and a random placement; ``docs/network.md``), where it
-  was best or within 0.08 of the best on each of the four. ``eta0=None`` gives the
-  former ``N / R_ref`` (``R_ref`` the largest communication rate on the initial
-  trajectory: first penalty weight half the rate weight of a slot), 0.34 lower on
-  the defaults. ``z = 0.3`` (0.5 gave the same rates with more sweeps); ``eta``
-  stops shrinking at ``eta_min = 1e-2 N / R_ref`` (a penalty a hundred times the
-  rate, which then no longer steers the association).
-- **Inner loop**: at most ``max_inner = 10`` sweeps per ``eta``, fewer when ``F`` changes by
-  less than ``eps1 = 1e-3`` bit/s/Hz between sweeps; the binary test of the outer loop
-  is made only when an inner loop ends (binaries can be met by the start already,
-  e.g. K = J = 1 from FHF, while the trajectory has not moved). Most of the trajectory's gain is
-  made at the first, mildest penalty: on the defaults ``max_inner = 3`` ends 0.73
-  bit/s/Hz lower (10.36 against 11.10, with the former eta0 = N / R_ref). **Outer loop**: until every
-  ``|x (1 - xbar)|``, ``|x - xbar|`` is at most ``xi = 1e-3``, or ``F`` settles at
-  ``eta_min`` (``converged`` False), or ``max_sweeps = 80``. On the defaults the
-  binaries do *not* all converge: a target's sensing spread over a few slots is a
-  local minimum of the penalty (``x^2 (1-x)^2 / (1+x^2)``, its minimum over ``xbar``,
-  is convex near 0, so spreading is penalized less than moving through 1/2).
-  The trajectory it leaves is still what the scheme reports, scheduled exactly.
-- **Rounding** (``c`` from ``e``): per frame, each target goes to the slot with its
-  largest ``sum_k e_kj`` not already taken, the slot's user to its largest ``e``; other
-  slots to the largest ``alpha`` above 1/2. ``info["own_schedule_feasible"]`` says
-  whether this meets (J-1) and (J-12c).
-- **J-24 tightened** to ``alpha_k >= sum_j e_kj`` (equal for binaries, where at most
-  one ``e`` per slot is 1): it keeps the coefficient of ``R^C_k`` in the trajectory step
-  nonnegative, which the SCA minorant needs. (J-26) is then implied and dropped.
-- **Trajectory step**: entries of ``e`` (and of ``alpha - sum_j e``) below ``1e-4`` carry no
-  term. This matters: any ``e_kj[n] > 0`` imposes (J-27), sensing feasibility at
-  ``q[n]``, whatever its size, and an interior-point QP leaves ~1e-6 on every slot
-  where sensing is feasible; with a threshold of 1e-6 the step pinned FHF's hover
-  slots inside the sensing disc (K = J = 1 on the defaults: 10.30 instead of 12.27)
-  or failed in Clarabel. A failed step is retried once with ``1e-2``; each QoS row may not fall below ``R_th`` or below its current value if that is
-  lower (the current point stays feasible); rows are scaled per slot (Clarabel fails
-  on the unscaled rows); ``||q[n] - q[n-1]|| <= V_max dt (1 - 1e-6)``; a step whose
-  minorant does not ascend (an inaccurate solve) is not taken. The solver meets the
-  cone and the endpoints to its tolerance only (pinning the endpoints afterwards left
-  first and last moves up to 9e-5 m too long), so every step's trajectory is repaired
-  by :func:`ipsac.network.trajectory.project_trajectory`, and the scheme returns only
-  a solution :func:`~ipsac.network.validate.validate_network` accepts (else
-  ``SolverError``).
-- **Association step**: the objective is divided by ``R_ref / N + 1/eta`` (its
-  coefficients stay of order one); a fixed perturbation of relative size ``1e-4``
-  breaks ties between identical slots (hovering), where an interior-point solver
-  would return the centre of the tied face, a fractional point the penalty cannot
-  leave; entries of ``e`` where sensing is infeasible are set to exactly 0.
-- **Normalization**: lengths in units of ``H`` and ``u`` in units of ``gamma0 M P_max``.
-- **Both convex steps are rebuilt at every call** (with constants) instead of with DPP
-  parameters: cvxpy's DPP canonicalization is quadratic in the problem's size. For
-  the trajectory step it took about 90 s at the default ``N = 320`` against 0.05 s
-  to rebuild; for the association QP every product of a parameter and a variable of
-  ``P = K J N`` entries is stored with ``P^2`` rows (8 (K J N)^2 bytes: 210 MB on
-  the defaults, 50 GiB at K = J = 8, N = 1280), against a program linear in size.
-- **Budgets**: ``memory_budget`` (2 GB, as the letter's) is checked against
-  :func:`~ipsac.network.schemes.penalty_sca_loop.memory_estimate`
-  (``4096 K N (J + 1)`` bytes, measured 3.3-3.5 KB per entry) before any work, a
-  ``ParameterError`` naming what to change if over; ``max_solver_calls`` (400, above
-  the 1 + 3 ``max_sweeps`` a run can make, so it binds only when asked for) counts
-  every convex solve, and ``info["stopped"] == "max_solver_calls"``,
-  ``info["budget_hit"]`` say it ended the run.
-- **Statuses**: ``optimal`` is accepted; ``optimal_inaccurate`` is accepted and counted
-  (``info["inaccurate_statuses"]``). A failed convex subproblem is recovered
-  where a fallback exists (below), else raised; each one is recorded in
-  ``info["failures"]`` (sweep, block, status, action) and counted in
-  ``info["failed_steps"]``:
-
-  * the initial LP, infeasible or failed (Lemma 2's rates are lower than the true
-    ones, so the QoS can be out of its reach where the exact scheduling meets it):
-    the start is the exact scheduling of the initial trajectory, binary;
-  * an association step, infeasible or failed: the last ``(alpha, e)`` are kept and
-    the sweep goes on with the trajectory step; a second failure in a row ends the
-    iterations (``info["stopped"] == "association_failed"``);
-  * a trajectory step that fails or reports infeasibility (numerically: its current
-    point is feasible): retried once (above), else not taken; if no trajectory step
-    of the run solved, ``SolverError`` (the result would be the start, unsolved);
-  * an unknown or uninstalled ``solver`` is a ``ParameterError`` before any work;
-  * if the final trajectory has no exact schedule (possible only after a fallback
-    start), the initial trajectory is returned (``info["fallback"]``).
-
-  An initial trajectory with no schedule at all raises ``InfeasibleError``.
+The objective, the SCA minorants and every choice the paper leaves open (start,
+``eta0``, ``z``, ``eta_min``, loops, rounding, the tightened (J-24), thresholds of the
+trajectory step, scaling, the solver route, budgets, statuses and fallbacks) are
+described in ``docs/penalty-sca.md``. Equation numbers (J-n) are the journal's.
 """
 
 from __future__ import annotations
