@@ -28,6 +28,7 @@ from ipsac.network import Scenario
 from ipsac.network import model as nm
 from ipsac.network.dispatch import solve
 from ipsac.network.schemes import penalty_sca as ps
+from ipsac.network.schemes import penalty_sca_cvxpy as ps_cvx
 from ipsac.network.schemes import penalty_sca_loop as ps_loop
 from ipsac.network.schemes import penalty_sca_qp as ps_qp
 from ipsac.network.schemes import penalty_sca_trajectory as ps_traj
@@ -237,10 +238,11 @@ def test_memory_estimate_is_checked_before_work(small):
         solve(small, "penalty-sca", memory_budget=-1.0)
 
 
-def test_association_qp_memory_is_linear_in_size():
-    """Traced bytes of building and solving one association QP (K = J = 4, N = 160):
-    within the estimate, and far below the 8 (K J N)^2 bytes of the former DPP form
-    (264 MB measured there against 4 MB)."""
+@pytest.mark.parametrize("route", ["direct", "cvxpy"])
+def test_association_qp_memory_is_linear_in_size(route):
+    """Traced bytes of building and solving one association QP (K = J = 4, N = 160), by
+    either route: within the estimate, and far below the 8 (K J N)^2 bytes of the former
+    DPP form (264 MB measured there against 4 MB)."""
     import tracemalloc
 
     sc = Scenario(duration=40.0)
@@ -248,12 +250,11 @@ def test_association_qp_memory_is_linear_in_size():
     rc, rd, feas = ps_qp._slot_rates(sc, q)
     k, j, n = sc.num_users, sc.num_targets, sc.num_slots
     args = (rc, rd, feas, np.zeros((k, n)), np.zeros((k, j, n)), 0.01, float(rc.max()))
-    ps_qp.AssociationQP(sc, sc.num_frames, "CLARABEL").solve(
-        *args
-    )  # cvxpy's lazy imports, untraced
+    qp_class = ps_qp.AssociationQP if route == "direct" else ps_cvx.CvxpyAssociationQP
+    qp_class(sc, sc.num_frames, "CLARABEL").solve(*args)  # lazy imports, untraced
     tracemalloc.start()
     try:
-        ps_qp.AssociationQP(sc, sc.num_frames, "CLARABEL").solve(*args)
+        qp_class(sc, sc.num_frames, "CLARABEL").solve(*args)
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()

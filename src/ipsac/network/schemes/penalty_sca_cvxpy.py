@@ -143,31 +143,13 @@ def _log_terms(t, q, zc, cons: list, a_exp: float):
     return cp.log(un_var)
 
 
-def cvxpy_trajectory_step(
-    sc: Scenario,
-    q0: NDArray[np.float64],
-    alpha,
-    e,
-    frames: int,
-    endpoints: bool,
-    solver: str,
-    active: float = _ACTIVE,
-):
-    """Step c in cvxpy with ``solver``; returns as ``penalty_sca_trajectory._trajectory_step``."""
+def _objective_terms(t, q, cons: list, k_users: int):
+    """Step c's objective terms and QoS rows (per user and frame); constraints to ``cons``."""
     import cvxpy as cp
 
-    t0 = time.perf_counter()
-    t = step_terms(sc, q0, alpha, e, frames, active)
-    n, nl, h = t.n, t.nl, sc.altitude
-    k_users = e.shape[0]
+    frames, nl = t.frames, t.nl
     n_c, n_s = t.pc_k.size, t.ps_k.size
-    q = cp.Variable((n, 2))
-    cons: list[Any] = []
-    if n > 1:
-        cons.append(cp.norm(q[1:] - q[:-1], 2, axis=1) <= sc.step / h * (1.0 - _SPEED_MARGIN))
-    if endpoints:
-        cons += [q[0] == sc.start_xy / h, q[n - 1] == sc.end_xy / h]
-    terms = []
+    terms: list[Any] = []
     qos_rows: list[Any] = []
     zc = None
     if n_c:
@@ -187,6 +169,33 @@ def cvxpy_trajectory_step(
             shape=(k_users * frames, n_s),
         )
         qos_rows.append(rows @ (logs - t.log_u0))
+    return terms, qos_rows
+
+
+def cvxpy_trajectory_step(
+    sc: Scenario,
+    q0: NDArray[np.float64],
+    alpha,
+    e,
+    frames: int,
+    endpoints: bool,
+    solver: str,
+    active: float = _ACTIVE,
+):
+    """Step c in cvxpy with ``solver``; returns as ``penalty_sca_trajectory._trajectory_step``."""
+    import cvxpy as cp
+
+    t0 = time.perf_counter()
+    t = step_terms(sc, q0, alpha, e, frames, active)
+    n, nl, h = t.n, t.nl, sc.altitude
+    k_users = e.shape[0]
+    q = cp.Variable((n, 2))
+    cons: list[Any] = []
+    if n > 1:
+        cons.append(cp.norm(q[1:] - q[:-1], 2, axis=1) <= sc.step / h * (1.0 - _SPEED_MARGIN))
+    if endpoints:
+        cons += [q[0] == sc.start_xy / h, q[n - 1] == sc.end_xy / h]
+    terms, qos_rows = _objective_terms(t, q, cons, k_users)
     if sc.min_rate > 0 and qos_rows:
         # centered at q0: the change of each user's frame sum may not push it below
         # R_th (or below its current value where that is already lower)

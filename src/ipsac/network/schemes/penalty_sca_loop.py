@@ -290,31 +290,10 @@ def penalty_sca(
         raise ParameterError(f"q0: got shape {q.shape}; must be ({n}, 2)")
     _check_memory(sc, n, opts.memory_budget)
     qp, trajectory_step = _blocks(sc, frames, opts)
-    calls = {"association": 0, "trajectory": 0}
-    secs = {"association": 0.0, "trajectory": 0.0}
-    inaccurate = 0
-
+    tally = _Tally()
     rc, rd, feas = _slot_rates(sc, q)
-    k, j = sc.num_users, sc.num_targets
     r_ref = max(float(rc.max()), 1e-9)
-    failures: list[dict[str, Any]] = []
-    try:  # the LP relaxation of the bound scheduling on q0 (no penalty)
-        alpha, e, dt, ok = qp.solve(rc, rd, feas, np.zeros((k, n)), np.zeros((k, j, n)), 0.0, r_ref)
-        secs["association"] += dt
-        inaccurate += not ok
-    except (InfeasibleError, SolverError) as exc:
-        # Lemma 2's rates are below the true ones, so the LP can be infeasible (or fail
-        # numerically) where the exact scheduling of q0 is not: start from the latter.
-        alpha, e = _exact_start(sc, q, frames, opts.endpoints)
-        failures.append(
-            {
-                "sweep": 0,
-                "block": "association",
-                "status": _status_of(exc),
-                "action": "started from the exact scheduling of the initial trajectory",
-            }
-        )
-    calls["association"] += 1
+    alpha, e = _start(sc, qp, q, frames, opts.endpoints, (rc, rd, feas), r_ref, tally)
     eta = float(opts.eta0) if opts.eta0 is not None else n / r_ref
     eta_min = float(opts.eta_min) if opts.eta_min is not None else 1e-2 * n / r_ref
     eta = max(eta, eta_min)
@@ -325,73 +304,28 @@ def penalty_sca(
     outer, inner = 1, 0
     f_old = -np.inf
     assoc_failed_last = False
-    taken = 0
     for sweep in range(1, opts.max_sweeps + 1):
-        if sum(calls.values()) + 2 > opts.max_solver_calls:
+        if sum(tally.calls.values()) + 2 > opts.max_solver_calls:
             stopped = "max_solver_calls"  # the work budget: no room for a sweep
             break
         inv_eta = 1.0 / eta
-        abar, ebar = _slack(alpha), _slack(e)  # step a
-        try:  # step b
-            alpha_b, e_b, dt, ok = qp.solve(rc, rd, feas, abar, ebar, inv_eta, r_ref)
-            secs["association"] += dt
-            inaccurate += not ok
-            alpha, e = alpha_b, e_b
-            assoc_failed_last = False
-        except (InfeasibleError, SolverError) as exc:
-            # Not the end of the algorithm: (alpha, e) of the last sweep are kept (the
-            # trajectory step keeps them feasible); a second failure in a row stops it.
-            failures.append(
-                {
-                    "sweep": sweep,
-                    "block": "association",
-                    "status": _status_of(exc),
-                    "action": "stopped" if assoc_failed_last else "kept the last (alpha, e)",
-                }
-            )
-            calls["association"] += 1
-            if assoc_failed_last:
-                stopped = "association_failed"
-                break
-            assoc_failed_last = True
-        else:
-            calls["association"] += 1
-        q_new, val_new, val_old, dt, ok, status = trajectory_step(
-            sc, q, alpha, e, frames, opts.endpoints, opts.solver
-        )  # step c
-        calls["trajectory"] += 1
-        if not np.isfinite(val_new):  # failed: once more without the smallest entries
-            secs["trajectory"] += dt
-            first = status
-            q_new, val_new, val_old, dt, ok, status = trajectory_step(
-                sc, q, alpha, e, frames, opts.endpoints, opts.solver, active=_RETRY_ACTIVE
-            )
-            calls["trajectory"] += 1
-            failures.append(
-                {
-                    "sweep": sweep,
-                    "block": "trajectory",
-                    "status": first,
-                    "action": "retried with entries below 1e-2 dropped"
-                    + ("" if np.isfinite(val_new) else f" (failed: {status}); step not taken"),
-                }
-            )
-        secs["trajectory"] += dt
-        inaccurate += not ok
-        if val_new >= val_old - 1e-9:  # an inaccurate step that lost ground is not taken
-            q = q_new
-            taken += 1
+        rates = (rc, rd, feas)
+        alpha, e, failed = _association(
+            qp, rates, alpha, e, inv_eta, r_ref, sweep, assoc_failed_last, tally
+        )
+        if failed and assoc_failed_last:
+            stopped = "association_failed"
+            break
+        assoc_failed_last = failed
+        q = _trajectory(sc, trajectory_step, q, alpha, e, frames, opts, sweep, tally)
         rc, rd, feas = _slot_rates(sc, q)
         # (J-27) at the new q: only entries the step treated as zero can be affected.
         e = np.where(feas[None], e, 0.0)
-        rate = float(_bound_objective(rc, rd, alpha, e).sum() / n)
-        abar, ebar = _slack(alpha), _slack(e)
-        f_new = rate - 0.5 * inv_eta * (_penalty(alpha, abar) + _penalty(e, ebar))
-        viol = max(_violation(alpha, abar), _violation(e, ebar))
-        history.append({"eta": eta, "objective": f_new, "bound_rate": rate, "violation": viol})
+        entry = _measure(rc, rd, alpha, e, eta, inv_eta)
+        history.append(entry)
         inner += 1
-        settled = abs(f_new - f_old) <= opts.eps1
-        if viol <= opts.xi and (settled or inner >= opts.max_inner):
+        settled = abs(entry["objective"] - f_old) <= opts.eps1
+        if entry["violation"] <= opts.xi and (settled or inner >= opts.max_inner):
             converged = True  # inner loop done, binaries met
             stopped = "binaries"
             break
@@ -404,34 +338,138 @@ def penalty_sca(
             inner = 0
             f_old = -np.inf
         else:
-            f_old = f_new
-    failed = [f for f in failures if f["block"] == "trajectory"]
-    if failed and not taken:
+            f_old = entry["objective"]
+    failed_steps = [f for f in tally.failures if f["block"] == "trajectory"]
+    if failed_steps and not tally.taken:
         raise SolverError(
-            f"penalty-sca: no trajectory step solved ({len(failed)} failed; first: "
-            f"{failed[0]['status']}); the result would be the initial trajectory: "
+            f"penalty-sca: no trajectory step solved ({len(failed_steps)} failed; first: "
+            f"{failed_steps[0]['status']}); the result would be the initial trajectory: "
             f"try another solver (solver={opts.solver!r})"
         )
     user, target = _round(alpha, e, frames)
-    rate = float(_bound_objective(rc, rd, alpha, e).sum() / n)
-    secs["inaccurate_statuses"] = float(inaccurate)
+    tally.secs["inaccurate_statuses"] = float(tally.inaccurate)
     return PenaltySCAResult(
         q=q,
         alpha=alpha,
         e=e,
         user=user,
         target=target,
-        bound_rate=rate,
+        bound_rate=float(_bound_objective(rc, rd, alpha, e).sum() / n),
         history=tuple(history),
         iterations=len(history),
         outer_iterations=outer,
         converged=converged,
-        solver_calls=calls,
-        solver_seconds=secs,
-        failures=tuple(failures),
+        solver_calls=tally.calls,
+        solver_seconds=tally.secs,
+        failures=tuple(tally.failures),
         stopped=stopped,
-        trajectory_steps=taken,
+        trajectory_steps=tally.taken,
     )
+
+
+@dataclass
+class _Tally:
+    """What a run of Algorithm 1 counts: solves and seconds per block, failures, steps taken."""
+
+    calls: dict[str, int] = field(default_factory=lambda: {"association": 0, "trajectory": 0})
+    secs: dict[str, float] = field(default_factory=lambda: {"association": 0.0, "trajectory": 0.0})
+    inaccurate: int = 0
+    failures: list[dict[str, Any]] = field(default_factory=list)
+    taken: int = 0
+
+
+def _start(sc: Scenario, qp, q, frames: int, endpoints: bool, rates, r_ref: float, tally):
+    """The first ``(alpha, e)``: the LP relaxation of the bound scheduling on ``q``.
+
+    Lemma 2's rates are below the true ones, so the LP can be infeasible (or fail
+    numerically) where the exact scheduling of ``q`` is not: then the latter.
+    """
+    k, j, n = sc.num_users, sc.num_targets, q.shape[0]
+    try:  # no penalty
+        alpha, e, dt, ok = qp.solve(*rates, np.zeros((k, n)), np.zeros((k, j, n)), 0.0, r_ref)
+        tally.secs["association"] += dt
+        tally.inaccurate += not ok
+    except (InfeasibleError, SolverError) as exc:
+        alpha, e = _exact_start(sc, q, frames, endpoints)
+        tally.failures.append(
+            {
+                "sweep": 0,
+                "block": "association",
+                "status": _status_of(exc),
+                "action": "started from the exact scheduling of the initial trajectory",
+            }
+        )
+    tally.calls["association"] += 1
+    return alpha, e
+
+
+def _association(qp, rates, alpha, e, inv_eta, r_ref, sweep, failed_last: bool, tally):
+    """Steps a and b: ``(alpha, e, failed)``; a failed solve keeps ``(alpha, e)``.
+
+    Not the end of the algorithm: the trajectory step keeps the last ``(alpha, e)``
+    feasible; a second failure in a row stops it (the caller's test).
+    """
+    abar, ebar = _slack(alpha), _slack(e)  # step a
+    tally.calls["association"] += 1
+    try:  # step b
+        alpha_b, e_b, dt, ok = qp.solve(*rates, abar, ebar, inv_eta, r_ref)
+    except (InfeasibleError, SolverError) as exc:
+        tally.failures.append(
+            {
+                "sweep": sweep,
+                "block": "association",
+                "status": _status_of(exc),
+                "action": "stopped" if failed_last else "kept the last (alpha, e)",
+            }
+        )
+        return alpha, e, True
+    tally.secs["association"] += dt
+    tally.inaccurate += not ok
+    return alpha_b, e_b, False
+
+
+def _trajectory(sc: Scenario, step, q, alpha, e, frames: int, opts, sweep: int, tally):
+    """Step c: the new trajectory, or ``q`` where the step failed twice or lost ground.
+
+    A failed step is retried once without the entries below ``_RETRY_ACTIVE``; an
+    inaccurate step whose minorant does not ascend is not taken.
+    """
+    q_new, val_new, val_old, dt, ok, status = step(
+        sc, q, alpha, e, frames, opts.endpoints, opts.solver
+    )
+    tally.calls["trajectory"] += 1
+    if not np.isfinite(val_new):  # failed: once more without the smallest entries
+        tally.secs["trajectory"] += dt
+        first = status
+        q_new, val_new, val_old, dt, ok, status = step(
+            sc, q, alpha, e, frames, opts.endpoints, opts.solver, active=_RETRY_ACTIVE
+        )
+        tally.calls["trajectory"] += 1
+        tally.failures.append(
+            {
+                "sweep": sweep,
+                "block": "trajectory",
+                "status": first,
+                "action": "retried with entries below 1e-2 dropped"
+                + ("" if np.isfinite(val_new) else f" (failed: {status}); step not taken"),
+            }
+        )
+    tally.secs["trajectory"] += dt
+    tally.inaccurate += not ok
+    if val_new >= val_old - 1e-9:
+        tally.taken += 1
+        return q_new
+    return q
+
+
+def _measure(rc, rd, alpha, e, eta: float, inv_eta: float) -> dict[str, float]:
+    """One ``history`` entry: ``eta``, penalized objective F, bound rate, binary violation."""
+    n = rc.shape[1]
+    rate = float(_bound_objective(rc, rd, alpha, e).sum() / n)
+    abar, ebar = _slack(alpha), _slack(e)
+    f_new = rate - 0.5 * inv_eta * (_penalty(alpha, abar) + _penalty(e, ebar))
+    viol = max(_violation(alpha, abar), _violation(e, ebar))
+    return {"eta": eta, "objective": f_new, "bound_rate": rate, "violation": viol}
 
 
 def _blocks(sc: Scenario, frames: int, opts: PenaltySCAOptions):

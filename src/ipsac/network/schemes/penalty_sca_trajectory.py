@@ -128,10 +128,8 @@ def step_terms(sc: Scenario, q0, alpha, e, frames: int, active: float = _ACTIVE)
     log_u0 = np.log(np.maximum(u0, 1e-300))
     if ps_k.size:
         np.add.at(value_kl0, ps_k * frames + ps_n // nl, weights * log_u0)
-    return StepTerms(
-        n, nl, frames, cn, bn, a_exp, un, vn, zc0, zr0, gcoef, const,
-        pc_k, pc_n, ps_k, ps_j, ps_n, pr_j, pr_n, idx_c, idx_r, weights, log_u0, value_kl0,
-    )  # fmt: skip
+    return StepTerms(n, nl, frames, cn, bn, a_exp, un, vn, zc0, zr0, gcoef, const, pc_k, pc_n,
+                     ps_k, ps_j, ps_n, pr_j, pr_n, idx_c, idx_r, weights, log_u0, value_kl0)  # fmt: skip
 
 
 class _Rows:
@@ -159,7 +157,7 @@ class _Rows:
 
 
 def _cones(sc: Scenario, t: StepTerms, endpoints: bool):
-    """Clarabel's data ``(c, A, b, cones)`` of step c, and the number of ``q`` entries.
+    """Clarabel's data ``(c, A, b, cones)`` of step c: ``min c'x`` s.t. ``b - A x`` in cones.
 
     Variables: ``q`` (N, 2) row-major, ``z_c``, ``u``, ``s <= log u`` (one per ``u``),
     ``z_r`` and, for ``a > 2``, ``p >= z_r^(a/2)`` (one per ``u`` that senses).
@@ -178,16 +176,41 @@ def _cones(sc: Scenario, t: StepTerms, endpoints: bool):
     rows = _Rows()
     if endpoints:  # (J-12f)
         ends = np.concatenate([sc.start_xy, sc.end_xy]) / h
-        rows.add(4, [(np.arange(4), [0, 1, 2 * n - 2, 2 * n - 1], -np.ones(4))], -ends,
-                 [clarabel.ZeroConeT(4)])  # fmt: skip
+        rows.add(
+            4,
+            [(np.arange(4), [0, 1, 2 * n - 2, 2 * n - 1], -np.ones(4))],
+            -ends,
+            [clarabel.ZeroConeT(4)],
+        )
     if n_r:  # (J-27): z_r <= bn^(-2/a)
-        rows.add(n_r, [(np.arange(n_r), o_r + np.arange(n_r), np.ones(n_r))],
-                 t.bn[t.pr_j] ** (-2.0 / a_exp), [clarabel.NonnegativeConeT(n_r)])  # fmt: skip
+        rows.add(
+            n_r,
+            [(np.arange(n_r), o_r + np.arange(n_r), np.ones(n_r))],
+            t.bn[t.pr_j] ** (-2.0 / a_exp),
+            [clarabel.NonnegativeConeT(n_r)],
+        )
     if n_s:  # u <= 1 + z_c / cn - bn z_r^(a/2)
-        rows.add(n_s, _u_rows(t, which, o_c, o_u, o_r, o_p), _u_bound(t, which),
-                 [clarabel.NonnegativeConeT(n_s)])  # fmt: skip
+        rows.add(
+            n_s,
+            _u_rows(t, which, o_c, o_u, o_r, o_p),
+            _u_bound(t, which),
+            [clarabel.NonnegativeConeT(n_s)],
+        )
     if sc.min_rate > 0 and (n_c or n_s):
         _qos_rows(sc, t, rows, o_c, o_s)
+    _cone_blocks(sc, t, rows, which, n_p, (o_r, o_s, o_u, o_p))
+    c = np.zeros(o_p + n_p)
+    c[o_c:o_u] = -t.gcoef[t.pc_k, t.pc_n]
+    c[o_s:o_r] = -t.weights
+    A, b = rows.matrix(c.size)
+    return c, A, b, rows.cones
+
+
+def _cone_blocks(sc: Scenario, t: StepTerms, rows: _Rows, which, n_p: int, offsets) -> None:
+    """The cone rows of step c: speed (J-12e), distances, ``s <= log u``, ``z_r^(a/2) <= p``."""
+    n, h, n_s = t.n, sc.altitude, t.ps_k.size
+    o_r, o_s, o_u, o_p = offsets
+    o_c = 2 * n
     if n > 1:  # (J-12e): ||q[i+1] - q[i]|| <= V_max dt (1 - margin)
         i = np.arange(n - 1)
         entries = [(3 * i + 1 + d, 2 * (i + 1) + d, -np.ones(n - 1)) for d in (0, 1)]
@@ -209,12 +232,7 @@ def _cones(sc: Scenario, t: StepTerms, endpoints: bool):
         entries = [(3 * m, o_p + m, -np.ones(n_p)), (3 * m + 2, o_r + rsel, -np.ones(n_p))]
         b = np.zeros((n_p, 3))
         b[:, 1] = 1.0
-        rows.add(3 * n_p, entries, b.ravel(), [clarabel.PowerConeT(2.0 / a_exp)] * n_p)
-    c = np.zeros(o_p + n_p)
-    c[o_c:o_u] = -t.gcoef[t.pc_k, t.pc_n]
-    c[o_s:o_r] = -t.weights
-    A, b = rows.matrix(c.size)
-    return c, A, b, rows.cones
+        rows.add(3 * n_p, entries, b.ravel(), [clarabel.PowerConeT(2.0 / t.a_exp)] * n_p)
 
 
 def _u_rows(t: StepTerms, which, o_c, o_u, o_r, o_p):
