@@ -145,11 +145,11 @@ def test_trajectory_step_matches_cvxpy(seed):
     np.testing.assert_allclose(got[0][[0, -1]], [sc.start_xy, sc.end_xy], atol=1e-9)  # (J-12f)
 
 
-@pytest.mark.parametrize("exponent,threshold", [(1.5, 3e-4), (3.0, 6e-8)])
+@pytest.mark.parametrize("exponent,threshold", [(1.5, 3e-4), (3.0, 6e-8), (4.0, 2e-10)])
 def test_trajectory_step_matches_cvxpy_off_free_space(exponent, threshold):
-    """The tangent (a < 2) and the power cone (a > 2) of ``z_r^(a/2)``; the thresholds
-    put the sensing range near 300 m (far larger ranges leave Clarabel's both routes
-    badly scaled)."""
+    """The tangent (a < 2), the power cone (a > 2) and the 3-D second-order cone (a = 4)
+    of ``z_r^(a/2)``; the thresholds put the sensing range near 300 m (far larger
+    ranges leave both of Clarabel's routes badly scaled)."""
     sc, q, args = association_case(1)
     sc = sc.replace(pathloss_exponent=exponent, gain_threshold=threshold)
     rc, rd, feas = ps_qp._slot_rates(sc, q)

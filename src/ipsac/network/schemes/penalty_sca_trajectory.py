@@ -226,13 +226,19 @@ def _cone_blocks(sc: Scenario, t: StepTerms, rows: _Rows, which, n_p: int, offse
         b = np.zeros((n_s, 3))
         b[:, 1] = 1.0
         rows.add(3 * n_s, entries, b.ravel(), [clarabel.ExponentialConeT()] * n_s)
-    if n_p:  # (p, 1, z_r) in the power cone of exponent 2/a: z_r^(a/2) <= p
+    if n_p:
         m = np.arange(n_p)
         rsel = t.idx_r[t.ps_j[which], t.ps_n[which]]
-        entries = [(3 * m, o_p + m, -np.ones(n_p)), (3 * m + 2, o_r + rsel, -np.ones(n_p))]
         b = np.zeros((n_p, 3))
-        b[:, 1] = 1.0
-        rows.add(3 * n_p, entries, b.ravel(), [clarabel.PowerConeT(2.0 / t.a_exp)] * n_p)
+        if t.a_exp == 4.0:  # z_r^2 <= p as (p + 1, 2 z_r, p - 1) in a 3-D cone, as cvxpy does
+            entries = [(3 * m, o_p + m, -np.ones(n_p)), (3 * m + 2, o_p + m, -np.ones(n_p))]
+            entries.append((3 * m + 1, o_r + rsel, np.full(n_p, -2.0)))
+            b[:, 0], b[:, 2] = 1.0, -1.0
+            rows.add(3 * n_p, entries, b.ravel(), [clarabel.SecondOrderConeT(3)] * n_p)
+        else:  # (p, 1, z_r) in the power cone of exponent 2/a: z_r^(a/2) <= p
+            entries = [(3 * m, o_p + m, -np.ones(n_p)), (3 * m + 2, o_r + rsel, -np.ones(n_p))]
+            b[:, 1] = 1.0
+            rows.add(3 * n_p, entries, b.ravel(), [clarabel.PowerConeT(2.0 / t.a_exp)] * n_p)
 
 
 def _u_rows(t: StepTerms, which, o_c, o_u, o_r, o_p):
