@@ -279,6 +279,7 @@ SPEED_FIELDS = [
     "trajectory_seconds",
     "stopped",
     "failed_steps",
+    "load",
 ]
 
 
@@ -303,6 +304,7 @@ def _speed_row(label: str, sc: Scenario, backend: str) -> dict:
         "trajectory_seconds": round(info["solver_seconds"]["trajectory"], 3),
         "stopped": info["stopped"],
         "failed_steps": sum(info["failed_steps"].values()),
+        "load": round(os.getloadavg()[0], 1),  # the machine's 1-minute load average
     }
 
 
@@ -327,25 +329,52 @@ def _speed(stem: str, quick: bool) -> None:
     print(_speed_table(rows))
 
 
+SPEED_NOTE = """# penalty-sca: the cvxpy route (the former default) and the direct Clarabel route
+
+`PYTHONPATH=src python bench/network/bench_network_sca.py --speed`: both routes one
+after the other at each point (the same load on both), one run each, on this
+project's 2-core machine with other work on it (`load`: its 1-minute load average,
+2 = both cores busy); CPU seconds are this process's, which the load inflates less
+than the wall clock. Both routes solve the same convex programs to Clarabel's
+tolerances; where the sweeps coincide the rates agree to the solver's last digits,
+and where the penalty method turns those digits into another end point the sweeps
+differ ({differ}). `validated`: whether `validate_network` accepts each solution.
+
+"""
+
+
 def _speed_table(rows: list[dict]) -> str:
     """Markdown: per point, both routes' rate, relative change, seconds (CPU), speed-up."""
     lines = [
         "| point | N | rate, cvxpy | rate, direct | relative change | validated | "
-        "seconds (CPU), cvxpy | seconds (CPU), direct | speed-up (CPU) | sweeps |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "seconds (CPU), cvxpy | seconds (CPU), direct | speed-up (CPU) | sweeps | load |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    by = {(r["point"], r["backend"]): r for r in rows}
+    by = {(r["point"], r["backend"]): r for r in rows}  # rows as run, or read from the CSV
+    total = {"cvxpy": [0.0, 0.0], "direct": [0.0, 0.0]}
     for point in dict.fromkeys(r["point"] for r in rows):
         old, new = by[(point, "cvxpy")], by[(point, "direct")]
+        for backend, row in (("cvxpy", old), ("direct", new)):
+            total[backend][0] += float(row["seconds"])
+            total[backend][1] += float(row["cpu"])
         r_old, r_new = float(old["rate"]), float(new["rate"])
+        s_old, c_old, s_new, c_new = (float(r[f]) for r in (old, new) for f in ("seconds", "cpu"))
         lines.append(
             f"| {point} | {old['slots']} | {r_old:.10f} | {r_new:.10f} | "
             f"{(r_new - r_old) / r_old:+.2e} | {old['validated']}, {new['validated']} | "
-            f"{old['seconds']:.2f} ({old['cpu']:.2f}) | {new['seconds']:.2f} ({new['cpu']:.2f}) | "
-            f"{old['seconds'] / new['seconds']:.1f} ({old['cpu'] / new['cpu']:.1f}) | "
-            f"{old['sweeps']}, {new['sweeps']} |"
+            f"{s_old:.2f} ({c_old:.2f}) | {s_new:.2f} ({c_new:.2f}) | "
+            f"{s_old / s_new:.1f} ({c_old / c_new:.1f}) | "
+            f"{old['sweeps']}, {new['sweeps']} | {old['load']}, {new['load']} |"
         )
-    return "\n".join(lines) + "\n"
+    (so, co), (sn, cn) = total["cvxpy"], total["direct"]
+    lines.append(
+        f"| all | | | | | | {so:.2f} ({co:.2f}) | {sn:.2f} ({cn:.2f}) | "
+        f"{so / sn:.1f} ({co / cn:.1f}) | | |"
+    )
+    differ = [p for p in dict.fromkeys(r["point"] for r in rows)
+              if by[(p, "cvxpy")]["sweeps"] != by[(p, "direct")]["sweeps"]]  # fmt: skip
+    note = SPEED_NOTE.format(differ=", ".join(differ) or "none here")
+    return note + "\n".join(lines) + "\n"
 
 
 def main(argv=None):
