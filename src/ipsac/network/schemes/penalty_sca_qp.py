@@ -106,12 +106,11 @@ def clarabel_solve(P, c, A, b, cones):
     SolverError
         If Clarabel raises (bad data or an internal failure).
     """
-
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     try:
         return clarabel.DefaultSolver(P, c, A, b, cones, settings).solve()
-    except Exception as exc:  # Clarabel's Rust panics arrive as plain exceptions
+    except Exception as exc:  # Clarabel raises ValueError, TypeError, RuntimeError...
         raise SolverError(f"penalty-sca: Clarabel failed: {exc}") from exc
 
 
@@ -169,7 +168,6 @@ class AssociationQP:
 
     def _program(self, rc, rdf, feas, lin_a, lin_e, w_a, w_e, qos):
         """``(P, c, A, b, cones, kept)``: Clarabel's data; ``kept`` indexes ``e.ravel()``."""
-
         k, j, n = self.shape
         frames, nl = self.frames, n // self.frames
         na = k * n

@@ -162,7 +162,6 @@ def _cones(sc: Scenario, t: StepTerms, endpoints: bool):
     Variables: ``q`` (N, 2) row-major, ``z_c``, ``u``, ``s <= log u`` (one per ``u``),
     ``z_r`` and, for ``a > 2``, ``p >= z_r^(a/2)`` (one per ``u`` that senses).
     """
-
     n, h, a_exp = t.n, sc.altitude, t.a_exp
     n_c, n_s, n_r = t.pc_k.size, t.ps_k.size, t.pr_j.size
     has_r = t.idx_r[t.ps_j, t.ps_n] >= 0
@@ -273,7 +272,6 @@ def _u_bound(t: StepTerms, which) -> NDArray[np.float64]:
 
 def _qos_rows(sc: Scenario, t: StepTerms, rows: _Rows, o_c: int, o_s: int) -> None:
     """(J-12c) centred at the current point, per slot: no frame sum below ``R_th`` (or lower)."""
-
     kl = sc.num_users * t.frames
     need = np.minimum(t.nl * sc.min_rate - t.value_kl0, 0.0)
     rhs = -need
@@ -292,7 +290,6 @@ def _qos_rows(sc: Scenario, t: StepTerms, rows: _Rows, o_c: int, o_s: int) -> No
 
 def _distance_rows(rows: _Rows, slot, point, offset: int) -> None:
     """``z >= ||q[slot] - point||^2 + 1`` as ``(z, 2 (q - point), z - 2)`` in 4-D cones."""
-
     m = slot.size
     if not m:
         return
@@ -322,7 +319,6 @@ def _trajectory_step(
     returns ``q0`` with minorant ``-inf`` and the solver's status (or error) in
     ``status``. ``solver`` is unused (the cvxpy route's argument).
     """
-
     t0 = time.perf_counter()
     t = step_terms(sc, q0, alpha, e, frames, active)
     n = t.n
