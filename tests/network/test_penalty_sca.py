@@ -158,7 +158,7 @@ def test_trajectory_step_minorizes_and_ascends(small):
         rc, rd, feas, np.zeros((k, n)), np.zeros((k, j, n)), 0.0, float(rc.max())
     )
     e = np.where(e > ps_qp._ACTIVE, e, 0.0)  # what the step sees
-    q1, val_new, val_old, _, _, _ = ps_traj._trajectory_step(
+    q1, val_new, val_old, _, _, _ = ps_traj.trajectory_step(
         sc, q0, alpha, e, sc.num_frames, True, "CLARABEL"
     )
     alpha_c = np.where(alpha - e.sum(axis=1) > ps_qp._ACTIVE, alpha, e.sum(axis=1))

@@ -134,7 +134,7 @@ def test_trajectory_step_matches_cvxpy(seed):
         alpha, e, _, _ = ps_qp.AssociationQP(sc, sc.num_frames).solve(*args)
     except InfeasibleError:
         pytest.skip("no schedule on this instance (the QP test covers it)")
-    got = ps_traj._trajectory_step(sc, q, alpha, e, sc.num_frames, True)
+    got = ps_traj.trajectory_step(sc, q, alpha, e, sc.num_frames, True)
     ref = ps_cvx.cvxpy_trajectory_step(sc, q, alpha, e, sc.num_frames, True, "CLARABEL")
     assert got[5] == ref[5] == "optimal"
     assert got[2] == ref[2]  # the minorant at q0: the same numpy terms
@@ -155,7 +155,7 @@ def test_trajectory_step_matches_cvxpy_off_free_space(exponent, threshold):
     rc, rd, feas = ps_qp._slot_rates(sc, q)
     args = (rc, rd, feas, *args[3:6], float(rc.max()))
     alpha, e, _, _ = ps_qp.AssociationQP(sc, sc.num_frames).solve(*args)
-    got = ps_traj._trajectory_step(sc, q, alpha, e, sc.num_frames, True)
+    got = ps_traj.trajectory_step(sc, q, alpha, e, sc.num_frames, True)
     ref = ps_cvx.cvxpy_trajectory_step(sc, q, alpha, e, sc.num_frames, True, "CLARABEL")
     assert got[5] == ref[5] == "optimal"
     assert abs(got[1] - ref[1]) <= 1e-7 * abs(ref[1])

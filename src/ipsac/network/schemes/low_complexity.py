@@ -404,6 +404,7 @@ def solve_low_complexity(
         max_sweeps=max_sweeps,
         solver=solver,
         endpoints=False,
+        backend="cvxpy",  # its rates as before; the direct route moves them (issue 21)
     )
     try:
         p0 = hover_start(sc, grid, memory_budget)

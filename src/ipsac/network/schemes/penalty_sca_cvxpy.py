@@ -2,7 +2,7 @@
 
 :class:`CvxpyAssociationQP` (step b) and :func:`cvxpy_trajectory_step` (step c) state
 the programs that :class:`~ipsac.network.schemes.penalty_sca_qp.AssociationQP` and
-:func:`~ipsac.network.schemes.penalty_sca_trajectory._trajectory_step` pass to
+:func:`~ipsac.network.schemes.penalty_sca_trajectory.trajectory_step` pass to
 Clarabel directly. They run when ``PenaltySCAOptions(backend="cvxpy")`` is asked for
 (the speed bench and the tests that compare both routes) or a solver other than
 Clarabel is chosen. Both are rebuilt with constants at every call: with cvxpy
@@ -26,9 +26,9 @@ from ipsac.network.scenario import Scenario
 from ipsac.network.schemes.penalty_sca_qp import (
     _ACTIVE,
     _SPEED_MARGIN,
+    AssociationQP,
     _check_status,
     association_terms,
-    tie_perturbation,
 )
 from ipsac.network.schemes.penalty_sca_trajectory import step_terms
 from ipsac.network.trajectory import project_trajectory
@@ -36,17 +36,12 @@ from ipsac.network.trajectory import project_trajectory
 __all__ = ["CvxpyAssociationQP", "cvxpy_trajectory_step"]
 
 
-class CvxpyAssociationQP:
+class CvxpyAssociationQP(AssociationQP):
     """Step b in cvxpy: ``max lin . x - ||w o x||^2`` over the relaxed scheduling polytope."""
 
-    def __init__(self, sc: Scenario, frames: int, solver: str) -> None:
+    def __init__(self, sc: Scenario, frames: int, solver: str = "CLARABEL") -> None:
+        super().__init__(sc, frames, solver)
         k, j, nl = sc.num_users, sc.num_targets, sc.slots_per_frame
-        n = frames * nl
-        self.shape = (k, j, n)
-        self.frames = frames
-        self.min_rate = sc.min_rate
-        self.tie = tie_perturbation(k, j, n)
-        self.solver = solver
         self.sum_j = sp.csr_array(np.kron(np.eye(k), np.ones((1, j))))  # (K, KJ)
         self.sum_k = sp.csr_array(np.kron(np.ones((1, k)), np.eye(j)))  # (J, KJ)
         self.per_frame = sp.csr_array(np.kron(np.eye(frames), np.ones((nl, 1))))  # (N, L)
@@ -75,8 +70,8 @@ class CvxpyAssociationQP:
         )
         return cp.Problem(cp.Maximize(obj), cons), a, e
 
-    def solve(self, rc, rd, feas, abar, ebar, inv_eta: float, r_ref: float):
-        """Return ``(alpha (K, N), e (K, J, N), seconds, accurate)``, as ``AssociationQP.solve``."""
+    def _solve(self, rc, rd, feas, abar, ebar, inv_eta: float, r_ref: float):
+        """``AssociationQP.solve`` by cvxpy with ``self.solver``."""
         import cvxpy as cp
 
         k, j, n = self.shape
@@ -182,7 +177,7 @@ def cvxpy_trajectory_step(
     solver: str,
     active: float = _ACTIVE,
 ):
-    """Step c in cvxpy with ``solver``; returns as ``penalty_sca_trajectory._trajectory_step``."""
+    """Step c in cvxpy with ``solver``; returns as ``penalty_sca_trajectory.trajectory_step``."""
     import cvxpy as cp
 
     t0 = time.perf_counter()

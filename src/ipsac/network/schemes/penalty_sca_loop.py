@@ -23,6 +23,7 @@ from ipsac.network.scenario import Scenario
 from ipsac.network.schedule import schedule
 from ipsac.network.schemes.penalty_sca_cvxpy import CvxpyAssociationQP, cvxpy_trajectory_step
 from ipsac.network.schemes.penalty_sca_qp import (
+    _ACTIVE,
     _RETRY_ACTIVE,
     AssociationQP,
     _bound_objective,
@@ -31,7 +32,7 @@ from ipsac.network.schemes.penalty_sca_qp import (
     _slot_rates,
     _violation,
 )
-from ipsac.network.schemes.penalty_sca_trajectory import _trajectory_step
+from ipsac.network.schemes.penalty_sca_trajectory import trajectory_step
 
 __all__ = ["PenaltySCAOptions", "PenaltySCAResult", "memory_estimate", "penalty_sca"]
 
@@ -289,7 +290,7 @@ def penalty_sca(
     if q.shape != (n, 2):
         raise ParameterError(f"q0: got shape {q.shape}; must be ({n}, 2)")
     _check_memory(sc, n, opts.memory_budget)
-    qp, trajectory_step = _blocks(sc, frames, opts)
+    qp = _association_qp(sc, frames, opts)
     tally = _Tally()
     rc, rd, feas = _slot_rates(sc, q)
     r_ref = max(float(rc.max()), 1e-9)
@@ -317,7 +318,7 @@ def penalty_sca(
             stopped = "association_failed"
             break
         assoc_failed_last = failed
-        q = _trajectory(sc, trajectory_step, q, alpha, e, frames, opts, sweep, tally)
+        q = _trajectory(sc, q, alpha, e, frames, opts, sweep, tally)
         rc, rd, feas = _slot_rates(sc, q)
         # (J-27) at the new q: only entries the step treated as zero can be affected.
         e = np.where(feas[None], e, 0.0)
@@ -428,21 +429,22 @@ def _association(qp, rates, alpha, e, inv_eta, r_ref, sweep, failed_last: bool, 
     return alpha_b, e_b, False
 
 
-def _trajectory(sc: Scenario, step, q, alpha, e, frames: int, opts, sweep: int, tally):
+def _trajectory(sc: Scenario, q, alpha, e, frames: int, opts, sweep: int, tally):
     """Step c: the new trajectory, or ``q`` where the step failed twice or lost ground.
 
     A failed step is retried once without the entries below ``_RETRY_ACTIVE``; an
     inaccurate step whose minorant does not ascend is not taken.
     """
-    q_new, val_new, val_old, dt, ok, status = step(
-        sc, q, alpha, e, frames, opts.endpoints, opts.solver
+    route = {"backend": opts.backend}
+    q_new, val_new, val_old, dt, ok, status = _trajectory_step(
+        sc, q, alpha, e, frames, opts.endpoints, opts.solver, **route
     )
     tally.calls["trajectory"] += 1
     if not np.isfinite(val_new):  # failed: once more without the smallest entries
         tally.secs["trajectory"] += dt
         first = status
-        q_new, val_new, val_old, dt, ok, status = step(
-            sc, q, alpha, e, frames, opts.endpoints, opts.solver, active=_RETRY_ACTIVE
+        q_new, val_new, val_old, dt, ok, status = _trajectory_step(
+            sc, q, alpha, e, frames, opts.endpoints, opts.solver, active=_RETRY_ACTIVE, **route
         )
         tally.calls["trajectory"] += 1
         tally.failures.append(
@@ -472,11 +474,23 @@ def _measure(rc, rd, alpha, e, eta: float, inv_eta: float) -> dict[str, float]:
     return {"eta": eta, "objective": f_new, "bound_rate": rate, "violation": viol}
 
 
-def _blocks(sc: Scenario, frames: int, opts: PenaltySCAOptions):
-    """The association QP and the trajectory step of ``opts.backend`` and ``opts.solver``."""
-    if opts.backend == "direct" and opts.solver.upper() == "CLARABEL":
-        return AssociationQP(sc, frames, opts.solver), _trajectory_step
-    return CvxpyAssociationQP(sc, frames, opts.solver), cvxpy_trajectory_step
+def _direct(solver: str, backend: str) -> bool:
+    """Whether the blocks go to Clarabel's own API (else through cvxpy)."""
+    return backend == "direct" and solver.upper() == "CLARABEL"
+
+
+def _association_qp(sc: Scenario, frames: int, opts: PenaltySCAOptions) -> AssociationQP:
+    """The association QP of ``opts.backend`` and ``opts.solver``."""
+    if _direct(opts.solver, opts.backend):
+        return AssociationQP(sc, frames, opts.solver)
+    return CvxpyAssociationQP(sc, frames, opts.solver)
+
+
+def _trajectory_step(sc, q0, alpha, e, frames, endpoints, solver, active=_ACTIVE, backend="direct"):
+    """Step c by the route of ``backend`` and ``solver``; returns as ``trajectory_step``."""
+    if _direct(solver, backend):
+        return trajectory_step(sc, q0, alpha, e, frames, endpoints, solver, active)
+    return cvxpy_trajectory_step(sc, q0, alpha, e, frames, endpoints, solver, active)
 
 
 def _check_memory(sc: Scenario, slots: int, budget: float) -> None:

@@ -206,11 +206,18 @@ class AssociationQP:
     def solve(self, rc, rd, feas, abar, ebar, inv_eta: float, r_ref: float):
         """Return ``(alpha (K, N), e (K, J, N), seconds, accurate)``.
 
+        ``rc`` (K, N), ``rd`` (K, J, N), ``feas`` (J, N) are the slot rates and the
+        sensing mask (:func:`_slot_rates`), ``abar``, ``ebar`` the slacks. Solved by
+        :meth:`_solve`, which the cvxpy route overrides (one ``solve`` for both).
+
         Raises
         ------
         InfeasibleError, SolverError
-            The QP is infeasible, or Clarabel did not solve it.
+            The QP is infeasible, or the solver did not solve it.
         """
+        return self._solve(rc, rd, feas, abar, ebar, inv_eta, r_ref)
+
+    def _solve(self, rc, rd, feas, abar, ebar, inv_eta: float, r_ref: float):
         k, j, n = self.shape
         t0 = time.perf_counter()
         lin_a, lin_e, w_a, w_e = association_terms(self.tie, rc, rd, abar, ebar, inv_eta, r_ref)

@@ -1,7 +1,7 @@
 """Penalty-SCA, step c: the SCA trajectory step, and the tour start.
 
 :func:`step_terms` gathers the step's coefficients (tangents at the current point,
-the variables it keeps, the QoS rows); :func:`_trajectory_step` is one SCA step on the
+the variables it keeps, the QoS rows); :func:`trajectory_step` is one SCA step on the
 trajectory with the association fixed, a second-order and exponential cone program
 assembled in numpy and passed to Clarabel's own API at every call (its cvxpy
 formulation, the reference, is
@@ -35,7 +35,7 @@ from ipsac.network.schemes.penalty_sca_qp import (
 )
 from ipsac.network.trajectory import project_trajectory
 
-__all__ = ["StepTerms", "step_terms", "tour_trajectory"]
+__all__ = ["StepTerms", "step_terms", "tour_trajectory", "trajectory_step"]
 
 
 # ------------------------------------------------------------------ trajectory step
@@ -302,7 +302,7 @@ def _distance_rows(rows: _Rows, slot, point, offset: int) -> None:
     rows.add(4 * m, entries, b.ravel(), [clarabel.SecondOrderConeT(4)] * m)
 
 
-def _trajectory_step(
+def trajectory_step(
     sc: Scenario,
     q0: NDArray[np.float64],
     alpha,
