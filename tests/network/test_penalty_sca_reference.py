@@ -2,7 +2,7 @@
 
 On seeded random small instances (K, J in 1..3, two frames, targets at the edge of
 the sensing range so that (J-27) removes some slots, with and without QoS and
-penalty), both blocks of Algorithm 1 are solved by both routes:
+penalty, the QoS binding on some), both blocks of Algorithm 1 are solved by both routes:
 
 - the association QP: the same optimum (objective to 1e-7 relative, the objective
   recomputed here from its definition), and the direct solution meets every
@@ -52,7 +52,7 @@ def random_instance(seed: int):
         slot=0.5,
         start=tuple(q[0]),
         end=tuple(q[-1]),
-        min_rate=float(rng.choice([0.0, 0.25])),
+        min_rate=(0.0, 2.0)[seed % 2],  # 2 bit/s/Hz: two slots a frame, binding for K >= 2
     )
     return sc, q, rng
 
@@ -113,18 +113,22 @@ def test_association_qp_matches_cvxpy(seed):
     check_polytope(sc, rc, rd, feas, got[0], got[1], sc.num_frames, r_ref)
 
 
-def test_some_instances_are_feasible_and_masked():
-    """The random instances exercise what they should: solvable QPs with (J-27) active."""
-    solved = masked = 0
+def test_some_instances_are_feasible_masked_and_qos_bound():
+    """The random instances exercise what they should: solvable QPs with (J-27) active,
+    and the QoS (J-12c) binding (without it some user's frame rate falls below R_th)."""
+    solved = masked = bound = 0
     for seed in SEEDS:
         sc, _, args = association_case(seed)
         masked += int(not np.all(args[2]))
-        try:
-            ps_qp.AssociationQP(sc, sc.num_frames).solve(*args)
-            solved += 1
-        except InfeasibleError:
-            pass
-    assert solved >= 4 and masked >= 3
+        ps_qp.AssociationQP(sc, sc.num_frames).solve(*args)
+        solved += 1
+        if sc.min_rate > 0:
+            free = sc.replace(min_rate=0.0)
+            alpha, e, _, _ = ps_qp.AssociationQP(free, sc.num_frames).solve(*args)
+            rate = alpha * args[0] + np.sum(e * args[1], axis=1)
+            per_frame = rate.reshape(sc.num_users, sc.num_frames, -1).sum(axis=2)
+            bound += int(per_frame.min() < sc.slots_per_frame * sc.min_rate - 1e-6)
+    assert solved == len(SEEDS) and masked >= 3 and bound >= 1
 
 
 @pytest.mark.parametrize("seed", SEEDS)
