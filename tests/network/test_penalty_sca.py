@@ -30,6 +30,7 @@ from ipsac.network.dispatch import solve
 from ipsac.network.schemes import penalty_sca as ps
 from ipsac.network.schemes import penalty_sca_cvxpy as ps_cvx
 from ipsac.network.schemes import penalty_sca_loop as ps_loop
+from ipsac.network.schemes import penalty_sca_options as ps_opts
 from ipsac.network.schemes import penalty_sca_qp as ps_qp
 from ipsac.network.schemes import penalty_sca_trajectory as ps_traj
 from ipsac.network.schemes.benchmarks import straight_flight_trajectory
@@ -229,9 +230,9 @@ def tl40() -> Scenario:
 
 
 def test_memory_estimate_is_checked_before_work(small):
-    need = ps_loop.memory_estimate(small, small.num_slots)
+    need = ps_opts.memory_estimate(small, small.num_slots)
     k, j, n = small.num_users, small.num_targets, small.num_slots
-    assert need == ps_loop.BYTES_PER_ENTRY * k * n * (j + 1)
+    assert need == ps_opts.BYTES_PER_ENTRY * k * n * (j + 1)
     with pytest.raises(ParameterError, match="memory_budget.*duration"):
         solve(small, "penalty-sca", memory_budget=need / 2)
     with pytest.raises(ParameterError, match="memory_budget"):
@@ -259,7 +260,7 @@ def test_association_qp_memory_is_linear_in_size(route):
     finally:
         tracemalloc.stop()
     assert peak <= (k * j * n) ** 2
-    assert peak <= ps_loop.memory_estimate(sc, n)
+    assert peak <= ps_opts.memory_estimate(sc, n)
 
 
 def test_issue_18_scenario_fits_and_a_small_budget_refuses_it():
@@ -270,7 +271,7 @@ def test_issue_18_scenario_fits_and_a_small_budget_refuses_it():
     users = [(250.0 + 45 * i, 400.0 + 10 * (i % 2)) for i in range(8)]
     targets = [(360.0 + 12 * i, 130.0 + 8 * (i % 3)) for i in range(8)]
     sc = base.replace(users=users, targets=targets, duration=320.0)
-    need = ps_loop.memory_estimate(sc, sc.num_slots)
+    need = ps_opts.memory_estimate(sc, sc.num_slots)
     assert need == 4096 * 8 * 1280 * 9 < 2e9 < 8 * (8 * 8 * 1280) ** 2
     with pytest.raises(ParameterError, match="memory_budget.*0.377 GB.*N = 1280"):
         solve(sc, "penalty-sca", memory_budget=1e8)

@@ -40,13 +40,13 @@ from ipsac.network.scenario import Scenario
 from ipsac.network.schedule import evaluate_schedule, schedule
 from ipsac.network.schemes import benchmarks
 from ipsac.network.schemes.low_complexity import solve_low_complexity
-from ipsac.network.schemes.penalty_sca_loop import (
+from ipsac.network.schemes.penalty_sca_loop import penalty_sca
+from ipsac.network.schemes.penalty_sca_options import (
     _INITS,
     PenaltySCAOptions,
     PenaltySCAResult,
     _check_memory,
     memory_estimate,
-    penalty_sca,
 )
 from ipsac.network.schemes.penalty_sca_trajectory import tour_trajectory
 from ipsac.network.solution import NetworkSolution

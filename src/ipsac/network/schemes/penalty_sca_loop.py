@@ -1,4 +1,4 @@
-"""Penalty-SCA, the outer loop: Algorithm 1's options, result, rounding and fallback start.
+"""Penalty-SCA, the outer loop: Algorithm 1's sweeps, rounding and fallback start.
 
 :func:`penalty_sca` runs the penalty method and block coordinate ascent from a given
 trajectory (steps a and b from :mod:`~ipsac.network.schemes.penalty_sca_qp`, step c
@@ -6,12 +6,12 @@ from :mod:`~ipsac.network.schemes.penalty_sca_trajectory`), with the fallbacks o
 failed subproblem; :func:`_round` recovers the binary schedule and :func:`_exact_start`
 is the start where the initial LP fails. The scheme built on it (initial trajectory,
 exact re-scheduling) and every choice are described in
-:mod:`ipsac.network.schemes.penalty_sca`. Equation numbers (J-n) are the journal's.
+:mod:`ipsac.network.schemes.penalty_sca`; the options and the result are in
+:mod:`~ipsac.network.schemes.penalty_sca_options`. Equation numbers (J-n) are the journal's.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -22,6 +22,11 @@ from ipsac.core.errors import InfeasibleError, ParameterError, SolverError
 from ipsac.network.scenario import Scenario
 from ipsac.network.schedule import schedule
 from ipsac.network.schemes.penalty_sca_cvxpy import CvxpyAssociationQP, cvxpy_trajectory_step
+from ipsac.network.schemes.penalty_sca_options import (
+    PenaltySCAOptions,
+    PenaltySCAResult,
+    _check_memory,
+)
 from ipsac.network.schemes.penalty_sca_qp import (
     _ACTIVE,
     _RETRY_ACTIVE,
@@ -34,190 +39,7 @@ from ipsac.network.schemes.penalty_sca_qp import (
 )
 from ipsac.network.schemes.penalty_sca_trajectory import trajectory_step
 
-__all__ = ["PenaltySCAOptions", "PenaltySCAResult", "memory_estimate", "penalty_sca"]
-
-_INITS = ("fly-hover-fly", "straight-flight", "low-complexity")
-_BACKENDS = ("direct", "cvxpy")
-
-
-@dataclass(frozen=True)
-class PenaltySCAOptions:
-    """Settings of Algorithm 1 (none are given by the paper).
-
-    Parameters
-    ----------
-    init : {"fly-hover-fly", "straight-flight", "low-complexity"} or array, shape (N, 2)
-        Initial trajectory [m]. An array must meet (J-12e) and, with ``endpoints``, (J-12f).
-    eta0 : float or None
-        Initial penalty parameter ``eta`` (> 0; default 1e6); None: ``N / R_ref``
-        (module docstring).
-    shrink : float
-        The paper's ``z`` in ``eta <- z eta``, in (0, 1).
-    eta_min : float or None
-        Floor of ``eta`` (> 0); None: ``1e-2 N / R_ref``.
-    xi : float
-        Binary tolerance of the outer loop, in (0, 0.5).
-    eps1 : float
-        Inner-loop tolerance on the change of the penalized objective [bit/s/Hz], > 0.
-    max_inner : int
-        Block-ascent sweeps per value of ``eta`` at most, >= 1.
-    max_sweeps : int
-        Block-ascent sweeps in all at most, >= 1 (``converged`` is False if reached).
-    solver : str
-        Solver of both blocks (default ``"CLARABEL"``); any other installed cvxpy
-        solver runs the cvxpy formulation.
-    backend : {"direct", "cvxpy"}
-        ``"direct"``: with Clarabel, both blocks are assembled in numpy and passed to
-        Clarabel's own API; ``"cvxpy"``: their cvxpy formulation (the reference that
-        the speed bench and the tests compare against).
-    max_solver_calls : int
-        Work budget: convex solves (both blocks, retries included) at most, >= 1.
-        Reached: the iterations stop and ``stopped`` says ``"max_solver_calls"``.
-    memory_budget : float
-        Bytes the convex steps may take [B], > 0; the estimate
-        :func:`memory_estimate` is checked before anything is built.
-    endpoints : bool
-        Impose ``q[1] = q_I``, ``q[N] = q_F`` (J-12f); False is problem (J-44).
-    """
-
-    init: Any = "fly-hover-fly"
-    eta0: float | None = 1e6
-    shrink: float = 0.3
-    eta_min: float | None = None
-    xi: float = 1e-3
-    eps1: float = 1e-3
-    max_inner: int = 10
-    max_sweeps: int = 80
-    solver: str = "CLARABEL"
-    backend: str = "direct"
-    max_solver_calls: int = 400
-    memory_budget: float = 2e9
-    endpoints: bool = True
-
-    def __post_init__(self) -> None:
-        if isinstance(self.init, str):
-            if self.init not in _INITS:
-                raise ParameterError(
-                    f"init: got {self.init!r}; must be one of {', '.join(_INITS)} "
-                    "or an array of shape (N, 2)"
-                )
-        else:
-            arr = np.asarray(self.init, dtype=float)
-            if arr.ndim != 2 or arr.shape[1] != 2 or not np.all(np.isfinite(arr)):
-                raise ParameterError(
-                    f"init: got an array of shape {arr.shape}; must be finite, shape (N, 2)"
-                )
-        for name in ("eta0", "eta_min"):
-            v = getattr(self, name)
-            if v is not None and not (_finite(v) and v > 0):
-                raise ParameterError(f"{name}: got {v!r}; must be > 0 or None")
-        if not (_finite(self.shrink) and 0 < self.shrink < 1):
-            raise ParameterError(f"shrink: got {self.shrink!r}; must be in (0, 1)")
-        if not (_finite(self.xi) and 0 < self.xi < 0.5):
-            raise ParameterError(f"xi: got {self.xi!r}; must be in (0, 0.5)")
-        if not (_finite(self.eps1) and self.eps1 > 0):
-            raise ParameterError(f"eps1: got {self.eps1!r}; must be > 0")
-        if not (_finite(self.memory_budget) and self.memory_budget > 0):
-            raise ParameterError(f"memory_budget: got {self.memory_budget!r}; must be > 0 bytes")
-        for name in ("max_inner", "max_sweeps", "max_solver_calls"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ParameterError(f"{name}: got {v!r}; must be an integer >= 1")
-        if self.backend not in _BACKENDS:
-            raise ParameterError(
-                f"backend: got {self.backend!r}; must be one of {', '.join(_BACKENDS)}"
-            )
-        if not isinstance(self.solver, str):
-            raise ParameterError(f"solver: got {self.solver!r}; must be a cvxpy solver name")
-        if self.solver.upper() == "CLARABEL":
-            return  # imported by penalty_sca_qp: installed
-        import cvxpy as cp
-
-        installed = cp.installed_solvers()
-        if self.solver.upper() not in installed:
-            raise ParameterError(
-                f"solver: got {self.solver!r}; must be an installed cvxpy solver "
-                f"({', '.join(installed)})"
-            )
-
-
-#: Bytes the convex steps take per entry of ``K N (J + 1)`` (measured peak RSS above the
-#: interpreter's: 3.3-3.5 KB at K = J = 4, N = 320 and K = J = 8, N = 320 and 1280).
-BYTES_PER_ENTRY = 4096
-
-
-def memory_estimate(sc: Scenario, slots: int) -> float:
-    """Bytes Algorithm 1's convex steps need for ``slots`` slots [B].
-
-    Both blocks hold one variable per ``alpha_k[n]`` and ``e_kj[n]`` (the association QP)
-    or per ``z_c``, ``u_kj`` (the trajectory step), with a few constraint entries each:
-    ``BYTES_PER_ENTRY * K N (J + 1)``.
-    """
-    return float(BYTES_PER_ENTRY) * sc.num_users * slots * (sc.num_targets + 1)
-
-
-def _finite(v: Any) -> bool:
-    return (
-        isinstance(v, (int, float, np.floating, np.integer))
-        and not isinstance(v, bool)
-        and math.isfinite(v)
-    )
-
-
-@dataclass(frozen=True)
-class PenaltySCAResult:
-    """What Algorithm 1 delivers, before the exact re-scheduling.
-
-    Attributes
-    ----------
-    q : ndarray, shape (N, 2)
-        Trajectory [m].
-    alpha : ndarray, shape (K, N)
-        Relaxed association at the end (within ``xi`` of binary when ``converged``).
-    e : ndarray, shape (K, J, N)
-        Relaxed ``alpha_k c_j``.
-    user, target : ndarray of int, shape (N,)
-        The rounded schedule (-1 = none).
-    bound_rate : float
-        The Lemma 2 objective ``(1/N) sum rate`` of the relaxed variables [bit/s/Hz].
-    history : tuple of dict
-        One entry per block-ascent sweep: ``eta``, penalized objective, bound rate,
-        largest binary violation.
-    iterations : int
-        Block-ascent sweeps in all.
-    outer_iterations : int
-    converged : bool
-        Whether the binary tolerance ``xi`` was met.
-    solver_calls : dict
-        ``{"association": n, "trajectory": n}``.
-    solver_seconds : dict
-        Wall seconds in each block (build + solve).
-    failures : tuple of dict
-        Every convex subproblem that failed: ``sweep`` (0 = the initial LP), ``block``
-        (``"association"``, ``"trajectory"``), ``status`` (the solver's status or error)
-        and ``action`` (what the algorithm did instead).
-    stopped : str
-        Why the iterations ended: ``"binaries"``, ``"eta_min"``, ``"max_sweeps"``,
-        ``"max_solver_calls"`` (the work budget) or ``"association_failed"``.
-    trajectory_steps : int
-        Trajectory steps that solved and were taken.
-    """
-
-    q: NDArray[np.float64]
-    alpha: NDArray[np.float64]
-    e: NDArray[np.float64]
-    user: NDArray[np.int_]
-    target: NDArray[np.int_]
-    bound_rate: float
-    history: tuple[dict[str, float], ...]
-    iterations: int
-    outer_iterations: int
-    converged: bool
-    solver_calls: dict[str, int] = field(default_factory=dict)
-    solver_seconds: dict[str, float] = field(default_factory=dict)
-    failures: tuple[dict[str, Any], ...] = ()
-    stopped: str = ""
-    trajectory_steps: int = 0
+__all__ = ["PenaltySCAOptions", "PenaltySCAResult", "penalty_sca"]
 
 
 # ----------------------------------------------------------------------- Algorithm 1
@@ -279,7 +101,8 @@ def penalty_sca(
         range for a whole frame, or the QoS out of reach). A convex subproblem that
         fails is recorded in ``failures`` and passed over (module docstring, "Statuses").
     ParameterError
-        If :func:`memory_estimate` exceeds ``options.memory_budget``.
+        If :func:`~ipsac.network.schemes.penalty_sca_options.memory_estimate` exceeds
+        ``options.memory_budget``.
     SolverError
         If trajectory steps failed and none solved: the result would be ``q0``.
     """
@@ -295,21 +118,16 @@ def penalty_sca(
     rc, rd, feas = _slot_rates(sc, q)
     r_ref = max(float(rc.max()), 1e-9)
     alpha, e = _start(sc, qp, q, frames, opts.endpoints, (rc, rd, feas), r_ref, tally)
-    eta = float(opts.eta0) if opts.eta0 is not None else n / r_ref
     eta_min = float(opts.eta_min) if opts.eta_min is not None else 1e-2 * n / r_ref
-    eta = max(eta, eta_min)
-
+    pen = _Penalty(float(opts.eta0) if opts.eta0 is not None else n / r_ref, eta_min)
     history: list[dict[str, float]] = []
-    converged = False
     stopped = "max_sweeps"
-    outer, inner = 1, 0
-    f_old = -np.inf
     assoc_failed_last = False
     for sweep in range(1, opts.max_sweeps + 1):
         if sum(tally.calls.values()) + 2 > opts.max_solver_calls:
             stopped = "max_solver_calls"  # the work budget: no room for a sweep
             break
-        inv_eta = 1.0 / eta
+        inv_eta = 1.0 / pen.eta
         rates = (rc, rd, feas)
         alpha, e, failed = _association(
             qp, rates, alpha, e, inv_eta, r_ref, sweep, assoc_failed_last, tally
@@ -322,24 +140,11 @@ def penalty_sca(
         rc, rd, feas = _slot_rates(sc, q)
         # (J-27) at the new q: only entries the step treated as zero can be affected.
         e = np.where(feas[None], e, 0.0)
-        entry = _measure(rc, rd, alpha, e, eta, inv_eta)
-        history.append(entry)
-        inner += 1
-        settled = abs(entry["objective"] - f_old) <= opts.eps1
-        if entry["violation"] <= opts.xi and (settled or inner >= opts.max_inner):
-            converged = True  # inner loop done, binaries met
-            stopped = "binaries"
+        history.append(_measure(rc, rd, alpha, e, pen.eta, inv_eta))
+        end = pen.update(history[-1], opts)
+        if end:
+            stopped = end
             break
-        if settled and eta <= eta_min:
-            stopped = "eta_min"
-            break  # stalled at the largest penalty
-        if settled or inner >= opts.max_inner:
-            eta = max(eta * opts.shrink, eta_min)  # outer loop: eta <- z eta
-            outer += 1
-            inner = 0
-            f_old = -np.inf
-        else:
-            f_old = entry["objective"]
     failed_steps = [f for f in tally.failures if f["block"] == "trajectory"]
     if failed_steps and not tally.taken:
         raise SolverError(
@@ -358,14 +163,45 @@ def penalty_sca(
         bound_rate=float(_bound_objective(rc, rd, alpha, e).sum() / n),
         history=tuple(history),
         iterations=len(history),
-        outer_iterations=outer,
-        converged=converged,
+        outer_iterations=pen.outer,
+        converged=stopped == "binaries",
         solver_calls=tally.calls,
         solver_seconds=tally.secs,
         failures=tuple(tally.failures),
         stopped=stopped,
         trajectory_steps=tally.taken,
     )
+
+
+class _Penalty:
+    """The penalty parameter ``eta`` and the inner / outer loop counts of Algorithm 1."""
+
+    def __init__(self, eta0: float, eta_min: float) -> None:
+        self.eta = max(eta0, eta_min)
+        self.eta_min = eta_min
+        self.outer, self.inner = 1, 0
+        self.f_old = -np.inf
+
+    def update(self, entry: dict[str, float], opts: PenaltySCAOptions) -> str:
+        """After a sweep: why the iterations end (``"binaries"``, ``"eta_min"``) or ``""``.
+
+        An inner loop ends when F settles (``eps1``) or after ``max_inner`` sweeps; the
+        binary test (``xi``) is made only then; else ``eta <- z eta``, floored.
+        """
+        self.inner += 1
+        settled = abs(entry["objective"] - self.f_old) <= opts.eps1
+        if entry["violation"] <= opts.xi and (settled or self.inner >= opts.max_inner):
+            return "binaries"  # inner loop done, binaries met
+        if settled and self.eta <= self.eta_min:
+            return "eta_min"  # stalled at the largest penalty
+        if settled or self.inner >= opts.max_inner:
+            self.eta = max(self.eta * opts.shrink, self.eta_min)  # outer loop: eta <- z eta
+            self.outer += 1
+            self.inner = 0
+            self.f_old = -np.inf
+        else:
+            self.f_old = entry["objective"]
+        return ""
 
 
 @dataclass
@@ -491,17 +327,6 @@ def _trajectory_step(sc, q0, alpha, e, frames, endpoints, solver, active=_ACTIVE
     if _direct(solver, backend):
         return trajectory_step(sc, q0, alpha, e, frames, endpoints, solver, active)
     return cvxpy_trajectory_step(sc, q0, alpha, e, frames, endpoints, solver, active)
-
-
-def _check_memory(sc: Scenario, slots: int, budget: float) -> None:
-    need = memory_estimate(sc, slots)
-    if need > budget:
-        raise ParameterError(
-            f"memory_budget: penalty-sca needs about {need / 1e9:.3g} GB for K = {sc.num_users} users, "
-            f"J = {sc.num_targets} targets and N = {slots} slots ({BYTES_PER_ENTRY} bytes per K N (J + 1)), "
-            f"over memory_budget = {budget / 1e9:.3g} GB: raise memory_budget, or shorten duration, "
-            "lengthen slot, or use fewer users or targets"
-        )
 
 
 def _status_of(exc: Exception) -> str:
