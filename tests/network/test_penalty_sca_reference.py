@@ -9,7 +9,8 @@ penalty, the QoS binding on some), both blocks of Algorithm 1 are solved by both
   constraint of the relaxed scheduling polytope (J-7, J-24, J-25, J-27, J-12c);
 - the trajectory step: the same minorant at the current point and the same optimum
   (to 1e-7 relative), and the direct step's trajectory meets (J-12e), (J-12f);
-- the whole scheme on a small scenario: both routes return validated solutions.
+- the whole scheme on a small scenario: both routes return validated solutions, and
+  the direct route gives bitwise the same result twice.
 """
 
 from __future__ import annotations
@@ -171,6 +172,16 @@ def test_both_routes_solve_the_scheme(small_sca):
         report = validate_network(sol)
         assert report.ok, str(report)
         assert sol.average_rate > sol.info["initial_rate"] + 1e-3
+
+
+def test_direct_route_is_deterministic(small_sca):
+    """The same inputs give bitwise the same trajectory, schedule and rate (no clock)."""
+    runs = [ps.run_penalty_sca(small_sca, ps.PenaltySCAOptions()) for _ in range(2)]
+    assert np.array_equal(runs[0].q, runs[1].q)
+    assert np.array_equal(runs[0].user, runs[1].user)
+    assert np.array_equal(runs[0].target, runs[1].target)
+    assert runs[0].average_rate == runs[1].average_rate
+    assert runs[0].info["history"] == runs[1].info["history"]
 
 
 @pytest.fixture
