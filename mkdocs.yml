@@ -68,6 +68,7 @@ nav:
       - The letter's certificate: theory/letter-certificate.md
       - The network model: theory/network.md
       - The network's schemes: theory/network-schemes.md
+      - Algorithm 1 (penalty-sca): theory/penalty-sca.md
       - The network's certificate: theory/network-certificate.md
       - Design notes: theory/design.md
       - The sweep engine: engine.md

@@ -9,10 +9,10 @@
   keeps the speed and endpoint constraints;
 - the scheme: validated solutions, at least as good as both benchmarks (small
   scenario; defaults and random scenarios in the slow tests), consistent diagnostics;
-- robustness: at T = T_L = 40 s (a reduced scenario) convex subproblems made to fail
-  (Clarabel's SolverError, an infeasible status) never abort the scheme, which
-  returns a validated solution at least as good as its start and records every
-  failure; the journal's figure points (1 s slots) all solve (slow).
+- budgets (memory, work), the tour and the exact starts; the journal's figure points
+  (1 s slots) all solve (slow). Robustness to failed subproblems is in
+  ``test_penalty_sca_robustness.py``, the direct route against cvxpy in
+  ``test_penalty_sca_reference.py``.
 """
 
 from __future__ import annotations
@@ -23,12 +23,16 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from ipsac import InfeasibleError, ParameterError, SolverError
+from ipsac import InfeasibleError, ParameterError
 from ipsac.network import Scenario
 from ipsac.network import model as nm
 from ipsac.network.dispatch import solve
 from ipsac.network.schemes import penalty_sca as ps
+from ipsac.network.schemes import penalty_sca_cvxpy as ps_cvx
 from ipsac.network.schemes import penalty_sca_loop as ps_loop
+from ipsac.network.schemes import penalty_sca_options as ps_opts
+from ipsac.network.schemes import penalty_sca_qp as ps_qp
+from ipsac.network.schemes import penalty_sca_trajectory as ps_traj
 from ipsac.network.schemes.benchmarks import straight_flight_trajectory
 from ipsac.network.validate import validate_network
 
@@ -105,7 +109,7 @@ def test_slack_update_minimizes_penalty():
     grid = np.linspace(-0.5, 1.5, 200001)
     for x in (0.0, 0.1, 0.37, 0.5, 0.82, 1.0):
         pen = (x * (1 - grid)) ** 2 + (x - grid) ** 2
-        assert abs(grid[np.argmin(pen)] - ps._slack(np.array(x))) < 2e-5
+        assert abs(grid[np.argmin(pen)] - ps_qp._slack(np.array(x))) < 2e-5
 
 
 # ------------------------------------------------------------------------- step b
@@ -122,8 +126,8 @@ def test_association_lp_equals_enumeration():
         end=(40.0, 20.0),
     )
     q = np.array([[30.0, 10.0], [35.0, 14.0], [50.0, 20.0], [40.0, 20.0]])
-    rc, rd, feas = ps._slot_rates(sc, q)
-    qp = ps._AssociationQP(sc, 1, "CLARABEL")
+    rc, rd, feas = ps_qp._slot_rates(sc, q)
+    qp = ps_qp.AssociationQP(sc, 1, "CLARABEL")
     k, j, n = sc.num_users, sc.num_targets, q.shape[0]
     alpha, e, _, _ = qp.solve(
         rc, rd, feas, np.zeros((k, n)), np.zeros((k, j, n)), 0.0, float(rc.max())
@@ -148,17 +152,17 @@ def test_association_lp_equals_enumeration():
 def test_trajectory_step_minorizes_and_ascends(small):
     sc = small
     q0 = straight_flight_trajectory(sc)
-    rc, rd, feas = ps._slot_rates(sc, q0)
+    rc, rd, feas = ps_qp._slot_rates(sc, q0)
     k, j, n = sc.num_users, sc.num_targets, sc.num_slots
-    qp = ps._AssociationQP(sc, sc.num_frames, "CLARABEL")
+    qp = ps_qp.AssociationQP(sc, sc.num_frames, "CLARABEL")
     alpha, e, _, _ = qp.solve(
         rc, rd, feas, np.zeros((k, n)), np.zeros((k, j, n)), 0.0, float(rc.max())
     )
-    e = np.where(e > ps._ACTIVE, e, 0.0)  # what the step sees
-    q1, val_new, val_old, _, _, _ = ps._trajectory_step(
+    e = np.where(e > ps_qp._ACTIVE, e, 0.0)  # what the step sees
+    q1, val_new, val_old, _, _, _ = ps_traj.trajectory_step(
         sc, q0, alpha, e, sc.num_frames, True, "CLARABEL"
     )
-    alpha_c = np.where(alpha - e.sum(axis=1) > ps._ACTIVE, alpha, e.sum(axis=1))
+    alpha_c = np.where(alpha - e.sum(axis=1) > ps_qp._ACTIVE, alpha, e.sum(axis=1))
     # tangent exact at the current point
     assert_allclose(val_old, bound_objective(sc, q0, alpha_c, e), rtol=1e-9)
     # a minorant below the true objective at the new point, and an ascent
@@ -216,7 +220,6 @@ def test_infeasible_initial_trajectory_is_reported(small):
         solve(sc, "penalty-sca", init="straight-flight")
 
 
-# ------------------------------------------------------------------- robustness
 @pytest.fixture(scope="module")
 def tl40() -> Scenario:
     """T = T_L = 40 s (the journal's Figs. 5 and 7), 1 s slots, K = J = 2: one frame of 40 slots."""
@@ -226,174 +229,38 @@ def tl40() -> Scenario:
     )
 
 
-class Faults:
-    """Make chosen calls of the association and trajectory blocks fail, as Clarabel can."""
-
-    def __init__(self, monkeypatch, association=(), trajectory=(), error=SolverError):
-        self.calls = {"association": 0, "trajectory": 0}
-        self.injected = {"association": 0, "trajectory": 0}
-        solve_qp, step = ps._AssociationQP.solve, ps._trajectory_step
-
-        def qp(obj, *args, **kw):
-            self.calls["association"] += 1
-            if self.calls["association"] in association:
-                self.injected["association"] += 1
-                raise error(
-                    "penalty-sca: the association step ended with status 'solver_error' (injected)"
-                )
-            return solve_qp(obj, *args, **kw)
-
-        def traj(sc, q0, *args, **kw):
-            self.calls["trajectory"] += 1
-            if self.calls["trajectory"] in trajectory:
-                self.injected["trajectory"] += 1
-                return q0.copy(), -np.inf, 0.0, 0.0, False, "solver_error (injected)"
-            return step(sc, q0, *args, **kw)
-
-        monkeypatch.setattr(ps._AssociationQP, "solve", qp)
-        monkeypatch.setattr(ps_loop, "_trajectory_step", traj)  # the outer loop looks it up there
-
-
-def check_robust(sc, sol, faults, fhf_rate):
-    report = validate_network(sol)
-    assert report.ok, str(report)
-    info = sol.info
-    assert (
-        sum(f["block"] == "association" for f in info["failures"]) == faults.injected["association"]
-    )
-    if faults.injected["trajectory"]:  # a failed step and its retry make one record
-        assert info["failed_steps"]["trajectory"] >= 1
-    assert sum(info["failed_steps"].values()) == len(info["failures"])
-    assert all(set(f) == {"sweep", "block", "status", "action"} for f in info["failures"])
-    assert sol.average_rate >= fhf_rate - 1e-9  # never below the start (FHF)
-
-
-def test_tl40_unperturbed(tl40):
-    """The reduced T_L = 40 s point solves, validated, above FHF, with no failure."""
-    sol = solve(tl40, "penalty-sca")
-    assert validate_network(sol).ok
-    assert sol.average_rate >= solve(tl40, "fly-hover-fly").average_rate - 1e-9
-    assert sol.info["stopped"] in ("binaries", "eta_min", "max_sweeps")
-    assert sum(sol.info["failed_steps"].values()) == len(sol.info["failures"])
-
-
-@pytest.mark.parametrize("error", [SolverError, InfeasibleError])
-def test_tl40_failed_association_step_is_passed_over(tl40, monkeypatch, error):
-    """Sweep 2's association fails: (alpha, e) of sweep 1 are kept and the sweeps go on."""
-    fhf = solve(tl40, "fly-hover-fly").average_rate
-    faults = Faults(monkeypatch, association={3}, error=error)  # call 1 is the initial LP
-    sol = solve(tl40, "penalty-sca")
-    check_robust(tl40, sol, faults, fhf)
-    info = sol.info
-    assert [(f["sweep"], f["action"]) for f in info["failures"]] == [
-        (2, "kept the last (alpha, e)")
-    ]
-    assert info["stopped"] != "association_failed"
-    assert error.__name__ in info["failures"][0]["status"]
-    assert sol.average_rate > fhf + 1e-3
-
-
-@pytest.mark.parametrize("error", [SolverError, InfeasibleError])
-def test_tl40_two_failed_association_steps_stop_cleanly(tl40, monkeypatch, error):
-    """Sweeps 1 and 2 fail in a row: the iterations stop with sweep 1's trajectory."""
-    fhf = solve(tl40, "fly-hover-fly").average_rate
-    faults = Faults(monkeypatch, association={2, 3}, error=error)
-    sol = solve(tl40, "penalty-sca")
-    check_robust(tl40, sol, faults, fhf)
-    info = sol.info
-    assert info["stopped"] == "association_failed"
-    assert [(f["sweep"], f["action"]) for f in info["failures"]] == [
-        (1, "kept the last (alpha, e)"),
-        (2, "stopped"),
-    ]
-    assert info["iterations"] == len(info["history"]) == 1
-    assert info["converged"] is False
-    assert sol.average_rate > fhf + 1e-3  # sweep 1's trajectory step was kept
-
-
-def test_tl40_failed_initial_lp_starts_from_exact_scheduling(tl40, monkeypatch):
-    fhf = solve(tl40, "fly-hover-fly").average_rate
-    faults = Faults(monkeypatch, association={1})
-    sol = solve(tl40, "penalty-sca")
-    check_robust(tl40, sol, faults, fhf)
-    assert sol.info["failures"][0]["sweep"] == 0
-    assert "exact scheduling" in sol.info["failures"][0]["action"]
-    assert sol.average_rate > fhf + 1e-3
-
-
-def test_tl40_no_trajectory_step_solves_is_a_solver_error(tl40, monkeypatch):
-    """Every trajectory solve fails: returning FHF's trajectory as if solved would hide
-    it, so the scheme raises SolverError naming the failure."""
-    Faults(monkeypatch, trajectory=set(range(1, 10_000)))
-    with pytest.raises(SolverError, match="no trajectory step solved.*injected"):
-        solve(tl40, "penalty-sca")
-
-
-def test_tl40_some_failed_trajectory_steps_are_recovered(tl40, monkeypatch):
-    """The first trajectory solve and its retry fail: recorded, passed over, and later
-    steps still move the trajectory."""
-    fhf = solve(tl40, "fly-hover-fly")
-    faults = Faults(monkeypatch, trajectory={1, 2})
-    sol = solve(tl40, "penalty-sca")
-    check_robust(tl40, sol, faults, fhf.average_rate)
-    assert sol.info["failures"][0]["block"] == "trajectory"
-    assert "step not taken" in sol.info["failures"][0]["action"]
-    assert sol.average_rate > fhf.average_rate + 1e-3
-
-
-def test_unknown_solver_is_rejected_up_front(small):
-    with pytest.raises(ParameterError, match="solver.*BOGUS"):
-        solve(small, "penalty-sca", solver="BOGUS")
-
-
-def test_real_solver_failure_mid_run_raises(small, monkeypatch):
-    """cvxpy's own SolverError from every trajectory solve (not an injected return):
-    raised as ipsac's SolverError, not swallowed."""
-    import cvxpy as cp
-
-    real = cp.Problem.solve
-
-    def failing(self, *args, **kw):
-        if any(isinstance(c, cp.constraints.SOC) for c in self.constraints):  # the trajectory step
-            raise cp.error.SolverError("Solver 'CLARABEL' failed (injected)")
-        return real(self, *args, **kw)
-
-    monkeypatch.setattr(cp.Problem, "solve", failing)
-    with pytest.raises(SolverError, match="no trajectory step solved"):
-        solve(small, "penalty-sca")
-
-
-# ------------------------------------------------------------------- budgets
 def test_memory_estimate_is_checked_before_work(small):
-    need = ps.memory_estimate(small, small.num_slots)
+    need = ps_opts.memory_estimate(small, small.num_slots)
     k, j, n = small.num_users, small.num_targets, small.num_slots
-    assert need == ps_loop.BYTES_PER_ENTRY * k * n * (j + 1)
+    assert need == ps_opts.BYTES_PER_ENTRY * k * n * (j + 1)
     with pytest.raises(ParameterError, match="memory_budget.*duration"):
         solve(small, "penalty-sca", memory_budget=need / 2)
     with pytest.raises(ParameterError, match="memory_budget"):
         solve(small, "penalty-sca", memory_budget=-1.0)
 
 
-def test_association_qp_memory_is_linear_in_size():
-    """Traced bytes of building and solving one association QP (K = J = 4, N = 160):
-    within the estimate, and far below the 8 (K J N)^2 bytes of the former DPP form
-    (264 MB measured there against 4 MB)."""
+@pytest.mark.parametrize("route", ["direct", "cvxpy"])
+def test_association_qp_memory_is_linear_in_size(route):
+    """Traced bytes of building and solving one association QP (K = J = 4, N = 160), by
+    either route: within the estimate, and far below the 8 (K J N)^2 bytes of the former
+    DPP form (264 MB measured there against 4 MB)."""
     import tracemalloc
 
     sc = Scenario(duration=40.0)
     q = straight_flight_trajectory(sc)
-    rc, rd, feas = ps._slot_rates(sc, q)
+    rc, rd, feas = ps_qp._slot_rates(sc, q)
     k, j, n = sc.num_users, sc.num_targets, sc.num_slots
     args = (rc, rd, feas, np.zeros((k, n)), np.zeros((k, j, n)), 0.01, float(rc.max()))
-    ps._AssociationQP(sc, sc.num_frames, "CLARABEL").solve(*args)  # cvxpy's lazy imports, untraced
+    qp_class = ps_qp.AssociationQP if route == "direct" else ps_cvx.CvxpyAssociationQP
+    qp_class(sc, sc.num_frames, "CLARABEL").solve(*args)  # lazy imports, untraced
     tracemalloc.start()
     try:
-        ps._AssociationQP(sc, sc.num_frames, "CLARABEL").solve(*args)
+        qp_class(sc, sc.num_frames, "CLARABEL").solve(*args)
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
     assert peak <= (k * j * n) ** 2
-    assert peak <= ps.memory_estimate(sc, n)
+    assert peak <= ps_opts.memory_estimate(sc, n)
 
 
 def test_issue_18_scenario_fits_and_a_small_budget_refuses_it():
@@ -404,7 +271,7 @@ def test_issue_18_scenario_fits_and_a_small_budget_refuses_it():
     users = [(250.0 + 45 * i, 400.0 + 10 * (i % 2)) for i in range(8)]
     targets = [(360.0 + 12 * i, 130.0 + 8 * (i % 3)) for i in range(8)]
     sc = base.replace(users=users, targets=targets, duration=320.0)
-    need = ps.memory_estimate(sc, sc.num_slots)
+    need = ps_opts.memory_estimate(sc, sc.num_slots)
     assert need == 4096 * 8 * 1280 * 9 < 2e9 < 8 * (8 * 8 * 1280) ** 2
     with pytest.raises(ParameterError, match="memory_budget.*0.377 GB.*N = 1280"):
         solve(sc, "penalty-sca", memory_budget=1e8)
@@ -444,7 +311,7 @@ def test_tour_start_where_fly_hover_fly_is_infeasible(tl40):
 def test_exact_start_is_the_exact_schedule(small):
     """The fallback start is binary, feasible for the relaxed polytope, and the exact schedule."""
     q = ps.initial_trajectory(small, "fly-hover-fly")
-    alpha, e = ps._exact_start(small, q, small.num_frames, True)
+    alpha, e = ps_loop._exact_start(small, q, small.num_frames, True)
     from ipsac.network.schedule import schedule
 
     sched = schedule(small, q)

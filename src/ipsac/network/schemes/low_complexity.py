@@ -249,6 +249,7 @@ def solve_low_complexity(
         max_sweeps=max_sweeps,
         solver=solver,
         endpoints=False,
+        backend="cvxpy",  # its rates as before; the direct route moves them (issue 21)
     )
     frame = _one_frame(sc, opts, grid, frame_budget, memory_budget)
     frames = FrameScheduler(sc)

@@ -126,6 +126,7 @@ OPTION_SPECS: dict[str, dict[str, Option]] = {
         **{k: v for k, v in _SCA.items() if k not in ("eta0", "shrink")},
         "max_solver_calls": Option("int", 1, 100_000, why=f"{_WORK}: lower max_solver_calls"),
         "memory_budget": _BUDGET,
+        "backend": Option("choice", choices=("cvxpy", "direct")),
     },
     "low-complexity": {
         "alignment": Option("choice", choices=("frames", "immediate")),
