@@ -169,14 +169,14 @@ def test_chain_bound_is_exact_on_a_one_frame_head():
     # One frame from x0 with a free end: sensing on the way at full speed is optimal, so
     # the optimum is J(x0, T_f - tau0) + tau0 max R_s over the positions passed (derived
     # in the test: the flights before and after sensing join into one straight flight).
-    from ipsac.letter.certificate.certify import _j
+    from ipsac.letter.certificate.certify import toward_user_throughput
 
     x0 = P.target_distance
     v, tf, tau0 = P.max_speed, P.frame_length, P.sensing_time
     x = np.linspace(x0 - v * (tf - tau0), x0, 400001)
-    expected = float(_j(P, np.array([x0]), np.array([tf - tau0]))[0]) + tau0 * float(
-        np.nanmax(ipsac.sensing_rate(P, x))
-    )
+    expected = float(
+        toward_user_throughput(P, np.array([x0]), np.array([tf - tau0]))[0]
+    ) + tau0 * float(np.nanmax(ipsac.sensing_rate(P, x)))
     cb = chain_bound(P, 1, x0, None, tol=1e-7, max_boxes=4000)
     assert cb.lower <= expected * (1 + 1e-12)
     assert cb.upper >= expected * (1 - 1e-12)
@@ -244,7 +244,7 @@ def test_frame_operator_bound_dominates_every_frame_between_the_boxes(seed):
 def _random_maxplus(rng):
     """A random max-plus matrix with forbidden (-inf) moves, a unit start vector, its
     first 40 exact powers and a random horizon k to extrapolate from."""
-    from ipsac.letter.certificate.certify import _powers
+    from ipsac.letter.certificate.boundary import _powers
 
     n = int(rng.integers(2, 9))
     m = rng.normal(size=(n, n))
@@ -258,7 +258,7 @@ def test_two_frame_induction_bounds_every_later_power():
     # V_k <= V_{k-2} + 2 g' pointwise  =>  V_{k+2m} <= V_k + 2 m g': checked against the
     # max-plus powers themselves, for random matrices with forbidden (-inf) moves and
     # both parities.
-    from ipsac.letter.certificate.certify import _extend
+    from ipsac.letter.certificate.boundary import _extend
 
     rng = np.random.default_rng(7)
     for _ in range(20):
@@ -307,7 +307,7 @@ def _grid_heads(p, k, x0, nx=40, nt=10, r_end=None):
     """Exact maximum over a grid of sensing plans of the first ``k`` frames from ``x0``:
     free end (the last flight flies toward the user), or, with ``r_end``, ending at a grid
     point ``b`` with ``|b| >= r_end`` at ``k T_f`` (every flight the optimal MRT flight)."""
-    from ipsac.letter.certificate.certify import _j
+    from ipsac.letter.certificate.certify import toward_user_throughput
 
     lo, hi = p.sensing_interval
     tf, tau0 = p.frame_length, p.sensing_time
@@ -322,7 +322,7 @@ def _grid_heads(p, k, x0, nx=40, nt=10, r_end=None):
     node = np.nan_to_num(node, nan=-np.inf)
     d_last = k * tf - ct[-1] - tau0
     if r_end is None:
-        last = _j(p, cx[-1], d_last)
+        last = toward_user_throughput(p, cx[-1], d_last)
     else:
         ends = np.linspace(-700, 1200, 381)
         ends = ends[np.abs(ends) >= r_end]

@@ -22,7 +22,6 @@ from ipsac.letter.certificate.bounds import (
     _NEG,
     _SAFETY,
     _frame_envelopes,
-    _j,
     _min_abs,
     _position_range,
     envelope_end_bound,
@@ -30,6 +29,7 @@ from ipsac.letter.certificate.bounds import (
     frame_bound,
     sensing_rate_bound,
     sensing_sup_table,
+    toward_user_throughput,
 )
 from ipsac.letter.flight import rate_antiderivative
 from ipsac.letter.params import SystemParams
@@ -103,7 +103,7 @@ def _frame_values(
     node = tau0 * sensing_rate_bound(params, xl, xh)  # (K,)
     # Whatever the endpoints, a frame sensing in X_k earns at most its free-endpoint
     # value tau0 R_s + J(|x|, T_f - tau0) (superadditivity of J, module step 1).
-    cap = node + _j(params, ax, np.full_like(ax, fly))
+    cap = node + toward_user_throughput(params, ax, np.full_like(ax, fly))
     dpx_lo, dpx_hi = _dist_range(pl, ph, xl, xh)  # (N, K)
     dlo_t, dhi_t = np.minimum(dpx_lo / v, fly), np.minimum(dpx_hi / v, fly)
     slack = v * fly * (1 + 1e-12) + 1e-9
@@ -129,7 +129,9 @@ def _frame_values(
             np.maximum(best, first[:, None] + rest, out=best)  # (a)
             # [i, j] = Gub(|P_i|, |X|, fly - d1_j) = rest[j, i]: Gub is symmetric in its
             # two positions (substitute s -> d - s in its integral).
-            np.maximum(best, rest.T + first[None, :], out=best)  # (b): x -> p'_j in d2
+            np.maximum(
+                best, rest.T + first[None, :], out=best
+            )  # (b): x -> p'toward_user_throughput in d2
         yield c, near, np.where(ok, np.minimum(best + node[c], cap[c]) * (1 + _SAFETY), _NEG)
 
 

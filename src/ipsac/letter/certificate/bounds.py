@@ -26,6 +26,7 @@ from ipsac.letter.params import SystemParams
 
 __all__ = [
     "sensing_rate_bound",
+    "toward_user_throughput",
     "flight_bound",
     "frame_bound",
     "sensing_sup_table",
@@ -86,8 +87,14 @@ def sensing_rate_bound(
     return np.where(feasible, out * (1 + _SAFETY), _NEG)
 
 
-def _j(params: SystemParams, r: NDArray[np.float64], s: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``J(r, s)``: fly from ``|x| = r`` toward the user for ``s`` seconds, then hover."""
+def toward_user_throughput(
+    params: SystemParams, r: NDArray[np.float64], s: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """``J(r, s)`` [bit/Hz]: fly from ``|x| = r`` toward the user for ``s`` seconds, then hover.
+
+    The best MRT flight of duration ``s`` with a free end (certificate, step 1);
+    ``r`` and ``s`` broadcast together.
+    """
     r = np.abs(r)
     s = np.maximum(s, 0.0)
     return connection_throughput(params, r, np.maximum(r - params.max_speed * s, 0.0), s)
@@ -121,7 +128,9 @@ def _frame_value(params: SystemParams, x: NDArray[np.float64]) -> NDArray[np.flo
     return np.where(
         np.isfinite(rs),
         params.sensing_time * rs
-        + _j(params, x, np.full_like(x, params.frame_length - params.sensing_time)),
+        + toward_user_throughput(
+            params, x, np.full_like(x, params.frame_length - params.sensing_time)
+        ),
         _NEG,
     )
 
@@ -149,7 +158,7 @@ def frame_bound(
     for _ in range(max_iter):
         mid = 0.5 * (xl + xh)
         best = max(best, float(np.max(np.r_[_frame_value(params, mid), _NEG])))
-        bound = tau0 * sensing_rate_bound(params, xl, xh) + _j(
+        bound = tau0 * sensing_rate_bound(params, xl, xh) + toward_user_throughput(
             params, _min_abs(xl, xh), np.full_like(xl, fly)
         ) * (1 + _SAFETY)
         ub = float(np.max(bound))
@@ -235,8 +244,8 @@ def _frame_envelopes(
     )
     e2 = np.where(
         near[None, :] >= rj,
-        _j(params, near, np.full_like(near, d))[None, :],
-        _j(params, r[:-1], np.full(frames, d))[:, None],
+        toward_user_throughput(params, near, np.full_like(near, d))[None, :],
+        toward_user_throughput(params, r[:-1], np.full(frames, d))[:, None],
     )
     val = np.where(far[None, :] >= rn, node[None, :] + np.maximum(e1, e2) * (1 + _SAFETY), _NEG)
     out[:] = np.max(val, axis=1)
@@ -327,7 +336,7 @@ def envelope_head_bound(
 
     ``B_j = J(R_j, T_f - tau0) + tau0 sup{R_s(x): |x| >= R_{j+1}}``
 
-    whatever its sensing instant (``J`` of :func:`_j`, ``Rbar`` of
+    whatever its sensing instant (``J`` of :func:`toward_user_throughput`, ``Rbar`` of
     :func:`sensing_sup_table`, or ``rbar`` if given; the comm part is the same for
     every instant because ``J(R, a) + J(max(R - V a, 0), b) = J(R, a + b)``). Every
     frame also earns at most ``frame_cap`` (pass ``C*``, module step 1 of
@@ -340,7 +349,7 @@ def envelope_head_bound(
     v, tf, tau0 = params.max_speed, params.frame_length, params.sensing_time
     j = np.arange(frames + 1, dtype=float)
     r = np.maximum(abs(r0) - v * j * (tf - tau0), 0.0)  # r[j] = R_{j+1}
-    comm = _j(params, r[:-1], np.full(frames, tf - tau0))
+    comm = toward_user_throughput(params, r[:-1], np.full(frames, tf - tau0))
     sens = (sensing_sup_table(params) if rbar is None else rbar)(r[1:])
     b = (comm + tau0 * sens) * (1 + _SAFETY)
     env = _frame_envelopes(params, r0, frames) if frame_env is None else frame_env

@@ -21,11 +21,11 @@ from numpy.typing import NDArray
 from ipsac.letter.certificate.bounds import (
     _NEG,
     _SAFETY,
-    _j,
     _min_abs,
     _position_range,
     flight_bound,
     sensing_rate_bound,
+    toward_user_throughput,
 )
 from ipsac.letter.flight import connection_throughput
 from ipsac.letter.model import sensing_rate
@@ -163,7 +163,9 @@ def chain_bound(
         d_last = t_end - bl.tl - tau0
         alpha = _min_abs(bl.xl, bl.xh)
         if end is None:
-            last = np.where(d_last >= 0, _j(params, alpha, d_last) * (1 + _SAFETY), _NEG)
+            last = np.where(
+                d_last >= 0, toward_user_throughput(params, alpha, d_last) * (1 + _SAFETY), _NEG
+            )
         else:
             gap1 = _min_abs(bl.xl, bl.xh, end)
             last = np.where(
@@ -194,7 +196,7 @@ def chain_bound(
             backs.append(arg)
         dl = t_end - ct[-1] - tau0
         if end is None:
-            fin = np.where(dl >= 0, _j(params, cx[-1], dl), _NEG)
+            fin = np.where(dl >= 0, toward_user_throughput(params, cx[-1], dl), _NEG)
         else:
             fin = np.where(
                 (dl >= 0) & (np.abs(cx[-1] - end) <= params.max_speed * np.maximum(dl, 0)),
@@ -251,7 +253,7 @@ def _head_one_values(
     rs = np.nan_to_num(sensing_rate(params, x), nan=-np.inf)
     d0 = np.abs(x - x0) / v
     ok = d0 <= fly
-    a = segment_throughput(params, np.full_like(x, x0), x, d0) + _j(
+    a = segment_throughput(params, np.full_like(x, x0), x, d0) + toward_user_throughput(
         params, x, np.maximum(fly - d0, 0.0)
     )
     b = connection_throughput(params, np.full_like(x, x0), x, np.full_like(x, fly))
@@ -290,7 +292,7 @@ def head_one_bound(
     pieces = [np.linspace(a, b, 65) for a, b in zip(cuts[:-1], cuts[1:])]
     xl = np.concatenate([g[:-1] for g in pieces])
     xh = np.concatenate([g[1:] for g in pieces])
-    j_full = float(_j(params, np.array([abs(x0)]), np.array([fly]))[0])
+    j_full = float(toward_user_throughput(params, np.array([abs(x0)]), np.array([fly]))[0])
     best, ub = _NEG, np.inf
     for _ in range(max_iter):
         mid = 0.5 * (xl + xh)
@@ -302,7 +304,7 @@ def head_one_bound(
         d_lo = _min_abs(xl, xh, x0) / v
         d_hi = np.maximum(np.abs(xl - x0), np.abs(xh - x0)) / v
         b = flight_bound(params, abs(x0), alpha, np.full_like(xl, fly))
-        a = flight_bound(params, abs(x0), alpha, np.minimum(d_hi, fly)) + _j(
+        a = flight_bound(params, abs(x0), alpha, np.minimum(d_hi, fly)) + toward_user_throughput(
             params, alpha, np.maximum(fly - d_lo, 0.0)
         )
         on_path = (
@@ -395,7 +397,9 @@ def head_two_bound(
         gy2, sy2 = _pair_gap(yl[:, None], yh[:, None], x2l[None, :], x2h[None, :])
         dy2l, dy2h = gy2 / v, sy2 / v
         ok2 = dy2l <= fly * (1 + 1e-12) + 1e-12
-        wa = flight_bound(params, aly[:, None], al2[None, :], np.minimum(dy2h, fly)) + _j(
+        wa = flight_bound(
+            params, aly[:, None], al2[None, :], np.minimum(dy2h, fly)
+        ) + toward_user_throughput(
             params, np.broadcast_to(al2[None, :], dy2l.shape), np.maximum(fly - dy2l, 0.0)
         )
         wb = flight_bound(params, aly[:, None], al2[None, :], np.full(dy2l.shape, fly))
