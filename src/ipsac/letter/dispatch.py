@@ -15,6 +15,8 @@ from typing import Any
 from ipsac.core.errors import ParameterError
 from ipsac.letter.params import SystemParams
 from ipsac.letter.schemes.closed_form import benchmark, proposed, upper_bound
+from ipsac.letter.schemes.optimal import optimal
+from ipsac.letter.solution import Solution
 
 __all__ = ["SCHEMES", "SCHEME_OPTIONS", "OPTION_KINDS", "solve", "check_options"]
 
@@ -79,7 +81,7 @@ def check_options(scheme: str, options: dict[str, Any]) -> None:
             raise ParameterError(f"{name}: got {value!r}; must be a finite positive number{extra}")
 
 
-def solve(params: SystemParams, scheme: str = "proposed", **options: Any) -> Solution:  # noqa: F821
+def solve(params: SystemParams, scheme: str = "proposed", **options: Any) -> Solution:
     """Solve (P1) with the named scheme.
 
     Parameters
@@ -113,8 +115,6 @@ def solve(params: SystemParams, scheme: str = "proposed", **options: Any) -> Sol
     elif scheme == "proposed":
         sol = proposed(params)
     elif scheme == "optimal":
-        from ipsac.letter.schemes.optimal import optimal
-
         sol = optimal(params, **options)
     else:
         sol = benchmark(params, time_division=(scheme == "time-division"))

@@ -152,7 +152,7 @@ def _sensing_gain_factor(params: SystemParams, x: NDArray[np.float64]) -> NDArra
 
 
 def sensing_snr(params: SystemParams, x: ArrayLike) -> NDArray[np.float64]:
-    """Optimal user SNR while sensing at ``x`` (Proposition 1, eq. OptimalGamma).
+    """Optimal user SNR while sensing at ``x`` (Proposition 1, eq. (6)).
 
     ``gamma* = gamma0 P_max M / (x^2+H^2)`` (MRT) if ``M P_max rho^2 / d_v^2 >= Γ̃``,
     else ``gamma0 M P_max (rho sqrt(u_s) + sqrt(1-rho^2) sqrt(1-u_s))^2 / (x^2+H^2)``,
@@ -171,8 +171,8 @@ def sensing_snr(params: SystemParams, x: ArrayLike) -> NDArray[np.float64]:
 def sensing_rate(params: SystemParams, x: ArrayLike) -> NDArray[np.float64]:
     """User rate ``R_s(x) = log2(1 + gamma*(x))`` while sensing [bit/s/Hz]; NaN if infeasible.
 
-    This is the quantity the paper calls ``g(x)`` in eq. (TotalCommunicationRate),
-    (OptimalSensingCondition) and Lemmas 2-4 (where ``g`` must be read as a rate).
+    This is the quantity the paper calls ``g(x)`` in eq. (7),
+    eq. (9) and Lemmas 2-3 (where ``g`` must be read as a rate).
     """
     return np.log1p(sensing_snr(params, x)) / _LN2
 
@@ -180,7 +180,7 @@ def sensing_rate(params: SystemParams, x: ArrayLike) -> NDArray[np.float64]:
 def beam_pattern_gain(
     params: SystemParams, x: ArrayLike, w: ArrayLike, point: ArrayLike
 ) -> NDArray[np.float64]:
-    """Transmit beam pattern gain ``|a(x, p)^H w|^2`` (eq. BeampatternGain).
+    """Transmit beam pattern gain ``|a(x, p)^H w|^2`` (eq. (5)).
 
     Parameters
     ----------

@@ -47,6 +47,7 @@ from ipsac.letter.solution import SensingInterval, Solution, plan_breakpoints
 __all__ = [
     "require_sensing_region",
     "proposed_plan",
+    "proposed_plan_toward",
     "frame_throughput",
     "plan_throughput",
     "plan_solution",
@@ -191,7 +192,7 @@ def viterbi(
 
 # ------------------------------------------------------------------------- upper bound
 def frame_throughput(params: SystemParams, x_r: NDArray[np.float64] | float) -> NDArray[np.float64]:
-    """Per-frame throughput ``C(x_r)`` [bit/Hz] of (SP2), eq. (TotalCommunicationRate).
+    """Per-frame throughput ``C(x_r)`` [bit/Hz] of (SP2), eq. (7).
 
     ``C = tau0 R_s(x_r) + (1/V) ∫_{x'}^{|x_r|} f dx + (T_f - tau0 - (|x_r| - x')/V) f(0)``
     with ``x' = max(|x_r| - V (T_f - tau0), 0)``: sense at ``x_r``, then fly toward the
@@ -248,7 +249,7 @@ def sensing_location(params: SystemParams) -> dict[str, float]:
 
     Returns a dict with ``x_r`` [m], ``turn`` (``x'``, the point nearest the user
     reached in a frame) [m], ``frame_throughput`` ``C(x_r*)`` [bit/Hz], and
-    ``condition_residual``: the relative residual of (OptimalSensingCondition),
+    ``condition_residual``: the relative residual of eq. (9),
     ``tau0 V R_s'(x_r*) = f(x') - f(x_r*)``, which vanishes at an interior optimum
     (``interior`` tells whether ``x_r*`` lies strictly inside the feasible set).
     """
@@ -339,10 +340,16 @@ def rate_stationary_points(params: SystemParams, max_points: int = 4) -> NDArray
     return np.array(out)
 
 
-def _proposed_plan(
+def proposed_plan_toward(
     params: SystemParams, x_target: float
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Sensing plan of the Proposed design (see :func:`proposed`)."""
+    """Sensing plan ``(x_l, t_l)`` (two arrays of shape (L,), [m] and [s]) of the
+    Proposed design steered toward the sensing position ``x_target`` [m].
+
+    The UAV senses at the reachable point nearest ``x_target``, at the instants of
+    Lemma 3 chosen by a Viterbi pass (:func:`ipsac.letter.schemes.closed_form.proposed`
+    with ``x_target = x_r*`` of eq. (9)).
+    """
     lo_s, hi_s = require_sensing_region(params)
     L, tau0, v, T = params.frames, params.sensing_time, params.max_speed, params.duration
     xi, xf = params.x_start, params.x_end
@@ -361,7 +368,7 @@ def _proposed_plan(
         t_dep = np.clip(T - (L - l + 1) * tau0 - abs(x - xf) / v, t_lo, t_hi)
         return [t_arr, t_dep]
 
-    # Lemma 4 candidates per frame: start of frame, end of frame, the instants at
+    # Lemma 3 candidates per frame: start of frame, end of frame, the instants at
     # which x_r* is first reachable (arrival) and last left (departure), and the
     # instants at which the reach from x_I and the reach to x_F cross (the turn back
     # "at T/2" when x_r* cannot be reached and left in time).
@@ -433,4 +440,4 @@ def _check_p3_feasible(
 
 def proposed_plan(params: SystemParams) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Sensing positions and instants ``(x_l, t_l)`` of the Proposed design (see :func:`proposed`)."""
-    return _proposed_plan(params, sensing_location(params)["x_r"])
+    return proposed_plan_toward(params, sensing_location(params)["x_r"])

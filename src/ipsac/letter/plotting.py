@@ -27,6 +27,8 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from ipsac.core.files import save_figure
+from ipsac.letter.flight import segment_throughput
+from ipsac.letter.model import communication_rate
 from ipsac.letter.solution import Solution
 from ipsac.plotting.style import (
     COLUMN_WIDTH,
@@ -316,9 +318,6 @@ def window_average(solution: Solution, t0: float, t1: float) -> float:
     sensing interval's MRT rate replaced by its precoder's), restricted to the
     window; sensing intervals count for the part inside it.
     """
-    from ipsac.letter.flight import segment_throughput
-    from ipsac.letter.model import communication_rate
-
     p = solution.params
     if not 0.0 <= t0 < t1 <= p.duration:
         raise ValueError(f"window: need 0 <= t0 < t1 <= T = {p.duration:g} s, got [{t0:g}, {t1:g}]")

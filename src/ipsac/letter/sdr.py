@@ -1,74 +1,15 @@
 """Semidefinite relaxation (SDR2.1) of the sensing precoder problem (P2).
 
-This module is the paper's own route to the precoder (Section III-A): lift (P2) to
-(P2.1) with ``W = w w^H``, drop the rank constraint to obtain the convex (SDR2.1),
-solve it numerically, and recover a rank-one precoder (Remark 1). It exists to
-*certify* the closed forms of :mod:`ipsac.letter.model` (Proposition 1 and
-:func:`ipsac.letter.model.optimal_precoder`), not to replace them: one SDP solve costs
-milliseconds to seconds, the closed form nanoseconds.
+The letter's own route to the precoder (Section III-A): lift (P2) to (P2.1) with
+``W = w w^H``, drop the rank constraint to obtain the convex (SDR2.1), solve it
+numerically (a well-scaled equivalent with unit steering directions), and recover a
+rank-one precoder (Remark 1; :func:`reduce_rank`, after Huang & Palomar, 2010). It
+exists to check the closed form of Proposition 1, eq. (6), in
+:mod:`ipsac.letter.model`, not to replace it.
 
-cvxpy is imported lazily inside :func:`sdr_precoder`, so ``import ipsac.letter.sdr`` is
-cheap and does not load cvxpy.
-
-Scaling
--------
-Raw channel gains are tiny (``|h_c|^2 ~ beta0 M / d^2 ~ 1e-8``), so (SDR2.1) is
-not handed to the solver as printed. With the unit steering directions
-``e_c = a(x, u) / sqrt(M)``, ``e_r = a(x, v) / sqrt(M)`` and ``E_c = e_c e_c^H``,
-``E_r = e_r e_r^H`` we have ``H_c = (beta0 M / (x^2 + H^2)) E_c`` and
-``H_r = (M / d_v^2) E_r``. Substituting ``V = W / P_max`` turns (SDR2.1)::
-
-    max  tr(H_c W)   s.t.  tr(H_r W) >= Γ̃,  tr(W) <= P_max,  W >= 0
-
-into the equivalent, well-scaled problem solved here::
-
-    max  tr(E_c V)   s.t.  tr(E_r V) >= u_s,  tr(V) <= 1,  V >= 0,
-
-with ``u_s = Γ̃ d_v^2 / (M P_max)`` (the power fraction of :mod:`ipsac.letter.model`).
-All data are of order one, ``tr(E_c V)`` lies in ``[0, 1]``, and the user SNR is
-recovered as ``gamma0 P_max M / (x^2 + H^2) * tr(E_c V)`` and ``W = P_max V``.
-The problem is built once per call with cvxpy ``Parameter`` objects for ``E_c``,
-``E_r`` and ``u_s`` (it is DPP), and re-solved for every position.
-
-Rank-one recovery
------------------
-If the solver's ``W`` is numerically rank one (second eigenvalue at most
-``RANK_RTOL`` times the first), the precoder is its principal eigenvector scaled
-by the square root of the top eigenvalue. Otherwise (this happens: where
-``rho = 0`` the optimum of (SDR2.1) is not unique and interior-point solvers
-return a rank-two point of the optimal face) :func:`reduce_rank` applies the
-rank-reduction ("purification") procedure of Huang & Palomar (2010), which keeps
-``tr(E_c W)``, ``tr(E_r W)`` and ``tr(W)`` fixed while lowering the rank, down to
-rank one, as guaranteed by Remark 1 (Theorem 3.2 of Huang & Palomar).
-A last step (``_restore_feasibility``) moves the factor into ``span(e_c, e_r)``
-and onto the constraints where the solver's tolerance (or the dropped small
-eigenvalues) left it short: the returned precoder meets (P1a) and (P1b) to
-rounding, not to the solver's tolerance.
-
-Accuracy and limits
--------------------
-With Clarabel (interior point, tolerances 1e-8, KKT regularisation off) the
-optimal value matches Proposition 1 to about 1e-8 relative (worst 4e-8 over the
-test suite's 50 random geometries, M = 2..32); the solver's own ``W`` meets
-(P1a) and (P1b) to about 1e-8 relative (1e-5 for M = 3 with rho near 4e-4),
-the returned precoder to 1e-12. SCS (first order, eps 1e-7) is usually
-as close but may stop at ``"optimal_inaccurate"`` (errors up to ~1e-3 close to
-the ends of the feasible interval). As ``u_s -> 1`` (the ends ``D -+ r`` of the
-sensing-feasible interval) (SDR2.1) loses its Slater point
-and its optimum varies like ``sqrt(1 - u_s)``: at the ends themselves
-(``u_s >= 1 - BOUNDARY_RTOL``) the unique feasible point ``W = P_max E_r`` is
-returned without a solve, but within roughly ``1 - u_s < 1e-7`` of them (about
-1e-5 m for the defaults) Clarabel may fail, and :class:`ipsac.SolverError` is
-raised. One solve takes ~20 ms for M = 10 and grows roughly like M^4 (seconds at
-M = 32): cvxpy represents the M x M Hermitian PSD cone as a real 2M x 2M one.
-
-References
-----------
-K. Meng, Q. Wu, S. Ma, W. Chen, T. Q. S. Quek, "UAV trajectory and beamforming
-optimization for integrated periodic sensing and communication", IEEE WCL, 2022.
-
-Y. Huang, D. P. Palomar, "Rank-constrained separable semidefinite programming with
-applications to optimal beamforming", IEEE Trans. Signal Process. 58(2), 2010.
+cvxpy is imported lazily inside :func:`sdr_precoder`, so ``import ipsac.letter.sdr``
+does not load cvxpy. The scaling, the rank-one recovery and the accuracy limits are
+in the docs, ``docs/theory/letter-schemes.md``.
 """
 
 from __future__ import annotations

@@ -32,6 +32,7 @@ from ipsac.letter.certificate.bounds import (
     toward_user_throughput,
 )
 from ipsac.letter.flight import rate_antiderivative
+from ipsac.letter.model import communication_rate
 from ipsac.letter.params import SystemParams
 
 __all__ = ["BoundaryBound", "frame_operator_bound", "boundary_bound"]
@@ -68,8 +69,6 @@ def _gub(
     ``(F(r) - F(r - V d))/V`` if ``r >= V d`` and ``F(r)/V + (d - r/V) f(0)`` if not.
     Only the turning point's ``F`` is evaluated here, and only where it is not 0.
     """
-    from ipsac.letter.model import communication_rate
-
     v = params.max_speed
     f0 = float(communication_rate(params, 0.0))
     a, fa, b, fb, d = np.broadcast_arrays(a, fa, b, fb, d)

@@ -27,7 +27,7 @@ from ipsac.letter.certificate.bounds import (
     sensing_rate_bound,
     toward_user_throughput,
 )
-from ipsac.letter.flight import connection_throughput
+from ipsac.letter.flight import connection_throughput, segment_throughput
 from ipsac.letter.model import sensing_rate
 from ipsac.letter.params import SystemParams
 
@@ -247,8 +247,6 @@ def _head_one_values(
     params: SystemParams, x0: float, x: NDArray[np.float64]
 ) -> NDArray[np.float64]:
     """Exact best one-frame head through a sensing position ``x`` (both vertex instants)."""
-    from ipsac.letter.flight import segment_throughput
-
     v, fly, tau0 = params.max_speed, params.frame_length - params.sensing_time, params.sensing_time
     rs = np.nan_to_num(sensing_rate(params, x), nan=-np.inf)
     d0 = np.abs(x - x0) / v

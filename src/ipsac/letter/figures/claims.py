@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from ipsac.core.errors import ParameterError
+from ipsac.engine.run import SweepResult
 from ipsac.letter.figures.specs import FIGURES
 from ipsac.letter.params import SystemParams
 from ipsac.plotting.claims import (
@@ -64,8 +65,6 @@ def read_results(
     dict
         Figure key (``"2a"``, ...) to :class:`ipsac.engine.run.SweepResult`.
     """
-    from ipsac.engine.run import SweepResult
-
     base = SystemParams() if params is None else params
     found: dict[str, Any] = {}
     for spec in FIGURES:

@@ -43,6 +43,7 @@ from typing import Any
 
 from ipsac.core.errors import ParameterError
 from ipsac.core.files import atomic_text_file, atomic_write_text
+from ipsac.engine.run import sweep, worker_pool
 from ipsac.letter.dispatch import SCHEMES, solve
 
 # Re-exported: tests, benchmarks and the CLI import these names from ipsac.letter.figures.make.
@@ -113,9 +114,9 @@ def _sweep_figure(
     options: Mapping[str, Any] | None,
     run: Mapping[str, Any],
 ) -> tuple[list[Path], Any]:
+    # matplotlib is loaded only when a figure is drawn (ipsac.letter.plotting imports it).
     import matplotlib.pyplot as plt
 
-    from ipsac.engine.run import sweep
     from ipsac.letter.plotting import plot_sweep, stamp
 
     base = spec.scenario(params, quick)
@@ -155,6 +156,7 @@ def _trajectory_figure(
     schemes: Sequence[str],
     options: Mapping[str, Any] | None,
 ) -> list[Path]:
+    # matplotlib is loaded only when a figure is drawn (ipsac.letter.plotting imports it).
     import matplotlib.pyplot as plt
 
     from ipsac.letter.plotting import plot_trajectory, stamp
@@ -282,8 +284,6 @@ def make_figures(
     written: list[Path] = []
     results: dict[str, Any] = {}
     specs = {f.key: f for f in FIGURES}
-    from ipsac.engine.run import worker_pool
-
     # One pool of worker processes for all figures (each start costs about a second).
     sweeps = sum(k in specs for k in keys)
     pool = worker_pool(workers) if dask is None and workers != 1 and sweeps > 1 else nullcontext()

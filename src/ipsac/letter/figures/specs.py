@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Union
+from typing import Any
 
 import numpy as np
 
@@ -20,7 +20,7 @@ __all__ = ["FigureSpec", "FIGURES", "TRAJECTORY", "FIGURE_KEYS"]
 
 
 #: Values of a vary axis: a sequence, or a function of the base parameters giving one.
-Values = Union[Sequence[Any], Callable[[SystemParams], Sequence[Any]]]
+Values = Sequence[Any] | Callable[[SystemParams], Sequence[Any]]
 
 
 def _sensing_frequency(frame_length: np.ndarray) -> np.ndarray:
@@ -38,7 +38,9 @@ def _frequency_label(frame_length: Any) -> str:
 
 
 def _gamma_label(gamma: Any) -> str:
-    from ipsac.letter.plotting import format_number
+    # Drawn labels only: the formatter's module imports matplotlib, which importing the
+    # figure specs must not load.
+    from ipsac.plotting.sweep import format_number
 
     return rf"$\tilde{{\Gamma}} = {format_number(gamma)}$"
 

@@ -13,8 +13,8 @@ import numpy as np
 from ipsac.core.errors import InfeasibleError
 from ipsac.letter.params import SystemParams
 from ipsac.letter.plans import (
-    _proposed_plan,
     plan_solution,
+    proposed_plan_toward,
     require_sensing_region,
     sensing_location,
 )
@@ -67,24 +67,24 @@ def proposed(params: SystemParams) -> Solution:
        ``x_r*`` itself, and, near the end, the return at ``V_max`` to ``x_F``. When
        ``x_r*`` cannot be reached and left in time, this turns back halfway (the last
        sentence of Section III-C, whose inequality is reversed in the paper).
-    3. Sensing instants follow Lemma 4: each frame's is chosen by a search over its
+    3. Sensing instants follow Lemma 3 (its second condition): each frame's is chosen by a search over its
        start, its end (``t_l = l T_f - tau0``; the paper's "t_l = l T_f" means the
        interval ends there), the instants at which ``x_r*`` becomes reachable or
        must be left, and the instant at which the reach from ``x_I`` meets the reach
-       to ``x_F`` (the turn back), by a Viterbi pass over the frames. Lemma 3's
-       second case joins the candidates: every local maximum ``x_s`` of ``R_s``
+       to ``x_F`` (the turn back), by a Viterbi pass over the frames. Lemma 3's first
+       condition joins the candidates: every local maximum ``x_s`` of ``R_s``
        (``g'(x) = 0``, :func:`rate_stationary_points`), sensed at the instants at
        which it becomes reachable or must be left (the point of ``I_l(t)`` nearest
        ``x_s`` then), so that a UAV passing ``x_s`` on its way senses there.
     4. Between sensing hovers the UAV flies the optimal MRT path (the hover-fly-hover
-       sub-trajectories of eq. OptimalSubTrajectory).
+       sub-trajectories of eq. (8)).
 
     The plan is feasible whenever (P3) is: consecutive points of ``I_l`` move by at
     most ``V`` times the flight time between them, because each bound of the
     interval does. If (P3) is infeasible, :class:`InfeasibleError` says why.
     """
     loc = sensing_location(params)
-    xs, ts = _proposed_plan(params, loc["x_r"])
+    xs, ts = proposed_plan_toward(params, loc["x_r"])
     return plan_solution(
         params, "proposed", xs, ts, start=params.x_start, end=params.x_end, info={"x_r": loc["x_r"]}
     )

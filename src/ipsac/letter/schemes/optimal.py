@@ -1,40 +1,17 @@
-"""Optimum of (P3): lattice dynamic programming, continuous refinement, rigorous bracket.
+"""Optimum of (P3): lattice dynamic programming, continuous refinement, certificate.
 
-The best plan found comes with a rigorous upper bound on (P3) from
-:mod:`ipsac.letter.certificate.certify` (``Solution.certificate``): the optimum lies in
-``[average_rate, certificate.upper_bound]``. The lattice is sized from a memory and
-time budget (:func:`lattice_for`); when it cannot resolve a scenario, the Proposed
-plan, refined, is the answer, still certified.
+The best plan found comes with the letter's certificate
+(:mod:`ipsac.letter.certificate.certify`, ``Solution.certificate``): the optimum lies
+in ``[average_rate, certificate.upper_bound]``. A time-position lattice (sized from a
+memory and time budget by :func:`lattice_for`) is solved by a max-plus DP over the
+frame transfer matrix; its sensing plan is then refined in the continuum
+(:func:`refine_plan`). Feasibility of (P3) is decided exactly
+(:func:`ipsac.letter.plans.sensing_windows`) before the lattice is built.
 
-Time is cut into steps ``dt = T_f / n`` (``n`` steps per frame) and positions into
-a lattice of spacing ``dx = V_max dt`` anchored at the target ``D``; in each step
-the UAV moves one cell either way at ``V_max`` or hovers. A frame's sensing is a
-hover of ``k = ceil(tau0 / dt)`` steps (sensing during its first ``tau0``, MRT for
-the rest). Rewards are the exact throughputs of the steps, so the value the DP
-finds is the exact rate of the lattice trajectory it returns: a feasible
-trajectory, hence an achievable rate, and the best one on the lattice.
-
-All frames are alike, so the DP runs one frame for every start cell at once
-(vectorized over start and current cell), giving the frame transfer matrix ``W``
-(best throughput from cell ``p`` at a frame's start to cell ``q`` at its end), and
-then chains the frames by max-plus products ``U_l = max_p U_{l-1}(p) + W(p, q)``.
-Starts and ends off the lattice are joined by one partial step.
-
-Refinement: the lattice puts the sensing hovers on lattice cells and instants;
-near the edge of the sensing-feasible interval, where ``R_s`` is steep, that costs
-most. :func:`optimal` therefore takes the DP's sensing plan and improves it in the
-continuum by a Viterbi pattern search over small joint moves of all sensing points,
-with optimal flights between them (:mod:`ipsac.letter.flight`). The refined plan is kept
-only if it is at least as good; it is exact and feasible like any plan.
-
-Feasibility of (P3) is decided exactly (:func:`ipsac.letter.plans.sensing_windows`) before
-the lattice is built; the lattice never overrules it.
-
-Layout: the lattice and its DP (:class:`Lattice`, :func:`lattice_for`,
-:func:`lattice_cost`, :func:`dp_solve`, :class:`DPResult` and the one-frame kernels)
-live in :mod:`ipsac.letter.schemes.optimal_lattice` and are re-exported here; this module holds the
-continuous refinement (:func:`refine_plan`) and the certified entry point
-:func:`optimal`.
+The lattice and its DP (:class:`Lattice`, :func:`lattice_for`, :func:`lattice_cost`,
+:func:`dp_solve`, :class:`DPResult`) live in :mod:`ipsac.letter.schemes.optimal_lattice`
+and are re-exported here; this module holds the refinement and the certified entry
+point :func:`optimal`. The method is described in ``docs/theory/letter-schemes.md``.
 """
 
 from __future__ import annotations
@@ -114,7 +91,7 @@ def refine_plan(
 
     Each round offers every sensing point the 9 joint moves ``(x + i h, t + j h / V)``,
     ``i, j in {-1, 0, 1}`` (projected onto its frame and the sensing-feasible
-    interval) and the jumps to its frame's start and end (Lemma 4), and picks the
+    interval) and the jumps to its frame's start and end (Lemma 3), and picks the
     best combination over all frames at once by a Viterbi pass (flights between
     points are the optimal ones). The step ``h`` starts at
     ``step``, grows after a success and halves after a failure, until it is below
@@ -146,7 +123,7 @@ def refine_plan(
         rounds += 1
         cx = np.clip(xs[:, None] + h * di, lo_s, hi_s)
         ct = np.clip(ts[:, None] + (h / v) * dj, t_min[:, None], t_max[:, None])
-        # Lemma 4's instants as two more candidates: sensing at the frame's start or
+        # Lemma 3's instants as two more candidates: sensing at the frame's start or
         # end, where it stands. The joint choice can then flip which frames of a
         # back-to-back pair sense first, which no small move reaches.
         cx = np.concatenate([cx, xs[:, None], xs[:, None]], axis=1)
