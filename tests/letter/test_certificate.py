@@ -244,7 +244,7 @@ def test_frame_operator_bound_dominates_every_frame_between_the_boxes(seed):
 def _random_maxplus(rng):
     """A random max-plus matrix with forbidden (-inf) moves, a unit start vector, its
     first 40 exact powers and a random horizon k to extrapolate from."""
-    from ipsac.letter.certificate.boundary import _powers
+    from ipsac.letter.certificate.powers import _powers
 
     n = int(rng.integers(2, 9))
     m = rng.normal(size=(n, n))
@@ -258,7 +258,7 @@ def test_two_frame_induction_bounds_every_later_power():
     # V_k <= V_{k-2} + 2 g' pointwise  =>  V_{k+2m} <= V_k + 2 m g': checked against the
     # max-plus powers themselves, for random matrices with forbidden (-inf) moves and
     # both parities.
-    from ipsac.letter.certificate.boundary import _extend
+    from ipsac.letter.certificate.powers import _extend
 
     rng = np.random.default_rng(7)
     for _ in range(20):
@@ -378,7 +378,7 @@ def test_envelope_is_tight_on_a_full_speed_transient():
 def test_capped_powers_and_their_induction_bound_every_later_power():
     # Caps at or above the exact powers keep every capped power, and the two-frame
     # induction read off the capped sequence (T^2 computed), above the exact powers.
-    from ipsac.letter.certificate.boundary import _extend, _growths, _powers
+    from ipsac.letter.certificate.powers import _extend, _growths, _powers
 
     rng = np.random.default_rng(8)
     for _ in range(20):

@@ -1,7 +1,7 @@
 """Independent validation of a solution against the signal model of (P1).
 
 :func:`validate` trusts nothing a scheme computed: it rebuilds the channels from the
-steering vectors (eq. 2-3), takes the reported trajectory and precoders, checks every
+steering vectors (eqs. (1)-(3)), takes the reported trajectory and precoders, checks every
 constraint of (P1) and recomputes the average rate by Gauss-Legendre quadrature of
 ``log2(1 + |h_c^H w|^2 / sigma^2)`` along the trajectory, with MRT outside the sensing
 intervals. It shares no code with the schemes beyond :func:`ipsac.steering_vector`
@@ -12,6 +12,7 @@ Proposition 1).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -20,7 +21,7 @@ from ipsac.core.checks import RTOL, Check, ValidationReport
 from ipsac.core.errors import ParameterError
 from ipsac.letter.model import steering_vector
 from ipsac.letter.params import SystemParams
-from ipsac.letter.solution import Solution
+from ipsac.letter.solution import SensingInterval, Solution
 
 __all__ = ["Check", "ValidationReport", "validate"]
 
@@ -58,152 +59,36 @@ def validate(solution: Solution) -> ValidationReport:
     p = solution.params
     t = np.asarray(solution.times, dtype=float)
     x = np.asarray(solution.positions, dtype=float)
-    T, tf, tau0, v = p.duration, p.frame_length, p.sensing_time, p.max_speed
-    ttol = RTOL * T
+    ttol = RTOL * p.duration
     # Positions to 1e-9 of the scenario's length scale (the farthest of the trajectory,
     # the target and the altitude): a scheme that puts x_r* a few nanometres from the
     # user computes it by differences of such lengths.
     xtol = RTOL * max(
         1.0, float(np.max(np.abs(x))) if x.size else 1.0, p.target_distance, p.altitude
     )
-    checks: list[Check] = []
-
-    shape_ok = t.ndim == 1 and t.shape == x.shape and t.size >= 2
-    increasing = shape_ok and bool(np.all(np.diff(t) > 0))
-    span_ok = shape_ok and abs(t[0]) <= ttol and abs(t[-1] - T) <= ttol
-    checks.append(
-        _check(
-            "time",
-            increasing and span_ok,
-            "breakpoints increase from 0 to T"
-            if increasing and span_ok
-            else "breakpoint times must increase strictly from 0 to T",
-        )
-    )
-    if not (increasing and span_ok):
+    checks = [_time_check(p, t, x, ttol)]
+    if not checks[0].ok:
         return ValidationReport(False, tuple(checks), solution.average_rate, math.nan)
-
-    # A step may exceed V dt by rounding of its end positions (1e-9 of the scale of x).
-    step = np.abs(np.diff(x))
-    excess = step - v * np.diff(t) * (1 + RTOL)
-    i = int(np.argmax(excess))
-    speed = step / np.diff(t)
-    checks.append(
-        _check(
-            "speed",
-            excess[i] <= xtol,
-            f"max |dx/dt| = {np.max(speed):.12g} m/s (limit {v:g}); largest excess over "
-            f"V dt: {max(excess[i], 0.0):.3g} m at t = {t[i]:.6g} s",
-            excess[i],
-        )
-    )
-
-    if solution.free_endpoints:
-        checks.append(_check("endpoints", True, "skipped: free-endpoint solution (upper bound)"))
-    else:
-        e0, e1 = abs(x[0] - p.x_start), abs(x[-1] - p.x_end)
-        checks.append(
-            _check("start", e0 <= xtol, f"x(0) = {x[0]:.12g} m, x_I = {p.x_start:g} m", e0)
-        )
-        checks.append(_check("end", e1 <= xtol, f"x(T) = {x[-1]:.12g} m, x_F = {p.x_end:g} m", e1))
-
+    checks.append(_speed_check(p, t, x, xtol))
+    checks += _endpoint_checks(solution, x, xtol)
     sens = solution.sensing
     starts = np.array([s.start for s in sens], dtype=float)
     ends = np.array([s.end for s in sens], dtype=float)
-    where = np.array([s.position for s in sens], dtype=float)
+    checks.append(_frames_check(p, sens, starts, ends, ttol))
     if sens:
-        frame_of = np.floor((starts + ttol) / tf).astype(int) + 1
-        inside = (starts >= (frame_of - 1) * tf - ttol) & (ends <= frame_of * tf + ttol)
-        length_ok = np.abs(ends - starts - tau0) <= ttol
-        ordered = bool(np.all(starts[1:] >= ends[:-1] - ttol))
-        covered = np.zeros(p.frames + 1, dtype=bool)
-        covered[frame_of[inside & length_ok & (frame_of <= p.frames)]] = True
-        missing = np.flatnonzero(~covered[1:]) + 1
-        reported = np.array([s.frame for s in sens]) == frame_of
-    else:
-        missing = np.arange(1, p.frames + 1)
-        inside = length_ok = reported = np.zeros(0, dtype=bool)
-        ordered = True
-    checks.append(
-        _check(
-            "frames",
-            missing.size == 0 and bool(np.all(reported)) and ordered,
-            "every frame has a sensing interval of length tau0 inside it"
-            if missing.size == 0
-            else f"{missing.size} frame(s) lack a sensing interval of length tau0 inside them, first: frame {missing[0]}"
-            + ("" if np.all(reported) else "; a reported frame index is wrong"),
-        )
-    )
-
-    if sens:
-        probe = np.concatenate([starts, ends, 0.5 * (starts + ends)])
-        drift = np.abs(np.interp(probe, t, x) - np.tile(where, 3))
-        # Breakpoints strictly inside an interval must sit at its position too.
-        k = np.searchsorted(starts, t, side="right") - 1
-        inner = (
-            (k >= 0)
-            & (t > starts[np.clip(k, 0, None)] + ttol)
-            & (t < ends[np.clip(k, 0, None)] - ttol)
-        )
-        if np.any(inner):
-            drift = np.concatenate([drift, np.abs(x[inner] - where[k[inner]])])
-        j = int(np.argmax(drift))
-        checks.append(
-            _check(
-                "hover",
-                drift[j] <= xtol,
-                f"max distance from the reported sensing position while sensing: {drift[j]:.3g} m",
-                drift[j],
-            )
-        )
-
+        checks.append(_hover_check(sens, t, x, starts, ends, ttol, xtol))
         w = np.array([s.precoder for s in sens])
         if w.ndim != 2 or w.shape[1] != p.antennas:
             checks.append(
                 _check("precoder", False, f"precoders must have shape (M,) = ({p.antennas},)")
             )
             return ValidationReport(False, tuple(checks), solution.average_rate, math.nan)
-        power = np.sum(np.abs(w) ** 2, axis=1)
-        j = int(np.argmax(power))
-        checks.append(
-            _check(
-                "power",
-                power[j] <= p.max_power * (1 + RTOL),
-                f"max ||w||^2 = {power[j]:.12g} W (limit {p.max_power:g}) in frame {sens[j].frame}",
-                power[j] - p.max_power,
-            )
-        )
-        a_v = steering_vector(p, where, p.target_distance)
-        gain = np.abs(np.sum(np.conj(a_v) * w, axis=1)) ** 2
-        need = ((p.target_distance - where) ** 2 + p.altitude**2) * p.gain_threshold
-        margin = gain / np.where(need > 0, need, 1.0) - 1.0
-        j = int(np.argmin(margin))
-        checks.append(
-            _check(
-                "sensing gain",
-                bool(np.all(gain >= need * (1 - RTOL))),
-                f"min |a^H w|^2 / (d_v^2 Γ) - 1 = {margin[j]:.3g} in frame {sens[j].frame}",
-                margin[j],
-            )
-        )
-        snr = _user_snr(p, where, w)
+        checks += _precoder_checks(p, sens, w)
         data = np.array([s.data for s in sens])
-        rep = np.array([s.snr for s in sens])
-        err = np.where(data, np.abs(rep - snr) / np.maximum(snr, 1e-300), np.abs(rep))
-        j = int(np.argmax(err))
-        checks.append(
-            _check(
-                "snr",
-                err[j] <= 1e-8,
-                f"max relative error of the reported sensing SNR: {err[j]:.3g}",
-                err[j],
-            )
-        )
     else:
         w = np.zeros((0, p.antennas), dtype=complex)
         data = np.zeros(0, dtype=bool)
-
-    recomputed = _recompute_throughput(p, t, x, starts, ends, w, data) / T
+    recomputed = _recompute_throughput(p, t, x, starts, ends, w, data) / p.duration
     rel = abs(recomputed - solution.average_rate) / max(abs(recomputed), 1e-300)
     checks.append(
         _check(
@@ -216,6 +101,158 @@ def validate(solution: Solution) -> ValidationReport:
     )
     ok = all(c.ok for c in checks)
     return ValidationReport(ok, tuple(checks), solution.average_rate, recomputed)
+
+
+def _time_check(
+    p: SystemParams, t: NDArray[np.float64], x: NDArray[np.float64], ttol: float
+) -> Check:
+    """Breakpoint times increase strictly from 0 to T (and match the positions' shape)."""
+    shape_ok = t.ndim == 1 and t.shape == x.shape and t.size >= 2
+    increasing = shape_ok and bool(np.all(np.diff(t) > 0))
+    span_ok = shape_ok and abs(t[0]) <= ttol and abs(t[-1] - p.duration) <= ttol
+    return _check(
+        "time",
+        increasing and span_ok,
+        "breakpoints increase from 0 to T"
+        if increasing and span_ok
+        else "breakpoint times must increase strictly from 0 to T",
+    )
+
+
+def _speed_check(
+    p: SystemParams, t: NDArray[np.float64], x: NDArray[np.float64], xtol: float
+) -> Check:
+    """Speed limit (P1c) on every linear piece."""
+    v = p.max_speed
+    # A step may exceed V dt by rounding of its end positions (1e-9 of the scale of x).
+    step = np.abs(np.diff(x))
+    excess = step - v * np.diff(t) * (1 + RTOL)
+    i = int(np.argmax(excess))
+    speed = step / np.diff(t)
+    return _check(
+        "speed",
+        excess[i] <= xtol,
+        f"max |dx/dt| = {np.max(speed):.12g} m/s (limit {v:g}); largest excess over "
+        f"V dt: {max(excess[i], 0.0):.3g} m at t = {t[i]:.6g} s",
+        excess[i],
+    )
+
+
+def _endpoint_checks(solution: Solution, x: NDArray[np.float64], xtol: float) -> list[Check]:
+    """``x(0) = x_I`` and ``x(T) = x_F`` (skipped for free-endpoint solutions)."""
+    p = solution.params
+    if solution.free_endpoints:
+        return [_check("endpoints", True, "skipped: free-endpoint solution (upper bound)")]
+    e0, e1 = abs(x[0] - p.x_start), abs(x[-1] - p.x_end)
+    return [
+        _check("start", e0 <= xtol, f"x(0) = {x[0]:.12g} m, x_I = {p.x_start:g} m", e0),
+        _check("end", e1 <= xtol, f"x(T) = {x[-1]:.12g} m, x_F = {p.x_end:g} m", e1),
+    ]
+
+
+def _frames_check(
+    p: SystemParams,
+    sens: Sequence[SensingInterval],
+    starts: NDArray[np.float64],
+    ends: NDArray[np.float64],
+    ttol: float,
+) -> Check:
+    """Every frame holds one sensing interval of length ``tau0`` inside it, in order."""
+    tf, tau0 = p.frame_length, p.sensing_time
+    if sens:
+        frame_of = np.floor((starts + ttol) / tf).astype(int) + 1
+        inside = (starts >= (frame_of - 1) * tf - ttol) & (ends <= frame_of * tf + ttol)
+        length_ok = np.abs(ends - starts - tau0) <= ttol
+        ordered = bool(np.all(starts[1:] >= ends[:-1] - ttol))
+        covered = np.zeros(p.frames + 1, dtype=bool)
+        covered[frame_of[inside & length_ok & (frame_of <= p.frames)]] = True
+        missing = np.flatnonzero(~covered[1:]) + 1
+        reported = np.array([s.frame for s in sens]) == frame_of
+    else:
+        missing = np.arange(1, p.frames + 1)
+        reported = np.zeros(0, dtype=bool)
+        ordered = True
+    return _check(
+        "frames",
+        missing.size == 0 and bool(np.all(reported)) and ordered,
+        "every frame has a sensing interval of length tau0 inside it"
+        if missing.size == 0
+        else f"{missing.size} frame(s) lack a sensing interval of length tau0 inside them, first: frame {missing[0]}"
+        + ("" if np.all(reported) else "; a reported frame index is wrong"),
+    )
+
+
+def _hover_check(
+    sens: Sequence[SensingInterval],
+    t: NDArray[np.float64],
+    x: NDArray[np.float64],
+    starts: NDArray[np.float64],
+    ends: NDArray[np.float64],
+    ttol: float,
+    xtol: float,
+) -> Check:
+    """The UAV hovers at the reported position during each sensing interval."""
+    where = np.array([s.position for s in sens], dtype=float)
+    probe = np.concatenate([starts, ends, 0.5 * (starts + ends)])
+    drift = np.abs(np.interp(probe, t, x) - np.tile(where, 3))
+    # Breakpoints strictly inside an interval must sit at its position too.
+    k = np.searchsorted(starts, t, side="right") - 1
+    inner = (
+        (k >= 0) & (t > starts[np.clip(k, 0, None)] + ttol) & (t < ends[np.clip(k, 0, None)] - ttol)
+    )
+    if np.any(inner):
+        drift = np.concatenate([drift, np.abs(x[inner] - where[k[inner]])])
+    j = int(np.argmax(drift))
+    return _check(
+        "hover",
+        drift[j] <= xtol,
+        f"max distance from the reported sensing position while sensing: {drift[j]:.3g} m",
+        drift[j],
+    )
+
+
+def _precoder_checks(
+    p: SystemParams, sens: Sequence[SensingInterval], w: NDArray[np.complex128]
+) -> list[Check]:
+    """Power (P1b), beam pattern gain (P1a) and the reported SNRs, shape (K, M) precoders."""
+    where = np.array([s.position for s in sens], dtype=float)
+    power = np.sum(np.abs(w) ** 2, axis=1)
+    j = int(np.argmax(power))
+    checks = [
+        _check(
+            "power",
+            power[j] <= p.max_power * (1 + RTOL),
+            f"max ||w||^2 = {power[j]:.12g} W (limit {p.max_power:g}) in frame {sens[j].frame}",
+            power[j] - p.max_power,
+        )
+    ]
+    a_v = steering_vector(p, where, p.target_distance)
+    gain = np.abs(np.sum(np.conj(a_v) * w, axis=1)) ** 2
+    need = ((p.target_distance - where) ** 2 + p.altitude**2) * p.gain_threshold
+    margin = gain / np.where(need > 0, need, 1.0) - 1.0
+    j = int(np.argmin(margin))
+    checks.append(
+        _check(
+            "sensing gain",
+            bool(np.all(gain >= need * (1 - RTOL))),
+            f"min |a^H w|^2 / (d_v^2 Γ) - 1 = {margin[j]:.3g} in frame {sens[j].frame}",
+            margin[j],
+        )
+    )
+    snr = _user_snr(p, where, w)
+    data = np.array([s.data for s in sens])
+    rep = np.array([s.snr for s in sens])
+    err = np.where(data, np.abs(rep - snr) / np.maximum(snr, 1e-300), np.abs(rep))
+    j = int(np.argmax(err))
+    checks.append(
+        _check(
+            "snr",
+            err[j] <= 1e-8,
+            f"max relative error of the reported sensing SNR: {err[j]:.3g}",
+            err[j],
+        )
+    )
+    return checks
 
 
 def _user_snr(

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,6 +32,7 @@ from ipsac.letter.certificate.bounds import (
     sensing_sup_table,
     toward_user_throughput,
 )
+from ipsac.letter.certificate.powers import _extend, _growths, _powers
 from ipsac.letter.flight import rate_antiderivative
 from ipsac.letter.model import communication_rate
 from ipsac.letter.params import SystemParams
@@ -128,9 +130,7 @@ def _frame_values(
             np.maximum(best, first[:, None] + rest, out=best)  # (a)
             # [i, j] = Gub(|P_i|, |X|, fly - d1_j) = rest[j, i]: Gub is symmetric in its
             # two positions (substitute s -> d - s in its integral).
-            np.maximum(
-                best, rest.T + first[None, :], out=best
-            )  # (b): x -> p'toward_user_throughput in d2
+            np.maximum(best, rest.T + first[None, :], out=best)  # (b): x -> p'_j in d2
         yield c, near, np.where(ok, np.minimum(best + node[c], cap[c]) * (1 + _SAFETY), _NEG)
 
 
@@ -184,87 +184,6 @@ def frame_operator_bound(
     return out, tensor
 
 
-def _maxplus_vec(vec: NDArray[np.float64], mat: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``out[j] = max_i vec[i] + mat[i, j]``."""
-    fin = np.isfinite(vec)
-    if not np.any(fin):
-        return np.full(mat.shape[1], _NEG)
-    return np.max(vec[fin, None] + mat[fin], axis=0)
-
-
-def _powers(
-    vec: NDArray[np.float64],
-    mat: NDArray[np.float64],
-    k: int,
-    cap: NDArray[np.float64] | None = None,
-) -> list[NDArray[np.float64]]:
-    """``out[l + 1] = min(T out[l], cap[l + 1])`` for ``l < k`` (``T`` the max-plus product
-    with ``mat``; no cap if ``cap`` is None or past its end). With ``V*_l <= cap[l]`` pointwise each
-    ``out[l]`` bounds ``V*_l``: ``V*_{l+1} <= T V*_l <= T out[l]`` (``T`` is monotone)."""
-    ncap = 0 if cap is None else len(cap)
-    out = [vec if ncap == 0 else np.minimum(vec, cap[0])]
-    for l in range(k):
-        nxt = _maxplus_vec(out[-1], mat)
-        out.append(nxt if l + 1 >= ncap else np.minimum(nxt, cap[l + 1]))
-    return out
-
-
-def _growth(
-    seq: list[NDArray[np.float64]], k: int, mat: NDArray[np.float64] | None = None
-) -> float:
-    """``g'`` with ``T^2 W <= W + 2 g'`` pointwise for ``W = seq[k]``.
-
-    Without ``mat`` the sequence must be the exact powers (``seq[k] = T^2 seq[k-2]``):
-    ``g' = max_i (V_k(i) - V_{k-2}(i)) / 2``, since ``V_k <= V_{k-2} + 2 g'`` gives
-    ``T^2 V_k <= T^2 V_{k-2} + 2 g' = V_k + 2 g'``. With ``mat`` (capped sequences, where
-    ``seq[k]`` may lie below ``T^2 seq[k-2]``) ``T^2 W`` is computed:
-    ``g' = max_i (T^2 W - W)(i) / 2``. ``+inf`` if ``T^2 W`` is finite where ``W`` is not.
-    """
-    if mat is None:
-        a, b = seq[k], seq[k - 2]
-    else:
-        b = seq[k]
-        a = _maxplus_vec(_maxplus_vec(b, mat), mat)
-    fa = np.isfinite(a)
-    if np.any(fa & ~np.isfinite(b)):
-        return math.inf
-    if not np.any(fa):
-        return _NEG
-    return float(np.max(a[fa] - b[fa])) / 2.0
-
-
-def _growths(
-    seq: list[NDArray[np.float64]], mat: NDArray[np.float64] | None = None
-) -> dict[int, float]:
-    """:func:`_growth` at the last two steps (one per parity), for :func:`_extend`."""
-    kmax = len(seq) - 1
-    return {k: _growth(seq, k, mat) for k in (kmax, kmax - 1) if k >= 2}
-
-
-def _extend(
-    seq: list[NDArray[np.float64]], n: int, growth: dict[int, float] | None = None
-) -> NDArray[np.float64]:
-    """Pointwise upper bound on ``V_n`` from ``V_0 .. V_K`` (``seq``) by the induction
-    ``T^2 V_k <= V_k + 2 g'  =>  V_{k+2m} <= T^{2m} V_k <= V_k + 2 m g'`` (``T`` monotone,
-    ``T(V + c) = T V + c``); ``growth`` from :func:`_growths` (default: ``seq`` holds the
-    exact powers)."""
-    kmax = len(seq) - 1
-    if n <= kmax:
-        return seq[n]
-    if growth is None:
-        growth = _growths(seq)
-    best = np.full(seq[0].shape, np.inf)
-    for k in (kmax, kmax - 1):
-        if k < 2 or (n - k) % 2:
-            continue
-        g = growth[k]
-        if g == _NEG:
-            return np.full(seq[0].shape, _NEG)
-        if math.isfinite(g):
-            best = np.minimum(best, seq[k] + (n - k) * g)
-    return best
-
-
 @dataclass(frozen=True)
 class BoundaryBound:
     """Outcome of :func:`boundary_bound` (throughputs in bit/Hz)."""
@@ -276,50 +195,14 @@ class BoundaryBound:
     steps: int
 
 
-def boundary_bound(
+def _state_partition(
     params: SystemParams,
-    *,
-    incumbent: float = -np.inf,
-    tol: float = 1e-7,
-    deadline: float = math.inf,
-    max_states: int = 700,
-    max_sensing: int = 4000,
-    steps: int = 40,
-    cap_steps: int = 40,
-    max_iter: int = 60,
-) -> BoundaryBound:
-    """Rigorous upper bound on (P3)'s optimal throughput by a max-plus chain over the
-    positions at the frame boundaries (branch and bound over intervals).
-
-    Frames interact only through ``p_l = x(l T_f)``: the optimum of (P3) is exactly
-    ``max F(x_I, p_1) + F(p_1, p_2) + ... + F(p_{L-1}, x_F)`` with the one-frame value
-    ``F`` of :func:`frame_operator_bound` (the same for every frame). Cover the
-    positions by intervals (plus the points ``x_I`` and ``x_F``) and replace ``F`` by
-    its interval bound ``F_UB``: the max-plus chain over intervals is an upper bound
-    (every feasible ``p_1 .. p_{L-1}`` lies in some chain of intervals). With the
-    one-frame operator ``(T V)(i) = max_j F_UB[i, j] + V(j)`` (monotone, and ``T(V + c)
-    = T V + c``), ``V_k = T^k e_{x_F}`` bounds the last ``k`` frames and ``U_a`` (the
-    same from ``x_I``, forward) the first ``a``; the bound is ``max_i U_a(i) +
-    V_{L-a}(i)``. When ``L`` exceeds the ``2 steps`` frames computed, ``V_n`` is bounded
-    by induction: if ``V_k <= V_{k-2} + 2 g'`` pointwise (``g'`` = the largest
-    half-difference) then ``V_{k+2} = T^2 V_k <= T^2 (V_{k-2} + 2 g') = V_k + 2 g'``,
-    hence ``V_{k+2m} <= V_k + 2 m g'`` (two-frame steps, so the parity of a period-2
-    pattern is kept; odd counts start from ``V_{k-1}``). For every state interval the
-    bound on the chains through it at boundary ``l`` is ``U_l + V_{L-l}`` (each exact or
-    extended as above), and for every sensing interval it is the frame's box value
-    plus ``max_l U_{l-1}(i) + V_{L-l}(j)``; intervals below the incumbent for every
-    ``l`` carry no chain better than it and are dropped (the bound is then that of the
-    other chains, or the incumbent), those above it by more than ``tol`` are halved,
-    until the bracket is below ``tol`` (relative), ``deadline``, ``max_iter`` or the
-    size caps.
-    """
-
-    L, v = params.frames, params.max_speed
+) -> tuple[NDArray[np.float64], NDArray[np.float64], float, float]:
+    """Initial boundary-state intervals ``[pl, ph]`` over the reachable range ``[slo, shi]``."""
+    v = params.max_speed
     fly = params.frame_length - params.sensing_time
     xi, xf = params.x_start, params.x_end
     xlo, xhi = _position_range(params)
-    if xhi < xlo:
-        return BoundaryBound(_NEG, 0, 0, 0, 0)
     slo = max(xlo - v * fly, max(xi, xf) - v * params.duration)
     shi = min(xhi + v * fly, min(xi, xf) + v * params.duration)
     if shi < slo:
@@ -335,150 +218,255 @@ def boundary_bound(
         )
     )
     pl, ph = (sp[:-1], sp[1:]) if sp.size > 1 else (sp, sp)
+    return pl, ph, slo, shi
+
+
+def _sensing_partition(
+    params: SystemParams, xlo: float, xhi: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Initial sensing intervals ``[xl, xh]`` covering ``[xlo, xhi]``, cut at 0 and ``D``."""
     xcuts = sorted({xlo, xhi} | {c for c in (0.0, params.target_distance) if xlo < c < xhi})
     xp = np.unique(
         np.concatenate(
             [np.linspace(a, b, 33) for a, b in zip(xcuts[:-1], xcuts[1:])] or [np.array([xlo, xhi])]
         )
     )
-    xl, xh = (xp[:-1], xp[1:]) if xp.size > 1 else (xp, xp)
+    return (xp[:-1], xp[1:]) if xp.size > 1 else (xp, xp)
+
+
+@dataclass(frozen=True)
+class _Caps:
+    """Envelope caps (step 6) on the first ``kc`` frames from ``x_I`` and the last from ``x_F``."""
+
+    params: SystemParams
+    kc: int
+    c_star: float
+    rbar: Any
+    fe_i: Any
+    fe_f: Any
+    env_i: NDArray[np.float64]
+    env_f: NDArray[np.float64]
+
+    @classmethod
+    def build(cls, params: SystemParams, kc: int, c_star: float) -> _Caps:
+        xi, xf = params.x_start, params.x_end
+        rbar = sensing_sup_table(params)
+        fe_i = _frame_envelopes(params, xi, kc)
+        fe_f = fe_i if xf == xi else _frame_envelopes(params, xf, kc)
+        env_i = envelope_head_bound(params, xi, kc, c_star, rbar, fe_i)
+        env_f = env_i if xf == xi else envelope_head_bound(params, xf, kc, c_star, rbar, fe_f)
+        return cls(params, kc, c_star, rbar, fe_i, fe_f, env_i, env_f)
+
+    def on_states(
+        self, sl: NDArray[np.float64], sh: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Caps ``(kc + 1, N)`` on the forward and backward powers, free end and ending
+        in each state (its point nearest the user)."""
+        p, xi, xf = self.params, self.params.x_start, self.params.x_end
+        r_end = _min_abs(sl, sh)
+        args = (self.kc, self.c_star, self.rbar)
+        cap_i = np.minimum(self.env_i[:, None], envelope_end_bound(p, xi, r_end, *args, self.fe_i))
+        if xf == xi:
+            return cap_i, cap_i
+        cap_f = np.minimum(self.env_f[:, None], envelope_end_bound(p, xf, r_end, *args, self.fe_f))
+        return cap_i, cap_f
+
+
+@dataclass
+class _Round:
+    """One round's chain over the current intervals: the bound and what pruning needs."""
+
+    ub: float
+    fwd: list[NDArray[np.float64]]
+    bwd: list[NDArray[np.float64]]
+    g_f: dict[int, float]
+    g_b: dict[int, float]
+    tensor: NDArray[np.float32] | None
+    sl: NDArray[np.float64]
+    sh: NDArray[np.float64]
+
+
+def _chain_round(
+    params: SystemParams,
+    pl: NDArray[np.float64],
+    ph: NDArray[np.float64],
+    xl: NDArray[np.float64],
+    xh: NDArray[np.float64],
+    caps: _Caps,
+    ks: int,
+) -> _Round:
+    """``max_i U_a(i) + V_{L-a}(i)`` over the intervals (``x_I``, ``x_F`` as states 0, 1)."""
+    L, xi, xf = params.frames, params.x_start, params.x_end
+    sl = np.r_[xi, xf, pl]
+    sh = np.r_[xi, xf, ph]
+    want_tensor = sl.size * sl.size * xl.size <= 3.0e7
+    mat, tensor = frame_operator_bound(params, sl, sh, xl, xh, keep_tensor=want_tensor)
+    # No frame beats the free-endpoint frame C* (superadditivity, step 1).
+    np.minimum(mat, caps.c_star, out=mat)
+    if tensor is not None:
+        np.minimum(tensor, np.float32(caps.c_star * (1 + 1e-6)), out=tensor)
+    n = sl.size
+    e_i = np.full(n, _NEG)
+    e_i[0] = 0.0
+    e_f = np.full(n, _NEG)
+    e_f[1] = 0.0
+    cap_i, cap_f = caps.on_states(sl, sh)
+    fwd = _powers(e_i, mat, ks, cap=cap_i)
+    bwd = _powers(e_f, mat.T, ks, cap=cap_f)
+    g_f, g_b = _growths(fwd, mat), _growths(bwd, mat.T)
+    a = min(ks, L)
+    total = fwd[a] + _extend(bwd, L - a, g_b)
+    fin = np.isfinite(total)
+    ub = float(np.max(total[fin])) if np.any(fin) else (_NEG if np.all(total == _NEG) else np.inf)
+    return _Round(ub, fwd, bwd, g_f, g_b, tensor, sl, sh)
+
+
+def _through_bounds(
+    params: SystemParams, r: _Round, xl: NDArray[np.float64], xh: NDArray[np.float64], ks: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Bounds on the chains through each state interval and each sensing interval.
+
+    Between the exact ends both extensions are linear in ``l`` for each parity of
+    ``l``, so the max over the middle boundaries is at the ends of each parity class:
+    the boundaries near either end suffice.
+    """
+    L, n = params.frames, r.sl.size
+    edge_l = sorted({l for l in range(0, L + 1) if l <= ks + 3 or l >= L - ks - 3})
+    ef = {l: _extend(r.fwd, l, r.g_f) for l in edge_l}
+    eb = {l: _extend(r.bwd, l, r.g_b) for l in edge_l}
+    thr_s = np.full(n, _NEG)
+    for l in edge_l:
+        if 1 <= l <= L - 1:
+            thr_s = np.maximum(thr_s, ef[l] + eb[L - l])
+    # Frame l (1..L) senses in X_k: the frame's box values plus W[i, j] = max_l (bound
+    # on the first l-1 frames ending in P_i) + (bound on the last L-l frames from P_j).
+    wmat = np.full((n, n), _NEG)
+    for l in edge_l:
+        if 1 <= l <= L:
+            u = ef[l - 1] if l - 1 in ef else _extend(r.fwd, l - 1, r.g_f)
+            np.maximum(wmat, u[:, None] + eb[L - l][None, :], out=wmat)
+    thr_x = np.full(xl.size, _NEG)
+    if r.tensor is not None:
+        fin_w = np.isfinite(wmat)
+        if np.any(fin_w):
+            rows = np.flatnonzero(fin_w.any(axis=1))
+            cols = np.flatnonzero(fin_w.any(axis=0))
+            wsub = wmat[np.ix_(rows, cols)]
+            tsub = r.tensor[rows][:, :, cols]
+            for c0 in range(0, xl.size, 64):
+                thr_x[c0 : c0 + 64] = np.max(
+                    tsub[:, c0 : c0 + 64, :] + wsub[:, None, :], axis=(0, 2)
+                )
+    else:
+        # Too many (state, sensing, state) triples to keep: a second pass over the
+        # frame values, reduced on the fly (the same bounds, twice the cost).
+        for c, near, val in _frame_values(params, r.sl, r.sh, xl, xh):
+            thr_x[c] = np.max(val + wmat[np.ix_(near, near)])
+    return thr_s[2:], thr_x
+
+
+def _halve(
+    lo: NDArray[np.float64],
+    hi: NDArray[np.float64],
+    thr: NDArray[np.float64],
+    target: float,
+    min_width: float,
+    max_count: int,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], bool]:
+    """Halve the intervals whose bound is above ``target`` (the highest first, up to
+    ``max_count`` intervals in all); whether any was halved."""
+    split = (thr > target) & (hi - lo > min_width)
+    if lo.size + split.sum() > max_count:
+        room = max(max_count - lo.size, 0)
+        order = np.argsort(np.where(split, thr, _NEG))[::-1][:room]
+        chosen = np.zeros_like(split)
+        chosen[order] = True
+        split &= chosen
+    if not np.any(split):
+        return lo, hi, False
+    m = 0.5 * (lo[split] + hi[split])
+    return np.r_[lo[~split], lo[split], m], np.r_[hi[~split], m, hi[split]], True
+
+
+def _exact_steps(params: SystemParams, steps: int, kc: int, width: float) -> int:
+    """Frames of exact (capped) powers: ``steps``, or enough for a chain to cross a state
+    range of ``width`` [m] after the ``kc`` capped frames, at most ``L``."""
+    v, fly = params.max_speed, params.frame_length - params.sensing_time
+    crossing = int(math.ceil(width / max(v * fly, 1e-300))) if fly > 0 else 0
+    return min(params.frames, max(steps, kc + min(crossing, 400) + 8))
+
+
+def _prune(
+    lo: NDArray[np.float64], hi: NDArray[np.float64], thr: NDArray[np.float64], floor: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], bool]:
+    """Drop the intervals whose bound ``thr`` is below ``floor``; whether any was dropped.
+    A ``floor`` of ``-inf`` (no incumbent) keeps them all."""
+    if not math.isfinite(floor):
+        return lo, hi, thr, False
+    live = thr >= floor
+    if np.all(live):
+        return lo, hi, thr, False
+    return lo[live], hi[live], thr[live], True
+
+
+def boundary_bound(
+    params: SystemParams,
+    *,
+    incumbent: float = -np.inf,
+    tol: float = 1e-7,
+    deadline: float = math.inf,
+    max_states: int = 700,
+    max_sensing: int = 4000,
+    steps: int = 40,
+    cap_steps: int = 40,
+    max_iter: int = 60,
+) -> BoundaryBound:
+    """Rigorous upper bound on (P3)'s optimal throughput by a max-plus chain over the
+    positions at the frame boundaries (certificate, step 5).
+
+    The one-frame value between boundary positions is bounded over intervals
+    (:func:`frame_operator_bound`), chained by max-plus powers capped by the envelope
+    bounds (step 6; ``cap_steps`` frames), extended past ``steps`` frames by the
+    two-frame induction, and refined by branch and bound: intervals through which no
+    chain beats ``incumbent`` are dropped, those above it by more than ``tol``
+    (relative) are halved, until the bracket is below ``tol``, ``deadline``,
+    ``max_iter`` or the size caps ``max_states`` and ``max_sensing``. Proof:
+    ``docs/theory/letter-certificate.md``, step 5.
+    """
+    xlo, xhi = _position_range(params)
+    if xhi < xlo:
+        return BoundaryBound(_NEG, 0, 0, 0, 0)
+    pl, ph, slo, shi = _state_partition(params)
+    xl, xh = _sensing_partition(params, xlo, xhi)
     upper = np.inf
     it = 0
     scale = max(abs(incumbent), 1.0) if math.isfinite(incumbent) else 1.0
     # Envelope caps on the first (last) kc frames; exact powers until the chains from
     # every state have had time to cross the state range (the capped vectors' transient
     # must settle before the two-frame growth is read off), then the induction.
-    kc = min(cap_steps, L)
-    crossing = int(math.ceil((shi - slo) / max(v * fly, 1e-300))) if fly > 0 else 0
-    ks = min(L, max(steps, kc + min(crossing, 400) + 8))
-    c_star = frame_bound(params)[1]
-    # Envelope bounds on the first / last l frames (time reversal for the last).
-    rbar = sensing_sup_table(params)
-    fe_i = _frame_envelopes(params, xi, kc)
-    fe_f = fe_i if xf == xi else _frame_envelopes(params, xf, kc)
-    env_i = envelope_head_bound(params, xi, kc, c_star, rbar, fe_i)
-    env_f = env_i if xf == xi else envelope_head_bound(params, xf, kc, c_star, rbar, fe_f)
+    kc = min(cap_steps, params.frames)
+    ks = _exact_steps(params, steps, kc, shi - slo)
+    caps = _Caps.build(params, kc, frame_bound(params)[1])
     while True:
         it += 1
         t_round = time.perf_counter()
-        # Points x_I and x_F are their own states (index 0 and 1).
-        sl = np.r_[xi, xf, pl]
-        sh = np.r_[xi, xf, ph]
-        want_tensor = sl.size * sl.size * xl.size <= 3.0e7
-        mat, tensor = frame_operator_bound(params, sl, sh, xl, xh, keep_tensor=want_tensor)
-        # No frame beats the free-endpoint frame C* (superadditivity, step 1 above).
-        np.minimum(mat, c_star, out=mat)
-        if tensor is not None:
-            np.minimum(tensor, np.float32(c_star * (1 + 1e-6)), out=tensor)
-        n = sl.size
-        e_i = np.full(n, _NEG)
-        e_i[0] = 0.0
-        e_f = np.full(n, _NEG)
-        e_f[1] = 0.0
-        # Each power is capped by the envelope bounds on the first (last) l frames: free
-        # end, and ending in the state (its point nearest the user).
-        r_end = _min_abs(sl, sh)
-        cap_i = np.minimum(
-            env_i[:, None], envelope_end_bound(params, xi, r_end, kc, c_star, rbar, fe_i)
-        )
-        cap_f = (
-            cap_i
-            if xf == xi
-            else np.minimum(
-                env_f[:, None], envelope_end_bound(params, xf, r_end, kc, c_star, rbar, fe_f)
-            )
-        )
-        fwd = _powers(e_i, mat, ks, cap=cap_i)
-        bwd = _powers(e_f, mat.T, ks, cap=cap_f)
-        g_f, g_b = _growths(fwd, mat), _growths(bwd, mat.T)
-        a = min(ks, L)
-        total = fwd[a] + _extend(bwd, L - a, g_b)
-        fin = np.isfinite(total)
-        ub = (
-            float(np.max(total[fin]))
-            if np.any(fin)
-            else (_NEG if np.all(total == _NEG) else np.inf)
-        )
-        if not np.isnan(ub):
-            upper = min(upper, max(ub, incumbent))
+        r = _chain_round(params, pl, ph, xl, xh, caps, ks)
+        if not np.isnan(r.ub):
+            upper = min(upper, max(r.ub, incumbent))
         now = time.perf_counter()
         # The next round costs about as much as the last: stop if it would overrun.
         if (upper - incumbent <= tol * scale) or now + (now - t_round) > deadline or it >= max_iter:
             break
-        # Bound on the chains through each state interval, at every boundary l (each
-        # term an upper bound: exact powers, or their extension by the induction).
-        # Between the exact ends, both extensions are linear in l for each parity of l,
-        # so the max over the middle boundaries is at the ends of each parity class:
-        # the boundaries near either end suffice.
-        edge_l = sorted({l for l in range(0, L + 1) if l <= ks + 3 or l >= L - ks - 3})
-        ef = {l: _extend(fwd, l, g_f) for l in edge_l}
-        eb = {l: _extend(bwd, l, g_b) for l in edge_l}
-        thr_s = np.full(n, _NEG)
-        for l in edge_l:
-            if 1 <= l <= L - 1:
-                thr_s = np.maximum(thr_s, ef[l] + eb[L - l])
-        # Bound on the chains whose frame l (1..L) senses in X_k: the frame's box values
-        # plus W[i, j] = max_l (bound on the first l-1 frames ending in P_i) + (bound on
-        # the last L-l frames from P_j), every term an upper bound.
-        wmat = np.full((n, n), _NEG)
-        for l in edge_l:
-            if 1 <= l <= L:
-                u = ef[l - 1] if l - 1 in ef else _extend(fwd, l - 1, g_f)
-                np.maximum(wmat, u[:, None] + eb[L - l][None, :], out=wmat)
-        thr_x = np.full(xl.size, _NEG)
-        if tensor is not None:
-            fin_w = np.isfinite(wmat)
-            if np.any(fin_w):
-                rows = np.flatnonzero(fin_w.any(axis=1))
-                cols = np.flatnonzero(fin_w.any(axis=0))
-                wsub = wmat[np.ix_(rows, cols)]
-                tsub = tensor[rows][:, :, cols]
-                for c0 in range(0, xl.size, 64):
-                    thr_x[c0 : c0 + 64] = np.max(
-                        tsub[:, c0 : c0 + 64, :] + wsub[:, None, :], axis=(0, 2)
-                    )
-        else:
-            # Too many (state, sensing, state) triples to keep: a second pass over the
-            # frame values, reduced on the fly (the same bounds, twice the cost).
-            for c, near, val in _frame_values(params, sl, sh, xl, xh):
-                thr_x[c] = np.max(val + wmat[np.ix_(near, near)])
-        if math.isfinite(incumbent):
-            live_x = thr_x >= incumbent - 1e-12 * scale
-            if not np.all(live_x):
-                xl, xh, thr_x = xl[live_x], xh[live_x], thr_x[live_x]
+        s_thr, thr_x = _through_bounds(params, r, xl, xh, ks)
+        # Prune: no chain better than the incumbent passes through these intervals, so
+        # the chains that avoid them bound the optimum (with the incumbent).
+        floor = incumbent - 1e-12 * scale
+        xl, xh, thr_x, _ = _prune(xl, xh, thr_x, floor)
+        pl, ph, s_thr, grew = _prune(pl, ph, s_thr, floor)
         target = incumbent + 0.5 * tol * scale
-        grew = False
-        s_thr = thr_s[2:]
-        # Prune: no chain better than the incumbent passes through these states at any
-        # boundary, so the chains that avoid them bound the optimum (with the incumbent).
-        if math.isfinite(incumbent):
-            live = s_thr >= incumbent - 1e-12 * scale
-            if not np.all(live):
-                pl, ph, s_thr = pl[live], ph[live], s_thr[live]
-                grew = True
-        split_s = (s_thr > target) & (ph - pl > 1e-9 * max(1.0, abs(shi)))
-        if pl.size + split_s.sum() > max_states:
-            room = max(max_states - pl.size, 0)
-            order = np.argsort(np.where(split_s, s_thr, _NEG))[::-1][:room]
-            chosen = np.zeros_like(split_s)
-            chosen[order] = True
-            split_s &= chosen
-        if np.any(split_s):
-            m = 0.5 * (pl[split_s] + ph[split_s])
-            pl, ph = np.r_[pl[~split_s], pl[split_s], m], np.r_[ph[~split_s], m, ph[split_s]]
-            grew = True
-        split_x = (thr_x > target) & (xh - xl > 1e-9 * max(1.0, abs(xhi)))
-        if xl.size + split_x.sum() > max_sensing:
-            room = max(max_sensing - xl.size, 0)
-            order = np.argsort(np.where(split_x, thr_x, _NEG))[::-1][:room]
-            chosen = np.zeros_like(split_x)
-            chosen[order] = True
-            split_x &= chosen
-        if np.any(split_x):
-            m = 0.5 * (xl[split_x] + xh[split_x])
-            xl, xh = np.r_[xl[~split_x], xl[split_x], m], np.r_[xh[~split_x], m, xh[split_x]]
-            grew = True
-        if not grew:
+        pl, ph, grew_s = _halve(pl, ph, s_thr, target, 1e-9 * max(1.0, abs(shi)), max_states)
+        xl, xh, grew_x = _halve(xl, xh, thr_x, target, 1e-9 * max(1.0, abs(xhi)), max_sensing)
+        if not (grew or grew_s or grew_x):
             break
     return BoundaryBound(
         upper=upper,

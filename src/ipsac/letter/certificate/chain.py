@@ -140,7 +140,7 @@ def chain_bound(
     Stops when ``upper - lower <= tol * |lower|``, at ``deadline`` (``time.perf_counter``)
     or when the boxes per frame would exceed ``max_boxes``.
     """
-    tf, tau0 = params.frame_length, params.sensing_time
+    tf = params.frame_length
     t_end = frames * tf if end is None else params.duration
     boxes = [_initial_boxes(params, l, start, nx, nt) for l in range(1, frames + 1)]
     if any(b.size == 0 for b in boxes):
@@ -151,86 +151,15 @@ def chain_bound(
     it = 0
     while True:
         it += 1
-        node = [tau0 * sensing_rate_bound(params, b.xl, b.xh) for b in boxes]
-        b0 = boxes[0]
-        gap0 = _min_abs(b0.xl, b0.xh, start)
-        first = np.where(
-            gap0 <= params.max_speed * b0.th * (1 + 1e-12) + 1e-9,
-            flight_bound(params, abs(start), _min_abs(b0.xl, b0.xh), b0.th) * (1 + _SAFETY),
-            _NEG,
-        )
-        bl = boxes[-1]
-        d_last = t_end - bl.tl - tau0
-        alpha = _min_abs(bl.xl, bl.xh)
-        if end is None:
-            last = np.where(
-                d_last >= 0, toward_user_throughput(params, alpha, d_last) * (1 + _SAFETY), _NEG
-            )
-        else:
-            gap1 = _min_abs(bl.xl, bl.xh, end)
-            last = np.where(
-                (d_last >= 0)
-                & (gap1 <= params.max_speed * np.maximum(d_last, 0) * (1 + 1e-12) + 1e-9),
-                flight_bound(params, alpha, abs(end), d_last) * (1 + _SAFETY),
-                _NEG,
-            )
-        edges = [_edge_bound(params, boxes[l], boxes[l + 1]) for l in range(frames - 1)]
-        fwd = [first + node[0]]
-        for l in range(frames - 1):
-            fwd.append(_maxplus(fwd[-1], edges[l])[0] + node[l + 1])
-        bwd = [last]
-        for l in range(frames - 2, -1, -1):
-            bwd.insert(0, np.max(edges[l] + (node[l + 1] + bwd[0])[None, :], axis=1))
-        through = [f + b for f, b in zip(fwd, bwd)]
+        through = _box_bounds(params, boxes, start, end, t_end)
         upper = float(np.max(through[0]))
-        # Incumbent: Viterbi over the box centres with exact values.
-        cx = [0.5 * (b.xl + b.xh) for b in boxes]
-        ct = [0.5 * (b.tl + b.th) for b in boxes]
-        rs = [params.sensing_time * np.nan_to_num(sensing_rate(params, x), nan=-np.inf) for x in cx]
-        ok0 = np.abs(cx[0] - start) <= params.max_speed * ct[0]
-        score = np.where(ok0, connection_throughput(params, start, cx[0], ct[0]), _NEG) + rs[0]
-        backs = []
-        for l in range(frames - 1):
-            score, arg = _maxplus(score, _edge_exact(params, cx[l], ct[l], cx[l + 1], ct[l + 1]))
-            score = score + rs[l + 1]
-            backs.append(arg)
-        dl = t_end - ct[-1] - tau0
-        if end is None:
-            fin = np.where(dl >= 0, toward_user_throughput(params, cx[-1], dl), _NEG)
-        else:
-            fin = np.where(
-                (dl >= 0) & (np.abs(cx[-1] - end) <= params.max_speed * np.maximum(dl, 0)),
-                connection_throughput(params, cx[-1], end, np.maximum(dl, 0)),
-                _NEG,
-            )
-        total = score + fin
-        k = int(np.argmax(total))
-        if total[k] > lower:
-            lower = float(total[k])
-            idx = [k]
-            for l in range(frames - 2, -1, -1):
-                idx.insert(0, int(backs[l][idx[0]]))
-            best_x = np.array([cx[l][i] for l, i in enumerate(idx)])
-            best_t = np.array([ct[l][i] for l, i in enumerate(idx)])
+        value, cx, ct = _centre_plan(params, boxes, start, end, t_end)
+        if value > lower:
+            lower, best_x, best_t = value, cx, ct
         scale = max(abs(lower), 1.0)
         if not np.isfinite(upper) or upper - lower <= tol * scale or time.perf_counter() > deadline:
             break
-        margin = 1e-12 * scale
-        new = []
-        grow = False
-        for b, th in zip(boxes, through):
-            keep = th >= lower - margin
-            b, th = b.take(keep), th[keep]
-            split = th > lower + 0.5 * tol * scale
-            if b.size + int(split.sum()) > max_boxes:
-                # Split the most promising boxes only.
-                room = max(max_boxes - b.size, 0)
-                order = np.argsort(th)[::-1][:room]
-                split = np.zeros(b.size, dtype=bool)
-                split[order] = th[order] > lower + 0.5 * tol * scale
-            grow |= bool(np.any(split))
-            new.append(b.split(split, params.max_speed) if np.any(split) else b)
-        boxes = new
+        boxes, grow = _refine_boxes(params, boxes, through, lower, tol * scale, max_boxes)
         if not grow:
             break
     return ChainBound(
@@ -241,6 +170,105 @@ def chain_bound(
         boxes=sum(b.size for b in boxes),
         iterations=it,
     )
+
+
+def _box_bounds(
+    params: SystemParams, boxes: list[_Boxes], start: float, end: float | None, t_end: float
+) -> list[NDArray[np.float64]]:
+    """Per frame, an upper bound on every chain through each box (forward + backward pass)."""
+    tau0, frames = params.sensing_time, len(boxes)
+    node = [tau0 * sensing_rate_bound(params, b.xl, b.xh) for b in boxes]
+    b0 = boxes[0]
+    gap0 = _min_abs(b0.xl, b0.xh, start)
+    first = np.where(
+        gap0 <= params.max_speed * b0.th * (1 + 1e-12) + 1e-9,
+        flight_bound(params, abs(start), _min_abs(b0.xl, b0.xh), b0.th) * (1 + _SAFETY),
+        _NEG,
+    )
+    bl = boxes[-1]
+    d_last = t_end - bl.tl - tau0
+    alpha = _min_abs(bl.xl, bl.xh)
+    if end is None:
+        last = np.where(
+            d_last >= 0, toward_user_throughput(params, alpha, d_last) * (1 + _SAFETY), _NEG
+        )
+    else:
+        gap1 = _min_abs(bl.xl, bl.xh, end)
+        last = np.where(
+            (d_last >= 0) & (gap1 <= params.max_speed * np.maximum(d_last, 0) * (1 + 1e-12) + 1e-9),
+            flight_bound(params, alpha, abs(end), d_last) * (1 + _SAFETY),
+            _NEG,
+        )
+    edges = [_edge_bound(params, boxes[l], boxes[l + 1]) for l in range(frames - 1)]
+    fwd = [first + node[0]]
+    for l in range(frames - 1):
+        fwd.append(_maxplus(fwd[-1], edges[l])[0] + node[l + 1])
+    bwd = [last]
+    for l in range(frames - 2, -1, -1):
+        bwd.insert(0, np.max(edges[l] + (node[l + 1] + bwd[0])[None, :], axis=1))
+    return [f + b for f, b in zip(fwd, bwd)]
+
+
+def _centre_plan(
+    params: SystemParams, boxes: list[_Boxes], start: float, end: float | None, t_end: float
+) -> tuple[float, NDArray[np.float64], NDArray[np.float64]]:
+    """The best plan over the box centres (Viterbi, exact values): value, positions, starts."""
+    tau0, frames = params.sensing_time, len(boxes)
+    cx = [0.5 * (b.xl + b.xh) for b in boxes]
+    ct = [0.5 * (b.tl + b.th) for b in boxes]
+    rs = [params.sensing_time * np.nan_to_num(sensing_rate(params, x), nan=-np.inf) for x in cx]
+    ok0 = np.abs(cx[0] - start) <= params.max_speed * ct[0]
+    score = np.where(ok0, connection_throughput(params, start, cx[0], ct[0]), _NEG) + rs[0]
+    backs = []
+    for l in range(frames - 1):
+        score, arg = _maxplus(score, _edge_exact(params, cx[l], ct[l], cx[l + 1], ct[l + 1]))
+        score = score + rs[l + 1]
+        backs.append(arg)
+    dl = t_end - ct[-1] - tau0
+    if end is None:
+        fin = np.where(dl >= 0, toward_user_throughput(params, cx[-1], dl), _NEG)
+    else:
+        fin = np.where(
+            (dl >= 0) & (np.abs(cx[-1] - end) <= params.max_speed * np.maximum(dl, 0)),
+            connection_throughput(params, cx[-1], end, np.maximum(dl, 0)),
+            _NEG,
+        )
+    total = score + fin
+    k = int(np.argmax(total))
+    idx = [k]
+    for l in range(frames - 2, -1, -1):
+        idx.insert(0, int(backs[l][idx[0]]))
+    plan_x = np.array([cx[l][i] for l, i in enumerate(idx)])
+    plan_t = np.array([ct[l][i] for l, i in enumerate(idx)])
+    return float(total[k]), plan_x, plan_t
+
+
+def _refine_boxes(
+    params: SystemParams,
+    boxes: list[_Boxes],
+    through: list[NDArray[np.float64]],
+    lower: float,
+    tol_abs: float,
+    max_boxes: int,
+) -> tuple[list[_Boxes], bool]:
+    """Drop the boxes below ``lower``, halve those above it by more than ``tol_abs / 2``
+    (the most promising first, up to ``max_boxes`` per frame); whether any was halved."""
+    margin = 1e-12 * max(abs(lower), 1.0)
+    new = []
+    grow = False
+    for b, th in zip(boxes, through):
+        keep = th >= lower - margin
+        b, th = b.take(keep), th[keep]
+        split = th > lower + 0.5 * tol_abs
+        if b.size + int(split.sum()) > max_boxes:
+            # Split the most promising boxes only.
+            room = max(max_boxes - b.size, 0)
+            order = np.argsort(th)[::-1][:room]
+            split = np.zeros(b.size, dtype=bool)
+            split[order] = th[order] > lower + 0.5 * tol_abs
+        grow |= bool(np.any(split))
+        new.append(b.split(split, params.max_speed) if np.any(split) else b)
+    return new, grow
 
 
 def _head_one_values(
