@@ -106,156 +106,175 @@ def check_claims(results: Mapping[str, Any]) -> list[Claim]:
     list of Claim
         In the order of the paper's Section IV.
     """
-    claims: list[Claim] = []
-    sweeps = {k: r for k, r in results.items() if k in ("2a", "2b", "2c", "3")}
-    if sweeps:
-        gaps, opt_gaps = [], []
-        for res in sweeps.values():
-            by_point: dict[Any, dict[str, float]] = {}
-            for r in res.rows:
-                if r["status"] == "ok":
-                    point = tuple(r[f] for f in SystemParams.field_names())
-                    by_point.setdefault(point, {})[r["scheme"]] = r["average_rate"]
-            for rates in by_point.values():
-                if "proposed" in rates and "upper-bound" in rates:
-                    gaps.append((rates["upper-bound"] - rates["proposed"]) / rates["upper-bound"])
-                if "proposed" in rates and "optimal" in rates:
-                    opt_gaps.append((rates["optimal"] - rates["proposed"]) / rates["optimal"])
-        if gaps:
-            g = np.array(gaps)
-            far = int(np.sum(g >= 0.05))
-            extra = (
-                f"; Proposed is below the certified optimum by at most "
-                f"{100 * max(opt_gaps):.3f}% (median {100 * float(np.median(opt_gaps)):.4f}%), "
-                "so what separates it from the bound is the cost of x(0) = x_I, x(T) = x_F"
-                if opt_gaps
-                else ""
-            )
-            claims.append(
-                Claim(
-                    "Proposed is close to the upper bound (within 5%)",
-                    ", ".join(sorted(sweeps)),
-                    "yes" if far == 0 else ("no" if far == g.size else "mixed"),
-                    f"over {g.size} points, (UB - Proposed)/UB is at most {100 * np.max(g):.2f}% "
-                    f"(median {100 * float(np.median(g)):.2f}%)"
-                    + (f", 5% or more at {far} point(s)" if far else "")
-                    + extra,
-                )
-            )
+    found: list[Claim | None] = [_close_to_bound_claim(results)]
     fig = results.get("2a")
     if fig is not None:
-        gammas = values(fig, "gain_threshold")
-        curves = []
-        for gm in gammas:
-            tf, gain = paired(fig, "proposed", "precoder-only", "frame_length", gain_threshold=gm)
-            curves.append((_gamma(gm), (1 / tf)[::-1], gain[::-1]))  # frequency ascending
-        claim = trend_claim(
-            'Gain over "Optimal precoder only" grows as the sensing frequency falls',
-            "2a",
-            curves,
-            "Hz",
-            "Proposed - Optimal precoder only",
-            increasing_x=False,
-        )
-        if claim is not None:
-            claims.append(claim)
-        verdicts, parts, points = [], [], 0
-        for gm in gammas:
-            tf, adv = paired(fig, "proposed", "time-division", "frame_length", gain_threshold=gm)
-            if tf.size == 0:
-                continue
-            tf_td, td = curve(fig, "time-division", "frame_length", gain_threshold=gm)
-            rel = adv / td[np.searchsorted(tf_td, tf)]
-            points += tf.size
-            wins = adv > FLAT
-            verdicts.append("yes" if np.all(wins) else ("no" if not np.any(wins) else "mixed"))
-            low = int(np.argmin(adv))
-            # tf ascending: index 0 is the highest sensing frequency
-            text = (
-                f"{_gamma(gm)}: +{adv[0]:.3f} ({100 * rel[0]:.0f}%) at {short_number(1 / tf[0])} Hz, "
-                f"smallest {adv[low]:+.3f} ({100 * rel[low]:.0f}%) at {short_number(1 / tf[low])} Hz"
-            )
-            if not np.all(wins):
-                text += f", not ahead at {int(np.sum(~wins))} point(s)"
-            parts.append(text)
-        if verdicts:
-            claims.append(
-                Claim(
-                    'Proposed beats "Time division" at high sensing frequency',
-                    "2a",
-                    combine_verdicts(verdicts),
-                    f"Proposed - Time division [bit/s/Hz] at all {points} points: "
-                    + "; ".join(parts),
-                )
-            )
-        if len(gammas) >= 2:
-            curves = []
-            for g_lo, g_hi in zip(gammas, gammas[1:]):
-                tf_lo, lo = curve(fig, "proposed", "frame_length", gain_threshold=g_lo)
-                tf_hi, hi_ = curve(fig, "proposed", "frame_length", gain_threshold=g_hi)
-                common, i_lo, i_hi = np.intersect1d(tf_lo, tf_hi, return_indices=True)
-                freq = 1 / common[::-1]
-                curves.append((f"Γ̃ {g_lo:g} to {g_hi:g}", freq, (lo[i_lo] - hi_[i_hi])[::-1]))
-            claim = trend_claim(
-                "Higher Γ̃ hurts more at high sensing frequency",
-                "2a",
-                curves,
-                "Hz",
-                "Loss of Proposed as Γ̃ steps up",
-                increasing_x=True,
-            )
-            if claim is not None:
-                claims.append(claim)
+        found += [_frequency_gain_claim(fig), _time_division_claim(fig), _gamma_cost_claim(fig)]
     fig = results.get("2b")
     if fig is not None:
-        claim = _degrades_faster(fig)
-        if claim is not None:
-            claims.append(claim)
+        found.append(_degrades_faster(fig))
     fig = results.get("2c")
-    if fig is not None and len(values(fig, "gain_threshold")) >= 2:
-        curves = [
-            curve(fig, "proposed", "target_distance", gain_threshold=g)
-            for g in values(fig, "gain_threshold")
-        ]
-        d = curves[0][0]
-        if all(np.array_equal(c[0], d) for c in curves) and d.size:
-            rates = np.array([c[1] for c in curves])
-            spread = (rates.max(axis=0) - rates.min(axis=0)) / rates.mean(axis=0)
-            near = d <= 100
-            far = int(np.argmax(spread))
-            if np.any(near):
-                close = (spread[near] < 0.01) & (spread[near] < 0.2 * spread[far])
-                claims.append(
-                    Claim(
-                        "For D below about 100 m the rates under different Γ̃ almost coincide",
-                        "2c",
-                        "yes" if np.all(close) else ("no" if not np.any(close) else "mixed"),
-                        "spread (max - min)/mean of Proposed across Γ̃: "
-                        + ", ".join(
-                            f"{100 * s:.2f}% at D = {short_number(x)} m"
-                            for x, s in zip(d[near], spread[near])
-                        )
-                        + f" (coinciding: below 1% and below a fifth of the largest spread, "
-                        f"{100 * spread[far]:.1f}% at D = {short_number(d[far])} m)",
-                    )
-                )
+    if fig is not None:
+        found.append(_near_distance_claim(fig))
     fig = results.get("3")
     if fig is not None:
-        curves = [
-            (_gamma(gm), *paired(fig, "proposed", "precoder-only", "max_speed", gain_threshold=gm))
-            for gm in values(fig, "gain_threshold")
-        ]
-        claim = trend_claim(
-            'Gain over "Optimal precoder only" grows with V_max',
-            "3",
-            curves,
-            "m/s",
-            "Proposed - Optimal precoder only",
-            increasing_x=True,
+        found.append(_speed_gain_claim(fig))
+    return [c for c in found if c is not None]
+
+
+def _close_to_bound_claim(results: Mapping[str, Any]) -> Claim | None:
+    """Proposed within 5% of the upper bound at every point of the sweeps (2a-3)."""
+    sweeps = {k: r for k, r in results.items() if k in ("2a", "2b", "2c", "3")}
+    if not sweeps:
+        return None
+    gaps, opt_gaps = [], []
+    for res in sweeps.values():
+        by_point: dict[Any, dict[str, float]] = {}
+        for r in res.rows:
+            if r["status"] == "ok":
+                point = tuple(r[f] for f in SystemParams.field_names())
+                by_point.setdefault(point, {})[r["scheme"]] = r["average_rate"]
+        for rates in by_point.values():
+            if "proposed" in rates and "upper-bound" in rates:
+                gaps.append((rates["upper-bound"] - rates["proposed"]) / rates["upper-bound"])
+            if "proposed" in rates and "optimal" in rates:
+                opt_gaps.append((rates["optimal"] - rates["proposed"]) / rates["optimal"])
+    if not gaps:
+        return None
+    g = np.array(gaps)
+    far = int(np.sum(g >= 0.05))
+    extra = (
+        f"; Proposed is below the certified optimum by at most "
+        f"{100 * max(opt_gaps):.3f}% (median {100 * float(np.median(opt_gaps)):.4f}%), "
+        "so what separates it from the bound is the cost of x(0) = x_I, x(T) = x_F"
+        if opt_gaps
+        else ""
+    )
+    return Claim(
+        "Proposed is close to the upper bound (within 5%)",
+        ", ".join(sorted(sweeps)),
+        "yes" if far == 0 else ("no" if far == g.size else "mixed"),
+        f"over {g.size} points, (UB - Proposed)/UB is at most {100 * np.max(g):.2f}% "
+        f"(median {100 * float(np.median(g)):.2f}%)"
+        + (f", 5% or more at {far} point(s)" if far else "")
+        + extra,
+    )
+
+
+def _frequency_gain_claim(fig: Any) -> Claim | None:
+    """Fig. 2a: the gain over precoder-only grows as the sensing frequency falls."""
+    curves = []
+    for gm in values(fig, "gain_threshold"):
+        tf, gain = paired(fig, "proposed", "precoder-only", "frame_length", gain_threshold=gm)
+        curves.append((_gamma(gm), (1 / tf)[::-1], gain[::-1]))  # frequency ascending
+    return trend_claim(
+        'Gain over "Optimal precoder only" grows as the sensing frequency falls',
+        "2a",
+        curves,
+        "Hz",
+        "Proposed - Optimal precoder only",
+        increasing_x=False,
+    )
+
+
+def _time_division_claim(fig: Any) -> Claim | None:
+    """Fig. 2a: Proposed ahead of time division at high sensing frequency."""
+    verdicts, parts, points = [], [], 0
+    for gm in values(fig, "gain_threshold"):
+        tf, adv = paired(fig, "proposed", "time-division", "frame_length", gain_threshold=gm)
+        if tf.size == 0:
+            continue
+        tf_td, td = curve(fig, "time-division", "frame_length", gain_threshold=gm)
+        rel = adv / td[np.searchsorted(tf_td, tf)]
+        points += tf.size
+        wins = adv > FLAT
+        verdicts.append("yes" if np.all(wins) else ("no" if not np.any(wins) else "mixed"))
+        low = int(np.argmin(adv))
+        # tf ascending: index 0 is the highest sensing frequency
+        text = (
+            f"{_gamma(gm)}: +{adv[0]:.3f} ({100 * rel[0]:.0f}%) at {short_number(1 / tf[0])} Hz, "
+            f"smallest {adv[low]:+.3f} ({100 * rel[low]:.0f}%) at {short_number(1 / tf[low])} Hz"
         )
-        if claim is not None:
-            claims.append(claim)
-    return claims
+        if not np.all(wins):
+            text += f", not ahead at {int(np.sum(~wins))} point(s)"
+        parts.append(text)
+    if not verdicts:
+        return None
+    return Claim(
+        'Proposed beats "Time division" at high sensing frequency',
+        "2a",
+        combine_verdicts(verdicts),
+        f"Proposed - Time division [bit/s/Hz] at all {points} points: " + "; ".join(parts),
+    )
+
+
+def _gamma_cost_claim(fig: Any) -> Claim | None:
+    """Fig. 2a: a higher threshold costs more at high sensing frequency."""
+    gammas = values(fig, "gain_threshold")
+    if len(gammas) < 2:
+        return None
+    curves = []
+    for g_lo, g_hi in zip(gammas, gammas[1:]):
+        tf_lo, lo = curve(fig, "proposed", "frame_length", gain_threshold=g_lo)
+        tf_hi, hi_ = curve(fig, "proposed", "frame_length", gain_threshold=g_hi)
+        common, i_lo, i_hi = np.intersect1d(tf_lo, tf_hi, return_indices=True)
+        freq = 1 / common[::-1]
+        curves.append((f"Γ̃ {g_lo:g} to {g_hi:g}", freq, (lo[i_lo] - hi_[i_hi])[::-1]))
+    return trend_claim(
+        "Higher Γ̃ hurts more at high sensing frequency",
+        "2a",
+        curves,
+        "Hz",
+        "Loss of Proposed as Γ̃ steps up",
+        increasing_x=True,
+    )
+
+
+def _near_distance_claim(fig: Any) -> Claim | None:
+    """Fig. 2c: for a target nearer than about 100 m the thresholds' curves coincide."""
+    if len(values(fig, "gain_threshold")) < 2:
+        return None
+    curves = [
+        curve(fig, "proposed", "target_distance", gain_threshold=g)
+        for g in values(fig, "gain_threshold")
+    ]
+    d = curves[0][0]
+    if not (all(np.array_equal(c[0], d) for c in curves) and d.size):
+        return None
+    rates = np.array([c[1] for c in curves])
+    spread = (rates.max(axis=0) - rates.min(axis=0)) / rates.mean(axis=0)
+    near = d <= 100
+    far = int(np.argmax(spread))
+    if not np.any(near):
+        return None
+    close = (spread[near] < 0.01) & (spread[near] < 0.2 * spread[far])
+    return Claim(
+        "For D below about 100 m the rates under different Γ̃ almost coincide",
+        "2c",
+        "yes" if np.all(close) else ("no" if not np.any(close) else "mixed"),
+        "spread (max - min)/mean of Proposed across Γ̃: "
+        + ", ".join(
+            f"{100 * s:.2f}% at D = {short_number(x)} m" for x, s in zip(d[near], spread[near])
+        )
+        + f" (coinciding: below 1% and below a fifth of the largest spread, "
+        f"{100 * spread[far]:.1f}% at D = {short_number(d[far])} m)",
+    )
+
+
+def _speed_gain_claim(fig: Any) -> Claim | None:
+    """Fig. 3: the gain over precoder-only grows with the top speed."""
+    curves = [
+        (_gamma(gm), *paired(fig, "proposed", "precoder-only", "max_speed", gain_threshold=gm))
+        for gm in values(fig, "gain_threshold")
+    ]
+    return trend_claim(
+        'Gain over "Optimal precoder only" grows with V_max',
+        "3",
+        curves,
+        "m/s",
+        "Proposed - Optimal precoder only",
+        increasing_x=True,
+    )
 
 
 def _base_value(result: Any, name: str = "gain_threshold") -> Any:
