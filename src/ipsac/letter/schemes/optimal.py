@@ -171,12 +171,9 @@ def optimal(
         ``certify_time`` runs out first, the certificate reports the gap it reached.
     certify_time : float
         Seconds the bound may keep refining its partitions (default 2; capped by
-        ``time_budget``). The first round always completes. On the defaults 2 s give
-        a gap of about 2e-6 and ``certify_time=10`` reaches ``gap_tol = 1e-6`` (7.4e-7
-        in about 7 s); with ``gap_tol=1e-5`` every point of the letter's figures gets
-        there, in at most about 110 s for the 20 s frames (``time_budget=200``;
-        ``bench/letter/bench_certificate.py``). The default is kept short because sweeps and
-        figures solve many scenarios.
+        ``time_budget``). The first round always completes. The gap reached in a
+        given time is measured by ``bench/letter/bench_certificate.py``; the default is
+        kept short because sweeps and figures solve many scenarios.
     memory_budget, time_budget : float
         Bytes (default 2e9) and seconds (default 60) the lattice DP may use (the
         lattice is coarsened to fit) and seconds the whole solve aims at. A scenario
@@ -199,22 +196,7 @@ def optimal(
     t_start = time.perf_counter()
     if not free_endpoints:
         sensing_windows(params)  # raises InfeasibleError with the reason
-    dp: DPResult | None = None
-    status = "ok"
-    try:
-        dp = dp_solve(
-            params,
-            time_step,
-            free_endpoints=free_endpoints,
-            memory_budget=memory_budget,
-            time_budget=0.5 * time_budget,
-        )
-    except ParameterError as exc:
-        if "budget" not in str(exc):
-            raise
-        status = "over budget"
-    except InfeasibleError:
-        status = "infeasible"  # (P3) is feasible (checked above) but not on this lattice
+    dp, status = _run_lattice(params, time_step, free_endpoints, memory_budget, time_budget)
     if dp is None and (free_endpoints or not refine):
         raise InfeasibleError(
             f"optimal: the lattice cannot resolve this scenario ({status}); "
@@ -243,24 +225,7 @@ def optimal(
             return lattice
     span = max(params.target_distance, params.altitude, 1.0)
     step = 0.5 * dp.lattice.dx if dp is not None else 0.01 * span
-    starts: list[tuple[str, NDArray[np.float64], NDArray[np.float64]]] = []
-    if dp is not None:
-        starts.append(("lattice", dp.sensing_positions, dp.sensing_starts))
-    p_xs, p_ts = proposed_plan(params)
-    starts.append(("proposed", p_xs, p_ts))
-    best = None
-    rounds = 0
-    for name, xs0, ts0 in starts:
-        # Multi-start: the pattern search is local; refine the Proposed plan too when
-        # it starts better than the refined lattice plan (or when there is no lattice).
-        v0 = plan_throughput(params, xs0, ts0, params.x_start, params.x_end)
-        if best is not None and v0 <= best[2]:
-            continue
-        xs, ts, value, r = refine_plan(params, xs0, ts0, params.x_start, params.x_end, step=step)
-        rounds += r
-        if best is None or value > best[2]:
-            best = (xs, ts, value, name)
-    xs, ts, value, name = best
+    xs, ts, name, rounds = _multi_start(params, dp, step)
     info.update(refined=True, refine_rounds=rounds, refined_from=name)
     sol = plan_solution(
         params, "optimal", xs, ts, start=params.x_start, end=params.x_end, info=info
@@ -275,3 +240,55 @@ def optimal(
 
     deadline = min(t_start + time_budget, time.perf_counter() + certify_time)
     return certify_solution(sol, gap_tol=gap_tol, deadline=deadline, refine=polish)
+
+
+def _run_lattice(
+    params: SystemParams,
+    time_step: float | None,
+    free_endpoints: bool,
+    memory_budget: float,
+    time_budget: float,
+) -> tuple[DPResult | None, str]:
+    """The lattice DP with half of the time budget, and its status (``"ok"``,
+    ``"over budget"``, ``"infeasible"``: (P3) feasible but not on this lattice)."""
+    try:
+        dp = dp_solve(
+            params,
+            time_step,
+            free_endpoints=free_endpoints,
+            memory_budget=memory_budget,
+            time_budget=0.5 * time_budget,
+        )
+    except ParameterError as exc:
+        if "budget" not in str(exc):
+            raise
+        return None, "over budget"
+    except InfeasibleError:
+        return None, "infeasible"
+    return dp, "ok"
+
+
+def _multi_start(
+    params: SystemParams, dp: DPResult | None, step: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], str, int]:
+    """The best refined plan from the lattice's and the Proposed plan: positions, starts,
+    the start's name and the refinement rounds spent."""
+    starts: list[tuple[str, NDArray[np.float64], NDArray[np.float64]]] = []
+    if dp is not None:
+        starts.append(("lattice", dp.sensing_positions, dp.sensing_starts))
+    p_xs, p_ts = proposed_plan(params)
+    starts.append(("proposed", p_xs, p_ts))
+    best: tuple[NDArray[np.float64], NDArray[np.float64], float, str] | None = None
+    rounds = 0
+    for name, xs0, ts0 in starts:
+        # Multi-start: the pattern search is local; refine the Proposed plan too when
+        # it starts better than the refined lattice plan (or when there is no lattice).
+        v0 = plan_throughput(params, xs0, ts0, params.x_start, params.x_end)
+        if best is not None and v0 <= best[2]:
+            continue
+        xs, ts, value, r = refine_plan(params, xs0, ts0, params.x_start, params.x_end, step=step)
+        rounds += r
+        if best is None or value > best[2]:
+            best = (xs, ts, value, name)
+    assert best is not None  # the Proposed start is always refined when nothing is better
+    return best[0], best[1], best[3], rounds
