@@ -125,6 +125,7 @@ def _same_path(a: Solution, b: Solution, t0: float, t1: float) -> bool:
 def _draw_trajectory(
     ax: Axes, sols: Sequence[Solution], frames: tuple[int, int] | None, legend: bool | str = True
 ) -> None:
+    """Draw every solution's ``x(t)`` over the window of ``frames``, with its hovers."""
     t0, t1 = _window(sols[0], frames)
     p = sols[0].params
     labels, lows, highs = [], [0.0, p.target_distance], [0.0, p.target_distance]
@@ -153,48 +154,73 @@ def _draw_trajectory(
             solid_capstyle="butt",
             dash_capstyle="butt",
         )
-        hov = [s for s in sol.sensing if s.end > t0 and s.start < t1]
-        if hov:
-            mid = np.clip([0.5 * (s.start + s.end) for s in hov], t0, t1)
-            pos = np.array([s.position for s in hov])
-            # A thick tick shows the hover itself; the marker makes it visible at any zoom.
-            ax.hlines(
-                pos,
-                [max(s.start, t0) for s in hov],
-                [min(s.end, t1) for s in hov],
-                colors=st["color"],
-                linewidth=3.0,
-                zorder=3,
-            )
-            ax.plot(
-                mid,
-                pos,
-                linestyle="none",
-                marker=st["marker"],
-                markerfacecolor="none",
-                markeredgecolor=st["color"],
-                markersize=st["markersize"] if len(hov) <= 20 else 3,
-                markeredgewidth=0.9,
-                zorder=3.5 + 0.1 * st["zorder"],
-                clip_on=False,
-            )
+        _draw_hovers(ax, sol, st, t0, t1)
         if sol.free_endpoints:
-            for te, ha, dx in ((0.0, "left", 6), (p.duration, "right", -6)):
-                if t0 <= te <= t1:
-                    ax.annotate(
-                        "free\nendpoint",
-                        xy=(te, float(sol.position(te))),
-                        xytext=(dx, -14),
-                        textcoords="offset points",
-                        ha=ha,
-                        va="top",
-                        fontsize=6,
-                        color=st["color"],
-                        arrowprops={"arrowstyle": "-", "color": st["color"], "linewidth": 0.5},
-                    )
+            _mark_free_endpoints(ax, sol, st, t0, t1)
+    _draw_frame(ax, p, t0, t1, frames, min(lows), max(highs))
+    if legend:
+        _trajectory_legend(ax, sols, labels, legend)
+
+
+def _draw_hovers(ax: Axes, sol: Solution, st: dict[str, Any], t0: float, t1: float) -> None:
+    """A thick tick for each sensing hover inside ``[t0, t1]`` and a marker at its middle."""
+    hov = [s for s in sol.sensing if s.end > t0 and s.start < t1]
+    if not hov:
+        return
+    mid = np.clip([0.5 * (s.start + s.end) for s in hov], t0, t1)
+    pos = np.array([s.position for s in hov])
+    # A thick tick shows the hover itself; the marker makes it visible at any zoom.
+    ax.hlines(
+        pos,
+        [max(s.start, t0) for s in hov],
+        [min(s.end, t1) for s in hov],
+        colors=st["color"],
+        linewidth=3.0,
+        zorder=3,
+    )
+    ax.plot(
+        mid,
+        pos,
+        linestyle="none",
+        marker=st["marker"],
+        markerfacecolor="none",
+        markeredgecolor=st["color"],
+        markersize=st["markersize"] if len(hov) <= 20 else 3,
+        markeredgewidth=0.9,
+        zorder=3.5 + 0.1 * st["zorder"],
+        clip_on=False,
+    )
+
+
+def _mark_free_endpoints(ax: Axes, sol: Solution, st: dict[str, Any], t0: float, t1: float) -> None:
+    """Annotate ``x(0)`` and ``x(T)`` of a free-endpoint solution where they are in view."""
+    for te, ha, dx in ((0.0, "left", 6), (sol.params.duration, "right", -6)):
+        if t0 <= te <= t1:
+            ax.annotate(
+                "free\nendpoint",
+                xy=(te, float(sol.position(te))),
+                xytext=(dx, -14),
+                textcoords="offset points",
+                ha=ha,
+                va="top",
+                fontsize=6,
+                color=st["color"],
+                arrowprops={"arrowstyle": "-", "color": st["color"], "linewidth": 0.5},
+            )
+
+
+def _draw_frame(
+    ax: Axes,
+    p: Any,
+    t0: float,
+    t1: float,
+    frames: tuple[int, int] | None,
+    lo: float,
+    hi: float,
+) -> None:
+    """User and target lines, limits ``[lo, hi]`` padded, frame boundaries and axis labels."""
     ax.axhline(0.0, color="0.35", linestyle="--", linewidth=0.7, zorder=1)
     ax.axhline(p.target_distance, color="0.35", linestyle="--", linewidth=0.7, zorder=1)
-    lo, hi = min(lows), max(highs)
     pad = 0.09 * max(hi - lo, p.altitude)
     ax.set_ylim(lo - pad, hi + pad)  # room for the labels and the markers on the lines
     trans = ax.get_yaxis_transform()
@@ -215,46 +241,51 @@ def _draw_trajectory(
     ax.set_xlim(t0, t1)
     ax.set_xlabel("Time $t$ [s]")
     ax.set_ylabel("UAV position $x$ [m]")
-    if legend:
-        handles = []
-        for sol, label in zip(sols, labels):
-            st = _trajectory_style(sol.scheme, alone=len(sols) == 1)
-            handles.append(
-                Line2D(
-                    [],
-                    [],
-                    color=st["color"],
-                    linestyle=st["linestyle"],
-                    linewidth=st["linewidth"],
-                    marker=st["marker"],
-                    markersize=st["markersize"],
-                    markerfacecolor="none",
-                    label=label,
-                )
-            )
+
+
+def _trajectory_legend(
+    ax: Axes, sols: Sequence[Solution], labels: Sequence[str], legend: bool | str
+) -> None:
+    """One legend entry per scheme plus the sensing marker (``"below"``: under the axes)."""
+    handles = []
+    for sol, label in zip(sols, labels):
+        st = _trajectory_style(sol.scheme, alone=len(sols) == 1)
         handles.append(
             Line2D(
                 [],
                 [],
-                color="0.3",
-                linestyle="none",
-                marker="o",
-                markersize=5,
+                color=st["color"],
+                linestyle=st["linestyle"],
+                linewidth=st["linewidth"],
+                marker=st["marker"],
+                markersize=st["markersize"],
                 markerfacecolor="none",
-                label=r"marker: sensing ($\tau_0$ hover)",
+                label=label,
             )
         )
-        if legend == "below":
-            ax.legend(
-                handles=handles,
-                loc="upper center",
-                bbox_to_anchor=(0.5, 0.0),
-                bbox_transform=below_axes(ax),
-                ncols=1 if any(len(h.get_label()) > 30 for h in handles) else 2,
-                borderaxespad=0.0,
-            )
-        else:
-            ax.legend(handles=handles, loc="best", ncols=1 if len(handles) <= 3 else 2)
+    handles.append(
+        Line2D(
+            [],
+            [],
+            color="0.3",
+            linestyle="none",
+            marker="o",
+            markersize=5,
+            markerfacecolor="none",
+            label=r"marker: sensing ($\tau_0$ hover)",
+        )
+    )
+    if legend == "below":
+        ax.legend(
+            handles=handles,
+            loc="upper center",
+            bbox_to_anchor=(0.5, 0.0),
+            bbox_transform=below_axes(ax),
+            ncols=1 if any(len(h.get_label()) > 30 for h in handles) else 2,
+            borderaxespad=0.0,
+        )
+    else:
+        ax.legend(handles=handles, loc="best", ncols=1 if len(handles) <= 3 else 2)
 
 
 def plot_trajectory(
