@@ -130,6 +130,17 @@ class SystemParams(ParameterSet):
 
     # ------------------------------------------------------------------ validation
     def __post_init__(self) -> None:
+        self._check_antennas()
+        self._check_reals()
+        self._check_endpoints()
+        self._check_frames()
+        if self.array not in ARRAY_ORIENTATIONS:
+            raise ParameterError(
+                f"array: got {self.array!r}; must be one of {', '.join(ARRAY_ORIENTATIONS)}"
+            )
+
+    def _check_antennas(self) -> None:
+        """``antennas``: an integer (an integral float is accepted) within its bounds."""
         m = self.antennas
         if isinstance(m, bool) or not isinstance(m, numbers.Integral):
             if _is_real(m) and math.isfinite(m) and float(m).is_integer():
@@ -142,6 +153,8 @@ class SystemParams(ParameterSet):
                 f"antennas: got {self.antennas}; must be an integer in [1, {BOUNDS['antennas'][1]}]"
             )
 
+    def _check_reals(self) -> None:
+        """The real-valued fields: real, finite, positive where they must be, in range."""
         positive = (
             "altitude",
             "max_power",
@@ -174,6 +187,9 @@ class SystemParams(ParameterSet):
             )
         if self.gain_threshold < 0:
             raise ParameterError(f"gain_threshold: got {self.gain_threshold!r}; must be >= 0")
+
+    def _check_endpoints(self) -> None:
+        """``start`` and ``end``: None (= target_distance) or a finite position in range."""
         for name in ("start", "end"):
             value = getattr(self, name)
             if value is None:
@@ -184,6 +200,9 @@ class SystemParams(ParameterSet):
                 )
             object.__setattr__(self, name, float(value))
             _check_range(name, float(value), open_low=False)
+
+    def _check_frames(self) -> None:
+        """``tau0 <= T_f`` and ``T = L T_f`` with an integer ``1 <= L <= MAX_FRAMES``."""
         if self.sensing_time > self.frame_length:
             raise ParameterError(
                 f"sensing_time: got {self.sensing_time!r}; must be <= frame_length "
@@ -200,10 +219,6 @@ class SystemParams(ParameterSet):
             raise ParameterError(
                 f"duration: T / T_f = {self.duration!r} / {self.frame_length!r} gives "
                 f"{round(ratio)} frames; at most {MAX_FRAMES} are allowed"
-            )
-        if self.array not in ARRAY_ORIENTATIONS:
-            raise ParameterError(
-                f"array: got {self.array!r}; must be one of {', '.join(ARRAY_ORIENTATIONS)}"
             )
 
     # ----------------------------------------------------------- derived quantities
