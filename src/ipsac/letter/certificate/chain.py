@@ -403,33 +403,9 @@ def head_two_bound(
     Y = np.linspace(ay, by, 65)
     X2 = np.linspace(a2, b2, 65)
     x1l, x1h, yl, yh, x2l, x2h = X1[:-1], X1[1:], Y[:-1], Y[1:], X2[:-1], X2[1:]
-    ax0 = abs(x0)
     lower, upper = incumbent, np.inf
     for _ in range(max_iter):
-        n1 = tau0 * sensing_rate_bound(params, x1l, x1h)
-        n2 = tau0 * sensing_rate_bound(params, x2l, x2h)
-        al1, aly, al2 = _min_abs(x1l, x1h), _min_abs(yl, yh), _min_abs(x2l, x2h)
-        d01l, d01h = _min_abs(x1l, x1h, x0) / v, _far(x1l, x1h, x0) / v
-        g1y, s1y = _pair_gap(x1l[:, None], x1h[:, None], yl[None, :], yh[None, :])
-        d1yl, d1yh = g1y / v, s1y / v
-        ok1 = d01l[:, None] + d1yl <= fly * (1 + 1e-12) + 1e-12
-        va = flight_bound(params, ax0, al1, np.minimum(d01h, fly))[:, None] + flight_bound(
-            params, al1[:, None], aly[None, :], np.maximum(fly - d01l, 0.0)[:, None]
-        )
-        vb = flight_bound(params, ax0, al1[:, None], np.maximum(fly - d1yl, 0.0)) + flight_bound(
-            params, al1[:, None], aly[None, :], np.minimum(d1yh, fly)
-        )
-        e1 = np.where(ok1, np.maximum(va, vb) * (1 + _SAFETY) + n1[:, None], _NEG)  # (N1, NY)
-        gy2, sy2 = _pair_gap(yl[:, None], yh[:, None], x2l[None, :], x2h[None, :])
-        dy2l, dy2h = gy2 / v, sy2 / v
-        ok2 = dy2l <= fly * (1 + 1e-12) + 1e-12
-        wa = flight_bound(
-            params, aly[:, None], al2[None, :], np.minimum(dy2h, fly)
-        ) + toward_user_throughput(
-            params, np.broadcast_to(al2[None, :], dy2l.shape), np.maximum(fly - dy2l, 0.0)
-        )
-        wb = flight_bound(params, aly[:, None], al2[None, :], np.full(dy2l.shape, fly))
-        e2 = np.where(ok2, np.maximum(wa, wb) * (1 + _SAFETY) + n2[None, :], _NEG)  # (NY, N2)
+        e1, e2 = _head_two_stages(params, x0, x1l, x1h, yl, yh, x2l, x2h)
         best1 = np.max(e1, axis=0)  # over x1, per y
         best2 = np.max(e2, axis=1)  # over x2, per y
         thr_y = best1 + best2
@@ -439,24 +415,80 @@ def head_two_bound(
         scale = max(abs(lower), 1.0)
         if upper - lower <= tol * scale or time.perf_counter() > deadline:
             break
-        new = []
-        for l_, h_, thr in ((x1l, x1h, thr_1), (yl, yh, thr_y), (x2l, x2h, thr_2)):
-            keep = thr >= lower - 1e-12 * scale
-            split = keep & (thr > lower + 0.5 * tol * scale)
-            if keep.sum() + split.sum() > max_intervals:
-                order = np.argsort(thr)[::-1]
-                room = max(max_intervals - int(keep.sum()), 0)
-                chosen = np.zeros_like(split)
-                chosen[order[:room]] = True
-                split &= chosen
-            k = keep & ~split
-            m = 0.5 * (l_[split] + h_[split])
-            new.append(
-                (np.concatenate([l_[k], l_[split], m]), np.concatenate([h_[k], m, h_[split]]))
-            )
+        new = [
+            _prune_halve(l_, h_, thr, lower, tol * scale, max_intervals)
+            for l_, h_, thr in ((x1l, x1h, thr_1), (yl, yh, thr_y), (x2l, x2h, thr_2))
+        ]
         if all(n[0].size == o.size for n, o in zip(new, (x1l, yl, x2l))) and not any(
             np.any(n[0] != o) for n, o in zip(new, (x1l, yl, x2l))
         ):
             break
         (x1l, x1h), (yl, yh), (x2l, x2h) = new
     return lower, max(upper, lower)
+
+
+def _head_two_stages(
+    params: SystemParams,
+    x0: float,
+    x1l: NDArray[np.float64],
+    x1h: NDArray[np.float64],
+    yl: NDArray[np.float64],
+    yh: NDArray[np.float64],
+    x2l: NDArray[np.float64],
+    x2h: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Interval bounds of ``Head(2)``'s two frames: ``e1`` (N1, NY) over (first sensing
+    position, position at ``T_f``) and ``e2`` (NY, N2) over (that position, second
+    sensing position), each at the larger of its two vertex instants."""
+    v, tau0 = params.max_speed, params.sensing_time
+    fly = params.frame_length - tau0
+    ax0 = abs(x0)
+    n1 = tau0 * sensing_rate_bound(params, x1l, x1h)
+    n2 = tau0 * sensing_rate_bound(params, x2l, x2h)
+    al1, aly, al2 = _min_abs(x1l, x1h), _min_abs(yl, yh), _min_abs(x2l, x2h)
+    d01l, d01h = _min_abs(x1l, x1h, x0) / v, _far(x1l, x1h, x0) / v
+    g1y, s1y = _pair_gap(x1l[:, None], x1h[:, None], yl[None, :], yh[None, :])
+    d1yl, d1yh = g1y / v, s1y / v
+    ok1 = d01l[:, None] + d1yl <= fly * (1 + 1e-12) + 1e-12
+    va = flight_bound(params, ax0, al1, np.minimum(d01h, fly))[:, None] + flight_bound(
+        params, al1[:, None], aly[None, :], np.maximum(fly - d01l, 0.0)[:, None]
+    )
+    vb = flight_bound(params, ax0, al1[:, None], np.maximum(fly - d1yl, 0.0)) + flight_bound(
+        params, al1[:, None], aly[None, :], np.minimum(d1yh, fly)
+    )
+    e1 = np.where(ok1, np.maximum(va, vb) * (1 + _SAFETY) + n1[:, None], _NEG)
+    gy2, sy2 = _pair_gap(yl[:, None], yh[:, None], x2l[None, :], x2h[None, :])
+    dy2l, dy2h = gy2 / v, sy2 / v
+    ok2 = dy2l <= fly * (1 + 1e-12) + 1e-12
+    wa = flight_bound(
+        params, aly[:, None], al2[None, :], np.minimum(dy2h, fly)
+    ) + toward_user_throughput(
+        params, np.broadcast_to(al2[None, :], dy2l.shape), np.maximum(fly - dy2l, 0.0)
+    )
+    wb = flight_bound(params, aly[:, None], al2[None, :], np.full(dy2l.shape, fly))
+    e2 = np.where(ok2, np.maximum(wa, wb) * (1 + _SAFETY) + n2[None, :], _NEG)
+    return e1, e2
+
+
+def _prune_halve(
+    lo: NDArray[np.float64],
+    hi: NDArray[np.float64],
+    thr: NDArray[np.float64],
+    lower: float,
+    tol_abs: float,
+    max_intervals: int,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Drop the intervals below ``lower``, halve those above it by more than
+    ``tol_abs / 2`` (the highest first, up to ``max_intervals`` in all)."""
+    scale = max(abs(lower), 1.0)
+    keep = thr >= lower - 1e-12 * scale
+    split = keep & (thr > lower + 0.5 * tol_abs)
+    if keep.sum() + split.sum() > max_intervals:
+        order = np.argsort(thr)[::-1]
+        room = max(max_intervals - int(keep.sum()), 0)
+        chosen = np.zeros_like(split)
+        chosen[order[:room]] = True
+        split &= chosen
+    k = keep & ~split
+    m = 0.5 * (lo[split] + hi[split])
+    return np.concatenate([lo[k], lo[split], m]), np.concatenate([hi[k], m, hi[split]])
