@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -332,42 +333,17 @@ def dp_solve(
     full = _run_frame(lat, rw, eye, 0)
     W, W_prev = full.last, full.before_last  # (N, N): start cell -> end cell
 
-    # Frame 1 values over its end cell, and frame L's value as a function of its start cell.
-    if free_endpoints:
-        start_vals = np.max(W, axis=0)
-        end_vals = np.max(W, axis=1)
-    else:
-        e_init, e_first = _entry(params, lat, params.x_start)
-        if L == 1:
-            run = _run_frame(lat, rw, e_init[None], e_first)
-            i_end, term = _exit(params, lat, params.x_end)
-            value = run.last[0, i_end] if i_end is not None else np.max(run.before_last[0] + term)
-            start_vals = end_vals = None
-        else:
-            start_vals = _run_frame(lat, rw, e_init[None], e_first).last[0]
-            i_end, term = _exit(params, lat, params.x_end)
-            end_vals = W[:, i_end] if i_end is not None else np.max(W_prev + term[None], axis=1)
-
-    if start_vals is not None:
-        # Max-plus chain over frames 2..L-1 (the last frame enters through end_vals).
-        u = start_vals
-        back = np.zeros((max(L - 2, 0), N), dtype=np.intp)
-        for l in range(L - 2):  # one max-plus product per frame, vectorized over cells
-            tot = u[:, None] + W
-            back[l] = np.argmax(tot, axis=0)
-            u = tot[back[l], np.arange(N)]
-        last_mid = u + end_vals
-        value = float(np.max(last_mid)) if L > 1 else float(np.max(start_vals))
+    value, last_mid, back = _chain(params, lat, rw, W, W_prev, free_endpoints)
     if not np.isfinite(value):
         raise InfeasibleError(
             "no lattice trajectory meets the constraints (P1a)-(P1d): the "
             "scenario is infeasible or the lattice too coarse (try a smaller time_step)"
         )
-
     # Frame boundaries (cells at the end of frames 1..L-1), by backtracking.
     if L == 1:
         bounds = np.zeros(0, dtype=np.intp)
     else:
+        assert last_mid is not None and back is not None  # set by _chain for L > 1
         bounds = np.empty(L - 1, dtype=np.intp)
         bounds[-1] = int(np.argmax(last_mid))
         for l in range(L - 3, -1, -1):
@@ -381,6 +357,43 @@ def dp_solve(
         sensing_starts=s_t,
         sensing_positions=s_x,
     )
+
+
+def _chain(
+    params: SystemParams,
+    lat: Lattice,
+    rw: _Rewards,
+    W: NDArray[np.float64],
+    W_prev: NDArray[np.float64],
+    free_endpoints: bool,
+) -> tuple[float, NDArray[np.float64] | None, NDArray[np.intp] | None]:
+    """Best value over all frames by the max-plus chain of the frame matrix ``W``
+    (N, N), with the last frame's values over its start cell and the argmax table
+    (L-2, N) to backtrack the frame boundaries (both None when ``L == 1`` with ends)."""
+    L, N = params.frames, lat.size
+    # Frame 1 values over its end cell, and frame L's value as a function of its start cell.
+    if free_endpoints:
+        start_vals = np.max(W, axis=0)
+        end_vals = np.max(W, axis=1)
+    else:
+        e_init, e_first = _entry(params, lat, params.x_start)
+        i_end, term = _exit(params, lat, params.x_end)
+        if L == 1:
+            run = _run_frame(lat, rw, e_init[None], e_first)
+            value = run.last[0, i_end] if i_end is not None else np.max(run.before_last[0] + term)
+            return float(value), None, None
+        start_vals = _run_frame(lat, rw, e_init[None], e_first).last[0]
+        end_vals = W[:, i_end] if i_end is not None else np.max(W_prev + term[None], axis=1)
+    # Max-plus chain over frames 2..L-1 (the last frame enters through end_vals).
+    u = start_vals
+    back = np.zeros((max(L - 2, 0), N), dtype=np.intp)
+    for l in range(L - 2):  # one max-plus product per frame, vectorized over cells
+        tot = u[:, None] + W
+        back[l] = np.argmax(tot, axis=0)
+        u = tot[back[l], np.arange(N)]
+    last_mid = u + end_vals
+    value = float(np.max(last_mid)) if L > 1 else float(np.max(start_vals))
+    return value, last_mid, back
 
 
 def _trace(
@@ -397,7 +410,7 @@ def _trace(
     start, and backtracked together: a loop over the ``n`` steps of a frame,
     vectorized over frames.
     """
-    L, n, k, dt = params.frames, lat.steps, lat.sense_steps, lat.dt
+    L, n, dt = params.frames, lat.steps, lat.dt
     pos = lat.positions
     if free_endpoints:
         first_cell = int(np.argmax(W[:, bounds[0]])) if L > 1 else int(np.argmax(np.max(W, axis=1)))
@@ -428,40 +441,59 @@ def _trace(
         init[np.arange(cells.size), cells] = 0.0
         batches.append((on, init, 0, row))
     for batch in batches:
-        frames, init, first = batch[0], batch[1], batch[2]
-        row = batch[3] if len(batch) > 3 else np.zeros(frames.size, dtype=np.intp)
-        run = _run_frame(lat, rw, init, first, record=True)
-        cell = end_cells[frames].copy()
-        j_cur = np.full(frames.size, n)
-        open_end = cell < 0  # the last frame ending off the lattice, at x_F
-        if np.any(open_end):
-            r = row[open_end]
-            cell[open_end] = np.argmax(run.before_last[r] + term[None], axis=1)
-            grid_x[frames[open_end], n] = params.x_end
-            j_cur[open_end] = n - 1
-        sensed = np.ones(frames.size, dtype=bool)
-        for j in range(n, first, -1):  # loop over the steps of a frame; frames vectorized
-            act = j_cur == j
-            if not np.any(act):
-                continue
-            grid_x[frames[act], j] = pos[cell[act]]
-            c = np.where(sensed, run.choice_b[j, row, cell], run.choice_a[j, row, cell])
-            sense = act & sensed & (c == 3)
-            if np.any(sense):
-                f = frames[sense]
-                s_t[f] = f * params.frame_length + (j - k) * dt
-                s_x[f] = pos[cell[sense]]
-                grid_x[f[:, None], (j - k + np.arange(k + 1))[None, :]] = pos[cell[sense]][:, None]
-                j_cur[sense] = j - k
-                sensed[sense] = False
-            move = act & ~sense
-            cell = np.where(move & (c == 1), cell - 1, np.where(move & (c == 2), cell + 1, cell))
-            j_cur[move] = j - 1
-        grid_x[frames, first] = pos[cell]
-        if first == 1:
-            grid_x[frames, 0] = start_x
+        _trace_batch(params, lat, rw, batch, end_cells, term, start_x, (grid_x, s_t, s_x))
     times = np.arange(L)[:, None] * params.frame_length + np.arange(n + 1)[None] * dt
     times[:, -1] = (np.arange(L) + 1) * params.frame_length
     t = np.concatenate([times[:, :-1].ravel(), [params.duration]])
     x = np.concatenate([grid_x[:, :-1].ravel(), [grid_x[-1, -1]]])
     return t, x, s_t, s_x
+
+
+def _trace_batch(
+    params: SystemParams,
+    lat: Lattice,
+    rw: _Rewards,
+    batch: tuple[Any, ...],
+    end_cells: NDArray[np.intp],
+    term: NDArray[np.float64] | None,
+    start_x: float,
+    out: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]],
+) -> None:
+    """Re-run one batch of frames with decisions recorded and backtrack them together,
+    writing the positions on the step grid and the sensing starts and positions into
+    ``out = (grid_x (L, n + 1), s_t (L,), s_x (L,))``."""
+    grid_x, s_t, s_x = out
+    n, k, dt = lat.steps, lat.sense_steps, lat.dt
+    pos = lat.positions
+    frames, init, first = batch[0], batch[1], batch[2]
+    row = batch[3] if len(batch) > 3 else np.zeros(frames.size, dtype=np.intp)
+    run = _run_frame(lat, rw, init, first, record=True)
+    cell = end_cells[frames].copy()
+    j_cur = np.full(frames.size, n)
+    open_end = cell < 0  # the last frame ending off the lattice, at x_F
+    if np.any(open_end):
+        r = row[open_end]
+        cell[open_end] = np.argmax(run.before_last[r] + term[None], axis=1)
+        grid_x[frames[open_end], n] = params.x_end
+        j_cur[open_end] = n - 1
+    sensed = np.ones(frames.size, dtype=bool)
+    for j in range(n, first, -1):  # loop over the steps of a frame; frames vectorized
+        act = j_cur == j
+        if not np.any(act):
+            continue
+        grid_x[frames[act], j] = pos[cell[act]]
+        c = np.where(sensed, run.choice_b[j, row, cell], run.choice_a[j, row, cell])
+        sense = act & sensed & (c == 3)
+        if np.any(sense):
+            f = frames[sense]
+            s_t[f] = f * params.frame_length + (j - k) * dt
+            s_x[f] = pos[cell[sense]]
+            grid_x[f[:, None], (j - k + np.arange(k + 1))[None, :]] = pos[cell[sense]][:, None]
+            j_cur[sense] = j - k
+            sensed[sense] = False
+        move = act & ~sense
+        cell = np.where(move & (c == 1), cell - 1, np.where(move & (c == 2), cell + 1, cell))
+        j_cur[move] = j - 1
+    grid_x[frames, first] = pos[cell]
+    if first == 1:
+        grid_x[frames, 0] = start_x
