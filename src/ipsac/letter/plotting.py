@@ -281,7 +281,7 @@ def _trajectory_legend(
             loc="upper center",
             bbox_to_anchor=(0.5, 0.0),
             bbox_transform=below_axes(ax),
-            ncols=1 if any(len(h.get_label()) > 30 for h in handles) else 2,
+            ncols=1 if any(len(str(h.get_label())) > 30 for h in handles) else 2,
             borderaxespad=0.0,
         )
     else:

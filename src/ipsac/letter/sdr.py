@@ -19,6 +19,7 @@ import time
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -215,7 +216,7 @@ def _hermitian_basis(r: int) -> list[NDArray[np.complex128]]:
     return basis
 
 
-def _rank_one(w_mat: NDArray[np.complex128], matrices: Sequence[NDArray[np.complex128]]):
+def _rank_one(w_mat: NDArray[np.complex128], matrices: Sequence[NDArray[Any]]):
     """Eigenvalues (descending), numerical rank and a rank-one factor of PSD ``w_mat``."""
     evals, evecs = np.linalg.eigh(w_mat)
     evals, evecs = evals[::-1], evecs[:, ::-1]

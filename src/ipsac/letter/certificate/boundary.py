@@ -142,7 +142,7 @@ def frame_operator_bound(
     xh: NDArray[np.float64],
     *,
     keep_tensor: bool = False,
-) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+) -> tuple[NDArray[np.float64], NDArray[np.float32] | None]:
     """``F_UB[i, j] >= F(p, p')`` for every ``p in [pl_i, ph_i]``, ``p' in [pl_j, ph_j]``.
 
     ``F(p, p')`` is the best throughput [bit/Hz] of one frame flown from ``p`` (at the

@@ -18,7 +18,7 @@ import math
 from collections.abc import Callable
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from ipsac.letter.flight import connection_throughput
 from ipsac.letter.model import sensing_rate
@@ -102,9 +102,9 @@ def toward_user_throughput(
 
 def flight_bound(
     params: SystemParams,
-    alpha: NDArray[np.float64],
-    beta: NDArray[np.float64],
-    d: NDArray[np.float64],
+    alpha: ArrayLike,
+    beta: ArrayLike,
+    d: ArrayLike,
 ) -> NDArray[np.float64]:
     """``Gub(alpha, beta, d) = ∫_0^d f(max(alpha - V s, beta - V (d - s), 0)) ds`` (step 2).
 

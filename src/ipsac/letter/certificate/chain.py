@@ -102,8 +102,8 @@ def _initial_boxes(params: SystemParams, l: int, x0: float, nx: int, nt: int) ->
         return _Boxes(*(np.empty(0) for _ in range(4)))
     xs = np.linspace(lo, hi, nx + 1)
     ts = np.linspace((l - 1) * tf, l * tf - tau0, nt + 1)
-    X, T = np.meshgrid(np.arange(nx), np.arange(nt), indexing="ij")
-    X, T = X.ravel(), T.ravel()
+    gx, gt = np.meshgrid(np.arange(nx), np.arange(nt), indexing="ij")
+    X, T = gx.ravel(), gt.ravel()
     return _Boxes(xs[X], xs[X + 1], ts[T], ts[T + 1])
 
 

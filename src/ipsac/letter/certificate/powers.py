@@ -36,11 +36,11 @@ def _powers(
     """``out[l + 1] = min(T out[l], cap[l + 1])`` for ``l < k`` (``T`` the max-plus product
     with ``mat``; no cap if ``cap`` is None or past its end). With ``V*_l <= cap[l]`` pointwise each
     ``out[l]`` bounds ``V*_l``: ``V*_{l+1} <= T V*_l <= T out[l]`` (``T`` is monotone)."""
-    ncap = 0 if cap is None else len(cap)
-    out = [vec if ncap == 0 else np.minimum(vec, cap[0])]
+    caps = [] if cap is None else list(cap)
+    out = [vec if not caps else np.minimum(vec, caps[0])]
     for l in range(k):
         nxt = _maxplus_vec(out[-1], mat)
-        out.append(nxt if l + 1 >= ncap else np.minimum(nxt, cap[l + 1]))
+        out.append(nxt if l + 1 >= len(caps) else np.minimum(nxt, caps[l + 1]))
     return out
 
 

@@ -39,7 +39,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from contextlib import nullcontext
 from os import PathLike
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 from ipsac.core.errors import ParameterError
 from ipsac.core.files import atomic_text_file, atomic_write_text
@@ -60,6 +60,9 @@ from ipsac.letter.figures.specs import (
 )
 from ipsac.letter.params import SystemParams
 from ipsac.plotting.output import progress_enabled, save_png_pdf
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = [
     "FigureSpec",
@@ -140,12 +143,13 @@ def _sweep_figure(
         highlight=None if quick else default,
         vlines=spec.marks(base) if spec.marks else (),
     )
+    fig = cast("Figure", ax.figure)
     if quick:
-        stamp(ax.figure, _QUICK_STAMP)
+        stamp(fig, _QUICK_STAMP)
     try:
-        return [csv_path, *save_png_pdf(ax.figure, out, spec.stem)], result
+        return [csv_path, *save_png_pdf(fig, out, spec.stem)], result
     finally:
-        plt.close(ax.figure)
+        plt.close(fig)
 
 
 def _trajectory_figure(
@@ -191,12 +195,13 @@ def _trajectory_figure(
         title=f"Trajectories, frames {first}-{last} "
         f"($T_f$ = {p.frame_length:g} s, $D$ = {p.target_distance:g} m)",
     )
+    fig = cast("Figure", ax.figure)
     if quick:
-        stamp(ax.figure, _QUICK_STAMP)
+        stamp(fig, _QUICK_STAMP)
     try:
-        return [csv_path, *save_png_pdf(ax.figure, out, TRAJECTORY["stem"])]
+        return [csv_path, *save_png_pdf(fig, out, TRAJECTORY["stem"])]
     finally:
-        plt.close(ax.figure)
+        plt.close(fig)
 
 
 #: Seconds of certification per ``optimal`` point in quick figures.

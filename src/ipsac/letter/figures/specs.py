@@ -200,7 +200,7 @@ FIGURES: tuple[FigureSpec, ...] = (
 )
 
 #: The trajectory figure: stem and the frames shown.
-TRAJECTORY = {"key": "trajectory", "stem": "trajectory", "frames": (1, 4)}
+TRAJECTORY: dict[str, Any] = {"key": "trajectory", "stem": "trajectory", "frames": (1, 4)}
 
 #: Keys accepted by ``make_figures(only=...)``.
 FIGURE_KEYS: tuple[str, ...] = tuple(f.key for f in FIGURES) + (TRAJECTORY["key"],)

@@ -152,7 +152,7 @@ def lattice_for(
     if default_step:
         n = max(n, _MIN_STEPS)
 
-    def build(n: int) -> tuple[Lattice, float, float]:
+    def build(n: int) -> tuple[Lattice | None, float, float]:
         dt = tf / n
         k = min(max(1, int(math.ceil(tau0 / dt - 1e-9))), n)
         dx = v * dt
@@ -246,10 +246,11 @@ def _run_frame(
     n, k = lat.steps, lat.sense_steps
     a_hist = {first: init}
     b = np.full_like(init, _NEG)
-    ca = np.zeros((n + 1,) + init.shape, np.int8) if record else None
-    cb = np.zeros((n + 1,) + init.shape, np.int8) if record else None
+    ca: Any = np.zeros((n + 1,) + init.shape, np.int8) if record else None
+    cb: Any = np.zeros((n + 1,) + init.shape, np.int8) if record else None
     before_last = b
     a = init
+    ch_b: Any
     for j in range(first + 1, n + 1):
         a, ch_a = _step(a, rw, record)
         b, ch_b = _step(b, rw, record)
@@ -416,7 +417,8 @@ def _trace(
         first_cell = int(np.argmax(W[:, bounds[0]])) if L > 1 else int(np.argmax(np.max(W, axis=1)))
         start_x = float(pos[first_cell])
         last_cell = int(np.argmax(W[bounds[-1]])) if L > 1 else int(np.argmax(W[first_cell]))
-        end_cell, term = last_cell, None
+        end_cell: int | None = last_cell
+        term: NDArray[np.float64] | None = None
     else:
         start_x = params.x_start
         end_cell, term = _exit(params, lat, params.x_end)
@@ -429,7 +431,7 @@ def _trace(
     # Batches of frames that start at a lattice step `first`: frame 1 alone if it
     # enters off the lattice, the others grouped by start cell.
     starts = np.concatenate([[int(np.argmax(init0))], bounds]).astype(np.intp)
-    batches = []
+    batches: list[tuple[Any, ...]] = []
     if first0 == 1:
         batches.append((np.array([0]), init0[None], 1))
         on = np.arange(1, L)
@@ -468,10 +470,12 @@ def _trace_batch(
     frames, init, first = batch[0], batch[1], batch[2]
     row = batch[3] if len(batch) > 3 else np.zeros(frames.size, dtype=np.intp)
     run = _run_frame(lat, rw, init, first, record=True)
+    assert run.choice_a is not None and run.choice_b is not None  # recorded
     cell = end_cells[frames].copy()
     j_cur = np.full(frames.size, n)
     open_end = cell < 0  # the last frame ending off the lattice, at x_F
     if np.any(open_end):
+        assert term is not None  # only the last frame ends off the lattice, with its rewards
         r = row[open_end]
         cell[open_end] = np.argmax(run.before_last[r] + term[None], axis=1)
         grid_x[frames[open_end], n] = params.x_end
