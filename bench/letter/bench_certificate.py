@@ -148,7 +148,7 @@ def table(paths, seconds=()):
     print("\n".join(out))
 
 
-def main(argv=None):
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--csv")
     ap.add_argument("--only")
@@ -185,10 +185,27 @@ def main(argv=None):
         help="seconds the whole solve aims at, which caps --certify-time "
         "(default: optimal's own, 60)",
     )
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv=None):
+    args = _parser().parse_args(argv)
     if args.table:
         table(args.table, args.seconds)
         return
+    rows = run_points(args)
+    summarize(rows)
+    if args.csv:
+        with open(args.csv, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+    if args.budget_cases:
+        budget_cases()
+
+
+def run_points(args: argparse.Namespace) -> list[dict]:
+    """Solve and certify every figure point (``--only`` selects figures); one row each."""
     only = set(args.only.split(",")) if args.only else None
     rows = []
     print(f"{'figure':8s} {'changes':60s} {'rate':>12s} {'gap':>9s} {'s':>6s} {'prop gap':>9s}")
@@ -203,6 +220,11 @@ def main(argv=None):
             f"{r['seconds']:6.2f} {r['proposed_gap']:9.2e}",
             flush=True,
         )
+    return rows
+
+
+def summarize(rows: list[dict]) -> None:
+    """Print the gaps and times over the figure points."""
     fig = [r for r in rows if r["figure"] != "defaults"]
     if fig:
         gaps = sorted(r["gap"] for r in fig)
@@ -215,25 +237,23 @@ def main(argv=None):
             f"max {max(r['proposed_gap'] for r in fig):.2e}; "
             f"optimal < proposed at {sum(not r['optimal_ge_proposed'] for r in fig)} points"
         )
-    if args.csv:
-        with open(args.csv, "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
-    if args.budget_cases:
-        print("\nbudget cases (each in a fresh process):")
-        for name, changes in BUDGET_CASES.items():
-            out = subprocess.run(
-                [sys.executable, "-c", _CHILD, json.dumps(changes)],
-                capture_output=True,
-                text=True,
-                check=True,
-            ).stdout
-            r = json.loads(out.strip().splitlines()[-1])
-            print(
-                f"  {name:24s} {r['seconds']:6.1f} s  peak RSS {r['peak_rss_mb']:7.0f} MB  "
-                f"gap {r['gap']:.2e}  lattice {r['lattice']}  valid {r['valid']}"
-            )
+
+
+def budget_cases() -> None:
+    """Run each budget case in a fresh process and print its time, memory and gap."""
+    print("\nbudget cases (each in a fresh process):")
+    for name, changes in BUDGET_CASES.items():
+        out = subprocess.run(
+            [sys.executable, "-c", _CHILD, json.dumps(changes)],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
+        r = json.loads(out.strip().splitlines()[-1])
+        print(
+            f"  {name:24s} {r['seconds']:6.1f} s  peak RSS {r['peak_rss_mb']:7.0f} MB  "
+            f"gap {r['gap']:.2e}  lattice {r['lattice']}  valid {r['valid']}"
+        )
 
 
 if __name__ == "__main__":

@@ -44,17 +44,27 @@ def main(argv=None):
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = ap.parse_args(argv)
 
+    out = measure(args.positions, args.sdr_positions)
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    report(out)
+    return 0
+
+
+def measure(positions: int, sdr_positions: int) -> dict:
+    """Closed-form and SDR precoder speeds on the defaults, and their SNR agreement."""
     p = ipsac.SystemParams()
     lo, hi = p.sensing_interval
     # Stay clear of the interval's ends, where the SDR is degenerate (see ipsac.letter.sdr).
-    x = np.linspace(lo, hi, args.positions + 2)[1:-1]
+    x = np.linspace(lo, hi, positions + 2)[1:-1]
 
     ipsac.sensing_snr(p, x[:1000])  # warm-up
     ipsac.optimal_precoder(p, x[:1000])
     t_snr = _best_of(lambda: ipsac.sensing_snr(p, x))
     t_pre = _best_of(lambda: ipsac.optimal_precoder(p, x))
 
-    xs = np.linspace(lo, hi, args.sdr_positions + 2)[1:-1]
+    xs = np.linspace(lo, hi, sdr_positions + 2)[1:-1]
     sdr_precoder(p, xs[0])  # warm-up: import cvxpy, first compilation
     single = []
     for xi in xs:
@@ -87,26 +97,37 @@ def main(argv=None):
         "ratio_sdr_batched_to_optimal_precoder": t_batch / pre_per_pos,
         "max_relative_snr_gap_closed_form_vs_sdr": max_rel_gap,
     }
-    if args.json:
-        print(json.dumps(out, indent=2))
-        return 0
+    return out
 
+
+def report(out: dict) -> None:
+    """Print the table of :func:`measure`."""
+    lo, hi = ipsac.SystemParams().sensing_interval  # the defaults measure() runs on
+    solver, k = out["sdr_solver"], out["sdr_positions"]
+    snr_per_pos = out["sensing_snr_seconds_per_position"]
+    pre_per_pos = out["optimal_precoder_seconds_per_position"]
+    sdr_median = out["sdr_median_seconds_per_solve"]
+    t_batch = out["sdr_batched_seconds_per_position"]
+    max_rel_gap = out["max_relative_snr_gap_closed_form_vs_sdr"]
     print(
-        f"Sensing precoder, Section IV defaults (M = {p.antennas}), positions in "
+        f"Sensing precoder, Section IV defaults (M = {out['antennas']}), positions in "
         f"[{lo:.1f}, {hi:.1f}] m"
     )
     print()
     print(f"{'method':<42} {'positions/s':>14} {'s/position':>12}")
     print("-" * 70)
-    print(f"{'closed form: sensing_snr':<42} {n / t_snr:>14.4g} {snr_per_pos:>12.3g}")
-    print(f"{'closed form: optimal_precoder':<42} {n / t_pre:>14.4g} {pre_per_pos:>12.3g}")
     print(
-        f"{f'SDR ({batch.solver}), median of {xs.size} single solves':<42} "
+        f"{'closed form: sensing_snr':<42} {out['sensing_snr_positions_per_second']:>14.4g} {snr_per_pos:>12.3g}"
+    )
+    print(
+        f"{'closed form: optimal_precoder':<42} {out['optimal_precoder_positions_per_second']:>14.4g} {pre_per_pos:>12.3g}"
+    )
+    print(
+        f"{f'SDR ({solver}), median of {k} single solves':<42} "
         f"{1 / sdr_median:>14.4g} {sdr_median:>12.3g}"
     )
     print(
-        f"{f'SDR ({batch.solver}), {xs.size} positions in one call':<42} "
-        f"{1 / t_batch:>14.4g} {t_batch:>12.3g}"
+        f"{f'SDR ({solver}), {k} positions in one call':<42} {1 / t_batch:>14.4g} {t_batch:>12.3g}"
     )
     print("-" * 70)
     print(f"ratio SDR solve / sensing_snr          : {out['ratio_sdr_to_sensing_snr']:.3g}")
@@ -115,7 +136,6 @@ def main(argv=None):
         f"ratio SDR batched / optimal_precoder   : {out['ratio_sdr_batched_to_optimal_precoder']:.3g}"
     )
     print(f"max |SNR_closed / SNR_SDR - 1| on the SDR positions: {max_rel_gap:.2g}")
-    return 0
 
 
 if __name__ == "__main__":

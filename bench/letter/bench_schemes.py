@@ -36,12 +36,21 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
+    out = measure(args.repeat)
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return
+    report(out, args.repeat)
+
+
+def measure(repeat: int) -> dict:
+    """Seconds and rates per scheme, the lattice refinement and the loops' profile."""
     p = ipsac.SystemParams()
-    out = {"schemes": {}, "lattice": [], "loops": {}}
+    out: dict = {"schemes": {}, "lattice": [], "loops": {}}
     for scheme in ipsac.SCHEMES:
-        sec = _time(lambda: ipsac.solve(p, scheme), args.repeat)
+        sec = _time(lambda scheme=scheme: ipsac.solve(p, scheme), repeat)
         out["schemes"][scheme] = {"seconds": sec, "rate": ipsac.solve(p, scheme).average_rate}
-    sec = _time(lambda: ipsac.solve(p, "optimal", certify=False), args.repeat)
+    sec = _time(lambda: ipsac.solve(p, "optimal", certify=False), repeat)
     out["schemes"]["optimal (certify=False)"] = {
         "seconds": sec,
         "rate": ipsac.solve(p, "optimal", certify=False).average_rate,
@@ -66,25 +75,34 @@ def main(argv=None):
                 "gap_to_upper_bound": (ub - sol.average_rate) / ub,
             }
         )
+    out["loops"] = _profile_loops(p)
+    return out
+
+
+def _profile_loops(p: ipsac.SystemParams) -> dict:
+    """Cumulative seconds inside the optimal scheme's loops, and their share of the solve."""
     prof = cProfile.Profile()
     prof.enable()
     ipsac.solve(p, "optimal")
     prof.disable()
     stats = pstats.Stats(prof)
-    total = sum(
-        v[3] for k, v in stats.stats.items() if k[2] == "optimal"
-    )  # cumulative of optimal()
+    # cumulative time of optimal() and of each loop
+    total = sum(v[3] for k, v in stats.stats.items() if k[2] == "optimal")
+    loops = {}
     for name in ("viterbi", "dp_solve", "_trace", "_run_frame"):
         cum = sum(v[3] for k, v in stats.stats.items() if k[2] == name)
-        out["loops"][name] = {"seconds": cum, "share": cum / total if total else float("nan")}
-    if args.json:
-        print(json.dumps(out, indent=2))
-        return
-    print("Seconds per scheme on the paper's defaults (median of %d warm runs)" % args.repeat)
+        loops[name] = {"seconds": cum, "share": cum / total if total else float("nan")}
+    return loops
+
+
+def report(out: dict, repeat: int) -> None:
+    """Print the tables of :func:`measure`."""
+    ub = out["schemes"]["upper-bound"]["rate"]
+    print(f"Seconds per scheme on the paper's defaults (median of {repeat} warm runs)")
     print(f"{'scheme':<15}{'seconds':>10}{'rate [bit/s/Hz]':>18}")
     for k, v in out["schemes"].items():
         print(f"{k:<15}{v['seconds']:>10.4f}{v['rate']:>18.9f}")
-    print("\nLattice refinement of the optimal scheme (upper bound %.9f)" % ub)
+    print(f"\nLattice refinement of the optimal scheme (upper bound {ub:.9f})")
     print(
         f"{'dt [s]':>8}{'dx [m]':>8}{'cells':>7}{'DP [s]':>9}{'DP rate':>14}{'total [s]':>11}"
         f"{'refined rate':>15}{'gap to UB':>11}"

@@ -162,7 +162,10 @@ def test_dirichlet_nulls():
         if not delta(p.target_distance) < target:
             continue
         x0 = brentq(
-            lambda t: delta(t) - target, p.target_distance / 2, p.target_distance, xtol=1e-13
+            lambda t, target=target: delta(t) - target,
+            p.target_distance / 2,
+            p.target_distance,
+            xtol=1e-13,
         )
         assert ref_rho(p, x0) < 1e-12
         assert model.correlation(p, x0) < 1e-12

@@ -33,12 +33,15 @@ def test_dp_equals_brute_force_on_a_tiny_lattice():
     lat = lattice_for(p, 0.1)
     assert (lat.steps, lat.sense_steps, lat.dx) == (4, 1, 3.0)
     x = lat.positions
-    f = lambda z: float(ipsac.communication_rate(p, z))
+
+    def f(z):
+        return float(ipsac.communication_rate(p, z))
+
     # Step rewards from the definitions, by adaptive quadrature (independent of ipsac.letter.flight).
     move = np.array(
         [
             quad(
-                lambda s: f(x[c] + (x[c + 1] - x[c]) * s / lat.dt),
+                lambda s, c=c: f(x[c] + (x[c + 1] - x[c]) * s / lat.dt),
                 0,
                 lat.dt,
                 epsabs=0,

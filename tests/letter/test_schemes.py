@@ -44,9 +44,8 @@ def test_frame_throughput_equals_signal_model_quadrature():
     # recomputed here from the definition with adaptive quadrature in time.
     v, fly = P.max_speed, P.frame_length - P.sensing_time
     for x_r in (282.0, 300.0, 400.0, 510.0):
-        traj = lambda t: max(x_r - v * t, 0.0)
         flight = quad(
-            lambda t: float(ipsac.communication_rate(P, traj(t))),
+            lambda t, x_r=x_r: float(ipsac.communication_rate(P, max(x_r - v * t, 0.0))),
             0,
             fly,
             epsabs=0,

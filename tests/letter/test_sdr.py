@@ -235,7 +235,9 @@ def test_sdr_rho_near_zero_dirichlet_nulls():
     for k in range(1, m):
         g = delta(grid) + 2 * k / m
         for i in np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)[0]:
-            roots.append(brentq(lambda t: delta(t) + 2 * k / m, grid[i], grid[i + 1], xtol=1e-13))
+            roots.append(
+                brentq(lambda t, k=k: delta(t) + 2 * k / m, grid[i], grid[i + 1], xtol=1e-13)
+            )
     assert len(roots) >= 4
     x = np.array(roots)
     assert np.all(ref_rho(p, x) < 1e-12)
@@ -468,7 +470,7 @@ def _small_m_positions(m, seed):
             continue
         g = delta(grid) + 2 * k / m
         for i in np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)[0][:1]:
-            x0 = brentq(lambda t: delta(t) + 2 * k / m, grid[i], grid[i + 1], xtol=1e-13)
+            x0 = brentq(lambda t, k=k: delta(t) + 2 * k / m, grid[i], grid[i + 1], xtol=1e-13)
             # rho grows linearly away from a null: offsets giving rho ~ 4e-4 and ~ 1e-3
             slope = abs(ref_rho(p, x0 + 1e-3) - ref_rho(p, x0)) / 1e-3
             xs += [x0] + [x0 + s * t / max(slope, 1e-12) for t in (4e-4, 1e-3) for s in (-1, 1)]
