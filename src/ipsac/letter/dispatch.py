@@ -1,7 +1,7 @@
 """``solve`` and the scheme registry, above :mod:`ipsac.letter.plans` and :mod:`ipsac.letter.schemes.optimal`.
 
-Import order: ``schemes`` (the paper's designs) <- ``optimal`` (lattice DP,
-refinement) <- ``certificate`` (upper bound of (P3)) <- ``dispatch``. Nothing below
+Import order: ``certificate`` (the rigorous upper bound of (P3)) <- ``schemes``
+(the paper's designs; ``optimal``: lattice DP, refinement, certified) <- ``dispatch``. Nothing below
 imports this module, so there is no import cycle; ``ipsac.solve``, ``ipsac.SCHEMES``
 resolve here.
 """

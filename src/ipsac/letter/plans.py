@@ -16,7 +16,8 @@ Schemes (names as :func:`solve` takes them):
     (see :func:`proposed`).
 ``"optimal"``
     Best plan of (P3) from a time-position lattice DP and a continuous refinement,
-    bracketed by a rigorous upper bound (:mod:`ipsac.letter.schemes.optimal`, :mod:`ipsac.letter.certificate.certify`).
+    bracketed by the certificate (:mod:`ipsac.letter.schemes.optimal`,
+    :mod:`ipsac.letter.certificate.certify`).
 ``"precoder-only"``, ``"time-division"``
     The benchmarks of Section IV.
 """

@@ -242,7 +242,7 @@ def _restore_feasibility(
 
     The solver meets its constraints only to its tolerance, and dropping the
     eigen-components below ``RANK_RTOL`` loses a little more: for small ``M`` and
-    ``rho`` near zero the sensing constraint ended up about 1e-5 relative short.
+    ``rho`` near zero the sensing constraint could end up visibly short.
     This final step writes ``vec = alpha e_r + beta e_perp + rest`` with ``e_perp``
     the unit vector of ``span(e_c, e_r)`` orthogonal to ``e_r``, drops ``rest``
     (orthogonal to both steering directions, it only spends power: the optimum of
@@ -359,7 +359,7 @@ def sdr_precoder(params: SystemParams, x: ArrayLike, solver: str | None = None) 
         UAV positions [m]; every one must be sensing-feasible.
     solver : {"CLARABEL", "SCS"} or None, optional
         Case-insensitive. ``None`` (default) means Clarabel (interior point,
-        accurate to about 1e-8 of the MRT SNR); SCS (first order) is looser.
+        with tight tolerances); SCS (first order) is looser.
 
     Returns
     -------

@@ -113,7 +113,7 @@ class Solution:
     info : dict
         Scheme-specific diagnostics (e.g. the sensing location ``x_r``).
     certificate : Certificate or None
-        For ``"optimal"``: the rigorous upper bound on (P3) and the relative gap of
+        For ``"optimal"``: the certificate, a rigorous upper bound on (P3), and the relative gap of
         this solution to it (:mod:`ipsac.letter.certificate.certify`); None otherwise.
     """
 

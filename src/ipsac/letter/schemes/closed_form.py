@@ -56,7 +56,7 @@ def proposed(params: SystemParams) -> Solution:
 
     The paper's construction, stated precisely:
 
-    1. ``x_r*`` is the sensing location of the upper bound (Lemma 3).
+    1. ``x_r*`` is the sensing location of the upper bound (Lemma 2, eq. (9)).
     2. In frame ``l`` at instant ``t``, the positions the UAV can sense from while
        (P1d) stays satisfiable form the interval
        ``I_l(t) = [x_I ± V a] ∩ [x_F ± V b] ∩ S``, with ``a = t - (l-1) tau0`` the flight

@@ -150,7 +150,7 @@ def optimal(
     memory_budget: float = 2e9,
     time_budget: float = 60.0,
 ) -> Solution:
-    """Optimum of (P3), bracketed: lattice DP, continuous refinement, rigorous upper bound.
+    """Optimum of (P3), bracketed: lattice DP, continuous refinement, certificate.
 
     Parameters
     ----------
@@ -164,7 +164,7 @@ def optimal(
         Drop (P1d), solving (SP2): the result then reproduces the upper bound of
         Lemmas 2-3 within lattice error, an independent check of them (not certified).
     certify : bool
-        Compute the rigorous upper bound of :mod:`ipsac.letter.certificate.certify` and attach it as
+        Compute the certificate (:mod:`ipsac.letter.certificate.certify`) and attach it as
         ``Solution.certificate`` (``upper_bound``, ``gap`` relative to the rate).
     gap_tol : float
         Relative gap at which the bound stops improving (default 1e-6); if

@@ -95,9 +95,9 @@ def lattice_cost(steps: int, sense_steps: int, cells: int, frames: int) -> tuple
 
     Memory: the ``sense_steps + 6`` float arrays of ``cells x cells`` that one frame's
     run holds, plus the int8 decisions of the backtracking (``2 (steps + 1)`` arrays of
-    ``min(cells, frames) x cells``). Time: about 3e-8 s per cell pair and step, and
-    1e-8 s per cell pair and frame for the max-plus chain, and 1.5e-4 s of
-    interpreter overhead per step (measured on a 2-core machine, with margin).
+    ``min(cells, frames) x cells``). Time: linear in cell pairs times steps (the
+    frame runs), in cell pairs times frames (the max-plus chain) and in steps
+    (interpreter overhead), with coefficients fitted with margin on a small machine.
     """
     n2 = float(cells) ** 2
     mem = 8.0 * n2 * (sense_steps + 6) + 2.0 * (steps + 1) * min(cells, frames) * cells
