@@ -105,6 +105,26 @@ def lattice_cost(steps: int, sense_steps: int, cells: int, frames: int) -> tuple
     return mem, sec
 
 
+def _default_time_step(params: SystemParams, span: float) -> float:
+    """``tau0`` divided (or multiplied) by an integer so that ``V_max dt`` is near or
+    above 1/250 of the span [m] of useful positions."""
+    tau0, v = params.sensing_time, params.max_speed
+    target_dx = max(span, params.altitude) / 250.0
+    q = v * tau0 / target_dx
+    return tau0 / math.floor(q) if q >= 1 else tau0 * max(1, round(1 / q))
+
+
+def _check_time_step(time_step: Any) -> None:
+    """ParameterError unless ``time_step`` is a finite positive number [s]."""
+    if not (
+        isinstance(time_step, (int, float))
+        and not isinstance(time_step, bool)
+        and math.isfinite(time_step)
+        and time_step > 0
+    ):
+        raise ParameterError(f"time_step: got {time_step!r}; must be a positive number of seconds")
+
+
 def lattice_for(
     params: SystemParams,
     time_step: float | None = None,
@@ -138,16 +158,8 @@ def lattice_for(
     span_lo, span_hi = _span(params, free_endpoints)
     default_step = time_step is None
     if time_step is None:
-        target_dx = max(span_hi - span_lo, params.altitude) / 250.0
-        q = v * tau0 / target_dx
-        time_step = tau0 / math.floor(q) if q >= 1 else tau0 * max(1, round(1 / q))
-    if not (
-        isinstance(time_step, (int, float))
-        and not isinstance(time_step, bool)
-        and math.isfinite(time_step)
-        and time_step > 0
-    ):
-        raise ParameterError(f"time_step: got {time_step!r}; must be a positive number of seconds")
+        time_step = _default_time_step(params, span_hi - span_lo)
+    _check_time_step(time_step)
     n = max(1, int(round(min(tf / time_step, 1e9))))
     if default_step:
         n = max(n, _MIN_STEPS)
