@@ -107,3 +107,67 @@ def test_connection_throughput_broadcasts():
     out = connection_throughput(P, a, b, 20.0)
     assert out.shape == (6, 4)
     assert_allclose(out[2, 1], connection_throughput(P, a[2, 0], b[0, 1], 20.0), rtol=0)
+
+
+# -------------- low SNR and far flights (from the reliability issue): the flight integral
+@pytest.mark.parametrize(
+    "gamma0_db, h, x0, x1",
+    [
+        (13.8, 790.0, 222462.3, 222087.7),
+        (-20.0, 50.0, 400.0, 25.0),
+        (-30.0, 5.0, 31388.0, 31378.0),
+        (70.0, 50.0, 400.0, -400.0),
+    ],
+)
+def test_flight_integral_at_low_snr_matches_quadrature(gamma0_db, h, x0, x1):
+    # Before: 2A arctan(x/A) - 2H arctan(x/H) cancelled when K << H^2 (relative error
+    # 4e-7 at the first case), and the difference quotient cancelled far from the user.
+    p = ipsac.SystemParams(
+        beta0_db=gamma0_db - 100.0,
+        noise_db=-100.0,
+        altitude=h,
+        antennas=16,
+        max_power=0.2,
+        gain_threshold=0.0,
+    )
+    ref = (
+        quad(
+            lambda s: float(ipsac.communication_rate(p, x0 + (x1 - x0) * s)),
+            0.0,
+            1.0,
+            epsabs=0.0,
+            epsrel=1e-13,
+            limit=200,
+        )[0]
+        * 20.0
+    )
+    assert float(segment_throughput(p, x0, x1, 20.0)) == pytest.approx(ref, rel=1e-10)
+
+
+def test_far_low_snr_scenarios_validate():
+    rng = np.random.default_rng(5)
+    checked = 0
+    for _ in range(40):
+        tf = float(10 ** rng.uniform(-1, 2))
+        p = ipsac.SystemParams(
+            beta0_db=float(rng.uniform(-30, 40)),
+            noise_db=0.0,
+            altitude=float(10 ** rng.uniform(0.7, 4)),
+            target_distance=float(10 ** rng.uniform(2, 5.5)),
+            antennas=int(rng.choice([1, 4, 16])),
+            max_power=float(10 ** rng.uniform(-3, 0)),
+            gain_threshold=0.0,
+            max_speed=float(10 ** rng.uniform(0, 3)),
+            frame_length=tf,
+            duration=5 * tf,
+            sensing_time=tf / 10,
+        )
+        for scheme in ("proposed", "upper-bound", "precoder-only"):
+            try:
+                sol = ipsac.solve(p, scheme)
+            except ipsac.InfeasibleError:
+                continue
+            report = ipsac.validate(sol)
+            assert report.ok, (p, scheme, str(report))
+            checked += 1
+    assert checked > 40
