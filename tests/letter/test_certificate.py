@@ -244,27 +244,27 @@ def test_frame_operator_bound_dominates_every_frame_between_the_boxes(seed):
 def _random_maxplus(rng):
     """A random max-plus matrix with forbidden (-inf) moves, a unit start vector, its
     first 40 exact powers and a random horizon k to extrapolate from."""
-    from ipsac.letter.certificate.powers import _powers
+    from ipsac.letter.certificate.powers import capped_powers
 
     n = int(rng.integers(2, 9))
     m = rng.normal(size=(n, n))
     m[rng.uniform(size=(n, n)) < 0.3] = -np.inf
     e = np.full(n, -np.inf)
     e[int(rng.integers(n))] = 0.0
-    return n, m, e, _powers(e, m, 40), int(rng.integers(3, 8))
+    return n, m, e, capped_powers(e, m, 40), int(rng.integers(3, 8))
 
 
 def test_two_frame_induction_bounds_every_later_power():
     # V_k <= V_{k-2} + 2 g' pointwise  =>  V_{k+2m} <= V_k + 2 m g': checked against the
     # max-plus powers themselves, for random matrices with forbidden (-inf) moves and
     # both parities.
-    from ipsac.letter.certificate.powers import _extend
+    from ipsac.letter.certificate.powers import extend_powers
 
     rng = np.random.default_rng(7)
     for _ in range(20):
         n, m, e, exact, k = _random_maxplus(rng)
         for nn in range(k + 1, 41):
-            ext = _extend(exact[: k + 1], nn)
+            ext = extend_powers(exact[: k + 1], nn)
             fin = np.isfinite(exact[nn])
             assert np.all(ext[fin] >= exact[nn][fin] - 1e-9)
 
@@ -378,7 +378,7 @@ def test_envelope_is_tight_on_a_full_speed_transient():
 def test_capped_powers_and_their_induction_bound_every_later_power():
     # Caps at or above the exact powers keep every capped power, and the two-frame
     # induction read off the capped sequence (T^2 computed), above the exact powers.
-    from ipsac.letter.certificate.powers import _extend, _growths, _powers
+    from ipsac.letter.certificate.powers import capped_powers, extend_powers, growths
 
     rng = np.random.default_rng(8)
     for _ in range(20):
@@ -386,10 +386,10 @@ def test_capped_powers_and_their_induction_bound_every_later_power():
         cap = np.array(exact[: k + 1]) + rng.uniform(0, 2, size=(k + 1, n)) * (
             rng.uniform(size=(k + 1, n)) < 0.5
         )
-        capped = _powers(e, m, k, cap=cap)
-        growth = _growths(capped, m)
+        capped = capped_powers(e, m, k, cap=cap)
+        growth = growths(capped, m)
         for nn in range(0, 41):
-            ext = _extend(capped, nn, growth)
+            ext = extend_powers(capped, nn, growth)
             fin = np.isfinite(exact[nn])
             assert np.all(ext[fin] >= exact[nn][fin] - 1e-9)
 
@@ -407,7 +407,7 @@ def test_frame_envelopes_bound_every_frame_of_feasible_trajectories(seed):
     # Each frame's envelope bound B_j (sensing tied to the flight) is above that frame's
     # throughput for the optimum and Proposed on random scenarios (their rates
     # integrated numerically along their trajectories), and, summed, above the grid heads.
-    from ipsac.letter.certificate.bounds import _frame_envelopes
+    from ipsac.letter.certificate.bounds import frame_envelopes
 
     rng = np.random.default_rng(1200 + seed)
     for _ in range(30):
@@ -418,7 +418,7 @@ def test_frame_envelopes_bound_every_frame_of_feasible_trajectories(seed):
         except ipsac.InfeasibleError:
             continue
     L, tf = p.frames, p.frame_length
-    env = _frame_envelopes(p, p.x_start, L)
+    env = frame_envelopes(p, p.x_start, L)
     t = np.linspace(0.0, p.duration, L * 20000 + 1)
     tm = 0.5 * (t[1:] + t[:-1])
     for sol in sols:

@@ -22,6 +22,7 @@ from ipsac.core.errors import InfeasibleError
 from ipsac.letter.params import SystemParams
 
 __all__ = [
+    "power_fraction",
     "steering_vector",
     "user_channel",
     "sensing_channel",
@@ -134,7 +135,7 @@ def communication_rate(params: SystemParams, x: ArrayLike) -> NDArray[np.float64
     return np.log1p(communication_snr(params, x)) / _LN2
 
 
-def _power_fraction(params: SystemParams, x: NDArray[np.float64]) -> NDArray[np.float64]:
+def power_fraction(params: SystemParams, x: NDArray[np.float64]) -> NDArray[np.float64]:
     """``u_s = Γ̃ d_v^2 / (M P_max)``: power share the sensing constraint needs."""
     d2 = (params.target_distance - x) ** 2 + params.altitude**2
     return params.gain_threshold * d2 / (params.antennas * params.max_power)
@@ -143,12 +144,12 @@ def _power_fraction(params: SystemParams, x: NDArray[np.float64]) -> NDArray[np.
 def sensing_feasible(params: SystemParams, x: ArrayLike) -> NDArray[np.bool_]:
     """Mask of positions where (P1a) can be met: ``M P_max / d_v^2 >= Γ̃``."""
     x = np.asarray(x, dtype=float)
-    return beamforming.sensing_feasible(_power_fraction(params, x))
+    return beamforming.sensing_feasible(power_fraction(params, x))
 
 
 def _sensing_gain_factor(params: SystemParams, x: NDArray[np.float64]) -> NDArray[np.float64]:
     """``|e_c^H w*|^2 / P_max`` of the optimal precoder; NaN where infeasible."""
-    return beamforming.gain_factor(correlation(params, x), _power_fraction(params, x))
+    return beamforming.gain_factor(correlation(params, x), power_fraction(params, x))
 
 
 def sensing_snr(params: SystemParams, x: ArrayLike) -> NDArray[np.float64]:
@@ -255,4 +256,4 @@ def optimal_precoder(params: SystemParams, x: ArrayLike) -> NDArray[np.complex12
     m = params.antennas
     e_c = steering_vector(params, x, 0.0) / math.sqrt(m)
     e_r = steering_vector(params, x, params.target_distance) / math.sqrt(m)
-    return beamforming.optimal_precoder(e_c, e_r, _power_fraction(params, x), params.max_power)
+    return beamforming.optimal_precoder(e_c, e_r, power_fraction(params, x), params.max_power)

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ipsac.core.errors import ParameterError, SolverError
-from ipsac.letter.model import _power_fraction, require_sensing_feasible, steering_vector
+from ipsac.letter.model import power_fraction, require_sensing_feasible, steering_vector
 from ipsac.letter.params import SystemParams
 
 __all__ = ["SdrResult", "sdr_precoder", "reduce_rank", "SOLVERS", "RANK_RTOL", "BOUNDARY_RTOL"]
@@ -379,7 +379,7 @@ def sdr_precoder(params: SystemParams, x: ArrayLike, solver: str | None = None) 
     name = _solver_name(solver)
     xa = np.asarray(x, dtype=float)
     require_sensing_feasible(params, xa)
-    u_s = np.minimum(_power_fraction(params, xa), 1.0)
+    u_s = np.minimum(power_fraction(params, xa), 1.0)
 
     m = params.antennas
     flat_x = xa.reshape(-1)

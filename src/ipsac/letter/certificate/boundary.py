@@ -3,7 +3,7 @@
 Step 5 of the argument written out in :mod:`ipsac.letter.certificate.certify`: the interval bound
 ``F_UB`` on the one-frame value between boundary positions
 (:func:`frame_operator_bound`), its max-plus powers with the two-frame growth
-extrapolation for long horizons (``_powers``, ``_growth``, ``_extend``) and the
+extrapolation for long horizons (``capped_powers``, ``growth``, ``extend_powers``) and the
 refinement loop :func:`boundary_bound` (:class:`BoundaryBound`). The flight and
 sensing-rate bounds come from :mod:`ipsac.letter.certificate.bounds`; every public name is
 re-exported by :mod:`ipsac.letter.certificate.certify`.
@@ -20,19 +20,19 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ipsac.letter.certificate.bounds import (
-    _NEG,
-    _SAFETY,
-    _frame_envelopes,
-    _min_abs,
-    _position_range,
+    NEG,
+    SAFETY,
     envelope_end_bound,
     envelope_head_bound,
     frame_bound,
+    frame_envelopes,
+    min_abs,
+    position_range,
     sensing_rate_bound,
     sensing_sup_table,
     toward_user_throughput,
 )
-from ipsac.letter.certificate.powers import _extend, _growths, _powers
+from ipsac.letter.certificate.powers import capped_powers, extend_powers, growths
 from ipsac.letter.flight import rate_antiderivative
 from ipsac.letter.model import communication_rate
 from ipsac.letter.params import SystemParams
@@ -99,7 +99,7 @@ def _frame_values(
     (``val[i, j]`` for ``near[i] -> near[j]``)."""
     v, tau0 = params.max_speed, params.sensing_time
     fly = params.frame_length - tau0
-    ap, ax = _min_abs(pl, ph), _min_abs(xl, xh)
+    ap, ax = min_abs(pl, ph), min_abs(xl, xh)
     f_ap, f_ax = rate_antiderivative(params, ap), rate_antiderivative(params, ax)
     node = tau0 * sensing_rate_bound(params, xl, xh)  # (K,)
     # Whatever the endpoints, a frame sensing in X_k earns at most its free-endpoint
@@ -117,7 +117,7 @@ def _frame_values(
         dl = dpx_lo[near, c]
         ok = (dl[:, None] + dl[None, :]) <= slack
         apn = ap[near]
-        best = np.full((near.size, near.size), _NEG)
+        best = np.full((near.size, near.size), NEG)
         # d1 = |x - p| / V in [dlo, dhi]: (a) flies p -> x in d1 and x -> p' in fly - d1;
         # the sum of two flight bounds convex in d1 is largest at d1 = dlo or dhi.
         # (b) is the same with the roles of p and p' exchanged (d2 = |p' - x| / V).
@@ -131,7 +131,7 @@ def _frame_values(
             # [i, j] = Gub(|P_i|, |X|, fly - d1_j) = rest[j, i]: Gub is symmetric in its
             # two positions (substitute s -> d - s in its integral).
             np.maximum(best, rest.T + first[None, :], out=best)  # (b): x -> p'_j in d2
-        yield c, near, np.where(ok, np.minimum(best + node[c], cap[c]) * (1 + _SAFETY), _NEG)
+        yield c, near, np.where(ok, np.minimum(best + node[c], cap[c]) * (1 + SAFETY), NEG)
 
 
 def frame_operator_bound(
@@ -170,7 +170,7 @@ def frame_operator_bound(
         The per-sensing-interval values (for choosing what to split), if asked.
     """
     n, k = pl.size, xl.size
-    out = np.full((n, n), _NEG)
+    out = np.full((n, n), NEG)
     tensor = np.full((n, k, n), -np.inf, dtype=np.float32) if keep_tensor else None
     for c, near, val in _frame_values(params, pl, ph, xl, xh):
         sub = np.ix_(near, near)
@@ -202,7 +202,7 @@ def _state_partition(
     v = params.max_speed
     fly = params.frame_length - params.sensing_time
     xi, xf = params.x_start, params.x_end
-    xlo, xhi = _position_range(params)
+    xlo, xhi = position_range(params)
     slo = max(xlo - v * fly, max(xi, xf) - v * params.duration)
     shi = min(xhi + v * fly, min(xi, xf) + v * params.duration)
     if shi < slo:
@@ -251,8 +251,8 @@ class _Caps:
     def build(cls, params: SystemParams, kc: int, c_star: float) -> _Caps:
         xi, xf = params.x_start, params.x_end
         rbar = sensing_sup_table(params)
-        fe_i = _frame_envelopes(params, xi, kc)
-        fe_f = fe_i if xf == xi else _frame_envelopes(params, xf, kc)
+        fe_i = frame_envelopes(params, xi, kc)
+        fe_f = fe_i if xf == xi else frame_envelopes(params, xf, kc)
         env_i = envelope_head_bound(params, xi, kc, c_star, rbar, fe_i)
         env_f = env_i if xf == xi else envelope_head_bound(params, xf, kc, c_star, rbar, fe_f)
         return cls(params, kc, c_star, rbar, fe_i, fe_f, env_i, env_f)
@@ -263,7 +263,7 @@ class _Caps:
         """Caps ``(kc + 1, N)`` on the forward and backward powers, free end and ending
         in each state (its point nearest the user)."""
         p, xi, xf = self.params, self.params.x_start, self.params.x_end
-        r_end = _min_abs(sl, sh)
+        r_end = min_abs(sl, sh)
         args = (self.kc, self.c_star, self.rbar)
         cap_i = np.minimum(self.env_i[:, None], envelope_end_bound(p, xi, r_end, *args, self.fe_i))
         if xf == xi:
@@ -306,18 +306,18 @@ def _chain_round(
     if tensor is not None:
         np.minimum(tensor, np.float32(caps.c_star * (1 + 1e-6)), out=tensor)
     n = sl.size
-    e_i = np.full(n, _NEG)
+    e_i = np.full(n, NEG)
     e_i[0] = 0.0
-    e_f = np.full(n, _NEG)
+    e_f = np.full(n, NEG)
     e_f[1] = 0.0
     cap_i, cap_f = caps.on_states(sl, sh)
-    fwd = _powers(e_i, mat, ks, cap=cap_i)
-    bwd = _powers(e_f, mat.T, ks, cap=cap_f)
-    g_f, g_b = _growths(fwd, mat), _growths(bwd, mat.T)
+    fwd = capped_powers(e_i, mat, ks, cap=cap_i)
+    bwd = capped_powers(e_f, mat.T, ks, cap=cap_f)
+    g_f, g_b = growths(fwd, mat), growths(bwd, mat.T)
     a = min(ks, L)
-    total = fwd[a] + _extend(bwd, L - a, g_b)
+    total = fwd[a] + extend_powers(bwd, L - a, g_b)
     fin = np.isfinite(total)
-    ub = float(np.max(total[fin])) if np.any(fin) else (_NEG if np.all(total == _NEG) else np.inf)
+    ub = float(np.max(total[fin])) if np.any(fin) else (NEG if np.all(total == NEG) else np.inf)
     return _Round(ub, fwd, bwd, g_f, g_b, tensor, sl, sh)
 
 
@@ -332,20 +332,20 @@ def _through_bounds(
     """
     L, n = params.frames, r.sl.size
     edge_l = sorted({l for l in range(0, L + 1) if l <= ks + 3 or l >= L - ks - 3})
-    ef = {l: _extend(r.fwd, l, r.g_f) for l in edge_l}
-    eb = {l: _extend(r.bwd, l, r.g_b) for l in edge_l}
-    thr_s = np.full(n, _NEG)
+    ef = {l: extend_powers(r.fwd, l, r.g_f) for l in edge_l}
+    eb = {l: extend_powers(r.bwd, l, r.g_b) for l in edge_l}
+    thr_s = np.full(n, NEG)
     for l in edge_l:
         if 1 <= l <= L - 1:
             thr_s = np.maximum(thr_s, ef[l] + eb[L - l])
     # Frame l (1..L) senses in X_k: the frame's box values plus W[i, j] = max_l (bound
     # on the first l-1 frames ending in P_i) + (bound on the last L-l frames from P_j).
-    wmat = np.full((n, n), _NEG)
+    wmat = np.full((n, n), NEG)
     for l in edge_l:
         if 1 <= l <= L:
-            u = ef[l - 1] if l - 1 in ef else _extend(r.fwd, l - 1, r.g_f)
+            u = ef[l - 1] if l - 1 in ef else extend_powers(r.fwd, l - 1, r.g_f)
             np.maximum(wmat, u[:, None] + eb[L - l][None, :], out=wmat)
-    thr_x = np.full(xl.size, _NEG)
+    thr_x = np.full(xl.size, NEG)
     if r.tensor is not None:
         fin_w = np.isfinite(wmat)
         if np.any(fin_w):
@@ -378,7 +378,7 @@ def _halve(
     split = (thr > target) & (hi - lo > min_width)
     if lo.size + split.sum() > max_count:
         room = max(max_count - lo.size, 0)
-        order = np.argsort(np.where(split, thr, _NEG))[::-1][:room]
+        order = np.argsort(np.where(split, thr, NEG))[::-1][:room]
         chosen = np.zeros_like(split)
         chosen[order] = True
         split &= chosen
@@ -433,9 +433,9 @@ def boundary_bound(
     ``max_iter`` or the size caps ``max_states`` and ``max_sensing``. Proof:
     ``docs/theory/letter-certificate.md``, step 5.
     """
-    xlo, xhi = _position_range(params)
+    xlo, xhi = position_range(params)
     if xhi < xlo:
-        return BoundaryBound(_NEG, 0, 0, 0, 0)
+        return BoundaryBound(NEG, 0, 0, 0, 0)
     pl, ph, slo, shi = _state_partition(params)
     xl, xh = _sensing_partition(params, xlo, xhi)
     upper = np.inf

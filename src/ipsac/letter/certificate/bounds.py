@@ -25,6 +25,11 @@ from ipsac.letter.model import sensing_rate
 from ipsac.letter.params import SystemParams
 
 __all__ = [
+    "NEG",
+    "SAFETY",
+    "min_abs",
+    "position_range",
+    "frame_envelopes",
     "sensing_rate_bound",
     "toward_user_throughput",
     "flight_bound",
@@ -34,12 +39,14 @@ __all__ = [
     "envelope_end_bound",
 ]
 
-_NEG = -np.inf
+#: The value of an infeasible chain, box or flight.
+NEG = -np.inf
 _Table = Callable[[NDArray[np.float64]], NDArray[np.float64]]
-_SAFETY = 1e-12  # relative margin added to every upper bound
+#: Relative margin added to every upper bound against floating-point error.
+SAFETY = 1e-12
 
 
-def _min_abs(
+def min_abs(
     lo: NDArray[np.float64], hi: NDArray[np.float64], c: float = 0.0
 ) -> NDArray[np.float64]:
     """``min |x - c|`` over ``[lo, hi]``."""
@@ -65,8 +72,8 @@ def sensing_rate_bound(
     lo = np.asarray(lo, dtype=float)
     hi = np.asarray(hi, dtype=float)
     h, d, m = params.altitude, params.target_distance, params.antennas
-    dc = _min_abs(lo, hi)
-    dr = _min_abs(lo, hi, d)
+    dc = min_abs(lo, hi)
+    dr = min_abs(lo, hi, d)
     u = params.gain_threshold * (dr**2 + h * h) / (m * params.max_power)
     feasible = u <= 1.0 + 1e-12
     u = np.minimum(u, 1.0)
@@ -84,7 +91,7 @@ def sensing_rate_bound(
     )
     snr = params.gamma0 * params.max_power * m / (dc**2 + h * h) * np.minimum(phi, 1.0)
     out = np.log1p(snr) / math.log(2.0)
-    return np.where(feasible, out * (1 + _SAFETY), _NEG)
+    return np.where(feasible, out * (1 + SAFETY), NEG)
 
 
 def toward_user_throughput(
@@ -131,11 +138,11 @@ def _frame_value(params: SystemParams, x: NDArray[np.float64]) -> NDArray[np.flo
         + toward_user_throughput(
             params, x, np.full_like(x, params.frame_length - params.sensing_time)
         ),
-        _NEG,
+        NEG,
     )
 
 
-def _position_range(params: SystemParams) -> tuple[float, float]:
+def position_range(params: SystemParams) -> tuple[float, float]:
     """Sensing-feasible positions every (P3) hover lies in: S within reach of x_I and x_F."""
     lo_s, hi_s = params.sensing_interval
     reach = params.max_speed * params.duration
@@ -149,18 +156,18 @@ def frame_bound(
 ) -> tuple[float, float]:
     """Rigorous bracket ``(lower, upper)`` of ``C* = max_x C(x)`` [bit/Hz] over the
     positions (P3) can use; 1-D branch and bound with the bounds of steps 2-3."""
-    lo, hi = _position_range(params)
+    lo, hi = position_range(params)
     tau0, fly = params.sensing_time, params.frame_length - params.sensing_time
     a = np.linspace(lo, hi, 257)
     xl, xh = a[:-1], a[1:]
-    best = _NEG
+    best = NEG
     ub = np.inf
     for _ in range(max_iter):
         mid = 0.5 * (xl + xh)
-        best = max(best, float(np.max(np.r_[_frame_value(params, mid), _NEG])))
+        best = max(best, float(np.max(np.r_[_frame_value(params, mid), NEG])))
         bound = tau0 * sensing_rate_bound(params, xl, xh) + toward_user_throughput(
-            params, _min_abs(xl, xh), np.full_like(xl, fly)
-        ) * (1 + _SAFETY)
+            params, min_abs(xl, xh), np.full_like(xl, fly)
+        ) * (1 + SAFETY)
         ub = float(np.max(bound))
         keep = bound >= best
         scale = max(abs(best), 1e-300)
@@ -185,9 +192,9 @@ def sensing_sup_table(params: SystemParams, intervals: int = 65536) -> _Table:
     :func:`sensing_rate_bound`; ``Rbar(e)`` is the largest bound over the intervals that
     meet ``{|x| >= e}`` (those whose farthest point from the user is at least ``e``).
     """
-    lo, hi = _position_range(params)
+    lo, hi = position_range(params)
     if not hi >= lo:
-        return lambda e: np.full(np.shape(e), _NEG)
+        return lambda e: np.full(np.shape(e), NEG)
     g = np.linspace(lo, hi, intervals + 1)
     b = sensing_rate_bound(params, g[:-1], g[1:])
     far = np.maximum(np.abs(g[:-1]), np.abs(g[1:]))
@@ -198,12 +205,12 @@ def sensing_sup_table(params: SystemParams, intervals: int = 65536) -> _Table:
         e = np.asarray(e, dtype=float)
         # Intervals with far >= e are a prefix of the sorted order.
         n = np.searchsorted(-far_s, -e, side="right")
-        return np.where(n > 0, b_s[np.maximum(n - 1, 0)], _NEG)
+        return np.where(n > 0, b_s[np.maximum(n - 1, 0)], NEG)
 
     return rbar
 
 
-def _frame_envelopes(
+def frame_envelopes(
     params: SystemParams, r0: float, frames: int, intervals: int = 16384
 ) -> NDArray[np.float64]:
     """Bounds ``B_j`` (``j = 1 .. frames``) on frame ``j``'s throughput for every trajectory
@@ -224,8 +231,8 @@ def _frame_envelopes(
     """
     v, tf, tau0 = params.max_speed, params.frame_length, params.sensing_time
     d = tf - tau0
-    lo, hi = _position_range(params)
-    out = np.full(frames, _NEG)
+    lo, hi = position_range(params)
+    out = np.full(frames, NEG)
     if not hi >= lo or frames == 0:
         return out
     g = np.linspace(lo, hi, intervals + 1)
@@ -234,7 +241,7 @@ def _frame_envelopes(
     xl, xh, node = g[:-1][keep], g[1:][keep], node[keep]
     if node.size == 0:
         return out
-    near = _min_abs(xl, xh)
+    near = min_abs(xl, xh)
     far = np.maximum(np.abs(xl), np.abs(xh))
     r = np.maximum(abs(r0) - v * np.arange(frames + 1) * d, 0.0)  # r[j - 1] = R_j
     rj, rn = r[:-1, None], r[1:, None]  # (frames, 1)
@@ -247,7 +254,7 @@ def _frame_envelopes(
         toward_user_throughput(params, near, np.full_like(near, d))[None, :],
         toward_user_throughput(params, r[:-1], np.full(frames, d))[:, None],
     )
-    val = np.where(far[None, :] >= rn, node[None, :] + np.maximum(e1, e2) * (1 + _SAFETY), _NEG)
+    val = np.where(far[None, :] >= rn, node[None, :] + np.maximum(e1, e2) * (1 + SAFETY), NEG)
     out[:] = np.max(val, axis=1)
     return out
 
@@ -275,7 +282,7 @@ def envelope_end_bound(
     (the least of the convex envelope ``max(F_j - V a, B_jk + V a)``), so it earns at
     most ``tau0 Rbar(e_jk)`` (:func:`sensing_sup_table`). Each frame is also capped by
     ``frame_cap`` and, if given, by ``frame_env[j - 1]`` (any bound on frame ``j`` of
-    every trajectory from ``r0``, e.g. :func:`_frame_envelopes`). With ``r_end = 0``
+    every trajectory from ``r0``, e.g. :func:`frame_envelopes`). With ``r_end = 0``
     this is the free-end :func:`envelope_head_bound` up to the resolution of ``Rbar``.
 
     Returns
@@ -309,7 +316,7 @@ def envelope_end_bound(
         if frame_env is None
         else np.minimum(frame_cap, np.broadcast_to(frame_env[None, :, None], bjk.shape)[live])
     )
-    val = np.where(np.isfinite(sens), np.minimum((comm + tau0 * sens) * (1 + _SAFETY), cap), _NEG)
+    val = np.where(np.isfinite(sens), np.minimum((comm + tau0 * sens) * (1 + SAFETY), cap), NEG)
     term[live] = val
     out[1:] = term.sum(axis=1)
     return out
@@ -351,7 +358,7 @@ def envelope_head_bound(
     r = np.maximum(abs(r0) - v * j * (tf - tau0), 0.0)  # r[j] = R_{j+1}
     comm = toward_user_throughput(params, r[:-1], np.full(frames, tf - tau0))
     sens = (sensing_sup_table(params) if rbar is None else rbar)(r[1:])
-    b = (comm + tau0 * sens) * (1 + _SAFETY)
-    env = _frame_envelopes(params, r0, frames) if frame_env is None else frame_env
-    b = np.where(np.isfinite(sens), np.minimum(np.minimum(b, frame_cap), env), _NEG)
+    b = (comm + tau0 * sens) * (1 + SAFETY)
+    env = frame_envelopes(params, r0, frames) if frame_env is None else frame_env
+    b = np.where(np.isfinite(sens), np.minimum(np.minimum(b, frame_cap), env), NEG)
     return np.r_[0.0, np.cumsum(b)]

@@ -19,11 +19,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ipsac.letter.certificate.bounds import (
-    _NEG,
-    _SAFETY,
-    _min_abs,
-    _position_range,
+    NEG,
+    SAFETY,
     flight_bound,
+    min_abs,
+    position_range,
     sensing_rate_bound,
     toward_user_throughput,
 )
@@ -72,8 +72,8 @@ def _edge_bound(params: SystemParams, a: _Boxes, b: _Boxes) -> NDArray[np.float6
         [b.xl[None, :] - a.xh[:, None], a.xl[:, None] - b.xh[None, :], np.zeros((a.size, b.size))]
     )
     ok = (dmax >= 0) & (gap <= v * np.maximum(dmax, 0.0) * (1 + 1e-12) + 1e-9)
-    val = flight_bound(params, _min_abs(a.xl, a.xh)[:, None], _min_abs(b.xl, b.xh)[None, :], dmax)
-    return np.where(ok, val * (1 + _SAFETY), _NEG)
+    val = flight_bound(params, min_abs(a.xl, a.xh)[:, None], min_abs(b.xl, b.xh)[None, :], dmax)
+    return np.where(ok, val * (1 + SAFETY), NEG)
 
 
 def _edge_exact(params: SystemParams, xa, ta, xb, tb) -> NDArray[np.float64]:
@@ -82,7 +82,7 @@ def _edge_exact(params: SystemParams, xa, ta, xb, tb) -> NDArray[np.float64]:
     dist = np.abs(xb[None, :] - xa[:, None])
     ok = (d >= 0) & (dist <= v * np.maximum(d, 0.0))
     val = connection_throughput(params, xa[:, None], xb[None, :], np.maximum(d, 0.0))
-    return np.where(ok, val, _NEG)
+    return np.where(ok, val, NEG)
 
 
 def _maxplus(
@@ -95,7 +95,7 @@ def _maxplus(
 
 def _initial_boxes(params: SystemParams, l: int, x0: float, nx: int, nt: int) -> _Boxes:
     tf, tau0, v = params.frame_length, params.sensing_time, params.max_speed
-    lo, hi = _position_range(params)
+    lo, hi = position_range(params)
     reach = v * (l * tf - l * tau0)
     lo, hi = max(lo, x0 - reach), min(hi, x0 + reach)
     if hi < lo:
@@ -179,25 +179,25 @@ def _box_bounds(
     tau0, frames = params.sensing_time, len(boxes)
     node = [tau0 * sensing_rate_bound(params, b.xl, b.xh) for b in boxes]
     b0 = boxes[0]
-    gap0 = _min_abs(b0.xl, b0.xh, start)
+    gap0 = min_abs(b0.xl, b0.xh, start)
     first = np.where(
         gap0 <= params.max_speed * b0.th * (1 + 1e-12) + 1e-9,
-        flight_bound(params, abs(start), _min_abs(b0.xl, b0.xh), b0.th) * (1 + _SAFETY),
-        _NEG,
+        flight_bound(params, abs(start), min_abs(b0.xl, b0.xh), b0.th) * (1 + SAFETY),
+        NEG,
     )
     bl = boxes[-1]
     d_last = t_end - bl.tl - tau0
-    alpha = _min_abs(bl.xl, bl.xh)
+    alpha = min_abs(bl.xl, bl.xh)
     if end is None:
         last = np.where(
-            d_last >= 0, toward_user_throughput(params, alpha, d_last) * (1 + _SAFETY), _NEG
+            d_last >= 0, toward_user_throughput(params, alpha, d_last) * (1 + SAFETY), NEG
         )
     else:
-        gap1 = _min_abs(bl.xl, bl.xh, end)
+        gap1 = min_abs(bl.xl, bl.xh, end)
         last = np.where(
             (d_last >= 0) & (gap1 <= params.max_speed * np.maximum(d_last, 0) * (1 + 1e-12) + 1e-9),
-            flight_bound(params, alpha, abs(end), d_last) * (1 + _SAFETY),
-            _NEG,
+            flight_bound(params, alpha, abs(end), d_last) * (1 + SAFETY),
+            NEG,
         )
     edges = [_edge_bound(params, boxes[l], boxes[l + 1]) for l in range(frames - 1)]
     fwd = [first + node[0]]
@@ -218,7 +218,7 @@ def _centre_plan(
     ct = [0.5 * (b.tl + b.th) for b in boxes]
     rs = [params.sensing_time * np.nan_to_num(sensing_rate(params, x), nan=-np.inf) for x in cx]
     ok0 = np.abs(cx[0] - start) <= params.max_speed * ct[0]
-    score = np.where(ok0, connection_throughput(params, start, cx[0], ct[0]), _NEG) + rs[0]
+    score = np.where(ok0, connection_throughput(params, start, cx[0], ct[0]), NEG) + rs[0]
     backs = []
     for l in range(frames - 1):
         score, arg = _maxplus(score, _edge_exact(params, cx[l], ct[l], cx[l + 1], ct[l + 1]))
@@ -226,12 +226,12 @@ def _centre_plan(
         backs.append(arg)
     dl = t_end - ct[-1] - tau0
     if end is None:
-        fin = np.where(dl >= 0, toward_user_throughput(params, cx[-1], dl), _NEG)
+        fin = np.where(dl >= 0, toward_user_throughput(params, cx[-1], dl), NEG)
     else:
         fin = np.where(
             (dl >= 0) & (np.abs(cx[-1] - end) <= params.max_speed * np.maximum(dl, 0)),
             connection_throughput(params, cx[-1], end, np.maximum(dl, 0)),
-            _NEG,
+            NEG,
         )
     total = score + fin
     k = int(np.argmax(total))
@@ -283,7 +283,7 @@ def _head_one_values(
         params, x, np.maximum(fly - d0, 0.0)
     )
     b = connection_throughput(params, np.full_like(x, x0), x, np.full_like(x, fly))
-    return np.where(ok, np.maximum(a, b) + tau0 * rs, _NEG)
+    return np.where(ok, np.maximum(a, b) + tau0 * rs, NEG)
 
 
 def head_one_bound(
@@ -308,10 +308,10 @@ def head_one_bound(
     (the flights before and after sensing join into one flight toward the user).
     """
     v, fly, tau0 = params.max_speed, params.frame_length - params.sensing_time, params.sensing_time
-    lo, hi = _position_range(params)
+    lo, hi = position_range(params)
     lo, hi = max(lo, x0 - v * fly), min(hi, x0 + v * fly)
     if hi < lo:
-        return _NEG, _NEG
+        return NEG, NEG
     cuts = sorted({lo, hi} | {c for c in (0.0, x0, x0 - math.copysign(v * fly, x0)) if lo < c < hi})
     if len(cuts) < 2:
         cuts = [lo, hi]
@@ -319,15 +319,15 @@ def head_one_bound(
     xl = np.concatenate([g[:-1] for g in pieces])
     xh = np.concatenate([g[1:] for g in pieces])
     j_full = float(toward_user_throughput(params, np.array([abs(x0)]), np.array([fly]))[0])
-    best, ub = _NEG, np.inf
+    best, ub = NEG, np.inf
     for _ in range(max_iter):
         mid = 0.5 * (xl + xh)
         best = max(
-            best, float(np.max(np.r_[_head_one_values(params, x0, np.r_[mid, xl, xh]), _NEG]))
+            best, float(np.max(np.r_[_head_one_values(params, x0, np.r_[mid, xl, xh]), NEG]))
         )
         rs = tau0 * sensing_rate_bound(params, xl, xh)
-        alpha = _min_abs(xl, xh)
-        d_lo = _min_abs(xl, xh, x0) / v
+        alpha = min_abs(xl, xh)
+        d_lo = min_abs(xl, xh, x0) / v
         d_hi = np.maximum(np.abs(xl - x0), np.abs(xh - x0)) / v
         b = flight_bound(params, abs(x0), alpha, np.full_like(xl, fly))
         a = flight_bound(params, abs(x0), alpha, np.minimum(d_hi, fly)) + toward_user_throughput(
@@ -340,7 +340,7 @@ def head_one_bound(
             & (abs(x0) - np.minimum(np.abs(xl), np.abs(xh)) <= v * fly)
         )
         a = np.where(on_path, np.minimum(a, j_full), a)
-        bound = np.maximum(a, b) * (1 + _SAFETY) + rs
+        bound = np.maximum(a, b) * (1 + SAFETY) + rs
         ub = float(np.max(bound))
         scale = max(abs(best), 1.0)
         keep = bound >= best - 1e-12 * scale
@@ -393,12 +393,12 @@ def head_two_bound(
     """
     v, tf, tau0 = params.max_speed, params.frame_length, params.sensing_time
     fly = tf - tau0
-    lo, hi = _position_range(params)
+    lo, hi = position_range(params)
     a1, b1 = max(lo, x0 - v * fly), min(hi, x0 + v * fly)
     ay, by = x0 - v * fly, x0 + v * fly
     a2, b2 = max(lo, ay - v * fly), min(hi, by + v * fly)
     if b1 < a1 or b2 < a2:
-        return _NEG, _NEG
+        return NEG, NEG
     X1 = np.linspace(a1, b1, 65)
     Y = np.linspace(ay, by, 65)
     X2 = np.linspace(a2, b2, 65)
@@ -445,8 +445,8 @@ def _head_two_stages(
     ax0 = abs(x0)
     n1 = tau0 * sensing_rate_bound(params, x1l, x1h)
     n2 = tau0 * sensing_rate_bound(params, x2l, x2h)
-    al1, aly, al2 = _min_abs(x1l, x1h), _min_abs(yl, yh), _min_abs(x2l, x2h)
-    d01l, d01h = _min_abs(x1l, x1h, x0) / v, _far(x1l, x1h, x0) / v
+    al1, aly, al2 = min_abs(x1l, x1h), min_abs(yl, yh), min_abs(x2l, x2h)
+    d01l, d01h = min_abs(x1l, x1h, x0) / v, _far(x1l, x1h, x0) / v
     g1y, s1y = _pair_gap(x1l[:, None], x1h[:, None], yl[None, :], yh[None, :])
     d1yl, d1yh = g1y / v, s1y / v
     ok1 = d01l[:, None] + d1yl <= fly * (1 + 1e-12) + 1e-12
@@ -456,7 +456,7 @@ def _head_two_stages(
     vb = flight_bound(params, ax0, al1[:, None], np.maximum(fly - d1yl, 0.0)) + flight_bound(
         params, al1[:, None], aly[None, :], np.minimum(d1yh, fly)
     )
-    e1 = np.where(ok1, np.maximum(va, vb) * (1 + _SAFETY) + n1[:, None], _NEG)
+    e1 = np.where(ok1, np.maximum(va, vb) * (1 + SAFETY) + n1[:, None], NEG)
     gy2, sy2 = _pair_gap(yl[:, None], yh[:, None], x2l[None, :], x2h[None, :])
     dy2l, dy2h = gy2 / v, sy2 / v
     ok2 = dy2l <= fly * (1 + 1e-12) + 1e-12
@@ -466,7 +466,7 @@ def _head_two_stages(
         params, np.broadcast_to(al2[None, :], dy2l.shape), np.maximum(fly - dy2l, 0.0)
     )
     wb = flight_bound(params, aly[:, None], al2[None, :], np.full(dy2l.shape, fly))
-    e2 = np.where(ok2, np.maximum(wa, wb) * (1 + _SAFETY) + n2[None, :], _NEG)
+    e2 = np.where(ok2, np.maximum(wa, wb) * (1 + SAFETY) + n2[None, :], NEG)
     return e1, e2
 
 

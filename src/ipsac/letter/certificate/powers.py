@@ -14,20 +14,20 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from ipsac.letter.certificate.bounds import _NEG
+from ipsac.letter.certificate.bounds import NEG
 
-__all__: list[str] = []
+__all__ = ["maxplus_vec", "capped_powers", "growth", "growths", "extend_powers"]
 
 
-def _maxplus_vec(vec: NDArray[np.float64], mat: NDArray[np.float64]) -> NDArray[np.float64]:
+def maxplus_vec(vec: NDArray[np.float64], mat: NDArray[np.float64]) -> NDArray[np.float64]:
     """``out[j] = max_i vec[i] + mat[i, j]``."""
     fin = np.isfinite(vec)
     if not np.any(fin):
-        return np.full(mat.shape[1], _NEG)
+        return np.full(mat.shape[1], NEG)
     return np.max(vec[fin, None] + mat[fin], axis=0)
 
 
-def _powers(
+def capped_powers(
     vec: NDArray[np.float64],
     mat: NDArray[np.float64],
     k: int,
@@ -39,14 +39,12 @@ def _powers(
     caps = [] if cap is None else list(cap)
     out = [vec if not caps else np.minimum(vec, caps[0])]
     for l in range(k):
-        nxt = _maxplus_vec(out[-1], mat)
+        nxt = maxplus_vec(out[-1], mat)
         out.append(nxt if l + 1 >= len(caps) else np.minimum(nxt, caps[l + 1]))
     return out
 
 
-def _growth(
-    seq: list[NDArray[np.float64]], k: int, mat: NDArray[np.float64] | None = None
-) -> float:
+def growth(seq: list[NDArray[np.float64]], k: int, mat: NDArray[np.float64] | None = None) -> float:
     """``g'`` with ``T^2 W <= W + 2 g'`` pointwise for ``W = seq[k]``.
 
     Without ``mat`` the sequence must be the exact powers (``seq[k] = T^2 seq[k-2]``):
@@ -59,42 +57,42 @@ def _growth(
         a, b = seq[k], seq[k - 2]
     else:
         b = seq[k]
-        a = _maxplus_vec(_maxplus_vec(b, mat), mat)
+        a = maxplus_vec(maxplus_vec(b, mat), mat)
     fa = np.isfinite(a)
     if np.any(fa & ~np.isfinite(b)):
         return math.inf
     if not np.any(fa):
-        return _NEG
+        return NEG
     return float(np.max(a[fa] - b[fa])) / 2.0
 
 
-def _growths(
+def growths(
     seq: list[NDArray[np.float64]], mat: NDArray[np.float64] | None = None
 ) -> dict[int, float]:
-    """:func:`_growth` at the last two steps (one per parity), for :func:`_extend`."""
+    """:func:`growth` at the last two steps (one per parity), for :func:`extend_powers`."""
     kmax = len(seq) - 1
-    return {k: _growth(seq, k, mat) for k in (kmax, kmax - 1) if k >= 2}
+    return {k: growth(seq, k, mat) for k in (kmax, kmax - 1) if k >= 2}
 
 
-def _extend(
+def extend_powers(
     seq: list[NDArray[np.float64]], n: int, growth: dict[int, float] | None = None
 ) -> NDArray[np.float64]:
     """Pointwise upper bound on ``V_n`` from ``V_0 .. V_K`` (``seq``) by the induction
     ``T^2 V_k <= V_k + 2 g'  =>  V_{k+2m} <= T^{2m} V_k <= V_k + 2 m g'`` (``T`` monotone,
-    ``T(V + c) = T V + c``); ``growth`` from :func:`_growths` (default: ``seq`` holds the
+    ``T(V + c) = T V + c``); ``growth`` from :func:`growths` (default: ``seq`` holds the
     exact powers)."""
     kmax = len(seq) - 1
     if n <= kmax:
         return seq[n]
     if growth is None:
-        growth = _growths(seq)
+        growth = growths(seq)
     best = np.full(seq[0].shape, np.inf)
     for k in (kmax, kmax - 1):
         if k < 2 or (n - k) % 2:
             continue
         g = growth[k]
-        if g == _NEG:
-            return np.full(seq[0].shape, _NEG)
+        if g == NEG:
+            return np.full(seq[0].shape, NEG)
         if math.isfinite(g):
             best = np.minimum(best, seq[k] + (n - k) * g)
     return best

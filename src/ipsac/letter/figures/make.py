@@ -51,10 +51,10 @@ from ipsac.letter.figures.claims import VERDICTS, Claim, check_claims, claims_ma
 
 # The trend machinery, also used by the network model's claims (ipsac.network.figures.make).
 from ipsac.letter.figures.specs import (
-    _QUICK,
-    _QUICK_STAMP,
     FIGURE_KEYS,
     FIGURES,
+    QUICK,
+    QUICK_STAMP,
     TRAJECTORY,
     FigureSpec,
 )
@@ -145,7 +145,7 @@ def _sweep_figure(
     )
     fig = cast("Figure", ax.figure)
     if quick:
-        stamp(fig, _QUICK_STAMP)
+        stamp(fig, QUICK_STAMP)
     try:
         return [csv_path, *save_png_pdf(fig, out, spec.stem)], result
     finally:
@@ -165,7 +165,7 @@ def _trajectory_figure(
 
     from ipsac.letter.plotting import plot_trajectory, stamp
 
-    p = params.replace(**_QUICK) if quick else params
+    p = params.replace(**QUICK) if quick else params
     sols = [solve(p, s, **dict((options or {}).get(s, {}))) for s in schemes]
     first, last = TRAJECTORY["frames"]
     last = min(last, p.frames)
@@ -197,7 +197,7 @@ def _trajectory_figure(
     )
     fig = cast("Figure", ax.figure)
     if quick:
-        stamp(fig, _QUICK_STAMP)
+        stamp(fig, QUICK_STAMP)
     try:
         return [csv_path, *save_png_pdf(fig, out, TRAJECTORY["stem"])]
     finally:

@@ -16,7 +16,7 @@ import numpy as np
 
 from ipsac.letter.params import SystemParams
 
-__all__ = ["FigureSpec", "FIGURES", "TRAJECTORY", "FIGURE_KEYS"]
+__all__ = ["FigureSpec", "FIGURES", "TRAJECTORY", "FIGURE_KEYS", "QUICK", "QUICK_STAMP"]
 
 
 #: Values of a vary axis: a sequence, or a function of the base parameters giving one.
@@ -123,9 +123,10 @@ class FigureSpec:
         return {k: list(v(params) if callable(v) else v) for k, v in vary.items()}
 
 
-# Quick figures: T = 40 s is a multiple of every quick T_f.
-_QUICK = {"duration": 40.0}
-_QUICK_STAMP = "QUICK RUN (T = 40 s, coarse axes): not the paper's figure"
+#: Parameter changes of the quick figures: T = 40 s is a multiple of every quick T_f.
+QUICK = {"duration": 40.0}
+#: The stamp drawn on quick figures.
+QUICK_STAMP = "QUICK RUN (T = 40 s, coarse axes): not the paper's figure"
 
 FIGURES: tuple[FigureSpec, ...] = (
     FigureSpec(
@@ -139,7 +140,7 @@ FIGURES: tuple[FigureSpec, ...] = (
             "gain_threshold": [4e-5, 6e-5, 1e-4],
         },
         quick_vary={"frame_length": [1.0, 5.0, 20.0], "gain_threshold": [6e-5, 1e-4]},
-        quick_base=_QUICK,
+        quick_base=QUICK,
         xscale="log",
         transform=_sensing_frequency,
         xlabel="Sensing frequency $1/T_f$ [Hz]",
@@ -158,7 +159,7 @@ FIGURES: tuple[FigureSpec, ...] = (
             "frame_length": [1.0, 5.0, 20.0],
         },
         quick_vary={"gain_threshold": _gamma_axis([0.025, 0.5, 1.0]), "frame_length": [5.0, 20.0]},
-        quick_base=_QUICK,
+        quick_base=QUICK,
         transform=_per_1e4,
         xlabel=r"Beam pattern gain threshold $\tilde{\Gamma}$ [$\times 10^{-4}$]",
         group_format=_frequency_label,
@@ -178,7 +179,7 @@ FIGURES: tuple[FigureSpec, ...] = (
             ("target_distance", "start", "end"): _zip_distance([50, 300, 600]),
             "gain_threshold": [6e-5],
         },
-        quick_base=_QUICK,
+        quick_base=QUICK,
         xlabel=r"Target distance $D$ [m] ($x_I = x_F = D$)",
         group_format=_gamma_label,
     ),
@@ -193,7 +194,7 @@ FIGURES: tuple[FigureSpec, ...] = (
             "gain_threshold": [6e-5, 1e-4],
         },
         quick_vary={"max_speed": [5.0, 30.0, 60.0], "gain_threshold": [6e-5]},
-        quick_base=_QUICK,
+        quick_base=QUICK,
         xlabel=r"Maximum speed $V_{\max}$ [m/s]",
         group_format=_gamma_label,
     ),
