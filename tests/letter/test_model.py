@@ -1,6 +1,6 @@
 """The signal model of ipsac.letter.model against explicit, independently built references.
 
-References are written here from the paper's formulas as docs/model.md reads them: steering vectors
+References are written here from the paper's formulas as docs/theory/letter.md reads them: steering vectors
 element by element, correlations as explicit inner products, Proposition 1 in the
 paper's own form g(x). Nothing is compared with numbers produced by the code under
 test.
@@ -48,7 +48,7 @@ def ref_rho(p: SystemParams, x):
 
 
 def ref_snr_paper(p: SystemParams, x):
-    """Proposition 1 as printed (with the MRT case divided by sigma^2, docs/model.md)."""
+    """Proposition 1 as printed (with the MRT case divided by sigma^2, docs/theory/letter.md)."""
     x = np.asarray(x, dtype=float)
     m, power, gamma = p.antennas, p.max_power, p.gain_threshold
     gamma0 = 10 ** (p.beta0_db / 10) / 10 ** (p.noise_db / 10)

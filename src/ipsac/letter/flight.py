@@ -3,7 +3,7 @@
 Outside sensing the UAV sends data with MRT at rate ``f(x)``
 (:func:`ipsac.letter.model.communication_rate`). Over a straight segment flown at constant
 speed, ``∫ f(x(t)) dt`` follows from the closed-form antiderivative of ``f`` (the paper
-says there is none; docs/model.md), so the rate of any piecewise-linear flight is exact.
+says there is none; docs/theory/letter.md), so the rate of any piecewise-linear flight is exact.
 
 Between two sensing hovers, the best flight with MRT from ``A`` (at time 0) to ``B``
 (at time ``tau``) under ``|dx/dt| <= V`` is the point of the reachable interval

@@ -2,7 +2,7 @@
 
 Pure, vectorized numpy kernels over UAV positions ``x`` of any shape. Equation
 numbers refer to Meng et al. (2022); conventions and misprints are those of
-``docs/model.md`` (the project's description of the model).
+``docs/theory/letter.md`` (the project's description of the model).
 
 Notation: ``e_c = a(x, u) / sqrt(M)`` and ``e_r = a(x, v) / sqrt(M)`` are the unit
 steering directions toward user and target, ``rho = |e_c^H e_r|`` their correlation,
@@ -234,7 +234,7 @@ def optimal_precoder(params: SystemParams, x: ArrayLike) -> NDArray[np.complex12
     - otherwise ``w = sqrt(P_max) (sqrt(u_s) e_r' + sqrt(1 - u_s) e_perp)``, which meets
       (P1a) with equality, uses the whole power and attains Proposition 1's SNR.
 
-    The phase of the ``e_r`` component is that of ``e_r^H e_c`` (see docs/model.md), not a
+    The phase of the ``e_r`` component is that of ``e_r^H e_c`` (see docs/theory/letter.md), not a
     rotation by ``arccos(rho)``.
 
     Parameters

@@ -198,7 +198,7 @@ def frame_throughput(params: SystemParams, x_r: NDArray[np.float64] | float) -> 
     ``C = tau0 R_s(x_r) + (1/V) ∫_{x'}^{|x_r|} f dx + (T_f - tau0 - (|x_r| - x')/V) f(0)``
     with ``x' = max(|x_r| - V (T_f - tau0), 0)``: sense at ``x_r``, then fly toward the
     user at ``V_max`` and hover over it if reached. (The paper's equation has the
-    integral's limits reversed and the hover term misprinted; docs/model.md.) NaN where
+    integral's limits reversed and the hover term misprinted; docs/theory/letter.md.) NaN where
     sensing is infeasible.
     """
     x_r = np.asarray(x_r, dtype=float)

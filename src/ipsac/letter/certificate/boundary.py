@@ -1,10 +1,10 @@
 """Boundary-state chain of :mod:`ipsac.letter.certificate.certify`: frames joined at their boundary positions.
 
-Step 5 of the argument written out in :mod:`ipsac.letter.certificate.certify`: the interval bound
+Step 5 of the certificate (``docs/theory/letter-certificate.md``): the interval bound
 ``F_UB`` on the one-frame value between boundary positions
-(:func:`frame_operator_bound`), its max-plus powers with the two-frame growth
-extrapolation for long horizons (``capped_powers``, ``growth``, ``extend_powers``) and the
-refinement loop :func:`boundary_bound` (:class:`BoundaryBound`). The flight and
+(:func:`frame_operator_bound`), chained by the capped max-plus powers and the two-frame
+growth extrapolation of :mod:`ipsac.letter.certificate.powers`, and the refinement loop
+:func:`boundary_bound` (:class:`BoundaryBound`). The flight and
 sensing-rate bounds come from :mod:`ipsac.letter.certificate.bounds`; every public name is
 re-exported by :mod:`ipsac.letter.certificate.certify`.
 """

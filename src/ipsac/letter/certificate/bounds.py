@@ -1,6 +1,6 @@
 """Elementary bounds of :mod:`ipsac.letter.certificate.certify`: sensing rate, flights, one free frame.
 
-Steps 2 and 3 of the argument written out in :mod:`ipsac.letter.certificate.certify`: the interval
+Steps 2 and 3 of the certificate (``docs/theory/letter-certificate.md``): the interval
 bound on the sensing rate (:func:`sensing_rate_bound`, Proposition 1's gain factor
 bounded over an interval of ``x``) and on the best MRT flight between two position
 intervals (:func:`flight_bound`, via ``J(r, d)``), and step 1's free-endpoint frame

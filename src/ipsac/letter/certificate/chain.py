@@ -1,6 +1,6 @@
 """Chain and head bounds of :mod:`ipsac.letter.certificate.certify`: branch and bound over sensing boxes.
 
-Steps 1 and 4 of the argument written out in :mod:`ipsac.letter.certificate.certify`: the
+Steps 1 and 4 of the certificate (``docs/theory/letter-certificate.md``): the
 branch-and-bound max-plus chain over ``(x, t)`` boxes of a few frames
 (:func:`chain_bound`, :class:`ChainBound`) and the free-end heads ``Head(1)`` and
 ``Head(2)`` from the vertex argument on the sensing instants (:func:`head_one_bound`,

@@ -6,7 +6,7 @@ variant for quick runs. :func:`make_figures` runs one :func:`ipsac.sweep` per
 figure with all five schemes, writes the CSV behind the figure, draws it with
 :mod:`ipsac.letter.plotting` and saves it as PNG and PDF.
 
-The paper did not publish its values, so the axes are ours (docs/model.md, "Figures"):
+The paper did not publish its values, so the axes are ours (docs/theory/letter.md, "Figures"):
 
 ==========  =========================================  ===========================
 figure      horizontal axis                            groups
