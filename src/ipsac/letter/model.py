@@ -22,7 +22,6 @@ from ipsac.core.errors import InfeasibleError
 from ipsac.letter.params import SystemParams
 
 __all__ = [
-    "power_fraction",
     "steering_vector",
     "user_channel",
     "sensing_channel",
