@@ -93,58 +93,17 @@ def check_result(p, x, res, snr_rtol=SNR_RTOL, con_rtol=CON_RTOL):
 def _geometries(n=50, seed=2022):
     gen = np.random.default_rng(seed)
     # M from 2 to 32; mostly small M (an M = 32 solve takes seconds).
+    # fmt: off
     ms = [
-        2,
-        3,
-        4,
-        5,
-        6,
-        7,
-        8,
-        9,
-        10,
-        11,
-        12,
-        13,
-        14,
-        16,
-        2,
-        3,
-        4,
-        5,
-        6,
-        8,
-        10,
-        12,
-        2,
-        4,
-        6,
-        8,
-        10,
-        3,
-        5,
-        7,
-        9,
-        11,
-        2,
-        4,
-        6,
-        8,
-        10,
-        12,
-        14,
-        16,
-        3,
-        6,
-        9,
-        12,
-        5,
-        10,
-        15,
-        20,
-        24,
-        32,
+        2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 16,
+        2, 3, 4, 5, 6, 8, 10, 12,
+        2, 4, 6, 8, 10,
+        3, 5, 7, 9, 11,
+        2, 4, 6, 8, 10, 12, 14, 16,
+        3, 6, 9, 12,
+        5, 10, 15, 20, 24, 32,
     ]
+    # fmt: on
     out = []
     for i in range(n):
         m = ms[i % len(ms)]
@@ -235,7 +194,9 @@ def test_sdr_rho_near_zero_dirichlet_nulls():
     for k in range(1, m):
         g = delta(grid) + 2 * k / m
         for i in np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)[0]:
-            roots.append(brentq(lambda t: delta(t) + 2 * k / m, grid[i], grid[i + 1], xtol=1e-13))
+            roots.append(
+                brentq(lambda t, k=k: delta(t) + 2 * k / m, grid[i], grid[i + 1], xtol=1e-13)
+            )
     assert len(roots) >= 4
     x = np.array(roots)
     assert np.all(ref_rho(p, x) < 1e-12)
@@ -468,7 +429,7 @@ def _small_m_positions(m, seed):
             continue
         g = delta(grid) + 2 * k / m
         for i in np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)[0][:1]:
-            x0 = brentq(lambda t: delta(t) + 2 * k / m, grid[i], grid[i + 1], xtol=1e-13)
+            x0 = brentq(lambda t, k=k: delta(t) + 2 * k / m, grid[i], grid[i + 1], xtol=1e-13)
             # rho grows linearly away from a null: offsets giving rho ~ 4e-4 and ~ 1e-3
             slope = abs(ref_rho(p, x0 + 1e-3) - ref_rho(p, x0)) / 1e-3
             xs += [x0] + [x0 + s * t / max(slope, 1e-12) for t in (4e-4, 1e-3) for s in (-1, 1)]

@@ -2,7 +2,7 @@
 
 Pure, vectorized numpy kernels over UAV positions ``x`` of any shape. Equation
 numbers refer to Meng et al. (2022); conventions and misprints are those of
-``docs/model.md`` (the project's description of the model).
+``docs/theory/letter.md`` (the project's description of the model).
 
 Notation: ``e_c = a(x, u) / sqrt(M)`` and ``e_r = a(x, v) / sqrt(M)`` are the unit
 steering directions toward user and target, ``rho = |e_c^H e_r|`` their correlation,
@@ -134,7 +134,7 @@ def communication_rate(params: SystemParams, x: ArrayLike) -> NDArray[np.float64
     return np.log1p(communication_snr(params, x)) / _LN2
 
 
-def _power_fraction(params: SystemParams, x: NDArray[np.float64]) -> NDArray[np.float64]:
+def power_fraction(params: SystemParams, x: NDArray[np.float64]) -> NDArray[np.float64]:
     """``u_s = Γ̃ d_v^2 / (M P_max)``: power share the sensing constraint needs."""
     d2 = (params.target_distance - x) ** 2 + params.altitude**2
     return params.gain_threshold * d2 / (params.antennas * params.max_power)
@@ -143,16 +143,16 @@ def _power_fraction(params: SystemParams, x: NDArray[np.float64]) -> NDArray[np.
 def sensing_feasible(params: SystemParams, x: ArrayLike) -> NDArray[np.bool_]:
     """Mask of positions where (P1a) can be met: ``M P_max / d_v^2 >= Γ̃``."""
     x = np.asarray(x, dtype=float)
-    return beamforming.sensing_feasible(_power_fraction(params, x))
+    return beamforming.sensing_feasible(power_fraction(params, x))
 
 
 def _sensing_gain_factor(params: SystemParams, x: NDArray[np.float64]) -> NDArray[np.float64]:
     """``|e_c^H w*|^2 / P_max`` of the optimal precoder; NaN where infeasible."""
-    return beamforming.gain_factor(correlation(params, x), _power_fraction(params, x))
+    return beamforming.gain_factor(correlation(params, x), power_fraction(params, x))
 
 
 def sensing_snr(params: SystemParams, x: ArrayLike) -> NDArray[np.float64]:
-    """Optimal user SNR while sensing at ``x`` (Proposition 1, eq. OptimalGamma).
+    """Optimal user SNR while sensing at ``x`` (Proposition 1, eq. (6)).
 
     ``gamma* = gamma0 P_max M / (x^2+H^2)`` (MRT) if ``M P_max rho^2 / d_v^2 >= Γ̃``,
     else ``gamma0 M P_max (rho sqrt(u_s) + sqrt(1-rho^2) sqrt(1-u_s))^2 / (x^2+H^2)``,
@@ -171,8 +171,8 @@ def sensing_snr(params: SystemParams, x: ArrayLike) -> NDArray[np.float64]:
 def sensing_rate(params: SystemParams, x: ArrayLike) -> NDArray[np.float64]:
     """User rate ``R_s(x) = log2(1 + gamma*(x))`` while sensing [bit/s/Hz]; NaN if infeasible.
 
-    This is the quantity the paper calls ``g(x)`` in eq. (TotalCommunicationRate),
-    (OptimalSensingCondition) and Lemmas 2-4 (where ``g`` must be read as a rate).
+    This is the quantity the paper calls ``g(x)`` in eq. (7),
+    eq. (9) and Lemmas 2-3 (where ``g`` must be read as a rate).
     """
     return np.log1p(sensing_snr(params, x)) / _LN2
 
@@ -180,7 +180,7 @@ def sensing_rate(params: SystemParams, x: ArrayLike) -> NDArray[np.float64]:
 def beam_pattern_gain(
     params: SystemParams, x: ArrayLike, w: ArrayLike, point: ArrayLike
 ) -> NDArray[np.float64]:
-    """Transmit beam pattern gain ``|a(x, p)^H w|^2`` (eq. BeampatternGain).
+    """Transmit beam pattern gain ``|a(x, p)^H w|^2`` (eq. (5)).
 
     Parameters
     ----------
@@ -233,7 +233,7 @@ def optimal_precoder(params: SystemParams, x: ArrayLike) -> NDArray[np.complex12
     - otherwise ``w = sqrt(P_max) (sqrt(u_s) e_r' + sqrt(1 - u_s) e_perp)``, which meets
       (P1a) with equality, uses the whole power and attains Proposition 1's SNR.
 
-    The phase of the ``e_r`` component is that of ``e_r^H e_c`` (see docs/model.md), not a
+    The phase of the ``e_r`` component is that of ``e_r^H e_c`` (see docs/theory/letter.md), not a
     rotation by ``arccos(rho)``.
 
     Parameters
@@ -255,4 +255,4 @@ def optimal_precoder(params: SystemParams, x: ArrayLike) -> NDArray[np.complex12
     m = params.antennas
     e_c = steering_vector(params, x, 0.0) / math.sqrt(m)
     e_r = steering_vector(params, x, params.target_distance) / math.sqrt(m)
-    return beamforming.optimal_precoder(e_c, e_r, _power_fraction(params, x), params.max_power)
+    return beamforming.optimal_precoder(e_c, e_r, power_fraction(params, x), params.max_power)

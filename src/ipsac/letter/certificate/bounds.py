@@ -1,6 +1,6 @@
 """Elementary bounds of :mod:`ipsac.letter.certificate.certify`: sensing rate, flights, one free frame.
 
-Steps 2 and 3 of the argument written out in :mod:`ipsac.letter.certificate.certify`: the interval
+Steps 2 and 3 of the certificate (``docs/theory/letter-certificate.md``): the interval
 bound on the sensing rate (:func:`sensing_rate_bound`, Proposition 1's gain factor
 bounded over an interval of ``x``) and on the best MRT flight between two position
 intervals (:func:`flight_bound`, via ``J(r, d)``), and step 1's free-endpoint frame
@@ -18,14 +18,20 @@ import math
 from collections.abc import Callable
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from ipsac.letter.flight import connection_throughput
 from ipsac.letter.model import sensing_rate
 from ipsac.letter.params import SystemParams
 
 __all__ = [
+    "NEG",
+    "SAFETY",
+    "min_abs",
+    "position_range",
+    "frame_envelopes",
     "sensing_rate_bound",
+    "toward_user_throughput",
     "flight_bound",
     "frame_bound",
     "sensing_sup_table",
@@ -33,12 +39,14 @@ __all__ = [
     "envelope_end_bound",
 ]
 
-_NEG = -np.inf
+#: The value of an infeasible chain, box or flight.
+NEG = -np.inf
 _Table = Callable[[NDArray[np.float64]], NDArray[np.float64]]
-_SAFETY = 1e-12  # relative margin added to every upper bound
+#: Relative margin added to every upper bound against floating-point error.
+SAFETY = 1e-12
 
 
-def _min_abs(
+def min_abs(
     lo: NDArray[np.float64], hi: NDArray[np.float64], c: float = 0.0
 ) -> NDArray[np.float64]:
     """``min |x - c|`` over ``[lo, hi]``."""
@@ -64,8 +72,8 @@ def sensing_rate_bound(
     lo = np.asarray(lo, dtype=float)
     hi = np.asarray(hi, dtype=float)
     h, d, m = params.altitude, params.target_distance, params.antennas
-    dc = _min_abs(lo, hi)
-    dr = _min_abs(lo, hi, d)
+    dc = min_abs(lo, hi)
+    dr = min_abs(lo, hi, d)
     u = params.gain_threshold * (dr**2 + h * h) / (m * params.max_power)
     feasible = u <= 1.0 + 1e-12
     u = np.minimum(u, 1.0)
@@ -83,11 +91,17 @@ def sensing_rate_bound(
     )
     snr = params.gamma0 * params.max_power * m / (dc**2 + h * h) * np.minimum(phi, 1.0)
     out = np.log1p(snr) / math.log(2.0)
-    return np.where(feasible, out * (1 + _SAFETY), _NEG)
+    return np.where(feasible, out * (1 + SAFETY), NEG)
 
 
-def _j(params: SystemParams, r: NDArray[np.float64], s: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``J(r, s)``: fly from ``|x| = r`` toward the user for ``s`` seconds, then hover."""
+def toward_user_throughput(
+    params: SystemParams, r: NDArray[np.float64], s: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """``J(r, s)`` [bit/Hz]: fly from ``|x| = r`` toward the user for ``s`` seconds, then hover.
+
+    The best MRT flight of duration ``s`` with a free end (certificate, step 1);
+    ``r`` and ``s`` broadcast together.
+    """
     r = np.abs(r)
     s = np.maximum(s, 0.0)
     return connection_throughput(params, r, np.maximum(r - params.max_speed * s, 0.0), s)
@@ -95,9 +109,9 @@ def _j(params: SystemParams, r: NDArray[np.float64], s: NDArray[np.float64]) -> 
 
 def flight_bound(
     params: SystemParams,
-    alpha: NDArray[np.float64],
-    beta: NDArray[np.float64],
-    d: NDArray[np.float64],
+    alpha: ArrayLike,
+    beta: ArrayLike,
+    d: ArrayLike,
 ) -> NDArray[np.float64]:
     """``Gub(alpha, beta, d) = ∫_0^d f(max(alpha - V s, beta - V (d - s), 0)) ds`` (step 2).
 
@@ -121,12 +135,14 @@ def _frame_value(params: SystemParams, x: NDArray[np.float64]) -> NDArray[np.flo
     return np.where(
         np.isfinite(rs),
         params.sensing_time * rs
-        + _j(params, x, np.full_like(x, params.frame_length - params.sensing_time)),
-        _NEG,
+        + toward_user_throughput(
+            params, x, np.full_like(x, params.frame_length - params.sensing_time)
+        ),
+        NEG,
     )
 
 
-def _position_range(params: SystemParams) -> tuple[float, float]:
+def position_range(params: SystemParams) -> tuple[float, float]:
     """Sensing-feasible positions every (P3) hover lies in: S within reach of x_I and x_F."""
     lo_s, hi_s = params.sensing_interval
     reach = params.max_speed * params.duration
@@ -140,18 +156,18 @@ def frame_bound(
 ) -> tuple[float, float]:
     """Rigorous bracket ``(lower, upper)`` of ``C* = max_x C(x)`` [bit/Hz] over the
     positions (P3) can use; 1-D branch and bound with the bounds of steps 2-3."""
-    lo, hi = _position_range(params)
+    lo, hi = position_range(params)
     tau0, fly = params.sensing_time, params.frame_length - params.sensing_time
     a = np.linspace(lo, hi, 257)
     xl, xh = a[:-1], a[1:]
-    best = _NEG
+    best = NEG
     ub = np.inf
     for _ in range(max_iter):
         mid = 0.5 * (xl + xh)
-        best = max(best, float(np.max(np.r_[_frame_value(params, mid), _NEG])))
-        bound = tau0 * sensing_rate_bound(params, xl, xh) + _j(
-            params, _min_abs(xl, xh), np.full_like(xl, fly)
-        ) * (1 + _SAFETY)
+        best = max(best, float(np.max(np.r_[_frame_value(params, mid), NEG])))
+        bound = tau0 * sensing_rate_bound(params, xl, xh) + toward_user_throughput(
+            params, min_abs(xl, xh), np.full_like(xl, fly)
+        ) * (1 + SAFETY)
         ub = float(np.max(bound))
         keep = bound >= best
         scale = max(abs(best), 1e-300)
@@ -176,9 +192,9 @@ def sensing_sup_table(params: SystemParams, intervals: int = 65536) -> _Table:
     :func:`sensing_rate_bound`; ``Rbar(e)`` is the largest bound over the intervals that
     meet ``{|x| >= e}`` (those whose farthest point from the user is at least ``e``).
     """
-    lo, hi = _position_range(params)
+    lo, hi = position_range(params)
     if not hi >= lo:
-        return lambda e: np.full(np.shape(e), _NEG)
+        return lambda e: np.full(np.shape(e), NEG)
     g = np.linspace(lo, hi, intervals + 1)
     b = sensing_rate_bound(params, g[:-1], g[1:])
     far = np.maximum(np.abs(g[:-1]), np.abs(g[1:]))
@@ -189,12 +205,12 @@ def sensing_sup_table(params: SystemParams, intervals: int = 65536) -> _Table:
         e = np.asarray(e, dtype=float)
         # Intervals with far >= e are a prefix of the sorted order.
         n = np.searchsorted(-far_s, -e, side="right")
-        return np.where(n > 0, b_s[np.maximum(n - 1, 0)], _NEG)
+        return np.where(n > 0, b_s[np.maximum(n - 1, 0)], NEG)
 
     return rbar
 
 
-def _frame_envelopes(
+def frame_envelopes(
     params: SystemParams, r0: float, frames: int, intervals: int = 16384
 ) -> NDArray[np.float64]:
     """Bounds ``B_j`` (``j = 1 .. frames``) on frame ``j``'s throughput for every trajectory
@@ -215,8 +231,8 @@ def _frame_envelopes(
     """
     v, tf, tau0 = params.max_speed, params.frame_length, params.sensing_time
     d = tf - tau0
-    lo, hi = _position_range(params)
-    out = np.full(frames, _NEG)
+    lo, hi = position_range(params)
+    out = np.full(frames, NEG)
     if not hi >= lo or frames == 0:
         return out
     g = np.linspace(lo, hi, intervals + 1)
@@ -225,7 +241,7 @@ def _frame_envelopes(
     xl, xh, node = g[:-1][keep], g[1:][keep], node[keep]
     if node.size == 0:
         return out
-    near = _min_abs(xl, xh)
+    near = min_abs(xl, xh)
     far = np.maximum(np.abs(xl), np.abs(xh))
     r = np.maximum(abs(r0) - v * np.arange(frames + 1) * d, 0.0)  # r[j - 1] = R_j
     rj, rn = r[:-1, None], r[1:, None]  # (frames, 1)
@@ -235,10 +251,10 @@ def _frame_envelopes(
     )
     e2 = np.where(
         near[None, :] >= rj,
-        _j(params, near, np.full_like(near, d))[None, :],
-        _j(params, r[:-1], np.full(frames, d))[:, None],
+        toward_user_throughput(params, near, np.full_like(near, d))[None, :],
+        toward_user_throughput(params, r[:-1], np.full(frames, d))[:, None],
     )
-    val = np.where(far[None, :] >= rn, node[None, :] + np.maximum(e1, e2) * (1 + _SAFETY), _NEG)
+    val = np.where(far[None, :] >= rn, node[None, :] + np.maximum(e1, e2) * (1 + SAFETY), NEG)
     out[:] = np.max(val, axis=1)
     return out
 
@@ -266,7 +282,7 @@ def envelope_end_bound(
     (the least of the convex envelope ``max(F_j - V a, B_jk + V a)``), so it earns at
     most ``tau0 Rbar(e_jk)`` (:func:`sensing_sup_table`). Each frame is also capped by
     ``frame_cap`` and, if given, by ``frame_env[j - 1]`` (any bound on frame ``j`` of
-    every trajectory from ``r0``, e.g. :func:`_frame_envelopes`). With ``r_end = 0``
+    every trajectory from ``r0``, e.g. :func:`frame_envelopes`). With ``r_end = 0``
     this is the free-end :func:`envelope_head_bound` up to the resolution of ``Rbar``.
 
     Returns
@@ -300,7 +316,7 @@ def envelope_end_bound(
         if frame_env is None
         else np.minimum(frame_cap, np.broadcast_to(frame_env[None, :, None], bjk.shape)[live])
     )
-    val = np.where(np.isfinite(sens), np.minimum((comm + tau0 * sens) * (1 + _SAFETY), cap), _NEG)
+    val = np.where(np.isfinite(sens), np.minimum((comm + tau0 * sens) * (1 + SAFETY), cap), NEG)
     term[live] = val
     out[1:] = term.sum(axis=1)
     return out
@@ -327,7 +343,7 @@ def envelope_head_bound(
 
     ``B_j = J(R_j, T_f - tau0) + tau0 sup{R_s(x): |x| >= R_{j+1}}``
 
-    whatever its sensing instant (``J`` of :func:`_j`, ``Rbar`` of
+    whatever its sensing instant (``J`` of :func:`toward_user_throughput`, ``Rbar`` of
     :func:`sensing_sup_table`, or ``rbar`` if given; the comm part is the same for
     every instant because ``J(R, a) + J(max(R - V a, 0), b) = J(R, a + b)``). Every
     frame also earns at most ``frame_cap`` (pass ``C*``, module step 1 of
@@ -340,9 +356,9 @@ def envelope_head_bound(
     v, tf, tau0 = params.max_speed, params.frame_length, params.sensing_time
     j = np.arange(frames + 1, dtype=float)
     r = np.maximum(abs(r0) - v * j * (tf - tau0), 0.0)  # r[j] = R_{j+1}
-    comm = _j(params, r[:-1], np.full(frames, tf - tau0))
+    comm = toward_user_throughput(params, r[:-1], np.full(frames, tf - tau0))
     sens = (sensing_sup_table(params) if rbar is None else rbar)(r[1:])
-    b = (comm + tau0 * sens) * (1 + _SAFETY)
-    env = _frame_envelopes(params, r0, frames) if frame_env is None else frame_env
-    b = np.where(np.isfinite(sens), np.minimum(np.minimum(b, frame_cap), env), _NEG)
+    b = (comm + tau0 * sens) * (1 + SAFETY)
+    env = frame_envelopes(params, r0, frames) if frame_env is None else frame_env
+    b = np.where(np.isfinite(sens), np.minimum(np.minimum(b, frame_cap), env), NEG)
     return np.r_[0.0, np.cumsum(b)]

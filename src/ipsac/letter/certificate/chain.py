@@ -1,6 +1,6 @@
 """Chain and head bounds of :mod:`ipsac.letter.certificate.certify`: branch and bound over sensing boxes.
 
-Steps 1 and 4 of the argument written out in :mod:`ipsac.letter.certificate.certify`: the
+Steps 1 and 4 of the certificate (``docs/theory/letter-certificate.md``): the
 branch-and-bound max-plus chain over ``(x, t)`` boxes of a few frames
 (:func:`chain_bound`, :class:`ChainBound`) and the free-end heads ``Head(1)`` and
 ``Head(2)`` from the vertex argument on the sensing instants (:func:`head_one_bound`,
@@ -19,15 +19,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ipsac.letter.certificate.bounds import (
-    _NEG,
-    _SAFETY,
-    _j,
-    _min_abs,
-    _position_range,
+    NEG,
+    SAFETY,
     flight_bound,
+    min_abs,
+    position_range,
     sensing_rate_bound,
+    toward_user_throughput,
 )
-from ipsac.letter.flight import connection_throughput
+from ipsac.letter.flight import connection_throughput, segment_throughput
 from ipsac.letter.model import sensing_rate
 from ipsac.letter.params import SystemParams
 
@@ -72,8 +72,8 @@ def _edge_bound(params: SystemParams, a: _Boxes, b: _Boxes) -> NDArray[np.float6
         [b.xl[None, :] - a.xh[:, None], a.xl[:, None] - b.xh[None, :], np.zeros((a.size, b.size))]
     )
     ok = (dmax >= 0) & (gap <= v * np.maximum(dmax, 0.0) * (1 + 1e-12) + 1e-9)
-    val = flight_bound(params, _min_abs(a.xl, a.xh)[:, None], _min_abs(b.xl, b.xh)[None, :], dmax)
-    return np.where(ok, val * (1 + _SAFETY), _NEG)
+    val = flight_bound(params, min_abs(a.xl, a.xh)[:, None], min_abs(b.xl, b.xh)[None, :], dmax)
+    return np.where(ok, val * (1 + SAFETY), NEG)
 
 
 def _edge_exact(params: SystemParams, xa, ta, xb, tb) -> NDArray[np.float64]:
@@ -82,7 +82,7 @@ def _edge_exact(params: SystemParams, xa, ta, xb, tb) -> NDArray[np.float64]:
     dist = np.abs(xb[None, :] - xa[:, None])
     ok = (d >= 0) & (dist <= v * np.maximum(d, 0.0))
     val = connection_throughput(params, xa[:, None], xb[None, :], np.maximum(d, 0.0))
-    return np.where(ok, val, _NEG)
+    return np.where(ok, val, NEG)
 
 
 def _maxplus(
@@ -95,15 +95,15 @@ def _maxplus(
 
 def _initial_boxes(params: SystemParams, l: int, x0: float, nx: int, nt: int) -> _Boxes:
     tf, tau0, v = params.frame_length, params.sensing_time, params.max_speed
-    lo, hi = _position_range(params)
+    lo, hi = position_range(params)
     reach = v * (l * tf - l * tau0)
     lo, hi = max(lo, x0 - reach), min(hi, x0 + reach)
     if hi < lo:
         return _Boxes(*(np.empty(0) for _ in range(4)))
     xs = np.linspace(lo, hi, nx + 1)
     ts = np.linspace((l - 1) * tf, l * tf - tau0, nt + 1)
-    X, T = np.meshgrid(np.arange(nx), np.arange(nt), indexing="ij")
-    X, T = X.ravel(), T.ravel()
+    gx, gt = np.meshgrid(np.arange(nx), np.arange(nt), indexing="ij")
+    X, T = gx.ravel(), gt.ravel()
     return _Boxes(xs[X], xs[X + 1], ts[T], ts[T + 1])
 
 
@@ -140,7 +140,7 @@ def chain_bound(
     Stops when ``upper - lower <= tol * |lower|``, at ``deadline`` (``time.perf_counter``)
     or when the boxes per frame would exceed ``max_boxes``.
     """
-    tf, tau0 = params.frame_length, params.sensing_time
+    tf = params.frame_length
     t_end = frames * tf if end is None else params.duration
     boxes = [_initial_boxes(params, l, start, nx, nt) for l in range(1, frames + 1)]
     if any(b.size == 0 for b in boxes):
@@ -151,84 +151,15 @@ def chain_bound(
     it = 0
     while True:
         it += 1
-        node = [tau0 * sensing_rate_bound(params, b.xl, b.xh) for b in boxes]
-        b0 = boxes[0]
-        gap0 = _min_abs(b0.xl, b0.xh, start)
-        first = np.where(
-            gap0 <= params.max_speed * b0.th * (1 + 1e-12) + 1e-9,
-            flight_bound(params, abs(start), _min_abs(b0.xl, b0.xh), b0.th) * (1 + _SAFETY),
-            _NEG,
-        )
-        bl = boxes[-1]
-        d_last = t_end - bl.tl - tau0
-        alpha = _min_abs(bl.xl, bl.xh)
-        if end is None:
-            last = np.where(d_last >= 0, _j(params, alpha, d_last) * (1 + _SAFETY), _NEG)
-        else:
-            gap1 = _min_abs(bl.xl, bl.xh, end)
-            last = np.where(
-                (d_last >= 0)
-                & (gap1 <= params.max_speed * np.maximum(d_last, 0) * (1 + 1e-12) + 1e-9),
-                flight_bound(params, alpha, abs(end), d_last) * (1 + _SAFETY),
-                _NEG,
-            )
-        edges = [_edge_bound(params, boxes[l], boxes[l + 1]) for l in range(frames - 1)]
-        fwd = [first + node[0]]
-        for l in range(frames - 1):
-            fwd.append(_maxplus(fwd[-1], edges[l])[0] + node[l + 1])
-        bwd = [last]
-        for l in range(frames - 2, -1, -1):
-            bwd.insert(0, np.max(edges[l] + (node[l + 1] + bwd[0])[None, :], axis=1))
-        through = [f + b for f, b in zip(fwd, bwd)]
+        through = _box_bounds(params, boxes, start, end, t_end)
         upper = float(np.max(through[0]))
-        # Incumbent: Viterbi over the box centres with exact values.
-        cx = [0.5 * (b.xl + b.xh) for b in boxes]
-        ct = [0.5 * (b.tl + b.th) for b in boxes]
-        rs = [params.sensing_time * np.nan_to_num(sensing_rate(params, x), nan=-np.inf) for x in cx]
-        ok0 = np.abs(cx[0] - start) <= params.max_speed * ct[0]
-        score = np.where(ok0, connection_throughput(params, start, cx[0], ct[0]), _NEG) + rs[0]
-        backs = []
-        for l in range(frames - 1):
-            score, arg = _maxplus(score, _edge_exact(params, cx[l], ct[l], cx[l + 1], ct[l + 1]))
-            score = score + rs[l + 1]
-            backs.append(arg)
-        dl = t_end - ct[-1] - tau0
-        if end is None:
-            fin = np.where(dl >= 0, _j(params, cx[-1], dl), _NEG)
-        else:
-            fin = np.where(
-                (dl >= 0) & (np.abs(cx[-1] - end) <= params.max_speed * np.maximum(dl, 0)),
-                connection_throughput(params, cx[-1], end, np.maximum(dl, 0)),
-                _NEG,
-            )
-        total = score + fin
-        k = int(np.argmax(total))
-        if total[k] > lower:
-            lower = float(total[k])
-            idx = [k]
-            for l in range(frames - 2, -1, -1):
-                idx.insert(0, int(backs[l][idx[0]]))
-            best_x = np.array([cx[l][i] for l, i in enumerate(idx)])
-            best_t = np.array([ct[l][i] for l, i in enumerate(idx)])
+        value, cx, ct = _centre_plan(params, boxes, start, end, t_end)
+        if value > lower:
+            lower, best_x, best_t = value, cx, ct
         scale = max(abs(lower), 1.0)
         if not np.isfinite(upper) or upper - lower <= tol * scale or time.perf_counter() > deadline:
             break
-        margin = 1e-12 * scale
-        new = []
-        grow = False
-        for b, th in zip(boxes, through):
-            keep = th >= lower - margin
-            b, th = b.take(keep), th[keep]
-            split = th > lower + 0.5 * tol * scale
-            if b.size + int(split.sum()) > max_boxes:
-                # Split the most promising boxes only.
-                room = max(max_boxes - b.size, 0)
-                order = np.argsort(th)[::-1][:room]
-                split = np.zeros(b.size, dtype=bool)
-                split[order] = th[order] > lower + 0.5 * tol * scale
-            grow |= bool(np.any(split))
-            new.append(b.split(split, params.max_speed) if np.any(split) else b)
-        boxes = new
+        boxes, grow = _refine_boxes(params, boxes, through, lower, tol * scale, max_boxes)
         if not grow:
             break
     return ChainBound(
@@ -241,21 +172,118 @@ def chain_bound(
     )
 
 
+def _box_bounds(
+    params: SystemParams, boxes: list[_Boxes], start: float, end: float | None, t_end: float
+) -> list[NDArray[np.float64]]:
+    """Per frame, an upper bound on every chain through each box (forward + backward pass)."""
+    tau0, frames = params.sensing_time, len(boxes)
+    node = [tau0 * sensing_rate_bound(params, b.xl, b.xh) for b in boxes]
+    b0 = boxes[0]
+    gap0 = min_abs(b0.xl, b0.xh, start)
+    first = np.where(
+        gap0 <= params.max_speed * b0.th * (1 + 1e-12) + 1e-9,
+        flight_bound(params, abs(start), min_abs(b0.xl, b0.xh), b0.th) * (1 + SAFETY),
+        NEG,
+    )
+    bl = boxes[-1]
+    d_last = t_end - bl.tl - tau0
+    alpha = min_abs(bl.xl, bl.xh)
+    if end is None:
+        last = np.where(
+            d_last >= 0, toward_user_throughput(params, alpha, d_last) * (1 + SAFETY), NEG
+        )
+    else:
+        gap1 = min_abs(bl.xl, bl.xh, end)
+        last = np.where(
+            (d_last >= 0) & (gap1 <= params.max_speed * np.maximum(d_last, 0) * (1 + 1e-12) + 1e-9),
+            flight_bound(params, alpha, abs(end), d_last) * (1 + SAFETY),
+            NEG,
+        )
+    edges = [_edge_bound(params, boxes[l], boxes[l + 1]) for l in range(frames - 1)]
+    fwd = [first + node[0]]
+    for l in range(frames - 1):
+        fwd.append(_maxplus(fwd[-1], edges[l])[0] + node[l + 1])
+    bwd = [last]
+    for l in range(frames - 2, -1, -1):
+        bwd.insert(0, np.max(edges[l] + (node[l + 1] + bwd[0])[None, :], axis=1))
+    return [f + b for f, b in zip(fwd, bwd)]
+
+
+def _centre_plan(
+    params: SystemParams, boxes: list[_Boxes], start: float, end: float | None, t_end: float
+) -> tuple[float, NDArray[np.float64], NDArray[np.float64]]:
+    """The best plan over the box centres (Viterbi, exact values): value, positions, starts."""
+    tau0, frames = params.sensing_time, len(boxes)
+    cx = [0.5 * (b.xl + b.xh) for b in boxes]
+    ct = [0.5 * (b.tl + b.th) for b in boxes]
+    rs = [params.sensing_time * np.nan_to_num(sensing_rate(params, x), nan=-np.inf) for x in cx]
+    ok0 = np.abs(cx[0] - start) <= params.max_speed * ct[0]
+    score = np.where(ok0, connection_throughput(params, start, cx[0], ct[0]), NEG) + rs[0]
+    backs = []
+    for l in range(frames - 1):
+        score, arg = _maxplus(score, _edge_exact(params, cx[l], ct[l], cx[l + 1], ct[l + 1]))
+        score = score + rs[l + 1]
+        backs.append(arg)
+    dl = t_end - ct[-1] - tau0
+    if end is None:
+        fin = np.where(dl >= 0, toward_user_throughput(params, cx[-1], dl), NEG)
+    else:
+        fin = np.where(
+            (dl >= 0) & (np.abs(cx[-1] - end) <= params.max_speed * np.maximum(dl, 0)),
+            connection_throughput(params, cx[-1], end, np.maximum(dl, 0)),
+            NEG,
+        )
+    total = score + fin
+    k = int(np.argmax(total))
+    idx = [k]
+    for l in range(frames - 2, -1, -1):
+        idx.insert(0, int(backs[l][idx[0]]))
+    plan_x = np.array([cx[l][i] for l, i in enumerate(idx)])
+    plan_t = np.array([ct[l][i] for l, i in enumerate(idx)])
+    return float(total[k]), plan_x, plan_t
+
+
+def _refine_boxes(
+    params: SystemParams,
+    boxes: list[_Boxes],
+    through: list[NDArray[np.float64]],
+    lower: float,
+    tol_abs: float,
+    max_boxes: int,
+) -> tuple[list[_Boxes], bool]:
+    """Drop the boxes below ``lower``, halve those above it by more than ``tol_abs / 2``
+    (the most promising first, up to ``max_boxes`` per frame); whether any was halved."""
+    margin = 1e-12 * max(abs(lower), 1.0)
+    new = []
+    grow = False
+    for b, th in zip(boxes, through):
+        keep = th >= lower - margin
+        b, th = b.take(keep), th[keep]
+        split = th > lower + 0.5 * tol_abs
+        if b.size + int(split.sum()) > max_boxes:
+            # Split the most promising boxes only.
+            room = max(max_boxes - b.size, 0)
+            order = np.argsort(th)[::-1][:room]
+            split = np.zeros(b.size, dtype=bool)
+            split[order] = th[order] > lower + 0.5 * tol_abs
+        grow |= bool(np.any(split))
+        new.append(b.split(split, params.max_speed) if np.any(split) else b)
+    return new, grow
+
+
 def _head_one_values(
     params: SystemParams, x0: float, x: NDArray[np.float64]
 ) -> NDArray[np.float64]:
     """Exact best one-frame head through a sensing position ``x`` (both vertex instants)."""
-    from ipsac.letter.flight import segment_throughput
-
     v, fly, tau0 = params.max_speed, params.frame_length - params.sensing_time, params.sensing_time
     rs = np.nan_to_num(sensing_rate(params, x), nan=-np.inf)
     d0 = np.abs(x - x0) / v
     ok = d0 <= fly
-    a = segment_throughput(params, np.full_like(x, x0), x, d0) + _j(
+    a = segment_throughput(params, np.full_like(x, x0), x, d0) + toward_user_throughput(
         params, x, np.maximum(fly - d0, 0.0)
     )
     b = connection_throughput(params, np.full_like(x, x0), x, np.full_like(x, fly))
-    return np.where(ok, np.maximum(a, b) + tau0 * rs, _NEG)
+    return np.where(ok, np.maximum(a, b) + tau0 * rs, NEG)
 
 
 def head_one_bound(
@@ -280,29 +308,29 @@ def head_one_bound(
     (the flights before and after sensing join into one flight toward the user).
     """
     v, fly, tau0 = params.max_speed, params.frame_length - params.sensing_time, params.sensing_time
-    lo, hi = _position_range(params)
+    lo, hi = position_range(params)
     lo, hi = max(lo, x0 - v * fly), min(hi, x0 + v * fly)
     if hi < lo:
-        return _NEG, _NEG
+        return NEG, NEG
     cuts = sorted({lo, hi} | {c for c in (0.0, x0, x0 - math.copysign(v * fly, x0)) if lo < c < hi})
     if len(cuts) < 2:
         cuts = [lo, hi]
     pieces = [np.linspace(a, b, 65) for a, b in zip(cuts[:-1], cuts[1:])]
     xl = np.concatenate([g[:-1] for g in pieces])
     xh = np.concatenate([g[1:] for g in pieces])
-    j_full = float(_j(params, np.array([abs(x0)]), np.array([fly]))[0])
-    best, ub = _NEG, np.inf
+    j_full = float(toward_user_throughput(params, np.array([abs(x0)]), np.array([fly]))[0])
+    best, ub = NEG, np.inf
     for _ in range(max_iter):
         mid = 0.5 * (xl + xh)
         best = max(
-            best, float(np.max(np.r_[_head_one_values(params, x0, np.r_[mid, xl, xh]), _NEG]))
+            best, float(np.max(np.r_[_head_one_values(params, x0, np.r_[mid, xl, xh]), NEG]))
         )
         rs = tau0 * sensing_rate_bound(params, xl, xh)
-        alpha = _min_abs(xl, xh)
-        d_lo = _min_abs(xl, xh, x0) / v
+        alpha = min_abs(xl, xh)
+        d_lo = min_abs(xl, xh, x0) / v
         d_hi = np.maximum(np.abs(xl - x0), np.abs(xh - x0)) / v
         b = flight_bound(params, abs(x0), alpha, np.full_like(xl, fly))
-        a = flight_bound(params, abs(x0), alpha, np.minimum(d_hi, fly)) + _j(
+        a = flight_bound(params, abs(x0), alpha, np.minimum(d_hi, fly)) + toward_user_throughput(
             params, alpha, np.maximum(fly - d_lo, 0.0)
         )
         on_path = (
@@ -312,7 +340,7 @@ def head_one_bound(
             & (abs(x0) - np.minimum(np.abs(xl), np.abs(xh)) <= v * fly)
         )
         a = np.where(on_path, np.minimum(a, j_full), a)
-        bound = np.maximum(a, b) * (1 + _SAFETY) + rs
+        bound = np.maximum(a, b) * (1 + SAFETY) + rs
         ub = float(np.max(bound))
         scale = max(abs(best), 1.0)
         keep = bound >= best - 1e-12 * scale
@@ -365,41 +393,19 @@ def head_two_bound(
     """
     v, tf, tau0 = params.max_speed, params.frame_length, params.sensing_time
     fly = tf - tau0
-    lo, hi = _position_range(params)
+    lo, hi = position_range(params)
     a1, b1 = max(lo, x0 - v * fly), min(hi, x0 + v * fly)
     ay, by = x0 - v * fly, x0 + v * fly
     a2, b2 = max(lo, ay - v * fly), min(hi, by + v * fly)
     if b1 < a1 or b2 < a2:
-        return _NEG, _NEG
+        return NEG, NEG
     X1 = np.linspace(a1, b1, 65)
     Y = np.linspace(ay, by, 65)
     X2 = np.linspace(a2, b2, 65)
     x1l, x1h, yl, yh, x2l, x2h = X1[:-1], X1[1:], Y[:-1], Y[1:], X2[:-1], X2[1:]
-    ax0 = abs(x0)
     lower, upper = incumbent, np.inf
     for _ in range(max_iter):
-        n1 = tau0 * sensing_rate_bound(params, x1l, x1h)
-        n2 = tau0 * sensing_rate_bound(params, x2l, x2h)
-        al1, aly, al2 = _min_abs(x1l, x1h), _min_abs(yl, yh), _min_abs(x2l, x2h)
-        d01l, d01h = _min_abs(x1l, x1h, x0) / v, _far(x1l, x1h, x0) / v
-        g1y, s1y = _pair_gap(x1l[:, None], x1h[:, None], yl[None, :], yh[None, :])
-        d1yl, d1yh = g1y / v, s1y / v
-        ok1 = d01l[:, None] + d1yl <= fly * (1 + 1e-12) + 1e-12
-        va = flight_bound(params, ax0, al1, np.minimum(d01h, fly))[:, None] + flight_bound(
-            params, al1[:, None], aly[None, :], np.maximum(fly - d01l, 0.0)[:, None]
-        )
-        vb = flight_bound(params, ax0, al1[:, None], np.maximum(fly - d1yl, 0.0)) + flight_bound(
-            params, al1[:, None], aly[None, :], np.minimum(d1yh, fly)
-        )
-        e1 = np.where(ok1, np.maximum(va, vb) * (1 + _SAFETY) + n1[:, None], _NEG)  # (N1, NY)
-        gy2, sy2 = _pair_gap(yl[:, None], yh[:, None], x2l[None, :], x2h[None, :])
-        dy2l, dy2h = gy2 / v, sy2 / v
-        ok2 = dy2l <= fly * (1 + 1e-12) + 1e-12
-        wa = flight_bound(params, aly[:, None], al2[None, :], np.minimum(dy2h, fly)) + _j(
-            params, np.broadcast_to(al2[None, :], dy2l.shape), np.maximum(fly - dy2l, 0.0)
-        )
-        wb = flight_bound(params, aly[:, None], al2[None, :], np.full(dy2l.shape, fly))
-        e2 = np.where(ok2, np.maximum(wa, wb) * (1 + _SAFETY) + n2[None, :], _NEG)  # (NY, N2)
+        e1, e2 = _head_two_stages(params, x0, x1l, x1h, yl, yh, x2l, x2h)
         best1 = np.max(e1, axis=0)  # over x1, per y
         best2 = np.max(e2, axis=1)  # over x2, per y
         thr_y = best1 + best2
@@ -409,24 +415,80 @@ def head_two_bound(
         scale = max(abs(lower), 1.0)
         if upper - lower <= tol * scale or time.perf_counter() > deadline:
             break
-        new = []
-        for l_, h_, thr in ((x1l, x1h, thr_1), (yl, yh, thr_y), (x2l, x2h, thr_2)):
-            keep = thr >= lower - 1e-12 * scale
-            split = keep & (thr > lower + 0.5 * tol * scale)
-            if keep.sum() + split.sum() > max_intervals:
-                order = np.argsort(thr)[::-1]
-                room = max(max_intervals - int(keep.sum()), 0)
-                chosen = np.zeros_like(split)
-                chosen[order[:room]] = True
-                split &= chosen
-            k = keep & ~split
-            m = 0.5 * (l_[split] + h_[split])
-            new.append(
-                (np.concatenate([l_[k], l_[split], m]), np.concatenate([h_[k], m, h_[split]]))
-            )
+        new = [
+            _prune_halve(l_, h_, thr, lower, tol * scale, max_intervals)
+            for l_, h_, thr in ((x1l, x1h, thr_1), (yl, yh, thr_y), (x2l, x2h, thr_2))
+        ]
         if all(n[0].size == o.size for n, o in zip(new, (x1l, yl, x2l))) and not any(
             np.any(n[0] != o) for n, o in zip(new, (x1l, yl, x2l))
         ):
             break
         (x1l, x1h), (yl, yh), (x2l, x2h) = new
     return lower, max(upper, lower)
+
+
+def _head_two_stages(
+    params: SystemParams,
+    x0: float,
+    x1l: NDArray[np.float64],
+    x1h: NDArray[np.float64],
+    yl: NDArray[np.float64],
+    yh: NDArray[np.float64],
+    x2l: NDArray[np.float64],
+    x2h: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Interval bounds of ``Head(2)``'s two frames: ``e1`` (N1, NY) over (first sensing
+    position, position at ``T_f``) and ``e2`` (NY, N2) over (that position, second
+    sensing position), each at the larger of its two vertex instants."""
+    v, tau0 = params.max_speed, params.sensing_time
+    fly = params.frame_length - tau0
+    ax0 = abs(x0)
+    n1 = tau0 * sensing_rate_bound(params, x1l, x1h)
+    n2 = tau0 * sensing_rate_bound(params, x2l, x2h)
+    al1, aly, al2 = min_abs(x1l, x1h), min_abs(yl, yh), min_abs(x2l, x2h)
+    d01l, d01h = min_abs(x1l, x1h, x0) / v, _far(x1l, x1h, x0) / v
+    g1y, s1y = _pair_gap(x1l[:, None], x1h[:, None], yl[None, :], yh[None, :])
+    d1yl, d1yh = g1y / v, s1y / v
+    ok1 = d01l[:, None] + d1yl <= fly * (1 + 1e-12) + 1e-12
+    va = flight_bound(params, ax0, al1, np.minimum(d01h, fly))[:, None] + flight_bound(
+        params, al1[:, None], aly[None, :], np.maximum(fly - d01l, 0.0)[:, None]
+    )
+    vb = flight_bound(params, ax0, al1[:, None], np.maximum(fly - d1yl, 0.0)) + flight_bound(
+        params, al1[:, None], aly[None, :], np.minimum(d1yh, fly)
+    )
+    e1 = np.where(ok1, np.maximum(va, vb) * (1 + SAFETY) + n1[:, None], NEG)
+    gy2, sy2 = _pair_gap(yl[:, None], yh[:, None], x2l[None, :], x2h[None, :])
+    dy2l, dy2h = gy2 / v, sy2 / v
+    ok2 = dy2l <= fly * (1 + 1e-12) + 1e-12
+    wa = flight_bound(
+        params, aly[:, None], al2[None, :], np.minimum(dy2h, fly)
+    ) + toward_user_throughput(
+        params, np.broadcast_to(al2[None, :], dy2l.shape), np.maximum(fly - dy2l, 0.0)
+    )
+    wb = flight_bound(params, aly[:, None], al2[None, :], np.full(dy2l.shape, fly))
+    e2 = np.where(ok2, np.maximum(wa, wb) * (1 + SAFETY) + n2[None, :], NEG)
+    return e1, e2
+
+
+def _prune_halve(
+    lo: NDArray[np.float64],
+    hi: NDArray[np.float64],
+    thr: NDArray[np.float64],
+    lower: float,
+    tol_abs: float,
+    max_intervals: int,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Drop the intervals below ``lower``, halve those above it by more than
+    ``tol_abs / 2`` (the highest first, up to ``max_intervals`` in all)."""
+    scale = max(abs(lower), 1.0)
+    keep = thr >= lower - 1e-12 * scale
+    split = keep & (thr > lower + 0.5 * tol_abs)
+    if keep.sum() + split.sum() > max_intervals:
+        order = np.argsort(thr)[::-1]
+        room = max(max_intervals - int(keep.sum()), 0)
+        chosen = np.zeros_like(split)
+        chosen[order[:room]] = True
+        split &= chosen
+    k = keep & ~split
+    m = 0.5 * (lo[split] + hi[split])
+    return np.concatenate([lo[k], lo[split], m]), np.concatenate([hi[k], m, hi[split]])

@@ -6,7 +6,7 @@ variant for quick runs. :func:`make_figures` runs one :func:`ipsac.sweep` per
 figure with all five schemes, writes the CSV behind the figure, draws it with
 :mod:`ipsac.letter.plotting` and saves it as PNG and PDF.
 
-The paper did not publish its values, so the axes are ours (docs/model.md, "Figures"):
+The paper did not publish its values, so the axes are ours (docs/theory/letter.md, "Figures"):
 
 ==========  =========================================  ===========================
 figure      horizontal axis                            groups
@@ -39,10 +39,11 @@ from collections.abc import Iterable, Mapping, Sequence
 from contextlib import nullcontext
 from os import PathLike
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 from ipsac.core.errors import ParameterError
 from ipsac.core.files import atomic_text_file, atomic_write_text
+from ipsac.engine.run import sweep, worker_pool
 from ipsac.letter.dispatch import SCHEMES, solve
 
 # Re-exported: tests, benchmarks and the CLI import these names from ipsac.letter.figures.make.
@@ -50,15 +51,18 @@ from ipsac.letter.figures.claims import VERDICTS, Claim, check_claims, claims_ma
 
 # The trend machinery, also used by the network model's claims (ipsac.network.figures.make).
 from ipsac.letter.figures.specs import (
-    _QUICK,
-    _QUICK_STAMP,
     FIGURE_KEYS,
     FIGURES,
+    QUICK,
+    QUICK_STAMP,
     TRAJECTORY,
     FigureSpec,
 )
 from ipsac.letter.params import SystemParams
 from ipsac.plotting.output import progress_enabled, save_png_pdf
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = [
     "FigureSpec",
@@ -113,9 +117,9 @@ def _sweep_figure(
     options: Mapping[str, Any] | None,
     run: Mapping[str, Any],
 ) -> tuple[list[Path], Any]:
+    # matplotlib is loaded only when a figure is drawn (ipsac.letter.plotting imports it).
     import matplotlib.pyplot as plt
 
-    from ipsac.engine.run import sweep
     from ipsac.letter.plotting import plot_sweep, stamp
 
     base = spec.scenario(params, quick)
@@ -139,12 +143,13 @@ def _sweep_figure(
         highlight=None if quick else default,
         vlines=spec.marks(base) if spec.marks else (),
     )
+    fig = cast("Figure", ax.figure)
     if quick:
-        stamp(ax.figure, _QUICK_STAMP)
+        stamp(fig, QUICK_STAMP)
     try:
-        return [csv_path, *save_png_pdf(ax.figure, out, spec.stem)], result
+        return [csv_path, *save_png_pdf(fig, out, spec.stem)], result
     finally:
-        plt.close(ax.figure)
+        plt.close(fig)
 
 
 def _trajectory_figure(
@@ -155,11 +160,12 @@ def _trajectory_figure(
     schemes: Sequence[str],
     options: Mapping[str, Any] | None,
 ) -> list[Path]:
+    # matplotlib is loaded only when a figure is drawn (ipsac.letter.plotting imports it).
     import matplotlib.pyplot as plt
 
     from ipsac.letter.plotting import plot_trajectory, stamp
 
-    p = params.replace(**_QUICK) if quick else params
+    p = params.replace(**QUICK) if quick else params
     sols = [solve(p, s, **dict((options or {}).get(s, {}))) for s in schemes]
     first, last = TRAJECTORY["frames"]
     last = min(last, p.frames)
@@ -189,12 +195,13 @@ def _trajectory_figure(
         title=f"Trajectories, frames {first}-{last} "
         f"($T_f$ = {p.frame_length:g} s, $D$ = {p.target_distance:g} m)",
     )
+    fig = cast("Figure", ax.figure)
     if quick:
-        stamp(ax.figure, _QUICK_STAMP)
+        stamp(fig, QUICK_STAMP)
     try:
-        return [csv_path, *save_png_pdf(ax.figure, out, TRAJECTORY["stem"])]
+        return [csv_path, *save_png_pdf(fig, out, TRAJECTORY["stem"])]
     finally:
-        plt.close(ax.figure)
+        plt.close(fig)
 
 
 #: Seconds of certification per ``optimal`` point in quick figures.
@@ -282,8 +289,6 @@ def make_figures(
     written: list[Path] = []
     results: dict[str, Any] = {}
     specs = {f.key: f for f in FIGURES}
-    from ipsac.engine.run import worker_pool
-
     # One pool of worker processes for all figures (each start costs about a second).
     sweeps = sum(k in specs for k in keys)
     pool = worker_pool(workers) if dask is None and workers != 1 and sweeps > 1 else nullcontext()

@@ -10,17 +10,17 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Union
+from typing import Any
 
 import numpy as np
 
 from ipsac.letter.params import SystemParams
 
-__all__ = ["FigureSpec", "FIGURES", "TRAJECTORY", "FIGURE_KEYS"]
+__all__ = ["FigureSpec", "FIGURES", "TRAJECTORY", "FIGURE_KEYS", "QUICK", "QUICK_STAMP"]
 
 
 #: Values of a vary axis: a sequence, or a function of the base parameters giving one.
-Values = Union[Sequence[Any], Callable[[SystemParams], Sequence[Any]]]
+Values = Sequence[Any] | Callable[[SystemParams], Sequence[Any]]
 
 
 def _sensing_frequency(frame_length: np.ndarray) -> np.ndarray:
@@ -38,7 +38,9 @@ def _frequency_label(frame_length: Any) -> str:
 
 
 def _gamma_label(gamma: Any) -> str:
-    from ipsac.letter.plotting import format_number
+    # Drawn labels only: the formatter's module imports matplotlib, which importing the
+    # figure specs must not load.
+    from ipsac.plotting.sweep import format_number
 
     return rf"$\tilde{{\Gamma}} = {format_number(gamma)}$"
 
@@ -121,9 +123,10 @@ class FigureSpec:
         return {k: list(v(params) if callable(v) else v) for k, v in vary.items()}
 
 
-# Quick figures: T = 40 s is a multiple of every quick T_f.
-_QUICK = {"duration": 40.0}
-_QUICK_STAMP = "QUICK RUN (T = 40 s, coarse axes): not the paper's figure"
+#: Parameter changes of the quick figures: T = 40 s is a multiple of every quick T_f.
+QUICK = {"duration": 40.0}
+#: The stamp drawn on quick figures.
+QUICK_STAMP = "QUICK RUN (T = 40 s, coarse axes): not the paper's figure"
 
 FIGURES: tuple[FigureSpec, ...] = (
     FigureSpec(
@@ -137,7 +140,7 @@ FIGURES: tuple[FigureSpec, ...] = (
             "gain_threshold": [4e-5, 6e-5, 1e-4],
         },
         quick_vary={"frame_length": [1.0, 5.0, 20.0], "gain_threshold": [6e-5, 1e-4]},
-        quick_base=_QUICK,
+        quick_base=QUICK,
         xscale="log",
         transform=_sensing_frequency,
         xlabel="Sensing frequency $1/T_f$ [Hz]",
@@ -156,7 +159,7 @@ FIGURES: tuple[FigureSpec, ...] = (
             "frame_length": [1.0, 5.0, 20.0],
         },
         quick_vary={"gain_threshold": _gamma_axis([0.025, 0.5, 1.0]), "frame_length": [5.0, 20.0]},
-        quick_base=_QUICK,
+        quick_base=QUICK,
         transform=_per_1e4,
         xlabel=r"Beam pattern gain threshold $\tilde{\Gamma}$ [$\times 10^{-4}$]",
         group_format=_frequency_label,
@@ -176,7 +179,7 @@ FIGURES: tuple[FigureSpec, ...] = (
             ("target_distance", "start", "end"): _zip_distance([50, 300, 600]),
             "gain_threshold": [6e-5],
         },
-        quick_base=_QUICK,
+        quick_base=QUICK,
         xlabel=r"Target distance $D$ [m] ($x_I = x_F = D$)",
         group_format=_gamma_label,
     ),
@@ -191,14 +194,14 @@ FIGURES: tuple[FigureSpec, ...] = (
             "gain_threshold": [6e-5, 1e-4],
         },
         quick_vary={"max_speed": [5.0, 30.0, 60.0], "gain_threshold": [6e-5]},
-        quick_base=_QUICK,
+        quick_base=QUICK,
         xlabel=r"Maximum speed $V_{\max}$ [m/s]",
         group_format=_gamma_label,
     ),
 )
 
 #: The trajectory figure: stem and the frames shown.
-TRAJECTORY = {"key": "trajectory", "stem": "trajectory", "frames": (1, 4)}
+TRAJECTORY: dict[str, Any] = {"key": "trajectory", "stem": "trajectory", "frames": (1, 4)}
 
 #: Keys accepted by ``make_figures(only=...)``.
 FIGURE_KEYS: tuple[str, ...] = tuple(f.key for f in FIGURES) + (TRAJECTORY["key"],)

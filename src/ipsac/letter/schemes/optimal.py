@@ -1,40 +1,17 @@
-"""Optimum of (P3): lattice dynamic programming, continuous refinement, rigorous bracket.
+"""Optimum of (P3): lattice dynamic programming, continuous refinement, certificate.
 
-The best plan found comes with a rigorous upper bound on (P3) from
-:mod:`ipsac.letter.certificate.certify` (``Solution.certificate``): the optimum lies in
-``[average_rate, certificate.upper_bound]``. The lattice is sized from a memory and
-time budget (:func:`lattice_for`); when it cannot resolve a scenario, the Proposed
-plan, refined, is the answer, still certified.
+The best plan found comes with the letter's certificate
+(:mod:`ipsac.letter.certificate.certify`, ``Solution.certificate``): the optimum lies
+in ``[average_rate, certificate.upper_bound]``. A time-position lattice (sized from a
+memory and time budget by :func:`lattice_for`) is solved by a max-plus DP over the
+frame transfer matrix; its sensing plan is then refined in the continuum
+(:func:`refine_plan`). Feasibility of (P3) is decided exactly
+(:func:`ipsac.letter.plans.sensing_windows`) before the lattice is built.
 
-Time is cut into steps ``dt = T_f / n`` (``n`` steps per frame) and positions into
-a lattice of spacing ``dx = V_max dt`` anchored at the target ``D``; in each step
-the UAV moves one cell either way at ``V_max`` or hovers. A frame's sensing is a
-hover of ``k = ceil(tau0 / dt)`` steps (sensing during its first ``tau0``, MRT for
-the rest). Rewards are the exact throughputs of the steps, so the value the DP
-finds is the exact rate of the lattice trajectory it returns: a feasible
-trajectory, hence an achievable rate, and the best one on the lattice.
-
-All frames are alike, so the DP runs one frame for every start cell at once
-(vectorized over start and current cell), giving the frame transfer matrix ``W``
-(best throughput from cell ``p`` at a frame's start to cell ``q`` at its end), and
-then chains the frames by max-plus products ``U_l = max_p U_{l-1}(p) + W(p, q)``.
-Starts and ends off the lattice are joined by one partial step.
-
-Refinement: the lattice puts the sensing hovers on lattice cells and instants;
-near the edge of the sensing-feasible interval, where ``R_s`` is steep, that costs
-most. :func:`optimal` therefore takes the DP's sensing plan and improves it in the
-continuum by a Viterbi pattern search over small joint moves of all sensing points,
-with optimal flights between them (:mod:`ipsac.letter.flight`). The refined plan is kept
-only if it is at least as good; it is exact and feasible like any plan.
-
-Feasibility of (P3) is decided exactly (:func:`ipsac.letter.plans.sensing_windows`) before
-the lattice is built; the lattice never overrules it.
-
-Layout: the lattice and its DP (:class:`Lattice`, :func:`lattice_for`,
-:func:`lattice_cost`, :func:`dp_solve`, :class:`DPResult` and the one-frame kernels)
-live in :mod:`ipsac.letter.schemes.optimal_lattice` and are re-exported here; this module holds the
-continuous refinement (:func:`refine_plan`) and the certified entry point
-:func:`optimal`.
+The lattice and its DP (:class:`Lattice`, :func:`lattice_for`, :func:`lattice_cost`,
+:func:`dp_solve`, :class:`DPResult`) live in :mod:`ipsac.letter.schemes.optimal_lattice`
+and are re-exported here; this module holds the refinement and the certified entry
+point :func:`optimal`. The method is described in ``docs/theory/letter-schemes.md``.
 """
 
 from __future__ import annotations
@@ -114,7 +91,7 @@ def refine_plan(
 
     Each round offers every sensing point the 9 joint moves ``(x + i h, t + j h / V)``,
     ``i, j in {-1, 0, 1}`` (projected onto its frame and the sensing-feasible
-    interval) and the jumps to its frame's start and end (Lemma 4), and picks the
+    interval) and the jumps to its frame's start and end (Lemma 3), and picks the
     best combination over all frames at once by a Viterbi pass (flights between
     points are the optimal ones). The step ``h`` starts at
     ``step``, grows after a success and halves after a failure, until it is below
@@ -146,7 +123,7 @@ def refine_plan(
         rounds += 1
         cx = np.clip(xs[:, None] + h * di, lo_s, hi_s)
         ct = np.clip(ts[:, None] + (h / v) * dj, t_min[:, None], t_max[:, None])
-        # Lemma 4's instants as two more candidates: sensing at the frame's start or
+        # Lemma 3's instants as two more candidates: sensing at the frame's start or
         # end, where it stands. The joint choice can then flip which frames of a
         # back-to-back pair sense first, which no small move reaches.
         cx = np.concatenate([cx, xs[:, None], xs[:, None]], axis=1)
@@ -173,7 +150,7 @@ def optimal(
     memory_budget: float = 2e9,
     time_budget: float = 60.0,
 ) -> Solution:
-    """Optimum of (P3), bracketed: lattice DP, continuous refinement, rigorous upper bound.
+    """Optimum of (P3), bracketed: lattice DP, continuous refinement, certificate.
 
     Parameters
     ----------
@@ -187,19 +164,16 @@ def optimal(
         Drop (P1d), solving (SP2): the result then reproduces the upper bound of
         Lemmas 2-3 within lattice error, an independent check of them (not certified).
     certify : bool
-        Compute the rigorous upper bound of :mod:`ipsac.letter.certificate.certify` and attach it as
+        Compute the certificate (:mod:`ipsac.letter.certificate.certify`) and attach it as
         ``Solution.certificate`` (``upper_bound``, ``gap`` relative to the rate).
     gap_tol : float
         Relative gap at which the bound stops improving (default 1e-6); if
         ``certify_time`` runs out first, the certificate reports the gap it reached.
     certify_time : float
         Seconds the bound may keep refining its partitions (default 2; capped by
-        ``time_budget``). The first round always completes. On the defaults 2 s give
-        a gap of about 2e-6 and ``certify_time=10`` reaches ``gap_tol = 1e-6`` (7.4e-7
-        in about 7 s); with ``gap_tol=1e-5`` every point of the letter's figures gets
-        there, in at most about 110 s for the 20 s frames (``time_budget=200``;
-        ``bench/letter/bench_certificate.py``). The default is kept short because sweeps and
-        figures solve many scenarios.
+        ``time_budget``). The first round always completes. The gap reached in a
+        given time is measured by ``bench/letter/bench_certificate.py``; the default is
+        kept short because sweeps and figures solve many scenarios.
     memory_budget, time_budget : float
         Bytes (default 2e9) and seconds (default 60) the lattice DP may use (the
         lattice is coarsened to fit) and seconds the whole solve aims at. A scenario
@@ -222,22 +196,7 @@ def optimal(
     t_start = time.perf_counter()
     if not free_endpoints:
         sensing_windows(params)  # raises InfeasibleError with the reason
-    dp: DPResult | None = None
-    status = "ok"
-    try:
-        dp = dp_solve(
-            params,
-            time_step,
-            free_endpoints=free_endpoints,
-            memory_budget=memory_budget,
-            time_budget=0.5 * time_budget,
-        )
-    except ParameterError as exc:
-        if "budget" not in str(exc):
-            raise
-        status = "over budget"
-    except InfeasibleError:
-        status = "infeasible"  # (P3) is feasible (checked above) but not on this lattice
+    dp, status = _run_lattice(params, time_step, free_endpoints, memory_budget, time_budget)
     if dp is None and (free_endpoints or not refine):
         raise InfeasibleError(
             f"optimal: the lattice cannot resolve this scenario ({status}); "
@@ -266,24 +225,7 @@ def optimal(
             return lattice
     span = max(params.target_distance, params.altitude, 1.0)
     step = 0.5 * dp.lattice.dx if dp is not None else 0.01 * span
-    starts: list[tuple[str, NDArray[np.float64], NDArray[np.float64]]] = []
-    if dp is not None:
-        starts.append(("lattice", dp.sensing_positions, dp.sensing_starts))
-    p_xs, p_ts = proposed_plan(params)
-    starts.append(("proposed", p_xs, p_ts))
-    best = None
-    rounds = 0
-    for name, xs0, ts0 in starts:
-        # Multi-start: the pattern search is local; refine the Proposed plan too when
-        # it starts better than the refined lattice plan (or when there is no lattice).
-        v0 = plan_throughput(params, xs0, ts0, params.x_start, params.x_end)
-        if best is not None and v0 <= best[2]:
-            continue
-        xs, ts, value, r = refine_plan(params, xs0, ts0, params.x_start, params.x_end, step=step)
-        rounds += r
-        if best is None or value > best[2]:
-            best = (xs, ts, value, name)
-    xs, ts, value, name = best
+    xs, ts, name, rounds = _multi_start(params, dp, step)
     info.update(refined=True, refine_rounds=rounds, refined_from=name)
     sol = plan_solution(
         params, "optimal", xs, ts, start=params.x_start, end=params.x_end, info=info
@@ -298,3 +240,55 @@ def optimal(
 
     deadline = min(t_start + time_budget, time.perf_counter() + certify_time)
     return certify_solution(sol, gap_tol=gap_tol, deadline=deadline, refine=polish)
+
+
+def _run_lattice(
+    params: SystemParams,
+    time_step: float | None,
+    free_endpoints: bool,
+    memory_budget: float,
+    time_budget: float,
+) -> tuple[DPResult | None, str]:
+    """The lattice DP with half of the time budget, and its status (``"ok"``,
+    ``"over budget"``, ``"infeasible"``: (P3) feasible but not on this lattice)."""
+    try:
+        dp = dp_solve(
+            params,
+            time_step,
+            free_endpoints=free_endpoints,
+            memory_budget=memory_budget,
+            time_budget=0.5 * time_budget,
+        )
+    except ParameterError as exc:
+        if "budget" not in str(exc):
+            raise
+        return None, "over budget"
+    except InfeasibleError:
+        return None, "infeasible"
+    return dp, "ok"
+
+
+def _multi_start(
+    params: SystemParams, dp: DPResult | None, step: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], str, int]:
+    """The best refined plan from the lattice's and the Proposed plan: positions, starts,
+    the start's name and the refinement rounds spent."""
+    starts: list[tuple[str, NDArray[np.float64], NDArray[np.float64]]] = []
+    if dp is not None:
+        starts.append(("lattice", dp.sensing_positions, dp.sensing_starts))
+    p_xs, p_ts = proposed_plan(params)
+    starts.append(("proposed", p_xs, p_ts))
+    best: tuple[NDArray[np.float64], NDArray[np.float64], float, str] | None = None
+    rounds = 0
+    for name, xs0, ts0 in starts:
+        # Multi-start: the pattern search is local; refine the Proposed plan too when
+        # it starts better than the refined lattice plan (or when there is no lattice).
+        v0 = plan_throughput(params, xs0, ts0, params.x_start, params.x_end)
+        if best is not None and v0 <= best[2]:
+            continue
+        xs, ts, value, r = refine_plan(params, xs0, ts0, params.x_start, params.x_end, step=step)
+        rounds += r
+        if best is None or value > best[2]:
+            best = (xs, ts, value, name)
+    assert best is not None  # the Proposed start is always refined when nothing is better
+    return best[0], best[1], best[3], rounds
