@@ -75,7 +75,7 @@ def _final(sc, method, h, directions, angle=0.0):
 
 
 def _evaluate(sc, kinds, method, h, directions, rewards=None, rotations=1):
-    """Each frame's smallest bound over its multipliers and (faces) the rotated families, as upper_bound."""
+    """Each frame's smallest bound over its multipliers and (faces) the rotated families, as certify."""
     angles = [
         k * np.pi / (directions * rotations) for k in range(rotations if method == "faces" else 1)
     ]
@@ -84,7 +84,7 @@ def _evaluate(sc, kinds, method, h, directions, rewards=None, rotations=1):
         lat, rw, fn, label = _final(sc, method, h, directions, angle)
         if rewards is not None:
             rw = rewards(sc, lat, rw)
-        for i, (kind, weight, lams) in enumerate(kinds):
+        for i, (kind, _weight, lams) in enumerate(kinds):
             a = sc.start_xy if kind in ("first", "only") else None
             b = sc.end_xy if kind in ("last", "only") else None
             parts[i] = min(
@@ -95,7 +95,7 @@ def _evaluate(sc, kinds, method, h, directions, rewards=None, rotations=1):
 
 
 def _kinds(sc, nb, method):
-    # the multipliers upper_bound uses: the coarse dual's, and on faces also zero
+    # the multipliers certify uses: the coarse dual's, and on faces also zero
     return [
         (p.kind, p.weight, [p.multipliers] + ([0 * p.multipliers] if method == "faces" else []))
         for p in nb.parts
@@ -105,7 +105,7 @@ def _kinds(sc, nb, method):
 def resolution(args) -> None:
     sc = Scenario()
     t0, c0 = time.perf_counter(), time.process_time()
-    nb = B.upper_bound(sc, sc.step, iterations=args.iterations, method="cells")
+    nb = B.certify(sc, sc.step, iterations=args.iterations, method="cells")
     t_dual, c_dual = time.perf_counter() - t0, time.process_time() - c0
     best = args.best
     print(f"dual on h = {sc.step:g} m: {t_dual:.1f} s (CPU {c_dual:.1f} s), bound {nb.value:.6f}")
@@ -154,7 +154,7 @@ def gap(args) -> None:
     sc = Scenario()
     t, c = time.perf_counter(), time.process_time()
     tracemalloc.start()
-    nb = B.upper_bound(sc)
+    nb = B.certify(sc)
     peak = tracemalloc.get_traced_memory()[1] / 2**20
     tracemalloc.stop()
     sec, cpu = time.perf_counter() - t, time.process_time() - c
@@ -165,7 +165,7 @@ def gap(args) -> None:
         extra = "" if parts is None else " / ".join(f"{v:.4f}" for v in parts)
         print(f"| {label} | {value:.6f} | {g} | {extra} |", flush=True)
 
-    print(f"default upper_bound: {sec:.1f} s (CPU {cpu:.1f} s), peak traced memory {peak:.0f} MB")
+    print(f"default certify: {sec:.1f} s (CPU {cpu:.1f} s), peak traced memory {peak:.0f} MB")
     print("| variant | bound | gap to best | first / middle / last |")
     print("|---|---|---|---|")
     row("default: frames chained (faces, 4 directions, lines V dt apart, 2 rotations)", nb.value)
@@ -199,7 +199,7 @@ def refine(args) -> None:
     if best is None:
         best = solve(sc, "optimal", certify=False).average_rate
     t, c = time.perf_counter(), time.process_time()
-    nb = B.upper_bound(sc)
+    nb = B.certify(sc)
     print(
         f"default bound {nb.value:.4f} (gap {(nb.value - best) / best:.2%}; {time.perf_counter() - t:.0f} s, "
         f"CPU {time.process_time() - c:.0f} s); best rate {best:.4f}",

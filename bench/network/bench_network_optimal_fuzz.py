@@ -85,7 +85,10 @@ def draw(seed: int, i: int) -> dict:
     # Gamma at which a target is sensed only from right above it: M P_max / H^2 (path loss 2)
     gamma = float(rng.uniform(0.05, 0.8)) * mx * my * p_max / H**2
     binding = rng.random() < 0.5
-    r3 = lambda a: np.round(a, 3).tolist()  # noqa: E731
+
+    def r3(a):
+        return np.round(a, 3).tolist()
+
     return dict(
         users=r3(users),
         targets=r3(targets),

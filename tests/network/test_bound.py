@@ -114,17 +114,15 @@ def test_bad_options_raise():
     with pytest.raises(ParameterError, match="multipliers"):
         B.lagrangian_bound(sc, B.cell_lattice(sc, 7.5), [-1.0, 0, 0, 0])
     with pytest.raises(ParameterError, match="iterations"):
-        B.upper_bound(sc, iterations=0)
+        B.certify(sc, iterations=0)
 
 
 # --------------------------------------------------------------------- the bound
 def test_bound_dominates_every_scheme_on_random_scenarios(rng):
     for i in range(3):
         sc = small(rng)
-        nb = B.upper_bound(sc, iterations=8, method="cells")
-        faces = B.upper_bound(
-            sc, iterations=8, rotations=2 if i == 0 else 1
-        )  # default: faces (step 9)
+        nb = B.certify(sc, iterations=8, method="cells")
+        faces = B.certify(sc, iterations=8, rotations=2 if i == 0 else 1)  # default: faces (step 9)
         assert faces.method == "faces" and faces.to_dict()["method"] == "faces"
         values = {}
         for name in ("straight-flight", "fly-hover-fly"):
@@ -144,7 +142,7 @@ def test_bound_dominates_every_scheme_on_random_scenarios(rng):
 
 def test_bound_on_the_defaults_dominates_the_straight_flight():
     sc = Scenario(duration=40.0)
-    nb = B.upper_bound(sc, sc.step, iterations=6, method="cells")
+    nb = B.certify(sc, sc.step, iterations=6, method="cells")
     sf = schedule(sc, straight_flight_trajectory(sc)).average_rate
     assert sf <= nb.value
     assert len(nb.parts) == 2 and {p.kind for p in nb.parts} == {"first", "last"}
@@ -163,7 +161,7 @@ def _enumerated_optimum(sc: Scenario) -> float:
     """
     from scipy.optimize import minimize
 
-    K, J, nl, L = sc.num_users, sc.num_targets, sc.slots_per_frame, sc.num_frames
+    J, nl, L = sc.num_targets, sc.slots_per_frame, sc.num_frames
     c_star = model.comm_rate(sc, sc.user_xy[:1])[0, 0]  # right above a user
     g = np.linspace(-60, 180, 481)
     grid = np.stack(np.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2)
@@ -171,8 +169,11 @@ def _enumerated_optimum(sc: Scenario) -> float:
     s_star = np.empty(J)
     for j in range(J):
         best = -1.0
+
+        def f(x, j=j):
+            return -np.nan_to_num(model.isac_rate(sc, x)[:, j].max(), nan=-1.0)
+
         for p in grid[np.argsort(ri[:, :, j].max(axis=1))[-5:]]:
-            f = lambda x: -np.nan_to_num(model.isac_rate(sc, x)[:, j].max(), nan=-1.0)  # noqa: E731
             res = minimize(f, p, method="Nelder-Mead", options={"xatol": 1e-9, "fatol": 1e-12})
             best = max(best, -res.fun, ri[:, :, j].max())
         s_star[j] = best
@@ -297,8 +298,8 @@ def test_triangle_bound_lies_between_the_cell_bound_and_every_scheme(rng):
             break
         except Exception:
             sc = small(rng)
-    nb = B.upper_bound(sc, iterations=6, method="cells")
-    tri = B.upper_bound(sc, iterations=6, triangles=True)
+    nb = B.certify(sc, iterations=6, method="cells")
+    tri = B.certify(sc, iterations=6, triangles=True)
     assert best <= tri.value + 1e-9
     assert tri.value <= nb.value + 1e-9
     for p, q in zip(tri.parts, nb.parts):  # the same multipliers: the refinement can only lower
@@ -492,7 +493,7 @@ def test_chained_face_bound_equals_a_brute_force_over_two_frames():
 def test_chain_is_at_most_its_frames_bounded_apart_and_above_every_scheme(rng):
     # coupling only restricts: at the same multipliers the chain of three frames is at
     # most the three frames bounded apart (up to the float32 rounding, at most 2^-22
-    # relative per slot); and through upper_bound (L = 3: one chain; L = 8: chained
+    # relative per slot); and through certify (L = 3: one chain; L = 8: chained
     # head and tail around free frames) it stays above the schemes' rates
     sc = small(rng)
     lat = B.face_lattice(sc, None, 4, angle=0.4)
@@ -507,11 +508,11 @@ def test_chain_is_at_most_its_frames_bounded_apart_and_above_every_scheme(rng):
     slack = sc.num_slots * 2.0**-22 * (apart + sc.min_rate * lam.sum())
     assert chained <= apart + slack
     for s_ in (sc, small(rng, duration=16.0)):
-        nb = B.upper_bound(s_, iterations=6, rotations=1)
+        nb = B.certify(s_, iterations=6, rotations=1)
         assert np.isfinite(nb.chain_value) and nb.value == min(nb.chain_value, nb.frames_value)
         rate = solve(s_, "fly-hover-fly").average_rate
         assert rate <= nb.value
-    off = B.upper_bound(s_, iterations=6, rotations=1, chain_frames=0)
+    off = B.certify(s_, iterations=6, rotations=1, chain_frames=0)
     assert (
         off.value == off.frames_value
         and np.isinf(off.chain_value)
@@ -619,7 +620,7 @@ def test_certificate_brackets_the_letters_optimum_at_its_geometry():
     # over all frames with each slot's reach brings the bound within 2% of the letter's
     # certified optimum (the network is the letter sampled at dt; reference: ipsac.solve)
     import ipsac
-    from ipsac.network.schemes.optimal_certify import certify, plan_certificate
+    from ipsac.network.schemes.optimal_certify import certify_plan, plan_certificate
 
     p = ipsac.SystemParams(duration=10.0, frame_length=5.0, sensing_time=0.1, array="horizontal")
     ref = ipsac.solve(p, "optimal").average_rate
@@ -643,6 +644,6 @@ def test_certificate_brackets_the_letters_optimum_at_its_geometry():
         end=(d, 0.0),
     )
     plan = plan_certificate(sc, None, 1.3e9, 1e11)
-    nb, notes = certify(sc, plan, chain_frames=3)
+    nb, notes = certify_plan(sc, plan, chain_frames=3)
     assert plan.margin == np.inf and not nb.uses_outside and notes == []
     assert ref <= nb.value <= 1.02 * ref

@@ -11,8 +11,10 @@ import numpy as np
 import pytest
 
 from ipsac.core.errors import InfeasibleError, ParameterError
+from ipsac.network.certificate import face_moves
 from ipsac.network.certificate import faces as BF
 from ipsac.network.certificate.cells import CellRewards
+from ipsac.network.certificate.face_dp import face_bound
 from ipsac.network.certificate.refine import refined_face_bound, slack_lattice
 from ipsac.network.dispatch import solve
 
@@ -79,13 +81,13 @@ def test_pruned_dp_equals_the_fine_dp_when_the_floor_is_feasible(rng, ends):
     rw = _fine_rewards(sc, coarse, fine)
     lam = rng.uniform(0, 0.2, (sc.num_frames, sc.num_users))
     L = sc.num_frames
-    exact = BF.face_bound(sc, fine, lam, start=a, end=b, rewards=rw, frames=L)
+    exact = face_bound(sc, fine, lam, start=a, end=b, rewards=rw, frames=L)
     floor = solve(sc, "fly-hover-fly").average_rate  # feasible, so nothing is lost (step 11.4)
     assert floor <= exact
     got = refined_face_bound(sc, coarse, 2, lam, floor, start=a, end=b, frames=L)
     assert got.fine == pytest.approx(exact, rel=1e-12) and got.value == got.fine
     assert 0 < got.kept < 1  # it pruned something, and kept something
-    coarse_value = BF.face_bound(sc, coarse, lam, start=a, end=b, frames=L)
+    coarse_value = face_bound(sc, coarse, lam, start=a, end=b, frames=L)
     assert got.value <= coarse_value + 1e-9
 
 
@@ -134,7 +136,7 @@ def test_threads_give_the_same_bound(rng, monkeypatch):
     one = refined_face_bound(
         sc, coarse, 2, lam, 0.0, start=sc.start_xy, end=sc.end_xy, frames=sc.num_frames
     )
-    monkeypatch.setattr(BF, "_THREAD_ROWS", 1)  # every hop shared between the threads
+    monkeypatch.setattr(face_moves, "_THREAD_ROWS", 1)  # every hop shared between the threads
     two = refined_face_bound(
         sc, coarse, 2, lam, 0.0, start=sc.start_xy, end=sc.end_xy, frames=sc.num_frames, workers=2
     )
@@ -156,11 +158,11 @@ def test_refined_bound_rejects_bad_input(rng):
         refined_face_bound(sc, coarse, 2, np.zeros(2), 0.0, workers=0)
 
 
-def test_refine_bound_tightens_the_chain_of_upper_bound(rng):
+def test_refine_bound_tightens_the_chain_of_the_certificate(rng):
     from ipsac.network.certificate import certify as B
 
     sc = small(rng)
-    nb = B.upper_bound(sc, iterations=4, rotations=1)
+    nb = B.certify(sc, iterations=4, rotations=1)
     rate = solve(sc, "fly-hover-fly").average_rate
     got = B.refine_bound(sc, nb, rate, 2)
     assert rate <= got.value <= nb.value and got.refined["factor"] == 2
@@ -168,7 +170,7 @@ def test_refine_bound_tightens_the_chain_of_upper_bound(rng):
         got.value == min(nb.value, got.refined["value"]) and got.to_dict()["refined"] == got.refined
     )
     with pytest.raises(ParameterError, match="one chain"):
-        B.refine_bound(sc, B.upper_bound(sc, iterations=4, rotations=1, chain_frames=0), rate)
+        B.refine_bound(sc, B.certify(sc, iterations=4, rotations=1, chain_frames=0), rate)
     with pytest.raises(ParameterError, match="factor"):
         B.refine_bound(sc, nb, rate, 1)
 
@@ -184,12 +186,12 @@ def test_prepared_refinement_is_the_refinement_of_its_chain(rng):
     prep = B.prepare_refinement(sc, 2, rotations=2)
     faces = [BF.face_lattice(sc, None, 4, angle=k * np.pi / 8) for k in range(2)]
     zero = [
-        BF.face_bound(sc, f, np.zeros((L, K)), start=sc.start_xy, end=sc.end_xy, frames=L)
+        face_bound(sc, f, np.zeros((L, K)), start=sc.start_xy, end=sc.end_xy, frames=L)
         for f in faces
     ]
     assert prep.zero == pytest.approx(zero, rel=1e-12)
     assert prep.angle == faces[int(np.argmin(zero))].base.angle
-    plain = B.upper_bound(sc, iterations=4)
+    plain = B.certify(sc, iterations=4)
     rate = solve(sc, "fly-hover-fly").average_rate
     got = prep.run(rate)
     again = refined_face_bound(

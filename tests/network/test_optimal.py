@@ -359,7 +359,7 @@ def test_budget_estimates_hold_the_measured_peaks(rng):
     # bound stays below them (the budgets rely on it)
     import tracemalloc
 
-    from ipsac.network.certificate.certify import upper_bound
+    from ipsac.network.certificate.certify import certify
     from ipsac.network.schemes import optimal_budget as OB
 
     sc = small(rng, targets=((10.0, 10.0), (70.0, 60.0), (40.0, 20.0)))
@@ -368,7 +368,7 @@ def test_budget_estimates_hold_the_measured_peaks(rng):
     O.lattice_trajectory(sc, h, np.zeros((sc.num_frames, sc.num_users)))
     lattice_peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.reset_peak()
-    upper_bound(sc, margin=math.inf, chain_frames=3)
+    certify(sc, margin=math.inf, chain_frames=3)
     bound_peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     assert lattice_peak <= OB.lattice_cost(sc, h)[0]
@@ -418,7 +418,7 @@ def test_an_allocation_failure_beyond_the_estimates_degrades_instead_of_raising(
         raise MemoryError
 
     sc = small(rng)
-    monkeypatch.setattr(OC, "upper_bound", no_memory)
+    monkeypatch.setattr(OC, "certify", no_memory)
     monkeypatch.setattr(O, "lattice_trajectory", no_memory)
     sol = solve(sc, "optimal", polish_iterations=3)
     assert validate_network(sol).ok and sol.certificate is None

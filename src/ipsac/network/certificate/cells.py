@@ -1,21 +1,20 @@
-"""The relaxed lattice of the network upper bound: cells, relaxed moves, optimistic rewards.
+"""The relaxed lattice of the network certificate: cells, relaxed moves, optimistic rewards.
 
-Steps 3, 4 and 6 of the argument in :mod:`ipsac.network.certificate.certify` (where it is written out
-in full, with the equation numbers (J-n) of the journal; model in ``docs/network.md``):
-the square cells of side ``h`` and the relaxed moves between them
-(:class:`CellLattice`, :func:`cell_lattice`, :func:`relaxed_moves`), the bound
-:func:`dirichlet_max` on the correlation over a cell, and the optimistic slot rewards
-of every cell and of the merged outside state (:class:`CellRewards`,
-:func:`cell_rewards`). The dynamic programme over them is in
-:mod:`ipsac.network.certificate.dp`. Everything here is re-exported by
-:mod:`ipsac.network.certificate.certify`.
+Steps 3, 4 and 6 of the certificate (derivation, with the journal's equation numbers
+(J-n): ``docs/theory/network-certificate.md``): the square cells of side ``h`` and the
+relaxed moves between them (:class:`CellLattice`, :func:`cell_lattice`,
+:func:`relaxed_moves`), the bound :func:`dirichlet_max` on the correlation (J-61) over
+a cell, the optimistic slot rewards (J-19), (J-20) of every cell and of the merged
+outside state (:class:`CellRewards`, :func:`cell_rewards`), and the Bellman step
+:func:`sensing_step` that every relaxed DP shares. The DP over cells is in
+:mod:`ipsac.network.certificate.dp`.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -43,7 +42,7 @@ class CellLattice:
     shape : tuple of int
         ``(nx, ny)`` cells.
     moves : ndarray, shape (P, 2), int
-        Relaxed index moves ``(di, dj)`` (step 3 of the module docstring).
+        Relaxed index moves ``(di, dj)`` (step 3).
     band : int
         Cells within this many indices of the border connect to the outside state.
     angle : float
@@ -147,7 +146,7 @@ def sensing_step(
     axis: int = 0,
     sparse: bool = False,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Bellman step of the relaxed DPs (step 5 of :mod:`ipsac.network.certificate.certify`): one slot's reward.
+    """Bellman step of the relaxed DPs (step 5): one slot's reward.
 
     The slot serves only (the set of targets sensed stays) or senses a target ``j``
     not yet in the set (the set gains ``j``).
@@ -179,7 +178,10 @@ def sensing_step(
     Wv = np.moveaxis(W, axis, 0)
     newV = np.moveaxis(W + comm, axis, 0).copy()
     newo = Wo + comm_o
-    live = np.isfinite(Wv.reshape(S, -1)).any(axis=1) if sparse else np.ones(S, dtype=bool)
+    live = cast(
+        "NDArray[np.bool_]",
+        np.isfinite(Wv.reshape(S, -1)).any(axis=1) if sparse else np.ones(S, dtype=bool),
+    )
     for s in range(1, S):
         for j in range(S.bit_length() - 1):
             if s >> j & 1:
@@ -265,7 +267,8 @@ def cell_lattice(
     lo = np.maximum(pts.min(axis=0) - margin, r_lo)
     hi = np.minimum(pts.max(axis=0) + margin, r_hi)
     closed = bool(np.all(lo <= r_lo) and np.all(hi >= r_hi))
-    shape = tuple(int(v) for v in np.maximum(np.ceil((hi - lo) / h), 1))
+    nx, ny = (int(v) for v in np.maximum(np.ceil((hi - lo) / h), 1))
+    shape = (nx, ny)
     if shape[0] * shape[1] > 4_000_000:
         raise ParameterError(
             f"spacing: {h:g} m gives {shape[0]} x {shape[1]} cells; use a coarser lattice"
@@ -301,8 +304,8 @@ def dirichlet_max(center: ArrayLike, radius: ArrayLike, m: int) -> NDArray[np.fl
     Returns
     -------
     ndarray
-        ``>= max |D_m|`` over the interval, in ``[0, 1]`` (argument in step 4 of the
-        module docstring).
+        ``>= max |D_m|`` over the interval, in ``[0, 1]`` (argument in step 4 of
+        ``docs/theory/network-certificate.md``).
     """
     center = np.asarray(center, dtype=float)
     radius = np.asarray(radius, dtype=float)
@@ -357,7 +360,7 @@ def region_rewards(
     du2: NDArray[np.float64],
     dt2: NDArray[np.float64],
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Optimistic rates of step 4 of the module docstring over regions of any shape.
+    """Optimistic rates of step 4 over regions of any shape.
 
     Parameters
     ----------
@@ -400,7 +403,7 @@ def region_rewards(
 
 
 def cell_rewards(sc: Scenario, lat: CellLattice) -> CellRewards:
-    """Optimistic rates of step 4 of the module docstring on every cell of ``lat``.
+    """Optimistic rates of step 4 on every cell of ``lat``.
 
     Parameters
     ----------

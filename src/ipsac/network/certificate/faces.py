@@ -1,20 +1,16 @@
-"""The relaxed DP of the network upper bound on faces: speed exact along several directions.
+"""The faces of the network certificate: lines in several directions, their faces and hops.
 
-Step 9 of the argument in :mod:`ipsac.network.certificate.certify` (written out there with the
-journal's equation numbers (J-n); model in ``docs/network.md``). The plane is cut by
-``m`` families of parallel lines, family ``i`` normal to ``e_i`` (angle ``i pi / m``
-in the lattice's frame) with spacing ``c``; a *face* is the set of points with the
-same ``m`` indices ``k_i = floor(z . e_i / c)`` (``z`` = lattice-frame position
-minus the box's corner). Families ``0`` and ``m / 2`` are the cells of side ``c``.
-A true step (``|dq| <= V_max dt``) changes every ``z . e_i`` by at most ``V_max dt``
-(Cauchy-Schwarz), hence every index by at most ``n = ceil(V_max dt / c)``; and these
-index bounds *telescope*: over ``s`` slots ``k_i`` moves by at most ``s n`` while
-``z . e_i`` moves by at most ``s V_max dt``, so with ``c = V_max dt / n`` a relaxed
-face path is no faster than the UAV along every ``e_i`` in the long run (the cell
-DP of step 5 bounds each step separately, with an error of up to a cell *per
-step*). The faces, their geometry and the moves between them are in
-:class:`FaceLattice` (:func:`face_lattice`); rewards (step 4 over a face) in
-:func:`face_rewards`; the DP in :func:`face_bound`.
+Step 9 of the certificate (derivation: ``docs/theory/network-certificate.md``, with
+the journal's equation numbers (J-n)). The plane is cut by ``m`` families of parallel
+lines with spacing ``c``, family ``i`` normal to ``e_i`` (angle ``i pi / m`` in the
+lattice's frame); a *face* is the set of points with the same ``m`` indices
+``k_i = floor(z . e_i / c)``, ``z`` the lattice-frame position minus the box's corner.
+Families ``0`` and ``m / 2`` are the cells of side ``c``. Here: the faces, their
+geometry and the hops between them (:class:`FaceLattice`, :func:`face_lattice`,
+:func:`refine_lattice`), and the optimistic rewards of step 4 over a face and at an
+endpoint (:func:`face_rewards`, :func:`endpoint_state`). The moves of the DP are in
+:mod:`ipsac.network.certificate.face_moves`, the DP in
+:mod:`ipsac.network.certificate.face_dp`.
 """
 
 from __future__ import annotations
@@ -24,8 +20,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import cKDTree
 
-from ipsac.core.errors import InfeasibleError, ParameterError
+from ipsac.core.errors import ParameterError
 from ipsac.network.certificate.cells import (
     _NEG,
     CellLattice,
@@ -34,11 +31,19 @@ from ipsac.network.certificate.cells import (
     exterior_rewards,
     region_rewards,
     relaxed_moves,
-    sensing_step,
 )
 from ipsac.network.scenario import Scenario
 
-__all__ = ["FaceLattice", "face_lattice", "face_rewards", "face_bound"]
+__all__ = [
+    "FaceLattice",
+    "face_lattice",
+    "refine_lattice",
+    "parent_faces",
+    "hop_neighbors",
+    "polygon_dist2",
+    "face_rewards",
+    "endpoint_state",
+]
 
 
 @dataclass(frozen=True)
@@ -142,14 +147,14 @@ def _face_vertices(index: NDArray[np.int_], e: NDArray[np.float64], c: float, to
     """
     m = e.shape[0]
     lo = index * c
-    verts = []
+    pts = []
     for a in range(m):  # the vertices are pairwise intersections of boundary lines
         for b in range(a + 1, m):
             inv = np.linalg.inv(np.stack([e[a], e[b]]))
             for sa in (0, 1):
                 for sb in (0, 1):
-                    verts.append(np.stack([lo[:, a] + sa * c, lo[:, b] + sb * c], 1) @ inv.T)
-    verts = np.stack(verts, 1)  # (N, P, 2)
+                    pts.append(np.stack([lo[:, a] + sa * c, lo[:, b] + sb * c], 1) @ inv.T)
+    verts = np.stack(pts, 1)  # (N, P, 2)
     proj = verts @ e.T  # (N, P, m)
     valid = np.all((proj >= lo[:, None] - tol) & (proj <= lo[:, None] + c + tol), axis=2)
     keep = valid.any(axis=1)
@@ -243,29 +248,25 @@ def parent_faces(coarse: FaceLattice, fine: FaceLattice) -> NDArray[np.intp]:
     return coarse.lookup(np.floor_divide(fine.index, r))
 
 
-def _faces_over(
-    sc: Scenario, base: CellLattice, directions: int, cells=None, select=None
-) -> FaceLattice:
-    """The faces of ``directions`` families of lines over ``base``'s box (body of :func:`face_lattice`).
+def _candidates(
+    base: CellLattice, e: NDArray[np.float64], cells: NDArray[np.bool_] | None
+) -> NDArray[np.int_]:
+    """Candidate index tuples (N, m): every ``k_i`` that a closed cell's projection reaches.
 
-    ``cells`` (bool, ``base.shape``) and ``select`` (index tuples (N, m) -> bool) keep
-    only some faces: those in the cells given, and of those the ones selected.
+    ``cells`` (bool, ``base.shape``): only those cells' (None: every cell of the box).
     """
-    step = sc.step
     c = base.spacing
-    m = directions
-    e = _normals(m)
+    m = e.shape[0]
     others = [i for i in range(m) if i not in (0, m // 2)]
     nx, ny = base.shape
-    ci, cj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
-    ci, cj = ci.ravel(), cj.ravel()
+    gi, gj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    ci, cj = gi.ravel(), gj.ravel()
     if cells is not None:
         inside = cells[ci, cj]
         ci, cj = ci[inside], cj[inside]
     corners = (
         np.stack([np.stack([ci + a, cj + b], -1) for a in (0, 1) for b in (0, 1)], 1) * c
     )  # (C, 4, 2)
-    # candidate index tuples: every k_i that the closed cell's projection reaches
     cand = [np.stack([ci, cj], 1)]
     for i in others:
         proj = corners @ e[i]
@@ -283,6 +284,23 @@ def _faces_over(
     order = [0, m // 2] + others
     index = np.empty_like(idx)
     index[:, order] = idx
+    return index
+
+
+def _faces_over(
+    sc: Scenario, base: CellLattice, directions: int, cells=None, select=None
+) -> FaceLattice:
+    """The faces of ``directions`` families of lines over ``base``'s box (body of :func:`face_lattice`).
+
+    ``cells`` (bool, ``base.shape``) and ``select`` (index tuples (N, m) -> bool) keep
+    only some faces: those in the cells given, and of those the ones selected.
+    """
+    step = sc.step
+    c = base.spacing
+    m = directions
+    e = _normals(m)
+    nx, ny = base.shape
+    index = _candidates(base, e, cells)
     if select is not None:
         index = index[select(index)]
     tol = 1e-9 * c
@@ -305,7 +323,7 @@ def _faces_over(
     centers = (center_z + np.asarray(base.origin)) @ base.rotation.T
     # hops of length <= ell = V_max dt / H: every index within ceil(ell / c), centres within ell + r + r'
     H = math.ceil(step / c - 1e-9)
-    neighbors = _hop_neighbors(
+    neighbors = hop_neighbors(
         center_z, radius, index, step / H, math.ceil(step / H / c - 1e-12), tol=tol
     )
     W, Hh = c * nx, c * ny
@@ -326,7 +344,7 @@ def _faces_over(
     )
 
 
-def _hop_neighbors(
+def hop_neighbors(
     center_z: NDArray[np.float64],
     radius: NDArray[np.float64],
     index: NDArray[np.int_],
@@ -336,8 +354,6 @@ def _hop_neighbors(
     slack: float = 0.0,
 ) -> NDArray[np.intp]:
     """Rows of faces one hop away: every index within ``n``, centres within ``ell + slack + r + r'``."""
-    from scipy.spatial import cKDTree
-
     reach = ell + slack
     pairs = cKDTree(center_z).query_pairs(
         reach + 2.0 * float(radius.max()) + tol, output_type="ndarray"
@@ -364,7 +380,7 @@ def _hop_neighbors(
     return neighbors.astype(np.intp)
 
 
-def _polygon_dist2(lat: FaceLattice, points: NDArray[np.float64]) -> NDArray[np.float64]:
+def polygon_dist2(lat: FaceLattice, points: NDArray[np.float64]) -> NDArray[np.float64]:
     """Squared ground distance from each point (P, 2, scene) to each face (closed), shape (P, F)."""
     z = lat.local(points)  # (P, 2)
     c = lat.spacing
@@ -395,25 +411,14 @@ def face_rewards(sc: Scenario, lat: FaceLattice) -> CellRewards:
         sc,
         lat.centers,
         lat.radius,
-        H2 + _polygon_dist2(lat, sc.user_xy),
-        H2 + _polygon_dist2(lat, sc.target_xy),
+        H2 + polygon_dist2(lat, sc.user_xy),
+        H2 + polygon_dist2(lat, sc.target_xy),
     )
     comm_out, isac_out = exterior_rewards(sc, lat.base)
     return CellRewards(comm=comm, isac=isac, comm_out=comm_out, isac_out=isac_out)
 
 
-def _round_up(x: NDArray[np.float64]) -> NDArray[np.float32]:
-    """``x >= 0`` (or ``-inf``) in float32, C-contiguous, never below ``x``.
-
-    ``x (1 + 2^-22)`` rounded to the nearest float32 is at least
-    ``x (1 + 2^-22)(1 - 2^-24) >= x``, so a max-plus DP on these stays an upper bound
-    (every value of the DP is a sum of rewards ``>= 0``); the inflation is at most
-    ``2^-22`` per slot, below ``2e-5`` relative over 80 slots.
-    """
-    return np.multiply(x, 1.0 + 2.0**-22).astype(np.float32, order="C")
-
-
-def _point(sc: Scenario, lat: FaceLattice, q: ArrayLike, wgt: NDArray[np.float64]):
+def endpoint_state(sc: Scenario, lat: FaceLattice, q: ArrayLike, wgt: NDArray[np.float64]):
     """An endpoint as a state of its own (step 9): the faces one hop away, and its exact slot values.
 
     Returns the faces ``g`` with every index within ``ceil(ell / c)`` of the point's
@@ -449,404 +454,3 @@ def _point(sc: Scenario, lat: FaceLattice, q: ArrayLike, wgt: NDArray[np.float64
         _NEG,
     )
     return near, in_band, c_p, s_p
-
-
-def face_bound(
-    sc: Scenario,
-    lat: FaceLattice,
-    multipliers: ArrayLike,
-    *,
-    start: ArrayLike | None = None,
-    end: ArrayLike | None = None,
-    rewards: CellRewards | None = None,
-    frames: int = 1,
-    reach: bool = True,
-) -> float:
-    """The relaxed DP on faces (step 9): state (face, targets sensed), moves of ``lat``.
-
-    One frame by default; ``frames > 1`` chains that many consecutive frames (step 10
-    of :mod:`ipsac.network.certificate.certify`): the last slot of a frame and the first of the next
-    are one relaxed move apart, and the set of targets sensed starts empty again.
-
-    Parameters
-    ----------
-    sc : Scenario
-    lat : FaceLattice
-    multipliers : array_like, shape (K,) or (frames, K)
-        QoS multipliers ``lambda_k >= 0`` (step 2), the same for every frame or one
-        row per frame.
-    start, end : array_like, shape (2,), optional
-        Positions [m] the first frame's first slot / the last frame's last slot must
-        take (None: free), i.e. ``q_I`` and ``q_F`` of (J-12f). With at least 3 slots
-        per frame each is a state of its own, with the exact rates (J-19), (J-20) at
-        the point and the faces one hop from it; otherwise the state is its face.
-    rewards : CellRewards, optional
-        Precomputed :func:`face_rewards` of ``lat``.
-    frames : int
-        Consecutive frames of the chain (default 1).
-    reach : bool
-        Drop, at each slot, the faces no trajectory from ``start`` / to ``end`` can
-        occupy then (:func:`_reach_limits`; False: keep every face).
-
-    Returns
-    -------
-    float
-        Upper bound on the mean over the ``frames`` frames of the average rate
-        [bit/s/Hz] of every feasible run of consecutive frames with those endpoint
-        constraints (the Lagrangian of step 2 at ``multipliers``, maximized over
-        relaxed face paths).
-    """
-    if not isinstance(frames, int) or frames < 1:
-        raise ParameterError(f"frames: must be an integer >= 1, got {frames!r}")
-    lam = np.asarray(multipliers, dtype=float)
-    K = sc.num_users
-    if lam.shape == (K,):
-        lam = np.broadcast_to(lam, (frames, K))
-    if lam.shape != (frames, K) or not np.all(lam >= 0) or not np.all(np.isfinite(lam)):
-        raise ParameterError(
-            f"multipliers: need {K} (or {frames} x {K}) finite values >= 0, got {multipliers!r}"
-        )
-    rw = face_rewards(sc, lat) if rewards is None else rewards
-    total = _run(_face_slots(sc, lat, np.asarray(lam, dtype=float), rw, start, end, reach=reach))
-    if not np.isfinite(total):
-        raise InfeasibleError(
-            "bound: no relaxed face path senses every target within the frame"
-            + ("" if start is None and end is None else " from the start / to the end")
-            + "; since every feasible frame is a relaxed path, (J-12) is infeasible"
-        )
-    return float((total / sc.slots_per_frame - sc.min_rate * lam.sum()) / frames)
-
-
-def _hops(nbr: NDArray[np.intp], V: NDArray[np.float64], k: int, rows=None) -> NDArray[np.float64]:
-    """``k`` hops on (sets, faces) values, gathering face rows of float32 (a max is exact).
-
-    ``nbr``: the lattice's neighbours transposed, (D, F); ``rows``: return only these faces.
-    """
-    W32 = _round_up(V.T)  # (F, S'), every value rounded up
-    for _ in range(k):
-        W32 = _gather_max(W32, nbr)
-    if rows is not None:
-        W32 = W32[rows]
-    return W32.T.astype(np.float64, order="C")
-
-
-#: Fewest faces a hop must fill before :func:`_gather_max` shares it between threads.
-_THREAD_ROWS = 8192
-
-
-def _gather_max(W32: NDArray[np.float32], idx: NDArray[np.intp], pool=None) -> NDArray[np.float32]:
-    """``max_d W32[idx[d]]`` (rows of float32), on the threads of ``pool`` if given (numpy releases the GIL)."""
-
-    def part(cols: NDArray[np.intp]) -> NDArray[np.float32]:
-        acc = np.take(W32, cols[0], axis=0)
-        buf = np.empty_like(acc)
-        for row in cols[1:]:
-            np.take(W32, row, axis=0, out=buf)
-            np.maximum(acc, buf, out=acc)
-        return acc
-
-    if pool is None or idx.shape[1] < _THREAD_ROWS:
-        return part(idx)
-    chunks = np.array_split(np.arange(idx.shape[1]), pool._max_workers)
-    return np.concatenate(list(pool.map(lambda c: part(idx[:, c]), chunks)))
-
-
-def _hops_to(
-    nbr: NDArray[np.intp],
-    W32: NDArray[np.float32],
-    have: NDArray[np.intp],
-    k: int,
-    rows: NDArray[np.intp] | None = None,
-    pool=None,
-) -> NDArray[np.float64]:
-    """``k >= 1`` hops on rows of float32 (faces, sets), each computed only where a value can be finite.
-
-    ``have``: the faces where ``W32`` is finite. After hop ``i`` a face can hold a
-    finite value only within ``i`` hops of those: each hop fills those faces (the
-    others stay ``-inf``), the last one only those of ``rows`` (None: every face).
-    Returns (sets, rows) values.
-    """
-    F = nbr.shape[1]
-    sub = nbr[:, have]  # the neighbours of the faces filled
-    for i in range(k):
-        reach = np.zeros(F, dtype=bool)  # (moves are symmetric)
-        reach[sub] = True
-        if i == k - 1 and rows is not None:
-            pos = np.flatnonzero(reach[rows])
-            r = rows[pos]
-        else:
-            r = pos = np.flatnonzero(reach)
-        sub = nbr[:, r]
-        acc = _gather_max(W32, sub, pool)
-        if i < k - 1:
-            W32 = np.full_like(W32, -np.inf)
-            W32[r] = acc
-    out = np.full((W32.shape[1], F if rows is None else rows.size), _NEG)
-    out[:, pos] = acc.T
-    return out
-
-
-def _move(
-    lat: FaceLattice, nbr: NDArray[np.intp], V: NDArray[np.float64], out: NDArray[np.float64]
-):
-    """One relaxed move between slots (``lat.hops`` hops), through the outside state too."""
-    band = lat.band
-    W = _hops(nbr, V, lat.hops)
-    bandmax = V[:, band].max(axis=1) if band.any() else np.full(len(out), _NEG)
-    W[:, band] = np.maximum(W[:, band], out[:, None])
-    return W, np.maximum(out, bandmax)
-
-
-def _sparse_move(
-    lat: FaceLattice,
-    nbr: NDArray[np.intp],
-    V: NDArray[np.float64],
-    at: NDArray[np.intp] | None,
-    out: NDArray[np.float64],
-    rows: NDArray[np.intp] | None,
-    sets: NDArray[np.intp],
-    pool=None,
-):
-    """:func:`_move` from values ``V`` (sets, faces ``at``; None: every face; ``-inf`` elsewhere) onto ``rows``.
-
-    Computes the faces' values of ``sets`` only (the others ``-inf`` but for what the
-    outside state brings; the outside state's own values are computed for all), and
-    only where they can be finite (:func:`_hops_to`). Returns (sets, rows) values
-    (``rows`` None: every face) and the outside state's.
-    """
-    F = lat.size
-    if sets.size & (sets.size - 1):  # rows of 1, 2, 4, 8, ... floats gather fastest
-        sets = np.r_[sets, np.full((1 << sets.size.bit_length()) - sets.size, sets[-1])]
-    Vs = V[sets]
-    fin = np.isfinite(Vs).any(axis=0)
-    have = np.flatnonzero(fin) if at is None else at[fin]
-    W = np.full((V.shape[0], F if rows is None else rows.size), _NEG)
-    if have.size:
-        W32 = np.full((F, sets.size), -np.inf, dtype=np.float32)
-        W32[have] = _round_up(Vs[:, fin].T)
-        W[sets] = _hops_to(nbr, W32, have, lat.hops, rows, pool)
-    inb = lat.band if rows is None else lat.band[rows]
-    src = lat.band if at is None else lat.band[at]
-    bandmax = V[:, src].max(axis=1) if src.any() else np.full(len(out), _NEG)
-    W[:, inb] = np.maximum(W[:, inb], out[:, None])
-    return W, np.maximum(out, bandmax)
-
-
-def _reach_limits(
-    sc: Scenario, lat: FaceLattice, start: ArrayLike | None, end: ArrayLike | None, slots: int
-):
-    """Which faces a trajectory of ``slots`` slots from ``start`` to ``end`` can occupy at slot ``t``.
-
-    Slot ``t`` lies within ``t V_max dt`` of ``start`` and ``(slots - 1 - t) V_max dt``
-    of ``end`` (J-12e, J-12f), so its face's nearest point does too: a face farther
-    holds no slot of any feasible trajectory, and dropping it removes no relaxed path
-    that a feasible one maps to. Returns ``t -> bool (F,)``, or None with neither end given.
-    """
-    ends = [
-        (np.asarray(q, dtype=float).reshape(1, 2), k)
-        for q, k in ((start, 0), (end, 1))
-        if q is not None
-    ]
-    if not ends:
-        return None
-    dist = [(np.sqrt(_polygon_dist2(lat, q)[0]), k) for q, k in ends]
-    tol = 1e-9 * sc.step + 1e-9
-
-    def within(t: int) -> NDArray[np.bool_]:
-        ok = np.ones(lat.size, dtype=bool)
-        for d, k in dist:
-            ok &= d <= (t if k == 0 else slots - 1 - t) * sc.step * (1 + 1e-12) + tol
-        return ok
-
-    return within
-
-
-def _run(slots) -> float:
-    """Exhaust a :func:`_face_slots` generator and return its total."""
-    while True:
-        try:
-            next(slots)
-        except StopIteration as stop:
-            return stop.value
-
-
-def _face_slots(
-    sc: Scenario,
-    lat: FaceLattice,
-    lam: NDArray[np.float64],
-    rw: CellRewards,
-    start: ArrayLike | None,
-    end: ArrayLike | None,
-    scope=None,
-    cut=None,
-    pool=None,
-    reach: bool = True,
-):
-    """The DP of :func:`face_bound`, one slot at a time (a generator).
-
-    ``lam`` has one row of multipliers per frame. After every slot whose states are
-    faces (not the endpoint points of step 9) it yields ``(t, V, out)``: the values
-    (sets, faces; with ``scope``, only on the faces it gave for the slot) and of the
-    outside state after slot ``t``'s reward. It returns the
-    DP's total (weighted rewards, before the constant ``- R_th sum lambda`` of step 2;
-    ``-inf`` if no relaxed path senses every target).
-
-    Pruning (both optional) drops states *entering* a slot (after the move into it,
-    before its reward; the outside state is never dropped).
-    :mod:`ipsac.network.certificate.refine` says why the result still bounds what it needs to.
-
-    - ``scope(t)``, called before slot ``t`` is computed, returns ``None`` or
-      ``(rows, sets)``: only the faces ``rows`` may hold a state kept at ``t`` (None:
-      any face), and only the sets where ``sets`` (bool, (sets,)) holds (None: any).
-    - ``cut(t, W, Wo, rows)``, called once the entering values ``W`` (sets, ``rows``,
-      or every face when ``rows`` is None) and ``Wo`` (outside) of slot ``t`` are known,
-      returns the mask (shaped as ``W``) of the states kept.
-
-    With either, every move is computed sparsely: from the faces and sets holding a
-    finite value, onto the faces within reach (:func:`_hops_to`). Pruned values are
-    sparse, and so is their cost. ``pool`` (a thread pool, optional) shares those
-    moves' hops.
-    """
-    frames = lam.shape[0]
-    J, n = sc.num_targets, sc.slots_per_frame
-    S = 1 << J
-    full = S - 1
-    pruned = scope is not None or cut is not None
-
-    def weighted(wgt: NDArray[np.float64]):
-        """Slot rewards at weights ``1 + lambda``: serve (F,), sense (J, F), and outside."""
-        comm = (wgt[:, None] * rw.comm).max(axis=0)
-        sens = np.maximum(
-            (wgt[:, None, None] * rw.isac).max(axis=0),  # serve nobody: 0
-            np.where(np.isfinite(rw.isac[0]), 0.0, _NEG),
-        )
-        comm_o = (wgt * rw.comm_out).max()
-        sens_o = np.maximum(
-            (wgt[:, None] * rw.isac_out).max(axis=0),
-            np.where(np.isfinite(rw.isac_out[0]), 0.0, _NEG),
-        )
-        return comm, sens, comm_o, sens_o
-
-    def nothing_sensed(W0: NDArray[np.float64], Wo0: float):
-        """Values (sets, faces) before a frame's first slot: ``W0`` with no target sensed."""
-        W = np.full((S,) + np.shape(W0), _NEG)
-        Wo = np.full(S, _NEG)
-        W[0], Wo[0] = W0, Wo0
-        return W, Wo
-
-    nbr = np.ascontiguousarray(lat.neighbors.T)  # (D, F)
-
-    def hops(V: NDArray[np.float64], k: int, rows=None) -> NDArray[np.float64]:
-        return _hops(nbr, V, k, rows)
-
-    def move(V: NDArray[np.float64], out: NDArray[np.float64]):
-        return _move(lat, nbr, V, out)
-
-    def reward(t, W, Wo, rows, rewards):
-        """Slot ``t``'s reward on the entering values ``W`` (sets, ``rows`` or every face), cut."""
-        comm, sens, comm_o, sens_o = rewards
-        if cut is not None:
-            W = np.where(cut(t, W, Wo, rows), W, _NEG)
-        if rows is None:
-            return sensing_step(W, Wo, comm, sens, comm_o, sens_o, sparse=True)
-        return sensing_step(W, Wo, comm[rows], sens[:, rows], comm_o, sens_o, sparse=True)
-
-    def entered(t, W, Wo, rewards):
-        """A slot whose entering values ``W`` (sets, faces) are already known (a frame's first)."""
-        rows = None if scope is None else (scope(t) or (None, None))[0]
-        return (*reward(t, W if rows is None else W[:, rows], Wo, rows, rewards), rows)
-
-    def slot(t, V, at, out, rewards):
-        """The move into slot ``t`` and its reward: the values (sets, faces ``at``) after it, and ``at``."""
-        if not pruned:
-            W, Wo = move(V, out)
-            return (*sensing_step(W, Wo, *rewards), None)
-        rows, want = (None, None) if scope is None else (scope(t) or (None, None))
-        sets = np.isfinite(V).any(axis=1)
-        if want is not None:
-            sets &= want
-        W, Wo = _sparse_move(lat, nbr, V, at, out, rows, np.flatnonzero(sets), pool)
-        return (*reward(t, W, Wo, rows, rewards), rows)
-
-    def spread(V, at):
-        """Values on every face."""
-        if at is None:
-            return V
-        out = np.full((S, lat.size), _NEG)
-        out[:, at] = V
-        return out
-
-    within = _reach_limits(sc, lat, start, end, frames * n) if reach else None
-
-    def reachable(t, V, at):
-        """``V`` (sets, faces ``at``) with the faces no trajectory can occupy at slot ``t`` set to ``-inf``."""
-        if within is None:
-            return V
-        far = ~within(t) if at is None else ~within(t)[at]
-        if far.any():
-            V = V.copy()
-            V[:, far] = _NEG
-        return V
-
-    exact = [q is not None and n >= 3 for q in (start, end)]  # endpoints as points (step 9)
-    ends = [
-        _point(sc, lat, q, 1.0 + lam[i]) if ex else None
-        for q, ex, i in zip((start, end), exact, (0, frames - 1))
-    ]
-    V = out = np.empty(0)  # set by the first frame
-    at = None  # the faces of V's columns (None: every face)
-    t = 0
-    for f in range(frames):
-        rewards = weighted(1.0 + lam[f])
-        last = n - 1 if exact[1] and f == frames - 1 else n
-        if f > 0:  # a move, then the sensed set starts empty
-            if pruned:
-                W, Wo = _sparse_move(lat, nbr, V, at, out, None, np.array([full]), pool)
-                W, Wo = W[full:], Wo[full:]
-            else:
-                W, Wo = move(V[full:], out[full:])
-            W, Wo = nothing_sensed(W[0], Wo[0])
-            first = 1
-        elif exact[0]:
-            near, in_band, c_p, s_p = ends[0]
-            Vp = sensing_step(
-                *nothing_sensed(np.zeros(1), _NEG),
-                np.array([c_p]),
-                s_p[:, None],
-                _NEG,
-                np.full(J, _NEG),
-            )[0][:, 0]  # (S,): the point's first slot
-            V = np.full((S, lat.size), _NEG)
-            V[:, near] = Vp[:, None]
-            W = hops(V, lat.hops - 1)
-            Wo = Vp if in_band else np.full(S, _NEG)
-            t += 1  # slot 0 was the point
-            first = 2
-        else:
-            W, Wo = nothing_sensed(np.zeros(lat.size), 0.0)
-            if start is not None:
-                W[:, np.arange(lat.size) != lat.face_of(start)] = _NEG
-                Wo[:] = _NEG
-            first = 1
-        V, out, at = entered(t, W, Wo, rewards)
-        V = reachable(t, V, at)
-        yield t, V, out
-        t += 1
-        for _ in range(first, last):
-            V, out, at = slot(t, V, at, out, rewards)
-            V = reachable(t, V, at)
-            yield t, V, out
-            t += 1
-    V = spread(V, at)
-    if exact[1]:
-        near, in_band, c_p, s_p = ends[1]
-        Wp = hops(V, lat.hops - 1, rows=near).max(axis=1)
-        if in_band:  # from the outside state
-            Wp = np.maximum(Wp, out)
-        Vp, _ = sensing_step(
-            Wp[:, None], np.full(S, _NEG), np.array([c_p]), s_p[:, None], _NEG, np.full(J, _NEG)
-        )
-        return Vp[full, 0]
-    if end is not None:
-        return V[full, lat.face_of(end)]
-    return max(V[full].max(), out[full])

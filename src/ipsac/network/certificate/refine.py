@@ -1,75 +1,23 @@
-"""Finer faces where they matter: the face DP pruned by a coarser one (step 11 of the bound).
+"""Finer faces where they matter: the face DP pruned by a coarser one (step 11 of the certificate).
 
-Step 11 of the argument in :mod:`ipsac.network.certificate.certify` (the journal's equation numbers
-(J-n); model in ``docs/network.md``). The face DP of step 9 on faces ``r`` times
-smaller is about ``2 r^3`` times dearer (``r^2`` faces, ``r`` hops a slot), and most
-of its states cannot lie on a path worth anything: far from the users, or sensing
-at the wrong time. A coarser DP proves which, and the finer DP skips them.
+The face DP of steps 9-10 on faces ``r`` times smaller costs about ``2 r^3`` times
+more (``r^2`` faces, ``r`` hops a slot), and most of its states cannot lie on a path
+worth anything. With ``fine = refine_lattice(coarse, r)`` (every fine face inside one
+coarse face, :func:`~ipsac.network.certificate.faces.parent_faces`):
 
-**The argument.** Let ``fine = refine_lattice(coarse, r)``: the same families of
-lines, every ``r``-th one a line of ``coarse``, over the same box, so every fine
-face ``a`` lies in one coarse face ``C(a)`` (:func:`~ipsac.network.certificate.faces.parent_faces`)
-and both have the same exterior. Let ``P`` be a relaxed path of the fine DP (step 9,
-with the chain of step 10), and ``C(P)`` the same slots on the parents (the outside
-state and the endpoints map to themselves).
+1. a fine relaxed path maps to a relaxed path of the coarse faces given a slack
+   (:func:`slack_lattice`),
+2. worth at least as much (the fine rewards are capped by their parents');
+3. the reversed coarse DP (:class:`ReversedPass`) bounds the rest of every path from
+   each state, so the coarse DP forward and then the fine DP drop every state whose
+   value so far plus that rest is below ``theta``; every path worth ``theta`` keeps
+   all its states, so ``max(theta, pruned fine DP)`` is a bound
+   (:func:`refined_face_bound`);
+4. with ``theta`` a feasible rate (J-12), nothing is lost: it is the fine DP's value.
 
-1. *``C(P)`` is a relaxed path of the coarse DP with slack.* A slot of ``P`` is
-   ``r' <= r`` fine hops (the coarse lattice has one hop a slot), each changing every
-   fine index by at most 1, so every coarse index ``floor(k / r)`` changes by at most
-   1. Each fine hop joins faces whose centres are within ``ell + rho_a + rho_b``
-   (``rho``: the radius about the centre), so the first and last fine faces of the
-   slot have centres within ``V_max dt + 2 r' rho_max``, and their parents, which
-   hold those centres, within ``V_max dt + 2 r' rho_max + rho_C + rho_C'``: a hop of
-   the coarse lattice given that much slack (:func:`slack_lattice`; the same for an
-   endpoint's first and last slot). The fine faces are the coarse ones scaled by
-   ``1 / r`` about the box's corner, so ``rho_max`` is the coarse one over ``r``
-   (checked on the faces built). Outside-state moves join band faces, and the
-   parent of a band face is a band face.
-2. *``C(P)`` is worth at least ``P``.* A slot's reward is a supremum (or a proven
-   bound) over its face; the fine DP takes the smaller of the fine face's and its
-   parent's (both bound the fine face), the outside state and the endpoints are
-   the same. So every reward of ``C(P)`` is at least that of ``P``, at the same
-   multipliers.
-3. *Pruning.* Call a state *entering* slot ``t`` the (set sensed so far in the
-   frame, face) after the move into ``t`` and before ``t``'s reward. Run on the
-   time-reversed chain (moves are symmetric; frames, multipliers, start and end
-   reversed), the coarse DP with the slack of 1 (*the coarse DP* from here on)
-   gives ``R_t(s', C)``: the best value of the slots ``t, t + 1, ...`` over coarse
-   relaxed paths at ``C`` in slot ``t`` that sense the targets ``s'`` in the rest of
-   that frame. A path entering ``t`` in ``(s, C)`` must
-   sense the complementary set there, so ``R_t(full - s, C)`` bounds the rest of its
-   value (across a frame boundary ``s`` is empty and the set is full; the endpoints
-   are the reversed chain's start and end). Every value is rounded up (step 9; the
-   reversed values are kept in half precision, rounded up again).
-   - *The coarse DP forward*, with ``E_t(s, C)`` its value entering ``t`` (the slots
-     before ``t``), drops every state with ``E_t + R_t(full - s) < theta``. A coarse
-     path worth at least ``theta`` keeps all its states: by induction over ``t``,
-     each one's ``E_t`` is at least the path's value before ``t`` (its earlier states
-     were kept), so ``E_t + R_t`` is at least the path's value.
-   - *The fine DP* computes only the faces inside a coarse face with a state kept
-     (the others are not even built), and drops a state ``(s, a)`` entering ``t``
-     unless ``(s, C(a))`` was kept and ``E^fine_t(s, a) + R_t(full - s, C(a)) >=
-     theta``. By 1 and 2 the rest of a fine path is worth at most the rest of its
-     coarse image, which ``R_t`` bounds, and the image of a fine path worth at least
-     ``theta`` is a coarse path worth at least ``theta``, whose states were kept;
-     by the same induction, a fine path worth at least ``theta`` keeps all its
-     states.
-
-   Hence the pruned fine DP's value is at least that of every fine path worth at
-   least ``theta``, and ``max(theta, pruned fine DP)`` is at least every fine
-   path's value, which step 9 shows bounds every feasible run of frames. The
-   outside state is never dropped.
-4. *No loss when ``theta`` is a lower bound of the optimum* (e.g. the rate of a
-   feasible solution): the fine DP's best path is worth at least the optimum, hence
-   at least ``theta``, so it keeps all its states and the pruned DP returns exactly
-   the fine DP's value. Above the fine DP's value, nothing survives (``fine`` is
-   ``-inf``) and the bound is ``theta`` itself.
-
-Cost: the reversed coarse DP in full; the forward coarse DP and the fine DP only on
-the states kept, their moves gathering only the faces and sets that hold a finite
-value. The reversed values are kept for every slot (half precision, rounded up:
-``2^J x faces`` a slot, 2 bytes each) until the forward coarse DP has used them, and
-then for the states kept only.
+The proof in full: step 11 of ``docs/theory/network-certificate.md``. Only the states
+kept are computed; the reversed values are kept in half precision, rounded up
+(:func:`_pack_up`).
 """
 
 from __future__ import annotations
@@ -85,12 +33,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from ipsac.core.errors import InfeasibleError, ParameterError
 from ipsac.network.certificate.cells import CellRewards
+from ipsac.network.certificate.face_dp import face_slots, run_slots
 from ipsac.network.certificate.faces import (
     FaceLattice,
-    _face_slots,
-    _hop_neighbors,
-    _run,
     face_rewards,
+    hop_neighbors,
     parent_faces,
     refine_lattice,
 )
@@ -162,7 +109,7 @@ def slack_lattice(sc: Scenario, coarse: FaceLattice, slack: float) -> FaceLattic
     every fine relaxed path when ``slack = 2 H rho`` (``H`` fine hops a slot, ``rho``
     the largest fine face radius).
     """
-    nbr = _hop_neighbors(
+    nbr = hop_neighbors(
         coarse.local(coarse.centers),
         coarse.radius,
         coarse.index,
@@ -231,15 +178,16 @@ class ReversedPass:
         self.lattice = slack_lattice(sc, coarse, 2.0 * self.hops * self.rho)
         # step 11.3: the reversed coarse DP's values from every slot on (rounded up)
         N = sc.slots_per_frame * frames
-        self.values: dict[int, tuple] = {}
-        slots = _face_slots(sc, self.lattice, self.multipliers[::-1], self.rewards, end, start)
+        self.values: dict[int, tuple] | None = {}
+        values = self.values
+        slots = face_slots(sc, self.lattice, self.multipliers[::-1], self.rewards, end, start)
         while True:
             try:
                 t, V, _ = next(slots)
             except StopIteration as stop:  # its total: -inf if no relaxed path at all
                 feasible = bool(np.isfinite(stop.value))
                 break
-            self.values[N - 1 - t] = _pack_up(V)
+            values[N - 1 - t] = _pack_up(V)
         if not feasible:  # the slack lattice relaxes the coarse one
             raise InfeasibleError(
                 "bound: no relaxed face path senses every target within the frame; since "
@@ -300,81 +248,23 @@ def refined_face_bound(
         prepared = ReversedPass(
             sc, coarse, factor, multipliers, start=start, end=end, frames=frames, rewards=rewards
         )
-    elif prepared.values is None:
+    back = prepared.values
+    if back is None:
         raise ParameterError("prepared: this reversed pass was used already")
-    elif prepared.scenario is not sc or prepared.coarse is not coarse or prepared.factor != factor:
+    if prepared.scenario is not sc or prepared.coarse is not coarse or prepared.factor != factor:
         raise ParameterError("prepared: was run on another scenario, lattice or factor")
-    coarse, factor, lam, frames = (
-        prepared.coarse,
-        prepared.factor,
-        prepared.multipliers,
-        prepared.frames,
-    )
-    start, end, rw_c, prune, hops, rho = (
-        prepared.start,
-        prepared.end,
-        prepared.rewards,
-        prepared.lattice,
-        prepared.hops,
-        prepared.rho,
-    )
-    back, prepared.values = prepared.values, None
-    n = sc.slots_per_frame
-    J = sc.num_targets
-    S = 1 << J
-    full = S - 1
-    comp = full ^ np.arange(S)  # the complementary set of targets
+    prepared.values = None
+    lam, frames, n = prepared.multipliers, prepared.frames, sc.slots_per_frame
+    S = 1 << sc.num_targets
     with ThreadPoolExecutor(max_workers=workers) if workers > 1 else nullcontext() as pool:
         theta = n * (floor * frames + sc.min_rate * float(lam.sum()))
         theta -= 1e-9 * abs(theta)  # keeps a little more: never fewer
-        keep: dict[int, tuple] = {}  # coarse states kept entering every slot
-
-        def cut(t: int, W: NDArray[np.float64], Wo: NDArray[np.float64], rows) -> NDArray[np.bool_]:
-            top, h = back.pop(t)
-            ok = W + _unpack((top, h[comp])) >= theta
-            r = np.flatnonzero(ok.any(axis=0))  # compact: the faces with a state kept, and
-            keep[t] = (r, top, np.where(ok[:, r], h[comp][:, r], -np.inf))  # their values to go
-            return ok
-
-        _run(_face_slots(sc, prune, lam, rw_c, start, end, cut=cut, pool=pool))
-        ever = np.zeros(coarse.size, dtype=bool)
-        for r, _, _ in keep.values():
-            ever[r] = True
-        for q in (start, end):  # the endpoints' own faces (the point's state)
-            if q is not None:
-                ever[coarse.face_of(q)] = True
-        fine = refine_lattice(sc, coarse, factor, keep=ever)
-        parent = parent_faces(coarse, fine)
-        if fine.hops != hops or fine.radius.max() > rho:
-            raise AssertionError("step 11.1: the fine faces must hop and extend as assumed")
-        rw_f = face_rewards(sc, fine)
-        rw_f = CellRewards(
-            comm=np.minimum(rw_f.comm, rw_c.comm[:, parent]),  # step 11.2
-            isac=np.minimum(rw_f.isac, rw_c.isac[:, :, parent]),
-            comm_out=rw_f.comm_out,
-            isac_out=rw_f.isac_out,
-        )
-        kept = [float(np.isfinite(g).sum()) / (S * coarse.size) for _, _, g in keep.values()]
-        where = np.full(coarse.size, -1)
-        at: dict[int, NDArray[np.intp]] = {}
-
-        def scope(t: int):
-            r, _, g = keep[t]
-            where[:] = -1
-            where[r] = np.arange(r.size)
-            rows = np.flatnonzero(where[parent] >= 0)  # the fine faces of the coarse faces kept
-            at[t] = where[parent[rows]]
-            return rows, np.isfinite(g).any(axis=1)
-
-        def cut_fine(
-            t: int, W: NDArray[np.float64], Wo: NDArray[np.float64], rows
-        ) -> NDArray[np.bool_]:
-            _, top, g = keep.pop(t)
-            return W + _unpack((top, g[:, at.pop(t)])) >= theta
-
-        total = _run(
-            _face_slots(sc, fine, lam, rw_f, start, end, scope=scope, cut=cut_fine, pool=pool)
-        )
+        keep = _coarse_forward(sc, prepared, back, theta, pool)
+        fine, parent, rw_f = _fine_faces(sc, prepared, keep)
+        kept = [
+            float(np.isfinite(g).sum()) / (S * prepared.coarse.size) for _, _, g in keep.values()
+        ]
+        total = _fine_forward(sc, prepared, fine, parent, rw_f, keep, theta, pool)
     value = (total / n - sc.min_rate * float(lam.sum())) / frames if np.isfinite(total) else -np.inf
     return RefinedBound(
         value=float(max(floor, value)),
@@ -384,4 +274,88 @@ def refined_face_bound(
         faces=fine.size,
         kept=float(np.mean(kept)) if kept else 1.0,
         seconds=earlier + time.perf_counter() - t0,
+    )
+
+
+#: The coarse states kept entering a slot: the faces with one, the reversed values' offset,
+#: and the values to go (sets, those faces; ``-inf`` where a state was dropped).
+Kept = dict[int, tuple[NDArray[np.intp], float, NDArray[np.float16]]]
+
+
+def _coarse_forward(
+    sc: Scenario, rp: ReversedPass, back: dict[int, tuple], theta: float, pool
+) -> Kept:
+    """Step 11.3, the coarse DP forward: keeps the states with ``E_t + R_t(full - s) >= theta``."""
+    S = 1 << sc.num_targets
+    comp = (S - 1) ^ np.arange(S)  # the complementary set of targets
+    keep: Kept = {}  # coarse states kept entering every slot
+
+    def cut(t: int, W: NDArray[np.float64], Wo: NDArray[np.float64], rows) -> NDArray[np.bool_]:
+        top, h = back.pop(t)
+        ok = W + _unpack((top, h[comp])) >= theta
+        r = np.flatnonzero(ok.any(axis=0))  # compact: the faces with a state kept, and
+        keep[t] = (r, top, np.where(ok[:, r], h[comp][:, r], -np.inf))  # their values to go
+        return ok
+
+    run_slots(
+        face_slots(sc, rp.lattice, rp.multipliers, rp.rewards, rp.start, rp.end, cut=cut, pool=pool)
+    )
+    return keep
+
+
+def _fine_faces(sc: Scenario, rp: ReversedPass, keep: Kept):
+    """The fine faces inside the coarse faces kept, their parents, and their rewards (step 11.2)."""
+    coarse, rw_c = rp.coarse, rp.rewards
+    ever = np.zeros(coarse.size, dtype=bool)
+    for r, _, _ in keep.values():
+        ever[r] = True
+    for q in (rp.start, rp.end):  # the endpoints' own faces (the point's state)
+        if q is not None:
+            ever[coarse.face_of(q)] = True
+    fine = refine_lattice(sc, coarse, rp.factor, keep=ever)
+    parent = parent_faces(coarse, fine)
+    if fine.hops != rp.hops or fine.radius.max() > rp.rho:
+        raise AssertionError("step 11.1: the fine faces must hop and extend as assumed")
+    rw_f = face_rewards(sc, fine)
+    rw_f = CellRewards(
+        comm=np.minimum(rw_f.comm, rw_c.comm[:, parent]),  # step 11.2
+        isac=np.minimum(rw_f.isac, rw_c.isac[:, :, parent]),
+        comm_out=rw_f.comm_out,
+        isac_out=rw_f.isac_out,
+    )
+    return fine, parent, rw_f
+
+
+def _fine_forward(
+    sc: Scenario,
+    rp: ReversedPass,
+    fine: FaceLattice,
+    parent: NDArray[np.intp],
+    rw_f: CellRewards,
+    keep: Kept,
+    theta: float,
+    pool,
+) -> float:
+    """Step 11.3, the fine DP: only inside coarse states kept, and worth ``theta`` with their rest."""
+    where = np.full(rp.coarse.size, -1)
+    at: dict[int, NDArray[np.intp]] = {}
+
+    def scope(t: int):
+        r, _, g = keep[t]
+        where[:] = -1
+        where[r] = np.arange(r.size)
+        rows = np.flatnonzero(where[parent] >= 0)  # the fine faces of the coarse faces kept
+        at[t] = where[parent[rows]]
+        return rows, np.isfinite(g).any(axis=1)
+
+    def cut_fine(
+        t: int, W: NDArray[np.float64], Wo: NDArray[np.float64], rows
+    ) -> NDArray[np.bool_]:
+        _, top, g = keep.pop(t)
+        return W + _unpack((top, g[:, at.pop(t)])) >= theta
+
+    return run_slots(
+        face_slots(
+            sc, fine, rp.multipliers, rw_f, rp.start, rp.end, scope=scope, cut=cut_fine, pool=pool
+        )
     )

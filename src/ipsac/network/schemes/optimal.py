@@ -1,70 +1,40 @@
 """Scheme ``optimal``: a global search on a lattice, exact scheduling, a continuous polish, a certificate.
 
-1. **Lattice DPs with true moves.** Lattice points of spacing ``h`` anchored at the
-   start ``q_I``, possibly rotated about it; a move is any lattice vector of length
-   ``<= V_max dt``, so every lattice path is a feasible trajectory. The last slot is
-   ``q_F`` itself, joined from the lattice points within ``V_max dt`` of it. The state is (point, set of
-   targets sensed in the current frame); rewards are the *true* rates at the points
-   (``R^C_k``, Proposition 1's ``R^I_kj`` with the true correlation), weighted by
-   ``1 + lambda_lk`` to price each user's QoS in each frame (a Lagrangian
-   heuristic: the QoS itself is enforced by the exact scheduling of step 2). The
-   DP runs over all ``N`` slots and all frames with the start and end constraints.
-   The weights start at zero and are raised, for all users alike, while the path
-   admits no schedule that meets the QoS. (Starting from the bound's multipliers
-   gave no better rate on the defaults, a worse one at Fig. 3's ``Gamma = 6e-5``,
-   and made the DPs wait for the bound; now the bound and the DPs run side by side.)
-   A lattice flies at full speed only along its longest moves (over several slots:
-   at the radius of the convex hull of its moves, direction by direction), so its
-   DP favours routes in those directions; several lattices
-   (:data:`DEFAULT_LATTICES`: spacing ``V_max dt / sqrt(5)`` at 0 and 22.5 deg,
-   ``V_max dt / 2`` at 45 deg) give several routes (which user to hover over in
-   which frame, where to sense), each a start of steps 2-3.
-2. **Exact scheduling** of the trajectory (``ipsac.network.schedule.schedule``):
+1. **Lattice DPs with true moves** (:mod:`ipsac.network.schemes.optimal_lattice`).
+   Lattice points anchored at ``q_I``, possibly rotated about it; a move is any
+   lattice vector no longer than ``V_max dt``, so every lattice path is feasible for
+   (J-12e), and the last slot is ``q_F`` (J-12f). The state is (point, targets sensed
+   in the frame); rewards are the true rates (J-19), (J-20) weighted by
+   ``1 + lambda_lk`` (a Lagrangian heuristic for the QoS (J-12c), raised for all users
+   while the path admits no schedule that meets it). Several lattices
+   (:data:`DEFAULT_LATTICES`) fly at full speed in different directions, so they
+   give different routes, each a start of steps 2-3.
+2. **Exact scheduling** of the trajectory (:func:`ipsac.network.schedule.schedule`):
    association and sensing slots are then optimal for it, QoS included.
-3. **Polish** (:func:`polish`): sequential convex programming on the trajectory with
-   the schedule fixed. ``R^C_k`` is convex in ``z = ||q - u_k||^2 + H^2``, so its
-   tangent in ``z``, ``R(z0) - s (z - z0)`` with ``s = -dR/dz(z0) > 0``, is a global
-   lower bound and concave in ``q``; the few ISAC slots are linearized (true
-   Proposition 1 rate) with a proximal term in a trust region, inside their sensing
-   discs; QoS per user and frame on the same models; speed and endpoints exact.
-   A step is kept only if the true rate rises with QoS and sensing intact; when
-   the steps stall the trajectory is re-scheduled exactly and the loop continues
-   while that helps. Every start within :data:`PRE_POLISH_RTOL` of the best (the
-   lattice paths and other schemes' trajectories, ``starts``) is polished briefly
-   (``start_iterations``).
-3b. **Splice** (:func:`splice`): the polished starts end in different local optima,
-   each better on some stretches (the first frame's climb, an excursion to the
-   targets, the last frame's descent). A DP over (slot, start) picks which one to
-   follow in each slot, switching only where the speed limit allows it and, inside
-   a frame, where both have sensed the same targets so far; the result is
-   scheduled exactly, and the better of it and the best start is polished fully
-   (``polish_iterations``).
-4. **Certificate.** :func:`ipsac.network.certificate.certify.upper_bound` on the same scenario
-   (one chain over all frames), run beside steps 1-3. With ``refine`` (and ``L >= 2``) instead its step 11:
-   :func:`ipsac.network.certificate.certify.prepare_refinement` beside steps 1-3 (the chain of all
-   frames at ``lambda = 0`` on each rotated copy, and the reversed coarse DP on the
-   better one: nothing there needs the plan), then, once the plan is polished, the
-   refined chain pruned by ``theta`` = the plan's rate times ``1 + gap_tol``; the
-   certificate is the smaller of it and the chains at 0
-   (:meth:`~ipsac.network.certificate.certify.PreparedRefinement.bound`; no frame-by-frame bound or
-   dual multipliers, which never came near the refined chain and took half a core
-   from it). ``certificate = {"upper_bound": U, "gap": (U - R) / R}`` with ``R`` the
-   reported rate.
+3. **Polish** (:func:`polish`, :mod:`ipsac.network.schemes.optimal_polish`):
+   sequential convex programming with the schedule fixed. ``R^C_k`` is convex in
+   ``z = ||q - u_k||^2 + H^2``, so its tangent in ``z`` is a global lower bound, concave
+   in ``q``; the ISAC slots are linearized in a trust region inside their sensing
+   discs; QoS, speed and endpoints exact. Every start within
+   :data:`PRE_POLISH_RTOL` of the best is polished briefly.
+3b. **Splice** (:func:`splice`, :mod:`ipsac.network.schemes.optimal_splice`): a DP over
+   (slot, start) follows the best polished start on each stretch, switching only
+   where the speed limit allows it and, inside a frame, where both have sensed the
+   same targets; the result is scheduled exactly, and the better of it and the best
+   start is polished fully.
+4. **Certificate** (:mod:`ipsac.network.schemes.optimal_certify`):
+   :func:`ipsac.network.certificate.certify.certify` (one chain over all frames), run
+   beside steps 1-3; with ``refine``, its step 11 instead
+   (:func:`~ipsac.network.certificate.refine_chain.prepare_refinement` beside steps
+   1-3, then the refined chain pruned by ``theta`` = the plan's rate times
+   ``1 + gap_tol``). ``certificate = {"upper_bound": U, "gap": (U - R) / R}`` with
+   ``R`` the reported rate. Proof: ``docs/theory/network-certificate.md``.
 
-Budgets: before anything is allocated, every lattice DP and the bound are sized
-from the scenario (:mod:`ipsac.network.schemes.optimal_budget`) within
-``memory_budget`` bytes and ``work_budget`` array elements: a lattice is coarsened
-or dropped, the bound takes the reachable region's box (no exterior state) if it
-fits, else the scene's box plus the margin (widened once if the relaxed paths used
-the exterior), else coarser faces, else no certificate
-(:mod:`ipsac.network.schemes.optimal_certify`). The result is never below a start
-scheme's own valid solution (the final max after the polish).
-
-Layout: step 1 is in :mod:`ipsac.network.schemes.optimal_lattice`, step 3 in
-:mod:`ipsac.network.schemes.optimal_polish`, step 3b in
-:mod:`ipsac.network.schemes.optimal_splice`; this module runs the scheme
-(:func:`solve_optimal`) and re-exports :func:`lattice_trajectory`, :func:`true_moves`,
-:func:`polish` and :func:`splice`.
+Budgets: every lattice DP and the bound are sized from the scenario before anything is
+allocated (:mod:`ipsac.network.schemes.optimal_budget`) within ``memory_budget`` bytes
+and ``work_budget`` array elements: a lattice is coarsened or dropped, the bound takes
+the reachable region's box if it fits, else coarser faces, else no certificate. The
+result is never below a start scheme's own valid solution.
 """
 
 from __future__ import annotations
@@ -79,33 +49,33 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ipsac.core.errors import InfeasibleError, ParameterError
-from ipsac.network.certificate.certify import prepare_refinement
+from ipsac.network.certificate.refine_chain import prepare_refinement
+from ipsac.network.certificate.result import NetworkCertificate
 from ipsac.network.scenario import Scenario
-from ipsac.network.schedule import Schedule, evaluate_schedule, schedule
+from ipsac.network.schedule import schedule
 from ipsac.network.schemes.optimal_budget import fit_lattice
-from ipsac.network.schemes.optimal_certify import certify, plan_certificate
+from ipsac.network.schemes.optimal_certify import (
+    CertificatePlan,
+    certify_plan,
+    plan_certificate,
+)
 from ipsac.network.schemes.optimal_lattice import lattice_trajectory, true_moves
 from ipsac.network.schemes.optimal_polish import _Polisher, polish
 from ipsac.network.schemes.optimal_splice import splice
-from ipsac.network.schemes.registry import START_SCHEMES as SCHEMES  # every scheme but this one
-from ipsac.network.schemes.registry import run_scheme
+from ipsac.network.schemes.optimal_starts import DEFAULT_STARTS as DEFAULT_STARTS
+from ipsac.network.schemes.optimal_starts import PENALTY_SCA_WORK as PENALTY_SCA_WORK
+from ipsac.network.schemes.optimal_starts import (
+    checked_starts,
+    gather_candidates,
+    not_below_starts,
+    own_start,
+)
 from ipsac.network.solution import NetworkSolution
-from ipsac.network.validate import validate_network
-
-certify_ = certify  # the module-level step 4 (``certify`` is also an option's name)
 
 __all__ = ["solve_optimal", "lattice_trajectory", "polish", "splice", "true_moves"]
 
 
 # ----------------------------------------------------------------------- the scheme
-#: Schemes whose trajectories serve as extra starts by default (those registered); the
-#: result is never below any of them. ``penalty-sca`` only while
-#: ``N (K + J) <= PENALTY_SCA_WORK`` (its cost grows with the slots; the defaults skip it).
-DEFAULT_STARTS = ("straight-flight", "fly-hover-fly", "low-complexity", "penalty-sca")
-
-#: Largest ``N (K + J)`` at which ``penalty-sca`` is a default start.
-PENALTY_SCA_WORK = 2000
-
 #: Shares of ``memory_budget``: each lattice DP (one runs beside the bound), the bound.
 LATTICE_MEMORY_SHARE, BOUND_MEMORY_SHARE = 0.2, 0.65
 
@@ -122,8 +92,7 @@ LATTICE_WORK_SHARE, BOUND_WORK_SHARE = 0.1, 0.5
 #: stretches of each.
 DEFAULT_LATTICES = ((1 / math.sqrt(5.0), 0.0), (1 / math.sqrt(5.0), 22.5), (0.5, 45.0))
 
-#: A fourth lattice (``V_max dt / 3``, not rotated) adds 0.004 bit/s/Hz on the defaults
-#: (12.030 -> 12.034) for about 8 s of CPU (its DP is the costliest):
+#: A fourth lattice (``V_max dt / 3``, not rotated): a little more rate for the costliest DP,
 #: ``lattices=[(f * sc.step, a) for f, a in EXTRA_LATTICES]``.
 EXTRA_LATTICES = ((1 / 3, 0.0),) + DEFAULT_LATTICES
 
@@ -131,11 +100,6 @@ EXTRA_LATTICES = ((1 / 3, 0.0),) + DEFAULT_LATTICES
 #: Starts whose exactly scheduled rate is within this fraction of the best start's are
 #: polished before the splice (the others join the splice as they are).
 PRE_POLISH_RTOL = 0.05
-
-
-def _default_starts(sc: Scenario) -> tuple[str, ...]:
-    cheap = sc.num_slots * (sc.num_users + sc.num_targets) <= PENALTY_SCA_WORK
-    return tuple(s for s in DEFAULT_STARTS if s in SCHEMES and (s != "penalty-sca" or cheap))
 
 
 def _fit_lattices(sc: Scenario, grids, memory: float, work: float, info: dict[str, Any]):
@@ -151,30 +115,6 @@ def _fit_lattices(sc: Scenario, grids, memory: float, work: float, info: dict[st
                 coarsened.append([h, a, h2])
     info["lattices_coarsened"], info["lattices_dropped"] = coarsened, dropped
     return tuple(kept)
-
-
-def _own_start(sc: Scenario, name: str):
-    """A start scheme's trajectory, its exact schedule, and its own solution (None if infeasible)."""
-    try:
-        other = run_scheme(SCHEMES, sc, name)
-    except InfeasibleError:
-        return name, None, None, None
-    try:
-        s = schedule(sc, other.q)
-    except InfeasibleError:
-        s = None
-    return name, np.array(other.q), s, other
-
-
-def _not_below_starts(sc: Scenario, best_q, best_s, best_name, others):
-    """The final max: a start scheme's own valid solution if it beats the result."""
-    for name, q, _, sol in others:
-        if sol is None or sol.average_rate <= best_s.average_rate:
-            continue
-        if validate_network(sol).ok:
-            best_q, best_name = q, name
-            best_s = evaluate_schedule(sc, q, sol.user, sol.target)
-    return best_q, best_s, best_name
 
 
 def _lattice_start(sc: Scenario, h: float, angle: float, lam: NDArray[np.float64]):
@@ -281,13 +221,13 @@ def solve_optimal(
         The search lattices as (spacing [m], rotation [deg]) pairs; default
         :data:`DEFAULT_LATTICES` (spacings in units of ``V_max dt``).
     bound_spacing : float, optional
-        Line spacing of the bound's faces [m] (:func:`ipsac.network.certificate.certify.upper_bound`;
+        Line spacing of the bound's faces [m] (:func:`ipsac.network.certificate.certify.certify`;
         default ``V_max dt``).
     starts : sequence of str, optional
         Other schemes whose trajectories are polished too (through
         :func:`ipsac.network.dispatch.solve`); default: those of
-        :data:`DEFAULT_STARTS` that are registered (``penalty-sca`` while
-        ``N (K + J) <= PENALTY_SCA_WORK``). ``()`` for none. The result's rate is never
+        :data:`~ipsac.network.schemes.optimal_starts.DEFAULT_STARTS` that are
+        registered (``penalty-sca`` while ``N (K + J) <= PENALTY_SCA_WORK``). ``()`` for none. The result's rate is never
         below a start's own valid solution.
     polish_iterations : int
         Most convex steps of the final polish (of the splice or of the best start).
@@ -299,15 +239,13 @@ def solve_optimal(
     certify : bool
         Compute the bound and attach ``certificate = {"upper_bound", "gap"}``.
     tight_bound : bool
-        ``refine=2``: a tighter certificate (12.1736 instead of 12.2183 on the
-        defaults).
+        ``refine=2``: a tighter certificate, at more cost.
     refine : int, optional
-        Step 11 of :mod:`ipsac.network.certificate.certify` (step 4 above): the chain of all
+        Step 11 of the certificate (step 4 above): the chain of all
         ``L >= 2`` frames again on faces ``refine`` times smaller, pruned by the
         coarse chain with ``theta`` = the plan's rate times ``1 + gap_tol``. Default 1
         (off), 2 with ``tight_bound``. With ``L = 1`` there is no chain and the
-        coarse bound stays. On the defaults ``refine=4, gap_tol=0.0099`` certifies
-        0.99% in about 55 s on two cores.
+        coarse bound stays.
     gap_tol : float
         With ``refine``: ``theta`` is the plan's rate times ``1 + gap_tol``. The
         refined bound is then exact where the gap is larger than ``gap_tol`` and
@@ -345,6 +283,89 @@ def solve_optimal(
         If no start admits a feasible schedule.
     """
     t0 = time.perf_counter()
+    _check_options(
+        polish_iterations, start_iterations, polish_best, workers, memory_budget, work_budget
+    )
+    refine = _checked_refine(refine, tight_bound, gap_tol, bound_spacing)
+    if sc.num_slots < 2:
+        raise ParameterError("duration: the optimal scheme needs at least two slots (N >= 2)")
+    info: dict[str, Any] = {}
+    grids = _fit_lattices(sc, _lattices(sc, spacing, lattices), memory_budget, work_budget, info)
+    starts = checked_starts(sc, starts)
+    info.update(spacing=grids[0][0] if grids else None, lattices=[list(g) for g in grids])
+    plan = None
+    if certify:
+        plan = _plan(sc, bound_spacing, memory_budget, work_budget, refine, info)
+    polishing = (polish_iterations, start_iterations, polish_best)
+    best_q, best_s, best_name, steps, nb, notes = _search(
+        sc, grids, starts, plan, refine, gap_tol, workers, polishing, info
+    )
+    info.update(polished_from=best_name, polish_steps=steps)
+    certificate = _certificate(nb, notes, best_s.average_rate, info)
+    info["seconds"] = time.perf_counter() - t0
+    return NetworkSolution.from_schedule(sc, "optimal", best_q, best_s, info, certificate)
+
+
+def _search(
+    sc: Scenario,
+    grids: tuple[tuple[float, float], ...],
+    starts: tuple[str, ...],
+    plan: CertificatePlan | None,
+    refine: int,
+    gap_tol: float,
+    workers: int,
+    polishing: tuple[int, int, int | None],
+    info: dict[str, Any],
+):
+    """Steps 1-4 on ``workers`` threads: the best trajectory, its schedule, and its certificate.
+
+    Returns the trajectory (N, 2), its schedule, the start it was polished from, the
+    polish steps, the certificate (None: none) and the notes of what made it looser.
+    """
+    # The bound and the lattice DPs are independent (the DPs price the QoS only by
+    # raising zero weights, step 1) and spend their time in numpy/scipy kernels that
+    # release the GIL: threads run them side by side while this thread runs the
+    # other starts; the results do not depend on the order.
+    lam = np.zeros((sc.num_frames, sc.num_users))
+    t1 = time.perf_counter()
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        # one chain over all frames (step 10): the endpoints' reach then limits every slot, and
+        # refining needs it (step 11); its work is that of the budget's estimate (all N slots)
+        whole = dict(chain_frames=max(3, -(-sc.num_frames // 2)))
+        prep_job = bound_job = None
+        if plan is not None and refine > 1 and sc.num_frames > 1:
+            # step 11 up to theta now, beside the plan search
+            prep_job = pool.submit(
+                prepare_refinement, sc, refine, spacing=plan.spacing, margin=plan.margin
+            )
+        elif plan is not None:
+            bound_job = pool.submit(certify_plan, sc, plan, **whole)
+        dp_jobs = [pool.submit(_lattice_start, sc, h, angle, lam) for h, angle in grids]
+        others = [own_start(sc, name) for name in starts]
+        found = [job.result() for job in dp_jobs]
+        info["lattice_seconds"] = time.perf_counter() - t1
+        candidates = gather_candidates(grids, found, others, info)
+        best_q, best_s, best_name, steps = _polish_and_splice(sc, candidates, info, *polishing)
+        best_q, best_s, best_name = not_below_starts(sc, best_q, best_s, best_name, others)
+        notes = [] if plan is None else list(plan.notes)
+        nb: NetworkCertificate | None = None
+        if prep_job is not None:  # the refined chain is the certificate (with the chains at 0)
+            prep = prep_job.result()
+            nb = prep.bound(prep.run(best_s.average_rate * (1.0 + gap_tol)))  # one thread: faster
+        elif bound_job is not None:
+            nb, notes = bound_job.result()
+    return best_q, best_s, best_name, steps, nb, notes
+
+
+def _check_options(
+    polish_iterations: int,
+    start_iterations: int,
+    polish_best: int | None,
+    workers: int,
+    memory_budget: float,
+    work_budget: float,
+) -> None:
+    """ParameterError for a bad count, thread count or budget of :func:`solve_optimal`."""
     for name, value in (
         ("polish_iterations", polish_iterations),
         ("start_iterations", start_iterations),
@@ -354,9 +375,15 @@ def solve_optimal(
             raise ParameterError(f"{name}: must be an integer >= 0, got {value!r}")
     if not isinstance(workers, int) or workers < 1:
         raise ParameterError(f"workers: must be an integer >= 1, got {workers!r}")
-    for name, value in (("memory_budget", memory_budget), ("work_budget", work_budget)):
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-            raise ParameterError(f"{name}: must be a positive number, got {value!r}")
+    for name, budget in (("memory_budget", memory_budget), ("work_budget", work_budget)):
+        if not (isinstance(budget, (int, float)) and math.isfinite(budget) and budget > 0):
+            raise ParameterError(f"{name}: must be a positive number, got {budget!r}")
+
+
+def _checked_refine(
+    refine: int | None, tight_bound: bool, gap_tol: float, bound_spacing: float | None
+) -> int:
+    """The certificate's ``refine`` factor, after checking it, ``gap_tol`` and ``bound_spacing``."""
     if refine is None:
         refine = 2 if tight_bound else 1
     if not isinstance(refine, int) or refine < 1:
@@ -369,100 +396,45 @@ def solve_optimal(
         or not 0 < bound_spacing < math.inf
     ):
         raise ParameterError(f"bound_spacing: must be a positive length [m], got {bound_spacing!r}")
-    if sc.num_slots < 2:
-        raise ParameterError("duration: the optimal scheme needs at least two slots (N >= 2)")
-    info: dict[str, Any] = {}
-    grids = _fit_lattices(sc, _lattices(sc, spacing, lattices), memory_budget, work_budget, info)
-    if starts is None:
-        starts = _default_starts(sc)
+    return refine
+
+
+def _plan(
+    sc: Scenario,
+    bound_spacing: float | None,
+    memory_budget: float,
+    work_budget: float,
+    refine: int,
+    info: dict[str, Any],
+) -> CertificatePlan | None:
+    """Step 4's plan within the bound's shares of the budgets (None: no certificate, and why)."""
+    plan = plan_certificate(
+        sc,
+        bound_spacing,
+        BOUND_MEMORY_SHARE * memory_budget,
+        BOUND_WORK_SHARE * work_budget,
+        refine,
+    )
+    if plan is None:
+        info["bound_skipped"] = (
+            "the bound's faces do not fit memory_budget / work_budget even 64 times "
+            "coarser; raise them for a certificate"
+        )
     else:
-        starts = tuple(starts)
-        bad = [s for s in starts if s not in SCHEMES or s == "optimal"]
-        if bad:
-            raise ParameterError(
-                f"starts: unknown scheme {bad[0]!r}; choose among "
-                f"{', '.join(s for s in SCHEMES if s != 'optimal')}"
-            )
-    info.update(spacing=grids[0][0] if grids else None, lattices=[list(g) for g in grids])
-    plan = None
-    if certify:
-        plan = plan_certificate(
-            sc,
-            bound_spacing,
-            BOUND_MEMORY_SHARE * memory_budget,
-            BOUND_WORK_SHARE * work_budget,
-            refine,
-        )
-        if plan is None:
-            info["bound_skipped"] = (
-                "the bound's faces do not fit memory_budget / work_budget even 64 times "
-                "coarser; raise them for a certificate"
-            )
-        else:
-            info["bound_margin"] = plan.margin if math.isfinite(plan.margin) else None
-    # The bound and the lattice DPs are independent (the DPs price the QoS only by
-    # raising zero weights, step 1) and spend their time in numpy/scipy kernels that
-    # release the GIL: threads run them side by side while this thread runs the
-    # other starts; the results do not depend on the order.
-    lam = np.zeros((sc.num_frames, sc.num_users))
-    t1 = time.perf_counter()
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        # one chain over all frames (step 10): the endpoints' reach then limits every slot, and
-        # refining needs it (step 11); its work is that of the budget's estimate (all N slots)
-        whole = dict(chain_frames=max(3, -(-sc.num_frames // 2)))
-        refining = plan is not None and refine > 1 and sc.num_frames > 1
-        if refining:  # step 11 up to theta now, beside the plan search
-            prep_job = pool.submit(
-                prepare_refinement, sc, refine, spacing=plan.spacing, margin=plan.margin
-            )
-            bound_job = None
-        else:
-            bound_job = pool.submit(certify_, sc, plan, **whole) if plan is not None else None
-        dp_jobs = [pool.submit(_lattice_start, sc, h, angle, lam) for h, angle in grids]
-        others = [_own_start(sc, name) for name in starts]
-        found = [job.result() for job in dp_jobs]
-        info["lattice_seconds"] = time.perf_counter() - t1
-        candidates: list[tuple[float, str, NDArray[np.float64], Schedule]] = []
-        start_rates: dict[str, float | None] = {}
-        for i, ((h, angle), got) in enumerate(zip(grids, found)):
-            name = "lattice" if i == 0 else f"lattice {h:g} m {angle:g} deg"
-            start_rates[name] = None if got is None else got[1].average_rate
-            if got is not None:
-                candidates.append((got[1].average_rate, name, got[0], got[1]))
-        info["lattice_rate"] = start_rates.get("lattice")
-        for name, q, s, _ in others:
-            start_rates[name] = None if s is None else s.average_rate
-            if s is not None:
-                candidates.append((s.average_rate, name, q, s))
-        info["start_rates"] = start_rates
-        if not candidates:
-            if not grids:
-                raise ParameterError(
-                    "memory_budget: no search lattice fits memory_budget / work_budget and no "
-                    "start scheme is feasible; raise memory_budget or work_budget"
-                )
-            raise InfeasibleError(
-                "optimal: neither the lattice nor any start scheme gives a feasible trajectory"
-            )
-        best_q, best_s, best_name, steps = _polish_and_splice(
-            sc, candidates, info, polish_iterations, start_iterations, polish_best
-        )
-        best_q, best_s, best_name = _not_below_starts(sc, best_q, best_s, best_name, others)
-        notes = [] if plan is None else list(plan.notes)
-        if refining:  # the refined chain is the certificate (with the chains at 0 it refines)
-            prep = prep_job.result()
-            nb = prep.bound(prep.run(best_s.average_rate * (1.0 + gap_tol)))  # one thread: faster
-        else:
-            nb, notes = (None, notes) if bound_job is None else bound_job.result()
-    info.update(polished_from=best_name, polish_steps=steps)
+        info["bound_margin"] = plan.margin if math.isfinite(plan.margin) else None
+    return plan
+
+
+def _certificate(
+    nb: NetworkCertificate | None, notes: list[str], rate: float, info: dict[str, Any]
+) -> dict[str, Any] | None:
+    """``certificate = {"upper_bound", "gap", "loose_because"}`` of the rate ``rate`` (None: none)."""
     if nb is None and notes:
         info["bound_skipped"] = "; ".join(notes)
-    certificate = None
-    if nb is not None:
-        info["bound"] = nb.to_dict()
-        r = best_s.average_rate
-        certificate = {"upper_bound": nb.value, "gap": (nb.value - r) / r}
-        if notes:
-            certificate["loose_because"] = "; ".join(notes)
-    info["seconds"] = time.perf_counter() - t0
-    return NetworkSolution.from_schedule(sc, "optimal", best_q, best_s, info, certificate)
+    if nb is None:
+        return None
+    info["bound"] = nb.to_dict()
+    certificate: dict[str, Any] = {"upper_bound": nb.value, "gap": (nb.value - rate) / rate}
+    if notes:
+        certificate["loose_because"] = "; ".join(notes)
+    return certificate

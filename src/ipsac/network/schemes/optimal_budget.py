@@ -3,7 +3,7 @@
 Before anything is allocated, :func:`lattice_cost` and :func:`bound_cost` estimate
 the peak bytes and the work (array elements touched) of a lattice DP (step 1 of
 :mod:`ipsac.network.schemes.optimal`) and of the certificate (step 4,
-:func:`ipsac.network.certificate.certify.upper_bound` on faces), from the box's cells, ``2^J``
+:func:`ipsac.network.certificate.certify.certify` on faces), from the box's cells, ``2^J``
 sets, the moves and the slots. :func:`fit_lattice` and :func:`fit_bound` then pick
 the finest spacing (and for the bound the widest box, up to the reachable region)
 whose estimate fits, or say that none does. Counting work rather than seconds gives

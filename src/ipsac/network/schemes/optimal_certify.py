@@ -5,8 +5,8 @@
 bound: the reachable region when it fits (no trajectory leaves it, so there is no
 exterior state: :func:`ipsac.network.certificate.cells.reachable_box`), else the scene's
 box plus the margin, else coarser faces; on small scenarios finer faces
-(:data:`FINER`). :func:`certify` runs
-:func:`ipsac.network.certificate.certify.upper_bound` on that plan and, if the maximizing relaxed
+(:data:`FINER`). :func:`certify_plan` runs
+:func:`ipsac.network.certificate.certify.certify` on that plan and, if the maximizing relaxed
 paths used the merged exterior (a path may leave the box and come back anywhere on
 its border), once more on the widest box that fits; the certificate is the smaller
 (each is a bound). What the budget made looser is returned as notes, which
@@ -18,11 +18,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from ipsac.network.certificate.certify import NetworkBound, upper_bound
+from ipsac.network.certificate.certify import NetworkCertificate, certify
 from ipsac.network.scenario import Scenario
 from ipsac.network.schemes.optimal_budget import default_margin, fit_bound, widest_margin
 
-__all__ = ["CertificatePlan", "plan_certificate", "certify"]
+__all__ = ["CertificatePlan", "plan_certificate", "certify_plan"]
 
 
 @dataclass
@@ -59,10 +59,10 @@ def plan_certificate(
     return CertificatePlan(spacing=c2, margin=margin, memory=memory, work=work, notes=list(notes))
 
 
-def certify(
+def certify_plan(
     sc: Scenario, plan: CertificatePlan, **options
-) -> tuple[NetworkBound | None, list[str]]:
-    """:func:`upper_bound` on ``plan``, widened once if its relaxed paths used the exterior.
+) -> tuple[NetworkCertificate | None, list[str]]:
+    """:func:`~ipsac.network.certificate.certify.certify` on ``plan``, widened once if its relaxed paths used the exterior.
 
     Returns the smaller bound and the notes of what kept it loose; ``(None, notes)``
     if an allocation failed all the same (a safety net: the plan's estimate fits).
@@ -75,15 +75,17 @@ def certify(
         ]
 
 
-def _certify(sc: Scenario, plan: CertificatePlan, **options) -> tuple[NetworkBound, list[str]]:
+def _certify(
+    sc: Scenario, plan: CertificatePlan, **options
+) -> tuple[NetworkCertificate, list[str]]:
     if plan.spacing > sc.step:  # coarsened faces: the dual's cells too (its backtrack is per slot)
         options = dict(options, dual_spacing=plan.spacing)
-    nb = upper_bound(sc, spacing=plan.spacing, margin=plan.margin, **options)
+    nb = certify(sc, spacing=plan.spacing, margin=plan.margin, **options)
     notes = list(plan.notes)
     if nb.uses_outside and math.isfinite(plan.margin):
         wide = widest_margin(sc, plan.spacing, plan.margin, plan.memory, plan.work)
         if wide > 1.5 * plan.margin:
-            nb2 = upper_bound(sc, spacing=plan.spacing, margin=wide, **options)
+            nb2 = certify(sc, spacing=plan.spacing, margin=wide, **options)
             if nb2.value < nb.value:
                 nb = nb2
     if nb.uses_outside:
