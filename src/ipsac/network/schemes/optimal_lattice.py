@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.ndimage import maximum_filter
 
 from ipsac.core.errors import InfeasibleError, ParameterError
 from ipsac.network import model
@@ -123,100 +124,125 @@ def lattice_trajectory(
     InfeasibleError
         If no lattice path senses every target in every frame and reaches ``q_F``.
     """
-    from scipy.ndimage import maximum_filter
-
     lam = np.asarray(multipliers, dtype=float)
-    L, K, J, nl = sc.num_frames, sc.num_users, sc.num_targets, sc.slots_per_frame
+    L, K, N = sc.num_frames, sc.num_users, sc.num_slots
     if lam.shape != (L, K):
         raise ParameterError(f"multipliers: expected shape ({L}, {K}), got {lam.shape}")
     if spacing > sc.step:
         raise ParameterError(f"spacing: must not exceed V_max dt = {sc.step:g} m, got {spacing!r}")
-    g = _Grid(sc, spacing, margin, angle)
-    S = 1 << J
-    full = S - 1
-    members = [[j for j in range(J) if s >> j & 1] for s in range(S)]
-    rew = [_rewards(sc, g.points, lam[l]) for l in range(L)]
-    end_c, end_s = zip(*[_rewards(sc, sc.end_xy, lam[l]) for l in range(L)])
-    near_end = np.linalg.norm(g.points - sc.end_xy, axis=-1) <= sc.step * (1 + 1e-12)
-    fp = g.footprint[None]
-    N = sc.num_slots
+    dp = _LatticeDP(sc, _Grid(sc, spacing, margin, angle), lam)
+    V, checkpoints = dp.forward()
+    value, cell, s = dp.best_end(V)
+    path = dp.backtrack(checkpoints, cell, s)
+    q = dp.g.points[path[:, 0], path[:, 1]]
+    q[0] = sc.start_xy
+    q[N - 1] = sc.end_xy
+    return q, float(value)
 
-    def step(V, comm, sens, reset):
+
+class _LatticeDP:
+    """The DP of :func:`lattice_trajectory` on the lattice ``g``: its step, the last slot, the backtrack."""
+
+    def __init__(self, sc: Scenario, g: _Grid, lam: NDArray[np.float64]):
+        L, J = sc.num_frames, sc.num_targets
+        self.sc, self.g = sc, g
+        self.S = 1 << J
+        self.full = self.S - 1
+        self.members = [[j for j in range(J) if s >> j & 1] for s in range(self.S)]
+        self.rew = [_rewards(sc, g.points, lam[l]) for l in range(L)]
+        self.end_c, self.end_s = zip(*[_rewards(sc, sc.end_xy, lam[l]) for l in range(L)])
+        self.near_end = np.linalg.norm(g.points - sc.end_xy, axis=-1) <= sc.step * (1 + 1e-12)
+        self.fp = g.footprint[None]
+
+    def step(self, V, comm, sens, reset: bool):
+        """One slot: a true move of the values ``V`` (sets, lattice), then the slot's reward."""
+        g, S, full = self.g, self.S, self.full
         if reset:  # a new frame: only the full set carries over
             W0 = maximum_filter(V[full], footprint=g.footprint, mode="constant", cval=_NEG)
             W = np.full_like(V, _NEG)
             W[0] = W0
         else:
-            W = maximum_filter(V, footprint=fp, mode="constant", cval=_NEG)
+            W = maximum_filter(V, footprint=self.fp, mode="constant", cval=_NEG)
         new = W + comm[None]
         for s in range(1, S):
-            for j in members[s]:
+            for j in self.members[s]:
                 np.maximum(new[s], W[s ^ (1 << j)] + sens[j], out=new[s])
         return new
 
-    # slot 0 at q_I (a lattice point)
-    V = np.full((S,) + g.shape, _NEG)
-    i0 = tuple(g.i0)
-    comm0, sens0 = rew[0][0][i0], rew[0][1][(slice(None),) + i0]
-    V[0][i0] = comm0
-    for j in range(J):
-        V[1 << j][i0] = sens0[j]
-    checkpoints = {0: V.copy()}
-    for n in range(1, N - 1):
-        l = n // nl
-        V = step(V, rew[l][0], rew[l][1], reset=(n % nl == 0))
-        if n % nl == 0:
-            checkpoints[n] = V.copy()
-    # last slot: q_F, from lattice points within a move of it
-    l = L - 1
-    best = (_NEG, None, None)
-    for s_prev in range(S):
-        cand = np.where(near_end, V[s_prev], _NEG)
-        if not np.isfinite(cand.max()):
-            continue
-        idx = np.unravel_index(np.argmax(cand), g.shape)
-        add = [(-1, s_prev)] + [(j, s_prev | (1 << j)) for j in range(J) if not s_prev >> j & 1]
-        for j, s_new in add:
-            if s_new != full:
-                continue
-            r = end_c[l] if j < 0 else end_s[l][j]
-            if np.isfinite(r) and cand[idx] + r > best[0]:
-                best = (cand[idx] + r, idx, s_prev)
-    if not np.isfinite(best[0]):
-        raise InfeasibleError(
-            "optimal: no lattice trajectory senses every target in every frame "
-            "and reaches the end; try a finer lattice"
-        )
-    value, cell, s = best
+    def forward(self):
+        """Slots 0 (``q_I``, a lattice point) to ``N - 2``: the values, and each frame's first."""
+        sc, g, rew = self.sc, self.g, self.rew
+        nl = sc.slots_per_frame
+        V = np.full((self.S,) + g.shape, _NEG)
+        i0 = tuple(g.i0)
+        comm0, sens0 = rew[0][0][i0], rew[0][1][(slice(None),) + i0]
+        V[0][i0] = comm0
+        for j in range(sc.num_targets):
+            V[1 << j][i0] = sens0[j]
+        checkpoints = {0: V.copy()}
+        for n in range(1, sc.num_slots - 1):
+            l = n // nl
+            V = self.step(V, rew[l][0], rew[l][1], reset=(n % nl == 0))
+            if n % nl == 0:
+                checkpoints[n] = V.copy()
+        return V, checkpoints
 
-    # backtrack frame by frame, recomputing each frame's values from its checkpoint
-    path = np.zeros((N, 2), dtype=int)
-    starts = sorted(checkpoints)
-    first_cell = None
-    for f in range(len(starts) - 1, -1, -1):
-        fs = starts[f]
-        fe = (starts[f + 1] - 1) if f + 1 < len(starts) else N - 2
-        store = [checkpoints[fs]]
-        for n in range(fs + 1, fe + 1):
-            store.append(step(store[-1], rew[n // nl][0], rew[n // nl][1], reset=False))
-        if first_cell is not None:  # end of this frame: predecessor of the next frame's first cell
-            cell, s = _best_pred(store[-1][full], first_cell, g), full
-        for n in range(fe, fs, -1):
-            path[n] = cell
-            comm, sens = rew[n // nl]
-            prev = store[n - fs - 1]
-            opts = [(prev[s], s, comm[cell])] + [
-                (prev[s ^ (1 << j)], s ^ (1 << j), sens[j][cell]) for j in members[s]
-            ]
-            bv, bc, bs = _NEG, None, None
-            for arr, sp, r in opts:
-                c = _best_pred(arr, cell, g)
-                if c is not None and arr[c] + r > bv:
-                    bv, bc, bs = arr[c] + r, c, sp
-            cell, s = bc, bs
-        path[fs] = cell
-        first_cell = cell
-    q = g.points[path[:, 0], path[:, 1]]
-    q[0] = sc.start_xy
-    q[N - 1] = sc.end_xy
-    return q, float(value)
+    def best_end(self, V):
+        """The last slot, ``q_F``, from the lattice points within a move of it: (value, cell, set)."""
+        J, S, full, g = self.sc.num_targets, self.S, self.full, self.g
+        l = self.sc.num_frames - 1
+        best: tuple[float, tuple | None, int | None] = (_NEG, None, None)
+        for s_prev in range(S):
+            cand = np.where(self.near_end, V[s_prev], _NEG)
+            if not np.isfinite(cand.max()):
+                continue
+            idx = np.unravel_index(np.argmax(cand), g.shape)
+            add = [(-1, s_prev)] + [(j, s_prev | (1 << j)) for j in range(J) if not s_prev >> j & 1]
+            for j, s_new in add:
+                if s_new != full:
+                    continue
+                r = self.end_c[l] if j < 0 else self.end_s[l][j]
+                if np.isfinite(r) and cand[idx] + r > best[0]:
+                    best = (cand[idx] + r, idx, s_prev)
+        if not np.isfinite(best[0]):
+            raise InfeasibleError(
+                "optimal: no lattice trajectory senses every target in every frame "
+                "and reaches the end; try a finer lattice"
+            )
+        return best
+
+    def back_slot(self, prev, cell, s: int, comm, sens):
+        """The predecessor (cell, set) of (``cell``, ``s``) on the values ``prev`` of the slot before."""
+        g = self.g
+        opts = [(prev[s], s, comm[cell])] + [
+            (prev[s ^ (1 << j)], s ^ (1 << j), sens[j][cell]) for j in self.members[s]
+        ]
+        bv, bc, bs = _NEG, None, None
+        for arr, sp, r in opts:
+            c = _best_pred(arr, cell, g)
+            if c is not None and arr[c] + r > bv:
+                bv, bc, bs = arr[c] + r, c, sp
+        return bc, bs
+
+    def backtrack(self, checkpoints, cell, s):
+        """The lattice path (N, 2), frame by frame, recomputing each frame's values from its checkpoint."""
+        sc, g, rew, full = self.sc, self.g, self.rew, self.full
+        N, nl = sc.num_slots, sc.slots_per_frame
+        path = np.zeros((N, 2), dtype=int)
+        starts = sorted(checkpoints)
+        first_cell = None
+        for f in range(len(starts) - 1, -1, -1):
+            fs = starts[f]
+            fe = (starts[f + 1] - 1) if f + 1 < len(starts) else N - 2
+            store = [checkpoints[fs]]
+            for n in range(fs + 1, fe + 1):
+                store.append(self.step(store[-1], rew[n // nl][0], rew[n // nl][1], reset=False))
+            if first_cell is not None:  # end of this frame: predecessor of the next frame's first
+                cell, s = _best_pred(store[-1][full], first_cell, g), full
+            for n in range(fe, fs, -1):
+                path[n] = cell
+                comm, sens = rew[n // nl]
+                cell, s = self.back_slot(store[n - fs - 1], cell, s, comm, sens)
+            path[fs] = cell
+            first_cell = cell
+        return path

@@ -90,7 +90,7 @@ class _Polisher:
     ) -> NDArray[np.float64] | None:
         """One convex step from ``q0`` with the schedule fixed; None if the solver fails."""
         sc = self.sc
-        N, L, K, nl = sc.num_slots, sc.num_frames, sc.num_users, sc.slots_per_frame
+        N, L, nl = sc.num_slots, sc.num_frames, sc.slots_per_frame
         H2 = sc.altitude**2
         A = sc.gamma0 * sc.antennas * sc.max_power
         u = sc.user_xy[np.maximum(user, 0)]
@@ -174,16 +174,12 @@ def polish(
 ):
     """Improve a feasible trajectory by sequential convex programming with exact re-scheduling.
 
-    With the schedule fixed, every communication slot's ``R^C_k`` is replaced by a
-    concave minorant (``R^C`` is convex in ``z = ||q - u_k||^2 + H^2`` and ``z`` is
-    convex in ``q``: the tangent in ``z`` is a global lower bound), every sensing
-    slot's true ``R^I_kj`` by its linearization with a proximal term in a trust
-    region, inside the sensing disc; the QoS of every user and frame is imposed on
-    the same models, the speed limit and the endpoints exactly. A step is kept if the
-    true rate (same schedule) increases and QoS and sensing still hold; otherwise the
-    trust region shrinks. When the steps stall the trajectory is re-scheduled
-    exactly (:func:`ipsac.network.schedule.schedule`) and the loop goes on while
-    that helps.
+    Step 3 of :mod:`ipsac.network.schemes.optimal`: with the schedule fixed, concave
+    minorants of (J-19) and linearized (J-20) in a trust region, QoS (J-12c), speed
+    (J-12e) and endpoints (J-12f) exact. A step is kept if the true rate (same
+    schedule) increases with QoS and sensing intact, else the trust region shrinks;
+    when the steps stall the trajectory is re-scheduled exactly
+    (:func:`ipsac.network.schedule.schedule`) and the loop goes on while that helps.
 
     Parameters
     ----------
@@ -204,19 +200,19 @@ def polish(
     steps : int
         Accepted steps.
     """
-    q = np.asarray(q, dtype=float)
-    sched = schedule(sc, q)
+    best: NDArray[np.float64] = np.asarray(q, dtype=float)
+    sched = schedule(sc, best)
     pol = _Polisher(sc) if polisher is None else polisher
     user, target = sched.user, sched.target
     rate = sched.average_rate
     tau = trust = 5.0
     accepted = 0
     for _ in range(iterations):
-        cand = pol.step(q, user, target, tau, trust)
+        cand = pol.step(best, user, target, tau, trust)
         r = None if cand is None else _fixed_rate(sc, cand, user, target)
-        if r is not None and r > rate:
+        if cand is not None and r is not None and r > rate:
             gain = (r - rate) / rate
-            q, rate = cand, r
+            best, rate = cand, r
             accepted += 1
             tau, trust = min(tau * 2, 20.0), min(trust * 2, 20.0)
             if gain >= tol:
@@ -227,10 +223,10 @@ def polish(
             if trust >= 1e-3:
                 continue
         # stalled: re-schedule exactly; go on only if that changes something
-        new = schedule(sc, q)
+        new = schedule(sc, best)
         if new.average_rate <= rate * (1 + tol):
             break
         user, target, rate = new.user, new.target, new.average_rate
         tau = trust = 5.0
-    final = schedule(sc, q)
-    return q, final, accepted
+    final = schedule(sc, best)
+    return best, final, accepted

@@ -30,6 +30,23 @@ def _sensed_so_far(sc: Scenario, target: NDArray[np.int_]) -> NDArray[np.int_]:
     return np.bitwise_or.accumulate(frames, axis=2).reshape(C, N)
 
 
+def _allowed_switches(
+    sc: Scenario, Q: NDArray[np.float64], T: NDArray[np.int_]
+) -> NDArray[np.bool_]:
+    """``(a, b, n)``: may slot ``n`` follow candidate ``a`` and slot ``n + 1`` candidate ``b``.
+
+    ``Q`` (C, N, 2) the candidates' trajectories, ``T`` (C, N) their sensed targets.
+    """
+    N = Q.shape[1]
+    mask = _sensed_so_far(sc, T)
+    jump = np.linalg.norm(Q[:, None, :-1] - Q[None, :, 1:], axis=-1) <= sc.step * (
+        1 + 1e-12
+    )  # (a, b, n)
+    same = mask[:, None, :-1] == mask[None, :, :-1]
+    boundary = (np.arange(1, N) % sc.slots_per_frame) == 0
+    return jump & (same | boundary)
+
+
 def splice(
     sc: Scenario, trajectories: Sequence[NDArray[np.float64]], schedules: Sequence[Schedule]
 ) -> tuple[NDArray[np.float64], float, NDArray[np.int_]]:
@@ -75,14 +92,7 @@ def splice(
     R = np.stack([s.rate for s in schedules])  # (C, N)
     T = np.stack([s.target for s in schedules])
     C, N = R.shape
-    nl = sc.slots_per_frame
-    mask = _sensed_so_far(sc, T)
-    jump = np.linalg.norm(Q[:, None, :-1] - Q[None, :, 1:], axis=-1) <= sc.step * (
-        1 + 1e-12
-    )  # (a, b, n)
-    same = mask[:, None, :-1] == mask[None, :, :-1]
-    boundary = (np.arange(1, N) % nl) == 0
-    allowed = jump & (same | boundary)
+    allowed = _allowed_switches(sc, Q, T)
     V = R[:, 0].copy()
     back = np.zeros((N, C), dtype=int)
     for n in range(N - 1):  # N C^2 work: negligible next to one polish step
