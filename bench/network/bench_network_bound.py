@@ -44,8 +44,9 @@ import tracemalloc
 
 import numpy as np
 
-from ipsac.network import Scenario
+from ipsac.network import Scenario, model
 from ipsac.network.certificate import certify as B
+from ipsac.network.certificate.cells import CellRewards
 from ipsac.network.dispatch import SCHEMES, solve
 
 FIGURE_POINTS = {
@@ -136,9 +137,6 @@ def resolution(args) -> None:
 
 def _centre_rewards(sc, lat, rw):
     """Diagnostic only (NOT a bound): the true rates at each face's centre instead of its optimistic ones."""
-    from ipsac.network import model
-    from ipsac.network.certificate.cells import CellRewards
-
     ri = model.isac_rate(sc, lat.centers)  # (F, K, J)
     isac = np.where(np.isnan(ri), -np.inf, ri).transpose(1, 2, 0)
     return CellRewards(
@@ -275,7 +273,8 @@ def schemes_table(args, points) -> None:
         _row(label, Scenario().replace(**changes), names, kw)
 
 
-def main(argv=None) -> None:
+def _parser() -> argparse.ArgumentParser:
+    """The command line of :func:`main`."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("what", choices=["resolution", "gap", "refine", "schemes", "figures"])
     ap.add_argument(
@@ -326,7 +325,11 @@ def main(argv=None) -> None:
         "--refine", type=int, default=1, help="schemes/figures: optimal's refine factor"
     )
     ap.add_argument("--gap-tol", type=float, default=0.0, help="schemes/figures: optimal's gap_tol")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv=None) -> None:
+    args = _parser().parse_args(argv)
     args.method = args.method or ("triangles" if args.triangles else "faces")
     if args.what == "resolution":
         resolution(args)

@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 
 from ipsac.core.errors import InfeasibleError, ParameterError
+from ipsac.network.certificate import certify as B
 from ipsac.network.certificate import face_moves
 from ipsac.network.certificate import faces as BF
 from ipsac.network.certificate.cells import CellRewards
 from ipsac.network.certificate.face_dp import face_bound
-from ipsac.network.certificate.refine import refined_face_bound, slack_lattice
+from ipsac.network.certificate.refine import pack_up, refined_face_bound, slack_lattice
 from ipsac.network.dispatch import solve
 
 from .test_bound import small
@@ -159,8 +160,6 @@ def test_refined_bound_rejects_bad_input(rng):
 
 
 def test_refine_bound_tightens_the_chain_of_the_certificate(rng):
-    from ipsac.network.certificate import certify as B
-
     sc = small(rng)
     nb = B.certify(sc, iterations=4, rotations=1)
     rate = solve(sc, "fly-hover-fly").average_rate
@@ -179,8 +178,6 @@ def test_prepared_refinement_is_the_refinement_of_its_chain(rng):
     # step 11 split at theta: the chain at lambda = 0 on each rotated copy (from face_bound
     # directly), and the rest of step 11 (the same value as refined_face_bound run in one
     # go on the copy chosen)
-    from ipsac.network.certificate import certify as B
-
     sc = small(rng)
     L, K = sc.num_frames, sc.num_users
     prep = B.prepare_refinement(sc, 2, rotations=2)
@@ -221,12 +218,10 @@ def test_prepared_refinement_is_the_refinement_of_its_chain(rng):
 
 def test_half_precision_values_are_rounded_up(rng):
     # the reversed values only prune: each must decode to at least itself (and -inf stay -inf)
-    from ipsac.network.certificate.refine import _pack_up
-
     for scale in (1e-7, 1e-3, 1.0, 300.0, 5e4):
         V = 2500.0 - rng.uniform(0, scale, (16, 3000))
         V[rng.random(V.shape) < 0.3] = -np.inf
-        top, h = _pack_up(V)
+        top, h = pack_up(V)
         d = V - top  # what is packed, exactly as float64
         fin = np.isfinite(V)
         assert h.dtype == np.float16 and np.array_equal(np.isfinite(h), fin)

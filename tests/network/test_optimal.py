@@ -9,15 +9,19 @@ from __future__ import annotations
 
 import itertools
 import math
+import tracemalloc
 
 import numpy as np
 import pytest
 
 from ipsac.core.errors import InfeasibleError, ParameterError
 from ipsac.network import Scenario, model
+from ipsac.network.certificate.certify import certify, face_lattice
 from ipsac.network.dispatch import SCHEMES, solve
 from ipsac.network.schedule import Schedule, schedule
 from ipsac.network.schemes import optimal as O
+from ipsac.network.schemes import optimal_budget as OB
+from ipsac.network.schemes import optimal_certify as OC
 from ipsac.network.schemes.benchmarks import straight_flight_trajectory
 from ipsac.network.validate import validate_network
 
@@ -324,8 +328,6 @@ def test_optimal_is_never_below_a_start_scheme_run_alone(rng):
 
 
 def test_budgets_coarsen_or_drop_lattices_and_size_the_bound_before_allocating(rng):
-    from ipsac.network.schemes import optimal_budget as OB
-
     sc = small(rng)
     h = sc.step / 2
     mem, work = OB.lattice_cost(sc, h)
@@ -357,11 +359,6 @@ def test_budgets_coarsen_or_drop_lattices_and_size_the_bound_before_allocating(r
 def test_budget_estimates_hold_the_measured_peaks(rng):
     # the estimates must not undercount: tracemalloc's peak of a lattice DP and of the
     # bound stays below them (the budgets rely on it)
-    import tracemalloc
-
-    from ipsac.network.certificate.certify import certify
-    from ipsac.network.schemes import optimal_budget as OB
-
     sc = small(rng, targets=((10.0, 10.0), (70.0, 60.0), (40.0, 20.0)))
     h = sc.step / 2
     tracemalloc.start()
@@ -378,8 +375,6 @@ def test_budget_estimates_hold_the_measured_peaks(rng):
 def test_issue_scenario_with_ten_slots_builds_faces_only_where_it_can_fly():
     # issue 18: K = 3, J = 7, N = 10 took 3.2 GB building faces over the whole scene;
     # the UAV flies 34 m in all, so the box is the reachable region's (closed, small)
-    from ipsac.network.certificate.certify import face_lattice
-
     sc = Scenario(
         users=((381.715, 236.58), (609.143, 636.051), (362.57, 705.563)),
         targets=(
@@ -412,8 +407,6 @@ def test_issue_scenario_with_ten_slots_builds_faces_only_where_it_can_fly():
 def test_an_allocation_failure_beyond_the_estimates_degrades_instead_of_raising(rng, monkeypatch):
     # a safety net behind the budgets: a MemoryError in the bound or a lattice DP leaves
     # the plan of the other starts, and the missing certificate says why
-    from ipsac.network.schemes import optimal_certify as OC
-
     def no_memory(*args, **kwargs):
         raise MemoryError
 

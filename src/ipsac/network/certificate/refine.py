@@ -17,7 +17,7 @@ coarse face, :func:`~ipsac.network.certificate.faces.parent_faces`):
 
 The proof in full: step 11 of ``docs/theory/network-certificate.md``. Only the states
 kept are computed; the reversed values are kept in half precision, rounded up
-(:func:`_pack_up`).
+(:func:`pack_up`).
 """
 
 from __future__ import annotations
@@ -43,7 +43,14 @@ from ipsac.network.certificate.faces import (
 )
 from ipsac.network.scenario import Scenario
 
-__all__ = ["RefinedBound", "ReversedPass", "refined_face_bound", "slack_lattice"]
+__all__ = [
+    "RefinedBound",
+    "ReversedPass",
+    "refined_face_bound",
+    "slack_lattice",
+    "pack_up",
+    "unpack",
+]
 
 
 @dataclass(frozen=True)
@@ -78,8 +85,8 @@ class RefinedBound:
     seconds: float
 
 
-def _pack_up(V: NDArray[np.float64]):
-    """``V`` in half precision about its largest value, never below ``V`` (decoded by :func:`_unpack`).
+def pack_up(V: NDArray[np.float64]):
+    """``V`` in half precision about its largest value, never below ``V`` (decoded by :func:`unpack`).
 
     The reversed values only decide which states are kept; rounding them up keeps
     more, never fewer. With ``d = V - max V`` in ``[-6e4, 0]`` (lower values raised to
@@ -97,7 +104,8 @@ def _pack_up(V: NDArray[np.float64]):
     return top, d.astype(np.float16)
 
 
-def _unpack(packed) -> NDArray[np.float64]:
+def unpack(packed) -> NDArray[np.float64]:
+    """The float64 values of :func:`pack_up`'s ``(top, half)`` (never below those packed)."""
     top, h = packed
     return h.astype(np.float64) + top
 
@@ -187,7 +195,7 @@ class ReversedPass:
             except StopIteration as stop:  # its total: -inf if no relaxed path at all
                 feasible = bool(np.isfinite(stop.value))
                 break
-            values[N - 1 - t] = _pack_up(V)
+            values[N - 1 - t] = pack_up(V)
         if not feasible:  # the slack lattice relaxes the coarse one
             raise InfeasibleError(
                 "bound: no relaxed face path senses every target within the frame; since "
@@ -292,7 +300,7 @@ def _coarse_forward(
 
     def cut(t: int, W: NDArray[np.float64], Wo: NDArray[np.float64], rows) -> NDArray[np.bool_]:
         top, h = back.pop(t)
-        ok = W + _unpack((top, h[comp])) >= theta
+        ok = W + unpack((top, h[comp])) >= theta
         r = np.flatnonzero(ok.any(axis=0))  # compact: the faces with a state kept, and
         keep[t] = (r, top, np.where(ok[:, r], h[comp][:, r], -np.inf))  # their values to go
         return ok
@@ -352,7 +360,7 @@ def _fine_forward(
         t: int, W: NDArray[np.float64], Wo: NDArray[np.float64], rows
     ) -> NDArray[np.bool_]:
         _, top, g = keep.pop(t)
-        return W + _unpack((top, g[:, at.pop(t)])) >= theta
+        return W + unpack((top, g[:, at.pop(t)])) >= theta
 
     return run_slots(
         face_slots(
