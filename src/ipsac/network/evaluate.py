@@ -212,7 +212,7 @@ def evaluate(
         UAV position in each slot [m] (:func:`trajectory_positions`).
     certify : bool
         Also compute the scenario's certified upper bound
-        (:func:`ipsac.network.certificate.certify.upper_bound`) and the gap to it.
+        (:func:`ipsac.network.certificate.certify.certify`) and the gap to it.
     area : (x0, y0, x1, y1), optional
         A box [m] the trajectory must stay in (not part of (J-12): a benchmark's
         flight area); slots outside it are violations ``"area"``.
@@ -251,5 +251,5 @@ def evaluate(
             if not set(_NAMED.get(check.name, (check.name,))) & named:
                 worst = math.nan if check.worst is None else float(check.worst)
                 violations.append(Violation(check.name, "solution", worst, check.detail))
-    bound = float(network_certify.upper_bound(sc).value) if certify else None
+    bound = float(network_certify.certify(sc).value) if certify else None
     return Evaluation(sol, report, tuple(violations), bound)
