@@ -208,7 +208,15 @@ def _edges():
     mods = _modules()
     for mod, path in mods.items():
         for target, line, lazy, names in _imports(path, mod, mods):
-            yield mod, path, target, _resolve(target, mods) if target.startswith("ipsac") else None, line, lazy, names
+            yield (
+                mod,
+                path,
+                target,
+                _resolve(target, mods) if target.startswith("ipsac") else None,
+                line,
+                lazy,
+                names,
+            )
 
 
 def test_layers_import_downward_only():
@@ -288,7 +296,9 @@ def test_modules_are_short():
             long_modules.append(f"{path.relative_to(SRC)}: {lines} lines")
         doc = ast.get_docstring(ast.parse(text), clean=False)
         if doc and doc.count("\n") + 1 > 40:
-            long_docs.append(f"{path.relative_to(SRC)}: docstring of {doc.count(chr(10)) + 1} lines")
+            long_docs.append(
+                f"{path.relative_to(SRC)}: docstring of {doc.count(chr(10)) + 1} lines"
+            )
     assert not long_modules, "modules over 500 lines:\n" + "\n".join(long_modules)
     assert not long_docs, "module docstrings over 40 lines:\n" + "\n".join(long_docs)
 
@@ -329,3 +339,14 @@ def test_the_length_rule_can_fail():
     body = "\n".join(f"    x{i} = {i}" for i in range(LONGEST - 1))  # + the def line: LONGEST
     assert _long_functions(f'def f():\n    """Doc."""\n{body}\n') == []
     assert _long_functions(f"def f():\n{body}\n    y = 1\n") == [f"f ({LONGEST + 1} lines)"]
+
+
+def test_no_noqa_in_the_package():
+    """ruff runs clean on ``src/`` without silencing it line by line."""
+    bad = [
+        f"{path.relative_to(SRC)}:{i}"
+        for _mod, path in _modules().items()
+        for i, line in enumerate(path.read_text().splitlines(), 1)
+        if "# noqa" in line
+    ]
+    assert not bad, "# noqa in the package: " + ", ".join(bad)

@@ -70,6 +70,18 @@ def _round(alpha, e, frames: int):
     return user.astype(int), target
 
 
+def _check_some_step_solved(tally: _Tally, opts: PenaltySCAOptions) -> None:
+    """Raise :class:`SolverError` if trajectory steps failed and none solved: the
+    result would be the initial trajectory, returned as if optimized."""
+    failed_steps = [f for f in tally.failures if f["block"] == "trajectory"]
+    if failed_steps and not tally.taken:
+        raise SolverError(
+            f"penalty-sca: no trajectory step solved ({len(failed_steps)} failed; first: "
+            f"{failed_steps[0]['status']}); the result would be the initial trajectory: "
+            f"try another solver (solver={opts.solver!r})"
+        )
+
+
 def penalty_sca(
     sc: Scenario,
     q0: ArrayLike,
@@ -145,13 +157,7 @@ def penalty_sca(
         if end:
             stopped = end
             break
-    failed_steps = [f for f in tally.failures if f["block"] == "trajectory"]
-    if failed_steps and not tally.taken:
-        raise SolverError(
-            f"penalty-sca: no trajectory step solved ({len(failed_steps)} failed; first: "
-            f"{failed_steps[0]['status']}); the result would be the initial trajectory: "
-            f"try another solver (solver={opts.solver!r})"
-        )
+    _check_some_step_solved(tally, opts)
     user, target = _round(alpha, e, frames)
     tally.secs["inaccurate_statuses"] = float(tally.inaccurate)
     return PenaltySCAResult(
