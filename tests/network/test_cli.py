@@ -277,6 +277,21 @@ def test_evaluate_an_invalid_trajectory_exits_1_naming_the_violations(capsys, tm
     assert [v["where"] for v in data["violations"]] == ["slots 5-6", "slots 6-7"]
 
 
+def test_evaluate_animates_the_flight(capsys, tmp_path):
+    from PIL import Image
+
+    traj = _write_q(tmp_path / "q.csv", _line())
+    gif = tmp_path / "flight.gif"
+    argv = ["network", "evaluate", *TINY, "--trajectory", traj, "--animate", str(gif)]
+    code, out, err = run(capsys, argv)
+    assert code == 0 and any(l.split() == ["animation", str(gif)] for l in out.splitlines())
+    with Image.open(gif) as im:
+        assert im.n_frames == 20  # one frame per slot: 20 slots, under the 120-frame cap
+    bad = ["network", "evaluate", *TINY, "--trajectory", traj, "--animate", str(tmp_path / "a.txt")]
+    code, out, err = run(capsys, bad)
+    assert code == 2 and err.count("\n") == 1 and "--animate" in err
+
+
 def test_evaluate_an_unschedulable_trajectory_writes_no_solution(capsys, tmp_path):
     q = [(270.0, 200.0)] * 20  # hovering at the start: end missed, far targets unsensed
     traj = _write_q(tmp_path / "q.csv", q)

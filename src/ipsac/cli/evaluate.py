@@ -87,9 +87,10 @@ def _letter_trajectory(args: argparse.Namespace) -> tuple[Any, Any, Any]:
 
 # ---------------------------------------------------------------------- output
 def _outputs(args: argparse.Namespace, ev: Evaluation, draw: Any) -> list[tuple[str, str]]:
-    """Write ``--plot`` (``draw()`` the figure) and ``--mat``; their lines for the summary."""
+    """Write ``--plot`` (``draw()`` the figure), ``--mat`` and ``--animate``; their lines
+    for the summary."""
     lines = []
-    for option, value in (("--plot", args.plot), ("--mat", args.mat)):
+    for option, value in (("--plot", args.plot), ("--mat", args.mat), ("--animate", args.animate)):
         if value is not None and ev.solution is None:
             print(
                 f"{_PROG}: warning: {option}: nothing written, the trajectory has no "
@@ -100,7 +101,17 @@ def _outputs(args: argparse.Namespace, ev: Evaluation, draw: Any) -> list[tuple[
         lines.append(("plot", str(_save_plot(draw, args.plot))))
     if ev.solution is not None and args.mat is not None:
         lines.append(("mat", str(save_mat(ev.solution, args.mat))))
+    if ev.solution is not None and args.animate is not None:
+        lines.append(("animation", str(ev.solution.animate(args.animate, what="--animate"))))
     return lines
+
+
+def _check_animate(path: str | None) -> None:
+    """``--animate``, before any work: a .gif (or .mp4 with ffmpeg) ipsac may write."""
+    if path is not None:
+        from ipsac.plotting.animate import check_animation_path  # matplotlib
+
+        check_animation_path(path)
 
 
 def _verdict(ev: Evaluation) -> list[tuple[str, str]]:
@@ -155,6 +166,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     p = _scenario(args)
     frames = _plot_target(args, p)
     _check_mat(args.mat)
+    _check_animate(args.animate)
     t, x, sensing = _letter_trajectory(args)
     ev = letter_evaluate(p, t, x, sensing, certify=args.certify)
     sol = ev.solution
@@ -182,6 +194,7 @@ def _cmd_network_evaluate(args: argparse.Namespace) -> int:
     area = parse_area(args.area)
     _check_plot(args.plot)
     _check_mat(args.mat)
+    _check_animate(args.animate)
     q = _network_trajectory(args.trajectory)
     ev = network_evaluate(sc, q, certify=args.certify, area=area)
 
@@ -222,6 +235,11 @@ def _common(p: argparse.ArgumentParser, what: str) -> None:
     )
     p.add_argument(
         "--mat", metavar="OUT.mat", help="write the solution to a MATLAB file (scipy.io)"
+    )
+    p.add_argument(
+        "--animate",
+        metavar="FILE.gif",
+        help="write an animation of the flight (GIF; MP4 with ffmpeg)",
     )
 
 
