@@ -28,19 +28,6 @@ from ipsac.network.validate import validate_network
 
 
 @pytest.fixture(scope="module")
-def small() -> Scenario:
-    base = Scenario()
-    return base.replace(
-        users=base.users[:2],
-        targets=base.targets[:2],
-        duration=20.0,
-        frame_length=10.0,
-        slot=0.5,
-        end=(400.0, 200.0),
-    )
-
-
-@pytest.fixture(scope="module")
 def small_solution(small):
     return solve(small, "low-complexity")
 

@@ -38,20 +38,6 @@ from ipsac.network.validate import validate_network
 
 
 @pytest.fixture(scope="module")
-def small() -> Scenario:
-    """T = 20 s, dt = 0.5 s, two frames, K = J = 2 (the default geometry's first two)."""
-    base = Scenario()
-    return base.replace(
-        users=base.users[:2],
-        targets=base.targets[:2],
-        duration=20.0,
-        frame_length=10.0,
-        slot=0.5,
-        end=(400.0, 200.0),
-    )
-
-
-@pytest.fixture(scope="module")
 def small_solution(small):
     return solve(small, "penalty-sca")
 
@@ -218,15 +204,6 @@ def test_infeasible_initial_trajectory_is_reported(small):
     sc = small.replace(start=(250.0, 700.0), end=(400.0, 700.0))
     with pytest.raises(InfeasibleError):
         solve(sc, "penalty-sca", init="straight-flight")
-
-
-@pytest.fixture(scope="module")
-def tl40() -> Scenario:
-    """T = T_L = 40 s (the journal's Figs. 5 and 7), 1 s slots, K = J = 2: one frame of 40 slots."""
-    base = Scenario()
-    return base.replace(
-        users=base.users[:2], targets=base.targets[:2], duration=40.0, frame_length=40.0, slot=1.0
-    )
 
 
 def test_memory_estimate_is_checked_before_work(small):
