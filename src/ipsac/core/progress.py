@@ -1,19 +1,34 @@
-"""A progress bar for long computations: rich on stderr, or nothing.
+"""Progress on stderr for long computations: a bar for many tasks, a status line for one solve.
 
 :func:`progress_bar` is shared by the parameter sweeps (:mod:`ipsac.sweep`) and the
 figure commands, so every long run reports progress the same way: description,
 bar, ``completed/total``, elapsed time and ETA, on stderr so that stdout stays
 clean for results.
+
+:func:`solve_progress` installs a reporter for one long solve (``ipsac network solve
+--scheme optimal``); the schemes call :func:`report` with their phase, iteration,
+rate, bound and gap, which does nothing when no reporter is installed (the Python
+API and the sweeps stay silent). Reporting never changes a result.
 """
 
 from __future__ import annotations
 
+import math
 import sys
-from collections.abc import Iterator
+import threading
+import time
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import Any
+from typing import Any, TextIO
 
-__all__ = ["ProgressBar", "progress_bar", "stderr_is_terminal"]
+__all__ = [
+    "ProgressBar",
+    "SolveReporter",
+    "progress_bar",
+    "report",
+    "solve_progress",
+    "stderr_is_terminal",
+]
 
 
 class ProgressBar:
@@ -99,3 +114,151 @@ def progress_bar(
     with Progress(*columns, console=Console(stderr=True)) as progress:
         task = progress.add_task(description, total=total, completed=completed)
         yield ProgressBar(progress, task)
+
+
+# ---------------------------------------------------------------- single solves
+#: Seconds between two updates of the same phase (a new phase is always shown).
+REPORT_INTERVAL = 0.25
+
+_reporter: SolveReporter | None = None
+_reporter_lock = threading.Lock()
+
+
+def _format_field(key: str, value: Any) -> str:
+    """``key value``: floats to 6 digits, ``gap`` in percent, ``None`` as ``-``."""
+    if value is None:
+        text = "-"
+    elif key == "gap" and isinstance(value, float):
+        text = f"{100 * value:.4g}%"
+    elif isinstance(value, float):
+        text = f"{value:.6g}"
+    else:
+        text = str(value)
+    return f"{key} {text}"
+
+
+class SolveReporter:
+    """Formats :func:`report` calls as lines and passes them to ``emit``, throttled.
+
+    Parameters
+    ----------
+    emit : callable
+        Called with each line (str, no newline).
+    label : str
+        Shown first on every line, e.g. the scheme.
+    interval : float
+        Least seconds between two lines of the same phase; a new phase is always shown.
+    clock : callable
+        Monotonic seconds (``time.monotonic``).
+    """
+
+    def __init__(
+        self,
+        emit: Callable[[str], None],
+        label: str = "",
+        interval: float = REPORT_INTERVAL,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self._emit, self._label = emit, label
+        self._interval, self._clock = interval, clock
+        self._start = clock()
+        self._phase: str | None = None
+        self._last = -math.inf
+
+    def update(self, phase: str, fields: dict[str, Any]) -> None:
+        """Emit one line for ``phase`` unless the same phase was shown under ``interval`` ago."""
+        now = self._clock()
+        if phase == self._phase and now - self._last < self._interval:
+            return
+        self._phase, self._last = phase, now
+        parts = [f"[{now - self._start:6.1f} s]"] + ([self._label] if self._label else [])
+        parts.append(phase)
+        parts += [_format_field(k, v) for k, v in fields.items()]
+        self._emit("  ".join(parts))
+
+
+class _StatusLine:
+    """One status line on a stream, rewritten in place (``\\r``) and ended on close."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self._stream, self._open = stream, False
+
+    def __call__(self, line: str) -> None:
+        self._stream.write("\r\x1b[K" + line)
+        self._stream.flush()
+        self._open = True
+
+    def close(self) -> None:
+        if self._open:
+            self._stream.write("\n")
+            self._stream.flush()
+
+
+def report(phase: str, **fields: Any) -> None:
+    """Tell the installed :func:`solve_progress` reporter where a solve is; else nothing.
+
+    Parameters
+    ----------
+    phase : str
+        The step running, e.g. ``"polish"``.
+    **fields
+        What to show, in order, e.g. ``iteration=3, rate=9.8, bound=10.2, gap=0.04``
+        (floats to 6 digits, ``gap`` as a fraction shown in percent). Reporting only
+        reads these values.
+    """
+    reporter = _reporter
+    if reporter is not None:
+        with _reporter_lock:  # the schemes may report from worker threads
+            reporter.update(phase, fields)
+
+
+@contextmanager
+def solve_progress(
+    enabled: bool | None = None,
+    label: str = "",
+    *,
+    emit: Callable[[str], None] | None = None,
+    interval: float = REPORT_INTERVAL,
+    clock: Callable[[], float] = time.monotonic,
+) -> Iterator[SolveReporter | None]:
+    """Show the :func:`report` calls of one long solve while the ``with`` block runs.
+
+    Parameters
+    ----------
+    enabled : bool or None, optional
+        ``True``: report; ``False``: silent; ``None`` (default): report only if
+        stderr is a terminal (:func:`stderr_is_terminal`).
+    label : str, optional
+        Shown first on every line (e.g. the scheme).
+    emit : callable, optional
+        Receives each line; default one status line on stderr, rewritten in place.
+    interval : float, optional
+        Least seconds between two updates of the same phase.
+    clock : callable, optional
+        Monotonic seconds, for the throttle and the elapsed time shown.
+
+    Yields
+    ------
+    SolveReporter or None
+        The reporter installed (None when silent); the previous one is restored after.
+    """
+    global _reporter
+    if enabled is None:
+        enabled = stderr_is_terminal()
+    if not enabled:
+        yield None
+        return
+    line = None
+    if emit is None:
+        line = _StatusLine(sys.stderr)
+        emit = line
+    reporter = SolveReporter(emit, label, interval, clock)
+    with _reporter_lock:
+        previous, _reporter = _reporter, reporter
+    try:
+        yield reporter
+    finally:
+        with _reporter_lock:
+            _reporter = previous
+        if line is not None:
+            line.close()
