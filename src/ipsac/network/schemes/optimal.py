@@ -49,6 +49,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ipsac.core.errors import InfeasibleError, ParameterError
+from ipsac.core.progress import report
 from ipsac.network.certificate.refine_chain import prepare_refinement
 from ipsac.network.certificate.result import NetworkCertificate
 from ipsac.network.scenario import Scenario
@@ -168,6 +169,7 @@ def _polish_and_splice(
     for i, (rate, name, q, s) in enumerate(candidates):
         chosen = rate >= (1 - PRE_POLISH_RTOL) * top if polish_best is None else i < polish_best
         if pol is not None and chosen and first > 0:
+            report("polish", start=name, rate=rate)
             q, s, _ = polish(sc, q, iterations=first, polisher=pol)
         polished.append((s.average_rate, name, q, s))
     info["polished_rates"] = {name: r for r, name, _, _ in polished}
@@ -182,11 +184,13 @@ def _polish_and_splice(
             except InfeasibleError:  # the pieces' association may miss a QoS that no
                 ss = None  # schedule of the spliced path can meet
             if ss is not None:
+                report("splice", rate=ss.average_rate, best=best_rate)
                 info["splice_rate"] = ss.average_rate
                 if ss.average_rate > best_rate:
                     best_rate, best_name, best_q, best_s = ss.average_rate, "splice", qs, ss
     steps = 0
     if pol is not None:
+        report("polish", start=best_name, rate=best_rate)
         best_q, best_s, steps = polish(sc, best_q, iterations=polish_iterations, polisher=pol)
     info["polish_seconds"] = time.perf_counter() - t2
     return best_q, best_s, best_name, steps
@@ -302,6 +306,9 @@ def solve_optimal(
     )
     info.update(polished_from=best_name, polish_steps=steps)
     certificate = _certificate(nb, notes, best_s.average_rate, info)
+    bound = None if certificate is None else certificate["upper_bound"]
+    gap = None if certificate is None else certificate["gap"]
+    report("done", rate=best_s.average_rate, bound=bound, gap=gap)
     info["seconds"] = time.perf_counter() - t0
     return NetworkSolution.from_schedule(sc, "optimal", best_q, best_s, info, certificate)
 
@@ -341,20 +348,35 @@ def _search(
         elif plan is not None:
             bound_job = pool.submit(certify_plan, sc, plan, **whole)
         dp_jobs = [pool.submit(_lattice_start, sc, h, angle, lam) for h, angle in grids]
-        others = [own_start(sc, name) for name in starts]
-        found = [job.result() for job in dp_jobs]
+        others = [_reported_start(sc, name) for name in starts]
+        found = []
+        for i, job in enumerate(dp_jobs):
+            found.append(job.result())
+            got = found[-1]
+            rate = None if got is None else got[1].average_rate
+            report("lattice DP", lattice=f"{i + 1}/{len(dp_jobs)}", rate=rate)
         info["lattice_seconds"] = time.perf_counter() - t1
         candidates = gather_candidates(grids, found, others, info)
         best_q, best_s, best_name, steps = _polish_and_splice(sc, candidates, info, *polishing)
         best_q, best_s, best_name = not_below_starts(sc, best_q, best_s, best_name, others)
         notes = [] if plan is None else list(plan.notes)
         nb: NetworkCertificate | None = None
+        if plan is not None:
+            report("certificate", rate=best_s.average_rate)
         if prep_job is not None:  # the refined chain is the certificate (with the chains at 0)
             prep = prep_job.result()
             nb = prep.bound(prep.run(best_s.average_rate * (1.0 + gap_tol)))  # one thread: faster
         elif bound_job is not None:
             nb, notes = bound_job.result()
     return best_q, best_s, best_name, steps, nb, notes
+
+
+def _reported_start(sc: Scenario, name: str):
+    """:func:`~ipsac.network.schemes.optimal_starts.own_start`, reported as phase ``starts``."""
+    report("starts", scheme=name)
+    got = own_start(sc, name)
+    report("starts", scheme=name, rate=None if got[2] is None else got[2].average_rate)
+    return got
 
 
 def _check_options(

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ipsac.core.errors import InfeasibleError
+from ipsac.core.progress import report
 from ipsac.network import model
 from ipsac.network.scenario import Scenario
 from ipsac.network.schedule import QOS_RTOL, evaluate_schedule, schedule
@@ -207,7 +208,8 @@ def polish(
     rate = sched.average_rate
     tau = trust = 5.0
     accepted = 0
-    for _ in range(iterations):
+    for it in range(iterations):
+        report("polish", iteration=it + 1, rate=rate)
         cand = pol.step(best, user, target, tau, trust)
         r = None if cand is None else _fixed_rate(sc, cand, user, target)
         if cand is not None and r is not None and r > rate:

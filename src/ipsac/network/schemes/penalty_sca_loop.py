@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ipsac.core.errors import InfeasibleError, ParameterError, SolverError
+from ipsac.core.progress import report
 from ipsac.network.scenario import Scenario
 from ipsac.network.schedule import schedule
 from ipsac.network.schemes.penalty_sca_cvxpy import CvxpyAssociationQP, cvxpy_trajectory_step
@@ -153,6 +154,8 @@ def penalty_sca(
         # (J-27) at the new q: only entries the step treated as zero can be affected.
         e = np.where(feas[None], e, 0.0)
         history.append(_measure(rc, rd, alpha, e, pen.eta, inv_eta))
+        h = history[-1]
+        report("penalty-sca sweep", sweep=sweep, rate=h["bound_rate"], violation=h["violation"])
         end = pen.update(history[-1], opts)
         if end:
             stopped = end
