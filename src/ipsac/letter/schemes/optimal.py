@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ipsac.core.errors import InfeasibleError, ParameterError
+from ipsac.core.progress import report
 from ipsac.letter.certificate.certify import certify_solution
 from ipsac.letter.model import optimal_precoder, sensing_snr
 from ipsac.letter.params import SystemParams
@@ -196,6 +197,7 @@ def optimal(
     t_start = time.perf_counter()
     if not free_endpoints:
         sensing_windows(params)  # raises InfeasibleError with the reason
+    report("lattice DP")
     dp, status = _run_lattice(params, time_step, free_endpoints, memory_budget, time_budget)
     if dp is None and (free_endpoints or not refine):
         raise InfeasibleError(
@@ -239,7 +241,12 @@ def optimal(
         return refine_plan(params, xs, ts, params.x_start, params.x_end, step=step)[:3]
 
     deadline = min(t_start + time_budget, time.perf_counter() + certify_time)
-    return certify_solution(sol, gap_tol=gap_tol, deadline=deadline, refine=polish)
+    report("certificate", rate=sol.average_rate)
+    sol = certify_solution(sol, gap_tol=gap_tol, deadline=deadline, refine=polish)
+    cert = sol.certificate
+    bound, gap = (None, None) if cert is None else (cert.upper_bound, cert.gap)
+    report("done", rate=sol.average_rate, bound=bound, gap=gap)
+    return sol
 
 
 def _run_lattice(
@@ -286,6 +293,7 @@ def _multi_start(
         v0 = plan_throughput(params, xs0, ts0, params.x_start, params.x_end)
         if best is not None and v0 <= best[2]:
             continue
+        report("refine", start=name, rate=v0 / params.duration)
         xs, ts, value, r = refine_plan(params, xs0, ts0, params.x_start, params.x_end, step=step)
         rounds += r
         if best is None or value > best[2]:
