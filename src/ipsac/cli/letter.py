@@ -39,6 +39,7 @@ from ipsac.cli.support import (
 )
 from ipsac.core.errors import ParameterError
 from ipsac.core.files import FIGURE_FORMATS, check_output_file
+from ipsac.core.progress import solve_progress
 from ipsac.core.trajectory_io import save_mat
 from ipsac.engine.run import sweep
 from ipsac.letter import (
@@ -233,7 +234,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     _check_mat(args.mat)
     _check_option_names(scheme[0], options)
     _check_option_values("--option", options)
-    sol = dispatch.solve(p, scheme[0], **options)
+    with solve_progress(False if args.quiet or args.json else None, scheme[0]):
+        sol = dispatch.solve(p, scheme[0], **options)
     report = _validation(sol)
     plot = None
     if args.plot is not None:

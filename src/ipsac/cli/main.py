@@ -181,6 +181,11 @@ def _add_solve(sub: Any) -> None:
         "NaN and infinities are written as null",
     )
     p.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress on stderr (shown by optimal on a terminal)",
+    )
+    p.add_argument(
         "--plot",
         metavar="FILE.png",
         help="write the x(t) and R(t) figure; the suffix picks the format: "

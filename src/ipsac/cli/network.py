@@ -31,6 +31,7 @@ from ipsac.cli.network_support import (
 from ipsac.cli.network_sweep import add_sweep_and_figures
 from ipsac.cli.support import _check_mat, _check_plot, _print_json_solution, _save_plot
 from ipsac.core.errors import ParameterError, SolverError
+from ipsac.core.progress import solve_progress
 from ipsac.core.trajectory_io import save_mat
 from ipsac.network import dispatch as network_dispatch  # looked up per call (tests replace it)
 from ipsac.network import model
@@ -49,7 +50,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
 
         check_animation_path(args.animate)  # before the solve
     _check_mat(args.mat)
-    sol = network_dispatch.solve(sc, args.scheme, **options)
+    with solve_progress(False if args.quiet or args.json else None, args.scheme):
+        sol = network_dispatch.solve(sc, args.scheme, **options)
     report = network_validate.validate_network(sol)
     if not report.ok:  # exit 0 only with a valid solution; main prints one line, exit 2
         raise SolverError(
@@ -170,6 +172,11 @@ def _add_solve(nsub: Any) -> None:
         "--json",
         action="store_true",
         help="print one JSON object: the solution, its 'validation' and 'info'",
+    )
+    p.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress on stderr (shown by optimal and penalty-sca when stderr is a terminal)",
     )
     p.add_argument(
         "--plot", metavar="FILE.png", help="write the trajectory and rate figure (PNG, PDF, SVG)"
