@@ -107,3 +107,14 @@ def test_terminal_line_is_ended_even_when_the_solve_raises(monkeypatch):
     assert written.endswith("polish  rate 2\n")
     report("later", rate=3.0)  # the reporter is gone with the block
     assert stream.getvalue() == written
+
+
+def test_terminal_line_is_cut_to_the_terminal_width(capsys, monkeypatch):
+    monkeypatch.setattr(progress, "stderr_is_terminal", lambda: True)
+    monkeypatch.setenv("COLUMNS", "41")  # read first by shutil.get_terminal_size
+    with solve_progress(None, "optimal"):
+        report("polish", start="lattice 3.3541 m 22.5 deg", rate=12.6321)
+    err = capsys.readouterr().err
+    assert err.startswith("\r\x1b[K[") and err.endswith("\n")
+    line = err[len("\r\x1b[K") : -1]  # uncut: 74 characters, ending in "rate 12.6321"
+    assert len(line) == 40 and "optimal  polish  start" in line and "rate" not in line

@@ -14,6 +14,7 @@ API and the sweeps stay silent). Reporting never changes a result.
 from __future__ import annotations
 
 import math
+import shutil
 import sys
 import threading
 import time
@@ -178,13 +179,18 @@ class SolveReporter:
 
 
 class _StatusLine:
-    """One status line on a stream, rewritten in place (``\\r``) and ended on close."""
+    """One status line on a stream, rewritten in place (``\\r``) and ended on close.
+
+    A line is cut to the terminal's width, so that it never wraps (``\\r`` only
+    returns to the start of the last row).
+    """
 
     def __init__(self, stream: TextIO) -> None:
         self._stream, self._open = stream, False
 
     def __call__(self, line: str) -> None:
-        self._stream.write("\r\x1b[K" + line)
+        width = shutil.get_terminal_size().columns - 1
+        self._stream.write("\r\x1b[K" + line[: max(width, 20)])
         self._stream.flush()
         self._open = True
 
