@@ -13,6 +13,7 @@ and is not a cycle unless a submodule imports a name back from the package.
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 SRC = Path(__file__).resolve().parents[1] / "src"
@@ -204,24 +205,21 @@ def _resolve(target: str, mods: dict[str, Path]) -> str | None:
     return target or None
 
 
-def _edges():
+@functools.cache
+def _edges() -> tuple:
+    """Every import of every module: (module, path, target, resolved, line, lazy, names)."""
     mods = _modules()
+    out = []
     for mod, path in mods.items():
         for target, line, lazy, names in _imports(path, mod, mods):
-            yield (
-                mod,
-                path,
-                target,
-                _resolve(target, mods) if target.startswith("ipsac") else None,
-                line,
-                lazy,
-                names,
-            )
+            resolved = _resolve(target, mods) if target.startswith("ipsac") else None
+            out.append((mod, path, target, resolved, line, lazy, names))
+    return tuple(out)
 
 
 def test_layers_import_downward_only():
     bad = []
-    for mod, path, target, resolved, line, _lazy, _names in _edges():
+    for mod, path, _target, resolved, line, _lazy, _names in _edges():
         if resolved is None or resolved == mod:
             continue
         a, b = _layer_of(mod), _layer_of(resolved)
@@ -236,7 +234,7 @@ def _heavy_gates(mods: dict[str, Path]) -> set[str]:
     """ipsac modules whose import pulls in a heavy dependency (top-level imports, transitively)."""
     direct: dict[str, set[str]] = {m: set() for m in mods}
     heavy: set[str] = set()
-    for mod, path, target, resolved, _line, lazy, _names in _edges():
+    for mod, _path, target, resolved, _line, lazy, _names in _edges():
         if lazy:
             continue
         if resolved is not None:
@@ -259,7 +257,7 @@ def test_lazy_imports_only_for_heavy_dependencies():
     mods = _modules()
     gates = _heavy_gates(mods)
     bad = []
-    for mod, path, target, resolved, line, lazy, _names in _edges():
+    for _mod, path, target, resolved, line, lazy, _names in _edges():
         if not lazy:
             continue
         if resolved is not None:
@@ -273,13 +271,14 @@ def test_lazy_imports_only_for_heavy_dependencies():
 
 
 def test_no_private_names_across_packages():
+    mods = _modules()
     bad = []
-    for mod, path, target, resolved, line, _lazy, names in _edges():
+    for mod, path, _target, resolved, line, _lazy, names in _edges():
         if resolved is None:
             continue
         importer_pkg = mod if path.name == "__init__.py" else mod.rpartition(".")[0]
         origin_pkg = resolved.rpartition(".")[0] if not resolved.endswith("__init__") else resolved
-        if _modules()[resolved].name == "__init__.py":
+        if mods[resolved].name == "__init__.py":
             origin_pkg = resolved
         private = [n for n in names if n.startswith("_") and not n.startswith("__")]
         if private and origin_pkg != importer_pkg:
@@ -289,7 +288,7 @@ def test_no_private_names_across_packages():
 
 def test_modules_are_short():
     long_modules, long_docs = [], []
-    for mod, path in _modules().items():
+    for _mod, path in _modules().items():
         text = path.read_text()
         lines = text.count("\n")
         if lines > 500:

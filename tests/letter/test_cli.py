@@ -316,6 +316,7 @@ def test_sweep_infeasible_points_are_rows(capsys, tmp_path):
 
 
 # ------------------------------------------------------------------ figures
+@pytest.mark.slow
 def test_figures_quick_writes_every_file(capsys, tmp_path):
     from ipsac.letter.figures.make import FIGURES, TRAJECTORY
 

@@ -120,6 +120,7 @@ def test_bad_options_raise():
 
 
 # --------------------------------------------------------------------- the bound
+@pytest.mark.slow
 def test_bound_dominates_every_scheme_on_random_scenarios(rng):
     for i in range(3):
         sc = small(rng)

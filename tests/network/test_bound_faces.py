@@ -294,6 +294,7 @@ def test_closed_box_and_reachable_faces_only_tighten_and_still_bound(rng):
             assert sol.average_rate <= tight + 1e-9, name
 
 
+@pytest.mark.slow
 def test_reachable_faces_bite_when_the_flight_is_short():
     # start = end 200 m from the only user, 1 s at 20 m/s: no trajectory comes within
     # 190 m of the user; without the per-slot limits a relaxed path could fly there

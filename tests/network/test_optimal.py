@@ -207,6 +207,7 @@ def test_splice_equals_enumeration_of_every_piece_sequence(rng):
     assert mixed  # some optimum switches candidates
 
 
+@pytest.mark.slow
 def test_optimal_is_feasible_certified_and_beats_its_starts(rng):
     for _ in range(2):
         sc = small(rng)
@@ -231,6 +232,7 @@ def test_optimal_is_feasible_certified_and_beats_its_starts(rng):
         assert sol.average_rate >= sf - 1e-12
 
 
+@pytest.mark.slow
 def test_tight_bound_refines_the_chain_on_faces_half_as_large_and_still_bounds(rng):
     sc = small(rng)
     sol = solve(sc, "optimal", polish_iterations=3, start_iterations=2, tight_bound=True)
@@ -305,6 +307,7 @@ def test_optimal_on_a_short_default_scenario_beats_the_benchmarks():
         assert sol.average_rate > solve(sc, name).average_rate
 
 
+@pytest.mark.slow
 def test_optimal_is_never_below_a_start_scheme_run_alone(rng):
     # every cheap scheme is a start by default, and the result is at least each one's
     # validated rate (each scheme run independently as the reference)
