@@ -40,6 +40,14 @@ def test_a_recomputed_rate_matches_the_suite(name):
 def test_judge_refuses_what_is_not_a_solution_of_the_entry():
     a, b = load_suite(names=["T-50", "T-100"])
     assert "expected an ipsac.Solution" in judge(a, [1, 2, 3]).why
+    sol = ipsac.solve(a.params, "proposed")  # its trajectory as a user would give it
+    starts = [s.start for s in sol.sensing]
+    ok = judge(a, (sol.times, sol.positions, starts))
+    assert ok.valid and ok.rate == pytest.approx(a.rates["proposed"], rel=1e-9)
+    too_fast = sol.positions.copy()
+    too_fast[1] += 500.0
+    bad = judge(a, (sol.times, too_fast, starts))
+    assert not bad.valid and "speed" in bad.why
     assert judge(a, ipsac.solve(b.params, "proposed")).why == "the solution is for other parameters"
     ok = judge(a, ipsac.solve(a.params, "proposed"))
     assert ok.valid and ok.rate == pytest.approx(a.rates["proposed"], rel=1e-12)

@@ -61,14 +61,14 @@ def _line(sc):
 def test_judge_names_what_is_wrong():
     (e,) = load_suite(names=["random-k2-j1"])
     sc = e.params
-    assert "shape (3, 2)" in judge(e, np.zeros((3, 2))).why
+    assert "got 3 slot positions" in judge(e, np.zeros((3, 2))).why
     q = _line(sc)
     q[5, 0] = np.nan
-    assert judge(e, q).why == "q has non-finite entries"
+    assert "slot 6 is [nan" in judge(e, q).why
     fast = _line(sc)
     fast[10] += 200.0  # a 200 m jump in one slot
     verdict = judge(e, fast)
-    assert not verdict.valid and "speed" in verdict.why
+    assert not verdict.valid and "speed at slots 10-11" in verdict.why  # named, with where
     good = judge(e, solve(sc, "fly-hover-fly").q)
     assert good.valid and good.rate == pytest.approx(e.rates["fly-hover-fly"], rel=1e-12)
 

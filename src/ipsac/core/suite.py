@@ -43,6 +43,7 @@ __all__ = [
     "names_of",
     "read_suite_file",
     "judgement_of",
+    "judgement_of_evaluation",
     "entries_from_data",
     "SCORE_COLUMNS",
 ]
@@ -332,6 +333,20 @@ def judgement_of(validate: Callable[[Any], Any], solution: Any) -> Judgement:
         failed = "; ".join(f"{c.name}: {c.detail}" for c in report.failed)
         return Judgement(math.nan, False, f"invalid ({failed})")
     return Judgement(float(report.recomputed_rate), True)
+
+
+def judgement_of_evaluation(ev: Any) -> Judgement:
+    """An :class:`~ipsac.core.evaluation.Evaluation` as a verdict: its validated rate,
+    or every broken constraint with where and by how much."""
+    if ev.ok:
+        return Judgement(float(ev.report.recomputed_rate), True)
+    if ev.violations:
+        why = "; ".join(f"{v.constraint} at {v.where}: {v.detail}" for v in ev.violations)
+    elif ev.report is not None:
+        why = "; ".join(f"{c.name}: {c.detail}" for c in ev.report.failed)
+    else:
+        why = "no solution"
+    return Judgement(math.nan, False, f"invalid ({why})")
 
 
 def _score(entry: SuiteEntry, verdict: Judgement, seconds: float) -> Score:

@@ -15,15 +15,18 @@ import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from ipsac.core.errors import IpsacError
 from ipsac.core.suite import (
     Judgement,
     SuiteEntry,
     SuiteScores,
     entries_from_data,
     judgement_of,
+    judgement_of_evaluation,
     read_suite_file,
     run_suite,
 )
+from ipsac.letter.evaluate import evaluate
 from ipsac.letter.params import SystemParams
 from ipsac.letter.solution import Solution
 from ipsac.letter.validate import validate
@@ -70,10 +73,25 @@ def load_suite(
 
 
 def judge(entry: SuiteEntry, returned: Any) -> Judgement:
-    """Validate a returned :class:`Solution` for ``entry`` (never raises for bad output)."""
+    """Validate what a solver returned for ``entry`` (never raises for bad output).
+
+    An :class:`~ipsac.Solution` must be for the entry's parameters and is validated as
+    it is; a tuple ``(times, positions, sensing_starts)`` is a trajectory and is
+    evaluated (:func:`ipsac.evaluate`: optimal precoders, validated, each broken
+    constraint named).
+    """
+    if isinstance(returned, tuple) and len(returned) == 3:
+        try:
+            ev = evaluate(entry.params, *returned)
+        except (IpsacError, ValueError, TypeError) as exc:
+            return Judgement(math.nan, False, f"{type(exc).__name__}: {exc}")
+        return judgement_of_evaluation(ev)
     if not isinstance(returned, Solution):
         return Judgement(
-            math.nan, False, f"expected an ipsac.Solution, got {type(returned).__name__}"
+            math.nan,
+            False,
+            f"expected an ipsac.Solution or (times, positions, sensing_starts), got "
+            f"{type(returned).__name__}",
         )
     if returned.params != entry.params:
         return Judgement(math.nan, False, "the solution is for other parameters")

@@ -17,8 +17,6 @@ import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
-import numpy as np
-
 from ipsac.core.errors import IpsacError
 from ipsac.core.suite import (
     Judgement,
@@ -26,9 +24,11 @@ from ipsac.core.suite import (
     SuiteScores,
     entries_from_data,
     judgement_of,
+    judgement_of_evaluation,
     read_suite_file,
     run_suite,
 )
+from ipsac.network.evaluate import evaluate
 from ipsac.network.scenario import Scenario
 from ipsac.network.solution import NetworkSolution
 from ipsac.network.sweep import random_placement
@@ -119,8 +119,9 @@ def judge(entry: SuiteEntry, returned: Any) -> Judgement:
     """Validate what a solver returned for ``entry`` (never raises for bad output).
 
     A :class:`NetworkSolution` must be of the entry's scenario and is validated as
-    it is; an array is taken as slot positions ``q`` (N, 2) [m], scheduled exactly
-    (:meth:`NetworkSolution.from_trajectory`) and then validated.
+    it is; anything else is taken as slot positions ``q`` (N, 2) [m] and evaluated
+    (:func:`ipsac.network.evaluate`: scheduled exactly, validated, each broken
+    constraint named).
     """
     sc = entry.params
     if isinstance(returned, NetworkSolution):
@@ -128,20 +129,10 @@ def judge(entry: SuiteEntry, returned: Any) -> Judgement:
             return Judgement(math.nan, False, "the solution is for another scenario")
         return judgement_of(validate_network, returned)
     try:
-        q = np.asarray(returned, dtype=float)
-    except (ValueError, TypeError) as exc:
-        return Judgement(math.nan, False, f"q is not an array of numbers ({exc})")
-    if q.shape != (sc.num_slots, 2):
-        return Judgement(
-            math.nan, False, f"q has shape {q.shape}; expected ({sc.num_slots}, 2) slot positions"
-        )
-    if not np.all(np.isfinite(q)):
-        return Judgement(math.nan, False, "q has non-finite entries")
-    try:
-        sol = NetworkSolution.from_trajectory(sc, "user", q)
-    except (IpsacError, ValueError) as exc:
+        ev = evaluate(sc, returned)
+    except (IpsacError, ValueError, TypeError) as exc:  # not slot positions at all
         return Judgement(math.nan, False, f"{type(exc).__name__}: {exc}")
-    return judgement_of(validate_network, sol)
+    return judgement_of_evaluation(ev)
 
 
 def score(
