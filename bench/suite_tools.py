@@ -37,9 +37,11 @@ def _model(model: str):
         def bound(sol):
             return None if sol.certificate is None else float(sol.certificate.upper_bound)
 
+        # (SP2)'s "upper-bound" drops the endpoint constraint (P1d): a relaxation, not a
+        # solution of (P1), so it is neither scored nor a best known rate.
         return (
             importlib.import_module("ipsac.letter.suite"),
-            ipsac.SCHEMES,
+            tuple(s for s in ipsac.SCHEMES if s != "upper-bound"),
             ipsac.solve,
             ipsac.validate,
             "params",
@@ -192,8 +194,8 @@ def write_leaderboard(model: str, schemes, entries: list[dict]) -> None:
         secs = [r["seconds"] for r in mine if math.isfinite(r["seconds"])]
         if gaps:
             lines.append(
-                f"| {s} | {len(gaps)}/{len(mine)} | {100 * sum(gaps) / len(gaps):.2f}% | "
-                f"{100 * max(gaps):.2f}% | {sum(secs) / max(len(secs), 1):.1f} |"
+                f"| {s} | {len(gaps)}/{len(mine)} | {100 * sum(gaps) / len(gaps):.4f}% | "
+                f"{100 * max(gaps):.4f}% | {sum(secs) / max(len(secs), 1):.2f} |"
             )
         else:
             lines.append(f"| {s} | 0/{len(mine)} | - | - | - |")

@@ -26,8 +26,8 @@ def test_each_certificate_bounds_every_built_in_rate():
     for e in SUITE:
         rates = [r for r in e.rates.values() if math.isfinite(r)]
         assert e.best_rate == max(rates) and e.certified_bound >= e.best_rate, e.name
-        # (SP2)'s "upper-bound" ignores (P1d): it is no certificate, and need not be below
-        assert e.rates["proposed"] <= e.certified_bound
+        # (SP2)'s "upper-bound" ignores (P1d): a relaxation, not a solution, so not scored
+        assert "upper-bound" not in e.rates
 
 
 @pytest.mark.parametrize("name", ["T-50", "Tf-2"])

@@ -48,7 +48,7 @@ def suite_recipe() -> list[tuple[str, SystemParams, tuple[str, ...]]]:
         ("D-800", {"target_distance": 800.0}, ("figure",)),
         ("gamma-2e-4", {"gain_threshold": 2e-4}, ("figure",)),
         ("speed-10", {"max_speed": 10.0}, ("figure",)),
-        ("endpoints", {"duration": 100.0, "start": 100.0, "end": 700.0}, ("endpoints",)),
+        ("endpoints", {"duration": 100.0, "start": 300.0, "end": 500.0}, ("endpoints",)),
     ]
     return [(name, SystemParams(**fields), tags) for name, fields, tags in points]
 
