@@ -32,8 +32,8 @@ def test_scores_are_the_rate_against_the_bound_and_the_best():
     a, b = scores.scores
     # double(2) = 4 = the bound of "a": gap 0, ratio 4/3; double(5) = 10 > the bound 8
     assert (a.rate, a.gap, a.ratio, a.valid) == (4.0, 0.0, 4.0 / 3.0, True)
-    assert (b.rate, b.gap, b.ratio) == (10.0, (8.0 - 10.0) / 8.0, 10.0 / 6.0)
-    assert scores.valid == 2 and scores.mean_gap == pytest.approx(-0.125)
+    assert (b.rate, b.gap, b.ratio) == (10.0, (8.0 - 10.0) / 10.0, 10.0 / 6.0)
+    assert scores.valid == 2 and scores.mean_gap == pytest.approx(-0.1)
     text = scores.to_csv()
     assert (
         text.splitlines()[0]

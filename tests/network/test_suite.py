@@ -81,7 +81,7 @@ def test_score_from_python_on_two_scenarios():
     assert [s.scenario for s in scores.scores] == ["random-k2-j1", "random-k3-j2"]
     for s, e in zip(scores.scores, load_suite(names=["random-k2-j1", "random-k3-j2"])):
         assert s.valid and s.rate == pytest.approx(e.rates["fly-hover-fly"], rel=1e-12)
-        assert s.gap == pytest.approx((e.certified_bound - s.rate) / e.certified_bound)
+        assert s.gap == pytest.approx((e.certified_bound - s.rate) / s.rate)
         assert 0.0 <= s.gap < 1.0
 
 

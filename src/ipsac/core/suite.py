@@ -104,7 +104,7 @@ class Judgement:
 class Score:
     """One scored row: the solver's result on one scenario.
 
-    ``gap = (certified_bound - rate) / certified_bound`` and ``ratio = rate / best_known``;
+    ``gap = (certified_bound - rate) / rate`` (as the certificates' gaps) and ``ratio = rate / best_known``;
     both are ``nan`` unless the result is valid. ``why`` says what went wrong (an
     exception, the time limit, a failed validation check).
     """
@@ -338,7 +338,7 @@ def _score(entry: SuiteEntry, verdict: Judgement, seconds: float) -> Score:
     ok = verdict.valid and math.isfinite(verdict.rate)
     rate = float(verdict.rate) if ok else math.nan
     bound, best = float(entry.certified_bound), float(entry.best_rate)
-    gap = (bound - rate) / bound if ok else math.nan
+    gap = (bound - rate) / rate if ok and rate > 0 else math.nan
     ratio = rate / best if ok else math.nan
     return Score(entry.name, rate, bound, gap, best, ratio, float(seconds), ok, verdict.why)
 
