@@ -85,7 +85,6 @@ def test_score_from_python_on_two_scenarios():
         assert 0.0 <= s.gap < 1.0
 
 
-@pytest.mark.slow
 def test_a_user_trajectory_function_scored_on_the_whole_suite_by_one_command(
     tmp_path, monkeypatch, capsys
 ):
@@ -127,7 +126,8 @@ def test_a_user_trajectory_function_scored_on_the_whole_suite_by_one_command(
     )
     out = capsys.readouterr().out
     rows = csv.read_text().splitlines()[1:]
-    assert len(rows) == len(SUITE) and code in (0, 1)
+    assert len(rows) == len(SUITE) and code == 1  # one scenario's QoS defeats the greedy
+    assert sum(_split(r)[3] == "True" for r in rows) >= len(SUITE) // 2
     for row, e in zip(rows, SUITE):
         name, rate, bound, valid, why = _split(row)
         assert name == e.name and float(bound) == e.certified_bound
