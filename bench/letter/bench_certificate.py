@@ -1,15 +1,19 @@
 """Certified gap of ``optimal`` at the defaults and at every point of the figures.
 
 Run:  python bench/letter/bench_certificate.py [--csv OUT.csv] [--only 2a,3] [--budget-cases]
-      [--certify-time SECONDS] [--gap-tol TOL] [--time-budget SECONDS]
+      [--certify-work CELLS] [--certify-rounds N] [--certify-time SECONDS] [--gap-tol TOL]
+      [--time-budget SECONDS]
       python bench/letter/bench_certificate.py --table OUT.csv [OUT10.csv ...] [--seconds OUT10.csv]
       (markdown tables of the gaps, or of a run's seconds, from the CSVs; no solving)
+      python bench/letter/bench_certificate.py --compare OLD.csv NEW.csv --csv OUT.csv
+      (two runs' gaps and seconds side by side, point by point; no solving)
 
 For every scenario: the certified optimum (rate, rigorous upper bound, relative gap,
 seconds of the whole solve and of the bound) and Proposed's distance to it,
 ``(optimal - proposed) / optimal``. ``--budget-cases`` also runs the reliability
 scenarios, each in a fresh process, and prints its peak RSS
-(``resource.getrusage``). Timings are wall-clock on whatever machine runs it.
+(``resource.getrusage``). Timings are wall-clock on whatever machine runs it; the gaps do not depend on it (the
+bound's budgets count work).
 """
 
 from __future__ import annotations
@@ -78,17 +82,9 @@ def points(only=None):
                 continue
 
 
-def run_point(p, certify_time=None, gap_tol=None, time_budget=None):
+def run_point(p, opts):
+    """Solve ``p`` with ``optimal`` (options ``opts``) and Proposed; one row, or None."""
     t0 = time.perf_counter()
-    opts = {
-        k: v
-        for k, v in (
-            ("certify_time", certify_time),
-            ("gap_tol", gap_tol),
-            ("time_budget", time_budget),
-        )
-        if v is not None
-    }
     try:
         opt = ipsac.solve(p, "optimal", **opts)
     except ipsac.InfeasibleError:
@@ -167,10 +163,28 @@ def _parser() -> argparse.ArgumentParser:
         help="with --table: print these CSVs' seconds per point instead of their gaps",
     )
     ap.add_argument(
+        "--compare",
+        nargs=2,
+        metavar=("OLD", "NEW"),
+        help="write OLD's and NEW's gaps and seconds side by side to --csv and exit",
+    )
+    ap.add_argument(
+        "--certify-work",
+        type=int,
+        default=None,
+        help="cells of the boundary chain per point (default: optimal's own)",
+    )
+    ap.add_argument(
+        "--certify-rounds",
+        type=int,
+        default=None,
+        help="rounds of the head/chain route per point (default: optimal's own)",
+    )
+    ap.add_argument(
         "--certify-time",
         type=float,
         default=None,
-        help="seconds for the bound per point (default: optimal's own default)",
+        help="safety stop [s] of the bound per point (default: optimal's own, off)",
     )
     ap.add_argument(
         "--gap-tol",
@@ -193,6 +207,9 @@ def main(argv=None):
     if args.table:
         table(args.table, args.seconds)
         return
+    if args.compare:
+        compare(*args.compare, args.csv)
+        return
     rows = run_points(args)
     summarize(rows)
     if args.csv:
@@ -207,10 +224,12 @@ def main(argv=None):
 def run_points(args: argparse.Namespace) -> list[dict]:
     """Solve and certify every figure point (``--only`` selects figures); one row each."""
     only = set(args.only.split(",")) if args.only else None
+    names = ("certify_work", "certify_rounds", "certify_time", "gap_tol", "time_budget")
+    opts = {k: getattr(args, k) for k in names if getattr(args, k) is not None}
     rows = []
     print(f"{'figure':8s} {'changes':60s} {'rate':>12s} {'gap':>9s} {'s':>6s} {'prop gap':>9s}")
     for key, changes, p in points(only):
-        r = run_point(p, args.certify_time, args.gap_tol, args.time_budget)
+        r = run_point(p, opts)
         if r is None:
             print(f"{key:8s} {json.dumps(changes):60s} infeasible")
             continue
@@ -237,6 +256,41 @@ def summarize(rows: list[dict]) -> None:
             f"max {max(r['proposed_gap'] for r in fig):.2e}; "
             f"optimal < proposed at {sum(not r['optimal_ge_proposed'] for r in fig)} points"
         )
+
+
+def compare(old_path: str, new_path: str, out: str | None) -> None:
+    """Two runs (e.g. the wall-clock budget before, the work budget after) side by side:
+    per point the rates, gaps and seconds of both; prints the means over the figure points."""
+    runs = []
+    for path in (old_path, new_path):
+        with open(path, newline="") as fh:
+            runs.append({(r["figure"], r["changes"]): r for r in csv.DictReader(fh)})
+    old, new = runs
+    fields = ("rate", "upper_bound", "gap", "seconds", "bound_seconds", "method")
+    rows = []
+    for key in (k for k in old if k in new):
+        row = {"figure": key[0], "changes": key[1]}
+        for f in fields:
+            row[f"{f}_old"], row[f"{f}_new"] = old[key][f], new[key][f]
+        rows.append(row)
+    fig = [r for r in rows if r["figure"] != "defaults"]
+    for tag in ("old", "new"):
+        gaps = [float(r[f"gap_{tag}"]) for r in fig]
+        secs = [float(r[f"seconds_{tag}"]) for r in fig]
+        d = next(r for r in rows if r["figure"] == "defaults")
+        print(
+            f"{tag}: defaults gap {float(d[f'gap_{tag}']):.3e} in {float(d[f'seconds_{tag}']):.2f} s; "
+            f"{len(fig)} figure points: gap mean {statistics.mean(gaps):.3e}, "
+            f"median {statistics.median(gaps):.3e}, max {max(gaps):.3e}; "
+            f"seconds total {sum(secs):.1f}, max {max(secs):.2f}"
+        )
+    tighter = sum(float(r["gap_new"]) <= float(r["gap_old"]) for r in fig)
+    print(f"new gap <= old gap at {tighter} of {len(fig)} figure points")
+    if out:
+        with open(out, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
 
 
 def budget_cases() -> None:

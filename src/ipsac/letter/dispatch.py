@@ -24,14 +24,16 @@ __all__ = ["SCHEMES", "SCHEME_OPTIONS", "OPTION_KINDS", "solve", "check_options"
 SCHEMES = ("upper-bound", "proposed", "optimal", "precoder-only", "time-division")
 
 #: Kind of every option: ``"bool"`` (a real bool), ``"positive"`` (a real, finite,
-#: positive number, not a bool) or ``"positive-or-none"``.
+#: positive number, not a bool), ``"positive-or-none"`` or ``"count"`` (a positive int).
 OPTION_KINDS: dict[str, str] = {
     "time_step": "positive-or-none",
     "refine": "bool",
     "free_endpoints": "bool",
     "certify": "bool",
     "gap_tol": "positive",
-    "certify_time": "positive",
+    "certify_rounds": "count",
+    "certify_work": "count",
+    "certify_time": "positive-or-none",
     "memory_budget": "positive",
     "time_budget": "positive",
 }
@@ -44,6 +46,8 @@ SCHEME_OPTIONS: dict[str, tuple[str, ...]] = {name: () for name in SCHEMES} | {
         "free_endpoints",
         "certify",
         "gap_tol",
+        "certify_rounds",
+        "certify_work",
         "certify_time",
         "memory_budget",
         "time_budget",
@@ -69,6 +73,10 @@ def check_options(scheme: str, options: dict[str, Any]) -> None:
                 raise ParameterError(f"{name}: got {value!r}; must be True or False")
             continue
         if kind == "positive-or-none" and value is None:
+            continue
+        if kind == "count":
+            if not (isinstance(value, int) and not isinstance(value, bool) and value > 0):
+                raise ParameterError(f"{name}: got {value!r}; must be a positive integer")
             continue
         ok = (
             isinstance(value, (int, float))

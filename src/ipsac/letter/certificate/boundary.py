@@ -420,6 +420,7 @@ def boundary_bound(
     steps: int = 40,
     cap_steps: int = 40,
     max_iter: int = 60,
+    max_work: float = math.inf,
 ) -> BoundaryBound:
     """Rigorous upper bound on (P3)'s optimal throughput by a max-plus chain over the
     positions at the frame boundaries (certificate, step 5).
@@ -429,8 +430,11 @@ def boundary_bound(
     bounds (step 6; ``cap_steps`` frames), extended past ``steps`` frames by the
     two-frame induction, and refined by branch and bound: intervals through which no
     chain beats ``incumbent`` are dropped, those above it by more than ``tol``
-    (relative) are halved, until the bracket is below ``tol``, ``deadline``,
-    ``max_iter`` or the size caps ``max_states`` and ``max_sensing``. Proof:
+    (relative) are halved, until the bracket is below ``tol``, after ``max_iter``
+    rounds, before a round would take the cells (state x sensing intervals) summed over
+    the rounds past ``max_work``, after two rounds in a row that each close under 1% of
+    it, or at the size caps ``max_states`` and ``max_sensing`` (``deadline``,
+    ``time.perf_counter``, is a safety stop only). Proof:
     ``docs/theory/letter-certificate.md``, step 5.
     """
     xlo, xhi = position_range(params)
@@ -439,7 +443,7 @@ def boundary_bound(
     pl, ph, slo, shi = _state_partition(params)
     xl, xh = _sensing_partition(params, xlo, xhi)
     upper = np.inf
-    it = 0
+    it = stall = work = 0
     scale = max(abs(incumbent), 1.0) if math.isfinite(incumbent) else 1.0
     # Envelope caps on the first (last) kc frames; exact powers until the chains from
     # every state have had time to cross the state range (the capped vectors' transient
@@ -449,13 +453,24 @@ def boundary_bound(
     caps = _Caps.build(params, kc, frame_bound(params)[1])
     while True:
         it += 1
-        t_round = time.perf_counter()
+        cells = (pl.size + 2) * xl.size
+        work += cells
         r = _chain_round(params, pl, ph, xl, xh, caps, ks)
+        before = upper
         if not np.isnan(r.ub):
             upper = min(upper, max(r.ub, incumbent))
-        now = time.perf_counter()
-        # The next round costs about as much as the last: stop if it would overrun.
-        if (upper - incumbent <= tol * scale) or now + (now - t_round) > deadline or it >= max_iter:
+        # Work budget: max_iter rounds and max_work cells (the next round costs at least
+        # as much as the last), fewer once two rounds in a row each close under 1% of
+        # the bracket (finer partitions stopped paying); the deadline is a safety stop.
+        small = math.isfinite(before) and before - upper <= 0.01 * (before - incumbent)
+        stall = stall + 1 if small else 0
+        if (
+            upper - incumbent <= tol * scale
+            or it >= max_iter
+            or work + cells > max_work
+            or stall >= 2
+            or time.perf_counter() > deadline
+        ):
             break
         s_thr, thr_x = _through_bounds(params, r, xl, xh, ks)
         # Prune: no chain better than the incumbent passes through these intervals, so

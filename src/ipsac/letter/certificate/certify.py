@@ -71,9 +71,16 @@ __all__ = [
     "boundary_bound",
     "p3_upper_bound",
     "certify_solution",
+    "CERTIFY_ROUNDS",
+    "CERTIFY_WORK",
 ]
 
 Plan = tuple[NDArray[np.float64], NDArray[np.float64]]
+
+#: Default work budgets of :func:`certify_solution`: rounds of the head/chain route,
+#: and cells (state x sensing intervals, summed over rounds) of the boundary chain.
+CERTIFY_ROUNDS = 7
+CERTIFY_WORK = 200_000
 
 
 @dataclass(frozen=True)
@@ -126,9 +133,8 @@ def _combine_heads(
 def _whole_chain(
     params: SystemParams, plan: Plan | None, tol: float, deadline: float, max_boxes: int
 ) -> ChainBound:
-    """Step 4 over the whole horizon, with half of the time left before ``deadline``."""
+    """Step 4 over the whole horizon (``deadline`` is a safety stop only)."""
     inc = -np.inf if plan is None else _plan_value(params, plan)
-    left = deadline - time.perf_counter()
     return chain_bound(
         params,
         params.frames,
@@ -136,7 +142,7 @@ def _whole_chain(
         params.x_end,
         incumbent=inc,
         tol=tol,
-        deadline=time.perf_counter() + 0.5 * left if math.isfinite(left) else deadline,
+        deadline=deadline,
         max_boxes=max_boxes,
     )
 
@@ -155,16 +161,12 @@ def _add_head_twos(
         if rev and xi == xf:
             heads[(True, 2)] = heads[(False, 2)]
             continue
-        left = deadline - time.perf_counter()
-        if left <= 0:
-            break
-        dl = time.perf_counter() + (0.5 * left if not rev else left)
         heads[(rev, 2)] = head_two_bound(
             params,
             x0,
             incumbent=_head_incumbent(params, plan, 2, rev),
             tol=tol,
-            deadline=dl,
+            deadline=deadline,
             max_intervals=max_intervals,
         )[1]
 
@@ -178,13 +180,16 @@ def p3_upper_bound(
     chain_frames: int = 3,
     max_boxes: int = 600,
     head_two_intervals: int = 1000,
+    head_two: bool = True,
 ) -> P3Bound:
     """Rigorous upper bound on the optimal throughput of (P3), routes 1-4.
 
     The smallest of: ``L C*``; ``Head(K1, x_I) + (L - K1 - K2) C* + Head(K2, x_F)``
     for ``K1, K2 in {1, 2}``, ``K1 + K2 <= L`` (``Head(1)`` by :func:`head_one_bound`,
-    ``Head(2)`` by :func:`head_two_bound` while time is left before ``deadline``);
-    and, for ``L <= chain_frames``, the whole chain (:func:`chain_bound`).
+    ``Head(2)`` by :func:`head_two_bound` unless ``head_two`` is false);
+    and, for ``L <= chain_frames``, the whole chain (:func:`chain_bound`). The work is
+    capped by ``max_boxes`` and ``head_two_intervals``; ``deadline``
+    (``time.perf_counter``) is a safety stop only.
     ``incumbent_plan`` (sensing positions and starts of a feasible plan) seeds the
     pruning with the value of its own frames. Proof: ``docs/theory/letter-certificate.md``.
     """
@@ -203,7 +208,7 @@ def p3_upper_bound(
         cb = _whole_chain(params, incumbent_plan, tol, deadline, max_boxes)
         cands["chain"] = cb.upper
         plan = (cb.plan_x, cb.plan_t)
-    if L >= 2 and min(cands.values()) > 0:
+    if head_two and L >= 2 and min(cands.values()) > 0:
         _add_head_twos(params, heads, incumbent_plan, tol, deadline, head_two_intervals)
         _combine_heads(heads, L, c_hi, cands)
     # A valid bound is finite and not below a feasible plan; anything else would be a
@@ -226,21 +231,15 @@ def _gap_left(sol: Solution, b: P3Bound | None, gap_tol: float) -> bool:
 
 
 def _with_boundary(
-    sol: Solution, b: P3Bound | None, share: float, gap_tol: float, deadline: float
+    sol: Solution, b: P3Bound | None, gap_tol: float, work: int, deadline: float
 ) -> P3Bound | None:
-    """``b`` tightened by :func:`boundary_bound` run with ``share`` of the time left.
+    """``b`` tightened by :func:`boundary_bound` run with ``work`` cells at most.
 
     The boundary-state chain sees what the cut at the heads cannot (the parity of the
     two-frame cycle, long transients through the envelope caps).
     """
-    left = deadline - time.perf_counter()
-    if left <= 0:
-        return b
     bb = boundary_bound(
-        sol.params,
-        incumbent=sol.throughput,
-        tol=gap_tol,
-        deadline=time.perf_counter() + share * left if math.isfinite(left) else deadline,
+        sol.params, incumbent=sol.throughput, tol=gap_tol, deadline=deadline, max_work=work
     )
     floor_ = sol.throughput * (1 - 1e-9)
     if not (math.isfinite(bb.upper) and floor_ <= bb.upper):
@@ -254,42 +253,52 @@ def _with_boundary(
     return b
 
 
-def _bound_rounds(sol: Solution, gap_tol: float, deadline: float) -> tuple[P3Bound, int]:
-    """Rounds of :func:`p3_upper_bound` and :func:`boundary_bound` until the gap or
-    the deadline is met; the best bound and the last round's ``Head(2)`` intervals."""
+def _merged(bound: P3Bound | None, b: P3Bound) -> P3Bound:
+    """The better of ``bound`` and a new round's ``b``, with the parts of both."""
+    if bound is None:
+        return b
+    if b.upper < bound.upper:
+        return dataclasses.replace(b, parts=dict(bound.parts, **b.parts))
+    if bound.plan is None and b.plan is not None:
+        return dataclasses.replace(bound, plan=b.plan)
+    return bound
+
+
+def _bound_rounds(
+    sol: Solution, gap_tol: float, rounds: int, work: int, deadline: float
+) -> tuple[P3Bound, int]:
+    """Rounds of :func:`p3_upper_bound` and :func:`boundary_bound` until the gap is met
+    or the budgets (``rounds``, ``work`` cells) are spent; the best bound and the last
+    round's ``Head(2)`` intervals."""
     params = sol.params
     plan = (sol.sensing_positions, sol.sensing_starts)
     # The chains stop at a fraction of the tolerance: the rest of the gap is the plan's.
-    # Finer partitions (x1.5 intervals per round) while the gap is above the tolerance
-    # and the deadline allows another round (each round costs a few times the last).
+    # Finer partitions (x1.5 intervals per round) while the gap is above the tolerance.
     bound: P3Bound | None = None
-    n, last = 300, 0.0
-    tried_boundary = False
-    if params.frames > 3:
-        # Long horizons: the boundary chain is the tight route; it gets all of the time
-        # (the head/middle/tail route still runs after it while its gap is above tolerance).
-        tried_boundary = True
-        bound = _with_boundary(sol, bound, 1.0, gap_tol, deadline)
-    while _gap_left(sol, bound, gap_tol):
-        t_round = time.perf_counter()
+    n = 300
+    long = params.frames > 3
+    if long:
+        # Long horizons: the boundary chain is the tight route; the head/middle/tail
+        # route then runs one round, with Head(1) only, while the gap is above tolerance.
+        bound = _with_boundary(sol, bound, gap_tol, work, deadline)
+    tried_boundary = long
+    for k in range(1 if long else rounds):
+        if bound is not None and not _gap_left(sol, bound, gap_tol):
+            break
+        if k:
+            n = int(1.5 * n)
         b = p3_upper_bound(
-            params, incumbent_plan=plan, tol=0.5 * gap_tol, deadline=deadline, head_two_intervals=n
+            params,
+            incumbent_plan=plan,
+            tol=0.5 * gap_tol,
+            deadline=deadline,
+            head_two_intervals=n,
+            head_two=not long,
         )
-        if bound is None or b.upper < bound.upper:
-            bound = (
-                dataclasses.replace(b, parts=dict(bound.parts, **b.parts))
-                if bound is not None
-                else b
-            )
-        elif bound.plan is None and b.plan is not None:
-            bound = dataclasses.replace(bound, plan=b.plan)
+        bound = _merged(bound, b)
         if not tried_boundary and params.frames >= 2 and _gap_left(sol, bound, gap_tol):
             tried_boundary = True
-            bound = _with_boundary(sol, bound, 0.8, gap_tol, deadline)
-        last = time.perf_counter() - t_round
-        if not _gap_left(sol, bound, gap_tol) or time.perf_counter() + 3.0 * last > deadline:
-            break
-        n = int(1.5 * n)
+            bound = _with_boundary(sol, bound, gap_tol, work, deadline)
     assert bound is not None  # the loop ran at least once, or the boundary chain bounded
     return bound, n
 
@@ -318,23 +327,28 @@ def certify_solution(
     sol: Solution,
     *,
     gap_tol: float = 1e-6,
+    rounds: int = CERTIFY_ROUNDS,
+    work: int = CERTIFY_WORK,
     deadline: float = math.inf,
     refine: Callable[..., tuple[Any, Any, float]] | None = None,
 ) -> Solution:
     """Attach a :class:`Certificate` to a feasible (P3) solution (a new ``Solution``).
 
     The bound is the least of :func:`p3_upper_bound` and :func:`boundary_bound` (the
-    latter first, with all the time, when ``L > 3``; for ``2 <= L <= 3`` after a first
-    round of the former, with 80% of the time left, if that round is not within
-    ``gap_tol``), each with the solution as incumbent, until
-    ``(upper - rate) / rate <= gap_tol`` or ``deadline`` (``time.perf_counter``). For a
-    whole-horizon chain the best plan the bound finds is polished by
-    ``refine(xs, ts) -> (xs, ts, value)`` (given by
+    latter first when ``L > 3``; for ``2 <= L <= 3`` after a first round of the former,
+    if that round is not within ``gap_tol``), each with the solution as incumbent, until
+    ``(upper - rate) / rate <= gap_tol`` or the work budgets are spent (``rounds``
+    rounds of the former, ``work`` cells of the latter, see its ``max_work``): counts
+    of work, so the same inputs give the same certificate on any machine. ``deadline`` (``time.perf_counter``) is only a safety stop: if it is
+    passed, the certificate is not ``converged`` and ``info["certificate_stop"]`` says
+    ``"deadline"`` (else ``None``). For a whole-horizon chain the best plan the bound
+    finds is polished by ``refine(xs, ts) -> (xs, ts, value)`` (given by
     :func:`ipsac.letter.schemes.optimal.optimal`) and replaces the solution if better.
     """
     params = sol.params
     t0 = time.perf_counter()
-    bound, n = _bound_rounds(sol, gap_tol, deadline)
+    bound, n = _bound_rounds(sol, gap_tol, rounds, work, deadline)
+    stopped = time.perf_counter() > deadline
     best = _refined(sol, bound, refine)
     rate = best.average_rate
     ub = max(bound.upper / params.duration, rate)
@@ -344,9 +358,14 @@ def certify_solution(
         rate=float(rate),
         gap=float(gap),
         tol=float(gap_tol),
-        converged=bool(gap <= gap_tol),
+        converged=bool(gap <= gap_tol and not stopped),
         seconds=time.perf_counter() - t0,
         method=bound.method,
     )
-    info = dict(best.info, certificate_parts=dict(bound.parts), certificate_intervals=n)
+    info = dict(
+        best.info,
+        certificate_parts=dict(bound.parts),
+        certificate_intervals=n,
+        certificate_stop="deadline" if stopped else None,
+    )
     return dataclasses.replace(best, certificate=cert, info=info)

@@ -137,8 +137,8 @@ def chain_bound(
     ``end=None``: free end at ``frames * T_f`` (``Head`` of the module docstring);
     otherwise the UAV must be at ``end`` at ``T`` (then ``frames`` must be ``L``).
     ``incumbent`` is the value of a known feasible chain (it only speeds pruning).
-    Stops when ``upper - lower <= tol * |lower|``, at ``deadline`` (``time.perf_counter``)
-    or when the boxes per frame would exceed ``max_boxes``.
+    Stops when ``upper - lower <= tol * |lower|`` or when the boxes per frame would
+    exceed ``max_boxes``; ``deadline`` (``time.perf_counter``) is a safety stop only.
     """
     tf = params.frame_length
     t_end = frames * tf if end is None else params.duration
@@ -389,7 +389,8 @@ def head_two_bound(
     Frame 2 given ``y`` is the one-frame head of :func:`head_one_bound` from ``y``.
     The bound is the max over ``y`` of the best frame-1 pair plus the best frame-2
     pair (a max-plus chain over the three stages); intervals whose bound is below
-    ``incumbent`` are dropped and the others halved.
+    ``incumbent`` are dropped and the others halved, for at most ``max_iter`` rounds
+    (``deadline``, ``time.perf_counter``, is a safety stop only).
     """
     v, tf, tau0 = params.max_speed, params.frame_length, params.sensing_time
     fly = tf - tau0

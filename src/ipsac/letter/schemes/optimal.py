@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ipsac.core.errors import InfeasibleError, ParameterError
-from ipsac.letter.certificate.certify import certify_solution
+from ipsac.letter.certificate.certify import CERTIFY_ROUNDS, CERTIFY_WORK, certify_solution
 from ipsac.letter.model import optimal_precoder, sensing_snr
 from ipsac.letter.params import SystemParams
 from ipsac.letter.plans import (
@@ -146,7 +146,9 @@ def optimal(
     free_endpoints: bool = False,
     certify: bool = True,
     gap_tol: float = 1e-6,
-    certify_time: float = 2.0,
+    certify_rounds: int = CERTIFY_ROUNDS,
+    certify_work: int = CERTIFY_WORK,
+    certify_time: float | None = None,
     memory_budget: float = 2e9,
     time_budget: float = 60.0,
 ) -> Solution:
@@ -168,15 +170,23 @@ def optimal(
         ``Solution.certificate`` (``upper_bound``, ``gap`` relative to the rate).
     gap_tol : float
         Relative gap at which the bound stops improving (default 1e-6); if
-        ``certify_time`` runs out first, the certificate reports the gap it reached.
-    certify_time : float
-        Seconds the bound may keep refining its partitions (default 2; capped by
-        ``time_budget``). The first round always completes. The gap reached in a
-        given time is measured by ``bench/letter/bench_certificate.py``; the default is
-        kept short because sweeps and figures solve many scenarios.
+        the work budgets are spent first, the certificate reports the gap it reached.
+    certify_rounds, certify_work : int
+        Work budgets of the bound: rounds of the head/chain route (default 7) and cells
+        of the boundary chain (state x sensing intervals summed over its rounds, default
+        200000; each round costs about twice the last), see
+        :func:`~ipsac.letter.certificate.certify.certify_solution`. Counted in work, not
+        seconds, so the same inputs give the same certificate on any machine. The gap
+        they reach is measured by ``bench/letter/bench_certificate.py``.
+    certify_time : float, optional
+        Safety stop only [s] (default None: off; ``time_budget`` still caps the whole
+        solve). If it or ``time_budget`` is passed, the bound stops early, the
+        certificate is not ``converged`` and ``info["certificate_stop"]`` is
+        ``"deadline"``; the result then depends on the machine.
     memory_budget, time_budget : float
-        Bytes (default 2e9) and seconds (default 60) the lattice DP may use (the
-        lattice is coarsened to fit) and seconds the whole solve aims at. A scenario
+        Bytes (default 2e9) and seconds (default 60) the lattice DP may use by its cost
+        model (the lattice is coarsened to fit); ``time_budget`` is also the whole
+        solve's safety stop (see ``certify_time``). A scenario
         the lattice cannot resolve (no lattice trajectory, or not even one step per
         frame within budget) still gets an answer: the Proposed plan, refined.
 
@@ -238,8 +248,17 @@ def optimal(
     def polish(xs: NDArray[np.float64], ts: NDArray[np.float64]):
         return refine_plan(params, xs, ts, params.x_start, params.x_end, step=step)[:3]
 
-    deadline = min(t_start + time_budget, time.perf_counter() + certify_time)
-    return certify_solution(sol, gap_tol=gap_tol, deadline=deadline, refine=polish)
+    deadline = t_start + time_budget
+    if certify_time is not None:
+        deadline = min(deadline, time.perf_counter() + certify_time)
+    return certify_solution(
+        sol,
+        gap_tol=gap_tol,
+        rounds=certify_rounds,
+        work=certify_work,
+        deadline=deadline,
+        refine=polish,
+    )
 
 
 def _run_lattice(
