@@ -139,8 +139,8 @@ def test_certificate_is_above_every_scheme_on_random_scenarios(seed):
     rng = np.random.default_rng(300 + seed)
     p = _random_params(rng)
     try:
-        # One second of certification: the bound must be valid whatever its budget.
-        opt = ipsac.solve(p, "optimal", time_budget=10.0, certify_time=1.0)
+        # The default work budget: its bound must never be below a validated rate.
+        opt = ipsac.solve(p, "optimal")
     except ipsac.InfeasibleError:
         with pytest.raises(ipsac.InfeasibleError):
             ipsac.solve(p, "proposed")
@@ -425,3 +425,54 @@ def test_frame_envelopes_bound_every_frame_of_feasible_trajectories(seed):
         per = (sol.rate(tm) * (t[1] - t[0])).reshape(L, -1).sum(axis=1)
         assert np.all(env >= per - 1e-6 * tf)
     assert np.sum(env[:2]) >= _grid_heads(p, 2, p.x_start) * (1 - 1e-12)
+
+
+def _certificate_key(sol):
+    """Everything of a certificate that the work budget shapes (not its seconds)."""
+    c = sol.certificate
+    return (
+        sol.average_rate,
+        c.upper_bound,
+        c.gap,
+        c.converged,
+        c.method,
+        sol.info["certificate_parts"],
+        sol.info["certificate_intervals"],
+    )
+
+
+def test_certificate_is_identical_on_a_ten_times_slower_clock(monkeypatch):
+    # Artificial load: the same default solve, once on the real clock and once with
+    # time.perf_counter running 10x slower (as if the machine were 10x faster; 10x
+    # faster would be a loaded one). A wall-clock budget gives another certificate,
+    # a work budget the same bits.
+    import time
+
+    first = ipsac.solve(P, "optimal")
+    real = time.perf_counter
+    t0 = real()
+    monkeypatch.setattr(time, "perf_counter", lambda: t0 + 0.1 * (real() - t0))
+    second = ipsac.solve(P, "optimal")
+    assert _certificate_key(second) == _certificate_key(first)
+    assert second.info["certificate_stop"] is None
+
+
+def test_safety_stop_says_it_fired():
+    p = P.replace(duration=100.0)
+    full = ipsac.solve(p, "optimal")
+    assert full.info["certificate_stop"] is None
+    stopped = ipsac.solve(p, "optimal", certify_time=1e-9)
+    c = stopped.certificate
+    assert stopped.info["certificate_stop"] == "deadline" and not c.converged
+    # Stopped early, the bound is still valid, and no tighter than the full budget's.
+    assert c.upper_bound >= full.average_rate * (1 - 1e-12)
+    assert c.upper_bound >= full.certificate.upper_bound * (1 - 1e-12)
+
+
+def test_more_work_never_loosens_the_bound():
+    # The boundary chain's rounds are the same whatever the budget; a larger one only
+    # runs more of them, and the bound is the least over the rounds run.
+    p = P.replace(duration=100.0)
+    sols = [ipsac.solve(p, "optimal", certify_work=w) for w in (2_000, 20_000, 200_000)]
+    ubs = [s.certificate.upper_bound for s in sols]
+    assert ubs[0] > ubs[1] > ubs[2] >= sols[2].average_rate

@@ -231,6 +231,10 @@ def test_tiny_positive_threshold_needs_no_time_step():
         ("gap_tol", -1.0),
         ("memory_budget", float("nan")),
         ("time_budget", False),
+        ("certify_rounds", 2.5),
+        ("certify_rounds", 0),
+        ("certify_rounds", True),
+        ("certify_time", float("inf")),
     ],
 )
 def test_options_are_validated_strictly(name, bad):
