@@ -433,8 +433,7 @@ def boundary_bound(
     (relative) are halved, until the bracket is below ``tol``, after ``max_iter``
     rounds, before a round would take the cells (state x sensing intervals) summed over
     the rounds past ``max_work`` (the next round's cells predicted from the last
-    round's growth), after two rounds in a row that each close under 1% of
-    it, or at the size caps ``max_states`` and ``max_sensing`` (``deadline``,
+    round's growth), or at the size caps ``max_states`` and ``max_sensing`` (``deadline``,
     ``time.perf_counter``, is a safety stop only). Proof:
     ``docs/theory/letter-certificate.md``, step 5.
     """
@@ -444,7 +443,7 @@ def boundary_bound(
     pl, ph, slo, shi = _state_partition(params)
     xl, xh = _sensing_partition(params, xlo, xhi)
     upper = np.inf
-    it = stall = work = 0
+    it = work = 0
     prev = math.inf
     scale = max(abs(incumbent), 1.0) if math.isfinite(incumbent) else 1.0
     # Envelope caps on the first (last) kc frames; exact powers until the chains from
@@ -458,20 +457,14 @@ def boundary_bound(
         cells = (pl.size + 2) * xl.size
         work += cells
         r = _chain_round(params, pl, ph, xl, xh, caps, ks)
-        before = upper
         if not np.isnan(r.ub):
             upper = min(upper, max(r.ub, incumbent))
         # Work budget: max_iter rounds and max_work cells (the next round's cells are
-        # predicted from the last growth), fewer once two rounds in a row each close
-        # under 1% of the bracket (finer partitions stopped paying); the deadline is a
-        # safety stop.
-        small = math.isfinite(before) and before - upper <= 0.01 * (before - incumbent)
-        stall = stall + 1 if small else 0
+        # predicted from the last growth); the deadline is a safety stop.
         if (
             upper - incumbent <= tol * scale
             or it >= max_iter
             or work + cells * max(1.0, cells / prev) > max_work
-            or stall >= 2
             or time.perf_counter() > deadline
         ):
             break
