@@ -79,12 +79,12 @@ def test_letter_rates_are_the_computed_ones():
 
 
 def test_letter_bound_is_the_committed_one():
-    defaults = next(r for r in _csv_rows("certificate_2s.csv") if r["figure"] == "defaults")
-    assert f"certified bound on the defaults is {float(defaults['upper_bound']):.9f}" in " ".join(
-        README.split()
-    )
-    rate = float(defaults["rate"])
-    assert _printed(rate, LETTER["optimal"])
+    defaults = next(r for r in _csv_rows("certificate_work.csv") if r["figure"] == "defaults")
+    bound = float(defaults["upper_bound_new"])
+    assert f"certified bound on the defaults is {bound:.9f}" in " ".join(README.split())
+    assert _printed(float(defaults["rate_new"]), LETTER["optimal"])
+    # The budget counts work, so this machine computes the committed bound bit for bit.
+    assert ipsac.solve(ipsac.SystemParams(), "optimal").certificate.upper_bound == bound
 
 
 def test_network_rates_are_the_committed_ones():
