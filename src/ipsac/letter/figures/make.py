@@ -204,8 +204,8 @@ def _trajectory_figure(
         plt.close(fig)
 
 
-#: Seconds of certification per ``optimal`` point in quick figures.
-QUICK_CERTIFY_TIME = 0.25
+#: Work budget (boundary cells) of the certificate per ``optimal`` point in quick figures.
+QUICK_CERTIFY_WORK = 20_000
 
 
 def make_figures(
@@ -241,7 +241,7 @@ def make_figures(
         Default: all.
     quick : bool
         Coarse grids (2-3 points per curve, fewer groups, ``T = 40 s``) and
-        ``optimal`` certified for :data:`QUICK_CERTIFY_TIME` seconds (a valid, looser
+        ``optimal`` certified with a work budget of :data:`QUICK_CERTIFY_WORK` cells (a valid, looser
         bound) unless ``options`` says otherwise: seconds instead of minutes, for tests
         and smoke runs.
     workers, dask, progress, cache_dir
@@ -267,7 +267,7 @@ def make_figures(
     keys = _select(only)
     if quick:
         opt = dict((options or {}).get("optimal", {}))
-        opt.setdefault("certify_time", QUICK_CERTIFY_TIME)
+        opt.setdefault("certify_work", QUICK_CERTIFY_WORK)
         options = {**(options or {}), "optimal": opt}
     base = SystemParams() if params is None else params
     if not isinstance(base, SystemParams):
