@@ -140,6 +140,7 @@ def test_mp4_without_ffmpeg(sol, tmp_path, monkeypatch):
 
 
 # ------------------------------------------------------------------------ CLI
+@pytest.mark.slow
 def test_cli_animate(capsys, tmp_path):
     path = tmp_path / "flight.gif"
     code = main(["solve", *SMALL_ARGS, "--animate", str(path)])

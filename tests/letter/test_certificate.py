@@ -469,6 +469,7 @@ def test_safety_stop_says_it_fired():
     assert c.upper_bound >= full.certificate.upper_bound * (1 - 1e-12)
 
 
+@pytest.mark.slow
 def test_more_work_never_loosens_the_bound():
     # The boundary chain's rounds are the same whatever the budget; a larger one only
     # runs more of them, and the bound is the least over the rounds run.
