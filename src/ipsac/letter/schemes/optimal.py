@@ -247,20 +247,25 @@ def optimal(
     if not certify:
         return sol
 
-    def polish(xs: NDArray[np.float64], ts: NDArray[np.float64]):
-        return refine_plan(params, xs, ts, params.x_start, params.x_end, step=step)[:3]
-
     deadline = t_start + time_budget
     if certify_time is not None:
         deadline = min(deadline, time.perf_counter() + certify_time)
+    return _certified(sol, step, gap_tol, certify_rounds, certify_work, deadline)
+
+
+def _certified(
+    sol: Solution, step: float, gap_tol: float, rounds: int, work: int, deadline: float
+) -> Solution:
+    """The last step: certify ``sol``, polishing plans on the refinement ``step`` [m],
+    within the work budgets (``deadline`` only a safety stop)."""
+    params = sol.params
+
+    def polish(xs: NDArray[np.float64], ts: NDArray[np.float64]):
+        return refine_plan(params, xs, ts, params.x_start, params.x_end, step=step)[:3]
+
     report("certificate", rate=sol.average_rate)
     sol = certify_solution(
-        sol,
-        gap_tol=gap_tol,
-        rounds=certify_rounds,
-        work=certify_work,
-        deadline=deadline,
-        refine=polish,
+        sol, gap_tol=gap_tol, rounds=rounds, work=work, deadline=deadline, refine=polish
     )
     cert = sol.certificate
     bound, gap = (None, None) if cert is None else (cert.upper_bound, cert.gap)
