@@ -115,6 +115,7 @@ def _cleanup(pids: set[int]) -> None:
             pass
 
 
+@pytest.mark.slow
 def test_sigterm_stops_the_workers(tmp_path):
     proc, kids = _start_sweep(tmp_path)
     try:
@@ -129,6 +130,7 @@ def test_sigterm_stops_the_workers(tmp_path):
         _cleanup(kids)
 
 
+@pytest.mark.slow
 def test_workers_of_a_killed_parent_exit(tmp_path):
     proc, kids = _start_sweep(tmp_path)
     try:

@@ -146,6 +146,7 @@ def test_shared_worker_pool_equals_serial(serial):
     assert _without_seconds(first) == _without_seconds(serial) == _without_seconds(second)
 
 
+@pytest.mark.slow
 def test_dask_cluster_equals_serial(serial):
     distributed = pytest.importorskip("distributed")
     with (

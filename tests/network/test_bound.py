@@ -289,6 +289,7 @@ def test_triangle_moves_contain_every_true_step(rng):
             assert (b[0] - a[0], b[1] - a[1]) in tm[(a[2], a[3], b[2], b[3])]
 
 
+@pytest.mark.slow
 def test_triangle_bound_lies_between_the_cell_bound_and_every_scheme(rng):
     sc = small(rng)
     while True:

@@ -176,6 +176,7 @@ def test_face_bound_equals_a_brute_force_over_relaxed_paths():
         )
 
 
+@pytest.mark.slow
 def test_chained_face_bound_equals_a_brute_force_over_two_frames():
     # step 10: two frames of three slots, one relaxed move between them, each target
     # once in each frame; coarse faces keep the enumeration small. The DP rounds each
@@ -331,6 +332,7 @@ def test_reachable_faces_bite_when_the_flight_is_short():
         assert validate_network(sol).ok and sol.average_rate <= held + 1e-9
 
 
+@pytest.mark.slow
 def test_certificate_brackets_the_letters_optimum_at_its_geometry():
     # issue 17: the letter's geometry (one user, one target 400 m away, start = end at the
     # target) with T = 10 s; the box is the reachable region (no exterior), and the chain

@@ -108,6 +108,7 @@ def test_pruning_above_the_fine_value_returns_the_floor_and_below_loses_nothing(
     assert mid.fine == pytest.approx(low.fine, rel=1e-12) and mid.kept <= low.kept
 
 
+@pytest.mark.slow
 def test_refined_bound_is_above_every_scheme_on_random_scenarios(rng):
     for _ in range(2):
         sc = small(rng)

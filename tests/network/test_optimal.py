@@ -330,6 +330,7 @@ def test_optimal_is_never_below_a_start_scheme_run_alone(rng):
                 assert sol.average_rate >= other.average_rate - 1e-12, name
 
 
+@pytest.mark.slow
 def test_budgets_coarsen_or_drop_lattices_and_size_the_bound_before_allocating(rng):
     sc = small(rng)
     h = sc.step / 2
