@@ -60,7 +60,10 @@ def _text(page: str) -> str:
 
 
 def _params(cases, slow):
-    return [pytest.param(*c, marks=[pytest.mark.slow] if c in slow else []) for c in cases]
+    """Every block runs in a process of its own (2-5 s each, some minutes for those in
+    ``slow``): all of them run with ``-m slow``, which CI runs, so that the default run
+    stays under five minutes on 2 cores."""
+    return [pytest.param(*c, marks=[pytest.mark.slow]) for c in cases]
 
 
 PYTHON_BLOCKS = [(page, i) for page in PAGES for i in range(len(blocks(_text(page), "python")))]
